@@ -1,0 +1,65 @@
+"""Safe output: write to a temporary file in the target folder, then rename."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import BinaryIO
+
+from ..errors import Skin2GltfError
+
+
+def _temp_for(path: Path) -> tuple[int, str]:
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent or ".")
+    except OSError as e:
+        raise Skin2GltfError(f"{path}: cannot write: {e.strerror or e}") from None
+    # mkstemp makes the file private; give the result the mode a plain open() would.
+    umask = os.umask(0)
+    os.umask(umask)
+    os.fchmod(fd, 0o666 & ~umask)
+    return fd, tmp
+
+
+def write_atomic(path: str | os.PathLike, fill: Callable[[BinaryIO], None]) -> None:
+    """Create ``path`` by calling ``fill(file)`` on a temporary file, then renaming it.
+
+    On any error the temporary file is removed and ``path`` is left as it was, so a failed
+    command never leaves half an output file.
+    """
+    write_many_atomic([(Path(path), fill)])
+
+
+def write_many_atomic(items: Sequence[tuple[Path, Callable[[BinaryIO], None]]]) -> None:
+    """Write several files (e.g. a ``.gltf`` and its ``.bin``) so that none is half written.
+
+    All are filled as temporaries first and renamed only when every one succeeded.
+    """
+    temps: list[tuple[str, Path]] = []
+    current = Path(items[0][0]) if items else Path(".")
+    try:
+        for path, fill in items:
+            current = Path(path)
+            fd, tmp = _temp_for(current)
+            temps.append((tmp, current))
+            with os.fdopen(fd, "wb") as f:
+                fill(f)
+        for tmp, path in temps:
+            current = path
+            os.replace(tmp, path)
+        temps = []
+    except OSError as e:
+        raise Skin2GltfError(f"{current}: cannot write: {e.strerror or e}") from None
+    finally:
+        for tmp, _ in temps:
+            try:
+                os.unlink(tmp)
+            except FileNotFoundError:
+                pass
+
+
+def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically."""
+    write_atomic(path, lambda f: f.write(data))

@@ -1,0 +1,255 @@
+"""Evaluating a rig: keyframe sampling, forward kinematics, bind inverses and skinning.
+
+Pure numpy, no I/O. Matrices act on column vectors; quaternions are xyzw; float64.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import quat, transforms
+from .rig import Animation, Channel, Rig, Skeleton
+
+F64 = NDArray[np.float64]
+
+
+def forward_kinematics(parents: ArrayLike, local: ArrayLike) -> F64:
+    """Global frames ``G_j = G_parent(j) L_j`` of a whole skeleton.
+
+    Parameters
+    ----------
+    parents : (N,) int, -1 for roots, parents before children.
+    local : (..., N, 4, 4) ``parent_from_joint`` matrices.
+
+    Returns
+    -------
+    (..., N, 4, 4) ``world_from_joint`` matrices.
+    """
+    parents = np.asarray(parents, dtype=np.int64)
+    local = np.asarray(local, dtype=np.float64)
+    world = np.empty_like(local)
+    for j, p in enumerate(parents):
+        world[..., j, :, :] = local[..., j, :, :] if p < 0 else world[..., p, :, :] @ local[
+            ..., j, :, :
+        ]
+    return world
+
+
+def forward_kinematics_rigid(
+    parents: ArrayLike, q_local: ArrayLike, t_local: ArrayLike
+) -> tuple[F64, F64]:
+    """Forward kinematics on rigid frames: ``q_j = q_p q_j``, ``t_j = q_p t_j + t_p``.
+
+    ``q_local`` (..., N, 4) xyzw and ``t_local`` (..., N, 3); returns world ``(q, t)``.
+    """
+    q = np.array(q_local, dtype=np.float64)
+    t = np.array(t_local, dtype=np.float64)
+    for j, p in enumerate(np.asarray(parents, dtype=np.int64)):
+        if p >= 0:
+            q[..., j, :], t[..., j, :] = transforms.compose_rigid(
+                q[..., p, :], t[..., p, :], q[..., j, :], t[..., j, :]
+            )
+    return q, t
+
+
+def rest_world(skeleton: Skeleton) -> F64:
+    """(N, 4, 4) world frames of the skeleton at rest."""
+    local = transforms.matrix_from_trs(skeleton.translations, skeleton.rotations, skeleton.scales)
+    return forward_kinematics(skeleton.parents, local)
+
+
+def bind_inverses(skeleton: Skeleton, joints: ArrayLike | None = None) -> F64:
+    """Inverse bind matrices ``B_j^-1`` (J, 4, 4) of the rest pose, for skin ``joints``."""
+    world = rest_world(skeleton)
+    if joints is not None:
+        world = world[np.asarray(joints, dtype=np.int64)]
+    return transforms.invert(world)
+
+
+def _segment(times: F64, t: F64) -> tuple[NDArray[np.int64], F64]:
+    """Key index ``i`` with ``times[i] <= t < times[i+1]`` (clamped) and fraction in [0, 1]."""
+    k = times.shape[0]
+    if k == 1:
+        return np.zeros(t.shape, dtype=np.int64), np.zeros(t.shape)
+    i = np.clip(np.searchsorted(times, t, side="right") - 1, 0, k - 2)
+    dt = times[i + 1] - times[i]
+    u = np.clip((t - times[i]) / dt, 0.0, 1.0)
+    return i, u
+
+
+def sample_channel(channel: Channel, t: ArrayLike) -> F64:
+    """Values of one channel at times ``t`` (F,): (F, C).
+
+    Before the first key the first value holds, after the last key the last (glTF clamps).
+    LINEAR rotations use shortest-path slerp; CUBICSPLINE follows the glTF Hermite formula with
+    tangents scaled by the key interval, and its rotations are normalised.
+    """
+    t = np.asarray(t, dtype=np.float64).reshape(-1)
+    times = channel.times
+    i, u = _segment(times, t)
+    v = channel.values
+    if channel.interpolation == "STEP":
+        out = v[np.where(t >= times[-1], times.shape[0] - 1, i)]
+        return out
+    if times.shape[0] == 1:
+        return np.repeat((v[:, 1] if channel.interpolation == "CUBICSPLINE" else v), t.size, 0)
+    if channel.interpolation == "CUBICSPLINE":
+        dt = (times[i + 1] - times[i])[:, None]
+        uu = u[:, None]
+        u2, u3 = uu * uu, uu * uu * uu
+        p0, m0 = v[i, 1], v[i, 2] * dt
+        p1, m1 = v[i + 1, 1], v[i + 1, 0] * dt
+        out = (
+            (2 * u3 - 3 * u2 + 1) * p0
+            + (u3 - 2 * u2 + uu) * m0
+            + (-2 * u3 + 3 * u2) * p1
+            + (u3 - u2) * m1
+        )
+        if channel.path == "rotation":
+            out = quat.normalize(out)
+        return out
+    if channel.path == "rotation":
+        return quat.slerp(v[i], v[i + 1], u)
+    return v[i] + u[:, None] * (v[i + 1] - v[i])
+
+
+def sample_local(
+    skeleton: Skeleton, animation: Animation | None, t: ArrayLike
+) -> tuple[F64, F64, F64]:
+    """Local translations (F, N, 3), xyzw rotations (F, N, 4) and scales (F, N, 3) at times t.
+
+    Nodes a clip does not animate keep their rest transform.
+    """
+    t = np.asarray(t, dtype=np.float64).reshape(-1)
+    f = t.shape[0]
+    tr = np.repeat(skeleton.translations[None], f, axis=0)
+    rot = np.repeat(skeleton.rotations[None], f, axis=0)
+    sc = np.repeat(skeleton.scales[None], f, axis=0)
+    target = {"translation": tr, "rotation": rot, "scale": sc}
+    if animation is not None:
+        for c in animation.channels:
+            target[c.path][:, c.node] = sample_channel(c, t)
+    return tr, rot, sc
+
+
+def world_matrices(skeleton: Skeleton, animation: Animation | None, t: ArrayLike) -> F64:
+    """(F, N, 4, 4) ``world_from_joint`` of every node at times ``t`` (F,)."""
+    tr, rot, sc = sample_local(skeleton, animation, t)
+    return forward_kinematics(skeleton.parents, transforms.matrix_from_trs(tr, rot, sc))
+
+
+def skinning_matrices(rig: Rig, world: ArrayLike) -> F64:
+    """Skinning matrices ``S_j = G_j B_j^-1`` (F, J, 4, 4) from node world frames (F, N, 4, 4)."""
+    world = np.asarray(world, dtype=np.float64)
+    return world[..., rig.skin.joints, :, :] @ rig.skin.inverse_binds
+
+
+def linear_blend(
+    positions: ArrayLike,
+    joints: ArrayLike,
+    weights: ArrayLike,
+    skin_mats: ArrayLike,
+    normals: ArrayLike | None = None,
+    chunk: int = 65536,
+) -> F64 | tuple[F64, F64]:
+    """Linear blend skinning ``p(t) = sum_k w_k S_(j_k)(t) p0`` for all vertices and frames.
+
+    Parameters
+    ----------
+    positions : (V, 3) rest positions.
+    joints : (V, K) int skin joint indices; weights : (V, K).
+    skin_mats : (F, J, 4, 4) skinning matrices.
+    normals : optional (V, 3) rest normals, blended by the same matrices and renormalised.
+    chunk : vertices per block, bounding temporary memory to about ``F * chunk * 96`` bytes.
+
+    Returns
+    -------
+    (F, V, 3) float64 positions, or ``(positions, normals)`` when normals are given.
+    """
+    p0 = np.asarray(positions, dtype=np.float64)
+    idx = np.asarray(joints, dtype=np.int64)
+    w = np.asarray(weights, dtype=np.float64)
+    s = np.asarray(skin_mats, dtype=np.float64)[:, :, :3, :]  # (F, J, 3, 4)
+    n0 = None if normals is None else np.asarray(normals, dtype=np.float64)
+    f, v = s.shape[0], p0.shape[0]
+    out = np.empty((f, v, 3))
+    nout = None if n0 is None else np.empty((f, v, 3))
+    for a in range(0, v, chunk):
+        b = min(a + chunk, v)
+        # Blend the matrices first: one 3x4 per vertex and frame, then apply it once.
+        blended = np.einsum("vk,fvkij->fvij", w[a:b], s[:, idx[a:b]])
+        out[:, a:b] = np.einsum("fvij,vj->fvi", blended[..., :3], p0[a:b]) + blended[..., 3]
+        if n0 is not None:
+            n = np.einsum("fvij,vj->fvi", blended[..., :3], n0[a:b])
+            norm = np.linalg.norm(n, axis=-1, keepdims=True)
+            nout[:, a:b] = n / np.where(norm == 0.0, 1.0, norm)
+    return out if n0 is None else (out, nout)
+
+
+def sample_times(duration: float, fps: float) -> F64:
+    """Sample times ``0, 1/fps, ...`` up to and including ``duration`` when it falls on a frame.
+
+    A clip of zero duration (a bind pose) gives the single time 0.
+    """
+    n = int(np.floor(duration * fps + 1e-6)) + 1
+    return np.arange(n, dtype=np.float64) / fps
+
+
+def pose(rig: Rig, animation: Animation | None, t: ArrayLike) -> list[F64]:
+    """Skinned positions of every mesh at times ``t``: a list of (F, V, 3), world space."""
+    s = skinning_matrices(rig, world_matrices(rig.skeleton, animation, t))
+    return [linear_blend(m.positions, m.joints, m.weights, s) for m in rig.meshes]
+
+
+def iter_frame_chunks(times: F64, frames_per_chunk: int) -> Iterator[tuple[int, F64]]:
+    """Split ``times`` into consecutive chunks: yields ``(start_index, chunk_times)``."""
+    for a in range(0, times.shape[0], frames_per_chunk):
+        yield a, times[a : a + frames_per_chunk]
+
+
+def limit_influences(joints: ArrayLike, weights: ArrayLike, count: int) -> tuple[NDArray, F64]:
+    """Keep each vertex's ``count`` heaviest influences, renormalised to sum 1.
+
+    Parameters
+    ----------
+    joints : (V, K) int; weights : (V, K).
+    count : influences to keep.
+
+    Returns
+    -------
+    joints (V, count) int64 and weights (V, count) float64, heaviest first; slots beyond a
+    vertex's influences hold joint 0 with weight 0. Ties keep the lower joint index first.
+    """
+    j = np.asarray(joints, dtype=np.int64)
+    w = np.asarray(weights, dtype=np.float64)
+    v, k = w.shape
+    if k < count:
+        j = np.concatenate([j, np.zeros((v, count - k), dtype=np.int64)], axis=1)
+        w = np.concatenate([w, np.zeros((v, count - k))], axis=1)
+    order = np.lexsort((j, -w), axis=1)[:, :count] if v else np.zeros((0, count), np.int64)
+    j = np.take_along_axis(j, order, axis=1)
+    w = np.take_along_axis(w, order, axis=1)
+    total = w.sum(axis=1, keepdims=True)
+    w = w / np.where(total == 0.0, 1.0, total)
+    j = np.where(w > 0.0, j, 0)
+    return j, w
+
+
+def weight_colors(joints: ArrayLike, weights: ArrayLike) -> F64:
+    """Per-vertex colours (V, 3) in [0, 1] that show the weights.
+
+    Of each vertex's two heaviest joints, taken in increasing joint index, red is the weight
+    of the first and green the weight of the second (renormalised over the two); a vertex
+    bound to a single joint is blue.
+    """
+    j2, w2 = limit_influences(joints, weights, 2)
+    single = w2[:, 1] <= 0.0
+    swap = j2[:, 1] < j2[:, 0]
+    first = np.where(swap, w2[:, 1], w2[:, 0])
+    second = np.where(swap, w2[:, 0], w2[:, 1])
+    rgb = np.column_stack([first, second, np.zeros_like(first)])
+    rgb[single] = [0.0, 0.0, 1.0]
+    return rgb
