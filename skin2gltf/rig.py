@@ -270,3 +270,52 @@ def reoriented(rig: Rig, matrix: F64) -> Rig:
             channels.append(c)
         animations.append(replace(a, channels=channels))
     return replace(rig, skeleton=skeleton, skin=skin, meshes=meshes, animations=animations)
+
+
+def check_rig(rig: Rig, tolerance: float = 1e-5) -> list[str]:
+    """Rules of glTF skinning that the rig breaks, one readable line each (empty if none).
+
+    Checks weights (negative, not summing to 1, all zero), the same joint twice in one
+    vertex, non-unit rotations in the skeleton and in rotation keys, and key times that are
+    negative or not strictly increasing.
+    """
+    out: list[str] = []
+    for m in rig.meshes:
+        w = m.weights
+        if np.any(w < 0.0):
+            out.append(f"mesh {m.name!r}: {int(np.any(w < 0, axis=1).sum())} vertices have "
+                       f"negative weights (lowest {w.min():.6g})")
+        s = w.sum(axis=1)
+        zero = s == 0.0
+        if np.any(zero):
+            out.append(f"mesh {m.name!r}: {int(zero.sum())} vertices have no weight at all")
+        off = np.abs(s - 1.0) > tolerance * max(w.shape[1], 1)
+        off &= ~zero
+        if np.any(off):
+            worst = s[off][np.argmax(np.abs(s[off] - 1.0))]
+            out.append(f"mesh {m.name!r}: {int(off.sum())} vertices have weights that do not "
+                       f"sum to 1 (worst sum {worst:.6g})")
+        used = np.where(w != 0.0, m.joints, -1 - np.arange(w.shape[1]))
+        srt = np.sort(used, axis=1)
+        dup = np.any((srt[:, 1:] == srt[:, :-1]) & (srt[:, 1:] >= 0), axis=1)
+        if np.any(dup):
+            out.append(f"mesh {m.name!r}: {int(dup.sum())} vertices list the same joint twice")
+    n = np.linalg.norm(rig.skeleton.rotations, axis=1)
+    bad = np.flatnonzero(np.abs(n - 1.0) > tolerance)
+    for j in bad:
+        out.append(f"joint {rig.skeleton.names[j]!r}: rotation is not unit length "
+                   f"(|q| = {n[j]:.6g})")
+    for a in rig.animations:
+        for c in a.channels:
+            who = f"animation {a.name!r}, {c.path} of {rig.skeleton.names[c.node]!r}"
+            if c.times.size and c.times[0] < 0.0:
+                out.append(f"{who}: negative key time {c.times[0]:.6g}")
+            if np.any(np.diff(c.times) <= 0.0):
+                out.append(f"{who}: key times are not strictly increasing")
+            if c.path == "rotation":
+                vals = c.values[:, 1] if c.interpolation == "CUBICSPLINE" else c.values
+                qn = np.linalg.norm(vals, axis=-1)
+                if np.any(np.abs(qn - 1.0) > tolerance):
+                    out.append(f"{who}: rotation keys are not unit length "
+                               f"(|q| from {qn.min():.6g} to {qn.max():.6g})")
+    return out

@@ -198,6 +198,28 @@ def sample_times(duration: float, fps: float) -> F64:
     return np.arange(n, dtype=np.float64) / fps
 
 
+def clip_times(
+    animation: Animation | None,
+    fps: float,
+    start: float | None = None,
+    end: float | None = None,
+) -> F64:
+    """Sample times of a clip at ``fps`` from ``start`` (default 0) to ``end`` (default the
+    clip's duration), both included when they fall on a sample. Raises on bad options."""
+    from .errors import Skin2GltfError
+
+    if not np.isfinite(fps) or fps <= 0:
+        raise Skin2GltfError(f"--fps: {fps} is not a positive number")
+    duration = animation.duration if animation is not None else 0.0
+    a = 0.0 if start is None else float(start)
+    b = duration if end is None else float(end)
+    if not np.isfinite(a) or a < 0:
+        raise Skin2GltfError(f"--start: {a} is not a time of 0 or more")
+    if not np.isfinite(b) or b < a:
+        raise Skin2GltfError(f"--end: {b} is before --start {a}")
+    return a + sample_times(b - a, fps)
+
+
 def pose(rig: Rig, animation: Animation | None, t: ArrayLike) -> list[F64]:
     """Skinned positions of every mesh at times ``t``: a list of (F, V, 3), world space."""
     s = skinning_matrices(rig, world_matrices(rig.skeleton, animation, t))

@@ -1,0 +1,220 @@
+"""The command line: each command reads, calls the library once, writes and reports."""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import click
+
+from . import __version__
+from .errors import Skin2GltfError
+
+
+class Failure(click.ClickException):
+    """A Skin2GltfError shown as one ``Error:`` line with exit status 2."""
+
+    exit_code = 2
+
+
+def _friendly(fn: Callable[..., Any]) -> Callable[..., Any]:
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except Skin2GltfError as e:
+            raise Failure(str(e)) from None
+
+    return wrapper
+
+
+def _floats(count: int | None) -> Callable[[click.Context, click.Parameter, Any], Any]:
+    def convert(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
+        if value is None:
+            return None
+        try:
+            out = [float(x) for x in str(value).split(",")]
+        except ValueError:
+            raise click.BadParameter(f"{value!r} is not a comma-separated list of numbers")
+        if count is not None and len(out) != count:
+            raise click.BadParameter(f"{value!r} must have {count} comma-separated numbers")
+        if not all(abs(x) < float("inf") for x in out):
+            raise click.BadParameter(f"{value!r} must hold finite numbers")
+        return out
+
+    return convert
+
+
+def _output(ctx: click.Context, param: click.Parameter, value: str) -> Path:
+    path = Path(value)
+    if not path.parent.is_dir():
+        raise click.BadParameter(f"folder {str(path.parent)!r} does not exist")
+    return path
+
+
+INPUT = click.Path(exists=True, dir_okay=False, readable=True, path_type=Path)
+PLAYBACK = click.Choice(["loop", "pingpong", "once"])
+INTERP = click.Choice(["linear", "step"])
+
+
+def course_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Options that say how to read the course formats (.obj with .skeleton/.animations)."""
+    opts = [
+        click.option("--skeleton", type=INPUT, help="Skeleton file [default: RIG.skeleton]."),
+        click.option("--animations", type=INPUT,
+                     help="Keyframe file [default: RIG.animations if it exists]."),
+        click.option("--up", type=click.Choice(["y", "z"]), default=None,
+                     help="Up axis of the source; z sources are stood upright [default: y]."),
+        click.option("--seconds-per-key", type=float, default=None,
+                     help="Seconds between keyframes [default: 1]."),
+        click.option("--playback", type=PLAYBACK, default=None,
+                     help="How the keys play [default: loop]."),
+        click.option("--interpolation", type=INTERP, default=None,
+                     help="Blend between keys or hold each [default: linear]."),
+        click.option("--root-motion", callback=_floats(3), metavar="DX,DY,DZ",
+                     help="Offset the root travels over one forward pass of the clip."),
+    ]
+    for o in reversed(opts):
+        fn = o(fn)
+    return fn
+
+
+def _load(path: Path, **course: Any) -> Any:
+    from .io.load import load_rig
+
+    return load_rig(path, **course)
+
+
+def _report(paths: list[Path]) -> None:
+    for p in paths:
+        click.echo(f"wrote {p} ({p.stat().st_size:,} bytes)", err=True)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="skin2gltf")
+def cli() -> None:
+    """Turn skeleton rigs into animated, skinned glTF 2.0 that every viewer plays the same way."""
+
+
+@cli.command()
+@click.option("-o", "--output", required=True, callback=_output, help="OUT.glb or OUT.gltf.")
+@click.option("--radius", type=float, default=0.5, show_default=True)
+@click.option("--length", type=float, default=4.0, show_default=True)
+@click.option("--segments", type=int, default=24, show_default=True, help="Points per ring.")
+@click.option("--rings", type=int, default=17, show_default=True, help="Rings along the axis.")
+@click.option("--caps/--no-caps", default=True, show_default=True, help="Close the ends.")
+@click.option("--weights", type=click.Choice(["linear", "rigid"]), default="linear",
+              show_default=True)
+@click.option("--angles", callback=_floats(None), default="0,30,60,90", show_default=True,
+              help="Bend of joint 1 about x at each key, degrees.")
+@click.option("--seconds-per-key", type=float, default=1.0, show_default=True)
+@click.option("--playback", type=PLAYBACK, default="pingpong", show_default=True)
+@click.option("--interpolation", type=INTERP, default="linear", show_default=True)
+@click.option("--color-weights", is_flag=True, help="Add COLOR_0 showing the weights.")
+@click.option("--embed", is_flag=True, help="Put the buffer inside the .gltf as a data URI.")
+@_friendly
+def cylinder(output: Path, angles: list[float], color_weights: bool, embed: bool,
+             **kw: Any) -> None:
+    """Write the classic teaching rig: a cylinder bent by a 3-joint chain.
+
+    Example: skin2gltf cylinder -o out/cylinder.glb --weights rigid
+    """
+    from .generate import cylinder as make
+    from .io.gltf_write import write_gltf
+
+    rig = make(angles_deg=angles, **kw)
+    _report(write_gltf(rig, output, embed=embed, color_weights=color_weights))
+
+
+@cli.command()
+@click.argument("input", type=INPUT)
+@click.option("-o", "--output", required=True, callback=_output, help="OUT.glb or OUT.gltf.")
+@course_options
+@click.option("--max-influences", type=click.Choice(["4", "8"]), default="4", show_default=True,
+              help="Joints per vertex written (8 adds JOINTS_1/WEIGHTS_1).")
+@click.option("--color-weights", is_flag=True, help="Add COLOR_0 showing the weights.")
+@click.option("--embed", is_flag=True, help="Put the buffer inside the .gltf as a data URI.")
+@_friendly
+def convert(input: Path, output: Path, max_influences: str, color_weights: bool, embed: bool,
+            **course: Any) -> None:
+    """Convert a rig (OBJ with sk lines + .skeleton + .animations, or glTF/GLB) to skinned glTF.
+
+    Example: skin2gltf convert fixtures/monster.obj -o out/monster.glb
+    """
+    from .io.gltf_write import write_gltf
+
+    rig = _load(input, **course)
+    _report(write_gltf(rig, output, embed=embed, color_weights=color_weights,
+                       max_influences=int(max_influences)))
+
+
+@cli.command()
+@click.argument("input", type=INPUT)
+@click.option("-o", "--output", required=True, callback=_output,
+              help="OUT.npz, .pc2, .mdd, or .glb/.gltf (morph-target animation).")
+@course_options
+@click.option("--fps", type=float, default=30.0, show_default=True, help="Samples per second.")
+@click.option("--clip", default=None, help="Clip name [default: the first].")
+@click.option("--start", type=float, default=None, help="First time, seconds [default: 0].")
+@click.option("--end", type=float, default=None, help="Last time, seconds [default: clip end].")
+@click.option("--normals", is_flag=True, help="Also bake per-frame normals.")
+@_friendly
+def bake(input: Path, output: Path, fps: float, clip: str | None, start: float | None,
+         end: float | None, normals: bool, **course: Any) -> None:
+    """Bake every vertex at every sampled frame into a vertex cache.
+
+    Example: skin2gltf bake out/cylinder.glb -o out/cylinder.npz --fps 30
+    """
+    from .io.caches import bake_cache
+    from .skinning import clip_times
+
+    rig = _load(input, **course)
+    animation = rig.animation(clip)
+    times = clip_times(animation, fps, start, end)
+    _report(bake_cache(rig, animation, times, output, normals=normals, fps=fps))
+
+
+@cli.command()
+@click.argument("input", type=INPUT)
+@course_options
+@click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+@_friendly
+def inspect(input: Path, as_json: bool, **course: Any) -> None:
+    """Describe a rig and list every rule it breaks.
+
+    Example: skin2gltf inspect out/cylinder.glb --json
+    """
+    from .report import describe, format_text
+
+    info = describe(_load(input, **course))
+    click.echo(json.dumps(info, indent=2) if as_json else format_text(info))
+
+
+@cli.command()
+@click.option("-o", "--output", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Folder to write monster.obj, monster.skeleton, monster.animations into.")
+@_friendly
+def monster(output: Path) -> None:
+    """Write the bundled monster in the three course formats.
+
+    Example: skin2gltf monster -o fixtures/
+    """
+    from .io.course import write_course_rig
+    from .monster import monster_parts
+
+    output.mkdir(parents=True, exist_ok=True)
+    skeleton, mesh, key_t, key_q = monster_parts()
+    _report(write_course_rig(output, "monster", skeleton, mesh, key_t, key_q))
+
+
+def main() -> None:
+    """Console entry point."""
+    cli(prog_name="skin2gltf")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

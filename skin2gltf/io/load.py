@@ -1,0 +1,35 @@
+"""Open any rig the tool accepts, chosen by extension."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..errors import Skin2GltfError
+from ..rig import Rig
+
+RIG_SUFFIXES = (".obj", ".gltf", ".glb")
+
+
+def load_rig(path: str | Path, **course_options: object) -> Rig:
+    """Read a rig from ``.gltf``/``.glb`` or from the course formats (``.obj`` + sidecars).
+
+    ``course_options`` are passed to :func:`skin2gltf.io.course.read_course_rig` (sidecar
+    paths, up axis, seconds per key, playback, interpolation, root motion); options left at
+    None are not passed. They do not apply to glTF input, which has its own clips.
+    """
+    path = Path(path)
+    ext = path.suffix.lower()
+    given = {k: v for k, v in course_options.items() if v is not None}
+    if ext in (".gltf", ".glb"):
+        if given:
+            names = ", ".join("--" + k.replace("_", "-") for k in sorted(given))
+            raise Skin2GltfError(f"{path}: {names} apply to .obj input only")
+        from .gltf_read import read_gltf
+
+        return read_gltf(path)
+    if ext == ".obj":
+        from .course import read_course_rig
+
+        return read_course_rig(path, **given)  # type: ignore[arg-type]
+    raise Skin2GltfError(f"{path}: unknown input type {ext or '(none)'}; expected "
+                         f"{', '.join(RIG_SUFFIXES)}")

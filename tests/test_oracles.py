@@ -1,0 +1,519 @@
+"""Tests of the JavaScript oracles themselves (tests/oracles.py, tests/js/*.mjs).
+
+The three.js replay is checked against a small, independent numpy evaluation of the glTF rules
+(written here from the glTF 2.0 specification, not from skin2gltf), on the Khronos samples and on
+tiny files built by hand with pygltflib as .glb, as .gltf with data URIs and as .gltf with an
+external .bin.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import struct
+import urllib.parse
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pygltflib
+import pytest
+from oracles import OracleError, assert_valid, replay, replay_info, validate
+
+SAMPLES = Path("/work/shared/samples/gltf")
+if not SAMPLES.is_dir():  # CI lays shared/ beside the clone
+    SAMPLES = Path(__file__).resolve().parents[2] / "shared" / "samples" / "gltf"
+SIMPLE_SKIN = SAMPLES / "SimpleSkin.gltf"
+RIGGED_SIMPLE = SAMPLES / "RiggedSimple.gltf"
+
+
+# --- a minimal, independent glTF evaluator (reference for the replay) ----------------------------
+
+COMPONENTS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
+DTYPES = {5120: "<i1", 5121: "<u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
+NORM = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
+
+
+def load_gltf(path: Path) -> tuple[dict[str, Any], list[bytes]]:
+    """JSON and buffer bytes of a .gltf (data URIs / external files) or .glb."""
+    raw = path.read_bytes()
+    bin_chunk = None
+    if raw[:4] == b"glTF":
+        offset, doc = 12, None
+        while offset < len(raw):
+            length, kind = struct.unpack_from("<II", raw, offset)
+            chunk = raw[offset + 8 : offset + 8 + length]
+            if kind == 0x4E4F534A:
+                doc = json.loads(chunk)
+            elif kind == 0x004E4942:
+                bin_chunk = chunk
+            offset += 8 + length
+        assert doc is not None
+    else:
+        doc = json.loads(raw)
+    buffers = []
+    for i, b in enumerate(doc.get("buffers", [])):
+        uri = b.get("uri")
+        if uri is None:
+            assert i == 0 and bin_chunk is not None
+            buffers.append(bin_chunk)
+        elif uri.startswith("data:"):
+            buffers.append(base64.b64decode(uri.split(",", 1)[1]))
+        else:
+            buffers.append((path.parent / urllib.parse.unquote(uri)).read_bytes())
+    return doc, buffers
+
+
+def accessor(doc: dict[str, Any], buffers: list[bytes], index: int) -> np.ndarray:
+    """Accessor ``index`` as float64, shape (count, components) (no sparse support needed)."""
+    acc = doc["accessors"][index]
+    view = doc["bufferViews"][acc["bufferView"]]
+    n = COMPONENTS[acc["type"]]
+    dtype = np.dtype(DTYPES[acc["componentType"]])
+    stride = view.get("byteStride", n * dtype.itemsize)
+    start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+    data = buffers[view["buffer"]]
+    out = np.empty((acc["count"], n), dtype=np.float64)
+    for i in range(acc["count"]):
+        out[i] = np.frombuffer(data, dtype=dtype, count=n, offset=start + i * stride)
+    if acc.get("normalized"):
+        out = np.maximum(out / NORM[acc["componentType"]], -1.0)
+    return out
+
+
+def quat_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix of (x, y, z, w), used as given (unnormalised), like three's compose()."""
+    x, y, z, w = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def slerp(a: np.ndarray, b: np.ndarray, u: float) -> np.ndarray:
+    """Shortest-path spherical interpolation (glTF spec's LINEAR for rotations).
+
+    Like three's Quaternion.slerpFlat, equal keys are returned as stored (not normalised), and
+    nearly equal ones are lerped and normalised.
+    """
+    if np.array_equal(a, b):
+        return a
+    d = float(a @ b)
+    if d < 0:
+        b, d = -b, -d
+    if d >= 0.9995:
+        q = (1 - u) * a + u * b
+        return q / np.linalg.norm(q)
+    th = np.arccos(d)
+    return (np.sin((1 - u) * th) * a + np.sin(u * th) * b) / np.sin(th)
+
+
+def sample(doc, buffers, sampler: dict[str, Any], path: str, t: float) -> np.ndarray:
+    keys = accessor(doc, buffers, sampler["input"])[:, 0]
+    vals = accessor(doc, buffers, sampler["output"]).reshape(len(keys), -1)
+    interp = sampler.get("interpolation", "LINEAR")
+    assert interp in ("LINEAR", "STEP")
+    if t <= keys[0]:
+        return vals[0]
+    if t >= keys[-1]:
+        return vals[-1]
+    k = int(np.searchsorted(keys, t, side="right")) - 1
+    if interp == "STEP":
+        return vals[k]
+    u = (t - keys[k]) / (keys[k + 1] - keys[k])
+    if path == "rotation":
+        return slerp(vals[k], vals[k + 1], u)
+    return (1 - u) * vals[k] + u * vals[k + 1]
+
+
+def reference_positions(path: Path, t: float, anim: int | None = 0) -> dict[tuple, np.ndarray]:
+    """World vertex positions per (node, primitive) at time ``t`` by the glTF 2.0 rules."""
+    doc, buffers = load_gltf(path)
+    nodes = doc["nodes"]
+    trs = {}
+    for i, nd in enumerate(nodes):
+        trs[i] = {
+            "translation": np.array(nd.get("translation", [0.0, 0.0, 0.0])),
+            "rotation": np.array(nd.get("rotation", [0.0, 0.0, 0.0, 1.0])),
+            "scale": np.array(nd.get("scale", [1.0, 1.0, 1.0])),
+            "weights": None,
+        }
+    if anim is not None and doc.get("animations"):
+        a = doc["animations"][anim]
+        for ch in a["channels"]:
+            tgt = ch["target"]
+            trs[tgt["node"]][tgt["path"]] = sample(
+                doc, buffers, a["samplers"][ch["sampler"]], tgt["path"], t
+            )
+
+    def local(i: int) -> np.ndarray:
+        if "matrix" in nodes[i]:
+            return np.array(nodes[i]["matrix"], dtype=np.float64).reshape(4, 4).T
+        m = np.eye(4)
+        m[:3, :3] = quat_matrix(trs[i]["rotation"]) * trs[i]["scale"]
+        m[:3, 3] = trs[i]["translation"]
+        return m
+
+    world: dict[int, np.ndarray] = {}
+
+    def walk(i: int, parent: np.ndarray) -> None:
+        world[i] = parent @ local(i)
+        for c in nodes[i].get("children", []):
+            walk(c, world[i])
+
+    for root in doc["scenes"][doc.get("scene", 0)]["nodes"]:
+        walk(root, np.eye(4))
+
+    out = {}
+    for i in world:
+        nd = nodes[i]
+        if "mesh" not in nd:
+            continue
+        mesh = doc["meshes"][nd["mesh"]]
+        for p, prim in enumerate(mesh["primitives"]):
+            v = accessor(doc, buffers, prim["attributes"]["POSITION"])
+            weights = trs[i]["weights"]
+            if weights is None:
+                weights = mesh.get("weights", [0.0] * len(prim.get("targets", [])))
+            for w, target in zip(weights, prim.get("targets", []), strict=True):
+                v = v + w * accessor(doc, buffers, target["POSITION"])
+            vh = np.c_[v, np.ones(len(v))]
+            if "skin" in nd:
+                skin = doc["skins"][nd["skin"]]
+                ibm = accessor(doc, buffers, skin["inverseBindMatrices"]).reshape(-1, 4, 4)
+                joint_mats = np.stack([world[j] @ ibm[k].T for k, j in enumerate(skin["joints"])])
+                jidx = accessor(doc, buffers, prim["attributes"]["JOINTS_0"]).astype(int)
+                jw = accessor(doc, buffers, prim["attributes"]["WEIGHTS_0"])
+                # used as stored, like three and the GPU (float32 sums may miss 1 by ~3e-8)
+                skin_m = np.einsum("vk,vkij->vij", jw, joint_mats[jidx])
+                out[(i, p)] = np.einsum("vij,vj->vi", skin_m, vh)[:, :3]
+            else:
+                out[(i, p)] = (vh @ world[i].T)[:, :3]
+    return out
+
+
+def assert_matches_reference(path: Path, times: list[float], atol: float) -> dict[str, Any]:
+    rep = replay(path, times)
+    assert rep["meshes"], "three found no mesh"
+    for ti, t in enumerate(times):
+        ref = reference_positions(path, t)
+        assert {(m["node"], m["primitive"]) for m in rep["meshes"]} == set(ref)
+        for m in rep["meshes"]:
+            got = m["positions"][ti]
+            want = ref[(m["node"], m["primitive"])]
+            err = np.abs(got - want).max()
+            assert err <= atol, f"{path.name} t={t} node {m['node']}: max |three - ref| = {err}"
+    return rep
+
+
+# --- tiny files built by hand ---------------------------------------------------------------
+
+# Four vertices; 0 and 1 on joint 0, 2 on joint 1, 3 half/half; one morph target lifting vertex 3.
+TINY_POSITIONS = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], dtype=np.float32)
+TINY_MORPH = np.array([[0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, 1]], dtype=np.float32)
+TINY_JOINTS = np.array([[0, 0, 0, 0], [0, 0, 0, 0], [1, 0, 0, 0], [0, 1, 0, 0]], dtype=np.uint8)
+TINY_WEIGHTS = np.array([[1, 0, 0, 0], [1, 0, 0, 0], [1, 0, 0, 0], [0.5, 0.5, 0, 0]], np.float32)
+TINY_INDICES = np.array([0, 1, 2, 1, 3, 2], dtype=np.uint16)
+TINY_IBM = np.stack([np.eye(4), np.eye(4)]).astype(np.float32)
+TINY_IBM[1, 3, 1] = -1.0  # column-major storage of translate(0, -1, 0)
+TINY_KEYS = np.array([0.0, 1.0], dtype=np.float32)
+TINY_J1_TRANSLATION = np.array([[0, 1, 0], [2, 1, 0]], dtype=np.float32)
+TINY_MORPH_WEIGHTS = np.array([0.0, 1.0], dtype=np.float32)
+PLAIN_OFFSET = np.array([5.0, 0.0, 0.0])
+
+
+def tiny_expected(t: float, kind: str = "skinned") -> np.ndarray:
+    """Closed form for the tiny file: joint 1 moves by (2s, 0, 0), morph weight s, s = clamp(t)."""
+    s = min(max(t, 0.0), 1.0)
+    if kind == "plain":
+        return TINY_POSITIONS.astype(np.float64) + PLAIN_OFFSET
+    return np.array([[0, 0, 0], [1, 0, 0], [2 * s, 1, 0], [1 + s, 1, s]], dtype=np.float64)
+
+
+def build_tiny(mesh_node_translation: list[float] | None = None) -> tuple[pygltflib.GLTF2, bytes]:
+    """The tiny skinned + morphed + plain-mesh asset, all data in one binary blob."""
+    blob = bytearray()
+    views: list[pygltflib.BufferView] = []
+
+    def add(arr: np.ndarray, target: int | None = None) -> int:
+        while len(blob) % 4:
+            blob.append(0)
+        views.append(
+            pygltflib.BufferView(
+                buffer=0, byteOffset=len(blob), byteLength=arr.nbytes, target=target
+            )
+        )
+        blob.extend(arr.tobytes())
+        return len(views) - 1
+
+    ARRAY, ELEMENT = pygltflib.ARRAY_BUFFER, pygltflib.ELEMENT_ARRAY_BUFFER
+    F, U8, U16 = pygltflib.FLOAT, pygltflib.UNSIGNED_BYTE, pygltflib.UNSIGNED_SHORT
+    pmin, pmax = TINY_POSITIONS.min(0).tolist(), TINY_POSITIONS.max(0).tolist()
+    accessors = [
+        pygltflib.Accessor(
+            bufferView=add(TINY_POSITIONS, ARRAY),
+            componentType=F,
+            count=4,
+            type="VEC3",
+            min=pmin,
+            max=pmax,
+        ),
+        pygltflib.Accessor(
+            bufferView=add(TINY_JOINTS, ARRAY), componentType=U8, count=4, type="VEC4"
+        ),
+        pygltflib.Accessor(
+            bufferView=add(TINY_WEIGHTS, ARRAY), componentType=F, count=4, type="VEC4"
+        ),
+        pygltflib.Accessor(
+            bufferView=add(TINY_MORPH, ARRAY),
+            componentType=F,
+            count=4,
+            type="VEC3",
+            min=TINY_MORPH.min(0).tolist(),
+            max=TINY_MORPH.max(0).tolist(),
+        ),
+        pygltflib.Accessor(
+            bufferView=add(TINY_INDICES, ELEMENT), componentType=U16, count=6, type="SCALAR"
+        ),
+        pygltflib.Accessor(bufferView=add(TINY_IBM), componentType=F, count=2, type="MAT4"),
+        pygltflib.Accessor(
+            bufferView=add(TINY_KEYS), componentType=F, count=2, type="SCALAR", min=[0.0], max=[1.0]
+        ),
+        pygltflib.Accessor(
+            bufferView=add(TINY_J1_TRANSLATION), componentType=F, count=2, type="VEC3"
+        ),
+        pygltflib.Accessor(
+            bufferView=add(TINY_MORPH_WEIGHTS), componentType=F, count=2, type="SCALAR"
+        ),
+    ]
+    skinned_prim = pygltflib.Primitive(
+        attributes=pygltflib.Attributes(POSITION=0, JOINTS_0=1, WEIGHTS_0=2),
+        targets=[{"POSITION": 3}],
+        indices=4,
+    )
+    plain_prim = pygltflib.Primitive(attributes=pygltflib.Attributes(POSITION=0), indices=4)
+    gltf = pygltflib.GLTF2(
+        asset=pygltflib.Asset(version="2.0", generator="skin2gltf tests/test_oracles.py"),
+        scene=0,
+        scenes=[pygltflib.Scene(nodes=[0, 1, 3])],
+        nodes=[
+            pygltflib.Node(name="skinned", mesh=0, skin=0, translation=mesh_node_translation),
+            pygltflib.Node(name="j0", children=[2]),
+            pygltflib.Node(name="j1", translation=[0.0, 1.0, 0.0]),
+            pygltflib.Node(name="plain", mesh=1, translation=PLAIN_OFFSET.tolist()),
+        ],
+        meshes=[
+            pygltflib.Mesh(name="skinned_mesh", primitives=[skinned_prim], weights=[0.0]),
+            pygltflib.Mesh(name="plain_mesh", primitives=[plain_prim]),
+        ],
+        skins=[pygltflib.Skin(joints=[1, 2], inverseBindMatrices=5, skeleton=1)],
+        animations=[
+            pygltflib.Animation(
+                name="move",
+                samplers=[
+                    pygltflib.AnimationSampler(input=6, output=7, interpolation="LINEAR"),
+                    pygltflib.AnimationSampler(input=6, output=8, interpolation="LINEAR"),
+                ],
+                channels=[
+                    pygltflib.AnimationChannel(
+                        sampler=0,
+                        target=pygltflib.AnimationChannelTarget(node=2, path="translation"),
+                    ),
+                    pygltflib.AnimationChannel(
+                        sampler=1, target=pygltflib.AnimationChannelTarget(node=0, path="weights")
+                    ),
+                ],
+            )
+        ],
+        accessors=accessors,
+        bufferViews=views,
+        buffers=[pygltflib.Buffer(byteLength=len(blob))],
+    )
+    return gltf, bytes(blob)
+
+
+def write_tiny(folder: Path, kind: str, **kw: Any) -> Path:
+    """Write the tiny asset as 'glb', 'datauri' (.gltf) or 'external' (.gltf + .bin)."""
+    gltf, blob = build_tiny(**kw)
+    if kind == "glb":
+        gltf.set_binary_blob(blob)
+        out = folder / "tiny.glb"
+        gltf.save_binary(str(out))
+    elif kind == "datauri":
+        gltf.buffers[0].uri = "data:application/octet-stream;base64," + base64.b64encode(
+            blob
+        ).decode("ascii")
+        out = folder / "tiny_embedded.gltf"
+        gltf.save_json(str(out))
+    elif kind == "external":
+        # A space in the name checks that URIs are percent-decoded before the file is read.
+        (folder / "tiny data.bin").write_bytes(blob)
+        gltf.buffers[0].uri = "tiny%20data.bin"
+        out = folder / "tiny_external.gltf"
+        gltf.save_json(str(out))
+    else:
+        raise ValueError(kind)
+    return out
+
+
+# --- validator ------------------------------------------------------------------------------------
+
+
+def test_validator_on_khronos_samples() -> None:
+    simple, rigged = validate([SIMPLE_SKIN, RIGGED_SIMPLE])
+    assert simple["numErrors"] == 0 and rigged["numErrors"] == 0
+    # Known, harmless findings in these third-party files (see shared/samples/gltf/SOURCES.md).
+    assert {m["code"] for m in simple["messages"] if m["severity"] == 1} == {
+        "ACCESSOR_JOINTS_USED_ZERO_WEIGHT"
+    }
+    assert {m["code"] for m in rigged["messages"] if m["severity"] == 1} == {
+        "NODE_SKINNED_MESH_NON_ROOT"
+    }
+    assert simple["info"]["hasSkins"] and simple["info"]["animationCount"] == 1
+    with pytest.raises(AssertionError, match="NODE_SKINNED_MESH_NON_ROOT"):
+        assert_valid(RIGGED_SIMPLE)
+    assert_valid(RIGGED_SIMPLE, ignore=["NODE_SKINNED_MESH_NON_ROOT"])
+
+
+@pytest.mark.parametrize("kind", ["glb", "datauri", "external"])
+def test_tiny_files_are_valid(tmp_path: Path, kind: str) -> None:
+    report = assert_valid(write_tiny(tmp_path, kind))
+    storage = {"glb": "glb", "datauri": "data-uri", "external": "external"}[kind]
+    assert [r["storage"] for r in report["info"]["resources"]] == [storage]
+    assert report["info"]["hasMorphTargets"] and report["info"]["hasSkins"]
+
+
+def test_validator_reads_the_external_bin(tmp_path: Path) -> None:
+    path = write_tiny(tmp_path, "external")
+    blob = (tmp_path / "tiny data.bin").read_bytes()
+    (tmp_path / "tiny data.bin").write_bytes(blob[:-8])  # shorter than buffer.byteLength
+    report = validate(path)[0]
+    assert report["numErrors"] > 0
+    assert "BUFFER_BYTE_LENGTH_MISMATCH" in {m["code"] for m in report["messages"]}
+    (tmp_path / "tiny data.bin").unlink()
+    report = validate(path)[0]
+    assert "IO_ERROR" in {m["code"] for m in report["messages"] if m["severity"] == 0}
+
+
+def test_validator_reports_accessor_count_mismatch(tmp_path: Path) -> None:
+    gltf, blob = build_tiny()
+    # JOINTS_0 / WEIGHTS_0 now say 3 elements while POSITION has 4.
+    gltf.accessors[1].count = 3
+    gltf.accessors[2].count = 3
+    gltf.set_binary_blob(blob)
+    path = tmp_path / "broken.glb"
+    gltf.save_binary(str(path))
+    report = validate(path)[0]
+    errors = {m["code"] for m in report["messages"] if m["severity"] == 0}
+    assert "MESH_PRIMITIVE_UNEQUAL_ACCESSOR_COUNT" in errors, report["messages"]
+    with pytest.raises(AssertionError, match="MESH_PRIMITIVE_UNEQUAL_ACCESSOR_COUNT"):
+        assert_valid(path)
+
+
+# --- replay ---------------------------------------------------------------------------------------
+
+
+def test_simple_skin_at_t0_is_the_decoded_rest_pose() -> None:
+    doc = json.loads(SIMPLE_SKIN.read_text())
+    prim = doc["meshes"][0]["primitives"][0]
+    acc = doc["accessors"][prim["attributes"]["POSITION"]]
+    view = doc["bufferViews"][acc["bufferView"]]
+    data = base64.b64decode(doc["buffers"][view["buffer"]]["uri"].split(",", 1)[1])
+    start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+    rest = np.frombuffer(data, "<f4", acc["count"] * 3, start).reshape(-1, 3).astype(np.float64)
+    # The bind pose: both joints' world matrices times their inverse bind matrices are identity.
+    ibm = accessor(doc, load_gltf(SIMPLE_SKIN)[1], doc["skins"][0]["inverseBindMatrices"])
+    np.testing.assert_allclose(ibm.reshape(-1, 4, 4)[:, 3, :3], [[0, -1, 0], [0, -1, 0]])
+
+    rep = replay(SIMPLE_SKIN, [0.0, 1.0, 2.0, 5.5])
+    assert rep["clip"] == "animation_0" and rep["duration"] == pytest.approx(5.5)
+    (mesh,) = rep["meshes"]
+    assert mesh["is_skinned"] and mesh["positions"].shape == (4, 10, 3)
+    np.testing.assert_allclose(mesh["positions"][0], rest, rtol=0, atol=1e-12)
+    moved = np.abs(mesh["positions"][1] - rest).max(axis=1)
+    assert moved[:2].max() < 1e-12  # the two bottom vertices belong to the root joint only
+    assert moved[2:].max() > 0.2  # the others bend with joint 1
+    np.testing.assert_allclose(mesh["positions"][3], rest, atol=1e-6)  # last key is rest again
+
+
+def test_simple_skin_matches_reference() -> None:
+    times = [0.0, 0.25, 0.5, 1.0, 1.3, 2.75, 4.0, 5.5, 7.0]
+    assert_matches_reference(SIMPLE_SKIN, times, atol=1e-9)
+
+
+def test_rigged_simple_matches_reference() -> None:
+    # First key at 0.0417 s: t = 0 must clamp to it; t = duration gives the last key.
+    info = replay_info(RIGGED_SIMPLE)
+    (anim,) = info["animations"]
+    times = [0.0, 0.3, 1.0, 1.51, anim["duration"], 3.0]
+    rep = assert_matches_reference(RIGGED_SIMPLE, times, atol=1e-9)
+    pos = rep["meshes"][0]["positions"]
+    assert np.abs(pos[3] - pos[0]).max() > 0.1  # it does bend
+    # The skinned mesh sits under two matrix nodes; three binds with the identity and lets its
+    # matrixWorld cancel out (AttachedBindMode), so those matrices must not show up.
+    (m,) = info["meshes"]
+    assert m["isSkinned"] and m["bindMode"] == "attached"
+    assert m["bindMatrix"] == np.eye(4).ravel().tolist()
+    assert not np.allclose(np.array(m["matrixWorld"]).reshape(4, 4), np.eye(4))
+
+
+@pytest.mark.parametrize("kind", ["glb", "datauri", "external"])
+def test_tiny_replay_all_storages(tmp_path: Path, kind: str) -> None:
+    path = write_tiny(tmp_path, kind)
+    times = [-1.0, 0.0, 0.25, 0.5, 1.0, 2.0]
+    rep = replay(path, times, clip="move")
+    assert rep["clip"] == "move" and rep["duration"] == 1.0
+    by_node = {m["node"]: m for m in rep["meshes"]}
+    assert sorted(by_node) == [0, 3]
+    assert by_node[0]["is_skinned"] and not by_node[3]["is_skinned"]
+    assert by_node[0]["morph_target_count"] == 1
+    for ti, t in enumerate(times):
+        # t == duration (1.0) and past it give the LAST key; before 0 the first.
+        np.testing.assert_allclose(by_node[0]["positions"][ti], tiny_expected(t), atol=1e-12)
+        np.testing.assert_allclose(
+            by_node[3]["positions"][ti], tiny_expected(t, "plain"), atol=1e-12
+        )
+    by_index = replay(path, times, clip=0)
+    np.testing.assert_array_equal(by_index["meshes"][0]["positions"], rep["meshes"][0]["positions"])
+
+
+def test_skinned_mesh_node_transform_is_ignored(tmp_path: Path) -> None:
+    path = write_tiny(tmp_path, "glb", mesh_node_translation=[0.0, 10.0, 0.0])
+    report = validate(path)[0]
+    assert "NODE_SKINNED_MESH_LOCAL_TRANSFORMS" in {m["code"] for m in report["messages"]}
+    rep = replay(path, [0.5, 1.0])
+    skinned = next(m for m in rep["meshes"] if m["is_skinned"])
+    for ti, t in enumerate([0.5, 1.0]):
+        np.testing.assert_allclose(skinned["positions"][ti], tiny_expected(t), atol=1e-12)
+
+
+def test_replay_nodes_and_unknown_clip(tmp_path: Path) -> None:
+    path = write_tiny(tmp_path, "glb")
+    rep = replay(path, [0.5], nodes=True)
+    np.testing.assert_allclose(rep["nodes"][2][0][:3, 3], [1.0, 1.0, 0.0])
+    np.testing.assert_allclose(rep["nodes"][3][0][:3, 3], PLAIN_OFFSET)
+    with pytest.raises(OracleError, match="no clip named"):
+        replay(path, [0.0], clip="nope")
+
+
+def test_replay_without_animation_gives_rest_pose(tmp_path: Path) -> None:
+    gltf, blob = build_tiny()
+    gltf.animations = []
+    gltf.set_binary_blob(blob)
+    path = tmp_path / "still.glb"
+    gltf.save_binary(str(path))
+    rep = replay(path, [0.0, 3.0])
+    assert rep["clip"] is None and rep["duration"] == 0.0
+    skinned = next(m for m in rep["meshes"] if m["is_skinned"])
+    for ti in range(2):
+        np.testing.assert_allclose(skinned["positions"][ti], tiny_expected(0.0), atol=1e-12)
+
+
+def test_replay_missing_external_bin_fails_loudly(tmp_path: Path) -> None:
+    path = write_tiny(tmp_path, "external")
+    (tmp_path / "tiny data.bin").unlink()
+    with pytest.raises(OracleError, match="Failed to load buffer"):
+        replay(path, [0.0])
