@@ -39,7 +39,9 @@ def _floats(count: int | None) -> Callable[[click.Context, click.Parameter, Any]
         try:
             out = [float(x) for x in str(value).split(",")]
         except ValueError:
-            raise click.BadParameter(f"{value!r} is not a comma-separated list of numbers")
+            raise click.BadParameter(
+                f"{value!r} is not a comma-separated list of numbers"
+            ) from None
         if count is not None and len(out) != count:
             raise click.BadParameter(f"{value!r} must have {count} comma-separated numbers")
         if not all(abs(x) < float("inf") for x in out):
@@ -102,18 +104,22 @@ def cli() -> None:
 
 @cli.command()
 @click.option("-o", "--output", required=True, callback=_output, help="OUT.glb or OUT.gltf.")
-@click.option("--radius", type=float, default=0.5, show_default=True)
-@click.option("--length", type=float, default=4.0, show_default=True)
+@click.option("--radius", type=float, default=0.5, show_default=True, help="Cylinder radius.")
+@click.option("--length", type=float, default=4.0, show_default=True,
+              help="Cylinder length along its axis.")
 @click.option("--segments", type=int, default=24, show_default=True, help="Points per ring.")
 @click.option("--rings", type=int, default=17, show_default=True, help="Rings along the axis.")
 @click.option("--caps/--no-caps", default=True, show_default=True, help="Close the ends.")
 @click.option("--weights", type=click.Choice(["linear", "rigid"]), default="linear",
-              show_default=True)
+              show_default=True, help="rigid: z < L/2 to joint 0; linear: W1 = z/L.")
 @click.option("--angles", callback=_floats(None), default="0,30,60,90", show_default=True,
               help="Bend of joint 1 about x at each key, degrees.")
-@click.option("--seconds-per-key", type=float, default=1.0, show_default=True)
-@click.option("--playback", type=PLAYBACK, default="pingpong", show_default=True)
-@click.option("--interpolation", type=INTERP, default="linear", show_default=True)
+@click.option("--seconds-per-key", type=float, default=1.0, show_default=True,
+              help="Seconds between keys.")
+@click.option("--playback", type=PLAYBACK, default="pingpong", show_default=True,
+              help="once, loop (last key blends into the first) or pingpong.")
+@click.option("--interpolation", type=INTERP, default="linear", show_default=True,
+              help="Blend between keys, or hold each key until the next.")
 @click.option("--color-weights", is_flag=True, help="Add COLOR_0 showing the weights.")
 @click.option("--embed", is_flag=True, help="Put the buffer inside the .gltf as a data URI.")
 @_friendly

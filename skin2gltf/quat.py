@@ -130,13 +130,13 @@ def quat_from_matrix(m: ArrayLike) -> F64:
                 [(a[:, 2, 1] - a[:, 1, 2]) / s, (a[:, 0, 2] - a[:, 2, 0]) / s,
                  (a[:, 1, 0] - a[:, 0, 1]) / s, 0.25 * s], axis=1)  # fmt: skip
         else:
-            i, j, l = k, (k + 1) % 3, (k + 2) % 3
-            s = 2.0 * np.sqrt(np.maximum(1.0 + a[:, i, i] - a[:, j, j] - a[:, l, l], 0.0))
+            i, j, m3 = k, (k + 1) % 3, (k + 2) % 3
+            s = 2.0 * np.sqrt(np.maximum(1.0 + a[:, i, i] - a[:, j, j] - a[:, m3, m3], 0.0))
             out = np.empty((a.shape[0], 4))
             out[:, i] = 0.25 * s
             out[:, j] = (a[:, j, i] + a[:, i, j]) / s
-            out[:, l] = (a[:, l, i] + a[:, i, l]) / s
-            out[:, 3] = (a[:, l, j] - a[:, j, l]) / s
+            out[:, m3] = (a[:, m3, i] + a[:, i, m3]) / s
+            out[:, 3] = (a[:, m3, j] - a[:, j, m3]) / s
             q[sel] = out
     q = q / np.linalg.norm(q, axis=1, keepdims=True)
     q = np.where(q[:, 3:4] < 0.0, -q, q)
@@ -153,7 +153,8 @@ def slerp(q0: ArrayLike, q1: ArrayLike, t: ArrayLike) -> F64:
 
     Returns
     -------
-    (..., 4) float64. ``t = 0`` gives ``q0`` and ``t = 1`` gives ``q1`` exactly. When the two
+    (..., 4) float64. ``t = 0`` gives ``q0``, ``t = 1`` gives ``q1``, equal keys give the key,
+    all exactly. When the two
     are nearly equal (``sin^2`` of the half angle below machine epsilon) a normalised lerp is
     used. Inputs are not renormalised, so slightly non-unit keys interpolate exactly as in
     three.js and other glTF viewers.
@@ -171,7 +172,9 @@ def slerp(q0: ArrayLike, q1: ArrayLike, t: ArrayLike) -> F64:
     out = s0 * q0 + (s1 * sign) * q1
     norm = np.linalg.norm(out, axis=-1, keepdims=True)
     out = np.where(tiny, out / np.where(norm == 0.0, 1.0, norm), out)
-    out = np.where(t == 0.0, q0, out)
+    # Equal keys, t = 0 and t = 1 return a key exactly (as viewers do, even if not unit).
+    same = np.all(q0 == q1, axis=-1, keepdims=True)
+    out = np.where((t == 0.0) | same, q0, out)
     return np.where(t == 1.0, q1, out)
 
 

@@ -1,0 +1,257 @@
+"""Skinned glTF written by other tools: read, evaluate, re-export.
+
+Judged by three.js replaying the original and our output, and by the Khronos validator.
+"""
+
+import base64
+import copy
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from conftest import SAMPLES
+from oracles import assert_valid, replay, replay_info
+
+from skin2gltf.cli import cli
+from skin2gltf.errors import Skin2GltfError
+from skin2gltf.generate import cylinder
+from skin2gltf.io.gltf_read import read_gltf
+from skin2gltf.io.gltf_write import write_gltf
+from skin2gltf.skinning import pose
+
+SAMPLE_FILES = sorted(SAMPLES.glob("*.gltf"))
+
+
+def run(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args])
+
+
+def diag(p):
+    return float(np.linalg.norm(p.max(axis=(0, 1)) - p.min(axis=(0, 1))))
+
+
+def clip_times(path, n=9):
+    info = replay_info(path)
+    return [(a["index"], np.linspace(0, a["duration"], n)) for a in info["animations"]]
+
+
+def all_positions(three):
+    return np.concatenate([m["positions"] for m in three["meshes"]], axis=1)
+
+
+@pytest.mark.parametrize("sample", SAMPLE_FILES, ids=lambda p: p.name)
+@pytest.mark.parametrize("ext", [".glb", ".gltf"])
+def test_reexport_plays_like_the_original_in_three(sample, ext, tmp_path):
+    out = tmp_path / f"out{ext}"
+    r = run("convert", sample, "-o", out)
+    assert r.exit_code == 0, r.output
+    assert_valid(out)
+    for index, times in clip_times(sample):
+        a = all_positions(replay(sample, times, clip=index))
+        b = all_positions(replay(out, times, clip=index))
+        assert a.shape == b.shape
+        err = np.abs(a - b).max()
+        assert err <= 1e-5 * diag(a), f"clip {index}: {err:.3g}"
+        assert np.abs(a - a[:1]).max() > 1e-3 * diag(a)  # the clip moves something
+
+
+@pytest.mark.parametrize("sample", SAMPLE_FILES, ids=lambda p: p.name)
+def test_our_evaluation_of_samples_equals_three(sample):
+    rig = read_gltf(sample)
+    for index, times in clip_times(sample):
+        ours = np.concatenate(pose(rig, rig.animations[index], times), axis=1)
+        theirs = all_positions(replay(sample, times, clip=index))
+        assert np.abs(ours - theirs).max() <= 1e-5 * diag(theirs)
+
+
+# ---- files with the features other exporters use, made by editing one of ours -------------
+
+
+class Doc:
+    """An embedded .gltf as JSON, with a way to append data to its one buffer."""
+
+    def __init__(self, path):
+        self.js = json.loads(path.read_text())
+        uri = self.js["buffers"][0]["uri"]
+        self.data = bytearray(base64.b64decode(uri.split(",", 1)[1]))
+
+    def accessor(self, i):
+        a = self.js["accessors"][i]
+        v = self.js["bufferViews"][a["bufferView"]]
+        dt = {5126: "<f4", 5121: "u1", 5123: "<u2"}[a["componentType"]]
+        w = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}[a["type"]]
+        return np.frombuffer(bytes(self.data), dtype=dt, count=a["count"] * w,
+                             offset=v.get("byteOffset", 0)).reshape(a["count"], w)
+
+    def add(self, arr, type_, ctype, normalized=False, target=None, minmax=False):
+        self.data += b"\0" * ((-len(self.data)) % 4)
+        view = {"buffer": 0, "byteOffset": len(self.data), "byteLength": arr.nbytes}
+        if target:
+            view["target"] = target
+        self.data += arr.tobytes()
+        self.js["bufferViews"].append(view)
+        acc = {"bufferView": len(self.js["bufferViews"]) - 1, "componentType": ctype,
+               "count": arr.shape[0], "type": type_}
+        if normalized:
+            acc["normalized"] = True
+        if minmax:
+            acc["min"] = arr.min(axis=0).tolist()
+            acc["max"] = arr.max(axis=0).tolist()
+        self.js["accessors"].append(acc)
+        return len(self.js["accessors"]) - 1
+
+    def save(self, path):
+        self.data += b"\0" * ((-len(self.data)) % 4)
+        js = copy.deepcopy(self.js)
+        js["buffers"][0] = {"byteLength": len(self.data), "uri": "data:application/"
+                            "octet-stream;base64," + base64.b64encode(self.data).decode()}
+        path.write_text(json.dumps(js))
+        return path
+
+
+@pytest.fixture
+def base_doc(tmp_path):
+    src = tmp_path / "base.gltf"
+    write_gltf(cylinder(weights="linear", segments=8, rings=5), src, embed=True)
+    return Doc(src)
+
+
+def edit_matrix_nodes_and_deep_mesh(d: Doc):
+    """Joint nodes as matrices; the skinned mesh under a transformed parent (ignored)."""
+    from scipy.spatial.transform import Rotation
+
+    for n in d.js["nodes"][:3]:
+        m = np.eye(4)
+        m[:3, :3] = Rotation.from_quat(n.pop("rotation", [0, 0, 0, 1])).as_matrix()
+        m[:3, 3] = n.pop("translation", [0, 0, 0])
+        n["matrix"] = m.T.reshape(-1).tolist()
+    # Matrix nodes cannot be animated: keep only channels on nodes that keep TRS.
+    d.js["animations"] = []
+    d.js["nodes"].append({"name": "holder", "translation": [5, 0, 0], "scale": [2, 2, 2],
+                          "children": [3]})
+    d.js["scenes"][0]["nodes"] = [0, 4]
+
+
+def edit_normalized_weights_and_no_ibm(d: Doc):
+    prim = d.js["meshes"][0]["primitives"][0]
+    w = d.accessor(prim["attributes"]["WEIGHTS_0"]).astype(np.float64)
+    q = np.round(w * 255).astype(np.int64)
+    q[:, 0] += 255 - q.sum(axis=1)  # normalised integers must sum to 255
+    prim["attributes"]["WEIGHTS_0"] = d.add(q.astype("u1"), "VEC4", 5121, normalized=True,
+                                            target=34962)
+    # Without inverse bind matrices, they are identities: the mesh is bound at the origin.
+    del d.js["skins"][0]["inverseBindMatrices"]
+
+
+def edit_cubic_and_step_and_two_primitives(d: Doc):
+    anim = d.js["animations"][0]
+    for s in anim["samplers"]:
+        v = d.accessor(s["output"]).astype(np.float64)
+        if v.shape[1] == 4:
+            s["interpolation"] = "STEP"
+            continue
+        tangents = np.zeros_like(v)
+        tangents[:, 0] = 0.3  # some non-zero tangent: the path bulges between keys
+        cubic = np.stack([tangents, v, -tangents], axis=1).reshape(-1, 3).astype("<f4")
+        s["output"] = d.add(cubic, "VEC3", 5126)
+        s["interpolation"] = "CUBICSPLINE"
+    mesh = d.js["meshes"][0]
+    prim = mesh["primitives"][0]
+    idx = d.accessor(prim["indices"])[:, 0]
+    half = (idx.size // 6) * 3
+    p0, p1 = copy.deepcopy(prim), copy.deepcopy(prim)
+    p0["indices"] = d.add(idx[:half].copy(), "SCALAR", 5123, target=34963)
+    p1["indices"] = d.add(idx[half:].copy(), "SCALAR", 5123, target=34963)
+    mesh["primitives"] = [p0, p1]
+
+
+EDITS = [edit_matrix_nodes_and_deep_mesh, edit_normalized_weights_and_no_ibm,
+         edit_cubic_and_step_and_two_primitives]
+
+
+@pytest.mark.parametrize("edit", EDITS, ids=lambda f: f.__name__[5:])
+def test_foreign_features_read_evaluate_and_reexport(edit, base_doc, tmp_path):
+    edit(base_doc)
+    src = base_doc.save(tmp_path / "foreign.gltf")
+    rig = read_gltf(src)
+    info = replay_info(src)
+    runs = [(a["index"], np.linspace(0, a["duration"], 11)) for a in info["animations"]] or [
+        (None, np.array([0.0]))
+    ]
+    out = tmp_path / "again.glb"
+    r = run("convert", src, "-o", out)
+    assert r.exit_code == 0, r.output
+    assert_valid(out)
+    for index, times in runs:
+        theirs = all_positions(replay(src, times, clip=index))
+        anim = rig.animations[index] if index is not None else None
+        ours = np.concatenate(pose(rig, anim, times), axis=1)
+        tol = 1e-5 * diag(theirs)
+        assert np.abs(ours - theirs).max() <= tol
+        again = all_positions(replay(out, times, clip=index))
+        assert np.abs(again - theirs).max() <= tol
+
+
+# ---- bad glTF input: file and JSON pointer named, exit 2, nothing written -----------------
+
+
+def _break(d: Doc, what: str, tmp_path):
+    js = d.js
+    prim = js["meshes"][0]["primitives"][0]
+    if what == "accessor past its buffer view":
+        js["accessors"][prim["attributes"]["POSITION"]]["count"] += 10
+        return "/accessors/1", "reaches past the end"
+    if what == "joint index out of range":
+        j = d.accessor(prim["attributes"]["JOINTS_0"]).copy()
+        j[5, 0] = 9
+        prim["attributes"]["JOINTS_0"] = d.add(j, "VEC4", 5121, target=34962)
+        return "JOINTS_0", "uses joint 9"
+    if what == "NaN position":
+        p = d.accessor(prim["attributes"]["POSITION"]).copy()
+        p[3, 1] = np.nan
+        prim["attributes"]["POSITION"] = d.add(p, "VEC3", 5126, target=34962)
+        return f"/accessors/{len(js['accessors']) - 1}", "NaN"
+    if what == "no skin":
+        del js["nodes"][3]["skin"]
+        return "/nodes", "no skinned mesh"
+    if what == "bad node index":
+        js["nodes"][0]["children"] = [17]
+        return "/nodes/0/children", "17"
+    raise AssertionError(what)
+
+
+@pytest.mark.parametrize("what", ["accessor past its buffer view", "joint index out of range",
+                                  "NaN position", "no skin", "bad node index"])
+def test_bad_gltf_is_refused_with_a_pointer(what, base_doc, tmp_path):
+    pointer, message = _break(base_doc, what, tmp_path)
+    src = base_doc.save(tmp_path / "bad.gltf")
+    for cmd in (["convert", src, "-o", tmp_path / "o.glb"], ["bake", src, "-o",
+                tmp_path / "o.npz"], ["inspect", src]):
+        r = run(*cmd)
+        assert r.exit_code == 2, r.output
+        errors = [ln for ln in r.stderr.splitlines() if ln.startswith("Error:")]
+        assert len(errors) == 1 and "bad.gltf" in errors[0], r.stderr
+        assert pointer in errors[0] and message in errors[0], errors[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.gltf", "base.gltf"]
+
+
+@pytest.mark.parametrize("uri,needle", [("/etc/passwd", "only relative"),
+                                        ("../secret.bin", "leaves the file's folder"),
+                                        ("http://example.com/a.bin", "only relative"),
+                                        ("file:///etc/passwd", "only relative")])
+def test_external_buffers_only_from_the_files_folder(uri, needle, tmp_path):
+    src = tmp_path / "x.gltf"
+    write_gltf(cylinder(), src)
+    js = json.loads(src.read_text())
+    js["buffers"][0]["uri"] = uri
+    src.write_text(json.dumps(js))
+    with pytest.raises(Skin2GltfError, match=needle) as e:
+        read_gltf(src)
+    assert "/buffers/0/uri" in str(e.value)
+
+
+def test_external_bin_beside_the_file_is_read(tmp_path):
+    src = tmp_path / "x.gltf"
+    write_gltf(cylinder(), src)
+    assert read_gltf(src).meshes[0].positions.shape == (458, 3)
