@@ -17,6 +17,7 @@ def load_rig(path: str | Path, **course_options: object) -> Rig:
     paths, up axis, seconds per key, playback, interpolation, root motion); options left at
     None are not passed. They do not apply to glTF input, which has its own clips.
     """
+    original = path
     path = Path(path)
     ext = path.suffix.lower()
     given = {k: v for k, v in course_options.items() if v is not None}
@@ -30,6 +31,9 @@ def load_rig(path: str | Path, **course_options: object) -> Rig:
     if ext == ".obj":
         from .course import read_course_rig
 
-        return read_course_rig(path, **given)  # type: ignore[arg-type]
+        for key in ("skeleton", "animations"):
+            if key in given:
+                given[f"{key}_path"] = given.pop(key)
+        return read_course_rig(original, **given)  # type: ignore[arg-type]
     raise Skin2GltfError(f"{path}: unknown input type {ext or '(none)'}; expected "
                          f"{', '.join(RIG_SUFFIXES)}")

@@ -1,0 +1,190 @@
+"""A course rig: an OBJ with ``sk`` weights, its ``.skeleton`` and its ``.animations``.
+
+The three files share a stem (``monster.obj``, ``monster.skeleton``, ``monster.animations``);
+``sk`` joint indices are skeleton joint indices, so the skin's joints are ``0..J-1``.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import BinaryIO
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .. import transforms
+from ..errors import Skin2GltfError
+from ..playback import INTERPOLATION_NAMES, clip_from_keys, key_order
+from ..rig import Mesh, Rig, Skeleton, Skin, reoriented
+from ..skinning import bind_inverses
+from .animations import format_animations, read_animations
+from .files import write_many_atomic
+from .obj_sk import format_obj, parse_obj
+from .skeleton import format_skeleton, read_skeleton, read_text
+
+UPS = ("y", "z")
+
+
+def read_course_rig(
+    obj_path: str | os.PathLike,
+    skeleton_path: str | os.PathLike | None = None,
+    animations_path: str | os.PathLike | None = None,
+    *,
+    up: str = "y",
+    seconds_per_key: float = 1.0,
+    playback: str = "loop",
+    interpolation: str = "linear",
+    root_motion: ArrayLike | None = None,
+    name: str | None = None,
+) -> Rig:
+    """The rig of a course OBJ, its skeleton and (optionally) its key poses.
+
+    Parameters
+    ----------
+    obj_path : path of the OBJ with ``sk`` lines.
+    skeleton_path : the ``.skeleton``; by default the OBJ's path with suffix ``.skeleton``,
+        which must exist.
+    animations_path : the ``.animations``; by default the OBJ's path with suffix
+        ``.animations``. When that default file does not exist the rig has no clip (bind pose);
+        a file given explicitly must exist.
+    up : ``'y'`` when the files are Y-up, ``'z'`` to stand a Z-up rig upright (+z becomes +y).
+    seconds_per_key, playback, interpolation, root_motion : how the key poses play; see
+        :func:`skin2gltf.playback.clip_from_keys`.
+    name : the rig's name; the OBJ's stem by default.
+
+    Returns
+    -------
+    Rig
+        One mesh named after the OBJ's stem, a skin over every joint (``joints = 0..J-1``,
+        inverse binds of the rest pose) and at most one clip, named after the animations
+        file's stem. The OBJ's repair notes are in ``rig.notes``.
+    """
+    if up not in UPS:
+        raise Skin2GltfError(f"--up: {up!r} is not one of {', '.join(UPS)}")
+    # Checked here too so that a bad option fails the same way with or without key poses.
+    key_order(0, playback)
+    if interpolation not in INTERPOLATION_NAMES:
+        raise Skin2GltfError(
+            f"--interpolation: {interpolation!r} is not one of {', '.join(INTERPOLATION_NAMES)}"
+        )
+    obj = Path(obj_path)
+    obj_name = os.fspath(obj_path)  # messages name the path as the caller gave it
+    obj_text = read_text(obj_name)  # first, so that a wrong OBJ path is reported as such
+    if skeleton_path is None:
+        skeleton_file = obj.with_suffix(".skeleton")
+        if not skeleton_file.exists():
+            raise Skin2GltfError(
+                f"{skeleton_file}: cannot read: no such file (the skeleton of {obj_name} is "
+                "expected there; give its path)"
+            )
+    else:
+        skeleton_file = Path(skeleton_path)
+    if animations_path is None:
+        animations_file: Path | None = obj.with_suffix(".animations")
+        if not animations_file.exists():
+            animations_file = None
+    else:
+        animations_file = Path(animations_path)
+
+    skeleton = read_skeleton(skeleton_file)
+    n = len(skeleton)
+    data = parse_obj(obj_text, obj_name, joint_count=n)
+    if data.weights is None or data.joints is None:
+        raise Skin2GltfError(f"{obj_name}: no sk lines: the mesh has no skinning weights")
+    skin = Skin(np.arange(n), bind_inverses(skeleton), name=f"{obj.stem}_skin")
+    mesh = Mesh(
+        obj.stem,
+        data.positions,
+        data.faces,
+        data.joints,
+        data.weights,
+        normals=data.normals,
+        uvs=data.uvs,
+    )
+    animations = []
+    if animations_file is not None:
+        key_t, key_q = read_animations(animations_file, n)
+        animations.append(
+            clip_from_keys(
+                skeleton,
+                key_t,
+                key_q,
+                name=animations_file.stem or "animation",
+                seconds_per_key=seconds_per_key,
+                playback=playback,
+                interpolation=interpolation,
+                root_motion=root_motion,
+            )
+        )
+    rig = Rig(name or obj.stem, skeleton, skin, [mesh], animations, notes=list(data.notes))
+    if up == "z":
+        rig = reoriented(rig, transforms.y_up_from_z_up())
+    return rig
+
+
+def write_course_rig(
+    directory: str | os.PathLike,
+    name: str,
+    skeleton: Skeleton,
+    mesh: Mesh,
+    key_t: ArrayLike | None = None,
+    key_q: ArrayLike | None = None,
+) -> list[Path]:
+    """Write ``<name>.obj``, ``<name>.skeleton`` and, with key poses, ``<name>.animations``.
+
+    Parameters
+    ----------
+    directory : an existing folder.
+    name : the files' stem.
+    skeleton : N joints, unit scales.
+    mesh : its ``joints`` are skeleton joint indices (the course files' convention).
+    key_t, key_q : optional key poses (K, N, 3) and (K, N, 4) xyzw, given together.
+
+    Returns
+    -------
+    list of Path
+        The files written, in the order above. Either all of them are written or none.
+    """
+    if (key_t is None) != (key_q is None):
+        raise Skin2GltfError("give both key translations and key rotations, or neither")
+    folder = Path(directory)
+    obj_file = folder / f"{name}.obj"
+    if mesh.joints.size and int(mesh.joints[mesh.weights > 0.0].max(initial=0)) >= len(skeleton):
+        raise Skin2GltfError(
+            f"{obj_file}: cannot write: mesh {mesh.name!r} uses a joint beyond the "
+            f"{len(skeleton)} of the skeleton"
+        )
+    skeleton_file = folder / f"{name}.skeleton"
+    texts = [
+        (obj_file, _formatted(obj_file, lambda: format_obj(mesh))),
+        (skeleton_file, _formatted(skeleton_file, lambda: format_skeleton(skeleton))),
+    ]
+    if key_t is not None:
+        animations_file = folder / f"{name}.animations"
+        kt = np.asarray(key_t, dtype=np.float64)
+        if kt.ndim != 3 or kt.shape[1] != len(skeleton):
+            raise Skin2GltfError(
+                f"{animations_file}: cannot write: key poses of shape {kt.shape} "
+                f"are not (K, {len(skeleton)}, 3)"
+            )
+        text = _formatted(animations_file, lambda: format_animations(kt, key_q))
+        texts.append((animations_file, text))
+    write_many_atomic([(p, _filler(t.encode("utf-8"))) for p, t in texts])
+    return [p for p, _ in texts]
+
+
+def _formatted(path: Path, make: Callable[[], str]) -> str:
+    """``make()``, with a formatting error reported as ``"<path>: cannot write: ..."``."""
+    try:
+        return make()
+    except Skin2GltfError as e:
+        raise Skin2GltfError(f"{path}: cannot write: {e}") from None
+
+
+def _filler(data: bytes) -> Callable[[BinaryIO], None]:
+    def fill(f: BinaryIO) -> None:
+        f.write(data)
+
+    return fill
