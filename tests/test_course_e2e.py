@@ -43,9 +43,11 @@ def write_rig(d, name, parents, keys=5, vertices=400, pairs=6, nonzero=4, seed=0
         js = rng.choice(j, size=min(pairs, j), replace=False)
         ws = np.zeros(len(js))
         ws[:nonzero] = rng.uniform(0.2, 3.0, size=min(nonzero, len(js)))  # unnormalised
-        obj.append("sk " + " ".join(f"{a} {b!r}" for a, b in zip(js.tolist(), ws.tolist(), strict=True)))
+        pairs_text = (f"{a} {b!r}" for a, b in zip(js.tolist(), ws.tolist(), strict=True))
+        obj.append("sk " + " ".join(pairs_text))
     tris = rng.integers(1, vertices + 1, size=(vertices, 3))
-    tris = tris[(tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2]) & (tris[:, 0] != tris[:, 2])]
+    distinct = (tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2]) & (tris[:, 0] != tris[:, 2])
+    tris = tris[distinct]
     obj += [f"f {a} {b} {c}" for a, b, c in tris.tolist()]
     (d / f"{name}.obj").write_text("\n".join(obj) + "\n")
     return d / f"{name}.obj"
