@@ -1,0 +1,839 @@
+"""Headless preview rendering of a posed triangle mesh, frame by frame.
+
+This module knows nothing of file formats or of the rig model: it takes plain
+numpy arrays (a :class:`PreviewScene`) and returns ``(H, W, 3)`` ``uint8``
+images. Rendering goes through pyrender on OSMesa (software OpenGL), so it
+works on machines without a display or a GPU.
+
+pyrender and PyOpenGL are imported lazily, inside the functions that need
+them, and ``PYOPENGL_PLATFORM`` defaults to ``"osmesa"`` *before* that import:
+PyOpenGL binds its platform once, when it is first imported. Importing this
+module therefore costs nothing and never touches OpenGL.
+
+Everything is deterministic: the same call gives the same pixels.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "BACKGROUND",
+    "CAMERAS",
+    "MODES",
+    "PreviewScene",
+    "RendererUnavailable",
+    "camera_for",
+    "contact_sheet",
+    "project",
+    "render_frames",
+]
+
+#: Render modes accepted by :func:`render_frames`.
+MODES: tuple[str, ...] = ("shaded", "wireframe", "weights", "skeleton")
+#: Camera names accepted by :func:`render_frames` and :func:`camera_for`.
+CAMERAS: tuple[str, ...] = ("front", "side", "top", "three-quarter")
+#: RGB of every pixel that no geometry covers (and of empty contact-sheet cells).
+BACKGROUND: tuple[int, int, int] = (236, 238, 242)
+
+#: Vertical field of view of the preview camera, radians.
+YFOV: float = math.radians(35.0)
+#: Share of the frame kept free on each side (the content fits in the middle 80 %).
+MARGIN: float = 0.10
+
+# Three-quarter view: azimuth from +Z towards +X, and elevation above the horizon.
+_TQ_AZIMUTH = math.radians(35.0)
+_TQ_ELEVATION = math.radians(22.0)
+
+# Colours are linear RGB factors as pyrender's shaders take them.
+_CLAY = (0.50, 0.60, 0.80, 1.0)
+_FAINT_FILL = (0.82, 0.85, 0.90, 1.0)
+_WIRE = (0.03, 0.05, 0.10, 1.0)
+_GHOST = (0.45, 0.58, 0.80, 0.30)
+_BONE = (0.95, 0.70, 0.15)
+_JOINT = (0.85, 0.08, 0.10)
+_FLOOR_A = (0.62, 0.64, 0.68)
+_FLOOR_B = (0.72, 0.74, 0.78)
+_FLOOR_A_UNLIT = (0.80, 0.81, 0.84)
+_FLOOR_B_UNLIT = (0.87, 0.88, 0.91)
+_STAMP_INK = (30, 34, 42)
+
+_SPHERE_TEMPLATE: tuple[np.ndarray, np.ndarray] | None = None
+
+
+class RendererUnavailable(RuntimeError):
+    """Headless OpenGL (pyrender on OSMesa) cannot be set up on this machine."""
+
+
+@dataclass
+class PreviewScene:
+    """A posed mesh sequence to preview, in world space (Y up).
+
+    Parameters
+    ----------
+    faces : numpy.ndarray
+        ``(T, 3)`` integer triangle indices into the vertices.
+    positions : numpy.ndarray
+        ``(F, V, 3)`` float vertex positions, one row per sampled frame.
+    times : numpy.ndarray
+        ``(F,)`` time of each frame, seconds.
+    colors : numpy.ndarray or None
+        ``(V, 3)`` per-vertex colours in ``[0, 1]`` for the ``'weights'`` mode.
+    joints : numpy.ndarray or None
+        ``(F, J, 3)`` joint world positions per frame, for the ``'skeleton'`` mode.
+    parents : numpy.ndarray or None
+        ``(J,)`` parent index of each joint, ``-1`` for roots.
+
+    Raises
+    ------
+    ValueError
+        If shapes or values are inconsistent. Arrays are converted on
+        construction: ``faces`` and ``parents`` to ``int64``, the rest to
+        ``float64`` (``colors`` clipped to ``[0, 1]``).
+    """
+
+    faces: np.ndarray
+    positions: np.ndarray
+    times: np.ndarray
+    colors: np.ndarray | None = None
+    joints: np.ndarray | None = None
+    parents: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        positions = np.asarray(self.positions, dtype=np.float64)
+        if positions.ndim != 3 or positions.shape[2] != 3 or positions.shape[:2] < (1, 1):
+            raise ValueError(f"positions must be (F, V, 3) with F, V >= 1, got {positions.shape}")
+        if not np.all(np.isfinite(positions)):
+            raise ValueError("positions contain NaN or infinity")
+        n_frames, n_verts = positions.shape[:2]
+
+        faces = np.asarray(self.faces)
+        if faces.size == 0:
+            faces = faces.reshape(0, 3)
+        if faces.ndim != 2 or faces.shape[1] != 3:
+            raise ValueError(f"faces must be (T, 3), got {faces.shape}")
+        if faces.size and not np.issubdtype(faces.dtype, np.integer):
+            raise ValueError(f"faces must hold integers, got dtype {faces.dtype}")
+        faces = faces.astype(np.int64)
+        if faces.size and (faces.min() < 0 or faces.max() >= n_verts):
+            raise ValueError(f"faces index outside 0..{n_verts - 1}")
+
+        times = np.asarray(self.times, dtype=np.float64).reshape(-1)
+        if times.shape != (n_frames,):
+            raise ValueError(f"times must be ({n_frames},), got {np.shape(self.times)}")
+
+        colors = self.colors
+        if colors is not None:
+            colors = np.asarray(colors, dtype=np.float64)
+            if colors.shape != (n_verts, 3):
+                raise ValueError(f"colors must be ({n_verts}, 3), got {colors.shape}")
+            colors = np.clip(np.nan_to_num(colors), 0.0, 1.0)
+
+        joints, parents = self.joints, self.parents
+        if (joints is None) != (parents is None):
+            raise ValueError("joints and parents must be given together")
+        if joints is not None:
+            joints = np.asarray(joints, dtype=np.float64)
+            if joints.ndim != 3 or joints.shape[0] != n_frames or joints.shape[2] != 3:
+                raise ValueError(f"joints must be ({n_frames}, J, 3), got {joints.shape}")
+            if not np.all(np.isfinite(joints)):
+                raise ValueError("joints contain NaN or infinity")
+            parents = np.asarray(parents).reshape(-1)
+            if parents.shape != (joints.shape[1],):
+                raise ValueError(f"parents must be ({joints.shape[1]},), got {parents.shape}")
+            if parents.size and not np.issubdtype(parents.dtype, np.integer):
+                raise ValueError(f"parents must hold integers, got dtype {parents.dtype}")
+            parents = parents.astype(np.int64)
+            if parents.size and (parents.min() < -1 or parents.max() >= joints.shape[1]):
+                raise ValueError("parents index outside -1..J-1")
+
+        self.faces, self.positions, self.times = faces, positions, times
+        self.colors, self.joints, self.parents = colors, joints, parents
+
+    @property
+    def n_frames(self) -> int:
+        """int : Number of sampled frames ``F``."""
+        return int(self.positions.shape[0])
+
+
+# --------------------------------------------------------------------------------------
+# Camera
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _View:
+    """The one camera of a clip plus what the scene builder derives from the bounds."""
+
+    pose: np.ndarray  # (4, 4) camera-to-world, pyrender convention (looks down local -Z)
+    yfov: float
+    aspect: float
+    znear: float
+    zfar: float
+    scale: float  # diagonal of the rig's bounds over all frames (>0)
+    floor_y: float
+    floor_rect: tuple[float, float, float, float]  # xmin, xmax, zmin, zmax
+
+
+def _view_axes(camera: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Right, up and forward (viewing direction) unit vectors of a named camera."""
+    if camera == "front":
+        forward, up_hint = np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0])
+    elif camera == "side":
+        forward, up_hint = np.array([-1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    elif camera == "top":
+        forward, up_hint = np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, -1.0])
+    elif camera == "three-quarter":
+        ce = math.cos(_TQ_ELEVATION)
+        to_cam = np.array(
+            [math.sin(_TQ_AZIMUTH) * ce, math.sin(_TQ_ELEVATION), math.cos(_TQ_AZIMUTH) * ce]
+        )
+        forward, up_hint = -to_cam, np.array([0.0, 1.0, 0.0])
+    else:
+        raise ValueError(f"unknown camera {camera!r}; expected one of {', '.join(CAMERAS)}")
+    right = np.cross(forward, up_hint)
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    return right, up, forward
+
+
+def _check_size(size: tuple[int, int]) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in size)
+    except (TypeError, ValueError):
+        raise ValueError(f"size must be (width, height), got {size!r}") from None
+    if width < 16 or height < 16 or (width, height) != tuple(size):
+        raise ValueError(f"size must be two integers >= 16, got {size!r}")
+    return width, height
+
+
+def _rig_points(scene: PreviewScene) -> np.ndarray:
+    pts = scene.positions.reshape(-1, 3)
+    if scene.joints is not None and scene.joints.size:
+        pts = np.concatenate([pts, scene.joints.reshape(-1, 3)])
+    return pts
+
+
+def _build_view(scene: PreviewScene, camera: str, size: tuple[int, int]) -> _View:
+    """Fit one perspective camera to everything the clip shows, over all frames."""
+    right, up, forward = _view_axes(camera)
+    width, height = _check_size(size)
+    aspect = width / height
+
+    rig = _rig_points(scene)
+    lo, hi = rig.min(axis=0), rig.max(axis=0)
+    scale = float(np.linalg.norm(hi - lo))
+    if not scale > 1e-9:
+        scale = max(1.0, float(np.abs(lo).max()) * 1e-3)
+    pad = 0.12 * scale
+    floor_y = float(lo[1]) - 1e-3 * scale
+    floor_rect = (float(lo[0]) - pad, float(hi[0]) + pad, float(lo[2]) - pad, float(hi[2]) + pad)
+    x0, x1, z0, z1 = floor_rect
+    floor_corners = np.array(
+        [[x0, floor_y, z0], [x1, floor_y, z0], [x0, floor_y, z1], [x1, floor_y, z1]]
+    )
+    # A tiny box around the centre keeps the fit well-posed for a single point.
+    centre = 0.5 * (lo + hi)
+    box = centre + 0.05 * scale * np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
+    pts = np.concatenate([rig, floor_corners, box])
+
+    # Camera at c = a*right + b*up - d*forward. A point p lands inside the fitted part of
+    # the frame iff |right.p - a| <= tx * (forward.p + d) and likewise for up; both bounds
+    # are linear in (a, d), so the tightest centred fit has a closed form.
+    tan_y = math.tan(YFOV / 2) * (1.0 - 2.0 * MARGIN)
+    tan_x = math.tan(YFOV / 2) * aspect * (1.0 - 2.0 * MARGIN)
+    pr, pu, pf = pts @ right, pts @ up, pts @ forward
+    hi_x, lo_x = float(np.max(pr - tan_x * pf)), float(np.min(pr + tan_x * pf))
+    hi_y, lo_y = float(np.max(pu - tan_y * pf)), float(np.min(pu + tan_y * pf))
+    a, b = 0.5 * (hi_x + lo_x), 0.5 * (hi_y + lo_y)
+    d = max((hi_x - lo_x) / (2 * tan_x), (hi_y - lo_y) / (2 * tan_y))
+    d = max(d, 0.05 * scale - float(pf.min()))  # everything well in front of the lens
+    eye = a * right + b * up - d * forward
+
+    depth = pf + d
+    znear = max(0.5 * float(depth.min()), 1e-4 * scale)
+    zfar = 1.5 * float(depth.max()) + 0.1 * scale
+
+    pose = np.eye(4)
+    pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = right, up, -forward, eye
+    return _View(pose, YFOV, aspect, znear, zfar, scale, floor_y, floor_rect)
+
+
+def camera_for(
+    scene: PreviewScene, camera: str = "three-quarter", size: tuple[int, int] = (640, 480)
+) -> tuple[np.ndarray, float, float]:
+    """Return the camera :func:`render_frames` uses for ``scene``.
+
+    Parameters
+    ----------
+    scene : PreviewScene
+        The clip; the camera frames its bounds over all frames (and the floor).
+    camera : str
+        One of :data:`CAMERAS`.
+    size : tuple of int
+        ``(width, height)`` of the images, pixels.
+
+    Returns
+    -------
+    pose : numpy.ndarray
+        ``(4, 4)`` camera-to-world matrix; the camera looks down its local -Z
+        with +Y up (the OpenGL and pyrender convention).
+    yfov : float
+        Vertical field of view, radians.
+    aspect : float
+        ``width / height``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown camera or a bad size.
+    """
+    view = _build_view(scene, camera, size)
+    return view.pose.copy(), view.yfov, view.aspect
+
+
+def project(points: np.ndarray, pose: np.ndarray, yfov: float, size: tuple[int, int]) -> np.ndarray:
+    """Project world points to pixel coordinates of an image rendered with that camera.
+
+    Parameters
+    ----------
+    points : numpy.ndarray
+        ``(N, 3)`` world positions.
+    pose : numpy.ndarray
+        ``(4, 4)`` camera-to-world matrix as returned by :func:`camera_for`.
+    yfov : float
+        Vertical field of view, radians.
+    size : tuple of int
+        ``(width, height)`` of the image.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(N, 2)`` float ``(x, y)``: ``x`` grows to the right from the left edge, ``y``
+        grows downwards from the top edge, in pixels, so pixel ``[row, col]`` covers
+        ``col <= x < col + 1`` and ``row <= y < row + 1``. Points behind the camera
+        give NaN.
+    """
+    width, height = _check_size(size)
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    pose = np.asarray(pose, dtype=np.float64)
+    rel = pts - pose[:3, 3]
+    x, y, z = rel @ pose[:3, 0], rel @ pose[:3, 1], -(rel @ pose[:3, 2])
+    tan_y = math.tan(yfov / 2)
+    tan_x = tan_y * width / height
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ndc_x = np.where(z > 0, x / (z * tan_x), np.nan)
+        ndc_y = np.where(z > 0, y / (z * tan_y), np.nan)
+    return np.stack([(ndc_x + 1.0) * 0.5 * width, (1.0 - ndc_y) * 0.5 * height], axis=1)
+
+
+# --------------------------------------------------------------------------------------
+# Geometry helpers (pure numpy)
+# --------------------------------------------------------------------------------------
+
+
+def _vertex_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Smooth, area-weighted unit vertex normals; isolated vertices get +Y."""
+    n_verts = len(positions)
+    tri = positions[faces]
+    face_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    flat_idx = faces.reshape(-1)
+    normals = np.empty((n_verts, 3))
+    for k in range(3):
+        normals[:, k] = np.bincount(flat_idx, weights=np.repeat(face_n[:, k], 3), minlength=n_verts)
+    length = np.linalg.norm(normals, axis=1)
+    ok = length > 1e-30
+    normals[ok] /= length[ok, None]
+    normals[~ok] = (0.0, 1.0, 0.0)
+    return normals
+
+
+def _unit_sphere(n_lat: int = 8, n_lon: int = 12) -> tuple[np.ndarray, np.ndarray]:
+    """A UV sphere of radius 1: vertices (also its normals) and triangles."""
+    global _SPHERE_TEMPLATE
+    if _SPHERE_TEMPLATE is None:
+        theta = np.linspace(0.0, np.pi, n_lat + 1)[1:-1]
+        phi = np.linspace(0.0, 2 * np.pi, n_lon, endpoint=False)
+        ring = np.stack(
+            [
+                np.outer(np.sin(theta), np.cos(phi)),
+                np.repeat(np.cos(theta)[:, None], n_lon, axis=1),
+                np.outer(np.sin(theta), np.sin(phi)),
+            ],
+            axis=-1,
+        ).reshape(-1, 3)
+        verts = np.concatenate([[[0.0, 1.0, 0.0]], ring, [[0.0, -1.0, 0.0]]])
+        tris = []
+        bottom = len(verts) - 1
+        for j in range(n_lon):
+            jn = (j + 1) % n_lon
+            tris.append((0, 1 + jn, 1 + j))
+            last = 1 + (n_lat - 2) * n_lon
+            tris.append((bottom, last + j, last + jn))
+        for i in range(n_lat - 2):
+            for j in range(n_lon):
+                jn = (j + 1) % n_lon
+                a, b = 1 + i * n_lon + j, 1 + i * n_lon + jn
+                c, e = a + n_lon, b + n_lon
+                tris.extend([(a, b, e), (a, e, c)])
+        _SPHERE_TEMPLATE = (verts, np.asarray(tris, dtype=np.int64))
+    return _SPHERE_TEMPLATE
+
+
+def _skeleton_geometry(
+    joints: np.ndarray, parents: np.ndarray, scale: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Joint spheres and octahedral bones for one frame: positions, normals, colours, faces."""
+    joint_r = 0.022 * scale
+    s_verts, s_faces = _unit_sphere()
+    n_j = len(joints)
+    pos = [(joints[:, None, :] + joint_r * s_verts[None]).reshape(-1, 3)]
+    nrm = [np.tile(s_verts, (n_j, 1))]
+    faces = [(s_faces[None] + (np.arange(n_j) * len(s_verts))[:, None, None]).reshape(-1, 3)]
+    col = [np.tile(_JOINT, (n_j * len(s_verts), 1))]
+
+    child = np.flatnonzero(parents >= 0)
+    if child.size:
+        head, tail = joints[parents[child]], joints[child]
+        vec = tail - head
+        length = np.linalg.norm(vec, axis=1)
+        keep = length > 1e-6 * scale
+        head, vec, length = head[keep], vec[keep], length[keep]
+    if child.size and len(head):
+        axis = vec / length[:, None]
+        helper = np.where(np.abs(axis[:, 1:2]) < 0.9, [[0.0, 1.0, 0.0]], [[1.0, 0.0, 0.0]])
+        e1 = np.cross(axis, helper)
+        e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+        e2 = np.cross(axis, e1)
+        width = np.minimum(0.12 * length, 0.8 * joint_r)[:, None]
+        waist = head + 0.2 * vec
+        ring = np.stack(
+            [waist + width * e1, waist + width * e2, waist - width * e1, waist - width * e2], axis=1
+        )  # (B, 4, 3)
+        tris = []
+        for k in range(4):
+            kn = (k + 1) % 4
+            tris.append(np.stack([head, ring[:, kn], ring[:, k]], axis=1))
+            tris.append(np.stack([tail, ring[:, k], ring[:, kn]], axis=1))
+        tri = np.stack(tris, axis=1).reshape(-1, 3, 3)  # (B*8, 3, 3)
+        fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-30)
+        base = sum(len(p) for p in pos)
+        pos.append(tri.reshape(-1, 3))
+        nrm.append(np.repeat(fn, 3, axis=0))
+        col.append(np.tile(_BONE, (len(tri) * 3, 1)))
+        faces.append(base + np.arange(len(tri) * 3).reshape(-1, 3))
+    return (np.concatenate(pos), np.concatenate(nrm), np.concatenate(col), np.concatenate(faces))
+
+
+def _nice_step(x: float) -> float:
+    """Largest 1-2-5 number not above ``x``."""
+    exp = 10.0 ** math.floor(math.log10(x))
+    for m in (5.0, 2.0, 1.0):
+        if m * exp <= x:
+            return m * exp
+    return exp
+
+
+def _floor_geometry(
+    view: _View, unlit: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A checkered floor rectangle under the rig: positions, normals, colours, faces.
+
+    ``unlit`` picks colours for the flat shader, which skips the lit shader's gamma.
+    """
+    x0, x1, z0, z1 = view.floor_rect
+    cell = _nice_step(view.scale / 8.0)
+
+    def breaks(lo: float, hi: float) -> np.ndarray:
+        inner = np.arange(math.floor(lo / cell) + 1, math.ceil(hi / cell)) * cell
+        return np.concatenate([[lo], inner[(inner > lo) & (inner < hi)], [hi]])
+
+    xs, zs = breaks(x0, x1), breaks(z0, z1)
+    gx0, gz0 = np.meshgrid(xs[:-1], zs[:-1], indexing="ij")
+    gx1, gz1 = np.meshgrid(xs[1:], zs[1:], indexing="ij")
+    gx0, gz0, gx1, gz1 = gx0.ravel(), gz0.ravel(), gx1.ravel(), gz1.ravel()
+    parity = (np.floor((gx0 + gx1) / (2 * cell)) + np.floor((gz0 + gz1) / (2 * cell))) % 2
+    y = np.full_like(gx0, view.floor_y)
+    quad = np.stack(
+        [
+            np.stack([gx0, y, gz0], -1),
+            np.stack([gx0, y, gz1], -1),
+            np.stack([gx1, y, gz1], -1),
+            np.stack([gx1, y, gz0], -1),
+        ],
+        axis=1,
+    )
+    n_q = len(quad)
+    pos = quad.reshape(-1, 3)
+    nrm = np.tile([0.0, 1.0, 0.0], (len(pos), 1))
+    tone_a, tone_b = (_FLOOR_A_UNLIT, _FLOOR_B_UNLIT) if unlit else (_FLOOR_A, _FLOOR_B)
+    col = np.repeat(np.where(parity[:, None] > 0, tone_b, tone_a), 4, axis=0)
+    base = (np.arange(n_q) * 4)[:, None]
+    faces = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]])
+    return pos, nrm, col, faces
+
+
+# --------------------------------------------------------------------------------------
+# pyrender plumbing
+# --------------------------------------------------------------------------------------
+
+
+def _import_pyrender():
+    """Import pyrender for headless use, defaulting PyOpenGL to the OSMesa platform."""
+    os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+    wanted = os.environ["PYOPENGL_PLATFORM"].lower()
+    bound = sys.modules.get("OpenGL.platform")
+    if bound is not None and getattr(bound, "PLATFORM", None) is not None:
+        name = type(bound.PLATFORM).__name__.lower()
+        if not name.startswith(wanted):
+            raise RendererUnavailable(
+                f"PyOpenGL was imported with the {type(bound.PLATFORM).__name__} before "
+                f"PYOPENGL_PLATFORM={wanted} took effect; render in a fresh process"
+            )
+    try:
+        import pyrender
+    except Exception as exc:  # missing libOSMesa shows up as AttributeError or ImportError
+        raise RendererUnavailable(
+            f"cannot load pyrender with PYOPENGL_PLATFORM={wanted}: {exc!r}. Headless "
+            "rendering needs libOSMesa (Debian: apt-get install libosmesa6) and "
+            "PyOpenGL >= 3.1.4"
+        ) from exc
+    return pyrender
+
+
+def _material(pyrender, rgba, *, double_sided=True, wireframe=False, blend=False):
+    return pyrender.MetallicRoughnessMaterial(
+        baseColorFactor=list(rgba),
+        metallicFactor=0.0,
+        roughnessFactor=0.75,
+        alphaMode="BLEND" if blend else "OPAQUE",
+        doubleSided=double_sided,
+        wireframe=wireframe,
+    )
+
+
+def _light_pose(direction: np.ndarray) -> np.ndarray:
+    """Pose whose local -Z points along ``direction`` (the way the light travels)."""
+    z = -direction / np.linalg.norm(direction)
+    x = np.cross([0.0, 1.0, 0.0], z)
+    if np.linalg.norm(x) < 1e-6:
+        x = np.cross([1.0, 0.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    pose = np.eye(4)
+    pose[:3, 0], pose[:3, 1], pose[:3, 2] = x, np.cross(z, x), z
+    return pose
+
+
+def _supersampling(width: int, height: int) -> int:
+    return 2 if max(width, height) <= 2048 else 1
+
+
+def _downsample(image: np.ndarray, factor: int) -> np.ndarray:
+    """Box-filter an ``(H*f, W*f, >=3)`` image down by ``factor`` (rounding half up)."""
+    rgb = image[..., :3]
+    if factor == 1:
+        return np.ascontiguousarray(rgb)
+    h, w = rgb.shape[0] // factor, rgb.shape[1] // factor
+    acc = np.zeros((h, w, 3), dtype=np.uint32)
+    for dy in range(factor):
+        for dx in range(factor):
+            acc += rgb[dy : h * factor : factor, dx : w * factor : factor]
+    n = factor * factor
+    return ((acc + n // 2) // n).astype(np.uint8)
+
+
+def _share_programs(renderer) -> None:
+    """Make pyrender reuse compiled shader programs across frames.
+
+    pyrender 0.1.45 keys its program cache on ``OpenGL.contextdata.getContext()``,
+    which on OSMesa is a fresh ctypes pointer object on every call that compares
+    unequal to the last one, so every frame recompiles (and leaks) its programs.
+    One renderer owns one context, so the context can be dropped from the key.
+    """
+    cache = getattr(getattr(renderer, "_renderer", None), "_program_cache", None)
+    original = getattr(cache, "get_program", None)
+    if original is None:
+        return
+    memo: dict = {}
+
+    def get_program(vertex_shader, fragment_shader, geometry_shader=None, defines=None):
+        key = (
+            vertex_shader,
+            fragment_shader,
+            geometry_shader,
+            tuple(sorted((defines or {}).items())),
+        )
+        if key not in memo:
+            memo[key] = original(
+                vertex_shader, fragment_shader, geometry_shader=geometry_shader, defines=defines
+            )
+        return memo[key]
+
+    cache.get_program = get_program
+
+
+_FONT_CACHE: dict[int, object] = {}
+
+
+def _font(px: int):
+    from PIL import ImageFont
+
+    if px not in _FONT_CACHE:
+        try:
+            _FONT_CACHE[px] = ImageFont.load_default(size=px)
+        except (TypeError, AttributeError, OSError):  # Pillow < 10.1 or without FreeType
+            _FONT_CACHE[px] = ImageFont.load_default()
+    return _FONT_CACHE[px]
+
+
+def _stamp(image: np.ndarray, text: str) -> np.ndarray:
+    """Draw ``text`` in the top-left margin of ``image`` (returns a new array)."""
+    from PIL import Image, ImageDraw
+
+    height, width = image.shape[:2]
+    px = max(10, round(0.05 * height))
+    pil = Image.fromarray(image)
+    draw = ImageDraw.Draw(pil)
+    x, y = round(0.025 * width), round(0.022 * height)
+    draw.text(
+        (x, y),
+        text,
+        font=_font(px),
+        fill=_STAMP_INK,
+        stroke_width=max(1, px // 10),
+        stroke_fill=BACKGROUND,
+    )
+    return np.asarray(pil)
+
+
+def _format_time(t: float) -> str:
+    return f"t = {t:.2f} s"
+
+
+def render_frames(
+    scene: PreviewScene,
+    mode: str = "shaded",
+    size: tuple[int, int] = (640, 480),
+    camera: str = "three-quarter",
+    frame_indices: Sequence[int] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    stamp: bool = True,
+) -> list[np.ndarray]:
+    """Render frames of a posed mesh sequence with one camera for the whole clip.
+
+    Parameters
+    ----------
+    scene : PreviewScene
+        Mesh, per-frame positions and optional colours / skeleton.
+    mode : str
+        ``'shaded'``: lit solid mesh with smooth per-frame normals.
+        ``'wireframe'``: triangle edges over a faint fill.
+        ``'weights'``: the per-vertex ``scene.colors``, unlit (flat), so pure
+        colours stay pure.
+        ``'skeleton'``: bones (octahedra from parent to joint) and joints (spheres),
+        posed per frame, seen through a translucent mesh.
+    size : tuple of int
+        ``(width, height)`` of each image, pixels (each at least 16).
+    camera : str
+        ``'front'`` (looking down -Z), ``'side'`` (looking along -X), ``'top'`` (looking
+        down -Y, -Z up in the image) or ``'three-quarter'`` (from front-right, above).
+        The camera frames the union of the bounds over *all* frames of ``scene`` with
+        a ~10 % margin, whatever ``frame_indices`` selects (see :func:`camera_for`).
+    frame_indices : sequence of int, optional
+        Which frames to render, in order; all frames by default.
+    progress : callable, optional
+        Called as ``progress(done, total)`` after each rendered frame.
+    stamp : bool
+        Draw the frame time (``"t = 1.25 s"``) in the top-left corner.
+
+    Returns
+    -------
+    list of numpy.ndarray
+        One ``(height, width, 3)`` ``uint8`` image per selected frame.
+
+    Raises
+    ------
+    ValueError
+        Unknown ``mode`` or ``camera``, bad ``size`` or frame index, or a mode whose
+        data the scene lacks (``colors`` for ``'weights'``, ``joints`` for ``'skeleton'``).
+    RendererUnavailable
+        pyrender / OSMesa cannot be loaded.
+    """
+    if mode not in MODES:
+        raise ValueError(f"unknown mode {mode!r}; expected one of {', '.join(MODES)}")
+    if mode == "weights" and scene.colors is None:
+        raise ValueError("mode 'weights' needs scene.colors")
+    if mode == "skeleton" and scene.joints is None:
+        raise ValueError("mode 'skeleton' needs scene.joints and scene.parents")
+    view = _build_view(scene, camera, size)
+    width, height = _check_size(size)
+    if frame_indices is None:
+        indices = list(range(scene.n_frames))
+    else:
+        indices = [int(i) for i in frame_indices]
+        bad = [i for i in indices if not 0 <= i < scene.n_frames]
+        if bad:
+            raise ValueError(f"frame index {bad[0]} outside 0..{scene.n_frames - 1}")
+    if not indices:
+        return []
+
+    pyrender = _import_pyrender()
+    flags = pyrender.RenderFlags.FLAT if mode == "weights" else pyrender.RenderFlags.NONE
+    ss = _supersampling(width, height)
+
+    # Static parts: camera, lights, floor.
+    bg = [c / 255.0 for c in BACKGROUND] + [1.0]
+    pscene = pyrender.Scene(bg_color=bg, ambient_light=[0.28, 0.28, 0.30])
+    pscene.add(
+        pyrender.PerspectiveCamera(
+            yfov=view.yfov, aspectRatio=view.aspect, znear=view.znear, zfar=view.zfar
+        ),
+        pose=view.pose,
+    )
+    right, up, fwd = view.pose[:3, 0], view.pose[:3, 1], -view.pose[:3, 2]
+    pscene.add(
+        pyrender.DirectionalLight(intensity=3.2), pose=_light_pose(fwd - 0.9 * up - 0.5 * right)
+    )
+    pscene.add(
+        pyrender.DirectionalLight(intensity=1.1), pose=_light_pose(fwd + 0.3 * up + 0.9 * right)
+    )
+    f_pos, f_nrm, f_col, f_faces = _floor_geometry(view, unlit=mode == "weights")
+    floor = pyrender.Primitive(
+        positions=f_pos,
+        normals=f_nrm,
+        color_0=f_col,
+        indices=f_faces.astype(np.uint32),
+        material=_material(pyrender, (1.0, 1.0, 1.0, 1.0)),
+    )
+    pscene.add(pyrender.Mesh([floor]))
+
+    faces32 = scene.faces.astype(np.uint32)
+    eye = view.pose[:3, 3]
+    if mode == "shaded":
+        mats = [_material(pyrender, _CLAY)]
+    elif mode == "wireframe":
+        mats = [_material(pyrender, _FAINT_FILL), _material(pyrender, _WIRE, wireframe=True)]
+    elif mode == "weights":
+        mats = [_material(pyrender, (1.0, 1.0, 1.0, 1.0))]
+    else:
+        mats = [
+            _material(pyrender, _GHOST, double_sided=False, blend=True),
+            _material(pyrender, (1.0, 1.0, 1.0, 1.0), double_sided=False),
+        ]
+
+    try:
+        renderer = pyrender.OffscreenRenderer(width * ss, height * ss)
+    except Exception as exc:
+        raise RendererUnavailable(f"cannot create an offscreen OpenGL context: {exc!r}") from exc
+    try:
+        _share_programs(renderer)
+        if mode == "wireframe" and ss > 1:
+            try:  # the context is current right after creation; the state persists
+                from OpenGL import GL
+
+                GL.glLineWidth(float(ss))
+            except Exception:  # thin lines are an acceptable fallback
+                pass
+        out: list[np.ndarray] = []
+        dynamic: list = []
+        for done, fi in enumerate(indices, start=1):
+            for node in dynamic:
+                pscene.remove_node(node)
+            pos = scene.positions[fi]
+            prims = []
+            if not len(faces32):
+                pass  # nothing to draw but the skeleton (if any) and the floor
+            elif mode == "weights":
+                prims.append(
+                    pyrender.Primitive(
+                        positions=pos, color_0=scene.colors, indices=faces32, material=mats[0]
+                    )
+                )
+            else:
+                nrm = _vertex_normals(pos, scene.faces)
+                prims.append(
+                    pyrender.Primitive(
+                        positions=pos, normals=nrm, indices=faces32, material=mats[0]
+                    )
+                )
+                if mode == "wireframe":
+                    # Pull the edges a hair towards the eye so they win the depth test.
+                    near = eye + (pos - eye) * (1.0 - 2e-3)
+                    prims.append(
+                        pyrender.Primitive(
+                            positions=near, normals=nrm, indices=faces32, material=mats[1]
+                        )
+                    )
+            dynamic = [pscene.add(pyrender.Mesh([p])) for p in prims]
+            if mode == "skeleton":
+                s_pos, s_nrm, s_col, s_faces = _skeleton_geometry(
+                    scene.joints[fi], scene.parents, view.scale
+                )
+                bones = pyrender.Primitive(
+                    positions=s_pos,
+                    normals=s_nrm,
+                    color_0=s_col,
+                    indices=s_faces.astype(np.uint32),
+                    material=mats[1],
+                )
+                dynamic.append(pscene.add(pyrender.Mesh([bones])))
+            color, _depth = renderer.render(pscene, flags=flags)
+            image = _downsample(np.asarray(color), ss)
+            if stamp:
+                image = _stamp(image, _format_time(float(scene.times[fi])))
+            out.append(image)
+            if progress is not None:
+                progress(done, len(indices))
+        return out
+    finally:
+        renderer.delete()
+
+
+def contact_sheet(images: list[np.ndarray], cols: int, rows: int) -> np.ndarray:
+    """Tile equally sized images left-to-right, top-to-bottom.
+
+    Parameters
+    ----------
+    images : list of numpy.ndarray
+        At most ``cols * rows`` images, all of one ``(H, W, 3)`` shape and ``uint8``.
+    cols, rows : int
+        Grid size (each at least 1). Cells without an image are filled with
+        :data:`BACKGROUND`.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(rows * H, cols * W, 3)`` ``uint8``.
+
+    Raises
+    ------
+    ValueError
+        No images, too many images, mismatched shapes or a bad grid.
+    """
+    cols, rows = int(cols), int(rows)
+    if cols < 1 or rows < 1:
+        raise ValueError(f"cols and rows must be >= 1, got {cols} x {rows}")
+    if not images:
+        raise ValueError("contact_sheet needs at least one image")
+    if len(images) > cols * rows:
+        raise ValueError(f"{len(images)} images do not fit in {cols} x {rows} cells")
+    first = np.asarray(images[0])
+    if first.ndim != 3 or first.shape[2] != 3:
+        raise ValueError(f"images must be (H, W, 3), got {first.shape}")
+    h, w = first.shape[:2]
+    sheet = np.empty((rows * h, cols * w, 3), dtype=np.uint8)
+    sheet[...] = BACKGROUND
+    for k, img in enumerate(images):
+        img = np.asarray(img)
+        if img.shape != first.shape:
+            raise ValueError(f"image {k} has shape {img.shape}, expected {first.shape}")
+        r, c = divmod(k, cols)
+        sheet[r * h : (r + 1) * h, c * w : (c + 1) * w] = img
+    return sheet
