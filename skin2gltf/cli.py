@@ -217,6 +217,62 @@ def monster(output: Path) -> None:
     _report(write_course_rig(output, "monster", skeleton, mesh, key_t, key_q))
 
 
+def _pair(label: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
+    def convert(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
+        if value is None:
+            return None
+        a, sep, b = str(value).lower().partition("x")
+        if not (sep and a.isdigit() and b.isdigit()) or int(a) < 1 or int(b) < 1:
+            raise click.BadParameter(f"{value!r} is not {label}")
+        return int(a), int(b)
+
+    return convert
+
+
+@cli.command()
+@click.argument("input", type=INPUT)
+@click.option("-o", "--output", required=True, callback=_output,
+              help="OUT.png (a still, or a sheet with --sheet), OUT.gif or OUT.mp4.")
+@course_options
+@click.option("--mode", type=click.Choice(["shaded", "wireframe", "weights", "skeleton"]),
+              default="shaded", show_default=True, help="What to draw.")
+@click.option("--time", "time_", type=float, default=0.0, show_default=True,
+              help="Time of a still, seconds.")
+@click.option("--fps", type=float, default=24.0, show_default=True,
+              help="Frames per second of a .gif/.mp4.")
+@click.option("--clip", default=None, help="Clip name [default: the first].")
+@click.option("--start", type=float, default=None, help="First time of a clip or sheet.")
+@click.option("--end", type=float, default=None, help="Last time of a clip or sheet.")
+@click.option("--size", callback=_pair("WIDTHxHEIGHT, e.g. 640x480"), default="640x480",
+              show_default=True, help="Image size in pixels.")
+@click.option("--sheet", callback=_pair("COLSxROWS, e.g. 4x1"), default=None,
+              help="A contact sheet of COLSxROWS evenly spaced frames in one PNG.")
+@click.option("--camera", type=click.Choice(["front", "side", "top", "three-quarter"]),
+              default="three-quarter", show_default=True, help="Where the camera looks from.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@_friendly
+def preview(input: Path, output: Path, mode: str, time_: float, fps: float, clip: str | None,
+            start: float | None, end: float | None, size: tuple[int, int],
+            sheet: tuple[int, int] | None, camera: str, quiet: bool, **course: Any) -> None:
+    """Render a rig headless (OSMesa): a still, a contact sheet, or a clip.
+
+    Example: skin2gltf preview out/cylinder.glb -o out/bend.png --sheet 4x1 --end 3
+    """
+    from .preview import make_preview
+
+    rig = _load(input, **course)
+    show = not quiet and sys.stderr.isatty()
+    with click.progressbar(length=1, label="rendering", file=sys.stderr, hidden=not show) as bar:
+
+        def progress(done: int, total: int) -> None:
+            bar.length = total
+            bar.update(done - bar.pos)
+
+        make_preview(rig, output, mode=mode, clip=clip, time=time_, fps=fps, size=size,
+                     sheet=sheet, camera=camera, start=start, end=end, progress=progress)
+    _report([output])
+
+
 def main() -> None:
     """Console entry point."""
     cli(prog_name="skin2gltf")

@@ -15,20 +15,22 @@ def vertex_normals(positions: ArrayLike, faces: ArrayLike) -> F64:
     (non-degenerate) triangle gets +y.
     """
     p = np.asarray(positions, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    a, b, c = p[..., f[:, 0], :], p[..., f[:, 1], :], p[..., f[:, 2], :]
-    fn = np.cross(b - a, c - a)  # length = twice the area: the weight we want
-    n = np.zeros_like(p)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if p.ndim > 2:
+        flat = p.reshape(-1, *p.shape[-2:])
+        return np.stack([vertex_normals(x, f) for x in flat]).reshape(p.shape)
+    v = p.shape[0]
+    tri = p[f]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # twice the area: the weight
+    idx = f.reshape(-1)
+    n = np.empty((v, 3))
     for k in range(3):
-        idx = f[:, k]
-        if p.ndim == 2:
-            np.add.at(n, idx, fn)
-        else:
-            np.add.at(n, (Ellipsis, idx, slice(None)), fn)
-    norm = np.linalg.norm(n, axis=-1, keepdims=True)
-    up = np.zeros_like(n)
-    up[..., 1] = 1.0
-    return np.where(norm > 1e-300, n / np.where(norm == 0.0, 1.0, norm), up)
+        n[:, k] = np.bincount(idx, weights=np.repeat(fn[:, k], 3), minlength=v)
+    length = np.linalg.norm(n, axis=1)
+    ok = length > 1e-30
+    n[ok] /= length[ok, None]
+    n[~ok] = (0.0, 1.0, 0.0)
+    return n
 
 
 def bounds(points: ArrayLike) -> F64:

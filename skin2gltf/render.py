@@ -23,6 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .geometry import vertex_normals
+
 __all__ = [
     "BACKGROUND",
     "CAMERAS",
@@ -338,20 +340,44 @@ def project(points: np.ndarray, pose: np.ndarray, yfov: float, size: tuple[int, 
 # --------------------------------------------------------------------------------------
 
 
-def _vertex_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Smooth, area-weighted unit vertex normals; isolated vertices get +Y."""
-    n_verts = len(positions)
-    tri = positions[faces]
-    face_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    flat_idx = faces.reshape(-1)
-    normals = np.empty((n_verts, 3))
-    for k in range(3):
-        normals[:, k] = np.bincount(flat_idx, weights=np.repeat(face_n[:, k], 3), minlength=n_verts)
-    length = np.linalg.norm(normals, axis=1)
-    ok = length > 1e-30
-    normals[ok] /= length[ok, None]
-    normals[~ok] = (0.0, 1.0, 0.0)
-    return normals
+def _crisp_colour_mesh(
+    faces: np.ndarray, colors: np.ndarray, jump: float = 0.5
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Keep hard colour boundaries hard: split triangles whose corner colours jump.
+
+    A triangle whose corners differ by more than ``jump`` in some channel (e.g. across the
+    rigid cylinder's joint boundary) is divided around its centroid and edge midpoints into
+    three corner regions, each flat in its corner's colour; other triangles keep smooth
+    interpolation. Returns ``(sources (V2, 3) int, weights (V2, 3), faces (T2, 3),
+    colours (V2, 3))``: new vertex ``i`` sits at ``sum_k weights[i, k] * p[sources[i, k]]``.
+    """
+    c = colors[faces]  # (T, 3 corners, 3 channels)
+    split = (c.max(axis=1) - c.min(axis=1)).max(axis=1) > jump
+    keep, cut = faces[~split], faces[split]
+    v = colors.shape[0]
+    src = [np.column_stack([np.arange(v)] * 3)]
+    wts = [np.tile([1.0, 0.0, 0.0], (v, 1))]
+    cols = [colors]
+    out_faces = [keep]
+    if cut.size:
+        third, half = 1.0 / 3.0, 0.5
+        base = v
+        for k in range(3):  # the region of corner k: corner, next midpoint, centroid, prev mid
+            a, b, cc = cut[:, k], cut[:, (k + 1) % 3], cut[:, (k + 2) % 3]
+            n = cut.shape[0]
+            corner = (np.column_stack([a, a, a]), np.tile([1.0, 0, 0], (n, 1)))
+            mid_ab = (np.column_stack([a, b, b]), np.tile([half, half, 0], (n, 1)))
+            cent = (np.column_stack([a, b, cc]), np.tile([third, third, third], (n, 1)))
+            mid_ca = (np.column_stack([a, cc, cc]), np.tile([half, half, 0], (n, 1)))
+            for s_, w_ in (corner, mid_ab, cent, mid_ca):
+                src.append(s_)
+                wts.append(w_)
+                cols.append(colors[a])
+            i0, i1, i2, i3 = (base + q * n + np.arange(n) for q in range(4))
+            out_faces += [np.column_stack([i0, i1, i2]), np.column_stack([i0, i2, i3])]
+            base += 4 * n
+    return (np.concatenate(src), np.concatenate(wts), np.concatenate(out_faces),
+            np.concatenate(cols))
 
 
 def _unit_sphere(n_lat: int = 8, n_lon: int = 12) -> tuple[np.ndarray, np.ndarray]:
@@ -715,6 +741,11 @@ def render_frames(
     pscene.add(pyrender.Mesh([floor]))
 
     faces32 = scene.faces.astype(np.uint32)
+    if mode == "weights":
+        crisp_src, crisp_w, crisp_faces, crisp_colors = _crisp_colour_mesh(
+            scene.faces, scene.colors
+        )
+        crisp_faces32 = crisp_faces.astype(np.uint32)
     eye = view.pose[:3, 3]
     if mode == "shaded":
         mats = [_material(pyrender, _CLAY)]
@@ -751,13 +782,15 @@ def render_frames(
             if not len(faces32):
                 pass  # nothing to draw but the skeleton (if any) and the floor
             elif mode == "weights":
+                crisp_pos = np.einsum("vk,vkc->vc", crisp_w, pos[crisp_src])
                 prims.append(
                     pyrender.Primitive(
-                        positions=pos, color_0=scene.colors, indices=faces32, material=mats[0]
+                        positions=crisp_pos, color_0=crisp_colors, indices=crisp_faces32,
+                        material=mats[0],
                     )
                 )
             else:
-                nrm = _vertex_normals(pos, scene.faces)
+                nrm = vertex_normals(pos, scene.faces)
                 prims.append(
                     pyrender.Primitive(
                         positions=pos, normals=nrm, indices=faces32, material=mats[0]

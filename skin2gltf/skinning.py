@@ -263,15 +263,15 @@ def limit_influences(joints: ArrayLike, weights: ArrayLike, count: int) -> tuple
 def weight_colors(joints: ArrayLike, weights: ArrayLike) -> F64:
     """Per-vertex colours (V, 3) in [0, 1] that show the weights.
 
-    Of each vertex's two heaviest joints, taken in increasing joint index, red is the weight
-    of the first and green the weight of the second (renormalised over the two); a vertex
-    bound to a single joint is blue.
+    Take each vertex's two heaviest influences (an unused slot is joint 0 with weight 0, as in
+    glTF) in increasing joint index: red is the weight of the first, green the weight of the
+    second (renormalised over the two). Blue is 1 for a vertex bound to a single joint, so the
+    rigid cylinder shows two colours: magenta (joint 0 alone) and cyan (any other joint alone).
     """
     j2, w2 = limit_influences(joints, weights, 2)
-    single = w2[:, 1] <= 0.0
+    # Stable by joint index; on a tie (joint 0 and an unused slot) the heavier stays first.
     swap = j2[:, 1] < j2[:, 0]
     first = np.where(swap, w2[:, 1], w2[:, 0])
     second = np.where(swap, w2[:, 0], w2[:, 1])
-    rgb = np.column_stack([first, second, np.zeros_like(first)])
-    rgb[single] = [0.0, 0.0, 1.0]
-    return rgb
+    single = (w2[:, 1] <= 0.0).astype(np.float64)
+    return np.column_stack([first, second, single])

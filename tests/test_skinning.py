@@ -177,13 +177,14 @@ def test_limit_influences_keeps_the_heaviest_and_renormalises():
 
 
 def test_weight_colors_scheme():
-    j = np.array([[1, 0, 0], [0, 1, 0], [2, 0, 0], [5, 3, 7]])
-    w = np.array([[0.7, 0.3, 0], [0.7, 0.3, 0], [1, 0, 0], [0.5, 0.3, 0.2]])
+    j = np.array([[1, 0, 0], [0, 1, 0], [2, 0, 0], [5, 3, 7], [0, 0, 0]])
+    w = np.array([[0.7, 0.3, 0], [0.7, 0.3, 0], [1, 0, 0], [0.5, 0.3, 0.2], [1, 0, 0]])
     c = skinning.weight_colors(j, w)
     assert np.allclose(c[0], [0.3, 0.7, 0])  # joint 0 first (lower index) -> red
     assert np.allclose(c[1], [0.7, 0.3, 0])
-    assert np.allclose(c[2], [0, 0, 1])
+    assert np.allclose(c[2], [0, 1, 1])  # joint 2 alone: the unused slot (joint 0) comes first
     assert np.allclose(c[3], [0.3 / 0.8, 0.5 / 0.8, 0])
+    assert np.allclose(c[4], [1, 0, 1])  # joint 0 alone
 
 
 def test_clip_times():

@@ -9,8 +9,9 @@ appears twice has its weights added, and the weights are renormalised to sum 1.
 
 glTF gives a vertex one position, one uv and one normal, so every distinct ``(v, vt, vn)``
 triple used by a face becomes one output vertex, ordered by ``v`` line (the copies of one
-``v`` in order of first use); ``v`` lines no face uses are dropped. A split vertex takes the ``sk`` weights of its ``v``. Texture coordinates
-are turned to glTF's convention (``v_gltf = 1 - v_obj``) and normals are normalised.
+``v`` in order of first use); ``v`` lines no face uses are dropped. A split vertex takes the
+``sk`` weights of its ``v``. Texture coordinates are turned to glTF's convention
+(``v_gltf = 1 - v_obj``) and normals are normalised.
 """
 
 from __future__ import annotations

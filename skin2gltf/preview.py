@@ -1,0 +1,128 @@
+"""From a rig to preview pictures: which times to show, posed arrays for the renderer.
+
+This module joins the rig model to :mod:`skin2gltf.render` (which knows only arrays) and
+:mod:`skin2gltf.io.images` (which knows image files).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from .errors import Skin2GltfError
+from .rig import Animation, Rig
+from .skinning import pose, sample_times, weight_colors, world_matrices
+
+STILL, SHEET, MOVIE = "still", "sheet", "movie"
+FRAMING_SAMPLES = 48  # poses sampled over the clip to frame the camera for stills
+
+
+def output_kind(path: Path, sheet: tuple[int, int] | None) -> str:
+    """``still`` or ``sheet`` for .png, ``movie`` for .gif/.mp4; raises on other names."""
+    ext = path.suffix.lower()
+    if ext == ".png":
+        return SHEET if sheet else STILL
+    if ext in (".gif", ".mp4"):
+        if sheet:
+            raise Skin2GltfError(f"{path}: --sheet makes a .png contact sheet")
+        return MOVIE
+    raise Skin2GltfError(f"{path}: output must end in .png, .gif or .mp4")
+
+
+def preview_times(
+    animation: Animation | None,
+    kind: str,
+    *,
+    time: float = 0.0,
+    fps: float = 24.0,
+    sheet: tuple[int, int] | None = None,
+    start: float | None = None,
+    end: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Times to pose (for framing) and indices of those to render.
+
+    A still shows ``time`` (framed over the whole clip), a sheet ``cols * rows`` evenly spaced
+    times from ``start`` to ``end`` (both included), a movie every frame at ``fps``.
+    """
+    duration = animation.duration if animation is not None else 0.0
+    a = 0.0 if start is None else start
+    b = duration if end is None else end
+    if not (np.isfinite(a) and np.isfinite(b)) or a < 0 or b < a:
+        raise Skin2GltfError(f"--start/--end: {a}..{b} is not a time range within the clip")
+    if kind == STILL:
+        if not np.isfinite(time) or time < 0:
+            raise Skin2GltfError(f"--time: {time} is not a time of 0 or more")
+        frame = np.linspace(0.0, max(duration, time), FRAMING_SAMPLES)
+        times = np.unique(np.append(frame, time))
+        return times, np.array([int(np.searchsorted(times, time))])
+    if kind == SHEET:
+        assert sheet is not None
+        times = np.linspace(a, b, sheet[0] * sheet[1])
+        return times, np.arange(times.size)
+    if not np.isfinite(fps) or fps <= 0:
+        raise Skin2GltfError(f"--fps: {fps} is not a positive number")
+    times = a + sample_times(b - a, fps)
+    return times, np.arange(times.size)
+
+
+def scene_arrays(rig: Rig, animation: Animation | None, times: np.ndarray) -> dict:
+    """Posed arrays of all meshes merged: faces, positions (F, V, 3), colours, joints."""
+    posed = pose(rig, animation, times)
+    offsets = np.cumsum([0] + [m.positions.shape[0] for m in rig.meshes])
+    faces = np.concatenate([m.faces + o for m, o in zip(rig.meshes, offsets, strict=False)])
+    colors = np.concatenate([weight_colors(m.joints, m.weights) for m in rig.meshes])
+    world = world_matrices(rig.skeleton, animation, times)
+    return {
+        "faces": faces,
+        "positions": np.concatenate(posed, axis=1),
+        "times": np.asarray(times, dtype=np.float64),
+        "colors": colors,
+        "joints": world[:, :, :3, 3],
+        "parents": rig.skeleton.parents,
+    }
+
+
+def make_preview(
+    rig: Rig,
+    output: Path,
+    *,
+    mode: str = "shaded",
+    clip: str | None = None,
+    time: float = 0.0,
+    fps: float = 24.0,
+    size: tuple[int, int] = (640, 480),
+    sheet: tuple[int, int] | None = None,
+    camera: str = "three-quarter",
+    start: float | None = None,
+    end: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> int:
+    """Render a preview of ``rig`` into ``output`` (.png, .gif or .mp4); returns frame count."""
+    from . import render
+    from .io.images import write_animation, write_image
+
+    kind = output_kind(output, sheet)
+    animation = rig.animation(clip)
+    times, shown = preview_times(animation, kind, time=time, fps=fps, sheet=sheet,
+                                 start=start, end=end)
+    scene = render.PreviewScene(**scene_arrays(rig, animation, times))
+    try:
+        frames = render.render_frames(scene, mode=mode, size=size, camera=camera,
+                                      frame_indices=[int(i) for i in shown], progress=progress)
+    except render.RendererUnavailable as e:
+        raise Skin2GltfError(f"preview: the renderer cannot start: {e}") from None
+    except ValueError as e:
+        raise Skin2GltfError(f"preview: {e}") from None
+    try:
+        if kind == STILL:
+            write_image(output, frames[0])
+        elif kind == SHEET:
+            assert sheet is not None
+            write_image(output, render.contact_sheet(frames, sheet[0], sheet[1]))
+        else:
+            write_animation(output, frames, fps)
+    except OSError as e:
+        raise Skin2GltfError(f"{output}: cannot write: {e.strerror or e}") from None
+    return len(frames)

@@ -1,0 +1,102 @@
+"""`skin2gltf preview` from the shell's point of view (rendering itself: test_render.py)."""
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from scipy.ndimage import binary_erosion
+
+from skin2gltf.cli import cli
+from skin2gltf.render import BACKGROUND
+
+
+def run(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args])
+
+
+@pytest.fixture(scope="module")
+def rigid_glb(tmp_path_factory):
+    p = tmp_path_factory.mktemp("preview") / "rigid.glb"
+    assert run("cylinder", "-o", p, "--weights", "rigid").exit_code == 0
+    return p
+
+
+def mesh_mask(img):
+    """Pixels far from the background and the grey floor: the rig."""
+    rgb = img.astype(np.int64)
+    saturation = rgb.max(axis=-1) - rgb.min(axis=-1)
+    return saturation > 60
+
+
+@pytest.mark.parametrize("time", ["0", "3"])
+def test_still_size_and_weights_show_the_two_rigid_colours(rigid_glb, tmp_path, time):
+    out = tmp_path / "w.png"
+    r = run("preview", rigid_glb, "-o", out, "--mode", "weights", "--size", "320x240",
+            "--time", time)
+    assert r.exit_code == 0, r.output
+    img = iio.imread(out)
+    assert img.shape == (240, 320, 3)
+    # Inside the mesh's silhouette (away from anti-aliased outlines), every pixel is one of
+    # the scheme's two colours: magenta (joint 0 alone) or cyan (joint 1 alone). A smooth
+    # blend band across the joint boundary would be a third colour.
+    inner = binary_erosion(mesh_mask(img), iterations=2)
+    px = img[inner].astype(np.int64)
+    magenta = (px[:, 0] > 200) & (px[:, 1] < 40) & (px[:, 2] > 200)
+    cyan = (px[:, 0] < 40) & (px[:, 1] > 200) & (px[:, 2] > 200)
+    assert magenta.mean() > 0.2 and cyan.mean() > 0.2
+    assert (magenta | cyan).mean() > 0.985
+
+
+def test_sheet_of_the_four_keys_and_determinism(rigid_glb, tmp_path):
+    a, b = tmp_path / "a.png", tmp_path / "b.png"
+    for out in (a, b):
+        r = run("preview", rigid_glb, "-o", out, "--sheet", "4x1", "--end", "3",
+                "--size", "160x120")
+        assert r.exit_code == 0, r.output
+    img = iio.imread(a)
+    assert img.shape == (120, 640, 3)
+    assert np.array_equal(img, iio.imread(b))
+    cells = [img[:, 160 * k : 160 * (k + 1)] for k in range(4)]
+    for k in range(3):
+        assert np.abs(cells[k].astype(int) - cells[k + 1]).sum() > 0  # the keys differ
+
+
+def test_gif_clip_keeps_the_rig_inside_the_frame(rigid_glb, tmp_path):
+    out = tmp_path / "c.gif"
+    r = run("preview", rigid_glb, "-o", out, "--fps", "2", "--size", "160x120", "--quiet")
+    assert r.exit_code == 0, r.output
+    frames = iio.imread(out, index=None)
+    assert frames.shape[0] == 13  # 0 .. 6 s at 2 fps
+    for f in frames[..., :3]:
+        diff = np.abs(f.astype(int) - np.array(BACKGROUND)).sum(axis=-1) > 30
+        share = diff.mean()
+        assert 0.03 < share < 0.8
+        assert not diff[0].any() and not diff[-1].any()
+        assert not diff[:, 0].any() and not diff[:, -1].any()
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--size", "10x"], "--size"),
+    (["--size", "0x10"], "--size"),
+    (["--mode", "xray"], "--mode"),
+    (["--sheet", "4"], "--sheet"),
+    (["--fps", "0", "-o", "{tmp}/x.gif"], "--fps"),
+    (["-o", "{tmp}/x.jpg"], "x.jpg"),
+    (["--sheet", "2x2", "-o", "{tmp}/x.gif"], "--sheet"),
+    (["--clip", "dance"], "dance"),
+])
+def test_bad_preview_options(rigid_glb, tmp_path, args, needle):
+    args = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    if "-o" not in args:
+        args = ["-o", str(tmp_path / "x.png"), *args]
+    r = run("preview", rigid_glb, *args)
+    assert r.exit_code == 2, r.output
+    errors = [ln for ln in r.stderr.splitlines() if ln.startswith("Error:")]
+    assert len(errors) == 1 and needle in errors[0], r.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_missing_input(tmp_path):
+    r = run("preview", tmp_path / "none.glb", "-o", tmp_path / "x.png")
+    assert r.exit_code == 2 and "none.glb" in r.stderr
+    assert list(tmp_path.iterdir()) == []
