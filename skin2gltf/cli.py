@@ -113,7 +113,9 @@ def cli() -> None:
 @click.option("--weights", type=click.Choice(["linear", "rigid"]), default="linear",
               show_default=True, help="rigid: z < L/2 to joint 0; linear: W1 = z/L.")
 @click.option("--angles", callback=_floats(None), default="0,30,60,90", show_default=True,
-              help="Bend of joint 1 about x at each key, degrees.")
+              help="Turn of joint 1 at each key, degrees.")
+@click.option("--pose", type=click.Choice(["bend", "twist"]), default="bend", show_default=True,
+              help="Turn joint 1 about x (bend) or about its own bone axis (twist).")
 @click.option("--seconds-per-key", type=float, default=1.0, show_default=True,
               help="Seconds between keys.")
 @click.option("--playback", type=PLAYBACK, default="pingpong", show_default=True,

@@ -16,6 +16,7 @@ from .rig import Mesh, Rig, Skeleton, Skin, reoriented
 from .skinning import bind_inverses
 
 WEIGHT_KINDS = ("linear", "rigid")
+POSES = {"bend": (1.0, 0.0, 0.0), "twist": (0.0, 0.0, 1.0)}  # joint 1's axis, authored Z-up
 
 
 def cylinder_mesh(
@@ -79,11 +80,13 @@ def cylinder(
     seconds_per_key: float = 1.0,
     playback: str = "pingpong",
     interpolation: str = "linear",
+    pose: str = "bend",
 ) -> Rig:
     """The classic teaching rig: a cylinder bent by a 3-joint chain, in Y-up glTF space.
 
     Authored Z-up: joint 0 at the origin, joint 1 at (0, 0, L/2) local to joint 0, joint 2 at
-    (0, 0, L/2) local to joint 1. The clip bends joint 1 about x through ``angles_deg``.
+    (0, 0, L/2) local to joint 1. The clip turns joint 1 through ``angles_deg``: about x for
+    ``pose='bend'``, about the bone's own axis (z) for ``pose='twist'``.
     Weights ``rigid`` (z < L/2 to joint 0, else joint 1) or ``linear`` (W0 = 1 - z/L,
     W1 = z/L). The whole rig is then turned so that +z becomes +y.
     """
@@ -94,6 +97,8 @@ def cylinder(
         raise Skin2GltfError(f"--segments: {segments} is less than 3")
     if rings < 2:
         raise Skin2GltfError(f"--rings: {rings} is less than 2")
+    if pose not in POSES:
+        raise Skin2GltfError(f"--pose: {pose!r} is not one of {', '.join(POSES)}")
     if len(angles_deg) == 0:
         raise Skin2GltfError("--angles: give at least one angle")
     pos, faces, nrm = cylinder_mesh(radius, length, segments, rings, caps)
@@ -110,12 +115,12 @@ def cylinder(
     k = len(angles_deg)
     key_t = np.repeat(skeleton.translations[None], k, axis=0)
     key_q = np.repeat(skeleton.rotations[None], k, axis=0)
-    key_q[:, 1] = quat.from_axis_angle([1.0, 0.0, 0.0], np.radians(np.asarray(angles_deg)))
+    key_q[:, 1] = quat.from_axis_angle(POSES[pose], np.radians(np.asarray(angles_deg)))
     clip = clip_from_keys(
         skeleton,
         key_t,
         key_q,
-        name="bend",
+        name=pose,
         seconds_per_key=seconds_per_key,
         playback=playback,
         interpolation=interpolation,

@@ -66,3 +66,19 @@ def test_bad_parameters_are_named():
                     ({"seconds_per_key": 0}, "--seconds-per-key")]:
         with pytest.raises(Skin2GltfError, match=opt):
             cylinder(**kw)
+
+
+def test_twist_pose_turns_about_the_bone_axis():
+    from skin2gltf.skinning import pose
+
+    rig = cylinder(pose="twist", angles_deg=[0, 180], playback="once", weights="rigid")
+    assert rig.animations[0].name == "twist"
+    rest = rig.meshes[0].positions
+    p = pose(rig, rig.animations[0], [1.0])[0][0]
+    upper = rest[:, 1] >= 2
+    # 180 degrees about the (Y-up) bone axis: x and z flip in the upper half, y stays.
+    assert np.allclose(p[upper][:, 1], rest[upper][:, 1])
+    assert np.allclose(p[upper][:, [0, 2]], -rest[upper][:, [0, 2]], atol=1e-12)
+    assert np.allclose(p[~upper], rest[~upper])
+    with pytest.raises(Skin2GltfError, match="--pose"):
+        cylinder(pose="wave")
