@@ -6,6 +6,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 F64 = NDArray[np.float64]
+I64 = NDArray[np.int64]
 
 
 def vertex_normals(positions: ArrayLike, faces: ArrayLike) -> F64:
@@ -37,3 +38,88 @@ def bounds(points: ArrayLike) -> F64:
     """(2, 3) min and max corner of points (..., 3) over every leading axis."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     return np.stack([p.min(axis=0), p.max(axis=0)])
+
+
+def weld(positions: ArrayLike, tolerance: float | None = None) -> tuple[I64, F64]:
+    """Merge positions closer than ``tolerance`` (transitively).
+
+    Parameters
+    ----------
+    positions : (V, 3).
+    tolerance : distance; default ``1e-6`` times the bounding-box diagonal (at least 1e-12).
+
+    Returns
+    -------
+    index : (V,) int64 welded vertex of each vertex, numbered in order of first appearance.
+    welded : (W, 3) the first original position of each welded vertex.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    p = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    v = p.shape[0]
+    if v == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 3))
+    if tolerance is None:
+        diag = float(np.linalg.norm(p.max(axis=0) - p.min(axis=0)))
+        tolerance = max(1e-6 * diag, 1e-12)
+    pairs = cKDTree(p).query_pairs(float(tolerance), output_type="ndarray")
+    graph = coo_matrix((np.ones(pairs.shape[0]), (pairs[:, 0], pairs[:, 1])), shape=(v, v))
+    _, label = connected_components(graph, directed=False)
+    # Renumber by first appearance so that the result does not depend on scipy's labelling.
+    _, first = np.unique(label, return_index=True)
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    index = rank[label].astype(np.int64)
+    return index, p[np.sort(first)]
+
+
+def unique_edges(faces: ArrayLike) -> I64:
+    """(E, 2) int64 undirected edges ``(a, b)``, ``a < b``, of triangles (T, 3), sorted."""
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    e = np.sort(e, axis=1)
+    e = e[e[:, 0] != e[:, 1]]
+    return np.unique(e, axis=0) if e.size else np.zeros((0, 2), dtype=np.int64)
+
+
+def is_closed(positions: ArrayLike, faces: ArrayLike, tolerance: float | None = None) -> bool:
+    """True when the welded triangles (T, 3) use every edge exactly twice, once each way."""
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if f.shape[0] == 0:
+        return False
+    index, _ = weld(positions, tolerance)
+    wf = index[f]
+    if np.any((wf[:, 0] == wf[:, 1]) | (wf[:, 1] == wf[:, 2]) | (wf[:, 2] == wf[:, 0])):
+        return False
+    directed = np.concatenate([wf[:, [0, 1]], wf[:, [1, 2]], wf[:, [2, 0]]])
+    n = int(index.max()) + 1
+    code = directed[:, 0] * n + directed[:, 1]
+    back = directed[:, 1] * n + directed[:, 0]
+    code_sorted = np.sort(code)
+    if np.any(code_sorted[1:] == code_sorted[:-1]):
+        return False  # an edge used twice in the same direction (or by more than 2)
+    pos = np.searchsorted(code_sorted, back)
+    pos = np.minimum(pos, code_sorted.size - 1)
+    return bool(np.all(code_sorted[pos] == back))
+
+
+def signed_volume(positions: ArrayLike, faces: ArrayLike) -> F64:
+    """Signed volumes (...) enclosed by triangles (T, 3) at positions (..., V, 3)."""
+    p = np.asarray(positions, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    a, b, c = p[..., f[:, 0], :], p[..., f[:, 1], :], p[..., f[:, 2], :]
+    return np.einsum("...ti,...ti->...", a, np.cross(b, c)) / 6.0
+
+
+def segment_distance(p: ArrayLike, a: ArrayLike, b: ArrayLike) -> F64:
+    """Distances (..., V) of points (..., V, 3) to segments ``a``-``b`` (..., 3)."""
+    p = np.asarray(p, dtype=np.float64)
+    a = np.asarray(a, dtype=np.float64)[..., None, :]
+    b = np.asarray(b, dtype=np.float64)[..., None, :]
+    ab = b - a
+    ll = np.sum(ab * ab, axis=-1)
+    u = np.clip(np.sum((p - a) * ab, axis=-1) / np.where(ll == 0.0, 1.0, ll), 0.0, 1.0)
+    return np.linalg.norm(p - a - u[..., None] * ab, axis=-1)

@@ -1,0 +1,331 @@
+"""DQS and CoR skinning against independent math, LBS and the cylinder targets."""
+
+import time
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from skin2gltf import deformers, skinning, transforms
+from skin2gltf.errors import Skin2GltfError
+from skin2gltf.generate import cylinder
+from skin2gltf.monster import monster
+from skin2gltf.quality import quality_report
+
+
+def rigid(rot: Rotation, t) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = rot.as_matrix()
+    m[:3, 3] = t
+    return m
+
+
+def random_rigid(n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    rots = Rotation.random(n, random_state=seed)
+    return np.stack([rigid(rots[i], rng.normal(size=3)) for i in range(n)])
+
+
+def random_weights(v: int, j: int, k: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    joints = np.stack([rng.choice(j, size=k, replace=False) for _ in range(v)])
+    w = rng.random((v, k)) + 0.05
+    return joints, w / w.sum(axis=1, keepdims=True)
+
+
+def qmul(a, b):
+    """Hamilton product written from the matrix form, independent of skin2gltf.quat."""
+    x, y, z, w = a
+    left = np.array([[w, -z, y, x], [z, w, -x, y], [-y, x, w, z], [-x, -y, -z, w]])
+    return left @ np.asarray(b)
+
+
+# --------------------------------------------------------------------------- DQS
+
+
+def test_dqs_single_influence_is_the_rigid_transform():
+    f, j, v = 3, 5, 40
+    rng = np.random.default_rng(1)
+    mats = random_rigid(f * j, 2).reshape(f, j, 4, 4)
+    p = rng.normal(size=(v, 3))
+    n = rng.normal(size=(v, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    joints = rng.integers(0, j, size=(v, 1))
+    out, nout = deformers.dqs(p, joints, np.ones((v, 1)), mats, normals=n)
+    for fi in range(f):
+        for i in range(v):
+            m = mats[fi, joints[i, 0]]
+            rot = Rotation.from_matrix(m[:3, :3])
+            assert np.allclose(out[fi, i], rot.apply(p[i]) + m[:3, 3], atol=1e-12)
+            assert np.allclose(nout[fi, i], rot.apply(n[i]), atol=1e-12)
+
+
+def test_dqs_against_an_independent_dual_quaternion_blend():
+    # Two joints, arbitrary weights: blend (q, 0.5 t q) with scipy's quaternions and an
+    # independently written product, then rebuild the rigid motion.
+    f, v = 4, 30
+    rng = np.random.default_rng(3)
+    mats = random_rigid(2 * f, 4).reshape(f, 2, 4, 4)
+    p = rng.normal(size=(v, 3))
+    w1 = rng.random(v)
+    joints = np.tile([0, 1], (v, 1))
+    weights = np.column_stack([1 - w1, w1])
+    out = deformers.dqs(p, joints, weights, mats)
+    for fi in range(f):
+        q = [Rotation.from_matrix(mats[fi, k, :3, :3]).as_quat() for k in range(2)]
+        d = [0.5 * qmul(np.append(mats[fi, k, :3, 3], 0.0), q[k]) for k in range(2)]
+        for i in range(v):
+            heavy = int(np.argmax(weights[i]))
+            sgn = [1.0 if np.dot(q[k], q[heavy]) >= 0 else -1.0 for k in range(2)]
+            b0 = sum(weights[i, k] * sgn[k] * q[k] for k in range(2))
+            be = sum(weights[i, k] * sgn[k] * d[k] for k in range(2))
+            nrm = np.linalg.norm(b0)
+            b0, be = b0 / nrm, be / nrm
+            conj = b0 * [-1, -1, -1, 1]
+            t = 2.0 * qmul(be, conj)[:3]
+            ref = Rotation.from_quat(b0).apply(p[i]) + t
+            assert np.allclose(out[fi, i], ref, atol=1e-12)
+
+
+def test_dqs_two_rotations_about_one_axis_blend_the_angle():
+    # Joint 1 turns by theta about an axis through c; DQS turns a 50/50 vertex by theta/2
+    # about the same axis (nlerp of two quaternions about one axis halves the angle exactly).
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    c = np.array([1.0, 2.0, -0.5])
+    theta = 2.4
+    r = Rotation.from_rotvec(theta * axis)
+    m1 = rigid(r, c - r.apply(c))
+    mats = np.stack([np.eye(4), m1])[None]
+    p = np.array([[0.2, 0.1, 0.7], [3.0, -1.0, 2.0]])
+    out = deformers.dqs(p, np.tile([0, 1], (2, 1)), np.full((2, 2), 0.5), mats)
+    half = Rotation.from_rotvec(0.5 * theta * axis)
+    assert np.allclose(out[0], half.apply(p - c) + c, atol=1e-12)
+
+
+def test_dqs_takes_the_short_way_between_opposite_hemispheres():
+    # +170 and -170 degrees about z: the short blend is 180 degrees, not the identity.
+    a = rigid(Rotation.from_euler("z", 170, degrees=True), [0, 0, 0])
+    b = rigid(Rotation.from_euler("z", -170, degrees=True), [0, 0, 0])
+    out = deformers.dqs([[1.0, 0.0, 0.0]], [[0, 1]], [[0.5, 0.5]], np.stack([a, b])[None])
+    assert np.allclose(out[0, 0], [-1.0, 0.0, 0.0], atol=1e-12)
+
+
+@pytest.mark.parametrize("scaled", [False, True])
+def test_common_motion_equals_lbs(scaled):
+    f, j, v = 3, 6, 50
+    rng = np.random.default_rng(5)
+    common = random_rigid(f, 6)
+    if scaled:
+        common = common @ transforms.matrix_from_trs([0, 0, 0], [0, 0, 0, 1], [1.5, 0.7, 1.2])
+    mats = np.repeat(common[:, None], j, axis=1)
+    p = rng.normal(size=(v, 3))
+    joints, w = random_weights(v, j, 3, 7)
+    lbs = skinning.linear_blend(p, joints, w, mats)
+    assert np.allclose(deformers.dqs(p, joints, w, mats), lbs, atol=1e-11)
+    centers = rng.normal(size=(v, 3))
+    valid = rng.random(v) < 0.7
+    assert np.allclose(deformers.cor(p, joints, w, mats, centers, valid), lbs, atol=1e-11)
+
+
+def test_scaled_single_influence_is_exact_for_dqs_and_cor():
+    f, j, v = 2, 3, 20
+    rng = np.random.default_rng(8)
+    sc = transforms.matrix_from_trs([0.1, 0, 0], Rotation.random(random_state=1).as_quat(),
+                                    [2.0, 0.5, 1.0])
+    mats = random_rigid(f * j, 9).reshape(f, j, 4, 4) @ sc
+    p = rng.normal(size=(v, 3))
+    joints = rng.integers(0, j, size=(v, 1))
+    ref = transforms.transform_points(mats[:, joints[:, 0]], p)
+    assert np.allclose(deformers.dqs(p, joints, np.ones((v, 1)), mats), ref, atol=1e-11)
+    got = deformers.cor(p, joints, np.ones((v, 1)), mats, rng.normal(size=(v, 3)),
+                        np.ones(v, bool))
+    assert np.allclose(got, ref, atol=1e-11)
+
+
+def test_rigid_parts_polar_decomposition_and_mirror():
+    m = random_rigid(4, 10) @ transforms.matrix_from_trs([0, 0, 0], [0, 0, 0, 1], [-1, 2, 3])
+    q, t, s = deformers.rigid_parts(m[None])
+    assert s is not None
+    r = Rotation.from_quat(q[0]).as_matrix()
+    assert np.allclose(np.linalg.det(r), 1.0)
+    assert np.allclose(r @ s[0], m[:, :3, :3], atol=1e-12)
+    assert np.allclose(s, np.swapaxes(s, -1, -2))
+    assert np.allclose(t[0], m[:, :3, 3])
+    q2, _, s2 = deformers.rigid_parts(random_rigid(3, 11)[None])
+    assert s2 is None and np.allclose(np.linalg.norm(q2, axis=-1), 1)
+
+
+# --------------------------------------------------------------------------- CoR
+
+
+def test_cor_single_influence_is_the_rigid_transform_whatever_the_centre():
+    f, j, v = 3, 4, 30
+    rng = np.random.default_rng(12)
+    mats = random_rigid(f * j, 13).reshape(f, j, 4, 4)
+    p = rng.normal(size=(v, 3))
+    joints = rng.integers(0, j, size=(v, 1))
+    ref = skinning.linear_blend(p, joints, np.ones((v, 1)), mats)
+    for valid in (np.ones(v, bool), np.zeros(v, bool)):
+        got = deformers.cor(p, joints, np.ones((v, 1)), mats, rng.normal(size=(v, 3)), valid)
+        assert np.allclose(got, ref, atol=1e-12)
+
+
+def brute_force_centers(p, faces, joints, weights, sigma):
+    """The paper's formula literally: every vertex against every triangle."""
+    j = int(joints.max()) + 1
+    w = np.zeros((p.shape[0], j))
+    for k in range(joints.shape[1]):
+        np.add.at(w, (np.arange(p.shape[0]), joints[:, k]), weights[:, k])
+    tri = p[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    cent = tri.mean(axis=1)
+    wt = w[faces].mean(axis=1)
+    centers = np.zeros_like(p)
+    valid = np.zeros(p.shape[0], bool)
+    for i in range(p.shape[0]):
+        s = np.zeros(faces.shape[0])
+        for a in range(j):
+            for b in range(j):
+                if a != b:
+                    x = w[i, a] * wt[:, b] - w[i, b] * wt[:, a]
+                    s += w[i, a] * w[i, b] * wt[:, a] * wt[:, b] * np.exp(-(x * x) / sigma**2)
+        den = np.sum(s * area)
+        if den > 0:
+            valid[i] = True
+            centers[i] = np.sum((s * area)[:, None] * cent, axis=0) / den
+        else:
+            centers[i] = p[i]
+    return centers, valid
+
+
+def test_cor_centers_match_the_formula_on_a_random_mesh():
+    rng = np.random.default_rng(14)
+    rig = cylinder(segments=7, rings=6, caps=True)
+    m = rig.meshes[0]
+    v = m.positions.shape[0]
+    p = m.positions + 0.05 * rng.normal(size=(v, 3))
+    joints, w = random_weights(v, 5, 3, 15)
+    w[:5] = [1.0, 0.0, 0.0]  # a few single-influence vertices: no centre
+    got_c, got_v = deformers.cor_centers(p, m.faces, joints, w, sigma=0.2, weight_epsilon=0)
+    ref_c, ref_v = brute_force_centers(p, m.faces, joints, w, 0.2)
+    assert np.array_equal(got_v, ref_v) and not got_v[:5].any() and got_v[5:].all()
+    assert np.allclose(got_c, ref_c, atol=1e-12)
+
+
+def test_subdivision_samples_cover_the_triangle():
+    for n in (1, 2, 3, 5):
+        b = deformers._sub_barycentrics(n)
+        assert b.shape == (n * n, 3)
+        assert np.allclose(b.sum(axis=1), 1) and np.all(b > 0)
+        assert np.allclose(b.mean(axis=0), 1 / 3)  # equal areas, centroid preserved
+
+
+def test_cylinder_centres_lie_on_the_axis():
+    m = cylinder().meshes[0]
+    c, ok = deformers.cor_centers(m.positions, m.faces, m.joints, m.weights)
+    y = m.positions[:, 1]
+    side = (np.abs(np.hypot(m.positions[:, 0], m.positions[:, 2]) - 0.5) < 1e-9)
+    # The end rings and caps carry one joint: no centre there; every inner ring has one.
+    assert np.array_equal(ok, side & (y > 1e-9) & (y < 4 - 1e-9))
+    assert np.allclose(c[ok][:, [0, 2]], 0, atol=1e-12)
+    mid = ok & np.isclose(y, 2.0)
+    assert np.allclose(c[mid], [0, 2, 0], atol=1e-12)
+
+
+def test_cache_key_and_cache():
+    rig = cylinder(rings=5, segments=6)
+    m = rig.meshes[0]
+    k = deformers.cor_cache_key(m, 0.1)
+    assert k == deformers.cor_cache_key(m, 0.1) and len(k) == 64
+    assert k != deformers.cor_cache_key(m, 0.2)
+    m2 = cylinder(rings=5, segments=6, weights="rigid").meshes[0]
+    assert k != deformers.cor_cache_key(m2, 0.1)
+    cache: dict = {}
+    c1, v1 = deformers.mesh_cor_centers(m, 0.1, cache)
+    assert list(cache) == [k] and cache[k].shape == (m.positions.shape[0], 4)
+    cache[k] = cache[k].copy()
+    cache[k][:, :3] += 1.0  # a stored value is used as is
+    c2, v2 = deformers.mesh_cor_centers(m, 0.1, cache)
+    assert np.allclose(c2, c1 + 1.0) and np.array_equal(v1, v2)
+    cache[k] = np.zeros((3, 4))  # wrong shape: recomputed
+    c3, _ = deformers.mesh_cor_centers(m, 0.1, cache)
+    assert np.allclose(c3, c1)
+
+
+def test_dispatcher_and_errors():
+    rig = cylinder(angles_deg=(0, 45))
+    s = skinning.skinning_matrices(rig, skinning.world_matrices(rig.skeleton, rig.animations[0],
+                                                                [0.0, 0.5, 1.0]))
+    lbs = skinning.pose(rig, rig.animations[0], [0.0, 0.5, 1.0])
+    assert np.allclose(deformers.deform("lbs", rig, s)[0], lbs[0])
+    for m in deformers.METHODS:
+        pos, nrm = deformers.deform(m, rig, s, normals=True)[0]
+        assert pos.shape == nrm.shape == (3, rig.meshes[0].positions.shape[0], 3)
+        assert np.allclose(np.linalg.norm(nrm, axis=-1), 1)
+        assert np.allclose(pos[0], rig.meshes[0].positions, atol=1e-12)  # bind pose at t=0
+        got = deformers.pose(rig, rig.animations[0], [0.0, 0.5, 1.0], m)[0]
+        assert np.allclose(got, pos)
+    with pytest.raises(Skin2GltfError, match="--method: 'lbx' is not one of lbs, dqs, cor"):
+        deformers.deform("lbx", rig, s)
+    with pytest.raises(Skin2GltfError, match="skinning matrices"):
+        deformers.dqs(np.zeros((1, 3)), [[0]], [[1.0]], np.eye(4))
+
+
+# --------------------------------------------------------------------------- targets
+
+
+@pytest.fixture(scope="module")
+def bend():
+    rig = cylinder(radius=0.5, length=4.0, caps=True, weights="linear", angles_deg=(0, 90))
+    return {m: quality_report(rig, rig.animations[0], [1.0], m)["worst"]
+            for m in deformers.METHODS}
+
+
+@pytest.fixture(scope="module")
+def twist():
+    rig = cylinder(radius=0.5, length=4.0, caps=True, weights="linear", angles_deg=(0, 180),
+                   pose="twist")
+    return {m: quality_report(rig, rig.animations[0], [1.0], m)["worst"]
+            for m in deformers.METHODS}
+
+
+def test_lbs_baseline_at_the_90_degree_bend(bend):
+    assert bend["lbs"]["volume_ratio_min"] == pytest.approx(0.83, abs=0.01)
+    assert bend["lbs"]["ring_ratio_min"] == pytest.approx(0.86, abs=0.01)
+
+
+def test_cor_targets_at_the_90_degree_bend(bend):
+    w = bend["cor"]
+    assert 0.98 <= w["volume_ratio_min"] <= w["volume_ratio_max"] <= 1.02
+    assert w["ring_ratio_min"] >= 0.98
+    assert w["bulge_max"] <= 1.5
+    assert w["flipped_triangles"] == 0
+
+
+def test_dqs_bulges_at_the_90_degree_bend(bend):
+    assert bend["dqs"]["bulge_max"] == pytest.approx(1.67, abs=0.02)
+    assert bend["dqs"]["ring_ratio_min"] >= 0.98
+
+
+def test_twist_keeps_the_middle_ring(twist):
+    assert twist["lbs"]["ring_ratio_min"] == pytest.approx(0.0, abs=0.01)
+    assert twist["dqs"]["ring_ratio_min"] >= 0.95
+    assert twist["cor"]["ring_ratio_min"] >= 0.95
+
+
+def test_monster_cor_is_practical_and_sane():
+    rig = monster()
+    m = rig.meshes[0]
+    start = time.perf_counter()
+    c, ok = deformers.cor_centers(m.positions, m.faces, m.joints, m.weights)
+    assert time.perf_counter() - start < 60.0  # seconds on a laptop; generous for CI
+    influences = np.count_nonzero(m.weights > 0, axis=1)
+    assert not ok[influences == 1].any() and ok.sum() > 0.5 * (influences > 1).sum()
+    assert np.all(np.isfinite(c))
+    anim = rig.animations[0]
+    s = skinning.skinning_matrices(rig, skinning.world_matrices(rig.skeleton, anim, [0.3, 1.1]))
+    got = deformers.cor(m.positions, m.joints, m.weights, s, c, ok)
+    lbs = skinning.linear_blend(m.positions, m.joints, m.weights, s)
+    assert np.all(np.isfinite(got))
+    assert np.allclose(got[:, ~ok], lbs[:, ~ok], atol=1e-12)
+    assert np.max(np.linalg.norm(got - lbs, axis=-1)) < 0.1  # metres: a correction, not a jump
