@@ -110,8 +110,9 @@ def cli() -> None:
 @click.option("--segments", type=int, default=24, show_default=True, help="Points per ring.")
 @click.option("--rings", type=int, default=17, show_default=True, help="Rings along the axis.")
 @click.option("--caps/--no-caps", default=True, show_default=True, help="Close the ends.")
-@click.option("--weights", type=click.Choice(["linear", "rigid"]), default="linear",
-              show_default=True, help="rigid: z < L/2 to joint 0; linear: W1 = z/L.")
+@click.option("--weights", type=click.Choice(["linear", "rigid", "heat"]), default="linear",
+              show_default=True,
+              help="rigid: z < L/2 to joint 0; linear: W1 = z/L; heat: bone heat diffusion.")
 @click.option("--angles", callback=_floats(None), default="0,30,60,90", show_default=True,
               help="Turn of joint 1 at each key, degrees.")
 @click.option("--pose", type=click.Choice(["bend", "twist"]), default="bend", show_default=True,
@@ -200,6 +201,33 @@ def inspect(input: Path, as_json: bool, **course: Any) -> None:
 
     info = describe(_load(input, **course))
     click.echo(json.dumps(info, indent=2) if as_json else format_text(info))
+
+
+@cli.command()
+@click.argument("input", type=INPUT)
+@course_options
+@click.option("--method", type=click.Choice(["lbs", "dqs", "cor"]), default="lbs",
+              show_default=True, help="Deformer: linear blend, dual quaternion, or CoR.")
+@click.option("--fps", type=float, default=30.0, show_default=True, help="Samples per second.")
+@click.option("--clip", default=None, help="Clip name [default: the first].")
+@click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+@_friendly
+def quality(input: Path, method: str, fps: float, clip: str | None, as_json: bool,
+            **course: Any) -> None:
+    """Measure how well a deformer keeps the shape: volume, edges, flips, pinching, bulging.
+
+    Example: skin2gltf quality out/cylinder.glb --method cor --json
+    """
+    from .io.cor_cache import DiskCache
+    from .quality import quality_report
+    from .report import format_quality
+    from .skinning import clip_times
+
+    rig = _load(input, **course)
+    animation = rig.animation(clip)
+    report = quality_report(rig, animation, clip_times(animation, fps), method=method,
+                            cache=DiskCache())
+    click.echo(json.dumps(report, indent=2) if as_json else format_quality(report))
 
 
 @cli.command()

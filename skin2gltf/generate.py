@@ -15,7 +15,7 @@ from .playback import clip_from_keys
 from .rig import Mesh, Rig, Skeleton, Skin, reoriented
 from .skinning import bind_inverses
 
-WEIGHT_KINDS = ("linear", "rigid")
+WEIGHT_KINDS = ("linear", "rigid", "heat")
 POSES = {"bend": (1.0, 0.0, 0.0), "twist": (0.0, 0.0, 1.0)}  # joint 1's axis, authored Z-up
 
 
@@ -63,7 +63,7 @@ def _parse_weights(kind: str, z: np.ndarray, length: float) -> tuple[np.ndarray,
         return np.column_stack([j1.astype(np.int64), np.zeros_like(z, dtype=np.int64)]), (
             np.column_stack([np.ones_like(z), np.zeros_like(z)])
         )
-    if kind == "linear":
+    if kind in ("linear", "heat"):  # heat weights replace these once the rig is built
         w1 = np.clip(z / length, 0.0, 1.0)
         return np.tile([0, 1], (z.size, 1)), np.column_stack([1.0 - w1, w1])
     raise Skin2GltfError(f"--weights: {kind!r} is not one of {', '.join(WEIGHT_KINDS)}")
@@ -87,8 +87,9 @@ def cylinder(
     Authored Z-up: joint 0 at the origin, joint 1 at (0, 0, L/2) local to joint 0, joint 2 at
     (0, 0, L/2) local to joint 1. The clip turns joint 1 through ``angles_deg``: about x for
     ``pose='bend'``, about the bone's own axis (z) for ``pose='twist'``.
-    Weights ``rigid`` (z < L/2 to joint 0, else joint 1) or ``linear`` (W0 = 1 - z/L,
-    W1 = z/L). The whole rig is then turned so that +z becomes +y.
+    Weights ``rigid`` (z < L/2 to joint 0, else joint 1), ``linear`` (W0 = 1 - z/L,
+    W1 = z/L) or ``heat`` (bone heat diffusion, :mod:`skin2gltf.heat`). The whole rig is
+    then turned so that +z becomes +y.
     """
     for label, value in (("--radius", radius), ("--length", length)):
         if not np.isfinite(value) or value <= 0:
@@ -125,5 +126,9 @@ def cylinder(
         playback=playback,
         interpolation=interpolation,
     )
-    rig = Rig("cylinder", skeleton, skin, [mesh], [clip])
-    return reoriented(rig, transforms.y_up_from_z_up())
+    rig = reoriented(Rig("cylinder", skeleton, skin, [mesh], [clip]), transforms.y_up_from_z_up())
+    if weights == "heat":
+        from .heat import rig_heat_weights
+
+        rig = rig_heat_weights(rig)
+    return rig

@@ -67,3 +67,26 @@ def format_text(info: dict[str, Any]) -> str:
     for p in info["problems"]:
         lines.append(f"  {p}")
     return "\n".join(lines)
+
+
+def format_quality(report: dict[str, Any]) -> str:
+    """A quality report (see :func:`skin2gltf.quality.quality_report`) as a text table."""
+
+    def f(x: Any, spec: str = ".3f") -> str:
+        return "n/a" if x is None else format(x, spec)
+
+    cols = ["time", "volume_ratio", "edge_ratio_min", "edge_ratio_max", "edges_outside_share",
+            "flipped_triangles", "ring_ratio", "bulge"]
+    heads = ["t (s)", "V/V0", "edge min", "edge max", "outside", "flipped", "ring/r", "bulge/r"]
+    lines = [f"method {report['method']}", "  ".join(f"{h:>9}" for h in heads)]
+    for fr in report["frames"]:
+        lines.append("  ".join(f"{f(fr[c], 'd' if c == 'flipped_triangles' else '.3f'):>9}"
+                               for c in cols))
+    w = report["worst"]
+    lines.append(
+        f"worst: V/V0 {f(w['volume_ratio_min'])}..{f(w['volume_ratio_max'])}, edges "
+        f"{f(w['edge_ratio_min'])}..{f(w['edge_ratio_max'])} ({f(w['edges_outside_share'])} "
+        f"outside [0.9, 1.1]), {w['flipped_triangles']} flipped, ring {f(w['ring_ratio_min'])} r,"
+        f" bulge {f(w['bulge_max'])} r"
+    )
+    return "\n".join(lines)

@@ -14,3 +14,9 @@ def samples() -> list[Path]:
     files = sorted(SAMPLES.glob("*.gltf"))
     assert files, f"no sample glTF files in {SAMPLES}"
     return files
+
+
+@pytest.fixture(autouse=True)
+def private_cache(tmp_path_factory, monkeypatch):
+    """Keep the CoR centre cache of every test out of the user's home."""
+    monkeypatch.setenv("SKIN2GLTF_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "cache"))

@@ -535,9 +535,9 @@ def test_course_rig_errors(tmp_path: Path) -> None:
         read_course_rig(lone)
     assert str(info.value).startswith(f"{tmp_path / 'lone.skeleton'}: cannot read: no such file")
     put(tmp_path, "lone.skeleton", "-1 0 0 0 0 0 0 1\n")
-    with pytest.raises(Skin2GltfError) as info:
-        read_course_rig(lone)
-    assert str(info.value) == f"{lone}: no sk lines: the mesh has no skinning weights"
+    bare = read_course_rig(lone)  # no sk lines: no weights yet, said in the notes
+    assert bare.meshes[0].weights.shape == (3, 0)
+    assert f"{lone}: no sk lines: the mesh has no skinning weights" in bare.notes
     # sk joints are checked against the skeleton's joint count.
     put(tmp_path, "lone.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nsk 0 1\nsk 0 1\nsk 1 1\nf 1 2 3\n")
     with pytest.raises(Skin2GltfError) as info:
@@ -561,3 +561,25 @@ def test_write_course_rig_is_all_or_nothing(tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.obj", "x.skeleton"]
     assert paths == [tmp_path / "x.obj", tmp_path / "x.skeleton"]
     assert quat.IDENTITY.tolist() == read_skeleton(tmp_path / "x.skeleton").rotations[0].tolist()
+
+
+def test_obj_without_sk_lines_gets_heat_weights(tmp_path: Path) -> None:
+    from skin2gltf.generate import cylinder
+    from skin2gltf.io.load import load_rig
+
+    rig = cylinder(segments=8, rings=9)
+    mesh = rig.meshes[0]
+    lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in mesh.positions.tolist()]
+    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in mesh.faces.tolist()]
+    obj = put(tmp_path, "tube.obj", "\n".join(lines) + "\n")
+    from skin2gltf.io.skeleton import write_skeleton
+
+    write_skeleton(tmp_path / "tube.skeleton", rig.skeleton)
+    loaded = load_rig(obj)
+    w = loaded.meshes[0].weights
+    assert w.shape[1] >= 1 and np.all(w >= 0) and np.allclose(w.sum(axis=1), 1)
+    base = loaded.meshes[0].positions[:, 1] < 0.1
+    top = loaded.meshes[0].positions[:, 1] > 3.9
+    j = loaded.meshes[0].joints
+    # The base follows joint 0's bone, the tip joint 1's (the bone from joint 1 to joint 2).
+    assert np.all(j[base, 0] == 0) and np.all(j[top, 0] == 1)

@@ -82,3 +82,19 @@ def test_twist_pose_turns_about_the_bone_axis():
     assert np.allclose(p[~upper], rest[~upper])
     with pytest.raises(Skin2GltfError, match="--pose"):
         cylinder(pose="wave")
+
+
+def test_heat_weights_cylinder_is_smooth_and_blends_at_the_joint():
+    rig = cylinder(weights="heat", caps=False)
+    m = rig.meshes[0]
+    assert np.all(m.weights >= 0) and np.allclose(m.weights.sum(axis=1), 1)
+    y = m.positions[:, 1]
+    w1 = np.where(m.joints == 1, m.weights, 0).sum(axis=1)
+    rings = np.unique(np.round(y, 9))
+    per_ring = np.array([w1[np.isclose(y, r)].mean() for r in rings])
+    spread = max(np.ptp(w1[np.isclose(y, r)]) for r in rings)
+    assert spread < 1e-6  # the same on every point of a ring: axis-symmetric
+    assert np.all(np.diff(per_ring) >= -1e-9)  # joint 1's weight grows along the axis
+    assert per_ring[0] < 0.05 and per_ring[-1] > 0.95
+    mid = per_ring[np.argmin(np.abs(rings - 2.0))]
+    assert 0.2 < mid < 0.8  # blended at the joint, not a rigid cut

@@ -91,8 +91,13 @@ def read_course_rig(
     skeleton = read_skeleton(skeleton_file)
     n = len(skeleton)
     data = parse_obj(obj_text, obj_name, joint_count=n)
+    notes = list(data.notes)
     if data.weights is None or data.joints is None:
-        raise Skin2GltfError(f"{obj_name}: no sk lines: the mesh has no skinning weights")
+        # No weights: the mesh comes back with zero influence columns, for the caller to
+        # compute (io.load applies bone-heat weights).
+        data.joints = np.zeros((data.positions.shape[0], 0), dtype=np.int64)
+        data.weights = np.zeros((data.positions.shape[0], 0))
+        notes.append(f"{obj_name}: no sk lines: the mesh has no skinning weights")
     skin = Skin(np.arange(n), bind_inverses(skeleton), name=f"{obj.stem}_skin")
     mesh = Mesh(
         obj.stem,
@@ -118,7 +123,7 @@ def read_course_rig(
                 root_motion=root_motion,
             )
         )
-    rig = Rig(name or obj.stem, skeleton, skin, [mesh], animations, notes=list(data.notes))
+    rig = Rig(name or obj.stem, skeleton, skin, [mesh], animations, notes=notes)
     if up == "z":
         rig = reoriented(rig, transforms.y_up_from_z_up())
     return rig

@@ -15,7 +15,8 @@ def load_rig(path: str | Path, **course_options: object) -> Rig:
 
     ``course_options`` are passed to :func:`skin2gltf.io.course.read_course_rig` (sidecar
     paths, up axis, seconds per key, playback, interpolation, root motion); options left at
-    None are not passed. They do not apply to glTF input, which has its own clips.
+    None are not passed; they do not apply to glTF input, which has its own clips. An OBJ
+    without ``sk`` lines gets bone-heat weights.
     """
     original = path
     path = Path(path)
@@ -34,6 +35,11 @@ def load_rig(path: str | Path, **course_options: object) -> Rig:
         for key in ("skeleton", "animations"):
             if key in given:
                 given[f"{key}_path"] = given.pop(key)
-        return read_course_rig(original, **given)  # type: ignore[arg-type]
+        rig = read_course_rig(original, **given)  # type: ignore[arg-type]
+        if any(m.weights.shape[1] == 0 for m in rig.meshes):
+            from ..heat import rig_heat_weights
+
+            rig = rig_heat_weights(rig)
+        return rig
     raise Skin2GltfError(f"{path}: unknown input type {ext or '(none)'}; expected "
                          f"{', '.join(RIG_SUFFIXES)}")

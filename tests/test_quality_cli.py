@@ -1,0 +1,81 @@
+"""`skin2gltf quality --json`: the issue's targets on the capped cylinder, r=0.5, L=4."""
+
+import json
+
+import pytest
+from click.testing import CliRunner
+
+from skin2gltf.cli import cli
+
+
+def quality(path, method, fps="1"):
+    r = CliRunner().invoke(cli, ["quality", str(path), "--method", method, "--fps", fps,
+                                 "--json"])
+    assert r.exit_code == 0, r.output
+    return json.loads(r.stdout)
+
+
+@pytest.fixture(scope="module")
+def rigs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("q")
+    bend, twist = d / "bend.glb", d / "twist.glb"
+    run = CliRunner().invoke
+    assert run(cli, ["cylinder", "-o", str(bend), "--weights", "linear"]).exit_code == 0
+    assert run(cli, ["cylinder", "-o", str(twist), "--pose", "twist", "--angles", "0,180",
+                     "--playback", "once"]).exit_code == 0
+    return bend, twist
+
+
+def at(report, t):
+    return next(f for f in report["frames"] if abs(f["time"] - t) < 1e-9)
+
+
+def test_lbs_baseline_at_the_90_degree_bend(rigs):
+    r = quality(rigs[0], "lbs")
+    assert r["method"] == "lbs"
+    f = at(r, 3.0)
+    assert f["volume_ratio"] == pytest.approx(0.83, abs=0.02)
+    assert f["ring_ratio"] == pytest.approx(0.86, abs=0.02)
+    assert at(r, 0.0)["volume_ratio"] == pytest.approx(1.0, abs=1e-9)
+    assert set(r["worst"]) == {"volume_ratio_min", "volume_ratio_max", "edge_ratio_min",
+                               "edge_ratio_max", "edges_outside_share", "flipped_triangles",
+                               "ring_ratio_min", "bulge_max"}
+
+
+def test_cor_keeps_volume_and_ring_and_bulges_less_than_dqs(rigs):
+    cor, dqs = quality(rigs[0], "cor"), quality(rigs[0], "dqs")
+    f = at(cor, 3.0)
+    assert 0.98 <= f["volume_ratio"] <= 1.02
+    assert f["ring_ratio"] >= 0.98
+    assert f["bulge"] <= 1.5
+    assert cor["worst"]["bulge_max"] <= 1.5
+    assert at(dqs, 3.0)["bulge"] == pytest.approx(1.67, abs=0.03)
+
+
+def test_twist_dqs_and_cor_keep_the_ring_lbs_collapses_it(rigs):
+    lbs = at(quality(rigs[1], "lbs"), 1.0)
+    assert lbs["ring_ratio"] < 0.05  # the candy wrapper
+    for method in ("dqs", "cor"):
+        assert at(quality(rigs[1], method), 1.0)["ring_ratio"] >= 0.95, method
+
+
+def test_open_mesh_volume_is_not_applicable(tmp_path):
+    p = tmp_path / "open.glb"
+    assert CliRunner().invoke(cli, ["cylinder", "-o", str(p), "--no-caps"]).exit_code == 0
+    r = quality(p, "lbs")
+    assert r["worst"]["volume_ratio_min"] is None and all(
+        f["volume_ratio"] is None for f in r["frames"]
+    )
+    assert r["worst"]["ring_ratio_min"] is not None
+
+
+def test_monster_has_no_cylinder_metrics_and_text_output(tmp_path):
+    from conftest import ROOT
+
+    r = CliRunner().invoke(cli, ["quality", str(ROOT / "fixtures" / "monster.obj"), "--fps",
+                                 "2", "--seconds-per-key", "0.25"])
+    assert r.exit_code == 0, r.output
+    assert "method lbs" in r.stdout and "ring n/a" in r.stdout and "bulge n/a" in r.stdout
+    rows = [ln.split() for ln in r.stdout.splitlines()[2:-1]]
+    assert len(rows) == 7  # 0 .. 3 s at 2 fps
+    assert all(0.5 < float(row[1]) < 1.5 for row in rows)  # the monster's body is closed
