@@ -279,15 +279,19 @@ def _pair(label: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
               help="A contact sheet of COLSxROWS evenly spaced frames in one PNG.")
 @click.option("--camera", type=click.Choice(["front", "side", "top", "three-quarter"]),
               default="three-quarter", show_default=True, help="Where the camera looks from.")
+@click.option("--method", "methods", default="lbs", show_default=True, metavar="M[,M...]",
+              help="Deformers lbs, dqs, cor; several are shown side by side.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @_friendly
 def preview(input: Path, output: Path, mode: str, time_: float, fps: float, clip: str | None,
             start: float | None, end: float | None, size: tuple[int, int],
-            sheet: tuple[int, int] | None, camera: str, quiet: bool, **course: Any) -> None:
+            sheet: tuple[int, int] | None, camera: str, methods: str, quiet: bool,
+            **course: Any) -> None:
     """Render a rig headless (OSMesa): a still, a contact sheet, or a clip.
 
     Example: skin2gltf preview out/cylinder.glb -o out/bend.png --sheet 4x1 --end 3
     """
+    from .io.cor_cache import DiskCache
     from .preview import make_preview
 
     rig = _load(input, **course)
@@ -299,7 +303,9 @@ def preview(input: Path, output: Path, mode: str, time_: float, fps: float, clip
             bar.update(done - bar.pos)
 
         make_preview(rig, output, mode=mode, clip=clip, time=time_, fps=fps, size=size,
-                     sheet=sheet, camera=camera, start=start, end=end, progress=progress)
+                     sheet=sheet, camera=camera, start=start, end=end,
+                     methods=[m.strip() for m in methods.split(",")], cache=DiskCache(),
+                     progress=progress)
     _report([output])
 
 

@@ -6,14 +6,16 @@ This module joins the rig model to :mod:`skin2gltf.render` (which knows only arr
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, MutableMapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from . import deformers
 from .errors import Skin2GltfError
 from .rig import Animation, Rig
-from .skinning import pose, sample_times, weight_colors, world_matrices
+from .skinning import sample_times, weight_colors, world_matrices
 
 STILL, SHEET, MOVIE = "still", "sheet", "movie"
 FRAMING_SAMPLES = 48  # poses sampled over the clip to frame the camera for stills
@@ -67,9 +69,12 @@ def preview_times(
     return times, np.arange(times.size)
 
 
-def scene_arrays(rig: Rig, animation: Animation | None, times: np.ndarray) -> dict:
+def scene_arrays(
+    rig: Rig, animation: Animation | None, times: np.ndarray, method: str = "lbs",
+    cache: MutableMapping[str, Any] | None = None,
+) -> dict:
     """Posed arrays of all meshes merged: faces, positions (F, V, 3), colours, joints."""
-    posed = pose(rig, animation, times)
+    posed = deformers.pose(rig, animation, times, method, cache=cache)
     offsets = np.cumsum([0] + [m.positions.shape[0] for m in rig.meshes])
     faces = np.concatenate([m.faces + o for m, o in zip(rig.meshes, offsets, strict=False)])
     colors = np.concatenate([weight_colors(m.joints, m.weights) for m in rig.meshes])
@@ -97,9 +102,15 @@ def make_preview(
     camera: str = "three-quarter",
     start: float | None = None,
     end: float | None = None,
+    methods: Sequence[str] = ("lbs",),
+    cache: MutableMapping[str, Any] | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> int:
-    """Render a preview of ``rig`` into ``output`` (.png, .gif or .mp4); returns frame count."""
+    """Render a preview of ``rig`` into ``output`` (.png, .gif or .mp4); returns frame count.
+
+    With several ``methods`` (deformers), each frame shows them side by side, left to right,
+    through one shared camera, each labelled with its name.
+    """
     from . import render
     from .io.images import write_animation, write_image
 
@@ -107,10 +118,26 @@ def make_preview(
     animation = rig.animation(clip)
     times, shown = preview_times(animation, kind, time=time, fps=fps, sheet=sheet,
                                  start=start, end=end)
-    scene = render.PreviewScene(**scene_arrays(rig, animation, times))
+    for m in methods:
+        deformers.check_method(m)
+    arrays = [scene_arrays(rig, animation, times, m, cache) for m in methods]
+    corners = np.concatenate([[a["positions"].min(axis=(0, 1)), a["positions"].max(axis=(0, 1))]
+                              for a in arrays])
+    total = len(methods) * len(shown)
     try:
-        frames = render.render_frames(scene, mode=mode, size=size, camera=camera,
-                                      frame_indices=[int(i) for i in shown], progress=progress)
+        per_method = []
+        for k, (m, a) in enumerate(zip(methods, arrays, strict=True)):
+            scene = render.PreviewScene(**a, frame_also=corners,
+                                        label=m if len(methods) > 1 else "")
+
+            def step(done: int, _n: int, k: int = k) -> None:
+                if progress is not None:
+                    progress(k * len(shown) + done, total)
+
+            per_method.append(render.render_frames(
+                scene, mode=mode, size=size, camera=camera,
+                frame_indices=[int(i) for i in shown], progress=step))
+        frames = [np.concatenate(row, axis=1) for row in zip(*per_method, strict=True)]
     except render.RendererUnavailable as e:
         raise Skin2GltfError(f"preview: the renderer cannot start: {e}") from None
     except ValueError as e:

@@ -91,6 +91,11 @@ class PreviewScene:
         ``(F, J, 3)`` joint world positions per frame, for the ``'skeleton'`` mode.
     parents : numpy.ndarray or None
         ``(J,)`` parent index of each joint, ``-1`` for roots.
+    frame_also : numpy.ndarray or None
+        ``(N, 3)`` extra points the camera must frame, so that several scenes rendered side
+        by side (e.g. one per deformer) share one camera.
+    label : str
+        Text added after the time stamp (e.g. the deformer's name).
 
     Raises
     ------
@@ -106,6 +111,8 @@ class PreviewScene:
     colors: np.ndarray | None = None
     joints: np.ndarray | None = None
     parents: np.ndarray | None = None
+    frame_also: np.ndarray | None = None
+    label: str = ""
 
     def __post_init__(self) -> None:
         positions = np.asarray(self.positions, dtype=np.float64)
@@ -219,6 +226,8 @@ def _rig_points(scene: PreviewScene) -> np.ndarray:
     pts = scene.positions.reshape(-1, 3)
     if scene.joints is not None and scene.joints.size:
         pts = np.concatenate([pts, scene.joints.reshape(-1, 3)])
+    if scene.frame_also is not None:
+        pts = np.concatenate([pts, np.asarray(scene.frame_also, dtype=np.float64).reshape(-1, 3)])
     return pts
 
 
@@ -820,7 +829,8 @@ def render_frames(
             color, _depth = renderer.render(pscene, flags=flags)
             image = _downsample(np.asarray(color), ss)
             if stamp:
-                image = _stamp(image, _format_time(float(scene.times[fi])))
+                text = _format_time(float(scene.times[fi]))
+                image = _stamp(image, f"{text}   {scene.label}" if scene.label else text)
             out.append(image)
             if progress is not None:
                 progress(done, len(indices))

@@ -100,3 +100,30 @@ def test_missing_input(tmp_path):
     r = run("preview", tmp_path / "none.glb", "-o", tmp_path / "x.png")
     assert r.exit_code == 2 and "none.glb" in r.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_methods_side_by_side_share_one_camera(tmp_path):
+    twist = tmp_path / "twist.glb"
+    assert run("cylinder", "-o", twist, "--pose", "twist", "--angles", "0,180",
+               "--playback", "once").exit_code == 0
+    out = tmp_path / "m.png"
+    r = run("preview", twist, "-o", out, "--method", "lbs,dqs,cor", "--time", "1",
+            "--size", "160x160")
+    assert r.exit_code == 0, r.output
+    img = iio.imread(out)
+    assert img.shape == (160, 480, 3)
+    lbs, dqs, cor = (img[:, 160 * k : 160 * (k + 1)] for k in range(3))
+    # LBS collapses the middle of the twisted cylinder (the candy wrapper); DQS and CoR keep
+    # it round, so their silhouettes are wider at mid-height, and they agree with each other.
+    def width_at_mid(cell):
+        m = mesh_mask(cell) | (np.abs(cell.astype(int) - BACKGROUND).sum(-1) > 60)
+        rows = np.flatnonzero(m.any(axis=1))
+        mid = (rows.min() + rows.max()) // 2
+        cols = np.flatnonzero(m[mid])
+        return cols.max() - cols.min() + 1 if cols.size else 0
+
+    assert width_at_mid(lbs) < 0.5 * width_at_mid(dqs)
+    assert abs(width_at_mid(dqs) - width_at_mid(cor)) <= 2
+    bad = run("preview", twist, "-o", tmp_path / "x.png", "--method", "lbs,magic")
+    assert bad.exit_code == 2 and "magic" in bad.stderr
+    assert not (tmp_path / "x.png").exists()
