@@ -12,7 +12,7 @@ DEBIAN_PACKAGES := libosmesa6
 PYRENDER := pyrender==0.1.45
 SOURCES := $(shell find skin2gltf -name '*.py' 2>/dev/null)
 
-.PHONY: all setup demo docs test lint bench batch fixtures clean
+.PHONY: all setup demo docs test lint bench bench-memory batch fixtures clean
 all: demo
 
 $(PY_STAMP): pyproject.toml
@@ -122,6 +122,10 @@ test: setup lint
 
 bench: $(PY_STAMP)
 	$(BIN)/python bench/bench_bake.py
+
+# The bounded-memory check: a 1,000,000-vertex, 1,000-frame .pc2 bake (needs ~12 GB of disk).
+bench-memory: $(PY_STAMP)
+	$(BIN)/python bench/bench_bake.py --memory
 
 fixtures: $(PY_STAMP)
 	$(SK) monster -o fixtures

@@ -171,20 +171,25 @@ def convert(input: Path, output: Path, max_influences: str, color_weights: bool,
 @click.option("--start", type=float, default=None, help="First time, seconds [default: 0].")
 @click.option("--end", type=float, default=None, help="Last time, seconds [default: clip end].")
 @click.option("--normals", is_flag=True, help="Also bake per-frame normals.")
+@click.option("--method", type=click.Choice(["lbs", "dqs", "cor"]), default="lbs",
+              show_default=True, help="Deformer: linear blend, dual quaternion, or CoR.")
+@click.option("--embed", is_flag=True, help="For .gltf output: buffer inside as a data URI.")
 @_friendly
 def bake(input: Path, output: Path, fps: float, clip: str | None, start: float | None,
-         end: float | None, normals: bool, **course: Any) -> None:
+         end: float | None, normals: bool, method: str, embed: bool, **course: Any) -> None:
     """Bake every vertex at every sampled frame into a vertex cache.
 
     Example: skin2gltf bake out/cylinder.glb -o out/cylinder.npz --fps 30
     """
     from .io.caches import bake_cache
+    from .io.cor_cache import DiskCache
     from .skinning import clip_times
 
     rig = _load(input, **course)
     animation = rig.animation(clip)
     times = clip_times(animation, fps, start, end)
-    _report(bake_cache(rig, animation, times, output, normals=normals, fps=fps))
+    _report(bake_cache(rig, animation, times, output, normals=normals, fps=fps, method=method,
+                       embed=embed, cache=DiskCache()))
 
 
 @cli.command()

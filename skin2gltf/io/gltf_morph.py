@@ -1,0 +1,416 @@
+"""Vertex-animation glTF: a baked cache as morph targets, for viewers that do not skin.
+
+The file holds one mesh at the scene root (no skin, no skeleton) with one primitive per rig mesh:
+the rest positions, and one morph target per sampled frame whose POSITION (and, with normals,
+NORMAL) is the difference between that frame and the rest mesh. One animation with a single STEP
+``weights`` channel shows one target at a time: at key ``f`` (time ``times[f]``) the weights are
+one-hot ``f``. The mesh's default weights show frame 0, so a viewer that does not play animations
+shows the first frame.
+
+Targets are streamed: the caller passes a function that yields the frames chunk by chunk, so the
+cache never has to fit in memory. ``.gltf`` with a ``.bin`` beside it is written in one pass (the
+``.bin`` first, then the JSON with the targets' min/max); ``.glb`` and ``--embed`` need the
+min/max before the data, so they read the chunks twice.
+"""
+
+from __future__ import annotations
+
+import base64
+import struct
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import BinaryIO
+
+import numpy as np
+import pygltflib as g
+from numpy.typing import ArrayLike
+
+from ..errors import Skin2GltfError
+from ..geometry import vertex_normals
+from ..rig import Mesh, Rig
+from .files import write_many_atomic
+from .gltf_write import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, GENERATOR, _Blob, _json_bytes
+
+#: Most frames (morph targets) one file may hold. Every target is a full copy of the mesh, every
+#: key of the weights channel lists every target (F * F floats), and three.js keeps all targets
+#: in one texture array whose layer count WebGL 2 only guarantees up to 256 (desktop GPUs
+#: commonly allow 2048).
+MAX_MORPH_FRAMES = 1024
+GLB_MAX_BYTES = 2**32 - 1
+
+#: One chunk of baked frames: (index of its first frame, positions (n, V, 3) float32,
+#: normals (n, V, 3) float32 or None). V counts the vertices of all rig meshes, in mesh order.
+Chunk = tuple[int, np.ndarray, "np.ndarray | None"]
+
+
+def write_morph_gltf(
+    rig: Rig,
+    times: ArrayLike,
+    positions: ArrayLike,
+    path: str | Path,
+    *,
+    normals: ArrayLike | None = None,
+    embed: bool = False,
+) -> list[Path]:
+    """Write baked frames already in memory as a morph-target glTF.
+
+    Parameters
+    ----------
+    rig : the rig whose meshes were baked (rest positions, faces, UVs come from it).
+    times : (F,) strictly increasing seconds of the frames.
+    positions : (F, V, 3) world-space (Y-up) positions; V is the vertex count of all of
+        ``rig.meshes`` concatenated in order.
+    path : ``.glb`` or ``.gltf`` (with a ``.bin`` beside it unless ``embed``).
+    normals : optional (F, V, 3) unit normals, stored as NORMAL target deltas.
+
+    Returns
+    -------
+    The paths written.
+    """
+    p = np.asarray(positions, dtype=np.float32)
+    n = None if normals is None else np.asarray(normals, dtype=np.float32)
+    if p.ndim != 3 or p.shape[2] != 3 or (n is not None and n.shape != p.shape):
+        raise Skin2GltfError(f"{path}: positions must be (frames, vertices, 3), not {p.shape}")
+    return write_morph_chunks(
+        rig, times, lambda: [(0, p, n)], path, with_normals=n is not None, embed=embed
+    )
+
+
+class _Targets:
+    """The streamed part of the buffer: every frame's target deltas, frame after frame."""
+
+    def __init__(self, rig: Rig, frames: int, with_normals: bool) -> None:
+        # One primitive per rig mesh that has vertices (glTF accessors cannot be empty).
+        self.meshes: list[Mesh] = []
+        self.slices: list[slice] = []
+        start = 0
+        for m in rig.meshes:
+            if m.positions.shape[0]:
+                self.meshes.append(m)
+                self.slices.append(slice(start, start + m.positions.shape[0]))
+            start += m.positions.shape[0]
+        self.vertex_count = start
+        self.frames = frames
+        self.with_normals = with_normals
+        self.rest = np.concatenate([m.positions for m in rig.meshes]).astype("<f4")
+        self.rest_normals = np.concatenate([_unit_normals(m) for m in rig.meshes]).astype("<f4")
+        attrs = 2 if with_normals else 1
+        self.nbytes = frames * self.vertex_count * 12 * attrs
+        # min/max of every frame's POSITION delta, per primitive: (F, P, 2, 3)
+        self.minmax = np.zeros((frames, len(self.slices), 2, 3), dtype="<f4")
+        self.seen = np.zeros(frames, dtype=bool)
+
+    def stream(self, chunks: Iterable[Chunk], write: Callable[[bytes], object] | None) -> None:
+        """Check the chunks, record min/max, and pass every delta's bytes to ``write``."""
+        for first, pos, nrm in chunks:
+            pos = np.asarray(pos)
+            if pos.ndim != 3 or pos.shape[1:] != (self.vertex_count, 3):
+                raise Skin2GltfError(
+                    f"morph glTF: frames of shape {pos.shape[1:]}, not ({self.vertex_count}, 3)"
+                )
+            if self.with_normals and nrm is None:
+                raise Skin2GltfError("morph glTF: normals were asked for but not baked")
+            for i in range(pos.shape[0]):
+                f = first + i
+                if not 0 <= f < self.frames or self.seen[f]:
+                    raise Skin2GltfError(f"morph glTF: frame {f} is out of order")
+                self.seen[f] = True
+                delta = pos[i].astype("<f4", copy=False) - self.rest
+                ndelta = None
+                if self.with_normals:
+                    ndelta = nrm[i].astype("<f4", copy=False) - self.rest_normals
+                for p, s in enumerate(self.slices):
+                    d = delta[s]
+                    self.minmax[f, p, 0] = d.min(axis=0)
+                    self.minmax[f, p, 1] = d.max(axis=0)
+                    if write is not None:
+                        write(memoryview(np.ascontiguousarray(d)).cast("B"))
+                        if ndelta is not None:
+                            write(memoryview(np.ascontiguousarray(ndelta[s])).cast("B"))
+        if not self.seen.all():
+            missing = int(np.flatnonzero(~self.seen)[0])
+            raise Skin2GltfError(f"morph glTF: frame {missing} was never baked")
+        self.seen[:] = False
+
+    def add_to(self, doc: g.GLTF2, offset: int) -> list[list[dict[str, int]]]:
+        """Buffer views and accessors of the targets, starting at ``offset`` in buffer 0.
+
+        Returns the ``targets`` list of every primitive.
+        """
+        per_prim: list[list[dict[str, int]]] = [[] for _ in self.slices]
+        for f in range(self.frames):
+            for p, s in enumerate(self.slices):
+                count = s.stop - s.start
+                target = {}
+                names = ("POSITION", "NORMAL") if self.with_normals else ("POSITION",)
+                for name in names:
+                    doc.bufferViews.append(
+                        g.BufferView(
+                            buffer=0, byteOffset=offset, byteLength=count * 12, target=ARRAY_BUFFER
+                        )
+                    )
+                    offset += count * 12
+                    acc = g.Accessor(
+                        bufferView=len(doc.bufferViews) - 1,
+                        componentType=g.FLOAT,
+                        count=count,
+                        type="VEC3",
+                    )
+                    if name == "POSITION":
+                        acc.min = self.minmax[f, p, 0].tolist()
+                        acc.max = self.minmax[f, p, 1].tolist()
+                    doc.accessors.append(acc)
+                    target[name] = len(doc.accessors) - 1
+                per_prim[p].append(target)
+        return per_prim
+
+
+def _unit_normals(mesh: Mesh) -> np.ndarray:
+    n = mesh.normals if mesh.normals is not None else vertex_normals(mesh.positions, mesh.faces)
+    n = np.asarray(n, dtype=np.float64)
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    # A vertex without faces has no normal; any unit vector keeps the validator quiet.
+    return np.where(length > 0.0, n / np.where(length > 0.0, length, 1.0), [[0.0, 1.0, 0.0]])
+
+
+def _check_times(times: ArrayLike, path: Path) -> np.ndarray:
+    t = np.asarray(times, dtype=np.float64).reshape(-1)
+    if t.size == 0:
+        raise Skin2GltfError(f"{path}: no frames to write")
+    if t.size > MAX_MORPH_FRAMES:
+        raise Skin2GltfError(
+            f"{path}: {t.size} frames is more than the {MAX_MORPH_FRAMES} morph targets a "
+            "vertex-animation glTF may hold; lower --fps or shorten --start/--end"
+        )
+    t32 = t.astype("<f4")
+    if not np.all(np.isfinite(t)) or (t.size > 1 and np.any(np.diff(t32) <= 0)):
+        raise Skin2GltfError(f"{path}: frame times are not strictly increasing in float32")
+    return t
+
+
+def _document(rig: Rig, times: np.ndarray, targets: _Targets) -> tuple[g.GLTF2, bytes]:
+    """The whole document (buffer 0 without its uri) and the leading, in-memory part of its
+    buffer; the streamed targets follow that part."""
+    doc = g.GLTF2(asset=g.Asset(version="2.0", generator=GENERATOR))
+    blob = _Blob(doc)
+    frames = times.shape[0]
+    primitives = []
+    for mesh, s in zip(targets.meshes, targets.slices, strict=True):
+        attrs = g.Attributes()
+        attrs.POSITION = blob.accessor(targets.rest[s], target=ARRAY_BUFFER, minmax=True)
+        attrs.NORMAL = blob.accessor(targets.rest_normals[s], target=ARRAY_BUFFER)
+        if mesh.uvs is not None:
+            attrs.TEXCOORD_0 = blob.accessor(mesh.uvs.astype("<f4"), target=ARRAY_BUFFER)
+        prim = g.Primitive(attributes=attrs)
+        if mesh.faces.size:
+            index_type = "<u2" if mesh.positions.shape[0] < 65536 else "<u4"
+            prim.indices = blob.accessor(
+                mesh.faces.reshape(-1).astype(index_type), target=ELEMENT_ARRAY_BUFFER
+            )
+        primitives.append(prim)
+    weights_in = blob.times(times)
+    weights_out = blob.accessor(np.eye(frames, dtype="<f4").reshape(-1))
+    data = blob.data()
+    for prim, tlist in zip(primitives, targets.add_to(doc, len(data)), strict=True):
+        prim.targets = [g.Attributes(**t) for t in tlist]
+    first = [1.0] + [0.0] * (frames - 1)
+    doc.meshes.append(g.Mesh(name=rig.name, primitives=primitives, weights=first))
+    doc.nodes.append(g.Node(name=rig.name, mesh=0))
+    name = rig.name + "_baked"
+    doc.animations.append(
+        g.Animation(
+            name=name,
+            samplers=[
+                g.AnimationSampler(input=weights_in, output=weights_out, interpolation="STEP")
+            ],
+            channels=[
+                g.AnimationChannel(
+                    sampler=0, target=g.AnimationChannelTarget(node=0, path="weights")
+                )
+            ],
+        )
+    )
+    doc.scenes.append(g.Scene(name=rig.name, nodes=[0]))
+    doc.scene = 0
+    doc.buffers.append(g.Buffer(byteLength=len(data) + targets.nbytes))
+    return doc, data
+
+
+def write_morph_chunks(
+    rig: Rig,
+    times: ArrayLike,
+    chunks: Callable[[], Iterable[Chunk]],
+    path: str | Path,
+    *,
+    with_normals: bool = False,
+    embed: bool = False,
+) -> list[Path]:
+    """Write a morph-target glTF from frames produced chunk by chunk.
+
+    Parameters
+    ----------
+    rig, times, path, embed : as :func:`write_morph_gltf`.
+    chunks : called once or twice (see the module docstring); each call returns a fresh iterable
+        of :data:`Chunk` covering every frame exactly once, in any chunking. Arrays may be reused
+        between chunks.
+    with_normals : the chunks carry normals, to be stored as NORMAL target deltas.
+
+    Returns
+    -------
+    The paths written; nothing is left behind on failure.
+    """
+    path = Path(path)
+    ext = path.suffix.lower()
+    if ext not in (".glb", ".gltf"):
+        raise Skin2GltfError(f"{path}: a vertex-animation glTF must end in .glb or .gltf")
+    if embed and ext == ".glb":
+        raise Skin2GltfError(f"{path}: --embed applies to .gltf output only")
+    if not any(m.positions.shape[0] for m in rig.meshes):
+        raise Skin2GltfError(f"{path}: the rig has no mesh vertices to bake")
+    t = _check_times(times, path)
+    targets = _Targets(rig, t.shape[0], with_normals)
+
+    if ext == ".gltf" and not embed:
+        bin_path = path.with_suffix(".bin")
+        state: dict[str, bytes] = {}
+
+        def fill_bin(f: BinaryIO) -> None:
+            _, data = _document(rig, t, targets)  # the leading part needs no min/max
+            f.write(data)
+            targets.stream(chunks(), f.write)
+            doc, _ = _document(rig, t, targets)
+            doc.buffers[0].uri = bin_path.name
+            state["json"] = _json_bytes(doc)
+
+        write_many_atomic([(bin_path, fill_bin), (path, lambda f: f.write(state["json"]))])
+        return [path, bin_path]
+
+    targets.stream(chunks(), None)  # first pass: min/max only
+    doc, data = _document(rig, t, targets)
+    total = len(data) + targets.nbytes
+
+    if embed:
+        marker = "@@skin2gltf-buffer@@"
+        doc.buffers[0].uri = marker
+        head, tail = _json_bytes(doc).split(marker.encode("ascii"))
+
+        def fill_embedded(f: BinaryIO) -> None:
+            f.write(head + b"data:application/octet-stream;base64,")
+            enc = _Base64Writer(f)
+            enc.write(data)
+            targets.stream(chunks(), enc.write)
+            enc.close()
+            f.write(tail)
+
+        write_many_atomic([(path, fill_embedded)])
+        return [path]
+
+    js = _json_bytes(doc)
+    js += b" " * ((-len(js)) % 4)
+    length = 12 + 8 + len(js) + 8 + total
+    if length > GLB_MAX_BYTES:
+        raise Skin2GltfError(
+            f"{path}: {length} bytes is over the 4 GiB a .glb can hold; write .gltf instead"
+        )
+
+    def fill_glb(f: BinaryIO) -> None:
+        f.write(struct.pack("<4sII", b"glTF", 2, length))
+        f.write(struct.pack("<I4s", len(js), b"JSON"))
+        f.write(js)
+        f.write(struct.pack("<I4s", total, b"BIN\0"))
+        f.write(data)
+        targets.stream(chunks(), f.write)
+
+    write_many_atomic([(path, fill_glb)])
+    return [path]
+
+
+class _Base64Writer:
+    """Streams base64 of everything written to it; 3-byte groups never straddle two writes."""
+
+    def __init__(self, f: BinaryIO) -> None:
+        self.f = f
+        self.rest = b""
+
+    def write(self, data: bytes | memoryview) -> None:
+        buf = self.rest + bytes(data)
+        cut = len(buf) - len(buf) % 3
+        self.f.write(base64.b64encode(buf[:cut]))
+        self.rest = buf[cut:]
+
+    def close(self) -> None:
+        self.f.write(base64.b64encode(self.rest))
+        self.rest = b""
+
+
+def read_morph_gltf(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Read back a file written by :func:`write_morph_chunks`.
+
+    Returns times (F,) float64 (the weights channel's keys), positions (F, V, 3) float32 (rest
+    plus each frame's target, primitives concatenated in order) and normals (F, V, 3) float32
+    when the targets have NORMAL deltas, else None.
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as e:
+        raise Skin2GltfError(f"{path}: cannot read: {e.strerror or e}") from None
+    try:
+        doc, buffers = _load(path, raw)
+        anim = doc["animations"][0]
+        sampler = anim["samplers"][anim["channels"][0]["sampler"]]
+        times = _accessor(doc, buffers, sampler["input"]).astype(np.float64).reshape(-1)
+        node = doc["nodes"][anim["channels"][0]["target"]["node"]]
+        prims = doc["meshes"][node["mesh"]]["primitives"]
+        pos_parts, nrm_parts = [], []
+        for prim in prims:
+            targets = prim["targets"]
+            base = _accessor(doc, buffers, prim["attributes"]["POSITION"])
+            pos_parts.append(
+                np.stack([base + _accessor(doc, buffers, t["POSITION"]) for t in targets])
+            )
+            if all("NORMAL" in t for t in targets):
+                nbase = _accessor(doc, buffers, prim["attributes"]["NORMAL"])
+                nrm_parts.append(
+                    np.stack([nbase + _accessor(doc, buffers, t["NORMAL"]) for t in targets])
+                )
+    except (KeyError, IndexError, TypeError, ValueError) as e:
+        raise Skin2GltfError(f"{path}: not a skin2gltf vertex-animation glTF ({e})") from None
+    normals = np.concatenate(nrm_parts, axis=1) if len(nrm_parts) == len(prims) else None
+    return times, np.concatenate(pos_parts, axis=1), normals
+
+
+def _load(path: Path, raw: bytes) -> tuple[dict, list[bytes]]:
+    import json
+
+    glb_bin = None
+    if raw[:4] == b"glTF":
+        jlen = struct.unpack_from("<I", raw, 12)[0]
+        doc = json.loads(raw[20 : 20 + jlen])
+        rest = raw[20 + jlen :]
+        if len(rest) >= 8:
+            blen = struct.unpack_from("<I", rest, 0)[0]
+            glb_bin = rest[8 : 8 + blen]
+    else:
+        doc = json.loads(raw)
+    buffers = []
+    for b in doc.get("buffers", []):
+        uri = b.get("uri")
+        if uri is None:
+            buffers.append(glb_bin)
+        elif uri.startswith("data:"):
+            buffers.append(base64.b64decode(uri.split(",", 1)[1]))
+        else:
+            buffers.append((path.parent / uri).read_bytes())
+    return doc, buffers
+
+
+def _accessor(doc: dict, buffers: list[bytes], index: int) -> np.ndarray:
+    acc = doc["accessors"][index]
+    if acc["componentType"] != g.FLOAT:
+        raise ValueError(f"accessor {index} is not float")
+    width = {"SCALAR": 1, "VEC3": 3}[acc["type"]]
+    view = doc["bufferViews"][acc["bufferView"]]
+    start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+    data = np.frombuffer(buffers[view["buffer"]], "<f4", acc["count"] * width, start)
+    return data.reshape(acc["count"], width) if width > 1 else data
