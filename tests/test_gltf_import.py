@@ -255,3 +255,28 @@ def test_external_bin_beside_the_file_is_read(tmp_path):
     src = tmp_path / "x.gltf"
     write_gltf(cylinder(), src)
     assert read_gltf(src).meshes[0].positions.shape == (458, 3)
+
+
+def test_inspect_lists_every_rule_a_file_breaks(base_doc, tmp_path):
+    d = base_doc
+    prim = d.js["meshes"][0]["primitives"][0]
+    w = d.accessor(prim["attributes"]["WEIGHTS_0"]).copy()
+    w[3] *= 0.9  # does not sum to 1
+    w[7, 1] = -0.25  # negative
+    prim["attributes"]["WEIGHTS_0"] = d.add(w, "VEC4", 5126, target=34962)
+    d.js["nodes"][1]["rotation"] = [0, 0, 0, 1.01]  # not unit
+    s = d.js["animations"][0]["samplers"][0]
+    t = d.accessor(s["input"]).copy()
+    t[2, 0] = t[1, 0]  # not strictly increasing
+    s["input"] = d.add(t, "SCALAR", 5126, minmax=True)
+    src = d.save(tmp_path / "rules.gltf")
+    r = run("inspect", src, "--json")
+    assert r.exit_code == 0, r.output
+    problems = json.loads(r.stdout)["problems"]
+    text = "\n".join(problems)
+    assert "negative weights" in text
+    assert "do not sum to 1" in text
+    assert "rotation is not unit length" in text
+    assert "not strictly increasing" in text
+    clean = run("inspect", tmp_path / "base.gltf", "--json")
+    assert json.loads(clean.stdout)["problems"] == []
