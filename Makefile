@@ -120,8 +120,9 @@ lint: $(PY_STAMP)
 test: setup lint
 	PYOPENGL_PLATFORM=osmesa $(BIN)/python -m pytest -n 2 -q
 
-bench: $(PY_STAMP)
+bench: $(PY_STAMP) $(DEB_STAMP)
 	$(BIN)/python bench/bench_bake.py
+	$(BIN)/python bench/bench_render.py
 
 # The bounded-memory check: a 1,000,000-vertex, 1,000-frame .pc2 bake (needs ~12 GB of disk).
 bench-memory: $(PY_STAMP)
