@@ -15,8 +15,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import Skin2GltfError
-from .files import write_bytes_atomic
-from .skeleton import (
+from .files import write_text_atomic
+from .text import (
     check_finite,
     data_lines,
     end_line,
@@ -112,8 +112,4 @@ def format_animations(key_t: ArrayLike, key_q: ArrayLike) -> str:
 
 def write_animations(path: str | os.PathLike, key_t: ArrayLike, key_q: ArrayLike) -> None:
     """Write key poses (K, J, 3) and (K, J, 4) xyzw as an ``.animations`` file, atomically."""
-    try:
-        text = format_animations(key_t, key_q)
-    except Skin2GltfError as e:
-        raise Skin2GltfError(f"{path}: cannot write: {e}") from None
-    write_bytes_atomic(path, text.encode("utf-8"))
+    write_text_atomic(path, lambda: format_animations(key_t, key_q))

@@ -7,9 +7,7 @@ The three files share a stem (``monster.obj``, ``monster.skeleton``, ``monster.a
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
 from pathlib import Path
-from typing import BinaryIO
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -20,9 +18,10 @@ from ..playback import INTERPOLATION_NAMES, clip_from_keys, key_order
 from ..rig import Mesh, Rig, Skeleton, Skin, reoriented
 from ..skinning import bind_inverses
 from .animations import format_animations, read_animations
-from .files import write_many_atomic
+from .files import formatted, write_many_atomic
 from .obj_sk import format_obj, parse_obj
-from .skeleton import format_skeleton, read_skeleton, read_text
+from .skeleton import format_skeleton, read_skeleton
+from .text import read_text
 
 UPS = ("y", "z")
 
@@ -163,8 +162,8 @@ def write_course_rig(
         )
     skeleton_file = folder / f"{name}.skeleton"
     texts = [
-        (obj_file, _formatted(obj_file, lambda: format_obj(mesh))),
-        (skeleton_file, _formatted(skeleton_file, lambda: format_skeleton(skeleton))),
+        (obj_file, formatted(obj_file, lambda: format_obj(mesh))),
+        (skeleton_file, formatted(skeleton_file, lambda: format_skeleton(skeleton))),
     ]
     if key_t is not None:
         animations_file = folder / f"{name}.animations"
@@ -174,22 +173,7 @@ def write_course_rig(
                 f"{animations_file}: cannot write: key poses of shape {kt.shape} "
                 f"are not (K, {len(skeleton)}, 3)"
             )
-        text = _formatted(animations_file, lambda: format_animations(kt, key_q))
+        text = formatted(animations_file, lambda: format_animations(kt, key_q))
         texts.append((animations_file, text))
-    write_many_atomic([(p, _filler(t.encode("utf-8"))) for p, t in texts])
+    write_many_atomic([(p, lambda f, data=data: f.write(data)) for p, data in texts])
     return [p for p, _ in texts]
-
-
-def _formatted(path: Path, make: Callable[[], str]) -> str:
-    """``make()``, with a formatting error reported as ``"<path>: cannot write: ..."``."""
-    try:
-        return make()
-    except Skin2GltfError as e:
-        raise Skin2GltfError(f"{path}: cannot write: {e}") from None
-
-
-def _filler(data: bytes) -> Callable[[BinaryIO], None]:
-    def fill(f: BinaryIO) -> None:
-        f.write(data)
-
-    return fill

@@ -63,3 +63,16 @@ def write_many_atomic(items: Sequence[tuple[Path, Callable[[BinaryIO], None]]]) 
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically."""
     write_atomic(path, lambda f: f.write(data))
+
+
+def formatted(path: str | os.PathLike, make: Callable[[], str]) -> bytes:
+    """``make()`` as UTF-8; a Skin2GltfError from it becomes ``"<path>: cannot write: ..."``."""
+    try:
+        return make().encode("utf-8")
+    except Skin2GltfError as e:
+        raise Skin2GltfError(f"{path}: cannot write: {e}") from None
+
+
+def write_text_atomic(path: str | os.PathLike, make: Callable[[], str]) -> None:
+    """Write the text ``make()`` returns to ``path`` atomically (see :func:`formatted`)."""
+    write_bytes_atomic(path, formatted(path, make))

@@ -25,8 +25,8 @@ from numpy.typing import NDArray
 
 from ..errors import Skin2GltfError
 from ..rig import Mesh
-from .files import write_bytes_atomic
-from .skeleton import (
+from .files import write_text_atomic
+from .text import (
     UNIT_TOLERANCE,
     check_finite,
     data_lines,
@@ -353,8 +353,4 @@ def format_obj(mesh: Mesh) -> str:
 
 def write_obj(path: str | os.PathLike, mesh: Mesh) -> None:
     """Write ``mesh`` as an OBJ file with ``sk`` lines, atomically; see :func:`format_obj`."""
-    try:
-        text = format_obj(mesh)
-    except Skin2GltfError as e:
-        raise Skin2GltfError(f"{path}: cannot write: {e}") from None
-    write_bytes_atomic(path, text.encode("utf-8"))
+    write_text_atomic(path, lambda: format_obj(mesh))

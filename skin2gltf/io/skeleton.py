@@ -1,4 +1,4 @@
-"""The course ``.skeleton`` format, and the line-reading helpers the course formats share.
+"""The course ``.skeleton`` format.
 
 One joint a line::
 
@@ -15,151 +15,29 @@ Files are UTF-8 (a byte-order mark is tolerated) with LF or CRLF line ends. Ever
 
 from __future__ import annotations
 
-import codecs
-import math
 import os
-from collections.abc import Iterator, Sequence
-from pathlib import Path
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from ..errors import Skin2GltfError
 from ..rig import Skeleton
-from .files import write_bytes_atomic
+from .files import write_text_atomic
+from .text import (
+    check_finite,
+    data_lines,
+    end_line,
+    format_float,
+    parse_floats,
+    parse_int,
+    parse_quaternion,
+    read_text,
+    split_lines,
+)
 
 F64 = NDArray[np.float64]
 
 SKELETON_FIELDS = ("parent", "px", "py", "pz", "qx", "qy", "qz", "qw")
-
-# A value read as unit length (a quaternion, a normal, a weight sum) is left untouched when it
-# is within rounding noise of 1, so that writing and reading back gives the identical bits.
-UNIT_TOLERANCE = 8.0 * float(np.finfo(np.float64).eps)
-
-
-# -- shared by the course readers (obj_sk, skeleton, animations) -------------------------------
-
-
-def read_text(path: str | os.PathLike) -> str:
-    """The UTF-8 text of ``path``.
-
-    Raises
-    ------
-    Skin2GltfError
-        ``"<path>: cannot read: <strerror>"`` when the file cannot be opened or read, and
-        ``"<path>:<line>: not UTF-8 text ..."`` naming the line of the first bad byte.
-    """
-    try:
-        data = Path(path).read_bytes()
-    except OSError as e:
-        raise Skin2GltfError(f"{path}: cannot read: {e.strerror or e}") from None
-    if data.startswith(codecs.BOM_UTF8):
-        data = data[len(codecs.BOM_UTF8) :]
-    try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError as e:
-        line = data[: e.start].count(b"\n") + 1
-        raise Skin2GltfError(
-            f"{path}:{line}: not UTF-8 text (byte 0x{data[e.start]:02x})"
-        ) from None
-
-
-def split_lines(text: str) -> list[str]:
-    """The lines of ``text`` without their LF or CRLF ends.
-
-    Only ``\\n`` ends a line (unlike :meth:`str.splitlines`, which would also split on form
-    feeds and Unicode separators and so shift the line numbers in messages).
-    """
-    lines = text.split("\n")
-    if lines and lines[-1] == "":
-        lines.pop()
-    return [s[:-1] if s.endswith("\r") else s for s in lines]
-
-
-def end_line(lines: list[str]) -> int:
-    """The line number used for errors found at the end of the file (at least 1)."""
-    return max(len(lines), 1)
-
-
-def data_lines(lines: list[str]) -> Iterator[tuple[int, list[str], str | None]]:
-    """``(line_number, fields, comment)`` of every line that is not blank or a comment.
-
-    ``comment`` is the text after the first ``#`` of the line (None without one); ``fields`` are
-    the whitespace-separated words before it. Line numbers start at 1.
-    """
-    for number, line in enumerate(lines, start=1):
-        data, hash_, comment = line.partition("#")
-        fields = data.split()
-        if fields:
-            yield number, fields, (comment if hash_ else None)
-
-
-def parse_float(token: str, where: str, what: str) -> float:
-    """The finite float written as ``token``; ``where`` is ``"<path>:<line>"``.
-
-    Raises ``Skin2GltfError`` for a non-number and for NaN or infinity.
-    """
-    try:
-        if "_" in token:  # float() accepts "1_000"; no file format does.
-            raise ValueError(token)
-        value = float(token)
-    except ValueError:
-        raise Skin2GltfError(f"{where}: {what}: {token!r} is not a number") from None
-    if not math.isfinite(value):
-        raise Skin2GltfError(f"{where}: {what}: {token!r} is not a finite number")
-    return value
-
-
-def parse_floats(tokens: Sequence[str], where: str, names: Sequence[str]) -> list[float]:
-    """:func:`parse_float` of each token, ``names[i]`` naming token ``i`` in messages."""
-    try:
-        values = [float(t) for t in tokens]
-    except ValueError:
-        values = None
-    # The fast path above is checked as a whole; only a bad line pays for the diagnosis.
-    if values is None or not all(map(math.isfinite, values)) or "_" in "".join(tokens):
-        return [parse_float(t, where, n) for t, n in zip(tokens, names, strict=True)]
-    return values
-
-
-def parse_int(token: str, where: str, what: str) -> int:
-    """The integer written as ``token`` (ASCII decimal digits, optional sign)."""
-    try:
-        value = int(token)
-    except ValueError:
-        value = None
-    # int() also takes "1_000" and non-ASCII digits; no file format does.
-    if value is None or "_" in token or not token.isascii():
-        raise Skin2GltfError(f"{where}: {what}: {token!r} is not an integer")
-    return value
-
-
-def parse_quaternion(tokens: list[str], where: str) -> list[float]:
-    """A unit xyzw quaternion from four number tokens; rejects a zero quaternion."""
-    q = parse_floats(tokens, where, ("qx", "qy", "qz", "qw"))
-    # Scaled by the largest component so that neither tiny nor huge values under/overflow.
-    m = max(abs(c) for c in q)
-    if m == 0.0:
-        raise Skin2GltfError(f"{where}: zero-length quaternion {' '.join(tokens)}")
-    r = math.sqrt(math.fsum((c / m) ** 2 for c in q))
-    if abs(m * r - 1.0) > UNIT_TOLERANCE:
-        q = [c / m / r for c in q]
-    return q
-
-
-def format_float(x: float) -> str:
-    """The shortest text that reads back as exactly ``x``."""
-    return repr(float(x))
-
-
-def check_finite(values: ArrayLike, what: str) -> None:
-    """Raise ``Skin2GltfError`` when any of ``values`` is NaN or infinite."""
-    if not np.all(np.isfinite(np.asarray(values, dtype=np.float64))):
-        raise Skin2GltfError(f"{what}: NaN or infinity cannot be written")
-
-
-# -- the .skeleton format ----------------------------------------------------------------------
-
 
 def parse_skeleton(text: str, source_name: str) -> Skeleton:
     """The skeleton described by ``.skeleton`` text.
@@ -242,8 +120,4 @@ def format_skeleton(skeleton: Skeleton) -> str:
 
 def write_skeleton(path: str | os.PathLike, skeleton: Skeleton) -> None:
     """Write ``skeleton`` as a ``.skeleton`` file atomically; see :func:`format_skeleton`."""
-    try:
-        text = format_skeleton(skeleton)
-    except Skin2GltfError as e:
-        raise Skin2GltfError(f"{path}: cannot write: {e}") from None
-    write_bytes_atomic(path, text.encode("utf-8"))
+    write_text_atomic(path, lambda: format_skeleton(skeleton))
