@@ -18,11 +18,9 @@ from typing import Any
 import numpy as np
 import pygltflib
 import pytest
+from conftest import SAMPLES
 from oracles import OracleError, assert_valid, replay, replay_info, validate
 
-SAMPLES = Path("/work/shared/samples/gltf")
-if not SAMPLES.is_dir():  # CI lays shared/ beside the clone
-    SAMPLES = Path(__file__).resolve().parents[2] / "shared" / "samples" / "gltf"
 SIMPLE_SKIN = SAMPLES / "SimpleSkin.gltf"
 RIGGED_SIMPLE = SAMPLES / "RiggedSimple.gltf"
 
