@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import quat, transforms
+from .errors import Skin2GltfError
 from .rig import Animation, Channel, Rig, Skeleton
 
 F64 = NDArray[np.float64]
@@ -206,8 +207,6 @@ def clip_times(
 ) -> F64:
     """Sample times of a clip at ``fps`` from ``start`` (default 0) to ``end`` (default the
     clip's duration), both included when they fall on a sample. Raises on bad options."""
-    from .errors import Skin2GltfError
-
     if not np.isfinite(fps) or fps <= 0:
         raise Skin2GltfError(f"--fps: {fps} is not a positive number")
     duration = animation.duration if animation is not None else 0.0

@@ -29,7 +29,7 @@ from ..errors import Skin2GltfError
 from ..geometry import vertex_normals
 from ..rig import Mesh, Rig
 from .files import write_many_atomic
-from .gltf_write import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, GENERATOR, _Blob, _json_bytes
+from .gltf_write import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, GENERATOR, BufferBuilder, json_bytes
 
 #: Most frames (morph targets) one file may hold. Every target is a full copy of the mesh, every
 #: key of the weights channel lists every target (F * F floats), and three.js keeps all targets
@@ -192,7 +192,7 @@ def _document(rig: Rig, times: np.ndarray, targets: _Targets) -> tuple[g.GLTF2, 
     """The whole document (buffer 0 without its uri) and the leading, in-memory part of its
     buffer; the streamed targets follow that part."""
     doc = g.GLTF2(asset=g.Asset(version="2.0", generator=GENERATOR))
-    blob = _Blob(doc)
+    blob = BufferBuilder(doc)
     frames = times.shape[0]
     primitives = []
     for mesh, s in zip(targets.meshes, targets.slices, strict=True):
@@ -280,7 +280,7 @@ def write_morph_chunks(
             targets.stream(chunks(), f.write)
             doc, _ = _document(rig, t, targets)
             doc.buffers[0].uri = bin_path.name
-            state["json"] = _json_bytes(doc)
+            state["json"] = json_bytes(doc)
 
         write_many_atomic([(bin_path, fill_bin), (path, lambda f: f.write(state["json"]))])
         return [path, bin_path]
@@ -292,7 +292,7 @@ def write_morph_chunks(
     if embed:
         marker = "@@skin2gltf-buffer@@"
         doc.buffers[0].uri = marker
-        head, tail = _json_bytes(doc).split(marker.encode("ascii"))
+        head, tail = json_bytes(doc).split(marker.encode("ascii"))
 
         def fill_embedded(f: BinaryIO) -> None:
             f.write(head + b"data:application/octet-stream;base64,")
@@ -305,7 +305,7 @@ def write_morph_chunks(
         write_many_atomic([(path, fill_embedded)])
         return [path]
 
-    js = _json_bytes(doc)
+    js = json_bytes(doc)
     js += b" " * ((-len(js)) % 4)
     length = 12 + 8 + len(js) + 8 + total
     if length > GLB_MAX_BYTES:

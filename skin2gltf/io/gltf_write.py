@@ -34,8 +34,8 @@ COMPONENTS = {
 }
 
 
-class _Blob:
-    """Accumulates one binary buffer; every buffer view starts on a 4-byte boundary."""
+class BufferBuilder:
+    """Accumulates one binary buffer and its views and accessors (each view 4-byte aligned)."""
 
     def __init__(self, doc: g.GLTF2) -> None:
         self.doc = doc
@@ -141,7 +141,7 @@ def build_document(
     if max_influences not in (4, 8):
         raise Skin2GltfError(f"--max-influences: {max_influences} is not 4 or 8")
     doc = g.GLTF2(asset=g.Asset(version="2.0", generator=GENERATOR))
-    blob = _Blob(doc)
+    blob = BufferBuilder(doc)
     sk = rig.skeleton
     n = len(sk)
 
@@ -238,7 +238,8 @@ def build_document(
     return doc, data
 
 
-def _json_bytes(doc: g.GLTF2) -> bytes:
+def json_bytes(doc: g.GLTF2) -> bytes:
+    """The document as compact UTF-8 JSON, the same bytes for the same document."""
     text = doc.gltf_to_json(separators=(",", ":"), indent=None)
     # Re-dump to drop pygltflib's empty defaults consistently and keep key order stable.
     return json.dumps(json.loads(text), separators=(",", ":")).encode("utf-8")
@@ -246,7 +247,7 @@ def _json_bytes(doc: g.GLTF2) -> bytes:
 
 def glb_bytes(doc: g.GLTF2, data: bytes) -> bytes:
     """A GLB container: header, JSON chunk padded with spaces, BIN chunk padded with zeros."""
-    js = _json_bytes(doc)
+    js = json_bytes(doc)
     js += b" " * ((-len(js)) % 4)
     data += b"\0" * ((-len(data)) % 4)
     total = 12 + 8 + len(js) + 8 + len(data)
@@ -288,11 +289,11 @@ def write_gltf(
         doc.buffers[0].uri = "data:application/octet-stream;base64," + base64.b64encode(
             data
         ).decode("ascii")
-        js = _json_bytes(doc)
+        js = json_bytes(doc)
         write_many_atomic([(path, lambda f: f.write(js))])
         return [path]
     bin_path = path.with_suffix(".bin")
     doc.buffers[0].uri = bin_path.name
-    js = _json_bytes(doc)
+    js = json_bytes(doc)
     write_many_atomic([(bin_path, lambda f: f.write(data)), (path, lambda f: f.write(js))])
     return [path, bin_path]
