@@ -174,18 +174,24 @@ def convert(input: Path, output: Path, max_influences: str, color_weights: bool,
 @click.option("--method", type=click.Choice(["lbs", "dqs", "cor"]), default="lbs",
               show_default=True, help="Deformer: linear blend, dual quaternion, or CoR.")
 @click.option("--embed", is_flag=True, help="For .gltf output: buffer inside as a data URI.")
+@click.option("--max-influences", type=click.IntRange(1, 64), default=None,
+              help="Keep each vertex's N heaviest joints, as a glTF written with "
+                   "--max-influences N shows [default: all the rig has].")
 @_friendly
 def bake(input: Path, output: Path, fps: float, clip: str | None, start: float | None,
-         end: float | None, normals: bool, method: str, embed: bool, **course: Any) -> None:
+         end: float | None, normals: bool, method: str, embed: bool,
+         max_influences: int | None, **course: Any) -> None:
     """Bake every vertex at every sampled frame into a vertex cache.
 
     Example: skin2gltf bake out/cylinder.glb -o out/cylinder.npz --fps 30
     """
     from .io.caches import bake_cache
     from .io.cor_cache import DiskCache
-    from .skinning import clip_times
+    from .skinning import clip_times, with_max_influences
 
     rig = _load(input, **course)
+    if max_influences is not None:
+        rig = with_max_influences(rig, max_influences)
     animation = rig.animation(clip)
     times = clip_times(animation, fps, start, end)
     _report(bake_cache(rig, animation, times, output, normals=normals, fps=fps, method=method,

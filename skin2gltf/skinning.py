@@ -259,6 +259,20 @@ def limit_influences(joints: ArrayLike, weights: ArrayLike, count: int) -> tuple
     return j, w
 
 
+def with_max_influences(rig: Rig, count: int) -> Rig:
+    """The rig with each vertex limited to its ``count`` heaviest joints, renormalised.
+
+    This is what a viewer sees of a glTF written with ``--max-influences count``.
+    """
+    from dataclasses import replace
+
+    meshes = []
+    for m in rig.meshes:
+        j, w = limit_influences(m.joints, m.weights, count)
+        meshes.append(replace(m, joints=j, weights=w))
+    return replace(rig, meshes=meshes)
+
+
 def weight_colors(joints: ArrayLike, weights: ArrayLike) -> F64:
     """Per-vertex colours (V, 3) in [0, 1] that show the weights.
 

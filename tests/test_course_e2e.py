@@ -126,3 +126,18 @@ def test_the_monster_replays_like_our_evaluation(tmp_path):
     keys = rig.animations[0].key_count
     times = np.linspace(0, rig.animations[0].duration, 2 * (keys - 1) + 1)  # keys and midpoints
     compare(MONSTER, out, times)
+
+
+def test_bake_with_max_influences_equals_three_playing_the_converted_file(tmp_path):
+    obj = write_rig(tmp_path, "six", TREE, nonzero=6, seed=11)
+    glb, npz, full = tmp_path / "six.glb", tmp_path / "six.npz", tmp_path / "full.npz"
+    assert run("convert", obj, "-o", glb).exit_code == 0
+    r = run("bake", obj, "-o", npz, "--fps", "2", "--max-influences", "4")
+    assert r.exit_code == 0, r.output
+    assert run("bake", obj, "-o", full, "--fps", "2").exit_code == 0
+    baked = np.load(npz)
+    theirs = replay(glb, baked["times"])["meshes"][0]["positions"]
+    ours = baked["positions"].astype(np.float64)
+    diag = np.linalg.norm(ours.max(axis=(0, 1)) - ours.min(axis=(0, 1)))
+    assert np.abs(ours - theirs).max() <= 1e-5 * diag
+    assert np.abs(np.load(full)["positions"] - ours).max() > 1e-3  # six influences differ
