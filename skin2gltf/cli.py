@@ -85,10 +85,10 @@ def course_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     return fn
 
 
-def _load(path: Path, **course: Any) -> Any:
+def _load(path: Path, auto_weights: bool = True, **course: Any) -> Any:
     from .io.load import load_rig
 
-    return load_rig(path, **course)
+    return load_rig(path, auto_weights=auto_weights, **course)
 
 
 def _report(paths: list[Path]) -> None:
@@ -210,7 +210,7 @@ def inspect(input: Path, as_json: bool, **course: Any) -> None:
     """
     from .report import describe, format_text
 
-    info = describe(_load(input, **course))
+    info = describe(_load(input, auto_weights=False, **course))
     click.echo(json.dumps(info, indent=2) if as_json else format_text(info))
 
 
@@ -253,7 +253,10 @@ def monster(output: Path) -> None:
     from .io.course import write_course_rig
     from .monster import monster_parts
 
-    output.mkdir(parents=True, exist_ok=True)
+    try:
+        output.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise Skin2GltfError(f"{output}: cannot create the folder: {e.strerror or e}") from None
     skeleton, mesh, key_t, key_q = monster_parts()
     _report(write_course_rig(output, "monster", skeleton, mesh, key_t, key_q))
 
@@ -303,8 +306,10 @@ def preview(input: Path, output: Path, mode: str, time_: float, fps: float, clip
     Example: skin2gltf preview out/cylinder.glb -o out/bend.png --sheet 4x1 --end 3
     """
     from .io.cor_cache import DiskCache
-    from .preview import make_preview
+    from .io.images import write_animation, write_image
+    from .preview import MOVIE, output_kind, render_preview
 
+    kind = output_kind(output, sheet, size)
     rig = _load(input, **course)
     show = not quiet and sys.stderr.isatty()
     with click.progressbar(length=1, label="rendering", file=sys.stderr, hidden=not show) as bar:
@@ -313,10 +318,17 @@ def preview(input: Path, output: Path, mode: str, time_: float, fps: float, clip
             bar.length = total
             bar.update(done - bar.pos)
 
-        make_preview(rig, output, mode=mode, clip=clip, time=time_, fps=fps, size=size,
-                     sheet=sheet, camera=camera, start=start, end=end,
-                     methods=[m.strip() for m in methods.split(",")], cache=DiskCache(),
-                     progress=progress)
+        images = render_preview(rig, kind, mode=mode, clip=clip, time=time_, fps=fps, size=size,
+                                sheet=sheet, camera=camera, start=start, end=end,
+                                methods=[m.strip() for m in methods.split(",")],
+                                cache=DiskCache(), progress=progress)
+    try:
+        if kind == MOVIE:
+            write_animation(output, images, fps)
+        else:
+            write_image(output, images[0])
+    except (OSError, ValueError) as e:
+        raise Failure(f"{output}: cannot write: {getattr(e, 'strerror', None) or e}") from None
     _report([output])
 
 

@@ -16,6 +16,7 @@ from .rig import Mesh, Rig, Skeleton, Skin, reoriented
 from .skinning import bind_inverses
 
 WEIGHT_KINDS = ("linear", "rigid", "heat")
+MAX_VERTICES = 20_000_000  # a bound against typos such as --segments 100000000
 POSES = {"bend": (1.0, 0.0, 0.0), "twist": (0.0, 0.0, 1.0)}  # joint 1's axis, authored Z-up
 
 
@@ -32,17 +33,14 @@ def cylinder_mesh(
     ang = 2.0 * np.pi * np.arange(segments) / segments
     ring = np.stack([radius * np.cos(ang), radius * np.sin(ang)], axis=1)
     z = np.linspace(0.0, length, rings)
-    pos = np.concatenate(
-        [np.column_stack([ring, np.full(segments, zi)]) for zi in z], axis=0
-    )
+    pos = np.column_stack([np.tile(ring, (rings, 1)), np.repeat(z, segments)])
     nrm = np.tile(np.column_stack([np.cos(ang), np.sin(ang), np.zeros(segments)]), (rings, 1))
     i = np.arange(segments)
     i1 = (i + 1) % segments
-    faces = []
-    for r in range(rings - 1):
-        a, b = r * segments, (r + 1) * segments
-        faces.append(np.column_stack([a + i, a + i1, b + i1]))
-        faces.append(np.column_stack([a + i, b + i1, b + i]))
+    a = (np.arange(rings - 1) * segments)[:, None]  # first point of each lower ring
+    b = a + segments
+    quads = np.stack([a + i, a + i1, b + i1, a + i, b + i1, b + i], axis=-1)  # (R-1, S, 6)
+    faces = [quads.reshape(-1, 3)]
     positions, normals = [pos], [nrm]
     if caps:
         base = pos.shape[0]
@@ -98,6 +96,9 @@ def cylinder(
         raise Skin2GltfError(f"--segments: {segments} is less than 3")
     if rings < 2:
         raise Skin2GltfError(f"--rings: {rings} is less than 2")
+    if segments * rings > MAX_VERTICES:
+        raise Skin2GltfError(f"--segments x --rings: {segments} x {rings} vertices is more "
+                             f"than {MAX_VERTICES:,}")
     if pose not in POSES:
         raise Skin2GltfError(f"--pose: {pose!r} is not one of {', '.join(POSES)}")
     if len(angles_deg) == 0:

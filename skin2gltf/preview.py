@@ -19,16 +19,25 @@ from .skinning import sample_times, weight_colors, world_matrices
 
 STILL, SHEET, MOVIE = "still", "sheet", "movie"
 FRAMING_SAMPLES = 48  # poses sampled over the clip to frame the camera for stills
+MAX_FRAMES = 10_000  # rendered frames of one movie
+MAX_CELLS = 400  # cells of one contact sheet
+FPS_RANGE = (0.01, 100.0)  # GIF stores whole centiseconds between frames
 
 
-def output_kind(path: Path, sheet: tuple[int, int] | None) -> str:
+def output_kind(path: Path, sheet: tuple[int, int] | None,
+                size: tuple[int, int] = (640, 480)) -> str:
     """``still`` or ``sheet`` for .png, ``movie`` for .gif/.mp4; raises on other names."""
     ext = path.suffix.lower()
     if ext == ".png":
+        if sheet and sheet[0] * sheet[1] > MAX_CELLS:
+            raise Skin2GltfError(f"--sheet: {sheet[0]}x{sheet[1]} is more than {MAX_CELLS} cells")
         return SHEET if sheet else STILL
     if ext in (".gif", ".mp4"):
         if sheet:
             raise Skin2GltfError(f"{path}: --sheet makes a .png contact sheet")
+        if ext == ".mp4" and (size[0] % 2 or size[1] % 2):
+            raise Skin2GltfError(f"--size: {size[0]}x{size[1]}: an .mp4 (H.264, yuv420p) needs "
+                                 "an even width and height")
         return MOVIE
     raise Skin2GltfError(f"{path}: output must end in .png, .gif or .mp4")
 
@@ -63,8 +72,12 @@ def preview_times(
         assert sheet is not None
         times = np.linspace(a, b, sheet[0] * sheet[1])
         return times, np.arange(times.size)
-    if not np.isfinite(fps) or fps <= 0:
-        raise Skin2GltfError(f"--fps: {fps} is not a positive number")
+    if not np.isfinite(fps) or not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
+        raise Skin2GltfError(f"--fps: {fps:g} is not between {FPS_RANGE[0]:g} and "
+                             f"{FPS_RANGE[1]:g}")
+    if (b - a) * fps + 1 > MAX_FRAMES:
+        raise Skin2GltfError(f"--fps: {fps:g} over {b - a:g} s is more than {MAX_FRAMES:,} "
+                             "frames")
     times = a + sample_times(b - a, fps)
     return times, np.arange(times.size)
 
@@ -89,9 +102,9 @@ def scene_arrays(
     }
 
 
-def make_preview(
+def render_preview(
     rig: Rig,
-    output: Path,
+    kind: str,
     *,
     mode: str = "shaded",
     clip: str | None = None,
@@ -105,16 +118,15 @@ def make_preview(
     methods: Sequence[str] = ("lbs",),
     cache: MutableMapping[str, Any] | None = None,
     progress: Callable[[int, int], None] | None = None,
-) -> int:
-    """Render a preview of ``rig`` into ``output`` (.png, .gif or .mp4); returns frame count.
+) -> list[np.ndarray]:
+    """Images (H, W, 3) uint8 of a preview of ``kind`` (see :func:`output_kind`).
 
-    With several ``methods`` (deformers), each frame shows them side by side, left to right,
-    through one shared camera, each labelled with its name.
+    A still or a sheet is one image; a movie one image per frame. With several ``methods``
+    (deformers), each image shows them side by side, left to right, through one shared
+    camera, each labelled with its name.
     """
     from . import render
-    from .io.images import write_animation, write_image
 
-    kind = output_kind(output, sheet)
     animation = rig.animation(clip)
     times, shown = preview_times(animation, kind, time=time, fps=fps, sheet=sheet,
                                  start=start, end=end)
@@ -138,18 +150,11 @@ def make_preview(
                 scene, mode=mode, size=size, camera=camera,
                 frame_indices=[int(i) for i in shown], progress=step))
         frames = [np.concatenate(row, axis=1) for row in zip(*per_method, strict=True)]
+        if kind == SHEET:
+            assert sheet is not None
+            return [render.contact_sheet(frames, sheet[0], sheet[1])]
     except render.RendererUnavailable as e:
         raise Skin2GltfError(f"preview: the renderer cannot start: {e}") from None
     except ValueError as e:
         raise Skin2GltfError(f"preview: {e}") from None
-    try:
-        if kind == STILL:
-            write_image(output, frames[0])
-        elif kind == SHEET:
-            assert sheet is not None
-            write_image(output, render.contact_sheet(frames, sheet[0], sheet[1]))
-        else:
-            write_animation(output, frames, fps)
-    except OSError as e:
-        raise Skin2GltfError(f"{output}: cannot write: {e.strerror or e}") from None
-    return len(frames)
+    return frames

@@ -287,7 +287,10 @@ def check_rig(rig: Rig, tolerance: float = 1e-5) -> list[str]:
                        f"negative weights (lowest {w.min():.6g})")
         s = w.sum(axis=1)
         zero = s == 0.0
-        if np.any(zero):
+        if w.shape[1] == 0:
+            out.append(f"mesh {m.name!r}: no skinning weights (convert computes bone-heat "
+                       "weights)")
+        elif np.any(zero):
             out.append(f"mesh {m.name!r}: {int(zero.sum())} vertices have no weight at all")
         off = np.abs(s - 1.0) > tolerance * max(w.shape[1], 1)
         off &= ~zero

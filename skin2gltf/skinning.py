@@ -154,7 +154,7 @@ def linear_blend(
     weights: ArrayLike,
     skin_mats: ArrayLike,
     normals: ArrayLike | None = None,
-    chunk: int = 65536,
+    budget_bytes: int = 256 * 2**20,
 ) -> F64 | tuple[F64, F64]:
     """Linear blend skinning ``p(t) = sum_k w_k S_(j_k)(t) p0`` for all vertices and frames.
 
@@ -164,7 +164,8 @@ def linear_blend(
     joints : (V, K) int skin joint indices; weights : (V, K).
     skin_mats : (F, J, 4, 4) skinning matrices.
     normals : optional (V, 3) rest normals, blended by the same matrices and renormalised.
-    chunk : vertices per block, bounding temporary memory to about ``F * chunk * 96`` bytes.
+    budget_bytes : temporary memory per block of vertices (the gathered and blended
+        matrices take ``F * (K + 2) * 96`` bytes a vertex); the output itself is extra.
 
     Returns
     -------
@@ -176,6 +177,7 @@ def linear_blend(
     s = np.asarray(skin_mats, dtype=np.float64)[:, :, :3, :]  # (F, J, 3, 4)
     n0 = None if normals is None else np.asarray(normals, dtype=np.float64)
     f, v = s.shape[0], p0.shape[0]
+    chunk = max(1, int(budget_bytes) // max(1, f * (idx.shape[1] + 2) * 96))
     out = np.empty((f, v, 3))
     nout = None if n0 is None else np.empty((f, v, 3))
     for a in range(0, v, chunk):
@@ -199,6 +201,9 @@ def sample_times(duration: float, fps: float) -> F64:
     return np.arange(n, dtype=np.float64) / fps
 
 
+MAX_SAMPLES = 1_000_000  # sample times of one evaluation: a bound against absurd --fps
+
+
 def clip_times(
     animation: Animation | None,
     fps: float,
@@ -214,8 +219,15 @@ def clip_times(
     b = duration if end is None else float(end)
     if not np.isfinite(a) or a < 0:
         raise Skin2GltfError(f"--start: {a} is not a time of 0 or more")
+    if end is None and a > b:
+        raise Skin2GltfError(f"--start: {a} is after the end of the clip ({duration:g} s)")
     if not np.isfinite(b) or b < a:
         raise Skin2GltfError(f"--end: {b} is before --start {a}")
+    count = np.floor((b - a) * fps + 1e-6) + 1
+    if count > MAX_SAMPLES:
+        raise Skin2GltfError(
+            f"--fps: {fps:g} samples {b - a:g} s {count:.3g} times; at most {MAX_SAMPLES:,}"
+        )
     return a + sample_times(b - a, fps)
 
 

@@ -30,7 +30,8 @@ def test_version():
 def assert_fails(r, *needles):
     assert r.exit_code == 2, r.output
     err = r.stderr
-    assert "Traceback" not in err and r.exception is None or isinstance(r.exception, SystemExit)
+    assert "Traceback" not in err
+    assert r.exception is None or isinstance(r.exception, SystemExit)
     lines = [ln for ln in err.splitlines() if ln.startswith("Error:")]
     assert len(lines) == 1, err
     for n in needles:
@@ -111,3 +112,33 @@ def test_inspect_reports_rules_broken(tmp_path):
     assert info["problems"] == []
     text = run("inspect", glb)
     assert text.exit_code == 0 and "458 vertices" in text.stdout
+
+
+def test_absurd_amounts_of_work_are_refused(tmp_path):
+    glb = tmp_path / "c.glb"
+    assert run("cylinder", "-o", glb).exit_code == 0
+    assert_fails(run("bake", glb, "-o", tmp_path / "b.npz", "--fps", "1e9"), "--fps")
+    assert_fails(run("quality", glb, "--fps", "1e9"), "--fps")
+    assert_fails(run("preview", glb, "-o", tmp_path / "p.png", "--sheet", "200x200"), "--sheet")
+    assert_fails(run("preview", glb, "-o", tmp_path / "p.gif", "--fps", "1e-9"), "--fps")
+    assert_fails(run("preview", glb, "-o", tmp_path / "p.gif", "--fps", "5000"), "--fps")
+    assert_fails(run("preview", glb, "-o", tmp_path / "p.mp4", "--size", "63x47"), "--size")
+    assert_fails(run("cylinder", "-o", tmp_path / "d.glb", "--segments", "100000000"),
+                 "--segments")
+    assert_fails(run("cylinder", "-o", tmp_path / "d.glb", "--radius", "1e300"), "float32")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.glb"]
+
+
+def test_monster_into_a_path_that_cannot_be_a_folder(tmp_path):
+    f = tmp_path / "file.txt"
+    f.write_text("x")
+    assert_fails(run("monster", "-o", f / "sub"), "file.txt")
+
+
+def test_singular_and_plural_option_messages(tmp_path):
+    glb = tmp_path / "c.glb"
+    assert run("cylinder", "-o", glb).exit_code == 0
+    assert_fails(run("convert", glb, "-o", tmp_path / "d.glb", "--up", "z"),
+                 "--up applies to .obj input only")
+    assert_fails(run("convert", glb, "-o", tmp_path / "d.glb", "--up", "z", "--playback", "once"),
+                 "apply to .obj input only")

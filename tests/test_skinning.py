@@ -77,7 +77,9 @@ def test_lbs_matches_per_vertex_loop_with_normals():
     s = RNG.normal(size=(4, 6, 4, 4))
     s[..., 3, :] = [0, 0, 0, 1]
     n0 = RNG.normal(size=(40, 3))
-    pos, nrm = skinning.linear_blend(m.positions, m.joints, m.weights, s, normals=n0, chunk=7)
+    # A tiny budget forces blocks of one vertex: blocking must not change the result.
+    pos, nrm = skinning.linear_blend(m.positions, m.joints, m.weights, s, normals=n0,
+                                     budget_bytes=1)
     for f in range(4):
         for i in range(40):
             blend = sum(m.weights[i, k] * s[f, m.joints[i, k]] for k in range(3))
@@ -195,3 +197,11 @@ def test_clip_times():
     for bad in [dict(fps=0), dict(fps=10, start=-1), dict(fps=10, start=0.6, end=0.5)]:
         with pytest.raises(Skin2GltfError):
             skinning.clip_times(a, **bad)
+
+
+def test_clip_times_refuse_absurd_sampling_and_name_the_option():
+    a = Animation("a", [Channel(0, "scale", [0.0, 6.0], [[1, 1, 1], [2, 2, 2]])])
+    with pytest.raises(Skin2GltfError, match="--fps: 1e\\+09 samples"):
+        skinning.clip_times(a, 1e9)
+    with pytest.raises(Skin2GltfError, match="--start: 10.0 is after the end of the clip"):
+        skinning.clip_times(a, 30, start=10)

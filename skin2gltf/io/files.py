@@ -35,9 +35,12 @@ def write_atomic(path: str | os.PathLike, fill: Callable[[BinaryIO], None]) -> N
 def write_many_atomic(items: Sequence[tuple[Path, Callable[[BinaryIO], None]]]) -> None:
     """Write several files (e.g. a ``.gltf`` and its ``.bin``) so that none is half written.
 
-    All are filled as temporaries first and renamed only when every one succeeded.
+    All are filled as temporaries first and renamed only when every one succeeded. Files
+    they replace are kept aside until then, so that if a later rename fails the earlier
+    ones are undone: the folder holds either all the new files or all the old ones.
     """
     temps: list[tuple[str, Path]] = []
+    moved: list[tuple[Path, str | None]] = []  # (target, where its old file was put aside)
     current = Path(items[0][0]) if items else Path(".")
     try:
         for path, fill in items:
@@ -48,9 +51,25 @@ def write_many_atomic(items: Sequence[tuple[Path, Callable[[BinaryIO], None]]]) 
                 fill(f)
         for tmp, path in temps:
             current = path
+            backup = None
+            if len(temps) > 1 and path.exists():
+                backup = f"{tmp}.old"
+                os.replace(path, backup)
+            moved.append((path, backup))
             os.replace(tmp, path)
-        temps = []
+        for _, backup in moved:
+            if backup is not None:
+                os.unlink(backup)
+        temps, moved = [], []
     except OSError as e:
+        for path, backup in reversed(moved):  # undo the renames that went through
+            try:
+                if backup is not None:
+                    os.replace(backup, path)
+                elif path.exists():
+                    os.unlink(path)
+            except OSError:
+                pass
         raise Skin2GltfError(f"{current}: cannot write: {e.strerror or e}") from None
     finally:
         for tmp, _ in temps:

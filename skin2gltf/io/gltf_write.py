@@ -91,8 +91,13 @@ class BufferBuilder:
         return out + b"\0" * ((-len(out)) % 4)
 
 
-def _f32(a: np.ndarray) -> np.ndarray:
-    return np.asarray(a, dtype=np.float64).astype("<f4")
+def _f32(a: np.ndarray, what: str) -> np.ndarray:
+    """float32 little-endian copy; refuses values that float32 cannot hold."""
+    with np.errstate(over="ignore"):
+        out = np.asarray(a, dtype=np.float64).astype("<f4")
+    if not np.all(np.isfinite(out)):
+        raise Skin2GltfError(f"{what}: a value is too large for float32 (or not finite)")
+    return out
 
 
 def _weights32(w: np.ndarray) -> np.ndarray:
@@ -161,7 +166,7 @@ def build_document(
 
     joint_type = np.dtype("u1") if len(rig.skin.joints) < 256 else np.dtype("<u2")
     ibm = np.swapaxes(rig.skin.inverse_binds, 1, 2)  # column-major for glTF
-    ibm_acc = blob.accessor(_f32(ibm).reshape(-1, 16), width=16)
+    ibm_acc = blob.accessor(_f32(ibm, f"skin {rig.skin.name!r}").reshape(-1, 16), width=16)
     doc.skins.append(
         g.Skin(
             name=rig.skin.name,
@@ -173,16 +178,19 @@ def build_document(
 
     for mesh in rig.meshes:
         attrs = g.Attributes()
-        attrs.POSITION = blob.accessor(_f32(mesh.positions), target=ARRAY_BUFFER, minmax=True)
+        attrs.POSITION = blob.accessor(_f32(mesh.positions, f"mesh {mesh.name!r}: positions"),
+                                        target=ARRAY_BUFFER, minmax=True)
         normals = mesh.normals if mesh.normals is not None else vertex_normals(
             mesh.positions, mesh.faces
         )
-        attrs.NORMAL = blob.accessor(_f32(normals), target=ARRAY_BUFFER)
+        attrs.NORMAL = blob.accessor(_f32(normals, f"mesh {mesh.name!r}: normals"),
+                                      target=ARRAY_BUFFER)
         if mesh.uvs is not None:
-            attrs.TEXCOORD_0 = blob.accessor(_f32(mesh.uvs), target=ARRAY_BUFFER)
+            attrs.TEXCOORD_0 = blob.accessor(_f32(mesh.uvs, f"mesh {mesh.name!r}: uvs"),
+                                              target=ARRAY_BUFFER)
         if color_weights:
             rgb = weight_colors(mesh.joints, mesh.weights)
-            attrs.COLOR_0 = blob.accessor(_f32(rgb), target=ARRAY_BUFFER)
+            attrs.COLOR_0 = blob.accessor(_f32(rgb, "colours"), target=ARRAY_BUFFER)
         joints, weights = limit_influences(mesh.joints, mesh.weights, max_influences)
         w32 = _weights32(weights)
         for k in range(max_influences // 4):
@@ -205,7 +213,7 @@ def build_document(
     for anim in rig.animations:
         samplers, channels = [], []
         for c in anim.channels:
-            t32 = c.times.astype("<f4")
+            t32 = _f32(c.times, f"animation {anim.name!r}: key times")
             if t32.size > 1 and np.any(np.diff(t32) <= 0):
                 raise Skin2GltfError(
                     f"animation {anim.name!r}: key times of node {sk.names[c.node]!r} are not "
@@ -214,7 +222,8 @@ def build_document(
             values = c.values
             if c.path == "rotation" and c.interpolation != "CUBICSPLINE":
                 values = quat.make_continuous(values, axis=0)
-            out = blob.accessor(_f32(values.reshape(-1, values.shape[-1])))
+            out = blob.accessor(_f32(values.reshape(-1, values.shape[-1]),
+                                     f"animation {anim.name!r}: {c.path} keys"))
             samplers.append(
                 g.AnimationSampler(input=blob.times(c.times), output=out,
                                    interpolation=c.interpolation)

@@ -10,13 +10,14 @@ from ..rig import Rig
 RIG_SUFFIXES = (".obj", ".gltf", ".glb")
 
 
-def load_rig(path: str | Path, **course_options: object) -> Rig:
+def load_rig(path: str | Path, *, auto_weights: bool = True, **course_options: object) -> Rig:
     """Read a rig from ``.gltf``/``.glb`` or from the course formats (``.obj`` + sidecars).
 
     ``course_options`` are passed to :func:`skin2gltf.io.course.read_course_rig` (sidecar
     paths, up axis, seconds per key, playback, interpolation, root motion); options left at
     None are not passed; they do not apply to glTF input, which has its own clips. An OBJ
-    without ``sk`` lines gets bone-heat weights.
+    without ``sk`` lines gets bone-heat weights, unless ``auto_weights`` is False (then its
+    mesh has no influences, as ``inspect`` reports).
     """
     original = path
     path = Path(path)
@@ -25,7 +26,8 @@ def load_rig(path: str | Path, **course_options: object) -> Rig:
     if ext in (".gltf", ".glb"):
         if given:
             names = ", ".join("--" + k.replace("_", "-") for k in sorted(given))
-            raise Skin2GltfError(f"{path}: {names} apply to .obj input only")
+            verb = "applies" if len(given) == 1 else "apply"
+            raise Skin2GltfError(f"{path}: {names} {verb} to .obj input only")
         from .gltf_read import read_gltf
 
         return read_gltf(path)
@@ -36,7 +38,7 @@ def load_rig(path: str | Path, **course_options: object) -> Rig:
             if key in given:
                 given[f"{key}_path"] = given.pop(key)
         rig = read_course_rig(original, **given)  # type: ignore[arg-type]
-        if any(m.weights.shape[1] == 0 for m in rig.meshes):
+        if auto_weights and any(m.weights.shape[1] == 0 for m in rig.meshes):
             from ..heat import rig_heat_weights
 
             rig = rig_heat_weights(rig)
