@@ -175,8 +175,8 @@ def convert(input: Path, output: Path, max_influences: str, color_weights: bool,
               show_default=True, help="Deformer: linear blend, dual quaternion, or CoR.")
 @click.option("--embed", is_flag=True, help="For .gltf output: buffer inside as a data URI.")
 @click.option("--max-influences", type=click.IntRange(1, 64), default=None,
-              help="Keep each vertex's N heaviest joints, as a glTF written with "
-                   "--max-influences N shows [default: all the rig has].")
+              help="Keep each vertex's N heaviest joints, renormalised (4: what viewers show "
+                   "of convert's output) [default: all the rig has].")
 @_friendly
 def bake(input: Path, output: Path, fps: float, clip: str | None, start: float | None,
          end: float | None, normals: bool, method: str, embed: bool,

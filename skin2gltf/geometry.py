@@ -1,4 +1,7 @@
-"""Mesh utilities on plain arrays: normals, bounds. Pure numpy."""
+"""Mesh utilities on plain arrays: normals, bounds, welding, edges, closedness, volumes.
+
+No I/O; numpy, and scipy for welding (imported where used).
+"""
 
 from __future__ import annotations
 
