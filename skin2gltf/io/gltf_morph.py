@@ -28,7 +28,9 @@ from numpy.typing import ArrayLike
 from ..errors import Skin2GltfError
 from ..geometry import vertex_normals
 from ..rig import Mesh, Rig
+from .caches import _check_times
 from .files import write_many_atomic
+from .gltf_read import FLOAT_ONLY, GltfDocument
 from .gltf_write import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, GENERATOR, BufferBuilder, json_bytes
 
 #: Most frames (morph targets) one file may hold. Every target is a full copy of the mesh, every
@@ -173,17 +175,15 @@ def _unit_normals(mesh: Mesh) -> np.ndarray:
     return np.where(length > 0.0, n / np.where(length > 0.0, length, 1.0), [[0.0, 1.0, 0.0]])
 
 
-def _check_times(times: ArrayLike, path: Path) -> np.ndarray:
-    t = np.asarray(times, dtype=np.float64).reshape(-1)
-    if t.size == 0:
-        raise Skin2GltfError(f"{path}: no frames to write")
+def _check_frame_times(times: ArrayLike, path: Path) -> np.ndarray:
+    t = _check_times(times, path)
     if t.size > MAX_MORPH_FRAMES:
         raise Skin2GltfError(
             f"{path}: {t.size} frames is more than the {MAX_MORPH_FRAMES} morph targets a "
             "vertex-animation glTF may hold; lower --fps or shorten --start/--end"
         )
-    t32 = t.astype("<f4")
-    if not np.all(np.isfinite(t)) or (t.size > 1 and np.any(np.diff(t32) <= 0)):
+    # The times are stored as float32: distinct float64 times may collide.
+    if np.any(np.diff(t.astype("<f4")) <= 0):
         raise Skin2GltfError(f"{path}: frame times are not strictly increasing in float32")
     return t
 
@@ -267,7 +267,7 @@ def write_morph_chunks(
         raise Skin2GltfError(f"{path}: --embed applies to .gltf output only")
     if not any(m.positions.shape[0] for m in rig.meshes):
         raise Skin2GltfError(f"{path}: the rig has no mesh vertices to bake")
-    t = _check_times(times, path)
+    t = _check_frame_times(times, path)
     targets = _Targets(rig, t.shape[0], with_normals)
 
     if ext == ".gltf" and not embed:
@@ -348,69 +348,61 @@ def read_morph_gltf(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
     Returns times (F,) float64 (the weights channel's keys), positions (F, V, 3) float32 (rest
     plus each frame's target, primitives concatenated in order) and normals (F, V, 3) float32
-    when the targets have NORMAL deltas, else None.
+    when the targets have NORMAL deltas, else None. The file is parsed and checked by
+    :class:`~skin2gltf.io.gltf_read.GltfDocument`, so bad input names its JSON pointer.
     """
-    path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as e:
-        raise Skin2GltfError(f"{path}: cannot read: {e.strerror or e}") from None
-    try:
-        doc, buffers = _load(path, raw)
-        anim = doc["animations"][0]
-        sampler = anim["samplers"][anim["channels"][0]["sampler"]]
-        times = _accessor(doc, buffers, sampler["input"]).astype(np.float64).reshape(-1)
-        node = doc["nodes"][anim["channels"][0]["target"]["node"]]
-        prims = doc["meshes"][node["mesh"]]["primitives"]
-        pos_parts, nrm_parts = [], []
-        for prim in prims:
-            targets = prim["targets"]
-            base = _accessor(doc, buffers, prim["attributes"]["POSITION"])
-            pos_parts.append(
-                np.stack([base + _accessor(doc, buffers, t["POSITION"]) for t in targets])
-            )
-            if all("NORMAL" in t for t in targets):
-                nbase = _accessor(doc, buffers, prim["attributes"]["NORMAL"])
-                nrm_parts.append(
-                    np.stack([nbase + _accessor(doc, buffers, t["NORMAL"]) for t in targets])
-                )
-    except (KeyError, IndexError, TypeError, ValueError) as e:
-        raise Skin2GltfError(f"{path}: not a skin2gltf vertex-animation glTF ({e})") from None
-    normals = np.concatenate(nrm_parts, axis=1) if len(nrm_parts) == len(prims) else None
+    doc = GltfDocument(path)
+    what = "not a skin2gltf vertex-animation glTF"
+    if not doc.array("animations"):
+        raise doc.fail("/animations", f"is empty: {what}")
+    ap = "/animations/0"
+    samplers = doc.get(ap, "samplers", list)
+    if not doc.get(ap, "channels", list):
+        raise doc.fail(f"{ap}/channels", f"is empty: {what}")
+    cp = f"{ap}/channels/0"
+    tp = f"{cp}/target"
+    if doc.get(cp, "target", dict).get("path") != "weights":
+        raise doc.fail(f"{tp}/path", f"is not 'weights': {what}")
+    node = doc.index(tp, "node", "nodes")
+    s_i = doc.check_index(f"{cp}/sampler", doc.at(cp).get("sampler"), len(samplers), "sampler")
+    spp = f"{ap}/samplers/{s_i}"
+    times = doc.accessor(doc.index(spp, "input", "accessors"), f"{spp}/input", ("SCALAR",),
+                         FLOAT_ONLY).reshape(-1)
+    mp = f"/meshes/{doc.index(f'/nodes/{node}', 'mesh', 'meshes')}"
+    prims = doc.get(mp, "primitives", list)
+    if not prims:
+        raise doc.fail(f"{mp}/primitives", "is empty")
+
+    def vec3(pointer: str, key: str, count: int | None = None) -> np.ndarray:
+        where = f"{pointer}/{key}"
+        a = doc.accessor(doc.index(pointer, key, "accessors"), where, ("VEC3",), FLOAT_ONLY)
+        if count is not None and a.shape[0] != count:
+            raise doc.fail(where, f"holds {a.shape[0]} values for {count} vertices")
+        return a
+
+    pos_parts, nrm_parts = [], []
+    for pi in range(len(prims)):
+        pp = f"{mp}/primitives/{pi}"
+        targets = doc.get(pp, "targets", list)
+        if len(targets) != times.size:
+            raise doc.fail(f"{pp}/targets", f"{len(targets)} morph targets for {times.size} "
+                           "frames")
+        attrs = f"{pp}/attributes"
+        doc.get(pp, "attributes", dict)
+        base = vec3(attrs, "POSITION")
+        v = base.shape[0]
+        pos = np.empty((times.size, v, 3), dtype=np.float32)
+        with_normals = all(isinstance(t, dict) and "NORMAL" in t for t in targets)
+        nrm = np.empty((times.size, v, 3), dtype=np.float32) if with_normals else None
+        nbase = vec3(attrs, "NORMAL", v) if with_normals else None
+        for k in range(len(targets)):
+            tp = f"{pp}/targets/{k}"
+            pos[k] = base + vec3(tp, "POSITION", v)
+            if nrm is not None:
+                nrm[k] = nbase + vec3(tp, "NORMAL", v)
+        pos_parts.append(pos)
+        nrm_parts.append(nrm)
+    normals = None
+    if all(n is not None for n in nrm_parts):
+        normals = np.concatenate(nrm_parts, axis=1)
     return times, np.concatenate(pos_parts, axis=1), normals
-
-
-def _load(path: Path, raw: bytes) -> tuple[dict, list[bytes]]:
-    import json
-
-    glb_bin = None
-    if raw[:4] == b"glTF":
-        jlen = struct.unpack_from("<I", raw, 12)[0]
-        doc = json.loads(raw[20 : 20 + jlen])
-        rest = raw[20 + jlen :]
-        if len(rest) >= 8:
-            blen = struct.unpack_from("<I", rest, 0)[0]
-            glb_bin = rest[8 : 8 + blen]
-    else:
-        doc = json.loads(raw)
-    buffers = []
-    for b in doc.get("buffers", []):
-        uri = b.get("uri")
-        if uri is None:
-            buffers.append(glb_bin)
-        elif uri.startswith("data:"):
-            buffers.append(base64.b64decode(uri.split(",", 1)[1]))
-        else:
-            buffers.append((path.parent / uri).read_bytes())
-    return doc, buffers
-
-
-def _accessor(doc: dict, buffers: list[bytes], index: int) -> np.ndarray:
-    acc = doc["accessors"][index]
-    if acc["componentType"] != g.FLOAT:
-        raise ValueError(f"accessor {index} is not float")
-    width = {"SCALAR": 1, "VEC3": 3}[acc["type"]]
-    view = doc["bufferViews"][acc["bufferView"]]
-    start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
-    data = np.frombuffer(buffers[view["buffer"]], "<f4", acc["count"] * width, start)
-    return data.reshape(acc["count"], width) if width > 1 else data

@@ -2,15 +2,21 @@
 
 Reads what Blender, FBX2glTF, three.js and the Khronos samples write: nodes with TRS or
 matrix, skins with or without inverse bind matrices, JOINTS_n/WEIGHTS_n (float or normalised
-integers), STEP/LINEAR/CUBICSPLINE samplers, several meshes and primitives sharing one skin,
-skinned mesh nodes anywhere in the hierarchy (their own transforms are ignored, as the glTF
-specification says). Errors name the file and the JSON pointer of the object at fault.
+integers), quantized attributes (``KHR_mesh_quantization``), STEP/LINEAR/CUBICSPLINE samplers,
+several meshes and primitives sharing one skeleton, skinned mesh nodes anywhere in the hierarchy
+(their own transforms are ignored, as the glTF specification says).
+
+:class:`GltfDocument` is the one place that parses and decodes glTF (the morph-target cache
+reader uses it too). Everything it reads is checked before it is used: bad input raises
+:class:`Skin2GltfError` ``"<file>: <JSON pointer>: <what is wrong>"``, never reads memory
+outside a buffer and never allocates more than the data it points at.
 """
 
 from __future__ import annotations
 
 import base64
 import json
+import re
 import struct
 from pathlib import Path
 from typing import Any
@@ -20,7 +26,7 @@ import numpy as np
 
 from .. import transforms
 from ..errors import Skin2GltfError
-from ..rig import PATH_WIDTH, Animation, Channel, Mesh, Rig, Skeleton, Skin
+from ..rig import INTERPOLATIONS, PATH_WIDTH, Animation, Channel, Mesh, Rig, Skeleton, Skin
 
 COMPONENT = {
     5120: np.dtype("i1"),
@@ -30,15 +36,53 @@ COMPONENT = {
     5125: np.dtype("<u4"),
     5126: np.dtype("<f4"),
 }
+COMPONENT_NAME = {5120: "BYTE", 5121: "UNSIGNED_BYTE", 5122: "SHORT", 5123: "UNSIGNED_SHORT",
+                  5125: "UNSIGNED_INT", 5126: "FLOAT"}
 WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN = 4, 5, 6
 
+#: Accessor formats, as sets of (componentType, normalized), allowed for each use.
+FLOAT_ONLY = frozenset({(5126, False)})
+_SMALL_INTS = (5120, 5121, 5122, 5123)
+_UNORM = frozenset({(5121, True), (5123, True)})
+_ANY_NORM = frozenset((c, True) for c in _SMALL_INTS)
+_ANY_SMALL_INT = frozenset((c, n) for c in _SMALL_INTS for n in (False, True))
+_INDEX = frozenset({(5121, False), (5123, False), (5125, False)})
+_JOINT = frozenset({(5121, False), (5123, False)})
 
-class _Doc:
-    """A parsed glTF JSON with its buffers, and accessor decoding with bounds checks."""
+#: A buffer-less accessor is all zeros (plus its sparse values): cap what that may allocate.
+MAX_UNBACKED_BYTES = 1 << 28
 
-    def __init__(self, path: Path) -> None:
-        self.path = path
+#: Required extensions that do not change how geometry and animation decode: materials,
+#: textures, lights and metadata are not read, and quantized attributes are decoded as that
+#: extension says. Any other required extension (Draco, meshopt, instancing, animation
+#: pointers, ...) is refused rather than read as garbage.
+IGNORABLE_EXTENSIONS = frozenset({"KHR_lights_punctual", "KHR_mesh_quantization",
+                                  "KHR_xmp_json_ld", "KHR_xmp", "EXT_lights_image_based"})
+IGNORABLE_PREFIXES = ("KHR_materials_", "KHR_texture_", "EXT_texture_")
+
+_TOP_ARRAYS = ("accessors", "animations", "buffers", "bufferViews", "meshes", "nodes", "skins",
+               "extensionsUsed", "extensionsRequired")
+_KIND_NAME = {list: "an array", dict: "an object", str: "a string", bool: "true or false"}
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _format_name(ctype: int, normalized: bool) -> str:
+    return COMPONENT_NAME[ctype] + (" normalized" if normalized else "")
+
+
+class GltfDocument:
+    """A parsed glTF JSON with its buffers; checked access to its objects and accessors.
+
+    Every method that finds something wrong raises :class:`Skin2GltfError` naming the file
+    and the JSON pointer at fault.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = path = Path(path)
         try:
             raw = path.read_bytes()
         except OSError as e:
@@ -50,17 +94,21 @@ class _Doc:
             text = raw
         try:
             self.js = json.loads(text.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
             raise Skin2GltfError(f"{path}: not a glTF file: invalid JSON ({e})") from None
         if not isinstance(self.js, dict):
             raise Skin2GltfError(f"{path}: not a glTF file: the JSON is not an object")
         version = str(self.get("", "asset", dict).get("version", ""))
         if not version.startswith("2."):
             raise Skin2GltfError(f"{path}: /asset/version: {version!r} is not glTF 2.x")
+        for key in _TOP_ARRAYS:
+            self.array(key)
         self.glb_bin = glb_bin
-        self._buffers: dict[int, bytes] = {}
+        self._buffers: dict[int, memoryview] = {}
+        self.extensions = self._check_extensions()
 
     def fail(self, pointer: str, what: str) -> Skin2GltfError:
+        """The error to raise for ``pointer``: ``"<file>: <pointer>: <what>"``."""
         return Skin2GltfError(f"{self.path}: {pointer}: {what}")
 
     def _split_glb(self, raw: bytes) -> tuple[bytes, bytes | None]:
@@ -87,42 +135,91 @@ class _Doc:
             raise Skin2GltfError(f"{self.path}: GLB has no JSON chunk")
         return text, binary
 
+    def _check_extensions(self) -> set[str]:
+        required = self.array("extensionsRequired")
+        for k, name in enumerate(required):
+            if not isinstance(name, str):
+                raise self.fail(f"/extensionsRequired/{k}", "expected a string")
+            if name not in IGNORABLE_EXTENSIONS and not name.startswith(IGNORABLE_PREFIXES):
+                raise self.fail(f"/extensionsRequired/{k}", f"extension {name!r} is not supported")
+        return {n for n in self.array("extensionsUsed") + required if isinstance(n, str)}
+
+    # ---- JSON access ---------------------------------------------------------------------
+
+    def array(self, key: str) -> list:
+        """The top-level array ``key`` (empty when absent)."""
+        value = self.js.get(key, [])
+        if not isinstance(value, list):
+            raise self.fail(f"/{key}", "expected an array")
+        return value
+
     def get(self, pointer: str, key: str, kind: type, default: Any = None) -> Any:
+        """``key`` of the object at ``pointer`` ("" for the root), checked to be a ``kind``."""
         obj = self.js if not pointer else self.at(pointer)
         value = obj.get(key, default if default is not None else kind())
         if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
-            raise self.fail(f"{pointer}/{key}", f"expected {kind.__name__}")
+            raise self.fail(f"{pointer}/{key}", f"expected {_KIND_NAME.get(kind, kind.__name__)}")
         return value
 
     def at(self, pointer: str) -> dict:
-        parts = pointer.strip("/").split("/")
+        """The object at ``pointer``."""
         obj: Any = self.js
-        for p in parts:
-            try:
-                obj = obj[int(p)] if isinstance(obj, list) else obj[p]
-            except (KeyError, IndexError, ValueError, TypeError):
-                raise self.fail(pointer, "does not exist") from None
+        for p in pointer.strip("/").split("/"):
+            if isinstance(obj, list):
+                if not p.isdigit() or int(p) >= len(obj):
+                    raise self.fail(pointer, "does not exist")
+                obj = obj[int(p)]
+            elif isinstance(obj, dict) and p in obj:
+                obj = obj[p]
+            else:
+                raise self.fail(pointer, "does not exist")
         if not isinstance(obj, dict):
             raise self.fail(pointer, "is not an object")
         return obj
 
+    def integer(self, pointer: str, key: str, default: int | None = None, minimum: int = 0) -> int:
+        """``key`` of the object at ``pointer``: an integer (not a boolean) >= ``minimum``."""
+        obj = self.at(pointer)
+        if key not in obj:
+            if default is None:
+                raise self.fail(pointer, f"has no {key!r}")
+            return default
+        value = obj[key]
+        if not _is_int(value) or value < minimum:
+            raise self.fail(f"{pointer}/{key}", f"{value!r} is not an integer >= {minimum}")
+        return value
+
     def index(self, pointer: str, key: str, collection: str, required: bool = True) -> int | None:
+        """``key`` of the object at ``pointer``: a valid index into the top-level ``collection``."""
         obj = self.at(pointer)
         if key not in obj:
             if required:
                 raise self.fail(pointer, f"has no {key!r}")
             return None
-        value = obj[key]
-        n = len(self.js.get(collection, []))
-        if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value < n:
-            raise self.fail(f"{pointer}/{key}", f"{value!r} is not a valid {collection} index")
+        return self.check_index(f"{pointer}/{key}", obj[key], len(self.array(collection)),
+                                collection)
+
+    def check_index(self, pointer: str, value: Any, n: int, what: str) -> int:
+        """``value`` (found at ``pointer``) as an index below ``n`` into ``what``."""
+        if not _is_int(value) or not 0 <= value < n:
+            raise self.fail(pointer, f"{value!r} is not a valid {what} index")
         return value
 
-    def buffer(self, i: int) -> bytes:
+    # ---- binary data -----------------------------------------------------------------------
+
+    def buffer(self, i: int) -> memoryview:
+        """Buffer ``i``'s bytes, exactly its ``byteLength`` long."""
         if i in self._buffers:
             return self._buffers[i]
         pointer = f"/buffers/{i}"
         b = self.at(pointer)
+        length = self.integer(pointer, "byteLength", minimum=1)
+        ext = b.get("extensions")
+        if isinstance(ext, dict) and any(isinstance(e, dict) and e.get("fallback")
+                                         for k, e in ext.items() if "meshopt" in k):
+            # Only meshopt-compressed views point here: there is no data to read.
+            raise self.fail(f"{pointer}/extensions", "is a meshopt fallback buffer without "
+                            "data; meshopt compression is not supported")
         uri = b.get("uri")
         if uri is None:
             if self.glb_bin is None or i != 0:
@@ -140,20 +237,17 @@ class _Doc:
                 raise self.fail(f"{pointer}/uri", "invalid base64 data") from None
         else:
             data = self._external(pointer, uri)
-        length = b.get("byteLength")
-        if not isinstance(length, int) or length < 0:
-            raise self.fail(f"{pointer}/byteLength", f"{length!r} is not a byte count")
         if len(data) < length:
             raise self.fail(pointer, f"holds {len(data)} bytes, fewer than byteLength {length}")
-        self._buffers[i] = data
-        return data
+        self._buffers[i] = memoryview(data)[:length]
+        return self._buffers[i]
 
     def _external(self, pointer: str, uri: str) -> bytes:
         name = unquote(uri)
         if ":" in name.split("/")[0] or name.startswith(("/", "\\")) or Path(name).is_absolute():
             raise self.fail(f"{pointer}/uri", f"{uri!r}: only relative paths and data: URIs "
                             "are read")
-        if any(part == ".." for part in Path(name).parts):
+        if any(part == ".." for part in Path(name).parts) or ".." in name.split("\\"):
             raise self.fail(f"{pointer}/uri", f"{uri!r} leaves the file's folder")
         target = self.path.parent / name
         try:
@@ -161,122 +255,257 @@ class _Doc:
         except OSError as e:
             raise self.fail(f"{pointer}/uri", f"cannot read {target}: {e.strerror or e}") from None
 
-    def accessor(self, i: int, *, normalize_ints: bool = True) -> np.ndarray:
-        """Decode accessor ``i`` to float64 (or int64 for non-normalised ints), (count, width)."""
+    def view(self, v: int) -> tuple[memoryview, int, int, int | None]:
+        """Buffer view ``v``: (its buffer, byteOffset, byteLength, byteStride or None)."""
+        vp = f"/bufferViews/{v}"
+        view = self.at(vp)
+        b = self.index(vp, "buffer", "buffers")
+        offset = self.integer(vp, "byteOffset", default=0)
+        length = self.integer(vp, "byteLength", minimum=1)
+        stride = None
+        if "byteStride" in view:
+            stride = self.integer(vp, "byteStride", minimum=4)
+            if stride > 252 or stride % 4:
+                raise self.fail(f"{vp}/byteStride", f"{stride} is not a multiple of 4 from 4 "
+                                "to 252")
+        buf = self.buffer(b)
+        if offset + length > len(buf):
+            raise self.fail(vp, f"bytes {offset} to {offset + length} reach past the end of "
+                            f"buffer {b} ({len(buf)} bytes)")
+        return buf, offset, length, stride
+
+    def accessor(self, i: int, where: str, types: tuple[str, ...],
+                 formats: frozenset[tuple[int, bool]]) -> np.ndarray:
+        """Decode accessor ``i``, referenced at ``where``, to a (count, width) array.
+
+        ``types`` and ``formats`` ((componentType, normalized) pairs) are what that use allows.
+        Floats and normalised integers give float64 (normalised as glTF says), other integers
+        int64 (raw values, as quantized positions are). Everything is bounds-checked before
+        anything is allocated.
+        """
         pointer = f"/accessors/{i}"
         a = self.at(pointer)
         ctype = a.get("componentType")
-        if ctype not in COMPONENT:
+        if not _is_int(ctype) or ctype not in COMPONENT:
             raise self.fail(f"{pointer}/componentType", f"{ctype!r} is not a component type")
         kind = a.get("type")
-        if kind not in WIDTH:
+        if not isinstance(kind, str) or kind not in WIDTH:
             raise self.fail(f"{pointer}/type", f"{kind!r} is not an accessor type")
-        count = a.get("count")
-        if not isinstance(count, int) or count < 0:
-            raise self.fail(f"{pointer}/count", f"{count!r} is not a count")
+        normalized = a.get("normalized", False)
+        if not isinstance(normalized, bool):
+            raise self.fail(f"{pointer}/normalized", "expected true or false")
+        if normalized and ctype in (5125, 5126):
+            raise self.fail(f"{pointer}/normalized", f"{COMPONENT_NAME[ctype]} cannot be "
+                            "normalized")
+        if kind not in types or (ctype, normalized) not in formats:
+            allowed = ", ".join(_format_name(c, n) for c, n in sorted(formats))
+            raise self.fail(where, f"accessor {i} is {_format_name(ctype, normalized)} {kind}; "
+                            f"expected {' or '.join(types)} of {allowed}")
+        count = self.integer(pointer, "count", minimum=1)
         dt, width = COMPONENT[ctype], WIDTH[kind]
-        out = np.zeros((count, width), dtype=dt)
+        if kind in ("MAT2", "MAT3") and dt.itemsize < 4:
+            raise self.fail(pointer, "padded small-component matrices are not supported")
+        elem = dt.itemsize * width
+
+        rows = None
         if "bufferView" in a:
             v = self.index(pointer, "bufferView", "bufferViews")
-            vp = f"/bufferViews/{v}"
-            view = self.at(vp)
-            buf = self.buffer(self.index(vp, "buffer", "buffers"))
-            v_off = view.get("byteOffset", 0)
-            v_len = view.get("byteLength", 0)
-            if v_off + v_len > len(buf):
-                raise self.fail(vp, f"reaches past the end of buffer {view.get('buffer')}")
-            elem = dt.itemsize * width
-            stride = view.get("byteStride") or elem
-            if kind in ("MAT2", "MAT3") and dt.itemsize < 4:
-                raise self.fail(pointer, "padded small-component matrices are not supported")
-            off = a.get("byteOffset", 0)
-            if count and off + stride * (count - 1) + elem > v_len:
-                raise self.fail(pointer, f"reaches past the end of buffer view {v}")
-            if count:
-                base = np.frombuffer(buf, dtype=np.uint8, count=v_len, offset=v_off)
-                rows = np.lib.stride_tricks.as_strided(
-                    base[off:], shape=(count, elem), strides=(stride, 1)
-                )
-                out = np.ascontiguousarray(rows).view(dt).reshape(count, width)
-        sparse = a.get("sparse")
-        if sparse:
+            buf, v_off, v_len, stride = self.view(v)
+            if stride is not None and stride < elem:
+                raise self.fail(f"/bufferViews/{v}/byteStride", f"{stride} is less than the "
+                                f"{elem} bytes of an element of accessor {i}")
+            stride = stride or elem
+            off = self.integer(pointer, "byteOffset", default=0)
+            if off % dt.itemsize or (v_off + off) % dt.itemsize:
+                raise self.fail(f"{pointer}/byteOffset", f"{off} (at byte {v_off + off} of the "
+                                f"buffer) is not a multiple of the {dt.itemsize}-byte component")
+            end = off + stride * (count - 1) + elem
+            if end > v_len:
+                raise self.fail(pointer, f"reaches past the end of buffer view {v} ({end} > "
+                                f"{v_len} bytes)")
+            rows = np.ndarray((count, elem), dtype=np.uint8, buffer=buf, offset=v_off + off,
+                              strides=(stride, 1))
+        elif count * width * 8 > MAX_UNBACKED_BYTES:
+            raise self.fail(f"{pointer}/count", f"{count} elements without a bufferView is more "
+                            "than this reader fills with zeros")
+
+        sparse = None
+        if "sparse" in a:
+            sp = f"{pointer}/sparse"
+            self.at(sp)
+            n = self.integer(sp, "count", minimum=1)
+            if n > count:
+                raise self.fail(f"{sp}/count", f"{n} is more than the accessor's count {count}")
+            idx = self._sparse_part(f"{sp}/indices", n, 1, None).reshape(-1).astype(np.int64)
+            if np.any(np.diff(idx) <= 0):
+                raise self.fail(f"{sp}/indices", "are not strictly increasing")
+            if idx[-1] >= count:
+                raise self.fail(f"{sp}/indices", f"index {int(idx[-1])} is not below the "
+                                f"accessor's count {count}")
+            sparse = idx, self._sparse_part(f"{sp}/values", n, width, dt)
+
+        if rows is None:
+            out = np.zeros((count, width), dtype=dt)
+        else:
+            out = np.ascontiguousarray(rows).view(dt).reshape(count, width)
+        if sparse is not None:
             out = out.copy()
-            n = sparse.get("count", 0)
-            idx = self._raw(f"{pointer}/sparse/indices", sparse.get("indices", {}), n, 1)
-            val = self._raw(f"{pointer}/sparse/values", sparse.get("values", {}), n, width, dt)
-            if idx.size and (idx.min() < 0 or idx.max() >= count):
-                raise self.fail(f"{pointer}/sparse/indices", "an index is out of range")
-            out[idx.reshape(-1).astype(np.int64)] = val
+            out[sparse[0]] = sparse[1]
         if dt.kind == "f":
             result = out.astype(np.float64)
             if not np.all(np.isfinite(result)):
                 raise self.fail(pointer, "holds NaN or infinity")
             return result
-        if normalize_ints and a.get("normalized", False):
-            scale = float(np.iinfo(dt).max)
-            return np.maximum(out.astype(np.float64) / scale, -1.0)
+        if normalized:
+            return np.maximum(out.astype(np.float64) / float(np.iinfo(dt).max), -1.0)
         return out.astype(np.int64)
 
-    def _raw(self, pointer: str, spec: dict, n: int, width: int, dt: np.dtype | None = None):
+    def _sparse_part(self, pointer: str, n: int, width: int, dt: np.dtype | None) -> np.ndarray:
+        spec = self.at(pointer)
         if dt is None:
-            dt = COMPONENT.get(spec.get("componentType"))
-            if dt is None:
-                raise self.fail(pointer, "bad componentType")
-        v = spec.get("bufferView")
-        if not isinstance(v, int) or not 0 <= v < len(self.js.get("bufferViews", [])):
-            raise self.fail(f"{pointer}/bufferView", f"{v!r} is not a valid bufferViews index")
-        view = self.js["bufferViews"][v]
-        buf = self.buffer(view.get("buffer", 0))
-        start = view.get("byteOffset", 0) + spec.get("byteOffset", 0)
-        size = n * width * dt.itemsize
-        if start + size > len(buf) or spec.get("byteOffset", 0) + size > view.get("byteLength", 0):
+            ctype = spec.get("componentType")
+            if not _is_int(ctype) or ctype not in (5121, 5123, 5125):
+                raise self.fail(f"{pointer}/componentType", f"{ctype!r} is not UNSIGNED_BYTE, "
+                                "UNSIGNED_SHORT or UNSIGNED_INT")
+            dt = COMPONENT[ctype]
+        v = self.index(pointer, "bufferView", "bufferViews")
+        buf, v_off, v_len, stride = self.view(v)
+        if stride is not None:
+            raise self.fail(f"/bufferViews/{v}/byteStride", "a sparse accessor's buffer view "
+                            "must not have byteStride")
+        off = self.integer(pointer, "byteOffset", default=0)
+        if off % dt.itemsize or (v_off + off) % dt.itemsize:
+            raise self.fail(f"{pointer}/byteOffset", f"{off} is not a multiple of the "
+                            f"{dt.itemsize}-byte component")
+        if off + n * width * dt.itemsize > v_len:
             raise self.fail(pointer, f"reaches past the end of buffer view {v}")
-        return np.frombuffer(buf, dtype=dt, count=n * width, offset=start).reshape(n, width)
+        return np.frombuffer(buf, dtype=dt, count=n * width, offset=v_off + off).reshape(n, width)
 
 
-def _local_trs(doc: _Doc, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _numbers(doc: GltfDocument, pointer: str, value: Any, n: int) -> np.ndarray:
+    if (not isinstance(value, list) or len(value) != n
+            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)):
+        raise doc.fail(pointer, f"expected {n} numbers")
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except OverflowError:
+        arr = np.full(n, np.inf)
+    if not np.all(np.isfinite(arr)):
+        raise doc.fail(pointer, f"expected {n} finite numbers")
+    return arr
+
+
+def _local_trs(doc: GltfDocument, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     pointer = f"/nodes/{i}"
     node = doc.at(pointer)
     if "matrix" in node:
-        m = np.asarray(node["matrix"], dtype=np.float64)
-        if m.shape != (16,) or not np.all(np.isfinite(m)):
-            raise doc.fail(f"{pointer}/matrix", "expected 16 finite numbers")
-        return transforms.trs_from_matrix(m.reshape(4, 4).T)
+        m = _numbers(doc, f"{pointer}/matrix", node["matrix"], 16).reshape(4, 4).T
+        t, r, s = transforms.trs_from_matrix(m)
+        size = max(1.0, float(np.abs(m[:3, :3]).max()))
+        projects = np.abs(m[3] - [0.0, 0.0, 0.0, 1.0]).max() > 1e-6
+        # With a zero scale the rotation is not recoverable, and not needed either.
+        if projects or np.abs(s).min() > 1e-9 * size and np.abs(
+            transforms.matrix_from_trs(t, r, s)[:3, :3] - m[:3, :3]
+        ).max() > 1e-3 * size:
+            raise doc.fail(f"{pointer}/matrix", "is not a translation, rotation and scale (it "
+                           "shears or projects)")
+        return t, r, s
     out = []
     for key, default in (("translation", [0, 0, 0]), ("rotation", [0, 0, 0, 1]),
                          ("scale", [1, 1, 1])):
-        v = node.get(key, default)
-        try:
-            arr = np.asarray(v, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise doc.fail(f"{pointer}/{key}", "expected numbers") from None
-        if arr.shape != (len(default),) or not np.all(np.isfinite(arr)):
-            raise doc.fail(f"{pointer}/{key}", f"expected {len(default)} finite numbers")
-        out.append(arr)
+        out.append(_numbers(doc, f"{pointer}/{key}", node.get(key, default), len(default)))
     return out[0], out[1], out[2]
 
 
-def _triangles(doc: _Doc, pointer: str, prim: dict, vertex_count: int) -> np.ndarray:
-    mode = prim.get("mode", TRIANGLES)
+def _triangles(doc: GltfDocument, pointer: str, prim: dict, mode: int,
+               vertex_count: int) -> np.ndarray:
     if "indices" in prim:
-        idx = doc.accessor(doc.index(pointer, "indices", "accessors")).reshape(-1)
+        i = doc.index(pointer, "indices", "accessors")
+        idx = doc.accessor(i, f"{pointer}/indices", ("SCALAR",), _INDEX).reshape(-1)
     else:
         idx = np.arange(vertex_count, dtype=np.int64)
-    if idx.size and (idx.min() < 0 or idx.max() >= vertex_count):
+    if idx.size and idx.max() >= vertex_count:
         raise doc.fail(f"{pointer}/indices", f"an index is not below the vertex count "
                        f"{vertex_count}")
     if mode == TRIANGLES:
         return idx[: idx.size - idx.size % 3].reshape(-1, 3)
     if mode == TRIANGLE_STRIP:
-        tris = [
-            (idx[k], idx[k + 1], idx[k + 2]) if k % 2 == 0 else (idx[k + 1], idx[k], idx[k + 2])
-            for k in range(idx.size - 2)
-        ]
-        return np.asarray(tris, dtype=np.int64).reshape(-1, 3)
-    if mode == TRIANGLE_FAN:
-        return np.column_stack([np.full(max(idx.size - 2, 0), idx[0] if idx.size else 0),
-                                idx[1:-1], idx[2:]]).astype(np.int64)
-    raise doc.fail(f"{pointer}/mode", f"primitive mode {mode} is not triangles")
+        k = np.arange(max(idx.size - 2, 0))
+        odd = k % 2 == 1
+        a, b = idx[k], idx[k + 1]
+        return np.column_stack([np.where(odd, b, a), np.where(odd, a, b), idx[k + 2]])
+    return np.column_stack([np.full(max(idx.size - 2, 0), idx[0] if idx.size else 0),
+                            idx[1:-1], idx[2:]]).astype(np.int64)
+
+
+def _check_acyclic(doc: GltfDocument, parent: list[int]) -> None:
+    state = [0] * len(parent)  # 0 unseen, 1 on the current path up, 2 reaches a root
+    for i in range(len(parent)):
+        path = []
+        j = i
+        while j >= 0 and state[j] == 0:
+            state[j] = 1
+            path.append(j)
+            j = parent[j]
+        if j >= 0 and state[j] == 1:
+            raise doc.fail(f"/nodes/{j}/children", f"child {path[-1]} is also an ancestor of "
+                           f"node {j}: the node hierarchy has a cycle")
+        for p in path:
+            state[p] = 2
+
+
+def _skin_joints(doc: GltfDocument, s: int, node_count: int) -> list[int]:
+    sp = f"/skins/{s}"
+    joints = doc.get(sp, "joints", list)
+    if not joints:
+        raise doc.fail(f"{sp}/joints", "is empty")
+    seen: dict[int, int] = {}
+    for k, j in enumerate(joints):
+        doc.check_index(f"{sp}/joints/{k}", j, node_count, "nodes")
+        if j in seen:
+            raise doc.fail(f"{sp}/joints/{k}", f"node {j} is already joint {seen[j]}")
+        seen[j] = k
+    return joints
+
+
+def _inverse_binds(doc: GltfDocument, s: int, n: int) -> np.ndarray:
+    """(n, 4, 4) inverse bind matrices of skin ``s`` (identities when it has none)."""
+    sp = f"/skins/{s}"
+    i = doc.index(sp, "inverseBindMatrices", "accessors", required=False)
+    if i is None:
+        return np.tile(np.eye(4), (n, 1, 1))
+    where = f"{sp}/inverseBindMatrices"
+    m = doc.accessor(i, where, ("MAT4",), FLOAT_ONLY)
+    if m.shape[0] < n:
+        raise doc.fail(where, f"accessor {i} holds {m.shape[0]} MAT4 for {n} joints")
+    return np.swapaxes(m[:n].reshape(-1, 4, 4), 1, 2)  # glTF is column-major
+
+
+def _rebind(doc: GltfDocument, s: int, first: int, ibm: np.ndarray,
+            ibm_s: np.ndarray) -> np.ndarray | None:
+    """The mesh transform X with ``ibm_s[j] = ibm[j] @ X`` for every joint (None: X = I).
+
+    A mesh bound by skin ``s`` then skins exactly as the same mesh moved by X and bound by
+    skin ``first``: the rig's one skin.
+    """
+    size = max(1.0, float(np.abs(ibm).max()), float(np.abs(ibm_s).max()))
+    if np.abs(ibm_s - ibm).max() <= 1e-6 * size:
+        return None
+    where = f"/skins/{s}/inverseBindMatrices"
+    problem = (f"differ from those of /skins/{first} (same joints) by more than one transform "
+               "of the mesh; the rig has one skin")
+    try:
+        x = np.linalg.solve(ibm, ibm_s)
+    except np.linalg.LinAlgError:
+        raise doc.fail(where, problem) from None
+    x_size = max(1.0, float(np.abs(x).max()))
+    if (np.abs(x - x[0]).max() > 1e-4 * x_size
+            or np.abs(x[0, 3] - [0.0, 0.0, 0.0, 1.0]).max() > 1e-4 * x_size
+            or abs(np.linalg.det(x[0, :3, :3])) < 1e-12 * x_size**3):
+        raise doc.fail(where, problem)
+    out = np.eye(4)
+    out[:3] = x[0, :3]
+    return out
 
 
 def read_gltf(path: str | Path) -> Rig:
@@ -284,26 +513,26 @@ def read_gltf(path: str | Path) -> Rig:
 
     Every skeleton node on the path from a root to a skin joint becomes a rig node (so that
     non-joint parents keep their transforms and animations). Unskinned meshes, morph targets
-    and ``weights`` channels are skipped, and said so in ``rig.notes``.
+    and ``weights`` channels are skipped, and said so in ``rig.notes``. Several skins must
+    share their joints; a skin whose inverse bind matrices differ from the first's by one
+    common transform has its meshes moved by that transform.
     """
     path = Path(path)
-    doc = _Doc(path)
-    js = doc.js
-    nodes = js.get("nodes", [])
-    if not isinstance(nodes, list):
-        raise doc.fail("/nodes", "expected an array")
-    parent = [-1] * len(nodes)
-    for i in range(len(nodes)):
-        for c in doc.get(f"/nodes/{i}", "children", list):
-            if not isinstance(c, int) or not 0 <= c < len(nodes):
-                raise doc.fail(f"/nodes/{i}/children", f"{c!r} is not a valid nodes index")
-            if parent[c] >= 0 or c == i:
+    doc = GltfDocument(path)
+    nodes = doc.array("nodes")
+    n_nodes = len(nodes)
+    parent = [-1] * n_nodes
+    for i in range(n_nodes):
+        for k, c in enumerate(doc.get(f"/nodes/{i}", "children", list)):
+            doc.check_index(f"/nodes/{i}/children/{k}", c, n_nodes, "nodes")
+            if parent[c] >= 0:
                 raise doc.fail(f"/nodes/{c}", "has more than one parent")
             parent[c] = i
+    _check_acyclic(doc, parent)
     notes: list[str] = []
 
     skinned = []  # (node index, mesh index, skin index)
-    for i in range(len(nodes)):
+    for i in range(n_nodes):
         node = doc.at(f"/nodes/{i}")
         if "mesh" not in node:
             continue
@@ -316,18 +545,17 @@ def read_gltf(path: str | Path) -> Rig:
     if not skinned:
         raise doc.fail("/nodes", "no skinned mesh node (a node with both mesh and skin)")
     skin_ids = sorted({s for _, _, s in skinned})
-    joint_lists = [doc.get(f"/skins/{s}", "joints", list) for s in skin_ids]
-    if any(j != joint_lists[0] for j in joint_lists[1:]):
-        raise doc.fail(f"/skins/{skin_ids[1]}", "several skins with different joints are not "
-                       "supported")
     skin_id = skin_ids[0]
     sp = f"/skins/{skin_id}"
-    gl_joints = joint_lists[0]
-    if not gl_joints:
-        raise doc.fail(f"{sp}/joints", "is empty")
-    for k, j in enumerate(gl_joints):
-        if not isinstance(j, int) or not 0 <= j < len(nodes):
-            raise doc.fail(f"{sp}/joints/{k}", f"{j!r} is not a valid nodes index")
+    gl_joints = _skin_joints(doc, skin_id, n_nodes)
+    for s in skin_ids[1:]:
+        if _skin_joints(doc, s, n_nodes) != gl_joints:
+            raise doc.fail(f"/skins/{s}/joints", f"differ from /skins/{skin_id}/joints: several "
+                           "skins with different joints are not supported")
+    ibm = _inverse_binds(doc, skin_id, len(gl_joints))
+    rebind = {s: _rebind(doc, s, skin_id, ibm, _inverse_binds(doc, s, len(gl_joints)))
+              for s in skin_ids[1:]}
+    rebind[skin_id] = None
 
     # Keep every ancestor of a joint; order parents before children, depth first.
     keep = set()
@@ -346,7 +574,7 @@ def read_gltf(path: str | Path) -> Rig:
     trs = [_local_trs(doc, n) for n in order]
     names = []
     for n in order:
-        name = nodes[n].get("name") if isinstance(nodes[n], dict) else None
+        name = nodes[n].get("name")
         names.append(str(name) if name else f"node_{n}")
     skeleton = Skeleton(
         names=names,
@@ -355,106 +583,161 @@ def read_gltf(path: str | Path) -> Rig:
         rotations=[r for _, r, _ in trs],
         scales=[s for _, _, s in trs],
     )
-
     skin_obj = doc.at(sp)
-    if "inverseBindMatrices" in skin_obj:
-        ibm = doc.accessor(doc.index(sp, "inverseBindMatrices", "accessors"))
-        if ibm.shape != (len(gl_joints), 16):
-            raise doc.fail(f"{sp}/inverseBindMatrices", f"expected {len(gl_joints)} MAT4")
-        ibm = np.swapaxes(ibm.reshape(-1, 4, 4), 1, 2)  # glTF is column-major
-    else:
-        ibm = np.tile(np.eye(4), (len(gl_joints), 1, 1))
     skin = Skin([ours[j] for j in gl_joints], ibm, name=str(skin_obj.get("name") or "skin"))
 
     meshes = []
-    for node_i, mi, _ in skinned:
+    for node_i, mi, si in skinned:
         mp = f"/meshes/{mi}"
         mesh_obj = doc.at(mp)
         prims = doc.get(mp, "primitives", list)
+        if not prims:
+            raise doc.fail(f"{mp}/primitives", "is empty")
         base = str(mesh_obj.get("name") or nodes[node_i].get("name") or f"mesh_{mi}")
         for pi in range(len(prims)):
             pp = f"{mp}/primitives/{pi}"
             meshes.append(_primitive(doc, pp, base if len(prims) == 1 else f"{base}_{pi}",
-                                     len(gl_joints), notes))
+                                     len(gl_joints), notes, rebind[si]))
 
-    animations = []
-    for ai, anim in enumerate(js.get("animations", [])):
-        ap = f"/animations/{ai}"
-        samplers = doc.get(ap, "samplers", list)
-        channels = []
-        for ci, ch in enumerate(doc.get(ap, "channels", list)):
-            cp = f"{ap}/channels/{ci}"
-            target = doc.get(cp, "target", dict)
-            node = target.get("node")
-            tpath = target.get("path")
-            if tpath == "weights" or node is None or node not in ours:
-                notes.append(f"{cp}: targets {tpath} of node {node}, which does not move the "
-                             "skin; skipped")
-                continue
-            if tpath not in PATH_WIDTH:
-                raise doc.fail(f"{cp}/target/path", f"{tpath!r} is not an animation path")
-            s_i = ch.get("sampler")
-            if not isinstance(s_i, int) or not 0 <= s_i < len(samplers):
-                raise doc.fail(f"{cp}/sampler", f"{s_i!r} is not a valid sampler index")
-            spp = f"{ap}/samplers/{s_i}"
-            interp = samplers[s_i].get("interpolation", "LINEAR")
-            times = doc.accessor(doc.index(spp, "input", "accessors")).reshape(-1)
-            values = doc.accessor(doc.index(spp, "output", "accessors"))
-            width = PATH_WIDTH[tpath]
-            per_key = 3 if interp == "CUBICSPLINE" else 1
-            if values.shape[1] != width or values.shape[0] != per_key * times.size:
-                raise doc.fail(f"{spp}/output", f"expected {per_key * times.size} "
-                               f"{'VEC4' if width == 4 else 'VEC3'} values for "
-                               f"{times.size} key times")
-            if times.size == 0:
-                raise doc.fail(f"{spp}/input", "has no key times")
-            try:
-                channels.append(Channel(ours[node], tpath, times, values, interp))
-            except Skin2GltfError as e:
-                raise doc.fail(spp, str(e)) from None
-        animations.append(Animation(str(anim.get("name") or f"animation_{ai}"), channels))
+    animations = [_animation(doc, ai, n_nodes, ours, notes)
+                  for ai in range(len(doc.array("animations")))]
     return Rig(path.stem, skeleton, skin, meshes, animations, notes)
 
 
-def _primitive(doc: _Doc, pp: str, name: str, joint_count: int, notes: list[str]) -> Mesh:
+def _animation(doc: GltfDocument, ai: int, node_count: int, ours: dict[int, int],
+               notes: list[str]) -> Animation:
+    ap = f"/animations/{ai}"
+    anim = doc.at(ap)
+    samplers = doc.get(ap, "samplers", list)
+    for s_i in range(len(samplers)):
+        doc.at(f"{ap}/samplers/{s_i}")
+    channels = []
+    animated: dict[tuple[int, str], int] = {}
+    for ci in range(len(doc.get(ap, "channels", list))):
+        cp = f"{ap}/channels/{ci}"
+        ch = doc.at(cp)
+        tp = f"{cp}/target"
+        target = doc.get(cp, "target", dict)
+        tpath = target.get("path")
+        if not isinstance(tpath, str) or tpath not in (*PATH_WIDTH, "weights", "pointer"):
+            raise doc.fail(f"{tp}/path", f"{tpath!r} is not an animation path")
+        # Without a node the target is an extension's (KHR_animation_pointer): not a joint.
+        node = doc.index(tp, "node", "nodes", required=False)
+        s_i = doc.check_index(f"{cp}/sampler", ch.get("sampler"), len(samplers), "sampler")
+        if node is not None and tpath in PATH_WIDTH:
+            if (node, tpath) in animated:
+                raise doc.fail(tp, f"{tpath} of node {node} is already animated by channel "
+                               f"{animated[node, tpath]}")
+            animated[node, tpath] = ci
+        if tpath not in PATH_WIDTH or node not in ours:
+            notes.append(f"{cp}: targets {tpath} of node {node}, which does not move the "
+                         "skin; skipped")
+            continue
+        spp = f"{ap}/samplers/{s_i}"
+        interp = doc.get(spp, "interpolation", str, "LINEAR")
+        if interp not in INTERPOLATIONS:
+            raise doc.fail(f"{spp}/interpolation", f"{interp!r} is not one of "
+                           f"{', '.join(INTERPOLATIONS)}")
+        times = doc.accessor(doc.index(spp, "input", "accessors"), f"{spp}/input",
+                             ("SCALAR",), FLOAT_ONLY).reshape(-1)
+        width = PATH_WIDTH[tpath]
+        vec = "VEC4" if width == 4 else "VEC3"
+        formats = FLOAT_ONLY | _ANY_NORM if tpath == "rotation" else FLOAT_ONLY
+        values = doc.accessor(doc.index(spp, "output", "accessors"), f"{spp}/output", (vec,),
+                              formats)
+        per_key = 3 if interp == "CUBICSPLINE" else 1
+        if values.shape[0] != per_key * times.size:
+            raise doc.fail(f"{spp}/output", f"expected {per_key * times.size} {vec} values "
+                           f"for {times.size} key times")
+        try:
+            channels.append(Channel(ours[node], tpath, times, values, interp))
+        except Skin2GltfError as e:
+            raise doc.fail(spp, str(e)) from None
+    return Animation(str(anim.get("name") or f"animation_{ai}"), channels)
+
+
+_SET = re.compile(r"(?:JOINTS|WEIGHTS)_(\d+)")
+
+
+def _primitive(doc: GltfDocument, pp: str, name: str, joint_count: int, notes: list[str],
+               rebind: np.ndarray | None) -> Mesh:
     prim = doc.at(pp)
     attrs = doc.get(pp, "attributes", dict)
     ap = f"{pp}/attributes"
+    mode = prim.get("mode", TRIANGLES)
+    if not _is_int(mode) or mode not in (TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN):
+        raise doc.fail(f"{pp}/mode", f"primitive mode {mode!r} is not triangles (4, 5 or 6)")
     if "POSITION" not in attrs:
         raise doc.fail(ap, "has no POSITION")
-    pos = doc.accessor(doc.index(ap, "POSITION", "accessors"))
-    v = pos.shape[0]
+    for key in attrs:
+        doc.index(ap, key, "accessors")
+    ext = prim.get("extensions")
+    if isinstance(ext, dict) and "KHR_draco_mesh_compression" in ext:
+        # Not required, so the accessors must also hold the data uncompressed.
+        refs = list(attrs.values()) + ([doc.index(pp, "indices", "accessors")]
+                                       if "indices" in prim else [])
+        if any(not {"bufferView", "sparse"} & doc.at(f"/accessors/{i}").keys() for i in refs):
+            raise doc.fail(f"{pp}/extensions/KHR_draco_mesh_compression", "Draco compression "
+                           "is not supported and the primitive has no uncompressed data")
+    count = doc.at(f"/accessors/{attrs['POSITION']}").get("count")
+    if _is_int(count) and count == 0:
+        raise doc.fail(pp, f"has no vertices (POSITION accessor {attrs['POSITION']} is empty)")
+
+    quantized = "KHR_mesh_quantization" in doc.extensions
+    formats = {
+        "POSITION": FLOAT_ONLY | (_ANY_SMALL_INT if quantized else frozenset()),
+        "NORMAL": FLOAT_ONLY | (frozenset({(5120, True), (5122, True)}) if quantized
+                                else frozenset()),
+        "TEXCOORD_0": FLOAT_ONLY | _UNORM | (_ANY_SMALL_INT if quantized else frozenset()),
+        "JOINTS": _JOINT,
+        "WEIGHTS": FLOAT_ONLY | _UNORM,
+    }
+    v = -1
 
     def attr(key: str, width: int) -> np.ndarray | None:
         if key not in attrs:
             return None
-        a = doc.accessor(doc.index(ap, key, "accessors"))
-        if a.shape != (v, width):
-            raise doc.fail(f"{ap}/{key}", f"expected {v} values of width {width}")
+        allowed = formats[key.split("_")[0] if key[0] in "JW" else key]
+        a = doc.accessor(attrs[key], f"{ap}/{key}", (f"VEC{width}",), allowed)
+        if v >= 0 and a.shape[0] != v:
+            raise doc.fail(f"{ap}/{key}", f"accessor {attrs[key]} holds {a.shape[0]} values "
+                           f"for {v} vertices")
         return a
 
+    pos = attr("POSITION", 3)
+    assert pos is not None
+    v = pos.shape[0]
     normals = attr("NORMAL", 3)
     uvs = attr("TEXCOORD_0", 2)
+    numbers = [int(m.group(1)) for m in map(_SET.fullmatch, attrs) if m]
     sets = []
-    k = 0
-    while f"JOINTS_{k}" in attrs or f"WEIGHTS_{k}" in attrs:
+    for k in range(max(numbers) + 1 if numbers else 0):
+        for key in (f"JOINTS_{k}", f"WEIGHTS_{k}"):
+            if key not in attrs:
+                raise doc.fail(ap, f"has no {key} (JOINTS_n and WEIGHTS_n come in pairs "
+                               "numbered from 0)")
         j, w = attr(f"JOINTS_{k}", 4), attr(f"WEIGHTS_{k}", 4)
-        if j is None or w is None:
-            raise doc.fail(ap, f"JOINTS_{k} and WEIGHTS_{k} must come together")
-        if j.dtype.kind == "f":
-            raise doc.fail(f"{ap}/JOINTS_{k}", "joint indices must be unsigned integers")
+        assert j is not None and w is not None
         bad = (j >= joint_count) & (w != 0.0)
         if np.any(bad):
             vi = int(np.argwhere(bad)[0][0])
             raise doc.fail(f"{ap}/JOINTS_{k}", f"vertex {vi} uses joint {int(j[bad][0])}, but "
                            f"the skin has {joint_count} joints")
         sets.append((np.where(w != 0.0, j, 0), w))
-        k += 1
     if not sets:
         raise doc.fail(ap, "has no JOINTS_0/WEIGHTS_0")
     joints = np.concatenate([s[0] for s in sets], axis=1)
     weights = np.concatenate([s[1] for s in sets], axis=1)
     if prim.get("targets"):
         notes.append(f"{pp}: morph targets are not supported and were skipped")
-    faces = _triangles(doc, pp, prim, v)
-    return Mesh(name, pos, faces, joints, weights, normals=normals, uvs=uvs)
+    faces = _triangles(doc, pp, prim, mode, v)
+    if rebind is not None:
+        pos = pos @ rebind[:3, :3].T + rebind[:3, 3]
+        if normals is not None:
+            normals = normals @ np.linalg.inv(rebind[:3, :3])
+            length = np.linalg.norm(normals, axis=1, keepdims=True)
+            normals = normals / np.where(length > 0.0, length, 1.0)
+    try:
+        return Mesh(name, pos, faces, joints, weights, normals=normals, uvs=uvs)
+    except Skin2GltfError as e:
+        raise doc.fail(pp, str(e)) from None
