@@ -37,6 +37,7 @@ from .text import (
     parse_int,
     read_text,
     split_lines,
+    unit,
 )
 
 F64 = NDArray[np.float64]
@@ -199,13 +200,7 @@ def parse_obj(text: str, source_name: str, joint_count: int | None = None) -> Ob
                     f"{where}: vn: expected 3 components 'x y z', found {len(args)} fields"
                 )
             n = parse_floats(args, where, ("vn: x", "vn: y", "vn: z"))
-            m = max(abs(c) for c in n)
-            if m == 0.0:
-                raise Skin2GltfError(f"{where}: vn: zero-length normal")
-            r = math.sqrt(math.fsum((c / m) ** 2 for c in n))
-            if abs(m * r - 1.0) > UNIT_TOLERANCE:
-                n = [c / m / r for c in n]
-            vns.append(n)
+            vns.append(unit(n, f"{where}: vn: zero-length normal"))
         elif keyword == "sk":
             pairs, changed = _parse_sk(args, where, joint_count)
             renormalised += changed

@@ -116,17 +116,25 @@ def parse_int(token: str, where: str, what: str) -> int:
     return value
 
 
+def unit(values: list[float], zero_message: str) -> list[float]:
+    """``values`` scaled to unit length (left as they are when already unit to rounding).
+
+    Scaled by the largest component first so that neither tiny nor huge values under- or
+    overflow; a zero vector raises ``Skin2GltfError(zero_message)``.
+    """
+    m = max(abs(c) for c in values)
+    if m == 0.0:
+        raise Skin2GltfError(zero_message)
+    r = math.sqrt(math.fsum((c / m) ** 2 for c in values))
+    if abs(m * r - 1.0) > UNIT_TOLERANCE:
+        return [c / m / r for c in values]
+    return values
+
+
 def parse_quaternion(tokens: list[str], where: str) -> list[float]:
     """A unit xyzw quaternion from four number tokens; rejects a zero quaternion."""
     q = parse_floats(tokens, where, ("qx", "qy", "qz", "qw"))
-    # Scaled by the largest component so that neither tiny nor huge values under/overflow.
-    m = max(abs(c) for c in q)
-    if m == 0.0:
-        raise Skin2GltfError(f"{where}: zero-length quaternion {' '.join(tokens)}")
-    r = math.sqrt(math.fsum((c / m) ** 2 for c in q))
-    if abs(m * r - 1.0) > UNIT_TOLERANCE:
-        q = [c / m / r for c in q]
-    return q
+    return unit(q, f"{where}: zero-length quaternion {' '.join(tokens)}")
 
 
 def format_float(x: float) -> str:
