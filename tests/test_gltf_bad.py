@@ -770,3 +770,22 @@ def test_missing_morph_bin_beside_a_cache(morph):
     morph.with_suffix(".bin").unlink()
     with pytest.raises(Skin2GltfError, match=r"/buffers/0/uri: cannot read"):
         caches.read_cache(morph)
+
+
+def test_triangle_list_with_a_partial_triangle_is_refused(tmp_path):
+    from test_gltf_import import Doc
+
+    from skin2gltf.generate import cylinder
+    from skin2gltf.io.gltf_read import read_gltf
+    from skin2gltf.io.gltf_write import write_gltf
+
+    src = tmp_path / "base.gltf"
+    write_gltf(cylinder(segments=4, rings=2, caps=False), src, embed=True)
+    d = Doc(src)
+    prim = d.js["meshes"][0]["primitives"][0]
+    idx = d.accessor(prim["indices"])[:, 0]
+    prim["indices"] = d.add(idx[:-1].copy(), "SCALAR", 5123, target=34963)
+    bad = d.save(tmp_path / "partial.gltf")
+    with pytest.raises(Skin2GltfError, match="/meshes/0/primitives/0/indices: 23 indices do "
+                                             "not make whole triangles"):
+        read_gltf(bad)

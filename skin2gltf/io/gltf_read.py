@@ -428,7 +428,11 @@ def _triangles(doc: GltfDocument, pointer: str, prim: dict, mode: int,
         raise doc.fail(f"{pointer}/indices", f"an index is not below the vertex count "
                        f"{vertex_count}")
     if mode == TRIANGLES:
-        return idx[: idx.size - idx.size % 3].reshape(-1, 3)
+        if idx.size % 3:
+            where = f"{pointer}/indices" if "indices" in prim else f"{pointer}/attributes"
+            raise doc.fail(where, f"{idx.size} {'indices' if 'indices' in prim else 'vertices'}"
+                           " do not make whole triangles")
+        return idx.reshape(-1, 3)
     if mode == TRIANGLE_STRIP:
         k = np.arange(max(idx.size - 2, 0))
         odd = k % 2 == 1
