@@ -79,6 +79,8 @@ def course_options(fn: Callable[..., Any]) -> Callable[..., Any]:
                      help="Blend between keys or hold each [default: linear]."),
         click.option("--root-motion", callback=_floats(3), metavar="DX,DY,DZ",
                      help="Offset the root travels over one forward pass of the clip."),
+        click.option("--texture", type=INPUT, default=None,
+                     help="Base-colour texture (.png/.jpg) [default: RIG.png beside RIG.obj]."),
     ]
     for o in reversed(opts):
         fn = o(fn)
@@ -157,6 +159,8 @@ def convert(input: Path, output: Path, max_influences: str, color_weights: bool,
     from .io.gltf_write import write_gltf
 
     rig = _load(input, **course)
+    for line in rig.repairs:
+        click.echo(f"repaired: {line}", err=True)
     _report(write_gltf(rig, output, embed=embed, color_weights=color_weights,
                        max_influences=int(max_influences)))
 
@@ -202,9 +206,10 @@ def bake(input: Path, output: Path, fps: float, clip: str | None, start: float |
 @click.argument("input", type=INPUT)
 @course_options
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+@click.option("--strict", is_flag=True, help="Exit 1 if the file breaks any rule (problems).")
 @_friendly
-def inspect(input: Path, as_json: bool, **course: Any) -> None:
-    """Describe a rig and list every rule it breaks.
+def inspect(input: Path, as_json: bool, strict: bool, **course: Any) -> None:
+    """Describe a rig, its look and structure, and list every rule it breaks.
 
     Example: skin2gltf inspect out/cylinder.glb --json
     """
@@ -212,6 +217,8 @@ def inspect(input: Path, as_json: bool, **course: Any) -> None:
 
     info = describe(_load(input, auto_weights=False, **course))
     click.echo(json.dumps(info, indent=2) if as_json else format_text(info))
+    if strict and info["problems"]:
+        sys.exit(1)
 
 
 @cli.command()

@@ -39,6 +39,7 @@ from __future__ import annotations
 import hashlib
 from collections import OrderedDict
 from collections.abc import MutableMapping
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -47,7 +48,14 @@ from numpy.typing import ArrayLike, NDArray
 from . import quat
 from .errors import Skin2GltfError
 from .rig import Animation, Mesh, Rig
-from .skinning import linear_blend, skinning_matrices, world_matrices
+from .skinning import (
+    flat_view,
+    linear_blend,
+    morph_weights,
+    morphed,
+    skinning_matrices,
+    world_matrices,
+)
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -611,10 +619,27 @@ def deform_mesh(
     normals: bool = False,
     cache: MutableMapping[str, Any] | None = None,
     sigma: float = 0.1,
+    morph: ArrayLike | None = None,
 ) -> F64 | tuple[F64, F64]:
     """One mesh skinned by ``method``: (F, V, 3), or ``(positions, normals)`` with
-    ``normals=True`` (normals None if the mesh has none)."""
+    ``normals=True`` (normals None if the mesh has none).
+
+    ``morph`` (F, T) are the mesh's morph weights at each frame: the targets are applied
+    first, then the skinning (glTF's order); CoR keeps the centres of the rest mesh.
+    """
     m = check_method(method)
+    if morph is not None and mesh.targets:
+        s = np.asarray(skin_mats, dtype=np.float64)
+        p, n = morphed(mesh, morph)
+        frames = [deform_mesh(m, replace(mesh, positions=p[f], normals=None if n is None
+                                         else n[f], targets=[], morph_weights=None),
+                              s[f:f + 1], normals=normals, cache=cache, sigma=sigma)
+                  for f in range(s.shape[0])]
+        if not normals:
+            return np.concatenate(frames)
+        if n is None:
+            return np.concatenate([f[0] for f in frames]), None
+        return np.concatenate([f[0] for f in frames]), np.concatenate([f[1] for f in frames])
     n0 = mesh.normals if normals else None
     if m == "lbs":
         res = linear_blend(mesh.positions, mesh.joints, mesh.weights, skin_mats, normals=n0)
@@ -637,23 +662,32 @@ def deform(
     normals: bool = False,
     cache: MutableMapping[str, Any] | None = None,
     sigma: float = 0.1,
+    morph: list[F64 | None] | None = None,
 ) -> list:
     """Every mesh of ``rig`` skinned by ``method`` (one of :data:`METHODS`).
 
     Parameters
     ----------
     method : 'lbs', 'dqs' or 'cor'.
-    rig : the rig; skin_mats : (F, J, 4, 4) from :func:`skin2gltf.skinning.skinning_matrices`.
+    rig : a flat view (:func:`skin2gltf.skinning.flat_view`); skin_mats : (F, J, 4, 4) from
+        :func:`skin2gltf.skinning.skinning_matrices`.
     normals : also return skinned unit normals (None for a mesh without normals).
     cache : CoR centre store, see :func:`mesh_cor_centers`.
     sigma : CoR similarity width.
+    morph : per mesh, (F, T) morph weights or None (from
+        :func:`skin2gltf.skinning.morph_weights`); None: every mesh at its rest weights.
 
     Returns
     -------
     list, per mesh, of (F, V, 3) float64 positions, or of ``(positions, normals)``.
     """
-    return [deform_mesh(method, m, skin_mats, normals=normals, cache=cache, sigma=sigma)
-            for m in rig.meshes]
+    if morph is None:
+        f = np.asarray(skin_mats).shape[0]
+        morph = [None if not m.targets else np.repeat(m.morph_weights[None], f, axis=0)
+                 for m in rig.meshes]
+    return [deform_mesh(method, m, skin_mats, normals=normals, cache=cache, sigma=sigma,
+                        morph=w)
+            for m, w in zip(rig.meshes, morph, strict=True)]
 
 
 def pose(
@@ -663,9 +697,12 @@ def pose(
     method: str = "lbs",
     cache: MutableMapping[str, Any] | None = None,
 ) -> list[F64]:
-    """Skinned positions of every mesh at times ``t`` (F,) by ``method``: a list of (F, V, 3).
+    """Positions of every mesh at times ``t`` (F,) by ``method``: a list of (F, V, 3).
 
-    The counterpart of :func:`skin2gltf.skinning.pose` for any of :data:`METHODS`.
+    The one evaluation of a whole rig: morph targets, then every skin by ``method``; rigid
+    meshes move with their node. The counterpart of :func:`skin2gltf.skinning.pose` for any
+    of :data:`METHODS`.
     """
-    s = skinning_matrices(rig, world_matrices(rig.skeleton, animation, t))
-    return deform(method, rig, s, cache=cache)
+    flat = flat_view(rig)
+    s = skinning_matrices(flat, world_matrices(flat.skeleton, animation, t))
+    return deform(method, flat, s, cache=cache, morph=morph_weights(flat, animation, t))

@@ -12,7 +12,7 @@ import numpy as np
 from . import quat, transforms
 from .errors import Skin2GltfError
 from .playback import clip_from_keys
-from .rig import Mesh, Rig, Skeleton, Skin, reoriented
+from .rig import Mesh, Rig, Scene, Skeleton, Skin, reoriented
 from .skinning import bind_inverses
 
 WEIGHT_KINDS = ("linear", "rigid", "heat")
@@ -127,7 +127,8 @@ def cylinder(
         playback=playback,
         interpolation=interpolation,
     )
-    rig = reoriented(Rig("cylinder", skeleton, skin, [mesh], [clip]), transforms.y_up_from_z_up())
+    rig = reoriented(Rig("cylinder", skeleton, skin, [mesh], [clip], scene=Scene(name="cylinder")),
+                     transforms.y_up_from_z_up())
     if weights == "heat":
         from .heat import rig_heat_weights
 

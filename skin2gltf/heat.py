@@ -47,7 +47,7 @@ I64 = NDArray[np.int64]
 VISIBILITY_SAMPLES = (0.15, 0.35, 0.55, 0.75, 0.95)
 
 
-def rig_bones(rig: Rig) -> tuple[F64, F64, I64]:
+def rig_bones(rig: Rig, skin: int = 0) -> tuple[F64, F64, I64]:
     """The bones of a rig's skin in mesh space at bind time.
 
     A bone runs from a skin joint's bind position to a child's (both from the inverse bind
@@ -60,10 +60,10 @@ def rig_bones(rig: Rig) -> tuple[F64, F64, I64]:
     heads : (B, 3) start points; tails : (B, 3) end points; joint : (B,) int64 skin joint
     index of each bone.
     """
-    pos = transforms.invert(rig.skin.inverse_binds)[:, :3, 3]
-    node_to_skin = {int(n): i for i, n in enumerate(rig.skin.joints)}
+    pos = transforms.invert(rig.skins[skin].inverse_binds)[:, :3, 3]
+    node_to_skin = {int(n): i for i, n in enumerate(rig.skins[skin].joints)}
     heads, tails, joint = [], [], []
-    for i, n in enumerate(rig.skin.joints):
+    for i, n in enumerate(rig.skins[skin].joints):
         p = int(rig.skeleton.parents[n])
         # Walk up past nodes that are not in the skin to the nearest skin ancestor.
         while p >= 0 and p not in node_to_skin:
@@ -74,7 +74,8 @@ def rig_bones(rig: Rig) -> tuple[F64, F64, I64]:
             joint.append(node_to_skin[p])
     if not joint:
         if pos.shape[0] == 0:
-            raise Skin2GltfError(f"skin {rig.skin.name!r} has no joints to weight the mesh to")
+            raise Skin2GltfError(f"skin {rig.skins[skin].name!r} has no joints to weight the "
+                                 "mesh to")
         return pos[:1].copy(), pos[:1].copy(), np.zeros(1, dtype=np.int64)
     return np.array(heads), np.array(tails), np.array(joint, dtype=np.int64)
 
@@ -326,11 +327,19 @@ def rig_heat_weights(rig: Rig, max_influences: int = 4, **options) -> Rig:
     Bones come from :func:`rig_bones`; ``options`` go to :func:`heat_weights`. Positions,
     faces, normals and uvs are unchanged; the rig's notes get a line saying so.
     """
-    heads, tails, joint = rig_bones(rig)
+    bones = {}
     meshes = []
     for m in rig.meshes:
+        if m.skin is None:
+            meshes.append(m)
+            continue
+        if m.skin not in bones:
+            bones[m.skin] = rig_bones(rig, m.skin)
+        heads, tails, joint = bones[m.skin]
         j, w = heat_weights(m.positions, m.faces, heads, tails, joint, max_influences, **options)
         meshes.append(replace(m, joints=j, weights=w))
+    if not bones:
+        return rig
     notes = [*rig.notes, f"weights computed by bone heat diffusion ({heads.shape[0]} bones, "
              f"at most {max_influences} influences)"]
     return replace(rig, meshes=meshes, notes=notes)

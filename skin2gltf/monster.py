@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from . import quat
 from .geometry import vertex_normals
 from .playback import clip_from_keys
-from .rig import Mesh, Rig, Skeleton, Skin
+from .rig import Mesh, Rig, Scene, Skeleton, Skin
 from .skinning import bind_inverses, forward_kinematics_rigid, limit_influences
 
 F64 = NDArray[np.float64]
@@ -688,4 +688,4 @@ def monster(
         interpolation=interpolation,
         root_motion=root_motion,
     )
-    return Rig("monster", skeleton, skin, [mesh], [clip])
+    return Rig("monster", skeleton, skin, [mesh], [clip], scene=Scene(name="monster"))

@@ -15,7 +15,7 @@ import numpy as np
 from . import deformers
 from .errors import Skin2GltfError
 from .rig import Animation, Rig
-from .skinning import sample_times, weight_colors, world_matrices
+from .skinning import flat_view, sample_times, weight_colors, world_matrices
 
 STILL, SHEET, MOVIE = "still", "sheet", "movie"
 FRAMING_SAMPLES = 48  # poses sampled over the clip to frame the camera for stills
@@ -86,11 +86,13 @@ def scene_arrays(
     rig: Rig, animation: Animation | None, times: np.ndarray, method: str = "lbs",
     cache: MutableMapping[str, Any] | None = None,
 ) -> dict:
-    """Posed arrays of all meshes merged: faces, positions (F, V, 3), colours, joints."""
+    """Posed arrays of all meshes merged: faces, positions (F, V, 3), weight colours, joints,
+    and the look of each mesh (materials, textures, vertex colours) for ``shaded`` mode."""
     posed = deformers.pose(rig, animation, times, method, cache=cache)
+    flat = flat_view(rig)
     offsets = np.cumsum([0] + [m.positions.shape[0] for m in rig.meshes])
     faces = np.concatenate([m.faces + o for m, o in zip(rig.meshes, offsets, strict=False)])
-    colors = np.concatenate([weight_colors(m.joints, m.weights) for m in rig.meshes])
+    colors = np.concatenate([weight_colors(m.joints, m.weights) for m in flat.meshes])
     world = world_matrices(rig.skeleton, animation, times)
     return {
         "faces": faces,
@@ -99,7 +101,69 @@ def scene_arrays(
         "colors": colors,
         "joints": world[:, :, :3, 3],
         "parents": rig.skeleton.parents,
+        **surface_looks(rig),
     }
+
+
+def surface_looks(rig: Rig) -> dict:
+    """``looks``, ``uvs`` and ``vertex_colors`` for :class:`skin2gltf.render.PreviewScene`:
+    each mesh's base colour (factor and texture, with the texture's ``texCoord`` set), vertex
+    colours (COLOR_0), alpha mode and cutoff, and double-sidedness, as glTF defines them. A
+    mesh without a material gets glTF's default (white, opaque); the preview's clay colour
+    stays for rigs with no look at all."""
+    from .io.images import decode_image
+    from .render import SurfaceLook
+
+    sc = rig.scene
+    if not sc.materials and not any("COLOR_0" in m.attributes for m in rig.meshes):
+        return {}
+    decoded: dict[int, np.ndarray | None] = {}
+
+    def texture(ref: dict | None) -> tuple[np.ndarray | None, tuple[int, int], int]:
+        if not isinstance(ref, dict) or not isinstance(ref.get("index"), int):
+            return None, (10497, 10497), 0
+        tex = sc.textures[ref["index"]]
+        source = tex.get("source")
+        for ext in (tex.get("extensions") or {}).values():
+            if isinstance(ext, dict) and isinstance(ext.get("source"), int):
+                source = ext["source"] if source is None else source
+        if not isinstance(source, int):
+            return None, (10497, 10497), 0
+        if source not in decoded:
+            img = sc.images[source]
+            try:
+                decoded[source] = decode_image(img.data, f"image {source}")
+            except Skin2GltfError:
+                decoded[source] = None  # e.g. KTX2: shown by its factor alone
+        sampler = sc.samplers[tex["sampler"]] if isinstance(tex.get("sampler"), int) else {}
+        wrap = (int(sampler.get("wrapS", 10497)), int(sampler.get("wrapT", 10497)))
+        return decoded[source], wrap, int(ref.get("texCoord", 0))
+
+    looks, uvs, vcols = [], [], []
+    start = 0
+    for m in rig.meshes:
+        v = m.positions.shape[0]
+        mat = sc.materials[m.material] if m.material is not None else {}
+        pbr = mat.get("pbrMetallicRoughness") or {}
+        factor = tuple(float(x) for x in pbr.get("baseColorFactor", (1.0, 1.0, 1.0, 1.0)))
+        image, wrap, tex_coord = texture(pbr.get("baseColorTexture"))
+        uv = m.uvs if tex_coord == 0 else m.attributes.get(f"TEXCOORD_{tex_coord}")
+        if uv is None:
+            uv, image = np.zeros((v, 2)), None
+        uvs.append(uv[:, :2])
+        col = m.attributes.get("COLOR_0")
+        if col is None:
+            vcols.append(np.ones((v, 4)))
+        else:
+            vcols.append(np.column_stack([col, np.ones(v)]) if col.shape[1] == 3 else col)
+        looks.append(SurfaceLook(
+            start=start, stop=start + m.faces.shape[0], base_color=factor, texture=image,
+            wrap=wrap, vertex_colors=col is not None,
+            alpha_mode=str(mat.get("alphaMode", "OPAQUE")),
+            alpha_cutoff=float(mat.get("alphaCutoff", 0.5)),
+            double_sided=bool(mat.get("doubleSided", False))))
+        start += m.faces.shape[0]
+    return {"looks": looks, "uvs": np.concatenate(uvs), "vertex_colors": np.concatenate(vcols)}
 
 
 def render_preview(

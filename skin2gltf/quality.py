@@ -40,7 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 from . import deformers, quat, transforms
 from .geometry import is_closed, segment_distance, signed_volume, unique_edges
 from .rig import Animation, Rig
-from .skinning import skinning_matrices, world_matrices
+from .skinning import flat_view, morph_weights, skinning_matrices, world_matrices
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -89,13 +89,16 @@ def cylinder_info(rig: Rig, tolerance: float = 1e-4) -> CylinderInfo | None:
     it (the side and the cap rims) or on it (the cap centres), to ``tolerance`` times L (so
     float32 round trips through glTF still qualify).
     """
-    if len(rig.meshes) != 1 or rig.skin.joints.shape[0] != 3:
+    if len(rig.meshes) != 1 or len(rig.skins) != 1 or rig.meshes[0].skin != 0:
         return None
-    nodes = rig.skin.joints
+    skin = rig.skins[0]
+    if skin.joints.shape[0] != 3:
+        return None
+    nodes = skin.joints
     par = rig.skeleton.parents
     if par[nodes[1]] != nodes[0] or par[nodes[2]] != nodes[1]:
         return None
-    heads = transforms.invert(rig.skin.inverse_binds)[:, :3, 3]
+    heads = transforms.invert(skin.inverse_binds)[:, :3, 3]
     axis = heads[2] - heads[0]
     length = float(np.linalg.norm(axis))
     if not length > 0:
@@ -241,6 +244,8 @@ def quality_report(
     info = cylinder_info(rig) if isinstance(cylinder, str) and cylinder == "auto" else cylinder
     if isinstance(info, str):
         raise ValueError(f"cylinder: {cylinder!r} is not 'auto', None or a CylinderInfo")
+    nodes = rig.skins[0].joints[list(info.joints)] if info is not None else None
+    rig = flat_view(rig)
     data = [_MeshData(x.positions, x.faces, x.joints, x.weights) for x in rig.meshes]
     nv = max(1, sum(x.positions.shape[0] for x in rig.meshes))
     chunk = frames_per_chunk or max(1, (1 << 20) // nv)
@@ -249,11 +254,10 @@ def quality_report(
         tt = t[a:a + chunk]
         world = world_matrices(rig.skeleton, animation, tt)
         s = skinning_matrices(rig, world)
-        posed = deformers.deform(m, rig, s, cache=cache)
+        posed = deformers.deform(m, rig, s, cache=cache, morph=morph_weights(rig, animation, tt))
         q, _, _ = deformers.rigid_parts(s)
         fm = _frame_metrics(data, posed, q)
         if info is not None:
-            nodes = rig.skin.joints[list(info.joints)]
             ring, bulge = _cylinder_metrics(info, posed[info.mesh], world[:, nodes][..., :3, 3])
         else:
             ring, bulge = None, None

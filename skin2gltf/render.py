@@ -20,6 +20,7 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -74,6 +75,27 @@ class RendererUnavailable(RuntimeError):
 
 
 @dataclass
+class SurfaceLook:
+    """How faces ``start:stop`` of a :class:`PreviewScene` look in ``shaded`` mode.
+
+    ``base_color`` is RGBA in [0, 1]; ``texture`` an (H, W, 4) uint8 base-colour image
+    sampled with the scene's ``uvs`` (``wrap`` the glTF wrap modes s and t);
+    ``vertex_colors`` multiplies in the scene's ``vertex_colors``; alpha as glTF's
+    ``alphaMode``/``alphaCutoff``; ``double_sided`` as glTF's.
+    """
+
+    start: int
+    stop: int
+    base_color: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    texture: np.ndarray | None = None
+    wrap: tuple[int, int] = (10497, 10497)
+    vertex_colors: bool = False
+    alpha_mode: str = "OPAQUE"
+    alpha_cutoff: float = 0.5
+    double_sided: bool = False
+
+
+@dataclass
 class PreviewScene:
     """A posed mesh sequence to preview, in world space (Y up).
 
@@ -113,6 +135,9 @@ class PreviewScene:
     parents: np.ndarray | None = None
     frame_also: np.ndarray | None = None
     label: str = ""
+    looks: list[SurfaceLook] | None = None
+    uvs: np.ndarray | None = None
+    vertex_colors: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         positions = np.asarray(self.positions, dtype=np.float64)
@@ -162,6 +187,18 @@ class PreviewScene:
             if parents.size and (parents.min() < -1 or parents.max() >= joints.shape[1]):
                 raise ValueError("parents index outside -1..J-1")
 
+        if self.looks is not None:
+            for look in self.looks:
+                if not 0 <= look.start <= look.stop <= faces.shape[0]:
+                    raise ValueError(f"a look's faces {look.start}..{look.stop} are outside "
+                                     f"0..{faces.shape[0]}")
+        for name in ("uvs", "vertex_colors"):
+            a = getattr(self, name)
+            if a is not None:
+                a = np.asarray(a, dtype=np.float64)
+                if a.ndim != 2 or a.shape[0] != n_verts:
+                    raise ValueError(f"{name} must have one row per vertex, got {a.shape}")
+                setattr(self, name, a)
         self.faces, self.positions, self.times = faces, positions, times
         self.colors, self.joints, self.parents = colors, joints, parents
 
@@ -554,6 +591,45 @@ def _material(pyrender, rgba, *, double_sided=True, wireframe=False, blend=False
     )
 
 
+def _look_material(pyrender, look: SurfaceLook):
+    texture = None
+    if look.texture is not None:
+        sampler = pyrender.Sampler(wrapS=int(look.wrap[0]), wrapT=int(look.wrap[1]))
+        texture = pyrender.Texture(source=look.texture, source_channels="RGBA",
+                                   sampler=sampler)
+    # Metals need an environment to reflect, which a preview has not: show them as dielectric.
+    return pyrender.MetallicRoughnessMaterial(
+        baseColorFactor=list(look.base_color),
+        baseColorTexture=texture,
+        metallicFactor=0.0,
+        roughnessFactor=0.75,
+        alphaMode=look.alpha_mode,
+        alphaCutoff=float(look.alpha_cutoff),
+        doubleSided=bool(look.double_sided),
+    )
+
+
+def _look_primitives(pyrender, scene: PreviewScene, pos: np.ndarray, nrm: np.ndarray,
+                     faces32: np.ndarray, cache: dict[int, Any]) -> list:
+    """One primitive per look, its material (and texture upload) made once per clip."""
+    prims = []
+    assert scene.looks is not None
+    for k, look in enumerate(scene.looks):
+        if look.stop <= look.start:
+            continue
+        if k not in cache:
+            cache[k] = _look_material(pyrender, look)
+        extra: dict[str, Any] = {}
+        if look.texture is not None and scene.uvs is not None:
+            extra["texcoord_0"] = scene.uvs[:, :2]
+        if look.vertex_colors and scene.vertex_colors is not None:
+            extra["color_0"] = scene.vertex_colors
+        prims.append(pyrender.Primitive(positions=pos, normals=nrm,
+                                        indices=faces32[look.start:look.stop],
+                                        material=cache[k], **extra))
+    return prims
+
+
 def _light_pose(direction: np.ndarray) -> np.ndarray:
     """Pose whose local -Z points along ``direction`` (the way the light travels)."""
     z = -direction / np.linalg.norm(direction)
@@ -783,6 +859,7 @@ def render_frames(
                 pass
         out: list[np.ndarray] = []
         dynamic: list = []
+        look_cache: dict[int, Any] = {}
         for done, fi in enumerate(indices, start=1):
             for node in dynamic:
                 pscene.remove_node(node)
@@ -798,6 +875,9 @@ def render_frames(
                         material=mats[0],
                     )
                 )
+            elif mode == "shaded" and scene.looks:
+                nrm = vertex_normals(pos, scene.faces)
+                prims.extend(_look_primitives(pyrender, scene, pos, nrm, faces32, look_cache))
             else:
                 nrm = vertex_normals(pos, scene.faces)
                 prims.append(

@@ -7,28 +7,74 @@ from typing import Any
 from .rig import Rig, check_rig
 
 
+def _image_size(data: bytes) -> list[int] | None:
+    """(width, height) of a PNG, JPEG or WebP from its header, None if unknown."""
+    try:
+        import io
+
+        from PIL import Image
+
+        with Image.open(io.BytesIO(data)) as im:
+            return [int(im.width), int(im.height)]
+    except Exception:  # an image Pillow cannot read (KTX2, broken) has no size to show
+        return None
+
+
+def _node_name(rig: Rig, j: int) -> str:
+    return rig.skeleton.names[j] or f"node_{j}"
+
+
 def describe(rig: Rig) -> dict[str, Any]:
-    """A JSON-ready summary of the rig and every rule it breaks (``problems``)."""
+    """A JSON-ready summary of the rig, its look, and every rule it breaks (``problems``)."""
     sk = rig.skeleton
-    skin_nodes = set(int(j) for j in rig.skin.joints)
+    sc = rig.scene
+    skin_nodes = {int(j) for s in rig.skins for j in s.joints}
+    mesh_nodes = {m.node for m in rig.meshes if m.node is not None}
     return {
         "name": rig.name,
-        "joints": [
-            {"name": sk.names[j], "parent": int(p), "skin_joint": j in skin_nodes}
+        "scene": sc.name,
+        "nodes": [
+            {"name": _node_name(rig, j), "parent": int(p), "skin_joint": j in skin_nodes}
             for j, p in enumerate(sk.parents)
         ],
+        "joints": [
+            {"name": _node_name(rig, j), "parent": int(p), "skin_joint": True}
+            for j, p in enumerate(sk.parents) if j in skin_nodes
+        ],
+        "nodes_with_meshes": len(mesh_nodes) + sum(1 for m in rig.meshes if m.node is None),
+        "skins": [{"name": s.name, "joints": int(s.joints.shape[0])} for s in rig.skins],
         "meshes": [
             {
                 "name": m.name,
                 "vertices": int(m.positions.shape[0]),
                 "triangles": int(m.faces.shape[0]),
                 "max_influences": m.max_influences,
+                "skinned": m.skin is not None,
+                "node": None if m.node is None else _node_name(rig, m.node),
+                "material": m.material,
+                "morph_targets": len(m.targets),
+                "target_names": _target_names(rig, m),
+                "attributes": sorted(
+                    ["POSITION"] + (["NORMAL"] if m.normals is not None else [])
+                    + (["TEXCOORD_0"] if m.uvs is not None else []) + list(m.attributes)),
             }
             for m in rig.meshes
         ],
         "vertices": sum(int(m.positions.shape[0]) for m in rig.meshes),
         "triangles": sum(int(m.faces.shape[0]) for m in rig.meshes),
         "max_influences": max((m.max_influences for m in rig.meshes), default=0),
+        "materials": [
+            {"name": m.get("name"), "alpha_mode": m.get("alphaMode", "OPAQUE"),
+             "double_sided": bool(m.get("doubleSided", False)),
+             "extensions": sorted(m.get("extensions") or {})}
+            for m in sc.materials
+        ],
+        "textures": len(sc.textures),
+        "samplers": len(sc.samplers),
+        "images": [{"name": i.name, "mime_type": i.mime_type, "bytes": len(i.data),
+                    "size": _image_size(i.data)} for i in sc.images],
+        "cameras": len(sc.cameras),
+        "extensions": sorted(set(sc.extensions_used) | set(sc.extensions_required)),
         "clips": [
             {
                 "name": a.name,
@@ -44,23 +90,63 @@ def describe(rig: Rig) -> dict[str, Any]:
     }
 
 
+def _target_names(rig: Rig, m: Any) -> list[str] | None:
+    if m.group is None or m.group >= len(rig.scene.meshes):
+        return None
+    extras = rig.scene.meshes[m.group].extras.get("extras")
+    names = extras.get("targetNames") if isinstance(extras, dict) else None
+    return [str(n) for n in names] if isinstance(names, list) else None
+
+
+def _plural(n: int, word: str, many: str | None = None) -> str:
+    return f"{n:,} {word if n == 1 else (many or word + 's')}"
+
+
 def format_text(info: dict[str, Any]) -> str:
     """The summary as indented text for a terminal."""
-    names = [j["name"] for j in info["joints"]]
-    lines = [f"rig {info['name']}: {len(names)} joints, {info['vertices']} vertices, "
-             f"{info['triangles']} triangles, up to {info['max_influences']} influences"]
-    lines.append("joints:")
-    for j in info["joints"]:
+    names = [j["name"] for j in info["nodes"]]
+    lines = [f"rig {info['name']}: {_plural(len(names), 'node')}, "
+             f"{_plural(info['vertices'], 'vertex', 'vertices')}, "
+             f"{_plural(info['triangles'], 'triangle')}, "
+             f"up to {_plural(info['max_influences'], 'influence')}"]
+    lines.append(f"scene: {info['scene'] if info['scene'] is not None else '(unnamed)'}; "
+                 f"{_plural(len(info['skins']), 'skin')}, "
+                 f"{_plural(len(info['materials']), 'material')}, "
+                 f"{_plural(info['textures'], 'texture')}, "
+                 f"{_plural(len(info['images']), 'image')}, "
+                 f"{_plural(info['cameras'], 'camera')}")
+    if info["extensions"]:
+        lines.append(f"extensions: {', '.join(info['extensions'])}")
+    lines.append("nodes:")
+    for j in info["nodes"]:
         parent = names[j["parent"]] if j["parent"] >= 0 else "-"
-        lines.append(f"  {j['name']}  (parent {parent})")
+        lines.append(f"  {j['name']}  (parent {parent}{', joint' if j['skin_joint'] else ''})")
+    for k, s in enumerate(info["skins"]):
+        lines.append(f"skin {s['name'] if s['name'] is not None else k}: "
+                     f"{_plural(s['joints'], 'joint')}")
     lines.append("meshes:")
     for m in info["meshes"]:
-        lines.append(f"  {m['name']}: {m['vertices']} vertices, {m['triangles']} triangles, "
-                     f"up to {m['max_influences']} influences")
+        how = (f"skinned, up to {_plural(m['max_influences'], 'influence')}" if m["skinned"]
+               else f"rigid on {m['node']}")
+        extra = f", {_plural(m['morph_targets'], 'morph target')}" if m["morph_targets"] else ""
+        if m["target_names"]:
+            extra += f" ({', '.join(m['target_names'])})"
+        mat = f", material {m['material']}" if m["material"] is not None else ""
+        lines.append(f"  {m['name']}: {_plural(m['vertices'], 'vertex', 'vertices')}, "
+                     f"{_plural(m['triangles'], 'triangle')}, {how}{extra}{mat}")
+    for k, m in enumerate(info["materials"]):
+        ext = f", {', '.join(m['extensions'])}" if m["extensions"] else ""
+        lines.append(f"material {k} {m['name'] or ''}: {m['alpha_mode'].lower()}"
+                     f"{', double-sided' if m['double_sided'] else ''}{ext}")
+    for k, im in enumerate(info["images"]):
+        size = f"{im['size'][0]}x{im['size'][1]}, " if im["size"] else ""
+        lines.append(f"image {k} {im['name'] or ''}: {im['mime_type']}, {size}"
+                     f"{_plural(im['bytes'], 'byte')}")
     lines.append("clips:" if info["clips"] else "clips: none (bind pose)")
     for c in info["clips"]:
-        lines.append(f"  {c['name']}: {c['duration']:.4g} s, {c['keys']} keys, "
-                     f"{c['channels']} channels ({', '.join(c['interpolations'])})")
+        name = c["name"] if c["name"] is not None else "(unnamed)"
+        lines.append(f"  {name}: {c['duration']:.4g} s, {_plural(c['keys'], 'key')}, "
+                     f"{_plural(c['channels'], 'channel')} ({', '.join(c['interpolations'])})")
     for n in info["notes"]:
         lines.append(f"note: {n}")
     lines.append("problems:" if info["problems"] else "problems: none")

@@ -1,9 +1,22 @@
-"""The rig model: skeleton, skin, meshes and animations as plain numpy arrays.
+"""The rig model: a scene graph of nodes, skins, meshes, clips and their look.
 
 Every generator and reader produces a :class:`Rig`; every evaluator and writer consumes one.
+
+- :class:`Skeleton` is every node of the scene (joints and the nodes that carry meshes,
+  cameras or nothing), parents before children.
+- :class:`Skin` lists the nodes that deform meshes and their inverse bind matrices; a rig has
+  any number of skins.
+- :class:`Mesh` is one triangle primitive placed in the scene: skinned by one skin, or rigid
+  on a node (moved by that node's world transform), with optional morph targets, a material
+  and any extra vertex attributes.
+- :class:`Scene` carries what viewers show beyond skinning, as glTF keeps it: materials,
+  textures, samplers, images (bytes untouched), cameras, which primitives make up which glTF
+  mesh, names and extras. Writers emit it; evaluators never need it.
+
 Shapes are given in the docstrings; all arrays are float64 (indices int64) and quaternions
 are ``x y z w``. Positions are in the rig's own space, which is glTF's Y-up space once a
-reader or generator has finished (see :func:`reoriented`).
+reader or generator has finished (see :func:`reoriented`). Evaluators work on the flat view
+of :func:`skinning.flat_view`, one palette of joints for all skins and rigid meshes.
 """
 
 from __future__ import annotations
@@ -20,6 +33,8 @@ F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 
 PATH_WIDTH = {"translation": 3, "rotation": 4, "scale": 3}
+#: Animation paths: node transforms, and the morph ``weights`` of a node's mesh.
+PATHS = (*PATH_WIDTH, "weights")
 INTERPOLATIONS = ("LINEAR", "STEP", "CUBICSPLINE")
 
 
@@ -77,12 +92,16 @@ class Skin:
     ----------
     joints : (J,) int64 skeleton node index of each skin joint; mesh ``joints`` index this list.
     inverse_binds : (J, 4, 4) ``joint_from_mesh`` at bind time, column-vector convention.
-    name : str
+    name : str or None (a glTF skin may have none).
+    root : node index of the skeleton root the file names (glTF ``skeleton``), or None.
+    extras : other glTF properties of the skin (``extras``, ``extensions``), passed through.
     """
 
     joints: I64
     inverse_binds: F64
-    name: str = "skin"
+    name: str | None = "skin"
+    root: int | None = None
+    extras: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.joints = np.asarray(self.joints, dtype=np.int64).reshape(-1)
@@ -96,17 +115,31 @@ class Skin:
 
 @dataclass
 class Mesh:
-    """A triangle mesh bound to the skin.
+    """One triangle primitive placed in the scene, skinned or rigid.
 
     Attributes
     ----------
     name : str
-    positions : (V, 3) rest positions.
+    positions : (V, 3) rest positions (mesh space of a skinned mesh; the node's local space
+        of a rigid one).
     faces : (T, 3) int64 vertex indices, counter-clockwise seen from outside.
     joints : (V, K) int64 skin joint indices (into ``Skin.joints``); unused slots are 0.
+        K is 0 for a rigid mesh.
     weights : (V, K) weights; each row sums to 1; unused slots are 0.
     normals : (V, 3) unit normals or None.
     uvs : (V, 2) texture coordinates (glTF convention, v down) or None.
+    skin : index into ``Rig.skins``, or None for a rigid mesh that moves with ``node``.
+    node : index of the scene node that carries the mesh, or None (a writer then adds a
+        node at the scene root). A skinned mesh's node does not move it (glTF's rule).
+    group : index into ``Scene.meshes`` of the glTF mesh this primitive belongs to, or None
+        (a mesh of its own).
+    material : index into ``Scene.materials``, or None.
+    attributes : other vertex attributes by glTF name (``COLOR_0`` (V, 3|4),
+        ``TEXCOORD_1`` (V, 2), ``TANGENT`` (V, 4), ...), float64, passed through.
+    targets : morph targets, each a dict of (V, 3) deltas by attribute (``POSITION``,
+        ``NORMAL``, ``TANGENT``).
+    morph_weights : (T,) weights of the targets at rest (the node's or mesh's ``weights``).
+    extras : other glTF properties of the primitive (``extras``, ``extensions``).
     """
 
     name: str
@@ -116,6 +149,14 @@ class Mesh:
     weights: F64
     normals: F64 | None = None
     uvs: F64 | None = None
+    skin: int | None = 0
+    node: int | None = None
+    group: int | None = None
+    material: int | None = None
+    attributes: dict[str, F64] = field(default_factory=dict)
+    targets: list[dict[str, F64]] = field(default_factory=list)
+    morph_weights: F64 | None = None
+    extras: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.positions = np.asarray(self.positions, dtype=np.float64).reshape(-1, 3)
@@ -131,6 +172,28 @@ class Mesh:
             self.uvs = np.asarray(self.uvs, dtype=np.float64).reshape(v, 2)
         if self.faces.size and (self.faces.min() < 0 or self.faces.max() >= v):
             raise Skin2GltfError(f"mesh {self.name!r}: a face index is out of range")
+        for key, a in list(self.attributes.items()):
+            self.attributes[key] = np.asarray(a, dtype=np.float64).reshape(v, -1)
+        for k, target in enumerate(self.targets):
+            for key, a in list(target.items()):
+                target[key] = np.asarray(a, dtype=np.float64).reshape(v, 3)
+            if "POSITION" not in target:
+                target["POSITION"] = np.zeros((v, 3))
+            if not target:
+                raise Skin2GltfError(f"mesh {self.name!r}: morph target {k} is empty")
+        t = len(self.targets)
+        self.morph_weights = (np.zeros(t) if self.morph_weights is None
+                              else np.asarray(self.morph_weights, dtype=np.float64).reshape(-1))
+        if self.morph_weights.shape[0] != t:
+            raise Skin2GltfError(f"mesh {self.name!r}: {self.morph_weights.shape[0]} morph "
+                                 f"weights for {t} targets")
+        if self.skin is None and self.node is None:
+            raise Skin2GltfError(f"mesh {self.name!r}: a rigid mesh needs a node")
+
+    @property
+    def rigid(self) -> bool:
+        """True for a mesh moved by its node rather than by a skin."""
+        return self.skin is None
 
     @property
     def max_influences(self) -> int:
@@ -147,10 +210,11 @@ class Channel:
     Attributes
     ----------
     node : int skeleton node index.
-    path : 'translation', 'rotation' or 'scale'.
+    path : 'translation', 'rotation', 'scale' or 'weights' (the morph weights of the
+        node's mesh).
     times : (K,) strictly increasing seconds.
     values : (K, C) for LINEAR and STEP, (K, 3, C) for CUBICSPLINE (in-tangent, value,
-        out-tangent); C = 3, or 4 for xyzw rotations.
+        out-tangent); C = 3, 4 for xyzw rotations, the number of morph targets for weights.
     interpolation : 'LINEAR', 'STEP' or 'CUBICSPLINE'.
     """
 
@@ -161,14 +225,20 @@ class Channel:
     interpolation: str = "LINEAR"
 
     def __post_init__(self) -> None:
-        if self.path not in PATH_WIDTH:
+        if self.path not in PATHS:
             raise Skin2GltfError(f"channel path {self.path!r} is not supported")
         if self.interpolation not in INTERPOLATIONS:
             raise Skin2GltfError(f"interpolation {self.interpolation!r} is not supported")
         self.times = np.asarray(self.times, dtype=np.float64).reshape(-1)
-        c = PATH_WIDTH[self.path]
-        shape = (-1, 3, c) if self.interpolation == "CUBICSPLINE" else (-1, c)
-        self.values = np.asarray(self.values, dtype=np.float64).reshape(shape)
+        self.values = np.asarray(self.values, dtype=np.float64)
+        cubic = self.interpolation == "CUBICSPLINE"
+        if self.path == "weights":
+            if self.values.ndim != (3 if cubic else 2):
+                raise Skin2GltfError(f"weights channel of node {self.node}: values of shape "
+                                     f"{self.values.shape} are not (K, {'3, ' if cubic else ''}T)")
+        else:
+            c = PATH_WIDTH[self.path]
+            self.values = self.values.reshape((-1, 3, c) if cubic else (-1, c))
         if self.values.shape[0] != self.times.shape[0]:
             raise Skin2GltfError(
                 f"channel {self.path} of node {self.node}: {self.times.shape[0]} times "
@@ -178,10 +248,16 @@ class Channel:
 
 @dataclass
 class Animation:
-    """A named clip: a list of channels."""
+    """A clip: a list of channels. ``name`` may be None (glTF clips need none)."""
 
-    name: str
+    name: str | None
     channels: list[Channel] = field(default_factory=list)
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def label(self) -> str:
+        """The name, or ``(unnamed)`` for messages."""
+        return self.name if self.name is not None else "(unnamed)"
 
     @property
     def duration(self) -> float:
@@ -197,31 +273,107 @@ class Animation:
 
 
 @dataclass
-class Rig:
-    """A skinned, animated character: the one model of skin2gltf.
+class Image:
+    """An image as the file holds it: its bytes, untouched, and its MIME type."""
 
-    ``notes`` collects what a reader repaired or noticed in its input (for ``inspect``).
+    data: bytes
+    mime_type: str
+    name: str | None = None
+    extras: dict = field(default_factory=dict)
+
+
+@dataclass
+class MeshInfo:
+    """A glTF mesh as a whole: what its primitives (:class:`Mesh` with this ``group``) share.
+
+    ``weights`` are its default morph weights (None when the file gives none); ``extras``
+    other glTF properties (``extras`` with ``targetNames``, ``extensions``).
+    """
+
+    name: str | None = None
+    weights: list[float] | None = None
+    extras: dict = field(default_factory=dict)
+
+
+@dataclass
+class Scene:
+    """What a viewer shows beyond skinning, kept as glTF has it, for writers to emit.
+
+    Materials, textures, samplers and cameras are glTF JSON objects; their references (a
+    material's texture ``index``, a texture's ``source`` and ``sampler``) are indices into
+    these lists, which writers keep in order. Node properties that do not move anything
+    (``camera``, ``extras``, ``extensions``, ``weights``) are in ``nodes`` by our node index.
+
+    Attributes
+    ----------
+    name : the scene's name (None: none, or the rig's name for a rig made here).
+    materials, textures, samplers, cameras : list of dict.
+    images : list of :class:`Image`.
+    meshes : list of :class:`MeshInfo`, the glTF meshes that :attr:`Mesh.group` refers to.
+    nodes : dict of node index to a dict of pass-through glTF node properties.
+    extensions_used, extensions_required : extension names the look needs (materials and
+        textures), as the source listed them.
+    extras : the scene's own ``extras``/``extensions``.
+    """
+
+    name: str | None = None
+    materials: list[dict] = field(default_factory=list)
+    textures: list[dict] = field(default_factory=list)
+    samplers: list[dict] = field(default_factory=list)
+    images: list[Image] = field(default_factory=list)
+    cameras: list[dict] = field(default_factory=list)
+    meshes: list[MeshInfo] = field(default_factory=list)
+    nodes: dict[int, dict] = field(default_factory=dict)
+    extensions_used: list[str] = field(default_factory=list)
+    extensions_required: list[str] = field(default_factory=list)
+    extras: dict = field(default_factory=dict)
+
+
+@dataclass
+class Rig:
+    """A scene of skinned, rigid and morphing meshes with clips: the one model of skin2gltf.
+
+    ``skins`` is a list (a single :class:`Skin` is accepted and wrapped). ``notes`` collects
+    what a reader noticed (for ``inspect``); ``repairs`` one line per kind of thing a reader
+    changed to make the input valid (``convert`` prints them). ``scene`` holds the look and
+    the structure that writers keep (see :class:`Scene`).
     """
 
     name: str
     skeleton: Skeleton
-    skin: Skin
+    skins: list[Skin]
     meshes: list[Mesh]
     animations: list[Animation] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    scene: Scene = field(default_factory=Scene)
+    repairs: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
+        if isinstance(self.skins, Skin):
+            self.skins = [self.skins]
         n = len(self.skeleton)
-        if self.skin.joints.size and (self.skin.joints.min() < 0 or self.skin.joints.max() >= n):
-            raise Skin2GltfError(f"skin {self.skin.name!r}: a joint is not a skeleton node")
-        j = self.skin.joints.shape[0]
+        for skin in self.skins:
+            if skin.joints.size and (skin.joints.min() < 0 or skin.joints.max() >= n):
+                raise Skin2GltfError(f"skin {skin.name!r}: a joint is not a skeleton node")
         for m in self.meshes:
-            if m.joints.size and (m.joints.min() < 0 or m.joints.max() >= j):
-                raise Skin2GltfError(f"mesh {m.name!r}: a joint index is out of range 0..{j - 1}")
+            if m.skin is not None:
+                if not 0 <= m.skin < len(self.skins):
+                    raise Skin2GltfError(f"mesh {m.name!r}: skin {m.skin} does not exist")
+                j = self.skins[m.skin].joints.shape[0]
+                if m.joints.size and (m.joints.min() < 0 or m.joints.max() >= j):
+                    raise Skin2GltfError(f"mesh {m.name!r}: a joint index is out of range "
+                                         f"0..{j - 1}")
+            if m.node is not None and not 0 <= m.node < n:
+                raise Skin2GltfError(f"mesh {m.name!r}: node {m.node} does not exist")
         for a in self.animations:
             for c in a.channels:
                 if not 0 <= c.node < n:
-                    raise Skin2GltfError(f"animation {a.name!r}: node {c.node} does not exist")
+                    raise Skin2GltfError(f"animation {a.label!r}: node {c.node} does not exist")
+
+    @property
+    def skinned_meshes(self) -> list[Mesh]:
+        """The meshes a skin deforms."""
+        return [m for m in self.meshes if m.skin is not None]
 
     def animation(self, name: str | None) -> Animation | None:
         """The clip called ``name``, or the first clip for None (None when there is none)."""
@@ -230,7 +382,7 @@ class Rig:
         for a in self.animations:
             if a.name == name:
                 return a
-        known = ", ".join(repr(a.name) for a in self.animations) or "none"
+        known = ", ".join(repr(a.label) for a in self.animations) or "none"
         raise Skin2GltfError(f"--clip: no clip named {name!r} (clips: {known})")
 
 
@@ -250,15 +402,21 @@ def reoriented(rig: Rig, matrix: F64) -> Rig:
     t[roots] = quat.rotate(qc, t[roots])
     q[roots] = quat.multiply(qc, q[roots])
     skeleton = replace(sk, translations=t, rotations=q)
-    meshes = [
-        replace(
+    meshes = []
+    for m in rig.meshes:
+        if m.skin is None:  # local to its node, which the roots carry round
+            meshes.append(m)
+            continue
+        meshes.append(replace(
             m,
             positions=transforms.transform_points(r, m.positions),
             normals=None if m.normals is None else transforms.transform_vectors(r, m.normals),
-        )
-        for m in rig.meshes
-    ]
-    skin = replace(rig.skin, inverse_binds=rig.skin.inverse_binds @ transforms.invert(r))
+            targets=[{k: transforms.transform_vectors(r, d) for k, d in tg.items()}
+                     for tg in m.targets],
+            attributes=_rotated_attributes(m.attributes, r),
+        ))
+    inv = transforms.invert(r)
+    skins = [replace(s, inverse_binds=s.inverse_binds @ inv) for s in rig.skins]
     animations = []
     for a in rig.animations:
         channels = []
@@ -269,18 +427,43 @@ def reoriented(rig: Rig, matrix: F64) -> Rig:
                 c = replace(c, values=quat.multiply(qc, c.values))
             channels.append(c)
         animations.append(replace(a, channels=channels))
-    return replace(rig, skeleton=skeleton, skin=skin, meshes=meshes, animations=animations)
+    return replace(rig, skeleton=skeleton, skins=skins, meshes=meshes, animations=animations)
+
+
+def _rotated_attributes(attributes: dict[str, F64], r: F64) -> dict[str, F64]:
+    """Vertex attributes with directions (``TANGENT`` xyz) turned by ``r``."""
+    out = dict(attributes)
+    if "TANGENT" in out:
+        tan = out["TANGENT"].copy()
+        tan[:, :3] = transforms.transform_vectors(r, tan[:, :3])
+        out["TANGENT"] = tan
+    return out
 
 
 def check_rig(rig: Rig, tolerance: float = 1e-5) -> list[str]:
     """Rules of glTF skinning that the rig breaks, one readable line each (empty if none).
 
     Checks weights (negative, not summing to 1, all zero), the same joint twice in one
-    vertex, non-unit rotations in the skeleton and in rotation keys, and key times that are
-    negative or not strictly increasing.
+    vertex, inverse bind matrices (last row not 0 0 0 1, singular), non-unit rotations in the
+    skeleton and in rotation keys, and key times that are negative or not strictly
+    increasing. What a reader found broken in the file and repaired (``rig.repairs``) is
+    listed first.
     """
-    out: list[str] = []
+    out: list[str] = list(rig.repairs)
+    for s_i, skin in enumerate(rig.skins):
+        ibm = skin.inverse_binds
+        who = f"skin {skin.name if skin.name is not None else s_i!r}"
+        last = np.abs(ibm[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1) > tolerance
+        if np.any(last):
+            out.append(f"{who}: {int(last.sum())} inverse bind matrices have a last row that "
+                       "is not 0 0 0 1")
+        det = np.abs(np.linalg.det(ibm[:, :3, :3]))
+        singular = det <= 1e-12 * np.maximum(1.0, np.abs(ibm[:, :3, :3]).max(axis=(1, 2))) ** 3
+        if np.any(singular):
+            out.append(f"{who}: {int(singular.sum())} inverse bind matrices are singular")
     for m in rig.meshes:
+        if m.skin is None:
+            continue
         w = m.weights
         if np.any(w < 0.0):
             out.append(f"mesh {m.name!r}: {int(np.any(w < 0, axis=1).sum())} vertices have "
@@ -310,7 +493,7 @@ def check_rig(rig: Rig, tolerance: float = 1e-5) -> list[str]:
                    f"(|q| = {n[j]:.6g})")
     for a in rig.animations:
         for c in a.channels:
-            who = f"animation {a.name!r}, {c.path} of {rig.skeleton.names[c.node]!r}"
+            who = f"animation {a.label!r}, {c.path} of {rig.skeleton.names[c.node]!r}"
             if c.times.size and c.times[0] < 0.0:
                 out.append(f"{who}: negative key time {c.times[0]:.6g}")
             if np.any(np.diff(c.times) <= 0.0):

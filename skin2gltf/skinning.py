@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import quat, transforms
 from .errors import Skin2GltfError
-from .rig import Animation, Channel, Rig, Skeleton
+from .rig import PATH_WIDTH, Animation, Channel, Mesh, Rig, Skeleton, Skin
 
 F64 = NDArray[np.float64]
 
@@ -132,8 +132,62 @@ def sample_local(
     target = {"translation": tr, "rotation": rot, "scale": sc}
     if animation is not None:
         for c in animation.channels:
-            target[c.path][:, c.node] = sample_channel(c, t)
+            if c.path in PATH_WIDTH:
+                target[c.path][:, c.node] = sample_channel(c, t)
     return tr, rot, sc
+
+
+def morph_weights(rig: Rig, animation: Animation | None, t: ArrayLike) -> list[F64 | None]:
+    """Morph weights (F, T) of every mesh at times ``t`` (F,), None for a mesh without targets.
+
+    A ``weights`` channel on the mesh's node drives it; otherwise the mesh's rest weights
+    hold. A channel with fewer or more weights than the mesh has targets is cut or padded
+    with zeros, as viewers do.
+    """
+    t = np.asarray(t, dtype=np.float64).reshape(-1)
+    driven: dict[int, F64] = {}
+    if animation is not None:
+        for c in animation.channels:
+            if c.path == "weights":
+                driven[c.node] = sample_channel(c, t)
+    out: list[F64 | None] = []
+    for m in rig.meshes:
+        n = len(m.targets)
+        if n == 0:
+            out.append(None)
+            continue
+        w = driven.get(m.node) if m.node is not None else None
+        if w is None:
+            out.append(np.repeat(m.morph_weights[None], t.shape[0], axis=0))
+            continue
+        fitted = np.zeros((t.shape[0], n))
+        k = min(n, w.shape[1])
+        fitted[:, :k] = w[:, :k]
+        out.append(fitted)
+    return out
+
+
+def morphed(mesh: Mesh, weights: F64 | None) -> tuple[F64, F64 | None]:
+    """Positions and normals (F, V, 3) of ``mesh`` with morph ``weights`` (F, T) applied.
+
+    Normals get the weighted NORMAL deltas and are renormalised (None if the mesh has none).
+    """
+    w = np.zeros((1, 0)) if weights is None else np.asarray(weights, dtype=np.float64)
+    p = mesh.positions[None] + _blend_targets(mesh, w, "POSITION")
+    n = None
+    if mesh.normals is not None:
+        n = mesh.normals[None] + _blend_targets(mesh, w, "NORMAL")
+        length = np.linalg.norm(n, axis=-1, keepdims=True)
+        n = n / np.where(length > 0.0, length, 1.0)
+    return p, n
+
+
+def _blend_targets(mesh: Mesh, w: F64, key: str) -> F64:
+    deltas = [(k, tg[key]) for k, tg in enumerate(mesh.targets) if key in tg]
+    if not deltas or w.shape[1] == 0:
+        return np.zeros((max(w.shape[0], 1), 1, 1))
+    idx = [k for k, _ in deltas]
+    return np.einsum("ft,tvc->fvc", w[:, idx], np.stack([d for _, d in deltas]))
 
 
 def world_matrices(skeleton: Skeleton, animation: Animation | None, t: ArrayLike) -> F64:
@@ -142,10 +196,58 @@ def world_matrices(skeleton: Skeleton, animation: Animation | None, t: ArrayLike
     return forward_kinematics(skeleton.parents, transforms.matrix_from_trs(tr, rot, sc))
 
 
+def flat_view(rig: Rig) -> Rig:
+    """The rig as the evaluators want it: one skin, the palette, deforming every mesh.
+
+    The palette lists every skin's joints in turn, then one slot per node that carries a
+    rigid mesh (with an identity inverse bind, so that slot's skinning matrix is the node's
+    world frame). Mesh joints are renumbered into the palette and a rigid mesh becomes
+    bound to its node's slot with weight 1: ``G_n p`` is exactly what the glTF rule moves it
+    by. A rig with one skin and no rigid mesh is returned as it is.
+    """
+    if len(rig.skins) == 1 and all(m.skin == 0 for m in rig.meshes):
+        return rig
+    from dataclasses import replace
+
+    offsets, nodes, binds = [], [], []
+    total = 0
+    for s in rig.skins:
+        offsets.append(total)
+        nodes.append(s.joints)
+        binds.append(s.inverse_binds)
+        total += s.joints.shape[0]
+    slot: dict[int, int] = {}
+    for m in rig.meshes:
+        if m.skin is None and m.node not in slot:
+            slot[m.node] = total + len(slot)
+    if slot:
+        nodes.append(np.array(list(slot), dtype=np.int64))
+        binds.append(np.tile(np.eye(4), (len(slot), 1, 1)))
+    meshes = []
+    for m in rig.meshes:
+        v = m.positions.shape[0]
+        if m.skin is None:
+            j = np.full((v, 1), slot[m.node], dtype=np.int64)
+            w = np.ones((v, 1))
+        else:
+            j = np.where(m.weights != 0.0, m.joints + offsets[m.skin], 0)
+            w = m.weights
+        meshes.append(replace(m, joints=j, weights=w, skin=0))
+    palette = Skin(np.concatenate(nodes) if nodes else np.zeros(0, np.int64),
+                   np.concatenate(binds) if binds else np.zeros((0, 4, 4)), name="palette")
+    return replace(rig, skins=[palette], meshes=meshes)
+
+
 def skinning_matrices(rig: Rig, world: ArrayLike) -> F64:
-    """Skinning matrices ``S_j = G_j B_j^-1`` (F, J, 4, 4) from node world frames (F, N, 4, 4)."""
+    """Skinning matrices ``S_j = G_j B_j^-1`` (F, J, 4, 4) from node world frames (F, N, 4, 4).
+
+    ``rig`` is a flat view (:func:`flat_view`): one skin whose joints are the palette.
+    """
     world = np.asarray(world, dtype=np.float64)
-    return world[..., rig.skin.joints, :, :] @ rig.skin.inverse_binds
+    if len(rig.skins) != 1:
+        raise Skin2GltfError("skinning_matrices needs the rig's flat view (one skin)")
+    skin = rig.skins[0]
+    return world[..., skin.joints, :, :] @ skin.inverse_binds
 
 
 def linear_blend(
@@ -232,9 +334,21 @@ def clip_times(
 
 
 def pose(rig: Rig, animation: Animation | None, t: ArrayLike) -> list[F64]:
-    """Skinned positions of every mesh at times ``t``: a list of (F, V, 3), world space."""
-    s = skinning_matrices(rig, world_matrices(rig.skeleton, animation, t))
-    return [linear_blend(m.positions, m.joints, m.weights, s) for m in rig.meshes]
+    """Positions of every mesh at times ``t`` by LBS: a list of (F, V, 3), world space.
+
+    Morph targets first, then skinning (the glTF order); rigid meshes move with their node.
+    """
+    flat = flat_view(rig)
+    s = skinning_matrices(flat, world_matrices(flat.skeleton, animation, t))
+    out = []
+    for m, w in zip(flat.meshes, morph_weights(flat, animation, t), strict=True):
+        if w is None:
+            out.append(linear_blend(m.positions, m.joints, m.weights, s))
+        else:
+            p, _ = morphed(m, w)
+            out.append(np.concatenate([linear_blend(p[f], m.joints, m.weights, s[f:f + 1])
+                                       for f in range(p.shape[0])]))
+    return out
 
 
 def iter_frame_chunks(times: F64, frames_per_chunk: int) -> Iterator[tuple[int, F64]]:
@@ -280,6 +394,9 @@ def with_max_influences(rig: Rig, count: int) -> Rig:
 
     meshes = []
     for m in rig.meshes:
+        if m.skin is None:
+            meshes.append(m)
+            continue
         j, w = limit_influences(m.joints, m.weights, count)
         meshes.append(replace(m, joints=j, weights=w))
     return replace(rig, meshes=meshes)

@@ -428,7 +428,7 @@ def test_course_rig_from_sidecars(tmp_path: Path) -> None:
     rig = read_course_rig(obj)
     assert rig.name == "chain" and rig.meshes[0].name == "chain"
     assert rig.skeleton.names == ["root", "mid", "tip"]
-    assert rig.skin.joints.tolist() == [0, 1, 2]
+    assert rig.skins[0].joints.tolist() == [0, 1, 2]
     assert [a.name for a in rig.animations] == ["chain"]
     assert rig.animations[0].duration == 2.0  # loop: keys 0 1 0, one second apart
     mesh = rig.meshes[0]
@@ -471,7 +471,7 @@ def test_write_course_rig_round_trip(tmp_path: Path) -> None:
     assert np.array_equal(again.meshes[0].positions, mesh.positions)
     assert np.array_equal(again.meshes[0].weights, mesh.weights)
     assert np.array_equal(again.meshes[0].joints, mesh.joints)
-    assert np.array_equal(again.skin.inverse_binds, rig.skin.inverse_binds)
+    assert np.array_equal(again.skins[0].inverse_binds, rig.skins[0].inverse_binds)
     t2, q2 = read_animations(out / "copy.animations", 3)
     assert np.array_equal(t2, key_t) and np.array_equal(q2, key_q)
 

@@ -261,12 +261,6 @@ def sparse_that_is_not_an_object(d):
 
 
 @case
-def draco_required(d):
-    d.js["extensionsUsed"] = d.js["extensionsRequired"] = ["KHR_draco_mesh_compression"]
-    return "/extensionsRequired/0", "extension 'KHR_draco_mesh_compression' is not supported"
-
-
-@case
 def meshopt_required_after_an_ignorable_one(d):
     d.js["extensionsRequired"] = ["KHR_materials_unlit", "EXT_meshopt_compression"]
     return "/extensionsRequired/1", "extension 'EXT_meshopt_compression' is not supported"
@@ -290,7 +284,8 @@ def optional_draco_without_fallback(d):
     prim(d)["extensions"] = {"KHR_draco_mesh_compression": {"bufferView": 0, "attributes": {
         "POSITION": 0}}}
     del d.js["accessors"][POS]["bufferView"]
-    return "/meshes/0/primitives/0/extensions/KHR_draco_mesh_compression", "no uncompressed"
+    return ("/meshes/0/primitives/0/extensions/KHR_draco_mesh_compression",
+            "cannot decode the Draco data")
 
 
 @case
@@ -319,21 +314,6 @@ def second_skinned_node(d, ibm_t: np.ndarray) -> None:
     d.js["skins"].append({"joints": list(d.js["skins"][0]["joints"]), "inverseBindMatrices": acc})
     d.js["nodes"].append({"name": "second", "mesh": 0, "skin": 1})
     d.js["scenes"][0]["nodes"].append(len(d.js["nodes"]) - 1)
-
-
-@case
-def skins_with_unrelated_inverse_binds(d):
-    ibm_t = d.accessor(IBM).reshape(-1, 4, 4).astype(np.float64)
-    ibm_t[1, 3, :3] += [0.0, 1.0, 0.0]  # one joint bound elsewhere
-    second_skinned_node(d, ibm_t)
-    return "/skins/1/inverseBindMatrices", "differ from those of /skins/0"
-
-
-@case
-def skins_with_different_joints(d):
-    second_skinned_node(d, d.accessor(IBM).reshape(-1, 4, 4))
-    d.js["skins"][1]["joints"] = [0, 2, 1]
-    return "/skins/1/joints", "differ from /skins/0/joints"
 
 
 @case
@@ -511,15 +491,9 @@ def float_indices(d):
 
 
 @case
-def lines(d):
-    prim(d)["mode"] = 1
-    return "/meshes/0/primitives/0/mode", "primitive mode 1 is not triangles"
-
-
-@case
 def mode_as_string(d):
     prim(d)["mode"] = "4"
-    return "/meshes/0/primitives/0/mode", "'4' is not triangles"
+    return "/meshes/0/primitives/0/mode", "'4' is not a primitive mode"
 
 
 @case
@@ -692,35 +666,59 @@ def test_strided_positions_are_read(doc, tmp_path):
     assert np.array_equal(read_gltf(src).meshes[0].positions, p)
 
 
-def test_skins_differing_by_one_bind_transform_are_one_skin(doc, tmp_path):
+@pytest.mark.parametrize("kind", ["one_bind_transform", "unrelated", "other_joints"])
+def test_several_skins_are_kept_and_play_as_in_three(kind, doc, tmp_path):
     from scipy.spatial.transform import Rotation
 
-    x = np.eye(4)
-    x[:3, :3] = Rotation.from_euler("y", 40, degrees=True).as_matrix()
-    x[:3, 3] = [1.5, 0.0, -0.5]
     ibm_t = doc.accessor(IBM).reshape(-1, 4, 4).astype(np.float64)
-    second_skinned_node(doc, x.T @ ibm_t)  # (IBM @ X)^T = X^T @ IBM^T
+    if kind == "one_bind_transform":
+        x = np.eye(4)
+        x[:3, :3] = Rotation.from_euler("y", 40, degrees=True).as_matrix()
+        x[:3, 3] = [1.5, 0.0, -0.5]
+        ibm_t = x.T @ ibm_t  # (IBM @ X)^T = X^T @ IBM^T
+    elif kind == "unrelated":
+        ibm_t[1, 3, :3] += [0.0, 1.0, 0.0]  # one joint bound elsewhere
+    second_skinned_node(doc, ibm_t)
+    if kind == "other_joints":
+        doc.js["skins"][1]["joints"] = [0, 2, 1]
     src = doc.save(tmp_path / "two_skins.gltf")
     rig = read_gltf(src)
-    assert len(rig.meshes) == 2
-    a, b = rig.meshes
-    assert np.allclose(b.positions, a.positions @ x[:3, :3].T + x[:3, 3])
-    assert np.allclose(b.normals, a.normals @ x[:3, :3].T)
+    assert len(rig.skins) == 2 and [m.skin for m in rig.meshes] == [0, 1]
+    assert np.array_equal(rig.meshes[0].positions, rig.meshes[1].positions)
     _three_agrees(src, rig)
-    r = run("convert", src, "-o", tmp_path / "again.glb")
+    out = tmp_path / "again.glb"
+    r = run("convert", src, "-o", out)
     assert r.exit_code == 0, r.output
+    times = np.linspace(0.0, rig.animations[0].duration, 9)
+    a = all_positions(replay(src, times, clip=0))
+    b = all_positions(replay(out, times, clip=0))
+    assert np.abs(a - b).max() <= 1e-5 * diag(a)
 
 
-def test_channel_on_a_valid_node_off_the_skin_is_skipped_with_a_note(doc, tmp_path):
+def test_lines_and_points_are_noted_not_refused(doc, tmp_path):
+    doc.js["meshes"][0]["primitives"].append(dict(prim(doc), mode=1))
+    src = doc.save(tmp_path / "lines.gltf")
+    rig = read_gltf(src)
+    assert len(rig.meshes) == 1
+    assert any("/meshes/0/primitives/1: points or lines (mode 1)" in n for n in rig.notes)
+
+
+def test_channel_on_a_node_off_the_skin_is_kept(doc, tmp_path):
     doc.js["nodes"].append({"name": "prop"})
     doc.js["scenes"][0]["nodes"].append(4)
     doc.js["animations"][0]["channels"].append({"sampler": 0,
                                                 "target": {"node": 4, "path": "translation"}})
     src = doc.save(tmp_path / "prop.gltf")
     rig = read_gltf(src)
-    assert any("/animations/0/channels/2: targets translation of node 4" in n for n in rig.notes)
-    assert len(rig.animations[0].channels) == 2
-    assert run("convert", src, "-o", tmp_path / "o.glb").exit_code == 0
+    assert len(rig.animations[0].channels) == 3
+    prop = rig.skeleton.names.index("prop")
+    assert any(c.node == prop for c in rig.animations[0].channels)
+    out = tmp_path / "o.gltf"
+    assert run("convert", src, "-o", out, "--embed").exit_code == 0
+    js = json.loads(out.read_text())
+    node = [n.get("name") for n in js["nodes"]].index("prop")
+    assert {"node": node, "path": "translation"} in [c["target"] for c in
+                                                    js["animations"][0]["channels"]]
 
 
 # ---- the vertex-animation cache reader uses the same checked parser ---------------------------

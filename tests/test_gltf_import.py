@@ -212,9 +212,9 @@ def _break(d: Doc, what: str, tmp_path):
         p[3, 1] = np.nan
         prim["attributes"]["POSITION"] = d.add(p, "VEC3", 5126, target=34962)
         return f"/accessors/{len(js['accessors']) - 1}", "NaN"
-    if what == "no skin":
-        del js["nodes"][3]["skin"]
-        return "/nodes", "no skinned mesh"
+    if what == "skinned without weights":
+        del prim["attributes"]["JOINTS_0"], prim["attributes"]["WEIGHTS_0"]
+        return "/attributes", "has no JOINTS_0/WEIGHTS_0"
     if what == "bad node index":
         js["nodes"][0]["children"] = [17]
         return "/nodes/0/children", "17"
@@ -222,7 +222,8 @@ def _break(d: Doc, what: str, tmp_path):
 
 
 @pytest.mark.parametrize("what", ["accessor past its buffer view", "joint index out of range",
-                                  "NaN position", "no skin", "bad node index"])
+                                  "NaN position", "skinned without weights",
+                                  "bad node index"])
 def test_bad_gltf_is_refused_with_a_pointer(what, base_doc, tmp_path):
     pointer, message = _break(base_doc, what, tmp_path)
     src = base_doc.save(tmp_path / "bad.gltf")

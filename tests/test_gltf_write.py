@@ -152,7 +152,7 @@ def test_validator_catches_a_broken_file(tmp_path):
     """The oracle is not a rubber stamp: a row-major IBM is flagged."""
     out = tmp_path / "c.glb"
     rig = cylinder()
-    rig.skin.inverse_binds = np.swapaxes(rig.skin.inverse_binds, 1, 2)  # wrong on purpose
+    rig.skins[0].inverse_binds = np.swapaxes(rig.skins[0].inverse_binds, 1, 2)  # wrong on purpose
     write_gltf(rig, out)
     codes = {m["code"] for m in validate([out])[0]["messages"]}
     assert "ACCESSOR_INVALID_IBM" in codes

@@ -180,8 +180,8 @@ def test_normals_unit_and_outward_and_uvs_in_range(parts):
 
 def test_rig_skin_and_clip(rig, parts):
     sk = rig.skeleton
-    assert np.array_equal(rig.skin.joints, np.arange(len(sk)))
-    assert np.allclose(rig.skin.inverse_binds, skinning.bind_inverses(sk))
+    assert np.array_equal(rig.skins[0].joints, np.arange(len(sk)))
+    assert np.allclose(rig.skins[0].inverse_binds, skinning.bind_inverses(sk))
     clip = rig.animations[0]
     assert clip.name == "walk"
     assert clip.key_count == KEYS + 1

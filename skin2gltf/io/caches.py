@@ -122,6 +122,8 @@ def iter_bake(
     deformers.check_method(method)
 
     t = np.asarray(times, dtype=np.float64).reshape(-1)
+    rig = skinning.flat_view(rig)
+    morphing = any(m.targets for m in rig.meshes)
     p0, joints, weights, n0 = _rig_skin(rig, normals)
     v = p0.shape[0]
     per = frames_per_chunk or default_frames_per_chunk(v, normals)
@@ -137,10 +139,12 @@ def iter_bake(
         mats = skinning.skinning_matrices(rig, world)
         out = pbuf[:n]
         nout = None if nbuf is None else nbuf[:n]
-        if method == "lbs":
+        if method == "lbs" and not morphing:
             blender.into(out, mats, nout)
         else:
-            done = deformers.deform(method, rig, mats, normals=normals, cache=cache)
+            morph = skinning.morph_weights(rig, animation, chunk_t) if morphing else None
+            done = deformers.deform(method, rig, mats, normals=normals, cache=cache,
+                                    morph=morph)
             if normals:
                 out[:] = np.concatenate([d[0] for d in done], axis=1)
                 nout[:] = np.concatenate([d[1] for d in done], axis=1)

@@ -7,6 +7,7 @@ The three files share a stem (``monster.obj``, ``monster.skeleton``, ``monster.a
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -14,11 +15,13 @@ from numpy.typing import ArrayLike
 
 from .. import transforms
 from ..errors import Skin2GltfError
+from ..geometry import vertex_normals
 from ..playback import INTERPOLATION_NAMES, clip_from_keys, key_order
-from ..rig import Mesh, Rig, Skeleton, Skin, reoriented
+from ..rig import Mesh, MeshInfo, Rig, Scene, Skeleton, Skin, reoriented
 from ..skinning import bind_inverses
 from .animations import format_animations, read_animations
 from .files import formatted, write_many_atomic
+from .mtl import obj_look
 from .obj_sk import format_obj, parse_obj
 from .skeleton import format_skeleton, read_skeleton
 from .text import read_text
@@ -37,6 +40,7 @@ def read_course_rig(
     interpolation: str = "linear",
     root_motion: ArrayLike | None = None,
     name: str | None = None,
+    texture: str | os.PathLike | None = None,
 ) -> Rig:
     """The rig of a course OBJ, its skeleton and (optionally) its key poses.
 
@@ -52,6 +56,9 @@ def read_course_rig(
     seconds_per_key, playback, interpolation, root_motion : how the key poses play; see
         :func:`skin2gltf.playback.clip_from_keys`.
     name : the rig's name; the OBJ's stem by default.
+    texture : a PNG or JPEG to use as the base-colour texture; by default ``RIG.png`` (or
+        ``.jpg``) beside ``RIG.obj``, unless the OBJ's ``mtllib``/``usemtl`` give materials
+        (see :func:`skin2gltf.io.mtl.obj_look`).
 
     Returns
     -------
@@ -98,6 +105,8 @@ def read_course_rig(
         data.weights = np.zeros((data.positions.shape[0], 0))
         notes.append(f"{obj_name}: no sk lines: the mesh has no skinning weights")
     skin = Skin(np.arange(n), bind_inverses(skeleton), name=f"{obj.stem}_skin")
+    if data.normals is None:
+        data.normals = vertex_normals(data.positions, data.faces)
     mesh = Mesh(
         obj.stem,
         data.positions,
@@ -106,7 +115,14 @@ def read_course_rig(
         data.weights,
         normals=data.normals,
         uvs=data.uvs,
+        group=0,
     )
+    look = obj_look(obj, data.material_names, data.mtllibs, data.uvs is not None, texture)
+    notes.extend(look.notes)
+    scene = Scene(name=name or obj.stem, materials=look.materials, textures=look.textures,
+                  images=look.images, meshes=[MeshInfo(obj.stem)])
+    meshes = _by_material(mesh, data.face_materials, bool(data.material_names),
+                          bool(look.materials))
     animations = []
     if animations_file is not None:
         key_t, key_q = read_animations(animations_file, n)
@@ -122,10 +138,33 @@ def read_course_rig(
                 root_motion=root_motion,
             )
         )
-    rig = Rig(name or obj.stem, skeleton, skin, [mesh], animations, notes=notes)
+    rig = Rig(name or obj.stem, skeleton, skin, meshes, animations, notes=notes, scene=scene)
     if up == "z":
         rig = reoriented(rig, transforms.y_up_from_z_up())
     return rig
+
+
+def _by_material(mesh: Mesh, face_materials: np.ndarray | None, uses_mtl: bool,
+                 has_look: bool) -> list[Mesh]:
+    """The mesh split into one primitive per ``usemtl`` material (in order of first use),
+    each with the vertices its faces use; one primitive with material 0 for a texture."""
+    if not has_look:
+        return [mesh]
+    if not uses_mtl or face_materials is None:
+        return [replace(mesh, material=0)]
+    out = []
+    ids = np.unique(face_materials)
+    for k in ids:
+        faces = mesh.faces[face_materials == k]
+        used, local = np.unique(faces, return_inverse=True)
+        suffix = f"_{int(k)}" if ids.size > 1 else ""
+        out.append(replace(mesh, name=f"{mesh.name}{suffix}", positions=mesh.positions[used],
+                           faces=local.reshape(-1, 3), joints=mesh.joints[used],
+                           weights=mesh.weights[used],
+                           normals=None if mesh.normals is None else mesh.normals[used],
+                           uvs=None if mesh.uvs is None else mesh.uvs[used],
+                           material=None if k < 0 else int(k)))
+    return out
 
 
 def write_course_rig(

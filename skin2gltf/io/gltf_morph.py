@@ -16,13 +16,11 @@ min/max before the data, so they read the chunks twice.
 from __future__ import annotations
 
 import base64
-import struct
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import BinaryIO
 
 import numpy as np
-import pygltflib as g
 from numpy.typing import ArrayLike
 
 from ..errors import Skin2GltfError
@@ -31,14 +29,21 @@ from ..rig import Mesh, Rig
 from .caches import _check_times
 from .files import write_many_atomic
 from .gltf_read import FLOAT_ONLY, GltfDocument
-from .gltf_write import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, GENERATOR, BufferBuilder, json_bytes
+from .gltf_write import (
+    ARRAY_BUFFER,
+    ELEMENT_ARRAY_BUFFER,
+    GENERATOR,
+    BufferBuilder,
+    glb_frame,
+    index_dtype,
+    json_bytes,
+)
 
 #: Most frames (morph targets) one file may hold. Every target is a full copy of the mesh, every
 #: key of the weights channel lists every target (F * F floats), and three.js keeps all targets
 #: in one texture array whose layer count WebGL 2 only guarantees up to 256 (desktop GPUs
 #: commonly allow 2048).
 MAX_MORPH_FRAMES = 1024
-GLB_MAX_BYTES = 2**32 - 1
 
 #: One chunk of baked frames: (index of its first frame, positions (n, V, 3) float32,
 #: normals (n, V, 3) float32 or None). V counts the vertices of all rig meshes, in mesh order.
@@ -134,7 +139,7 @@ class _Targets:
             raise Skin2GltfError(f"morph glTF: frame {missing} was never baked")
         self.seen[:] = False
 
-    def add_to(self, doc: g.GLTF2, offset: int) -> list[list[dict[str, int]]]:
+    def add_to(self, doc: dict, offset: int) -> list[list[dict[str, int]]]:
         """Buffer views and accessors of the targets, starting at ``offset`` in buffer 0.
 
         Returns the ``targets`` list of every primitive.
@@ -146,23 +151,17 @@ class _Targets:
                 target = {}
                 names = ("POSITION", "NORMAL") if self.with_normals else ("POSITION",)
                 for name in names:
-                    doc.bufferViews.append(
-                        g.BufferView(
-                            buffer=0, byteOffset=offset, byteLength=count * 12, target=ARRAY_BUFFER
-                        )
-                    )
+                    doc["bufferViews"].append({"buffer": 0, "byteOffset": offset,
+                                               "byteLength": count * 12,
+                                               "target": ARRAY_BUFFER})
                     offset += count * 12
-                    acc = g.Accessor(
-                        bufferView=len(doc.bufferViews) - 1,
-                        componentType=g.FLOAT,
-                        count=count,
-                        type="VEC3",
-                    )
+                    acc = {"bufferView": len(doc["bufferViews"]) - 1, "componentType": 5126,
+                           "count": count, "type": "VEC3"}
                     if name == "POSITION":
-                        acc.min = self.minmax[f, p, 0].tolist()
-                        acc.max = self.minmax[f, p, 1].tolist()
-                    doc.accessors.append(acc)
-                    target[name] = len(doc.accessors) - 1
+                        acc["min"] = self.minmax[f, p, 0].tolist()
+                        acc["max"] = self.minmax[f, p, 1].tolist()
+                    doc["accessors"].append(acc)
+                    target[name] = len(doc["accessors"]) - 1
                 per_prim[p].append(target)
         return per_prim
 
@@ -188,51 +187,62 @@ def _check_frame_times(times: ArrayLike, path: Path) -> np.ndarray:
     return t
 
 
-def _document(rig: Rig, times: np.ndarray, targets: _Targets) -> tuple[g.GLTF2, bytes]:
+def _document(rig: Rig, times: np.ndarray, targets: _Targets) -> tuple[dict, bytes]:
     """The whole document (buffer 0 without its uri) and the leading, in-memory part of its
-    buffer; the streamed targets follow that part."""
-    doc = g.GLTF2(asset=g.Asset(version="2.0", generator=GENERATOR))
+    buffer; the streamed targets follow that part. The rig's look (materials, textures,
+    samplers, images) is kept, each primitive with its material."""
+    doc: dict = {"asset": {"version": "2.0", "generator": GENERATOR}}
     blob = BufferBuilder(doc)
     frames = times.shape[0]
     primitives = []
     for mesh, s in zip(targets.meshes, targets.slices, strict=True):
-        attrs = g.Attributes()
-        attrs.POSITION = blob.accessor(targets.rest[s], target=ARRAY_BUFFER, minmax=True)
-        attrs.NORMAL = blob.accessor(targets.rest_normals[s], target=ARRAY_BUFFER)
+        attrs = {"POSITION": blob.accessor(targets.rest[s], target=ARRAY_BUFFER, minmax=True),
+                 "NORMAL": blob.accessor(targets.rest_normals[s], target=ARRAY_BUFFER)}
         if mesh.uvs is not None:
-            attrs.TEXCOORD_0 = blob.accessor(mesh.uvs.astype("<f4"), target=ARRAY_BUFFER)
-        prim = g.Primitive(attributes=attrs)
+            attrs["TEXCOORD_0"] = blob.accessor(mesh.uvs.astype("<f4"), target=ARRAY_BUFFER)
+        for key, a in mesh.attributes.items():
+            if key.startswith(("TEXCOORD_", "COLOR_")):
+                attrs[key] = blob.accessor(a.astype("<f4"), target=ARRAY_BUFFER)
+        prim: dict = {"attributes": attrs}
         if mesh.faces.size:
-            index_type = "<u2" if mesh.positions.shape[0] < 65536 else "<u4"
-            prim.indices = blob.accessor(
-                mesh.faces.reshape(-1).astype(index_type), target=ELEMENT_ARRAY_BUFFER
+            prim["indices"] = blob.accessor(
+                mesh.faces.reshape(-1).astype(index_dtype(mesh.positions.shape[0])),
+                target=ELEMENT_ARRAY_BUFFER,
             )
+        if mesh.material is not None:
+            prim["material"] = int(mesh.material)
         primitives.append(prim)
     weights_in = blob.times(times)
     weights_out = blob.accessor(np.eye(frames, dtype="<f4").reshape(-1))
+    sc = rig.scene
+    images = []
+    for img in sc.images:
+        entry = {"bufferView": blob.view(img.data), "mimeType": img.mime_type}
+        if img.name is not None:
+            entry["name"] = img.name
+        images.append(entry)
     data = blob.data()
     for prim, tlist in zip(primitives, targets.add_to(doc, len(data)), strict=True):
-        prim.targets = [g.Attributes(**t) for t in tlist]
+        prim["targets"] = tlist
     first = [1.0] + [0.0] * (frames - 1)
-    doc.meshes.append(g.Mesh(name=rig.name, primitives=primitives, weights=first))
-    doc.nodes.append(g.Node(name=rig.name, mesh=0))
-    name = rig.name + "_baked"
-    doc.animations.append(
-        g.Animation(
-            name=name,
-            samplers=[
-                g.AnimationSampler(input=weights_in, output=weights_out, interpolation="STEP")
-            ],
-            channels=[
-                g.AnimationChannel(
-                    sampler=0, target=g.AnimationChannelTarget(node=0, path="weights")
-                )
-            ],
-        )
-    )
-    doc.scenes.append(g.Scene(name=rig.name, nodes=[0]))
-    doc.scene = 0
-    doc.buffers.append(g.Buffer(byteLength=len(data) + targets.nbytes))
+    doc["meshes"] = [{"name": rig.name, "primitives": primitives, "weights": first}]
+    doc["nodes"] = [{"name": rig.name, "mesh": 0}]
+    doc["animations"] = [{
+        "name": rig.name + "_baked",
+        "samplers": [{"input": weights_in, "output": weights_out, "interpolation": "STEP"}],
+        "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}],
+    }]
+    for key, items in (("materials", sc.materials), ("textures", sc.textures),
+                       ("samplers", sc.samplers), ("images", images)):
+        if items:
+            doc[key] = items
+    for key, names in (("extensionsUsed", sc.extensions_used),
+                       ("extensionsRequired", sc.extensions_required)):
+        if names:
+            doc[key] = list(names)
+    doc["scenes"] = [{"name": rig.name, "nodes": [0]}]
+    doc["scene"] = 0
+    doc["buffers"] = [{"byteLength": len(data) + targets.nbytes}]
     return doc, data
 
 
@@ -279,7 +289,7 @@ def write_morph_chunks(
             f.write(data)
             targets.stream(chunks(), f.write)
             doc, _ = _document(rig, t, targets)
-            doc.buffers[0].uri = bin_path.name
+            doc["buffers"][0]["uri"] = bin_path.name
             state["json"] = json_bytes(doc)
 
         write_many_atomic([(bin_path, fill_bin), (path, lambda f: f.write(state["json"]))])
@@ -291,7 +301,7 @@ def write_morph_chunks(
 
     if embed:
         marker = "@@skin2gltf-buffer@@"
-        doc.buffers[0].uri = marker
+        doc["buffers"][0]["uri"] = marker
         head, tail = json_bytes(doc).split(marker.encode("ascii"))
 
         def fill_embedded(f: BinaryIO) -> None:
@@ -305,21 +315,17 @@ def write_morph_chunks(
         write_many_atomic([(path, fill_embedded)])
         return [path]
 
-    js = json_bytes(doc)
-    js += b" " * ((-len(js)) % 4)
-    length = 12 + 8 + len(js) + 8 + total
-    if length > GLB_MAX_BYTES:
-        raise Skin2GltfError(
-            f"{path}: {length} bytes is over the 4 GiB a .glb can hold; write .gltf instead"
-        )
+    try:
+        head, bin_head, pad = glb_frame(json_bytes(doc), total)
+    except Skin2GltfError as e:
+        raise Skin2GltfError(f"{path}: {e}") from None
 
     def fill_glb(f: BinaryIO) -> None:
-        f.write(struct.pack("<4sII", b"glTF", 2, length))
-        f.write(struct.pack("<I4s", len(js), b"JSON"))
-        f.write(js)
-        f.write(struct.pack("<I4s", total, b"BIN\0"))
+        f.write(head)
+        f.write(bin_head)
         f.write(data)
         targets.stream(chunks(), f.write)
+        f.write(pad)
 
     write_many_atomic([(path, fill_glb)])
     return [path]

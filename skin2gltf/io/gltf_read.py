@@ -1,10 +1,15 @@
-"""Skinned glTF 2.0 / GLB reader into the rig model.
+"""glTF 2.0 / GLB reader into the rig model: the whole scene, not only what skins.
 
-Reads what Blender, FBX2glTF, three.js and the Khronos samples write: nodes with TRS or
-matrix, skins with or without inverse bind matrices, JOINTS_n/WEIGHTS_n (float or normalised
-integers), quantized attributes (``KHR_mesh_quantization``), STEP/LINEAR/CUBICSPLINE samplers,
-several meshes and primitives sharing one skeleton, skinned mesh nodes anywhere in the hierarchy
-(their own transforms are ignored, as the glTF specification says).
+Reads what Blender, FBX2glTF, three.js, Sketchfab, glTF-Transform and the Khronos samples
+write: every node (TRS or matrix, names, cameras, extras), every skin (with or without
+inverse bind matrices), every mesh with all its primitives, skinned or rigid (a mesh on a
+node under a joint moves with it), morph targets and their ``weights`` channels,
+JOINTS_n/WEIGHTS_n (float or normalised integers), quantized attributes
+(``KHR_mesh_quantization``), Draco-compressed primitives (``KHR_draco_mesh_compression``,
+decoded with DracoPy), STEP/LINEAR/CUBICSPLINE samplers, and the look: materials, textures,
+samplers and images (bytes untouched), with the material and texture extensions that are
+plain JSON. Skinned mesh nodes may be anywhere in the hierarchy (their own transforms are
+ignored, as the glTF specification says).
 
 :class:`GltfDocument` is the one place that parses and decodes glTF (the morph-target cache
 reader uses it too). Everything it reads is checked before it is used: bad input raises
@@ -26,7 +31,19 @@ import numpy as np
 
 from .. import transforms
 from ..errors import Skin2GltfError
-from ..rig import INTERPOLATIONS, PATH_WIDTH, Animation, Channel, Mesh, Rig, Skeleton, Skin
+from ..rig import (
+    INTERPOLATIONS,
+    PATH_WIDTH,
+    Animation,
+    Channel,
+    Image,
+    Mesh,
+    MeshInfo,
+    Rig,
+    Scene,
+    Skeleton,
+    Skin,
+)
 
 COMPONENT = {
     5120: np.dtype("i1"),
@@ -53,15 +70,22 @@ _JOINT = frozenset({(5121, False), (5123, False)})
 #: A buffer-less accessor is all zeros (plus its sparse values): cap what that may allocate.
 MAX_UNBACKED_BYTES = 1 << 28
 
-#: Required extensions that do not change how geometry and animation decode: materials,
-#: textures, lights and metadata are not read, and quantized attributes are decoded as that
-#: extension says. Any other required extension (Draco, meshopt, instancing, animation
-#: pointers, ...) is refused rather than read as garbage.
-IGNORABLE_EXTENSIONS = frozenset({"KHR_lights_punctual", "KHR_mesh_quantization",
-                                  "KHR_xmp_json_ld", "KHR_xmp", "EXT_lights_image_based"})
+#: Required extensions this reader handles: the look and metadata (plain JSON, passed
+#: through), quantized attributes and Draco primitives (decoded). Any other required extension
+#: (meshopt, instancing, animation pointers, ...) changes what geometry or animation mean and
+#: is refused rather than read as garbage.
+DECODED_EXTENSIONS = frozenset({"KHR_mesh_quantization", "KHR_draco_mesh_compression"})
+IGNORABLE_EXTENSIONS = frozenset({"KHR_lights_punctual", "KHR_xmp_json_ld", "KHR_xmp",
+                                  "EXT_lights_image_based", "KHR_materials_variants",
+                                  *DECODED_EXTENSIONS})
 IGNORABLE_PREFIXES = ("KHR_materials_", "KHR_texture_", "EXT_texture_")
+#: Extensions of the look that the output keeps (the decoded ones are written decoded).
+KEPT_PREFIXES = IGNORABLE_PREFIXES
+KEPT_EXTENSIONS = frozenset({"KHR_lights_punctual", "KHR_xmp_json_ld", "KHR_xmp",
+                             "EXT_lights_image_based", "KHR_materials_variants"})
 
 _TOP_ARRAYS = ("accessors", "animations", "buffers", "bufferViews", "meshes", "nodes", "skins",
+               "materials", "textures", "samplers", "images", "cameras", "scenes",
                "extensionsUsed", "extensionsRequired")
 _KIND_NAME = {list: "an array", dict: "an object", str: "a string", bool: "true or false"}
 
@@ -472,12 +496,12 @@ def _skin_joints(doc: GltfDocument, s: int, node_count: int) -> list[int]:
     return joints
 
 
-def _inverse_binds(doc: GltfDocument, s: int, n: int) -> np.ndarray:
-    """(n, 4, 4) inverse bind matrices of skin ``s`` (identities when it has none)."""
+def _inverse_binds(doc: GltfDocument, s: int, n: int) -> np.ndarray | None:
+    """(n, 4, 4) inverse bind matrices of skin ``s``, None when it has none."""
     sp = f"/skins/{s}"
     i = doc.index(sp, "inverseBindMatrices", "accessors", required=False)
     if i is None:
-        return np.tile(np.eye(4), (n, 1, 1))
+        return None
     where = f"{sp}/inverseBindMatrices"
     m = doc.accessor(i, where, ("MAT4",), FLOAT_ONLY)
     if m.shape[0] < n:
@@ -485,41 +509,38 @@ def _inverse_binds(doc: GltfDocument, s: int, n: int) -> np.ndarray:
     return np.swapaxes(m[:n].reshape(-1, 4, 4), 1, 2)  # glTF is column-major
 
 
-def _rebind(doc: GltfDocument, s: int, first: int, ibm: np.ndarray,
-            ibm_s: np.ndarray) -> np.ndarray | None:
-    """The mesh transform X with ``ibm_s[j] = ibm[j] @ X`` for every joint (None: X = I).
+def _invalid_binds(ibm: np.ndarray) -> np.ndarray:
+    """(J,) True where an inverse bind matrix breaks glTF's rule: its last row is not
+    0 0 0 1 (the validator's ACCESSOR_INVALID_IBM), or it cannot be inverted."""
+    size = np.maximum(1.0, np.abs(ibm[:, :3, :3]).max(axis=(1, 2)))
+    last = np.abs(ibm[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1) > 1e-5 * size
+    det = np.abs(np.linalg.det(ibm[:, :3, :3]))
+    return last | (det <= 1e-12 * size**3)
 
-    A mesh bound by skin ``s`` then skins exactly as the same mesh moved by X and bound by
-    skin ``first``: the rig's one skin.
-    """
-    size = max(1.0, float(np.abs(ibm).max()), float(np.abs(ibm_s).max()))
-    if np.abs(ibm_s - ibm).max() <= 1e-6 * size:
-        return None
-    where = f"/skins/{s}/inverseBindMatrices"
-    problem = (f"differ from those of /skins/{first} (same joints) by more than one transform "
-               "of the mesh; the rig has one skin")
-    try:
-        x = np.linalg.solve(ibm, ibm_s)
-    except np.linalg.LinAlgError:
-        raise doc.fail(where, problem) from None
-    x_size = max(1.0, float(np.abs(x).max()))
-    if (np.abs(x - x[0]).max() > 1e-4 * x_size
-            or np.abs(x[0, 3] - [0.0, 0.0, 0.0, 1.0]).max() > 1e-4 * x_size
-            or abs(np.linalg.det(x[0, :3, :3])) < 1e-12 * x_size**3):
-        raise doc.fail(where, problem)
-    out = np.eye(4)
-    out[:3] = x[0, :3]
-    return out
+
+def _node_order(doc: GltfDocument, parent: list[int]) -> list[int]:
+    """Every node, parents before children: roots in file order, each tree depth first."""
+    order: list[int] = []
+    stack = [n for n in range(len(parent)) if parent[n] < 0][::-1]
+    while stack:
+        n = stack.pop()
+        order.append(n)
+        stack.extend(reversed(doc.get(f"/nodes/{n}", "children", list)))
+    return order
+
+
+_NODE_PASS = ("camera", "extras", "extensions", "weights")
 
 
 def read_gltf(path: str | Path) -> Rig:
-    """Read a skinned ``.gltf`` or ``.glb`` into a :class:`Rig` (already Y-up, as glTF is).
+    """Read a ``.gltf`` or ``.glb`` into a :class:`Rig` (already Y-up, as glTF is).
 
-    Every skeleton node on the path from a root to a skin joint becomes a rig node (so that
-    non-joint parents keep their transforms and animations). Unskinned meshes, morph targets
-    and ``weights`` channels are skipped, and said so in ``rig.notes``. Several skins must
-    share their joints; a skin whose inverse bind matrices differ from the first's by one
-    common transform has its meshes moved by that transform.
+    Everything a viewer shows is kept: every node (parents before children; names, cameras
+    and extras carried in :attr:`Rig.scene`), every skin, every primitive of every mesh
+    (skinned by its node's skin, or rigid on its node), morph targets and ``weights``
+    channels, materials, textures, samplers and images. What cannot be kept (animation
+    pointers, points and lines) is said in ``rig.notes``; what breaks a glTF rule and is
+    repaired (inverse bind matrices, unnormalised weights) in ``rig.repairs``.
     """
     path = Path(path)
     doc = GltfDocument(path)
@@ -527,6 +548,7 @@ def read_gltf(path: str | Path) -> Rig:
     n_nodes = len(nodes)
     parent = [-1] * n_nodes
     for i in range(n_nodes):
+        doc.at(f"/nodes/{i}")
         for k, c in enumerate(doc.get(f"/nodes/{i}", "children", list)):
             doc.check_index(f"/nodes/{i}/children/{k}", c, n_nodes, "nodes")
             if parent[c] >= 0:
@@ -534,52 +556,13 @@ def read_gltf(path: str | Path) -> Rig:
             parent[c] = i
     _check_acyclic(doc, parent)
     notes: list[str] = []
+    repairs: list[str] = []
 
-    skinned = []  # (node index, mesh index, skin index)
-    for i in range(n_nodes):
-        node = doc.at(f"/nodes/{i}")
-        if "mesh" not in node:
-            continue
-        mi = doc.index(f"/nodes/{i}", "mesh", "meshes")
-        si = doc.index(f"/nodes/{i}", "skin", "skins", required=False)
-        if si is None:
-            notes.append(f"/nodes/{i}: mesh {mi} is not skinned and was skipped")
-        else:
-            skinned.append((i, mi, si))
-    if not skinned:
-        raise doc.fail("/nodes", "no skinned mesh node (a node with both mesh and skin)")
-    skin_ids = sorted({s for _, _, s in skinned})
-    skin_id = skin_ids[0]
-    sp = f"/skins/{skin_id}"
-    gl_joints = _skin_joints(doc, skin_id, n_nodes)
-    for s in skin_ids[1:]:
-        if _skin_joints(doc, s, n_nodes) != gl_joints:
-            raise doc.fail(f"/skins/{s}/joints", f"differ from /skins/{skin_id}/joints: several "
-                           "skins with different joints are not supported")
-    ibm = _inverse_binds(doc, skin_id, len(gl_joints))
-    rebind = {s: _rebind(doc, s, skin_id, ibm, _inverse_binds(doc, s, len(gl_joints)))
-              for s in skin_ids[1:]}
-    rebind[skin_id] = None
-
-    # Keep every ancestor of a joint; order parents before children, depth first.
-    keep = set()
-    for j in gl_joints:
-        while j >= 0 and j not in keep:
-            keep.add(j)
-            j = parent[j]
-    order: list[int] = []
-    stack = sorted((n for n in keep if parent[n] < 0), reverse=True)
-    while stack:
-        n = stack.pop()
-        order.append(n)
-        kids = [c for c in doc.get(f"/nodes/{n}", "children", list) if c in keep]
-        stack.extend(reversed(kids))
+    order = _node_order(doc, parent)
     ours = {g_i: k for k, g_i in enumerate(order)}
     trs = [_local_trs(doc, n) for n in order]
-    names = []
-    for n in order:
-        name = nodes[n].get("name")
-        names.append(str(name) if name else f"node_{n}")
+    names = [str(nodes[n]["name"]) if isinstance(nodes[n].get("name"), str) else ""
+             for n in order]
     skeleton = Skeleton(
         names=names,
         parents=[ours[parent[n]] if parent[n] >= 0 else -1 for n in order],
@@ -587,28 +570,237 @@ def read_gltf(path: str | Path) -> Rig:
         rotations=[r for _, r, _ in trs],
         scales=[s for _, _, s in trs],
     )
-    skin_obj = doc.at(sp)
-    skin = Skin([ours[j] for j in gl_joints], ibm, name=str(skin_obj.get("name") or "skin"))
+    skins = _skins(doc, skeleton, ours, repairs)
+    scene = _look(doc)
+    scene.nodes = {ours[n]: {k: nodes[n][k] for k in _NODE_PASS if k in nodes[n]}
+                   for n in range(n_nodes) if any(k in nodes[n] for k in _NODE_PASS)}
+    for n, props in scene.nodes.items():
+        if "camera" in props:
+            doc.check_index(f"/nodes/{order[n]}/camera", props["camera"], len(scene.cameras),
+                            "cameras")
 
-    meshes = []
-    for node_i, mi, si in skinned:
+    meshes: list[Mesh] = []
+    morph_counts: dict[int, int] = {}
+    for i in range(n_nodes):
+        node = nodes[i]
+        if "mesh" not in node:
+            if "skin" in node:
+                doc.index(f"/nodes/{i}", "skin", "skins")
+                notes.append(f"/nodes/{i}: has a skin but no mesh; the skin is kept")
+            continue
+        mi = doc.index(f"/nodes/{i}", "mesh", "meshes")
+        si = doc.index(f"/nodes/{i}", "skin", "skins", required=False)
         mp = f"/meshes/{mi}"
-        mesh_obj = doc.at(mp)
         prims = doc.get(mp, "primitives", list)
         if not prims:
             raise doc.fail(f"{mp}/primitives", "is empty")
-        base = str(mesh_obj.get("name") or nodes[node_i].get("name") or f"mesh_{mi}")
+        weights = _default_weights(doc, i, mi)
+        base = str(doc.at(mp).get("name") or node.get("name") or f"mesh_{mi}")
+        joint_count = None if si is None else skins[si].joints.shape[0]
         for pi in range(len(prims)):
             pp = f"{mp}/primitives/{pi}"
-            meshes.append(_primitive(doc, pp, base if len(prims) == 1 else f"{base}_{pi}",
-                                     len(gl_joints), notes, rebind[si]))
+            m = _primitive(doc, pp, base if len(prims) == 1 else f"{base}_{pi}", joint_count,
+                           notes, repairs)
+            if m is None:
+                continue
+            m.skin, m.node, m.group = si, ours[i], mi
+            if m.material is not None:
+                doc.check_index(f"{pp}/material", m.material, len(scene.materials),
+                                "materials")
+            if m.targets:
+                m.morph_weights = _fit_weights(weights, len(m.targets))
+                morph_counts[ours[i]] = max(morph_counts.get(ours[i], 0), len(m.targets))
+            meshes.append(m)
+    if not meshes and not skins:
+        notes.append("no meshes and no skins: a skeleton or a scene of empty nodes")
+    _note_weight_repairs(meshes, repairs)
 
-    animations = [_animation(doc, ai, n_nodes, ours, notes)
+    animations = [_animation(doc, ai, ours, morph_counts, notes)
                   for ai in range(len(doc.array("animations")))]
-    return Rig(path.stem, skeleton, skin, meshes, animations, notes)
+    return Rig(path.stem, skeleton, skins, meshes, animations, notes, scene=scene,
+               repairs=repairs)
 
 
-def _animation(doc: GltfDocument, ai: int, node_count: int, ours: dict[int, int],
+def _default_weights(doc: GltfDocument, node: int, mesh: int) -> list[float] | None:
+    for pointer, obj in ((f"/nodes/{node}", doc.at(f"/nodes/{node}")),
+                         (f"/meshes/{mesh}", doc.at(f"/meshes/{mesh}"))):
+        if "weights" in obj:
+            w = obj["weights"]
+            if not isinstance(w, list):
+                raise doc.fail(f"{pointer}/weights", "expected an array of numbers")
+            return _numbers(doc, f"{pointer}/weights", w, len(w)).tolist()
+    return None
+
+
+def _fit_weights(weights: list[float] | None, n: int) -> np.ndarray:
+    out = np.zeros(n)
+    if weights:
+        k = min(n, len(weights))
+        out[:k] = weights[:k]
+    return out
+
+
+def _skins(doc: GltfDocument, skeleton: Skeleton, ours: dict[int, int],
+           repairs: list[str]) -> list[Skin]:
+    from .. import transforms as tf
+    from ..skinning import rest_world
+
+    world = None
+    out = []
+    bad_total = 0
+    for s in range(len(doc.array("skins"))):
+        sp = f"/skins/{s}"
+        obj = doc.at(sp)
+        joints = _skin_joints(doc, s, len(ours))
+        ibm = _inverse_binds(doc, s, len(joints))
+        if ibm is None:
+            ibm = np.tile(np.eye(4), (len(joints), 1, 1))
+        bad = _invalid_binds(ibm)
+        if np.any(bad):
+            if world is None:
+                world = rest_world(skeleton)
+            ibm = ibm.copy()
+            ibm[bad] = tf.invert(world[[ours[j] for j in np.asarray(joints)[bad]]])
+            bad_total += int(bad.sum())
+        root = doc.index(sp, "skeleton", "nodes", required=False)
+        extras = {k: obj[k] for k in ("extras", "extensions") if k in obj}
+        name = obj.get("name") if isinstance(obj.get("name"), str) else None
+        out.append(Skin([ours[j] for j in joints], ibm, name=name,
+                        root=None if root is None else ours[root], extras=extras))
+    if bad_total:
+        repairs.append(f"{bad_total} inverse bind matri{'x' if bad_total == 1 else 'ces'} "
+                       "broke glTF's rule (last row not 0 0 0 1, or singular) and "
+                       f"{'was' if bad_total == 1 else 'were'} recomputed from the rest pose")
+    return out
+
+
+def _note_weight_repairs(meshes: list[Mesh], repairs: list[str]) -> None:
+    off = 0
+    parts = 0
+    for m in meshes:
+        if m.skin is None or m.weights.shape[1] == 0:
+            continue
+        s = m.weights.sum(axis=1)
+        k = int(np.count_nonzero((np.abs(s - 1.0) > 2e-3) & (s > 0.0)))
+        if k:
+            off += k
+            parts += 1
+    if off:
+        repairs.append(f"weights of {off:,} vertices in {parts} primitive"
+                       f"{'' if parts == 1 else 's'} did not sum to 1 and are renormalised")
+
+
+_MIME = {b"\x89PNG": "image/png", b"\xff\xd8\xff": "image/jpeg", b"RIFF": "image/webp",
+         b"\xabKTX": "image/ktx2"}
+
+
+def _sniff_mime(data: bytes) -> str | None:
+    for magic, mime in _MIME.items():
+        if data.startswith(magic):
+            return mime
+    return None
+
+
+def _look(doc: GltfDocument) -> Scene:
+    """Materials, textures, samplers, images and cameras, checked where they point."""
+    import copy
+
+    scene = Scene()
+    materials = doc.array("materials")
+    textures = doc.array("textures")
+    samplers = doc.array("samplers")
+    images = doc.array("images")
+    for key, items in (("materials", materials), ("textures", textures),
+                       ("samplers", samplers), ("cameras", doc.array("cameras"))):
+        for k in range(len(items)):
+            doc.at(f"/{key}/{k}")
+        setattr(scene, key, copy.deepcopy(items))
+    for k, t in enumerate(textures):
+        for key, n, what in (("source", len(images), "images"),
+                             ("sampler", len(samplers), "samplers")):
+            if key in t:
+                doc.check_index(f"/textures/{k}/{key}", t[key], n, what)
+        for name, ext in (t.get("extensions") or {}).items():
+            if isinstance(ext, dict) and "source" in ext:
+                doc.check_index(f"/textures/{k}/extensions/{name}/source", ext["source"],
+                                len(images), "images")
+    for k, m in enumerate(materials):
+        _check_texture_refs(doc, f"/materials/{k}", m, len(textures))
+    scene.images = [_image(doc, k) for k in range(len(images))]
+    scene.meshes = []
+    for mi, mesh in enumerate(doc.array("meshes")):
+        doc.at(f"/meshes/{mi}")
+        extras = {k: copy.deepcopy(mesh[k]) for k in ("extras", "extensions") if k in mesh}
+        w = mesh.get("weights")
+        scene.meshes.append(MeshInfo(mesh.get("name") if isinstance(mesh.get("name"), str)
+                                     else None,
+                                     list(w) if isinstance(w, list) else None, extras))
+    scenes = doc.array("scenes")
+    si = doc.js.get("scene", 0 if scenes else None)
+    if si is not None:
+        si = doc.check_index("/scene", si, len(scenes), "scenes")
+        sc = doc.at(f"/scenes/{si}")
+        scene.name = sc.get("name") if isinstance(sc.get("name"), str) else None
+        scene.extras = {k: copy.deepcopy(sc[k]) for k in ("extras", "extensions") if k in sc}
+    root_ext = doc.js.get("extensions")
+    if isinstance(root_ext, dict):
+        scene.extras["root_extensions"] = {
+            k: copy.deepcopy(v) for k, v in root_ext.items()
+            if k in KEPT_EXTENSIONS or k.startswith(KEPT_PREFIXES)}
+    for key in ("extensionsUsed", "extensionsRequired"):
+        kept = [n for n in doc.array(key) if isinstance(n, str)
+                and (n in KEPT_EXTENSIONS or n.startswith(KEPT_PREFIXES))]
+        setattr(scene, "extensions_used" if key == "extensionsUsed" else
+                "extensions_required", kept)
+    return scene
+
+
+def _check_texture_refs(doc: GltfDocument, pointer: str, obj: Any, n: int) -> None:
+    """Every ``{"index": i, ...}`` texture reference below ``obj`` names a texture."""
+    if isinstance(obj, dict):
+        for key, value in obj.items():
+            where = f"{pointer}/{key}"
+            if key.endswith("Texture") and isinstance(value, dict):
+                doc.check_index(f"{where}/index", value.get("index"), n, "textures")
+            _check_texture_refs(doc, where, value, n)
+    elif isinstance(obj, list):
+        for k, value in enumerate(obj):
+            _check_texture_refs(doc, f"{pointer}/{k}", value, n)
+
+
+def _image(doc: GltfDocument, k: int) -> Image:
+    ip = f"/images/{k}"
+    img = doc.at(ip)
+    mime = img.get("mimeType")
+    if mime is not None and not isinstance(mime, str):
+        raise doc.fail(f"{ip}/mimeType", "expected a string")
+    if "bufferView" in img:
+        buf, off, length, _ = doc.view(doc.index(ip, "bufferView", "bufferViews"))
+        data = bytes(buf[off: off + length])
+    elif isinstance(img.get("uri"), str):
+        uri = img["uri"]
+        if uri.startswith("data:"):
+            head, _, payload = uri.partition(",")
+            if not head.endswith(";base64"):
+                raise doc.fail(f"{ip}/uri", "only base64 data URIs are supported")
+            try:
+                data = base64.b64decode(payload, validate=True)
+            except ValueError:
+                raise doc.fail(f"{ip}/uri", "invalid base64 data") from None
+            mime = mime or head[5:].split(";")[0] or None
+        else:
+            data = doc._external(ip, uri)
+    else:
+        raise doc.fail(ip, "has neither a bufferView nor a uri")
+    mime = mime or _sniff_mime(data)
+    if not mime:
+        raise doc.fail(ip, "has no mimeType and is not a PNG, JPEG, WebP or KTX2 image")
+    extras = {key: img[key] for key in ("extras", "extensions") if key in img}
+    name = img.get("name") if isinstance(img.get("name"), str) else None
+    return Image(data, mime, name, extras)
+
+
+def _animation(doc: GltfDocument, ai: int, ours: dict[int, int], morph_counts: dict[int, int],
                notes: list[str]) -> Animation:
     ap = f"/animations/{ai}"
     anim = doc.at(ap)
@@ -625,17 +817,19 @@ def _animation(doc: GltfDocument, ai: int, node_count: int, ours: dict[int, int]
         tpath = target.get("path")
         if not isinstance(tpath, str) or tpath not in (*PATH_WIDTH, "weights", "pointer"):
             raise doc.fail(f"{tp}/path", f"{tpath!r} is not an animation path")
-        # Without a node the target is an extension's (KHR_animation_pointer): not a joint.
+        # Without a node the target is an extension's (KHR_animation_pointer).
         node = doc.index(tp, "node", "nodes", required=False)
         s_i = doc.check_index(f"{cp}/sampler", ch.get("sampler"), len(samplers), "sampler")
-        if node is not None and tpath in PATH_WIDTH:
-            if (node, tpath) in animated:
-                raise doc.fail(tp, f"{tpath} of node {node} is already animated by channel "
-                               f"{animated[node, tpath]}")
-            animated[node, tpath] = ci
-        if tpath not in PATH_WIDTH or node not in ours:
-            notes.append(f"{cp}: targets {tpath} of node {node}, which does not move the "
-                         "skin; skipped")
+        if node is None or tpath == "pointer":
+            notes.append(f"{cp}: targets {tpath} through an extension; skipped")
+            continue
+        if (node, tpath) in animated:
+            raise doc.fail(tp, f"{tpath} of node {node} is already animated by channel "
+                           f"{animated[node, tpath]}")
+        animated[node, tpath] = ci
+        if tpath == "weights" and ours[node] not in morph_counts:
+            notes.append(f"{cp}: animates the morph weights of node {node}, whose mesh has "
+                         "no morph targets; skipped")
             continue
         spp = f"{ap}/samplers/{s_i}"
         interp = doc.get(spp, "interpolation", str, "LINEAR")
@@ -644,104 +838,178 @@ def _animation(doc: GltfDocument, ai: int, node_count: int, ours: dict[int, int]
                            f"{', '.join(INTERPOLATIONS)}")
         times = doc.accessor(doc.index(spp, "input", "accessors"), f"{spp}/input",
                              ("SCALAR",), FLOAT_ONLY).reshape(-1)
-        width = PATH_WIDTH[tpath]
-        vec = "VEC4" if width == 4 else "VEC3"
-        formats = FLOAT_ONLY | _ANY_NORM if tpath == "rotation" else FLOAT_ONLY
-        values = doc.accessor(doc.index(spp, "output", "accessors"), f"{spp}/output", (vec,),
-                              formats)
         per_key = 3 if interp == "CUBICSPLINE" else 1
-        if values.shape[0] != per_key * times.size:
-            raise doc.fail(f"{spp}/output", f"expected {per_key * times.size} {vec} values "
-                           f"for {times.size} key times")
+        out_i = doc.index(spp, "output", "accessors")
+        if tpath == "weights":
+            n_t = morph_counts[ours[node]]
+            values = doc.accessor(out_i, f"{spp}/output", ("SCALAR",),
+                                  FLOAT_ONLY | _ANY_NORM).reshape(-1)
+            if values.size != per_key * times.size * n_t:
+                raise doc.fail(f"{spp}/output", f"expected {per_key * times.size * n_t} "
+                               f"weights for {times.size} key times and {n_t} morph targets")
+            values = values.reshape((times.size, 3, n_t) if per_key == 3 else (times.size, n_t))
+        else:
+            width = PATH_WIDTH[tpath]
+            vec = "VEC4" if width == 4 else "VEC3"
+            formats = FLOAT_ONLY | _ANY_NORM if tpath == "rotation" else FLOAT_ONLY
+            values = doc.accessor(out_i, f"{spp}/output", (vec,), formats)
+            if values.shape[0] != per_key * times.size:
+                raise doc.fail(f"{spp}/output", f"expected {per_key * times.size} {vec} "
+                               f"values for {times.size} key times")
         try:
             channels.append(Channel(ours[node], tpath, times, values, interp))
         except Skin2GltfError as e:
             raise doc.fail(spp, str(e)) from None
-    return Animation(str(anim.get("name") or f"animation_{ai}"), channels)
+    extras = {k: anim[k] for k in ("extras", "extensions") if k in anim}
+    name = anim.get("name") if isinstance(anim.get("name"), str) else None
+    return Animation(name, channels, extras)
 
 
 _SET = re.compile(r"(?:JOINTS|WEIGHTS)_(\d+)")
+_MAIN = ("POSITION", "NORMAL", "TEXCOORD_0")
+_WIDTHS = {"VEC2": 2, "VEC3": 3, "VEC4": 4, "SCALAR": 1}
 
 
-def _primitive(doc: GltfDocument, pp: str, name: str, joint_count: int, notes: list[str],
-               rebind: np.ndarray | None) -> Mesh:
+def _primitive(doc: GltfDocument, pp: str, name: str, joint_count: int | None,
+               notes: list[str], repairs: list[str]) -> Mesh | None:
+    """One primitive as a :class:`Mesh` (placement set by the caller); None when it is not
+    made of triangles (points, lines), which is noted."""
     prim = doc.at(pp)
     attrs = doc.get(pp, "attributes", dict)
     ap = f"{pp}/attributes"
     mode = prim.get("mode", TRIANGLES)
-    if not _is_int(mode) or mode not in (TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN):
-        raise doc.fail(f"{pp}/mode", f"primitive mode {mode!r} is not triangles (4, 5 or 6)")
+    if not _is_int(mode) or not 0 <= mode <= 6:
+        raise doc.fail(f"{pp}/mode", f"{mode!r} is not a primitive mode (0 to 6)")
+    if mode not in (TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN):
+        notes.append(f"{pp}: points or lines (mode {mode}) are not carried over; skipped")
+        return None
     if "POSITION" not in attrs:
         raise doc.fail(ap, "has no POSITION")
     for key in attrs:
         doc.index(ap, key, "accessors")
     ext = prim.get("extensions")
+    draco = None
     if isinstance(ext, dict) and "KHR_draco_mesh_compression" in ext:
-        # Not required, so the accessors must also hold the data uncompressed.
-        refs = list(attrs.values()) + ([doc.index(pp, "indices", "accessors")]
-                                       if "indices" in prim else [])
-        if any(not {"bufferView", "sparse"} & doc.at(f"/accessors/{i}").keys() for i in refs):
-            raise doc.fail(f"{pp}/extensions/KHR_draco_mesh_compression", "Draco compression "
-                           "is not supported and the primitive has no uncompressed data")
+        from .gltf_draco import decode_draco
+
+        draco = decode_draco(doc, pp, attrs)
     count = doc.at(f"/accessors/{attrs['POSITION']}").get("count")
-    if _is_int(count) and count == 0:
+    if draco is None and _is_int(count) and count == 0:
         raise doc.fail(pp, f"has no vertices (POSITION accessor {attrs['POSITION']} is empty)")
 
     quantized = "KHR_mesh_quantization" in doc.extensions
+    q_any = _ANY_SMALL_INT if quantized else frozenset()
     formats = {
-        "POSITION": FLOAT_ONLY | (_ANY_SMALL_INT if quantized else frozenset()),
+        "POSITION": FLOAT_ONLY | q_any,
         "NORMAL": FLOAT_ONLY | (frozenset({(5120, True), (5122, True)}) if quantized
                                 else frozenset()),
-        "TEXCOORD_0": FLOAT_ONLY | _UNORM | (_ANY_SMALL_INT if quantized else frozenset()),
+        "TANGENT": FLOAT_ONLY | (frozenset({(5120, True), (5122, True)}) if quantized
+                                 else frozenset()),
+        "TEXCOORD": FLOAT_ONLY | _UNORM | q_any,
+        "COLOR": FLOAT_ONLY | _UNORM,
         "JOINTS": _JOINT,
         "WEIGHTS": FLOAT_ONLY | _UNORM,
     }
     v = -1
 
-    def attr(key: str, width: int) -> np.ndarray | None:
-        if key not in attrs:
+    def attr(key: str, widths: tuple[int, ...], where: str = ap, acc: dict = attrs
+             ) -> np.ndarray | None:
+        if key not in acc:
             return None
-        allowed = formats[key.split("_")[0] if key[0] in "JW" else key]
-        a = doc.accessor(attrs[key], f"{ap}/{key}", (f"VEC{width}",), allowed)
+        if draco is not None and where == ap and key in draco:
+            a = draco[key]
+        else:
+            kind = key.split("_")[0]
+            allowed = formats.get(kind, FLOAT_ONLY | _ANY_NORM | q_any)
+            if where != ap:  # morph target deltas
+                allowed = FLOAT_ONLY | (_ANY_NORM if quantized else frozenset())
+            types = tuple("SCALAR" if w == 1 else f"VEC{w}" for w in widths)
+            a = doc.accessor(acc[key], f"{where}/{key}", types, allowed)
         if v >= 0 and a.shape[0] != v:
-            raise doc.fail(f"{ap}/{key}", f"accessor {attrs[key]} holds {a.shape[0]} values "
+            raise doc.fail(f"{where}/{key}", f"accessor {acc[key]} holds {a.shape[0]} values "
                            f"for {v} vertices")
-        return a
+        return a.astype(np.float64) if key not in ("JOINTS",) else a
 
-    pos = attr("POSITION", 3)
+    pos = attr("POSITION", (3,))
     assert pos is not None
     v = pos.shape[0]
-    normals = attr("NORMAL", 3)
-    uvs = attr("TEXCOORD_0", 2)
+    if v == 0:
+        raise doc.fail(pp, "has no vertices")
+    normals = attr("NORMAL", (3,))
+    uvs = attr("TEXCOORD_0", (2,))
+    extra: dict[str, np.ndarray] = {}
+    for key in attrs:
+        if key in _MAIN or _SET.fullmatch(key):
+            continue
+        widths = {"TANGENT": (4,), "COLOR": (3, 4), "TEXCOORD": (2,)}.get(
+            key.split("_")[0], (1, 2, 3, 4))
+        a = attr(key, widths)
+        assert a is not None
+        extra[key] = a
+
     numbers = [int(m.group(1)) for m in map(_SET.fullmatch, attrs) if m]
-    sets = []
-    for k in range(max(numbers) + 1 if numbers else 0):
-        for key in (f"JOINTS_{k}", f"WEIGHTS_{k}"):
-            if key not in attrs:
-                raise doc.fail(ap, f"has no {key} (JOINTS_n and WEIGHTS_n come in pairs "
-                               "numbered from 0)")
-        j, w = attr(f"JOINTS_{k}", 4), attr(f"WEIGHTS_{k}", 4)
-        assert j is not None and w is not None
-        bad = (j >= joint_count) & (w != 0.0)
-        if np.any(bad):
-            vi = int(np.argwhere(bad)[0][0])
-            raise doc.fail(f"{ap}/JOINTS_{k}", f"vertex {vi} uses joint {int(j[bad][0])}, but "
-                           f"the skin has {joint_count} joints")
-        sets.append((np.where(w != 0.0, j, 0), w))
-    if not sets:
-        raise doc.fail(ap, "has no JOINTS_0/WEIGHTS_0")
-    joints = np.concatenate([s[0] for s in sets], axis=1)
-    weights = np.concatenate([s[1] for s in sets], axis=1)
-    if prim.get("targets"):
-        notes.append(f"{pp}: morph targets are not supported and were skipped")
-    faces = _triangles(doc, pp, prim, mode, v)
-    if rebind is not None:
-        pos = pos @ rebind[:3, :3].T + rebind[:3, 3]
-        if normals is not None:
-            normals = normals @ np.linalg.inv(rebind[:3, :3])
-            length = np.linalg.norm(normals, axis=1, keepdims=True)
-            normals = normals / np.where(length > 0.0, length, 1.0)
+    joints = np.zeros((v, 0), dtype=np.int64)
+    weights = np.zeros((v, 0))
+    if joint_count is not None:
+        sets = []
+        padded = 0
+        for k in range(max(numbers) + 1 if numbers else 0):
+            for key in (f"JOINTS_{k}", f"WEIGHTS_{k}"):
+                if key not in attrs:
+                    raise doc.fail(ap, f"has no {key} (JOINTS_n and WEIGHTS_n come in pairs "
+                                   "numbered from 0)")
+            j, w = attr(f"JOINTS_{k}", (4,)), attr(f"WEIGHTS_{k}", (4,))
+            assert j is not None and w is not None
+            j = j.astype(np.int64)
+            bad = (j >= joint_count) & (w != 0.0)
+            if np.any(bad):
+                vi = int(np.argwhere(bad)[0][0])
+                raise doc.fail(f"{ap}/JOINTS_{k}", f"vertex {vi} uses joint {int(j[bad][0])}, "
+                               f"but the skin has {joint_count} joints")
+            padded += int(np.count_nonzero((j >= joint_count) & (w == 0.0)))
+            sets.append((np.where(w != 0.0, j, 0), w))
+        if not sets:
+            raise doc.fail(ap, "has no JOINTS_0/WEIGHTS_0")
+        if padded:
+            repairs.append(f"{pp}: {padded} unused joint slots named joints beyond the skin's "
+                           f"{joint_count}; set to joint 0")
+        joints = np.concatenate([s[0] for s in sets], axis=1)
+        weights = np.concatenate([s[1] for s in sets], axis=1)
+    elif numbers:
+        notes.append(f"{pp}: has JOINTS/WEIGHTS but its node has no skin; drawn rigid")
+
+    targets = []
+    for t_i, tg in enumerate(doc.get(pp, "targets", list)):
+        tpp = f"{pp}/targets/{t_i}"
+        if not isinstance(tg, dict):
+            raise doc.fail(tpp, "expected an object")
+        delta = {}
+        for key in tg:
+            doc.index(tpp, key, "accessors")
+            if key not in ("POSITION", "NORMAL", "TANGENT"):
+                notes.append(f"{tpp}: morph target attribute {key} is not carried over")
+                continue
+            if draco is not None and ("target", t_i, key) in draco:
+                delta[key] = draco["target", t_i, key]
+            else:
+                a = attr(key, (3,), where=tpp, acc=tg)
+                assert a is not None
+                delta[key] = a
+        targets.append(delta)
+    if draco is not None:
+        faces = draco["faces"]
+    else:
+        faces = _triangles(doc, pp, prim, mode, v)
+    material = prim.get("material")
+    if material is not None and not _is_int(material):
+        raise doc.fail(f"{pp}/material", f"{material!r} is not a valid materials index")
+    extras = {k: prim[k] for k in ("extras",) if k in prim}
+    other_ext = {k: e for k, e in (ext or {}).items() if k != "KHR_draco_mesh_compression"}
+    if other_ext:
+        extras["extensions"] = other_ext
     try:
-        return Mesh(name, pos, faces, joints, weights, normals=normals, uvs=uvs)
+        return Mesh(name, pos, faces, joints, weights, normals=normals, uvs=uvs,
+                    skin=0 if joint_count is not None else None, node=0, material=material,
+                    attributes=extra, targets=targets, extras=extras)
     except Skin2GltfError as e:
         raise doc.fail(pp, str(e)) from None

@@ -13,12 +13,10 @@ import struct
 from pathlib import Path
 
 import numpy as np
-import pygltflib as g
 
 from .. import __version__, quat
 from ..errors import Skin2GltfError
-from ..geometry import vertex_normals
-from ..rig import Rig
+from ..rig import Mesh, Rig
 from ..skinning import limit_influences, weight_colors
 from .files import write_many_atomic
 
@@ -27,21 +25,44 @@ ARRAY_BUFFER = 34962
 ELEMENT_ARRAY_BUFFER = 34963
 TYPES = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4", 16: "MAT4"}
 COMPONENTS = {
-    np.dtype("<f4"): g.FLOAT,
-    np.dtype("u1"): g.UNSIGNED_BYTE,
-    np.dtype("<u2"): g.UNSIGNED_SHORT,
-    np.dtype("<u4"): g.UNSIGNED_INT,
+    np.dtype("<f4"): 5126,
+    np.dtype("u1"): 5121,
+    np.dtype("<u2"): 5123,
+    np.dtype("<u4"): 5125,
 }
+#: Largest vertex count indexed with UNSIGNED_SHORT: 65535 itself is the primitive-restart
+#: value, which glTF forbids as an index.
+MAX_U16_VERTICES = 65535
 
 
 class BufferBuilder:
-    """Accumulates one binary buffer and its views and accessors (each view 4-byte aligned)."""
+    """Accumulates one binary buffer and its views and accessors (each view 4-byte aligned).
 
-    def __init__(self, doc: g.GLTF2) -> None:
+    ``doc`` is the glTF JSON being built, a plain dict; views and accessors are appended to
+    its ``bufferViews`` and ``accessors`` lists.
+    """
+
+    def __init__(self, doc: dict) -> None:
         self.doc = doc
+        doc.setdefault("bufferViews", [])
+        doc.setdefault("accessors", [])
         self.parts: list[bytes] = []
         self.size = 0
         self._inputs: dict[bytes, int] = {}
+
+    def view(self, raw: bytes, target: int | None = None) -> int:
+        """Append ``raw`` as a new buffer view; return its index."""
+        pad = (-self.size) % 4
+        if pad:
+            self.parts.append(b"\0" * pad)
+            self.size += pad
+        view = {"buffer": 0, "byteOffset": self.size, "byteLength": len(raw)}
+        if target is not None:
+            view["target"] = target
+        self.doc["bufferViews"].append(view)
+        self.parts.append(raw)
+        self.size += len(raw)
+        return len(self.doc["bufferViews"]) - 1
 
     def accessor(
         self,
@@ -55,28 +76,18 @@ class BufferBuilder:
         data = np.ascontiguousarray(data)
         count = data.shape[0]
         width = width or (int(np.prod(data.shape[1:])) if data.ndim > 1 else 1)
-        raw = data.tobytes()
-        pad = (-self.size) % 4
-        if pad:
-            self.parts.append(b"\0" * pad)
-            self.size += pad
-        self.doc.bufferViews.append(
-            g.BufferView(buffer=0, byteOffset=self.size, byteLength=len(raw), target=target)
-        )
-        self.parts.append(raw)
-        self.size += len(raw)
-        acc = g.Accessor(
-            bufferView=len(self.doc.bufferViews) - 1,
-            componentType=COMPONENTS[data.dtype],
-            count=count,
-            type=TYPES[width],
-        )
+        acc = {
+            "bufferView": self.view(data.tobytes(), target),
+            "componentType": COMPONENTS[data.dtype],
+            "count": count,
+            "type": TYPES[width],
+        }
         if minmax:
             flat = data.reshape(count, width)
-            acc.min = flat.min(axis=0).tolist()
-            acc.max = flat.max(axis=0).tolist()
-        self.doc.accessors.append(acc)
-        return len(self.doc.accessors) - 1
+            acc["min"] = flat.min(axis=0).tolist()
+            acc["max"] = flat.max(axis=0).tolist()
+        self.doc["accessors"].append(acc)
+        return len(self.doc["accessors"]) - 1
 
     def times(self, times: np.ndarray) -> int:
         """Accessor of a sampler input, shared between samplers with the same key times."""
@@ -132,143 +143,289 @@ def _skeleton_root(parents: np.ndarray, joints: np.ndarray) -> int | None:
     return common[-1] if common else None
 
 
+def index_dtype(vertices: int) -> np.dtype:
+    """The smallest index type for ``vertices`` vertices (never the restart value 65535)."""
+    return np.dtype("<u2") if vertices <= MAX_U16_VERTICES else np.dtype("<u4")
+
+
+def _prune(d: dict) -> dict:
+    return {k: v for k, v in d.items() if v is not None}
+
+
+def _node_json(rig: Rig, j: int) -> dict:
+    sk = rig.skeleton
+    node: dict = dict(rig.scene.nodes.get(j, {}))
+    if sk.names[j]:
+        node["name"] = sk.names[j]
+    t, r, s = sk.translations[j], sk.rotations[j], sk.scales[j]
+    # JSON numbers keep float64: viewers parse them as doubles.
+    _f32(np.concatenate([t, r, s]), f"node {sk.names[j]!r}: transform")
+    if np.any(t != 0.0):
+        node["translation"] = t.tolist()
+    if np.any(r != quat.IDENTITY):
+        node["rotation"] = r.tolist()
+    if np.any(s != 1.0):
+        node["scale"] = s.tolist()
+    children = sk.children(j)
+    if children:
+        node["children"] = children
+    return node
+
+
+def _primitive_json(blob: BufferBuilder, rig: Rig, mesh: Mesh, color_weights: bool,
+                    max_influences: int, joint_type: np.dtype | None) -> dict:
+    who = f"mesh {mesh.name!r}"
+    attrs: dict[str, int] = {}
+    attrs["POSITION"] = blob.accessor(_f32(mesh.positions, f"{who}: positions"),
+                                      target=ARRAY_BUFFER, minmax=True)
+    if mesh.normals is not None:
+        attrs["NORMAL"] = blob.accessor(_f32(mesh.normals, f"{who}: normals"),
+                                        target=ARRAY_BUFFER)
+    if mesh.uvs is not None:
+        attrs["TEXCOORD_0"] = blob.accessor(_f32(mesh.uvs, f"{who}: uvs"), target=ARRAY_BUFFER)
+    for key, a in mesh.attributes.items():
+        if color_weights and key == "COLOR_0":
+            continue
+        attrs[key] = blob.accessor(_f32(a, f"{who}: {key}"), target=ARRAY_BUFFER)
+    if mesh.skin is not None and joint_type is not None:
+        if color_weights:
+            rgb = weight_colors(mesh.joints, mesh.weights)
+            attrs["COLOR_0"] = blob.accessor(_f32(rgb, "colours"), target=ARRAY_BUFFER)
+        joints, weights = limit_influences(mesh.joints, mesh.weights, max_influences)
+        w32 = _weights32(weights)
+        for k in range((max_influences + 3) // 4):
+            cols = slice(4 * k, 4 * k + 4)
+            if k and not np.any(w32[:, cols] > 0.0):
+                break  # no vertex needs another set
+            jk, wk = joints[:, cols], w32[:, cols]
+            if jk.shape[1] < 4:
+                jk = np.pad(jk, ((0, 0), (0, 4 - jk.shape[1])))
+                wk = np.pad(wk, ((0, 0), (0, 4 - wk.shape[1])))
+            attrs[f"JOINTS_{k}"] = blob.accessor(jk.astype(joint_type), target=ARRAY_BUFFER)
+            attrs[f"WEIGHTS_{k}"] = blob.accessor(np.ascontiguousarray(wk, dtype="<f4"),
+                                                  target=ARRAY_BUFFER)
+    prim: dict = {"attributes": attrs}
+    if mesh.faces.size:
+        prim["indices"] = blob.accessor(
+            mesh.faces.reshape(-1).astype(index_dtype(mesh.positions.shape[0])),
+            target=ELEMENT_ARRAY_BUFFER)
+    else:
+        prim["mode"] = 0  # points: a mesh without triangles still shows where it is
+    if mesh.material is not None:
+        prim["material"] = int(mesh.material)
+    if mesh.targets:
+        prim["targets"] = []
+        for k, tg in enumerate(mesh.targets):
+            out = {}
+            for key, d in tg.items():
+                out[key] = blob.accessor(_f32(d, f"{who}: morph target {k} {key}"),
+                                         target=ARRAY_BUFFER, minmax=key == "POSITION")
+            prim["targets"].append(out)
+    prim.update(mesh.extras)
+    return prim
+
+
+def _skin_root(rig: Rig, s_i: int) -> int | None:
+    skin = rig.skins[s_i]
+    if skin.root is not None:
+        return skin.root
+    return _skeleton_root(rig.skeleton.parents, skin.joints)
+
+
 def build_document(
     rig: Rig, *, color_weights: bool = False, max_influences: int = 4
-) -> tuple[g.GLTF2, bytes]:
-    """The glTF document and its binary buffer for ``rig``.
+) -> tuple[dict, bytes]:
+    """The glTF JSON (a dict) and its binary buffer for ``rig``.
 
     Parameters
     ----------
     rig : the rig, already in Y-up glTF space.
     color_weights : add COLOR_0 showing the weights (see :func:`weight_colors`).
-    max_influences : 4 (JOINTS_0/WEIGHTS_0) or 8 (also JOINTS_1/WEIGHTS_1).
+    max_influences : 1 to 8 joints a vertex (5 to 8 also write JOINTS_1/WEIGHTS_1).
+
+    Every node is written in the rig's order, with what ``rig.scene`` carries; the meshes
+    placed on a node (one glTF mesh per :attr:`Mesh.group`, all its primitives) go on that
+    node, and a mesh without a node gets one at the scene root.
     """
-    if max_influences not in (4, 8):
-        raise Skin2GltfError(f"--max-influences: {max_influences} is not 4 or 8")
-    doc = g.GLTF2(asset=g.Asset(version="2.0", generator=GENERATOR))
+    if not 1 <= max_influences <= 8:
+        raise Skin2GltfError(f"--max-influences: {max_influences} is not from 1 to 8")
+    sc = rig.scene
+    doc: dict = {"asset": {"version": "2.0", "generator": GENERATOR}}
     blob = BufferBuilder(doc)
     sk = rig.skeleton
-    n = len(sk)
+    nodes = [_node_json(rig, j) for j in range(len(sk))]
+    extra_roots: list[int] = []
 
-    for j in range(n):
-        node = g.Node(name=sk.names[j])
-        t, r, s = sk.translations[j], sk.rotations[j], sk.scales[j]
-        if np.any(t != 0.0):
-            node.translation = t.tolist()
-        if np.any(r != quat.IDENTITY):
-            node.rotation = r.tolist()
-        if np.any(s != 1.0):
-            node.scale = s.tolist()
-        children = sk.children(j)
-        if children:
-            node.children = children
-        doc.nodes.append(node)
+    skins = []
+    joint_types = []
+    for s_i, skin in enumerate(rig.skins):
+        who = f"skin {skin.name if skin.name is not None else s_i!r}"
+        ibm = np.swapaxes(skin.inverse_binds, 1, 2)  # column-major for glTF
+        entry = {"joints": [int(j) for j in skin.joints],
+                 "inverseBindMatrices": blob.accessor(_f32(ibm, who).reshape(-1, 16),
+                                                      width=16)}
+        if skin.name is not None:
+            entry["name"] = skin.name
+        root = _skin_root(rig, s_i)
+        if root is not None:
+            entry["skeleton"] = int(root)
+        entry.update(skin.extras)
+        skins.append(entry)
+        joint_types.append(np.dtype("u1") if len(skin.joints) < 256 else np.dtype("<u2"))
 
-    joint_type = np.dtype("u1") if len(rig.skin.joints) < 256 else np.dtype("<u2")
-    ibm = np.swapaxes(rig.skin.inverse_binds, 1, 2)  # column-major for glTF
-    ibm_acc = blob.accessor(_f32(ibm, f"skin {rig.skin.name!r}").reshape(-1, 16), width=16)
-    doc.skins.append(
-        g.Skin(
-            name=rig.skin.name,
-            joints=[int(j) for j in rig.skin.joints],
-            skeleton=_skeleton_root(sk.parents, rig.skin.joints),
-            inverseBindMatrices=ibm_acc,
-        )
-    )
+    # One glTF mesh per group (or per ungrouped part), written once, placed on its nodes.
+    meshes: list[dict] = []
+    written: dict[tuple, int] = {}
+    placed: dict[int, tuple[int, int | None]] = {}
+    for k, part in enumerate(rig.meshes):
+        key = ("group", part.group, part.node) if part.group is not None else ("part", k)
+        if key not in written:
+            info = sc.meshes[part.group] if part.group is not None and part.group < len(
+                sc.meshes) else None
+            entry: dict = {"primitives": []}
+            name = info.name if info is not None else part.name
+            if name:
+                entry["name"] = name
+            if info is not None and info.weights is not None:
+                entry["weights"] = [float(w) for w in info.weights]
+            elif part.targets and np.any(part.morph_weights != 0.0):
+                entry["weights"] = part.morph_weights.tolist()
+            if info is not None:
+                entry.update(info.extras)
+            written[key] = len(meshes)
+            meshes.append(entry)
+            if part.node is None:
+                nodes.append({"name": part.name} if part.name else {})
+                node = len(nodes) - 1
+                extra_roots.append(node)
+            else:
+                node = part.node
+            if node in placed and placed[node][0] != written[key]:
+                raise Skin2GltfError(f"mesh {part.name!r}: node {sk.names[node]!r} already "
+                                     "carries another mesh")
+            placed[node] = (written[key], part.skin)
+        jt = joint_types[part.skin] if part.skin is not None else None
+        meshes[written[key]]["primitives"].append(
+            _primitive_json(blob, rig, part, color_weights, max_influences, jt))
+    for node, (mi, si) in placed.items():
+        if si is not None and node < len(sk) and sk.parents[node] >= 0:
+            # glTF ignores a skinned mesh node's transforms, and the validator warns when it
+            # is not a root (NODE_SKINNED_MESH_NON_ROOT): lift it to the scene root, or, if
+            # other nodes hang below it, put its mesh on a root node of the same name.
+            if not sk.children(node):
+                parent = nodes[int(sk.parents[node])]
+                parent["children"] = [c for c in parent["children"] if c != node]
+                if not parent["children"]:
+                    del parent["children"]
+                extra_roots.append(node)
+            else:
+                nodes.append({"name": sk.names[node]} if sk.names[node] else {})
+                node = len(nodes) - 1
+                extra_roots.append(node)
+        nodes[node]["mesh"] = mi
+        if si is not None:
+            nodes[node]["skin"] = int(si)
 
-    for mesh in rig.meshes:
-        attrs = g.Attributes()
-        attrs.POSITION = blob.accessor(_f32(mesh.positions, f"mesh {mesh.name!r}: positions"),
-                                        target=ARRAY_BUFFER, minmax=True)
-        normals = mesh.normals if mesh.normals is not None else vertex_normals(
-            mesh.positions, mesh.faces
-        )
-        attrs.NORMAL = blob.accessor(_f32(normals, f"mesh {mesh.name!r}: normals"),
-                                      target=ARRAY_BUFFER)
-        if mesh.uvs is not None:
-            attrs.TEXCOORD_0 = blob.accessor(_f32(mesh.uvs, f"mesh {mesh.name!r}: uvs"),
-                                              target=ARRAY_BUFFER)
-        if color_weights:
-            rgb = weight_colors(mesh.joints, mesh.weights)
-            attrs.COLOR_0 = blob.accessor(_f32(rgb, "colours"), target=ARRAY_BUFFER)
-        joints, weights = limit_influences(mesh.joints, mesh.weights, max_influences)
-        w32 = _weights32(weights)
-        for k in range(max_influences // 4):
-            cols = slice(4 * k, 4 * k + 4)
-            if k and not np.any(w32[:, cols] > 0.0):
-                break  # no vertex needs a second set
-            jk = blob.accessor(joints[:, cols].astype(joint_type), target=ARRAY_BUFFER)
-            wk = blob.accessor(w32[:, cols], target=ARRAY_BUFFER)
-            setattr(attrs, f"JOINTS_{k}", jk)
-            setattr(attrs, f"WEIGHTS_{k}", wk)
-        index_type = np.dtype("<u2") if mesh.positions.shape[0] < 65536 else np.dtype("<u4")
-        indices = blob.accessor(
-            mesh.faces.reshape(-1).astype(index_type), target=ELEMENT_ARRAY_BUFFER
-        )
-        doc.meshes.append(
-            g.Mesh(name=mesh.name, primitives=[g.Primitive(attributes=attrs, indices=indices)])
-        )
-        doc.nodes.append(g.Node(name=mesh.name, mesh=len(doc.meshes) - 1, skin=0))
-
+    animations = []
     for anim in rig.animations:
         samplers, channels = [], []
+        who = f"animation {anim.label!r}"
         for c in anim.channels:
-            t32 = _f32(c.times, f"animation {anim.name!r}: key times")
+            t32 = _f32(c.times, f"{who}: key times")
             if t32.size > 1 and np.any(np.diff(t32) <= 0):
                 raise Skin2GltfError(
-                    f"animation {anim.name!r}: key times of node {sk.names[c.node]!r} are not "
+                    f"{who}: key times of node {sk.names[c.node]!r} are not "
                     "strictly increasing in float32"
                 )
             values = c.values
             if c.path == "rotation" and c.interpolation != "CUBICSPLINE":
                 values = quat.make_continuous(values, axis=0)
-            out = blob.accessor(_f32(values.reshape(-1, values.shape[-1]),
-                                     f"animation {anim.name!r}: {c.path} keys"))
-            samplers.append(
-                g.AnimationSampler(input=blob.times(c.times), output=out,
-                                   interpolation=c.interpolation)
-            )
-            channels.append(
-                g.AnimationChannel(
-                    sampler=len(samplers) - 1,
-                    target=g.AnimationChannelTarget(node=c.node, path=c.path),
-                )
-            )
+            flat = values.reshape(-1) if c.path == "weights" else values.reshape(
+                -1, values.shape[-1])
+            out = blob.accessor(_f32(flat, f"{who}: {c.path} keys"))
+            samplers.append({"input": blob.times(c.times), "output": out,
+                             "interpolation": c.interpolation})
+            channels.append({"sampler": len(samplers) - 1,
+                             "target": {"node": int(c.node), "path": c.path}})
         if channels:
-            doc.animations.append(g.Animation(name=anim.name, samplers=samplers,
-                                              channels=channels))
+            entry = {"samplers": samplers, "channels": channels}
+            if anim.name is not None:
+                entry["name"] = anim.name
+            entry.update(anim.extras)
+            animations.append(entry)
 
-    doc.scenes.append(
-        g.Scene(name=rig.name, nodes=sk.roots + list(range(n, n + len(rig.meshes))))
-    )
-    doc.scene = 0
+    images = []
+    for k, img in enumerate(sc.images):
+        entry = {"bufferView": blob.view(img.data), "mimeType": img.mime_type}
+        if img.name is not None:
+            entry["name"] = img.name
+        entry.update(img.extras)
+        images.append(entry)
+        del k
+
+    scene = {"nodes": sk.roots + extra_roots}
+    name = sc.name if sc.name is not None or sc.meshes else rig.name
+    if name is not None:
+        scene["name"] = name
+    scene.update({k: v for k, v in sc.extras.items() if k != "root_extensions"})
+    doc.update(_prune({
+        "extensionsUsed": list(sc.extensions_used) or None,
+        "extensionsRequired": list(sc.extensions_required) or None,
+        "extensions": sc.extras.get("root_extensions") or None,
+        "scene": 0,
+        "scenes": [scene],
+        "nodes": nodes or None,
+        "meshes": meshes or None,
+        "skins": skins or None,
+        "animations": animations or None,
+        "materials": sc.materials or None,
+        "textures": sc.textures or None,
+        "samplers": sc.samplers or None,
+        "images": images or None,
+        "cameras": sc.cameras or None,
+    }))
     data = blob.data()
-    doc.buffers.append(g.Buffer(byteLength=len(data)))
+    if data:
+        doc["buffers"] = [{"byteLength": len(data)}]
+    else:
+        doc.pop("bufferViews", None)
+        doc.pop("accessors", None)
     return doc, data
 
 
-def json_bytes(doc: g.GLTF2) -> bytes:
+def json_bytes(doc: dict) -> bytes:
     """The document as compact UTF-8 JSON, the same bytes for the same document."""
-    text = doc.gltf_to_json(separators=(",", ":"), indent=None)
-    # Re-dump to drop pygltflib's empty defaults consistently and keep key order stable.
-    return json.dumps(json.loads(text), separators=(",", ":")).encode("utf-8")
+    try:
+        return json.dumps(doc, separators=(",", ":"), allow_nan=False,
+                          ensure_ascii=False).encode("utf-8")
+    except ValueError as e:
+        raise Skin2GltfError(f"the glTF JSON cannot be written: {e}") from None
 
 
-def glb_bytes(doc: g.GLTF2, data: bytes) -> bytes:
+GLB_MAX_BYTES = 2**32 - 1
+
+
+def glb_frame(js: bytes, data_length: int) -> tuple[bytes, bytes, bytes]:
+    """GLB framing around a JSON chunk and a BIN chunk of ``data_length`` bytes.
+
+    Returns the header plus padded JSON chunk, the BIN chunk header, and the zero padding
+    that follows the data. Refuses files past GLB's 4 GiB limit.
+    """
+    js = js + b" " * ((-len(js)) % 4)
+    pad = b"\0" * ((-data_length) % 4)
+    total = 12 + 8 + len(js) + (8 + data_length + len(pad) if data_length else 0)
+    if total > GLB_MAX_BYTES:
+        raise Skin2GltfError(f"a GLB holds at most {GLB_MAX_BYTES:,} bytes; this one would "
+                             f"take {total:,} (write .gltf instead)")
+    head = struct.pack("<4sII", b"glTF", 2, total) + struct.pack("<I4s", len(js), b"JSON") + js
+    bin_head = struct.pack("<I4s", data_length + len(pad), b"BIN\0") if data_length else b""
+    return head, bin_head, pad if data_length else b""
+
+
+def glb_bytes(doc: dict, data: bytes) -> bytes:
     """A GLB container: header, JSON chunk padded with spaces, BIN chunk padded with zeros."""
-    js = json_bytes(doc)
-    js += b" " * ((-len(js)) % 4)
-    data += b"\0" * ((-len(data)) % 4)
-    total = 12 + 8 + len(js) + 8 + len(data)
-    return b"".join(
-        [
-            struct.pack("<4sII", b"glTF", 2, total),
-            struct.pack("<I4s", len(js), b"JSON"),
-            js,
-            struct.pack("<I4s", len(data), b"BIN\0"),
-            data,
-        ]
-    )
+    head, bin_head, pad = glb_frame(json_bytes(doc), len(data))
+    return b"".join([head, bin_head, data, pad])
 
 
 def write_gltf(
@@ -294,15 +451,15 @@ def write_gltf(
         payload = glb_bytes(doc, data)
         write_many_atomic([(path, lambda f: f.write(payload))])
         return [path]
-    if embed:
-        doc.buffers[0].uri = "data:application/octet-stream;base64," + base64.b64encode(
-            data
-        ).decode("ascii")
+    if embed or not data:
+        if data:
+            doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + \
+                base64.b64encode(data).decode("ascii")
         js = json_bytes(doc)
         write_many_atomic([(path, lambda f: f.write(js))])
         return [path]
     bin_path = path.with_suffix(".bin")
-    doc.buffers[0].uri = bin_path.name
+    doc["buffers"][0]["uri"] = bin_path.name
     js = json_bytes(doc)
     write_many_atomic([(bin_path, lambda f: f.write(data)), (path, lambda f: f.write(js))])
     return [path, bin_path]

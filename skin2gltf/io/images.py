@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import Skin2GltfError
+
 __all__ = ["ANIMATION_EXTENSIONS", "IMAGE_EXTENSIONS", "write_animation", "write_image"]
 
 #: Extensions :func:`write_image` accepts (lower case).
@@ -161,3 +163,16 @@ def write_animation(path: str | os.PathLike[str], images: Sequence[np.ndarray], 
                     writer.append_data(_even(frame))
             finally:
                 writer.close()
+
+
+def decode_image(data: bytes, what: str = "image") -> np.ndarray:
+    """An image file's bytes (PNG, JPEG, WebP, ...) as an (H, W, 4) uint8 RGBA array."""
+    import io
+
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(io.BytesIO(data)) as im:
+            return np.asarray(im.convert("RGBA"), dtype=np.uint8)
+    except (UnidentifiedImageError, OSError, ValueError) as e:
+        raise Skin2GltfError(f"{what}: cannot decode ({e})") from None

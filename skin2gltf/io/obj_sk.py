@@ -2,10 +2,12 @@
 
 Read: ``v``, ``vt``, ``vn`` and ``f`` (triangles and polygons, fan-triangulated; corners
 ``v``, ``v/vt``, ``v//vn`` or ``v/vt/vn``; negative indices count back from the last element
-defined so far). Every other keyword (``o``, ``g``, ``s``, ``usemtl``, ``mtllib`` ...) is
-ignored. ``sk`` lines, one per ``v`` line and in the same order, list ``joint weight`` pairs
-(six in the course files, any number accepted): zero-weight pairs are dropped, a joint that
-appears twice has its weights added, and the weights are renormalised to sum 1.
+defined so far). ``mtllib`` names material libraries and ``usemtl`` the material of the
+faces that follow (read by :mod:`skin2gltf.io.mtl`). Every other keyword (``o``, ``g``,
+``s`` ...) is ignored. ``sk`` lines, one per ``v`` line and in the same order, list
+``joint weight`` pairs (six in the course files, any number accepted): zero-weight pairs
+are dropped, a joint that appears twice has its weights added, and the weights are
+renormalised to sum 1.
 
 glTF gives a vertex one position, one uv and one normal, so every distinct ``(v, vt, vn)``
 triple used by a face becomes one output vertex, ordered by ``v`` line (the copies of one
@@ -67,6 +69,10 @@ class ObjData:
         K is the largest number of non-zero weights of any vertex; unused slots are 0.
     weights : (V, K) float64, each row summing to 1, unused slots 0; or None.
     notes : what was repaired or noticed while reading (for ``inspect``).
+    face_materials : (T,) int64 index into ``material_names`` of each face's ``usemtl``
+        (-1 before any ``usemtl``).
+    material_names : the names given to ``usemtl``, in order of first use.
+    mtllibs : ``(line, file name)`` of each ``mtllib``, as written.
     """
 
     positions: F64
@@ -76,6 +82,9 @@ class ObjData:
     joints: I64 | None = None
     weights: F64 | None = None
     notes: list[str] = field(default_factory=list)
+    face_materials: I64 | None = None
+    material_names: list[str] = field(default_factory=list)
+    mtllibs: list[tuple[int, str]] = field(default_factory=list)
 
 
 def _index(token: str, count: int, where: str, what: str, keyword: str) -> int:
@@ -177,10 +186,23 @@ def parse_obj(text: str, source_name: str, joint_count: int | None = None) -> Ob
     form: tuple[bool, bool] | None = None
     form_line = 0
     polygons = 0
+    material = -1
+    material_ids: dict[str, int] = {}
+    face_mats: list[int] = []
+    mtllibs: list[tuple[int, str]] = []
     for number, fields, _ in data_lines(lines):
         where = f"{source_name}:{number}"
         keyword, args = fields[0], fields[1:]
-        if keyword == "v":
+        if keyword == "usemtl":
+            if not args:
+                raise Skin2GltfError(f"{where}: usemtl: no material name")
+            name = " ".join(args)
+            material = material_ids.setdefault(name, len(material_ids))
+        elif keyword == "mtllib":
+            if not args:
+                raise Skin2GltfError(f"{where}: mtllib: no file name")
+            mtllibs.append((number, " ".join(args)))
+        elif keyword == "v":
             if len(args) not in (3, 4, 6):
                 raise Skin2GltfError(
                     f"{where}: v: expected 3 coordinates 'x y z' (or 'x y z w', 'x y z r g b'), "
@@ -235,6 +257,7 @@ def parse_obj(text: str, source_name: str, joint_count: int | None = None) -> Ob
                 ids.append(corner_ids.setdefault((vi, ti, ni), len(corner_ids)))
             polygons += len(ids) > 3
             tris.extend((ids[0], ids[k], ids[k + 1]) for k in range(1, len(ids) - 1))
+            face_mats.extend([material] * (len(ids) - 2))
     if not tris:
         raise Skin2GltfError(f"{eof}: no faces (f lines)")
     if len(sks) > len(vs):
@@ -289,6 +312,9 @@ def parse_obj(text: str, source_name: str, joint_count: int | None = None) -> Ob
         joints=joints,
         weights=weights,
         notes=notes,
+        face_materials=np.array(face_mats, dtype=np.int64),
+        material_names=list(material_ids),
+        mtllibs=mtllibs,
     )
 
 

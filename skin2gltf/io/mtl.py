@@ -1,0 +1,174 @@
+"""Wavefront MTL material libraries, and the course's texture beside its OBJ, as glTF looks.
+
+Read from an MTL: ``newmtl``, ``Kd`` (diffuse colour, the base colour), ``d`` (opacity) or
+``Tr`` (1 - opacity), ``map_Kd`` (the base-colour texture, a PNG or JPEG beside the MTL;
+options such as ``-s`` are skipped) and ``map_d``. Other statements (``Ka``, ``Ks``, ``Ns``,
+``illum``, ``map_Bump`` ...) have no core glTF meaning here and are ignored. Images are kept
+as their bytes; paths are confined to the OBJ's folder, as glTF buffers are.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..errors import Skin2GltfError
+from ..rig import Image
+from .text import data_lines, parse_floats, read_text, split_lines
+
+MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg"}
+TEXTURE_SUFFIXES = (".png", ".jpg", ".jpeg")
+
+
+@dataclass
+class ObjMaterial:
+    """One ``newmtl`` block: what becomes a glTF material."""
+
+    name: str
+    diffuse: tuple[float, float, float] = (0.8, 0.8, 0.8)
+    opacity: float = 1.0
+    texture: str | None = None  # file name as written in ``map_Kd``
+    where: str = ""  # "<file>:<line>" of the map_Kd, for messages
+
+
+@dataclass
+class Look:
+    """glTF materials, textures and images for an OBJ, and notes on where they came from."""
+
+    materials: list[dict] = field(default_factory=list)
+    textures: list[dict] = field(default_factory=list)
+    images: list[Image] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+
+def parse_mtl(text: str, source_name: str) -> list[ObjMaterial]:
+    """The materials of an MTL file's text; errors name ``source_name`` and the line."""
+    out: list[ObjMaterial] = []
+    current: ObjMaterial | None = None
+    for number, fields, _ in data_lines(split_lines(text)):
+        where = f"{source_name}:{number}"
+        key, args = fields[0], fields[1:]
+        if key == "newmtl":
+            if not args:
+                raise Skin2GltfError(f"{where}: newmtl: no material name")
+            current = ObjMaterial(" ".join(args))
+            out.append(current)
+            continue
+        if key in ("Kd", "d", "Tr", "map_Kd") and current is None:
+            raise Skin2GltfError(f"{where}: {key} before any newmtl")
+        if current is None:
+            continue
+        if key == "Kd":
+            if len(args) != 3:
+                raise Skin2GltfError(f"{where}: Kd: expected 3 numbers 'r g b', found "
+                                     f"{len(args)} fields")
+            rgb = parse_floats(args, where, ("Kd: r", "Kd: g", "Kd: b"))
+            current.diffuse = tuple(min(max(c, 0.0), 1.0) for c in rgb)  # type: ignore[assignment]
+        elif key in ("d", "Tr"):
+            if len(args) != 1:
+                raise Skin2GltfError(f"{where}: {key}: expected one number")
+            (value,) = parse_floats(args, where, (key,))
+            value = min(max(value, 0.0), 1.0)
+            current.opacity = value if key == "d" else 1.0 - value
+        elif key == "map_Kd":
+            names = [a for a in args if not a.startswith("-")]
+            if not names:
+                raise Skin2GltfError(f"{where}: map_Kd: no file name")
+            current.texture = names[-1]
+            current.where = where
+    return out
+
+
+def _confined(folder: Path, name: str, where: str) -> Path:
+    rel = Path(name.replace("\\", "/"))
+    if rel.is_absolute() or ".." in rel.parts or ":" in rel.parts[0]:
+        raise Skin2GltfError(f"{where}: {name!r}: only files in the OBJ's folder are read")
+    return folder / rel
+
+
+def _image(path: Path, where: str) -> Image:
+    mime = MIME.get(path.suffix.lower())
+    if mime is None:
+        raise Skin2GltfError(f"{where}: {path.name}: a texture must be .png or .jpg")
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise Skin2GltfError(f"{where}: cannot read {path}: {e.strerror or e}") from None
+    return Image(data, mime, path.stem)
+
+
+def _material(name: str, rgba: tuple[float, ...], texture: int | None) -> dict:
+    pbr: dict = {"metallicFactor": 0.0, "roughnessFactor": 1.0}
+    if any(c != 1.0 for c in rgba):
+        pbr["baseColorFactor"] = [float(c) for c in rgba]
+    if texture is not None:
+        pbr["baseColorTexture"] = {"index": texture}
+    mat: dict = {"name": name, "pbrMetallicRoughness": pbr}
+    if rgba[3] < 1.0:
+        mat["alphaMode"] = "BLEND"
+    return mat
+
+
+def obj_look(obj: str | os.PathLike, material_names: list[str],
+             mtllibs: list[tuple[int, str]], has_uvs: bool,
+             texture: str | os.PathLike | None = None) -> Look:
+    """The look of an OBJ: its ``mtllib`` materials (one per name its ``usemtl`` lines use,
+    in that order), or else a texture beside it.
+
+    Without ``usemtl``, the base-colour texture is ``texture`` if given, else ``RIG.png``
+    (then ``RIG.jpg``, ``RIG.jpeg``) beside ``RIG.obj``, the course's convention; the notes
+    say which was used. Returns an empty :class:`Look` when there is nothing to show.
+    """
+    obj = Path(obj)
+    folder = obj.parent
+    look = Look()
+    images: dict[Path, int] = {}
+
+    def image_index(path: Path, where: str) -> int | None:
+        if not has_uvs:
+            look.notes.append(f"{where}: texture {path.name} not used: the OBJ has no vt "
+                              "coordinates")
+            return None
+        if path not in images:
+            look.images.append(_image(path, where))
+            look.textures.append({"source": len(look.images) - 1})
+            images[path] = len(look.textures) - 1
+        return images[path]
+
+    if material_names and texture is None:
+        defined: dict[str, ObjMaterial] = {}
+        for number, name in mtllibs:
+            where = f"{obj}:{number}"
+            path = _confined(folder, name, where)
+            if not path.is_file():
+                raise Skin2GltfError(f"{where}: mtllib: cannot read {path}: no such file")
+            for m in parse_mtl(read_text(path), str(path)):
+                defined.setdefault(m.name, m)
+        for name in material_names:
+            m = defined.get(name)
+            if m is None:
+                look.notes.append(f"{obj}: usemtl {name!r} is defined in no mtllib; drawn with "
+                                  "the default material")
+                look.materials.append({"name": name})
+                continue
+            tex = None
+            if m.texture is not None:
+                tex = image_index(_confined(folder, m.texture, m.where), m.where)
+            look.materials.append(_material(name, (*m.diffuse, m.opacity), tex))
+        return look
+    if texture is not None:
+        path = Path(texture)
+        where = "--texture"
+    else:
+        found = [obj.with_suffix(s) for s in TEXTURE_SUFFIXES if obj.with_suffix(s).is_file()]
+        if not found:
+            return look
+        path, where = found[0], str(found[0])
+    if not path.is_file():
+        raise Skin2GltfError(f"{where}: {path}: no such file")
+    tex = image_index(path, where)
+    if tex is not None:
+        look.materials.append(_material(obj.stem, (1.0, 1.0, 1.0, 1.0), tex))
+        look.notes.append(f"{obj}: base-colour texture {path}")
+    return look
