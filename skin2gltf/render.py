@@ -621,7 +621,8 @@ def _look_primitives(pyrender, scene: PreviewScene, pos: np.ndarray, nrm: np.nda
             cache[k] = _look_material(pyrender, look)
         extra: dict[str, Any] = {}
         if look.texture is not None and scene.uvs is not None:
-            extra["texcoord_0"] = scene.uvs[:, :2]
+            # pyrender uploads images bottom row first (OpenGL's t up): glTF's v runs down.
+            extra["texcoord_0"] = np.column_stack([scene.uvs[:, 0], 1.0 - scene.uvs[:, 1]])
         if look.vertex_colors and scene.vertex_colors is not None:
             extra["color_0"] = scene.vertex_colors
         prims.append(pyrender.Primitive(positions=pos, normals=nrm,

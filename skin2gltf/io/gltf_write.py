@@ -257,7 +257,8 @@ def build_document(
     extra_roots: list[int] = []
 
     skins = []
-    joint_types = []
+    big = any(len(skin.joints) >= 256 for skin in rig.skins)
+    joint_type = np.dtype("<u2") if big else np.dtype("u1")
     for s_i, skin in enumerate(rig.skins):
         who = f"skin {skin.name if skin.name is not None else s_i!r}"
         ibm = np.swapaxes(skin.inverse_binds, 1, 2)  # column-major for glTF
@@ -271,15 +272,22 @@ def build_document(
             entry["skeleton"] = int(root)
         entry.update(skin.extras)
         skins.append(entry)
-        joint_types.append(np.dtype("u1") if len(skin.joints) < 256 else np.dtype("<u2"))
 
-    # One glTF mesh per group (or per ungrouped part), written once, placed on its nodes.
+    # One glTF mesh per group (or per ungrouped part), written once from the parts of the
+    # first node showing it, and placed on every node that shows it.
     meshes: list[dict] = []
     written: dict[tuple, int] = {}
+    owner: dict[tuple, int | None] = {}
     placed: dict[int, tuple[int, int | None]] = {}
     for k, part in enumerate(rig.meshes):
-        key = ("group", part.group, part.node) if part.group is not None else ("part", k)
+        key = ("group", part.group) if part.group is not None else ("part", k)
+        if key in written and owner[key] != part.node:
+            node = part.node if part.node is not None else None
+            if node is not None:
+                placed[node] = (written[key], part.skin)
+            continue
         if key not in written:
+            owner[key] = part.node
             info = sc.meshes[part.group] if part.group is not None and part.group < len(
                 sc.meshes) else None
             entry: dict = {"primitives": []}
@@ -304,16 +312,21 @@ def build_document(
                 raise Skin2GltfError(f"mesh {part.name!r}: node {sk.names[node]!r} already "
                                      "carries another mesh")
             placed[node] = (written[key], part.skin)
-        jt = joint_types[part.skin] if part.skin is not None else None
+        jt = joint_type if part.skin is not None else None
         meshes[written[key]]["primitives"].append(
             _primitive_json(blob, rig, part, color_weights, max_influences, jt))
     for node, (mi, si) in placed.items():
-        if si is not None and node < len(sk) and sk.parents[node] >= 0:
+        if si is not None and node < len(sk) and sk.parents[node] < 0 and not sk.children(node):
+            for key in ("translation", "rotation", "scale"):
+                nodes[node].pop(key, None)
+        elif si is not None and node < len(sk) and sk.parents[node] >= 0:
             # glTF ignores a skinned mesh node's transforms, and the validator warns when it
             # is not a root (NODE_SKINNED_MESH_NON_ROOT): lift it to the scene root, or, if
             # other nodes hang below it, put its mesh on a root node of the same name.
             if not sk.children(node):
                 parent = nodes[int(sk.parents[node])]
+                for key in ("translation", "rotation", "scale"):  # ignored for skinned
+                    nodes[node].pop(key, None)  # meshes (NODE_SKINNED_MESH_LOCAL_TRANSFORMS)
                 parent["children"] = [c for c in parent["children"] if c != node]
                 if not parent["children"]:
                     del parent["children"]
