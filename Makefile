@@ -123,6 +123,7 @@ test: setup lint
 bench: $(PY_STAMP) $(DEB_STAMP)
 	$(BIN)/python bench/bench_bake.py
 	$(BIN)/python bench/bench_render.py
+	$(BIN)/python bench/bench_convert.py
 
 # The bounded-memory check: a 1,000,000-vertex, 1,000-frame .pc2 bake (needs ~12 GB of disk).
 bench-memory: $(PY_STAMP)
