@@ -504,3 +504,22 @@ def test_preview_shows_the_texture(name, tmp_path):
     # Occluded triangles add noise; a flipped v (measured: 0.12 on Fox) falls far below.
     assert np.mean(d_right[telling] < np.abs(got - flipped).sum(axis=1)[telling]) > 0.5
     assert np.mean(d_right < np.abs(got - clay).sum(axis=1)) > 0.75
+
+
+def test_external_images_are_read_beside_the_file_and_confined_to_its_folder(tmp_path):
+    d = feature_doc(tmp_path)
+    (tmp_path / "tex").mkdir()
+    (tmp_path / "tex" / "red skin.png").write_bytes(png((255, 0, 0, 255)))
+    d.js["images"][0] = {"uri": "tex/red%20skin.png"}
+    src = d.save(tmp_path / "external.gltf")
+    out = tmp_path / "out.glb"
+    r = run("convert", src, "-o", out)
+    assert r.exit_code == 0, r.output
+    assert image_bytes(out) == [(tmp_path / "tex" / "red skin.png").read_bytes()]
+    assert gltf_json(out)[0]["images"][0]["mimeType"] == "image/png"  # sniffed from the bytes
+    d.js["images"][0] = {"uri": "../secret.png"}
+    bad = d.save(tmp_path / "escape.gltf")
+    r = run("convert", bad, "-o", tmp_path / "x.glb")
+    assert r.exit_code == 2 and "/images/0/uri" in r.stderr
+    assert "leaves the file's folder" in r.stderr
+    assert not (tmp_path / "x.glb").exists()
