@@ -495,6 +495,8 @@ def cor_centers(
     tkey, trow, tc, td = _pairs(*padded_rows(wt), jc)
     num = np.zeros((v, 3))
     den = np.zeros(v)
+    if vkey.size == 0:  # no vertex has two joints: every one is skinned by LBS
+        return p.copy(), np.zeros(v, dtype=bool)
     inv_sigma = 1.0 / float(sigma)
     v_bounds = np.flatnonzero(np.diff(vkey)) + 1
     v_starts = np.concatenate([[0], v_bounds])

@@ -287,13 +287,3 @@ def quality_report(
         "bulge_max": agg("bulge", np.max),
     }
     return {"method": m, "frames": frames, "worst": worst}
-
-
-def worst_stretch(report: dict[str, Any]) -> float | None:
-    """``max(edge_ratio_max, 1 / edge_ratio_min)`` of a report's worst frame: how far the
-    most stretched or compressed edge is from its rest length, as a factor >= 1."""
-    w = report["worst"]
-    if w["edge_ratio_max"] is None:
-        return None
-    lo = w["edge_ratio_min"]
-    return float(max(w["edge_ratio_max"], np.inf if lo <= 0 else 1.0 / lo))

@@ -62,12 +62,9 @@ def rest_world(skeleton: Skeleton) -> F64:
     return forward_kinematics(skeleton.parents, local)
 
 
-def bind_inverses(skeleton: Skeleton, joints: ArrayLike | None = None) -> F64:
-    """Inverse bind matrices ``B_j^-1`` (J, 4, 4) of the rest pose, for skin ``joints``."""
-    world = rest_world(skeleton)
-    if joints is not None:
-        world = world[np.asarray(joints, dtype=np.int64)]
-    return transforms.invert(world)
+def bind_inverses(skeleton: Skeleton) -> F64:
+    """Inverse bind matrices ``B_j^-1`` (N, 4, 4) of every node at rest."""
+    return transforms.invert(rest_world(skeleton))
 
 
 def _segment(times: F64, t: F64) -> tuple[NDArray[np.int64], F64]:
@@ -194,6 +191,20 @@ def world_matrices(skeleton: Skeleton, animation: Animation | None, t: ArrayLike
     """(F, N, 4, 4) ``world_from_joint`` of every node at times ``t`` (F,)."""
     tr, rot, sc = sample_local(skeleton, animation, t)
     return forward_kinematics(skeleton.parents, transforms.matrix_from_trs(tr, rot, sc))
+
+
+def with_normals(rig: Rig) -> Rig:
+    """The rig with every mesh's normals: its own, or area-weighted vertex normals of its
+    rest triangles where it has none (the one fallback every evaluation uses)."""
+    from dataclasses import replace
+
+    from .geometry import vertex_normals
+
+    if all(m.normals is not None for m in rig.meshes):
+        return rig
+    meshes = [m if m.normals is not None else
+              replace(m, normals=vertex_normals(m.positions, m.faces)) for m in rig.meshes]
+    return replace(rig, meshes=meshes)
 
 
 def flat_view(rig: Rig) -> Rig:

@@ -19,20 +19,9 @@ from . import quat
 F64 = NDArray[np.float64]
 
 
-def invert_rigid(q: ArrayLike, t: ArrayLike) -> tuple[F64, F64]:
-    """Inverse of rigid frames: ``q^-1 = conj(q)``, ``t^-1 = -(q^-1 t)``."""
-    qi = quat.conjugate(q)
-    return qi, -quat.rotate(qi, t)
-
-
 def compose_rigid(q1: ArrayLike, t1: ArrayLike, q2: ArrayLike, t2: ArrayLike) -> tuple[F64, F64]:
     """Composition ``F1 F2`` of rigid frames: ``q12 = q1 q2``, ``t12 = q1 t2 + t1``."""
     return quat.multiply(q1, q2), quat.rotate(q1, t2) + np.asarray(t1, dtype=np.float64)
-
-
-def matrix_from_rigid(q: ArrayLike, t: ArrayLike) -> F64:
-    """4x4 matrices ``(..., 4, 4)`` of rigid frames ``(q, t)``."""
-    return matrix_from_trs(t, q, None)
 
 
 def matrix_from_trs(t: ArrayLike, q: ArrayLike, s: ArrayLike | None = None) -> F64:

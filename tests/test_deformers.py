@@ -289,9 +289,36 @@ def twist():
             for m in deformers.METHODS}
 
 
+def lbs_bend_volume_ratio(r: float, length: float, theta: float, n: int = 24) -> float:
+    """V/V0 of the continuous capped cylinder under LBS with W1 = z/L, bent by ``theta``
+    about x through joint 1: the integral of det(Jacobian) of
+    ``f(p) = p + w(z) (R - I)(p - c)`` by Gauss-Legendre quadrature (exact for this
+    polynomial integrand), over the rest volume."""
+    rot = np.array([[1, 0, 0], [0, np.cos(theta), -np.sin(theta)],
+                    [0, np.sin(theta), np.cos(theta)]])
+    c = np.array([0.0, 0.0, length / 2])
+    g, gw = np.polynomial.legendre.leggauss(n)
+    total = 0.0
+    for rho, w_rho in zip((g + 1) / 2 * r, gw * r / 2, strict=True):
+        for phi, w_phi in zip((g + 1) * np.pi, gw * np.pi, strict=True):
+            for z, w_z in zip((g + 1) / 2 * length, gw * length / 2, strict=True):
+                p = np.array([rho * np.cos(phi), rho * np.sin(phi), z])
+                jac = (np.eye(3) + z / length * (rot - np.eye(3))
+                       + np.outer((rot - np.eye(3)) @ (p - c), [0.0, 0.0, 1.0 / length]))
+                total += np.linalg.det(jac) * rho * w_rho * w_phi * w_z
+    return total / (np.pi * r * r * length)
+
+
 def test_lbs_baseline_at_the_90_degree_bend(bend):
-    assert bend["lbs"]["volume_ratio_min"] == pytest.approx(0.83, abs=0.01)
-    assert bend["lbs"]["ring_ratio_min"] == pytest.approx(0.86, abs=0.01)
+    # The middle ring (w = 1/2) is mapped by (I + R) / 2 about joint 1: a point at angle phi
+    # keeps sqrt(cos^2 phi + sin^2 phi (1 + cos theta) / 2) of its distance.
+    phi = 2 * np.pi * np.arange(24) / 24
+    ring = np.mean(np.sqrt(np.cos(phi) ** 2 + np.sin(phi) ** 2 * (1 + np.cos(np.pi / 2)) / 2))
+    assert bend["lbs"]["ring_ratio_min"] == pytest.approx(ring, abs=1e-9)
+    # The polyhedral mesh (24 x 17) follows the continuous solid to a few thousandths.
+    volume = lbs_bend_volume_ratio(0.5, 4.0, np.pi / 2)
+    assert volume == pytest.approx(5 / 6, abs=1e-9)
+    assert bend["lbs"]["volume_ratio_min"] == pytest.approx(volume, abs=0.005)
 
 
 def test_cor_targets_at_the_90_degree_bend(bend):

@@ -92,7 +92,6 @@ def test_report_layout_is_json_with_nulls_where_not_applicable():
     no_cyl = quality.quality_report(rig, rig.animations[0], [1.0], "lbs", cylinder=None)
     assert no_cyl["worst"]["ring_ratio_min"] is None and no_cyl["worst"]["bulge_max"] is None
     assert isinstance(no_cyl["worst"]["flipped_triangles"], int)
-    assert quality.worst_stretch(no_cyl) >= 1.0
 
 
 def test_flipped_triangles_are_counted():

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
+from test_transforms import rigid_matrix
 
-from skin2gltf import quat, skinning, transforms
+from skin2gltf import quat, skinning
 from skin2gltf.errors import Skin2GltfError
 from skin2gltf.playback import clip_from_keys, key_order
 from skin2gltf.rig import Animation, Channel, Mesh, Rig, Skeleton, Skin
@@ -23,11 +24,10 @@ def random_skeleton(n: int, seed: int = 0) -> Skeleton:
     )
 
 
-def test_fk_matches_chained_scipy_rotations():
-    sk = random_skeleton(12)
-    world = skinning.rest_world(sk)
+def scipy_world(sk: Skeleton) -> np.ndarray:
+    """(N, 4, 4) rest world frames by walking up to the root with scipy, independently."""
+    out = np.zeros((len(sk), 4, 4))
     for j in range(len(sk)):
-        # Walk up to the root composing with scipy, independently of our code.
         r, t = Rotation.identity(), np.zeros(3)
         chain = []
         k = j
@@ -37,8 +37,13 @@ def test_fk_matches_chained_scipy_rotations():
         for k in reversed(chain):
             t = r.apply(sk.translations[k]) + t
             r = r * Rotation.from_quat(sk.rotations[k])
-        assert np.allclose(world[j, :3, :3], r.as_matrix(), atol=1e-12)
-        assert np.allclose(world[j, :3, 3], t, atol=1e-12)
+        out[j, :3, :3], out[j, :3, 3], out[j, 3, 3] = r.as_matrix(), t, 1.0
+    return out
+
+
+def test_fk_matches_chained_scipy_rotations():
+    sk = random_skeleton(12)
+    assert np.allclose(skinning.rest_world(sk), scipy_world(sk), atol=1e-12)
 
 
 def test_rigid_fk_equals_matrix_fk_batched():
@@ -46,14 +51,13 @@ def test_rigid_fk_equals_matrix_fk_batched():
     q = Rotation.random(5 * 9, random_state=1).as_quat().reshape(5, 9, 4)
     t = RNG.normal(size=(5, 9, 3))
     qw, tw = skinning.forward_kinematics_rigid(sk.parents, q, t)
-    mw = skinning.forward_kinematics(sk.parents, transforms.matrix_from_rigid(q, t))
-    assert np.allclose(transforms.matrix_from_rigid(qw, tw), mw, atol=1e-12)
+    mw = skinning.forward_kinematics(sk.parents, rigid_matrix(q, t))
+    assert np.allclose(rigid_matrix(qw, tw), mw, atol=1e-12)
 
 
-def test_fk_times_bind_inverse_is_identity_at_bind_pose():
+def test_bind_inverses_invert_the_rest_frames_scipy_computes():
     sk = random_skeleton(15, seed=5)
-    prod = skinning.rest_world(sk) @ skinning.bind_inverses(sk)
-    assert np.allclose(prod, np.eye(4), atol=1e-12)
+    assert np.allclose(skinning.bind_inverses(sk), np.linalg.inv(scipy_world(sk)), atol=1e-12)
 
 
 def _rig(sk: Skeleton, v: int = 300, k: int = 4) -> Rig:
@@ -65,10 +69,21 @@ def _rig(sk: Skeleton, v: int = 300, k: int = 4) -> Rig:
     return Rig("r", sk, Skin(np.arange(n), skinning.bind_inverses(sk)), [mesh])
 
 
-def test_skinning_at_bind_pose_returns_rest_positions():
-    rig = _rig(random_skeleton(10, seed=8))
-    p = skinning.pose(rig, None, [0.0, 1.0])[0]
-    assert np.allclose(p, rig.meshes[0].positions, atol=1e-12)
+def test_skinning_with_inverse_binds_of_another_pose_moves_by_that_pose():
+    # Bound at pose A (inverse binds from A's frames, by scipy), shown at rest R: every vertex
+    # bound to one joint j moves by R_j A_j^-1, computed here with scipy alone.
+    sk = random_skeleton(10, seed=8)
+    rng = np.random.default_rng(8)
+    posed = Skeleton(sk.names, sk.parents, rng.normal(size=(10, 3)),
+                     Rotation.random(10, random_state=9).as_quat())
+    v = 50
+    joints = rng.integers(0, 10, size=(v, 1))
+    mesh = Mesh("m", rng.normal(size=(v, 3)), np.zeros((0, 3)), joints, np.ones((v, 1)))
+    rig = Rig("r", sk, Skin(np.arange(10), np.linalg.inv(scipy_world(posed))), [mesh])
+    p = skinning.pose(rig, None, [0.0])[0][0]
+    m = scipy_world(sk)[joints[:, 0]] @ np.linalg.inv(scipy_world(posed))[joints[:, 0]]
+    expected = np.einsum("vij,vj->vi", m[:, :3, :3], mesh.positions) + m[:, :3, 3]
+    assert np.allclose(p, expected, atol=1e-9)
 
 
 def test_lbs_matches_per_vertex_loop_with_normals():

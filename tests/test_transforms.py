@@ -26,22 +26,22 @@ def test_matrix_from_trs_is_translate_rotate_scale():
     assert np.allclose(m, expected, atol=1e-12)
 
 
-def test_invert_rigid_matches_matrix_inverse():
-    q, t = frames(50)
-    qi, ti = transforms.invert_rigid(q, t)
-    assert np.allclose(
-        transforms.matrix_from_rigid(qi, ti),
-        np.linalg.inv(transforms.matrix_from_rigid(q, t)),
-        atol=1e-12,
-    )
+def rigid_matrix(q, t):
+    """4x4 frames built with scipy, independently of transforms.py."""
+    m = np.zeros(np.shape(q)[:-1] + (4, 4))
+    m[..., :3, :3] = Rotation.from_quat(np.reshape(q, (-1, 4))).as_matrix().reshape(
+        np.shape(q)[:-1] + (3, 3))
+    m[..., :3, 3] = t
+    m[..., 3, 3] = 1.0
+    return m
 
 
 def test_compose_rigid_matches_matrix_product():
     q1, t1 = frames(50)
     q2, t2 = frames(50)
     q, t = transforms.compose_rigid(q1, t1, q2, t2)
-    expected = transforms.matrix_from_rigid(q1, t1) @ transforms.matrix_from_rigid(q2, t2)
-    assert np.allclose(transforms.matrix_from_rigid(q, t), expected, atol=1e-12)
+    expected = rigid_matrix(q1, t1) @ rigid_matrix(q2, t2)
+    assert np.allclose(rigid_matrix(q, t), expected, atol=1e-12)
 
 
 def test_trs_from_matrix_roundtrip_with_scale_and_mirror():

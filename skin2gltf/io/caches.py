@@ -40,7 +40,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import Skin2GltfError
-from ..geometry import vertex_normals
 from ..rig import Animation, Rig
 from .files import write_atomic
 
@@ -78,7 +77,8 @@ def _rig_skin(rig: Rig, normals: bool) -> tuple[F64, np.ndarray, F64, F64 | None
         joi.append(np.pad(m.joints, ((0, 0), (0, pad))))
         wei.append(np.pad(m.weights, ((0, 0), (0, pad))))
         if normals:
-            nrm.append(m.normals if m.normals is not None else vertex_normals(m.positions, m.faces))
+            assert m.normals is not None  # iter_bake gives every mesh normals
+            nrm.append(m.normals)
     return (
         np.concatenate(pos),
         np.concatenate(joi),
@@ -122,7 +122,7 @@ def iter_bake(
     deformers.check_method(method)
 
     t = np.asarray(times, dtype=np.float64).reshape(-1)
-    rig = skinning.flat_view(rig)
+    rig = skinning.flat_view(skinning.with_normals(rig) if normals else rig)
     morphing = any(m.targets for m in rig.meshes)
     p0, joints, weights, n0 = _rig_skin(rig, normals)
     v = p0.shape[0]

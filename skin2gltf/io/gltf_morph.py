@@ -23,8 +23,8 @@ from typing import BinaryIO
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .. import skinning
 from ..errors import Skin2GltfError
-from ..geometry import vertex_normals
 from ..rig import Mesh, Rig
 from .caches import _check_times
 from .files import write_many_atomic
@@ -167,8 +167,8 @@ class _Targets:
 
 
 def _unit_normals(mesh: Mesh) -> np.ndarray:
-    n = mesh.normals if mesh.normals is not None else vertex_normals(mesh.positions, mesh.faces)
-    n = np.asarray(n, dtype=np.float64)
+    assert mesh.normals is not None  # write_morph_chunks gives every mesh normals
+    n = np.asarray(mesh.normals, dtype=np.float64)
     length = np.linalg.norm(n, axis=1, keepdims=True)
     # A vertex without faces has no normal; any unit vector keeps the validator quiet.
     return np.where(length > 0.0, n / np.where(length > 0.0, length, 1.0), [[0.0, 1.0, 0.0]])
@@ -278,6 +278,7 @@ def write_morph_chunks(
     if not any(m.positions.shape[0] for m in rig.meshes):
         raise Skin2GltfError(f"{path}: the rig has no mesh vertices to bake")
     t = _check_frame_times(times, path)
+    rig = skinning.with_normals(rig)
     targets = _Targets(rig, t.shape[0], with_normals)
 
     if ext == ".gltf" and not embed:
