@@ -12,7 +12,7 @@ DEBIAN_PACKAGES := libosmesa6
 PYRENDER := pyrender==0.1.45
 SOURCES := $(shell find skin2gltf -name '*.py' 2>/dev/null)
 
-.PHONY: all setup demo docs test lint bench bench-memory batch fixtures clean
+.PHONY: all setup demo docs test lint bench bench-memory batch fixtures clean mutate
 all: demo
 
 $(PY_STAMP): pyproject.toml
@@ -129,8 +129,24 @@ bench: $(PY_STAMP) $(DEB_STAMP)
 bench-memory: $(PY_STAMP)
 	$(BIN)/python bench/bench_bake.py --memory
 
+# ---- mutation testing (slow, resumable; never part of make test) ---------------------------
+# make mutate [MUTANTS='skin2gltf.quat.*'] runs mutmut over the modules of [tool.mutmut] in
+# pyproject.toml (each mutant only against the tests that cover it), then prints the score per
+# module without the mutants listed in mutation-equivalents.txt; survivors go to
+# mutants/survivors.txt. Stop it any time: the next run goes on where it stopped.
+MUTANTS ?=
+MUTMUT_STAMP := $(VENV)/.mutmut
+$(MUTMUT_STAMP): pyproject.toml | $(PY_STAMP)
+	$(BIN)/python -m pip install -q --disable-pip-version-check -e '.[dev,render,fast,mutate]'
+	touch $@
+
+mutate: setup $(MUTMUT_STAMP)
+	SKIN2GLTF_SHARED=$(abspath ../shared) PYOPENGL_PLATFORM=osmesa \
+		$(BIN)/mutmut run --max-children 2 $(MUTANTS) || true
+	$(BIN)/python scripts/mutation_report.py
+
 fixtures: $(PY_STAMP)
 	$(SK) monster -o fixtures
 
 clean:
-	rm -rf out .pytest_cache
+	rm -rf out .pytest_cache mutants

@@ -1,12 +1,15 @@
 """Shared test fixtures."""
 
+import os
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 # CI lays shared/ beside the clone; a developer's checkout has it at ../shared too.
-SAMPLES = ROOT.parent / "shared" / "samples" / "gltf"
+# SKIN2GLTF_SHARED names it elsewhere (make mutate runs the tests from a copy in mutants/).
+SHARED = Path(os.environ.get("SKIN2GLTF_SHARED") or ROOT.parent / "shared")
+SAMPLES = SHARED / "samples" / "gltf"
 
 
 @pytest.fixture(scope="session")

@@ -1,7 +1,9 @@
-"""Course files -> skinned glTF -> three.js equals our own evaluation of the rig.
+"""Course files -> skinned glTF -> three.js equals an evaluation of the files written here.
 
 Small rigs are built here as text files: deep chains, branching trees, six-pair `sk` lines with
-unnormalised sums; the monster is the bundled fixture.
+unnormalised sums; the monster is the bundled fixture. The reference reads the files with a
+few lines of numpy and evaluates them with scipy (FK, slerp between keys, bind inverses, the
+heaviest four influences), so three.js judges the readers as well as the writer.
 """
 
 import numpy as np
@@ -9,11 +11,9 @@ import pytest
 from click.testing import CliRunner
 from conftest import ROOT
 from oracles import assert_valid, replay
-from scipy.spatial.transform import Rotation
+from scipy.spatial.transform import Rotation, Slerp
 
 from skin2gltf.cli import cli
-from skin2gltf.io.course import read_course_rig
-from skin2gltf.skinning import limit_influences, linear_blend, skinning_matrices, world_matrices
 
 
 def run(*args):
@@ -53,18 +53,86 @@ def write_rig(d, name, parents, keys=5, vertices=400, pairs=6, nonzero=4, seed=0
     return d / f"{name}.obj"
 
 
-def evaluate_as_exported(rig, times, influences=4):
-    """Our evaluation of the rig as the glTF carries it (the heaviest four influences)."""
-    s = skinning_matrices(rig, world_matrices(rig.skeleton, rig.animations[0], times))
-    m = rig.meshes[0]
-    j, w = limit_influences(m.joints, m.weights, influences)
-    return linear_blend(m.positions, j, w, s)
+def _numbers(path, width):
+    rows = []
+    for line in path.read_text().splitlines():
+        data = line.split("#")[0].split()
+        if data:
+            rows.append([float(x) for x in data])
+    assert all(len(r) == width for r in rows)
+    return np.array(rows)
 
 
-def compare(obj, out_glb, times, **course):
-    rig = read_course_rig(obj, **course)
-    ours = evaluate_as_exported(rig, times)
+def _key_sequence(keys: int, playback: str) -> list[int]:
+    if playback == "loop":
+        return [*range(keys), 0]
+    if playback == "pingpong":
+        return [*range(keys), *range(keys - 2, -1, -1)]
+    return list(range(keys))
+
+
+def reference(obj, times, playback="loop", seconds_per_key=1.0, up="y", root_motion=None,
+              influences=4):
+    """(F, V, 3) positions of the course files at ``times``, independently of skin2gltf."""
+    sk = _numbers(obj.with_suffix(".skeleton"), 8)
+    parents = sk[:, 0].astype(int)
+    n = parents.size
+    anim = _numbers(obj.with_suffix(".animations"), 7).reshape(-1, n, 7)
+    seq = _key_sequence(anim.shape[0], playback)
+    v_rows, sk_rows, used = [], [], set()
+    for line in obj.read_text().splitlines():
+        f = line.split()
+        if f and f[0] == "v":
+            v_rows.append([float(x) for x in f[1:4]])
+        elif f and f[0] == "sk":
+            sk_rows.append(f[1:])
+        elif f and f[0] == "f":
+            used.update(int(c.split("/")[0]) - 1 for c in f[1:])
+    keep = sorted(used)  # unused v lines are dropped; the rest keep their order
+    pos = np.array(v_rows)[keep]
+    w = np.zeros((len(keep), n))
+    for row, vi in enumerate(keep):
+        pairs = sk_rows[vi]
+        for a, b in zip(pairs[0::2], pairs[1::2], strict=True):
+            w[row, int(a)] += float(b)
+    top = np.argsort(-w, axis=1, kind="stable")[:, :influences]
+    wk = np.take_along_axis(w, top, axis=1)
+    wk /= wk.sum(axis=1, keepdims=True)
+
+    def world(trans, quats):
+        out = np.zeros((n, 4, 4))
+        for j in range(n):
+            local = np.eye(4)
+            local[:3, :3] = Rotation.from_quat(quats[j]).as_matrix()
+            local[:3, 3] = trans[j]
+            out[j] = local if parents[j] < 0 else out[parents[j]] @ local
+        return out
+
+    bind_inv = np.linalg.inv(world(sk[:, 1:4], sk[:, 4:8]))
+    forward = (len(seq) - 1) * seconds_per_key if playback != "pingpong" else \
+        (anim.shape[0] - 1) * seconds_per_key
+    out = []
+    for t in times:
+        i = min(int(np.floor(t / seconds_per_key + 1e-9)), len(seq) - 2)
+        u = float(np.clip(t / seconds_per_key - i, 0.0, 1.0))
+        ka, kb = anim[seq[i]], anim[seq[i + 1]]
+        trans = (1 - u) * ka[:, :3] + u * kb[:, :3]
+        quats = np.array([Slerp([0, 1], Rotation.from_quat([ka[j, 3:], kb[j, 3:]]))(u).as_quat()
+                          for j in range(n)])
+        if root_motion is not None:
+            phase = t / forward if t <= forward else 2.0 - t / forward
+            trans[parents < 0] += np.asarray(root_motion) * phase
+        s = world(trans, quats) @ bind_inv
+        m = np.einsum("vk,vkij->vij", wk, s[top])
+        p = np.einsum("vij,vj->vi", m[:, :3, :3], pos) + m[:, :3, 3]
+        out.append(np.column_stack([p[:, 0], p[:, 2], -p[:, 1]]) if up == "z" else p)
+    return np.array(out)
+
+
+def compare(obj, out_glb, times, **options):
+    ours = reference(obj, times, **options)
     theirs = replay(out_glb, times)["meshes"][0]["positions"]
+    assert ours.shape == theirs.shape
     diag = np.linalg.norm(ours.max(axis=(0, 1)) - ours.min(axis=(0, 1)))
     err = np.abs(ours - theirs).max()
     assert err <= 1e-5 * diag, f"three.js differs by {err:.3g} (diag {diag:.3g})"
@@ -92,8 +160,8 @@ def test_small_rigs_replay_like_our_evaluation(tmp_path, parents, playback, up):
 def test_six_influences_keep_the_heaviest_four_and_eight_keeps_all(tmp_path):
     obj = write_rig(tmp_path, "six", TREE, nonzero=6, seed=3)
     out4, out8 = tmp_path / "six4.glb", tmp_path / "six8.glb"
-    assert run("convert", obj, "-o", out4).exit_code == 0
-    assert run("convert", obj, "-o", out8, "--max-influences", "8").exit_code == 0
+    assert run("convert", obj, "-o", out4, "--up", "y").exit_code == 0
+    assert run("convert", obj, "-o", out8, "--max-influences", "8", "--up", "y").exit_code == 0
     assert_valid(out4)
     assert_valid(out8)
     compare(obj, out4, np.linspace(0, 5, 11))
@@ -102,12 +170,13 @@ def test_six_influences_keep_the_heaviest_four_and_eight_keeps_all(tmp_path):
 def test_root_motion_walks_forward_then_back_in_three(tmp_path):
     obj = write_rig(tmp_path, "walker", TREE, keys=4, seed=5)
     out = tmp_path / "walker.glb"
-    r = run("convert", obj, "-o", out, "--playback", "pingpong", "--root-motion", "0,0,3")
+    r = run("convert", obj, "-o", out, "--playback", "pingpong", "--root-motion", "0,0,3",
+            "--up", "y")
     assert r.exit_code == 0, r.output
     times = np.array([0.0, 1.5, 3.0, 4.5, 6.0])
     ours, theirs = compare(obj, out, times, playback="pingpong", root_motion=[0, 0, 3])
     plain = tmp_path / "plain.glb"
-    assert run("convert", obj, "-o", plain, "--playback", "pingpong").exit_code == 0
+    assert run("convert", obj, "-o", plain, "--playback", "pingpong", "--up", "y").exit_code == 0
     base = replay(plain, times)["meshes"][0]["positions"]
     shift = (theirs - base).mean(axis=1)
     assert np.allclose(shift, [[0, 0, 0], [0, 0, 1.5], [0, 0, 3], [0, 0, 1.5], [0, 0, 0]],
@@ -119,22 +188,22 @@ MONSTER = ROOT / "fixtures" / "monster.obj"
 
 def test_the_monster_replays_like_our_evaluation(tmp_path):
     out = tmp_path / "monster.glb"
-    r = run("convert", MONSTER, "-o", out)
+    r = run("convert", MONSTER, "-o", out, "--up", "y")
     assert r.exit_code == 0, r.output
     assert_valid(out)
-    rig = read_course_rig(MONSTER)
-    keys = rig.animations[0].key_count
-    times = np.linspace(0, rig.animations[0].duration, 2 * (keys - 1) + 1)  # keys and midpoints
+    keys = len(_numbers(MONSTER.with_suffix(".animations"), 7)) // len(
+        _numbers(MONSTER.with_suffix(".skeleton"), 8))
+    times = np.linspace(0, keys, 2 * keys + 1)  # a loop: every key and the midpoints
     compare(MONSTER, out, times)
 
 
 def test_bake_with_max_influences_equals_three_playing_the_converted_file(tmp_path):
     obj = write_rig(tmp_path, "six", TREE, nonzero=6, seed=11)
     glb, npz, full = tmp_path / "six.glb", tmp_path / "six.npz", tmp_path / "full.npz"
-    assert run("convert", obj, "-o", glb).exit_code == 0
-    r = run("bake", obj, "-o", npz, "--fps", "2", "--max-influences", "4")
+    assert run("convert", obj, "-o", glb, "--up", "y").exit_code == 0
+    r = run("bake", obj, "-o", npz, "--fps", "2", "--max-influences", "4", "--up", "y")
     assert r.exit_code == 0, r.output
-    assert run("bake", obj, "-o", full, "--fps", "2").exit_code == 0
+    assert run("bake", obj, "-o", full, "--fps", "2", "--up", "y").exit_code == 0
     baked = np.load(npz)
     theirs = replay(glb, baked["times"])["meshes"][0]["positions"]
     ours = baked["positions"].astype(np.float64)

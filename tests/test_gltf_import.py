@@ -166,8 +166,46 @@ def edit_cubic_and_step_and_two_primitives(d: Doc):
     mesh["primitives"] = [p0, p1]
 
 
+def _renumber_nodes(js: dict, new_of_old: dict[int, int]) -> None:
+    for n in js["nodes"]:
+        if "children" in n:
+            n["children"] = [new_of_old[c] for c in n["children"]]
+    for s in js.get("skins", []):
+        s["joints"] = [new_of_old[j] for j in s["joints"]]
+        if "skeleton" in s:
+            s["skeleton"] = new_of_old[s["skeleton"]]
+    for a in js.get("animations", []):
+        for c in a["channels"]:
+            c["target"]["node"] = new_of_old[c["target"]["node"]]
+    for sc in js["scenes"]:
+        sc["nodes"] = [new_of_old[i] for i in sc["nodes"]]
+
+
+def edit_sample_twin(d: Doc):
+    """What the samples exercise, made here so that a clone alone still tests it: skin joints
+    that are not the first nodes and not in order (RiggedSimple, CesiumMan), the skinned mesh
+    node under a parent with a matrix (RiggedSimple), samplers without an interpolation key
+    (Fox), and rotation keys a little off unit length (SimpleSkin)."""
+    js = d.js
+    old = js["nodes"]
+    order = [3, 2, 0, 1]  # the mesh node first, the joints after it and out of order
+    js["nodes"] = [old[i] for i in order]
+    _renumber_nodes(js, {o: k for k, o in enumerate(order)})
+    mesh_node = 0
+    js["nodes"].insert(0, {"name": "armature", "matrix": [1, 0, 0, 0, 0, 0, -1, 0, 0, 1, 0, 0,
+                                                            0.5, 0, 0, 1]})
+    _renumber_nodes(js, {k: k + 1 for k in range(len(order))})
+    js["nodes"][0]["children"] = [mesh_node + 1]
+    js["scenes"][0]["nodes"] = [0 if i == mesh_node + 1 else i for i in js["scenes"][0]["nodes"]]
+    for s in js["animations"][0]["samplers"]:
+        s.pop("interpolation", None)
+        v = d.accessor(s["output"]).astype(np.float64)
+        if v.shape[1] == 4:
+            s["output"] = d.add((v * 1.0002).astype("<f4"), "VEC4", 5126)
+
+
 EDITS = [edit_matrix_nodes_and_deep_mesh, edit_normalized_weights_and_no_ibm,
-         edit_cubic_and_step_and_two_primitives]
+         edit_cubic_and_step_and_two_primitives, edit_sample_twin]
 
 
 @pytest.mark.parametrize("edit", EDITS, ids=lambda f: f.__name__[5:])
