@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import reference as ref
 from oracles import assert_valid, replay
 
 from skin2gltf import fastskin, generate, skinning
@@ -67,23 +68,28 @@ def times(rig):
 
 @pytest.fixture(scope="module")
 def reference(rig, times):
-    """float64 positions and normals of all meshes, concatenated in mesh order."""
-    mats = skinning.skinning_matrices(
-        rig, skinning.world_matrices(rig.skeleton, rig.animation(None), times)
-    )
+    """float64 positions and normals of all meshes, concatenated in mesh order, by the
+    independent evaluation of tests/reference.py (normals: area-weighted vertex normals of
+    the rest triangles where a mesh has none, blended by the same matrices)."""
+    skin = rig.skins[0]
+    mats = ref.skin_matrices(ref.world_frames(rig.skeleton, rig.animation(None), times),
+                             skin.joints, skin.inverse_binds)
     pos, nrm = [], []
     for m in rig.meshes:
-        normals = m.normals if m.normals is not None else skinning_normals(m)
-        p, n = skinning.linear_blend(m.positions, m.joints, m.weights, mats, normals=normals)
-        pos.append(p)
-        nrm.append(n)
+        normals = m.normals if m.normals is not None else area_normals(m.positions, m.faces)
+        pos.append(ref.lbs(m.positions, m.joints, m.weights, mats))
+        n = np.einsum("vk,fvkij->fvij", m.weights, mats[:, m.joints, :3, :3]) @ normals[..., None]
+        n = n[..., 0]
+        nrm.append(n / np.linalg.norm(n, axis=-1, keepdims=True))
     return np.concatenate(pos, axis=1), np.concatenate(nrm, axis=1)
 
 
-def skinning_normals(mesh):
-    from skin2gltf.geometry import vertex_normals
-
-    return vertex_normals(mesh.positions, mesh.faces)
+def area_normals(p, faces):
+    n = np.zeros_like(p)
+    cross = np.cross(p[faces[:, 1]] - p[faces[:, 0]], p[faces[:, 2]] - p[faces[:, 0]])
+    for k in range(3):
+        np.add.at(n, faces[:, k], cross)
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
 
 
 @pytest.fixture(scope="module")
@@ -370,8 +376,16 @@ def test_better_deformers_bake_caches_that_read_back_like_any_other(rig, times, 
                                                                      method):
     from skin2gltf import deformers
 
-    expected = np.concatenate(deformers.pose(rig, rig.animation(None), times, method), axis=1)
-    lbs = np.concatenate(skinning.pose(rig, rig.animation(None), times), axis=1)
+    skin = rig.skins[0]
+    mats = ref.skin_matrices(ref.world_frames(rig.skeleton, rig.animation(None), times),
+                             skin.joints, skin.inverse_binds)
+    if method == "dqs":  # an independent DQS; CoR's centres come from its own precomputation
+        expected = np.concatenate([ref.dqs(m.positions, m.joints, m.weights, mats)
+                                   for m in rig.meshes], axis=1)
+    else:
+        expected = np.concatenate(deformers.pose(rig, rig.animation(None), times, method), axis=1)
+    lbs = np.concatenate([ref.lbs(m.positions, m.joints, m.weights, mats) for m in rig.meshes],
+                         axis=1)
     assert np.abs(expected - lbs).max() > 1e-3  # the methods really differ on this rig
     tol = 1e-5 * scale(expected)
     caches.bake_cache(rig, rig.animation(None), times, tmp_path / "c.npz", fps=FPS,

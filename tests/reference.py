@@ -1,0 +1,99 @@
+"""Independent evaluations for tests: the rig's data in, positions out, with scipy and plain
+numpy and no skin2gltf function on the way (so a bug there cannot hide in the expectation).
+
+Covers what the glTF specification defines for LINEAR and STEP channels of translation,
+rotation (shortest-path slerp, scipy's ``Slerp``) and scale; forward kinematics; linear blend
+skinning; and dual quaternion skinning (Kavan et al. 2008) for rigid joint motions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+
+def _sample(channel, t: np.ndarray) -> np.ndarray:
+    times, values = np.asarray(channel.times), np.asarray(channel.values)
+    t = np.clip(t, times[0], times[-1])
+    if channel.interpolation == "STEP":
+        return values[np.searchsorted(times, t, side="right") - 1]
+    if channel.interpolation != "LINEAR":
+        raise NotImplementedError(channel.interpolation)
+    if times.size == 1:
+        return np.repeat(values, t.size, axis=0)
+    if channel.path == "rotation":
+        return Slerp(times, Rotation.from_quat(values))(t).as_quat()
+    return np.column_stack([np.interp(t, times, values[:, c]) for c in range(values.shape[1])])
+
+
+def world_frames(skeleton, animation, times) -> np.ndarray:
+    """(F, N, 4, 4) world frames of every node at ``times``."""
+    t = np.asarray(times, dtype=np.float64).reshape(-1)
+    n = len(skeleton.names)
+    trs = {"translation": np.repeat(np.asarray(skeleton.translations)[None], t.size, 0),
+           "rotation": np.repeat(np.asarray(skeleton.rotations)[None], t.size, 0),
+           "scale": np.repeat(np.asarray(skeleton.scales)[None], t.size, 0)}
+    if animation is not None:
+        for c in animation.channels:
+            if c.path in trs:
+                trs[c.path][:, c.node] = _sample(c, t)
+    out = np.zeros((t.size, n, 4, 4))
+    parents = np.asarray(skeleton.parents)
+    for f in range(t.size):
+        for j in range(n):
+            local = np.eye(4)
+            local[:3, :3] = Rotation.from_quat(trs["rotation"][f, j]).as_matrix() * \
+                trs["scale"][f, j][None, :]
+            local[:3, 3] = trs["translation"][f, j]
+            out[f, j] = local if parents[j] < 0 else out[f, parents[j]] @ local
+    return out
+
+
+def skin_matrices(world: np.ndarray, joints, inverse_binds) -> np.ndarray:
+    """(F, J, 4, 4) ``G_j B_j^-1`` for a skin's joint nodes."""
+    return world[:, np.asarray(joints)] @ np.asarray(inverse_binds)
+
+
+def lbs(positions, joints, weights, mats) -> np.ndarray:
+    """(F, V, 3) linear blend skinning, vertex by vertex."""
+    p = np.column_stack([positions, np.ones(len(positions))])
+    m = np.einsum("vk,fvkij->fvij", np.asarray(weights), mats[:, np.asarray(joints)])
+    return np.einsum("fvij,vj->fvi", m, p)[..., :3]
+
+
+def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of xyzw quaternions, written out."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array([aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw,
+                     aw * bw - ax * bx - ay * by - az * bz])
+
+
+def dqs(positions, joints, weights, mats) -> np.ndarray:
+    """(F, V, 3) dual quaternion skinning of rigid skinning matrices ``mats``: blend the unit
+    dual quaternions ``(q, 0.5 (t, 0) q)`` in the hemisphere of the heaviest joint's, divide by
+    the real part's norm, and apply ``R p + 2 (dual conj(real))``."""
+    joints, weights = np.asarray(joints), np.asarray(weights)
+    f, nj = mats.shape[:2]
+    q = Rotation.from_matrix(mats[..., :3, :3].reshape(-1, 3, 3)).as_quat().reshape(f, nj, 4)
+    t = mats[..., :3, 3]
+    out = np.zeros((f, len(positions), 3))
+    for fi in range(f):
+        for v, p in enumerate(positions):
+            js, ws = joints[v], weights[v]
+            pivot = q[fi, js[np.argmax(ws)]]
+            real, dual = np.zeros(4), np.zeros(4)
+            for j, w in zip(js, ws, strict=True):
+                if w == 0.0:
+                    continue
+                qr = q[fi, j] * (1.0 if q[fi, j] @ pivot >= 0 else -1.0)
+                real += w * qr
+                dual += w * 0.5 * _qmul(np.array([*t[fi, j], 0.0]), qr)
+            norm = np.linalg.norm(real)
+            real, dual = real / norm, dual / norm
+            conj = real * [-1.0, -1.0, -1.0, 1.0]
+            trans = 2.0 * _qmul(dual, conj)[:3]
+            out[fi, v] = Rotation.from_quat(real).apply(p) + trans
+    return out
