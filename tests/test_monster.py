@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
+from test_skinning import scipy_world
 
 from skin2gltf import skinning
 from skin2gltf.errors import Skin2GltfError
@@ -181,7 +182,8 @@ def test_normals_unit_and_outward_and_uvs_in_range(parts):
 def test_rig_skin_and_clip(rig, parts):
     sk = rig.skeleton
     assert np.array_equal(rig.skins[0].joints, np.arange(len(sk)))
-    assert np.allclose(rig.skins[0].inverse_binds, skinning.bind_inverses(sk))
+    # Bound at rest: the inverse of the rest frames, composed here with scipy.
+    assert np.allclose(rig.skins[0].inverse_binds, np.linalg.inv(scipy_world(sk)), atol=1e-12)
     clip = rig.animations[0]
     assert clip.name == "walk"
     assert clip.key_count == KEYS + 1
