@@ -44,6 +44,7 @@ from ..rig import (
     Skeleton,
     Skin,
 )
+from ..skinning import rest_world
 
 COMPONENT = {
     5120: np.dtype("i1"),
@@ -642,8 +643,6 @@ def _fit_weights(weights: list[float] | None, n: int) -> np.ndarray:
 
 def _skins(doc: GltfDocument, skeleton: Skeleton, ours: dict[int, int],
            repairs: list[str]) -> list[Skin]:
-    from .. import transforms as tf
-    from ..skinning import rest_world
 
     world = None
     out = []
@@ -660,7 +659,7 @@ def _skins(doc: GltfDocument, skeleton: Skeleton, ours: dict[int, int],
             if world is None:
                 world = rest_world(skeleton)
             ibm = ibm.copy()
-            ibm[bad] = tf.invert(world[[ours[j] for j in np.asarray(joints)[bad]]])
+            ibm[bad] = transforms.invert(world[[ours[j] for j in np.asarray(joints)[bad]]])
             bad_total += int(bad.sum())
         root = doc.index(sp, "skeleton", "nodes", required=False)
         extras = {k: obj[k] for k in ("extras", "extensions") if k in obj}

@@ -368,13 +368,12 @@ def build_document(
             animations.append(entry)
 
     images = []
-    for k, img in enumerate(sc.images):
+    for img in sc.images:
         entry = {"bufferView": blob.view(img.data), "mimeType": img.mime_type}
         if img.name is not None:
             entry["name"] = img.name
         entry.update(img.extras)
         images.append(entry)
-        del k
 
     scene = {"nodes": sk.roots + extra_roots}
     name = sc.name if sc.name is not None or sc.meshes else rig.name
