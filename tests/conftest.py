@@ -1,19 +1,26 @@
 """Shared test fixtures."""
 
+import os
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 # CI lays shared/ beside the clone; a developer's checkout has it at ../shared too.
-SAMPLES = ROOT.parent / "shared" / "samples" / "gltf"
+# SKIN2GLTF_SAMPLES names another folder (a missing one hides the samples, to check that the
+# suite still passes on a clone alone).
+SAMPLES = Path(os.environ.get("SKIN2GLTF_SAMPLES") or ROOT.parent / "shared" / "samples" / "gltf")
+HAVE_SAMPLES = (SAMPLES / "SimpleSkin.gltf").is_file()
+needs_samples = pytest.mark.skipif(
+    not HAVE_SAMPLES, reason=f"the third-party glTF samples are not at {SAMPLES}"
+)
 
 
 @pytest.fixture(scope="session")
 def samples() -> list[Path]:
-    files = sorted(SAMPLES.glob("*.gltf"))
-    assert files, f"no sample glTF files in {SAMPLES}"
-    return files
+    if not HAVE_SAMPLES:
+        pytest.skip(f"the third-party glTF samples are not at {SAMPLES}")
+    return sorted(SAMPLES.glob("*.gltf"))
 
 
 @pytest.fixture(autouse=True)

@@ -5,7 +5,7 @@ import shutil
 import subprocess
 import time
 
-from conftest import ROOT, SAMPLES
+from conftest import ROOT, SAMPLES, needs_samples
 from oracles import assert_valid
 
 from skin2gltf.generate import cylinder
@@ -18,6 +18,7 @@ def make(*args):
                           capture_output=True, text=True, timeout=300)
 
 
+@needs_samples
 def test_batch_converts_all_and_rebuilds_only_what_changed(tmp_path):
     src, dst = tmp_path / "src", tmp_path / "dst"
     src.mkdir()

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pygltflib
 import pytest
-from conftest import SAMPLES
+from conftest import SAMPLES, needs_samples
 from oracles import OracleError, assert_valid, replay, replay_info, validate
 
 SIMPLE_SKIN = SAMPLES / "SimpleSkin.gltf"
@@ -360,6 +360,7 @@ def write_tiny(folder: Path, kind: str, **kw: Any) -> Path:
 # --- validator ------------------------------------------------------------------------------------
 
 
+@needs_samples
 def test_validator_on_khronos_samples() -> None:
     simple, rigged = validate([SIMPLE_SKIN, RIGGED_SIMPLE])
     assert simple["numErrors"] == 0 and rigged["numErrors"] == 0
@@ -414,6 +415,7 @@ def test_validator_reports_accessor_count_mismatch(tmp_path: Path) -> None:
 # --- replay ---------------------------------------------------------------------------------------
 
 
+@needs_samples
 def test_simple_skin_at_t0_is_the_decoded_rest_pose() -> None:
     doc = json.loads(SIMPLE_SKIN.read_text())
     prim = doc["meshes"][0]["primitives"][0]
@@ -437,11 +439,13 @@ def test_simple_skin_at_t0_is_the_decoded_rest_pose() -> None:
     np.testing.assert_allclose(mesh["positions"][3], rest, atol=1e-6)  # last key is rest again
 
 
+@needs_samples
 def test_simple_skin_matches_reference() -> None:
     times = [0.0, 0.25, 0.5, 1.0, 1.3, 2.75, 4.0, 5.5, 7.0]
     assert_matches_reference(SIMPLE_SKIN, times, atol=1e-9)
 
 
+@needs_samples
 def test_rigged_simple_matches_reference() -> None:
     # First key at 0.0417 s: t = 0 must clamp to it; t = duration gives the last key.
     info = replay_info(RIGGED_SIMPLE)
