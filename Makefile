@@ -53,7 +53,8 @@ batch: $(BATCH_OUT)
 
 # ---- the demo --------------------------------------------------------------------------
 # Rigs, a vertex cache and previews of the cylinder and the monster, all into out/.
-MONSTER_WALK := --seconds-per-key 0.25 --playback pingpong --root-motion 0,0,0.667
+# The course files are Z-up and the monster faces -y: it walks along -y of its own axes.
+MONSTER_WALK := --seconds-per-key 0.25 --playback pingpong --root-motion 0,-0.667,0
 DEMO := out/cylinder.glb out/cylinder_rigid.glb out/cylinder_step.gltf out/cylinder.npz \
         out/cylinder.pc2 out/monster_walk.glb \
         out/cylinder_sheet.png out/cylinder_rigid_weights.png out/cylinder_linear_weights.png \

@@ -70,7 +70,8 @@ def course_options(fn: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--animations", type=INPUT,
                      help="Keyframe file [default: RIG.animations if it exists]."),
         click.option("--up", type=click.Choice(["y", "z"]), default=None,
-                     help="Up axis of the source; z sources are stood upright [default: y]."),
+                     help="Up axis of the source; z sources are stood upright [default: z, the "
+                          "course's convention]."),
         click.option("--seconds-per-key", type=float, default=None,
                      help="Seconds between keyframes [default: 1]."),
         click.option("--playback", type=PLAYBACK, default=None,

@@ -1,7 +1,10 @@
 """The bundled monster: a procedurally modelled, skinned quadruped with a walk cycle.
 
-Pure numpy, no I/O, no randomness. Authored directly in glTF space: Y-up, metres, standing on
-``y = 0``, facing +z (its left is +x), about 2.9 m from snout to tail tip.
+Pure numpy, no I/O, no randomness. Authored Z-up like the course's own data: metres, standing
+on ``z = 0``, facing -y (its left is +x), about 2.9 m from snout to tail tip. (It is modelled in
+glTF's axes, Y-up facing +z, and relabelled exactly: ``(x, y, z) -> (x, -z, y)``.)
+:func:`monster_parts` returns the Z-up pieces (what ``skin2gltf monster`` writes);
+:func:`monster` the rig stood upright in Y-up glTF space, facing +z.
 
 * Skeleton: ``root`` on the ground, ``hips``, a spine to the ``chest``, two neck joints, the
   ``head`` with a ``jaw``, six tail joints and four legs of four joints each (upper, lower,
@@ -25,14 +28,15 @@ with each row summing to exactly 1). The snapped values are also exact in float3
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
 
-from . import quat
+from . import quat, transforms
 from .geometry import vertex_normals
 from .playback import clip_from_keys
-from .rig import Mesh, Rig, Skeleton, Skin
+from .rig import Mesh, Rig, Skeleton, Skin, reoriented
 from .skinning import bind_inverses, forward_kinematics_rigid, limit_influences
 
 F64 = NDArray[np.float64]
@@ -641,13 +645,26 @@ def _walk(skeleton: Skeleton, world: F64) -> tuple[F64, F64]:
 # --------------------------------------------------------------------------- public API
 
 
+def _z_up(v: F64) -> F64:
+    """Vectors (..., 3) of the Y-up model in the Z-up frame: ``(x, y, z) -> (x, -z, y)``.
+
+    A permutation with one sign change, so exact: the snapped grids survive it.
+    """
+    return np.stack([v[..., 0], -v[..., 2], v[..., 1]], axis=-1)
+
+
+def _z_up_quat(q: F64) -> F64:
+    """xyzw rotations (..., 4) of the Y-up model expressed in the Z-up frame (exact)."""
+    return np.concatenate([_z_up(q[..., :3]), q[..., 3:]], axis=-1)
+
+
 def monster_parts() -> tuple[Skeleton, Mesh, F64, F64]:
-    """The bundled monster's pieces, before they are put into a :class:`Rig`.
+    """The bundled monster's pieces, Z-up as in the course files, before they make a Rig.
 
     Returns
     -------
     skeleton : Skeleton of 31 joints in the bind pose (identity rest rotations), joint 0
-        ``root`` on the ground.
+        ``root`` on the ground (``z = 0``); the monster faces -y.
     mesh : Mesh ``monster``: positions (V, 3), faces (T, 3) counter-clockwise seen from
         outside, joints (V, 6) int64 into the skeleton's joints and weights (V, 6), heaviest
         first, unused slots joint 0 weight 0, each row summing to exactly 1; unit normals
@@ -660,7 +677,9 @@ def monster_parts() -> tuple[Skeleton, Mesh, F64, F64]:
     skeleton, world, tips = _skeleton()
     mesh = _model(skeleton.names, world, tips)
     kt, kq = _walk(skeleton, world)
-    return skeleton, mesh, kt, kq
+    skeleton = replace(skeleton, translations=_z_up(skeleton.translations))
+    mesh = replace(mesh, positions=_z_up(mesh.positions), normals=_z_up(mesh.normals))
+    return skeleton, mesh, _z_up(kt), _z_up_quat(kq)
 
 
 def monster(
@@ -669,15 +688,18 @@ def monster(
     interpolation: str = "linear",
     root_motion: Sequence[float] | None = None,
 ) -> Rig:
-    """The bundled monster as a Rig with its ``walk`` clip, in Y-up glTF space.
+    """The bundled monster as a Rig with its ``walk`` clip, stood upright in Y-up glTF space.
 
-    ``seconds_per_key``, ``playback``, ``interpolation`` and ``root_motion`` (3,) are passed
-    to :func:`skin2gltf.playback.clip_from_keys`; ``root_motion=(0, 0, WALK_DISTANCE)`` with
-    ``loop`` playback walks it forward without foot sliding. The skin uses every skeleton
-    node, in order, with the bind pose's inverse matrices.
+    ``seconds_per_key``, ``playback``, ``interpolation`` and ``root_motion`` (3,), in glTF's
+    Y-up axes, are passed to :func:`skin2gltf.playback.clip_from_keys`;
+    ``root_motion=(0, 0, WALK_DISTANCE)`` with ``loop`` playback walks it forward (+z) without
+    foot sliding. The skin uses every skeleton node, in order, with the bind pose's inverse
+    matrices. The same rig as ``convert`` makes of the files ``skin2gltf monster`` writes
+    (with ``--root-motion`` in their Z-up axes: ``0,-WALK_DISTANCE,0``).
     """
     skeleton, mesh, kt, kq = monster_parts()
     skin = Skin(np.arange(len(skeleton)), bind_inverses(skeleton), name="monster_skin")
+    motion = None if root_motion is None else _z_up(np.asarray(root_motion, dtype=np.float64))
     clip = clip_from_keys(
         skeleton,
         kt,
@@ -686,6 +708,7 @@ def monster(
         seconds_per_key=seconds_per_key,
         playback=playback,
         interpolation=interpolation,
-        root_motion=root_motion,
+        root_motion=motion,
     )
-    return Rig("monster", skeleton, skin, [mesh], [clip])
+    rig = Rig("monster", skeleton, skin, [mesh], [clip])
+    return reoriented(rig, transforms.y_up_from_z_up())

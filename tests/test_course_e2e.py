@@ -102,10 +102,11 @@ def test_six_influences_keep_the_heaviest_four_and_eight_keeps_all(tmp_path):
 def test_root_motion_walks_forward_then_back_in_three(tmp_path):
     obj = write_rig(tmp_path, "walker", TREE, keys=4, seed=5)
     out = tmp_path / "walker.glb"
-    r = run("convert", obj, "-o", out, "--playback", "pingpong", "--root-motion", "0,0,3")
+    # Course files are Z-up: -y of the source is +z of glTF.
+    r = run("convert", obj, "-o", out, "--playback", "pingpong", "--root-motion", "0,-3,0")
     assert r.exit_code == 0, r.output
     times = np.array([0.0, 1.5, 3.0, 4.5, 6.0])
-    ours, theirs = compare(obj, out, times, playback="pingpong", root_motion=[0, 0, 3])
+    ours, theirs = compare(obj, out, times, playback="pingpong", root_motion=[0, -3, 0])
     plain = tmp_path / "plain.glb"
     assert run("convert", obj, "-o", plain, "--playback", "pingpong").exit_code == 0
     base = replay(plain, times)["meshes"][0]["positions"]
@@ -115,6 +116,24 @@ def test_root_motion_walks_forward_then_back_in_three(tmp_path):
 
 
 MONSTER = ROOT / "fixtures" / "monster.obj"
+
+
+def test_a_z_up_course_rig_stands_upright_with_no_option(tmp_path):
+    """A pole along +z (the course's up) on a two-joint chain; three.js sees it along +y."""
+    (tmp_path / "pole.skeleton").write_text("-1 0 0 0 0 0 0 1 # base\n0 0 0 1 0 0 0 1 # top\n")
+    verts = [(x, y, z) for z in (0.0, 1.0, 2.0) for x, y in ((0.1, 0), (-0.1, 0.1), (0, -0.1))]
+    obj = [f"v {x} {y} {z}\nsk 0 {1 - z / 2} 1 {z / 2}" for x, y, z in verts]
+    obj += ["f 1 2 3", "f 4 5 6", "f 7 8 9"]
+    (tmp_path / "pole.obj").write_text("\n".join(obj) + "\n")
+    out = tmp_path / "pole.glb"
+    r = run("convert", tmp_path / "pole.obj", "-o", out)
+    assert r.exit_code == 0, r.output
+    rest = replay(out, [0.0])["meshes"][0]["positions"][0]
+    top = rest[[6, 7, 8]].mean(axis=0)
+    assert np.allclose(top, [0, 2, 0], atol=1e-6)  # the tip is 2 m up, on +y
+    assert np.allclose(rest[:, 1], np.repeat([0.0, 1.0, 2.0], 3), atol=1e-6)
+    # The source's +y (the vertex at y = 0.1) is glTF's -z.
+    assert rest[1, 2] == pytest.approx(-0.1, abs=1e-6)
 
 
 def test_the_monster_replays_like_our_evaluation(tmp_path):

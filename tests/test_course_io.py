@@ -453,21 +453,21 @@ def test_course_rig_rest_pose_with_rotated_rest_joints(tmp_path: Path) -> None:
         w / w.sum(axis=1, keepdims=True),
     )
     write_course_rig(tmp_path, "r", sk, mesh)
-    rig = read_course_rig(tmp_path / "r.obj", playback="pingpong")
+    rig = read_course_rig(tmp_path / "r.obj", playback="pingpong", up="y")
     assert rig.animations == []  # no .animations file: the bind pose
     (p,) = pose(rig, None, [0.0])
     assert np.allclose(p[0], mesh.positions, atol=1e-12)
 
 
 def test_write_course_rig_round_trip(tmp_path: Path) -> None:
-    rig = read_course_rig(chain_files(tmp_path))
+    rig = read_course_rig(chain_files(tmp_path), up="y")
     mesh = rig.meshes[0]
     key_t, key_q = read_animations(tmp_path / "chain.animations", 3)
     out = tmp_path / "out"
     out.mkdir()
     written = write_course_rig(out, "copy", rig.skeleton, mesh, key_t, key_q)
     assert [p.name for p in written] == ["copy.obj", "copy.skeleton", "copy.animations"]
-    again = read_course_rig(out / "copy.obj")
+    again = read_course_rig(out / "copy.obj", up="y")
     assert np.array_equal(again.meshes[0].positions, mesh.positions)
     assert np.array_equal(again.meshes[0].weights, mesh.weights)
     assert np.array_equal(again.meshes[0].joints, mesh.joints)
@@ -506,6 +506,7 @@ def test_course_rig_explicit_paths_and_options(tmp_path: Path) -> None:
         interpolation="step",
         root_motion=[0, 0, 2],
         name="hero",
+        up="y",
     )
     assert rig.name == "hero" and rig.meshes[0].name == "chain"
     clip = rig.animations[0]
@@ -575,7 +576,7 @@ def test_obj_without_sk_lines_gets_heat_weights(tmp_path: Path) -> None:
     from skin2gltf.io.skeleton import write_skeleton
 
     write_skeleton(tmp_path / "tube.skeleton", rig.skeleton)
-    loaded = load_rig(obj)
+    loaded = load_rig(obj, up="y")  # the generated cylinder is already stood upright
     w = loaded.meshes[0].weights
     assert w.shape[1] >= 1 and np.all(w >= 0) and np.allclose(w.sum(axis=1), 1)
     base = loaded.meshes[0].positions[:, 1] < 0.1
@@ -583,3 +584,27 @@ def test_obj_without_sk_lines_gets_heat_weights(tmp_path: Path) -> None:
     j = loaded.meshes[0].joints
     # The base follows joint 0's bone, the tip joint 1's (the bone from joint 1 to joint 2).
     assert np.all(j[base, 0] == 0) and np.all(j[top, 0] == 1)
+
+
+def test_frame_comments_anywhere_read_the_same(tmp_path: Path) -> None:
+    """`# frame N` before each key block (and comments between joints) change nothing."""
+    rng = np.random.default_rng(9)
+    kt = rng.normal(size=(3, 2, 3))
+    kq = unit_quats(rng, 6).reshape(3, 2, 4)
+    plain = put(tmp_path, "plain.animations",
+                "".join(" ".join(repr(float(x)) for x in (*kt[k, j], *kq[k, j])) + "\n"
+                        for k in range(3) for j in range(2)))
+    lines = []
+    for k in range(3):
+        lines.append(f"# frame {k}")
+        for j in range(2):
+            lines.append(" ".join(repr(float(x)) for x in (*kt[k, j], *kq[k, j])) + f"  # j{j}")
+            lines.append("   # between joints")
+    commented = put(tmp_path, "commented.animations", "\n".join(lines) + "\n")
+    t0, q0 = read_animations(plain, 2)
+    t1, q1 = read_animations(commented, 2)
+    assert np.array_equal(t0, kt) and np.array_equal(t1, t0) and np.array_equal(q1, q0)
+    skel = put(tmp_path, "s.skeleton", "# header\n-1 0 0 0 0 0 0 1 # root\n\n# the arm\n"
+               "0 1 0 0 0 0 0 1 # arm\n# trailer\n")
+    sk = read_skeleton(skel)
+    assert sk.names == ["root", "arm"] and sk.parents.tolist() == [-1, 0]

@@ -72,25 +72,41 @@ def test_names_are_descriptive_and_make_a_monster(parts):
     assert legs == {f"leg_{leg}" for leg in LEGS}
 
 
-def test_rest_pose_stands_on_the_ground_facing_plus_z(parts):
+def test_parts_are_z_up_standing_on_the_ground_facing_minus_y(parts):
+    """The course files' convention: z up, facing -y, left +x."""
     sk, mesh = parts[0], parts[1]
     world = skinning.rest_world(sk)[:, :3, 3]
     p = mesh.positions
+    assert p[:, 2].min() >= 0.0
+    assert p[:, 2].min() < 0.005
+    length = np.ptp(p[:, 1])
+    assert 1.0 <= length <= 3.0
+    assert np.ptp(p[:, 1]) > np.ptp(p[:, 0]) and np.ptp(p[:, 1]) > np.ptp(p[:, 2])
+    ji = {n: i for i, n in enumerate(sk.names)}
+    assert world[ji["head"], 1] < world[ji["hips"], 1] < world[ji["tail_4"], 1]
+    assert world[ji["head"], 2] > world[ji["hips"], 2]
+    assert world[ji["leg_front_left_foot"], 0] > 0 > world[ji["leg_front_right_foot"], 0]
+
+
+def test_rig_stands_on_the_ground_facing_plus_z(parts):
+    """monster() is the parts stood upright in glTF's Y-up frame, facing +z."""
+    rig = monster()
+    world = skinning.rest_world(rig.skeleton)[:, :3, 3]
+    p = rig.meshes[0].positions
     assert p[:, 1].min() >= 0.0
     assert p[:, 1].min() < 0.005
-    length = np.ptp(p[:, 2])
-    assert 1.0 <= length <= 3.0
     assert np.ptp(p[:, 2]) > np.ptp(p[:, 0]) and np.ptp(p[:, 2]) > np.ptp(p[:, 1])
-    ji = {n: i for i, n in enumerate(sk.names)}
+    ji = {n: i for i, n in enumerate(rig.skeleton.names)}
     assert world[ji["head"], 2] > world[ji["hips"], 2] > world[ji["tail_4"], 2]
     # Left is +x when facing +z with y up.
     assert world[ji["leg_front_left_foot"], 0] > 0 > world[ji["leg_front_right_foot"], 0]
-    rig = monster()
     for leg in LEGS:
         assert p[_paw_vertices(rig, leg), 1].min() < 0.005
-    # The bind pose skins to the rest mesh.
+    # The bind pose skins to the rest mesh, which is the Z-up mesh turned: (x, y, z) -> (x, z, -y).
     rest = skinning.pose(rig, None, [0.0])[0][0]
     assert np.allclose(rest, p, atol=1e-12)
+    z_up = parts[1].positions
+    assert np.array_equal(p, np.column_stack([z_up[:, 0], z_up[:, 2], -z_up[:, 1]]))
 
 
 def test_weights_normalised_sorted_and_bounded(parts):

@@ -31,7 +31,7 @@ def read_course_rig(
     skeleton_path: str | os.PathLike | None = None,
     animations_path: str | os.PathLike | None = None,
     *,
-    up: str = "y",
+    up: str = "z",
     seconds_per_key: float = 1.0,
     playback: str = "loop",
     interpolation: str = "linear",
@@ -48,7 +48,8 @@ def read_course_rig(
     animations_path : the ``.animations``; by default the OBJ's path with suffix
         ``.animations``. When that default file does not exist the rig has no clip (bind pose);
         a file given explicitly must exist.
-    up : ``'y'`` when the files are Y-up, ``'z'`` to stand a Z-up rig upright (+z becomes +y).
+    up : ``'z'`` (the default, the course's convention) stands a Z-up rig upright in Y-up
+        glTF (+z becomes +y, +y becomes -z); ``'y'`` for files that are already Y-up.
     seconds_per_key, playback, interpolation, root_motion : how the key poses play; see
         :func:`skin2gltf.playback.clip_from_keys`.
     name : the rig's name; the OBJ's stem by default.
