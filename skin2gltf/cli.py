@@ -296,12 +296,15 @@ def _pair(label: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
               default="three-quarter", show_default=True, help="Where the camera looks from.")
 @click.option("--method", "methods", default="lbs", show_default=True, metavar="M[,M...]",
               help="Deformers lbs, dqs, cor; several are shown side by side.")
+@click.option("--joint", default=None, metavar="NAME|INDEX",
+              help="With --mode weights: one joint's weight as a heat map (blue 0, cyan "
+                   "0.25, green 0.5, yellow 0.75, red 1).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @_friendly
 def preview(input: Path, output: Path, mode: str, time_: float, fps: float, clip: str | None,
             start: float | None, end: float | None, size: tuple[int, int],
-            sheet: tuple[int, int] | None, camera: str, methods: str, quiet: bool,
-            **course: Any) -> None:
+            sheet: tuple[int, int] | None, camera: str, methods: str, joint: str | None,
+            quiet: bool, **course: Any) -> None:
     """Render a rig headless (OSMesa): a still, a contact sheet, or a clip.
 
     Example: skin2gltf preview out/cylinder.glb -o out/bend.png --sheet 4x1 --end 3
@@ -322,7 +325,7 @@ def preview(input: Path, output: Path, mode: str, time_: float, fps: float, clip
         images = render_preview(rig, kind, mode=mode, clip=clip, time=time_, fps=fps, size=size,
                                 sheet=sheet, camera=camera, start=start, end=end,
                                 methods=[m.strip() for m in methods.split(",")],
-                                cache=DiskCache(), progress=progress)
+                                cache=DiskCache(), progress=progress, joint=joint)
     try:
         if kind == MOVIE:
             write_animation(output, images, fps)

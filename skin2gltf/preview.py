@@ -22,6 +22,42 @@ FRAMING_SAMPLES = 48  # poses sampled over the clip to frame the camera for stil
 MAX_FRAMES = 10_000  # rendered frames of one movie
 MAX_CELLS = 400  # cells of one contact sheet
 FPS_RANGE = (0.01, 100.0)  # GIF stores whole centiseconds between frames
+# The heat ramp of ``--mode weights --joint``, as Blender's weight paint: weight -> RGB,
+# linear between these stops.
+HEAT_STOPS = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
+HEAT_COLOURS = np.array([[0.0, 0.0, 1.0],   # 0: blue
+                         [0.0, 1.0, 1.0],   # 0.25: cyan
+                         [0.0, 1.0, 0.0],   # 0.5: green
+                         [1.0, 1.0, 0.0],   # 0.75: yellow
+                         [1.0, 0.0, 0.0]])  # 1: red
+
+
+def heat_colors(weight: np.ndarray) -> np.ndarray:
+    """RGB (V, 3) in [0, 1] of weights (V,): the ramp :data:`HEAT_STOPS` -> :data:`HEAT_COLOURS`.
+
+    Blue at 0, cyan at 0.25, green at 0.5, yellow at 0.75, red at 1, linear in between;
+    weights outside [0, 1] are clamped.
+    """
+    w = np.clip(np.asarray(weight, dtype=np.float64), 0.0, 1.0)
+    return np.column_stack([np.interp(w, HEAT_STOPS, HEAT_COLOURS[:, c]) for c in range(3)])
+
+
+def joint_index(rig: Rig, joint: str) -> int:
+    """The skin joint index named by ``joint``: a joint's name, or its skin index (0-based)."""
+    names = [rig.skeleton.names[int(n)] for n in rig.skin.joints]
+    if joint in names:
+        return names.index(joint)
+    if joint.strip().isdigit() and int(joint) < len(names):
+        return int(joint)
+    shown = ", ".join(names[:8]) + (", ..." if len(names) > 8 else "")
+    raise Skin2GltfError(f"--joint: {joint!r} is not a joint of the skin: give a name "
+                         f"({shown}) or an index 0 to {len(names) - 1}")
+
+
+def joint_weight(joints: np.ndarray, weights: np.ndarray, joint: int) -> np.ndarray:
+    """Each vertex's weight (V,) of skin joint ``joint`` (0 where it has no influence)."""
+    return np.where(np.asarray(joints) == joint, np.asarray(weights, dtype=np.float64),
+                    0.0).sum(axis=1)
 
 
 def output_kind(path: Path, sheet: tuple[int, int] | None,
@@ -84,13 +120,21 @@ def preview_times(
 
 def scene_arrays(
     rig: Rig, animation: Animation | None, times: np.ndarray, method: str = "lbs",
-    cache: MutableMapping[str, Any] | None = None,
+    cache: MutableMapping[str, Any] | None = None, joint: int | None = None,
 ) -> dict:
-    """Posed arrays of all meshes merged: faces, positions (F, V, 3), colours, joints."""
+    """Posed arrays of all meshes merged: faces, positions (F, V, 3), colours, joints.
+
+    The colours are :func:`~skin2gltf.skinning.weight_colors`, or with ``joint`` (a skin
+    joint index) that joint's weight through :func:`heat_colors`.
+    """
     posed = deformers.pose(rig, animation, times, method, cache=cache)
     offsets = np.cumsum([0] + [m.positions.shape[0] for m in rig.meshes])
     faces = np.concatenate([m.faces + o for m, o in zip(rig.meshes, offsets, strict=False)])
-    colors = np.concatenate([weight_colors(m.joints, m.weights) for m in rig.meshes])
+    if joint is None:
+        colors = np.concatenate([weight_colors(m.joints, m.weights) for m in rig.meshes])
+    else:
+        colors = np.concatenate([heat_colors(joint_weight(m.joints, m.weights, joint))
+                                 for m in rig.meshes])
     world = world_matrices(rig.skeleton, animation, times)
     return {
         "faces": faces,
@@ -118,21 +162,26 @@ def render_preview(
     methods: Sequence[str] = ("lbs",),
     cache: MutableMapping[str, Any] | None = None,
     progress: Callable[[int, int], None] | None = None,
+    joint: str | None = None,
 ) -> list[np.ndarray]:
     """Images (H, W, 3) uint8 of a preview of ``kind`` (see :func:`output_kind`).
 
     A still or a sheet is one image; a movie one image per frame. With several ``methods``
     (deformers), each image shows them side by side, left to right, through one shared
-    camera, each labelled with its name.
+    camera, each labelled with its name. ``joint`` (a name or skin index, with
+    ``mode='weights'``) shows that joint's weight as a heat map (:func:`heat_colors`).
     """
     from . import render
 
+    if joint is not None and mode != "weights":
+        raise Skin2GltfError("--joint: shows one joint's weights: use it with --mode weights")
+    slot = None if joint is None else joint_index(rig, joint)
     animation = rig.animation(clip)
     times, shown = preview_times(animation, kind, time=time, fps=fps, sheet=sheet,
                                  start=start, end=end)
     for m in methods:
         deformers.check_method(m)
-    arrays = [scene_arrays(rig, animation, times, m, cache) for m in methods]
+    arrays = [scene_arrays(rig, animation, times, m, cache, joint=slot) for m in methods]
     corners = np.concatenate([[a["positions"].min(axis=(0, 1)), a["positions"].max(axis=(0, 1))]
                               for a in arrays])
     total = len(methods) * len(shown)

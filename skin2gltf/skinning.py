@@ -286,17 +286,29 @@ def with_max_influences(rig: Rig, count: int) -> Rig:
 
 
 def weight_colors(joints: ArrayLike, weights: ArrayLike) -> F64:
-    """Per-vertex colours (V, 3) in [0, 1] that show the weights.
+    """Per-vertex colours (V, 3) in [0, 1] that show the weights: the course's equation 17.
 
-    Take each vertex's two heaviest influences (an unused slot is joint 0 with weight 0, as in
-    glTF) in increasing joint index: red is the weight of the first, green the weight of the
-    second (renormalised over the two). Blue is 1 for a vertex bound to a single joint, so the
-    rigid cylinder shows two colours: magenta (joint 0 alone) and cyan (any other joint alone).
+    A vertex with at least two joints of nonzero weight: red is the weight of the lower joint
+    index, green the weight of the higher one, blue 0. With more than two, the two heaviest
+    are taken (ties: the lower joint index) and then put in joint-index order; their weights
+    are shown as they are, not renormalised, so a vertex with further influences is darker.
+    A vertex bound to a single joint is (0, 0, 1); one with no weight at all (0, 0, 0).
+    Joint indices are skin joint indices, as in ``joints``.
     """
-    j2, w2 = limit_influences(joints, weights, 2)
-    # Stable by joint index; on a tie (joint 0 and an unused slot) the heavier stays first.
+    j = np.asarray(joints, dtype=np.int64)
+    w = np.asarray(weights, dtype=np.float64)
+    v = w.shape[0]
+    if w.ndim != 2 or w.shape[1] < 2:  # pad to two slots (an unused slot has weight 0)
+        w = np.column_stack([w.reshape(v, -1), np.zeros((v, 2))])
+        j = np.column_stack([j.reshape(v, -1), np.zeros((v, 2), dtype=np.int64)])
+    order = np.lexsort((j, -w), axis=1)[:, :2] if v else np.zeros((0, 2), np.int64)
+    j2 = np.take_along_axis(j, order, axis=1)
+    w2 = np.take_along_axis(w, order, axis=1)
     swap = j2[:, 1] < j2[:, 0]
-    first = np.where(swap, w2[:, 1], w2[:, 0])
-    second = np.where(swap, w2[:, 0], w2[:, 1])
-    single = (w2[:, 1] <= 0.0).astype(np.float64)
-    return np.column_stack([first, second, single])
+    low = np.where(swap, w2[:, 1], w2[:, 0])
+    high = np.where(swap, w2[:, 0], w2[:, 1])
+    count = np.count_nonzero(w > 0.0, axis=1)
+    out = np.column_stack([low, high, np.zeros(v)])
+    out[count == 1] = (0.0, 0.0, 1.0)
+    out[count == 0] = 0.0
+    return np.clip(out, 0.0, 1.0)

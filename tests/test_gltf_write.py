@@ -164,3 +164,18 @@ def test_bad_output_names(tmp_path):
     with pytest.raises(Skin2GltfError, match="--embed"):
         write_gltf(cylinder(), tmp_path / "x.glb", embed=True)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_color_weights_in_the_file_follow_equation_17(tmp_path):
+    rigid, linear = tmp_path / "rigid.glb", tmp_path / "linear.glb"
+    write_gltf(cylinder(weights="rigid"), rigid, color_weights=True)
+    write_gltf(cylinder(weights="linear", caps=False), linear, color_weights=True)
+    raw = Raw(rigid)
+    attrs = raw.json["meshes"][0]["primitives"][0]["attributes"]
+    assert np.all(raw.accessor(attrs["COLOR_0"]) == [0, 0, 1])
+    raw = Raw(linear)
+    attrs = raw.json["meshes"][0]["primitives"][0]["attributes"]
+    ring = np.isclose(raw.accessor(attrs["POSITION"])[:, 1], 1.0)  # z = L/4 of the Z-up rig
+    assert ring.sum() == 24
+    assert np.allclose(raw.accessor(attrs["COLOR_0"])[ring], [0.75, 0.25, 0], atol=1e-7)
+    assert_valid(linear)

@@ -29,22 +29,20 @@ def mesh_mask(img):
 
 
 @pytest.mark.parametrize("time", ["0", "3"])
-def test_still_size_and_weights_show_the_two_rigid_colours(rigid_glb, tmp_path, time):
+def test_still_size_and_rigid_weights_are_all_blue(rigid_glb, tmp_path, time):
     out = tmp_path / "w.png"
     r = run("preview", rigid_glb, "-o", out, "--mode", "weights", "--size", "320x240",
             "--time", time)
     assert r.exit_code == 0, r.output
     img = iio.imread(out)
     assert img.shape == (240, 320, 3)
-    # Inside the mesh's silhouette (away from anti-aliased outlines), every pixel is one of
-    # the scheme's two colours: magenta (joint 0 alone) or cyan (joint 1 alone). A smooth
-    # blend band across the joint boundary would be a third colour.
+    # Inside the mesh's silhouette (away from anti-aliased outlines), every pixel is the
+    # single-joint colour of equation 17, pure blue: every vertex has one joint.
     inner = binary_erosion(mesh_mask(img), iterations=2)
     px = img[inner].astype(np.int64)
-    magenta = (px[:, 0] > 200) & (px[:, 1] < 40) & (px[:, 2] > 200)
-    cyan = (px[:, 0] < 40) & (px[:, 1] > 200) & (px[:, 2] > 200)
-    assert magenta.mean() > 0.2 and cyan.mean() > 0.2
-    assert (magenta | cyan).mean() > 0.985
+    assert inner.sum() > 1000
+    blue = (px[:, 0] < 40) & (px[:, 1] < 40) & (px[:, 2] > 200)
+    assert blue.mean() > 0.985
 
 
 def test_sheet_of_the_four_keys_and_determinism(rigid_glb, tmp_path):
@@ -127,3 +125,46 @@ def test_methods_side_by_side_share_one_camera(tmp_path):
     bad = run("preview", twist, "-o", tmp_path / "x.png", "--method", "lbs,magic")
     assert bad.exit_code == 2 and "magic" in bad.stderr
     assert not (tmp_path / "x.png").exists()
+
+
+def test_heat_ramp_is_blenders_weight_paint():
+    """The documented stops, and linear in between (written out by hand)."""
+    from skin2gltf.preview import heat_colors
+
+    w = np.array([0.0, 0.125, 0.25, 0.5, 0.6, 0.75, 0.875, 1.0, -1.0, 2.0])
+    expected = [[0, 0, 1], [0, 0.5, 1], [0, 1, 1], [0, 1, 0], [0.4, 1, 0], [1, 1, 0],
+                [1, 0.5, 0], [1, 0, 0], [0, 0, 1], [1, 0, 0]]
+    assert np.allclose(heat_colors(w), expected, atol=1e-12)
+
+
+def test_joint_heat_map_colours_each_vertex_by_its_weight(tmp_path):
+    """On the linear cylinder joint 1's weight is z/L: ring z = L/4 is cyan, the base blue."""
+    from skin2gltf.generate import cylinder
+    from skin2gltf.preview import joint_index, scene_arrays
+
+    rig = cylinder(weights="linear", caps=False)
+    assert joint_index(rig, "joint_1") == joint_index(rig, "1") == 1
+    a = scene_arrays(rig, rig.animations[0], np.array([0.0]), joint=1)
+    height = rig.meshes[0].positions[:, 1]
+    assert np.allclose(a["colors"][np.isclose(height, 1.0)], [0, 1, 1], atol=1e-12)
+    assert np.allclose(a["colors"][np.isclose(height, 0.0)], [0, 0, 1], atol=1e-12)
+    assert np.allclose(a["colors"][np.isclose(height, 3.0)], [1, 1, 0], atol=1e-12)
+    glb = tmp_path / "lin.glb"
+    assert run("cylinder", "-o", glb, "--no-caps").exit_code == 0
+    out = tmp_path / "heat.png"
+    r = run("preview", glb, "-o", out, "--mode", "weights", "--joint", "joint_1",
+            "--size", "160x240", "--camera", "front")
+    assert r.exit_code == 0, r.output
+    px = iio.imread(out)[binary_erosion(mesh_mask(iio.imread(out)), iterations=2)]
+    px = px.astype(np.int64)
+    # Every colour of the ramp from blue through to yellow (weights 0 to 1 - 1/16 reach the
+    # top ring at 1, red) shows; nothing else does.
+    blue = (px[:, 2] > 200) & (px[:, 0] < 40) & (px[:, 1] < 60)
+    red_ish = (px[:, 0] > 200) & (px[:, 2] < 40)
+    assert blue.mean() > 0.02 and red_ish.mean() > 0.02
+    assert not np.any((px[:, 0] > 100) & (px[:, 2] > 100))  # no magenta: not a ramp colour
+    for bad in (["--joint", "nope"], ["--joint", "7"]):
+        r = run("preview", glb, "-o", tmp_path / "x.png", "--mode", "weights", *bad)
+        assert r.exit_code == 2 and "--joint: " in r.output
+    r = run("preview", glb, "-o", tmp_path / "x.png", "--joint", "1")
+    assert r.exit_code == 2 and "use it with --mode weights" in r.output

@@ -6,6 +6,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from skin2gltf import quat, skinning, transforms
 from skin2gltf.errors import Skin2GltfError
+from skin2gltf.generate import cylinder
 from skin2gltf.playback import clip_from_keys, key_order
 from skin2gltf.rig import Animation, Channel, Mesh, Rig, Skeleton, Skin
 
@@ -178,15 +179,32 @@ def test_limit_influences_keeps_the_heaviest_and_renormalises():
     assert jj[1].tolist() == [2, 6, 0, 0] and ww[1].tolist() == [0.5, 0.5, 0, 0]
 
 
-def test_weight_colors_scheme():
-    j = np.array([[1, 0, 0], [0, 1, 0], [2, 0, 0], [5, 3, 7], [0, 0, 0]])
-    w = np.array([[0.7, 0.3, 0], [0.7, 0.3, 0], [1, 0, 0], [0.5, 0.3, 0.2], [1, 0, 0]])
+def test_weight_colors_follow_equation_17():
+    j = np.array([[1, 0, 0], [0, 1, 0], [2, 0, 0], [5, 3, 7], [0, 0, 0], [4, 2, 0],
+                  [3, 1, 2]])
+    w = np.array([[0.7, 0.3, 0], [0.7, 0.3, 0], [1, 0, 0], [0.5, 0.3, 0.2], [1, 0, 0],
+                  [0, 0, 0], [0.4, 0.3, 0.3]])
     c = skinning.weight_colors(j, w)
-    assert np.allclose(c[0], [0.3, 0.7, 0])  # joint 0 first (lower index) -> red
-    assert np.allclose(c[1], [0.7, 0.3, 0])
-    assert np.allclose(c[2], [0, 1, 1])  # joint 2 alone: the unused slot (joint 0) comes first
-    assert np.allclose(c[3], [0.3 / 0.8, 0.5 / 0.8, 0])
-    assert np.allclose(c[4], [1, 0, 1])  # joint 0 alone
+    assert c[0].tolist() == [0.3, 0.7, 0]  # R is the lower joint ID's weight
+    assert c[1].tolist() == [0.7, 0.3, 0]
+    assert c[2].tolist() == [0, 0, 1]  # a single joint, whatever its index
+    assert c[3].tolist() == [0.3, 0.5, 0]  # the two heaviest (5, 3) in ID order, as they are
+    assert c[4].tolist() == [0, 0, 1]
+    assert c[5].tolist() == [0, 0, 0]  # no weight at all
+    assert c[6].tolist() == [0.3, 0.4, 0]  # a tie for second: joint 1 (lower ID) beats 2
+    one = skinning.weight_colors(np.array([[3], [0]]), np.array([[1.0], [0.0]]))
+    assert one.tolist() == [[0, 0, 1], [0, 0, 0]]
+
+
+def test_weight_colors_of_the_cylinders():
+    rigid = cylinder(weights="rigid").meshes[0]
+    assert np.all(skinning.weight_colors(rigid.joints, rigid.weights) == [0, 0, 1])
+    linear = cylinder(weights="linear", caps=False).meshes[0]
+    c = skinning.weight_colors(linear.joints, linear.weights)
+    # Rings at z = 0, L/16, ..., L (17 of them); the one at z = L/4 is ring 4. Height is +y.
+    ring = np.isclose(linear.positions[:, 1], 1.0)
+    assert ring.sum() == 24
+    assert np.allclose(c[ring], [0.75, 0.25, 0], atol=1e-12)
 
 
 def test_clip_times():
