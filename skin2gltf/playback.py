@@ -13,6 +13,7 @@ from .errors import Skin2GltfError
 from .rig import Animation, Channel, Skeleton
 
 PLAYBACKS = ("once", "loop", "pingpong")
+TIME_TOLERANCE = 1e-9  # seconds (relative to the clip's length, when longer than 1 s)
 INTERPOLATION_NAMES = {"linear": "LINEAR", "step": "STEP"}
 
 
@@ -92,3 +93,50 @@ def clip_from_keys(
         channels.append(Channel(int(j), "translation", times, t_seq[:, j], kind))
         channels.append(Channel(int(j), "rotation", times, q_seq[:, j], kind))
     return Animation(name, channels)
+
+
+def clip_range(animation: Animation | None) -> str:
+    """The clip and its time range in words, for messages: ``clip 'walk' (0 to 3 s)``."""
+    if animation is None:
+        return "the bind pose (the rig has no clip: only time 0)"
+    return f"clip {animation.name!r} (0 to {animation.duration:g} s)"
+
+
+def check_clip_time(animation: Animation | None, t: float, option: str) -> float:
+    """``t`` (seconds) when it lies within the clip (0 to its duration), else raise.
+
+    The one rule for every time option (``--time``, ``--start``, ``--end``): a time outside
+    the clip is an error naming the clip's range, never silently clamped. A value within
+    rounding (:data:`TIME_TOLERANCE`) of an end is taken as that end.
+    """
+    duration = animation.duration if animation is not None else 0.0
+    eps = TIME_TOLERANCE * max(1.0, duration)
+    t = float(t)
+    if not np.isfinite(t) or t < -eps or t > duration + eps:
+        raise Skin2GltfError(f"{option}: {t:g} s is outside {clip_range(animation)}")
+    return min(max(t, 0.0), duration)
+
+
+def is_seamless(skeleton: Skeleton, animation: Animation | None) -> bool:
+    """True when the clip ends in the pose it starts in: a loop or a ping-pong.
+
+    Every channel's value at the clip's end is compared with its value at 0, except root
+    translations (root motion is travel, not pose). Such a clip, played over and over, shows
+    its first frame again at the seam, so a movie of it leaves out the frame at the end.
+    """
+    from .skinning import sample_channel
+
+    if animation is None or animation.duration <= 0.0:
+        return False
+    ends = np.array([0.0, animation.duration])
+    for c in animation.channels:
+        if c.path == "translation" and skeleton.parents[c.node] < 0:
+            continue
+        a, b = sample_channel(c, ends)
+        if c.path == "rotation":
+            same = abs(float(np.dot(a, b))) >= 1.0 - 1e-12 * max(1.0, float(np.dot(a, a)))
+        else:
+            same = bool(np.allclose(a, b, rtol=1e-9, atol=1e-12))
+        if not same:
+            return False
+    return True

@@ -14,6 +14,7 @@ import numpy as np
 
 from . import deformers
 from .errors import Skin2GltfError
+from .playback import check_clip_time, is_seamless
 from .rig import Animation, Rig
 from .skinning import sample_times, weight_colors, world_matrices
 
@@ -87,23 +88,28 @@ def preview_times(
     sheet: tuple[int, int] | None = None,
     start: float | None = None,
     end: float | None = None,
+    seamless: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Times to pose (for framing) and indices of those to render.
 
     A still shows ``time`` (framed over the whole clip), a sheet ``cols * rows`` evenly spaced
-    times from ``start`` to ``end`` (both included), a movie every frame at ``fps``.
+    times from ``start`` to ``end`` (both included), a movie every frame at ``fps`` from
+    ``start`` to ``end``. Every time must lie within the clip (see
+    :func:`skin2gltf.playback.check_clip_time`). A movie of a whole ``seamless`` clip (a loop
+    or a ping-pong, :func:`skin2gltf.playback.is_seamless`) leaves out the frame at the end,
+    which would repeat the first: it holds ``ceil(duration * fps)`` frames and plays for
+    exactly the clip's duration.
     """
     duration = animation.duration if animation is not None else 0.0
-    a = 0.0 if start is None else start
-    b = duration if end is None else end
-    if not (np.isfinite(a) and np.isfinite(b)) or a < 0 or b < a:
-        raise Skin2GltfError(f"--start/--end: {a}..{b} is not a time range within the clip")
     if kind == STILL:
-        if not np.isfinite(time) or time < 0:
-            raise Skin2GltfError(f"--time: {time} is not a time of 0 or more")
-        frame = np.linspace(0.0, max(duration, time), FRAMING_SAMPLES)
+        time = check_clip_time(animation, time, "--time")
+        frame = np.linspace(0.0, duration, FRAMING_SAMPLES)
         times = np.unique(np.append(frame, time))
         return times, np.array([int(np.searchsorted(times, time))])
+    a = 0.0 if start is None else check_clip_time(animation, start, "--start")
+    b = duration if end is None else check_clip_time(animation, end, "--end")
+    if b < a:
+        raise Skin2GltfError(f"--end: {b:g} s is before --start {a:g} s")
     if kind == SHEET:
         assert sheet is not None
         times = np.linspace(a, b, sheet[0] * sheet[1])
@@ -115,6 +121,8 @@ def preview_times(
         raise Skin2GltfError(f"--fps: {fps:g} over {b - a:g} s is more than {MAX_FRAMES:,} "
                              "frames")
     times = a + sample_times(b - a, fps)
+    if seamless and a == 0.0 and b == duration and times.size > 1:
+        times = times[times < duration - 1e-9 * max(1.0, duration)]
     return times, np.arange(times.size)
 
 
@@ -178,7 +186,8 @@ def render_preview(
     slot = None if joint is None else joint_index(rig, joint)
     animation = rig.animation(clip)
     times, shown = preview_times(animation, kind, time=time, fps=fps, sheet=sheet,
-                                 start=start, end=end)
+                                 start=start, end=end,
+                                 seamless=is_seamless(rig.skeleton, animation))
     for m in methods:
         deformers.check_method(m)
     arrays = [scene_arrays(rig, animation, times, m, cache, joint=slot) for m in methods]

@@ -211,18 +211,20 @@ def clip_times(
     end: float | None = None,
 ) -> F64:
     """Sample times of a clip at ``fps`` from ``start`` (default 0) to ``end`` (default the
-    clip's duration), both included when they fall on a sample. Raises on bad options."""
+    clip's duration), both included when they fall on a sample.
+
+    ``start`` and ``end`` must lie within the clip (0 to its duration) and in order; anything
+    else raises a ``Skin2GltfError`` naming the option and the clip's range.
+    """
+    from .playback import check_clip_time
+
     if not np.isfinite(fps) or fps <= 0:
         raise Skin2GltfError(f"--fps: {fps} is not a positive number")
     duration = animation.duration if animation is not None else 0.0
-    a = 0.0 if start is None else float(start)
-    b = duration if end is None else float(end)
-    if not np.isfinite(a) or a < 0:
-        raise Skin2GltfError(f"--start: {a} is not a time of 0 or more")
-    if end is None and a > b:
-        raise Skin2GltfError(f"--start: {a} is after the end of the clip ({duration:g} s)")
-    if not np.isfinite(b) or b < a:
-        raise Skin2GltfError(f"--end: {b} is before --start {a}")
+    a = 0.0 if start is None else check_clip_time(animation, start, "--start")
+    b = duration if end is None else check_clip_time(animation, end, "--end")
+    if b < a:
+        raise Skin2GltfError(f"--end: {b:g} s is before --start {a:g} s")
     count = np.floor((b - a) * fps + 1e-6) + 1
     if count > MAX_SAMPLES:
         raise Skin2GltfError(

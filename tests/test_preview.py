@@ -64,7 +64,7 @@ def test_gif_clip_keeps_the_rig_inside_the_frame(rigid_glb, tmp_path):
     r = run("preview", rigid_glb, "-o", out, "--fps", "2", "--size", "160x120", "--quiet")
     assert r.exit_code == 0, r.output
     frames = iio.imread(out, index=None)
-    assert frames.shape[0] == 13  # 0 .. 6 s at 2 fps
+    assert frames.shape[0] == 12  # 0 .. 5.5 s at 2 fps: the ping-pong's seam (6 s) is left out
     for f in frames[..., :3]:
         diff = np.abs(f.astype(int) - np.array(BACKGROUND)).sum(axis=-1) > 30
         share = diff.mean()

@@ -221,5 +221,5 @@ def test_clip_times_refuse_absurd_sampling_and_name_the_option():
     a = Animation("a", [Channel(0, "scale", [0.0, 6.0], [[1, 1, 1], [2, 2, 2]])])
     with pytest.raises(Skin2GltfError, match="--fps: 1e\\+09 samples"):
         skinning.clip_times(a, 1e9)
-    with pytest.raises(Skin2GltfError, match="--start: 10.0 is after the end of the clip"):
+    with pytest.raises(Skin2GltfError, match=r"--start: 10 s is outside clip 'a' \(0 to 6 s\)"):
         skinning.clip_times(a, 30, start=10)

@@ -91,6 +91,18 @@ def _even(frame: np.ndarray) -> np.ndarray:
     return frame
 
 
+def gif_delays_ms(count: int, fps: float) -> list[int]:
+    """Per-frame GIF delays (ms, whole centiseconds) that add up to ``count / fps`` seconds.
+
+    A GIF stores each delay in 1/100 s: 24 fps cannot be 4.1667 cs a frame, so the delays
+    alternate between 4 and 5 cs, each frame ending at the centisecond nearest its true end,
+    and a 72-frame GIF at 24 fps plays for exactly 3.00 s.
+    """
+    ends = np.rint(np.arange(1, count + 1) * (100.0 / fps)).astype(np.int64)
+    delays = np.diff(ends, prepend=0)
+    return [int(10 * max(d, 1)) for d in delays]
+
+
 def write_animation(path: str | os.PathLike[str], images: Sequence[np.ndarray], fps: float) -> None:
     """Write frames as an animated GIF (looping forever) or an H.264 MP4.
 
@@ -101,8 +113,9 @@ def write_animation(path: str | os.PathLike[str], images: Sequence[np.ndarray], 
     images : sequence of numpy.ndarray
         At least one frame, all ``(H, W, 3)`` ``uint8`` of one shape.
     fps : float
-        Frames per second (> 0). GIF stores delays in 1/100 s, so its rate is
-        rounded to that; viewers commonly slow delays under 0.02 s down.
+        Frames per second (> 0). GIF stores delays in 1/100 s: they are chosen so that
+        the whole GIF lasts ``len(images) / fps`` to the nearest 1/100 s
+        (:func:`gif_delays_ms`); viewers commonly slow delays under 0.02 s down.
 
     Notes
     -----
@@ -139,7 +152,7 @@ def write_animation(path: str | os.PathLike[str], images: Sequence[np.ndarray], 
                 np.stack(frames),
                 plugin="pillow",
                 extension=".gif",
-                duration=1000.0 / fps,
+                duration=gif_delays_ms(len(frames), fps),
                 loop=0,
             )
         else:
