@@ -1,11 +1,20 @@
-"""The command line: each command reads, calls the library once, writes and reports."""
+"""The command line: each command reads, calls the library once, writes and reports.
+
+Shared pieces, so that a new option or command needs no new plumbing: :class:`Group` prints
+every error as one ``Error:`` line (exit 2) and removes output folders it created for a
+command that failed; :class:`Command` lays out ``--help`` in sections; the decorators
+``course_options``, ``output_options`` and ``verbosity_options`` add the options that several
+commands share; ``_load``, ``_emit`` and ``_progress`` read a rig (``-`` is standard input),
+write one output (``-`` is standard output) and show progress on a terminal.
+"""
 
 from __future__ import annotations
 
 import functools
 import json
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -14,11 +23,100 @@ import click
 from . import __version__
 from .errors import Skin2GltfError
 
+GLTF_FORMATS = (".glb", ".gltf")
+CACHE_FORMATS = (".npz", ".pc2", ".mdd", ".glb", ".gltf")
+PREVIEW_FORMATS = (".png", ".gif", ".mp4")
+COURSE_HEADING = "Course input (these apply to .obj input only)"
+GENERAL_HEADING = "General"
+COURSE_PARAMS = {"skeleton", "animations", "up", "seconds_per_key", "playback", "interpolation",
+                 "root_motion"}
+GENERAL_PARAMS = {"quiet", "verbose", "help"}
+_VERBOSITY = "skin2gltf.verbosity"
+_created: list[Path] = []  # output folders made by this command, removed again if it fails
+
 
 class Failure(click.ClickException):
     """A Skin2GltfError shown as one ``Error:`` line with exit status 2."""
 
     exit_code = 2
+
+
+class Command(click.Command):
+    """A command whose ``--help`` lists its own options first, then the course-format options
+    under :data:`COURSE_HEADING`, then ``-q``, ``-v`` and ``-h``."""
+
+    def format_options(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        sections: dict[str, list[tuple[str, str]]] = {
+            "Options": [], COURSE_HEADING: [], GENERAL_HEADING: []}
+        for p in self.get_params(ctx):
+            record = p.get_help_record(ctx)
+            if record is not None:
+                is_help = p is self.get_help_option(ctx)
+                title = (COURSE_HEADING if p.name in COURSE_PARAMS else
+                         GENERAL_HEADING if p.name in GENERAL_PARAMS or is_help else "Options")
+                sections[title].append(record)
+        for title, rows in sections.items():
+            if rows:
+                with formatter.section(title):
+                    formatter.write_dl(rows)
+
+
+class Group(click.Group):
+    """The ``skin2gltf`` group: every error, usage errors included, is one ``Error:`` line on
+    stderr and exit status 2 (Click's "Did you mean" kept in it), never a traceback."""
+
+    command_class = Command
+
+    def main(self, args: Sequence[str] | None = None, prog_name: str | None = None,
+             complete_var: str | None = None, standalone_mode: bool = True,
+             **extra: Any) -> Any:
+        _created.clear()
+        try:
+            rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except click.ClickException as e:
+            _remove_created()
+            if not standalone_mode:
+                raise
+            click.echo(f"Error: {' '.join(e.format_message().split())}", err=True)
+            sys.exit(2)
+        except click.Abort:
+            _remove_created()
+            if not standalone_mode:
+                raise
+            click.echo("Error: interrupted", err=True)
+            sys.exit(1)
+        if isinstance(rv, int) and rv != 0:
+            _remove_created()
+        if not standalone_mode:
+            return rv
+        sys.exit(rv if isinstance(rv, int) else 0)
+
+
+def _remove_created() -> None:
+    for folder in reversed(_created):  # deepest first; only while still empty
+        try:
+            folder.rmdir()
+        except OSError:
+            pass
+    _created.clear()
+
+
+def _ensure_folder(folder: Path) -> None:
+    """Create ``folder`` and missing parents (output folders are created everywhere)."""
+    missing = []
+    f = folder
+    while not f.exists() and f != f.parent:
+        missing.append(f)
+        f = f.parent
+    for m in reversed(missing):
+        try:
+            m.mkdir()
+        except OSError as e:
+            raise click.BadParameter(f"cannot create the folder {str(m)!r}: "
+                                     f"{e.strerror or e}") from None
+        _created.append(m)
+    if not folder.is_dir():
+        raise click.BadParameter(f"{str(folder)!r} is not a folder")
 
 
 def _friendly(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -51,21 +149,49 @@ def _floats(count: int | None) -> Callable[[click.Context, click.Parameter, Any]
     return convert
 
 
-def _output(ctx: click.Context, param: click.Parameter, value: str) -> Path:
+def _output(ctx: click.Context, param: click.Parameter, value: str | None) -> Path | str | None:
+    """``-`` (standard output) or a path whose folder exists (it is created when missing)."""
+    if value is None or value == "-":
+        return value
     path = Path(value)
-    if not path.parent.is_dir():
-        raise click.BadParameter(f"folder {str(path.parent)!r} does not exist")
+    _ensure_folder(path.parent)
     return path
 
 
+def _output_folder(ctx: click.Context, param: click.Parameter, value: str) -> Path:
+    path = Path(value)
+    _ensure_folder(path)
+    return path
+
+
+class RigInput(click.ParamType):
+    """An existing rig file, or ``-`` for standard input."""
+
+    name = "RIG"
+
+    def convert(self, value: Any, param: click.Parameter | None,
+                ctx: click.Context | None) -> Path | str:
+        if value == "-":
+            return "-"
+        return click.Path(exists=True, dir_okay=False, readable=True,
+                          path_type=Path).convert(value, param, ctx)
+
+
 INPUT = click.Path(exists=True, dir_okay=False, readable=True, path_type=Path)
+RIG = RigInput()
 PLAYBACK = click.Choice(["loop", "pingpong", "once"])
 INTERP = click.Choice(["linear", "step"])
 
 
+def _apply(fn: Callable[..., Any], opts: list[Callable[..., Any]]) -> Callable[..., Any]:
+    for o in reversed(opts):
+        fn = o(fn)
+    return fn
+
+
 def course_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Options that say how to read the course formats (.obj with .skeleton/.animations)."""
-    opts = [
+    return _apply(fn, [
         click.option("--skeleton", type=INPUT, help="Skeleton file [default: RIG.skeleton]."),
         click.option("--animations", type=INPUT,
                      help="Keyframe file [default: RIG.animations if it exists]."),
@@ -79,32 +205,118 @@ def course_options(fn: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--interpolation", type=INTERP, default=None,
                      help="Blend between keys or hold each [default: linear]."),
         click.option("--root-motion", callback=_floats(3), metavar="DX,DY,DZ",
-                     help="Offset the root travels over one forward pass of the clip."),
-    ]
-    for o in reversed(opts):
-        fn = o(fn)
-    return fn
+                     help="Offset the root travels over one forward pass of the clip, in the "
+                          "source's axes."),
+    ])
 
 
-def _load(path: Path, auto_weights: bool = True, **course: Any) -> Any:
+def output_options(what: str, formats: Sequence[str]) -> Callable[..., Any]:
+    """``-o/--output`` (``-``: standard output) and ``--format`` for a one-file output."""
+    names = "|".join(f.lstrip(".") for f in formats)
+    return lambda fn: _apply(fn, [
+        click.option("-o", "--output", required=True, callback=_output,
+                     help=f"{what} '-' writes to standard output (give --format)."),
+        click.option("--format", "fmt", type=click.Choice([f.lstrip(".") for f in formats]),
+                     default=None, metavar=names,
+                     help="Output format for -o - or a name without extension."),
+    ])
+
+
+def _verbosity(ctx: click.Context, param: click.Parameter, value: bool) -> None:
+    if value:
+        level = 0 if param.name == "quiet" else 2
+        if ctx.meta.get(_VERBOSITY, level) != level:
+            raise click.UsageError("-q/--quiet and -v/--verbose: give one or the other")
+        ctx.meta[_VERBOSITY] = level
+
+
+def verbosity_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """``-q/--quiet`` (no progress, no ``wrote`` lines) and ``-v/--verbose`` (also what was
+    read and noticed); errors always show."""
+    return _apply(fn, [
+        click.option("-q", "--quiet", is_flag=True, expose_value=False, callback=_verbosity,
+                     help="Print nothing but errors (and the command's own output)."),
+        click.option("-v", "--verbose", is_flag=True, expose_value=False, callback=_verbosity,
+                     help="Also say what was read and what the reader noticed."),
+    ])
+
+
+def _level() -> int:
+    return click.get_current_context().meta.get(_VERBOSITY, 1)
+
+
+def _say(message: str, level: int = 1) -> None:
+    if _level() >= level:
+        click.echo(message, err=True)
+
+
+@contextmanager
+def _progress(label: str, total: int = 1) -> Iterator[Callable[[int, int], None]]:
+    """A progress bar on stderr, only on a terminal and not with -q; yields
+    ``progress(done, total)``."""
+    show = _level() >= 1 and sys.stderr.isatty()
+    with click.progressbar(length=max(total, 1), label=label, file=sys.stderr,
+                           hidden=not show) as bar:
+
+        def progress(done: int, count: int) -> None:
+            bar.length = max(count, 1)
+            bar.update(done - bar.pos)
+
+        yield progress
+
+
+def _load(path: Path | str, auto_weights: bool = True, **course: Any) -> Any:
     from .io.load import load_rig
+    from .io.stdio import is_stdio, stdin_rig_file
 
-    return load_rig(path, auto_weights=auto_weights, **course)
+    if is_stdio(path):
+        with stdin_rig_file(sys.stdin.buffer) as tmp:
+            rig = load_rig(tmp, auto_weights=auto_weights, **course)
+    else:
+        rig = load_rig(path, auto_weights=auto_weights, **course)
+    if _level() >= 2:
+        from .words import count
+
+        v = sum(m.positions.shape[0] for m in rig.meshes)
+        clips = ", ".join(f"{a.name!r} {a.duration:g} s" for a in rig.animations) or "no clip"
+        _say(f"read {path}: {count(len(rig.skeleton), 'joint')}, {count(v, 'vertex')}, "
+             f"{clips}", 2)
+        for note in rig.notes:
+            _say(f"note: {note}", 2)
+    return rig
 
 
-def _report(paths: list[Path]) -> None:
-    for p in paths:
-        click.echo(f"wrote {p} ({p.stat().st_size:,} bytes)", err=True)
+def _emit(output: Path | str, fmt: str | None, formats: Sequence[str],
+          write: Callable[[Path, bool], list[Path]]) -> None:
+    """Write one output with ``write(target, one_file)`` and report it.
+
+    ``one_file`` is True for ``-`` and names without an extension, where the result must be a
+    single file (a ``.gltf`` then embeds its buffer).
+    """
+    from .io.stdio import is_stdio, needs_one_file, output_suffix, output_target
+
+    suffix = output_suffix(output, fmt, formats)
+    one = needs_one_file(output)
+    stdout = sys.stdout.buffer if is_stdio(output) else None
+    with output_target(output, suffix, stdout) as target:
+        sizes = [(p, p.stat().st_size) for p in write(target, one)]
+    for p, n in sizes:
+        name = ("standard output" if is_stdio(output) else output) if one else p
+        _say(f"wrote {name} ({n:,} bytes)")
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=Group, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="skin2gltf")
 def cli() -> None:
-    """Turn skeleton rigs into animated, skinned glTF 2.0 that every viewer plays the same way."""
+    """Turn skeleton rigs into animated, skinned glTF 2.0 that every viewer plays the same way.
+
+    Input '-' reads a .glb (or a .gltf with embedded buffers) from standard input; output
+    '-' writes one file to standard output. Missing output folders are created.
+    """
 
 
 @cli.command()
-@click.option("-o", "--output", required=True, callback=_output, help="OUT.glb or OUT.gltf.")
+@output_options("OUT.glb or OUT.gltf.", GLTF_FORMATS)
 @click.option("--radius", type=float, default=0.5, show_default=True, help="Cylinder radius.")
 @click.option("--length", type=float, default=4.0, show_default=True,
               help="Cylinder length along its axis.")
@@ -124,11 +336,13 @@ def cli() -> None:
               help="once, loop (last key blends into the first) or pingpong.")
 @click.option("--interpolation", type=INTERP, default="linear", show_default=True,
               help="Blend between keys, or hold each key until the next.")
-@click.option("--color-weights", is_flag=True, help="Add COLOR_0 showing the weights.")
+@click.option("--color-weights", is_flag=True,
+              help="Add COLOR_0 showing the weights (equation 17: R lower joint, G higher).")
 @click.option("--embed", is_flag=True, help="Put the buffer inside the .gltf as a data URI.")
+@verbosity_options
 @_friendly
-def cylinder(output: Path, angles: list[float], color_weights: bool, embed: bool,
-             **kw: Any) -> None:
+def cylinder(output: Path | str, fmt: str | None, angles: list[float], color_weights: bool,
+             embed: bool, **kw: Any) -> None:
     """Write the classic teaching rig: a cylinder bent by a 3-joint chain.
 
     Example: skin2gltf cylinder -o out/cylinder.glb --weights rigid
@@ -137,20 +351,24 @@ def cylinder(output: Path, angles: list[float], color_weights: bool, embed: bool
     from .io.gltf_write import write_gltf
 
     rig = make(angles_deg=angles, **kw)
-    _report(write_gltf(rig, output, embed=embed, color_weights=color_weights))
+    _emit(output, fmt, GLTF_FORMATS, lambda target, one: write_gltf(
+        rig, target, embed=embed or (one and target.suffix == ".gltf"),
+        color_weights=color_weights))
 
 
 @cli.command()
-@click.argument("input", type=INPUT)
-@click.option("-o", "--output", required=True, callback=_output, help="OUT.glb or OUT.gltf.")
+@click.argument("input", type=RIG)
+@output_options("OUT.glb or OUT.gltf.", GLTF_FORMATS)
 @course_options
-@click.option("--max-influences", type=click.Choice(["4", "8"]), default="4", show_default=True,
-              help="Joints per vertex written (8 adds JOINTS_1/WEIGHTS_1).")
-@click.option("--color-weights", is_flag=True, help="Add COLOR_0 showing the weights.")
+@click.option("--max-influences", type=click.IntRange(1, 8), default=4, show_default=True,
+              help="Joints per vertex written, 1 to 8 (5 to 8 add JOINTS_1/WEIGHTS_1).")
+@click.option("--color-weights", is_flag=True,
+              help="Add COLOR_0 showing the weights (equation 17: R lower joint, G higher).")
 @click.option("--embed", is_flag=True, help="Put the buffer inside the .gltf as a data URI.")
+@verbosity_options
 @_friendly
-def convert(input: Path, output: Path, max_influences: str, color_weights: bool, embed: bool,
-            **course: Any) -> None:
+def convert(input: Path | str, output: Path | str, fmt: str | None, max_influences: int,
+            color_weights: bool, embed: bool, **course: Any) -> None:
     """Convert a rig (OBJ with sk lines + .skeleton + .animations, or glTF/GLB) to skinned glTF.
 
     Example: skin2gltf convert fixtures/monster.obj -o out/monster.glb
@@ -158,19 +376,21 @@ def convert(input: Path, output: Path, max_influences: str, color_weights: bool,
     from .io.gltf_write import write_gltf
 
     rig = _load(input, **course)
-    _report(write_gltf(rig, output, embed=embed, color_weights=color_weights,
-                       max_influences=int(max_influences)))
+    _emit(output, fmt, GLTF_FORMATS, lambda target, one: write_gltf(
+        rig, target, embed=embed or (one and target.suffix == ".gltf"),
+        color_weights=color_weights, max_influences=max_influences))
 
 
 @cli.command()
-@click.argument("input", type=INPUT)
-@click.option("-o", "--output", required=True, callback=_output,
-              help="OUT.npz, .pc2, .mdd, or .glb/.gltf (morph-target animation).")
+@click.argument("input", type=RIG)
+@output_options("OUT.npz, .pc2, .mdd, or .glb/.gltf (morph-target animation).", CACHE_FORMATS)
 @course_options
 @click.option("--fps", type=float, default=30.0, show_default=True, help="Samples per second.")
 @click.option("--clip", default=None, help="Clip name [default: the first].")
-@click.option("--start", type=float, default=None, help="First time, seconds [default: 0].")
-@click.option("--end", type=float, default=None, help="Last time, seconds [default: clip end].")
+@click.option("--start", type=float, default=None,
+              help="First time, seconds, within the clip [default: 0].")
+@click.option("--end", type=float, default=None,
+              help="Last time, seconds, within the clip [default: the clip's end].")
 @click.option("--normals", is_flag=True, help="Also bake per-frame normals.")
 @click.option("--method", type=click.Choice(["lbs", "dqs", "cor"]), default="lbs",
               show_default=True, help="Deformer: linear blend, dual quaternion, or CoR.")
@@ -178,9 +398,10 @@ def convert(input: Path, output: Path, max_influences: str, color_weights: bool,
 @click.option("--max-influences", type=click.IntRange(1, 64), default=None,
               help="Keep each vertex's N heaviest joints, renormalised (4: what viewers show "
                    "of convert's output) [default: all the rig has].")
+@verbosity_options
 @_friendly
-def bake(input: Path, output: Path, fps: float, clip: str | None, start: float | None,
-         end: float | None, normals: bool, method: str, embed: bool,
+def bake(input: Path | str, output: Path | str, fmt: str | None, fps: float, clip: str | None,
+         start: float | None, end: float | None, normals: bool, method: str, embed: bool,
          max_influences: int | None, **course: Any) -> None:
     """Bake every vertex at every sampled frame into a vertex cache.
 
@@ -195,16 +416,18 @@ def bake(input: Path, output: Path, fps: float, clip: str | None, start: float |
         rig = with_max_influences(rig, max_influences)
     animation = rig.animation(clip)
     times = clip_times(animation, fps, start, end)
-    _report(bake_cache(rig, animation, times, output, normals=normals, fps=fps, method=method,
-                       embed=embed, cache=DiskCache()))
+    _emit(output, fmt, CACHE_FORMATS, lambda target, one: bake_cache(
+        rig, animation, times, target, normals=normals, fps=fps, method=method,
+        embed=embed or (one and target.suffix == ".gltf"), cache=DiskCache()))
 
 
 @cli.command()
-@click.argument("input", type=INPUT)
+@click.argument("input", type=RIG)
 @course_options
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+@verbosity_options
 @_friendly
-def inspect(input: Path, as_json: bool, **course: Any) -> None:
+def inspect(input: Path | str, as_json: bool, **course: Any) -> None:
     """Describe a rig and list every rule it breaks.
 
     Example: skin2gltf inspect out/cylinder.glb --json
@@ -216,16 +439,18 @@ def inspect(input: Path, as_json: bool, **course: Any) -> None:
 
 
 @cli.command()
-@click.argument("input", type=INPUT)
+@click.argument("input", type=RIG)
 @course_options
 @click.option("--method", type=click.Choice(["lbs", "dqs", "cor"]), default="lbs",
               show_default=True, help="Deformer: linear blend, dual quaternion, or CoR.")
 @click.option("--fps", type=float, default=30.0, show_default=True, help="Samples per second.")
 @click.option("--clip", default=None, help="Clip name [default: the first].")
+@click.option("--frames", is_flag=True, help="Also list every sampled frame (text output).")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+@verbosity_options
 @_friendly
-def quality(input: Path, method: str, fps: float, clip: str | None, as_json: bool,
-            **course: Any) -> None:
+def quality(input: Path | str, method: str, fps: float, clip: str | None, frames: bool,
+            as_json: bool, **course: Any) -> None:
     """Measure how well a deformer keeps the shape: volume, edges, flips, pinching, bulging.
 
     Example: skin2gltf quality out/cylinder.glb --method cor --json
@@ -237,29 +462,30 @@ def quality(input: Path, method: str, fps: float, clip: str | None, as_json: boo
 
     rig = _load(input, **course)
     animation = rig.animation(clip)
-    report = quality_report(rig, animation, clip_times(animation, fps), method=method,
-                            cache=DiskCache())
-    click.echo(json.dumps(report, indent=2) if as_json else format_quality(report))
+    with _progress("measuring") as progress:
+        report = quality_report(rig, animation, clip_times(animation, fps), method=method,
+                                cache=DiskCache(), progress=progress)
+    click.echo(json.dumps(report, indent=2) if as_json else format_quality(report, frames))
 
 
 @cli.command()
-@click.option("-o", "--output", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Folder to write monster.obj, monster.skeleton, monster.animations into.")
+@click.option("-o", "--output", required=True, callback=_output_folder,
+              type=click.Path(file_okay=False),
+              help="Folder to write monster.obj, monster.skeleton, monster.animations into "
+                   "(created when missing).")
+@verbosity_options
 @_friendly
 def monster(output: Path) -> None:
-    """Write the bundled monster in the three course formats.
+    """Write the bundled monster (Z-up, like the course's data) in the three course formats.
 
     Example: skin2gltf monster -o fixtures/
     """
     from .io.course import write_course_rig
     from .monster import monster_parts
 
-    try:
-        output.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise Skin2GltfError(f"{output}: cannot create the folder: {e.strerror or e}") from None
     skeleton, mesh, key_t, key_q = monster_parts()
-    _report(write_course_rig(output, "monster", skeleton, mesh, key_t, key_q))
+    for p in write_course_rig(output, "monster", skeleton, mesh, key_t, key_q):
+        _say(f"wrote {p} ({p.stat().st_size:,} bytes)")
 
 
 def _pair(label: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
@@ -275,19 +501,21 @@ def _pair(label: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
 
 
 @cli.command()
-@click.argument("input", type=INPUT)
-@click.option("-o", "--output", required=True, callback=_output,
-              help="OUT.png (a still, or a sheet with --sheet), OUT.gif or OUT.mp4.")
+@click.argument("input", type=RIG)
+@output_options("OUT.png (a still, or a sheet with --sheet), OUT.gif or OUT.mp4.",
+                PREVIEW_FORMATS)
 @course_options
 @click.option("--mode", type=click.Choice(["shaded", "wireframe", "weights", "skeleton"]),
               default="shaded", show_default=True, help="What to draw.")
 @click.option("--time", "time_", type=float, default=0.0, show_default=True,
-              help="Time of a still, seconds.")
+              help="Time of a still, seconds, within the clip.")
 @click.option("--fps", type=float, default=24.0, show_default=True,
               help="Frames per second of a .gif/.mp4.")
 @click.option("--clip", default=None, help="Clip name [default: the first].")
-@click.option("--start", type=float, default=None, help="First time of a clip or sheet.")
-@click.option("--end", type=float, default=None, help="Last time of a clip or sheet.")
+@click.option("--start", type=float, default=None,
+              help="First time of a clip or sheet, within the clip [default: 0].")
+@click.option("--end", type=float, default=None,
+              help="Last time of a clip or sheet, within the clip [default: the clip's end].")
 @click.option("--size", callback=_pair("WIDTHxHEIGHT, e.g. 640x480"), default="640x480",
               show_default=True, help="Image size in pixels.")
 @click.option("--sheet", callback=_pair("COLSxROWS, e.g. 4x1"), default=None,
@@ -299,41 +527,76 @@ def _pair(label: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
 @click.option("--joint", default=None, metavar="NAME|INDEX",
               help="With --mode weights: one joint's weight as a heat map (blue 0, cyan "
                    "0.25, green 0.5, yellow 0.75, red 1).")
-@click.option("--quiet", is_flag=True, help="No progress bar.")
+@verbosity_options
 @_friendly
-def preview(input: Path, output: Path, mode: str, time_: float, fps: float, clip: str | None,
-            start: float | None, end: float | None, size: tuple[int, int],
-            sheet: tuple[int, int] | None, camera: str, methods: str, joint: str | None,
-            quiet: bool, **course: Any) -> None:
+def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, time_: float,
+            fps: float, clip: str | None, start: float | None, end: float | None,
+            size: tuple[int, int], sheet: tuple[int, int] | None, camera: str, methods: str,
+            joint: str | None, **course: Any) -> None:
     """Render a rig headless (OSMesa): a still, a contact sheet, or a clip.
 
     Example: skin2gltf preview out/cylinder.glb -o out/bend.png --sheet 4x1 --end 3
     """
     from .io.cor_cache import DiskCache
     from .io.images import write_animation, write_image
+    from .io.stdio import output_suffix
     from .preview import MOVIE, output_kind, render_preview
 
-    kind = output_kind(output, sheet, size)
+    suffix = output_suffix(output, fmt, PREVIEW_FORMATS)
+    kind = output_kind(Path(str(output)).with_suffix(suffix) if output != "-"
+                       else Path(f"-{suffix}"), sheet, size)
     rig = _load(input, **course)
-    show = not quiet and sys.stderr.isatty()
-    with click.progressbar(length=1, label="rendering", file=sys.stderr, hidden=not show) as bar:
-
-        def progress(done: int, total: int) -> None:
-            bar.length = total
-            bar.update(done - bar.pos)
-
+    with _progress("rendering") as progress:
         images = render_preview(rig, kind, mode=mode, clip=clip, time=time_, fps=fps, size=size,
                                 sheet=sheet, camera=camera, start=start, end=end,
                                 methods=[m.strip() for m in methods.split(",")],
                                 cache=DiskCache(), progress=progress, joint=joint)
-    try:
-        if kind == MOVIE:
-            write_animation(output, images, fps)
-        else:
-            write_image(output, images[0])
-    except (OSError, ValueError) as e:
-        raise Failure(f"{output}: cannot write: {getattr(e, 'strerror', None) or e}") from None
-    _report([output])
+
+    def write(target: Path, one: bool) -> list[Path]:
+        try:
+            if kind == MOVIE:
+                write_animation(target, images, fps)
+            else:
+                write_image(target, images[0])
+        except (OSError, ValueError) as e:
+            raise Failure(f"{output}: cannot write: {getattr(e, 'strerror', None) or e}") from None
+        return [target]
+
+    _emit(output, fmt, PREVIEW_FORMATS, write)
+
+
+@cli.command()
+@click.argument("src", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.argument("dst", type=click.Path(file_okay=False), callback=_output_folder)
+@click.option("-j", "--jobs", type=click.IntRange(1, 64), default=1, show_default=True,
+              help="Rigs converted at once, each in its own process.")
+@click.option("--shard", default=None, metavar="K/N",
+              help="Convert only shard K of N (by a hash of each rig's name): N runs with "
+                   "K = 1..N convert each rig exactly once.")
+@verbosity_options
+@_friendly
+def batch(src: Path, dst: Path, jobs: int, shard: str | None) -> None:
+    """Convert every rig in SRC (.obj with sidecars, .gltf, .glb) into DST/<name>.glb,
+    rebuilding only what changed; exit 1 if any rig failed.
+
+    Example: skin2gltf batch rigs/ out/rigs/ -j 4
+    """
+    from .batch import parse_shard, plan, record_failures, run_jobs, summary
+
+    work = plan(src, dst, parse_shard(shard) if shard else None)
+    results: dict[str, str | None] = {}
+    with _progress("converting", len(work.todo)) as progress:
+        for job, error in run_jobs(work.todo, jobs):
+            results[job.name] = error
+            _say(f"{'failed' if error else 'converted'} {job.source} -> {job.output}", 2)
+            progress(len(results), len(work.todo))
+    record_failures(dst, work.todo, results)
+    line, errors = summary(work, results)
+    for e in errors:
+        click.echo(f"Error: {e}", err=True)
+    _say(line)
+    if errors:
+        raise click.exceptions.Exit(1)
 
 
 def main() -> None:

@@ -30,7 +30,7 @@ ring ratio and bulge (generated cylinder only, :class:`CylinderInfo`)
 
 from __future__ import annotations
 
-from collections.abc import MutableMapping
+from collections.abc import Callable, MutableMapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -213,6 +213,7 @@ def quality_report(
     cylinder: CylinderInfo | str | None = "auto",
     cache: MutableMapping[str, Any] | None = None,
     frames_per_chunk: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, Any]:
     """Quality metrics of a clip skinned by ``method``, per sampled frame and worst.
 
@@ -225,6 +226,7 @@ def quality_report(
         or None to skip them.
     cache : CoR centre store (see :func:`skin2gltf.deformers.mesh_cor_centers`).
     frames_per_chunk : frames evaluated at once (default: about 1 M vertex-frames).
+    progress : called as ``progress(frames_done, frames_total)`` after each chunk.
 
     Returns
     -------
@@ -260,6 +262,8 @@ def quality_report(
         fm["ring_ratio"], fm["bulge"] = ring, bulge
         for k in cols:
             cols[k].append(fm[k])
+        if progress is not None:
+            progress(a + tt.size, t.size)
     merged = {k: (None if not v or v[0] is None else np.concatenate(v)) for k, v in cols.items()}
     frames = []
     for i, ti in enumerate(t):

@@ -69,24 +69,39 @@ def format_text(info: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def format_quality(report: dict[str, Any]) -> str:
-    """A quality report (see :func:`skin2gltf.quality.quality_report`) as a text table."""
+def format_quality(report: dict[str, Any], frames: bool = False) -> str:
+    """A quality report (see :func:`skin2gltf.quality.quality_report`) as text.
 
-    def f(x: Any, spec: str = ".3f") -> str:
-        return "n/a" if x is None else format(x, spec)
-
-    cols = ["time", "volume_ratio", "edge_ratio_min", "edge_ratio_max", "edges_outside_share",
-            "flipped_triangles", "ring_ratio", "bulge"]
-    heads = ["t (s)", "V/V0", "edge min", "edge max", "outside", "flipped", "ring/r", "bulge/r"]
-    lines = [f"method {report['method']}", "  ".join(f"{h:>9}" for h in heads)]
-    for fr in report["frames"]:
-        lines.append("  ".join(f"{f(fr[c], 'd' if c == 'flipped_triangles' else '.3f'):>9}"
-                               for c in cols))
+    The summary (worst over the clip) comes first; with ``frames`` a table of every sampled
+    frame follows. A metric that does not apply (``None``: the volume of an open mesh, the
+    cylinder's ring and bulge on other rigs) is left out of both.
+    """
     w = report["worst"]
-    lines.append(
-        f"worst: V/V0 {f(w['volume_ratio_min'])}..{f(w['volume_ratio_max'])}, edges "
-        f"{f(w['edge_ratio_min'])}..{f(w['edge_ratio_max'])} ({f(w['edges_outside_share'])} "
-        f"outside [0.9, 1.1]), {w['flipped_triangles']} flipped, ring {f(w['ring_ratio_min'])} r,"
-        f" bulge {f(w['bulge_max'])} r"
-    )
+    n = len(report["frames"])
+    parts = []
+    if w["volume_ratio_min"] is not None:
+        parts.append(f"V/V0 {w['volume_ratio_min']:.3f}..{w['volume_ratio_max']:.3f}")
+    if w["edge_ratio_min"] is not None:
+        parts.append(f"edges {w['edge_ratio_min']:.3f}..{w['edge_ratio_max']:.3f} "
+                     f"({w['edges_outside_share']:.3f} outside [0.9, 1.1])")
+    if w["flipped_triangles"] is not None:
+        parts.append(f"{w['flipped_triangles']} flipped")
+    if w["ring_ratio_min"] is not None:
+        parts.append(f"ring {w['ring_ratio_min']:.3f} r")
+    if w["bulge_max"] is not None:
+        parts.append(f"bulge {w['bulge_max']:.3f} r")
+    frame_word = "frame" if n == 1 else "frames"
+    lines = [f"method {report['method']}, {n} {frame_word}",
+             "worst: " + (", ".join(parts) if parts else "no metric applies")]
+    if not frames:
+        return "\n".join(lines)
+    cols = [("time", "t (s)"), ("volume_ratio", "V/V0"), ("edge_ratio_min", "edge min"),
+            ("edge_ratio_max", "edge max"), ("edges_outside_share", "outside"),
+            ("flipped_triangles", "flipped"), ("ring_ratio", "ring/r"), ("bulge", "bulge/r")]
+    rows = report["frames"]
+    cols = [(c, h) for c, h in cols if any(fr[c] is not None for fr in rows)]
+    lines.append("  ".join(f"{h:>9}" for _, h in cols))
+    for fr in rows:
+        lines.append("  ".join(f"{format(fr[c], 'd' if c == 'flipped_triangles' else '.3f'):>9}"
+                               for c, _ in cols))
     return "\n".join(lines)

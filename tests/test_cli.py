@@ -1,5 +1,6 @@
 """The command line as scripts see it: exit codes, one Error: line, no partial output."""
 
+import click
 import pytest
 from click.testing import CliRunner
 
@@ -18,8 +19,8 @@ def test_every_command_has_help_text():
         r = run(name, "--help")
         assert r.exit_code == 0 and "Usage:" in r.output, name
         for p in command.params:
-            if hasattr(p, "help") and p.name not in ("help",):
-                assert p.help or p.name in ("input",), f"{name} --{p.name} has no help"
+            if isinstance(p, click.Option) and p.name not in ("help",):
+                assert p.help, f"{name} --{p.name} has no help"
 
 
 def test_version():
@@ -57,10 +58,16 @@ def test_cylinder_bad_options(tmp_path, args, needles):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_unwritable_or_wrong_output(tmp_path):
-    assert_fails(run("cylinder", "-o", tmp_path / "nope" / "c.glb"), "nope")
+def test_missing_output_folders_are_created_and_removed_again_on_failure(tmp_path):
+    r = run("cylinder", "-o", tmp_path / "new" / "deeper" / "c.glb", "-q")
+    assert r.exit_code == 0 and (tmp_path / "new" / "deeper" / "c.glb").is_file()
+    assert_fails(run("cylinder", "-o", tmp_path / "nope" / "c.glb", "--radius", "-1"), "--radius")
+    assert_fails(run("convert", tmp_path / "missing.obj", "-o", tmp_path / "a" / "b" / "c.glb"),
+                 "missing.obj")
     assert_fails(run("cylinder", "-o", tmp_path / "c.fbx"), "c.fbx", ".glb")
-    assert list(tmp_path.iterdir()) == []
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["new"]
+    (tmp_path / "file").write_text("x")
+    assert_fails(run("cylinder", "-o", tmp_path / "file" / "c.glb"), "file")
 
 
 def test_missing_and_unreadable_inputs(tmp_path):

@@ -72,10 +72,30 @@ def test_open_mesh_volume_is_not_applicable(tmp_path):
 def test_monster_has_no_cylinder_metrics_and_text_output(tmp_path):
     from conftest import ROOT
 
-    r = CliRunner().invoke(cli, ["quality", str(ROOT / "fixtures" / "monster.obj"), "--fps",
-                                 "2", "--seconds-per-key", "0.25"])
+    args = ["quality", str(ROOT / "fixtures" / "monster.obj"), "--fps", "2",
+            "--seconds-per-key", "0.25"]
+    r = CliRunner().invoke(cli, args)
     assert r.exit_code == 0, r.output
-    assert "method lbs" in r.stdout and "ring n/a" in r.stdout and "bulge n/a" in r.stdout
-    rows = [ln.split() for ln in r.stdout.splitlines()[2:-1]]
+    lines = r.stdout.splitlines()
+    # The summary only; the cylinder's ring and bulge do not apply and are left out.
+    assert lines[0] == "method lbs, 7 frames" and lines[1].startswith("worst: V/V0 ")
+    assert len(lines) == 2 and "ring" not in r.stdout and "bulge" not in r.stdout
+    assert "n/a" not in r.stdout
+    r = CliRunner().invoke(cli, [*args, "--frames"])
+    lines = r.stdout.splitlines()
+    assert lines[:2] == CliRunner().invoke(cli, args).stdout.splitlines()
+    assert lines[2].split() == ["t", "(s)", "V/V0", "edge", "min", "edge", "max", "outside",
+                                "flipped"]
+    rows = [ln.split() for ln in lines[3:]]
     assert len(rows) == 7  # 0 .. 3 s at 2 fps
     assert all(0.5 < float(row[1]) < 1.5 for row in rows)  # the monster's body is closed
+    js = json.loads(CliRunner().invoke(cli, [*args, "--json"]).stdout)
+    assert js["worst"]["ring_ratio_min"] is None and js["frames"][0]["bulge"] is None
+
+
+def test_open_cylinder_text_leaves_the_volume_out(tmp_path):
+    p = tmp_path / "open.glb"
+    assert CliRunner().invoke(cli, ["cylinder", "-o", str(p), "--no-caps"]).exit_code == 0
+    r = CliRunner().invoke(cli, ["quality", str(p), "--fps", "1", "--frames"])
+    assert r.exit_code == 0, r.output
+    assert "V/V0" not in r.stdout and "ring" in r.stdout

@@ -143,8 +143,8 @@ def build_document(
     color_weights : add COLOR_0 showing the weights (see :func:`weight_colors`).
     max_influences : 4 (JOINTS_0/WEIGHTS_0) or 8 (also JOINTS_1/WEIGHTS_1).
     """
-    if max_influences not in (4, 8):
-        raise Skin2GltfError(f"--max-influences: {max_influences} is not 4 or 8")
+    if not 1 <= max_influences <= 8:
+        raise Skin2GltfError(f"--max-influences: {max_influences} is not between 1 and 8")
     doc = g.GLTF2(asset=g.Asset(version="2.0", generator=GENERATOR))
     blob = BufferBuilder(doc)
     sk = rig.skeleton
@@ -193,14 +193,13 @@ def build_document(
             attrs.COLOR_0 = blob.accessor(_f32(rgb, "colours"), target=ARRAY_BUFFER)
         joints, weights = limit_influences(mesh.joints, mesh.weights, max_influences)
         w32 = _weights32(weights)
-        for k in range(max_influences // 4):
-            cols = slice(4 * k, 4 * k + 4)
-            if k and not np.any(w32[:, cols] > 0.0):
+        for k in range(-(-max_influences // 4)):  # sets of four, the last padded with zeros
+            pad = ((0, 0), (0, max(0, 4 * k + 4 - max_influences)))
+            jk, wk = (np.pad(a, pad)[:, 4 * k : 4 * k + 4] for a in (joints, w32))
+            if k and not np.any(wk > 0.0):
                 break  # no vertex needs a second set
-            jk = blob.accessor(joints[:, cols].astype(joint_type), target=ARRAY_BUFFER)
-            wk = blob.accessor(w32[:, cols], target=ARRAY_BUFFER)
-            setattr(attrs, f"JOINTS_{k}", jk)
-            setattr(attrs, f"WEIGHTS_{k}", wk)
+            setattr(attrs, f"JOINTS_{k}", blob.accessor(jk.astype(joint_type), target=ARRAY_BUFFER))
+            setattr(attrs, f"WEIGHTS_{k}", blob.accessor(wk, target=ARRAY_BUFFER))
         index_type = np.dtype("<u2") if mesh.positions.shape[0] < 65536 else np.dtype("<u4")
         indices = blob.accessor(
             mesh.faces.reshape(-1).astype(index_type), target=ELEMENT_ARRAY_BUFFER
