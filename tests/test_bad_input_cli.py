@@ -31,7 +31,7 @@ def test_bad_course_files_from_the_command_line(tmp_path: Path, command, name, t
         args += ["-o", str(tmp_path / ("out.glb" if command == "convert" else "out.npz"))]
     r = CliRunner().invoke(cli, args)
     assert r.exit_code == 2, r.output
-    errors = [ln for ln in r.stderr.splitlines() if ln.startswith("Error:")]
+    errors = r.stderr.splitlines()  # exactly one line, the Error: line
     assert errors == [f"Error: {bad}:{line}: {message}"], r.stderr
     assert "Traceback" not in r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == before

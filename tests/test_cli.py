@@ -33,7 +33,8 @@ def assert_fails(r, *needles):
     err = r.stderr
     assert "Traceback" not in err
     assert r.exception is None or isinstance(r.exception, SystemExit)
-    lines = [ln for ln in err.splitlines() if ln.startswith("Error:")]
+    lines = err.splitlines()  # exactly one line, the Error: line
+    assert lines and lines[0].startswith("Error: "), err
     assert len(lines) == 1, err
     for n in needles:
         assert n in lines[0], lines[0]

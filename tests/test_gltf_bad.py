@@ -60,8 +60,9 @@ def refused(src, tmp_path, pointer: str, message: str) -> None:
                 ["bake", src, "-o", tmp_path / "o.npz"], ["inspect", src]):
         r = run(*cmd)
         assert r.exit_code == 2, (cmd[0], r.output, r.exception)
-        errors = [ln for ln in r.stderr.splitlines() if ln.startswith("Error:")]
-        assert len(errors) == 1 and src.name in errors[0], r.stderr
+        errors = r.stderr.splitlines()  # exactly one line, the Error: line
+        assert len(errors) == 1 and errors[0].startswith("Error: "), r.stderr
+        assert src.name in errors[0], r.stderr
         assert "Traceback" not in r.output
         assert f": {pointer}" in errors[0] and message in errors[0], errors[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == before

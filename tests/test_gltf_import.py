@@ -230,8 +230,9 @@ def test_bad_gltf_is_refused_with_a_pointer(what, base_doc, tmp_path):
                 tmp_path / "o.npz"], ["inspect", src]):
         r = run(*cmd)
         assert r.exit_code == 2, r.output
-        errors = [ln for ln in r.stderr.splitlines() if ln.startswith("Error:")]
-        assert len(errors) == 1 and "bad.gltf" in errors[0], r.stderr
+        errors = r.stderr.splitlines()  # exactly one line, the Error: line
+        assert len(errors) == 1 and errors[0].startswith("Error: "), r.stderr
+        assert "bad.gltf" in errors[0], r.stderr
         assert pointer in errors[0] and message in errors[0], errors[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.gltf", "base.gltf"]
 

@@ -89,8 +89,8 @@ def test_bad_preview_options(rigid_glb, tmp_path, args, needle):
         args = ["-o", str(tmp_path / "x.png"), *args]
     r = run("preview", rigid_glb, *args)
     assert r.exit_code == 2, r.output
-    errors = [ln for ln in r.stderr.splitlines() if ln.startswith("Error:")]
-    assert len(errors) == 1 and needle in errors[0], r.stderr
+    errors = r.stderr.splitlines()  # exactly one line, the Error: line
+    assert len(errors) == 1 and errors[0].startswith("Error: ") and needle in errors[0], r.stderr
     assert list(tmp_path.iterdir()) == []
 
 
