@@ -32,24 +32,14 @@ $(NODE_STAMP): tests/js/package.json
 
 setup: $(PY_STAMP) $(DEB_STAMP) $(NODE_STAMP)
 
-# ---- batch conversion: make batch SRC=dir DST=dir [-j N] --------------------------------
+# ---- batch conversion: make batch SRC=dir DST=dir [JOBS=N] [SHARD=K/N] -------------------
+# `skin2gltf batch` plans (what changed since the last run) and converts in a process pool.
 SRC ?= fixtures
 DST ?= out/batch
-BATCH_NAMES := $(sort $(basename $(notdir $(wildcard $(SRC)/*.obj $(SRC)/*.gltf $(SRC)/*.glb))))
-BATCH_OUT   := $(addprefix $(DST)/,$(addsuffix .glb,$(BATCH_NAMES)))
-
-.SECONDEXPANSION:
-$(DST)/%.glb: $(SRC)/%.obj $$(wildcard $(SRC)/$$*.skeleton $(SRC)/$$*.animations) $(SOURCES) | $(PY_STAMP)
-	@mkdir -p $(@D)
-	$(SK) convert $< -o $@
-$(DST)/%.glb: $(SRC)/%.gltf $$(wildcard $(SRC)/$$*.bin) $(SOURCES) | $(PY_STAMP)
-	@mkdir -p $(@D)
-	$(SK) convert $< -o $@
-$(DST)/%.glb: $(SRC)/%.glb $(SOURCES) | $(PY_STAMP)
-	@mkdir -p $(@D)
-	$(SK) convert $< -o $@
-
-batch: $(BATCH_OUT)
+JOBS ?= 2
+SHARD ?=
+batch: | $(PY_STAMP)
+	$(SK) batch $(SRC) $(DST) -j $(JOBS) $(if $(SHARD),--shard $(SHARD))
 
 # ---- the demo --------------------------------------------------------------------------
 # Rigs, a vertex cache and previews of the cylinder and the monster, all into out/.
