@@ -22,6 +22,7 @@ import click
 
 from . import __version__
 from .errors import Skin2GltfError
+from .words import count
 
 GLTF_FORMATS = (".glb", ".gltf")
 CACHE_FORMATS = (".npz", ".pc2", ".mdd", ".glb", ".gltf")
@@ -275,8 +276,6 @@ def _load(path: Path | str, auto_weights: bool = True, **course: Any) -> Any:
     else:
         rig = load_rig(path, auto_weights=auto_weights, **course)
     if _level() >= 2:
-        from .words import count
-
         v = sum(m.positions.shape[0] for m in rig.meshes)
         clips = ", ".join(f"{a.name!r} {a.duration:g} s" for a in rig.animations) or "no clip"
         _say(f"read {path}: {count(len(rig.skeleton), 'joint')}, {count(v, 'vertex')}, "
@@ -302,7 +301,7 @@ def _emit(output: Path | str, fmt: str | None, formats: Sequence[str],
         sizes = [(p, p.stat().st_size) for p in write(target, one)]
     for p, n in sizes:
         name = ("standard output" if is_stdio(output) else output) if one else p
-        _say(f"wrote {name} ({n:,} bytes)")
+        _say(f"wrote {name} ({count(n, 'byte')})")
 
 
 @click.group(cls=Group, context_settings={"help_option_names": ["-h", "--help"]})
@@ -485,7 +484,7 @@ def monster(output: Path) -> None:
 
     skeleton, mesh, key_t, key_q = monster_parts()
     for p in write_course_rig(output, "monster", skeleton, mesh, key_t, key_q):
-        _say(f"wrote {p} ({p.stat().st_size:,} bytes)")
+        _say(f"wrote {p} ({count(p.stat().st_size, 'byte')})")
 
 
 def _pair(label: str) -> Callable[[click.Context, click.Parameter, Any], Any]:

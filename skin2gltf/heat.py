@@ -34,7 +34,7 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import transforms
+from . import transforms, words
 from .errors import Skin2GltfError
 from .geometry import segment_distance, vertex_normals, weld
 from .rig import Rig
@@ -331,6 +331,7 @@ def rig_heat_weights(rig: Rig, max_influences: int = 4, **options) -> Rig:
     for m in rig.meshes:
         j, w = heat_weights(m.positions, m.faces, heads, tails, joint, max_influences, **options)
         meshes.append(replace(m, joints=j, weights=w))
-    notes = [*rig.notes, f"weights computed by bone heat diffusion ({heads.shape[0]} bones, "
-             f"at most {max_influences} influences)"]
+    notes = [*rig.notes, "weights computed by bone heat diffusion "
+             f"({words.count(heads.shape[0], 'bone')}, at most "
+             f"{words.count(max_influences, 'influence')})"]
     return replace(rig, meshes=meshes, notes=notes)

@@ -231,7 +231,7 @@ def test_obj_vertices_in_v_line_order_and_unused_dropped(tmp_path: Path) -> None
     d = read_obj(put(tmp_path, "o.obj", text))
     assert d.positions[:, 0].tolist() == [1, 2, 3]
     assert d.faces.tolist() == [[2, 0, 1]]
-    assert any("dropped 1 v lines" in n for n in d.notes)
+    assert any("dropped 1 v line no face uses" in n for n in d.notes)
 
 
 def test_sk_drops_zero_pairs_merges_repeats_and_renormalises(tmp_path: Path) -> None:
@@ -332,7 +332,7 @@ BAD = [
     ("obj-f-zero", _obj, "m.obj", TRI + "f 0 1 2\n", 4,
      "f: vertex index 0 is not valid (indices start at 1)"),
     ("obj-f-vt-range", _obj, "m.obj", TRI + "vt 0 0\nf 1/1 2/1 3/2\n", 5,
-     "f: texture index 2 is out of range (1 vt lines so far)"),
+     "f: texture index 2 is out of range (1 vt line so far)"),
     ("obj-f-vn-range", _obj, "m.obj", TRI + "f 1//1 2//1 3//1\n", 4,
      "f: normal index 1 is out of range (0 vn lines so far)"),
     ("obj-f-corner", _obj, "m.obj", TRI + "f 1 2 3/\n", 4,

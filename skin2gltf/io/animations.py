@@ -14,6 +14,7 @@ import os
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import words
 from ..errors import Skin2GltfError
 from .files import write_text_atomic
 from .text import (
@@ -74,7 +75,8 @@ def parse_animations(text: str, source_name: str, joint_count: int) -> tuple[F64
     keys, rest = divmod(len(values), joint_count)
     if rest:
         raise Skin2GltfError(
-            f"{eof}: {len(values)} pose lines are not a multiple of the {joint_count} joints "
+            f"{eof}: {words.count(len(values), 'pose line')} are not a multiple of the "
+            f"{words.count(joint_count, 'joint')} "
             f"(keyframe {keys + 1} has only {rest})"
         )
     a = np.array(values, dtype=np.float64).reshape(keys, joint_count, 7)

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import words
 from ..errors import Skin2GltfError
 from ..rig import Mesh
 from .files import write_text_atomic
@@ -91,7 +92,8 @@ def _index(token: str, count: int, where: str, what: str, keyword: str) -> int:
     r = i - 1 if i > 0 else count + i
     if not 0 <= r < count:
         raise Skin2GltfError(
-            f"{where}: f: {what} index {i} is out of range ({count} {keyword} lines so far)"
+            f"{where}: f: {what} index {i} is out of range "
+            f"({words.count(count, keyword + ' line')} so far)"
         )
     return r
 
@@ -113,7 +115,7 @@ def _parse_sk(
         raise Skin2GltfError(f"{where}: sk: no 'joint weight' pairs")
     if len(fields) % 2:
         raise Skin2GltfError(
-            f"{where}: sk: expected 'joint weight' pairs, found {len(fields)} fields"
+            f"{where}: sk: expected 'joint weight' pairs, found {words.count(len(fields), 'field')}"
         )
     try:
         js = [int(t) for t in fields[0::2]]
@@ -184,20 +186,22 @@ def parse_obj(text: str, source_name: str, joint_count: int | None = None) -> Ob
             if len(args) not in (3, 4, 6):
                 raise Skin2GltfError(
                     f"{where}: v: expected 3 coordinates 'x y z' (or 'x y z w', 'x y z r g b'), "
-                    f"found {len(args)} fields"
+                    f"found {words.count(len(args), 'field')}"
                 )
             vs.append(parse_floats(args, where, V_NAMES[len(args)])[:3])
         elif keyword == "vt":
             if not 1 <= len(args) <= 3:
                 raise Skin2GltfError(
-                    f"{where}: vt: expected 'u v' (or 'u', 'u v w'), found {len(args)} fields"
+                    f"{where}: vt: expected 'u v' (or 'u', 'u v w'), found "
+                    f"{words.count(len(args), 'field')}"
                 )
             uvw = parse_floats(args, where, ("vt: u", "vt: v", "vt: w")[: len(args)])
             vts.append([uvw[0], uvw[1] if len(uvw) > 1 else 0.0])
         elif keyword == "vn":
             if len(args) != 3:
                 raise Skin2GltfError(
-                    f"{where}: vn: expected 3 components 'x y z', found {len(args)} fields"
+                    f"{where}: vn: expected 3 components 'x y z', found "
+                    f"{words.count(len(args), 'field')}"
                 )
             n = parse_floats(args, where, ("vn: x", "vn: y", "vn: z"))
             vns.append(unit(n, f"{where}: vn: zero-length normal"))
@@ -240,10 +244,11 @@ def parse_obj(text: str, source_name: str, joint_count: int | None = None) -> Ob
     if len(sks) > len(vs):
         raise Skin2GltfError(
             f"{source_name}:{sk_lines[len(vs)]}: sk line {len(vs) + 1} has no v line "
-            f"({len(sks)} sk lines for {len(vs)} v lines)"
+            f"({words.count(len(sks), 'sk line')} for {words.count(len(vs), 'v line')})"
         )
     if sks and len(sks) < len(vs):
-        raise Skin2GltfError(f"{eof}: {len(sks)} sk lines for {len(vs)} v lines")
+        raise Skin2GltfError(f"{eof}: {words.count(len(sks), 'sk line')} for "
+                             f"{words.count(len(vs), 'v line')}")
 
     keys = np.array(list(corner_ids), dtype=np.int64).reshape(-1, 3)
     # Output vertices follow the v lines (the split copies of one v together, in first-use
@@ -271,16 +276,20 @@ def parse_obj(text: str, source_name: str, joint_count: int | None = None) -> Ob
 
     notes = []
     if polygons:
-        notes.append(f"{source_name}: fan-triangulated {polygons} faces of more than 3 corners")
+        faces = words.count(polygons, "face")
+        notes.append(f"{source_name}: fan-triangulated {faces} of more than 3 corners")
     if len(used_v) < len(vs):
-        notes.append(f"{source_name}: dropped {len(vs) - len(used_v)} v lines no face uses")
+        dropped = words.count(len(vs) - len(used_v), "v line")
+        notes.append(f"{source_name}: dropped {dropped} no face uses")
     if keys.shape[0] > len(used_v):
         notes.append(
-            f"{source_name}: split {len(used_v)} positions into {keys.shape[0]} vertices "
+            f"{source_name}: split {words.count(len(used_v), 'position')} into "
+            f"{words.count(keys.shape[0], 'vertex')} "
             "(distinct v/vt/vn combinations)"
         )
     if renormalised:
-        notes.append(f"{source_name}: renormalised the weights of {renormalised} sk lines")
+        notes.append(f"{source_name}: renormalised the weights of "
+                     f"{words.count(renormalised, 'sk line')}")
     return ObjData(
         positions=positions,
         faces=new_id[np.array(tris, dtype=np.int64).reshape(-1, 3)],
