@@ -68,29 +68,29 @@ out/monster_walk.glb: fixtures/monster.obj fixtures/monster.skeleton fixtures/mo
 	@mkdir -p out
 	$(SK) convert $< -o $@ $(MONSTER_WALK)
 out/cylinder_sheet.png: out/cylinder.glb
-	$(SK) preview $< -o $@ --sheet 4x1 --end 3 --size 320x320 --quiet
+	$(SK) preview $< -o $@ --sheet 4x1 --end 3 --size 320x320 -q
 out/cylinder_rigid_weights.png: out/cylinder_rigid.glb
-	$(SK) preview $< -o $@ --mode weights --sheet 4x1 --end 3 --size 320x320 --quiet
+	$(SK) preview $< -o $@ --mode weights --sheet 4x1 --end 3 --size 320x320 -q
 out/cylinder_linear_weights.png: out/cylinder.glb
-	$(SK) preview $< -o $@ --mode weights --sheet 4x1 --end 3 --size 320x320 --quiet
+	$(SK) preview $< -o $@ --mode weights --sheet 4x1 --end 3 --size 320x320 -q
 out/cylinder_skeleton.png: out/cylinder.glb
-	$(SK) preview $< -o $@ --mode skeleton --sheet 4x1 --end 3 --size 320x320 --quiet
+	$(SK) preview $< -o $@ --mode skeleton --sheet 4x1 --end 3 --size 320x320 -q
 out/cylinder.gif: out/cylinder.glb
-	$(SK) preview $< -o $@ --fps 12 --size 320x320 --quiet
+	$(SK) preview $< -o $@ --fps 12 --size 320x320 -q
 out/monster.png: out/monster_walk.glb
-	$(SK) preview $< -o $@ --time 0.5 --size 640x480 --quiet
+	$(SK) preview $< -o $@ --time 0.5 --size 640x480 -q
 out/monster_walk.gif: out/monster_walk.glb
-	$(SK) preview $< -o $@ --fps 12 --size 480x320 --camera side --quiet
+	$(SK) preview $< -o $@ --fps 12 --size 480x320 --camera side -q
 out/monster_sheet.png: out/monster_walk.glb
-	$(SK) preview $< -o $@ --sheet 4x2 --end 2.75 --size 320x240 --camera three-quarter --quiet
+	$(SK) preview $< -o $@ --sheet 4x2 --end 2.75 --size 320x240 --camera three-quarter -q
 
 out/cylinder_twist.glb: $(SOURCES)
 	@mkdir -p out
 	$(SK) cylinder -o $@ --pose twist --angles 0,180 --playback pingpong
 out/deformers_twist.png: out/cylinder_twist.glb
-	$(SK) preview $< -o $@ --method lbs,dqs,cor --time 1 --size 320x320 --quiet
+	$(SK) preview $< -o $@ --method lbs,dqs,cor --time 1 --size 320x320 -q
 out/deformers_bend.png: out/cylinder.glb
-	$(SK) preview $< -o $@ --method lbs,dqs,cor --time 3 --size 320x320 --camera side --quiet
+	$(SK) preview $< -o $@ --method lbs,dqs,cor --time 3 --size 320x320 --camera side -q
 out/cylinder_cor.pc2: out/cylinder.glb
 	$(SK) bake $< -o $@ --fps 30 --method cor
 
