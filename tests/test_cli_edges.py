@@ -167,3 +167,15 @@ def test_max_influences_1_to_8(tmp_path, n):
         ours = evaluate_as_exported(read_course_rig(obj), times, influences=n)
         theirs = replay(out, times)["meshes"][0]["positions"]
         assert np.abs(ours - theirs).max() <= 1e-5 * np.ptp(ours, axis=(0, 1)).max()
+
+
+def test_help_groups_the_course_only_options():
+    text = run("convert", "--help").stdout
+    options, course = text.split("Course input (these apply to .obj input only):")
+    course, general = course.split("General:")
+    for name in ("--skeleton", "--animations", "--up", "--seconds-per-key", "--playback",
+                 "--interpolation", "--root-motion"):
+        assert name in course and name not in options, name
+    assert "--max-influences" in options and "--max-influences" not in course
+    assert "-q, --quiet" in general and "-h, --help" in general
+    assert "Course input" not in run("cylinder", "--help").stdout
