@@ -29,9 +29,6 @@ CACHE_FORMATS = (".npz", ".pc2", ".mdd", ".glb", ".gltf")
 PREVIEW_FORMATS = (".png", ".gif", ".mp4")
 COURSE_HEADING = "Course input (these apply to .obj input only)"
 GENERAL_HEADING = "General"
-COURSE_PARAMS = {"skeleton", "animations", "up", "seconds_per_key", "playback", "interpolation",
-                 "root_motion"}
-GENERAL_PARAMS = {"quiet", "verbose", "help"}
 _VERBOSITY = "skin2gltf.verbosity"
 _created: list[Path] = []  # output folders made by this command, removed again if it fails
 
@@ -53,8 +50,7 @@ class Command(click.Command):
             record = p.get_help_record(ctx)
             if record is not None:
                 is_help = p is self.get_help_option(ctx)
-                title = (COURSE_HEADING if p.name in COURSE_PARAMS else
-                         GENERAL_HEADING if p.name in GENERAL_PARAMS or is_help else "Options")
+                title = getattr(p, "help_section", GENERAL_HEADING if is_help else "Options")
                 sections[title].append(record)
         for title, rows in sections.items():
             if rows:
@@ -190,9 +186,16 @@ def _apply(fn: Callable[..., Any], opts: list[Callable[..., Any]]) -> Callable[.
     return fn
 
 
+def _section(fn: Callable[..., Any], count: int, title: str) -> Callable[..., Any]:
+    """Put the ``count`` options last added to ``fn`` under heading ``title`` in --help."""
+    for p in fn.__click_params__[-count:]:  # type: ignore[attr-defined]
+        p.help_section = title
+    return fn
+
+
 def course_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Options that say how to read the course formats (.obj with .skeleton/.animations)."""
-    return _apply(fn, [
+    return _section(_apply(fn, [
         click.option("--skeleton", type=INPUT, help="Skeleton file [default: RIG.skeleton]."),
         click.option("--animations", type=INPUT,
                      help="Keyframe file [default: RIG.animations if it exists]."),
@@ -208,7 +211,7 @@ def course_options(fn: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--root-motion", callback=_floats(3), metavar="DX,DY,DZ",
                      help="Offset the root travels over one forward pass of the clip, in the "
                           "source's axes."),
-    ])
+    ]), 7, COURSE_HEADING)
 
 
 def output_options(what: str, formats: Sequence[str]) -> Callable[..., Any]:
@@ -234,12 +237,12 @@ def _verbosity(ctx: click.Context, param: click.Parameter, value: bool) -> None:
 def verbosity_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     """``-q/--quiet`` (no progress, no ``wrote`` lines) and ``-v/--verbose`` (also what was
     read and noticed); errors always show."""
-    return _apply(fn, [
+    return _section(_apply(fn, [
         click.option("-q", "--quiet", is_flag=True, expose_value=False, callback=_verbosity,
                      help="Print nothing but errors (and the command's own output)."),
         click.option("-v", "--verbose", is_flag=True, expose_value=False, callback=_verbosity,
                      help="Also say what was read and what the reader noticed."),
-    ])
+    ]), 2, GENERAL_HEADING)
 
 
 def _level() -> int:
