@@ -10,7 +10,7 @@ import json
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from conftest import SAMPLES
+from conftest import SAMPLES, needs_samples
 from oracles import assert_valid, replay, replay_info
 
 from skin2gltf.cli import cli
@@ -20,7 +20,7 @@ from skin2gltf.io.gltf_read import read_gltf
 from skin2gltf.io.gltf_write import write_gltf
 from skin2gltf.skinning import pose
 
-SAMPLE_FILES = sorted(SAMPLES.glob("*.gltf"))
+SAMPLE_FILES = sorted(SAMPLES.glob("*.gltf")) or [pytest.param(None, marks=needs_samples)]
 
 
 def run(*args):
@@ -40,7 +40,7 @@ def all_positions(three):
     return np.concatenate([m["positions"] for m in three["meshes"]], axis=1)
 
 
-@pytest.mark.parametrize("sample", SAMPLE_FILES, ids=lambda p: p.name)
+@pytest.mark.parametrize("sample", SAMPLE_FILES, ids=lambda p: getattr(p, "name", "none"))
 @pytest.mark.parametrize("ext", [".glb", ".gltf"])
 def test_reexport_plays_like_the_original_in_three(sample, ext, tmp_path):
     out = tmp_path / f"out{ext}"
@@ -56,7 +56,7 @@ def test_reexport_plays_like_the_original_in_three(sample, ext, tmp_path):
         assert np.abs(a - a[:1]).max() > 1e-3 * diag(a)  # the clip moves something
 
 
-@pytest.mark.parametrize("sample", SAMPLE_FILES, ids=lambda p: p.name)
+@pytest.mark.parametrize("sample", SAMPLE_FILES, ids=lambda p: getattr(p, "name", "none"))
 def test_our_evaluation_of_samples_equals_three(sample):
     rig = read_gltf(sample)
     for index, times in clip_times(sample):
