@@ -27,3 +27,21 @@ def samples() -> list[Path]:
 def private_cache(tmp_path_factory, monkeypatch):
     """Keep the CoR centre cache of every test out of the user's home."""
     monkeypatch.setenv("SKIN2GLTF_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "cache"))
+
+
+@pytest.fixture(autouse=True)
+def one_error_line(monkeypatch):
+    """Every CLI error in every test is exactly one ``Error:`` line on stderr (exit 2)."""
+    from click.testing import CliRunner
+
+    invoke = CliRunner.invoke
+
+    def checked(self, *args, **kwargs):
+        result = invoke(self, *args, **kwargs)
+        if result.exit_code == 2:
+            lines = result.stderr.splitlines()
+            assert len(lines) == 1 and lines[0].startswith("Error: "), result.stderr
+            assert result.stdout == "", result.stdout
+        return result
+
+    monkeypatch.setattr(CliRunner, "invoke", checked)
