@@ -156,6 +156,9 @@ def _output(ctx: click.Context, param: click.Parameter, value: str | None) -> Pa
 
 
 def _output_folder(ctx: click.Context, param: click.Parameter, value: str) -> Path:
+    if value == "-":
+        raise click.BadParameter("'-' (standard output) holds one file; this writes several "
+                                 "into a folder")
     path = Path(value)
     _ensure_folder(path)
     return path

@@ -130,6 +130,8 @@ def test_every_command_accepts_q_and_v(glb, tmp_path):
      "Error: Invalid value for '--max-influences': 9 is not in the range 1<=x<=8."),
     (["batch", "{glb}", "out"],
      "Error: Invalid value for 'SRC': Directory '{glb}' is a file."),
+    (["monster", "-o", "-"], "Error: Invalid value for '-o' / '--output': '-' (standard "
+     "output) holds one file; this writes several into a folder"),
 ])
 def test_usage_errors_are_one_line_exit_2(glb, tmp_path, args, line):
     args = [a.replace("{glb}", str(glb)) for a in args]
