@@ -82,10 +82,20 @@ def weld(positions: ArrayLike, tolerance: float | None = None) -> tuple[I64, F64
 def unique_edges(faces: ArrayLike) -> I64:
     """(E, 2) int64 undirected edges ``(a, b)``, ``a < b``, of triangles (T, 3), sorted."""
     f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    e = np.sort(e, axis=1)
-    e = e[e[:, 0] != e[:, 1]]
-    return np.unique(e, axis=0) if e.size else np.zeros((0, 2), dtype=np.int64)
+    e0 = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
+    e1 = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
+    lo, hi = np.minimum(e0, e1), np.maximum(e0, e1)
+    keep = lo != hi
+    lo, hi = lo[keep], hi[keep]
+    if not lo.size:
+        return np.zeros((0, 2), dtype=np.int64)
+    n = int(hi.max()) + 1
+    if n > 2**31:  # the pair code below would overflow int64
+        return np.unique(np.column_stack([lo, hi]), axis=0)
+    # One int64 per edge (as trimesh hashes them): a 1-D unique, several times faster than
+    # np.unique(axis=0), same result.
+    code = np.unique(lo * n + hi)
+    return np.column_stack([code // n, code % n])
 
 
 def is_closed(positions: ArrayLike, faces: ArrayLike, tolerance: float | None = None) -> bool:
