@@ -2,6 +2,7 @@
 command, usage errors as one line, --max-influences 1 to 8."""
 
 import json
+import shutil
 import subprocess
 import sys
 
@@ -181,3 +182,22 @@ def test_help_groups_the_course_only_options():
     assert "--max-influences" in options and "--max-influences" not in course
     assert "-q, --quiet" in general and "-h, --help" in general
     assert "Course input" not in run("cylinder", "--help").stdout
+
+
+@pytest.mark.skipif(not shutil.which("script"), reason="needs script(1) for a terminal")
+def test_progress_bar_on_a_terminal_only(glb, tmp_path):
+    """In a pseudo-terminal (script(1)) preview shows its bar, unless -q; in a pipe never."""
+    out = tmp_path / "p.gif"
+    cmd = [*SK, "preview", str(glb), "-o", str(out), "--fps", "2", "--size", "32x32"]
+
+    def in_terminal(args):
+        r = subprocess.run(["script", "-qec", " ".join(args), "/dev/null"], capture_output=True,
+                           text=True, timeout=120)
+        assert r.returncode == 0, r.stdout
+        return r.stdout
+
+    assert "rendering" in in_terminal(cmd)
+    assert "rendering" not in in_terminal([*cmd, "-q"])
+    piped = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert piped.returncode == 0
+    assert piped.stderr.splitlines() == [f"wrote {out} ({out.stat().st_size:,} bytes)"]
