@@ -14,6 +14,7 @@ import numpy as np
 
 from . import deformers
 from .errors import Skin2GltfError
+from .playback import check_clip_time, is_seamless
 from .rig import Animation, Rig
 from .skinning import flat_view, sample_times, weight_colors, world_matrices
 
@@ -22,6 +23,44 @@ FRAMING_SAMPLES = 48  # poses sampled over the clip to frame the camera for stil
 MAX_FRAMES = 10_000  # rendered frames of one movie
 MAX_CELLS = 400  # cells of one contact sheet
 FPS_RANGE = (0.01, 100.0)  # GIF stores whole centiseconds between frames
+# The heat ramp of ``--mode weights --joint``, as Blender's weight paint: weight -> RGB,
+# linear between these stops.
+HEAT_STOPS = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
+HEAT_COLOURS = np.array([[0.0, 0.0, 1.0],   # 0: blue
+                         [0.0, 1.0, 1.0],   # 0.25: cyan
+                         [0.0, 1.0, 0.0],   # 0.5: green
+                         [1.0, 1.0, 0.0],   # 0.75: yellow
+                         [1.0, 0.0, 0.0]])  # 1: red
+
+
+def heat_colors(weight: np.ndarray) -> np.ndarray:
+    """RGB (V, 3) in [0, 1] of weights (V,): the ramp :data:`HEAT_STOPS` -> :data:`HEAT_COLOURS`.
+
+    Blue at 0, cyan at 0.25, green at 0.5, yellow at 0.75, red at 1, linear in between;
+    weights outside [0, 1] are clamped.
+    """
+    w = np.clip(np.asarray(weight, dtype=np.float64), 0.0, 1.0)
+    return np.column_stack([np.interp(w, HEAT_STOPS, HEAT_COLOURS[:, c]) for c in range(3)])
+
+
+def joint_index(rig: Rig, joint: str) -> int:
+    """The joint named by ``joint`` (a joint's name, or its index, 0-based) as an index of the
+    flat view's palette (:func:`skin2gltf.skinning.flat_view`): for a rig with one skin, the
+    skin's own joint index."""
+    names = [rig.skeleton.names[int(n)] for n in flat_view(rig).skins[0].joints]
+    if joint in names:
+        return names.index(joint)
+    if joint.strip().isdigit() and int(joint) < len(names):
+        return int(joint)
+    shown = ", ".join(names[:8]) + (", ..." if len(names) > 8 else "")
+    raise Skin2GltfError(f"--joint: {joint!r} is not a joint of the skin: give a name "
+                         f"({shown}) or an index 0 to {len(names) - 1}")
+
+
+def joint_weight(joints: np.ndarray, weights: np.ndarray, joint: int) -> np.ndarray:
+    """Each vertex's weight (V,) of skin joint ``joint`` (0 where it has no influence)."""
+    return np.where(np.asarray(joints) == joint, np.asarray(weights, dtype=np.float64),
+                    0.0).sum(axis=1)
 
 
 def output_kind(path: Path, sheet: tuple[int, int] | None,
@@ -51,23 +90,28 @@ def preview_times(
     sheet: tuple[int, int] | None = None,
     start: float | None = None,
     end: float | None = None,
+    seamless: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Times to pose (for framing) and indices of those to render.
 
     A still shows ``time`` (framed over the whole clip), a sheet ``cols * rows`` evenly spaced
-    times from ``start`` to ``end`` (both included), a movie every frame at ``fps``.
+    times from ``start`` to ``end`` (both included), a movie every frame at ``fps`` from
+    ``start`` to ``end``. Every time must lie within the clip (see
+    :func:`skin2gltf.playback.check_clip_time`). A movie of a whole ``seamless`` clip (a loop
+    or a ping-pong, :func:`skin2gltf.playback.is_seamless`) leaves out the frame at the end,
+    which would repeat the first: it holds ``ceil(duration * fps)`` frames and plays for
+    exactly the clip's duration.
     """
     duration = animation.duration if animation is not None else 0.0
-    a = 0.0 if start is None else start
-    b = duration if end is None else end
-    if not (np.isfinite(a) and np.isfinite(b)) or a < 0 or b < a:
-        raise Skin2GltfError(f"--start/--end: {a}..{b} is not a time range within the clip")
     if kind == STILL:
-        if not np.isfinite(time) or time < 0:
-            raise Skin2GltfError(f"--time: {time} is not a time of 0 or more")
-        frame = np.linspace(0.0, max(duration, time), FRAMING_SAMPLES)
+        time = check_clip_time(animation, time, "--time")
+        frame = np.linspace(0.0, duration, FRAMING_SAMPLES)
         times = np.unique(np.append(frame, time))
         return times, np.array([int(np.searchsorted(times, time))])
+    a = 0.0 if start is None else check_clip_time(animation, start, "--start")
+    b = duration if end is None else check_clip_time(animation, end, "--end")
+    if b < a:
+        raise Skin2GltfError(f"--end: {b:g} s is before --start {a:g} s")
     if kind == SHEET:
         assert sheet is not None
         times = np.linspace(a, b, sheet[0] * sheet[1])
@@ -79,20 +123,31 @@ def preview_times(
         raise Skin2GltfError(f"--fps: {fps:g} over {b - a:g} s is more than {MAX_FRAMES:,} "
                              "frames")
     times = a + sample_times(b - a, fps)
+    if seamless and a == 0.0 and b == duration and times.size > 1:
+        times = times[times < duration - 1e-9 * max(1.0, duration)]
     return times, np.arange(times.size)
 
 
 def scene_arrays(
     rig: Rig, animation: Animation | None, times: np.ndarray, method: str = "lbs",
-    cache: MutableMapping[str, Any] | None = None,
+    cache: MutableMapping[str, Any] | None = None, joint: int | None = None,
 ) -> dict:
-    """Posed arrays of all meshes merged: faces, positions (F, V, 3), weight colours, joints,
-    and the look of each mesh (materials, textures, vertex colours) for ``shaded`` mode."""
+    """Posed arrays of all meshes merged: faces, positions (F, V, 3), colours, joints, and
+    the look of each mesh (materials, textures, vertex colours) for ``shaded`` mode.
+
+    The colours are :func:`~skin2gltf.skinning.weight_colors`, or with ``joint`` (a joint
+    index of the flat view's palette: the skin's joint index for a rig with one skin) that
+    joint's weight through :func:`heat_colors`.
+    """
     posed = deformers.pose(rig, animation, times, method, cache=cache)
     flat = flat_view(rig)
     offsets = np.cumsum([0] + [m.positions.shape[0] for m in rig.meshes])
     faces = np.concatenate([m.faces + o for m, o in zip(rig.meshes, offsets, strict=False)])
-    colors = np.concatenate([weight_colors(m.joints, m.weights) for m in flat.meshes])
+    if joint is None:
+        colors = np.concatenate([weight_colors(m.joints, m.weights) for m in flat.meshes])
+    else:
+        colors = np.concatenate([heat_colors(joint_weight(m.joints, m.weights, joint))
+                                 for m in flat.meshes])
     world = world_matrices(rig.skeleton, animation, times)
     return {
         "faces": faces,
@@ -182,21 +237,27 @@ def render_preview(
     methods: Sequence[str] = ("lbs",),
     cache: MutableMapping[str, Any] | None = None,
     progress: Callable[[int, int], None] | None = None,
+    joint: str | None = None,
 ) -> list[np.ndarray]:
     """Images (H, W, 3) uint8 of a preview of ``kind`` (see :func:`output_kind`).
 
     A still or a sheet is one image; a movie one image per frame. With several ``methods``
     (deformers), each image shows them side by side, left to right, through one shared
-    camera, each labelled with its name.
+    camera, each labelled with its name. ``joint`` (a name or skin index, with
+    ``mode='weights'``) shows that joint's weight as a heat map (:func:`heat_colors`).
     """
     from . import render
 
+    if joint is not None and mode != "weights":
+        raise Skin2GltfError("--joint: shows one joint's weights: use it with --mode weights")
+    slot = None if joint is None else joint_index(rig, joint)
     animation = rig.animation(clip)
     times, shown = preview_times(animation, kind, time=time, fps=fps, sheet=sheet,
-                                 start=start, end=end)
+                                 start=start, end=end,
+                                 seamless=is_seamless(rig.skeleton, animation))
     for m in methods:
         deformers.check_method(m)
-    arrays = [scene_arrays(rig, animation, times, m, cache) for m in methods]
+    arrays = [scene_arrays(rig, animation, times, m, cache, joint=slot) for m in methods]
     corners = np.concatenate([[a["positions"].min(axis=(0, 1)), a["positions"].max(axis=(0, 1))]
                               for a in arrays])
     total = len(methods) * len(shown)

@@ -324,18 +324,20 @@ def clip_times(
     end: float | None = None,
 ) -> F64:
     """Sample times of a clip at ``fps`` from ``start`` (default 0) to ``end`` (default the
-    clip's duration), both included when they fall on a sample. Raises on bad options."""
+    clip's duration), both included when they fall on a sample.
+
+    ``start`` and ``end`` must lie within the clip (0 to its duration) and in order; anything
+    else raises a ``Skin2GltfError`` naming the option and the clip's range.
+    """
+    from .playback import check_clip_time
+
     if not np.isfinite(fps) or fps <= 0:
         raise Skin2GltfError(f"--fps: {fps} is not a positive number")
     duration = animation.duration if animation is not None else 0.0
-    a = 0.0 if start is None else float(start)
-    b = duration if end is None else float(end)
-    if not np.isfinite(a) or a < 0:
-        raise Skin2GltfError(f"--start: {a} is not a time of 0 or more")
-    if end is None and a > b:
-        raise Skin2GltfError(f"--start: {a} is after the end of the clip ({duration:g} s)")
-    if not np.isfinite(b) or b < a:
-        raise Skin2GltfError(f"--end: {b} is before --start {a}")
+    a = 0.0 if start is None else check_clip_time(animation, start, "--start")
+    b = duration if end is None else check_clip_time(animation, end, "--end")
+    if b < a:
+        raise Skin2GltfError(f"--end: {b:g} s is before --start {a:g} s")
     count = np.floor((b - a) * fps + 1e-6) + 1
     if count > MAX_SAMPLES:
         raise Skin2GltfError(
@@ -414,17 +416,29 @@ def with_max_influences(rig: Rig, count: int) -> Rig:
 
 
 def weight_colors(joints: ArrayLike, weights: ArrayLike) -> F64:
-    """Per-vertex colours (V, 3) in [0, 1] that show the weights.
+    """Per-vertex colours (V, 3) in [0, 1] that show the weights: the course's equation 17.
 
-    Take each vertex's two heaviest influences (an unused slot is joint 0 with weight 0, as in
-    glTF) in increasing joint index: red is the weight of the first, green the weight of the
-    second (renormalised over the two). Blue is 1 for a vertex bound to a single joint, so the
-    rigid cylinder shows two colours: magenta (joint 0 alone) and cyan (any other joint alone).
+    A vertex with at least two joints of nonzero weight: red is the weight of the lower joint
+    index, green the weight of the higher one, blue 0. With more than two, the two heaviest
+    are taken (ties: the lower joint index) and then put in joint-index order; their weights
+    are shown as they are, not renormalised, so a vertex with further influences is darker.
+    A vertex bound to a single joint is (0, 0, 1); one with no weight at all (0, 0, 0).
+    Joint indices are skin joint indices, as in ``joints``.
     """
-    j2, w2 = limit_influences(joints, weights, 2)
-    # Stable by joint index; on a tie (joint 0 and an unused slot) the heavier stays first.
+    j = np.asarray(joints, dtype=np.int64)
+    w = np.asarray(weights, dtype=np.float64)
+    v = w.shape[0]
+    if w.ndim != 2 or w.shape[1] < 2:  # pad to two slots (an unused slot has weight 0)
+        w = np.column_stack([w.reshape(v, -1), np.zeros((v, 2))])
+        j = np.column_stack([j.reshape(v, -1), np.zeros((v, 2), dtype=np.int64)])
+    order = np.lexsort((j, -w), axis=1)[:, :2] if v else np.zeros((0, 2), np.int64)
+    j2 = np.take_along_axis(j, order, axis=1)
+    w2 = np.take_along_axis(w, order, axis=1)
     swap = j2[:, 1] < j2[:, 0]
-    first = np.where(swap, w2[:, 1], w2[:, 0])
-    second = np.where(swap, w2[:, 0], w2[:, 1])
-    single = (w2[:, 1] <= 0.0).astype(np.float64)
-    return np.column_stack([first, second, single])
+    low = np.where(swap, w2[:, 1], w2[:, 0])
+    high = np.where(swap, w2[:, 0], w2[:, 1])
+    count = np.count_nonzero(w > 0.0, axis=1)
+    out = np.column_stack([low, high, np.zeros(v)])
+    out[count == 1] = (0.0, 0.0, 1.0)
+    out[count == 0] = 0.0
+    return np.clip(out, 0.0, 1.0)

@@ -7,19 +7,43 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 # CI lays shared/ beside the clone; a developer's checkout has it at ../shared too.
-# SKIN2GLTF_SHARED names it elsewhere (make mutate runs the tests from a copy in mutants/).
+# SKIN2GLTF_SHARED names another shared/ (make mutate runs the tests from a copy in
+# mutants/); SKIN2GLTF_SAMPLES another glTF sample folder (a missing one hides the samples, to
+# check that the suite still passes on a clone alone).
 SHARED = Path(os.environ.get("SKIN2GLTF_SHARED") or ROOT.parent / "shared")
-SAMPLES = SHARED / "samples" / "gltf"
+SAMPLES = Path(os.environ.get("SKIN2GLTF_SAMPLES") or SHARED / "samples" / "gltf")
+HAVE_SAMPLES = (SAMPLES / "SimpleSkin.gltf").is_file()
+needs_samples = pytest.mark.skipif(
+    not HAVE_SAMPLES, reason=f"the third-party glTF samples are not at {SAMPLES}"
+)
 
 
 @pytest.fixture(scope="session")
 def samples() -> list[Path]:
-    files = sorted(SAMPLES.glob("*.gltf"))
-    assert files, f"no sample glTF files in {SAMPLES}"
-    return files
+    if not HAVE_SAMPLES:
+        pytest.skip(f"the third-party glTF samples are not at {SAMPLES}")
+    return sorted(SAMPLES.glob("*.gltf"))
 
 
 @pytest.fixture(autouse=True)
 def private_cache(tmp_path_factory, monkeypatch):
     """Keep the CoR centre cache of every test out of the user's home."""
     monkeypatch.setenv("SKIN2GLTF_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "cache"))
+
+
+@pytest.fixture(autouse=True)
+def one_error_line(monkeypatch):
+    """Every CLI error in every test is exactly one ``Error:`` line on stderr (exit 2)."""
+    from click.testing import CliRunner
+
+    invoke = CliRunner.invoke
+
+    def checked(self, *args, **kwargs):
+        result = invoke(self, *args, **kwargs)
+        if result.exit_code == 2:
+            lines = result.stderr.splitlines()
+            assert len(lines) == 1 and lines[0].startswith("Error: "), result.stderr
+            assert result.stdout == "", result.stdout
+        return result
+
+    monkeypatch.setattr(CliRunner, "invoke", checked)

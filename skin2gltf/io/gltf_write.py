@@ -248,7 +248,7 @@ def build_document(
     node, and a mesh without a node gets one at the scene root.
     """
     if not 1 <= max_influences <= 8:
-        raise Skin2GltfError(f"--max-influences: {max_influences} is not from 1 to 8")
+        raise Skin2GltfError(f"--max-influences: {max_influences} is not between 1 and 8")
     sc = rig.scene
     doc: dict = {"asset": {"version": "2.0", "generator": GENERATOR}}
     blob = BufferBuilder(doc)
