@@ -182,10 +182,14 @@ def make_continuous(q: ArrayLike, axis: int = 0) -> F64:
     """Flip signs along ``axis`` so that each quaternion is in the hemisphere of the one before.
 
     ``q`` and ``-q`` are the same rotation; keyframes written this way interpolate the short way
-    in every viewer, whether or not it checks the sign itself.
+    in every viewer, whether or not it checks the sign itself. Vectorised: key ``k`` is flipped
+    by the product of the signs of the dot products of all consecutive pairs up to ``k`` (a long
+    mocap clip has tens of thousands of keys).
     """
-    q = np.moveaxis(_as(q).copy(), axis, 0)
-    for k in range(1, q.shape[0]):
-        flip = np.sum(q[k] * q[k - 1], axis=-1, keepdims=True) < 0.0
-        q[k] = np.where(flip, -q[k], q[k])
-    return np.moveaxis(q, 0, axis)
+    q = np.moveaxis(_as(q), axis, 0)
+    if q.shape[0] < 2:
+        return np.moveaxis(q.copy(), 0, axis)
+    dots = np.sum(q[1:] * q[:-1], axis=-1, keepdims=True)
+    signs = np.cumprod(np.where(dots < 0.0, -1.0, 1.0), axis=0)
+    out = np.concatenate([q[:1], q[1:] * signs], axis=0)
+    return np.moveaxis(out, 0, axis)
