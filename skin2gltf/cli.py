@@ -85,6 +85,41 @@ def course_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     return fn
 
 
+def bvh_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Options for BVH input, and for putting a BVH clip on any rig (--motion)."""
+    opts = [
+        click.option("--scale", type=float, default=None,
+                     help="For .bvh input: multiply lengths (0.01: cm to m) [default: 1]."),
+        click.option("--body", type=click.Choice(["capsules", "none"]), default=None,
+                     help="For .bvh input: capsules around the bones, or none (skeleton "
+                          "only) [default: capsules]."),
+        click.option("--motion", type=INPUT, default=None,
+                     help="Put this BVH file's clip on the rig (joints matched by name)."),
+        click.option("--joint-map", type=INPUT, default=None,
+                     help='JSON {"rig joint": "bvh joint"} pairing joints for --motion.'),
+    ]
+    for o in reversed(opts):
+        fn = o(fn)
+    return fn
+
+
+def bvh_output_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Options for .bvh output."""
+    opts = [
+        click.option("--clip", default=None,
+                     help="For .bvh output: the clip [default: the first]."),
+        click.option("--fps", type=float, default=None,
+                     help="For .bvh output: frames per second [default: the clip's keys]."),
+        click.option("--rotation-order", default="ZXY", show_default=True,
+                     type=click.Choice(["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"],
+                                       case_sensitive=False),
+                     help="For .bvh output: the rotation channels of every joint."),
+    ]
+    for o in reversed(opts):
+        fn = o(fn)
+    return fn
+
+
 def _load(path: Path, auto_weights: bool = True, **course: Any) -> Any:
     from .io.load import load_rig
 
@@ -141,22 +176,31 @@ def cylinder(output: Path, angles: list[float], color_weights: bool, embed: bool
 
 @cli.command()
 @click.argument("input", type=INPUT)
-@click.option("-o", "--output", required=True, callback=_output, help="OUT.glb or OUT.gltf.")
+@click.option("-o", "--output", required=True, callback=_output,
+              help="OUT.glb, OUT.gltf or OUT.bvh.")
 @course_options
+@bvh_options
+@bvh_output_options
 @click.option("--max-influences", type=click.Choice(["4", "8"]), default="4", show_default=True,
               help="Joints per vertex written (8 adds JOINTS_1/WEIGHTS_1).")
 @click.option("--color-weights", is_flag=True, help="Add COLOR_0 showing the weights.")
 @click.option("--embed", is_flag=True, help="Put the buffer inside the .gltf as a data URI.")
 @_friendly
 def convert(input: Path, output: Path, max_influences: str, color_weights: bool, embed: bool,
-            **course: Any) -> None:
-    """Convert a rig (OBJ with sk lines + .skeleton + .animations, or glTF/GLB) to skinned glTF.
+            clip: str | None, fps: float | None, rotation_order: str, **course: Any) -> None:
+    """Convert a rig (OBJ with sk lines + .skeleton + .animations, glTF/GLB, or BVH) to skinned
+    glTF, or its skeleton and a clip to BVH.
 
     Example: skin2gltf convert fixtures/monster.obj -o out/monster.glb
     """
     from .io.gltf_write import write_gltf
 
     rig = _load(input, **course)
+    if output.suffix.lower() == ".bvh":
+        from .io.bvh import write_bvh
+
+        _report(write_bvh(rig, output, clip=clip, fps=fps, rotation_order=rotation_order))
+        return
     _report(write_gltf(rig, output, embed=embed, color_weights=color_weights,
                        max_influences=int(max_influences)))
 
@@ -166,6 +210,7 @@ def convert(input: Path, output: Path, max_influences: str, color_weights: bool,
 @click.option("-o", "--output", required=True, callback=_output,
               help="OUT.npz, .pc2, .mdd, or .glb/.gltf (morph-target animation).")
 @course_options
+@bvh_options
 @click.option("--fps", type=float, default=30.0, show_default=True, help="Samples per second.")
 @click.option("--clip", default=None, help="Clip name [default: the first].")
 @click.option("--start", type=float, default=None, help="First time, seconds [default: 0].")
@@ -201,6 +246,7 @@ def bake(input: Path, output: Path, fps: float, clip: str | None, start: float |
 @cli.command()
 @click.argument("input", type=INPUT)
 @course_options
+@bvh_options
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @_friendly
 def inspect(input: Path, as_json: bool, **course: Any) -> None:
@@ -217,6 +263,7 @@ def inspect(input: Path, as_json: bool, **course: Any) -> None:
 @cli.command()
 @click.argument("input", type=INPUT)
 @course_options
+@bvh_options
 @click.option("--method", type=click.Choice(["lbs", "dqs", "cor"]), default="lbs",
               show_default=True, help="Deformer: linear blend, dual quaternion, or CoR.")
 @click.option("--fps", type=float, default=30.0, show_default=True, help="Samples per second.")
@@ -278,6 +325,7 @@ def _pair(label: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
 @click.option("-o", "--output", required=True, callback=_output,
               help="OUT.png (a still, or a sheet with --sheet), OUT.gif or OUT.mp4.")
 @course_options
+@bvh_options
 @click.option("--mode", type=click.Choice(["shaded", "wireframe", "weights", "skeleton"]),
               default="shaded", show_default=True, help="What to draw.")
 @click.option("--time", "time_", type=float, default=0.0, show_default=True,

@@ -139,6 +139,6 @@ def test_singular_and_plural_option_messages(tmp_path):
     glb = tmp_path / "c.glb"
     assert run("cylinder", "-o", glb).exit_code == 0
     assert_fails(run("convert", glb, "-o", tmp_path / "d.glb", "--up", "z"),
-                 "--up applies to .obj input only")
+                 "--up applies to .bvh and .obj input only")
     assert_fails(run("convert", glb, "-o", tmp_path / "d.glb", "--up", "z", "--playback", "once"),
                  "apply to .obj input only")

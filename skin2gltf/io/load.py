@@ -1,47 +1,97 @@
-"""Open any rig the tool accepts, chosen by extension."""
+"""Open any rig the tool accepts, chosen by extension from one table (:data:`READERS`)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from ..errors import Skin2GltfError
 from ..rig import Rig
 
-RIG_SUFFIXES = (".obj", ".gltf", ".glb")
+
+def _read_gltf(path: str | Path, auto_weights: bool, **_: Any) -> Rig:
+    from .gltf_read import read_gltf
+
+    return read_gltf(Path(path))
 
 
-def load_rig(path: str | Path, *, auto_weights: bool = True, **course_options: object) -> Rig:
-    """Read a rig from ``.gltf``/``.glb`` or from the course formats (``.obj`` + sidecars).
+def _read_course(path: str | Path, auto_weights: bool, **given: Any) -> Rig:
+    from .course import read_course_rig
 
-    ``course_options`` are passed to :func:`skin2gltf.io.course.read_course_rig` (sidecar
-    paths, up axis, seconds per key, playback, interpolation, root motion); options left at
-    None are not passed; they do not apply to glTF input, which has its own clips. An OBJ
-    without ``sk`` lines gets bone-heat weights, unless ``auto_weights`` is False (then its
-    mesh has no influences, as ``inspect`` reports).
+    for key in ("skeleton", "animations"):
+        if key in given:
+            given[f"{key}_path"] = given.pop(key)
+    rig = read_course_rig(path, **given)
+    if auto_weights and any(m.weights.shape[1] == 0 for m in rig.meshes):
+        from ..heat import rig_heat_weights
+
+        rig = rig_heat_weights(rig)
+    return rig
+
+
+def _read_bvh(path: str | Path, auto_weights: bool, **given: Any) -> Rig:
+    from .bvh import read_bvh
+
+    return read_bvh(path, **given)
+
+
+@dataclass(frozen=True)
+class Reader:
+    """How to read one kind of input: the function, and the options it takes."""
+
+    read: Callable[..., Rig]
+    options: frozenset[str]
+
+
+_COURSE = frozenset({"skeleton", "animations", "up", "seconds_per_key", "playback",
+                     "interpolation", "root_motion"})
+
+#: Input readers by lower-case suffix. Options a reader does not list are refused for it.
+READERS: dict[str, Reader] = {
+    ".obj": Reader(_read_course, _COURSE),
+    ".gltf": Reader(_read_gltf, frozenset()),
+    ".glb": Reader(_read_gltf, frozenset()),
+    ".bvh": Reader(_read_bvh, frozenset({"up", "scale", "body"})),
+}
+RIG_SUFFIXES = tuple(READERS)
+
+#: Options that apply to every input: a BVH clip put on the rig once it is read.
+MOTION_OPTIONS = ("motion", "joint_map")
+
+
+def load_rig(path: str | Path, *, auto_weights: bool = True, **options: object) -> Rig:
+    """Read a rig, choosing the reader by the file's extension (:data:`READERS`).
+
+    ``options`` are the readers' options (sidecar paths, up axis, seconds per key, playback,
+    interpolation, root motion for ``.obj``; up axis, scale, body for ``.bvh``) plus ``motion``
+    (a BVH file whose clip is retargeted onto the rig, :func:`skin2gltf.io.bvh.motion_onto_rig`)
+    and ``joint_map``. Options left at None are not passed; one that the input's reader does not
+    take is an error. An OBJ without ``sk`` lines gets bone-heat weights, unless
+    ``auto_weights`` is False (then its mesh has no influences, as ``inspect`` reports).
     """
     original = path
     path = Path(path)
     ext = path.suffix.lower()
-    given = {k: v for k, v in course_options.items() if v is not None}
-    if ext in (".gltf", ".glb"):
-        if given:
-            names = ", ".join("--" + k.replace("_", "-") for k in sorted(given))
-            verb = "applies" if len(given) == 1 else "apply"
-            raise Skin2GltfError(f"{path}: {names} {verb} to .obj input only")
-        from .gltf_read import read_gltf
+    given = {k: v for k, v in options.items() if v is not None}
+    motion = {k: given.pop(k) for k in MOTION_OPTIONS if k in given}
+    reader = READERS.get(ext)
+    if reader is None:
+        raise Skin2GltfError(f"{path}: unknown input type {ext or '(none)'}; expected "
+                             f"{', '.join(RIG_SUFFIXES)}")
+    refused = sorted(k for k in given if k not in reader.options)
+    if refused:
+        names = ", ".join("--" + k.replace("_", "-") for k in refused)
+        verb = "applies" if len(refused) == 1 else "apply"
+        kinds = sorted({s for s, r in READERS.items() if set(refused) <= r.options})
+        where = " and ".join(kinds) if kinds else "other"
+        raise Skin2GltfError(f"{path}: {names} {verb} to {where} input only")
+    rig = reader.read(original, auto_weights, **given)
+    if "joint_map" in motion and "motion" not in motion:
+        raise Skin2GltfError(f"{motion['joint_map']}: --joint-map applies with --motion only")
+    if "motion" in motion:
+        from .bvh import motion_onto_rig
 
-        return read_gltf(path)
-    if ext == ".obj":
-        from .course import read_course_rig
-
-        for key in ("skeleton", "animations"):
-            if key in given:
-                given[f"{key}_path"] = given.pop(key)
-        rig = read_course_rig(original, **given)  # type: ignore[arg-type]
-        if auto_weights and any(m.weights.shape[1] == 0 for m in rig.meshes):
-            from ..heat import rig_heat_weights
-
-            rig = rig_heat_weights(rig)
-        return rig
-    raise Skin2GltfError(f"{path}: unknown input type {ext or '(none)'}; expected "
-                         f"{', '.join(RIG_SUFFIXES)}")
+        rig = motion_onto_rig(rig, motion["motion"], motion.get("joint_map"))  # type: ignore[arg-type]
+    return rig

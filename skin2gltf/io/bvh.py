@@ -1,0 +1,665 @@
+"""BVH (Biovision Hierarchy) motion capture: reader and writer.
+
+A BVH file is a skeleton (``HIERARCHY``) and a clip (``MOTION``) with no mesh. Reading gives a
+:class:`~skin2gltf.rig.Skeleton` and an :class:`~skin2gltf.rig.Animation` (one LINEAR key per
+frame), and a rig around them with a generated capsule body (:mod:`skin2gltf.body`) or with no
+mesh at all.
+
+The format as read here:
+
+* ``ROOT``/``JOINT`` blocks hold an ``OFFSET x y z`` and ``CHANNELS n c1 .. cn`` (in either
+  order) and child blocks; ``End Site`` blocks hold an ``OFFSET`` only. Several roots may
+  follow one another. Keywords and channel names are case-insensitive; a brace may share a line
+  with other words; tabs, spaces, CRLF and blank lines are all fine.
+* Channels: any of ``Xposition Yposition Zposition Xrotation Yrotation Zrotation``, each at most
+  once, on any joint (position channels on non-root joints too). A joint's local translation is
+  its ``OFFSET`` plus its position channels; its local rotation is the product of its rotation
+  channels in the order written, ``R = R_first R_second R_third`` (intrinsic, degrees), as
+  three.js's ``BVHLoader`` and most tools read them.
+* ``MOTION`` is followed by ``Frames: F`` and ``Frame Time: T``, then F lines of one value per
+  channel, in the order the channels appear in the hierarchy. Frame ``i`` plays at ``i T``.
+* An ``End Site`` becomes a leaf joint named ``<parent>_end`` (so the body reaches it).
+
+Every rejection names the file and line. Frame lines are parsed all at once with numpy.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import quat, transforms
+from ..errors import Skin2GltfError
+from ..rig import Animation, Channel, Mesh, Rig, Skeleton, Skin
+from .files import formatted, write_atomic
+from .text import read_text
+
+F64 = NDArray[np.float64]
+I64 = NDArray[np.int64]
+
+CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
+_CHANNEL_BY_KEY = {c.lower(): c for c in CHANNELS}
+_AXES = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]),
+         "Z": np.array([0.0, 0.0, 1.0])}
+ROTATION_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
+BODIES = ("capsules", "none")
+UPS = ("y", "z")
+MAX_CHANNELS = 6
+
+
+@dataclass
+class BvhFile:
+    """What a BVH file says, before any unit or axis change.
+
+    Attributes
+    ----------
+    path : the file's name as given (for messages).
+    names : N node names (End Sites named ``<parent>_end``).
+    parents : (N,) int64, -1 for roots, parents before children (file order).
+    offsets : (N, 3) ``OFFSET`` of each node.
+    channels : N tuples of canonical channel names (empty for End Sites).
+    end_site : (N,) bool.
+    frame_time : seconds per frame.
+    motion : (F, C) float64 values, C the total number of channels.
+    """
+
+    path: str
+    names: list[str]
+    parents: I64
+    offsets: F64
+    channels: list[tuple[str, ...]]
+    end_site: NDArray[np.bool_]
+    frame_time: float
+    motion: F64
+
+
+# -- parsing ---------------------------------------------------------------------------------
+
+
+class _Tokens:
+    """The words of the HIERARCHY section with their line numbers; braces are words."""
+
+    def __init__(self, lines: list[str], path: str) -> None:
+        self.path = path
+        self.words: list[tuple[str, int]] = []
+        for number, line in enumerate(lines, start=1):
+            for w in line.replace("{", " { ").replace("}", " } ").split():
+                self.words.append((w, number))
+        self.pos = 0
+        self.last_line = max(len(lines), 1)
+
+    def error(self, line: int, what: str) -> Skin2GltfError:
+        return Skin2GltfError(f"{self.path}:{line}: {what}")
+
+    def peek(self) -> tuple[str | None, int]:
+        if self.pos < len(self.words):
+            return self.words[self.pos]
+        return None, self.last_line
+
+    def take(self, what: str) -> tuple[str, int]:
+        word, line = self.peek()
+        if word is None:
+            raise self.error(line, f"the file ends where {what} is expected")
+        self.pos += 1
+        return word, line
+
+    def number(self, what: str) -> float:
+        word, line = self.take(what)
+        try:
+            value = float(word)
+        except ValueError:
+            raise self.error(line, f"{what}: {word!r} is not a number") from None
+        if not np.isfinite(value) or "_" in word:
+            raise self.error(line, f"{what}: {word!r} is not a finite number")
+        return value
+
+
+class _Node:
+    def __init__(self, name: str, parent: int, end_site: bool, line: int) -> None:
+        self.name, self.parent, self.end_site, self.line = name, parent, end_site, line
+        self.offset: list[float] | None = None
+        self.channels: tuple[str, ...] | None = () if end_site else None
+
+
+def _parse_channels(tok: _Tokens, node: _Node, line: int) -> tuple[str, ...]:
+    word, wline = tok.take("the channel count")
+    if not word.isdigit() or int(word) > MAX_CHANNELS:
+        raise tok.error(wline, f"CHANNELS of {node.name!r}: {word!r} is not a channel count "
+                               f"from 0 to {MAX_CHANNELS}")
+    names: list[str] = []
+    for _ in range(int(word)):
+        c, cline = tok.take(f"a channel name of {node.name!r}")
+        canonical = _CHANNEL_BY_KEY.get(c.lower())
+        if canonical is None:
+            raise tok.error(cline, f"CHANNELS of {node.name!r}: unknown channel {c!r} "
+                                   f"(expected {', '.join(CHANNELS)})")
+        if canonical in names:
+            raise tok.error(cline, f"CHANNELS of {node.name!r}: {c} is given twice")
+        names.append(canonical)
+    return tuple(names)
+
+
+def _parse_hierarchy(tok: _Tokens) -> list[_Node]:
+    word, line = tok.take("HIERARCHY")
+    if word.upper() != "HIERARCHY":
+        raise tok.error(line, f"expected HIERARCHY, found {word!r}")
+    nodes: list[_Node] = []
+    stack: list[int] = []  # open blocks
+    while True:
+        word, line = tok.peek()
+        if word is None:
+            if stack:
+                n = nodes[stack[-1]]
+                raise tok.error(n.line, f"unbalanced braces: the block of {n.name!r} is "
+                                        "never closed")
+            if not nodes:
+                raise tok.error(line, "HIERARCHY has no ROOT")
+            return nodes
+        tok.pos += 1
+        key = word.upper()
+        top = nodes[stack[-1]] if stack else None
+        if key in ("ROOT", "JOINT", "END"):
+            if key == "ROOT" and top is not None:
+                raise tok.error(line, "ROOT inside another joint (use JOINT)")
+            if key != "ROOT" and top is None:
+                raise tok.error(line, f"{word} outside any ROOT")
+            if top is not None and top.end_site:
+                raise tok.error(line, "an End Site cannot have children")
+            if key == "END":
+                site, sline = tok.take("Site")
+                if site.upper() != "SITE":
+                    raise tok.error(sline, f"expected 'End Site', found 'End {site}'")
+                name = ""
+            else:
+                name, nline = tok.take(f"the name of the {key}")
+                if name in ("{", "}"):
+                    raise tok.error(nline, f"{key} without a name")
+            brace, bline = tok.take("'{'")
+            if brace != "{":
+                raise tok.error(bline, f"expected '{{' after {word} {name}".rstrip()
+                                + f", found {brace!r}")
+            nodes.append(_Node(name, stack[-1] if stack else -1, key == "END", line))
+            stack.append(len(nodes) - 1)
+        elif key == "OFFSET" and top is not None:
+            if top.offset is not None:
+                raise tok.error(line, f"a second OFFSET in {top.name or 'End Site'!r}")
+            top.offset = [tok.number(f"OFFSET {a}") for a in "xyz"]
+        elif key == "CHANNELS" and top is not None:
+            if top.end_site:
+                raise tok.error(line, "an End Site has no CHANNELS")
+            if top.channels is not None:
+                raise tok.error(line, f"a second CHANNELS in {top.name!r}")
+            top.channels = _parse_channels(tok, top, line)
+        elif word == "}":
+            if top is None:
+                raise tok.error(line, "unbalanced braces: '}' without a matching '{'")
+            if top.offset is None:
+                raise tok.error(line, f"{top.name or 'End Site'!r} has no OFFSET")
+            if top.channels is None:
+                raise tok.error(line, f"{top.name!r} has no CHANNELS")
+            stack.pop()
+        elif top is None:
+            raise tok.error(line, f"expected ROOT or MOTION, found {word!r}")
+        else:
+            raise tok.error(line, f"unexpected {word!r} in {top.name or 'End Site'!r}")
+
+
+def _header_value(lines: list[str], start: int, path: str, label: str) -> tuple[str, int]:
+    """The value after ``label:`` on the first non-blank line from ``start``; its index."""
+    i = start
+    while i < len(lines) and not lines[i].strip():
+        i += 1
+    if i == len(lines):
+        raise Skin2GltfError(f"{path}:{max(len(lines), 1)}: the file ends where "
+                             f"'{label}:' is expected")
+    words = r"[ \t]+".join(label.split())
+    m = re.fullmatch(words + r"[ \t]*:[ \t]*(\S*)\s*", lines[i].strip(), flags=re.IGNORECASE)
+    if m is None:
+        raise Skin2GltfError(f"{path}:{i + 1}: expected '{label}: ...', found "
+                             f"{lines[i].strip()!r}")
+    return m.group(1), i
+
+
+def _token_counts(data: bytes) -> tuple[I64, I64]:
+    """Words on each line of ``data`` and each line's index, vectorised over bytes."""
+    b = np.frombuffer(b" " + data, dtype=np.uint8)
+    space = b <= 32
+    starts = np.flatnonzero(~space[1:] & space[:-1])  # index into data
+    newlines = np.flatnonzero(b[1:] == 10)
+    bounds = np.concatenate([[0], newlines + 1, [len(data)]])
+    return np.diff(np.searchsorted(starts, bounds)), bounds
+
+
+def _parse_motion(lines: list[str], motion_index: int, path: str,
+                  width: int, joint_count: int) -> tuple[float, F64]:
+    frames_text, fi = _header_value(lines, motion_index + 1, path, "Frames")
+    if not frames_text.isdigit():
+        raise Skin2GltfError(f"{path}:{fi + 1}: Frames: {frames_text!r} is not a frame count "
+                             "(0 or more)")
+    frames = int(frames_text)
+    time_text, ti = _header_value(lines, fi + 1, path, "Frame Time")
+    try:
+        frame_time = float(time_text)
+    except ValueError:
+        frame_time = float("nan")
+    if not (np.isfinite(frame_time) and frame_time > 0.0):
+        raise Skin2GltfError(f"{path}:{ti + 1}: Frame Time: {time_text!r} is not a positive "
+                             "number of seconds")
+    first = ti + 1  # index of the first frame line
+    data = "\n".join(lines[first:]).encode("utf-8")
+    counts, bounds = _token_counts(data)
+    filled = np.flatnonzero(counts)
+    wrong = filled[counts[filled] != width]
+    if wrong.size and (filled.size <= frames or wrong[0] < filled[frames]):
+        k = int(wrong[0])
+        frame = int(np.searchsorted(filled, k))
+        raise Skin2GltfError(
+            f"{path}:{first + k + 1}: frame {frame} has {counts[k]} values; the {joint_count} "
+            f"joints have {width} channels")
+    if filled.size != frames:
+        if filled.size < frames:
+            raise Skin2GltfError(f"{path}:{fi + 1}: Frames: {frames} but the file has "
+                                 f"{filled.size} frame lines")
+        raise Skin2GltfError(f"{path}:{first + int(filled[frames]) + 1}: more frame lines than "
+                             f"Frames: {frames}")
+    if frames == 0:
+        return frame_time, np.zeros((0, width))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        try:
+            values = np.fromstring(data, dtype=np.float64, sep=" ")  # type: ignore[call-overload]
+        except ValueError:
+            values = np.zeros(0)
+    if values.size != frames * width or not np.all(np.isfinite(values)):
+        _report_bad_value(data, bounds, filled, first, path)
+    return frame_time, values.reshape(frames, width)
+
+
+def _report_bad_value(data: bytes, bounds: I64, filled: I64, first: int, path: str) -> None:
+    """Find and raise the first value that is not a finite number (the slow path)."""
+    for k in filled:
+        words = data[bounds[k]:bounds[k + 1]].decode("utf-8").split()
+        for col, w in enumerate(words, start=1):
+            try:
+                ok = np.isfinite(float(w)) and "_" not in w
+            except ValueError:
+                ok = False
+            if not ok:
+                raise Skin2GltfError(f"{path}:{first + int(k) + 1}: value {col} {w!r} is not a "
+                                     "finite number")
+    raise Skin2GltfError(f"{path}:{first + 1}: the frame values cannot be read")  # pragma: no cover
+
+
+def _end_site_names(nodes: list[_Node]) -> list[str]:
+    taken = {n.name for n in nodes if not n.end_site}
+    names = []
+    for n in nodes:
+        if n.end_site:
+            base = f"{nodes[n.parent].name}_end"
+            name, k = base, 1
+            while name in taken:
+                k += 1
+                name = f"{base}{k}"
+            taken.add(name)
+            names.append(name)
+        else:
+            names.append(n.name)
+    return names
+
+
+def parse_bvh(text: str, path: str = "<bvh>") -> BvhFile:
+    """Parse the text of a BVH file.
+
+    Raises
+    ------
+    Skin2GltfError
+        ``"<path>:<line>: ..."`` for anything the format does not allow: a missing
+        ``HIERARCHY`` or ``MOTION``, unbalanced braces, unknown or repeated channels, a frame
+        count that is not a count or does not match the frame lines, a frame line with the wrong
+        number of values, a value that is not a finite number, a joint name used twice.
+    """
+    lines = text.split("\n")
+    if lines and lines[-1] == "":
+        lines.pop()
+    motion_index = next((i for i, s in enumerate(lines)
+                         if s.split()[:1] and s.split()[0].upper() == "MOTION"), None)
+    tok = _Tokens(lines if motion_index is None else lines[:motion_index], path)
+    if motion_index is not None:
+        tok.last_line = motion_index + 1
+    nodes = _parse_hierarchy(tok)
+    if motion_index is None:
+        raise Skin2GltfError(f"{path}:{max(len(lines), 1)}: no MOTION section")
+    seen: dict[str, int] = {}
+    for n in nodes:
+        if not n.end_site:
+            if n.name in seen:
+                raise Skin2GltfError(f"{path}:{n.line}: joint name {n.name!r} is used twice "
+                                     f"(first on line {seen[n.name]})")
+            seen[n.name] = n.line
+    channels = [n.channels or () for n in nodes]
+    width = sum(len(c) for c in channels)
+    joint_count = sum(1 for n in nodes if not n.end_site)
+    frame_time, motion = _parse_motion(lines, motion_index, path, width, joint_count)
+    return BvhFile(
+        path=path,
+        names=_end_site_names(nodes),
+        parents=np.array([n.parent for n in nodes], dtype=np.int64),
+        offsets=np.array([n.offset for n in nodes], dtype=np.float64).reshape(-1, 3),
+        channels=channels,
+        end_site=np.array([n.end_site for n in nodes], dtype=bool),
+        frame_time=frame_time,
+        motion=motion,
+    )
+
+
+# -- BVH to the model ------------------------------------------------------------------------
+
+
+def rotation_from_channels(names: tuple[str, ...], degrees: F64) -> F64:
+    """Local xyzw rotations (F, 4) from rotation channels applied in the order written.
+
+    ``names`` are the joint's rotation channel names (e.g. ``('Zrotation', 'Xrotation',
+    'Yrotation')``) and ``degrees`` (F, len(names)) their values: ``q = q_1 q_2 q_3`` (intrinsic).
+    """
+    q = np.tile(quat.IDENTITY, (degrees.shape[0], 1))
+    for k, name in enumerate(names):
+        q = quat.multiply(q, quat.from_axis_angle(_AXES[name[0]], np.radians(degrees[:, k])))
+    return q
+
+
+def skeleton_and_clip(bvh: BvhFile, *, scale: float = 1.0, up: str = "y",
+                      name: str = "motion") -> tuple[Skeleton, Animation | None]:
+    """The BVH skeleton (rest pose: offsets, no rotation) and its clip, in glTF space.
+
+    Lengths are multiplied by ``scale``; ``up='z'`` stands a Z-up file upright (+z becomes +y),
+    as for the course formats. The clip (None for ``Frames: 0``) has one LINEAR key per frame
+    at ``i * frame_time``: a translation channel for every joint with position channels (offset
+    plus positions) and a rotation channel for every joint with rotation channels.
+    """
+    if not (np.isfinite(scale) and scale > 0.0):
+        raise Skin2GltfError(f"--scale: {scale} is not a positive number")
+    if up not in UPS:
+        raise Skin2GltfError(f"--up: {up!r} is not one of {', '.join(UPS)}")
+    n = len(bvh.names)
+    offsets = bvh.offsets * scale
+    rest_q = np.tile(quat.IDENTITY, (n, 1))
+    frames = bvh.motion.shape[0]
+    times = np.arange(frames, dtype=np.float64) * bvh.frame_time
+    channels: list[Channel] = []
+    column = 0
+    for j, names in enumerate(bvh.channels):
+        cols = bvh.motion[:, column:column + len(names)]
+        column += len(names)
+        if frames == 0 or not names:
+            continue
+        pos = [k for k, c in enumerate(names) if c.endswith("position")]
+        rot = [k for k, c in enumerate(names) if c.endswith("rotation")]
+        if pos:
+            t = np.repeat(offsets[j][None], frames, axis=0)
+            for k in pos:
+                t[:, "XYZ".index(names[k][0])] += scale * cols[:, k]
+            channels.append(Channel(j, "translation", times, t))
+        if rot:
+            q = rotation_from_channels(tuple(names[k] for k in rot), cols[:, rot])
+            channels.append(Channel(j, "rotation", times, quat.make_continuous(q)))
+    if up == "z":
+        qc = quat.quat_from_matrix(transforms.y_up_from_z_up()[:3, :3])
+        roots = bvh.parents < 0
+        offsets[roots] = quat.rotate(qc, offsets[roots])
+        rest_q[roots] = quat.multiply(qc, rest_q[roots])
+        for c in channels:
+            if roots[c.node]:
+                c.values = (quat.rotate(qc, c.values) if c.path == "translation"
+                            else quat.multiply(qc, c.values))
+    skeleton = Skeleton(list(bvh.names), bvh.parents.copy(), offsets, rest_q)
+    return skeleton, (Animation(name, channels) if frames else None)
+
+
+def _make_rig(name: str, skeleton: Skeleton, animation: Animation | None,
+              body: str, notes: list[str]) -> Rig:
+    """The one place this module builds a Rig: a skin over every node, the body as its mesh."""
+    from ..body import capsule_body
+    from ..skinning import bind_inverses, rest_world
+
+    meshes = []
+    if body == "capsules":
+        b = capsule_body(rest_world(skeleton)[:, :3, 3], skeleton.parents)
+        meshes.append(Mesh(f"{name}_body", b.positions, b.faces, b.joints, b.weights))
+    skin = Skin(np.arange(len(skeleton)), bind_inverses(skeleton), name=f"{name}_skin")
+    return Rig(name, skeleton, skin, meshes, [] if animation is None else [animation], notes=notes)
+
+
+def read_bvh(path: str | os.PathLike, *, scale: float = 1.0, up: str = "y",
+             body: str = "capsules") -> Rig:
+    """The rig of a BVH file: its skeleton, its clip and a generated body.
+
+    Parameters
+    ----------
+    path : the ``.bvh`` file.
+    scale : multiplies every length (0.01 for centimetres, 0.0254 for inches, to metres).
+    up : ``'y'`` (most BVH files) or ``'z'`` to stand a Z-up file upright.
+    body : ``'capsules'`` (a tapered capsule around each bone, smoothly skinned) or ``'none'``
+        (no mesh: the skeleton and the clip only).
+
+    Returns
+    -------
+    Rig
+        Named after the file's stem; one clip of the same name (none for ``Frames: 0``).
+    """
+    if body not in BODIES:
+        raise Skin2GltfError(f"--body: {body!r} is not one of {', '.join(BODIES)}")
+    name = os.fspath(path)
+    bvh = parse_bvh(read_text(name), name)
+    stem = Path(name).stem or "motion"
+    skeleton, clip = skeleton_and_clip(bvh, scale=scale, up=up, name=stem)
+    notes = [f"{name}: {int((~bvh.end_site).sum())} joints, {int(bvh.end_site.sum())} end "
+             f"sites, {bvh.motion.shape[0]} frames at {1.0 / bvh.frame_time:.6g} fps"]
+    return _make_rig(stem, skeleton, clip, body, notes)
+
+
+# -- the model to BVH ------------------------------------------------------------------------
+
+
+def _bvh_name(name: str, j: int, taken: set[str]) -> str:
+    base = re.sub(r"[\s{}]+", "_", name) or f"joint_{j}"
+    out, k = base, 1
+    while out in taken:
+        k += 1
+        out = f"{base}_{k}"
+    taken.add(out)
+    return out
+
+
+def _uniform_world_scale(parents: I64, scales: F64, names: list[str]) -> F64:
+    """(..., N) accumulated uniform scale of every node's frame; refuses non-uniform scales."""
+    s = scales[..., 0]
+    spread = np.max(np.abs(scales - s[..., None]), axis=-1)
+    bad = np.any(spread > 1e-9 * np.maximum(np.abs(s), 1e-300), axis=tuple(range(s.ndim - 1)))
+    bad |= np.any(s <= 0.0, axis=tuple(range(s.ndim - 1)))
+    if np.any(bad):
+        j = int(np.flatnonzero(bad)[0])
+        raise Skin2GltfError(f"joint {names[j]!r} has a non-uniform or negative scale, "
+                             "which BVH cannot hold")
+    out = s.copy()
+    for j, p in enumerate(parents):
+        if p >= 0:
+            out[..., j] = out[..., p] * s[..., j]
+    return out
+
+
+def _frame_times(animation: Animation | None, fps: float | None) -> tuple[F64, float]:
+    from ..skinning import clip_times
+
+    if fps is not None:
+        times = clip_times(animation, fps)
+        return times, 1.0 / fps
+    if animation is None or not animation.channels:
+        return np.zeros(1), 1.0 / 30.0
+    keys = np.unique(np.concatenate([c.times for c in animation.channels]))
+    if keys.size == 1:
+        return keys[:1].copy(), 1.0 / 30.0
+    dt = float(keys[1] - keys[0])
+    steps = keys / dt
+    if dt <= 0 or np.max(np.abs(steps - np.round(steps))) > 1e-4:
+        raise Skin2GltfError(f"clip {animation.name!r}: its keys are not evenly spaced from 0, "
+                             "as BVH frames are; give --fps to sample it")
+    return np.arange(int(np.round(steps[-1])) + 1) * dt, dt
+
+
+def format_bvh(skeleton: Skeleton, animation: Animation | None, *, fps: float | None = None,
+               rotation_order: str = "ZXY") -> str:
+    """The skeleton and a clip as BVH text.
+
+    Parameters
+    ----------
+    skeleton, animation : the rig's (glTF space, Y-up, its own units).
+    fps : sample the clip at this rate from 0 to its end; None samples at the clip's own keys,
+        which must then be evenly spaced from 0 (a clip read from BVH is).
+    rotation_order : the rotation channels of every joint, e.g. ``'ZXY'`` for
+        ``Zrotation Xrotation Yrotation`` (R = Rz Rx Ry).
+
+    Every root gets position channels, other joints only when their translation moves. A leaf
+    named ``<parent>_end`` that never turns or moves is written as the parent's ``End Site``;
+    other leaves get a zero ``End Site``. Uniform scales are folded into the offsets.
+    """
+    from scipy.spatial.transform import Rotation
+
+    from ..skinning import rest_world, sample_local
+
+    order = rotation_order.upper()
+    if order not in ROTATION_ORDERS:
+        raise Skin2GltfError(f"--rotation-order: {rotation_order!r} is not one of "
+                             f"{', '.join(ROTATION_ORDERS)}")
+    times, frame_time = _frame_times(animation, fps)
+    n = len(skeleton)
+    par = skeleton.parents
+    tr, rot, sc = sample_local(skeleton, animation, times)
+    sw = _uniform_world_scale(par, sc, skeleton.names)
+    rest_sw = _uniform_world_scale(par, skeleton.scales, skeleton.names)
+    parent_sw = np.where(par >= 0, sw[:, np.maximum(par, 0)], 1.0)
+    rest_parent_sw = np.where(par >= 0, rest_sw[np.maximum(par, 0)], 1.0)
+    offsets = rest_parent_sw[:, None] * skeleton.translations
+    positions = parent_sw[..., None] * tr - offsets  # (F, N, 3)
+    size = float(np.ptp(rest_world(skeleton)[:, :3, 3], axis=0).max(initial=0.0)) or 1.0
+    moves = np.any(np.abs(positions) > 1e-9 * size, axis=(0, 2)) | (par < 0)
+    turned = ~np.all(np.abs(np.abs(np.sum(rot * quat.IDENTITY, axis=-1)) - 1.0) < 1e-12, axis=0)
+    children = np.bincount(par[par >= 0], minlength=n)
+    end_site = np.array([
+        par[j] >= 0 and children[j] == 0 and not moves[j] and not turned[j]
+        and skeleton.names[j] == f"{skeleton.names[par[j]]}_end"
+        and children[par[j]] == 1
+        for j in range(n)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # gimbal lock: the angles still compose
+        euler = Rotation.from_quat(rot.reshape(-1, 4)).as_euler(order, degrees=True)
+    euler = np.unwrap(euler.reshape(times.size, n, 3), period=360.0, axis=0)
+    taken: set[str] = set()
+    names = [_bvh_name(skeleton.names[j], j, taken) for j in range(n)]
+    rot_names = [f"{a}rotation" for a in order]
+    out = ["HIERARCHY"]
+    columns: list[F64] = []
+
+    def fmt(values: F64) -> str:
+        return " ".join(f"{x:.10g}" for x in values)
+
+    def emit(j: int, depth: int) -> None:
+        pad = "\t" * depth
+        if end_site[j]:
+            out.extend([f"{pad}End Site", f"{pad}{{", f"{pad}\tOFFSET {fmt(offsets[j])}",
+                        f"{pad}}}"])
+            return
+        kind = "ROOT" if par[j] < 0 else "JOINT"
+        chans = (["Xposition", "Yposition", "Zposition"] if moves[j] else []) + rot_names
+        out.extend([f"{pad}{kind} {names[j]}", f"{pad}{{", f"{pad}\tOFFSET {fmt(offsets[j])}",
+                    f"{pad}\tCHANNELS {len(chans)} {' '.join(chans)}"])
+        if moves[j]:
+            columns.append(positions[:, j])
+        columns.append(euler[:, j])
+        kids = [int(c) for c in np.flatnonzero(par == j)]
+        for c in kids:
+            emit(c, depth + 1)
+        if not kids:
+            out.extend([f"{pad}\tEnd Site", f"{pad}\t{{", f"{pad}\t\tOFFSET 0 0 0", f"{pad}\t}}"])
+        out.append(f"{pad}}}")
+
+    for r in skeleton.roots:
+        emit(r, 0)
+    motion = np.concatenate(columns, axis=1)
+    if not np.all(np.isfinite(motion)):
+        raise Skin2GltfError("a frame value is not finite")
+    out += ["MOTION", f"Frames: {times.size}", f"Frame Time: {frame_time:.10g}"]
+    rows = "\n".join(fmt(row) for row in motion)
+    return "\n".join(out) + "\n" + rows + "\n"
+
+
+def write_bvh(rig: Rig, path: str | os.PathLike, *, clip: str | None = None,
+              fps: float | None = None, rotation_order: str = "ZXY") -> list[Path]:
+    """Write the rig's skeleton and one clip (``clip``, default the first) as BVH.
+
+    See :func:`format_bvh` for ``fps`` and ``rotation_order``. The file is written atomically;
+    returns ``[path]``.
+    """
+    path = Path(path)
+    if path.suffix.lower() != ".bvh":
+        raise Skin2GltfError(f"{path}: BVH output must end in .bvh")
+    animation = rig.animation(clip)
+    data = formatted(path, lambda: format_bvh(rig.skeleton, animation, fps=fps,
+                                              rotation_order=rotation_order))
+    write_atomic(path, lambda f: f.write(data))
+    return [path]
+
+
+# -- a BVH clip on another rig ---------------------------------------------------------------
+
+
+def motion_onto_rig(rig: Rig, motion: str | os.PathLike,
+                    joint_map: str | os.PathLike | None = None, *, up: str = "y") -> Rig:
+    """The rig with the clip of the BVH file ``motion`` retargeted onto it, as its first clip.
+
+    Joints are paired by name (case-insensitive, ignoring prefixes such as ``mixamorig:``;
+    :func:`skin2gltf.retarget.match_by_name`) or by the ``joint_map`` file (see
+    :func:`skin2gltf.io.joint_map.read_joint_map`); see :func:`skin2gltf.retarget.retarget`
+    for the method. The BVH's units do not matter (the root's motion is scaled by the ratio of
+    hip heights); ``up`` is the BVH's up axis. Rig joints without a partner keep their rest pose;
+    ``rig.notes`` lists them.
+    """
+    from dataclasses import replace
+
+    from ..retarget import match_by_name, retarget
+    from .joint_map import read_joint_map
+
+    name = os.fspath(motion)
+    bvh = parse_bvh(read_text(name), name)
+    stem = Path(name).stem or "motion"
+    source, clip = skeleton_and_clip(bvh, up=up, name=stem)
+    if clip is None:
+        raise Skin2GltfError(f"{name}: --motion: the file has no frames")
+    target = rig.skeleton
+    if joint_map is None:
+        mapping = match_by_name(target.names, source.names)
+        how = "by name"
+    else:
+        mapping = read_joint_map(joint_map, target.names, source.names)
+        how = f"by {os.fspath(joint_map)}"
+    if not mapping:
+        raise Skin2GltfError(f"{name}: --motion: no joint of {rig.name!r} matches a joint of the "
+                             "BVH by name (give --joint-map)")
+    times = np.arange(bvh.motion.shape[0]) * bvh.frame_time
+    taken = {a.name for a in rig.animations}
+    clip_name, k = stem, 1
+    while clip_name in taken:
+        k += 1
+        clip_name = f"{stem}_{k}"
+    moved = retarget(target, source, clip, mapping, times, name=clip_name)
+    unmatched = [target.names[j] for j in range(len(target)) if j not in mapping]
+    notes = [f"{name}: {len(mapping)} of {len(target)} rig joints follow the BVH ({how})"]
+    if unmatched:
+        notes.append(f"{name}: {len(unmatched)} rig joints have no BVH joint and keep their "
+                     f"rest pose: {', '.join(unmatched)}")
+    return replace(rig, animations=[moved, *rig.animations], notes=[*rig.notes, *notes])

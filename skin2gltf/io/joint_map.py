@@ -1,0 +1,47 @@
+"""Joint maps: a JSON object ``{"rig joint": "bvh joint", ...}`` naming who follows whom."""
+
+from __future__ import annotations
+
+import json
+import os
+
+from ..errors import Skin2GltfError
+from .text import read_text
+
+
+def _line_of(text: str, key: str) -> int:
+    """Line of the first occurrence of ``"key"`` in ``text`` (1 if not found as written)."""
+    at = text.find(json.dumps(key))
+    return text.count("\n", 0, at) + 1 if at >= 0 else 1
+
+
+def read_joint_map(path: str | os.PathLike, rig_names: list[str],
+                   bvh_names: list[str]) -> dict[int, int]:
+    """``{rig joint index: bvh joint index}`` from a joint map file.
+
+    Names are matched exactly, or else ignoring case. Raises ``Skin2GltfError`` naming the file
+    and line for text that is not a JSON object of strings and for names neither side has.
+    """
+    name = os.fspath(path)
+    text = read_text(name)
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise Skin2GltfError(f"{name}:{e.lineno}: not valid JSON: {e.msg}") from None
+    if not isinstance(data, dict) or not all(isinstance(v, str) for v in data.values()):
+        raise Skin2GltfError(f'{name}:1: expected an object {{"rig joint": "bvh joint", ...}}')
+
+    def find(names: list[str], wanted: str, side: str, key: str) -> int:
+        if wanted in names:
+            return names.index(wanted)
+        lower = [n.lower() for n in names]
+        if wanted.lower() in lower:
+            return lower.index(wanted.lower())
+        raise Skin2GltfError(f"{name}:{_line_of(text, key)}: {side} joint {wanted!r} is not "
+                             f"in the {side}")
+
+    out = {}
+    for rig_joint, bvh_joint in data.items():
+        out[find(rig_names, rig_joint, "rig", rig_joint)] = find(bvh_names, bvh_joint, "BVH",
+                                                                 rig_joint)
+    return out
