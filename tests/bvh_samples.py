@@ -1,0 +1,92 @@
+"""Test data for BVH: the shared sample files and a small, independent BVH text generator.
+
+The generator writes BVH text itself (it does not use skin2gltf's writer), so that files it
+makes can judge the reader: random trees, any rotation order per joint, 6-channel joints with
+position and rotation channels interleaved, several roots, CRLF, tabs or spaces.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from conftest import ROOT
+
+BVH_SAMPLES = ROOT.parent / "shared" / "samples" / "bvh"
+SAMPLE_NAMES = ("mixamo_freebvh.bvh", "mocapbank.bvh")
+ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
+
+
+def sample(name: str) -> Path:
+    """The path of a shared sample; skips the test (with the reason) when it is absent."""
+    import pytest
+
+    path = BVH_SAMPLES / name
+    if not path.is_file():
+        pytest.skip(f"third-party BVH sample {path} is not there (see shared/samples/bvh)")
+    return path
+
+
+def random_bvh(
+    seed: int,
+    *,
+    joints: int = 9,
+    roots: int = 1,
+    orders: tuple[str, ...] = ("ZXY",),
+    six: tuple[int, ...] = (),
+    interleave: bool = False,
+    frames: int = 12,
+    frame_time: float = 1.0 / 30.0,
+    crlf: bool = False,
+    indent: str = "\t",
+    angle_range: float = 180.0,
+) -> str:
+    """BVH text of a random skeleton and motion.
+
+    ``joints`` joints (not counting End Sites) in ``roots`` trees; joint ``j`` rotates in
+    ``orders[j % len(orders)]``; roots and the joints in ``six`` also have position channels
+    (written before the rotations, or interleaved with them when ``interleave``); every leaf
+    gets an End Site with a random offset.
+    """
+    rng = np.random.default_rng(seed)
+    per_root = np.array_split(np.arange(joints), roots)
+    parent = np.full(joints, -1)
+    for block in per_root:
+        for k, j in enumerate(block[1:], start=1):
+            parent[j] = block[rng.integers(0, k)]
+    out: list[str] = ["HIERARCHY"]
+    columns: list[np.ndarray] = []
+
+    def vec() -> str:
+        return " ".join(f"{x:.5f}" for x in rng.uniform(-20.0, 20.0, 3))
+
+    def emit(j: int, depth: int) -> None:
+        pad = indent * depth
+        order = orders[j % len(orders)]
+        rot = [f"{a}rotation" for a in order]
+        pos = [f"{a}position" for a in "XYZ"] if (parent[j] < 0 or j in six) else []
+        chans = pos + rot
+        if pos and interleave:
+            chans = [c for pair in zip(rot, pos, strict=True) for c in pair]
+        out.append(f"{pad}{'ROOT' if parent[j] < 0 else 'JOINT'} j{j}_{order}")
+        out.append(f"{pad}{{")
+        out.append(f"{pad}{indent}OFFSET {vec()}")
+        out.append(f"{pad}{indent}CHANNELS {len(chans)} {' '.join(chans)}")
+        for c in chans:
+            lim = angle_range if c.endswith("rotation") else 30.0
+            columns.append(rng.uniform(-lim, lim, frames))
+        kids = np.flatnonzero(parent == j)
+        for c in kids:
+            emit(int(c), depth + 1)
+        if kids.size == 0:
+            out.extend([f"{pad}{indent}End Site", f"{pad}{indent}{{",
+                        f"{pad}{indent}{indent}OFFSET {vec()}", f"{pad}{indent}}}"])
+        out.append(f"{pad}}}")
+
+    for block in per_root:
+        emit(int(block[0]), 0)
+    out += ["MOTION", f"Frames: {frames}", f"Frame Time: {frame_time:.7f}"]
+    motion = np.stack(columns, axis=1)
+    out += [" ".join(f"{x:.4f}" for x in row) for row in motion]
+    end = "\r\n" if crlf else "\n"
+    return end.join(out) + end
