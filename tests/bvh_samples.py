@@ -11,6 +11,9 @@ from pathlib import Path
 
 import numpy as np
 from conftest import ROOT
+from scipy.spatial.transform import Rotation
+
+from skin2gltf.rig import Animation, Channel, Skeleton
 
 BVH_SAMPLES = ROOT.parent / "shared" / "samples" / "bvh"
 SAMPLE_NAMES = ("mixamo_freebvh.bvh", "mocapbank.bvh")
@@ -90,3 +93,22 @@ def random_bvh(
     out += [" ".join(f"{x:.4f}" for x in row) for row in motion]
     end = "\r\n" if crlf else "\n"
     return end.join(out) + end
+
+
+def random_tree(seed: int, n: int = 12, scaled: bool = True) -> tuple[Skeleton, Animation]:
+    """A random skeleton with random rest rotations, a uniform root scale (unless not
+    ``scaled``) and a clip turning every joint and moving joints 0 and 3."""
+    rng = np.random.default_rng(seed)
+    parents = [-1] + [int(rng.integers(0, j)) for j in range(1, n)]
+    rest_q = Rotation.random(n, random_state=seed).as_quat()
+    scales = np.ones((n, 3))
+    scales[0] = 2.5 if scaled else 1.0
+    sk = Skeleton([f"bone {j}" for j in range(n)], parents, rng.uniform(-1, 1, (n, 3)), rest_q,
+                  scales)
+    times = np.arange(8) / 24.0
+    chans = [Channel(0, "translation", times, rng.uniform(-2, 2, (8, 3))),
+             Channel(3, "translation", times, rng.uniform(-1, 1, (8, 3)))]
+    for j in range(n):
+        chans.append(Channel(j, "rotation", times,
+                             Rotation.random(8, random_state=seed + j + 1).as_quat()))
+    return sk, Animation("wiggle", chans)

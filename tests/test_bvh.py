@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from bvh_oracle import bvh_world
-from bvh_samples import ORDERS, SAMPLE_NAMES, random_bvh, sample
+from bvh_samples import ORDERS, SAMPLE_NAMES, random_bvh, random_tree, sample
 from click.testing import CliRunner
 from conftest import ROOT
 from oracles import assert_valid, replay
@@ -25,7 +25,7 @@ from skin2gltf.io.bvh import (
     write_bvh,
 )
 from skin2gltf.io.load import load_rig
-from skin2gltf.rig import Animation, Channel, Skeleton
+from skin2gltf.rig import Channel
 from skin2gltf.skinning import world_matrices
 
 RNG = np.random.default_rng(11)
@@ -194,24 +194,6 @@ def test_reading_is_vectorised_enough_for_long_files(tmp_path):
 
 
 # -- round trips through our writer --------------------------------------------------------------
-
-
-def random_tree(seed: int, n: int = 12) -> tuple[Skeleton, Animation]:
-    """A random skeleton with non-trivial rest rotations, a uniform root scale and a clip."""
-    rng = np.random.default_rng(seed)
-    parents = [-1] + [int(rng.integers(0, j)) for j in range(1, n)]
-    rest_q = Rotation.random(n, random_state=seed).as_quat()
-    scales = np.ones((n, 3))
-    scales[0] = 2.5
-    sk = Skeleton([f"bone {j}" for j in range(n)], parents, rng.uniform(-1, 1, (n, 3)), rest_q,
-                  scales)
-    times = np.arange(8) / 24.0
-    chans = [Channel(0, "translation", times, rng.uniform(-2, 2, (8, 3))),
-             Channel(3, "translation", times, rng.uniform(-1, 1, (8, 3)))]
-    for j in range(n):
-        chans.append(Channel(j, "rotation", times,
-                             Rotation.random(8, random_state=seed + j + 1).as_quat()))
-    return sk, Animation("wiggle", chans)
 
 
 def round_trip_cases():
