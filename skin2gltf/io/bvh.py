@@ -361,16 +361,41 @@ def parse_bvh(text: str, path: str = "<bvh>") -> BvhFile:
 # -- BVH to the model ------------------------------------------------------------------------
 
 
+def _elementary_product(axes: I64, degrees: F64) -> F64:
+    """``q_1 q_2 ... q_k`` of rotations about coordinate axes, batched.
+
+    ``axes`` (J, k) int, 0/1/2 for x/y/z (-1 for no rotation); ``degrees`` (F, J, k). Returns
+    (F, J, 4) xyzw. Joints are grouped by their axis order; each step is
+    ``q (c + s e_a) = c q + s q e_a`` with ``e_a`` the unit pure quaternion along axis ``a``,
+    written out on contiguous components (a mocap clip has millions of them).
+    """
+    f, j, _ = degrees.shape
+    out = np.empty((f, j, 4))
+    for row in np.unique(axes, axis=0):
+        sel = np.flatnonzero(np.all(axes == row, axis=1))
+        group = degrees[:, sel] if sel.size < j else degrees
+        x, y, z = (np.zeros(group.shape[:2]) for _ in range(3))
+        w = np.ones(group.shape[:2])
+        for i, a in enumerate(row):
+            if a < 0:
+                continue
+            half = np.radians(group[..., i]) * 0.5
+            c, s = np.cos(half), np.sin(half)
+            px, py, pz, pw = [(w, z, -y, -x), (-z, w, x, -y), (y, -x, w, -z)][a]
+            x, y, z, w = c * x + s * px, c * y + s * py, c * z + s * pz, c * w + s * pw
+        out[:, sel] = np.stack([x, y, z, w], axis=-1)
+    return out
+
+
 def rotation_from_channels(names: tuple[str, ...], degrees: F64) -> F64:
     """Local xyzw rotations (F, 4) from rotation channels applied in the order written.
 
     ``names`` are the joint's rotation channel names (e.g. ``('Zrotation', 'Xrotation',
     'Yrotation')``) and ``degrees`` (F, len(names)) their values: ``q = q_1 q_2 q_3`` (intrinsic).
     """
-    q = np.tile(quat.IDENTITY, (degrees.shape[0], 1))
-    for k, name in enumerate(names):
-        q = quat.multiply(q, quat.from_axis_angle(_AXES[name[0]], np.radians(degrees[:, k])))
-    return q
+    axes = np.array([["XYZ".index(n[0]) for n in names]], dtype=np.int64).reshape(1, -1)
+    deg = np.asarray(degrees, dtype=np.float64).reshape(-1, 1, axes.shape[1])
+    return _elementary_product(axes, deg)[:, 0]
 
 
 def skeleton_and_clip(bvh: BvhFile, *, scale: float = 1.0, up: str = "y",
@@ -392,22 +417,28 @@ def skeleton_and_clip(bvh: BvhFile, *, scale: float = 1.0, up: str = "y",
     frames = bvh.motion.shape[0]
     times = np.arange(frames, dtype=np.float64) * bvh.frame_time
     channels: list[Channel] = []
-    column = 0
+    starts = np.cumsum([0] + [len(c) for c in bvh.channels])
+    rot_joints = [j for j, c in enumerate(bvh.channels) if any(x.endswith("rotation") for x in c)]
+    if frames and rot_joints:
+        # All joints' rotations at once: (F, J, 3) angles about (J, 3) axes, -1 padding.
+        axes = np.full((len(rot_joints), 3), -1, dtype=np.int64)
+        cols = np.zeros((len(rot_joints), 3), dtype=np.int64)
+        for r, j in enumerate(rot_joints):
+            ks = [k for k, c in enumerate(bvh.channels[j]) if c.endswith("rotation")]
+            axes[r, :len(ks)] = ["XYZ".index(bvh.channels[j][k][0]) for k in ks]
+            cols[r, :len(ks)] = starts[j] + np.array(ks, dtype=np.int64)
+        q_all = quat.make_continuous(_elementary_product(axes, bvh.motion[:, cols]), axis=0)
     for j, names in enumerate(bvh.channels):
-        cols = bvh.motion[:, column:column + len(names)]
-        column += len(names)
         if frames == 0 or not names:
             continue
         pos = [k for k, c in enumerate(names) if c.endswith("position")]
-        rot = [k for k, c in enumerate(names) if c.endswith("rotation")]
         if pos:
             t = np.repeat(offsets[j][None], frames, axis=0)
             for k in pos:
-                t[:, "XYZ".index(names[k][0])] += scale * cols[:, k]
+                t[:, "XYZ".index(names[k][0])] += scale * bvh.motion[:, starts[j] + k]
             channels.append(Channel(j, "translation", times, t))
-        if rot:
-            q = rotation_from_channels(tuple(names[k] for k in rot), cols[:, rot])
-            channels.append(Channel(j, "rotation", times, quat.make_continuous(q)))
+        if j in rot_joints:
+            channels.append(Channel(j, "rotation", times, q_all[:, rot_joints.index(j)]))
     if up == "z":
         qc = quat.quat_from_matrix(transforms.y_up_from_z_up()[:3, :3])
         roots = bvh.parents < 0
