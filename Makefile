@@ -35,7 +35,9 @@ setup: $(PY_STAMP) $(DEB_STAMP) $(NODE_STAMP)
 # ---- batch conversion: make batch SRC=dir DST=dir [-j N] --------------------------------
 SRC ?= fixtures
 DST ?= out/batch
-BATCH_NAMES := $(sort $(basename $(notdir $(wildcard $(SRC)/*.obj $(SRC)/*.gltf $(SRC)/*.glb))))
+BVH_OPTIONS ?= --scale 0.01
+# Input suffixes, as in skin2gltf/io/load.py's READERS (an .obj wins over the others).
+BATCH_NAMES := $(sort $(basename $(notdir $(wildcard $(SRC)/*.obj $(SRC)/*.gltf $(SRC)/*.glb $(SRC)/*.bvh))))
 BATCH_OUT   := $(addprefix $(DST)/,$(addsuffix .glb,$(BATCH_NAMES)))
 
 .SECONDEXPANSION:
@@ -48,6 +50,9 @@ $(DST)/%.glb: $(SRC)/%.gltf $$(wildcard $(SRC)/$$*.bin) $(SOURCES) | $(PY_STAMP)
 $(DST)/%.glb: $(SRC)/%.glb $(SOURCES) | $(PY_STAMP)
 	@mkdir -p $(@D)
 	$(SK) convert $< -o $@
+$(DST)/%.glb: $(SRC)/%.bvh $(SOURCES) | $(PY_STAMP)
+	@mkdir -p $(@D)
+	$(SK) convert $< -o $@ $(BVH_OPTIONS)
 
 batch: $(BATCH_OUT)
 
@@ -123,6 +128,7 @@ test: setup lint
 bench: $(PY_STAMP) $(DEB_STAMP)
 	$(BIN)/python bench/bench_bake.py
 	$(BIN)/python bench/bench_render.py
+	$(BIN)/python bench/bench_bvh.py
 
 # The bounded-memory check: a 1,000,000-vertex, 1,000-frame .pc2 bake (needs ~12 GB of disk).
 bench-memory: $(PY_STAMP)
