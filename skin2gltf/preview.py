@@ -127,6 +127,9 @@ def render_preview(
     """
     from . import render
 
+    if not any(m.positions.shape[0] for m in rig.meshes):
+        raise Skin2GltfError(f"rig {rig.name!r} has no mesh to show (BVH input: leave out "
+                             "--body none)")
     animation = rig.animation(clip)
     times, shown = preview_times(animation, kind, time=time, fps=fps, sheet=sheet,
                                  start=start, end=end)

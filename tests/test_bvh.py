@@ -419,3 +419,13 @@ def test_the_bad_file_table_is_all_good_without_its_fault(tmp_path):
     p = tmp_path / "ok.bvh"
     p.write_text(CANONICAL)
     assert len(read_bvh(p).skeleton) == 3
+
+
+def test_a_skeleton_only_rig_cannot_be_previewed_or_baked(tmp_path):
+    src = tmp_path / "a.bvh"
+    src.write_text(CANONICAL)
+    r = run("preview", src, "-o", tmp_path / "p.png", "--body", "none", "--quiet")
+    assert r.exit_code == 2 and "Error: rig 'a' has no mesh to show" in r.output
+    r = run("bake", src, "-o", tmp_path / "b.npz", "--body", "none")
+    assert r.exit_code == 2 and "no mesh vertices to bake" in r.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.bvh"]

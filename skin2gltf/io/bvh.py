@@ -625,7 +625,8 @@ def format_bvh(skeleton: Skeleton, animation: Animation | None, *, fps: float | 
     if not np.all(np.isfinite(motion)):
         raise Skin2GltfError("a frame value is not finite")
     out += ["MOTION", f"Frames: {times.size}", f"Frame Time: {frame_time:.10g}"]
-    rows = "\n".join(fmt(row) for row in motion)
+    row = " ".join(["%.10g"] * motion.shape[1])
+    rows = "\n".join(row % tuple(r) for r in motion.tolist())
     return "\n".join(out) + "\n" + rows + "\n"
 
 
