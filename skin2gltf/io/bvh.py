@@ -21,6 +21,11 @@ The format as read here:
 * An ``End Site`` becomes a leaf joint named ``<parent>_end`` (so the body reaches it).
 
 Every rejection names the file and line. Frame lines are parsed all at once with numpy.
+
+Why not a library: ``bvhio`` (PyPI) builds a PyGLM transform object per joint and keyframe
+(its README says it aims for integrity, not performance), so a 20,000-frame file takes far
+longer than the 2 s target; its errors do not name lines, and it adds two dependencies for what
+is a small grammar. The BVH semantics here are checked against three.js's ``BVHLoader`` instead.
 """
 
 from __future__ import annotations
