@@ -22,10 +22,11 @@ The format as read here:
 
 Every rejection names the file and line. Frame lines are parsed all at once with numpy.
 
-Why not a library: ``bvhio`` (PyPI) builds a PyGLM transform object per joint and keyframe
-(its README says it aims for integrity, not performance), so a 20,000-frame file takes far
-longer than the 2 s target; its errors do not name lines, and it adds two dependencies for what
-is a small grammar. The BVH semantics here are checked against three.js's ``BVHLoader`` instead.
+Why not a library: ``bvhio`` 1.5.4 (PyPI; PyGLM and spatial-transform underneath, "aims for
+integrity, not performance") was measured on this machine: 0.97 s to read a 60-joint,
+2,000-frame file as plain BVH data and 6.4 s as a transform hierarchy, so about 10 s for the
+20,000-frame target of 2 s; a frame line one value short gives a bare ``IndexError``, with no
+line. The grammar is small, so it is parsed here. The BVH semantics here are checked against three.js's ``BVHLoader`` instead.
 """
 
 from __future__ import annotations
