@@ -26,7 +26,8 @@ Why not a library: ``bvhio`` 1.5.4 (PyPI; PyGLM and spatial-transform underneath
 integrity, not performance") was measured on this machine: 0.97 s to read a 60-joint,
 2,000-frame file as plain BVH data and 6.4 s as a transform hierarchy, so about 10 s for the
 20,000-frame target of 2 s; a frame line one value short gives a bare ``IndexError``, with no
-line. The grammar is small, so it is parsed here. The BVH semantics here are checked against three.js's ``BVHLoader`` instead.
+line. The grammar is small, so it is parsed here, and the semantics are checked against
+three.js's ``BVHLoader``.
 """
 
 from __future__ import annotations
