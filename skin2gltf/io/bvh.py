@@ -550,6 +550,87 @@ def _frame_times(animation: Animation | None, fps: float | None) -> tuple[F64, f
     return np.arange(int(np.round(steps[-1])) + 1) * dt, dt
 
 
+@dataclass
+class _BvhPose:
+    """What the writer puts in a BVH file, per node: offsets (N, 3), channel values per frame
+    (positions (F, N, 3) relative to the offsets, Euler angles (F, N, 3) in degrees), which
+    nodes get position channels and which are written as End Sites."""
+
+    offsets: F64
+    positions: F64
+    euler: F64
+    moves: NDArray[np.bool_]
+    end_site: NDArray[np.bool_]
+
+
+def _bvh_pose(skeleton: Skeleton, animation: Animation | None, times: F64,
+              order: str) -> _BvhPose:
+    from scipy.spatial.transform import Rotation
+
+    from ..skinning import rest_world, sample_local
+
+    n, par = len(skeleton), skeleton.parents
+    tr, rot, sc = sample_local(skeleton, animation, times)
+    # BVH frames have no scale: a uniform one is folded into the children's offsets.
+    sw = _uniform_world_scale(par, sc, skeleton.names)
+    rest_sw = _uniform_world_scale(par, skeleton.scales, skeleton.names)
+    parent_sw = np.where(par >= 0, sw[:, np.maximum(par, 0)], 1.0)
+    offsets = np.where(par >= 0, rest_sw[np.maximum(par, 0)], 1.0)[:, None] * skeleton.translations
+    positions = parent_sw[..., None] * tr - offsets
+    size = float(np.ptp(rest_world(skeleton)[:, :3, 3], axis=0).max(initial=0.0)) or 1.0
+    moves = np.any(np.abs(positions) > 1e-9 * size, axis=(0, 2)) | (par < 0)
+    turned = ~np.all(np.abs(np.abs(np.sum(rot * quat.IDENTITY, axis=-1)) - 1.0) < 1e-12, axis=0)
+    children = np.bincount(par[par >= 0], minlength=n)
+    end_site = np.array([
+        par[j] >= 0 and children[j] == 0 and not moves[j] and not turned[j]
+        and skeleton.names[j] == f"{skeleton.names[par[j]]}_end" and children[par[j]] == 1
+        for j in range(n)], dtype=bool).reshape(n)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # gimbal lock: the angles still compose
+        euler = Rotation.from_quat(rot.reshape(-1, 4)).as_euler(order, degrees=True)
+    euler = np.unwrap(euler.reshape(times.size, n, 3), period=360.0, axis=0)
+    return _BvhPose(offsets, positions, euler, moves, end_site)
+
+
+def _hierarchy(skeleton: Skeleton, pose: _BvhPose, order: str) -> tuple[list[str], F64]:
+    """The HIERARCHY lines and the (F, C) frame values in the same channel order."""
+    par = skeleton.parents
+    taken: set[str] = set()
+    names = [_bvh_name(n, j, taken) for j, n in enumerate(skeleton.names)]
+    rot_names = [f"{a}rotation" for a in order]
+    lines = ["HIERARCHY"]
+    columns: list[F64] = []
+
+    def fmt(values: F64) -> str:
+        return " ".join(f"{x:.10g}" for x in values)
+
+    # Depth-first without recursion: ("open", j, depth) writes a block, ("close", ...) ends it.
+    stack = [("open", r, 0) for r in reversed(skeleton.roots)]
+    while stack:
+        what, j, depth = stack.pop()
+        pad = "\t" * depth
+        if what == "close":
+            lines.append(f"{pad}}}")
+            continue
+        if pose.end_site[j]:
+            lines += [f"{pad}End Site", f"{pad}{{", f"{pad}\tOFFSET {fmt(pose.offsets[j])}",
+                      f"{pad}}}"]
+            continue
+        chans = (["Xposition", "Yposition", "Zposition"] if pose.moves[j] else []) + rot_names
+        lines += [f"{pad}{'ROOT' if par[j] < 0 else 'JOINT'} {names[j]}", f"{pad}{{",
+                  f"{pad}\tOFFSET {fmt(pose.offsets[j])}",
+                  f"{pad}\tCHANNELS {len(chans)} {' '.join(chans)}"]
+        if pose.moves[j]:
+            columns.append(pose.positions[:, j])
+        columns.append(pose.euler[:, j])
+        kids = [int(c) for c in np.flatnonzero(par == j)]
+        if not kids:
+            lines += [f"{pad}\tEnd Site", f"{pad}\t{{", f"{pad}\t\tOFFSET 0 0 0", f"{pad}\t}}"]
+        stack.append(("close", j, depth))
+        stack += [("open", c, depth + 1) for c in reversed(kids)]
+    return lines, np.concatenate(columns, axis=1)
+
+
 def format_bvh(skeleton: Skeleton, animation: Animation | None, *, fps: float | None = None,
                rotation_order: str = "ZXY") -> str:
     """The skeleton and a clip as BVH text.
@@ -566,75 +647,17 @@ def format_bvh(skeleton: Skeleton, animation: Animation | None, *, fps: float | 
     named ``<parent>_end`` that never turns or moves is written as the parent's ``End Site``;
     other leaves get a zero ``End Site``. Uniform scales are folded into the offsets.
     """
-    from scipy.spatial.transform import Rotation
-
-    from ..skinning import rest_world, sample_local
-
     order = rotation_order.upper()
     if order not in ROTATION_ORDERS:
         raise Skin2GltfError(f"--rotation-order: {rotation_order!r} is not one of "
                              f"{', '.join(ROTATION_ORDERS)}")
     times, frame_time = _frame_times(animation, fps)
-    n = len(skeleton)
-    par = skeleton.parents
-    tr, rot, sc = sample_local(skeleton, animation, times)
-    sw = _uniform_world_scale(par, sc, skeleton.names)
-    rest_sw = _uniform_world_scale(par, skeleton.scales, skeleton.names)
-    parent_sw = np.where(par >= 0, sw[:, np.maximum(par, 0)], 1.0)
-    rest_parent_sw = np.where(par >= 0, rest_sw[np.maximum(par, 0)], 1.0)
-    offsets = rest_parent_sw[:, None] * skeleton.translations
-    positions = parent_sw[..., None] * tr - offsets  # (F, N, 3)
-    size = float(np.ptp(rest_world(skeleton)[:, :3, 3], axis=0).max(initial=0.0)) or 1.0
-    moves = np.any(np.abs(positions) > 1e-9 * size, axis=(0, 2)) | (par < 0)
-    turned = ~np.all(np.abs(np.abs(np.sum(rot * quat.IDENTITY, axis=-1)) - 1.0) < 1e-12, axis=0)
-    children = np.bincount(par[par >= 0], minlength=n)
-    end_site = np.array([
-        par[j] >= 0 and children[j] == 0 and not moves[j] and not turned[j]
-        and skeleton.names[j] == f"{skeleton.names[par[j]]}_end"
-        and children[par[j]] == 1
-        for j in range(n)])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # gimbal lock: the angles still compose
-        euler = Rotation.from_quat(rot.reshape(-1, 4)).as_euler(order, degrees=True)
-    euler = np.unwrap(euler.reshape(times.size, n, 3), period=360.0, axis=0)
-    taken: set[str] = set()
-    names = [_bvh_name(skeleton.names[j], j, taken) for j in range(n)]
-    rot_names = [f"{a}rotation" for a in order]
-    out = ["HIERARCHY"]
-    columns: list[F64] = []
-
-    def fmt(values: F64) -> str:
-        return " ".join(f"{x:.10g}" for x in values)
-
-    def emit(j: int, depth: int) -> None:
-        pad = "\t" * depth
-        if end_site[j]:
-            out.extend([f"{pad}End Site", f"{pad}{{", f"{pad}\tOFFSET {fmt(offsets[j])}",
-                        f"{pad}}}"])
-            return
-        kind = "ROOT" if par[j] < 0 else "JOINT"
-        chans = (["Xposition", "Yposition", "Zposition"] if moves[j] else []) + rot_names
-        out.extend([f"{pad}{kind} {names[j]}", f"{pad}{{", f"{pad}\tOFFSET {fmt(offsets[j])}",
-                    f"{pad}\tCHANNELS {len(chans)} {' '.join(chans)}"])
-        if moves[j]:
-            columns.append(positions[:, j])
-        columns.append(euler[:, j])
-        kids = [int(c) for c in np.flatnonzero(par == j)]
-        for c in kids:
-            emit(c, depth + 1)
-        if not kids:
-            out.extend([f"{pad}\tEnd Site", f"{pad}\t{{", f"{pad}\t\tOFFSET 0 0 0", f"{pad}\t}}"])
-        out.append(f"{pad}}}")
-
-    for r in skeleton.roots:
-        emit(r, 0)
-    motion = np.concatenate(columns, axis=1)
+    lines, motion = _hierarchy(skeleton, _bvh_pose(skeleton, animation, times, order), order)
     if not np.all(np.isfinite(motion)):
         raise Skin2GltfError("a frame value is not finite")
-    out += ["MOTION", f"Frames: {times.size}", f"Frame Time: {frame_time:.10g}"]
+    lines += ["MOTION", f"Frames: {times.size}", f"Frame Time: {frame_time:.10g}"]
     row = " ".join(["%.10g"] * motion.shape[1])
-    rows = "\n".join(row % tuple(r) for r in motion.tolist())
-    return "\n".join(out) + "\n" + rows + "\n"
+    return "\n".join(lines + [row % tuple(r) for r in motion.tolist()]) + "\n"
 
 
 def write_bvh(rig: Rig, path: str | os.PathLike, *, clip: str | None = None,
