@@ -10,6 +10,7 @@ body, convert (read + write .glb) and, for reference, BVH export. Medians over 3
 from __future__ import annotations
 
 import json
+import os
 import statistics
 import tempfile
 import time
@@ -55,13 +56,16 @@ def make_bvh(joints: int, frames: int, seed: int = 0) -> str:
     return "\n".join(lines) + "\n"
 
 
-def timed(fn, runs: int = 3) -> float:
-    samples = []
+def timed(fn, runs: int = 3) -> dict[str, float]:
+    """Median wall-clock and CPU seconds (the CPU time says what the code costs when other jobs
+    share the cores; wall time is what a user waits)."""
+    wall, cpu = [], []
     for _ in range(runs):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         fn()
-        samples.append(time.perf_counter() - start)
-    return statistics.median(samples)
+        wall.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - start_cpu)
+    return {"wall": statistics.median(wall), "cpu": statistics.median(cpu)}
 
 
 def main() -> None:
@@ -78,14 +82,16 @@ def main() -> None:
         }
         size_mb = src.stat().st_size / 1e6
     print(f"{JOINTS} joints x {FRAMES:,} frames ({size_mb:.1f} MB of BVH); target: convert "
-          f"under {TARGET_S} s")
-    for name, seconds in cases.items():
-        print(f"  {name:<16} {seconds:6.2f} s")
-    ok = cases["convert_to_glb"] < TARGET_S
-    print("  convert target met" if ok else "  convert target MISSED")
+          f"under {TARGET_S} s; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print(f"  {'':<16} {'wall s':>7} {'cpu s':>7}")
+    for name, t in cases.items():
+        print(f"  {name:<16} {t['wall']:7.2f} {t['cpu']:7.2f}")
+    ok = cases["convert_to_glb"]["wall"] < TARGET_S
+    print("  convert target met" if ok else "  convert target MISSED (wall; see cpu when loaded)")
     OUT.write_text(json.dumps({"joints": JOINTS, "frames": FRAMES, "bvh_megabytes": size_mb,
                                "target_seconds": TARGET_S, "seconds": cases,
-                               "target_met": ok}, indent=2) + "\n")
+                               "load_average": os.getloadavg()[0], "target_met": ok},
+                              indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -381,14 +381,19 @@ def _elementary_product(axes: I64, degrees: F64) -> F64:
     for row in np.unique(axes, axis=0):
         sel = np.flatnonzero(np.all(axes == row, axis=1))
         group = degrees[:, sel] if sel.size < j else degrees
-        x, y, z = (np.zeros(group.shape[:2]) for _ in range(3))
-        w = np.ones(group.shape[:2])
-        for i, a in enumerate(row):
-            if a < 0:
-                continue
-            half = np.radians(group[..., i]) * 0.5
-            c, s = np.cos(half), np.sin(half)
-            px, py, pz, pw = [(w, z, -y, -x), (-z, w, x, -y), (y, -x, w, -z)][a]
+        steps = [i for i, a in enumerate(row) if a >= 0]
+        if not steps:
+            out[:, sel] = quat.IDENTITY
+            continue
+        half = np.moveaxis(np.radians(group[..., steps]) * 0.5, -1, 0)  # (k, F, G), contiguous
+        cos, sin = np.cos(half), np.sin(half)
+        comp = [np.zeros(half.shape[1:]) for _ in range(3)]
+        comp[row[steps[0]]] = sin[0]
+        x, y, z = comp
+        w = cos[0]
+        for i, step in enumerate(steps[1:], start=1):
+            c, s = cos[i], sin[i]
+            px, py, pz, pw = [(w, z, -y, -x), (-z, w, x, -y), (y, -x, w, -z)][row[step]]
             x, y, z, w = c * x + s * px, c * y + s * py, c * z + s * pz, c * w + s * pw
         out[:, sel] = np.stack([x, y, z, w], axis=-1)
     return out
