@@ -134,7 +134,7 @@ class _Node:
         self.channels: tuple[str, ...] | None = () if end_site else None
 
 
-def _parse_channels(tok: _Tokens, node: _Node, line: int) -> tuple[str, ...]:
+def _parse_channels(tok: _Tokens, node: _Node) -> tuple[str, ...]:
     word, wline = tok.take("the channel count")
     if not word.isdigit() or int(word) > MAX_CHANNELS:
         raise tok.error(wline, f"CHANNELS of {node.name!r}: {word!r} is not a channel count "
@@ -150,6 +150,34 @@ def _parse_channels(tok: _Tokens, node: _Node, line: int) -> tuple[str, ...]:
             raise tok.error(cline, f"CHANNELS of {node.name!r}: {c} is given twice")
         names.append(canonical)
     return tuple(names)
+
+
+def _open_block(tok: _Tokens, word: str, line: int, nodes: list[_Node],
+                stack: list[int]) -> None:
+    """Read the rest of ``ROOT name {``, ``JOINT name {`` or ``End Site {`` and open the block."""
+    key = word.upper()
+    top = nodes[stack[-1]] if stack else None
+    if key == "ROOT" and top is not None:
+        raise tok.error(line, "ROOT inside another joint (use JOINT)")
+    if key != "ROOT" and top is None:
+        raise tok.error(line, f"{word} outside any ROOT")
+    if top is not None and top.end_site:
+        raise tok.error(line, "an End Site cannot have children")
+    if key == "END":
+        site, sline = tok.take("Site")
+        if site.upper() != "SITE":
+            raise tok.error(sline, f"expected 'End Site', found 'End {site}'")
+        name = ""
+    else:
+        name, nline = tok.take(f"the name of the {key}")
+        if name in ("{", "}"):
+            raise tok.error(nline, f"{key} without a name")
+    brace, bline = tok.take("'{'")
+    if brace != "{":
+        raise tok.error(bline, f"expected '{{' after {word} {name}".rstrip()
+                        + f", found {brace!r}")
+    nodes.append(_Node(name, stack[-1] if stack else -1, key == "END", line))
+    stack.append(len(nodes) - 1)
 
 
 def _parse_hierarchy(tok: _Tokens) -> list[_Node]:
@@ -172,27 +200,7 @@ def _parse_hierarchy(tok: _Tokens) -> list[_Node]:
         key = word.upper()
         top = nodes[stack[-1]] if stack else None
         if key in ("ROOT", "JOINT", "END"):
-            if key == "ROOT" and top is not None:
-                raise tok.error(line, "ROOT inside another joint (use JOINT)")
-            if key != "ROOT" and top is None:
-                raise tok.error(line, f"{word} outside any ROOT")
-            if top is not None and top.end_site:
-                raise tok.error(line, "an End Site cannot have children")
-            if key == "END":
-                site, sline = tok.take("Site")
-                if site.upper() != "SITE":
-                    raise tok.error(sline, f"expected 'End Site', found 'End {site}'")
-                name = ""
-            else:
-                name, nline = tok.take(f"the name of the {key}")
-                if name in ("{", "}"):
-                    raise tok.error(nline, f"{key} without a name")
-            brace, bline = tok.take("'{'")
-            if brace != "{":
-                raise tok.error(bline, f"expected '{{' after {word} {name}".rstrip()
-                                + f", found {brace!r}")
-            nodes.append(_Node(name, stack[-1] if stack else -1, key == "END", line))
-            stack.append(len(nodes) - 1)
+            _open_block(tok, word, line, nodes, stack)
         elif key == "OFFSET" and top is not None:
             if top.offset is not None:
                 raise tok.error(line, f"a second OFFSET in {top.name or 'End Site'!r}")
@@ -202,7 +210,7 @@ def _parse_hierarchy(tok: _Tokens) -> list[_Node]:
                 raise tok.error(line, "an End Site has no CHANNELS")
             if top.channels is not None:
                 raise tok.error(line, f"a second CHANNELS in {top.name!r}")
-            top.channels = _parse_channels(tok, top, line)
+            top.channels = _parse_channels(tok, top)
         elif word == "}":
             if top is None:
                 raise tok.error(line, "unbalanced braces: '}' without a matching '{'")
