@@ -136,7 +136,7 @@ class _Node:
 
 def _parse_channels(tok: _Tokens, node: _Node) -> tuple[str, ...]:
     word, wline = tok.take("the channel count")
-    if not word.isdigit() or int(word) > MAX_CHANNELS:
+    if not (word.isascii() and word.isdigit()) or int(word) > MAX_CHANNELS:
         raise tok.error(wline, f"CHANNELS of {node.name!r}: {word!r} is not a channel count "
                                f"from 0 to {MAX_CHANNELS}")
     names: list[str] = []
@@ -254,7 +254,7 @@ def _token_counts(data: bytes) -> tuple[I64, I64]:
 def _parse_motion(lines: list[str], motion_index: int, path: str,
                   width: int, joint_count: int) -> tuple[float, F64]:
     frames_text, fi = _header_value(lines, motion_index + 1, path, "Frames")
-    if not frames_text.isdigit():
+    if not (frames_text.isascii() and frames_text.isdigit()):
         raise Skin2GltfError(f"{path}:{fi + 1}: Frames: {frames_text!r} is not a frame count "
                              "(0 or more)")
     frames = int(frames_text)
