@@ -85,6 +85,47 @@ def from_axis_angle(axis: ArrayLike, angle: ArrayLike) -> F64:
     return np.concatenate([axis / n * np.sin(half), np.cos(half)], axis=-1)
 
 
+def from_axis_sequence(axes: ArrayLike, angles: ArrayLike) -> F64:
+    """Products ``q_1 q_2 ... q_k`` of rotations about coordinate axes (intrinsic Euler angles).
+
+    Parameters
+    ----------
+    axes : (J, k) int, 0/1/2 for x/y/z, -1 for no rotation; joint ``j`` turns about
+        ``axes[j, 0]`` first in its own frame, then about ``axes[j, 1]`` of the turned frame ...
+        (``R = R_1 R_2 ... R_k``, as BVH rotation channels and scipy's upper-case sequences).
+    angles : (F, J, k) radians.
+
+    Returns
+    -------
+    (F, J, 4) float64 xyzw. Joints are grouped by axis sequence; each step is
+    ``q (c + s e_a) = c q + s q e_a`` with ``e_a`` the unit pure quaternion along axis ``a``,
+    written out on contiguous components (a mocap clip has millions of them).
+    """
+    axes = np.asarray(axes, dtype=np.int64)
+    angles = _as(angles)
+    f, j, _ = angles.shape
+    out = np.empty((f, j, 4))
+    for row in np.unique(axes, axis=0):
+        sel = np.flatnonzero(np.all(axes == row, axis=1))
+        group = angles[:, sel] if sel.size < j else angles
+        steps = [i for i, a in enumerate(row) if a >= 0]
+        if not steps:
+            out[:, sel] = IDENTITY
+            continue
+        half = np.moveaxis(group[..., steps] * 0.5, -1, 0)  # (k, F, G), contiguous
+        cos, sin = np.cos(half), np.sin(half)
+        comp = [np.zeros(half.shape[1:]) for _ in range(3)]
+        comp[row[steps[0]]] = sin[0]
+        x, y, z = comp
+        w = cos[0]
+        for i, step in enumerate(steps[1:], start=1):
+            c, s = cos[i], sin[i]
+            px, py, pz, pw = [(w, z, -y, -x), (-z, w, x, -y), (y, -x, w, -z)][row[step]]
+            x, y, z, w = c * x + s * px, c * y + s * py, c * z + s * pz, c * w + s * pw
+        out[:, sel] = np.stack([x, y, z, w], axis=-1)
+    return out
+
+
 def matrix_from_quat(q: ArrayLike) -> F64:
     """3x3 rotation matrices ``(..., 3, 3)`` (acting on column vectors) from xyzw quaternions.
 

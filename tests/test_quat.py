@@ -101,3 +101,17 @@ def test_make_continuous_keeps_each_key_in_the_last_ones_hemisphere():
     c = quat.make_continuous(q)
     assert same_rotation(c, q)
     assert np.all(np.sum(c[1:] * c[:-1], axis=1) >= 0)
+
+
+def test_from_axis_sequence_is_scipys_intrinsic_euler():
+    orders = ["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX", "ZXZ", "XYX"]
+    axes = np.array([["XYZ".index(a) for a in o] for o in orders])
+    angles = RNG.uniform(-np.pi, np.pi, (20, len(orders), 3))
+    q = quat.from_axis_sequence(axes, angles)
+    for j, o in enumerate(orders):
+        ref = Rotation.from_euler(o, angles[:, j]).as_quat()
+        assert same_rotation(q[:, j], ref, atol=1e-12)
+    two = quat.from_axis_sequence([[2, 0, -1]], angles[:, :1])
+    ref = Rotation.from_euler("ZX", angles[:, 0, :2]).as_quat()
+    assert same_rotation(two[:, 0], ref, atol=1e-12)
+    assert np.allclose(quat.from_axis_sequence([[-1, -1, -1]], angles[:, :1]), quat.IDENTITY)

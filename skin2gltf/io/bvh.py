@@ -376,37 +376,6 @@ def parse_bvh(text: str, path: str = "<bvh>") -> BvhFile:
 # -- BVH to the model ------------------------------------------------------------------------
 
 
-def _elementary_product(axes: I64, degrees: F64) -> F64:
-    """``q_1 q_2 ... q_k`` of rotations about coordinate axes, batched.
-
-    ``axes`` (J, k) int, 0/1/2 for x/y/z (-1 for no rotation); ``degrees`` (F, J, k). Returns
-    (F, J, 4) xyzw. Joints are grouped by their axis order; each step is
-    ``q (c + s e_a) = c q + s q e_a`` with ``e_a`` the unit pure quaternion along axis ``a``,
-    written out on contiguous components (a mocap clip has millions of them).
-    """
-    f, j, _ = degrees.shape
-    out = np.empty((f, j, 4))
-    for row in np.unique(axes, axis=0):
-        sel = np.flatnonzero(np.all(axes == row, axis=1))
-        group = degrees[:, sel] if sel.size < j else degrees
-        steps = [i for i, a in enumerate(row) if a >= 0]
-        if not steps:
-            out[:, sel] = quat.IDENTITY
-            continue
-        half = np.moveaxis(np.radians(group[..., steps]) * 0.5, -1, 0)  # (k, F, G), contiguous
-        cos, sin = np.cos(half), np.sin(half)
-        comp = [np.zeros(half.shape[1:]) for _ in range(3)]
-        comp[row[steps[0]]] = sin[0]
-        x, y, z = comp
-        w = cos[0]
-        for i, step in enumerate(steps[1:], start=1):
-            c, s = cos[i], sin[i]
-            px, py, pz, pw = [(w, z, -y, -x), (-z, w, x, -y), (y, -x, w, -z)][row[step]]
-            x, y, z, w = c * x + s * px, c * y + s * py, c * z + s * pz, c * w + s * pw
-        out[:, sel] = np.stack([x, y, z, w], axis=-1)
-    return out
-
-
 def rotation_from_channels(names: tuple[str, ...], degrees: F64) -> F64:
     """Local xyzw rotations (F, 4) from rotation channels applied in the order written.
 
@@ -415,7 +384,7 @@ def rotation_from_channels(names: tuple[str, ...], degrees: F64) -> F64:
     """
     axes = np.array([["XYZ".index(n[0]) for n in names]], dtype=np.int64).reshape(1, -1)
     deg = np.asarray(degrees, dtype=np.float64).reshape(-1, 1, axes.shape[1])
-    return _elementary_product(axes, deg)[:, 0]
+    return quat.from_axis_sequence(axes, np.radians(deg))[:, 0]
 
 
 def skeleton_and_clip(bvh: BvhFile, *, scale: float = 1.0, up: str = "y",
@@ -447,7 +416,8 @@ def skeleton_and_clip(bvh: BvhFile, *, scale: float = 1.0, up: str = "y",
             ks = [k for k, c in enumerate(bvh.channels[j]) if c.endswith("rotation")]
             axes[r, :len(ks)] = ["XYZ".index(bvh.channels[j][k][0]) for k in ks]
             cols[r, :len(ks)] = starts[j] + np.array(ks, dtype=np.int64)
-        q_all = quat.make_continuous(_elementary_product(axes, bvh.motion[:, cols]), axis=0)
+        angles = np.radians(bvh.motion[:, cols])
+        q_all = quat.make_continuous(quat.from_axis_sequence(axes, angles), axis=0)
     for j, names in enumerate(bvh.channels):
         if frames == 0 or not names:
             continue
