@@ -271,19 +271,49 @@ def run(*args):
 
 
 @pytest.mark.parametrize("body", ["capsules", "none"])
-def test_convert_sample_validates_and_three_replays_the_joints(tmp_path, body):
-    src = sample("mocapbank.bvh")
+@pytest.mark.parametrize("name", SAMPLE_NAMES)
+def test_convert_sample_validates_and_three_replays_the_joints(tmp_path, name, body):
+    src = sample(name)
     out = tmp_path / "walk.glb"
     r = run("convert", src, "-o", out, "--scale", "0.01", "--body", body)
     assert r.exit_code == 0, r.output
     assert_valid(out)
-    times = np.arange(0, 455, 50) / 30.0
+    frames = read_bvh(src, body="none").animations[0].key_count
+    times = np.linspace(0, frames - 1, 9).round() / 30.0
     played = replay(out, times, nodes=True)
     assert len(played["meshes"]) == (1 if body == "capsules" else 0)
     ref = bvh_world(src, times)["world"][..., :3, 3] * 0.01
     got = np.stack([played["nodes"][j][:, :3, 3] for j in range(ref.shape[1])], axis=1)
     # glTF stores float32: compare within 1e-5 of the skeleton's size.
     assert np.abs(got - ref).max() < 1e-5 * size_of(bvh_world(src, times)["world"]) * 0.01
+
+
+@pytest.mark.parametrize("case", ["cylinder", "monster", "random_tree"])
+def test_three_bvhloader_reads_our_bvh_where_our_rig_puts_the_joints(tmp_path, case):
+    skeleton, clip = round_trip_cases()[case]
+    path = tmp_path / f"{case}.bvh"
+    path.write_text(format_bvh(skeleton, clip, rotation_order="YXZ"))
+    times = np.unique(np.concatenate([c.times for c in clip.channels]))
+    ref = bvh_world(path, times)
+    want = world_matrices(skeleton, clip, times)[..., :3, 3]
+    # The file lists joints depth first, which need not be the rig's order: match by name.
+    where = {n: i for i, n in enumerate(ref["names"]) if n != "ENDSITE"}
+    assert sorted(where) == sorted(n.replace(" ", "_") for n in skeleton.names)
+    got = ref["world"][:, [where[n.replace(" ", "_")] for n in skeleton.names]][..., :3, 3]
+    assert np.abs(got - want).max() < 1e-6 * size_of(world_matrices(skeleton, clip, times))
+
+
+def test_make_batch_converts_bvh(tmp_path):
+    import subprocess
+
+    src, dst = tmp_path / "src", tmp_path / "dst"
+    src.mkdir()
+    (src / "walk.bvh").write_text(CANONICAL)
+    r = subprocess.run(["make", "--no-print-directory", "-C", str(ROOT), "batch", f"SRC={src}",
+                        f"DST={dst}"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "--scale 0.01" in r.stdout
+    assert_valid(dst / "walk.glb")
 
 
 def test_bvh_output_from_the_command_line(tmp_path):
