@@ -9,7 +9,7 @@ import pytest
 from bvh_oracle import bvh_world
 from bvh_samples import ORDERS, SAMPLE_NAMES, random_bvh, random_tree, sample
 from click.testing import CliRunner
-from conftest import ROOT
+from conftest import ROOT, SAMPLES
 from oracles import assert_valid, replay
 from scipy.spatial.transform import Rotation
 
@@ -258,7 +258,9 @@ def test_fps_resamples_and_uneven_keys_need_it(tmp_path):
 
 def test_non_uniform_scale_cannot_be_written():
     sk, clip = random_tree(2)
-    sk.scales[2] = [1.0, 2.0, 1.0]
+    sk.scales[2] = [1.0, 1.0 + 2e-5, 1.0]  # float32 noise: taken as uniform
+    format_bvh(sk, clip)
+    sk.scales[2] = [1.0, 1.001, 1.0]
     with pytest.raises(Skin2GltfError, match="'bone 2' has a non-uniform"):
         format_bvh(sk, clip)
 
@@ -301,6 +303,29 @@ def test_three_bvhloader_reads_our_bvh_where_our_rig_puts_the_joints(tmp_path, c
     assert sorted(where) == sorted(n.replace(" ", "_") for n in skeleton.names)
     got = ref["world"][:, [where[n.replace(" ", "_")] for n in skeleton.names]][..., :3, 3]
     assert np.abs(got - want).max() < 1e-6 * size_of(world_matrices(skeleton, clip, times))
+
+
+GLTF_SAMPLES = ["SimpleSkin.gltf", "RiggedSimple.gltf", "CesiumMan.glb", "Fox.glb",
+                "RobotExpressive.glb"]
+
+
+@pytest.mark.parametrize("name", GLTF_SAMPLES)
+def test_gltf_samples_as_bvh_play_in_three_where_our_rig_puts_the_joints(tmp_path, name):
+    src = SAMPLES.parent / "gltf" / name
+    if not src.is_file():
+        pytest.skip(f"third-party glTF sample {src} is not there")
+    rig = load_rig(src)
+    out = tmp_path / "x.bvh"
+    write_bvh(rig, out)
+    clip = rig.animations[0]
+    times = np.unique(np.concatenate([c.times for c in clip.channels]))
+    times = times[np.linspace(0, times.size - 1, 9).round().astype(int)]
+    ref = bvh_world(out, times)
+    where = {n: i for i, n in enumerate(ref["names"]) if n != "ENDSITE"}
+    want = world_matrices(rig.skeleton, clip, times)
+    got = ref["world"][:, [where[n.replace(" ", "_")] for n in rig.skeleton.names]]
+    # Exporters' float32 scale keys are uniform only to about 1e-5 (see UNIFORM_SCALE_TOLERANCE).
+    assert np.abs(got[..., :3, 3] - want[..., :3, 3]).max() <= 1e-4 * size_of(want)
 
 
 def test_make_batch_converts_bvh(tmp_path):

@@ -497,12 +497,22 @@ def _bvh_name(name: str, j: int, taken: set[str]) -> str:
     return out
 
 
+#: Scales whose components differ by less than this (relative) are taken as uniform: exporters'
+#: float32 keys carry noise of 1e-7 to 1e-5 on scales meant to be 1.
+UNIFORM_SCALE_TOLERANCE = 1e-4
+
+
 def _uniform_world_scale(parents: I64, scales: F64, names: list[str]) -> F64:
-    """(..., N) accumulated uniform scale of every node's frame; refuses non-uniform scales."""
-    s = scales[..., 0]
+    """(..., N) accumulated uniform scale of every node's frame; refuses non-uniform scales.
+
+    A scale is taken as the mean of its components when they agree within
+    :data:`UNIFORM_SCALE_TOLERANCE`.
+    """
+    s = scales.mean(axis=-1)
     spread = np.max(np.abs(scales - s[..., None]), axis=-1)
-    bad = np.any(spread > 1e-9 * np.maximum(np.abs(s), 1e-300), axis=tuple(range(s.ndim - 1)))
-    bad |= np.any(s <= 0.0, axis=tuple(range(s.ndim - 1)))
+    frames = tuple(range(s.ndim - 1))
+    bad = np.any(spread > UNIFORM_SCALE_TOLERANCE * np.abs(s), axis=frames)
+    bad |= np.any(s <= 0.0, axis=frames)
     if np.any(bad):
         j = int(np.flatnonzero(bad)[0])
         raise Skin2GltfError(f"joint {names[j]!r} has a non-uniform or negative scale, "
