@@ -201,6 +201,8 @@ def convert(input: Path, output: Path, max_influences: str, color_weights: bool,
 
         _report(write_bvh(rig, output, clip=clip, fps=fps, rotation_order=rotation_order))
         return
+    if clip is not None or fps is not None:
+        raise Failure(f"{output}: --clip and --fps apply to .bvh output only")
     _report(write_gltf(rig, output, embed=embed, color_weights=color_weights,
                        max_influences=int(max_influences)))
 

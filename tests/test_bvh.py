@@ -361,6 +361,8 @@ def test_bvh_input_options_are_checked(tmp_path):
     assert r.exit_code == 2 and "Error: --scale: -1.0 is not a positive number" in r.output
     r = run("convert", src, "-o", tmp_path / "d.bvh", "--clip", "nope")
     assert r.exit_code == 2 and "no clip named 'nope'" in r.output
+    r = run("convert", src, "-o", tmp_path / "d.glb", "--fps", "10")
+    assert r.exit_code == 2 and "--clip and --fps apply to .bvh output only" in r.output
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.bvh", "c.glb"]
     assert run("convert", src.rename(tmp_path / "UP.BVH"), "-o", tmp_path / "u.glb").exit_code == 0
 
