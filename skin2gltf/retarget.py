@@ -7,9 +7,10 @@ Each mapped target joint turns, in world axes, by what its source joint turns re
 own rest orientation: ``W_j(t) = D_s(t) W_j(rest)`` with ``D_s(t) = Q_s(t) Q_s(rest)^-1``,
 ``Q`` and ``W`` world rotations. Its local rotation is then ``W_parent(t)^-1 W_j(t)``, so rest
 poses may differ (a T-pose onto an A-pose, bones along other axes). Unmapped joints keep their
-rest local transform. The *hip* (the mapped target joint whose source is closest to a source
-root) also gets the source's world position scaled by the ratio of hip heights (the hip's height
-above the lowest joint at rest); the target's own bone lengths are kept everywhere else.
+rest local transform. The *hip* (the first target joint mapped to a source root) also gets the
+source root's world position scaled by the ratio of hip heights (the hip's height above the
+lowest joint at rest); the target's own bone lengths are kept everywhere else. Without a mapped
+source root (only arms mapped, say) no joint is moved, only turned.
 """
 
 from __future__ import annotations
@@ -50,14 +51,6 @@ def match_by_name(target_names: list[str], source_names: list[str]) -> dict[int,
     return out
 
 
-def _depth(parents: NDArray[np.int64]) -> NDArray[np.int64]:
-    d = np.zeros(parents.shape[0], dtype=np.int64)
-    for j, p in enumerate(parents):
-        if p >= 0:
-            d[j] = d[p] + 1
-    return d
-
-
 def _hip_height(world: F64, j: int) -> float:
     """Height (y) of joint ``j`` above the lowest joint, rest world positions (N, 3)."""
     return float(world[j, 1] - world[:, 1].min())
@@ -86,7 +79,7 @@ def retarget(
     -------
     Animation
         LINEAR rotation channels for every mapped target joint, and a translation channel for
-        the hip; keys at ``times``.
+        the hip (if a source root is mapped); keys at ``times``.
     """
     if not mapping:
         raise Skin2GltfError("retargeting: no joint of the rig matches a joint of the motion")
@@ -98,13 +91,7 @@ def retarget(
     t_world0 = transforms.transform_points(
         forward_kinematics(target.parents, transforms.matrix_from_trs(
             target.translations, target.rotations, target.scales)), np.zeros(3))
-    s_depth = _depth(source.parents)
-    hip = min(mapping, key=lambda j: (s_depth[mapping[j]], j))
-    h_t, h_s = _hip_height(t_world0, hip), _hip_height(sp0, mapping[hip])
-    if h_t > 1e-9 and h_s > 1e-9:
-        ratio = h_t / h_s
-    else:  # a flat skeleton: compare overall sizes instead
-        ratio = float(np.ptp(t_world0, axis=0).max() / max(np.ptp(sp0, axis=0).max(), 1e-300))
+    hips = [j for j in sorted(mapping) if source.parents[mapping[j]] < 0]
 
     f, n = t.size, len(target)
     local_q = np.repeat(target.rotations[None], f, axis=0)
@@ -119,15 +106,21 @@ def retarget(
         world_q[:, j] = quat.multiply(parent_q, local_q[:, j])
     local_q = quat.make_continuous(local_q, axis=0)
 
-    hip_world = ratio * sp[:, mapping[hip]]
-    chain = _ancestors(target.parents, hip)
-    parent_world = np.tile(np.eye(4), (f, 1, 1))
-    for a in chain:
-        parent_world = parent_world @ transforms.matrix_from_trs(
-            target.translations[a], local_q[:, a], target.scales[a])
-    hip_local = transforms.transform_points(transforms.invert(parent_world), hip_world)
-
-    channels = [Channel(hip, "translation", t, hip_local)]
+    channels = []
+    if hips:
+        hip = hips[0]
+        h_t, h_s = _hip_height(t_world0, hip), _hip_height(sp0, mapping[hip])
+        if h_t > 1e-9 and h_s > 1e-9:
+            ratio = h_t / h_s
+        else:  # the hip is the lowest joint: compare the skeletons' sizes instead
+            ratio = float(np.ptp(t_world0, axis=0).max() / max(np.ptp(sp0, axis=0).max(), 1e-300))
+        hip_world = ratio * sp[:, mapping[hip]]
+        parent_world = np.tile(np.eye(4), (f, 1, 1))
+        for a in _ancestors(target.parents, hip):
+            parent_world = parent_world @ transforms.matrix_from_trs(
+                target.translations[a], local_q[:, a], target.scales[a])
+        hip_local = transforms.transform_points(transforms.invert(parent_world), hip_world)
+        channels.append(Channel(hip, "translation", t, hip_local))
     channels += [Channel(j, "rotation", t, local_q[:, j]) for j in sorted(mapping)]
     return Animation(clip.name if name is None else name, channels)
 

@@ -193,3 +193,16 @@ def test_no_matching_joint_is_an_error(tmp_path):
     r = run("convert", glb, "--motion", src, "-o", tmp_path / "x.glb")
     assert r.exit_code == 2
     assert "no joint of 'c' matches a joint of the BVH by name (give --joint-map)" in r.output
+
+
+def test_without_the_root_mapped_nothing_is_moved_only_turned():
+    source, clip = source_case("generated")
+    target = other_rest_pose(source, 2)
+    mapping = {j: j for j in range(3, len(source))}
+    times = frame_times(clip)
+    moved = retarget(target, source, clip, mapping, times)
+    assert {c.path for c in moved.channels} == {"rotation"}
+    assert sorted(c.node for c in moved.channels) == sorted(mapping)
+    got = relative_world_rotations(target, moved, times)[:, 3:]
+    want = relative_world_rotations(source, clip, times)[:, 3:]
+    assert np.abs(got - want).max() < 1e-6
