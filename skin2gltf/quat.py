@@ -85,6 +85,14 @@ def from_axis_angle(axis: ArrayLike, angle: ArrayLike) -> F64:
     return np.concatenate([axis / n * np.sin(half), np.cos(half)], axis=-1)
 
 
+def _step(q: tuple, c: object, s: object, a: int) -> tuple:
+    """``q (c + s e_a)``: ``q`` times a rotation about coordinate axis ``a`` (cos and sin of the
+    half angle), on components ``(x, y, z, w)`` (scalars or arrays)."""
+    x, y, z, w = q
+    px, py, pz, pw = [(w, z, -y, -x), (-z, w, x, -y), (y, -x, w, -z)][a]
+    return c * x + s * px, c * y + s * py, c * z + s * pz, c * w + s * pw
+
+
 def from_axis_sequence(axes: ArrayLike, angles: ArrayLike) -> F64:
     """Products ``q_1 q_2 ... q_k`` of rotations about coordinate axes (intrinsic Euler angles).
 
@@ -97,9 +105,10 @@ def from_axis_sequence(axes: ArrayLike, angles: ArrayLike) -> F64:
 
     Returns
     -------
-    (F, J, 4) float64 xyzw. Joints are grouped by axis sequence; each step is
-    ``q (c + s e_a) = c q + s q e_a`` with ``e_a`` the unit pure quaternion along axis ``a``,
-    written out on contiguous components (a mocap clip has millions of them).
+    (F, J, 4) float64 xyzw. Joints are grouped by axis sequence. The product is multilinear in
+    the half angles' cosines and sines, so each component is a signed sum of the monomials
+    ``(c_1 | s_1)(c_2 | s_2)...``; the signs are found once per sequence by multiplying unit
+    quaternions, and the monomials are then formed on whole arrays (a mocap clip has millions).
     """
     axes = np.asarray(axes, dtype=np.int64)
     angles = _as(angles)
@@ -109,20 +118,22 @@ def from_axis_sequence(axes: ArrayLike, angles: ArrayLike) -> F64:
         sel = np.flatnonzero(np.all(axes == row, axis=1))
         group = angles[:, sel] if sel.size < j else angles
         steps = [i for i, a in enumerate(row) if a >= 0]
-        if not steps:
-            out[:, sel] = IDENTITY
-            continue
         half = np.moveaxis(group[..., steps] * 0.5, -1, 0)  # (k, F, G), contiguous
-        cos, sin = np.cos(half), np.sin(half)
-        comp = [np.zeros(half.shape[1:]) for _ in range(3)]
-        comp[row[steps[0]]] = sin[0]
-        x, y, z = comp
-        w = cos[0]
-        for i, step in enumerate(steps[1:], start=1):
-            c, s = cos[i], sin[i]
-            px, py, pz, pw = [(w, z, -y, -x), (-z, w, x, -y), (y, -x, w, -z)][row[step]]
-            x, y, z, w = c * x + s * px, c * y + s * py, c * z + s * pz, c * w + s * pw
-        out[:, sel] = np.stack([x, y, z, w], axis=-1)
+        cs = (np.cos(half), np.sin(half))
+        result = np.zeros((4,) + half.shape[1:])
+        result[3] = 1.0 if not steps else 0.0
+        monomials: list[tuple[tuple[int, ...], NDArray[np.float64]]] = [((), np.ones(1))]
+        for i in range(len(steps)):
+            monomials = [(pick + (b,), value * cs[b][i]) for pick, value in monomials
+                         for b in (0, 1)]
+        for pick, value in monomials if steps else []:
+            q: tuple = (0.0, 0.0, 0.0, 1.0)
+            for b, i in zip(pick, steps, strict=True):
+                q = _step(q, 1.0 - b, float(b), int(row[i]))
+            for k in range(4):
+                if q[k]:
+                    result[k] += q[k] * value
+        out[:, sel] = np.moveaxis(result, 0, -1)
     return out
 
 

@@ -417,7 +417,9 @@ def skeleton_and_clip(bvh: BvhFile, *, scale: float = 1.0, up: str = "y",
             axes[r, :len(ks)] = ["XYZ".index(bvh.channels[j][k][0]) for k in ks]
             cols[r, :len(ks)] = starts[j] + np.array(ks, dtype=np.int64)
         angles = np.radians(bvh.motion[:, cols])
-        q_all = quat.make_continuous(quat.from_axis_sequence(axes, angles), axis=0)
+        # Signs are left as they come: slerp takes the short way, and the glTF writer makes
+        # keys continuous for viewers.
+        q_all = quat.from_axis_sequence(axes, angles)
     for j, names in enumerate(bvh.channels):
         if frames == 0 or not names:
             continue
