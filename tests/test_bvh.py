@@ -482,6 +482,18 @@ def test_the_bad_file_table_is_all_good_without_its_fault(tmp_path):
     assert len(read_bvh(p).skeleton) == 3
 
 
+def test_a_lone_joint_has_no_body_but_a_skeleton(tmp_path):
+    src = tmp_path / "dot.bvh"
+    src.write_text("HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 3 Zrotation Xrotation "
+                   "Yrotation\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n0 0 0\n")
+    r = run("convert", src, "-o", tmp_path / "x.glb")
+    assert r.exit_code == 2
+    assert r.stderr.strip() == (f"Error: {src}: the skeleton has no bone to build a body around "
+                                "(use --body none)")
+    assert run("convert", src, "-o", tmp_path / "x.glb", "--body", "none").exit_code == 0
+    assert_valid(tmp_path / "x.glb")
+
+
 def test_a_skeleton_only_rig_cannot_be_previewed_or_baked(tmp_path):
     src = tmp_path / "a.bvh"
     src.write_text(CANONICAL)

@@ -483,7 +483,10 @@ def read_bvh(path: str | os.PathLike, *, scale: float = 1.0, up: str = "y",
     skeleton, clip = skeleton_and_clip(bvh, scale=scale, up=up, name=stem)
     notes = [f"{name}: {int((~bvh.end_site).sum())} joints, {int(bvh.end_site.sum())} end "
              f"sites, {bvh.motion.shape[0]} frames at {1.0 / bvh.frame_time:.6g} fps"]
-    return _make_rig(stem, skeleton, clip, body, notes)
+    try:
+        return _make_rig(stem, skeleton, clip, body, notes)
+    except Skin2GltfError as e:  # the body's complaint, said of this file
+        raise Skin2GltfError(f"{name}: {e}") from None
 
 
 # -- the model to BVH ------------------------------------------------------------------------
