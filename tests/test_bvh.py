@@ -145,6 +145,8 @@ DIALECTS = {
         "\tOFFSET 0 1 0\n\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation",
         "\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"
         "\tOFFSET 0 1 0"),
+    "names_with_spaces": CANONICAL.replace("ROOT Hips", "ROOT Bip01  Hips").replace(
+        "JOINT Leg", "JOINT Bip01 L Leg"),
     "tabs_in_headers": CANONICAL.replace("Frames: 2", "Frames:\t2").replace(
         "Frame Time: 0.5", "Frame  Time:\t0.5"),
 }
@@ -155,7 +157,10 @@ def test_dialects_read_like_the_canonical_file(tmp_path, case):
     (tmp_path / "a.bvh").write_text(CANONICAL)
     (tmp_path / "b.bvh").write_bytes(DIALECTS[case].encode())
     a, b = (read_bvh(tmp_path / n, body="none") for n in ("a.bvh", "b.bvh"))
-    assert a.skeleton.names == b.skeleton.names == ["Hips", "Leg", "Leg_end"]
+    names = ["Hips", "Leg", "Leg_end"]
+    if case == "names_with_spaces":
+        names = ["Bip01 Hips", "Bip01 L Leg", "Bip01 L Leg_end"]
+    assert a.skeleton.names == ["Hips", "Leg", "Leg_end"] and b.skeleton.names == names
     t = np.linspace(0, 0.5, 5)
     assert np.array_equal(world_matrices(a.skeleton, a.animations[0], t),
                           world_matrices(b.skeleton, b.animations[0], t))
@@ -423,6 +428,7 @@ BAD = [
     ("joint_outside_root", "HIERARCHY\nJOINT a\n{\n}\n" + "MOTION\n", 2, "JOINT outside any ROOT"),
     ("nested_root", CANONICAL.replace("JOINT Leg", "ROOT Leg"), 6,
      "ROOT inside another joint (use JOINT)"),
+    ("no_name", CANONICAL.replace("JOINT Leg", "JOINT"), 6, "JOINT without a name"),
     ("no_brace", CANONICAL.replace("ROOT Hips\n{", "ROOT Hips\nOFFSET"), 3,
      "expected '{' after ROOT Hips, found 'OFFSET'"),
     ("duplicate_name", CANONICAL.replace("JOINT Leg", "JOINT Hips"), 6,

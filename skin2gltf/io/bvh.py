@@ -7,10 +7,11 @@ mesh at all.
 
 The format as read here:
 
-* ``ROOT``/``JOINT`` blocks hold an ``OFFSET x y z`` and ``CHANNELS n c1 .. cn`` (in either
-  order) and child blocks; ``End Site`` blocks hold an ``OFFSET`` only. Several roots may
-  follow one another. Keywords and channel names are case-insensitive; a brace may share a line
-  with other words; tabs, spaces, CRLF and blank lines are all fine.
+* ``ROOT``/``JOINT`` blocks (the name is the rest of the line, spaces included) hold an
+  ``OFFSET x y z`` and ``CHANNELS n c1 .. cn`` (in either order) and child blocks; ``End Site``
+  blocks hold an ``OFFSET`` only. Several roots may follow one another. Keywords and channel
+  names are case-insensitive; a brace may share a line with other words; tabs, spaces, CRLF and
+  blank lines are all fine.
 * Channels: any of ``Xposition Yposition Zposition Xrotation Yrotation Zrotation``, each at most
   once, on any joint (position channels on non-root joints too). A joint's local translation is
   its ``OFFSET`` plus its position channels; its local rotation is the product of its rotation
@@ -169,9 +170,13 @@ def _open_block(tok: _Tokens, word: str, line: int, nodes: list[_Node],
             raise tok.error(sline, f"expected 'End Site', found 'End {site}'")
         name = ""
     else:
-        name, nline = tok.take(f"the name of the {key}")
-        if name in ("{", "}"):
-            raise tok.error(nline, f"{key} without a name")
+        # The rest of the line is the name: 3ds Max Biped writes "JOINT Bip01 L Thigh".
+        words = []
+        while tok.peek()[1] == line and tok.peek()[0] not in (None, "{", "}"):
+            words.append(tok.take("a name")[0])
+        if not words:
+            raise tok.error(line, f"{key} without a name")
+        name = " ".join(words)
     brace, bline = tok.take("'{'")
     if brace != "{":
         raise tok.error(bline, f"expected '{{' after {word} {name}".rstrip()
