@@ -38,8 +38,9 @@ SRC ?= fixtures
 DST ?= out/batch
 JOBS ?= 2
 SHARD ?=
+BVH_SCALE ?= 0.01
 batch: | $(PY_STAMP)
-	$(SK) batch $(SRC) $(DST) -j $(JOBS) $(if $(SHARD),--shard $(SHARD))
+	$(SK) batch $(SRC) $(DST) -j $(JOBS) $(if $(SHARD),--shard $(SHARD)) --bvh-scale $(BVH_SCALE)
 
 # ---- the demo --------------------------------------------------------------------------
 # Rigs, a vertex cache and previews of the cylinder and the monster, all into out/.
@@ -115,6 +116,7 @@ bench: $(PY_STAMP) $(DEB_STAMP)
 	$(BIN)/python bench/bench_bake.py
 	$(BIN)/python bench/bench_render.py
 	$(BIN)/python bench/bench_convert.py
+	$(BIN)/python bench/bench_bvh.py
 
 # The bounded-memory check: a 1,000,000-vertex, 1,000-frame .pc2 bake (needs ~12 GB of disk).
 bench-memory: $(PY_STAMP)

@@ -15,14 +15,14 @@ import os
 import zlib
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from .errors import Skin2GltfError
 
-SOURCE_ORDER = (".obj", ".gltf", ".glb")
+SOURCE_ORDER = (".obj", ".gltf", ".glb", ".bvh")
 # Files beside NAME.obj that are part of the rig (what the course reader and OBJ materials read).
-OBJ_SIDECARS = (".skeleton", ".animations", ".mtl", ".png")
+OBJ_SIDECARS = (".skeleton", ".animations", ".mtl", ".png", ".jpg", ".jpeg")
 FAILURES = ".skin2gltf-batch-failures.json"
 
 
@@ -34,6 +34,7 @@ class Job:
     source: Path
     inputs: tuple[Path, ...]
     output: Path
+    options: tuple[tuple[str, float], ...] = ()  # reader options, e.g. (("scale", 0.01),)
 
 
 @dataclass
@@ -129,12 +130,15 @@ def _load_failures(dst: Path) -> dict:
 
 
 def plan(src: Path, dst: Path, shard: tuple[int, int] | None = None,
-         tool: float | None = None) -> Plan:
-    """Sort the jobs of ``src`` into to do, up to date and failed before (see module doc)."""
+         tool: float | None = None, bvh_scale: float | None = None) -> Plan:
+    """Sort the jobs of ``src`` into to do, up to date and failed before (see module doc).
+    ``bvh_scale`` is the ``--scale`` of ``.bvh`` rigs (BVH is often in centimetres)."""
     tool = tool_mtime() if tool is None else tool
     failures = _load_failures(dst)
     out = Plan()
     for job in find_jobs(src, dst, shard):
+        if bvh_scale is not None and job.source.suffix.lower() == ".bvh":
+            job = replace(job, options=(("scale", float(bvh_scale)),))
         newest = max([tool, *(p.stat().st_mtime for p in job.inputs if p.exists())])
         if job.output.exists() and job.output.stat().st_mtime >= newest:
             out.current.append(job)
@@ -174,7 +178,7 @@ def convert_job(job: Job) -> str | None:
     from .io.load import load_rig
 
     try:
-        write_gltf(load_rig(job.source), job.output)
+        write_gltf(load_rig(job.source, **dict(job.options)), job.output)
     except Skin2GltfError as e:
         message = str(e)
     except Exception as e:  # noqa: BLE001 - a bug on one rig must not stop the others

@@ -25,10 +25,12 @@ from .errors import Skin2GltfError
 from .words import count
 
 GLTF_FORMATS = (".glb", ".gltf")
+CONVERT_FORMATS = (*GLTF_FORMATS, ".bvh")
 CACHE_FORMATS = (".npz", ".pc2", ".mdd", ".glb", ".gltf")
 PREVIEW_FORMATS = (".png", ".gif", ".mp4")
 COURSE_HEADING = "Course input (these apply to .obj input only)"
 GENERAL_HEADING = "General"
+BVH_HEADING = "Motion capture (BVH)"
 _VERBOSITY = "skin2gltf.verbosity"
 _created: list[Path] = []  # output folders made by this command, removed again if it fails
 
@@ -45,7 +47,7 @@ class Command(click.Command):
 
     def format_options(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
         sections: dict[str, list[tuple[str, str]]] = {
-            "Options": [], COURSE_HEADING: [], GENERAL_HEADING: []}
+            "Options": [], COURSE_HEADING: [], BVH_HEADING: [], GENERAL_HEADING: []}
         for p in self.get_params(ctx):
             record = p.get_help_record(ctx)
             if record is not None:
@@ -274,6 +276,37 @@ def _progress(label: str, total: int = 1) -> Iterator[Callable[[int, int], None]
         yield progress
 
 
+def bvh_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Options for BVH input, and for putting a BVH clip on any rig (--motion)."""
+    opts = [
+        click.option("--scale", type=float, default=None,
+                     help="For .bvh input: multiply lengths (0.01: cm to m) [default: 1]."),
+        click.option("--body", type=click.Choice(["capsules", "none"]), default=None,
+                     help="For .bvh input: capsules around the bones, or none (skeleton "
+                          "only) [default: capsules]."),
+        click.option("--motion", type=INPUT, default=None,
+                     help="Put this BVH file's clip on the rig (joints matched by name)."),
+        click.option("--joint-map", type=INPUT, default=None,
+                     help='JSON {"rig joint": "bvh joint"} pairing joints for --motion.'),
+    ]
+    return _section(_apply(fn, opts), len(opts), BVH_HEADING)
+
+
+def bvh_output_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Options for .bvh output."""
+    opts = [
+        click.option("--clip", default=None,
+                     help="For .bvh output: the clip [default: the first]."),
+        click.option("--fps", type=float, default=None,
+                     help="For .bvh output: frames per second [default: the clip's keys]."),
+        click.option("--rotation-order", default="ZXY", show_default=True,
+                     type=click.Choice(["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"],
+                                       case_sensitive=False),
+                     help="For .bvh output: the rotation channels of every joint."),
+    ]
+    return _section(_apply(fn, opts), len(opts), BVH_HEADING)
+
+
 def _load(path: Path | str, auto_weights: bool = True, **course: Any) -> Any:
     from .io.load import load_rig
     from .io.stdio import is_stdio, stdin_rig_file
@@ -366,8 +399,10 @@ def cylinder(output: Path | str, fmt: str | None, angles: list[float], color_wei
 
 @cli.command()
 @click.argument("input", type=RIG)
-@output_options("OUT.glb or OUT.gltf.", GLTF_FORMATS)
+@output_options("OUT.glb, OUT.gltf or OUT.bvh.", CONVERT_FORMATS)
 @course_options
+@bvh_options
+@bvh_output_options
 @click.option("--max-influences", type=click.IntRange(1, 8), default=4, show_default=True,
               help="Joints per vertex written, 1 to 8 (5 to 8 add JOINTS_1/WEIGHTS_1).")
 @click.option("--color-weights", is_flag=True,
@@ -376,8 +411,10 @@ def cylinder(output: Path | str, fmt: str | None, angles: list[float], color_wei
 @verbosity_options
 @_friendly
 def convert(input: Path | str, output: Path | str, fmt: str | None, max_influences: int,
-            color_weights: bool, embed: bool, **course: Any) -> None:
-    """Convert a rig (OBJ with sk lines + .skeleton + .animations, or glTF/GLB) to skinned glTF.
+            color_weights: bool, embed: bool, clip: str | None, fps: float | None,
+            rotation_order: str, **course: Any) -> None:
+    """Convert a rig (OBJ with sk lines + .skeleton + .animations, glTF/GLB, or BVH) to skinned
+    glTF, or its skeleton and a clip to BVH.
 
     Example: skin2gltf convert fixtures/monster.obj -o out/monster.glb
     """
@@ -386,15 +423,25 @@ def convert(input: Path | str, output: Path | str, fmt: str | None, max_influenc
     rig = _load(input, **course)
     for line in rig.repairs:
         _say(f"repaired: {line}")
-    _emit(output, fmt, GLTF_FORMATS, lambda target, one: write_gltf(
-        rig, target, embed=embed or (one and target.suffix == ".gltf"),
-        color_weights=color_weights, max_influences=max_influences))
+
+    def write(target: Path, one: bool) -> list[Path]:
+        if target.suffix.lower() == ".bvh":
+            from .io.bvh import write_bvh
+
+            return write_bvh(rig, target, clip=clip, fps=fps, rotation_order=rotation_order)
+        if clip is not None or fps is not None:
+            raise Skin2GltfError(f"{output}: --clip and --fps apply to .bvh output only")
+        return write_gltf(rig, target, embed=embed or (one and target.suffix == ".gltf"),
+                          color_weights=color_weights, max_influences=max_influences)
+
+    _emit(output, fmt, CONVERT_FORMATS, write)
 
 
 @cli.command()
 @click.argument("input", type=RIG)
 @output_options("OUT.npz, .pc2, .mdd, or .glb/.gltf (morph-target animation).", CACHE_FORMATS)
 @course_options
+@bvh_options
 @click.option("--fps", type=float, default=30.0, show_default=True, help="Samples per second.")
 @click.option("--clip", default=None, help="Clip name [default: the first].")
 @click.option("--start", type=float, default=None,
@@ -434,6 +481,7 @@ def bake(input: Path | str, output: Path | str, fmt: str | None, fps: float, cli
 @cli.command()
 @click.argument("input", type=RIG)
 @course_options
+@bvh_options
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @click.option("--strict", is_flag=True, help="Exit 1 if the file breaks any rule (problems).")
 @verbosity_options
@@ -454,6 +502,7 @@ def inspect(input: Path | str, as_json: bool, strict: bool, **course: Any) -> No
 @cli.command()
 @click.argument("input", type=RIG)
 @course_options
+@bvh_options
 @click.option("--method", type=click.Choice(["lbs", "dqs", "cor"]), default="lbs",
               show_default=True, help="Deformer: linear blend, dual quaternion, or CoR.")
 @click.option("--fps", type=float, default=30.0, show_default=True, help="Samples per second.")
@@ -518,6 +567,7 @@ def _pair(label: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
 @output_options("OUT.png (a still, or a sheet with --sheet), OUT.gif or OUT.mp4.",
                 PREVIEW_FORMATS)
 @course_options
+@bvh_options
 @click.option("--mode", type=click.Choice(["shaded", "wireframe", "weights", "skeleton"]),
               default="shaded", show_default=True, help="What to draw.")
 @click.option("--time", "time_", type=float, default=0.0, show_default=True,
@@ -586,17 +636,19 @@ def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, t
 @click.option("--shard", default=None, metavar="K/N",
               help="Convert only shard K of N (by a hash of each rig's name): N runs with "
                    "K = 1..N convert each rig exactly once.")
+@click.option("--bvh-scale", type=float, default=None,
+              help="--scale of .bvh rigs (0.01: centimetres to metres) [default: 1].")
 @verbosity_options
 @_friendly
-def batch(src: Path, dst: Path, jobs: int, shard: str | None) -> None:
-    """Convert every rig in SRC (.obj with sidecars, .gltf, .glb) into DST/<name>.glb,
+def batch(src: Path, dst: Path, jobs: int, shard: str | None, bvh_scale: float | None) -> None:
+    """Convert every rig in SRC (.obj with sidecars, .gltf, .glb, .bvh) into DST/<name>.glb,
     rebuilding only what changed; exit 1 if any rig failed.
 
     Example: skin2gltf batch rigs/ out/rigs/ -j 4
     """
     from .batch import parse_shard, plan, record_failures, run_jobs, summary
 
-    work = plan(src, dst, parse_shard(shard) if shard else None)
+    work = plan(src, dst, parse_shard(shard) if shard else None, bvh_scale=bvh_scale)
     results: dict[str, str | None] = {}
     with _progress("converting", len(work.todo)) as progress:
         for job, error in run_jobs(work.todo, jobs):

@@ -248,6 +248,9 @@ def render_preview(
     """
     from . import render
 
+    if not any(m.positions.shape[0] for m in rig.meshes):
+        raise Skin2GltfError(f"rig {rig.name!r} has no mesh to show (BVH input: leave out "
+                             "--body none)")
     if joint is not None and mode != "weights":
         raise Skin2GltfError("--joint: shows one joint's weights: use it with --mode weights")
     slot = None if joint is None else joint_index(rig, joint)

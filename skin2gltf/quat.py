@@ -85,6 +85,58 @@ def from_axis_angle(axis: ArrayLike, angle: ArrayLike) -> F64:
     return np.concatenate([axis / n * np.sin(half), np.cos(half)], axis=-1)
 
 
+def _step(q: tuple, c: object, s: object, a: int) -> tuple:
+    """``q (c + s e_a)``: ``q`` times a rotation about coordinate axis ``a`` (cos and sin of the
+    half angle), on components ``(x, y, z, w)`` (scalars or arrays)."""
+    x, y, z, w = q
+    px, py, pz, pw = [(w, z, -y, -x), (-z, w, x, -y), (y, -x, w, -z)][a]
+    return c * x + s * px, c * y + s * py, c * z + s * pz, c * w + s * pw
+
+
+def from_axis_sequence(axes: ArrayLike, angles: ArrayLike) -> F64:
+    """Products ``q_1 q_2 ... q_k`` of rotations about coordinate axes (intrinsic Euler angles).
+
+    Parameters
+    ----------
+    axes : (J, k) int, 0/1/2 for x/y/z, -1 for no rotation; joint ``j`` turns about
+        ``axes[j, 0]`` first in its own frame, then about ``axes[j, 1]`` of the turned frame ...
+        (``R = R_1 R_2 ... R_k``, as BVH rotation channels and scipy's upper-case sequences).
+    angles : (F, J, k) radians.
+
+    Returns
+    -------
+    (F, J, 4) float64 xyzw. Joints are grouped by axis sequence. The product is multilinear in
+    the half angles' cosines and sines, so each component is a signed sum of the monomials
+    ``(c_1 | s_1)(c_2 | s_2)...``; the signs are found once per sequence by multiplying unit
+    quaternions, and the monomials are then formed on whole arrays (a mocap clip has millions).
+    """
+    axes = np.asarray(axes, dtype=np.int64)
+    angles = _as(angles)
+    f, j, _ = angles.shape
+    out = np.empty((f, j, 4))
+    for row in np.unique(axes, axis=0):
+        sel = np.flatnonzero(np.all(axes == row, axis=1))
+        group = angles[:, sel] if sel.size < j else angles
+        steps = [i for i, a in enumerate(row) if a >= 0]
+        half = np.moveaxis(group[..., steps] * 0.5, -1, 0)  # (k, F, G), contiguous
+        cs = (np.cos(half), np.sin(half))
+        result = np.zeros((4,) + half.shape[1:])
+        result[3] = 1.0 if not steps else 0.0
+        monomials: list[tuple[tuple[int, ...], NDArray[np.float64]]] = [((), np.ones(1))]
+        for i in range(len(steps)):
+            monomials = [(pick + (b,), value * cs[b][i]) for pick, value in monomials
+                         for b in (0, 1)]
+        for pick, value in monomials if steps else []:
+            q: tuple = (0.0, 0.0, 0.0, 1.0)
+            for b, i in zip(pick, steps, strict=True):
+                q = _step(q, 1.0 - b, float(b), int(row[i]))
+            for k in range(4):
+                if q[k]:
+                    result[k] += q[k] * value
+        out[:, sel] = np.moveaxis(result, 0, -1)
+    return out
+
+
 def matrix_from_quat(q: ArrayLike) -> F64:
     """3x3 rotation matrices ``(..., 3, 3)`` (acting on column vectors) from xyzw quaternions.
 
@@ -182,10 +234,14 @@ def make_continuous(q: ArrayLike, axis: int = 0) -> F64:
     """Flip signs along ``axis`` so that each quaternion is in the hemisphere of the one before.
 
     ``q`` and ``-q`` are the same rotation; keyframes written this way interpolate the short way
-    in every viewer, whether or not it checks the sign itself.
+    in every viewer, whether or not it checks the sign itself. Vectorised: key ``k`` is flipped
+    by the product of the signs of the dot products of all consecutive pairs up to ``k`` (a long
+    mocap clip has tens of thousands of keys).
     """
-    q = np.moveaxis(_as(q).copy(), axis, 0)
-    for k in range(1, q.shape[0]):
-        flip = np.sum(q[k] * q[k - 1], axis=-1, keepdims=True) < 0.0
-        q[k] = np.where(flip, -q[k], q[k])
-    return np.moveaxis(q, 0, axis)
+    q = np.moveaxis(_as(q), axis, 0)
+    if q.shape[0] < 2:
+        return np.moveaxis(q.copy(), 0, axis)
+    dots = np.sum(q[1:] * q[:-1], axis=-1, keepdims=True)
+    signs = np.cumprod(np.where(dots < 0.0, -1.0, 1.0), axis=0)
+    out = np.concatenate([q[:1], q[1:] * signs], axis=0)
+    return np.moveaxis(out, 0, axis)
