@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from .rig import Rig, check_rig
+from .words import count
 
 
 def _image_size(data: bytes) -> list[int] | None:
@@ -98,23 +99,19 @@ def _target_names(rig: Rig, m: Any) -> list[str] | None:
     return [str(n) for n in names] if isinstance(names, list) else None
 
 
-def _plural(n: int, word: str, many: str | None = None) -> str:
-    return f"{n:,} {word if n == 1 else (many or word + 's')}"
-
-
 def format_text(info: dict[str, Any]) -> str:
     """The summary as indented text for a terminal."""
     names = [j["name"] for j in info["nodes"]]
-    lines = [f"rig {info['name']}: {_plural(len(names), 'node')}, "
-             f"{_plural(info['vertices'], 'vertex', 'vertices')}, "
-             f"{_plural(info['triangles'], 'triangle')}, "
-             f"up to {_plural(info['max_influences'], 'influence')}"]
+    lines = [f"rig {info['name']}: {count(len(names), 'node')}, "
+             f"{count(info['vertices'], 'vertex')}, "
+             f"{count(info['triangles'], 'triangle')}, "
+             f"up to {count(info['max_influences'], 'influence')}"]
     lines.append(f"scene: {info['scene'] if info['scene'] is not None else '(unnamed)'}; "
-                 f"{_plural(len(info['skins']), 'skin')}, "
-                 f"{_plural(len(info['materials']), 'material')}, "
-                 f"{_plural(info['textures'], 'texture')}, "
-                 f"{_plural(len(info['images']), 'image')}, "
-                 f"{_plural(info['cameras'], 'camera')}")
+                 f"{count(len(info['skins']), 'skin')}, "
+                 f"{count(len(info['materials']), 'material')}, "
+                 f"{count(info['textures'], 'texture')}, "
+                 f"{count(len(info['images']), 'image')}, "
+                 f"{count(info['cameras'], 'camera')}")
     if info["extensions"]:
         lines.append(f"extensions: {', '.join(info['extensions'])}")
     lines.append("nodes:")
@@ -123,17 +120,17 @@ def format_text(info: dict[str, Any]) -> str:
         lines.append(f"  {j['name']}  (parent {parent}{', joint' if j['skin_joint'] else ''})")
     for k, s in enumerate(info["skins"]):
         lines.append(f"skin {s['name'] if s['name'] is not None else k}: "
-                     f"{_plural(s['joints'], 'joint')}")
+                     f"{count(s['joints'], 'joint')}")
     lines.append("meshes:")
     for m in info["meshes"]:
-        how = (f"skinned, up to {_plural(m['max_influences'], 'influence')}" if m["skinned"]
+        how = (f"skinned, up to {count(m['max_influences'], 'influence')}" if m["skinned"]
                else f"rigid on {m['node']}")
-        extra = f", {_plural(m['morph_targets'], 'morph target')}" if m["morph_targets"] else ""
+        extra = f", {count(m['morph_targets'], 'morph target')}" if m["morph_targets"] else ""
         if m["target_names"]:
             extra += f" ({', '.join(m['target_names'])})"
         mat = f", material {m['material']}" if m["material"] is not None else ""
-        lines.append(f"  {m['name']}: {_plural(m['vertices'], 'vertex', 'vertices')}, "
-                     f"{_plural(m['triangles'], 'triangle')}, {how}{extra}{mat}")
+        lines.append(f"  {m['name']}: {count(m['vertices'], 'vertex')}, "
+                     f"{count(m['triangles'], 'triangle')}, {how}{extra}{mat}")
     for k, m in enumerate(info["materials"]):
         ext = f", {', '.join(m['extensions'])}" if m["extensions"] else ""
         lines.append(f"material {k} {m['name'] or ''}: {m['alpha_mode'].lower()}"
@@ -141,12 +138,12 @@ def format_text(info: dict[str, Any]) -> str:
     for k, im in enumerate(info["images"]):
         size = f"{im['size'][0]}x{im['size'][1]}, " if im["size"] else ""
         lines.append(f"image {k} {im['name'] or ''}: {im['mime_type']}, {size}"
-                     f"{_plural(im['bytes'], 'byte')}")
+                     f"{count(im['bytes'], 'byte')}")
     lines.append("clips:" if info["clips"] else "clips: none (bind pose)")
     for c in info["clips"]:
         name = c["name"] if c["name"] is not None else "(unnamed)"
-        lines.append(f"  {name}: {c['duration']:.4g} s, {_plural(c['keys'], 'key')}, "
-                     f"{_plural(c['channels'], 'channel')} ({', '.join(c['interpolations'])})")
+        lines.append(f"  {name}: {c['duration']:.4g} s, {count(c['keys'], 'key')}, "
+                     f"{count(c['channels'], 'channel')} ({', '.join(c['interpolations'])})")
     for n in info["notes"]:
         lines.append(f"note: {n}")
     lines.append("problems:" if info["problems"] else "problems: none")

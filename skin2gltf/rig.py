@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from . import quat, transforms
 from .errors import Skin2GltfError
+from .words import count
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -455,37 +456,39 @@ def check_rig(rig: Rig, tolerance: float = 1e-5) -> list[str]:
         who = f"skin {skin.name if skin.name is not None else s_i!r}"
         last = np.abs(ibm[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1) > tolerance
         if np.any(last):
-            out.append(f"{who}: {int(last.sum())} inverse bind matrices have a last row that "
-                       "is not 0 0 0 1")
+            out.append(f"{who}: {count(int(last.sum()), 'inverse bind matrix')} with a last "
+                       "row that is not 0 0 0 1")
         det = np.abs(np.linalg.det(ibm[:, :3, :3]))
         singular = det <= 1e-12 * np.maximum(1.0, np.abs(ibm[:, :3, :3]).max(axis=(1, 2))) ** 3
         if np.any(singular):
-            out.append(f"{who}: {int(singular.sum())} inverse bind matrices are singular")
+            out.append(f"{who}: {count(int(singular.sum()), 'singular inverse bind matrix')}")
     for m in rig.meshes:
         if m.skin is None:
             continue
         w = m.weights
         if np.any(w < 0.0):
-            out.append(f"mesh {m.name!r}: {int(np.any(w < 0, axis=1).sum())} vertices have "
-                       f"negative weights (lowest {w.min():.6g})")
+            out.append(f"mesh {m.name!r}: {count(int(np.any(w < 0, axis=1).sum()), 'vertex')} "
+                       f"with negative weights (lowest {w.min():.6g})")
         s = w.sum(axis=1)
         zero = s == 0.0
         if w.shape[1] == 0:
             out.append(f"mesh {m.name!r}: no skinning weights (convert computes bone-heat "
                        "weights)")
         elif np.any(zero):
-            out.append(f"mesh {m.name!r}: {int(zero.sum())} vertices have no weight at all")
+            out.append(f"mesh {m.name!r}: {count(int(zero.sum()), 'vertex')} with no weight "
+                       "at all")
         off = np.abs(s - 1.0) > tolerance * max(w.shape[1], 1)
         off &= ~zero
         if np.any(off):
             worst = s[off][np.argmax(np.abs(s[off] - 1.0))]
-            out.append(f"mesh {m.name!r}: {int(off.sum())} vertices have weights that do not "
-                       f"sum to 1 (worst sum {worst:.6g})")
+            out.append(f"mesh {m.name!r}: {count(int(off.sum()), 'vertex')} with weights that "
+                       f"do not sum to 1 (worst sum {worst:.6g})")
         used = np.where(w != 0.0, m.joints, -1 - np.arange(w.shape[1]))
         srt = np.sort(used, axis=1)
         dup = np.any((srt[:, 1:] == srt[:, :-1]) & (srt[:, 1:] >= 0), axis=1)
         if np.any(dup):
-            out.append(f"mesh {m.name!r}: {int(dup.sum())} vertices list the same joint twice")
+            out.append(f"mesh {m.name!r}: {count(int(dup.sum()), 'vertex')} listing the same "
+                       "joint twice")
     n = np.linalg.norm(rig.skeleton.rotations, axis=1)
     bad = np.flatnonzero(np.abs(n - 1.0) > tolerance)
     for j in bad:

@@ -136,7 +136,7 @@ def test_check_rig_reports_a_vertex_that_lists_a_joint_twice():
     mesh = Mesh("m", np.eye(3), [[0, 1, 2]], joints, weights)
     rig = Rig("r", sk, Skin([0, 1], bind_inverses(sk)), [mesh])
     problems = check_rig(rig)
-    assert problems == ["mesh 'm': 1 vertices list the same joint twice"]
+    assert problems == ["mesh 'm': 1 vertex listing the same joint twice"]
 
 
 # -- mutant: the writer's quaternion continuity removed -------------------------------------
