@@ -5,7 +5,11 @@ Two programs under ``tests/js`` judge what skin2gltf writes, with code that is n
 * ``validate.mjs`` runs the Khronos glTF-Validator (npm ``gltf-validator``);
 * ``replay.mjs`` loads the file with three.js's ``GLTFLoader``, plays a clip with three's
   ``AnimationMixer`` and reports every vertex's world position as three renders it (morph targets,
-  then skinning, then the mesh's ``matrixWorld``).
+  then skinning, then the mesh's ``matrixWorld``);
+* ``replay_babylon.mjs`` does the same with Babylon.js (``@babylonjs/loaders`` glTF loader in a
+  headless ``NullEngine``, CPU skinning), in the same output format: ``replay(..., engine=
+  "babylon")``. Every test that replays a file in three.js replays it in Babylon.js too
+  (parametrised over :data:`ENGINES`).
 
 Their npm packages are pinned in ``tests/js/package.json``. Nothing here ever skips: a missing
 ``node`` or a failed ``npm install`` raises :class:`OracleError`, so a broken set-up fails the
@@ -163,7 +167,10 @@ def assert_valid(path: PathLike, ignore: Iterable[str] = ()) -> dict[str, Any]:
     return report
 
 
-# --- three.js replay ----------------------------------------------------------------------------
+# --- three.js and Babylon.js replay -------------------------------------------------------------
+
+ENGINES = ("three", "babylon")
+_SCRIPTS = {"three": "replay.mjs", "babylon": "replay_babylon.mjs"}
 
 
 def replay(
@@ -172,8 +179,13 @@ def replay(
     clip: str | int | None = None,
     *,
     nodes: bool = False,
+    engine: str = "three",
 ) -> dict[str, Any]:
-    """Play ``clip`` of ``path`` in three.js and return world-space vertex positions.
+    """Play ``clip`` of ``path`` in three.js (or Babylon.js) and return world-space vertex positions.
+
+    ``engine``: ``"three"`` or ``"babylon"`` (one of :data:`ENGINES`); ``nodes=True`` is three's
+    only. Babylon's entries have the same keys (meshes in three's traversal order) plus
+    ``'bone_influencers'``: how many joints a vertex Babylon reads (4, or 8 with ``JOINTS_1``).
 
     ``clip``: a clip name (three's: the glTF animation name, or ``"animation_<i>"`` when unnamed),
     an animation index, or None for the first clip. A file without animation gives its rest pose
@@ -195,10 +207,12 @@ def replay(
     elif clip is not None:
         args += ["--clip-index", str(int(clip))]
     if nodes:
+        if engine != "three":
+            raise ValueError("replay(nodes=True) is three.js's only")
         args.append("--nodes")
     with tempfile.TemporaryDirectory(prefix="skin2gltf-replay-") as tmp:
         bin_path = Path(tmp) / "positions.bin"
-        out = json.loads(_run_script("replay.mjs", [*args, "--bin", str(bin_path)]))
+        out = json.loads(_run_script(_SCRIPTS[engine], [*args, "--bin", str(bin_path)]))
         raw = np.fromfile(bin_path, dtype="<f8") if bin_path.stat().st_size else np.zeros(0)
     meshes = []
     for m in out["meshes"]:
@@ -217,6 +231,8 @@ def replay(
                 "positions": positions.astype(np.float64, copy=True),
             }
         )
+        if "numBoneInfluencers" in m:
+            meshes[-1]["bone_influencers"] = m["numBoneInfluencers"]
     result: dict[str, Any] = {
         "clip": out["clip"],
         "clip_index": out["clipIndex"],
