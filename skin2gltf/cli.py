@@ -85,6 +85,39 @@ def course_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     return fn
 
 
+def anim_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Options that change a clip's keys before a glTF is written (``resample``, ``simplify``)."""
+    opts = [
+        click.option("--resample", type=float, default=None, metavar="FPS",
+                     help="Key every clip on a uniform grid at FPS (slerp for rotations; STEP "
+                          "channels keep their switches)."),
+        click.option("--simplify", type=float, default=None, metavar="TOL",
+                     help="Drop keys while every vertex stays within TOL x the bounding-box "
+                          "diagonal (e.g. 1e-4); reports sizes and error on stderr."),
+    ]
+    for o in reversed(opts):
+        fn = o(fn)
+    return fn
+
+
+def _keys(rig: Any, resample: float | None, simplify: float | None) -> Any:
+    from .resample import resample_rig
+    from .simplify import simplify_rig
+
+    if resample is not None:
+        rig = resample_rig(rig, resample)
+    if simplify is not None:
+        rig, reports = simplify_rig(rig, simplify)
+        for r in reports:
+            d = r.diagonal or 1.0
+            click.echo(f"simplified clip {r.clip!r}: {r.keys_before:,} -> {r.keys_after:,} keys, "
+                       f"{r.bytes_before:,} -> {r.bytes_after:,} animation bytes; worst vertex "
+                       f"error {r.measured:.3g} m = {r.measured / d:.3g} x diagonal (bound "
+                       f"{r.bound / d:.3g} over {r.dense_times:,} times, measured at "
+                       f"{r.measured_times})", err=True)
+    return rig
+
+
 def _load(path: Path, auto_weights: bool = True, **course: Any) -> Any:
     from .io.load import load_rig
 
@@ -125,9 +158,10 @@ def cli() -> None:
               help="Blend between keys, or hold each key until the next.")
 @click.option("--color-weights", is_flag=True, help="Add COLOR_0 showing the weights.")
 @click.option("--embed", is_flag=True, help="Put the buffer inside the .gltf as a data URI.")
+@anim_options
 @_friendly
 def cylinder(output: Path, angles: list[float], color_weights: bool, embed: bool,
-             **kw: Any) -> None:
+             resample: float | None, simplify: float | None, **kw: Any) -> None:
     """Write the classic teaching rig: a cylinder bent by a 3-joint chain.
 
     Example: skin2gltf cylinder -o out/cylinder.glb --weights rigid
@@ -135,7 +169,7 @@ def cylinder(output: Path, angles: list[float], color_weights: bool, embed: bool
     from .generate import cylinder as make
     from .io.gltf_write import write_gltf
 
-    rig = make(angles_deg=angles, **kw)
+    rig = _keys(make(angles_deg=angles, **kw), resample, simplify)
     _report(write_gltf(rig, output, embed=embed, color_weights=color_weights))
 
 
@@ -147,16 +181,17 @@ def cylinder(output: Path, angles: list[float], color_weights: bool, embed: bool
               help="Joints per vertex written (8 adds JOINTS_1/WEIGHTS_1).")
 @click.option("--color-weights", is_flag=True, help="Add COLOR_0 showing the weights.")
 @click.option("--embed", is_flag=True, help="Put the buffer inside the .gltf as a data URI.")
+@anim_options
 @_friendly
 def convert(input: Path, output: Path, max_influences: str, color_weights: bool, embed: bool,
-            **course: Any) -> None:
+            resample: float | None, simplify: float | None, **course: Any) -> None:
     """Convert a rig (OBJ with sk lines + .skeleton + .animations, or glTF/GLB) to skinned glTF.
 
     Example: skin2gltf convert fixtures/monster.obj -o out/monster.glb
     """
     from .io.gltf_write import write_gltf
 
-    rig = _load(input, **course)
+    rig = _keys(_load(input, **course), resample, simplify)
     _report(write_gltf(rig, output, embed=embed, color_weights=color_weights,
                        max_influences=int(max_influences)))
 

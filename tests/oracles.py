@@ -181,7 +181,7 @@ def replay(
     nodes: bool = False,
     engine: str = "three",
 ) -> dict[str, Any]:
-    """Play ``clip`` of ``path`` in three.js (or Babylon.js) and return world-space vertex positions.
+    """Play ``clip`` of ``path`` in three.js (or Babylon.js); return world-space vertex positions.
 
     ``engine``: ``"three"`` or ``"babylon"`` (one of :data:`ENGINES`); ``nodes=True`` is three's
     only. Babylon's entries have the same keys (meshes in three's traversal order) plus

@@ -1,0 +1,129 @@
+"""Clips on a uniform grid of key times: what ``--resample FPS`` writes.
+
+Pure numpy on :class:`~skin2gltf.rig.Animation` and :class:`~skin2gltf.rig.Channel`; no I/O.
+Channels are handled by their ``path`` alone (rotations are slerped, everything else follows the
+source's own interpolation), so a new path only needs :func:`skin2gltf.skinning.sample_channel`
+to know it.
+
+* A LINEAR or CUBICSPLINE channel becomes LINEAR with one key on every grid time from the clip's
+  start to its end, both included (the last step is shorter when the duration is not a whole
+  number of frames), each value the source's own value there (``sample_channel``: slerp for
+  LINEAR rotations, the glTF Hermite curve for CUBICSPLINE).
+* A STEP channel stays STEP and keeps its own switch times (a key where the value changes, plus
+  its first and last key): snapping a switch to the grid would move it in time.
+
+So the clip's start and end (its duration), the first and last pose (a loop's seam) and every
+translation at the grid times (root motion) are those of the source.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import Skin2GltfError
+from .rig import Animation, Channel, Rig
+from .skinning import MAX_SAMPLES, sample_channel
+
+F64 = NDArray[np.float64]
+
+# A grid time within this many frames of the clip's end is the end (float noise in t * fps).
+_SNAP_FRAMES = 1e-6
+
+
+def clip_range(animation: Animation) -> tuple[float, float]:
+    """``(start, end)`` seconds of a clip: its earliest and latest key over all channels."""
+    times = [c.times for c in animation.channels if c.times.size]
+    if not times:
+        return 0.0, 0.0
+    return float(min(t[0] for t in times)), float(max(t[-1] for t in times))
+
+
+def uniform_times(start: float, end: float, fps: float) -> F64:
+    """Times ``start + i / fps`` up to ``end``, with ``end`` itself always the last time.
+
+    Parameters
+    ----------
+    start, end : seconds, ``end >= start``.
+    fps : keys per second, positive.
+
+    Returns
+    -------
+    (K,) float64 strictly increasing; ``[start]`` when ``end == start``.
+    """
+    if not np.isfinite(fps) or fps <= 0:
+        raise Skin2GltfError(f"--resample: {fps} is not a positive number of frames per second")
+    span = float(end) - float(start)
+    frames = span * fps
+    if frames + 1 > MAX_SAMPLES:
+        raise Skin2GltfError(f"--resample: {fps:g} fps makes {frames:.3g} keys; at most "
+                             f"{MAX_SAMPLES:,}")
+    whole = int(np.floor(frames + _SNAP_FRAMES))
+    times = start + np.arange(whole + 1, dtype=np.float64) / fps
+    if frames - whole > _SNAP_FRAMES:
+        times = np.append(times, end)
+    times[-1] = end
+    return times
+
+
+def step_switches(channel: Channel) -> Channel:
+    """A STEP channel with only its first key, its keys where the value changes, and its last."""
+    v = channel.values
+    changed = np.any(v[1:] != v[:-1], axis=tuple(range(1, v.ndim)))
+    keep = np.concatenate([[True], changed])
+    keep[-1] = True
+    return replace(channel, times=channel.times[keep], values=v[keep])
+
+
+def resample_channel(channel: Channel, times: ArrayLike) -> Channel:
+    """The channel sampled at ``times`` (K,) as LINEAR keys; STEP channels keep their switches.
+
+    Values come from :func:`skin2gltf.skinning.sample_channel` (slerp for LINEAR rotations, the
+    source's interpolation otherwise), so at every time in ``times`` the result equals the source.
+    """
+    if channel.interpolation == "STEP":
+        return step_switches(channel)
+    t = np.asarray(times, dtype=np.float64).reshape(-1)
+    values = sample_channel(channel, t)
+    return replace(channel, times=t, values=values, interpolation="LINEAR")
+
+
+def resample_animation(animation: Animation, fps: float) -> Animation:
+    """Every channel of the clip on one uniform grid at ``fps`` from its start to its end.
+
+    All LINEAR channels share the same key times (so a glTF stores them once).
+    """
+    start, end = clip_range(animation)
+    grid = uniform_times(start, end, fps)
+    return replace(animation, channels=[resample_channel(c, grid) for c in animation.channels])
+
+
+def resample_rig(rig: Rig, fps: float) -> Rig:
+    """The rig with every clip resampled at ``fps`` (see :func:`resample_animation`)."""
+    return replace(rig, animations=[resample_animation(a, fps) for a in rig.animations])
+
+
+def key_count(animation: Animation) -> int:
+    """Keys over all channels (a key of two channels at one time counts twice)."""
+    return int(sum(c.times.shape[0] for c in animation.channels))
+
+
+def animation_bytes(animations: list[Animation]) -> int:
+    """Bytes of key data a glTF holds for these clips: float32 times and values.
+
+    Counted as :mod:`skin2gltf.io.gltf_write` stores them: one input accessor per distinct list
+    of key times (shared by the samplers that use it), one output accessor per channel, each
+    padded to 4 bytes (float32 needs no padding).
+    """
+    inputs: set[bytes] = set()
+    total = 0
+    for a in animations:
+        for c in a.channels:
+            key = c.times.astype("<f4").tobytes()
+            if key not in inputs:
+                inputs.add(key)
+                total += len(key)
+            total += 4 * int(c.values.size)
+    return total
