@@ -12,7 +12,7 @@ DEBIAN_PACKAGES := libosmesa6
 PYRENDER := pyrender==0.1.45
 SOURCES := $(shell find skin2gltf -name '*.py' 2>/dev/null)
 
-.PHONY: all setup demo docs test lint bench bench-memory batch fixtures clean
+.PHONY: all setup demo docs test test-blender blender-env lint bench bench-memory batch fixtures clean
 all: demo
 
 $(PY_STAMP): pyproject.toml
@@ -119,6 +119,20 @@ lint: $(PY_STAMP)
 
 test: setup lint
 	PYOPENGL_PLATFORM=osmesa $(BIN)/python -m pytest -n 2 -q
+
+# ---- Blender (bpy 5.0.1 as a Python module, ~375 MB) for test-blender and the bench's peer column
+BLENDER_VENV  := .venv-blender
+BLENDER_PY    := $(BLENDER_VENV)/bin/python
+BLENDER_STAMP := $(BLENDER_VENV)/.installed
+$(BLENDER_STAMP):
+	test -x $(BLENDER_PY) || $(PYTHON) -m venv $(BLENDER_VENV)
+	$(BLENDER_PY) -m pip install -q --disable-pip-version-check bpy==5.0.1
+	touch $@
+blender-env: $(BLENDER_STAMP)
+
+# Blender 5.0.1 imports our glTF and reads our caches (tests/blender, marker `blender`).
+test-blender: $(PY_STAMP) $(BLENDER_STAMP)
+	PYOPENGL_PLATFORM=osmesa $(BIN)/python -m pytest -q -m blender tests/blender
 
 bench: $(PY_STAMP) $(DEB_STAMP)
 	$(BIN)/python bench/bench_bake.py

@@ -212,10 +212,13 @@ def convert(input: Path, output: Path, max_influences: str, color_weights: bool,
 @click.option("--max-influences", type=click.IntRange(1, 64), default=None,
               help="Keep each vertex's N heaviest joints, renormalised (4: what viewers show "
                    "of convert's output) [default: all the rig has].")
+@click.option("--z-up", is_flag=True,
+              help="Write positions Z-up, in Blender's axes (x, -z, y), so that Blender's Mesh "
+                   "Cache modifier reads a .pc2/.mdd with its default axes.")
 @_friendly
 def bake(input: Path, output: Path, fps: float, clip: str | None, start: float | None,
          end: float | None, normals: bool, method: str, embed: bool,
-         max_influences: int | None, **course: Any) -> None:
+         max_influences: int | None, z_up: bool, **course: Any) -> None:
     """Bake every vertex at every sampled frame into a vertex cache.
 
     Example: skin2gltf bake out/cylinder.glb -o out/cylinder.npz --fps 30
@@ -227,6 +230,11 @@ def bake(input: Path, output: Path, fps: float, clip: str | None, start: float |
     rig = _load(input, **course)
     if max_influences is not None:
         rig = with_max_influences(rig, max_influences)
+    if z_up:
+        from .rig import reoriented
+        from .transforms import y_up_from_z_up
+
+        rig = reoriented(rig, y_up_from_z_up().T)
     animation = rig.animation(clip)
     times = clip_times(animation, fps, start, end)
     _report(bake_cache(rig, animation, times, output, normals=normals, fps=fps, method=method,
