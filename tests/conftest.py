@@ -3,6 +3,7 @@
 from pathlib import Path
 
 import pytest
+from oracles import ENGINES
 
 ROOT = Path(__file__).resolve().parents[1]
 # CI lays shared/ beside the clone; a developer's checkout has it at ../shared too.
@@ -14,6 +15,12 @@ def samples() -> list[Path]:
     files = sorted(SAMPLES.glob("*.gltf"))
     assert files, f"no sample glTF files in {SAMPLES}"
     return files
+
+
+@pytest.fixture(params=ENGINES)
+def engine(request) -> str:
+    """Each JavaScript consumer that replays our files: three.js, then Babylon.js."""
+    return request.param
 
 
 @pytest.fixture(autouse=True)

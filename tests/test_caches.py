@@ -281,11 +281,11 @@ def test_morph_gltf_is_validator_clean(morph_files, kind):
 
 
 @pytest.mark.parametrize("kind", ["glb", "gltf", "embedded"])
-def test_three_plays_the_cached_positions(morph_files, kind, npz, times):
+def test_three_plays_the_cached_positions(morph_files, kind, npz, times, engine):
     path = morph_files[kind]
     keys = times.astype(np.float32).astype(np.float64)  # glTF stores key times as float32
     between = (keys[:-1] + keys[1:]) / 2
-    three = replay(path, np.concatenate([keys, between]))
+    three = replay(path, np.concatenate([keys, between]), engine=engine)
     assert three["duration"] == pytest.approx(keys[-1])
     meshes = three["meshes"]
     assert [m["vertex_count"] for m in meshes] == [66, 66]

@@ -61,10 +61,10 @@ def evaluate_as_exported(rig, times, influences=4):
     return linear_blend(m.positions, j, w, s)
 
 
-def compare(obj, out_glb, times, **course):
+def compare(obj, out_glb, times, engine="three", influences=4, **course):
     rig = read_course_rig(obj, **course)
-    ours = evaluate_as_exported(rig, times)
-    theirs = replay(out_glb, times)["meshes"][0]["positions"]
+    ours = evaluate_as_exported(rig, times, influences)
+    theirs = replay(out_glb, times, engine=engine)["meshes"][0]["positions"]
     diag = np.linalg.norm(ours.max(axis=(0, 1)) - ours.min(axis=(0, 1)))
     err = np.abs(ours - theirs).max()
     assert err <= 1e-5 * diag, f"three.js differs by {err:.3g} (diag {diag:.3g})"
@@ -77,7 +77,7 @@ TREE = [-1, 0, 0, 1, 1, 2, 2, 3, 4, 5, 6, 0, 11, 12]
 
 @pytest.mark.parametrize("parents,playback,up", [(CHAIN, "loop", "y"), (TREE, "pingpong", "z"),
                                                  (TREE, "once", "y")])
-def test_small_rigs_replay_like_our_evaluation(tmp_path, parents, playback, up):
+def test_small_rigs_replay_like_our_evaluation(tmp_path, parents, playback, up, engine):
     obj = write_rig(tmp_path, "rig", parents, seed=len(parents))
     out = tmp_path / "rig.glb"
     r = run("convert", obj, "-o", out, "--playback", playback, "--up", up,
@@ -86,29 +86,39 @@ def test_small_rigs_replay_like_our_evaluation(tmp_path, parents, playback, up):
     assert_valid(out)
     keys = {"loop": 5, "pingpong": 8, "once": 4}[playback] * 0.5
     times = np.linspace(0, keys, 4 * int(keys / 0.5) + 1)  # every key and three between each
-    compare(obj, out, times, up=up, playback=playback, seconds_per_key=0.5)
+    compare(obj, out, times, engine, up=up, playback=playback, seconds_per_key=0.5)
 
 
-def test_six_influences_keep_the_heaviest_four_and_eight_keeps_all(tmp_path):
+def test_six_influences_keep_the_heaviest_four_and_eight_keeps_all(tmp_path, engine):
     obj = write_rig(tmp_path, "six", TREE, nonzero=6, seed=3)
     out4, out8 = tmp_path / "six4.glb", tmp_path / "six8.glb"
     assert run("convert", obj, "-o", out4).exit_code == 0
     assert run("convert", obj, "-o", out8, "--max-influences", "8").exit_code == 0
     assert_valid(out4)
     assert_valid(out8)
-    compare(obj, out4, np.linspace(0, 5, 11))
+    times = np.linspace(0, 5, 11)
+    compare(obj, out4, times, engine)
+    if engine == "babylon":
+        # Babylon reads JOINTS_1/WEIGHTS_1 too: it plays all six influences of the 8-file ...
+        compare(obj, out8, times, engine, influences=8)
+    else:
+        # ... where three.js reads only JOINTS_0/WEIGHTS_0 (the heaviest four, not renormalised).
+        rig = read_course_rig(obj)
+        all_six = evaluate_as_exported(rig, times, 8)
+        theirs = replay(out8, times)["meshes"][0]["positions"]
+        assert np.abs(theirs - all_six).max() > 1e-3 * np.ptp(all_six, axis=(0, 1)).max()
 
 
-def test_root_motion_walks_forward_then_back_in_three(tmp_path):
+def test_root_motion_walks_forward_then_back_in_three(tmp_path, engine):
     obj = write_rig(tmp_path, "walker", TREE, keys=4, seed=5)
     out = tmp_path / "walker.glb"
     r = run("convert", obj, "-o", out, "--playback", "pingpong", "--root-motion", "0,0,3")
     assert r.exit_code == 0, r.output
     times = np.array([0.0, 1.5, 3.0, 4.5, 6.0])
-    ours, theirs = compare(obj, out, times, playback="pingpong", root_motion=[0, 0, 3])
+    ours, theirs = compare(obj, out, times, engine, playback="pingpong", root_motion=[0, 0, 3])
     plain = tmp_path / "plain.glb"
     assert run("convert", obj, "-o", plain, "--playback", "pingpong").exit_code == 0
-    base = replay(plain, times)["meshes"][0]["positions"]
+    base = replay(plain, times, engine=engine)["meshes"][0]["positions"]
     shift = (theirs - base).mean(axis=1)
     assert np.allclose(shift, [[0, 0, 0], [0, 0, 1.5], [0, 0, 3], [0, 0, 1.5], [0, 0, 0]],
                        atol=1e-5)
@@ -117,7 +127,7 @@ def test_root_motion_walks_forward_then_back_in_three(tmp_path):
 MONSTER = ROOT / "fixtures" / "monster.obj"
 
 
-def test_the_monster_replays_like_our_evaluation(tmp_path):
+def test_the_monster_replays_like_our_evaluation(tmp_path, engine):
     out = tmp_path / "monster.glb"
     r = run("convert", MONSTER, "-o", out)
     assert r.exit_code == 0, r.output
@@ -125,10 +135,10 @@ def test_the_monster_replays_like_our_evaluation(tmp_path):
     rig = read_course_rig(MONSTER)
     keys = rig.animations[0].key_count
     times = np.linspace(0, rig.animations[0].duration, 2 * (keys - 1) + 1)  # keys and midpoints
-    compare(MONSTER, out, times)
+    compare(MONSTER, out, times, engine)
 
 
-def test_bake_with_max_influences_equals_three_playing_the_converted_file(tmp_path):
+def test_bake_with_max_influences_equals_three_playing_the_converted_file(tmp_path, engine):
     obj = write_rig(tmp_path, "six", TREE, nonzero=6, seed=11)
     glb, npz, full = tmp_path / "six.glb", tmp_path / "six.npz", tmp_path / "full.npz"
     assert run("convert", obj, "-o", glb).exit_code == 0
@@ -136,7 +146,7 @@ def test_bake_with_max_influences_equals_three_playing_the_converted_file(tmp_pa
     assert r.exit_code == 0, r.output
     assert run("bake", obj, "-o", full, "--fps", "2").exit_code == 0
     baked = np.load(npz)
-    theirs = replay(glb, baked["times"])["meshes"][0]["positions"]
+    theirs = replay(glb, baked["times"], engine=engine)["meshes"][0]["positions"]
     ours = baked["positions"].astype(np.float64)
     diag = np.linalg.norm(ours.max(axis=(0, 1)) - ours.min(axis=(0, 1)))
     assert np.abs(ours - theirs).max() <= 1e-5 * diag

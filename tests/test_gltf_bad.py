@@ -11,7 +11,7 @@ import json
 
 import numpy as np
 import pytest
-from oracles import assert_valid, replay
+from oracles import ENGINES, assert_valid, replay
 from test_gltf_import import Doc, all_positions, diag, run
 
 from skin2gltf.errors import Skin2GltfError
@@ -609,11 +609,14 @@ def test_deep_or_broken_json(text, tmp_path):
 
 
 def _three_agrees(src, rig, tol_of_diag=1e-5):
+    """three.js and Babylon.js both play ``src`` as our evaluation of ``rig`` says."""
     times = np.linspace(0.0, rig.animations[0].duration, 7)
-    theirs = all_positions(replay(src, times, clip=0))
     ours = np.concatenate(pose(rig, rig.animations[0], times), axis=1)
-    assert ours.shape == theirs.shape
-    assert np.abs(ours - theirs).max() <= tol_of_diag * diag(theirs)
+    for engine in ENGINES:
+        theirs = all_positions(replay(src, times, clip=0, engine=engine))
+        assert ours.shape == theirs.shape, engine
+        err = np.abs(ours - theirs).max()
+        assert err <= tol_of_diag * diag(theirs), f"{engine}: {err:.3g}"
     return ours
 
 

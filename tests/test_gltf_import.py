@@ -42,14 +42,14 @@ def all_positions(three):
 
 @pytest.mark.parametrize("sample", SAMPLE_FILES, ids=lambda p: p.name)
 @pytest.mark.parametrize("ext", [".glb", ".gltf"])
-def test_reexport_plays_like_the_original_in_three(sample, ext, tmp_path):
+def test_reexport_plays_like_the_original_in_three(sample, ext, tmp_path, engine):
     out = tmp_path / f"out{ext}"
     r = run("convert", sample, "-o", out)
     assert r.exit_code == 0, r.output
     assert_valid(out)
     for index, times in clip_times(sample):
-        a = all_positions(replay(sample, times, clip=index))
-        b = all_positions(replay(out, times, clip=index))
+        a = all_positions(replay(sample, times, clip=index, engine=engine))
+        b = all_positions(replay(out, times, clip=index, engine=engine))
         assert a.shape == b.shape
         err = np.abs(a - b).max()
         assert err <= 1e-5 * diag(a), f"clip {index}: {err:.3g}"
@@ -57,11 +57,45 @@ def test_reexport_plays_like_the_original_in_three(sample, ext, tmp_path):
 
 
 @pytest.mark.parametrize("sample", SAMPLE_FILES, ids=lambda p: p.name)
-def test_our_evaluation_of_samples_equals_three(sample):
+def test_our_evaluation_of_samples_equals_three(sample, engine):
     rig = read_gltf(sample)
     for index, times in clip_times(sample):
         ours = np.concatenate(pose(rig, rig.animations[index], times), axis=1)
-        theirs = all_positions(replay(sample, times, clip=index))
+        theirs = all_positions(replay(sample, times, clip=index, engine=engine))
+        err = np.abs(ours - theirs).max() / diag(theirs)
+        if engine == "babylon" and sample.name == "SimpleSkin.gltf":
+            # Babylon's slerp rescales rotation keys that are not unit length (SimpleSkin's
+            # are not); three.js and we use them as stored. See the test below.
+            assert 1e-5 < err <= 1e-4, f"{err:.3g}"
+        else:
+            assert err <= 1e-5, f"{engine}: {err:.3g}"
+
+
+def test_babylon_differs_on_simple_skin_only_by_its_non_unit_keys(samples, tmp_path):
+    """With SimpleSkin's rotation keys normalised, Babylon.js plays it as we evaluate it."""
+    sample = next(p for p in samples if p.name == "SimpleSkin.gltf")
+    js = json.loads(sample.read_text())
+    anim = js["animations"][0]
+    outputs = [anim["samplers"][c["sampler"]]["output"] for c in anim["channels"]
+               if c["target"]["path"] == "rotation"]
+    assert outputs
+    for i in outputs:  # float32 VEC4, tightly packed (as in SimpleSkin), edited in place
+        acc = js["accessors"][i]
+        view = js["bufferViews"][acc["bufferView"]]
+        buf = js["buffers"][view["buffer"]]
+        data = bytearray(base64.b64decode(buf["uri"].split(",", 1)[1]))
+        start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+        q = np.frombuffer(bytes(data), "<f4", acc["count"] * 4, start).reshape(-1, 4)
+        norm = np.linalg.norm(q.astype(np.float64), axis=1, keepdims=True)
+        assert np.abs(norm - 1).max() > 1e-4  # not unit as shipped
+        data[start:start + q.nbytes] = (q / norm).astype("<f4").tobytes()
+        buf["uri"] = "data:application/octet-stream;base64," + base64.b64encode(data).decode()
+    src = tmp_path / "unit.gltf"
+    src.write_text(json.dumps(js))
+    rig = read_gltf(src)
+    for index, times in clip_times(src):
+        ours = np.concatenate(pose(rig, rig.animations[index], times), axis=1)
+        theirs = all_positions(replay(src, times, clip=index, engine="babylon"))
         assert np.abs(ours - theirs).max() <= 1e-5 * diag(theirs)
 
 
@@ -171,7 +205,7 @@ EDITS = [edit_matrix_nodes_and_deep_mesh, edit_normalized_weights_and_no_ibm,
 
 
 @pytest.mark.parametrize("edit", EDITS, ids=lambda f: f.__name__[5:])
-def test_foreign_features_read_evaluate_and_reexport(edit, base_doc, tmp_path):
+def test_foreign_features_read_evaluate_and_reexport(edit, base_doc, tmp_path, engine):
     edit(base_doc)
     src = base_doc.save(tmp_path / "foreign.gltf")
     rig = read_gltf(src)
@@ -184,12 +218,12 @@ def test_foreign_features_read_evaluate_and_reexport(edit, base_doc, tmp_path):
     assert r.exit_code == 0, r.output
     assert_valid(out)
     for index, times in runs:
-        theirs = all_positions(replay(src, times, clip=index))
+        theirs = all_positions(replay(src, times, clip=index, engine=engine))
         anim = rig.animations[index] if index is not None else None
         ours = np.concatenate(pose(rig, anim, times), axis=1)
         tol = 1e-5 * diag(theirs)
         assert np.abs(ours - theirs).max() <= tol
-        again = all_positions(replay(out, times, clip=index))
+        again = all_positions(replay(out, times, clip=index, engine=engine))
         assert np.abs(again - theirs).max() <= tol
 
 

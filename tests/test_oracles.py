@@ -19,7 +19,7 @@ import numpy as np
 import pygltflib
 import pytest
 from conftest import SAMPLES
-from oracles import OracleError, assert_valid, replay, replay_info, validate
+from oracles import ENGINES, OracleError, assert_valid, replay, replay_info, validate
 
 SIMPLE_SKIN = SAMPLES / "SimpleSkin.gltf"
 RIGGED_SIMPLE = SAMPLES / "RiggedSimple.gltf"
@@ -193,8 +193,9 @@ def reference_positions(path: Path, t: float, anim: int | None = 0) -> dict[tupl
     return out
 
 
-def assert_matches_reference(path: Path, times: list[float], atol: float) -> dict[str, Any]:
-    rep = replay(path, times)
+def assert_matches_reference(path: Path, times: list[float], atol: float,
+                             engine: str = "three") -> dict[str, Any]:
+    rep = replay(path, times, engine=engine)
     assert rep["meshes"], "three found no mesh"
     for ti, t in enumerate(times):
         ref = reference_positions(path, t)
@@ -458,11 +459,19 @@ def test_rigged_simple_matches_reference() -> None:
     assert not np.allclose(np.array(m["matrixWorld"]).reshape(4, 4), np.eye(4))
 
 
+def test_babylon_rigged_simple_matches_reference() -> None:
+    # Babylon skins on the CPU in float32: 1e-6 here is float32 rounding of ~1 m positions.
+    times = [0.0, 0.3, 1.0, 1.51, replay_info(RIGGED_SIMPLE)["animations"][0]["duration"], 3.0]
+    rep = assert_matches_reference(RIGGED_SIMPLE, times, atol=1e-6, engine="babylon")
+    assert rep["meshes"][0]["bone_influencers"] == 4
+
+
 @pytest.mark.parametrize("kind", ["glb", "datauri", "external"])
-def test_tiny_replay_all_storages(tmp_path: Path, kind: str) -> None:
+def test_tiny_replay_all_storages(tmp_path: Path, kind: str, engine: str) -> None:
     path = write_tiny(tmp_path, kind)
     times = [-1.0, 0.0, 0.25, 0.5, 1.0, 2.0]
-    rep = replay(path, times, clip="move")
+    atol = 1e-12 if engine == "three" else 1e-6  # Babylon's CPU skinning is float32
+    rep = replay(path, times, clip="move", engine=engine)
     assert rep["clip"] == "move" and rep["duration"] == 1.0
     by_node = {m["node"]: m for m in rep["meshes"]}
     assert sorted(by_node) == [0, 3]
@@ -470,22 +479,23 @@ def test_tiny_replay_all_storages(tmp_path: Path, kind: str) -> None:
     assert by_node[0]["morph_target_count"] == 1
     for ti, t in enumerate(times):
         # t == duration (1.0) and past it give the LAST key; before 0 the first.
-        np.testing.assert_allclose(by_node[0]["positions"][ti], tiny_expected(t), atol=1e-12)
+        np.testing.assert_allclose(by_node[0]["positions"][ti], tiny_expected(t), atol=atol)
         np.testing.assert_allclose(
-            by_node[3]["positions"][ti], tiny_expected(t, "plain"), atol=1e-12
+            by_node[3]["positions"][ti], tiny_expected(t, "plain"), atol=atol
         )
-    by_index = replay(path, times, clip=0)
+    by_index = replay(path, times, clip=0, engine=engine)
     np.testing.assert_array_equal(by_index["meshes"][0]["positions"], rep["meshes"][0]["positions"])
 
 
-def test_skinned_mesh_node_transform_is_ignored(tmp_path: Path) -> None:
+def test_skinned_mesh_node_transform_is_ignored(tmp_path: Path, engine: str) -> None:
     path = write_tiny(tmp_path, "glb", mesh_node_translation=[0.0, 10.0, 0.0])
     report = validate(path)[0]
     assert "NODE_SKINNED_MESH_LOCAL_TRANSFORMS" in {m["code"] for m in report["messages"]}
-    rep = replay(path, [0.5, 1.0])
+    rep = replay(path, [0.5, 1.0], engine=engine)
     skinned = next(m for m in rep["meshes"] if m["is_skinned"])
     for ti, t in enumerate([0.5, 1.0]):
-        np.testing.assert_allclose(skinned["positions"][ti], tiny_expected(t), atol=1e-12)
+        np.testing.assert_allclose(skinned["positions"][ti], tiny_expected(t),
+                                   atol=1e-12 if engine == "three" else 1e-6)
 
 
 def test_replay_nodes_and_unknown_clip(tmp_path: Path) -> None:
@@ -493,25 +503,30 @@ def test_replay_nodes_and_unknown_clip(tmp_path: Path) -> None:
     rep = replay(path, [0.5], nodes=True)
     np.testing.assert_allclose(rep["nodes"][2][0][:3, 3], [1.0, 1.0, 0.0])
     np.testing.assert_allclose(rep["nodes"][3][0][:3, 3], PLAIN_OFFSET)
-    with pytest.raises(OracleError, match="no clip named"):
-        replay(path, [0.0], clip="nope")
+    for engine in ENGINES:
+        with pytest.raises(OracleError, match="no clip named"):
+            replay(path, [0.0], clip="nope", engine=engine)
 
 
-def test_replay_without_animation_gives_rest_pose(tmp_path: Path) -> None:
+def test_replay_without_animation_gives_rest_pose(tmp_path: Path, engine: str) -> None:
     gltf, blob = build_tiny()
     gltf.animations = []
     gltf.set_binary_blob(blob)
     path = tmp_path / "still.glb"
     gltf.save_binary(str(path))
-    rep = replay(path, [0.0, 3.0])
+    rep = replay(path, [0.0, 3.0], engine=engine)
     assert rep["clip"] is None and rep["duration"] == 0.0
     skinned = next(m for m in rep["meshes"] if m["is_skinned"])
     for ti in range(2):
-        np.testing.assert_allclose(skinned["positions"][ti], tiny_expected(0.0), atol=1e-12)
+        np.testing.assert_allclose(skinned["positions"][ti], tiny_expected(0.0),
+                                   atol=1e-12 if engine == "three" else 1e-6)
 
 
-def test_replay_missing_external_bin_fails_loudly(tmp_path: Path) -> None:
+@pytest.mark.parametrize("engine, message", [("three", "Failed to load buffer"),
+                                             ("babylon", "no such file")])
+def test_replay_missing_external_bin_fails_loudly(tmp_path: Path, engine: str,
+                                                  message: str) -> None:
     path = write_tiny(tmp_path, "external")
     (tmp_path / "tiny data.bin").unlink()
-    with pytest.raises(OracleError, match="Failed to load buffer"):
-        replay(path, [0.0])
+    with pytest.raises(OracleError, match=message):
+        replay(path, [0.0], engine=engine)

@@ -1,13 +1,13 @@
-"""End to end: the cylinder GLB as three.js plays it equals `skin2gltf bake`.
+"""End to end: the cylinder GLB as three.js and Babylon.js play it equals `skin2gltf bake`.
 
-three.js (GLTFLoader + AnimationMixer, run in Node) is the independent consumer: what it
-computes is what a viewer shows.
+three.js (GLTFLoader + AnimationMixer, run in Node) and Babylon.js (its glTF loader in a
+NullEngine) are the independent consumers: what they compute is what a viewer shows.
 """
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from oracles import assert_valid, replay
+from oracles import ENGINES, assert_valid, replay
 
 from skin2gltf.cli import cli
 
@@ -15,18 +15,20 @@ L = 4.0
 KEYS = np.arange(7.0)  # pingpong of 4 keys, 1 s apart: 0 1 2 3 2 1 0
 
 
-@pytest.fixture(scope="module", params=["linear", "rigid"])
+@pytest.fixture(scope="module", params=[(w, e) for w in ("linear", "rigid") for e in ENGINES],
+                ids=lambda p: "-".join(p))
 def cylinder_files(request, tmp_path_factory):
-    d = tmp_path_factory.mktemp(request.param)
+    weights, engine = request.param
+    d = tmp_path_factory.mktemp(weights)
     glb, npz = d / "cylinder.glb", d / "cylinder.npz"
-    r = CliRunner().invoke(cli, ["cylinder", "-o", str(glb), "--weights", request.param])
+    r = CliRunner().invoke(cli, ["cylinder", "-o", str(glb), "--weights", weights])
     assert r.exit_code == 0, r.output
     r = CliRunner().invoke(cli, ["bake", str(glb), "-o", str(npz), "--fps", "4"])
     assert r.exit_code == 0, r.output
     bake = np.load(npz)
     times = bake["times"]
-    three = replay(glb, times)
-    return request.param, glb, bake, three
+    three = replay(glb, times, engine=engine)
+    return weights, glb, bake, three
 
 
 def test_validator_clean(cylinder_files):
