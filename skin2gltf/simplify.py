@@ -18,10 +18,13 @@ How, and why it is fast:
 2. Verification on the dense grid with a bound, not with a full skinning per time: a vertex's
    linear-blend error is ``|sum_k w_k (G_k - G'_k) B_k^-1 p| <= max_k |(G_k - G'_k) c|`` over the
    corners ``c`` of the box that holds joint k's vertices in k's bind frame (the error is convex
-   in the point and the weights sum to 1). That is ``frames x joints x 8`` small products instead
-   of ``frames x vertices x influences``. Where the bound exceeds the tolerance, the channels of
-   the offending joint and its ancestors get half the tolerance at the keys around that time, are
-   reduced again, and only the frames whose curves changed are bounded again.
+   in the point and the weights sum to 1; weights that sum to more scale the bound). That is
+   ``frames x joints x 8`` small products instead of ``frames x vertices x influences``. Where
+   the bound exceeds the tolerance, the channels of the offending joint and its ancestors get
+   half the tolerance at the keys around that time, are reduced again, and only the frames whose
+   curves changed are bounded again. Last, of a few ways to share key times between channels
+   (a glTF stores a list of times once for every sampler using it) the one with the fewest bytes
+   that still passes the bound is taken.
 3. Measurement with :func:`skin2gltf.deformers.pose`, the one evaluation of every vertex: at
    :data:`MEASURE_TIMES` times (half evenly spread, which also give the diagonal, half where the
    bound is largest) both clips are posed and the worst vertex distance is reported. Should it
@@ -178,30 +181,36 @@ def _candidates(channel: Channel, grid: F64) -> Channel:
 # --- the rig: levers, boxes, bounds --------------------------------------------------------------
 
 
-def _influences(rig: Rig) -> list[tuple[int, F64]]:
-    """Per skin joint: (skeleton node, (P, 3) rest positions of the vertices it moves)."""
+def _influences(rig: Rig) -> list[tuple[int, F64, float]]:
+    """Per skin joint: (skeleton node, (P, 3) rest positions of the vertices it moves, the
+    largest sum of absolute weights of those vertices (1 when weights are normalised))."""
     out = []
     for k, node in enumerate(rig.skin.joints):
-        pts = [m.positions[np.any((m.joints == k) & (m.weights > 0.0), axis=1)]
-               for m in rig.meshes]
-        out.append((int(node), np.concatenate(pts) if pts else np.zeros((0, 3))))
+        pts, sums = [], [0.0]
+        for m in rig.meshes:
+            on = np.any((m.joints == k) & (m.weights != 0.0), axis=1)
+            pts.append(m.positions[on])
+            if on.any():
+                sums.append(float(np.abs(m.weights[on]).sum(axis=1).max()))
+        out.append((int(node), np.concatenate(pts) if pts else np.zeros((0, 3)), max(sums)))
     return out
 
 
-def _corners(rig: Rig, influences: list[tuple[int, F64]]) -> tuple[F64, NDArray]:
-    """(J, 8, 4) homogeneous corners of each joint's vertex box in its bind frame; (J,) has any."""
+def _corners(rig: Rig, influences: list[tuple[int, F64, float]]) -> tuple[F64, F64]:
+    """(J, 8, 4) homogeneous corners of each joint's vertex box in its bind frame, and (J,) the
+    factor its bound is multiplied by (the weight sum; 0 for a joint that moves no vertex)."""
     corners = np.zeros((len(influences), 8, 4))
     corners[..., 3] = 1.0
-    used = np.zeros(len(influences), dtype=bool)
+    used = np.zeros(len(influences))
     bits = ((np.arange(8)[:, None] >> np.arange(3)[None, :]) & 1).astype(bool)
-    for k, (_, p) in enumerate(influences):
+    for k, (_, p, wsum) in enumerate(influences):
         if p.shape[0] == 0:
             continue
         ibm = rig.skin.inverse_binds[k]
         local = p @ ibm[:3, :3].T + ibm[:3, 3]
         lo, hi = local.min(axis=0), local.max(axis=0)
         corners[k, :, :3] = np.where(bits, hi, lo)
-        used[k] = True
+        used[k] = wsum
     return corners, used
 
 
@@ -218,13 +227,13 @@ def _subtree_masks(parents: I64) -> NDArray:
 
 
 def _initial_eps(rig: Rig, channels: list[Channel], budget: float, diagonal: float,
-                 influences: list[tuple[int, F64]], below: NDArray) -> list[F64]:
+                 influences: list[tuple[int, F64, float]], below: NDArray) -> list[F64]:
     """Per channel, per key tolerance in the channel's units from a distance ``budget``."""
     world = rest_world(rig.skeleton)
     origins = world[:, :3, 3]
     scale = np.linalg.norm(world[:, :3, :3], axis=1).max(axis=1)
     points_of: dict[int, list[F64]] = {}
-    for node, p in influences:
+    for node, p, _ in influences:
         points_of.setdefault(node, []).append(p)
     out = []
     for c in channels:
@@ -239,19 +248,26 @@ def _initial_eps(rig: Rig, channels: list[Channel], budget: float, diagonal: flo
             e = budget / (scale[parent] if parent >= 0 else 1.0)
         elif c.path == "scale":
             e = budget / lever
-        else:  # morph weights and other paths: deltas assumed no larger than the diagonal
-            e = budget / max(diagonal, 1e-12)
+        else:
+            # Morph weights: a vertex moves by sum_i |dw_i| |delta_i| <= sqrt(T) |dw| max|delta|,
+            # with every target's deltas taken as no longer than the diagonal.
+            width = c.values.shape[-1]
+            e = budget / (np.sqrt(width) * max(diagonal, 1e-12))
         out.append(np.full(c.times.shape[0], e))
     return out
 
 
 def _bound(rig: Rig, anim: Animation, times: F64, ref_world: F64, corners: F64,
-           used: NDArray) -> F64:
-    """(F, J) upper bound on how far any vertex of joint k moves between the clips."""
+           factor: F64) -> F64:
+    """(F, J) upper bound on how far any vertex of joint k moves between the clips.
+
+    ``|sum_k w_k D_k p| <= (sum_k |w_k|) max_k |D_k p|``, and ``|D_k p|`` is convex in ``p``, so
+    at most its largest value at a corner of the box holding joint k's vertices.
+    """
     g = world_matrices(rig.skeleton, anim, times)[:, rig.skin.joints]
     d = (ref_world - g)[:, :, :3, :]
     e = np.linalg.norm(np.einsum("fjab,jcb->fjca", d, corners), axis=-1).max(axis=-1)
-    return np.where(used[None], e, 0.0)
+    return e * factor[None]
 
 
 def _changed_span(times: F64, old: NDArray, new: NDArray) -> tuple[float, float] | None:
@@ -301,6 +317,48 @@ def _apply(animation: Animation, cands: list[Channel], keeps: list[NDArray],
         channels[i] = replace(c, times=np.append(c.times, end), values=np.concatenate(
             [c.values, c.values[-1:]]))
     return replace(animation, channels=channels)
+
+
+def _fewest_bytes(rig: Rig, animation: Animation, cands: list[Channel], keeps: list[NDArray],
+                  end: float, grid: F64, ref_world: F64, corners: F64, factor: F64, tol: float,
+                  bound: F64) -> tuple[Animation, F64]:
+    """The cheapest in bytes of a few key sharings that still passes the bound.
+
+    A glTF stores one list of key times for all samplers that share it, so a channel that keeps
+    most of its keys is cheaper with all of them (sharing the source's times), and channels that
+    keep similar keys are cheaper sharing their union. Keys added this way come from the source,
+    but the result is bounded again on the whole grid before it is taken.
+    """
+    full = [np.ones_like(k) for k in keeps]
+    union = [k.copy() for k in keeps]
+    groups: dict[bytes, list[int]] = {}
+    for i, c in enumerate(cands):
+        if c.interpolation == "LINEAR":
+            groups.setdefault(c.times.tobytes(), []).append(i)
+    for members in groups.values():
+        u = np.logical_or.reduce([keeps[i] for i in members])
+        for i in members:
+            union[i] = u
+
+    def cheaper(a: list[NDArray], b: list[NDArray]) -> list[NDArray]:
+        # per channel: own times and values, or values only on a list of times shared anyway
+        out = []
+        for c, ka, kb in zip(cands, a, b, strict=True):
+            width = int(np.prod(c.values.shape[1:]))
+            own = int(ka.sum()) * (1 + width)
+            out.append(kb if int(kb.sum()) * width < own else ka)
+        return out
+
+    options = [keeps, cheaper(keeps, full), union, cheaper(keeps, union)]
+    made = [_apply(animation, cands, o, end) for o in options]
+    order = sorted(range(len(options)), key=lambda i: (animation_bytes([made[i]]), i))
+    for i in order:
+        if i == 0:
+            return made[0], bound
+        b = _bound(rig, made[i], grid, ref_world, corners, factor)
+        if not np.any(b > tol):
+            return made[i], b
+    return made[0], bound
 
 
 def simplify_animation(
@@ -383,6 +441,8 @@ def simplify_animation(
                 redo |= (grid >= lo) & (grid <= hi)
             idx = np.flatnonzero(redo)
             bound[idx] = _bound(rig, simple, grid[idx], ref_world[idx], corners, used)
+        simple, bound = _fewest_bytes(rig, animation, cands, keeps, end, grid, ref_world,
+                                      corners, used, tol, bound)
         worst_bound = float(bound.max(initial=0.0))
         top = grid[np.argsort(bound.max(axis=1))[::-1][: max(1, measure_times // 2)]]
         top = np.setdiff1d(top, spread)
