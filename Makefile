@@ -134,9 +134,10 @@ blender-env: $(BLENDER_STAMP)
 test-blender: $(PY_STAMP) $(BLENDER_STAMP)
 	PYOPENGL_PLATFORM=osmesa $(BIN)/python -m pytest -q -m blender tests/blender
 
-bench: $(PY_STAMP) $(DEB_STAMP)
+bench: $(PY_STAMP) $(DEB_STAMP) $(NODE_STAMP)
 	$(BIN)/python bench/bench_bake.py
 	$(BIN)/python bench/bench_render.py
+	$(BIN)/python bench/bench_anim.py
 
 # The bounded-memory check: a 1,000,000-vertex, 1,000-frame .pc2 bake (needs ~12 GB of disk).
 bench-memory: $(PY_STAMP)

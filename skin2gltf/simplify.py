@@ -2,8 +2,10 @@
 
 Pure numpy on a :class:`~skin2gltf.rig.Rig` and one of its clips; no I/O. The promise: every
 vertex of the simplified clip stays within ``TOL`` times the bounding-box diagonal of the
-unsimplified clip's vertices, at every time of a dense grid (every key time of the unsimplified
-clip and three evenly spaced times between each two consecutive ones, :data:`SUBDIVISIONS`).
+unsimplified clip's vertices, at every time of a dense grid: every key time of the unsimplified
+clip and three evenly spaced times between each two consecutive ones (:data:`SUBDIVISIONS`), or
+only the midpoint in a clip with more than 1,000 key times (:data:`LONG_CLIP_KEYS`; a clip keyed
+at 30 fps is then checked 60 times a second).
 
 How, and why it is fast:
 
@@ -49,7 +51,8 @@ from .skinning import rest_world, world_matrices
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 
-SUBDIVISIONS = 4  # dense grid: every source key time and 3 evenly spaced times between two
+SUBDIVISIONS = 4  # dense grid: every source key time and 3 evenly spaced times between two,
+LONG_CLIP_KEYS = 1000  # ... or only the midpoint for clips with more distinct key times
 MEASURE_TIMES = 64  # times at which both clips are posed on every vertex
 _FIRST_SHARE = 0.5  # share of the tolerance each channel gets before verification
 _MAX_PASSES = 40
@@ -88,14 +91,18 @@ class SimplifyReport:
     passes: int
 
 
-def dense_times(animation: Animation, subdivisions: int = SUBDIVISIONS) -> F64:
+def dense_times(animation: Animation, subdivisions: int | None = None) -> F64:
     """Every key time of the clip and ``subdivisions - 1`` evenly spaced times between two.
+
+    ``subdivisions`` defaults to :data:`SUBDIVISIONS`, or 2 above :data:`LONG_CLIP_KEYS` key times.
 
     Returns
     -------
     (F,) float64 strictly increasing.
     """
     keys = np.unique(np.concatenate([c.times for c in animation.channels] or [np.zeros(1)]))
+    if subdivisions is None:
+        subdivisions = SUBDIVISIONS if keys.size <= LONG_CLIP_KEYS else 2
     if keys.size < 2 or subdivisions < 2:
         return keys
     u = np.arange(subdivisions) / subdivisions
@@ -116,11 +123,18 @@ def _distance(path: str, a: F64, b: F64) -> F64:
 
 
 def _between(path: str, va: F64, vb: F64, u: F64) -> F64:
-    """Values at fractions ``u`` (n,) between keys ``va`` and ``vb`` (C,), as glTF interpolates."""
+    """Values at fractions ``u`` (n,) between keys ``va`` and ``vb`` (n, C), as glTF does."""
     if path == "rotation":
-        n = u.shape[0]
-        return quat.slerp(np.repeat(va[None], n, 0), np.repeat(vb[None], n, 0), u)
-    return va[None] + u[:, None] * (vb - va)[None]
+        return quat.slerp(va, vb, u)
+    return va + u[:, None] * (vb - va)
+
+
+def _independent(removable: NDArray) -> NDArray:
+    """Every other entry of each run of True: no two neighbours are removed in one round."""
+    n = removable.shape[0]
+    start = removable & ~np.concatenate([[False], removable[:-1]])
+    first = np.maximum.accumulate(np.where(start, np.arange(n), 0))
+    return removable & ((np.arange(n) - first) % 2 == 0)
 
 
 def reduce_keys(path: str, interpolation: str, times: F64, values: F64, eps: F64) -> NDArray:
@@ -137,36 +151,53 @@ def reduce_keys(path: str, interpolation: str, times: F64, values: F64, eps: F64
     -------
     (K,) bool mask. The first key is always kept, and the last unless the channel stays within
     ``eps`` of its first key everywhere (then only the first is kept).
+
+    Notes
+    -----
+    Bottom-up, in rounds, all in numpy: each round finds every kept key whose removal keeps
+    every source key of the merged span within ``eps`` (a LINEAR span is interpolated between
+    its two ends, a STEP span holds the key before), and removes every other one of each run of
+    such keys, so that no two merged spans overlap unchecked. About log2(K) rounds of O(K) work.
     """
     k = times.shape[0]
-    keep = np.zeros(k, dtype=bool)
-    keep[0] = True
+    keep = np.ones(k, dtype=bool)
     if k == 1:
         return keep
     if np.all(_distance(path, np.broadcast_to(values[0], values.shape), values) <= eps):
+        keep[1:] = False
         return keep
-    keep[-1] = True
-    if interpolation == "STEP":
-        held = values[0]
-        for i in range(1, k - 1):
-            if _distance(path, held[None], values[i : i + 1])[0] > eps[i]:
-                keep[i] = True
-                held = values[i]
-        return keep
-    stack = [(0, k - 1)]
-    while stack:
-        a, b = stack.pop()
-        if b - a < 2:
-            continue
-        inner = np.arange(a + 1, b)
-        u = (times[inner] - times[a]) / (times[b] - times[a])
-        err = _distance(path, _between(path, values[a], values[b], u), values[inner])
-        over = err - eps[inner]
-        worst = int(np.argmax(over))
-        if over[worst] > 0.0:
-            i = int(inner[worst])
-            keep[i] = True
-            stack += [(a, i), (i, b)]
+    idx = np.arange(k)
+    step = interpolation == "STEP"
+    while True:
+        kept = np.flatnonzero(keep)
+        m = kept.shape[0]
+        if m <= 2:
+            break
+        seg = np.searchsorted(kept, idx, side="right") - 1  # kept key at or before each key
+        worst = np.full(m, -np.inf)
+        if step:
+            # Removing kept key r makes the keys from it to the next kept one hold key r - 1.
+            j = idx[(seg >= 1) & (seg <= m - 2)]
+            r = seg[j]
+            err = _distance(path, values[kept[r - 1]], values[j]) - eps[j]
+            np.maximum.at(worst, r, err)
+        else:
+            # Key j lies in the span of kept key r = seg (right part) and r = seg + 1 (left part,
+            # unless j is itself kept).
+            for r, part in ((seg, (seg >= 1) & (seg <= m - 2)),
+                            (seg + 1, (seg + 1 <= m - 2) & (kept[seg] != idx))):
+                j = idx[part]
+                rr = r[part]
+                a, b = kept[rr - 1], kept[rr + 1]
+                u = (times[j] - times[a]) / (times[b] - times[a])
+                err = _distance(path, _between(path, values[a], values[b], u), values[j])
+                np.maximum.at(worst, rr, err - eps[j])
+        removable = worst <= 0.0
+        removable[[0, m - 1]] = False
+        pick = _independent(removable)
+        if not pick.any():
+            break
+        keep[kept[pick]] = False
     return keep
 
 
@@ -266,7 +297,8 @@ def _bound(rig: Rig, anim: Animation, times: F64, ref_world: F64, corners: F64,
     """
     g = world_matrices(rig.skeleton, anim, times)[:, rig.skin.joints]
     d = (ref_world - g)[:, :, :3, :]
-    e = np.linalg.norm(np.einsum("fjab,jcb->fjca", d, corners), axis=-1).max(axis=-1)
+    moved = d @ np.swapaxes(corners, 1, 2)[None]  # (F, J, 3, 8)
+    e = np.sqrt(np.einsum("fjac,fjac->fjc", moved, moved).max(axis=-1))
     return e * factor[None]
 
 
@@ -366,7 +398,7 @@ def simplify_animation(
     animation: Animation,
     tolerance: float,
     *,
-    subdivisions: int = SUBDIVISIONS,
+    subdivisions: int | None = None,
     measure_times: int = MEASURE_TIMES,
 ) -> tuple[Animation, SimplifyReport]:
     """The clip with fewer keys, every vertex within ``tolerance`` x diagonal of the original.
@@ -377,7 +409,8 @@ def simplify_animation(
     animation : the clip; its channels may be LINEAR, STEP or CUBICSPLINE.
     tolerance : allowed vertex error as a fraction of the unsimplified clip's bounding-box
         diagonal (e.g. 1e-4), positive.
-    subdivisions : density of the dense grid (steps between two source key times).
+    subdivisions : density of the dense grid (steps between two source key times; default
+        :data:`SUBDIVISIONS`, 2 for clips of over :data:`LONG_CLIP_KEYS` key times).
     measure_times : times at which both clips are posed on every vertex for the report.
 
     Returns
