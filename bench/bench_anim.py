@@ -1,13 +1,14 @@
 """Animation bytes: `convert --resample 30 --simplify 1e-4` against glTF-Transform's `resample`.
 
-Run by `make bench` (never by the test suite). On the same inputs (the monster converted at 30
-fps, and the glTF samples in ../shared/samples/gltf when present) both tools write a file; for
-each we count the animation bytes (every accessor a sampler reads, counted once) and measure the
-worst vertex error against the input with three.js (`tests/js/replay.mjs`) at every key time of
-the input and the midpoints between them, over every clip, as a fraction of the input's
-bounding-box diagonal. Where glTF-Transform's error is smaller than 1e-4, ours is also run at
-that error, for a comparison at equal error. Last, simplifying a 50-joint, 30 fps, 60 s clip is
-timed. Results go to bench/anim.json and a table on stdout.
+Run by `make bench` (never by the test suite). The inputs are dense 30 fps clips, the case both
+tools are for: the monster, the glTF samples in ../shared/samples/gltf (when present) and a
+synthetic 50-joint, 60 s clip, each written by `convert --resample 30`. Both tools read the same
+input file; for each output we count the animation bytes (every accessor a sampler reads,
+counted once) and measure the worst vertex error against the input with three.js
+(`tests/js/replay.mjs`) at every key time of the input and the midpoints between them, over every
+clip, as a fraction of the input's bounding-box diagonal. Ours is also run at glTF-Transform's
+measured error, for a comparison at equal error. Last, simplifying the 50-joint clip is timed.
+Results go to bench/anim.json and a table on stdout.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 from oracles import JS_DIR, ensure_node_modules, replay  # noqa: E402
 
 from skin2gltf.generate import cylinder  # noqa: E402
+from skin2gltf.io.gltf_write import write_gltf  # noqa: E402
 from skin2gltf.rig import Animation, Channel, Mesh, Rig, Skeleton, Skin  # noqa: E402
 from skin2gltf.simplify import simplify_animation  # noqa: E402
 from skin2gltf.skinning import bind_inverses  # noqa: E402
@@ -144,10 +146,17 @@ def main() -> None:
                         str(monster), "--resample", "30", "--seconds-per-key", "0.25",
                         "--playback", "pingpong"], check=True, capture_output=True, cwd=ROOT,
                    env=ENV)
-        inputs.append(("monster (30 fps)", monster))
+        inputs.append(("monster", monster))
         for name in ("CesiumMan.glb", "Fox.glb", "RiggedSimple.gltf", "RobotExpressive.glb"):
             if (SAMPLES / name).exists():
-                inputs.append((name, SAMPLES / name))
+                dense = d / f"{Path(name).stem}_30fps.glb"
+                subprocess.run([*SK, "convert", str(SAMPLES / name), "-o", str(dense),
+                                "--resample", "30"], check=True, capture_output=True, cwd=ROOT,
+                               env=ENV)
+                inputs.append((name, dense))
+        fifty = d / "fifty_30fps.glb"
+        write_gltf(fifty_joint_rig(), fifty)
+        inputs.append(("50 joints, 60 s", fifty))
         for label, src in inputs:
             gt, us = d / f"{src.stem}_gt.glb", d / f"{src.stem}_us.glb"
             gltf_transform(src, gt)
@@ -157,7 +166,7 @@ def main() -> None:
                    "gltf_transform_error": worst_error(src, gt),
                    "ours_bytes": animation_bytes(us), "ours_error": worst_error(src, us),
                    "ours_seconds": round(seconds, 2)}
-            if row["gltf_transform_error"] < 1e-4:
+            if row["gltf_transform_error"] > 0:
                 eq = d / f"{src.stem}_eq.glb"
                 tol = max(row["gltf_transform_error"], 1e-9)
                 ours(src, eq, tol)

@@ -29,8 +29,9 @@ from .skinning import MAX_SAMPLES, sample_channel
 
 F64 = NDArray[np.float64]
 
-# A grid time within this many frames of the clip's end is the end (float noise in t * fps).
-_SNAP_FRAMES = 1e-6
+# A grid time within this many frames of the clip's end is the end: float noise in t * fps, and
+# key times a glTF stores as float32 (which must stay strictly increasing).
+_SNAP_FRAMES = 1e-3
 
 
 def clip_range(animation: Animation) -> tuple[float, float]:

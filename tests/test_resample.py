@@ -39,6 +39,11 @@ def test_uniform_times_run_from_start_to_end_both_included():
     np.testing.assert_allclose(uniform_times(0.0, 1.1, 2), [0.0, 0.5, 1.0, 1.1])
     assert uniform_times(0.0, 3.0, 30)[-1] == 3.0 and uniform_times(0.0, 3.0, 30).size == 91
     assert uniform_times(1.0, 1.0, 30).tolist() == [1.0]
+    # An end a hair past a frame (as float32 key times give) is that frame, not one more key.
+    end = np.float64(np.float32(41 / 30 + 1e-7))
+    t = uniform_times(0.0, end, 30)
+    assert t.size == 42 and t[-1] == end
+    assert np.all(np.diff(t.astype(np.float32)) > 0)
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(Skin2GltfError, match="--resample"):
             uniform_times(0.0, 1.0, bad)
