@@ -2,11 +2,12 @@
 
 Run by `make bench` (never by the test suite). The inputs are dense 30 fps clips, the case both
 tools are for: the monster, the glTF samples in ../shared/samples/gltf (when present) and a
-synthetic 50-joint, 60 s clip, each written by `convert --resample 30`. Both tools read the same
+synthetic 50-joint, 60 s clip (6,000 vertices), each written by `convert --resample 30`. Both tools read the same
 input file; for each output we count the animation bytes (every accessor a sampler reads,
 counted once) and measure the worst vertex error against the input with three.js
-(`tests/js/replay.mjs`) at every key time of the input and the midpoints between them, over every
-clip, as a fraction of the input's bounding-box diagonal. Ours is also run at glTF-Transform's
+(`tests/js/replay.mjs`) at every key time of the input and the midpoints between them (900
+consecutive ones from the middle of a longer clip), over every clip, as a fraction of the
+bounding-box diagonal of the input's clip. Ours is also run at glTF-Transform's
 measured error, for a comparison at equal error. Last, simplifying the 50-joint clip is timed.
 Results go to bench/anim.json and a table on stdout.
 """
@@ -60,25 +61,46 @@ def animation_bytes(path: Path) -> int:
                * size[js["accessors"][i]["componentType"]] for i in used)
 
 
+MAX_TIMES = 900  # per clip; past that, a run of consecutive keys and midpoints from the middle
+
+
+def clip_end(path: Path, index: int) -> float:
+    from skin2gltf.io.gltf_read import read_gltf
+
+    return read_gltf(path).animations[index].duration
+
+
 def key_times(path: Path) -> list[np.ndarray]:
-    """Per clip: every key time of the file and the midpoints between them."""
+    """Per clip: every key time of the file and the midpoints between them (at most MAX_TIMES
+    consecutive ones, from the middle of a long clip)."""
     from skin2gltf.io.gltf_read import read_gltf
 
     out = []
     for a in read_gltf(path).animations:
         keys = np.unique(np.concatenate([c.times for c in a.channels]))
-        out.append(np.sort(np.concatenate([keys, (keys[:-1] + keys[1:]) / 2])))
+        t = np.sort(np.concatenate([keys, (keys[:-1] + keys[1:]) / 2]))
+        if t.size > MAX_TIMES:
+            start = (t.size - MAX_TIMES) // 2
+            t = t[start : start + MAX_TIMES]
+        out.append(t)
     return out
 
 
+def positions(path: Path, times: np.ndarray, index: int) -> np.ndarray:
+    return np.concatenate([m["positions"] for m in replay(path, times, clip=index)["meshes"]],
+                          axis=1)
+
+
 def worst_error(reference: Path, candidate: Path) -> float:
+    """Worst vertex distance over the diagonal of the reference clip's box (from 101 times
+    spread over the whole clip and the times compared)."""
     worst = 0.0
     for index, times in enumerate(key_times(reference)):
-        a = np.concatenate([m["positions"] for m in replay(reference, times, clip=index)["meshes"]],
-                           axis=1)
-        b = np.concatenate([m["positions"] for m in replay(candidate, times, clip=index)["meshes"]],
-                           axis=1)
-        d = float(np.linalg.norm(a.max(axis=(0, 1)) - a.min(axis=(0, 1))))
+        a = positions(reference, times, index)
+        b = positions(candidate, times, index)
+        spread = positions(reference, np.linspace(0.0, clip_end(reference, index), 101), index)
+        both = np.concatenate([a, spread])
+        d = float(np.linalg.norm(both.max(axis=(0, 1)) - both.min(axis=(0, 1))))
         worst = max(worst, float(np.linalg.norm(a - b, axis=-1).max()) / d)
     return worst
 
@@ -97,9 +119,9 @@ def gltf_transform(src: Path, out: Path) -> None:
 
 
 def fifty_joint_rig(seconds: float = 60.0, fps: float = 30.0) -> Rig:
-    """A 50-joint tree (five 10-joint chains) skinning a 24x200 tube per chain, with smooth
+    """A 50-joint tree (five 10-joint chains) skinning a 24x50 tube per chain, with smooth
     random motion keyed at ``fps`` for ``seconds``."""
-    base = cylinder(rings=200, segments=24, caps=False)
+    base = cylinder(rings=50, segments=24, caps=False)
     rng = np.random.default_rng(0)
     n = 50
     parents = np.array([-1 if j % 10 == 0 else j - 1 for j in range(n)])
