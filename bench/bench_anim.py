@@ -2,13 +2,13 @@
 
 Run by `make bench` (never by the test suite). The inputs are dense 30 fps clips, the case both
 tools are for: the monster, the glTF samples in ../shared/samples/gltf (when present) and a
-synthetic 50-joint, 60 s clip (6,000 vertices), each written by `convert --resample 30`. Both tools read the same
-input file; for each output we count the animation bytes (every accessor a sampler reads,
-counted once) and measure the worst vertex error against the input with three.js
+synthetic 50-joint, 60 s clip (6,000 vertices), each written by `convert --resample 30`. Both
+tools read the same input file. For each output we count the animation bytes (every accessor a
+sampler reads, counted once) and measure the worst vertex error against the input with three.js
 (`tests/js/replay.mjs`) at every key time of the input and the midpoints between them (900
 consecutive ones from the middle of a longer clip), over every clip, as a fraction of the
-bounding-box diagonal of the input's clip. Ours is also run at glTF-Transform's
-measured error, for a comparison at equal error. Last, simplifying the 50-joint clip is timed.
+bounding-box diagonal of the input's clip. Ours is also run at glTF-Transform's measured error,
+for a comparison at equal error. Last, simplifying the 50-joint clip is timed (wall and CPU).
 Results go to bench/anim.json and a table on stdout.
 """
 
