@@ -157,3 +157,15 @@ def test_resample_and_simplify_options_refuse_bad_values(tmp_path):
         r = run("cylinder", "-o", out, opt, value)
         assert r.exit_code == 2 and r.stderr.startswith(f"Error: {message}"), r.output
         assert not out.exists()
+
+
+def test_bake_z_up_writes_blenders_axes(tmp_path):
+    glb, y, z = tmp_path / "c.glb", tmp_path / "y.npz", tmp_path / "z.npz"
+    assert run("cylinder", "-o", glb).exit_code == 0
+    assert run("bake", glb, "-o", y, "--fps", 2).exit_code == 0
+    assert run("bake", glb, "-o", z, "--fps", 2, "--z-up").exit_code == 0
+    p, q = np.load(y)["positions"], np.load(z)["positions"]
+    # Blender's (x, y, z) is glTF's (x, -z, y): the cylinder's length now runs along +z.
+    np.testing.assert_allclose(q, np.stack([p[..., 0], -p[..., 2], p[..., 1]], axis=-1),
+                               atol=1e-6)
+    assert np.ptp(q[0, :, 2]) == pytest.approx(4.0, abs=1e-6)
