@@ -307,6 +307,38 @@ def bvh_output_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     return _section(_apply(fn, opts), len(opts), BVH_HEADING)
 
 
+def anim_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Options that change a clip's keys before a glTF is written (``resample``, ``simplify``)."""
+    opts = [
+        click.option("--resample", type=float, default=None, metavar="FPS",
+                     help="Key every clip on a uniform grid at FPS (slerp for rotations; STEP "
+                          "channels keep their switches)."),
+        click.option("--simplify", type=float, default=None, metavar="TOL",
+                     help="Drop keys while every vertex stays within TOL x the bounding-box "
+                          "diagonal (e.g. 1e-4); reports sizes and error on stderr."),
+    ]
+    return _apply(fn, opts)
+
+
+def _keys(rig: Any, resample: float | None, simplify: float | None,
+          max_influences: int = 4) -> Any:
+    from .resample import resample_rig
+    from .simplify import simplify_rig
+
+    if resample is not None:
+        rig = resample_rig(rig, resample)
+    if simplify is not None:
+        rig, reports = simplify_rig(rig, simplify, max_influences)
+        for r in reports:
+            d = r.diagonal or 1.0
+            _say(f"simplified clip {r.clip!r}: {r.keys_before:,} -> {r.keys_after:,} keys, "
+                       f"{r.bytes_before:,} -> {r.bytes_after:,} animation bytes; worst vertex "
+                       f"error {r.measured:.3g} m = {r.measured / d:.3g} x diagonal (bound "
+                       f"{r.bound / d:.3g} over {r.dense_times:,} times, measured at "
+                       f"{r.measured_times})")
+    return rig
+
+
 def _load(path: Path | str, auto_weights: bool = True, **course: Any) -> Any:
     from .io.load import load_rig
     from .io.stdio import is_stdio, stdin_rig_file
@@ -380,10 +412,11 @@ def cli() -> None:
 @click.option("--color-weights", is_flag=True,
               help="Add COLOR_0 showing the weights (equation 17: R lower joint, G higher).")
 @click.option("--embed", is_flag=True, help="Put the buffer inside the .gltf as a data URI.")
+@anim_options
 @verbosity_options
 @_friendly
 def cylinder(output: Path | str, fmt: str | None, angles: list[float], color_weights: bool,
-             embed: bool, **kw: Any) -> None:
+             embed: bool, resample: float | None, simplify: float | None, **kw: Any) -> None:
     """Write the classic teaching rig: a cylinder bent by a 3-joint chain.
 
     Example: skin2gltf cylinder -o out/cylinder.glb --weights rigid
@@ -391,7 +424,7 @@ def cylinder(output: Path | str, fmt: str | None, angles: list[float], color_wei
     from .generate import cylinder as make
     from .io.gltf_write import write_gltf
 
-    rig = make(angles_deg=angles, **kw)
+    rig = _keys(make(angles_deg=angles, **kw), resample, simplify)
     _emit(output, fmt, GLTF_FORMATS, lambda target, one: write_gltf(
         rig, target, embed=embed or (one and target.suffix == ".gltf"),
         color_weights=color_weights))
@@ -408,11 +441,13 @@ def cylinder(output: Path | str, fmt: str | None, angles: list[float], color_wei
 @click.option("--color-weights", is_flag=True,
               help="Add COLOR_0 showing the weights (equation 17: R lower joint, G higher).")
 @click.option("--embed", is_flag=True, help="Put the buffer inside the .gltf as a data URI.")
+@anim_options
 @verbosity_options
 @_friendly
 def convert(input: Path | str, output: Path | str, fmt: str | None, max_influences: int,
             color_weights: bool, embed: bool, clip: str | None, fps: float | None,
-            rotation_order: str, **course: Any) -> None:
+            rotation_order: str, resample: float | None, simplify: float | None,
+            **course: Any) -> None:
     """Convert a rig (OBJ with sk lines + .skeleton + .animations, glTF/GLB, or BVH) to skinned
     glTF, or its skeleton and a clip to BVH.
 
@@ -434,6 +469,7 @@ def convert(input: Path | str, output: Path | str, fmt: str | None, max_influenc
         return write_gltf(rig, target, embed=embed or (one and target.suffix == ".gltf"),
                           color_weights=color_weights, max_influences=max_influences)
 
+    rig = _keys(rig, resample, simplify, max_influences)
     _emit(output, fmt, CONVERT_FORMATS, write)
 
 
@@ -455,11 +491,14 @@ def convert(input: Path | str, output: Path | str, fmt: str | None, max_influenc
 @click.option("--max-influences", type=click.IntRange(1, 64), default=None,
               help="Keep each vertex's N heaviest joints, renormalised (4: what viewers show "
                    "of convert's output) [default: all the rig has].")
+@click.option("--z-up", is_flag=True,
+              help="Write positions Z-up, in Blender's axes (x, -z, y), so that Blender's Mesh "
+                   "Cache modifier reads a .pc2/.mdd with its default axes.")
 @verbosity_options
 @_friendly
 def bake(input: Path | str, output: Path | str, fmt: str | None, fps: float, clip: str | None,
          start: float | None, end: float | None, normals: bool, method: str, embed: bool,
-         max_influences: int | None, **course: Any) -> None:
+         max_influences: int | None, z_up: bool, **course: Any) -> None:
     """Bake every vertex at every sampled frame into a vertex cache.
 
     Example: skin2gltf bake out/cylinder.glb -o out/cylinder.npz --fps 30
@@ -471,6 +510,11 @@ def bake(input: Path | str, output: Path | str, fmt: str | None, fps: float, cli
     rig = _load(input, **course)
     if max_influences is not None:
         rig = with_max_influences(rig, max_influences)
+    if z_up:
+        from .rig import reoriented
+        from .transforms import y_up_from_z_up
+
+        rig = reoriented(rig, y_up_from_z_up().T)
     animation = rig.animation(clip)
     times = clip_times(animation, fps, start, end)
     _emit(output, fmt, CACHE_FORMATS, lambda target, one: bake_cache(

@@ -4,6 +4,7 @@ import os
 from pathlib import Path
 
 import pytest
+from oracles import ENGINES
 
 ROOT = Path(__file__).resolve().parents[1]
 # CI lays shared/ beside the clone; a developer's checkout has it at ../shared too.
@@ -23,6 +24,12 @@ def samples() -> list[Path]:
     if not HAVE_SAMPLES:
         pytest.skip(f"the third-party glTF samples are not at {SAMPLES}")
     return sorted(SAMPLES.glob("*.gltf"))
+
+
+@pytest.fixture(params=ENGINES)
+def engine(request) -> str:
+    """Each JavaScript consumer that replays our files: three.js, then Babylon.js."""
+    return request.param
 
 
 @pytest.fixture(autouse=True)
