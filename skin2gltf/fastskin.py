@@ -1,26 +1,42 @@
-"""Linear blend skinning of many frames at once, at memory speed.
+"""Linear blend skinning of many frames at once, at the speed of writing the result.
 
-LBS is linear in the skinning matrices, so a whole bake is one product::
+LBS is linear in the skinning matrices, so a whole bake is one sparse product::
 
-    out[f, v] = sum_k w_vk S_(j_vk)(f) [p_v; 1]
+    out[f, v] = sum_k S_(j_vk)(f) a_vk,      a_vk = w_vk [p_v; 1]
 
-The kernel precomputes ``a_vk = w_vk [p_v; 1]`` (float32) and lays the skinning matrices out as
-``m[j, r, f]`` (row-major 3x4 entry ``r`` of joint ``j``, frames contiguous), then for each vertex
-accumulates ``sum_k m[j_vk, :, f] a_vk`` with the frame loop innermost, so the compiler vectorises
-over frames, and stores the vertex's frames into the ``(F, V, 3)`` output. Vertices are split into
-tiles of :data:`TILE` that run in parallel. On the benchmark (100k vertices, 4 influences, 240
-frames) this is bound by arithmetic at about 3.5x the time of merely writing the output.
+How the compiled kernel computes it (each choice measured on the 100k-vertex x 4-influence x
+64-joint x 240-frame benchmark, ``make bench``):
 
-Precision: matrices, ``a_vk`` and the sums are float32, like the output. The forward error of a
-sum of ``4K + 1`` float32 products is at most about ``(4K + 2) eps32`` times the sum of the
-terms' magnitudes (``eps32 = 2**-24``), i.e. a few float32 ulps of the scene's scale, which is the
-precision the float32 output stores anyway. Accumulating in float64 would halve the SIMD width for
-no visible gain.
+* **Frames in blocks of 16, one SIMD register.** The matrices are laid out ``m[b, j, r, f]``
+  (frame block ``b``, joint ``j``, row-major 3x4 entry ``r``, 16 frames ``f``), so one entry of
+  one joint over a block of frames is one 64-byte vector, and ``a_vk`` is broadcast.
+* **Influences grouped by joint.** :class:`Blender` sorts each tile's (vertex, influence) pairs
+  by joint once; the kernel loads a joint's 12 matrix vectors into registers once per tile and
+  block, then every pair of that joint costs 12 fused multiply-adds on registers and one load
+  and store of its vertex's accumulators, which stay in L1. Loading the matrix entries for every
+  pair instead was bound by L1/L2 loads at twice the time.
+* **Explicit vectors.** The inner loops are LLVM IR written through numba intrinsics
+  (``<16 x float>``, ``llvm.fma``), because numba's auto-vectoriser left the 16-frame loops
+  scalar (possible aliasing between accumulators and matrices).
+* **Transpose in registers, stream the rows.** The accumulators of a tile (frames innermost) are
+  transposed 16x16 at a time in registers into rows of ``out[f, v0:v1, :]``, which are written
+  with non-temporal stores. The output is the only large memory traffic, and ordinary stores
+  first read every cache line they write (read for ownership): the same kernel with ordinary
+  stores took twice as long, as did numba's own plain fill of the array.
+* Tiles of :data:`TILE` vertices run in parallel; normals (blended by the linear parts, then
+  renormalised) are computed in the same pass from the same matrix registers.
+
+Precision: matrices, ``a_vk`` and the sums are float32, like the output; products are fused
+(one rounding each). The forward error of a sum of ``4K`` float32 FMAs is at most about
+``(4K + 2) eps32`` times the sum of the terms' magnitudes (``eps32 = 2**-24``), i.e. a few
+float32 ulps of the scene's scale, the precision the float32 output stores anyway (on the
+benchmark about 1e-7 of the bounding-box diagonal; ``tests/test_fastskin.py`` pins it). No
+reassociation beyond that, no nnan/ninf: a NaN in the input comes out as NaN.
 
 numba (the optional ``fast`` dependency) compiles the kernel (``cache=True``, so once per machine).
 This module imports numba, so import it only where a bake needs it. Without numba, or with
 ``SKIN2GLTF_NO_NUMBA=1`` set before the import, a frame-by-frame numpy implementation gives the
-same result to float32 precision at the speed of a plain numpy bake (some 70x slower).
+same result to float32 precision at the speed of a plain numpy bake (some 100x slower).
 """
 
 from __future__ import annotations
@@ -35,8 +51,12 @@ from .errors import Skin2GltfError
 
 F32 = NDArray[np.float32]
 
-#: Vertices per parallel work item of the compiled kernel.
+#: Vertices per parallel work item of the compiled kernel (a multiple of :data:`FRAME_BLOCK`).
 TILE = 128
+#: Frames per SIMD vector (16 float32 = 64 bytes = one cache line, one AVX-512 register).
+FRAME_BLOCK = 16
+#: Outputs smaller than this (bytes) use ordinary stores: they are likely read again from cache.
+STREAM_BYTES = 16 << 20
 
 
 try:
@@ -47,219 +67,274 @@ except ImportError:
     numba = None
 
 if numba is not None:
-    # Only FMA contraction: no reassociation (results do not depend on the vector width) and no
-    # nnan/ninf (a NaN in the input comes out as NaN, not as undefined behaviour).
-    _jit = numba.njit(
-        parallel=True,
-        fastmath={"contract"},
-        error_model="numpy",
-        cache=True,
-        nogil=True,
-    )
+    from llvmlite import ir
+    from numba.core import cgutils
+    from numba.extending import intrinsic
 
-    # Why the loops look like this (each choice measured on the 100k x 240 benchmark):
-    # * x, y and z are separate allocations and every coordinate has its own frame loop, so LLVM
-    #   needs few run-time alias checks and vectorises every frame loop; one fused loop over
-    #   x, y, z stayed scalar and took 2.5x as long.
-    # * Influences go two at a time: the accumulators are read and written half as often
-    #   (10% faster); four at a time spills registers and is slower.
-    # * Only each vertex's non-zero influences are visited (``nnz``), the first pass assigns.
-    # * Blocking frames so that the matrices stay in L2 was slower: the frame loops get short,
-    #   and the kernel is bound by arithmetic, not by the cache (1 or 256 joints: same speed).
+    _W = FRAME_BLOCK
+    _F32 = ir.FloatType()
+    _I32 = ir.IntType(32)
+    _I64 = ir.IntType(64)
+    _VTY = ir.VectorType(_F32, _W)
 
-    @_jit
-    def _positions_kernel(out, a, jidx, nnz, m, tile):  # pragma: no cover - compiled
-        nf = m.shape[2]
-        nv = a.shape[0]
-        ntiles = (nv + tile - 1) // tile
-        for t in numba.prange(ntiles):
-            v0 = t * tile
-            v1 = min(v0 + tile, nv)
-            x = np.empty(nf, dtype=np.float32)
-            y = np.empty(nf, dtype=np.float32)
-            z = np.empty(nf, dtype=np.float32)
-            acc = (x, y, z)
-            for v in range(v0, v1):
-                n = nnz[v]
-                if n == 0:
-                    x[:] = 0.0
-                    y[:] = 0.0
-                    z[:] = 0.0
-                k = 0
-                while k < n:
-                    ma = m[jidx[v, k]]
-                    a0, a1, a2, a3 = a[v, k, 0], a[v, k, 1], a[v, k, 2], a[v, k, 3]
-                    if k + 1 < n:
-                        mb = m[jidx[v, k + 1]]
-                        b0, b1, b2, b3 = (
-                            a[v, k + 1, 0],
-                            a[v, k + 1, 1],
-                            a[v, k + 1, 2],
-                            a[v, k + 1, 3],
-                        )
-                        for c in range(3):
-                            xc = acc[c]
-                            p0, p1, p2, p3 = ma[4 * c], ma[4 * c + 1], ma[4 * c + 2], ma[4 * c + 3]
-                            q0, q1, q2, q3 = mb[4 * c], mb[4 * c + 1], mb[4 * c + 2], mb[4 * c + 3]
-                            if k == 0:
-                                for f in range(nf):
-                                    xc[f] = (
-                                        p0[f] * a0
-                                        + p1[f] * a1
-                                        + p2[f] * a2
-                                        + p3[f] * a3
-                                        + q0[f] * b0
-                                        + q1[f] * b1
-                                        + q2[f] * b2
-                                        + q3[f] * b3
-                                    )
-                            else:
-                                for f in range(nf):
-                                    xc[f] += (
-                                        p0[f] * a0
-                                        + p1[f] * a1
-                                        + p2[f] * a2
-                                        + p3[f] * a3
-                                        + q0[f] * b0
-                                        + q1[f] * b1
-                                        + q2[f] * b2
-                                        + q3[f] * b3
-                                    )
-                        k += 2
+    def _data(context, builder, ty, val):  # pragma: no cover - runs inside numba's compiler
+        return context.make_array(ty)(context, builder, val).data
+
+    def _i64(builder, v):  # pragma: no cover - compiler
+        return builder.sext(v, _I64) if v.type.width < 64 else v
+
+    def _vptr(builder, base, idx):  # pragma: no cover - compiler
+        return builder.bitcast(builder.gep(base, [idx]), _VTY.as_pointer())
+
+    def _at(builder, base, idx, const):  # pragma: no cover - compiler
+        return _vptr(builder, base, builder.add(idx, ir.Constant(_I64, const)))
+
+    def _splat(builder, s):  # pragma: no cover - compiler
+        v = builder.insert_element(ir.Constant(_VTY, ir.Undefined), s, ir.Constant(_I32, 0))
+        return builder.shuffle_vector(v, ir.Constant(_VTY, ir.Undefined), _lanes([0] * _W))
+
+    def _broadcasts(builder, base, q, n):  # pragma: no cover - compiler
+        """``base[n q + i]`` for i < n, each broadcast to a vector."""
+        qn = builder.mul(q, ir.Constant(_I64, n))
+        ptrs = [builder.gep(base, [builder.add(qn, ir.Constant(_I64, i))]) for i in range(n)]
+        return [_splat(builder, builder.load(p)) for p in ptrs]
+
+    def _lanes(values):  # pragma: no cover - compiler
+        return ir.Constant(ir.VectorType(_I32, _W), list(values))
+
+    @intrinsic
+    def _address(typingctx, arr, idx):  # pragma: no cover - compiler
+        """Byte address of ``arr[idx]`` (1-D array)."""
+
+        def codegen(context, builder, sig, args):
+            ptr = builder.gep(_data(context, builder, sig.args[0], args[0]), [args[1]])
+            return builder.ptrtoint(ptr, _I64)
+
+        return numba.types.uintp(arr, idx), codegen
+
+    @intrinsic
+    def _stream16(typingctx, dst, i, src, j):  # pragma: no cover - compiler
+        """``dst[i:i+16] = src[j:j+16]``, one non-temporal store; ``&dst[i]`` 64-byte aligned."""
+
+        def codegen(context, builder, sig, args):
+            d = _data(context, builder, sig.args[0], args[0])
+            s = _data(context, builder, sig.args[2], args[2])
+            v = builder.load(_vptr(builder, s, args[3]), align=4)
+            st = builder.store(v, _vptr(builder, d, args[1]), align=64)
+            st.set_metadata("nontemporal", builder.module.add_metadata([ir.Constant(_I32, 1)]))
+            return context.get_dummy_value()
+
+        return numba.types.void(dst, i, src, j), codegen
+
+    @intrinsic
+    def _fence(typingctx):  # pragma: no cover - compiler
+        """Orders this thread's non-temporal stores before anything it does next."""
+
+        def codegen(context, builder, sig, args):
+            builder.fence("seq_cst")
+            return context.get_dummy_value()
+
+        return numba.types.void(), codegen
+
+    def _run_intrinsic(with_normals: bool):
+        @intrinsic
+        def run(typingctx, acc, nacc, row, pa, pb, q0, q1, m, mo):  # pragma: no cover
+            """Pairs ``q0 <= q < q1`` of one joint, whose 12 vectors are ``m[mo : mo + 192]``.
+
+            ``acc[row[q] + 16 c : +16] += sum_r m_(4c + r) pa[4q + r]`` for c = x, y, z; with
+            normals also ``nacc[...] += sum_(r<3) m_(4c + r) pb[3q + r]``.
+            """
+
+            def codegen(context, builder, sig, args):
+                t = sig.args
+                acc_, nacc_, row_, pa_, pb_, m_ = (
+                    _data(context, builder, t[i], args[i]) for i in (0, 1, 2, 3, 4, 7)
+                )
+                fty = ir.FunctionType(_VTY, [_VTY, _VTY, _VTY])
+                fma = cgutils.get_or_insert_function(builder.module, fty, "llvm.fma.v16f32")
+                mo = _i64(builder, args[8])
+                mv = [builder.load(_at(builder, m_, mo, _W * i), align=4) for i in range(12)]
+                start, stop = _i64(builder, args[5]), _i64(builder, args[6])
+                one = ir.Constant(_I64, 1)
+                with cgutils.for_range_slice(builder, start, stop, one, inc=True) as (q, _):
+                    r0 = _i64(builder, builder.load(builder.gep(row_, [q])))
+                    a = _broadcasts(builder, pa_, q, 4)
+                    if with_normals:
+                        b = _broadcasts(builder, pb_, q, 3)
+                    for c in range(3):
+                        ptr = _at(builder, acc_, r0, _W * c)
+                        v = builder.load(ptr, align=64)
+                        for r in range(4):
+                            v = builder.call(fma, [mv[4 * c + r], a[r], v])
+                        builder.store(v, ptr, align=64)
+                        if with_normals:
+                            ptr = _at(builder, nacc_, r0, _W * c)
+                            v = builder.load(ptr, align=64)
+                            for r in range(3):
+                                v = builder.call(fma, [mv[4 * c + r], b[r], v])
+                            builder.store(v, ptr, align=64)
+                return context.get_dummy_value()
+
+            return numba.types.void(acc, nacc, row, pa, pb, q0, q1, m, mo), codegen
+
+        return run
+
+    _run_positions = _run_intrinsic(False)
+    _run_normals = _run_intrinsic(True)
+
+    def _transpose16(builder, r):  # pragma: no cover - compiler
+        """16 vectors of 16 lanes, transposed: four rounds of swapping off-diagonal blocks."""
+        r = list(r)
+        for b in (8, 4, 2, 1):
+            lo = _lanes(i if not i & b else _W + i - b for i in range(_W))
+            hi = _lanes(i + b if not i & b else _W + i for i in range(_W))
+            new = list(r)
+            for i in range(_W):
+                if not i & b:
+                    new[i] = builder.shuffle_vector(r[i], r[i + b], lo)
+                    new[i + b] = builder.shuffle_vector(r[i], r[i + b], hi)
+            r = new
+        return r
+
+    @intrinsic
+    def _transpose_rows(typingctx, acc, rows, nblk, stride):  # pragma: no cover - compiler
+        """``rows[f * stride + e] = acc[16 e + f]`` for ``e < 16 nblk``, ``f < 16``."""
+
+        def codegen(context, builder, sig, args):
+            acc_ = _data(context, builder, sig.args[0], args[0])
+            rows_ = _data(context, builder, sig.args[1], args[1])
+            stride = _i64(builder, args[3])
+            with cgutils.for_range(builder, _i64(builder, args[2])) as loop:
+                e0 = builder.mul(loop.index, ir.Constant(_I64, _W))
+                base = builder.mul(e0, ir.Constant(_I64, _W))
+                r = [builder.load(_at(builder, acc_, base, _W * i), align=64) for i in range(_W)]
+                for f, vec in enumerate(_transpose16(builder, r)):
+                    off = builder.add(builder.mul(ir.Constant(_I64, f), stride), e0)
+                    builder.store(vec, _vptr(builder, rows_, off), align=4)
+            return context.get_dummy_value()
+
+        return numba.types.void(acc, rows, nblk, stride), codegen
+
+    @intrinsic
+    def _normalize(typingctx, nacc, count):  # pragma: no cover - compiler
+        """Each vertex's (x, y, z) vectors of 16 frames scaled to unit length; zero stays zero."""
+
+        def codegen(context, builder, sig, args):
+            nacc_ = _data(context, builder, sig.args[0], args[0])
+            fty = ir.FunctionType(_VTY, [_VTY])
+            sqrt = cgutils.get_or_insert_function(builder.module, fty, "llvm.sqrt.v16f32")
+            one = ir.Constant(_VTY, [1.0] * _W)
+            zero = ir.Constant(_VTY, [0.0] * _W)
+            with cgutils.for_range(builder, _i64(builder, args[1])) as loop:
+                base = builder.mul(loop.index, ir.Constant(_I64, 3 * _W))
+                ptrs = [_at(builder, nacc_, base, _W * c) for c in range(3)]
+                v = [builder.load(p, align=64) for p in ptrs]
+                s = builder.fmul(v[0], v[0])
+                s = builder.fadd(s, builder.fmul(v[1], v[1]))
+                s = builder.fadd(s, builder.fmul(v[2], v[2]))
+                inv = builder.fdiv(one, builder.call(sqrt, [s]))
+                inv = builder.select(builder.fcmp_ordered(">", s, zero), inv, one)
+                for p, x in zip(ptrs, v, strict=True):
+                    builder.store(builder.fmul(x, inv), p, align=64)
+            return context.get_dummy_value()
+
+        return numba.types.void(nacc, count), codegen
+
+    _flags = {"fastmath": {"contract"}, "error_model": "numpy", "cache": True, "nogil": True}
+
+    @numba.njit(**_flags)
+    def _aligned_scratch(n):  # pragma: no cover - compiled
+        """``n`` float32 starting on a 64-byte boundary, zeroed."""
+        raw = np.zeros(n + 16, dtype=np.float32)
+        o = ((64 - _address(raw, 0) % 64) % 64) // 4
+        return raw[o : o + n]
+
+    @numba.njit(**_flags)
+    def _write_row(dst, d0, src, s0, n, stream):  # pragma: no cover - compiled
+        """``dst[d0 : d0 + n] = src[s0 : s0 + n]``, whole cache lines with streaming stores."""
+        addr = _address(dst, d0)
+        h = n if (not stream or addr % 4 != 0) else min(n, ((64 - addr % 64) % 64) // 4)
+        for i in range(h):
+            dst[d0 + i] = src[s0 + i]
+        i = h
+        while i + 16 <= n:
+            _stream16(dst, d0 + i, src, s0 + i)
+            i += 16
+        while i < n:
+            dst[d0 + i] = src[s0 + i]
+            i += 1
+
+    @numba.njit(parallel=True, **_flags)
+    def _kernel(out, nout, tiles, runs, run_joint, row, pa, pb, m, stream):  # pragma: no cover
+        nf, nv = out.shape[0], out.shape[1]
+        nfb, nj = m.shape[0], m.shape[1]
+        normals = nout.size > 0
+        flat = out.reshape(-1)
+        nflat = nout.reshape(-1)
+        mflat = m.reshape(-1)
+        rs = TILE * 3  # accumulator rows per tile: x, y, z of each vertex
+        for t in numba.prange(tiles.shape[0] - 1):
+            v0 = t * TILE
+            n3 = min(TILE, nv - v0) * 3
+            nblk = (n3 + _W - 1) // _W
+            acc = _aligned_scratch(rs * _W)
+            nacc = _aligned_scratch(rs * _W if normals else 0)
+            rows = np.empty(_W * rs, dtype=np.float32)
+            for b in range(nfb):
+                acc[: nblk * _W * _W] = 0.0
+                if normals:
+                    nacc[: nblk * _W * _W] = 0.0
+                for r in range(tiles[t], tiles[t + 1]):
+                    mo = (b * nj + run_joint[r]) * 12 * _W
+                    if normals:
+                        _run_normals(acc, nacc, row, pa, pb, runs[r], runs[r + 1], mflat, mo)
                     else:
-                        for c in range(3):
-                            xc = acc[c]
-                            p0, p1, p2, p3 = ma[4 * c], ma[4 * c + 1], ma[4 * c + 2], ma[4 * c + 3]
-                            if k == 0:
-                                for f in range(nf):
-                                    xc[f] = p0[f] * a0 + p1[f] * a1 + p2[f] * a2 + p3[f] * a3
-                            else:
-                                for f in range(nf):
-                                    xc[f] += p0[f] * a0 + p1[f] * a1 + p2[f] * a2 + p3[f] * a3
-                        k += 1
-                for f in range(nf):
-                    out[f, v, 0] = x[f]
-                    out[f, v, 1] = y[f]
-                    out[f, v, 2] = z[f]
+                        _run_positions(acc, nacc, row, pa, pb, runs[r], runs[r + 1], mflat, mo)
+                nfr = min(_W, nf - b * _W)
+                _transpose_rows(acc, rows, nblk, rs)
+                for f in range(nfr):
+                    _write_row(flat, ((b * _W + f) * nv + v0) * 3, rows, f * rs, n3, stream)
+                if normals:
+                    _normalize(nacc, n3 // 3)
+                    _transpose_rows(nacc, rows, nblk, rs)
+                    for f in range(nfr):
+                        _write_row(nflat, ((b * _W + f) * nv + v0) * 3, rows, f * rs, n3, stream)
+            _fence()
 
-    @_jit
-    def _normals_kernel(out, nout, a, b, jidx, nnz, m, tile):  # pragma: no cover - compiled
-        nf = m.shape[2]
-        nv = a.shape[0]
-        ntiles = (nv + tile - 1) // tile
-        for t in numba.prange(ntiles):
-            v0 = t * tile
-            v1 = min(v0 + tile, nv)
-            x = np.empty(nf, dtype=np.float32)
-            y = np.empty(nf, dtype=np.float32)
-            z = np.empty(nf, dtype=np.float32)
-            nx = np.empty(nf, dtype=np.float32)
-            ny = np.empty(nf, dtype=np.float32)
-            nz = np.empty(nf, dtype=np.float32)
-            acc = (x, y, z)
-            nacc = (nx, ny, nz)
-            for v in range(v0, v1):
-                n = nnz[v]
-                if n == 0:
-                    for arr in (x, y, z, nx, ny, nz):
-                        arr[:] = 0.0
-                k = 0
-                while k < n:
-                    ma = m[jidx[v, k]]
-                    a0, a1, a2, a3 = a[v, k, 0], a[v, k, 1], a[v, k, 2], a[v, k, 3]
-                    e0, e1, e2 = b[v, k, 0], b[v, k, 1], b[v, k, 2]
-                    if k + 1 < n:
-                        mb = m[jidx[v, k + 1]]
-                        b0, b1, b2, b3 = (
-                            a[v, k + 1, 0],
-                            a[v, k + 1, 1],
-                            a[v, k + 1, 2],
-                            a[v, k + 1, 3],
-                        )
-                        g0, g1, g2 = b[v, k + 1, 0], b[v, k + 1, 1], b[v, k + 1, 2]
-                        for c in range(3):
-                            xc = acc[c]
-                            nc = nacc[c]
-                            p0, p1, p2, p3 = ma[4 * c], ma[4 * c + 1], ma[4 * c + 2], ma[4 * c + 3]
-                            q0, q1, q2, q3 = mb[4 * c], mb[4 * c + 1], mb[4 * c + 2], mb[4 * c + 3]
-                            if k == 0:
-                                for f in range(nf):
-                                    xc[f] = (
-                                        p0[f] * a0
-                                        + p1[f] * a1
-                                        + p2[f] * a2
-                                        + p3[f] * a3
-                                        + q0[f] * b0
-                                        + q1[f] * b1
-                                        + q2[f] * b2
-                                        + q3[f] * b3
-                                    )
-                                for f in range(nf):
-                                    nc[f] = (
-                                        p0[f] * e0
-                                        + p1[f] * e1
-                                        + p2[f] * e2
-                                        + q0[f] * g0
-                                        + q1[f] * g1
-                                        + q2[f] * g2
-                                    )
-                            else:
-                                for f in range(nf):
-                                    xc[f] += (
-                                        p0[f] * a0
-                                        + p1[f] * a1
-                                        + p2[f] * a2
-                                        + p3[f] * a3
-                                        + q0[f] * b0
-                                        + q1[f] * b1
-                                        + q2[f] * b2
-                                        + q3[f] * b3
-                                    )
-                                for f in range(nf):
-                                    nc[f] += (
-                                        p0[f] * e0
-                                        + p1[f] * e1
-                                        + p2[f] * e2
-                                        + q0[f] * g0
-                                        + q1[f] * g1
-                                        + q2[f] * g2
-                                    )
-                        k += 2
-                    else:
-                        for c in range(3):
-                            xc = acc[c]
-                            nc = nacc[c]
-                            p0, p1, p2, p3 = ma[4 * c], ma[4 * c + 1], ma[4 * c + 2], ma[4 * c + 3]
-                            if k == 0:
-                                for f in range(nf):
-                                    xc[f] = p0[f] * a0 + p1[f] * a1 + p2[f] * a2 + p3[f] * a3
-                                for f in range(nf):
-                                    nc[f] = p0[f] * e0 + p1[f] * e1 + p2[f] * e2
-                            else:
-                                for f in range(nf):
-                                    xc[f] += p0[f] * a0 + p1[f] * a1 + p2[f] * a2 + p3[f] * a3
-                                for f in range(nf):
-                                    nc[f] += p0[f] * e0 + p1[f] * e1 + p2[f] * e2
-                        k += 1
-                for f in range(nf):
-                    s = nx[f] * nx[f] + ny[f] * ny[f] + nz[f] * nz[f]
-                    inv = np.float32(1.0) / np.sqrt(s) if s > 0.0 else np.float32(1.0)
-                    out[f, v, 0] = x[f]
-                    out[f, v, 1] = y[f]
-                    out[f, v, 2] = z[f]
-                    nout[f, v, 0] = nx[f] * inv
-                    nout[f, v, 1] = ny[f] * inv
-                    nout[f, v, 2] = nz[f] * inv
+    @numba.njit(**_flags)
+    def _group_pairs(joints, weights, nj):  # pragma: no cover - compiled
+        """Counting sort of the non-zero (vertex, influence) pairs by (tile, joint)."""
+        nv, k = joints.shape
+        ntiles = (nv + TILE - 1) // TILE
+        count = np.zeros(ntiles * nj + 1, dtype=np.int64)
+        for v in range(nv):
+            for i in range(k):
+                if weights[v, i] != 0.0:
+                    count[(v // TILE) * nj + joints[v, i] + 1] += 1
+        start = np.cumsum(count)
+        npairs = start[-1]
+        fill = start[:-1].copy()
+        vid = np.empty(npairs, dtype=np.int64)
+        inf = np.empty(npairs, dtype=np.int64)
+        for v in range(nv):
+            for i in range(k):
+                if weights[v, i] != 0.0:
+                    key = (v // TILE) * nj + joints[v, i]
+                    vid[fill[key]] = v
+                    inf[fill[key]] = i
+                    fill[key] += 1
+        used = np.flatnonzero(count[1:])  # the non-empty (tile, joint) runs, in order
+        runs = np.empty(used.size + 1, dtype=np.int64)
+        runs[:-1] = start[used]
+        runs[-1] = npairs
+        run_joint = (used % nj).astype(np.int64)
+        tiles = np.searchsorted(used // nj, np.arange(ntiles + 1)).astype(np.int64)
+        return vid, inf, runs, run_joint, tiles
 
 
 def backend() -> str:
     """``'numba'`` when the compiled kernel is available, else ``'numpy'``."""
     return "numpy" if numba is None else "numba"
-
-
-def thread_count() -> int:
-    """Threads the compiled kernel runs on (numba's ``NUMBA_NUM_THREADS``), 1 for numpy."""
-    return 1 if numba is None else int(numba.get_num_threads())
 
 
 class Blender:
@@ -291,30 +366,34 @@ class Blender:
         self.joint_count_needed = int(j.max()) + 1 if j.size else 0
         if j.size and j.min() < 0:
             raise Skin2GltfError("skinning: a joint index is negative")
-        zero = w == 0.0
-        if zero.any():
-            # Non-zero influences first (stable), so the kernel visits only the first nnz[v].
-            order = np.argsort(zero, axis=1, kind="stable")
-            j = np.take_along_axis(j, order, axis=1)
-            w = np.take_along_axis(w, order, axis=1)
-        self.nnz = (w.shape[1] - zero.sum(axis=1)).astype(np.int32)
         self.joints = np.ascontiguousarray(j, dtype=np.int32)
-        # a[v, k] = w_vk [p_v; 1]: the weight folded into the homogeneous rest point, rounded
-        # to float32 once.
-        self.a = np.empty((v, w.shape[1], 4), dtype=np.float32)
-        np.multiply(w[..., None], p[:, None, :], out=self.a[..., :3])
-        self.a[..., 3] = w
-        self.rest = p.astype(np.float32)  # for the numpy fallback
+        self.weights = w.astype(np.float32)
+        self.rest = p.astype(np.float32)
         self.n: F32 | None = None
-        self.b: F32 | None = None
+        n = None
         if normals is not None:
             n = np.asarray(normals, dtype=np.float64).reshape(v, 3)
             self.n = n.astype(np.float32)
-            self.b = np.empty((v, w.shape[1], 3), dtype=np.float32)
-            np.multiply(w[..., None], n[:, None, :], out=self.b)
+        if numba is not None:
+            self._pairs(p, w, n)
 
-    def _matrices(self, skin_mats: ArrayLike) -> F32:
-        """(J, 12, F) float32 from (F, J, 4, 4) or (F, J, 3, 4) skinning matrices."""
+    def _pairs(self, p: np.ndarray, w: np.ndarray, n: np.ndarray | None) -> None:
+        """The compiled kernel's input: non-zero pairs grouped by tile and joint."""
+        nj = max(self.joint_count_needed, 1)
+        vid, inf, self.runs, self.run_joint, self.tiles = _group_pairs(self.joints, w, nj)
+        ww = w[vid, inf]
+        # a = w [p; 1] and b = w n, rounded to float32 once.
+        self.pa = np.empty((vid.size, 4), dtype=np.float32)
+        np.multiply(ww[:, None], p[vid], out=self.pa[:, :3])
+        self.pa[:, 3] = ww
+        self.pa = self.pa.reshape(-1)
+        self.pb = np.zeros(0 if n is None else 3 * vid.size, dtype=np.float32)
+        if n is not None:
+            self.pb[:] = (ww[:, None] * n[vid]).reshape(-1)
+        # Offset of the vertex's x accumulator in its tile's scratch (3 vectors per vertex).
+        self.row = ((vid % TILE) * 3 * FRAME_BLOCK).astype(np.int32)
+
+    def _check_matrices(self, skin_mats: ArrayLike) -> np.ndarray:
         s = np.asarray(skin_mats)
         if s.ndim != 4 or s.shape[2] not in (3, 4) or s.shape[3] != 4:
             raise Skin2GltfError(f"skinning: matrices of shape {s.shape}, not (F, J, 4, 4)")
@@ -322,9 +401,15 @@ class Blender:
             raise Skin2GltfError(
                 f"skinning: {s.shape[1]} matrices for joint index {self.joint_count_needed - 1}"
             )
+        return s
+
+    def _blocks(self, s: np.ndarray) -> F32:
+        """(ceil(F / 16), J, 12, 16) float32: frame blocks of the 3x4 entries, zero-padded."""
         f, nj = s.shape[0], s.shape[1]
-        m = s[:, :, :3, :].reshape(f, nj, 12).transpose(1, 2, 0)
-        return np.ascontiguousarray(m, dtype=np.float32)
+        nfb = -(-f // FRAME_BLOCK)
+        m = np.zeros((nfb * FRAME_BLOCK, nj, 12), dtype=np.float32)
+        m[:f] = s[:, :, :3, :].reshape(f, nj, 12)
+        return np.ascontiguousarray(m.reshape(nfb, FRAME_BLOCK, nj, 12).transpose(0, 2, 3, 1))
 
     def into(
         self,
@@ -343,11 +428,11 @@ class Blender:
         normals_out : (F, V, 3) float32 for blended, renormalised normals; needs rest normals.
         kernel : ``'numba'`` or ``'numpy'``; None picks :func:`backend`.
         """
-        m = self._matrices(skin_mats)
-        shape = (m.shape[2], self.vertex_count, 3)
+        s = self._check_matrices(skin_mats)
+        shape = (s.shape[0], self.vertex_count, 3)
         _check_out(out, shape, "out")
         if normals_out is not None:
-            if self.b is None:
+            if self.n is None:
                 raise Skin2GltfError("skinning: normals_out given but no rest normals")
             _check_out(normals_out, shape, "normals_out")
         if shape[0] == 0 or shape[1] == 0:
@@ -356,24 +441,26 @@ class Blender:
         if kernel not in ("numba", "numpy"):
             raise Skin2GltfError(f"skinning: unknown kernel {kernel!r}")
         if kernel == "numpy":
-            self._numpy_into(out, m, normals_out)
-        elif numba is None:
+            self._numpy_into(out, s, normals_out)
+            return
+        if numba is None:
             raise Skin2GltfError("skinning: the numba backend needs numba (pip install numba)")
-        elif normals_out is None:
-            _positions_kernel(out, self.a, self.joints, self.nnz, m, TILE)
-        else:
-            _normals_kernel(out, normals_out, self.a, self.b, self.joints, self.nnz, m, TILE)
+        nout = np.empty((0, 0, 3), np.float32) if normals_out is None else normals_out
+        stream = out.nbytes + nout.nbytes >= STREAM_BYTES
+        m = self._blocks(s)
+        _kernel(
+            out, nout, self.tiles, self.runs, self.run_joint, self.row, self.pa, self.pb, m, stream
+        )
 
-    def _numpy_into(self, out: np.ndarray, m: F32, normals_out: np.ndarray | None) -> None:
+    def _numpy_into(self, out: np.ndarray, s: np.ndarray, normals_out: np.ndarray | None) -> None:
         # Frame by frame (gather, apply, weigh), so a frame's result does not depend on the
         # chunk of frames it is computed in; about as fast as a plain numpy bake.
-        nf = m.shape[2]
-        mf = np.ascontiguousarray(m.transpose(2, 0, 1)).reshape(nf, -1, 3, 4)  # (F, J, 3, 4)
-        w = self.a[..., 3]
+        mf = s[:, :, :3, :].astype(np.float32)  # (F, J, 3, 4)
+        w = self.weights
         ph = np.empty((self.vertex_count, 4), dtype=np.float32)
         ph[:, :3] = self.rest
         ph[:, 3] = 1.0
-        for f in range(nf):
+        for f in range(mf.shape[0]):
             g = mf[f][self.joints]  # (V, K, 3, 4)
             out[f] = np.einsum("vk,vki->vi", w, np.einsum("vkij,vj->vki", g, ph))
             if normals_out is not None:
@@ -388,31 +475,3 @@ def _check_out(arr: Any, shape: tuple[int, int, int], label: str) -> None:
         raise Skin2GltfError(f"skinning: {label} must be float32 {shape}, not {got}")
     if not arr.flags.c_contiguous or not arr.flags.writeable:
         raise Skin2GltfError(f"skinning: {label} must be a writeable C-contiguous array")
-
-
-def lbs_into(
-    out: np.ndarray,
-    positions: ArrayLike,
-    joints: ArrayLike,
-    weights: ArrayLike,
-    skin_mats: ArrayLike,
-    normals_in: ArrayLike | None = None,
-    normals_out: np.ndarray | None = None,
-) -> None:
-    """Linear blend skinning of all frames into a preallocated float32 array.
-
-    Same result as :func:`skin2gltf.skinning.linear_blend` to float32 precision (see the module
-    docstring), computed in place and without float64 temporaries.
-
-    Parameters
-    ----------
-    out : (F, V, 3) float32 C-contiguous output, frame-major.
-    positions : (V, 3) rest positions.
-    joints : (V, K) int skin joint indices; weights : (V, K).
-    skin_mats : (F, J, 4, 4) or (F, J, 3, 4) skinning matrices.
-    normals_in : optional (V, 3) rest normals; normals_out : (F, V, 3) float32 receives the
-        normals blended by the matrices' linear parts and renormalised (zero stays zero).
-    """
-    if (normals_in is None) != (normals_out is None):
-        raise Skin2GltfError("skinning: give both normals_in and normals_out, or neither")
-    Blender(positions, joints, weights, normals_in).into(out, skin_mats, normals_out)
