@@ -12,7 +12,7 @@ DEBIAN_PACKAGES := libosmesa6
 PYRENDER := pyrender==0.1.45
 SOURCES := $(shell find skin2gltf -name '*.py' 2>/dev/null)
 
-.PHONY: all setup demo docs test lint bench bench-memory batch fixtures clean
+.PHONY: all setup demo docs test lint bench bench-memory batch fixtures clean blender-env
 all: demo
 
 $(PY_STAMP): pyproject.toml
@@ -113,6 +113,16 @@ docs: out/cylinder_sheet.png out/cylinder_rigid_weights.png out/cylinder_linear_
 	@mkdir -p docs
 	cp $^ docs/
 
+# ---- Blender (bpy 5.0.1 as a Python module, ~375 MB) for test-blender and the bench's peer column
+BLENDER_VENV  := .venv-blender
+BLENDER_PY    := $(BLENDER_VENV)/bin/python
+BLENDER_STAMP := $(BLENDER_VENV)/.installed
+$(BLENDER_STAMP):
+	test -x $(BLENDER_PY) || $(PYTHON) -m venv $(BLENDER_VENV)
+	$(BLENDER_PY) -m pip install -q --disable-pip-version-check bpy==5.0.1
+	touch $@
+blender-env: $(BLENDER_STAMP)
+
 # ---- tests, lint, benchmarks -----------------------------------------------------------
 lint: $(PY_STAMP)
 	$(BIN)/ruff check skin2gltf tests bench
@@ -120,6 +130,8 @@ lint: $(PY_STAMP)
 test: setup lint
 	PYOPENGL_PLATFORM=osmesa $(BIN)/python -m pytest -n 2 -q
 
+# The bake bench adds Blender's Armature modifier as a peer column when $(BLENDER_PY) exists
+# (`make blender-env`); without it that column is skipped with a note.
 bench: $(PY_STAMP) $(DEB_STAMP)
 	$(BIN)/python bench/bench_bake.py
 	$(BIN)/python bench/bench_render.py

@@ -1,4 +1,5 @@
-"""Benchmark of the bake kernel against the memory floor and a straightforward numpy bake.
+"""Benchmark of the bake kernel against the memory floor, a straightforward numpy bake and
+Blender's Armature modifier.
 
 Usage::
 
@@ -10,24 +11,36 @@ Usage::
 What is measured, per case (V vertices, K influences, J joints, F frames):
 
 * ``seconds``: :meth:`skin2gltf.fastskin.Blender.into` writing all F x V x 3 float32 positions
-  into a preallocated, already touched array, from float64 (F, J, 4, 4) skinning matrices. The
-  skin is prepared once (``Blender(...)``, O(V K), independent of F), as a bake does;
-  ``setup_seconds`` is that preparation, ``one_shot_seconds`` the same call through ``lbs_into``.
-* ``floor_seconds``: writing the same number of bytes into the same array in the same process.
-  The kernel's only unavoidable memory traffic is that write: its inputs (V K 16 bytes of weighted
-  rest points, J F 48 bytes of matrices) are a few per cent of it. So the floor is the fastest of
-  three plain writes of the whole array: ``out.fill(c)`` (numpy, one thread), ``np.copyto(out,
-  src)`` (memcpy, one thread; its non-temporal stores often beat fill although it also reads the
-  bytes) and the same copy split between as many threads as the kernel uses. Taking the fastest
+  (and normals) into a preallocated, already touched array, from float64 (F, J, 4, 4) skinning
+  matrices, on numba's default thread count. The skin is prepared once (``Blender(...)``,
+  O(V K), independent of F), as a bake does; ``setup_seconds`` is that preparation,
+  ``one_shot_seconds`` both together.
+* ``floor_seconds``: writing the same number of bytes into the same arrays in the same process.
+  The kernel's only unavoidable memory traffic is that write: its inputs (V K 20 bytes of
+  weighted rest points, J F 48 bytes of matrices) are a few per cent of it. So the floor is the
+  fastest of three plain writes of the whole array: ``out.fill(c)`` (numpy, one thread),
+  ``np.copyto(out, src)`` (memcpy, one thread; its non-temporal stores often beat fill although
+  it also reads the bytes) and the same copy split between two threads. Taking the fastest
   makes the ratio as unflattering as we can make it.
 * ``naive_seconds``: per frame, numpy gathers each vertex's K matrices, applies them to the rest
   point and sums them with the weights, in float32 like the kernel (``einsum``; the fastest of
   the straightforward forms we tried, ``matmul`` and broadcasting were 2-3x slower).
+* ``blender_seconds`` (when ``.venv-blender`` exists, ``make blender-env``): Blender 5.0.1's
+  Armature modifier baking the same arrays in a separate process (bench/blender_bake.py: vertex
+  groups, J bones, an action with one LINEAR key per frame; every frame evaluated through the
+  depsgraph and its coordinates read with ``foreach_get``, 2 threads). Its result is compared
+  with the kernel's on three frames (``blender_max_abs_diff``). Blender does not blend normals
+  (it recomputes them from faces, which these point clouds lack), so the normals case's peer
+  figure is the same positions bake, which flatters Blender.
+* ``scaling``: the kernel on 1 and 2 threads at 10k, 100k and 1M vertices (4 influences, 64
+  joints, 240 frames), with the floor, multiply-adds per second and bytes written per second:
+  where two threads are no faster than one, the kernel is bound by memory, not arithmetic.
 
 Every time is the median of ``--runs`` (at least 5; more for short cases, up to about a second
-per function) after one warm-up; the kernel and the floor's writes take turns run after run, so
-that load from other processes on a shared machine hits both alike. No timed path calls
-BLAS, so OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE do not matter here and are left as they are.
+per function) after one warm-up; the kernel, the floor's writes and Blender take turns run
+after run, so that load from other processes on a shared machine hits all of them alike.
+``spread`` records each function's (max - min) / median over its runs, to show how noisy the
+machine was. No timed path calls BLAS, so OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE do not matter.
 """
 
 from __future__ import annotations
@@ -65,19 +78,28 @@ CASES = [
         "normals": True,
     },
 ]
+SCALING_VERTICES = [10_000, 100_000, 1_000_000]
+SCALING_THREADS = [1, 2]
 RESULTS = ROOT / "bench" / "results.json"
+BLENDER_PY = ROOT / ".venv-blender" / "bin" / "python"
+BLENDER_SCRIPT = ROOT / "bench" / "blender_bake.py"
+BLENDER_THREADS = 2
 
 
 def median_time(fn, runs: int) -> float:
-    return interleaved_medians({"fn": fn}, runs)["fn"]
+    return interleaved_medians({"fn": fn}, runs)[0]["fn"]
 
 
-def interleaved_medians(fns: dict, runs: int, min_seconds: float = 1.0) -> dict[str, float]:
+def interleaved_medians(
+    fns: dict, runs: int, min_seconds: float = 1.0
+) -> tuple[dict[str, float], dict[str, float]]:
     """Median time of each function, the functions taking turns run after run.
 
     Taking turns means a burst of load from another process slows all of them alike, so the
     ratios stay fair on a shared machine. Short functions get more runs (up to 200), until each
-    has run for about ``min_seconds``, so that their medians are stable too.
+    has run for about ``min_seconds``, so that their medians are stable too. A function that
+    returns a float reports its own time (Blender, timed inside its process). Returns the
+    medians and each function's spread, (max - min) / median.
     """
     first = {}
     for name, fn in fns.items():
@@ -90,9 +112,12 @@ def interleaved_medians(fns: dict, runs: int, min_seconds: float = 1.0) -> dict[
     for _ in range(runs):
         for name, fn in fns.items():
             t0 = time.perf_counter()
-            fn()
-            times[name].append(time.perf_counter() - t0)
-    return {name: statistics.median(t) for name, t in times.items()}
+            own = fn()
+            elapsed = time.perf_counter() - t0
+            times[name].append(own if isinstance(own, float) else elapsed)
+    medians = {name: statistics.median(t) for name, t in times.items()}
+    spread = {name: (max(t) - min(t)) / medians[name] for name, t in times.items()}
+    return medians, spread
 
 
 def random_case(v: int, k: int, j: int, f: int, seed: int = 0):
@@ -136,10 +161,9 @@ def threaded_copy(dst: np.ndarray, src: np.ndarray, threads: int) -> None:
         w.join()
 
 
-def floor_writes(arrays: list[np.ndarray]) -> dict:
+def floor_writes(arrays: list[np.ndarray], threads: int = 2) -> dict:
     """Plain writes of every byte of ``arrays`` (see the module docstring), by name."""
     sources = [np.ones_like(a) for a in arrays]
-    threads = fastskin.thread_count()
 
     def fill() -> None:
         for a in arrays:
@@ -156,31 +180,121 @@ def floor_writes(arrays: list[np.ndarray]) -> dict:
     return {"fill": fill, "copy": copy, f"copy_{threads}_threads": copy_threads}
 
 
-def run_case(case: dict, runs: int, naive_runs: int) -> dict:
+def thread_count() -> int:
+    if fastskin.backend() != "numba":
+        return 1
+    import numba
+
+    return int(numba.get_num_threads())
+
+
+def set_threads(n: int) -> None:
+    import numba
+
+    numba.set_num_threads(n)
+
+
+# --- Blender's Armature modifier, in its own process ------------------------------------------
+
+
+class BlenderPeer:
+    """bench/blender_bake.py running in the Blender environment, baking on request."""
+
+    def __init__(self, folder: str, p, joints, w, mats) -> None:
+        case = os.path.join(folder, "case.npz")
+        np.savez(case, positions=p, joints=joints, weights=w, skin_mats=mats)
+        self.folder = folder
+        self.proc = subprocess.Popen(
+            [str(BLENDER_PY), str(BLENDER_SCRIPT), case, "--threads", str(BLENDER_THREADS)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        self.ready = self._reply()
+        if not self.ready.get("ready"):
+            raise RuntimeError(f"blender_bake.py did not start: {self.ready}")
+
+    def _reply(self) -> dict:
+        while True:
+            line = self.proc.stdout.readline()
+            if not line:
+                raise RuntimeError("blender_bake.py ended unexpectedly")
+            if line.startswith("{"):  # Blender may print its own lines
+                return json.loads(line)
+
+    def ask(self, request: str) -> dict:
+        self.proc.stdin.write(request + "\n")
+        self.proc.stdin.flush()
+        return self._reply()
+
+    def bake(self) -> float:
+        return float(self.ask("bake")["seconds"])
+
+    def frames(self) -> np.ndarray:
+        """Blender's positions at frames 0, F/2 and F-1, (3, V, 3)."""
+        path = os.path.join(self.folder, "check.npy")
+        self.ask(f"check {path}")
+        return np.load(path)
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            try:
+                self.ask("quit")
+            except (RuntimeError, BrokenPipeError, OSError):
+                pass
+            try:
+                self.proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+
+def blender_available() -> bool:
+    return BLENDER_PY.exists()
+
+
+# --- the cases --------------------------------------------------------------------------------
+
+
+def run_case(case: dict, runs: int, naive_runs: int, blender: bool, tmp: str) -> dict:
     v, k, j, f = case["vertices"], case["influences"], case["joints"], case["frames"]
     with_normals = bool(case.get("normals"))
     p, n, joints, w, mats = random_case(v, k, j, f)
     out = np.zeros((f, v, 3), dtype=np.float32)
     nout = np.zeros_like(out) if with_normals else None
     normals_in = n if with_normals else None
-    blender = fastskin.Blender(p, joints, w, normals_in)
+    skin = fastskin.Blender(p, joints, w, normals_in)
     setup = median_time(lambda: fastskin.Blender(p, joints, w, normals_in), runs)
     one_shot = median_time(
-        lambda: fastskin.lbs_into(out, p, joints, w, mats, normals_in, nout), runs
+        lambda: fastskin.Blender(p, joints, w, normals_in).into(out, mats, nout), runs
     )
-    # The kernel and the floor's writes take turns, into the same arrays.
-    fns = {"kernel": lambda: blender.into(out, mats, nout)}
-    fns.update(floor_writes([out] if nout is None else [out, nout]))
-    medians = interleaved_medians(fns, runs)
+    peer = BlenderPeer(tmp, p, joints, w, mats) if blender else None
+    try:
+        # The kernel, the floor's writes and Blender take turns, into the same arrays.
+        fns = {"kernel": lambda: skin.into(out, mats, nout)}
+        fns.update(floor_writes([out] if nout is None else [out, nout]))
+        if peer is not None:
+            fns["blender"] = peer.bake
+        medians, spread = interleaved_medians(fns, runs)
+        skin.into(out, mats, nout)
+        fast = out.copy()
+        blender_diff = None
+        if peer is not None:
+            theirs = peer.frames()
+            blender_diff = float(np.abs(theirs - fast[[0, f // 2, f - 1]]).max())
+    finally:
+        if peer is not None:
+            peer.close()
     seconds = medians.pop("kernel")
+    blender_seconds = medians.pop("blender", None)
     floors = medians
     floor = min(floors.values())
-    blender.into(out, mats, nout)
-    fast = out.copy()
     naive = median_time(lambda: naive_bake(out, p, joints, w, mats, normals_in, nout), naive_runs)
     # Same answer, or the comparison means nothing.
     scale = float(np.abs(fast).max())
     assert np.abs(out - fast).max() <= 1e-5 * scale, "naive and fast bakes differ"
+    if blender_diff is not None:
+        assert blender_diff <= 1e-5 * scale, f"Blender's bake differs by {blender_diff}"
     row = {
         "name": case["name"],
         "vertices": v,
@@ -188,34 +302,102 @@ def run_case(case: dict, runs: int, naive_runs: int) -> dict:
         "influences": k,
         "frames": f,
         "normals": with_normals,
+        "threads": thread_count(),
         "seconds": seconds,
         "floor_seconds": floor,
         "ratio_to_floor": seconds / floor,
         "naive_seconds": naive,
         "speedup_vs_naive": naive / seconds,
+        "blender_seconds": blender_seconds,
+        "speedup_vs_blender": None if blender_seconds is None else blender_seconds / seconds,
+        "blender_max_abs_diff": blender_diff,
         "bytes": int(out.nbytes * (2 if with_normals else 1)),
         "setup_seconds": setup,
         "one_shot_seconds": one_shot,
         "floors": floors,
+        "spread": spread,
         "min_runs": runs,
         "naive_runs": naive_runs,
     }
+    if peer is not None:
+        row["blender_setup_seconds"] = peer.ready["setup_seconds"]
     return row
+
+
+def run_scaling(runs: int, vertices: list[int]) -> list[dict]:
+    """The target's rig at several sizes, on 1 and 2 threads, positions only."""
+    rows = []
+    k, j, f = 4, 64, 240
+    default = thread_count()
+    try:
+        for v in vertices:
+            p, _, joints, w, mats = random_case(v, k, j, f)
+            out = np.zeros((f, v, 3), dtype=np.float32)
+            skin = fastskin.Blender(p, joints, w)
+
+            def kernel(t: int, skin=skin, out=out, mats=mats) -> None:
+                set_threads(t)
+                skin.into(out, mats)
+
+            fns = {f"kernel_{t}": (lambda t=t: kernel(t)) for t in SCALING_THREADS}
+            fns.update(floor_writes([out]))
+            medians, spread = interleaved_medians(fns, runs)
+            floor = min(m for name, m in medians.items() if not name.startswith("kernel"))
+            for t in SCALING_THREADS:
+                s = medians[f"kernel_{t}"]
+                rows.append(
+                    {
+                        "vertices": v,
+                        "frames": f,
+                        "threads": t,
+                        "seconds": s,
+                        "floor_seconds": floor,
+                        "ratio_to_floor": s / floor,
+                        "speedup_vs_1_thread": medians[f"kernel_{SCALING_THREADS[0]}"] / s,
+                        "giga_multiply_adds_per_second": 12 * v * k * f / s / 1e9,
+                        "written_gb_per_second": out.nbytes / s / 1e9,
+                        "spread": spread[f"kernel_{t}"],
+                    }
+                )
+            del out, skin
+            print(f"  scaling {v}: done", flush=True)
+    finally:
+        if default > 1:
+            set_threads(default)
+    return rows
 
 
 def print_table(rows: list[dict]) -> None:
     head = (
         f"{'case':<16}{'V':>9}{'K':>3}{'J':>4}{'F':>5} {'MB':>6} {'fast s':>8} {'floor s':>8} "
-        f"{'x floor':>8} {'naive s':>8} {'speedup':>8}"
+        f"{'x floor':>8} {'naive s':>8} {'speedup':>8} {'blender s':>9} {'x blender':>9}"
+    )
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        bl = r["blender_seconds"]
+        peer = f" {bl:>9.3f} {r['speedup_vs_blender']:>9.1f}" if bl is not None else " " * 20
+        print(
+            f"{r['name']:<16}{r['vertices']:>9}{r['influences']:>3}{r['joints']:>4}"
+            f"{r['frames']:>5} {r['bytes'] / 1e6:>6.0f} {r['seconds']:>8.4f} "
+            f"{r['floor_seconds']:>8.4f} {r['ratio_to_floor']:>8.2f} {r['naive_seconds']:>8.3f} "
+            f"{r['speedup_vs_naive']:>8.1f}{peer}"
+        )
+
+
+def print_scaling(rows: list[dict]) -> None:
+    head = (
+        f"{'V':>9} {'threads':>7} {'s':>8} {'floor s':>8} {'x floor':>8} {'x 1 thr':>8} "
+        f"{'G mul-add/s':>11} {'GB/s':>6}"
     )
     print(head)
     print("-" * len(head))
     for r in rows:
         print(
-            f"{r['name']:<16}{r['vertices']:>9}{r['influences']:>3}{r['joints']:>4}"
-            f"{r['frames']:>5} {r['bytes'] / 1e6:>6.0f} {r['seconds']:>8.4f} "
-            f"{r['floor_seconds']:>8.4f} {r['ratio_to_floor']:>8.2f} {r['naive_seconds']:>8.3f} "
-            f"{r['speedup_vs_naive']:>8.1f}"
+            f"{r['vertices']:>9} {r['threads']:>7} {r['seconds']:>8.4f} "
+            f"{r['floor_seconds']:>8.4f} {r['ratio_to_floor']:>8.2f} "
+            f"{r['speedup_vs_1_thread']:>8.2f} {r['giga_multiply_adds_per_second']:>11.1f} "
+            f"{r['written_gb_per_second']:>6.1f}"
         )
 
 
@@ -298,9 +480,11 @@ def run_memory(folder: str | None) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=int, default=7, help="timed runs per measurement (>= 5)")
-    ap.add_argument("--naive-runs", type=int, default=5, help="timed runs of the naive bake")
-    ap.add_argument("--quick", action="store_true", help="only the quick case")
+    ap.add_argument("--naive-runs", type=int, default=3, help="timed runs of the naive bake")
+    ap.add_argument("--quick", action="store_true", help="only the quick case, no scaling")
     ap.add_argument("--case", action="append", help="run only this case (repeatable)")
+    ap.add_argument("--no-scaling", action="store_true", help="skip the scaling table")
+    ap.add_argument("--no-blender", action="store_true", help="skip Blender's peer column")
     ap.add_argument("--memory", action="store_true", help="also the 12 GB .pc2 memory check")
     ap.add_argument("--memory-dir", default=None, help="folder for the 12 GB file")
     ap.add_argument("--memory-child", help=argparse.SUPPRESS)
@@ -309,23 +493,49 @@ def main() -> None:
     if args.memory_child:
         memory_child(args.memory_child)
         return
-    runs, naive_runs = max(5, args.runs), max(5, args.naive_runs)
+    runs, naive_runs = max(5, args.runs), max(1, args.naive_runs)
     print(
         f"skin2gltf bake benchmark: kernel={fastskin.backend()}, "
-        f"threads={fastskin.thread_count()}, {platform.processor() or platform.machine()}, "
+        f"threads={thread_count()}, {platform.processor() or platform.machine()}, "
         f"numpy {np.__version__}"
     )
+    blender = blender_available() and not args.no_blender
+    if not blender:
+        why = "--no-blender" if args.no_blender else f"{BLENDER_PY} not found"
+        print(f"note: Blender's peer column skipped ({why}; `make blender-env` installs it)")
     cases = CASES[:1] if args.quick else CASES
     if args.case:
         cases = [c for c in CASES if c["name"] in args.case]
         if not cases:
             ap.error(f"--case: none of {args.case}; cases are {[c['name'] for c in CASES]}")
     rows = []
-    for case in cases:
-        rows.append(run_case(case, runs, naive_runs))
-        print(f"  {case['name']}: done", flush=True)
+    peer_rows: dict[tuple, dict] = {}
+    with tempfile.TemporaryDirectory(prefix="skin2gltf-bench-") as tmp:
+        for case in cases:
+            key = (case["vertices"], case["influences"], case["joints"], case["frames"])
+            # Blender bakes positions only: the normals case reuses the same arrays' figure.
+            ask_blender = blender and key not in peer_rows
+            row = run_case(case, runs, naive_runs, ask_blender, tmp)
+            if ask_blender:
+                peer_rows[key] = row
+            elif key in peer_rows:
+                same = peer_rows[key]
+                row["blender_seconds"] = same["blender_seconds"]
+                row["speedup_vs_blender"] = same["blender_seconds"] / row["seconds"]
+                row["blender_max_abs_diff"] = same["blender_max_abs_diff"]
+                row["blender_note"] = f"positions bake of case {same['name']!r}, same run"
+            rows.append(row)
+            print(f"  {case['name']}: done", flush=True)
     print_table(rows)
     result: dict = {"cases": rows}
+    if blender:
+        result["blender"] = {
+            "python": str(BLENDER_PY.relative_to(ROOT)),
+            "threads": BLENDER_THREADS,
+        }
+    if not (args.quick or args.case or args.no_scaling):
+        result["scaling"] = run_scaling(runs, SCALING_VERTICES)
+        print_scaling(result["scaling"])
     if args.memory:
         mem = run_memory(args.memory_dir)
         result["memory"] = mem
