@@ -55,8 +55,9 @@ F32 = NDArray[np.float32]
 TILE = 128
 #: Frames per SIMD vector (16 float32 = 64 bytes = one cache line, one AVX-512 register).
 FRAME_BLOCK = 16
-#: Outputs smaller than this (bytes) use ordinary stores: they are likely read again from cache.
-STREAM_BYTES = 16 << 20
+#: Outputs smaller than this (bytes, about an L2 cache) use ordinary stores, as they may still be
+#: in cache when they are read; larger ones are streamed (ordinary stores cost 2-4x as much).
+STREAM_BYTES = 1 << 20
 
 
 try:
