@@ -39,8 +39,8 @@ What is measured, per case (V vertices, K influences, J joints, F frames):
 Every time is the median of ``--runs`` (at least 5; more for short cases, up to about a second
 per function) after one warm-up; the kernel, the floor's writes and Blender take turns run
 after run, so that load from other processes on a shared machine hits all of them alike.
-``spread`` records each function's (max - min) / median over its runs, to show how noisy the
-machine was. No timed path calls BLAS, so OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE do not matter.
+``spread`` records each function's interquartile range over its median, to show how noisy
+the machine was. No timed path calls BLAS, so OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE do not matter.
 """
 
 from __future__ import annotations
@@ -91,15 +91,18 @@ def median_time(fn, runs: int) -> float:
 
 
 def interleaved_medians(
-    fns: dict, runs: int, min_seconds: float = 1.0
+    fns: dict, runs: int, min_seconds: float = 1.0, settle: float = 0.005
 ) -> tuple[dict[str, float], dict[str, float]]:
     """Median time of each function, the functions taking turns run after run.
 
     Taking turns means a burst of load from another process slows all of them alike, so the
-    ratios stay fair on a shared machine. Short functions get more runs (up to 200), until each
-    has run for about ``min_seconds``, so that their medians are stable too. A function that
-    returns a float reports its own time (Blender, timed inside its process). Returns the
-    medians and each function's spread, (max - min) / median.
+    ratios stay fair on a shared machine. Rounds are added (up to 200) until the slowest
+    function has run for about ``min_seconds``; within a round, a function much faster than
+    the slowest runs several times in a row (up to 20), so that its median rests on more
+    samples. Between calls the process sleeps ``settle`` seconds, so that worker threads still
+    spinning after one call (numba's, Blender's) do not slow the next. A function that returns
+    a float reports its own time (Blender, timed inside its process). Returns the medians and
+    each function's spread: the interquartile range of its times over their median.
     """
     first = {}
     for name, fn in fns.items():
@@ -108,16 +111,27 @@ def interleaved_medians(
         first[name] = time.perf_counter() - t0
     slowest = max(first.values())
     runs = max(runs, min(200, int(min_seconds / max(slowest, 1e-6))))
+    share = 0.25 * slowest / len(fns)
+    reps = {name: max(1, min(20, int(share / max(t, 1e-6)))) for name, t in first.items()}
     times: dict[str, list[float]] = {name: [] for name in fns}
     for _ in range(runs):
         for name, fn in fns.items():
-            t0 = time.perf_counter()
-            own = fn()
-            elapsed = time.perf_counter() - t0
-            times[name].append(own if isinstance(own, float) else elapsed)
+            for _ in range(reps[name]):
+                time.sleep(settle)
+                t0 = time.perf_counter()
+                own = fn()
+                elapsed = time.perf_counter() - t0
+                times[name].append(own if isinstance(own, float) else elapsed)
     medians = {name: statistics.median(t) for name, t in times.items()}
-    spread = {name: (max(t) - min(t)) / medians[name] for name, t in times.items()}
+    spread = {name: iqr(t) / medians[name] for name, t in times.items()}
     return medians, spread
+
+
+def iqr(values: list[float]) -> float:
+    if len(values) < 2:
+        return 0.0
+    q = statistics.quantiles(values, n=4)
+    return q[2] - q[0]
 
 
 def random_case(v: int, k: int, j: int, f: int, seed: int = 0):
@@ -480,7 +494,7 @@ def run_memory(folder: str | None) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=int, default=7, help="timed runs per measurement (>= 5)")
-    ap.add_argument("--naive-runs", type=int, default=3, help="timed runs of the naive bake")
+    ap.add_argument("--naive-runs", type=int, default=1, help="timed runs of the naive bake")
     ap.add_argument("--quick", action="store_true", help="only the quick case, no scaling")
     ap.add_argument("--case", action="append", help="run only this case (repeatable)")
     ap.add_argument("--no-scaling", action="store_true", help="skip the scaling table")
@@ -508,6 +522,7 @@ def main() -> None:
         cases = [c for c in CASES if c["name"] in args.case]
         if not cases:
             ap.error(f"--case: none of {args.case}; cases are {[c['name'] for c in CASES]}")
+    load_start = os.getloadavg()
     rows = []
     peer_rows: dict[tuple, dict] = {}
     with tempfile.TemporaryDirectory(prefix="skin2gltf-bench-") as tmp:
@@ -534,7 +549,7 @@ def main() -> None:
             "threads": BLENDER_THREADS,
         }
     if not (args.quick or args.case or args.no_scaling):
-        result["scaling"] = run_scaling(runs, SCALING_VERTICES)
+        result["scaling"] = run_scaling(5, SCALING_VERTICES)
         print_scaling(result["scaling"])
     if args.memory:
         mem = run_memory(args.memory_dir)
@@ -543,6 +558,9 @@ def main() -> None:
             f"memory: 1,000,000 vertices x 1,000 frames to .pc2, {mem['bytes'] / 1e9:.1f} GB in "
             f"{mem['bake_seconds']:.1f} s: peak RSS {mem['peak_rss_bytes'] / 2**20:.0f} MiB"
         )
+    # Other processes' load, 1/5/15-minute averages (2 cores: above 2 means queueing).
+    result["load_average"] = {"start": list(load_start), "end": list(os.getloadavg())}
+    print(f"load average: {load_start[0]:.1f} at the start, {os.getloadavg()[0]:.1f} at the end")
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
     print(f"wrote {args.output}")

@@ -25,16 +25,22 @@ T = fastskin.TILE
 
 KERNELS = ["numpy"]
 if fastskin.backend() == "numba":
-    KERNELS += ["numba", "numba-stream"]
+    KERNELS += ["numba", "numba-stream", "numba-shares"]
 
 
 @pytest.fixture(params=KERNELS)
 def kernel(request, monkeypatch):
-    """``numba-stream`` is the compiled kernel with non-temporal stores even for tiny outputs."""
-    if request.param == "numba-stream":
+    """The kernel to use, with the compiled one's variants forced on for small cases.
+
+    ``numba-stream``: non-temporal stores even for tiny outputs. ``numba-shares``: also five
+    shares of tiles for numba's (at most) two threads, so threads finish their own share and
+    take tiles from the others'.
+    """
+    if request.param in ("numba-stream", "numba-shares"):
         monkeypatch.setattr(fastskin, "STREAM_BYTES", 0)
-        return "numba"
-    return request.param
+    if request.param == "numba-shares":
+        monkeypatch.setattr(fastskin.numba, "get_num_threads", lambda: 5)
+    return request.param.split("-")[0]
 
 
 def random_rig(rng, vertices, influences, joints, frames, scale=1.0, offset=0.0):
