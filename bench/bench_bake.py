@@ -242,7 +242,11 @@ class BlenderPeer:
         return self._reply()
 
     def bake(self) -> float:
-        return float(self.ask("bake")["seconds"])
+        seconds = float(self.ask("bake")["seconds"])
+        # Blender's worker threads spin for a while after a bake; let them go to sleep before
+        # the next function's turn (untimed: Blender reports its own time).
+        time.sleep(0.2)
+        return seconds
 
     def frames(self) -> np.ndarray:
         """Blender's positions at frames 0, F/2 and F-1, (3, V, 3)."""

@@ -14,7 +14,7 @@ How the compiled kernel computes it (each choice measured on the 100k-vertex x 4
   by joint once; the kernel loads a joint's 12 matrix vectors into registers once per tile and
   block, then every pair of that joint costs 12 fused multiply-adds on registers and one load
   and store of its vertex's accumulators, which stay in L1. Loading the matrix entries for every
-  pair instead was bound by L1/L2 loads at twice the time.
+  pair instead (one matrix load per FMA) took about twice as long.
 * **Explicit vectors.** The inner loops are LLVM IR written through numba intrinsics
   (``<16 x float>``, ``llvm.fma``), because numba's auto-vectoriser left the 16-frame loops
   scalar (possible aliasing between accumulators and matrices).
@@ -22,11 +22,20 @@ How the compiled kernel computes it (each choice measured on the 100k-vertex x 4
   transposed 16x16 at a time in registers into rows of ``out[f, v0:v1, :]``, which are written
   with non-temporal stores. The output is the only large memory traffic, and ordinary stores
   first read every cache line they write (read for ownership): the same kernel with ordinary
-  stores took twice as long, as did numba's own plain fill of the array.
-* Tiles of :data:`TILE` vertices run in parallel: each thread works through its share in order
-  and then takes tiles left in the others' (on a busy machine a static split waits for its
-  slowest thread). Normals (blended by the linear parts, then renormalised) are computed in the
-  same pass from the same matrix registers.
+  stores took 1.5-2x as long, as did numba's own plain fill of the array.
+* Tiles of :data:`TILE` vertices run in parallel (numba's static split). Normals (blended by the
+  linear parts, then renormalised) are computed in the same pass from the same matrix
+  registers.
+* Tried and dropped: writing block ``b - 1``'s rows a few at a time between block ``b``'s joints,
+  to overlap the streaming with the FMAs, took 1.5-2x as long (stores leave the core in order,
+  so the accumulators' ordinary stores queued behind the streaming ones); tiles of 64 or 256
+  vertices; a shorter FMA dependency chain (no change: the loop is not latency-bound); one loop
+  per thread that claims tiles from the others' shares when its own are done (for a busy
+  machine, where a static split waits for its slowest thread): 2-3x slower at 10k vertices on
+  2 threads, for reasons not found in the time available.
+
+The vectors are 16 lanes, one AVX-512 register; without AVX-512, LLVM splits each in two and
+the 12 matrix vectors spill, which is correct but slower.
 
 Precision: matrices, ``a_vk`` and the sums are float32, like the output; products are fused
 (one rounding each). The forward error of a sum of ``4K`` float32 FMAs is at most about
@@ -128,16 +137,6 @@ if numba is not None:
             return context.get_dummy_value()
 
         return numba.types.void(dst, i, src, j), codegen
-
-    @intrinsic
-    def _fetch_add(typingctx, arr, i):  # pragma: no cover - compiler
-        """Atomically ``arr[i] += 1`` (int64 array); returns the value before."""
-
-        def codegen(context, builder, sig, args):
-            ptr = builder.gep(_data(context, builder, sig.args[0], args[0]), [args[1]])
-            return builder.atomic_rmw("add", ptr, ir.Constant(_I64, 1), "monotonic")
-
-        return numba.types.int64(arr, i), codegen
 
     @intrinsic
     def _fence(typingctx):  # pragma: no cover - compiler
@@ -278,7 +277,7 @@ if numba is not None:
             i += 1
 
     @numba.njit(parallel=True, **_flags)
-    def _kernel(out, nout, tiles, runs, run_joint, row, pa, pb, m, stream, nth):  # pragma: no cover
+    def _kernel(out, nout, tiles, runs, run_joint, row, pa, pb, m, stream):  # pragma: no cover
         nf, nv = out.shape[0], out.shape[1]
         nfb, nj = m.shape[0], m.shape[1]
         normals = nout.size > 0
@@ -286,47 +285,32 @@ if numba is not None:
         nflat = nout.reshape(-1)
         mflat = m.reshape(-1)
         rs = TILE * 3  # accumulator rows per tile: x, y, z of each vertex
-        ntiles = tiles.shape[0] - 1
-        # Thread w owns tiles [share[w], share[w + 1]) and takes them with an atomic counter
-        # (one cache line per counter); when its own are done it takes the others' that are
-        # left, so a thread the OS deschedules on a busy machine holds up one tile, not a share.
-        share = np.linspace(0, ntiles, nth + 1).astype(np.int64)
-        counter = np.zeros(8 * nth, dtype=np.int64)
-        for w in range(nth):
-            counter[8 * w] = share[w]
-        for w in numba.prange(nth):
+        for t in numba.prange(tiles.shape[0] - 1):
+            v0 = t * TILE
+            n3 = min(TILE, nv - v0) * 3
+            nblk = (n3 + _W - 1) // _W
             acc = _aligned_scratch(rs * _W)
             nacc = _aligned_scratch(rs * _W if normals else 0)
             rows = np.empty(_W * rs, dtype=np.float32)
-            for k in range(nth):
-                owner = (w + k) % nth
-                t = _fetch_add(counter, 8 * owner)
-                while t < share[owner + 1]:
-                    v0 = t * TILE
-                    n3 = min(TILE, nv - v0) * 3
-                    nblk = (n3 + _W - 1) // _W
-                    for b in range(nfb):
-                        acc[: nblk * _W * _W] = 0.0
-                        if normals:
-                            nacc[: nblk * _W * _W] = 0.0
-                        for r in range(tiles[t], tiles[t + 1]):
-                            mo = (b * nj + run_joint[r]) * 12 * _W
-                            q0, q1 = runs[r], runs[r + 1]
-                            if normals:
-                                _run_normals(acc, nacc, row, pa, pb, q0, q1, mflat, mo)
-                            else:
-                                _run_positions(acc, nacc, row, pa, pb, q0, q1, mflat, mo)
-                        nfr = min(_W, nf - b * _W)
-                        _transpose_rows(acc, rows, nblk, rs)
-                        for f in range(nfr):
-                            _write_row(flat, ((b * _W + f) * nv + v0) * 3, rows, f * rs, n3, stream)
-                        if normals:
-                            _normalize(nacc, n3 // 3)
-                            _transpose_rows(nacc, rows, nblk, rs)
-                            for f in range(nfr):
-                                d0 = ((b * _W + f) * nv + v0) * 3
-                                _write_row(nflat, d0, rows, f * rs, n3, stream)
-                    t = _fetch_add(counter, 8 * owner)
+            for b in range(nfb):
+                acc[: nblk * _W * _W] = 0.0
+                if normals:
+                    nacc[: nblk * _W * _W] = 0.0
+                for r in range(tiles[t], tiles[t + 1]):
+                    mo = (b * nj + run_joint[r]) * 12 * _W
+                    if normals:
+                        _run_normals(acc, nacc, row, pa, pb, runs[r], runs[r + 1], mflat, mo)
+                    else:
+                        _run_positions(acc, nacc, row, pa, pb, runs[r], runs[r + 1], mflat, mo)
+                nfr = min(_W, nf - b * _W)
+                _transpose_rows(acc, rows, nblk, rs)
+                for f in range(nfr):
+                    _write_row(flat, ((b * _W + f) * nv + v0) * 3, rows, f * rs, n3, stream)
+                if normals:
+                    _normalize(nacc, n3 // 3)
+                    _transpose_rows(nacc, rows, nblk, rs)
+                    for f in range(nfr):
+                        _write_row(nflat, ((b * _W + f) * nv + v0) * 3, rows, f * rs, n3, stream)
             _fence()
 
     @numba.njit(**_flags)
@@ -476,19 +460,8 @@ class Blender:
         nout = np.empty((0, 0, 3), np.float32) if normals_out is None else normals_out
         stream = out.nbytes + nout.nbytes >= STREAM_BYTES
         m = self._blocks(s)
-        threads = numba.get_num_threads()
         _kernel(
-            out,
-            nout,
-            self.tiles,
-            self.runs,
-            self.run_joint,
-            self.row,
-            self.pa,
-            self.pb,
-            m,
-            stream,
-            threads,
+            out, nout, self.tiles, self.runs, self.run_joint, self.row, self.pa, self.pb, m, stream
         )
 
     def _numpy_into(self, out: np.ndarray, s: np.ndarray, normals_out: np.ndarray | None) -> None:

@@ -25,21 +25,14 @@ T = fastskin.TILE
 
 KERNELS = ["numpy"]
 if fastskin.backend() == "numba":
-    KERNELS += ["numba", "numba-stream", "numba-shares"]
+    KERNELS += ["numba", "numba-stream"]
 
 
 @pytest.fixture(params=KERNELS)
 def kernel(request, monkeypatch):
-    """The kernel to use, with the compiled one's variants forced on for small cases.
-
-    ``numba-stream``: non-temporal stores even for tiny outputs. ``numba-shares``: also five
-    shares of tiles for numba's (at most) two threads, so threads finish their own share and
-    take tiles from the others'.
-    """
-    if request.param in ("numba-stream", "numba-shares"):
+    """The kernel to use; ``numba-stream`` forces non-temporal stores even for tiny outputs."""
+    if request.param == "numba-stream":
         monkeypatch.setattr(fastskin, "STREAM_BYTES", 0)
-    if request.param == "numba-shares":
-        monkeypatch.setattr(fastskin.numba, "get_num_threads", lambda: 5)
     return request.param.split("-")[0]
 
 
