@@ -64,6 +64,8 @@ F32 = NDArray[np.float32]
 
 #: Vertices per parallel work item of the compiled kernel (a multiple of :data:`FRAME_BLOCK`).
 TILE = 128
+#: Tiles per parallel work item, baked frame block by frame block.
+GROUP = 16
 #: Frames per SIMD vector (16 float32 = 64 bytes = one cache line, one AVX-512 register).
 FRAME_BLOCK = 16
 #: Outputs smaller than this (bytes, about an L2 cache) use ordinary stores, as they may still be
@@ -285,32 +287,39 @@ if numba is not None:
         nflat = nout.reshape(-1)
         mflat = m.reshape(-1)
         rs = TILE * 3  # accumulator rows per tile: x, y, z of each vertex
-        for t in numba.prange(tiles.shape[0] - 1):
-            v0 = t * TILE
-            n3 = min(TILE, nv - v0) * 3
-            nblk = (n3 + _W - 1) // _W
+        ntiles = tiles.shape[0] - 1
+        # Groups of GROUP tiles, block by block: each of a block's 16 frame rows is then written
+        # as one run of GROUP tiles (24 kB), not GROUP scattered pieces, which suits DRAM pages
+        # and the TLB; a group's pairs (about 160 kB) stay in L2 across its blocks.
+        for g in numba.prange((ntiles + GROUP - 1) // GROUP):
             acc = _aligned_scratch(rs * _W)
             nacc = _aligned_scratch(rs * _W if normals else 0)
             rows = np.empty(_W * rs, dtype=np.float32)
             for b in range(nfb):
-                acc[: nblk * _W * _W] = 0.0
-                if normals:
-                    nacc[: nblk * _W * _W] = 0.0
-                for r in range(tiles[t], tiles[t + 1]):
-                    mo = (b * nj + run_joint[r]) * 12 * _W
-                    if normals:
-                        _run_normals(acc, nacc, row, pa, pb, runs[r], runs[r + 1], mflat, mo)
-                    else:
-                        _run_positions(acc, nacc, row, pa, pb, runs[r], runs[r + 1], mflat, mo)
                 nfr = min(_W, nf - b * _W)
-                _transpose_rows(acc, rows, nblk, rs)
-                for f in range(nfr):
-                    _write_row(flat, ((b * _W + f) * nv + v0) * 3, rows, f * rs, n3, stream)
-                if normals:
-                    _normalize(nacc, n3 // 3)
-                    _transpose_rows(nacc, rows, nblk, rs)
+                for t in range(g * GROUP, min(ntiles, (g + 1) * GROUP)):
+                    v0 = t * TILE
+                    n3 = min(TILE, nv - v0) * 3
+                    nblk = (n3 + _W - 1) // _W
+                    acc[: nblk * _W * _W] = 0.0
+                    if normals:
+                        nacc[: nblk * _W * _W] = 0.0
+                    for r in range(tiles[t], tiles[t + 1]):
+                        mo = (b * nj + run_joint[r]) * 12 * _W
+                        q0, q1 = runs[r], runs[r + 1]
+                        if normals:
+                            _run_normals(acc, nacc, row, pa, pb, q0, q1, mflat, mo)
+                        else:
+                            _run_positions(acc, nacc, row, pa, pb, q0, q1, mflat, mo)
+                    _transpose_rows(acc, rows, nblk, rs)
                     for f in range(nfr):
-                        _write_row(nflat, ((b * _W + f) * nv + v0) * 3, rows, f * rs, n3, stream)
+                        _write_row(flat, ((b * _W + f) * nv + v0) * 3, rows, f * rs, n3, stream)
+                    if normals:
+                        _normalize(nacc, n3 // 3)
+                        _transpose_rows(nacc, rows, nblk, rs)
+                        for f in range(nfr):
+                            d0 = ((b * _W + f) * nv + v0) * 3
+                            _write_row(nflat, d0, rows, f * rs, n3, stream)
             _fence()
 
     @numba.njit(**_flags)

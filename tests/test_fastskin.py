@@ -22,6 +22,7 @@ from skin2gltf.skinning import linear_blend
 
 EPS32 = float(np.finfo(np.float32).eps) / 2  # unit roundoff 2**-24
 T = fastskin.TILE
+G = fastskin.GROUP  # tiles per parallel work item
 
 KERNELS = ["numpy"]
 if fastskin.backend() == "numba":
@@ -73,6 +74,7 @@ CASES = [
     (37, 8, 70, 1),
     (2 * T, 4, 64, 16),  # exactly one frame block
     (T + 17, 3, 5, 33),  # two blocks and one frame
+    (G * T + 2 * T + 9, 4, 30, 18),  # two groups of tiles, the last one short
 ]
 
 
