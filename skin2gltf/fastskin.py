@@ -22,7 +22,9 @@ How the compiled kernel computes it (each choice measured on the 100k-vertex x 4
   transposed 16x16 at a time in registers into rows of ``out[f, v0:v1, :]``, which are written
   with non-temporal stores. The output is the only large memory traffic, and ordinary stores
   first read every cache line they write (read for ownership): the same kernel with ordinary
-  stores took 1.5-2x as long, as did numba's own plain fill of the array.
+  stores took 1.5-2x as long, as did numba's own plain fill of the array. A row's last cache
+  line, shared with the next tile, takes ordinary stores; it is prefetched for writing before
+  the tile's FMAs, so those stores do not hold up the streaming ones behind them (4-7%).
 * Tiles of :data:`TILE` vertices run in parallel (numba's static split). Normals (blended by the
   linear parts, then renormalised) are computed in the same pass from the same matrix
   registers.
@@ -139,6 +141,21 @@ if numba is not None:
             return context.get_dummy_value()
 
         return numba.types.void(dst, i, src, j), codegen
+
+    @intrinsic
+    def _prefetch_write(typingctx, arr, i):  # pragma: no cover - compiler
+        """Starts fetching the cache line of ``arr[i]`` for writing (``prefetchw``)."""
+
+        def codegen(context, builder, sig, args):
+            ptr = builder.gep(_data(context, builder, sig.args[0], args[0]), [args[1]])
+            i8p = ir.IntType(8).as_pointer()
+            fty = ir.FunctionType(ir.VoidType(), [i8p, _I32, _I32, _I32])
+            fn = cgutils.get_or_insert_function(builder.module, fty, "llvm.prefetch.p0i8")
+            consts = [ir.Constant(_I32, c) for c in (1, 3, 1)]  # write, keep in cache, data
+            builder.call(fn, [builder.bitcast(ptr, i8p), *consts])
+            return context.get_dummy_value()
+
+        return numba.types.void(arr, i), codegen
 
     @intrinsic
     def _fence(typingctx):  # pragma: no cover - compiler
@@ -304,6 +321,14 @@ if numba is not None:
                     acc[: nblk * _W * _W] = 0.0
                     if normals:
                         nacc[: nblk * _W * _W] = 0.0
+                    if stream:
+                        # The rows' last cache lines are shared with the next tile and written
+                        # with ordinary stores; fetched now, they do not stall the stores later.
+                        for f in range(nfr):
+                            d1 = ((b * _W + f) * nv + v0) * 3 + n3 - 1
+                            _prefetch_write(flat, d1)
+                            if normals:
+                                _prefetch_write(nflat, d1)
                     for r in range(tiles[t], tiles[t + 1]):
                         mo = (b * nj + run_joint[r]) * 12 * _W
                         q0, q1 = runs[r], runs[r + 1]
