@@ -247,7 +247,11 @@ if numba is not None:
 
         return numba.types.void(acc, rows, nblk, stride), codegen
 
-    _AVX512 = bool(llvm_binding.get_host_cpu_features().get("avx512f"))
+    # Only when compiling for this machine (NUMBA_CPU_NAME unset): a generic target has no
+    # AVX-512 intrinsics.
+    _AVX512 = numba.config.CPU_NAME in (None, "host") and bool(
+        llvm_binding.get_host_cpu_features().get("avx512f")
+    )
 
     def _inverse_sqrt(builder, s, sqrt):  # pragma: no cover - compiler
         """``1 / sqrt(s)``: with AVX-512, the 14-bit estimate and one Newton step (about 1 ulp;
