@@ -105,6 +105,16 @@ docs: out/cylinder_sheet.png out/cylinder_rigid_weights.png out/cylinder_linear_
 	@mkdir -p docs
 	cp $^ docs/
 
+# ---- Blender (bpy 5.0.1 as a Python module, ~375 MB) for test-blender and the bench's peer column
+BLENDER_VENV  := .venv-blender
+BLENDER_PY    := $(BLENDER_VENV)/bin/python
+BLENDER_STAMP := $(BLENDER_VENV)/.installed
+$(BLENDER_STAMP):
+	test -x $(BLENDER_PY) || $(PYTHON) -m venv $(BLENDER_VENV)
+	$(BLENDER_PY) -m pip install -q --disable-pip-version-check bpy==5.0.1
+	touch $@
+blender-env: $(BLENDER_STAMP)
+
 # ---- tests, lint, benchmarks -----------------------------------------------------------
 lint: $(PY_STAMP)
 	$(BIN)/ruff check skin2gltf tests bench
@@ -126,6 +136,8 @@ blender-env: $(BLENDER_STAMP)
 test-blender: $(PY_STAMP) $(BLENDER_STAMP)
 	PYOPENGL_PLATFORM=osmesa $(BIN)/python -m pytest -q -m blender tests/blender
 
+# The bake bench adds Blender's Armature modifier as a peer column when $(BLENDER_PY) exists
+# (`make blender-env`); without it that column is skipped with a note.
 bench: $(PY_STAMP) $(DEB_STAMP) $(NODE_STAMP)
 	$(BIN)/python bench/bench_bake.py
 	$(BIN)/python bench/bench_render.py
