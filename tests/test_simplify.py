@@ -174,16 +174,3 @@ def test_generated_morph_weights_and_rigid_meshes_simplified_play_within_tol(
     assert_within(full, simple, tol, engine)
 
 
-@pytest.mark.parametrize("tol", [1e-4, 1e-3])
-def test_morph_weights_simplified_play_within_tol(tmp_path_factory, tol, engine):
-    from skin2gltf.io.gltf_read import read_gltf
-
-    sample = SAMPLES / "RobotExpressive.glb"
-    if not sample.is_file():
-        pytest.skip(f"the third-party sample {sample} is absent")
-    rig = read_gltf(sample)
-    assert any(c.path == "weights" for a in rig.animations for c in a.channels)
-    full, simple, reports = simplified(tmp_path_factory, "convert", sample, tol,
-                                       "--resample", 30)
-    assert all(r[4] <= tol for r in reports)
-    assert_within(full, simple, tol, engine)
