@@ -105,16 +105,6 @@ docs: out/cylinder_sheet.png out/cylinder_rigid_weights.png out/cylinder_linear_
 	@mkdir -p docs
 	cp $^ docs/
 
-# ---- Blender (bpy 5.0.1 as a Python module, ~375 MB) for test-blender and the bench's peer column
-BLENDER_VENV  := .venv-blender
-BLENDER_PY    := $(BLENDER_VENV)/bin/python
-BLENDER_STAMP := $(BLENDER_VENV)/.installed
-$(BLENDER_STAMP):
-	test -x $(BLENDER_PY) || $(PYTHON) -m venv $(BLENDER_VENV)
-	$(BLENDER_PY) -m pip install -q --disable-pip-version-check bpy==5.0.1
-	touch $@
-blender-env: $(BLENDER_STAMP)
-
 # ---- tests, lint, benchmarks -----------------------------------------------------------
 lint: $(PY_STAMP)
 	$(BIN)/ruff check skin2gltf tests bench
