@@ -81,16 +81,20 @@ def course_options(fn: Callable[..., Any]) -> Callable[..., Any]:
                      help="Offset the root travels over one forward pass of the clip."),
         click.option("--texture", type=INPUT, default=None,
                      help="Base-colour texture (.png/.jpg) [default: RIG.png beside RIG.obj]."),
+        # Not a course option, but every command that reads a rig takes these options.
+        click.option("--allow-large", is_flag=True,
+                     help="Read inputs beyond the resource limits (README: Limits)."),
     ]
     for o in reversed(opts):
         fn = o(fn)
     return fn
 
 
-def _load(path: Path, auto_weights: bool = True, **course: Any) -> Any:
+def _load(path: Path, auto_weights: bool = True, allow_large: bool = False,
+          **course: Any) -> Any:
     from .io.load import load_rig
 
-    return load_rig(path, auto_weights=auto_weights, **course)
+    return load_rig(path, auto_weights=auto_weights, allow_large=allow_large, **course)
 
 
 def _report(paths: list[Path]) -> None:

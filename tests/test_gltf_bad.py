@@ -176,7 +176,7 @@ def terabyte_count(d):
 def terabyte_count_without_data(d):
     del d.js["accessors"][POS]["bufferView"]
     d.js["accessors"][POS]["count"] = 10**12
-    return f"/accessors/{POS}/count", "without a bufferView"
+    return f"/accessors/{POS}/count", "decoded bytes in all is more than the limit"
 
 
 @case
@@ -387,7 +387,7 @@ def translation_with_a_string(d):
 @case
 def translation_overflowing(d):
     d.js["nodes"][1]["translation"] = [0, 10**400, 0]
-    return "/nodes/1/translation", "expected 3 finite numbers"
+    return "/nodes/1/translation/1", "the number 100000000000...(401 characters) is out of range"
 
 
 @case

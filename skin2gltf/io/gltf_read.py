@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import base64
 import json
+import math
 import re
 import struct
 from pathlib import Path
@@ -31,6 +32,7 @@ import numpy as np
 
 from .. import transforms
 from ..errors import Skin2GltfError
+from ..limits import DEFAULT, MAX_MAGNITUDE, Budget, Limits, check_magnitude
 from ..rig import (
     INTERPOLATIONS,
     PATH_WIDTH,
@@ -67,8 +69,11 @@ _ANY_SMALL_INT = frozenset((c, n) for c in _SMALL_INTS for n in (False, True))
 _INDEX = frozenset({(5121, False), (5123, False), (5125, False)})
 _JOINT = frozenset({(5121, False), (5123, False)})
 
-#: A buffer-less accessor is all zeros (plus its sparse values): cap what that may allocate.
-MAX_UNBACKED_BYTES = 1 << 28
+#: The longest integer literal read as a number (2**64 has 20 digits); a longer one is
+#: refused at its JSON pointer instead of reaching Python's int-string limit.
+MAX_INT_DIGITS = 20
+#: The longest URI (after percent-decoding, in UTF-8 bytes) looked up on the file system.
+MAX_URI_BYTES = 1024
 
 #: Required extensions this reader handles: the look and metadata (plain JSON, passed
 #: through), quantized attributes and Draco primitives (decoded). Any other required extension
@@ -98,6 +103,78 @@ def _format_name(ctype: int, normalized: bool) -> str:
     return COMPONENT_NAME[ctype] + (" normalized" if normalized else "")
 
 
+class _Unreadable:
+    """A JSON number this reader does not hold as a number: an integer literal of more than
+    :data:`MAX_INT_DIGITS` digits, a float literal beyond float64 (``1e999``), or one of the
+    non-standard ``NaN``/``Infinity`` constants. It is no ``int`` or ``float``, so no typed
+    access accepts it; :func:`_check_json` refuses it at its JSON pointer."""
+
+    __slots__ = ("text",)
+
+    def __init__(self, text: str) -> None:
+        self.text = text
+
+
+def _json_int(text: str) -> int | _Unreadable:
+    return _Unreadable(text) if len(text.lstrip("-")) > MAX_INT_DIGITS else int(text)
+
+
+def _json_float(text: str) -> float | _Unreadable:
+    value = float(text)
+    return value if math.isfinite(value) else _Unreadable(text)
+
+
+def _parse_json(path: Path, text: bytes) -> Any:
+    """The JSON in ``text``, with every number and string checked (see :func:`_check_json`)."""
+    try:
+        js = json.loads(text.decode("utf-8"), parse_int=_json_int, parse_float=_json_float,
+                        parse_constant=_Unreadable)
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
+        raise Skin2GltfError(f"{path}: not a glTF file: invalid JSON ({e})") from None
+    _check_json(path, js)
+    return js
+
+
+def _pointer(parts: tuple) -> str:
+    return "".join("/" + str(p).replace("~", "~0").replace("/", "~1") for p in parts)
+
+
+def _check_json(path: Path, js: Any) -> None:
+    """Refuse, at its JSON pointer, any number that is not a finite float64 or an integer of
+    at most :data:`MAX_INT_DIGITS` digits, and any string or key that is not valid Unicode
+    (a ``\\ud800`` escape makes a lone surrogate, which cannot be written back as UTF-8)."""
+    stack: list[tuple[Any, tuple]] = [(js, ())]
+    while stack:
+        obj, where = stack.pop()
+        if isinstance(obj, dict):
+            for key, value in obj.items():
+                if not _is_unicode(key):
+                    raise Skin2GltfError(f"{path}: {_pointer(where)}: a key is not valid "
+                                         "Unicode (it holds a lone surrogate)")
+                if isinstance(value, (dict, list, str, _Unreadable)):
+                    stack.append((value, (*where, key)))
+        elif isinstance(obj, list):
+            stack.extend((v, (*where, k)) for k, v in enumerate(obj)
+                         if isinstance(v, (dict, list, str, _Unreadable)))
+        elif isinstance(obj, str):
+            if not _is_unicode(obj):
+                raise Skin2GltfError(f"{path}: {_pointer(where)}: is not valid Unicode (it "
+                                     "holds a lone surrogate)")
+        else:
+            shown = obj.text if len(obj.text) <= 24 else f"{obj.text[:12]}...({len(obj.text)} " \
+                "characters)"
+            raise Skin2GltfError(f"{path}: {_pointer(where)}: the number {shown} is out of "
+                                 "range")
+
+
+def _is_unicode(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
 class GltfDocument:
     """A parsed glTF JSON with its buffers; checked access to its objects and accessors.
 
@@ -105,21 +182,19 @@ class GltfDocument:
     and the JSON pointer at fault.
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, limits: Limits = DEFAULT) -> None:
         self.path = path = Path(path)
         try:
             raw = path.read_bytes()
         except OSError as e:
             raise Skin2GltfError(f"{path}: cannot read: {e.strerror or e}") from None
+        self.budget = Budget(limits, len(raw))
         glb_bin = None
         if raw[:4] == b"glTF":
             text, glb_bin = self._split_glb(raw)
         else:
             text = raw
-        try:
-            self.js = json.loads(text.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
-            raise Skin2GltfError(f"{path}: not a glTF file: invalid JSON ({e})") from None
+        self.js = _parse_json(path, text)
         if not isinstance(self.js, dict):
             raise Skin2GltfError(f"{path}: not a glTF file: the JSON is not an object")
         version = str(self.get("", "asset", dict).get("version", ""))
@@ -134,6 +209,21 @@ class GltfDocument:
     def fail(self, pointer: str, what: str) -> Skin2GltfError:
         """The error to raise for ``pointer``: ``"<file>: <pointer>: <what>"``."""
         return Skin2GltfError(f"{self.path}: {pointer}: {what}")
+
+    def charge(self, kind: str, amount: int, pointer: str) -> None:
+        """Count ``amount`` of ``kind`` against the limits (see :class:`~skin2gltf.limits.Budget`)
+        before allocating it; the error names ``pointer``."""
+        self.budget.charge(kind, amount, f"{self.path}: {pointer}")
+
+    def bounded(self, values: np.ndarray, pointer: str, what: str = "a value") -> np.ndarray:
+        """``values``, checked to be finite and within ±:data:`MAX_MAGNITUDE`."""
+        try:
+            check_magnitude(values, f"{self.path}: {pointer}", what)
+        except Skin2GltfError as e:
+            if not np.all(np.isfinite(values)):
+                raise self.fail(pointer, "holds NaN or infinity") from None
+            raise e from None
+        return values
 
     def _split_glb(self, raw: bytes) -> tuple[bytes, bytes | None]:
         if len(raw) < 20:
@@ -260,24 +350,46 @@ class GltfDocument:
             except ValueError:
                 raise self.fail(f"{pointer}/uri", "invalid base64 data") from None
         else:
-            data = self._external(pointer, uri)
+            data = self._external(pointer, uri, length)
         if len(data) < length:
             raise self.fail(pointer, f"holds {len(data)} bytes, fewer than byteLength {length}")
         self._buffers[i] = memoryview(data)[:length]
         return self._buffers[i]
 
-    def _external(self, pointer: str, uri: str) -> bytes:
-        name = unquote(uri)
-        if ":" in name.split("/")[0] or name.startswith(("/", "\\")) or Path(name).is_absolute():
-            raise self.fail(f"{pointer}/uri", f"{uri!r}: only relative paths and data: URIs "
-                            "are read")
-        if any(part == ".." for part in Path(name).parts) or ".." in name.split("\\"):
-            raise self.fail(f"{pointer}/uri", f"{uri!r} leaves the file's folder")
-        target = self.path.parent / name
+    def _external(self, pointer: str, uri: str, length: int | None = None) -> bytes:
+        """The bytes of the file ``uri`` names beside this one (at most ``length``)."""
+        target = self.path.parent / self._relative_path(f"{pointer}/uri", uri)
         try:
-            return target.read_bytes()
+            with open(target, "rb") as f:
+                data = f.read() if length is None else f.read(length)
         except OSError as e:
-            raise self.fail(f"{pointer}/uri", f"cannot read {target}: {e.strerror or e}") from None
+            raise self.fail(f"{pointer}/uri", f"cannot read {ascii(str(target))[1:-1]}: "
+                            f"{e.strerror or e}") from None
+        self.budget.read(len(data))
+        return data
+
+    def _relative_path(self, pointer: str, uri: str) -> str:
+        """``uri`` percent-decoded, checked to name a file in this file's folder or below.
+
+        Refused before the file system sees it: invalid percent-encoded UTF-8, NUL and other
+        control characters, lone surrogates, over-long names, schemes (``http:``, ``C:``),
+        absolute paths and ``..``.
+        """
+        shown = ascii(uri[:80])
+        try:
+            name = unquote(uri, errors="strict")
+            size = len(name.encode("utf-8"))
+        except UnicodeError:
+            raise self.fail(pointer, f"{shown} is not UTF-8 once percent-decoded") from None
+        if any(ord(c) < 32 or ord(c) == 127 for c in name):
+            raise self.fail(pointer, f"{shown} holds a NUL or control character")
+        if not name or size > MAX_URI_BYTES:
+            raise self.fail(pointer, f"{shown} is {'empty' if not name else 'too long'}")
+        if ":" in name.split("/")[0] or name.startswith(("/", "\\")) or Path(name).is_absolute():
+            raise self.fail(pointer, f"{shown}: only relative paths and data: URIs are read")
+        if any(part == ".." for part in re.split(r"[/\\]", name)):
+            raise self.fail(pointer, f"{shown} leaves the file's folder")
+        return name
 
     def view(self, v: int) -> tuple[memoryview, int, int, int | None]:
         """Buffer view ``v``: (its buffer, byteOffset, byteLength, byteStride or None)."""
@@ -349,9 +461,9 @@ class GltfDocument:
                                 f"{v_len} bytes)")
             rows = np.ndarray((count, elem), dtype=np.uint8, buffer=buf, offset=v_off + off,
                               strides=(stride, 1))
-        elif count * width * 8 > MAX_UNBACKED_BYTES:
-            raise self.fail(f"{pointer}/count", f"{count} elements without a bufferView is more "
-                            "than this reader fills with zeros")
+        # Decoded to float64 or int64: charged before anything is allocated, so that a
+        # buffer-less accessor (all zeros) cannot ask for gigabytes from a few bytes of JSON.
+        self.charge("decoded_bytes", count * width * 8, f"{pointer}/count")
 
         sparse = None
         if "sparse" in a:
@@ -376,10 +488,9 @@ class GltfDocument:
             out = out.copy()
             out[sparse[0]] = sparse[1]
         if dt.kind == "f":
-            result = out.astype(np.float64)
-            if not np.all(np.isfinite(result)):
-                raise self.fail(pointer, "holds NaN or infinity")
-            return result
+            with np.errstate(invalid="ignore"):  # a signalling NaN's payload
+                result = out.astype(np.float64)
+            return self.bounded(result, pointer)
         if normalized:
             return np.maximum(out.astype(np.float64) / float(np.iinfo(dt).max), -1.0)
         return out.astype(np.int64)
@@ -416,7 +527,7 @@ def _numbers(doc: GltfDocument, pointer: str, value: Any, n: int) -> np.ndarray:
         arr = np.full(n, np.inf)
     if not np.all(np.isfinite(arr)):
         raise doc.fail(pointer, f"expected {n} finite numbers")
-    return arr
+    return doc.bounded(arr, pointer)
 
 
 def _local_trs(doc: GltfDocument, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -487,6 +598,7 @@ def _skin_joints(doc: GltfDocument, s: int, node_count: int) -> list[int]:
     joints = doc.get(sp, "joints", list)
     if not joints:
         raise doc.fail(f"{sp}/joints", "is empty")
+    doc.charge("joints", len(joints), f"{sp}/joints")
     seen: dict[int, int] = {}
     for k, j in enumerate(joints):
         doc.check_index(f"{sp}/joints/{k}", j, node_count, "nodes")
@@ -532,7 +644,7 @@ def _node_order(doc: GltfDocument, parent: list[int]) -> list[int]:
 _NODE_PASS = ("camera", "extras", "extensions", "weights")
 
 
-def read_gltf(path: str | Path) -> Rig:
+def read_gltf(path: str | Path, limits: Limits = DEFAULT) -> Rig:
     """Read a ``.gltf`` or ``.glb`` into a :class:`Rig` (already Y-up, as glTF is).
 
     Everything a viewer shows is kept: every node (parents before children; names, cameras
@@ -541,11 +653,15 @@ def read_gltf(path: str | Path) -> Rig:
     channels, materials, textures, samplers and images. What cannot be kept (animation
     pointers, points and lines) is said in ``rig.notes``; what breaks a glTF rule and is
     repaired (inverse bind matrices, unnormalised weights) in ``rig.repairs``.
+
+    What the file asks for is counted against ``limits`` (:mod:`skin2gltf.limits`) before it
+    is allocated, and every number is checked to be finite and within ±1e15.
     """
     path = Path(path)
-    doc = GltfDocument(path)
+    doc = GltfDocument(path, limits)
     nodes = doc.array("nodes")
     n_nodes = len(nodes)
+    doc.charge("nodes", n_nodes, "/nodes")
     parent = [-1] * n_nodes
     for i in range(n_nodes):
         doc.at(f"/nodes/{i}")
@@ -570,6 +686,7 @@ def read_gltf(path: str | Path) -> Rig:
         rotations=[r for _, r, _ in trs],
         scales=[s for _, _, s in trs],
     )
+    _check_rest_world(doc, skeleton, order)
     skins = _skins(doc, skeleton, ours, repairs)
     scene = _look(doc)
     scene.nodes = {ours[n]: {k: nodes[n][k] for k in _NODE_PASS if k in nodes[n]}
@@ -581,6 +698,7 @@ def read_gltf(path: str | Path) -> Rig:
 
     meshes: list[Mesh] = []
     morph_counts: dict[int, int] = {}
+    decoded = _PrimitiveCache(doc, notes, repairs)
     for i in range(n_nodes):
         node = nodes[i]
         if "mesh" not in node:
@@ -599,8 +717,7 @@ def read_gltf(path: str | Path) -> Rig:
         joint_count = None if si is None else skins[si].joints.shape[0]
         for pi in range(len(prims)):
             pp = f"{mp}/primitives/{pi}"
-            m = _primitive(doc, pp, base if len(prims) == 1 else f"{base}_{pi}", joint_count,
-                           notes, repairs)
+            m = decoded(pp, base if len(prims) == 1 else f"{base}_{pi}", joint_count)
             if m is None:
                 continue
             m.skin, m.node, m.group = si, ours[i], mi
@@ -619,6 +736,69 @@ def read_gltf(path: str | Path) -> Rig:
                   for ai in range(len(doc.array("animations")))]
     return Rig(path.stem, skeleton, skins, meshes, animations, notes, scene=scene,
                repairs=repairs)
+
+
+class _PrimitiveCache:
+    """Decodes each primitive once, however many nodes place its mesh (or however often a
+    mesh lists it): every further instance is a shallow copy sharing the arrays, charged to
+    the limits again (it is written again) and given the notes and repairs again."""
+
+    def __init__(self, doc: GltfDocument, notes: list[str], repairs: list[str]) -> None:
+        self.doc, self.notes, self.repairs = doc, notes, repairs
+        self.seen: dict[tuple, tuple[str, Mesh | None, dict[str, int], list[str], list[str]]] = {}
+
+    def __call__(self, pp: str, name: str, joint_count: int | None) -> Mesh | None:
+        import copy
+
+        doc = self.doc
+        prim = doc.at(pp)
+        key = (json.dumps(prim, sort_keys=True, default=str), name, joint_count)
+        if key in self.seen:
+            first, mesh, cost, notes, repairs = self.seen[key]
+            for kind, amount in cost.items():
+                doc.charge(kind, amount, pp)
+            self.notes.extend(n.replace(first, pp) for n in notes)
+            self.repairs.extend(n.replace(first, pp) for n in repairs)
+            return copy.copy(mesh)
+        before = dict(doc.budget.used)
+        n_notes, n_repairs = len(self.notes), len(self.repairs)
+        mesh = _primitive(doc, pp, name, joint_count, self.notes, self.repairs)
+        cost = {k: v - before[k] for k, v in doc.budget.used.items() if v != before[k]}
+        self.seen[key] = (pp, mesh, cost, self.notes[n_notes:], self.repairs[n_repairs:])
+        return copy.copy(mesh)
+
+
+def _check_rest_world(doc: GltfDocument, skeleton: Skeleton, order: list[int]) -> None:
+    """Refuse a hierarchy whose rest-pose world transforms compose beyond ±1e15 (each local
+    transform is within it, but a chain of large scales multiplies)."""
+    from ..skinning import rest_world
+
+    if not order:
+        return
+    with np.errstate(all="ignore"):
+        world = rest_world(skeleton)
+        ok = np.abs(world).reshape(len(order), -1).max(axis=1) <= MAX_MAGNITUDE
+    if not np.all(ok):
+        k = int(np.argmin(ok))
+        raise doc.fail(f"/nodes/{order[k]}", "its transform and its ancestors' compose to a "
+                       f"world transform beyond ±{MAX_MAGNITUDE:g}")
+
+
+def _repaired_binds(doc: GltfDocument, world: np.ndarray, where: str) -> np.ndarray:
+    """Inverse bind matrices recomputed from rest world transforms (J, 4, 4), refused when a
+    world transform is singular (a zero scale) or its inverse goes beyond ±1e15."""
+    from .. import transforms as tf
+
+    size = np.maximum(1.0, np.abs(world[:, :3, :3]).max(axis=(1, 2)))
+    with np.errstate(all="ignore"):
+        singular = np.abs(np.linalg.det(world[:, :3, :3])) <= 1e-12 * size**3
+        if not np.any(singular):
+            ibm = tf.invert(world)
+            if np.all(np.abs(ibm) <= MAX_MAGNITUDE):
+                return ibm
+    raise doc.fail(where, "broke glTF's rule and cannot be recomputed from the rest pose: a "
+                   f"joint's rest transform is singular or its inverse is beyond "
+                   f"±{MAX_MAGNITUDE:g}")
 
 
 def _default_weights(doc: GltfDocument, node: int, mesh: int) -> list[float] | None:
@@ -642,7 +822,6 @@ def _fit_weights(weights: list[float] | None, n: int) -> np.ndarray:
 
 def _skins(doc: GltfDocument, skeleton: Skeleton, ours: dict[int, int],
            repairs: list[str]) -> list[Skin]:
-    from .. import transforms as tf
     from ..skinning import rest_world
 
     world = None
@@ -660,7 +839,8 @@ def _skins(doc: GltfDocument, skeleton: Skeleton, ours: dict[int, int],
             if world is None:
                 world = rest_world(skeleton)
             ibm = ibm.copy()
-            ibm[bad] = tf.invert(world[[ours[j] for j in np.asarray(joints)[bad]]])
+            ibm[bad] = _repaired_binds(doc, world[[ours[j] for j in np.asarray(joints)[bad]]],
+                                       f"{sp}/inverseBindMatrices")
             bad_total += int(bad.sum())
         root = doc.index(sp, "skeleton", "nodes", required=False)
         extras = {k: obj[k] for k in ("extras", "extensions") if k in obj}
@@ -836,8 +1016,11 @@ def _animation(doc: GltfDocument, ai: int, ours: dict[int, int], morph_counts: d
         if interp not in INTERPOLATIONS:
             raise doc.fail(f"{spp}/interpolation", f"{interp!r} is not one of "
                            f"{', '.join(INTERPOLATIONS)}")
-        times = doc.accessor(doc.index(spp, "input", "accessors"), f"{spp}/input",
-                             ("SCALAR",), FLOAT_ONLY).reshape(-1)
+        in_i = doc.index(spp, "input", "accessors")
+        n_keys = doc.at(f"/accessors/{in_i}").get("count")
+        if _is_int(n_keys):
+            doc.charge("keys", n_keys, f"{spp}/input")
+        times = doc.accessor(in_i, f"{spp}/input", ("SCALAR",), FLOAT_ONLY).reshape(-1)
         per_key = 3 if interp == "CUBICSPLINE" else 1
         out_i = doc.index(spp, "output", "accessors")
         if tpath == "weights":
@@ -870,6 +1053,20 @@ _MAIN = ("POSITION", "NORMAL", "TEXCOORD_0")
 _WIDTHS = {"VEC2": 2, "VEC3": 3, "VEC4": 4, "SCALAR": 1}
 
 
+def _charge_draco(doc: GltfDocument, pp: str, prim: dict, attrs: dict, mode: int) -> None:
+    """Count the vertices and triangles a Draco primitive's accessors declare against the
+    limits and the decoded bytes, before DracoPy decodes (and allocates) anything."""
+    count = doc.at(f"/accessors/{attrs['POSITION']}").get("count")
+    if _is_int(count):
+        doc.charge("vertices", count, f"{pp}/attributes/POSITION")
+        doc.charge("decoded_bytes", count * 8 * 4 * len(attrs), f"{pp}/attributes/POSITION")
+    if "indices" in prim:
+        n = doc.at(f"/accessors/{doc.index(pp, 'indices', 'accessors')}").get("count")
+        if _is_int(n):
+            doc.charge("triangles", n // 3, f"{pp}/indices")
+            doc.charge("decoded_bytes", n * 8, f"{pp}/indices")
+
+
 def _primitive(doc: GltfDocument, pp: str, name: str, joint_count: int | None,
                notes: list[str], repairs: list[str]) -> Mesh | None:
     """One primitive as a :class:`Mesh` (placement set by the caller); None when it is not
@@ -889,9 +1086,13 @@ def _primitive(doc: GltfDocument, pp: str, name: str, joint_count: int | None,
         doc.index(ap, key, "accessors")
     ext = prim.get("extensions")
     draco = None
+    targets_list = prim.get("targets")
+    if isinstance(targets_list, list):
+        doc.charge("morph_targets", len(targets_list), f"{pp}/targets")
     if isinstance(ext, dict) and "KHR_draco_mesh_compression" in ext:
         from .gltf_draco import decode_draco
 
+        _charge_draco(doc, pp, prim, attrs, mode)
         draco = decode_draco(doc, pp, attrs)
     count = doc.at(f"/accessors/{attrs['POSITION']}").get("count")
     if draco is None and _is_int(count) and count == 0:
@@ -933,6 +1134,8 @@ def _primitive(doc: GltfDocument, pp: str, name: str, joint_count: int | None,
     pos = attr("POSITION", (3,))
     assert pos is not None
     v = pos.shape[0]
+    if draco is None:
+        doc.charge("vertices", v, f"{ap}/POSITION")
     if v == 0:
         raise doc.fail(pp, "has no vertices")
     normals = attr("NORMAL", (3,))
@@ -1000,6 +1203,8 @@ def _primitive(doc: GltfDocument, pp: str, name: str, joint_count: int | None,
         faces = draco["faces"]
     else:
         faces = _triangles(doc, pp, prim, mode, v)
+        doc.charge("triangles", faces.shape[0], f"{pp}/indices" if "indices" in prim
+                   else f"{ap}/POSITION")
     material = prim.get("material")
     if material is not None and not _is_int(material):
         raise doc.fail(f"{pp}/material", f"{material!r} is not a valid materials index")

@@ -10,7 +10,8 @@ from ..rig import Rig
 RIG_SUFFIXES = (".obj", ".gltf", ".glb")
 
 
-def load_rig(path: str | Path, *, auto_weights: bool = True, **course_options: object) -> Rig:
+def load_rig(path: str | Path, *, auto_weights: bool = True, allow_large: bool = False,
+             **course_options: object) -> Rig:
     """Read a rig from ``.gltf``/``.glb`` or from the course formats (``.obj`` + sidecars).
 
     ``course_options`` are passed to :func:`skin2gltf.io.course.read_course_rig` (sidecar
@@ -18,7 +19,14 @@ def load_rig(path: str | Path, *, auto_weights: bool = True, **course_options: o
     None are not passed; they do not apply to glTF input, which has its own clips. An OBJ
     without ``sk`` lines gets bone-heat weights, unless ``auto_weights`` is False (then its
     mesh has no influences, as ``inspect`` reports).
+
+    The input is held to the resource limits of :mod:`skin2gltf.limits` (counts checked
+    before they are allocated; a course rig's, which its text bounds, before weights are
+    computed) unless ``allow_large``.
     """
+    from ..limits import check_rig_limits, limits_for
+
+    limits = limits_for(allow_large)
     original = path
     path = Path(path)
     ext = path.suffix.lower()
@@ -30,7 +38,7 @@ def load_rig(path: str | Path, *, auto_weights: bool = True, **course_options: o
             raise Skin2GltfError(f"{path}: {names} {verb} to .obj input only")
         from .gltf_read import read_gltf
 
-        return read_gltf(path)
+        return read_gltf(path, limits)
     if ext == ".obj":
         from .course import read_course_rig
 
@@ -38,6 +46,7 @@ def load_rig(path: str | Path, *, auto_weights: bool = True, **course_options: o
             if key in given:
                 given[f"{key}_path"] = given.pop(key)
         rig = read_course_rig(original, **given)  # type: ignore[arg-type]
+        check_rig_limits(rig, limits, str(path))
         if auto_weights and any(m.weights.shape[1] == 0 for m in rig.meshes):
             from ..heat import rig_heat_weights
 

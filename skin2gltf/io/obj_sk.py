@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import Skin2GltfError
+from ..limits import MAX_MAGNITUDE
 from ..rig import Mesh
 from .files import write_text_atomic
 from .text import (
@@ -130,7 +131,8 @@ def _parse_sk(
     except ValueError:
         js = ws = []
     joined = " ".join(fields)
-    if not js or "_" in joined or not joined.isascii() or not all(map(math.isfinite, ws)):
+    if (not js or "_" in joined or not joined.isascii()
+            or not all(abs(w) <= MAX_MAGNITUDE for w in ws)):
         js = [parse_int(t, where, "sk: joint") for t in fields[0::2]]
         ws = [
             parse_float(fields[k + 1], where, f"sk: weight of joint {fields[k]}")

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import Skin2GltfError
+from ..limits import MAX_MAGNITUDE
 
 # A value read as unit length (a quaternion, a normal, a weight sum) is left untouched when it
 # is within rounding noise of 1, so that writing and reading back gives the identical bits.
@@ -79,17 +80,26 @@ def data_lines(lines: list[str]) -> Iterator[tuple[int, list[str], str | None]]:
 def parse_float(token: str, where: str, what: str) -> float:
     """The finite float written as ``token``; ``where`` is ``"<path>:<line>"``.
 
-    Raises ``Skin2GltfError`` for a non-number and for NaN or infinity.
+    Raises ``Skin2GltfError`` for a non-number, for NaN or infinity, and for a value beyond
+    ±:data:`~skin2gltf.limits.MAX_MAGNITUDE` (1e15), so that sums and products of what the
+    course files hold stay finite.
     """
     try:
         if "_" in token:  # float() accepts "1_000"; no file format does.
             raise ValueError(token)
         value = float(token)
     except ValueError:
-        raise Skin2GltfError(f"{where}: {what}: {token!r} is not a number") from None
+        raise Skin2GltfError(f"{where}: {what}: {_shown(token)} is not a number") from None
     if not math.isfinite(value):
-        raise Skin2GltfError(f"{where}: {what}: {token!r} is not a finite number")
+        raise Skin2GltfError(f"{where}: {what}: {_shown(token)} is not a finite number")
+    if abs(value) > MAX_MAGNITUDE:
+        raise Skin2GltfError(f"{where}: {what}: {_shown(token)} is beyond ±{MAX_MAGNITUDE:g}, "
+                             "the bound on coordinates, scales and weights")
     return value
+
+
+def _shown(token: str) -> str:
+    return repr(token) if len(token) <= 40 else f"{token[:20]!r}...({len(token)} characters)"
 
 
 def parse_floats(tokens: Sequence[str], where: str, names: Sequence[str]) -> list[float]:
@@ -99,7 +109,8 @@ def parse_floats(tokens: Sequence[str], where: str, names: Sequence[str]) -> lis
     except ValueError:
         values = None
     # The fast path above is checked as a whole; only a bad line pays for the diagnosis.
-    if values is None or not all(map(math.isfinite, values)) or "_" in "".join(tokens):
+    if (values is None or not all(abs(v) <= MAX_MAGNITUDE for v in values)
+            or "_" in "".join(tokens)):
         return [parse_float(t, where, n) for t, n in zip(tokens, names, strict=True)]
     return values
 
@@ -112,7 +123,7 @@ def parse_int(token: str, where: str, what: str) -> int:
         value = None
     # int() also takes "1_000" and non-ASCII digits; no file format does.
     if value is None or "_" in token or not token.isascii():
-        raise Skin2GltfError(f"{where}: {what}: {token!r} is not an integer")
+        raise Skin2GltfError(f"{where}: {what}: {_shown(token)} is not an integer")
     return value
 
 

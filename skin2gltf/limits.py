@@ -1,0 +1,161 @@
+"""How big and how far: the resource limits and the magnitude bound every reader enforces.
+
+Readers count what an input asks for *before* they allocate it (a glTF accessor's ``count``
+is a promise the reader checks against these limits, not an invitation to allocate), and
+refuse an input that asks for more with a :class:`Skin2GltfError` that names the limit and by
+how much it is exceeded. ``--allow-large`` lifts the limits (:data:`UNLIMITED`); it never
+lifts the magnitude bound, which keeps the arithmetic finite.
+
+The defaults are generous for production characters (a film-quality character has 100,000 to
+2,000,000 vertices and a few hundred joints) and for the 1,000,000-vertex cylinder of
+``make bench-memory``; they stop a 2 KB file from asking for gigabytes.
+
+===================  ===============  =================================================
+limit                default          counts
+===================  ===============  =================================================
+``vertices``         16,000,000       vertices of all primitives (each instance counted)
+``triangles``        32,000,000       triangles of all primitives
+``nodes``            1,000,000        nodes (joints and the others)
+``joints``           1,000,000        joints of all skins
+``keys``             20,000,000       key times of all animation channels
+``morph_targets``    10,000           morph targets of all primitives
+``decoded_bytes``    4 GiB            bytes of the arrays the reader decodes (float64)
+``expansion``        1,000            decoded bytes per input byte, beyond 1 MiB decoded
+===================  ===============  =================================================
+
+The magnitude bound :data:`MAX_MAGNITUDE` (1e15) applies to every number that reaches
+geometry, a transform, a weight, a key time or key value: positions, translations, scales,
+matrix entries, inverse bind matrices, weights and animation values beyond ±1e15 are refused
+at the file's line or JSON pointer, and so are rest-pose world transforms (and the inverse
+bind matrices recomputed from them) that compose beyond it. 1e15 metres is 6,700 times the
+distance from the Earth to the Sun, far beyond any scene, yet squares and products of three
+such values stay far inside float64 (1e45 < 1e308); float32 output holds it too (< 3.4e38).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .errors import Skin2GltfError
+
+#: No coordinate, scale, weight, key time or matrix entry read from a file may exceed this.
+MAX_MAGNITUDE = 1e15
+
+_NAMES = {
+    "vertices": "vertices",
+    "triangles": "triangles",
+    "nodes": "nodes",
+    "joints": "skin joints",
+    "keys": "animation keys",
+    "morph_targets": "morph targets",
+    "decoded_bytes": "decoded bytes",
+}
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The most an input may ask for; see the module docstring for what each counts.
+
+    ``None`` for a field means no limit. ``expansion`` is the most decoded bytes per input
+    byte (applied once more than ``expansion_floor`` bytes are decoded).
+    """
+
+    vertices: int | None = 16_000_000
+    triangles: int | None = 32_000_000
+    nodes: int | None = 1_000_000
+    joints: int | None = 1_000_000
+    keys: int | None = 20_000_000
+    morph_targets: int | None = 10_000
+    decoded_bytes: int | None = 4 << 30
+    expansion: float | None = 1000.0
+    expansion_floor: int = 1 << 20
+
+
+DEFAULT = Limits()
+UNLIMITED = Limits(None, None, None, None, None, None, None, None)
+
+
+def limits_for(allow_large: bool) -> Limits:
+    """:data:`UNLIMITED` with ``--allow-large``, else :data:`DEFAULT`."""
+    return UNLIMITED if allow_large else DEFAULT
+
+
+class Budget:
+    """What an input has asked for so far, checked against :class:`Limits` as it grows.
+
+    Parameters
+    ----------
+    limits : the limits to enforce.
+    input_bytes : the size of the input files read so far (grows with :meth:`read`).
+    """
+
+    def __init__(self, limits: Limits = DEFAULT, input_bytes: int = 0) -> None:
+        self.limits = limits
+        self.input_bytes = int(input_bytes)
+        self.used = dict.fromkeys(_NAMES, 0)
+
+    def read(self, n: int) -> None:
+        """``n`` more bytes of input were read (a buffer or an image file)."""
+        self.input_bytes += int(n)
+
+    def charge(self, kind: str, amount: int, where: str) -> None:
+        """Count ``amount`` more of ``kind`` (a :class:`Limits` field) asked for at ``where``.
+
+        Raises
+        ------
+        Skin2GltfError
+            ``"<where>: <n> <what> in all is more than the limit of <m> (by <k>); ..."``
+            before anything of that size is allocated.
+        """
+        total = self.used[kind] + int(amount)
+        self.used[kind] = total
+        limit = getattr(self.limits, kind)
+        if limit is not None and total > limit:
+            raise Skin2GltfError(f"{where}: {total:,} {_NAMES[kind]} in all is more than the "
+                                 f"limit of {limit:,} (by {total - limit:,}); --allow-large "
+                                 "reads it anyway")
+        if kind == "decoded_bytes":
+            self._check_expansion(where)
+
+    def _check_expansion(self, where: str) -> None:
+        ratio, total = self.limits.expansion, self.used["decoded_bytes"]
+        if ratio is None or total <= self.limits.expansion_floor:
+            return
+        allowed = ratio * max(self.input_bytes, 1)
+        if total > allowed:
+            raise Skin2GltfError(
+                f"{where}: {self.input_bytes:,} bytes of input expand to "
+                f"{total:,} decoded bytes, over {ratio:,.0f} times their size (the limit is "
+                f"{int(allowed):,}, exceeded by {total - int(allowed):,}); a decompression "
+                "bomb? --allow-large reads it anyway")
+
+
+def check_magnitude(values: ArrayLike, where: str, what: str = "a value") -> None:
+    """Raise ``Skin2GltfError("<where>: <what> ... beyond ±1e15")`` for a value too large.
+
+    NaN and infinity are refused too (they compare as not within the bound).
+    """
+    a = np.asarray(values, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        ok = np.abs(a) <= MAX_MAGNITUDE
+    if not np.all(ok):
+        bad = a.reshape(-1)[int(np.argmin(ok.reshape(-1)))]
+        raise Skin2GltfError(f"{where}: {what} {float(bad):g} is beyond ±{MAX_MAGNITUDE:g}, the "
+                             "bound on coordinates, scales and weights")
+
+
+def check_rig_limits(rig: object, limits: Limits, where: str) -> None:
+    """Check the counts of a rig already read (the course formats, whose size is bounded by
+    their text) against ``limits``; ``where`` names the input in the message."""
+    budget = Budget(replace(limits, decoded_bytes=None, expansion=None))
+    meshes = getattr(rig, "meshes", [])
+    budget.charge("nodes", len(rig.skeleton), where)  # type: ignore[attr-defined]
+    budget.charge("joints", sum(s.joints.shape[0] for s in rig.skins), where)  # type: ignore
+    budget.charge("vertices", sum(m.positions.shape[0] for m in meshes), where)
+    budget.charge("triangles", sum(m.faces.shape[0] for m in meshes), where)
+    budget.charge("morph_targets", sum(len(m.targets) for m in meshes), where)
+    budget.charge("keys", sum(c.times.shape[0] for a in rig.animations  # type: ignore
+                              for c in a.channels), where)

@@ -1,0 +1,246 @@
+"""Regression tests for the seven classes of input the fuzzer found getting past the one
+error (issue #12), each with a minimal file, seen from the command line: exactly one
+``Error:`` line on stderr (no traceback, no numpy warning), exit 2, no file left behind; and
+the resource limits, their message and ``--allow-large``."""
+
+from __future__ import annotations
+
+import json
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from skin2gltf import limits
+from skin2gltf.cli import cli
+from skin2gltf.errors import Skin2GltfError
+
+ASSET = '"asset": {"version": "2.0"}'
+
+
+def convert(tmp_path: Path, name: str, files: dict[str, str | bytes], *extra: str):
+    """Write ``files`` into a fresh folder, convert ``name``; return (result, folder)."""
+    folder = tmp_path / "in"
+    folder.mkdir(parents=True)
+    for n, data in files.items():
+        (folder / n).write_bytes(data.encode("utf-8", "surrogatepass")
+                                 if isinstance(data, str) else data)
+    before = sorted(p.name for p in folder.iterdir())
+    r = CliRunner().invoke(cli, ["convert", str(folder / name), "-o", str(folder / "out.glb"),
+                                 *extra])
+    if r.exit_code != 0:
+        assert sorted(p.name for p in folder.iterdir()) == before, "a file was left behind"
+    return r, folder
+
+
+def one_error(r, folder: Path) -> str:
+    """The message of the one ``Error:`` line, which is all stderr holds; exit status 2."""
+    assert r.exit_code == 2, (r.exit_code, r.stderr, r.exception)
+    lines = r.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("Error: "), r.stderr
+    return lines[0][len("Error: "):].replace(str(folder) + "/", "")
+
+
+# ---- 1. integers of thousands of digits --------------------------------------------------
+
+def test_an_integer_of_thousands_of_digits_is_refused_at_its_pointer(tmp_path):
+    text = f'{{{ASSET}, "scene": 0, "nodes": [{{"mesh": {"9" * 5000}}}]}}'
+    msg = one_error(*convert(tmp_path, "a.gltf", {"a.gltf": text}))
+    assert msg == "a.gltf: /nodes/0/mesh: the number 999999999999...(5000 characters) is out of " \
+        "range"
+
+
+def test_a_long_integer_in_passed_through_extras_is_refused_too(tmp_path):
+    text = f'{{{ASSET}, "extras": {{"a": [1, {"1" * 30}]}}}}'
+    assert one_error(*convert(tmp_path, "a.gltf", {"a.gltf": text})) == \
+        f"a.gltf: /extras/a/1: the number {'1' * 12}...(30 characters) is out of range"
+
+
+def test_nan_and_1e999_literals_are_refused_at_their_pointer(tmp_path):
+    for k, lit in enumerate(("NaN", "1e999", "-Infinity")):
+        text = f'{{{ASSET}, "materials": [{{"alphaCutoff": {lit}}}]}}'
+        assert one_error(*convert(tmp_path / str(k), "a.gltf", {"a.gltf": text})) == \
+            f"a.gltf: /materials/0/alphaCutoff: the number {lit} is out of range"
+
+
+# ---- 2. URIs with %00 or lone surrogates --------------------------------------------------
+
+@pytest.mark.parametrize(("uri", "what"), [
+    ("a%00b.png", "'a%00b.png' holds a NUL or control character"),
+    ("%ED%A0%80.png", "'%ED%A0%80.png' is not UTF-8 once percent-decoded"),
+    ("%ff.png", "'%ff.png' is not UTF-8 once percent-decoded"),
+    ("..%2F..%2Fx.png", "'..%2F..%2Fx.png' leaves the file's folder"),
+    ("%2Fetc%2Fpasswd", "'%2Fetc%2Fpasswd': only relative paths and data: URIs are read"),
+    ("x" * 2000, f"'{'x' * 80}' is too long"),
+])
+def test_bad_image_uris_are_refused_before_the_file_system_sees_them(tmp_path, uri, what):
+    text = json.dumps({"asset": {"version": "2.0"}, "images": [{"uri": uri}]})
+    assert one_error(*convert(tmp_path, "a.gltf", {"a.gltf": text})) == \
+        f"a.gltf: /images/0/uri: {what}"
+
+
+def test_a_lone_surrogate_in_a_buffer_uri_is_refused(tmp_path):
+    text = (f'{{{ASSET}, "buffers": [{{"uri": "\\ud800.bin", "byteLength": 4}}], '
+            '"bufferViews": [{"buffer": 0, "byteLength": 4}], "accessors": [{"bufferView": 0, '
+            '"componentType": 5126, "count": 1, "type": "SCALAR"}]}')
+    assert one_error(*convert(tmp_path, "a.gltf", {"a.gltf": text})) == \
+        "a.gltf: /buffers/0/uri: is not valid Unicode (it holds a lone surrogate)"
+
+
+# ---- 3. finite but huge values that overflow later ---------------------------------------
+
+def test_a_node_matrix_with_scale_1e200_is_refused_at_its_pointer(tmp_path):
+    m = [1e200, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]
+    text = json.dumps({"asset": {"version": "2.0"}, "nodes": [{"matrix": m}]})
+    assert one_error(*convert(tmp_path, "a.gltf", {"a.gltf": text})) == \
+        "a.gltf: /nodes/0/matrix: a value 1e+200 is beyond ±1e+15, the bound on coordinates, " \
+        "scales and weights"
+
+
+def test_scales_within_the_bound_that_compose_beyond_it_are_refused(tmp_path):
+    nodes = [{"scale": [1e10] * 3, "children": [1]}, {"scale": [1e10] * 3, "children": [2]},
+             {"translation": [1.0, 0.0, 0.0]}]
+    text = json.dumps({"asset": {"version": "2.0"}, "nodes": nodes})
+    assert one_error(*convert(tmp_path, "a.gltf", {"a.gltf": text})) == \
+        "a.gltf: /nodes/1: its transform and its ancestors' compose to a world transform " \
+        "beyond ±1e+15"
+
+
+# ---- 4. and 5. huge values in the course formats -----------------------------------------
+
+SKEL = "-1 0 0 0 0 0 0 1\n0 0 1 0 0 0 0 1\n"
+TRI = "v 0 0 0\nv 1 0 0\nv 0 1 0\n"
+
+
+def test_sk_weights_of_1e308_are_refused_at_their_line(tmp_path):
+    obj = TRI + "sk 0 1\nsk 0 1e308 1 1e308\nsk 1 1\nf 1 2 3\n"
+    assert one_error(*convert(tmp_path, "a.obj", {"a.obj": obj, "a.skeleton": SKEL})) == \
+        "a.obj:5: sk: weight of joint 0: '1e308' is beyond ±1e+15, the bound on coordinates, " \
+        "scales and weights"
+
+
+def test_a_vertex_at_minus_1e308_without_sk_lines_is_refused_at_its_line(tmp_path):
+    obj = "v 0 0 0\nv -1e308 0 0\nv 0 1 0\nf 1 2 3\n"
+    assert one_error(*convert(tmp_path, "a.obj", {"a.obj": obj, "a.skeleton": SKEL})) == \
+        "a.obj:2: v: x: '-1e308' is beyond ±1e+15, the bound on coordinates, scales and weights"
+
+
+def test_a_joint_at_1e154_is_refused_at_its_line(tmp_path):
+    skel = "-1 0 0 0 0 0 0 1\n0 0 1e154 0 0 0 0 1\n"
+    msg = one_error(*convert(tmp_path, "a.obj", {"a.obj": TRI + "f 1 2 3\n",
+                                                 "a.skeleton": skel}))
+    assert msg.startswith("a.skeleton:2: ") and "'1e154' is beyond ±1e+15" in msg, msg
+
+
+# ---- 6. decompression bombs and the limits -----------------------------------------------
+
+def _unbacked(count: int, copies: int = 1) -> str:
+    """A glTF whose POSITION accessor has no bufferView (all zeros, as the spec allows)."""
+    return json.dumps({
+        "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}] * copies}],
+        "accessors": [{"componentType": 5126, "count": count, "type": "VEC3",
+                       "min": [0, 0, 0], "max": [0, 0, 0]}]})
+
+
+def test_a_2kb_file_asking_for_gigabytes_is_refused_before_allocating(tmp_path):
+    msg = one_error(*convert(tmp_path, "a.gltf", {"a.gltf": _unbacked(3 * 2**22)}))
+    assert msg.startswith("a.gltf: /accessors/0/count: ") and "decompression bomb" in msg
+    assert "--allow-large" in msg
+
+
+def test_one_primitive_repeated_300_times_is_counted_each_time(tmp_path):
+    msg = one_error(*convert(tmp_path, "a.gltf", {"a.gltf": _unbacked(3 * 2**10, 300)}))
+    assert "/accessors/0/count:" in msg and "over 1,000 times their size" in msg, msg
+
+
+def test_allow_large_reads_what_the_limits_refuse(tmp_path):
+    files = {"a.gltf": _unbacked(3 * 2**14)}  # 1.2 MB decoded from 300 bytes
+    one_error(*convert(tmp_path / "1", "a.gltf", files))
+    r, folder = convert(tmp_path / "2", "a.gltf", files, "--allow-large")
+    assert r.exit_code == 0, r.stderr
+    assert (folder / "out.glb").exists()
+
+
+def test_a_limit_error_says_which_limit_and_by_how_much():
+    budget = limits.Budget(limits.Limits(vertices=1000))
+    budget.charge("vertices", 600, "a.glb: /meshes/0/primitives/0")
+    with pytest.raises(Skin2GltfError) as e:
+        budget.charge("vertices", 600, "a.glb: /meshes/0/primitives/1")
+    assert str(e.value) == ("a.glb: /meshes/0/primitives/1: 1,200 vertices in all is more "
+                            "than the limit of 1,000 (by 200); --allow-large reads it anyway")
+    limits.Budget(limits.UNLIMITED).charge("vertices", 10**12, "x")
+
+
+def test_a_course_rig_beyond_a_limit_is_refused(tmp_path, monkeypatch):
+    monkeypatch.setattr(limits, "DEFAULT", limits.Limits(triangles=1))
+    obj = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nsk 0 1\nsk 0 1\nsk 0 1\nsk 0 1\nf 1 2 3 4\n"
+    msg = one_error(*convert(tmp_path, "a.obj", {"a.obj": obj, "a.skeleton": SKEL}))
+    assert msg == ("a.obj: 2 triangles in all is more than the limit of 1 (by 1); "
+                   "--allow-large reads it anyway")
+
+
+def test_the_bench_memory_cylinder_is_within_the_default_limits(tmp_path, monkeypatch):
+    """``make bench-memory`` converts and bakes a 1,000,000-vertex cylinder (segments=1000,
+    rings=1000, no caps): what reading its GLB costs grows linearly with the vertices, so a
+    10,000-vertex one, scaled by 100, shows the limits' arithmetic."""
+    from skin2gltf.generate import cylinder
+    from skin2gltf.io import gltf_read
+    from skin2gltf.io.gltf_write import write_gltf
+
+    seen = []
+
+    class Recording(limits.Budget):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            seen.append(self)
+
+    monkeypatch.setattr(gltf_read, "Budget", Recording)
+    rig = cylinder(segments=100, rings=100, caps=False)
+    out = tmp_path / "c.glb"
+    write_gltf(rig, out)
+    small = gltf_read.read_gltf(out)
+    assert sum(m.positions.shape[0] for m in small.meshes) == 10_000
+    used, input_bytes = seen[0].used, seen[0].input_bytes
+    d = limits.DEFAULT
+    assert used["vertices"] * 100 <= d.vertices
+    assert used["triangles"] * 100 <= d.triangles
+    assert used["decoded_bytes"] * 100 <= d.decoded_bytes
+    assert used["decoded_bytes"] <= d.expansion * input_bytes
+    big = cylinder(segments=1000, rings=3, caps=False)  # the bench's ring size, few rings
+    limits.check_rig_limits(big, d, "cylinder")
+
+
+# ---- 7. numpy warnings before the Error: line --------------------------------------------
+
+def _glb(js: dict, binary: bytes) -> bytes:
+    text = json.dumps(js).encode()
+    text += b" " * (-len(text) % 4)
+    binary += b"\0" * (-len(binary) % 4)
+    return (struct.pack("<4sII", b"glTF", 2, 28 + len(text) + len(binary))
+            + struct.pack("<I4s", len(text), b"JSON") + text
+            + struct.pack("<I4s", len(binary), b"BIN\0") + binary)
+
+
+def test_a_signalling_nan_in_a_buffer_is_one_error_without_a_warning(tmp_path):
+    data = struct.pack("<3I", 0x7F800001, 0, 0)  # a float32 signalling NaN
+    js = {"asset": {"version": "2.0"}, "nodes": [{"mesh": 0}],
+          "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+          "buffers": [{"byteLength": 12}], "bufferViews": [{"buffer": 0, "byteLength": 12}],
+          "accessors": [{"bufferView": 0, "componentType": 5126, "count": 1, "type": "VEC3"}]}
+    with np.errstate(invalid="warn"):
+        msg = one_error(*convert(tmp_path, "a.glb", {"a.glb": _glb(js, data)}))
+    assert msg == "a.glb: /accessors/0: holds NaN or infinity"
+
+
+def test_a_position_of_1e30_in_a_buffer_is_refused_at_its_accessor(tmp_path):
+    data = struct.pack("<3f", 1e30, 0.0, 0.0)
+    js = {"asset": {"version": "2.0"}, "nodes": [{"mesh": 0}],
+          "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+          "buffers": [{"byteLength": 12}], "bufferViews": [{"buffer": 0, "byteLength": 12}],
+          "accessors": [{"bufferView": 0, "componentType": 5126, "count": 1, "type": "VEC3"}]}
+    msg = one_error(*convert(tmp_path, "a.glb", {"a.glb": _glb(js, data)}))
+    assert msg.startswith("a.glb: /accessors/0: a value 1e+30 is beyond ±1e+15"), msg
