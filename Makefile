@@ -12,7 +12,7 @@ DEBIAN_PACKAGES := libosmesa6
 PYRENDER := pyrender==0.1.45
 SOURCES := $(shell find skin2gltf -name '*.py' 2>/dev/null)
 
-.PHONY: all setup demo docs test lint bench bench-memory batch fixtures clean
+.PHONY: all setup demo docs test lint bench bench-memory batch fixtures fuzz clean
 all: demo
 
 $(PY_STAMP): pyproject.toml
@@ -128,6 +128,13 @@ bench: $(PY_STAMP) $(DEB_STAMP)
 # The bounded-memory check: a 1,000,000-vertex, 1,000-frame .pc2 bake (needs ~12 GB of disk).
 bench-memory: $(PY_STAMP)
 	$(BIN)/python bench/bench_bake.py --memory
+
+# A long mutation-fuzzing campaign of convert's reading path: make fuzz N=100000 [SEED=3].
+# Two worker processes; each case is limited to 2 s of CPU and 1 GB (see tests/fuzz.py).
+N    ?= 20000
+SEED ?= 1
+fuzz: $(PY_STAMP)
+	$(BIN)/python tests/fuzz.py -n $(N) --seed $(SEED) --workers 2
 
 fixtures: $(PY_STAMP)
 	$(SK) monster -o fixtures

@@ -23,13 +23,15 @@ limit                default          counts
 ``expansion``        1,000            decoded bytes per input byte, beyond 1 MiB decoded
 ===================  ===============  =================================================
 
-The magnitude bound :data:`MAX_MAGNITUDE` (1e15) applies to every number that reaches
+The magnitude bound :data:`MAX_MAGNITUDE` (1e12) applies to every number that reaches
 geometry, a transform, a weight, a key time or key value: positions, translations, scales,
-matrix entries, inverse bind matrices, weights and animation values beyond ±1e15 are refused
-at the file's line or JSON pointer, and so are rest-pose world transforms (and the inverse
-bind matrices recomputed from them) that compose beyond it. 1e15 metres is 6,700 times the
-distance from the Earth to the Sun, far beyond any scene, yet squares and products of three
-such values stay far inside float64 (1e45 < 1e308); float32 output holds it too (< 3.4e38).
+matrix entries, inverse bind matrices, weights and animation values beyond ±1e12 are refused
+at the file's line or JSON pointer, and so are world transforms (at rest, in every sampled
+pose, and the inverse bind matrices recomputed from them) that compose beyond it. 1e12 metres
+is almost seven times the distance from the Earth to the Sun (and 1e9 m in millimetres), far
+beyond any scene; yet a skinned vertex, a product of three such values (world transform,
+inverse bind matrix, position; about 1e37 with the sums), stays inside float32 (3.4e38), the
+type every output is written in, and far inside float64.
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ from numpy.typing import ArrayLike
 from .errors import Skin2GltfError
 
 #: No coordinate, scale, weight, key time or matrix entry read from a file may exceed this.
-MAX_MAGNITUDE = 1e15
+MAX_MAGNITUDE = 1e12
 
 _NAMES = {
     "vertices": "vertices",
@@ -134,7 +136,7 @@ class Budget:
 
 
 def check_magnitude(values: ArrayLike, where: str, what: str = "a value") -> None:
-    """Raise ``Skin2GltfError("<where>: <what> ... beyond ±1e15")`` for a value too large.
+    """Raise ``Skin2GltfError("<where>: <what> ... beyond ±1e12")`` for a value too large.
 
     NaN and infinity are refused too (they compare as not within the bound).
     """
@@ -159,3 +161,13 @@ def check_rig_limits(rig: object, limits: Limits, where: str) -> None:
     budget.charge("morph_targets", sum(len(m.targets) for m in meshes), where)
     budget.charge("keys", sum(c.times.shape[0] for a in rig.animations  # type: ignore
                               for c in a.channels), where)
+
+
+def first_beyond(world: np.ndarray) -> int | None:
+    """The first node (last axis but two of ``world`` (..., N, 4, 4)) whose matrix holds a
+    value beyond the bound (or NaN), over all leading axes; None when all are within."""
+    with np.errstate(invalid="ignore"):
+        ok = np.abs(world) <= MAX_MAGNITUDE
+    ok = ok.all(axis=(-1, -2)).reshape(-1, world.shape[-3]).all(axis=0)
+    return None if ok.all() else int(np.argmin(ok))
+

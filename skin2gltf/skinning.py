@@ -12,6 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import quat, transforms
 from .errors import Skin2GltfError
+from .limits import MAX_MAGNITUDE, first_beyond
 from .rig import PATH_WIDTH, Animation, Channel, Mesh, Rig, Skeleton, Skin
 
 F64 = NDArray[np.float64]
@@ -191,9 +192,21 @@ def _blend_targets(mesh: Mesh, w: F64, key: str) -> F64:
 
 
 def world_matrices(skeleton: Skeleton, animation: Animation | None, t: ArrayLike) -> F64:
-    """(F, N, 4, 4) ``world_from_joint`` of every node at times ``t`` (F,)."""
+    """(F, N, 4, 4) ``world_from_joint`` of every node at times ``t`` (F,).
+
+    Raises ``Skin2GltfError`` when a pose composes a world transform beyond ±1e12 (the
+    bound of :mod:`skin2gltf.limits`; every local value is within it, but chains multiply),
+    instead of letting the arithmetic overflow.
+    """
     tr, rot, sc = sample_local(skeleton, animation, t)
-    return forward_kinematics(skeleton.parents, transforms.matrix_from_trs(tr, rot, sc))
+    with np.errstate(over="ignore", invalid="ignore"):
+        world = forward_kinematics(skeleton.parents, transforms.matrix_from_trs(tr, rot, sc))
+    node = first_beyond(world) if world.size else None
+    if node is not None:
+        clip = f"clip {animation.label!r}" if animation is not None else "the rest pose"
+        raise Skin2GltfError(f"{clip}: node {node} ({skeleton.names[node]!r}) moves to a world "
+                             f"transform beyond ±{MAX_MAGNITUDE:g}")
+    return world
 
 
 def flat_view(rig: Rig) -> Rig:

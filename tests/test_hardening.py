@@ -7,13 +7,13 @@ from __future__ import annotations
 
 import json
 import struct
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from skin2gltf import limits
 from skin2gltf.cli import cli
 from skin2gltf.errors import Skin2GltfError
 
@@ -28,8 +28,11 @@ def convert(tmp_path: Path, name: str, files: dict[str, str | bytes], *extra: st
         (folder / n).write_bytes(data.encode("utf-8", "surrogatepass")
                                  if isinstance(data, str) else data)
     before = sorted(p.name for p in folder.iterdir())
-    r = CliRunner().invoke(cli, ["convert", str(folder / name), "-o", str(folder / "out.glb"),
-                                 *extra])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")  # pytest would otherwise keep them from stderr
+        r = CliRunner().invoke(cli, ["convert", str(folder / name), "-o",
+                                     str(folder / "out.glb"), *extra])
+    assert not caught, [str(w.message) for w in caught]
     if r.exit_code != 0:
         assert sorted(p.name for p in folder.iterdir()) == before, "a file was left behind"
     return r, folder
@@ -95,7 +98,7 @@ def test_a_node_matrix_with_scale_1e200_is_refused_at_its_pointer(tmp_path):
     m = [1e200, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]
     text = json.dumps({"asset": {"version": "2.0"}, "nodes": [{"matrix": m}]})
     assert one_error(*convert(tmp_path, "a.gltf", {"a.gltf": text})) == \
-        "a.gltf: /nodes/0/matrix: a value 1e+200 is beyond ±1e+15, the bound on coordinates, " \
+        "a.gltf: /nodes/0/matrix: a value 1e+200 is beyond ±1e+12, the bound on coordinates, " \
         "scales and weights"
 
 
@@ -105,7 +108,7 @@ def test_scales_within_the_bound_that_compose_beyond_it_are_refused(tmp_path):
     text = json.dumps({"asset": {"version": "2.0"}, "nodes": nodes})
     assert one_error(*convert(tmp_path, "a.gltf", {"a.gltf": text})) == \
         "a.gltf: /nodes/1: its transform and its ancestors' compose to a world transform " \
-        "beyond ±1e+15"
+        "beyond ±1e+12"
 
 
 # ---- 4. and 5. huge values in the course formats -----------------------------------------
@@ -117,21 +120,60 @@ TRI = "v 0 0 0\nv 1 0 0\nv 0 1 0\n"
 def test_sk_weights_of_1e308_are_refused_at_their_line(tmp_path):
     obj = TRI + "sk 0 1\nsk 0 1e308 1 1e308\nsk 1 1\nf 1 2 3\n"
     assert one_error(*convert(tmp_path, "a.obj", {"a.obj": obj, "a.skeleton": SKEL})) == \
-        "a.obj:5: sk: weight of joint 0: '1e308' is beyond ±1e+15, the bound on coordinates, " \
+        "a.obj:5: sk: weight of joint 0: '1e308' is beyond ±1e+12, the bound on coordinates, " \
         "scales and weights"
 
 
 def test_a_vertex_at_minus_1e308_without_sk_lines_is_refused_at_its_line(tmp_path):
     obj = "v 0 0 0\nv -1e308 0 0\nv 0 1 0\nf 1 2 3\n"
     assert one_error(*convert(tmp_path, "a.obj", {"a.obj": obj, "a.skeleton": SKEL})) == \
-        "a.obj:2: v: x: '-1e308' is beyond ±1e+15, the bound on coordinates, scales and weights"
+        "a.obj:2: v: x: '-1e308' is beyond ±1e+12, the bound on coordinates, scales and weights"
 
 
 def test_a_joint_at_1e154_is_refused_at_its_line(tmp_path):
     skel = "-1 0 0 0 0 0 0 1\n0 0 1e154 0 0 0 0 1\n"
     msg = one_error(*convert(tmp_path, "a.obj", {"a.obj": TRI + "f 1 2 3\n",
                                                  "a.skeleton": skel}))
-    assert msg.startswith("a.skeleton:2: ") and "'1e154' is beyond ±1e+15" in msg, msg
+    assert msg.startswith("a.skeleton:2: ") and "'1e154' is beyond ±1e+12" in msg, msg
+
+
+def test_course_translations_within_the_bound_that_add_up_beyond_it_are_refused(tmp_path):
+    skel = "-1 0 0 0 0 0 0 1\n0 0 9e11 0 0 0 0 1\n1 0 9e11 0 0 0 0 1\n"
+    assert one_error(*convert(tmp_path, "a.obj", {"a.obj": TRI + "f 1 2 3\n",
+                                                  "a.skeleton": skel})) == \
+        "a.skeleton: joint 2 ('joint_2'): its rest transform composes to a world transform " \
+        "beyond ±1e+12"
+
+
+def test_an_animated_pose_beyond_the_bound_is_one_error_when_baked(tmp_path):
+    """Each key is within the bound, the chain of two scaled nodes is not."""
+    keys = struct.pack("<2f", 0.0, 1.0) + struct.pack("<6f", 1, 1, 1, 1e7, 1e7, 1e7)
+    js = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+          "nodes": [{"children": [1]}, {"children": [2]}, {"mesh": 0}],
+          "meshes": [{"primitives": [{"attributes": {"POSITION": 2}}]}],
+          "buffers": [{"byteLength": 68}],
+          "bufferViews": [{"buffer": 0, "byteLength": 8}, {"buffer": 0, "byteOffset": 8,
+                                                           "byteLength": 24},
+                          {"buffer": 0, "byteOffset": 32, "byteLength": 36}],
+          "accessors": [{"bufferView": 0, "componentType": 5126, "count": 2, "type": "SCALAR",
+                         "min": [0], "max": [1]},
+                        {"bufferView": 1, "componentType": 5126, "count": 2, "type": "VEC3"},
+                        {"bufferView": 2, "componentType": 5126, "count": 3, "type": "VEC3"}],
+          "animations": [{"samplers": [{"input": 0, "output": 1}] * 2,
+                          "channels": [{"sampler": k, "target": {"node": k, "path": "scale"}}
+                                       for k in (0, 1)]}]}
+    data = keys + struct.pack("<9f", 0, 0, 0, 1, 0, 0, 0, 1, 0)
+    folder = tmp_path / "in"
+    folder.mkdir()
+    (folder / "a.glb").write_bytes(_glb(js, data))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        r = CliRunner().invoke(cli, ["bake", str(folder / "a.glb"), "-o",
+                                     str(folder / "a.npz"), "--fps", "4"])
+    assert not caught, [str(w.message) for w in caught]
+    assert one_error(r, folder) == "clip '(unnamed)': node 1 ('') moves to a world transform " \
+        "beyond ±1e+12"
+    assert sorted(p.name for p in folder.iterdir()) == ["a.glb"]
 
 
 # ---- 6. decompression bombs and the limits -----------------------------------------------
@@ -166,6 +208,8 @@ def test_allow_large_reads_what_the_limits_refuse(tmp_path):
 
 
 def test_a_limit_error_says_which_limit_and_by_how_much():
+    from skin2gltf import limits
+
     budget = limits.Budget(limits.Limits(vertices=1000))
     budget.charge("vertices", 600, "a.glb: /meshes/0/primitives/0")
     with pytest.raises(Skin2GltfError) as e:
@@ -176,6 +220,8 @@ def test_a_limit_error_says_which_limit_and_by_how_much():
 
 
 def test_a_course_rig_beyond_a_limit_is_refused(tmp_path, monkeypatch):
+    from skin2gltf import limits
+
     monkeypatch.setattr(limits, "DEFAULT", limits.Limits(triangles=1))
     obj = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nsk 0 1\nsk 0 1\nsk 0 1\nsk 0 1\nf 1 2 3 4\n"
     msg = one_error(*convert(tmp_path, "a.obj", {"a.obj": obj, "a.skeleton": SKEL}))
@@ -187,6 +233,7 @@ def test_the_bench_memory_cylinder_is_within_the_default_limits(tmp_path, monkey
     """``make bench-memory`` converts and bakes a 1,000,000-vertex cylinder (segments=1000,
     rings=1000, no caps): what reading its GLB costs grows linearly with the vertices, so a
     10,000-vertex one, scaled by 100, shows the limits' arithmetic."""
+    from skin2gltf import limits
     from skin2gltf.generate import cylinder
     from skin2gltf.io import gltf_read
     from skin2gltf.io.gltf_write import write_gltf
@@ -231,7 +278,7 @@ def test_a_signalling_nan_in_a_buffer_is_one_error_without_a_warning(tmp_path):
           "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
           "buffers": [{"byteLength": 12}], "bufferViews": [{"buffer": 0, "byteLength": 12}],
           "accessors": [{"bufferView": 0, "componentType": 5126, "count": 1, "type": "VEC3"}]}
-    with np.errstate(invalid="warn"):
+    with np.errstate(invalid="warn"):  # numpy's default, as the command line has it
         msg = one_error(*convert(tmp_path, "a.glb", {"a.glb": _glb(js, data)}))
     assert msg == "a.glb: /accessors/0: holds NaN or infinity"
 
@@ -243,4 +290,4 @@ def test_a_position_of_1e30_in_a_buffer_is_refused_at_its_accessor(tmp_path):
           "buffers": [{"byteLength": 12}], "bufferViews": [{"buffer": 0, "byteLength": 12}],
           "accessors": [{"bufferView": 0, "componentType": 5126, "count": 1, "type": "VEC3"}]}
     msg = one_error(*convert(tmp_path, "a.glb", {"a.glb": _glb(js, data)}))
-    assert msg.startswith("a.glb: /accessors/0: a value 1e+30 is beyond ±1e+15"), msg
+    assert msg.startswith("a.glb: /accessors/0: a value 1e+30 is beyond ±1e+12"), msg

@@ -32,7 +32,7 @@ import numpy as np
 
 from .. import transforms
 from ..errors import Skin2GltfError
-from ..limits import DEFAULT, MAX_MAGNITUDE, Budget, Limits, check_magnitude
+from ..limits import DEFAULT, MAX_MAGNITUDE, Budget, Limits, check_magnitude, first_beyond
 from ..rig import (
     INTERPOLATIONS,
     PATH_WIDTH,
@@ -655,7 +655,7 @@ def read_gltf(path: str | Path, limits: Limits = DEFAULT) -> Rig:
     repaired (inverse bind matrices, unnormalised weights) in ``rig.repairs``.
 
     What the file asks for is counted against ``limits`` (:mod:`skin2gltf.limits`) before it
-    is allocated, and every number is checked to be finite and within ±1e15.
+    is allocated, and every number is checked to be finite and within ±1e12.
     """
     path = Path(path)
     doc = GltfDocument(path, limits)
@@ -769,24 +769,22 @@ class _PrimitiveCache:
 
 
 def _check_rest_world(doc: GltfDocument, skeleton: Skeleton, order: list[int]) -> None:
-    """Refuse a hierarchy whose rest-pose world transforms compose beyond ±1e15 (each local
+    """Refuse a hierarchy whose rest-pose world transforms compose beyond ±1e12 (each local
     transform is within it, but a chain of large scales multiplies)."""
     from ..skinning import rest_world
 
     if not order:
         return
     with np.errstate(all="ignore"):
-        world = rest_world(skeleton)
-        ok = np.abs(world).reshape(len(order), -1).max(axis=1) <= MAX_MAGNITUDE
-    if not np.all(ok):
-        k = int(np.argmin(ok))
+        k = first_beyond(rest_world(skeleton))
+    if k is not None:
         raise doc.fail(f"/nodes/{order[k]}", "its transform and its ancestors' compose to a "
                        f"world transform beyond ±{MAX_MAGNITUDE:g}")
 
 
 def _repaired_binds(doc: GltfDocument, world: np.ndarray, where: str) -> np.ndarray:
     """Inverse bind matrices recomputed from rest world transforms (J, 4, 4), refused when a
-    world transform is singular (a zero scale) or its inverse goes beyond ±1e15."""
+    world transform is singular (a zero scale) or its inverse goes beyond ±1e12."""
     from .. import transforms as tf
 
     size = np.maximum(1.0, np.abs(world[:, :3, :3]).max(axis=(1, 2)))

@@ -47,6 +47,7 @@ def load_rig(path: str | Path, *, auto_weights: bool = True, allow_large: bool =
                 given[f"{key}_path"] = given.pop(key)
         rig = read_course_rig(original, **given)  # type: ignore[arg-type]
         check_rig_limits(rig, limits, str(path))
+        check_rest_world(rig, str(given.get("skeleton_path", path.with_suffix(".skeleton"))))
         if auto_weights and any(m.weights.shape[1] == 0 for m in rig.meshes):
             from ..heat import rig_heat_weights
 
@@ -54,3 +55,21 @@ def load_rig(path: str | Path, *, auto_weights: bool = True, allow_large: bool =
         return rig
     raise Skin2GltfError(f"{path}: unknown input type {ext or '(none)'}; expected "
                          f"{', '.join(RIG_SUFFIXES)}")
+
+
+def check_rest_world(rig: Rig, where: str) -> None:
+    """Refuse a course rig whose rest-pose world transforms compose beyond ±1e12 (each local
+    translation is within the bound, but a long chain adds up); ``where`` names the input."""
+    import numpy as np
+
+    from ..limits import MAX_MAGNITUDE, first_beyond
+    from ..skinning import rest_world
+
+    if not len(rig.skeleton):
+        return
+    with np.errstate(all="ignore"):
+        node = first_beyond(rest_world(rig.skeleton))
+    if node is not None:
+        raise Skin2GltfError(f"{where}: joint {node} ({rig.skeleton.names[node]!r}): its rest "
+                             f"transform composes to a world transform beyond "
+                             f"±{MAX_MAGNITUDE:g}")

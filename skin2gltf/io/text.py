@@ -81,7 +81,7 @@ def parse_float(token: str, where: str, what: str) -> float:
     """The finite float written as ``token``; ``where`` is ``"<path>:<line>"``.
 
     Raises ``Skin2GltfError`` for a non-number, for NaN or infinity, and for a value beyond
-    ±:data:`~skin2gltf.limits.MAX_MAGNITUDE` (1e15), so that sums and products of what the
+    ±:data:`~skin2gltf.limits.MAX_MAGNITUDE` (1e12), so that sums and products of what the
     course files hold stay finite.
     """
     try:
