@@ -82,6 +82,23 @@ def _course_cylinder(folder: Path) -> None:
     key_q = np.repeat(skeleton.rotations[None], 3, axis=0)
     key_q[:, 1] = quat.from_axis_angle([1.0, 0.0, 0.0], np.radians([0.0, 45.0, 90.0]))
     write_course_rig(folder, "cyl", skeleton, mesh, key_t, key_q)
+    # A material library and a texture, so that their paths and numbers are mutated too.
+    obj = folder / "cyl.obj"
+    obj.write_bytes(b"mtllib cyl.mtl\nusemtl skin\n" + obj.read_bytes())
+    (folder / "cyl.mtl").write_bytes(b"newmtl skin\nKd 0.8 0.5 0.3\nd 1\nmap_Kd cyl.png\n")
+    (folder / "cyl.png").write_bytes(_tiny_png())
+
+
+def _tiny_png() -> bytes:
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 1, 1, 8, 2, 0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(b"\x00\xff\x80\x00")) + chunk(b"IEND", b""))
 
 
 def make_seeds(folder: Path, samples: bool = True) -> list[Seed]:
@@ -296,6 +313,8 @@ def mutate_glb(data: bytes, rng: random.Random) -> bytes:
     return mutate_bytes(data, rng)
 
 
+BAD_PATHS = [".", "..", "/etc/passwd", "../x.png", "a\x00.png", "C:x.png", "x" * 3000 + ".png",
+             "\\\\srv\\x.png", "./", "cyl.obj", "missing.png", "dir/../../x.png"]
 BAD_TOKENS = ["x", "", "nan", "inf", "-inf", "1e308", "-1e308", "1e154", "1e16", "1e15",
               "99999999999999999999", "-99999999999", "1_0", "0x10", "\u0661", "1e-320",
               "9" * 5000, "-1", "0", "NaN", "+1", "１"]
@@ -332,6 +351,8 @@ def mutate_lines(data: bytes, rng: random.Random, name: str) -> bytes:
         at = rng.randrange(len(raw) + 1)
         return raw[:at] + bytes(rng.randrange(256) for _ in range(rng.choice((1, 5, 40)))) + \
             raw[at:]
+    elif op == 9 and name.endswith(".mtl"):  # a bad texture path
+        lines.append("map_Kd " + rng.choice(BAD_PATHS))
     elif op == 9 and name.endswith(".obj"):  # all sk lines removed: bone heat weights
         lines = [ln for ln in lines if not ln.startswith("sk ")]
     elif op == 10 and tokens:  # a huge or tiny value everywhere on a line
@@ -349,7 +370,7 @@ def make_case(seeds: list[Seed], seed: int, index: int) -> tuple[Seed, dict[str,
     files = dict(seed_rig.files)
     name = rng.choice(sorted(files)) if rng.random() < 0.35 else seed_rig.main
     if seed_rig.main.endswith(".obj") and not name.endswith((".obj", ".skeleton",
-                                                             ".animations")):
+                                                             ".animations", ".mtl")):
         name = seed_rig.main
     data = files[name]
     if name.endswith(".glb"):

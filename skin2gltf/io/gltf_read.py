@@ -46,6 +46,7 @@ from ..rig import (
     Skeleton,
     Skin,
 )
+from .files import relative_name_problem
 
 COMPONENT = {
     5120: np.dtype("i1"),
@@ -72,8 +73,6 @@ _JOINT = frozenset({(5121, False), (5123, False)})
 #: The longest integer literal read as a number (2**64 has 20 digits); a longer one is
 #: refused at its JSON pointer instead of reaching Python's int-string limit.
 MAX_INT_DIGITS = 20
-#: The longest URI (after percent-decoding, in UTF-8 bytes) looked up on the file system.
-MAX_URI_BYTES = 1024
 
 #: Required extensions this reader handles: the look and metadata (plain JSON, passed
 #: through), quantized attributes and Draco primitives (decoded). Any other required extension
@@ -378,17 +377,14 @@ class GltfDocument:
         shown = ascii(uri[:80])
         try:
             name = unquote(uri, errors="strict")
-            size = len(name.encode("utf-8"))
         except UnicodeError:
             raise self.fail(pointer, f"{shown} is not UTF-8 once percent-decoded") from None
-        if any(ord(c) < 32 or ord(c) == 127 for c in name):
-            raise self.fail(pointer, f"{shown} holds a NUL or control character")
-        if not name or size > MAX_URI_BYTES:
-            raise self.fail(pointer, f"{shown} is {'empty' if not name else 'too long'}")
-        if ":" in name.split("/")[0] or name.startswith(("/", "\\")) or Path(name).is_absolute():
-            raise self.fail(pointer, f"{shown}: only relative paths and data: URIs are read")
-        if any(part == ".." for part in re.split(r"[/\\]", name)):
-            raise self.fail(pointer, f"{shown} leaves the file's folder")
+        problem = relative_name_problem(name)
+        if problem == "only relative paths are read":
+            problem = "only relative paths and data: URIs are read"
+        if problem is not None:
+            raise self.fail(pointer, f"{shown}{':' if problem.startswith('only') else ''} "
+                            f"{problem}")
         return name
 
     def view(self, v: int) -> tuple[memoryview, int, int, int | None]:

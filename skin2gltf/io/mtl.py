@@ -15,6 +15,7 @@ from pathlib import Path
 
 from ..errors import Skin2GltfError
 from ..rig import Image
+from .files import relative_name_problem
 from .text import data_lines, parse_floats, read_text, split_lines
 
 MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg"}
@@ -81,10 +82,12 @@ def parse_mtl(text: str, source_name: str) -> list[ObjMaterial]:
 
 
 def _confined(folder: Path, name: str, where: str) -> Path:
-    rel = Path(name.replace("\\", "/"))
-    if rel.is_absolute() or ".." in rel.parts or ":" in rel.parts[0]:
-        raise Skin2GltfError(f"{where}: {name!r}: only files in the OBJ's folder are read")
-    return folder / rel
+    problem = relative_name_problem(name)
+    if problem is not None:
+        if problem in ("only relative paths are read", "leaves the file's folder"):
+            problem = "only files in the OBJ's folder are read"
+        raise Skin2GltfError(f"{where}: {ascii(name[:80])}: {problem}")
+    return folder / Path(name.replace("\\", "/"))
 
 
 def _image(path: Path, where: str) -> Image:
