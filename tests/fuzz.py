@@ -101,6 +101,65 @@ def _tiny_png() -> bytes:
             + chunk(b"IDAT", zlib.compress(b"\x00\xff\x80\x00")) + chunk(b"IEND", b""))
 
 
+def _glb_parts(data: bytes) -> tuple[dict, bytes]:
+    n = struct.unpack_from("<I", data, 12)[0]
+    return json.loads(data[20:20 + n]), data[28 + n:]
+
+
+def _glb_bytes(js: dict, binary: bytes) -> bytes:
+    text = json.dumps(js).encode()
+    text += b" " * (-len(text) % 4)
+    binary += b"\0" * (-len(binary) % 4)
+    return (struct.pack("<4sII", b"glTF", 2, 28 + len(text) + len(binary))
+            + struct.pack("<I4s", len(text), b"JSON") + text
+            + struct.pack("<I4s", len(binary), b"BIN\0") + binary)
+
+
+def _draco_seed(folder: Path) -> Seed | None:
+    """The cylinder as a GLB whose primitive is Draco-compressed (None without DracoPy)."""
+    try:
+        import DracoPy
+    except ImportError:
+        return None
+    import numpy as np
+
+    from skin2gltf.generate import cylinder
+    from skin2gltf.io.gltf_write import write_gltf
+
+    folder.mkdir()
+    write_gltf(cylinder(segments=8, rings=5), folder / "base.glb")
+    js, binary = _glb_parts((folder / "base.glb").read_bytes())
+
+    def accessor(i: int, width: int) -> np.ndarray:
+        a = js["accessors"][i]
+        dtype = {5121: "u1", 5123: "<u2", 5125: "<u4", 5126: "<f4"}[a["componentType"]]
+        v = js["bufferViews"][a["bufferView"]]
+        return np.frombuffer(binary, dtype=dtype, count=a["count"] * width,
+                             offset=v.get("byteOffset", 0)).reshape(a["count"], width)
+
+    prim = js["meshes"][0]["primitives"][0]
+    at = prim["attributes"]
+    blob = DracoPy.encode(accessor(at["POSITION"], 3),
+                          accessor(prim["indices"], 1).reshape(-1, 3).astype(np.uint32),
+                          quantization_bits=14, preserve_order=True,
+                          generic_attributes={1: accessor(at["JOINTS_0"], 4).copy(),
+                                              2: accessor(at["WEIGHTS_0"], 4).copy()})
+    uid = next(x["unique_id"] for x in DracoPy.decode(blob).attributes
+               if x["attribute_type"] == 0)
+    binary += b"\0" * (-len(binary) % 4)
+    js["bufferViews"].append({"buffer": 0, "byteOffset": len(binary), "byteLength": len(blob)})
+    binary += blob
+    js["buffers"][0]["byteLength"] = len(binary)
+    prim["attributes"] = {k: at[k] for k in ("POSITION", "JOINTS_0", "WEIGHTS_0")}
+    for i in (*prim["attributes"].values(), prim["indices"]):
+        js["accessors"][i].pop("bufferView", None)
+    prim["extensions"] = {"KHR_draco_mesh_compression": {
+        "bufferView": len(js["bufferViews"]) - 1,
+        "attributes": {"POSITION": uid, "JOINTS_0": 1, "WEIGHTS_0": 2}}}
+    js["extensionsUsed"] = js["extensionsRequired"] = ["KHR_draco_mesh_compression"]
+    return Seed("cylinder/draco.glb", {"draco.glb": _glb_bytes(js, binary)}, "draco.glb", 1.0)
+
+
 def make_seeds(folder: Path, samples: bool = True) -> list[Seed]:
     """Build the seed rigs in ``folder`` (scratch space) and return them as bytes."""
     from skin2gltf.generate import cylinder
@@ -115,6 +174,9 @@ def make_seeds(folder: Path, samples: bool = True) -> list[Seed]:
         write_gltf(rig, sub / name, embed=embed)
         seeds.append(Seed(f"cylinder/{name}", {p.name: p.read_bytes() for p in sub.iterdir()},
                           name, 2.0))
+    draco = _draco_seed(folder / "draco")
+    if draco is not None:
+        seeds.append(draco)
     sub = folder / "course"
     sub.mkdir()
     _course_cylinder(sub)

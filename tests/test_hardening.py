@@ -92,6 +92,18 @@ def test_a_lone_surrogate_in_a_buffer_uri_is_refused(tmp_path):
         "a.gltf: /buffers/0/uri: is not valid Unicode (it holds a lone surrogate)"
 
 
+@pytest.mark.parametrize(("name", "what"), [
+    (".", "'.': names a folder, not a file"),
+    ("a\x00.png", "'a\\x00.png': holds a NUL or control character"),
+    ("../x.png", "'../x.png': only files in the OBJ's folder are read"),
+])
+def test_bad_texture_paths_in_an_mtl_are_refused_at_their_line(tmp_path, name, what):
+    obj = "mtllib a.mtl\nusemtl m\n" + TRI + "vt 0 0\nsk 0 1\nsk 0 1\nsk 0 1\nf 1/1 2/1 3/1\n"
+    mtl = f"newmtl m\nKd 1 1 1\nmap_Kd {name}\n"
+    assert one_error(*convert(tmp_path, "a.obj", {"a.obj": obj, "a.skeleton": SKEL,
+                                                  "a.mtl": mtl})) == f"a.mtl:3: {what}"
+
+
 # ---- 3. finite but huge values that overflow later ---------------------------------------
 
 def test_a_node_matrix_with_scale_1e200_is_refused_at_its_pointer(tmp_path):
