@@ -6,8 +6,8 @@ glTF samples of ``../shared/samples/gltf`` when present), converted by the comma
 its own folder. The contract checked for each case:
 
 - the command succeeds (exit 0, the output written), or fails with exactly one ``Error:`` line
-  on stderr, nothing else there (no traceback, no warning), exit status 2, and no file left
-  behind in the folder;
+  on stderr, last, and nothing else there but ``repaired:`` lines (no traceback, no warning),
+  exit status 2, and no file left behind in the folder;
 - it uses under 2 s of CPU (process time: a loaded machine does not make a case fail) and the
   worker stays under its address-space limit (``RLIMIT_AS``, 1 GB beyond what it held before
   the first case).
@@ -490,8 +490,11 @@ def run_case(seeds: list[Seed], seed: int, index: int, scratch: Path) -> dict:
                 problems.append(f"exception {type(e).__name__}: {str(e)[:300]}")
             elif r.exit_code != 2:
                 problems.append(f"exit {r.exit_code}")
-            lines = r.stderr.splitlines()
-            if len(lines) != 1 or not lines[0].startswith("Error: "):
+            # convert says what it repaired (one "repaired:" line per kind) as soon as the
+            # rig is read, before writing; a failure while writing comes after those lines.
+            lines = [ln for ln in r.stderr.splitlines() if not ln.startswith("repaired: ")]
+            if len(lines) != 1 or not lines[0].startswith("Error: ") or \
+                    not r.stderr.splitlines()[-1].startswith("Error: "):
                 problems.append(f"stderr has {len(lines)} lines: {r.stderr[:600]!r}")
             if after != before:
                 problems.append(f"files left: {sorted(set(after) - set(before))}")

@@ -104,6 +104,17 @@ def test_bad_texture_paths_in_an_mtl_are_refused_at_their_line(tmp_path, name, w
                                                   "a.mtl": mtl})) == f"a.mtl:3: {what}"
 
 
+def test_a_buffer_byte_length_of_2_to_the_64_is_not_read_as_such(tmp_path):
+    text = json.dumps({"asset": {"version": "2.0"}, "nodes": [{"mesh": 0}],
+                       "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+                       "buffers": [{"uri": "a.bin", "byteLength": 2**64}],
+                       "bufferViews": [{"buffer": 0, "byteLength": 12}],
+                       "accessors": [{"bufferView": 0, "componentType": 5126, "count": 1,
+                                      "type": "VEC3"}]})
+    assert one_error(*convert(tmp_path, "a.gltf", {"a.gltf": text, "a.bin": b"\0" * 16})) == \
+        "a.gltf: /buffers/0: holds 16 bytes, fewer than byteLength 18446744073709551616"
+
+
 # ---- 3. finite but huge values that overflow later ---------------------------------------
 
 def test_a_node_matrix_with_scale_1e200_is_refused_at_its_pointer(tmp_path):

@@ -22,6 +22,7 @@ from __future__ import annotations
 import base64
 import json
 import math
+import os
 import re
 import struct
 from pathlib import Path
@@ -360,7 +361,10 @@ class GltfDocument:
         target = self.path.parent / self._relative_path(f"{pointer}/uri", uri)
         try:
             with open(target, "rb") as f:
-                data = f.read() if length is None else f.read(length)
+                # Never more than the file holds: read(n) allocates n bytes up front, and n is
+                # the file's byteLength, which may be anything up to 20 digits.
+                size = os.fstat(f.fileno()).st_size
+                data = f.read(size if length is None else min(length, size))
         except OSError as e:
             raise self.fail(f"{pointer}/uri", f"cannot read {ascii(str(target))[1:-1]}: "
                             f"{e.strerror or e}") from None
