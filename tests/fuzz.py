@@ -258,14 +258,39 @@ def mutate_json(js: dict, rng: random.Random) -> dict:
                     _set(js, path, value * rng.choice((2, 50, 300)))
             else:
                 _numbers(js, rng)
-        except (KeyError, IndexError, TypeError):
+        except (KeyError, IndexError, TypeError, AttributeError):
             pass
     return js
 
 
 def _structural(js: dict, rng: random.Random) -> None:
     nodes = js.get("nodes")
-    op = rng.randrange(6)
+    op = rng.randrange(9)
+    accessors = [a for a in js.get("accessors", []) if isinstance(a, dict)]
+    if op == 6 and accessors:  # a sparse part over any accessor and view
+        a = rng.choice(accessors)
+        n_views = len(js.get("bufferViews", [])) or 1
+        a["sparse"] = {"count": rng.choice((1, 2, 3, 2**20, 2**31)),
+                       "indices": {"bufferView": rng.randrange(n_views),
+                                   "componentType": rng.choice((5121, 5123, 5125, 5126)),
+                                   "byteOffset": rng.choice((0, 1, 4, 2**40))},
+                       "values": {"bufferView": rng.randrange(n_views),
+                                  "byteOffset": rng.choice((0, 2, 4, 2**33))}}
+        return
+    if op == 7 and accessors:  # quantized: another component type, maybe normalized
+        js.setdefault("extensionsUsed", []).append("KHR_mesh_quantization")
+        js.setdefault("extensionsRequired", []).append("KHR_mesh_quantization")
+        a = rng.choice(accessors)
+        a["componentType"] = rng.choice((5120, 5121, 5122, 5123, 5125))
+        a["normalized"] = rng.random() < 0.5
+        return
+    if op == 8 and isinstance(js.get("animations"), list) and js["animations"]:
+        anim = rng.choice(js["animations"])
+        if isinstance(anim, dict):
+            for smp in anim.get("samplers", []):
+                if isinstance(smp, dict):
+                    smp["interpolation"] = rng.choice(("CUBICSPLINE", "STEP", "LINEAR", "x"))
+        return
     if op == 0 and isinstance(nodes, list) and nodes:  # a cycle or a second parent
         a, b = rng.randrange(len(nodes)), rng.randrange(len(nodes))
         if isinstance(nodes[a], dict):
@@ -458,7 +483,8 @@ def make_case(seeds: list[Seed], seed: int, index: int) -> tuple[Seed, dict[str,
 # ---- running a case (in a worker) ----------------------------------------------------------
 
 
-def run_case(seeds: list[Seed], seed: int, index: int, scratch: Path) -> dict:
+def run_case(seeds: list[Seed], seed: int, index: int, scratch: Path,
+             command: str = "convert") -> dict:
     """Convert case ``index`` in a fresh folder under ``scratch``; what happened, as a dict."""
     import warnings
 
@@ -467,7 +493,14 @@ def run_case(seeds: list[Seed], seed: int, index: int, scratch: Path) -> dict:
     from skin2gltf.cli import cli
 
     seed_rig, files, out = make_case(seeds, seed, index)
+    if command == "bake":
+        out = "out.npz"
     folder = Path(tempfile.mkdtemp(dir=scratch))
+    args = [command, str(folder / seed_rig.main)]
+    if command == "inspect":
+        out = ""
+    else:
+        args += ["-o", str(folder / out)]
     try:
         for name, data in files.items():
             (folder / name).write_bytes(data)
@@ -475,12 +508,14 @@ def run_case(seeds: list[Seed], seed: int, index: int, scratch: Path) -> dict:
         cpu = time.process_time()
         with warnings.catch_warnings():
             warnings.simplefilter("always")
-            r = CliRunner().invoke(cli, ["convert", str(folder / seed_rig.main), "-o",
-                                         str(folder / out)])
+            r = CliRunner().invoke(cli, args)
         cpu = time.process_time() - cpu
         after = sorted(os.listdir(folder))
         problems = []
-        if r.exit_code == 0:
+        if r.exit_code == 0 and command == "inspect":
+            if after != before:
+                problems.append(f"files after inspect: {after}")
+        elif r.exit_code == 0:
             if after != sorted(before + [out]) and not (out.endswith(".gltf")
                                                          and set(after) >= set(before)):
                 problems.append(f"files after success: {after}")
@@ -506,7 +541,7 @@ def run_case(seeds: list[Seed], seed: int, index: int, scratch: Path) -> dict:
         shutil.rmtree(folder, ignore_errors=True)
 
 
-def worker(seed: int, samples: bool) -> None:
+def worker(seed: int, samples: bool, command: str = "convert") -> None:
     """Read case indices from stdin, one a line; print one JSON report a line for each."""
     import numpy  # noqa: F401  (imported before the address-space limit is set)
     import scipy.spatial  # noqa: F401
@@ -519,15 +554,19 @@ def worker(seed: int, samples: bool) -> None:
     scratch = Path(tempfile.mkdtemp(prefix="skin2gltf-fuzz-"))
     try:
         seeds = make_seeds(scratch / "seeds", samples)
+        if command == "bake":  # compile the bake kernel before any case is timed
+            run_case(seeds[:1], 0, 0, scratch, command)
         vm = _address_space()
         resource.setrlimit(resource.RLIMIT_AS, (vm + MEMORY_LIMIT, vm + MEMORY_LIMIT))
         print(json.dumps({"ready": True}), flush=True)
         for line in sys.stdin:
             index = int(line)
             try:
-                report = run_case(seeds, seed, index, scratch)
+                report = run_case(seeds, seed, index, scratch, command)
             except MemoryError:
                 report = {"index": index, "problems": ["memory limit"]}
+            except Exception as e:  # the mutator's own bug: said, not hidden in a crash
+                report = {"index": index, "problems": [f"fuzzer error {e!r}"]}
             print(json.dumps(report), flush=True)
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
@@ -544,10 +583,11 @@ def _address_space() -> int:
 class Worker:
     """A worker subprocess running cases of one campaign."""
 
-    def __init__(self, seed: int, samples: bool) -> None:
+    def __init__(self, seed: int, samples: bool, command: str = "convert") -> None:
         env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1",
                    OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONHASHSEED="0")
-        args = [sys.executable, str(Path(__file__).resolve()), "--worker", "--seed", str(seed)]
+        args = [sys.executable, str(Path(__file__).resolve()), "--worker", "--seed", str(seed),
+                "--command", command]
         if not samples:
             args.append("--no-samples")
         self.proc = subprocess.Popen(args, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
@@ -587,7 +627,7 @@ class Worker:
 
 def campaign(n: int, seed: int = 0, workers: int = 2, start: int = 0,
              samples: bool = True, only: list[int] | None = None,
-             progress: bool = False) -> list[dict]:
+             progress: bool = False, command: str = "convert") -> list[dict]:
     """Run cases ``start .. start+n-1`` (or ``only``) of campaign ``seed``; every report."""
     import threading
 
@@ -597,7 +637,7 @@ def campaign(n: int, seed: int = 0, workers: int = 2, start: int = 0,
     t0 = time.monotonic()
 
     def drive(mine: list[int]) -> None:
-        w = Worker(seed, samples)
+        w = Worker(seed, samples, command)
         try:
             for index in mine:
                 report = w.run(index)
@@ -605,7 +645,7 @@ def campaign(n: int, seed: int = 0, workers: int = 2, start: int = 0,
                                                    p.startswith("worker died")
                                                    for p in report["problems"]):
                     w.close()
-                    w = Worker(seed, samples)
+                    w = Worker(seed, samples, command)
                 with lock:
                     reports.append(report)
                     if progress and len(reports) % 500 == 0:
@@ -646,11 +686,13 @@ def main() -> None:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--only", type=str, default=None, help="comma-separated case indices")
     p.add_argument("--no-samples", action="store_true", help="skip ../shared/samples")
+    p.add_argument("--command", default="convert", choices=("convert", "inspect", "bake"),
+                   help="the command each case runs [default: convert]")
     p.add_argument("--write", type=Path, default=None, help="write case --only's files here")
     p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     a = p.parse_args()
     if a.worker:
-        worker(a.seed, not a.no_samples)
+        worker(a.seed, not a.no_samples, a.command)
         return
     only = [int(x) for x in a.only.split(",")] if a.only else None
     if a.write is not None and only:
@@ -665,7 +707,8 @@ def main() -> None:
             print(f"{folder / seed_rig.main} -> {out}")
         shutil.rmtree(scratch)
         return
-    reports = campaign(a.n, a.seed, a.workers, a.start, not a.no_samples, only, progress=True)
+    reports = campaign(a.n, a.seed, a.workers, a.start, not a.no_samples, only, progress=True,
+                       command=a.command)
     for r in reports:
         if r.get("problems"):
             print(json.dumps(r))
