@@ -78,7 +78,10 @@ def _segment(times: F64, t: F64) -> tuple[NDArray[np.int64], F64]:
         return np.zeros(t.shape, dtype=np.int64), np.zeros(t.shape)
     i = np.clip(np.searchsorted(times, t, side="right") - 1, 0, k - 2)
     dt = times[i + 1] - times[i]
-    u = np.clip((t - times[i]) / dt, 0.0, 1.0)
+    # Key times that break glTF's rule (equal, decreasing) are read so that inspect can list
+    # them; a zero-length segment then gives fraction 0 rather than 0/0.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.clip(np.where(dt > 0.0, (t - times[i]) / dt, 0.0), 0.0, 1.0)
     return i, u
 
 

@@ -306,6 +306,34 @@ def test_a_signalling_nan_in_a_buffer_is_one_error_without_a_warning(tmp_path):
     assert msg == "a.glb: /accessors/0: holds NaN or infinity"
 
 
+def test_key_times_that_do_not_increase_bake_without_a_warning(tmp_path):
+    """They break glTF's rule but are read (inspect lists them); evaluating them must not
+    divide 0 by 0."""
+    data = (struct.pack("<2f", 0.0, 0.0) + struct.pack("<6f", 0, 0, 0, 1, 1, 1)
+            + struct.pack("<9f", 0, 0, 0, 1, 0, 0, 0, 1, 0))
+    js = {"asset": {"version": "2.0"}, "nodes": [{"mesh": 0}],
+          "meshes": [{"primitives": [{"attributes": {"POSITION": 2}}]}],
+          "buffers": [{"byteLength": 68}],
+          "bufferViews": [{"buffer": 0, "byteLength": 8},
+                          {"buffer": 0, "byteOffset": 8, "byteLength": 24},
+                          {"buffer": 0, "byteOffset": 32, "byteLength": 36}],
+          "accessors": [{"bufferView": 0, "componentType": 5126, "count": 2, "type": "SCALAR"},
+                        {"bufferView": 1, "componentType": 5126, "count": 2, "type": "VEC3"},
+                        {"bufferView": 2, "componentType": 5126, "count": 3, "type": "VEC3"}],
+          "animations": [{"samplers": [{"input": 0, "output": 1}],
+                          "channels": [{"sampler": 0, "target": {"node": 0,
+                                                                 "path": "translation"}}]}]}
+    folder = tmp_path / "in"
+    folder.mkdir()
+    (folder / "a.glb").write_bytes(_glb(js, data))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        r = CliRunner().invoke(cli, ["bake", str(folder / "a.glb"), "-o",
+                                     str(folder / "a.npz")])
+    assert not caught, [str(w.message) for w in caught]
+    assert r.exit_code == 0, r.stderr
+
+
 def test_a_position_of_1e30_in_a_buffer_is_refused_at_its_accessor(tmp_path):
     data = struct.pack("<3f", 1e30, 0.0, 0.0)
     js = {"asset": {"version": "2.0"}, "nodes": [{"mesh": 0}],
