@@ -204,7 +204,8 @@ BAD_URIS = ["%00", "a%00b.bin", "\ud800.bin", "%ED%A0%80.bin", "/etc/passwd", ".
 NUMBERS: list[Any] = [0, -1, 1, 2, 3, 255, 256, 65535, 65536, 2**22, 2**23, 2**31 - 1, 2**31,
                       2**32, 2**53, 2**63, -2**63, 10**30, 1e308, -1e308, 1e154, -1e200, 1e15,
                       1e16, 1e-320, 0.5, -0.0, 5e-324, HUGE_INT]
-JUNK: list[Any] = [None, True, False, "", "x", [], {}, [1, 2], {"a": 1}, "\ud800", [None] * 3]
+JUNK: list[Any] = [None, True, False, "", "x", [], {}, [1, 2], {"a": 1}, "\ud800", [None] * 3,
+                   json.loads("[" * 70 + "]" * 70), json.loads('{"a":' * 600 + "1" + "}" * 600)]
 
 
 def _walk(obj: Any, path: tuple = ()) -> list[tuple]:

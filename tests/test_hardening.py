@@ -68,6 +68,13 @@ def test_nan_and_1e999_literals_are_refused_at_their_pointer(tmp_path):
             f"a.gltf: /materials/0/alphaCutoff: the number {lit} is out of range"
 
 
+def test_extras_nested_900_deep_are_refused_before_copying_them_recurses_too_deep(tmp_path):
+    text = f'{{{ASSET}, "materials": [{{"extras": {"[" * 900}{"]" * 900}}}]}}'
+    msg = one_error(*convert(tmp_path, "a.gltf", {"a.gltf": text}))
+    assert msg.startswith("a.gltf: /materials/0/extras/0/0/") and \
+        msg.endswith(": nested deeper than 64 levels"), msg
+
+
 # ---- 2. URIs with %00 or lone surrogates --------------------------------------------------
 
 @pytest.mark.parametrize(("uri", "what"), [

@@ -71,6 +71,9 @@ _ANY_SMALL_INT = frozenset((c, n) for c in _SMALL_INTS for n in (False, True))
 _INDEX = frozenset({(5121, False), (5123, False), (5125, False)})
 _JOINT = frozenset({(5121, False), (5123, False)})
 
+#: The deepest nesting of arrays and objects read: glTF itself needs about 8 levels; passed-
+#: through ``extras`` nested hundreds deep would exhaust Python's recursion when copied.
+MAX_JSON_DEPTH = 64
 #: The longest integer literal read as a number (2**64 has 20 digits); a longer one is
 #: refused at its JSON pointer instead of reaching Python's int-string limit.
 MAX_INT_DIGITS = 20
@@ -142,10 +145,14 @@ def _pointer(parts: tuple) -> str:
 def _check_json(path: Path, js: Any) -> None:
     """Refuse, at its JSON pointer, any number that is not a finite float64 or an integer of
     at most :data:`MAX_INT_DIGITS` digits, and any string or key that is not valid Unicode
-    (a ``\\ud800`` escape makes a lone surrogate, which cannot be written back as UTF-8)."""
+    (a ``\\ud800`` escape makes a lone surrogate, which cannot be written back as UTF-8), and
+    arrays and objects nested deeper than :data:`MAX_JSON_DEPTH`."""
     stack: list[tuple[Any, tuple]] = [(js, ())]
     while stack:
         obj, where = stack.pop()
+        if len(where) > MAX_JSON_DEPTH and isinstance(obj, (dict, list)):
+            raise Skin2GltfError(f"{path}: {_pointer(where[:MAX_JSON_DEPTH])}: nested deeper "
+                                 f"than {MAX_JSON_DEPTH} levels")
         if isinstance(obj, dict):
             for key, value in obj.items():
                 if not _is_unicode(key):
