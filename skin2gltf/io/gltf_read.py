@@ -224,12 +224,9 @@ class GltfDocument:
 
     def bounded(self, values: np.ndarray, pointer: str, what: str = "a value") -> np.ndarray:
         """``values``, checked to be finite and within ±:data:`MAX_MAGNITUDE`."""
-        try:
-            check_magnitude(values, f"{self.path}: {pointer}", what)
-        except Skin2GltfError as e:
-            if not np.all(np.isfinite(values)):
-                raise self.fail(pointer, "holds NaN or infinity") from None
-            raise e from None
+        if not np.all(np.isfinite(values)):
+            raise self.fail(pointer, "holds NaN or infinity")
+        check_magnitude(values, f"{self.path}: {pointer}", what)
         return values
 
     def _split_glb(self, raw: bytes) -> tuple[bytes, bytes | None]:
