@@ -29,6 +29,7 @@ Run ``python tests/fuzz.py -n 20000 --seed 1 --workers 2`` (``make fuzz N=20000`
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import os
 import random
@@ -244,7 +245,7 @@ def mutate_json(js: dict, rng: random.Random) -> dict:
             elif op < 0.35:
                 _set(js, path, rng.choice(NUMBERS))
             elif op < 0.5:
-                _set(js, path, rng.choice(JUNK))
+                _set(js, path, copy.deepcopy(rng.choice(JUNK)))
             elif op < 0.6:
                 _structural(js, rng)
             elif op < 0.68:

@@ -75,6 +75,19 @@ def test_extras_nested_900_deep_are_refused_before_copying_them_recurses_too_dee
         msg.endswith(": nested deeper than 64 levels"), msg
 
 
+@pytest.mark.parametrize("where", ["meshes", "textures"])
+def test_extensions_that_are_not_an_object_are_refused_at_their_pointer(tmp_path, where):
+    js = {"asset": {"version": "2.0"}, "nodes": [{"mesh": 0}],
+          "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+          "accessors": [{"componentType": 5126, "count": 3, "type": "VEC3"}],
+          "textures": [{}]}
+    target = js["meshes"][0]["primitives"][0] if where == "meshes" else js["textures"][0]
+    target["extensions"] = 1
+    pointer = "/meshes/0/primitives/0" if where == "meshes" else "/textures/0"
+    assert one_error(*convert(tmp_path, "a.gltf", {"a.gltf": json.dumps(js)})) == \
+        f"a.gltf: {pointer}/extensions: expected an object"
+
+
 # ---- 2. URIs with %00 or lone surrogates --------------------------------------------------
 
 @pytest.mark.parametrize(("uri", "what"), [

@@ -902,7 +902,7 @@ def _look(doc: GltfDocument) -> Scene:
                              ("sampler", len(samplers), "samplers")):
             if key in t:
                 doc.check_index(f"/textures/{k}/{key}", t[key], n, what)
-        for name, ext in (t.get("extensions") or {}).items():
+        for name, ext in doc.get(f"/textures/{k}", "extensions", dict).items():
             if isinstance(ext, dict) and "source" in ext:
                 doc.check_index(f"/textures/{k}/extensions/{name}/source", ext["source"],
                                 len(images), "images")
@@ -1086,7 +1086,7 @@ def _primitive(doc: GltfDocument, pp: str, name: str, joint_count: int | None,
         raise doc.fail(ap, "has no POSITION")
     for key in attrs:
         doc.index(ap, key, "accessors")
-    ext = prim.get("extensions")
+    ext = doc.get(pp, "extensions", dict)
     draco = None
     targets_list = prim.get("targets")
     if isinstance(targets_list, list):
