@@ -205,8 +205,10 @@ BAD_URIS = ["%00", "a%00b.bin", "\ud800.bin", "%ED%A0%80.bin", "/etc/passwd", ".
 NUMBERS: list[Any] = [0, -1, 1, 2, 3, 255, 256, 65535, 65536, 2**22, 2**23, 2**31 - 1, 2**31,
                       2**32, 2**53, 2**63, -2**63, 10**30, 1e308, -1e308, 1e154, -1e200, 1e15,
                       1e16, 1e-320, 0.5, -0.0, 5e-324, HUGE_INT]
+DEEP = {"DEEP_LIST_PLACEHOLDER": "[" * 70 + "]" * 70,
+        "DEEP_DICT_PLACEHOLDER": '{"a":' * 600 + "1" + "}" * 600}
 JUNK: list[Any] = [None, True, False, "", "x", [], {}, [1, 2], {"a": 1}, "\ud800", [None] * 3,
-                   json.loads("[" * 70 + "]" * 70), json.loads('{"a":' * 600 + "1" + "}" * 600)]
+                   *DEEP]  # deep nesting is spliced in as text by dump_json
 
 
 def _walk(obj: Any, path: tuple = ()) -> list[tuple]:
@@ -351,6 +353,8 @@ def _numbers(js: dict, rng: random.Random) -> None:
 def dump_json(js: dict, rng: random.Random) -> bytes:
     text = json.dumps(js, allow_nan=True)
     digits = "9" * rng.choice((30, 5000, 20000))
+    for marker, nested in DEEP.items():
+        text = text.replace(f'"{marker}"', nested)
     return text.replace(f'"{HUGE_INT}"', digits).encode("utf-8", "surrogatepass")
 
 
