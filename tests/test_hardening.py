@@ -88,6 +88,22 @@ def test_extensions_that_are_not_an_object_are_refused_at_their_pointer(tmp_path
         f"a.gltf: {pointer}/extensions: expected an object"
 
 
+def test_a_draco_position_of_four_components_is_refused_at_its_pointer(tmp_path):
+    pytest.importorskip("DracoPy")
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    import fuzz
+
+    seed = fuzz._draco_seed(tmp_path / "seed")
+    js, binary = fuzz._glb_parts(seed.files["draco.glb"])
+    ext = js["meshes"][0]["primitives"][0]["extensions"]["KHR_draco_mesh_compression"]
+    ext["attributes"]["POSITION"] = ext["attributes"]["WEIGHTS_0"]  # a VEC4 attribute
+    msg = one_error(*convert(tmp_path, "d.glb", {"d.glb": fuzz._glb_bytes(js, binary)}))
+    assert msg == ("d.glb: /meshes/0/primitives/0/extensions/KHR_draco_mesh_compression/"
+                   "attributes/POSITION: the Draco attribute has 4 components; POSITION takes 3")
+
+
 # ---- 2. URIs with %00 or lone surrogates --------------------------------------------------
 
 @pytest.mark.parametrize(("uri", "what"), [

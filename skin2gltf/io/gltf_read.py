@@ -1121,6 +1121,10 @@ def _primitive(doc: GltfDocument, pp: str, name: str, joint_count: int | None,
             return None
         if draco is not None and where == ap and key in draco:
             a = draco[key]
+            if a.ndim != 2 or a.shape[1] not in widths:
+                raise doc.fail(f"{pp}/extensions/KHR_draco_mesh_compression/attributes/{key}",
+                               f"the Draco attribute has {a.shape[-1]} components; {key} "
+                               f"takes {' or '.join(map(str, widths))}")
         else:
             kind = key.split("_")[0]
             allowed = formats.get(kind, FLOAT_ONLY | _ANY_NORM | q_any)
