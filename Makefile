@@ -12,7 +12,7 @@ DEBIAN_PACKAGES := libosmesa6
 PYRENDER := pyrender==0.1.45
 SOURCES := $(shell find skin2gltf -name '*.py' 2>/dev/null)
 
-.PHONY: all setup demo docs test test-blender blender-env lint bench bench-memory batch fixtures clean mutate
+.PHONY: all setup demo docs test test-blender blender-env lint bench bench-memory batch fixtures fuzz clean mutate
 all: demo
 
 $(PY_STAMP): pyproject.toml
@@ -154,6 +154,15 @@ mutate: setup $(MUTMUT_STAMP)
 	SKIN2GLTF_SHARED=$(abspath ../shared) PYOPENGL_PLATFORM=osmesa \
 		$(BIN)/mutmut run --max-children 2 $(MUTANTS) || true
 	$(BIN)/python scripts/mutation_report.py
+
+# A long mutation-fuzzing campaign of convert's reading path: make fuzz N=100000 [SEED=3]
+# [CMD=inspect|bake]. Two worker processes; each case is limited to 2 s of CPU and 1 GB more
+# address space (see tests/fuzz.py).
+N    ?= 20000
+SEED ?= 1
+CMD  ?= convert
+fuzz: $(PY_STAMP)
+	$(BIN)/python tests/fuzz.py -n $(N) --seed $(SEED) --command $(CMD) --workers 2
 
 fixtures: $(PY_STAMP)
 	$(SK) monster -o fixtures

@@ -199,8 +199,9 @@ def _section(fn: Callable[..., Any], count: int, title: str) -> Callable[..., An
 
 
 def course_options(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Options that say how to read the course formats (.obj with .skeleton/.animations)."""
-    return _section(_apply(fn, [
+    """Options that say how to read the course formats (.obj with .skeleton/.animations),
+    and --allow-large, which every command that reads a rig takes."""
+    fn = _section(_apply(fn, [
         click.option("--skeleton", type=INPUT, help="Skeleton file [default: RIG.skeleton]."),
         click.option("--animations", type=INPUT,
                      help="Keyframe file [default: RIG.animations if it exists]."),
@@ -219,6 +220,10 @@ def course_options(fn: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--texture", type=INPUT, default=None,
                      help="Base-colour texture (.png/.jpg) [default: RIG.png beside RIG.obj]."),
     ]), 8, COURSE_HEADING)
+    return _section(_apply(fn, [
+        click.option("--allow-large", is_flag=True,
+                     help="Read inputs beyond the resource limits (README: Limits)."),
+    ]), 1, GENERAL_HEADING)
 
 
 def output_options(what: str, formats: Sequence[str]) -> Callable[..., Any]:
@@ -339,15 +344,16 @@ def _keys(rig: Any, resample: float | None, simplify: float | None,
     return rig
 
 
-def _load(path: Path | str, auto_weights: bool = True, **course: Any) -> Any:
+def _load(path: Path | str, auto_weights: bool = True, allow_large: bool = False,
+          **course: Any) -> Any:
     from .io.load import load_rig
     from .io.stdio import is_stdio, stdin_rig_file
 
     if is_stdio(path):
         with stdin_rig_file(sys.stdin.buffer) as tmp:
-            rig = load_rig(tmp, auto_weights=auto_weights, **course)
+            rig = load_rig(tmp, auto_weights=auto_weights, allow_large=allow_large, **course)
     else:
-        rig = load_rig(path, auto_weights=auto_weights, **course)
+        rig = load_rig(path, auto_weights=auto_weights, allow_large=allow_large, **course)
     if _level() >= 2:
         v = sum(m.positions.shape[0] for m in rig.meshes)
         clips = ", ".join(f"{a.name!r} {a.duration:g} s" for a in rig.animations) or "no clip"

@@ -12,6 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import quat, transforms
 from .errors import Skin2GltfError
+from .limits import MAX_MAGNITUDE, first_beyond
 from .rig import PATH_WIDTH, Animation, Channel, Mesh, Rig, Skeleton, Skin
 
 F64 = NDArray[np.float64]
@@ -74,7 +75,10 @@ def _segment(times: F64, t: F64) -> tuple[NDArray[np.int64], F64]:
         return np.zeros(t.shape, dtype=np.int64), np.zeros(t.shape)
     i = np.clip(np.searchsorted(times, t, side="right") - 1, 0, k - 2)
     dt = times[i + 1] - times[i]
-    u = np.clip((t - times[i]) / dt, 0.0, 1.0)
+    # Key times that break glTF's rule (equal, decreasing) are read so that inspect can list
+    # them; a zero-length segment then gives fraction 0 rather than 0/0.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.clip(np.where(dt > 0.0, (t - times[i]) / dt, 0.0), 0.0, 1.0)
     return i, u
 
 
@@ -188,9 +192,21 @@ def _blend_targets(mesh: Mesh, w: F64, key: str) -> F64:
 
 
 def world_matrices(skeleton: Skeleton, animation: Animation | None, t: ArrayLike) -> F64:
-    """(F, N, 4, 4) ``world_from_joint`` of every node at times ``t`` (F,)."""
+    """(F, N, 4, 4) ``world_from_joint`` of every node at times ``t`` (F,).
+
+    Raises ``Skin2GltfError`` when a pose composes a world transform beyond ±1e12 (the
+    bound of :mod:`skin2gltf.limits`; every local value is within it, but chains multiply),
+    instead of letting the arithmetic overflow.
+    """
     tr, rot, sc = sample_local(skeleton, animation, t)
-    return forward_kinematics(skeleton.parents, transforms.matrix_from_trs(tr, rot, sc))
+    with np.errstate(over="ignore", invalid="ignore"):
+        world = forward_kinematics(skeleton.parents, transforms.matrix_from_trs(tr, rot, sc))
+    node = first_beyond(world) if world.size else None
+    if node is not None:
+        clip = f"clip {animation.label!r}" if animation is not None else "the rest pose"
+        raise Skin2GltfError(f"{clip}: node {node} ({skeleton.names[node]!r}) moves to a world "
+                             f"transform beyond ±{MAX_MAGNITUDE:g}")
+    return world
 
 
 def with_normals(rig: Rig) -> Rig:

@@ -8,22 +8,27 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import Skin2GltfError
+from ..limits import Limits, check_rig_limits, limits_for
 from ..rig import Rig
 
 
-def _read_gltf(path: str | Path, auto_weights: bool, **_: Any) -> Rig:
+def _read_gltf(path: str | Path, auto_weights: bool, limits: Limits, **_: Any) -> Rig:
     from .gltf_read import read_gltf
 
-    return read_gltf(Path(path))
+    return read_gltf(Path(path), limits)
 
 
-def _read_course(path: str | Path, auto_weights: bool, **given: Any) -> Rig:
+def _read_course(path: str | Path, auto_weights: bool, limits: Limits, **given: Any) -> Rig:
     from .course import read_course_rig
 
     for key in ("skeleton", "animations"):
         if key in given:
             given[f"{key}_path"] = given.pop(key)
     rig = read_course_rig(path, **given)
+    # Text bounds each number; check the counts and what the rest pose composes to before
+    # weights are computed.
+    check_rig_limits(rig, limits, str(path))
+    check_rest_world(rig, str(given.get("skeleton_path", Path(path).with_suffix(".skeleton"))))
     if auto_weights and any(m.weights.shape[1] == 0 for m in rig.meshes):
         from ..heat import rig_heat_weights
 
@@ -31,10 +36,12 @@ def _read_course(path: str | Path, auto_weights: bool, **given: Any) -> Rig:
     return rig
 
 
-def _read_bvh(path: str | Path, auto_weights: bool, **given: Any) -> Rig:
+def _read_bvh(path: str | Path, auto_weights: bool, limits: Limits, **given: Any) -> Rig:
     from .bvh import read_bvh
 
-    return read_bvh(path, **given)
+    rig = read_bvh(path, **given)
+    check_rig_limits(rig, limits, str(path))
+    return rig
 
 
 @dataclass(frozen=True)
@@ -61,7 +68,8 @@ RIG_SUFFIXES = tuple(READERS)
 MOTION_OPTIONS = ("motion", "joint_map")
 
 
-def load_rig(path: str | Path, *, auto_weights: bool = True, **options: object) -> Rig:
+def load_rig(path: str | Path, *, auto_weights: bool = True, allow_large: bool = False,
+             **options: object) -> Rig:
     """Read a rig, choosing the reader by the file's extension (:data:`READERS`).
 
     ``options`` are the readers' options (sidecar paths, up axis, seconds per key, playback,
@@ -70,6 +78,10 @@ def load_rig(path: str | Path, *, auto_weights: bool = True, **options: object) 
     and ``joint_map``. Options left at None are not passed; one that the input's reader does not
     take is an error. An OBJ without ``sk`` lines gets bone-heat weights, unless
     ``auto_weights`` is False (then its mesh has no influences, as ``inspect`` reports).
+
+    The input is held to the resource limits of :mod:`skin2gltf.limits` (glTF counts checked
+    before they are allocated; a course or BVH rig's, which its text bounds, once read and
+    before weights are computed) unless ``allow_large``.
     """
     original = path
     path = Path(path)
@@ -87,7 +99,7 @@ def load_rig(path: str | Path, *, auto_weights: bool = True, **options: object) 
         kinds = sorted({s for s, r in READERS.items() if set(refused) <= r.options})
         where = " and ".join(kinds) if kinds else "other"
         raise Skin2GltfError(f"{path}: {names} {verb} to {where} input only")
-    rig = reader.read(original, auto_weights, **given)
+    rig = reader.read(original, auto_weights, limits_for(allow_large), **given)
     if "joint_map" in motion and "motion" not in motion:
         raise Skin2GltfError(f"{motion['joint_map']}: --joint-map applies with --motion only")
     if "motion" in motion:
@@ -95,3 +107,21 @@ def load_rig(path: str | Path, *, auto_weights: bool = True, **options: object) 
 
         rig = motion_onto_rig(rig, motion["motion"], motion.get("joint_map"))  # type: ignore[arg-type]
     return rig
+
+
+def check_rest_world(rig: Rig, where: str) -> None:
+    """Refuse a course rig whose rest-pose world transforms compose beyond ±1e12 (each local
+    translation is within the bound, but a long chain adds up); ``where`` names the input."""
+    import numpy as np
+
+    from ..limits import MAX_MAGNITUDE, first_beyond
+    from ..skinning import rest_world
+
+    if not len(rig.skeleton):
+        return
+    with np.errstate(all="ignore"):
+        node = first_beyond(rest_world(rig.skeleton))
+    if node is not None:
+        raise Skin2GltfError(f"{where}: joint {node} ({rig.skeleton.names[node]!r}): its rest "
+                             f"transform composes to a world transform beyond "
+                             f"±{MAX_MAGNITUDE:g}")
