@@ -183,6 +183,13 @@ def make_seeds(folder: Path, samples: bool = True) -> list[Seed]:
     _course_cylinder(sub)
     seeds.append(Seed("course-cylinder", {p.name: p.read_bytes() for p in sub.iterdir()},
                       "cyl.obj", 3.0))
+    sub = folder / "bvh"
+    sub.mkdir()
+    from skin2gltf.io.bvh import write_bvh
+
+    write_bvh(rig, sub / "cyl.bvh")
+    seeds.append(Seed("bvh-cylinder", {"cyl.bvh": (sub / "cyl.bvh").read_bytes()}, "cyl.bvh",
+                      2.0))
     fixtures = ROOT / "fixtures"
     seeds.append(Seed("monster", {p.name: p.read_bytes() for p in fixtures.glob("monster.*")},
                       "monster.obj", 0.15))
@@ -475,7 +482,7 @@ def make_case(seeds: list[Seed], seed: int, index: int) -> tuple[Seed, dict[str,
         except ValueError:
             ok = False
         files[name] = dump_json(mutate_json(js, rng), rng) if ok else mutate_bytes(data, rng)
-    elif name.endswith((".obj", ".skeleton", ".animations", ".mtl")):
+    elif name.endswith((".obj", ".skeleton", ".animations", ".mtl", ".bvh")):
         if rng.random() < 0.85:
             files[name] = mutate_lines(data, rng, name)
         else:

@@ -395,6 +395,13 @@ def test_other_commands_take_bvh(tmp_path, command):
 
 HEAD = CANONICAL.split("MOTION")[0]
 BAD = [
+    ("huge_offset", CANONICAL.replace("OFFSET 0 -1 0\n\t\tCHANNELS",
+                                      "OFFSET 0 -1e308 0\n\t\tCHANNELS"),
+     8, "OFFSET y: '-1e308' is beyond ±1e+12"),
+    ("frame_count_of_5000_digits", CANONICAL.replace("Frames: 2", "Frames: " + "9" * 5000), 17,
+     "Frames: '" + "9" * 40 + "...' is not a frame count (0 or more, at most 18 digits)"),
+    ("huge_frame_value", CANONICAL.replace("1 2 3 40", "1 2e200 3 40"), 20,
+     "value 2 '2e200' is beyond ±1e+12"),
     ("no_hierarchy", CANONICAL.replace("HIERARCHY", "HIERARCHIE"), 1,
      "expected HIERARCHY, found 'HIERARCHIE'"),
     ("no_root", "HIERARCHY\nMOTION\nFrames: 0\nFrame Time: 1\n", 2, "HIERARCHY has no ROOT"),
@@ -440,9 +447,9 @@ BAD = [
     ("duplicate_name", CANONICAL.replace("JOINT Leg", "JOINT Hips"), 6,
      "joint name 'Hips' is used twice (first on line 2)"),
     ("frames_negative", CANONICAL.replace("Frames: 2", "Frames: -1"), 17,
-     "Frames: '-1' is not a frame count (0 or more)"),
+     "Frames: '-1' is not a frame count (0 or more, at most 18 digits)"),
     ("frames_superscript", CANONICAL.replace("Frames: 2", "Frames: \u00b2"), 17,
-     "Frames: '\u00b2' is not a frame count (0 or more)"),
+     "Frames: '\u00b2' is not a frame count (0 or more, at most 18 digits)"),
     ("channel_count_superscript", CANONICAL.replace("CHANNELS 3", "CHANNELS \u00b3"), 9,
      "CHANNELS of 'Leg': '\u00b3' is not a channel count from 0 to 6"),
     ("frames_missing", CANONICAL.replace("Frames: 2\n", ""), 17,

@@ -44,6 +44,7 @@ from numpy.typing import NDArray
 
 from .. import quat, transforms
 from ..errors import Skin2GltfError
+from ..limits import MAX_MAGNITUDE
 from ..rig import Animation, Channel, Mesh, Rig, Skeleton, Skin
 from .files import formatted, write_atomic
 from .text import read_text
@@ -125,6 +126,8 @@ class _Tokens:
             raise self.error(line, f"{what}: {word!r} is not a number") from None
         if not np.isfinite(value) or "_" in word:
             raise self.error(line, f"{what}: {word!r} is not a finite number")
+        if abs(value) > MAX_MAGNITUDE:
+            raise self.error(line, f"{what}: {word!r} is beyond ±{MAX_MAGNITUDE:g}")
         return value
 
 
@@ -137,7 +140,7 @@ class _Node:
 
 def _parse_channels(tok: _Tokens, node: _Node) -> tuple[str, ...]:
     word, wline = tok.take("the channel count")
-    if not (word.isascii() and word.isdigit()) or int(word) > MAX_CHANNELS:
+    if not (word.isascii() and word.isdigit()) or len(word) > 3 or int(word) > MAX_CHANNELS:
         raise tok.error(wline, f"CHANNELS of {node.name!r}: {word!r} is not a channel count "
                                f"from 0 to {MAX_CHANNELS}")
     names: list[str] = []
@@ -259,9 +262,10 @@ def _token_counts(data: bytes) -> tuple[I64, I64]:
 def _parse_motion(lines: list[str], motion_index: int, path: str,
                   width: int, joint_count: int) -> tuple[float, F64]:
     frames_text, fi = _header_value(lines, motion_index + 1, path, "Frames")
-    if not (frames_text.isascii() and frames_text.isdigit()):
-        raise Skin2GltfError(f"{path}:{fi + 1}: Frames: {frames_text!r} is not a frame count "
-                             "(0 or more)")
+    if not (frames_text.isascii() and frames_text.isdigit()) or len(frames_text) > 18:
+        shown = frames_text if len(frames_text) <= 40 else frames_text[:40] + "..."
+        raise Skin2GltfError(f"{path}:{fi + 1}: Frames: {shown!r} is not a frame count "
+                             "(0 or more, at most 18 digits)")
     frames = int(frames_text)
     time_text, ti = _header_value(lines, fi + 1, path, "Frame Time")
     try:
@@ -296,7 +300,9 @@ def _parse_motion(lines: list[str], motion_index: int, path: str,
             values = np.fromstring(data, dtype=np.float64, sep=" ")  # type: ignore[call-overload]
         except ValueError:
             values = np.zeros(0)
-    if values.size != frames * width or not np.all(np.isfinite(values)):
+    with np.errstate(invalid="ignore"):
+        bounded = np.all(np.abs(values) <= MAX_MAGNITUDE)  # False for NaN too
+    if values.size != frames * width or not bounded:
         _report_bad_value(data, bounds, filled, first, path)
     return frame_time, values.reshape(frames, width)
 
@@ -313,6 +319,9 @@ def _report_bad_value(data: bytes, bounds: I64, filled: I64, first: int, path: s
             if not ok:
                 raise Skin2GltfError(f"{path}:{first + int(k) + 1}: value {col} {w!r} is not a "
                                      "finite number")
+            if abs(float(w)) > MAX_MAGNITUDE:
+                raise Skin2GltfError(f"{path}:{first + int(k) + 1}: value {col} {w!r} is "
+                                     f"beyond ±{MAX_MAGNITUDE:g}")
     raise Skin2GltfError(f"{path}:{first + 1}: the frame values cannot be read")  # pragma: no cover
 
 
@@ -406,7 +415,12 @@ def skeleton_and_clip(bvh: BvhFile, *, scale: float = 1.0, up: str = "y",
     if up not in UPS:
         raise Skin2GltfError(f"--up: {up!r} is not one of {', '.join(UPS)}")
     n = len(bvh.names)
-    offsets = bvh.offsets * scale
+    with np.errstate(over="ignore"):
+        offsets = bvh.offsets * scale
+        scaled_motion = np.abs(bvh.motion).max(initial=0.0) * scale
+    if not (np.all(np.abs(offsets) <= MAX_MAGNITUDE) and scaled_motion <= MAX_MAGNITUDE):
+        raise Skin2GltfError(f"--scale: {scale:g} puts an OFFSET or a frame value beyond "
+                             f"±{MAX_MAGNITUDE:g}")
     rest_q = np.tile(quat.IDENTITY, (n, 1))
     frames = bvh.motion.shape[0]
     times = np.arange(frames, dtype=np.float64) * bvh.frame_time

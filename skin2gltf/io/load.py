@@ -41,6 +41,7 @@ def _read_bvh(path: str | Path, auto_weights: bool, limits: Limits, **given: Any
 
     rig = read_bvh(path, **given)
     check_rig_limits(rig, limits, str(path))
+    check_rest_world(rig, str(path))
     return rig
 
 
