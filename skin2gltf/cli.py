@@ -462,8 +462,6 @@ def convert(input: Path | str, output: Path | str, fmt: str | None, max_influenc
     from .io.gltf_write import write_gltf
 
     rig = _load(input, **course)
-    for line in rig.repairs:
-        _say(f"repaired: {line}")
 
     def write(target: Path, one: bool) -> list[Path]:
         if target.suffix.lower() == ".bvh":
@@ -477,6 +475,8 @@ def convert(input: Path | str, output: Path | str, fmt: str | None, max_influenc
 
     rig = _keys(rig, resample, simplify, max_influences)
     _emit(output, fmt, CONVERT_FORMATS, write)
+    for line in rig.repairs:  # after the output exists, so a failed write stays one line
+        _say(f"repaired: {line}")
 
 
 @cli.command()
