@@ -346,20 +346,27 @@ class GltfDocument:
             data = self.glb_bin
         elif not isinstance(uri, str):
             raise self.fail(f"{pointer}/uri", "expected a string")
-        elif uri.startswith("data:"):
-            head, _, payload = uri.partition(",")
-            if not head.endswith(";base64"):
-                raise self.fail(f"{pointer}/uri", "only base64 data URIs are supported")
-            try:
-                data = base64.b64decode(payload, validate=True)
-            except ValueError:
-                raise self.fail(f"{pointer}/uri", "invalid base64 data") from None
         else:
-            data = self._external(pointer, uri, length)
+            data, _ = self.uri_data(pointer, uri, length)
         if len(data) < length:
             raise self.fail(pointer, f"holds {len(data)} bytes, fewer than byteLength {length}")
         self._buffers[i] = memoryview(data)[:length]
         return self._buffers[i]
+
+    def uri_data(self, pointer: str, uri: str, length: int | None = None
+                 ) -> tuple[bytes, str | None]:
+        """The bytes a buffer's or image's ``uri`` (at ``pointer``) holds: a base64 data URI,
+        or a file beside this one (at most ``length`` bytes); and a data URI's MIME type."""
+        if not uri.startswith("data:"):
+            return self._external(pointer, uri, length), None
+        head, _, payload = uri.partition(",")
+        if not head.endswith(";base64"):
+            raise self.fail(f"{pointer}/uri", "only base64 data URIs are supported")
+        try:
+            data = base64.b64decode(payload, validate=True)
+        except ValueError:
+            raise self.fail(f"{pointer}/uri", "invalid base64 data") from None
+        return data, head[5:].split(";")[0] or None
 
     def _external(self, pointer: str, uri: str, length: int | None = None) -> bytes:
         """The bytes of the file ``uri`` names beside this one (at most ``length``)."""
@@ -958,18 +965,8 @@ def _image(doc: GltfDocument, k: int) -> Image:
         buf, off, length, _ = doc.view(doc.index(ip, "bufferView", "bufferViews"))
         data = bytes(buf[off: off + length])
     elif isinstance(img.get("uri"), str):
-        uri = img["uri"]
-        if uri.startswith("data:"):
-            head, _, payload = uri.partition(",")
-            if not head.endswith(";base64"):
-                raise doc.fail(f"{ip}/uri", "only base64 data URIs are supported")
-            try:
-                data = base64.b64decode(payload, validate=True)
-            except ValueError:
-                raise doc.fail(f"{ip}/uri", "invalid base64 data") from None
-            mime = mime or head[5:].split(";")[0] or None
-        else:
-            data = doc._external(ip, uri)
+        data, uri_mime = doc.uri_data(ip, img["uri"])
+        mime = mime or uri_mime
     else:
         raise doc.fail(ip, "has neither a bufferView nor a uri")
     mime = mime or _sniff_mime(data)
