@@ -509,8 +509,10 @@ def bake(input: Path | str, output: Path | str, fmt: str | None, fps: float, cli
 
     Example: skin2gltf bake out/cylinder.glb -o out/cylinder.npz --fps 30
     """
-    from .io.caches import bake_cache
+    from .io.caches import bake_cache, vertex_count
     from .io.cor_cache import DiskCache
+    from .io.stdio import is_stdio
+    from .limits import check_bake_size, limits_for
     from .skinning import clip_times, with_max_influences
 
     rig = _load(input, **course)
@@ -523,6 +525,9 @@ def bake(input: Path | str, output: Path | str, fmt: str | None, fps: float, cli
         rig = reoriented(rig, y_up_from_z_up().T)
     animation = rig.animation(clip)
     times = clip_times(animation, fps, start, end)
+    if not is_stdio(input):
+        check_bake_size(times.size, vertex_count(rig), Path(input).stat().st_size,
+                        limits_for(bool(course.get("allow_large"))), str(input), normals)
     _emit(output, fmt, CACHE_FORMATS, lambda target, one: bake_cache(
         rig, animation, times, target, normals=normals, fps=fps, method=method,
         embed=embed or (one and target.suffix == ".gltf"), cache=DiskCache()))

@@ -135,6 +135,24 @@ class Budget:
                 "bomb? --allow-large reads it anyway")
 
 
+#: Baked output below this is never refused, whatever the input's size.
+BAKE_FLOOR = 256 << 20
+
+
+def check_bake_size(frames: int, vertices: int, input_bytes: int, limits: Limits,
+                    where: str, normals: bool = False) -> None:
+    """Refuse a bake whose output (float32 positions, and normals) would be more than
+    ``limits.expansion`` times the input's size and over :data:`BAKE_FLOOR` bytes: a small file
+    with a far key time asks for gigabytes of frames. ``where`` names the input."""
+    out = int(frames) * int(vertices) * 12 * (2 if normals else 1)
+    ratio = limits.expansion
+    if ratio is None or out <= BAKE_FLOOR or out <= ratio * max(int(input_bytes), 1):
+        return
+    raise Skin2GltfError(f"{where}: {frames:,} frames of {vertices:,} vertices bake to {out:,} "
+                         f"bytes, over {ratio:,.0f} times the input's {input_bytes:,} bytes; "
+                         "shorten --start/--end or lower --fps, or --allow-large bakes it anyway")
+
+
 def check_magnitude(values: ArrayLike, where: str, what: str = "a value") -> None:
     """Raise ``Skin2GltfError("<where>: <what> ... beyond ±1e12")`` for a value too large.
 

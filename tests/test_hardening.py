@@ -378,3 +378,29 @@ def test_a_position_of_1e30_in_a_buffer_is_refused_at_its_accessor(tmp_path):
           "accessors": [{"bufferView": 0, "componentType": 5126, "count": 1, "type": "VEC3"}]}
     msg = one_error(*convert(tmp_path, "a.glb", {"a.glb": _glb(js, data)}))
     assert msg.startswith("a.glb: /accessors/0: a value 1e+30 is beyond ±1e+12"), msg
+
+
+def test_a_small_file_with_a_far_key_time_is_not_baked_to_hundreds_of_megabytes(tmp_path):
+    from click.testing import CliRunner
+    from test_gltf_import import Doc
+
+    from skin2gltf.cli import cli
+    from skin2gltf.generate import cylinder
+    from skin2gltf.io.gltf_write import write_gltf
+    from skin2gltf.limits import DEFAULT, check_bake_size
+
+    src = tmp_path / "base.gltf"
+    write_gltf(cylinder(segments=8, rings=5), src, embed=True)
+    d = Doc(src)
+    sampler = d.js["animations"][0]["samplers"][0]
+    times = d.accessor(sampler["input"]).reshape(-1).astype("<f4").copy()
+    times[-1] = 18000.0  # one key five hours away: 540,001 frames at 30 fps
+    sampler["input"] = d.add(times, "SCALAR", 5126, minmax=True)
+    far = d.save(tmp_path / "far.gltf")
+    out = tmp_path / "far.pc2"
+    r = CliRunner().invoke(cli, ["bake", str(far), "-o", str(out)])
+    assert r.exit_code == 2 and r.stderr.count("\n") == 1, r.output
+    assert "frames of" in r.stderr and "--allow-large bakes it anyway" in r.stderr
+    assert not out.exists()
+    # The 1,000,000-vertex, 1,000-frame bake of make bench-memory, from its ~50 MB GLB, passes.
+    check_bake_size(1000, 1_000_000, 50_000_000, DEFAULT, "cylinder.glb")
