@@ -127,12 +127,26 @@ def signed_volume(positions: ArrayLike, faces: ArrayLike) -> F64:
     return np.einsum("...ti,...ti->...", a, np.cross(b, c)) / 6.0
 
 
+def closest_on_segments(p: ArrayLike, a: ArrayLike, b: ArrayLike) -> F64:
+    """Closest points (..., 3) on segments ``a``-``b`` (..., 3) to points ``p`` (..., 3),
+    broadcast against each other (a zero-length segment's closest point is ``a``)."""
+    p = np.asarray(p, dtype=np.float64)
+    a = np.asarray(a, dtype=np.float64)
+    ab = np.asarray(b, dtype=np.float64) - a
+    ll = np.sum(ab * ab, axis=-1)
+    u = np.clip(np.sum((p - a) * ab, axis=-1) / np.where(ll == 0.0, 1.0, ll), 0.0, 1.0)
+    return a + u[..., None] * ab
+
+
 def segment_distance(p: ArrayLike, a: ArrayLike, b: ArrayLike) -> F64:
     """Distances (..., V) of points (..., V, 3) to segments ``a``-``b`` (..., 3)."""
     p = np.asarray(p, dtype=np.float64)
     a = np.asarray(a, dtype=np.float64)[..., None, :]
     b = np.asarray(b, dtype=np.float64)[..., None, :]
-    ab = b - a
-    ll = np.sum(ab * ab, axis=-1)
-    u = np.clip(np.sum((p - a) * ab, axis=-1) / np.where(ll == 0.0, 1.0, ll), 0.0, 1.0)
-    return np.linalg.norm(p - a - u[..., None] * ab, axis=-1)
+    return np.linalg.norm(p - closest_on_segments(p, a, b), axis=-1)
+
+
+def segment_distances(p: ArrayLike, a: ArrayLike, b: ArrayLike) -> F64:
+    """Distances (V, S) from every point (V, 3) to every segment ``a``-``b`` (S, 3)."""
+    p = np.asarray(p, dtype=np.float64)
+    return np.linalg.norm(p[:, None, :] - closest_on_segments(p[:, None, :], a, b), axis=-1)

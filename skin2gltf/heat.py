@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import transforms, words
 from .errors import Skin2GltfError
-from .geometry import segment_distance, vertex_normals, weld
+from .geometry import closest_on_segments, segment_distances, vertex_normals, weld
 from .rig import Rig
 from .skinning import limit_influences
 
@@ -116,14 +116,6 @@ def cotangent_laplacian(positions: ArrayLike, faces: ArrayLike):
     area = np.bincount(f.ravel(), weights=np.repeat(np.where(ok, twice / 6.0, 0.0), 3),
                        minlength=v)
     return k_mat.tocsr(), area
-
-
-def _closest_on_segments(p: F64, a: F64, b: F64) -> F64:
-    """Closest points (V, 3) on segments ``a[i]``-``b[i]`` (V, 3) to points ``p`` (V, 3)."""
-    ab = b - a
-    ll = np.sum(ab * ab, axis=1)
-    u = np.clip(np.sum((p - a) * ab, axis=1) / np.where(ll == 0.0, 1.0, ll), 0.0, 1.0)
-    return a + u[:, None] * ab
 
 
 class _PieceTree:
@@ -214,7 +206,7 @@ def heat_weights(
     edges = sparse.coo_matrix((np.ones(3 * f.shape[0]), (f.ravel(), f[:, [1, 2, 0]].ravel())),
                               shape=(n, n))
     _, comp = connected_components(edges, directed=False)
-    dist = _bone_distances(p, a, b)  # (n, B)
+    dist = segment_distances(p, a, b)  # (n, B)
     test = visibility and f.size > 0
     if test:
         normals = vertex_normals(p, f)
@@ -240,7 +232,7 @@ def heat_weights(
             if todo.size == 0:
                 break
             bone = order[todo, rank]
-            target = _closest_on_segments(p[todo], a[bone], b[bone])
+            target = closest_on_segments(p[todo], a[bone], b[bone])
             vis = _visible(todo, target, tree, p, normals, tol)
             chosen[todo[vis]] = bone[vis]
             todo = todo[~vis]
@@ -257,7 +249,7 @@ def heat_weights(
         extra = np.argwhere(tied)
         extra = extra[extra[:, 1] != chosen[extra[:, 0]]]
         if extra.size:
-            target = _closest_on_segments(p[extra[:, 0]], a[extra[:, 1]], b[extra[:, 1]])
+            target = closest_on_segments(p[extra[:, 0]], a[extra[:, 1]], b[extra[:, 1]])
             vis = _visible(extra[:, 0], target, tree, p, normals, tol)
             tied[extra[~vis, 0], extra[~vis, 1]] = False
     used = np.unique(bj)
@@ -310,14 +302,6 @@ def _inside_any(x: F64, tree: _PieceTree, verts: F64, normals: F64, comp: I64,
     for v in first:
         near = tree.query(x, np.full(x.shape[0], v))
         out |= np.sum((x - verts[near]) * normals[near], axis=1) <= tol
-    return out
-
-
-def _bone_distances(p: F64, a: F64, b: F64) -> F64:
-    """Distances (V, B) from points (V, 3) to segments ``a``-``b`` (B, 3)."""
-    out = np.empty((p.shape[0], a.shape[0]))
-    for i in range(a.shape[0]):
-        out[:, i] = segment_distance(p, a[i], b[i])
     return out
 
 

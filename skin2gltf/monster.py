@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import quat, transforms
-from .geometry import vertex_normals
+from .geometry import segment_distances, vertex_normals
 from .playback import clip_from_keys
 from .rig import Mesh, Rig, Scene, Skeleton, Skin, reoriented
 from .skinning import bind_inverses, forward_kinematics_rigid, limit_influences
@@ -306,15 +306,6 @@ def _tube(
 # --------------------------------------------------------------------------- weights
 
 
-def _segment_distance(p: F64, a: F64, b: F64) -> F64:
-    """Distances (V, C) from points (V, 3) to segments ``a``-``b`` (C, 3)."""
-    ab = b - a
-    rel = p[:, None, :] - a[None]
-    t = np.clip(np.sum(rel * ab[None], axis=2) / np.sum(ab * ab, axis=1)[None], 0.0, 1.0)
-    d = rel - t[..., None] * ab[None]
-    return np.sqrt(np.sum(d * d, axis=2))
-
-
 def _weights(
     points: F64, bones: Sequence[tuple[int, float]], seg: tuple[F64, F64]
 ) -> tuple[I64, F64]:
@@ -327,7 +318,7 @@ def _weights(
     """
     idx = np.array([j for j, _ in bones], dtype=np.int64)
     strength = np.array([s for _, s in bones])
-    d = _segment_distance(points, seg[0][idx], seg[1][idx])
+    d = segment_distances(points, seg[0][idx], seg[1][idx])
     raw = strength[None] / (d * d + 0.02**2) ** 3
     w = raw / raw.sum(axis=1, keepdims=True)
     j, w = limit_influences(np.broadcast_to(idx, w.shape), w, INFLUENCES)
