@@ -423,6 +423,9 @@ def skeleton_and_clip(bvh: BvhFile, *, scale: float = 1.0, up: str = "y",
                              f"±{MAX_MAGNITUDE:g}")
     rest_q = np.tile(quat.IDENTITY, (n, 1))
     frames = bvh.motion.shape[0]
+    if frames and (frames - 1) * bvh.frame_time > MAX_MAGNITUDE:
+        raise Skin2GltfError(f"{bvh.path}: Frame Time: {bvh.frame_time:g} s over {frames:,} "
+                             f"frames ends beyond ±{MAX_MAGNITUDE:g} s")
     times = np.arange(frames, dtype=np.float64) * bvh.frame_time
     channels: list[Channel] = []
     starts = np.cumsum([0] + [len(c) for c in bvh.channels])
