@@ -323,12 +323,10 @@ def test_the_bench_memory_cylinder_is_within_the_default_limits(tmp_path, monkey
 # ---- 7. numpy warnings before the Error: line --------------------------------------------
 
 def _glb(js: dict, binary: bytes) -> bytes:
-    text = json.dumps(js).encode()
-    text += b" " * (-len(text) % 4)
-    binary += b"\0" * (-len(binary) % 4)
-    return (struct.pack("<4sII", b"glTF", 2, 28 + len(text) + len(binary))
-            + struct.pack("<I4s", len(text), b"JSON") + text
-            + struct.pack("<I4s", len(binary), b"BIN\0") + binary)
+    """A GLB from its JSON and binary chunk (the fuzzer's own framing, written with struct)."""
+    from fuzz import _glb_bytes
+
+    return _glb_bytes(js, binary)
 
 
 def test_a_signalling_nan_in_a_buffer_is_one_error_without_a_warning(tmp_path):
