@@ -463,6 +463,7 @@ def test_rigged_simple_matches_reference() -> None:
     assert not np.allclose(np.array(m["matrixWorld"]).reshape(4, 4), np.eye(4))
 
 
+@needs_samples
 def test_babylon_rigged_simple_matches_reference() -> None:
     # Babylon skins on the CPU in float32: 1e-6 here is float32 rounding of ~1 m positions.
     times = [0.0, 0.3, 1.0, 1.51, replay_info(RIGGED_SIMPLE)["animations"][0]["duration"], 3.0]
