@@ -3,7 +3,8 @@ numpy and no skin2gltf function on the way (so a bug there cannot hide in the ex
 
 Covers what the glTF specification defines for LINEAR and STEP channels of translation,
 rotation (shortest-path slerp, scipy's ``Slerp``) and scale; forward kinematics; linear blend
-skinning; and dual quaternion skinning (Kavan et al. 2008) for rigid joint motions.
+skinning; dual quaternion skinning (Kavan et al. 2008) and skinning with centres of rotation
+(Le and Hodgins 2016) for rigid joint motions.
 """
 
 from __future__ import annotations
@@ -96,4 +97,30 @@ def dqs(positions, joints, weights, mats) -> np.ndarray:
             conj = real * [-1.0, -1.0, -1.0, 1.0]
             trans = 2.0 * _qmul(dual, conj)[:3]
             out[fi, v] = Rotation.from_quat(real).apply(p) + trans
+    return out
+
+
+def cor(positions, joints, weights, mats, centers, valid) -> np.ndarray:
+    """(F, V, 3) skinning with centres of rotation (Le and Hodgins 2016) for rigid ``mats``:
+    the joints' quaternions blended in the hemisphere of the heaviest joint's and normalised
+    give ``R``; the vertex goes to ``R (p - c) + LBS(c)``. Vertices with ``valid`` False are
+    skinned by :func:`lbs`. The centres ``c`` are data here (the tests check them against the
+    paper's formula separately)."""
+    joints, weights = np.asarray(joints), np.asarray(weights)
+    centers, valid = np.asarray(centers, dtype=float), np.asarray(valid, dtype=bool)
+    f, nj = mats.shape[:2]
+    q = Rotation.from_matrix(mats[..., :3, :3].reshape(-1, 3, 3)).as_quat().reshape(f, nj, 4)
+    out = lbs(positions, joints, weights, mats)
+    moved_c = lbs(centers, joints, weights, mats)
+    for fi in range(f):
+        for v, p in enumerate(positions):
+            if not valid[v]:
+                continue
+            js, ws = joints[v], weights[v]
+            pivot = q[fi, js[np.argmax(ws)]]
+            blend = np.zeros(4)
+            for j, w in zip(js, ws, strict=True):
+                blend += w * q[fi, j] * (1.0 if q[fi, j] @ pivot >= 0 else -1.0)
+            rot = Rotation.from_quat(blend / np.linalg.norm(blend))
+            out[fi, v] = rot.apply(np.asarray(p) - centers[v]) + moved_c[fi, v]
     return out

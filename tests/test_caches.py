@@ -379,11 +379,13 @@ def test_better_deformers_bake_caches_that_read_back_like_any_other(rig, times, 
     skin = rig.skins[0]
     mats = ref.skin_matrices(ref.world_frames(rig.skeleton, rig.animation(None), times),
                              skin.joints, skin.inverse_binds)
-    if method == "dqs":  # an independent DQS; CoR's centres come from its own precomputation
+    if method == "dqs":
         expected = np.concatenate([ref.dqs(m.positions, m.joints, m.weights, mats)
                                    for m in rig.meshes], axis=1)
-    else:
-        expected = np.concatenate(deformers.pose(rig, rig.animation(None), times, method), axis=1)
+    else:  # CoR's centres are data here (test_deformers checks them against the paper's formula)
+        expected = np.concatenate(
+            [ref.cor(m.positions, m.joints, m.weights, mats, *deformers.mesh_cor_centers(m))
+             for m in rig.meshes], axis=1)
     lbs = np.concatenate([ref.lbs(m.positions, m.joints, m.weights, mats) for m in rig.meshes],
                          axis=1)
     assert np.abs(expected - lbs).max() > 1e-3  # the methods really differ on this rig

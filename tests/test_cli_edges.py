@@ -11,10 +11,9 @@ import pytest
 from click.testing import CliRunner
 from gltf_raw import Raw
 from oracles import assert_valid, replay
-from test_course_e2e import TREE, reference, write_rig
+from test_course_e2e import TREE, file_weights, reference, write_rig
 
 from skin2gltf.cli import cli
-from skin2gltf.io.course import read_course_rig
 
 SK = [sys.executable, "-m", "skin2gltf.cli"]
 
@@ -156,12 +155,12 @@ def test_max_influences_1_to_8(tmp_path, n):
     assert w.shape[1] == (8 if n > 4 else 4)
     assert np.all(np.count_nonzero(w, axis=1) == n)  # every vertex has 8 joints to choose from
     assert np.all(w[:, n:] == 0)
-    # The file holds each vertex's n heaviest joints, renormalised (a reference by argsort).
-    m = read_course_rig(obj).meshes[0]
-    order = np.argsort(-m.weights, axis=1, kind="stable")[:, :n]
-    ref_w = np.take_along_axis(m.weights, order, axis=1)
+    # The file holds each vertex's n heaviest joints, renormalised: a reference from the sk
+    # lines' text (the joints are the skeleton's lines, which are the skin's joints in order).
+    _, dense = file_weights(obj, len(TREE))
+    ref_j = np.argsort(-dense, axis=1, kind="stable")[:, :n]
+    ref_w = np.take_along_axis(dense, ref_j, axis=1)
     ref_w /= ref_w.sum(axis=1, keepdims=True)
-    ref_j = np.take_along_axis(m.joints, order, axis=1)
     j = np.hstack([raw.accessor(attrs[k]) for k in ("JOINTS_0", "JOINTS_1") if k in attrs])
     assert np.array_equal(j[:, :n], ref_j)
     assert np.allclose(w[:, :n], ref_w, atol=1e-6)

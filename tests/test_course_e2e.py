@@ -71,14 +71,9 @@ def _key_sequence(keys: int, playback: str) -> list[int]:
     return list(range(keys))
 
 
-def reference(obj, times, playback="loop", seconds_per_key=1.0, up="y", root_motion=None,
-              influences=4):
-    """(F, V, 3) positions of the course files at ``times``, independently of skin2gltf."""
-    sk = _numbers(obj.with_suffix(".skeleton"), 8)
-    parents = sk[:, 0].astype(int)
-    n = parents.size
-    anim = _numbers(obj.with_suffix(".animations"), 7).reshape(-1, n, 7)
-    seq = _key_sequence(anim.shape[0], playback)
+def file_weights(obj, joints: int) -> tuple[np.ndarray, np.ndarray]:
+    """The used vertices' positions (V, 3) and their weights (V, joints) summed per joint from
+    the `sk` lines, read from the file's text."""
     v_rows, sk_rows, used = [], [], set()
     for line in obj.read_text().splitlines():
         f = line.split()
@@ -89,12 +84,23 @@ def reference(obj, times, playback="loop", seconds_per_key=1.0, up="y", root_mot
         elif f and f[0] == "f":
             used.update(int(c.split("/")[0]) - 1 for c in f[1:])
     keep = sorted(used)  # unused v lines are dropped; the rest keep their order
-    pos = np.array(v_rows)[keep]
-    w = np.zeros((len(keep), n))
+    w = np.zeros((len(keep), joints))
     for row, vi in enumerate(keep):
         pairs = sk_rows[vi]
         for a, b in zip(pairs[0::2], pairs[1::2], strict=True):
             w[row, int(a)] += float(b)
+    return np.array(v_rows)[keep], w
+
+
+def reference(obj, times, playback="loop", seconds_per_key=1.0, up="y", root_motion=None,
+              influences=4):
+    """(F, V, 3) positions of the course files at ``times``, independently of skin2gltf."""
+    sk = _numbers(obj.with_suffix(".skeleton"), 8)
+    parents = sk[:, 0].astype(int)
+    n = parents.size
+    anim = _numbers(obj.with_suffix(".animations"), 7).reshape(-1, n, 7)
+    seq = _key_sequence(anim.shape[0], playback)
+    pos, w = file_weights(obj, n)
     top = np.argsort(-w, axis=1, kind="stable")[:, :influences]
     wk = np.take_along_axis(w, top, axis=1)
     wk /= wk.sum(axis=1, keepdims=True)

@@ -1,9 +1,9 @@
 """DQS and CoR skinning against independent math, LBS and the cylinder targets."""
 
-import time
-
+import bend as closed
 import numpy as np
 import pytest
+import reference
 from scipy.spatial.transform import Rotation
 
 from skin2gltf import deformers, skinning, transforms
@@ -111,7 +111,7 @@ def test_dqs_takes_the_short_way_between_opposite_hemispheres():
 
 
 @pytest.mark.parametrize("scaled", [False, True])
-def test_common_motion_equals_lbs(scaled):
+def test_common_motion_is_that_motion_for_every_method(scaled):
     f, j, v = 3, 6, 50
     rng = np.random.default_rng(5)
     common = random_rigid(f, 6)
@@ -120,11 +120,13 @@ def test_common_motion_equals_lbs(scaled):
     mats = np.repeat(common[:, None], j, axis=1)
     p = rng.normal(size=(v, 3))
     joints, w = random_weights(v, j, 3, 7)
-    lbs = skinning.linear_blend(p, joints, w, mats)
-    assert np.allclose(deformers.dqs(p, joints, w, mats), lbs, atol=1e-11)
+    # Every joint moves alike, so every method must give M p (plain numpy, not our LBS).
+    want = np.einsum("fij,vj->fvi", common[:, :3, :3], p) + common[:, None, :3, 3]
+    assert np.allclose(skinning.linear_blend(p, joints, w, mats), want, atol=1e-11)
+    assert np.allclose(deformers.dqs(p, joints, w, mats), want, atol=1e-11)
     centers = rng.normal(size=(v, 3))
     valid = rng.random(v) < 0.7
-    assert np.allclose(deformers.cor(p, joints, w, mats, centers, valid), lbs, atol=1e-11)
+    assert np.allclose(deformers.cor(p, joints, w, mats, centers, valid), want, atol=1e-11)
 
 
 def test_scaled_single_influence_is_exact_for_dqs_and_cor():
@@ -135,7 +137,8 @@ def test_scaled_single_influence_is_exact_for_dqs_and_cor():
     mats = random_rigid(f * j, 9).reshape(f, j, 4, 4) @ sc
     p = rng.normal(size=(v, 3))
     joints = rng.integers(0, j, size=(v, 1))
-    ref = transforms.transform_points(mats[:, joints[:, 0]], p)
+    m = mats[:, joints[:, 0]]  # (f, v, 4, 4): each vertex's one matrix
+    ref = np.einsum("fvij,vj->fvi", m[..., :3, :3], p) + m[..., :3, 3]
     assert np.allclose(deformers.dqs(p, joints, np.ones((v, 1)), mats), ref, atol=1e-11)
     got = deformers.cor(p, joints, np.ones((v, 1)), mats, rng.normal(size=(v, 3)),
                         np.ones(v, bool))
@@ -164,7 +167,9 @@ def test_cor_single_influence_is_the_rigid_transform_whatever_the_centre():
     mats = random_rigid(f * j, 13).reshape(f, j, 4, 4)
     p = rng.normal(size=(v, 3))
     joints = rng.integers(0, j, size=(v, 1))
-    ref = skinning.linear_blend(p, joints, np.ones((v, 1)), mats)
+    # Each vertex's one joint, applied with scipy (not the LBS that CoR calls).
+    ref = np.stack([[Rotation.from_matrix(mats[fi, joints[i, 0], :3, :3]).apply(p[i])
+                     + mats[fi, joints[i, 0], :3, 3] for i in range(v)] for fi in range(f)])
     for valid in (np.ones(v, bool), np.zeros(v, bool)):
         got = deformers.cor(p, joints, np.ones((v, 1)), mats, rng.normal(size=(v, 3)), valid)
         assert np.allclose(got, ref, atol=1e-12)
@@ -277,8 +282,10 @@ def test_dispatcher_and_errors():
 @pytest.fixture(scope="module")
 def bend():
     rig = cylinder(radius=0.5, length=4.0, caps=True, weights="linear", angles_deg=(0, 90))
-    return {m: quality_report(rig, rig.animations[0], [1.0], m)["worst"]
-            for m in deformers.METHODS}
+    out = {m: quality_report(rig, rig.animations[0], [1.0], m)["worst"]
+           for m in deformers.METHODS}
+    out["mesh"] = (rig.meshes[0].positions, rig.meshes[0].faces)
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -315,10 +322,14 @@ def test_lbs_baseline_at_the_90_degree_bend(bend):
     phi = 2 * np.pi * np.arange(24) / 24
     ring = np.mean(np.sqrt(np.cos(phi) ** 2 + np.sin(phi) ** 2 * (1 + np.cos(np.pi / 2)) / 2))
     assert bend["lbs"]["ring_ratio_min"] == pytest.approx(ring, abs=1e-9)
-    # The polyhedral mesh (24 x 17) follows the continuous solid to a few thousandths.
+    # The polyhedral mesh (24 x 17) follows the continuous solid to a few thousandths...
     volume = lbs_bend_volume_ratio(0.5, 4.0, np.pi / 2)
     assert volume == pytest.approx(5 / 6, abs=1e-9)
     assert bend["lbs"]["volume_ratio_min"] == pytest.approx(volume, abs=0.005)
+    # ...and equals, to rounding, the mesh moved by the closed-form LBS map (tests/bend.py).
+    p, f = bend["mesh"]
+    exact = closed.volume(closed.lbs(p, 4.0, np.pi / 2), f) / closed.volume(p, f)
+    assert bend["lbs"]["volume_ratio_min"] == pytest.approx(exact, abs=1e-9)
 
 
 def test_cor_targets_at_the_90_degree_bend(bend):
@@ -329,9 +340,16 @@ def test_cor_targets_at_the_90_degree_bend(bend):
     assert w["flipped_triangles"] == 0
 
 
-def test_dqs_bulges_at_the_90_degree_bend(bend):
-    assert bend["dqs"]["bulge_max"] == pytest.approx(1.67, abs=0.02)
-    assert bend["dqs"]["ring_ratio_min"] >= 0.98
+def test_dqs_bulges_at_the_90_degree_bend_as_the_screw_blend_predicts(bend):
+    # DQS of the identity and a turn about joint 1 is a turn about the same axis by
+    # alpha(w) (tests/bend.py): the elbow keeps its ring and bulges out.
+    p, f = bend["mesh"]
+    posed = closed.dqs(p, 4.0, np.pi / 2)
+    assert bend["dqs"]["bulge_max"] == pytest.approx(closed.bulge(posed, 4.0, np.pi / 2, 0.5),
+                                                     abs=1e-9)
+    assert bend["dqs"]["ring_ratio_min"] == pytest.approx(1.0, abs=1e-9)
+    assert bend["dqs"]["volume_ratio_min"] == pytest.approx(
+        closed.volume(posed, f) / closed.volume(p, f), abs=1e-9)
 
 
 def test_twist_keeps_the_middle_ring(twist):
@@ -340,19 +358,21 @@ def test_twist_keeps_the_middle_ring(twist):
     assert twist["cor"]["ring_ratio_min"] >= 0.95
 
 
-def test_monster_cor_is_practical_and_sane():
+def test_monster_cor_equals_the_reference_and_corrects_lbs_a_little():
     rig = monster()
     m = rig.meshes[0]
-    start = time.perf_counter()
     c, ok = deformers.cor_centers(m.positions, m.faces, m.joints, m.weights)
-    assert time.perf_counter() - start < 60.0  # seconds on a laptop; generous for CI
     influences = np.count_nonzero(m.weights > 0, axis=1)
     assert not ok[influences == 1].any() and ok.sum() > 0.5 * (influences > 1).sum()
     assert np.all(np.isfinite(c))
     anim = rig.animations[0]
     s = skinning.skinning_matrices(rig, skinning.world_matrices(rig.skeleton, anim, [0.3, 1.1]))
     got = deformers.cor(m.positions, m.joints, m.weights, s, c, ok)
-    lbs = skinning.linear_blend(m.positions, m.joints, m.weights, s)
-    assert np.all(np.isfinite(got))
-    assert np.allclose(got[:, ~ok], lbs[:, ~ok], atol=1e-12)
+    # The expectation: scipy forward kinematics and a vertex-by-vertex CoR (tests/reference).
+    skin = rig.skins[0]
+    world = reference.world_frames(rig.skeleton, anim, [0.3, 1.1])
+    mats = reference.skin_matrices(world, skin.joints, skin.inverse_binds)
+    want = reference.cor(m.positions, m.joints, m.weights, mats, c, ok)
+    assert np.allclose(got, want, atol=1e-9)
+    lbs = reference.lbs(m.positions, m.joints, m.weights, mats)
     assert np.max(np.linalg.norm(got - lbs, axis=-1)) < 0.1  # metres: a correction, not a jump

@@ -5,6 +5,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import reference
 from scipy.spatial.transform import Rotation
 
 from skin2gltf import geometry, quality
@@ -117,9 +118,26 @@ def test_flipped_triangles_are_counted():
     assert quality._frame_metrics([data], [turned[None]], q)["flipped_triangles"][0] == 6
 
 
-def test_monster_is_closed_and_reports_volume():
+def test_monster_volume_ratio_is_that_of_the_independently_posed_triangles():
     rig = monster()
-    rep = quality.quality_report(rig, rig.animations[0], [0.0, 0.75], "lbs")
+    m, skin, anim = rig.meshes[0], rig.skins[0], rig.animations[0]
+    times = [0.0, 0.75, 1.3]
+    rep = quality.quality_report(rig, anim, times, "lbs")
+    # scipy forward kinematics, the bind pose from the rest frames, LBS vertex by vertex
+    # (tests/reference.py), and the divergence theorem over the triangles written here.
+    rest = reference.world_frames(rig.skeleton, None, [0.0])[0]
+    mats = reference.skin_matrices(reference.world_frames(rig.skeleton, anim, times),
+                                   skin.joints, np.linalg.inv(rest[np.asarray(skin.joints)]))
+    posed = reference.lbs(m.positions, m.joints, m.weights, mats)
+    f = m.faces
+
+    def volume(p):
+        return np.sum(p[f[:, 0]] * np.cross(p[f[:, 1]], p[f[:, 2]])) / 6.0
+
+    want = [volume(p) / volume(m.positions) for p in posed]
+    assert abs(want[1] - 1.0) > 1e-4  # the walk really changes the volume
+    got = [fr["volume_ratio"] for fr in rep["frames"]]
+    assert got == pytest.approx(want, abs=1e-9)
     w = rep["worst"]
-    assert 0.95 < w["volume_ratio_min"] <= w["volume_ratio_max"] < 1.05
+    assert (w["volume_ratio_min"], w["volume_ratio_max"]) == pytest.approx((min(want), max(want)))
     assert w["ring_ratio_min"] is None and w["bulge_max"] is None

@@ -2,10 +2,13 @@
 
 import json
 
+import bend as closed
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
 from skin2gltf.cli import cli
+from skin2gltf.generate import cylinder
 
 
 def quality(path, method, fps="1"):
@@ -26,6 +29,14 @@ def rigs(tmp_path_factory):
     return bend, twist
 
 
+def rest_mesh():
+    return cylinder(weights="linear").meshes[0].positions
+
+
+def rest_faces():
+    return cylinder(weights="linear").meshes[0].faces
+
+
 def at(report, t):
     return next(f for f in report["frames"] if abs(f["time"] - t) < 1e-9)
 
@@ -34,8 +45,12 @@ def test_lbs_baseline_at_the_90_degree_bend(rigs):
     r = quality(rigs[0], "lbs")
     assert r["method"] == "lbs"
     f = at(r, 3.0)
-    assert f["volume_ratio"] == pytest.approx(0.83, abs=0.02)
-    assert f["ring_ratio"] == pytest.approx(0.86, abs=0.02)
+    # The mesh moved by the closed-form LBS map (tests/bend.py), through float32 glTF.
+    p, faces, theta = rest_mesh(), rest_faces(), np.pi / 2
+    posed = closed.lbs(p, 4.0, theta)
+    assert f["volume_ratio"] == pytest.approx(closed.volume(posed, faces) / closed.volume(p, faces),
+                                              abs=1e-5)
+    assert f["ring_ratio"] == pytest.approx(closed.ring_ratio(posed, p, 4.0, theta, 0.5), abs=1e-5)
     assert at(r, 0.0)["volume_ratio"] == pytest.approx(1.0, abs=1e-9)
     assert set(r["worst"]) == {"volume_ratio_min", "volume_ratio_max", "edge_ratio_min",
                                "edge_ratio_max", "edges_outside_share", "flipped_triangles",
@@ -49,7 +64,8 @@ def test_cor_keeps_volume_and_ring_and_bulges_less_than_dqs(rigs):
     assert f["ring_ratio"] >= 0.98
     assert f["bulge"] <= 1.5
     assert cor["worst"]["bulge_max"] <= 1.5
-    assert at(dqs, 3.0)["bulge"] == pytest.approx(1.67, abs=0.03)
+    want = closed.bulge(closed.dqs(rest_mesh(), 4.0, np.pi / 2), 4.0, np.pi / 2, 0.5)
+    assert at(dqs, 3.0)["bulge"] == pytest.approx(want, abs=1e-5)
 
 
 def test_twist_dqs_and_cor_keep_the_ring_lbs_collapses_it(rigs):
@@ -88,9 +104,15 @@ def test_monster_has_no_cylinder_metrics_and_text_output(tmp_path):
                                 "flipped"]
     rows = [ln.split() for ln in lines[3:]]
     assert len(rows) == 7  # 0 .. 3 s at 2 fps
-    assert all(0.5 < float(row[1]) < 1.5 for row in rows)  # the monster's body is closed
     js = json.loads(CliRunner().invoke(cli, [*args, "--json"]).stdout)
     assert js["worst"]["ring_ratio_min"] is None and js["frames"][0]["bulge"] is None
+    # Each text row prints its frame's figures (test_quality checks the volumes themselves
+    # against an independent evaluation), at the precision shown.
+    for row, frame in zip(rows, js["frames"], strict=True):
+        assert float(row[0]) == pytest.approx(frame["time"], abs=1e-9)
+        digits = len(row[1].partition(".")[2])
+        assert float(row[1]) == pytest.approx(frame["volume_ratio"], abs=0.6 * 10.0 ** -digits)
+        assert int(row[-1]) == frame["flipped_triangles"]
 
 
 def test_open_cylinder_text_leaves_the_volume_out(tmp_path):
