@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_course_e2e import reference as course_reference
+from test_skinning import scipy_world
 
 from skin2gltf import quat
 from skin2gltf.errors import Skin2GltfError
@@ -423,6 +425,29 @@ def chain_files(folder: Path, name: str = "chain", keys: bool = True) -> Path:
     return folder / f"{name}.obj"
 
 
+def chain_pose(obj: Path, angle: float) -> np.ndarray:
+    """The chain of :func:`chain_files` with joint 1 (and its child) turned by ``angle`` about x
+    through (0, 0, 1), in closed form from the file's text: a vertex goes to
+    ``(1 - w) p + w (R (p - c) + c)`` with ``w`` its weight on joints 1 and 2; then Z-up maps
+    to Y-up as (x, z, -y)."""
+    p, w = [], []
+    for line in obj.read_text().splitlines():
+        f = line.split()
+        if f[0] == "v":
+            p.append([float(x) for x in f[1:4]])
+        elif f[0] == "sk":
+            pairs = dict(zip(f[1::2], f[2::2], strict=True))
+            w.append(float(pairs.get("1", 0)) + float(pairs.get("2", 0)))
+    p, w = np.array(p), np.array(w)[:, None]
+    c = np.array([0.0, 0.0, 1.0])
+    ca, sa = np.cos(angle), np.sin(angle)
+    d = p - c
+    turned = c + np.column_stack([d[:, 0], ca * d[:, 1] - sa * d[:, 2],
+                                  sa * d[:, 1] + ca * d[:, 2]])
+    out = (1 - w) * p + w * turned
+    return np.column_stack([out[:, 0], out[:, 2], -out[:, 1]])
+
+
 def test_course_rig_from_sidecars(tmp_path: Path) -> None:
     obj = chain_files(tmp_path)
     rig = read_course_rig(obj)
@@ -431,17 +456,16 @@ def test_course_rig_from_sidecars(tmp_path: Path) -> None:
     assert rig.skins[0].joints.tolist() == [0, 1, 2]
     assert [a.name for a in rig.animations] == ["chain"]
     assert rig.animations[0].duration == 2.0  # loop: keys 0 1 0, one second apart
-    mesh = rig.meshes[0]
-    # At time 0 (the rest key) skinning gives back the rest positions.
-    (p0,) = pose(rig, rig.animations[0], [0.0])
-    assert np.allclose(p0[0], mesh.positions, atol=1e-12)
-    # At time 1 the bend moves the top but not the bottom.
-    (p1,) = pose(rig, rig.animations[0], [1.0])
-    assert np.allclose(p1[0][:2], mesh.positions[:2], atol=1e-12)
-    assert not np.allclose(p1[0][-2:], mesh.positions[-2:])
+    # The keys 0 (rest), 1 (90 degrees), then back to 0 for the loop: at t the angle is
+    # 90 t degrees up to 1 s, then 90 (2 - t); slerp of one axis is linear in the angle.
+    times = [0.0, 0.25, 1.0, 1.5]
+    got = pose(rig, rig.animations[0], times)[0]
+    for t, g in zip(times, got, strict=True):
+        angle = np.pi / 2 * (t if t <= 1 else 2 - t)
+        assert np.allclose(g, chain_pose(obj, angle), atol=1e-12), t
 
 
-def test_course_rig_rest_pose_with_rotated_rest_joints(tmp_path: Path) -> None:
+def test_course_rig_with_rotated_rest_joints_binds_and_poses_like_the_files(tmp_path: Path) -> None:
     rng = np.random.default_rng(4)
     sk = Skeleton(["a", "b", "c"], [-1, 0, 1], rng.normal(size=(3, 3)), unit_quats(rng, 3))
     w = rng.random(size=(4, 3))
@@ -455,8 +479,20 @@ def test_course_rig_rest_pose_with_rotated_rest_joints(tmp_path: Path) -> None:
     write_course_rig(tmp_path, "r", sk, mesh)
     rig = read_course_rig(tmp_path / "r.obj", playback="pingpong", up="y")
     assert rig.animations == []  # no .animations file: the bind pose
-    (p,) = pose(rig, None, [0.0])
-    assert np.allclose(p[0], mesh.positions, atol=1e-12)
+    # The bind inverses are the inverse rest frames, by scipy forward kinematics.
+    assert np.allclose(rig.skins[0].inverse_binds, np.linalg.inv(scipy_world(sk)), atol=1e-12)
+    # Keys that turn every joint away from its rotated rest: positions as an independent
+    # evaluation of the files' text gives them (test_course_e2e.reference).
+    keys = []
+    for _ in range(3):
+        kq = unit_quats(rng, 3)
+        kt = sk.translations + rng.normal(scale=0.1, size=(3, 3))
+        keys += [" ".join(repr(float(x)) for x in (*kt[i], *kq[i])) for i in range(3)]
+    put(tmp_path, "r.animations", "\n".join(keys) + "\n")
+    rig = read_course_rig(tmp_path / "r.obj", playback="pingpong", up="y")
+    times = [0.0, 0.4, 1.5, 2.7, 3.5]
+    want = course_reference(tmp_path / "r.obj", times, playback="pingpong", up="y")
+    assert np.allclose(pose(rig, rig.animations[0], times)[0], want, atol=1e-9)
 
 
 def test_write_course_rig_round_trip(tmp_path: Path) -> None:
@@ -484,12 +520,11 @@ def test_up_z_maps_a_z_chain_to_y(tmp_path: Path) -> None:
     mesh = rig.meshes[0]
     assert np.allclose(mesh.positions[:, 2], 0.0, atol=1e-12)
     assert np.allclose(np.sort(mesh.positions[:, 1])[[0, -1]], [0.0, 2.0], atol=1e-12)
-    (p0,) = pose(rig, rig.animations[0], [0.0])
-    assert np.allclose(p0[0], mesh.positions, atol=1e-12)
-    # The bend about x still bends the chain, now in the y-z plane.
+    # The rest vertices are the v lines mapped (x, z, -y); the bend about the file's x axis
+    # then bends the chain in the y-z plane.
+    assert np.allclose(mesh.positions, chain_pose(obj, 0.0), atol=1e-12)
     (p1,) = pose(rig, rig.animations[0], [1.0])
-    assert np.allclose(p1[0][:, 0], mesh.positions[:, 0], atol=1e-12)
-    assert np.max(np.abs(p1[0][:, 2])) > 0.5
+    assert np.allclose(p1[0], chain_pose(obj, np.pi / 2), atol=1e-12)
 
 
 def test_course_rig_explicit_paths_and_options(tmp_path: Path) -> None:

@@ -263,11 +263,19 @@ def test_dispatcher_and_errors():
                                                                 [0.0, 0.5, 1.0]))
     lbs = skinning.pose(rig, rig.animations[0], [0.0, 0.5, 1.0])
     assert np.allclose(deformers.deform("lbs", rig, s)[0], lbs[0])
+    mesh, joints = rig.meshes[0], np.asarray(rig.skins[0].joints)
+    rest = reference.world_frames(rig.skeleton, None, [0.0])[0]
+    mats = reference.skin_matrices(
+        reference.world_frames(rig.skeleton, rig.animations[0], [0.0, 0.5, 1.0]), joints,
+        np.linalg.inv(rest[joints]))
+    args = (mesh.positions, mesh.joints, mesh.weights, mats)
+    want = {"lbs": reference.lbs(*args), "dqs": reference.dqs(*args),
+            "cor": reference.cor(*args, *deformers.mesh_cor_centers(mesh))}
     for m in deformers.METHODS:
         pos, nrm = deformers.deform(m, rig, s, normals=True)[0]
         assert pos.shape == nrm.shape == (3, rig.meshes[0].positions.shape[0], 3)
         assert np.allclose(np.linalg.norm(nrm, axis=-1), 1)
-        assert np.allclose(pos[0], rig.meshes[0].positions, atol=1e-12)  # bind pose at t=0
+        assert np.allclose(pos, want[m], atol=1e-12), m
         got = deformers.pose(rig, rig.animations[0], [0.0, 0.5, 1.0], m)[0]
         assert np.allclose(got, pos)
     with pytest.raises(Skin2GltfError, match="--method: 'lbx' is not one of lbs, dqs, cor"):

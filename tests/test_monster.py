@@ -4,11 +4,11 @@ import re
 
 import numpy as np
 import pytest
+import reference
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from test_skinning import scipy_world
 
-from skin2gltf import skinning
 from skin2gltf.errors import Skin2GltfError
 from skin2gltf.monster import DUTY, KEYS, LEGS, WALK_DISTANCE, monster, monster_parts
 
@@ -30,7 +30,18 @@ def rig():
 def walk(rig):
     """Skinned positions (F, V, 3) of one loop sampled at FPS, and the sample times."""
     t = np.arange(round(rig.animations[0].duration * FPS) + 1) / FPS
-    return t, skinning.pose(rig, rig.animations[0], t)[0]
+    return t, independent_pose(rig, rig.animations[0], t)
+
+
+def independent_pose(rig, clip, t):
+    """(F, V, 3) by tests/reference.py (scipy FK and slerp, the bind pose from the rest
+    frames, LBS vertex by vertex): the walk's design is judged without our own skinning."""
+    skin, m = rig.skins[0], rig.meshes[0]
+    joints = np.asarray(skin.joints)
+    rest = reference.world_frames(rig.skeleton, None, [0.0])[0]
+    mats = reference.skin_matrices(reference.world_frames(rig.skeleton, clip, t), joints,
+                                   np.linalg.inv(rest[joints]))
+    return reference.lbs(m.positions, m.joints, m.weights, mats)
 
 
 def _paw_vertices(rig, leg):
@@ -76,7 +87,7 @@ def test_names_are_descriptive_and_make_a_monster(parts):
 def test_parts_are_z_up_standing_on_the_ground_facing_minus_y(parts):
     """The course files' convention: z up, facing -y, left +x."""
     sk, mesh = parts[0], parts[1]
-    world = skinning.rest_world(sk)[:, :3, 3]
+    world = scipy_world(sk)[:, :3, 3]
     p = mesh.positions
     assert p[:, 2].min() >= 0.0
     assert p[:, 2].min() < 0.005
@@ -92,7 +103,7 @@ def test_parts_are_z_up_standing_on_the_ground_facing_minus_y(parts):
 def test_rig_stands_on_the_ground_facing_plus_z(parts):
     """monster() is the parts stood upright in glTF's Y-up frame, facing +z."""
     rig = monster()
-    world = skinning.rest_world(rig.skeleton)[:, :3, 3]
+    world = scipy_world(rig.skeleton)[:, :3, 3]
     p = rig.meshes[0].positions
     assert p[:, 1].min() >= 0.0
     assert p[:, 1].min() < 0.005
@@ -103,9 +114,7 @@ def test_rig_stands_on_the_ground_facing_plus_z(parts):
     assert world[ji["leg_front_left_foot"], 0] > 0 > world[ji["leg_front_right_foot"], 0]
     for leg in LEGS:
         assert p[_paw_vertices(rig, leg), 1].min() < 0.005
-    # The bind pose skins to the rest mesh, which is the Z-up mesh turned: (x, y, z) -> (x, z, -y).
-    rest = skinning.pose(rig, None, [0.0])[0][0]
-    assert np.allclose(rest, p, atol=1e-12)
+    # The rest mesh is the Z-up mesh turned: (x, y, z) -> (x, z, -y).
     z_up = parts[1].positions
     assert np.array_equal(p, np.column_stack([z_up[:, 0], z_up[:, 2], -z_up[:, 1]]))
 
@@ -128,7 +137,7 @@ def test_weights_blend_across_a_knee(parts):
     sk, mesh = parts[0], parts[1]
     ji = {n: i for i, n in enumerate(sk.names)}
     upper, lower = ji["leg_hind_left_upper"], ji["leg_hind_left_lower"]
-    knee = skinning.rest_world(sk)[lower, :3, 3]
+    knee = scipy_world(sk)[lower, :3, 3]
     near = np.linalg.norm(mesh.positions - knee, axis=1) < 0.12
     near &= np.isin(mesh.joints[:, 0], [upper, lower])
     w_upper = np.where(mesh.joints == upper, mesh.weights, 0.0).sum(axis=1)[near]
@@ -227,7 +236,7 @@ def test_walk_loops_without_a_pop(rig, walk):
     assert keys.shape[0] == KEYS + 1
     key_step = np.linalg.norm(np.diff(keys, axis=0), axis=2).max(axis=1)
     assert key_step[-1] <= 2.0 * np.median(key_step)
-    assert np.array_equal(p[0], p[-1])
+    assert np.allclose(p[0], p[-1], atol=1e-9)  # the loop closes
     assert np.median(key_step) > 0.02  # and it does move
 
 
@@ -251,11 +260,11 @@ def test_walk_moves_tail_head_and_jaw(rig):
     sk = rig.skeleton
     ji = {n: i for i, n in enumerate(sk.names)}
     t = np.arange(KEYS) * SPK
-    world = skinning.world_matrices(sk, rig.animations[0], t)[:, :, :3, 3]
+    world = reference.world_frames(sk, rig.animations[0], t)[:, :, :3, 3]
     assert np.ptp(world[:, ji["tail_6"], 0]) > 0.1  # the tail sways
     assert np.ptp(world[:, ji["head"], 1]) > 0.01  # the head bobs
-    head = skinning.world_matrices(sk, rig.animations[0], t)[:, ji["head"]]
-    jaw = skinning.world_matrices(sk, rig.animations[0], t)[:, ji["jaw"]]
+    head = reference.world_frames(sk, rig.animations[0], t)[:, ji["head"]]
+    jaw = reference.world_frames(sk, rig.animations[0], t)[:, ji["jaw"]]
     jaw_in_head = np.linalg.inv(head) @ jaw
     opening = np.degrees(np.arccos(np.clip(jaw_in_head[:, 1, 1], -1, 1)))
     assert opening.min() < 1.0 and opening.max() > 15.0
@@ -265,7 +274,7 @@ def test_root_motion_keeps_planted_feet_still():
     rig = monster(seconds_per_key=SPK, root_motion=(0.0, 0.0, WALK_DISTANCE))
     clip = rig.animations[0]
     t = np.arange(round(clip.duration * FPS) + 1) / FPS
-    p = skinning.pose(rig, clip, t)[0]
+    p = independent_pose(rig, clip, t)
     assert p[-1, :, 2].mean() - p[0, :, 2].mean() == pytest.approx(WALK_DISTANCE)
     for leg in LEGS:
         paw = p[:, _paw_vertices(rig, leg)]
