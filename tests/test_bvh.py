@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import reference
 from bvh_oracle import bvh_world
 from bvh_samples import ORDERS, SAMPLE_NAMES, random_bvh, random_tree, sample
 from click.testing import CliRunner
@@ -26,7 +27,6 @@ from skin2gltf.io.bvh import (
 )
 from skin2gltf.io.load import load_rig
 from skin2gltf.rig import Channel
-from skin2gltf.skinning import world_matrices
 
 RNG = np.random.default_rng(11)
 
@@ -56,7 +56,7 @@ def assert_matches_three(path: Path, **read_options) -> None:
     times = oracle_times(rig)
     assert times.size >= 9
     ref = bvh_world(path, times)
-    ours = world_matrices(rig.skeleton, rig.animations[0], times)
+    ours = reference.world_frames(rig.skeleton, rig.animations[0], times)
     assert len(ref["names"]) == len(rig.skeleton)
     for theirs, mine in zip(ref["names"], rig.skeleton.names, strict=True):
         assert mine == theirs or (theirs == "ENDSITE" and mine.endswith("_end")), (mine, theirs)
@@ -162,21 +162,21 @@ def test_dialects_read_like_the_canonical_file(tmp_path, case):
         names = ["Bip01 Hips", "Bip01 L Leg", "Bip01 L Leg_end"]
     assert a.skeleton.names == ["Hips", "Leg", "Leg_end"] and b.skeleton.names == names
     t = np.linspace(0, 0.5, 5)
-    assert np.array_equal(world_matrices(a.skeleton, a.animations[0], t),
-                          world_matrices(b.skeleton, b.animations[0], t))
+    assert np.array_equal(reference.world_frames(a.skeleton, a.animations[0], t),
+                          reference.world_frames(b.skeleton, b.animations[0], t))
 
 
 def test_canonical_values_and_options(tmp_path):
     (tmp_path / "a.bvh").write_text(CANONICAL)
     rig = read_bvh(tmp_path / "a.bvh", body="none", scale=0.01)
-    w = world_matrices(rig.skeleton, rig.animations[0], [0.5])[0]
+    w = reference.world_frames(rig.skeleton, rig.animations[0], [0.5])[0]
     # The root's translation is its OFFSET plus its position channels.
     assert np.allclose(w[0, :3, 3], [0.01, 0.03, 0.03])
     r = Rotation.from_euler("ZXY", [40, 50, 60], degrees=True).as_matrix()
     assert np.allclose(w[0, :3, :3], r)
     assert np.allclose(w[1, :3, 3], w[0, :3, 3] + r @ [0, -0.01, 0])
     up = read_bvh(tmp_path / "a.bvh", body="none", up="z")
-    wz = world_matrices(up.skeleton, up.animations[0], [0.5])[0]
+    wz = reference.world_frames(up.skeleton, up.animations[0], [0.5])[0]
     assert np.allclose(wz[:, :3, 3], (w[:, :3, 3] * 100) @ np.array(
         [[1, 0, 0], [0, 0, 1], [0, -1, 0]]).T)
     assert rig.animations[0].key_count == 2
@@ -220,8 +220,8 @@ def test_round_trip_keeps_every_joint_frame(case, order):
     times = np.unique(np.concatenate([c.times for c in clip.channels]))
     back_times = np.unique(np.concatenate([c.times for c in back_clip.channels]))
     assert back_times.size == times.size and np.allclose(back_times, times, atol=1e-9)
-    want = world_matrices(skeleton, clip, times)
-    got = world_matrices(back, back_clip, back_times)
+    want = reference.world_frames(skeleton, clip, times)
+    got = reference.world_frames(back, back_clip, back_times)
     index = {n: i for i, n in enumerate(back.names)}
     same = [index[n.replace(" ", "_")] for n in skeleton.names]
     got = got[:, same]
@@ -241,7 +241,8 @@ def test_round_trip_of_a_read_file_keeps_its_end_sites_and_channels(tmp_path):
     again = skeleton_and_clip(parse_bvh(again_text, "b.bvh"))
     assert again[0].names == first[0].names
     t = np.arange(12) / 30.0
-    assert np.allclose(world_matrices(*again, t), world_matrices(*first, t), atol=1e-8)
+    assert np.allclose(reference.world_frames(*again, t), reference.world_frames(*first, t),
+                       atol=1e-8)
     assert "CHANNELS 6" in again_text.split("JOINT j3_ZXY")[1].split("\n")[3]
 
 
@@ -252,9 +253,10 @@ def test_fps_resamples_and_uneven_keys_need_it(tmp_path):
     back = read_bvh(out, body="none")
     t = np.arange(61) / 10.0
     assert back.animations[0].key_count == 61
-    want = world_matrices(rig.skeleton, rig.animations[0], t)
-    got = world_matrices(back.skeleton, back.animations[0], t)
-    assert np.abs(got[:, :3, :3, 3] - want[..., :3, 3]).max() < 1e-6 * size_of(want)
+    want = reference.world_frames(rig.skeleton, rig.animations[0], t)
+    got = reference.world_frames(back.skeleton, back.animations[0], t)
+    same = [back.skeleton.names.index(name) for name in rig.skeleton.names]
+    assert np.abs(got[:, same][..., :3, 3] - want[..., :3, 3]).max() < 1e-6 * size_of(want)
     sk, clip = random_tree(1)
     clip.channels[0] = Channel(0, "translation", [0.0, 0.1, 0.35], np.zeros((3, 3)))
     with pytest.raises(Skin2GltfError, match="not evenly spaced.*--fps"):
@@ -302,12 +304,12 @@ def test_three_bvhloader_reads_our_bvh_where_our_rig_puts_the_joints(tmp_path, c
     path.write_text(format_bvh(skeleton, clip, rotation_order="YXZ"))
     times = np.unique(np.concatenate([c.times for c in clip.channels]))
     ref = bvh_world(path, times)
-    want = world_matrices(skeleton, clip, times)[..., :3, 3]
+    want = reference.world_frames(skeleton, clip, times)[..., :3, 3]
     # The file lists joints depth first, which need not be the rig's order: match by name.
     where = {n: i for i, n in enumerate(ref["names"]) if n != "ENDSITE"}
     assert sorted(where) == sorted(n.replace(" ", "_") for n in skeleton.names)
     got = ref["world"][:, [where[n.replace(" ", "_")] for n in skeleton.names]][..., :3, 3]
-    assert np.abs(got - want).max() < 1e-6 * size_of(world_matrices(skeleton, clip, times))
+    assert np.abs(got - want).max() < 1e-6 * size_of(reference.world_frames(skeleton, clip, times))
 
 
 GLTF_SAMPLES = ["SimpleSkin.gltf", "RiggedSimple.gltf", "CesiumMan.glb", "Fox.glb",
@@ -333,7 +335,7 @@ def test_gltf_samples_as_bvh_play_in_three_where_our_rig_puts_the_joints(tmp_pat
     names = [(rig.skeleton.names[j] or f"node_{j}").replace(" ", "_") for j in joints]
     kept = [k for k, n in enumerate(names) if n in where]
     assert all(names[k].endswith("_end") for k in range(len(names)) if k not in kept)
-    want = world_matrices(rig.skeleton, clip, times)[:, [joints[k] for k in kept]]
+    want = reference.world_frames(rig.skeleton, clip, times)[:, [joints[k] for k in kept]]
     got = ref["world"][:, [where[names[k]] for k in kept]]
     # Exporters' float32 scale keys are uniform only to about 1e-5 (see UNIFORM_SCALE_TOLERANCE).
     assert np.abs(got[..., :3, 3] - want[..., :3, 3]).max() <= 1e-4 * size_of(want)

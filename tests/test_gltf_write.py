@@ -124,7 +124,9 @@ def test_document_structure_names_and_generator(tmp_path):
     assert pos["min"][1] == 0 and pos["max"][1] == 4
 
 
-def test_keys_unit_increasing_and_in_one_hemisphere(tmp_path):
+def test_generated_clip_keys_are_unit_increasing_continuous_and_valid(tmp_path):
+    # Keys of a generated clip (already continuous from playback; the writer's own sign
+    # continuity is tested with alternating signs in test_survivors).
     out = tmp_path / "c.glb"
     write_gltf(cylinder(angles_deg=[0, 170, 340, 180, 10]), out)
     raw = Raw(out)

@@ -7,6 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import reference
 from bvh_samples import random_bvh, random_tree, sample
 from click.testing import CliRunner
 from oracles import assert_valid, replay
@@ -16,7 +17,6 @@ from skin2gltf.cli import cli
 from skin2gltf.io.bvh import parse_bvh, read_bvh, skeleton_and_clip
 from skin2gltf.io.gltf_write import write_gltf
 from skin2gltf.retarget import match_by_name, normalized_name, retarget
-from skin2gltf.skinning import rest_world, world_matrices
 
 
 def source_case(case):
@@ -37,8 +37,8 @@ def frame_times(clip):
 
 def relative_world_rotations(skeleton, clip, times):
     """World rotation of every joint relative to its rest world rotation, (F, N, 3, 3)."""
-    world = world_matrices(skeleton, clip, times)[..., :3, :3]
-    rest = rest_world(skeleton)[:, :3, :3]
+    world = reference.world_frames(skeleton, clip, times)[..., :3, :3]
+    rest = reference.world_frames(skeleton, None, [0.0])[0][:, :3, :3]
     world = world / np.linalg.norm(world, axis=-2, keepdims=True)
     rest = rest / np.linalg.norm(rest, axis=-2, keepdims=True)
     return world @ np.swapaxes(rest, -1, -2)
@@ -50,8 +50,8 @@ def test_onto_its_own_skeleton_is_the_identity(case):
     skeleton, clip = source_case(case)
     times = frame_times(clip)
     moved = retarget(skeleton, skeleton, clip, {j: j for j in range(len(skeleton))}, times)
-    want = world_matrices(skeleton, clip, times)
-    got = world_matrices(skeleton, moved, times)
+    want = reference.world_frames(skeleton, clip, times)
+    got = reference.world_frames(skeleton, moved, times)
     size = float(np.ptp(want[..., :3, 3].reshape(-1, 3), axis=0).max())
     assert np.abs(got[..., :3, 3] - want[..., :3, 3]).max() < 1e-6 * size
     assert np.abs(got[..., :3, :3] - want[..., :3, :3]).max() < 1e-6
@@ -82,17 +82,18 @@ def test_other_rest_rotations_and_lengths_turn_like_the_source(case):
     got = relative_world_rotations(target, moved, times)
     assert np.abs(got - want).max() < 1e-6
     # The hip follows the source's, scaled by the ratio of hip heights above the lowest joint.
-    rest_s, rest_t = rest_world(source)[:, :3, 3], rest_world(target)[:, :3, 3]
+    rest_s = reference.world_frames(source, None, [0.0])[0][:, :3, 3]
+    rest_t = reference.world_frames(target, None, [0.0])[0][:, :3, 3]
     h_t, h_s = rest_t[0, 1] - rest_t[:, 1].min(), rest_s[0, 1] - rest_s[:, 1].min()
     if min(h_t, h_s) > 0:
         ratio = h_t / h_s
     else:  # the hip is the lowest joint: the ratio of the skeletons' sizes stands in
         ratio = np.ptp(rest_t, axis=0).max() / np.ptp(rest_s, axis=0).max()
-    hip_s = world_matrices(source, clip, times)[:, 0, :3, 3]
-    hip_t = world_matrices(target, moved, times)[:, 0, :3, 3]
+    hip_s = reference.world_frames(source, clip, times)[:, 0, :3, 3]
+    hip_t = reference.world_frames(target, moved, times)[:, 0, :3, 3]
     assert np.allclose(hip_t, ratio * hip_s, rtol=0, atol=1e-9 * np.abs(hip_s).max())
     # Bone lengths are the target's own.
-    w = world_matrices(target, moved, times)[..., :3, 3]
+    w = reference.world_frames(target, moved, times)[..., :3, 3]
     j = int(np.flatnonzero(target.parents >= 0)[-1])
     lengths = np.linalg.norm(w[:, j] - w[:, target.parents[j]], axis=-1)
     assert np.allclose(lengths, np.linalg.norm(target.translations[j]))
@@ -141,7 +142,7 @@ def test_motion_from_the_command_line_validates_and_three_plays_it(tmp_path):
     times = frame_times(clip)[::10]
     played = replay(out, times, nodes=True)["nodes"]
     world = np.stack([played[j][:, :3, :3] for j in range(len(target))], axis=1)
-    rest = rest_world(target)[:, :3, :3]
+    rest = reference.world_frames(target, None, [0.0])[0][:, :3, :3]
     got = world @ np.swapaxes(rest, -1, -2)
     want = relative_world_rotations(source, clip, times)
     keep = [j for j in range(len(target)) if j not in drop

@@ -47,13 +47,16 @@ def test_fk_matches_chained_scipy_rotations():
     assert np.allclose(skinning.rest_world(sk), scipy_world(sk), atol=1e-12)
 
 
-def test_rigid_fk_equals_matrix_fk_batched():
+def test_rigid_and_matrix_fk_batched_match_scipy_per_frame():
     sk = random_skeleton(9, seed=3)
     q = Rotation.random(5 * 9, random_state=1).as_quat().reshape(5, 9, 4)
     t = RNG.normal(size=(5, 9, 3))
     qw, tw = skinning.forward_kinematics_rigid(sk.parents, q, t)
     mw = skinning.forward_kinematics(sk.parents, rigid_matrix(q, t))
-    assert np.allclose(rigid_matrix(qw, tw), mw, atol=1e-12)
+    # Each frame's pose as a skeleton walked up to the root with scipy.
+    want = np.stack([scipy_world(Skeleton(sk.names, sk.parents, t[f], q[f])) for f in range(5)])
+    assert np.allclose(mw, want, atol=1e-12)
+    assert np.allclose(rigid_matrix(qw, tw), want, atol=1e-12)
 
 
 def test_bind_inverses_invert_the_rest_frames_scipy_computes():
