@@ -71,9 +71,7 @@ def reference(rig, times):
     """float64 positions and normals of all meshes, concatenated in mesh order, by the
     independent evaluation of tests/reference.py (normals: area-weighted vertex normals of
     the rest triangles where a mesh has none, blended by the same matrices)."""
-    skin = rig.skins[0]
-    mats = ref.skin_matrices(ref.world_frames(rig.skeleton, rig.animation(None), times),
-                             skin.joints, skin.inverse_binds)
+    mats = independent_skin_matrices(rig, times)
     pos, nrm = [], []
     for m in rig.meshes:
         normals = m.normals if m.normals is not None else area_normals(m.positions, m.faces)
@@ -82,6 +80,14 @@ def reference(rig, times):
         n = n[..., 0]
         nrm.append(n / np.linalg.norm(n, axis=-1, keepdims=True))
     return np.concatenate(pos, axis=1), np.concatenate(nrm, axis=1)
+
+
+def independent_skin_matrices(rig, times):
+    """Skinning matrices by scipy forward kinematics, the bind pose being the rest frames."""
+    joints = np.asarray(rig.skins[0].joints)
+    rest = ref.world_frames(rig.skeleton, None, [0.0])[0]
+    return ref.skin_matrices(ref.world_frames(rig.skeleton, rig.animation(None), times), joints,
+                             np.linalg.inv(rest[joints]))
 
 
 def area_normals(p, faces):
@@ -376,9 +382,7 @@ def test_better_deformers_bake_caches_that_read_back_like_any_other(rig, times, 
                                                                      method):
     from skin2gltf import deformers
 
-    skin = rig.skins[0]
-    mats = ref.skin_matrices(ref.world_frames(rig.skeleton, rig.animation(None), times),
-                             skin.joints, skin.inverse_binds)
+    mats = independent_skin_matrices(rig, times)
     if method == "dqs":
         expected = np.concatenate([ref.dqs(m.positions, m.joints, m.weights, mats)
                                    for m in rig.meshes], axis=1)

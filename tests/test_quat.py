@@ -30,7 +30,8 @@ def test_multiply_broadcasts_over_leading_axes():
     b = random_quats(4)
     out = quat.multiply(a, b)
     assert out.shape == (3, 4, 4)
-    assert same_rotation(out[2, 1], quat.multiply(a[2, 1], b[1]))
+    want = (Rotation.from_quat(a.reshape(-1, 4)) * Rotation.from_quat(np.tile(b, (3, 1)))).as_quat()
+    assert all(same_rotation(o, w) for o, w in zip(out.reshape(-1, 4), want, strict=True))
 
 
 def test_conjugate_and_inverse_undo_the_rotation():
@@ -88,11 +89,11 @@ def test_slerp_endpoints_and_unit_length():
 
 def test_slerp_of_nearly_equal_quaternions_is_a_normalised_lerp():
     q0 = np.array([0.0, 0.0, 0.0, 1.0])
-    q1 = quat.from_axis_angle([0, 0, 1], 1e-9)
+    q1 = Rotation.from_rotvec([0, 0, 1e-9]).as_quat()
     out = quat.slerp(q0, q1, 0.5)
     assert np.all(np.isfinite(out))
     assert np.isclose(np.linalg.norm(out), 1.0)
-    assert same_rotation(out, quat.from_axis_angle([0, 0, 1], 0.5e-9), atol=1e-15)
+    assert same_rotation(out, Rotation.from_rotvec([0, 0, 0.5e-9]).as_quat(), atol=1e-15)
 
 
 def test_make_continuous_keeps_each_key_in_the_last_ones_hemisphere():
