@@ -1,6 +1,8 @@
 """Shared test fixtures."""
 
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -54,3 +56,12 @@ def one_error_line(monkeypatch):
         return result
 
     monkeypatch.setattr(CliRunner, "invoke", checked)
+
+
+def pytest_configure(config) -> None:
+    """Under mutmut (the tests run from its copy in mutants/, many sessions at once and beside
+    other pytest runs), each session gets its own base temporary folder: pytest's numbered
+    folders keep only the three newest, so a long session's files would be deleted under it."""
+    if ROOT.name == "mutants" and not config.option.basetemp:
+        config.option.basetemp = tempfile.mkdtemp(prefix="skin2gltf-mutant-")
+        config.add_cleanup(lambda: shutil.rmtree(config.option.basetemp, ignore_errors=True))
