@@ -179,6 +179,7 @@ def replay(
     clip: str | int | None = None,
     *,
     nodes: bool = False,
+    normals: bool = False,
     engine: str = "three",
 ) -> dict[str, Any]:
     """Play ``clip`` of ``path`` in three.js (or Babylon.js); return world-space vertex positions.
@@ -198,7 +199,8 @@ def replay(
     'vertex_count', 'morph_target_count', 'positions': ndarray (T, V, 3) float64}``; vertex ``i``
     is element ``i`` of the primitive's POSITION accessor. With ``nodes=True`` also
     ``'nodes': {gltf_node_index: ndarray (T, 4, 4)}``, each node's world matrix (row-major, so
-    ``M @ [x, y, z, 1]``).
+    ``M @ [x, y, z, 1]``). With ``normals=True`` (Babylon's only) also ``'normals'``: (T, V, 3)
+    unit skinned normals in world space.
     """
     times_arr = np.asarray(times, dtype=np.float64).reshape(-1)
     args = [str(Path(path).resolve()), "--times", ",".join(repr(float(t)) for t in times_arr)]
@@ -210,6 +212,10 @@ def replay(
         if engine != "three":
             raise ValueError("replay(nodes=True) is three.js's only")
         args.append("--nodes")
+    if normals:
+        if engine != "babylon":
+            raise ValueError("replay(normals=True) is Babylon.js's only")
+        args.append("--normals")
     with tempfile.TemporaryDirectory(prefix="skin2gltf-replay-") as tmp:
         bin_path = Path(tmp) / "positions.bin"
         out = json.loads(_run_script(_SCRIPTS[engine], [*args, "--bin", str(bin_path)]))
@@ -231,6 +237,10 @@ def replay(
                 "positions": positions.astype(np.float64, copy=True),
             }
         )
+        if "normalsOffset" in m:
+            start = m["normalsOffset"] // 8
+            meshes[-1]["normals"] = raw[start : start + t_count * v_count * 3].reshape(
+                t_count, v_count, 3).astype(np.float64, copy=True)
         if "numBoneInfluencers" in m:
             meshes[-1]["bone_influencers"] = m["numBoneInfluencers"]
     result: dict[str, Any] = {

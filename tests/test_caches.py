@@ -407,3 +407,23 @@ def test_better_deformers_bake_caches_that_read_back_like_any_other(rig, times, 
     with pytest.raises(Skin2GltfError, match="--method"):
         caches.bake_cache(rig, None, times, tmp_path / "x.npz", method="magic")
     assert not (tmp_path / "x.npz").exists()
+
+
+@pytest.mark.parametrize("pose", ["bend", "twist"])
+def test_baked_lbs_normals_equal_babylons_skinned_normals(tmp_path, pose):
+    """Babylon.js skins normals on the CPU (getNormalsData): an oracle for the bake's normals
+    that shares nothing with our code."""
+    from skin2gltf.io.gltf_write import write_gltf
+
+    rig = generate.cylinder(weights="linear", pose=pose)
+    anim = rig.animation(None)
+    times = np.linspace(0.0, anim.duration, 9)
+    glb = tmp_path / "c.glb"
+    write_gltf(rig, glb)
+    caches.bake_cache(rig, anim, times, tmp_path / "c.npz", fps=FPS, normals=True)
+    with np.load(tmp_path / "c.npz") as z:
+        ours = z["normals"].astype(np.float64)
+    theirs = replay(glb, times, engine="babylon", normals=True)["meshes"][0]["normals"]
+    assert ours.shape == theirs.shape
+    assert np.abs(theirs - theirs[0]).max() > 0.5  # the normals really turn
+    assert np.abs(ours - theirs).max() <= 1e-5

@@ -7,7 +7,10 @@
 // --clip-index N] [--bin OUT.bin]), so tests/oracles.py reads both the same way. Meshes are listed
 // in three.js's traversal order (glTF scene nodes depth-first, children in order, a mesh's
 // primitives in order), found through the loader's glTF pointer metadata. --nodes and --info are
-// three.js's only.
+// three.js's only. --normals (Babylon's only) also writes each vertex's skinned normal, after
+// the positions of each mesh (entry.normalsOffset): getNormalsData(true, true) blends the joints'
+// matrices and applies the blend's 3x3 part (Vector3.TransformNormal), then the mesh's world
+// matrix; we undo the flip and normalise.
 //
 // What a vertex's world position is here (@babylonjs/core 9.33.1, Meshes/abstractMesh.pure.js
 // _getData and Loading glTF 2.0 glTFLoader.pure.js):
@@ -50,7 +53,7 @@ function fail( msg ) {
 
 function parseArgs( argv ) {
 
-	const opts = { file: null, times: [ 0 ], clip: null, clipIndex: null, bin: null };
+	const opts = { file: null, times: [ 0 ], clip: null, clipIndex: null, bin: null, normals: false };
 	for ( let i = 0; i < argv.length; i ++ ) {
 
 		const a = argv[ i ];
@@ -79,6 +82,7 @@ function parseArgs( argv ) {
 			if ( ! Number.isInteger( opts.clipIndex ) || opts.clipIndex < 0 ) fail( 'bad --clip-index' );
 
 		} else if ( a === '--bin' ) opts.bin = next();
+		else if ( a === '--normals' ) opts.normals = true;
 		else if ( a.startsWith( '--' ) ) fail( `unknown option ${a}` );
 		else if ( opts.file === null ) opts.file = a;
 		else fail( `unexpected argument ${a}` );
@@ -230,6 +234,7 @@ async function main() {
 
 	const T = opts.times.length;
 	const perMesh = order.map( ( e ) => new Float64Array( T * 3 * e.babylon.getTotalVertices() ) );
+	const perMeshNormals = opts.normals ? order.map( ( e ) => new Float64Array( T * 3 * e.babylon.getTotalVertices() ) ) : null;
 	const v = new Vector3();
 	const w = new Vector3();
 
@@ -255,6 +260,20 @@ async function main() {
 				out[ base + 3 * i ] = - w.x; // undo the __root__ handedness flip
 				out[ base + 3 * i + 1 ] = w.y;
 				out[ base + 3 * i + 2 ] = w.z;
+
+			}
+			if ( perMeshNormals === null ) return;
+			const nd = m.getNormalsData( true, true );
+			if ( nd === null ) fail( `mesh ${m.name} has no normals` );
+			const nout = perMeshNormals[ mi ];
+			for ( let i = 0; i < n; i ++ ) {
+
+				v.set( nd[ 3 * i ], nd[ 3 * i + 1 ], nd[ 3 * i + 2 ] );
+				Vector3.TransformNormalToRef( v, world, w );
+				const len = w.length();
+				nout[ base + 3 * i ] = - w.x / len;
+				nout[ base + 3 * i + 1 ] = w.y / len;
+				nout[ base + 3 * i + 2 ] = w.z / len;
 
 			}
 
@@ -297,6 +316,15 @@ async function main() {
 			entry.binOffset = offset;
 			entry.shape = [ T, n, 3 ];
 			offset += buf.length;
+			if ( perMeshNormals !== null ) {
+
+				const nb = perMeshNormals[ mi ];
+				const nbuf = Buffer.from( nb.buffer, nb.byteOffset, nb.byteLength );
+				writeSync( fd, nbuf, 0, nbuf.length, offset );
+				entry.normalsOffset = offset;
+				offset += nbuf.length;
+
+			}
 
 		} else {
 
