@@ -65,3 +65,20 @@ def pytest_configure(config) -> None:
     if ROOT.name == "mutants" and not config.option.basetemp:
         config.option.basetemp = tempfile.mkdtemp(prefix="skin2gltf-mutant-")
         config.add_cleanup(lambda: shutil.rmtree(config.option.basetemp, ignore_errors=True))
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """Under mutmut, run the test files that take least time first (by mutmut's recorded
+    durations, tests kept in their file's order so module fixtures are built once): a mutant
+    is then killed by its quickest test, which is most of the campaign's time."""
+    stats = ROOT / "mutmut-stats.json"
+    if ROOT.name != "mutants" or not stats.is_file():
+        return
+    import json
+
+    durations = json.loads(stats.read_text()).get("duration_by_test", {})
+    per_file: dict[str, float] = {}
+    for item in items:
+        name = item.nodeid.split("::")[0]
+        per_file[name] = per_file.get(name, 0.0) + durations.get(item.nodeid, 1.0)
+    items.sort(key=lambda item: per_file[item.nodeid.split("::")[0]])
