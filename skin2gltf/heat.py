@@ -8,18 +8,36 @@ vertex areas ``M`` the system is symmetric positive definite, ``(K + M H) w = M 
 factorised once (``scipy.sparse.linalg.splu``) for all joints. Since ``K 1 = 0``, the
 weights of a vertex sum to 1 before any clipping.
 
-Pure numpy and scipy, no I/O, float64.
+Numpy and scipy, and trimesh with Embree for the visibility rays; no I/O, float64.
+
+Visibility
+----------
+A bone is visible from a vertex when the segment from the vertex to the bone's nearest point
+does not cross the surface (the paper's test), where "the surface" is the vertex's own piece:
+its connected component after welding. The monster, like most hand-built characters, is a
+union of closed pieces that overlap (a leg tube whose top sits inside the body, eyes and
+teeth set into the head); against the whole mesh, a segment from a leg vertex to its own bone
+would cross the body's skin inside the leg, and one from the body to the hips would cross the
+leg tube's buried top, so both would be hidden. Within its own piece a vertex is judged as on
+a single closed mesh, which is what the paper assumes.
+
+The segment is cast as a ray (trimesh's intersector over Embree, one per piece) from the
+vertex moved :data:`RAY_OFFSET` times the rig's size inward along its normal, so that the
+triangles around the vertex itself are not hit at distance zero and a segment that leaves
+the piece straight away (a bone seen through the outside) is hidden by the first triangle it
+meets; hits within the same distance of the bone point do not count (a joint on the surface,
+such as a cylinder's cap centre), and hits beyond it never do. Embree finds which triangle a
+ray meets in float32 (each piece scaled to about 100 units first; the distance is then
+float64, from the triangle's plane): segments that pass within about the offset of the
+surface, grazing a ridge or through an edge, may go either way. On the monster, 4 of its
+13,224 welded vertices take their heat from a bone that a float64 test from the vertex itself
+calls hidden by a ridge they clear by less than the offset (``tests/test_heat.py``).
 
 Approximations (documented differences from the paper)
 ------------------------------------------------------
-* Visibility: a bone is visible from a vertex when sample points along the segment from
-  the vertex to the bone's nearest point lie inside the vertex's own piece (connected
-  component after welding), judged against the nearest vertex of that piece and its
-  (area-weighted) normal: ``x`` is inside when ``(x - v) . n <= tol``. This stands in for
-  the paper's test that the segment does not cross the surface: it rejects bones seen
-  through the outside (a leg's inner side facing the other leg, a root bone below the
-  belly), and, unlike a ray test against the whole mesh, is not confused by overlapping
-  closed pieces (a leg tube whose top sits inside the body). Very thin parts can fool it.
+* Bones whose midpoint lies outside every piece (a root joint on the ground to the hips) are
+  left out (``skip_outside_bones``). Inside is judged against the nearest vertex of each piece
+  and its (area-weighted) normal, ``(x - v) . n <= tol``, which also works on open pieces.
 * A piece from which no bone is visible at all (an eye, a spike, a floating box) and a
   vertex in no triangle move rigidly with the bone nearest to any of the piece's vertices
   (weight 1); the paper leaves ``H = 0`` there, which makes such a piece's system singular.
@@ -29,7 +47,7 @@ Approximations (documented differences from the paper)
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -43,8 +61,9 @@ from .skinning import limit_influences
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 
-#: Fractions along the vertex-to-bone segment tested for being inside the mesh.
-VISIBILITY_SAMPLES = (0.15, 0.35, 0.55, 0.75, 0.95)
+#: How far (times the size of the mesh and its bones) a visibility ray starts inside the
+#: surface, along the vertex normal; a hit this close to the bone point is no obstacle.
+RAY_OFFSET = 1e-5
 
 
 def rig_bones(rig: Rig, skin: int = 0) -> tuple[F64, F64, I64]:
@@ -128,21 +147,180 @@ class _PieceTree:
         return self.tree.query(np.column_stack([x, self.lift[who]]))[1]
 
 
-def _visible(who: I64, target: F64, tree: _PieceTree, verts: F64, normals: F64,
-             tol: float) -> NDArray:
-    """True where every sample of the segment from vertex ``who`` (V,) to ``target`` (V, 3)
-    is inside the vertex's own piece of the mesh."""
-    p = verts[who]
-    ok = np.ones(p.shape[0], dtype=bool)
-    short = np.linalg.norm(target - p, axis=1) <= tol
-    for s in VISIBILITY_SAMPLES:
-        x = p + s * (target - p)
-        near = tree.query(x, who)
-        ok &= np.sum((x - verts[near]) * normals[near], axis=1) <= tol
-    return ok | short
+class _PieceRays:
+    """First hits of rays with the piece (connected component) of each ray's vertex.
+
+    One trimesh ray intersector per piece, over Embree (``embreex``): a ray meets only the
+    triangles of its own piece, however the pieces overlap.
+    """
+
+    def __init__(self, verts: F64, faces: I64, comp: I64) -> None:
+        import trimesh
+        from trimesh.ray.ray_pyembree import RayMeshIntersector
+
+        self.comp = comp
+        face_piece = comp[faces[:, 0]]
+        self.rays = {}
+        for c in np.unique(face_piece):
+            used, local = np.unique(faces[face_piece == c], return_inverse=True)
+            mesh = trimesh.Trimesh(verts[used], local.reshape(-1, 3), process=False)
+            self.rays[int(c)] = RayMeshIntersector(mesh)
+
+    def first_hit(self, who: I64, origin: F64, direction: F64) -> F64:
+        """Distance (R,) along unit ``direction`` (R, 3) from ``origin`` (R, 3) to the
+        first triangle of the piece of vertex ``who`` (R,) that the ray meets; inf for none."""
+        out = np.full(who.size, np.inf)
+        piece = self.comp[who]
+        order = np.argsort(piece, kind="stable")
+        for group in np.split(order, np.flatnonzero(np.diff(piece[order])) + 1):
+            rays = self.rays.get(int(piece[group[0]])) if group.size else None
+            if rays is None:  # no rays, or a piece without triangles
+                continue
+            loc, ray, _ = rays.intersects_location(origin[group], direction[group],
+                                                   multiple_hits=False)
+            hit = group[ray]
+            out[hit] = np.sum((loc - origin[hit]) * direction[hit], axis=1)
+        return out
+
+
+def _visible(who: I64, target: F64, rays: _PieceRays, verts: F64, normals: F64,
+             offset: float) -> NDArray:
+    """True where the segment from vertex ``who`` (R,), moved ``offset`` inward along its
+    normal, to ``target`` (R, 3) meets no triangle of the vertex's own piece before it is
+    within ``offset`` of the target."""
+    origin = verts[who] - offset * normals[who]
+    ray = target - origin
+    length = np.linalg.norm(ray, axis=1)
+    ok = length <= 2.0 * offset  # the bone touches the vertex
+    far = np.flatnonzero(~ok)
+    hit = rays.first_hit(who[far], origin[far], ray[far] / length[far, None])
+    ok[far] = hit >= length[far] - offset
+    return ok
+
+
+@dataclass
+class _Surface:
+    """The welded mesh heat is solved on: ``index`` (V,) maps the input vertices to the
+    welded ``p`` (n, 3); ``f`` (T, 3) the non-degenerate welded triangles; ``comp`` (n,)
+    the piece of each welded vertex; ``scale`` the size of the mesh and its bones."""
+
+    index: I64
+    p: F64
+    f: I64
+    comp: I64
+    scale: float
+
+
+def _surface(positions: F64, faces: I64, heads: F64, tails: F64) -> _Surface:
+    from scipy import sparse
+    from scipy.sparse.csgraph import connected_components
+
+    index, p = weld(positions)
+    f = index[faces]
+    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0])]
+    n = p.shape[0]
+    scale = float(np.linalg.norm(np.ptp(np.concatenate([p, heads, tails]), axis=0))) or 1.0
+    edges = sparse.coo_matrix((np.ones(3 * f.shape[0]), (f.ravel(), f[:, [1, 2, 0]].ravel())),
+                              shape=(n, n))
+    _, comp = connected_components(edges, directed=False)
+    return _Surface(index, p, f, comp, scale)
+
+
+def _sources(s: _Surface, a: F64, b: F64, visibility: bool, skip_outside_bones: bool,
+             tie_tolerance: float) -> tuple[I64, NDArray, F64]:
+    """The heat sources of the welded vertices.
+
+    Returns
+    -------
+    chosen : (n,) nearest visible bone of each vertex, -1 where none is visible;
+    tied : (n, B) bool, the visible bones within ``tie_tolerance`` of the chosen one's
+        distance (they share ``p``); dist : (n, B) vertex-to-bone distances, inf for bones
+        skipped as outside.
+    """
+    from scipy.spatial import cKDTree
+
+    p, n, tol = s.p, s.p.shape[0], 1e-6 * s.scale
+    dist = segment_distances(p, a, b)  # (n, B)
+    test = visibility and s.f.size > 0
+    if test:
+        normals = vertex_normals(p, s.f)
+        rays = _PieceRays(p, s.f, s.comp)
+        offset = RAY_OFFSET * s.scale
+        if skip_outside_bones:
+            # A 4th coordinate far apart per piece: the nearest vertex is then one of the
+            # same piece, so a point counts as inside when it is inside that piece.
+            lift = 4.0 * s.scale * s.comp.astype(np.float64)
+            tree = _PieceTree(cKDTree(np.column_stack([p, lift])), lift)
+            inside = _inside_any(0.5 * (a + b), tree, p, normals, s.comp, tol)
+            if inside.any():
+                # A bone whose middle is outside the surface (a root on the ground) carries
+                # no heat and is never the fallback either.
+                dist[:, ~inside] = np.inf
+    candidates = int(np.isfinite(dist[0]).sum()) if n else 0
+    order = np.argsort(dist, axis=1, kind="stable")
+
+    # Nearest visible bone, tried in order of distance.
+    chosen = np.full(n, -1, dtype=np.int64)
+    if test:
+        todo = np.arange(n)
+        for rank in range(candidates):
+            if todo.size == 0:
+                break
+            bone = order[todo, rank]
+            target = closest_on_segments(p[todo], a[bone], b[bone])
+            vis = _visible(todo, target, rays, p, normals, offset)
+            chosen[todo[vis]] = bone[vis]
+            todo = todo[~vis]
+    elif n:
+        chosen[:] = order[:, 0]
+    has = chosen >= 0
+    d_min = np.where(has, dist[np.arange(n), np.maximum(chosen, 0)], np.inf)
+
+    # p: the joints of all visible bones at (about) the nearest visible distance.
+    limit = d_min * (1.0 + tie_tolerance) + tol
+    tied = (dist <= limit[:, None]) & has[:, None]
+    tied[np.arange(n)[has], chosen[has]] = True
+    if test:
+        extra = np.argwhere(tied)
+        extra = extra[extra[:, 1] != chosen[extra[:, 0]]]
+        if extra.size:
+            target = closest_on_segments(p[extra[:, 0]], a[extra[:, 1]], b[extra[:, 1]])
+            vis = _visible(extra[:, 0], target, rays, p, normals, offset)
+            tied[extra[~vis, 0], extra[~vis, 1]] = False
+    return chosen, tied, dist
+
+
+def _bones(heads: ArrayLike, tails: ArrayLike) -> tuple[F64, F64]:
+    a = np.asarray(heads, dtype=np.float64).reshape(-1, 3)
+    b = np.asarray(tails, dtype=np.float64).reshape(-1, 3)
+    if a.shape != b.shape or a.shape[0] == 0:
+        raise Skin2GltfError("heat weights: need matching, non-empty bone heads, tails, joints")
+    return a, b
+
+
+def visible_bones(positions: ArrayLike, faces: ArrayLike, heads: ArrayLike, tails: ArrayLike,
+                  skip_outside_bones: bool = True) -> I64:
+    """The bone each vertex takes its heat from: the nearest one it can see.
+
+    Parameters are those of :func:`heat_weights`; visibility is the module docstring's.
+
+    Returns
+    -------
+    (V,) int64 index into ``heads``/``tails`` of each vertex's nearest visible bone (the
+    first of bones at the same distance), -1 where none is visible; a mesh without
+    triangles has nothing to hide a bone, so there it is the nearest bone.
+    """
+    a, b = _bones(heads, tails)
+    p_in = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    if p_in.shape[0] == 0:
+        return np.zeros(0, dtype=np.int64)
+    s = _surface(p_in, np.asarray(faces, dtype=np.int64).reshape(-1, 3), a, b)
+    chosen, _, _ = _sources(s, a, b, True, skip_outside_bones, 0.0)
+    return chosen[s.index]
 
 
 def heat_weights(
+
     positions: ArrayLike,
     faces: ArrayLike,
     heads: ArrayLike,
@@ -178,120 +356,72 @@ def heat_weights(
     joints : (V, max_influences) int64, heaviest first, unused slots joint 0;
     weights : (V, max_influences) float64, non-negative, each row summing to 1.
     """
-    from scipy import sparse
-    from scipy.sparse.csgraph import connected_components
-    from scipy.sparse.linalg import splu
-    from scipy.spatial import cKDTree
-
     p_in = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
     f_in = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    a = np.asarray(heads, dtype=np.float64).reshape(-1, 3)
-    b = np.asarray(tails, dtype=np.float64).reshape(-1, 3)
+    a, b = _bones(heads, tails)
     bj = np.asarray(bone_joints, dtype=np.int64).reshape(-1)
-    if a.shape != b.shape or a.shape[0] != bj.shape[0] or a.shape[0] == 0:
+    if a.shape[0] != bj.shape[0]:
         raise Skin2GltfError("heat weights: need matching, non-empty bone heads, tails, joints")
     if max_influences < 1:
         raise Skin2GltfError(f"heat weights: max_influences {max_influences} is less than 1")
-    nv = p_in.shape[0]
-    if nv == 0:
+    if p_in.shape[0] == 0:
         return (np.zeros((0, max_influences), dtype=np.int64), np.zeros((0, max_influences)))
 
-    index, p = weld(p_in)
-    f = index[f_in]
-    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0])]
-    n = p.shape[0]
-    scale = float(np.linalg.norm(np.ptp(np.concatenate([p, a, b]), axis=0))) or 1.0
-    tol = 1e-6 * scale
-
-    edges = sparse.coo_matrix((np.ones(3 * f.shape[0]), (f.ravel(), f[:, [1, 2, 0]].ravel())),
-                              shape=(n, n))
-    _, comp = connected_components(edges, directed=False)
-    dist = segment_distances(p, a, b)  # (n, B)
-    test = visibility and f.size > 0
-    if test:
-        normals = vertex_normals(p, f)
-        # A 4th coordinate far apart per piece: the nearest vertex is then one of the same
-        # piece, so a point counts as inside when it is inside the vertex's own piece.
-        lift = 4.0 * scale * comp.astype(np.float64)
-        tree = _PieceTree(cKDTree(np.column_stack([p, lift])), lift)
-        if skip_outside_bones:
-            inside = _inside_any(0.5 * (a + b), tree, p, normals, comp, tol)
-            if inside.any():
-                # A bone whose middle is outside the surface (a root on the ground) carries
-                # no heat and is never the fallback either.
-                dist[:, ~inside] = np.inf
-    candidates = int(np.isfinite(dist[0]).sum()) if n else 0
-    order = np.argsort(dist, axis=1, kind="stable")
-    nearest = order[:, 0]
-
-    # Nearest visible bone, tried in order of distance.
-    chosen = np.full(n, -1, dtype=np.int64)
-    if test:
-        todo = np.arange(n)
-        for rank in range(candidates):
-            if todo.size == 0:
-                break
-            bone = order[todo, rank]
-            target = closest_on_segments(p[todo], a[bone], b[bone])
-            vis = _visible(todo, target, tree, p, normals, tol)
-            chosen[todo[vis]] = bone[vis]
-            todo = todo[~vis]
-    else:
-        chosen[:] = nearest
-    has = chosen >= 0
-    d_min = np.where(has, dist[np.arange(n), np.maximum(chosen, 0)], np.inf)
-
-    # p: the joints of all visible bones at (about) the nearest visible distance.
-    limit = d_min * (1.0 + tie_tolerance) + tol
-    tied = (dist <= limit[:, None]) & has[:, None]
-    tied[np.arange(n)[has], chosen[has]] = True
-    if test:
-        extra = np.argwhere(tied)
-        extra = extra[extra[:, 1] != chosen[extra[:, 0]]]
-        if extra.size:
-            target = closest_on_segments(p[extra[:, 0]], a[extra[:, 1]], b[extra[:, 1]])
-            vis = _visible(extra[:, 0], target, tree, p, normals, tol)
-            tied[extra[~vis, 0], extra[~vis, 1]] = False
+    s = _surface(p_in, f_in, a, b)
+    chosen, tied, dist = _sources(s, a, b, visibility, skip_outside_bones, tie_tolerance)
     used = np.unique(bj)
     col = np.searchsorted(used, bj)  # bone -> column of the right-hand side
+    w = _solve(s, chosen, tied, dist, col, used.size, c)
+    w = np.where(w < min_weight, 0.0, w)
+    total = w.sum(axis=1, keepdims=True)
+    lost = total[:, 0] <= 0.0  # every weight clipped away (cannot happen in exact arithmetic)
+    w[lost] = 0.0
+    w[lost, col[np.argmin(dist[lost], axis=1)]] = 1.0
+    jj, ww = limit_influences(np.broadcast_to(used, w.shape), w, max_influences)
+    return jj[s.index], ww[s.index]
+
+
+def _solve(s: _Surface, chosen: I64, tied: NDArray, dist: F64, col: I64, joints: int,
+           c: float) -> F64:
+    """Weights (n, joints) of the welded vertices: the heat equation on every piece with a
+    source, the rigid fallback elsewhere."""
+    from scipy import sparse
+    from scipy.sparse.linalg import splu
+
+    n, comp = s.p.shape[0], s.comp
+    has = chosen >= 0
+    d_min = np.where(has, dist[np.arange(n), np.maximum(chosen, 0)], np.inf)
     share = tied / np.maximum(tied.sum(axis=1, keepdims=True), 1)
-    rhs_p = np.zeros((n, used.size))
-    for bone in range(a.shape[0]):
+    rhs_p = np.zeros((n, joints))
+    for bone in range(col.size):
         rhs_p[:, col[bone]] += share[:, bone]
 
-    k_mat, area = cotangent_laplacian(p, f)
-    heat = np.where(has, c / np.maximum(d_min, 1e-4 * scale) ** 2, 0.0)
+    k_mat, area = cotangent_laplacian(s.p, s.f)
+    heat = np.where(has, c / np.maximum(d_min, 1e-4 * s.scale) ** 2, 0.0)
     mh = area * heat
 
     # Pieces without any heat source (and vertices in no triangle) cannot be solved for.
     source = np.bincount(comp, weights=mh, minlength=comp.max() + 1) > 0.0
     solve = source[comp] & (area > 0.0)
-    w = np.zeros((n, used.size))
+    w = np.zeros((n, joints))
     idx = np.flatnonzero(solve)
     if idx.size:
-        sys = (k_mat[idx][:, idx] + sparse.diags(mh[idx])).tocsc()
-        lu = splu(sys)
+        lu = splu((k_mat[idx][:, idx] + sparse.diags(mh[idx])).tocsc())
         w[idx] = lu.solve(mh[idx, None] * rhs_p[idx])
     # A piece without a source moves rigidly with the bone nearest to any of its vertices
     # (a lone vertex: its nearest bone).
     fallback = np.flatnonzero(~solve)
     if fallback.size:
-        d_near = dist[fallback, nearest[fallback]]
+        nearest = np.argmin(dist[fallback], axis=1)
+        d_near = dist[fallback, nearest]
         piece = comp[fallback]
         best = np.lexsort((d_near, piece))  # by piece, then distance: first is the closest
         first = best[np.r_[True, piece[best][1:] != piece[best][:-1]]]
         bone_of_piece = np.full(comp.max() + 1, -1, dtype=np.int64)
-        bone_of_piece[piece[first]] = nearest[fallback[first]]
+        bone_of_piece[piece[first]] = nearest[first]
         w[fallback] = 0.0
         w[fallback, col[bone_of_piece[piece]]] = 1.0
-
-    w = np.where(w < min_weight, 0.0, w)
-    total = w.sum(axis=1, keepdims=True)
-    lost = total[:, 0] <= 0.0  # every weight clipped away (cannot happen in exact arithmetic)
-    w[lost] = 0.0
-    w[lost, col[nearest[lost]]] = 1.0
-    jj, ww = limit_influences(np.broadcast_to(used, w.shape), w, max_influences)
-    return jj[index], ww[index]
+    return w
 
 
 def _inside_any(x: F64, tree: _PieceTree, verts: F64, normals: F64, comp: I64,

@@ -1,9 +1,12 @@
 """Bone heat weights: validity, smoothness and symmetry on the cylinder, fallback, monster."""
 
+import time
 from dataclasses import replace
 
 import numpy as np
 import pytest
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from skin2gltf import heat, skinning
 from skin2gltf.errors import Skin2GltfError
@@ -130,6 +133,12 @@ def limited(rig, mesh, k: int):
     return replace(rig, meshes=[replace(mesh, joints=j, weights=w)])
 
 
+# The longest edge of the walk (posed over rest length, at 12 fps) with heat weights before
+# visibility was a ray test (0483ff6, samples along the segment tested against the nearest
+# vertex's normal), by the six and four heaviest influences.
+LONGEST_EDGE_BEFORE_RAYS = {INFLUENCES: 1.5736, 4: 1.9020}
+
+
 def test_monster_heat_weights_stretch_no_worse_than_bundled():
     rig = monster()
     m = rig.meshes[0]
@@ -143,4 +152,168 @@ def test_monster_heat_weights_stretch_no_worse_than_bundled():
         h_max, h_min = worst_edges(h)
         # Worst stretch: the longest edge; and either way, max(longest, 1 / shortest).
         assert h_max <= 1.25 * b_max, (k, h_max, b_max)
+        # As smooth as before visibility was cast as rays: within 10 %.
+        assert h_max <= 1.10 * LONGEST_EDGE_BEFORE_RAYS[k], (k, h_max)
         assert max(h_max, 1 / h_min) <= 1.25 * max(b_max, 1 / b_min), (k, h_min, b_min)
+
+
+# --------------------------------------------------------------------------- visibility, checked
+# An independent segment test in plain numpy, over every triangle of the vertex's piece: no
+# trimesh, no Embree, nothing of heat.py's. A segment crosses a triangle when its ends are on
+# opposite sides of the triangle's plane and the line through it passes inside the triangle
+# (three signed volumes of one sign); a point is inside a closed piece when a ray from it
+# crosses the piece an odd number of times (cast along x after a fixed generic rotation, so
+# that it meets no edge of the grid-built monster).
+
+_TURN = np.linalg.qr(np.random.default_rng(7).normal(size=(3, 3)))[0]
+
+
+def _vol(a, b, c, d):
+    return np.einsum("ij,ij->i", b - a, np.cross(c - a, d - a))
+
+
+def _crosses(o, q, tri, eps):
+    """(S,) True where segment o-q (S, 3) crosses a triangle of tri (T, 3, 3) away from its
+    ends (a triangle through an end, as those around the starting vertex, does not count)."""
+    out = np.zeros(o.shape[0], dtype=bool)
+    lo, hi = tri.min(axis=1), tri.max(axis=1)
+    for ch in np.array_split(np.arange(o.shape[0]), max(1, o.shape[0] // 256)):
+        s_lo = np.minimum(o[ch], q[ch]) - eps
+        s_hi = np.maximum(o[ch], q[ch]) + eps
+        near = np.ones((ch.size, tri.shape[0]), dtype=bool)
+        for k in range(3):
+            near &= (hi[None, :, k] >= s_lo[:, k, None]) & (lo[None, :, k] <= s_hi[:, k, None])
+        s, t = np.nonzero(near)
+        s = ch[s]
+        a, b, c = tri[t, 0], tri[t, 1], tri[t, 2]
+        n = np.cross(b - a, c - a)
+        n /= np.linalg.norm(n, axis=1)[:, None]
+        h_o = np.einsum("ij,ij->i", o[s] - a, n)
+        h_q = np.einsum("ij,ij->i", q[s] - a, n)
+        e = np.stack([_vol(o[s], q[s], a, b), _vol(o[s], q[s], b, c), _vol(o[s], q[s], c, a)])
+        through = np.all(e >= 0, axis=0) | np.all(e <= 0, axis=0)
+        hit = through & (h_o * h_q < 0) & (np.abs(h_o) > eps) & (np.abs(h_q) > eps)
+        out[s[hit]] = True
+    return out
+
+
+def _inside(x, tri):
+    """(P,) True where points (P, 3) are inside the closed triangles tri (T, 3, 3)."""
+    x, tri = x @ _TURN, tri @ _TURN
+    lo, hi = tri[:, :, 1:].min(axis=1), tri[:, :, 1:].max(axis=1)
+    count = np.zeros(x.shape[0], dtype=np.int64)
+    for ch in np.array_split(np.arange(x.shape[0]), max(1, x.shape[0] // 256)):
+        near = np.ones((ch.size, tri.shape[0]), dtype=bool)
+        for k in (0, 1):
+            yz = x[ch, k + 1, None]
+            near &= (lo[None, :, k] <= yz) & (yz <= hi[None, :, k])
+        s, t = np.nonzero(near)
+        a, b, c = (tri[t, k, 1:] - x[ch][s, 1:] for k in range(3))
+        cross = np.stack([a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
+                          b[:, 0] * c[:, 1] - b[:, 1] * c[:, 0],
+                          c[:, 0] * a[:, 1] - c[:, 1] * a[:, 0]])
+        inside = np.all(cross > 0, axis=0) | np.all(cross < 0, axis=0)
+        # Where the ray along +x meets the triangle's plane.
+        p0 = tri[t, 0]
+        n = np.cross(tri[t, 1] - p0, tri[t, 2] - p0)
+        xs = p0[:, 0] - (n[:, 1] * (x[ch][s, 1] - p0[:, 1]) + n[:, 2] * (x[ch][s, 2] - p0[:, 2])) \
+            / np.where(n[:, 0] == 0, 1.0, n[:, 0])
+        ahead = inside & (n[:, 0] != 0) & (xs > x[ch][s, 0])
+        np.add.at(count, ch[s[ahead]], 1)
+    return count % 2 == 1
+
+
+class _Pieces:
+    """The monster welded by exact position, with its pieces and outward vertex normals."""
+
+    def __init__(self, positions, faces):
+        _, inv = np.unique(positions, axis=0, return_inverse=True)
+        self.of = inv.reshape(-1)
+        self.p = positions[np.unique(self.of, return_index=True)[1]]
+        self.f = self.of[faces]
+        v = self.p.shape[0]
+        edges = coo_matrix((np.ones(self.f.size), (self.f.ravel(), self.f[:, [1, 2, 0]].ravel())),
+                           (v, v))
+        self.comp = connected_components(edges, directed=False)[1]
+        self.face_comp = self.comp[self.f[:, 0]]
+        fn = np.cross(self.p[self.f[:, 1]] - self.p[self.f[:, 0]],
+                      self.p[self.f[:, 2]] - self.p[self.f[:, 0]])
+        n = np.zeros_like(self.p)
+        for k in range(3):
+            np.add.at(n, self.f[:, k], fn)
+        self.normals = n / np.linalg.norm(n, axis=1)[:, None]
+        self.scale = float(np.linalg.norm(np.ptp(self.p, axis=0)))
+
+    def sees(self, v, q, shift=0.0):
+        """(S,) True where the segment from welded vertex v (S,), moved ``shift`` inward
+        along its normal, to q (S, 3) stays inside the vertex's piece."""
+        o = self.p[v] - shift * self.normals[v]
+        out = np.zeros(v.size, dtype=bool)
+        eps = 1e-9 * self.scale
+        for c in np.unique(self.comp[v]):
+            sel = np.flatnonzero(self.comp[v] == c)
+            tri = self.p[self.f[self.face_comp == c]]
+            clear = ~_crosses(o[sel], q[sel], tri, eps)
+            out[sel] = clear & (_inside(0.5 * (o[sel] + q[sel]), tri)
+                                | (np.linalg.norm(q[sel] - o[sel], axis=1) <= eps))
+        return out
+
+
+def _skeleton_bones(rig):
+    """(heads, tails, joint) of the monster: each joint's segment from its parent, moving
+    with the parent (every monster node is a skin joint, bound at rest)."""
+    world = skinning.rest_world(rig.skeleton)[:, :3, 3]
+    kids = np.flatnonzero(rig.skeleton.parents >= 0)
+    parents = rig.skeleton.parents[kids]
+    return world[parents], world[kids], parents
+
+
+def _closest(p, a, b):
+    t = np.clip(np.sum((p - a) * (b - a), axis=-1) / np.sum((b - a) ** 2, axis=-1), 0.0, 1.0)
+    return a + t[..., None] * (b - a)
+
+
+@pytest.fixture(scope="module")
+def monster_sources():
+    rig = monster()
+    m = rig.meshes[0]
+    heads, tails, joint = _skeleton_bones(rig)
+    t0 = time.perf_counter()
+    bone = heat.visible_bones(m.positions, m.faces, heads, tails)
+    return rig, _Pieces(m.positions, m.faces), (heads, tails, joint), bone, \
+        time.perf_counter() - t0
+
+
+def test_monster_heat_comes_from_the_nearest_bone_a_ray_test_confirms(monster_sources):
+    """Every vertex takes its heat from a bone it can see, and sees no nearer one (in the
+    vertex's own piece; bones whose middle is outside the monster, the root's, not counted).
+    Segments passing within 1e-4 of the size of the surface are let through either way."""
+    rig, pc, (heads, tails, _), bone, _ = monster_sources
+    first = np.unique(pc.of, return_index=True)[1]
+    src = bone[first]  # one per welded vertex (the weld is exact: same position, same bone)
+    assert np.array_equal(bone, src[pc.of])
+    shift = 1e-4 * pc.scale
+    mid = 0.5 * (heads + tails)
+    inside_bone = np.zeros(heads.shape[0], dtype=bool)
+    for c in np.unique(pc.comp):
+        inside_bone |= _inside(mid, pc.p[pc.f[pc.face_comp == c]])
+    assert 0 < np.count_nonzero(~inside_bone) <= 2  # the root's bone, from the ground
+    dist = np.linalg.norm(pc.p[:, None] - _closest(pc.p[:, None], heads, tails), axis=-1)
+    dist[:, ~inside_bone] = np.inf
+
+    has = np.flatnonzero(src >= 0)
+    q = _closest(pc.p[has], heads[src[has]], tails[src[has]])
+    seen = pc.sees(has, q)
+    seen[~seen] = pc.sees(has[~seen], q[~seen], shift)
+    assert seen.all(), has[~seen]
+    # Nearer bones (every bone, for vertices that see none) are hidden.
+    d_src = np.where(src >= 0, dist[np.arange(src.size), np.maximum(src, 0)], np.inf)
+    v, b = np.nonzero(dist < d_src[:, None] * (1 - 1e-9))
+    q = _closest(pc.p[v], heads[b], tails[b])
+    hidden = ~pc.sees(v, q)
+    hidden[~hidden] = ~pc.sees(v[~hidden], q[~hidden], shift)
+    assert hidden.all(), np.column_stack([v, b])[~hidden][:10]
+    # The test has teeth: most vertices see a bone, some see none (eyes, teeth, claws) and
+    # many a nearer bone is hidden.
+    assert 0.6 * src.size < has.size < src.size
+    assert v.size > 10 * (src.size - has.size)
