@@ -528,9 +528,14 @@ def bake(input: Path | str, output: Path | str, fmt: str | None, fps: float, cli
     if not is_stdio(input):
         check_bake_size(times.size, vertex_count(rig), Path(input).stat().st_size,
                         limits_for(bool(course.get("allow_large"))), str(input), normals)
-    _emit(output, fmt, CACHE_FORMATS, lambda target, one: bake_cache(
-        rig, animation, times, target, normals=normals, fps=fps, method=method,
-        embed=embed or (one and target.suffix == ".gltf"), cache=DiskCache()))
+
+    def write(target: Path, one: bool) -> list[Path]:
+        with _progress("baking") as progress:  # closed before the "wrote" lines
+            return bake_cache(rig, animation, times, target, normals=normals, fps=fps,
+                              method=method, embed=embed or (one and target.suffix == ".gltf"),
+                              cache=DiskCache(), progress=progress)
+
+    _emit(output, fmt, CACHE_FORMATS, write)
 
 
 @cli.command()

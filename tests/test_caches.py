@@ -193,6 +193,20 @@ def test_chunk_boundaries_do_not_change_the_bytes(rig, times, tmp_path, ext):
     assert one.read_bytes() == three.read_bytes() == single.read_bytes()
 
 
+@pytest.mark.parametrize(("name", "normals", "passes"), [
+    ("c.pc2", False, 1), ("c.mdd", False, 1), ("c.npz", False, 1), ("c.npz", True, 2),
+    ("c.gltf", False, 1), ("c.glb", False, 2), ("e.gltf", False, 2)])
+def test_progress_after_every_chunk_of_every_pass(rig, times, tmp_path, name, normals, passes):
+    calls = []
+    caches.bake_cache(rig, rig.animation(None), times, tmp_path / name, fps=FPS,
+                      normals=normals, frames_per_chunk=3, embed=name == "e.gltf",
+                      progress=lambda done, total: calls.append((done, total)))
+    f = len(times)
+    per_pass = [min(k, f) for k in range(3, f + 3, 3)]  # 3, 6, ..., then the short last chunk
+    expected = [(k * f + d, passes * f) for k in range(passes) for d in per_pass]
+    assert calls == expected
+
+
 def test_default_chunk_is_bounded():
     assert caches.default_frames_per_chunk(1_000_000, False) == 5  # 60 MB per chunk
     assert caches.default_frames_per_chunk(1_000_000, True) == 2

@@ -184,20 +184,28 @@ def test_help_groups_the_course_only_options():
     assert "Course input" not in run("cylinder", "--help").stdout
 
 
+def in_terminal(args: list[str]) -> str:
+    """What a command prints in a pseudo-terminal (script(1)), stdout and stderr together."""
+    r = subprocess.run(["script", "-qec", " ".join(args), "/dev/null"], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stdout
+    return r.stdout
+
+
 @pytest.mark.skipif(not shutil.which("script"), reason="needs script(1) for a terminal")
-def test_progress_bar_on_a_terminal_only(glb, tmp_path):
-    """In a pseudo-terminal (script(1)) preview shows its bar, unless -q; in a pipe never."""
-    out = tmp_path / "p.gif"
-    cmd = [*SK, "preview", str(glb), "-o", str(out), "--fps", "2", "--size", "32x32"]
-
-    def in_terminal(args):
-        r = subprocess.run(["script", "-qec", " ".join(args), "/dev/null"], capture_output=True,
-                           text=True, timeout=120)
-        assert r.returncode == 0, r.stdout
-        return r.stdout
-
-    assert "rendering" in in_terminal(cmd)
-    assert "rendering" not in in_terminal([*cmd, "-q"])
+@pytest.mark.parametrize(("command", "name", "label", "options"), [
+    ("preview", "p.gif", "rendering", ["--fps", "2", "--size", "32x32"]),
+    ("bake", "b.pc2", "baking", ["--fps", "12"]),
+])
+def test_progress_bar_on_a_terminal_only(glb, tmp_path, command, name, label, options):
+    """In a pseudo-terminal the command shows its bar, unless -q; in a pipe never."""
+    out = tmp_path / name
+    cmd = [*SK, command, str(glb), "-o", str(out), *options]
+    shown = in_terminal(cmd)
+    assert label in shown and "100%" in shown
+    # The bar is done before the file is reported, on a line of its own.
+    assert shown.rstrip().splitlines()[-1] == f"wrote {out} ({out.stat().st_size:,} bytes)"
+    assert label not in in_terminal([*cmd, "-q"])
     piped = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert piped.returncode == 0
     assert piped.stderr.splitlines() == [f"wrote {out} ({out.stat().st_size:,} bytes)"]

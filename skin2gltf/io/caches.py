@@ -165,6 +165,7 @@ def bake_cache(
     embed: bool = False,
     method: str = "lbs",
     cache: MutableMapping[str, Any] | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> list[Path]:
     """Bake ``animation`` of ``rig`` at ``times`` into the cache file ``path``.
 
@@ -179,6 +180,9 @@ def bake_cache(
     frames_per_chunk : frames skinned and written at a time (default: ~64 MB of output).
     embed : ``.gltf`` only: put the buffer in the JSON as a data URI.
     method, cache : the deformer and CoR centre store, as for :func:`iter_bake`.
+    progress : called as ``progress(frames_done, frames_total)`` after each chunk is written;
+        the total counts every pass over the frames (``.glb``, an embedded ``.gltf`` and a
+        ``.npz`` with normals skin every frame twice).
 
     Returns
     -------
@@ -201,9 +205,22 @@ def bake_cache(
 
     check_method(method)
 
+    if ext in (".glb", ".gltf"):
+        from .gltf_morph import morph_passes
+
+        passes = morph_passes(ext, embed)
+    else:
+        passes = 2 if normals and ext == ".npz" else 1
+    done = 0
+
     def chunks(with_normals: bool = normals) -> Chunks:
-        return iter_bake(rig, animation, t, normals=with_normals, frames_per_chunk=frames_per_chunk,
-                         method=method, cache=cache)
+        nonlocal done
+        for chunk in iter_bake(rig, animation, t, normals=with_normals,
+                               frames_per_chunk=frames_per_chunk, method=method, cache=cache):
+            yield chunk
+            done += chunk[1].shape[0]
+            if progress is not None:
+                progress(done, passes * t.shape[0])
 
     if ext in (".glb", ".gltf"):
         from .gltf_morph import write_morph_chunks

@@ -246,6 +246,12 @@ def _document(rig: Rig, times: np.ndarray, targets: _Targets) -> tuple[dict, byt
     return doc, data
 
 
+def morph_passes(ext: str, embed: bool) -> int:
+    """How often :func:`write_morph_chunks` reads the chunks for an output ending in ``ext``
+    (``.glb`` or ``.gltf``): once for a ``.gltf`` with a ``.bin``, twice otherwise."""
+    return 1 if ext.lower() == ".gltf" and not embed else 2
+
+
 def write_morph_chunks(
     rig: Rig,
     times: ArrayLike,
@@ -281,7 +287,7 @@ def write_morph_chunks(
     rig = skinning.with_normals(rig)
     targets = _Targets(rig, t.shape[0], with_normals)
 
-    if ext == ".gltf" and not embed:
+    if morph_passes(ext, embed) == 1:
         bin_path = path.with_suffix(".bin")
         state: dict[str, bytes] = {}
 
