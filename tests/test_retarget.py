@@ -8,6 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import reference
+from bvh_oracle import bvh_world
 from bvh_samples import random_bvh, random_tree, sample
 from click.testing import CliRunner
 from oracles import assert_valid, replay
@@ -144,9 +145,19 @@ def test_motion_from_the_command_line_validates_and_three_plays_it(tmp_path):
     world = np.stack([played[j][:, :3, :3] for j in range(len(target))], axis=1)
     rest = reference.world_frames(target, None, [0.0])[0][:, :3, :3]
     got = world @ np.swapaxes(rest, -1, -2)
-    want = relative_world_rotations(source, clip, times)
-    keep = [j for j in range(len(target)) if j not in drop
+    # The expectation: three.js's own BVHLoader playing the source (BVH rests are unrotated,
+    # so its world rotations are already relative to rest), bones paired with our joints by
+    # name in file order (End Sites are ENDSITE there).
+    three = bvh_world(src, times)
+    bones = [b for b, n in enumerate(three["names"]) if n != "ENDSITE"]
+    joints = [j for j, n in enumerate(source.names) if not n.endswith("_end")]
+    assert [three["names"][b] for b in bones] == [source.names[j] for j in joints]
+    want = np.full(got.shape, np.nan)
+    rot = three["world"][..., :3, :3]
+    want[:, joints] = (rot / np.linalg.norm(rot, axis=-2, keepdims=True))[:, bones]
+    keep = [j for j in joints if j not in drop
             and not any(p in drop for p in _ancestors(target.parents, j))]
+    assert len(keep) > 40
     assert np.abs(got[:, keep] - want[:, keep]).max() < 1e-5  # float32 in the file
     # The unmatched joints keep their rest local rotation.
     local = np.linalg.inv(played[int(target.parents[20])][:, :3, :3]) @ played[20][:, :3, :3]
