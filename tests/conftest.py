@@ -68,15 +68,23 @@ def pytest_configure(config) -> None:
 
 
 def pytest_collection_modifyitems(config, items) -> None:
-    """Under mutmut, run the test files that take least time first (by mutmut's recorded
-    durations, tests kept in their file's order so module fixtures are built once): a mutant
-    is then killed by its quickest test, which is most of the campaign's time."""
+    """Under mutmut: leave out the tests whose recorded run (mutmut's stats) took more than
+    SKIN2GLTF_MUTATION_TEST_SECONDS (3 s by default; they are end-to-end runs on the big
+    samples, 46 tests and 70 % of the suite's time, whose paths quicker tests cover too), and
+    run the test files that take least time first, tests kept in their file's order so module
+    fixtures are built once. A mutant is then killed by its quickest test, and a survivor
+    costs minutes, not a quarter of an hour."""
     stats = ROOT / "mutmut-stats.json"
     if ROOT.name != "mutants" or not stats.is_file():
         return
     import json
 
+    budget = float(os.environ.get("SKIN2GLTF_MUTATION_TEST_SECONDS", "3"))
     durations = json.loads(stats.read_text()).get("duration_by_test", {})
+    slow = [item for item in items if durations.get(item.nodeid, 0.0) > budget]
+    if slow:
+        config.hook.pytest_deselected(items=slow)
+        items[:] = [item for item in items if durations.get(item.nodeid, 0.0) <= budget]
     per_file: dict[str, float] = {}
     for item in items:
         name = item.nodeid.split("::")[0]
