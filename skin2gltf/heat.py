@@ -71,8 +71,18 @@ def rig_bones(rig: Rig, skin: int = 0) -> tuple[F64, F64, I64]:
 
     A bone runs from a skin joint's bind position to a child's (both from the inverse bind
     matrices) and deforms with the parent joint, the one whose frame the bone lies in.
-    Children that are not skin joints are skipped, as are joints without children (no
-    bone). A skin of one joint gives a single point "bone" at that joint.
+    Children that are not skin joints are skipped. A skin of one joint gives a single point
+    "bone" at that joint.
+
+    A leaf joint (one with a skin parent and no skin children) gets a bone of its own, as
+    every bone has a tail in Blender: glTF carries no tails, so it is derived. It runs from
+    the joint on along its parent-to-joint direction to where that ray leaves the piece of
+    the skin's meshes that contains the joint (the farthest exit if several do; a piece is a
+    connected component after welding, "contains" judged as in the visibility test), at
+    most as long as the parent's bone. A leaf joint inside no piece, or whose ray leaves at
+    once (under a thousandth of the parent bone: a joint on the surface, like a cylinder's
+    cap centre), gets none. Without this a leaf joint (a jaw, a toe) takes no weight at all.
+    Leaf bones come after the others, in joint order.
 
     Returns
     -------
@@ -82,6 +92,7 @@ def rig_bones(rig: Rig, skin: int = 0) -> tuple[F64, F64, I64]:
     pos = transforms.invert(rig.skins[skin].inverse_binds)[:, :3, 3]
     node_to_skin = {int(n): i for i, n in enumerate(rig.skins[skin].joints)}
     heads, tails, joint = [], [], []
+    parent_of = np.full(pos.shape[0], -1, dtype=np.int64)
     for i, n in enumerate(rig.skins[skin].joints):
         p = int(rig.skeleton.parents[n])
         # Walk up past nodes that are not in the skin to the nearest skin ancestor.
@@ -91,12 +102,58 @@ def rig_bones(rig: Rig, skin: int = 0) -> tuple[F64, F64, I64]:
             heads.append(pos[node_to_skin[p]])
             tails.append(pos[i])
             joint.append(node_to_skin[p])
+            parent_of[i] = node_to_skin[p]
     if not joint:
         if pos.shape[0] == 0:
             raise Skin2GltfError(f"skin {rig.skins[skin].name!r} has no joints to weight the "
                                  "mesh to")
         return pos[:1].copy(), pos[:1].copy(), np.zeros(1, dtype=np.int64)
+    leaves = np.flatnonzero((parent_of >= 0) & ~np.isin(np.arange(pos.shape[0]), joint))
+    meshes = [m for m in rig.meshes if m.skin == skin and m.faces.size]
+    if leaves.size and meshes:
+        offsets = np.cumsum([0] + [m.positions.shape[0] for m in meshes])
+        along = pos[leaves] - pos[parent_of[leaves]]
+        cap = np.linalg.norm(along, axis=1)
+        faces = [m.faces + o for m, o in zip(meshes, offsets, strict=False)]
+        length = _exit_lengths(np.concatenate([m.positions for m in meshes]),
+                               np.concatenate(faces), pos[leaves],
+                               along / np.maximum(cap, 1e-300)[:, None])
+        length = np.minimum(length, cap)
+        for k in np.flatnonzero(length > 1e-3 * cap):
+            heads.append(pos[leaves[k]])
+            tails.append(pos[leaves[k]] + length[k] / cap[k] * along[k])
+            joint.append(int(leaves[k]))
     return np.array(heads), np.array(tails), np.array(joint, dtype=np.int64)
+
+
+def _exit_lengths(positions: F64, faces: I64, starts: F64, directions: F64) -> F64:
+    """Distance (L,) along unit ``directions`` (L, 3) from ``starts`` (L, 3) to where each ray
+    leaves a welded piece containing its start (the farthest such exit), 0 where no piece
+    contains it."""
+    import trimesh
+
+    s = _surface(np.asarray(positions, dtype=np.float64), np.asarray(faces, dtype=np.int64),
+                 starts, starts)
+    out = np.zeros(starts.shape[0])
+    if s.f.size == 0:
+        return out
+    normals = vertex_normals(s.p, s.f)
+    tree = _piece_tree(s)
+    inside = np.zeros((starts.shape[0], s.comp.max() + 1), dtype=bool)
+    for v in np.unique(s.comp, return_index=True)[1]:  # one vertex of each piece
+        near = tree.query(starts, np.full(starts.shape[0], v))
+        inside[:, s.comp[v]] = (np.sum((starts - s.p[near]) * normals[near], axis=1)
+                                <= 1e-6 * s.scale)
+    mesh = trimesh.Trimesh(s.p, s.f, process=False)
+    loc, ray, tri = mesh.ray.intersects_location(starts, directions, multiple_hits=True)
+    dist = np.sum((loc - starts[ray]) * directions[ray], axis=1)
+    piece = s.comp[s.f[tri, 0]]
+    for k in range(starts.shape[0]):
+        for c in np.flatnonzero(inside[k]):
+            hits = dist[(ray == k) & (piece == c)]
+            if hits.size:
+                out[k] = max(out[k], float(hits.min()))
+    return out
 
 
 def cotangent_laplacian(positions: ArrayLike, faces: ArrayLike):
@@ -145,6 +202,15 @@ class _PieceTree:
 
     def query(self, x: F64, who: I64) -> I64:
         return self.tree.query(np.column_stack([x, self.lift[who]]))[1]
+
+
+def _piece_tree(s: _Surface) -> _PieceTree:
+    from scipy.spatial import cKDTree
+
+    # A 4th coordinate far apart per piece: the nearest vertex is then one of the same
+    # piece, so a point counts as inside when it is inside that piece.
+    lift = 4.0 * s.scale * s.comp.astype(np.float64)
+    return _PieceTree(cKDTree(np.column_stack([s.p, lift])), lift)
 
 
 class _PieceRays:
@@ -237,8 +303,6 @@ def _sources(s: _Surface, a: F64, b: F64, visibility: bool, skip_outside_bones: 
         distance (they share ``p``); dist : (n, B) vertex-to-bone distances, inf for bones
         skipped as outside.
     """
-    from scipy.spatial import cKDTree
-
     p, n, tol = s.p, s.p.shape[0], 1e-6 * s.scale
     dist = segment_distances(p, a, b)  # (n, B)
     test = visibility and s.f.size > 0
@@ -247,10 +311,7 @@ def _sources(s: _Surface, a: F64, b: F64, visibility: bool, skip_outside_bones: 
         rays = _PieceRays(p, s.f, s.comp)
         offset = RAY_OFFSET * s.scale
         if skip_outside_bones:
-            # A 4th coordinate far apart per piece: the nearest vertex is then one of the
-            # same piece, so a point counts as inside when it is inside that piece.
-            lift = 4.0 * s.scale * s.comp.astype(np.float64)
-            tree = _PieceTree(cKDTree(np.column_stack([p, lift])), lift)
+            tree = _piece_tree(s)
             inside = _inside_any(0.5 * (a + b), tree, p, normals, s.comp, tol)
             if inside.any():
                 # A bone whose middle is outside the surface (a root on the ground) carries

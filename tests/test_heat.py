@@ -30,7 +30,8 @@ def test_rig_bones_follow_the_parent():
     heads, tails, joint = heat.rig_bones(rig)
     assert np.allclose(heads, [[0, 0, 0], [0, 2, 0]], atol=1e-12)
     assert np.allclose(tails, [[0, 2, 0], [0, 4, 0]], atol=1e-12)
-    assert joint.tolist() == [0, 1]  # joint 2 is a leaf: no bone of its own
+    # Joint 2 is a leaf on the cap's centre: its ray leaves the cylinder at once, no bone.
+    assert joint.tolist() == [0, 1]
 
 
 def test_weights_are_valid(cyl):
@@ -317,3 +318,32 @@ def test_monster_heat_comes_from_the_nearest_bone_a_ray_test_confirms(monster_so
     # many a nearer bone is hidden.
     assert 0.6 * src.size < has.size < src.size
     assert v.size > 10 * (src.size - has.size)
+
+
+def test_monster_leaf_joints_get_a_bone_inside_their_piece(monster_sources):
+    """Jaw, tail tip and toes: a bone on from the joint along its parent's direction, no
+    longer than the parent's bone, ending where it leaves the piece (midpoint inside)."""
+    rig, pc, (heads, tails, _), _, _ = monster_sources
+    h, t, j = heat.rig_bones(rig)
+    n = heads.shape[0]
+    assert np.allclose(h[:n], heads) and np.allclose(t[:n], tails)  # the parent bones first
+    names = [rig.skeleton.names[k] for k in j[n:]]
+    assert names == ["jaw", "tail_6", *(f"leg_{a}_{b}_toe" for a in ("front", "hind")
+                                        for b in ("left", "right"))]
+    world = skinning.rest_world(rig.skeleton)[:, :3, 3]
+    leaf, par = j[n:], rig.skeleton.parents[j[n:]]
+    along = world[leaf] - world[par]
+    bone = t[n:] - h[n:]
+    assert np.allclose(h[n:], world[leaf])
+    assert np.allclose(np.cross(bone, along), 0.0, atol=1e-12)
+    assert np.all(np.sum(bone * along, axis=1) > 0)
+    length = np.linalg.norm(bone, axis=1)
+    assert np.all(length <= np.linalg.norm(along, axis=1) * (1 + 1e-12))
+    mid = 0.5 * (h[n:] + t[n:])
+    inside = np.zeros(mid.shape[0], dtype=bool)
+    for c in np.unique(pc.comp):
+        inside |= _inside(mid, pc.p[pc.f[pc.face_comp == c]])
+    assert inside.all()
+    # The jaw now moves: its joint takes weight (none before, without a bone).
+    hot = heat.rig_heat_weights(rig)
+    assert np.count_nonzero(joint_weight(hot.meshes[0], j[n]) > 0.5) > 1000
