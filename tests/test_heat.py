@@ -347,3 +347,59 @@ def test_monster_leaf_joints_get_a_bone_inside_their_piece(monster_sources):
     # The jaw now moves: its joint takes weight (none before, without a bone).
     hot = heat.rig_heat_weights(rig)
     assert np.count_nonzero(joint_weight(hot.meshes[0], j[n]) > 0.5) > 1000
+
+
+# Weights within this of the heaviest count as heaviest too: a tie the solve could break
+# either way (on the monster, one vertex by the hind leg: hips 0.487, upper leg 0.485).
+HEAVIEST_TIE = 0.01
+
+
+def test_monster_heaviest_joint_has_a_bone_the_vertex_sees(monster_sources):
+    """#14's done-when: every vertex that sees some bone has as its heaviest joint one with
+    a bone it sees: the segment from the vertex to some point of that bone (its nearest
+    point, else one of 17 along it, ends included) passes the independent test above.
+    Vertices that see no bone (eyes, teeth, claws) are outside the claim: they move rigidly
+    with one joint, the same over their piece."""
+    rig, pc, (heads, tails, joint), bone, _ = monster_sources
+    h, t, j = heat.rig_bones(rig)
+    heads, tails = np.vstack([heads, h[heads.shape[0]:]]), np.vstack([tails, t[tails.shape[0]:]])
+    joint = np.concatenate([joint, j[joint.shape[0]:]])  # + the leaf bones (checked above)
+    hot = heat.rig_heat_weights(rig, max_influences=8).meshes[0]
+    first = np.unique(pc.of, return_index=True)[1]
+    jj, ww = hot.joints[first], hot.weights[first]
+    src = heat.visible_bones(rig.meshes[0].positions, rig.meshes[0].faces, heads, tails)[first]
+    has = np.flatnonzero(src >= 0)
+    shift = 1e-4 * pc.scale
+
+    def seen(v, q):
+        ok = pc.sees(v, q)
+        ok[~ok] = pc.sees(v[~ok], q[~ok], shift)
+        return ok
+
+    # (vertex, bone) pairs: each bone of each joint tied for heaviest.
+    top = np.zeros((first.size, rig.skeleton.parents.size), dtype=bool)
+    heavy = ww >= ww[:, :1] - HEAVIEST_TIE
+    rows = np.nonzero(heavy)[0]
+    top[rows, jj[heavy]] = True
+    v, b = np.nonzero(top[has][:, joint])
+    v = has[v]
+    ok = np.zeros(first.size, dtype=bool)
+    near = seen(v, _closest(pc.p[v], heads[b], tails[b]))
+    ok[v[near]] = True
+    for s in np.linspace(0.0, 1.0, 17):
+        todo = ~ok[v]
+        q = heads[b[todo]] + s * (tails[b[todo]] - heads[b[todo]])
+        ok[v[todo][seen(v[todo], q)]] = True
+    assert ok[has].all(), (has[~ok[has]], [rig.skeleton.names[k] for k in jj[has[~ok[has]], 0]])
+    # The nearest point alone (the paper's test, which picks the heat source) is not what
+    # diffusion guarantees: some hundreds pass only through another point of the bone.
+    only_near = np.zeros(first.size, dtype=bool)
+    only_near[v[near]] = True
+    assert 0 < np.count_nonzero(~only_near[has]) < 0.05 * has.size
+
+    # The others: rigid, one joint per piece.
+    none = np.flatnonzero(src < 0)
+    assert none.size > 1000
+    assert np.all(ww[none, 0] == 1.0)
+    for c in np.unique(pc.comp[none]):
+        assert np.unique(jj[none[pc.comp[none] == c], 0]).size == 1
