@@ -30,7 +30,8 @@ def test_rig_bones_follow_the_parent():
     heads, tails, joint = heat.rig_bones(rig)
     assert np.allclose(heads, [[0, 0, 0], [0, 2, 0]], atol=1e-12)
     assert np.allclose(tails, [[0, 2, 0], [0, 4, 0]], atol=1e-12)
-    assert joint.tolist() == [0, 1]  # joint 2 is a leaf: no bone of its own
+    # Joint 2 is a leaf on the cap's centre: its ray leaves the cylinder at once, no bone.
+    assert joint.tolist() == [0, 1]
 
 
 def test_weights_are_valid(cyl):
@@ -317,3 +318,88 @@ def test_monster_heat_comes_from_the_nearest_bone_a_ray_test_confirms(monster_so
     # many a nearer bone is hidden.
     assert 0.6 * src.size < has.size < src.size
     assert v.size > 10 * (src.size - has.size)
+
+
+def test_monster_leaf_joints_get_a_bone_inside_their_piece(monster_sources):
+    """Jaw, tail tip and toes: a bone on from the joint along its parent's direction, no
+    longer than the parent's bone, ending where it leaves the piece (midpoint inside)."""
+    rig, pc, (heads, tails, _), _, _ = monster_sources
+    h, t, j = heat.rig_bones(rig)
+    n = heads.shape[0]
+    assert np.allclose(h[:n], heads) and np.allclose(t[:n], tails)  # the parent bones first
+    names = [rig.skeleton.names[k] for k in j[n:]]
+    assert names == ["jaw", "tail_6", *(f"leg_{a}_{b}_toe" for a in ("front", "hind")
+                                        for b in ("left", "right"))]
+    world = skinning.rest_world(rig.skeleton)[:, :3, 3]
+    leaf, par = j[n:], rig.skeleton.parents[j[n:]]
+    along = world[leaf] - world[par]
+    bone = t[n:] - h[n:]
+    assert np.allclose(h[n:], world[leaf])
+    assert np.allclose(np.cross(bone, along), 0.0, atol=1e-12)
+    assert np.all(np.sum(bone * along, axis=1) > 0)
+    length = np.linalg.norm(bone, axis=1)
+    assert np.all(length <= np.linalg.norm(along, axis=1) * (1 + 1e-12))
+    mid = 0.5 * (h[n:] + t[n:])
+    inside = np.zeros(mid.shape[0], dtype=bool)
+    for c in np.unique(pc.comp):
+        inside |= _inside(mid, pc.p[pc.f[pc.face_comp == c]])
+    assert inside.all()
+    # The jaw now moves: its joint takes weight (none before, without a bone).
+    hot = heat.rig_heat_weights(rig)
+    assert np.count_nonzero(joint_weight(hot.meshes[0], j[n]) > 0.5) > 1000
+
+
+# Weights within this of the heaviest count as heaviest too: a tie the solve could break
+# either way (on the monster, one vertex by the hind leg: hips 0.487, upper leg 0.485).
+HEAVIEST_TIE = 0.01
+
+
+def test_monster_heaviest_joint_has_a_bone_the_vertex_sees(monster_sources):
+    """#14's done-when: every vertex that sees some bone has as its heaviest joint one with
+    a bone it sees: the segment from the vertex to some point of that bone (its nearest
+    point, else one of 17 along it, ends included) passes the independent test above.
+    Vertices that see no bone (eyes, teeth, claws) are outside the claim: they move rigidly
+    with one joint, the same over their piece."""
+    rig, pc, (heads, tails, joint), bone, _ = monster_sources
+    h, t, j = heat.rig_bones(rig)
+    heads, tails = np.vstack([heads, h[heads.shape[0]:]]), np.vstack([tails, t[tails.shape[0]:]])
+    joint = np.concatenate([joint, j[joint.shape[0]:]])  # + the leaf bones (checked above)
+    hot = heat.rig_heat_weights(rig, max_influences=8).meshes[0]
+    first = np.unique(pc.of, return_index=True)[1]
+    jj, ww = hot.joints[first], hot.weights[first]
+    src = heat.visible_bones(rig.meshes[0].positions, rig.meshes[0].faces, heads, tails)[first]
+    has = np.flatnonzero(src >= 0)
+    shift = 1e-4 * pc.scale
+
+    def seen(v, q):
+        ok = pc.sees(v, q)
+        ok[~ok] = pc.sees(v[~ok], q[~ok], shift)
+        return ok
+
+    # (vertex, bone) pairs: each bone of each joint tied for heaviest.
+    top = np.zeros((first.size, rig.skeleton.parents.size), dtype=bool)
+    heavy = ww >= ww[:, :1] - HEAVIEST_TIE
+    rows = np.nonzero(heavy)[0]
+    top[rows, jj[heavy]] = True
+    v, b = np.nonzero(top[has][:, joint])
+    v = has[v]
+    ok = np.zeros(first.size, dtype=bool)
+    near = seen(v, _closest(pc.p[v], heads[b], tails[b]))
+    ok[v[near]] = True
+    for s in np.linspace(0.0, 1.0, 17):
+        todo = ~ok[v]
+        q = heads[b[todo]] + s * (tails[b[todo]] - heads[b[todo]])
+        ok[v[todo][seen(v[todo], q)]] = True
+    assert ok[has].all(), (has[~ok[has]], [rig.skeleton.names[k] for k in jj[has[~ok[has]], 0]])
+    # The nearest point alone (the paper's test, which picks the heat source) is not what
+    # diffusion guarantees: some hundreds pass only through another point of the bone.
+    only_near = np.zeros(first.size, dtype=bool)
+    only_near[v[near]] = True
+    assert 0 < np.count_nonzero(~only_near[has]) < 0.05 * has.size
+
+    # The others: rigid, one joint per piece.
+    none = np.flatnonzero(src < 0)
+    assert none.size > 1000
+    assert np.all(ww[none, 0] == 1.0)
+    for c in np.unique(pc.comp[none]):
+        assert np.unique(jj[none[pc.comp[none] == c], 0]).size == 1
