@@ -41,6 +41,18 @@ def test_conjugate_and_inverse_undo_the_rotation():
     assert np.allclose(quat.multiply(s, quat.inverse(s)), [0, 0, 0, 1], atol=1e-12)
 
 
+@pytest.mark.parametrize("shape", [(), (6,), (2, 3)])
+def test_inverse_of_scaled_quaternions_of_any_shape_is_scipys_inverse_over_the_squared_norm(
+        shape):
+    q = random_quats(int(np.prod(shape, dtype=int))).reshape(*shape, 4)
+    scale = RNG.uniform(0.5, 3.0, size=(*shape, 1))
+    got = quat.inverse(scale * q)
+    want = Rotation.from_quat(q.reshape(-1, 4)).inv().as_quat().reshape(q.shape) / scale
+    assert got.shape == q.shape
+    d = np.minimum(np.linalg.norm(got - want, axis=-1), np.linalg.norm(got + want, axis=-1))
+    assert np.all(d < 1e-12)
+
+
 def test_rotate_and_matrix_match_scipy():
     q = random_quats(100)
     v = RNG.normal(size=(100, 3))
