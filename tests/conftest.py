@@ -60,10 +60,13 @@ def one_error_line(monkeypatch):
 
 def pytest_configure(config) -> None:
     """Under mutmut (the tests run from its copy in mutants/, many sessions at once and beside
-    other pytest runs), each session gets its own base temporary folder: pytest's numbered
-    folders keep only the three newest, so a long session's files would be deleted under it."""
+    other pytest runs), each session gets its own base temporary folder in mutants/tmp: pytest's
+    numbered folders keep only the three newest, and /tmp is cleaned by other jobs, so a long
+    session's files could be deleted under it."""
     if ROOT.name == "mutants" and not config.option.basetemp:
-        config.option.basetemp = tempfile.mkdtemp(prefix="skin2gltf-mutant-")
+        folder = ROOT / "tmp"  # inside mutants/: nothing else cleans it
+        folder.mkdir(exist_ok=True)
+        config.option.basetemp = tempfile.mkdtemp(prefix="session-", dir=folder)
         config.add_cleanup(lambda: shutil.rmtree(config.option.basetemp, ignore_errors=True))
 
 
