@@ -643,3 +643,53 @@ def test_frame_comments_anywhere_read_the_same(tmp_path: Path) -> None:
                "0 1 0 0 0 0 0 1 # arm\n# trailer\n")
     sk = read_skeleton(skel)
     assert sk.names == ["root", "arm"] and sk.parents.tolist() == [-1, 0]
+
+
+def _chain3(names=("a", "b", "c")) -> Skeleton:
+    return Skeleton(list(names), [-1, 0, 1], np.zeros((3, 3)), np.tile([0, 0, 0, 1.0], (3, 1)))
+
+
+def test_writers_refuse_what_the_course_formats_cannot_hold_with_these_messages() -> None:
+    from skin2gltf.io.animations import format_animations
+    from skin2gltf.io.skeleton import format_skeleton
+
+    scaled = _chain3()
+    scaled.scales[2] = [1, 2, 1]
+    nan_t, inf_q = _chain3(), _chain3()
+    nan_t.translations[1, 2] = np.nan
+    inf_q.rotations[1, 2] = np.inf
+    cases = [
+        (scaled, "joint 2 ('c') has scale [1.0, 2.0, 1.0]: the .skeleton format has no scales"),
+        (nan_t, "skeleton translations: NaN or infinity cannot be written"),
+        (inf_q, "skeleton rotations: NaN or infinity cannot be written"),
+        (_chain3(("a", "b\nx", "c")), "joint 1: name 'b\\nx' contains a line break"),
+        (_chain3(("a", "b", "c\r")), "joint 2: name 'c\\r' contains a line break"),
+    ]
+    for sk, message in cases:
+        with pytest.raises(Skin2GltfError) as e:
+            format_skeleton(sk)
+        assert str(e.value) == message
+    t, q = np.zeros((2, 3, 3)), np.tile([0, 0, 0, 1.0], (2, 3, 1))
+    nan_kt, inf_kq = t.copy(), q.copy()
+    nan_kt[1, 1, 0], inf_kq[0, 2, 3] = np.nan, np.inf
+    shapes = "key poses must be (K, J, 3) and (K, J, 4), not "
+    cases = [
+        ((t[0], q), shapes + "(3, 3) and (2, 3, 4)"),
+        ((t[..., :2], q), shapes + "(2, 3, 2) and (2, 3, 4)"),
+        ((t, q[:, :2]), shapes + "(2, 3, 3) and (2, 2, 4)"),
+        ((np.zeros((0, 3, 3)), np.zeros((0, 3, 4))), "no keyframes to write"),
+        ((np.zeros((2, 0, 3)), np.zeros((2, 0, 4))), "no keyframes to write"),
+        ((t, np.zeros((2, 3, 4))), "a key rotation is a zero quaternion"),
+        ((nan_kt, q), "key translations: NaN or infinity cannot be written"),
+        ((t, inf_kq), "key rotations: NaN or infinity cannot be written"),
+    ]
+    for args, message in cases:
+        with pytest.raises(Skin2GltfError) as e:
+            format_animations(*args)
+        assert str(e.value) == message
+    # Integer input is written as floats, like any other.
+    assert format_animations(np.zeros((1, 1, 3), dtype=int), [[[0, 0, 0, 1]]]) == \
+        "0.0 0.0 0.0 0.0 0.0 0.0 1.0\n"
+    one = _chain3()
+    one.rotations[:] = [0, 0, 0, 1]
+    assert format_skeleton(one).splitlines()[2] == "1 0.0 0.0 0.0 0.0 0.0 0.0 1.0 # c"
