@@ -26,7 +26,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
+# This checkout's package first (not one installed elsewhere, e.g. another worktree's editable
+# install), then the test oracles.
+sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
 from oracles import JS_DIR, ensure_node_modules, replay  # noqa: E402
 
@@ -50,15 +52,35 @@ def gltf_json(path: Path) -> dict:
     return json.loads(data)
 
 
+_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
+_SIZE = {5126: 4, 5120: 1, 5121: 1, 5122: 2, 5123: 2}
+
+
+def _accessor_bytes(acc: dict) -> int:
+    return acc["count"] * _WIDTH[acc["type"]] * _SIZE[acc["componentType"]]
+
+
 def animation_bytes(path: Path) -> int:
     """Bytes of every accessor an animation sampler reads (each counted once)."""
+    return sum(animation_parts(path)[k] for k in ("times", "values"))
+
+
+def animation_parts(path: Path) -> dict[str, int]:
+    """Where the animation bytes go: ``times`` (input accessors, each counted once), ``values``
+    (output accessors) and ``json``: the compact JSON of the ``animations`` array and of the
+    accessors and buffer views the samplers read, as both files would hold it re-serialised the
+    same way (so that neither tool's JSON formatting counts)."""
     js = gltf_json(path)
-    used = {i for a in js.get("animations", []) for s in a["samplers"]
-            for i in (s["input"], s["output"])}
-    width = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
-    size = {5126: 4, 5120: 1, 5121: 1, 5122: 2, 5123: 2}
-    return sum(js["accessors"][i]["count"] * width[js["accessors"][i]["type"]]
-               * size[js["accessors"][i]["componentType"]] for i in used)
+    anims = js.get("animations", [])
+    inputs = {s["input"] for a in anims for s in a["samplers"]}
+    outputs = {s["output"] for a in anims for s in a["samplers"]} - inputs
+    acc = js.get("accessors", [])
+    views = sorted({acc[i]["bufferView"] for i in inputs | outputs if "bufferView" in acc[i]})
+    text = json.dumps([anims, [acc[i] for i in sorted(inputs | outputs)],
+                       [js["bufferViews"][v] for v in views]], separators=(",", ":"))
+    return {"times": sum(_accessor_bytes(acc[i]) for i in inputs),
+            "values": sum(_accessor_bytes(acc[i]) for i in outputs),
+            "json": len(text.encode())}
 
 
 MAX_TIMES = 900  # per clip; past that, a run of consecutive keys and midpoints from the middle
@@ -187,13 +209,16 @@ def main() -> None:
                    "gltf_transform_bytes": animation_bytes(gt),
                    "gltf_transform_error": worst_error(src, gt),
                    "ours_bytes": animation_bytes(us), "ours_error": worst_error(src, us),
-                   "ours_seconds": round(seconds, 2)}
+                   "ours_seconds": round(seconds, 2),
+                   "gltf_transform_parts": animation_parts(gt),
+                   "ours_parts": animation_parts(us)}
             if row["gltf_transform_error"] > 0:
                 eq = d / f"{src.stem}_eq.glb"
                 tol = max(row["gltf_transform_error"], 1e-9)
                 ours(src, eq, tol)
                 row["ours_at_their_error_bytes"] = animation_bytes(eq)
                 row["ours_at_their_error"] = worst_error(src, eq)
+                row["ours_at_their_error_parts"] = animation_parts(eq)
             rows.append(row)
             print(json.dumps(row), flush=True)
 
@@ -209,6 +234,7 @@ def main() -> None:
              "measured_error": rep.measured / rep.diagonal}
     print(json.dumps(speed), flush=True)
 
+    speed["load_average"] = [round(x, 2) for x in os.getloadavg()]
     out = {"rows": rows, "speed": speed}
     (ROOT / "bench" / "anim.json").write_text(json.dumps(out, indent=2) + "\n")
     print()
@@ -222,6 +248,18 @@ def main() -> None:
         print(f"| {r['input']} | {r['input_bytes']:,} | {r['gltf_transform_bytes']:,} "
               f"({r['gltf_transform_error']:.2g}) | {r['ours_bytes']:,} ({r['ours_error']:.2g}) | "
               f"{eq} | {ref / r['gltf_transform_bytes']:.2f} |")
+    print()
+    print("| input | glTF-Transform times + values + JSON | ours at their error, same | "
+          "ours / glTF-Transform with JSON |")
+    print("| --- | ---: | ---: | ---: |")
+    for r in rows:
+        ref = r.get("ours_at_their_error_parts", r["ours_parts"])
+        g = r["gltf_transform_parts"]
+        print(f"| {r['input']} | {g['times']:,} + {g['values']:,} + {g['json']:,} | "
+              f"{ref['times']:,} + {ref['values']:,} + {ref['json']:,} | "
+              f"{sum(ref.values()) / sum(g.values()):.2f} |")
+    load = os.getloadavg()
+    print(f"\nload average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} (2 cores)")
     print(f"\nsimplify, 50 joints x 30 fps x 60 s ({speed['vertices']:,} vertices): "
           f"{speed['simplify_seconds']} s wall, {speed['simplify_cpu_seconds']} s CPU, "
           f"{speed['keys_before']:,} -> {speed['keys_after']:,} keys")
