@@ -23,7 +23,9 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import quat
 from .errors import Skin2GltfError
+from .quantize import NORMALIZED_PATHS, output_bytes
 from .rig import Animation, Channel, Rig
 from .skinning import MAX_SAMPLES, sample_channel
 
@@ -112,13 +114,17 @@ def key_count(animation: Animation) -> int:
 
 
 def animation_bytes(animations: list[Animation]) -> int:
-    """Bytes of key data a glTF holds for these clips: float32 times and values.
+    """Bytes of key data a glTF holds for these clips: float32 times, float32 or normalized
+    integer values.
 
     Counted as :mod:`skin2gltf.io.gltf_write` stores them: one input accessor per distinct list
-    of key times (shared by the samplers that use it), one output accessor per channel, each
-    padded to 4 bytes (float32 needs no padding).
+    of key times and one output accessor per distinct list of values (each shared by the
+    samplers that use it; rotation and weights values as normalized integers where those hold
+    them exactly, :func:`skin2gltf.quantize.output_bytes`), without the padding to 4 bytes
+    between them.
     """
     inputs: set[bytes] = set()
+    outputs: set[tuple] = set()
     total = 0
     for a in animations:
         for c in a.channels:
@@ -126,5 +132,11 @@ def animation_bytes(animations: list[Animation]) -> int:
             if key not in inputs:
                 inputs.add(key)
                 total += len(key)
-            total += 4 * int(c.values.size)
+            values = c.values
+            if c.path == "rotation" and c.interpolation != "CUBICSPLINE":
+                values = quat.make_continuous(values, axis=0)
+            out = (c.path in NORMALIZED_PATHS, values.shape[1:], values.tobytes())
+            if out not in outputs:
+                outputs.add(out)
+                total += output_bytes(c.path, values)
     return total

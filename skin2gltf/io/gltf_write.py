@@ -1,8 +1,9 @@
 """Skinned glTF 2.0 writer (.glb, .gltf with a .bin beside it, or .gltf with a data URI).
 
 Knows the file format; all geometry comes from the rig and the core. Values are float64 in
-the rig and become float32 little-endian here; matrices are transposed to glTF's
-column-major order here and nowhere else.
+the rig and become float32 little-endian here (rotation and morph-weight keys that a normalized
+integer type holds exactly become those integers: :func:`skin2gltf.quantize.normalized_ints`);
+matrices are transposed to glTF's column-major order here and nowhere else.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 
 from .. import __version__, quat
 from ..errors import Skin2GltfError
+from ..quantize import NORMALIZED_PATHS, normalized_ints
 from ..rig import Mesh, Rig
 from ..skinning import limit_influences, weight_colors
 from .files import write_many_atomic
@@ -26,7 +28,9 @@ ELEMENT_ARRAY_BUFFER = 34963
 TYPES = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4", 16: "MAT4"}
 COMPONENTS = {
     np.dtype("<f4"): 5126,
+    np.dtype("i1"): 5120,
     np.dtype("u1"): 5121,
+    np.dtype("<i2"): 5122,
     np.dtype("<u2"): 5123,
     np.dtype("<u4"): 5125,
 }
@@ -49,6 +53,7 @@ class BufferBuilder:
         self.parts: list[bytes] = []
         self.size = 0
         self._inputs: dict[bytes, int] = {}
+        self._outputs: dict[tuple, int] = {}
 
     def view(self, raw: bytes, target: int | None = None) -> int:
         """Append ``raw`` as a new buffer view; return its index."""
@@ -71,8 +76,11 @@ class BufferBuilder:
         target: int | None = None,
         minmax: bool = False,
         width: int | None = None,
+        normalized: bool = False,
     ) -> int:
-        """Append ``data`` (count, width) as a new buffer view and accessor; return its index."""
+        """Append ``data`` (count, width) as a new buffer view and accessor; return its index.
+
+        ``normalized`` marks integer ``data`` as glTF normalized values (int / type max)."""
         data = np.ascontiguousarray(data)
         count = data.shape[0]
         width = width or (int(np.prod(data.shape[1:])) if data.ndim > 1 else 1)
@@ -82,6 +90,8 @@ class BufferBuilder:
             "count": count,
             "type": TYPES[width],
         }
+        if normalized:
+            acc["normalized"] = True
         if minmax:
             flat = data.reshape(count, width)
             acc["min"] = flat.min(axis=0).tolist()
@@ -96,6 +106,15 @@ class BufferBuilder:
         if key not in self._inputs:
             self._inputs[key] = self.accessor(t32, minmax=True)
         return self._inputs[key]
+
+    def output(self, data: np.ndarray, normalized: bool = False) -> int:
+        """Accessor of a sampler output, shared between samplers with the same values (two
+        channels that move alike, such as the two sides of a symmetric rig)."""
+        data = np.ascontiguousarray(data)
+        key = (data.dtype.str, data.shape[1:], normalized, data.tobytes())
+        if key not in self._outputs:
+            self._outputs[key] = self.accessor(data, normalized=normalized)
+        return self._outputs[key]
 
     def data(self) -> bytes:
         out = b"".join(self.parts)
@@ -355,7 +374,11 @@ def build_document(
                 values = quat.make_continuous(values, axis=0)
             flat = values.reshape(-1) if c.path == "weights" else values.reshape(
                 -1, values.shape[-1])
-            out = blob.accessor(_f32(flat, f"{who}: {c.path} keys"))
+            ints = normalized_ints(flat) if c.path in NORMALIZED_PATHS else None
+            if ints is not None:
+                out = blob.output(ints, normalized=True)
+            else:
+                out = blob.output(_f32(flat, f"{who}: {c.path} keys"))
             samplers.append({"input": blob.times(c.times), "output": out,
                              "interpolation": c.interpolation})
             channels.append({"sampler": len(samplers) - 1,
