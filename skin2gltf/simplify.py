@@ -5,48 +5,67 @@ vertex of the simplified clip stays within ``TOL`` times the bounding-box diagon
 unsimplified clip's vertices, at every time of a dense grid: every key time of the unsimplified
 clip and three evenly spaced times between each two consecutive ones (:data:`SUBDIVISIONS`), or
 only the midpoint in a clip with more than 1,000 key times (:data:`LONG_CLIP_KEYS`; a clip keyed
-at 30 fps is then checked 60 times a second).
+at 30 fps is then checked 60 times a second), as the keys are stored: rotations on the int16
+lattice, played as they are (three.js) and normalised (Babylon.js, Blender).
 
-How, and why it is fast:
+How, and why it is small and fast:
 
-1. Each channel is reduced on its own, Douglas-Peucker style, against a per-key tolerance in the
-   channel's own units: an angle for rotations (the distance budget over the lever arm, the
+1. **Keys.** Each channel is reduced bottom-up against a per-key tolerance in its own units
+   (:func:`reduce_keys`): an angle for rotations (the distance budget over the lever arm, the
    farthest vertex that the node or any joint below it moves), a distance for translations, a
-   factor for scales. Key values are the source's own; the first and last key stay (the loop
-   seam, the root motion and the clip's duration do not move); a channel that stays within its
-   tolerance of its first key keeps that one key (a clip that would lose its end this way keeps a
-   second key at the end). STEP channels keep only the keys whose value moves away from the held
-   one; CUBICSPLINE channels are first turned into LINEAR keys at the dense grid's times.
-2. Verification on the dense grid with a bound, not with a full skinning per time: a vertex's
-   linear-blend error is ``|sum_k w_k (G_k - G'_k) B_k^-1 p| <= max_k |(G_k - G'_k) c|`` over the
-   corners ``c`` of the box that holds joint k's vertices in k's bind frame (the error is convex
-   in the point and the weights sum to 1; weights that sum to more scale the bound). That is
-   ``frames x joints x 8`` small products instead of ``frames x vertices x influences``. Where
-   the bound exceeds the tolerance, the channels of the offending joint and its ancestors get
-   half the tolerance at the keys around that time, are reduced again, and only the frames whose
-   curves changed are bounded again. Last, of a few ways to share key times between channels
-   (a glTF stores a list of times once for every sampler using it) the one with the fewest bytes
-   that still passes the bound is taken.
-3. Measurement with :func:`skin2gltf.deformers.pose`, the one evaluation of every vertex: at
-   :data:`MEASURE_TIMES` times (half evenly spread, which also give the diagonal, half where the
-   bound is largest) both clips are posed and the worst vertex distance is reported. Should it
-   ever exceed the tolerance (a deformation the bound does not model, e.g. morph weights), all
-   tolerances are quartered and the clip is simplified again.
+   factor for scales, the budget shared among the channels of a chain (:func:`_initial_eps`).
+   The first and last key stay (the loop seam, the root motion and the clip's duration do not
+   move); a channel that stays within its tolerance of its first key keeps that one key, and one
+   that stays within it of its node's rest value is left out (the node's own value then holds).
+   STEP channels keep only the keys whose value moves away from the held one; CUBICSPLINE
+   channels are first turned into LINEAR keys at the dense grid's times.
+2. **Shared key times.** A glTF stores a list of key times once for every sampler using it, so
+   channels on the same source times may share one reduction (:func:`reduce_shared_keys`) where
+   that costs fewer bytes than each its own (:func:`_share_times`; a hand-keyed clip's channels
+   bend at the same times). Channels that move exactly alike (the two sides of a symmetric rig)
+   are simplified as one, so that the writer stores their keys once.
+3. **Values.** The values at the kept keys are not the source's own but a least-squares fit to
+   every source key (:func:`fit_keys`; slerp-exact for rotations, weighted by each key's
+   tolerance), which halves the error of a chord through a curve. Rotations are then put on the
+   int16 lattice (:func:`skin2gltf.quantize.snorm16_rotations`: 8 bytes a key instead of 16)
+   unless the channel's tolerance is too small for that (:data:`QUANT_ANGLE`).
+4. **Verification** on the dense grid with a bound, not with a full skinning per time: a
+   vertex's linear-blend error is ``|sum_k w_k (G_k - G'_k) B_k^-1 p| <= max_k |(G_k - G'_k) c|``
+   over the corners ``c`` of the box that holds joint k's vertices in k's bind frame (the error is
+   convex in the point and the weights sum to 1; weights that sum to more scale the bound). That
+   is ``frames x joints x 8`` small products instead of ``frames x vertices x influences``. The
+   first tolerances are generous (:data:`_FIRST_SHARE`); where the bound exceeds the clip's
+   tolerance, the channels of the offending joint and its ancestors get a smaller tolerance at the
+   keys around that time, in proportion to the excess, and only there are keys chosen and fitted
+   again (between the kept keys around them) and the frames bounded again.
+5. **Measurement** of every vertex (:class:`_Poser`, linear blend skinning as matrix products)
+   at up to :data:`MAX_MEASURE_TIMES` times (half evenly spread, which also give the diagonal,
+   half where the bound is largest); the worst vertex distance is reported. Should it ever exceed
+   the tolerance (a deformation the bound does not model, e.g. morph weights), all tolerances are
+   quartered and the clip is simplified again.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from . import quat
-from .deformers import pose
 from .errors import Skin2GltfError
+from .quantize import snorm16_rotations
 from .resample import animation_bytes, key_count, resample_channel
-from .rig import Animation, Channel, Rig
-from .skinning import flat_view, rest_world, with_max_influences, world_matrices
+from .rig import PATH_WIDTH, Animation, Channel, Rig
+from .skinning import (
+    flat_view,
+    morph_weights,
+    rest_world,
+    skinning_matrices,
+    with_max_influences,
+    world_matrices,
+)
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -58,7 +77,16 @@ MEASURE_TIMES = 64  # fewest times at which both clips are posed on every vertex
 #: MAX_MEASURE_TIMES), which matters where the bound does not model the motion (morph weights).
 MEASURE_BUDGET = 4_000_000
 MAX_MEASURE_TIMES = 1024
-_FIRST_SHARE = 0.5  # share of the tolerance each channel gets before verification
+#: Each channel's first tolerance, as a share of the clip's (divided among the channels of a
+#: chain, see :func:`_initial_eps`): generous, since verification then tightens it where the
+#: mesh moves too far, and only there.
+_FIRST_SHARE = 4.0
+#: About the largest rotation (radians) that putting a unit quaternion on the int16 lattice
+#: costs (:func:`skin2gltf.quantize.snorm16_rotations`); a rotation channel whose tolerance falls
+#: below :data:`_QFLOOR` times this keeps float32 keys.
+QUANT_ANGLE = 1e-4
+_QFLOOR = 0.5
+_MIN_WEIGHT_RATIO = 1e-5  # a key's fit weight is (largest tolerance / its own)^2, at most 1e10
 _MAX_PASSES = 40
 _MAX_RETRIES = 3
 
@@ -162,47 +190,182 @@ def reduce_keys(path: str, interpolation: str, times: F64, values: F64, eps: F64
     every source key of the merged span within ``eps`` (a LINEAR span is interpolated between
     its two ends, a STEP span holds the key before), and removes every other one of each run of
     such keys, so that no two merged spans overlap unchecked. About log2(K) rounds of O(K) work.
+    :func:`reduce_shared_keys` does the same for channels that share their key times.
+    """
+    return reduce_shared_keys([path], interpolation, times, [values], [eps])
+
+
+def reduce_shared_keys(paths: list[str], interpolation: str, times: F64, values: list[F64],
+                       eps: list[F64], keep: NDArray | None = None,
+                       free: NDArray | None = None) -> NDArray:
+    """One set of keys for several channels on the same key ``times`` (K,): a key goes only if
+    every channel still reproduces each of its keys within its own ``eps`` without it.
+
+    ``paths``, ``values`` ((K, C) each) and ``eps`` ((K,) each) are per channel; see
+    :func:`reduce_keys`, which this is for one channel. With ``free`` (K,) bool, only those
+    keys are reconsidered: the others keep their state in ``keep`` (K,) bool (the free ones
+    start kept), so the keys change only between the kept keys around the free ones. Returns
+    the (K,) bool mask.
     """
     k = times.shape[0]
-    keep = np.ones(k, dtype=bool)
+    if free is not None:
+        keep = np.asarray(keep, dtype=bool) | free
+    else:
+        keep = np.ones(k, dtype=bool)
     if k == 1:
         return keep
-    if np.all(_distance(path, np.broadcast_to(values[0], values.shape), values) <= eps):
+    if free is None and all(np.all(_distance(p, np.broadcast_to(v[0], v.shape), v) <= e)
+                            for p, v, e in zip(paths, values, eps, strict=True)):
         keep[1:] = False
         return keep
-    idx = np.arange(k)
+    # Keys whose error a removal can change: all, or (with ``free``) those between the kept
+    # keys around the free ones, which is where every free key's spans lie.
+    idx = np.arange(k) if free is None else np.flatnonzero(free)
     step = interpolation == "STEP"
     while True:
         kept = np.flatnonzero(keep)
         m = kept.shape[0]
-        if m <= 2:
+        if m <= 2 or idx.size == 0:
             break
         seg = np.searchsorted(kept, idx, side="right") - 1  # kept key at or before each key
         worst = np.full(m, -np.inf)
-        if step:
-            # Removing kept key r makes the keys from it to the next kept one hold key r - 1.
-            j = idx[(seg >= 1) & (seg <= m - 2)]
-            r = seg[j]
-            err = _distance(path, values[kept[r - 1]], values[j]) - eps[j]
-            np.maximum.at(worst, r, err)
-        else:
-            # Key j lies in the span of kept key r = seg (right part) and r = seg + 1 (left part,
-            # unless j is itself kept).
+        for path, v, e in zip(paths, values, eps, strict=True):
+            if step:
+                # Removing kept key r makes the keys from it to the next kept one hold r - 1.
+                sel = (seg >= 1) & (seg <= m - 2)
+                j, r = idx[sel], seg[sel]
+                np.maximum.at(worst, r, _distance(path, v[kept[r - 1]], v[j]) - e[j])
+                continue
+            # Key j lies in the span of kept key r = seg (right part) and r = seg + 1 (left
+            # part, unless j is itself kept).
             for r, part in ((seg, (seg >= 1) & (seg <= m - 2)),
                             (seg + 1, (seg + 1 <= m - 2) & (kept[seg] != idx))):
                 j = idx[part]
                 rr = r[part]
                 a, b = kept[rr - 1], kept[rr + 1]
                 u = (times[j] - times[a]) / (times[b] - times[a])
-                err = _distance(path, _between(path, values[a], values[b], u), values[j])
-                np.maximum.at(worst, rr, err - eps[j])
+                err = _distance(path, _between(path, v[a], v[b], u), v[j])
+                np.maximum.at(worst, rr, err - e[j])
         removable = worst <= 0.0
         removable[[0, m - 1]] = False
+        if free is not None:
+            removable &= free[kept]
         pick = _independent(removable)
         if not pick.any():
             break
         keep[kept[pick]] = False
     return keep
+
+
+def _normal_rows(times: F64, values: F64, knots: NDArray, keys: NDArray, weights: F64,
+                 slerp: bool) -> tuple[F64, F64, F64]:
+    """Normal equations of the least-squares fit of knot values to ``keys`` (indices, with
+    their ``weights``), over every knot: diagonal (M + 1,), off-diagonal (M,) between knot s
+    and s + 1, right-hand sides (M + 1, C), M = len(knots) - 1 (see :func:`fit_keys`)."""
+    m = knots.shape[0] - 1
+    seg = np.clip(np.searchsorted(knots, keys, side="right") - 1, 0, m - 1)
+    t0, t1 = times[knots[seg]], times[knots[seg + 1]]
+    u = (times[keys] - t0) / (t1 - t0)
+    a = 1.0 - u
+    if slerp:
+        # slerp(qa, qb, u) = (sin((1 - u) th) qa + sin(u th) qb) / sin th: linear in the two
+        # keys for the angle th between them, taken from the source keys at the knots.
+        qa, qb = values[knots[:-1]], values[knots[1:]]
+        cos = np.clip(np.sum(qa * qb, axis=1) / (np.linalg.norm(qa, axis=1)
+                                                 * np.linalg.norm(qb, axis=1)), -1.0, 1.0)
+        th = np.arccos(cos)[seg]
+        big = th > 1e-6
+        sin = np.sin(np.where(big, th, 1.0))
+        a = np.where(big, np.sin(a * th) / sin, a)
+        u = np.where(big, np.sin(u * th) / sin, u)
+    w = weights
+    v = values[keys]
+    diag = np.bincount(seg, w * a * a, m + 1) + np.bincount(seg + 1, w * u * u, m + 1)
+    off = np.bincount(seg, w * a * u, m)
+    rhs = np.stack([np.bincount(seg, w * a * v[:, i], m + 1)
+                    + np.bincount(seg + 1, w * u * v[:, i], m + 1)
+                    for i in range(v.shape[1])], axis=1)
+    return diag, off, rhs
+
+
+def _solve_tridiagonal(systems: list[tuple[F64, F64, F64]]) -> list[F64]:
+    """Solutions of symmetric positive definite tridiagonal systems ``(diag, off, rhs)``
+    (n,), (n - 1,), (n, C): the Thomas algorithm run on many systems at once, in groups of
+    similar length (each padded with identity rows to its group's longest)."""
+    out: list[F64] = [np.zeros((0, 0))] * len(systems)
+    order = sorted(range(len(systems)), key=lambda i: systems[i][0].shape[0])
+    start = 0
+    while start < len(order):
+        shortest = max(1, systems[order[start]][0].shape[0])
+        stop = start
+        while stop < len(order) and systems[order[stop]][0].shape[0] <= 2 * shortest:
+            stop += 1
+        group = order[start:stop]
+        for i, x in zip(group, _thomas([systems[i] for i in group]), strict=True):
+            out[i] = x
+        start = stop
+    return out
+
+
+def _thomas(systems: list[tuple[F64, F64, F64]]) -> list[F64]:
+    big, width = max(d.shape[0] for d, _, _ in systems), max(r.shape[1] for _, _, r in systems)
+    count = len(systems)
+    diag = np.ones((count, big))
+    off = np.zeros((count, big))
+    rhs = np.zeros((count, big, width))
+    for i, (d, o, r) in enumerate(systems):
+        diag[i, : d.shape[0]] = d
+        off[i, : o.shape[0]] = o
+        rhs[i, : r.shape[0], : r.shape[1]] = r
+    cp = np.zeros((count, big))
+    dp = np.empty((count, big, width))
+    cp[:, 0] = off[:, 0] / diag[:, 0]
+    dp[:, 0] = rhs[:, 0] / diag[:, 0, None]
+    for i in range(1, big):
+        denom = diag[:, i] - off[:, i - 1] * cp[:, i - 1]
+        cp[:, i] = off[:, i] / denom
+        dp[:, i] = (rhs[:, i] - off[:, i - 1, None] * dp[:, i - 1]) / denom[:, None]
+    x = dp
+    for i in range(big - 2, -1, -1):
+        x[:, i] -= cp[:, i, None] * x[:, i + 1]
+    return [x[i, : d.shape[0], : r.shape[1]] for i, (d, _, r) in enumerate(systems)]
+
+
+def fit_keys(times: F64, values: F64, knots: NDArray, first: F64 | None = None,
+             last: F64 | None = None, weights: F64 | None = None, slerp: bool = False) -> F64:
+    """Values at the ``knots`` whose piecewise-linear curve is closest to every key.
+
+    Parameters
+    ----------
+    times : (K,) increasing key times; values : (K, C) key values.
+    knots : (M,) increasing indices into ``times``, the first 0 and the last K - 1.
+    first, last : (C,) values the end knots keep (default: ``values[0]`` and ``values[-1]``).
+    weights : (K,) positive weight of each key's squared error (default all 1).
+    slerp : ``f`` between two knots is their slerp rather than their linear blend (for
+        rotations: ``values`` xyzw in one hemisphere), with the angle between them that the
+        source keys at the knots have; the knots come out near unit length, not normalised.
+
+    Returns
+    -------
+    (M, C): the end knots as given, the others minimising
+    ``sum_k weights[k] |f(times[k]) - values[k]|^2`` over every key, with ``f`` linear between
+    consecutive knots. The normal equations are tridiagonal (each key touches the two knots
+    around it) and positive definite (each knot is a key).
+    """
+    values = np.asarray(values, dtype=np.float64)
+    knots = np.asarray(knots, dtype=np.int64)
+    w = np.ones(times.shape[0]) if weights is None else np.asarray(weights, dtype=np.float64)
+    first = values[0] if first is None else np.asarray(first, dtype=np.float64)
+    last = values[-1] if last is None else np.asarray(last, dtype=np.float64)
+    m = knots.shape[0] - 1
+    out = np.empty((m + 1, values.shape[1]))
+    out[0], out[m] = first, last
+    if m >= 2:
+        diag, off, rhs = _normal_rows(times, values, knots, np.arange(times.shape[0]), w, slerp)
+        rhs[1] -= off[0] * first
+        rhs[m - 1] -= off[m - 1] * last
+        (out[1:m],) = _solve_tridiagonal([(diag[1:m], off[1 : m - 1], rhs[1:m])])
+    return out
 
 
 def _candidates(channel: Channel, grid: F64) -> Channel:
@@ -263,26 +426,41 @@ def _subtree_masks(parents: I64) -> NDArray:
 
 def _initial_eps(rig: Rig, channels: list[Channel], budget: float, diagonal: float,
                  influences: list[tuple[int, F64, float]], below: NDArray) -> list[F64]:
-    """Per channel, per key tolerance in the channel's units from a distance ``budget``."""
+    """Per channel, per key tolerance in the channel's units from a distance ``budget``.
+
+    The budget is shared by the channels that move a vertex: a channel gets ``budget /
+    sqrt(n)``, with n the most channels on any chain from a root to a joint below it (errors of
+    a chain's joints seldom peak together; verification corrects where they do).
+    """
     world = rest_world(rig.skeleton)
     origins = world[:, :3, 3]
     scale = np.linalg.norm(world[:, :3, :3], axis=1).max(axis=1)
     points_of: dict[int, list[F64]] = {}
     for node, p, _ in influences:
-        points_of.setdefault(node, []).append(p)
+        if p.shape[0]:
+            points_of.setdefault(node, []).append(p)
+    counts = np.zeros(below.shape[0])
+    for c in channels:
+        if c.path in PATH_WIDTH:
+            counts[c.node] += 1
+    chain = counts @ below  # channels on each node's chain from its root
+    moving = np.zeros(below.shape[0], dtype=bool)
+    moving[list(points_of)] = True
     out = []
     for c in channels:
+        depth = chain[below[c.node] & moving].max(initial=1.0) if c.path in PATH_WIDTH else 1.0
+        budget_c = budget / np.sqrt(max(depth, 1.0))
         pts = [p for j in np.flatnonzero(below[c.node]) for p in points_of.get(int(j), [])]
         pts = np.concatenate(pts) if pts else np.zeros((0, 3))
         lever = float(np.linalg.norm(pts - origins[c.node], axis=1).max()) if len(pts) else 0.0
         lever = max(lever, 1e-9 * max(diagonal, 1e-12))
         parent = rig.skeleton.parents[c.node]
         if c.path == "rotation":
-            e = budget / lever
+            e = budget_c / lever
         elif c.path == "translation":
-            e = budget / (scale[parent] if parent >= 0 else 1.0)
+            e = budget_c / (scale[parent] if parent >= 0 else 1.0)
         elif c.path == "scale":
-            e = budget / lever
+            e = budget_c / lever
         else:
             # Morph weights: a vertex moves by sum_i |dw_i| |delta_i| <= sqrt(T) |dw| max|delta|,
             # with every target's deltas taken as no longer than the diagonal.
@@ -306,95 +484,487 @@ def _bound(rig: Rig, anim: Animation, times: F64, ref_world: F64, corners: F64,
     return e * factor[None]
 
 
-def _changed_span(times: F64, old: NDArray, new: NDArray) -> tuple[float, float] | None:
-    """Times over which two key selections of one channel can give different curves."""
-    diff = np.flatnonzero(old != new)
-    if diff.size == 0:
-        return None
-    both = old | new
-    kept = np.flatnonzero(both)
-    a = kept[kept <= diff[0]]
-    b = kept[kept >= diff[-1]]
-    lo = times[a[-2]] if a.size > 1 else times[0]
-    hi = times[b[1]] if b.size > 1 else times[-1]
-    return float(lo), float(hi)
+# --- the clip's keys: which, shared how, with which values ---------------------------------------
+
+
+class _Keys:
+    """The simplified clip being built: per group of channels one key mask, per channel values.
+
+    A group is channels that share one list of key times (LINEAR channels with the same source
+    times); most groups are one channel. A channel's values at its kept keys are the least-squares
+    fit (:func:`fit_keys`) to its source keys, then, for rotations, normalised and put on the int16
+    lattice (:func:`~skin2gltf.quantize.snorm16_rotations`) unless the channel's tolerance is too
+    small for that. A single-channel group whose mask is empty is a channel left out: the node's
+    rest value already gives it.
+    """
+
+    def __init__(self, cands: list[Channel], rest: list[F64 | None], eps: list[F64],
+                 quantized: NDArray, unit: list[bool], groups: list[list[int]],
+                 twins: list[list[int]]) -> None:
+        self.cands, self.rest, self.eps, self.quantized = cands, rest, eps, quantized
+        self.unit, self.twins = unit, twins
+        self.groups = groups
+        self.group_of = np.empty(len(cands), dtype=np.int64)
+        for g, members in enumerate(groups):
+            self.group_of[members] = g
+        self.source = [quat.make_continuous(c.values, axis=0) if c.path == "rotation"
+                       else c.values for c in cands]
+        self.values = [np.array(v) for v in self.source]
+        self.masks = [self.choose(g) for g in range(len(groups))]
+        self.refit([(c, 0, -1) for c in range(len(cands))])
+
+    def choose(self, g: int, near: NDArray | None = None) -> NDArray:
+        """Group ``g``'s key mask for the current tolerances (empty: the channel is left out);
+        with ``near`` (key indices), only between the kept keys around those."""
+        members = self.groups[g]
+        c0 = self.cands[members[0]]
+        if near is not None and self.masks[g].sum() >= 2:
+            old = self.masks[g]
+            kept = np.flatnonzero(old)
+            pos = np.searchsorted(kept, near)
+            lo = kept[np.clip(pos - 1, 0, kept.size - 1)]  # kept key before (or at the start)
+            hi = kept[np.clip(np.searchsorted(kept, near, side="right"), 0, kept.size - 1)]
+            edge = np.zeros(old.size + 1, dtype=np.int64)
+            np.add.at(edge, lo + 1, 1)
+            np.add.at(edge, hi, -1)
+            free = np.cumsum(edge)[:-1] > 0
+            free[near] = True
+            free[[0, old.size - 1]] = False
+            return reduce_shared_keys([self.cands[c].path for c in members], c0.interpolation,
+                                      c0.times, [self.cands[c].values for c in members],
+                                      [self.eps[c] for c in members], old, free)
+        if len(members) == 1 and self.rest[members[0]] is not None:
+            rest = np.broadcast_to(self.rest[members[0]], c0.values.shape)
+            if np.all(_distance(c0.path, rest, c0.values) <= self.eps[members[0]]):
+                return np.zeros(c0.times.shape[0], dtype=bool)
+        return reduce_shared_keys([self.cands[c].path for c in members], c0.interpolation,
+                                  c0.times, [self.cands[c].values for c in members],
+                                  [self.eps[c] for c in members])
+
+    def _stored(self, c: int, v: F64, fitted: bool) -> F64:
+        """Values ``v`` of channel ``c`` as they are to be stored: a rotation on the int16
+        lattice, or (fitted to unit keys) normalised; other values as they are."""
+        if self.cands[c].path != "rotation":
+            return v
+        if self.quantized[c]:
+            return snorm16_rotations(quat.normalize(v))
+        return quat.normalize(v) if fitted and self.unit[c] else v
+
+    def refit(self, spans: list[tuple[int, int, int]]) -> None:
+        """New values for channels ``c`` at their kept keys from ``lo`` to ``hi`` (indices into
+        their source keys, both kept), for each ``(c, lo, hi)``; ``hi`` -1 is the last key. The
+        kept keys at ``lo`` and ``hi`` keep their values unless the span is the whole channel.
+        All spans of a channel are one least-squares problem (:func:`fit_keys`), in which the
+        kept keys outside the spans and at their ends are held; all channels are solved at once.
+        """
+        parts: dict[int, list[tuple[int, int]]] = {}
+        for c, lo, hi in spans:
+            parts.setdefault(c, []).append((lo, self.cands[c].times.shape[0] - 1 if hi < 0
+                                            else hi))
+        systems, todo = [], []
+        for c, ranges in parts.items():
+            cand, src, out = self.cands[c], self.source[c], self.values[c]
+            mask = self.masks[self.group_of[c]]
+            k = cand.times.shape[0]
+            if not mask.any():
+                continue
+            whole = any(lo == 0 and hi == k - 1 for lo, hi in ranges)
+            if whole:
+                ranges = [(0, k - 1)]
+            if cand.interpolation == "STEP" or mask.sum() == 1:
+                for lo, hi in ranges:
+                    kept = np.flatnonzero(mask[lo : hi + 1]) + lo
+                    inner = kept if whole else kept[(kept > lo) & (kept < hi)]
+                    out[inner] = self._stored(c, src[inner], False)
+                continue
+            if whole:
+                out[[0, k - 1]] = self._stored(c, src[[0, k - 1]], False)
+            system = self._system(c, mask, ranges)
+            if system is not None:
+                systems.append(system[0])
+                todo.append((c, system[1]))
+        for (c, inner), x in zip(todo, _solve_tridiagonal(systems), strict=True):
+            self.values[c][inner] = self._stored(c, x, True)
+
+    def _system(self, c: int, mask: NDArray, ranges: list[tuple[int, int]]
+                ) -> tuple[tuple[F64, F64, F64], I64] | None:
+        """The normal equations for channel ``c``'s kept keys inside ``ranges`` (the others
+        held at their values) and those keys' indices; None if there are none."""
+        cand, src, out = self.cands[c], self.source[c], self.values[c]
+        k = cand.times.shape[0]
+        inside = np.zeros(k, dtype=bool)
+        free = np.zeros(k, dtype=bool)
+        for lo, hi in ranges:
+            inside[lo : hi + 1] = True
+            free[lo + 1 : hi] = True
+        knots = np.flatnonzero(mask)
+        unknown = free[knots]
+        if not unknown.any():
+            return None
+        held = out[knots]
+        if cand.path == "rotation":  # the stored keys in the source's hemisphere
+            held = held * np.where(np.sum(held * src[knots], axis=1) < 0, -1.0, 1.0)[:, None]
+        # Each key weighs by its tolerance: where that was tightened the curve keeps closer to
+        # the source (a tolerance of 0 holds it there).
+        e = self.eps[c]
+        top = e.max()
+        weights = (top / np.maximum(e, top * _MIN_WEIGHT_RATIO)) ** 2 if top > 0 else \
+            np.ones(k)
+        j = np.flatnonzero(inside)
+        diag, off, rhs = _normal_rows(cand.times, src, knots, j, weights[j],
+                                      cand.path == "rotation")
+        u = np.flatnonzero(unknown)
+        # Held neighbours move to the right-hand side; unknowns couple only when adjacent.
+        prev_held = (u >= 1) & ~unknown[np.maximum(u - 1, 0)]
+        next_held = (u + 1 < knots.size) & ~unknown[np.minimum(u + 1, knots.size - 1)]
+        r = rhs[u].copy()
+        r[prev_held] -= off[u[prev_held] - 1, None] * held[u[prev_held] - 1]
+        r[next_held] -= off[u[next_held], None] * held[u[next_held] + 1]
+        o = np.where(u[1:] == u[:-1] + 1, off[np.minimum(u[:-1], off.size - 1)], 0.0)
+        return (diag[u], o, r), knots[u]
+
+    def bytes_per_key(self, c: int) -> int:
+        """Value bytes of one key of channel ``c`` as the writer stores it."""
+        cand = self.cands[c]
+        width = int(np.prod(cand.values.shape[1:]))
+        return 2 * width if cand.path == "rotation" and self.quantized[c] else 4 * width
+
+    def animation(self, animation: Animation, end: float) -> Animation:
+        """The clip with the kept keys and their values (left-out channels omitted)."""
+        start = min(float(c.times[0]) for c in self.cands)
+        channels, kept_of = [], []
+        for c, cand in enumerate(self.cands):
+            mask = self.masks[self.group_of[c]]
+            if mask.any():
+                channels.append(replace(cand, times=cand.times[mask], values=self.values[c][mask]))
+                kept_of.append(c)
+        if not channels or min(ch.times[0] for ch in channels) > start or max(
+                ch.times[-1] for ch in channels) < end:
+            channels = self._span(channels, kept_of, start, end)
+        return replace(animation, channels=channels)
+
+    def _span(self, channels: list[Channel], kept_of: list[int], start: float,
+              end: float) -> list[Channel]:
+        """The clip keeps its start and end (its duration): some channel with keys there, its
+        value at both the one it already has (an omitted one's, its rest value)."""
+        full = [c for c, cand in enumerate(self.cands)
+                if cand.times[0] == start and cand.times[-1] == end]
+        c = full[0] if full else 0
+        cand = self.cands[c]
+        if c in kept_of:
+            i = kept_of.index(c)
+            ch = channels[i]
+        else:
+            value = self.rest[c] if self.rest[c] is not None else self.values[c][0]
+            ch = replace(cand, times=cand.times[:1], values=np.asarray(value)[None])
+            i = len(channels)
+            channels = [*channels, ch]
+        times, values = ch.times, ch.values
+        if times[0] > start:
+            times, values = np.append(start, times), np.concatenate([values[:1], values])
+        if times[-1] < end:
+            times, values = np.append(times, end), np.concatenate([values, values[-1:]])
+        channels[i] = replace(ch, times=times, values=values)
+        return channels
 
 
 # --- the whole clip ------------------------------------------------------------------------------
 
 
-def _mesh_error(ours: list[F64], theirs: list[F64]) -> float:
-    pairs = zip(ours, theirs, strict=True)
-    return max((float(np.linalg.norm(a - b, axis=-1).max()) for a, b in pairs if a.size),
-               default=0.0)
+def _product(a: F64, b: F64) -> F64:
+    """``a @ b``; for a short inner dimension numpy's own loop (einsum), which stays on one
+    core: a threaded BLAS took up to 10x as long on such shapes on a busy machine."""
+    return np.einsum("ik,kj->ij", a, b) if a.shape[1] <= 16 else a @ b
 
 
-def _diagonal(positions: list[F64]) -> float:
-    pts = [p.reshape(-1, 3) for p in positions if p.size]
-    if not pts:
-        return 0.0
-    allp = np.concatenate(pts)
-    return float(np.linalg.norm(allp.max(axis=0) - allp.min(axis=0)))
+class _Poser:
+    """Every vertex of a flat-view rig at many times, as :func:`skin2gltf.deformers.pose` gives
+    it (morph targets, then linear blend skinning), computed for measuring.
 
-
-def _select(cands: list[Channel], eps: list[F64]) -> list[NDArray]:
-    return [reduce_keys(c.path, c.interpolation, c.times, c.values, e)
-            for c, e in zip(cands, eps, strict=True)]
-
-
-def _apply(animation: Animation, cands: list[Channel], keeps: list[NDArray],
-           end: float) -> Animation:
-    channels = [replace(c, times=c.times[k], values=c.values[k])
-                for c, k in zip(cands, keeps, strict=True)]
-    if channels and max(c.times[-1] for c in channels) < end:
-        # Every channel that reached the end became constant: one keeps a key there too.
-        i = next(i for i, c in enumerate(cands) if c.times[-1] == end)
-        c = channels[i]
-        channels[i] = replace(c, times=np.append(c.times, end), values=np.concatenate(
-            [c.values, c.values[-1:]]))
-    return replace(animation, channels=channels)
-
-
-def _fewest_bytes(rig: Rig, animation: Animation, cands: list[Channel], keeps: list[NDArray],
-                  end: float, grid: F64, ref_world: F64, corners: F64, factor: F64, tol: float,
-                  bound: F64) -> tuple[Animation, F64]:
-    """The cheapest in bytes of a few key sharings that still passes the bound.
-
-    A glTF stores one list of key times for all samplers that share it, so a channel that keeps
-    most of its keys is cheaper with all of them (sharing the source's times), and channels that
-    keep similar keys are cheaper sharing their union. Keys added this way come from the source,
-    but the result is bounded again on the whole grid before it is taken.
+    Skinning is linear in the matrices and in the points: a mesh's vertices at F times are
+    ``W0 @ S + sum_i w_i(t) (W_i @ S)``, matrix products with ``S`` (4U, 3F) the 3x4 matrices of
+    the U joints the mesh uses at every time, ``W0[v, 4u + i] = w_vu [p_v; 1][i]`` and ``W_i``
+    the same for morph target i's POSITION deltas (as directions, ``[d; 0]``). BLAS products
+    instead of gathering a matrix per vertex, influence and frame. The difference of two clips
+    without morph targets is the same product on the difference of their matrices.
     """
-    full = [np.ones_like(k) for k in keeps]
-    union = [k.copy() for k in keeps]
-    groups: dict[bytes, list[int]] = {}
-    for i, c in enumerate(cands):
-        if c.interpolation == "LINEAR":
-            groups.setdefault(c.times.tobytes(), []).append(i)
-    for members in groups.values():
-        u = np.logical_or.reduce([keeps[i] for i in members])
-        for i in members:
-            union[i] = u
 
-    def cheaper(a: list[NDArray], b: list[NDArray]) -> list[NDArray]:
-        # per channel: own times and values, or values only on a list of times shared anyway
+    _ROWS_BYTES = 16 * 2**20  # float64 blocks of W rows
+    _OUT_BYTES = 2 * 2**20  # results per block of rows and frames, reduced while in cache
+
+    def __init__(self, rig: Rig) -> None:
+        self.rig = rig
+        self.parts: list[tuple[I64, list[tuple[int, int, list[F64]]]]] = []
+        for m in rig.meshes:
+            v = m.positions.shape[0]
+            on = m.weights != 0.0
+            used, local = np.unique(m.joints[on], return_inverse=True)
+            local = local.reshape(-1)
+            vid = np.broadcast_to(np.arange(v)[:, None], m.joints.shape)[on]
+            points = [np.c_[m.positions, np.ones(v)]] + [
+                np.c_[tg["POSITION"], np.zeros(v)] if "POSITION" in tg else np.zeros((v, 4))
+                for tg in m.targets]
+            rows = max(1, self._ROWS_BYTES // max(1, 32 * used.size * len(points)))
+            blocks = []
+            for r0 in range(0, v, rows):
+                r1 = min(v, r0 + rows)
+                sel = (vid >= r0) & (vid < r1)
+                ws = []
+                for ph in points:
+                    w = np.zeros((r1 - r0, used.size, 4))
+                    np.add.at(w, (vid[sel] - r0, local[sel]),
+                              m.weights[on][sel, None] * ph[vid[sel]])  # repeated joints add
+                    ws.append(w.reshape(r1 - r0, -1))
+                blocks.append((r0, r1, ws))
+            self.parts.append((used, blocks))
+
+    def _blocks(self, mi: int, mats: F64, morph: F64 | None
+                ) -> Iterator[tuple[slice, slice, F64]]:
+        """Mesh ``mi`` moved by matrices (F, J, 3, 4) with morph weights (F, T) or None, in
+        blocks small enough to reduce while in cache: (vertices, frames, (V', F', 3) values)."""
+        used, blocks = self.parts[mi]
+        f = mats.shape[0]
+        for r0, r1, ws in blocks:
+            step = max(1, self._OUT_BYTES // (24 * (r1 - r0)))
+            for a in range(0, f, step):
+                b = min(f, a + step)
+                m = mats[a:b, used].transpose(1, 3, 0, 2).reshape(4 * used.size, -1)
+                acc = _product(ws[0], m).reshape(r1 - r0, b - a, 3)
+                for i, w in enumerate(ws[1:]):
+                    if morph is not None and i < morph.shape[1]:
+                        acc += _product(w, m).reshape(r1 - r0, b - a, 3) * morph[a:b, i, None]
+                yield slice(r0, r1), slice(a, b), acc
+
+    def _mats(self, animation: Animation, times: F64) -> F64:
+        world = world_matrices(self.rig.skeleton, animation, times)
+        return skinning_matrices(self.rig, world)[..., :3, :]
+
+    def diagonal(self, animation: Animation, times: F64) -> float:
+        """Bounding-box diagonal of every vertex at every one of ``times``."""
+        mats = self._mats(animation, times)
+        morph = morph_weights(self.rig, animation, times)
+        lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+        for i, w in enumerate(morph):
+            for _, _, acc in self._blocks(i, mats, w):
+                flat = acc.reshape(-1, 3)
+                lo, hi = np.minimum(lo, flat.min(axis=0)), np.maximum(hi, flat.max(axis=0))
+        return float(np.linalg.norm(hi - lo)) if np.all(hi >= lo) else 0.0
+
+    def positions(self, animation: Animation, times: F64) -> list[F64]:
+        """Every mesh's (F, V, 3) vertices at ``times``."""
+        mats = self._mats(animation, times)
         out = []
-        for c, ka, kb in zip(cands, a, b, strict=True):
-            width = int(np.prod(c.values.shape[1:]))
-            own = int(ka.sum()) * (1 + width)
-            out.append(kb if int(kb.sum()) * width < own else ka)
+        for i, w in enumerate(morph_weights(self.rig, animation, times)):
+            p = np.empty((times.size, self.rig.meshes[i].positions.shape[0], 3))
+            for rows, frames, acc in self._blocks(i, mats, w):
+                p[frames, rows] = acc.transpose(1, 0, 2)
+            out.append(p)
         return out
 
-    options = [keeps, cheaper(keeps, full), union, cheaper(keeps, union)]
-    made = [_apply(animation, cands, o, end) for o in options]
-    order = sorted(range(len(options)), key=lambda i: (animation_bytes([made[i]]), i))
-    for i in order:
-        if i == 0:
-            return made[0], bound
-        b = _bound(rig, made[i], grid, ref_world, corners, factor)
-        if not np.any(b > tol):
-            return made[i], b
-    return made[0], bound
+    def worst(self, a: Animation, b: Animation, times: F64) -> float:
+        """The largest distance of any vertex between clips ``a`` and ``b`` at ``times``."""
+        ma, mb = self._mats(a, times), self._mats(b, times)
+        wa, wb = morph_weights(self.rig, a, times), morph_weights(self.rig, b, times)
+        worst = 0.0
+        for i, m in enumerate(self.rig.meshes):
+            if m.targets:
+                pairs = zip(self._blocks(i, ma, wa[i]), self._blocks(i, mb, wb[i]), strict=True)
+                diffs = (x[2] - y[2] for x, y in pairs)
+            else:
+                diffs = (d for _, _, d in self._blocks(i, ma - mb, None))
+            for d in diffs:
+                worst = max(worst, float(np.einsum("vfi,vfi->vf", d, d).max()))
+        return float(np.sqrt(worst))
+
+
+def _normalised(animation: Animation) -> Animation:
+    """The clip as a viewer that normalises rotation keys plays it (Babylon.js, Blender)."""
+    return replace(animation, channels=[
+        replace(c, values=quat.normalize(c.values)) if c.path == "rotation"
+        and c.interpolation != "CUBICSPLINE" else c for c in animation.channels])
+
+
+def _rest_values(rig: Rig, cands: list[Channel]) -> list[F64 | None]:
+    """Per channel the node's rest value of its path (None for morph weights)."""
+    sk = rig.skeleton
+    rest = {"translation": sk.translations, "rotation": sk.rotations, "scale": sk.scales}
+    return [rest[c.path][c.node] if c.path in rest else None for c in cands]
+
+
+def _twin_sets(cands: list[Channel]) -> list[list[int]]:
+    """Sets of channels with the same path, interpolation, key times and values (such as the
+    two sides of a symmetric rig moving alike): simplified as one, they keep the same keys and
+    values, which the writer stores once for both."""
+    sets: dict[tuple, list[int]] = {}
+    for i, c in enumerate(cands):
+        sets.setdefault((c.path, c.interpolation, c.times.tobytes(), c.values.tobytes()),
+                        []).append(i)
+    return list(sets.values())
+
+
+def _same_for_twins(keys: _Keys, members: list[int]) -> set[int]:
+    """The smallest tolerance of each key, and int16 only if all, for every set of twins among
+    ``members``; returns the channels whose rotations thereby became float32."""
+    changed: set[int] = set()
+    for twins in keys.twins:
+        if len(twins) < 2 or twins[0] not in members:
+            continue
+        e = np.minimum.reduce([keys.eps[c] for c in twins])
+        q = bool(all(keys.quantized[c] for c in twins))
+        for c in twins:
+            keys.eps[c] = e.copy()
+            if keys.quantized[c] and not q:
+                keys.quantized[c] = False
+                changed.add(c)
+    return changed
+
+
+def _share_times(cands: list[Channel], eps: list[F64], rest: list[F64 | None],
+                 bytes_per_key: list[int], twins: list[list[int]]) -> list[list[int]]:
+    """Groups of channels that are to share one list of key times.
+
+    A glTF stores a list of key times once for all the samplers that use it (4 bytes a key), so
+    channels whose key times coincide (a clip keyed by hand, or resampled) are cheaper sharing
+    the keys that any of them needs than each keeping its own: for each set of LINEAR channels
+    with the same source times, the shared reduction (:func:`reduce_shared_keys`) is tried,
+    channels that would cost more in it than on their own leave it (those that barely move
+    first), and it is kept if it costs less than its members on their own. Twins (see
+    :func:`_twin_sets`) count once and stay together.
+    """
+    own = [0] * len(cands)
+    for t in twins:
+        c, e, r = cands[t[0]], eps[t[0]], rest[t[0]]
+        if len(t) > 1 or r is None or not np.all(_distance(
+                c.path, np.broadcast_to(r, c.values.shape), c.values) <= e):
+            own[t[0]] = int(reduce_keys(c.path, c.interpolation, c.times, c.values, e).sum())
+    families: dict[bytes, list[int]] = {}
+    for t in twins:
+        c = cands[t[0]]
+        if c.interpolation == "LINEAR" and own[t[0]] > 1:
+            families.setdefault(c.times.tobytes(), []).append(t[0])
+    grouped: list[list[int]] = []
+    for members in families.values():
+        n = 0
+        while len(members) > 1:
+            c0 = cands[members[0]]
+            n = int(reduce_shared_keys([cands[i].path for i in members], "LINEAR", c0.times,
+                                       [cands[i].values for i in members],
+                                       [eps[i] for i in members]).sum())
+            stay = [i for i in members if n * bytes_per_key[i] <= own[i] * (4 + bytes_per_key[i])]
+            if stay == members:
+                break
+            members = stay
+        if len(members) > 1 and n * (4 + sum(bytes_per_key[i] for i in members)) < sum(
+                own[i] * (4 + bytes_per_key[i]) for i in members):
+            grouped.append(members)
+    of = {t[0]: t for t in twins}
+    inside = {i for g in grouped for i in g}
+    return ([[c for i in g for c in of[i]] for g in grouped]
+            + [of[t[0]] for t in twins if t[0] not in inside])
+
+
+def _key_spans(old: NDArray, new: NDArray, also: NDArray) -> list[tuple[int, int]]:
+    """Disjoint spans of key indices, each from a key kept in both masks to the next such key,
+    that hold every key where the masks differ and every key of ``also`` (indices)."""
+    changed = np.union1d(np.flatnonzero(old != new), also)
+    if changed.size == 0:
+        return []
+    both = np.flatnonzero(old & new)
+    pos = np.searchsorted(both, changed)
+    if both.size == 0 or pos.min() == 0 or np.searchsorted(both, changed, side="right").max() \
+            >= both.size:
+        return [(0, old.shape[0] - 1)]
+    lo = both[pos - 1]
+    hi = both[np.searchsorted(both, changed, side="right")]
+    spans: list[tuple[int, int]] = []
+    for a, b in sorted(set(zip(lo.tolist(), hi.tolist(), strict=True))):
+        if spans and a < spans[-1][1]:
+            spans[-1] = (spans[-1][0], max(spans[-1][1], b))
+        else:
+            spans.append((a, b))
+    return spans
+
+
+class _Bound:
+    """The error bound of candidate clips against the clip, on the dense grid (see
+    :func:`_bound`), as a viewer plays the keys as they are and, once :attr:`both` is set, also as
+    one that normalises rotation keys: the larger of the two."""
+
+    def __init__(self, rig: Rig, animation: Animation, grid: F64, corners: F64,
+                 factor: F64) -> None:
+        self.rig, self.animation, self.grid = rig, animation, grid
+        self.corners, self.factor = corners, factor
+        joints = rig.skins[0].joints
+        self.ref = world_matrices(rig.skeleton, animation, grid)[:, joints]
+        self.ref_n: F64 | None = None
+        self.both = False
+
+    def __call__(self, anim: Animation, idx: NDArray | None = None) -> F64:
+        idx = np.arange(self.grid.size) if idx is None else idx
+        times = self.grid[idx]
+        out = _bound(self.rig, anim, times, self.ref[idx], self.corners, self.factor)
+        if self.both:
+            if self.ref_n is None:
+                self.ref_n = world_matrices(self.rig.skeleton, _normalised(self.animation),
+                                            self.grid)[:, self.rig.skins[0].joints]
+            out = np.maximum(out, _bound(self.rig, _normalised(anim), times, self.ref_n[idx],
+                                         self.corners, self.factor))
+        return out
+
+
+def _tighten(keys: _Keys, bound: F64, tol: float, grid: F64, below_skin: NDArray,
+             late: bool) -> list[tuple[float, float]]:
+    """Smaller tolerances near the frames where ``bound`` exceeds ``tol`` for every channel
+    that moves a joint there, new keys for their groups, new values where those changed.
+
+    A key's tolerance is scaled by ``0.9 tol / bound`` (at least 0.25, at most 0.8) of the worst
+    frame next to it, or set to 0 when ``late``; keys are chosen again only between the kept keys
+    around those. A rotation whose tolerance falls below ``_QFLOOR x QUANT_ANGLE`` (what int16
+    costs) is stored in float32 from then on. Returns the time spans over which the clip
+    changed."""
+    fail = bound > tol
+    spans: list[tuple[float, float]] = []
+    refits: list[tuple[int, int, int]] = []
+    for g, members in enumerate(keys.groups):
+        whole: set[int] = set()
+        touched = False
+        tightened = []
+        for c in members:
+            cand = keys.cands[c]
+            sub = below_skin[cand.node]
+            frames = np.flatnonzero(fail[:, sub].any(axis=1))
+            if frames.size == 0:
+                continue
+            touched = True
+            worst = bound[frames][:, sub].max(axis=1)
+            factor = np.zeros(frames.size) if late else np.clip(0.9 * tol / worst, 0.25, 0.8)
+            at = np.searchsorted(cand.times, grid[frames])
+            near = np.clip(np.concatenate([at - 1, at, at + 1]), 0, cand.times.size - 1)
+            scale = np.ones(cand.times.size)
+            np.minimum.at(scale, near, np.tile(factor, 3))
+            keys.eps[c] *= scale
+            tightened.append(near)
+            if keys.quantized[c] and keys.eps[c][near].min() < _QFLOOR * QUANT_ANGLE:
+                keys.quantized[c] = False
+                whole.add(c)
+        if not touched:
+            continue
+        whole |= _same_for_twins(keys, members)
+        old = keys.masks[g]
+        near = np.unique(np.concatenate(tightened))
+        keys.masks[g] = new = keys.choose(g, near)
+        parts = _key_spans(old, new, near)
+        for c in members:
+            times = keys.cands[c].times
+            if c in whole:
+                refits.append((c, 0, -1))
+                spans.append((float(times[0]), float(times[-1])))
+                continue
+            for lo, hi in parts:
+                refits.append((c, lo, hi))
+                spans.append((float(times[lo]), float(times[hi])))
+    keys.refit(refits)
+    return spans
 
 
 def simplify_animation(
@@ -421,8 +991,9 @@ def simplify_animation(
 
     Returns
     -------
-    The simplified clip (LINEAR and STEP channels, the same nodes and paths, in the same order)
-    and a :class:`SimplifyReport`.
+    The simplified clip (LINEAR and STEP channels, a subset of the clip's channels in their
+    order: a channel that stays at its node's rest value is left out) and a
+    :class:`SimplifyReport`.
     """
     if not np.isfinite(tolerance) or tolerance <= 0:
         raise Skin2GltfError(f"--simplify: {tolerance} is not a positive tolerance")
@@ -437,8 +1008,8 @@ def simplify_animation(
     grid = dense_times(animation, subdivisions)
     spread = grid[np.unique(np.linspace(0, grid.size - 1, max(2, measure_times // 2)).round()
                             .astype(np.int64))]
-    ref_spread = pose(rig, animation, spread)
-    diagonal = _diagonal(ref_spread)
+    poser = _Poser(rig)
+    diagonal = poser.diagonal(animation, spread)
     tol = tolerance * diagonal
     if not animation.channels or diagonal == 0.0:
         rep = SimplifyReport(animation.name, before_keys, before_keys, before_bytes,
@@ -447,54 +1018,56 @@ def simplify_animation(
 
     end = max(float(c.times[-1]) for c in animation.channels)
     cands = [_candidates(c, grid) for c in animation.channels]
+    rest = _rest_values(rig, cands)
     influences = _influences(rig)
     corners, used = _corners(rig, influences)
     below = _subtree_masks(rig.skeleton.parents)
     below_skin = below[:, rig.skins[0].joints]  # (N, J): skin joint j is node a or below it
-    ref_world = world_matrices(rig.skeleton, animation, grid)[:, rig.skins[0].joints]
+    bounder = _Bound(rig, animation, grid, corners, used)
+    unit = [c.path == "rotation" and bool(np.all(np.abs(
+        np.linalg.norm(c.values, axis=-1) - 1.0) <= 1e-6)) for c in cands]
     share = _FIRST_SHARE
     for _retry in range(_MAX_RETRIES + 1):
         eps = _initial_eps(rig, cands, share * tol, diagonal, influences, below)
-        keeps = _select(cands, eps)
-        simple = _apply(animation, cands, keeps, end)
-        bound = _bound(rig, simple, grid, ref_world, corners, used)
+        quantized = np.array([u and bool(e.min() >= _QFLOOR * QUANT_ANGLE)
+                              for u, e in zip(unit, eps, strict=True)])
+        bpk = [2 * 4 if q else 4 * int(np.prod(c.values.shape[1:]))
+               for q, c in zip(quantized, cands, strict=True)]
+        twins = _twin_sets(cands)
+        for t in twins:
+            e = np.minimum.reduce([eps[c] for c in t])
+            for c in t:
+                eps[c] = e.copy()
+            quantized[t] = quantized[t].all()
+        keys = _Keys(cands, rest, [e.copy() for e in eps], quantized, unit,
+                     _share_times(cands, eps, rest, bpk, twins), twins)
+        bounder.both = False
+        simple = keys.animation(animation, end)
+        bound = bounder(simple)
         passes = 1
         while passes < _MAX_PASSES:
-            fail = bound > tol
-            if not fail.any():
-                break
-            changed: list[tuple[float, float]] = []
-            for ci, c in enumerate(cands):
-                frames = np.flatnonzero(fail[:, below_skin[c.node]].any(axis=1))
-                if frames.size == 0:
-                    continue
-                at = np.searchsorted(c.times, grid[frames])
-                near = np.unique(np.clip(np.concatenate([at - 1, at, at + 1]), 0,
-                                         c.times.size - 1))
-                eps[ci][near] *= 0.5 if passes < _MAX_PASSES // 2 else 0.0
-                new = reduce_keys(c.path, c.interpolation, c.times, c.values, eps[ci])
-                span = _changed_span(c.times, keeps[ci], new)
-                keeps[ci] = new
-                if span is not None:
-                    changed.append(span)
-            simple = _apply(animation, cands, keeps, end)
-            passes += 1
-            if not changed:
+            if not np.any(bound > tol):
+                if bounder.both or not keys.quantized.any():
+                    break
+                bounder.both = True  # passes as stored: check it normalised too
+                bound = bounder(simple)
                 continue
-            redo = np.zeros(grid.size, dtype=bool)
-            for lo, hi in changed:
-                redo |= (grid >= lo) & (grid <= hi)
-            idx = np.flatnonzero(redo)
-            bound[idx] = _bound(rig, simple, grid[idx], ref_world[idx], corners, used)
-        simple, bound = _fewest_bytes(rig, animation, cands, keeps, end, grid, ref_world,
-                                      corners, used, tol, bound)
+            spans = _tighten(keys, bound, tol, grid, below_skin, passes >= _MAX_PASSES // 2)
+            simple = keys.animation(animation, end)
+            passes += 1
+            if not spans:
+                continue
+            lo, hi = np.array(spans).T
+            edge = np.zeros(grid.size + 1, dtype=np.int64)
+            np.add.at(edge, np.searchsorted(grid, lo, side="left"), 1)
+            np.add.at(edge, np.searchsorted(grid, hi, side="right"), -1)
+            idx = np.flatnonzero(np.cumsum(edge)[:-1] > 0)
+            bound[idx] = bounder(simple, idx)
         worst_bound = float(bound.max(initial=0.0))
         top = grid[np.argsort(bound.max(axis=1))[::-1][: max(1, measure_times // 2)]]
         top = np.setdiff1d(top, spread)
-        measured = max(_mesh_error(pose(rig, simple, spread), ref_spread),
-                       _mesh_error(pose(rig, simple, top), pose(rig, animation, top))
-                       if top.size else 0.0)
-        if measured <= tol:
+        measured = poser.worst(simple, animation, np.union1d(spread, top))
+        if measured <= tol and worst_bound <= tol:
             break
         share *= 0.25
     else:

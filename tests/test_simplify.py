@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from conftest import ROOT, SAMPLES
+from gltf_raw import Raw
 from oracles import assert_valid, replay, replay_info
-from scipy.spatial.transform import Rotation
+from scipy.spatial.transform import Rotation, Slerp
 
 from skin2gltf.cli import cli
-from skin2gltf.simplify import dense_times, reduce_keys
+from skin2gltf.simplify import dense_times, fit_keys, reduce_keys, reduce_shared_keys
 
 MONSTER = ROOT / "fixtures" / "monster.obj"
 SAMPLE_FILES = sorted(SAMPLES.glob("*.gl*"))
@@ -88,6 +89,117 @@ def test_the_dense_grid_is_every_key_and_three_between():
                                                 0.875, 1, 1.5, 2, 2.5, 3])
 
 
+def test_shared_keys_reproduce_every_channel_within_its_own_tolerance():
+    t = np.arange(90) / 30
+    q = Rotation.from_rotvec(np.c_[0.8 * np.sin(2 * t), 0.5 * np.cos(3 * t), 0.3 * t]).as_quat()
+    p = np.c_[np.sin(t), 0.2 * np.cos(5 * t), t * t / 10]
+    eq, ep = np.full(90, 2e-3), np.full(90, 5e-3)
+    keep = reduce_shared_keys(["rotation", "translation"], "LINEAR", t, [q, p], [eq, ep])
+    kq, kp = reduce_keys("rotation", "LINEAR", t, q, eq), reduce_keys("translation", "LINEAR",
+                                                                      t, p, ep)
+    assert keep[0] and keep[-1] and keep.sum() >= max(kq.sum(), kp.sum())
+    assert np.array_equal(reduce_shared_keys(["rotation"], "LINEAR", t, [q], [eq]), kq)
+    # Checked by scipy's Slerp and numpy's interp, not by our interpolation.
+    back = Slerp(t[keep], Rotation.from_quat(q[keep]))(t)
+    assert (back * Rotation.from_quat(q).inv()).magnitude().max() <= 2e-3 + 1e-12
+    lerp = np.stack([np.interp(t, t[keep], p[keep, i]) for i in range(3)], axis=1)
+    assert np.linalg.norm(lerp - p, axis=1).max() <= 5e-3 + 1e-12
+    # Reconsidering only some keys changes nothing outside the kept keys around them.
+    free = np.zeros(90, dtype=bool)
+    free[40:50] = True
+    tight = eq.copy()
+    tight[40:50] = 1e-4
+    again = reduce_shared_keys(["rotation"], "LINEAR", t, [q], [tight], kq, free)
+    kept = np.flatnonzero(kq)
+    lo, hi = kept[kept < 40].max(), kept[kept >= 50].min()
+    assert np.array_equal(again[:lo + 1], kq[:lo + 1]) and np.array_equal(again[hi:], kq[hi:])
+    assert again[40:50].sum() > kq[40:50].sum()
+
+
+def test_fitted_key_values_are_the_least_squares_fit():
+    rng = np.random.default_rng(2)
+    t = np.sort(rng.uniform(0, 4, 50))
+    v = np.cumsum(rng.normal(size=(50, 3)), axis=0)
+    knots = np.array([0, 7, 15, 16, 30, 42, 49])
+    w = rng.uniform(0.5, 3.0, 50)
+    got = fit_keys(t, v, knots, weights=w)
+    # The same problem as a dense design matrix, solved by numpy's lstsq.
+    a = np.zeros((50, knots.size))
+    for j in range(50):
+        s = min(max(np.searchsorted(knots, j, side="right") - 1, 0), knots.size - 2)
+        u = (t[j] - t[knots[s]]) / (t[knots[s + 1]] - t[knots[s]])
+        a[j, s], a[j, s + 1] = 1 - u, u
+    b = v - np.outer(a[:, 0], v[0]) - np.outer(a[:, -1], v[-1])
+    sw = np.sqrt(w)[:, None]
+    inner = np.linalg.lstsq(a[:, 1:-1] * sw, b * sw, rcond=None)[0]
+    np.testing.assert_allclose(got[1:-1], inner, atol=1e-10)
+    np.testing.assert_array_equal(got[[0, -1]], v[[0, -1]])
+
+
+def test_fitted_rotations_come_near_the_best_slerp_keys():
+    from scipy.optimize import least_squares
+
+    # A wide turn and few keys (about 40 degrees between them): a fit of straight blends of the
+    # keys, then normalised, would be far off; slerp's own blend is what has to be fitted.
+    t = np.arange(61) / 30
+    q = Rotation.from_rotvec(np.c_[1.2 * np.sin(1.5 * t), 0.9 * t, 0.4 * np.cos(2 * t)]).as_quat()
+    q *= np.cumprod(np.r_[1.0, np.where(np.sum(q[1:] * q[:-1], axis=1) < 0, -1.0, 1.0)])[:, None]
+    knots = np.array([0, 12, 24, 36, 48, 60])
+    fitted = fit_keys(t, q, knots, slerp=True)
+    # Fitted as slerps, the keys come out of unit length but for a hair (a blend of straight
+    # lines would push them out, by 1.4% here, to reach the arc).
+    assert np.abs(np.linalg.norm(fitted, axis=1) - 1.0).max() < 2e-3
+    fitted /= np.linalg.norm(fitted, axis=1, keepdims=True)
+
+    def residuals(keys):
+        keys = np.vstack([q[0], keys.reshape(-1, 4), q[-1]])
+        back = Slerp(t[knots], Rotation.from_quat(keys))(t).as_quat()
+        back *= np.where(np.sum(back * q, axis=1) < 0, -1.0, 1.0)[:, None]
+        return (back - q).ravel()
+
+    def sse(keys):
+        return float(np.sum(residuals(keys[1:-1]) ** 2))
+
+    best = least_squares(residuals, q[knots[1:-1]].ravel()).x.reshape(-1, 4)
+    best = np.vstack([q[0], best / np.linalg.norm(best, axis=1, keepdims=True), q[-1]])
+    assert sse(fitted) <= 1.001 * sse(best)
+    assert sse(fitted) < 0.5 * sse(q[knots])  # the source's own keys are a worse fit
+
+
+def test_channels_that_move_alike_keep_the_same_keys_and_one_output(tmp_path, engine):
+    from test_gltf_write import star_rig
+
+    from skin2gltf.io.gltf_write import write_gltf
+    from skin2gltf.simplify import simplify_rig
+
+    rig = star_rig(4, 2, vertices=80, seed=3)
+    (clip,) = rig.animations
+    t = np.arange(61) / 30
+    q = Rotation.from_rotvec(np.c_[0.6 * np.sin(2 * t), 0.4 * t, 0.2 * np.cos(3 * t)]).as_quat()
+    chans = [c for c in clip.channels if c.path == "rotation"]
+    from dataclasses import replace as _replace
+
+    alike = {chans[1].node, chans[2].node}
+    clip = _replace(clip, channels=[_replace(c, times=t, values=q) if c.node in alike
+                                    and c.path == "rotation" else c for c in clip.channels])
+    rig = _replace(rig, animations=[clip])
+    full, simple = tmp_path / "full.glb", tmp_path / "simple.glb"
+    write_gltf(rig, full)
+    out, _ = simplify_rig(rig, 1e-3)
+    a, b = (c for c in out.animations[0].channels if c.node in alike and c.path == "rotation")
+    assert a.times.size < t.size
+    np.testing.assert_array_equal(a.times, b.times)
+    np.testing.assert_array_equal(a.values, b.values)
+    write_gltf(out, simple)
+    assert_valid(simple)
+    js = Raw(simple).json
+    (anim,) = js["animations"]
+    outs = {c["target"]["node"]: anim["samplers"][c["sampler"]]["output"]
+            for c in anim["channels"] if c["target"]["path"] == "rotation"}
+    assert len({outs[n] for n in alike}) == 1
+    assert_within(full, simple, 1e-3, engine)
+
+
 # --- whole files, replayed --------------------------------------------------------------------
 
 
@@ -136,6 +248,37 @@ def test_the_monster_at_30_fps_simplified_plays_within_tol(tmp_path_factory, tol
     assert keys_after < 0.2 * keys_before and bytes_after < 0.2 * bytes_before
     assert measured <= tol
     assert_within(full, simple, tol, engine)
+    # As written: int16 rotations, the monster's joints that move alike (its two sides, and
+    # joints keyed the same) read one output, and translations that stay at the node's own
+    # value are left out.
+    raw, src = Raw(simple), Raw(full)
+    (anim,) = raw.json["animations"]
+    rot = [anim["samplers"][c["sampler"]]["output"] for c in anim["channels"]
+           if c["target"]["path"] == "rotation"]
+    assert {(raw.json["accessors"][i]["componentType"], raw.json["accessors"][i].get(
+        "normalized")) for i in rot} == {(5122, True)}
+    assert len(set(rot)) < len(rot)
+    paths = [c["target"]["path"] for c in src.json["animations"][0]["channels"]]
+    kept = [c["target"]["path"] for c in anim["channels"]]
+    assert kept.count("rotation") == paths.count("rotation")
+    assert 0 < kept.count("translation") < paths.count("translation")
+    assert bytes_after == sum(raw.accessor(i).nbytes for i in {
+        s[k] for s in anim["samplers"] for k in ("input", "output")})
+
+
+def test_a_clip_that_stays_at_rest_keeps_its_duration(tmp_path):
+    # The bend is a thousandth of a degree: within 1e-4 of the diagonal every channel is at its
+    # node's rest value, so all are left out but one, which keeps a key at the clip's start and
+    # one at its end: the clip still lasts 6 s.
+    full, simple = tmp_path / "full.glb", tmp_path / "simple.glb"
+    run("cylinder", "-o", full, "--angles", "0,0.001,0,0")
+    r = run("cylinder", "-o", simple, "--angles", "0,0.001,0,0", "--simplify", 1e-4)
+    assert REPORT.search(r.stderr)
+    assert_valid(simple)
+    before, after = replay_info(full)["animations"][0], replay_info(simple)["animations"][0]
+    assert after["duration"] == before["duration"] == pytest.approx(6.0)
+    assert len(after["tracks"]) == 1 < len(before["tracks"])
+    assert after["tracks"][0]["timesLength"] == 2
 
 
 @pytest.mark.skipif(not SAMPLE_FILES, reason=f"no sample glTF files in {SAMPLES}")

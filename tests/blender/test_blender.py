@@ -141,3 +141,44 @@ def test_z_up_cache_reads_with_the_modifier_defaults(files, name, tmp_path):
     wrong = blender("cache", files[name, "r24"][0], d / f"{name}.pc2", "--fps", FPS,
                     "--frames", "0", "--forward=+Y", "--up=+Z", out=tmp_path / "w.npz")["pos_0"]
     assert np.abs(wrong[0] - ours[0]).max() > 1e-2 * diag(ours)
+
+
+def test_int16_rotation_keys_play_like_the_same_keys_in_float32(tmp_path):
+    """Rotation outputs as normalized shorts (what --simplify writes) are read as such: Blender
+    plays the monster with its keys on the int16 lattice stored as SHORT exactly as it plays the
+    same numbers stored as float32."""
+    from dataclasses import replace
+
+    from skin2gltf.io.gltf_read import read_gltf
+    from skin2gltf.io.gltf_write import write_gltf
+    from skin2gltf.quantize import snorm16_rotations
+
+    src = tmp_path / "m24.glb"
+    run("convert", MONSTER, "-o", src, "--resample", FPS)
+    rig = read_gltf(src)
+    (clip,) = rig.animations
+
+    def with_rotations(f):
+        chans = [replace(c, values=f(c.values)) if c.path == "rotation" else c
+                 for c in clip.channels]
+        return replace(rig, animations=[replace(clip, channels=chans)])
+
+    shorts, floats = tmp_path / "shorts.glb", tmp_path / "floats.glb"
+    write_gltf(with_rotations(snorm16_rotations), shorts)
+    # A hair off the lattice, so the writer keeps float32 (the same numbers, rounded to it).
+    write_gltf(with_rotations(lambda v: snorm16_rotations(v) * (1 + 1e-12)), floats)
+    from gltf_raw import Raw
+
+    for path, ctype in ((shorts, 5122), (floats, 5126)):
+        js = Raw(path).json
+        (anim,) = js["animations"]
+        assert {js["accessors"][anim["samplers"][c["sampler"]]["output"]]["componentType"]
+                for c in anim["channels"] if c["target"]["path"] == "rotation"} == {ctype}
+    times = np.arange(0, 2 * 6 * FPS + 1) / (2 * FPS)
+    arg = ",".join(repr(float(t)) for t in times)
+    rest = rig.meshes[0].positions
+    a = matched(blender("gltf", shorts, "--times", arg, out=tmp_path / "s.npz"), rest)
+    b = matched(blender("gltf", floats, "--times", arg, out=tmp_path / "f.npz"), rest)
+    assert np.abs(a - a[:1]).max() > 1e-2 * diag(a)  # the clip moves the mesh
+    err = np.linalg.norm(a - b, axis=-1).max() / diag(a)
+    assert err <= 1e-6, f"SHORT and float32 keys differ in Blender by {err:.3g} of the diagonal"
