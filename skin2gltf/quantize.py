@@ -30,7 +30,7 @@ NORMALIZED_PATHS = ("rotation", "weights")
 SNORM16 = 32767.0
 
 _CORNERS = np.array(list(itertools.product((0.0, 1.0), repeat=4)))  # (16, 4)
-_CHUNK = 8192  # quaternions at a time (16 candidates and their matrices each)
+_CHUNK = 8192  # quaternions at a time (16 candidates each)
 
 
 def normalized_ints(values: ArrayLike) -> NDArray | None:
@@ -72,15 +72,6 @@ def output_bytes(path: str, values: ArrayLike) -> int:
     return 4 * int(v.size)
 
 
-def _matrices(q: F64) -> F64:
-    """(..., 3, 3): the unit-quaternion formula applied to ``q`` (..., 4) xyzw as it is."""
-    x, y, z, w = np.moveaxis(q, -1, 0)
-    m = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-                  2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-                  2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1)
-    return m.reshape(q.shape[:-1] + (3, 3))
-
-
 def snorm16_rotations(q_xyzw: ArrayLike) -> F64:
     """Unit quaternions ``(..., 4)`` moved onto the int16 lattice: values ``c / 32767``.
 
@@ -104,15 +95,29 @@ def snorm16_rotations(q_xyzw: ArrayLike) -> F64:
     out = np.empty_like(q)
     for a in range(0, q.shape[0], _CHUNK):
         b = min(q.shape[0], a + _CHUNK)
-        qq = q[a:b]
-        c = np.clip(np.floor(qq * SNORM16)[:, None, :] + _CORNERS[None], -SNORM16, SNORM16)
-        p = c / SNORM16  # (n, 16, 4)
-        n = np.linalg.norm(p, axis=-1)
-        u = p / np.where(n == 0.0, 1.0, n)[..., None]
-        sign = np.where(np.einsum("nck,nk->nc", u, qq) < 0.0, -1.0, 1.0)
-        chord = np.linalg.norm(u * sign[..., None] - qq[:, None, :], axis=-1)
-        angle = 4.0 * np.arcsin(np.minimum(chord / 2.0, 1.0))
-        stored = np.linalg.norm(_matrices(p) - _matrices(qq)[:, None], axis=(-2, -1))
-        cost = np.maximum(angle, stored / np.sqrt(2.0))
-        out[a:b] = p[np.arange(b - a), np.argmin(cost, axis=1)]
+        out[a:b] = _nearest(q[a:b])
     return out.reshape(shape)
+
+
+def _nearest(q: F64) -> F64:
+    """:func:`snorm16_rotations` of (n, 4) quaternions, components first: (4, n, 16)."""
+    qc = q.T[:, :, None]  # (4, n, 1)
+    p = np.clip(np.floor(qc * SNORM16) + _CORNERS.T[:, None, :], -SNORM16, SNORM16) / SNORM16
+    x, y, z, w = p
+    qx, qy, qz, qw = qc
+    vv = x * x + y * y + z * z
+    length = np.sqrt(vv + w * w)
+    # Normalised point against q: the chord between them (same hemisphere) and its angle.
+    cos = np.abs(x * qx + y * qy + z * qz + w * qw) / np.where(length == 0.0, 1.0, length)
+    chord = np.sqrt(np.maximum(2.0 - 2.0 * cos, 0.0))
+    angle = 4.0 * np.arcsin(np.minimum(chord / 2.0, 1.0))
+    # The unit-quaternion formula on the point as it is, against q's rotation:
+    # |M(p) - M(q)|_F^2 / 8 = (|v_p|^2 - |v_q|^2)^2 + |v_p x v_q|^2 + |w_p v_p - w_q v_q|^2,
+    # a form without the cancellation of the matrices' difference; / sqrt(2) is its angle.
+    norms = vv - (qx * qx + qy * qy + qz * qz)
+    cx, cy, cz = y * qz - z * qy, z * qx - x * qz, x * qy - y * qx
+    mx, my, mz = w * x - qw * qx, w * y - qw * qy, w * z - qw * qz
+    formula = 2.0 * np.sqrt(norms * norms + cx * cx + cy * cy + cz * cz
+                            + mx * mx + my * my + mz * mz)
+    best = np.argmin(np.maximum(angle, formula), axis=1)
+    return p[:, np.arange(q.shape[0]), best].T

@@ -53,15 +53,17 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from . import quat
+from . import quat, transforms
 from .errors import Skin2GltfError
 from .quantize import snorm16_rotations
 from .resample import animation_bytes, key_count, resample_channel
 from .rig import PATH_WIDTH, Animation, Channel, Rig
 from .skinning import (
     flat_view,
+    forward_kinematics,
     morph_weights,
     rest_world,
+    sample_channel,
     skinning_matrices,
     with_max_influences,
     world_matrices,
@@ -470,15 +472,14 @@ def _initial_eps(rig: Rig, channels: list[Channel], budget: float, diagonal: flo
     return out
 
 
-def _bound(rig: Rig, anim: Animation, times: F64, ref_world: F64, corners: F64,
-           factor: F64) -> F64:
-    """(F, J) upper bound on how far any vertex of joint k moves between the clips.
+def _bound_from_world(world: F64, ref_world: F64, corners: F64, factor: F64) -> F64:
+    """(F, J) upper bound on how far any vertex of joint k moves between two clips whose skin
+    joints' world frames are ``world`` and ``ref_world`` (F, J, 4, 4).
 
     ``|sum_k w_k D_k p| <= (sum_k |w_k|) max_k |D_k p|``, and ``|D_k p|`` is convex in ``p``, so
     at most its largest value at a corner of the box holding joint k's vertices.
     """
-    g = world_matrices(rig.skeleton, anim, times)[:, rig.skins[0].joints]
-    d = (ref_world - g)[:, :, :3, :]
+    d = (ref_world - world)[:, :, :3, :]
     moved = d @ np.swapaxes(corners, 1, 2)[None]  # (F, J, 3, 8)
     e = np.sqrt(np.einsum("fjac,fjac->fjc", moved, moved).max(axis=-1))
     return e * factor[None]
@@ -499,18 +500,19 @@ class _Keys:
     """
 
     def __init__(self, cands: list[Channel], rest: list[F64 | None], eps: list[F64],
-                 quantized: NDArray, unit: list[bool], groups: list[list[int]],
+                 quantized: NDArray, unit: list[bool],
+                 groups: tuple[list[list[int]], list[NDArray | None]],
                  twins: list[list[int]]) -> None:
         self.cands, self.rest, self.eps, self.quantized = cands, rest, eps, quantized
         self.unit, self.twins = unit, twins
-        self.groups = groups
+        self.groups, known = groups
         self.group_of = np.empty(len(cands), dtype=np.int64)
-        for g, members in enumerate(groups):
+        for g, members in enumerate(self.groups):
             self.group_of[members] = g
         self.source = [quat.make_continuous(c.values, axis=0) if c.path == "rotation"
                        else c.values for c in cands]
         self.values = [np.array(v) for v in self.source]
-        self.masks = [self.choose(g) for g in range(len(groups))]
+        self.masks = [self.choose(g) if m is None else m for g, m in enumerate(known)]
         self.refit([(c, 0, -1) for c in range(len(cands))])
 
     def choose(self, g: int, near: NDArray | None = None) -> NDArray:
@@ -820,8 +822,10 @@ def _same_for_twins(keys: _Keys, members: list[int]) -> set[int]:
 
 
 def _share_times(cands: list[Channel], eps: list[F64], rest: list[F64 | None],
-                 bytes_per_key: list[int], twins: list[list[int]]) -> list[list[int]]:
-    """Groups of channels that are to share one list of key times.
+                 bytes_per_key: list[int], twins: list[list[int]]
+                 ) -> tuple[list[list[int]], list[NDArray | None]]:
+    """Groups of channels that are to share one list of key times, and the key masks of those
+    that keep their own (as :meth:`_Keys.choose` would give them; None for the others).
 
     A glTF stores a list of key times once for all the samplers that use it (4 bytes a key), so
     channels whose key times coincide (a clip keyed by hand, or resampled) are cheaper sharing
@@ -832,11 +836,15 @@ def _share_times(cands: list[Channel], eps: list[F64], rest: list[F64 | None],
     :func:`_twin_sets`) count once and stay together.
     """
     own = [0] * len(cands)
+    masks: dict[int, NDArray] = {}
     for t in twins:
         c, e, r = cands[t[0]], eps[t[0]], rest[t[0]]
         if len(t) > 1 or r is None or not np.all(_distance(
                 c.path, np.broadcast_to(r, c.values.shape), c.values) <= e):
-            own[t[0]] = int(reduce_keys(c.path, c.interpolation, c.times, c.values, e).sum())
+            masks[t[0]] = reduce_keys(c.path, c.interpolation, c.times, c.values, e)
+        else:
+            masks[t[0]] = np.zeros(c.times.shape[0], dtype=bool)  # left out
+        own[t[0]] = int(masks[t[0]].sum())
     families: dict[bytes, list[int]] = {}
     for t in twins:
         c = cands[t[0]]
@@ -845,6 +853,11 @@ def _share_times(cands: list[Channel], eps: list[F64], rest: list[F64 | None],
     grouped: list[list[int]] = []
     for members in families.values():
         n = 0
+        # The shared reduction keeps at least as many keys as its busiest member alone: those
+        # that would cost more in it even then are left out before trying it.
+        most = max(own[i] for i in members)
+        members = [i for i in members if most * bytes_per_key[i] <= own[i] * (
+            4 + bytes_per_key[i])]
         while len(members) > 1:
             c0 = cands[members[0]]
             n = int(reduce_shared_keys([cands[i].path for i in members], "LINEAR", c0.times,
@@ -859,8 +872,9 @@ def _share_times(cands: list[Channel], eps: list[F64], rest: list[F64 | None],
             grouped.append(members)
     of = {t[0]: t for t in twins}
     inside = {i for g in grouped for i in g}
-    return ([[c for i in g for c in of[i]] for g in grouped]
-            + [of[t[0]] for t in twins if t[0] not in inside])
+    alone = [t for t in twins if t[0] not in inside]
+    return ([[c for i in g for c in of[i]] for g in grouped] + alone,
+            [None] * len(grouped) + [masks[t[0]] for t in alone])
 
 
 def _key_spans(old: NDArray, new: NDArray, also: NDArray) -> list[tuple[int, int]]:
@@ -886,34 +900,99 @@ def _key_spans(old: NDArray, new: NDArray, also: NDArray) -> list[tuple[int, int
 
 
 class _Bound:
-    """The error bound of candidate clips against the clip, on the dense grid (see
-    :func:`_bound`), as a viewer plays the keys as they are and, once :attr:`both` is set, also as
-    one that normalises rotation keys: the larger of the two."""
+    """The error bound of candidate clips against the clip on the dense grid (see
+    :func:`_bound_from_world`), as a viewer plays the keys as they are and, once :attr:`both` is
+    set, also as one that normalises rotation keys: the larger of the two.
+
+    The candidate's local node matrices at every grid time are kept, so that a new candidate
+    that differs in some nodes' channels over some frames is bounded again by sampling only
+    those channels at those frames (then forward kinematics and the bound at those frames).
+    """
 
     def __init__(self, rig: Rig, animation: Animation, grid: F64, corners: F64,
                  factor: F64) -> None:
         self.rig, self.animation, self.grid = rig, animation, grid
         self.corners, self.factor = corners, factor
-        joints = rig.skins[0].joints
-        self.ref = world_matrices(rig.skeleton, animation, grid)[:, joints]
+        self.joints = rig.skins[0].joints
+        self.ref = world_matrices(rig.skeleton, animation, grid)[:, self.joints]
         self.ref_n: F64 | None = None
+        self.local: dict[bool, F64] = {}
         self.both = False
 
-    def __call__(self, anim: Animation, idx: NDArray | None = None) -> F64:
-        idx = np.arange(self.grid.size) if idx is None else idx
+    def _local(self, anim: Animation, idx: NDArray, nodes: NDArray, normalised: bool) -> F64:
+        """(len(idx), len(nodes), 4, 4) local matrices of ``nodes`` at grid frames ``idx``."""
+        sk = self.rig.skeleton
         times = self.grid[idx]
-        out = _bound(self.rig, anim, times, self.ref[idx], self.corners, self.factor)
+        where = {int(n): i for i, n in enumerate(nodes)}
+        trs = {"translation": np.repeat(sk.translations[nodes][None], idx.size, axis=0),
+               "rotation": np.repeat(sk.rotations[nodes][None], idx.size, axis=0),
+               "scale": np.repeat(sk.scales[nodes][None], idx.size, axis=0)}
+        for c in anim.channels:
+            if c.path in trs and c.node in where:
+                v = sample_channel(c, times)
+                if normalised and c.path == "rotation":
+                    v = quat.normalize(v)
+                trs[c.path][:, where[c.node]] = v
+        return transforms.matrix_from_trs(trs["translation"], trs["rotation"], trs["scale"])
+
+    def _world(self, anim: Animation, idx: NDArray, nodes: NDArray | None,
+               normalised: bool) -> F64:
+        n = self.rig.skeleton.parents.shape[0]
+        if normalised not in self.local:
+            self.local[normalised] = self._local(anim, np.arange(self.grid.size), np.arange(n),
+                                                 normalised)
+        elif nodes is None or nodes.size:
+            nodes = np.arange(n) if nodes is None else nodes
+            self.local[normalised][idx[:, None], nodes[None, :]] = self._local(
+                anim, idx, nodes, normalised)
+        world = forward_kinematics(self.rig.skeleton.parents, self.local[normalised][idx])
+        return world[:, self.joints]
+
+    def __call__(self, anim: Animation, idx: NDArray | None = None,
+                 nodes: NDArray | None = None) -> F64:
+        """The bound (len(idx), J) of ``anim`` at grid frames ``idx`` (default all); ``nodes``:
+        the only nodes whose channels changed since the last call (default: any)."""
+        idx = np.arange(self.grid.size) if idx is None else idx
+        out = _bound_from_world(self._world(anim, idx, nodes, False), self.ref[idx],
+                                self.corners, self.factor)
         if self.both:
-            if self.ref_n is None:
-                self.ref_n = world_matrices(self.rig.skeleton, _normalised(self.animation),
-                                            self.grid)[:, self.rig.skins[0].joints]
-            out = np.maximum(out, _bound(self.rig, _normalised(anim), times, self.ref_n[idx],
-                                         self.corners, self.factor))
+            out = np.maximum(out, _bound_from_world(self._world(anim, idx, nodes, True),
+                                                    self._reference_normalised()[idx],
+                                                    self.corners, self.factor))
         return out
+
+    def _reference_normalised(self) -> F64:
+        if self.ref_n is None:
+            unit = all(np.allclose(np.linalg.norm(c.values, axis=-1), 1.0, rtol=0, atol=1e-12)
+                       for c in self.animation.channels if c.path == "rotation")
+            self.ref_n = self.ref if unit else world_matrices(
+                self.rig.skeleton, _normalised(self.animation), self.grid)[:, self.joints]
+        return self.ref_n
+
+    def normalised(self, anim: Animation) -> F64:
+        """The bound at every grid frame as a viewer that normalises rotation keys plays
+        ``anim`` against the clip played that way."""
+        ref = self._reference_normalised()
+        idx = np.arange(self.grid.size)
+        if False in self.local:
+            # Only the nodes with rotations off unit length differ from the keys as they are.
+            nodes = np.unique([c.node for c in anim.channels if c.path == "rotation" and not
+                               np.allclose(np.linalg.norm(c.values, axis=-1), 1.0, rtol=0,
+                                           atol=1e-12)]).astype(np.int64)
+            self.local[True] = self.local[False].copy()
+            world = self._world(anim, idx, nodes, True)
+        else:
+            self.local.pop(True, None)
+            world = self._world(anim, idx, None, True)
+        return _bound_from_world(world, ref, self.corners, self.factor)
+
+    def reset(self) -> None:
+        """Forget the candidate (the next call bounds a new one from scratch)."""
+        self.local.clear()
 
 
 def _tighten(keys: _Keys, bound: F64, tol: float, grid: F64, below_skin: NDArray,
-             late: bool) -> list[tuple[float, float]]:
+             late: bool) -> tuple[list[tuple[float, float]], NDArray]:
     """Smaller tolerances near the frames where ``bound`` exceeds ``tol`` for every channel
     that moves a joint there, new keys for their groups, new values where those changed.
 
@@ -921,7 +1000,7 @@ def _tighten(keys: _Keys, bound: F64, tol: float, grid: F64, below_skin: NDArray
     frame next to it, or set to 0 when ``late``; keys are chosen again only between the kept keys
     around those. A rotation whose tolerance falls below ``_QFLOOR x QUANT_ANGLE`` (what int16
     costs) is stored in float32 from then on. Returns the time spans over which the clip
-    changed."""
+    changed and the nodes whose channels changed."""
     fail = bound > tol
     spans: list[tuple[float, float]] = []
     refits: list[tuple[int, int, int]] = []
@@ -964,7 +1043,8 @@ def _tighten(keys: _Keys, bound: F64, tol: float, grid: F64, below_skin: NDArray
                 refits.append((c, lo, hi))
                 spans.append((float(times[lo]), float(times[hi])))
     keys.refit(refits)
-    return spans
+    nodes = np.unique([keys.cands[c].node for c, _, _ in refits]).astype(np.int64)
+    return spans, nodes
 
 
 def simplify_animation(
@@ -1042,6 +1122,7 @@ def simplify_animation(
         keys = _Keys(cands, rest, [e.copy() for e in eps], quantized, unit,
                      _share_times(cands, eps, rest, bpk, twins), twins)
         bounder.both = False
+        bounder.reset()
         simple = keys.animation(animation, end)
         bound = bounder(simple)
         passes = 1
@@ -1050,9 +1131,10 @@ def simplify_animation(
                 if bounder.both or not keys.quantized.any():
                     break
                 bounder.both = True  # passes as stored: check it normalised too
-                bound = bounder(simple)
+                bound = np.maximum(bound, bounder.normalised(simple))
                 continue
-            spans = _tighten(keys, bound, tol, grid, below_skin, passes >= _MAX_PASSES // 2)
+            spans, nodes = _tighten(keys, bound, tol, grid, below_skin,
+                                    passes >= _MAX_PASSES // 2)
             simple = keys.animation(animation, end)
             passes += 1
             if not spans:
@@ -1062,7 +1144,7 @@ def simplify_animation(
             np.add.at(edge, np.searchsorted(grid, lo, side="left"), 1)
             np.add.at(edge, np.searchsorted(grid, hi, side="right"), -1)
             idx = np.flatnonzero(np.cumsum(edge)[:-1] > 0)
-            bound[idx] = bounder(simple, idx)
+            bound[idx] = bounder(simple, idx, nodes)
         worst_bound = float(bound.max(initial=0.0))
         top = grid[np.argsort(bound.max(axis=1))[::-1][: max(1, measure_times // 2)]]
         top = np.setdiff1d(top, spread)
