@@ -492,11 +492,12 @@ class _Keys:
     """The simplified clip being built: per group of channels one key mask, per channel values.
 
     A group is channels that share one list of key times (LINEAR channels with the same source
-    times); most groups are one channel. A channel's values at its kept keys are the least-squares
-    fit (:func:`fit_keys`) to its source keys, then, for rotations, normalised and put on the int16
-    lattice (:func:`~skin2gltf.quantize.snorm16_rotations`) unless the channel's tolerance is too
-    small for that. A single-channel group whose mask is empty is a channel left out: the node's
-    rest value already gives it.
+    times, or channels that move alike); most groups are one channel. A channel's values at its
+    kept keys are the least-squares fit (:func:`fit_keys`) to its source keys, then, for
+    rotations, normalised and put on the int16 lattice
+    (:func:`~skin2gltf.quantize.snorm16_rotations`) unless the channel's tolerance is too small
+    for that. A group whose mask is empty is left out: each channel's node's rest value
+    already gives it.
     """
 
     def __init__(self, cands: list[Channel], rest: list[F64 | None], eps: list[F64],
@@ -535,10 +536,10 @@ class _Keys:
             return reduce_shared_keys([self.cands[c].path for c in members], c0.interpolation,
                                       c0.times, [self.cands[c].values for c in members],
                                       [self.eps[c] for c in members], old, free)
-        if len(members) == 1 and self.rest[members[0]] is not None:
-            rest = np.broadcast_to(self.rest[members[0]], c0.values.shape)
-            if np.all(_distance(c0.path, rest, c0.values) <= self.eps[members[0]]):
-                return np.zeros(c0.times.shape[0], dtype=bool)
+        if all(self.rest[c] is not None and np.all(_distance(
+                self.cands[c].path, np.broadcast_to(self.rest[c], self.cands[c].values.shape),
+                self.cands[c].values) <= self.eps[c]) for c in members):
+            return np.zeros(c0.times.shape[0], dtype=bool)
         return reduce_shared_keys([self.cands[c].path for c in members], c0.interpolation,
                                   c0.times, [self.cands[c].values for c in members],
                                   [self.eps[c] for c in members])
@@ -838,12 +839,12 @@ def _share_times(cands: list[Channel], eps: list[F64], rest: list[F64 | None],
     own = [0] * len(cands)
     masks: dict[int, NDArray] = {}
     for t in twins:
-        c, e, r = cands[t[0]], eps[t[0]], rest[t[0]]
-        if len(t) > 1 or r is None or not np.all(_distance(
-                c.path, np.broadcast_to(r, c.values.shape), c.values) <= e):
-            masks[t[0]] = reduce_keys(c.path, c.interpolation, c.times, c.values, e)
-        else:
+        c, e = cands[t[0]], eps[t[0]]
+        if all(rest[i] is not None and np.all(_distance(
+                c.path, np.broadcast_to(rest[i], c.values.shape), c.values) <= e) for i in t):
             masks[t[0]] = np.zeros(c.times.shape[0], dtype=bool)  # left out
+        else:
+            masks[t[0]] = reduce_keys(c.path, c.interpolation, c.times, c.values, e)
         own[t[0]] = int(masks[t[0]].sum())
     families: dict[bytes, list[int]] = {}
     for t in twins:
