@@ -8,7 +8,8 @@ sampler reads, counted once) and measure the worst vertex error against the inpu
 (`tests/js/replay.mjs`) at every key time of the input and the midpoints between them (900
 consecutive ones from the middle of a longer clip), over every clip, as a fraction of the
 bounding-box diagonal of the input's clip. Ours is also run at glTF-Transform's measured error,
-for a comparison at equal error. Last, simplifying the 50-joint clip is timed (wall and CPU).
+for a comparison at equal error. Last, simplifying the 50-joint clip is timed (wall and CPU, the
+best of SPEED_RUNS runs, with the load average before it).
 Results go to bench/anim.json and a table on stdout.
 """
 
@@ -83,6 +84,7 @@ def animation_parts(path: Path) -> dict[str, int]:
             "json": len(text.encode())}
 
 
+SPEED_RUNS = 3
 MAX_TIMES = 900  # per clip; past that, a run of consecutive keys and midpoints from the middle
 
 
@@ -224,13 +226,19 @@ def main() -> None:
 
     rig = fifty_joint_rig()
     anim = rig.animations[0]
-    t0, c0 = time.perf_counter(), time.process_time()
-    simple, rep = simplify_animation(rig, anim, 1e-4)
-    cpu = time.process_time() - c0
+    runs = []
+    for _ in range(SPEED_RUNS):  # the best of a few: other jobs share the 2 cores
+        load = os.getloadavg()[0]
+        t0, c0 = time.perf_counter(), time.process_time()
+        simple, rep = simplify_animation(rig, anim, 1e-4)
+        runs.append((time.perf_counter() - t0, time.process_time() - c0, load))
+    wall, cpu, load = min(runs)
     speed = {"joints": 50, "fps": 30, "seconds": 60, "vertices": int(sum(
         m.positions.shape[0] for m in rig.meshes)), "keys_before": rep.keys_before,
-             "keys_after": rep.keys_after, "simplify_seconds": round(time.perf_counter() - t0, 2),
-             "simplify_cpu_seconds": round(cpu, 2),
+             "keys_after": rep.keys_after, "simplify_seconds": round(wall, 2),
+             "simplify_cpu_seconds": round(cpu, 2), "runs": len(runs),
+             "simplify_seconds_all": [round(r[0], 2) for r in runs],
+             "load_average_before": round(load, 2),
              "measured_error": rep.measured / rep.diagonal}
     print(json.dumps(speed), flush=True)
 
@@ -260,7 +268,8 @@ def main() -> None:
               f"{sum(ref.values()) / sum(g.values()):.2f} |")
     load = os.getloadavg()
     print(f"\nload average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} (2 cores)")
-    print(f"\nsimplify, 50 joints x 30 fps x 60 s ({speed['vertices']:,} vertices): "
+    print(f"\nsimplify, 50 joints x 30 fps x 60 s ({speed['vertices']:,} vertices), best of "
+          f"{speed['runs']} (load {speed['load_average_before']} before it): "
           f"{speed['simplify_seconds']} s wall, {speed['simplify_cpu_seconds']} s CPU, "
           f"{speed['keys_before']:,} -> {speed['keys_after']:,} keys")
 

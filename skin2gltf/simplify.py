@@ -626,12 +626,6 @@ class _Keys:
         o = np.where(u[1:] == u[:-1] + 1, off[np.minimum(u[:-1], off.size - 1)], 0.0)
         return (diag[u], o, r), knots[u]
 
-    def bytes_per_key(self, c: int) -> int:
-        """Value bytes of one key of channel ``c`` as the writer stores it."""
-        cand = self.cands[c]
-        width = int(np.prod(cand.values.shape[1:]))
-        return 2 * width if cand.path == "rotation" and self.quantized[c] else 4 * width
-
     def animation(self, animation: Animation, end: float) -> Animation:
         """The clip with the kept keys and their values (left-out channels omitted)."""
         start = min(float(c.times[0]) for c in self.cands)

@@ -200,6 +200,31 @@ def test_channels_that_move_alike_keep_the_same_keys_and_one_output(tmp_path, en
     assert_within(full, simple, 1e-3, engine)
 
 
+def test_the_measurement_poses_every_vertex_as_three_js_does(tmp_path):
+    # The measurement's own skinning (matrix products over joints, morph targets by linearity)
+    # against three.js playing the same file: several skins, rigid meshes, morph targets.
+    from test_scene import feature_doc
+
+    from skin2gltf.io.gltf_read import read_gltf
+    from skin2gltf.simplify import _Poser
+    from skin2gltf.skinning import flat_view, with_max_influences
+
+    src = feature_doc(tmp_path).save(tmp_path / "features.gltf")
+    rig = read_gltf(src)
+    flat = flat_view(with_max_influences(rig, 4))
+    (clip,) = rig.animations
+    times = np.linspace(0.0, float(max(c.times[-1] for c in clip.channels)), 7)
+    ours = dict(zip([flat.skeleton.names[m.node] for m in flat.meshes],
+                    _Poser(flat).positions(clip, times),
+                    strict=True))
+    theirs = {m["name"]: m["positions"] for m in replay(src, times)["meshes"]}
+    assert set(ours) == set(theirs) and len(ours) == 3
+    assert all(m.targets for m in flat.meshes) and len({m.skin for m in rig.meshes}) == 3
+    d = diag(np.concatenate(list(theirs.values()), axis=1))
+    for name, a in ours.items():
+        assert np.abs(a - theirs[name]).max() <= 1e-6 * d, name
+
+
 # --- whole files, replayed --------------------------------------------------------------------
 
 
