@@ -8,7 +8,8 @@ sampler reads, counted once) and measure the worst vertex error against the inpu
 (`tests/js/replay.mjs`) at every key time of the input and the midpoints between them (900
 consecutive ones from the middle of a longer clip), over every clip, as a fraction of the
 bounding-box diagonal of the input's clip. Ours is also run at glTF-Transform's measured error,
-for a comparison at equal error. Last, simplifying the 50-joint clip is timed (wall and CPU).
+for a comparison at equal error. Last, simplifying the 50-joint clip is timed (wall and CPU, the
+best of SPEED_RUNS runs, with the load average before it).
 Results go to bench/anim.json and a table on stdout.
 """
 
@@ -26,7 +27,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
+# This checkout's package first (not one installed elsewhere, e.g. another worktree's editable
+# install), then the test oracles.
+sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
 from oracles import JS_DIR, ensure_node_modules, replay  # noqa: E402
 
@@ -50,17 +53,38 @@ def gltf_json(path: Path) -> dict:
     return json.loads(data)
 
 
+_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
+_SIZE = {5126: 4, 5120: 1, 5121: 1, 5122: 2, 5123: 2}
+
+
+def _accessor_bytes(acc: dict) -> int:
+    return acc["count"] * _WIDTH[acc["type"]] * _SIZE[acc["componentType"]]
+
+
 def animation_bytes(path: Path) -> int:
     """Bytes of every accessor an animation sampler reads (each counted once)."""
+    return sum(animation_parts(path)[k] for k in ("times", "values"))
+
+
+def animation_parts(path: Path) -> dict[str, int]:
+    """Where the animation bytes go: ``times`` (input accessors, each counted once), ``values``
+    (output accessors) and ``json``: the compact JSON of the ``animations`` array and of the
+    accessors and buffer views the samplers read, as both files would hold it re-serialised the
+    same way (so that neither tool's JSON formatting counts)."""
     js = gltf_json(path)
-    used = {i for a in js.get("animations", []) for s in a["samplers"]
-            for i in (s["input"], s["output"])}
-    width = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
-    size = {5126: 4, 5120: 1, 5121: 1, 5122: 2, 5123: 2}
-    return sum(js["accessors"][i]["count"] * width[js["accessors"][i]["type"]]
-               * size[js["accessors"][i]["componentType"]] for i in used)
+    anims = js.get("animations", [])
+    inputs = {s["input"] for a in anims for s in a["samplers"]}
+    outputs = {s["output"] for a in anims for s in a["samplers"]} - inputs
+    acc = js.get("accessors", [])
+    views = sorted({acc[i]["bufferView"] for i in inputs | outputs if "bufferView" in acc[i]})
+    text = json.dumps([anims, [acc[i] for i in sorted(inputs | outputs)],
+                       [js["bufferViews"][v] for v in views]], separators=(",", ":"))
+    return {"times": sum(_accessor_bytes(acc[i]) for i in inputs),
+            "values": sum(_accessor_bytes(acc[i]) for i in outputs),
+            "json": len(text.encode())}
 
 
+SPEED_RUNS = 3
 MAX_TIMES = 900  # per clip; past that, a run of consecutive keys and midpoints from the middle
 
 
@@ -187,28 +211,38 @@ def main() -> None:
                    "gltf_transform_bytes": animation_bytes(gt),
                    "gltf_transform_error": worst_error(src, gt),
                    "ours_bytes": animation_bytes(us), "ours_error": worst_error(src, us),
-                   "ours_seconds": round(seconds, 2)}
+                   "ours_seconds": round(seconds, 2),
+                   "gltf_transform_parts": animation_parts(gt),
+                   "ours_parts": animation_parts(us)}
             if row["gltf_transform_error"] > 0:
                 eq = d / f"{src.stem}_eq.glb"
                 tol = max(row["gltf_transform_error"], 1e-9)
                 ours(src, eq, tol)
                 row["ours_at_their_error_bytes"] = animation_bytes(eq)
                 row["ours_at_their_error"] = worst_error(src, eq)
+                row["ours_at_their_error_parts"] = animation_parts(eq)
             rows.append(row)
             print(json.dumps(row), flush=True)
 
     rig = fifty_joint_rig()
     anim = rig.animations[0]
-    t0, c0 = time.perf_counter(), time.process_time()
-    simple, rep = simplify_animation(rig, anim, 1e-4)
-    cpu = time.process_time() - c0
+    runs = []
+    for _ in range(SPEED_RUNS):  # the best of a few: other jobs share the 2 cores
+        load = os.getloadavg()[0]
+        t0, c0 = time.perf_counter(), time.process_time()
+        simple, rep = simplify_animation(rig, anim, 1e-4)
+        runs.append((time.perf_counter() - t0, time.process_time() - c0, load))
+    wall, cpu, load = min(runs)
     speed = {"joints": 50, "fps": 30, "seconds": 60, "vertices": int(sum(
         m.positions.shape[0] for m in rig.meshes)), "keys_before": rep.keys_before,
-             "keys_after": rep.keys_after, "simplify_seconds": round(time.perf_counter() - t0, 2),
-             "simplify_cpu_seconds": round(cpu, 2),
+             "keys_after": rep.keys_after, "simplify_seconds": round(wall, 2),
+             "simplify_cpu_seconds": round(cpu, 2), "runs": len(runs),
+             "simplify_seconds_all": [round(r[0], 2) for r in runs],
+             "load_average_before": round(load, 2),
              "measured_error": rep.measured / rep.diagonal}
     print(json.dumps(speed), flush=True)
 
+    speed["load_average"] = [round(x, 2) for x in os.getloadavg()]
     out = {"rows": rows, "speed": speed}
     (ROOT / "bench" / "anim.json").write_text(json.dumps(out, indent=2) + "\n")
     print()
@@ -222,7 +256,20 @@ def main() -> None:
         print(f"| {r['input']} | {r['input_bytes']:,} | {r['gltf_transform_bytes']:,} "
               f"({r['gltf_transform_error']:.2g}) | {r['ours_bytes']:,} ({r['ours_error']:.2g}) | "
               f"{eq} | {ref / r['gltf_transform_bytes']:.2f} |")
-    print(f"\nsimplify, 50 joints x 30 fps x 60 s ({speed['vertices']:,} vertices): "
+    print()
+    print("| input | glTF-Transform times + values + JSON | ours at their error, same | "
+          "ours / glTF-Transform with JSON |")
+    print("| --- | ---: | ---: | ---: |")
+    for r in rows:
+        ref = r.get("ours_at_their_error_parts", r["ours_parts"])
+        g = r["gltf_transform_parts"]
+        print(f"| {r['input']} | {g['times']:,} + {g['values']:,} + {g['json']:,} | "
+              f"{ref['times']:,} + {ref['values']:,} + {ref['json']:,} | "
+              f"{sum(ref.values()) / sum(g.values()):.2f} |")
+    load = os.getloadavg()
+    print(f"\nload average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} (2 cores)")
+    print(f"\nsimplify, 50 joints x 30 fps x 60 s ({speed['vertices']:,} vertices), best of "
+          f"{speed['runs']} (load {speed['load_average_before']} before it): "
           f"{speed['simplify_seconds']} s wall, {speed['simplify_cpu_seconds']} s CPU, "
           f"{speed['keys_before']:,} -> {speed['keys_after']:,} keys")
 
