@@ -114,3 +114,15 @@ def test_gif_delays_add_up_to_the_duration():
     assert sum(d) == 3000 and set(d) == {40, 50}
     assert gif_delays_ms(3, 2) == [500, 500, 500]
     assert sum(gif_delays_ms(7, 30)) == 230  # 7/30 s to the nearest centisecond
+
+
+def test_a_rig_without_a_clip_has_only_time_zero(tmp_path):
+    rest = tmp_path / "rest.glb"
+    r = run("cylinder", "-o", rest, "--segments", "6", "--rings", "3", "--angles", "0")
+    assert r.exit_code == 0, r.output
+    r = run("preview", rest, "-o", tmp_path / "x.png", "--time", "1")
+    assert r.exit_code == 2, r.output
+    assert r.stderr.splitlines() == [
+        "Error: --time: 1 s is outside the bind pose (the rig has no clip: only time 0)"]
+    r = run("preview", rest, "-o", tmp_path / "ok.png", "--size", "64x64", "--time", "0")
+    assert r.exit_code == 0, r.output
