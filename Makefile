@@ -143,7 +143,9 @@ bench-memory: $(PY_STAMP)
 # make mutate [MUTANTS='skin2gltf.quat.*'] runs mutmut over the modules of [tool.mutmut] in
 # pyproject.toml (each mutant only against the tests that cover it), then prints the score per
 # module without the mutants listed in mutation-equivalents.txt; survivors go to
-# mutants/survivors.txt. Stop it any time: the next run goes on where it stopped.
+# mutants/survivors.txt. Stop it any time: the next run goes on where it stopped. mutmut forks
+# its workers from a process that has run numba's parallel kernel, which numba's OpenMP layer
+# answers by terminating the child: the workqueue layer survives a fork.
 MUTANTS ?=
 MUTMUT_STAMP := $(VENV)/.mutmut
 $(MUTMUT_STAMP): pyproject.toml | $(PY_STAMP)
@@ -151,7 +153,7 @@ $(MUTMUT_STAMP): pyproject.toml | $(PY_STAMP)
 	touch $@
 
 mutate: setup $(MUTMUT_STAMP)
-	SKIN2GLTF_SHARED=$(abspath ../shared) PYOPENGL_PLATFORM=osmesa \
+	SKIN2GLTF_SHARED=$(abspath ../shared) PYOPENGL_PLATFORM=osmesa NUMBA_THREADING_LAYER=workqueue \
 		$(BIN)/mutmut run --max-children 2 $(MUTANTS) || true
 	$(BIN)/python scripts/mutation_report.py
 
