@@ -693,3 +693,23 @@ def test_writers_refuse_what_the_course_formats_cannot_hold_with_these_messages(
     one = _chain3()
     one.rotations[:] = [0, 0, 0, 1]
     assert format_skeleton(one).splitlines()[2] == "1 0.0 0.0 0.0 0.0 0.0 0.0 1.0 # c"
+
+
+def test_course_readers_one_joint_no_joint_and_bad_translation_tokens() -> None:
+    from skin2gltf.io.animations import parse_animations
+    from skin2gltf.io.skeleton import parse_skeleton
+
+    t, q = parse_animations("0 0 0 0 0 0 1\n1 2 3 0 0 0 1\n", "a.animations", 1)
+    assert t.tolist() == [[[0, 0, 0]], [[1, 2, 3]]] and q[:, 0, 3].tolist() == [1, 1]
+    cases = [
+        (lambda: parse_animations("0 0 0 0 0 0 1\n", "a.animations", 0),
+         "a.animations: joint count 0 is less than 1"),
+        (lambda: parse_animations("0 x 0 0 0 0 1\n", "a.animations", 1),
+         "a.animations:1: py: 'x' is not a number"),
+        (lambda: parse_skeleton("-1 0 y 0 0 0 0 1\n", "a.skeleton"),
+         "a.skeleton:1: py: 'y' is not a number"),
+    ]
+    for call, message in cases:
+        with pytest.raises(Skin2GltfError) as e:
+            call()
+        assert str(e.value) == message
