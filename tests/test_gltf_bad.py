@@ -569,14 +569,16 @@ def test_bad_gltf_gives_one_error_line_with_a_pointer(name, doc, tmp_path):
     refused(src, tmp_path, pointer, message)
 
 
-@pytest.mark.parametrize("text", ['{"asset": {"version": "2.0"}, "x": ' + "[" * 100000
-                                  + "]" * 100000 + "}", '{"asset": {"version": "2.0"}'])
-def test_deep_or_broken_json(text, tmp_path):
+@pytest.mark.parametrize(("text", "message"), [
+    ('{"asset": {"version": "2.0"}, "x": ' + "[" * 100000 + "]" * 100000 + "}",
+     "/x" + "/0" * 63 + ": nested deeper than 64 levels"),
+    ('{"asset": {"version": "2.0"}', "not a glTF file: invalid JSON")])
+def test_deep_or_broken_json(text, message, tmp_path):
     src = tmp_path / "deep.gltf"
     src.write_text(text)
     before = sorted(p.name for p in tmp_path.iterdir())
     r = run("convert", src, "-o", tmp_path / "o.glb")
-    assert r.exit_code == 2 and "not a glTF file: invalid JSON" in r.stderr, r.output
+    assert r.exit_code == 2 and message in r.stderr, r.output
     assert sorted(p.name for p in tmp_path.iterdir()) == before
 
 

@@ -75,6 +75,40 @@ def test_extras_nested_900_deep_are_refused_before_copying_them_recurses_too_dee
         msg.endswith(": nested deeper than 64 levels"), msg
 
 
+def test_thousands_of_objects_nested_past_64_are_refused_before_parsing_them(tmp_path,
+                                                                             monkeypatch):
+    """3,000 nodes each carrying 600 levels of extras (10 MB): refused at the first, without
+    building the 1.8 million objects (which took seconds) only to refuse them."""
+    from skin2gltf.io import gltf_read
+
+    deep = '{"a":' * 600 + "1" + "}" * 600
+    text = f'{{{ASSET}, "nodes": [' + ", ".join([f'{{"extras": {deep}}}'] * 3000) + "]}"
+    parsed = []
+    loads = json.loads
+    monkeypatch.setattr(gltf_read.json, "loads", lambda s, **k: parsed.append(len(s)) or
+                        loads(s, **k))
+    msg = one_error(*convert(tmp_path, "a.gltf", {"a.gltf": text}))
+    assert msg == "a.gltf: /nodes/0/extras" + "/a" * 61 + ": nested deeper than 64 levels"
+    assert max(parsed) < 1000 < len(text)  # only the text before the 66th level was parsed
+
+
+@pytest.mark.parametrize(("text", "offset"), [
+    # Brackets in strings, escaped quotes among them, are no nesting.
+    ('{"s": "' + "[" * 100 + '", "t": "\\"' + "{" * 100 + '"}', None),
+    # An escaped backslash ends its string: the brackets after it nest.
+    ('{"s": "\\\\", "d": ' + "[" * 70 + "]" * 70 + "}", 17 + 64),
+    ('[' * 65 + ']' * 65, None),  # 65 levels: a path of 64, the most allowed
+    ('[' * 66 + ']' * 66, 65),
+])
+def test_nesting_is_counted_outside_strings_only(text, offset):
+    from skin2gltf.io.gltf_read import _first_too_deep
+
+    found = _first_too_deep(text.encode())
+    assert (found and found[0]) == offset, (found, text[:40])
+    if offset is not None:
+        assert text[offset] in "[{"
+
+
 @pytest.mark.parametrize("where", ["meshes", "textures"])
 def test_extensions_that_are_not_an_object_are_refused_at_their_pointer(tmp_path, where):
     js = {"asset": {"version": "2.0"}, "nodes": [{"mesh": 0}],

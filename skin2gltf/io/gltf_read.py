@@ -20,11 +20,14 @@ outside a buffer and never allocates more than the data it points at.
 from __future__ import annotations
 
 import base64
+import gc
 import json
 import math
 import os
 import re
 import struct
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 from urllib.parse import unquote
@@ -129,14 +132,116 @@ def _json_float(text: str) -> float | _Unreadable:
 
 
 def _parse_json(path: Path, text: bytes) -> Any:
-    """The JSON in ``text``, with every number and string checked (see :func:`_check_json`)."""
-    try:
-        js = json.loads(text.decode("utf-8"), parse_int=_json_int, parse_float=_json_float,
-                        parse_constant=_Unreadable)
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
-        raise Skin2GltfError(f"{path}: not a glTF file: invalid JSON ({e})") from None
-    _check_json(path, js)
+    """The JSON in ``text``, with every number and string checked (see :func:`_check_json`).
+
+    The cyclic garbage collector is paused meanwhile: parsing allocates one container per
+    JSON array and object, none of them garbage, and the collections those allocations set
+    off traverse everything built so far, which made parsing (and so refusing) a JSON of a
+    million small objects five times slower than the parse itself.
+    """
+    deep = _first_too_deep(text)
+    if deep is not None:
+        where = _path_to(text, *deep)
+        if where is not None:
+            raise Skin2GltfError(f"{path}: {_pointer(where[:MAX_JSON_DEPTH])}: nested deeper "
+                                 f"than {MAX_JSON_DEPTH} levels")
+    with _collector_paused():
+        try:
+            js = json.loads(text.decode("utf-8"), parse_int=_json_int,
+                            parse_float=_json_float, parse_constant=_Unreadable)
+        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
+            raise Skin2GltfError(f"{path}: not a glTF file: invalid JSON ({e})") from None
+        _check_json(path, js)
     return js
+
+
+_BRACKET = np.zeros(256, dtype=np.int8)
+_BRACKET[[ord("["), ord("{")]] = 1
+_BRACKET[[ord("]"), ord("}")]] = -1
+
+
+def _first_too_deep(text: bytes) -> tuple[int, bytes] | None:
+    """Where the first array or object of ``text`` nested deeper than
+    :data:`MAX_JSON_DEPTH` opens, found without parsing: its byte offset, and the closing
+    brackets of the arrays and objects open there (innermost first). None when there is none.
+
+    Brackets are counted outside strings, whose quotes are those not escaped by an odd run of
+    backslashes. Refusing deep nesting before :func:`json.loads` keeps the refusal linear and
+    small: a 10 MB JSON of a few thousand objects each nested hundreds deep would otherwise be
+    built whole (hundreds of megabytes of Python objects, seconds of work) only to be refused.
+    For text that is not valid JSON the answer may be wrong; :func:`_path_to` then finds no
+    path, and parsing says what is wrong.
+    """
+    b = np.frombuffer(text, dtype=np.uint8)
+    delta = _BRACKET[b]
+    at = np.flatnonzero(delta)
+    if at.size <= MAX_JSON_DEPTH + 1:
+        return None
+    quotes = np.flatnonzero(b == ord('"'))
+    if quotes.size:
+        slashes = np.flatnonzero(b == ord("\\"))
+        if slashes.size:
+            # Runs of backslashes: where each ends and how long it is.
+            last = np.flatnonzero(np.diff(slashes) != 1)
+            ends = slashes[np.r_[last, slashes.size - 1]]
+            lengths = np.diff(np.r_[-1, last, slashes.size - 1])
+            k = np.minimum(np.searchsorted(ends, quotes - 1), ends.size - 1)
+            quotes = quotes[~((ends[k] == quotes - 1) & (lengths[k] % 2 == 1))]
+        toggle = np.zeros(b.size, dtype=np.uint8)
+        toggle[quotes] = 1
+        at = at[np.bitwise_xor.accumulate(toggle)[at] == 0]  # outside strings
+    step = delta[at]
+    depth = np.cumsum(step, dtype=np.int64)
+    # The root opens at depth 1 with an empty path: a container whose path is longer than
+    # MAX_JSON_DEPTH opens at depth MAX_JSON_DEPTH + 2.
+    over = np.flatnonzero(depth > MAX_JSON_DEPTH + 1)
+    if not over.size:
+        return None
+    k = int(over[0])
+    # The containers open there: for each depth, the last opening bracket that reached it.
+    closers = []
+    for d in range(MAX_JSON_DEPTH + 1, 0, -1):
+        opener = at[np.flatnonzero((depth[:k] == d) & (step[:k] == 1))[-1]]
+        closers.append(b"]" if b[opener] == ord("[") else b"}")
+    return int(at[k]), b"".join(closers)
+
+
+class _Pairs(list):
+    """A JSON object as its (key, value) pairs in file order (duplicate keys kept)."""
+
+
+def _path_to(text: bytes, offset: int, closers: bytes) -> tuple | None:
+    """The JSON path of the value at byte ``offset`` of ``text``, found by parsing only the
+    text before it, with a placeholder for that value and the open containers closed by
+    ``closers``; None when that is not valid JSON."""
+    try:
+        with _collector_paused():
+            tree = json.loads((text[:offset] + b"0" + closers).decode("utf-8"),
+                              object_pairs_hook=_Pairs)
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+        return None
+    where: list = []
+    node: Any = tree
+    while isinstance(node, list) and node:
+        if isinstance(node, _Pairs):
+            key, node = node[-1]
+            where.append(key)
+        else:
+            where.append(len(node) - 1)
+            node = node[-1]
+    return tuple(where)
+
+
+@contextmanager
+def _collector_paused() -> Iterator[None]:
+    """Pause :mod:`gc`'s automatic collections (reference counting still frees memory)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
 
 def _pointer(parts: tuple) -> str:
