@@ -289,7 +289,43 @@ def test_a_2kb_file_asking_for_gigabytes_is_refused_before_allocating(tmp_path):
 
 def test_one_primitive_repeated_300_times_is_counted_each_time(tmp_path):
     msg = one_error(*convert(tmp_path, "a.gltf", {"a.gltf": _unbacked(3 * 2**10, 300)}))
-    assert "/accessors/0/count:" in msg and "over 1,000 times their size" in msg, msg
+    # Decoded once, charged again for every further instance, at its pointer.
+    assert msg.startswith("a.gltf: /meshes/0/primitives/137: ") and \
+        "over 1,000 times their size" in msg, msg
+
+
+def test_one_primitive_listed_3000_times_is_decoded_once_and_its_data_written_once(
+        tmp_path, monkeypatch):
+    """Each instance is its own primitive in the output (its own material), all sharing the
+    accessors of the first: not 3,000 copies of the data (an 11 MB file from 280 KB, and a
+    second of CPU, in a fuzz campaign)."""
+    from oracles import assert_valid
+
+    from skin2gltf.generate import cylinder
+    from skin2gltf.io import gltf_read
+    from skin2gltf.io.gltf_write import write_gltf
+
+    write_gltf(cylinder(segments=8, rings=5), tmp_path / "one.gltf", embed=True)
+    js = json.loads((tmp_path / "one.gltf").read_text())
+    prim = js["meshes"][0]["primitives"][0]
+    js["materials"] = [{"name": "a"}, {"name": "b"}]
+    js["meshes"][0]["primitives"] = [dict(prim, material=k % 2) for k in range(3000)]
+    decoded = []
+    accessor = gltf_read.GltfDocument.accessor
+    monkeypatch.setattr(gltf_read.GltfDocument, "accessor",
+                        lambda self, i, *a: decoded.append(i) or accessor(self, i, *a))
+    r, folder = convert(tmp_path, "many.gltf", {"many.gltf": json.dumps(js)})
+    assert r.exit_code == 0, r.stderr
+    assert decoded.count(prim["attributes"]["POSITION"]) == 1
+    out = folder / "out.glb"
+    n = struct.unpack_from("<I", out.read_bytes(), 12)[0]
+    written = json.loads(out.read_bytes()[20:20 + n])
+    prims = written["meshes"][0]["primitives"]
+    assert len(prims) == 3000 and [p["material"] for p in prims[:4]] == [0, 1, 0, 1]
+    assert len({json.dumps(p["attributes"]) for p in prims}) == 1
+    assert len(written["accessors"]) == len(js["accessors"])
+    assert out.stat().st_size < 2 * len(json.dumps(js))
+    assert_valid(out)
 
 
 def test_allow_large_reads_what_the_limits_refuse(tmp_path):

@@ -857,8 +857,9 @@ def read_gltf(path: str | Path, limits: Limits = DEFAULT) -> Rig:
 
 class _PrimitiveCache:
     """Decodes each primitive once, however many nodes place its mesh (or however often a
-    mesh lists it): every further instance is a shallow copy sharing the arrays, charged to
-    the limits again (it is written again) and given the notes and repairs again."""
+    mesh lists it, under whatever name): every further instance is a shallow copy sharing the
+    arrays, renamed, charged to the limits again (it is written again) and given the notes and
+    repairs again."""
 
     def __init__(self, doc: GltfDocument, notes: list[str], repairs: list[str]) -> None:
         self.doc, self.notes, self.repairs = doc, notes, repairs
@@ -869,14 +870,20 @@ class _PrimitiveCache:
 
         doc = self.doc
         prim = doc.at(pp)
-        key = (json.dumps(prim, sort_keys=True, default=str), name, joint_count)
+        # The material is the instance's own; everything else makes the arrays.
+        key = (json.dumps({k: v for k, v in prim.items() if k != "material"}, sort_keys=True,
+                          default=str), joint_count)
         if key in self.seen:
             first, mesh, cost, notes, repairs = self.seen[key]
             for kind, amount in cost.items():
                 doc.charge(kind, amount, pp)
             self.notes.extend(n.replace(first, pp) for n in notes)
             self.repairs.extend(n.replace(first, pp) for n in repairs)
-            return copy.copy(mesh)
+            if mesh is None:
+                return None
+            again = copy.copy(mesh)
+            again.name, again.material = name, _material(doc, pp, prim)
+            return again
         before = dict(doc.budget.used)
         n_notes, n_repairs = len(self.notes), len(self.repairs)
         mesh = _primitive(doc, pp, name, joint_count, self.notes, self.repairs)
@@ -1169,6 +1176,13 @@ def _charge_draco(doc: GltfDocument, pp: str, prim: dict, attrs: dict, mode: int
             doc.charge("decoded_bytes", n * 8, f"{pp}/indices")
 
 
+def _material(doc: GltfDocument, pp: str, prim: dict) -> int | None:
+    material = prim.get("material")
+    if material is not None and not _is_int(material):
+        raise doc.fail(f"{pp}/material", f"{material!r} is not a valid materials index")
+    return material
+
+
 def _primitive(doc: GltfDocument, pp: str, name: str, joint_count: int | None,
                notes: list[str], repairs: list[str]) -> Mesh | None:
     """One primitive as a :class:`Mesh` (placement set by the caller); None when it is not
@@ -1311,9 +1325,7 @@ def _primitive(doc: GltfDocument, pp: str, name: str, joint_count: int | None,
         faces = _triangles(doc, pp, prim, mode, v)
         doc.charge("triangles", faces.shape[0], f"{pp}/indices" if "indices" in prim
                    else f"{ap}/POSITION")
-    material = prim.get("material")
-    if material is not None and not _is_int(material):
-        raise doc.fail(f"{pp}/material", f"{material!r} is not a valid materials index")
+    material = _material(doc, pp, prim)
     extras = {k: prim[k] for k in ("extras",) if k in prim}
     other_ext = {k: e for k, e in (ext or {}).items() if k != "KHR_draco_mesh_compression"}
     if other_ext:

@@ -172,7 +172,36 @@ def _node_json(rig: Rig, j: int) -> dict:
     return node
 
 
+def _data_key(mesh: Mesh, joint_type: np.dtype | None) -> tuple:
+    """What a primitive's accessors are made of: the identity of each of its arrays (the
+    reader shares them between the instances of one primitive), with their roles."""
+    arrays = [mesh.positions, mesh.faces, mesh.joints, mesh.weights, mesh.normals, mesh.uvs,
+              *mesh.attributes.values(), *(a for t in mesh.targets for a in t.values())]
+    return (tuple(map(id, arrays)), tuple(mesh.attributes), tuple(map(tuple, mesh.targets)),
+            mesh.skin is not None, joint_type)
+
+
 def _primitive_json(blob: BufferBuilder, rig: Rig, mesh: Mesh, color_weights: bool,
+                    max_influences: int, joint_type: np.dtype | None,
+                    seen: dict[tuple, tuple[dict, Mesh]] | None = None) -> dict:
+    """The primitive's JSON, its data appended to ``blob``; a primitive made of the same
+    arrays as one in ``seen`` (see :func:`_data_key`) shares that one's accessors."""
+    key = _data_key(mesh, joint_type) if seen is not None else None
+    if seen is not None and key in seen:
+        first = seen[key][0]
+        prim = {k: (dict(v) if k == "attributes" else v) for k, v in first.items()}
+    else:
+        prim = _primitive_data(blob, mesh, color_weights, max_influences, joint_type)
+        if seen is not None:
+            seen[key] = (prim, mesh)  # the mesh keeps its arrays, and so their ids, alive
+        prim = dict(prim)
+    if mesh.material is not None:
+        prim["material"] = int(mesh.material)
+    prim.update(mesh.extras)
+    return prim
+
+
+def _primitive_data(blob: BufferBuilder, mesh: Mesh, color_weights: bool,
                     max_influences: int, joint_type: np.dtype | None) -> dict:
     who = f"mesh {mesh.name!r}"
     attrs: dict[str, int] = {}
@@ -211,8 +240,6 @@ def _primitive_json(blob: BufferBuilder, rig: Rig, mesh: Mesh, color_weights: bo
             target=ELEMENT_ARRAY_BUFFER)
     else:
         prim["mode"] = 0  # points: a mesh without triangles still shows where it is
-    if mesh.material is not None:
-        prim["material"] = int(mesh.material)
     if mesh.targets:
         prim["targets"] = []
         for k, tg in enumerate(mesh.targets):
@@ -221,7 +248,6 @@ def _primitive_json(blob: BufferBuilder, rig: Rig, mesh: Mesh, color_weights: bo
                 out[key] = blob.accessor(_f32(d, f"{who}: morph target {k} {key}"),
                                          target=ARRAY_BUFFER, minmax=key == "POSITION")
             prim["targets"].append(out)
-    prim.update(mesh.extras)
     return prim
 
 
@@ -279,6 +305,7 @@ def build_document(
     written: dict[tuple, int] = {}
     owner: dict[tuple, int | None] = {}
     placed: dict[int, tuple[int, int | None]] = {}
+    seen: dict[tuple, tuple[dict, Mesh]] = {}
     for k, part in enumerate(rig.meshes):
         key = ("group", part.group) if part.group is not None else ("part", k)
         if key in written and owner[key] != part.node:
@@ -314,7 +341,7 @@ def build_document(
             placed[node] = (written[key], part.skin)
         jt = joint_type if part.skin is not None else None
         meshes[written[key]]["primitives"].append(
-            _primitive_json(blob, rig, part, color_weights, max_influences, jt))
+            _primitive_json(blob, rig, part, color_weights, max_influences, jt, seen))
     for node, (mi, si) in placed.items():
         if si is not None and node < len(sk) and sk.parents[node] < 0 and not sk.children(node):
             for key in ("translation", "rotation", "scale"):
