@@ -131,15 +131,24 @@ class _PieceTree:
 def _visible(who: I64, target: F64, tree: _PieceTree, verts: F64, normals: F64,
              tol: float) -> NDArray:
     """True where every sample of the segment from vertex ``who`` (V,) to ``target`` (V, 3)
-    is inside the vertex's own piece of the mesh."""
+    is inside the vertex's own piece of the mesh (or the segment is shorter than ``tol``).
+
+    Each sample is tested only where all the samples before it were inside: the answer is
+    the same, for a fraction of the nearest-vertex queries that are most of the work.
+    """
     p = verts[who]
-    ok = np.ones(p.shape[0], dtype=bool)
-    short = np.linalg.norm(target - p, axis=1) <= tol
+    step = target - p
+    short = np.linalg.norm(step, axis=1) <= tol
+    left = np.flatnonzero(~short)  # segments whose samples are all inside so far
     for s in VISIBILITY_SAMPLES:
-        x = p + s * (target - p)
-        near = tree.query(x, who)
-        ok &= np.sum((x - verts[near]) * normals[near], axis=1) <= tol
-    return ok | short
+        if not left.size:
+            break
+        x = p[left] + s * step[left]
+        near = tree.query(x, who[left])
+        left = left[np.sum((x - verts[near]) * normals[near], axis=1) <= tol]
+    ok = short.copy()
+    ok[left] = True
+    return ok
 
 
 def heat_weights(
