@@ -119,12 +119,21 @@ def _ensure_folder(folder: Path) -> None:
 
 
 def _friendly(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """The command ``fn`` with its :class:`Skin2GltfError` shown as one ``Error:`` line, and
+    so is running out of memory: the limits refuse a file that asks for far more than its
+    size, but one within them can still need more memory than the machine gives."""
+
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             return fn(*args, **kwargs)
         except Skin2GltfError as e:
             raise Failure(str(e)) from None
+        except MemoryError as e:
+            what = kwargs.get("input") or kwargs.get("src") or fn.__name__
+            raise Failure(f"{what}: out of memory ({e or 'no details'}); it is within the "
+                          "input limits (see 'Limits' in the README), but needs more memory "
+                          "than this machine gives") from None
 
     return wrapper
 

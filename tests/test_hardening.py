@@ -328,6 +328,79 @@ def test_one_primitive_listed_3000_times_is_decoded_once_and_its_data_written_on
     assert_valid(out)
 
 
+@pytest.mark.parametrize("backed", [False, True])
+def test_decoding_an_accessor_takes_no_more_memory_than_its_decoded_array(tmp_path, backed):
+    """The limits charge an accessor its float64 size; decoding it must not take more (a
+    copy in float32 first, temporaries of its size in the checks: a 445 KB file's 384 MB
+    array, within the limits, once needed 1 GB and ran out of memory in a fuzz campaign)."""
+    import tracemalloc
+
+    from skin2gltf.io.gltf_read import FLOAT_ONLY, GltfDocument
+    from skin2gltf.limits import UNLIMITED
+
+    count = 1 << 20
+    acc = {"componentType": 5126, "count": count, "type": "VEC3"}
+    js = {"asset": {"version": "2.0"}, "accessors": [acc]}
+    binary = b""
+    if backed:
+        binary = np.linspace(-1.0, 1.0, 3 * count, dtype="<f4").tobytes()
+        js["buffers"] = [{"byteLength": len(binary)}]
+        js["bufferViews"] = [{"buffer": 0, "byteLength": len(binary)}]
+        acc["bufferView"] = 0
+    (tmp_path / "a.glb").write_bytes(_glb(js, binary))
+    doc = GltfDocument(tmp_path / "a.glb", UNLIMITED)
+    tracemalloc.start()
+    try:
+        out = doc.accessor(0, "/x", ("VEC3",), FLOAT_ONLY)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert out.shape == (count, 3) and out.dtype == np.float64
+    assert peak < 1.05 * out.nbytes, (peak, out.nbytes)
+
+
+def test_an_animation_output_of_the_wrong_count_is_refused_before_it_is_decoded(
+        tmp_path, monkeypatch):
+    """A buffer-less output of 2^24 VEC3 for 2 key times: refused from its count, never
+    allocated (384 MB, the fuzz campaign's out-of-memory case)."""
+    from skin2gltf.io import gltf_read
+
+    keys = struct.pack("<2f", 0.0, 1.0)
+    js = {"asset": {"version": "2.0"}, "nodes": [{}], "buffers": [{"byteLength": 8}],
+          "bufferViews": [{"buffer": 0, "byteLength": 8}],
+          "accessors": [{"bufferView": 0, "componentType": 5126, "count": 2, "type": "SCALAR",
+                         "min": [0], "max": [1]},
+                        {"componentType": 5126, "count": 1 << 24, "type": "VEC3"}],
+          "animations": [{"samplers": [{"input": 0, "output": 1}],
+                          "channels": [{"sampler": 0, "target": {"node": 0,
+                                                                 "path": "translation"}}]}]}
+    decoded = []
+    accessor = gltf_read.GltfDocument.accessor
+    monkeypatch.setattr(gltf_read.GltfDocument, "accessor",
+                        lambda self, i, *a: decoded.append(i) or accessor(self, i, *a))
+    msg = one_error(*convert(tmp_path, "a.glb", {"a.glb": _glb(js, keys)}, "--allow-large"))
+    assert msg == "a.glb: /animations/0/samplers/0/output: expected 2 VEC3 values for 2 key " \
+        "times"
+    assert decoded == [0]
+
+
+def test_running_out_of_memory_is_one_error_naming_the_file(tmp_path, monkeypatch):
+    """The last line of defence, for an input within the limits that this machine cannot
+    hold: our one line, exit 2, no output, not a MemoryError's traceback."""
+    from skin2gltf.io import gltf_write
+
+    def exhausted(*args, **kwargs):
+        raise MemoryError("Unable to allocate 384. MiB for an array with shape (16777216, 3)")
+
+    monkeypatch.setattr(gltf_write, "build_document", exhausted)
+    text = json.dumps({"asset": {"version": "2.0"}, "nodes": [{}]})
+    r, folder = convert(tmp_path, "a.gltf", {"a.gltf": text})
+    assert one_error(r, folder) == (
+        "a.gltf: out of memory (Unable to allocate 384. MiB for an array with shape "
+        "(16777216, 3)); it is within the input limits (see 'Limits' in the README), but "
+        "needs more memory than this machine gives")
+
+
 def test_allow_large_reads_what_the_limits_refuse(tmp_path):
     files = {"a.gltf": _unbacked(3 * 2**14)}  # 1.2 MB decoded from 300 bytes
     one_error(*convert(tmp_path / "1", "a.gltf", files))

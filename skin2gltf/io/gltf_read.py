@@ -288,6 +288,10 @@ def _is_unicode(text: str) -> bool:
     return True
 
 
+#: Elements checked at a time when a refused array is searched for its first bad value.
+_PIECE = 1 << 16
+
+
 class GltfDocument:
     """A parsed glTF JSON with its buffers; checked access to its objects and accessors.
 
@@ -329,10 +333,21 @@ class GltfDocument:
         self.budget.charge(kind, amount, f"{self.path}: {pointer}")
 
     def bounded(self, values: np.ndarray, pointer: str, what: str = "a value") -> np.ndarray:
-        """``values``, checked to be finite and within ±:data:`MAX_MAGNITUDE`."""
-        if not np.all(np.isfinite(values)):
-            raise self.fail(pointer, "holds NaN or infinity")
-        check_magnitude(values, f"{self.path}: {pointer}", what)
+        """``values``, checked to be finite and within ±:data:`MAX_MAGNITUDE`.
+
+        The check allocates nothing of the size of ``values`` (their least and greatest,
+        which are NaN when any is), so that checking an array does not take more memory than
+        the array; only a refused one is searched, a piece at a time, for the message.
+        """
+        lo, hi = values.min(), values.max()
+        if -MAX_MAGNITUDE <= lo and hi <= MAX_MAGNITUDE:
+            return values
+        flat = values.reshape(-1)
+        for start in range(0, flat.size, _PIECE):
+            if not np.all(np.isfinite(flat[start:start + _PIECE])):
+                raise self.fail(pointer, "holds NaN or infinity")
+        for start in range(0, flat.size, _PIECE):
+            check_magnitude(flat[start:start + _PIECE], f"{self.path}: {pointer}", what)
         return values
 
     def _split_glb(self, raw: bytes) -> tuple[bytes, bytes | None]:
@@ -576,10 +591,15 @@ class GltfDocument:
             if end > v_len:
                 raise self.fail(pointer, f"reaches past the end of buffer view {v} ({end} > "
                                 f"{v_len} bytes)")
-            rows = np.ndarray((count, elem), dtype=np.uint8, buffer=buf, offset=v_off + off,
-                              strides=(stride, 1))
+            if stride == elem:  # tightly packed: read in place
+                rows = np.frombuffer(buf, dtype=dt, count=count * width, offset=v_off + off)
+            else:
+                rows = np.ndarray((count, elem), dtype=np.uint8, buffer=buf,
+                                  offset=v_off + off, strides=(stride, 1))
         # Decoded to float64 or int64: charged before anything is allocated, so that a
         # buffer-less accessor (all zeros) cannot ask for gigabytes from a few bytes of JSON.
+        # The decoded array is all the memory decoding takes (no copy in the component type
+        # first, no temporaries of its size in the checks), so the charge is what is used.
         self.charge("decoded_bytes", count * width * 8, f"{pointer}/count")
 
         sparse = None
@@ -597,19 +617,32 @@ class GltfDocument:
                                 f"accessor's count {count}")
             sparse = idx, self._sparse_part(f"{sp}/values", n, width, dt)
 
-        if rows is None:
-            out = np.zeros((count, width), dtype=dt)
-        else:
-            out = np.ascontiguousarray(rows).view(dt).reshape(count, width)
+        if rows is None:  # all zeros, made in the decoded type directly
+            out = np.zeros((count, width), dtype=np.float64 if dt.kind == "f" or normalized
+                           else np.int64)
+            if sparse is not None:
+                out[sparse[0]] = self._decoded(sparse[1], dt, normalized, pointer)
+            return out
+        if rows.dtype == np.uint8:  # strided: gathered into place
+            rows = np.ascontiguousarray(rows).view(dt)
+        out = rows.reshape(count, width)
         if sparse is not None:
             out = out.copy()
             out[sparse[0]] = sparse[1]
+        return self._decoded(out, dt, normalized, pointer)
+
+    def _decoded(self, out: np.ndarray, dt: np.dtype, normalized: bool,
+                 pointer: str) -> np.ndarray:
+        """Values of component type ``dt`` as float64 (floats, checked; normalised integers,
+        as glTF says) or int64 (other integers, raw), in one new array."""
         if dt.kind == "f":
             with np.errstate(invalid="ignore"):  # a signalling NaN's payload
                 result = out.astype(np.float64)
             return self.bounded(result, pointer)
         if normalized:
-            return np.maximum(out.astype(np.float64) / float(np.iinfo(dt).max), -1.0)
+            result = out.astype(np.float64)
+            result /= float(np.iinfo(dt).max)
+            return np.maximum(result, -1.0, out=result)
         return out.astype(np.int64)
 
     def _sparse_part(self, pointer: str, n: int, width: int, dt: np.dtype | None) -> np.ndarray:
@@ -1089,6 +1122,12 @@ def _image(doc: GltfDocument, k: int) -> Image:
     return Image(data, mime, name, extras)
 
 
+def _wrong_weights(doc: GltfDocument, spp: str, n: int, keys: int,
+                   targets: int) -> Skin2GltfError:
+    return doc.fail(f"{spp}/output", f"expected {n} weights for {keys} key times and "
+                    f"{targets} morph targets")
+
+
 def _animation(doc: GltfDocument, ai: int, ours: dict[int, int], morph_counts: dict[int, int],
                notes: list[str]) -> Animation:
     ap = f"/animations/{ai}"
@@ -1132,22 +1171,29 @@ def _animation(doc: GltfDocument, ai: int, ours: dict[int, int], morph_counts: d
         times = doc.accessor(in_i, f"{spp}/input", ("SCALAR",), FLOAT_ONLY).reshape(-1)
         per_key = 3 if interp == "CUBICSPLINE" else 1
         out_i = doc.index(spp, "output", "accessors")
+        # The output's count is checked before it is decoded: it is known from the key times,
+        # and a wrong one (a buffer-less accessor of millions of values) is not allocated.
+        n_out = doc.at(f"/accessors/{out_i}").get("count")
         if tpath == "weights":
             n_t = morph_counts[ours[node]]
+            if _is_int(n_out) and n_out != per_key * times.size * n_t:
+                raise _wrong_weights(doc, spp, per_key * times.size * n_t, times.size, n_t)
             values = doc.accessor(out_i, f"{spp}/output", ("SCALAR",),
                                   FLOAT_ONLY | _ANY_NORM).reshape(-1)
             if values.size != per_key * times.size * n_t:
-                raise doc.fail(f"{spp}/output", f"expected {per_key * times.size * n_t} "
-                               f"weights for {times.size} key times and {n_t} morph targets")
+                raise _wrong_weights(doc, spp, per_key * times.size * n_t, times.size, n_t)
             values = values.reshape((times.size, 3, n_t) if per_key == 3 else (times.size, n_t))
         else:
             width = PATH_WIDTH[tpath]
             vec = "VEC4" if width == 4 else "VEC3"
             formats = FLOAT_ONLY | _ANY_NORM if tpath == "rotation" else FLOAT_ONLY
+            wrong = doc.fail(f"{spp}/output", f"expected {per_key * times.size} {vec} values "
+                             f"for {times.size} key times")
+            if _is_int(n_out) and n_out != per_key * times.size:
+                raise wrong
             values = doc.accessor(out_i, f"{spp}/output", (vec,), formats)
             if values.shape[0] != per_key * times.size:
-                raise doc.fail(f"{spp}/output", f"expected {per_key * times.size} {vec} "
-                               f"values for {times.size} key times")
+                raise wrong
         try:
             channels.append(Channel(ours[node], tpath, times, values, interp))
         except Skin2GltfError as e:
@@ -1249,7 +1295,7 @@ def _primitive(doc: GltfDocument, pp: str, name: str, joint_count: int | None,
         if v >= 0 and a.shape[0] != v:
             raise doc.fail(f"{where}/{key}", f"accessor {acc[key]} holds {a.shape[0]} values "
                            f"for {v} vertices")
-        return a.astype(np.float64) if key not in ("JOINTS",) else a
+        return a.astype(np.float64, copy=False) if key not in ("JOINTS",) else a
 
     pos = attr("POSITION", (3,))
     assert pos is not None
