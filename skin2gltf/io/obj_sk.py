@@ -160,6 +160,346 @@ def _parse_sk(
     return list(merged.items()), False
 
 
+# ---- the regular case, vectorised -------------------------------------------------------
+# A file that is ASCII and well formed throughout (every number and index valid, the faces of
+# one corner form, the sk lines of one length) is tokenised and read with numpy, giving what
+# the line-by-line reader gives, to the bit. Anything else (above all any fault) is left to
+# that reader, which finds the first fault in file order and names its line.
+
+#: Bytes that str.split() splits ASCII text at.
+_SPACE = np.zeros(256, dtype=bool)
+_SPACE[[9, 10, 11, 12, 13, 28, 29, 30, 31, 32]] = True
+#: Other control bytes: never in a number, and numpy would read a NUL as the string's end.
+_CONTROL = np.zeros(256, dtype=bool)
+_CONTROL[[*range(32), 127]] = True
+_CONTROL[_SPACE] = False
+#: Longest number token read here; longer ones go line by line.
+_LONGEST = 40
+#: Tokens converted at a time (bounds the index arrays of the conversion).
+_BATCH = 1 << 16
+
+
+class _Irregular(Exception):
+    """The file is not one the vectorised reader reads exactly as the line-by-line one."""
+
+
+class _Tokens:
+    """The words of ASCII OBJ text (what ``line.partition("#")[0].split()`` gives on each
+    line): byte ranges ``start``/``end`` into ``data`` and the 0-based ``line`` of each."""
+
+    def __init__(self, text: str) -> None:
+        data = np.frombuffer(text.encode("ascii"), dtype=np.uint8)
+        newlines = np.flatnonzero(data == 10)
+        word = ~_SPACE[data]
+        hashes = np.flatnonzero(data == 35)
+        if hashes.size:  # a comment runs from a line's first # to its end
+            on = np.searchsorted(newlines, hashes)
+            first = np.r_[True, on[1:] != on[:-1]]
+            starts, on = hashes[first], on[first]
+            ends = np.where(on < newlines.size, newlines[np.minimum(on, newlines.size - 1)],
+                            data.size)
+            edge = np.zeros(data.size + 1, dtype=np.int8)
+            edge[starts], edge[ends] = 1, -1
+            word &= np.cumsum(edge[:-1], dtype=np.int8) == 0
+        if np.any(word & _CONTROL[data]):
+            raise _Irregular
+        padded = np.zeros(data.size + 2, dtype=np.int8)
+        padded[1:-1] = word
+        edge = np.diff(padded)
+        self.data = data
+        self.start = np.flatnonzero(edge == 1)
+        self.end = np.flatnonzero(edge == -1)
+        self.line = np.searchsorted(newlines, self.start)
+
+    def text(self, k: int) -> str:
+        return self.data[self.start[k]:self.end[k]].tobytes().decode("ascii")
+
+    def floats(self, k: I64) -> F64:
+        """The tokens ``k`` (any shape) read as :func:`~skin2gltf.io.text.parse_floats` reads
+        them (numpy's string cast is Python's float()): finite, within the bound, no ``_``."""
+        flat = k.reshape(-1)
+        s = self.start[flat]
+        out = np.empty(flat.size, dtype=np.float64)
+        # One-digit tokens (the "0 0" padding of sk lines) need no parser.
+        digit = self.data[s].astype(np.float64) - 48.0
+        short = (self.end[flat] - s == 1) & (digit >= 0.0) & (digit <= 9.0)
+        out[short] = digit[short]
+        rest = np.flatnonzero(~short)
+        for i in range(0, rest.size, _BATCH):
+            at = rest[i:i + _BATCH]
+            chunk = self._fixed(s[at], self.end[flat[at]])
+            if np.any(chunk == ord("_")):
+                raise _Irregular
+            try:
+                out[at] = chunk.view(f"S{chunk.shape[1]}").reshape(-1).astype(np.float64)
+            except ValueError:
+                raise _Irregular from None
+        if not np.all(np.abs(out) <= MAX_MAGNITUDE):  # NaN fails too
+            raise _Irregular
+        return out.reshape(k.shape)
+
+    def ints(self, start: I64, end: I64) -> I64:
+        """The decimal integers (optional sign, at most 18 digits) in the byte ranges, as
+        :func:`~skin2gltf.io.text.parse_int` reads them."""
+        sign = self.data[start] if start.size else start
+        neg = sign == ord("-")
+        start = start + (neg | (sign == ord("+")))
+        size = end - start
+        if size.size == 0:
+            return np.zeros(0, dtype=np.int64)
+        if size.min() < 1 or size.max() > 18:
+            raise _Irregular
+        width = int(size.max())
+        powers = 10 ** np.arange(width - 1, -1, -1, dtype=np.int64)
+        out = np.empty(start.size, dtype=np.int64)
+        for i in range(0, start.size, _BATCH):
+            s, e = start[i:i + _BATCH], end[i:i + _BATCH]
+            # Right-aligned: the window of ``width`` bytes ending at each token's end.
+            window = self._windows(width)[e]  # row e starts at byte e - width
+            digit = window.astype(np.int64) - 48
+            digit[np.arange(width) < (width - (e - s))[:, None]] = 0
+            if np.any((digit < 0) | (digit > 9)):
+                raise _Irregular
+            out[i:i + _BATCH] = digit @ powers
+        return np.where(neg, -out, out)
+
+    def _windows(self, width: int) -> NDArray[np.uint8]:
+        """Every run of ``width`` bytes of the data, with ``width`` zero bytes before and after
+        it (row ``p + width`` starts at byte ``p``): a view, not a copy."""
+        if getattr(self, "_padded_width", None) != width:
+            pad = np.zeros(width, dtype=np.uint8)
+            self._padded = np.concatenate([pad, self.data, pad])
+            self._padded_width = width
+        return np.lib.stride_tricks.sliding_window_view(self._padded, width)
+
+    def _fixed(self, s: I64, e: I64) -> NDArray[np.uint8]:
+        """(len(s), L) bytes of the byte ranges, NUL-padded to the longest (L)."""
+        width = int((e - s).max(initial=1))
+        if width > _LONGEST:
+            raise _Irregular
+        out = self._windows(width)[s + width]
+        out[np.arange(width) >= (e - s)[:, None]] = 0
+        return out
+
+
+def _rows(tok: _Tokens, first: I64, count: I64, widths: tuple[int, ...]) -> I64:
+    """(N, W) token indices of the arguments of N lines starting at tokens ``first`` with
+    ``count`` tokens each (the keyword and W arguments, W one of ``widths``, all alike)."""
+    if first.size == 0:
+        return np.zeros((0, widths[0]), dtype=np.int64)
+    w = int(count[0]) - 1
+    if w not in widths or np.any(count != count[0]):
+        raise _Irregular
+    return first[:, None] + 1 + np.arange(w)
+
+
+def _units(n: F64, lines: I64, source_name: str) -> F64:
+    """The rows of ``n`` (N, 3) as :func:`~skin2gltf.io.text.unit` leaves them: rows that are
+    certainly unit to rounding untouched, the others through ``unit`` itself."""
+    m = np.abs(n).max(axis=1, initial=0.0)
+    if np.any(m == 0.0):
+        raise _Irregular
+    r = np.sqrt(np.sum((n / m[:, None]) ** 2, axis=1))
+    # This sum and square root may differ from unit's exact sum by a few ulps: rows within
+    # 6 ulps of the tolerance (and those beyond it, rescaled) go through unit itself.
+    unsure = np.flatnonzero(np.abs(m * r - 1.0) > UNIT_TOLERANCE - 6 * np.finfo(float).eps)
+    if unsure.size:
+        n = n.copy()
+        for i in unsure.tolist():
+            n[i] = unit(n[i].tolist(), f"{source_name}:{lines[i] + 1}: vn: zero-length normal")
+    return n
+
+
+def _weights(tok: _Tokens, rows: I64, lines: I64, source_name: str,
+             joint_count: int | None) -> tuple[I64, F64, int]:
+    """(V, K) joints and weights of the ``sk`` lines (token indices ``rows`` (V, 2P)), as
+    :func:`_parse_sk` gives them (zero pairs dropped, the rest packed in order, renormalised
+    when they do not sum to 1), and how many lines were renormalised."""
+    pairs = rows.shape[1] // 2
+    if rows.shape[1] == 0 or rows.shape[1] % 2:
+        raise _Irregular
+    jk = rows[:, 0::2].reshape(-1)
+    joints = tok.ints(tok.start[jk], tok.end[jk]).reshape(-1, pairs)
+    w = tok.floats(rows[:, 1::2])
+    used = w != 0.0
+    if np.any(w < 0.0) or np.any(used & ((joints < 0) | (joint_count is not None
+                                                          and joints >= joint_count))):
+        raise _Irregular
+    totals = np.array(list(map(math.fsum, w.tolist())))  # exactly _parse_sk's sums
+    if np.any(totals == 0.0):
+        raise _Irregular
+    off = np.abs(totals - 1.0) > UNIT_TOLERANCE
+    w = np.where(off[:, None], w / totals[:, None], w)
+    # A joint named twice in a line has its weights added: such lines go through _parse_sk.
+    twice = np.zeros(w.shape[0], dtype=bool)
+    for a in range(pairs):
+        for b in range(a + 1, pairs):
+            twice |= used[:, a] & used[:, b] & (joints[:, a] == joints[:, b])
+    order = np.argsort(~used, axis=1, kind="stable")  # the used pairs first, in order
+    count = used.sum(axis=1)
+    joints, w = np.where(used, joints, 0), np.where(used, w, 0.0)  # unused slots 0, not -0
+    joints, w = np.take_along_axis(joints, order, 1), np.take_along_axis(w, order, 1)
+    special = {}
+    for i in np.flatnonzero(twice).tolist():
+        fields = [tok.text(k) for k in rows[i]]
+        try:
+            special[i] = _parse_sk(fields, f"{source_name}:{lines[i] + 1}", joint_count)
+        except Skin2GltfError:
+            raise _Irregular from None
+    k = max([int(count[~twice].max(initial=0))] + [len(p) for p, _ in special.values()])
+    joints, w = joints[:, :k].copy(), w[:, :k].copy()
+    renormalised = int(np.count_nonzero(off & ~twice))
+    for i, (merged, changed) in special.items():
+        joints[i], w[i] = 0, 0.0
+        for slot, (j, x) in enumerate(merged):
+            joints[i, slot], w[i, slot] = j, x
+        renormalised += changed
+    return joints, w, renormalised
+
+
+def _corners(tok: _Tokens, corner: I64, n: I64, counts: dict[str, I64]
+             ) -> tuple[I64, tuple[bool, bool]]:
+    """(C, 3) 0-based (v, vt, vn) indices of the corner tokens ``corner`` of faces of ``n``
+    corners each (-1 for an absent vt or vn), and the corner form; ``counts`` gives, for each
+    face, how many v, vt and vn lines came before it (negative indices count back from
+    there)."""
+    s, e = tok.start[corner], tok.end[corner]
+    slashes = np.flatnonzero(tok.data == ord("/"))
+    first = np.searchsorted(slashes, s)
+    per = np.searchsorted(slashes, e) - first
+    if np.any(per != per[0]) or per[0] > 2:
+        raise _Irregular
+    cuts = [slashes[np.minimum(first + k, slashes.size - 1)] for k in range(int(per[0]))]
+    bounds = [s, *cuts, e]
+    parts = [(bounds[k] + (k > 0), bounds[k + 1]) for k in range(len(bounds) - 1)]
+    if np.any(parts[0][1] <= parts[0][0]) or np.any(parts[-1][1] <= parts[-1][0]):
+        raise _Irregular  # an empty v or last part
+    has_vt = len(parts) > 1 and bool(parts[1][1][0] > parts[1][0][0])
+    if len(parts) > 1 and np.any((parts[1][1] > parts[1][0]) != has_vt):
+        raise _Irregular  # v/vt and v//vn mixed
+    form = (has_vt, len(parts) == 3)
+    out = np.full((corner.size, 3), -1, dtype=np.int64)
+    for col, key in enumerate(("v", "vt", "vn")):
+        if col == 0 or form[col - 1]:
+            i = tok.ints(*parts[col])
+            so_far = np.repeat(counts[key], n)
+            r = np.where(i > 0, i - 1, so_far + i)
+            if np.any(i == 0) or np.any((r < 0) | (r >= so_far)):
+                raise _Irregular
+            out[:, col] = r
+    return out, form
+
+
+def _first_use(corners: I64) -> tuple[I64, I64]:
+    """The distinct rows of ``corners`` (C, 3) (each at least -1) in order of first use, and
+    each corner's index among them (the line-by-line reader's ``corner_ids``)."""
+    span = corners.max(axis=0, initial=0) + 2
+    if float(np.prod(span.astype(np.float64))) < 2.0**62:  # one int64 key per row
+        key = ((corners[:, 0] + 1) * span[1] + corners[:, 1] + 1) * span[2] + corners[:, 2] + 1
+        _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    else:
+        _, first, inverse = np.unique(corners, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first, kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    return corners[first[order]], rank[inverse.reshape(-1)]
+
+
+def _fans(ids: I64, n: I64) -> I64:
+    """(T, 3) triangles fanning each face of ``n`` corners (consecutive in ``ids``):
+    corners (0, k, k + 1) for k from 1 to n - 2, face after face."""
+    tris = n - 2
+    start = np.repeat(np.cumsum(n) - n, tris)
+    k = np.arange(int(tris.sum())) - np.repeat(np.cumsum(tris) - tris, tris) + 1
+    return np.column_stack([ids[start], ids[start + k], ids[start + k + 1]])
+
+
+_KEYWORDS = {b"v": "v", b"vt": "vt", b"vn": "vn", b"sk": "sk", b"f": "f", b"usemtl": "usemtl",
+             b"mtllib": "mtllib"}
+
+
+def _parse_regular(text: str, source_name: str, joint_count: int | None) -> ObjData | None:
+    """:func:`parse_obj` of a regular file (see above), or None for any other."""
+    if not text.isascii():
+        return None
+    try:
+        tok = _Tokens(text)
+        return _regular_data(tok, source_name, joint_count)
+    except _Irregular:
+        return None
+
+
+def _keyword_lines(tok: _Tokens) -> dict[str, tuple[I64, I64]]:
+    """For each keyword: the first token of each of its lines, and the tokens on it."""
+    line = tok.line
+    first = np.flatnonzero(np.r_[True, line[1:] != line[:-1]]) if line.size else line
+    count = np.diff(np.r_[first, line.size])
+    start = tok.start[first]
+    size = tok.end[first] - start
+    head = tok.data[start]
+    second = tok.data[np.minimum(start + 1, tok.data.size - 1)]
+    out = {}
+    for word, name in _KEYWORDS.items():
+        mine = (size == len(word)) & (head == word[0])
+        if len(word) > 1:
+            mine &= second == word[1]
+        at = np.flatnonzero(mine)
+        if len(word) > 2:  # usemtl, mtllib: a few lines, compared whole
+            at = at[[tok.data[start[i]:start[i] + len(word)].tobytes() == word for i in at]]
+        out[name] = (first[at], count[at])
+    return out
+
+
+def _regular_data(tok: _Tokens, source_name: str, joint_count: int | None) -> ObjData:
+    lines = _keyword_lines(tok)
+    material_ids: dict[str, int] = {}
+    uses: list[tuple[int, int]] = []  # (line, material) of each usemtl
+    mtllibs: list[tuple[int, str]] = []
+    events = sorted((int(tok.line[f]), key, f, c) for key in ("usemtl", "mtllib")
+                    for f, c in zip(*lines[key], strict=True))
+    for number, key, f, c in events:
+        if c == 1:
+            raise _Irregular
+        name = " ".join(tok.text(k) for k in range(f + 1, f + c))
+        if key == "mtllib":
+            mtllibs.append((number + 1, name))
+        else:
+            uses.append((number, material_ids.setdefault(name, len(material_ids))))
+    f_first, f_count = lines["f"]
+    if f_first.size == 0 or np.any(f_count < 4):
+        raise _Irregular
+    v_first, v_count = lines["v"]
+    sk_first, sk_count = lines["sk"]
+    if sk_first.size and sk_first.size != v_first.size:
+        raise _Irregular
+    vs = tok.floats(_rows(tok, v_first, v_count, (3, 4, 6)))[:, :3]
+    uvw = tok.floats(_rows(tok, *lines["vt"], (1, 2, 3)))
+    vts = np.column_stack([uvw[:, 0], uvw[:, 1] if uvw.shape[1] > 1 else np.zeros(len(uvw))])
+    vn_first, vn_count = lines["vn"]
+    vns = _units(tok.floats(_rows(tok, vn_first, vn_count, (3,))), tok.line[vn_first],
+                 source_name)
+    joints = weights = None
+    renormalised = 0
+    if sk_first.size:
+        joints, weights, renormalised = _weights(
+            tok, _rows(tok, sk_first, sk_count, (int(sk_count[0]) - 1,)),
+            tok.line[sk_first], source_name, joint_count)
+    f_line = tok.line[f_first]
+    counts = {k: np.searchsorted(tok.line[lines[k][0]], f_line) for k in ("v", "vt", "vn")}
+    n = f_count - 1
+    corner = np.repeat(f_first + 1, n) + np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+    corners, form = _corners(tok, corner, n, counts)
+    keys, ids = _first_use(corners)
+    material = np.full(n.size, -1, dtype=np.int64)
+    if uses:
+        use_at, use_mat = np.array(uses, dtype=np.int64).T
+        k = np.searchsorted(use_at, f_line) - 1
+        material = np.where(k >= 0, use_mat[np.maximum(k, 0)], -1)
+    return _assemble(source_name, vs, vts, vns, joints, weights, keys, _fans(ids, n),
+                     np.repeat(material, n - 2), form, int(np.count_nonzero(n > 3)),
+                     renormalised, list(material_ids), mtllibs)
+
+
 def parse_obj(text: str, source_name: str, joint_count: int | None = None) -> ObjData:
     """Triangles, attributes and ``sk`` weights from OBJ text.
 
@@ -177,7 +517,15 @@ def parse_obj(text: str, source_name: str, joint_count: int | None = None) -> Ob
     ObjData
         See the module docstring for vertex splitting and the conventions.
     """
-    lines = split_lines(text)
+    fast = _parse_regular(text, source_name, joint_count)
+    if fast is not None:
+        return fast
+    return _parse_lines(split_lines(text), source_name, joint_count)
+
+
+def _parse_lines(lines: list[str], source_name: str, joint_count: int | None) -> ObjData:
+    """:func:`parse_obj` line by line: every check in file order, so that the first fault
+    of the file is the one reported."""
     eof = f"{source_name}:{end_line(lines)}: end of file"
     vs: list[list[float]] = []
     vts: list[list[float]] = []
@@ -276,6 +624,29 @@ def parse_obj(text: str, source_name: str, joint_count: int | None = None) -> Ob
                              f"{words.count(len(vs), 'v line')}")
 
     keys = np.array(list(corner_ids), dtype=np.int64).reshape(-1, 3)
+    joints = weights = None
+    if sks:
+        k = max(len(p) for p in sks)
+        joints = np.zeros((len(vs), k), dtype=np.int64)
+        weights = np.zeros((len(vs), k), dtype=np.float64)
+        for i, pairs in enumerate(sks):
+            for slot, (j, w) in enumerate(pairs):
+                joints[i, slot], weights[i, slot] = j, w
+    return _assemble(
+        source_name, np.array(vs, dtype=np.float64).reshape(-1, 3),
+        np.array(vts, dtype=np.float64).reshape(-1, 2),
+        np.array(vns, dtype=np.float64).reshape(-1, 3), joints, weights, keys,
+        np.array(tris, dtype=np.int64).reshape(-1, 3), np.array(face_mats, dtype=np.int64),
+        form, polygons, renormalised, list(material_ids), mtllibs)
+
+
+def _assemble(source_name: str, vs: F64, vts: F64, vns: F64, joints: I64 | None,
+              weights: F64 | None, keys: I64, tris: I64, face_mats: I64,
+              form: tuple[bool, bool] | None, polygons: int, renormalised: int,
+              material_names: list[str], mtllibs: list[tuple[int, str]]) -> ObjData:
+    """The :class:`ObjData` of what was read: ``keys`` (C, 3) the distinct (v, vt, vn) corners
+    in order of first use (-1 for an absent vt or vn), ``tris`` (T, 3) indices into them,
+    ``joints``/``weights`` (len(vs), K) per ``v`` line."""
     # Output vertices follow the v lines (the split copies of one v together, in first-use
     # order), so that a mesh written by write_obj reads back in the same order.
     order = np.argsort(keys[:, 0], kind="stable")
@@ -283,21 +654,15 @@ def parse_obj(text: str, source_name: str, joint_count: int | None = None) -> Ob
     new_id = np.empty_like(order)
     new_id[order] = np.arange(order.size)
     used_v = np.unique(keys[:, 0])
-    positions = np.array(vs, dtype=np.float64)[keys[:, 0]]
-    uvs = normals = joints = weights = None
+    positions = vs[keys[:, 0]]
+    uvs = normals = None
     if form is not None and form[0]:
-        uvs = np.array(vts, dtype=np.float64)[keys[:, 1]]
+        uvs = vts[keys[:, 1]]
         uvs[:, 1] = 1.0 - uvs[:, 1]
     if form is not None and form[1]:
-        normals = np.array(vns, dtype=np.float64)[keys[:, 2]]
-    if sks:
-        k = max(len(p) for p in sks)
-        j_all = np.zeros((len(vs), k), dtype=np.int64)
-        w_all = np.zeros((len(vs), k), dtype=np.float64)
-        for i, pairs in enumerate(sks):
-            for slot, (j, w) in enumerate(pairs):
-                j_all[i, slot], w_all[i, slot] = j, w
-        joints, weights = j_all[keys[:, 0]], w_all[keys[:, 0]]
+        normals = vns[keys[:, 2]]
+    if joints is not None and weights is not None:
+        joints, weights = joints[keys[:, 0]], weights[keys[:, 0]]
 
     notes = []
     if polygons:
@@ -317,14 +682,14 @@ def parse_obj(text: str, source_name: str, joint_count: int | None = None) -> Ob
                      f"{words.count(renormalised, 'sk line')}")
     return ObjData(
         positions=positions,
-        faces=new_id[np.array(tris, dtype=np.int64).reshape(-1, 3)],
+        faces=new_id[tris],
         normals=normals,
         uvs=uvs,
         joints=joints,
         weights=weights,
         notes=notes,
-        face_materials=np.array(face_mats, dtype=np.int64),
-        material_names=list(material_ids),
+        face_materials=face_mats,
+        material_names=material_names,
         mtllibs=mtllibs,
     )
 

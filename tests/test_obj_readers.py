@@ -1,0 +1,203 @@
+"""The OBJ reader's two paths agree: a regular file read a keyword at a time with numpy gives
+exactly (to the bit) what the line-by-line reader gives, and every file the line-by-line reader
+refuses is left to it (so that its first fault, in file order, is the one reported)."""
+
+from __future__ import annotations
+
+import math
+import random
+import sys
+from pathlib import Path
+
+import pytest
+
+from skin2gltf.errors import Skin2GltfError
+from skin2gltf.io import obj_sk
+from skin2gltf.io.text import read_text, split_lines
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import fuzz  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+ARRAYS = ("positions", "faces", "normals", "uvs", "joints", "weights", "face_materials")
+
+
+def difference(a: obj_sk.ObjData, b: obj_sk.ObjData) -> str | None:
+    """The first field in which two reads differ (arrays bit for bit), or None."""
+    for f in ARRAYS:
+        x, y = getattr(a, f), getattr(b, f)
+        if (x is None) != (y is None) or x is not None and (
+                x.shape != y.shape or x.dtype != y.dtype or x.tobytes() != y.tobytes()):
+            return f
+    for f in ("notes", "material_names", "mtllibs"):
+        if getattr(a, f) != getattr(b, f):
+            return f
+    return None
+
+
+def both(text: str, joint_count: int | None) -> tuple[obj_sk.ObjData | None,
+                                                       obj_sk.ObjData | None]:
+    """(vectorised, line by line) reads of ``text``; None where a path does not read it."""
+    try:
+        lines = obj_sk._parse_lines(split_lines(text), "a.obj", joint_count)
+    except Skin2GltfError:
+        lines = None
+    return obj_sk._parse_regular(text, "a.obj", joint_count), lines
+
+
+def _number(rng: random.Random) -> str:
+    c = rng.random()
+    if c < 0.15:
+        return rng.choice(["0", "1", "-0", "0.0", "-0.0", "5", "+2", "1e-3", "1E2", ".5", "5.",
+                           "-.25", "007"])
+    if c < 0.2:
+        return repr(rng.uniform(-1e12, 1e12))
+    return repr(rng.uniform(-2.0, 2.0)) if c < 0.8 else f"{rng.uniform(-10, 10):.3f}"
+
+
+def _normal(rng: random.Random) -> list[float]:
+    """Unit to rounding (as writers leave them), a few ulps to a few hundred off unit (at
+    the reader's tolerance of 8 ulps), or any length."""
+    x = [rng.gauss(0.0, 1.0) for _ in range(3)]
+    if rng.random() < 0.7:
+        n = math.sqrt(sum(c * c for c in x))
+        off = 1.0 + rng.choice([0, 0, 1, 3, 6, 8, 9, 12, 300]) * 2.0**-52
+        x = [c / n * off for c in x]
+    return x
+
+
+def random_obj(rng: random.Random) -> str:
+    """A valid OBJ with what files hold: v with w or colours, vt of 1 to 3 components, unit
+    and non-unit normals, sk lines of 1 to 6 pairs (zero padding, repeated joints, sums off
+    1), triangles and polygons in one corner form with negative indices, comments, usemtl and
+    mtllib, odd whitespace (tabs, vertical tab, form feed, \\x1c), CRLF."""
+    def gap() -> str:
+        return rng.choice([" "] * 8 + ["  ", "\t", " \t ", "\x0b", "\x1c", "\x0c"])
+
+    nv, nvt, nvn = rng.randint(3, 30), rng.choice([0, rng.randint(1, 30)]), rng.choice(
+        [0, rng.randint(1, 30)])
+    v_width, t_width, pairs = rng.choice([3, 3, 4, 6]), rng.choice([2, 2, 1, 3]), rng.choice(
+        [0, 1, 2, 6, 6])
+    has_vt, has_vn = nvt > 0 and rng.random() < 0.8, nvn > 0 and rng.random() < 0.8
+    mats = ["a", "b b", "c"] if rng.random() < 0.3 else []
+    lines = ["# a comment"] if rng.random() < 0.3 else []
+    if mats:
+        lines.append("mtllib x.mtl  # the library")
+    lines += ["v" + "".join(gap() + _number(rng) for _ in range(v_width)) for _ in range(nv)]
+    lines += ["vt" + "".join(gap() + _number(rng) for _ in range(t_width)) for _ in range(nvt)]
+    lines += ["vn" + "".join(gap() + repr(c) for c in _normal(rng)) for _ in range(nvn)]
+    for _ in range(nv if pairs else 0):
+        weights = ["1", "0.5", "0.25", "0", repr(rng.random())]
+        sk = [(str(rng.randrange(5)), rng.choice(weights)) for _ in range(rng.randint(1, pairs))]
+        if all(w == "0" for _, w in sk):
+            sk[0] = ("1", "1")
+        sk += [("0", "0")] * (pairs - len(sk))
+        lines.append("sk " + gap().join(j + gap() + w for j, w in sk))
+    for _ in range(rng.randint(1, 20)):
+        if mats and rng.random() < 0.3:
+            lines.append("usemtl " + rng.choice(mats))
+        corners = []
+        for _ in range(rng.choice([3, 3, 3, 4, 5])):
+            vi = rng.randint(1, nv)
+            c = str(vi if rng.random() < 0.8 else vi - nv - 1)
+            if has_vt or has_vn:
+                c += "/" + (str(rng.randint(1, nvt)) if has_vt else "")
+                c += "/" + str(rng.randint(-nvn, -1)) if has_vn else ""
+            corners.append(c)
+        lines.append("f" + "".join(gap() + c for c in corners))
+    if rng.random() < 0.2:
+        lines.insert(rng.randrange(len(lines)), rng.choice(["o thing", "", "   ", "s off"]))
+    end = "\r\n" if rng.random() < 0.2 else "\n"
+    return end.join(lines) + end
+
+
+def test_random_valid_objs_read_the_same_by_both_paths_and_by_numpy():
+    fast = 0
+    for i in range(400):
+        rng = random.Random(i)
+        text, joint_count = random_obj(rng), rng.choice((None, 5))
+        vectorised, lines = both(text, joint_count)
+        assert lines is not None, (i, text)
+        fast += vectorised is not None
+        if vectorised is not None:
+            assert difference(vectorised, lines) is None, (i, difference(vectorised, lines),
+                                                           text)
+    assert fast == 400  # every one of them is regular
+
+
+def test_mangled_objs_are_read_the_same_or_left_to_the_line_reader():
+    """The fuzzer's line edits (bad tokens, a token too many, 1e308, BOM, CRLF, binary junk)
+    of the course cylinder and the monster: where numpy reads a file it reads it as the line
+    reader does, and a file the line reader refuses numpy never reads."""
+    texts = [_course_cylinder_obj(), (ROOT / "fixtures" / "monster.obj").read_bytes()]
+    read = refused = 0
+    for i in range(500):
+        rng = random.Random(i)
+        data = texts[0] if i % 50 else texts[1]
+        for _ in range(rng.choice((1, 1, 2, 3))):
+            data = fuzz.mutate_lines(data, rng, "x.obj")
+        try:
+            text = data.decode("utf-8").removeprefix("\ufeff")
+        except UnicodeDecodeError:
+            continue
+        vectorised, lines = both(text, rng.choice((None, 3)))
+        if lines is None:
+            assert vectorised is None, i
+            refused += 1
+        elif vectorised is not None:
+            assert difference(vectorised, lines) is None, (i, difference(vectorised, lines))
+            read += 1
+    assert read > 50 and refused > 200, (read, refused)
+
+
+TRIANGLE = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
+
+
+@pytest.mark.parametrize("text", [
+    TRIANGLE.replace("v 1 0 0", "v 1\x00 0 0"),  # numpy would read b"1\0" as 1
+    TRIANGLE.replace("v 1 0 0", "v 1 0 0\x00"),
+    TRIANGLE.replace("v 1 0 0", "v 1_0 0 0"),  # float() takes it, no file format does
+    TRIANGLE.replace("f 1 2 3", "f 1 2 3_0"),
+    TRIANGLE.replace("f 1 2 3", "f 1 2 \u0663"),  # int() takes an Arabic-Indic 3
+    TRIANGLE.replace("v 1 0 0", "v 1\x850 0"),  # NEL: whitespace to str.split
+    TRIANGLE.replace("v 1 0 0", "v 1\x1f0 0"),  # ASCII unit separator: whitespace too
+    TRIANGLE.replace("v 1 0 0", "v 1 0 0 # a\x00comment"),
+    TRIANGLE.replace("f 1 2 3", "f 1 2 +3"),
+    TRIANGLE.replace("f 1 2 3", "f 1 2 -1"),
+    TRIANGLE.replace("f 1 2 3", "f 1 2 -0"),
+    TRIANGLE.replace("f 1 2 3", "f 1 2 4"),
+    TRIANGLE.replace("f 1 2 3", "f 1 2 " + "9" * 19),
+    TRIANGLE.replace("v 1 0 0", "v " + "1" * 41 + " 0 0"),  # long: read line by line
+    TRIANGLE.replace("v 1 0 0", "v 1e12 0 0"),
+    TRIANGLE.replace("v 1 0 0", "v 1.0000000000001e12 0 0"),
+    TRIANGLE.replace("v 1 0 0", "v nan 0 0"),
+    TRIANGLE + "sk 0 1\nsk 0 1\nsk 0 1 1 1\n",
+    TRIANGLE + "sk 0 1 0 0\nsk 1 0.5 1 0.5\nsk 0 0 2 2\n",
+    TRIANGLE + "sk 0 1\nsk 0 1\n",
+    TRIANGLE + "sk 0 1\nsk 0 1\nsk 0 -0.0\n",
+    "#\n" + TRIANGLE + "usemtl\n",
+])
+def test_edge_tokens_read_alike_or_are_left_to_the_line_reader(text):
+    vectorised, lines = both(text, 3)
+    if lines is None:
+        assert vectorised is None
+    elif vectorised is not None:
+        assert difference(vectorised, lines) is None
+
+
+def _course_cylinder_obj() -> bytes:
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        fuzz._course_cylinder(Path(d))
+        return (Path(d) / "cyl.obj").read_bytes()
+
+
+@pytest.mark.parametrize("strip", [False, True])
+def test_the_monster_is_read_by_numpy_as_the_line_reader_reads_it(strip):
+    text = read_text(ROOT / "fixtures" / "monster.obj")
+    if strip:  # without sk lines, as bone heat gets it
+        text = "\n".join(ln for ln in text.split("\n") if not ln.startswith("sk "))
+    vectorised, lines = both(text, 40)
+    assert vectorised is not None and lines is not None
+    assert difference(vectorised, lines) is None
