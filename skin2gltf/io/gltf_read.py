@@ -117,9 +117,11 @@ class _Unreadable:
     access accepts it; :func:`_check_json` refuses it at its JSON pointer."""
 
     __slots__ = ("text",)
+    made = 0  # how many were ever made: a parse that made none holds none
 
     def __init__(self, text: str) -> None:
         self.text = text
+        _Unreadable.made += 1
 
 
 def _json_int(text: str) -> int | _Unreadable:
@@ -131,9 +133,17 @@ def _json_float(text: str) -> float | _Unreadable:
     return value if math.isfinite(value) else _Unreadable(text)
 
 
+#: A JSON escape of a UTF-16 surrogate (``\ud800`` to ``\udfff``): the only way a string
+#: can hold a lone one (UTF-8 text cannot).
+_SURROGATE_ESCAPE = re.compile(rb"\\u[dD][89a-fA-F]")
+
+
 def _parse_json(path: Path, text: bytes) -> Any:
     """The JSON in ``text``, with every number and string checked (see :func:`_check_json`).
 
+    Nesting is counted before parsing (:func:`_first_too_deep`); the tree is walked for bad
+    numbers and strings only when parsing made an :class:`_Unreadable` or the text escapes a
+    surrogate, so that a large valid file is not walked value by value (a second for 14 MB).
     The cyclic garbage collector is paused meanwhile: parsing allocates one container per
     JSON array and object, none of them garbage, and the collections those allocations set
     off traverse everything built so far, which made parsing (and so refusing) a JSON of a
@@ -145,13 +155,15 @@ def _parse_json(path: Path, text: bytes) -> Any:
         if where is not None:
             raise Skin2GltfError(f"{path}: {_pointer(where[:MAX_JSON_DEPTH])}: nested deeper "
                                  f"than {MAX_JSON_DEPTH} levels")
+    made = _Unreadable.made
     with _collector_paused():
         try:
             js = json.loads(text.decode("utf-8"), parse_int=_json_int,
                             parse_float=_json_float, parse_constant=_Unreadable)
         except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
             raise Skin2GltfError(f"{path}: not a glTF file: invalid JSON ({e})") from None
-        _check_json(path, js)
+        if deep is not None or _Unreadable.made != made or _SURROGATE_ESCAPE.search(text):
+            _check_json(path, js)
     return js
 
 
