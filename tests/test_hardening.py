@@ -92,6 +92,14 @@ def test_thousands_of_objects_nested_past_64_are_refused_before_parsing_them(tmp
     assert max(parsed) < 1000 < len(text)  # only the text before the 66th level was parsed
 
 
+def test_nesting_past_64_after_an_integer_of_20000_digits_is_refused_at_its_pointer(tmp_path):
+    """The pointer comes from parsing the text before the nesting, which holds the integer:
+    it is read as the whole file is, not handed to int() (found by a fuzz campaign)."""
+    text = f'{{{ASSET}, "extras": [{"9" * 20000}, {"[" * 70}{"]" * 70}]}}'
+    assert one_error(*convert(tmp_path, "a.gltf", {"a.gltf": text})) == \
+        "a.gltf: /extras/1" + "/0" * 62 + ": nested deeper than 64 levels"
+
+
 @pytest.mark.parametrize(("text", "offset"), [
     # Brackets in strings, escaped quotes among them, are no nesting.
     ('{"s": "' + "[" * 100 + '", "t": "\\"' + "{" * 100 + '"}', None),

@@ -229,8 +229,9 @@ def _path_to(text: bytes, offset: int, closers: bytes) -> tuple | None:
     try:
         with _collector_paused():
             tree = json.loads((text[:offset] + b"0" + closers).decode("utf-8"),
-                              object_pairs_hook=_Pairs)
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+                              object_pairs_hook=_Pairs, parse_int=_json_int,
+                              parse_float=_json_float, parse_constant=_Unreadable)
+    except (ValueError, RecursionError):  # JSONDecodeError and UnicodeDecodeError among them
         return None
     where: list = []
     node: Any = tree
