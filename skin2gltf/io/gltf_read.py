@@ -167,9 +167,13 @@ def _parse_json(path: Path, text: bytes) -> Any:
     return js
 
 
-_BRACKET = np.zeros(256, dtype=np.int8)
-_BRACKET[[ord("["), ord("{")]] = 1
-_BRACKET[[ord("]"), ord("}")]] = -1
+#: The bytes that matter to nesting: brackets and quotes (and backslashes, which may escape
+#: a quote).
+_MARKS = np.zeros(256, dtype=bool)
+_MARKS[list(b'[]{}"')] = True
+_ESCAPING = _MARKS.copy()
+_ESCAPING[ord("\\")] = True
+_NOT_MARKS = bytes(c for c in range(256) if not _MARKS[c])
 
 
 def _first_too_deep(text: bytes) -> tuple[int, bytes] | None:
@@ -181,29 +185,47 @@ def _first_too_deep(text: bytes) -> tuple[int, bytes] | None:
     backslashes. Refusing deep nesting before :func:`json.loads` keeps the refusal linear and
     small: a 10 MB JSON of a few thousand objects each nested hundreds deep would otherwise be
     built whole (hundreds of megabytes of Python objects, seconds of work) only to be refused.
-    For text that is not valid JSON the answer may be wrong; :func:`_path_to` then finds no
-    path, and parsing says what is wrong.
+    Text in which no quote follows a backslash (no quote is escaped) is reduced to its brackets
+    and quotes by :meth:`bytes.translate`, one fast pass; other text is read byte by byte with
+    numpy. For text that is not valid JSON the answer may be wrong; :func:`_path_to` then
+    finds no path, and parsing says what is wrong.
     """
-    b = np.frombuffer(text, dtype=np.uint8)
-    delta = _BRACKET[b]
-    at = np.flatnonzero(delta)
-    if at.size <= MAX_JSON_DEPTH + 1:
+    if b'\\"' not in text:
+        kind = np.frombuffer(text.translate(None, _NOT_MARKS), dtype=np.uint8)
+        found = _deep_mark(kind)
+        if found is None:
+            return None
+        marks = np.flatnonzero(_MARKS[np.frombuffer(text, dtype=np.uint8)])
+        return int(marks[found[0]]), found[1]
+    data = np.frombuffer(text, dtype=np.uint8)
+    at = np.flatnonzero(_ESCAPING[data])
+    kind = data[at]
+    slash = kind == ord("\\")
+    slashes = at[slash]
+    at, kind = at[~slash], kind[~slash]
+    # Runs of backslashes: where each ends and how long it is; a quote right after an odd
+    # run is escaped.
+    if slashes.size:
+        last = np.flatnonzero(np.diff(slashes) != 1)
+        ends = slashes[np.r_[last, slashes.size - 1]]
+        lengths = np.diff(np.r_[-1, last, slashes.size - 1])
+        k = np.minimum(np.searchsorted(ends, at - 1), ends.size - 1)
+        real = ~((kind == ord('"')) & (ends[k] == at - 1) & (lengths[k] % 2 == 1))
+        at, kind = at[real], kind[real]
+    found = _deep_mark(kind)
+    return None if found is None else (int(at[found[0]]), found[1])
+
+
+def _deep_mark(kind: np.ndarray) -> tuple[int, bytes] | None:
+    """For the brackets and (unescaped) quotes of a text in order, ``kind`` (uint8): the index
+    of the first bracket opened beyond :data:`MAX_JSON_DEPTH` outside strings and the closing
+    brackets of those open there, innermost first; None when there is none."""
+    quote = kind == ord('"')
+    outside = np.flatnonzero(~quote & (np.cumsum(quote) % 2 == 0))
+    if outside.size <= MAX_JSON_DEPTH + 1:
         return None
-    quotes = np.flatnonzero(b == ord('"'))
-    if quotes.size:
-        slashes = np.flatnonzero(b == ord("\\"))
-        if slashes.size:
-            # Runs of backslashes: where each ends and how long it is.
-            last = np.flatnonzero(np.diff(slashes) != 1)
-            ends = slashes[np.r_[last, slashes.size - 1]]
-            lengths = np.diff(np.r_[-1, last, slashes.size - 1])
-            k = np.minimum(np.searchsorted(ends, quotes - 1), ends.size - 1)
-            quotes = quotes[~((ends[k] == quotes - 1) & (lengths[k] % 2 == 1))]
-        toggle = np.zeros(b.size, dtype=np.uint8)
-        toggle[quotes] = 1
-        at = at[np.bitwise_xor.accumulate(toggle)[at] == 0]  # outside strings
-    step = delta[at]
-    depth = np.cumsum(step, dtype=np.int64)
+    opens = (kind[outside] == ord("[")) | (kind[outside] == ord("{"))
+    depth = np.cumsum(np.where(opens, 1, -1))
     # The root opens at depth 1 with an empty path: a container whose path is longer than
     # MAX_JSON_DEPTH opens at depth MAX_JSON_DEPTH + 2.
     over = np.flatnonzero(depth > MAX_JSON_DEPTH + 1)
@@ -211,11 +233,14 @@ def _first_too_deep(text: bytes) -> tuple[int, bytes] | None:
         return None
     k = int(over[0])
     # The containers open there: for each depth, the last opening bracket that reached it.
-    closers = []
-    for d in range(MAX_JSON_DEPTH + 1, 0, -1):
-        opener = at[np.flatnonzero((depth[:k] == d) & (step[:k] == 1))[-1]]
-        closers.append(b"]" if b[opener] == ord("[") else b"}")
-    return int(at[k]), b"".join(closers)
+    openers = np.flatnonzero(opens[:k] & (depth[:k] >= 1))
+    last = np.full(MAX_JSON_DEPTH + 2, -1)
+    np.maximum.at(last, depth[openers], openers)
+    if np.any(last[1:] < 0):
+        return None
+    closers = [b"]" if kind[outside[last[d]]] == ord("[") else b"}"
+               for d in range(MAX_JSON_DEPTH + 1, 0, -1)]
+    return int(outside[k]), b"".join(closers)
 
 
 class _Pairs(list):
