@@ -367,6 +367,61 @@ def test_decoding_an_accessor_takes_no_more_memory_than_its_decoded_array(tmp_pa
     assert peak < 1.05 * out.nbytes, (peak, out.nbytes)
 
 
+def test_reading_a_skinned_glb_takes_little_more_than_its_decoded_arrays(tmp_path):
+    """What the limits charge (each accessor in float64) is what reading holds, and the peak
+    on the way is not much more: joints are not turned to float64 and back, nor copied again
+    to zero their unused slots or to join a single set (the peak was 2.05 times the charge)."""
+    import tracemalloc
+
+    from skin2gltf import limits
+    from skin2gltf.generate import cylinder
+    from skin2gltf.io import gltf_read
+    from skin2gltf.io.gltf_write import write_gltf
+
+    write_gltf(cylinder(segments=200, rings=200), tmp_path / "c.glb")
+    budgets = []
+
+    class Recording(limits.Budget):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            budgets.append(self)
+
+    old = gltf_read.Budget
+    gltf_read.Budget = Recording
+    tracemalloc.start()
+    try:
+        rig = gltf_read.read_gltf(tmp_path / "c.glb")
+        held, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+        gltf_read.Budget = old
+    charged = budgets[0].used["decoded_bytes"]
+    assert rig.meshes[0].positions.shape[0] > 40_000
+    assert held < 1.1 * charged and peak < 1.7 * charged, (held / charged, peak / charged)
+
+
+def test_a_glb_or_bin_is_written_part_after_part_not_joined_first(tmp_path, monkeypatch):
+    """Joining the buffer's parts (and then the GLB's chunks) held two more copies of the
+    buffer while writing; only an embedded buffer (base64 in the JSON) is joined."""
+    from skin2gltf.generate import cylinder
+    from skin2gltf.io import gltf_write
+
+    rig = cylinder(segments=8, rings=5)
+    gltf_write.write_gltf(rig, tmp_path / "joined.glb")
+    gltf_write.write_gltf(rig, tmp_path / "joined.gltf")
+
+    def joined(self):
+        raise AssertionError("the buffer was joined")
+
+    monkeypatch.setattr(gltf_write.BufferBuilder, "data", joined)
+    gltf_write.write_gltf(rig, tmp_path / "parts.glb")
+    gltf_write.write_gltf(rig, tmp_path / "parts.gltf")
+    assert (tmp_path / "parts.glb").read_bytes() == (tmp_path / "joined.glb").read_bytes()
+    assert (tmp_path / "parts.bin").read_bytes() == (tmp_path / "joined.bin").read_bytes()
+    with pytest.raises(AssertionError, match="joined"):
+        gltf_write.write_gltf(rig, tmp_path / "embedded.gltf", embed=True)
+
+
 def test_an_animation_output_of_the_wrong_count_is_refused_before_it_is_decoded(
         tmp_path, monkeypatch):
     """A buffer-less output of 2^24 VEC3 for 2 key times: refused from its count, never
@@ -400,7 +455,7 @@ def test_running_out_of_memory_is_one_error_naming_the_file(tmp_path, monkeypatc
     def exhausted(*args, **kwargs):
         raise MemoryError("Unable to allocate 384. MiB for an array with shape (16777216, 3)")
 
-    monkeypatch.setattr(gltf_write, "build_document", exhausted)
+    monkeypatch.setattr(gltf_write, "_document", exhausted)
     text = json.dumps({"asset": {"version": "2.0"}, "nodes": [{}]})
     r, folder = convert(tmp_path, "a.gltf", {"a.gltf": text})
     assert one_error(r, folder) == (

@@ -1333,7 +1333,7 @@ def _primitive(doc: GltfDocument, pp: str, name: str, joint_count: int | None,
         if v >= 0 and a.shape[0] != v:
             raise doc.fail(f"{where}/{key}", f"accessor {acc[key]} holds {a.shape[0]} values "
                            f"for {v} vertices")
-        return a.astype(np.float64, copy=False) if key not in ("JOINTS",) else a
+        return a if key.startswith("JOINTS_") else a.astype(np.float64, copy=False)
 
     pos = attr("POSITION", (3,))
     assert pos is not None
@@ -1367,21 +1367,22 @@ def _primitive(doc: GltfDocument, pp: str, name: str, joint_count: int | None,
                                    "numbered from 0)")
             j, w = attr(f"JOINTS_{k}", (4,)), attr(f"WEIGHTS_{k}", (4,))
             assert j is not None and w is not None
-            j = j.astype(np.int64)
+            j = j.astype(np.int64, copy=False)  # decoded for this use only: zeroed in place
             bad = (j >= joint_count) & (w != 0.0)
             if np.any(bad):
                 vi = int(np.argwhere(bad)[0][0])
                 raise doc.fail(f"{ap}/JOINTS_{k}", f"vertex {vi} uses joint {int(j[bad][0])}, "
                                f"but the skin has {joint_count} joints")
             padded += int(np.count_nonzero((j >= joint_count) & (w == 0.0)))
-            sets.append((np.where(w != 0.0, j, 0), w))
+            j[w == 0.0] = 0
+            sets.append((j, w))
         if not sets:
             raise doc.fail(ap, "has no JOINTS_0/WEIGHTS_0")
         if padded:
             repairs.append(f"{pp}: {padded} unused joint slots named joints beyond the skin's "
                            f"{joint_count}; set to joint 0")
-        joints = np.concatenate([s[0] for s in sets], axis=1)
-        weights = np.concatenate([s[1] for s in sets], axis=1)
+        joints = sets[0][0] if len(sets) == 1 else np.concatenate([s[0] for s in sets], axis=1)
+        weights = sets[0][1] if len(sets) == 1 else np.concatenate([s[1] for s in sets], axis=1)
     elif numbers:
         notes.append(f"{pp}: has JOINTS/WEIGHTS but its node has no skin; drawn rigid")
 

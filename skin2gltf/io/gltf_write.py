@@ -10,7 +10,9 @@ from __future__ import annotations
 import base64
 import json
 import struct
+from collections.abc import Callable
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
@@ -39,29 +41,33 @@ class BufferBuilder:
     """Accumulates one binary buffer and its views and accessors (each view 4-byte aligned).
 
     ``doc`` is the glTF JSON being built, a plain dict; views and accessors are appended to
-    its ``bufferViews`` and ``accessors`` lists.
+    its ``bufferViews`` and ``accessors`` lists. The parts are kept as given (an accessor's
+    array itself, not a copy of its bytes) and joined only by :meth:`data`, or written one
+    after the other by :meth:`write_to`, so that writing a file holds its buffer once.
     """
 
     def __init__(self, doc: dict) -> None:
         self.doc = doc
         doc.setdefault("bufferViews", [])
         doc.setdefault("accessors", [])
-        self.parts: list[bytes] = []
+        self.parts: list[bytes | np.ndarray] = []
         self.size = 0
         self._inputs: dict[bytes, int] = {}
 
-    def view(self, raw: bytes, target: int | None = None) -> int:
-        """Append ``raw`` as a new buffer view; return its index."""
+    def view(self, raw: bytes | np.ndarray, target: int | None = None) -> int:
+        """Append ``raw`` (bytes, or a C-contiguous array) as a new buffer view; return its
+        index."""
         pad = (-self.size) % 4
         if pad:
             self.parts.append(b"\0" * pad)
             self.size += pad
-        view = {"buffer": 0, "byteOffset": self.size, "byteLength": len(raw)}
+        length = memoryview(raw).nbytes
+        view = {"buffer": 0, "byteOffset": self.size, "byteLength": length}
         if target is not None:
             view["target"] = target
         self.doc["bufferViews"].append(view)
         self.parts.append(raw)
-        self.size += len(raw)
+        self.size += length
         return len(self.doc["bufferViews"]) - 1
 
     def accessor(
@@ -77,7 +83,7 @@ class BufferBuilder:
         count = data.shape[0]
         width = width or (int(np.prod(data.shape[1:])) if data.ndim > 1 else 1)
         acc = {
-            "bufferView": self.view(data.tobytes(), target),
+            "bufferView": self.view(data, target),
             "componentType": COMPONENTS[data.dtype],
             "count": count,
             "type": TYPES[width],
@@ -97,9 +103,20 @@ class BufferBuilder:
             self._inputs[key] = self.accessor(t32, minmax=True)
         return self._inputs[key]
 
+    @property
+    def padded_size(self) -> int:
+        """The buffer's length in bytes, padded to a multiple of 4."""
+        return self.size + (-self.size) % 4
+
     def data(self) -> bytes:
-        out = b"".join(self.parts)
-        return out + b"\0" * ((-len(out)) % 4)
+        """The whole buffer, padded to a multiple of 4 bytes."""
+        return b"".join([*self.parts, b"\0" * ((-self.size) % 4)])
+
+    def write_to(self, write: Callable[[bytes | np.ndarray], object]) -> None:
+        """Pass the buffer to ``write`` (a file's), part after part, padded as :meth:`data`."""
+        for part in self.parts:
+            write(part)
+        write(b"\0" * ((-self.size) % 4))
 
 
 def _f32(a: np.ndarray, what: str) -> np.ndarray:
@@ -119,6 +136,25 @@ def _weights32(w: np.ndarray) -> np.ndarray:
     rows = np.arange(w32.shape[0])
     w32[rows, top] += residual
     return w32
+
+
+#: Vertices limited to their heaviest influences at a time: the temporaries of sorting them
+#: stay small whatever the mesh's size.
+_BLOCK = 1 << 16
+
+
+def _limited(joints: np.ndarray, weights: np.ndarray, count: int) -> tuple[np.ndarray,
+                                                                              np.ndarray]:
+    """:func:`~skin2gltf.skinning.limit_influences` and :func:`_weights32` of (V, K) joints and
+    weights: (V, count) int64 joints and float32 weights, a block of vertices at a time."""
+    v = joints.shape[0]
+    j_out = np.zeros((v, count), dtype=np.int64)
+    w_out = np.zeros((v, count), dtype="<f4")
+    for start in range(0, v, _BLOCK):
+        rows = slice(start, start + _BLOCK)
+        j, w = limit_influences(joints[rows], weights[rows], count)
+        j_out[rows], w_out[rows] = j, _weights32(w)
+    return j_out, w_out
 
 
 def _skeleton_root(parents: np.ndarray, joints: np.ndarray) -> int | None:
@@ -220,8 +256,7 @@ def _primitive_data(blob: BufferBuilder, mesh: Mesh, color_weights: bool,
         if color_weights:
             rgb = weight_colors(mesh.joints, mesh.weights)
             attrs["COLOR_0"] = blob.accessor(_f32(rgb, "colours"), target=ARRAY_BUFFER)
-        joints, weights = limit_influences(mesh.joints, mesh.weights, max_influences)
-        w32 = _weights32(weights)
+        joints, w32 = _limited(mesh.joints, mesh.weights, max_influences)
         for k in range((max_influences + 3) // 4):
             cols = slice(4 * k, 4 * k + 4)
             if k and not np.any(w32[:, cols] > 0.0):
@@ -261,7 +296,15 @@ def _skin_root(rig: Rig, s_i: int) -> int | None:
 def build_document(
     rig: Rig, *, color_weights: bool = False, max_influences: int = 4
 ) -> tuple[dict, bytes]:
-    """The glTF JSON (a dict) and its binary buffer for ``rig``.
+    """The glTF JSON (a dict) and its binary buffer for ``rig`` (see :func:`_document`)."""
+    doc, blob = _document(rig, color_weights=color_weights, max_influences=max_influences)
+    return doc, blob.data()
+
+
+def _document(
+    rig: Rig, *, color_weights: bool = False, max_influences: int = 4
+) -> tuple[dict, BufferBuilder]:
+    """The glTF JSON (a dict) and the builder of its binary buffer for ``rig``.
 
     Parameters
     ----------
@@ -423,13 +466,12 @@ def build_document(
         "images": images or None,
         "cameras": sc.cameras or None,
     }))
-    data = blob.data()
-    if data:
-        doc["buffers"] = [{"byteLength": len(data)}]
+    if blob.size:
+        doc["buffers"] = [{"byteLength": blob.padded_size}]
     else:
         doc.pop("bufferViews", None)
         doc.pop("accessors", None)
-    return doc, data
+    return doc, blob
 
 
 def json_bytes(doc: dict) -> bytes:
@@ -485,20 +527,31 @@ def write_gltf(
         raise Skin2GltfError(f"{path}: output must end in .glb or .gltf")
     if embed and ext == ".glb":
         raise Skin2GltfError(f"{path}: --embed applies to .gltf output only")
-    doc, data = build_document(rig, color_weights=color_weights, max_influences=max_influences)
+    doc, blob = _document(rig, color_weights=color_weights, max_influences=max_influences)
+    # The buffer is written part after part, never joined into one more copy of itself (an
+    # embedded buffer, base64 in the JSON, excepted).
     if ext == ".glb":
-        payload = glb_bytes(doc, data)
-        write_many_atomic([(path, lambda f: f.write(payload))])
+        head, bin_head, pad = glb_frame(json_bytes(doc), blob.padded_size if blob.size else 0)
+
+        def fill_glb(f: BinaryIO) -> None:
+            f.write(head)
+            if blob.size:
+                f.write(bin_head)
+                blob.write_to(f.write)
+                f.write(pad)
+
+        write_many_atomic([(path, fill_glb)])
         return [path]
-    if embed or not data:
-        if data:
+    if embed or not blob.size:
+        if blob.size:
             doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + \
-                base64.b64encode(data).decode("ascii")
+                base64.b64encode(blob.data()).decode("ascii")
         js = json_bytes(doc)
         write_many_atomic([(path, lambda f: f.write(js))])
         return [path]
     bin_path = path.with_suffix(".bin")
     doc["buffers"][0]["uri"] = bin_path.name
     js = json_bytes(doc)
-    write_many_atomic([(bin_path, lambda f: f.write(data)), (path, lambda f: f.write(js))])
+    write_many_atomic([(bin_path, lambda f: blob.write_to(f.write)),
+                       (path, lambda f: f.write(js))])
     return [path, bin_path]
