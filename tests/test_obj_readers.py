@@ -1,6 +1,6 @@
-"""The OBJ reader's two paths agree: a regular file read a keyword at a time with numpy gives
-exactly (to the bit) what the line-by-line reader gives, and every file the line-by-line reader
-refuses is left to it (so that its first fault, in file order, is the one reported)."""
+"""The OBJ reader's two paths agree: a file read a keyword at a time with numpy gives exactly
+(to the bit) what the line-by-line reader gives, and a file at fault is refused with the line
+reader's message for its first fault in file order."""
 
 from __future__ import annotations
 
@@ -35,14 +35,34 @@ def difference(a: obj_sk.ObjData, b: obj_sk.ObjData) -> str | None:
     return None
 
 
-def both(text: str, joint_count: int | None) -> tuple[obj_sk.ObjData | None,
-                                                       obj_sk.ObjData | None]:
-    """(vectorised, line by line) reads of ``text``; None where a path does not read it."""
+def read(parse, *args) -> obj_sk.ObjData | str:
+    """What ``parse(*args)`` gives: the data, or the message it refuses the file with."""
     try:
-        lines = obj_sk._parse_lines(split_lines(text), "a.obj", joint_count)
-    except Skin2GltfError:
-        lines = None
-    return obj_sk._parse_regular(text, "a.obj", joint_count), lines
+        return parse(*args)
+    except Skin2GltfError as e:
+        return str(e)
+
+
+def both(text: str, joint_count: int | None) -> tuple[obj_sk.ObjData | str,
+                                                       obj_sk.ObjData | str, bool]:
+    """(parse_obj's read of ``text``, the line reader's, whether numpy decided alone)."""
+    alone = not obj_sk._UNICODE_SPACE.search(text)
+    if alone:
+        try:
+            obj_sk._parse_regular(text, "a.obj", joint_count)
+        except obj_sk._Irregular:
+            alone = False
+        except Skin2GltfError:
+            pass
+    return (read(obj_sk.parse_obj, text, "a.obj", joint_count),
+            read(obj_sk._parse_lines, split_lines(text), "a.obj", joint_count), alone)
+
+
+def same(a: obj_sk.ObjData | str, b: obj_sk.ObjData | str) -> str | None:
+    """None when two reads agree (the same data to the bit, or the same message)."""
+    if isinstance(a, str) or isinstance(b, str):
+        return None if a == b else f"{a!r} != {b!r}"[:400]
+    return difference(a, b)
 
 
 def _number(rng: random.Random) -> str:
@@ -112,25 +132,22 @@ def random_obj(rng: random.Random) -> str:
 
 
 def test_random_valid_objs_read_the_same_by_both_paths_and_by_numpy():
-    fast = 0
     for i in range(400):
         rng = random.Random(i)
         text, joint_count = random_obj(rng), rng.choice((None, 5))
-        vectorised, lines = both(text, joint_count)
-        assert lines is not None, (i, text)
-        fast += vectorised is not None
-        if vectorised is not None:
-            assert difference(vectorised, lines) is None, (i, difference(vectorised, lines),
-                                                           text)
-    assert fast == 400  # every one of them is regular
+        vectorised, lines, alone = both(text, joint_count)
+        assert not isinstance(lines, str), (i, lines, text)
+        assert alone, (i, text)  # every one of them is read by numpy alone
+        assert same(vectorised, lines) is None, (i, same(vectorised, lines), text)
 
 
-def test_mangled_objs_are_read_the_same_or_left_to_the_line_reader():
+def test_mangled_objs_are_read_or_refused_the_same_by_both_paths():
     """The fuzzer's line edits (bad tokens, a token too many, 1e308, BOM, CRLF, binary junk)
-    of the course cylinder and the monster: where numpy reads a file it reads it as the line
-    reader does, and a file the line reader refuses numpy never reads."""
+    of the course cylinder and the monster: parse_obj reads what the line reader reads, to
+    the bit, and refuses what it refuses with the same message (the first fault in file
+    order), numpy deciding alone for most of them."""
     texts = [_course_cylinder_obj(), (ROOT / "fixtures" / "monster.obj").read_bytes()]
-    read = refused = 0
+    read_ = refused = alone_ = 0
     for i in range(500):
         rng = random.Random(i)
         data = texts[0] if i % 50 else texts[1]
@@ -140,14 +157,30 @@ def test_mangled_objs_are_read_the_same_or_left_to_the_line_reader():
             text = data.decode("utf-8").removeprefix("\ufeff")
         except UnicodeDecodeError:
             continue
-        vectorised, lines = both(text, rng.choice((None, 3)))
-        if lines is None:
-            assert vectorised is None, i
-            refused += 1
-        elif vectorised is not None:
-            assert difference(vectorised, lines) is None, (i, difference(vectorised, lines))
-            read += 1
-    assert read > 50 and refused > 200, (read, refused)
+        vectorised, lines, alone = both(text, rng.choice((None, 3)))
+        assert same(vectorised, lines) is None, (i, same(vectorised, lines))
+        refused += isinstance(lines, str)
+        read_ += not isinstance(lines, str)
+        alone_ += alone
+    assert read_ > 50 and refused > 200 and alone_ > 0.9 * (read_ + refused), (
+        read_, refused, alone_)
+
+
+def test_a_mangled_monster_is_refused_by_numpy_in_the_line_readers_words(monkeypatch):
+    """A fault at the end of a 4.6 MB file (a face index one too many, a doubled sk line)
+    is found and worded without reading the file line by line."""
+    text = (ROOT / "fixtures" / "monster.obj").read_text()
+    lines = text.split("\n")
+    last_f = max(i for i, ln in enumerate(lines) if ln.startswith("f "))
+    first_sk = next(i for i, ln in enumerate(lines) if ln.startswith("sk "))
+    cases = ["\n".join(lines[:last_f] + [lines[last_f].replace("15144/", "15145/", 1)]
+                       + lines[last_f + 1:]),
+             "\n".join(lines[:first_sk] + [lines[first_sk]] + lines[first_sk:]),
+             text.replace("\nsk 9 1.0", "\nsk 9 -1.0", 1)]
+    expected = [read(obj_sk._parse_lines, split_lines(t), "a.obj", 40) for t in cases]
+    assert all(isinstance(e, str) for e in expected), expected
+    monkeypatch.setattr(obj_sk, "_parse_lines", lambda *a: pytest.fail("read line by line"))
+    assert [read(obj_sk.parse_obj, t, "a.obj", 40) for t in cases] == expected
 
 
 TRIANGLE = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
@@ -176,13 +209,20 @@ TRIANGLE = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
     TRIANGLE + "sk 0 1\nsk 0 1\n",
     TRIANGLE + "sk 0 1\nsk 0 1\nsk 0 -0.0\n",
     "#\n" + TRIANGLE + "usemtl\n",
+    TRIANGLE.replace("v 0 0 0", "v 0 0").replace("v 1 0 0", "v x 0 0"),  # two faults: line 1
+    TRIANGLE.replace("v 0 0 0", "v 0 0 0 0 0"),  # five fields
+    TRIANGLE.replace("v 0 0 0", "v 0 0").replace("v 1 0 0", "v 1 0"),  # two: line 1
+    TRIANGLE.replace("f 1 2 3", "f 1 2 9\nv x 0 0\nsk 0 -1"),  # the face first
+    TRIANGLE.replace("f 1 2 3", "vn 0 0 0\nf 1//1 2//1 3//1"),  # a zero-length normal
+    TRIANGLE.replace("f 1 2 3", "vn 0 0 1\nf 1//1 2//1 3/1/1"),  # mixed corner forms
+    TRIANGLE.replace("f 1 2 3", "f 1 2 3/"),
+    TRIANGLE.replace("v 1 0 0", "v \u0661_\u0660 0 0"),  # float() takes it: no file format
+    TRIANGLE.replace("v 1 0 0", "v \u0661\u0660 0 0"),  # float() takes it: so do we
+    TRIANGLE.replace("v 1 0 0", "v 1\u00a00 0"),  # a space beyond ASCII: line by line
 ])
 def test_edge_tokens_read_alike_or_are_left_to_the_line_reader(text):
-    vectorised, lines = both(text, 3)
-    if lines is None:
-        assert vectorised is None
-    elif vectorised is not None:
-        assert difference(vectorised, lines) is None
+    vectorised, lines, _ = both(text, 3)
+    assert same(vectorised, lines) is None
 
 
 def _course_cylinder_obj() -> bytes:
@@ -198,6 +238,6 @@ def test_the_monster_is_read_by_numpy_as_the_line_reader_reads_it(strip):
     text = read_text(ROOT / "fixtures" / "monster.obj")
     if strip:  # without sk lines, as bone heat gets it
         text = "\n".join(ln for ln in text.split("\n") if not ln.startswith("sk "))
-    vectorised, lines = both(text, 40)
-    assert vectorised is not None and lines is not None
+    vectorised, lines, alone = both(text, 40)
+    assert alone and not isinstance(lines, str)
     assert difference(vectorised, lines) is None

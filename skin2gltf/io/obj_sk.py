@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,7 +35,6 @@ from .text import (
     UNIT_TOLERANCE,
     check_finite,
     data_lines,
-    end_line,
     format_float,
     parse_float,
     parse_floats,
@@ -160,27 +160,204 @@ def _parse_sk(
     return list(merged.items()), False
 
 
-# ---- the regular case, vectorised -------------------------------------------------------
-# A file that is ASCII and well formed throughout (every number and index valid, the faces of
-# one corner form, the sk lines of one length) is tokenised and read with numpy, giving what
-# the line-by-line reader gives, to the bit. Anything else (above all any fault) is left to
-# that reader, which finds the first fault in file order and names its line.
+# ---- the line-by-line reader ---------------------------------------------------------------
 
+
+class _LineReader:
+    """What the lines read so far define (vertices, corners, the corner form, materials),
+    with :meth:`line` reading one more: every check of the format, in file order."""
+
+    def __init__(self, source_name: str, joint_count: int | None) -> None:
+        self.source_name, self.joint_count = source_name, joint_count
+        self.vs: list[list[float] | None] = []
+        self.vts: list[list[float] | None] = []
+        self.vns: list[list[float] | None] = []
+        self.sks: list[list[tuple[int, float]]] = []
+        self.sk_lines: list[int] = []
+        self.renormalised = 0
+        self.corner_ids: dict[tuple[int, int, int], int] = {}
+        self.tris: list[tuple[int, int, int]] = []
+        self.form: tuple[bool, bool] | None = None
+        self.form_line = 0
+        self.polygons = 0
+        self.material = -1
+        self.material_ids: dict[str, int] = {}
+        self.face_mats: list[int] = []
+        self.mtllibs: list[tuple[int, str]] = []
+
+    def line(self, number: int, fields: list[str]) -> None:
+        """Read line ``number`` (1-based), whose words are ``fields``."""
+        where = f"{self.source_name}:{number}"
+        keyword, args = fields[0], fields[1:]
+        if keyword == "usemtl":
+            if not args:
+                raise Skin2GltfError(f"{where}: usemtl: no material name")
+            name = " ".join(args)
+            self.material = self.material_ids.setdefault(name, len(self.material_ids))
+        elif keyword == "mtllib":
+            if not args:
+                raise Skin2GltfError(f"{where}: mtllib: no file name")
+            self.mtllibs.append((number, " ".join(args)))
+        elif keyword == "v":
+            if len(args) not in (3, 4, 6):
+                raise Skin2GltfError(
+                    f"{where}: v: expected 3 coordinates 'x y z' (or 'x y z w', 'x y z r g b'), "
+                    f"found {words.count(len(args), 'field')}"
+                )
+            self.vs.append(parse_floats(args, where, V_NAMES[len(args)])[:3])
+        elif keyword == "vt":
+            if not 1 <= len(args) <= 3:
+                raise Skin2GltfError(
+                    f"{where}: vt: expected 'u v' (or 'u', 'u v w'), found "
+                    f"{words.count(len(args), 'field')}"
+                )
+            uvw = parse_floats(args, where, ("vt: u", "vt: v", "vt: w")[: len(args)])
+            self.vts.append([uvw[0], uvw[1] if len(uvw) > 1 else 0.0])
+        elif keyword == "vn":
+            if len(args) != 3:
+                raise Skin2GltfError(
+                    f"{where}: vn: expected 3 components 'x y z', found "
+                    f"{words.count(len(args), 'field')}"
+                )
+            n = parse_floats(args, where, ("vn: x", "vn: y", "vn: z"))
+            self.vns.append(unit(n, f"{where}: vn: zero-length normal"))
+        elif keyword == "sk":
+            pairs, changed = _parse_sk(args, where, self.joint_count)
+            self.renormalised += changed
+            self.sks.append(pairs)
+            self.sk_lines.append(number)
+        elif keyword == "f":
+            self._face(number, where, args)
+
+    def _face(self, number: int, where: str, args: list[str]) -> None:
+        if len(args) < 3:
+            raise Skin2GltfError(f"{where}: f: a face needs at least 3 corners, found {len(args)}")
+        ids = []
+        for token in args:
+            parts = token.split("/")
+            n_parts = len(parts)
+            if n_parts > 3 or parts[0] == "" or parts[-1] == "":
+                raise Skin2GltfError(
+                    f"{where}: f: corner {token!r} is not v, v/vt, v//vn or v/vt/vn"
+                )
+            vi = _index(parts[0], len(self.vs), where, "vertex", "v")
+            has_vt = n_parts > 1 and parts[1] != ""
+            has_vn = n_parts == 3
+            ti = _index(parts[1], len(self.vts), where, "texture", "vt") if has_vt else -1
+            ni = _index(parts[2], len(self.vns), where, "normal", "vn") if has_vn else -1
+            if self.form is None:
+                self.form, self.form_line = (has_vt, has_vn), number
+            elif self.form[0] != has_vt or self.form[1] != has_vn:
+                raise Skin2GltfError(
+                    f"{where}: f: corner {token!r} is {_corner_form(has_vt, has_vn)} but "
+                    f"the faces before it (from line {self.form_line}) are "
+                    f"{_corner_form(*self.form)}; glTF needs the same attributes on every vertex"
+                )
+            ids.append(self.corner_ids.setdefault((vi, ti, ni), len(self.corner_ids)))
+        self.polygons += len(ids) > 3
+        self.tris.extend((ids[0], ids[k], ids[k + 1]) for k in range(1, len(ids) - 1))
+        self.face_mats.extend([self.material] * (len(ids) - 2))
+
+    def finish(self, line_count: int) -> ObjData:
+        """The data of a whole file of ``line_count`` lines, once every line is read."""
+        _end_checks(self.source_name, line_count, bool(self.tris), len(self.vs),
+                    self.sk_lines)
+        keys = np.array(list(self.corner_ids), dtype=np.int64).reshape(-1, 3)
+        joints = weights = None
+        if self.sks:
+            k = max(len(p) for p in self.sks)
+            joints = np.zeros((len(self.vs), k), dtype=np.int64)
+            weights = np.zeros((len(self.vs), k), dtype=np.float64)
+            for i, pairs in enumerate(self.sks):
+                for slot, (j, w) in enumerate(pairs):
+                    joints[i, slot], weights[i, slot] = j, w
+        return _assemble(
+            self.source_name, np.array(self.vs, dtype=np.float64).reshape(-1, 3),
+            np.array(self.vts, dtype=np.float64).reshape(-1, 2),
+            np.array(self.vns, dtype=np.float64).reshape(-1, 3), joints, weights, keys,
+            np.array(self.tris, dtype=np.int64).reshape(-1, 3),
+            np.array(self.face_mats, dtype=np.int64), self.form, self.polygons,
+            self.renormalised, list(self.material_ids), self.mtllibs)
+
+
+def _end_checks(source_name: str, line_count: int, faces: bool, v_count: int,
+                sk_lines: list[int]) -> None:
+    """What only the end of the file shows: no faces, or sk lines that do not pair with the
+    v lines (``sk_lines`` the 1-based line of each)."""
+    eof = f"{source_name}:{max(line_count, 1)}: end of file"
+    if not faces:
+        raise Skin2GltfError(f"{eof}: no faces (f lines)")
+    sks = len(sk_lines)
+    if sks > v_count:
+        raise Skin2GltfError(
+            f"{source_name}:{sk_lines[v_count]}: sk line {v_count + 1} has no v line "
+            f"({words.count(sks, 'sk line')} for {words.count(v_count, 'v line')})"
+        )
+    if sks and sks < v_count:
+        raise Skin2GltfError(f"{eof}: {words.count(sks, 'sk line')} for "
+                             f"{words.count(v_count, 'v line')}")
+
+
+def _parse_lines(lines: list[str], source_name: str, joint_count: int | None) -> ObjData:
+    """:func:`parse_obj` line by line: every check in file order, so that the first fault
+    of the file is the one reported."""
+    reader = _LineReader(source_name, joint_count)
+    for number, fields, _ in data_lines(lines):
+        reader.line(number, fields)
+    return reader.finish(len(lines))
+
+
+# ---- the same, vectorised ------------------------------------------------------------------
+# The text (its UTF-8 bytes, when it has no space but ASCII ones) is tokenised and read with
+# numpy, a keyword at a time: every check of the line reader is made on all lines at once,
+# giving the first line at fault; the line reader itself then reads that one line (with what
+# the lines before it defined) to say what is wrong, in its own words. A file without fault
+# gives, to the bit, what the line reader gives. What the vectorised reader cannot decide (a
+# number of more than 40 characters, an index of more than 18 digits, an sk line of more than
+# 16 pairs) is left to the line reader, which then reads no further than the first line the
+# vectorised reader found at fault.
+
+#: The characters beyond ASCII that str.split() splits at: text holding none is split at
+#: the ASCII ones alone, which its UTF-8 bytes show.
+_UNICODE_SPACE = re.compile("[\x85\xa0\u1680\u2000-\u200a\u2028\u2029\u202f\u205f\u3000]")
 #: Bytes that str.split() splits ASCII text at.
 _SPACE = np.zeros(256, dtype=bool)
 _SPACE[[9, 10, 11, 12, 13, 28, 29, 30, 31, 32]] = True
-#: Other control bytes: never in a number, and numpy would read a NUL as the string's end.
+#: Other control bytes: never in a number (and numpy would read a NUL as the string's end).
 _CONTROL = np.zeros(256, dtype=bool)
 _CONTROL[[*range(32), 127]] = True
 _CONTROL[_SPACE] = False
-#: Longest number token read here; longer ones go line by line.
-_LONGEST = 40
+#: Longest number token read here, longest integer, most sk pairs on a line.
+_LONGEST, _DIGITS, _PAIRS = 40, 18, 16
 #: Tokens converted at a time (bounds the index arrays of the conversion).
 _BATCH = 1 << 16
+#: Token states.
+_OK, _BAD, _UNSURE = 0, 1, 2
+_NONE = np.iinfo(np.int64).max
 
 
 class _Irregular(Exception):
-    """The file is not one the vectorised reader reads exactly as the line-by-line one."""
+    """Left to the line reader: ``upto`` a 0-based line at or before which it finds the first
+    fault (so that it need read no further), None when it must read the whole file."""
+
+    def __init__(self, upto: int | None = None) -> None:
+        super().__init__(upto)
+        self.upto = upto
+
+
+class _Verdict:
+    """The first line (0-based) at fault, and the first the vectorised reader cannot decide."""
+
+    def __init__(self) -> None:
+        self.fault = self.unsure = _NONE
+
+    def add(self, lines: I64, state: NDArray | None = None) -> None:
+        """Lines at fault (all of ``lines``, or where ``state`` is _BAD; _UNSURE likewise)."""
+        if state is None:
+            self.fault = min(self.fault, int(lines.min(initial=_NONE)))
+            return
+        self.fault = min(self.fault, int(lines[state == _BAD].min(initial=_NONE)))
+        self.unsure = min(self.unsure, int(lines[state == _UNSURE].min(initial=_NONE)))
 
 
 class _Tokens:
@@ -188,8 +365,8 @@ class _Tokens:
     line): byte ranges ``start``/``end`` into ``data`` and the 0-based ``line`` of each."""
 
     def __init__(self, text: str) -> None:
-        data = np.frombuffer(text.encode("ascii"), dtype=np.uint8)
-        newlines = np.flatnonzero(data == 10)
+        data = np.frombuffer(text.encode("utf-8"), dtype=np.uint8)
+        self.newlines = newlines = np.flatnonzero(data == 10)
         word = ~_SPACE[data]
         hashes = np.flatnonzero(data == 35)
         if hashes.size:  # a comment runs from a line's first # to its end
@@ -201,8 +378,6 @@ class _Tokens:
             edge = np.zeros(data.size + 1, dtype=np.int8)
             edge[starts], edge[ends] = 1, -1
             word &= np.cumsum(edge[:-1], dtype=np.int8) == 0
-        if np.any(word & _CONTROL[data]):
-            raise _Irregular
         padded = np.zeros(data.size + 2, dtype=np.int8)
         padded[1:-1] = word
         edge = np.diff(padded)
@@ -210,58 +385,88 @@ class _Tokens:
         self.start = np.flatnonzero(edge == 1)
         self.end = np.flatnonzero(edge == -1)
         self.line = np.searchsorted(newlines, self.start)
+        self.control = self._holding(word & _CONTROL[data])  # tokens holding a control byte
+        self.wide = self._holding(word & (data >= 0x80))  # and those not ASCII
+
+    def _holding(self, mask: NDArray) -> NDArray:
+        """True for each token holding a byte of ``mask``."""
+        out = np.zeros(self.start.size, dtype=bool)
+        out[np.searchsorted(self.start, np.flatnonzero(mask), side="right") - 1] = True
+        return out
 
     def text(self, k: int) -> str:
-        return self.data[self.start[k]:self.end[k]].tobytes().decode("ascii")
+        return self.data[self.start[k]:self.end[k]].tobytes().decode("utf-8")
 
-    def floats(self, k: I64) -> F64:
-        """The tokens ``k`` (any shape) read as :func:`~skin2gltf.io.text.parse_floats` reads
-        them (numpy's string cast is Python's float()): finite, within the bound, no ``_``."""
-        flat = k.reshape(-1)
-        s = self.start[flat]
-        out = np.empty(flat.size, dtype=np.float64)
-        # One-digit tokens (the "0 0" padding of sk lines) need no parser.
-        digit = self.data[s].astype(np.float64) - 48.0
-        short = (self.end[flat] - s == 1) & (digit >= 0.0) & (digit <= 9.0)
+    def fields(self, line: int) -> list[str]:
+        """The words of 0-based ``line``."""
+        first = 0 if line == 0 else int(self.newlines[line - 1]) + 1
+        last = int(self.newlines[line]) if line < self.newlines.size else self.data.size
+        return self.data[first:last].tobytes().decode("utf-8").partition("#")[0].split()
+
+    def floats(self, k: I64) -> tuple[F64, NDArray]:
+        """The tokens ``k`` read as :func:`~skin2gltf.io.text.parse_float` reads them (numpy's
+        string cast is Python's float()), and the state of each: _BAD where that refuses it
+        (not a number, not finite, beyond the bound, a ``_``), _UNSURE where too long here."""
+        s, e = self.start[k], self.end[k]
+        out = np.zeros(k.size, dtype=np.float64)
+        state = np.where(self.control[k], _BAD, np.where(e - s > _LONGEST, _UNSURE, _OK))
+        digit = self.data[s].astype(np.float64) - 48.0  # one-digit tokens need no parser
+        short = (e - s == 1) & (digit >= 0.0) & (digit <= 9.0)
         out[short] = digit[short]
-        rest = np.flatnonzero(~short)
+        wide = self.wide[k] & (state == _OK)  # float() takes other digits too: ask it
+        for j in np.flatnonzero(wide).tolist():
+            word = self.text(k[j])
+            try:
+                out[j] = float(word)
+            except ValueError:
+                state[j] = _BAD
+            if "_" in word:
+                state[j] = _BAD
+        rest = np.flatnonzero(~short & ~wide & (state == _OK))
         for i in range(0, rest.size, _BATCH):
             at = rest[i:i + _BATCH]
-            chunk = self._fixed(s[at], self.end[flat[at]])
-            if np.any(chunk == ord("_")):
-                raise _Irregular
+            chunk = self._fixed(s[at], e[at])
+            state[at[np.any(chunk == ord("_"), axis=1)]] = _BAD
             try:
                 out[at] = chunk.view(f"S{chunk.shape[1]}").reshape(-1).astype(np.float64)
-            except ValueError:
-                raise _Irregular from None
-        if not np.all(np.abs(out) <= MAX_MAGNITUDE):  # NaN fails too
-            raise _Irregular
-        return out.reshape(k.shape)
+            except ValueError:  # which ones: one at a time
+                for j in at.tolist():
+                    try:
+                        out[j] = float(self.text(k[j]))
+                    except ValueError:
+                        state[j] = _BAD
+        with np.errstate(invalid="ignore"):
+            state[(state == _OK) & ~(np.abs(out) <= MAX_MAGNITUDE)] = _BAD  # NaN too
+        return out, state
 
-    def ints(self, start: I64, end: I64) -> I64:
-        """The decimal integers (optional sign, at most 18 digits) in the byte ranges, as
-        :func:`~skin2gltf.io.text.parse_int` reads them."""
-        sign = self.data[start] if start.size else start
+    def ints(self, start: I64, end: I64) -> tuple[I64, NDArray]:
+        """The decimal integers (optional sign, ASCII digits) in the byte ranges, as
+        :func:`~skin2gltf.io.text.parse_int` reads them, and the state of each: _BAD where
+        that refuses it, _UNSURE where it has more than 18 digits."""
+        data = self.data
+        sign = data[np.minimum(start, data.size - 1)] if start.size else start
         neg = sign == ord("-")
         start = start + (neg | (sign == ord("+")))
         size = end - start
-        if size.size == 0:
-            return np.zeros(0, dtype=np.int64)
-        if size.min() < 1 or size.max() > 18:
-            raise _Irregular
-        width = int(size.max())
+        state = np.where(size < 1, _BAD, np.where(size > _DIGITS, _UNSURE, _OK))
+        out = np.zeros(start.size, dtype=np.int64)
+        width = int(np.minimum(size, _DIGITS).max(initial=1))
         powers = 10 ** np.arange(width - 1, -1, -1, dtype=np.int64)
-        out = np.empty(start.size, dtype=np.int64)
         for i in range(0, start.size, _BATCH):
             s, e = start[i:i + _BATCH], end[i:i + _BATCH]
-            # Right-aligned: the window of ``width`` bytes ending at each token's end.
-            window = self._windows(width)[e]  # row e starts at byte e - width
+            window = self._windows(width)[e]  # row e: the width bytes ending at e
             digit = window.astype(np.int64) - 48
             digit[np.arange(width) < (width - (e - s))[:, None]] = 0
-            if np.any((digit < 0) | (digit > 9)):
-                raise _Irregular
-            out[i:i + _BATCH] = digit @ powers
-        return np.where(neg, -out, out)
+            bad = np.any((digit < 0) | (digit > 9), axis=1)
+            state[i:i + _BATCH][bad & (state[i:i + _BATCH] == _OK)] = _BAD
+            out[i:i + _BATCH] = np.where(bad, 0, digit @ powers)
+        state[self.control_in(start, end) & (state == _OK)] = _BAD
+        return np.where(neg, -out, out), state
+
+    def control_in(self, start: I64, end: I64) -> NDArray:
+        """True where a byte range holds a control byte (in the token that holds it)."""
+        k = np.searchsorted(self.start, start, side="right") - 1
+        return self.control[k]
 
     def _windows(self, width: int) -> NDArray[np.uint8]:
         """Every run of ``width`` bytes of the data, with ``width`` zero bytes before and after
@@ -275,30 +480,35 @@ class _Tokens:
     def _fixed(self, s: I64, e: I64) -> NDArray[np.uint8]:
         """(len(s), L) bytes of the byte ranges, NUL-padded to the longest (L)."""
         width = int((e - s).max(initial=1))
-        if width > _LONGEST:
-            raise _Irregular
         out = self._windows(width)[s + width]
         out[np.arange(width) >= (e - s)[:, None]] = 0
         return out
 
 
-def _rows(tok: _Tokens, first: I64, count: I64, widths: tuple[int, ...]) -> I64:
-    """(N, W) token indices of the arguments of N lines starting at tokens ``first`` with
-    ``count`` tokens each (the keyword and W arguments, W one of ``widths``, all alike)."""
-    if first.size == 0:
-        return np.zeros((0, widths[0]), dtype=np.int64)
-    w = int(count[0]) - 1
-    if w not in widths or np.any(count != count[0]):
-        raise _Irregular
-    return first[:, None] + 1 + np.arange(w)
+def _ragged(first: I64, count: I64) -> tuple[I64, I64, I64]:
+    """The argument tokens of lines starting at tokens ``first`` with ``count`` tokens each:
+    their indices, the line (row) of each, and how many each line has."""
+    n = count - 1
+    row = np.repeat(np.arange(first.size), n)
+    k = np.repeat(first + 1, n) + np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+    return k, row, n
+
+
+def _columns(values: NDArray, n: I64, width: int, fill: float = 0.0) -> NDArray:
+    """(lines, width) of ragged ``values`` (``n`` a line), the first ``width`` of each, padded
+    with ``fill``."""
+    out = np.full((n.size, width), fill, dtype=values.dtype)
+    start = np.cumsum(n) - n
+    for c in range(width):
+        has = n > c
+        out[has, c] = values[start[has] + c]
+    return out
 
 
 def _units(n: F64, lines: I64, source_name: str) -> F64:
-    """The rows of ``n`` (N, 3) as :func:`~skin2gltf.io.text.unit` leaves them: rows that are
-    certainly unit to rounding untouched, the others through ``unit`` itself."""
+    """The rows of ``n`` (N, 3), none zero, as :func:`~skin2gltf.io.text.unit` leaves them:
+    rows that are certainly unit to rounding untouched, the others through ``unit`` itself."""
     m = np.abs(n).max(axis=1, initial=0.0)
-    if np.any(m == 0.0):
-        raise _Irregular
     r = np.sqrt(np.sum((n / m[:, None]) ** 2, axis=1))
     # This sum and square root may differ from unit's exact sum by a few ulps: rows within
     # 6 ulps of the tolerance (and those beyond it, rescaled) go through unit itself.
@@ -310,24 +520,48 @@ def _units(n: F64, lines: I64, source_name: str) -> F64:
     return n
 
 
-def _weights(tok: _Tokens, rows: I64, lines: I64, source_name: str,
-             joint_count: int | None) -> tuple[I64, F64, int]:
-    """(V, K) joints and weights of the ``sk`` lines (token indices ``rows`` (V, 2P)), as
-    :func:`_parse_sk` gives them (zero pairs dropped, the rest packed in order, renormalised
-    when they do not sum to 1), and how many lines were renormalised."""
-    pairs = rows.shape[1] // 2
-    if rows.shape[1] == 0 or rows.shape[1] % 2:
-        raise _Irregular
-    jk = rows[:, 0::2].reshape(-1)
-    joints = tok.ints(tok.start[jk], tok.end[jk]).reshape(-1, pairs)
-    w = tok.floats(rows[:, 1::2])
+def _vectors(tok: _Tokens, lines: tuple[I64, I64], widths: tuple[int, ...], verdict: _Verdict
+             ) -> tuple[F64, I64, I64]:
+    """The numbers of ``v``, ``vt`` or ``vn`` lines (first token, count), each line's count
+    one of ``widths`` (else at fault): (values, counts, 0-based line of each)."""
+    first, count = lines
+    line = tok.line[first]
+    k, row, n = _ragged(first, count)
+    verdict.add(line[~np.isin(n, widths)])
+    values, state = tok.floats(k)
+    verdict.add(line[row], state)
+    return values, n, line
+
+
+def _weights(tok: _Tokens, lines: tuple[I64, I64], source_name: str, joint_count: int | None,
+             verdict: _Verdict) -> tuple[I64, F64, int] | None:
+    """(V, K) joints and weights of the ``sk`` lines (first token, count), as :func:`_parse_sk`
+    gives them (zero pairs dropped, the rest packed in order, renormalised when they do not
+    sum to 1), and how many lines were renormalised; None when a line is at fault (in
+    ``verdict``)."""
+    first, count = lines
+    line = tok.line[first]
+    k, row, n = _ragged(first, count)
+    verdict.add(line[(n == 0) | (n % 2 == 1)])
+    verdict.add(line, np.where(n > 2 * _PAIRS, _UNSURE, _OK))
+    weight = (k - np.repeat(first + 1, n)) % 2 == 1
+    j_val, j_state = tok.ints(tok.start[k[~weight]], tok.end[k[~weight]])
+    w_val, w_state = tok.floats(k[weight])
+    verdict.add(line[row[~weight]], j_state)
+    verdict.add(line[row[weight]], w_state)
+    readable = (n > 0) & (n % 2 == 0) & (n <= 2 * _PAIRS)
+    readable[row[~weight][j_state != _OK]] = False
+    readable[row[weight][w_state != _OK]] = False
+    pairs = int(np.minimum(n // 2, _PAIRS).max(initial=0))
+    joints = _columns(j_val, (n + 1) // 2, pairs, 0)
+    w = np.where(readable[:, None], _columns(w_val, n // 2, pairs, 0.0), 0.0)  # no 1e308
     used = w != 0.0
-    if np.any(w < 0.0) or np.any(used & ((joints < 0) | (joint_count is not None
-                                                          and joints >= joint_count))):
-        raise _Irregular
+    bad = np.any(w < 0.0, axis=1) | np.any(used & ((joints < 0) | (
+        joint_count is not None and joints >= joint_count)), axis=1)
     totals = np.array(list(map(math.fsum, w.tolist())))  # exactly _parse_sk's sums
-    if np.any(totals == 0.0):
-        raise _Irregular
+    verdict.add(line[readable & (bad | (totals == 0.0))])
+    if not np.all(readable) or verdict.fault != _NONE:
+        return None
     off = np.abs(totals - 1.0) > UNIT_TOLERANCE
     w = np.where(off[:, None], w / totals[:, None], w)
     # A joint named twice in a line has its weights added: such lines go through _parse_sk.
@@ -336,18 +570,13 @@ def _weights(tok: _Tokens, rows: I64, lines: I64, source_name: str,
         for b in range(a + 1, pairs):
             twice |= used[:, a] & used[:, b] & (joints[:, a] == joints[:, b])
     order = np.argsort(~used, axis=1, kind="stable")  # the used pairs first, in order
-    count = used.sum(axis=1)
+    count_used = used.sum(axis=1)
     joints, w = np.where(used, joints, 0), np.where(used, w, 0.0)  # unused slots 0, not -0
     joints, w = np.take_along_axis(joints, order, 1), np.take_along_axis(w, order, 1)
-    special = {}
-    for i in np.flatnonzero(twice).tolist():
-        fields = [tok.text(k) for k in rows[i]]
-        try:
-            special[i] = _parse_sk(fields, f"{source_name}:{lines[i] + 1}", joint_count)
-        except Skin2GltfError:
-            raise _Irregular from None
-    k = max([int(count[~twice].max(initial=0))] + [len(p) for p, _ in special.values()])
-    joints, w = joints[:, :k].copy(), w[:, :k].copy()
+    special = {i: _parse_sk(tok.fields(int(line[i]))[1:], f"{source_name}:{line[i] + 1}",
+                            joint_count) for i in np.flatnonzero(twice).tolist()}
+    width = max([int(count_used[~twice].max(initial=0))] + [len(p) for p, _ in special.values()])
+    joints, w = joints[:, :width].copy(), w[:, :width].copy()
     renormalised = int(np.count_nonzero(off & ~twice))
     for i, (merged, changed) in special.items():
         joints[i], w[i] = 0, 0.0
@@ -357,37 +586,41 @@ def _weights(tok: _Tokens, rows: I64, lines: I64, source_name: str,
     return joints, w, renormalised
 
 
-def _corners(tok: _Tokens, corner: I64, n: I64, counts: dict[str, I64]
-             ) -> tuple[I64, tuple[bool, bool]]:
-    """(C, 3) 0-based (v, vt, vn) indices of the corner tokens ``corner`` of faces of ``n``
-    corners each (-1 for an absent vt or vn), and the corner form; ``counts`` gives, for each
-    face, how many v, vt and vn lines came before it (negative indices count back from
-    there)."""
+def _corners(tok: _Tokens, faces: tuple[I64, I64], counts: dict[str, I64],
+             verdict: _Verdict) -> tuple[I64, I64, tuple[bool, bool] | None]:
+    """(C, 3) 0-based (v, vt, vn) indices of every corner of the ``f`` lines (first token,
+    count; -1 for an absent vt or vn), the corners of each face, and the corner form (that
+    of the first corner); ``counts`` gives, for each face, how many v, vt and vn lines came
+    before it (negative indices count back from there). Faults go to ``verdict``."""
+    first, count = faces
+    line = tok.line[first]
+    corner, row, n = _ragged(first, count)
+    verdict.add(line[n < 3])
     s, e = tok.start[corner], tok.end[corner]
-    slashes = np.flatnonzero(tok.data == ord("/"))
-    first = np.searchsorted(slashes, s)
-    per = np.searchsorted(slashes, e) - first
-    if np.any(per != per[0]) or per[0] > 2:
-        raise _Irregular
-    cuts = [slashes[np.minimum(first + k, slashes.size - 1)] for k in range(int(per[0]))]
-    bounds = [s, *cuts, e]
-    parts = [(bounds[k] + (k > 0), bounds[k + 1]) for k in range(len(bounds) - 1)]
-    if np.any(parts[0][1] <= parts[0][0]) or np.any(parts[-1][1] <= parts[-1][0]):
-        raise _Irregular  # an empty v or last part
-    has_vt = len(parts) > 1 and bool(parts[1][1][0] > parts[1][0][0])
-    if len(parts) > 1 and np.any((parts[1][1] > parts[1][0]) != has_vt):
-        raise _Irregular  # v/vt and v//vn mixed
-    form = (has_vt, len(parts) == 3)
+    slashes = np.r_[np.flatnonzero(tok.data == ord("/")), tok.data.size]  # never empty
+    at = np.searchsorted(slashes, s)
+    per = np.searchsorted(slashes, e) - at
+    cut1 = np.where(per >= 1, slashes[np.minimum(at, slashes.size - 1)], e)
+    cut2 = np.where(per >= 2, slashes[np.minimum(at + 1, slashes.size - 1)], e)
+    parts = [(s, cut1), (cut1 + 1, cut2), (cut2 + 1, e)]
+    last_empty = np.where(per == 0, cut1 <= s, np.where(per == 1, cut2 <= cut1 + 1,
+                                                         e <= cut2 + 1))
+    has_vt, has_vn = (per >= 1) & (cut2 > cut1 + 1), per == 2
+    corner_line = line[row]
+    verdict.add(corner_line[(per > 2) | (cut1 <= s) | last_empty])
+    form = (bool(has_vt[0]), bool(has_vn[0])) if corner.size else None
+    if form is not None:
+        verdict.add(corner_line[(has_vt != form[0]) | (has_vn != form[1])])
     out = np.full((corner.size, 3), -1, dtype=np.int64)
-    for col, key in enumerate(("v", "vt", "vn")):
-        if col == 0 or form[col - 1]:
-            i = tok.ints(*parts[col])
-            so_far = np.repeat(counts[key], n)
-            r = np.where(i > 0, i - 1, so_far + i)
-            if np.any(i == 0) or np.any((r < 0) | (r >= so_far)):
-                raise _Irregular
-            out[:, col] = r
-    return out, form
+    for col, (key, present) in enumerate((("v", per >= 0), ("vt", has_vt), ("vn", has_vn))):
+        i, state = tok.ints(*parts[col])
+        so_far = np.repeat(counts[key], n)
+        r = np.where(i > 0, i - 1, so_far + i)
+        state = np.where(present, np.where((state == _OK) & ((i == 0) | (r < 0) |
+                                                             (r >= so_far)), _BAD, state), _OK)
+        verdict.add(corner_line, state)
+        out[:, col] = np.where(present, r, -1)
+    return out, n, form
 
 
 def _first_use(corners: I64) -> tuple[I64, I64]:
@@ -418,17 +651,6 @@ _KEYWORDS = {b"v": "v", b"vt": "vt", b"vn": "vn", b"sk": "sk", b"f": "f", b"usem
              b"mtllib": "mtllib"}
 
 
-def _parse_regular(text: str, source_name: str, joint_count: int | None) -> ObjData | None:
-    """:func:`parse_obj` of a regular file (see above), or None for any other."""
-    if not text.isascii():
-        return None
-    try:
-        tok = _Tokens(text)
-        return _regular_data(tok, source_name, joint_count)
-    except _Irregular:
-        return None
-
-
 def _keyword_lines(tok: _Tokens) -> dict[str, tuple[I64, I64]]:
     """For each keyword: the first token of each of its lines, and the tokens on it."""
     line = tok.line
@@ -436,8 +658,8 @@ def _keyword_lines(tok: _Tokens) -> dict[str, tuple[I64, I64]]:
     count = np.diff(np.r_[first, line.size])
     start = tok.start[first]
     size = tok.end[first] - start
-    head = tok.data[start]
-    second = tok.data[np.minimum(start + 1, tok.data.size - 1)]
+    head = tok.data[start] if start.size else start
+    second = tok.data[np.minimum(start + 1, tok.data.size - 1)] if start.size else start
     out = {}
     for word, name in _KEYWORDS.items():
         mine = (size == len(word)) & (head == word[0])
@@ -450,54 +672,64 @@ def _keyword_lines(tok: _Tokens) -> dict[str, tuple[I64, I64]]:
     return out
 
 
-def _regular_data(tok: _Tokens, source_name: str, joint_count: int | None) -> ObjData:
+def _parse_regular(text: str, source_name: str, joint_count: int | None) -> ObjData:
+    """:func:`parse_obj` of ``text``, vectorised (see above). Raises the line reader's
+    error for the first line at fault, or :class:`_Irregular` for what is left to it."""
+    tok = _Tokens(text)
     lines = _keyword_lines(tok)
-    material_ids: dict[str, int] = {}
-    uses: list[tuple[int, int]] = []  # (line, material) of each usemtl
-    mtllibs: list[tuple[int, str]] = []
-    events = sorted((int(tok.line[f]), key, f, c) for key in ("usemtl", "mtllib")
-                    for f, c in zip(*lines[key], strict=True))
-    for number, key, f, c in events:
-        if c == 1:
-            raise _Irregular
-        name = " ".join(tok.text(k) for k in range(f + 1, f + c))
-        if key == "mtllib":
-            mtllibs.append((number + 1, name))
-        else:
-            uses.append((number, material_ids.setdefault(name, len(material_ids))))
-    f_first, f_count = lines["f"]
-    if f_first.size == 0 or np.any(f_count < 4):
-        raise _Irregular
-    v_first, v_count = lines["v"]
-    sk_first, sk_count = lines["sk"]
-    if sk_first.size and sk_first.size != v_first.size:
-        raise _Irregular
-    vs = tok.floats(_rows(tok, v_first, v_count, (3, 4, 6)))[:, :3]
-    uvw = tok.floats(_rows(tok, *lines["vt"], (1, 2, 3)))
-    vts = np.column_stack([uvw[:, 0], uvw[:, 1] if uvw.shape[1] > 1 else np.zeros(len(uvw))])
-    vn_first, vn_count = lines["vn"]
-    vns = _units(tok.floats(_rows(tok, vn_first, vn_count, (3,))), tok.line[vn_first],
-                 source_name)
-    joints = weights = None
-    renormalised = 0
-    if sk_first.size:
-        joints, weights, renormalised = _weights(
-            tok, _rows(tok, sk_first, sk_count, (int(sk_count[0]) - 1,)),
-            tok.line[sk_first], source_name, joint_count)
-    f_line = tok.line[f_first]
+    verdict = _Verdict()
+    for key in ("usemtl", "mtllib"):
+        verdict.add(tok.line[lines[key][0][lines[key][1] == 1]])
+    vs, v_n, _ = _vectors(tok, lines["v"], (3, 4, 6), verdict)
+    uvw, t_n, _ = _vectors(tok, lines["vt"], (1, 2, 3), verdict)
+    vns, n_n, n_line = _vectors(tok, lines["vn"], (3,), verdict)
+    vns = _columns(vns, n_n, 3)
+    verdict.add(n_line[(n_n == 3) & np.all(vns == 0.0, axis=1)])  # a zero-length normal
+    f_line = tok.line[lines["f"][0]]
     counts = {k: np.searchsorted(tok.line[lines[k][0]], f_line) for k in ("v", "vt", "vn")}
-    n = f_count - 1
-    corner = np.repeat(f_first + 1, n) + np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
-    corners, form = _corners(tok, corner, n, counts)
+    corners, n, form = _corners(tok, lines["f"], counts, verdict)
+    skin = _weights(tok, lines["sk"], source_name, joint_count, verdict) if lines["sk"][
+        0].size else None
+    if verdict.fault < verdict.unsure:
+        _raise_at(tok, verdict.fault, lines, form, source_name, joint_count)
+    if verdict.unsure != _NONE:
+        raise _Irregular(verdict.fault if verdict.fault != _NONE else None)
+    line_count = tok.newlines.size + int(tok.data.size > 0 and tok.data[-1] != 10)
+    _end_checks(source_name, line_count, bool(f_line.size), v_n.size,
+                (tok.line[lines["sk"][0]] + 1).tolist())
     keys, ids = _first_use(corners)
+    material_ids: dict[str, int] = {}
+    uses = []  # (line, material) of each usemtl
+    for f, c in zip(*lines["usemtl"], strict=True):
+        name = " ".join(tok.text(k) for k in range(f + 1, f + c))
+        uses.append((int(tok.line[f]), material_ids.setdefault(name, len(material_ids))))
     material = np.full(n.size, -1, dtype=np.int64)
     if uses:
         use_at, use_mat = np.array(uses, dtype=np.int64).T
         k = np.searchsorted(use_at, f_line) - 1
         material = np.where(k >= 0, use_mat[np.maximum(k, 0)], -1)
-    return _assemble(source_name, vs, vts, vns, joints, weights, keys, _fans(ids, n),
-                     np.repeat(material, n - 2), form, int(np.count_nonzero(n > 3)),
-                     renormalised, list(material_ids), mtllibs)
+    mtllibs = [(int(tok.line[f]) + 1, " ".join(tok.text(k) for k in range(f + 1, f + c)))
+               for f, c in zip(*lines["mtllib"], strict=True)]
+    joints, weights, renormalised = skin if skin is not None else (None, None, 0)
+    vts = np.column_stack([_columns(uvw, t_n, 1)[:, 0], _columns(uvw, t_n, 2)[:, 1]])
+    return _assemble(source_name, _columns(vs, v_n, 3),
+                     vts, _units(vns, n_line, source_name), joints, weights,
+                     keys, _fans(ids, n), np.repeat(material, n - 2), form,
+                     int(np.count_nonzero(n > 3)), renormalised, list(material_ids), mtllibs)
+
+
+def _raise_at(tok: _Tokens, line: int, lines: dict[str, tuple[I64, I64]],
+              form: tuple[bool, bool] | None, source_name: str, joint_count: int | None) -> None:
+    """Raise the line reader's error for 0-based ``line``, read after what the lines before
+    it define (how many v, vt and vn lines, the corner form of the first face)."""
+    reader = _LineReader(source_name, joint_count)
+    before = {k: int(np.searchsorted(tok.line[lines[k][0]], line)) for k in ("v", "vt", "vn")}
+    reader.vs, reader.vts, reader.vns = ([None] * before[k] for k in ("v", "vt", "vn"))
+    faces = tok.line[lines["f"][0]]
+    if form is not None and faces[0] < line:
+        reader.form, reader.form_line = form, int(faces[0]) + 1
+    reader.line(line + 1, tok.fields(line))
+    raise _Irregular(None)  # it found nothing wrong: a misjudgement, read it all line by line
 
 
 def parse_obj(text: str, source_name: str, joint_count: int | None = None) -> ObjData:
@@ -517,127 +749,18 @@ def parse_obj(text: str, source_name: str, joint_count: int | None = None) -> Ob
     ObjData
         See the module docstring for vertex splitting and the conventions.
     """
-    fast = _parse_regular(text, source_name, joint_count)
-    if fast is not None:
-        return fast
-    return _parse_lines(split_lines(text), source_name, joint_count)
-
-
-def _parse_lines(lines: list[str], source_name: str, joint_count: int | None) -> ObjData:
-    """:func:`parse_obj` line by line: every check in file order, so that the first fault
-    of the file is the one reported."""
-    eof = f"{source_name}:{end_line(lines)}: end of file"
-    vs: list[list[float]] = []
-    vts: list[list[float]] = []
-    vns: list[list[float]] = []
-    sks: list[list[tuple[int, float]]] = []
-    sk_lines: list[int] = []
-    renormalised = 0
-    corner_ids: dict[tuple[int, int, int], int] = {}
-    tris: list[tuple[int, int, int]] = []
-    form: tuple[bool, bool] | None = None
-    form_line = 0
-    polygons = 0
-    material = -1
-    material_ids: dict[str, int] = {}
-    face_mats: list[int] = []
-    mtllibs: list[tuple[int, str]] = []
-    for number, fields, _ in data_lines(lines):
-        where = f"{source_name}:{number}"
-        keyword, args = fields[0], fields[1:]
-        if keyword == "usemtl":
-            if not args:
-                raise Skin2GltfError(f"{where}: usemtl: no material name")
-            name = " ".join(args)
-            material = material_ids.setdefault(name, len(material_ids))
-        elif keyword == "mtllib":
-            if not args:
-                raise Skin2GltfError(f"{where}: mtllib: no file name")
-            mtllibs.append((number, " ".join(args)))
-        elif keyword == "v":
-            if len(args) not in (3, 4, 6):
-                raise Skin2GltfError(
-                    f"{where}: v: expected 3 coordinates 'x y z' (or 'x y z w', 'x y z r g b'), "
-                    f"found {words.count(len(args), 'field')}"
-                )
-            vs.append(parse_floats(args, where, V_NAMES[len(args)])[:3])
-        elif keyword == "vt":
-            if not 1 <= len(args) <= 3:
-                raise Skin2GltfError(
-                    f"{where}: vt: expected 'u v' (or 'u', 'u v w'), found "
-                    f"{words.count(len(args), 'field')}"
-                )
-            uvw = parse_floats(args, where, ("vt: u", "vt: v", "vt: w")[: len(args)])
-            vts.append([uvw[0], uvw[1] if len(uvw) > 1 else 0.0])
-        elif keyword == "vn":
-            if len(args) != 3:
-                raise Skin2GltfError(
-                    f"{where}: vn: expected 3 components 'x y z', found "
-                    f"{words.count(len(args), 'field')}"
-                )
-            n = parse_floats(args, where, ("vn: x", "vn: y", "vn: z"))
-            vns.append(unit(n, f"{where}: vn: zero-length normal"))
-        elif keyword == "sk":
-            pairs, changed = _parse_sk(args, where, joint_count)
-            renormalised += changed
-            sks.append(pairs)
-            sk_lines.append(number)
-        elif keyword == "f":
-            if len(args) < 3:
-                raise Skin2GltfError(
-                    f"{where}: f: a face needs at least 3 corners, found {len(args)}"
-                )
-            ids = []
-            for token in args:
-                parts = token.split("/")
-                n_parts = len(parts)
-                if n_parts > 3 or parts[0] == "" or parts[-1] == "":
-                    raise Skin2GltfError(
-                        f"{where}: f: corner {token!r} is not v, v/vt, v//vn or v/vt/vn"
-                    )
-                vi = _index(parts[0], len(vs), where, "vertex", "v")
-                has_vt = n_parts > 1 and parts[1] != ""
-                has_vn = n_parts == 3
-                ti = _index(parts[1], len(vts), where, "texture", "vt") if has_vt else -1
-                ni = _index(parts[2], len(vns), where, "normal", "vn") if has_vn else -1
-                if form is None:
-                    form, form_line = (has_vt, has_vn), number
-                elif form[0] != has_vt or form[1] != has_vn:
-                    raise Skin2GltfError(
-                        f"{where}: f: corner {token!r} is {_corner_form(has_vt, has_vn)} but "
-                        f"the faces before it (from line {form_line}) are "
-                        f"{_corner_form(*form)}; glTF needs the same attributes on every vertex"
-                    )
-                ids.append(corner_ids.setdefault((vi, ti, ni), len(corner_ids)))
-            polygons += len(ids) > 3
-            tris.extend((ids[0], ids[k], ids[k + 1]) for k in range(1, len(ids) - 1))
-            face_mats.extend([material] * (len(ids) - 2))
-    if not tris:
-        raise Skin2GltfError(f"{eof}: no faces (f lines)")
-    if len(sks) > len(vs):
-        raise Skin2GltfError(
-            f"{source_name}:{sk_lines[len(vs)]}: sk line {len(vs) + 1} has no v line "
-            f"({words.count(len(sks), 'sk line')} for {words.count(len(vs), 'v line')})"
-        )
-    if sks and len(sks) < len(vs):
-        raise Skin2GltfError(f"{eof}: {words.count(len(sks), 'sk line')} for "
-                             f"{words.count(len(vs), 'v line')}")
-
-    keys = np.array(list(corner_ids), dtype=np.int64).reshape(-1, 3)
-    joints = weights = None
-    if sks:
-        k = max(len(p) for p in sks)
-        joints = np.zeros((len(vs), k), dtype=np.int64)
-        weights = np.zeros((len(vs), k), dtype=np.float64)
-        for i, pairs in enumerate(sks):
-            for slot, (j, w) in enumerate(pairs):
-                joints[i, slot], weights[i, slot] = j, w
-    return _assemble(
-        source_name, np.array(vs, dtype=np.float64).reshape(-1, 3),
-        np.array(vts, dtype=np.float64).reshape(-1, 2),
-        np.array(vns, dtype=np.float64).reshape(-1, 3), joints, weights, keys,
-        np.array(tris, dtype=np.int64).reshape(-1, 3), np.array(face_mats, dtype=np.int64),
-        form, polygons, renormalised, list(material_ids), mtllibs)
+    upto = None
+    if text.isascii() or not _UNICODE_SPACE.search(text):
+        try:
+            return _parse_regular(text, source_name, joint_count)
+        except _Irregular as e:
+            upto = e.upto
+    lines = split_lines(text)
+    if upto is not None:  # the first fault is at or before line upto: read no further
+        reader = _LineReader(source_name, joint_count)
+        for number, fields, _ in data_lines(lines[:upto + 1]):
+            reader.line(number, fields)
+    return _parse_lines(lines, source_name, joint_count)
 
 
 def _assemble(source_name: str, vs: F64, vts: F64, vns: F64, joints: I64 | None,
