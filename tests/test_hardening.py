@@ -75,6 +75,48 @@ def test_extras_nested_900_deep_are_refused_before_copying_them_recurses_too_dee
         msg.endswith(": nested deeper than 64 levels"), msg
 
 
+def test_thousands_of_objects_nested_past_64_are_refused_before_parsing_them(tmp_path,
+                                                                             monkeypatch):
+    """3,000 nodes each carrying 600 levels of extras (10 MB): refused at the first, without
+    building the 1.8 million objects (which took seconds) only to refuse them."""
+    from skin2gltf.io import gltf_read
+
+    deep = '{"a":' * 600 + "1" + "}" * 600
+    text = f'{{{ASSET}, "nodes": [' + ", ".join([f'{{"extras": {deep}}}'] * 3000) + "]}"
+    parsed = []
+    loads = json.loads
+    monkeypatch.setattr(gltf_read.json, "loads", lambda s, **k: parsed.append(len(s)) or
+                        loads(s, **k))
+    msg = one_error(*convert(tmp_path, "a.gltf", {"a.gltf": text}))
+    assert msg == "a.gltf: /nodes/0/extras" + "/a" * 61 + ": nested deeper than 64 levels"
+    assert max(parsed) < 1000 < len(text)  # only the text before the 66th level was parsed
+
+
+def test_nesting_past_64_after_an_integer_of_20000_digits_is_refused_at_its_pointer(tmp_path):
+    """The pointer comes from parsing the text before the nesting, which holds the integer:
+    it is read as the whole file is, not handed to int() (found by a fuzz campaign)."""
+    text = f'{{{ASSET}, "extras": [{"9" * 20000}, {"[" * 70}{"]" * 70}]}}'
+    assert one_error(*convert(tmp_path, "a.gltf", {"a.gltf": text})) == \
+        "a.gltf: /extras/1" + "/0" * 62 + ": nested deeper than 64 levels"
+
+
+@pytest.mark.parametrize(("text", "offset"), [
+    # Brackets in strings, escaped quotes among them, are no nesting.
+    ('{"s": "' + "[" * 100 + '", "t": "\\"' + "{" * 100 + '"}', None),
+    # An escaped backslash ends its string: the brackets after it nest.
+    ('{"s": "\\\\", "d": ' + "[" * 70 + "]" * 70 + "}", 17 + 64),
+    ('[' * 65 + ']' * 65, None),  # 65 levels: a path of 64, the most allowed
+    ('[' * 66 + ']' * 66, 65),
+])
+def test_nesting_is_counted_outside_strings_only(text, offset):
+    from skin2gltf.io.gltf_read import _first_too_deep
+
+    found = _first_too_deep(text.encode())
+    assert (found and found[0]) == offset, (found, text[:40])
+    if offset is not None:
+        assert text[offset] in "[{"
+
+
 @pytest.mark.parametrize("where", ["meshes", "textures"])
 def test_extensions_that_are_not_an_object_are_refused_at_their_pointer(tmp_path, where):
     js = {"asset": {"version": "2.0"}, "nodes": [{"mesh": 0}],
@@ -255,7 +297,171 @@ def test_a_2kb_file_asking_for_gigabytes_is_refused_before_allocating(tmp_path):
 
 def test_one_primitive_repeated_300_times_is_counted_each_time(tmp_path):
     msg = one_error(*convert(tmp_path, "a.gltf", {"a.gltf": _unbacked(3 * 2**10, 300)}))
-    assert "/accessors/0/count:" in msg and "over 1,000 times their size" in msg, msg
+    # Decoded once, charged again for every further instance, at its pointer.
+    assert msg.startswith("a.gltf: /meshes/0/primitives/137: ") and \
+        "over 1,000 times their size" in msg, msg
+
+
+def test_one_primitive_listed_3000_times_is_decoded_once_and_its_data_written_once(
+        tmp_path, monkeypatch):
+    """Each instance is its own primitive in the output (its own material), all sharing the
+    accessors of the first: not 3,000 copies of the data (an 11 MB file from 280 KB, and a
+    second of CPU, in a fuzz campaign)."""
+    from oracles import assert_valid
+
+    from skin2gltf.generate import cylinder
+    from skin2gltf.io import gltf_read
+    from skin2gltf.io.gltf_write import write_gltf
+
+    write_gltf(cylinder(segments=8, rings=5), tmp_path / "one.gltf", embed=True)
+    js = json.loads((tmp_path / "one.gltf").read_text())
+    prim = js["meshes"][0]["primitives"][0]
+    js["materials"] = [{"name": "a"}, {"name": "b"}]
+    js["meshes"][0]["primitives"] = [dict(prim, material=k % 2) for k in range(3000)]
+    decoded = []
+    accessor = gltf_read.GltfDocument.accessor
+    monkeypatch.setattr(gltf_read.GltfDocument, "accessor",
+                        lambda self, i, *a: decoded.append(i) or accessor(self, i, *a))
+    r, folder = convert(tmp_path, "many.gltf", {"many.gltf": json.dumps(js)})
+    assert r.exit_code == 0, r.stderr
+    assert decoded.count(prim["attributes"]["POSITION"]) == 1
+    out = folder / "out.glb"
+    n = struct.unpack_from("<I", out.read_bytes(), 12)[0]
+    written = json.loads(out.read_bytes()[20:20 + n])
+    prims = written["meshes"][0]["primitives"]
+    assert len(prims) == 3000 and [p["material"] for p in prims[:4]] == [0, 1, 0, 1]
+    assert len({json.dumps(p["attributes"]) for p in prims}) == 1
+    assert len(written["accessors"]) == len(js["accessors"])
+    assert out.stat().st_size < 2 * len(json.dumps(js))
+    assert_valid(out)
+
+
+@pytest.mark.parametrize("backed", [False, True])
+def test_decoding_an_accessor_takes_no_more_memory_than_its_decoded_array(tmp_path, backed):
+    """The limits charge an accessor its float64 size; decoding it must not take more (a
+    copy in float32 first, temporaries of its size in the checks: a 445 KB file's 384 MB
+    array, within the limits, once needed 1 GB and ran out of memory in a fuzz campaign)."""
+    import tracemalloc
+
+    from skin2gltf.io.gltf_read import FLOAT_ONLY, GltfDocument
+    from skin2gltf.limits import UNLIMITED
+
+    count = 1 << 20
+    acc = {"componentType": 5126, "count": count, "type": "VEC3"}
+    js = {"asset": {"version": "2.0"}, "accessors": [acc]}
+    binary = b""
+    if backed:
+        binary = np.linspace(-1.0, 1.0, 3 * count, dtype="<f4").tobytes()
+        js["buffers"] = [{"byteLength": len(binary)}]
+        js["bufferViews"] = [{"buffer": 0, "byteLength": len(binary)}]
+        acc["bufferView"] = 0
+    (tmp_path / "a.glb").write_bytes(_glb(js, binary))
+    doc = GltfDocument(tmp_path / "a.glb", UNLIMITED)
+    tracemalloc.start()
+    try:
+        out = doc.accessor(0, "/x", ("VEC3",), FLOAT_ONLY)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert out.shape == (count, 3) and out.dtype == np.float64
+    assert peak < 1.05 * out.nbytes, (peak, out.nbytes)
+
+
+def test_reading_a_skinned_glb_takes_little_more_than_its_decoded_arrays(tmp_path):
+    """What the limits charge (each accessor in float64) is what reading holds, and the peak
+    on the way is not much more: joints are not turned to float64 and back, nor copied again
+    to zero their unused slots or to join a single set (the peak was 2.05 times the charge)."""
+    import tracemalloc
+
+    from skin2gltf import limits
+    from skin2gltf.generate import cylinder
+    from skin2gltf.io import gltf_read
+    from skin2gltf.io.gltf_write import write_gltf
+
+    write_gltf(cylinder(segments=200, rings=200), tmp_path / "c.glb")
+    budgets = []
+
+    class Recording(limits.Budget):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            budgets.append(self)
+
+    old = gltf_read.Budget
+    gltf_read.Budget = Recording
+    tracemalloc.start()
+    try:
+        rig = gltf_read.read_gltf(tmp_path / "c.glb")
+        held, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+        gltf_read.Budget = old
+    charged = budgets[0].used["decoded_bytes"]
+    assert rig.meshes[0].positions.shape[0] > 40_000
+    assert held < 1.1 * charged and peak < 1.7 * charged, (held / charged, peak / charged)
+
+
+def test_a_glb_or_bin_is_written_part_after_part_not_joined_first(tmp_path, monkeypatch):
+    """Joining the buffer's parts (and then the GLB's chunks) held two more copies of the
+    buffer while writing; only an embedded buffer (base64 in the JSON) is joined."""
+    from skin2gltf.generate import cylinder
+    from skin2gltf.io import gltf_write
+
+    rig = cylinder(segments=8, rings=5)
+    gltf_write.write_gltf(rig, tmp_path / "joined.glb")
+    gltf_write.write_gltf(rig, tmp_path / "joined.gltf")
+
+    def joined(self):
+        raise AssertionError("the buffer was joined")
+
+    monkeypatch.setattr(gltf_write.BufferBuilder, "data", joined)
+    gltf_write.write_gltf(rig, tmp_path / "parts.glb")
+    gltf_write.write_gltf(rig, tmp_path / "parts.gltf")
+    assert (tmp_path / "parts.glb").read_bytes() == (tmp_path / "joined.glb").read_bytes()
+    assert (tmp_path / "parts.bin").read_bytes() == (tmp_path / "joined.bin").read_bytes()
+    with pytest.raises(AssertionError, match="joined"):
+        gltf_write.write_gltf(rig, tmp_path / "embedded.gltf", embed=True)
+
+
+def test_an_animation_output_of_the_wrong_count_is_refused_before_it_is_decoded(
+        tmp_path, monkeypatch):
+    """A buffer-less output of 2^24 VEC3 for 2 key times: refused from its count, never
+    allocated (384 MB, the fuzz campaign's out-of-memory case)."""
+    from skin2gltf.io import gltf_read
+
+    keys = struct.pack("<2f", 0.0, 1.0)
+    js = {"asset": {"version": "2.0"}, "nodes": [{}], "buffers": [{"byteLength": 8}],
+          "bufferViews": [{"buffer": 0, "byteLength": 8}],
+          "accessors": [{"bufferView": 0, "componentType": 5126, "count": 2, "type": "SCALAR",
+                         "min": [0], "max": [1]},
+                        {"componentType": 5126, "count": 1 << 24, "type": "VEC3"}],
+          "animations": [{"samplers": [{"input": 0, "output": 1}],
+                          "channels": [{"sampler": 0, "target": {"node": 0,
+                                                                 "path": "translation"}}]}]}
+    decoded = []
+    accessor = gltf_read.GltfDocument.accessor
+    monkeypatch.setattr(gltf_read.GltfDocument, "accessor",
+                        lambda self, i, *a: decoded.append(i) or accessor(self, i, *a))
+    msg = one_error(*convert(tmp_path, "a.glb", {"a.glb": _glb(js, keys)}, "--allow-large"))
+    assert msg == "a.glb: /animations/0/samplers/0/output: expected 2 VEC3 values for 2 key " \
+        "times"
+    assert decoded == [0]
+
+
+def test_running_out_of_memory_is_one_error_naming_the_file(tmp_path, monkeypatch):
+    """The last line of defence, for an input within the limits that this machine cannot
+    hold: our one line, exit 2, no output, not a MemoryError's traceback."""
+    from skin2gltf.io import gltf_write
+
+    def exhausted(*args, **kwargs):
+        raise MemoryError("Unable to allocate 384. MiB for an array with shape (16777216, 3)")
+
+    monkeypatch.setattr(gltf_write, "_document", exhausted)
+    text = json.dumps({"asset": {"version": "2.0"}, "nodes": [{}]})
+    r, folder = convert(tmp_path, "a.gltf", {"a.gltf": text})
+    assert one_error(r, folder) == (
+        "a.gltf: out of memory (Unable to allocate 384. MiB for an array with shape "
+        "(16777216, 3)); it is within the input limits (see 'Limits' in the README), but "
+        "needs more memory than this machine gives")
 
 
 def test_allow_large_reads_what_the_limits_refuse(tmp_path):

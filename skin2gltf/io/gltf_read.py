@@ -20,11 +20,14 @@ outside a buffer and never allocates more than the data it points at.
 from __future__ import annotations
 
 import base64
+import gc
 import json
 import math
 import os
 import re
 import struct
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 from urllib.parse import unquote
@@ -114,9 +117,11 @@ class _Unreadable:
     access accepts it; :func:`_check_json` refuses it at its JSON pointer."""
 
     __slots__ = ("text",)
+    made = 0  # how many were ever made: a parse that made none holds none
 
     def __init__(self, text: str) -> None:
         self.text = text
+        _Unreadable.made += 1
 
 
 def _json_int(text: str) -> int | _Unreadable:
@@ -128,15 +133,153 @@ def _json_float(text: str) -> float | _Unreadable:
     return value if math.isfinite(value) else _Unreadable(text)
 
 
+#: A JSON escape of a UTF-16 surrogate (``\ud800`` to ``\udfff``): the only way a string
+#: can hold a lone one (UTF-8 text cannot).
+_SURROGATE_ESCAPE = re.compile(rb"\\u[dD][89a-fA-F]")
+
+
 def _parse_json(path: Path, text: bytes) -> Any:
-    """The JSON in ``text``, with every number and string checked (see :func:`_check_json`)."""
-    try:
-        js = json.loads(text.decode("utf-8"), parse_int=_json_int, parse_float=_json_float,
-                        parse_constant=_Unreadable)
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
-        raise Skin2GltfError(f"{path}: not a glTF file: invalid JSON ({e})") from None
-    _check_json(path, js)
+    """The JSON in ``text``, with every number and string checked (see :func:`_check_json`).
+
+    Nesting is counted before parsing (:func:`_first_too_deep`); the tree is walked for bad
+    numbers and strings only when parsing made an :class:`_Unreadable` or the text escapes a
+    surrogate, so that a large valid file is not walked value by value (a second for 14 MB).
+    The cyclic garbage collector is paused meanwhile: parsing allocates one container per
+    JSON array and object, none of them garbage, and the collections those allocations set
+    off traverse everything built so far, which made parsing (and so refusing) a JSON of a
+    million small objects five times slower than the parse itself.
+    """
+    deep = _first_too_deep(text)
+    if deep is not None:
+        where = _path_to(text, *deep)
+        if where is not None:
+            raise Skin2GltfError(f"{path}: {_pointer(where[:MAX_JSON_DEPTH])}: nested deeper "
+                                 f"than {MAX_JSON_DEPTH} levels")
+    made = _Unreadable.made
+    with _collector_paused():
+        try:
+            js = json.loads(text.decode("utf-8"), parse_int=_json_int,
+                            parse_float=_json_float, parse_constant=_Unreadable)
+        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
+            raise Skin2GltfError(f"{path}: not a glTF file: invalid JSON ({e})") from None
+        if deep is not None or _Unreadable.made != made or _SURROGATE_ESCAPE.search(text):
+            _check_json(path, js)
     return js
+
+
+#: The bytes that matter to nesting: brackets and quotes (and backslashes, which may escape
+#: a quote).
+_MARKS = np.zeros(256, dtype=bool)
+_MARKS[list(b'[]{}"')] = True
+_ESCAPING = _MARKS.copy()
+_ESCAPING[ord("\\")] = True
+_NOT_MARKS = bytes(c for c in range(256) if not _MARKS[c])
+
+
+def _first_too_deep(text: bytes) -> tuple[int, bytes] | None:
+    """Where the first array or object of ``text`` nested deeper than
+    :data:`MAX_JSON_DEPTH` opens, found without parsing: its byte offset, and the closing
+    brackets of the arrays and objects open there (innermost first). None when there is none.
+
+    Brackets are counted outside strings, whose quotes are those not escaped by an odd run of
+    backslashes. Refusing deep nesting before :func:`json.loads` keeps the refusal linear and
+    small: a 10 MB JSON of a few thousand objects each nested hundreds deep would otherwise be
+    built whole (hundreds of megabytes of Python objects, seconds of work) only to be refused.
+    Text in which no quote follows a backslash (no quote is escaped) is reduced to its brackets
+    and quotes by :meth:`bytes.translate`, one fast pass; other text is read byte by byte with
+    numpy. For text that is not valid JSON the answer may be wrong; :func:`_path_to` then
+    finds no path, and parsing says what is wrong.
+    """
+    if b'\\"' not in text:
+        kind = np.frombuffer(text.translate(None, _NOT_MARKS), dtype=np.uint8)
+        found = _deep_mark(kind)
+        if found is None:
+            return None
+        marks = np.flatnonzero(_MARKS[np.frombuffer(text, dtype=np.uint8)])
+        return int(marks[found[0]]), found[1]
+    data = np.frombuffer(text, dtype=np.uint8)
+    at = np.flatnonzero(_ESCAPING[data])
+    kind = data[at]
+    slash = kind == ord("\\")
+    slashes = at[slash]
+    at, kind = at[~slash], kind[~slash]
+    # Runs of backslashes: where each ends and how long it is; a quote right after an odd
+    # run is escaped.
+    if slashes.size:
+        last = np.flatnonzero(np.diff(slashes) != 1)
+        ends = slashes[np.r_[last, slashes.size - 1]]
+        lengths = np.diff(np.r_[-1, last, slashes.size - 1])
+        k = np.minimum(np.searchsorted(ends, at - 1), ends.size - 1)
+        real = ~((kind == ord('"')) & (ends[k] == at - 1) & (lengths[k] % 2 == 1))
+        at, kind = at[real], kind[real]
+    found = _deep_mark(kind)
+    return None if found is None else (int(at[found[0]]), found[1])
+
+
+def _deep_mark(kind: np.ndarray) -> tuple[int, bytes] | None:
+    """For the brackets and (unescaped) quotes of a text in order, ``kind`` (uint8): the index
+    of the first bracket opened beyond :data:`MAX_JSON_DEPTH` outside strings and the closing
+    brackets of those open there, innermost first; None when there is none."""
+    quote = kind == ord('"')
+    outside = np.flatnonzero(~quote & (np.cumsum(quote) % 2 == 0))
+    if outside.size <= MAX_JSON_DEPTH + 1:
+        return None
+    opens = (kind[outside] == ord("[")) | (kind[outside] == ord("{"))
+    depth = np.cumsum(np.where(opens, 1, -1))
+    # The root opens at depth 1 with an empty path: a container whose path is longer than
+    # MAX_JSON_DEPTH opens at depth MAX_JSON_DEPTH + 2.
+    over = np.flatnonzero(depth > MAX_JSON_DEPTH + 1)
+    if not over.size:
+        return None
+    k = int(over[0])
+    # The containers open there: for each depth, the last opening bracket that reached it.
+    openers = np.flatnonzero(opens[:k] & (depth[:k] >= 1))
+    last = np.full(MAX_JSON_DEPTH + 2, -1)
+    np.maximum.at(last, depth[openers], openers)
+    if np.any(last[1:] < 0):
+        return None
+    closers = [b"]" if kind[outside[last[d]]] == ord("[") else b"}"
+               for d in range(MAX_JSON_DEPTH + 1, 0, -1)]
+    return int(outside[k]), b"".join(closers)
+
+
+class _Pairs(list):
+    """A JSON object as its (key, value) pairs in file order (duplicate keys kept)."""
+
+
+def _path_to(text: bytes, offset: int, closers: bytes) -> tuple | None:
+    """The JSON path of the value at byte ``offset`` of ``text``, found by parsing only the
+    text before it, with a placeholder for that value and the open containers closed by
+    ``closers``; None when that is not valid JSON."""
+    try:
+        with _collector_paused():
+            tree = json.loads((text[:offset] + b"0" + closers).decode("utf-8"),
+                              object_pairs_hook=_Pairs, parse_int=_json_int,
+                              parse_float=_json_float, parse_constant=_Unreadable)
+    except (ValueError, RecursionError):  # JSONDecodeError and UnicodeDecodeError among them
+        return None
+    where: list = []
+    node: Any = tree
+    while isinstance(node, list) and node:
+        if isinstance(node, _Pairs):
+            key, node = node[-1]
+            where.append(key)
+        else:
+            where.append(len(node) - 1)
+            node = node[-1]
+    return tuple(where)
+
+
+@contextmanager
+def _collector_paused() -> Iterator[None]:
+    """Pause :mod:`gc`'s automatic collections (reference counting still frees memory)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
 
 def _pointer(parts: tuple) -> str:
@@ -183,6 +326,10 @@ def _is_unicode(text: str) -> bool:
     return True
 
 
+#: Elements checked at a time when a refused array is searched for its first bad value.
+_PIECE = 1 << 16
+
+
 class GltfDocument:
     """A parsed glTF JSON with its buffers; checked access to its objects and accessors.
 
@@ -224,10 +371,21 @@ class GltfDocument:
         self.budget.charge(kind, amount, f"{self.path}: {pointer}")
 
     def bounded(self, values: np.ndarray, pointer: str, what: str = "a value") -> np.ndarray:
-        """``values``, checked to be finite and within ±:data:`MAX_MAGNITUDE`."""
-        if not np.all(np.isfinite(values)):
-            raise self.fail(pointer, "holds NaN or infinity")
-        check_magnitude(values, f"{self.path}: {pointer}", what)
+        """``values``, checked to be finite and within ±:data:`MAX_MAGNITUDE`.
+
+        The check allocates nothing of the size of ``values`` (their least and greatest,
+        which are NaN when any is), so that checking an array does not take more memory than
+        the array; only a refused one is searched, a piece at a time, for the message.
+        """
+        lo, hi = values.min(), values.max()
+        if -MAX_MAGNITUDE <= lo and hi <= MAX_MAGNITUDE:
+            return values
+        flat = values.reshape(-1)
+        for start in range(0, flat.size, _PIECE):
+            if not np.all(np.isfinite(flat[start:start + _PIECE])):
+                raise self.fail(pointer, "holds NaN or infinity")
+        for start in range(0, flat.size, _PIECE):
+            check_magnitude(flat[start:start + _PIECE], f"{self.path}: {pointer}", what)
         return values
 
     def _split_glb(self, raw: bytes) -> tuple[bytes, bytes | None]:
@@ -471,10 +629,15 @@ class GltfDocument:
             if end > v_len:
                 raise self.fail(pointer, f"reaches past the end of buffer view {v} ({end} > "
                                 f"{v_len} bytes)")
-            rows = np.ndarray((count, elem), dtype=np.uint8, buffer=buf, offset=v_off + off,
-                              strides=(stride, 1))
+            if stride == elem:  # tightly packed: read in place
+                rows = np.frombuffer(buf, dtype=dt, count=count * width, offset=v_off + off)
+            else:
+                rows = np.ndarray((count, elem), dtype=np.uint8, buffer=buf,
+                                  offset=v_off + off, strides=(stride, 1))
         # Decoded to float64 or int64: charged before anything is allocated, so that a
         # buffer-less accessor (all zeros) cannot ask for gigabytes from a few bytes of JSON.
+        # The decoded array is all the memory decoding takes (no copy in the component type
+        # first, no temporaries of its size in the checks), so the charge is what is used.
         self.charge("decoded_bytes", count * width * 8, f"{pointer}/count")
 
         sparse = None
@@ -492,19 +655,32 @@ class GltfDocument:
                                 f"accessor's count {count}")
             sparse = idx, self._sparse_part(f"{sp}/values", n, width, dt)
 
-        if rows is None:
-            out = np.zeros((count, width), dtype=dt)
-        else:
-            out = np.ascontiguousarray(rows).view(dt).reshape(count, width)
+        if rows is None:  # all zeros, made in the decoded type directly
+            out = np.zeros((count, width), dtype=np.float64 if dt.kind == "f" or normalized
+                           else np.int64)
+            if sparse is not None:
+                out[sparse[0]] = self._decoded(sparse[1], dt, normalized, pointer)
+            return out
+        if rows.dtype == np.uint8:  # strided: gathered into place
+            rows = np.ascontiguousarray(rows).view(dt)
+        out = rows.reshape(count, width)
         if sparse is not None:
             out = out.copy()
             out[sparse[0]] = sparse[1]
+        return self._decoded(out, dt, normalized, pointer)
+
+    def _decoded(self, out: np.ndarray, dt: np.dtype, normalized: bool,
+                 pointer: str) -> np.ndarray:
+        """Values of component type ``dt`` as float64 (floats, checked; normalised integers,
+        as glTF says) or int64 (other integers, raw), in one new array."""
         if dt.kind == "f":
             with np.errstate(invalid="ignore"):  # a signalling NaN's payload
                 result = out.astype(np.float64)
             return self.bounded(result, pointer)
         if normalized:
-            return np.maximum(out.astype(np.float64) / float(np.iinfo(dt).max), -1.0)
+            result = out.astype(np.float64)
+            result /= float(np.iinfo(dt).max)
+            return np.maximum(result, -1.0, out=result)
         return out.astype(np.int64)
 
     def _sparse_part(self, pointer: str, n: int, width: int, dt: np.dtype | None) -> np.ndarray:
@@ -752,8 +928,9 @@ def read_gltf(path: str | Path, limits: Limits = DEFAULT) -> Rig:
 
 class _PrimitiveCache:
     """Decodes each primitive once, however many nodes place its mesh (or however often a
-    mesh lists it): every further instance is a shallow copy sharing the arrays, charged to
-    the limits again (it is written again) and given the notes and repairs again."""
+    mesh lists it, under whatever name): every further instance is a shallow copy sharing the
+    arrays, renamed, charged to the limits again (it is written again) and given the notes and
+    repairs again."""
 
     def __init__(self, doc: GltfDocument, notes: list[str], repairs: list[str]) -> None:
         self.doc, self.notes, self.repairs = doc, notes, repairs
@@ -764,14 +941,20 @@ class _PrimitiveCache:
 
         doc = self.doc
         prim = doc.at(pp)
-        key = (json.dumps(prim, sort_keys=True, default=str), name, joint_count)
+        # The material is the instance's own; everything else makes the arrays.
+        key = (json.dumps({k: v for k, v in prim.items() if k != "material"}, sort_keys=True,
+                          default=str), joint_count)
         if key in self.seen:
             first, mesh, cost, notes, repairs = self.seen[key]
             for kind, amount in cost.items():
                 doc.charge(kind, amount, pp)
             self.notes.extend(n.replace(first, pp) for n in notes)
             self.repairs.extend(n.replace(first, pp) for n in repairs)
-            return copy.copy(mesh)
+            if mesh is None:
+                return None
+            again = copy.copy(mesh)
+            again.name, again.material = name, _material(doc, pp, prim)
+            return again
         before = dict(doc.budget.used)
         n_notes, n_repairs = len(self.notes), len(self.repairs)
         mesh = _primitive(doc, pp, name, joint_count, self.notes, self.repairs)
@@ -977,6 +1160,12 @@ def _image(doc: GltfDocument, k: int) -> Image:
     return Image(data, mime, name, extras)
 
 
+def _wrong_weights(doc: GltfDocument, spp: str, n: int, keys: int,
+                   targets: int) -> Skin2GltfError:
+    return doc.fail(f"{spp}/output", f"expected {n} weights for {keys} key times and "
+                    f"{targets} morph targets")
+
+
 def _animation(doc: GltfDocument, ai: int, ours: dict[int, int], morph_counts: dict[int, int],
                notes: list[str]) -> Animation:
     ap = f"/animations/{ai}"
@@ -1020,22 +1209,29 @@ def _animation(doc: GltfDocument, ai: int, ours: dict[int, int], morph_counts: d
         times = doc.accessor(in_i, f"{spp}/input", ("SCALAR",), FLOAT_ONLY).reshape(-1)
         per_key = 3 if interp == "CUBICSPLINE" else 1
         out_i = doc.index(spp, "output", "accessors")
+        # The output's count is checked before it is decoded: it is known from the key times,
+        # and a wrong one (a buffer-less accessor of millions of values) is not allocated.
+        n_out = doc.at(f"/accessors/{out_i}").get("count")
         if tpath == "weights":
             n_t = morph_counts[ours[node]]
+            if _is_int(n_out) and n_out != per_key * times.size * n_t:
+                raise _wrong_weights(doc, spp, per_key * times.size * n_t, times.size, n_t)
             values = doc.accessor(out_i, f"{spp}/output", ("SCALAR",),
                                   FLOAT_ONLY | _ANY_NORM).reshape(-1)
             if values.size != per_key * times.size * n_t:
-                raise doc.fail(f"{spp}/output", f"expected {per_key * times.size * n_t} "
-                               f"weights for {times.size} key times and {n_t} morph targets")
+                raise _wrong_weights(doc, spp, per_key * times.size * n_t, times.size, n_t)
             values = values.reshape((times.size, 3, n_t) if per_key == 3 else (times.size, n_t))
         else:
             width = PATH_WIDTH[tpath]
             vec = "VEC4" if width == 4 else "VEC3"
             formats = FLOAT_ONLY | _ANY_NORM if tpath == "rotation" else FLOAT_ONLY
+            wrong = doc.fail(f"{spp}/output", f"expected {per_key * times.size} {vec} values "
+                             f"for {times.size} key times")
+            if _is_int(n_out) and n_out != per_key * times.size:
+                raise wrong
             values = doc.accessor(out_i, f"{spp}/output", (vec,), formats)
             if values.shape[0] != per_key * times.size:
-                raise doc.fail(f"{spp}/output", f"expected {per_key * times.size} {vec} "
-                               f"values for {times.size} key times")
+                raise wrong
         try:
             channels.append(Channel(ours[node], tpath, times, values, interp))
         except Skin2GltfError as e:
@@ -1062,6 +1258,13 @@ def _charge_draco(doc: GltfDocument, pp: str, prim: dict, attrs: dict, mode: int
         if _is_int(n):
             doc.charge("triangles", n // 3, f"{pp}/indices")
             doc.charge("decoded_bytes", n * 8, f"{pp}/indices")
+
+
+def _material(doc: GltfDocument, pp: str, prim: dict) -> int | None:
+    material = prim.get("material")
+    if material is not None and not _is_int(material):
+        raise doc.fail(f"{pp}/material", f"{material!r} is not a valid materials index")
+    return material
 
 
 def _primitive(doc: GltfDocument, pp: str, name: str, joint_count: int | None,
@@ -1130,7 +1333,7 @@ def _primitive(doc: GltfDocument, pp: str, name: str, joint_count: int | None,
         if v >= 0 and a.shape[0] != v:
             raise doc.fail(f"{where}/{key}", f"accessor {acc[key]} holds {a.shape[0]} values "
                            f"for {v} vertices")
-        return a.astype(np.float64) if key not in ("JOINTS",) else a
+        return a if key.startswith("JOINTS_") else a.astype(np.float64, copy=False)
 
     pos = attr("POSITION", (3,))
     assert pos is not None
@@ -1164,21 +1367,22 @@ def _primitive(doc: GltfDocument, pp: str, name: str, joint_count: int | None,
                                    "numbered from 0)")
             j, w = attr(f"JOINTS_{k}", (4,)), attr(f"WEIGHTS_{k}", (4,))
             assert j is not None and w is not None
-            j = j.astype(np.int64)
+            j = j.astype(np.int64, copy=False)  # decoded for this use only: zeroed in place
             bad = (j >= joint_count) & (w != 0.0)
             if np.any(bad):
                 vi = int(np.argwhere(bad)[0][0])
                 raise doc.fail(f"{ap}/JOINTS_{k}", f"vertex {vi} uses joint {int(j[bad][0])}, "
                                f"but the skin has {joint_count} joints")
             padded += int(np.count_nonzero((j >= joint_count) & (w == 0.0)))
-            sets.append((np.where(w != 0.0, j, 0), w))
+            j[w == 0.0] = 0
+            sets.append((j, w))
         if not sets:
             raise doc.fail(ap, "has no JOINTS_0/WEIGHTS_0")
         if padded:
             repairs.append(f"{pp}: {padded} unused joint slots named joints beyond the skin's "
                            f"{joint_count}; set to joint 0")
-        joints = np.concatenate([s[0] for s in sets], axis=1)
-        weights = np.concatenate([s[1] for s in sets], axis=1)
+        joints = sets[0][0] if len(sets) == 1 else np.concatenate([s[0] for s in sets], axis=1)
+        weights = sets[0][1] if len(sets) == 1 else np.concatenate([s[1] for s in sets], axis=1)
     elif numbers:
         notes.append(f"{pp}: has JOINTS/WEIGHTS but its node has no skin; drawn rigid")
 
@@ -1206,9 +1410,7 @@ def _primitive(doc: GltfDocument, pp: str, name: str, joint_count: int | None,
         faces = _triangles(doc, pp, prim, mode, v)
         doc.charge("triangles", faces.shape[0], f"{pp}/indices" if "indices" in prim
                    else f"{ap}/POSITION")
-    material = prim.get("material")
-    if material is not None and not _is_int(material):
-        raise doc.fail(f"{pp}/material", f"{material!r} is not a valid materials index")
+    material = _material(doc, pp, prim)
     extras = {k: prim[k] for k in ("extras",) if k in prim}
     other_ext = {k: e for k, e in (ext or {}).items() if k != "KHR_draco_mesh_compression"}
     if other_ext:
