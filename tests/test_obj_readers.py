@@ -225,6 +225,14 @@ def test_edge_tokens_read_alike_or_are_left_to_the_line_reader(text):
     assert same(vectorised, lines) is None
 
 
+@pytest.mark.parametrize("index", ["660.1542835235595703", "9" * 19, "-" + "9" * 30])
+def test_a_long_face_index_is_refused_by_numpy_alone(index):
+    """Over 18 digits is beyond any line count, and a long token that is no integer is no
+    index: neither needs the line reader (a doubled 8 MB monster took 0.9 s that way)."""
+    vectorised, lines, alone = both(TRIANGLE.replace("f 1 2 3", f"f 1 2 {index}"), 3)
+    assert alone and isinstance(lines, str) and vectorised == lines
+
+
 def _course_cylinder_obj() -> bytes:
     import tempfile
 

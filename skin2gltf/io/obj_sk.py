@@ -442,7 +442,7 @@ class _Tokens:
     def ints(self, start: I64, end: I64) -> tuple[I64, NDArray]:
         """The decimal integers (optional sign, ASCII digits) in the byte ranges, as
         :func:`~skin2gltf.io.text.parse_int` reads them, and the state of each: _BAD where
-        that refuses it, _UNSURE where it has more than 18 digits."""
+        that refuses it, _UNSURE where it is more than 18 digits."""
         data = self.data
         sign = data[np.minimum(start, data.size - 1)] if start.size else start
         neg = sign == ord("-")
@@ -450,10 +450,10 @@ class _Tokens:
         size = end - start
         state = np.where(size < 1, _BAD, np.where(size > _DIGITS, _UNSURE, _OK))
         out = np.zeros(start.size, dtype=np.int64)
-        width = int(np.minimum(size, _DIGITS).max(initial=1))
-        powers = 10 ** np.arange(width - 1, -1, -1, dtype=np.int64)
         for i in range(0, start.size, _BATCH):
             s, e = start[i:i + _BATCH], end[i:i + _BATCH]
+            width = int(np.clip(e - s, 1, _DIGITS).max())
+            powers = 10 ** np.arange(width - 1, -1, -1, dtype=np.int64)
             window = self._windows(width)[e]  # row e: the width bytes ending at e
             digit = window.astype(np.int64) - 48
             digit[np.arange(width) < (width - (e - s))[:, None]] = 0
@@ -461,6 +461,9 @@ class _Tokens:
             state[i:i + _BATCH][bad & (state[i:i + _BATCH] == _OK)] = _BAD
             out[i:i + _BATCH] = np.where(bad, 0, digit @ powers)
         state[self.control_in(start, end) & (state == _OK)] = _BAD
+        for j in np.flatnonzero(state == _UNSURE).tolist():  # long: unsure only if all digits
+            if not self.data[start[j]:end[j]].tobytes().isdigit():
+                state[j] = _BAD
         return np.where(neg, -out, out), state
 
     def control_in(self, start: I64, end: I64) -> NDArray:
@@ -614,6 +617,7 @@ def _corners(tok: _Tokens, faces: tuple[I64, I64], counts: dict[str, I64],
     out = np.full((corner.size, 3), -1, dtype=np.int64)
     for col, (key, present) in enumerate((("v", per >= 0), ("vt", has_vt), ("vn", has_vn))):
         i, state = tok.ints(*parts[col])
+        state[state == _UNSURE] = _BAD  # of more than 18 digits: beyond any line count
         so_far = np.repeat(counts[key], n)
         r = np.where(i > 0, i - 1, so_far + i)
         state = np.where(present, np.where((state == _OK) & ((i == 0) | (r < 0) |
