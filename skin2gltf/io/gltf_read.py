@@ -173,7 +173,7 @@ _MARKS = np.zeros(256, dtype=bool)
 _MARKS[list(b'[]{}"')] = True
 _ESCAPING = _MARKS.copy()
 _ESCAPING[ord("\\")] = True
-_NOT_MARKS = bytes(c for c in range(256) if not _MARKS[c])
+_NOT_ESCAPING = bytes(c for c in range(256) if not _ESCAPING[c])
 
 
 def _first_too_deep(text: bytes) -> tuple[int, bytes] | None:
@@ -185,14 +185,16 @@ def _first_too_deep(text: bytes) -> tuple[int, bytes] | None:
     backslashes. Refusing deep nesting before :func:`json.loads` keeps the refusal linear and
     small: a 10 MB JSON of a few thousand objects each nested hundreds deep would otherwise be
     built whole (hundreds of megabytes of Python objects, seconds of work) only to be refused.
-    Text in which no quote follows a backslash (no quote is escaped) is reduced to its brackets
-    and quotes by :meth:`bytes.translate`, one fast pass; other text is read byte by byte with
-    numpy. For text that is not valid JSON the answer may be wrong; :func:`_path_to` then
-    finds no path, and parsing says what is wrong.
+    The text is reduced to its brackets, quotes and backslashes by :meth:`bytes.translate`,
+    one fast pass; when no quote follows a backslash there (so none does in the text: no quote
+    is escaped), that is all it takes, else the text is read byte by byte with numpy. For text
+    that is not valid JSON the answer may be wrong; :func:`_path_to` then finds no path, and
+    parsing says what is wrong.
     """
-    if b'\\"' not in text:
-        kind = np.frombuffer(text.translate(None, _NOT_MARKS), dtype=np.uint8)
-        found = _deep_mark(kind)
+    kind = np.frombuffer(text.translate(None, _NOT_ESCAPING), dtype=np.uint8)
+    slash = kind == ord("\\")
+    if not np.any(slash[:-1] & (kind[1:] == ord('"'))):
+        found = _deep_mark(kind[~slash])
         if found is None:
             return None
         marks = np.flatnonzero(_MARKS[np.frombuffer(text, dtype=np.uint8)])
