@@ -2,7 +2,7 @@
 
 For each joint ``j`` the weights solve ``(-Delta + H) w_j = H p_j`` on the surface, with
 ``Delta`` the cotangent Laplacian, ``H_ii = c / d_i^2`` (``d_i`` the distance from vertex
-``i`` to its nearest visible bone, ``c = 1``) and ``p_ij = 1`` when that bone deforms with
+``i`` to its nearest visible bone, ``c`` = :data:`HEAT_C`) and ``p_ij = 1`` when that bone deforms with
 joint ``j`` (shared equally between bones at the same distance). Multiplied by the lumped
 vertex areas ``M`` the system is symmetric positive definite, ``(K + M H) w = M H p``, and is
 factorised once (``scipy.sparse.linalg.splu``) for all joints. Since ``K 1 = 0``, the
@@ -60,6 +60,15 @@ from .skinning import limit_influences
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
+
+#: The heat constant ``c`` of ``H_ii = c / d_i^2``. The paper uses 1; 1.5 is the stiffest walk
+#: of the bundled monster: the longest edge of its walk (posed over rest length) is, for c =
+#: 0.75, 1, 1.1, 1.25, 1.5, 2, 3, 1.69, 1.54, 1.49, 1.44, **1.37**, 1.40, 1.49 with six
+#: influences and 2.09, 1.89, 1.85, 1.81, 1.74, 1.67, 1.55 with four. From 1.1 on, every vertex
+#: that sees a bone also has as its heaviest joint one with a bone it sees; at 1, one vertex by
+#: a hind leg does not (hips 0.487 against the upper leg's 0.485, seeing only the lower leg's
+#: bone). Larger c draws the weights towards the nearest visible bone, smaller c diffuses them.
+HEAT_C = 1.5
 
 #: How far (times the size of the mesh and its bones) a visibility ray starts inside the
 #: surface, along the vertex normal; a hit this close to the bone point is no obstacle.
@@ -388,7 +397,7 @@ def heat_weights(
     tails: ArrayLike,
     bone_joints: ArrayLike,
     max_influences: int = 4,
-    c: float = 1.0,
+    c: float = HEAT_C,
     visibility: bool = True,
     min_weight: float = 1e-4,
     tie_tolerance: float = 1e-6,
@@ -403,7 +412,7 @@ def heat_weights(
     heads, tails : (B, 3) bone segments in the same space as ``positions``.
     bone_joints : (B,) int joint index each bone deforms with (see :func:`rig_bones`).
     max_influences : influences kept per vertex (the heaviest), renormalised.
-    c : the heat constant, 1 as in the paper.
+    c : the heat constant (:data:`HEAT_C`; the paper's is 1).
     visibility : test visibility (see the module docstring); False uses the nearest bone.
     min_weight : weights below this are dropped (after clipping negatives) before the
         influences are limited and renormalised.

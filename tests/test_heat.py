@@ -385,11 +385,9 @@ def test_monster_heaviest_joint_has_a_bone_the_vertex_sees(monster_sources):
         todo = ~ok[v]
         q = heads[b[todo]] + s * (tails[b[todo]] - heads[b[todo]])
         ok[v[todo][seen(v[todo], q)]] = True
-    # All but one: a vertex by the hind leg has hips 0.487 against the upper leg's 0.485 and
-    # sees only the lower leg's bone, an artefact of the diffusion that the paper's method
-    # does not rule out (#14 asks for every vertex; this one is the known miss).
+    # Every one (at the paper's c = 1 one vertex by a hind leg misses: see heat.HEAT_C).
     failing = has[~ok[has]]
-    assert failing.size <= 1, (failing, [rig.skeleton.names[k] for k in jj[failing, 0]])
+    assert failing.size == 0, (failing, [rig.skeleton.names[k] for k in jj[failing, 0]])
     # The nearest point alone (the paper's test, which picks the heat source) is not what
     # diffusion guarantees: some hundreds pass only through another point of the bone.
     only_near = np.zeros(first.size, dtype=bool)
