@@ -18,7 +18,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 KILLED = {"killed", "timeout", "segfault", "caught by type check"}
-SURVIVED = {"survived", "suspicious"}
+# A mutant that no test reaches is as alive as one that every test lets through.
+SURVIVED = {"survived", "suspicious", "no tests"}
 
 
 def equivalents() -> dict[str, str]:
