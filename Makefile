@@ -140,12 +140,14 @@ bench-memory: $(PY_STAMP)
 	$(BIN)/python bench/bench_bake.py --memory
 
 # ---- mutation testing (slow, resumable; never part of make test) ---------------------------
-# make mutate [MUTANTS='skin2gltf.quat.*'] runs mutmut over the modules of [tool.mutmut] in
+# make mutate [MUTANTS='skin2gltf.quat.*'] [FRESH=1] runs mutmut over the modules of [tool.mutmut] in
 # pyproject.toml (each mutant only against the tests that cover it), then prints the score per
 # module without the mutants listed in mutation-equivalents.txt; survivors go to
 # mutants/survivors.txt. Stop it any time: the next run goes on where it stopped. mutmut forks
 # its workers from a process that has run numba's parallel kernel, which numba's OpenMP layer
-# answers by terminating the child: the workqueue layer survives a fork.
+# answers by terminating the child: the workqueue layer survives a fork. FRESH=1 (after the code
+# has changed) makes mutmut record again which tests reach which function, and reruns every
+# mutant not yet killed (scripts/mutation_reset.py).
 MUTANTS ?=
 MUTMUT_STAMP := $(VENV)/.mutmut
 $(MUTMUT_STAMP): pyproject.toml | $(PY_STAMP)
@@ -153,6 +155,7 @@ $(MUTMUT_STAMP): pyproject.toml | $(PY_STAMP)
 	touch $@
 
 mutate: setup $(MUTMUT_STAMP)
+	$(if $(FRESH),$(BIN)/python scripts/mutation_reset.py)
 	SKIN2GLTF_SHARED=$(abspath ../shared) PYOPENGL_PLATFORM=osmesa NUMBA_THREADING_LAYER=workqueue \
 		$(BIN)/mutmut run --max-children 2 $(MUTANTS) || true
 	$(BIN)/python scripts/mutation_report.py
