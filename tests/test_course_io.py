@@ -672,6 +672,8 @@ def test_writers_refuse_what_the_course_formats_cannot_hold_with_these_messages(
     t, q = np.zeros((2, 3, 3)), np.tile([0, 0, 0, 1.0], (2, 3, 1))
     nan_kt, inf_kq = t.copy(), q.copy()
     nan_kt[1, 1, 0], inf_kq[0, 2, 3] = np.nan, np.inf
+    one_zero = q.copy()
+    one_zero[1, 2] = 0.0  # one joint of one key, the others unit
     shapes = "key poses must be (K, J, 3) and (K, J, 4), not "
     cases = [
         ((t[0], q), shapes + "(3, 3) and (2, 3, 4)"),
@@ -680,6 +682,7 @@ def test_writers_refuse_what_the_course_formats_cannot_hold_with_these_messages(
         ((np.zeros((0, 3, 3)), np.zeros((0, 3, 4))), "no keyframes to write"),
         ((np.zeros((2, 0, 3)), np.zeros((2, 0, 4))), "no keyframes to write"),
         ((t, np.zeros((2, 3, 4))), "a key rotation is a zero quaternion"),
+        ((t, one_zero), "a key rotation is a zero quaternion"),
         ((nan_kt, q), "key translations: NaN or infinity cannot be written"),
         ((t, inf_kq), "key rotations: NaN or infinity cannot be written"),
     ]
