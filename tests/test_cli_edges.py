@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from arrays import read_npz
 from click.testing import CliRunner
 from gltf_raw import Raw
 from oracles import assert_valid, replay
@@ -86,7 +87,7 @@ def test_preview_and_bake_to_standard_output(glb, tmp_path):
     r = run("bake", glb, "-o", "-", "--format", "npz", "--fps", "1", "-q")
     assert r.exit_code == 0 and r.stdout_bytes[:2] == b"PK"
     (tmp_path / "b.npz").write_bytes(r.stdout_bytes)
-    assert np.load(tmp_path / "b.npz")["positions"].shape == (7, 32, 3)
+    assert read_npz(tmp_path / "b.npz")["positions"].shape == (7, 32, 3)
 
 
 def commands_with_args(tmp, glb):

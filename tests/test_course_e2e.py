@@ -8,6 +8,7 @@ heaviest four influences), so three.js judges the readers as well as the writer.
 
 import numpy as np
 import pytest
+from arrays import read_npz
 from click.testing import CliRunner
 from conftest import ROOT
 from oracles import assert_valid, replay
@@ -237,9 +238,9 @@ def test_bake_with_max_influences_equals_three_playing_the_converted_file(tmp_pa
     r = run("bake", obj, "-o", npz, "--fps", "2", "--max-influences", "4", "--up", "y")
     assert r.exit_code == 0, r.output
     assert run("bake", obj, "-o", full, "--fps", "2", "--up", "y").exit_code == 0
-    baked = np.load(npz)
+    baked = read_npz(npz)
     theirs = replay(glb, baked["times"], engine=engine)["meshes"][0]["positions"]
     ours = baked["positions"].astype(np.float64)
     diag = np.linalg.norm(ours.max(axis=(0, 1)) - ours.min(axis=(0, 1)))
     assert np.abs(ours - theirs).max() <= 1e-5 * diag
-    assert np.abs(np.load(full)["positions"] - ours).max() > 1e-3  # six influences differ
+    assert np.abs(read_npz(full)["positions"] - ours).max() > 1e-3  # six influences differ

@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+from arrays import read_npz
 from click.testing import CliRunner
 from oracles import assert_valid, replay
 from scipy.interpolate import CubicHermiteSpline
@@ -165,7 +166,7 @@ def test_bake_z_up_writes_blenders_axes(tmp_path):
     assert run("cylinder", "-o", glb).exit_code == 0
     assert run("bake", glb, "-o", y, "--fps", 2).exit_code == 0
     assert run("bake", glb, "-o", z, "--fps", 2, "--z-up").exit_code == 0
-    p, q = np.load(y)["positions"], np.load(z)["positions"]
+    p, q = read_npz(y)["positions"], read_npz(z)["positions"]
     # Blender's (x, y, z) is glTF's (x, -z, y): the cylinder's length now runs along +z.
     np.testing.assert_allclose(q, np.stack([p[..., 0], -p[..., 2], p[..., 1]], axis=-1),
                                atol=1e-6)

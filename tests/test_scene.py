@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from arrays import read_npz
 from conftest import SAMPLES
 from oracles import replay, replay_info, validate
 from test_gltf_import import Doc, all_positions, diag, run
@@ -249,7 +250,7 @@ def test_bake_evaluates_morphs_rigid_meshes_and_every_skin_as_three(feature_file
     out = tmp_path / "b.npz"
     r = run("bake", feature_file, "-o", out, "--fps", "4")
     assert r.exit_code == 0, r.output
-    baked = np.load(out)
+    baked = read_npz(out)
     # A cache lists the meshes in glTF node order, each node's primitives in order.
     meshes = replay(feature_file, baked["times"], clip=0)["meshes"]
     meshes.sort(key=lambda m: (m["node"], m["primitive"]))

@@ -12,6 +12,7 @@ import struct
 
 import numpy as np
 import pytest
+from arrays import read_npz
 from scipy.spatial.transform import Rotation
 from test_gltf_import import Doc, run
 
@@ -190,7 +191,7 @@ def test_bake_normals_of_a_gltf_without_normals(method, tmp_path):
     out = tmp_path / "n.npz"
     r = run("bake", plain, "-o", out, "--method", method, "--normals", "--fps", "2")
     assert r.exit_code == 0, r.output
-    n = np.load(out)["normals"]
+    n = read_npz(out)["normals"]
     assert np.allclose(np.linalg.norm(n, axis=-1), 1.0, atol=1e-5)
 
 
@@ -202,4 +203,4 @@ def test_bake_normals_of_an_obj_without_vn(tmp_path):
         out = tmp_path / f"{method}.npz"
         r = run("bake", tmp_path / "r.obj", "-o", out, "--method", method, "--normals")
         assert r.exit_code == 0, r.output
-        assert np.load(out)["normals"].shape[1:] == (4, 3)
+        assert read_npz(out)["normals"].shape[1:] == (4, 3)

@@ -6,6 +6,7 @@ NullEngine) are the independent consumers: what they compute is what a viewer sh
 
 import numpy as np
 import pytest
+from arrays import read_npz
 from click.testing import CliRunner
 from oracles import ENGINES, assert_valid, replay
 
@@ -25,7 +26,7 @@ def cylinder_files(request, tmp_path_factory):
     assert r.exit_code == 0, r.output
     r = CliRunner().invoke(cli, ["bake", str(glb), "-o", str(npz), "--fps", "4"])
     assert r.exit_code == 0, r.output
-    bake = np.load(npz)
+    bake = read_npz(npz)
     times = bake["times"]
     three = replay(glb, times, engine=engine)
     return weights, glb, bake, three

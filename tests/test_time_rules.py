@@ -2,8 +2,8 @@
 (a loop's movie does not repeat its first frame and lasts exactly the clip's duration)."""
 
 import imageio.v2 as imageio
-import numpy as np
 import pytest
+from arrays import read_npz
 from click.testing import CliRunner
 from PIL import Image
 
@@ -62,7 +62,7 @@ def test_times_at_the_ends_of_the_clip_are_fine(rigs, tmp_path):
         assert r.exit_code == 0, r.output
     r = run("bake", rigs["pingpong"], "-o", tmp_path / "ok.npz", "--start", "6", "--end", "6")
     assert r.exit_code == 0, r.output
-    assert np.load(tmp_path / "ok.npz")["times"].tolist() == [6.0]
+    assert read_npz(tmp_path / "ok.npz")["times"].tolist() == [6.0]
 
 
 def test_which_clips_are_seamless():
