@@ -1,4 +1,4 @@
-"""Mesh utilities on plain arrays: normals, bounds, welding, edges, closedness, volumes.
+"""Mesh utilities on plain arrays: normals, welding, edges, closedness, volumes, segments.
 
 No I/O; numpy, and scipy for welding (imported where used).
 """
@@ -35,12 +35,6 @@ def vertex_normals(positions: ArrayLike, faces: ArrayLike) -> F64:
     n[ok] /= length[ok, None]
     n[~ok] = (0.0, 1.0, 0.0)
     return n
-
-
-def bounds(points: ArrayLike) -> F64:
-    """(2, 3) min and max corner of points (..., 3) over every leading axis."""
-    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    return np.stack([p.min(axis=0), p.max(axis=0)])
 
 
 def weld(positions: ArrayLike, tolerance: float | None = None) -> tuple[I64, F64]:

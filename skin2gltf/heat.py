@@ -2,11 +2,11 @@
 
 For each joint ``j`` the weights solve ``(-Delta + H) w_j = H p_j`` on the surface, with
 ``Delta`` the cotangent Laplacian, ``H_ii = c / d_i^2`` (``d_i`` the distance from vertex
-``i`` to its nearest visible bone, ``c`` = :data:`HEAT_C`) and ``p_ij = 1`` when that bone deforms with
-joint ``j`` (shared equally between bones at the same distance). Multiplied by the lumped
-vertex areas ``M`` the system is symmetric positive definite, ``(K + M H) w = M H p``, and is
-factorised once (``scipy.sparse.linalg.splu``) for all joints. Since ``K 1 = 0``, the
-weights of a vertex sum to 1 before any clipping.
+``i`` to its nearest visible bone, ``c`` = :data:`HEAT_C`) and ``p_ij = 1`` when that bone
+deforms with joint ``j`` (shared equally between bones at the same distance). Multiplied by
+the lumped vertex areas ``M`` the system is symmetric positive definite,
+``(K + M H) w = M H p``, and is factorised once (``scipy.sparse.linalg.splu``) for all joints.
+Since ``K 1 = 0``, the weights of a vertex sum to 1 before any clipping.
 
 Numpy and scipy, and trimesh with Embree for the visibility rays; no I/O, float64.
 
