@@ -145,7 +145,10 @@ bench-memory: $(PY_STAMP)
 # module without the mutants listed in mutation-equivalents.txt; survivors go to
 # mutants/survivors.txt. Stop it any time: the next run goes on where it stopped. mutmut forks
 # its workers from a process that has run numba's parallel kernel, which numba's OpenMP layer
-# answers by terminating the child: the workqueue layer survives a fork. FRESH=1 (after the code
+# answers by terminating the child: the workqueue layer survives a fork. Likewise Mesa's llvmpipe
+# (OSMesa, for the preview tests) keeps rasteriser and shader-cache threads that a forked child
+# lacks, so its first render waits for them forever (and the mutant ends as a false "timeout"):
+# LP_NUM_THREADS=0 rasterises in the calling thread and the disk cache is off. FRESH=1 (after the code
 # has changed) makes mutmut record again which tests reach which function, and reruns every
 # mutant not yet killed (scripts/mutation_reset.py).
 MUTANTS ?=
@@ -157,6 +160,7 @@ $(MUTMUT_STAMP): pyproject.toml | $(PY_STAMP)
 mutate: setup $(MUTMUT_STAMP)
 	$(if $(FRESH),$(BIN)/python scripts/mutation_reset.py)
 	SKIN2GLTF_SHARED=$(abspath ../shared) PYOPENGL_PLATFORM=osmesa NUMBA_THREADING_LAYER=workqueue \
+		LP_NUM_THREADS=0 MESA_SHADER_CACHE_DISABLE=true \
 		$(BIN)/mutmut run --max-children 2 $(MUTANTS) || true
 	$(BIN)/python scripts/mutation_report.py
 
