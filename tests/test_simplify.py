@@ -233,8 +233,10 @@ _MADE: dict = {}
 
 def simplified(tmp_path_factory, command, src, tol, *args):
     """SRC written unsimplified and with --simplify TOL (once per worker, for both engines):
-    both paths and the reports (keys and bytes before and after, measured error)."""
-    key = (command, str(src), tol, args)
+    both paths and the reports (keys and bytes before and after, measured error). Keyed by
+    the session's temporary folder too: one process may run several sessions (mutmut does),
+    and each removes its own folder."""
+    key = (str(tmp_path_factory.getbasetemp()), command, str(src), tol, args)
     if key not in _MADE:
         d = tmp_path_factory.mktemp("simplify")
         full, simple = d / "full.glb", d / "simple.glb"
