@@ -140,7 +140,7 @@ bench-memory: $(PY_STAMP)
 	$(BIN)/python bench/bench_bake.py --memory
 
 # ---- mutation testing (slow, resumable; never part of make test) ---------------------------
-# make mutate [MUTANTS='skin2gltf.quat.*'] [FRESH=1] runs mutmut over the modules of [tool.mutmut] in
+# make mutate [MUTANTS='skin2gltf.quat.*'] [FRESH=1] [SAMPLE=N [SEED=S]] runs mutmut over the modules of [tool.mutmut] in
 # pyproject.toml (each mutant only against the tests that cover it), then prints the score per
 # module without the mutants listed in mutation-equivalents.txt; survivors go to
 # mutants/survivors.txt. Stop it any time: the next run goes on where it stopped. mutmut forks
@@ -150,7 +150,8 @@ bench-memory: $(PY_STAMP)
 # lacks, so its first render waits for them forever (and the mutant ends as a false "timeout"):
 # LP_NUM_THREADS=0 rasterises in the calling thread and the disk cache is off. FRESH=1 (after the code
 # has changed) makes mutmut record again which tests reach which function, and reruns every
-# mutant not yet killed (scripts/mutation_reset.py).
+# mutant not yet killed (scripts/mutation_reset.py). SAMPLE=N runs only N mutants per module drawn
+# at random (scripts/mutation_sample.py): the report then estimates each module's score from them.
 MUTANTS ?=
 MUTMUT_STAMP := $(VENV)/.mutmut
 $(MUTMUT_STAMP): pyproject.toml | $(PY_STAMP)
@@ -159,9 +160,14 @@ $(MUTMUT_STAMP): pyproject.toml | $(PY_STAMP)
 
 mutate: setup $(MUTMUT_STAMP)
 	$(if $(FRESH),$(BIN)/python scripts/mutation_reset.py)
-	SKIN2GLTF_SHARED=$(abspath ../shared) PYOPENGL_PLATFORM=osmesa NUMBA_THREADING_LAYER=workqueue \
-		LP_NUM_THREADS=0 MESA_SHADER_CACHE_DISABLE=true \
-		$(BIN)/mutmut run --max-children 2 $(MUTANTS) || true
+	names="$(MUTANTS)"; \
+	if [ -n "$(SAMPLE)" ]; then \
+		names=$$($(BIN)/python scripts/mutation_sample.py $(SAMPLE) $(SEED)) || exit 1; \
+		[ -n "$$names" ] || { echo "every sampled mutant has a verdict"; names=none; }; \
+	fi; \
+	[ "$$names" = none ] || SKIN2GLTF_SHARED=$(abspath ../shared) PYOPENGL_PLATFORM=osmesa \
+		NUMBA_THREADING_LAYER=workqueue LP_NUM_THREADS=0 MESA_SHADER_CACHE_DISABLE=true \
+		$(BIN)/mutmut run --max-children 2 $$names || true
 	$(BIN)/python scripts/mutation_report.py
 
 # A long mutation-fuzzing campaign of convert's reading path: make fuzz N=100000 [SEED=3]
