@@ -324,7 +324,9 @@ def read_cache(
             raise Skin2GltfError(f"{path}: not a Point Cache 2 file (no POINTCACHE2 signature)")
         _, version, points, start, rate, samples = PC2_HEADER.unpack(head)
         if version != 1 or points < 0 or samples < 0:
-            raise Skin2GltfError(f"{path}: unsupported pc2 version {version}")
+            raise Skin2GltfError(f"{path}: unsupported pc2 header: version {version} "
+                                 f"(1 expected), {points} points and {samples} samples "
+                                 f"(0 or more expected)")
         _check_size(path, size, PC2_HEADER.size + samples * points * 12)
         pos = np.memmap(path, "<f4", "r", PC2_HEADER.size, (samples, points, 3))
         times = (start + rate * np.arange(samples, dtype=np.float64)) / fps
