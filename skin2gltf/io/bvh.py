@@ -250,9 +250,14 @@ def _header_value(lines: list[str], start: int, path: str, label: str) -> tuple[
 
 
 def _token_counts(data: bytes) -> tuple[I64, I64]:
-    """Words on each line of ``data`` and each line's index, vectorised over bytes."""
+    """Words on each line of ``data`` and each line's index, vectorised over bytes.
+
+    Words are split at ASCII white space (space, tab, LF, VT, FF, CR), as numpy's parser of the
+    values and ``bytes.split`` split them: another control character is part of a word, so a
+    line of one is a frame line with one bad value, not a blank line numpy then fails on.
+    """
     b = np.frombuffer(b" " + data, dtype=np.uint8)
-    space = b <= 32
+    space = (b == 32) | ((b >= 9) & (b <= 13))
     starts = np.flatnonzero(~space[1:] & space[:-1])  # index into data
     newlines = np.flatnonzero(b[1:] == 10)
     bounds = np.concatenate([[0], newlines + 1, [len(data)]])
@@ -308,12 +313,18 @@ def _parse_motion(lines: list[str], motion_index: int, path: str,
 
 
 def _report_bad_value(data: bytes, bounds: I64, filled: I64, first: int, path: str) -> None:
-    """Find and raise the first value that is not a finite number (the slow path)."""
+    """Find and raise the first value that is not a finite number (the slow path).
+
+    Values are split at ASCII white space and must be ASCII, as the fast path (numpy) reads
+    them: ``float`` and ``str.split`` alone would pass ``'\u0661'`` (an Arabic-Indic one) or
+    ``'1\x1c2'``, which numpy refuses, and the value at fault would go unnamed.
+    """
     for k in filled:
-        words = data[bounds[k]:bounds[k + 1]].decode("utf-8").split()
-        for col, w in enumerate(words, start=1):
+        words = data[bounds[k]:bounds[k + 1]].split()
+        for col, word in enumerate(words, start=1):
+            w = word.decode("utf-8")
             try:
-                ok = np.isfinite(float(w)) and "_" not in w
+                ok = w.isascii() and np.isfinite(float(w)) and "_" not in w
             except ValueError:
                 ok = False
             if not ok:
