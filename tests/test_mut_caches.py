@@ -212,3 +212,64 @@ def test_not_a_cache_extension(tmp_path):
 def test_missing_cache_file(tmp_path):
     path = tmp_path / "missing.pc2"
     assert message(path) == f"{path}: cannot read: No such file or directory"
+
+
+# --- bake_cache: times and the .npz container -----------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def small_rig():
+    from skin2gltf import generate
+
+    return generate.cylinder(segments=4, rings=2, length=1.0)
+
+
+def test_times_that_collapse_in_float64_are_not_increasing(small_rig, tmp_path):
+    # 2**53 and 2**53 + 1 are different integers but one double: as seconds they are equal.
+    path = tmp_path / "t.npz"
+    with pytest.raises(Skin2GltfError) as e:
+        caches.bake_cache(small_rig, None, [0, 2**53, 2**53 + 1], path)
+    assert str(e.value) == f"{path}: bake times must be finite and strictly increasing"
+    assert not path.exists()
+
+
+def local_headers(path):
+    """(name, date_time, version needed, sizes, extra ids) of each local file header, read by
+    the ZIP specification (APPNOTE 4.3.7: signature, version, flags, method, time, date, crc,
+    sizes, name and extra lengths)."""
+    import zipfile
+
+    data = path.read_bytes()
+    out = []
+    with zipfile.ZipFile(path) as z:
+        for info in z.infolist():
+            at = info.header_offset
+            (sig, version, _, method, dostime, dosdate, _, csize, usize, nlen,
+             xlen) = struct.unpack_from("<IHHHHHIIIHH", data, at)
+            assert sig == 0x04034B50
+            name = data[at + 30:at + 30 + nlen].decode()
+            extra = data[at + 30 + nlen:at + 30 + nlen + xlen]
+            ids = []
+            while extra:
+                hid, size = struct.unpack_from("<HH", extra)
+                ids.append(hid)
+                extra = extra[4 + size:]
+            when = (1980 + (dosdate >> 9), (dosdate >> 5) & 15, dosdate & 31, dostime >> 11,
+                    (dostime >> 5) & 63, 2 * (dostime & 31))
+            out.append((name, when, version, method, csize, usize, ids))
+    return out
+
+
+def test_npz_members_are_stored_zip64_with_the_zip_epoch_as_date(small_rig, tmp_path):
+    # Stored (method 0), ZIP64 local headers (version 4.5, sizes 0xFFFFFFFF, extra 0x0001) as
+    # the members are streamed before their size is known, and a fixed date (1980-01-01, the
+    # first a ZIP can hold) so that the same bake gives the same bytes.
+    path = tmp_path / "z.npz"
+    caches.bake_cache(small_rig, None, [0.0, 0.5], path, normals=True)
+    heads = local_headers(path)
+    assert [h[0] for h in heads] == ["times.npy", "positions.npy", "normals.npy"]
+    for _, when, version, method, csize, usize, ids in heads:
+        assert when == (1980, 1, 1, 0, 0, 0)
+        assert (version, method) == (45, 0)
+        assert (csize, usize) == (0xFFFFFFFF, 0xFFFFFFFF)
+        assert 0x0001 in ids
