@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from skin2gltf.errors import Skin2GltfError
-from skin2gltf.io.bvh import write_bvh
+from skin2gltf.io.bvh import format_bvh, write_bvh
 from skin2gltf.rig import Animation, Channel, Rig, Skeleton, Skin
 
 Q_Z90 = [0.0, 0.0, np.sqrt(0.5), np.sqrt(0.5)]  # 90 degrees about z
@@ -79,3 +79,42 @@ def test_a_format_error_names_the_output(tmp_path):
     assert str(e.value) == (f"{out}: cannot write: --rotation-order: 'ABC' is not one of XYZ, "
                             "XZY, YXZ, YZX, ZXY, ZYX")
     assert not out.exists()
+
+
+def test_names_are_made_words_and_unique(tmp_path):
+    # BVH names end at the line and may not hold braces: white space and braces become "_";
+    # an unnamed node is node_<index> (as inspect shows it); a repeat gets _2. (One repeat
+    # only: a mutant of the numbering must fail, not loop.)
+    names = ["a b", "a_b", "a{b}", "", "x"]
+    sk = Skeleton(names, [-1, 0, 1, 2, 3], np.tile([0.0, 1.0, 0.0], (5, 1)),
+                  np.tile([0.0, 0.0, 0.0, 1.0], (5, 1)))
+    out = tmp_path / "n.bvh"
+    write_bvh(Rig("n", sk, [], []), out)
+    assert block_names(out.read_text()) == ["a_b", "a_b_2", "a_b_", "node_3", "x"]
+    # format_bvh, given the skeleton itself, calls an empty name joint_<index>.
+    assert block_names(format_bvh(sk, None))[3] == "joint_3"
+
+
+@pytest.mark.parametrize("clips", [[], [Animation("empty", [])]])
+def test_no_clip_is_one_rest_frame_at_30_fps(tmp_path, clips):
+    sk = Skeleton(["Root", "Bone"], [-1, 0], [[0, 1, 0], [0, 1, 0]],
+                  np.tile([0.0, 0.0, 0.0, 1.0], (2, 1)))
+    out = tmp_path / "rest.bvh"
+    write_bvh(Rig("rest", sk, [], [], clips), out)
+    text = out.read_text()
+    assert header(text) == ("Frames: 1", "Frame Time: 0.03333333333")
+    # The one frame: the root's position (its offset moved by nothing) and no turns.
+    assert [float(v) for v in text.splitlines()[-1].split()] == [0.0] * 9
+
+
+def test_translation_noise_below_a_billionth_of_the_size_is_not_motion(tmp_path):
+    # A 200-unit skeleton (centimetres, say): Bone's translation wobbles by 1e-8, below
+    # 1e-9 * 200 = 2e-7, so it keeps rotation channels only; Tip moves by 1e-6 and gets positions.
+    sk = Skeleton(["Root", "Bone", "Tip"], [-1, 0, 1], [[0, 0, 0], [0, 100, 0], [0, 100, 0]],
+                  np.tile([0.0, 0.0, 0.0, 1.0], (3, 1)))
+    wobble = Channel(1, "translation", [0.0, 1.0], [[0, 100, 0], [1e-8, 100, 0]])
+    moves = Channel(2, "translation", [0.0, 1.0], [[0, 100, 0], [1e-6, 100, 0]])
+    out = tmp_path / "noise.bvh"
+    write_bvh(Rig("noise", sk, [], [], [Animation("c", [wobble, moves])]), out)
+    channels = [ln.split() for ln in out.read_text().splitlines() if "CHANNELS" in ln]
+    assert [c[1] for c in channels] == ["6", "3", "6"]
