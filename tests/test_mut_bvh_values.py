@@ -79,3 +79,57 @@ def test_float32_angles_are_turned_in_float64():
     want = Rotation.from_euler("ZXY", deg.astype(np.float64), degrees=True).as_quat()
     signs = np.sign(np.sum(got * want, axis=-1, keepdims=True))
     assert np.abs(got - signs * want).max() < 1e-14
+
+
+# -- where the hierarchy ends or repeats itself (exact messages, lines counted by hand) ----------
+
+
+def parse_error(text: str) -> str:
+    with pytest.raises(Skin2GltfError) as e:
+        parse_bvh(text, "m.bvh")
+    return str(e.value)
+
+
+TAIL = "MOTION\nFrames: 0\nFrame Time: 1\n"
+
+
+def test_an_empty_file():
+    assert parse_error("") == "m.bvh:1: the file ends where HIERARCHY is expected"
+
+
+def test_the_hierarchy_ends_where_a_channel_count_is_expected():
+    text = "HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS\n" + TAIL
+    assert parse_error(text) == "m.bvh:6: the file ends where the channel count is expected"
+
+
+def test_the_hierarchy_ends_where_a_channel_name_is_expected():
+    text = "HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 2 Xrotation\n" + TAIL
+    assert parse_error(text) == "m.bvh:6: the file ends where a channel name of 'A' is expected"
+
+
+def test_end_without_site():
+    text = ("HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 0\n End\n Sight\n {\n OFFSET 0 1 0\n"
+            " }\n}\n" + TAIL)
+    assert parse_error(text) == "m.bvh:7: expected 'End Site', found 'End Sight'"
+
+
+def test_a_second_offset():
+    text = "HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n OFFSET 0 0 0\n CHANNELS 0\n}\n" + TAIL
+    assert parse_error(text) == "m.bvh:5: a second OFFSET in 'A'"
+    text = ("HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 0\n End Site\n {\n OFFSET 0 1 0\n"
+            " OFFSET 0 1 0\n }\n}\n" + TAIL)
+    assert parse_error(text) == "m.bvh:9: a second OFFSET in 'End Site'"
+
+
+def test_a_frame_count_of_19_digits():
+    text = HEAD.replace("Frames: 3", "Frames: " + "1" + "0" * 18)
+    assert parse_error(text) == ("m.bvh:8: Frames: '1000000000000000000' is not a frame count "
+                                 "(0 or more, at most 18 digits)")
+    text = HEAD.replace("Frames: 3", "Frames: " + "1" + "0" * 17)
+    assert parse_error(text) == ("m.bvh:8: Frames: 100000000000000000 but the file has 0 frame "
+                                 "lines")
+
+
+def test_an_extra_frame_line_of_another_width_is_an_extra_line():
+    text = HEAD.replace("Frames: 3", "Frames: 1") + "0 0 0\n0 0\n"
+    assert parse_error(text) == "m.bvh:11: more frame lines than Frames: 1"

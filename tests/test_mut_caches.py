@@ -273,3 +273,53 @@ def test_npz_members_are_stored_zip64_with_the_zip_epoch_as_date(small_rig, tmp_
         assert (version, method) == (45, 0)
         assert (csize, usize) == (0xFFFFFFFF, 0xFFFFFFFF)
         assert 0x0001 in ids
+
+
+def two_mesh_rig():
+    from dataclasses import replace
+
+    from skin2gltf import generate
+    from skin2gltf.rig import Mesh
+
+    base = generate.cylinder(segments=4, rings=2, length=1.0)
+    m = base.meshes[0]
+    second = Mesh("second", m.positions + [2.0, 0.0, 0.0], m.faces, m.joints, m.weights)
+    return replace(base, meshes=[m, second])
+
+
+def test_iter_bake_defaults_to_lbs_and_the_rest_pose_is_the_bind_pose():
+    rig = two_mesh_rig()
+    want = np.concatenate([m.positions for m in rig.meshes]).astype(np.float32)
+    chunks = list(caches.iter_bake(rig, None, [0.0, 1.0]))
+    assert [(a, p.shape) for a, p, n in chunks] == [(0, (2, want.shape[0], 3))]
+    np.testing.assert_allclose(chunks[0][1], np.stack([want, want]), atol=1e-6)
+
+
+@pytest.mark.parametrize("method", ["dqs", "cor"])
+def test_better_deformers_with_normals_over_two_meshes_at_rest(method):
+    # At rest every deformer gives back the bind pose: both meshes, in order, side by side.
+    rig = two_mesh_rig()
+    want = np.concatenate([m.positions for m in rig.meshes])
+    (_, pos, nrm), = caches.iter_bake(rig, None, [0.0], normals=True, method=method)
+    assert pos.shape == (1, want.shape[0], 3) and nrm.shape == pos.shape
+    np.testing.assert_allclose(pos[0], want, atol=1e-5)
+    np.testing.assert_allclose(np.linalg.norm(nrm[0], axis=-1), 1.0, atol=1e-5)
+
+
+def test_lbs_by_default_and_in_any_case_on_the_same_kernel():
+    # "LBS" names the same deformer as "lbs" (check_method takes any case): the same bytes,
+    # and so does the default. (It once took the deformers' slower path for "LBS", whose
+    # float32 rounding differs.)
+    from skin2gltf import generate, skinning
+
+    rig = generate.cylinder(segments=8, rings=6, length=2.0)
+    a = rig.animation(None)
+    t = skinning.clip_times(a, 12.0)
+
+    def bake(**kw):
+        return np.concatenate([p.copy() for _, p, _ in caches.iter_bake(rig, a, t, **kw)])
+
+    lbs = bake(method="lbs")
+    assert np.array_equal(bake(), lbs)
+    assert np.array_equal(bake(method="LBS"), lbs)
+    assert np.array_equal(bake(method=" Lbs "), lbs)

@@ -119,7 +119,7 @@ def iter_bake(
     """
     from .. import deformers, fastskin, skinning  # numba loads only when a bake runs
 
-    deformers.check_method(method)
+    method = deformers.check_method(method)  # "LBS" is lbs, on the fused kernel too
 
     t = np.asarray(times, dtype=np.float64).reshape(-1)
     rig = skinning.flat_view(skinning.with_normals(rig) if normals else rig)
