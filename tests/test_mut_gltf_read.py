@@ -1,0 +1,286 @@
+"""gltf_read: the exact refusals and values that mutation testing found unchecked.
+
+Each file is built here from the glTF 2.0 specification (a JSON object and one base64
+buffer), so nothing in it comes from skin2gltf's own writer. Expected messages are written out
+by hand (they are the product's contract: ``<file>: <JSON pointer>: <what is wrong>``);
+expected arrays are closed forms (the inverse of a translation and a diagonal scale).
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from skin2gltf.errors import Skin2GltfError
+from skin2gltf.io.gltf_read import read_gltf
+
+FLOAT, UBYTE, SHORT, USHORT = 5126, 5121, 5122, 5123
+ASSET = '"asset": {"version": "2.0"}'
+
+
+class Gltf:
+    """A glTF JSON under construction, with one buffer whose bytes are appended view by view."""
+
+    def __init__(self) -> None:
+        self.js: dict = {"asset": {"version": "2.0"}, "buffers": [], "bufferViews": [],
+                         "accessors": []}
+        self.data = bytearray()
+
+    def view(self, raw: bytes, at: int | None = None, **extra) -> int:
+        """A buffer view of ``raw`` appended at byte ``at`` (default: the next multiple of 4)."""
+        start = len(self.data) + (-len(self.data)) % 4 if at is None else at
+        assert start >= len(self.data)
+        self.data += b"\0" * (start - len(self.data)) + raw
+        self.js["bufferViews"].append({"buffer": 0, "byteOffset": start,
+                                       "byteLength": len(raw), **extra})
+        return len(self.js["bufferViews"]) - 1
+
+    def accessor(self, values, ctype: int, kind: str, **extra) -> int:
+        """An accessor over a new view of ``values`` (rows of one element each)."""
+        dt = {FLOAT: "<f4", UBYTE: "u1", SHORT: "<i2", USHORT: "<u2"}[ctype]
+        arr = np.asarray(values, dtype=dt)
+        self.js["accessors"].append({"bufferView": self.view(arr.tobytes()),
+                                     "componentType": ctype, "count": len(arr), "type": kind,
+                                     **extra})
+        return len(self.js["accessors"]) - 1
+
+    def save(self, path: Path) -> Path:
+        if self.data:
+            self.js["buffers"] = [{"byteLength": len(self.data), "uri":
+                                   "data:application/octet-stream;base64,"
+                                   + base64.b64encode(bytes(self.data)).decode()}]
+        path.write_text(json.dumps(self.js))
+        return path
+
+
+def refusal(path: Path) -> str:
+    """The message read_gltf refuses ``path`` with, the file's own path left out."""
+    with pytest.raises(Skin2GltfError) as info:
+        read_gltf(path)
+    msg = str(info.value)
+    assert msg.startswith(f"{path}: "), msg
+    return msg[len(f"{path}: "):]
+
+
+def text_refusal(tmp_path: Path, text: str) -> str:
+    path = tmp_path / "a.gltf"
+    path.write_bytes(text.encode("utf-8"))
+    return refusal(path)
+
+
+TRIANGLE = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]
+
+
+def triangle(g: Gltf, position: int) -> None:
+    g.js["nodes"] = [{"mesh": 0}]
+    g.js["meshes"] = [{"primitives": [{"attributes": {"POSITION": position}}]}]
+
+
+# ---- accessor formats named in the refusal --------------------------------------------------
+
+def test_a_normalized_byte_position_without_quantization_is_named_normalized(tmp_path):
+    g = Gltf()
+    triangle(g, g.accessor(np.zeros((3, 3)), UBYTE, "VEC3", normalized=True))
+    assert refusal(g.save(tmp_path / "a.gltf")) == (
+        "/meshes/0/primitives/0/attributes/POSITION: accessor 0 is UNSIGNED_BYTE normalized "
+        "VEC3; expected VEC3 of FLOAT")
+
+
+def test_a_plain_short_position_without_quantization_is_named_without_normalized(tmp_path):
+    g = Gltf()
+    triangle(g, g.accessor(np.zeros((3, 3)), SHORT, "VEC3"))
+    assert refusal(g.save(tmp_path / "a.gltf")) == (
+        "/meshes/0/primitives/0/attributes/POSITION: accessor 0 is SHORT VEC3; expected VEC3 "
+        "of FLOAT")
+
+
+# ---- JSON pointers and the JSON checks ------------------------------------------------------
+
+def test_keys_holding_tilde_and_slash_are_escaped_in_the_pointer(tmp_path):
+    # RFC 6901: "~" is written "~0" and "/" is written "~1", "~" first (so "~1" is "~01").
+    text = f'{{{ASSET}, "extras": {{"a/b~c": {{"x~1/y": NaN}}}}}}'
+    assert text_refusal(tmp_path, text) == \
+        "/extras/a~1b~0c/x~01~1y: the number NaN is out of range"
+
+
+def test_a_key_with_a_lone_surrogate_is_refused_at_its_object(tmp_path):
+    text = f'{{{ASSET}, "extras": {{"ok": 1, "\\ud800": 2}}}}'
+    assert text_refusal(tmp_path, text) == \
+        "/extras: a key is not valid Unicode (it holds a lone surrogate)"
+
+
+@pytest.mark.parametrize(("digits", "shown"), [
+    (21, "123456789012345678901"),
+    (24, "123456789012345678901234"),
+    (25, "123456789012...(25 characters)"),
+])
+def test_a_long_integer_is_shown_whole_up_to_24_characters(tmp_path, digits, shown):
+    number = ("1234567890" * 3)[:digits]
+    text = f'{{{ASSET}, "extras": {{"n": {number}}}}}'
+    assert text_refusal(tmp_path, text) == f"/extras/n: the number {shown} is out of range"
+
+
+def test_65_levels_are_read_when_the_json_is_walked_for_an_escaped_surrogate_pair(tmp_path):
+    """An escaped surrogate pair (a valid emoji) makes the reader walk the whole tree; a
+    container at a path of 64 keys (65 levels with the root) is still allowed."""
+    deep = "[" * 63 + "]" * 63  # /extras/d is at a path of 2, its innermost list at 64
+    text = f'{{{ASSET}, "extras": {{"s": "\\ud83d\\ude00", "d": {deep}}}}}'
+    path = tmp_path / "a.gltf"
+    path.write_text(text)
+    assert read_gltf(path).skeleton.names == []
+    assert text_refusal(tmp_path, text.replace(deep, "[" + deep + "]")) == (
+        "/extras/d" + "/0" * 62 + ": nested deeper than 64 levels")
+
+
+def test_nesting_after_an_integer_past_python_s_digit_limit_is_found_before_later_numbers(
+        tmp_path):
+    """The text before the too-deep list holds an integer of 5,000 digits (beyond int()'s
+    4,300): it is parsed as the file is, so the refusal names the nesting, which comes first
+    in the file, and not the NaN after it."""
+    text = f'{{{ASSET}, "extras": [{"7" * 5000}, {"[" * 70}{"]" * 70}, NaN]}}'
+    assert text_refusal(tmp_path, text) == "/extras/1" + "/0" * 62 + \
+        ": nested deeper than 64 levels"
+
+
+# ---- sparse accessors -------------------------------------------------------------------------
+
+def sparse_triangle(g: Gltf, indices: np.ndarray, values: np.ndarray, ctype: int,
+                    index_view: dict | None = None, value_offset: int = 0) -> dict:
+    """A triangle whose POSITION accessor (no buffer view: zeros) has a sparse part."""
+    iv = g.view(np.asarray(indices).tobytes(), **(index_view or {}))
+    pad = np.full(value_offset // 4, 99.0, "<f4").tobytes()  # data before the values
+    vv = g.view(pad + np.asarray(values, "<f4").tobytes())
+    sparse = {"count": len(indices), "indices": {"bufferView": iv, "componentType": ctype},
+              "values": {"bufferView": vv, "byteOffset": value_offset}}
+    g.js["accessors"].append({"componentType": FLOAT, "count": 3, "type": "VEC3",
+                              "sparse": sparse})
+    triangle(g, len(g.js["accessors"]) - 1)
+    return sparse
+
+
+def test_sparse_unsigned_byte_indices_and_offset_values_are_applied(tmp_path):
+    g = Gltf()
+    g.view(np.full(5, 7, "<u4").tobytes())  # something before: the views start past byte 0
+    sparse_triangle(g, np.array([1, 2], "u1"), [[1, 0, 0], [0, 1, 0]], UBYTE,
+                    value_offset=12)
+    rig = read_gltf(g.save(tmp_path / "a.gltf"))
+    np.testing.assert_array_equal(rig.meshes[0].positions, TRIANGLE)
+
+
+def test_sparse_short_indices_are_refused_naming_the_three_allowed(tmp_path):
+    g = Gltf()
+    sparse_triangle(g, np.array([1, 2], "<i2"), [[1, 0, 0], [0, 1, 0]], SHORT)
+    assert refusal(g.save(tmp_path / "a.gltf")) == (
+        "/accessors/0/sparse/indices/componentType: 5122 is not UNSIGNED_BYTE, UNSIGNED_SHORT "
+        "or UNSIGNED_INT")
+
+
+def test_a_sparse_part_in_a_strided_view_is_refused(tmp_path):
+    g = Gltf()
+    sparse_triangle(g, np.array([1, 2, 0, 0], "<u2"), [[1, 0, 0], [0, 1, 0]], USHORT,
+                    index_view={"byteStride": 4})
+    g.js["accessors"][0]["sparse"]["count"] = 2
+    assert refusal(g.save(tmp_path / "a.gltf")) == (
+        "/bufferViews/0/byteStride: a sparse accessor's buffer view must not have byteStride")
+
+
+@pytest.mark.parametrize(("view_at", "offset"), [(1, 0), (0, 1)])
+def test_misaligned_sparse_indices_are_refused(tmp_path, view_at, offset):
+    """Two-byte indices must start on an even byte of the buffer, and at an even offset in
+    their view."""
+    g = Gltf()
+    sparse = sparse_triangle(g, np.array([1, 2, 0], "<u2"), [[1, 0, 0], [0, 1, 0]], USHORT,
+                             index_view={"at": view_at} if view_at else None)
+    sparse["indices"]["byteOffset"] = offset
+    assert refusal(g.save(tmp_path / "a.gltf")) == (
+        f"/accessors/0/sparse/indices/byteOffset: {offset} is not a multiple of the 2-byte "
+        "component")
+
+
+# ---- inverse bind matrices recomputed from the rest pose -----------------------------------
+
+def skin_of_roots(tmp_path: Path, nodes: list[dict]) -> Path:
+    """Root nodes, all joints of one skin whose inverse bind matrices are all zero (so their
+    last row is not 0 0 0 1: every one is recomputed)."""
+    g = Gltf()
+    g.js["nodes"] = nodes
+    ibm = g.accessor(np.zeros((len(nodes), 16)), FLOAT, "MAT4")
+    g.js["skins"] = [{"joints": list(range(len(nodes))), "inverseBindMatrices": ibm}]
+    return g.save(tmp_path / "s.gltf")
+
+
+def inverse_of(t, s) -> np.ndarray:
+    """The inverse of translate(t) @ scale(s), in closed form."""
+    m = np.diag([*(1.0 / np.asarray(s, float)), 1.0])
+    m[:3, 3] = -np.asarray(t, float) / np.asarray(s, float)
+    return m
+
+
+UNRECOVERABLE = ("/skins/0/inverseBindMatrices: broke glTF's rule and cannot be recomputed "
+                 "from the rest pose: a joint's rest transform is singular or its inverse is "
+                 "beyond ±1e+12")
+
+
+@pytest.mark.parametrize("trs", [
+    [([0, 0, 0], [1.6e-4] * 3)],  # det 4.1e-12: above 1e-12 (size 1)
+    [([0, 0, 0], [1e4] * 3), ([0, 0, 0], [1e-3] * 3)],  # each joint's own size
+    [([1e3, -1e3, 1e3], [1e-3] * 3)],  # the size is the linear part's, not the translation's
+    [([0, 0, 0], [5e-7, 1e3, 1e3])],  # det 0.5 against 1e-12 * 1e3**3
+    [([-1e12, 0, 0], [1, 1, 1])],  # an inverse translation of exactly 1e12 is within bounds
+], ids=["small", "per-joint", "translated", "flat", "at-bound"])
+def test_broken_inverse_binds_are_recomputed_from_the_rest_pose(tmp_path, trs):
+    path = skin_of_roots(tmp_path, [{"translation": t, "scale": s} for t, s in trs])
+    rig = read_gltf(path)
+    expected = np.stack([inverse_of(t, s) for t, s in trs])
+    np.testing.assert_allclose(rig.skins[0].inverse_binds, expected, rtol=1e-12, atol=0)
+    assert any(f"{len(trs)} inverse bind matri" in r for r in rig.repairs), rig.repairs
+
+
+@pytest.mark.parametrize("scale", [
+    [1e-5] * 3,  # det 1e-15 <= 1e-12
+    [1e-10, 1e3, 1e3],  # det 1e-4 <= 1e-12 * 1e3**3
+    [0, 1, 1],
+], ids=["small", "flat", "zero"])
+def test_inverse_binds_of_a_singular_rest_pose_are_refused(tmp_path, scale):
+    path = skin_of_roots(tmp_path, [{"translation": [1, 2, 3], "scale": scale}])
+    assert refusal(path) == UNRECOVERABLE
+
+
+def test_a_rest_pose_whose_determinant_is_exactly_at_the_threshold_is_singular(tmp_path):
+    """``|det| <= 1e-12 * size**3`` is singular, the bound itself included. The scale is one
+    whose determinant numpy computes as exactly 1e-12 * 8**3 (found by search; numpy's det is
+    not exact even for a diagonal matrix, so this is checked first and skipped elsewhere)."""
+    a = 8.000000000000011e-12
+    if np.abs(np.linalg.det(np.diag([a, 8.0, 8.0]))) != 1e-12 * 8.0**3:
+        pytest.skip("this LAPACK rounds the determinant otherwise")
+    path = skin_of_roots(tmp_path, [{"translation": [1, 2, 3], "scale": [a, 8, 8]}])
+    assert refusal(path) == UNRECOVERABLE
+
+
+def test_inverse_binds_whose_recomputed_inverse_is_too_large_are_refused(tmp_path):
+    path = skin_of_roots(tmp_path, [{"translation": [1e12, 0, 0], "scale": [0.5, 1, 1]}])
+    assert refusal(path) == UNRECOVERABLE
+
+
+# ---- morph weight channels --------------------------------------------------------------------
+
+def test_a_weights_channel_with_the_wrong_number_of_values_is_refused(tmp_path):
+    g = Gltf()
+    pos = g.accessor(TRIANGLE, FLOAT, "VEC3")
+    d0 = g.accessor(np.full((3, 3), 0.5), FLOAT, "VEC3")
+    d1 = g.accessor(np.full((3, 3), -0.5), FLOAT, "VEC3")
+    g.js["nodes"] = [{"mesh": 0}]
+    g.js["meshes"] = [{"primitives": [{"attributes": {"POSITION": pos},
+                                       "targets": [{"POSITION": d0}, {"POSITION": d1}]}]}]
+    times = g.accessor([[0.0], [1.0], [2.0]], FLOAT, "SCALAR", min=[0.0], max=[2.0])
+    values = g.accessor(np.zeros((5, 1)), FLOAT, "SCALAR")  # 3 keys x 2 targets = 6
+    g.js["animations"] = [{"samplers": [{"input": times, "output": values}],
+                           "channels": [{"sampler": 0, "target": {"node": 0,
+                                                                  "path": "weights"}}]}]
+    assert refusal(g.save(tmp_path / "a.gltf")) == (
+        "/animations/0/samplers/0/output: expected 6 weights for 3 key times and 2 morph "
+        "targets")
