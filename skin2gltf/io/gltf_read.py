@@ -1001,6 +1001,8 @@ def _default_weights(doc: GltfDocument, node: int, mesh: int) -> list[float] | N
             w = obj["weights"]
             if not isinstance(w, list):
                 raise doc.fail(f"{pointer}/weights", "expected an array of numbers")
+            if not w:  # glTF asks for at least one (and the bound check needs one)
+                raise doc.fail(f"{pointer}/weights", "is empty")
             return _numbers(doc, f"{pointer}/weights", w, len(w)).tolist()
     return None
 
