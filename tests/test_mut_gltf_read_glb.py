@@ -88,3 +88,20 @@ def test_a_glb_length_equal_to_the_file_size_is_accepted_and_one_more_is_not(tmp
     chunked = full[:-4]  # the BIN chunk says 36 bytes, 32 are left
     path.write_bytes(chunked[:8] + struct.pack("<I", len(chunked)) + chunked[12:])
     assert refusal(path) == "GLB chunk b'BIN\\x00' runs past the file end"
+
+
+def test_a_glb_length_of_4_gib_is_past_the_end_of_the_file(tmp_path):
+    """The length is an unsigned 32-bit integer: 0xFFFFFFFF is 4,294,967,295, not -1."""
+    text, data = triangle_json()
+    full = glb(chunk(b"JSON", text), chunk(b"BIN\0", data))
+    path = tmp_path / "a.glb"
+    path.write_bytes(full[:8] + b"\xff\xff\xff\xff" + full[12:])
+    assert refusal(path) == "GLB length 4294967295 is past the end of the file"
+
+
+def test_a_chunk_length_of_4_gib_runs_past_the_file_end(tmp_path):
+    """Chunk lengths are unsigned too: 0xFFFFFFFF is no step back."""
+    text, _ = triangle_json()
+    path = tmp_path / "a.glb"
+    path.write_bytes(glb(struct.pack("<I4s", 0xFFFFFFFF, b"JSON") + text))
+    assert refusal(path) == "GLB chunk b'JSON' runs past the file end"
