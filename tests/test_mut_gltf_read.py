@@ -284,3 +284,65 @@ def test_a_weights_channel_with_the_wrong_number_of_values_is_refused(tmp_path):
     assert refusal(g.save(tmp_path / "a.gltf")) == (
         "/animations/0/samplers/0/output: expected 6 weights for 3 key times and 2 morph "
         "targets")
+
+
+# ---- which inverse bind matrices break glTF's rule ------------------------------------------
+
+def skin_with_binds(tmp_path: Path, binds: list[np.ndarray]) -> Path:
+    """Root joints translated by (1, 2, 3), (2, 4, 6), ...; one skin with ``binds`` (4x4,
+    row-major here, written column-major as glTF says)."""
+    g = Gltf()
+    g.js["nodes"] = [{"translation": [k + 1.0, 2 * (k + 1.0), 3 * (k + 1.0)]}
+                     for k in range(len(binds))]
+    ibm = g.accessor(np.stack([b.T.reshape(16) for b in binds]), FLOAT, "MAT4")
+    g.js["skins"] = [{"joints": list(range(len(binds))), "inverseBindMatrices": ibm}]
+    return g.save(tmp_path / "s.gltf")
+
+
+def with_last_row(m: np.ndarray, row) -> np.ndarray:
+    m = m.copy()
+    m[3] = row
+    return m
+
+
+def recomputed(k: int) -> np.ndarray:
+    return inverse_of([k + 1.0, 2 * (k + 1.0), 3 * (k + 1.0)], [1, 1, 1])
+
+
+EYE = np.eye(4)
+D100 = np.diag([100.0, 100.0, 100.0, 1.0])
+T4 = np.eye(4)
+T4[:3, 3] = [1e4, -1e4, 1e4]
+
+
+@pytest.mark.parametrize(("binds", "kept"), [
+    ([with_last_row(EYE, [0, 0, 0, 1 + 1.5e-5])], [False]),  # off by more than 1e-5 * 1
+    ([with_last_row(EYE, [0, 0, 0, 1 + 2**-18])], [True]),  # 3.8e-6: within float32 noise
+    ([with_last_row(EYE, [1.5e-5, 0, 0, 1])], [False]),  # any column of the last row
+    ([with_last_row(EYE, [0, 0, -1.5e-5, 1])], [False]),
+    ([with_last_row(D100, [0, 0, 0, 1 + 2**-12])], [True]),  # 2.4e-4 < 1e-5 * 100
+    ([with_last_row(D100, [0, 0, 0, 1 + 2**-9])], [False]),  # 2e-3 > 1e-5 * 100
+    ([D100, with_last_row(EYE, [0, 0, 0, 1 + 2**-12])], [True, False]),  # each its own size
+    ([with_last_row(EYE, [0, 0, 0, 1.5]), EYE], [False, True]),  # each its own last row
+    ([with_last_row(T4, [0, 0, 0, 1 + 2**-12])], [False]),  # size: not the translation's
+    ([np.diag([3125.0, 3125, 3125, 1 + 2**-5])], [True]),  # off by 1e-5 * 3125 exactly: kept
+    ([np.diag([2**-17, 2**-17, 2**-17, 1.0])], [False]),  # det 1.4e-16 <= 1e-12: singular
+    ([np.diag([2**-12, 2**-12, 2**-12, 1.0])], [True]),  # det 1.5e-11: invertible
+    ([np.diag([2**-20, 2**7, 2**7, 1.0])], [True]),  # det 0.016 > 1e-12 * 128**3
+    ([np.diag([2**-30, 2**10, 2**10, 1.0])], [False]),  # det 0.001 <= 1e-12 * 2**30
+    ([np.diag([2**-24, 2**10, 2**10, 1.0])], [True]),  # det 0.06 > 1e-12 * 2**30
+    ([T4 @ np.diag([2**-10, 2**-10, 2**-10, 1.0])], [True]),  # det 9e-10, translated by 1e4
+], ids=["w-off", "w-noise", "x-off", "z-off", "scaled-noise", "scaled-off", "per-joint",
+        "per-joint-row", "translated", "at-threshold", "tiny", "small", "flat", "flat-singular",
+        "flat-invertible", "small-translated"])
+def test_inverse_binds_are_kept_unless_they_break_glTF_s_rule(tmp_path, binds, kept):
+    rig = read_gltf(skin_with_binds(tmp_path, binds))
+    for k, (given, keep) in enumerate(zip(binds, kept, strict=True)):
+        f32 = given.astype(np.float32).astype(np.float64)
+        np.testing.assert_array_equal(rig.skins[0].inverse_binds[k],
+                                      f32 if keep else recomputed(k), err_msg=str(k))
+    bad = kept.count(False)
+    assert rig.repairs == ([f"{bad} inverse bind matri{'x' if bad == 1 else 'ces'} broke glTF's "
+                            "rule (last row not 0 0 0 1, or singular) and "
+                            f"{'was' if bad == 1 else 'were'} recomputed from the rest pose"]
+                           if bad else [])

@@ -422,3 +422,42 @@ def test_refusal_is_stated_in_full(tmp_path, case):
         g.save_hook(js)
         path.write_text(json.dumps(js))
     assert refusal(path) == expected
+
+
+@pytest.mark.parametrize(("required", "ok"), [
+    ("EXT_meshopt_compression", False), ("KHR_materials_emissive_strength", True),
+    ("KHR_texture_transform", True), ("EXT_texture_webp", True), ("KHR_lights_punctual", True),
+    ("KHR_materials", False), ("XKHR_materials_x", False),
+])
+def test_required_extensions_are_read_or_refused_by_name(tmp_path, required, ok):
+    g = Gltf()
+    g.js["extensionsUsed"] = g.js["extensionsRequired"] = ["KHR_mesh_quantization", required]
+    path = g.save(tmp_path / "a.gltf")
+    if ok:
+        read_gltf(path)
+    else:
+        assert refusal(path) == f"/extensionsRequired/1: extension {required!r} is not supported"
+
+
+def test_quantization_listed_as_used_only_allows_integer_positions(tmp_path):
+    g = Gltf()
+    g.js["extensionsUsed"] = ["KHR_mesh_quantization"]
+    g.js["nodes"] = [{"mesh": 0}]
+    g.js["meshes"] = [{"primitives": [{"attributes": {
+        "POSITION": g.accessor([[0, 0, 0], [2, 0, 0], [0, 3, 0]], UBYTE, "VEC3")}}]}]
+    np.testing.assert_array_equal(read_gltf(g.save(tmp_path / "a.gltf")).meshes[0].positions,
+                                  [[0, 0, 0], [2, 0, 0], [0, 3, 0]])
+
+
+@pytest.mark.parametrize("length", [0, 1])
+def test_a_buffer_holds_at_least_one_byte(tmp_path, length):
+    g = Gltf()
+    g.js["images"] = [{"bufferView": 0, "mimeType": "image/png"}]
+    g.js["bufferViews"] = [{"buffer": 0, "byteLength": 1}]
+    g.js["buffers"] = [{"byteLength": length, "uri": "data:application/octet-stream;base64,AA=="}]
+    path = tmp_path / "a.gltf"
+    path.write_text(json.dumps(g.js))
+    if length:
+        assert read_gltf(path).scene.images[0].data == b"\0"
+    else:
+        assert refusal(path) == "/buffers/0/byteLength: 0 is not an integer >= 1"
