@@ -461,3 +461,14 @@ def test_a_buffer_holds_at_least_one_byte(tmp_path, length):
         assert read_gltf(path).scene.images[0].data == b"\0"
     else:
         assert refusal(path) == "/buffers/0/byteLength: 0 is not an integer >= 1"
+
+
+@pytest.mark.parametrize("ext", [{}, {"fallback": False}, {"other": 1}])
+def test_a_meshopt_buffer_that_is_no_fallback_is_read(tmp_path, ext):
+    g = Gltf()
+    rigid_triangle(g)
+    path = g.save(tmp_path / "a.gltf")
+    js = json.loads(path.read_text())
+    js["buffers"][0]["extensions"] = {"EXT_meshopt_compression": ext, "KHR_other": 3}
+    path.write_text(json.dumps(js))
+    np.testing.assert_array_equal(read_gltf(path).meshes[0].positions, TRIANGLE)
