@@ -346,3 +346,68 @@ def test_inverse_binds_are_kept_unless_they_break_glTF_s_rule(tmp_path, binds, k
                             "rule (last row not 0 0 0 1, or singular) and "
                             f"{'was' if bad == 1 else 'were'} recomputed from the rest pose"]
                            if bad else [])
+
+
+# ---- strips and fans, as the specification (3.7.2.1) lists their triangles -------------------
+
+def spec_triangles(mode: int, v: list[int]) -> list[tuple[int, int, int]]:
+    if mode == 4:
+        return [tuple(v[i:i + 3]) for i in range(0, len(v), 3)]
+    if mode == 5:  # strip: the winding flips every other triangle
+        return [(v[i], v[i + 1], v[i + 2]) if i % 2 == 0 else (v[i + 1], v[i], v[i + 2])
+                for i in range(len(v) - 2)]
+    return [(v[0], v[i + 1], v[i + 2]) for i in range(len(v) - 2)]  # fan
+
+
+FIVE = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, 2, 0], [1, 2, 0]]
+
+
+@pytest.mark.parametrize("mode", [4, 5, 6])
+@pytest.mark.parametrize("indices", [None, [5, 3, 4, 1, 2, 0], [2, 0, 1, 3, 5, 4, 1, 5, 0]],
+                         ids=["none", "six", "nine"])
+def test_triangles_strips_and_fans(tmp_path, mode, indices):
+    g = Gltf()
+    g.js["nodes"] = [{"mesh": 0}]
+    prim = {"attributes": {"POSITION": g.accessor(FIVE, FLOAT, "VEC3")}, "mode": mode}
+    if indices is not None:
+        prim["indices"] = g.accessor(np.array(indices)[:, None], USHORT, "SCALAR")
+    g.js["meshes"] = [{"primitives": [prim]}]
+    faces = read_gltf(g.save(tmp_path / "a.gltf")).meshes[0].faces
+    assert faces.dtype == np.int64
+    assert list(map(tuple, faces.tolist())) == spec_triangles(
+        mode, list(range(6)) if indices is None else indices)
+
+
+@pytest.mark.parametrize("top", [5, 6])
+def test_an_index_must_be_below_the_vertex_count(tmp_path, top):
+    g = Gltf()
+    g.js["nodes"] = [{"mesh": 0}]
+    g.js["meshes"] = [{"primitives": [{
+        "attributes": {"POSITION": g.accessor(FIVE, FLOAT, "VEC3")},
+        "indices": g.accessor(np.array([0, 1, top])[:, None], USHORT, "SCALAR")}]}]
+    path = g.save(tmp_path / "a.gltf")
+    if top < 6:
+        assert read_gltf(path).meshes[0].faces.tolist() == [[0, 1, 5]]
+    else:
+        assert refusal(path) == \
+            "/meshes/0/primitives/0/indices: an index is not below the vertex count 6"
+
+
+@pytest.mark.parametrize("mode", [5, 6])
+def test_a_strip_or_fan_of_two_vertices_has_no_triangles(tmp_path, mode):
+    g = Gltf()
+    g.js["nodes"] = [{"mesh": 0}]
+    g.js["meshes"] = [{"primitives": [{
+        "attributes": {"POSITION": g.accessor(FIVE[:2], FLOAT, "VEC3")}, "mode": mode}]}]
+    assert read_gltf(g.save(tmp_path / "a.gltf")).meshes[0].faces.shape == (0, 3)
+
+
+def test_float_indices_are_refused_naming_the_index_formats(tmp_path):
+    g = Gltf()
+    g.js["nodes"] = [{"mesh": 0}]
+    g.js["meshes"] = [{"primitives": [{
+        "attributes": {"POSITION": g.accessor(TRIANGLE, FLOAT, "VEC3")},
+        "indices": g.accessor([[0.0], [1.0], [2.0]], FLOAT, "SCALAR")}]}]
+    assert refusal(g.save(tmp_path / "a.gltf")) == (
+        "/meshes/0/primitives/0/indices: accessor 1 is FLOAT SCALAR; expected SCALAR of "
+        "UNSIGNED_BYTE, UNSIGNED_SHORT, UNSIGNED_INT")
