@@ -1,0 +1,133 @@
+"""gltf_read: buffers and images in files beside the glTF, data URIs, node transforms given
+as numbers, skins and cycles: the values read and the exact refusals."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_mut_gltf_read import FLOAT, TRIANGLE, Gltf, refusal
+
+from skin2gltf.io.gltf_read import read_gltf
+
+
+def external(tmp_path: Path, uri: str, file_bytes: bytes | None = None) -> Path:
+    """A rigid triangle whose buffer is the file ``uri`` (holding ``file_bytes``, by default
+    the triangle's 36 bytes)."""
+    g = Gltf()
+    g.js["nodes"] = [{"mesh": 0}]
+    g.js["meshes"] = [{"primitives": [{"attributes": {
+        "POSITION": g.accessor(TRIANGLE, FLOAT, "VEC3")}}]}]
+    g.js["buffers"] = [{"byteLength": len(g.data), "uri": uri}]
+    if file_bytes is not None or not uri.startswith("data:"):
+        (tmp_path / "bin.bin").write_bytes(bytes(g.data) if file_bytes is None else file_bytes)
+    path = tmp_path / "a.gltf"
+    path.write_text(json.dumps(g.js))
+    return path
+
+
+def test_a_buffer_in_a_file_beside_is_read_up_to_its_byte_length(tmp_path):
+    data = np.asarray(TRIANGLE, "<f4").tobytes()
+    path = external(tmp_path, "bin.bin", data + b"\xff" * 64)
+    np.testing.assert_array_equal(read_gltf(path).meshes[0].positions, TRIANGLE)
+
+
+def test_only_the_byte_length_of_a_large_file_counts_as_input(tmp_path):
+    """A 2 MB file of which the buffer takes 36 bytes is 36 bytes of input, so that 1.2 MB
+    decoded from a buffer-less accessor is refused as a decompression bomb (it would be
+    allowed against the whole file's size)."""
+    data = np.asarray(TRIANGLE, "<f4").tobytes()
+    path = external(tmp_path, "bin.bin", data + b"\0" * (2 << 20))
+    js = json.loads(path.read_text())
+    js["accessors"].append({"componentType": FLOAT, "count": 50_001, "type": "VEC3"})
+    js["meshes"][0]["primitives"].append({"attributes": {"POSITION": 1}})
+    path.write_text(json.dumps(js))
+    input_bytes = len(path.read_bytes()) + 36
+    decoded = 36 * 8 // 4 + 50_001 * 24
+    assert refusal(path) == (
+        f"/accessors/1/count: {input_bytes:,} bytes of input expand to {decoded:,} decoded "
+        f"bytes, over 1,000 times their size (the limit is {input_bytes * 1000:,}, exceeded by "
+        f"{decoded - input_bytes * 1000:,}); a decompression bomb? --allow-large reads it "
+        "anyway")
+
+
+def test_a_missing_buffer_file_is_refused_naming_it(tmp_path):
+    path = external(tmp_path, "none%20here.bin")
+    assert refusal(path) == (f"/buffers/0/uri: cannot read {tmp_path}/none here.bin: No such "
+                             "file or directory")
+
+
+@pytest.mark.parametrize(("uri", "what"), [
+    ("%ff.bin", "'%ff.bin' is not UTF-8 once percent-decoded"),
+    ("/etc/passwd", "'/etc/passwd': only relative paths and data: URIs are read"),
+    ("http://x/y.bin", "'http://x/y.bin': only relative paths and data: URIs are read"),
+    ("../y.bin", "'../y.bin' leaves the file's folder"),
+    ("/" + "y" * 99, f"'/{'y' * 79}': only relative paths and data: URIs are read"),  # 80 shown
+    ("a%00b", "'a%00b' holds a NUL or control character"),
+    ("x" * 90, f"'{'x' * 80}' is too long" if os.name != "nt" else None),
+])
+def test_a_bad_buffer_uri_is_refused_before_the_file_system_sees_it(tmp_path, uri, what):
+    if what is None:
+        pytest.skip("names are shorter on Windows")
+    path = external(tmp_path, uri)
+    msg = refusal(path)
+    if "too long" in what:  # 90 characters is not too long for a file name: read and missing
+        assert msg.startswith(f"/buffers/0/uri: cannot read {tmp_path}/{'x' * 90}: "), msg
+    else:
+        assert msg == f"/buffers/0/uri: {what}"
+
+
+@pytest.mark.parametrize(("uri", "what"), [
+    ("data:application/octet-stream;base64,AAAA,AAAA", "invalid base64 data"),
+    ("DATA:application/octet-stream;base64,AAAA",  # no data URI: a name with a scheme
+     "'DATA:application/octet-stream;base64,AAAA': only relative paths and data: URIs are "
+     "read"),
+])
+def test_data_uris_are_split_at_their_first_comma_and_named_in_lower_case(tmp_path, uri, what):
+    assert refusal(external(tmp_path, uri)) == f"/buffers/0/uri: {what}"
+
+
+# ---- node transforms given as numbers ---------------------------------------------------------
+
+@pytest.mark.parametrize(("value", "what"), [
+    ([1, 2], "expected 3 numbers"),
+    ("abc", "expected 3 numbers"),
+    ([1, True, 2], "expected 3 numbers"),
+    ([1, "2", 3], "expected 3 numbers"),
+    ([1e13, 0, 0], "a value 1e+13 is beyond ±1e+12, the bound on coordinates, scales and "
+                   "weights"),
+    ([99999999999999999999, 0, 0], "a value 1e+20 is beyond ±1e+12, the bound on "
+                                   "coordinates, scales and weights"),
+])
+def test_a_translation_must_be_three_numbers_within_bounds(tmp_path, value, what):
+    g = Gltf()
+    g.js["nodes"] = [{"translation": value}]
+    assert refusal(g.save(tmp_path / "a.gltf")) == f"/nodes/0/translation: {what}"
+
+
+def test_integer_and_float_translations_are_read_as_float64(tmp_path):
+    g = Gltf()
+    g.js["nodes"] = [{"translation": [1, 2.5, -3]}, {"translation": [2, 4, 6]}]
+    rig = read_gltf(g.save(tmp_path / "a.gltf"))
+    assert rig.skeleton.translations.dtype == np.float64
+    assert rig.skeleton.translations.tolist() == [[1, 2.5, -3], [2, 4, 6]]
+
+
+# ---- skins and cycles ---------------------------------------------------------------------------
+
+def test_a_skin_without_joints_is_refused(tmp_path):
+    g = Gltf()
+    g.js["nodes"] = [{}]
+    g.js["skins"] = [{"joints": []}]
+    assert refusal(g.save(tmp_path / "a.gltf")) == "/skins/0/joints: is empty"
+
+
+def test_a_cycle_of_three_names_the_child_that_closes_it(tmp_path):
+    g = Gltf()
+    g.js["nodes"] = [{"children": [1]}, {"children": [2]}, {"children": [0]}]
+    assert refusal(g.save(tmp_path / "a.gltf")) == (
+        "/nodes/0/children: child 1 is also an ancestor of node 0: the node hierarchy has a "
+        "cycle")
