@@ -131,3 +131,89 @@ def test_a_cycle_of_three_names_the_child_that_closes_it(tmp_path):
     assert refusal(g.save(tmp_path / "a.gltf")) == (
         "/nodes/0/children: child 1 is also an ancestor of node 0: the node hierarchy has a "
         "cycle")
+
+
+# ---- skin joints and inverse bind matrices ------------------------------------------------
+
+def skin_doc(tmp_path: Path, joints: list, n_nodes: int = 3, ibm_count: int | None = None,
+             ibm_type: str = "MAT4") -> Path:
+    g = Gltf()
+    g.js["nodes"] = [{} for _ in range(n_nodes)]
+    g.js["skins"] = [{"joints": joints}]
+    if ibm_count is not None:
+        width = {"MAT4": 16, "VEC4": 4}[ibm_type]
+        eye = np.eye(4).reshape(16)[:width]
+        g.js["skins"][0]["inverseBindMatrices"] = g.accessor(np.tile(eye, (ibm_count, 1)),
+                                                             FLOAT, ibm_type)
+    return g.save(tmp_path / "s.gltf")
+
+
+@pytest.mark.parametrize(("joints", "ibm", "kind", "what"), [
+    ([0, 5], None, "MAT4", "/skins/0/joints/1: 5 is not a valid nodes index"),
+    ([0, 2, 0], None, "MAT4", "/skins/0/joints/2: node 0 is already joint 0"),
+    ([1, 2, 2], None, "MAT4", "/skins/0/joints/2: node 2 is already joint 1"),
+    ([0, 1], 1, "MAT4", "/skins/0/inverseBindMatrices: accessor 0 holds 1 MAT4 for 2 joints"),
+    ([0, 1], 2, "VEC4", "/skins/0/inverseBindMatrices: accessor 0 is FLOAT VEC4; expected MAT4 "
+                        "of FLOAT"),
+])
+def test_a_skin_s_joints_and_binds_are_checked(tmp_path, joints, ibm, kind, what):
+    assert refusal(skin_doc(tmp_path, joints, ibm_count=ibm, ibm_type=kind)) == what
+
+
+def test_more_inverse_binds_than_joints_are_read_for_the_joints(tmp_path):
+    rig = read_gltf(skin_doc(tmp_path, list(range(20)), n_nodes=20, ibm_count=21))
+    np.testing.assert_array_equal(rig.skins[0].inverse_binds, np.tile(np.eye(4), (20, 1, 1)))
+
+
+def test_skin_joints_are_counted_against_the_limit(tmp_path):
+    from skin2gltf.errors import Skin2GltfError
+    from skin2gltf.limits import Limits
+
+    path = skin_doc(tmp_path, [0, 1, 2])
+    with pytest.raises(Skin2GltfError) as info:
+        read_gltf(path, Limits(joints=2))
+    assert str(info.value) == (f"{path}: /skins/0/joints: 3 skin joints in all is more than "
+                               "the limit of 2 (by 1); --allow-large reads it anyway")
+
+
+# ---- node order -------------------------------------------------------------------------------
+
+def test_nodes_are_ordered_roots_in_file_order_then_each_tree_depth_first(tmp_path):
+    g = Gltf()
+    g.js["nodes"] = [{"name": "a"}, {"name": "root1"}, {"name": "root2", "children": [3, 0]},
+                     {"name": "b", "children": [4]}, {"name": "c"}]
+    sk = read_gltf(g.save(tmp_path / "a.gltf")).skeleton
+    assert list(sk.names) == ["root1", "root2", "b", "c", "a"]
+    assert list(sk.parents) == [-1, -1, 1, 2, 1]
+
+
+def test_a_world_transform_overflowing_float64_is_refused_without_a_warning(tmp_path):
+    import warnings
+
+    g = Gltf()
+    g.js["nodes"] = [{"scale": [1e11] * 3, "children": [k + 1]} for k in range(29)] + \
+        [{"scale": [1e11] * 3}]
+    path = g.save(tmp_path / "a.gltf")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert refusal(path) == ("/nodes/1: its transform and its ancestors' compose to a "
+                                 "world transform beyond ±1e+12")
+
+
+# ---- weights that do not sum to 1 ---------------------------------------------------------
+
+def test_weight_repairs_count_skinned_primitives_after_a_rigid_one(tmp_path):
+    g = Gltf()
+    rigid = g.accessor(TRIANGLE, FLOAT, "VEC3")
+    pos = g.accessor(TRIANGLE, FLOAT, "VEC3")
+    j = g.accessor(np.zeros((3, 4)), 5121, "VEC4")
+    w = g.accessor([[0.5, 0, 0, 0], [1, 0, 0, 0], [0, 0, 0, 0]], FLOAT, "VEC4")
+    g.js["nodes"] = [{"mesh": 0}, {}, {"mesh": 1, "skin": 0}]
+    g.js["skins"] = [{"joints": [1]}]
+    g.js["meshes"] = [{"primitives": [{"attributes": {"POSITION": rigid}}]},
+                      {"primitives": [{"attributes": {"POSITION": pos, "JOINTS_0": j,
+                                                      "WEIGHTS_0": w}}]}]
+    rig = read_gltf(g.save(tmp_path / "a.gltf"))
+    # the vertex of no weight at all is no repair: only the one of 0.5
+    assert rig.repairs == ["weights of 1 vertices in 1 primitive did not sum to 1 and are "
+                           "renormalised"]
