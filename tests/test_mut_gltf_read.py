@@ -41,7 +41,7 @@ class Gltf:
 
     def accessor(self, values, ctype: int, kind: str, **extra) -> int:
         """An accessor over a new view of ``values`` (rows of one element each)."""
-        dt = {FLOAT: "<f4", UBYTE: "u1", SHORT: "<i2", USHORT: "<u2"}[ctype]
+        dt = {FLOAT: "<f4", UBYTE: "u1", SHORT: "<i2", USHORT: "<u2", 5120: "i1"}[ctype]
         arr = np.asarray(values, dtype=dt)
         self.js["accessors"].append({"bufferView": self.view(arr.tobytes()),
                                      "componentType": ctype, "count": len(arr), "type": kind,

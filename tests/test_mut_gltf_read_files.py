@@ -217,3 +217,53 @@ def test_weight_repairs_count_skinned_primitives_after_a_rigid_one(tmp_path):
     # the vertex of no weight at all is no repair: only the one of 0.5
     assert rig.repairs == ["weights of 1 vertices in 1 primitive did not sum to 1 and are "
                            "renormalised"]
+
+
+# ---- float accessors: finite and within bounds, every element of them ---------------------
+
+@pytest.mark.parametrize(("at", "value", "what"), [
+    (0, np.nan, "holds NaN or infinity"),
+    (-1, np.nan, "holds NaN or infinity"),  # past two pieces of 65,536 values
+    (-1, -np.inf, "holds NaN or infinity"),
+    (-1, 1e13, "a value 1e+13 is beyond ±1e+12, the bound on coordinates, scales and weights"),
+])
+def test_every_value_of_a_large_float_accessor_is_checked(tmp_path, at, value, what):
+    positions = np.zeros((50_001, 3), "<f4")
+    positions.reshape(-1)[at] = value
+    g = Gltf()
+    g.js["nodes"] = [{"mesh": 0}]
+    g.js["meshes"] = [{"primitives": [{"attributes": {
+        "POSITION": g.accessor(positions, FLOAT, "VEC3")}}]}]
+    assert refusal(g.save(tmp_path / "a.gltf")) == f"/accessors/0: {what}"
+
+
+def test_a_buffer_view_holds_at_least_one_byte(tmp_path):
+    g = Gltf()
+    g.js["images"] = [{"bufferView": g.view(b"\x89PNG"), "mimeType": "image/png"}]
+    g.js["bufferViews"][0]["byteLength"] = 0
+    assert refusal(g.save(tmp_path / "a.gltf")) == \
+        "/bufferViews/0/byteLength: 0 is not an integer >= 1"
+
+
+def test_normalized_texture_coordinates_are_divided_as_the_specification_says(tmp_path):
+    """glTF 2.0, 3.11: unsigned byte c is c / 255; signed byte c is max(c / 127, -1)."""
+    g = Gltf()
+    g.js["nodes"] = [{"mesh": 0}]
+    uv = g.accessor([[255, 0], [128, 51], [0, 255]], 5121, "VEC2", normalized=True)
+    col = g.accessor([[127, -128, -127], [0, 64, 1], [-1, 0, 127]], 5120, "VEC3",
+                     normalized=True)
+    g.js["meshes"] = [{"primitives": [{"attributes": {
+        "POSITION": g.accessor(TRIANGLE, FLOAT, "VEC3"), "TEXCOORD_0": uv, "_DATA": col}}]}]
+    mesh = read_gltf(g.save(tmp_path / "a.gltf")).meshes[0]
+    assert mesh.uvs.dtype == np.float64
+    np.testing.assert_array_equal(mesh.uvs, [[1, 0], [128 / 255, 51 / 255], [0, 1]])
+    np.testing.assert_array_equal(mesh.attributes["_DATA"], [[1, -1, -1], [0, 64 / 127, 1 / 127],
+                                                             [-1 / 127, 0, 1]])
+
+
+def test_a_view_past_its_buffer_is_refused_naming_its_bytes(tmp_path):
+    g = Gltf()
+    g.js["images"] = [{"bufferView": g.view(b"\x89PNG" + b"\0" * 8), "mimeType": "image/png"}]
+    g.js["bufferViews"][0].update(byteOffset=4, byteLength=12)
+    assert refusal(g.save(tmp_path / "a.gltf")) == \
+        "/bufferViews/0: bytes 4 to 16 reach past the end of buffer 0 (12 bytes)"
