@@ -267,3 +267,59 @@ def test_a_view_past_its_buffer_is_refused_naming_its_bytes(tmp_path):
     g.js["bufferViews"][0].update(byteOffset=4, byteLength=12)
     assert refusal(g.save(tmp_path / "a.gltf")) == \
         "/bufferViews/0: bytes 4 to 16 reach past the end of buffer 0 (12 bytes)"
+
+
+# ---- node transforms ------------------------------------------------------------------------
+
+def test_a_node_without_transform_is_at_rest_and_a_trs_is_kept(tmp_path):
+    g = Gltf()
+    g.js["nodes"] = [{}, {"translation": [1, 2, 3], "rotation": [0, 0.6, 0, 0.8],
+                          "scale": [2, 3, 4]}]
+    sk = read_gltf(g.save(tmp_path / "a.gltf")).skeleton
+    assert np.asarray(sk.translations).tolist() == [[0, 0, 0], [1, 2, 3]]
+    assert np.asarray(sk.rotations).tolist() == [[0, 0, 0, 1], [0, 0.6, 0, 0.8]]
+    assert np.asarray(sk.scales).tolist() == [[1, 1, 1], [2, 3, 4]]
+
+
+def test_a_matrix_is_decomposed_into_translation_rotation_and_scale(tmp_path):
+    from scipy.spatial.transform import Rotation
+
+    rot = Rotation.from_euler("xyz", [30, 45, 60], degrees=True)
+    m = np.eye(4)
+    m[:3, :3] = rot.as_matrix() @ np.diag([2.0, 3.0, 4.0])
+    m[:3, 3] = [1, -2, 3]
+    g = Gltf()
+    g.js["nodes"] = [{"matrix": m.T.reshape(16).tolist()}, {"matrix": np.diag(
+        [0.0, 1, 1, 1]).reshape(16).tolist()}]  # a zero scale: no rotation to check
+    sk = read_gltf(g.save(tmp_path / "a.gltf")).skeleton
+    np.testing.assert_allclose(sk.translations[0], [1, -2, 3], atol=1e-12)
+    np.testing.assert_allclose(sk.scales[0], [2, 3, 4], atol=1e-12)
+    q = rot.as_quat()  # x y z w, as glTF
+    assert min(np.abs(sk.rotations[0] - q).max(), np.abs(sk.rotations[0] + q).max()) < 1e-12
+    np.testing.assert_allclose(np.abs(sk.scales[1]), [0, 1, 1], atol=1e-12)
+
+
+@pytest.mark.parametrize("last", [[0, 0, 0, 2], [1e-3, 0, 0, 1], [0, 1e-3, 0, 1],
+                                  [0, 0, -1e-3, 1], [0, 0, 0, 0.5]])
+def test_a_projecting_matrix_is_refused(tmp_path, last):
+    m = np.eye(4)
+    m[3] = last
+    g = Gltf()
+    g.js["nodes"] = [{"matrix": m.T.reshape(16).tolist()}]
+    assert refusal(g.save(tmp_path / "a.gltf")) == \
+        "/nodes/0/matrix: is not a translation, rotation and scale (it shears or projects)"
+
+
+@pytest.mark.parametrize(("shear", "ok"), [(5e-4, True), (5e-3, False)])
+def test_a_matrix_that_shears_beyond_1e_3_is_refused(tmp_path, shear, ok):
+    m = np.eye(4)
+    m[0, 1] = shear
+    m[:3, 3] = [100, 200, 300]  # the translation does not scale the tolerance
+    g = Gltf()
+    g.js["nodes"] = [{"matrix": m.T.reshape(16).tolist()}]
+    path = g.save(tmp_path / "a.gltf")
+    if ok:
+        read_gltf(path)
+    else:
+        assert refusal(path) == "/nodes/0/matrix: is not a translation, rotation and scale " \
+            "(it shears or projects)"
