@@ -134,7 +134,10 @@ def is_seamless(skeleton: Skeleton, animation: Animation | None) -> bool:
             continue
         a, b = sample_channel(c, ends)
         if c.path == "rotation":
-            same = abs(float(np.dot(a, b))) >= 1.0 - 1e-12 * max(1.0, float(np.dot(a, a)))
+            # The angle between the two, whatever their lengths: keys read from float32
+            # are unit only to about 1e-7, and an end equal to the start is the same pose.
+            scale = float(np.sqrt(float(np.dot(a, a)) * float(np.dot(b, b))))
+            same = abs(float(np.dot(a, b))) >= (1.0 - 1e-12) * scale
         else:
             same = bool(np.allclose(a, b, rtol=1e-9, atol=1e-12))
         if not same:
