@@ -456,12 +456,14 @@ def check_rig(rig: Rig, tolerance: float = 1e-5) -> list[str]:
         who = f"skin {skin.name if skin.name is not None else s_i!r}"
         last = np.abs(ibm[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1) > tolerance
         if np.any(last):
-            out.append(f"{who}: {count(int(last.sum()), 'inverse bind matrix')} with a last "
-                       "row that is not 0 0 0 1")
+            n = count(int(last.sum()), "inverse bind matrix", "inverse bind matrices")
+            out.append(f"{who}: {n} with a last row that is not 0 0 0 1")
         det = np.abs(np.linalg.det(ibm[:, :3, :3]))
         singular = det <= 1e-12 * np.maximum(1.0, np.abs(ibm[:, :3, :3]).max(axis=(1, 2))) ** 3
         if np.any(singular):
-            out.append(f"{who}: {count(int(singular.sum()), 'singular inverse bind matrix')}")
+            n = count(int(singular.sum()), "singular inverse bind matrix",
+                      "singular inverse bind matrices")
+            out.append(f"{who}: {n}")
     for m in rig.meshes:
         if m.skin is None:
             continue
