@@ -385,3 +385,76 @@ def test_weight_colors_clip_to_the_unit_range():
 def test_weight_colors_of_a_joint_named_twice_keep_the_heavier_first():
     c = skinning.weight_colors([[2, 2]], [[0.3, 0.7]])
     assert c.tolist() == [[0.7, 0.3, 0]]
+
+
+# ---------------------------------------------------------------- the flat view
+
+
+def _ibms(n, offset):
+    out = np.tile(np.eye(4), (n, 1, 1))
+    out[:, :3, 3] = [[offset + k, 0, 0] for k in range(n)]
+    return out
+
+
+def flat_rig():
+    sk = Skeleton(list("abcde"), [-1, 0, 0, 2, 3], np.zeros((5, 3)), [ID] * 5)
+    tri = [[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]
+    quad = [[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]
+    m0 = Mesh("b-skinned", tri, [[0, 1, 2]], [[2, 1], [0, 1], [1, 0]],
+              [[0.5, 0.5], [1.0, 0.0], [0.25, 0.75]], skin=1)
+    m1 = Mesh("rigid-e", quad, [[0, 1, 2], [0, 2, 3]], np.zeros((4, 0)), np.zeros((4, 0)),
+              skin=None, node=4)
+    m2 = Mesh("a-skinned", tri, [[0, 1, 2]], [[1], [0], [1]], [[1.0]] * 3, skin=0, node=0)
+    m3 = Mesh("rigid-c", tri, [[0, 1, 2]], np.zeros((3, 0)), np.zeros((3, 0)),
+              skin=None, node=2)
+    m4 = Mesh("rigid-e-again", tri, [[0, 1, 2]], np.zeros((3, 0)), np.zeros((3, 0)),
+              skin=None, node=4)
+    skins = [Skin([0, 1], _ibms(2, 10), name="A"), Skin([2, 3, 1], _ibms(3, 20), name="B")]
+    return Rig("flat", sk, skins, [m0, m1, m2, m3, m4], [Animation("x")])
+
+
+def test_flat_view_lists_every_skin_then_the_rigid_nodes():
+    rig = flat_rig()
+    flat = skinning.flat_view(rig)
+    assert flat is not rig and flat.name == "flat" and flat.animations == rig.animations
+    assert len(flat.skins) == 1
+    pal = flat.skins[0]
+    assert pal.name == "palette" and pal.joints.dtype == np.int64
+    assert pal.joints.tolist() == [0, 1, 2, 3, 1, 4, 2]
+    want = np.concatenate([_ibms(2, 10), _ibms(3, 20), np.tile(np.eye(4), (2, 1, 1))])
+    assert pal.inverse_binds.tolist() == want.tolist()
+    m = flat.meshes
+    assert [x.name for x in m] == [x.name for x in rig.meshes]
+    assert all(x.skin == 0 for x in m)
+    # skin B's joints move up by skin A's 2; a slot of weight 0 holds joint 0
+    assert m[0].joints.tolist() == [[4, 3], [2, 0], [3, 2]]
+    assert m[0].weights.tolist() == [[0.5, 0.5], [1.0, 0.0], [0.25, 0.75]]
+    assert m[1].joints.tolist() == [[5]] * 4 and m[1].weights.tolist() == [[1.0]] * 4
+    assert m[2].joints.tolist() == [[1], [0], [1]]
+    assert m[3].joints.tolist() == [[6]] * 3 and m[3].weights.tolist() == [[1.0]] * 3
+    assert m[4].joints.tolist() == [[5]] * 3
+    assert m[1].node == 4 and m[3].node == 2
+    # the rig itself is left as it was
+    assert rig.meshes[0].joints.tolist() == [[2, 1], [0, 1], [1, 0]] and rig.meshes[1].skin is None
+
+
+def test_flat_view_of_one_skin():
+    rig = flat_rig()
+    one = Rig("one", rig.skeleton, [rig.skins[0]], [rig.meshes[2]])
+    assert skinning.flat_view(one) is one
+    with_rigid = Rig("two", rig.skeleton, [rig.skins[0]], [rig.meshes[2], rig.meshes[3]])
+    flat = skinning.flat_view(with_rigid)
+    assert flat.skins[0].joints.tolist() == [0, 1, 2]
+    assert flat.meshes[1].joints.tolist() == [[2]] * 3 and flat.meshes[1].skin == 0
+
+
+def test_flat_view_of_no_skin():
+    rig = flat_rig()
+    empty = skinning.flat_view(Rig("e", rig.skeleton, [], []))
+    pal = empty.skins[0]
+    assert pal.joints.shape == (0,) and pal.joints.dtype == np.int64
+    assert pal.inverse_binds.shape == (0, 4, 4) and empty.meshes == []
+    rigid = skinning.flat_view(Rig("r", rig.skeleton, [], [rig.meshes[1]]))
+    assert rigid.skins[0].joints.tolist() == [4]
+    assert rigid.skins[0].inverse_binds.tolist() == [np.eye(4).tolist()]
+    assert rigid.meshes[0].joints.tolist() == [[0]] * 4
