@@ -244,3 +244,29 @@ def test_what_format_obj_writes_reads_back(variant):
     assert d.uvs.tolist() == m.uvs.tolist() and d.normals.tolist() == m.normals.tolist()
     assert d.joints.tolist() == [[0, 0], [1, 0], [2, 1]]
     assert d.weights.tolist() == [[1, 0], [0.25, 0.75], [0.5, 0.5]] and d.notes == []
+
+
+def test_split_copies_of_a_v_follow_their_first_use(variant):
+    # 50 v lines each used with vt 1 (in a shuffled order) and then with vt 2: every v gives
+    # two vertices, its vt 1 copy first, whatever order the faces used them in
+    rng = np.random.default_rng(5)
+    order = rng.permutation(50) + 1
+    text = "".join(f"v {k} 0 0\n" for k in range(50)) + "vt 0 0\nvt 1 0\n"
+    text += "f " + " ".join(f"{k}/1" for k in order) + "\n"
+    text += "f " + " ".join(f"{k}/2" for k in order[::-1]) + "\n"
+    d = read(text, variant)
+    assert d.positions[:, 0].tolist() == [k // 2 for k in range(100)]
+    assert d.uvs.tolist() == [[0, 1], [1, 1]] * 50
+
+
+@pytest.mark.parametrize(("corner", "uvs", "normals"), [
+    ("{0}/{0}", True, False), ("{0}//{0}", False, True), ("{0}", False, False)])
+def test_each_corner_form_gives_its_attributes_only(variant, corner, uvs, normals):
+    text = "v 0 0 0\nv 1 0 0\nv 0 1 0\n" + "vt 0.5 0.25\n" * 3 + "vn 0 0 1\n" * 3
+    text += "f " + " ".join(corner.format(k) for k in (1, 2, 3)) + "\n"
+    d = read(text, variant)
+    assert (d.uvs is not None) == uvs and (d.normals is not None) == normals
+    if uvs:
+        assert d.uvs.tolist() == [[0.5, 0.75]] * 3
+    if normals:
+        assert d.normals.tolist() == [[0, 0, 1]] * 3

@@ -458,3 +458,71 @@ def test_flat_view_of_no_skin():
     assert rigid.skins[0].joints.tolist() == [4]
     assert rigid.skins[0].inverse_binds.tolist() == [np.eye(4).tolist()]
     assert rigid.meshes[0].joints.tolist() == [[0]] * 4
+
+
+# ---------------------------------------------------------------- world frames
+
+
+def chain(n, scale):
+    return Skeleton([f"j{k}" for k in range(n)], list(range(-1, n - 1)), np.ones((n, 3)),
+                    np.tile(ID, (n, 1)), scales=np.full((n, 3), scale))
+
+
+def test_world_matrices_apply_scales():
+    w = skinning.world_matrices(chain(2, 2.0), None, [0.0])
+    # root: scale 2 at (1, 1, 1); its child's offset (1, 1, 1) doubled, then its own scale
+    assert w.shape == (1, 2, 4, 4) and w[0, 1, :3, 3].tolist() == [3, 3, 3]
+    assert w[0, 1, 0, 0] == 4.0
+
+
+def test_world_matrices_beyond_the_bound_name_the_node_and_the_clip():
+    def msg(skeleton, clip):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # overflow on the way is no warning either
+            with pytest.raises(Skin2GltfError) as info:
+                skinning.world_matrices(skeleton, clip, [0.0])
+        return str(info.value)
+
+    assert msg(chain(2, 1e7), None) == (
+        "the rest pose: node 1 ('j1') moves to a world transform beyond ±1e+12")
+    assert msg(chain(30, 1e12), Animation("walk")) == (
+        "clip 'walk': node 1 ('j1') moves to a world transform beyond ±1e+12")
+    assert msg(chain(30, 1e30), Animation(None)) == (
+        "clip '(unnamed)': node 0 ('j0') moves to a world transform beyond ±1e+12")
+
+
+def test_world_matrices_of_no_node():
+    sk = Skeleton([], np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros((0, 4)))
+    assert skinning.world_matrices(sk, None, [0.0, 1.0]).shape == (2, 0, 4, 4)
+
+
+# ---------------------------------------------------------------- rig-wide helpers
+
+
+def test_with_max_influences_limits_skinned_meshes_only():
+    rig = flat_rig()
+    out = skinning.with_max_influences(rig, 1)
+    assert out is not rig and out.name == "flat" and len(out.meshes) == 5
+    assert out.meshes[0].joints.tolist() == [[1], [0], [0]]  # ties: the lower joint
+    assert out.meshes[0].weights.tolist() == [[1.0]] * 3
+    assert out.meshes[1] is rig.meshes[1] and out.meshes[3] is rig.meshes[3]
+    assert out.meshes[2].joints.tolist() == [[1], [0], [1]]
+    assert rig.meshes[0].joints.shape == (3, 2)  # the rig itself is left as it was
+    two = skinning.with_max_influences(rig, 3)
+    assert two.meshes[0].joints.tolist() == [[1, 2, 0], [0, 0, 0], [0, 1, 0]]
+    assert two.meshes[0].weights.tolist() == [[0.5, 0.5, 0], [1, 0, 0], [0.75, 0.25, 0]]
+    assert two.meshes[2].joints.tolist() == [[1, 0, 0], [0, 0, 0], [1, 0, 0]]
+
+
+def test_with_normals_fills_in_area_weighted_normals():
+    rig = flat_rig()
+    lit = Mesh("lit", [[0.0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]], [[0]] * 3, [[1.0]] * 3,
+               normals=[[1.0, 0, 0]] * 3)
+    mixed = Rig("m", rig.skeleton, rig.skins, [lit, rig.meshes[1]])
+    out = skinning.with_normals(mixed)
+    assert out is not mixed and out.meshes[0] is lit
+    # the quad in the xy plane, counter-clockwise: +z everywhere
+    assert out.meshes[1].normals.tolist() == [[0, 0, 1]] * 4
+    assert out.meshes[1].name == "rigid-e" and mixed.meshes[1].normals is None
+    every = Rig("e", rig.skeleton, rig.skins, [lit])
+    assert skinning.with_normals(every) is every
