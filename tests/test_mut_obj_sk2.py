@@ -141,6 +141,11 @@ def test_renormalised_weights_are_divided_by_their_sum(variant):
     ("v 0 0 0\nf 1 1 -2\n", 2, "f: vertex index -2 is out of range (1 v line so far)"),
     ("v 0 0 0\nvt 0 0\nf 1/1 1/1 1/0\n", 3,
      "f: texture index 0 is not valid (indices start at 1)"),
+    ("v 0 0 0\nf 1 1 2\n", 2, "f: vertex index 2 is out of range (1 v line so far)"),
+    ("v 0 0 0\nf 1 1 x\n", 2, "f: vertex index: 'x' is not an integer"),
+    ("v 0 0 0\nf 1 1 \u0661\n", 2, "f: vertex index: '\u0661' is not an integer"),
+    ("v 0 0 0\nsk 0 1 1\n", 2, "sk: expected 'joint weight' pairs, found 3 fields"),
+    ("v 0 0 0\nsk 0 1 1 1 2\n", 2, "sk: expected 'joint weight' pairs, found 5 fields"),
 ])
 def test_faults_name_their_line(variant, text, line, message):
     with pytest.raises(Skin2GltfError) as info:
@@ -270,3 +275,11 @@ def test_each_corner_form_gives_its_attributes_only(variant, corner, uvs, normal
         assert d.uvs.tolist() == [[0.5, 0.75]] * 3
     if normals:
         assert d.normals.tolist() == [[0, 0, 1]] * 3
+
+
+def test_weights_within_the_unit_tolerance_are_kept_as_written(variant):
+    # 1 + 8 eps is the tolerance itself: not renormalised; 1 + 10 eps is
+    text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nsk 0 1.0000000000000018\nsk 0 1.0000000000000022\n"
+    d = read(text + "sk 0 1\nf 1 2 3\n", variant)
+    assert d.weights[:, 0].tolist() == [1.0000000000000018, 1.0, 1.0]
+    assert d.notes == ["m.obj: renormalised the weights of 1 sk line"]

@@ -260,7 +260,7 @@ def _rig_to_turn():
     ibm = np.stack([np.eye(4)] * 3)
     ibm[1, :3, 3] = [0, -1, 0]
     skinned = tri_mesh("skinned", normals=[[0, 0, 1]] * 3,
-                       attributes={"TANGENT": [[1, 0, 0, -1]] * 3, "COLOR_0": [[1, 0, 0]] * 3},
+                       attributes={"TANGENT": [[0, 1, 0, -1]] * 3, "COLOR_0": [[1, 0, 0]] * 3},
                        targets=[{"POSITION": [[0, 0, 1]] * 3, "NORMAL": [[1, 0, 0]] * 3}])
     rigid = tri_mesh("rigid", skin=None, node=1, joints=np.zeros((3, 0)),
                      weights=np.zeros((3, 0)))
@@ -298,10 +298,10 @@ def test_reoriented_turns_meshes_roots_binds_and_root_channels():
     assert np.allclose(s.normals, r.apply([[0, 0, 1]] * 3), atol=1e-12)
     assert np.allclose(s.targets[0]["POSITION"], r.apply([[0, 0, 1]] * 3), atol=1e-12)
     assert np.allclose(s.targets[0]["NORMAL"], r.apply([[1, 0, 0]] * 3), atol=1e-12)
-    assert np.allclose(s.attributes["TANGENT"][:, :3], r.apply([[1, 0, 0]] * 3), atol=1e-12)
+    assert np.allclose(s.attributes["TANGENT"][:, :3], [[0, 0, -1]] * 3, atol=1e-12)
     assert s.attributes["TANGENT"][:, 3].tolist() == [-1, -1, -1]
     assert s.attributes["COLOR_0"].tolist() == [[1, 0, 0]] * 3
-    assert rig.meshes[0].attributes["TANGENT"][:, :3].tolist() == [[1, 0, 0]] * 3  # untouched
+    assert rig.meshes[0].attributes["TANGENT"][:, :3].tolist() == [[0, 1, 0]] * 3  # untouched
     assert out.meshes[1] is rig.meshes[1]  # rigid: local to its node
     want_ibm = rig.skins[0].inverse_binds @ np.linalg.inv(m)
     assert np.allclose(out.skins[0].inverse_binds, want_ibm, atol=1e-12)
@@ -450,3 +450,11 @@ def test_check_rig_a_unit_rotation_within_rounding():
     sk = skel3()
     sk.rotations[1] = [0, 0, math.sin(0.5), math.cos(0.5)]
     assert check_rig(rig_of(skeleton=sk)) == []
+
+
+def test_check_rig_weight_sums_at_the_tolerance_and_the_worst_sum():
+    one = tri_mesh(joints=[[0], [1], [2]], weights=[[1.25], [1], [1]])
+    assert check_rig(rig_of(meshes=[one]), tolerance=0.25) == []
+    w = [[0.5, 0.8], [0.4, 0.4], [1, 0]]  # sums 1.3 and 0.8: 1.3 is further from 1
+    assert check_rig(rig_of(meshes=[tri_mesh(weights=w)])) == [
+        "mesh 'm': 2 vertices with weights that do not sum to 1 (worst sum 1.3)"]
