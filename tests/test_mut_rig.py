@@ -458,3 +458,22 @@ def test_check_rig_weight_sums_at_the_tolerance_and_the_worst_sum():
     w = [[0.5, 0.8], [0.4, 0.4], [1, 0]]  # sums 1.3 and 0.8: 1.3 is further from 1
     assert check_rig(rig_of(meshes=[tri_mesh(weights=w)])) == [
         "mesh 'm': 2 vertices with weights that do not sum to 1 (worst sum 1.3)"]
+
+
+def test_check_rig_at_the_tolerance_itself():
+    sk = skel3()
+    sk.rotations[1] = [0, 0, 0, 1.25]
+    ibm = np.tile(np.eye(4), (3, 1, 1))
+    ibm[0, 3, 3] = 1.25
+    rig = rig_of(skeleton=sk, skins=Skin([0, 1, 2], ibm))
+    assert check_rig(rig, tolerance=0.25) == []
+    assert len(check_rig(rig, tolerance=0.2)) == 2
+
+
+def test_check_rig_a_zero_weight_slot_is_no_joint():
+    # slot 1 has weight 0: whatever its joint, joint 0 is named once
+    m = tri_mesh(joints=[[0, 2], [1, 1], [0, 0]], weights=[[1.0, 0.0], [1.0, 0.0], [1.0, 0.0]])
+    assert check_rig(rig_of(meshes=[m])) == []
+    m = tri_mesh(joints=[[1, 2, 1], [0, 0, 0], [2, 0, 0]],
+                 weights=[[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    assert check_rig(rig_of(meshes=[m])) == []
