@@ -111,6 +111,8 @@ def test_joint_count_bounds_the_sk_joints(variant):
     ("sk 0 0.5 a 0.5", "sk: joint: 'a' is not an integer"),
     ("sk \u0661 1", "sk: joint: '\u0661' is not an integer"),
     ("sk 0 0.5 1 x", "sk: weight of joint 1: 'x' is not a number"),
+    ("sk 0 1.5 1 -0.5", "sk: weight -0.5 of joint 1 is negative"),
+    ("sk 0 1.5 1 0 2 -0.5", "sk: weight -0.5 of joint 2 is negative"),
 ])
 def test_sk_lines(variant, line, message):
     text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nsk 2 1\nsk 2 1\n" + line + "\nf 1 2 3\n"

@@ -477,3 +477,42 @@ def test_check_rig_a_zero_weight_slot_is_no_joint():
     m = tri_mesh(joints=[[1, 2, 1], [0, 0, 0], [2, 0, 0]],
                  weights=[[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
     assert check_rig(rig_of(meshes=[m])) == []
+
+
+def test_a_rigid_mesh_first_does_not_stop_the_checks_or_the_turn():
+    rigid = tri_mesh("r", skin=None, node=1, joints=np.zeros((3, 0)), weights=np.zeros((3, 0)))
+    bad = tri_mesh(weights=[[0.5, 0.4], [1, 0], [1, 0]])
+    assert check_rig(rig_of(meshes=[rigid, bad])) == [
+        "mesh 'm': 1 vertex with weights that do not sum to 1 (worst sum 0.9)"]
+    m = np.eye(4)
+    m[:3, :3] = Rotation.from_euler("z", 90, degrees=True).as_matrix()
+    out = reoriented(rig_of(meshes=[rigid, bad]), m)
+    assert np.allclose(out.meshes[1].positions, [[0, 0, 0], [0, 1, 0], [-1, 0, 0]], atol=1e-12)
+
+
+def test_check_rig_names_an_unnamed_skin_by_its_index():
+    ibm = np.tile(np.eye(4), (3, 1, 1))
+    ibm[1, 3] = [0, 0, 1, 1]
+    out = check_rig(rig_of(skins=[Skin([0, 1, 2], np.tile(np.eye(4), (3, 1, 1))),
+                                  Skin([0, 1, 2], ibm, name=None)]))
+    assert out == ["skin 1: 1 inverse bind matrix with a last row that is not 0 0 0 1"]
+    out = check_rig(rig_of(skins=[Skin([0, 1, 2], ibm, name="hips")]))
+    assert out == ["skin 'hips': 1 inverse bind matrix with a last row that is not 0 0 0 1"]
+
+
+def test_check_rig_singular_bounds_and_rotation_keys_at_the_tolerance():
+    def singular(m3, last=(0, 0, 0, 1), t=(0, 0, 0)):
+        ibm = np.tile(np.eye(4), (3, 1, 1))
+        ibm[1, :3, :3] = m3
+        ibm[1, :3, 3] = t
+        ibm[1, 3] = last
+        return [x for x in check_rig(rig_of(skins=Skin([0, 1, 2], ibm, name="s")))
+                if "singular" in x]
+
+    assert singular(np.diag([0.5, 0.5, 3.9e-12])) == ["skin 's': 1 singular inverse bind matrix"]
+    # the bound scales with the cube of the largest of the 3x3 part, at least 1
+    assert singular(np.diag([1.5, 1.5, 2e-12])) == []  # 4.5e-12 > 3.375e-12
+    assert singular(np.diag([1.0, 1.0, 1e-3]), t=(1e4, 0, 0)) == []
+    assert singular(np.diag([1.0, 1.0, 1e-3]), last=(0, 0, 1e4, 1)) == []
+    clip = Animation("a", [Channel(1, "rotation", [0, 1], [ID, [0, 0, 0, 1.25]])])
+    assert check_rig(rig_of(animations=[clip]), tolerance=0.25) == []
