@@ -141,6 +141,11 @@ def _blended_stretch(stretch: F64, idx: I64, w: F64) -> F64:
 
 
 def _normalised(n: F64) -> F64:
+    """Unit vectors along ``n`` (..., 3); a zero vector stays zero."""
+    # Divided by the largest component first: the squares of a vector shorter than 1e-154
+    # underflow (its norm would read 0) and those of one longer than 1e154 overflow.
+    big = np.max(np.abs(n), axis=-1, keepdims=True)
+    n = n / np.where(big == 0.0, 1.0, big)
     norm = np.linalg.norm(n, axis=-1, keepdims=True)
     return n / np.where(norm == 0.0, 1.0, norm)
 
