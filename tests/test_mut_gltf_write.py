@@ -1,0 +1,86 @@
+"""Mutation survivors of skin2gltf.io.gltf_write: build_document's defaults and options, the
+GLB container of glb_bytes decoded by the rules of the glTF 2.0 spec (section 4.4)."""
+
+import json
+import struct
+
+import numpy as np
+import pytest
+
+from skin2gltf.io.gltf_write import build_document, glb_bytes
+from skin2gltf.rig import Mesh, Rig, Skeleton, Skin
+
+
+def six_joint_rig() -> Rig:
+    """A root and five children at rest; vertex i is bound to all six joints, the heaviest
+    first, so limiting to 4 drops two influences and 5 or more keep a second set."""
+    sk = Skeleton([f"j{j}" for j in range(6)], [-1, 0, 0, 0, 0, 0],
+                  np.eye(6, 3), np.tile([0.0, 0.0, 0.0, 1.0], (6, 1)))
+    pos = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    joints = np.tile(np.arange(6), (3, 1))
+    weights = np.tile([0.3, 0.25, 0.2, 0.1, 0.1, 0.05], (3, 1))
+    ibm = np.tile(np.eye(4), (6, 1, 1))
+    ibm[:, :3, 3] = -np.eye(6, 3)
+    mesh = Mesh("tri", pos, np.array([[0, 1, 2]]), joints, weights)
+    return Rig("six", sk, Skin(np.arange(6), ibm), [mesh])
+
+
+def attributes(doc: dict) -> set[str]:
+    return set(doc["meshes"][0]["primitives"][0]["attributes"])
+
+
+def test_build_document_defaults_to_four_influences_and_no_colours():
+    doc, _ = build_document(six_joint_rig())
+    assert attributes(doc) == {"POSITION", "JOINTS_0", "WEIGHTS_0"}
+
+
+@pytest.mark.parametrize("count", [5, 8])
+def test_build_document_passes_max_influences_on(count):
+    doc, data = build_document(six_joint_rig(), max_influences=count)
+    assert attributes(doc) == {"POSITION", "JOINTS_0", "WEIGHTS_0", "JOINTS_1", "WEIGHTS_1"}
+    prim = doc["meshes"][0]["primitives"][0]["attributes"]
+    acc = doc["accessors"][prim["WEIGHTS_1"]]
+    view = doc["bufferViews"][acc["bufferView"]]
+    w1 = np.frombuffer(data, "<f4", acc["count"] * 4, view["byteOffset"]).reshape(-1, 4)
+    want = {5: [0.1, 0.0, 0.0, 0.0], 8: [0.1, 0.05, 0.0, 0.0]}[count]
+    # The kept weights are renormalised to sum 1: 0.1 of 0.95 with five, of 1 with six.
+    scale = {5: 0.95, 8: 1.0}[count]
+    assert np.allclose(w1, np.array(want) / scale, atol=1e-7)
+
+
+def test_build_document_passes_color_weights_on():
+    doc, _ = build_document(six_joint_rig(), color_weights=True)
+    assert attributes(doc) == {"POSITION", "COLOR_0", "JOINTS_0", "WEIGHTS_0"}
+
+
+def read_glb(blob: bytes) -> tuple[dict, list[tuple[bytes, bytes]]]:
+    """Header and chunks of a GLB, checked against the spec's layout."""
+    magic, version, length = struct.unpack_from("<4sII", blob, 0)
+    assert (magic, version, length) == (b"glTF", 2, len(blob))
+    chunks, at = [], 12
+    while at < len(blob):
+        size, kind = struct.unpack_from("<I4s", blob, at)
+        assert size % 4 == 0
+        chunks.append((kind, blob[at + 8:at + 8 + size]))
+        at += 8 + size
+    assert at == len(blob)
+    return json.loads(chunks[0][1]), chunks
+
+
+def test_glb_bytes_frames_json_and_binary_chunks():
+    doc = {"asset": {"version": "2.0"}, "buffers": [{"byteLength": 5}], "extras": {"k": "ü"}}
+    data = b"\x01\x02\x03\x04\x05"
+    blob = glb_bytes(doc, data)
+    got, chunks = read_glb(blob)
+    assert got == doc
+    assert [k for k, _ in chunks] == [b"JSON", b"BIN\0"]
+    js = json.dumps(doc, separators=(",", ":"), ensure_ascii=False).encode()
+    assert chunks[0][1] == js + b" " * (-len(js) % 4)  # padded with spaces
+    assert chunks[1][1] == data + b"\0\0\0"  # padded with zeros
+    assert len(blob) == 12 + 8 + len(chunks[0][1]) + 8 + 8
+
+
+def test_glb_bytes_without_data_has_no_binary_chunk():
+    doc = {"asset": {"version": "2.0"}}
+    got, chunks = read_glb(glb_bytes(doc, b""))
+    assert got == doc and [k for k, _ in chunks] == [b"JSON"]
