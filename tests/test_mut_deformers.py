@@ -6,6 +6,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from skin2gltf import deformers
+from skin2gltf.errors import Skin2GltfError
 from skin2gltf.generate import cylinder
 
 # Two frames, three joints, three vertices (F != V != J, so a swapped axis shows).
@@ -129,3 +130,68 @@ def test_dqs_renormalises_each_normal_on_its_own_scale():
     _, nrm = deformers.dqs(P, JOINTS, WEIGHTS, mats, normals=unit * [[1.0], [1e-200], [1e200]])
     want = np.stack([unit, ROT[1].apply(unit)])
     assert np.allclose(nrm, want, atol=1e-12)
+
+
+def test_check_method_accepts_any_case_and_spaces_and_names_the_choices():
+    assert deformers.check_method("  DqS ") == "dqs"
+    assert [deformers.check_method(m) for m in ("lbs", "dqs", "cor")] == ["lbs", "dqs", "cor"]
+    with pytest.raises(Skin2GltfError) as e:
+        deformers.check_method("lbx")
+    assert str(e.value) == "--method: 'lbx' is not one of lbs, dqs, cor"
+
+
+@pytest.mark.parametrize("method", ["dqs", "cor"])
+def test_bad_skinning_input_is_refused_with_its_reason(method):
+    def run(joints, weights, mats):
+        if method == "dqs":
+            return deformers.dqs(P[:1], joints, weights, mats)
+        return deformers.cor(P[:1], joints, weights, mats, P[:1], [True])
+
+    three = np.tile(np.eye(4), (1, 3, 1, 1))
+    for mats, shape in ((np.eye(4), "(4, 4)"), (np.zeros((1, 3, 4, 3)), "(1, 3, 4, 3)"),
+                        (np.zeros((1, 3, 3, 4)), "(1, 3, 3, 4)")):
+        with pytest.raises(Skin2GltfError) as e:
+            run([[0]], [[1.0]], mats)
+        assert str(e.value) == f"skinning matrices must be (F, J, 4, 4), not {shape}"
+    with pytest.raises(Skin2GltfError) as e:
+        run([[0, 1]], [[1.0]], three)
+    assert str(e.value) == "joints and weights differ in shape"
+    for bad in (3, -1):
+        with pytest.raises(Skin2GltfError) as e:
+            run([[0, bad]], [[0.5, 0.5]], three)
+        assert str(e.value) == "a joint index is out of range 0..2"
+    # The first and the last joint are in range: joint 2 alone moves the point by its matrix.
+    three[0, 2, :3, 3] = [1.0, 2.0, 3.0]
+    assert np.allclose(run([[0, 2]], [[0.0, 1.0]], three), P[:1] + [1.0, 2.0, 3.0])
+
+
+@pytest.mark.parametrize("method", ["dqs", "cor"])
+def test_joints_and_weights_of_other_numeric_types(method):
+    # Joint indices read as floats (np.loadtxt gives floats) and weights given as a boolean
+    # mask (one joint each) are taken as int64 indices and float64 weights.
+    mats = np.tile(np.eye(4), (2, 3, 1, 1))
+    for j in range(3):
+        mats[:, j, :3, :3] = ROT.as_matrix()
+        mats[:, j, :3, 3] = SHIFT[:, j]
+    joints = np.array([[0.0, 2.0], [1.0, 0.0], [2.0, 1.0]])
+    weights = np.array([[False, True], [True, False], [True, False]])
+    if method == "dqs":
+        out = deformers.dqs(P, joints, weights, mats)
+    else:
+        out = deformers.cor(P, joints, weights, mats, P + 1.0, np.ones(3, bool))
+    bone = [2, 1, 2]
+    want = np.stack([ROT[f].apply(P) + SHIFT[f, bone] for f in range(2)])
+    assert np.allclose(out, want, atol=1e-12)
+
+
+@pytest.mark.skipif(np.finfo(np.longdouble).nmant <= 52, reason="long double is float64 here")
+def test_long_double_positions_are_rounded_to_float64_on_input():
+    # 1 + 2^-53 + 2^-60 rounds to the float64 1 + 2^-52; CoR at rest about c = 0.75 gives
+    # (p - c) + c, which is that float64 exactly (1 + 2^-52 - 0.75 = 0.25 + 2^-52 is exact),
+    # while subtracting before rounding would give 0.25 + 2^-53, and + 0.75 rounds to 1.
+    one = np.longdouble(1)
+    p = np.full((1, 3), one + one / 2**53 + one / 2**60, dtype=np.longdouble)
+    out = deformers.cor(p, [[0, 1]], [[0.5, 0.5]], np.tile(np.eye(4), (1, 2, 1, 1)),
+                        np.full((1, 3), 0.75), [True])
+    assert out.dtype == np.float64
+    assert np.array_equal(out, np.full((1, 1, 3), 1.0 + 2.0**-52))
