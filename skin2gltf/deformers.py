@@ -125,6 +125,8 @@ def _block(frames: int, k: int) -> int:
 def _aligned_weights(qk: F64, w: F64, piv: I64) -> F64:
     """Weights (F, v, K) with the sign that brings each quaternion (F, v, K, 4) to the pivot's
     hemisphere (a dot product of exactly 0 keeps the sign)."""
+    if qk.shape[2] == 0:  # no influence slots: no pivot to take
+        return np.zeros(qk.shape[:3])
     qp = np.take_along_axis(qk, piv[None, :, None, None], axis=2)
     dot = np.sum(qk * qp, axis=-1)
     return np.where(dot < 0.0, -w[None], w[None])
