@@ -471,3 +471,45 @@ def test_blended_rotations_of_float_joints_boolean_weights_and_long_double_quate
     q64 = q_ld.astype(np.float64)
     got = deformers.blended_rotations(np.arange(200)[:, None], np.ones((200, 1)), q_ld)
     assert np.array_equal(got, q64 / np.linalg.norm(q64, axis=-1, keepdims=True))
+
+
+# --------------------------------------------------------------------------- CoR inputs
+
+
+def test_cor_takes_validity_and_normals_of_other_types():
+    # valid as 0/1 integers (vertex 1 by LBS, which for a shared rotation is the same motion),
+    # normals as float16 (the axes, exact), under stretched matrices.
+    mats = shared_rotation_mats()
+    axes = np.eye(3)
+    pos, nrm = deformers.cor(P, JOINTS, WEIGHTS, mats, P + 0.5, np.array([1, 0, 1]),
+                             normals=axes.astype(np.float16))
+    want_pos, _ = expected_shared_rotation()
+    assert np.allclose(pos, want_pos, atol=1e-12)
+    for f in range(2):
+        for v in (0, 2):  # the CoR vertices: R S_b^-1 n, normalised
+            sb = sum(WEIGHTS[v, k] * STRETCH[JOINTS[v, k]] for k in range(2))
+            n = ROT[f].as_matrix() @ np.linalg.solve(sb, axes[v])
+            assert np.allclose(nrm[f, v], n / np.linalg.norm(n), atol=1e-12)
+
+
+def test_weight_matrix_drops_negative_weights():
+    m = deformers.weight_matrix([[0, 1], [1, 2]], [[1.5, -0.5], [0.25, 0.75]])
+    assert np.array_equal(m.toarray(), [[1.5, 0.0, 0.0], [0.0, 0.25, 0.75]])
+    assert m.nnz == 3
+
+
+def test_cor_centers_of_float_faces_and_of_smooth_weights_with_subdivision_allowed():
+    # Neighbouring weights differ by less than weight_epsilon: no triangle is subdivided, even
+    # with max_subdivision 4, so the paper's formula on the triangles is the answer.
+    from test_deformers import brute_force_centers
+
+    rig = cylinder(segments=5, rings=3)
+    p, faces = rig.meshes[0].positions, rig.meshes[0].faces
+    rng = np.random.default_rng(4)
+    w1 = rng.uniform(0.4, 0.6, size=p.shape[0])
+    joints, w = np.tile([0, 1], (p.shape[0], 1)), np.column_stack([w1, 1.0 - w1])
+    got_c, got_v = deformers.cor_centers(p, faces.astype(np.float64), joints, w, sigma=0.2,
+                                         weight_epsilon=0.5, max_subdivision=4)
+    ref_c, ref_v = brute_force_centers(p, faces, joints, w, 0.2)
+    assert np.array_equal(got_v, ref_v) and got_v.all()
+    assert np.allclose(got_c, ref_c, atol=1e-12)
