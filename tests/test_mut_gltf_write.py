@@ -7,6 +7,7 @@ import struct
 import numpy as np
 import pytest
 
+from skin2gltf.errors import Skin2GltfError
 from skin2gltf.io.gltf_write import build_document, glb_bytes
 from skin2gltf.rig import Mesh, Rig, Skeleton, Skin
 
@@ -84,3 +85,32 @@ def test_glb_bytes_without_data_has_no_binary_chunk():
     doc = {"asset": {"version": "2.0"}}
     got, chunks = read_glb(glb_bytes(doc, b""))
     assert got == doc and [k for k, _ in chunks] == [b"JSON"]
+
+
+def branching_rig(skin_joints: list[int]) -> Rig:
+    """Two trees: 0 -> 1 -> 2 -> 3 with 1 -> 4, and 5 -> 6; one vertex on each skin joint."""
+    parents = [-1, 0, 1, 2, 1, -1, 5]
+    sk = Skeleton([f"n{j}" for j in range(7)], parents, np.zeros((7, 3)),
+                  np.tile([0.0, 0.0, 0.0, 1.0], (7, 1)))
+    k = len(skin_joints)
+    mesh = Mesh("pts", np.eye(k, 3), np.zeros((0, 3), int), np.arange(k)[:, None],
+                np.ones((k, 1)))
+    return Rig("branch", sk, Skin(np.array(skin_joints), np.tile(np.eye(4), (k, 1, 1))), [mesh])
+
+
+@pytest.mark.parametrize("joints, root", [
+    ([3, 4], 1), ([2, 3], 2), ([3], 3), ([4, 3, 2], 1), ([3, 1], 1), ([0, 3], 0), ([3, 4, 0], 0),
+    ([3, 6], None), ([6], 6),
+])
+def test_skin_skeleton_is_the_lowest_common_ancestor_of_its_joints(joints, root):
+    doc, _ = build_document(branching_rig(joints))
+    assert doc["skins"][0].get("skeleton") == root
+
+
+@pytest.mark.filterwarnings("error")  # the overflow is caught and reported, not warned
+def test_a_position_too_large_for_float32_is_refused_by_name():
+    rig = six_joint_rig()
+    rig.meshes[0].positions[1, 0] = 1e39
+    with pytest.raises(Skin2GltfError) as e:
+        build_document(rig)
+    assert str(e.value) == "mesh 'tri': positions: a value is too large for float32 (or not finite)"
