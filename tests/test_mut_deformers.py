@@ -513,3 +513,16 @@ def test_cor_centers_of_float_faces_and_of_smooth_weights_with_subdivision_allow
     ref_c, ref_v = brute_force_centers(p, faces, joints, w, 0.2)
     assert np.array_equal(got_v, ref_v) and got_v.all()
     assert np.allclose(got_c, ref_c, atol=1e-12)
+
+
+def test_deform_and_pose_use_the_given_cache_and_sigma():
+    from skin2gltf import skinning
+
+    rig = cylinder(rings=3, segments=5)
+    s = skinning.skinning_matrices(rig, skinning.world_matrices(rig.skeleton, None, [0.0]))
+    cache: dict = {}
+    deformers.deform("cor", rig, s, cache=cache, sigma=0.3)
+    assert list(cache) == [deformers.cor_cache_key(rig.meshes[0], 0.3)]
+    cache = {}
+    deformers.pose(rig, rig.animations[0], [0.0], "cor", cache=cache)
+    assert list(cache) == [deformers.cor_cache_key(rig.meshes[0], 0.1)]
