@@ -526,3 +526,21 @@ def test_deform_and_pose_use_the_given_cache_and_sigma():
     cache = {}
     deformers.pose(rig, rig.animations[0], [0.0], "cor", cache=cache)
     assert list(cache) == [deformers.cor_cache_key(rig.meshes[0], 0.1)]
+
+
+@pytest.mark.parametrize("method", ["lbs", "dqs", "cor"])
+def test_deform_a_morphed_mesh_at_its_rest_weights_with_normals(method):
+    from dataclasses import replace
+
+    rig = cylinder(rings=3, segments=5)
+    m = rig.meshes[0]
+    v = m.positions.shape[0]
+    normals = np.tile([1.0, 0.0, 0.0], (v, 1))
+    turned = np.tile([-1.0, 1.0, 0.0], (v, 1))  # x + delta = (0, 1, 0)
+    mesh = replace(m, normals=normals, targets=[{"POSITION": np.tile([0.0, 0.0, 1.0], (v, 1)),
+                                                 "NORMAL": turned}], morph_weights=[1.0])
+    rig = replace(rig, meshes=[mesh])
+    s = np.tile(np.eye(4), (2, len(rig.skins[0].joints), 1, 1))
+    (pos, nrm), = deformers.deform(method, rig, s, normals=True)
+    assert np.allclose(pos, (m.positions + [0.0, 0.0, 1.0])[None].repeat(2, 0), atol=1e-12)
+    assert np.allclose(nrm, np.tile([0.0, 1.0, 0.0], (2, v, 1)), atol=1e-12)
