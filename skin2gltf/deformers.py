@@ -125,6 +125,8 @@ def _block(frames: int, k: int) -> int:
 def _aligned_weights(qk: F64, w: F64, piv: I64) -> F64:
     """Weights (F, v, K) with the sign that brings each quaternion (F, v, K, 4) to the pivot's
     hemisphere (a dot product of exactly 0 keeps the sign)."""
+    if qk.shape[2] == 0:  # no influence slots: no pivot to take
+        return np.zeros(qk.shape[:3])
     qp = np.take_along_axis(qk, piv[None, :, None, None], axis=2)
     dot = np.sum(qk * qp, axis=-1)
     return np.where(dot < 0.0, -w[None], w[None])
@@ -141,6 +143,11 @@ def _blended_stretch(stretch: F64, idx: I64, w: F64) -> F64:
 
 
 def _normalised(n: F64) -> F64:
+    """Unit vectors along ``n`` (..., 3); a zero vector stays zero."""
+    # Divided by the largest component first: the squares of a vector shorter than 1e-154
+    # underflow (its norm would read 0) and those of one longer than 1e154 overflow.
+    big = np.max(np.abs(n), axis=-1, keepdims=True)
+    n = n / np.where(big == 0.0, 1.0, big)
     norm = np.linalg.norm(n, axis=-1, keepdims=True)
     return n / np.where(norm == 0.0, 1.0, norm)
 
