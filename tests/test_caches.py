@@ -213,6 +213,19 @@ def test_progress_after_every_chunk_of_every_pass(rig, times, tmp_path, name, no
     assert calls == expected
 
 
+def test_a_bake_without_normals_chunks_by_the_positions_alone(rig, times, tmp_path, monkeypatch):
+    """Without normals a chunk holds about CHUNK_BYTES of positions: 12 bytes a vertex a frame.
+    Room for exactly two frames of positions gives chunks of two frames (skinning normals too,
+    24 bytes a vertex a frame, would halve them)."""
+    v = sum(m.positions.shape[0] for m in rig.meshes)
+    monkeypatch.setattr(caches, "CHUNK_BYTES", 2 * 12 * v)
+    calls = []
+    caches.bake_cache(rig, rig.animation(None), times, tmp_path / "c.npz", fps=FPS,
+                      progress=lambda done, total: calls.append(done))
+    f = len(times)
+    assert calls == [min(k, f) for k in range(2, f + 2, 2)]
+
+
 def test_default_chunk_is_bounded():
     assert caches.default_frames_per_chunk(1_000_000, False) == 5  # 60 MB per chunk
     assert caches.default_frames_per_chunk(1_000_000, True) == 2

@@ -136,6 +136,14 @@ def test_65_levels_are_read_when_the_json_is_walked_for_an_escaped_surrogate_pai
         "/extras/d" + "/0" * 62 + ": nested deeper than 64 levels")
 
 
+def test_too_deep_nesting_right_after_a_digit_is_refused_in_one_line(tmp_path):
+    """Not valid JSON (a list straight after the number 5, 66 levels down): the nesting is
+    still refused with a message, not a crash, although the placeholder that stands for the
+    too-deep list there merges with the digit into one number."""
+    text = "[" * 65 + "5[" + "]" * 66
+    assert text_refusal(tmp_path, text).endswith(": nested deeper than 64 levels")
+
+
 def test_nesting_after_an_integer_past_python_s_digit_limit_is_found_before_later_numbers(
         tmp_path):
     """The text before the too-deep list holds an integer of 5,000 digits (beyond int()'s

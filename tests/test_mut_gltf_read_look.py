@@ -215,6 +215,25 @@ def test_a_draco_primitive_declaring_a_20_digit_index_count_is_refused_counted_e
         "limit of 32,000,000 (by 33,333,333,333,301,333,333); --allow-large reads it anyway")
 
 
+@pytest.mark.parametrize("triangles", [1, 2])
+def test_an_indexed_primitive_is_charged_its_triangles_not_its_indices(tmp_path, triangles):
+    """Six indices make two triangles: a limit of two reads the quad, a limit of one refuses
+    it naming 2 (not the 6 indices)."""
+    g = Gltf()
+    g.js["nodes"] = [{"mesh": 0}]
+    g.js["meshes"] = [{"primitives": [{
+        "attributes": {"POSITION": g.accessor(QUAD, FLOAT, "VEC3")},
+        "indices": g.accessor([0, 1, 2, 0, 2, 3], 5123, "SCALAR")}]}]
+    path = g.save(tmp_path / "q.gltf")
+    if triangles == 2:
+        assert read_gltf(path, Limits(triangles=2)).meshes[0].faces.shape == (2, 3)
+        return
+    with pytest.raises(Skin2GltfError) as info:
+        read_gltf(path, Limits(triangles=1))
+    assert str(info.value) == (f"{path}: {P0}/indices: 2 triangles in all is more than the "
+                               "limit of 1 (by 1); --allow-large reads it anyway")
+
+
 def test_a_valid_material_index_is_kept(tmp_path):
     g = Gltf()
     g.js["nodes"] = [{"mesh": 0}]

@@ -364,6 +364,13 @@ def test_weight_colors_of_integer_weights_and_of_no_slots():
     assert c.shape == (0, 3)
 
 
+def test_weight_colors_of_one_slot_per_vertex_given_as_a_vector():
+    """Weights (V,) and joints (V,): one influence a vertex, so each is bound to a single joint
+    (blue) or to none (black), as the docstring has it."""
+    c = skinning.weight_colors([0, 1, 2], [1.0, 0.25, 0.0])
+    assert c.tolist() == [[0, 0, 1], [0, 0, 1], [0, 0, 0]]
+
+
 def test_weight_colors_clip_to_the_unit_range():
     # weights outside [0, 1] (unchecked input) are shown clipped
     c = skinning.weight_colors([[0, 1, 2]], [[1.5, 0.5, -0.5]])
