@@ -325,6 +325,7 @@ BAD = [
     ("obj-vn-fields", _obj, "m.obj", "vn 0 1\n", 1,
      "vn: expected 3 components 'x y z', found 2 fields"),
     ("obj-vn-zero", _obj, "m.obj", "vn 0 0 -0\n", 1, "vn: zero-length normal"),
+    ("obj-vn-number", _obj, "m.obj", "vn 1e 0 1\n", 1, "vn: x: '1e' is not a number"),
     ("obj-f-corners", _obj, "m.obj", TRI + "f 1 2\n", 4,
      "f: a face needs at least 3 corners, found 2"),
     ("obj-f-range", _obj, "m.obj", TRI + "f 1 2 4\nv 0 0 1\n", 4,

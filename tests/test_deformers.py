@@ -175,20 +175,22 @@ def test_cor_single_influence_is_the_rigid_transform_whatever_the_centre():
         assert np.allclose(got, ref, atol=1e-12)
 
 
-def brute_force_centers(p, faces, joints, weights, sigma):
-    """The paper's formula literally: every vertex against every triangle."""
+def dense_weights(v, joints, weights):
     j = int(joints.max()) + 1
-    w = np.zeros((p.shape[0], j))
+    w = np.zeros((v, j))
     for k in range(joints.shape[1]):
-        np.add.at(w, (np.arange(p.shape[0]), joints[:, k]), weights[:, k])
-    tri = p[faces]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    cent = tri.mean(axis=1)
-    wt = w[faces].mean(axis=1)
+        np.add.at(w, (np.arange(v), joints[:, k]), weights[:, k])
+    return w
+
+
+def formula_centers(p, w, area, cent, wt, sigma):
+    """The paper's formula literally: every vertex (weights ``w``) against every surface
+    sample (area, centroid, weights ``wt``)."""
+    j = w.shape[1]
     centers = np.zeros_like(p)
     valid = np.zeros(p.shape[0], bool)
     for i in range(p.shape[0]):
-        s = np.zeros(faces.shape[0])
+        s = np.zeros(area.shape[0])
         for a in range(j):
             for b in range(j):
                 if a != b:
@@ -203,6 +205,40 @@ def brute_force_centers(p, faces, joints, weights, sigma):
     return centers, valid
 
 
+def brute_force_centers(p, faces, joints, weights, sigma):
+    """The formula over the triangles themselves."""
+    w = dense_weights(p.shape[0], joints, weights)
+    tri = p[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    return formula_centers(p, w, area, tri.mean(axis=1), w[faces].mean(axis=1), sigma)
+
+
+def subdivided_centers(p, faces, joints, weights, sigma, eps, cap):
+    """The formula over a finer mesh: a triangle whose corners' weight vectors differ by more
+    than ``eps`` along some edge is cut by an n x n grid (n = ceil(largest / eps), at most
+    ``cap``), each small triangle built from its grid points, with their linearly
+    interpolated weights."""
+    w = dense_weights(p.shape[0], joints, weights)
+    area, cent, wt = [], [], []
+    for f in faces:
+        x, y = p[f], w[f]
+        worst = max(np.linalg.norm(y[a] - y[b]) for a, b in ((0, 1), (1, 2), (2, 0)))
+        n = min(max(int(np.ceil(worst / eps)), 1), cap)
+
+        def grid(i, j, c, n=n):
+            return c[0] + i / n * (c[1] - c[0]) + j / n * (c[2] - c[0])
+
+        small = [[(i, j), (i + 1, j), (i, j + 1)] for i in range(n) for j in range(n - i)]
+        small += [[(i + 1, j), (i + 1, j + 1), (i, j + 1)]
+                  for i in range(n) for j in range(n - i - 1)]
+        for corners in small:
+            q = np.array([grid(i, j, x) for i, j in corners])
+            area.append(0.5 * np.linalg.norm(np.cross(q[1] - q[0], q[2] - q[0])))
+            cent.append(q.mean(axis=0))
+            wt.append(np.mean([grid(i, j, y) for i, j in corners], axis=0))
+    return formula_centers(p, w, np.array(area), np.array(cent), np.array(wt), sigma)
+
+
 def test_cor_centers_match_the_formula_on_a_random_mesh():
     rng = np.random.default_rng(14)
     rig = cylinder(segments=7, rings=6, caps=True)
@@ -215,6 +251,36 @@ def test_cor_centers_match_the_formula_on_a_random_mesh():
     ref_c, ref_v = brute_force_centers(p, m.faces, joints, w, 0.2)
     assert np.array_equal(got_v, ref_v) and not got_v[:5].any() and got_v[5:].all()
     assert np.allclose(got_c, ref_c, atol=1e-12)
+
+
+@pytest.mark.parametrize(("eps", "cap"), [(0.5, 2), (0.3, 3), (0.2, 4)])
+def test_cor_centers_match_the_formula_on_a_subdivided_mesh(eps, cap):
+    """Triangles across a steep weight change are integrated over n x n sub-triangles (built
+    here from grid points, not from barycentric centroids). Each setting gives levels of
+    more than one size, up to the cap, and on some triangles only the edge from the third
+    corner back to the first asks for the level they get."""
+    rng = np.random.default_rng(3)
+    rig = cylinder(segments=6, rings=3, caps=False)
+    m = rig.meshes[0]
+    v = m.positions.shape[0]
+    p = m.positions + 0.03 * rng.normal(size=(v, 3))
+    s = np.clip(m.positions[:, 1] / 4.0, 0.0, 1.0) ** 0.7  # steep: strong subdivision
+    third = 0.3 * rng.random(v)
+    joints = np.tile([0, 1, 2], (v, 1))
+    w = np.column_stack([(1 - s) * (1 - third), s * (1 - third), third])
+    edge = {e: np.linalg.norm(w[m.faces[:, e[0]]] - w[m.faces[:, e[1]]], axis=1)
+            for e in ((0, 1), (1, 2), (2, 0))}
+    level = {e: np.clip(np.ceil(d / eps), 1, cap) for e, d in edge.items()}
+    assert np.any(level[2, 0] > np.maximum(level[0, 1], level[1, 2]))
+    every = np.maximum.reduce(list(level.values()))
+    assert np.unique(every).size > 1 and every.max() == cap
+    got_c, got_v = deformers.cor_centers(p, m.faces, joints, w, sigma=0.3,
+                                         weight_epsilon=eps, max_subdivision=cap)
+    ref_c, ref_v = subdivided_centers(p, m.faces, joints, w, 0.3, eps, cap)
+    assert np.array_equal(got_v, ref_v) and got_v.all()
+    assert np.allclose(got_c, ref_c, atol=1e-12)
+    flat_c, _ = brute_force_centers(p, m.faces, joints, w, 0.3)
+    assert not np.allclose(got_c, flat_c, atol=1e-6)  # the subdivision mattered
 
 
 def test_subdivision_samples_cover_the_triangle():

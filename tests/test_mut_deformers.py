@@ -544,3 +544,22 @@ def test_deform_a_morphed_mesh_at_its_rest_weights_with_normals(method):
     (pos, nrm), = deformers.deform(method, rig, s, normals=True)
     assert np.allclose(pos, (m.positions + [0.0, 0.0, 1.0])[None].repeat(2, 0), atol=1e-12)
     assert np.allclose(nrm, np.tile([0.0, 1.0, 0.0], (2, v, 1)), atol=1e-12)
+
+
+@pytest.mark.parametrize("faces", [[[0, 1, 2]], np.zeros((0, 3), dtype=np.int64)])
+def test_cor_centres_of_rigid_weights_are_the_vertices_with_a_boolean_mask(faces):
+    """No vertex has two joints (on a triangle, or with no surface at all): no vertex has a
+    centre, the mask is boolean (it indexes arrays) and the centres are the vertices."""
+    p = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    c, ok = deformers.cor_centers(p, faces, [[0], [1], [1]], [[1.0], [1.0], [1.0]])
+    assert ok.dtype == np.bool_ and ok.tolist() == [False] * 3
+    assert c.tolist() == p.tolist() and c is not p
+
+
+def test_cor_centres_without_a_surface_are_the_vertices():
+    """Two joints a vertex but no triangle to integrate over: no centre anywhere."""
+    p = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    c, ok = deformers.cor_centers(p, np.zeros((0, 3), dtype=np.int64), [[0, 1], [0, 1]],
+                                  [[0.5, 0.5], [0.25, 0.75]])
+    assert ok.dtype == np.bool_ and ok.tolist() == [False, False]
+    assert c.tolist() == p.tolist()
