@@ -39,7 +39,6 @@ from __future__ import annotations
 import hashlib
 from collections import OrderedDict
 from collections.abc import MutableMapping
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -634,33 +633,35 @@ def deform_mesh(
     ``normals=True`` (normals None if the mesh has none).
 
     ``morph`` (F, T) are the mesh's morph weights at each frame: the targets are applied
-    first, then the skinning (glTF's order); CoR keeps the centres of the rest mesh.
+    first, then the skinning (glTF's order); CoR keeps the centres of the rest mesh (its own
+    positions), so a morph costs no new centres.
     """
     m = check_method(method)
-    if morph is not None and mesh.targets:
-        s = np.asarray(skin_mats, dtype=np.float64)
-        p, n = morphed(mesh, morph)
-        frames = [deform_mesh(m, replace(mesh, positions=p[f], normals=None if n is None
-                                         else n[f], targets=[], morph_weights=None),
-                              s[f:f + 1], normals=normals, cache=cache, sigma=sigma)
-                  for f in range(s.shape[0])]
-        if not normals:
-            return np.concatenate(frames)
-        if n is None:
-            return np.concatenate([f[0] for f in frames]), None
-        return np.concatenate([f[0] for f in frames]), np.concatenate([f[1] for f in frames])
-    n0 = mesh.normals if normals else None
-    if m == "lbs":
-        res = linear_blend(mesh.positions, mesh.joints, mesh.weights, skin_mats, normals=n0)
-    elif m == "dqs":
-        res = dqs(mesh.positions, mesh.joints, mesh.weights, skin_mats, normals=n0)
-    else:
-        centers, valid = mesh_cor_centers(mesh, sigma, cache)
-        res = cor(mesh.positions, mesh.joints, mesh.weights, skin_mats, centers, valid,
-                  normals=n0)
-    if normals and n0 is None:
-        return res, None
-    return res
+    centres = mesh_cor_centers(mesh, sigma, cache) if m == "cor" else None
+    if morph is None or not mesh.targets:
+        n0 = mesh.normals if normals else None
+        res = _skinned(m, mesh, mesh.positions, n0, skin_mats, centres)
+        return (res, None) if normals and n0 is None else res
+    s = np.asarray(skin_mats, dtype=np.float64)
+    p, n = morphed(mesh, morph)
+    if not normals or n is None:
+        pos = np.concatenate([_skinned(m, mesh, p[f], None, s[f:f + 1], centres)
+                              for f in range(s.shape[0])])
+        return (pos, None) if normals else pos
+    frames = [_skinned(m, mesh, p[f], n[f], s[f:f + 1], centres) for f in range(s.shape[0])]
+    return np.concatenate([f[0] for f in frames]), np.concatenate([f[1] for f in frames])
+
+
+def _skinned(method: str, mesh: Mesh, positions: F64, normals: F64 | None, skin_mats: ArrayLike,
+             centres: tuple[F64, NDArray[np.bool_]] | None) -> F64 | tuple[F64, F64]:
+    """``positions`` (and ``normals``, unless None) bound as ``mesh`` is, skinned by
+    ``method``; ``centres`` are CoR's (the rest mesh's)."""
+    if method == "lbs":
+        return linear_blend(positions, mesh.joints, mesh.weights, skin_mats, normals=normals)
+    if method == "dqs":
+        return dqs(positions, mesh.joints, mesh.weights, skin_mats, normals=normals)
+    assert centres is not None
+    return cor(positions, mesh.joints, mesh.weights, skin_mats, *centres, normals=normals)
 
 
 def deform(

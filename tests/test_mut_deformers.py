@@ -563,3 +563,34 @@ def test_cor_centres_without_a_surface_are_the_vertices():
                                   [[0.5, 0.5], [0.25, 0.75]])
     assert ok.dtype == np.bool_ and ok.tolist() == [False, False]
     assert c.tolist() == p.tolist()
+
+
+@pytest.mark.parametrize("method", ["lbs", "dqs", "cor"])
+def test_a_morphed_mesh_over_more_frames_than_joints_keeps_the_rest_centres(method):
+    """Four frames of random rigid joints, three joints, a target that shifts and stretches
+    the cylinder, at its rest weight 0.7: the mesh is morphed first (written out here), then
+    skinned as the references skin it; CoR's centres are those of the rest mesh, by the
+    paper's formula at sigma 0.3 (the morphed mesh's centres, or sigma 0.1, move them)."""
+    from dataclasses import replace
+
+    import reference
+    from test_deformers import random_rigid, subdivided_centers
+
+    rig = cylinder(rings=5, segments=5)
+    m = rig.meshes[0]
+    bulge = [0.3, 0.0, 0.0] + 0.1 * m.positions**2 * [0.0, 1.0, 0.0]
+    mesh = replace(m, targets=[{"POSITION": bulge}], morph_weights=[0.7])
+    rig = replace(rig, meshes=[mesh])
+    joints = len(rig.skins[0].joints)
+    mats = random_rigid(4 * joints, 21).reshape(4, joints, 4, 4)
+    got, = deformers.deform(method, rig, mats, sigma=0.3)
+    p = m.positions + 0.7 * bulge
+    if method == "lbs":
+        want = reference.lbs(p, m.joints, m.weights, mats)
+    elif method == "dqs":
+        want = reference.dqs(p, m.joints, m.weights, mats)
+    else:
+        centres = subdivided_centers(m.positions, m.faces, m.joints, m.weights, 0.3, 0.1, 4)
+        want = reference.cor(p, m.joints, m.weights, mats, *centres)
+    assert got.shape == (4, p.shape[0], 3)
+    assert np.allclose(got, want, atol=1e-9)
