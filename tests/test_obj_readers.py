@@ -9,6 +9,7 @@ import random
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from skin2gltf.errors import Skin2GltfError
@@ -131,8 +132,11 @@ def random_obj(rng: random.Random) -> str:
     return end.join(lines) + end
 
 
-def test_random_valid_objs_read_the_same_by_both_paths_and_by_numpy():
-    for i in range(400):
+# Blocks of cases, each quick, so that mutation testing (which leaves out tests of over 3 s)
+# runs them all.
+@pytest.mark.parametrize("block", range(10))
+def test_random_valid_objs_read_the_same_by_both_paths_and_by_numpy(block):
+    for i in range(block * 40, block * 40 + 40):
         rng = random.Random(i)
         text, joint_count = random_obj(rng), rng.choice((None, 5))
         vectorised, lines, alone = both(text, joint_count)
@@ -249,3 +253,54 @@ def test_the_monster_is_read_by_numpy_as_the_line_reader_reads_it(strip):
     vectorised, lines, alone = both(text, 40)
     assert alone and not isinstance(lines, str)
     assert difference(vectorised, lines) is None
+
+
+def test_a_vertex_of_seventeen_pairs_keeps_every_weight():
+    """More sk pairs than numpy's columns (16) leave the line to the line reader, which
+    keeps all seventeen."""
+    sk = "sk " + " ".join(f"{j} 0.0625" for j in range(16)) + " 16 0"  # the 17th: weight 0
+    sk17 = "sk " + " ".join(f"{j} 0.05" for j in range(17)) + " 17 0.15"
+    text = TRIANGLE.replace("f 1 2 3", f"{sk}\n{sk17}\nsk 0 1\nf 1 2 3")
+    data = obj_sk.parse_obj(text, "a.obj")
+    assert data.joints.shape[1] == 18
+    assert data.joints[1].tolist() == list(range(18))
+    assert data.weights[1].tolist() == [0.05] * 17 + [0.15]
+    assert data.joints[0, :16].tolist() == list(range(16))
+    assert data.weights[0].tolist() == [0.0625] * 16 + [0.0, 0.0]
+
+
+def test_a_normal_that_only_looks_unit_to_cubes_is_made_unit():
+    """(1, -0.5, 0.5) is 1.2247 long: read, it is scaled to unit length."""
+    text = "vn 1 -0.5 0.5\n" + TRIANGLE.replace("f 1 2 3", "f 1//1 2//1 3//1")
+    data = obj_sk.parse_obj(text, "a.obj")
+    expected = [1 / math.sqrt(1.5), -0.5 / math.sqrt(1.5), 0.5 / math.sqrt(1.5)]
+    assert data.normals.tolist() == [expected] * 3
+
+
+def test_a_seventeen_digit_joint_index_is_read_exactly():
+    """With no joint count to check against, a joint index is kept as the integer it is
+    (float64 would round 12345678901234567 to ...568)."""
+    text = TRIANGLE.replace("f 1 2 3", "sk 12345678901234567 1\nsk -0 1\nsk +9 1\nf 1 2 3")
+    data = obj_sk.parse_obj(text, "a.obj")
+    assert data.joints[:, 0].tolist() == [12345678901234567, 0, 9]
+
+
+def test_signed_face_indices_and_sk_lines_are_read_by_numpy_alone(monkeypatch):
+    text = ("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\n"
+            "sk 0 0.5 1 0.5\nsk +1 1\nsk 0 2\n"  # the last renormalised
+            "f +1/1/1 -2/-1/-1 3/+1/1\n")
+    monkeypatch.setattr(obj_sk, "_parse_lines", lambda *a: pytest.fail("read line by line"))
+    data = obj_sk.parse_obj(text, "a.obj", 2)
+    assert data.joints.tolist() == [[0, 1], [1, 0], [0, 0]]
+    assert data.weights.tolist() == [[0.5, 0.5], [1, 0], [1, 0]]
+
+
+def test_first_use_of_corners_whose_key_would_wrap():
+    """Spans of 2**32 for vt and vn: one int64 key per corner would wrap (2 * 2**64), so
+    rows that differ only in v must still be told apart."""
+    big = 2**32 - 2
+    corners = np.array([[0, 5, 5], [-1, 5, 5], [0, big, big], [0, 5, 5]], dtype=np.int64)
+    rows, ids = obj_sk._first_use(corners)
+    first: dict = {}
+    expected_ids = [first.setdefault(tuple(c), len(first)) for c in corners.tolist()]
+    assert rows.tolist() == [list(c) for c in first] and ids.tolist() == expected_ids

@@ -1,5 +1,7 @@
 """Rigid frames and matrices against scipy and plain matrix algebra."""
 
+import warnings
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -51,6 +53,30 @@ def test_trs_from_matrix_roundtrip_with_scale_and_mirror():
     m = transforms.matrix_from_trs(t, q, s)
     t2, q2, s2 = transforms.trs_from_matrix(m)
     assert np.allclose(transforms.matrix_from_trs(t2, q2, s2), m, atol=1e-9)
+
+
+def test_trs_from_matrix_of_float32_and_integer_matrices_is_float64():
+    """glTF node matrices arrive as float32; the parts come out float64 (exact widenings)."""
+    m = np.array([[0, -2, 0, 1.5], [2, 0, 0, -2.25], [0, 0, 2, 3], [0, 0, 0, 1]])
+    for dt in (np.float32, np.int64):
+        t, q, s = transforms.trs_from_matrix(m.astype(dt) if dt is np.float32
+                                             else np.rint(m).astype(dt))
+        assert t.dtype == q.dtype == s.dtype == np.float64
+    t, q, s = transforms.trs_from_matrix(m.astype(np.float32))
+    assert t.tolist() == [1.5, -2.25, 3.0] and s.tolist() == [2.0, 2.0, 2.0]
+    r = Rotation.from_quat(q)
+    assert np.allclose(r.as_matrix(), m[:3, :3] / 2, atol=1e-15)
+
+
+def test_trs_from_matrix_of_an_infinite_scale_warns_of_nothing():
+    """An infinite column has no direction: its rotation is NaN, said by the values alone,
+    not by a numpy warning on the user's terminal."""
+    m = np.eye(4)
+    m[0, 0] = np.inf
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        t, q, s = transforms.trs_from_matrix(m)
+    assert s.tolist() == [np.inf, 1.0, 1.0] and np.isnan(q).all()
 
 
 def test_invert_general_affine():
