@@ -108,6 +108,13 @@ def test_slerp_of_nearly_equal_quaternions_is_a_normalised_lerp():
     assert same_rotation(out, Rotation.from_rotvec([0, 0, 0.5e-9]).as_quat(), atol=1e-15)
 
 
+def test_slerp_of_parallel_keys_of_other_lengths_is_normalised_as_three_js_does():
+    """Keys on one axis but of lengths 1 and 1.002: their cosine is over 1, so the lerp is
+    taken and normalised (three.js's slerpFlat does the same), giving the unit key."""
+    out = quat.slerp([0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 1.002], 0.5)
+    assert out.tolist() == [0.0, 0.0, 0.0, 1.0]
+
+
 def test_make_continuous_keeps_each_key_in_the_last_ones_hemisphere():
     q = random_quats(30)
     q[RNG.uniform(size=30) < 0.5] *= -1
