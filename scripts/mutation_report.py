@@ -10,7 +10,8 @@ equivalent, not yet run, score = killed / (killed + survived)) and writes the su
 When ``mutants/sample.txt`` exists (``make mutate SAMPLE=N``, see
 ``scripts/mutation_sample.py``), a second table gives the same counts over the sampled mutants
 alone, and the score of a module whose sample is fully decided is an unbiased estimate of the
-whole module's, with a 95 % Wilson interval.
+whole module's, with a 95 % Wilson interval. A module whose sample is not all decided is then
+scored on its first decided draws (see :func:`decided_prefixes`).
 """
 
 from __future__ import annotations
@@ -97,6 +98,36 @@ def table(status: dict[str, str], eq: dict[str, str], names, interval: bool) -> 
     return survivors
 
 
+def decided_prefixes(status: dict[str, str], eq: dict[str, str], sample: list[str]) -> None:
+    """For a module whose sample is not all decided: the score over the longest run of its
+    sampled mutants, in the order they were drawn, that is decided. The draw is uniform and
+    in random order, so that run is itself a uniform random sample (whereas the decided
+    mutants as a whole lean towards the quick ones mutmut runs first)."""
+    runs: dict[str, list[str]] = defaultdict(list)
+    open_: set[str] = set()
+    for name in sample:
+        module = module_of(name)
+        if module in open_:
+            continue
+        if name in eq or status[name] in KILLED or status[name] in SURVIVED:
+            runs[module].append(name)
+        else:
+            open_.add(module)
+    if not open_:
+        return
+    print("\nModules whose sample is not all decided, scored on its first decided draws:")
+    print(f"{'module':<32} {'draws':>6} {'killed':>7} {'survived':>9} {'score':>7}  95 % interval")
+    for module in sorted(open_):
+        names = [n for n in runs[module] if n not in eq]
+        killed = sum(status[n] in KILLED for n in names)
+        if not names:
+            print(f"{module:<32} {0:>6} {'-':>7} {'-':>9} {'-':>7}")
+            continue
+        lo, hi = wilson(killed, len(names))
+        print(f"{module:<32} {len(runs[module]):>6} {killed:>7} {len(names) - killed:>9} "
+              f"{100 * killed / len(names):>6.1f}%  {100 * lo:.1f}-{100 * hi:.1f}%")
+
+
 def main() -> int:
     status, eq = statuses(), equivalents()
     survivors = table(status, eq, sorted(status), interval=False)
@@ -110,6 +141,7 @@ def main() -> int:
         print(f"\nThe random sample of {SAMPLE.relative_to(ROOT)} ({len(sample)} mutants); a "
               "module's score is an estimate of the whole module's once none is left to run:")
         table(status, eq, sample, interval=True)
+        decided_prefixes(status, eq, sample)
     return 0
 
 
