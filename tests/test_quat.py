@@ -67,7 +67,7 @@ def test_axis_angle_matches_scipy_rotvec():
     unit = axis / np.linalg.norm(axis, axis=1, keepdims=True)
     expected = Rotation.from_rotvec(unit * angle[:, None]).as_quat()
     assert same_rotation(quat.from_axis_angle(axis, angle), expected)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="^rotation axis must not be zero$"):
         quat.from_axis_angle([0, 0, 0], 1.0)
 
 

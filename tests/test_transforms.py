@@ -79,6 +79,33 @@ def test_trs_from_matrix_of_an_infinite_scale_warns_of_nothing():
     assert s.tolist() == [np.inf, 1.0, 1.0] and np.isnan(q).all()
 
 
+def test_points_and_vectors_of_float32_and_integer_input_are_moved_in_float64():
+    """float32 and integer input is widened first, long double rounded: the products are
+    float64 (in float32, 1/3 * 3 + 2**-30 would round the small term away)."""
+    m = np.eye(4)
+    m[:3, :3] = np.diag([1 / 3, 3.0, 1.0])
+    m[:3, 3] = [0.0, 0.0, 2**-30]
+    m32 = m.astype(np.float32)
+    p32 = np.array([[3.0, 2**-30, 1.0]], dtype=np.float32)
+    want_p = m32.astype(np.float64)[:3, :3] @ p32[0].astype(np.float64) \
+        + m32.astype(np.float64)[:3, 3]
+    want_v = m32.astype(np.float64)[:3, :3] @ p32[0].astype(np.float64)
+    for mm, pp in ((m32, p32), (m32, p32.astype(np.float64)), (m, p32)):
+        got_p = transforms.transform_points(mm, pp)
+        got_v = transforms.transform_vectors(mm, pp)
+        assert got_p.dtype == got_v.dtype == np.float64
+        if mm is m32:
+            assert got_p[0].tolist() == want_p.tolist() and got_v[0].tolist() == want_v.tolist()
+    # long double input is rounded to float64 first, each operand on its own
+    for mm, pp in ((m.astype(np.longdouble), p32), (m, p32.astype(np.longdouble))):
+        assert transforms.transform_points(mm, pp).dtype == np.float64
+        assert transforms.transform_vectors(mm, pp).dtype == np.float64
+    ints = transforms.transform_points(np.eye(4, dtype=np.int64), [[1, 2, 3]])
+    assert ints.dtype == np.float64 and ints.tolist() == [[1.0, 2.0, 3.0]]
+    assert transforms.transform_vectors(np.eye(4, dtype=np.int64), [[1, 2, 3]]).dtype == \
+        np.float64
+
+
 def test_invert_general_affine():
     q, t = frames(10)
     s = RNG.uniform(0.3, 3, size=(10, 3))
