@@ -472,3 +472,34 @@ def test_a_meshopt_buffer_that_is_no_fallback_is_read(tmp_path, ext):
     js["buffers"][0]["extensions"] = {"EXT_meshopt_compression": ext, "KHR_other": 3}
     path.write_text(json.dumps(js))
     np.testing.assert_array_equal(read_gltf(path).meshes[0].positions, TRIANGLE)
+
+
+def test_two_influence_sets_are_read_side_by_side(tmp_path):
+    """JOINTS_0/WEIGHTS_0 and JOINTS_1/WEIGHTS_1: eight influences a vertex, the second set
+    after the first, as the specification numbers them."""
+    g = Gltf()
+    prim = skinned_triangle(g, joints=((0, 1, 2, 3),) * 3, weights=((0.25, 0.25, 0.125, 0.125),)
+                            * 3, joint_nodes=8)
+    prim["attributes"]["JOINTS_1"] = g.accessor(((4, 5, 6, 7),) * 3, UBYTE, "VEC4")
+    prim["attributes"]["WEIGHTS_1"] = g.accessor(((0.0625, 0.0625, 0.0625, 0.0625),) * 3,
+                                                 FLOAT, "VEC4")
+    mesh = read_gltf(g.save(tmp_path / "a.gltf")).meshes[0]
+    assert mesh.joints.tolist() == [list(range(8))] * 3
+    assert mesh.weights.tolist() == [[0.25, 0.25, 0.125, 0.125] + [0.0625] * 4] * 3
+
+
+def test_a_morph_target_of_the_wrong_count_is_named_by_its_own_pointer(tmp_path):
+    g = Gltf()
+    prim = rigid_triangle(g)
+    prim["targets"] = [{"POSITION": g.accessor([[0.0, 0.0, 1.0]] * 2, FLOAT, "VEC3")}]
+    assert refusal(g.save(tmp_path / "a.gltf")) == (
+        f"{P0}/targets/0/POSITION: accessor 1 holds 2 values for 3 vertices")
+
+
+def test_a_tangent_of_three_components_is_refused(tmp_path):
+    """TANGENT is VEC4 (xyz and the bitangent's sign w)."""
+    g = Gltf()
+    prim = rigid_triangle(g)
+    prim["attributes"]["TANGENT"] = g.accessor([[1.0, 0.0, 0.0]] * 3, FLOAT, "VEC3")
+    assert refusal(g.save(tmp_path / "a.gltf")) == (
+        f"{P0}/attributes/TANGENT: accessor 1 is FLOAT VEC3; expected VEC4 of FLOAT")
