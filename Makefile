@@ -140,7 +140,7 @@ bench-memory: $(PY_STAMP)
 	$(BIN)/python bench/bench_bake.py --memory
 
 # ---- mutation testing (slow, resumable; never part of make test) ---------------------------
-# make mutate [MUTANTS='skin2gltf.quat.*'] [FRESH=1] [SAMPLE=N [SEED=S]] runs mutmut over the modules of [tool.mutmut] in
+# make mutate [MUTANTS='skin2gltf.quat.*'] [FRESH=1] [SAMPLE=N [SEED=S] [FIRST=K]] runs mutmut over the modules of [tool.mutmut] in
 # pyproject.toml (each mutant only against the tests that cover it), then prints the score per
 # module without the mutants listed in mutation-equivalents.txt; survivors go to
 # mutants/survivors.txt. Stop it any time: the next run goes on where it stopped. mutmut forks
@@ -151,7 +151,8 @@ bench-memory: $(PY_STAMP)
 # LP_NUM_THREADS=0 rasterises in the calling thread and the disk cache is off. FRESH=1 (after the code
 # has changed) makes mutmut record again which tests reach which function, and reruns every
 # mutant not yet killed (scripts/mutation_reset.py). SAMPLE=N runs only N mutants per module drawn
-# at random (scripts/mutation_sample.py): the report then estimates each module's score from them.
+# at random (scripts/mutation_sample.py): the report then estimates each module's score from them;
+# FIRST=K runs only the first K of each module's draws (a uniform sample too, scored on its own).
 MUTANTS ?=
 MUTMUT_STAMP := $(VENV)/.mutmut
 $(MUTMUT_STAMP): pyproject.toml | $(PY_STAMP)
@@ -162,7 +163,7 @@ mutate: setup $(MUTMUT_STAMP)
 	$(if $(FRESH),$(BIN)/python scripts/mutation_reset.py)
 	names="$(MUTANTS)"; \
 	if [ -n "$(SAMPLE)" ]; then \
-		names=$$($(BIN)/python scripts/mutation_sample.py $(SAMPLE) $(SEED)) || exit 1; \
+		names=$$($(BIN)/python scripts/mutation_sample.py $(SAMPLE) $(or $(SEED),1) $(FIRST)) || exit 1; \
 		[ -n "$$names" ] || { echo "every sampled mutant has a verdict"; names=none; }; \
 	fi; \
 	[ "$$names" = none ] || SKIN2GLTF_SHARED=$(abspath ../shared) PYOPENGL_PLATFORM=osmesa \

@@ -98,34 +98,43 @@ def table(status: dict[str, str], eq: dict[str, str], names, interval: bool) -> 
     return survivors
 
 
+#: A module whose sample is not all decided is scored on its first N draws, N the largest
+#: multiple of this whose draws are all decided.
+BLOCK = 10
+
+
 def decided_prefixes(status: dict[str, str], eq: dict[str, str], sample: list[str]) -> None:
-    """For a module whose sample is not all decided: the score over the longest run of its
-    sampled mutants, in the order they were drawn, that is decided. The draw is uniform and
-    in random order, so that run is itself a uniform random sample (whereas the decided
-    mutants as a whole lean towards the quick ones mutmut runs first)."""
-    runs: dict[str, list[str]] = defaultdict(list)
-    open_: set[str] = set()
+    """For a module whose sample is not all decided: the score over its first N draws (in
+    the order they were drawn), N the largest multiple of :data:`BLOCK` for which they are
+    all decided. The draw is uniform and in random order, so these N are a uniform random
+    sample too, when they were chosen before the run (``make mutate SAMPLE=N`` with a
+    smaller N draws its own sample; a run of the first N names of a larger one, as
+    ``mutation_sample.py N SEED FIRST`` prints, decides exactly these). Whereas the decided
+    mutants as a whole lean towards the quick ones mutmut runs first, and so would a prefix
+    that ends wherever the first undecided draw happens to be."""
+    draws: dict[str, list[str]] = defaultdict(list)
     for name in sample:
-        module = module_of(name)
-        if module in open_:
+        draws[module_of(name)].append(name)
+    rows = []
+    for module, names in sorted(draws.items()):
+        decided = [n in eq or status[n] in KILLED or status[n] in SURVIVED for n in names]
+        if all(decided):
             continue
-        if name in eq or status[name] in KILLED or status[name] in SURVIVED:
-            runs[module].append(name)
-        else:
-            open_.add(module)
-    if not open_:
+        first = decided.index(False) // BLOCK * BLOCK
+        scored = [n for n in names[:first] if n not in eq]
+        rows.append((module, first, sum(status[n] in KILLED for n in scored), len(scored)))
+    if not rows:
         return
-    print("\nModules whose sample is not all decided, scored on its first decided draws:")
+    print(f"\nModules whose sample is not all decided, scored on their first draws (a multiple "
+          f"of {BLOCK}, all decided):")
     print(f"{'module':<32} {'draws':>6} {'killed':>7} {'survived':>9} {'score':>7}  95 % interval")
-    for module in sorted(open_):
-        names = [n for n in runs[module] if n not in eq]
-        killed = sum(status[n] in KILLED for n in names)
-        if not names:
-            print(f"{module:<32} {0:>6} {'-':>7} {'-':>9} {'-':>7}")
+    for module, first, killed, n in rows:
+        if not n:
+            print(f"{module:<32} {first:>6} {'-':>7} {'-':>9} {'-':>7}")
             continue
-        lo, hi = wilson(killed, len(names))
-        print(f"{module:<32} {len(runs[module]):>6} {killed:>7} {len(names) - killed:>9} "
-              f"{100 * killed / len(names):>6.1f}%  {100 * lo:.1f}-{100 * hi:.1f}%")
+        lo, hi = wilson(killed, n)
+        print(f"{module:<32} {first:>6} {killed:>7} {n - killed:>9} "
+              f"{100 * killed / n:>6.1f}%  {100 * lo:.1f}-{100 * hi:.1f}%")
 
 
 def main() -> int:

@@ -6,9 +6,12 @@ drawn uniformly from all of its mutants (already decided ones included, so the s
 biased towards the quick mutants that mutmut runs first), gives an unbiased estimate of each
 module's score in an hour or two. The sample is written to ``mutants/sample.txt`` (read by
 ``scripts/mutation_report.py``); the names of its mutants that have no verdict yet are printed,
-space-separated, for ``mutmut run``. The same seed and N give the same sample.
+space-separated, for ``mutmut run``. The same seed and N give the same sample. With FIRST,
+only the first FIRST draws of each module are printed: a uniform sample as well, decided
+sooner, which the report scores on its own while the rest of the sample waits (a later run
+with a larger FIRST goes on from there).
 
-Usage: ``python scripts/mutation_sample.py N [SEED]``.
+Usage: ``python scripts/mutation_sample.py N [SEED [FIRST]]``.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def main() -> int:
     n = int(sys.argv[1])
     seed = int(sys.argv[2]) if len(sys.argv) > 2 else 1
+    first = int(sys.argv[3]) if len(sys.argv) > 3 else n
     verdict: dict[str, int | None] = {}
     for meta in sorted((ROOT / "mutants").rglob("*.py.meta")):
         verdict.update(json.loads(meta.read_text()).get("exit_code_by_key", {}))
@@ -37,12 +41,15 @@ def main() -> int:
     for name in sorted(verdict):
         by_module[module_of(name)].append(name)
     rng = random.Random(seed)
-    sample = []
+    sample: list[str] = []
+    run: list[str] = []
     for module in sorted(by_module):
         names = by_module[module]
-        sample += rng.sample(names, min(n, len(names)))
+        drawn = rng.sample(names, min(n, len(names)))
+        sample += drawn
+        run += drawn[:first]
     (ROOT / "mutants" / "sample.txt").write_text("\n".join(sample) + "\n")
-    print(" ".join(name for name in sample if verdict[name] is None))
+    print(" ".join(name for name in run if verdict[name] is None))
     return 0
 
 
