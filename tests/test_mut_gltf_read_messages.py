@@ -503,3 +503,13 @@ def test_a_tangent_of_three_components_is_refused(tmp_path):
     prim["attributes"]["TANGENT"] = g.accessor([[1.0, 0.0, 0.0]] * 3, FLOAT, "VEC3")
     assert refusal(g.save(tmp_path / "a.gltf")) == (
         f"{P0}/attributes/TANGENT: accessor 1 is FLOAT VEC3; expected VEC4 of FLOAT")
+
+
+def test_a_mesh_keeps_its_name_and_default_morph_weights(tmp_path):
+    g = Gltf()
+    prim = rigid_triangle(g)
+    prim["targets"] = [{"POSITION": g.accessor([[0.0, 0.0, 1.0]] * 3, FLOAT, "VEC3")}]
+    g.js["meshes"][0].update(name="body", weights=[0.5])
+    g.js["meshes"].append({"name": 7, "weights": "x", "primitives": []})  # neither is kept
+    info = read_gltf(g.save(tmp_path / "a.gltf")).scene.meshes
+    assert [(m.name, m.weights) for m in info] == [("body", [0.5]), (None, None)]
