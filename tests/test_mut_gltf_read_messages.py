@@ -513,3 +513,27 @@ def test_a_mesh_keeps_its_name_and_default_morph_weights(tmp_path):
     g.js["meshes"].append({"name": 7, "weights": "x", "primitives": []})  # neither is kept
     info = read_gltf(g.save(tmp_path / "a.gltf")).scene.meshes
     assert [(m.name, m.weights) for m in info] == [("body", [0.5]), (None, None)]
+
+
+@pytest.mark.parametrize(("where", "key"), [("/animations/0/samplers/0", "input"),
+                                          ("/bufferViews/0", "buffer")])
+def test_a_required_index_left_out_is_named(tmp_path, where, key):
+    """glTF requires a sampler's input and a buffer view's buffer."""
+    g = Gltf()
+    rigid_triangle(g)
+    animated(g, [{"sampler": 0, "target": {"node": 0, "path": "translation"}}])
+    path = g.save(tmp_path / "a.gltf")
+    js = json.loads(path.read_text())
+    obj = js
+    for part in where.strip("/").split("/"):
+        obj = obj[int(part)] if part.isdigit() else obj[part]
+    del obj[key]
+    path.write_text(json.dumps(js))
+    assert refusal(path) == f"{where}: has no {key!r}"
+
+
+def test_a_skin_keeps_its_extras(tmp_path):
+    g = Gltf()
+    skinned_triangle(g)
+    g.js["skins"][0]["extras"] = {"rig": "arm"}
+    assert read_gltf(g.save(tmp_path / "a.gltf")).skins[0].extras == {"extras": {"rig": "arm"}}
