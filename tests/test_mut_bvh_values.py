@@ -133,3 +133,9 @@ def test_a_frame_count_of_19_digits():
 def test_an_extra_frame_line_of_another_width_is_an_extra_line():
     text = HEAD.replace("Frames: 3", "Frames: 1") + "0 0 0\n0 0\n"
     assert parse_error(text) == "m.bvh:11: more frame lines than Frames: 1"
+
+
+def test_text_parsed_without_a_path_is_named_bvh_in_brackets():
+    with pytest.raises(Skin2GltfError) as info:
+        parse_bvh("junk")
+    assert str(info.value) == "<bvh>:1: expected HIERARCHY, found 'junk'"
