@@ -144,6 +144,23 @@ def test_too_deep_nesting_right_after_a_digit_is_refused_in_one_line(tmp_path):
     assert text_refusal(tmp_path, text).endswith(": nested deeper than 64 levels")
 
 
+def test_nesting_after_a_string_ending_in_escaped_backslashes_is_found(tmp_path):
+    """A string ending in four backslashes (two escaped ones): its closing quote is real, so
+    the list after it is outside any string and its nesting counts."""
+    text = f'{{{ASSET}, "extras": {{"s": "a\\\\\\\\", "d": {"[" * 70}{"]" * 70}}}}}'
+    assert '\\\\\\\\"' in text
+    assert text_refusal(tmp_path, text) == "/extras/d" + "/0" * 62 + \
+        ": nested deeper than 64 levels"
+
+
+def test_an_unreadable_path_is_named_with_the_reason(tmp_path):
+    for path, reason in ((tmp_path / "none" / "a.gltf", "No such file or directory"),
+                         (tmp_path, "Is a directory")):
+        with pytest.raises(Skin2GltfError) as info:
+            read_gltf(path)
+        assert str(info.value) == f"{path}: cannot read: {reason}"
+
+
 def test_nesting_after_an_integer_past_python_s_digit_limit_is_found_before_later_numbers(
         tmp_path):
     """The text before the too-deep list holds an integer of 5,000 digits (beyond int()'s

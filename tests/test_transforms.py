@@ -106,6 +106,17 @@ def test_points_and_vectors_of_float32_and_integer_input_are_moved_in_float64():
         np.float64
 
 
+def test_invert_of_float32_is_computed_in_float64():
+    """The inverse of diag(3, 3, 3) is exactly the float64 1/3 (float32 would give
+    0.3333333432674408), and the translation follows."""
+    m = np.diag([3.0, 3.0, 3.0, 1.0]).astype(np.float32)
+    m[:3, 3] = [1.0, 2.0, 3.0]
+    inv = transforms.invert(m)
+    assert inv.dtype == np.float64
+    assert np.diag(inv).tolist() == [1 / 3, 1 / 3, 1 / 3, 1.0]
+    assert inv[:3, 3].tolist() == [-1 / 3, -2 / 3, -1.0]
+
+
 def test_invert_general_affine():
     q, t = frames(10)
     s = RNG.uniform(0.3, 3, size=(10, 3))
