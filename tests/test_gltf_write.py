@@ -181,3 +181,17 @@ def test_color_weights_in_the_file_follow_equation_17(tmp_path):
     assert ring.sum() == 24
     assert np.allclose(raw.accessor(attrs["COLOR_0"])[ring], [0.75, 0.25, 0], atol=1e-7)
     assert_valid(linear)
+
+
+def test_every_vertex_attribute_and_the_indices_name_their_buffer_target(tmp_path):
+    """The specification's bufferView.target: ARRAY_BUFFER (34962) for vertex attributes,
+    ELEMENT_ARRAY_BUFFER (34963) for indices; colours and a second influence set too."""
+    out = tmp_path / "c.glb"
+    write_gltf(star_rig(300, 7), out, color_weights=True, max_influences=8)
+    raw = Raw(out)
+    views, accessors = raw.json["bufferViews"], raw.json["accessors"]
+    prim = raw.json["meshes"][0]["primitives"][0]
+    assert {"COLOR_0", "JOINTS_1", "WEIGHTS_1"} <= set(prim["attributes"])
+    for key, a in prim["attributes"].items():
+        assert views[accessors[a]["bufferView"]].get("target") == 34962, key
+    assert views[accessors[prim["indices"]]["bufferView"]].get("target") == 34963
