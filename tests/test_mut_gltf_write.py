@@ -114,3 +114,23 @@ def test_a_position_too_large_for_float32_is_refused_by_name():
     with pytest.raises(Skin2GltfError) as e:
         build_document(rig)
     assert str(e.value) == "mesh 'tri': positions: a value is too large for float32 (or not finite)"
+
+
+def test_a_skinned_mesh_on_an_inner_node_moves_to_a_root_of_its_name():
+    """glTF ignores a skinned mesh node's transform and the validator wants it a root
+    (NODE_SKINNED_MESH_NON_ROOT): on a node with children, the mesh goes to a new root node
+    named as that node, which keeps its children and loses the mesh."""
+    sk = Skeleton(["hip", "knee", "foot"], [-1, 0, 1], [[0, 0, 0], [0, 1, 0], [0, 1, 0]],
+                  np.tile([0.0, 0.0, 0.0, 1.0], (3, 1)))
+    ibm = np.tile(np.eye(4), (3, 1, 1))
+    ibm[:, 1, 3] = [0.0, -1.0, -2.0]
+    pos = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    mesh = Mesh("leg", pos, np.array([[0, 1, 2]]), np.zeros((3, 1), np.int64), np.ones((3, 1)),
+                skin=0, node=1)
+    doc, _ = build_document(Rig("leg", sk, Skin(np.arange(3), ibm), [mesh]))
+    nodes = doc["nodes"]
+    holder = [i for i, n in enumerate(nodes) if "mesh" in n]
+    assert len(holder) == 1 and holder[0] not in (0, 1, 2)
+    assert nodes[holder[0]] == {"name": "knee", "mesh": 0, "skin": 0}
+    assert nodes[1]["children"] == [2] and "mesh" not in nodes[1]
+    assert holder[0] in doc["scenes"][0]["nodes"] and 0 in doc["scenes"][0]["nodes"]
