@@ -516,3 +516,12 @@ def test_check_rig_singular_bounds_and_rotation_keys_at_the_tolerance():
     assert singular(np.diag([1.0, 1.0, 1e-3]), last=(0, 0, 1e4, 1)) == []
     clip = Animation("a", [Channel(1, "rotation", [0, 1], [ID, [0, 0, 0, 1.25]])])
     assert check_rig(rig_of(animations=[clip]), tolerance=0.25) == []
+
+
+def test_a_skin_holds_float64_inverse_binds_and_int64_joints():
+    """float32 matrices (as a glTF file stores them) widen exactly; the joints become int64."""
+    ibm = np.tile(np.eye(4, dtype=np.float32), (2, 1, 1))
+    ibm[1, :3, 3] = np.float32(0.1)
+    skin = Skin(np.array([3, 4], dtype=np.uint8), ibm)
+    assert skin.inverse_binds.dtype == np.float64 and skin.joints.dtype == np.int64
+    assert skin.inverse_binds[1, 0, 3] == float(np.float32(0.1)) and skin.joints.tolist() == [3, 4]
