@@ -117,6 +117,34 @@ def test_invert_of_float32_is_computed_in_float64():
     assert inv[:3, 3].tolist() == [-1 / 3, -2 / 3, -1.0]
 
 
+def test_matrix_from_trs_broadcasts_translations_and_scales_over_one_rotation():
+    """Five translations (or five scales) with one rotation give five matrices, each
+    T R S with R from scipy."""
+    q = Rotation.from_rotvec([0.3, -0.2, 0.5])
+    t = RNG.normal(size=(5, 3))
+    s = RNG.uniform(0.5, 2.0, size=(5, 3))
+    for tt, ss in ((t, None), (t[0], s), (np.zeros(3), s)):
+        m = transforms.matrix_from_trs(tt, q.as_quat(), ss)
+        assert m.shape == (5, 4, 4)
+        scale = np.ones((5, 3)) if ss is None else ss
+        want = np.zeros((5, 4, 4))
+        want[:, :3, :3] = q.as_matrix()[None] * scale[:, None, :]
+        want[:, :3, 3] = tt
+        want[:, 3, 3] = 1.0
+        assert np.allclose(m, want, atol=1e-12)
+
+
+def test_matrix_from_trs_rounds_long_double_scales_first():
+    """A long double scale is rounded to float64 before it scales the rotation, as all input
+    is (metamorphic: the same matrix as from the rounded scale, to the bit)."""
+    q = [0.1865168763949313, -0.19597346002732666, 0.950047103190218, 0.15561606441711276]
+    s = np.full(3, np.longdouble(1) + np.longdouble(2) ** -53 * 1.4375, dtype=np.longdouble)
+    assert np.longdouble(s[0].astype(np.float64)) != s[0]  # a scale float64 cannot hold
+    m = transforms.matrix_from_trs(np.zeros(3), q, s)
+    assert m.dtype == np.float64
+    assert m.tobytes() == transforms.matrix_from_trs(np.zeros(3), q, s.astype(np.float64)).tobytes()
+
+
 def test_invert_general_affine():
     q, t = frames(10)
     s = RNG.uniform(0.3, 3, size=(10, 3))
