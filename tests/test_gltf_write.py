@@ -69,6 +69,22 @@ def test_many_joints_use_unsigned_short_and_eight_influences_a_second_set(tmp_pa
     assert_valid(out4)
 
 
+@pytest.mark.parametrize(("joints", "component"), [(256, 5121), (257, 5123)])
+def test_joint_indices_take_eight_bits_up_to_256_joints(tmp_path, joints, component):
+    """UNSIGNED_BYTE holds joint indices 0 to 255 (the restart value rule is for indices
+    only), so 256 joints still fit in 8 bits and 257 need 16; the last joint reads back."""
+    rig = star_rig(joints, 4)
+    rig.meshes[0].joints[0, 0] = joints - 1
+    out = tmp_path / "s.glb"
+    write_gltf(rig, out)
+    raw = Raw(out)
+    attrs = raw.json["meshes"][0]["primitives"][0]["attributes"]
+    assert raw.json["accessors"][attrs["JOINTS_0"]]["componentType"] == component
+    assert int(raw.accessor(attrs["JOINTS_0"]).max()) == joints - 1
+    if joints == 256:
+        assert_valid(out)
+
+
 def test_few_joints_use_unsigned_byte_and_unused_slots_are_zero(tmp_path):
     out = tmp_path / "c.glb"
     write_gltf(cylinder(weights="rigid"), out)

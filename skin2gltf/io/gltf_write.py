@@ -345,7 +345,7 @@ def _document(
     extra_roots: list[int] = []
 
     skins = []
-    big = any(len(skin.joints) >= 256 for skin in rig.skins)
+    big = any(len(skin.joints) > 256 for skin in rig.skins)  # 8 bits index joints 0 to 255
     joint_type = np.dtype("<u2") if big else np.dtype("u1")
     for s_i, skin in enumerate(rig.skins):
         who = f"skin {skin.name if skin.name is not None else s_i!r}"
