@@ -594,3 +594,18 @@ def test_a_morphed_mesh_over_more_frames_than_joints_keeps_the_rest_centres(meth
         want = reference.cor(p, m.joints, m.weights, mats, *centres)
     assert got.shape == (4, p.shape[0], 3)
     assert np.allclose(got, want, atol=1e-9)
+
+
+@pytest.mark.parametrize("method", ["lbs", "dqs", "cor"])
+def test_normals_asked_of_a_morphed_mesh_without_normals_are_none(method):
+    """As for an unmorphed mesh: ``(positions, None)``, the positions morphed (by 1 in z)."""
+    from dataclasses import replace
+
+    m = cylinder(rings=3, segments=5).meshes[0]
+    v = m.positions.shape[0]
+    mesh = replace(m, normals=None, targets=[{"POSITION": np.tile([0.0, 0.0, 1.0], (v, 1))}],
+                   morph_weights=[1.0])
+    s = np.tile(np.eye(4), (2, 3, 1, 1))
+    got = deformers.deform_mesh(method, mesh, s, normals=True, morph=np.ones((2, 1)))
+    assert isinstance(got, tuple) and got[1] is None
+    assert np.allclose(got[0], (m.positions + [0.0, 0.0, 1.0])[None].repeat(2, 0), atol=1e-12)
