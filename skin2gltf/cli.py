@@ -371,6 +371,10 @@ def _load(path: Path | str, auto_weights: bool = True, allow_large: bool = False
              f"{clips}", 2)
         for note in rig.notes:
             _say(f"note: {note}", 2)
+    for guess in rig.guesses:
+        _say(f"note: {guess}")
+    for warning in rig.warnings:
+        _say(f"warning: {warning}")
     return rig
 
 

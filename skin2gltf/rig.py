@@ -336,8 +336,12 @@ class Rig:
 
     ``skins`` is a list (a single :class:`Skin` is accepted and wrapped). ``notes`` collects
     what a reader noticed (for ``inspect``); ``repairs`` one line per kind of thing a reader
-    changed to make the input valid (``convert`` prints them). ``scene`` holds the look and
-    the structure that writers keep (see :class:`Scene`).
+    changed to make the input valid (``convert`` prints them); ``guesses`` one line per default
+    a reader or an operation chose from the data where the file does not say (a unit, a key
+    rate), each naming the option that overrides it: every command prints them as ``note:``
+    lines unless ``-q``; ``warnings`` what the result lacks that the user most likely wanted
+    (a motion that moves few joints), printed as ``warning:`` lines unless ``-q``. ``scene``
+    holds the look and the structure that writers keep (see :class:`Scene`).
     """
 
     name: str
@@ -348,6 +352,8 @@ class Rig:
     notes: list[str] = field(default_factory=list)
     scene: Scene = field(default_factory=Scene)
     repairs: list[str] = field(default_factory=list)
+    guesses: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if isinstance(self.skins, Skin):
