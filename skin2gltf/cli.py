@@ -33,6 +33,7 @@ GENERAL_HEADING = "General"
 BVH_HEADING = "Motion capture (BVH)"
 _VERBOSITY = "skin2gltf.verbosity"
 _created: list[Path] = []  # output folders made by this command, removed again if it fails
+_pending: list[str] = []  # note:/warning: lines, shown once the command has succeeded
 
 
 class Failure(click.ClickException):
@@ -70,8 +71,11 @@ class Group(click.Group):
              complete_var: str | None = None, standalone_mode: bool = True,
              **extra: Any) -> Any:
         _created.clear()
+        _pending.clear()
         try:
             rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+            if not (isinstance(rv, int) and rv != 0):
+                _flush_notes()
         except click.ClickException as e:
             _remove_created()
             if not standalone_mode:
@@ -89,6 +93,19 @@ class Group(click.Group):
         if not standalone_mode:
             return rv
         sys.exit(rv if isinstance(rv, int) else 0)
+
+
+def _note(line: str) -> None:
+    """Say ``line`` (``note: …`` or ``warning: …``) unless -q, once the command has succeeded:
+    a failed command prints its one ``Error:`` line alone."""
+    if _level() >= 1:
+        _pending.append(line)
+
+
+def _flush_notes() -> None:
+    for line in _pending:
+        click.echo(line, err=True)
+    _pending.clear()
 
 
 def _remove_created() -> None:
@@ -372,9 +389,9 @@ def _load(path: Path | str, auto_weights: bool = True, allow_large: bool = False
         for note in rig.notes:
             _say(f"note: {note}", 2)
     for guess in rig.guesses:
-        _say(f"note: {guess}")
+        _note(f"note: {guess}")
     for warning in rig.warnings:
-        _say(f"warning: {warning}")
+        _note(f"warning: {warning}")
     return rig
 
 
@@ -392,6 +409,7 @@ def _emit(output: Path | str, fmt: str | None, formats: Sequence[str],
     stdout = sys.stdout.buffer if is_stdio(output) else None
     with output_target(output, suffix, stdout) as target:
         sizes = [(p, p.stat().st_size) for p in write(target, one)]
+    _flush_notes()
     for p, n in sizes:
         name = ("standard output" if is_stdio(output) else output) if one else p
         _say(f"wrote {name} ({count(n, 'byte')})")
