@@ -32,15 +32,17 @@ $(NODE_STAMP): tests/js/package.json
 
 setup: $(PY_STAMP) $(DEB_STAMP) $(NODE_STAMP)
 
-# ---- batch conversion: make batch SRC=dir DST=dir [JOBS=N] [SHARD=K/N] -------------------
-# `skin2gltf batch` plans (what changed since the last run) and converts in a process pool.
+# ---- batch conversion: make batch SRC=dir DST=dir [JOBS=N] [SHARD=K/N] [BATCH_OPTIONS=...] --
+# `skin2gltf batch` plans (what changed since the last run, by content) and converts in a pool
+# of processes (JOBS=0: one per CPU). BATCH_OPTIONS go to every rig, e.g. "-r --scale 0.01";
+# per-rig options go in a NAME.skin2gltf.json beside the rig (README: batch).
 SRC ?= fixtures
 DST ?= out/batch
 JOBS ?= 2
 SHARD ?=
-BVH_SCALE ?= 0.01
+BATCH_OPTIONS ?=
 batch: | $(PY_STAMP)
-	$(SK) batch $(SRC) $(DST) -j $(JOBS) $(if $(SHARD),--shard $(SHARD)) --bvh-scale $(BVH_SCALE)
+	$(SK) batch $(SRC) $(DST) -j $(JOBS) $(if $(SHARD),--shard $(SHARD)) $(BATCH_OPTIONS)
 
 # ---- the demo --------------------------------------------------------------------------
 # Rigs, a vertex cache and previews of the cylinder and the monster, all into out/.

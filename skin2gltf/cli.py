@@ -719,40 +719,164 @@ def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, t
     _emit(output, fmt, PREVIEW_FORMATS, write)
 
 
+def batch_reader_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Reader options of ``batch``: each applies to every rig whose reader takes it."""
+    fn = _apply(fn, [click.option(
+        "--up", type=click.Choice(["y", "z"]), default=None,
+        help="Up axis of .obj and .bvh rigs [default: z for .obj, y for .bvh].")])
+    fn = _section(_apply(fn, [
+        click.option("--seconds-per-key", type=float, default=None,
+                     help="Seconds between keyframes [default: convert's]."),
+        click.option("--playback", type=PLAYBACK, default=None,
+                     help="How the keys play [default: loop]."),
+        click.option("--interpolation", type=INTERP, default=None,
+                     help="Blend between keys or hold each [default: linear]."),
+        click.option("--root-motion", callback=_floats(3), metavar="DX,DY,DZ",
+                     help="Offset the root travels over one forward pass of the clip."),
+    ]), 4, COURSE_HEADING)
+    return _section(_apply(fn, [
+        click.option("--scale", type=float, default=None,
+                     help="Multiply the lengths of .bvh rigs (0.01: cm to m) [default: "
+                          "convert's]."),
+        click.option("--body", type=click.Choice(["capsules", "none"]), default=None,
+                     help="Capsules around the bones of .bvh rigs, or none [default: "
+                          "capsules]."),
+        click.option("--bvh-scale", type=float, default=None, hidden=True),
+    ]), 3, BVH_HEADING)
+
+
+def _sidecar_value(name: str, value: Any, folder: Path) -> Any:
+    """A batch sidecar's ``value`` for reader option ``name``, checked by the very option of
+    ``convert`` that takes it on the command line (file names are relative to ``folder``)."""
+    from .io.files import relative_name_problem
+
+    param = next((p for p in convert.params if p.name == name), None)
+    if param is None:
+        raise Skin2GltfError("is not an option of convert")
+    if value is None or isinstance(value, (bool, dict)):
+        raise Skin2GltfError(f"{json.dumps(value)} is not a value for it")
+    if isinstance(value, list):
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+            raise Skin2GltfError(f"{json.dumps(value)} is not a list of numbers")
+        value = ",".join(repr(float(v)) for v in value)
+    if isinstance(param.type, click.Path):
+        if not isinstance(value, str):
+            raise Skin2GltfError(f"{json.dumps(value)} is not a file name")
+        problem = relative_name_problem(value)
+        if problem is not None:
+            raise Skin2GltfError(f"{value!r} {problem} (give a file in the rig's folder, by "
+                                 "a name relative to it)")
+        value = str(folder / value)
+    try:
+        return param.process_value(click.Context(convert, info_name="convert"), value)
+    except click.BadParameter as e:
+        raise Skin2GltfError(" ".join(e.message.split())) from None
+
+
+def _jobs(ctx: click.Context, param: click.Parameter, value: int) -> int:
+    from .workers import cpu_count
+
+    return cpu_count() if value == 0 else value
+
+
 @cli.command()
 @click.argument("src", type=click.Path(exists=True, file_okay=False, path_type=Path))
 @click.argument("dst", type=click.Path(file_okay=False), callback=_output_folder)
-@click.option("-j", "--jobs", type=click.IntRange(1, 64), default=1, show_default=True,
-              help="Rigs converted at once, each in its own process.")
+@click.option("-j", "--jobs", type=click.IntRange(0, 256), default=1, show_default=True,
+              callback=_jobs, help="Rigs converted at once, each in its own process; 0: one "
+                                   "per CPU.")
+@click.option("-r", "--recursive", is_flag=True,
+              help="Also convert the rigs in subfolders, into the same subfolders of DST.")
 @click.option("--shard", default=None, metavar="K/N",
               help="Convert only shard K of N (by a hash of each rig's name): N runs with "
                    "K = 1..N convert each rig exactly once.")
-@click.option("--bvh-scale", type=float, default=None,
-              help="--scale of .bvh rigs (0.01: centimetres to metres) [default: 1].")
+@click.option("--allow-large", is_flag=True,
+              help="Read inputs beyond the resource limits (README: Limits).")
+@batch_reader_options
 @verbosity_options
 @_friendly
-def batch(src: Path, dst: Path, jobs: int, shard: str | None, bvh_scale: float | None) -> None:
+def batch(src: Path, dst: Path, jobs: int, recursive: bool, shard: str | None,
+          allow_large: bool, bvh_scale: float | None, **options: Any) -> int:
     """Convert every rig in SRC (.obj with sidecars, .gltf, .glb, .bvh) into DST/<name>.glb,
-    rebuilding only what changed; exit 1 if any rig failed.
+    rebuilding only what changed; exit 1 if any rig failed, 130/143 if stopped by
+    SIGINT/SIGTERM.
 
-    Example: skin2gltf batch rigs/ out/rigs/ -j 4
+    Options below apply to every rig that takes them. A file NAME.skin2gltf.json beside a rig
+    holds options for that rig alone, by the names convert gives them, and overrides them:
+    {"seconds-per-key": 0.04, "playback": "once", "skeleton": "shared.skeleton"}.
+
+    Example: skin2gltf batch rigs/ out/rigs/ -j 0 -r
     """
-    from .batch import parse_shard, plan, record_failures, run_jobs, summary
+    from .batch import (
+        convert_job,
+        parse_shard,
+        plan,
+        record,
+        remove_temporaries_of,
+        summary,
+        unfinished,
+        worker_died,
+    )
+    from .workers import WorkerPool, stop_signals
 
-    work = plan(src, dst, parse_shard(shard) if shard else None, bvh_scale=bvh_scale)
-    results: dict[str, str | None] = {}
-    with _progress("converting", len(work.todo)) as progress:
-        for job, error in run_jobs(work.todo, jobs):
-            results[job.name] = error
-            _say(f"{'failed' if error else 'converted'} {job.source} -> {job.output}", 2)
+    if bvh_scale is not None:
+        if options["scale"] not in (None, bvh_scale):
+            raise click.UsageError("--bvh-scale is the old name of --scale: give one")
+        options["scale"] = bvh_scale
+        _say("warning: --bvh-scale is deprecated: it is --scale, as for convert")
+    shards = parse_shard(shard) if shard else None
+    with stop_signals() as stop:
+        work = plan(src, dst, shards, options=options, check=_sidecar_value,
+                    recursive=recursive, allow_large=allow_large,
+                    stopped=lambda: stop.signum is not None)
+        for line in work.skipped:
+            _say(f"note: {line}")
+        for p in work.removed:
+            _say(f"note: removed {p}, a temporary file an interrupted run left")
+        results = _run_batch(work, jobs, stop, WorkerPool, convert_job, worker_died, record,
+                             remove_temporaries_of)
+        record(work, results)
+        line, errors = summary(work, results, stop.name)
+        for e in errors:
+            click.echo(f"Error: {e}", err=True)
+        if stop.signum is not None:
+            for source in unfinished(work, results):
+                click.echo(f"not converted: {source} (interrupted)", err=True)
+        _say(line)
+        if stop.signum is not None:
+            return 128 + stop.signum
+    return 1 if errors else 0
+
+
+def _run_batch(work: Any, jobs: int, stop: Any, pool_class: Any, convert_job: Any,
+               worker_died: Any, record: Any, remove_temporaries_of: Any) -> dict[str, Any]:
+    """Convert ``work.todo`` in ``jobs`` processes, saying what each gave; the results by rig.
+    The manifest is brought up to date at most once a second, so a killed run keeps most."""
+    import time
+
+    results: dict[str, Any] = {}
+    if not work.todo or stop.signum is not None:
+        return results
+    def report(job: Any, result: Any) -> None:
+        results[job.name] = result
+        _say(f"{'failed' if result.error else 'converted'} {job.source} -> {job.output}", 2)
+        for note in result.notes:
+            _say(note, 2 if note.startswith("repaired:") else 1)
+
+    saved = time.monotonic()
+    with _progress("converting", len(work.todo)) as progress, \
+            pool_class(min(jobs, len(work.todo)), convert_job, worker_died, stop) as pool:
+        for job, result in pool.run(work.todo):
+            report(job, result)
             progress(len(results), len(work.todo))
-    record_failures(dst, work.todo, results)
-    line, errors = summary(work, results)
-    for e in errors:
-        click.echo(f"Error: {e}", err=True)
-    _say(line)
-    if errors:
-        raise click.exceptions.Exit(1)
+            if time.monotonic() - saved > 1.0:
+                record(work, results)
+                saved = time.monotonic()
+    for job, result in pool.late:  # done while the pool was being stopped
+        report(job, result)
+    for job in pool.interrupted:  # their workers are gone: no one is left to finish them
+        remove_temporaries_of(job.output)
+    return results
 
 
 def main() -> None:

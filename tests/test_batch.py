@@ -1,5 +1,7 @@
 """`skin2gltf batch` (and `make batch`, which calls it): every rig in SRC becomes
-DST/<name>.glb, rebuilding only what changed; failures are reported, one line each."""
+DST/<name>.glb, rebuilding only what changed (by content); failures are reported, one line
+each. Freshness in detail: test_batch_freshness.py; options and sidecars:
+test_batch_options.py; signals: test_batch_signals.py."""
 
 import os
 import subprocess
@@ -11,7 +13,7 @@ from conftest import ROOT
 from gltf_raw import Raw
 from oracles import assert_valid
 
-from skin2gltf.batch import in_shard, parse_shard
+from skin2gltf.batch import in_shard, load_manifest, parse_shard
 from skin2gltf.cli import cli
 from skin2gltf.errors import Skin2GltfError
 from skin2gltf.generate import cylinder
@@ -71,17 +73,23 @@ def test_batch_converts_all_but_the_broken_rig_and_rebuilds_only_what_changed(tm
     assert again.stderr.splitlines()[-1] == (
         "batch: 0 rigs converted, 3 up to date, 1 failed (of 4)")
 
-    os.utime(src / "arm.skeleton", None)  # a sidecar changed: only that rig is redone
+    os.utime(src / "arm.skeleton", None)  # touched, same content: nothing to do
+    assert converted(run("batch", src, dst, "-v")) == []
+    with open(src / "arm.skeleton", "a") as f:  # a sidecar changed: only that rig is redone
+        f.write("# edited\n")
     third = run("batch", src, dst, "-v")
     assert converted(third) == [str(src / "arm.obj")]
-    os.utime(src / "simple.bin", None)  # the .bin a .gltf names
+    with open(src / "simple.bin", "ab") as f:  # the .bin a .gltf names
+        f.write(b"\0\0\0\0")
     assert converted(run("batch", src, dst, "-v")) == [str(src / "simple.gltf")]
     (src / "broken.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nsk 0 1\nsk 0 1\nsk 0 1\n"
                                     "f 1 2 3\n")  # fixed
     fixed = run("batch", src, dst, "-v")
     assert fixed.exit_code == 0 and converted(fixed) == [str(src / "broken.obj")]
     # The kept failure is forgotten once the rig converts.
-    assert sorted(p.name for p in dst.iterdir()) == sorted(f"{n}.glb" for n in [*GOOD, "broken"])
+    assert sorted(p.name for p in dst.iterdir()) == sorted(
+        [f"{n}.glb" for n in [*GOOD, "broken"]] + [".skin2gltf-batch.json"])
+    assert all(r["error"] is None for r in load_manifest(dst).values())
 
 
 def test_shards_split_the_collection_exactly(tmp_path):
@@ -108,4 +116,4 @@ def test_make_batch_calls_the_command(tmp_path):
                         f"DST={dst}", "JOBS=2"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
     assert f"skin2gltf batch {src} {dst} -j 2" in r.stdout
-    assert sorted(p.name for p in dst.iterdir()) == [f"{n}.glb" for n in GOOD]
+    assert sorted(p.name for p in dst.glob("*.glb")) == [f"{n}.glb" for n in GOOD]

@@ -350,7 +350,7 @@ def test_make_batch_converts_bvh(tmp_path):
     r = subprocess.run(["make", "--no-print-directory", "-C", str(ROOT), "batch", f"SRC={src}",
                         f"DST={dst}"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "--bvh-scale 0.01" in r.stdout
+    assert "scale" not in r.stdout  # no scale forced: the reader's own (its guess) applies
     assert_valid(dst / "walk.glb")
 
 

@@ -1,0 +1,264 @@
+"""Worker processes that stop when told, and never outlive the process that started them.
+
+:func:`stop_signals` turns SIGINT and SIGTERM into a flag (and a byte on a pipe, so that a
+wait wakes up) instead of an exception at an arbitrary point. :class:`WorkerPool` runs a
+function on items in worker processes and gives back each result as it is ready; leaving it
+(at the end, on a signal, or on an error) ends every worker: SIGTERM first, which each worker
+turns into a clean exit (a write in progress removes its temporary file on the way out), then
+SIGKILL for one that is stuck in a long computation. A worker ignores SIGINT (a Ctrl-C on the
+terminal reaches the whole process group: the parent decides), and asks the kernel for SIGTERM
+when its parent dies (Linux ``PR_SET_PDEATHSIG``), so a parent killed with SIGKILL leaves no
+worker behind holding its caller's pipes.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection, wait
+from typing import Any
+
+#: Seconds a worker is given to exit after SIGTERM before it is killed.
+GRACE = 0.5
+_PR_SET_PDEATHSIG = 1
+
+
+@dataclass
+class Stop:
+    """Which stop signal arrived (None: none yet); ``fileno`` becomes readable when one does."""
+
+    signum: int | None = None
+    _read: int = -1
+    _write: int = -1
+
+    def fileno(self) -> int:
+        return self._read
+
+    @property
+    def name(self) -> str:
+        return signal.Signals(self.signum).name if self.signum else ""
+
+
+@contextmanager
+def stop_signals() -> Iterator[Stop]:
+    """While inside, SIGINT and SIGTERM set ``Stop.signum`` (the first one wins) instead of
+    raising; the previous handlers are restored on leaving. Outside the main thread (where
+    Python cannot take signals) nothing is installed."""
+    stop = Stop()
+    if threading.current_thread() is not threading.main_thread():
+        yield stop
+        return
+    stop._read, stop._write = os.pipe()
+    os.set_blocking(stop._write, False)
+
+    def handler(signum: int, frame: Any) -> None:
+        if stop.signum is None:
+            stop.signum = signum
+        try:
+            os.write(stop._write, b"\0")
+        except OSError:
+            pass
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        os.close(stop._read)
+        os.close(stop._write)
+
+
+_in_worker = False
+
+
+def hold_stop() -> None:
+    """In a worker: defer SIGTERM until the current item's result has been sent. Call it just
+    before making the item's output visible, so that an item is either done and reported, or
+    not done: never done and reported lost. Elsewhere it does nothing."""
+    if _in_worker:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+
+
+class _Quit(BaseException):
+    """Raised in a worker by SIGTERM: unwinds (running ``finally`` blocks) and exits."""
+
+
+def _quit(signum: int, frame: Any) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one must not cut the unwinding
+    raise _Quit
+
+
+def _die_with_parent(parent: int) -> None:
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux: the closed pipe ends the worker instead
+        pass
+    if os.getppid() != parent:  # the parent died before the request took effect
+        raise _Quit
+
+
+def _serve(conn: Connection, work: Callable[[Any], Any], parent: int,
+           inherited: list[Connection]) -> None:
+    global _in_worker
+    _in_worker = True
+    signal.set_wakeup_fd(-1)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _quit)
+    try:
+        for other in inherited:  # the parent's ends of the other workers' pipes
+            other.close()
+        null = os.open(os.devnull, os.O_RDONLY)
+        os.dup2(null, 0)
+        os.close(null)
+        _die_with_parent(parent)
+        while True:
+            item = conn.recv()
+            if item is None:
+                return
+            conn.send(work(item))
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})  # see hold_stop
+    except (_Quit, EOFError, OSError):
+        return
+
+
+@dataclass
+class _Worker:
+    process: Any
+    conn: Connection
+    item: Any = None
+    busy: bool = False
+
+
+@dataclass
+class WorkerPool:
+    """Run ``work(item)`` in up to ``size`` processes; see :meth:`run`.
+
+    ``died(item, exitcode)`` makes the result of an item whose worker died without answering
+    (a crash, the kernel's out-of-memory killer); a new worker takes the next item.
+    """
+
+    size: int
+    work: Callable[[Any], Any]
+    died: Callable[[Any, int | None], Any]
+    stop: Stop = field(default_factory=Stop)
+    #: ``(item, result)`` of items whose result came while the pool was being closed.
+    late: list[tuple[Any, Any]] = field(default_factory=list)
+    #: Items whose worker was stopped before it answered.
+    interrupted: list[Any] = field(default_factory=list)
+    _workers: list[_Worker] = field(default_factory=list)
+
+    def __enter__(self) -> WorkerPool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _start(self) -> _Worker:
+        methods = multiprocessing.get_all_start_methods()
+        ctx = multiprocessing.get_context("fork" if "fork" in methods else None)
+        ours, theirs = ctx.Pipe()
+        inherited = [w.conn for w in self._workers] + [ours]
+        process = ctx.Process(target=_serve, args=(theirs, self.work, os.getpid(), inherited),
+                              daemon=True)
+        process.start()
+        theirs.close()
+        worker = _Worker(process, ours)
+        self._workers.append(worker)
+        return worker
+
+    def run(self, items: Iterable[Any]) -> Iterator[tuple[Any, Any]]:
+        """Yield ``(item, result)`` as each item is done, until all are or a stop signal
+        arrives (then it returns early: see ``stop.signum``)."""
+        queue = deque(items)
+        while queue or any(w.busy for w in self._workers):
+            if self.stop.signum is not None:
+                return
+            for w in self._workers:
+                if queue and not w.busy:
+                    self._give(w, queue.popleft())
+            while queue and len(self._workers) < self.size:
+                self._give(self._start(), queue.popleft())
+            waits: list[Any] = [w.conn for w in self._workers if w.busy]
+            waits += [w.process.sentinel for w in self._workers]
+            if self.stop.fileno() >= 0:
+                waits.append(self.stop.fileno())
+            ready = set(wait(waits))
+            if self.stop.signum is not None:
+                return
+            for w in list(self._workers):
+                if w.busy and w.conn in ready:
+                    try:
+                        result = w.conn.recv()
+                    except (EOFError, OSError):
+                        continue  # its sentinel tells
+                    item, w.item, w.busy = w.item, None, False
+                    yield item, result
+                elif w.process.sentinel in ready and not w.process.is_alive():
+                    self._workers.remove(w)
+                    w.conn.close()
+                    if w.busy:
+                        yield w.item, self.died(w.item, w.process.exitcode)
+
+    def _give(self, worker: _Worker, item: Any) -> None:
+        worker.item, worker.busy = item, True
+        try:
+            worker.conn.send(item)
+        except OSError:
+            pass  # it died; its sentinel tells
+
+    def close(self) -> None:
+        """End every worker: asked to finish when idle, SIGTERM when busy (and always when a
+        stop signal came), SIGKILL after :data:`GRACE` seconds; wait for all."""
+        for w in self._workers:
+            if w.busy or self.stop.signum is not None:
+                _signal(w.process.pid, signal.SIGTERM)
+            else:
+                try:
+                    w.conn.send(None)
+                except OSError:
+                    pass
+        deadline = time.monotonic() + GRACE
+        alive = [w for w in self._workers if w.process.is_alive()]
+        while alive and time.monotonic() < deadline:
+            wait([w.process.sentinel for w in alive], deadline - time.monotonic())
+            alive = [w for w in alive if w.process.is_alive()]
+        for w in alive:
+            _signal(w.process.pid, signal.SIGKILL)
+        for w in self._workers:
+            w.process.join()
+            try:
+                if w.busy and w.conn.poll():
+                    self.late.append((w.item, w.conn.recv()))
+                    w.busy = False
+            except (EOFError, OSError):
+                pass
+            if w.busy:
+                self.interrupted.append(w.item)
+            w.conn.close()
+        self._workers.clear()
+
+
+def _signal(pid: int, signum: int) -> None:
+    try:
+        os.kill(pid, signum)
+    except ProcessLookupError:
+        pass
+
+
+def cpu_count() -> int:
+    """The CPUs this process may run on (its affinity mask where the system has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)

@@ -1,0 +1,161 @@
+"""`batch` stops when told: SIGINT or SIGTERM (to it, or to its whole process group as a
+Ctrl-C is) ends the run with exit status 130 or 143, one line per rig not converted, no
+traceback, no worker left behind, no half-written output; what was converted is kept and
+the next run does the rest. Killed outright, its workers exit too. A run removes the
+temporary files a killed one left in DST.
+
+Real processes and real signals: the signal is sent once the first rig's output appears, with
+several rigs still queued."""
+
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from click.testing import CliRunner
+from conftest import ROOT
+from gltf_raw import Raw
+
+from skin2gltf.cli import cli
+from skin2gltf.generate import cylinder
+from skin2gltf.io.course import write_course_rig
+
+RIGS = [f"rig{k}" for k in range(4)]
+
+
+@pytest.fixture(scope="module")
+def slow_rig(tmp_path_factory):
+    """A course rig that takes a noticeable moment to convert (about 0.1 s)."""
+    folder = tmp_path_factory.mktemp("rig")
+    rig = cylinder(segments=48, rings=40)
+    write_course_rig(folder, "rig", rig.skeleton, rig.meshes[0])
+    return folder
+
+
+def queue(slow_rig, src):
+    src.mkdir()
+    for name in RIGS:
+        for suffix in (".obj", ".skeleton"):
+            shutil.copyfile(slow_rig / f"rig{suffix}", src / f"{name}{suffix}")
+
+
+def start(src, dst, *args):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.Popen([sys.executable, "-m", "skin2gltf.cli", "batch", str(src), str(dst),
+                             "-v", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True, env=env)
+
+
+def wait_for_output(dst, proc):
+    deadline = time.monotonic() + 120
+    while not list(dst.glob("*.glb")):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "no rig was converted"
+        time.sleep(0.002)
+
+
+def session(sid):
+    """Live processes of session ``sid`` (the batch run and anything it started); not
+    zombies, which are dead and wait for their new parent (init) to collect them."""
+    out = []
+    for pid in os.listdir("/proc"):
+        if pid.isdigit():
+            try:
+                fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[3]) == sid and fields[0] != "Z":
+                out.append(int(pid))
+    return out
+
+
+def converted_glbs(dst):
+    for p in dst.glob("*.glb"):
+        Raw(p)  # a whole GLB: its header's length and its JSON chunk read
+    return sorted(p.stem for p in dst.glob("*.glb"))
+
+
+@pytest.mark.parametrize(("signum", "to_group"), [
+    (signal.SIGTERM, False), (signal.SIGINT, False), (signal.SIGINT, True)],
+    ids=["SIGTERM", "SIGINT", "Ctrl-C"])
+def test_a_signal_stops_the_run_at_once_and_leaves_no_process_nor_half_file(
+        tmp_path, slow_rig, signum, to_group):
+    src, dst = tmp_path / "src", tmp_path / "dst"
+    queue(slow_rig, src)
+    proc = start(src, dst, "-j", "2")
+    wait_for_output(dst, proc)
+    if to_group:  # what a terminal does on Ctrl-C: the parent and its workers all get it
+        os.killpg(proc.pid, signum)
+    else:
+        proc.send_signal(signum)
+    # communicate() returns only when every holder of the pipes has closed them.
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signum, err
+    assert session(proc.pid) == []
+    assert "Traceback" not in err and out == ""
+    done = converted_glbs(dst)
+    assert sorted(re.findall(r"^converted \S+/(\w+)\.obj ->", err, re.M)) == done
+    left = re.findall(r"^not converted: (\S+) \(interrupted\)$", err, re.M)
+    assert sorted(left) == [str(src / f"{n}.obj") for n in RIGS if n not in done]
+    assert 1 <= len(done) < len(RIGS)
+    assert err.splitlines()[-1] == (
+        f"batch: interrupted by {signal.Signals(signum).name}: {len(done)} rig"
+        f"{'s' if len(done) > 1 else ''} converted, 0 up to date, 0 failed, "
+        f"{len(left)} not converted (of {len(RIGS)})")
+    assert sorted(p.name for p in dst.iterdir()) == sorted(
+        [f"{n}.glb" for n in done] + [".skin2gltf-batch.json"])  # no temporary file
+    rest = CliRunner().invoke(cli, ["batch", str(src), str(dst), "-v"])
+    assert rest.exit_code == 0, rest.output
+    assert sorted(re.findall(r"^converted \S+/(\w+)\.obj ->", rest.stderr, re.M)) == [
+        n for n in RIGS if n not in done]
+
+
+def test_workers_exit_when_the_run_is_killed_outright(tmp_path, slow_rig):
+    src, dst = tmp_path / "src", tmp_path / "dst"
+    queue(slow_rig, src)
+    proc = start(src, dst, "-j", "2")
+    wait_for_output(dst, proc)
+    proc.kill()
+    proc.communicate(timeout=60)  # the workers held these pipes too
+    deadline = time.monotonic() + 30
+    while session(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert session(proc.pid) == []
+    assert not [p.name for p in dst.iterdir() if p.name.endswith(".part")]
+    converted_glbs(dst)
+
+
+def test_a_run_removes_the_temporary_files_a_killed_run_left(tmp_path):
+    src, dst = tmp_path / "src", tmp_path / "dst"
+    src.mkdir()
+    dst.mkdir()
+    rig = cylinder(segments=6, rings=3)
+    write_course_rig(src, "arm", rig.skeleton, rig.meshes[0])
+    gone = subprocess.Popen(["true"])
+    gone.wait()
+    names = {
+        ".arm.glb.ab12cd34.part": True,  # old, nobody holds it: removed
+        f".arm.glb.{gone.pid}.x7q.part": True,  # old, its writer's process is gone
+        f".arm.glb.{os.getpid()}.x7q.part": False,  # its writer is alive
+        ".arm.glb.held.part": False,  # old but held open
+        ".arm.glb.fresh.part": False,  # written a moment ago
+        ".arm.glb.ab12cd34.part.old": False,  # an old file kept aside: not a temporary
+        "arm.part": False,  # not hidden: not a writer's
+    }
+    old = time.time() - 3600
+    for n in names:
+        (dst / n).write_text("half")
+        if n != ".arm.glb.fresh.part":
+            os.utime(dst / n, (old, old))
+    with open(dst / ".arm.glb.held.part"):
+        r = CliRunner().invoke(cli, ["batch", str(src), str(dst)])
+    assert r.exit_code == 0, r.output
+    removed = sorted(n for n, gone in names.items() if gone)
+    assert [ln for ln in r.stderr.splitlines() if ln.startswith("note: removed")] == [
+        f"note: removed {dst / n}, a temporary file an interrupted run left" for n in removed]
+    assert sorted(p.name for p in dst.iterdir()) == sorted(
+        [n for n, gone in names.items() if not gone] + ["arm.glb", ".skin2gltf-batch.json"])
