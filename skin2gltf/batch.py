@@ -77,6 +77,7 @@ class Result:
 
     error: str | None
     notes: list[str] = field(default_factory=list)
+    kept: bool = True  # False: not recorded (a crash of the worker may not be the rig's fault)
 
 
 @dataclass
@@ -546,6 +547,8 @@ def record(work: Plan, results: Mapping[str, Result]) -> None:
     with _Locked(work.dst):
         rigs = load_manifest(work.dst)
         for name, result in results.items():
+            if not result.kept:
+                continue
             job = jobs[name]
             out_key = job.output.relative_to(work.dst).as_posix()
             entry = dict(work.keys[out_key])
@@ -601,7 +604,8 @@ def convert_job(job: Job) -> Result:
 
 
 def worker_died(job: Job, exitcode: int | None) -> Result:
-    """The result of a job whose worker process died without answering."""
+    """The result of a job whose worker process died without answering (not kept: the next
+    run tries again)."""
     if exitcode is not None and exitcode < 0:
         import signal
 
@@ -610,7 +614,7 @@ def worker_died(job: Job, exitcode: int | None) -> Result:
             how += " (perhaps the system ran out of memory)"
     else:
         how = f"exit status {exitcode}"
-    return Result(f"{job.source}: the worker converting it died ({how})")
+    return Result(f"{job.source}: the worker converting it died ({how})", kept=False)
 
 
 def summary(work: Plan, results: Mapping[str, Result], signal_name: str = ""

@@ -741,7 +741,8 @@ def batch_reader_options(fn: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--body", type=click.Choice(["capsules", "none"]), default=None,
                      help="Capsules around the bones of .bvh rigs, or none [default: "
                           "capsules]."),
-        click.option("--bvh-scale", type=float, default=None, hidden=True),
+        click.option("--bvh-scale", type=float, default=None, hidden=True,
+                     help="The old name of --scale (deprecated)."),
     ]), 3, BVH_HEADING)
 
 

@@ -56,6 +56,7 @@ def stop_signals() -> Iterator[Stop]:
         yield stop
         return
     stop._read, stop._write = os.pipe()
+    os.set_blocking(stop._read, False)
     os.set_blocking(stop._write, False)
 
     def handler(signum: int, frame: Any) -> None:
@@ -196,15 +197,23 @@ class WorkerPool:
             ready = set(wait(waits))
             if self.stop.signum is not None:
                 return
+            if self.stop.fileno() in ready:  # a byte without a signal (a worker's, forked
+                try:                           # before it set its own handlers): drop it
+                    os.read(self.stop.fileno(), 512)
+                except OSError:
+                    pass
             for w in list(self._workers):
                 if w.busy and w.conn in ready:
                     try:
                         result = w.conn.recv()
-                    except (EOFError, OSError):
-                        continue  # its sentinel tells
-                    item, w.item, w.busy = w.item, None, False
-                    yield item, result
-                elif w.process.sentinel in ready and not w.process.is_alive():
+                    except (EOFError, OSError):  # it died: its end of the pipe closed
+                        w.process.join()
+                    else:
+                        item, w.item, w.busy = w.item, None, False
+                        yield item, result
+                        continue
+                if w.process.sentinel in ready or not w.process.is_alive():
+                    w.process.join()
                     self._workers.remove(w)
                     w.conn.close()
                     if w.busy:

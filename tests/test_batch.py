@@ -13,7 +13,7 @@ from conftest import ROOT
 from gltf_raw import Raw
 from oracles import assert_valid
 
-from skin2gltf.batch import in_shard, load_manifest, parse_shard
+from skin2gltf.batch import in_shard, parse_shard
 from skin2gltf.cli import cli
 from skin2gltf.errors import Skin2GltfError
 from skin2gltf.generate import cylinder
@@ -89,6 +89,8 @@ def test_batch_converts_all_but_the_broken_rig_and_rebuilds_only_what_changed(tm
     # The kept failure is forgotten once the rig converts.
     assert sorted(p.name for p in dst.iterdir()) == sorted(
         [f"{n}.glb" for n in [*GOOD, "broken"]] + [".skin2gltf-batch.json"])
+    from skin2gltf.batch import load_manifest
+
     assert all(r["error"] is None for r in load_manifest(dst).values())
 
 
@@ -116,4 +118,5 @@ def test_make_batch_calls_the_command(tmp_path):
                         f"DST={dst}", "JOBS=2"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
     assert f"skin2gltf batch {src} {dst} -j 2" in r.stdout
+    assert "scale" not in r.stdout  # no BVH scale forced on every rig
     assert sorted(p.name for p in dst.glob("*.glb")) == [f"{n}.glb" for n in GOOD]

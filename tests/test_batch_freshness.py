@@ -17,7 +17,6 @@ from PIL import Image as PILImage
 
 import skin2gltf.io.load
 from skin2gltf import batch as batch_module
-from skin2gltf.batch import file_hash
 from skin2gltf.cli import cli
 from skin2gltf.generate import cylinder
 from skin2gltf.io.course import write_course_rig
@@ -199,6 +198,8 @@ def test_dst_equal_to_or_inside_src_is_refused(tmp_path):
 
 
 def test_hashing_never_opens_a_fifo_for_a_blocking_read(tmp_path):
+    from skin2gltf.batch import file_hash
+
     fifo = tmp_path / "arm.animations"
     os.mkfifo(fifo)
     got = []

@@ -159,3 +159,31 @@ def test_a_run_removes_the_temporary_files_a_killed_run_left(tmp_path):
         f"note: removed {dst / n}, a temporary file an interrupted run left" for n in removed]
     assert sorted(p.name for p in dst.iterdir()) == sorted(
         [n for n, gone in names.items() if not gone] + ["arm.glb", ".skin2gltf-batch.json"])
+
+
+def test_a_worker_that_dies_fails_its_rig_alone_and_is_retried_next_run(tmp_path, monkeypatch):
+    import skin2gltf.io.load
+
+    src, dst = tmp_path / "src", tmp_path / "dst"
+    src.mkdir()
+    rig = cylinder(segments=6, rings=3)
+    for name in ("arm", "leg", "toe"):
+        write_course_rig(src, name, rig.skeleton, rig.meshes[0])
+    real = skin2gltf.io.load.load_rig
+
+    def crash_on_leg(path, **kw):
+        if path.stem == "leg":  # as the kernel's out-of-memory killer would
+            os.kill(os.getpid(), signal.SIGKILL)
+        return real(path, **kw)
+
+    monkeypatch.setattr(skin2gltf.io.load, "load_rig", crash_on_leg)
+    r = CliRunner().invoke(cli, ["batch", str(src), str(dst), "-j", "2"])
+    assert r.exit_code == 1, r.output
+    assert [ln for ln in r.stderr.splitlines() if ln.startswith("Error:")] == [
+        f"Error: {src / 'leg.obj'}: the worker converting it died (killed by SIGKILL "
+        "(perhaps the system ran out of memory))"]
+    assert sorted(p.name for p in dst.glob("*.glb")) == ["arm.glb", "toe.glb"]
+    monkeypatch.setattr(skin2gltf.io.load, "load_rig", real)
+    again = CliRunner().invoke(cli, ["batch", str(src), str(dst)])
+    assert again.exit_code == 0, again.output
+    assert again.stderr.splitlines()[-1] == "batch: 1 rig converted, 2 up to date, 0 failed (of 3)"
