@@ -29,6 +29,7 @@ import functools
 import hashlib
 import json
 import os
+import re
 import stat
 import time
 import zlib
@@ -433,28 +434,42 @@ def _held_open() -> set[tuple[int, int]] | None:
     return out
 
 
-def _owner_alive(name: str) -> bool | None:
-    """Whether a process number in a temporary file's name (``.x.glb.<pid>.<random>.part``)
-    is alive; None when the name holds none."""
-    found = None
+_WRITER_TAG = re.compile(r"^(?P<host>[0-9a-f]{4})-(?P<pid>\d+)-[0-9a-f]{8}$")
+
+
+def _owner(name: str) -> int | None:
+    """The process number a temporary file's name gives its writer, or None: the writers'
+    ``.<name>.<host>-<pid>-<token>.part`` (a tag of another host counts as none), or a
+    field of digits alone (``.<name>.<pid>.<token>.part``)."""
+    try:
+        from .io.atomic import HOST_TAG  # the writers' own tag of this host, where they have one
+    except ImportError:
+        HOST_TAG = None
     for part in name.split(".")[2:-1]:
+        m = _WRITER_TAG.match(part)
+        if m is not None:
+            return int(m["pid"]) if HOST_TAG in (None, m["host"]) else None
         if part.isdigit() and 0 < int(part) < 1 << 22:
-            try:
-                os.kill(int(part), 0)
-            except ProcessLookupError:
-                found = False if found is None else found
-                continue
-            except OSError:
-                pass
-            return True
-    return found
+            return int(part)
+    return None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # another user's: alive
+        pass
+    return True
 
 
 def remove_leftovers(folder: Path, now: float) -> list[Path]:
     """Remove from ``folder`` the temporary files writers leave there when they are killed
-    (``.<name>.<…>.part``): those modified more than :data:`LEFTOVER_AGE` seconds before
-    ``now`` whose writer is gone (the process named in the file's name has exited, or, for a
-    name without one, no process holds the file open). Returns the files removed."""
+    (hidden, ``.<name>.<…>.part``): those modified more than :data:`LEFTOVER_AGE` seconds
+    before ``now`` whose writer is gone (the process the name gives, see :func:`_owner`, has
+    exited; for a name without one, no process holds the file open). Returns the files
+    removed."""
     try:
         names = [n for n in os.listdir(folder) if _is_temporary(n)]
     except OSError:
@@ -471,8 +486,10 @@ def remove_leftovers(folder: Path, now: float) -> list[Path]:
             continue
         if not stat.S_ISREG(st.st_mode) or st.st_mtime > now - LEFTOVER_AGE:
             continue
-        alive = _owner_alive(n)
-        if alive is None:
+        owner = _owner(n)
+        if owner is not None:
+            alive = _alive(owner)
+        else:
             held = _held_open() if held is None else held
             alive = held is None or (st.st_dev, st.st_ino) in held
         if not alive:
@@ -484,9 +501,10 @@ def remove_leftovers(folder: Path, now: float) -> list[Path]:
     return removed
 
 
-def remove_temporaries_of(output: Path) -> list[Path]:
-    """Remove the temporary files of writers of ``output`` (``.<output name>.<…>.part``):
-    called for the rigs in progress once their workers are gone."""
+def remove_temporaries_of(output: Path, pid: int) -> list[Path]:
+    """Remove the temporary files of writers of ``output`` (``.<output name>.<…>.part``) that
+    process ``pid`` made (or whose name gives no process): called for the rigs in progress
+    once their workers are gone."""
     prefix = f".{output.name}."
     removed = []
     try:
@@ -494,7 +512,7 @@ def remove_temporaries_of(output: Path) -> list[Path]:
     except OSError:
         return []
     for n in names:
-        if n.startswith(prefix) and n.endswith(".part"):
+        if n.startswith(prefix) and n.endswith(".part") and _owner(n) in (pid, None):
             try:
                 (output.parent / n).unlink()
             except OSError:

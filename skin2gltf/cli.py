@@ -799,8 +799,8 @@ def _jobs(ctx: click.Context, param: click.Parameter, value: int) -> int:
 def batch(src: Path, dst: Path, jobs: int, recursive: bool, shard: str | None,
           allow_large: bool, bvh_scale: float | None, **options: Any) -> int:
     """Convert every rig in SRC (.obj with sidecars, .gltf, .glb, .bvh) into DST/<name>.glb,
-    rebuilding only what changed; exit 1 if any rig failed, 130/143 if stopped by
-    SIGINT/SIGTERM.
+    rebuilding only what changed; exit 1 if any rig failed, 130/143/129 if stopped by
+    SIGINT/SIGTERM/SIGHUP.
 
     Options below apply to every rig that takes them. A file NAME.skin2gltf.json beside a rig
     holds options for that rig alone, by the names convert gives them, and overrides them:
@@ -875,8 +875,8 @@ def _run_batch(work: Any, jobs: int, stop: Any, pool_class: Any, convert_job: An
                 saved = time.monotonic()
     for job, result in pool.late:  # done while the pool was being stopped
         report(job, result)
-    for job in pool.interrupted:  # their workers are gone: no one is left to finish them
-        remove_temporaries_of(job.output)
+    for job, pid in pool.interrupted:  # their workers are gone: none will finish them
+        remove_temporaries_of(job.output, pid)
     return results
 
 

@@ -48,9 +48,10 @@ class Stop:
 
 @contextmanager
 def stop_signals() -> Iterator[Stop]:
-    """While inside, SIGINT and SIGTERM set ``Stop.signum`` (the first one wins) instead of
-    raising; the previous handlers are restored on leaving. Outside the main thread (where
-    Python cannot take signals) nothing is installed."""
+    """While inside, SIGINT, SIGTERM and SIGHUP set ``Stop.signum`` (the first one wins)
+    instead of raising; the previous handlers are restored on leaving. A signal already
+    ignored (``nohup``) stays ignored. Outside the main thread (where Python cannot take
+    signals) nothing is installed."""
     stop = Stop()
     if threading.current_thread() is not threading.main_thread():
         yield stop
@@ -67,7 +68,8 @@ def stop_signals() -> Iterator[Stop]:
         except OSError:
             pass
 
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = {s: signal.signal(s, handler) for s in STOP_SIGNALS
+           if signal.getsignal(s) is not signal.SIG_IGN}  # nohup's choice stays
     try:
         yield stop
     finally:
@@ -77,15 +79,22 @@ def stop_signals() -> Iterator[Stop]:
         os.close(stop._write)
 
 
+#: Signals that stop a run (the exit status is 128 + the number: 130, 143, 129).
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 _in_worker = False
+_holding = False  # in a worker: a stop waits until the current item's result is sent
+_pending = False  # a stop came while holding
 
 
 def hold_stop() -> None:
-    """In a worker: defer SIGTERM until the current item's result has been sent. Call it just
-    before making the item's output visible, so that an item is either done and reported, or
-    not done: never done and reported lost. Elsewhere it does nothing."""
-    if _in_worker:
-        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+    """In a worker: let a stop signal wait until the current item's result has been sent.
+    Call it just before making the item's output visible, so that an item is either done and
+    reported, or not done: never done and reported lost. Elsewhere it does nothing.
+
+    A flag, not the signal mask: a signal sent to the process goes to any thread that does not
+    block it (numpy's BLAS threads), and Python runs the handler in the main thread anyway."""
+    global _holding
+    _holding = _in_worker
 
 
 class _Quit(BaseException):
@@ -93,8 +102,20 @@ class _Quit(BaseException):
 
 
 def _quit(signum: int, frame: Any) -> None:
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one must not cut the unwinding
+    global _pending
+    if _holding:
+        _pending = True
+        return
+    for s in (signal.SIGTERM, signal.SIGHUP):  # a second one must not cut the unwinding
+        signal.signal(s, signal.SIG_IGN)
     raise _Quit
+
+
+def _release() -> None:
+    global _holding
+    _holding = False
+    if _pending:
+        _quit(signal.SIGTERM, None)
 
 
 def _die_with_parent(parent: int) -> None:
@@ -116,6 +137,8 @@ def _serve(conn: Connection, work: Callable[[Any], Any], parent: int,
     signal.set_wakeup_fd(-1)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _quit)
+    if signal.getsignal(signal.SIGHUP) is not signal.SIG_IGN:
+        signal.signal(signal.SIGHUP, _quit)
     try:
         for other in inherited:  # the parent's ends of the other workers' pipes
             other.close()
@@ -128,7 +151,7 @@ def _serve(conn: Connection, work: Callable[[Any], Any], parent: int,
             if item is None:
                 return
             conn.send(work(item))
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})  # see hold_stop
+            _release()  # see hold_stop
     except (_Quit, EOFError, OSError):
         return
 
@@ -155,8 +178,8 @@ class WorkerPool:
     stop: Stop = field(default_factory=Stop)
     #: ``(item, result)`` of items whose result came while the pool was being closed.
     late: list[tuple[Any, Any]] = field(default_factory=list)
-    #: Items whose worker was stopped before it answered.
-    interrupted: list[Any] = field(default_factory=list)
+    #: ``(item, process id)`` of items whose worker was stopped before it answered.
+    interrupted: list[tuple[Any, int]] = field(default_factory=list)
     _workers: list[_Worker] = field(default_factory=list)
 
     def __enter__(self) -> WorkerPool:
@@ -253,7 +276,7 @@ class WorkerPool:
             except (EOFError, OSError):
                 pass
             if w.busy:
-                self.interrupted.append(w.item)
+                self.interrupted.append((w.item, w.process.pid))
             w.conn.close()
         self._workers.clear()
 

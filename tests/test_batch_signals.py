@@ -1,8 +1,8 @@
-"""`batch` stops when told: SIGINT or SIGTERM (to it, or to its whole process group as a
-Ctrl-C is) ends the run with exit status 130 or 143, one line per rig not converted, no
-traceback, no worker left behind, no half-written output; what was converted is kept and
-the next run does the rest. Killed outright, its workers exit too. A run removes the
-temporary files a killed one left in DST.
+"""`batch` stops when told: SIGINT, SIGTERM or SIGHUP (to it, or to its whole process group
+as a Ctrl-C or a closed terminal is) ends the run with exit status 130, 143 or 129, one
+line per rig not converted, no traceback, no worker left behind, no half-written output;
+what was converted is kept and the next run does the rest. Killed outright, its workers
+exit too. A run removes the temporary files a killed one left in DST.
 
 Real processes and real signals: the signal is sent once the first rig's output appears, with
 several rigs still queued."""
@@ -80,8 +80,8 @@ def converted_glbs(dst):
 
 
 @pytest.mark.parametrize(("signum", "to_group"), [
-    (signal.SIGTERM, False), (signal.SIGINT, False), (signal.SIGINT, True)],
-    ids=["SIGTERM", "SIGINT", "Ctrl-C"])
+    (signal.SIGTERM, False), (signal.SIGINT, False), (signal.SIGINT, True),
+    (signal.SIGHUP, True)], ids=["SIGTERM", "SIGINT", "Ctrl-C", "hang-up"])
 def test_a_signal_stops_the_run_at_once_and_leaves_no_process_nor_half_file(
         tmp_path, slow_rig, signum, to_group):
     src, dst = tmp_path / "src", tmp_path / "dst"
@@ -137,7 +137,13 @@ def test_a_run_removes_the_temporary_files_a_killed_run_left(tmp_path):
     write_course_rig(src, "arm", rig.skeleton, rig.meshes[0])
     gone = subprocess.Popen(["true"])
     gone.wait()
+    try:  # the writers' own naming, with their tag of this host
+        from skin2gltf.io.atomic import HOST_TAG
+    except ImportError:
+        HOST_TAG = "0a1b"
     names = {
+        f".arm.glb.{HOST_TAG}-{gone.pid}-0123abcd.part": True,
+        f".arm.glb.{HOST_TAG}-{os.getpid()}-0123abcd.part": False,
         ".arm.glb.ab12cd34.part": True,  # old, nobody holds it: removed
         f".arm.glb.{gone.pid}.x7q.part": True,  # old, its writer's process is gone
         f".arm.glb.{os.getpid()}.x7q.part": False,  # its writer is alive
