@@ -84,6 +84,7 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 _in_worker = False
 _holding = False  # in a worker: a stop waits until the current item's result is sent
 _pending = False  # a stop came while holding
+_quitting = False  # _Quit has been raised
 
 
 def hold_stop() -> None:
@@ -102,13 +103,12 @@ class _Quit(BaseException):
 
 
 def _quit(signum: int, frame: Any) -> None:
-    global _pending
+    global _pending, _quitting
     if _holding:
         _pending = True
-        return
-    for s in (signal.SIGTERM, signal.SIGHUP):  # a second one must not cut the unwinding
-        signal.signal(s, signal.SIG_IGN)
-    raise _Quit
+    elif not _quitting:  # a second one (SIGHUP, then the parent's SIGTERM) must not cut the
+        _quitting = True  # unwinding short; the handler stays: one reset to SIG_IGN here
+        raise _Quit       # would make Python raise "signal ignored due to race condition"
 
 
 def _release() -> None:
