@@ -36,9 +36,12 @@ import zlib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .errors import Skin2GltfError
+
+if TYPE_CHECKING:
+    from .workers import Stop
 
 #: Which rig of one name makes the output, first first; readers not listed come after.
 PREFERENCE = (".obj", ".gltf", ".glb", ".bvh")
@@ -131,19 +134,23 @@ def in_shard(name: str, shard: tuple[int, int] | None) -> bool:
 
 def file_hash(path: Path) -> str | None:
     """The SHA-256 of file ``path`` (hex), None if there is no such file, or a word for what
-    is there instead of a regular file (never opened for reading: a FIFO would block)."""
+    is there instead of a regular file (never opened: a FIFO would block, a device could
+    act on being opened)."""
     try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
-    except FileNotFoundError:
+        mode = os.stat(path).st_mode
+    except (FileNotFoundError, NotADirectoryError):
         return None
     except OSError as e:
-        if e.errno in (errno.ENOTDIR, errno.ELOOP):
-            return None
+        return None if e.errno == errno.ELOOP else f"unreadable ({e.strerror})"
+    if not stat.S_ISREG(mode):
+        return "folder" if stat.S_ISDIR(mode) else "not a regular file"
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except OSError as e:
         return f"unreadable ({e.strerror})"
     with os.fdopen(fd, "rb") as f:
-        mode = os.fstat(fd).st_mode
-        if not stat.S_ISREG(mode):
-            return "folder" if stat.S_ISDIR(mode) else "not a regular file"
+        if not stat.S_ISREG(os.fstat(fd).st_mode):  # replaced since the stat
+            return "not a regular file"
         digest = hashlib.sha256()
         while chunk := f.read(1 << 20):
             digest.update(chunk)
@@ -301,11 +308,15 @@ class _Planner:
     plan: Plan
 
     def _inputs(self, paths: Iterable[Path]) -> dict[str, str | None]:
-        out = {}
+        """Each file's hash by its path in SRC; a link out of SRC is recorded as such and not
+        read (the readers refuse it, and its content's hash is not ours to keep)."""
+        out: dict[str, str | None] = {}
         for p in paths:
             r = p.resolve()
-            out[r.relative_to(self.root).as_posix() if self.root in r.parents else str(r)] = (
-                file_hash(p))
+            if self.root in r.parents:
+                out[r.relative_to(self.root).as_posix()] = file_hash(p)
+            else:
+                out[str(r)] = "outside SRC"
         return out
 
     def rig(self, rel: Path, stem: str, source: Path) -> list[Path]:
@@ -633,6 +644,39 @@ def worker_died(job: Job, exitcode: int | None) -> Result:
     else:
         how = f"exit status {exitcode}"
     return Result(f"{job.source}: the worker converting it died ({how})", kept=False)
+
+
+def convert_all(work: Plan, jobs: int, stop: Stop | None = None,
+                report: Callable[[Job, Result, int], None] = lambda job, result, done: None,
+                ) -> dict[str, Result]:
+    """Convert ``work.todo`` in up to ``jobs`` worker processes (:mod:`skin2gltf.workers`),
+    calling ``report(job, result, done so far)`` as each finishes; the results by job name.
+
+    The manifest is brought up to date at most once a second, so that a run killed outright
+    keeps most of its work. A stop signal (``stop``) ends the run at once: the rigs in progress
+    are not converted, and their temporary files are removed once their workers are gone.
+    """
+    from .workers import Stop as _Stop
+    from .workers import WorkerPool
+
+    stop = stop or _Stop()
+    results: dict[str, Result] = {}
+    if not work.todo or stop.signum is not None:
+        return results
+    saved = time.monotonic()
+    with WorkerPool(min(jobs, len(work.todo)), convert_job, worker_died, stop) as pool:
+        for job, result in pool.run(work.todo):
+            results[job.name] = result
+            report(job, result, len(results))
+            if time.monotonic() - saved > 1.0:
+                record(work, results)
+                saved = time.monotonic()
+    for job, result in pool.late:  # done while the pool was being stopped
+        results[job.name] = result
+        report(job, result, len(results))
+    for job, pid in pool.interrupted:  # their workers are gone: none will finish them
+        remove_temporaries_of(job.output, pid)
+    return results
 
 
 def summary(work: Plan, results: Mapping[str, Result], signal_name: str = ""

@@ -808,17 +808,8 @@ def batch(src: Path, dst: Path, jobs: int, recursive: bool, shard: str | None,
 
     Example: skin2gltf batch rigs/ out/rigs/ -j 0 -r
     """
-    from .batch import (
-        convert_job,
-        parse_shard,
-        plan,
-        record,
-        remove_temporaries_of,
-        summary,
-        unfinished,
-        worker_died,
-    )
-    from .workers import WorkerPool, stop_signals
+    from .batch import convert_all, parse_shard, plan, record, summary, unfinished
+    from .workers import stop_signals
 
     if bvh_scale is not None:
         if options["scale"] not in (None, bvh_scale):
@@ -834,8 +825,16 @@ def batch(src: Path, dst: Path, jobs: int, recursive: bool, shard: str | None,
             _say(f"note: {line}")
         for p in work.removed:
             _say(f"note: removed {p}, a temporary file an interrupted run left")
-        results = _run_batch(work, jobs, stop, WorkerPool, convert_job, worker_died, record,
-                             remove_temporaries_of)
+        with _progress("converting", len(work.todo)) as progress:
+
+            def report(job: Any, result: Any, done: int) -> None:
+                _say(f"{'failed' if result.error else 'converted'} {job.source} -> "
+                     f"{job.output}", 2)
+                for note in result.notes:
+                    _say(note, 2 if note.startswith("repaired:") else 1)
+                progress(done, len(work.todo))
+
+            results = convert_all(work, jobs, stop, report)
         record(work, results)
         line, errors = summary(work, results, stop.name)
         for e in errors:
@@ -847,37 +846,6 @@ def batch(src: Path, dst: Path, jobs: int, recursive: bool, shard: str | None,
         if stop.signum is not None:
             return 128 + stop.signum
     return 1 if errors else 0
-
-
-def _run_batch(work: Any, jobs: int, stop: Any, pool_class: Any, convert_job: Any,
-               worker_died: Any, record: Any, remove_temporaries_of: Any) -> dict[str, Any]:
-    """Convert ``work.todo`` in ``jobs`` processes, saying what each gave; the results by rig.
-    The manifest is brought up to date at most once a second, so a killed run keeps most."""
-    import time
-
-    results: dict[str, Any] = {}
-    if not work.todo or stop.signum is not None:
-        return results
-    def report(job: Any, result: Any) -> None:
-        results[job.name] = result
-        _say(f"{'failed' if result.error else 'converted'} {job.source} -> {job.output}", 2)
-        for note in result.notes:
-            _say(note, 2 if note.startswith("repaired:") else 1)
-
-    saved = time.monotonic()
-    with _progress("converting", len(work.todo)) as progress, \
-            pool_class(min(jobs, len(work.todo)), convert_job, worker_died, stop) as pool:
-        for job, result in pool.run(work.todo):
-            report(job, result)
-            progress(len(results), len(work.todo))
-            if time.monotonic() - saved > 1.0:
-                record(work, results)
-                saved = time.monotonic()
-    for job, result in pool.late:  # done while the pool was being stopped
-        report(job, result)
-    for job, pid in pool.interrupted:  # their workers are gone: none will finish them
-        remove_temporaries_of(job.output, pid)
-    return results
 
 
 def main() -> None:

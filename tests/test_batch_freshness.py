@@ -211,3 +211,18 @@ def test_hashing_never_opens_a_fifo_for_a_blocking_read(tmp_path):
     (tmp_path / "x").write_bytes(b"abc")  # SHA-256 of "abc" (FIPS 180-2, appendix B.1)
     assert file_hash(tmp_path / "x") == (
         "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad")
+
+
+def test_a_link_out_of_src_is_recorded_as_such_and_never_read(tmp_path):
+    import hashlib
+
+    src, dst = tmp_path / "src", tmp_path / "dst"
+    src.mkdir()
+    course(src, "arm")
+    secret = tmp_path / "secret.txt"
+    secret.write_bytes(b"0 0 0 0 0 0 1\n" * 3)  # would even parse as key poses
+    (src / "arm.animations").symlink_to(secret)
+    run("batch", src, dst)
+    text = (dst / ".skin2gltf-batch.json").read_text()
+    assert hashlib.sha256(secret.read_bytes()).hexdigest() not in text
+    assert f'"{secret}": "outside SRC"' in text
