@@ -226,3 +226,4 @@ def test_a_link_out_of_src_is_recorded_as_such_and_never_read(tmp_path):
     text = (dst / ".skin2gltf-batch.json").read_text()
     assert hashlib.sha256(secret.read_bytes()).hexdigest() not in text
     assert f'"{secret}": "outside SRC"' in text
+

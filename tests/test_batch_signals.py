@@ -193,3 +193,21 @@ def test_a_worker_that_dies_fails_its_rig_alone_and_is_retried_next_run(tmp_path
     again = CliRunner().invoke(cli, ["batch", str(src), str(dst)])
     assert again.exit_code == 0, again.output
     assert again.stderr.splitlines()[-1] == "batch: 1 rig converted, 2 up to date, 0 failed (of 3)"
+
+
+def test_a_stop_while_planning_leaves_every_rig_not_yet_looked_at_unplanned(tmp_path):
+    from skin2gltf.batch import plan, summary
+
+    src, dst = tmp_path / "src", tmp_path / "dst"
+    src.mkdir()
+    dst.mkdir()
+    rig = cylinder(segments=6, rings=3)
+    for name in ("arm", "leg"):
+        write_course_rig(src, name, rig.skeleton, rig.meshes[0])
+    asked = []
+    work = plan(src, dst, stopped=lambda: asked.append(1) or len(asked) > 1)
+    assert [j.source for j in work.todo] == [src / "arm.obj"]
+    assert work.unplanned == [src / "leg.obj"]
+    assert summary(work, {}, "SIGTERM")[0] == (
+        "batch: interrupted by SIGTERM: 0 rigs converted, 0 up to date, 0 failed, "
+        "2 not converted (of 2)")
