@@ -24,7 +24,7 @@ from skin2gltf.cli import cli
 from skin2gltf.generate import cylinder
 from skin2gltf.io.course import write_course_rig
 
-RIGS = [f"rig{k}" for k in range(4)]
+RIGS = [f"rig{k}" for k in range(6)]
 
 
 @pytest.fixture(scope="module")
