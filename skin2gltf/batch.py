@@ -47,6 +47,7 @@ if TYPE_CHECKING:
 PREFERENCE = (".obj", ".gltf", ".glb", ".bvh")
 SIDECAR = ".skin2gltf.json"
 MANIFEST = ".skin2gltf-batch.json"
+LOCK = ".skin2gltf-batch.lock"  # held while the manifest is updated (shards share a DST)
 _LEGACY = ".skin2gltf-batch-failures.json"  # what runs before the manifest kept
 #: A temporary file left in DST by a killed run is removed when this many seconds older than
 #: the run and no process holds it open (or the process its name gives is gone).
@@ -545,13 +546,15 @@ def load_manifest(dst: Path) -> dict:
 
 
 class _Locked:
-    """An exclusive lock on folder ``dst`` (flock), so that shards writing into one DST
-    update the manifest one at a time; no lock where the system has none."""
+    """An exclusive lock (flock) on :data:`LOCK` in ``dst``, so that shards writing into one DST
+    update the manifest one at a time; no lock where the system has none. A file of its own,
+    not DST itself: the writers lock the folder they rename into, and the manifest is written
+    there while this lock is held."""
 
     def __init__(self, dst: Path) -> None:
         self.fd = -1
         try:
-            self.fd = os.open(dst, os.O_RDONLY)
+            self.fd = os.open(dst / LOCK, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
             fcntl.flock(self.fd, fcntl.LOCK_EX)
         except OSError:
             pass

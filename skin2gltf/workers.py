@@ -48,8 +48,9 @@ class Stop:
 
 @contextmanager
 def stop_signals() -> Iterator[Stop]:
-    """While inside, SIGINT, SIGTERM and SIGHUP set ``Stop.signum`` (the first one wins)
-    instead of raising; the previous handlers are restored on leaving. A signal already
+    """While inside, SIGINT, SIGTERM and SIGHUP set ``Stop.signum`` instead of raising; a
+    second one ends the process at once (its default action, for a run stuck where it does not
+    look at the flag); the previous handlers are restored on leaving. A signal already
     ignored (``nohup``) stays ignored. Outside the main thread (where Python cannot take
     signals) nothing is installed."""
     stop = Stop()
@@ -61,8 +62,11 @@ def stop_signals() -> Iterator[Stop]:
     os.set_blocking(stop._write, False)
 
     def handler(signum: int, frame: Any) -> None:
-        if stop.signum is None:
-            stop.signum = signum
+        if stop.signum is not None:  # a second one: stop now, whatever is in progress
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
+        stop.signum = signum
         try:
             os.write(stop._write, b"\0")
         except OSError:

@@ -21,6 +21,7 @@ from skin2gltf.io.course import write_course_rig
 from skin2gltf.io.gltf_write import write_gltf
 
 GOOD = ["arm", "simple", "tube"]
+BOOKS = [".skin2gltf-batch.json", ".skin2gltf-batch.lock"]  # the manifest, its lock
 
 
 def run(*args):
@@ -88,7 +89,7 @@ def test_batch_converts_all_but_the_broken_rig_and_rebuilds_only_what_changed(tm
     assert fixed.exit_code == 0 and converted(fixed) == [str(src / "broken.obj")]
     # The kept failure is forgotten once the rig converts.
     assert sorted(p.name for p in dst.iterdir()) == sorted(
-        [f"{n}.glb" for n in [*GOOD, "broken"]] + [".skin2gltf-batch.json"])
+        [f"{n}.glb" for n in [*GOOD, "broken"]] + BOOKS)
     from skin2gltf.batch import load_manifest
 
     assert all(r["error"] is None for r in load_manifest(dst).values())

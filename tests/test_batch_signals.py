@@ -25,6 +25,7 @@ from skin2gltf.generate import cylinder
 from skin2gltf.io.course import write_course_rig
 
 RIGS = [f"rig{k}" for k in range(6)]
+BOOKS = [".skin2gltf-batch.json", ".skin2gltf-batch.lock"]  # the manifest, its lock
 
 
 @pytest.fixture(scope="module")
@@ -107,7 +108,7 @@ def test_a_signal_stops_the_run_at_once_and_leaves_no_process_nor_half_file(
         f"{'s' if len(done) > 1 else ''} converted, 0 up to date, 0 failed, "
         f"{len(left)} not converted (of {len(RIGS)})")
     assert sorted(p.name for p in dst.iterdir()) == sorted(
-        [f"{n}.glb" for n in done] + [".skin2gltf-batch.json"])  # no temporary file
+        [f"{n}.glb" for n in done] + BOOKS)  # no temporary file
     rest = CliRunner().invoke(cli, ["batch", str(src), str(dst), "-v"])
     assert rest.exit_code == 0, rest.output
     assert sorted(re.findall(r"^converted \S+/(\w+)\.obj ->", rest.stderr, re.M)) == [
@@ -164,7 +165,7 @@ def test_a_run_removes_the_temporary_files_a_killed_run_left(tmp_path):
     assert [ln for ln in r.stderr.splitlines() if ln.startswith("note: removed")] == [
         f"note: removed {dst / n}, a temporary file an interrupted run left" for n in removed]
     assert sorted(p.name for p in dst.iterdir()) == sorted(
-        [n for n, gone in names.items() if not gone] + ["arm.glb", ".skin2gltf-batch.json"])
+        [n for n, gone in names.items() if not gone] + ["arm.glb", *BOOKS])
 
 
 def test_a_worker_that_dies_fails_its_rig_alone_and_is_retried_next_run(tmp_path, monkeypatch):
@@ -211,3 +212,18 @@ def test_a_stop_while_planning_leaves_every_rig_not_yet_looked_at_unplanned(tmp_
     assert summary(work, {}, "SIGTERM")[0] == (
         "batch: interrupted by SIGTERM: 0 rigs converted, 0 up to date, 0 failed, "
         "2 not converted (of 2)")
+
+
+def test_a_second_signal_ends_a_run_that_is_stuck_at_once():
+    script = (
+        "import os, signal\n"
+        "from skin2gltf.workers import stop_signals\n"
+        "with stop_signals() as stop:\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
+        "    print('first:', stop.name, flush=True)\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"  # e.g. stuck in a lock: out at once
+        "    print('not reached', flush=True)\n")
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                       env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=60)
+    assert r.stdout == "first: SIGTERM\n" and r.stderr == ""
+    assert r.returncode == -signal.SIGTERM
