@@ -138,7 +138,7 @@ def append(path, data=b"\n# edited\n"):
     (lambda s: (s / "tex" / "red.png").write_bytes(png("green")), "skin.obj"),  # its map_Kd
     (lambda s: append(s / "skin.skeleton"), "skin.obj"),
     (lambda s: (s / "tube skin.png").write_bytes(png("green")), "tube.gltf"),  # a glTF image
-    (lambda s: append(s / "tube.bin", b"\0\0\0\0"), "tube.gltf"),  # and its buffer
+    (lambda s: append(next(s.glob("tube*.bin")), b"\0\0\0\0"), "tube.gltf"),  # its buffer
     (lambda s: (s / "skin.animations").write_text(  # a file looked for, and now there
         "\n".join(["0 0 0 0 0 0 1"] * 3) + "\n"), "skin.obj"),
 ])

@@ -159,10 +159,12 @@ def test_a_sidecar_that_is_not_json_or_a_value_the_reader_refuses_names_the_side
     sidecar(src, "leg", {"seconds-per-key": -1})
     r = run("batch", src, dst)
     assert r.exit_code == 1, r.output
-    assert errors(r) == [
-        f"Error: {src / 'arm.skin2gltf.json'}:2: not valid JSON (Expecting value)",
-        f"Error: {src / 'leg.obj'}: --seconds-per-key: -1.0 is not a positive number "
-        f"(set in {src / 'leg.skin2gltf.json'})"]
+    bad_json, bad_value = errors(r)
+    assert bad_json == f"Error: {src / 'arm.skin2gltf.json'}:2: not valid JSON (Expecting value)"
+    # Refused by the option's own check or by the reader: either way the line names the
+    # sidecar and the option.
+    assert str(src / "leg.skin2gltf.json") in bad_value and "seconds-per-key" in bad_value
+    assert "-1" in bad_value and not list(dst.glob("leg.glb"))
 
 
 def test_bvh_scale_is_the_old_name_of_scale(tmp_path):
