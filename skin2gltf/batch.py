@@ -607,7 +607,10 @@ def _in_message(job: Job, message: str) -> str:
 
 
 def _about(job: Job, line: str) -> str:
-    return line if job.source.name in line else f"{job.source}: {line}"
+    """``line`` naming the rig: as it is when it names one of the rig's files (``arm.obj``,
+    ``rigs/arm.animations``), else after the rig's path."""
+    named = job.source.name in line or f"{job.source.with_suffix('')}." in line
+    return line if named else f"{job.source}: {line}"
 
 
 def convert_job(job: Job) -> Result:

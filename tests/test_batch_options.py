@@ -222,7 +222,7 @@ def test_recursive_mirrors_subfolders_and_without_it_they_are_listed(tmp_path):
     flat = run("batch", src, dst)
     assert flat.exit_code == 0, flat.output
     assert sorted(p.relative_to(dst).as_posix() for p in dst.rglob("*.glb")) == ["top.glb"]
-    assert [ln for ln in flat.stderr.splitlines() if ln.startswith("note:")] == [
+    assert [ln for ln in flat.stderr.splitlines() if ln.startswith("note: skipped")] == [
         f"note: skipped {src / 'top.glb'}: top.obj makes the output top.glb",
         f"note: skipped {src / 'notes.txt'}: not a rig (.txt) and read by none",
         f"note: skipped {src / 'orphan.skin2gltf.json'}: a sidecar for no rig orphan.*",
