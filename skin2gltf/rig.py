@@ -68,9 +68,11 @@ class Skeleton:
         self.scales = np.asarray(self.scales, dtype=np.float64).reshape(n, 3)
         if len(self.names) != n:
             raise Skin2GltfError(f"skeleton: {len(self.names)} names for {n} joints")
-        for j, p in enumerate(self.parents):
-            if p >= j or p < -1:
-                raise Skin2GltfError(f"skeleton: parent {p} of joint {j} is not defined before it")
+        bad = np.flatnonzero((self.parents >= np.arange(n)) | (self.parents < -1))
+        if bad.size:
+            j = int(bad[0])
+            raise Skin2GltfError(f"skeleton: parent {int(self.parents[j])} of joint {j} is not "
+                                 "defined before it")
 
     def __len__(self) -> int:
         return int(self.parents.shape[0])
@@ -81,8 +83,69 @@ class Skeleton:
         return [int(j) for j in np.flatnonzero(self.parents < 0)]
 
     def children(self, j: int) -> list[int]:
-        """Indices of the direct children of node ``j``."""
+        """Indices of the direct children of node ``j`` (O(N): for every node at once use
+        :meth:`child_lists`)."""
         return [int(c) for c in np.flatnonzero(self.parents == j)]
+
+    def child_lists(self) -> list[list[int]]:
+        """The direct children of every node, in index order, in one O(N) pass."""
+        return child_lists(self.parents)
+
+
+# Tree walks over ``parents`` arrays (-1 for a root, parents before children). Each is linear
+# in the number of nodes, whatever the depth: a 1,000,000-joint chain is a valid input, and a
+# walk to the root from every node would be quadratic in it.
+
+
+def child_lists(parents: NDArray) -> list[list[int]]:
+    """The direct children of every node (N lists, each in index order), in O(N)."""
+    parents = np.asarray(parents, dtype=np.int64).reshape(-1)
+    out: list[list[int]] = [[] for _ in range(parents.shape[0])]
+    for j, p in enumerate(parents.tolist()):
+        if p >= 0:
+            out[p].append(j)
+    return out
+
+
+def depths(parents: NDArray) -> I64:
+    """(N,) number of ancestors of each node (0 for a root), in O(N)."""
+    parents = np.asarray(parents, dtype=np.int64).reshape(-1)
+    depth = [0] * parents.shape[0]
+    for j, p in enumerate(parents.tolist()):
+        if p >= 0:
+            depth[j] = depth[p] + 1
+    return np.array(depth, dtype=np.int64)
+
+
+def levels(parents: NDArray) -> list[I64]:
+    """The nodes grouped by depth, shallowest first (each group in index order): every node's
+    parent is in an earlier group, so forward kinematics can do one group at a time."""
+    depth = depths(parents)
+    if not depth.size:
+        return []
+    order = np.argsort(depth, kind="stable")
+    cuts = np.flatnonzero(np.diff(depth[order])) + 1
+    return np.split(order, cuts)
+
+
+def common_ancestor(parents: NDArray, nodes: NDArray) -> int | None:
+    """The deepest node that is ``nodes``' common ancestor or one of them (their lowest
+    common ancestor), None when they lie in several trees or ``nodes`` is empty; in O(N)."""
+    parents = np.asarray(parents, dtype=np.int64).reshape(-1)
+    marked = np.zeros(parents.shape[0], dtype=np.int64)
+    np.add.at(marked, np.unique(np.asarray(nodes, dtype=np.int64)), 1)
+    total = int(marked.sum())
+    if total == 0:
+        return None
+    below = marked.tolist()  # how many of ``nodes`` are at or below each node
+    par = parents.tolist()
+    for j in range(len(par) - 1, -1, -1):
+        if par[j] >= 0:
+            below[par[j]] += below[j]
+    # The nodes holding all of them form a path from a root down to the answer; children
+    # have larger indices than their parents, so the answer is the largest.
+    full = np.flatnonzero(np.array(below) == total)
+    return int(full[-1]) if full.size else None
 
 
 @dataclass

@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 from . import quat, transforms
 from .errors import Skin2GltfError
 from .limits import MAX_MAGNITUDE, first_beyond
-from .rig import PATH_WIDTH, Animation, Channel, Mesh, Rig, Skeleton, Skin
+from .rig import PATH_WIDTH, Animation, Channel, Mesh, Rig, Skeleton, Skin, levels
 
 F64 = NDArray[np.float64]
 
@@ -33,10 +33,14 @@ def forward_kinematics(parents: ArrayLike, local: ArrayLike) -> F64:
     parents = np.asarray(parents, dtype=np.int64)
     local = np.asarray(local, dtype=np.float64)
     world = np.empty_like(local)
-    for j, p in enumerate(parents):
-        world[..., j, :, :] = local[..., j, :, :] if p < 0 else world[..., p, :, :] @ local[
-            ..., j, :, :
-        ]
+    # One product per depth, over all the nodes at that depth: linear in the nodes, and as
+    # many numpy calls as the tree is deep (not one per node).
+    for level in levels(parents):
+        p = parents[level]
+        if p[0] < 0:  # depth 0: the roots
+            world[..., level, :, :] = local[..., level, :, :]
+        else:
+            world[..., level, :, :] = world[..., p, :, :] @ local[..., level, :, :]
     return world
 
 
@@ -49,11 +53,12 @@ def forward_kinematics_rigid(
     """
     q = np.array(q_local, dtype=np.float64)
     t = np.array(t_local, dtype=np.float64)
-    for j, p in enumerate(np.asarray(parents, dtype=np.int64)):
-        if p >= 0:
-            q[..., j, :], t[..., j, :] = transforms.compose_rigid(
-                q[..., p, :], t[..., p, :], q[..., j, :], t[..., j, :]
-            )
+    parents = np.asarray(parents, dtype=np.int64)
+    for level in levels(parents)[1:]:  # by depth, as forward_kinematics; roots stay as they are
+        p = parents[level]
+        q[..., level, :], t[..., level, :] = transforms.compose_rigid(
+            q[..., p, :], t[..., p, :], q[..., level, :], t[..., level, :]
+        )
     return q, t
 
 

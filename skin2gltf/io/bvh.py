@@ -453,6 +453,7 @@ def skeleton_and_clip(bvh: BvhFile, *, scale: float = 1.0, up: str = "y",
         # Signs are left as they come: slerp takes the short way, and the glTF writer makes
         # keys continuous for viewers.
         q_all = quat.from_axis_sequence(axes, angles)
+    rot_column = {j: r for r, j in enumerate(rot_joints)}  # a list's index() is O(J) a call
     for j, names in enumerate(bvh.channels):
         if frames == 0 or not names:
             continue
@@ -462,8 +463,8 @@ def skeleton_and_clip(bvh: BvhFile, *, scale: float = 1.0, up: str = "y",
             for k in pos:
                 t[:, "XYZ".index(names[k][0])] += scale * bvh.motion[:, starts[j] + k]
             channels.append(Channel(j, "translation", times, t))
-        if j in rot_joints:
-            channels.append(Channel(j, "rotation", times, q_all[:, rot_joints.index(j)]))
+        if j in rot_column:
+            channels.append(Channel(j, "rotation", times, q_all[:, rot_column[j]]))
     if up == "z":
         qc = quat.quat_from_matrix(transforms.y_up_from_z_up()[:3, :3])
         roots = bvh.parents < 0

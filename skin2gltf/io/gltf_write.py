@@ -20,7 +20,7 @@ import numpy as np
 from .. import __version__, quat
 from ..errors import Skin2GltfError
 from ..quantize import NORMALIZED_PATHS, normalized_ints
-from ..rig import Mesh, Rig
+from ..rig import Mesh, Rig, common_ancestor
 from ..skinning import limit_influences, weight_colors
 from .files import write_many_atomic
 
@@ -177,25 +177,9 @@ def _limited(joints: np.ndarray, weights: np.ndarray, count: int) -> tuple[np.nd
 
 
 def _skeleton_root(parents: np.ndarray, joints: np.ndarray) -> int | None:
-    """Lowest common ancestor (or self) of all skin joints, None if they are in several trees."""
-
-    def chain(j: int) -> list[int]:
-        out = [j]
-        while parents[out[-1]] >= 0:
-            out.append(int(parents[out[-1]]))
-        return out[::-1]
-
-    common: list[int] | None = None
-    for j in joints:
-        c = chain(int(j))
-        if common is None:
-            common = c
-        else:
-            n = 0
-            while n < min(len(common), len(c)) and common[n] == c[n]:
-                n += 1
-            common = common[:n]
-    return common[-1] if common else None
+    """Lowest common ancestor (or self) of all skin joints, None if they are in several trees
+    (linear in the number of nodes, whatever the depth)."""
+    return common_ancestor(parents, joints)
 
 
 def index_dtype(vertices: int) -> np.dtype:
@@ -207,7 +191,7 @@ def _prune(d: dict) -> dict:
     return {k: v for k, v in d.items() if v is not None}
 
 
-def _node_json(rig: Rig, j: int) -> dict:
+def _node_json(rig: Rig, j: int, children: list[int]) -> dict:
     sk = rig.skeleton
     node: dict = dict(rig.scene.nodes.get(j, {}))
     if sk.names[j]:
@@ -221,9 +205,8 @@ def _node_json(rig: Rig, j: int) -> dict:
         node["rotation"] = r.tolist()
     if np.any(s != 1.0):
         node["scale"] = s.tolist()
-    children = sk.children(j)
     if children:
-        node["children"] = children
+        node["children"] = list(children)
     return node
 
 
@@ -341,7 +324,8 @@ def _document(
     doc: dict = {"asset": {"version": "2.0", "generator": GENERATOR}}
     blob = BufferBuilder(doc)
     sk = rig.skeleton
-    nodes = [_node_json(rig, j) for j in range(len(sk))]
+    kids = sk.child_lists()
+    nodes = [_node_json(rig, j, kids[j]) for j in range(len(sk))]
     extra_roots: list[int] = []
 
     skins = []
@@ -405,14 +389,14 @@ def _document(
         meshes[written[key]]["primitives"].append(
             _primitive_json(blob, rig, part, color_weights, max_influences, jt, seen))
     for node, (mi, si) in placed.items():
-        if si is not None and node < len(sk) and sk.parents[node] < 0 and not sk.children(node):
+        if si is not None and node < len(sk) and sk.parents[node] < 0 and not kids[node]:
             for key in ("translation", "rotation", "scale"):
                 nodes[node].pop(key, None)
         elif si is not None and node < len(sk) and sk.parents[node] >= 0:
             # glTF ignores a skinned mesh node's transforms, and the validator warns when it
             # is not a root (NODE_SKINNED_MESH_NON_ROOT): lift it to the scene root, or, if
             # other nodes hang below it, put its mesh on a root node of the same name.
-            if not sk.children(node):
+            if not kids[node]:
                 parent = nodes[int(sk.parents[node])]
                 for key in ("translation", "rotation", "scale"):  # ignored for skinned
                     nodes[node].pop(key, None)  # meshes (NODE_SKINNED_MESH_LOCAL_TRANSFORMS)
