@@ -226,7 +226,7 @@ def _section(fn: Callable[..., Any], count: int, title: str) -> Callable[..., An
 
 def course_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Options that say how to read the course formats (.obj with .skeleton/.animations),
-    and --allow-large, which every command that reads a rig takes."""
+    and --allow-large and --allow-outside, which every command that reads a rig takes."""
     fn = _section(_apply(fn, [
         click.option("--skeleton", type=INPUT, help="Skeleton file [default: RIG.skeleton]."),
         click.option("--animations", type=INPUT,
@@ -249,7 +249,11 @@ def course_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     return _section(_apply(fn, [
         click.option("--allow-large", is_flag=True,
                      help="Read inputs beyond the resource limits (README: Limits)."),
-    ]), 1, GENERAL_HEADING)
+        click.option("--allow-outside", is_flag=True,
+                     help="Follow symbolic links out of the input's folder for the files it "
+                          "names (buffers, images, mtllib, map_Kd, sidecars found by name); "
+                          "they must still be regular files (README: Reliability)."),
+    ]), 2, GENERAL_HEADING)
 
 
 def output_options(what: str, formats: Sequence[str]) -> Callable[..., Any]:

@@ -19,14 +19,23 @@ from ..geometry import vertex_normals
 from ..playback import INTERPOLATION_NAMES, clip_from_keys, key_order
 from ..rig import Mesh, MeshInfo, Rig, Scene, Skeleton, Skin, reoriented
 from ..skinning import bind_inverses
-from .animations import format_animations, read_animations
-from .files import formatted, write_many_atomic
+from .animations import format_animations, parse_animations, read_animations
+from .files import InputFileError, formatted, input_folder, read_confined, write_many_atomic
 from .mtl import obj_look
 from .obj_sk import format_obj, parse_obj
-from .skeleton import format_skeleton, read_skeleton
-from .text import read_text
+from .skeleton import format_skeleton, parse_skeleton, read_skeleton
+from .text import decode_text, read_text
 
 UPS = ("y", "z")
+
+
+def _beside(path: Path, folder: Path, allow_outside: bool) -> str:
+    """The text of a sidecar found by name beside the OBJ: a regular file inside ``folder``
+    (by real path, unless ``allow_outside``)."""
+    try:
+        return decode_text(read_confined(path, folder, allow_outside), path)
+    except InputFileError as e:
+        raise Skin2GltfError(f"{path}: {e}") from None
 
 
 def read_course_rig(
@@ -41,6 +50,7 @@ def read_course_rig(
     root_motion: ArrayLike | None = None,
     name: str | None = None,
     texture: str | os.PathLike | None = None,
+    allow_outside: bool = False,
 ) -> Rig:
     """The rig of a course OBJ, its skeleton and (optionally) its key poses.
 
@@ -60,6 +70,9 @@ def read_course_rig(
     texture : a PNG or JPEG to use as the base-colour texture; by default ``RIG.png`` (or
         ``.jpg``) beside ``RIG.obj``, unless the OBJ's ``mtllib``/``usemtl`` give materials
         (see :func:`skin2gltf.io.mtl.obj_look`).
+    allow_outside : read files found by name (the default sidecars and texture, ``mtllib``
+        and ``map_Kd``) even when a symbolic link leads out of the OBJ's folder; they must be
+        regular files either way. Paths given explicitly are read as given.
 
     Returns
     -------
@@ -95,7 +108,12 @@ def read_course_rig(
     else:
         animations_file = Path(animations_path)
 
-    skeleton = read_skeleton(skeleton_file)
+    folder = input_folder(obj)
+    if skeleton_path is None:
+        skeleton = parse_skeleton(_beside(skeleton_file, folder, allow_outside),
+                                  str(skeleton_file))
+    else:
+        skeleton = read_skeleton(skeleton_file)
     n = len(skeleton)
     data = parse_obj(obj_text, obj_name, joint_count=n)
     notes = list(data.notes)
@@ -118,7 +136,8 @@ def read_course_rig(
         uvs=data.uvs,
         group=0,
     )
-    look = obj_look(obj, data.material_names, data.mtllibs, data.uvs is not None, texture)
+    look = obj_look(obj, data.material_names, data.mtllibs, data.uvs is not None, texture,
+                    allow_outside)
     notes.extend(look.notes)
     scene = Scene(name=name or obj.stem, materials=look.materials, textures=look.textures,
                   images=look.images, meshes=[MeshInfo(obj.stem)])
@@ -126,7 +145,11 @@ def read_course_rig(
                           bool(look.materials))
     animations = []
     if animations_file is not None:
-        key_t, key_q = read_animations(animations_file, n)
+        if animations_path is None:
+            key_t, key_q = parse_animations(_beside(animations_file, folder, allow_outside),
+                                            str(animations_file), n)
+        else:
+            key_t, key_q = read_animations(animations_file, n)
         animations.append(
             clip_from_keys(
                 skeleton,

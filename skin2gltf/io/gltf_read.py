@@ -23,7 +23,6 @@ import base64
 import gc
 import json
 import math
-import os
 import re
 import struct
 from collections.abc import Iterator
@@ -51,7 +50,7 @@ from ..rig import (
     Skin,
 )
 from ..skinning import rest_world
-from .files import relative_name_problem
+from .files import InputFileError, input_folder, read_confined, relative_name_problem
 
 COMPONENT = {
     5120: np.dtype("i1"),
@@ -339,8 +338,13 @@ class GltfDocument:
     and the JSON pointer at fault.
     """
 
-    def __init__(self, path: str | Path, limits: Limits = DEFAULT) -> None:
+    def __init__(self, path: str | Path, limits: Limits = DEFAULT,
+                 allow_outside: bool = False) -> None:
         self.path = path = Path(path)
+        # External buffers and images are read only from here (by real path) unless
+        # ``allow_outside``, and only if they are regular files.
+        self.folder = input_folder(path)
+        self.allow_outside = allow_outside
         try:
             raw = path.read_bytes()
         except OSError as e:
@@ -532,14 +536,14 @@ class GltfDocument:
         """The bytes of the file ``uri`` names beside this one (at most ``length``)."""
         target = self.path.parent / self._relative_path(f"{pointer}/uri", uri)
         try:
-            with open(target, "rb") as f:
-                # Never more than the file holds: read(n) allocates n bytes up front, and n is
-                # the file's byteLength, which may be anything up to 20 digits.
-                size = os.fstat(f.fileno()).st_size
-                data = f.read(size if length is None else min(length, size))
-        except OSError as e:
-            raise self.fail(f"{pointer}/uri", f"cannot read {ascii(str(target))[1:-1]}: "
-                            f"{e.strerror or e}") from None
+            # Never more than the file holds (read(n) allocates n bytes up front, and n is the
+            # byteLength, which may be anything up to 20 digits); never a FIFO or a device.
+            data = read_confined(target, self.folder, self.allow_outside, length)
+        except InputFileError as e:
+            if e.strerror is not None:
+                raise self.fail(f"{pointer}/uri", f"cannot read {ascii(str(target))[1:-1]}: "
+                                f"{e.strerror}") from None
+            raise self.fail(f"{pointer}/uri", f"{ascii(uri[:80])} {e}") from None
         self.budget.read(len(data))
         return data
 
@@ -834,7 +838,7 @@ def _node_order(doc: GltfDocument, parent: list[int]) -> list[int]:
 _NODE_PASS = ("camera", "extras", "extensions", "weights")
 
 
-def read_gltf(path: str | Path, limits: Limits = DEFAULT) -> Rig:
+def read_gltf(path: str | Path, limits: Limits = DEFAULT, allow_outside: bool = False) -> Rig:
     """Read a ``.gltf`` or ``.glb`` into a :class:`Rig` (already Y-up, as glTF is).
 
     Everything a viewer shows is kept: every node (parents before children; names, cameras
@@ -845,10 +849,12 @@ def read_gltf(path: str | Path, limits: Limits = DEFAULT) -> Rig:
     repaired (inverse bind matrices, unnormalised weights) in ``rig.repairs``.
 
     What the file asks for is counted against ``limits`` (:mod:`skin2gltf.limits`) before it
-    is allocated, and every number is checked to be finite and within ±1e12.
+    is allocated, and every number is checked to be finite and within ±1e12. External buffers
+    and images are read only if they are regular files whose real path (symbolic links
+    resolved) is inside the file's folder; ``allow_outside`` lets links lead elsewhere.
     """
     path = Path(path)
-    doc = GltfDocument(path, limits)
+    doc = GltfDocument(path, limits, allow_outside)
     nodes = doc.array("nodes")
     n_nodes = len(nodes)
     doc.charge("nodes", n_nodes, "/nodes")

@@ -12,19 +12,21 @@ from ..limits import Limits, check_rig_limits, limits_for
 from ..rig import Rig
 
 
-def _read_gltf(path: str | Path, auto_weights: bool, limits: Limits, **_: Any) -> Rig:
+def _read_gltf(path: str | Path, auto_weights: bool, limits: Limits, allow_outside: bool,
+               **_: Any) -> Rig:
     from .gltf_read import read_gltf
 
-    return read_gltf(Path(path), limits)
+    return read_gltf(Path(path), limits, allow_outside)
 
 
-def _read_course(path: str | Path, auto_weights: bool, limits: Limits, **given: Any) -> Rig:
+def _read_course(path: str | Path, auto_weights: bool, limits: Limits, allow_outside: bool,
+                 **given: Any) -> Rig:
     from .course import read_course_rig
 
     for key in ("skeleton", "animations"):
         if key in given:
             given[f"{key}_path"] = given.pop(key)
-    rig = read_course_rig(path, **given)
+    rig = read_course_rig(path, allow_outside=allow_outside, **given)
     # Text bounds each number; check the counts and what the rest pose composes to before
     # weights are computed.
     check_rig_limits(rig, limits, str(path))
@@ -36,7 +38,8 @@ def _read_course(path: str | Path, auto_weights: bool, limits: Limits, **given: 
     return rig
 
 
-def _read_bvh(path: str | Path, auto_weights: bool, limits: Limits, **given: Any) -> Rig:
+def _read_bvh(path: str | Path, auto_weights: bool, limits: Limits, allow_outside: bool,
+              **given: Any) -> Rig:
     from .bvh import read_bvh
 
     rig = read_bvh(path, **given)
@@ -70,7 +73,7 @@ MOTION_OPTIONS = ("motion", "joint_map")
 
 
 def load_rig(path: str | Path, *, auto_weights: bool = True, allow_large: bool = False,
-             **options: object) -> Rig:
+             allow_outside: bool = False, **options: object) -> Rig:
     """Read a rig, choosing the reader by the file's extension (:data:`READERS`).
 
     ``options`` are the readers' options (sidecar paths, up axis, seconds per key, playback,
@@ -82,7 +85,10 @@ def load_rig(path: str | Path, *, auto_weights: bool = True, allow_large: bool =
 
     The input is held to the resource limits of :mod:`skin2gltf.limits` (glTF counts checked
     before they are allocated; a course or BVH rig's, which its text bounds, once read and
-    before weights are computed) unless ``allow_large``.
+    before weights are computed) unless ``allow_large``. Files the input names (glTF buffers
+    and images, ``mtllib`` and ``map_Kd``, sidecars and textures found beside an OBJ by name)
+    are read only if they are regular files whose real path is inside the input's folder;
+    ``allow_outside`` lets symbolic links lead out of it (:func:`skin2gltf.io.files.read_confined`).
     """
     original = path
     path = Path(path)
@@ -100,7 +106,7 @@ def load_rig(path: str | Path, *, auto_weights: bool = True, allow_large: bool =
         kinds = sorted({s for s, r in READERS.items() if set(refused) <= r.options})
         where = " and ".join(kinds) if kinds else "other"
         raise Skin2GltfError(f"{path}: {names} {verb} to {where} input only")
-    rig = reader.read(original, auto_weights, limits_for(allow_large), **given)
+    rig = reader.read(original, auto_weights, limits_for(allow_large), allow_outside, **given)
     if "joint_map" in motion and "motion" not in motion:
         raise Skin2GltfError(f"{motion['joint_map']}: --joint-map applies with --motion only")
     if "motion" in motion:

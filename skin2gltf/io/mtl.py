@@ -4,7 +4,9 @@ Read from an MTL: ``newmtl``, ``Kd`` (diffuse colour, the base colour), ``d`` (o
 ``Tr`` (1 - opacity), ``map_Kd`` (the base-colour texture, a PNG or JPEG beside the MTL;
 options such as ``-s`` are skipped) and ``map_d``. Other statements (``Ka``, ``Ks``, ``Ns``,
 ``illum``, ``map_Bump`` ...) have no core glTF meaning here and are ignored. Images are kept
-as their bytes; paths are confined to the OBJ's folder, as glTF buffers are.
+as their bytes; paths are confined to the OBJ's folder, as glTF buffers are: by name (no
+absolute paths, no ``..``) and by real path (a symbolic link may not lead out of the folder,
+unless ``allow_outside``), and only regular files are read (never a FIFO or a device).
 """
 
 from __future__ import annotations
@@ -15,8 +17,8 @@ from pathlib import Path
 
 from ..errors import Skin2GltfError
 from ..rig import Image
-from .files import relative_name_problem
-from .text import data_lines, parse_floats, read_text, split_lines
+from .files import InputFileError, input_folder, read_confined, relative_name_problem
+from .text import data_lines, decode_text, parse_floats, split_lines
 
 MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg"}
 TEXTURE_SUFFIXES = (".png", ".jpg", ".jpeg")
@@ -90,15 +92,28 @@ def _confined(folder: Path, name: str, where: str) -> Path:
     return folder / Path(name.replace("\\", "/"))
 
 
-def _image(path: Path, where: str) -> Image:
+def _read(path: Path, where: str, folder: Path | None, allow_outside: bool) -> bytes:
+    """The bytes of ``path``: confined to ``folder`` (see :func:`read_confined`), or read as
+    given when ``folder`` is None (a path the user gave)."""
+    try:
+        if folder is None:
+            return path.read_bytes()
+        return read_confined(path, folder, allow_outside)
+    except OSError as e:
+        raise Skin2GltfError(f"{where}: cannot read {path}: {e.strerror or e}") from None
+    except InputFileError as e:
+        if e.strerror is not None:
+            raise Skin2GltfError(f"{where}: cannot read {path}: {e.strerror}") from None
+        shown = f"{where}: {path}" if where != str(path) else where
+        raise Skin2GltfError(f"{shown}: {e}") from None
+
+
+def _image(path: Path, where: str, folder: Path | None = None,
+           allow_outside: bool = False) -> Image:
     mime = MIME.get(path.suffix.lower())
     if mime is None:
         raise Skin2GltfError(f"{where}: {path.name}: a texture must be .png or .jpg")
-    try:
-        data = path.read_bytes()
-    except OSError as e:
-        raise Skin2GltfError(f"{where}: cannot read {path}: {e.strerror or e}") from None
-    return Image(data, mime, path.stem)
+    return Image(_read(path, where, folder, allow_outside), mime, path.stem)
 
 
 def _material(name: str, rgba: tuple[float, ...], texture: int | None) -> dict:
@@ -115,26 +130,30 @@ def _material(name: str, rgba: tuple[float, ...], texture: int | None) -> dict:
 
 def obj_look(obj: str | os.PathLike, material_names: list[str],
              mtllibs: list[tuple[int, str]], has_uvs: bool,
-             texture: str | os.PathLike | None = None) -> Look:
+             texture: str | os.PathLike | None = None, allow_outside: bool = False) -> Look:
     """The look of an OBJ: its ``mtllib`` materials (one per name its ``usemtl`` lines use,
     in that order), or else a texture beside it.
 
     Without ``usemtl``, the base-colour texture is ``texture`` if given, else ``RIG.png``
     (then ``RIG.jpg``, ``RIG.jpeg``) beside ``RIG.obj``, the course's convention; the notes
-    say which was used. Returns an empty :class:`Look` when there is nothing to show.
+    say which was used. Returns an empty :class:`Look` when there is nothing to show. Files
+    found through the OBJ (``mtllib``, ``map_Kd``, ``RIG.png``) are read only if they are
+    regular files inside the OBJ's folder by real path (``allow_outside``: links may lead
+    out); ``texture``, given by the user, is read as given.
     """
     obj = Path(obj)
     folder = obj.parent
+    real = input_folder(obj)
     look = Look()
     images: dict[Path, int] = {}
 
-    def image_index(path: Path, where: str) -> int | None:
+    def image_index(path: Path, where: str, confine: bool = True) -> int | None:
         if not has_uvs:
             look.notes.append(f"{where}: texture {path.name} not used: the OBJ has no vt "
                               "coordinates")
             return None
         if path not in images:
-            look.images.append(_image(path, where))
+            look.images.append(_image(path, where, real if confine else None, allow_outside))
             look.textures.append({"source": len(look.images) - 1})
             images[path] = len(look.textures) - 1
         return images[path]
@@ -144,9 +163,10 @@ def obj_look(obj: str | os.PathLike, material_names: list[str],
         for number, name in mtllibs:
             where = f"{obj}:{number}"
             path = _confined(folder, name, where)
-            if not path.is_file():
+            if not path.exists() and not path.is_symlink():
                 raise Skin2GltfError(f"{where}: mtllib: cannot read {path}: no such file")
-            for m in parse_mtl(read_text(path), str(path)):
+            text = decode_text(_read(path, f"{where}: mtllib", real, allow_outside), path)
+            for m in parse_mtl(text, str(path)):
                 defined.setdefault(m.name, m)
         for name in material_names:
             m = defined.get(name)
@@ -163,14 +183,16 @@ def obj_look(obj: str | os.PathLike, material_names: list[str],
     if texture is not None:
         path = Path(texture)
         where = "--texture"
+        if not path.is_file():
+            raise Skin2GltfError(f"{where}: {path}: no such file")
     else:
-        found = [obj.with_suffix(s) for s in TEXTURE_SUFFIXES if obj.with_suffix(s).is_file()]
+        # Anything by that name counts (a link, a FIFO): what cannot be read is refused.
+        found = [p for p in (obj.with_suffix(s) for s in TEXTURE_SUFFIXES)
+                 if p.exists() or p.is_symlink()]
         if not found:
             return look
         path, where = found[0], str(found[0])
-    if not path.is_file():
-        raise Skin2GltfError(f"{where}: {path}: no such file")
-    tex = image_index(path, where)
+    tex = image_index(path, where, confine=texture is None)
     if tex is not None:
         look.materials.append(_material(obj.stem, (1.0, 1.0, 1.0, 1.0), tex))
         look.notes.append(f"{obj}: base-colour texture {path}")

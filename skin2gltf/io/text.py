@@ -36,6 +36,11 @@ def read_text(path: str | os.PathLike) -> str:
         data = Path(path).read_bytes()
     except OSError as e:
         raise Skin2GltfError(f"{path}: cannot read: {e.strerror or e}") from None
+    return decode_text(data, path)
+
+
+def decode_text(data: bytes, path: str | os.PathLike) -> str:
+    """``data``, the bytes of ``path``, as UTF-8 text (see :func:`read_text`)."""
     if data.startswith(codecs.BOM_UTF8):
         data = data[len(codecs.BOM_UTF8) :]
     try:
