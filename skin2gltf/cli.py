@@ -698,6 +698,7 @@ def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, t
     from .io.cor_cache import DiskCache
     from .io.images import write_animation, write_image
     from .io.stdio import output_suffix
+    from .limits import limits_for
     from .preview import MOVIE, output_kind, render_preview
 
     suffix = output_suffix(output, fmt, PREVIEW_FORMATS)
@@ -708,7 +709,9 @@ def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, t
         images = render_preview(rig, kind, mode=mode, clip=clip, time=time_, fps=fps, size=size,
                                 sheet=sheet, camera=camera, start=start, end=end,
                                 methods=[m.strip() for m in methods.split(",")],
-                                cache=DiskCache(), progress=progress, joint=joint)
+                                cache=DiskCache(), progress=progress, joint=joint,
+                                limits=limits_for(bool(course.get("allow_large"))),
+                                source=str(input))
 
     def write(target: Path, one: bool) -> list[Path]:
         try:

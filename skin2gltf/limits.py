@@ -21,7 +21,14 @@ limit                default          counts
 ``morph_targets``    10,000           morph targets of all primitives
 ``decoded_bytes``    4 GiB            bytes of the arrays the reader decodes (float64)
 ``expansion``        1,000            decoded bytes per input byte, beyond 1 MiB decoded
+``image_pixels``     67,108,864       pixels of one texture decoded (8192 x 8192)
+``texture_bytes``    1 GiB            bytes of all textures decoded (RGBA, 4 a pixel)
+``output_pixels``    268,435,456      pixels a preview renders: width x height x frames
+                                      (x cells of a sheet, x deformers side by side)
 ===================  ===============  =================================================
+
+A texture's size is read from its header before it is decoded, so a 7 KB PNG that claims
+2^31 - 1 pixels a side is refused without allocating anything.
 
 The magnitude bound :data:`MAX_MAGNITUDE` (1e12) applies to every number that reaches
 geometry, a transform, a weight, a key time or key value: positions, translations, scales,
@@ -54,6 +61,7 @@ _NAMES = {
     "keys": "animation keys",
     "morph_targets": "morph targets",
     "decoded_bytes": "decoded bytes",
+    "texture_bytes": "bytes of decoded textures",
 }
 
 
@@ -74,10 +82,20 @@ class Limits:
     decoded_bytes: int | None = 4 << 30
     expansion: float | None = 1000.0
     expansion_floor: int = 1 << 20
+    image_pixels: int | None = 8192 * 8192
+    texture_bytes: int | None = 1 << 30
+    output_pixels: int | None = 1 << 28
 
 
 DEFAULT = Limits()
-UNLIMITED = Limits(None, None, None, None, None, None, None, None)
+UNLIMITED = Limits(None, None, None, None, None, None, None, None, image_pixels=None,
+                   texture_bytes=None, output_pixels=None)
+
+
+class LimitError(Skin2GltfError):
+    """An input or an output beyond a resource limit (``--allow-large`` lifts it), as
+    opposed to one that is broken: a caller that tolerates a broken texture (and draws the
+    material without it) still stops at this."""
 
 
 def limits_for(allow_large: bool) -> Limits:
@@ -116,7 +134,7 @@ class Budget:
         self.used[kind] = total
         limit = getattr(self.limits, kind)
         if limit is not None and total > limit:
-            raise Skin2GltfError(f"{where}: {total:,} {_NAMES[kind]} in all is more than the "
+            raise LimitError(f"{where}: {total:,} {_NAMES[kind]} in all is more than the "
                                  f"limit of {limit:,} (by {total - limit:,}); --allow-large "
                                  "reads it anyway")
         if kind == "decoded_bytes":
@@ -128,7 +146,7 @@ class Budget:
             return
         allowed = ratio * max(self.input_bytes, 1)
         if total > allowed:
-            raise Skin2GltfError(
+            raise LimitError(
                 f"{where}: {self.input_bytes:,} bytes of input expand to "
                 f"{total:,} decoded bytes, over {ratio:,.0f} times their size (the limit is "
                 f"{int(allowed):,}, exceeded by {total - int(allowed):,}); a decompression "
@@ -151,6 +169,33 @@ def check_bake_size(frames: int, vertices: int, input_bytes: int, limits: Limits
     raise Skin2GltfError(f"{where}: {frames:,} frames of {vertices:,} vertices bake to {out:,} "
                          f"bytes, over {ratio:,.0f} times the input's {input_bytes:,} bytes; "
                          "shorten --start/--end or lower --fps, or --allow-large bakes it anyway")
+
+
+def check_image(width: int, height: int, budget: Budget, where: str) -> None:
+    """Refuse, before it is decoded, a texture of ``width`` x ``height`` pixels (from its
+    header) beyond ``image_pixels``, or one that takes the textures decoded so far (charged
+    to ``budget``, RGBA: 4 bytes a pixel) beyond ``texture_bytes``; ``where`` names it."""
+    pixels = int(width) * int(height)
+    limit = budget.limits.image_pixels
+    if limit is not None and pixels > limit:
+        raise LimitError(f"{where}: {width:,} x {height:,} = {pixels:,} pixels is more than "
+                         f"the limit of {limit:,} pixels a texture (by {pixels - limit:,}); "
+                         "--allow-large decodes it anyway")
+    budget.charge("texture_bytes", 4 * pixels, where)
+
+
+def check_output_pixels(width: int, height: int, images: int, limits: Limits,
+                        what: str) -> None:
+    """Refuse a preview of ``images`` pictures (frames, or sheet cells, times deformers side
+    by side) of ``width`` x ``height`` beyond ``output_pixels``, before anything is posed or
+    rendered (every frame is held until the file is written); ``what`` says what was asked
+    (the options), e.g. ``"--sheet 20x20 --size 2000x2000"``."""
+    pixels = int(width) * int(height) * int(images)
+    limit = limits.output_pixels
+    if limit is not None and pixels > limit:
+        raise LimitError(f"{what}: {images:,} x {width:,} x {height:,} = {pixels:,} pixels to "
+                         f"render, more than the limit of {limit:,} (by {pixels - limit:,}); "
+                         "--allow-large renders it anyway")
 
 
 def check_magnitude(values: ArrayLike, where: str, what: str = "a value") -> None:

@@ -14,6 +14,7 @@ import numpy as np
 
 from . import deformers
 from .errors import Skin2GltfError
+from .limits import DEFAULT, Budget, LimitError, Limits, check_output_pixels
 from .playback import check_clip_time, is_seamless
 from .rig import Animation, Rig
 from .skinning import flat_view, sample_times, weight_colors, world_matrices
@@ -131,6 +132,7 @@ def preview_times(
 def scene_arrays(
     rig: Rig, animation: Animation | None, times: np.ndarray, method: str = "lbs",
     cache: MutableMapping[str, Any] | None = None, joint: int | None = None,
+    limits: Limits = DEFAULT, source: str = "",
 ) -> dict:
     """Posed arrays of all meshes merged: faces, positions (F, V, 3), colours, joints, and
     the look of each mesh (materials, textures, vertex colours) for ``shaded`` mode.
@@ -156,16 +158,20 @@ def scene_arrays(
         "colors": colors,
         "joints": world[:, :, :3, 3],
         "parents": rig.skeleton.parents,
-        **surface_looks(rig),
+        **surface_looks(rig, limits, source),
     }
 
 
-def surface_looks(rig: Rig) -> dict:
+def surface_looks(rig: Rig, limits: Limits = DEFAULT, source: str = "") -> dict:
     """``looks``, ``uvs`` and ``vertex_colors`` for :class:`skin2gltf.render.PreviewScene`:
     each mesh's base colour (factor and texture, with the texture's ``texCoord`` set), vertex
     colours (COLOR_0), alpha mode and cutoff, and double-sidedness, as glTF defines them. A
     mesh without a material gets glTF's default (white, opaque); the preview's clay colour
-    stays for rigs with no look at all."""
+    stays for rigs with no look at all.
+
+    Textures are decoded within ``limits`` (``image_pixels``, ``texture_bytes``; the size read
+    from each image's header first): beyond them :class:`~skin2gltf.limits.LimitError`, which
+    names ``source`` (the input), is raised; an image that cannot be decoded is left out."""
     from .io.images import decode_image
     from .render import SurfaceLook
 
@@ -173,6 +179,8 @@ def surface_looks(rig: Rig) -> dict:
     if not sc.materials and not any("COLOR_0" in m.attributes for m in rig.meshes):
         return {}
     decoded: dict[int, np.ndarray | None] = {}
+    budget = Budget(limits)
+    prefix = f"{source}: " if source else ""
 
     def texture(ref: dict | None) -> tuple[np.ndarray | None, tuple[int, int], int]:
         if not isinstance(ref, dict) or not isinstance(ref.get("index"), int):
@@ -187,7 +195,9 @@ def surface_looks(rig: Rig) -> dict:
         if source not in decoded:
             img = sc.images[source]
             try:
-                decoded[source] = decode_image(img.data, f"image {source}")
+                decoded[source] = decode_image(img.data, f"{prefix}image {source}", budget)
+            except LimitError:
+                raise
             except Skin2GltfError:
                 decoded[source] = None  # e.g. KTX2: shown by its factor alone
         sampler = sc.samplers[tex["sampler"]] if isinstance(tex.get("sampler"), int) else {}
@@ -238,6 +248,8 @@ def render_preview(
     cache: MutableMapping[str, Any] | None = None,
     progress: Callable[[int, int], None] | None = None,
     joint: str | None = None,
+    limits: Limits = DEFAULT,
+    source: str = "",
 ) -> list[np.ndarray]:
     """Images (H, W, 3) uint8 of a preview of ``kind`` (see :func:`output_kind`).
 
@@ -245,6 +257,10 @@ def render_preview(
     (deformers), each image shows them side by side, left to right, through one shared
     camera, each labelled with its name. ``joint`` (a name or skin index, with
     ``mode='weights'``) shows that joint's weight as a heat map (:func:`heat_colors`).
+
+    ``limits`` (``--allow-large`` lifts them) bound the pixels rendered (``output_pixels``:
+    width x height x frames or cells x methods, checked before anything is posed) and the
+    textures decoded; ``source`` names the input in messages.
     """
     from . import render
 
@@ -260,7 +276,16 @@ def render_preview(
                                  seamless=is_seamless(rig.skeleton, animation))
     for m in methods:
         deformers.check_method(m)
-    arrays = [scene_arrays(rig, animation, times, m, cache, joint=slot) for m in methods]
+    asked = f"--size {size[0]}x{size[1]}"
+    if kind == SHEET and sheet is not None:
+        asked = f"--sheet {sheet[0]}x{sheet[1]} {asked}"
+    elif kind == MOVIE:
+        asked = f"{asked} --fps {fps:g}"
+    if len(methods) > 1:
+        asked += f" --method {','.join(methods)}"
+    check_output_pixels(size[0], size[1], len(shown) * len(methods), limits, asked)
+    arrays = [scene_arrays(rig, animation, times, m, cache, joint=slot, limits=limits,
+                           source=source) for m in methods]
     corners = np.concatenate([[a["positions"].min(axis=(0, 1)), a["positions"].max(axis=(0, 1))]
                               for a in arrays])
     total = len(methods) * len(shown)

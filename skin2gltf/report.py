@@ -9,16 +9,12 @@ from .words import count
 
 
 def _image_size(data: bytes) -> list[int] | None:
-    """(width, height) of a PNG, JPEG or WebP from its header, None if unknown."""
-    try:
-        import io
+    """(width, height) of a PNG, JPEG or WebP from its header, None if unknown (nothing is
+    decoded, so a header claiming billions of pixels costs nothing)."""
+    from .io.images import image_size
 
-        from PIL import Image
-
-        with Image.open(io.BytesIO(data)) as im:
-            return [int(im.width), int(im.height)]
-    except Exception:  # an image Pillow cannot read (KTX2, broken) has no size to show
-        return None
+    size = image_size(data)
+    return None if size is None else list(size)
 
 
 def _node_name(rig: Rig, j: int) -> str:

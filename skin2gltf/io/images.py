@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import Skin2GltfError
+from ..limits import Budget, check_image
 
 __all__ = ["ANIMATION_EXTENSIONS", "IMAGE_EXTENSIONS", "write_animation", "write_image"]
 
@@ -178,14 +179,50 @@ def write_animation(path: str | os.PathLike[str], images: Sequence[np.ndarray], 
                 writer.close()
 
 
-def decode_image(data: bytes, what: str = "image") -> np.ndarray:
-    """An image file's bytes (PNG, JPEG, WebP, ...) as an (H, W, 4) uint8 RGBA array."""
+@contextlib.contextmanager
+def _header_only() -> Iterator[None]:
+    """Pillow's own bomb guard off: it warns on stderr above 89 megapixels and raises its own
+    exception above twice that, while our limits (read from the header first) decide."""
+    from PIL import Image
+
+    saved = Image.MAX_IMAGE_PIXELS
+    Image.MAX_IMAGE_PIXELS = None
+    try:
+        yield
+    finally:
+        Image.MAX_IMAGE_PIXELS = saved
+
+
+def image_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) of an image file's bytes from its header (nothing is decoded), None
+    when Pillow cannot read the header (KTX2, broken)."""
+    import io
+
+    from PIL import Image
+
+    try:
+        with _header_only(), Image.open(io.BytesIO(data)) as im:
+            return int(im.width), int(im.height)
+    except Exception:  # whatever a broken header makes Pillow raise: there is no size
+        return None
+
+
+def decode_image(data: bytes, what: str = "image", budget: Budget | None = None) -> np.ndarray:
+    """An image file's bytes (PNG, JPEG, WebP, ...) as an (H, W, 4) uint8 RGBA array.
+
+    Its size is read from the header and held to ``budget``'s limits (``image_pixels``, and
+    ``texture_bytes`` over all textures it is charged for; the default limits when None)
+    before a pixel is decoded: :class:`~skin2gltf.limits.LimitError` names the limit.
+    """
     import io
 
     from PIL import Image, UnidentifiedImageError
 
+    budget = Budget() if budget is None else budget
     try:
-        with Image.open(io.BytesIO(data)) as im:
+        with _header_only(), Image.open(io.BytesIO(data)) as im:
+            check_image(im.width, im.height, budget, what)
             return np.asarray(im.convert("RGBA"), dtype=np.uint8)
-    except (UnidentifiedImageError, OSError, ValueError) as e:
+    except (UnidentifiedImageError, OSError, ValueError, Image.DecompressionBombError,
+            SyntaxError, EOFError) as e:
         raise Skin2GltfError(f"{what}: cannot decode ({e})") from None
