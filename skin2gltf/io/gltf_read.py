@@ -712,6 +712,16 @@ class GltfDocument:
 
 
 def _numbers(doc: GltfDocument, pointer: str, value: Any, n: int) -> np.ndarray:
+    # A node's few numbers are checked in Python first: numpy's per-call cost, paid for each
+    # of a million nodes, is what made large hierarchies slow. Anything doubtful takes the
+    # checked road below, which names what is wrong.
+    try:
+        if (isinstance(value, list) and len(value) == n
+                and all(type(x) is float or type(x) is int for x in value)
+                and all(-MAX_MAGNITUDE <= x <= MAX_MAGNITUDE for x in value)):
+            return np.array(value, dtype=np.float64)
+    except OverflowError:
+        pass
     if (not isinstance(value, list) or len(value) != n
             or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)):
         raise doc.fail(pointer, f"expected {n} numbers")

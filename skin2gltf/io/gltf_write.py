@@ -191,23 +191,39 @@ def _prune(d: dict) -> dict:
     return {k: v for k, v in d.items() if v is not None}
 
 
-def _node_json(rig: Rig, j: int, children: list[int]) -> dict:
+def _node_jsons(rig: Rig) -> list[dict]:
+    """The glTF node of every skeleton node: name, TRS (only what differs from the default)
+    and children. The checks and comparisons are made over all nodes at once: a rig may have
+    a million of them."""
     sk = rig.skeleton
-    node: dict = dict(rig.scene.nodes.get(j, {}))
-    if sk.names[j]:
-        node["name"] = sk.names[j]
-    t, r, s = sk.translations[j], sk.rotations[j], sk.scales[j]
-    # JSON numbers keep float64: viewers parse them as doubles.
-    _f32(np.concatenate([t, r, s]), f"node {sk.names[j]!r}: transform")
-    if np.any(t != 0.0):
-        node["translation"] = t.tolist()
-    if np.any(r != quat.IDENTITY):
-        node["rotation"] = r.tolist()
-    if np.any(s != 1.0):
-        node["scale"] = s.tolist()
-    if children:
-        node["children"] = list(children)
-    return node
+    # JSON numbers keep float64 (viewers parse them as doubles), but they must fit float32.
+    with np.errstate(over="ignore", invalid="ignore"):
+        trs = np.concatenate([sk.translations, sk.rotations, sk.scales], axis=1)
+        fits = np.isfinite(trs.astype("<f4")).all(axis=1)
+    if not fits.all():
+        j = int(np.argmin(fits))
+        raise Skin2GltfError(f"node {sk.names[j]!r}: transform: a value is too large for "
+                             "float32 (or not finite)")
+    moved = np.any(sk.translations != 0.0, axis=1).tolist()
+    turned = np.any(sk.rotations != quat.IDENTITY, axis=1).tolist()
+    scaled = np.any(sk.scales != 1.0, axis=1).tolist()
+    t, r, sc = sk.translations.tolist(), sk.rotations.tolist(), sk.scales.tolist()
+    kids = sk.child_lists()
+    nodes = []
+    for j in range(len(sk)):
+        node: dict = dict(rig.scene.nodes.get(j, {}))
+        if sk.names[j]:
+            node["name"] = sk.names[j]
+        if moved[j]:
+            node["translation"] = t[j]
+        if turned[j]:
+            node["rotation"] = r[j]
+        if scaled[j]:
+            node["scale"] = sc[j]
+        if kids[j]:
+            node["children"] = kids[j]
+        nodes.append(node)
+    return nodes
 
 
 def _data_key(mesh: Mesh, joint_type: np.dtype | None) -> tuple:
@@ -325,7 +341,7 @@ def _document(
     blob = BufferBuilder(doc)
     sk = rig.skeleton
     kids = sk.child_lists()
-    nodes = [_node_json(rig, j, kids[j]) for j in range(len(sk))]
+    nodes = _node_jsons(rig)
     extra_roots: list[int] = []
 
     skins = []
