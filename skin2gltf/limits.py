@@ -28,7 +28,9 @@ limit                default          counts
 ===================  ===============  =================================================
 
 A texture's size is read from its header before it is decoded, so a 7 KB PNG that claims
-2^31 - 1 pixels a side is refused without allocating anything.
+2^31 - 1 pixels a side is refused without allocating anything. A preview poses all its frames
+at once (a still: 49, to frame the camera); what they hold (:func:`check_posed_bytes`) is held
+to ``decoded_bytes`` too.
 
 The magnitude bound :data:`MAX_MAGNITUDE` (1e12) applies to every number that reaches
 geometry, a transform, a weight, a key time or key value: positions, translations, scales,
@@ -196,6 +198,26 @@ def check_output_pixels(width: int, height: int, images: int, limits: Limits,
         raise LimitError(f"{what}: {images:,} x {width:,} x {height:,} = {pixels:,} pixels to "
                          f"render, more than the limit of {limit:,} (by {pixels - limit:,}); "
                          "--allow-large renders it anyway")
+
+
+#: Bytes a preview holds per posed frame: for each vertex its posed position, twice (per mesh,
+#: then all meshes joined; float64), and for each node its local and world 4x4 matrices and
+#: its skinning matrix (float64).
+POSED_VERTEX_BYTES, POSED_NODE_BYTES = 48, 384
+
+
+def check_posed_bytes(frames: int, vertices: int, nodes: int, limits: Limits,
+                      where: str) -> None:
+    """Refuse a preview that would pose ``frames`` frames (all held at once: a still is
+    framed over 49) of ``vertices`` vertices and ``nodes`` nodes in more than
+    ``decoded_bytes``; ``where`` names the input."""
+    need = int(frames) * (int(vertices) * POSED_VERTEX_BYTES + int(nodes) * POSED_NODE_BYTES)
+    limit = limits.decoded_bytes
+    if limit is not None and need > limit:
+        raise LimitError(f"{where}: posing {frames:,} frames of {nodes:,} nodes and "
+                         f"{vertices:,} vertices takes about {need:,} bytes, more than the "
+                         f"limit of {limit:,} (by {need - limit:,}); --allow-large poses it "
+                         "anyway")
 
 
 def check_magnitude(values: ArrayLike, where: str, what: str = "a value") -> None:

@@ -14,7 +14,14 @@ import numpy as np
 
 from . import deformers
 from .errors import Skin2GltfError
-from .limits import DEFAULT, Budget, LimitError, Limits, check_output_pixels
+from .limits import (
+    DEFAULT,
+    Budget,
+    LimitError,
+    Limits,
+    check_output_pixels,
+    check_posed_bytes,
+)
 from .playback import check_clip_time, is_seamless
 from .rig import Animation, Rig
 from .skinning import flat_view, sample_times, weight_colors, world_matrices
@@ -284,6 +291,8 @@ def render_preview(
     if len(methods) > 1:
         asked += f" --method {','.join(methods)}"
     check_output_pixels(size[0], size[1], len(shown) * len(methods), limits, asked)
+    check_posed_bytes(len(times) * len(methods), sum(m.positions.shape[0] for m in rig.meshes),
+                      len(rig.skeleton), limits, source or f"rig {rig.name!r}")
     arrays = [scene_arrays(rig, animation, times, m, cache, joint=slot, limits=limits,
                            source=source) for m in methods]
     corners = np.concatenate([[a["positions"].min(axis=(0, 1)), a["positions"].max(axis=(0, 1))]
