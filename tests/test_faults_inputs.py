@@ -410,25 +410,42 @@ class CountingParents(np.ndarray):
         return getattr(ufunc, method)(*args, **kwargs)
 
 
-def test_writing_a_deep_chain_touches_each_parent_a_bounded_number_of_times():
-    """The writer's node children and skeleton root: one pass over ``parents`` each, not one
-    pass per node (numpy's loops are invisible to the line count above)."""
-    from skin2gltf.io.gltf_write import build_document
+def _chain_rig(n: int):
     from skin2gltf.rig import Mesh, Rig, Skeleton, Skin
 
-    def touched(n: int) -> int:
-        sk = Skeleton([f"j{j}" for j in range(n)], np.arange(n) - 1, np.zeros((n, 3)),
-                      np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)))
-        tri = Mesh("tri", np.eye(3), np.array([[0, 1, 2]]), np.zeros((3, 1), dtype=np.int64),
-                   np.ones((3, 1)))
-        rig = Rig("chain", sk, [Skin(np.arange(n), np.tile(np.eye(4), (n, 1, 1)))], [tri])
-        sk.parents = sk.parents.view(CountingParents)
-        CountingParents.touched = 0
-        doc, _ = build_document(rig)
-        assert doc["skins"][0]["skeleton"] == 0 and doc["nodes"][n - 2]["children"] == [n - 1]
-        return CountingParents.touched
+    sk = Skeleton([f"j{j}" for j in range(n)], np.arange(n) - 1, np.zeros((n, 3)),
+                  np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)))
+    sk.translations[1:, 1] = 0.01
+    tri = Mesh("tri", np.eye(3), np.array([[0, 1, 2]]), np.zeros((3, 1), dtype=np.int64),
+               np.ones((3, 1)))
+    return Rig("chain", sk, [Skin(np.arange(n), np.tile(np.eye(4), (n, 1, 1)))], [tri])
 
-    assert touched(2000) <= 8 * 2000  # a pass per node would be 2000 * 2000
+
+def _gltf_nodes(rig) -> None:
+    from skin2gltf.io.gltf_write import build_document
+
+    doc, _ = build_document(rig)
+    n = len(rig.skeleton)
+    assert doc["skins"][0]["skeleton"] == 0 and doc["nodes"][n - 2]["children"] == [n - 1]
+
+
+def _bvh_text(rig) -> None:
+    from skin2gltf.io.bvh import format_bvh
+
+    text = format_bvh(rig.skeleton, None)
+    assert text.count("JOINT ") == len(rig.skeleton) - 1
+
+
+@pytest.mark.parametrize("write", [_gltf_nodes, _bvh_text], ids=["gltf", "bvh"])
+def test_writing_a_deep_chain_touches_each_parent_a_bounded_number_of_times(write):
+    """The writers' children lists and skeleton root: a few passes over ``parents``, not one
+    pass per node (numpy's loops are invisible to the line count above)."""
+    n = 2000
+    rig = _chain_rig(n)
+    rig.skeleton.parents = rig.skeleton.parents.view(CountingParents)
+    CountingParents.touched = 0
+    write(rig)
+    assert CountingParents.touched <= 8 * n  # a pass per node would be n * n
 
 
 def test_the_skeleton_root_is_the_lowest_common_ancestor():

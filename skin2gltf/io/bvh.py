@@ -637,6 +637,7 @@ def _hierarchy(skeleton: Skeleton, pose: _BvhPose, order: str) -> tuple[list[str
         return " ".join(f"{x:.10g}" for x in values)
 
     # Depth-first without recursion: ("open", j, depth) writes a block, ("close", ...) ends it.
+    children = skeleton.child_lists()  # once: a search per joint would be quadratic
     stack = [("open", r, 0) for r in reversed(skeleton.roots)]
     while stack:
         what, j, depth = stack.pop()
@@ -655,7 +656,7 @@ def _hierarchy(skeleton: Skeleton, pose: _BvhPose, order: str) -> tuple[list[str
         if pose.moves[j]:
             columns.append(pose.positions[:, j])
         columns.append(pose.euler[:, j])
-        kids = [int(c) for c in np.flatnonzero(par == j)]
+        kids = children[j]
         if not kids:
             lines += [f"{pad}\tEnd Site", f"{pad}\t{{", f"{pad}\t\tOFFSET 0 0 0", f"{pad}\t}}"]
         stack.append(("close", j, depth))
