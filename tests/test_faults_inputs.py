@@ -292,6 +292,32 @@ def test_a_fifo_named_by_an_input_is_refused_without_hanging(tmp_path, make):
     assert done.stdout == "" and not out.exists()
 
 
+def test_a_file_swapped_for_a_fifo_after_the_check_is_refused_on_the_descriptor(tmp_path,
+                                                                               monkeypatch):
+    """The race between the check of the path and the open: the open neither blocks nor
+    reads, and the open descriptor is checked again."""
+    import threading
+
+    from skin2gltf.io import files
+
+    os.mkfifo(tmp_path / "late.bin")
+    monkeypatch.setattr(files, "confined_path", lambda path, folder, allow=False: Path(path))
+    outcome: list[BaseException | bytes] = []
+
+    def read() -> None:
+        try:
+            outcome.append(files.read_confined(tmp_path / "late.bin", tmp_path))
+        except BaseException as e:  # noqa: BLE001 - handed to the test thread
+            outcome.append(e)
+
+    worker = threading.Thread(target=read, daemon=True)
+    worker.start()
+    worker.join(30)
+    assert outcome, "reading a FIFO blocked"
+    assert isinstance(outcome[0], files.InputFileError)
+    assert str(outcome[0]) == "is a FIFO (named pipe), not a regular file"
+
+
 # ---- deep chains: linear work, counted --------------------------------------------------------
 
 
