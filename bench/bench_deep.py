@@ -93,8 +93,10 @@ def run(args: list[str], timeout: float) -> dict[str, float] | str:
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     try:
+        # Run from elsewhere: ``-m`` puts the working folder first on the path.
         done = subprocess.run([sys.executable, "-m", "skin2gltf.cli", *args],
-                              capture_output=True, text=True, timeout=timeout, env=env)
+                              capture_output=True, text=True, timeout=timeout, env=env,
+                              cwd=tempfile.gettempdir())
     except subprocess.TimeoutExpired:
         return f"> {timeout:g}"
     took = time.perf_counter() - start
