@@ -147,8 +147,9 @@ def parse_case(text: str) -> tuple[str, int, list[str]]:
 
 
 #: The issue's cases: a 10,000-joint nested BVH, a 100,000-joint .skeleton chain, and a
-#: 1,000,000-joint skin (read and written; its preview poses 49 frames of a million joints).
-DEFAULT_CASES = ["bvh:10000", "skeleton:100000", "glb:1000000:convert,inspect,bake",
+#: 999,999-joint skin (1,000,000 nodes with the mesh's, the limit; its preview would pose 48
+#: frames of a million nodes, which the limits refuse).
+DEFAULT_CASES = ["bvh:10000", "skeleton:100000", "glb:999999:convert,inspect,bake",
                  "bvh:2500", "skeleton:25000", "glb:250000"]
 
 

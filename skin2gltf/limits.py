@@ -200,10 +200,11 @@ def check_output_pixels(width: int, height: int, images: int, limits: Limits,
                          "--allow-large renders it anyway")
 
 
-#: Bytes a preview holds per posed frame: for each vertex its posed position, twice (per mesh,
-#: then all meshes joined; float64), and for each node its local and world 4x4 matrices and
-#: its skinning matrix (float64).
-POSED_VERTEX_BYTES, POSED_NODE_BYTES = 48, 384
+#: Bytes a preview holds at its peak per posed frame and vertex, and per frame and node (its
+#: posed positions per mesh and joined, the blend's temporaries and the camera fit's points;
+#: local, world and skinning matrices with the sampled TRS they come from; all float64), as
+#: measured: 164,000 vertices over 48 frames peak at 0.74 GB, 100,000 nodes at 3.2 GB.
+POSED_VERTEX_BYTES, POSED_NODE_BYTES = 96, 704
 
 
 def check_posed_bytes(frames: int, vertices: int, nodes: int, limits: Limits,
