@@ -34,8 +34,16 @@ def forward_kinematics(parents: ArrayLike, local: ArrayLike) -> F64:
     local = np.asarray(local, dtype=np.float64)
     world = np.empty_like(local)
     # One product per depth, over all the nodes at that depth: linear in the nodes, and as
-    # many numpy calls as the tree is deep (not one per node).
+    # many numpy calls as the tree is deep (not one per node). A depth holding one node (a
+    # chain) is indexed plainly, which is cheaper than gathering.
+    par = parents.tolist()
     for level in levels(parents):
+        if level.size == 1:
+            j = int(level[0])
+            p = par[j]
+            world[..., j, :, :] = local[..., j, :, :] if p < 0 else (
+                world[..., p, :, :] @ local[..., j, :, :])
+            continue
         p = parents[level]
         if p[0] < 0:  # depth 0: the roots
             world[..., level, :, :] = local[..., level, :, :]
@@ -56,6 +64,8 @@ def forward_kinematics_rigid(
     parents = np.asarray(parents, dtype=np.int64)
     for level in levels(parents)[1:]:  # by depth, as forward_kinematics; roots stay as they are
         p = parents[level]
+        if level.size == 1:
+            level, p = int(level[0]), int(p[0])
         q[..., level, :], t[..., level, :] = transforms.compose_rigid(
             q[..., p, :], t[..., p, :], q[..., level, :], t[..., level, :]
         )
