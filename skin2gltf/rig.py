@@ -124,8 +124,9 @@ def levels(parents: NDArray) -> list[I64]:
     if not depth.size:
         return []
     order = np.argsort(depth, kind="stable")
-    cuts = np.flatnonzero(np.diff(depth[order])) + 1
-    return np.split(order, cuts)
+    cuts = (np.flatnonzero(np.diff(depth[order])) + 1).tolist()
+    # Slices (views), not np.split, whose cost per piece is many times a slice's.
+    return [order[a:b] for a, b in zip([0, *cuts], [*cuts, order.size], strict=True)]
 
 
 def common_ancestor(parents: NDArray, nodes: NDArray) -> int | None:
