@@ -352,13 +352,15 @@ class Work:
                 self.count += len(owner)
 
     def __enter__(self) -> Work:
+        # A coverage or debugger hook is put back afterwards (it misses only what is counted).
+        self._saved = sys.gettrace(), sys.getprofile()
         sys.settrace(self._trace)
         sys.setprofile(self._profile)
         return self
 
     def __exit__(self, *exc) -> None:
-        sys.settrace(None)
-        sys.setprofile(None)
+        sys.settrace(self._saved[0])
+        sys.setprofile(self._saved[1])
 
 
 def chain_bvh(n: int) -> str:
