@@ -128,12 +128,41 @@ def preview_times(
     return times, np.arange(times.size)
 
 
+def skeleton_joints(rig: Rig) -> tuple[np.ndarray, np.ndarray]:
+    """The joints a skeleton preview draws and the bone tree between them.
+
+    Returns ``(nodes, parents)``: ``nodes`` (J,) int64 the skeleton nodes that are a joint of
+    any skin (in node order; every node for a rig without skins), ``parents`` (J,) int64 each
+    one's nearest ancestor among them as an index into ``nodes``, -1 for none. Nodes that are
+    no joint (a scene's ``Armature`` or up-axis node, the node that carries a mesh, a prop
+    parented to a hand) are left out, so no bone runs to or from them.
+    """
+    sk = rig.skeleton
+    n = len(sk)
+    used = np.zeros(n, dtype=bool)
+    for skin in rig.skins:
+        used[skin.joints] = True
+    if not used.any():
+        used[:] = True
+    nodes = np.flatnonzero(used)
+    slot = np.full(n, -1, dtype=np.int64)
+    slot[nodes] = np.arange(nodes.size)
+    parents = np.full(nodes.size, -1, dtype=np.int64)
+    for k, j in enumerate(nodes):
+        p = int(sk.parents[j])
+        while p >= 0 and slot[p] < 0:
+            p = int(sk.parents[p])
+        parents[k] = slot[p] if p >= 0 else -1
+    return nodes.astype(np.int64), parents
+
+
 def scene_arrays(
     rig: Rig, animation: Animation | None, times: np.ndarray, method: str = "lbs",
     cache: MutableMapping[str, Any] | None = None, joint: int | None = None,
 ) -> dict:
-    """Posed arrays of all meshes merged: faces, positions (F, V, 3), colours, joints, and
-    the look of each mesh (materials, textures, vertex colours) for ``shaded`` mode.
+    """Posed arrays of all meshes merged: faces, positions (F, V, 3), colours, joints (the
+    world positions of :func:`skeleton_joints` and their bone tree), and the look of each mesh
+    (materials, textures, vertex colours) for ``shaded`` mode.
 
     The colours are :func:`~skin2gltf.skinning.weight_colors`, or with ``joint`` (a joint
     index of the flat view's palette: the skin's joint index for a rig with one skin) that
@@ -149,13 +178,14 @@ def scene_arrays(
         colors = np.concatenate([heat_colors(joint_weight(m.joints, m.weights, joint))
                                  for m in flat.meshes])
     world = world_matrices(rig.skeleton, animation, times)
+    nodes, parents = skeleton_joints(rig)
     return {
         "faces": faces,
         "positions": np.concatenate(posed, axis=1),
         "times": np.asarray(times, dtype=np.float64),
         "colors": colors,
-        "joints": world[:, :, :3, 3],
-        "parents": rig.skeleton.parents,
+        "joints": world[:, nodes][:, :, :3, 3],
+        "parents": parents,
         **surface_looks(rig),
     }
 

@@ -475,8 +475,10 @@ def _skeleton_geometry(
         head, tail = joints[parents[child]], joints[child]
         vec = tail - head
         length = np.linalg.norm(vec, axis=1)
+        # A joint on top of its parent (e.g. a rig's root joint at its armature's origin)
+        # has no bone to draw, only its sphere.
         keep = length > 1e-6 * scale
-        head, vec, length = head[keep], vec[keep], length[keep]
+        head, tail, vec, length = head[keep], tail[keep], vec[keep], length[keep]
     if child.size and len(head):
         axis = vec / length[:, None]
         helper = np.where(np.abs(axis[:, 1:2]) < 0.9, [[0.0, 1.0, 0.0]], [[1.0, 0.0, 0.0]])
