@@ -13,6 +13,11 @@ except near the ends: towards the tail it blends into the tail joint (half-half 
 when the tail has bones of its own), towards the head into the head's parent (half-half at the
 head). Adjacent capsules meet a joint with the same two weights, so the skin bends smoothly
 across it. ``blend=0`` gives rigid weights (each capsule moves with its head joint alone).
+
+A joint that the clip moves away from its parent (:func:`loose_joints`: e.g. hips with
+position channels under a root that stays at the origin) is no bone's tail: no capsule joins
+it to its parent and no weight blends across that link, so the body does not stretch along
+the path the hips travel.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import Skin2GltfError
+from .rig import Animation, Skeleton
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -64,6 +70,31 @@ def skeleton_bones(world: ArrayLike, parents: ArrayLike) -> tuple[I64, I64]:
     length = np.linalg.norm(p[tails] - p[par[tails]], axis=1)
     tails = tails[length > 1e-6 * size]
     return par[tails], tails
+
+
+def loose_joints(skeleton: Skeleton, animation: Animation | None,
+                 tolerance: float = 0.25) -> NDArray[np.bool_]:
+    """(N,) True for each non-root joint that ``animation`` moves away from its rest offset
+    by more than ``tolerance`` of that offset's length (at least of 1 % of the skeleton's
+    size): a joint translated freely, not the end of a bone. Position channels that hold the
+    offset (files that give every joint six channels) keep their bones."""
+    from .skinning import rest_world, sample_channel
+
+    par = skeleton.parents
+    loose = np.zeros(par.shape[0], dtype=bool)
+    if animation is None:
+        return loose
+    p = rest_world(skeleton)[:, :3, 3]
+    size = float(np.linalg.norm(np.ptp(p, axis=0))) if p.size else 0.0
+    for c in animation.channels:
+        if c.path != "translation" or par[c.node] < 0 or not c.times.size:
+            continue
+        rest = skeleton.translations[c.node]
+        keys = sample_channel(c, c.times)
+        moved = float(np.linalg.norm(keys - rest, axis=1).max())
+        if moved > tolerance * max(float(np.linalg.norm(rest)), 0.01 * size):
+            loose[c.node] = True
+    return loose
 
 
 def _smooth(x: F64) -> F64:
@@ -108,6 +139,7 @@ def capsule_body(
     min_radius_ratio: float = 0.004,
     taper: float = 0.7,
     blend: float = 0.25,
+    loose: ArrayLike | None = None,
 ) -> Body:
     """Tapered capsules around the bones of a skeleton at rest, with smooth weights.
 
@@ -121,6 +153,8 @@ def capsule_body(
     taper : tail radius over head radius.
     blend : fraction of the bone, at each end, over which weights blend into the next joint
         (0 to 0.5; 0 gives rigid weights).
+    loose : (N,) bool, joints taken as roots of the body (:func:`loose_joints`): no capsule
+        to them from their parent, no weight across that link.
 
     Returns
     -------
@@ -128,6 +162,8 @@ def capsule_body(
     """
     p = np.asarray(world, dtype=np.float64).reshape(-1, 3)
     par = np.asarray(parents, dtype=np.int64).reshape(-1)
+    if loose is not None:
+        par = np.where(np.asarray(loose, dtype=bool).reshape(-1), -1, par)
     if not 0.0 <= blend <= 0.5:
         raise Skin2GltfError(f"body blend {blend} is not between 0 and 0.5")
     heads, tails = skeleton_bones(p, par)

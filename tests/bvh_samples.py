@@ -112,3 +112,59 @@ def random_tree(seed: int, n: int = 12, scaled: bool = True) -> tuple[Skeleton, 
         chans.append(Channel(j, "rotation", times,
                              Rotation.random(8, random_state=seed + j + 1).as_quat()))
     return sk, Animation("wiggle", chans)
+
+
+WALK_LIMBS = """{i}JOINT Spine
+{i}{{
+{i}  OFFSET 0 0.25 0
+{i}  CHANNELS 3 Zrotation Xrotation Yrotation
+{i}  JOINT Head
+{i}  {{
+{i}    OFFSET 0 0.45 0
+{i}    CHANNELS 3 Zrotation Xrotation Yrotation
+{i}    End Site
+{i}    {{
+{i}      OFFSET 0 0.25 0
+{i}    }}
+{i}  }}
+{i}}}
+{i}JOINT LeftLeg
+{i}{{
+{i}  OFFSET 0.1 0 0
+{i}  CHANNELS 3 Zrotation Xrotation Yrotation
+{i}  End Site
+{i}  {{
+{i}    OFFSET 0 -0.9 0
+{i}  }}
+{i}}}
+{i}JOINT RightLeg
+{i}{{
+{i}  OFFSET -0.1 0 0
+{i}  CHANNELS 3 Zrotation Xrotation Yrotation
+{i}  End Site
+{i}  {{
+{i}    OFFSET 0 -0.9 0
+{i}  }}
+{i}}}
+"""
+
+
+def walk_bvh(travel: float, *, root_stays: bool = False, frames: int = 11,
+             frame_time: float = 0.1) -> str:
+    """BVH text (metres) of a 1.85 m stick figure whose hips move ``travel`` along +x while
+    its legs swing; with ``root_stays`` the hips hang under a ROOT that never moves."""
+    hips = ("JOINT Hips\n  {\n    OFFSET 0 0.95 0\n    CHANNELS 6 Xposition Yposition "
+            "Zposition Zrotation Xrotation Yrotation\n")
+    if root_stays:
+        text = ("HIERARCHY\nROOT Root\n{\n  OFFSET 0 0 0\n  CHANNELS 3 Zrotation Xrotation "
+                "Yrotation\n  " + hips + WALK_LIMBS.format(i="    ") + "  }\n}\n")
+    else:
+        text = ("HIERARCHY\n" + hips.replace("JOINT", "ROOT").replace("\n    ", "\n  ")
+                .replace("\n  {", "\n{") + WALK_LIMBS.format(i="  ") + "}\n")
+    rows = []
+    for k in range(frames):
+        swing = 25.0 * np.sin(2.0 * np.pi * k / 5.0)
+        row = [travel * k / (frames - 1), 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+               0, swing, 0, 0, -swing, 0]
+        rows.append(" ".join(f"{x:.6f}" for x in ([0, 0, 0] if root_stays else []) + row))
+    return text + f"MOTION\nFrames: {frames}\nFrame Time: {frame_time}\n" + "\n".join(rows) + "\n"

@@ -480,12 +480,13 @@ def skeleton_and_clip(bvh: BvhFile, *, scale: float = 1.0, up: str = "y",
 def _make_rig(name: str, skeleton: Skeleton, animation: Animation | None,
               body: str, notes: list[str]) -> Rig:
     """The one place this module builds a Rig: a skin over every node, the body as its mesh."""
-    from ..body import capsule_body
+    from ..body import capsule_body, loose_joints
     from ..skinning import bind_inverses, rest_world
 
     meshes = []
     if body == "capsules":
-        b = capsule_body(rest_world(skeleton)[:, :3, 3], skeleton.parents)
+        b = capsule_body(rest_world(skeleton)[:, :3, 3], skeleton.parents,
+                         loose=loose_joints(skeleton, animation))
         meshes.append(Mesh(f"{name}_body", b.positions, b.faces, b.joints, b.weights))
     skin = Skin(np.arange(len(skeleton)), bind_inverses(skeleton), name=f"{name}_skin")
     return Rig(name, skeleton, skin, meshes, [] if animation is None else [animation], notes=notes)
