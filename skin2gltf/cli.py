@@ -676,6 +676,10 @@ def _pair(label: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
               help="A contact sheet of COLSxROWS evenly spaced frames in one PNG.")
 @click.option("--camera", type=click.Choice(["front", "side", "top", "three-quarter"]),
               default="three-quarter", show_default=True, help="Where the camera looks from.")
+@click.option("--camera-motion", type=click.Choice(["follow", "fixed"]), default=None,
+              help="follow: the camera moves with the character, framed by its own size; "
+                   "fixed: one camera frames the whole path [default: follow for a clip that "
+                   "travels farther than the character's size, else fixed].")
 @click.option("--method", "methods", default="lbs", show_default=True, metavar="M[,M...]",
               help="Deformers lbs, dqs, cor; several are shown side by side.")
 @click.option("--joint", default=None, metavar="NAME|INDEX",
@@ -685,8 +689,8 @@ def _pair(label: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
 @_friendly
 def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, time_: float,
             fps: float, clip: str | None, start: float | None, end: float | None,
-            size: tuple[int, int], sheet: tuple[int, int] | None, camera: str, methods: str,
-            joint: str | None, **course: Any) -> None:
+            size: tuple[int, int], sheet: tuple[int, int] | None, camera: str,
+            camera_motion: str | None, methods: str, joint: str | None, **course: Any) -> None:
     """Render a rig headless (OSMesa): a still, a contact sheet, or a clip.
 
     Example: skin2gltf preview out/cylinder.glb -o out/bend.png --sheet 4x1 --end 3
@@ -700,11 +704,15 @@ def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, t
     kind = output_kind(Path(str(output)).with_suffix(suffix) if output != "-"
                        else Path(f"-{suffix}"), sheet, size)
     rig = _load(input, **course)
+    guessed = len(rig.guesses)
     with _progress("rendering") as progress:
         images = render_preview(rig, kind, mode=mode, clip=clip, time=time_, fps=fps, size=size,
                                 sheet=sheet, camera=camera, start=start, end=end,
                                 methods=[m.strip() for m in methods.split(",")],
-                                cache=DiskCache(), progress=progress, joint=joint)
+                                cache=DiskCache(), progress=progress, joint=joint,
+                                camera_motion=camera_motion)
+    for guess in rig.guesses[guessed:]:
+        _note(f"note: {guess}")
 
     def write(target: Path, one: bool) -> list[Path]:
         try:

@@ -251,6 +251,20 @@ def surface_looks(rig: Rig) -> dict:
     return {"looks": looks, "uvs": np.concatenate(uvs), "vertex_colors": np.concatenate(vcols)}
 
 
+def _camera_motion(rig: Rig, scene: Any) -> str:
+    """``follow`` for a character that travels farther than its own size over ``scene``
+    (noted in ``rig.guesses``), else ``fixed``."""
+    from .render import travel_and_size
+
+    travel, size = travel_and_size(scene)
+    if not travel > size:
+        return "fixed"
+    rig.guesses.append(f"the camera follows the character, which travels {travel:.3g} m, more "
+                       f"than its own size ({size:.3g} m); --camera-motion fixed shows the "
+                       "whole path")
+    return "follow"
+
+
 def render_preview(
     rig: Rig,
     kind: str,
@@ -268,6 +282,7 @@ def render_preview(
     cache: MutableMapping[str, Any] | None = None,
     progress: Callable[[int, int], None] | None = None,
     joint: str | None = None,
+    camera_motion: str | None = None,
 ) -> list[np.ndarray]:
     """Images (H, W, 3) uint8 of a preview of ``kind`` (see :func:`output_kind`).
 
@@ -275,6 +290,12 @@ def render_preview(
     (deformers), each image shows them side by side, left to right, through one shared
     camera, each labelled with its name. ``joint`` (a name or skin index, with
     ``mode='weights'``) shows that joint's weight as a heat map (:func:`heat_colors`).
+
+    ``camera_motion`` is ``'fixed'`` (one camera frames the whole path), ``'follow'`` (the
+    camera moves with the character, framed by its own extent; see
+    :func:`skin2gltf.render.camera_path`) or None: follow when the character travels farther
+    than its own size over the frames shown (:func:`skin2gltf.render.travel_and_size`),
+    saying so in ``rig.guesses``, else fixed.
     """
     from . import render
 
@@ -291,13 +312,26 @@ def render_preview(
     for m in methods:
         deformers.check_method(m)
     arrays = [scene_arrays(rig, animation, times, m, cache, joint=slot) for m in methods]
-    corners = np.concatenate([[a["positions"].min(axis=(0, 1)), a["positions"].max(axis=(0, 1))]
-                              for a in arrays])
+    if camera_motion is not None and camera_motion not in render.CAMERA_MOTIONS:
+        raise Skin2GltfError(f"--camera-motion: {camera_motion!r} is not one of "
+                             f"{', '.join(render.CAMERA_MOTIONS)}")
+    # One camera for every method: the first one's track, everyone's bounds.
+    track = arrays[0]["positions"].mean(axis=1)
+    motion = camera_motion or _camera_motion(rig, render.PreviewScene(**arrays[0]))
+    if motion == "follow":
+        lo = np.min([a["positions"].min(axis=1) for a in arrays], axis=0)
+        hi = np.max([a["positions"].max(axis=1) for a in arrays], axis=0)
+        box = np.stack([lo, hi])  # (2, F, 3): each frame's bounds over all methods
+        corners = np.stack([np.column_stack([box[i, :, 0], box[j, :, 1], box[k, :, 2]])
+                            for i in (0, 1) for j in (0, 1) for k in (0, 1)], axis=1)
+    else:
+        corners = np.concatenate([[a["positions"].min(axis=(0, 1)),
+                                   a["positions"].max(axis=(0, 1))] for a in arrays])
     total = len(methods) * len(shown)
     try:
         per_method = []
         for k, (m, a) in enumerate(zip(methods, arrays, strict=True)):
-            scene = render.PreviewScene(**a, frame_also=corners,
+            scene = render.PreviewScene(**a, frame_also=corners, track=track,
                                         label=m if len(methods) > 1 else "")
 
             def step(done: int, _n: int, k: int = k) -> None:
@@ -305,7 +339,7 @@ def render_preview(
                     progress(k * len(shown) + done, total)
 
             per_method.append(render.render_frames(
-                scene, mode=mode, size=size, camera=camera,
+                scene, mode=mode, size=size, camera=camera, camera_motion=motion,
                 frame_indices=[int(i) for i in shown], progress=step))
         frames = [np.concatenate(row, axis=1) for row in zip(*per_method, strict=True)]
         if kind == SHEET:

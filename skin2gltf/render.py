@@ -29,19 +29,29 @@ from .geometry import vertex_normals
 __all__ = [
     "BACKGROUND",
     "CAMERAS",
+    "CAMERA_MOTIONS",
     "MODES",
     "PreviewScene",
     "RendererUnavailable",
     "camera_for",
+    "camera_path",
     "contact_sheet",
     "project",
     "render_frames",
+    "travel_and_size",
 ]
 
 #: Render modes accepted by :func:`render_frames`.
 MODES: tuple[str, ...] = ("shaded", "wireframe", "weights", "skeleton")
 #: Camera names accepted by :func:`render_frames` and :func:`camera_for`.
 CAMERAS: tuple[str, ...] = ("front", "side", "top", "three-quarter")
+#: How the camera moves over a clip: ``fixed`` frames everything the clip shows, ``follow``
+#: keeps the character (:attr:`PreviewScene.track`) in the middle, framed by its own extent.
+CAMERA_MOTIONS: tuple[str, ...] = ("fixed", "follow")
+#: Half-width, seconds, of the window over which a following camera smooths its track.
+FOLLOW_SMOOTHING: float = 0.5
+#: Floor cells at most (a long path under a following camera gets larger cells).
+MAX_FLOOR_CELLS: int = 40_000
 #: RGB of every pixel that no geometry covers (and of empty contact-sheet cells).
 BACKGROUND: tuple[int, int, int] = (236, 238, 242)
 
@@ -115,9 +125,14 @@ class PreviewScene:
         ``(J,)`` parent index of each joint, ``-1`` for roots.
     frame_also : numpy.ndarray or None
         ``(N, 3)`` extra points the camera must frame, so that several scenes rendered side
-        by side (e.g. one per deformer) share one camera.
+        by side (e.g. one per deformer) share one camera; ``(F, N, 3)``: points per frame.
     label : str
         Text added after the time stamp (e.g. the deformer's name).
+    looks, uvs, vertex_colors
+        How ``shaded`` mode colours the faces (see :class:`SurfaceLook`).
+    track : numpy.ndarray or None
+        ``(F, 3)`` the point a following camera keeps in view (``camera_motion='follow'``),
+        before smoothing; by default each frame's vertex centroid.
 
     Raises
     ------
@@ -138,6 +153,7 @@ class PreviewScene:
     looks: list[SurfaceLook] | None = None
     uvs: np.ndarray | None = None
     vertex_colors: np.ndarray | None = None
+    track: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         positions = np.asarray(self.positions, dtype=np.float64)
@@ -199,8 +215,20 @@ class PreviewScene:
                 if a.ndim != 2 or a.shape[0] != n_verts:
                     raise ValueError(f"{name} must have one row per vertex, got {a.shape}")
                 setattr(self, name, a)
+        if self.frame_also is not None:
+            also = np.asarray(self.frame_also, dtype=np.float64)
+            if not (also.ndim == 2 or (also.ndim == 3 and also.shape[0] == n_frames)) or (
+                    also.shape[-1] != 3):
+                raise ValueError(f"frame_also must be (N, 3) or ({n_frames}, N, 3), got "
+                                 f"{also.shape}")
+            self.frame_also = also
+        track = positions.mean(axis=1) if self.track is None else np.asarray(
+            self.track, dtype=np.float64)
+        if track.shape != (n_frames, 3) or not np.all(np.isfinite(track)):
+            raise ValueError(f"track must be ({n_frames}, 3) finite, got {track.shape}")
         self.faces, self.positions, self.times = faces, positions, times
         self.colors, self.joints, self.parents = colors, joints, parents
+        self.track = track
 
     @property
     def n_frames(self) -> int:
@@ -215,14 +243,14 @@ class PreviewScene:
 
 @dataclass(frozen=True)
 class _View:
-    """The one camera of a clip plus what the scene builder derives from the bounds."""
+    """The camera of each frame of a clip plus what the scene builder derives from the bounds."""
 
-    pose: np.ndarray  # (4, 4) camera-to-world, pyrender convention (looks down local -Z)
+    poses: np.ndarray  # (F, 4, 4) camera-to-world per frame, pyrender's (looks down local -Z)
     yfov: float
     aspect: float
     znear: float
     zfar: float
-    scale: float  # diagonal of the rig's bounds over all frames (>0)
+    scale: float  # diagonal of what is framed: all frames' bounds, or the character's (>0)
     floor_y: float
     floor_rect: tuple[float, float, float, float]  # xmin, xmax, zmin, zmax
 
@@ -259,41 +287,75 @@ def _check_size(size: tuple[int, int]) -> tuple[int, int]:
     return width, height
 
 
-def _rig_points(scene: PreviewScene) -> np.ndarray:
-    pts = scene.positions.reshape(-1, 3)
-    if scene.joints is not None and scene.joints.size:
-        pts = np.concatenate([pts, scene.joints.reshape(-1, 3)])
-    if scene.frame_also is not None:
-        pts = np.concatenate([pts, np.asarray(scene.frame_also, dtype=np.float64).reshape(-1, 3)])
-    return pts
+def _frame_points(scene: PreviewScene, joints: bool = True) -> np.ndarray:
+    """``(F, K, 3)``: each frame's vertices, joints (unless not ``joints``) and extra points
+    to frame."""
+    parts = [scene.positions]
+    if joints and scene.joints is not None and scene.joints.size:
+        parts.append(scene.joints)
+    also = scene.frame_also
+    if also is not None and also.size:
+        parts.append(also if also.ndim == 3 else np.broadcast_to(
+            also, (scene.n_frames, *also.shape)))
+    return np.concatenate(parts, axis=1)
 
 
-def _build_view(scene: PreviewScene, camera: str, size: tuple[int, int]) -> _View:
-    """Fit one perspective camera to everything the clip shows, over all frames."""
-    right, up, forward = _view_axes(camera)
-    width, height = _check_size(size)
-    aspect = width / height
+def _smoothed(times: np.ndarray, values: np.ndarray, half: float) -> np.ndarray:
+    """``values`` (F, 3) at ``times`` (F,) smoothed by a local linear fit over the samples
+    within ``half`` seconds of each time: a steady walk stays exactly on its line (also at
+    the clip's ends), the sway of a gait is averaged out."""
+    order = np.argsort(times, kind="stable")
+    t, v = times[order], values[order]
+    t = t - t[0]
+    zero = np.zeros((1,))
+    c1, c2 = np.concatenate([zero, np.cumsum(t)]), np.concatenate([zero, np.cumsum(t * t)])
+    cv = np.concatenate([np.zeros((1, 3)), np.cumsum(v, axis=0)])
+    ctv = np.concatenate([np.zeros((1, 3)), np.cumsum(t[:, None] * v, axis=0)])
+    lo = np.searchsorted(t, t - half - 1e-9, side="left")
+    hi = np.searchsorted(t, t + half + 1e-9, side="right")
+    n = (hi - lo).astype(np.float64)
+    st = c1[hi] - c1[lo] - n * t
+    stt = c2[hi] - c2[lo] - 2.0 * t * (c1[hi] - c1[lo]) + n * t * t
+    sv = cv[hi] - cv[lo]
+    stv = ctv[hi] - ctv[lo] - t[:, None] * sv
+    den = n * stt - st * st
+    ok = den > 1e-12 * np.maximum(n * stt, 1e-300)
+    fit = (stt[:, None] * sv - st[:, None] * stv) / np.where(ok, den, 1.0)[:, None]
+    out = np.where(ok[:, None], fit, sv / n[:, None])
+    result = np.empty_like(out)
+    result[order] = out
+    return result
 
-    rig = _rig_points(scene)
-    lo, hi = rig.min(axis=0), rig.max(axis=0)
-    scale = float(np.linalg.norm(hi - lo))
-    if not scale > 1e-9:
-        scale = max(1.0, float(np.abs(lo).max()) * 1e-3)
-    pad = 0.12 * scale
-    floor_y = float(lo[1]) - 1e-3 * scale
-    floor_rect = (float(lo[0]) - pad, float(hi[0]) + pad, float(lo[2]) - pad, float(hi[2]) + pad)
-    x0, x1, z0, z1 = floor_rect
-    floor_corners = np.array(
-        [[x0, floor_y, z0], [x1, floor_y, z0], [x0, floor_y, z1], [x1, floor_y, z1]]
-    )
-    # A tiny box around the centre keeps the fit well-posed for a single point.
-    centre = 0.5 * (lo + hi)
-    box = centre + 0.05 * scale * np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
-    pts = np.concatenate([rig, floor_corners, box])
 
-    # Camera at c = a*right + b*up - d*forward. A point p lands inside the fitted part of
-    # the frame iff |right.p - a| <= tx * (forward.p + d) and likewise for up; both bounds
-    # are linear in (a, d), so the tightest centred fit has a closed form.
+def _follow_track(scene: PreviewScene) -> np.ndarray:
+    """``(F, 3)`` where a following camera aims: the scene's track, smoothed."""
+    return _smoothed(scene.times, scene.track, FOLLOW_SMOOTHING)
+
+
+def travel_and_size(scene: PreviewScene) -> tuple[float, float]:
+    """How far the character travels over the scene's frames, and its own size.
+
+    Returns ``(travel, size)``: the diagonal of the bounding box of the smoothed track
+    (:attr:`PreviewScene.track`), and the diagonal of the bounding box of the vertices (and
+    ``frame_also``) taken about that track, over all frames: the character's extent wherever
+    it is. A clip whose ``travel`` exceeds ``size`` is one that a fixed camera shows small.
+    Joints are left out: a root joint left at the origin while the hips walk away is no part
+    of the character's size.
+    """
+    track = _follow_track(scene)
+    rel = _frame_points(scene, joints=False) - track[:, None]
+    size = float(np.linalg.norm(np.ptp(rel.reshape(-1, 3), axis=0)))
+    return float(np.linalg.norm(np.ptp(track, axis=0))), size
+
+
+def _fit(pts: np.ndarray, right: np.ndarray, up: np.ndarray, forward: np.ndarray,
+         aspect: float, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """Eye offset of the tightest centred perspective fit of ``pts`` (N, 3), and their depths.
+
+    The camera at c = a*right + b*up - d*forward: a point p lands inside the fitted part of
+    the frame iff |right.p - a| <= tx * (forward.p + d) and likewise for up; both bounds are
+    linear in (a, d), so the tightest centred fit has a closed form.
+    """
     tan_y = math.tan(YFOV / 2) * (1.0 - 2.0 * MARGIN)
     tan_x = math.tan(YFOV / 2) * aspect * (1.0 - 2.0 * MARGIN)
     pr, pu, pf = pts @ right, pts @ up, pts @ forward
@@ -302,15 +364,65 @@ def _build_view(scene: PreviewScene, camera: str, size: tuple[int, int]) -> _Vie
     a, b = 0.5 * (hi_x + lo_x), 0.5 * (hi_y + lo_y)
     d = max((hi_x - lo_x) / (2 * tan_x), (hi_y - lo_y) / (2 * tan_y))
     d = max(d, 0.05 * scale - float(pf.min()))  # everything well in front of the lens
-    eye = a * right + b * up - d * forward
+    return a * right + b * up - d * forward, pf + d
 
-    depth = pf + d
+
+def _box(centre: np.ndarray, half: float) -> np.ndarray:
+    """The 8 corners of a cube: a tiny one keeps a fit well-posed for a single point."""
+    return centre + half * np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
+
+
+def _floor_corners(x0: float, x1: float, z0: float, z1: float, ys: Sequence[float]
+                   ) -> np.ndarray:
+    return np.array([[x, y, z] for x in (x0, x1) for z in (z0, z1) for y in ys])
+
+
+def _build_view(scene: PreviewScene, camera: str, size: tuple[int, int],
+                motion: str = "fixed") -> _View:
+    """Fit a perspective camera to the clip: one for all frames (``fixed``: everything the
+    clip shows, over all frames, and the floor under it), or one per frame (``follow``: the
+    same direction and distance, fitted to the character's own extent about its smoothed
+    track (vertices only, see :func:`travel_and_size`), moved along with the track)."""
+    if motion not in CAMERA_MOTIONS:
+        raise ValueError(f"unknown camera motion {motion!r}; expected one of "
+                         f"{', '.join(CAMERA_MOTIONS)}")
+    right, up, forward = _view_axes(camera)
+    width, height = _check_size(size)
+    aspect = width / height
+    frames = _frame_points(scene, joints=motion == "fixed")
+    world = frames.reshape(-1, 3)
+    lo, hi = world.min(axis=0), world.max(axis=0)
+    n = scene.n_frames
+    if motion == "fixed":
+        track = np.zeros((n, 3))
+        rel = world
+    else:  # the character's own extent about its track (see travel_and_size)
+        track = _follow_track(scene)
+        rel = (frames - track[:, None]).reshape(-1, 3)
+    rel_lo, rel_hi = rel.min(axis=0), rel.max(axis=0)
+    scale = float(np.linalg.norm(rel_hi - rel_lo))
+    if not scale > 1e-9:
+        scale = max(1.0, float(np.abs(lo).max()) * 1e-3)
+    pad = 0.12 * scale
+    floor_y = float(lo[1]) - 1e-3 * scale
+    floor_rect = (float(lo[0]) - pad, float(hi[0]) + pad, float(lo[2]) - pad, float(hi[2]) + pad)
+    # The floor the camera frames: all of it (fixed), or the patch under the character
+    # (follow), at the floor's height seen from every point of the track.
+    ys = sorted({floor_y - float(track[:, 1].min()), floor_y - float(track[:, 1].max())})
+    patch = _floor_corners(float(rel_lo[0]) - pad, float(rel_hi[0]) + pad,
+                           float(rel_lo[2]) - pad, float(rel_hi[2]) + pad, ys)
+    framed = np.concatenate([rel, patch, _box(0.5 * (rel_lo + rel_hi), 0.05 * scale)])
+    offset, depth = _fit(framed, right, up, forward, aspect, scale)
+    eyes = track + offset
     znear = max(0.5 * float(depth.min()), 1e-4 * scale)
     zfar = 1.5 * float(depth.max()) + 0.1 * scale
-
-    pose = np.eye(4)
-    pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = right, up, -forward, eye
-    return _View(pose, YFOV, aspect, znear, zfar, scale, floor_y, floor_rect)
+    if motion == "follow":  # the whole floor stays in range as the camera moves over it
+        corners = _floor_corners(*floor_rect, [floor_y])
+        zfar = max(zfar, 1.01 * float(((corners[None] - eyes[:, None]) @ forward).max()))
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    poses[:, :3, 0], poses[:, :3, 1], poses[:, :3, 2] = right, up, -forward
+    poses[:, :3, 3] = eyes
+    return _View(poses, YFOV, aspect, znear, zfar, scale, floor_y, floor_rect)
 
 
 def camera_for(
@@ -343,7 +455,23 @@ def camera_for(
         For an unknown camera or a bad size.
     """
     view = _build_view(scene, camera, size)
-    return view.pose.copy(), view.yfov, view.aspect
+    return view.poses[0].copy(), view.yfov, view.aspect
+
+
+def camera_path(
+    scene: PreviewScene, camera: str = "three-quarter", size: tuple[int, int] = (640, 480),
+    motion: str = "fixed",
+) -> tuple[np.ndarray, float, float]:
+    """The camera of every frame of ``scene`` as :func:`render_frames` places it.
+
+    ``motion`` is one of :data:`CAMERA_MOTIONS`: ``fixed`` gives :func:`camera_for`'s pose
+    for every frame; ``follow`` one pose per frame, each looking the same way from the same
+    distance, fitted to the character's own extent about its track (smoothed over
+    :data:`FOLLOW_SMOOTHING` seconds) and moved along with it. Returns ``(poses (F, 4, 4),
+    yfov, aspect)``.
+    """
+    view = _build_view(scene, camera, size, motion)
+    return view.poses.copy(), view.yfov, view.aspect
 
 
 def project(points: np.ndarray, pose: np.ndarray, yfov: float, size: tuple[int, int]) -> np.ndarray:
@@ -524,6 +652,8 @@ def _floor_geometry(
     """
     x0, x1, z0, z1 = view.floor_rect
     cell = _nice_step(view.scale / 8.0)
+    while (x1 - x0) * (z1 - z0) > MAX_FLOOR_CELLS * cell * cell:  # a long path's floor
+        cell *= 2.0
 
     def breaks(lo: float, hi: float) -> np.ndarray:
         inner = np.arange(math.floor(lo / cell) + 1, math.ceil(hi / cell)) * cell
@@ -739,6 +869,7 @@ def render_frames(
     frame_indices: Sequence[int] | None = None,
     progress: Callable[[int, int], None] | None = None,
     stamp: bool = True,
+    camera_motion: str = "fixed",
 ) -> list[np.ndarray]:
     """Render frames of a posed mesh sequence with one camera for the whole clip.
 
@@ -766,6 +897,9 @@ def render_frames(
         Called as ``progress(done, total)`` after each rendered frame.
     stamp : bool
         Draw the frame time (``"t = 1.25 s"``) in the top-left corner.
+    camera_motion : str
+        ``'fixed'`` (one camera for the clip) or ``'follow'`` (the camera moves with the
+        character, framing its own extent over all frames; see :func:`camera_path`).
 
     Returns
     -------
@@ -786,7 +920,7 @@ def render_frames(
         raise ValueError("mode 'weights' needs scene.colors")
     if mode == "skeleton" and scene.joints is None:
         raise ValueError("mode 'skeleton' needs scene.joints and scene.parents")
-    view = _build_view(scene, camera, size)
+    view = _build_view(scene, camera, size, camera_motion)
     width, height = _check_size(size)
     if frame_indices is None:
         indices = list(range(scene.n_frames))
@@ -805,13 +939,13 @@ def render_frames(
     # Static parts: camera, lights, floor.
     bg = [c / 255.0 for c in BACKGROUND] + [1.0]
     pscene = pyrender.Scene(bg_color=bg, ambient_light=[0.28, 0.28, 0.30])
-    pscene.add(
+    cam_node = pscene.add(
         pyrender.PerspectiveCamera(
             yfov=view.yfov, aspectRatio=view.aspect, znear=view.znear, zfar=view.zfar
         ),
-        pose=view.pose,
+        pose=view.poses[0],
     )
-    right, up, fwd = view.pose[:3, 0], view.pose[:3, 1], -view.pose[:3, 2]
+    right, up, fwd = view.poses[0, :3, 0], view.poses[0, :3, 1], -view.poses[0, :3, 2]
     pscene.add(
         pyrender.DirectionalLight(intensity=3.2), pose=_light_pose(fwd - 0.9 * up - 0.5 * right)
     )
@@ -834,7 +968,6 @@ def render_frames(
             scene.faces, scene.colors
         )
         crisp_faces32 = crisp_faces.astype(np.uint32)
-    eye = view.pose[:3, 3]
     if mode == "shaded":
         mats = [_material(pyrender, _CLAY)]
     elif mode == "wireframe":
@@ -866,6 +999,8 @@ def render_frames(
         for done, fi in enumerate(indices, start=1):
             for node in dynamic:
                 pscene.remove_node(node)
+            pscene.set_pose(cam_node, view.poses[fi])
+            eye = view.poses[fi, :3, 3]
             pos = scene.positions[fi]
             prims = []
             if not len(faces32):
