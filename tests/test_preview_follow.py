@@ -157,3 +157,14 @@ def test_fixed_path_is_camera_for_on_every_frame():
     b = render_frames(scene, size=(64, 48), frame_indices=[0, 8], stamp=False,
                       camera_motion="fixed")
     assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+
+
+def test_deformers_side_by_side_share_one_following_camera(walk, tmp_path):
+    out = tmp_path / "m.png"
+    r = run("preview", walk, "-o", out, "--mode", "weights", "--method", "lbs,dqs", "--time",
+            "1", "--size", f"{SIZE[0]}x{SIZE[1]}", "-q")
+    assert r.exit_code == 0, r.output
+    img = iio.imread(out)[..., :3]
+    left, right = box(silhouette(img[:, :SIZE[0]])), box(silhouette(img[:, SIZE[0]:]))
+    assert abs(left[0] - SIZE[0] / 2) < 0.1 * SIZE[0]  # followed, at the end of 20 m
+    np.testing.assert_allclose(left, right, atol=2.0)
