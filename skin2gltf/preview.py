@@ -265,6 +265,20 @@ def _camera_motion(rig: Rig, scene: Any) -> str:
     return "follow"
 
 
+def _framed_bounds(arrays: Sequence[dict], per_frame: bool) -> np.ndarray:
+    """Corners of the bounds of every method's positions: over the clip, (2M, 3) of each
+    method's lowest and highest point; or (F, 8, 3), each frame's box over all methods, for a
+    camera that moves."""
+    if not per_frame:
+        return np.concatenate([[a["positions"].min(axis=(0, 1)),
+                                a["positions"].max(axis=(0, 1))] for a in arrays])
+    lo = np.min([a["positions"].min(axis=1) for a in arrays], axis=0)
+    hi = np.max([a["positions"].max(axis=1) for a in arrays], axis=0)
+    box = np.stack([lo, hi])  # (2, F, 3)
+    return np.stack([np.column_stack([box[i, :, 0], box[j, :, 1], box[k, :, 2]])
+                     for i in (0, 1) for j in (0, 1) for k in (0, 1)], axis=1)
+
+
 def render_preview(
     rig: Rig,
     kind: str,
@@ -299,6 +313,9 @@ def render_preview(
     """
     from . import render
 
+    if camera_motion is not None and camera_motion not in render.CAMERA_MOTIONS:
+        raise Skin2GltfError(f"--camera-motion: {camera_motion!r} is not one of "
+                             f"{', '.join(render.CAMERA_MOTIONS)}")
     if not any(m.positions.shape[0] for m in rig.meshes):
         raise Skin2GltfError(f"rig {rig.name!r} has no mesh to show (BVH input: leave out "
                              "--body none)")
@@ -312,23 +329,12 @@ def render_preview(
     for m in methods:
         deformers.check_method(m)
     arrays = [scene_arrays(rig, animation, times, m, cache, joint=slot) for m in methods]
-    if camera_motion is not None and camera_motion not in render.CAMERA_MOTIONS:
-        raise Skin2GltfError(f"--camera-motion: {camera_motion!r} is not one of "
-                             f"{', '.join(render.CAMERA_MOTIONS)}")
     # One camera for every method: the first one's track, everyone's bounds.
     track = arrays[0]["positions"].mean(axis=1)
-    motion = camera_motion or _camera_motion(rig, render.PreviewScene(**arrays[0]))
-    if motion == "follow":
-        lo = np.min([a["positions"].min(axis=1) for a in arrays], axis=0)
-        hi = np.max([a["positions"].max(axis=1) for a in arrays], axis=0)
-        box = np.stack([lo, hi])  # (2, F, 3): each frame's bounds over all methods
-        corners = np.stack([np.column_stack([box[i, :, 0], box[j, :, 1], box[k, :, 2]])
-                            for i in (0, 1) for j in (0, 1) for k in (0, 1)], axis=1)
-    else:
-        corners = np.concatenate([[a["positions"].min(axis=(0, 1)),
-                                   a["positions"].max(axis=(0, 1))] for a in arrays])
     total = len(methods) * len(shown)
     try:
+        motion = camera_motion or _camera_motion(rig, render.PreviewScene(**arrays[0]))
+        corners = _framed_bounds(arrays, per_frame=motion == "follow")
         per_method = []
         for k, (m, a) in enumerate(zip(methods, arrays, strict=True)):
             scene = render.PreviewScene(**a, frame_also=corners, track=track,
