@@ -140,6 +140,7 @@ def read_course_rig(
             )
         )
     rig = Rig(name or obj.stem, skeleton, skin, meshes, animations, notes=notes, scene=scene)
+    rig.warnings.extend(look.warnings)
     if up == "z":
         rig = reoriented(rig, transforms.y_up_from_z_up())
     return rig

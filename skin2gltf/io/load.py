@@ -69,6 +69,62 @@ RIG_SUFFIXES = tuple(READERS)
 MOTION_OPTIONS = ("motion", "joint_map")
 
 
+#: What a file is, by its first bytes: (magic, offset, what it is). A file that a reader's
+#: extension names but that is one of these is refused saying what it is, instead of with a
+#: parser's puzzled message (a PNG renamed .glb was "invalid JSON ('utf-8' codec ...)").
+MAGIC: tuple[tuple[bytes, int, str], ...] = (
+    (b"\x89PNG\r\n\x1a\n", 0, "a PNG image"),
+    (b"\xff\xd8\xff", 0, "a JPEG image"),
+    (b"GIF87a", 0, "a GIF image"),
+    (b"GIF89a", 0, "a GIF image"),
+    (b"WEBP", 8, "a WebP image"),
+    (b"\xabKTX 20\xbb", 0, "a KTX2 texture"),
+    (b"%PDF-", 0, "a PDF document"),
+    (b"PK\x03\x04", 0, "a zip archive (unpack it first)"),
+    (b"PK\x05\x06", 0, "an empty zip archive"),
+    (b"\x1f\x8b", 0, "a gzip archive (unpack it first)"),
+    (b"7z\xbc\xaf\x27\x1c", 0, "a 7-Zip archive (unpack it first)"),
+    (b"Kaydara FBX Binary", 0, "an FBX file (export glTF from your tool, or use FBX2glTF)"),
+    (b"glTF", 0, "a GLB (binary glTF) file"),
+)
+#: What each reader's input is called in messages.
+KIND = {".gltf": "glTF", ".glb": "glTF", ".obj": "OBJ text", ".bvh": "BVH text"}
+_HEAD = 32
+
+
+def sniffed(path: str | Path) -> str | None:
+    """What the regular file ``path`` is by its first bytes (:data:`MAGIC`), None when none
+    matches, when it is not a regular file (a pipe is not read twice) or cannot be opened
+    (its reader then says why)."""
+    import os
+    import stat
+
+    try:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            return None
+        with open(path, "rb") as f:
+            head = f.read(_HEAD)
+    except (OSError, ValueError):
+        return None
+    for magic, at, what in MAGIC:
+        if head[at:at + len(magic)] == magic:
+            return what
+    if head.lstrip(b"\xef\xbb\xbf \t\r\n").startswith(b"{"):
+        return "JSON (a .gltf?)"
+    return None
+
+
+def _check_kind(path: Path, ext: str) -> None:
+    """Refuse a file that is not what its extension says, naming what it is. glTF JSON and
+    GLB are told apart by content, so either extension reads either."""
+    what = sniffed(path)
+    if what is None:
+        return
+    if ext in (".gltf", ".glb") and what.startswith(("a GLB", "JSON")):
+        return
+    raise Skin2GltfError(f"{path}: is {what}, not {KIND[ext]}")
+
+
 def load_rig(path: str | Path, *, auto_weights: bool = True, allow_large: bool = False,
              **options: object) -> Rig:
     """Read a rig, choosing the reader by the file's extension (:data:`READERS`).
@@ -100,6 +156,7 @@ def load_rig(path: str | Path, *, auto_weights: bool = True, allow_large: bool =
         kinds = sorted({s for s, r in READERS.items() if set(refused) <= r.options})
         where = " and ".join(kinds) if kinds else "other"
         raise Skin2GltfError(f"{path}: {names} {verb} to {where} input only")
+    _check_kind(path, ext)
     rig = reader.read(original, auto_weights, limits_for(allow_large), **given)
     if "joint_map" in motion and "motion" not in motion:
         raise Skin2GltfError(f"{motion['joint_map']}: --joint-map applies with --motion only")

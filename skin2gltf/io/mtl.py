@@ -41,6 +41,9 @@ class Look:
     textures: list[dict] = field(default_factory=list)
     images: list[Image] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    #: What is missing that the user most likely wanted (a .mtl or a texture named but not
+    #: there): the rig goes on without it, as Blender, three.js and trimesh do.
+    warnings: list[str] = field(default_factory=list)
 
 
 def parse_mtl(text: str, source_name: str) -> list[ObjMaterial]:
@@ -129,6 +132,9 @@ def obj_look(obj: str | os.PathLike, material_names: list[str],
     images: dict[Path, int] = {}
 
     def image_index(path: Path, where: str) -> int | None:
+        if not os.path.lexists(path):  # named but absent: untextured, as three.js and Blender
+            look.warnings.append(f"{where}: map_Kd: {path} not found; drawn untextured")
+            return None
         if not has_uvs:
             look.notes.append(f"{where}: texture {path.name} not used: the OBJ has no vt "
                               "coordinates")
@@ -144,6 +150,10 @@ def obj_look(obj: str | os.PathLike, material_names: list[str],
         for number, name in mtllibs:
             where = f"{obj}:{number}"
             path = _confined(folder, name, where)
+            if not os.path.lexists(path):  # absent: default materials, as Blender and three.js
+                look.warnings.append(f"{where}: mtllib: {path} not found; its materials are "
+                                     "drawn with the default material")
+                continue
             if not path.is_file():
                 raise Skin2GltfError(f"{where}: mtllib: cannot read {path}: no such file")
             for m in parse_mtl(read_text(path), str(path)):

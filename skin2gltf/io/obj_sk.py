@@ -36,6 +36,7 @@ from .text import (
     check_finite,
     data_lines,
     format_float,
+    lf_text,
     parse_float,
     parse_floats,
     parse_int,
@@ -373,8 +374,7 @@ class _Tokens:
             on = np.searchsorted(newlines, hashes)
             first = np.r_[True, on[1:] != on[:-1]]
             starts, on = hashes[first], on[first]
-            ends = np.where(on < newlines.size, newlines[np.minimum(on, newlines.size - 1)],
-                            data.size)
+            ends = np.r_[newlines, data.size][on]  # the last line may have no newline
             edge = np.zeros(data.size + 1, dtype=np.int8)
             edge[starts], edge[ends] = 1, -1
             word &= np.cumsum(edge[:-1], dtype=np.int8) == 0
@@ -753,6 +753,7 @@ def parse_obj(text: str, source_name: str, joint_count: int | None = None) -> Ob
     ObjData
         See the module docstring for vertex splitting and the conventions.
     """
+    text = lf_text(text)
     upto = None
     if text.isascii() or not _UNICODE_SPACE.search(text):
         try:

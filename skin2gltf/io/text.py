@@ -1,6 +1,6 @@
 """Line-reading helpers shared by the course formats (obj_sk, skeleton, animations).
 
-Files are UTF-8 (a byte-order mark is tolerated) with LF or CRLF line ends; every error is a
+Files are UTF-8 (a byte-order mark is tolerated) with LF, CRLF or CR line ends; every error is a
 :class:`~skin2gltf.errors.Skin2GltfError` reading ``<path>:<line>: <what is wrong>``.
 """
 
@@ -9,6 +9,7 @@ from __future__ import annotations
 import codecs
 import math
 import os
+import re
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
@@ -47,13 +48,24 @@ def read_text(path: str | os.PathLike) -> str:
         ) from None
 
 
-def split_lines(text: str) -> list[str]:
-    """The lines of ``text`` without their LF or CRLF ends.
+def lf_text(text: str) -> str:
+    """``text`` with lone CR line ends (classic Mac OS files) made LF; CRLF is kept.
 
-    Only ``\\n`` ends a line (unlike :meth:`str.splitlines`, which would also split on form
+    trimesh and Blender read such files line by line; without this the whole file would be
+    one line, refused with a message about its first statement.
+    """
+    if "\r" not in text:
+        return text
+    return re.sub("\r(?!\n)", "\n", text)
+
+
+def split_lines(text: str) -> list[str]:
+    """The lines of ``text`` without their LF, CRLF or lone CR ends (:func:`lf_text`).
+
+    Only these end a line (unlike :meth:`str.splitlines`, which would also split on form
     feeds and Unicode separators and so shift the line numbers in messages).
     """
-    lines = text.split("\n")
+    lines = lf_text(text).split("\n")
     if lines and lines[-1] == "":
         lines.pop()
     return [s[:-1] if s.endswith("\r") else s for s in lines]
