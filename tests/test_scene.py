@@ -125,11 +125,37 @@ PNG_RGBA = (200, 40, 30, 255)
 
 
 def png(rgba=PNG_RGBA, size=(8, 8)) -> bytes:
+    """A solid RGBA PNG written by hand as no encoder would write it: a tEXt chunk before the
+    pixels, zlib at level 1 split over two IDAT chunks, and a private ancillary chunk. Pillow
+    re-encoding it (decode, save) gives other bytes, so a test that finds these bytes in the
+    output proves the texture was copied, not re-encoded."""
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+
+    w, h = size
+    rows = b"".join(b"\0" + bytes(rgba) * w for _ in range(h))
+    packed = zlib.compress(rows, 1)
+    half = len(packed) // 2
+    return b"".join([b"\x89PNG\r\n\x1a\n",
+                     chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 6, 0, 0, 0)),
+                     chunk(b"tEXt", b"Comment\0copied, never re-encoded"),
+                     chunk(b"IDAT", packed[:half]), chunk(b"IDAT", packed[half:]),
+                     chunk(b"skIn", b"private ancillary chunk"), chunk(b"IEND", b"")])
+
+
+def test_the_test_png_is_one_pillow_would_not_write():
+    """The premise of the texture-bytes tests: decoding and saving again changes the bytes."""
     from PIL import Image
 
-    buf = io.BytesIO()
-    Image.new("RGBA", size, rgba).save(buf, format="PNG")
-    return buf.getvalue()
+    raw = png()
+    with Image.open(io.BytesIO(raw)) as im:
+        assert im.size == (8, 8) and im.getpixel((3, 5)) == PNG_RGBA
+        again = io.BytesIO()
+        im.save(again, format="PNG")
+    assert again.getvalue() != raw
 
 
 def feature_doc(tmp_path: Path) -> Doc:
