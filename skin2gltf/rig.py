@@ -447,6 +447,34 @@ def _rotated_attributes(attributes: dict[str, F64], r: F64) -> dict[str, F64]:
     return out
 
 
+#: A last row of an inverse bind matrix this close to ``0 0 0 1`` (relative to the size of its
+#: linear part) is float rounding (``0.99999994`` for 1 in float32): readers repair it to exactly
+#: ``0 0 0 1``, and writers write it so, as the Khronos validator asks (ACCESSOR_INVALID_IBM);
+#: viewers drop the w that the last row makes, so the repair changes nothing they show. A row
+#: further off is not an affine matrix.
+NEAR_AFFINE = 1e-5
+
+
+def near_affine(matrices: F64) -> NDArray[np.bool_]:
+    """(J,) True where a (J, 4, 4) matrix's last row differs from ``0 0 0 1``, by at most
+    :data:`NEAR_AFFINE` times the size of its linear part (at least 1)."""
+    m = np.asarray(matrices, dtype=np.float64)
+    size = np.maximum(1.0, np.abs(m[:, :3, :3]).max(axis=(1, 2), initial=0.0))
+    off = np.abs(m[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1, initial=0.0)
+    return (off > 0.0) & (off <= NEAR_AFFINE * size)
+
+
+def with_exact_last_rows(matrices: F64) -> F64:
+    """(J, 4, 4) ``matrices`` with each :func:`near_affine` last row made exactly ``0 0 0 1``
+    (a copy when any is changed)."""
+    near = near_affine(matrices)
+    if not np.any(near):
+        return matrices
+    out = np.array(matrices, dtype=np.float64)
+    out[near, 3] = [0.0, 0.0, 0.0, 1.0]
+    return out
+
+
 def check_rig(rig: Rig, tolerance: float = 1e-5) -> list[str]:
     """Rules of glTF skinning that the rig breaks, one readable line each (empty if none).
 

@@ -361,16 +361,24 @@ T4[:3, 3] = [1e4, -1e4, 1e4]
         "per-joint-row", "translated", "at-threshold", "tiny", "small", "flat", "flat-singular",
         "flat-invertible", "small-translated"])
 def test_inverse_binds_are_kept_unless_they_break_glTF_s_rule(tmp_path, binds, kept):
+    """Kept ones end in exactly 0 0 0 1: float noise in the last row is repaired (said first)."""
     rig = read_gltf(skin_with_binds(tmp_path, binds))
+    near = 0
     for k, (given, keep) in enumerate(zip(binds, kept, strict=True)):
         f32 = given.astype(np.float32).astype(np.float64)
+        if keep:
+            near += not np.array_equal(f32[3], [0, 0, 0, 1])
+            f32[3] = [0, 0, 0, 1]
         np.testing.assert_array_equal(rig.skins[0].inverse_binds[k],
                                       f32 if keep else recomputed(k), err_msg=str(k))
     bad = kept.count(False)
-    assert rig.repairs == ([f"{bad} inverse bind matri{'x' if bad == 1 else 'ces'} broke glTF's "
-                            "rule (last row not 0 0 0 1, or singular) and "
-                            f"{'was' if bad == 1 else 'were'} recomputed from the rest pose"]
-                           if bad else [])
+    assert rig.repairs == ([f"{near} inverse bind matri{'x' if near == 1 else 'ces'} ended in a "
+                            "last row within 1e-05 of 0 0 0 1 but not exactly it (float "
+                            "rounding, such as 0.99999994 for 1) and now end in exactly 0 0 0 1"]
+                           if near else []) + (
+        [f"{bad} inverse bind matri{'x' if bad == 1 else 'ces'} broke glTF's "
+         "rule (last row not 0 0 0 1, or singular) and "
+         f"{'was' if bad == 1 else 'were'} recomputed from the rest pose"] if bad else [])
 
 
 # ---- strips and fans, as the specification (3.7.2.1) lists their triangles -------------------

@@ -32,10 +32,14 @@ def test_an_image_without_mime_type_is_sniffed_from_its_magic_bytes(tmp_path, mi
     g = Gltf()
     data = MAGIC[mime] + b"rest of the image"
     g.js["images"] = [{"bufferView": g.view(data), "name": "pic", "extras": {"a": 1},
-                       "extensions": {"EXT_x": {}}}]
-    img = read_gltf(g.save(tmp_path / "a.gltf")).scene.images[0]
+                       "extensions": {"KHR_xmp_json_ld": {"packet": 0}, "EXT_x": {}}}]
+    rig = read_gltf(g.save(tmp_path / "a.gltf"))
+    img = rig.scene.images[0]
+    # An extension the output carries over is kept; one it does not (EXT_x) is left out.
     assert (img.data, img.mime_type, img.name, img.extras) == (
-        data, mime, "pic", {"extras": {"a": 1}, "extensions": {"EXT_x": {}}})
+        data, mime, "pic", {"extras": {"a": 1}, "extensions": {"KHR_xmp_json_ld": {"packet": 0}}})
+    assert "extension EXT_x is not carried over: its objects on the image are left out" in (
+        rig.notes)
 
 
 def test_an_image_s_mime_type_comes_from_the_image_then_the_data_uri_then_the_bytes(tmp_path):

@@ -39,6 +39,7 @@ from ..errors import Skin2GltfError
 from ..limits import DEFAULT, MAX_MAGNITUDE, Budget, Limits, check_magnitude, first_beyond
 from ..rig import (
     INTERPOLATIONS,
+    NEAR_AFFINE,
     PATH_WIDTH,
     Animation,
     Channel,
@@ -49,6 +50,8 @@ from ..rig import (
     Scene,
     Skeleton,
     Skin,
+    near_affine,
+    with_exact_last_rows,
 )
 from ..skinning import rest_world
 from .files import relative_name_problem
@@ -95,6 +98,16 @@ IGNORABLE_PREFIXES = ("KHR_materials_", "KHR_texture_", "EXT_texture_")
 KEPT_PREFIXES = IGNORABLE_PREFIXES
 KEPT_EXTENSIONS = frozenset({"KHR_lights_punctual", "KHR_xmp_json_ld", "KHR_xmp",
                              "EXT_lights_image_based", "KHR_materials_variants"})
+
+#: Where an extension kept in the output may stand (the kind of object that holds it), for
+#: those whose place the Khronos validator checks (UNEXPECTED_EXTENSION_OBJECT elsewhere);
+#: ``KHR_materials_*`` not listed stand on materials. Others may stand anywhere.
+EXTENSION_PLACES = {
+    "KHR_lights_punctual": frozenset({"root", "node"}),
+    "KHR_materials_variants": frozenset({"root", "primitive"}),
+    "KHR_texture_transform": frozenset({"textureInfo"}),
+    "EXT_texture_webp": frozenset({"texture"}),
+}
 
 _TOP_ARRAYS = ("accessors", "animations", "buffers", "bufferViews", "meshes", "nodes", "skins",
                "materials", "textures", "samplers", "images", "cameras", "scenes",
@@ -924,8 +937,77 @@ def read_gltf(path: str | Path, limits: Limits = DEFAULT) -> Rig:
 
     animations = [_animation(doc, ai, ours, morph_counts, notes)
                   for ai in range(len(doc.array("animations")))]
-    return Rig(path.stem, skeleton, skins, meshes, animations, notes, scene=scene,
-               repairs=repairs)
+    rig = Rig(path.stem, skeleton, skins, meshes, animations, notes, scene=scene,
+              repairs=repairs)
+    _keep_extensions(rig)
+    return rig
+
+
+def extension_kept(name: str, kind: str) -> bool:
+    """Whether an extension object ``name`` on an object of ``kind`` (``root``, ``scene``,
+    ``node``, ``material``, ``textureInfo``, ``texture``, ``primitive``, ...) is carried over:
+    an extension of the look or metadata this tool keeps, at a place glTF allows it."""
+    if name not in KEPT_EXTENSIONS and not name.startswith(KEPT_PREFIXES):
+        return False
+    places = EXTENSION_PLACES.get(name)
+    if places is None and name.startswith("KHR_materials_"):
+        places = frozenset({"material"})
+    return places is None or kind in places
+
+
+def _kept_json(value: Any, kind: str, dropped: dict[str, set[str]]) -> Any:
+    """``value`` (a glTF object of ``kind``) with only the extension objects that
+    :func:`extension_kept` keeps, at every depth (``extras`` untouched); what is left out is
+    added to ``dropped`` (extension name -> kinds of object it stood on)."""
+    if isinstance(value, list):
+        return [_kept_json(v, "other", dropped) for v in value]
+    if not isinstance(value, dict):
+        return value
+    out = {}
+    for key, v in value.items():
+        if key == "extras":
+            out[key] = v
+        elif key == "extensions" and isinstance(v, dict):
+            ext = {}
+            for name, obj in v.items():
+                if extension_kept(name, kind):
+                    ext[name] = _kept_json(obj, "other", dropped)
+                else:
+                    dropped.setdefault(name, set()).add(kind)
+            if ext:
+                out[key] = ext
+        else:
+            inner = "textureInfo" if key.endswith("Texture") and isinstance(v, dict) else "other"
+            out[key] = _kept_json(v, inner, dropped)
+    return out
+
+
+def _keep_extensions(rig: Rig) -> None:
+    """Leave out of ``rig`` the extension objects the output would not declare (an extension
+    it does not carry over, such as the draft ``KHR_lights`` of 3ds Max exports, or one at a
+    place glTF does not allow): written undeclared, each is a validator error
+    (UNDECLARED_EXTENSION). One note per extension says what was dropped and where."""
+    sc = rig.scene
+    dropped: dict[str, set[str]] = {}
+    root = sc.extras.get("root_extensions")
+    scene_extras = {k: v for k, v in sc.extras.items() if k != "root_extensions"}
+    sc.extras = _kept_json(scene_extras, "scene", dropped)
+    if root:
+        kept_root = _kept_json({"extensions": root}, "root", dropped).get("extensions")
+        if kept_root:
+            sc.extras["root_extensions"] = kept_root
+    sc.nodes = {j: _kept_json(props, "node", dropped) for j, props in sc.nodes.items()}
+    for key, kind in (("materials", "material"), ("textures", "texture"),
+                      ("samplers", "sampler"), ("cameras", "camera")):
+        setattr(sc, key, [_kept_json(o, kind, dropped) for o in getattr(sc, key)])
+    for items, kind in ((sc.images, "image"), (sc.meshes, "mesh"), (rig.meshes, "primitive"),
+                        (rig.skins, "skin"), (rig.animations, "animation")):
+        for item in items:
+            item.extras = _kept_json(item.extras, kind, dropped)
+    for name in sorted(dropped):
+        where = ", ".join(sorted(k if k != "other" else "nested objects" for k in dropped[name]))
+        rig.notes.append(f"extension {name} is not carried over: its objects on the {where} "
+                         "are left out")
 
 
 class _PrimitiveCache:
@@ -1020,7 +1102,7 @@ def _skins(doc: GltfDocument, skeleton: Skeleton, ours: dict[int, int],
 
     world = None
     out = []
-    bad_total = 0
+    bad_total = near_total = 0
     for s in range(len(doc.array("skins"))):
         sp = f"/skins/{s}"
         obj = doc.at(sp)
@@ -1028,6 +1110,10 @@ def _skins(doc: GltfDocument, skeleton: Skeleton, ours: dict[int, int],
         ibm = _inverse_binds(doc, s, len(joints))
         if ibm is None:
             ibm = np.tile(np.eye(4), (len(joints), 1, 1))
+        near = near_affine(ibm)
+        if np.any(near):
+            ibm = with_exact_last_rows(ibm)
+            near_total += int(near.sum())
         bad = _invalid_binds(ibm)
         if np.any(bad):
             if world is None:
@@ -1041,6 +1127,11 @@ def _skins(doc: GltfDocument, skeleton: Skeleton, ours: dict[int, int],
         name = obj.get("name") if isinstance(obj.get("name"), str) else None
         out.append(Skin([ours[j] for j in joints], ibm, name=name,
                         root=None if root is None else ours[root], extras=extras))
+    if near_total:
+        repairs.append(f"{near_total} inverse bind matri{'x' if near_total == 1 else 'ces'} "
+                       f"ended in a last row within {NEAR_AFFINE:g} of 0 0 0 1 but not exactly "
+                       "it (float rounding, such as 0.99999994 for 1) and now end in exactly "
+                       "0 0 0 1")
     if bad_total:
         repairs.append(f"{bad_total} inverse bind matri{'x' if bad_total == 1 else 'ces'} "
                        "broke glTF's rule (last row not 0 0 0 1, or singular) and "
@@ -1118,9 +1209,8 @@ def _look(doc: GltfDocument) -> Scene:
         scene.extras = {k: copy.deepcopy(sc[k]) for k in ("extras", "extensions") if k in sc}
     root_ext = doc.js.get("extensions")
     if isinstance(root_ext, dict):
-        scene.extras["root_extensions"] = {
-            k: copy.deepcopy(v) for k, v in root_ext.items()
-            if k in KEPT_EXTENSIONS or k.startswith(KEPT_PREFIXES)}
+        # Filtered with every other extension object (_keep_extensions).
+        scene.extras["root_extensions"] = copy.deepcopy(root_ext)
     for key in ("extensionsUsed", "extensionsRequired"):
         kept = [n for n in doc.array(key) if isinstance(n, str)
                 and (n in KEPT_EXTENSIONS or n.startswith(KEPT_PREFIXES))]

@@ -20,7 +20,7 @@ import numpy as np
 from .. import __version__, quat
 from ..errors import Skin2GltfError
 from ..quantize import NORMALIZED_PATHS, normalized_ints
-from ..rig import Mesh, Rig
+from ..rig import Mesh, Rig, with_exact_last_rows
 from ..skinning import limit_influences, weight_colors
 from .files import write_many_atomic
 
@@ -349,7 +349,8 @@ def _document(
     joint_type = np.dtype("<u2") if big else np.dtype("u1")
     for s_i, skin in enumerate(rig.skins):
         who = f"skin {skin.name if skin.name is not None else s_i!r}"
-        ibm = np.swapaxes(skin.inverse_binds, 1, 2)  # column-major for glTF
+        # Last rows exactly 0 0 0 1 in float32, as the validator asks (rig.near_affine).
+        ibm = np.swapaxes(with_exact_last_rows(skin.inverse_binds), 1, 2)  # column-major
         entry = {"joints": [int(j) for j in skin.joints],
                  "inverseBindMatrices": blob.accessor(_f32(ibm, who).reshape(-1, 16),
                                                       width=16)}
@@ -494,7 +495,47 @@ def _document(
     else:
         doc.pop("bufferViews", None)
         doc.pop("accessors", None)
+    _declare_extensions(doc)
     return doc, blob
+
+
+def extension_names(value: object) -> set[str]:
+    """The names of every extension object in a glTF JSON value (``extras`` not looked in)."""
+    found: set[str] = set()
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, dict):
+            for key, item in v.items():
+                if key == "extras":
+                    continue
+                if key == "extensions" and isinstance(item, dict):
+                    found.update(item)
+                stack.append(item)
+        elif isinstance(v, list):
+            stack.extend(v)
+    return found
+
+
+def _declare_extensions(doc: dict) -> None:
+    """Every extension object written is declared in ``extensionsUsed`` (the validator's
+    UNDECLARED_EXTENSION), and ``extensionsRequired`` names only extensions still used (its
+    UNUSED_EXTENSION_REQUIRED); the source's order first, then the others by name."""
+    used = list(doc.get("extensionsUsed", []))
+    body = {k: v for k, v in doc.items() if k not in ("extensionsUsed", "extensionsRequired")}
+    used += sorted(extension_names(body) - set(used))
+    required = [n for n in doc.get("extensionsRequired", []) if n in used]
+    doc.pop("extensionsUsed", None)
+    doc.pop("extensionsRequired", None)
+    ordered = {}
+    if used:
+        ordered["extensionsUsed"] = used
+    if required:
+        ordered["extensionsRequired"] = required
+    rest = dict(doc)
+    doc.clear()
+    doc.update(rest if not ordered else {**{k: rest[k] for k in ("asset",) if k in rest},
+                                         **ordered, **rest})
 
 
 def json_bytes(doc: dict) -> bytes:
