@@ -5,8 +5,6 @@ bind matrices that end in float rounding (``0.99999994``) are written ending in 
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 from oracles import validate
