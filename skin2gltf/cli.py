@@ -574,7 +574,8 @@ def bake(input: Path | str, output: Path | str, fmt: str | None, fps: float, cli
 @course_options
 @bvh_options
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
-@click.option("--strict", is_flag=True, help="Exit 1 if the file breaks any rule (problems).")
+@click.option("--strict", is_flag=True,
+              help="Exit 1 if the file breaks any rule (problems, or repairs on reading).")
 @verbosity_options
 @_friendly
 def inspect(input: Path | str, as_json: bool, strict: bool, **course: Any) -> None:
@@ -586,7 +587,7 @@ def inspect(input: Path | str, as_json: bool, strict: bool, **course: Any) -> No
 
     info = describe(_load(input, auto_weights=False, **course))
     click.echo(json.dumps(info, indent=2) if as_json else format_text(info))
-    if strict and info["problems"]:
+    if strict and (info["problems"] or info["repairs"]):
         sys.exit(1)
 
 

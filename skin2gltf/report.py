@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from .rig import Rig, check_rig
+import numpy as np
+
+from .rig import Rig
 from .words import count
 
 
@@ -25,8 +27,37 @@ def _node_name(rig: Rig, j: int) -> str:
     return rig.skeleton.names[j] or f"node_{j}"
 
 
+def _size(rig: Rig) -> dict[str, Any] | None:
+    """The rest pose's bounding box in the output's axes (glTF's: Y up, metres), of every mesh
+    as a viewer shows it (skinned by the rest pose, rigid on its node), or of the joints when
+    there is no mesh; None for an empty rig."""
+    from dataclasses import replace
+
+    from .skinning import pose, rest_world
+
+    unweighted = [m for m in rig.meshes if m.skin is not None and m.weights.shape[1] == 0]
+    posed = [m for m in rig.meshes if not any(m is u for u in unweighted)]
+    # A mesh without weights yet (an OBJ without sk lines) is at its bind pose, the rest pose.
+    points = [m.positions for m in unweighted]
+    if posed:
+        points += [p[0] for p in pose(replace(rig, meshes=posed), None, np.zeros(1))]
+    what = "meshes"
+    if not points and len(rig.skeleton):
+        points, what = [rest_world(rig.skeleton)[:, :3, 3]], "joints"
+    points = [p for p in points if p.size]
+    if not points:
+        return None
+    p = np.concatenate(points)
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    return {"of": what, "min": lo.tolist(), "max": hi.tolist(), "height": float(hi[1] - lo[1])}
+
+
 def describe(rig: Rig) -> dict[str, Any]:
-    """A JSON-ready summary of the rig, its look, and every rule it breaks (``problems``)."""
+    """A JSON-ready summary of the rig, its look, its size, and every rule broken: what the
+    reader repaired (``repairs``) and what the glTF that ``convert`` writes would break
+    (``problems``, the Khronos validator's errors: see :mod:`skin2gltf.io.gltf_rules`)."""
+    from .io.gltf_rules import written_problems
+
     sk = rig.skeleton
     sc = rig.scene
     skin_nodes = {int(j) for s in rig.skins for j in s.joints}
@@ -76,18 +107,23 @@ def describe(rig: Rig) -> dict[str, Any]:
                     "size": _image_size(i.data)} for i in sc.images],
         "cameras": len(sc.cameras),
         "extensions": sorted(set(sc.extensions_used) | set(sc.extensions_required)),
+        "size": _size(rig),
+        "guesses": list(rig.guesses),
+        "warnings": list(rig.warnings),
         "clips": [
             {
+                "index": k,
                 "name": a.name,
                 "duration": a.duration,
                 "keys": a.key_count,
                 "channels": len(a.channels),
                 "interpolations": sorted({c.interpolation for c in a.channels}),
             }
-            for a in rig.animations
+            for k, a in enumerate(rig.animations)
         ],
         "notes": list(rig.notes),
-        "problems": check_rig(rig),
+        "repairs": list(rig.repairs),
+        "problems": written_problems(rig),
     }
 
 
@@ -112,6 +148,14 @@ def format_text(info: dict[str, Any]) -> str:
                  f"{count(info['textures'], 'texture')}, "
                  f"{count(len(info['images']), 'image')}, "
                  f"{count(info['cameras'], 'camera')}")
+    size = info["size"]
+    if size is not None:
+        (x0, y0, z0), (x1, y1, z1) = size["min"], size["max"]
+        lines.append(f"size: {size['height']:.4g} m tall (y); box x {x0:.4g} to {x1:.4g}, "
+                     f"y {y0:.4g} to {y1:.4g}, z {z0:.4g} to {z1:.4g} m (rest pose of the "
+                     f"{size['of']}, Y up as written)")
+    for g in info["guesses"]:
+        lines.append(f"guess: {g}")
     if info["extensions"]:
         lines.append(f"extensions: {', '.join(info['extensions'])}")
     lines.append("nodes:")
@@ -142,10 +186,13 @@ def format_text(info: dict[str, Any]) -> str:
     lines.append("clips:" if info["clips"] else "clips: none (bind pose)")
     for c in info["clips"]:
         name = c["name"] if c["name"] is not None else "(unnamed)"
-        lines.append(f"  {name}: {c['duration']:.4g} s, {count(c['keys'], 'key')}, "
+        lines.append(f"  {c['index']} {name}: {c['duration']:.4g} s, {count(c['keys'], 'key')}, "
                      f"{count(c['channels'], 'channel')} ({', '.join(c['interpolations'])})")
     for n in info["notes"]:
         lines.append(f"note: {n}")
+    if info["repairs"]:
+        lines.append("repaired on reading (convert writes the repaired rig):")
+        lines.extend(f"  {r}" for r in info["repairs"])
     lines.append("problems:" if info["problems"] else "problems: none")
     for p in info["problems"]:
         lines.append(f"  {p}")

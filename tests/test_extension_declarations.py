@@ -5,6 +5,8 @@ bind matrices that end in float rounding (``0.99999994``) are written ending in 
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from oracles import validate
@@ -141,3 +143,10 @@ def test_writer_writes_near_affine_last_rows_exactly(tmp_path):
     view = doc["bufferViews"][acc["bufferView"]]
     m = np.frombuffer(data, "<f4", acc["count"] * 16, view["byteOffset"]).reshape(-1, 16)
     assert m[:, [3, 7, 11, 15]].tolist() == [[0.0, 0.0, 0.0, 1.0]] * acc["count"]
+def test_inspect_tells_the_dropped_extension_and_the_ibm_repair(max_file):
+    info = json.loads(run("inspect", max_file, "--json").stdout)
+    assert "extension KHR_lights is not carried over: its objects on the node, root, scene " \
+           "are left out" in info["notes"]
+    assert any("ended in a last row within 1e-05 of 0 0 0 1" in p for p in info["repairs"])
+
+

@@ -346,11 +346,11 @@ def test_inspect_lists_every_rule_a_file_breaks(base_doc, tmp_path):
     src = d.save(tmp_path / "rules.gltf")
     r = run("inspect", src, "--json")
     assert r.exit_code == 0, r.output
-    problems = json.loads(r.stdout)["problems"]
-    text = "\n".join(problems)
-    assert "negative weights" in text
-    assert "do not sum to 1" in text
-    assert "rotation is not unit length" in text
+    info = json.loads(r.stdout)
+    text = "\n".join(info["problems"])
+    assert "with a negative weight [ACCESSOR_WEIGHTS_NEGATIVE]" in text
+    assert "rotation: is not unit length (|q| = 1.01) [ROTATION_NON_UNIT]" in text
     assert "not strictly increasing" in text
+    assert "did not sum to 1 and are renormalised" in "\n".join(info["repairs"])
     clean = run("inspect", tmp_path / "base.gltf", "--json")
-    assert json.loads(clean.stdout)["problems"] == []
+    assert json.loads(clean.stdout)["problems"] == json.loads(clean.stdout)["repairs"] == []
