@@ -146,6 +146,41 @@ def png(rgba=PNG_RGBA, size=(8, 8)) -> bytes:
                      chunk(b"skIn", b"private ancillary chunk"), chunk(b"IEND", b"")])
 
 
+def jpeg(rgb=(30, 90, 200), size=(16, 16)) -> bytes:
+    """A JPEG Pillow would not write again: quality 93, a comment, and an APP15 segment of our
+    own after the SOI marker (Pillow drops unknown APP segments when it saves)."""
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.new("RGB", size, rgb).save(buf, format="JPEG", quality=93, comment=b"copied")
+    raw = buf.getvalue()
+    app = b"skin2gltf: copied, never re-encoded"
+    return raw[:2] + b"\xff\xef" + struct.pack(">H", len(app) + 2) + app + raw[2:]
+
+
+def test_the_test_images_are_ones_pillow_would_not_write():
+    """The premise of the texture-bytes tests: decoding and saving again changes the bytes."""
+    from PIL import Image
+
+    for raw, fmt in ((jpeg(), "JPEG"), (png(), "PNG")):
+        with Image.open(io.BytesIO(raw)) as im:
+            again = io.BytesIO()
+            im.save(again, format=fmt)
+        assert again.getvalue() != raw, fmt
+
+
+def test_course_rig_with_a_jpeg_texture_copies_its_bytes(tmp_path):
+    obj = course_rig(tmp_path)
+    obj.write_text("mtllib rig.mtl\nusemtl skin\n" + obj.read_text())
+    (tmp_path / "rig.mtl").write_text("newmtl skin\nmap_Kd tex.jpg\n")
+    (tmp_path / "tex.jpg").write_bytes(jpeg())
+    out = tmp_path / "rig.glb"
+    r = run("convert", obj, "-o", out)
+    assert r.exit_code == 0, r.output
+    assert image_bytes(out) == [jpeg()]
+    assert gltf_json(out)[0]["images"][0]["mimeType"] == "image/jpeg"
+
+
 def test_the_test_png_is_one_pillow_would_not_write():
     """The premise of the texture-bytes tests: decoding and saving again changes the bytes."""
     from PIL import Image
