@@ -37,7 +37,6 @@ def course(tmp_path: Path, obj: str | bytes, name: str = "rig") -> Path:
     (b"# box", 1),  # no newline at all: was an IndexError in _Tokens
     (b"#", 1),
     (b"# a\n# b", 2),  # a comment on a last line without its newline
-    (b"", 1),
     (b"  \n\t ", 2),
     (b"\r\r\r", 3),
 ])
@@ -46,6 +45,16 @@ def test_obj_without_faces_is_one_error_line_not_a_traceback(tmp_path, data, lin
     r = run("inspect", obj)
     assert r.exit_code == 2, r.output
     assert r.stderr == f"Error: {obj}:{line}: end of file: no faces (f lines)\n"
+
+
+@pytest.mark.parametrize("ext, kind", [(".obj", "OBJ text"), (".gltf", "glTF"), (".glb", "glTF"),
+                                       (".bvh", "BVH text")])
+def test_an_empty_file_says_so(tmp_path, ext, kind):
+    path = course(tmp_path, b"") if ext == ".obj" else tmp_path / f"e{ext}"
+    path.write_bytes(b"")
+    r = run("inspect", path)
+    assert r.exit_code == 2
+    assert r.stderr == f"Error: {path}: is an empty file (0 bytes), not {kind}\n"
 
 
 def test_comment_without_newline_after_the_faces_is_read(tmp_path):

@@ -100,8 +100,11 @@ def sniffed(path: str | Path) -> str | None:
     import stat
 
     try:
-        if not stat.S_ISREG(os.stat(path).st_mode):
+        info = os.stat(path)
+        if not stat.S_ISREG(info.st_mode):
             return None
+        if info.st_size == 0:
+            return "an empty file (0 bytes)"
         with open(path, "rb") as f:
             head = f.read(_HEAD)
     except (OSError, ValueError):
