@@ -128,9 +128,19 @@ def _negative_time(rig):
     return replace(rig, animations=[Animation("a", [c])])
 
 
-def _look(rig, material, mime="image/png"):
+def webp() -> bytes:
+    import io
+
+    from PIL import Image as PilImage
+
+    buf = io.BytesIO()
+    PilImage.new("RGB", (4, 4), (9, 99, 199)).save(buf, format="WEBP")
+    return buf.getvalue()
+
+
+def _look(rig, material, mime="image/png", data=None):
     sc = replace(rig.scene, materials=[material], textures=[{"source": 0}],
-                 images=[Image(png(), mime)])
+                 images=[Image(png() if data is None else data, mime)])
     m = replace(rig.meshes[0], material=0, uvs=None)
     return replace(rig, scene=sc, meshes=[m])
 
@@ -143,6 +153,13 @@ def _camera(rig, cam):
 def _skeleton_root(rig):
     s = rig.skins[0]
     return replace(rig, skins=[replace(s, root=2)])
+
+
+def _spot(rig):
+    light = {"type": "spot", "spot": {"innerConeAngle": 0.5, "outerConeAngle": 0.4}}
+    sc = replace(rig.scene, extras={"root_extensions": {"KHR_lights_punctual": {
+        "lights": [light]}}}, nodes={2: {"extensions": {"KHR_lights_punctual": {"light": 0}}}})
+    return replace(rig, scene=sc)
 
 
 def _misplaced(rig):
@@ -188,6 +205,18 @@ CASES = {
     "zfar before znear": (lambda r: _camera(r, {"type": "perspective", "perspective": {
         "yfov": 0.7, "znear": 2.0, "zfar": 1.0}}), ["CAMERA_ZFAR_LEQUAL_ZNEAR"]),
     "skeleton not a common root": (_skeleton_root, ["SKIN_SKELETON_INVALID"]),
+    "yfov 0": (lambda r: _camera(r, {"type": "perspective", "perspective": {
+        "yfov": 0.0, "znear": 0.1}}), ["VALUE_NOT_IN_RANGE"]),
+    "PNG declared WebP": (lambda r: _look(r, {"name": "plain"}, mime="image/webp"),
+                          ["IMAGE_MIME_TYPE_INVALID", "TEXTURE_INVALID_IMAGE_MIME_TYPE"]),
+    "WebP without EXT_texture_webp": (lambda r: _look(r, {"name": "plain"}, mime="image/webp",
+                                                      data=webp()),
+                                      ["IMAGE_NON_ENABLED_MIME_TYPE",
+                                       "TEXTURE_INVALID_IMAGE_MIME_TYPE"]),
+    "CUBICSPLINE of one key": (lambda r: replace(r, animations=[Animation("a", [Channel(
+        1, "scale", [0.0], [[[0, 0, 0], [1, 1, 1], [0, 0, 0]]], "CUBICSPLINE")])]),
+        ["ANIMATION_SAMPLER_INPUT_ACCESSOR_TOO_FEW_ELEMENTS"]),
+    "spot cone angles": (_spot, ["KHR_LIGHTS_PUNCTUAL_LIGHT_SPOT_ANGLES"]),
     "light on a material": (_misplaced, ["UNEXPECTED_EXTENSION_OBJECT"]),
 }
 

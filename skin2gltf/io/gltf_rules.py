@@ -78,6 +78,7 @@ def document_problems(doc: dict, data: bytes) -> list[str]:
     every accessor on a tightly packed buffer view, as our writer makes them)."""
     check = _Checker(doc, data)
     check.extensions()
+    check.lights()
     check.accessors()
     check.nodes()
     check.skins()
@@ -176,6 +177,23 @@ class _Checker:
         for name, places in sorted(misplaced.items()):
             self.add(_first(places), f"extension {name} is not allowed here{_more(places)}",
                      "UNEXPECTED_EXTENSION_OBJECT")
+
+    def lights(self) -> None:
+        lights = self.doc.get("extensions", {}).get("KHR_lights_punctual", {}).get("lights", [])
+        for k, light in enumerate(lights if isinstance(lights, list) else []):
+            spot = light.get("spot") if isinstance(light, dict) else None
+            if isinstance(spot, dict):
+                inner = float(spot.get("innerConeAngle", 0.0))
+                outer = float(spot.get("outerConeAngle", math.pi / 4))
+                if outer <= inner:
+                    self.add(f"/extensions/KHR_lights_punctual/lights/{k}/spot", "the outer cone "
+                             f"angle {outer:g} is not greater than the inner {inner:g}",
+                             "KHR_LIGHTS_PUNCTUAL_LIGHT_SPOT_ANGLES")
+        for i, node in enumerate(self.array("nodes")):
+            ref = node.get("extensions", {}).get("KHR_lights_punctual", {}).get("light")
+            if isinstance(ref, int) and not 0 <= ref < len(lights):
+                self.add(f"/nodes/{i}/extensions/KHR_lights_punctual/light", f"light {ref} "
+                         "does not exist", "UNRESOLVED_REFERENCE")
 
     # ---- accessors ------------------------------------------------------------------------
 
@@ -378,6 +396,9 @@ class _Checker:
                     self.add(f"{where}/input", "has no min and max",
                              "ANIMATION_SAMPLER_INPUT_ACCESSOR_WITHOUT_BOUNDS")
                 t = self.values(s["input"]).reshape(-1)
+                if s.get("interpolation") == "CUBICSPLINE" and t.size < 2:
+                    self.add(f"{where}/input", "a CUBICSPLINE sampler needs 2 keys or more",
+                             "ANIMATION_SAMPLER_INPUT_ACCESSOR_TOO_FEW_ELEMENTS")
                 if t.size and t[0] < 0:
                     self.add(f"{where}/input", f"a negative key time {float(t[0]):.6g}",
                              "ACCESSOR_ANIMATION_INPUT_NEGATIVE")
@@ -430,6 +451,17 @@ class _Checker:
         for k, cam in enumerate(self.array("cameras")):
             p = cam.get("perspective")
             o = cam.get("orthographic")
+            if isinstance(p, dict):
+                for key in ("yfov", "znear", "aspectRatio", "zfar"):
+                    if key in p and not float(p[key]) > 0.0:
+                        self.add(f"/cameras/{k}/perspective/{key}", f"{p[key]} is not "
+                                 "positive", "VALUE_NOT_IN_RANGE")
+            if isinstance(o, dict):
+                for key, low in (("znear", 0.0), ("zfar", None)):
+                    if key in o and (float(o[key]) < 0.0 if low is not None
+                                     else not float(o[key]) > 0.0):
+                        self.add(f"/cameras/{k}/orthographic/{key}", f"{o[key]} is out of "
+                                 "range", "VALUE_NOT_IN_RANGE")
             for proj in (p, o):
                 if isinstance(proj, dict) and "zfar" in proj and "znear" in proj and (
                         proj["zfar"] <= proj["znear"]):
@@ -440,16 +472,30 @@ class _Checker:
                          "CAMERA_XMAG_YMAG_ZERO")
 
     def images(self) -> None:
-        for k, img in enumerate(self.array("images")):
+        used = set(self.array("extensionsUsed"))
+        images = self.array("images")
+        for k, tex in enumerate(self.array("textures")):
+            src = tex.get("source")
+            if isinstance(src, int) and src < len(images) and images[src].get("mimeType") not in (
+                    "image/png", "image/jpeg"):
+                self.add(f"/textures/{k}/source", f"image {src} is "
+                         f"{images[src].get('mimeType')}, which a texture's source may not be "
+                         "(an extension's source may)", "TEXTURE_INVALID_IMAGE_MIME_TYPE")
+        for k, img in enumerate(images):
             mime = img.get("mimeType")
-            if "bufferView" not in img or mime not in _MAGIC:
+            if "bufferView" not in img:
                 continue
             v = self.doc["bufferViews"][img["bufferView"]]
-            head = self.data[v.get("byteOffset", 0):v.get("byteOffset", 0) + 8]
-            for other, magic in _MAGIC.items():
-                if other != mime and head.startswith(magic):
-                    self.add(f"/images/{k}", f"is {other} but declared {mime}",
-                             "IMAGE_MIME_TYPE_INVALID")
+            head = self.data[v.get("byteOffset", 0):v.get("byteOffset", 0) + 16]
+            found = next((m for m, magic in _MAGIC.items() if head.startswith(magic)), None)
+            if found is None and head[:4] == b"RIFF" and head[8:12] == b"WEBP":
+                found = "image/webp"
+            if found is not None and found != mime:
+                self.add(f"/images/{k}", f"is {found} but declared {mime}",
+                         "IMAGE_MIME_TYPE_INVALID")
+            elif found == "image/webp" and "EXT_texture_webp" not in used:
+                self.add(f"/images/{k}/mimeType", "image/webp needs EXT_texture_webp in "
+                         "extensionsUsed", "IMAGE_NON_ENABLED_MIME_TYPE")
 
 
 def _texture_infos(material: Any) -> list[dict]:
