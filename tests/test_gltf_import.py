@@ -349,7 +349,7 @@ def test_inspect_lists_every_rule_a_file_breaks(base_doc, tmp_path):
     info = json.loads(r.stdout)
     text = "\n".join(info["problems"])
     assert "with a negative weight [ACCESSOR_WEIGHTS_NEGATIVE]" in text
-    assert "rotation: is not unit length (|q| = 1.01) [ROTATION_NON_UNIT]" in text
+    assert "/nodes/1/rotation: a component is outside -1 to 1 [VALUE_NOT_IN_RANGE]" in text
     assert "not strictly increasing" in text
     assert "did not sum to 1 and are renormalised" in "\n".join(info["repairs"])
     clean = run("inspect", tmp_path / "base.gltf", "--json")
