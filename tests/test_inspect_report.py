@@ -22,6 +22,7 @@ import pytest
 from conftest import ROOT, SAMPLES
 from oracles import replay, validate
 from test_extension_declarations import max_export
+from test_course_e2e import TREE, write_rig
 from test_gltf_import import run
 from test_scene import png
 
@@ -53,6 +54,11 @@ def inputs(tmp_path: Path) -> list[Path]:
     assert run("cylinder", "-o", cyl, "--segments", "8", "--rings", "4", "-q").exit_code == 0
     files.append(cyl)
     files.append(max_export(tmp_path))
+    files.append(write_rig(tmp_path, "small", TREE[:6], keys=3, vertices=60))
+    bare = write_rig(tmp_path, "bare", TREE[:6], keys=3, vertices=60)  # no sk: heat weights
+    bare.write_text("".join(ln for ln in bare.read_text().splitlines(True)
+                            if not ln.startswith("sk ")))
+    files.append(bare)
     return files
 
 
@@ -71,7 +77,7 @@ def test_problems_none_exactly_when_the_validator_finds_no_error_in_the_output(t
         assert (codes == []) == (problems == []), (src.name, codes, problems)
         assert problem_codes(problems) == codes, src.name
         seen.append(src.name)
-    assert "monster.obj" in seen and "max.gltf" in seen
+    assert {"monster.obj", "max.gltf", "small.obj", "bare.obj"} <= set(seen)
 
 
 # ---- each rule: the validator on the written file, inspect on the rig -------------------------
