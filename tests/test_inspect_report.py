@@ -21,8 +21,8 @@ import numpy as np
 import pytest
 from conftest import ROOT, SAMPLES
 from oracles import replay, validate
-from test_extension_declarations import max_export
 from test_course_e2e import TREE, write_rig
+from test_extension_declarations import max_export
 from test_gltf_import import run
 from test_scene import png
 
