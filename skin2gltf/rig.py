@@ -476,7 +476,11 @@ def with_exact_last_rows(matrices: F64) -> F64:
 
 
 def check_rig(rig: Rig, tolerance: float = 1e-5) -> list[str]:
-    """Rules of glTF skinning that the rig breaks, one readable line each (empty if none).
+    """Rules of glTF skinning that the rig model breaks, one readable line each (empty if none).
+
+    This judges the rig as it is; ``inspect`` lists what the glTF written of it would break
+    (the validator's rules, :func:`skin2gltf.io.gltf_rules.written_problems`), which differs
+    where the writer mends (weights renormalised, last rows made exact) and in tolerances.
 
     Checks weights (negative, not summing to 1, all zero), the same joint twice in one
     vertex, inverse bind matrices (last row not 0 0 0 1, singular), non-unit rotations in the
