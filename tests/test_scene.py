@@ -125,11 +125,72 @@ PNG_RGBA = (200, 40, 30, 255)
 
 
 def png(rgba=PNG_RGBA, size=(8, 8)) -> bytes:
+    """A solid RGBA PNG written by hand as no encoder would write it: a tEXt chunk before the
+    pixels, zlib at level 1 split over two IDAT chunks, and a private ancillary chunk. Pillow
+    re-encoding it (decode, save) gives other bytes, so a test that finds these bytes in the
+    output proves the texture was copied, not re-encoded."""
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+
+    w, h = size
+    rows = b"".join(b"\0" + bytes(rgba) * w for _ in range(h))
+    packed = zlib.compress(rows, 1)
+    half = len(packed) // 2
+    return b"".join([b"\x89PNG\r\n\x1a\n",
+                     chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 6, 0, 0, 0)),
+                     chunk(b"tEXt", b"Comment\0copied, never re-encoded"),
+                     chunk(b"IDAT", packed[:half]), chunk(b"IDAT", packed[half:]),
+                     chunk(b"skIn", b"private ancillary chunk"), chunk(b"IEND", b"")])
+
+
+def jpeg(rgb=(30, 90, 200), size=(16, 16)) -> bytes:
+    """A JPEG Pillow would not write again: quality 93, a comment, and an APP15 segment of our
+    own after the SOI marker (Pillow drops unknown APP segments when it saves)."""
     from PIL import Image
 
     buf = io.BytesIO()
-    Image.new("RGBA", size, rgba).save(buf, format="PNG")
-    return buf.getvalue()
+    Image.new("RGB", size, rgb).save(buf, format="JPEG", quality=93, comment=b"copied")
+    raw = buf.getvalue()
+    app = b"skin2gltf: copied, never re-encoded"
+    return raw[:2] + b"\xff\xef" + struct.pack(">H", len(app) + 2) + app + raw[2:]
+
+
+def test_the_test_images_are_ones_pillow_would_not_write():
+    """The premise of the texture-bytes tests: decoding and saving again changes the bytes."""
+    from PIL import Image
+
+    for raw, fmt in ((jpeg(), "JPEG"), (png(), "PNG")):
+        with Image.open(io.BytesIO(raw)) as im:
+            again = io.BytesIO()
+            im.save(again, format=fmt)
+        assert again.getvalue() != raw, fmt
+
+
+def test_course_rig_with_a_jpeg_texture_copies_its_bytes(tmp_path):
+    obj = course_rig(tmp_path)
+    obj.write_text("mtllib rig.mtl\nusemtl skin\n" + obj.read_text())
+    (tmp_path / "rig.mtl").write_text("newmtl skin\nmap_Kd tex.jpg\n")
+    (tmp_path / "tex.jpg").write_bytes(jpeg())
+    out = tmp_path / "rig.glb"
+    r = run("convert", obj, "-o", out)
+    assert r.exit_code == 0, r.output
+    assert image_bytes(out) == [jpeg()]
+    assert gltf_json(out)[0]["images"][0]["mimeType"] == "image/jpeg"
+
+
+def test_the_test_png_is_one_pillow_would_not_write():
+    """The premise of the texture-bytes tests: decoding and saving again changes the bytes."""
+    from PIL import Image
+
+    raw = png()
+    with Image.open(io.BytesIO(raw)) as im:
+        assert im.size == (8, 8) and im.getpixel((3, 5)) == PNG_RGBA
+        again = io.BytesIO()
+        im.save(again, format="PNG")
+    assert again.getvalue() != raw
 
 
 def feature_doc(tmp_path: Path) -> Doc:
