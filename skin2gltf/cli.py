@@ -209,6 +209,9 @@ INPUT = click.Path(exists=True, dir_okay=False, readable=True, path_type=Path)
 RIG = RigInput()
 PLAYBACK = click.Choice(["loop", "pingpong", "once"])
 INTERP = click.Choice(["linear", "step"])
+_CLIP = ("clip name (any case, if only one matches) or index from 0 [default: the first "
+         "clip].")
+CLIP_HELP = _CLIP[0].upper() + _CLIP[1:]
 
 
 def _apply(fn: Callable[..., Any], opts: list[Callable[..., Any]]) -> Callable[..., Any]:
@@ -326,8 +329,8 @@ def bvh_options(fn: Callable[..., Any]) -> Callable[..., Any]:
 def bvh_output_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Options for .bvh output."""
     opts = [
-        click.option("--clip", default=None,
-                     help="For .bvh output: the clip [default: the first]."),
+        click.option("--clip", default=None, metavar="NAME|INDEX",
+                     help="For .bvh output: the " + _CLIP),
         click.option("--fps", type=float, default=None,
                      help="For .bvh output: frames per second [default: the clip's keys]."),
         click.option("--rotation-order", default="ZXY", show_default=True,
@@ -382,7 +385,7 @@ def _load(path: Path | str, auto_weights: bool = True, allow_large: bool = False
         rig = load_rig(path, auto_weights=auto_weights, allow_large=allow_large, **course)
     if _level() >= 2:
         v = sum(m.positions.shape[0] for m in rig.meshes)
-        clips = ", ".join(f"{a.name!r} {a.duration:g} s" for a in rig.animations) or "no clip"
+        clips = ", ".join(f"{a.title} {a.duration:g} s" for a in rig.animations) or "no clip"
         joints = len({int(j) for s in rig.skins for j in s.joints})
         _say(f"read {path}: {count(joints, 'joint')}, {count(v, 'vertex')}, "
              f"{clips}", 2)
@@ -516,7 +519,8 @@ def convert(input: Path | str, output: Path | str, fmt: str | None, max_influenc
 @course_options
 @bvh_options
 @click.option("--fps", type=float, default=30.0, show_default=True, help="Samples per second.")
-@click.option("--clip", default=None, help="Clip name [default: the first].")
+@click.option("--clip", default=None, metavar="NAME|INDEX",
+              help=CLIP_HELP)
 @click.option("--start", type=float, default=None,
               help="First time, seconds, within the clip [default: 0].")
 @click.option("--end", type=float, default=None,
@@ -597,7 +601,8 @@ def inspect(input: Path | str, as_json: bool, strict: bool, **course: Any) -> No
 @click.option("--method", type=click.Choice(["lbs", "dqs", "cor"]), default="lbs",
               show_default=True, help="Deformer: linear blend, dual quaternion, or CoR.")
 @click.option("--fps", type=float, default=30.0, show_default=True, help="Samples per second.")
-@click.option("--clip", default=None, help="Clip name [default: the first].")
+@click.option("--clip", default=None, metavar="NAME|INDEX",
+              help=CLIP_HELP)
 @click.option("--frames", is_flag=True, help="Also list every sampled frame (text output).")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @verbosity_options
@@ -665,7 +670,8 @@ def _pair(label: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
               help="Time of a still, seconds, within the clip.")
 @click.option("--fps", type=float, default=24.0, show_default=True,
               help="Frames per second of a .gif/.mp4.")
-@click.option("--clip", default=None, help="Clip name [default: the first].")
+@click.option("--clip", default=None, metavar="NAME|INDEX",
+              help=CLIP_HELP)
 @click.option("--start", type=float, default=None,
               help="First time of a clip or sheet, within the clip [default: 0].")
 @click.option("--end", type=float, default=None,
@@ -680,7 +686,8 @@ def _pair(label: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
               help="Deformers lbs, dqs, cor; several are shown side by side.")
 @click.option("--joint", default=None, metavar="NAME|INDEX",
               help="With --mode weights: one joint's weight as a heat map (blue 0, cyan "
-                   "0.25, green 0.5, yellow 0.75, red 1).")
+                   "0.25, green 0.5, yellow 0.75, red 1): its name (any case, if only one "
+                   "matches) or its index among the skin's joints.")
 @verbosity_options
 @_friendly
 def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, time_: float,

@@ -99,7 +99,7 @@ def clip_range(animation: Animation | None) -> str:
     """The clip and its time range in words, for messages: ``clip 'walk' (0 to 3 s)``."""
     if animation is None:
         return "the bind pose (the rig has no clip: only time 0)"
-    return f"clip {animation.name!r} (0 to {animation.duration:g} s)"
+    return f"{animation.title} (0 to {animation.duration:g} s)"
 
 
 def check_clip_time(animation: Animation | None, t: float, option: str) -> float:

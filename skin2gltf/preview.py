@@ -15,7 +15,7 @@ import numpy as np
 from . import deformers
 from .errors import Skin2GltfError
 from .playback import check_clip_time, is_seamless
-from .rig import Animation, Rig
+from .rig import Animation, Rig, find_joint
 from .skinning import flat_view, sample_times, weight_colors, world_matrices
 
 STILL, SHEET, MOVIE = "still", "sheet", "movie"
@@ -48,13 +48,7 @@ def joint_index(rig: Rig, joint: str) -> int:
     flat view's palette (:func:`skin2gltf.skinning.flat_view`): for a rig with one skin, the
     skin's own joint index."""
     names = [rig.skeleton.names[int(n)] for n in flat_view(rig).skins[0].joints]
-    if joint in names:
-        return names.index(joint)
-    if joint.strip().isdigit() and int(joint) < len(names):
-        return int(joint)
-    shown = ", ".join(names[:8]) + (", ..." if len(names) > 8 else "")
-    raise Skin2GltfError(f"--joint: {joint!r} is not a joint of the skin: give a name "
-                         f"({shown}) or an index 0 to {len(names) - 1}")
+    return find_joint(names, joint, "--joint")
 
 
 def joint_weight(joints: np.ndarray, weights: np.ndarray, joint: int) -> np.ndarray:

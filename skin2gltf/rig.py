@@ -249,16 +249,30 @@ class Channel:
 
 @dataclass
 class Animation:
-    """A clip: a list of channels. ``name`` may be None (glTF clips need none)."""
+    """A clip: a list of channels. ``name`` may be None (glTF clips need none).
+
+    ``index`` is the clip's place in its rig's ``animations`` (set by :class:`Rig`), so that
+    an unnamed clip can be told in messages as ``clip 0``; it takes no part in comparisons.
+    """
 
     name: str | None
     channels: list[Channel] = field(default_factory=list)
     extras: dict = field(default_factory=dict)
+    index: int | None = field(default=None, compare=False, repr=False)
 
     @property
     def label(self) -> str:
-        """The name, or ``(unnamed)`` for messages."""
-        return self.name if self.name is not None else "(unnamed)"
+        """The name, or ``(unnamed clip 0)`` (``(unnamed)`` outside a rig), for messages."""
+        if self.name is not None:
+            return self.name
+        return "(unnamed)" if self.index is None else f"(unnamed clip {self.index})"
+
+    @property
+    def title(self) -> str:
+        """The clip in words: ``clip 'walk'``, or ``clip 0`` for an unnamed clip of a rig."""
+        if self.name is not None:
+            return f"clip {self.name!r}"
+        return "the unnamed clip" if self.index is None else f"clip {self.index}"
 
     @property
     def duration(self) -> float:
@@ -372,25 +386,128 @@ class Rig:
                                          f"0..{j - 1}")
             if m.node is not None and not 0 <= m.node < n:
                 raise Skin2GltfError(f"mesh {m.name!r}: node {m.node} does not exist")
-        for a in self.animations:
+        for k, a in enumerate(self.animations):
+            a.index = k
             for c in a.channels:
                 if not 0 <= c.node < n:
-                    raise Skin2GltfError(f"animation {a.label!r}: node {c.node} does not exist")
+                    raise Skin2GltfError(f"animation {a.label!r}: node {c.node} "
+                                         "does not exist")
 
     @property
     def skinned_meshes(self) -> list[Mesh]:
         """The meshes a skin deforms."""
         return [m for m in self.meshes if m.skin is not None]
 
-    def animation(self, name: str | None) -> Animation | None:
-        """The clip called ``name``, or the first clip for None (None when there is none)."""
-        if name is None:
-            return self.animations[0] if self.animations else None
-        for a in self.animations:
-            if a.name == name:
-                return a
-        known = ", ".join(repr(a.label) for a in self.animations) or "none"
-        raise Skin2GltfError(f"--clip: no clip named {name!r} (clips: {known})")
+    def animation(self, clip: str | int | None) -> Animation | None:
+        """The clip ``clip`` names (see :func:`find_clip`), or the first clip for None (None
+        when the rig has none). Every command's ``--clip`` goes through here."""
+        return find_clip(self.animations, clip)
+
+    def joint(self, joint: str | int, option: str = "--joint") -> int:
+        """The skeleton node ``joint`` names (see :func:`find_joint`)."""
+        return find_joint(self.skeleton.names, joint, option)
+
+
+def joint_label(names: list[str], j: int) -> str:
+    """Joint ``j`` in words: its name quoted (``'Hips'``), or ``joint 7`` when it has none."""
+    return repr(names[j]) if names[j] else f"joint {j}"
+
+
+def joint_title(names: list[str], j: int) -> str:
+    """``joint 'Hips'``, or ``joint 7`` for a joint without a name."""
+    return f"joint {names[j]!r}" if names[j] else f"joint {j}"
+
+
+def _choices(labels: list[str], limit: int = 12) -> str:
+    shown = [f"{k} {t}" for k, t in enumerate(labels[:limit])]
+    if len(labels) > limit:
+        shown.append(f"... {len(labels) - limit} more")
+    return ", ".join(shown) or "none"
+
+
+def _lookup(names: list[str | None], wanted: str | int, aliases: dict[str, int]) -> int | None:
+    """Index of ``wanted`` among ``names``: the exact name, an alias (a label such as
+    ``(unnamed clip 2)``), an index, or the one name equal to it ignoring case; None if none.
+    Raises for a name that several entries share ignoring case."""
+    if isinstance(wanted, int) and not isinstance(wanted, bool):
+        return wanted if 0 <= wanted < len(names) else None
+    text = str(wanted)
+    if text in names:
+        return names.index(text)
+    if text in aliases:
+        return aliases[text]
+    stripped = text.strip()
+    if stripped.isascii() and stripped.isdigit():
+        k = int(stripped)
+        return k if k < len(names) else None
+    folded = stripped.casefold()
+    same = [k for k, n in enumerate(names) if n is not None and n.strip().casefold() == folded]
+    if len(same) > 1:
+        raise Skin2GltfError(f"{text!r} names {len(same)} entries ignoring case: "
+                             + ", ".join(f"{k} {names[k]!r}" for k in same)
+                             + "; give the exact name or the index")
+    return same[0] if same else None
+
+
+def _is_index(wanted: str | int) -> bool:
+    return isinstance(wanted, int) or (str(wanted).strip().isascii()
+                                       and str(wanted).strip().isdigit())
+
+
+def _suggestion(names: list[str | None], wanted: str) -> str:
+    import difflib
+
+    folded = {n.casefold(): n for n in names if n}
+    close = difflib.get_close_matches(str(wanted).strip().casefold(), list(folded), n=1,
+                                      cutoff=0.6)
+    return f" (did you mean {folded[close[0]]!r}?)" if close else ""
+
+
+def find_clip(animations: list[Animation], clip: str | int | None) -> Animation | None:
+    """The clip ``clip`` names among ``animations``: None gives the first (None if there are
+    none); else a clip's name, its label (``(unnamed clip 0)``, or ``(unnamed)`` when one clip
+    alone has no name), its index (``0``), or a name equal to it ignoring case when only one
+    is. An unknown clip is an error listing the clips with their indexes and the closest
+    name."""
+    if clip is None:
+        return animations[0] if animations else None
+    names = [a.name for a in animations]
+    aliases = {f"(unnamed clip {k})": k for k, n in enumerate(names) if n is None}
+    unnamed = [k for k, n in enumerate(names) if n is None]
+    if len(unnamed) == 1:
+        aliases["(unnamed)"] = unnamed[0]
+    try:
+        k = _lookup(names, clip, aliases)
+    except Skin2GltfError as e:
+        raise Skin2GltfError(f"--clip: {e}") from None
+    if k is not None:
+        return animations[k]
+    labels = [repr(n) if n is not None else "(unnamed)" for n in names]
+    what = (f"no clip {str(clip).strip()}" if _is_index(clip)
+            else f"no clip named {clip!r}{_suggestion(names, clip)}")
+    last = f"; or an index 0 to {len(names) - 1}" if names else ""
+    raise Skin2GltfError(f"--clip: {what} (clips: {_choices(labels)}{last})")
+
+
+def find_joint(names: list[str], joint: str | int, option: str = "--joint") -> int:
+    """Index into ``names`` of the joint ``joint`` names: a name, ``joint 7`` or ``node_7``
+    for an unnamed one, an index (``7``), or a name equal to it ignoring case when only one is.
+    An unknown joint is an error listing the joints with their indexes and the closest name."""
+    aliases = {}
+    for k, n in enumerate(names):
+        if not n:
+            aliases[f"joint {k}"] = aliases[f"node_{k}"] = k
+    try:
+        k = _lookup([n or None for n in names], joint, aliases)
+    except Skin2GltfError as e:
+        raise Skin2GltfError(f"{option}: {e}") from None
+    if k is not None:
+        return k
+    labels = [joint_label(names, j) for j in range(len(names))]
+    what = (f"no joint {str(joint).strip()}" if _is_index(joint)
+            else f"no joint named {joint!r}{_suggestion(list(names), joint)}")
+    last = f"; or an index 0 to {len(names) - 1}" if names else ""
+    raise Skin2GltfError(f"{option}: {what} (joints: {_choices(labels)}{last})")
 
 
 def reoriented(rig: Rig, matrix: F64) -> Rig:
@@ -500,11 +617,11 @@ def check_rig(rig: Rig, tolerance: float = 1e-5) -> list[str]:
     n = np.linalg.norm(rig.skeleton.rotations, axis=1)
     bad = np.flatnonzero(np.abs(n - 1.0) > tolerance)
     for j in bad:
-        out.append(f"joint {rig.skeleton.names[j]!r}: rotation is not unit length "
+        out.append(f"{joint_title(rig.skeleton.names, j)}: rotation is not unit length "
                    f"(|q| = {n[j]:.6g})")
     for a in rig.animations:
         for c in a.channels:
-            who = f"animation {a.label!r}, {c.path} of {rig.skeleton.names[c.node]!r}"
+            who = f"animation {a.label!r}, {c.path} of {joint_label(rig.skeleton.names, c.node)}"
             if c.times.size and c.times[0] < 0.0:
                 out.append(f"{who}: negative key time {c.times[0]:.6g}")
             if np.any(np.diff(c.times) <= 0.0):

@@ -203,8 +203,9 @@ def world_matrices(skeleton: Skeleton, animation: Animation | None, t: ArrayLike
         world = forward_kinematics(skeleton.parents, transforms.matrix_from_trs(tr, rot, sc))
     node = first_beyond(world) if world.size else None
     if node is not None:
-        clip = f"clip {animation.label!r}" if animation is not None else "the rest pose"
-        raise Skin2GltfError(f"{clip}: node {node} ({skeleton.names[node]!r}) moves to a world "
+        clip = animation.title if animation is not None else "the rest pose"
+        named = f" ({skeleton.names[node]!r})" if skeleton.names[node] else ""
+        raise Skin2GltfError(f"{clip}: node {node}{named} moves to a world "
                              f"transform beyond ±{MAX_MAGNITUDE:g}")
     return world
 

@@ -272,7 +272,7 @@ def test_an_animated_pose_beyond_the_bound_is_one_error_when_baked(tmp_path):
         r = CliRunner().invoke(cli, ["bake", str(folder / "a.glb"), "-o",
                                      str(folder / "a.npz"), "--fps", "4"])
     assert not caught, [str(w.message) for w in caught]
-    assert one_error(r, folder) == "clip '(unnamed)': node 1 ('') moves to a world transform " \
+    assert one_error(r, folder) == "clip 0: node 1 moves to a world transform " \
         "beyond ±1e+12"
     assert sorted(p.name for p in folder.iterdir()) == ["a.glb"]
 

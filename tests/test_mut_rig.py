@@ -220,7 +220,7 @@ def test_rig_wraps_one_skin_and_finds_clips():
     assert rig.animation(None) is a and rig.animation("walk") is a
     assert rig_of().animation(None) is None
     assert raises(rig.animation, "run") == (
-        "--clip: no clip named 'run' (clips: 'walk', '(unnamed)')")
+        "--clip: no clip named 'run' (clips: 0 'walk', 1 (unnamed); or an index 0 to 1)")
     assert raises(rig_of().animation, "run") == "--clip: no clip named 'run' (clips: none)"
     rigid = tri_mesh("r", skin=None, node=2, joints=np.zeros((3, 0)), weights=np.zeros((3, 0)))
     rig = rig_of(meshes=[tri_mesh(), rigid])
@@ -435,7 +435,7 @@ def test_check_rig_cubic_rotation_keys_are_the_middle_values():
     vals[1, 1] = [0, 0, 0, 1.001]
     clip = Animation(None, [Channel(1, "rotation", [0, 1], vals, "CUBICSPLINE")])
     assert check_rig(rig_of(animations=[clip])) == [
-        "animation '(unnamed)', rotation of 'arm': rotation keys are not unit length "
+        "animation '(unnamed clip 0)', rotation of 'arm': rotation keys are not unit length "
         "(|q| from 1 to 1.001)"]
     assert check_rig(rig_of(animations=[clip]), tolerance=1e-2) == []
 

@@ -495,7 +495,7 @@ def test_world_matrices_beyond_the_bound_name_the_node_and_the_clip():
     assert msg(chain(30, 1e12), Animation("walk")) == (
         "clip 'walk': node 1 ('j1') moves to a world transform beyond ±1e+12")
     assert msg(chain(30, 1e30), Animation(None)) == (
-        "clip '(unnamed)': node 0 ('j0') moves to a world transform beyond ±1e+12")
+        "the unnamed clip: node 0 ('j0') moves to a world transform beyond ±1e+12")
 
 
 def test_world_matrices_of_no_node():

@@ -576,7 +576,7 @@ def _frame_times(animation: Animation | None, fps: float | None) -> tuple[F64, f
     dt = float(keys[1] - keys[0])
     steps = keys / dt
     if dt <= 0 or np.max(np.abs(steps - np.round(steps))) > 1e-4:
-        raise Skin2GltfError(f"clip {animation.name!r}: its keys are not evenly spaced from 0, "
+        raise Skin2GltfError(f"{animation.title}: its keys are not evenly spaced from 0, "
                              "as BVH frames are; give --fps to sample it")
     return np.arange(int(np.round(steps[-1])) + 1) * dt, dt
 

@@ -20,7 +20,7 @@ import numpy as np
 from .. import __version__, quat
 from ..errors import Skin2GltfError
 from ..quantize import NORMALIZED_PATHS, normalized_ints
-from ..rig import Mesh, Rig
+from ..rig import Mesh, Rig, joint_title
 from ..skinning import limit_influences, weight_colors
 from .files import write_many_atomic
 
@@ -436,7 +436,7 @@ def _document(
             t32 = _f32(c.times, f"{who}: key times")
             if t32.size > 1 and np.any(np.diff(t32) <= 0):
                 raise Skin2GltfError(
-                    f"{who}: key times of node {sk.names[c.node]!r} are not "
+                    f"{who}: key times of {joint_title(sk.names, c.node)} are not "
                     "strictly increasing in float32"
                 )
             values = c.values

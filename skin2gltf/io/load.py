@@ -123,6 +123,7 @@ def check_rest_world(rig: Rig, where: str) -> None:
     with np.errstate(all="ignore"):
         node = first_beyond(rest_world(rig.skeleton))
     if node is not None:
-        raise Skin2GltfError(f"{where}: joint {node} ({rig.skeleton.names[node]!r}): its rest "
+        named = f" ({rig.skeleton.names[node]!r})" if rig.skeleton.names[node] else ""
+        raise Skin2GltfError(f"{where}: joint {node}{named}: its rest "
                              f"transform composes to a world transform beyond "
                              f"±{MAX_MAGNITUDE:g}")
