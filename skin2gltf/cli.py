@@ -238,7 +238,9 @@ def course_options(fn: Callable[..., Any]) -> Callable[..., Any]:
                      help="Up axis of the source; z sources are stood upright [default: z, the "
                           "course's convention]."),
         click.option("--seconds-per-key", type=float, default=None,
-                     help="Seconds between keyframes [default: 1]."),
+                     help="Seconds between keyframes [default: by their number: 1 for up to "
+                          "24 key poses, the course's; 1/30 for more, taken as the frames of "
+                          "a clip sampled at 30 fps; a note says which]."),
         click.option("--playback", type=PLAYBACK, default=None,
                      help="How the keys play [default: loop]."),
         click.option("--interpolation", type=INTERP, default=None,

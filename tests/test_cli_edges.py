@@ -115,7 +115,7 @@ def test_every_command_accepts_q_and_v(glb, tmp_path):
         assert quiet.stdout == loud.stdout, name  # the command's own output is the same
     loud = run("convert", glb, "-o", tmp_path / "v.glb", "-v")
     first = loud.stderr.splitlines()[0]
-    assert first.startswith(f"read {glb}: 3 joints, 32 vertices, 'bend' 6 s")
+    assert first.startswith(f"read {glb}: 3 joints, 32 vertices, clip 'bend' 6 s")
     r = run("inspect", glb, "-q", "-v")
     assert r.exit_code == 2 and r.stderr.splitlines() == [
         "Error: -q/--quiet and -v/--verbose: give one or the other"]

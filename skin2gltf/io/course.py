@@ -27,6 +27,27 @@ from .skeleton import format_skeleton, read_skeleton
 from .text import read_text
 
 UPS = ("y", "z")
+#: Up to this many key poses are the course's key poses, one a second by default; more are
+#: taken as the frames of a sampled clip, played at :data:`SAMPLED_FPS`.
+KEY_POSE_LIMIT = 24
+SAMPLED_FPS = 30.0
+
+
+def default_seconds_per_key(keys: int) -> float:
+    """The spacing of ``keys`` key poses when ``--seconds-per-key`` is not given: 1 s for up to
+    :data:`KEY_POSE_LIMIT` (the course's key poses), else 1/:data:`SAMPLED_FPS` (a clip
+    sampled frame by frame, such as a 101-frame walk, plays in seconds, not minutes)."""
+    return 1.0 if keys <= KEY_POSE_LIMIT else 1.0 / SAMPLED_FPS
+
+
+def _rate_note(where: str, keys: int, seconds_per_key: float, duration: float) -> str:
+    if seconds_per_key == 1.0:
+        return (f"{where}: {keys} key poses, played one a second (a {duration:.4g} s clip; "
+                f"more than {KEY_POSE_LIMIT} keys would be taken as frames at "
+                f"{SAMPLED_FPS:g} fps); --seconds-per-key T sets the spacing")
+    return (f"{where}: {keys} keys, taken as frames sampled at {SAMPLED_FPS:g} fps (a "
+            f"{duration:.4g} s clip; more than {KEY_POSE_LIMIT} keys are taken as frames); "
+            "--seconds-per-key T sets the spacing (1: one key a second)")
 
 
 def read_course_rig(
@@ -35,7 +56,7 @@ def read_course_rig(
     animations_path: str | os.PathLike | None = None,
     *,
     up: str = "z",
-    seconds_per_key: float = 1.0,
+    seconds_per_key: float | None = None,
     playback: str = "loop",
     interpolation: str = "linear",
     root_motion: ArrayLike | None = None,
@@ -54,7 +75,9 @@ def read_course_rig(
         a file given explicitly must exist.
     up : ``'z'`` (the default, the course's convention) stands a Z-up rig upright in Y-up
         glTF (+z becomes +y, +y becomes -z); ``'y'`` for files that are already Y-up.
-    seconds_per_key, playback, interpolation, root_motion : how the key poses play; see
+    seconds_per_key : seconds between keys; None chooses by the number of keys
+        (:func:`default_seconds_per_key`) and says so in ``rig.guesses``.
+    playback, interpolation, root_motion : how the key poses play; see
         :func:`skin2gltf.playback.clip_from_keys`.
     name : the rig's name; the OBJ's stem by default.
     texture : a PNG or JPEG to use as the base-colour texture; by default ``RIG.png`` (or
@@ -125,21 +148,21 @@ def read_course_rig(
     meshes = _by_material(mesh, data.face_materials, bool(data.material_names),
                           bool(look.materials))
     animations = []
+    guesses = []
     if animations_file is not None:
         key_t, key_q = read_animations(animations_file, n)
-        animations.append(
-            clip_from_keys(
-                skeleton,
-                key_t,
-                key_q,
-                name=animations_file.stem or "animation",
-                seconds_per_key=seconds_per_key,
-                playback=playback,
-                interpolation=interpolation,
-                root_motion=root_motion,
-            )
-        )
-    rig = Rig(name or obj.stem, skeleton, skin, meshes, animations, notes=notes, scene=scene)
+        spk = seconds_per_key
+        if spk is None:
+            spk = default_seconds_per_key(key_t.shape[0])
+        clip = clip_from_keys(skeleton, key_t, key_q, name=animations_file.stem or "animation",
+                              seconds_per_key=spk, playback=playback,
+                              interpolation=interpolation, root_motion=root_motion)
+        animations.append(clip)
+        if seconds_per_key is None and key_t.shape[0] > 1:
+            guesses.append(_rate_note(os.fspath(animations_file), key_t.shape[0], spk,
+                                      clip.duration))
+    rig = Rig(name or obj.stem, skeleton, skin, meshes, animations, notes=notes, scene=scene,
+              guesses=guesses)
     if up == "z":
         rig = reoriented(rig, transforms.y_up_from_z_up())
     return rig
