@@ -316,7 +316,9 @@ def bvh_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Options for BVH input, and for putting a BVH clip on any rig (--motion)."""
     opts = [
         click.option("--scale", type=float, default=None,
-                     help="For .bvh input: multiply lengths (0.01: cm to m) [default: 1]."),
+                     help="For .bvh input: multiply lengths (0.01: cm to m) [default: for a "
+                          "human figure in cm, inches, mm or CMU units, the scale to metres "
+                          "(a note says so); else 1]."),
         click.option("--body", type=click.Choice(["capsules", "none"]), default=None,
                      help="For .bvh input: capsules around the bones, or none (skeleton "
                           "only) [default: capsules]."),

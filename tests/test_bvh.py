@@ -51,8 +51,8 @@ def oracle_times(rig) -> np.ndarray:
     return np.concatenate([times[pick], mids, [-1.0, times[-1] + 1.0]])
 
 
-def assert_matches_three(path: Path, **read_options) -> None:
-    rig = read_bvh(path, body="none", **read_options)
+def assert_matches_three(path: Path, scale: float = 1.0, **read_options) -> None:
+    rig = read_bvh(path, body="none", scale=scale, **read_options)
     times = oracle_times(rig)
     assert times.size >= 9
     ref = bvh_world(path, times)

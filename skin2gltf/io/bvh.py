@@ -491,14 +491,64 @@ def _make_rig(name: str, skeleton: Skeleton, animation: Animation | None,
     return Rig(name, skeleton, skin, meshes, [] if animation is None else [animation], notes=notes)
 
 
-def read_bvh(path: str | os.PathLike, *, scale: float = 1.0, up: str = "y",
+#: Units BVH files come in, by the factor that takes them to metres. CMU's motion capture
+#: (the cgspeed BVH conversion of its ASF/AMC) measures in inches / 0.45.
+UNITS = (("metres", 1.0), ("CMU units (inches / 0.45)", 0.0254 / 0.45), ("inches", 0.0254),
+         ("centimetres", 0.01), ("millimetres", 0.001))
+#: Heights (m) of a standing human figure: a unit is guessed only when it puts the figure here.
+HUMAN_HEIGHT = (0.9, 2.3)
+TYPICAL_HEIGHT = 1.7  # m; of two units that both fit, the one nearer this wins
+
+
+def rest_height(bvh: BvhFile, up: str = "y") -> tuple[float, bool]:
+    """The rest pose's height (extent along the up axis, in the file's units) and whether the
+    skeleton is a whole human body (:func:`skin2gltf.humanoid.body_groups`)."""
+    from ..humanoid import body_groups, is_human
+
+    world = bvh.offsets.copy()
+    for j, p in enumerate(bvh.parents):
+        if p >= 0:
+            world[j] += world[p]
+    if up == "z":
+        world = world @ transforms.y_up_from_z_up()[:3, :3].T
+    height = float(np.ptp(world[:, 1])) if world.size else 0.0
+    return height, is_human(body_groups(list(bvh.names), bvh.parents, world))
+
+
+def guess_scale(bvh: BvhFile, up: str = "y") -> tuple[float, str | None]:
+    """The scale to metres of a human figure's file, and a note saying so (None: 1, no note).
+
+    A skeleton that is a whole human body (by its joints' names or its shape) and whose rest
+    pose is :data:`HUMAN_HEIGHT` tall in one of :data:`UNITS` (the one nearest
+    :data:`TYPICAL_HEIGHT` when several fit) is taken to be in that unit. Figures already in
+    metres, and skeletons that are not a human body, keep the file's units.
+    """
+    height, human = rest_height(bvh, up)
+    if not human or height <= 0.0:
+        return 1.0, None
+    lo, hi = HUMAN_HEIGHT
+    fits = [(abs(np.log(height * f / TYPICAL_HEIGHT)), unit, f) for unit, f in UNITS
+            if lo <= height * f <= hi]
+    if not fits:
+        return 1.0, None
+    _, unit, factor = min(fits)
+    if factor == 1.0:
+        return 1.0, None
+    return factor, (f"{bvh.path}: a human figure {height:.4g} units tall, taken as {unit}: "
+                    f"scaled by {factor:.6g} to {height * factor:.3g} m; --scale 1 keeps the "
+                    "file's units")
+
+
+def read_bvh(path: str | os.PathLike, *, scale: float | None = None, up: str = "y",
              body: str = "capsules") -> Rig:
     """The rig of a BVH file: its skeleton, its clip and a generated body.
 
     Parameters
     ----------
     path : the ``.bvh`` file.
-    scale : multiplies every length (0.01 for centimetres, 0.0254 for inches, to metres).
+    scale : multiplies every length (0.01 for centimetres, 0.0254 for inches, to metres);
+        None guesses it for a human figure (:func:`guess_scale`) and says so in
+        ``rig.guesses``.
     up : ``'y'`` (most BVH files) or ``'z'`` to stand a Z-up file upright.
     body : ``'capsules'`` (a tapered capsule around each bone, smoothly skinned) or ``'none'``
         (no mesh: the skeleton and the clip only).
@@ -513,13 +563,21 @@ def read_bvh(path: str | os.PathLike, *, scale: float = 1.0, up: str = "y",
     name = os.fspath(path)
     bvh = parse_bvh(read_text(name), name)
     stem = Path(name).stem or "motion"
+    guesses = []
+    if scale is None:
+        if up not in UPS:
+            raise Skin2GltfError(f"--up: {up!r} is not one of {', '.join(UPS)}")
+        scale, note = guess_scale(bvh, up)
+        guesses += [note] if note else []
     skeleton, clip = skeleton_and_clip(bvh, scale=scale, up=up, name=stem)
     notes = [f"{name}: {int((~bvh.end_site).sum())} joints, {int(bvh.end_site.sum())} end "
              f"sites, {bvh.motion.shape[0]} frames at {1.0 / bvh.frame_time:.6g} fps"]
     try:
-        return _make_rig(stem, skeleton, clip, body, notes)
+        rig = _make_rig(stem, skeleton, clip, body, notes)
     except Skin2GltfError as e:  # the body's complaint, said of this file
         raise Skin2GltfError(f"{name}: {e}") from None
+    rig.guesses.extend(guesses)
+    return rig
 
 
 # -- the model to BVH ------------------------------------------------------------------------

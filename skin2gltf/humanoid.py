@@ -1,0 +1,204 @@
+"""Which joints of a skeleton make up a human body: hips, spine, head, arms and legs.
+
+Pure numpy, no I/O. Two ways, the first that finds the whole body wins:
+
+* **Names**, as the common conventions write them: Mixamo (``mixamorig:LeftUpLeg``), CMU BVH
+  (``LeftUpLeg``, ``LHipJoint``) and ASF (``lfemur``), Unreal (``thigh_l``), Blender
+  (``thigh.L``, ``DEF-upper_arm.L``), VRM/Unity (``LeftUpperLeg``), 3ds Max Biped
+  (``Bip01 L Thigh``), Daz (``lThighBend``). A name is split into words (``LeftUpLeg`` ->
+  left, up, leg); a side word (left/l, right/r, or an ``l``/``r`` glued to a part word) and a
+  part word (thigh, shin, foot, arm, hand, finger, ...) put a joint in a limb; head, neck, eye,
+  jaw in the head; spine, chest, back in the spine; hips or pelvis is the hips.
+* **Topology**, for names that say nothing, on the rest pose (Y up): the hips are the first
+  joint from the root with two subtrees reaching down to the feet (the lowest joints, the
+  legs) and one going up (the spine); the chest is the first joint up the spine with a subtree
+  on either side (the arms, left at +x as a glTF figure facing +z has it) and one above (the
+  head). A figure with all seven groups found this way is taken as a human body.
+
+The complete humanoid map (every bone by role) is not made here; the groups are enough to
+say whether a motion covers the body and whether a skeleton is a standing human figure.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+GROUPS = ("hips", "spine", "head", "left arm", "right arm", "left leg", "right leg")
+
+_LEG = ("thigh", "upleg", "leg", "knee", "calf", "shin", "tibia", "femur", "foot", "ankle",
+        "toe", "heel", "hip", "ball")
+_ARM = ("clavicle", "clav", "collar", "shoulder", "shldr", "arm", "elbow", "wrist", "hand",
+        "humerus", "radius", "ulna", "finger", "thumb", "index", "middle", "ring", "pinky",
+        "little", "palm", "carpal")
+_HEAD = ("head", "neck", "skull", "eye", "jaw", "face", "nose", "ear", "mouth", "brow",
+         "tongue", "teeth", "lip", "cheek", "chin")
+_SPINE = ("spine", "chest", "torso", "abdomen", "back", "waist", "thorax", "belly", "stomach",
+          "ribs", "abdomen")
+_HIPS = ("hips", "hip", "pelvis", "cog")
+_WORDS = re.compile(r"[A-Z]+(?![a-z])|[A-Z]?[a-z]+|\d+")
+
+
+def _words(name: str) -> list[str]:
+    base = re.split(r"[:|]", name)[-1]
+    return [w.lower() for w in _WORDS.findall(base)]
+
+
+def _has(words: list[str], parts: tuple[str, ...]) -> bool:
+    return any(w.startswith(p) or w.endswith(p) for w in words for p in parts)
+
+
+def group_of_name(name: str) -> str | None:
+    """The body group (one of :data:`GROUPS`) a joint's name puts it in, or None."""
+    words = [w for w in _words(name) if not w.isdigit()]
+    side = None
+    rest = []
+    for w in words:
+        if w in ("left", "l"):
+            side = "left"
+        elif w in ("right", "r"):
+            side = "right"
+        elif (w[:1] in ("l", "r") and len(w) > 3 and w[1:].startswith(_LEG + _ARM)
+              and not w.startswith(_LEG + _ARM + _HEAD + _SPINE)):
+            side = "left" if w[0] == "l" else "right"  # CMU ASF: lfemur, rhumerus
+            rest.append(w[1:])
+        else:
+            rest.append(w)
+    if _has(rest, _HEAD):
+        return "head"
+    if side is not None:
+        if _has(rest, _ARM):
+            return f"{side} arm"
+        if _has(rest, _LEG):
+            return f"{side} leg"
+        return None
+    if _has(rest, _SPINE):
+        return "spine"
+    if any(w in _HIPS for w in rest):
+        return "hips"
+    return None
+
+
+def _by_names(names: list[str]) -> dict[str, list[int]]:
+    out: dict[str, list[int]] = {}
+    for j, n in enumerate(names):
+        g = group_of_name(n or "")
+        if g is not None:
+            out.setdefault(g, []).append(j)
+    return out
+
+
+def _subtrees(parents: NDArray[np.int64]) -> list[list[int]]:
+    """Each node's subtree (itself and every descendant), parents before children."""
+    n = parents.shape[0]
+    below: list[list[int]] = [[j] for j in range(n)]
+    for j in range(n - 1, -1, -1):  # children come after their parents
+        p = int(parents[j])
+        if p >= 0:
+            below[p].extend(below[j])
+    return [sorted(b) for b in below]
+
+
+def _by_topology(parents: NDArray[np.int64], rest: NDArray[np.float64]) -> dict[str, list[int]]:
+    """The seven groups found from the tree and the rest positions (N, 3), or {}."""
+    n = parents.shape[0]
+    y = rest[:, 1]
+    height = float(np.ptp(y)) if n else 0.0
+    if n < 7 or height <= 0.0:
+        return {}
+    below = _subtrees(parents)
+    children = [[int(c) for c in np.flatnonzero(parents == j)] for j in range(n)]
+    bottom, top = float(y.min()), float(y.max())
+    for hips in range(n):
+        kids = children[hips]
+        if len(kids) < 3:
+            continue
+        legs = [c for c in kids if y[below[c]].min() < bottom + 0.1 * height
+                and y[below[c]].max() <= y[hips] + 0.05 * height]
+        ups = [c for c in kids if y[below[c]].max() > top - 0.1 * height and c not in legs]
+        if len(legs) != 2 or len(ups) != 1:
+            continue
+        found = _upper_body(ups[0], below, children, rest, height)
+        if found is None:
+            continue
+        spine, head, arms = found
+        left_leg, right_leg = sorted(legs, key=lambda c: -rest[below[c], 0].mean())
+        return {"hips": [hips], "spine": spine, "head": head,
+                "left arm": below[arms[0]], "right arm": below[arms[1]],
+                "left leg": below[left_leg], "right leg": below[right_leg]}
+    return {}
+
+
+def _upper_body(start: int, below: list[list[int]], children: list[list[int]],
+                rest: NDArray[np.float64], height: float
+                ) -> tuple[list[int], list[int], tuple[int, int]] | None:
+    """From the spine's first joint up: (spine joints, head joints, (left arm, right arm))."""
+    spine = []
+    j = start
+    while True:
+        spine.append(j)
+        kids = children[j]
+        x = rest[:, 0]
+        sides = [c for c in kids if np.abs(x[below[c]] - x[j]).max() > 0.12 * height]
+        lefts = [c for c in sides if x[below[c]].mean() > x[j]]
+        rights = [c for c in sides if x[below[c]].mean() < x[j]]
+        if lefts and rights:
+            up = [c for c in kids if c not in sides]
+            if len(up) != 1:
+                return None
+            arm_l = max(lefts, key=lambda c: len(below[c]))
+            arm_r = max(rights, key=lambda c: len(below[c]))
+            return spine, below[up[0]], (arm_l, arm_r)
+        if len(kids) != 1:
+            return None
+        j = kids[0]
+
+
+def body_groups(names: list[str], parents: ArrayLike, rest: ArrayLike) -> dict[str, list[int]]:
+    """The body groups of a skeleton: ``{group: [joint, ...]}`` for the groups found.
+
+    Parameters
+    ----------
+    names : N joint names.
+    parents : (N,) parent indices, -1 for roots, parents first.
+    rest : (N, 3) rest world positions, Y up.
+
+    Returns
+    -------
+    dict
+        Keys from :data:`GROUPS`. By names when they find all seven groups, else by topology
+        when it finds them; else what the names found (possibly nothing).
+    """
+    par = np.asarray(parents, dtype=np.int64).reshape(-1)
+    pos = np.asarray(rest, dtype=np.float64).reshape(-1, 3)
+    named = _by_names(list(names))
+    if "hips" not in named and all(g in named for g in GROUPS if g != "hips"):
+        hips = _common_ancestor(par, [named["left leg"][0], named["right leg"][0],
+                                      named["spine" if "spine" in named else "head"][0]])
+        if hips is not None:
+            named["hips"] = [hips]
+    if all(g in named for g in GROUPS):
+        return named
+    shaped = _by_topology(par, pos)
+    return shaped or named
+
+
+def _common_ancestor(parents: NDArray[np.int64], joints: list[int]) -> int | None:
+    def chain(j: int) -> list[int]:
+        out = []
+        while j >= 0:
+            out.append(j)
+            j = int(parents[j])
+        return out
+
+    common = set(chain(joints[0]))
+    for j in joints[1:]:
+        common &= set(chain(j))
+    return max(common) if common else None
+
+
+def is_human(groups: dict[str, list[int]]) -> bool:
+    """True when every group of :data:`GROUPS` was found: a whole human body."""
+    return all(g in groups for g in GROUPS)
