@@ -474,7 +474,10 @@ def skeleton_and_clip(bvh: BvhFile, *, scale: float = 1.0, up: str = "y",
                 c.values = (quat.rotate(qc, c.values) if c.path == "translation"
                             else quat.multiply(qc, c.values))
     skeleton = Skeleton(list(bvh.names), bvh.parents.copy(), offsets, rest_q)
-    return skeleton, (Animation(name, channels) if frames else None)
+    # The file's own frame time goes with the clip (into the glTF animation's extras), so
+    # that BVH written from it again has the same frame time, not one estimated from float32.
+    extras = {"extras": {FRAME_TIME_EXTRA: bvh.frame_time}}
+    return skeleton, (Animation(name, channels, extras) if frames else None)
 
 
 def _make_rig(name: str, skeleton: Skeleton, animation: Animation | None,
@@ -620,6 +623,63 @@ def _uniform_world_scale(parents: I64, scales: F64, names: list[str]) -> F64:
     return out
 
 
+#: Frame rates a clip's key spacing is snapped to when every key is within float32 precision
+#: of it (NTSC rates among them), with the rounded frame times BVH files write for them
+#: (``0.0083333`` for 120 fps).
+NICE_FPS = (1, 2, 4, 5, 6, 8, 10, 12, 15, 24000 / 1001, 24, 25, 30000 / 1001, 30, 48, 50,
+            60000 / 1001, 60, 72, 90, 100, 120, 144, 240)
+NICE_FRAME_TIMES = tuple(sorted({float(f"{1.0 / f:.{d}g}") for f in NICE_FPS for d in (4, 5, 6, 7)}
+                                | {1.0 / f for f in NICE_FPS}))
+#: Where a glTF animation written from BVH keeps the file's own frame time (its ``extras``).
+FRAME_TIME_EXTRA = "bvhFrameTime"
+_F32_EPS = float(np.finfo(np.float32).eps)
+
+
+def _on_grid(keys: F64, dt: float, tolerance: F64) -> bool:
+    """True when every key is a whole number of ``dt`` from 0 within ``tolerance`` (per key);
+    the first key need not be at 0 (frames before it hold its pose)."""
+    if not (np.isfinite(dt) and dt > 0.0):
+        return False
+    n = np.round(keys / dt)
+    return bool(n[0] >= 0 and np.all(np.diff(n) > 0)
+                and np.all(np.abs(keys - n * dt) <= tolerance))
+
+
+def key_spacing(keys: F64, hint: float | None = None) -> float | None:
+    """The frame time of keys (K,) that lie on a grid ``i * dt`` from 0, or None.
+
+    Keys read from glTF are float32, so each may be off its frame by half a float32 step of its
+    time: the tolerance is 1e-4 of a frame plus 2 float32 epsilons of the key's time. ``hint``
+    (the source's own frame time) wins when the keys fit it. Else ``dt`` is the least-squares
+    fit of ``t_i = n_i dt`` over all keys, snapped to a rate of :data:`NICE_FRAME_TIMES` when
+    every key is within float32 precision of that rate's grid (the nearest such rate).
+    """
+    keys = np.asarray(keys, dtype=np.float64)
+    if keys.size < 2:
+        return None
+    steps = np.diff(keys)
+    if hint is not None and _on_grid(keys, hint, 1e-4 * hint + 2 * _F32_EPS * keys):
+        return float(hint)
+    dt0 = float(np.median(steps))
+    if not dt0 > 0.0:
+        return None
+    n = np.round(keys / dt0)
+    dt = float(np.dot(n, keys) / np.dot(n, n))
+    if not _on_grid(keys, dt, 1e-4 * dt + 2 * _F32_EPS * keys):
+        return None
+    precise = 2 * _F32_EPS * np.maximum(keys, dt)
+    nice = [c for c in NICE_FRAME_TIMES if abs(c - dt) <= 1e-3 * dt and _on_grid(keys, c, precise)]
+    return min(nice, key=lambda c: abs(c - dt)) if nice else dt
+
+
+def _frame_time_hint(animation: Animation) -> float | None:
+    extras = animation.extras.get("extras")
+    value = extras.get(FRAME_TIME_EXTRA) if isinstance(extras, dict) else None
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value) if np.isfinite(value) and value > 0 else None
+    return None
+
+
 def _frame_times(animation: Animation | None, fps: float | None) -> tuple[F64, float]:
     from ..skinning import clip_times
 
@@ -631,12 +691,11 @@ def _frame_times(animation: Animation | None, fps: float | None) -> tuple[F64, f
     keys = np.unique(np.concatenate([c.times for c in animation.channels]))
     if keys.size == 1:
         return keys[:1].copy(), 1.0 / 30.0
-    dt = float(keys[1] - keys[0])
-    steps = keys / dt
-    if dt <= 0 or np.max(np.abs(steps - np.round(steps))) > 1e-4:
+    dt = key_spacing(keys, _frame_time_hint(animation))
+    if dt is None:
         raise Skin2GltfError(f"{animation.title}: its keys are not evenly spaced from 0, "
                              "as BVH frames are; give --fps to sample it")
-    return np.arange(int(np.round(steps[-1])) + 1) * dt, dt
+    return np.arange(int(np.round(keys[-1] / dt)) + 1) * dt, dt
 
 
 @dataclass
@@ -833,7 +892,8 @@ def motion_onto_rig(rig: Rig, motion: str | os.PathLike,
     while clip_name in taken:
         k += 1
         clip_name = f"{stem}_{k}"
-    moved = retarget(target, source, clip, mapping, times, name=clip_name)
+    moved = replace(retarget(target, source, clip, mapping, times, name=clip_name),
+                    extras=clip.extras)
     # The rig's joints are its skins' (every node for a bare skeleton), not mesh nodes.
     joints = sorted({int(j) for s in rig.skins for j in s.joints}) or list(range(len(target)))
     unmatched = [target.names[j] for j in joints if j not in mapping]
