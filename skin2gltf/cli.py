@@ -323,9 +323,12 @@ def bvh_options(fn: Callable[..., Any]) -> Callable[..., Any]:
                      help="For .bvh input: capsules around the bones, or none (skeleton "
                           "only) [default: capsules]."),
         click.option("--motion", type=INPUT, default=None,
-                     help="Put this BVH file's clip on the rig (joints matched by name)."),
+                     help="Put this BVH file's clip on the rig (joints matched by name; a "
+                          "warning names the parts of the body left still, and pairing almost "
+                          "nothing by name is an error)."),
         click.option("--joint-map", type=INPUT, default=None,
-                     help='JSON {"rig joint": "bvh joint"} pairing joints for --motion.'),
+                     help='JSON {"rig joint": "bvh joint"} pairing joints for --motion (taken '
+                          "as given, however few it pairs)."),
     ]
     return _section(_apply(fn, opts), len(opts), BVH_HEADING)
 

@@ -16,6 +16,7 @@ source root (only arms mapped, say) no joint is moved, only turned.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,7 +24,7 @@ from numpy.typing import NDArray
 from . import quat, transforms
 from .errors import Skin2GltfError
 from .rig import Animation, Channel, Skeleton
-from .skinning import forward_kinematics, forward_kinematics_rigid, sample_local
+from .skinning import forward_kinematics, forward_kinematics_rigid, rest_world, sample_local
 
 F64 = NDArray[np.float64]
 
@@ -49,6 +50,55 @@ def match_by_name(target_names: list[str], source_names: list[str]) -> dict[int,
         if s is not None:
             out[j] = s
     return out
+
+
+#: Name matching that pairs fewer rig joints than this is refused unless a joint map is given.
+MIN_PAIRED = 3
+#: ... and so is one pairing under this fraction of the rig's joints that moves fewer than
+#: :data:`MIN_GROUPS` of the body's groups (or any, on a rig whose body is not found).
+MIN_FRACTION = 0.25
+MIN_GROUPS = 3
+
+
+@dataclass
+class Coverage:
+    """How much of the body a pairing of rig joints moves.
+
+    Attributes
+    ----------
+    paired : rig joints paired with a motion joint.
+    joints : the rig's joints (its skins' joints; every node of a bare skeleton).
+    groups : the body groups found on the rig (:func:`skin2gltf.humanoid.body_groups`),
+        restricted to ``joints``.
+    still : the groups found of which no joint is paired, in :data:`GROUPS` order.
+    """
+
+    paired: list[int]
+    joints: list[int]
+    groups: dict[str, list[int]]
+    still: list[str]
+
+    @property
+    def too_little(self) -> bool:
+        """True when the pairing moves almost nothing: fewer than :data:`MIN_PAIRED` joints,
+        or under :data:`MIN_FRACTION` of them and fewer than :data:`MIN_GROUPS` groups."""
+        moved = len(self.groups) - len(self.still)
+        return len(self.paired) < MIN_PAIRED or (
+            len(self.paired) < MIN_FRACTION * len(self.joints) and moved < MIN_GROUPS)
+
+
+def coverage(target: Skeleton, mapping: Mapping[int, int], joints: list[int]) -> Coverage:
+    """Which of the body's groups (hips, spine, head, arms, legs) the pairing ``mapping``
+    (``{rig joint: motion joint}``) leaves still, on the rig's ``joints``."""
+    from .humanoid import GROUPS, body_groups
+
+    rest = rest_world(target)[:, :3, 3]
+    keep = set(joints)
+    groups = {g: [j for j in js if j in keep] for g, js in
+              body_groups(target.names, target.parents, rest).items()}
+    groups = {g: js for g, js in groups.items() if js}
+    still = [g for g in GROUPS if g in groups and not any(j in mapping for j in groups[g])]
+    return Coverage(sorted(j for j in mapping if j in keep), list(joints), groups, still)
 
 
 def _hip_height(world: F64, j: int) -> float:

@@ -112,3 +112,57 @@ def random_tree(seed: int, n: int = 12, scaled: bool = True) -> tuple[Skeleton, 
         chans.append(Channel(j, "rotation", times,
                              Rotation.random(8, random_state=seed + j + 1).as_quat()))
     return sk, Animation("wiggle", chans)
+
+
+# A standing human figure, metres: (name, parent, offset). Hips 0.94 m above the toes, the
+# head's end 0.83 m above the hips: 1.77 m tall.
+HUMAN = [("Hips", None, (0, 0, 0)),
+         ("Spine", "Hips", (0, 0.1, 0)), ("Chest", "Spine", (0, 0.25, 0)),
+         ("Neck", "Chest", (0, 0.2, 0)), ("Head", "Neck", (0, 0.1, 0)),
+         ("Head_end", "Head", (0, 0.18, 0))]
+for side, s in (("Left", 1), ("Right", -1)):
+    HUMAN += [(f"{side}Shoulder", "Chest", (s * 0.05, 0.15, 0)),
+              (f"{side}Arm", f"{side}Shoulder", (s * 0.12, 0, 0)),
+              (f"{side}ForeArm", f"{side}Arm", (s * 0.28, 0, 0)),
+              (f"{side}Hand", f"{side}ForeArm", (s * 0.25, 0, 0)),
+              (f"{side}Hand_end", f"{side}Hand", (s * 0.1, 0, 0)),
+              (f"{side}UpLeg", "Hips", (s * 0.1, -0.05, 0)),
+              (f"{side}Leg", f"{side}UpLeg", (0, -0.42, 0)),
+              (f"{side}Foot", f"{side}Leg", (0, -0.42, 0)),
+              (f"{side}Foot_end", f"{side}Foot", (0, -0.05, 0.12))]
+HUMAN_HEIGHT = 1.77
+
+
+def human_bvh(joints, unit: float = 1.0, names=None) -> str:
+    """BVH of ``joints`` (lengths divided by ``unit``, the unit's size in metres), 3 frames."""
+    names = names or [n for n, _, _ in joints]
+    kids: dict[str | None, list[int]] = {}
+    for k, (_, parent, _) in enumerate(joints):
+        kids.setdefault(parent, []).append(k)
+    lines = ["HIERARCHY"]
+    width = 0
+
+    def emit(k: int, depth: int) -> None:
+        nonlocal width
+        name, parent, off = joints[k]
+        pad = "  " * depth
+        vec = " ".join(f"{x / unit:.6f}" for x in off)
+        if name.endswith("_end"):
+            lines.extend([f"{pad}End Site", f"{pad}{{", f"{pad}  OFFSET {vec}", f"{pad}}}"])
+            return
+        chans = (["Xposition", "Yposition", "Zposition"] if parent is None else []) + \
+            ["Zrotation", "Xrotation", "Yrotation"]
+        width += len(chans)
+        lines.extend([f"{pad}{'ROOT' if parent is None else 'JOINT'} {names[k]}", f"{pad}{{",
+                      f"{pad}  OFFSET {vec}", f"{pad}  CHANNELS {len(chans)} {' '.join(chans)}"])
+        for c in kids.get(name, []):
+            emit(c, depth + 1)
+        lines.append(f"{pad}}}")
+
+    emit(kids[None][0], 0)
+    rows = np.zeros((3, width))
+    rows[:, 1] = 0.94 / unit  # the hips stand on the floor
+    rows[:, 3] = [0, 10, 20]
+    lines += ["MOTION", "Frames: 3", "Frame Time: 0.0333333"]
+    lines += [" ".join(f"{x:.6f}" for x in r) for r in rows]
+    return "\n".join(lines) + "\n"

@@ -5,64 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from bvh_samples import HUMAN, HUMAN_HEIGHT, human_bvh
 from click.testing import CliRunner
 from gltf_raw import Raw
 from scipy.spatial.transform import Rotation
 
 from skin2gltf.cli import cli
-
-# A standing human figure, metres: (name, parent, offset). Hips 0.94 m above the toes, the
-# head's end 0.83 m above the hips: 1.77 m tall.
-HUMAN = [("Hips", None, (0, 0, 0)),
-         ("Spine", "Hips", (0, 0.1, 0)), ("Chest", "Spine", (0, 0.25, 0)),
-         ("Neck", "Chest", (0, 0.2, 0)), ("Head", "Neck", (0, 0.1, 0)),
-         ("Head_end", "Head", (0, 0.18, 0))]
-for side, s in (("Left", 1), ("Right", -1)):
-    HUMAN += [(f"{side}Shoulder", "Chest", (s * 0.05, 0.15, 0)),
-              (f"{side}Arm", f"{side}Shoulder", (s * 0.12, 0, 0)),
-              (f"{side}ForeArm", f"{side}Arm", (s * 0.28, 0, 0)),
-              (f"{side}Hand", f"{side}ForeArm", (s * 0.25, 0, 0)),
-              (f"{side}Hand_end", f"{side}Hand", (s * 0.1, 0, 0)),
-              (f"{side}UpLeg", "Hips", (s * 0.1, -0.05, 0)),
-              (f"{side}Leg", f"{side}UpLeg", (0, -0.42, 0)),
-              (f"{side}Foot", f"{side}Leg", (0, -0.42, 0)),
-              (f"{side}Foot_end", f"{side}Foot", (0, -0.05, 0.12))]
-HEIGHT = 1.77
-
-
-def bvh_text(joints, unit: float = 1.0, names=None) -> str:
-    """BVH of ``joints`` (lengths divided by ``unit``, the unit's size in metres), 3 frames."""
-    names = names or [n for n, _, _ in joints]
-    kids: dict[str | None, list[int]] = {}
-    for k, (_, parent, _) in enumerate(joints):
-        kids.setdefault(parent, []).append(k)
-    lines = ["HIERARCHY"]
-    width = 0
-
-    def emit(k: int, depth: int) -> None:
-        nonlocal width
-        name, parent, off = joints[k]
-        pad = "  " * depth
-        vec = " ".join(f"{x / unit:.6f}" for x in off)
-        if name.endswith("_end"):
-            lines.extend([f"{pad}End Site", f"{pad}{{", f"{pad}  OFFSET {vec}", f"{pad}}}"])
-            return
-        chans = (["Xposition", "Yposition", "Zposition"] if parent is None else []) + \
-            ["Zrotation", "Xrotation", "Yrotation"]
-        width += len(chans)
-        lines.extend([f"{pad}{'ROOT' if parent is None else 'JOINT'} {names[k]}", f"{pad}{{",
-                      f"{pad}  OFFSET {vec}", f"{pad}  CHANNELS {len(chans)} {' '.join(chans)}"])
-        for c in kids.get(name, []):
-            emit(c, depth + 1)
-        lines.append(f"{pad}}}")
-
-    emit(kids[None][0], 0)
-    rows = np.zeros((3, width))
-    rows[:, 1] = 0.94 / unit  # the hips stand on the floor
-    rows[:, 3] = [0, 10, 20]
-    lines += ["MOTION", "Frames: 3", "Frame Time: 0.0333333"]
-    lines += [" ".join(f"{x:.6f}" for x in r) for r in rows]
-    return "\n".join(lines) + "\n"
 
 
 def rest_height(glb) -> float:
@@ -114,35 +62,35 @@ UNITS = {  # unit: (its size in metres, its name in the note, the scale the note
 @pytest.mark.parametrize("unit", UNITS)
 def test_a_human_figure_in_other_units_comes_out_in_metres_with_a_note(tmp_path, unit):
     size, name, scale = UNITS[unit]
-    height, notes, src = convert(tmp_path, bvh_text(HUMAN, size))
-    assert 1.0 <= height <= 2.2 and height == pytest.approx(HEIGHT, rel=1e-5)
-    assert notes == [f"note: {src}: a human figure {HEIGHT / size:.4g} units tall, taken as "
+    height, notes, src = convert(tmp_path, human_bvh(HUMAN, size))
+    assert 1.0 <= height <= 2.2 and height == pytest.approx(HUMAN_HEIGHT, rel=1e-5)
+    assert notes == [f"note: {src}: a human figure {HUMAN_HEIGHT / size:.4g} units tall, taken as "
                      f"{name}: scaled by {scale} to 1.77 m; --scale 1 keeps the file's units"]
 
 
 def test_a_figure_in_metres_stays_without_a_note(tmp_path):
-    height, notes, _ = convert(tmp_path, bvh_text(HUMAN, 1.0))
-    assert height == pytest.approx(HEIGHT, rel=1e-5) and notes == []
+    height, notes, _ = convert(tmp_path, human_bvh(HUMAN, 1.0))
+    assert height == pytest.approx(HUMAN_HEIGHT, rel=1e-5) and notes == []
 
 
 def test_an_explicit_scale_wins_without_a_note(tmp_path):
-    height, notes, _ = convert(tmp_path, bvh_text(HUMAN, 0.01), "--scale", "1")
+    height, notes, _ = convert(tmp_path, human_bvh(HUMAN, 0.01), "--scale", "1")
     assert height == pytest.approx(177.0, rel=1e-5) and notes == []
-    height, notes, _ = convert(tmp_path, bvh_text(HUMAN, 0.01), "--scale", "0.02")
+    height, notes, _ = convert(tmp_path, human_bvh(HUMAN, 0.01), "--scale", "0.02")
     assert height == pytest.approx(3.54, rel=1e-5) and notes == []
 
 
 def test_quiet_hides_the_note(tmp_path):
     src = tmp_path / "walk.bvh"
-    src.write_text(bvh_text(HUMAN, 0.01))
+    src.write_text(human_bvh(HUMAN, 0.01))
     r = run("convert", src, "-o", tmp_path / "w.glb", "-q")
     assert r.exit_code == 0 and r.stderr == ""
 
 
 def test_names_that_say_nothing_the_shape_tells_a_human(tmp_path):
     names = [f"bone{k}" for k in range(len(HUMAN))]
-    height, notes, _ = convert(tmp_path, bvh_text(HUMAN, 0.01, names))
-    assert height == pytest.approx(HEIGHT, rel=1e-5) and len(notes) == 1
+    height, notes, _ = convert(tmp_path, human_bvh(HUMAN, 0.01, names))
+    assert height == pytest.approx(HUMAN_HEIGHT, rel=1e-5) and len(notes) == 1
 
 
 def test_a_skeleton_that_is_no_human_keeps_its_units(tmp_path):
@@ -150,11 +98,11 @@ def test_a_skeleton_that_is_no_human_keeps_its_units(tmp_path):
     chain = [("Root", None, (0, 0, 0))] + [(f"link{k}", "Root" if k == 0 else f"link{k - 1}",
                                             (0, 0.2, 0)) for k in range(8)]
     chain.append(("link7_end", "link7", (0, 0.17, 0)))
-    height, notes, _ = convert(tmp_path, bvh_text(chain, 0.01))
+    height, notes, _ = convert(tmp_path, human_bvh(chain, 0.01))
     assert height == pytest.approx(177.0, rel=1e-5) and notes == []
 
 
 def test_an_arm_pose_bvh_of_a_human_in_cm_without_legs_is_not_guessed(tmp_path):
     upper = [j for j in HUMAN if "Leg" not in j[0] and "Foot" not in j[0]]
-    height, notes, _ = convert(tmp_path, bvh_text(upper, 0.01))
+    height, notes, _ = convert(tmp_path, human_bvh(upper, 0.01))
     assert notes == [] and height > 50

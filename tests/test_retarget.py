@@ -181,7 +181,7 @@ def test_joint_map_pairs_joints_by_file(tmp_path):
     good.write_text(json.dumps(mapping, indent=1))
     r = run("inspect", target_path, "--motion", src, "--joint-map", good, "--json")
     assert r.exit_code == 0, r.output
-    notes = json.loads(r.output)["notes"]
+    notes = json.loads(r.stdout)["notes"]
     assert any(f"3 of {len(target)} rig joints follow the BVH (by {good})" in n for n in notes)
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({**mapping, "nobody": source.names[0]}, indent=1))

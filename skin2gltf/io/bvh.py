@@ -863,11 +863,14 @@ def motion_onto_rig(rig: Rig, motion: str | os.PathLike,
     :func:`skin2gltf.io.joint_map.read_joint_map`); see :func:`skin2gltf.retarget.retarget`
     for the method. The BVH's units do not matter (the root's motion is scaled by the ratio of
     hip heights); ``up`` is the BVH's up axis. Rig joints without a partner keep their rest pose;
-    ``rig.notes`` lists them.
+    ``rig.notes`` lists them, and ``rig.warnings`` names the parts of the body (hips, spine,
+    head, arms, legs; :func:`skin2gltf.retarget.coverage`) that no paired joint moves. Name
+    matching that pairs almost nothing (:attr:`skin2gltf.retarget.Coverage.too_little`) is an
+    error naming ``--joint-map``; a joint map is taken as given.
     """
     from dataclasses import replace
 
-    from ..retarget import match_by_name, retarget
+    from ..retarget import coverage, match_by_name, retarget
     from .joint_map import read_joint_map
 
     name = os.fspath(motion)
@@ -886,6 +889,15 @@ def motion_onto_rig(rig: Rig, motion: str | os.PathLike,
     if not mapping:
         raise Skin2GltfError(f"{name}: --motion: no joint of {rig.name!r} matches a joint of the "
                              "BVH by name (give --joint-map)")
+    # The rig's joints are its skins' (every node for a bare skeleton), not mesh nodes.
+    joints = sorted({int(j) for s in rig.skins for j in s.joints}) or list(range(len(target)))
+    cover = coverage(target, mapping, joints)
+    if joint_map is None and cover.too_little:
+        shown = ", ".join(target.names[j] or f"joint {j}" for j in cover.paired) or "none"
+        raise Skin2GltfError(
+            f"{name}: --motion: only {len(cover.paired)} of {len(joints)} joints of "
+            f"{rig.name!r} match a BVH joint by name ({shown}), so the rig would hardly move; "
+            "pair the joints with --joint-map MAP.json")
     times = np.arange(bvh.motion.shape[0]) * bvh.frame_time
     taken = {a.name for a in rig.animations}
     clip_name, k = stem, 1
@@ -894,12 +906,18 @@ def motion_onto_rig(rig: Rig, motion: str | os.PathLike,
         clip_name = f"{stem}_{k}"
     moved = replace(retarget(target, source, clip, mapping, times, name=clip_name),
                     extras=clip.extras)
-    # The rig's joints are its skins' (every node for a bare skeleton), not mesh nodes.
-    joints = sorted({int(j) for s in rig.skins for j in s.joints}) or list(range(len(target)))
     unmatched = [target.names[j] for j in joints if j not in mapping]
     notes = [f"{name}: {len(joints) - len(unmatched)} of {len(joints)} rig joints follow the "
              f"BVH ({how})"]
     if unmatched:
         notes.append(f"{name}: {len(unmatched)} rig joints have no BVH joint and keep their "
                      f"rest pose: {', '.join(unmatched)}")
-    return replace(rig, animations=[moved, *rig.animations], notes=[*rig.notes, *notes])
+    warnings = []
+    if cover.still:
+        which = ", ".join(cover.still)
+        warnings.append(f"{name}: --motion leaves the {which} of {rig.name!r} in the rest pose "
+                        f"(no joint of {'it' if len(cover.still) == 1 else 'them'} is paired "
+                        f"{how}; {len(cover.paired)} of {len(joints)} rig joints follow the "
+                        "BVH); pair them with --joint-map MAP.json")
+    return replace(rig, animations=[moved, *rig.animations], notes=[*rig.notes, *notes],
+                   warnings=[*rig.warnings, *warnings])
