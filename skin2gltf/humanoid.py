@@ -47,7 +47,7 @@ def _words(name: str) -> list[str]:
 
 
 def _has(words: list[str], parts: tuple[str, ...]) -> bool:
-    return any(w.startswith(p) or w.endswith(p) for w in words for p in parts)
+    return any(w.startswith(parts) or w.endswith(parts) for w in words)
 
 
 def group_of_name(name: str) -> str | None:
@@ -90,67 +90,97 @@ def _by_names(names: list[str]) -> dict[str, list[int]]:
     return out
 
 
-def _subtrees(parents: NDArray[np.int64]) -> list[list[int]]:
-    """Each node's subtree (itself and every descendant), parents before children."""
-    n = parents.shape[0]
-    below: list[list[int]] = [[j] for j in range(n)]
-    for j in range(n - 1, -1, -1):  # children come after their parents
-        p = int(parents[j])
-        if p >= 0:
-            below[p].extend(below[j])
-    return [sorted(b) for b in below]
+class _Tree:
+    """Per-subtree extents of a skeleton's rest pose, each in one pass over the nodes (a deep
+    chain costs no more than a wide tree)."""
+
+    def __init__(self, parents: NDArray[np.int64], rest: NDArray[np.float64]) -> None:
+        n = parents.shape[0]
+        self.parents, self.x, self.y = parents, rest[:, 0], rest[:, 1]
+        self.children: list[list[int]] = [[] for _ in range(n)]
+        for j, p in enumerate(parents.tolist()):
+            if p >= 0:
+                self.children[p].append(j)
+        ymin, ymax = self.y.tolist(), self.y.tolist()
+        xmin, xmax, xsum = self.x.tolist(), self.x.tolist(), self.x.tolist()
+        size = [1] * n
+        par = parents.tolist()
+        for j in range(n - 1, -1, -1):  # children come after their parents
+            p = par[j]
+            if p >= 0:
+                ymin[p] = min(ymin[p], ymin[j])
+                ymax[p] = max(ymax[p], ymax[j])
+                xmin[p] = min(xmin[p], xmin[j])
+                xmax[p] = max(xmax[p], xmax[j])
+                xsum[p] += xsum[j]
+                size[p] += size[j]
+        self.ymin, self.ymax, self.xmin, self.xmax = ymin, ymax, xmin, xmax
+        self.xsum, self.size = xsum, size
+
+    def members(self, roots: dict[str, int]) -> dict[str, list[int]]:
+        """The nodes of each named subtree (``{group: its root}``), in index order."""
+        label: list[str | None] = [None] * len(self.parents)
+        for g, r in roots.items():
+            label[r] = g
+        out: dict[str, list[int]] = {g: [] for g in roots}
+        for j, p in enumerate(self.parents.tolist()):
+            if label[j] is None and p >= 0:
+                label[j] = label[p]
+            if label[j] is not None:
+                out[label[j]].append(j)  # type: ignore[index]
+        return out
 
 
 def _by_topology(parents: NDArray[np.int64], rest: NDArray[np.float64]) -> dict[str, list[int]]:
     """The seven groups found from the tree and the rest positions (N, 3), or {}."""
     n = parents.shape[0]
-    y = rest[:, 1]
-    height = float(np.ptp(y)) if n else 0.0
-    if n < 7 or height <= 0.0:
+    height = float(np.ptp(rest[:, 1])) if n else 0.0
+    forks = np.bincount(parents[parents >= 0], minlength=n) >= 3
+    if n < 7 or not height > 0.0 or not forks.any():  # no joint the legs and spine leave
         return {}
-    below = _subtrees(parents)
-    children = [[int(c) for c in np.flatnonzero(parents == j)] for j in range(n)]
+    tree = _Tree(parents, rest)
+    y = tree.y
     bottom, top = float(y.min()), float(y.max())
     for hips in range(n):
-        kids = children[hips]
+        kids = tree.children[hips]
         if len(kids) < 3:
             continue
-        legs = [c for c in kids if y[below[c]].min() < bottom + 0.1 * height
-                and y[below[c]].max() <= y[hips] + 0.05 * height]
-        ups = [c for c in kids if y[below[c]].max() > top - 0.1 * height and c not in legs]
+        legs = [c for c in kids if tree.ymin[c] < bottom + 0.1 * height
+                and tree.ymax[c] <= y[hips] + 0.05 * height]
+        ups = [c for c in kids if tree.ymax[c] > top - 0.1 * height and c not in legs]
         if len(legs) != 2 or len(ups) != 1:
             continue
-        found = _upper_body(ups[0], below, children, rest, height)
+        found = _upper_body(tree, ups[0], height)
         if found is None:
             continue
-        spine, head, arms = found
-        left_leg, right_leg = sorted(legs, key=lambda c: -rest[below[c], 0].mean())
-        return {"hips": [hips], "spine": spine, "head": head,
-                "left arm": below[arms[0]], "right arm": below[arms[1]],
-                "left leg": below[left_leg], "right leg": below[right_leg]}
+        spine, neck, arm_l, arm_r = found
+        leg_l, leg_r = sorted(legs, key=lambda c: -tree.xsum[c] / tree.size[c])
+        groups = tree.members({"head": neck, "left arm": arm_l, "right arm": arm_r,
+                               "left leg": leg_l, "right leg": leg_r})
+        return {"hips": [hips], "spine": spine, **groups}
     return {}
 
 
-def _upper_body(start: int, below: list[list[int]], children: list[list[int]],
-                rest: NDArray[np.float64], height: float
-                ) -> tuple[list[int], list[int], tuple[int, int]] | None:
-    """From the spine's first joint up: (spine joints, head joints, (left arm, right arm))."""
+def _upper_body(tree: _Tree, start: int, height: float
+                ) -> tuple[list[int], int, int, int] | None:
+    """From the spine's first joint up: (spine joints, the neck, the left and right arms)."""
     spine = []
     j = start
+    x = tree.x
     while True:
         spine.append(j)
-        kids = children[j]
-        x = rest[:, 0]
-        sides = [c for c in kids if np.abs(x[below[c]] - x[j]).max() > 0.12 * height]
-        lefts = [c for c in sides if x[below[c]].mean() > x[j]]
-        rights = [c for c in sides if x[below[c]].mean() < x[j]]
+        kids = tree.children[j]
+        sides = [c for c in kids
+                 if max(tree.xmax[c] - x[j], x[j] - tree.xmin[c]) > 0.12 * height]
+        lefts = [c for c in sides if tree.xsum[c] / tree.size[c] > x[j]]
+        rights = [c for c in sides if tree.xsum[c] / tree.size[c] < x[j]]
         if lefts and rights:
             up = [c for c in kids if c not in sides]
             if len(up) != 1:
                 return None
-            arm_l = max(lefts, key=lambda c: len(below[c]))
-            arm_r = max(rights, key=lambda c: len(below[c]))
-            return spine, below[up[0]], (arm_l, arm_r)
+            arm_l = max(lefts, key=lambda c: tree.size[c])
+            arm_r = max(rights, key=lambda c: tree.size[c])
+            return spine, up[0], arm_l, arm_r
         if len(kids) != 1:
             return None
         j = kids[0]
