@@ -121,3 +121,8 @@ def test_a_missing_frame_keeps_the_grid_and_uneven_keys_have_none():
     # A frame time given with the clip wins when the keys fit it, and is ignored otherwise.
     assert bvh_io.key_spacing(f32(np.arange(500) * 0.0083333), hint=0.0083333) == 0.0083333
     assert bvh_io.key_spacing(np.arange(50) / 30.0, hint=0.02) == 1 / 30
+
+
+def test_keys_dropped_from_most_frames_still_find_the_grid():
+    frames = np.array([0, 1, 5, 9, 13, 17, 21, 22, 30])  # most steps are 4 frames
+    assert bvh_io.key_spacing(f32(frames / 120.0)) == 1 / 120

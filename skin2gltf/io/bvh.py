@@ -660,12 +660,15 @@ def key_spacing(keys: F64, hint: float | None = None) -> float | None:
     steps = np.diff(keys)
     if hint is not None and _on_grid(keys, hint, 1e-4 * hint + 2 * _F32_EPS * keys):
         return float(hint)
-    dt0 = float(np.median(steps))
-    if not dt0 > 0.0:
-        return None
-    n = np.round(keys / dt0)
-    dt = float(np.dot(n, keys) / np.dot(n, n))
-    if not _on_grid(keys, dt, 1e-4 * dt + 2 * _F32_EPS * keys):
+    # The typical step, or the shortest where keys were dropped (a simplified clip).
+    for dt0 in dict.fromkeys((float(np.median(steps)), float(steps.min()))):
+        if not dt0 > 0.0:
+            return None
+        n = np.round(keys / dt0)
+        dt = float(np.dot(n, keys) / np.dot(n, n))
+        if _on_grid(keys, dt, 1e-4 * dt + 2 * _F32_EPS * keys):
+            break
+    else:
         return None
     precise = 2 * _F32_EPS * np.maximum(keys, dt)
     nice = [c for c in NICE_FRAME_TIMES if abs(c - dt) <= 1e-3 * dt and _on_grid(keys, c, precise)]
