@@ -109,7 +109,8 @@ class Skin:
         self.inverse_binds = np.asarray(self.inverse_binds, dtype=np.float64).reshape(-1, 4, 4)
         if self.inverse_binds.shape[0] != self.joints.shape[0]:
             raise Skin2GltfError(
-                f"skin {self.name!r}: {self.inverse_binds.shape[0]} inverse bind matrices "
+                f"{'a skin' if self.name is None else f'skin {self.name!r}'}: "
+                f"{self.inverse_binds.shape[0]} inverse bind matrices "
                 f"for {self.joints.shape[0]} joints"
             )
 
@@ -373,9 +374,10 @@ class Rig:
         if isinstance(self.skins, Skin):
             self.skins = [self.skins]
         n = len(self.skeleton)
-        for skin in self.skins:
+        for k, skin in enumerate(self.skins):
             if skin.joints.size and (skin.joints.min() < 0 or skin.joints.max() >= n):
-                raise Skin2GltfError(f"skin {skin.name!r}: a joint is not a skeleton node")
+                who = skin.name if skin.name is not None else k
+                raise Skin2GltfError(f"skin {who!r}: a joint is not a skeleton node")
         for m in self.meshes:
             if m.skin is not None:
                 if not 0 <= m.skin < len(self.skins):
@@ -413,9 +415,14 @@ def joint_label(names: list[str], j: int) -> str:
     return repr(names[j]) if names[j] else f"joint {j}"
 
 
-def joint_title(names: list[str], j: int) -> str:
-    """``joint 'Hips'``, or ``joint 7`` for a joint without a name."""
-    return f"joint {names[j]!r}" if names[j] else f"joint {j}"
+def joint_title(names: list[str], j: int, kind: str = "joint") -> str:
+    """``joint 'Hips'``, or ``joint 7`` for a joint without a name (``kind`` for another word)."""
+    return f"{kind} {names[j]!r}" if names[j] else f"{kind} {j}"
+
+
+def node_title(names: list[str], j: int) -> str:
+    """``node 'Armature'``, or ``node 7`` for a node without a name."""
+    return joint_title(names, j, "node")
 
 
 def _choices(labels: list[str], limit: int = 12) -> str:

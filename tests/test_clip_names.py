@@ -125,3 +125,16 @@ def test_inspect_problems_name_unnamed_joints_and_clips_by_index():
     assert "joint 1: rotation is not unit length (|q| = 1.5)" in problems
     assert ("animation '(unnamed clip 1)', rotation of joint 1: rotation keys are not unit "
             "length (|q| from 1 to 2)") in problems
+
+
+def test_the_writer_names_an_unnamed_node_and_clip_by_index(tmp_path):
+    rig = cylinder()
+    names = list(rig.skeleton.names)
+    names[1] = ""
+    close = Channel(1, "rotation", [1.0, 1.0 + 1e-9], [[0, 0, 0, 1]] * 2)  # one time in float32
+    rig = replace(rig, skeleton=replace(rig.skeleton, names=names),
+                  animations=[Animation(None, [close])])
+    with pytest.raises(Skin2GltfError) as e:
+        write_gltf(rig, tmp_path / "x.glb")
+    assert str(e.value).endswith("animation '(unnamed clip 0)': key times of node 1 are not "
+                                 "strictly increasing in float32")

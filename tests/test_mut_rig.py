@@ -105,7 +105,7 @@ def test_skin_refuses_a_count_of_inverse_binds_other_than_joints():
     assert raises(Skin, [0, 1], np.eye(4), name="hips") == (
         "skin 'hips': 1 inverse bind matrices for 2 joints")
     assert raises(Skin, [0], np.zeros((3, 4, 4)), name=None) == (
-        "skin None: 3 inverse bind matrices for 1 joints")
+        "a skin: 3 inverse bind matrices for 1 joints")
 
 
 # ---------------------------------------------------------------- Mesh

@@ -909,7 +909,7 @@ def motion_onto_rig(rig: Rig, motion: str | os.PathLike,
         clip_name = f"{stem}_{k}"
     moved = replace(retarget(target, source, clip, mapping, times, name=clip_name),
                     extras=clip.extras)
-    unmatched = [target.names[j] for j in joints if j not in mapping]
+    unmatched = [target.names[j] or f"joint {j}" for j in joints if j not in mapping]
     notes = [f"{name}: {len(joints) - len(unmatched)} of {len(joints)} rig joints follow the "
              f"BVH ({how})"]
     if unmatched:

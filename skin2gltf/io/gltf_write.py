@@ -20,7 +20,7 @@ import numpy as np
 from .. import __version__, quat
 from ..errors import Skin2GltfError
 from ..quantize import NORMALIZED_PATHS, normalized_ints
-from ..rig import Mesh, Rig, joint_title
+from ..rig import Mesh, Rig, node_title
 from ..skinning import limit_influences, weight_colors
 from .files import write_many_atomic
 
@@ -214,7 +214,7 @@ def _node_json(rig: Rig, j: int) -> dict:
         node["name"] = sk.names[j]
     t, r, s = sk.translations[j], sk.rotations[j], sk.scales[j]
     # JSON numbers keep float64: viewers parse them as doubles.
-    _f32(np.concatenate([t, r, s]), f"node {sk.names[j]!r}: transform")
+    _f32(np.concatenate([t, r, s]), f"{node_title(sk.names, j)}: transform")
     if np.any(t != 0.0):
         node["translation"] = t.tolist()
     if np.any(r != quat.IDENTITY):
@@ -398,7 +398,7 @@ def _document(
             else:
                 node = part.node
             if node in placed and placed[node][0] != written[key]:
-                raise Skin2GltfError(f"mesh {part.name!r}: node {sk.names[node]!r} already "
+                raise Skin2GltfError(f"mesh {part.name!r}: {node_title(sk.names, node)} already "
                                      "carries another mesh")
             placed[node] = (written[key], part.skin)
         jt = joint_type if part.skin is not None else None
@@ -436,7 +436,7 @@ def _document(
             t32 = _f32(c.times, f"{who}: key times")
             if t32.size > 1 and np.any(np.diff(t32) <= 0):
                 raise Skin2GltfError(
-                    f"{who}: key times of {joint_title(sk.names, c.node)} are not "
+                    f"{who}: key times of {node_title(sk.names, c.node)} are not "
                     "strictly increasing in float32"
                 )
             values = c.values
