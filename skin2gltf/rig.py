@@ -461,7 +461,8 @@ def _is_index(wanted: str | int) -> bool:
                                        and str(wanted).strip().isdigit())
 
 
-def _suggestion(names: list[str | None], wanted: str) -> str:
+def suggestion(names: list[str | None], wanted: str) -> str:
+    """`` (did you mean 'Walking'?)`` naming the name closest to ``wanted``, or ''."""
     import difflib
 
     folded = {n.casefold(): n for n in names if n}
@@ -491,7 +492,7 @@ def find_clip(animations: list[Animation], clip: str | int | None) -> Animation 
         return animations[k]
     labels = [repr(n) if n is not None else "(unnamed)" for n in names]
     what = (f"no clip {str(clip).strip()}" if _is_index(clip)
-            else f"no clip named {clip!r}{_suggestion(names, clip)}")
+            else f"no clip named {clip!r}{suggestion(names, clip)}")
     last = f"; or an index 0 to {len(names) - 1}" if names else ""
     raise Skin2GltfError(f"--clip: {what} (clips: {_choices(labels)}{last})")
 
@@ -512,7 +513,7 @@ def find_joint(names: list[str], joint: str | int, option: str = "--joint") -> i
         return k
     labels = [joint_label(names, j) for j in range(len(names))]
     what = (f"no joint {str(joint).strip()}" if _is_index(joint)
-            else f"no joint named {joint!r}{_suggestion(list(names), joint)}")
+            else f"no joint named {joint!r}{suggestion(list(names), joint)}")
     last = f"; or an index 0 to {len(names) - 1}" if names else ""
     raise Skin2GltfError(f"{option}: {what} (joints: {_choices(labels)}{last})")
 

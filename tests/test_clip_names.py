@@ -138,3 +138,16 @@ def test_the_writer_names_an_unnamed_node_and_clip_by_index(tmp_path):
         write_gltf(rig, tmp_path / "x.glb")
     assert str(e.value).endswith("animation '(unnamed clip 0)': key times of node 1 are not "
                                  "strictly increasing in float32")
+
+
+def test_a_joint_map_finds_names_as_joint_does_and_suggests_the_closest(tmp_path):
+    from skin2gltf.io.joint_map import read_joint_map
+
+    path = tmp_path / "map.json"
+    path.write_text('{\n "hips": "Hips",\n "Spine": "LeftUpleg"\n}\n')
+    assert read_joint_map(path, ["Hips", "Spine"], ["Hips", "LeftUpLeg"]) == {0: 0, 1: 1}
+    path.write_text('{\n "Hips": "Hips",\n "Spine": "LeftUpLg"\n}\n')
+    with pytest.raises(Skin2GltfError) as e:
+        read_joint_map(path, ["Hips", "Spine"], ["Hips", "LeftUpLeg"])
+    assert str(e.value) == (f"{path}:3: BVH joint 'LeftUpLg' is not in the BVH (did you mean "
+                            "'LeftUpLeg'?)")

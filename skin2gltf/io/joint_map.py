@@ -6,6 +6,7 @@ import json
 import os
 
 from ..errors import Skin2GltfError
+from ..rig import find_joint, suggestion
 from .text import read_text
 
 
@@ -19,8 +20,10 @@ def read_joint_map(path: str | os.PathLike, rig_names: list[str],
                    bvh_names: list[str]) -> dict[int, int]:
     """``{rig joint index: bvh joint index}`` from a joint map file.
 
-    Names are matched exactly, or else ignoring case. Raises ``Skin2GltfError`` naming the file
-    and line for text that is not a JSON object of strings and for names neither side has.
+    Names are matched as ``--joint`` matches them (:func:`skin2gltf.rig.find_joint`): exactly,
+    or else ignoring case when only one joint has the name, or by index. Raises
+    ``Skin2GltfError`` naming the file and line for text that is not a JSON object of strings
+    and for names neither side has (with the closest name).
     """
     name = os.fspath(path)
     text = read_text(name)
@@ -32,13 +35,14 @@ def read_joint_map(path: str | os.PathLike, rig_names: list[str],
         raise Skin2GltfError(f'{name}:1: expected an object {{"rig joint": "bvh joint", ...}}')
 
     def find(names: list[str], wanted: str, side: str, key: str) -> int:
-        if wanted in names:
-            return names.index(wanted)
-        lower = [n.lower() for n in names]
-        if wanted.lower() in lower:
-            return lower.index(wanted.lower())
-        raise Skin2GltfError(f"{name}:{_line_of(text, key)}: {side} joint {wanted!r} is not "
-                             f"in the {side}")
+        where = f"{name}:{_line_of(text, key)}"
+        try:  # the one joint lookup of every command: exact, else ignoring case, or an index
+            return find_joint(names, wanted, f"{where}: {side} joint")
+        except Skin2GltfError as e:
+            if "ignoring case" in str(e):
+                raise
+        raise Skin2GltfError(f"{where}: {side} joint {wanted!r} is not in the {side}"
+                             f"{suggestion(names, wanted)}") from None
 
     out = {}
     for rig_joint, bvh_joint in data.items():
