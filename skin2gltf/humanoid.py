@@ -232,3 +232,17 @@ def _common_ancestor(parents: NDArray[np.int64], joints: list[int]) -> int | Non
 def is_human(groups: dict[str, list[int]]) -> bool:
     """True when every group of :data:`GROUPS` was found: a whole human body."""
     return all(g in groups for g in GROUPS)
+
+
+def is_standing(groups: dict[str, list[int]], rest: ArrayLike) -> bool:
+    """True for a whole body (:func:`is_human`) standing up along +y at rest: its head above
+    the hips and its feet below them, each by more than a quarter of the figure's largest
+    extent (a figure lying down, such as a Z-up file read as Y-up, is not)."""
+    if not is_human(groups):
+        return False
+    pos = np.asarray(rest, dtype=np.float64).reshape(-1, 3)
+    size = float(np.ptp(pos, axis=0).max())
+    hips = float(pos[groups["hips"], 1].mean())
+    head = float(pos[groups["head"], 1].max())
+    feet = max(float(pos[groups[leg], 1].min()) for leg in ("left leg", "right leg"))
+    return size > 0.0 and head - hips > 0.25 * size and hips - feet > 0.25 * size

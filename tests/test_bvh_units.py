@@ -106,3 +106,13 @@ def test_an_arm_pose_bvh_of_a_human_in_cm_without_legs_is_not_guessed(tmp_path):
     upper = [j for j in HUMAN if "Leg" not in j[0] and "Foot" not in j[0]]
     height, notes, _ = convert(tmp_path, human_bvh(upper, 0.01))
     assert notes == [] and height > 50
+
+
+def test_a_figure_lying_down_is_not_measured_as_standing(tmp_path):
+    # Z-up lengths read as Y-up: the body lies along z and is only its toes' 0.12 m "tall" in
+    # y; in a unit of 4 mm that is 30 units, which CMU's units would make 1.69 m.
+    lying = [(n, p, (x, -z, y)) for n, p, (x, y, z) in HUMAN]
+    height, notes, _ = convert(tmp_path, human_bvh(lying, 0.004))
+    assert height == pytest.approx(0.12 / 0.004, rel=1e-5) and notes == []
+    height, notes, _ = convert(tmp_path, human_bvh(lying, 0.01), "--up", "z")
+    assert height == pytest.approx(HUMAN_HEIGHT, rel=1e-5) and len(notes) == 1

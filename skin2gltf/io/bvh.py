@@ -505,8 +505,8 @@ TYPICAL_HEIGHT = 1.7  # m; of two units that both fit, the one nearer this wins
 
 def rest_height(bvh: BvhFile, up: str = "y") -> tuple[float, bool]:
     """The rest pose's height (extent along the up axis, in the file's units) and whether the
-    skeleton is a whole human body (:func:`skin2gltf.humanoid.body_groups`)."""
-    from ..humanoid import body_groups, is_human
+    skeleton is a whole human body standing up (:func:`skin2gltf.humanoid.is_standing`)."""
+    from ..humanoid import body_groups, is_standing
 
     world = bvh.offsets.copy()
     for j, p in enumerate(bvh.parents):
@@ -515,13 +515,14 @@ def rest_height(bvh: BvhFile, up: str = "y") -> tuple[float, bool]:
     if up == "z":
         world = world @ transforms.y_up_from_z_up()[:3, :3].T
     height = float(np.ptp(world[:, 1])) if world.size else 0.0
-    return height, is_human(body_groups(list(bvh.names), bvh.parents, world))
+    return height, is_standing(body_groups(list(bvh.names), bvh.parents, world), world)
 
 
 def guess_scale(bvh: BvhFile, up: str = "y") -> tuple[float, str | None]:
     """The scale to metres of a human figure's file, and a note saying so (None: 1, no note).
 
-    A skeleton that is a whole human body (by its joints' names or its shape) and whose rest
+    A skeleton that is a whole human body standing up (by its joints' names or its shape, with
+    its head above the hips and its feet below them) and whose rest
     pose is :data:`HUMAN_HEIGHT` tall in one of :data:`UNITS` (the one nearest
     :data:`TYPICAL_HEIGHT` when several fit) is taken to be in that unit. Figures already in
     metres, and skeletons that are not a human body, keep the file's units.
