@@ -52,7 +52,8 @@ def match_by_name(target_names: list[str], source_names: list[str]) -> dict[int,
     return out
 
 
-#: Name matching that pairs fewer rig joints than this is refused unless a joint map is given.
+#: Name matching that pairs fewer rig joints than this (and under half of them) is refused
+#: unless a joint map is given.
 MIN_PAIRED = 3
 #: ... and so is one pairing under this fraction of the rig's joints that moves fewer than
 #: :data:`MIN_GROUPS` of the body's groups (or any, on a rig whose body is not found).
@@ -80,11 +81,13 @@ class Coverage:
 
     @property
     def too_little(self) -> bool:
-        """True when the pairing moves almost nothing: fewer than :data:`MIN_PAIRED` joints,
-        or under :data:`MIN_FRACTION` of them and fewer than :data:`MIN_GROUPS` groups."""
+        """True when the pairing moves almost nothing: fewer than :data:`MIN_PAIRED` joints
+        and under half of them, or under :data:`MIN_FRACTION` of them and fewer than
+        :data:`MIN_GROUPS` groups of the body."""
+        paired, total = len(self.paired), len(self.joints)
         moved = len(self.groups) - len(self.still)
-        return len(self.paired) < MIN_PAIRED or (
-            len(self.paired) < MIN_FRACTION * len(self.joints) and moved < MIN_GROUPS)
+        return (paired < MIN_PAIRED and 2 * paired < total) or (
+            paired < MIN_FRACTION * total and moved < MIN_GROUPS)
 
 
 def coverage(target: Skeleton, mapping: Mapping[int, int], joints: list[int]) -> Coverage:

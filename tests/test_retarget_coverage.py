@@ -123,3 +123,19 @@ def test_names_that_say_nothing_the_shape_finds_the_groups():
     by_name = body_groups(*rest_positions(human_bvh(HUMAN, 1.0)))
     assert sorted(groups) == sorted(GROUPS)
     assert groups == by_name  # the same joints, left at +x as the names say
+
+
+def test_how_little_is_too_little():
+    from skin2gltf.retarget import Coverage
+
+    body = {g: [k] for k, g in enumerate(GROUPS)}
+
+    def cover(paired, total, still=()):
+        return Coverage(list(range(paired)), list(range(total)), body, list(still)).too_little
+
+    assert cover(2, 52, GROUPS[1:]) and cover(3, 52, GROUPS[2:])  # 3 joints, 2 groups
+    assert not cover(3, 52, GROUPS[3:])  # 3 groups move
+    assert not cover(2, 4, GROUPS[1:]) and not cover(1, 1)  # half or more of a small rig
+    assert cover(1, 3, GROUPS[1:])
+    assert Coverage([0, 1, 2], list(range(20)), {}, []).too_little  # 15 %, no body found
+    assert not Coverage([0, 1, 2, 3, 4], list(range(20)), {}, []).too_little  # 25 %
