@@ -126,3 +126,10 @@ def test_a_missing_frame_keeps_the_grid_and_uneven_keys_have_none():
 def test_keys_dropped_from_most_frames_still_find_the_grid():
     frames = np.array([0, 1, 5, 9, 13, 17, 21, 22, 30])  # most steps are 4 frames
     assert bvh_io.key_spacing(f32(frames / 120.0)) == 1 / 120
+
+
+def test_a_clip_resampled_to_a_lower_rate_is_not_written_at_the_source_rate():
+    keys = np.arange(0, 2400, 4) / 120.0  # every fourth frame: 30 fps
+    assert bvh_io.key_spacing(f32(keys), hint=0.0083333) == 1 / 30
+    assert bvh_io.key_spacing(f32(np.array([0, 1, 5, 9]) * 0.0083333), hint=0.0083333) == \
+        0.0083333

@@ -651,7 +651,8 @@ def key_spacing(keys: F64, hint: float | None = None) -> float | None:
 
     Keys read from glTF are float32, so each may be off its frame by half a float32 step of its
     time: the tolerance is 1e-4 of a frame plus 2 float32 epsilons of the key's time. ``hint``
-    (the source's own frame time) wins when the keys fit it. Else ``dt`` is the least-squares
+    (the source's own frame time) wins when the keys fit it and two of them are one frame
+    apart. Else ``dt`` is the least-squares
     fit of ``t_i = n_i dt`` over all keys, snapped to a rate of :data:`NICE_FRAME_TIMES` when
     every key is within float32 precision of that rate's grid (the nearest such rate).
     """
@@ -659,7 +660,10 @@ def key_spacing(keys: F64, hint: float | None = None) -> float | None:
     if keys.size < 2:
         return None
     steps = np.diff(keys)
-    if hint is not None and _on_grid(keys, hint, 1e-4 * hint + 2 * _F32_EPS * keys):
+    # The source's frame time, unless the keys are on a coarser grid (a clip resampled to a
+    # lower rate keeps its extras, but not one key a frame).
+    if (hint is not None and steps.min() <= hint * (1.0 + 1e-3)
+            and _on_grid(keys, hint, 1e-4 * hint + 2 * _F32_EPS * keys)):
         return float(hint)
     # The typical step, or the shortest where keys were dropped (a simplified clip).
     for dt0 in dict.fromkeys((float(np.median(steps)), float(steps.min()))):
