@@ -339,7 +339,8 @@ def bvh_output_options(fn: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--clip", default=None, metavar="NAME|INDEX",
                      help="For .bvh output: the " + _CLIP),
         click.option("--fps", type=float, default=None,
-                     help="For .bvh output: frames per second [default: the clip's keys]."),
+                     help="For .bvh output: frames per second [default: the clip's own: the "
+                          "source BVH's frame time, or the spacing of its keys]."),
         click.option("--rotation-order", default="ZXY", show_default=True,
                      type=click.Choice(["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"],
                                        case_sensitive=False),
