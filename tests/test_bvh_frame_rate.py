@@ -66,7 +66,7 @@ def round_trip(tmp_path, strip_extras: bool):
     src = tmp_path / "capture.bvh"
     src.write_text(capture())
     gltf = tmp_path / "capture.gltf"
-    r = run("convert", src, "-o", gltf, "--scale", "1", "--body", "none")
+    r = run("convert", src, "-o", gltf)
     assert r.exit_code == 0, r.output
     if strip_extras:  # as if another tool had written the glTF
         doc = json.loads(gltf.read_text())
