@@ -209,6 +209,9 @@ INPUT = click.Path(exists=True, dir_okay=False, readable=True, path_type=Path)
 RIG = RigInput()
 PLAYBACK = click.Choice(["loop", "pingpong", "once"])
 INTERP = click.Choice(["linear", "step"])
+_CLIP = ("clip name (any case, if only one matches) or index from 0 [default: the first "
+         "clip].")
+CLIP_HELP = _CLIP[0].upper() + _CLIP[1:]
 
 
 def _apply(fn: Callable[..., Any], opts: list[Callable[..., Any]]) -> Callable[..., Any]:
@@ -235,7 +238,9 @@ def course_options(fn: Callable[..., Any]) -> Callable[..., Any]:
                      help="Up axis of the source; z sources are stood upright [default: z, the "
                           "course's convention]."),
         click.option("--seconds-per-key", type=float, default=None,
-                     help="Seconds between keyframes [default: 1]."),
+                     help="Seconds between keyframes [default: by their number: 1 for up to "
+                          "24 key poses, the course's; 1/30 for more, taken as the frames of "
+                          "a clip sampled at 30 fps; a note says which]."),
         click.option("--playback", type=PLAYBACK, default=None,
                      help="How the keys play [default: loop]."),
         click.option("--interpolation", type=INTERP, default=None,
@@ -311,14 +316,19 @@ def bvh_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Options for BVH input, and for putting a BVH clip on any rig (--motion)."""
     opts = [
         click.option("--scale", type=float, default=None,
-                     help="For .bvh input: multiply lengths (0.01: cm to m) [default: 1]."),
+                     help="For .bvh input: multiply lengths (0.01: cm to m) [default: for a "
+                          "human figure in cm, inches, mm or CMU units, the scale to metres "
+                          "(a note says so); else 1]."),
         click.option("--body", type=click.Choice(["capsules", "none"]), default=None,
                      help="For .bvh input: capsules around the bones, or none (skeleton "
                           "only) [default: capsules]."),
         click.option("--motion", type=INPUT, default=None,
-                     help="Put this BVH file's clip on the rig (joints matched by name)."),
+                     help="Put this BVH file's clip on the rig (joints matched by name; a "
+                          "warning names the parts of the body left still, and pairing almost "
+                          "nothing by name is an error)."),
         click.option("--joint-map", type=INPUT, default=None,
-                     help='JSON {"rig joint": "bvh joint"} pairing joints for --motion.'),
+                     help='JSON {"rig joint": "bvh joint"} pairing joints for --motion (taken '
+                          "as given, however few it pairs)."),
     ]
     return _section(_apply(fn, opts), len(opts), BVH_HEADING)
 
@@ -326,10 +336,11 @@ def bvh_options(fn: Callable[..., Any]) -> Callable[..., Any]:
 def bvh_output_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Options for .bvh output."""
     opts = [
-        click.option("--clip", default=None,
-                     help="For .bvh output: the clip [default: the first]."),
+        click.option("--clip", default=None, metavar="NAME|INDEX",
+                     help="For .bvh output: the " + _CLIP),
         click.option("--fps", type=float, default=None,
-                     help="For .bvh output: frames per second [default: the clip's keys]."),
+                     help="For .bvh output: frames per second [default: the clip's own: the "
+                          "source BVH's frame time, or the spacing of its keys]."),
         click.option("--rotation-order", default="ZXY", show_default=True,
                      type=click.Choice(["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"],
                                        case_sensitive=False),
@@ -382,7 +393,7 @@ def _load(path: Path | str, auto_weights: bool = True, allow_large: bool = False
         rig = load_rig(path, auto_weights=auto_weights, allow_large=allow_large, **course)
     if _level() >= 2:
         v = sum(m.positions.shape[0] for m in rig.meshes)
-        clips = ", ".join(f"{a.name!r} {a.duration:g} s" for a in rig.animations) or "no clip"
+        clips = ", ".join(f"{a.title} {a.duration:g} s" for a in rig.animations) or "no clip"
         joints = len({int(j) for s in rig.skins for j in s.joints})
         _say(f"read {path}: {count(joints, 'joint')}, {count(v, 'vertex')}, "
              f"{clips}", 2)
@@ -516,7 +527,8 @@ def convert(input: Path | str, output: Path | str, fmt: str | None, max_influenc
 @course_options
 @bvh_options
 @click.option("--fps", type=float, default=30.0, show_default=True, help="Samples per second.")
-@click.option("--clip", default=None, help="Clip name [default: the first].")
+@click.option("--clip", default=None, metavar="NAME|INDEX",
+              help=CLIP_HELP)
 @click.option("--start", type=float, default=None,
               help="First time, seconds, within the clip [default: 0].")
 @click.option("--end", type=float, default=None,
@@ -598,7 +610,8 @@ def inspect(input: Path | str, as_json: bool, strict: bool, **course: Any) -> No
 @click.option("--method", type=click.Choice(["lbs", "dqs", "cor"]), default="lbs",
               show_default=True, help="Deformer: linear blend, dual quaternion, or CoR.")
 @click.option("--fps", type=float, default=30.0, show_default=True, help="Samples per second.")
-@click.option("--clip", default=None, help="Clip name [default: the first].")
+@click.option("--clip", default=None, metavar="NAME|INDEX",
+              help=CLIP_HELP)
 @click.option("--frames", is_flag=True, help="Also list every sampled frame (text output).")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @verbosity_options
@@ -666,7 +679,8 @@ def _pair(label: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
               help="Time of a still, seconds, within the clip.")
 @click.option("--fps", type=float, default=24.0, show_default=True,
               help="Frames per second of a .gif/.mp4.")
-@click.option("--clip", default=None, help="Clip name [default: the first].")
+@click.option("--clip", default=None, metavar="NAME|INDEX",
+              help=CLIP_HELP)
 @click.option("--start", type=float, default=None,
               help="First time of a clip or sheet, within the clip [default: 0].")
 @click.option("--end", type=float, default=None,
@@ -685,7 +699,8 @@ def _pair(label: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
               help="Deformers lbs, dqs, cor; several are shown side by side.")
 @click.option("--joint", default=None, metavar="NAME|INDEX",
               help="With --mode weights: one joint's weight as a heat map (blue 0, cyan "
-                   "0.25, green 0.5, yellow 0.75, red 1).")
+                   "0.25, green 0.5, yellow 0.75, red 1): its name (any case, if only one "
+                   "matches) or its index among the skin's joints.")
 @verbosity_options
 @_friendly
 def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, time_: float,

@@ -474,7 +474,10 @@ def skeleton_and_clip(bvh: BvhFile, *, scale: float = 1.0, up: str = "y",
                 c.values = (quat.rotate(qc, c.values) if c.path == "translation"
                             else quat.multiply(qc, c.values))
     skeleton = Skeleton(list(bvh.names), bvh.parents.copy(), offsets, rest_q)
-    return skeleton, (Animation(name, channels) if frames else None)
+    # The file's own frame time goes with the clip (into the glTF animation's extras), so
+    # that BVH written from it again has the same frame time, not one estimated from float32.
+    extras = {"extras": {FRAME_TIME_EXTRA: bvh.frame_time}}
+    return skeleton, (Animation(name, channels, extras) if frames else None)
 
 
 def _make_rig(name: str, skeleton: Skeleton, animation: Animation | None,
@@ -492,14 +495,65 @@ def _make_rig(name: str, skeleton: Skeleton, animation: Animation | None,
     return Rig(name, skeleton, skin, meshes, [] if animation is None else [animation], notes=notes)
 
 
-def read_bvh(path: str | os.PathLike, *, scale: float = 1.0, up: str = "y",
+#: Units BVH files come in, by the factor that takes them to metres. CMU's motion capture
+#: (the cgspeed BVH conversion of its ASF/AMC) measures in inches / 0.45.
+UNITS = (("metres", 1.0), ("CMU units (inches / 0.45)", 0.0254 / 0.45), ("inches", 0.0254),
+         ("centimetres", 0.01), ("millimetres", 0.001))
+#: Heights (m) of a standing human figure: a unit is guessed only when it puts the figure here.
+HUMAN_HEIGHT = (0.9, 2.3)
+TYPICAL_HEIGHT = 1.7  # m; of two units that both fit, the one nearer this wins
+
+
+def rest_height(bvh: BvhFile, up: str = "y") -> tuple[float, bool]:
+    """The rest pose's height (extent along the up axis, in the file's units) and whether the
+    skeleton is a whole human body standing up (:func:`skin2gltf.humanoid.is_standing`)."""
+    from ..humanoid import body_groups, is_standing
+
+    world = bvh.offsets.copy()
+    for j, p in enumerate(bvh.parents):
+        if p >= 0:
+            world[j] += world[p]
+    if up == "z":
+        world = world @ transforms.y_up_from_z_up()[:3, :3].T
+    height = float(np.ptp(world[:, 1])) if world.size else 0.0
+    return height, is_standing(body_groups(list(bvh.names), bvh.parents, world), world)
+
+
+def guess_scale(bvh: BvhFile, up: str = "y") -> tuple[float, str | None]:
+    """The scale to metres of a human figure's file, and a note saying so (None: 1, no note).
+
+    A skeleton that is a whole human body standing up (by its joints' names or its shape, with
+    its head above the hips and its feet below them) and whose rest
+    pose is :data:`HUMAN_HEIGHT` tall in one of :data:`UNITS` (the one nearest
+    :data:`TYPICAL_HEIGHT` when several fit) is taken to be in that unit. Figures already in
+    metres, and skeletons that are not a human body, keep the file's units.
+    """
+    height, human = rest_height(bvh, up)
+    if not human or height <= 0.0:
+        return 1.0, None
+    lo, hi = HUMAN_HEIGHT
+    fits = [(abs(np.log(height * f / TYPICAL_HEIGHT)), unit, f) for unit, f in UNITS
+            if lo <= height * f <= hi]
+    if not fits:
+        return 1.0, None
+    _, unit, factor = min(fits)
+    if factor == 1.0:
+        return 1.0, None
+    return factor, (f"{bvh.path}: a human figure {height:.4g} units tall, taken as {unit}: "
+                    f"scaled by {factor:.6g} to {height * factor:.3g} m; --scale 1 keeps the "
+                    "file's units")
+
+
+def read_bvh(path: str | os.PathLike, *, scale: float | None = None, up: str = "y",
              body: str = "capsules") -> Rig:
     """The rig of a BVH file: its skeleton, its clip and a generated body.
 
     Parameters
     ----------
     path : the ``.bvh`` file.
-    scale : multiplies every length (0.01 for centimetres, 0.0254 for inches, to metres).
+    scale : multiplies every length (0.01 for centimetres, 0.0254 for inches, to metres);
+        None guesses it for a human figure (:func:`guess_scale`) and says so in
+        ``rig.guesses``.
     up : ``'y'`` (most BVH files) or ``'z'`` to stand a Z-up file upright.
     body : ``'capsules'`` (a tapered capsule around each bone, smoothly skinned) or ``'none'``
         (no mesh: the skeleton and the clip only).
@@ -514,13 +568,21 @@ def read_bvh(path: str | os.PathLike, *, scale: float = 1.0, up: str = "y",
     name = os.fspath(path)
     bvh = parse_bvh(read_text(name), name)
     stem = Path(name).stem or "motion"
+    guesses = []
+    if scale is None:
+        if up not in UPS:
+            raise Skin2GltfError(f"--up: {up!r} is not one of {', '.join(UPS)}")
+        scale, note = guess_scale(bvh, up)
+        guesses += [note] if note else []
     skeleton, clip = skeleton_and_clip(bvh, scale=scale, up=up, name=stem)
     notes = [f"{name}: {int((~bvh.end_site).sum())} joints, {int(bvh.end_site.sum())} end "
              f"sites, {bvh.motion.shape[0]} frames at {1.0 / bvh.frame_time:.6g} fps"]
     try:
-        return _make_rig(stem, skeleton, clip, body, notes)
+        rig = _make_rig(stem, skeleton, clip, body, notes)
     except Skin2GltfError as e:  # the body's complaint, said of this file
         raise Skin2GltfError(f"{name}: {e}") from None
+    rig.guesses.extend(guesses)
+    return rig
 
 
 # -- the model to BVH ------------------------------------------------------------------------
@@ -563,6 +625,70 @@ def _uniform_world_scale(parents: I64, scales: F64, names: list[str]) -> F64:
     return out
 
 
+#: Frame rates a clip's key spacing is snapped to when every key is within float32 precision
+#: of it (NTSC rates among them), with the rounded frame times BVH files write for them
+#: (``0.0083333`` for 120 fps).
+NICE_FPS = (1, 2, 4, 5, 6, 8, 10, 12, 15, 24000 / 1001, 24, 25, 30000 / 1001, 30, 48, 50,
+            60000 / 1001, 60, 72, 90, 100, 120, 144, 240)
+NICE_FRAME_TIMES = tuple(sorted({float(f"{1.0 / f:.{d}g}") for f in NICE_FPS for d in (4, 5, 6, 7)}
+                                | {1.0 / f for f in NICE_FPS}))
+#: Where a glTF animation written from BVH keeps the file's own frame time (its ``extras``).
+FRAME_TIME_EXTRA = "bvhFrameTime"
+_F32_EPS = float(np.finfo(np.float32).eps)
+
+
+def _on_grid(keys: F64, dt: float, tolerance: F64) -> bool:
+    """True when every key is a whole number of ``dt`` from 0 within ``tolerance`` (per key);
+    the first key need not be at 0 (frames before it hold its pose)."""
+    if not (np.isfinite(dt) and dt > 0.0):
+        return False
+    n = np.round(keys / dt)
+    return bool(n[0] >= 0 and np.all(np.diff(n) > 0)
+                and np.all(np.abs(keys - n * dt) <= tolerance))
+
+
+def key_spacing(keys: F64, hint: float | None = None) -> float | None:
+    """The frame time of keys (K,) that lie on a grid ``i * dt`` from 0, or None.
+
+    Keys read from glTF are float32, so each may be off its frame by half a float32 step of its
+    time: the tolerance is 1e-4 of a frame plus 2 float32 epsilons of the key's time. ``hint``
+    (the source's own frame time) wins when the keys fit it and two of them are one frame
+    apart. Else ``dt`` is the least-squares
+    fit of ``t_i = n_i dt`` over all keys, snapped to a rate of :data:`NICE_FRAME_TIMES` when
+    every key is within float32 precision of that rate's grid (the nearest such rate).
+    """
+    keys = np.asarray(keys, dtype=np.float64)
+    if keys.size < 2:
+        return None
+    steps = np.diff(keys)
+    # The source's frame time, unless the keys are on a coarser grid (a clip resampled to a
+    # lower rate keeps its extras, but not one key a frame).
+    if (hint is not None and steps.min() <= hint * (1.0 + 1e-3)
+            and _on_grid(keys, hint, 1e-4 * hint + 2 * _F32_EPS * keys)):
+        return float(hint)
+    # The typical step, or the shortest where keys were dropped (a simplified clip).
+    for dt0 in dict.fromkeys((float(np.median(steps)), float(steps.min()))):
+        if not dt0 > 0.0:
+            return None
+        n = np.round(keys / dt0)
+        dt = float(np.dot(n, keys) / np.dot(n, n))
+        if _on_grid(keys, dt, 1e-4 * dt + 2 * _F32_EPS * keys):
+            break
+    else:
+        return None
+    precise = 2 * _F32_EPS * np.maximum(keys, dt)
+    nice = [c for c in NICE_FRAME_TIMES if abs(c - dt) <= 1e-3 * dt and _on_grid(keys, c, precise)]
+    return min(nice, key=lambda c: abs(c - dt)) if nice else dt
+
+
+def _frame_time_hint(animation: Animation) -> float | None:
+    extras = animation.extras.get("extras")
+    value = extras.get(FRAME_TIME_EXTRA) if isinstance(extras, dict) else None
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value) if np.isfinite(value) and value > 0 else None
+    return None
+
+
 def _frame_times(animation: Animation | None, fps: float | None) -> tuple[F64, float]:
     from ..skinning import clip_times
 
@@ -574,12 +700,11 @@ def _frame_times(animation: Animation | None, fps: float | None) -> tuple[F64, f
     keys = np.unique(np.concatenate([c.times for c in animation.channels]))
     if keys.size == 1:
         return keys[:1].copy(), 1.0 / 30.0
-    dt = float(keys[1] - keys[0])
-    steps = keys / dt
-    if dt <= 0 or np.max(np.abs(steps - np.round(steps))) > 1e-4:
-        raise Skin2GltfError(f"clip {animation.name!r}: its keys are not evenly spaced from 0, "
+    dt = key_spacing(keys, _frame_time_hint(animation))
+    if dt is None:
+        raise Skin2GltfError(f"{animation.title}: its keys are not evenly spaced from 0, "
                              "as BVH frames are; give --fps to sample it")
-    return np.arange(int(np.round(steps[-1])) + 1) * dt, dt
+    return np.arange(int(np.round(keys[-1] / dt)) + 1) * dt, dt
 
 
 @dataclass
@@ -747,11 +872,14 @@ def motion_onto_rig(rig: Rig, motion: str | os.PathLike,
     :func:`skin2gltf.io.joint_map.read_joint_map`); see :func:`skin2gltf.retarget.retarget`
     for the method. The BVH's units do not matter (the root's motion is scaled by the ratio of
     hip heights); ``up`` is the BVH's up axis. Rig joints without a partner keep their rest pose;
-    ``rig.notes`` lists them.
+    ``rig.notes`` lists them, and ``rig.warnings`` names the parts of the body (hips, spine,
+    head, arms, legs; :func:`skin2gltf.retarget.coverage`) that no paired joint moves. Name
+    matching that pairs almost nothing (:attr:`skin2gltf.retarget.Coverage.too_little`) is an
+    error naming ``--joint-map``; a joint map is taken as given.
     """
     from dataclasses import replace
 
-    from ..retarget import match_by_name, retarget
+    from ..retarget import coverage, match_by_name, retarget
     from .joint_map import read_joint_map
 
     name = os.fspath(motion)
@@ -770,19 +898,35 @@ def motion_onto_rig(rig: Rig, motion: str | os.PathLike,
     if not mapping:
         raise Skin2GltfError(f"{name}: --motion: no joint of {rig.name!r} matches a joint of the "
                              "BVH by name (give --joint-map)")
+    # The rig's joints are its skins' (every node for a bare skeleton), not mesh nodes.
+    joints = sorted({int(j) for s in rig.skins for j in s.joints}) or list(range(len(target)))
+    cover = coverage(target, mapping, joints)
+    if joint_map is None and cover.too_little:
+        shown = ", ".join(target.names[j] or f"joint {j}" for j in cover.paired) or "none"
+        raise Skin2GltfError(
+            f"{name}: --motion: only {len(cover.paired)} of {len(joints)} joints of "
+            f"{rig.name!r} match a BVH joint by name ({shown}), so the rig would hardly move; "
+            "pair the joints with --joint-map MAP.json")
     times = np.arange(bvh.motion.shape[0]) * bvh.frame_time
     taken = {a.name for a in rig.animations}
     clip_name, k = stem, 1
     while clip_name in taken:
         k += 1
         clip_name = f"{stem}_{k}"
-    moved = retarget(target, source, clip, mapping, times, name=clip_name)
-    # The rig's joints are its skins' (every node for a bare skeleton), not mesh nodes.
-    joints = sorted({int(j) for s in rig.skins for j in s.joints}) or list(range(len(target)))
-    unmatched = [target.names[j] for j in joints if j not in mapping]
+    moved = replace(retarget(target, source, clip, mapping, times, name=clip_name),
+                    extras=clip.extras)
+    unmatched = [target.names[j] or f"joint {j}" for j in joints if j not in mapping]
     notes = [f"{name}: {len(joints) - len(unmatched)} of {len(joints)} rig joints follow the "
              f"BVH ({how})"]
     if unmatched:
         notes.append(f"{name}: {len(unmatched)} rig joints have no BVH joint and keep their "
                      f"rest pose: {', '.join(unmatched)}")
-    return replace(rig, animations=[moved, *rig.animations], notes=[*rig.notes, *notes])
+    warnings = []
+    if cover.still:
+        which = ", ".join(cover.still)
+        warnings.append(f"{name}: --motion leaves the {which} of {rig.name!r} in the rest pose "
+                        f"(no joint of {'it' if len(cover.still) == 1 else 'them'} is paired "
+                        f"{how}; {len(cover.paired)} of {len(joints)} rig joints follow the "
+                        "BVH); pair them with --joint-map MAP.json")
+    return replace(rig, animations=[moved, *rig.animations], notes=[*rig.notes, *notes],
+                   warnings=[*rig.warnings, *warnings])
