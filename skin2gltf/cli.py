@@ -353,20 +353,32 @@ def anim_options(fn: Callable[..., Any]) -> Callable[..., Any]:
 
 def _keys(rig: Any, resample: float | None, simplify: float | None,
           max_influences: int = 4) -> Any:
-    from .resample import resample_rig
+    from .resample import resample_with_report
     from .simplify import simplify_rig
 
+    source, lines = rig, []  # said once both steps succeeded: a failure is one Error: line
     if resample is not None:
-        rig = resample_rig(rig, resample)
+        rig, resampled = resample_with_report(rig, resample, max_influences)
+        for r in resampled:
+            e = r.error
+            lines.append(f"resampled clip {r.clip!r} at {r.fps:g} fps: {r.keys_before:,} -> "
+                         f"{r.keys_after:,} keys, {r.bytes_before:,} -> {r.bytes_after:,} "
+                         f"animation bytes; worst vertex error {e.measured:.3g} m = "
+                         f"{e.relative:.3g} x diagonal against the input (over {e.times:,} "
+                         f"times, measured at {e.measured_times:,})")
     if simplify is not None:
-        rig, reports = simplify_rig(rig, simplify, max_influences)
+        rig, reports = simplify_rig(rig, simplify, max_influences, reference=source)
         for r in reports:
             d = r.diagonal or 1.0
-            _say(f"simplified clip {r.clip!r}: {r.keys_before:,} -> {r.keys_after:,} keys, "
-                       f"{r.bytes_before:,} -> {r.bytes_after:,} animation bytes; worst vertex "
-                       f"error {r.measured:.3g} m = {r.measured / d:.3g} x diagonal (bound "
-                       f"{r.bound / d:.3g} over {r.dense_times:,} times, measured at "
-                       f"{r.measured_times})")
+            lines.append(f"simplified clip {r.clip!r}: {r.keys_before:,} -> {r.keys_after:,} "
+                         f"keys, {r.bytes_before:,} -> {r.bytes_after:,} animation bytes; worst "
+                         f"vertex error {r.measured:.3g} m = {r.measured / d:.3g} x diagonal "
+                         f"against the input (bound {r.bound / d:.3g} over {r.dense_times:,} "
+                         f"times, measured at {r.measured_times:,})")
+    for line in lines:
+        _say(line)
+    for warning in rig.warnings[len(source.warnings):]:
+        _note(f"warning: {warning}")
     return rig
 
 

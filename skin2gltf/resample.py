@@ -14,26 +14,35 @@ to know it.
 
 So the clip's start and end (its duration), the first and last pose (a loop's seam) and every
 translation at the grid times (root motion) are those of the source.
+
+Between grid times the result is not: a clip keyed at 24 fps and resampled at 30 cuts the
+corners of its curves between the new keys. :func:`resample_with_report` measures that error
+against the input on the skinned mesh (:func:`skin2gltf.keyerror.clip_error`: every key time of
+either clip and the midpoints) and warns above :data:`RESAMPLE_WARN` of the diagonal.
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import quat
 from .errors import Skin2GltfError
+from .keyerror import ClipError, clip_error, key_times
 from .quantize import NORMALIZED_PATHS, output_bytes
 from .rig import Animation, Channel, Rig
-from .skinning import MAX_SAMPLES, sample_channel
+from .skinning import MAX_SAMPLES, sample_channel, with_max_influences
 
 F64 = NDArray[np.float64]
 
 # A grid time within this many frames of the clip's end is the end: float noise in t * fps, and
 # key times a glTF stores as float32 (which must stay strictly increasing).
 _SNAP_FRAMES = 1e-3
+#: Resampling that moves a vertex farther than this fraction of the diagonal from the input (a
+#: millimetre on a figure a metre tall) is warned about.
+RESAMPLE_WARN = 1e-3
 
 
 def clip_range(animation: Animation) -> tuple[float, float]:
@@ -140,3 +149,66 @@ def animation_bytes(animations: list[Animation]) -> int:
                 outputs.add(out)
                 total += output_bytes(c.path, values)
     return total
+
+
+@dataclass
+class ResampleReport:
+    """What :func:`resample_with_report` did to one clip: keys over all channels and bytes
+    (:func:`animation_bytes`) before and after, and the error against the input clip."""
+
+    clip: str | None
+    fps: float
+    keys_before: int
+    keys_after: int
+    bytes_before: int
+    bytes_after: int
+    error: ClipError
+
+
+def key_rate(animation: Animation) -> float | None:
+    """Keys per second of a clip whose distinct key times are evenly spaced (to a thousandth of
+    a step, as float32 times keep them), rounded to a whole number within a thousandth; None
+    for fewer than three key times or uneven ones."""
+    t = key_times(animation)
+    if t.size < 3 or t[-1] <= t[0]:
+        return None
+    step = (t[-1] - t[0]) / (t.size - 1)
+    if np.abs(t - (t[0] + np.arange(t.size) * step)).max() > 1e-3 * step:
+        return None
+    rate = 1.0 / step
+    return float(round(rate)) if abs(rate - round(rate)) <= 1e-3 * rate else rate
+
+
+def _loss_warning(animation: Animation, fps: float, error: ClipError) -> str:
+    rate = key_rate(animation)
+    if rate is None:
+        keep = "its keys are not evenly spaced, so no rate keeps every one of them"
+    else:
+        keep = (f"its keys are {rate:g} a second, so --resample {rate:g} (or {2 * rate:g}) "
+                f"keeps every one of them")
+    name = "(unnamed)" if animation.name is None else repr(animation.name)
+    return (f"clip {name} resampled at {fps:g} fps is {error.relative:.3g} of the diagonal off "
+            f"the input ({error.measured:.3g} m, warned above {RESAMPLE_WARN:g}): {keep}; "
+            f"--simplify TOL without --resample makes the file smaller within TOL")
+
+
+def resample_with_report(rig: Rig, fps: float, max_influences: int | None = 4
+                         ) -> tuple[Rig, list[ResampleReport]]:
+    """The rig resampled at ``fps`` (:func:`resample_rig`), one report per clip, and a line in
+    ``rig.warnings`` for each clip that is more than :data:`RESAMPLE_WARN` of the diagonal off
+    the input.
+
+    The error is that of every vertex as a viewer shows the written file (each vertex's
+    ``max_influences`` heaviest joints, renormalised; None: every influence), against the input
+    clip played as a viewer plays it (:func:`skin2gltf.keyerror.clip_error`).
+    """
+    out = resample_rig(rig, fps)
+    shown = rig if max_influences is None else with_max_influences(rig, max_influences)
+    reports, warnings = [], []
+    for a, b in zip(rig.animations, out.animations, strict=True):
+        error = clip_error(shown, a, b)
+        reports.append(ResampleReport(a.name, float(fps), key_count(a), key_count(b),
+                                      animation_bytes([a]), animation_bytes([b]), error))
+        if error.relative > RESAMPLE_WARN:
+            warnings.append(_loss_warning(a, fps, error))
+    return replace(out, warnings=[*rig.warnings, *warnings]), reports

@@ -1,12 +1,15 @@
 """Fewer keys, with the error bounded on the skinned mesh: what ``--simplify TOL`` does.
 
 Pure numpy on a :class:`~skin2gltf.rig.Rig` and one of its clips; no I/O. The promise: every
-vertex of the simplified clip stays within ``TOL`` times the bounding-box diagonal of the
-unsimplified clip's vertices, at every time of a dense grid: every key time of the unsimplified
-clip and three evenly spaced times between each two consecutive ones (:data:`SUBDIVISIONS`), or
-only the midpoint in a clip with more than 1,000 key times (:data:`LONG_CLIP_KEYS`; a clip keyed
-at 30 fps is then checked 60 times a second), as the keys are stored: rotations on the int16
-lattice, played as they are (three.js) and normalised (Babylon.js, Blender).
+vertex of the simplified clip stays within ``TOL`` times the bounding-box diagonal of the input
+clip's vertices from where the input clip puts it (the clip itself, or the one it was resampled
+from: ``reference``, so that TOL bounds the total), at every time of a dense grid: every key
+time of the clip and three evenly spaced times between each two consecutive ones
+(:data:`SUBDIVISIONS`), or only the midpoint in a clip with more than 1,000 key times
+(:data:`LONG_CLIP_KEYS`; a clip keyed at 30 fps is then checked 60 times a second), and every
+key time of the reference with the midpoints (:func:`skin2gltf.keyerror.error_times`), as the
+keys are stored: rotations on the int16 lattice, played as they are (three.js) and normalised
+(Babylon.js, Blender).
 
 How, and why it is small and fast:
 
@@ -37,8 +40,11 @@ How, and why it is small and fast:
    first tolerances are generous (:data:`_FIRST_SHARE`); where the bound exceeds the clip's
    tolerance, the channels of the offending joint and its ancestors get a smaller tolerance at the
    keys around that time, in proportion to the excess, and only there are keys chosen and fitted
-   again (between the kept keys around them) and the frames bounded again.
-5. **Measurement** of every vertex (:class:`_Poser`, linear blend skinning as matrix products)
+   again (between the kept keys around them) and the frames bounded again. Against a reference
+   (a resampled clip's input), the bound of the unsimplified keys themselves is what they cannot
+   do better than: the first tolerances share what it leaves of the clip's (:func:`_limit`).
+5. **Measurement** of every vertex (:class:`skin2gltf.keyerror.Poser`, linear blend skinning
+   as matrix products)
    at up to :data:`MAX_MEASURE_TIMES` times (half evenly spread, which also give the diagonal,
    half where the bound is largest); the worst vertex distance is reported. Should it ever exceed
    the tolerance (a deformation the bound does not model, e.g. morph weights), all tolerances are
@@ -47,7 +53,6 @@ How, and why it is small and fast:
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -55,16 +60,26 @@ from numpy.typing import NDArray
 
 from . import quat, transforms
 from .errors import Skin2GltfError
+from .keyerror import (
+    MAX_MEASURE_TIMES,
+    MEASURE_BUDGET,
+    MEASURE_TIMES,
+    error_times,
+    measure_count,
+    spread_times,
+)
+from .keyerror import Poser as _Poser
+from .keyerror import bound_from_world as _bound_from_world
+from .keyerror import corners as _corners
+from .keyerror import influences as _influences
 from .quantize import snorm16_rotations
 from .resample import animation_bytes, key_count, resample_channel
 from .rig import PATH_WIDTH, Animation, Channel, Rig
 from .skinning import (
     flat_view,
     forward_kinematics,
-    morph_weights,
     rest_world,
     sample_channel,
-    skinning_matrices,
     with_max_influences,
     world_matrices,
 )
@@ -74,11 +89,9 @@ I64 = NDArray[np.int64]
 
 SUBDIVISIONS = 4  # dense grid: every source key time and 3 evenly spaced times between two,
 LONG_CLIP_KEYS = 1000  # ... or only the midpoint for clips with more distinct key times
-MEASURE_TIMES = 64  # fewest times at which both clips are posed on every vertex
-#: Vertex poses the measurement may spend: small rigs are measured at more times (up to
-#: MAX_MEASURE_TIMES), which matters where the bound does not model the motion (morph weights).
-MEASURE_BUDGET = 4_000_000
-MAX_MEASURE_TIMES = 1024
+__all__ = ["MAX_MEASURE_TIMES", "MEASURE_BUDGET", "MEASURE_TIMES", "SimplifyReport",
+           "dense_times", "fit_keys", "reduce_keys", "reduce_shared_keys", "simplify_animation",
+           "simplify_rig"]
 #: Each channel's first tolerance, as a share of the clip's (divided among the channels of a
 #: chain, see :func:`_initial_eps`): generous, since verification then tightens it where the
 #: mesh moves too far, and only there.
@@ -381,39 +394,6 @@ def _candidates(channel: Channel, grid: F64) -> Channel:
 # --- the rig: levers, boxes, bounds --------------------------------------------------------------
 
 
-def _influences(rig: Rig) -> list[tuple[int, F64, float]]:
-    """Per skin joint: (skeleton node, (P, 3) rest positions of the vertices it moves, the
-    largest sum of absolute weights of those vertices (1 when weights are normalised))."""
-    out = []
-    for k, node in enumerate(rig.skins[0].joints):
-        pts, sums = [], [0.0]
-        for m in rig.meshes:
-            on = np.any((m.joints == k) & (m.weights != 0.0), axis=1)
-            pts.append(m.positions[on])
-            if on.any():
-                sums.append(float(np.abs(m.weights[on]).sum(axis=1).max()))
-        out.append((int(node), np.concatenate(pts) if pts else np.zeros((0, 3)), max(sums)))
-    return out
-
-
-def _corners(rig: Rig, influences: list[tuple[int, F64, float]]) -> tuple[F64, F64]:
-    """(J, 8, 4) homogeneous corners of each joint's vertex box in its bind frame, and (J,) the
-    factor its bound is multiplied by (the weight sum; 0 for a joint that moves no vertex)."""
-    corners = np.zeros((len(influences), 8, 4))
-    corners[..., 3] = 1.0
-    used = np.zeros(len(influences))
-    bits = ((np.arange(8)[:, None] >> np.arange(3)[None, :]) & 1).astype(bool)
-    for k, (_, p, wsum) in enumerate(influences):
-        if p.shape[0] == 0:
-            continue
-        ibm = rig.skins[0].inverse_binds[k]
-        local = p @ ibm[:3, :3].T + ibm[:3, 3]
-        lo, hi = local.min(axis=0), local.max(axis=0)
-        corners[k, :, :3] = np.where(bits, hi, lo)
-        used[k] = wsum
-    return corners, used
-
-
 def _subtree_masks(parents: I64) -> NDArray:
     """(N, N) bool: ``m[a, j]`` when node j is a or below a."""
     n = parents.shape[0]
@@ -470,19 +450,6 @@ def _initial_eps(rig: Rig, channels: list[Channel], budget: float, diagonal: flo
             e = budget / (np.sqrt(width) * max(diagonal, 1e-12))
         out.append(np.full(c.times.shape[0], e))
     return out
-
-
-def _bound_from_world(world: F64, ref_world: F64, corners: F64, factor: F64) -> F64:
-    """(F, J) upper bound on how far any vertex of joint k moves between two clips whose skin
-    joints' world frames are ``world`` and ``ref_world`` (F, J, 4, 4).
-
-    ``|sum_k w_k D_k p| <= (sum_k |w_k|) max_k |D_k p|``, and ``|D_k p|`` is convex in ``p``, so
-    at most its largest value at a corner of the box holding joint k's vertices.
-    """
-    d = (ref_world - world)[:, :, :3, :]
-    moved = d @ np.swapaxes(corners, 1, 2)[None]  # (F, J, 3, 8)
-    e = np.sqrt(np.einsum("fjac,fjac->fjc", moved, moved).max(axis=-1))
-    return e * factor[None]
 
 
 # --- the clip's keys: which, shared how, with which values ---------------------------------------
@@ -666,112 +633,6 @@ class _Keys:
 
 
 # --- the whole clip ------------------------------------------------------------------------------
-
-
-def _product(a: F64, b: F64) -> F64:
-    """``a @ b``; for a short inner dimension numpy's own loop (einsum), which stays on one
-    core: a threaded BLAS took up to 10x as long on such shapes on a busy machine."""
-    return np.einsum("ik,kj->ij", a, b) if a.shape[1] <= 16 else a @ b
-
-
-class _Poser:
-    """Every vertex of a flat-view rig at many times, as :func:`skin2gltf.deformers.pose` gives
-    it (morph targets, then linear blend skinning), computed for measuring.
-
-    Skinning is linear in the matrices and in the points: a mesh's vertices at F times are
-    ``W0 @ S + sum_i w_i(t) (W_i @ S)``, matrix products with ``S`` (4U, 3F) the 3x4 matrices of
-    the U joints the mesh uses at every time, ``W0[v, 4u + i] = w_vu [p_v; 1][i]`` and ``W_i``
-    the same for morph target i's POSITION deltas (as directions, ``[d; 0]``). BLAS products
-    instead of gathering a matrix per vertex, influence and frame. The difference of two clips
-    without morph targets is the same product on the difference of their matrices.
-    """
-
-    _ROWS_BYTES = 16 * 2**20  # float64 blocks of W rows
-    _OUT_BYTES = 2 * 2**20  # results per block of rows and frames, reduced while in cache
-
-    def __init__(self, rig: Rig) -> None:
-        self.rig = rig
-        self.parts: list[tuple[I64, list[tuple[int, int, list[F64]]]]] = []
-        for m in rig.meshes:
-            v = m.positions.shape[0]
-            on = m.weights != 0.0
-            used, local = np.unique(m.joints[on], return_inverse=True)
-            local = local.reshape(-1)
-            vid = np.broadcast_to(np.arange(v)[:, None], m.joints.shape)[on]
-            points = [np.c_[m.positions, np.ones(v)]] + [
-                np.c_[tg["POSITION"], np.zeros(v)] if "POSITION" in tg else np.zeros((v, 4))
-                for tg in m.targets]
-            rows = max(1, self._ROWS_BYTES // max(1, 32 * used.size * len(points)))
-            blocks = []
-            for r0 in range(0, v, rows):
-                r1 = min(v, r0 + rows)
-                sel = (vid >= r0) & (vid < r1)
-                ws = []
-                for ph in points:
-                    w = np.zeros((r1 - r0, used.size, 4))
-                    np.add.at(w, (vid[sel] - r0, local[sel]),
-                              m.weights[on][sel, None] * ph[vid[sel]])  # repeated joints add
-                    ws.append(w.reshape(r1 - r0, -1))
-                blocks.append((r0, r1, ws))
-            self.parts.append((used, blocks))
-
-    def _blocks(self, mi: int, mats: F64, morph: F64 | None
-                ) -> Iterator[tuple[slice, slice, F64]]:
-        """Mesh ``mi`` moved by matrices (F, J, 3, 4) with morph weights (F, T) or None, in
-        blocks small enough to reduce while in cache: (vertices, frames, (V', F', 3) values)."""
-        used, blocks = self.parts[mi]
-        f = mats.shape[0]
-        for r0, r1, ws in blocks:
-            step = max(1, self._OUT_BYTES // (24 * (r1 - r0)))
-            for a in range(0, f, step):
-                b = min(f, a + step)
-                m = mats[a:b, used].transpose(1, 3, 0, 2).reshape(4 * used.size, -1)
-                acc = _product(ws[0], m).reshape(r1 - r0, b - a, 3)
-                for i, w in enumerate(ws[1:]):
-                    if morph is not None and i < morph.shape[1]:
-                        acc += _product(w, m).reshape(r1 - r0, b - a, 3) * morph[a:b, i, None]
-                yield slice(r0, r1), slice(a, b), acc
-
-    def _mats(self, animation: Animation, times: F64) -> F64:
-        world = world_matrices(self.rig.skeleton, animation, times)
-        return skinning_matrices(self.rig, world)[..., :3, :]
-
-    def diagonal(self, animation: Animation, times: F64) -> float:
-        """Bounding-box diagonal of every vertex at every one of ``times``."""
-        mats = self._mats(animation, times)
-        morph = morph_weights(self.rig, animation, times)
-        lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
-        for i, w in enumerate(morph):
-            for _, _, acc in self._blocks(i, mats, w):
-                flat = acc.reshape(-1, 3)
-                lo, hi = np.minimum(lo, flat.min(axis=0)), np.maximum(hi, flat.max(axis=0))
-        return float(np.linalg.norm(hi - lo)) if np.all(hi >= lo) else 0.0
-
-    def positions(self, animation: Animation, times: F64) -> list[F64]:
-        """Every mesh's (F, V, 3) vertices at ``times``."""
-        mats = self._mats(animation, times)
-        out = []
-        for i, w in enumerate(morph_weights(self.rig, animation, times)):
-            p = np.empty((times.size, self.rig.meshes[i].positions.shape[0], 3))
-            for rows, frames, acc in self._blocks(i, mats, w):
-                p[frames, rows] = acc.transpose(1, 0, 2)
-            out.append(p)
-        return out
-
-    def worst(self, a: Animation, b: Animation, times: F64) -> float:
-        """The largest distance of any vertex between clips ``a`` and ``b`` at ``times``."""
-        ma, mb = self._mats(a, times), self._mats(b, times)
-        wa, wb = morph_weights(self.rig, a, times), morph_weights(self.rig, b, times)
-        worst = 0.0
-        for i, m in enumerate(self.rig.meshes):
-            if m.targets:
-                pairs = zip(self._blocks(i, ma, wa[i]), self._blocks(i, mb, wb[i]), strict=True)
-                diffs = (x[2] - y[2] for x, y in pairs)
-            else:
-                diffs = (d for _, _, d in self._blocks(i, ma - mb, None))
-            for d in diffs:
-                worst = max(worst, float(np.einsum("vfi,vfi->vf", d, d).max()))
-        return float(np.sqrt(worst))
 
 
 def _normalised(animation: Animation) -> Animation:
@@ -986,17 +847,19 @@ class _Bound:
         self.local.clear()
 
 
-def _tighten(keys: _Keys, bound: F64, tol: float, grid: F64, below_skin: NDArray,
+def _tighten(keys: _Keys, bound: F64, limit: F64, grid: F64, below_skin: NDArray,
              late: bool) -> tuple[list[tuple[float, float]], NDArray]:
-    """Smaller tolerances near the frames where ``bound`` exceeds ``tol`` for every channel
-    that moves a joint there, new keys for their groups, new values where those changed.
+    """Smaller tolerances near the frames where ``bound`` (F, J) exceeds ``limit`` (F, J) for
+    every channel that moves a joint there, new keys for their groups, new values where those
+    changed.
 
-    A key's tolerance is scaled by ``0.9 tol / bound`` (at least 0.25, at most 0.8) of the worst
-    frame next to it, or set to 0 when ``late``; keys are chosen again only between the kept keys
-    around those. A rotation whose tolerance falls below ``_QFLOOR x QUANT_ANGLE`` (what int16
-    costs) is stored in float32 from then on. Returns the time spans over which the clip
-    changed and the nodes whose channels changed."""
-    fail = bound > tol
+    A key's tolerance is scaled by ``0.9 limit / bound`` (at least 0.25, at most 0.8) of the
+    worst frame next to it, or set to 0 when ``late``; keys are chosen again only between the
+    kept keys around those. A rotation whose tolerance falls below ``_QFLOOR x QUANT_ANGLE``
+    (what int16 costs) is stored in float32 from then on. Returns the time spans over which the
+    clip changed and the nodes whose channels changed."""
+    fail = bound > limit
+    ratio = limit / np.maximum(bound, 1e-300)
     spans: list[tuple[float, float]] = []
     refits: list[tuple[int, int, int]] = []
     for g, members in enumerate(keys.groups):
@@ -1010,8 +873,8 @@ def _tighten(keys: _Keys, bound: F64, tol: float, grid: F64, below_skin: NDArray
             if frames.size == 0:
                 continue
             touched = True
-            worst = bound[frames][:, sub].max(axis=1)
-            factor = np.zeros(frames.size) if late else np.clip(0.9 * tol / worst, 0.25, 0.8)
+            worst = ratio[frames][:, sub].min(axis=1)
+            factor = np.zeros(frames.size) if late else np.clip(0.9 * worst, 0.25, 0.8)
             at = np.searchsorted(cand.times, grid[frames])
             near = np.clip(np.concatenate([at - 1, at, at + 1]), 0, cand.times.size - 1)
             scale = np.ones(cand.times.size)
@@ -1047,17 +910,25 @@ def simplify_animation(
     animation: Animation,
     tolerance: float,
     *,
+    reference: Animation | None = None,
     subdivisions: int | None = None,
     measure_times: int | None = None,
 ) -> tuple[Animation, SimplifyReport]:
-    """The clip with fewer keys, every vertex within ``tolerance`` x diagonal of the original.
+    """The clip with fewer keys, every vertex within ``tolerance`` x diagonal of the input.
 
     Parameters
     ----------
     rig : the rig the clip plays on (its meshes and skin give the levers and the bound).
-    animation : the clip; its channels may be LINEAR, STEP or CUBICSPLINE.
-    tolerance : allowed vertex error as a fraction of the unsimplified clip's bounding-box
-        diagonal (e.g. 1e-4), positive.
+    animation : the clip whose keys are simplified; its channels may be LINEAR, STEP or
+        CUBICSPLINE.
+    tolerance : allowed vertex error as a fraction of the input clip's bounding-box diagonal
+        (e.g. 1e-4), positive.
+    reference : the input clip the error is measured against, when ``animation`` was made from
+        it (e.g. resampled: :func:`skin2gltf.resample.resample_animation`); default
+        ``animation`` itself. The promise is kept against it: the dense grid then also holds
+        every key time of the reference and the midpoints (:func:`skin2gltf.keyerror
+        .error_times`), and the error that ``animation``'s own keys already have there is
+        part of the total.
     subdivisions : density of the dense grid (steps between two source key times; default
         :data:`SUBDIVISIONS`, 2 for clips of over :data:`LONG_CLIP_KEYS` key times).
     measure_times : times at which both clips are posed on every vertex for the report
@@ -1069,22 +940,27 @@ def simplify_animation(
     The simplified clip (LINEAR and STEP channels, a subset of the clip's channels in their
     order: a channel that stays at its node's rest value is left out) and a
     :class:`SimplifyReport`.
+
+    Raises
+    ------
+    Skin2GltfError : ``animation``'s keys themselves are already more than ``tolerance`` off
+        ``reference`` (nothing is left to simplify with).
     """
     if not np.isfinite(tolerance) or tolerance <= 0:
         raise Skin2GltfError(f"--simplify: {tolerance} is not a positive tolerance")
     # One palette skin for every skin and rigid mesh: the levers and the bound see them all.
     rig = flat_view(rig)
+    ref = animation if reference is None else reference
     if measure_times is None:
-        vertices = max(1, sum(m.positions.shape[0] for m in rig.meshes))
-        measure_times = int(np.clip(MEASURE_BUDGET // vertices, MEASURE_TIMES,
-                                    MAX_MEASURE_TIMES))
+        measure_times = measure_count(rig)
     before_keys = key_count(animation)
     before_bytes = animation_bytes([animation])
     grid = dense_times(animation, subdivisions)
-    spread = grid[np.unique(np.linspace(0, grid.size - 1, max(2, measure_times // 2)).round()
-                            .astype(np.int64))]
+    if reference is not None:
+        grid = np.union1d(grid, error_times(reference, animation))
+    spread = spread_times(grid, measure_times // 2)
     poser = _Poser(rig)
-    diagonal = poser.diagonal(animation, spread)
+    diagonal = poser.diagonal(ref, spread)
     tol = tolerance * diagonal
     if not animation.channels or diagonal == 0.0:
         rep = SimplifyReport(animation.name, before_keys, before_keys, before_bytes,
@@ -1098,12 +974,14 @@ def simplify_animation(
     corners, used = _corners(rig, influences)
     below = _subtree_masks(rig.skeleton.parents)
     below_skin = below[:, rig.skins[0].joints]  # (N, J): skin joint j is node a or below it
-    bounder = _Bound(rig, animation, grid, corners, used)
+    bounder = _Bound(rig, ref, grid, corners, used)
+    limit, left = _limit(animation, cands, ref, bounder, poser, spread, tolerance, diagonal,
+                         measure_times)
     unit = [c.path == "rotation" and bool(np.all(np.abs(
         np.linalg.norm(c.values, axis=-1) - 1.0) <= 1e-6)) for c in cands]
     share = _FIRST_SHARE
     for _retry in range(_MAX_RETRIES + 1):
-        eps = _initial_eps(rig, cands, share * tol, diagonal, influences, below)
+        eps = _initial_eps(rig, cands, share * left, diagonal, influences, below)
         quantized = np.array([u and bool(e.min() >= _QFLOOR * QUANT_ANGLE)
                               for u, e in zip(unit, eps, strict=True)])
         bpk = [2 * 4 if q else 4 * int(np.prod(c.values.shape[1:]))
@@ -1122,13 +1000,13 @@ def simplify_animation(
         bound = bounder(simple)
         passes = 1
         while passes < _MAX_PASSES:
-            if not np.any(bound > tol):
+            if not np.any(bound > limit):
                 if bounder.both or not keys.quantized.any():
                     break
                 bounder.both = True  # passes as stored: check it normalised too
                 bound = np.maximum(bound, bounder.normalised(simple))
                 continue
-            spans, nodes = _tighten(keys, bound, tol, grid, below_skin,
+            spans, nodes = _tighten(keys, bound, limit, grid, below_skin,
                                     passes >= _MAX_PASSES // 2)
             simple = keys.animation(animation, end)
             passes += 1
@@ -1143,8 +1021,8 @@ def simplify_animation(
         worst_bound = float(bound.max(initial=0.0))
         top = grid[np.argsort(bound.max(axis=1))[::-1][: max(1, measure_times // 2)]]
         top = np.setdiff1d(top, spread)
-        measured = poser.worst(simple, animation, np.union1d(spread, top))
-        if measured <= tol and worst_bound <= tol:
+        measured = poser.worst(simple, ref, np.union1d(spread, top))
+        if measured <= tol and np.all(bound <= limit):
             break
         share *= 0.25
     else:
@@ -1156,17 +1034,57 @@ def simplify_animation(
     return simple, report
 
 
-def simplify_rig(rig: Rig, tolerance: float, max_influences: int | None = 4
-                 ) -> tuple[Rig, list[SimplifyReport]]:
+def _limit(animation: Animation, cands: list[Channel], ref: Animation, bounder: _Bound,
+           poser: _Poser, spread: F64, tolerance: float, diagonal: float,
+           measure_times: int) -> tuple[F64, float]:
+    """What the bound of a simplified clip may reach, (F, J) over the dense grid, and the
+    distance budget left for simplifying.
+
+    Keys chosen from ``cands`` cannot come closer to ``ref`` than ``cands`` themselves: played
+    against the clip they were taken from they are exact (every LINEAR and STEP key is its
+    own), but CUBICSPLINE channels taken as LINEAR keys on the grid, or a clip resampled from
+    ``ref``, are off by their own error. That error's bound ``e0`` is what is left out of
+    ``tol``: the first tolerances share ``tol - max e0`` (at least a quarter of ``tol``), and
+    where ``e0`` itself exceeds ``tol`` (the bound is larger than the error it bounds) the
+    limit there is ``e0``, which keeping every key meets, and the measurement decides. Raises
+    when the measured error of ``cands`` already exceeds ``tol``."""
+    tol = tolerance * diagonal
+    shape = (bounder.grid.size, bounder.joints.size)
+    if ref is animation and all(c.interpolation != "CUBICSPLINE" for c in animation.channels):
+        return np.full(shape, tol), tol
+    full = replace(animation, channels=cands)
+    e0 = bounder(full)
+    bounder.reset()
+    if e0.max(initial=0.0) > tol:
+        top = bounder.grid[np.argsort(e0.max(axis=1))[::-1][: max(1, measure_times // 2)]]
+        measured = poser.worst(full, ref, np.union1d(spread, top))
+        if measured > tol:
+            raise Skin2GltfError(
+                f"--simplify: clip {animation.name!r} is already {measured / diagonal:.3g} of "
+                f"the diagonal off the input before simplifying (resampled at another rate "
+                f"than its keys), more than {tolerance:g}: give a larger tolerance, or leave "
+                f"out --resample (or resample at the input's own key rate)")
+    # The float32 that a glTF stores limits how closely the keys can come: a hair of slack.
+    limit = np.maximum(tol, e0 * (1.0 + 1e-9))
+    return limit, max(tol - float(e0.max(initial=0.0)), 0.25 * tol)
+
+
+def simplify_rig(rig: Rig, tolerance: float, max_influences: int | None = 4,
+                 reference: Rig | None = None) -> tuple[Rig, list[SimplifyReport]]:
     """Every clip of the rig simplified (see :func:`simplify_animation`), with one report each.
 
     The error is measured on what a viewer shows of the written file: each vertex's
-    ``max_influences`` heaviest joints, renormalised (None: every influence as the rig has it).
+    ``max_influences`` heaviest joints, renormalised (None: every influence as the rig has it),
+    against ``reference``'s clips (the input, e.g. before resampling: the same clips in the same
+    order) or, by default, the rig's own.
     """
     shown = rig if max_influences is None else with_max_influences(rig, max_influences)
+    inputs = rig.animations if reference is None else reference.animations
+    if len(inputs) != len(rig.animations):
+        raise ValueError("simplify_rig: the reference must have the rig's clips")
     out, reports = [], []
-    for a in rig.animations:
-        s, r = simplify_animation(shown, a, tolerance)
+    for a, ref in zip(rig.animations, inputs, strict=True):
+        s, r = simplify_animation(shown, a, tolerance, reference=None if ref is a else ref)
         out.append(s)
         reports.append(r)
     return replace(rig, animations=out), reports

@@ -269,7 +269,7 @@ def assert_within(full, simple, tol, engine):
 @pytest.mark.parametrize("tol", [1e-4, 1e-3])
 def test_the_monster_at_30_fps_simplified_plays_within_tol(tmp_path_factory, tol, engine):
     full, simple, reports = simplified(tmp_path_factory, "convert", MONSTER, tol,
-                                       "--resample", 30, "--seconds-per-key", 0.25,
+                                       "--resample", 30, "--seconds-per-key", 0.2,
                                        "--playback", "pingpong")
     (keys_before, keys_after, bytes_before, bytes_after, measured), = reports
     assert keys_after < 0.2 * keys_before and bytes_after < 0.2 * bytes_before

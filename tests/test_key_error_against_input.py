@@ -1,0 +1,173 @@
+"""--resample and --simplify: the error they report, and the one --simplify keeps within TOL, is
+that of the written clip against the INPUT clip, on the skinned mesh.
+
+Judged independently: the clips sampled by scipy's Slerp and numpy (tests/reference.py) and
+skinned by a reference linear blend, or both files replayed in three.js, at times the test
+chooses itself (every key time of either clip and the midpoints, and a far denser grid).
+"""
+
+import re
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from conftest import SHARED
+from oracles import replay, replay_info
+from reference import lbs, skin_matrices, world_frames
+from scipy.spatial.transform import Rotation
+
+from skin2gltf.cli import cli
+from skin2gltf.generate import cylinder
+from skin2gltf.io.gltf_read import read_gltf
+from skin2gltf.rig import Animation, Channel
+
+RESAMPLED = re.compile(r"resampled clip .* at (\S+) fps: .* worst vertex error \S+ m = (\S+) x "
+                       r"diagonal against the input")
+SIMPLIFIED = re.compile(r"simplified clip .*: ([\d,]+) -> ([\d,]+) keys, .* worst vertex error "
+                        r"\S+ m = (\S+) x diagonal")
+BVH = SHARED / "samples" / "bvh" / "mixamo_freebvh.bvh"
+CESIUM = SHARED / "samples" / "gltf" / "CesiumMan.glb"
+
+
+def run(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args])
+
+
+def wavy_rig(fps=24.0, seconds=1.5, amplitude=1.0):
+    """The cylinder with a clip keyed ``fps`` times a second: its root and its middle joint
+    swing and twist along sines of different periods (the root about its own rest turn), so
+    that a key's corner matters."""
+    rig = cylinder(segments=8, rings=9)
+    names = rig.skeleton.names
+    t = np.arange(round(seconds * fps) + 1) / fps
+    rest = Rotation.from_quat(rig.skeleton.rotations[names.index("joint_0")])
+    sway = Rotation.from_rotvec(np.stack([amplitude * 0.3 * np.sin(2 * np.pi * 0.7 * t),
+                                          np.zeros_like(t),
+                                          amplitude * 0.2 * np.sin(2 * np.pi * 1.1 * t + 1)],
+                                         axis=1))
+    bend = Rotation.from_rotvec(np.stack([amplitude * 0.6 * np.sin(2 * np.pi * 0.9 * t + 0.5),
+                                          amplitude * 0.3 * np.cos(2 * np.pi * 0.6 * t),
+                                          np.zeros_like(t)], axis=1))
+    clip = Animation("wave", [
+        Channel(names.index("joint_0"), "rotation", t, (rest * sway).as_quat()),
+        Channel(names.index("joint_1"), "rotation", t, bend.as_quat())])
+    return replace(rig, animations=[clip])
+
+
+def union_times(a, b):
+    """Every key time of either clip and the midpoint between each two consecutive ones."""
+    keys = np.union1d(np.concatenate([c.times for c in a.channels]),
+                      np.concatenate([c.times for c in b.channels]))
+    return np.sort(np.concatenate([keys, 0.5 * (keys[1:] + keys[:-1])]))
+
+
+def skinned(rig, clip, times):
+    """(F, V, 3) every vertex of the rig's one mesh at ``times``, by the reference LBS."""
+    (mesh,) = rig.meshes
+    skin = rig.skins[mesh.skin]
+    mats = skin_matrices(world_frames(rig.skeleton, clip, times), skin.joints,
+                         skin.inverse_binds)
+    return lbs(mesh.positions, mesh.joints, mesh.weights, mats)
+
+
+def error_against(rig, reference, clip, times):
+    """Worst vertex distance of ``clip`` from ``reference`` over ``times``, as a fraction of the
+    bounding-box diagonal of ``reference``'s vertices there."""
+    a, b = skinned(rig, reference, times), skinned(rig, clip, times)
+    diagonal = np.linalg.norm(a.max(axis=(0, 1)) - a.min(axis=(0, 1)))
+    return float(np.linalg.norm(a - b, axis=-1).max() / diagonal)
+
+
+def positions(path, times):
+    return np.concatenate([m["positions"] for m in replay(path, times)["meshes"]], axis=1)
+
+
+def three_error(full, other, times):
+    """Worst vertex distance between two files replayed by three.js at ``times``, over the
+    diagonal of the first's vertices."""
+    a, b = positions(full, times), positions(other, times)
+    return float(np.linalg.norm(a - b, axis=-1).max()
+                 / np.linalg.norm(a.max(axis=(0, 1)) - a.min(axis=(0, 1))))
+
+
+# --- --resample -----------------------------------------------------------------------------
+
+
+def test_resampling_24_keys_a_second_at_30_reports_the_error_against_the_input():
+    from skin2gltf.resample import resample_with_report
+
+    rig = wavy_rig()
+    out, (report,) = resample_with_report(rig, 30, max_influences=None)
+    (source,), (resampled,) = rig.animations, out.animations
+    times = union_times(source, resampled)
+    expected = error_against(rig, source, resampled, times)
+    assert expected > 1e-3  # a 30 fps grid cuts the corners of keys 24 a second
+    assert report.error.relative == pytest.approx(expected, rel=1e-9)
+    assert report.error.times == times.size
+    # Those times catch the worst: 24 times as many between them find no more than 1 % more.
+    dense = np.linspace(times[0], times[-1], 24 * times.size)
+    assert error_against(rig, source, resampled, dense) <= 1.01 * expected
+    # At the source's own rate nothing is lost.
+    _, (same,) = resample_with_report(rig, 24, max_influences=None)
+    assert same.error.relative < 1e-9
+
+
+def test_the_cli_reports_what_three_js_measures_against_the_input_and_warns(tmp_path):
+    full, dense = tmp_path / "full.glb", tmp_path / "dense.glb"
+    args = ["--angles", "0,50,-20,80,10,70,-30,40,0", "--seconds-per-key", 1 / 24,
+            "--playback", "once"]
+    assert run("cylinder", "-o", full, *args).exit_code == 0
+    r = run("cylinder", "-o", dense, *args, "--resample", 30)
+    assert r.exit_code == 0, r.output
+    ((fps, reported),) = RESAMPLED.findall(r.stderr)
+    assert float(fps) == 30
+    a, b = read_gltf(full).animations[0], read_gltf(dense).animations[0]
+    times = union_times(a, b)
+    measured = three_error(full, dense, times)
+    assert measured > 1e-3
+    # The report prints three significant digits.
+    assert float(reported) == pytest.approx(measured, rel=2e-3)
+    warning = [line for line in r.stderr.splitlines() if line.startswith("warning: ")]
+    assert len(warning) == 1 and "--resample 24" in warning[0] and "--simplify" in warning[0]
+    # At the source's rate: the same error as three.js finds (float32 noise), and no warning.
+    r = run("cylinder", "-o", dense, *args, "--resample", 24)
+    assert r.exit_code == 0 and "warning" not in r.stderr, r.output
+    ((_, reported),) = RESAMPLED.findall(r.stderr)
+    assert float(reported) < 1e-6 and three_error(full, dense, times) < 1e-6
+
+
+# --- --resample then --simplify: the total against the input -----------------------------------
+
+
+def test_resample_then_simplify_keeps_the_total_error_against_the_input_within_tol(tmp_path):
+    # Gentle keys 24 a second resampled at 30 are about 5e-4 off; --simplify 1e-3 then has what
+    # is left, and the whole is within 1e-3 of the input as three.js plays both.
+    full, out = tmp_path / "full.glb", tmp_path / "out.glb"
+    angles = ",".join(f"{40 * np.sin(k / 10):.3f}" for k in range(40))
+    args = ["--angles", angles, "--seconds-per-key", 1 / 24, "--playback", "once"]
+    assert run("cylinder", "-o", full, *args).exit_code == 0
+    tol = 1e-3
+    r = run("cylinder", "-o", out, *args, "--resample", 30, "--simplify", tol)
+    assert r.exit_code == 0, r.output
+    a, b = read_gltf(full).animations[0], read_gltf(out).animations[0]
+    measured = three_error(full, out, np.linspace(0.0, replay_info(full)["animations"][0][
+        "duration"], 801))
+    measured = max(measured, three_error(full, out, union_times(a, b)))
+    assert measured <= tol
+    ((_, resampled),) = RESAMPLED.findall(r.stderr)
+    ((before, after, reported),) = SIMPLIFIED.findall(r.stderr)
+    assert "x diagonal against the input" in r.stderr.splitlines()[1]
+    assert 0.1 * tol < float(resampled) < tol
+    assert int(after.replace(",", "")) < int(before.replace(",", ""))
+    assert float(reported) == pytest.approx(measured, rel=0.02)
+
+
+def test_simplify_refuses_a_tolerance_that_resampling_alone_exceeds(tmp_path):
+    out = tmp_path / "out.glb"
+    args = ["--angles", "0,50,-20,80,10,70,-30,40,0", "--seconds-per-key", 1 / 24,
+            "--playback", "once", "--resample", 30, "--simplify", 1e-4]
+    r = run("cylinder", "-o", out, *args)
+    assert r.exit_code == 2 and not out.exists()
+    assert r.stderr.startswith("Error: --simplify: clip 'bend' is already ")
+    assert "off the input" in r.stderr and "--resample" in r.stderr
