@@ -417,10 +417,15 @@ def _initial_eps(rig: Rig, channels: list[Channel], budget: float, diagonal: flo
     world = rest_world(rig.skeleton)
     origins = world[:, :3, 3]
     scale = np.linalg.norm(world[:, :3, :3], axis=1).max(axis=1)
+    # Each joint's vertices where the rest pose puts them (world_rest B^-1 p), in the frame of
+    # the node origins: a mesh's own space may be scaled or moved from the skeleton's (an FBX
+    # export's centimetres under a 100x armature), which would make the lever meaningless.
+    binds = rig.skins[0].inverse_binds
     points_of: dict[int, list[F64]] = {}
-    for node, p, _ in influences:
+    for k, (node, p, _) in enumerate(influences):
         if p.shape[0]:
-            points_of.setdefault(node, []).append(p)
+            posed = world[node] @ binds[k]
+            points_of.setdefault(node, []).append(p @ posed[:3, :3].T + posed[:3, 3])
     counts = np.zeros(below.shape[0])
     for c in channels:
         if c.path in PATH_WIDTH:

@@ -171,3 +171,39 @@ def test_simplify_refuses_a_tolerance_that_resampling_alone_exceeds(tmp_path):
     assert r.exit_code == 2 and not out.exists()
     assert r.stderr.startswith("Error: --simplify: clip 'bend' is already ")
     assert "off the input" in r.stderr and "--resample" in r.stderr
+
+
+# --- --simplify uses its budget -----------------------------------------------------------------
+
+
+def mesh_frame_moved(rig, scale, offset):
+    """The same rig with its mesh's own space scaled and moved (positions ``(p - offset) /
+    scale``, inverse binds taking them back): an FBX export's centimetres under a 100x
+    armature. Every posed vertex is where it was."""
+    from skin2gltf.rig import Skin
+
+    (mesh,) = rig.meshes
+    back = np.eye(4)
+    back[:3, :3] *= scale
+    back[:3, 3] = offset
+    skin = rig.skins[0]
+    moved = Skin(skin.joints, skin.inverse_binds @ back, name=skin.name)
+    return replace(rig, skins=[moved], meshes=[replace(mesh, positions=(mesh.positions - offset)
+                                                       / scale)])
+
+
+def test_the_keys_kept_do_not_depend_on_the_frame_of_the_mesh():
+    from skin2gltf.simplify import simplify_rig
+
+    rig = wavy_rig(fps=30, seconds=2.0)
+    other = mesh_frame_moved(rig, 100.0, np.array([0.0, 2.0, 0.3]))
+    times = np.linspace(0.0, 2.0, 61)
+    a = skinned(rig, rig.animations[0], times)
+    np.testing.assert_allclose(skinned(other, other.animations[0], times), a, atol=1e-9)
+    for tol in (1e-4, 1e-3):
+        (x,), (y,) = (simplify_rig(r, tol, max_influences=None)[0].animations
+                      for r in (rig, other))
+        assert [c.times.size for c in x.channels] == [c.times.size for c in y.channels], tol
+        for cx, cy in zip(x.channels, y.channels, strict=True):
+            np.testing.assert_array_equal(cx.times, cy.times)
+            np.testing.assert_allclose(cx.values, cy.values, atol=1e-9)
