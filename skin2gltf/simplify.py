@@ -103,6 +103,10 @@ QUANT_ANGLE = 1e-4
 _QFLOOR = 0.5
 _MIN_WEIGHT_RATIO = 1e-5  # a key's fit weight is (largest tolerance / its own)^2, at most 1e10
 _MAX_PASSES = 40
+#: What a list of key times costs a glTF beyond its 4 bytes a key: its accessor and buffer view
+#: in the JSON (about 160 bytes as :mod:`skin2gltf.io.gltf_write` writes them, with min and
+#: max). A channel that leaves a shared list of times for its own pays it.
+TIMES_ACCESSOR_BYTES = 160
 _MAX_RETRIES = 3
 
 
@@ -693,7 +697,8 @@ def _share_times(cands: list[Channel], eps: list[F64], rest: list[F64 | None],
     the keys that any of them needs than each keeping its own: for each set of LINEAR channels
     with the same source times, the shared reduction (:func:`reduce_shared_keys`) is tried,
     channels that would cost more in it than on their own leave it (those that barely move
-    first), and it is kept if it costs less than its members on their own. Twins (see
+    first), and it is kept if it costs less than its members on their own. A list of times of
+    its own costs a channel :data:`TIMES_ACCESSOR_BYTES` of JSON too. Twins (see
     :func:`_twin_sets`) count once and stay together.
     """
     own = [0] * len(cands)
@@ -718,18 +723,20 @@ def _share_times(cands: list[Channel], eps: list[F64], rest: list[F64 | None],
         # that would cost more in it even then are left out before trying it.
         most = max(own[i] for i in members)
         members = [i for i in members if most * bytes_per_key[i] <= own[i] * (
-            4 + bytes_per_key[i])]
+            4 + bytes_per_key[i]) + TIMES_ACCESSOR_BYTES]
         while len(members) > 1:
             c0 = cands[members[0]]
             n = int(reduce_shared_keys([cands[i].path for i in members], "LINEAR", c0.times,
                                        [cands[i].values for i in members],
                                        [eps[i] for i in members]).sum())
-            stay = [i for i in members if n * bytes_per_key[i] <= own[i] * (4 + bytes_per_key[i])]
+            stay = [i for i in members if n * bytes_per_key[i] <= own[i] * (
+                4 + bytes_per_key[i]) + TIMES_ACCESSOR_BYTES]
             if stay == members:
                 break
             members = stay
         if len(members) > 1 and n * (4 + sum(bytes_per_key[i] for i in members)) < sum(
-                own[i] * (4 + bytes_per_key[i]) for i in members):
+                own[i] * (4 + bytes_per_key[i]) + TIMES_ACCESSOR_BYTES for i in members) - \
+                TIMES_ACCESSOR_BYTES:
             grouped.append(members)
     of = {t[0]: t for t in twins}
     inside = {i for g in grouped for i in g}

@@ -176,6 +176,27 @@ def test_simplify_refuses_a_tolerance_that_resampling_alone_exceeds(tmp_path):
 # --- --simplify uses its budget -----------------------------------------------------------------
 
 
+def test_a_looser_tolerance_keeps_strictly_fewer_keys_each_within_its_tolerance():
+    from skin2gltf.simplify import simplify_rig
+
+    rig = wavy_rig(fps=30, seconds=2.0, amplitude=0.1)
+    (source,) = rig.animations
+    keys = np.unique(source.channels[0].times)
+    times = np.sort(np.concatenate([keys[:-1] + u * np.diff(keys) for u in (0, 0.25, 0.5, 0.75)]
+                                   + [keys[-1:]]))
+    counts = []
+    for tol in (1e-4, 3e-4, 1e-3):
+        out, (report,) = simplify_rig(rig, tol, max_influences=None)
+        (simple,) = out.animations
+        counts.append(sum(c.times.size for c in simple.channels))
+        err = error_against(rig, source, simple, times)
+        # The reference normalises rotation keys (as Babylon.js and Blender do); the report is
+        # of the keys as stored (three.js): both within the tolerance, and the budget used.
+        assert err <= tol and report.measured <= tol * report.diagonal, (tol, err)
+        assert err > 0.3 * tol
+    assert counts[0] > counts[1] > counts[2]
+
+
 def mesh_frame_moved(rig, scale, offset):
     """The same rig with its mesh's own space scaled and moved (positions ``(p - offset) /
     scale``, inverse binds taking them back): an FBX export's centimetres under a 100x
@@ -207,3 +228,20 @@ def test_the_keys_kept_do_not_depend_on_the_frame_of_the_mesh():
         for cx, cy in zip(x.channels, y.channels, strict=True):
             np.testing.assert_array_equal(cx.times, cy.times)
             np.testing.assert_allclose(cx.values, cy.values, atol=1e-9)
+
+
+@pytest.mark.skipif(not (BVH.is_file() and CESIUM.is_file()),
+                    reason=f"the third-party samples are not in {SHARED / 'samples'}")
+@pytest.mark.parametrize("src", [CESIUM, BVH], ids=lambda p: p.name)
+def test_real_characters_get_smaller_files_for_looser_tolerances(tmp_path, src):
+    sizes, worst = [], []
+    for tol in (1e-4, 3e-4, 1e-3):
+        out = tmp_path / f"{tol:g}.glb"
+        r = run("convert", src, "-o", out, "--simplify", tol)
+        assert r.exit_code == 0, r.output
+        errors = [float(e) for _, _, e in SIMPLIFIED.findall(r.stderr)]
+        assert errors and max(errors) <= tol
+        sizes.append(out.stat().st_size)
+        worst.append(max(errors))
+    assert sizes[0] > sizes[1] > sizes[2], sizes
+    assert worst[0] < worst[1] < worst[2]
