@@ -16,9 +16,10 @@ inside its spans: there three evenly spaced times go between each two.
 
 The diagonal is that of the input clip's vertices at the times measured. Posing every vertex
 at every time costs ``times x vertices`` (a 34k-vertex character at 2,000 times is 70 million
-vertex poses): above :data:`MEASURE_BUDGET` vertex poses, a cheap upper bound on every joint's
-error (:func:`bound_from_world`) is taken at every time and every vertex is posed at the
-:data:`MAX_MEASURE_TIMES` times where that bound is largest and at times spread over the clip.
+vertex poses), so a rig is posed at most at as many times as :data:`MEASURE_BUDGET` vertex poses
+allow (:func:`measure_count`: 64 to 1,024). Past that, a cheap upper bound on every joint's error
+(:func:`bound_from_world`) is taken at every time, and every vertex is posed at half that many
+times where the bound is largest and half spread over the clip (which also give the diagonal).
 """
 
 from __future__ import annotations
