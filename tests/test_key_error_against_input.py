@@ -245,3 +245,23 @@ def test_real_characters_get_smaller_files_for_looser_tolerances(tmp_path, src):
         worst.append(max(errors))
     assert sizes[0] > sizes[1] > sizes[2], sizes
     assert worst[0] < worst[1] < worst[2]
+
+
+def test_a_rig_too_big_to_pose_at_every_time_is_posed_where_the_bound_is_largest(monkeypatch):
+    # With the vertex-pose budget of a rig 40x this size, 64 of the ~1,200 times are posed:
+    # half where the per-joint bound is largest, and those hold the worst one.
+    import skin2gltf.keyerror as keyerror
+    from skin2gltf.resample import resample_with_report
+
+    rig = wavy_rig(seconds=12.0)
+    vertices = rig.meshes[0].positions.shape[0]
+    monkeypatch.setattr(keyerror, "MEASURE_BUDGET", 16 * vertices)
+    out, (report,) = resample_with_report(rig, 30, max_influences=None)
+    times = union_times(rig.animations[0], out.animations[0])
+    assert report.error.times == times.size > 1000 and report.error.measured_times <= 64
+    a, b = skinned(rig, rig.animations[0], times), skinned(rig, out.animations[0], times)
+    assert report.error.measured == pytest.approx(np.linalg.norm(a - b, axis=-1).max(), rel=1e-9)
+    assert report.error.bound >= report.error.measured
+    # The diagonal is the box of the times spread over the clip: nearly the whole clip's.
+    diagonal = np.linalg.norm(a.max(axis=(0, 1)) - a.min(axis=(0, 1)))
+    assert 0.98 * diagonal <= report.error.diagonal <= diagonal * (1 + 1e-12)
