@@ -372,7 +372,7 @@ def _keys(rig: Any, resample: float | None, simplify: float | None,
         rig, resampled = resample_with_report(rig, resample, max_influences)
         for r in resampled:
             e = r.error
-            lines.append(f"resampled clip {r.clip!r} at {r.fps:g} fps: {r.keys_before:,} -> "
+            lines.append(f"resampled {r.clip} at {r.fps:g} fps: {r.keys_before:,} -> "
                          f"{r.keys_after:,} keys, {r.bytes_before:,} -> {r.bytes_after:,} "
                          f"animation bytes; worst vertex error {e.measured:.3g} m = "
                          f"{e.relative:.3g} x diagonal against the input (over {e.times:,} "
@@ -381,7 +381,7 @@ def _keys(rig: Any, resample: float | None, simplify: float | None,
         rig, reports = simplify_rig(rig, simplify, max_influences, reference=source)
         for r in reports:
             d = r.diagonal or 1.0
-            lines.append(f"simplified clip {r.clip!r}: {r.keys_before:,} -> {r.keys_after:,} "
+            lines.append(f"simplified {r.clip}: {r.keys_before:,} -> {r.keys_after:,} "
                          f"keys, {r.bytes_before:,} -> {r.bytes_after:,} animation bytes; worst "
                          f"vertex error {r.measured:.3g} m = {r.measured / d:.3g} x diagonal "
                          f"against the input (bound {r.bound / d:.3g} over {r.dense_times:,} "

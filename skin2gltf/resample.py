@@ -156,7 +156,7 @@ class ResampleReport:
     """What :func:`resample_with_report` did to one clip: keys over all channels and bytes
     (:func:`animation_bytes`) before and after, and the error against the input clip."""
 
-    clip: str | None
+    clip: str
     fps: float
     keys_before: int
     keys_after: int
@@ -207,7 +207,7 @@ def resample_with_report(rig: Rig, fps: float, max_influences: int | None = 4
     reports, warnings = [], []
     for a, b in zip(rig.animations, out.animations, strict=True):
         error = clip_error(shown, a, b)
-        reports.append(ResampleReport(a.name, float(fps), key_count(a), key_count(b),
+        reports.append(ResampleReport(a.title, float(fps), key_count(a), key_count(b),
                                       animation_bytes([a]), animation_bytes([b]), error))
         if error.relative > RESAMPLE_WARN:
             warnings.append(_loss_warning(a, fps, error))

@@ -116,7 +116,7 @@ class SimplifyReport:
 
     Attributes
     ----------
-    clip : the clip's name (None if unnamed).
+    clip : the clip in words (``clip 'walk'``, ``clip 0`` if unnamed).
     keys_before, keys_after : keys over all channels.
     bytes_before, bytes_after : float32 key bytes as a glTF stores them
         (:func:`skin2gltf.resample.animation_bytes`).
@@ -128,7 +128,7 @@ class SimplifyReport:
     passes : verification passes on the dense grid.
     """
 
-    clip: str | None
+    clip: str
     keys_before: int
     keys_after: int
     bytes_before: int
@@ -975,7 +975,7 @@ def simplify_animation(
     diagonal = poser.diagonal(ref, spread)
     tol = tolerance * diagonal
     if not animation.channels or diagonal == 0.0:
-        rep = SimplifyReport(animation.name, before_keys, before_keys, before_bytes,
+        rep = SimplifyReport(animation.title, before_keys, before_keys, before_bytes,
                              before_bytes, diagonal, tol, 0.0, 0.0, grid.size, 0, 0)
         return animation, rep
 
@@ -1038,9 +1038,9 @@ def simplify_animation(
             break
         share *= 0.25
     else:
-        raise Skin2GltfError(f"--simplify: could not keep clip {animation.name!r} within "
+        raise Skin2GltfError(f"--simplify: could not keep {animation.title} within "
                              f"{tolerance:g} of the diagonal (measured {measured / diagonal:.3g})")
-    report = SimplifyReport(animation.name, before_keys, key_count(simple), before_bytes,
+    report = SimplifyReport(animation.title, before_keys, key_count(simple), before_bytes,
                             animation_bytes([simple]), diagonal, tol, worst_bound, measured,
                             grid.size, spread.size + top.size, passes)
     return simple, report
@@ -1072,7 +1072,7 @@ def _limit(animation: Animation, cands: list[Channel], ref: Animation, bounder: 
         measured = poser.worst(full, ref, np.union1d(spread, top))
         if measured > tol:
             raise Skin2GltfError(
-                f"--simplify: clip {animation.name!r} is already {measured / diagonal:.3g} of "
+                f"--simplify: {animation.title} is already {measured / diagonal:.3g} of "
                 f"the diagonal off the input before simplifying (resampled at another rate "
                 f"than its keys), more than {tolerance:g}: give a larger tolerance, or leave "
                 f"out --resample (or resample at the input's own key rate)")

@@ -151,3 +151,14 @@ def test_a_joint_map_finds_names_as_joint_does_and_suggests_the_closest(tmp_path
         read_joint_map(path, ["Hips", "Spine"], ["Hips", "LeftUpLeg"])
     assert str(e.value) == (f"{path}:3: BVH joint 'LeftUpLg' is not in the BVH (did you mean "
                             "'LeftUpLeg'?)")
+
+
+def test_resample_and_simplify_tell_an_unnamed_clip_by_its_index(clips):
+    r = run("convert", clips, "-o", clips.with_name("out.glb"), "--resample", "2",
+            "--simplify", "0.5")
+    assert r.exit_code == 0, r.output
+    told = [line for line in r.stderr.splitlines() if line.startswith(("resampled", "simplified"))]
+    assert len(told) == 6
+    assert "resampled clip 1 at 2 fps" in r.stderr and "simplified clip 1:" in r.stderr
+    assert "simplified clip 'Walking':" in r.stderr
+    assert "None" not in r.stderr
