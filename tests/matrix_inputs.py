@@ -50,9 +50,10 @@ class Input:
     path: Path | None = None  # a file to read as it is
     cylinder: tuple[str, ...] | None = None  # or: `skin2gltf cylinder` with these options
     course_files: tuple[str, ...] = ()  # or: these fixtures copied into a folder of their own
+    obj_prefix: str = ""  # lines put before the copied .obj's own
+    max_like: bool = False  # the cylinder edited to carry what a 3ds Max export does
     clip: bool = True
     sample: bool = False
-    motion: str = "motion"  # the id of the retargeting cell
 
     @property
     def times(self) -> np.ndarray:
@@ -80,7 +81,14 @@ INPUTS: tuple[Input, ...] = (
     Input("monster", "course", path=FIXTURES / "monster.obj"),
     Input("monster-rest", "course",
           course_files=("monster.obj", "monster.skeleton"), clip=False),
+    # A material library that is not there (Blender, three.js and trimesh go on without it).
+    Input("monster-nomtl", "course", course_files=("monster.obj", "monster.skeleton",
+                                                   "monster.animations"),
+          obj_prefix="mtllib monster.mtl\nusemtl skin\n"),
     Input("cylinder", "gltf", cylinder=()),
+    # As a 3ds Max exporter writes it: a scene-level KHR_lights object, and inverse bind
+    # matrices whose last row ends in float32 0.99999994 (the validator's ACCESSOR_INVALID_IBM).
+    Input("cylinder-max", "gltf", cylinder=(), max_like=True),
     Input("cylinder-rigid", "gltf", cylinder=("--weights", "rigid")),
     Input("cylinder-twist", "gltf", cylinder=("--pose", "twist", "--angles", "0,180")),
     Input("cylinder-step", "gltf", cylinder=("--interpolation", "step", "--playback", "once",
@@ -142,15 +150,23 @@ class Store:
         if inp.path is not None:
             return inp.path
 
+        ext = ".gltf" if inp.max_like else ".glb"
+
         def build(d: Path) -> None:
             if inp.cylinder is not None:
-                r = run("cylinder", "-o", d / f"{inp.name}.glb", *inp.cylinder)
+                out = d / f"{inp.name}{ext}"
+                r = run("cylinder", "-o", out, *inp.cylinder, *(["--embed"] * inp.max_like))
                 ok(r, f"cylinder {' '.join(inp.cylinder)}")
+                if inp.max_like:
+                    max_like(out)
             for name in inp.course_files:
                 shutil.copy(FIXTURES / name, d / name)
+            if inp.obj_prefix:
+                obj = d / inp.course_files[0]
+                obj.write_text(inp.obj_prefix + obj.read_text())
 
         folder = self.get(f"source-{inp.name}", build)
-        return folder / (f"{inp.name}.glb" if inp.cylinder is not None else inp.course_files[0])
+        return folder / (f"{inp.name}{ext}" if inp.cylinder is not None else inp.course_files[0])
 
     def output(self, inp: Input, name: str, args: Sequence[object], command: str = "convert"
                ) -> tuple[Path, object]:
@@ -228,6 +244,26 @@ class _Result:
     stdout: str
     stderr: str
     exception: BaseException | None = None
+
+
+def max_like(path: Path) -> None:
+    """Edit an embedded .gltf as a 3ds Max export: a declared ``KHR_lights`` extension with a
+    scene-level object, and every inverse bind matrix's last element float32 0.99999994."""
+    import base64
+
+    js = json.loads(path.read_text())
+    js.setdefault("extensionsUsed", []).append("KHR_lights")
+    js.setdefault("extensions", {})["KHR_lights"] = {
+        "lights": [{"type": "ambient", "color": [1.0, 1.0, 1.0]}]}
+    js["scenes"][js.get("scene", 0)].setdefault("extensions", {})["KHR_lights"] = {"light": 0}
+    buffer = js["buffers"][0]
+    data = bytearray(base64.b64decode(buffer["uri"].split(",", 1)[1]))
+    acc = js["accessors"][js["skins"][0]["inverseBindMatrices"]]
+    start = js["bufferViews"][acc["bufferView"]].get("byteOffset", 0) + acc.get("byteOffset", 0)
+    for j in range(acc["count"]):  # MAT4 float32, column-major: element 15 is row 3, column 3
+        struct.pack_into("<f", data, start + 64 * j + 60, np.float32(0.99999994))
+    buffer["uri"] = "data:application/octet-stream;base64," + base64.b64encode(data).decode()
+    path.write_text(json.dumps(js))
 
 
 def all_positions(rep: dict) -> np.ndarray:

@@ -201,7 +201,9 @@ def tiles_of(sheet: np.ndarray, cols: int, rows: int) -> list[np.ndarray]:
 
 
 def convert_glb(store: Store, inp: Input, tmp_path) -> None:
-    out = store.base_glb(inp)
+    out, r = store.output(inp, "base.glb", [])
+    ok(r, "convert -o base.glb")
+    expect_warning(r, inp, "convert-glb")
     check_gltf_output(store, inp, out)
     if inp.kind == "bvh":  # the skeleton where three's own BVHLoader puts the source's joints
         frames, frame_time = bvh_frames(inp.path)
@@ -286,11 +288,16 @@ def convert_mixamo(store: Store, inp: Input, tmp_path) -> None:
     index = int(np.argmin([abs(d - (frames - 1) * frame_time) for d in durations]))
     rep = replay(out, np.linspace(0, (frames - 1) * frame_time, 4), clip=index)
     assert moves(all_positions(rep)), "the retargeted clip does not move the rig"
-    warning = WARNINGS.get(("convert-mixamo", inp.name))
-    if warning:
-        assert any(line.startswith("warning:") and warning in line
-                   for line in r.stderr.splitlines()), (
-            f"expected a warning naming {warning!r}; stderr: {r.stderr[-1500:]}")
+    expect_warning(r, inp, "convert-mixamo")
+
+
+def expect_warning(result, inp: Input, cell: str) -> None:
+    """The ``warning:`` line :data:`WARNINGS` names for the cell, if any."""
+    words = WARNINGS.get((cell, inp.name))
+    if words:
+        assert any(line.startswith("warning:") and words in line
+                   for line in result.stderr.splitlines()), (
+            f"expected a warning naming {words!r}; stderr: {result.stderr[-1500:]}")
 
 
 def inspect_plain(store: Store, inp: Input, tmp_path) -> None:
@@ -316,7 +323,9 @@ def inspect_json(store: Store, inp: Input, tmp_path) -> None:
 
 def inspect_strict(store: Store, inp: Input, tmp_path) -> None:
     src = store.source(inp)
-    report = json.loads(run("inspect", src, "--json").stdout)
+    r = run("inspect", src, "--json")
+    ok(r, "inspect --json")
+    report = json.loads(r.stdout)
     r = run("inspect", src, "--strict")
     assert r.exit_code == (1 if report["problems"] else 0), (r.exit_code, report["problems"])
     if store.validation(inp).get("numErrors"):
@@ -545,8 +554,8 @@ CELLS = {
 #: --joint-map, the way to pair the joints by hand.
 REFUSALS = {
     ("convert-mixamo", name): "--joint-map"
-    for name in ("SimpleSkin", "RiggedSimple", "Fox", "CesiumMan",
-                 "cylinder", "cylinder-rigid", "cylinder-twist", "cylinder-step")
+    for name in ("SimpleSkin", "RiggedSimple", "Fox", "CesiumMan", "cylinder", "cylinder-rigid",
+                 "cylinder-twist", "cylinder-step", "cylinder-max")
 }
 #: Cells that succeed with a warning: (cell, input) -> words the ``warning:`` line must contain.
 #: The Mixamo capture matches a few joints of these rigs by name (2 of the monster's 31, 3 of
@@ -555,8 +564,12 @@ REFUSALS = {
 #: --joint-map).
 WARNINGS = {
     ("convert-mixamo", name): "--joint-map"
-    for name in ("RobotExpressive", "mocapbank", "monster", "monster-rest")
+    for name in ("RobotExpressive", "mocapbank", "monster", "monster-rest", "monster-nomtl")
 }
+#: The .obj names a material library that is not there: the rig is all there, so the tool goes
+#: on with a default material, as Blender, three.js and trimesh do, and says so (issue 21,
+#: point 8). The other cells of this input only need it to be read.
+WARNINGS["convert-glb", "monster-nomtl"] = "monster.mtl"
 
 
 def refused(result, inp: Input, cell: str, out) -> bool:
