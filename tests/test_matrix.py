@@ -183,8 +183,10 @@ def assert_visible(tile: np.ndarray, what: str) -> None:
     border = np.concatenate([tile[-1], tile[:, 0], tile[:, -1]])
     colours, counts = np.unique(border, axis=0, return_counts=True)
     background = colours[counts.argmax()]
-    differ = (np.abs(body(tile) - background).max(axis=-1) > 8).mean()
-    assert differ >= 0.01, f"{what}: only {differ:.1%} of the pixels differ from the background"
+    # The floor's faint checker differs from the background by up to about 20 levels: the rig
+    # is what differs by more.
+    differ = (np.abs(body(tile) - background).max(axis=-1) > 32).mean()
+    assert differ >= 0.01, f"{what}: only {differ:.1%} of the pixels show the rig"
 
 
 def assert_frames_differ(tiles: list[np.ndarray], what: str) -> None:
@@ -343,7 +345,7 @@ def _still(mode_args):
         out = tmp_path / "p.png"
         t = END / 2 if inp.clip else 0.0
         ok(run("preview", store.source(inp), "-o", out, "--time", t, "--size", SIZE,
-               *mode_args), f"preview {' '.join(mode_args)}")
+               *mode_args), f"preview {' '.join(mode_args) or '--mode shaded'}")
         (image,) = read_frames(out)
         assert image.shape == (64, 64, 3), image.shape
         assert_visible(image, "the still")
