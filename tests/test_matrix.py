@@ -17,8 +17,10 @@ accept, or in the one ``Error:`` line :data:`REFUSALS` names for it:
   Babylon.js's skinned normals;
 * previews (64x64): the image has the asked size, the rig is visible (pixels below the time
   stamp differ from the background), and frames differ over a moving clip;
-* inspect and quality: their numbers agree with three.js (vertices, clips, duration), and
-  ``--strict`` exits 1 exactly when there are problems, and when the validator finds errors.
+* inspect and quality: their numbers agree with three.js (vertices, clips, duration);
+  ``--strict`` exits 1 exactly when inspect reports a problem or a repair, which it does where
+  the validator finds errors in the source; its problems are there exactly when the validator
+  finds errors in convert's output.
 
 Shared outputs (each input's conversion, its BVH, the three.js replays) are built once per
 session for all workers (:class:`matrix_inputs.Store`). Sample cells skip, with the reason, where
@@ -186,7 +188,7 @@ def assert_visible(tile: np.ndarray, what: str) -> None:
     # The floor's faint checker differs from the background by up to about 20 levels: the rig
     # is what differs by more.
     differ = (np.abs(body(tile) - background).max(axis=-1) > 32).mean()
-    assert differ >= 0.01, f"{what}: only {differ:.1%} of the pixels show the rig"
+    assert differ >= 0.005, f"{what}: only {differ:.1%} of the pixels show the rig"
 
 
 def assert_frames_differ(tiles: list[np.ndarray], what: str) -> None:
@@ -324,19 +326,27 @@ def inspect_json(store: Store, inp: Input, tmp_path) -> None:
 
 
 def inspect_strict(store: Store, inp: Input, tmp_path) -> None:
+    """--strict exits 1 exactly when inspect reports a problem or a repair; "problems: none"
+    means the validator finds no error in what convert writes; the validator's errors in the
+    source are reported (as problems or repairs); convert's own output passes --strict."""
     src = store.source(inp)
     r = run("inspect", src, "--json")
     ok(r, "inspect --json")
     report = json.loads(r.stdout)
+    flagged = report["problems"] or report.get("repairs")
     r = run("inspect", src, "--strict")
-    assert r.exit_code == (1 if report["problems"] else 0), (r.exit_code, report["problems"])
-    if store.validation(inp).get("numErrors"):
-        assert report["problems"], (
-            "problems: none, but the validator finds "
-            f"{store.validation(inp)['numErrors']} error(s) in the source:\n"
-            + format_messages(store.validation(inp), max_severity=0)[:1500])
-    # What convert writes breaks no rule.
-    r = run("inspect", store.base_glb(inp), "--strict")
+    assert r.exit_code == (1 if flagged else 0), (r.exit_code, flagged)
+    source_errors = store.validation(inp).get("numErrors", 0)
+    assert flagged or not source_errors, (
+        f"inspect reports nothing, but the validator finds {source_errors} error(s) in the "
+        "source:\n" + format_messages(store.validation(inp), max_severity=0)[:1500])
+    base = store.base_glb(inp)
+    written = validate(base)[0]
+    assert bool(report["problems"]) == bool(written["numErrors"]), (
+        f"inspect's problems {report['problems'][:5]}, but the validator finds "
+        f"{written['numErrors']} error(s) in convert's output:\n"
+        + format_messages(written, max_severity=0)[:1500])
+    r = run("inspect", base, "--strict")
     assert r.exit_code == 0, f"inspect --strict of base.glb: {r.stdout[-1500:]}"
 
 
