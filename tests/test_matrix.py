@@ -561,23 +561,21 @@ CELLS = {
 }
 
 #: Cells that end in one ``Error:`` line: (cell, input) -> words the line must contain, and why.
-#: A Mixamo capture shares no joint name with these rigs: there is nothing to put on them, and
-#: writing the rig unchanged with exit 0 would hide that (issue 21, point 2); the line points to
-#: --joint-map, the way to pair the joints by hand.
+#: The Mixamo capture shares no joint name with the first rigs, and only a few with the others
+#: (hips, neck, head: 3 of RobotExpressive's 43 joints, 2 of the monster's 31): arms and legs
+#: would stay still, and writing that with exit 0 would hide it (issue 21, point 2). The line
+#: points to --joint-map, the way to pair the joints by hand.
 REFUSALS = {
     ("convert-mixamo", name): "--joint-map"
     for name in ("SimpleSkin", "RiggedSimple", "Fox", "CesiumMan", "cylinder", "cylinder-rigid",
-                 "cylinder-twist", "cylinder-step", "cylinder-max")
+                 "cylinder-twist", "cylinder-step", "cylinder-max",
+                 "RobotExpressive", "monster", "monster-rest", "monster-nomtl")
 }
 #: Cells that succeed with a warning: (cell, input) -> words the ``warning:`` line must contain.
-#: The Mixamo capture matches a few joints of these rigs by name (2 of the monster's 31, 3 of
-#: RobotExpressive's 43, 5 of mocapbank's 24) and leaves arms or legs unmapped: the user must
-#: hear of it without -v, with the way out (issue 21, point 3: name the unmapped groups and
-#: --joint-map).
-WARNINGS = {
-    ("convert-mixamo", name): "--joint-map"
-    for name in ("RobotExpressive", "mocapbank", "monster", "monster-rest", "monster-nomtl")
-}
+#: The Mixamo capture moves 5 of mocapbank's 24 joints by name and leaves the spine and both
+#: legs unmapped: the user must hear of it without -v, with the way out (issue 21,
+#: point 3: name the unmapped groups and --joint-map).
+WARNINGS = {("convert-mixamo", "mocapbank"): "--joint-map"}
 #: The .obj names a material library that is not there: the rig is all there, so the tool goes
 #: on with a default material, as Blender, three.js and trimesh do, and says so (issue 21,
 #: point 8). The other cells of this input only need it to be read.
