@@ -155,15 +155,22 @@ def joints_by_name(world: dict) -> dict[str, np.ndarray]:
             if n != "ENDSITE"}
 
 
-def assert_joints_match(got: dict[str, np.ndarray], want: dict[str, np.ndarray], what: str
-                        ) -> None:
-    """Every joint of ``got`` sits where ``want``'s joint of the same name (' ' read as '_') is."""
+def assert_joints_match(got: dict[str, np.ndarray], want: dict[str, np.ndarray], what: str,
+                        *, unit: bool = False) -> float:
+    """Every joint of ``got`` sits where ``want``'s joint of the same name (' ' read as '_') is.
+
+    ``unit``: ``want`` is a BVH in its own length unit, which the tool may have turned into
+    metres: ``got`` is compared with ``want`` times the best-fitting scale, which is returned.
+    """
     by_bvh_name = {n.replace(" ", "_"): p for n, p in want.items()}
     missing = [n for n in got if n not in by_bvh_name]
     assert not missing and got, f"{what}: joints with no namesake in the source: {missing[:8]}"
     ref = np.stack([by_bvh_name[n] for n in got], axis=1)
     pos = np.stack(list(got.values()), axis=1)
-    assert_close(pos, ref, BVH_TEXT, f"{what}: joint positions")
+    scale = float(np.sum(pos * ref) / np.sum(ref * ref)) if unit else 1.0
+    assert scale > 0, f"{what}: the figure is scaled by {scale:g}"
+    assert_close(pos, scale * ref, BVH_TEXT, f"{what}: joint positions (x {scale:g})")
+    return scale
 
 
 # --- images ---------------------------------------------------------------------------------
@@ -217,7 +224,11 @@ def convert_glb(store: Store, inp: Input, tmp_path) -> None:
         want = joints_by_name(bvh_world(inp.path, times))
         got = {names[i]: w[:, :3, 3] for i, w in rep["nodes"].items() if names[i] in want}
         assert set(got) == set(want), f"joints lost: {sorted(set(want) - set(got))[:8]}"
-        assert_joints_match(got, want, "three.js playing base.glb")
+        assert_joints_match(got, want, "three.js playing base.glb", unit=True)
+        # A human figure (both samples are) converts to a human size in metres, whatever the
+        # file's unit (issue 21, point 3: mixamo_freebvh is 155 units tall, mocapbank 167).
+        height = float(np.ptp(np.stack(list(got.values()))[:, 0, 1]))
+        assert 1.0 <= height <= 2.2, f"the figure is {height:.3g} m tall"
 
 
 def convert_gltf(store: Store, inp: Input, tmp_path) -> None:
@@ -261,7 +272,7 @@ def convert_bvh(store: Store, inp: Input, tmp_path) -> None:
         want = joints_by_name(bvh_world(inp.path, three["times"]))
     else:
         want = {k[5:]: v for k, v in three.items() if k.startswith("node:")}
-    assert_joints_match(got, want, "BVHLoader reading our BVH")
+    assert_joints_match(got, want, "BVHLoader reading our BVH", unit=inp.kind == "bvh")
 
 
 def convert_motion(store: Store, inp: Input, tmp_path) -> None:
