@@ -30,7 +30,7 @@ def make_src(src, broken=True):
     rig = cylinder(segments=6, rings=3)
     write_course_rig(src, "arm", rig.skeleton, rig.meshes[0])
     write_gltf(rig, src / "arm.gltf")  # same name as the OBJ: the OBJ wins
-    write_gltf(rig, src / "simple.gltf")  # with simple.bin beside it
+    write_gltf(rig, src / "simple.gltf")  # with simple.<hash8>.bin beside it
     write_gltf(rig, src / "tube.glb")
     if broken:
         (src / "broken.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nsk 0 1\nsk 0 1\nf 1 2 3\n")
@@ -74,7 +74,8 @@ def test_batch_converts_all_but_the_broken_rig_and_rebuilds_only_what_changed(tm
     os.utime(src / "arm.skeleton", None)  # a sidecar changed: only that rig is redone
     third = run("batch", src, dst, "-v")
     assert converted(third) == [str(src / "arm.obj")]
-    os.utime(src / "simple.bin", None)  # the .bin a .gltf names
+    (simple_bin,) = src.glob("simple.*.bin")
+    os.utime(simple_bin, None)  # the .bin a .gltf names
     assert converted(run("batch", src, dst, "-v")) == [str(src / "simple.gltf")]
     (src / "broken.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nsk 0 1\nsk 0 1\nsk 0 1\n"
                                     "f 1 2 3\n")  # fixed

@@ -4,6 +4,8 @@ reference; the morph-target glTF is validator-clean and three.js plays the cache
 
 from __future__ import annotations
 
+import json
+import re
 import struct
 from dataclasses import replace
 from pathlib import Path
@@ -300,10 +302,12 @@ def morph_files(rig, times, tmp_path_factory):
     }
     assert caches.bake_cache(rig, anim, times, files["glb"], normals=True) == [files["glb"]]
     written = caches.bake_cache(rig, anim, times, files["gltf"], frames_per_chunk=5)
-    assert written == [files["gltf"], d / "bake.bin"]
+    bin_name = json.loads(files["gltf"].read_bytes())["buffers"][0]["uri"]
+    assert re.fullmatch(r"bake\.[0-9a-f]{8}\.bin", bin_name)  # named by its content
+    assert written == [files["gltf"], d / bin_name]
     caches.bake_cache(rig, anim, times, files["embedded"], embed=True)
     assert sorted(p.name for p in d.iterdir()) == [
-        "bake.bin",
+        bin_name,
         "bake.glb",
         "bake.gltf",
         "embedded.gltf",

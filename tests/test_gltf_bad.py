@@ -771,7 +771,7 @@ def test_skinned_gltf_is_not_a_morph_cache(doc, tmp_path):
 
 
 def test_missing_morph_bin_beside_a_cache(morph):
-    morph.with_suffix(".bin").unlink()
+    (morph.parent / json.loads(morph.read_bytes())["buffers"][0]["uri"]).unlink()
     with pytest.raises(Skin2GltfError, match=r"/buffers/0/uri: cannot read"):
         caches.read_cache(morph)
 

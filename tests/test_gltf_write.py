@@ -160,8 +160,10 @@ def test_same_input_gives_byte_identical_files(tmp_path):
     for name in ("a.glb", "b.glb", "a.gltf", "b.gltf"):
         write_gltf(cylinder(), tmp_path / name)
     assert (tmp_path / "a.glb").read_bytes() == (tmp_path / "b.glb").read_bytes()
-    assert (tmp_path / "a.bin").read_bytes() == (tmp_path / "b.bin").read_bytes()
-    assert (tmp_path / "a.gltf").read_text().replace("a.bin", "b.bin") == (
+    (a_bin,), (b_bin,) = tmp_path.glob("a.*.bin"), tmp_path.glob("b.*.bin")
+    assert a_bin.read_bytes() == b_bin.read_bytes()
+    assert a_bin.name[2:] == b_bin.name[2:]  # <stem>.<hash8>.bin: the same content hash
+    assert (tmp_path / "a.gltf").read_text().replace(a_bin.name, b_bin.name) == (
         tmp_path / "b.gltf"
     ).read_text()
 

@@ -417,7 +417,8 @@ def test_a_glb_or_bin_is_written_part_after_part_not_joined_first(tmp_path, monk
     gltf_write.write_gltf(rig, tmp_path / "parts.glb")
     gltf_write.write_gltf(rig, tmp_path / "parts.gltf")
     assert (tmp_path / "parts.glb").read_bytes() == (tmp_path / "joined.glb").read_bytes()
-    assert (tmp_path / "parts.bin").read_bytes() == (tmp_path / "joined.bin").read_bytes()
+    (parts,), (joined_bin,) = tmp_path.glob("parts.*.bin"), tmp_path.glob("joined.*.bin")
+    assert parts.read_bytes() == joined_bin.read_bytes()
     with pytest.raises(AssertionError, match="joined"):
         gltf_write.write_gltf(rig, tmp_path / "embedded.gltf", embed=True)
 

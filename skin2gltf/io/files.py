@@ -1,85 +1,19 @@
-"""Safe output: write to a temporary file in the target folder, then rename."""
+"""Safe output (the writing itself is in :mod:`skin2gltf.io.atomic`) and names inputs refer to."""
 
 from __future__ import annotations
 
 import os
-import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
-from typing import BinaryIO
 
 from ..errors import Skin2GltfError
+from .atomic import write_atomic, write_many_atomic
+
+__all__ = ["MAX_NAME_BYTES", "formatted", "relative_name_problem", "write_atomic",
+           "write_bytes_atomic", "write_many_atomic", "write_text_atomic"]
 
 #: The longest file name (in UTF-8 bytes) an input may refer to.
 MAX_NAME_BYTES = 1024
-
-
-def _temp_for(path: Path) -> tuple[int, str]:
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent or ".")
-    except OSError as e:
-        raise Skin2GltfError(f"{path}: cannot write: {e.strerror or e}") from None
-    # mkstemp makes the file private; give the result the mode a plain open() would.
-    umask = os.umask(0)
-    os.umask(umask)
-    os.fchmod(fd, 0o666 & ~umask)
-    return fd, tmp
-
-
-def write_atomic(path: str | os.PathLike, fill: Callable[[BinaryIO], None]) -> None:
-    """Create ``path`` by calling ``fill(file)`` on a temporary file, then renaming it.
-
-    On any error the temporary file is removed and ``path`` is left as it was, so a failed
-    command never leaves half an output file.
-    """
-    write_many_atomic([(Path(path), fill)])
-
-
-def write_many_atomic(items: Sequence[tuple[Path, Callable[[BinaryIO], None]]]) -> None:
-    """Write several files (e.g. a ``.gltf`` and its ``.bin``) so that none is half written.
-
-    All are filled as temporaries first and renamed only when every one succeeded. Files
-    they replace are kept aside until then, so that if a later rename fails the earlier
-    ones are undone: the folder holds either all the new files or all the old ones.
-    """
-    temps: list[tuple[str, Path]] = []
-    moved: list[tuple[Path, str | None]] = []  # (target, where its old file was put aside)
-    current = Path(items[0][0]) if items else Path(".")
-    try:
-        for path, fill in items:
-            current = Path(path)
-            fd, tmp = _temp_for(current)
-            temps.append((tmp, current))
-            with os.fdopen(fd, "wb") as f:
-                fill(f)
-        for tmp, path in temps:
-            current = path
-            backup = None
-            if len(temps) > 1 and path.exists():
-                backup = f"{tmp}.old"
-                os.replace(path, backup)
-            moved.append((path, backup))
-            os.replace(tmp, path)
-        for _, backup in moved:
-            if backup is not None:
-                os.unlink(backup)
-        temps, moved = [], []
-    except OSError as e:
-        for path, backup in reversed(moved):  # undo the renames that went through
-            try:
-                if backup is not None:
-                    os.replace(backup, path)
-                elif path.exists():
-                    os.unlink(path)
-            except OSError:
-                pass
-        raise Skin2GltfError(f"{current}: cannot write: {e.strerror or e}") from None
-    finally:
-        for tmp, _ in temps:
-            try:
-                os.unlink(tmp)
-            except FileNotFoundError:
-                pass
 
 
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:

@@ -26,8 +26,8 @@ from numpy.typing import ArrayLike
 from .. import skinning
 from ..errors import Skin2GltfError
 from ..rig import Mesh, Rig
+from .atomic import write_gltf_file, write_gltf_with_bin
 from .caches import _check_times
-from .files import write_many_atomic
 from .gltf_read import FLOAT_ONLY, GltfDocument
 from .gltf_write import (
     ARRAY_BUFFER,
@@ -288,19 +288,19 @@ def write_morph_chunks(
     targets = _Targets(rig, t.shape[0], with_normals)
 
     if morph_passes(ext, embed) == 1:
-        bin_path = path.with_suffix(".bin")
-        state: dict[str, bytes] = {}
+        state: dict[str, dict] = {}
 
         def fill_bin(f: BinaryIO) -> None:
             _, data = _document(rig, t, targets)  # the leading part needs no min/max
             f.write(data)
             targets.stream(chunks(), f.write)
-            doc, _ = _document(rig, t, targets)
-            doc["buffers"][0]["uri"] = bin_path.name
-            state["json"] = json_bytes(doc)
+            state["doc"], _ = _document(rig, t, targets)
 
-        write_many_atomic([(bin_path, fill_bin), (path, lambda f: f.write(state["json"]))])
-        return [path, bin_path]
+        def named(uri: str) -> bytes:
+            state["doc"]["buffers"][0]["uri"] = uri
+            return json_bytes(state["doc"])
+
+        return write_gltf_with_bin(path, fill_bin, named)  # <stem>.<hash8>.bin, as a unit
 
     targets.stream(chunks(), None)  # first pass: min/max only
     doc, data = _document(rig, t, targets)
@@ -319,7 +319,7 @@ def write_morph_chunks(
             enc.close()
             f.write(tail)
 
-        write_many_atomic([(path, fill_embedded)])
+        write_gltf_file(path, fill_embedded)
         return [path]
 
     try:
@@ -334,7 +334,7 @@ def write_morph_chunks(
         targets.stream(chunks(), f.write)
         f.write(pad)
 
-    write_many_atomic([(path, fill_glb)])
+    write_gltf_file(path, fill_glb)
     return [path]
 
 

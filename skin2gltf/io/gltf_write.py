@@ -22,7 +22,7 @@ from ..errors import Skin2GltfError
 from ..quantize import NORMALIZED_PATHS, normalized_ints
 from ..rig import Mesh, Rig
 from ..skinning import limit_influences, weight_colors
-from .files import write_many_atomic
+from .atomic import write_gltf_file, write_gltf_with_bin
 
 GENERATOR = f"skin2gltf {__version__}"
 ARRAY_BUFFER = 34962
@@ -540,7 +540,8 @@ def write_gltf(
     color_weights: bool = False,
     max_influences: int = 4,
 ) -> list[Path]:
-    """Write ``rig`` as ``.glb`` or ``.gltf`` (with a ``.bin`` beside it unless ``embed``).
+    """Write ``rig`` as ``.glb`` or ``.gltf`` (with a ``<stem>.<hash8>.bin`` beside it unless
+    ``embed``: the buffer is named by the first 8 hex digits of its SHA-256).
 
     Returns the paths written. Nothing is left behind if writing fails.
     """
@@ -563,18 +564,20 @@ def write_gltf(
                 blob.write_to(f.write)
                 f.write(pad)
 
-        write_many_atomic([(path, fill_glb)])
+        write_gltf_file(path, fill_glb)
         return [path]
     if embed or not blob.size:
         if blob.size:
             doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + \
                 base64.b64encode(blob.data()).decode("ascii")
         js = json_bytes(doc)
-        write_many_atomic([(path, lambda f: f.write(js))])
+        write_gltf_file(path, lambda f: f.write(js))
         return [path]
-    bin_path = path.with_suffix(".bin")
-    doc["buffers"][0]["uri"] = bin_path.name
-    js = json_bytes(doc)
-    write_many_atomic([(bin_path, lambda f: blob.write_to(f.write)),
-                       (path, lambda f: f.write(js))])
-    return [path, bin_path]
+
+    def named(uri: str) -> bytes:
+        doc["buffers"][0]["uri"] = uri
+        return json_bytes(doc)
+
+    # The buffer is named by its content (<stem>.<hash8>.bin), so the new pair replaces the
+    # old one as a unit (see skin2gltf.io.atomic.write_gltf_with_bin).
+    return write_gltf_with_bin(path, lambda f: blob.write_to(f.write), named)
