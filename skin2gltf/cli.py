@@ -12,7 +12,10 @@ from __future__ import annotations
 
 import functools
 import json
+import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -50,7 +53,7 @@ class Command(click.Command):
         sections: dict[str, list[tuple[str, str]]] = {
             "Options": [], COURSE_HEADING: [], BVH_HEADING: [], GENERAL_HEADING: []}
         for p in self.get_params(ctx):
-            record = p.get_help_record(ctx)
+            record = None if isinstance(p, click.Argument) else p.get_help_record(ctx)
             if record is not None:
                 is_help = p is self.get_help_option(ctx)
                 title = getattr(p, "help_section", GENERAL_HEADING if is_help else "Options")
@@ -61,38 +64,124 @@ class Command(click.Command):
                     formatter.write_dl(rows)
 
 
+#: Exit status after a signal: 128 + its number, as a shell reports a process it ended.
+SIGNAL_EXIT = {signal.SIGINT: 130, signal.SIGHUP: 129, signal.SIGTERM: 143}
+
+
+class Stopped(KeyboardInterrupt):
+    """SIGINT, SIGTERM or SIGHUP arrived (a KeyboardInterrupt, so code that cleans up after
+    Ctrl-C cleans up after all three)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+class _Halt(BaseException):
+    """A :class:`Stopped` carried past Click's own Ctrl-C handling (which prints a blank
+    line) to :meth:`Group.main`."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+@contextmanager
+def _signals_stop_cleanly() -> Iterator[None]:
+    """While the command runs: SIGINT, SIGTERM and SIGHUP raise :class:`Stopped` (once; a
+    second one does not cut the cleanup short), signals already ignored stay ignored, and
+    SIGXFSZ is ignored so that a file-size limit is an error of the write, not a kill."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    stopping: list[int] = []
+
+    def stop(signum: int, frame: object) -> None:
+        if not stopping:
+            stopping.append(signum)
+            raise Stopped(signum)
+
+    old = {s: signal.getsignal(s) for s in (*SIGNAL_EXIT, signal.SIGXFSZ)}
+    for s in SIGNAL_EXIT:
+        if old[s] is not signal.SIG_IGN:
+            signal.signal(s, stop)
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler if handler is not None else signal.SIG_DFL)
+
+
 class Group(click.Group):
     """The ``skin2gltf`` group: every error, usage errors included, is one ``Error:`` line on
-    stderr and exit status 2 (Click's "Did you mean" kept in it), never a traceback."""
+    stderr and exit status 2 (Click's "Did you mean" kept in it), never a traceback. A signal
+    (SIGINT, SIGTERM, SIGHUP) removes the temporary files and created folders, prints one
+    ``Error:`` line and exits 128 + the signal's number (130, 143, 129)."""
 
     command_class = Command
 
     def main(self, args: Sequence[str] | None = None, prog_name: str | None = None,
              complete_var: str | None = None, standalone_mode: bool = True,
              **extra: Any) -> Any:
+        from .io import atomic
+
         _created.clear()
         _pending.clear()
+        atomic.clear_protected()
         try:
-            rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
-            if not (isinstance(rv, int) and rv != 0):
-                _flush_notes()
+            with _signals_stop_cleanly():
+                try:
+                    rv = super().main(args, prog_name, complete_var, standalone_mode=False,
+                                      **extra)
+                except click.Abort as e:  # Ctrl-C outside a command (while parsing)
+                    cause = e.__cause__
+                    if isinstance(cause, KeyboardInterrupt):
+                        raise _Halt(getattr(cause, "signum", signal.SIGINT)) from None
+                    raise
+                if not (isinstance(rv, int) and rv != 0):
+                    _flush_notes()
         except click.ClickException as e:
             _remove_created()
             if not standalone_mode:
                 raise
             click.echo(f"Error: {' '.join(e.format_message().split())}", err=True)
             sys.exit(2)
-        except click.Abort:
+        except (click.Abort, _Halt) as e:
+            atomic.remove_live_temps()
             _remove_created()
+            signum = e.signum if isinstance(e, _Halt) else signal.SIGINT
             if not standalone_mode:
-                raise
-            click.echo("Error: interrupted", err=True)
-            sys.exit(1)
+                raise click.exceptions.Exit(SIGNAL_EXIT[signum]) from None
+            what = "interrupted" if signum == signal.SIGINT else \
+                f"terminated by {signal.Signals(signum).name}"
+            if sys.stderr.isatty():
+                click.echo(err=True)  # end the terminal's "^C"
+            click.echo(f"Error: {what}", err=True)
+            sys.exit(SIGNAL_EXIT[signum])
         if isinstance(rv, int) and rv != 0:
             _remove_created()
         if not standalone_mode:
             return rv
         sys.exit(rv if isinstance(rv, int) else 0)
+
+    def invoke(self, ctx: click.Context) -> Any:
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt as e:
+            raise _Halt(getattr(e, "signum", signal.SIGINT)) from None
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """The command list with each command's whole first sentence (Click cuts it at 45
+        characters with "...")."""
+        rows = []
+        for name in self.list_commands(ctx):
+            cmd = self.get_command(ctx, name)
+            if cmd is not None and not cmd.hidden:
+                rows.append((name, cmd.get_short_help_str(limit=500)))
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
 
 
 def _note(line: str) -> None:
@@ -174,13 +263,50 @@ def _floats(count: int | None) -> Callable[[click.Context, click.Parameter, Any]
     return convert
 
 
-def _output(ctx: click.Context, param: click.Parameter, value: str | None) -> Path | str | None:
-    """``-`` (standard output) or a path whose folder exists (it is created when missing)."""
+class OutputFolder(str):
+    """An ``-o`` that names a folder (an existing one, or a name ending in ``/``): the output
+    is ``FOLDER/<input name>.<extension>`` (see :func:`_into`)."""
+
+
+#: The longest time between keys --seconds-per-key takes (about 11.6 days): key times stay
+#: finite and float32 keeps them apart to better than 0.1 s.
+MAX_SECONDS_PER_KEY = 1e6
+
+
+def _seconds_per_key(ctx: click.Context, param: click.Parameter,
+                     value: float | None) -> float | None:
+    """A time between keys: positive and at most :data:`MAX_SECONDS_PER_KEY` (a larger one
+    would overflow the key times: 1e308 s a key is not a clip)."""
+    if value is not None and not 0 < value <= MAX_SECONDS_PER_KEY:
+        raise click.BadParameter(f"{value:g} is not a time between keys: give seconds "
+                                 f"above 0 and at most {MAX_SECONDS_PER_KEY:g}")
+    return value
+
+
+def _output(ctx: click.Context, param: click.Parameter,
+            value: str | None) -> Path | str | None:
+    """``-`` (standard output), a folder (:class:`OutputFolder`), or a path whose folder
+    exists (missing folders are created)."""
     if value is None or value == "-":
         return value
+    if value.endswith(("/", os.sep)) or Path(value).is_dir():
+        _ensure_folder(Path(value))
+        return OutputFolder(value)
     path = Path(value)
     _ensure_folder(path.parent)
     return path
+
+
+def _into(output: Path | str, fmt: str | None, stem: Path | str, default: str) -> Path | str:
+    """The output file: for a folder, ``FOLDER/<stem><ext>`` with the extension of --format or
+    ``default``; otherwise ``output`` itself."""
+    if not isinstance(output, OutputFolder):
+        return output
+    if os.fspath(stem) == "-":
+        raise click.BadParameter("a folder needs a file name for what is read from standard "
+                                 "input: give -o FOLDER/NAME.EXT", param_hint="'-o'")
+    ext = "." + fmt.lower() if fmt else default
+    return Path(output) / f"{Path(stem).stem if not isinstance(stem, str) else stem}{ext}"
 
 
 def _output_folder(ctx: click.Context, param: click.Parameter, value: str) -> Path:
@@ -234,7 +360,7 @@ def course_options(fn: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--up", type=click.Choice(["y", "z"]), default=None,
                      help="Up axis of the source; z sources are stood upright [default: z, the "
                           "course's convention]."),
-        click.option("--seconds-per-key", type=float, default=None,
+        click.option("--seconds-per-key", type=float, default=None, callback=_seconds_per_key,
                      help="Seconds between keyframes [default: 1]."),
         click.option("--playback", type=PLAYBACK, default=None,
                      help="How the keys play [default: loop]."),
@@ -252,15 +378,20 @@ def course_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     ]), 1, GENERAL_HEADING)
 
 
-def output_options(what: str, formats: Sequence[str]) -> Callable[..., Any]:
-    """``-o/--output`` (``-``: standard output) and ``--format`` for a one-file output."""
+def output_options(what: str, formats: Sequence[str], folder: str,
+                   stdout: str | None = None) -> Callable[..., Any]:
+    """``-o/--output`` and ``--format`` for a one-file output. ``folder`` says what a folder
+    given as ``-o`` gets; ``stdout`` is the format of ``-o -`` without --format (None: it must
+    be given)."""
     names = "|".join(f.lstrip(".") for f in formats)
+    dash = (f"'-' writes {stdout.lstrip('.').upper()} to standard output unless --format says "
+            "otherwise." if stdout else "'-' writes to standard output (give --format).")
     return lambda fn: _apply(fn, [
         click.option("-o", "--output", required=True, callback=_output,
-                     help=f"{what} '-' writes to standard output (give --format)."),
+                     help=f"{what} A folder (existing, or ending in /) gets {folder}. {dash}"),
         click.option("--format", "fmt", type=click.Choice([f.lstrip(".") for f in formats]),
                      default=None, metavar=names,
-                     help="Output format for -o - or a name without extension."),
+                     help="Output format for -o -, a folder, or a name without extension."),
     ])
 
 
@@ -307,20 +438,28 @@ def _progress(label: str, total: int = 1) -> Iterator[Callable[[int, int], None]
         yield progress
 
 
-def bvh_options(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Options for BVH input, and for putting a BVH clip on any rig (--motion)."""
+def bvh_input_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Options for reading a BVH file as the rig."""
     opts = [
         click.option("--scale", type=float, default=None,
                      help="For .bvh input: multiply lengths (0.01: cm to m) [default: 1]."),
         click.option("--body", type=click.Choice(["capsules", "none"]), default=None,
                      help="For .bvh input: capsules around the bones, or none (skeleton "
                           "only) [default: capsules]."),
+    ]
+    return _section(_apply(fn, opts), len(opts), BVH_HEADING)
+
+
+def bvh_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Options for BVH input, and for putting a BVH clip on any rig (--motion): for commands
+    that use the rig's motion (``inspect`` takes :func:`bvh_input_options` only)."""
+    opts = [
         click.option("--motion", type=INPUT, default=None,
                      help="Put this BVH file's clip on the rig (joints matched by name)."),
         click.option("--joint-map", type=INPUT, default=None,
                      help='JSON {"rig joint": "bvh joint"} pairing joints for --motion.'),
     ]
-    return _section(_apply(fn, opts), len(opts), BVH_HEADING)
+    return bvh_input_options(_section(_apply(fn, opts), len(opts), BVH_HEADING))
 
 
 def bvh_output_options(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -333,6 +472,7 @@ def bvh_output_options(fn: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--rotation-order", default="ZXY", show_default=True,
                      type=click.Choice(["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"],
                                        case_sensitive=False),
+                     metavar="[XYZ|XZY|YXZ|YZX|ZXY|ZYX]",
                      help="For .bvh output: the rotation channels of every joint."),
     ]
     return _section(_apply(fn, opts), len(opts), BVH_HEADING)
@@ -371,15 +511,24 @@ def _keys(rig: Any, resample: float | None, simplify: float | None,
 
 
 def _load(path: Path | str, auto_weights: bool = True, allow_large: bool = False,
-          **course: Any) -> Any:
+          output: Path | str | None = None, **course: Any) -> Any:
+    """Read the rig (``-``: standard input). Every file read on the way is protected from
+    being written over by this command; with ``output``, that is checked at once (before a
+    long bake or render)."""
+    from .io import atomic
     from .io.load import load_rig
     from .io.stdio import is_stdio, stdin_rig_file
 
-    if is_stdio(path):
-        with stdin_rig_file(sys.stdin.buffer) as tmp:
-            rig = load_rig(tmp, auto_weights=auto_weights, allow_large=allow_large, **course)
-    else:
-        rig = load_rig(path, auto_weights=auto_weights, allow_large=allow_large, **course)
+    with atomic.recording_reads() as read:
+        if is_stdio(path):
+            with stdin_rig_file(sys.stdin.buffer) as tmp:
+                rig = load_rig(tmp, auto_weights=auto_weights, allow_large=allow_large,
+                               **course)
+        else:
+            rig = load_rig(path, auto_weights=auto_weights, allow_large=allow_large, **course)
+    atomic.protect_inputs(read)
+    if output is not None and not is_stdio(output):
+        atomic.check_target(output)
     if _level() >= 2:
         v = sum(m.positions.shape[0] for m in rig.meshes)
         clips = ", ".join(f"{a.name!r} {a.duration:g} s" for a in rig.animations) or "no clip"
@@ -396,15 +545,19 @@ def _load(path: Path | str, auto_weights: bool = True, allow_large: bool = False
 
 
 def _emit(output: Path | str, fmt: str | None, formats: Sequence[str],
-          write: Callable[[Path, bool], list[Path]]) -> None:
+          write: Callable[[Path, bool], list[Path]], default: str | None = None) -> None:
     """Write one output with ``write(target, one_file)`` and report it.
 
     ``one_file`` is True for ``-`` and names without an extension, where the result must be a
-    single file (a ``.gltf`` then embeds its buffer).
+    single file (a ``.gltf`` then embeds its buffer). ``default`` is the format of ``-`` (and
+    of the null device) without --format.
     """
+    from .io.atomic import check_target
     from .io.stdio import is_stdio, needs_one_file, output_suffix, output_target
 
-    suffix = output_suffix(output, fmt, formats)
+    suffix = output_suffix(output, fmt, formats, default)
+    if not is_stdio(output):
+        check_target(output)
     one = needs_one_file(output)
     stdout = sys.stdout.buffer if is_stdio(output) else None
     with output_target(output, suffix, stdout) as target:
@@ -426,7 +579,7 @@ def cli() -> None:
 
 
 @cli.command()
-@output_options("OUT.glb or OUT.gltf.", GLTF_FORMATS)
+@output_options("OUT.glb or OUT.gltf.", GLTF_FORMATS, "cylinder.glb", ".glb")
 @click.option("--radius", type=float, default=0.5, show_default=True, help="Cylinder radius.")
 @click.option("--length", type=float, default=4.0, show_default=True,
               help="Cylinder length along its axis.")
@@ -441,7 +594,7 @@ def cli() -> None:
 @click.option("--pose", type=click.Choice(["bend", "twist"]), default="bend", show_default=True,
               help="Turn joint 1 about x (bend) or about its own bone axis (twist).")
 @click.option("--seconds-per-key", type=float, default=1.0, show_default=True,
-              help="Seconds between keys.")
+              callback=_seconds_per_key, help="Seconds between keys.")
 @click.option("--playback", type=PLAYBACK, default="pingpong", show_default=True,
               help="once, loop (last key blends into the first) or pingpong.")
 @click.option("--interpolation", type=INTERP, default="linear", show_default=True,
@@ -461,15 +614,17 @@ def cylinder(output: Path | str, fmt: str | None, angles: list[float], color_wei
     from .generate import cylinder as make
     from .io.gltf_write import write_gltf
 
+    output = _into(output, fmt, "cylinder", ".glb")
     rig = _keys(make(angles_deg=angles, **kw), resample, simplify)
     _emit(output, fmt, GLTF_FORMATS, lambda target, one: write_gltf(
         rig, target, embed=embed or (one and target.suffix == ".gltf"),
-        color_weights=color_weights))
+        color_weights=color_weights), default=".glb")
 
 
 @cli.command()
 @click.argument("input", type=RIG)
-@output_options("OUT.glb, OUT.gltf or OUT.bvh.", CONVERT_FORMATS)
+@output_options("OUT.glb, OUT.gltf or OUT.bvh.", CONVERT_FORMATS, "the input's name with .glb",
+                ".glb")
 @course_options
 @bvh_options
 @bvh_output_options
@@ -492,7 +647,8 @@ def convert(input: Path | str, output: Path | str, fmt: str | None, max_influenc
     """
     from .io.gltf_write import write_gltf
 
-    rig = _load(input, **course)
+    output = _into(output, fmt, input, ".glb")
+    rig = _load(input, output=output, **course)
 
     def write(target: Path, one: bool) -> list[Path]:
         if target.suffix.lower() == ".bvh":
@@ -505,14 +661,15 @@ def convert(input: Path | str, output: Path | str, fmt: str | None, max_influenc
                           color_weights=color_weights, max_influences=max_influences)
 
     rig = _keys(rig, resample, simplify, max_influences)
-    _emit(output, fmt, CONVERT_FORMATS, write)
+    _emit(output, fmt, CONVERT_FORMATS, write, default=".glb")
     for line in rig.repairs:  # after the output exists, so a failed write stays one line
         _say(f"repaired: {line}")
 
 
 @cli.command()
 @click.argument("input", type=RIG)
-@output_options("OUT.npz, .pc2, .mdd, or .glb/.gltf (morph-target animation).", CACHE_FORMATS)
+@output_options("OUT.npz, .pc2, .mdd, or .glb/.gltf (morph-target animation).", CACHE_FORMATS,
+                "the input's name with .npz")
 @course_options
 @bvh_options
 @click.option("--fps", type=float, default=30.0, show_default=True, help="Samples per second.")
@@ -546,7 +703,8 @@ def bake(input: Path | str, output: Path | str, fmt: str | None, fps: float, cli
     from .limits import check_bake_size, limits_for
     from .skinning import clip_times, with_max_influences
 
-    rig = _load(input, **course)
+    output = _into(output, fmt, input, ".npz")
+    rig = _load(input, output=output, **course)
     if max_influences is not None:
         rig = with_max_influences(rig, max_influences)
     if z_up:
@@ -572,7 +730,7 @@ def bake(input: Path | str, output: Path | str, fmt: str | None, fps: float, cli
 @cli.command()
 @click.argument("input", type=RIG)
 @course_options
-@bvh_options
+@bvh_input_options
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @click.option("--strict", is_flag=True, help="Exit 1 if the file breaks any rule (problems).")
 @verbosity_options
@@ -656,7 +814,7 @@ def _pair(label: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
 @cli.command()
 @click.argument("input", type=RIG)
 @output_options("OUT.png (a still, or a sheet with --sheet), OUT.gif or OUT.mp4.",
-                PREVIEW_FORMATS)
+                PREVIEW_FORMATS, "the input's name with .png")
 @course_options
 @bvh_options
 @click.option("--mode", type=click.Choice(["shaded", "wireframe", "weights", "skeleton"]),
@@ -696,10 +854,11 @@ def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, t
     from .io.stdio import output_suffix
     from .preview import MOVIE, output_kind, render_preview
 
+    output = _into(output, fmt, input, ".png")
     suffix = output_suffix(output, fmt, PREVIEW_FORMATS)
     kind = output_kind(Path(str(output)).with_suffix(suffix) if output != "-"
                        else Path(f"-{suffix}"), sheet, size)
-    rig = _load(input, **course)
+    rig = _load(input, output=output, **course)
     with _progress("rendering") as progress:
         images = render_preview(rig, kind, mode=mode, clip=clip, time=time_, fps=fps, size=size,
                                 sheet=sheet, camera=camera, start=start, end=end,

@@ -64,8 +64,10 @@ def test_stdin_gltf_must_embed_and_garbage_is_named_dash(glb, tmp_path):
     assert r.exit_code == 0
     r = run("inspect", "-", input=(tmp_path / "split.gltf").read_bytes())
     assert r.exit_code == 2
+    (bin_file,) = tmp_path.glob("split.*.bin")  # named by its content
     assert r.stderr.splitlines() == [
-        "Error: -: /buffers/0/uri: 'split.bin' is a separate file; a .gltf on standard input "
+        f"Error: -: /buffers/0/uri: '{bin_file.name}' is a separate file; a .gltf on standard "
+        "input "
         "must embed its buffers (data: URIs), or give the file's path"]
     r = run("inspect", "-", input=b"v 0 0 0\n")
     assert r.exit_code == 2 and r.stderr.startswith("Error: -: standard input is neither")

@@ -33,6 +33,7 @@ import socket
 import stat
 import sys
 import threading
+import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -40,8 +41,9 @@ from typing import BinaryIO
 
 from ..errors import Skin2GltfError
 
-__all__ = ["protect_inputs", "recording_reads", "remove_stale_temps", "temp_path",
-           "write_atomic", "write_gltf_with_bin", "write_many_atomic"]
+__all__ = ["check_target", "protect_inputs", "recording_reads", "remove_stale_temps",
+           "temp_path", "write_atomic", "write_atomic_by_name", "write_gltf_file",
+           "write_gltf_with_bin", "write_many_atomic"]
 
 #: A short tag of this host in temporary names: only this host's dead writers are cleared.
 HOST_TAG = hashlib.sha1(socket.gethostname().encode("utf-8", "replace")).hexdigest()[:4]
@@ -53,6 +55,18 @@ DEFERRED_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 _live: set[str] = set()  # temporaries this process has made and not yet renamed or removed
 _protected: dict[tuple[int, int], str] = {}  # (st_dev, st_ino) of the command's inputs
 _reads: list[list[str]] | None = None  # open() calls recorded by recording_reads()
+
+
+#: For the fault tests only: ``fill`` stalls a write (up to 30 s; a signal ends it) once its
+#: first temporary is complete, ``commit`` stalls for 1 s between the renames of a set (with
+#: the signals held back). Nothing else reads it.
+STALL_ENV = "SKIN2GLTF_TEST_STALL"
+
+
+def _stall(point: str) -> None:
+    if os.environ.get(STALL_ENV) == point:
+        for _ in range(300 if point == "fill" else 10):
+            time.sleep(0.1)
 
 
 def temp_path(path: Path, tag: str = "") -> Path:
@@ -188,7 +202,10 @@ def is_null_device(path: str | os.PathLike) -> bool:
 
 
 def check_target(path: str | os.PathLike) -> None:
-    """Raise unless ``path`` is absent or a regular file that is not an input of the command."""
+    """Raise unless ``path`` is absent, the null device (a sink), or a regular file that is
+    not an input of the command."""
+    if is_null_device(path):
+        return
     try:
         st = os.stat(path)
     except FileNotFoundError:
@@ -224,6 +241,7 @@ def _fill_temp(path: Path, fill: Callable[[BinaryIO], None], tag: str = "",
             fill(wrap(f) if wrap is not None else f)
             f.flush()
             os.fsync(f.fileno())
+            _stall("fill")
     except BaseException:
         _discard(tmp)
         raise
@@ -370,6 +388,8 @@ def _commit(temps: list[tuple[str, Path]], one_folder: bool) -> None:
                     os.replace(path, backup)
                     linked = False
                 _live.add(backup)
+            if done:
+                _stall("commit")
             try:
                 _renamed(tmp, path)
             except OSError as e:
@@ -403,6 +423,37 @@ def write_atomic(path: str | os.PathLike, fill: Callable[[BinaryIO], None]) -> N
     command never leaves half an output file.
     """
     write_many_atomic([(Path(path), fill)])
+
+
+def write_atomic_by_name(path: str | os.PathLike, make: Callable[[str], None]) -> None:
+    """Like :func:`write_atomic` for a writer that needs a file name, not a file (ffmpeg):
+    ``make(temporary_name)`` creates the content, which is then synced and renamed."""
+    path = Path(path)
+    if is_null_device(path):
+        import tempfile
+
+        with tempfile.TemporaryDirectory(prefix="skin2gltf-sink-") as folder:
+            make(os.path.join(folder, "out"))
+        return
+    tmp = None
+    try:
+        check_target(path)
+        remove_stale_temps(_folder(path), [path.name])
+        fd, tmp = _open_temp(path)
+        os.close(fd)
+        make(tmp)
+        fd = os.open(tmp, os.O_RDONLY | os.O_CLOEXEC)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        with _folder_locked(_folder(path)), _signals_held():
+            _renamed(tmp, path)
+    except OSError as e:
+        raise _cannot_write(path, e) from None
+    finally:
+        if tmp is not None and tmp in _live:
+            _discard(tmp)
 
 
 class _Hashing:
@@ -483,6 +534,7 @@ def write_gltf_with_bin(path: str | os.PathLike, fill_bin: Callable[[BinaryIO], 
             current = bin_path
             existed = os.path.lexists(bin_path)
             _renamed(tmp_bin, bin_path)
+            _stall("commit")
             current = path
             try:
                 _renamed(tmp_json, path)

@@ -1,24 +1,28 @@
 """Write rendered previews: PNG stills, GIF and MP4 animations.
 
-Every writer renders into a temporary file in the destination folder and
-moves it into place with :func:`os.replace`, so a failed or interrupted write
-never leaves a partial file under the requested name (an existing file there is
-kept until the new one is complete).
+Every writer goes through :mod:`skin2gltf.io.atomic`: the file is made as a temporary in the
+destination folder and renamed into place only when complete, so a failed or interrupted
+write (a full disk, a file-size limit, ffmpeg failing) leaves the previous file as it was.
+MP4 is encoded by the ffmpeg of imageio-ffmpeg, run directly so that its exit status and
+its error output are checked.
 
 Pillow, imageio and imageio-ffmpeg are imported lazily.
 """
 
 from __future__ import annotations
 
-import contextlib
 import os
-import secrets
-from collections.abc import Iterator, Sequence
+import signal
+import subprocess
+import tempfile
+from collections.abc import Sequence
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import Skin2GltfError
+from .atomic import write_atomic, write_atomic_by_name
 
 __all__ = ["ANIMATION_EXTENSIONS", "IMAGE_EXTENSIONS", "write_animation", "write_image"]
 
@@ -47,20 +51,6 @@ def _extension(path: Path, allowed: Sequence[str]) -> str:
     return ext
 
 
-@contextlib.contextmanager
-def _atomic_target(path: Path, ext: str) -> Iterator[str]:
-    """Yield a temporary path beside ``path`` (same extension); replace ``path`` on success."""
-    # Not mkstemp: its 0600 mode would stick to the result. A random name is as safe here.
-    tmp = str(path.with_name(f".{path.stem}.{os.getpid()}.{secrets.token_hex(6)}.tmp{ext}"))
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
 def write_image(path: str | os.PathLike[str], image: np.ndarray) -> None:
     """Write one ``(H, W, 3)`` ``uint8`` image as PNG.
 
@@ -79,10 +69,9 @@ def write_image(path: str | os.PathLike[str], image: np.ndarray) -> None:
     from PIL import Image
 
     path = Path(path)
-    ext = _extension(path, IMAGE_EXTENSIONS)
+    _extension(path, IMAGE_EXTENSIONS)
     rgb = _as_rgb8(image)
-    with _atomic_target(path, ext) as tmp:
-        Image.fromarray(rgb).save(tmp, format="PNG")
+    write_atomic(path, lambda f: Image.fromarray(rgb).save(f, format="PNG"))
 
 
 def _even(frame: np.ndarray) -> np.ndarray:
@@ -144,38 +133,64 @@ def write_animation(path: str | os.PathLike[str], images: Sequence[np.ndarray], 
         if frame.shape != shape:
             raise ValueError(f"frame {k} has shape {frame.shape}, expected {shape}")
 
-    with _atomic_target(path, ext) as tmp:
-        if ext == ".gif":
-            import imageio.v3 as iio
+    if ext == ".gif":
+        import imageio.v3 as iio
 
-            # The v3 pillow plugin hands duration (milliseconds per frame) and loop to Pillow.
-            iio.imwrite(
-                tmp,
-                np.stack(frames),
-                plugin="pillow",
-                extension=".gif",
-                duration=gif_delays_ms(len(frames), fps),
-                loop=0,
-            )
-        else:
-            import imageio.v2 as imageio
+        # The v3 pillow plugin hands duration (milliseconds per frame) and loop to Pillow.
+        write_atomic(path, lambda f: iio.imwrite(
+            f, np.stack(frames), plugin="pillow", extension=".gif",
+            duration=gif_delays_ms(len(frames), fps), loop=0))
+    else:
+        write_atomic_by_name(path, lambda tmp: _encode_mp4(tmp, frames, fps, path))
 
-            writer = imageio.get_writer(
-                tmp,
-                format="FFMPEG",
-                mode="I",
-                fps=fps,
-                codec="libx264",
-                pixelformat="yuv420p",
-                quality=8,
-                macro_block_size=1,
-                ffmpeg_log_level="error",
-            )
+
+#: libx264's constant rate factor (0 lossless .. 51): what imageio's quality 8 of 10 gives.
+MP4_CRF = 10
+
+
+def _encode_mp4(tmp: str, frames: Sequence[np.ndarray], fps: float, path: Path) -> None:
+    """Encode ``frames`` into the file ``tmp`` with ffmpeg (H.264, yuv420p, MP4).
+
+    ffmpeg runs in its own process group (a Ctrl-C reaches us, and we stop it) and is killed
+    if anything interrupts the frames; a non-zero exit status, a signal or an empty result is a
+    :class:`Skin2GltfError` that quotes ffmpeg's last error line.
+    """
+    import imageio_ffmpeg
+
+    h, w = _even(frames[0]).shape[:2]
+    rate = Fraction(fps).limit_denominator(1001 * 1000)
+    cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-nostdin", "-hide_banner", "-loglevel", "error",
+           "-y", "-f", "rawvideo", "-vcodec", "rawvideo", "-s", f"{w}x{h}", "-pix_fmt", "rgb24",
+           "-r", str(rate), "-i", "pipe:0", "-an", "-vcodec", "libx264", "-pix_fmt", "yuv420p",
+           "-crf", str(MP4_CRF), "-f", "mp4", tmp]
+    with tempfile.TemporaryFile() as err:
+        p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=err,
+                             process_group=0)
+        try:
             try:
                 for frame in frames:
-                    writer.append_data(_even(frame))
-            finally:
-                writer.close()
+                    p.stdin.write(_even(frame).tobytes())  # type: ignore[union-attr]
+                p.stdin.close()  # type: ignore[union-attr]
+            except BrokenPipeError:  # ffmpeg stopped: its status and message say why
+                pass
+            status = p.wait()
+        except BaseException:
+            p.kill()
+            p.wait()
+            raise
+        err.seek(0)
+        lines = [ln.strip() for ln in err.read().decode("utf-8", "replace").splitlines()]
+    said = next((ln for ln in reversed(lines) if ln), "")
+    if status < 0:
+        name = signal.Signals(-status).name
+        why = " (the file-size limit, ulimit -f, was reached)" if name == "SIGXFSZ" else ""
+        raise Skin2GltfError(f"{path}: cannot write: ffmpeg was killed by {name}{why}")
+    if status != 0:
+        raise Skin2GltfError(f"{path}: cannot write: ffmpeg failed (exit status {status})"
+                             + (f": {said}" if said else ""))
+    if os.path.getsize(tmp) == 0:
+        raise Skin2GltfError(f"{path}: cannot write: ffmpeg wrote nothing"
+                             + (f" ({said})" if said else ""))
 
 
 def decode_image(data: bytes, what: str = "image") -> np.ndarray:

@@ -78,19 +78,31 @@ def stdin_rig_file(stream: BinaryIO) -> Iterator[Path]:
             raise Skin2GltfError(str(e).replace(str(path), STDIO)) from None
 
 
-def output_suffix(path: str | os.PathLike, fmt: str | None, allowed: Sequence[str]) -> str:
+def _one_of(items: Sequence[str]) -> str:
+    return items[0] if len(items) == 1 else f"{', '.join(items[:-1])} or {items[-1]}"
+
+
+def output_suffix(path: str | os.PathLike, fmt: str | None, allowed: Sequence[str],
+                  default: str | None = None) -> str:
     """The output format (``.glb`` ...) of ``path``: its extension, or ``--format`` for ``-``
-    and names without one. Raises when neither says or when they disagree."""
+    and names without one; ``default`` (when given) for ``-`` and the null device without
+    ``--format``. Raises when none says, when they disagree, or for another extension."""
+    from .atomic import is_null_device
+
     name = os.fspath(path)
     ext = "" if is_stdio(name) else Path(name).suffix.lower()
     given = None if fmt is None else "." + fmt.lower().lstrip(".")
     choices = ", ".join(a.lstrip(".") for a in allowed)
     if given is not None and given not in allowed:
         raise Skin2GltfError(f"--format: {fmt!r} is not one of {choices}")
+    if ext and ext not in allowed:
+        raise Skin2GltfError(f"-o: {name} must end in {_one_of(list(allowed))}")
     if ext:
         if given is not None and given != ext:
             raise Skin2GltfError(f"--format: {fmt} does not match the extension of {name}")
         return ext
+    if given is None and default is not None and (is_stdio(name) or is_null_device(name)):
+        return default
     if given is None:
         what = "standard output (-o -)" if is_stdio(name) else f"{name} (no extension)"
         raise Skin2GltfError(f"-o: give --format ({choices}) for {what}")
