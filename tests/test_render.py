@@ -439,7 +439,7 @@ def test_write_animation_rejects_bad_input_and_leaves_nothing(tmp_path, clip_fra
 
 
 def test_failed_write_keeps_the_old_file(tmp_path, clip_frames, monkeypatch):
-    import imageio.v3 as iio
+    from PIL import Image
 
     out = tmp_path / "clip.gif"
     out.write_bytes(b"old")
@@ -447,7 +447,7 @@ def test_failed_write_keeps_the_old_file(tmp_path, clip_frames, monkeypatch):
     def boom(*args, **kwargs):
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(iio, "imwrite", boom)
+    monkeypatch.setattr(Image.Image, "save", boom)
     with pytest.raises(RuntimeError):
         write_animation(out, clip_frames, fps=10)
     assert out.read_bytes() == b"old"

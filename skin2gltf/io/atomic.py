@@ -49,7 +49,7 @@ __all__ = ["check_target", "protect_inputs", "recording_reads", "remove_stale_te
 HOST_TAG = hashlib.sha1(socket.gethostname().encode("utf-8", "replace")).hexdigest()[:4]
 _TEMP = re.compile(r"^\.(?P<name>.+)\.(?P<host>[0-9a-f]{4})-(?P<pid>\d+)-[0-9a-f]{8}"
                    r"(?:\.(?:bin|old))?\.part$")
-#: Signals held back while a set of files is renamed into place.
+#: Signals held back while files are renamed into place.
 DEFERRED_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 _live: set[str] = set()  # temporaries this process has made and not yet renamed or removed
@@ -219,7 +219,9 @@ def check_target(path: str | os.PathLike) -> None:
                                  f"(only regular files are written or replaced){hint}")
     source = _protected.get((st.st_dev, st.st_ino))
     if source is not None:
-        same = "" if os.path.abspath(source) == os.path.abspath(path) else f" ({source})"
+        name = os.path.relpath(source)
+        name = source if name.startswith("..") else name
+        same = "" if os.path.abspath(source) == os.path.abspath(path) else f" ({name})"
         raise Skin2GltfError(f"{path}: cannot write: it is an input of this command{same}; "
                              "give another output name")
 
@@ -265,15 +267,32 @@ def _renamed(tmp: str, path: Path) -> None:
 
 @contextmanager
 def _signals_held() -> Iterator[None]:
-    """SIGINT, SIGTERM and SIGHUP wait until the block ends (they are then delivered)."""
+    """SIGINT, SIGTERM and SIGHUP wait until the block ends; then each that came is raised
+    again, for the handler that was in place (the CLI's clean exit, or the default).
+
+    Not ``pthread_sigmask``: a process-directed signal goes to any thread that does not block
+    it (numpy's BLAS threads), and Python then runs the handler in the main thread anyway.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, DEFERRED_SIGNALS)
+    came: list[int] = []
+
+    def hold(signum: int, frame: object) -> None:
+        came.append(signum)
+
+    old = {}
     try:
+        for s in DEFERRED_SIGNALS:
+            current = signal.getsignal(s)
+            if current is not signal.SIG_IGN:
+                old[s] = signal.signal(s, hold)
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for s, handler in old.items():
+            signal.signal(s, handler if handler is not None else signal.SIG_DFL)
+        for s in dict.fromkeys(came):
+            signal.raise_signal(s)
 
 
 @contextmanager

@@ -18,6 +18,7 @@ import tempfile
 from collections.abc import Sequence
 from fractions import Fraction
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
@@ -134,12 +135,16 @@ def write_animation(path: str | os.PathLike[str], images: Sequence[np.ndarray], 
             raise ValueError(f"frame {k} has shape {frame.shape}, expected {shape}")
 
     if ext == ".gif":
-        import imageio.v3 as iio
+        from PIL import Image
 
-        # The v3 pillow plugin hands duration (milliseconds per frame) and loop to Pillow.
-        write_atomic(path, lambda f: iio.imwrite(
-            f, np.stack(frames), plugin="pillow", extension=".gif",
-            duration=gif_delays_ms(len(frames), fps), loop=0))
+        # Pillow itself, not imageio's plugin: that one retries the save when it is garbage
+        # collected after a failed write, printing "Exception ignored ... Traceback".
+        def fill_gif(f: BinaryIO) -> None:
+            first, *rest = (Image.fromarray(frame) for frame in frames)
+            first.save(f, format="GIF", save_all=bool(rest), append_images=rest,
+                       duration=gif_delays_ms(len(frames), fps), loop=0)
+
+        write_atomic(path, fill_gif)
     else:
         write_atomic_by_name(path, lambda tmp: _encode_mp4(tmp, frames, fps, path))
 
