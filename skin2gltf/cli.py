@@ -561,11 +561,20 @@ def _emit(output: Path | str, fmt: str | None, formats: Sequence[str],
     one = needs_one_file(output)
     stdout = sys.stdout.buffer if is_stdio(output) else None
     with output_target(output, suffix, stdout) as target:
-        sizes = [(p, p.stat().st_size) for p in write(target, one)]
+        sizes = [(p, _size(p)) for p in write(target, one)]
     _flush_notes()
     for p, n in sizes:
         name = ("standard output" if is_stdio(output) else output) if one else p
-        _say(f"wrote {name} ({count(n, 'byte')})")
+        _say(f"wrote {name} ({n})")
+
+
+def _size(path: Path) -> str:
+    """``"1,234 bytes"``; a file another writer of the same output has replaced since (a
+    ``.bin`` of an older write, removed by the newer one) says so instead of failing."""
+    try:
+        return count(path.stat().st_size, "byte")
+    except FileNotFoundError:
+        return "replaced since by another write of the same output"
 
 
 @click.group(cls=Group, context_settings={"help_option_names": ["-h", "--help"]})
@@ -796,7 +805,7 @@ def monster(output: Path) -> None:
 
     skeleton, mesh, key_t, key_q = monster_parts()
     for p in write_course_rig(output, "monster", skeleton, mesh, key_t, key_q):
-        _say(f"wrote {p} ({count(p.stat().st_size, 'byte')})")
+        _say(f"wrote {p} ({_size(p)})")
 
 
 def _pair(label: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
