@@ -74,9 +74,9 @@ def test_stdin_gltf_must_embed_and_garbage_is_named_dash(glb, tmp_path):
     r = run("inspect", "-", input=b"glTF\x02\x00\x00\x00")
     assert r.exit_code == 2 and r.stderr.startswith("Error: -: ")
     assert len(r.stderr.splitlines()) == 1 and "skin2gltf-stdin" not in r.stderr
-    r = run("convert", glb, "-o", "-")
+    r = run("bake", glb, "-o", "-")  # convert and cylinder write GLB there
     assert r.exit_code == 2 and r.stderr.splitlines() == [
-        "Error: -o: give --format (glb, gltf, bvh) for standard output (-o -)"]
+        "Error: -o: give --format (npz, pc2, mdd, glb, gltf) for standard output (-o -)"]
     r = run("convert", glb, "-o", tmp_path / "noext", "--format", "glb", "-q")
     assert r.exit_code == 0 and (tmp_path / "noext").read_bytes()[:4] == b"glTF"
     r = run("convert", glb, "-o", tmp_path / "x.glb", "--format", "gltf")
