@@ -147,10 +147,10 @@ class Group(click.Group):
                 raise
             click.echo(f"Error: {' '.join(e.format_message().split())}", err=True)
             sys.exit(2)
-        except (click.Abort, _Halt) as e:
+        except (click.Abort, _Halt, KeyboardInterrupt) as e:  # a Stopped outside invoke too
             atomic.remove_live_temps()
             _remove_created()
-            signum = e.signum if isinstance(e, _Halt) else signal.SIGINT
+            signum = getattr(e, "signum", signal.SIGINT)
             if not standalone_mode:
                 raise click.exceptions.Exit(SIGNAL_EXIT[signum]) from None
             what = "interrupted" if signum == signal.SIGINT else \

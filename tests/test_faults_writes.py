@@ -337,3 +337,14 @@ def test_the_texture_a_preview_read_is_not_its_output(tmp_path):
     assert "monster.animations: cannot write: it is an input" in one_error(r, 2)
     assert (tmp_path / "monster.png").read_bytes() == texture
     assert temporaries(tmp_path) == []
+
+
+def test_an_older_buffer_that_is_an_input_is_not_removed(tmp_path):
+    """Buffers of earlier writes of a .gltf are removed after a new pair is in place, but not
+    one the command read (here another .gltf's, of the same naming)."""
+    here("cylinder", "-o", "a.gltf", *SMALL, cwd=tmp_path)
+    (tmp_path / "a.gltf").rename(tmp_path / "rig.gltf")  # rig.gltf names a.<hash8>.bin
+    used = referenced_bin(tmp_path / "rig.gltf")
+    here("convert", "rig.gltf", "-o", "a.gltf", "--max-influences", "1", cwd=tmp_path)
+    assert used.is_file() and referenced_bin(tmp_path / "a.gltf") != used
+    assert validate(tmp_path / "rig.gltf")[0]["numErrors"] == 0

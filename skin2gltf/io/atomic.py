@@ -499,7 +499,8 @@ def _bin_pattern(gltf: Path) -> re.Pattern[str]:
 
 
 def remove_unreferenced_bins(gltf: Path, keep: str | None) -> None:
-    """Remove ``<stem>.<hash8>.bin`` buffers of ``gltf`` other than ``keep``: earlier writes'."""
+    """Remove ``<stem>.<hash8>.bin`` buffers of ``gltf`` other than ``keep``: earlier writes'
+    (regular files only, and never a file the command read)."""
     pattern = _bin_pattern(gltf)
     try:
         entries = list(os.scandir(_folder(gltf)))
@@ -508,8 +509,9 @@ def remove_unreferenced_bins(gltf: Path, keep: str | None) -> None:
     for entry in entries:
         if entry.name != keep and pattern.fullmatch(entry.name):
             try:
-                if entry.is_file(follow_symlinks=False):
-                    os.unlink(entry.path)
+                st = entry.stat(follow_symlinks=False)
+                if stat.S_ISREG(st.st_mode) and (st.st_dev, st.st_ino) not in _protected:
+                    os.unlink(entry.path)  # an input of the command is never removed
             except OSError:
                 pass
 
