@@ -159,6 +159,8 @@ class Group(click.Group):
                 click.echo(err=True)  # end the terminal's "^C"
             click.echo(f"Error: {what}", err=True)
             sys.exit(SIGNAL_EXIT[signum])
+        finally:
+            atomic.clear_protected()  # a later library call in this process writes freely
         if isinstance(rv, int) and rv != 0:
             _remove_created()
         if not standalone_mode:

@@ -348,3 +348,12 @@ def test_an_older_buffer_that_is_an_input_is_not_removed(tmp_path):
     here("convert", "rig.gltf", "-o", "a.gltf", "--max-influences", "1", cwd=tmp_path)
     assert used.is_file() and referenced_bin(tmp_path / "a.gltf") != used
     assert validate(tmp_path / "rig.gltf")[0]["numErrors"] == 0
+
+
+def test_inputs_are_protected_for_their_command_only(tmp_path):
+    from skin2gltf.io.atomic import write_atomic
+
+    here("cylinder", "-o", "p.glb", *SMALL, cwd=tmp_path)
+    here("convert", "p.glb", "-o", "q.glb", cwd=tmp_path)  # p.glb was this command's input
+    write_atomic(tmp_path / "p.glb", lambda f: f.write(b"a library write after it"))
+    assert (tmp_path / "p.glb").read_bytes() == b"a library write after it"
