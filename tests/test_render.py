@@ -411,6 +411,18 @@ def test_write_gif_loops_with_every_frame(tmp_path, clip_frames):
     assert leftovers(tmp_path) == []
 
 
+def test_write_gif_of_one_frame(tmp_path, clip_frames):
+    """A rig without a clip previews as a one-frame GIF (Pillow's single-frame path)."""
+    from PIL import Image
+
+    out = tmp_path / "still.gif"
+    write_animation(out, clip_frames[:1], fps=12)
+    with Image.open(out) as im:
+        assert im.n_frames == 1 and im.size == (97, 73)
+        assert im.info.get("duration") == 80  # 1/12 s to the nearest centisecond
+    assert leftovers(tmp_path) == []
+
+
 def test_write_mp4_even_size_and_frame_count(tmp_path, clip_frames):
     import imageio.v3 as iio
 

@@ -141,8 +141,10 @@ def write_animation(path: str | os.PathLike[str], images: Sequence[np.ndarray], 
         # collected after a failed write, printing "Exception ignored ... Traceback".
         def fill_gif(f: BinaryIO) -> None:
             first, *rest = (Image.fromarray(frame) for frame in frames)
+            delays = gif_delays_ms(len(frames), fps)
+            # Pillow takes a list of delays for several frames only; one frame wants a number.
             first.save(f, format="GIF", save_all=bool(rest), append_images=rest,
-                       duration=gif_delays_ms(len(frames), fps), loop=0)
+                       duration=delays if rest else delays[0], loop=0)
 
         write_atomic(path, fill_gif)
     else:
