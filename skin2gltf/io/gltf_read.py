@@ -933,7 +933,7 @@ def read_gltf(path: str | Path, limits: Limits = DEFAULT) -> Rig:
             meshes.append(m)
     if not meshes and not skins:
         notes.append("no meshes and no skins: a skeleton or a scene of empty nodes")
-    _note_weight_repairs(meshes, repairs)
+    _renormalise_weights(meshes, repairs)
 
     animations = [_animation(doc, ai, ours, morph_counts, notes)
                   for ai in range(len(doc.array("animations")))]
@@ -1139,7 +1139,10 @@ def _skins(doc: GltfDocument, skeleton: Skeleton, ours: dict[int, int],
     return out
 
 
-def _note_weight_repairs(meshes: list[Mesh], repairs: list[str]) -> None:
+def _renormalise_weights(meshes: list[Mesh], repairs: list[str]) -> None:
+    """Scale every skinned vertex's weights to sum 1, as viewers do on loading (three.js's
+    ``normalizeSkinWeights``), so that bake, preview and quality show what a viewer shows; one
+    repair line counts the vertices that were off by more than the validator allows."""
     off = 0
     parts = 0
     for m in meshes:
@@ -1150,6 +1153,8 @@ def _note_weight_repairs(meshes: list[Mesh], repairs: list[str]) -> None:
         if k:
             off += k
             parts += 1
+        if np.any(np.abs(s - 1.0) > 1e-7):
+            m.weights = m.weights / np.where(s > 0.0, s, 1.0)[:, None]
     if off:
         repairs.append(f"weights of {off:,} vertices in {parts} primitive"
                        f"{'' if parts == 1 else 's'} did not sum to 1 and are renormalised")
