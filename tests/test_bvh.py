@@ -227,9 +227,13 @@ def test_round_trip_keeps_every_joint_frame(case, order):
     got = got[:, same]
     size = size_of(want)
     assert np.abs(got[..., :3, 3] - want[..., :3, 3]).max() < 1e-6 * size
-    # Rotations: the BVH frame is the rig's without its (uniform) scale.
-    unit = want[..., :3, :3] / np.linalg.norm(want[..., :3, :3], axis=-2, keepdims=True)
-    assert np.abs(got[..., :3, :3] - unit).max() < 1e-6
+    # Rotations: the BVH frame is the rig's without its (uniform) scale, turned back by its
+    # rest rotation, so that the BVH's zero pose is the rig's rest pose in world axes.
+    def unit(m):
+        return m[..., :3, :3] / np.linalg.norm(m[..., :3, :3], axis=-2, keepdims=True)
+
+    rest = unit(reference.world_frames(skeleton, None, [0.0])[0])
+    assert np.abs(got[..., :3, :3] - unit(want) @ rest.swapaxes(-1, -2)).max() < 1e-6
     assert len(back) <= len(skeleton) + sum(1 for j in range(len(skeleton))
                                             if j not in skeleton.parents)
 

@@ -722,29 +722,45 @@ class _BvhPose:
 
 def _bvh_pose(skeleton: Skeleton, animation: Animation | None, times: F64,
               order: str) -> _BvhPose:
+    """The BVH of the skeleton: its zero pose is the rig's rest pose, joint frames in world axes.
+
+    With ``R_j`` the rig's rest world rotation of ``j`` and ``W_j(t)`` its world rotation at
+    ``t``, the BVH joint's world rotation is ``W_j(t) R_j^-1`` (identity at rest), so its channel
+    rotation is ``R_p q_j(t) R_j^-1`` (``q_j`` the rig's local rotation, ``p`` the parent;
+    ``R_p = 1`` for a root) and its ``OFFSET`` is ``R_p t_j``, the rest offset from the parent in
+    world axes. Joint positions are the rig's at every frame; retargeters, which take a BVH's
+    zero pose as its rest, see the rig's own rest.
+    """
     from scipy.spatial.transform import Rotation
 
-    from ..skinning import rest_world, sample_local
+    from ..skinning import forward_kinematics_rigid, rest_world, sample_local
 
     n, par = len(skeleton), skeleton.parents
     tr, rot, sc = sample_local(skeleton, animation, times)
     # BVH frames have no scale: a uniform one is folded into the children's offsets.
     sw = _uniform_world_scale(par, sc, skeleton.names)
     rest_sw = _uniform_world_scale(par, skeleton.scales, skeleton.names)
-    parent_sw = np.where(par >= 0, sw[:, np.maximum(par, 0)], 1.0)
-    offsets = np.where(par >= 0, rest_sw[np.maximum(par, 0)], 1.0)[:, None] * skeleton.translations
-    positions = parent_sw[..., None] * tr - offsets
+    rest_q, _ = forward_kinematics_rigid(par, quat.normalize(skeleton.rotations),
+                                         skeleton.translations)
+    has_parent = par >= 0
+    parent_q = np.where(has_parent[:, None], rest_q[np.maximum(par, 0)], quat.IDENTITY)
+    parent_sw = np.where(has_parent, sw[:, np.maximum(par, 0)], 1.0)
+    rest_parent_sw = np.where(has_parent, rest_sw[np.maximum(par, 0)], 1.0)
+    offsets = quat.rotate(parent_q, rest_parent_sw[:, None] * skeleton.translations)
+    positions = quat.rotate(parent_q, parent_sw[..., None] * tr) - offsets
+    local = quat.multiply(quat.multiply(parent_q, quat.normalize(rot)), quat.conjugate(rest_q))
     size = float(np.ptp(rest_world(skeleton)[:, :3, 3], axis=0).max(initial=0.0)) or 1.0
-    moves = np.any(np.abs(positions) > 1e-9 * size, axis=(0, 2)) | (par < 0)
-    turned = ~np.all(np.abs(np.abs(np.sum(rot * quat.IDENTITY, axis=-1)) - 1.0) < 1e-12, axis=0)
-    children = np.bincount(par[par >= 0], minlength=n)
+    moves = np.any(np.abs(positions) > 1e-9 * size, axis=(0, 2)) | ~has_parent
+    turned = ~np.all(np.abs(np.abs(np.sum(local * quat.IDENTITY, axis=-1)) - 1.0) < 1e-12,
+                     axis=0)
+    children = np.bincount(par[has_parent], minlength=n)
     end_site = np.array([
         par[j] >= 0 and children[j] == 0 and not moves[j] and not turned[j]
         and skeleton.names[j] == f"{skeleton.names[par[j]]}_end" and children[par[j]] == 1
         for j in range(n)], dtype=bool).reshape(n)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # gimbal lock: the angles still compose
-        euler = Rotation.from_quat(rot.reshape(-1, 4)).as_euler(order, degrees=True)
+        euler = Rotation.from_quat(local.reshape(-1, 4)).as_euler(order, degrees=True)
     euler = np.unwrap(euler.reshape(times.size, n, 3), period=360.0, axis=0)
     return _BvhPose(offsets, positions, euler, moves, end_site)
 
@@ -800,9 +816,12 @@ def format_bvh(skeleton: Skeleton, animation: Animation | None, *, fps: float | 
     rotation_order : the rotation channels of every joint, e.g. ``'ZXY'`` for
         ``Zrotation Xrotation Yrotation`` (R = Rz Rx Ry).
 
-    Every root gets position channels, other joints only when their translation moves. A leaf
-    named ``<parent>_end`` that never turns or moves is written as the parent's ``End Site``;
-    other leaves get a zero ``End Site``. Uniform scales are folded into the offsets.
+    The zero pose (every channel 0) is the skeleton's rest pose with every joint's frame in
+    world axes, as retargeters read a BVH (see :func:`_bvh_pose`); joint positions are the
+    skeleton's at every frame. Every root gets position channels, other joints only when their
+    translation moves. A leaf named ``<parent>_end`` that never turns or moves is written as the
+    parent's ``End Site``; other leaves get a zero ``End Site``. Uniform scales are folded into
+    the offsets.
     """
     order = rotation_order.upper()
     if order not in ROTATION_ORDERS:
