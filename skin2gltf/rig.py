@@ -420,6 +420,12 @@ def joint_title(names: list[str], j: int, kind: str = "joint") -> str:
     return f"{kind} {names[j]!r}" if names[j] else f"{kind} {j}"
 
 
+def node_name(names: list[str], j: int) -> str:
+    """Node ``j``'s name, or ``node_7`` for an unnamed one: what formats that need a name (BVH)
+    call it, and what :func:`find_joint` and BVH ``--motion`` matching know it by."""
+    return names[j] or f"node_{j}"
+
+
 def node_title(names: list[str], j: int) -> str:
     """``node 'Armature'``, or ``node 7`` for a node without a name."""
     return joint_title(names, j, "node")
@@ -504,7 +510,7 @@ def find_joint(names: list[str], joint: str | int, option: str = "--joint") -> i
     aliases = {}
     for k, n in enumerate(names):
         if not n:
-            aliases[f"joint {k}"] = aliases[f"node_{k}"] = k
+            aliases[f"joint {k}"] = aliases[node_name(names, k)] = k
     try:
         k = _lookup([n or None for n in names], joint, aliases)
     except Skin2GltfError as e:

@@ -45,7 +45,7 @@ from numpy.typing import NDArray
 from .. import quat, transforms
 from ..errors import Skin2GltfError
 from ..limits import MAX_MAGNITUDE
-from ..rig import Animation, Channel, Mesh, Rig, Skeleton, Skin
+from ..rig import Animation, Channel, Mesh, Rig, Skeleton, Skin, node_name
 from .files import formatted, write_atomic
 from .text import read_text
 
@@ -853,12 +853,9 @@ def write_bvh(rig: Rig, path: str | os.PathLike, *, clip: str | None = None,
     return [path]
 
 
-def _skeleton_of(rig: Rig, animation: Animation | None) -> tuple[Skeleton, Animation | None]:
-    """What BVH carries of a rig: its skins' joints and their ancestors (every node when it
-    has no skin), in the rig's order, with the clip's transform channels on them. An unnamed
-    node is called ``node_<index>`` by its index in the rig, as ``inspect`` shows it."""
-    from dataclasses import replace
-
+def _written_nodes(rig: Rig) -> list[int]:
+    """The rig's nodes BVH carries: its skins' joints and their ancestors (every node when it
+    has no skin), in the rig's order (parents first)."""
     sk = rig.skeleton
     keep: set[int] = set()
     for skin in rig.skins:
@@ -867,9 +864,33 @@ def _skeleton_of(rig: Rig, animation: Animation | None) -> tuple[Skeleton, Anima
             while j >= 0 and j not in keep:
                 keep.add(j)
                 j = int(sk.parents[j])
-    nodes = sorted(keep) if keep else list(range(len(sk)))  # parents still come first
+    return sorted(keep) if keep else list(range(len(sk)))
+
+
+def bvh_names(rig: Rig) -> list[str]:
+    """The name :func:`write_bvh` gives each node of the rig (N,): its name with runs of
+    whitespace and braces made ``_``, ``node_<index>`` for an unnamed one
+    (:func:`skin2gltf.rig.node_name`), ``_2``, ``_3`` ... after a name already given. Nodes the
+    BVH does not carry (a mesh's) are named after those it does."""
+    nodes = _written_nodes(rig)
+    others = sorted(set(range(len(rig.skeleton))) - set(nodes))
+    taken: set[str] = set()
+    out = [""] * len(rig.skeleton)
+    for j in nodes + others:
+        out[j] = _bvh_name(node_name(rig.skeleton.names, j), j, taken)
+    return out
+
+
+def _skeleton_of(rig: Rig, animation: Animation | None) -> tuple[Skeleton, Animation | None]:
+    """What BVH carries of a rig (:func:`_written_nodes`), named as :func:`bvh_names` says,
+    with the clip's transform channels on them."""
+    from dataclasses import replace
+
+    sk = rig.skeleton
+    nodes = _written_nodes(rig)
     new = {old: k for k, old in enumerate(nodes)}
-    part = Skeleton([sk.names[j] or f"node_{j}" for j in nodes],
+    names = bvh_names(rig)
+    part = Skeleton([names[j] for j in nodes],
                     [new[int(sk.parents[j])] if sk.parents[j] >= 0 else -1 for j in nodes],
                     sk.translations[nodes], sk.rotations[nodes], sk.scales[nodes])
     if animation is None:
@@ -877,6 +898,21 @@ def _skeleton_of(rig: Rig, animation: Animation | None) -> tuple[Skeleton, Anima
     channels = [replace(c, node=new[c.node]) for c in animation.channels
                 if c.node in new and c.path != "weights"]
     return part, replace(animation, channels=channels)
+
+
+def _pair_by_name(rig: Rig, source_names: list[str]) -> dict[int, int]:
+    """``{rig joint: BVH joint}`` by name: first the names :func:`bvh_names` gives the rig's
+    nodes (so that the rig's own BVH pairs every joint, unnamed and same-named ones too), then
+    the rig's own names for joints still unpaired, with BVH joints not yet taken."""
+    from ..retarget import match_by_name
+
+    mapping = match_by_name(bvh_names(rig), source_names)
+    taken = set(mapping.values())
+    for j, s in match_by_name(rig.skeleton.names, source_names).items():
+        if j not in mapping and s not in taken:
+            mapping[j] = s
+            taken.add(s)
+    return mapping
 
 
 # -- a BVH clip on another rig ---------------------------------------------------------------
@@ -887,7 +923,9 @@ def motion_onto_rig(rig: Rig, motion: str | os.PathLike,
     """The rig with the clip of the BVH file ``motion`` retargeted onto it, as its first clip.
 
     Joints are paired by name (case-insensitive, ignoring prefixes such as ``mixamorig:``;
-    :func:`skin2gltf.retarget.match_by_name`) or by the ``joint_map`` file (see
+    :func:`skin2gltf.retarget.match_by_name`; a rig joint also goes by the name
+    :func:`write_bvh` gives it, :func:`bvh_names`, e.g. ``node_7`` for an unnamed one) or by
+    the ``joint_map`` file (see
     :func:`skin2gltf.io.joint_map.read_joint_map`); see :func:`skin2gltf.retarget.retarget`
     for the method. The BVH's units do not matter (the root's motion is scaled by the ratio of
     hip heights); ``up`` is the BVH's up axis. Rig joints without a partner keep their rest pose;
@@ -898,7 +936,7 @@ def motion_onto_rig(rig: Rig, motion: str | os.PathLike,
     """
     from dataclasses import replace
 
-    from ..retarget import coverage, match_by_name, retarget
+    from ..retarget import coverage, retarget
     from .joint_map import read_joint_map
 
     name = os.fspath(motion)
@@ -909,7 +947,7 @@ def motion_onto_rig(rig: Rig, motion: str | os.PathLike,
         raise Skin2GltfError(f"{name}: --motion: the file has no frames")
     target = rig.skeleton
     if joint_map is None:
-        mapping = match_by_name(target.names, source.names)
+        mapping = _pair_by_name(rig, source.names)
         how = "by name"
     else:
         mapping = read_joint_map(joint_map, target.names, source.names)
