@@ -8,9 +8,16 @@ own rest orientation: ``W_j(t) = D_s(t) W_j(rest)`` with ``D_s(t) = Q_s(t) Q_s(r
 ``Q`` and ``W`` world rotations. Its local rotation is then ``W_parent(t)^-1 W_j(t)``, so rest
 poses may differ (a T-pose onto an A-pose, bones along other axes). Unmapped joints keep their
 rest local transform. The *hip* (the first target joint mapped to a source root) also gets the
-source root's world position scaled by the ratio of hip heights (the hip's height above the
-lowest joint at rest); the target's own bone lengths are kept everywhere else. Without a mapped
-source root (only arms mapped, say) no joint is moved, only turned.
+source root's world position scaled by :func:`length_ratio` (of hip heights above the lowest
+paired joint at rest). Another mapped joint whose source joint's translation moves away from
+its rest moves by the same displacement, scaled alike and turned from the source parent's rest
+axes into the target parent's (:func:`_moved_translations`); the target's own bone lengths are
+kept everywhere else. Without a mapped source root (only arms mapped, say) only such joints
+move; the rest only turn. Scales are not carried over.
+
+When the source is the target's own clip written as BVH (:func:`skin2gltf.io.bvh.write_bvh`,
+whose zero pose is the rig's rest), all this gives back the clip: ``D_s(t) = W_j(t)
+W_j(rest)^-1``, the ratio is 1, and each displacement is the joint's own.
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ from numpy.typing import NDArray
 from . import quat, transforms
 from .errors import Skin2GltfError
 from .rig import Animation, Channel, Skeleton
-from .skinning import forward_kinematics, forward_kinematics_rigid, rest_world, sample_local
+from .skinning import forward_kinematics_rigid, rest_world, sample_local
 
 F64 = NDArray[np.float64]
 
@@ -105,8 +112,32 @@ def coverage(target: Skeleton, mapping: Mapping[int, int], joints: list[int]) ->
 
 
 def _hip_height(world: F64, j: int) -> float:
-    """Height (y) of joint ``j`` above the lowest joint, rest world positions (N, 3)."""
+    """Height (y) of joint ``j`` above the lowest of the joints ``world`` (M, 3) holds."""
     return float(world[j, 1] - world[:, 1].min())
+
+
+def length_ratio(t_world: F64, s_world: F64, mapping: Mapping[int, int],
+                 hip: int | None) -> float:
+    """Target lengths over source lengths, from rest world positions (N, 3) of both skeletons.
+
+    Measured on the paired joints only, so that the same body parts are compared (nodes one
+    skeleton has and the other lacks, a mesh node or an end site, do not count): the hip's
+    height above the lowest paired joint in each, else (the hip is that lowest joint, or there
+    is no hip) the largest extent of the paired joints, else of the whole skeletons; 1 when
+    neither has any extent.
+    """
+    pairs = sorted(mapping)
+    tw, sw = t_world[pairs], s_world[[mapping[j] for j in pairs]]
+    if hip is not None:
+        k = pairs.index(hip)
+        h_t, h_s = _hip_height(tw, k), _hip_height(sw, k)
+        if h_t > 1e-9 and h_s > 1e-9:
+            return h_t / h_s
+    for a, b in ((tw, sw), (t_world, s_world)):
+        e_t, e_s = float(np.ptp(a, axis=0).max()), float(np.ptp(b, axis=0).max())
+        if e_t > 1e-9 and e_s > 1e-9:
+            return e_t / e_s
+    return 1.0
 
 
 def retarget(
@@ -131,20 +162,22 @@ def retarget(
     Returns
     -------
     Animation
-        LINEAR rotation channels for every mapped target joint, and a translation channel for
-        the hip (if a source root is mapped); keys at ``times``.
+        LINEAR rotation channels for every mapped target joint, and translation channels for
+        the hip (if a source root is mapped) and for mapped joints whose source joint's
+        translation moves; keys at ``times``.
     """
     if not mapping:
         raise Skin2GltfError("retargeting: no joint of the rig matches a joint of the motion")
     t = np.asarray(times, dtype=np.float64).reshape(-1)
     s_tr, s_rot, _ = sample_local(source, clip, t)
     sq, sp = forward_kinematics_rigid(source.parents, s_rot, s_tr)  # (F, N, 4), (F, N, 3)
-    sq0, sp0 = forward_kinematics_rigid(source.parents, source.rotations, source.translations)
+    sq0, _ = forward_kinematics_rigid(source.parents, source.rotations, source.translations)
+    s_rest = rest_world(source)  # (N, 4, 4), scales included
+    t_rest = rest_world(target)
     tq0, _ = forward_kinematics_rigid(target.parents, target.rotations, target.translations)
-    t_world0 = transforms.transform_points(
-        forward_kinematics(target.parents, transforms.matrix_from_trs(
-            target.translations, target.rotations, target.scales)), np.zeros(3))
     hips = [j for j in sorted(mapping) if source.parents[mapping[j]] < 0]
+    hip = hips[0] if hips else None
+    ratio = length_ratio(t_rest[:, :3, 3], s_rest[:, :3, 3], mapping, hip)
 
     f, n = t.size, len(target)
     local_q = np.repeat(target.rotations[None], f, axis=0)
@@ -159,23 +192,48 @@ def retarget(
         world_q[:, j] = quat.multiply(parent_q, local_q[:, j])
     local_q = quat.make_continuous(local_q, axis=0)
 
-    channels = []
-    if hips:
-        hip = hips[0]
-        h_t, h_s = _hip_height(t_world0, hip), _hip_height(sp0, mapping[hip])
-        if h_t > 1e-9 and h_s > 1e-9:
-            ratio = h_t / h_s
-        else:  # the hip is the lowest joint: compare the skeletons' sizes instead
-            ratio = float(np.ptp(t_world0, axis=0).max() / max(np.ptp(sp0, axis=0).max(), 1e-300))
+    local_t, moved = _moved_translations(target, source, s_tr, mapping, ratio, t_rest, s_rest,
+                                         skip=hip)
+    channels = [Channel(j, "translation", t, local_t[:, j]) for j in moved]
+    if hip is not None:
         hip_world = ratio * sp[:, mapping[hip]]
         parent_world = np.tile(np.eye(4), (f, 1, 1))
         for a in _ancestors(target.parents, hip):
             parent_world = parent_world @ transforms.matrix_from_trs(
-                target.translations[a], local_q[:, a], target.scales[a])
+                local_t[:, a], local_q[:, a], target.scales[a])
         hip_local = transforms.transform_points(transforms.invert(parent_world), hip_world)
         channels.append(Channel(hip, "translation", t, hip_local))
     channels += [Channel(j, "rotation", t, local_q[:, j]) for j in sorted(mapping)]
     return Animation(clip.name if name is None else name, channels)
+
+
+def _moved_translations(target: Skeleton, source: Skeleton, s_tr: F64,
+                        mapping: Mapping[int, int], ratio: float, t_rest: F64, s_rest: F64,
+                        skip: int | None) -> tuple[F64, list[int]]:
+    """Target local translations (F, N, 3), and the mapped joints (but ``skip``) they move.
+
+    A source joint's translation away from its rest one, ``d_s(t) = t_s(t) - t_s(rest)`` in
+    its parent's axes, is the same displacement in world axes at rest (the source parent's
+    rest world frame), scaled by ``ratio``, in the target parent's rest frame: ``t_j(t) =
+    t_j(rest) + ratio L_pj^-1 L_ps d_s(t)``, ``L`` the parents' rest world linear parts
+    (identity for a root). Since the parent then turns as the source's parent does, the
+    joint moves relative to it in the world as the source joint does.
+    """
+    f = s_tr.shape[0]
+    local_t = np.repeat(target.translations[None], f, axis=0)
+    d_s = s_tr - source.translations[None]
+    size = float(np.ptp(s_rest[:, :3, 3], axis=0).max(initial=0.0)) or 1.0
+    moved = []
+    for j in sorted(mapping):
+        s = mapping[j]
+        if j == skip or not np.any(np.abs(d_s[:, s]) > 1e-9 * size):
+            continue
+        ps, pj = int(source.parents[s]), int(target.parents[j])
+        world = d_s[:, s] @ s_rest[ps, :3, :3].T if ps >= 0 else d_s[:, s]
+        local = world @ np.linalg.pinv(t_rest[pj, :3, :3]).T if pj >= 0 else world
+        local_t[:, j] += ratio * local
+        moved.append(j)
+    return local_t, moved
 
 
 def _ancestors(parents: NDArray[np.int64], j: int) -> list[int]:
