@@ -281,8 +281,33 @@ def convert_motion(store: Store, inp: Input, tmp_path) -> None:
     ok(run("convert", store.source(inp), "-o", out, "--motion", store.own_bvh(inp)),
        "convert --motion own.bvh")
     three = three_at_bvh_frames(store, inp)
-    check_gltf_output(store, inp, out, tol=BVH_TEXT, times=three["times"],
-                      want=three["positions"])
+    check_gltf_output(store, inp, out, tol=BVH_TEXT + non_unit_allowance(store, inp),
+                      times=three["times"], want=three["positions"])
+
+
+def non_unit_allowance(store: Store, inp: Input) -> float:
+    """What BVH cannot carry of a glTF source: rotation keys off unit length. three.js turns
+    such a key into a rotation matrix scaled by about ``|q|^2`` (SimpleSkin's keys have
+    ``|q| = 1.00023``), which a unit BVH rotation cannot give back; each level of the chain can
+    add that much of the diagonal."""
+    if inp.kind != "gltf":
+        return 0.0
+    from gltf_raw import Raw
+
+    raw = Raw(store.source(inp))
+    off = 0.0
+    for a in raw.json.get("animations", []):
+        for c in a["channels"]:
+            if c["target"].get("path") == "rotation":
+                q = raw.accessor(a["samplers"][c["sampler"]]["output"]).astype(np.float64)
+                off = max(off, float(np.abs((q * q).sum(axis=1) - 1.0).max()))
+    nodes = raw.json.get("nodes", [])
+    parent = {k: i for i, n in enumerate(nodes) for k in n.get("children", [])}
+
+    def depth(i: int) -> int:
+        return 1 + depth(parent[i]) if i in parent else 1
+
+    return off * max((depth(i) for i in range(len(nodes))), default=1)
 
 
 def convert_mixamo(store: Store, inp: Input, tmp_path) -> None:

@@ -130,11 +130,10 @@ def test_motion_from_the_command_line_validates_and_three_plays_it(tmp_path):
     drop = (20, 21)
     target_path, target = make_target(tmp_path, src, drop=drop)
     out = tmp_path / "moved.glb"
-    r = run("convert", target_path, "--motion", src, "-o", out)
+    r = run("convert", target_path, "--motion", src, "-o", out, "-v")
     assert r.exit_code == 0, r.output
     assert_valid(out)
-    info = run("inspect", target_path, "--motion", src, "--json")
-    notes = json.loads(info.output)["notes"]
+    notes = [line for line in r.stderr.splitlines() if line.startswith("note: ")]
     assert any(f"{len(target) - 2} of {len(target)} rig joints follow the BVH" in n
                for n in notes), notes
     assert any(target.names[20] in n and target.names[21] in n and "keep their rest pose" in n
@@ -179,9 +178,10 @@ def test_joint_map_pairs_joints_by_file(tmp_path):
     mapping = {target.names[j]: source.names[j] for j in (0, 1, 2)}
     good = tmp_path / "map.json"
     good.write_text(json.dumps(mapping, indent=1))
-    r = run("inspect", target_path, "--motion", src, "--joint-map", good, "--json")
+    r = run("convert", target_path, "--motion", src, "--joint-map", good, "-o",
+            tmp_path / "mapped.glb", "-v")
     assert r.exit_code == 0, r.output
-    notes = json.loads(r.stdout)["notes"]
+    notes = [line for line in r.stderr.splitlines() if line.startswith("note: ")]
     assert any(f"3 of {len(target)} rig joints follow the BVH (by {good})" in n for n in notes)
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({**mapping, "nobody": source.names[0]}, indent=1))
