@@ -173,7 +173,8 @@ class Skin:
         self.inverse_binds = np.asarray(self.inverse_binds, dtype=np.float64).reshape(-1, 4, 4)
         if self.inverse_binds.shape[0] != self.joints.shape[0]:
             raise Skin2GltfError(
-                f"skin {self.name!r}: {self.inverse_binds.shape[0]} inverse bind matrices "
+                f"{'a skin' if self.name is None else f'skin {self.name!r}'}: "
+                f"{self.inverse_binds.shape[0]} inverse bind matrices "
                 f"for {self.joints.shape[0]} joints"
             )
 
@@ -313,16 +314,30 @@ class Channel:
 
 @dataclass
 class Animation:
-    """A clip: a list of channels. ``name`` may be None (glTF clips need none)."""
+    """A clip: a list of channels. ``name`` may be None (glTF clips need none).
+
+    ``index`` is the clip's place in its rig's ``animations`` (set by :class:`Rig`), so that
+    an unnamed clip can be told in messages as ``clip 0``; it takes no part in comparisons.
+    """
 
     name: str | None
     channels: list[Channel] = field(default_factory=list)
     extras: dict = field(default_factory=dict)
+    index: int | None = field(default=None, compare=False, repr=False)
 
     @property
     def label(self) -> str:
-        """The name, or ``(unnamed)`` for messages."""
-        return self.name if self.name is not None else "(unnamed)"
+        """The name, or ``(unnamed clip 0)`` (``(unnamed)`` outside a rig), for messages."""
+        if self.name is not None:
+            return self.name
+        return "(unnamed)" if self.index is None else f"(unnamed clip {self.index})"
+
+    @property
+    def title(self) -> str:
+        """The clip in words: ``clip 'walk'``, or ``clip 0`` for an unnamed clip of a rig."""
+        if self.name is not None:
+            return f"clip {self.name!r}"
+        return "the unnamed clip" if self.index is None else f"clip {self.index}"
 
     @property
     def duration(self) -> float:
@@ -423,9 +438,10 @@ class Rig:
         if isinstance(self.skins, Skin):
             self.skins = [self.skins]
         n = len(self.skeleton)
-        for skin in self.skins:
+        for k, skin in enumerate(self.skins):
             if skin.joints.size and (skin.joints.min() < 0 or skin.joints.max() >= n):
-                raise Skin2GltfError(f"skin {skin.name!r}: a joint is not a skeleton node")
+                who = skin.name if skin.name is not None else k
+                raise Skin2GltfError(f"skin {who!r}: a joint is not a skeleton node")
         for m in self.meshes:
             if m.skin is not None:
                 if not 0 <= m.skin < len(self.skins):
@@ -436,25 +452,140 @@ class Rig:
                                          f"0..{j - 1}")
             if m.node is not None and not 0 <= m.node < n:
                 raise Skin2GltfError(f"mesh {m.name!r}: node {m.node} does not exist")
-        for a in self.animations:
+        for k, a in enumerate(self.animations):
+            a.index = k
             for c in a.channels:
                 if not 0 <= c.node < n:
-                    raise Skin2GltfError(f"animation {a.label!r}: node {c.node} does not exist")
+                    raise Skin2GltfError(f"animation {a.label!r}: node {c.node} "
+                                         "does not exist")
 
     @property
     def skinned_meshes(self) -> list[Mesh]:
         """The meshes a skin deforms."""
         return [m for m in self.meshes if m.skin is not None]
 
-    def animation(self, name: str | None) -> Animation | None:
-        """The clip called ``name``, or the first clip for None (None when there is none)."""
-        if name is None:
-            return self.animations[0] if self.animations else None
-        for a in self.animations:
-            if a.name == name:
-                return a
-        known = ", ".join(repr(a.label) for a in self.animations) or "none"
-        raise Skin2GltfError(f"--clip: no clip named {name!r} (clips: {known})")
+    def animation(self, clip: str | int | None) -> Animation | None:
+        """The clip ``clip`` names (see :func:`find_clip`), or the first clip for None (None
+        when the rig has none). Every command's ``--clip`` goes through here."""
+        return find_clip(self.animations, clip)
+
+    def joint(self, joint: str | int, option: str = "--joint") -> int:
+        """The skeleton node ``joint`` names (see :func:`find_joint`)."""
+        return find_joint(self.skeleton.names, joint, option)
+
+
+def joint_label(names: list[str], j: int) -> str:
+    """Joint ``j`` in words: its name quoted (``'Hips'``), or ``joint 7`` when it has none."""
+    return repr(names[j]) if names[j] else f"joint {j}"
+
+
+def joint_title(names: list[str], j: int, kind: str = "joint") -> str:
+    """``joint 'Hips'``, or ``joint 7`` for a joint without a name (``kind`` for another word)."""
+    return f"{kind} {names[j]!r}" if names[j] else f"{kind} {j}"
+
+
+def node_name(names: list[str], j: int) -> str:
+    """Node ``j``'s name, or ``node_7`` for an unnamed one: what formats that need a name (BVH)
+    call it, and what :func:`find_joint` and BVH ``--motion`` matching know it by."""
+    return names[j] or f"node_{j}"
+
+
+def node_title(names: list[str], j: int) -> str:
+    """``node 'Armature'``, or ``node 7`` for a node without a name."""
+    return joint_title(names, j, "node")
+
+
+def _choices(labels: list[str], limit: int = 12) -> str:
+    shown = [f"{k} {t}" for k, t in enumerate(labels[:limit])]
+    if len(labels) > limit:
+        shown.append(f"... {len(labels) - limit} more")
+    return ", ".join(shown) or "none"
+
+
+def _lookup(names: list[str | None], wanted: str | int, aliases: dict[str, int]) -> int | None:
+    """Index of ``wanted`` among ``names``: the exact name, an alias (a label such as
+    ``(unnamed clip 2)``), an index, or the one name equal to it ignoring case; None if none.
+    Raises for a name that several entries share ignoring case."""
+    if isinstance(wanted, int) and not isinstance(wanted, bool):
+        return wanted if 0 <= wanted < len(names) else None
+    text = str(wanted)
+    if text in names:
+        return names.index(text)
+    if text in aliases:
+        return aliases[text]
+    stripped = text.strip()
+    if stripped.isascii() and stripped.isdigit():
+        k = int(stripped)
+        return k if k < len(names) else None
+    folded = stripped.casefold()
+    same = [k for k, n in enumerate(names) if n is not None and n.strip().casefold() == folded]
+    if len(same) > 1:
+        raise Skin2GltfError(f"{text!r} names {len(same)} entries ignoring case: "
+                             + ", ".join(f"{k} {names[k]!r}" for k in same)
+                             + "; give the exact name or the index")
+    return same[0] if same else None
+
+
+def _is_index(wanted: str | int) -> bool:
+    return isinstance(wanted, int) or (str(wanted).strip().isascii()
+                                       and str(wanted).strip().isdigit())
+
+
+def suggestion(names: list[str | None], wanted: str) -> str:
+    """`` (did you mean 'Walking'?)`` naming the name closest to ``wanted``, or ''."""
+    import difflib
+
+    folded = {n.casefold(): n for n in names if n}
+    close = difflib.get_close_matches(str(wanted).strip().casefold(), list(folded), n=1,
+                                      cutoff=0.6)
+    return f" (did you mean {folded[close[0]]!r}?)" if close else ""
+
+
+def find_clip(animations: list[Animation], clip: str | int | None) -> Animation | None:
+    """The clip ``clip`` names among ``animations``: None gives the first (None if there are
+    none); else a clip's name, its label (``(unnamed clip 0)``, or ``(unnamed)`` when one clip
+    alone has no name), its index (``0``), or a name equal to it ignoring case when only one
+    is. An unknown clip is an error listing the clips with their indexes and the closest
+    name."""
+    if clip is None:
+        return animations[0] if animations else None
+    names = [a.name for a in animations]
+    aliases = {f"(unnamed clip {k})": k for k, n in enumerate(names) if n is None}
+    unnamed = [k for k, n in enumerate(names) if n is None]
+    if len(unnamed) == 1:
+        aliases["(unnamed)"] = unnamed[0]
+    try:
+        k = _lookup(names, clip, aliases)
+    except Skin2GltfError as e:
+        raise Skin2GltfError(f"--clip: {e}") from None
+    if k is not None:
+        return animations[k]
+    labels = [repr(n) if n is not None else "(unnamed)" for n in names]
+    what = (f"no clip {str(clip).strip()}" if _is_index(clip)
+            else f"no clip named {clip!r}{suggestion(names, clip)}")
+    last = f"; or an index 0 to {len(names) - 1}" if names else ""
+    raise Skin2GltfError(f"--clip: {what} (clips: {_choices(labels)}{last})")
+
+
+def find_joint(names: list[str], joint: str | int, option: str = "--joint") -> int:
+    """Index into ``names`` of the joint ``joint`` names: a name, ``joint 7`` or ``node_7``
+    for an unnamed one, an index (``7``), or a name equal to it ignoring case when only one is.
+    An unknown joint is an error listing the joints with their indexes and the closest name."""
+    aliases = {}
+    for k, n in enumerate(names):
+        if not n:
+            aliases[f"joint {k}"] = aliases[node_name(names, k)] = k
+    try:
+        k = _lookup([n or None for n in names], joint, aliases)
+    except Skin2GltfError as e:
+        raise Skin2GltfError(f"{option}: {e}") from None
+    if k is not None:
+        return k
+    labels = [joint_label(names, j) for j in range(len(names))]
+    what = (f"no joint {str(joint).strip()}" if _is_index(joint)
+            else f"no joint named {joint!r}{suggestion(list(names), joint)}")
+    last = f"; or an index 0 to {len(names) - 1}" if names else ""
+    raise Skin2GltfError(f"{option}: {what} (joints: {_choices(labels)}{last})")
 
 
 def reoriented(rig: Rig, matrix: F64) -> Rig:
@@ -511,8 +642,40 @@ def _rotated_attributes(attributes: dict[str, F64], r: F64) -> dict[str, F64]:
     return out
 
 
+#: A last row of an inverse bind matrix this close to ``0 0 0 1`` (relative to the size of its
+#: linear part) is float rounding (``0.99999994`` for 1 in float32): readers repair it to exactly
+#: ``0 0 0 1``, and writers write it so, as the Khronos validator asks (ACCESSOR_INVALID_IBM);
+#: viewers drop the w that the last row makes, so the repair changes nothing they show. A row
+#: further off is not an affine matrix.
+NEAR_AFFINE = 1e-5
+
+
+def near_affine(matrices: F64) -> NDArray[np.bool_]:
+    """(J,) True where a (J, 4, 4) matrix's last row differs from ``0 0 0 1``, by at most
+    :data:`NEAR_AFFINE` times the size of its linear part (at least 1)."""
+    m = np.asarray(matrices, dtype=np.float64)
+    size = np.maximum(1.0, np.abs(m[:, :3, :3]).max(axis=(1, 2), initial=0.0))
+    off = np.abs(m[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1, initial=0.0)
+    return (off > 0.0) & (off <= NEAR_AFFINE * size)
+
+
+def with_exact_last_rows(matrices: F64) -> F64:
+    """(J, 4, 4) ``matrices`` with each :func:`near_affine` last row made exactly ``0 0 0 1``
+    (a copy when any is changed)."""
+    near = near_affine(matrices)
+    if not np.any(near):
+        return matrices
+    out = np.array(matrices, dtype=np.float64)
+    out[near, 3] = [0.0, 0.0, 0.0, 1.0]
+    return out
+
+
 def check_rig(rig: Rig, tolerance: float = 1e-5) -> list[str]:
-    """Rules of glTF skinning that the rig breaks, one readable line each (empty if none).
+    """Rules of glTF skinning that the rig model breaks, one readable line each (empty if none).
+
+    This judges the rig as it is; ``inspect`` lists what the glTF written of it would break
+    (the validator's rules, :func:`skin2gltf.io.gltf_rules.written_problems`), which differs
+    where the writer mends (weights renormalised, last rows made exact) and in tolerances.
 
     Checks weights (negative, not summing to 1, all zero), the same joint twice in one
     vertex, inverse bind matrices (last row not 0 0 0 1, singular), non-unit rotations in the
@@ -564,11 +727,11 @@ def check_rig(rig: Rig, tolerance: float = 1e-5) -> list[str]:
     n = np.linalg.norm(rig.skeleton.rotations, axis=1)
     bad = np.flatnonzero(np.abs(n - 1.0) > tolerance)
     for j in bad:
-        out.append(f"joint {rig.skeleton.names[j]!r}: rotation is not unit length "
+        out.append(f"{joint_title(rig.skeleton.names, j)}: rotation is not unit length "
                    f"(|q| = {n[j]:.6g})")
     for a in rig.animations:
         for c in a.channels:
-            who = f"animation {a.label!r}, {c.path} of {rig.skeleton.names[c.node]!r}"
+            who = f"animation {a.label!r}, {c.path} of {joint_label(rig.skeleton.names, c.node)}"
             if c.times.size and c.times[0] < 0.0:
                 out.append(f"{who}: negative key time {c.times[0]:.6g}")
             if np.any(np.diff(c.times) <= 0.0):

@@ -64,17 +64,19 @@ def test_stdin_gltf_must_embed_and_garbage_is_named_dash(glb, tmp_path):
     assert r.exit_code == 0
     r = run("inspect", "-", input=(tmp_path / "split.gltf").read_bytes())
     assert r.exit_code == 2
+    (bin_file,) = tmp_path.glob("split.*.bin")  # named by its content
     assert r.stderr.splitlines() == [
-        "Error: -: /buffers/0/uri: 'split.bin' is a separate file; a .gltf on standard input "
+        f"Error: -: /buffers/0/uri: '{bin_file.name}' is a separate file; a .gltf on standard "
+        "input "
         "must embed its buffers (data: URIs), or give the file's path"]
     r = run("inspect", "-", input=b"v 0 0 0\n")
     assert r.exit_code == 2 and r.stderr.startswith("Error: -: standard input is neither")
     r = run("inspect", "-", input=b"glTF\x02\x00\x00\x00")
     assert r.exit_code == 2 and r.stderr.startswith("Error: -: ")
     assert len(r.stderr.splitlines()) == 1 and "skin2gltf-stdin" not in r.stderr
-    r = run("convert", glb, "-o", "-")
+    r = run("bake", glb, "-o", "-")  # convert and cylinder write GLB there
     assert r.exit_code == 2 and r.stderr.splitlines() == [
-        "Error: -o: give --format (glb, gltf, bvh) for standard output (-o -)"]
+        "Error: -o: give --format (npz, pc2, mdd, glb, gltf) for standard output (-o -)"]
     r = run("convert", glb, "-o", tmp_path / "noext", "--format", "glb", "-q")
     assert r.exit_code == 0 and (tmp_path / "noext").read_bytes()[:4] == b"glTF"
     r = run("convert", glb, "-o", tmp_path / "x.glb", "--format", "gltf")
@@ -115,7 +117,7 @@ def test_every_command_accepts_q_and_v(glb, tmp_path):
         assert quiet.stdout == loud.stdout, name  # the command's own output is the same
     loud = run("convert", glb, "-o", tmp_path / "v.glb", "-v")
     first = loud.stderr.splitlines()[0]
-    assert first.startswith(f"read {glb}: 3 joints, 32 vertices, 'bend' 6 s")
+    assert first.startswith(f"read {glb}: 3 joints, 32 vertices, clip 'bend' 6 s")
     r = run("inspect", glb, "-q", "-v")
     assert r.exit_code == 2 and r.stderr.splitlines() == [
         "Error: -q/--quiet and -v/--verbose: give one or the other"]

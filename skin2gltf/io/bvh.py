@@ -45,7 +45,7 @@ from numpy.typing import NDArray
 from .. import quat, transforms
 from ..errors import Skin2GltfError
 from ..limits import MAX_MAGNITUDE
-from ..rig import Animation, Channel, Mesh, Rig, Skeleton, Skin
+from ..rig import Animation, Channel, Mesh, Rig, Skeleton, Skin, node_name
 from .files import formatted, write_atomic
 from .text import read_text
 
@@ -475,31 +475,86 @@ def skeleton_and_clip(bvh: BvhFile, *, scale: float = 1.0, up: str = "y",
                 c.values = (quat.rotate(qc, c.values) if c.path == "translation"
                             else quat.multiply(qc, c.values))
     skeleton = Skeleton(list(bvh.names), bvh.parents.copy(), offsets, rest_q)
-    return skeleton, (Animation(name, channels) if frames else None)
+    # The file's own frame time goes with the clip (into the glTF animation's extras), so
+    # that BVH written from it again has the same frame time, not one estimated from float32.
+    extras = {"extras": {FRAME_TIME_EXTRA: bvh.frame_time}}
+    return skeleton, (Animation(name, channels, extras) if frames else None)
 
 
 def _make_rig(name: str, skeleton: Skeleton, animation: Animation | None,
               body: str, notes: list[str]) -> Rig:
     """The one place this module builds a Rig: a skin over every node, the body as its mesh."""
-    from ..body import capsule_body
+    from ..body import capsule_body, loose_joints
     from ..skinning import bind_inverses, rest_world
 
     meshes = []
     if body == "capsules":
-        b = capsule_body(rest_world(skeleton)[:, :3, 3], skeleton.parents)
+        b = capsule_body(rest_world(skeleton)[:, :3, 3], skeleton.parents,
+                         loose=loose_joints(skeleton, animation))
         meshes.append(Mesh(f"{name}_body", b.positions, b.faces, b.joints, b.weights))
     skin = Skin(np.arange(len(skeleton)), bind_inverses(skeleton), name=f"{name}_skin")
     return Rig(name, skeleton, skin, meshes, [] if animation is None else [animation], notes=notes)
 
 
-def read_bvh(path: str | os.PathLike, *, scale: float = 1.0, up: str = "y",
+#: Units BVH files come in, by the factor that takes them to metres. CMU's motion capture
+#: (the cgspeed BVH conversion of its ASF/AMC) measures in inches / 0.45.
+UNITS = (("metres", 1.0), ("CMU units (inches / 0.45)", 0.0254 / 0.45), ("inches", 0.0254),
+         ("centimetres", 0.01), ("millimetres", 0.001))
+#: Heights (m) of a standing human figure: a unit is guessed only when it puts the figure here.
+HUMAN_HEIGHT = (0.9, 2.3)
+TYPICAL_HEIGHT = 1.7  # m; of two units that both fit, the one nearer this wins
+
+
+def rest_height(bvh: BvhFile, up: str = "y") -> tuple[float, bool]:
+    """The rest pose's height (extent along the up axis, in the file's units) and whether the
+    skeleton is a whole human body standing up (:func:`skin2gltf.humanoid.is_standing`)."""
+    from ..humanoid import body_groups, is_standing
+
+    world = bvh.offsets.copy()
+    for j, p in enumerate(bvh.parents):
+        if p >= 0:
+            world[j] += world[p]
+    if up == "z":
+        world = world @ transforms.y_up_from_z_up()[:3, :3].T
+    height = float(np.ptp(world[:, 1])) if world.size else 0.0
+    return height, is_standing(body_groups(list(bvh.names), bvh.parents, world), world)
+
+
+def guess_scale(bvh: BvhFile, up: str = "y") -> tuple[float, str | None]:
+    """The scale to metres of a human figure's file, and a note saying so (None: 1, no note).
+
+    A skeleton that is a whole human body standing up (by its joints' names or its shape, with
+    its head above the hips and its feet below them) and whose rest
+    pose is :data:`HUMAN_HEIGHT` tall in one of :data:`UNITS` (the one nearest
+    :data:`TYPICAL_HEIGHT` when several fit) is taken to be in that unit. Figures already in
+    metres, and skeletons that are not a human body, keep the file's units.
+    """
+    height, human = rest_height(bvh, up)
+    if not human or height <= 0.0:
+        return 1.0, None
+    lo, hi = HUMAN_HEIGHT
+    fits = [(abs(np.log(height * f / TYPICAL_HEIGHT)), unit, f) for unit, f in UNITS
+            if lo <= height * f <= hi]
+    if not fits:
+        return 1.0, None
+    _, unit, factor = min(fits)
+    if factor == 1.0:
+        return 1.0, None
+    return factor, (f"{bvh.path}: a human figure {height:.4g} units tall, taken as {unit}: "
+                    f"scaled by {factor:.6g} to {height * factor:.3g} m; --scale 1 keeps the "
+                    "file's units")
+
+
+def read_bvh(path: str | os.PathLike, *, scale: float | None = None, up: str = "y",
              body: str = "capsules") -> Rig:
     """The rig of a BVH file: its skeleton, its clip and a generated body.
 
     Parameters
     ----------
     path : the ``.bvh`` file.
-    scale : multiplies every length (0.01 for centimetres, 0.0254 for inches, to metres).
+    scale : multiplies every length (0.01 for centimetres, 0.0254 for inches, to metres);
+        None guesses it for a human figure (:func:`guess_scale`) and says so in
+        ``rig.guesses``.
     up : ``'y'`` (most BVH files) or ``'z'`` to stand a Z-up file upright.
     body : ``'capsules'`` (a tapered capsule around each bone, smoothly skinned) or ``'none'``
         (no mesh: the skeleton and the clip only).
@@ -514,13 +569,21 @@ def read_bvh(path: str | os.PathLike, *, scale: float = 1.0, up: str = "y",
     name = os.fspath(path)
     bvh = parse_bvh(read_text(name), name)
     stem = Path(name).stem or "motion"
+    guesses = []
+    if scale is None:
+        if up not in UPS:
+            raise Skin2GltfError(f"--up: {up!r} is not one of {', '.join(UPS)}")
+        scale, note = guess_scale(bvh, up)
+        guesses += [note] if note else []
     skeleton, clip = skeleton_and_clip(bvh, scale=scale, up=up, name=stem)
     notes = [f"{name}: {int((~bvh.end_site).sum())} joints, {int(bvh.end_site.sum())} end "
              f"sites, {bvh.motion.shape[0]} frames at {1.0 / bvh.frame_time:.6g} fps"]
     try:
-        return _make_rig(stem, skeleton, clip, body, notes)
+        rig = _make_rig(stem, skeleton, clip, body, notes)
     except Skin2GltfError as e:  # the body's complaint, said of this file
         raise Skin2GltfError(f"{name}: {e}") from None
+    rig.guesses.extend(guesses)
+    return rig
 
 
 # -- the model to BVH ------------------------------------------------------------------------
@@ -563,6 +626,70 @@ def _uniform_world_scale(parents: I64, scales: F64, names: list[str]) -> F64:
     return out
 
 
+#: Frame rates a clip's key spacing is snapped to when every key is within float32 precision
+#: of it (NTSC rates among them), with the rounded frame times BVH files write for them
+#: (``0.0083333`` for 120 fps).
+NICE_FPS = (1, 2, 4, 5, 6, 8, 10, 12, 15, 24000 / 1001, 24, 25, 30000 / 1001, 30, 48, 50,
+            60000 / 1001, 60, 72, 90, 100, 120, 144, 240)
+NICE_FRAME_TIMES = tuple(sorted({float(f"{1.0 / f:.{d}g}") for f in NICE_FPS for d in (4, 5, 6, 7)}
+                                | {1.0 / f for f in NICE_FPS}))
+#: Where a glTF animation written from BVH keeps the file's own frame time (its ``extras``).
+FRAME_TIME_EXTRA = "bvhFrameTime"
+_F32_EPS = float(np.finfo(np.float32).eps)
+
+
+def _on_grid(keys: F64, dt: float, tolerance: F64) -> bool:
+    """True when every key is a whole number of ``dt`` from 0 within ``tolerance`` (per key);
+    the first key need not be at 0 (frames before it hold its pose)."""
+    if not (np.isfinite(dt) and dt > 0.0):
+        return False
+    n = np.round(keys / dt)
+    return bool(n[0] >= 0 and np.all(np.diff(n) > 0)
+                and np.all(np.abs(keys - n * dt) <= tolerance))
+
+
+def key_spacing(keys: F64, hint: float | None = None) -> float | None:
+    """The frame time of keys (K,) that lie on a grid ``i * dt`` from 0, or None.
+
+    Keys read from glTF are float32, so each may be off its frame by half a float32 step of its
+    time: the tolerance is 1e-4 of a frame plus 2 float32 epsilons of the key's time. ``hint``
+    (the source's own frame time) wins when the keys fit it and two of them are one frame
+    apart. Else ``dt`` is the least-squares
+    fit of ``t_i = n_i dt`` over all keys, snapped to a rate of :data:`NICE_FRAME_TIMES` when
+    every key is within float32 precision of that rate's grid (the nearest such rate).
+    """
+    keys = np.asarray(keys, dtype=np.float64)
+    if keys.size < 2:
+        return None
+    steps = np.diff(keys)
+    # The source's frame time, unless the keys are on a coarser grid (a clip resampled to a
+    # lower rate keeps its extras, but not one key a frame).
+    if (hint is not None and steps.min() <= hint * (1.0 + 1e-3)
+            and _on_grid(keys, hint, 1e-4 * hint + 2 * _F32_EPS * keys)):
+        return float(hint)
+    # The typical step, or the shortest where keys were dropped (a simplified clip).
+    for dt0 in dict.fromkeys((float(np.median(steps)), float(steps.min()))):
+        if not dt0 > 0.0:
+            return None
+        n = np.round(keys / dt0)
+        dt = float(np.dot(n, keys) / np.dot(n, n))
+        if _on_grid(keys, dt, 1e-4 * dt + 2 * _F32_EPS * keys):
+            break
+    else:
+        return None
+    precise = 2 * _F32_EPS * np.maximum(keys, dt)
+    nice = [c for c in NICE_FRAME_TIMES if abs(c - dt) <= 1e-3 * dt and _on_grid(keys, c, precise)]
+    return min(nice, key=lambda c: abs(c - dt)) if nice else dt
+
+
+def _frame_time_hint(animation: Animation) -> float | None:
+    extras = animation.extras.get("extras")
+    value = extras.get(FRAME_TIME_EXTRA) if isinstance(extras, dict) else None
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value) if np.isfinite(value) and value > 0 else None
+    return None
+
+
 def _frame_times(animation: Animation | None, fps: float | None) -> tuple[F64, float]:
     from ..skinning import clip_times
 
@@ -574,12 +701,11 @@ def _frame_times(animation: Animation | None, fps: float | None) -> tuple[F64, f
     keys = np.unique(np.concatenate([c.times for c in animation.channels]))
     if keys.size == 1:
         return keys[:1].copy(), 1.0 / 30.0
-    dt = float(keys[1] - keys[0])
-    steps = keys / dt
-    if dt <= 0 or np.max(np.abs(steps - np.round(steps))) > 1e-4:
-        raise Skin2GltfError(f"clip {animation.name!r}: its keys are not evenly spaced from 0, "
+    dt = key_spacing(keys, _frame_time_hint(animation))
+    if dt is None:
+        raise Skin2GltfError(f"{animation.title}: its keys are not evenly spaced from 0, "
                              "as BVH frames are; give --fps to sample it")
-    return np.arange(int(np.round(steps[-1])) + 1) * dt, dt
+    return np.arange(int(np.round(keys[-1] / dt)) + 1) * dt, dt
 
 
 @dataclass
@@ -597,29 +723,45 @@ class _BvhPose:
 
 def _bvh_pose(skeleton: Skeleton, animation: Animation | None, times: F64,
               order: str) -> _BvhPose:
+    """The BVH of the skeleton: its zero pose is the rig's rest pose, joint frames in world axes.
+
+    With ``R_j`` the rig's rest world rotation of ``j`` and ``W_j(t)`` its world rotation at
+    ``t``, the BVH joint's world rotation is ``W_j(t) R_j^-1`` (identity at rest), so its channel
+    rotation is ``R_p q_j(t) R_j^-1`` (``q_j`` the rig's local rotation, ``p`` the parent;
+    ``R_p = 1`` for a root) and its ``OFFSET`` is ``R_p t_j``, the rest offset from the parent in
+    world axes. Joint positions are the rig's at every frame; retargeters, which take a BVH's
+    zero pose as its rest, see the rig's own rest.
+    """
     from scipy.spatial.transform import Rotation
 
-    from ..skinning import rest_world, sample_local
+    from ..skinning import forward_kinematics_rigid, rest_world, sample_local
 
     n, par = len(skeleton), skeleton.parents
     tr, rot, sc = sample_local(skeleton, animation, times)
     # BVH frames have no scale: a uniform one is folded into the children's offsets.
     sw = _uniform_world_scale(par, sc, skeleton.names)
     rest_sw = _uniform_world_scale(par, skeleton.scales, skeleton.names)
-    parent_sw = np.where(par >= 0, sw[:, np.maximum(par, 0)], 1.0)
-    offsets = np.where(par >= 0, rest_sw[np.maximum(par, 0)], 1.0)[:, None] * skeleton.translations
-    positions = parent_sw[..., None] * tr - offsets
+    rest_q, _ = forward_kinematics_rigid(par, quat.normalize(skeleton.rotations),
+                                         skeleton.translations)
+    has_parent = par >= 0
+    parent_q = np.where(has_parent[:, None], rest_q[np.maximum(par, 0)], quat.IDENTITY)
+    parent_sw = np.where(has_parent, sw[:, np.maximum(par, 0)], 1.0)
+    rest_parent_sw = np.where(has_parent, rest_sw[np.maximum(par, 0)], 1.0)
+    offsets = quat.rotate(parent_q, rest_parent_sw[:, None] * skeleton.translations)
+    positions = quat.rotate(parent_q, parent_sw[..., None] * tr) - offsets
+    local = quat.multiply(quat.multiply(parent_q, quat.normalize(rot)), quat.conjugate(rest_q))
     size = float(np.ptp(rest_world(skeleton)[:, :3, 3], axis=0).max(initial=0.0)) or 1.0
-    moves = np.any(np.abs(positions) > 1e-9 * size, axis=(0, 2)) | (par < 0)
-    turned = ~np.all(np.abs(np.abs(np.sum(rot * quat.IDENTITY, axis=-1)) - 1.0) < 1e-12, axis=0)
-    children = np.bincount(par[par >= 0], minlength=n)
+    moves = np.any(np.abs(positions) > 1e-9 * size, axis=(0, 2)) | ~has_parent
+    turned = ~np.all(np.abs(np.abs(np.sum(local * quat.IDENTITY, axis=-1)) - 1.0) < 1e-12,
+                     axis=0)
+    children = np.bincount(par[has_parent], minlength=n)
     end_site = np.array([
         par[j] >= 0 and children[j] == 0 and not moves[j] and not turned[j]
         and skeleton.names[j] == f"{skeleton.names[par[j]]}_end" and children[par[j]] == 1
         for j in range(n)], dtype=bool).reshape(n)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # gimbal lock: the angles still compose
-        euler = Rotation.from_quat(rot.reshape(-1, 4)).as_euler(order, degrees=True)
+        euler = Rotation.from_quat(local.reshape(-1, 4)).as_euler(order, degrees=True)
     euler = np.unwrap(euler.reshape(times.size, n, 3), period=360.0, axis=0)
     return _BvhPose(offsets, positions, euler, moves, end_site)
 
@@ -676,9 +818,12 @@ def format_bvh(skeleton: Skeleton, animation: Animation | None, *, fps: float | 
     rotation_order : the rotation channels of every joint, e.g. ``'ZXY'`` for
         ``Zrotation Xrotation Yrotation`` (R = Rz Rx Ry).
 
-    Every root gets position channels, other joints only when their translation moves. A leaf
-    named ``<parent>_end`` that never turns or moves is written as the parent's ``End Site``;
-    other leaves get a zero ``End Site``. Uniform scales are folded into the offsets.
+    The zero pose (every channel 0) is the skeleton's rest pose with every joint's frame in
+    world axes, as retargeters read a BVH (see :func:`_bvh_pose`); joint positions are the
+    skeleton's at every frame. Every root gets position channels, other joints only when their
+    translation moves. A leaf named ``<parent>_end`` that never turns or moves is written as the
+    parent's ``End Site``; other leaves get a zero ``End Site``. Uniform scales are folded into
+    the offsets.
     """
     order = rotation_order.upper()
     if order not in ROTATION_ORDERS:
@@ -710,12 +855,9 @@ def write_bvh(rig: Rig, path: str | os.PathLike, *, clip: str | None = None,
     return [path]
 
 
-def _skeleton_of(rig: Rig, animation: Animation | None) -> tuple[Skeleton, Animation | None]:
-    """What BVH carries of a rig: its skins' joints and their ancestors (every node when it
-    has no skin), in the rig's order, with the clip's transform channels on them. An unnamed
-    node is called ``node_<index>`` by its index in the rig, as ``inspect`` shows it."""
-    from dataclasses import replace
-
+def _written_nodes(rig: Rig) -> list[int]:
+    """The rig's nodes BVH carries: its skins' joints and their ancestors (every node when it
+    has no skin), in the rig's order (parents first)."""
     sk = rig.skeleton
     keep: set[int] = set()
     for skin in rig.skins:
@@ -724,9 +866,33 @@ def _skeleton_of(rig: Rig, animation: Animation | None) -> tuple[Skeleton, Anima
             while j >= 0 and j not in keep:
                 keep.add(j)
                 j = int(sk.parents[j])
-    nodes = sorted(keep) if keep else list(range(len(sk)))  # parents still come first
+    return sorted(keep) if keep else list(range(len(sk)))
+
+
+def bvh_names(rig: Rig) -> list[str]:
+    """The name :func:`write_bvh` gives each node of the rig (N,): its name with runs of
+    whitespace and braces made ``_``, ``node_<index>`` for an unnamed one
+    (:func:`skin2gltf.rig.node_name`), ``_2``, ``_3`` ... after a name already given. Nodes the
+    BVH does not carry (a mesh's) are named after those it does."""
+    nodes = _written_nodes(rig)
+    others = sorted(set(range(len(rig.skeleton))) - set(nodes))
+    taken: set[str] = set()
+    out = [""] * len(rig.skeleton)
+    for j in nodes + others:
+        out[j] = _bvh_name(node_name(rig.skeleton.names, j), j, taken)
+    return out
+
+
+def _skeleton_of(rig: Rig, animation: Animation | None) -> tuple[Skeleton, Animation | None]:
+    """What BVH carries of a rig (:func:`_written_nodes`), named as :func:`bvh_names` says,
+    with the clip's transform channels on them."""
+    from dataclasses import replace
+
+    sk = rig.skeleton
+    nodes = _written_nodes(rig)
     new = {old: k for k, old in enumerate(nodes)}
-    part = Skeleton([sk.names[j] or f"node_{j}" for j in nodes],
+    names = bvh_names(rig)
+    part = Skeleton([names[j] for j in nodes],
                     [new[int(sk.parents[j])] if sk.parents[j] >= 0 else -1 for j in nodes],
                     sk.translations[nodes], sk.rotations[nodes], sk.scales[nodes])
     if animation is None:
@@ -734,6 +900,21 @@ def _skeleton_of(rig: Rig, animation: Animation | None) -> tuple[Skeleton, Anima
     channels = [replace(c, node=new[c.node]) for c in animation.channels
                 if c.node in new and c.path != "weights"]
     return part, replace(animation, channels=channels)
+
+
+def _pair_by_name(rig: Rig, source_names: list[str]) -> dict[int, int]:
+    """``{rig joint: BVH joint}`` by name: first the names :func:`bvh_names` gives the rig's
+    nodes (so that the rig's own BVH pairs every joint, unnamed and same-named ones too), then
+    the rig's own names for joints still unpaired, with BVH joints not yet taken."""
+    from ..retarget import match_by_name
+
+    mapping = match_by_name(bvh_names(rig), source_names)
+    taken = set(mapping.values())
+    for j, s in match_by_name(rig.skeleton.names, source_names).items():
+        if j not in mapping and s not in taken:
+            mapping[j] = s
+            taken.add(s)
+    return mapping
 
 
 # -- a BVH clip on another rig ---------------------------------------------------------------
@@ -744,15 +925,20 @@ def motion_onto_rig(rig: Rig, motion: str | os.PathLike,
     """The rig with the clip of the BVH file ``motion`` retargeted onto it, as its first clip.
 
     Joints are paired by name (case-insensitive, ignoring prefixes such as ``mixamorig:``;
-    :func:`skin2gltf.retarget.match_by_name`) or by the ``joint_map`` file (see
+    :func:`skin2gltf.retarget.match_by_name`; a rig joint also goes by the name
+    :func:`write_bvh` gives it, :func:`bvh_names`, e.g. ``node_7`` for an unnamed one) or by
+    the ``joint_map`` file (see
     :func:`skin2gltf.io.joint_map.read_joint_map`); see :func:`skin2gltf.retarget.retarget`
     for the method. The BVH's units do not matter (the root's motion is scaled by the ratio of
     hip heights); ``up`` is the BVH's up axis. Rig joints without a partner keep their rest pose;
-    ``rig.notes`` lists them.
+    ``rig.notes`` lists them, and ``rig.warnings`` names the parts of the body (hips, spine,
+    head, arms, legs; :func:`skin2gltf.retarget.coverage`) that no paired joint moves. Name
+    matching that pairs almost nothing (:attr:`skin2gltf.retarget.Coverage.too_little`) is an
+    error naming ``--joint-map``; a joint map is taken as given.
     """
     from dataclasses import replace
 
-    from ..retarget import match_by_name, retarget
+    from ..retarget import coverage, retarget
     from .joint_map import read_joint_map
 
     name = os.fspath(motion)
@@ -763,7 +949,7 @@ def motion_onto_rig(rig: Rig, motion: str | os.PathLike,
         raise Skin2GltfError(f"{name}: --motion: the file has no frames")
     target = rig.skeleton
     if joint_map is None:
-        mapping = match_by_name(target.names, source.names)
+        mapping = _pair_by_name(rig, source.names)
         how = "by name"
     else:
         mapping = read_joint_map(joint_map, target.names, source.names)
@@ -771,19 +957,35 @@ def motion_onto_rig(rig: Rig, motion: str | os.PathLike,
     if not mapping:
         raise Skin2GltfError(f"{name}: --motion: no joint of {rig.name!r} matches a joint of the "
                              "BVH by name (give --joint-map)")
+    # The rig's joints are its skins' (every node for a bare skeleton), not mesh nodes.
+    joints = sorted({int(j) for s in rig.skins for j in s.joints}) or list(range(len(target)))
+    cover = coverage(target, mapping, joints)
+    if joint_map is None and cover.too_little:
+        shown = ", ".join(target.names[j] or f"joint {j}" for j in cover.paired) or "none"
+        raise Skin2GltfError(
+            f"{name}: --motion: only {len(cover.paired)} of {len(joints)} joints of "
+            f"{rig.name!r} match a BVH joint by name ({shown}), so the rig would hardly move; "
+            "pair the joints with --joint-map MAP.json")
     times = np.arange(bvh.motion.shape[0]) * bvh.frame_time
     taken = {a.name for a in rig.animations}
     clip_name, k = stem, 1
     while clip_name in taken:
         k += 1
         clip_name = f"{stem}_{k}"
-    moved = retarget(target, source, clip, mapping, times, name=clip_name)
-    # The rig's joints are its skins' (every node for a bare skeleton), not mesh nodes.
-    joints = sorted({int(j) for s in rig.skins for j in s.joints}) or list(range(len(target)))
-    unmatched = [target.names[j] for j in joints if j not in mapping]
+    moved = replace(retarget(target, source, clip, mapping, times, name=clip_name),
+                    extras=clip.extras)
+    unmatched = [target.names[j] or f"joint {j}" for j in joints if j not in mapping]
     notes = [f"{name}: {len(joints) - len(unmatched)} of {len(joints)} rig joints follow the "
              f"BVH ({how})"]
     if unmatched:
         notes.append(f"{name}: {len(unmatched)} rig joints have no BVH joint and keep their "
                      f"rest pose: {', '.join(unmatched)}")
-    return replace(rig, animations=[moved, *rig.animations], notes=[*rig.notes, *notes])
+    warnings = []
+    if cover.still:
+        which = ", ".join(cover.still)
+        warnings.append(f"{name}: --motion leaves the {which} of {rig.name!r} in the rest pose "
+                        f"(no joint of {'it' if len(cover.still) == 1 else 'them'} is paired "
+                        f"{how}; {len(cover.paired)} of {len(joints)} rig joints follow the "
+                        "BVH); pair them with --joint-map MAP.json")
+    return replace(rig, animations=[moved, *rig.animations], notes=[*rig.notes, *notes],
+                   warnings=[*rig.warnings, *warnings])

@@ -20,9 +20,9 @@ import numpy as np
 from .. import __version__, quat
 from ..errors import Skin2GltfError
 from ..quantize import NORMALIZED_PATHS, normalized_ints
-from ..rig import Mesh, Rig, common_ancestor
+from ..rig import Mesh, Rig, common_ancestor, node_title, with_exact_last_rows
 from ..skinning import limit_influences, weight_colors
-from .files import write_many_atomic
+from .atomic import write_gltf_file, write_gltf_with_bin
 
 GENERATOR = f"skin2gltf {__version__}"
 ARRAY_BUFFER = 34962
@@ -202,8 +202,8 @@ def _node_jsons(rig: Rig) -> list[dict]:
         fits = np.isfinite(trs.astype("<f4")).all(axis=1)
     if not fits.all():
         j = int(np.argmin(fits))
-        raise Skin2GltfError(f"node {sk.names[j]!r}: transform: a value is too large for "
-                             "float32 (or not finite)")
+        raise Skin2GltfError(f"{node_title(sk.names, j)}: transform: a value is too large "
+                             "for float32 (or not finite)")
     moved = np.any(sk.translations != 0.0, axis=1).tolist()
     turned = np.any(sk.rotations != quat.IDENTITY, axis=1).tolist()
     scaled = np.any(sk.scales != 1.0, axis=1).tolist()
@@ -349,7 +349,8 @@ def _document(
     joint_type = np.dtype("<u2") if big else np.dtype("u1")
     for s_i, skin in enumerate(rig.skins):
         who = f"skin {skin.name if skin.name is not None else s_i!r}"
-        ibm = np.swapaxes(skin.inverse_binds, 1, 2)  # column-major for glTF
+        # Last rows exactly 0 0 0 1 in float32, as the validator asks (rig.near_affine).
+        ibm = np.swapaxes(with_exact_last_rows(skin.inverse_binds), 1, 2)  # column-major
         entry = {"joints": [int(j) for j in skin.joints],
                  "inverseBindMatrices": blob.accessor(_f32(ibm, who).reshape(-1, 16),
                                                       width=16)}
@@ -398,7 +399,7 @@ def _document(
             else:
                 node = part.node
             if node in placed and placed[node][0] != written[key]:
-                raise Skin2GltfError(f"mesh {part.name!r}: node {sk.names[node]!r} already "
+                raise Skin2GltfError(f"mesh {part.name!r}: {node_title(sk.names, node)} already "
                                      "carries another mesh")
             placed[node] = (written[key], part.skin)
         jt = joint_type if part.skin is not None else None
@@ -436,7 +437,7 @@ def _document(
             t32 = _f32(c.times, f"{who}: key times")
             if t32.size > 1 and np.any(np.diff(t32) <= 0):
                 raise Skin2GltfError(
-                    f"{who}: key times of node {sk.names[c.node]!r} are not "
+                    f"{who}: key times of {node_title(sk.names, c.node)} are not "
                     "strictly increasing in float32"
                 )
             values = c.values
@@ -494,7 +495,47 @@ def _document(
     else:
         doc.pop("bufferViews", None)
         doc.pop("accessors", None)
+    _declare_extensions(doc)
     return doc, blob
+
+
+def extension_names(value: object) -> set[str]:
+    """The names of every extension object in a glTF JSON value (``extras`` not looked in)."""
+    found: set[str] = set()
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, dict):
+            for key, item in v.items():
+                if key == "extras":
+                    continue
+                if key == "extensions" and isinstance(item, dict):
+                    found.update(item)
+                stack.append(item)
+        elif isinstance(v, list):
+            stack.extend(v)
+    return found
+
+
+def _declare_extensions(doc: dict) -> None:
+    """Every extension object written is declared in ``extensionsUsed`` (the validator's
+    UNDECLARED_EXTENSION), and ``extensionsRequired`` names only extensions still used (its
+    UNUSED_EXTENSION_REQUIRED); the source's order first, then the others by name."""
+    used = list(doc.get("extensionsUsed", []))
+    body = {k: v for k, v in doc.items() if k not in ("extensionsUsed", "extensionsRequired")}
+    used += sorted(extension_names(body) - set(used))
+    required = [n for n in doc.get("extensionsRequired", []) if n in used]
+    doc.pop("extensionsUsed", None)
+    doc.pop("extensionsRequired", None)
+    ordered = {}
+    if used:
+        ordered["extensionsUsed"] = used
+    if required:
+        ordered["extensionsRequired"] = required
+    rest = dict(doc)
+    doc.clear()
+    doc.update(rest if not ordered else {**{k: rest[k] for k in ("asset",) if k in rest},
+                                         **ordered, **rest})
 
 
 def json_bytes(doc: dict) -> bytes:
@@ -540,7 +581,8 @@ def write_gltf(
     color_weights: bool = False,
     max_influences: int = 4,
 ) -> list[Path]:
-    """Write ``rig`` as ``.glb`` or ``.gltf`` (with a ``.bin`` beside it unless ``embed``).
+    """Write ``rig`` as ``.glb`` or ``.gltf`` (with a ``<stem>.<hash8>.bin`` beside it unless
+    ``embed``: the buffer is named by the first 8 hex digits of its SHA-256).
 
     Returns the paths written. Nothing is left behind if writing fails.
     """
@@ -563,18 +605,20 @@ def write_gltf(
                 blob.write_to(f.write)
                 f.write(pad)
 
-        write_many_atomic([(path, fill_glb)])
+        write_gltf_file(path, fill_glb)
         return [path]
     if embed or not blob.size:
         if blob.size:
             doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + \
                 base64.b64encode(blob.data()).decode("ascii")
         js = json_bytes(doc)
-        write_many_atomic([(path, lambda f: f.write(js))])
+        write_gltf_file(path, lambda f: f.write(js))
         return [path]
-    bin_path = path.with_suffix(".bin")
-    doc["buffers"][0]["uri"] = bin_path.name
-    js = json_bytes(doc)
-    write_many_atomic([(bin_path, lambda f: blob.write_to(f.write)),
-                       (path, lambda f: f.write(js))])
-    return [path, bin_path]
+
+    def named(uri: str) -> bytes:
+        doc["buffers"][0]["uri"] = uri
+        return json_bytes(doc)
+
+    # The buffer is named by its content (<stem>.<hash8>.bin), so the new pair replaces the
+    # old one as a unit (see skin2gltf.io.atomic.write_gltf_with_bin).
+    return write_gltf_with_bin(path, lambda f: blob.write_to(f.write), named)
