@@ -96,7 +96,10 @@ def gltf_with_files(folder: Path, image: str | None = "tex.png") -> Path:
     src = textured_obj(folder / "src", texture=png_bytes(4, 4, bytes(range(48))))
     assert run("convert", src, "-o", folder / "tri.gltf").exit_code == 0
     js = json.loads((folder / "tri.gltf").read_text())
-    assert js["buffers"][0]["uri"] == "tri.bin"
+    # The writer names the buffer by its content (tri.<hash8>.bin); the cases below want a
+    # plain name to link, swap and replace.
+    os.replace(folder / js["buffers"][0]["uri"], folder / "tri.bin")
+    js["buffers"][0]["uri"] = "tri.bin"
     if image is not None:
         js["images"] = [{"uri": image}]
         if not (folder / image).exists() and not (folder / image).is_symlink():

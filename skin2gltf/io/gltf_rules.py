@@ -241,20 +241,13 @@ class _Checker:
 
     def skins(self) -> None:
         parent = self.parents()
-
-        def chain(j: int) -> list[int]:
-            out = [j]
-            while parent[out[-1]] >= 0:
-                out.append(parent[out[-1]])
-            return out
-
+        root = _roots(parent)
         for s, skin in enumerate(self.array("skins")):
             sp = f"/skins/{s}"
             joints = skin["joints"]
-            roots = {chain(j)[-1] for j in joints}
-            if len(roots) > 1:
+            if len({root[j] for j in joints}) > 1:
                 self.add(f"{sp}/joints", "the joints are in several trees", "SKIN_NO_COMMON_ROOT")
-            elif "skeleton" in skin and any(skin["skeleton"] not in chain(j) for j in joints):
+            elif "skeleton" in skin and not _all_under(parent, skin["skeleton"], joints):
                 self.add(f"{sp}/skeleton", f"node {skin['skeleton']} is not an ancestor of "
                          "every joint", "SKIN_SKELETON_INVALID")
             if "inverseBindMatrices" not in skin:
@@ -522,3 +515,36 @@ def _first(places: list[str]) -> str:
 
 def _more(places: list[str]) -> str:
     return f" (and {count(len(places) - 1, 'other place')})" if len(places) > 1 else ""
+
+
+def _roots(parent: list[int]) -> list[int]:
+    """The root of every node's tree, in time linear in the number of nodes (each walk up
+    stops at a node whose root is known, and the nodes it passed learn theirs)."""
+    root = [-1] * len(parent)
+    for j in range(len(parent)):
+        path, k = [], j
+        while root[k] < 0 and parent[k] >= 0:
+            path.append(k)
+            k = parent[k]
+        r = root[k] if root[k] >= 0 else k
+        root[k] = r
+        for p in path:
+            root[p] = r
+    return root
+
+
+def _all_under(parent: list[int], top: int, joints: list[int]) -> bool:
+    """Whether every joint is ``top`` or a descendant of it (one walk down from ``top``)."""
+    if not 0 <= top < len(parent):
+        return False
+    children: list[list[int]] = [[] for _ in parent]
+    for c, p in enumerate(parent):
+        if p >= 0:
+            children[p].append(c)
+    under, stack = {top}, [top]
+    while stack:
+        for c in children[stack.pop()]:
+            if c not in under:
+                under.add(c)
+                stack.append(c)
+    return all(j in under for j in joints)
