@@ -14,8 +14,16 @@ import numpy as np
 
 from . import deformers
 from .errors import Skin2GltfError
+from .limits import (
+    DEFAULT,
+    Budget,
+    LimitError,
+    Limits,
+    check_output_pixels,
+    check_posed_bytes,
+)
 from .playback import check_clip_time, is_seamless
-from .rig import Animation, Rig
+from .rig import Animation, Rig, find_joint
 from .skinning import flat_view, sample_times, weight_colors, world_matrices
 
 STILL, SHEET, MOVIE = "still", "sheet", "movie"
@@ -48,13 +56,7 @@ def joint_index(rig: Rig, joint: str) -> int:
     flat view's palette (:func:`skin2gltf.skinning.flat_view`): for a rig with one skin, the
     skin's own joint index."""
     names = [rig.skeleton.names[int(n)] for n in flat_view(rig).skins[0].joints]
-    if joint in names:
-        return names.index(joint)
-    if joint.strip().isdigit() and int(joint) < len(names):
-        return int(joint)
-    shown = ", ".join(names[:8]) + (", ..." if len(names) > 8 else "")
-    raise Skin2GltfError(f"--joint: {joint!r} is not a joint of the skin: give a name "
-                         f"({shown}) or an index 0 to {len(names) - 1}")
+    return find_joint(names, joint, "--joint")
 
 
 def joint_weight(joints: np.ndarray, weights: np.ndarray, joint: int) -> np.ndarray:
@@ -128,12 +130,42 @@ def preview_times(
     return times, np.arange(times.size)
 
 
+def skeleton_joints(rig: Rig) -> tuple[np.ndarray, np.ndarray]:
+    """The joints a skeleton preview draws and the bone tree between them.
+
+    Returns ``(nodes, parents)``: ``nodes`` (J,) int64 the skeleton nodes that are a joint of
+    any skin (in node order; every node for a rig without skins), ``parents`` (J,) int64 each
+    one's nearest ancestor among them as an index into ``nodes``, -1 for none. Nodes that are
+    no joint (a scene's ``Armature`` or up-axis node, the node that carries a mesh, a prop
+    parented to a hand) are left out, so no bone runs to or from them.
+    """
+    sk = rig.skeleton
+    n = len(sk)
+    used = np.zeros(n, dtype=bool)
+    for skin in rig.skins:
+        used[skin.joints] = True
+    if not used.any():
+        used[:] = True
+    nodes = np.flatnonzero(used)
+    slot = np.full(n, -1, dtype=np.int64)
+    slot[nodes] = np.arange(nodes.size)
+    parents = np.full(nodes.size, -1, dtype=np.int64)
+    for k, j in enumerate(nodes):
+        p = int(sk.parents[j])
+        while p >= 0 and slot[p] < 0:
+            p = int(sk.parents[p])
+        parents[k] = slot[p] if p >= 0 else -1
+    return nodes.astype(np.int64), parents
+
+
 def scene_arrays(
     rig: Rig, animation: Animation | None, times: np.ndarray, method: str = "lbs",
     cache: MutableMapping[str, Any] | None = None, joint: int | None = None,
+    limits: Limits = DEFAULT, source: str = "",
 ) -> dict:
-    """Posed arrays of all meshes merged: faces, positions (F, V, 3), colours, joints, and
-    the look of each mesh (materials, textures, vertex colours) for ``shaded`` mode.
+    """Posed arrays of all meshes merged: faces, positions (F, V, 3), colours, joints (the
+    world positions of :func:`skeleton_joints` and their bone tree), and the look of each mesh
+    (materials, textures, vertex colours) for ``shaded`` mode.
 
     The colours are :func:`~skin2gltf.skinning.weight_colors`, or with ``joint`` (a joint
     index of the flat view's palette: the skin's joint index for a rig with one skin) that
@@ -149,23 +181,28 @@ def scene_arrays(
         colors = np.concatenate([heat_colors(joint_weight(m.joints, m.weights, joint))
                                  for m in flat.meshes])
     world = world_matrices(rig.skeleton, animation, times)
+    nodes, parents = skeleton_joints(rig)
     return {
         "faces": faces,
         "positions": np.concatenate(posed, axis=1),
         "times": np.asarray(times, dtype=np.float64),
         "colors": colors,
-        "joints": world[:, :, :3, 3],
-        "parents": rig.skeleton.parents,
-        **surface_looks(rig),
+        "joints": world[:, nodes][:, :, :3, 3],
+        "parents": parents,
+        **surface_looks(rig, limits, source),
     }
 
 
-def surface_looks(rig: Rig) -> dict:
+def surface_looks(rig: Rig, limits: Limits = DEFAULT, source: str = "") -> dict:
     """``looks``, ``uvs`` and ``vertex_colors`` for :class:`skin2gltf.render.PreviewScene`:
     each mesh's base colour (factor and texture, with the texture's ``texCoord`` set), vertex
     colours (COLOR_0), alpha mode and cutoff, and double-sidedness, as glTF defines them. A
     mesh without a material gets glTF's default (white, opaque); the preview's clay colour
-    stays for rigs with no look at all."""
+    stays for rigs with no look at all.
+
+    Textures are decoded within ``limits`` (``image_pixels``, ``texture_bytes``; the size read
+    from each image's header first): beyond them :class:`~skin2gltf.limits.LimitError`, which
+    names ``source`` (the input), is raised; an image that cannot be decoded is left out."""
     from .io.images import decode_image
     from .render import SurfaceLook
 
@@ -173,6 +210,8 @@ def surface_looks(rig: Rig) -> dict:
     if not sc.materials and not any("COLOR_0" in m.attributes for m in rig.meshes):
         return {}
     decoded: dict[int, np.ndarray | None] = {}
+    budget = Budget(limits)
+    prefix = f"{source}: " if source else ""
 
     def texture(ref: dict | None) -> tuple[np.ndarray | None, tuple[int, int], int]:
         if not isinstance(ref, dict) or not isinstance(ref.get("index"), int):
@@ -187,7 +226,9 @@ def surface_looks(rig: Rig) -> dict:
         if source not in decoded:
             img = sc.images[source]
             try:
-                decoded[source] = decode_image(img.data, f"image {source}")
+                decoded[source] = decode_image(img.data, f"{prefix}image {source}", budget)
+            except LimitError:
+                raise
             except Skin2GltfError:
                 decoded[source] = None  # e.g. KTX2: shown by its factor alone
         sampler = sc.samplers[tex["sampler"]] if isinstance(tex.get("sampler"), int) else {}
@@ -221,6 +262,34 @@ def surface_looks(rig: Rig) -> dict:
     return {"looks": looks, "uvs": np.concatenate(uvs), "vertex_colors": np.concatenate(vcols)}
 
 
+def _camera_motion(rig: Rig, scene: Any) -> str:
+    """``follow`` for a character that travels farther than its own size over ``scene``
+    (noted in ``rig.guesses``), else ``fixed``."""
+    from .render import travel_and_size
+
+    travel, size = travel_and_size(scene)
+    if not travel > size:
+        return "fixed"
+    rig.guesses.append(f"the camera follows the character, which travels {travel:.3g} m, more "
+                       f"than its own size ({size:.3g} m); --camera-motion fixed shows the "
+                       "whole path")
+    return "follow"
+
+
+def _framed_bounds(arrays: Sequence[dict], per_frame: bool) -> np.ndarray:
+    """Corners of the bounds of every method's positions: over the clip, (2M, 3) of each
+    method's lowest and highest point; or (F, 8, 3), each frame's box over all methods, for a
+    camera that moves."""
+    if not per_frame:
+        return np.concatenate([[a["positions"].min(axis=(0, 1)),
+                                a["positions"].max(axis=(0, 1))] for a in arrays])
+    lo = np.min([a["positions"].min(axis=1) for a in arrays], axis=0)
+    hi = np.max([a["positions"].max(axis=1) for a in arrays], axis=0)
+    box = np.stack([lo, hi])  # (2, F, 3)
+    return np.stack([np.column_stack([box[i, :, 0], box[j, :, 1], box[k, :, 2]])
+                     for i in (0, 1) for j in (0, 1) for k in (0, 1)], axis=1)
+
+
 def render_preview(
     rig: Rig,
     kind: str,
@@ -238,6 +307,9 @@ def render_preview(
     cache: MutableMapping[str, Any] | None = None,
     progress: Callable[[int, int], None] | None = None,
     joint: str | None = None,
+    limits: Limits = DEFAULT,
+    source: str = "",
+    camera_motion: str | None = None,
 ) -> list[np.ndarray]:
     """Images (H, W, 3) uint8 of a preview of ``kind`` (see :func:`output_kind`).
 
@@ -245,9 +317,22 @@ def render_preview(
     (deformers), each image shows them side by side, left to right, through one shared
     camera, each labelled with its name. ``joint`` (a name or skin index, with
     ``mode='weights'``) shows that joint's weight as a heat map (:func:`heat_colors`).
+
+    ``limits`` (``--allow-large`` lifts them) bound the pixels rendered (``output_pixels``:
+    width x height x frames or cells x methods, checked before anything is posed) and the
+    textures decoded; ``source`` names the input in messages.
+
+    ``camera_motion`` is ``'fixed'`` (one camera frames the whole path), ``'follow'`` (the
+    camera moves with the character, framed by its own extent; see
+    :func:`skin2gltf.render.camera_path`) or None: follow when the character travels farther
+    than its own size over the frames shown (:func:`skin2gltf.render.travel_and_size`),
+    saying so in ``rig.guesses``, else fixed.
     """
     from . import render
 
+    if camera_motion is not None and camera_motion not in render.CAMERA_MOTIONS:
+        raise Skin2GltfError(f"--camera-motion: {camera_motion!r} is not one of "
+                             f"{', '.join(render.CAMERA_MOTIONS)}")
     if not any(m.positions.shape[0] for m in rig.meshes):
         raise Skin2GltfError(f"rig {rig.name!r} has no mesh to show (BVH input: leave out "
                              "--body none)")
@@ -260,14 +345,27 @@ def render_preview(
                                  seamless=is_seamless(rig.skeleton, animation))
     for m in methods:
         deformers.check_method(m)
-    arrays = [scene_arrays(rig, animation, times, m, cache, joint=slot) for m in methods]
-    corners = np.concatenate([[a["positions"].min(axis=(0, 1)), a["positions"].max(axis=(0, 1))]
-                              for a in arrays])
+    asked = f"--size {size[0]}x{size[1]}"
+    if kind == SHEET and sheet is not None:
+        asked = f"--sheet {sheet[0]}x{sheet[1]} {asked}"
+    elif kind == MOVIE:
+        asked = f"{asked} --fps {fps:g}"
+    if len(methods) > 1:
+        asked += f" --method {','.join(methods)}"
+    check_output_pixels(size[0], size[1], len(shown) * len(methods), limits, asked)
+    check_posed_bytes(len(times) * len(methods), sum(m.positions.shape[0] for m in rig.meshes),
+                      len(rig.skeleton), limits, source or f"rig {rig.name!r}")
+    arrays = [scene_arrays(rig, animation, times, m, cache, joint=slot, limits=limits,
+                           source=source) for m in methods]
+    # One camera for every method: the first one's track, everyone's bounds.
+    track = arrays[0]["positions"].mean(axis=1)
     total = len(methods) * len(shown)
     try:
+        motion = camera_motion or _camera_motion(rig, render.PreviewScene(**arrays[0]))
+        corners = _framed_bounds(arrays, per_frame=motion == "follow")
         per_method = []
         for k, (m, a) in enumerate(zip(methods, arrays, strict=True)):
-            scene = render.PreviewScene(**a, frame_also=corners,
+            scene = render.PreviewScene(**a, frame_also=corners, track=track,
                                         label=m if len(methods) > 1 else "")
 
             def step(done: int, _n: int, k: int = k) -> None:
@@ -275,7 +373,7 @@ def render_preview(
                     progress(k * len(shown) + done, total)
 
             per_method.append(render.render_frames(
-                scene, mode=mode, size=size, camera=camera,
+                scene, mode=mode, size=size, camera=camera, camera_motion=motion,
                 frame_indices=[int(i) for i in shown], progress=step))
         frames = [np.concatenate(row, axis=1) for row in zip(*per_method, strict=True)]
         if kind == SHEET:

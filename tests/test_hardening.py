@@ -272,7 +272,7 @@ def test_an_animated_pose_beyond_the_bound_is_one_error_when_baked(tmp_path):
         r = CliRunner().invoke(cli, ["bake", str(folder / "a.glb"), "-o",
                                      str(folder / "a.npz"), "--fps", "4"])
     assert not caught, [str(w.message) for w in caught]
-    assert one_error(r, folder) == "clip '(unnamed)': node 1 ('') moves to a world transform " \
+    assert one_error(r, folder) == "clip 0: node 1 moves to a world transform " \
         "beyond ±1e+12"
     assert sorted(p.name for p in folder.iterdir()) == ["a.glb"]
 
@@ -417,7 +417,8 @@ def test_a_glb_or_bin_is_written_part_after_part_not_joined_first(tmp_path, monk
     gltf_write.write_gltf(rig, tmp_path / "parts.glb")
     gltf_write.write_gltf(rig, tmp_path / "parts.gltf")
     assert (tmp_path / "parts.glb").read_bytes() == (tmp_path / "joined.glb").read_bytes()
-    assert (tmp_path / "parts.bin").read_bytes() == (tmp_path / "joined.bin").read_bytes()
+    (parts,), (joined_bin,) = tmp_path.glob("parts.*.bin"), tmp_path.glob("joined.*.bin")
+    assert parts.read_bytes() == joined_bin.read_bytes()
     with pytest.raises(AssertionError, match="joined"):
         gltf_write.write_gltf(rig, tmp_path / "embedded.gltf", embed=True)
 

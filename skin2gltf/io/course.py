@@ -19,14 +19,44 @@ from ..geometry import vertex_normals
 from ..playback import INTERPOLATION_NAMES, clip_from_keys, key_order
 from ..rig import Mesh, MeshInfo, Rig, Scene, Skeleton, Skin, reoriented
 from ..skinning import bind_inverses
-from .animations import format_animations, read_animations
-from .files import formatted, write_many_atomic
+from .animations import format_animations, parse_animations, read_animations
+from .files import InputFileError, formatted, input_folder, read_confined, write_many_atomic
 from .mtl import obj_look
 from .obj_sk import format_obj, parse_obj
-from .skeleton import format_skeleton, read_skeleton
-from .text import read_text
+from .skeleton import format_skeleton, parse_skeleton, read_skeleton
+from .text import decode_text, read_text
 
 UPS = ("y", "z")
+#: Up to this many key poses are the course's key poses, one a second by default; more are
+#: taken as the frames of a sampled clip, played at :data:`SAMPLED_FPS`.
+KEY_POSE_LIMIT = 24
+SAMPLED_FPS = 30.0
+
+
+def default_seconds_per_key(keys: int) -> float:
+    """The spacing of ``keys`` key poses when ``--seconds-per-key`` is not given: 1 s for up to
+    :data:`KEY_POSE_LIMIT` (the course's key poses), else 1/:data:`SAMPLED_FPS` (a clip
+    sampled frame by frame, such as a 101-frame walk, plays in seconds, not minutes)."""
+    return 1.0 if keys <= KEY_POSE_LIMIT else 1.0 / SAMPLED_FPS
+
+
+def _rate_note(where: str, keys: int, seconds_per_key: float, duration: float) -> str:
+    if seconds_per_key == 1.0:
+        return (f"{where}: {keys} key poses, played one a second (a {duration:.4g} s clip; "
+                f"more than {KEY_POSE_LIMIT} keys would be taken as frames at "
+                f"{SAMPLED_FPS:g} fps); --seconds-per-key T sets the spacing")
+    return (f"{where}: {keys} keys, taken as frames sampled at {SAMPLED_FPS:g} fps (a "
+            f"{duration:.4g} s clip; more than {KEY_POSE_LIMIT} keys are taken as frames); "
+            "--seconds-per-key T sets the spacing (1: one key a second)")
+
+
+def _beside(path: Path, folder: Path, allow_outside: bool) -> str:
+    """The text of a sidecar found by name beside the OBJ: a regular file inside ``folder``
+    (by real path, unless ``allow_outside``)."""
+    try:
+        return decode_text(read_confined(path, folder, allow_outside), path)
+    except InputFileError as e:
+        raise Skin2GltfError(f"{path}: {e}") from None
 
 
 def read_course_rig(
@@ -35,12 +65,13 @@ def read_course_rig(
     animations_path: str | os.PathLike | None = None,
     *,
     up: str = "z",
-    seconds_per_key: float = 1.0,
+    seconds_per_key: float | None = None,
     playback: str = "loop",
     interpolation: str = "linear",
     root_motion: ArrayLike | None = None,
     name: str | None = None,
     texture: str | os.PathLike | None = None,
+    allow_outside: bool = False,
 ) -> Rig:
     """The rig of a course OBJ, its skeleton and (optionally) its key poses.
 
@@ -54,12 +85,17 @@ def read_course_rig(
         a file given explicitly must exist.
     up : ``'z'`` (the default, the course's convention) stands a Z-up rig upright in Y-up
         glTF (+z becomes +y, +y becomes -z); ``'y'`` for files that are already Y-up.
-    seconds_per_key, playback, interpolation, root_motion : how the key poses play; see
+    seconds_per_key : seconds between keys; None chooses by the number of keys
+        (:func:`default_seconds_per_key`) and says so in ``rig.guesses``.
+    playback, interpolation, root_motion : how the key poses play; see
         :func:`skin2gltf.playback.clip_from_keys`.
     name : the rig's name; the OBJ's stem by default.
     texture : a PNG or JPEG to use as the base-colour texture; by default ``RIG.png`` (or
         ``.jpg``) beside ``RIG.obj``, unless the OBJ's ``mtllib``/``usemtl`` give materials
         (see :func:`skin2gltf.io.mtl.obj_look`).
+    allow_outside : read files found by name (the default sidecars and texture, ``mtllib``
+        and ``map_Kd``) even when a symbolic link leads out of the OBJ's folder; they must be
+        regular files either way. Paths given explicitly are read as given.
 
     Returns
     -------
@@ -95,7 +131,12 @@ def read_course_rig(
     else:
         animations_file = Path(animations_path)
 
-    skeleton = read_skeleton(skeleton_file)
+    folder = input_folder(obj)
+    if skeleton_path is None:
+        skeleton = parse_skeleton(_beside(skeleton_file, folder, allow_outside),
+                                  str(skeleton_file))
+    else:
+        skeleton = read_skeleton(skeleton_file)
     n = len(skeleton)
     data = parse_obj(obj_text, obj_name, joint_count=n)
     notes = list(data.notes)
@@ -118,28 +159,34 @@ def read_course_rig(
         uvs=data.uvs,
         group=0,
     )
-    look = obj_look(obj, data.material_names, data.mtllibs, data.uvs is not None, texture)
+    look = obj_look(obj, data.material_names, data.mtllibs, data.uvs is not None, texture,
+                    allow_outside)
     notes.extend(look.notes)
     scene = Scene(name=name or obj.stem, materials=look.materials, textures=look.textures,
                   images=look.images, meshes=[MeshInfo(obj.stem)])
     meshes = _by_material(mesh, data.face_materials, bool(data.material_names),
                           bool(look.materials))
     animations = []
+    guesses = []
     if animations_file is not None:
-        key_t, key_q = read_animations(animations_file, n)
-        animations.append(
-            clip_from_keys(
-                skeleton,
-                key_t,
-                key_q,
-                name=animations_file.stem or "animation",
-                seconds_per_key=seconds_per_key,
-                playback=playback,
-                interpolation=interpolation,
-                root_motion=root_motion,
-            )
-        )
-    rig = Rig(name or obj.stem, skeleton, skin, meshes, animations, notes=notes, scene=scene)
+        if animations_path is None:
+            key_t, key_q = parse_animations(_beside(animations_file, folder, allow_outside),
+                                            str(animations_file), n)
+        else:
+            key_t, key_q = read_animations(animations_file, n)
+        spk = seconds_per_key
+        if spk is None:
+            spk = default_seconds_per_key(key_t.shape[0])
+        clip = clip_from_keys(skeleton, key_t, key_q, name=animations_file.stem or "animation",
+                              seconds_per_key=spk, playback=playback,
+                              interpolation=interpolation, root_motion=root_motion)
+        animations.append(clip)
+        if seconds_per_key is None and key_t.shape[0] > 1:
+            guesses.append(_rate_note(os.fspath(animations_file), key_t.shape[0], spk,
+                                      clip.duration))
+    rig = Rig(name or obj.stem, skeleton, skin, meshes, animations, notes=notes, scene=scene,
+              guesses=guesses)
+    rig.warnings.extend(look.warnings)
     if up == "z":
         rig = reoriented(rig, transforms.y_up_from_z_up())
     return rig

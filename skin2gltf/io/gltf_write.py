@@ -20,9 +20,9 @@ import numpy as np
 from .. import __version__, quat
 from ..errors import Skin2GltfError
 from ..quantize import NORMALIZED_PATHS, normalized_ints
-from ..rig import Mesh, Rig
+from ..rig import Mesh, Rig, common_ancestor, node_title, with_exact_last_rows
 from ..skinning import limit_influences, weight_colors
-from .files import write_many_atomic
+from .atomic import write_gltf_file, write_gltf_with_bin
 
 GENERATOR = f"skin2gltf {__version__}"
 ARRAY_BUFFER = 34962
@@ -177,25 +177,9 @@ def _limited(joints: np.ndarray, weights: np.ndarray, count: int) -> tuple[np.nd
 
 
 def _skeleton_root(parents: np.ndarray, joints: np.ndarray) -> int | None:
-    """Lowest common ancestor (or self) of all skin joints, None if they are in several trees."""
-
-    def chain(j: int) -> list[int]:
-        out = [j]
-        while parents[out[-1]] >= 0:
-            out.append(int(parents[out[-1]]))
-        return out[::-1]
-
-    common: list[int] | None = None
-    for j in joints:
-        c = chain(int(j))
-        if common is None:
-            common = c
-        else:
-            n = 0
-            while n < min(len(common), len(c)) and common[n] == c[n]:
-                n += 1
-            common = common[:n]
-    return common[-1] if common else None
+    """Lowest common ancestor (or self) of all skin joints, None if they are in several trees
+    (linear in the number of nodes, whatever the depth)."""
+    return common_ancestor(parents, joints)
 
 
 def index_dtype(vertices: int) -> np.dtype:
@@ -207,24 +191,39 @@ def _prune(d: dict) -> dict:
     return {k: v for k, v in d.items() if v is not None}
 
 
-def _node_json(rig: Rig, j: int) -> dict:
+def _node_jsons(rig: Rig) -> list[dict]:
+    """The glTF node of every skeleton node: name, TRS (only what differs from the default)
+    and children. The checks and comparisons are made over all nodes at once: a rig may have
+    a million of them."""
     sk = rig.skeleton
-    node: dict = dict(rig.scene.nodes.get(j, {}))
-    if sk.names[j]:
-        node["name"] = sk.names[j]
-    t, r, s = sk.translations[j], sk.rotations[j], sk.scales[j]
-    # JSON numbers keep float64: viewers parse them as doubles.
-    _f32(np.concatenate([t, r, s]), f"node {sk.names[j]!r}: transform")
-    if np.any(t != 0.0):
-        node["translation"] = t.tolist()
-    if np.any(r != quat.IDENTITY):
-        node["rotation"] = r.tolist()
-    if np.any(s != 1.0):
-        node["scale"] = s.tolist()
-    children = sk.children(j)
-    if children:
-        node["children"] = children
-    return node
+    # JSON numbers keep float64 (viewers parse them as doubles), but they must fit float32.
+    with np.errstate(over="ignore", invalid="ignore"):
+        trs = np.concatenate([sk.translations, sk.rotations, sk.scales], axis=1)
+        fits = np.isfinite(trs.astype("<f4")).all(axis=1)
+    if not fits.all():
+        j = int(np.argmin(fits))
+        raise Skin2GltfError(f"{node_title(sk.names, j)}: transform: a value is too large "
+                             "for float32 (or not finite)")
+    moved = np.any(sk.translations != 0.0, axis=1).tolist()
+    turned = np.any(sk.rotations != quat.IDENTITY, axis=1).tolist()
+    scaled = np.any(sk.scales != 1.0, axis=1).tolist()
+    t, r, sc = sk.translations.tolist(), sk.rotations.tolist(), sk.scales.tolist()
+    kids = sk.child_lists()
+    nodes = []
+    for j in range(len(sk)):
+        node: dict = dict(rig.scene.nodes.get(j, {}))
+        if sk.names[j]:
+            node["name"] = sk.names[j]
+        if moved[j]:
+            node["translation"] = t[j]
+        if turned[j]:
+            node["rotation"] = r[j]
+        if scaled[j]:
+            node["scale"] = sc[j]
+        if kids[j]:
+            node["children"] = kids[j]
+        nodes.append(node)
+    return nodes
 
 
 def _data_key(mesh: Mesh, joint_type: np.dtype | None) -> tuple:
@@ -341,7 +340,8 @@ def _document(
     doc: dict = {"asset": {"version": "2.0", "generator": GENERATOR}}
     blob = BufferBuilder(doc)
     sk = rig.skeleton
-    nodes = [_node_json(rig, j) for j in range(len(sk))]
+    kids = sk.child_lists()
+    nodes = _node_jsons(rig)
     extra_roots: list[int] = []
 
     skins = []
@@ -349,7 +349,8 @@ def _document(
     joint_type = np.dtype("<u2") if big else np.dtype("u1")
     for s_i, skin in enumerate(rig.skins):
         who = f"skin {skin.name if skin.name is not None else s_i!r}"
-        ibm = np.swapaxes(skin.inverse_binds, 1, 2)  # column-major for glTF
+        # Last rows exactly 0 0 0 1 in float32, as the validator asks (rig.near_affine).
+        ibm = np.swapaxes(with_exact_last_rows(skin.inverse_binds), 1, 2)  # column-major
         entry = {"joints": [int(j) for j in skin.joints],
                  "inverseBindMatrices": blob.accessor(_f32(ibm, who).reshape(-1, 16),
                                                       width=16)}
@@ -398,21 +399,21 @@ def _document(
             else:
                 node = part.node
             if node in placed and placed[node][0] != written[key]:
-                raise Skin2GltfError(f"mesh {part.name!r}: node {sk.names[node]!r} already "
+                raise Skin2GltfError(f"mesh {part.name!r}: {node_title(sk.names, node)} already "
                                      "carries another mesh")
             placed[node] = (written[key], part.skin)
         jt = joint_type if part.skin is not None else None
         meshes[written[key]]["primitives"].append(
             _primitive_json(blob, rig, part, color_weights, max_influences, jt, seen))
     for node, (mi, si) in placed.items():
-        if si is not None and node < len(sk) and sk.parents[node] < 0 and not sk.children(node):
+        if si is not None and node < len(sk) and sk.parents[node] < 0 and not kids[node]:
             for key in ("translation", "rotation", "scale"):
                 nodes[node].pop(key, None)
         elif si is not None and node < len(sk) and sk.parents[node] >= 0:
             # glTF ignores a skinned mesh node's transforms, and the validator warns when it
             # is not a root (NODE_SKINNED_MESH_NON_ROOT): lift it to the scene root, or, if
             # other nodes hang below it, put its mesh on a root node of the same name.
-            if not sk.children(node):
+            if not kids[node]:
                 parent = nodes[int(sk.parents[node])]
                 for key in ("translation", "rotation", "scale"):  # ignored for skinned
                     nodes[node].pop(key, None)  # meshes (NODE_SKINNED_MESH_LOCAL_TRANSFORMS)
@@ -436,7 +437,7 @@ def _document(
             t32 = _f32(c.times, f"{who}: key times")
             if t32.size > 1 and np.any(np.diff(t32) <= 0):
                 raise Skin2GltfError(
-                    f"{who}: key times of node {sk.names[c.node]!r} are not "
+                    f"{who}: key times of {node_title(sk.names, c.node)} are not "
                     "strictly increasing in float32"
                 )
             values = c.values
@@ -494,7 +495,47 @@ def _document(
     else:
         doc.pop("bufferViews", None)
         doc.pop("accessors", None)
+    _declare_extensions(doc)
     return doc, blob
+
+
+def extension_names(value: object) -> set[str]:
+    """The names of every extension object in a glTF JSON value (``extras`` not looked in)."""
+    found: set[str] = set()
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, dict):
+            for key, item in v.items():
+                if key == "extras":
+                    continue
+                if key == "extensions" and isinstance(item, dict):
+                    found.update(item)
+                stack.append(item)
+        elif isinstance(v, list):
+            stack.extend(v)
+    return found
+
+
+def _declare_extensions(doc: dict) -> None:
+    """Every extension object written is declared in ``extensionsUsed`` (the validator's
+    UNDECLARED_EXTENSION), and ``extensionsRequired`` names only extensions still used (its
+    UNUSED_EXTENSION_REQUIRED); the source's order first, then the others by name."""
+    used = list(doc.get("extensionsUsed", []))
+    body = {k: v for k, v in doc.items() if k not in ("extensionsUsed", "extensionsRequired")}
+    used += sorted(extension_names(body) - set(used))
+    required = [n for n in doc.get("extensionsRequired", []) if n in used]
+    doc.pop("extensionsUsed", None)
+    doc.pop("extensionsRequired", None)
+    ordered = {}
+    if used:
+        ordered["extensionsUsed"] = used
+    if required:
+        ordered["extensionsRequired"] = required
+    rest = dict(doc)
+    doc.clear()
+    doc.update(rest if not ordered else {**{k: rest[k] for k in ("asset",) if k in rest},
+                                         **ordered, **rest})
 
 
 def json_bytes(doc: dict) -> bytes:
@@ -540,7 +581,8 @@ def write_gltf(
     color_weights: bool = False,
     max_influences: int = 4,
 ) -> list[Path]:
-    """Write ``rig`` as ``.glb`` or ``.gltf`` (with a ``.bin`` beside it unless ``embed``).
+    """Write ``rig`` as ``.glb`` or ``.gltf`` (with a ``<stem>.<hash8>.bin`` beside it unless
+    ``embed``: the buffer is named by the first 8 hex digits of its SHA-256).
 
     Returns the paths written. Nothing is left behind if writing fails.
     """
@@ -563,18 +605,20 @@ def write_gltf(
                 blob.write_to(f.write)
                 f.write(pad)
 
-        write_many_atomic([(path, fill_glb)])
+        write_gltf_file(path, fill_glb)
         return [path]
     if embed or not blob.size:
         if blob.size:
             doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + \
                 base64.b64encode(blob.data()).decode("ascii")
         js = json_bytes(doc)
-        write_many_atomic([(path, lambda f: f.write(js))])
+        write_gltf_file(path, lambda f: f.write(js))
         return [path]
-    bin_path = path.with_suffix(".bin")
-    doc["buffers"][0]["uri"] = bin_path.name
-    js = json_bytes(doc)
-    write_many_atomic([(bin_path, lambda f: blob.write_to(f.write)),
-                       (path, lambda f: f.write(js))])
-    return [path, bin_path]
+
+    def named(uri: str) -> bytes:
+        doc["buffers"][0]["uri"] = uri
+        return json_bytes(doc)
+
+    # The buffer is named by its content (<stem>.<hash8>.bin), so the new pair replaces the
+    # old one as a unit (see skin2gltf.io.atomic.write_gltf_with_bin).
+    return write_gltf_with_bin(path, lambda f: blob.write_to(f.write), named)

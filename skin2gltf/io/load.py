@@ -12,19 +12,21 @@ from ..limits import Limits, check_rig_limits, limits_for
 from ..rig import Rig
 
 
-def _read_gltf(path: str | Path, auto_weights: bool, limits: Limits, **_: Any) -> Rig:
+def _read_gltf(path: str | Path, auto_weights: bool, limits: Limits, allow_outside: bool,
+               **_: Any) -> Rig:
     from .gltf_read import read_gltf
 
-    return read_gltf(Path(path), limits)
+    return read_gltf(Path(path), limits, allow_outside)
 
 
-def _read_course(path: str | Path, auto_weights: bool, limits: Limits, **given: Any) -> Rig:
+def _read_course(path: str | Path, auto_weights: bool, limits: Limits, allow_outside: bool,
+                 **given: Any) -> Rig:
     from .course import read_course_rig
 
     for key in ("skeleton", "animations"):
         if key in given:
             given[f"{key}_path"] = given.pop(key)
-    rig = read_course_rig(path, **given)
+    rig = read_course_rig(path, allow_outside=allow_outside, **given)
     # Text bounds each number; check the counts and what the rest pose composes to before
     # weights are computed.
     check_rig_limits(rig, limits, str(path))
@@ -36,7 +38,8 @@ def _read_course(path: str | Path, auto_weights: bool, limits: Limits, **given: 
     return rig
 
 
-def _read_bvh(path: str | Path, auto_weights: bool, limits: Limits, **given: Any) -> Rig:
+def _read_bvh(path: str | Path, auto_weights: bool, limits: Limits, allow_outside: bool,
+              **given: Any) -> Rig:
     from .bvh import read_bvh
 
     rig = read_bvh(path, **given)
@@ -69,8 +72,67 @@ RIG_SUFFIXES = tuple(READERS)
 MOTION_OPTIONS = ("motion", "joint_map")
 
 
+#: What a file is, by its first bytes: (magic, offset, what it is). A file that a reader's
+#: extension names but that is one of these is refused saying what it is, instead of with a
+#: parser's puzzled message (a PNG renamed .glb was "invalid JSON ('utf-8' codec ...)").
+MAGIC: tuple[tuple[bytes, int, str], ...] = (
+    (b"\x89PNG\r\n\x1a\n", 0, "a PNG image"),
+    (b"\xff\xd8\xff", 0, "a JPEG image"),
+    (b"GIF87a", 0, "a GIF image"),
+    (b"GIF89a", 0, "a GIF image"),
+    (b"WEBP", 8, "a WebP image"),
+    (b"\xabKTX 20\xbb", 0, "a KTX2 texture"),
+    (b"%PDF-", 0, "a PDF document"),
+    (b"PK\x03\x04", 0, "a zip archive (unpack it first)"),
+    (b"PK\x05\x06", 0, "an empty zip archive"),
+    (b"\x1f\x8b", 0, "a gzip archive (unpack it first)"),
+    (b"7z\xbc\xaf\x27\x1c", 0, "a 7-Zip archive (unpack it first)"),
+    (b"Kaydara FBX Binary", 0, "an FBX file (export glTF from your tool, or use FBX2glTF)"),
+    (b"glTF", 0, "a GLB (binary glTF) file"),
+)
+#: What each reader's input is called in messages.
+KIND = {".gltf": "glTF", ".glb": "glTF", ".obj": "OBJ text", ".bvh": "BVH text"}
+_HEAD = 32
+
+
+def sniffed(path: str | Path) -> str | None:
+    """What the regular file ``path`` is by its first bytes (:data:`MAGIC`), None when none
+    matches, when it is not a regular file (a pipe is not read twice) or cannot be opened
+    (its reader then says why)."""
+    import os
+    import stat
+
+    try:
+        info = os.stat(path)
+        if not stat.S_ISREG(info.st_mode):
+            return None
+        if info.st_size == 0:
+            return "an empty file (0 bytes)"
+        with open(path, "rb") as f:
+            head = f.read(_HEAD)
+    except (OSError, ValueError):
+        return None
+    for magic, at, what in MAGIC:
+        if head[at:at + len(magic)] == magic:
+            return what
+    if head.lstrip(b"\xef\xbb\xbf \t\r\n").startswith(b"{"):
+        return "JSON (a .gltf?)"
+    return None
+
+
+def _check_kind(path: Path, ext: str) -> None:
+    """Refuse a file that is not what its extension says, naming what it is. glTF JSON and
+    GLB are told apart by content, so either extension reads either."""
+    what = sniffed(path)
+    if what is None:
+        return
+    if ext in (".gltf", ".glb") and what.startswith(("a GLB", "JSON")):
+        return
+    raise Skin2GltfError(f"{path}: is {what}, not {KIND[ext]}")
+
+
 def load_rig(path: str | Path, *, auto_weights: bool = True, allow_large: bool = False,
-             **options: object) -> Rig:
+             allow_outside: bool = False, **options: object) -> Rig:
     """Read a rig, choosing the reader by the file's extension (:data:`READERS`).
 
     ``options`` are the readers' options (sidecar paths, up axis, seconds per key, playback,
@@ -82,7 +144,10 @@ def load_rig(path: str | Path, *, auto_weights: bool = True, allow_large: bool =
 
     The input is held to the resource limits of :mod:`skin2gltf.limits` (glTF counts checked
     before they are allocated; a course or BVH rig's, which its text bounds, once read and
-    before weights are computed) unless ``allow_large``.
+    before weights are computed) unless ``allow_large``. Files the input names (glTF buffers
+    and images, ``mtllib`` and ``map_Kd``, sidecars and textures found beside an OBJ by name)
+    are read only if they are regular files whose real path is inside the input's folder;
+    ``allow_outside`` lets symbolic links lead out of it (:func:`skin2gltf.io.files.read_confined`).
     """
     original = path
     path = Path(path)
@@ -100,7 +165,8 @@ def load_rig(path: str | Path, *, auto_weights: bool = True, allow_large: bool =
         kinds = sorted({s for s, r in READERS.items() if set(refused) <= r.options})
         where = " and ".join(kinds) if kinds else "other"
         raise Skin2GltfError(f"{path}: {names} {verb} to {where} input only")
-    rig = reader.read(original, auto_weights, limits_for(allow_large), **given)
+    _check_kind(path, ext)
+    rig = reader.read(original, auto_weights, limits_for(allow_large), allow_outside, **given)
     if "joint_map" in motion and "motion" not in motion:
         raise Skin2GltfError(f"{motion['joint_map']}: --joint-map applies with --motion only")
     if "motion" in motion:
@@ -123,6 +189,7 @@ def check_rest_world(rig: Rig, where: str) -> None:
     with np.errstate(all="ignore"):
         node = first_beyond(rest_world(rig.skeleton))
     if node is not None:
-        raise Skin2GltfError(f"{where}: joint {node} ({rig.skeleton.names[node]!r}): its rest "
+        named = f" ({rig.skeleton.names[node]!r})" if rig.skeleton.names[node] else ""
+        raise Skin2GltfError(f"{where}: joint {node}{named}: its rest "
                              f"transform composes to a world transform beyond "
                              f"±{MAX_MAGNITUDE:g}")
