@@ -29,7 +29,6 @@ import functools
 import hashlib
 import json
 import os
-import re
 import stat
 import time
 import zlib
@@ -39,6 +38,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .errors import Skin2GltfError
+from .io.atomic import process_alive, temp_owner
 
 if TYPE_CHECKING:
     from .workers import Stop
@@ -446,42 +446,12 @@ def _held_open() -> set[tuple[int, int]] | None:
     return out
 
 
-_WRITER_TAG = re.compile(r"^(?P<host>[0-9a-f]{4})-(?P<pid>\d+)-[0-9a-f]{8}$")
-
-
-def _owner(name: str) -> int | None:
-    """The process number a temporary file's name gives its writer, or None: the writers'
-    ``.<name>.<host>-<pid>-<token>.part`` (a tag of another host counts as none), or a
-    field of digits alone (``.<name>.<pid>.<token>.part``)."""
-    try:
-        from .io.atomic import HOST_TAG  # the writers' own tag of this host, where they have one
-    except ImportError:
-        HOST_TAG = None
-    for part in name.split(".")[2:-1]:
-        m = _WRITER_TAG.match(part)
-        if m is not None:
-            return int(m["pid"]) if HOST_TAG in (None, m["host"]) else None
-        if part.isdigit() and 0 < int(part) < 1 << 22:
-            return int(part)
-    return None
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:  # another user's: alive
-        pass
-    return True
-
-
 def remove_leftovers(folder: Path, now: float) -> list[Path]:
     """Remove from ``folder`` the temporary files writers leave there when they are killed
     (hidden, ``.<name>.<…>.part``): those modified more than :data:`LEFTOVER_AGE` seconds
-    before ``now`` whose writer is gone (the process the name gives, see :func:`_owner`, has
-    exited; for a name without one, no process holds the file open). Returns the files
-    removed."""
+    before ``now`` whose writer is gone (the process the writers' name gives has exited, see
+    :func:`skin2gltf.io.atomic.temp_owner`; for another name, such as an older version's, no
+    process holds the file open). Returns the files removed."""
     try:
         names = [n for n in os.listdir(folder) if _is_temporary(n)]
     except OSError:
@@ -498,9 +468,9 @@ def remove_leftovers(folder: Path, now: float) -> list[Path]:
             continue
         if not stat.S_ISREG(st.st_mode) or st.st_mtime > now - LEFTOVER_AGE:
             continue
-        owner = _owner(n)
+        owner = temp_owner(n)
         if owner is not None:
-            alive = _alive(owner)
+            alive = process_alive(owner)
         else:
             held = _held_open() if held is None else held
             alive = held is None or (st.st_dev, st.st_ino) in held
@@ -524,7 +494,7 @@ def remove_temporaries_of(output: Path, pid: int) -> list[Path]:
     except OSError:
         return []
     for n in names:
-        if n.startswith(prefix) and n.endswith(".part") and _owner(n) in (pid, None):
+        if n.startswith(prefix) and n.endswith(".part") and temp_owner(n) in (pid, None):
             try:
                 (output.parent / n).unlink()
             except OSError:

@@ -138,16 +138,12 @@ def test_a_run_removes_the_temporary_files_a_killed_run_left(tmp_path):
     write_course_rig(src, "arm", rig.skeleton, rig.meshes[0])
     gone = subprocess.Popen(["true"])
     gone.wait()
-    try:  # the writers' own naming, with their tag of this host
-        from skin2gltf.io.atomic import HOST_TAG
-    except ImportError:
-        HOST_TAG = "0a1b"
+    from skin2gltf.io.atomic import HOST_TAG  # the writers' naming, with their tag of this host
+
     names = {
         f".arm.glb.{HOST_TAG}-{gone.pid}-0123abcd.part": True,
         f".arm.glb.{HOST_TAG}-{os.getpid()}-0123abcd.part": False,
         ".arm.glb.ab12cd34.part": True,  # old, nobody holds it: removed
-        f".arm.glb.{gone.pid}.x7q.part": True,  # old, its writer's process is gone
-        f".arm.glb.{os.getpid()}.x7q.part": False,  # its writer is alive
         ".arm.glb.held.part": False,  # old but held open
         ".arm.glb.fresh.part": False,  # written a moment ago
         ".arm.glb.ab12cd34.part.old": False,  # an old file kept aside: not a temporary

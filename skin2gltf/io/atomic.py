@@ -41,7 +41,8 @@ from typing import BinaryIO
 
 from ..errors import Skin2GltfError
 
-__all__ = ["check_target", "protect_inputs", "recording_reads", "remove_stale_temps",
+__all__ = ["check_target", "process_alive", "protect_inputs", "recording_reads",
+           "remove_stale_temps", "temp_owner",
            "temp_path", "write_atomic", "write_atomic_by_name", "write_gltf_file",
            "write_gltf_with_bin", "write_many_atomic"]
 
@@ -75,7 +76,15 @@ def temp_path(path: Path, tag: str = "") -> Path:
                           f"{tag}.part")
 
 
-def _alive(pid: int) -> bool:
+def temp_owner(name: str) -> int | None:
+    """The process number in a temporary file name of :func:`temp_path`'s form written on this
+    host, or None (another naming, or another host's writer)."""
+    m = _TEMP.match(name)
+    return int(m["pid"]) if m is not None and m["host"] == HOST_TAG else None
+
+
+def process_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists (another user's counts)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -103,7 +112,7 @@ def remove_stale_temps(folder: str | os.PathLike, names: Iterable[str] | None = 
         if m is None or m["host"] != HOST_TAG or (wanted is not None and m["name"] not in wanted):
             continue
         pid = int(m["pid"])
-        if pid == me or _alive(pid):
+        if pid == me or process_alive(pid):
             continue
         try:
             if entry.is_file(follow_symlinks=False):
