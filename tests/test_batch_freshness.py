@@ -227,3 +227,27 @@ def test_a_link_out_of_src_is_recorded_as_such_and_never_read(tmp_path):
     assert hashlib.sha256(secret.read_bytes()).hexdigest() not in text
     assert f'"{secret}": "outside SRC"' in text
 
+
+
+def test_planning_reads_sources_as_the_readers_do(tmp_path):
+    """The list of sources is found by reading the OBJ's mtllib the way the readers read it: a
+    .mtl linked out of the rig's folder is not read (so what it names is not listed), and a
+    FIFO named as .mtl is not opened (planning does not block)."""
+    from skin2gltf.io.sources import rig_sources
+
+    src = tmp_path / "src"
+    src.mkdir()
+    outside = tmp_path / "secret"
+    outside.mkdir()
+    (outside / "look.mtl").write_text("newmtl m\nmap_Kd named_by_outside.png\n")
+    obj = src / "rig.obj"
+    obj.write_text("mtllib look.mtl\nmtllib pipe.mtl\nv 0 0 0\n")
+    (src / "look.mtl").symlink_to(outside / "look.mtl")
+    os.mkfifo(src / "pipe.mtl")
+    found: list = []
+    worker = threading.Thread(target=lambda: found.extend(rig_sources(obj)), daemon=True)
+    worker.start()
+    worker.join(10)
+    assert not worker.is_alive(), "planning blocked on a FIFO named by mtllib"
+    assert src / "look.mtl" in found and src / "pipe.mtl" in found
+    assert src / "named_by_outside.png" not in found

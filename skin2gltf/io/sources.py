@@ -15,18 +15,20 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from urllib.parse import unquote
 
-from .files import relative_name_problem
+from .files import InputFileError, input_folder, read_confined, relative_name_problem
 
 _MTLLIB = re.compile(rb"^[ \t]*mtllib[ \t]+([^\r\n]*?)[ \t]*\r?$", re.MULTILINE)
 _MAP = re.compile(rb"^[ \t]*map_(?:Kd|d)[ \t]+([^\r\n]*?)[ \t]*\r?$", re.MULTILINE)
 _COURSE_TEXTURES = (".png", ".jpg", ".jpeg")
 
 
-def _read(path: Path, limit: int | None = None) -> bytes:
+def _read(path: Path, rig: Path, limit: int | None = None) -> bytes:
+    """At most ``limit`` bytes of ``path``, read as the readers read it (``rig`` the input it
+    belongs to): a regular file only, opened without blocking, never more than it holds, and,
+    unless it is the input itself, only inside the input's folder. Else nothing."""
     try:
-        with open(path, "rb") as f:
-            return f.read() if limit is None else f.read(limit)
-    except OSError:
+        return read_confined(path, input_folder(rig), path == rig, limit)
+    except InputFileError:
         return b""
 
 
@@ -46,12 +48,12 @@ def _course(path: Path, options: Mapping[str, object]) -> list[Path]:
     given = options.get("texture")
     out += [Path(given)] if given is not None else [path.with_suffix(s) for s in _COURSE_TEXTURES]
     folder = path.parent
-    for match in _MTLLIB.finditer(_read(path) if path.is_file() else b""):
+    for match in _MTLLIB.finditer(_read(path, path)):
         mtl = _beside(folder, match.group(1).decode("utf-8", "replace"))
         if mtl is None:
             continue
         out.append(mtl)
-        for texture in _MAP.finditer(_read(mtl) if mtl.is_file() else b""):
+        for texture in _MAP.finditer(_read(mtl, path)):
             fields = texture.group(1).decode("utf-8", "replace").split()
             image = _beside(folder, fields[-1]) if fields else None
             if image is not None:
@@ -60,12 +62,12 @@ def _course(path: Path, options: Mapping[str, object]) -> list[Path]:
 
 
 def _gltf_json(path: Path) -> object:
-    head = _read(path, 20)
+    head = _read(path, path, 20)
     if head[:4] != b"glTF":
-        text = _read(path)
+        text = _read(path, path)
     elif len(head) == 20 and head[16:20] == b"JSON":
         (size,) = struct.unpack_from("<I", head, 12)
-        text = _read(path, 20 + size)[20:]
+        text = _read(path, path, 20 + size)[20:]
     else:
         return None
     try:
