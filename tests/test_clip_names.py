@@ -161,4 +161,12 @@ def test_resample_and_simplify_tell_an_unnamed_clip_by_its_index(clips):
     assert len(told) == 6
     assert "resampled clip 1 at 2 fps" in r.stderr and "simplified clip 1:" in r.stderr
     assert "simplified clip 'Walking':" in r.stderr
-    assert "None" not in r.stderr
+    assert "None" not in r.stderr and "(unnamed)" not in r.stderr
+
+
+def test_a_lossy_resample_warns_of_an_unnamed_clip_by_its_index(clips):
+    r = run("convert", clips, "-o", clips.with_name("out.glb"), "--resample", "1.5")
+    assert r.exit_code == 0, r.output
+    warned = [line for line in r.stderr.splitlines() if line.startswith("warning: ")]
+    assert any(line.startswith("warning: clip 1 resampled at 1.5 fps") for line in warned), warned
+    assert "None" not in r.stderr and "(unnamed)" not in r.stderr
