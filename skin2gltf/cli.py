@@ -937,7 +937,7 @@ def batch_reader_options(fn: Callable[..., Any]) -> Callable[..., Any]:
         "--up", type=click.Choice(["y", "z"]), default=None,
         help="Up axis of .obj and .bvh rigs [default: z for .obj, y for .bvh].")])
     fn = _section(_apply(fn, [
-        click.option("--seconds-per-key", type=float, default=None,
+        click.option("--seconds-per-key", type=float, default=None, callback=_seconds_per_key,
                      help="Seconds between keyframes [default: convert's]."),
         click.option("--playback", type=PLAYBACK, default=None,
                      help="How the keys play [default: loop]."),

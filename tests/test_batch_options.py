@@ -258,3 +258,12 @@ def test_jobs_0_is_one_job_per_cpu(tmp_path, monkeypatch):
     assert r.exit_code == 0, r.output
     assert sizes == [min(3, len(os.sched_getaffinity(0)))]
     assert sorted(p.name for p in dst.glob("*.glb")) == ["a.glb", "b.glb", "c.glb"]
+
+
+@pytest.mark.parametrize("value", ["1e308", "-1", "0"])
+def test_seconds_per_key_is_checked_as_convert_checks_it(tmp_path, value):
+    src, dst = tmp_path / "src", tmp_path / "dst"
+    src.mkdir()
+    r = CliRunner().invoke(cli, ["batch", str(src), str(dst), "--seconds-per-key", value])
+    assert r.exit_code == 2
+    assert "is not a time between keys" in r.stderr
