@@ -452,12 +452,18 @@ class Rig:
                                          f"0..{j - 1}")
             if m.node is not None and not 0 <= m.node < n:
                 raise Skin2GltfError(f"mesh {m.name!r}: node {m.node} does not exist")
+        clips = []
         for k, a in enumerate(self.animations):
-            a.index = k
+            if a.index is None:
+                a.index = k
+            elif a.index != k:  # a clip of another rig (a --motion put first) keeps its number
+                a = replace(a, index=k)
+            clips.append(a)
             for c in a.channels:
                 if not 0 <= c.node < n:
                     raise Skin2GltfError(f"animation {a.label!r}: node {c.node} "
                                          "does not exist")
+        self.animations = clips
 
     @property
     def skinned_meshes(self) -> list[Mesh]:

@@ -170,3 +170,14 @@ def test_a_lossy_resample_warns_of_an_unnamed_clip_by_its_index(clips):
     warned = [line for line in r.stderr.splitlines() if line.startswith("warning: ")]
     assert any(line.startswith("warning: clip 1 resampled at 1.5 fps") for line in warned), warned
     assert "None" not in r.stderr and "(unnamed)" not in r.stderr
+
+
+def test_a_rig_made_from_another_keeps_that_rigs_clip_numbers():
+    """A rig built from another's clips in another order (as --motion puts its clip first)
+    numbers them for itself; the first rig's unnamed clip is still clip 0 there."""
+    rig = cylinder()
+    unnamed = replace(rig.animations[0], name=None)
+    first = replace(rig, animations=[unnamed])
+    second = replace(first, animations=[replace(unnamed, name="moved"), *first.animations])
+    assert [a.title for a in first.animations] == ["clip 0"]
+    assert [a.title for a in second.animations] == ["clip 'moved'", "clip 1"]

@@ -570,9 +570,9 @@ def read_bvh(path: str | os.PathLike, *, scale: float | None = None, up: str = "
     bvh = parse_bvh(read_text(name), name)
     stem = Path(name).stem or "motion"
     guesses = []
+    if up not in UPS:
+        raise Skin2GltfError(f"--up: {up!r} is not one of {', '.join(UPS)}")
     if scale is None:
-        if up not in UPS:
-            raise Skin2GltfError(f"--up: {up!r} is not one of {', '.join(UPS)}")
         scale, note = guess_scale(bvh, up)
         guesses += [note] if note else []
     skeleton, clip = skeleton_and_clip(bvh, scale=scale, up=up, name=stem)
