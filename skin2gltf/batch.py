@@ -541,7 +541,7 @@ def record(work: Plan, results: Mapping[str, Result]) -> None:
     """Record this run's results (by job name) in DST's manifest: the hashes taken when
     planning, the output written (or the error). Other records are kept as they are on disk
     now (another shard may have written some)."""
-    from .io.files import write_text_atomic
+    from .io.atomic import write_text_atomic
 
     jobs = {j.name: j for j in work.todo}
     if not results and not (work.dst / _LEGACY).exists():

@@ -186,8 +186,8 @@ def _loss_warning(animation: Animation, fps: float, error: ClipError) -> str:
     else:
         keep = (f"its keys are {rate:g} a second, so --resample {rate:g} (or {2 * rate:g}) "
                 f"keeps every one of them")
-    return (f"{animation.title} resampled at {fps:g} fps is {error.relative:.3g} of the diagonal off "
-            f"the input ({error.measured:.3g} m, warned above {RESAMPLE_WARN:g}): {keep}; "
+    return (f"{animation.title} resampled at {fps:g} fps is {error.relative:.3g} of the diagonal "
+            f"off the input ({error.measured:.3g} m, warned above {RESAMPLE_WARN:g}): {keep}; "
             f"--simplify TOL without --resample makes the file smaller within TOL")
 
 

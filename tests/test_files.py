@@ -5,7 +5,7 @@ import os
 import pytest
 
 from skin2gltf.errors import Skin2GltfError
-from skin2gltf.io import files
+from skin2gltf.io import atomic
 
 
 def test_failed_fill_leaves_the_old_file(tmp_path):
@@ -17,7 +17,7 @@ def test_failed_fill_leaves_the_old_file(tmp_path):
         raise OSError(28, "No space left on device")
 
     with pytest.raises(Skin2GltfError, match="a.bin: cannot write: No space left"):
-        files.write_atomic(p, fill)
+        atomic.write_atomic(p, fill)
     assert p.read_bytes() == b"old" and sorted(os.listdir(tmp_path)) == ["a.bin"]
 
 
@@ -34,18 +34,18 @@ def test_a_failed_second_rename_undoes_the_first(tmp_path, monkeypatch):
             raise OSError(13, "Permission denied")
         return real(src, dst)
 
-    monkeypatch.setattr(files.os, "replace", flaky)
+    monkeypatch.setattr(atomic.os, "replace", flaky)
     with pytest.raises(Skin2GltfError, match="x.gltf: cannot write"):
-        files.write_many_atomic([(a, lambda f: f.write(b"new bin")),
+        atomic.write_many_atomic([(a, lambda f: f.write(b"new bin")),
                                  (b, lambda f: f.write(b"new gltf"))])
-    monkeypatch.setattr(files.os, "replace", real)
+    monkeypatch.setattr(atomic.os, "replace", real)
     assert a.read_bytes() == b"old bin" and b.read_bytes() == b"old gltf"
     assert sorted(os.listdir(tmp_path)) == ["x.bin", "x.gltf"]
 
 
 def test_new_files_get_the_usual_mode(tmp_path):
     p = tmp_path / "m.txt"
-    files.write_bytes_atomic(p, b"x")
+    atomic.write_bytes_atomic(p, b"x")
     umask = os.umask(0)
     os.umask(umask)
     assert (p.stat().st_mode & 0o777) == (0o666 & ~umask)

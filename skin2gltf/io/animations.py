@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import words
 from ..errors import Skin2GltfError
-from .files import write_text_atomic
+from .atomic import write_text_atomic
 from .text import (
     check_finite,
     data_lines,

@@ -40,11 +40,13 @@ from pathlib import Path
 from typing import BinaryIO
 
 from ..errors import Skin2GltfError
+from .files import not_regular
 
 __all__ = ["check_target", "process_alive", "protect_inputs", "recording_reads",
            "remove_stale_temps", "temp_owner",
-           "temp_path", "write_atomic", "write_atomic_by_name", "write_gltf_file",
-           "write_gltf_with_bin", "write_many_atomic"]
+           "temp_path", "write_atomic", "write_atomic_by_name", "write_bytes_atomic",
+           "write_gltf_file", "write_gltf_with_bin", "write_many_atomic", "write_text_atomic",
+           "formatted"]
 
 #: A short tag of this host in temporary names: only this host's dead writers are cleared.
 HOST_TAG = hashlib.sha1(socket.gethostname().encode("utf-8", "replace")).hexdigest()[:4]
@@ -196,11 +198,6 @@ def clear_protected() -> None:
 
 # --- targets --------------------------------------------------------------------------------
 
-_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
-          (stat.S_ISSOCK, "a socket"), (stat.S_ISCHR, "a character device"),
-          (stat.S_ISBLK, "a block device"))
-
-
 def is_null_device(path: str | os.PathLike) -> bool:
     """True when ``path`` is the null device (``/dev/null`` or another name of it)."""
     try:
@@ -221,11 +218,11 @@ def check_target(path: str | os.PathLike) -> None:
         return
     except OSError as e:
         raise Skin2GltfError(f"{path}: cannot write: {e.strerror or e}") from None
-    for test, kind in _KINDS:
-        if test(st.st_mode):
-            hint = "; give -o - to write to a pipe" if kind.startswith("a FIFO") else ""
-            raise Skin2GltfError(f"{path}: cannot write: it is {kind}, not a regular file "
-                                 f"(only regular files are written or replaced){hint}")
+    kind = not_regular(st.st_mode)
+    if kind is not None:
+        hint = "; give -o - to write to a pipe" if kind.startswith("a FIFO") else ""
+        raise Skin2GltfError(f"{path}: cannot write: it is {kind}, not a regular file "
+                             f"(only regular files are written or replaced){hint}")
     source = _protected.get((st.st_dev, st.st_ino))
     if source is not None:
         name = os.path.relpath(source)
@@ -239,8 +236,12 @@ def check_target(path: str | os.PathLike) -> None:
 
 def _open_temp(path: Path, tag: str = "") -> tuple[int, str]:
     tmp = str(temp_path(path, tag))
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o666)
-    _live.add(tmp)
+    _live.add(tmp)  # before it exists: a signal right after the open still finds it
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o666)
+    except BaseException:
+        _live.discard(tmp)
+        raise
     return fd, tmp
 
 
@@ -580,3 +581,21 @@ def write_gltf_with_bin(path: str | os.PathLike, fill_bin: Callable[[BinaryIO], 
         for tmp in (tmp_bin, tmp_json):
             if tmp is not None and tmp in _live:
                 _discard(tmp)
+
+
+def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically."""
+    write_atomic(path, lambda f: f.write(data))
+
+
+def formatted(path: str | os.PathLike, make: Callable[[], str]) -> bytes:
+    """``make()`` as UTF-8; a Skin2GltfError from it becomes ``"<path>: cannot write: ..."``."""
+    try:
+        return make().encode("utf-8")
+    except Skin2GltfError as e:
+        raise Skin2GltfError(f"{path}: cannot write: {e}") from None
+
+
+def write_text_atomic(path: str | os.PathLike, make: Callable[[], str]) -> None:
+    """Write the text ``make()`` returns to ``path`` atomically (see :func:`formatted`)."""
+    write_bytes_atomic(path, formatted(path, make))

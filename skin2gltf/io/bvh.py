@@ -46,7 +46,7 @@ from .. import quat, transforms
 from ..errors import Skin2GltfError
 from ..limits import MAX_MAGNITUDE
 from ..rig import Animation, Channel, Mesh, Rig, Skeleton, Skin, node_name
-from .files import formatted, write_atomic
+from .atomic import formatted, write_atomic
 from .text import read_text
 
 F64 = NDArray[np.float64]

@@ -41,7 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import Skin2GltfError
 from ..rig import Animation, Rig
-from .files import write_atomic
+from .atomic import write_atomic
 
 F64 = NDArray[np.float64]
 

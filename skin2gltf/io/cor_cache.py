@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import write_atomic
+from .atomic import write_atomic
 
 
 def default_directory() -> Path:

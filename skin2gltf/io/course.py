@@ -20,7 +20,8 @@ from ..playback import INTERPOLATION_NAMES, clip_from_keys, key_order
 from ..rig import Mesh, MeshInfo, Rig, Scene, Skeleton, Skin, reoriented
 from ..skinning import bind_inverses
 from .animations import format_animations, parse_animations, read_animations
-from .files import InputFileError, formatted, input_folder, read_confined, write_many_atomic
+from .atomic import formatted, write_many_atomic
+from .files import InputFileError, input_folder, read_confined
 from .mtl import obj_look
 from .obj_sk import format_obj, parse_obj
 from .skeleton import format_skeleton, parse_skeleton, read_skeleton

@@ -1,37 +1,19 @@
-"""Safe output (the writing itself is in :mod:`skin2gltf.io.atomic`) and names inputs refer to."""
+"""What an input names beside itself: the names it may use, and reading those files confined to
+the input's folder by real path, regular files only (writing is :mod:`skin2gltf.io.atomic`)."""
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+import stat
 from pathlib import Path
 
 from ..errors import Skin2GltfError
-from .atomic import write_atomic, write_many_atomic
 
-__all__ = ["MAX_NAME_BYTES", "formatted", "relative_name_problem", "write_atomic",
-           "write_bytes_atomic", "write_many_atomic", "write_text_atomic"]
+__all__ = ["ALLOW_OUTSIDE", "MAX_NAME_BYTES", "InputFileError", "confined_path", "input_folder",
+           "not_regular", "read_confined", "relative_name_problem"]
 
 #: The longest file name (in UTF-8 bytes) an input may refer to.
 MAX_NAME_BYTES = 1024
-
-
-def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically."""
-    write_atomic(path, lambda f: f.write(data))
-
-
-def formatted(path: str | os.PathLike, make: Callable[[], str]) -> bytes:
-    """``make()`` as UTF-8; a Skin2GltfError from it becomes ``"<path>: cannot write: ..."``."""
-    try:
-        return make().encode("utf-8")
-    except Skin2GltfError as e:
-        raise Skin2GltfError(f"{path}: cannot write: {e}") from None
-
-
-def write_text_atomic(path: str | os.PathLike, make: Callable[[], str]) -> None:
-    """Write the text ``make()`` returns to ``path`` atomically (see :func:`formatted`)."""
-    write_bytes_atomic(path, formatted(path, make))
 
 
 def relative_name_problem(name: str) -> str | None:
@@ -65,8 +47,6 @@ def relative_name_problem(name: str) -> str | None:
 
 # Reading what an input names: confined to the input's folder by real path, regular files only.
 
-import stat  # noqa: E402  (kept with the code that uses it)
-
 
 class InputFileError(Skin2GltfError):
     """A file an input names cannot be read; the message is the reason only (``"is a FIFO,
@@ -84,7 +64,7 @@ def _os_error(e: OSError) -> InputFileError:
     return InputFileError(f"cannot read: {why}", why)
 
 
-#: What an input's named file is when it is not a regular file, by ``stat`` type test.
+#: What a file is when it is not a regular file, by ``stat`` type test.
 _NOT_REGULAR = (
     (stat.S_ISDIR, "a folder"),
     (stat.S_ISFIFO, "a FIFO (named pipe)"),
@@ -104,7 +84,9 @@ def input_folder(path: str | os.PathLike) -> Path:
     return Path(os.path.realpath(os.path.dirname(os.path.abspath(os.fspath(path)))))
 
 
-def _not_regular(mode: int) -> str | None:
+def not_regular(mode: int) -> str | None:
+    """What a file of ``mode`` is (``"a FIFO (named pipe)"``) when it is not a regular file,
+    else None."""
     for test, what in _NOT_REGULAR:
         if test(mode):
             return what
@@ -129,7 +111,7 @@ def confined_path(path: str | os.PathLike, folder: Path, allow_outside: bool = F
         st = os.stat(real)
     except OSError as e:
         raise _os_error(e) from None
-    what = _not_regular(st.st_mode)
+    what = not_regular(st.st_mode)
     if what is not None:
         raise InputFileError(f"is {what}, not a regular file")
     return real
@@ -153,7 +135,7 @@ def read_confined(path: str | os.PathLike, folder: Path, allow_outside: bool = F
         raise _os_error(e) from None
     with os.fdopen(fd, "rb") as f:
         st = os.fstat(fd)
-        what = _not_regular(st.st_mode)
+        what = not_regular(st.st_mode)
         if what is not None:
             raise InputFileError(f"is {what}, not a regular file")
         # Never more than the file holds: read(n) allocates n bytes up front.

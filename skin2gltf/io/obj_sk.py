@@ -30,7 +30,7 @@ from .. import words
 from ..errors import Skin2GltfError
 from ..limits import MAX_MAGNITUDE
 from ..rig import Mesh
-from .files import write_text_atomic
+from .atomic import write_text_atomic
 from .text import (
     UNIT_TOLERANCE,
     check_finite,

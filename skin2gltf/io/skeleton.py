@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from ..errors import Skin2GltfError
 from ..rig import Skeleton
-from .files import write_text_atomic
+from .atomic import write_text_atomic
 from .text import (
     check_finite,
     data_lines,

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import BinaryIO
 
 from ..errors import Skin2GltfError
-from .files import write_atomic
+from .atomic import write_atomic
 
 STDIO = "-"
 STDIN_SUFFIXES = (".glb", ".gltf")
