@@ -53,24 +53,25 @@ def written_problems(rig: Rig, max_influences: int = 4) -> list[str]:
     """
     from dataclasses import replace
 
-    from .gltf_write import _document
+    from .gltf_write import build_document
 
     meshes = [replace(m, joints=np.zeros((len(m.positions), 1), dtype=np.int64),
                       weights=np.ones((len(m.positions), 1)))
               if m.skin is not None and m.weights.shape[1] == 0 else m for m in rig.meshes]
     rig = replace(rig, meshes=meshes)
     try:
-        doc, blob = _document(rig, max_influences=max_influences)
+        doc, data = build_document(rig, max_influences=max_influences)
     except Skin2GltfError as e:
         refused = [f"convert refuses it: {e}"]
         if not rig.animations:
             return refused
         try:  # what else is wrong, where the clips are not what is refused
-            doc, blob = _document(replace(rig, animations=[]), max_influences=max_influences)
+            doc, data = build_document(replace(rig, animations=[]),
+                                       max_influences=max_influences)
         except Skin2GltfError:
             return refused
-        return refused + document_problems(doc, blob.data())
-    return document_problems(doc, blob.data())
+        return refused + document_problems(doc, data)
+    return document_problems(doc, data)
 
 
 def document_problems(doc: dict, data: bytes) -> list[str]:
