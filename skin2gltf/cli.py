@@ -25,6 +25,7 @@ import click
 
 from . import __version__
 from .errors import Skin2GltfError
+from .io.atomic import STOP_SIGNALS
 from .words import count
 
 GLTF_FORMATS = (".glb", ".gltf")
@@ -65,7 +66,7 @@ class Command(click.Command):
 
 
 #: Exit status after a signal: 128 + its number, as a shell reports a process it ended.
-SIGNAL_EXIT = {signal.SIGINT: 130, signal.SIGHUP: 129, signal.SIGTERM: 143}
+SIGNAL_EXIT = {s: 128 + int(s) for s in STOP_SIGNALS}
 
 
 class Stopped(KeyboardInterrupt):
@@ -1056,7 +1057,7 @@ def batch(src: Path, dst: Path, jobs: int, recursive: bool, shard: str | None,
                 click.echo(f"not converted: {source} (interrupted)", err=True)
         _say(line)
         if stop.signum is not None:
-            return 128 + stop.signum
+            return SIGNAL_EXIT[stop.signum]
     return 1 if errors else 0
 
 

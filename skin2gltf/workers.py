@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from typing import Any
 
+from .io.atomic import STOP_SIGNALS
+
 #: Seconds a worker is given to exit after SIGTERM before it is killed.
 GRACE = 0.5
 _PR_SET_PDEATHSIG = 1
@@ -83,8 +85,6 @@ def stop_signals() -> Iterator[Stop]:
         os.close(stop._write)
 
 
-#: Signals that stop a run (the exit status is 128 + the number: 130, 143, 129).
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 _in_worker = False
 _holding = False  # in a worker: a stop waits until the current item's result is sent
 _pending = False  # a stop came while holding

@@ -52,8 +52,9 @@ __all__ = ["check_target", "process_alive", "protect_inputs", "recording_reads",
 HOST_TAG = hashlib.sha1(socket.gethostname().encode("utf-8", "replace")).hexdigest()[:4]
 _TEMP = re.compile(r"^\.(?P<name>.+)\.(?P<host>[0-9a-f]{4})-(?P<pid>\d+)-[0-9a-f]{8}"
                    r"(?:\.(?:bin|old))?\.part$")
-#: Signals held back while files are renamed into place.
-DEFERRED_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+#: The signals that stop a command or a batch run cleanly (exit status 128 + the number: 130,
+#: 143, 129), and that are held back while a set of files is renamed into place.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 _live: set[str] = set()  # temporaries this process has made and not yet renamed or removed
 _protected: dict[tuple[int, int], str] = {}  # (st_dev, st_ino) of the command's inputs
@@ -293,7 +294,7 @@ def _signals_held() -> Iterator[None]:
 
     old = {}
     try:
-        for s in DEFERRED_SIGNALS:
+        for s in STOP_SIGNALS:
             current = signal.getsignal(s)
             if current is not signal.SIG_IGN:
                 old[s] = signal.signal(s, hold)
