@@ -54,6 +54,7 @@ from ..rig import (
 )
 from ..skinning import rest_world
 from .files import InputFileError, input_folder, read_confined, relative_name_problem
+from .gltf_rules import KNOWN_PLACES
 
 COMPONENT = {
     5120: np.dtype("i1"),
@@ -97,16 +98,6 @@ IGNORABLE_PREFIXES = ("KHR_materials_", "KHR_texture_", "EXT_texture_")
 KEPT_PREFIXES = IGNORABLE_PREFIXES
 KEPT_EXTENSIONS = frozenset({"KHR_lights_punctual", "KHR_xmp_json_ld", "KHR_xmp",
                              "EXT_lights_image_based", "KHR_materials_variants"})
-
-#: Where an extension kept in the output may stand (the kind of object that holds it), for
-#: those whose place the Khronos validator checks (UNEXPECTED_EXTENSION_OBJECT elsewhere);
-#: ``KHR_materials_*`` not listed stand on materials. Others may stand anywhere.
-EXTENSION_PLACES = {
-    "KHR_lights_punctual": frozenset({"root", "node"}),
-    "KHR_materials_variants": frozenset({"root", "primitive"}),
-    "KHR_texture_transform": frozenset({"textureInfo"}),
-    "EXT_texture_webp": frozenset({"texture"}),
-}
 
 _TOP_ARRAYS = ("accessors", "animations", "buffers", "bufferViews", "meshes", "nodes", "skins",
                "materials", "textures", "samplers", "images", "cameras", "scenes",
@@ -965,9 +956,9 @@ def extension_kept(name: str, kind: str) -> bool:
     an extension of the look or metadata this tool keeps, at a place glTF allows it."""
     if name not in KEPT_EXTENSIONS and not name.startswith(KEPT_PREFIXES):
         return False
-    places = EXTENSION_PLACES.get(name)
+    places = KNOWN_PLACES.get(name)
     if places is None and name.startswith("KHR_materials_"):
-        places = frozenset({"material"})
+        places = {"material"}
     return places is None or kind in places
 
 

@@ -25,7 +25,8 @@ _DTYPES = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: 
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
 QUATERNION_TOLERANCE = 0.00769
 VECTOR_TOLERANCE = 0.00674
-#: Extensions the validator knows, and the kinds of object each may stand on.
+#: Extensions the validator knows, and the kinds of object each may stand on (UNEXPECTED_
+#: EXTENSION_OBJECT elsewhere); the glTF reader keeps an extension only where it may stand.
 KNOWN_PLACES = {
     "KHR_lights_punctual": {"root", "node"},
     "KHR_materials_variants": {"root", "primitive"},
