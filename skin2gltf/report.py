@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from .rig import Rig
+from .rig import Rig, node_name
 from .words import count
 
 
@@ -19,8 +19,9 @@ def _image_size(data: bytes) -> list[int] | None:
     return None if size is None else list(size)
 
 
-def _node_name(rig: Rig, j: int) -> str:
-    return rig.skeleton.names[j] or f"node_{j}"
+def _numbered(k: int, name: str | None) -> str:
+    """``3 skin``: an index and the name, when there is one (``3`` alone otherwise)."""
+    return f"{k} {name}" if name else str(k)
 
 
 def _size(rig: Rig) -> dict[str, Any] | None:
@@ -62,11 +63,11 @@ def describe(rig: Rig) -> dict[str, Any]:
         "name": rig.name,
         "scene": sc.name,
         "nodes": [
-            {"name": _node_name(rig, j), "parent": int(p), "skin_joint": j in skin_nodes}
+            {"name": node_name(sk.names, j), "parent": int(p), "skin_joint": j in skin_nodes}
             for j, p in enumerate(sk.parents)
         ],
         "joints": [
-            {"name": _node_name(rig, j), "parent": int(p), "skin_joint": True}
+            {"name": node_name(sk.names, j), "parent": int(p), "skin_joint": True}
             for j, p in enumerate(sk.parents) if j in skin_nodes
         ],
         "nodes_with_meshes": len(mesh_nodes) + sum(1 for m in rig.meshes if m.node is None),
@@ -78,7 +79,7 @@ def describe(rig: Rig) -> dict[str, Any]:
                 "triangles": int(m.faces.shape[0]),
                 "max_influences": m.max_influences,
                 "skinned": m.skin is not None,
-                "node": None if m.node is None else _node_name(rig, m.node),
+                "node": None if m.node is None else node_name(sk.names, m.node),
                 "material": m.material,
                 "morph_targets": len(m.targets),
                 "target_names": _target_names(rig, m),
@@ -173,11 +174,11 @@ def format_text(info: dict[str, Any]) -> str:
                      f"{count(m['triangles'], 'triangle')}, {how}{extra}{mat}")
     for k, m in enumerate(info["materials"]):
         ext = f", {', '.join(m['extensions'])}" if m["extensions"] else ""
-        lines.append(f"material {k} {m['name'] or ''}: {m['alpha_mode'].lower()}"
+        lines.append(f"material {_numbered(k, m['name'])}: {m['alpha_mode'].lower()}"
                      f"{', double-sided' if m['double_sided'] else ''}{ext}")
     for k, im in enumerate(info["images"]):
         size = f"{im['size'][0]}x{im['size'][1]}, " if im["size"] else ""
-        lines.append(f"image {k} {im['name'] or ''}: {im['mime_type']}, {size}"
+        lines.append(f"image {_numbered(k, im['name'])}: {im['mime_type']}, {size}"
                      f"{count(im['bytes'], 'byte')}")
     lines.append("clips:" if info["clips"] else "clips: none (bind pose)")
     for c in info["clips"]:

@@ -314,3 +314,14 @@ def test_strict_fails_on_repairs_too(tmp_path):
     assert r.exit_code == 1
     assert "problems: none" in r.stdout
     assert "repaired on reading (convert writes the repaired rig):" in r.stdout
+
+
+def test_unnamed_materials_and_images_are_told_by_index_alone(tmp_path):
+    rig = _look(cylinder(), {"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}})
+    path = tmp_path / "look.glb"
+    write_gltf(rig, path)
+    r = run("inspect", path)
+    assert r.exit_code == 0, r.output
+    lines = r.stdout.splitlines()
+    assert "material 0: opaque" in lines
+    assert any(line.startswith("image 0: image/png, 8x8, ") for line in lines), lines
