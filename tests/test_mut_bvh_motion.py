@@ -80,7 +80,10 @@ def test_the_clip_turns_the_matched_joints_and_moves_the_hip(walk):
     rig = target(clips=("walk_4",))
     out = motion_onto_rig(rig, walk)
     assert [a.name for a in out.animations] == ["walk", "walk_4"]
-    assert out.animations[1] is rig.animations[0]
+    # The rig's own clip is kept as it is (the same channels), numbered for the new rig.
+    kept = out.animations[1]
+    assert kept == rig.animations[0] and kept.channels is rig.animations[0].channels
+    assert (kept.index, rig.animations[0].index) == (1, 0)
     clip = out.animations[0]
     assert {(c.node, c.path) for c in clip.channels} == {
         (0, "translation"), (0, "rotation"), (1, "rotation"), (2, "rotation")}
