@@ -38,6 +38,7 @@ BVH_HEADING = "Motion capture (BVH)"
 _VERBOSITY = "skin2gltf.verbosity"
 _created: list[Path] = []  # output folders made by this command, removed again if it fails
 _pending: list[str] = []  # note:/warning: lines, shown once the command has succeeded
+_argv: list[str] = []  # the command line as given, to name an error's option by the flag typed
 
 
 class Failure(click.ClickException):
@@ -129,6 +130,7 @@ class Group(click.Group):
 
         _created.clear()
         _pending.clear()
+        _argv[:] = list(sys.argv[1:] if args is None else args)
         atomic.clear_protected()
         try:
             with _signals_stop_cleanly():
@@ -237,7 +239,7 @@ def _friendly(fn: Callable[..., Any]) -> Callable[..., Any]:
         try:
             return fn(*args, **kwargs)
         except Skin2GltfError as e:
-            raise Failure(str(e)) from None
+            raise Failure(e.text(flag_for(e.option))) from None
         except MemoryError as e:
             what = kwargs.get("input") or kwargs.get("src") or fn.__name__
             raise Failure(f"{what}: out of memory ({e or 'no details'}); it is within the "
@@ -245,6 +247,24 @@ def _friendly(fn: Callable[..., Any]) -> Callable[..., Any]:
                           "than this machine gives") from None
 
     return wrapper
+
+
+def flag_for(option: str | None, command: click.Command | None = None) -> str | None:
+    """How the running command names the parameter ``option`` (an error's
+    :attr:`~skin2gltf.errors.Skin2GltfError.option`): the flag the user typed (``--bvh-scale``
+    or ``--scale``), else its long flag; the name alone (``seconds per key``) where the command
+    has no such option; None for no option."""
+    if option is None:
+        return None
+    if command is None:
+        ctx = click.get_current_context(silent=True)
+        command = ctx.command if ctx is not None else None
+    for p in command.params if command is not None else ():
+        if isinstance(p, click.Option) and p.name == option:
+            flags = [*p.opts, *p.secondary_opts]
+            typed = [f for f in flags if any(a == f or a.startswith(f + "=") for a in _argv)]
+            return typed[0] if typed else next((f for f in flags if f.startswith("--")), flags[0])
+    return option.replace("_", " ")
 
 
 def _floats(count: int | None) -> Callable[[click.Context, click.Parameter, Any], Any]:

@@ -422,7 +422,7 @@ def skeleton_and_clip(bvh: BvhFile, *, scale: float = 1.0, up: str = "y",
     plus positions) and a rotation channel for every joint with rotation channels.
     """
     if not (np.isfinite(scale) and scale > 0.0):
-        raise Skin2GltfError(f"--scale: {scale} is not a positive number")
+        raise Skin2GltfError(f"{scale} is not a positive number", option="scale")
     if up not in UPS:
         raise Skin2GltfError(f"--up: {up!r} is not one of {', '.join(UPS)}")
     n = len(bvh.names)
