@@ -103,6 +103,13 @@ EXTRA: dict[str, list[list[str]]] = {
     "monster-files": [["monster", "-o", "m"]],
     "batch": [["batch", "src", "dst", "-j", "1"], ["batch", "src", "dst", "-j", "1"]],
     "batch-bad-scale": [["batch", "src", "dst", "--scale", "-1"]],
+    "batch-bad-old-scale": [["batch", "src", "dst", "--bvh-scale", "-1"]],
+    "motion-bvh-on-bvh": [
+        ["convert", str(MIXAMO), "-o", "m.glb"],
+        ["convert", "m.glb", "-o", "r.glb", "--motion", str(BVH / "mocapbank.bvh")],
+        ["bake", "r.glb", "-o", "r.pc2", "--fps", "10", "--end", "1"],
+        ["convert", "r.glb", "-o", "r.bvh"],
+    ],
 }
 
 
@@ -144,12 +151,23 @@ def _normalise(text: str, here: Path) -> str:
     return re.sub(r"in \d+(\.\d+)? ?(ms|s)\b", "in <T>", text)
 
 
+def _manifest_bytes(p: Path) -> bytes:
+    """batch's manifest without what differs from run to run by design: each output's size,
+    mtime and inode, and the hash of the tool's own code (any change of the code changes it)."""
+    doc = json.loads(p.read_text())
+    for entry in doc.get("rigs", {}).values():
+        entry.pop("output", None)
+        entry.pop("tool", None)
+    return json.dumps(doc, sort_keys=True).encode()
+
+
 def _digest(here: Path, skip: set[str]) -> dict[str, str]:
     out = {}
     for p in sorted(here.rglob("*")):
         rel = p.relative_to(here).as_posix()
         if p.is_file() and rel not in skip:
-            out[rel] = hashlib.sha256(p.read_bytes()).hexdigest()[:16]
+            data = _manifest_bytes(p) if p.name == ".skin2gltf-batch.json" else p.read_bytes()
+            out[rel] = hashlib.sha256(data).hexdigest()[:16]
     return out
 
 
@@ -197,11 +215,16 @@ def run_case(case: str) -> tuple[str, dict]:
 def record(out: Path, only: str | None, jobs: int) -> None:
     ids = case_ids(only)
     results: dict[str, dict] = {}
+    # batch starts processes of its own, which a pool's (daemonic) workers may not: the cases
+    # that are not one command on one input run here, one after another.
+    pooled = [i for i in ids if not i.endswith(":-")]
     ctx = multiprocessing.get_context("fork")
     with ctx.Pool(jobs, maxtasksperchild=20) as pool:
-        for i, (case, rec) in enumerate(pool.imap_unordered(run_case, ids), 1):
+        for case, rec in pool.imap_unordered(run_case, pooled):
             results[case] = rec
-            print(f"\r{i}/{len(ids)} {case:50.50}", end="", file=sys.stderr, flush=True)
+            print(f"\r{len(results)}/{len(ids)} {case:50.50}", end="", file=sys.stderr, flush=True)
+    for case in sorted(set(ids) - set(pooled)):
+        results[case] = run_case(case)[1]
     print(file=sys.stderr)
     out.write_text(json.dumps(dict(sorted(results.items())), indent=1) + "\n")
     print(f"{len(results)} cases recorded in {out}")
