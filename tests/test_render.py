@@ -15,6 +15,7 @@ import pytest
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 
+from skin2gltf.errors import Skin2GltfError  # noqa: E402
 from skin2gltf.io.images import write_animation, write_image  # noqa: E402
 from skin2gltf.render import (  # noqa: E402
     BACKGROUND,
@@ -387,9 +388,9 @@ def test_write_png_round_trip(tmp_path, clip_frames):
     write_image(out, clip_frames[0])
     assert np.array_equal(iio.imread(out), clip_frames[0])
     assert leftovers(tmp_path) == []
-    with pytest.raises(ValueError):
+    with pytest.raises(Skin2GltfError):
         write_image(tmp_path / "still.jpg", clip_frames[0])
-    with pytest.raises(ValueError):
+    with pytest.raises(Skin2GltfError):
         write_image(tmp_path / "bad.png", clip_frames[0].astype(np.float32))
 
 
@@ -439,13 +440,13 @@ def test_write_mp4_even_size_and_frame_count(tmp_path, clip_frames):
 
 
 def test_write_animation_rejects_bad_input_and_leaves_nothing(tmp_path, clip_frames):
-    with pytest.raises(ValueError):
+    with pytest.raises(Skin2GltfError):
         write_animation(tmp_path / "clip.avi", clip_frames, fps=10)
-    with pytest.raises(ValueError):
+    with pytest.raises(Skin2GltfError):
         write_animation(tmp_path / "clip.gif", [], fps=10)
-    with pytest.raises(ValueError):
+    with pytest.raises(Skin2GltfError):
         write_animation(tmp_path / "clip.gif", clip_frames, fps=0)
-    with pytest.raises(ValueError):
+    with pytest.raises(Skin2GltfError):
         write_animation(tmp_path / "clip.mp4", [clip_frames[0], clip_frames[1][:-1]], fps=10)
     assert list(tmp_path.iterdir()) == []
 

@@ -38,16 +38,16 @@ ANIMATION_EXTENSIONS: tuple[str, ...] = (".gif", ".mp4")
 def _as_rgb8(image: np.ndarray, what: str = "image") -> np.ndarray:
     arr = np.asarray(image)
     if arr.dtype != np.uint8:
-        raise ValueError(f"{what} must be uint8, got {arr.dtype}")
+        raise Skin2GltfError(f"{what} must be uint8, got {arr.dtype}")
     if arr.ndim != 3 or arr.shape[2] != 3 or arr.shape[0] < 1 or arr.shape[1] < 1:
-        raise ValueError(f"{what} must be (H, W, 3), got {arr.shape}")
+        raise Skin2GltfError(f"{what} must be (H, W, 3), got {arr.shape}")
     return np.ascontiguousarray(arr)
 
 
 def _extension(path: Path, allowed: Sequence[str]) -> str:
     ext = path.suffix.lower()
     if ext not in allowed:
-        raise ValueError(
+        raise Skin2GltfError(
             f"unsupported extension {path.suffix or '(none)'!r} for {path.name!r}; "
             f"expected one of {', '.join(allowed)}"
         )
@@ -66,7 +66,7 @@ def write_image(path: str | os.PathLike[str], image: np.ndarray) -> None:
 
     Raises
     ------
-    ValueError
+    Skin2GltfError
         Unknown extension or a malformed image.
     """
     from PIL import Image
@@ -120,21 +120,21 @@ def write_animation(path: str | os.PathLike[str], images: Sequence[np.ndarray], 
 
     Raises
     ------
-    ValueError
+    Skin2GltfError
         Unknown extension, no frames, mismatched or malformed frames, or ``fps <= 0``.
     """
     path = Path(path)
     ext = _extension(path, ANIMATION_EXTENSIONS)
     fps = float(fps)
     if not fps > 0 or not np.isfinite(fps):
-        raise ValueError(f"fps must be a positive number, got {fps}")
+        raise Skin2GltfError(f"{fps} is not a positive number", option="fps")
     frames = [_as_rgb8(img, f"frame {k}") for k, img in enumerate(images)]
     if not frames:
-        raise ValueError("write_animation needs at least one frame")
+        raise Skin2GltfError("write_animation needs at least one frame")
     shape = frames[0].shape
     for k, frame in enumerate(frames):
         if frame.shape != shape:
-            raise ValueError(f"frame {k} has shape {frame.shape}, expected {shape}")
+            raise Skin2GltfError(f"frame {k} has shape {frame.shape}, expected {shape}")
 
     if ext == ".gif":
         from PIL import Image
