@@ -1,7 +1,7 @@
 """Batch conversion: which rigs of a folder to convert, with which options, and whether their
 outputs are up to date.
 
-Every rig in SRC (a file whose suffix has a reader in :data:`skin2gltf.io.load.READERS`)
+Every rig in SRC (a file whose suffix has a reader in :data:`skin2gltf.io.formats.READERS`)
 becomes ``DST/<name>.glb``; with ``recursive``, rigs in subfolders too, into the same
 subfolders of DST. Two rigs with one name in one folder make one output, from the first of
 :data:`PREFERENCE` (the OBJ wins). Hidden files and folders (a name starting with ``.``) are
@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from .errors import Skin2GltfError
+from .errors import Skin2GltfError, option_words
 from .io.atomic import process_alive, temp_owner
 
 if TYPE_CHECKING:
@@ -63,7 +63,8 @@ class Job:
     """One rig to convert: ``source`` (read with ``options``) into ``output``.
 
     ``name`` is the rig's path in SRC without suffix (``sub/arm``); ``sidecar`` the options file
-    that set ``from_sidecar`` of the options, if any.
+    that set some of the options, if any: ``from_sidecar`` maps each of those to its key there
+    (``"seconds-per-key"``).
     """
 
     name: str
@@ -72,7 +73,7 @@ class Job:
     options: dict[str, Any] = field(default_factory=dict, compare=False)
     allow_large: bool = False
     sidecar: Path | None = None
-    from_sidecar: tuple[str, ...] = ()
+    from_sidecar: dict[str, str] = field(default_factory=dict, compare=False)
 
 
 @dataclass
@@ -118,7 +119,7 @@ def parse_shard(text: str) -> tuple[int, int]:
     """``"K/N"`` as ``(K, N)`` with ``1 <= K <= N``."""
     k, sep, n = text.partition("/")
     if not (sep and k.isdigit() and n.isdigit()) or not 1 <= int(k) <= int(n):
-        raise Skin2GltfError(f"--shard: {text!r} is not K/N with 1 <= K <= N (e.g. 1/4)")
+        raise Skin2GltfError(f"{text!r} is not K/N with 1 <= K <= N (e.g. 1/4)", option="shard")
     return int(k), int(n)
 
 
@@ -171,7 +172,7 @@ def tool_hash(package: Path | None = None) -> str:
 # ---- finding the rigs ---------------------------------------------------------------------
 
 def _reader_suffixes() -> list[str]:
-    from .io.load import READERS
+    from .io.formats import READERS
 
     rank = {s: k for k, s in enumerate(PREFERENCE)}
     return sorted(READERS, key=lambda s: rank.get(s, len(rank)))
@@ -241,9 +242,12 @@ def _flag(name: str) -> str:
     return "--" + name.replace("_", "-")
 
 
-def sidecar_options(sidecar: Path, suffix: str, check: OptionCheck) -> dict[str, Any]:
-    """The options a sidecar gives to its rig (of kind ``suffix``), by reader option name."""
-    from .io.load import MOTION_OPTIONS, READERS
+def sidecar_options(sidecar: Path, suffix: str, check: OptionCheck
+                    ) -> dict[str, tuple[str, Any]]:
+    """The options a sidecar gives to its rig (of kind ``suffix``): by reader option name,
+    the key as the sidecar writes it and the value."""
+    from .io.formats import READERS
+    from .io.load import MOTION_OPTIONS
 
     try:
         data = json.loads(sidecar.read_bytes())
@@ -259,7 +263,7 @@ def sidecar_options(sidecar: Path, suffix: str, check: OptionCheck) -> dict[str,
                              '{"seconds-per-key": 0.25}')
     takes = READERS[suffix].options | set(MOTION_OPTIONS)
     every = sorted(set().union(*(r.options for r in READERS.values()), MOTION_OPTIONS))
-    out: dict[str, Any] = {}
+    out: dict[str, tuple[str, Any]] = {}
     for key, value in data.items():
         name = _option_name(key)
         if name not in every:
@@ -272,9 +276,9 @@ def sidecar_options(sidecar: Path, suffix: str, check: OptionCheck) -> dict[str,
             raise Skin2GltfError(f"{sidecar}: {key!r}: applies to {kinds} rigs only, not "
                                  f"{suffix}")
         try:
-            out[name] = check(name, value, sidecar.parent)
+            out[name] = key, check(name, value, sidecar.parent)
         except Skin2GltfError as e:
-            raise Skin2GltfError(f"{sidecar}: {key!r}: {e}") from None
+            raise e.within(f"{sidecar}: {key!r}") from None
     return out
 
 
@@ -323,22 +327,22 @@ class _Planner:
     def rig(self, rel: Path, stem: str, source: Path) -> list[Path]:
         """Sort one rig (``source``, in subfolder ``rel`` of SRC) into the plan; returns the
         files it is read from."""
-        from .io.load import READERS
+        from .io.formats import READERS
         from .io.sources import rig_sources
 
         suffix = source.suffix.lower()
         takes = READERS[suffix].options
         options = {k: v for k, v in self.options.items() if k in takes and v is not None}
         sidecar: Path | None = source.with_name(stem + SIDECAR)
-        from_sidecar: tuple[str, ...] = ()
+        from_sidecar: dict[str, str] = {}
         if sidecar.is_file():
             try:
                 given = sidecar_options(sidecar, suffix, self.check)
             except Skin2GltfError as e:
                 self.plan.invalid.append((source, str(e)))
                 return [sidecar, *rig_sources(source, options)]
-            options.update(given)
-            from_sidecar = tuple(given)
+            options.update({name: value for name, (_, value) in given.items()})
+            from_sidecar = {name: key for name, (key, _) in given.items()}
         else:
             sidecar = None
         output = self.dst / rel / f"{stem}.glb"
@@ -567,9 +571,25 @@ def record(work: Plan, results: Mapping[str, Result]) -> None:
 
 # ---- converting ---------------------------------------------------------------------------
 
+def _error_text(job: Job, e: Skin2GltfError, flags: Mapping[str, str]) -> str:
+    """``e`` as batch says it: an option the rig's sidecar set named by its key there
+    (``x.skin2gltf.json: 'scale': …``), another by ``flags`` (how the command names it: the flag
+    typed) or plainly."""
+    if e.option is None:
+        return e.text()
+    key = job.from_sidecar.get(e.option)
+    if key is not None:
+        return Skin2GltfError(e.message, where=e.where).within(f"{job.sidecar}: {key!r}").text()
+    return e.text(flags.get(e.option, option_words(e.option)))
+
+
 def _in_message(job: Job, message: str) -> str:
+    """``message`` on one line, naming the rig (or its sidecar) and, when it names a flag the
+    sidecar set, the sidecar."""
     message = " ".join(message.split())
     if job.sidecar is not None:
+        if str(job.sidecar) in message:
+            return message
         named = [k for k in job.from_sidecar if _flag(k) in message]
         if named:
             message += f" (set in {job.sidecar})"
@@ -583,8 +603,9 @@ def _about(job: Job, line: str) -> str:
     return line if named else f"{job.source}: {line}"
 
 
-def convert_job(job: Job) -> Result:
-    """Convert one job: the error (one line naming the source) or the rig's notes."""
+def convert_job(job: Job, flags: Mapping[str, str] | None = None) -> Result:
+    """Convert one job: the error (one line naming the source; an option named as ``flags``
+    says, see :func:`_error_text`) or the rig's notes."""
     from .io.gltf_write import write_gltf
     from .io.load import load_rig
     from .workers import hold_stop
@@ -595,7 +616,7 @@ def convert_job(job: Job) -> Result:
         hold_stop()  # written and reported, or neither
         write_gltf(rig, job.output)
     except Skin2GltfError as e:
-        return Result(_in_message(job, str(e)))
+        return Result(_in_message(job, _error_text(job, e, flags or {})))
     except OSError as e:
         return Result(_in_message(job, f"{job.output}: cannot write: {e.strerror or e}"))
     except MemoryError as e:
@@ -624,9 +645,11 @@ def worker_died(job: Job, exitcode: int | None) -> Result:
 
 def convert_all(work: Plan, jobs: int, stop: Stop | None = None,
                 report: Callable[[Job, Result, int], None] = lambda job, result, done: None,
-                ) -> dict[str, Result]:
+                flags: Mapping[str, str] | None = None) -> dict[str, Result]:
     """Convert ``work.todo`` in up to ``jobs`` worker processes (:mod:`skin2gltf.workers`),
     calling ``report(job, result, done so far)`` as each finishes; the results by job name.
+    ``flags`` names options in errors, by option name (the command line's flags; plainly for
+    the others).
 
     The manifest is brought up to date at most once a second, so that a run killed outright
     keeps most of its work. A stop signal (``stop``) ends the run at once: the rigs in progress
@@ -640,7 +663,8 @@ def convert_all(work: Plan, jobs: int, stop: Stop | None = None,
     if not work.todo or stop.signum is not None:
         return results
     saved = time.monotonic()
-    with WorkerPool(min(jobs, len(work.todo)), convert_job, worker_died, stop) as pool:
+    work_on = functools.partial(convert_job, flags=dict(flags or {}))
+    with WorkerPool(min(jobs, len(work.todo)), work_on, worker_died, stop) as pool:
         for job, result in pool.run(work.todo):
             results[job.name] = result
             report(job, result, len(results))

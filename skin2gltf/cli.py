@@ -24,14 +24,11 @@ from typing import Any
 import click
 
 from . import __version__
-from .errors import Skin2GltfError
+from .errors import Skin2GltfError, option_words
+from .io import formats
 from .io.atomic import STOP_SIGNALS
 from .words import count
 
-GLTF_FORMATS = (".glb", ".gltf")
-CONVERT_FORMATS = (*GLTF_FORMATS, ".bvh")
-CACHE_FORMATS = (".npz", ".pc2", ".mdd", ".glb", ".gltf")
-PREVIEW_FORMATS = (".png", ".gif", ".mp4")
 COURSE_HEADING = "Course input (these apply to .obj input only)"
 GENERAL_HEADING = "General"
 BVH_HEADING = "Motion capture (BVH)"
@@ -253,18 +250,56 @@ def flag_for(option: str | None, command: click.Command | None = None) -> str | 
     """How the running command names the parameter ``option`` (an error's
     :attr:`~skin2gltf.errors.Skin2GltfError.option`): the flag the user typed (``--bvh-scale``
     or ``--scale``), else its long flag; the name alone (``seconds per key``) where the command
-    has no such option; None for no option."""
+    has no such option; None for no option.
+
+    The command's options for ``option`` are the one of that name, the one whose flag is
+    ``--option`` (``--method`` of ``preview``, named ``methods``), and those marked as its old
+    names (:data:`OLD_NAME_OF`)."""
     if option is None:
         return None
     if command is None:
         ctx = click.get_current_context(silent=True)
         command = ctx.command if ctx is not None else None
-    for p in command.params if command is not None else ():
-        if isinstance(p, click.Option) and p.name == option:
-            flags = [*p.opts, *p.secondary_opts]
-            typed = [f for f in flags if any(a == f or a.startswith(f + "=") for a in _argv)]
-            return typed[0] if typed else next((f for f in flags if f.startswith("--")), flags[0])
-    return option.replace("_", " ")
+    flags = [f for p in (command.params if command is not None else ())
+             if isinstance(p, click.Option) and option in
+             (p.name, getattr(p, OLD_NAME_OF, None), *(f[2:].replace("-", "_") for f in p.opts))
+             for f in (*p.opts, *p.secondary_opts)]
+    if not flags:
+        return option_words(option)
+    typed = [f for f in flags if any(a == f or a.startswith(f + "=") for a in _argv)]
+    return typed[0] if typed else next((f for f in flags if f.startswith("--")), flags[0])
+
+
+#: The attribute that marks an option as an old name of another (its parameter name), so that
+#: an error about that one names the old flag when the user typed it.
+OLD_NAME_OF = "old_name_of"
+
+
+class LazyChoice(click.Choice):
+    """A :class:`click.Choice` whose choices ``load()`` gives when first needed (parsing,
+    ``--help``): they follow the table they come from, and the module holding it is not
+    imported for the other commands. ``bare`` shows them as ``a|b`` instead of ``[a|b]``."""
+
+    def __init__(self, load: Callable[[], Sequence[str]], bare: bool = False) -> None:
+        self._load = load
+        self._bare = bare
+        self.case_sensitive = True
+
+    @property
+    def choices(self) -> tuple[str, ...]:  # type: ignore[override]
+        return tuple(self._load())
+
+    def get_metavar(self, param: click.Parameter, ctx: click.Context) -> str | None:
+        return "|".join(self.choices) if self._bare else super().get_metavar(param, ctx)
+
+
+def _methods() -> Sequence[str]:
+    from .deformers import METHODS  # numpy: only when --method is parsed or shown
+
+    return METHODS
+
+
+METHOD = LazyChoice(_methods)
 
 
 def _floats(count: int | None) -> Callable[[click.Context, click.Parameter, Any], Any]:
@@ -361,6 +396,8 @@ INTERP = click.Choice(["linear", "step"])
 _CLIP = ("clip name (any case, if only one matches) or index from 0 [default: the first "
          "clip].")
 CLIP_HELP = _CLIP[0].upper() + _CLIP[1:]
+#: ``--clip`` of the commands that play one clip (``bake``, ``quality``, ``preview``).
+clip_option = click.option("--clip", default=None, metavar="NAME|INDEX", help=CLIP_HELP)
 
 
 def _apply(fn: Callable[..., Any], opts: list[Callable[..., Any]]) -> Callable[..., Any]:
@@ -410,19 +447,19 @@ def course_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     ]), 2, GENERAL_HEADING)
 
 
-def output_options(what: str, formats: Sequence[str], folder: str,
+def output_options(what: str, table: Callable[[], dict[str, formats.Format]], folder: str,
                    stdout: str | None = None) -> Callable[..., Any]:
-    """``-o/--output`` and ``--format`` for a one-file output. ``folder`` says what a folder
-    given as ``-o`` gets; ``stdout`` is the format of ``-o -`` without --format (None: it must
-    be given)."""
-    names = "|".join(f.lstrip(".") for f in formats)
+    """``-o/--output`` and ``--format`` for a one-file output written by a row of ``table()``
+    (:mod:`skin2gltf.io.formats`), whose extensions are --format's choices. ``folder`` says what
+    a folder given as ``-o`` gets; ``stdout`` is the format of ``-o -`` without --format (None:
+    it must be given)."""
     dash = (f"'-' writes {stdout.lstrip('.').upper()} to standard output unless --format says "
             "otherwise." if stdout else "'-' writes to standard output (give --format).")
     return lambda fn: _apply(fn, [
         click.option("-o", "--output", required=True, callback=_output,
                      help=f"{what} A folder (existing, or ending in /) gets {folder}. {dash}"),
-        click.option("--format", "fmt", type=click.Choice([f.lstrip(".") for f in formats]),
-                     default=None, metavar=names,
+        click.option("--format", "fmt", type=LazyChoice(lambda: formats.choices(table()), True),
+                     default=None,
                      help="Output format for -o -, a folder, or a name without extension."),
     ])
 
@@ -499,6 +536,18 @@ def bvh_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     return bvh_input_options(_section(_apply(fn, opts), len(opts), BVH_HEADING))
 
 
+def rig_to_file(what: str, table: Callable[[], dict[str, formats.Format]], folder: str,
+                stdout: str | None = None) -> Callable[..., Any]:
+    """What a command that reads a rig and writes one file takes: the INPUT argument,
+    :func:`output_options` (``what``, ``table``, ``folder``, ``stdout``), :func:`course_options`
+    and :func:`bvh_options`."""
+    def decorate(fn: Callable[..., Any]) -> Callable[..., Any]:
+        fn = output_options(what, table, folder, stdout)(course_options(bvh_options(fn)))
+        return click.argument("input", type=RIG)(fn)
+
+    return decorate
+
+
 def bvh_output_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Options for .bvh output."""
     opts = [
@@ -527,6 +576,17 @@ def anim_options(fn: Callable[..., Any]) -> Callable[..., Any]:
                           "diagonal (e.g. 1e-4); reports sizes and error on stderr."),
     ]
     return _apply(fn, opts)
+
+
+def gltf_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Options of a skinned glTF written (``cylinder``, ``convert``), then :func:`anim_options`."""
+    return _apply(anim_options(fn), [
+        click.option("--color-weights", is_flag=True,
+                     help="Add COLOR_0 showing the weights (equation 17: R lower joint, G "
+                          "higher)."),
+        click.option("--embed", is_flag=True,
+                     help="Put the buffer inside the .gltf as a data URI."),
+    ])
 
 
 def _keys(rig: Any, resample: float | None, simplify: float | None,
@@ -594,9 +654,9 @@ def _load(path: Path | str, auto_weights: bool = True, allow_large: bool = False
     return rig
 
 
-def _emit(output: Path | str, fmt: str | None, formats: Sequence[str],
+def _emit(output: Path | str, fmt: str | None, table: dict[str, formats.Format],
           write: Callable[[Path, bool], list[Path]], default: str | None = None) -> None:
-    """Write one output with ``write(target, one_file)`` and report it.
+    """Write one output in a format of ``table`` with ``write(target, one_file)``, report it.
 
     ``one_file`` is True for ``-`` and names without an extension, where the result must be a
     single file (a ``.gltf`` then embeds its buffer). ``default`` is the format of ``-`` (and
@@ -605,7 +665,7 @@ def _emit(output: Path | str, fmt: str | None, formats: Sequence[str],
     from .io.atomic import check_target
     from .io.stdio import is_stdio, needs_one_file, output_suffix, output_target
 
-    suffix = output_suffix(output, fmt, formats, default)
+    suffix = output_suffix(output, fmt, tuple(table), default)
     if not is_stdio(output):
         check_target(output)
     one = needs_one_file(output)
@@ -638,7 +698,7 @@ def cli() -> None:
 
 
 @cli.command()
-@output_options("OUT.glb or OUT.gltf.", GLTF_FORMATS, "cylinder.glb", ".glb")
+@output_options("OUT.glb or OUT.gltf.", formats.gltf_writers, "cylinder.glb", ".glb")
 @click.option("--radius", type=float, default=0.5, show_default=True, help="Cylinder radius.")
 @click.option("--length", type=float, default=4.0, show_default=True,
               help="Cylinder length along its axis.")
@@ -658,10 +718,7 @@ def cli() -> None:
               help="once, loop (last key blends into the first) or pingpong.")
 @click.option("--interpolation", type=INTERP, default="linear", show_default=True,
               help="Blend between keys, or hold each key until the next.")
-@click.option("--color-weights", is_flag=True,
-              help="Add COLOR_0 showing the weights (equation 17: R lower joint, G higher).")
-@click.option("--embed", is_flag=True, help="Put the buffer inside the .gltf as a data URI.")
-@anim_options
+@gltf_options
 @verbosity_options
 @_friendly
 def cylinder(output: Path | str, fmt: str | None, angles: list[float], color_weights: bool,
@@ -671,28 +728,21 @@ def cylinder(output: Path | str, fmt: str | None, angles: list[float], color_wei
     Example: skin2gltf cylinder -o out/cylinder.glb --weights rigid
     """
     from .generate import cylinder as make
-    from .io.gltf_write import write_gltf
 
     output = _into(output, fmt, "cylinder", ".glb")
     rig = _keys(make(angles_deg=angles, **kw), resample, simplify)
-    _emit(output, fmt, GLTF_FORMATS, lambda target, one: write_gltf(
-        rig, target, embed=embed or (one and target.suffix == ".gltf"),
-        color_weights=color_weights), default=".glb")
+    table = formats.gltf_writers()
+    _emit(output, fmt, table, lambda target, one: formats.row_for(table, target).function(
+        rig, target, one, embed=embed, color_weights=color_weights), default=".glb")
 
 
 @cli.command()
-@click.argument("input", type=RIG)
-@output_options("OUT.glb, OUT.gltf or OUT.bvh.", CONVERT_FORMATS, "the input's name with .glb",
-                ".glb")
-@course_options
-@bvh_options
+@rig_to_file("OUT.glb, OUT.gltf or OUT.bvh.", lambda: formats.RIG_WRITERS,
+             "the input's name with .glb", ".glb")
 @bvh_output_options
 @click.option("--max-influences", type=click.IntRange(1, 8), default=4, show_default=True,
               help="Joints per vertex written, 1 to 8 (5 to 8 add JOINTS_1/WEIGHTS_1).")
-@click.option("--color-weights", is_flag=True,
-              help="Add COLOR_0 showing the weights (equation 17: R lower joint, G higher).")
-@click.option("--embed", is_flag=True, help="Put the buffer inside the .gltf as a data URI.")
-@anim_options
+@gltf_options
 @verbosity_options
 @_friendly
 def convert(input: Path | str, output: Path | str, fmt: str | None, max_influences: int,
@@ -704,42 +754,44 @@ def convert(input: Path | str, output: Path | str, fmt: str | None, max_influenc
 
     Example: skin2gltf convert fixtures/monster.obj -o out/monster.glb
     """
-    from .io.gltf_write import write_gltf
-
     output = _into(output, fmt, input, ".glb")
     rig = _load(input, output=output, **course)
+    options = {"clip": clip, "fps": fps, "rotation_order": rotation_order, "embed": embed,
+               "color_weights": color_weights, "max_influences": max_influences}
 
     def write(target: Path, one: bool) -> list[Path]:
-        if target.suffix.lower() == ".bvh":
-            from .io.bvh import write_bvh
-
-            return write_bvh(rig, target, clip=clip, fps=fps, rotation_order=rotation_order)
-        if clip is not None or fps is not None:
-            raise Skin2GltfError(f"{output}: --clip and --fps apply to .bvh output only")
-        return write_gltf(rig, target, embed=embed or (one and target.suffix == ".gltf"),
-                          color_weights=color_weights, max_influences=max_influences)
+        row = formats.row_for(formats.RIG_WRITERS, target)
+        _refuse_stray(output, formats.RIG_WRITERS, row, {"clip": clip, "fps": fps})
+        return row.function(rig, target, one,
+                            **{k: v for k, v in options.items() if k in row.options})
 
     rig = _keys(rig, resample, simplify, max_influences)
-    _emit(output, fmt, CONVERT_FORMATS, write, default=".glb")
+    _emit(output, fmt, formats.RIG_WRITERS, write, default=".glb")
     for line in rig.repairs:  # after the output exists, so a failed write stays one line
         _say(f"repaired: {line}")
 
 
+def _refuse_stray(output: Path | str, table: dict[str, formats.Format], row: formats.Format,
+                  given: dict[str, Any]) -> None:
+    """Refuse the options of ``given`` that were given (not None) if ``row`` takes one of them
+    not, naming them all and the formats of ``table`` that take them."""
+    if any(v is not None and k not in row.options for k, v in given.items()):
+        takers = " and ".join(e for e, r in table.items() if set(given) <= r.options)
+        names = " and ".join(str(flag_for(k)) for k in given)
+        raise Skin2GltfError(f"{output}: {names} apply to {takers} output only")
+
+
 @cli.command()
-@click.argument("input", type=RIG)
-@output_options("OUT.npz, .pc2, .mdd, or .glb/.gltf (morph-target animation).", CACHE_FORMATS,
-                "the input's name with .npz")
-@course_options
-@bvh_options
+@rig_to_file("OUT.npz, .pc2, .mdd, or .glb/.gltf (morph-target animation).",
+             lambda: formats.CACHE_WRITERS, "the input's name with .npz")
 @click.option("--fps", type=float, default=30.0, show_default=True, help="Samples per second.")
-@click.option("--clip", default=None, metavar="NAME|INDEX",
-              help=CLIP_HELP)
+@clip_option
 @click.option("--start", type=float, default=None,
               help="First time, seconds, within the clip [default: 0].")
 @click.option("--end", type=float, default=None,
               help="Last time, seconds, within the clip [default: the clip's end].")
 @click.option("--normals", is_flag=True, help="Also bake per-frame normals.")
-@click.option("--method", type=click.Choice(["lbs", "dqs", "cor"]), default="lbs",
+@click.option("--method", type=METHOD, default="lbs",
               show_default=True, help="Deformer: linear blend, dual quaternion, or CoR.")
 @click.option("--embed", is_flag=True, help="For .gltf output: buffer inside as a data URI.")
 @click.option("--max-influences", type=click.IntRange(1, 64), default=None,
@@ -757,7 +809,7 @@ def bake(input: Path | str, output: Path | str, fmt: str | None, fps: float, cli
 
     Example: skin2gltf bake out/cylinder.glb -o out/cylinder.npz --fps 30
     """
-    from .io.caches import bake_cache, vertex_count
+    from .io.caches import vertex_count
     from .io.cor_cache import DiskCache
     from .io.stdio import is_stdio
     from .limits import check_bake_size, limits_for
@@ -780,11 +832,12 @@ def bake(input: Path | str, output: Path | str, fmt: str | None, fps: float, cli
 
     def write(target: Path, one: bool) -> list[Path]:
         with _progress("baking") as progress:  # closed before the "wrote" lines
-            return bake_cache(rig, animation, times, target, normals=normals, fps=fps,
-                              method=method, embed=embed or (one and target.suffix == ".gltf"),
-                              cache=DiskCache(), progress=progress)
+            bake = formats.row_for(formats.CACHE_WRITERS, target).function
+            return bake(rig, animation, times, target, normals=normals, fps=fps,
+                        method=method, embed=embed or (one and target.suffix == ".gltf"),
+                        cache=DiskCache(), progress=progress)
 
-    _emit(output, fmt, CACHE_FORMATS, write)
+    _emit(output, fmt, formats.CACHE_WRITERS, write)
 
 
 @cli.command()
@@ -813,11 +866,10 @@ def inspect(input: Path | str, as_json: bool, strict: bool, **course: Any) -> No
 @click.argument("input", type=RIG)
 @course_options
 @bvh_options
-@click.option("--method", type=click.Choice(["lbs", "dqs", "cor"]), default="lbs",
+@click.option("--method", type=METHOD, default="lbs",
               show_default=True, help="Deformer: linear blend, dual quaternion, or CoR.")
 @click.option("--fps", type=float, default=30.0, show_default=True, help="Samples per second.")
-@click.option("--clip", default=None, metavar="NAME|INDEX",
-              help=CLIP_HELP)
+@clip_option
 @click.option("--frames", is_flag=True, help="Also list every sampled frame (text output).")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @verbosity_options
@@ -874,19 +926,15 @@ def _pair(label: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
 
 
 @cli.command()
-@click.argument("input", type=RIG)
-@output_options("OUT.png (a still, or a sheet with --sheet), OUT.gif or OUT.mp4.",
-                PREVIEW_FORMATS, "the input's name with .png")
-@course_options
-@bvh_options
+@rig_to_file("OUT.png (a still, or a sheet with --sheet), OUT.gif or OUT.mp4.",
+             lambda: formats.PREVIEW_WRITERS, "the input's name with .png")
 @click.option("--mode", type=click.Choice(["shaded", "wireframe", "weights", "skeleton"]),
               default="shaded", show_default=True, help="What to draw.")
 @click.option("--time", "time_", type=float, default=0.0, show_default=True,
               help="Time of a still, seconds, within the clip.")
 @click.option("--fps", type=float, default=24.0, show_default=True,
               help="Frames per second of a .gif/.mp4.")
-@click.option("--clip", default=None, metavar="NAME|INDEX",
-              help=CLIP_HELP)
+@clip_option
 @click.option("--start", type=float, default=None,
               help="First time of a clip or sheet, within the clip [default: 0].")
 @click.option("--end", type=float, default=None,
@@ -918,13 +966,12 @@ def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, t
     Example: skin2gltf preview out/cylinder.glb -o out/bend.png --sheet 4x1 --end 3
     """
     from .io.cor_cache import DiskCache
-    from .io.images import write_animation, write_image
     from .io.stdio import output_suffix
     from .limits import limits_for
-    from .preview import MOVIE, output_kind, render_preview
+    from .preview import output_kind, render_preview
 
     output = _into(output, fmt, input, ".png")
-    suffix = output_suffix(output, fmt, PREVIEW_FORMATS)
+    suffix = output_suffix(output, fmt, tuple(formats.PREVIEW_WRITERS))
     kind = output_kind(Path(str(output)).with_suffix(suffix) if output != "-"
                        else Path(f"-{suffix}"), sheet, size)
     rig = _load(input, output=output, **course)
@@ -941,15 +988,12 @@ def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, t
 
     def write(target: Path, one: bool) -> list[Path]:
         try:
-            if kind == MOVIE:
-                write_animation(target, images, fps)
-            else:
-                write_image(target, images[0])
+            formats.row_for(formats.PREVIEW_WRITERS, target).function(target, images, fps)
         except (OSError, ValueError) as e:
             raise Failure(f"{output}: cannot write: {getattr(e, 'strerror', None) or e}") from None
         return [target]
 
-    _emit(output, fmt, PREVIEW_FORMATS, write)
+    _emit(output, fmt, formats.PREVIEW_WRITERS, write)
 
 
 def batch_reader_options(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -967,7 +1011,7 @@ def batch_reader_options(fn: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--root-motion", callback=_floats(3), metavar="DX,DY,DZ",
                      help="Offset the root travels over one forward pass of the clip."),
     ]), 4, COURSE_HEADING)
-    return _section(_apply(fn, [
+    fn = _section(_apply(fn, [
         click.option("--scale", type=float, default=None,
                      help="Multiply the lengths of .bvh rigs (0.01: cm to m) [default: "
                           "convert's]."),
@@ -977,6 +1021,15 @@ def batch_reader_options(fn: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--bvh-scale", type=float, default=None, hidden=True,
                      help="The old name of --scale (deprecated)."),
     ]), 3, BVH_HEADING)
+    _old_name(fn, "bvh_scale", "scale")
+    return fn
+
+
+def _old_name(fn: Callable[..., Any], name: str, of: str) -> None:
+    """Mark option ``name`` of ``fn`` as an old name of option ``of`` (see :func:`flag_for`)."""
+    for p in fn.__click_params__:  # type: ignore[attr-defined]
+        if p.name == name:
+            setattr(p, OLD_NAME_OF, of)
 
 
 def _sidecar_value(name: str, value: Any, folder: Path) -> Any:
@@ -1005,6 +1058,15 @@ def _sidecar_value(name: str, value: Any, folder: Path) -> Any:
         return param.process_value(click.Context(convert, info_name="convert"), value)
     except click.BadParameter as e:
         raise Skin2GltfError(" ".join(e.message.split())) from None
+
+
+def _rig_flags() -> dict[str, str]:
+    """How ``batch`` names each option a rig's reader takes (:func:`flag_for`: the flag typed,
+    ``--bvh-scale`` for ``--bvh-scale``; plainly for the sidecars' own, such as ``skeleton``)."""
+    from .io.load import MOTION_OPTIONS, READERS
+
+    names = {n for r in READERS.values() for n in r.options} | set(MOTION_OPTIONS)
+    return {n: str(flag_for(n)) for n in sorted(names)}
 
 
 def _jobs(ctx: click.Context, param: click.Parameter, value: int) -> int:
@@ -1067,7 +1129,7 @@ def batch(src: Path, dst: Path, jobs: int, recursive: bool, shard: str | None,
                     _say(note, 2 if note.startswith("repaired:") else 1)
                 progress(done, len(work.todo))
 
-            results = convert_all(work, jobs, stop, report)
+            results = convert_all(work, jobs, stop, report, flags=_rig_flags())
         record(work, results)
         line, errors = summary(work, results, stop.name)
         for e in errors:

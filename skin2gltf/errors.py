@@ -44,3 +44,8 @@ class Skin2GltfError(Exception):
 def option_flag(option: str) -> str:
     """The conventional flag of a parameter name: ``seconds_per_key`` → ``--seconds-per-key``."""
     return "--" + option.replace("_", "-")
+
+
+def option_words(option: str) -> str:
+    """A parameter name said plainly, where a command has no flag for it: ``seconds per key``."""
+    return option.replace("_", " ")

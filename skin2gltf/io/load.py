@@ -1,72 +1,14 @@
-"""Open any rig the tool accepts, chosen by extension from one table (:data:`READERS`)."""
+"""Open any rig the tool accepts, its reader chosen by extension from the table
+:data:`skin2gltf.io.formats.READERS`."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
-from ..errors import Skin2GltfError
-from ..limits import Limits, check_rig_limits, limits_for
+from ..errors import Skin2GltfError, option_flag
+from ..limits import limits_for
 from ..rig import Rig
-
-
-def _read_gltf(path: str | Path, auto_weights: bool, limits: Limits, allow_outside: bool,
-               **_: Any) -> Rig:
-    from .gltf_read import read_gltf
-
-    return read_gltf(Path(path), limits, allow_outside)
-
-
-def _read_course(path: str | Path, auto_weights: bool, limits: Limits, allow_outside: bool,
-                 **given: Any) -> Rig:
-    from .course import read_course_rig
-
-    for key in ("skeleton", "animations"):
-        if key in given:
-            given[f"{key}_path"] = given.pop(key)
-    rig = read_course_rig(path, allow_outside=allow_outside, **given)
-    # Text bounds each number; check the counts and what the rest pose composes to before
-    # weights are computed.
-    check_rig_limits(rig, limits, str(path))
-    check_rest_world(rig, str(given.get("skeleton_path", Path(path).with_suffix(".skeleton"))))
-    if auto_weights and any(m.weights.shape[1] == 0 for m in rig.meshes):
-        from ..heat import rig_heat_weights
-
-        rig = rig_heat_weights(rig)
-    return rig
-
-
-def _read_bvh(path: str | Path, auto_weights: bool, limits: Limits, allow_outside: bool,
-              **given: Any) -> Rig:
-    from .bvh import read_bvh
-
-    rig = read_bvh(path, **given)
-    check_rig_limits(rig, limits, str(path))
-    check_rest_world(rig, str(path))
-    return rig
-
-
-@dataclass(frozen=True)
-class Reader:
-    """How to read one kind of input: the function, and the options it takes."""
-
-    read: Callable[..., Rig]
-    options: frozenset[str]
-
-
-_COURSE = frozenset({"skeleton", "animations", "up", "seconds_per_key", "playback",
-                     "interpolation", "root_motion", "texture"})
-
-#: Input readers by lower-case suffix. Options a reader does not list are refused for it.
-READERS: dict[str, Reader] = {
-    ".obj": Reader(_read_course, _COURSE),
-    ".gltf": Reader(_read_gltf, frozenset()),
-    ".glb": Reader(_read_gltf, frozenset()),
-    ".bvh": Reader(_read_bvh, frozenset({"up", "scale", "body"})),
-}
-RIG_SUFFIXES = tuple(READERS)
+from .formats import READERS
 
 #: Options that apply to every input: a BVH clip put on the rig once it is read.
 MOTION_OPTIONS = ("motion", "joint_map")
@@ -75,23 +17,27 @@ MOTION_OPTIONS = ("motion", "joint_map")
 #: What a file is, by its first bytes: (magic, offset, what it is). A file that a reader's
 #: extension names but that is one of these is refused saying what it is, instead of with a
 #: parser's puzzled message (a PNG renamed .glb was "invalid JSON ('utf-8' codec ...)").
-MAGIC: tuple[tuple[bytes, int, str], ...] = (
+#: Images (a texture renamed), archives (to unpack), other documents.
+_IMAGES = (
     (b"\x89PNG\r\n\x1a\n", 0, "a PNG image"),
     (b"\xff\xd8\xff", 0, "a JPEG image"),
     (b"GIF87a", 0, "a GIF image"),
     (b"GIF89a", 0, "a GIF image"),
     (b"WEBP", 8, "a WebP image"),
     (b"\xabKTX 20\xbb", 0, "a KTX2 texture"),
-    (b"%PDF-", 0, "a PDF document"),
+)
+_ARCHIVES = (
     (b"PK\x03\x04", 0, "a zip archive (unpack it first)"),
     (b"PK\x05\x06", 0, "an empty zip archive"),
     (b"\x1f\x8b", 0, "a gzip archive (unpack it first)"),
     (b"7z\xbc\xaf\x27\x1c", 0, "a 7-Zip archive (unpack it first)"),
+)
+_DOCUMENTS = (
+    (b"%PDF-", 0, "a PDF document"),
     (b"Kaydara FBX Binary", 0, "an FBX file (export glTF from your tool, or use FBX2glTF)"),
     (b"glTF", 0, "a GLB (binary glTF) file"),
 )
-#: What each reader's input is called in messages.
-KIND = {".gltf": "glTF", ".glb": "glTF", ".obj": "OBJ text", ".bvh": "BVH text"}
+MAGIC: tuple[tuple[bytes, int, str], ...] = _IMAGES + _ARCHIVES + _DOCUMENTS
 _HEAD = 32
 
 
@@ -126,9 +72,9 @@ def _check_kind(path: Path, ext: str) -> None:
     what = sniffed(path)
     if what is None:
         return
-    if ext in (".gltf", ".glb") and what.startswith(("a GLB", "JSON")):
+    if READERS[ext].name == "glTF" and what.startswith(("a GLB", "JSON")):
         return
-    raise Skin2GltfError(f"{path}: is {what}, not {KIND[ext]}")
+    raise Skin2GltfError(f"{path}: is {what}, not {READERS[ext].name}")
 
 
 def load_rig(path: str | Path, *, auto_weights: bool = True, allow_large: bool = False,
@@ -157,16 +103,16 @@ def load_rig(path: str | Path, *, auto_weights: bool = True, allow_large: bool =
     reader = READERS.get(ext)
     if reader is None:
         raise Skin2GltfError(f"{path}: unknown input type {ext or '(none)'}; expected "
-                             f"{', '.join(RIG_SUFFIXES)}")
+                             f"{', '.join(READERS)}")
     refused = sorted(k for k in given if k not in reader.options)
     if refused:
-        names = ", ".join("--" + k.replace("_", "-") for k in refused)
+        names = ", ".join(option_flag(k) for k in refused)  # every command reaching here has them
         verb = "applies" if len(refused) == 1 else "apply"
         kinds = sorted({s for s, r in READERS.items() if set(refused) <= r.options})
         where = " and ".join(kinds) if kinds else "other"
         raise Skin2GltfError(f"{path}: {names} {verb} to {where} input only")
     _check_kind(path, ext)
-    rig = reader.read(original, auto_weights, limits_for(allow_large), allow_outside, **given)
+    rig = reader.function(original, auto_weights, limits_for(allow_large), allow_outside, **given)
     if "joint_map" in motion and "motion" not in motion:
         raise Skin2GltfError(f"{motion['joint_map']}: --joint-map applies with --motion only")
     if "motion" in motion:
@@ -175,21 +121,3 @@ def load_rig(path: str | Path, *, auto_weights: bool = True, allow_large: bool =
         rig = motion_onto_rig(rig, motion["motion"], motion.get("joint_map"))  # type: ignore[arg-type]
     return rig
 
-
-def check_rest_world(rig: Rig, where: str) -> None:
-    """Refuse a course rig whose rest-pose world transforms compose beyond ±1e12 (each local
-    translation is within the bound, but a long chain adds up); ``where`` names the input."""
-    import numpy as np
-
-    from ..limits import MAX_MAGNITUDE, first_beyond
-    from ..skinning import rest_world
-
-    if not len(rig.skeleton):
-        return
-    with np.errstate(all="ignore"):
-        node = first_beyond(rest_world(rig.skeleton))
-    if node is not None:
-        named = f" ({rig.skeleton.names[node]!r})" if rig.skeleton.names[node] else ""
-        raise Skin2GltfError(f"{where}: joint {node}{named}: its rest "
-                             f"transform composes to a world transform beyond "
-                             f"±{MAX_MAGNITUDE:g}")

@@ -21,7 +21,6 @@ from ..errors import Skin2GltfError
 from .atomic import write_atomic
 
 STDIO = "-"
-STDIN_SUFFIXES = (".glb", ".gltf")
 
 
 def is_stdio(path: str | os.PathLike) -> bool:
@@ -86,7 +85,8 @@ def output_suffix(path: str | os.PathLike, fmt: str | None, allowed: Sequence[st
                   default: str | None = None) -> str:
     """The output format (``.glb`` ...) of ``path``: its extension, or ``--format`` for ``-``
     and names without one; ``default`` (when given) for ``-`` and the null device without
-    ``--format``. Raises when none says, when they disagree, or for another extension."""
+    ``--format``. Raises when none says, when they disagree, or for another extension (the
+    error's option is ``format`` or ``output``)."""
     from .atomic import is_null_device
 
     name = os.fspath(path)
@@ -94,18 +94,18 @@ def output_suffix(path: str | os.PathLike, fmt: str | None, allowed: Sequence[st
     given = None if fmt is None else "." + fmt.lower().lstrip(".")
     choices = ", ".join(a.lstrip(".") for a in allowed)
     if given is not None and given not in allowed:
-        raise Skin2GltfError(f"--format: {fmt!r} is not one of {choices}")
+        raise Skin2GltfError(f"{fmt!r} is not one of {choices}", option="format")
     if ext and ext not in allowed:
-        raise Skin2GltfError(f"-o: {name} must end in {_one_of(list(allowed))}")
+        raise Skin2GltfError(f"{name} must end in {_one_of(list(allowed))}", option="output")
     if ext:
         if given is not None and given != ext:
-            raise Skin2GltfError(f"--format: {fmt} does not match the extension of {name}")
+            raise Skin2GltfError(f"{fmt} does not match the extension of {name}", option="format")
         return ext
     if given is None and default is not None and (is_stdio(name) or is_null_device(name)):
         return default
     if given is None:
         what = "standard output (-o -)" if is_stdio(name) else f"{name} (no extension)"
-        raise Skin2GltfError(f"-o: give --format ({choices}) for {what}")
+        raise Skin2GltfError(f"give --format ({choices}) for {what}", option="output")
     return given
 
 
