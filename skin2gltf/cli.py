@@ -5,7 +5,9 @@ every error as one ``Error:`` line (exit 2) and removes output folders it create
 command that failed; :class:`Command` lays out ``--help`` in sections; the decorators
 ``course_options``, ``output_options`` and ``verbosity_options`` add the options that several
 commands share; ``_load``, ``_emit`` and ``_progress`` read a rig (``-`` is standard input),
-write one output (``-`` is standard output) and show progress on a terminal.
+write one output (``-`` is standard output) and show progress on a terminal. Output formats
+(``--format``'s choices, the names ``-o`` takes) are the rows of the tables in
+:mod:`skin2gltf.io.formats`; an error's option is named by the flag typed (:func:`flag_for`).
 """
 
 from __future__ import annotations
