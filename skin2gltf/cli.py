@@ -263,8 +263,7 @@ def flag_for(option: str | None, command: click.Command | None = None) -> str | 
         ctx = click.get_current_context(silent=True)
         command = ctx.command if ctx is not None else None
     flags = [f for p in (command.params if command is not None else ())
-             if isinstance(p, click.Option) and option in
-             (p.name, getattr(p, OLD_NAME_OF, None), *(f[2:].replace("-", "_") for f in p.opts))
+             if isinstance(p, click.Option) and option in _option_names(p)
              for f in (*p.opts, *p.secondary_opts)]
     if not flags:
         return option_words(option)
@@ -275,6 +274,13 @@ def flag_for(option: str | None, command: click.Command | None = None) -> str | 
 #: The attribute that marks an option as an old name of another (its parameter name), so that
 #: an error about that one names the old flag when the user typed it.
 OLD_NAME_OF = "old_name_of"
+
+
+def _option_names(p: click.Option) -> set[str | None]:
+    """The option names an error may give for ``p``: its parameter name, the words of its long
+    flags (``--method`` → ``method``), and the option it is an old name of."""
+    words = {f[2:].replace("-", "_") for f in p.opts if f.startswith("--")}
+    return {p.name, getattr(p, OLD_NAME_OF, None), *words}
 
 
 class LazyChoice(click.Choice):
@@ -775,8 +781,8 @@ def convert(input: Path | str, output: Path | str, fmt: str | None, max_influenc
 
 def _refuse_stray(output: Path | str, table: dict[str, formats.Format], row: formats.Format,
                   given: dict[str, Any]) -> None:
-    """Refuse the options of ``given`` that were given (not None) if ``row`` takes one of them
-    not, naming them all and the formats of ``table`` that take them."""
+    """Refuse ``given`` options that are set (not None) but that ``row`` does not take; the
+    message names every option of ``given`` and the formats of ``table`` that take them all."""
     if any(v is not None and k not in row.options for k, v in given.items()):
         takers = " and ".join(e for e, r in table.items() if set(given) <= r.options)
         names = " and ".join(str(flag_for(k)) for k in given)

@@ -62,7 +62,7 @@ def sniff_rig_suffix(data: bytes) -> str:
 def stdin_rig_file(stream: BinaryIO) -> Iterator[Path]:
     """A temporary copy of the rig on ``stream`` (a ``.glb`` or embedded ``.gltf``).
 
-    Messages that name the temporary file are rewritten to name ``-``.
+    Messages that name the temporary file are rewritten to name ``-`` (their option kept).
     """
     data = stream.read()
     if not data:
@@ -74,7 +74,9 @@ def stdin_rig_file(stream: BinaryIO) -> Iterator[Path]:
         try:
             yield path
         except Skin2GltfError as e:
-            raise Skin2GltfError(str(e).replace(str(path), STDIO)) from None
+            where = None if e.where is None else e.where.replace(str(path), STDIO)
+            raise Skin2GltfError(e.message.replace(str(path), STDIO), option=e.option,
+                                 where=where) from None
 
 
 def _one_of(items: Sequence[str]) -> str:
