@@ -72,7 +72,7 @@ def test_refused_cases_from_the_real_command_line(reports, tmp_path):
 def test_the_fuzzer_sees_a_planted_bug(tmp_path, monkeypatch):
     """With the reader's JSON integer hook undone (a planted bug), a case of a 5000-digit
     integer is reported as a foreign exception, not passed."""
-    from skin2gltf.io import gltf_read
+    from skin2gltf.io import gltf_json
 
     seeds = fuzz.make_seeds(tmp_path / "seeds", samples=False)
     gltf = next(s for s in seeds if s.main == "cyl.gltf")
@@ -84,6 +84,6 @@ def test_the_fuzzer_sees_a_planted_bug(tmp_path, monkeypatch):
     scratch = tmp_path / "scratch"
     scratch.mkdir()
     assert fuzz.run_case(one, 0, 0, scratch)["problems"] == []
-    monkeypatch.setattr(gltf_read, "_json_int", int)
+    monkeypatch.setattr(gltf_json, "_json_int", int)
     problems = fuzz.run_case(one, 0, 0, scratch)["problems"]
     assert problems and problems[0].startswith("exception ValueError: Exceeds the limit")

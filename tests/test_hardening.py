@@ -109,7 +109,7 @@ def test_nesting_past_64_after_an_integer_of_20000_digits_is_refused_at_its_poin
     ('[' * 66 + ']' * 66, 65),
 ])
 def test_nesting_is_counted_outside_strings_only(text, offset):
-    from skin2gltf.io.gltf_read import _first_too_deep
+    from skin2gltf.io.gltf_json import _first_too_deep
 
     found = _first_too_deep(text.encode())
     assert (found and found[0]) == offset, (found, text[:40])
@@ -375,7 +375,7 @@ def test_reading_a_skinned_glb_takes_little_more_than_its_decoded_arrays(tmp_pat
 
     from skin2gltf import limits
     from skin2gltf.generate import cylinder
-    from skin2gltf.io import gltf_read
+    from skin2gltf.io import gltf_document, gltf_read
     from skin2gltf.io.gltf_write import write_gltf
 
     write_gltf(cylinder(segments=200, rings=200), tmp_path / "c.glb")
@@ -386,15 +386,15 @@ def test_reading_a_skinned_glb_takes_little_more_than_its_decoded_arrays(tmp_pat
             super().__init__(*a, **k)
             budgets.append(self)
 
-    old = gltf_read.Budget
-    gltf_read.Budget = Recording
+    old = gltf_document.Budget
+    gltf_document.Budget = Recording
     tracemalloc.start()
     try:
         rig = gltf_read.read_gltf(tmp_path / "c.glb")
         held, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
-        gltf_read.Budget = old
+        gltf_document.Budget = old
     charged = budgets[0].used["decoded_bytes"]
     assert rig.meshes[0].positions.shape[0] > 40_000
     assert held < 1.1 * charged and peak < 1.7 * charged, (held / charged, peak / charged)
@@ -501,7 +501,7 @@ def test_the_bench_memory_cylinder_is_within_the_default_limits(tmp_path, monkey
     10,000-vertex one, scaled by 100, shows the limits' arithmetic."""
     from skin2gltf import limits
     from skin2gltf.generate import cylinder
-    from skin2gltf.io import gltf_read
+    from skin2gltf.io import gltf_document, gltf_read
     from skin2gltf.io.gltf_write import write_gltf
 
     seen = []
@@ -511,7 +511,7 @@ def test_the_bench_memory_cylinder_is_within_the_default_limits(tmp_path, monkey
             super().__init__(*a, **k)
             seen.append(self)
 
-    monkeypatch.setattr(gltf_read, "Budget", Recording)
+    monkeypatch.setattr(gltf_document, "Budget", Recording)
     rig = cylinder(segments=100, rings=100, caps=False)
     out = tmp_path / "c.glb"
     write_gltf(rig, out)

@@ -7,12 +7,11 @@ type and component type); normalised integer attributes are normalised as glTF s
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from .gltf_read import GltfDocument
+from .gltf_document import GltfDocument
 
 _EXT = "KHR_draco_mesh_compression"
 

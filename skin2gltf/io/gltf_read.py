@@ -11,31 +11,25 @@ samplers and images (bytes untouched), with the material and texture extensions 
 plain JSON. Skinned mesh nodes may be anywhere in the hierarchy (their own transforms are
 ignored, as the glTF specification says).
 
-:class:`GltfDocument` is the one place that parses and decodes glTF (the morph-target cache
-reader uses it too). Everything it reads is checked before it is used: bad input raises
-:class:`Skin2GltfError` ``"<file>: <JSON pointer>: <what is wrong>"``, never reads memory
-outside a buffer and never allocates more than the data it points at.
+The file is opened, parsed and decoded by :class:`~skin2gltf.io.gltf_document.GltfDocument`
+(the morph-target cache reader uses it too); this module gathers the rig from it, part by
+part: the node hierarchy, the skins, the look, the meshes (each primitive read by
+:mod:`skin2gltf.io.gltf_primitive`) and the animations. Bad input raises
+:class:`Skin2GltfError` ``"<file>: <JSON pointer>: <what is wrong>"``.
 """
 
 from __future__ import annotations
 
-import base64
-import gc
+import copy
 import json
-import math
-import re
-import struct
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
-from urllib.parse import unquote
 
 import numpy as np
 
 from .. import transforms
 from ..errors import Skin2GltfError
-from ..limits import DEFAULT, MAX_MAGNITUDE, Budget, Limits, check_magnitude, first_beyond
+from ..limits import DEFAULT, MAX_MAGNITUDE, Limits, first_beyond
 from ..rig import (
     INTERPOLATIONS,
     NEAR_AFFINE,
@@ -53,666 +47,14 @@ from ..rig import (
     with_exact_last_rows,
 )
 from ..skinning import rest_world
-from .files import InputFileError, input_folder, read_confined, relative_name_problem
+from .gltf_document import ANY_NORM, FLOAT_ONLY, IGNORABLE_PREFIXES, GltfDocument, is_int
+from .gltf_primitive import primitive_material, read_primitive
 from .gltf_rules import KNOWN_PLACES
 
-COMPONENT = {
-    5120: np.dtype("i1"),
-    5121: np.dtype("u1"),
-    5122: np.dtype("<i2"),
-    5123: np.dtype("<u2"),
-    5125: np.dtype("<u4"),
-    5126: np.dtype("<f4"),
-}
-COMPONENT_NAME = {5120: "BYTE", 5121: "UNSIGNED_BYTE", 5122: "SHORT", 5123: "UNSIGNED_SHORT",
-                  5125: "UNSIGNED_INT", 5126: "FLOAT"}
-WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
-TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN = 4, 5, 6
-
-#: Accessor formats, as sets of (componentType, normalized), allowed for each use.
-FLOAT_ONLY = frozenset({(5126, False)})
-_SMALL_INTS = (5120, 5121, 5122, 5123)
-_UNORM = frozenset({(5121, True), (5123, True)})
-_ANY_NORM = frozenset((c, True) for c in _SMALL_INTS)
-_ANY_SMALL_INT = frozenset((c, n) for c in _SMALL_INTS for n in (False, True))
-_INDEX = frozenset({(5121, False), (5123, False), (5125, False)})
-_JOINT = frozenset({(5121, False), (5123, False)})
-
-#: The deepest nesting of arrays and objects read: glTF itself needs about 8 levels; passed-
-#: through ``extras`` nested hundreds deep would exhaust Python's recursion when copied.
-MAX_JSON_DEPTH = 64
-#: The longest integer literal read as a number (2**64 has 20 digits); a longer one is
-#: refused at its JSON pointer instead of reaching Python's int-string limit.
-MAX_INT_DIGITS = 20
-
-#: Required extensions this reader handles: the look and metadata (plain JSON, passed
-#: through), quantized attributes and Draco primitives (decoded). Any other required extension
-#: (meshopt, instancing, animation pointers, ...) changes what geometry or animation mean and
-#: is refused rather than read as garbage.
-DECODED_EXTENSIONS = frozenset({"KHR_mesh_quantization", "KHR_draco_mesh_compression"})
-IGNORABLE_EXTENSIONS = frozenset({"KHR_lights_punctual", "KHR_xmp_json_ld", "KHR_xmp",
-                                  "EXT_lights_image_based", "KHR_materials_variants",
-                                  *DECODED_EXTENSIONS})
-IGNORABLE_PREFIXES = ("KHR_materials_", "KHR_texture_", "EXT_texture_")
 #: Extensions of the look that the output keeps (the decoded ones are written decoded).
 KEPT_PREFIXES = IGNORABLE_PREFIXES
 KEPT_EXTENSIONS = frozenset({"KHR_lights_punctual", "KHR_xmp_json_ld", "KHR_xmp",
                              "EXT_lights_image_based", "KHR_materials_variants"})
-
-_TOP_ARRAYS = ("accessors", "animations", "buffers", "bufferViews", "meshes", "nodes", "skins",
-               "materials", "textures", "samplers", "images", "cameras", "scenes",
-               "extensionsUsed", "extensionsRequired")
-_KIND_NAME = {list: "an array", dict: "an object", str: "a string", bool: "true or false"}
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _format_name(ctype: int, normalized: bool) -> str:
-    return COMPONENT_NAME[ctype] + (" normalized" if normalized else "")
-
-
-class _Unreadable:
-    """A JSON number this reader does not hold as a number: an integer literal of more than
-    :data:`MAX_INT_DIGITS` digits, a float literal beyond float64 (``1e999``), or one of the
-    non-standard ``NaN``/``Infinity`` constants. It is no ``int`` or ``float``, so no typed
-    access accepts it; :func:`_check_json` refuses it at its JSON pointer."""
-
-    __slots__ = ("text",)
-    made = 0  # how many were ever made: a parse that made none holds none
-
-    def __init__(self, text: str) -> None:
-        self.text = text
-        _Unreadable.made += 1
-
-
-def _json_int(text: str) -> int | _Unreadable:
-    return _Unreadable(text) if len(text.lstrip("-")) > MAX_INT_DIGITS else int(text)
-
-
-def _json_float(text: str) -> float | _Unreadable:
-    value = float(text)
-    return value if math.isfinite(value) else _Unreadable(text)
-
-
-#: A JSON escape of a UTF-16 surrogate (``\ud800`` to ``\udfff``): the only way a string
-#: can hold a lone one (UTF-8 text cannot).
-_SURROGATE_ESCAPE = re.compile(rb"\\u[dD][89a-fA-F]")
-
-
-def _parse_json(path: Path, text: bytes) -> Any:
-    """The JSON in ``text``, with every number and string checked (see :func:`_check_json`).
-
-    Nesting is counted before parsing (:func:`_first_too_deep`); the tree is walked for bad
-    numbers and strings only when parsing made an :class:`_Unreadable` or the text escapes a
-    surrogate, so that a large valid file is not walked value by value (a second for 14 MB).
-    The cyclic garbage collector is paused meanwhile: parsing allocates one container per
-    JSON array and object, none of them garbage, and the collections those allocations set
-    off traverse everything built so far, which made parsing (and so refusing) a JSON of a
-    million small objects five times slower than the parse itself.
-    """
-    deep = _first_too_deep(text)
-    if deep is not None:
-        where = _path_to(text, *deep)
-        if where is not None:
-            raise Skin2GltfError(f"{path}: {_pointer(where[:MAX_JSON_DEPTH])}: nested deeper "
-                                 f"than {MAX_JSON_DEPTH} levels")
-    made = _Unreadable.made
-    with _collector_paused():
-        try:
-            js = json.loads(text.decode("utf-8"), parse_int=_json_int,
-                            parse_float=_json_float, parse_constant=_Unreadable)
-        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
-            raise Skin2GltfError(f"{path}: not a glTF file: invalid JSON ({e})") from None
-        if deep is not None or _Unreadable.made != made or _SURROGATE_ESCAPE.search(text):
-            _check_json(path, js)
-    return js
-
-
-#: The bytes that matter to nesting: brackets and quotes (and backslashes, which may escape
-#: a quote).
-_MARKS = np.zeros(256, dtype=bool)
-_MARKS[list(b'[]{}"')] = True
-_ESCAPING = _MARKS.copy()
-_ESCAPING[ord("\\")] = True
-_NOT_ESCAPING = bytes(c for c in range(256) if not _ESCAPING[c])
-
-
-def _first_too_deep(text: bytes) -> tuple[int, bytes] | None:
-    """Where the first array or object of ``text`` nested deeper than
-    :data:`MAX_JSON_DEPTH` opens, found without parsing: its byte offset, and the closing
-    brackets of the arrays and objects open there (innermost first). None when there is none.
-
-    Brackets are counted outside strings, whose quotes are those not escaped by an odd run of
-    backslashes. Refusing deep nesting before :func:`json.loads` keeps the refusal linear and
-    small: a 10 MB JSON of a few thousand objects each nested hundreds deep would otherwise be
-    built whole (hundreds of megabytes of Python objects, seconds of work) only to be refused.
-    The text is reduced to its brackets, quotes and backslashes by :meth:`bytes.translate`,
-    one fast pass; when no quote follows a backslash there (so none does in the text: no quote
-    is escaped), that is all it takes, else the text is read byte by byte with numpy. For text
-    that is not valid JSON the answer may be wrong; :func:`_path_to` then finds no path, and
-    parsing says what is wrong.
-    """
-    kind = np.frombuffer(text.translate(None, _NOT_ESCAPING), dtype=np.uint8)
-    slash = kind == ord("\\")
-    if not np.any(slash[:-1] & (kind[1:] == ord('"'))):
-        found = _deep_mark(kind[~slash])
-        if found is None:
-            return None
-        marks = np.flatnonzero(_MARKS[np.frombuffer(text, dtype=np.uint8)])
-        return int(marks[found[0]]), found[1]
-    data = np.frombuffer(text, dtype=np.uint8)
-    at = np.flatnonzero(_ESCAPING[data])
-    kind = data[at]
-    slash = kind == ord("\\")
-    slashes = at[slash]
-    at, kind = at[~slash], kind[~slash]
-    # Runs of backslashes: where each ends and how long it is; a quote right after an odd
-    # run is escaped.
-    if slashes.size:
-        last = np.flatnonzero(np.diff(slashes) != 1)
-        ends = slashes[np.r_[last, slashes.size - 1]]
-        lengths = np.diff(np.r_[-1, last, slashes.size - 1])
-        k = np.minimum(np.searchsorted(ends, at - 1), ends.size - 1)
-        real = ~((kind == ord('"')) & (ends[k] == at - 1) & (lengths[k] % 2 == 1))
-        at, kind = at[real], kind[real]
-    found = _deep_mark(kind)
-    return None if found is None else (int(at[found[0]]), found[1])
-
-
-def _deep_mark(kind: np.ndarray) -> tuple[int, bytes] | None:
-    """For the brackets and (unescaped) quotes of a text in order, ``kind`` (uint8): the index
-    of the first bracket opened beyond :data:`MAX_JSON_DEPTH` outside strings and the closing
-    brackets of those open there, innermost first; None when there is none."""
-    quote = kind == ord('"')
-    outside = np.flatnonzero(~quote & (np.cumsum(quote) % 2 == 0))
-    if outside.size <= MAX_JSON_DEPTH + 1:
-        return None
-    opens = (kind[outside] == ord("[")) | (kind[outside] == ord("{"))
-    depth = np.cumsum(np.where(opens, 1, -1))
-    # The root opens at depth 1 with an empty path: a container whose path is longer than
-    # MAX_JSON_DEPTH opens at depth MAX_JSON_DEPTH + 2.
-    over = np.flatnonzero(depth > MAX_JSON_DEPTH + 1)
-    if not over.size:
-        return None
-    k = int(over[0])
-    # The containers open there: for each depth, the last opening bracket that reached it.
-    openers = np.flatnonzero(opens[:k] & (depth[:k] >= 1))
-    last = np.full(MAX_JSON_DEPTH + 2, -1)
-    np.maximum.at(last, depth[openers], openers)
-    if np.any(last[1:] < 0):
-        return None
-    closers = [b"]" if kind[outside[last[d]]] == ord("[") else b"}"
-               for d in range(MAX_JSON_DEPTH + 1, 0, -1)]
-    return int(outside[k]), b"".join(closers)
-
-
-class _Pairs(list):
-    """A JSON object as its (key, value) pairs in file order (duplicate keys kept)."""
-
-
-def _path_to(text: bytes, offset: int, closers: bytes) -> tuple | None:
-    """The JSON path of the value at byte ``offset`` of ``text``, found by parsing only the
-    text before it, with a placeholder for that value and the open containers closed by
-    ``closers``; None when that is not valid JSON."""
-    try:
-        with _collector_paused():
-            tree = json.loads((text[:offset] + b"0" + closers).decode("utf-8"),
-                              object_pairs_hook=_Pairs, parse_int=_json_int,
-                              parse_float=_json_float, parse_constant=_Unreadable)
-    except (ValueError, RecursionError):  # JSONDecodeError and UnicodeDecodeError among them
-        return None
-    where: list = []
-    node: Any = tree
-    while isinstance(node, list) and node:
-        if isinstance(node, _Pairs):
-            key, node = node[-1]
-            where.append(key)
-        else:
-            where.append(len(node) - 1)
-            node = node[-1]
-    return tuple(where)
-
-
-@contextmanager
-def _collector_paused() -> Iterator[None]:
-    """Pause :mod:`gc`'s automatic collections (reference counting still frees memory)."""
-    was = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if was:
-            gc.enable()
-
-
-def _pointer(parts: tuple) -> str:
-    return "".join("/" + str(p).replace("~", "~0").replace("/", "~1") for p in parts)
-
-
-def _check_json(path: Path, js: Any) -> None:
-    """Refuse, at its JSON pointer, any number that is not a finite float64 or an integer of
-    at most :data:`MAX_INT_DIGITS` digits, and any string or key that is not valid Unicode
-    (a ``\\ud800`` escape makes a lone surrogate, which cannot be written back as UTF-8), and
-    arrays and objects nested deeper than :data:`MAX_JSON_DEPTH`."""
-    stack: list[tuple[Any, tuple]] = [(js, ())]
-    while stack:
-        obj, where = stack.pop()
-        if len(where) > MAX_JSON_DEPTH and isinstance(obj, (dict, list)):
-            raise Skin2GltfError(f"{path}: {_pointer(where[:MAX_JSON_DEPTH])}: nested deeper "
-                                 f"than {MAX_JSON_DEPTH} levels")
-        if isinstance(obj, dict):
-            for key, value in obj.items():
-                if not _is_unicode(key):
-                    raise Skin2GltfError(f"{path}: {_pointer(where)}: a key is not valid "
-                                         "Unicode (it holds a lone surrogate)")
-                if isinstance(value, (dict, list, str, _Unreadable)):
-                    stack.append((value, (*where, key)))
-        elif isinstance(obj, list):
-            stack.extend((v, (*where, k)) for k, v in enumerate(obj)
-                         if isinstance(v, (dict, list, str, _Unreadable)))
-        elif isinstance(obj, str):
-            if not _is_unicode(obj):
-                raise Skin2GltfError(f"{path}: {_pointer(where)}: is not valid Unicode (it "
-                                     "holds a lone surrogate)")
-        else:
-            shown = obj.text if len(obj.text) <= 24 else f"{obj.text[:12]}...({len(obj.text)} " \
-                "characters)"
-            raise Skin2GltfError(f"{path}: {_pointer(where)}: the number {shown} is out of "
-                                 "range")
-
-
-def _is_unicode(text: str) -> bool:
-    try:
-        text.encode("utf-8")
-    except UnicodeEncodeError:
-        return False
-    return True
-
-
-#: Elements checked at a time when a refused array is searched for its first bad value.
-_PIECE = 1 << 16
-
-
-class GltfDocument:
-    """A parsed glTF JSON with its buffers; checked access to its objects and accessors.
-
-    Every method that finds something wrong raises :class:`Skin2GltfError` naming the file
-    and the JSON pointer at fault.
-    """
-
-    def __init__(self, path: str | Path, limits: Limits = DEFAULT,
-                 allow_outside: bool = False) -> None:
-        self.path = path = Path(path)
-        # External buffers and images are read only from here (by real path) unless
-        # ``allow_outside``, and only if they are regular files.
-        self.folder = input_folder(path)
-        self.allow_outside = allow_outside
-        try:
-            raw = path.read_bytes()
-        except OSError as e:
-            raise Skin2GltfError(f"{path}: cannot read: {e.strerror or e}") from None
-        self.budget = Budget(limits, len(raw))
-        glb_bin = None
-        if raw[:4] == b"glTF":
-            text, glb_bin = self._split_glb(raw)
-        else:
-            text = raw
-        self.js = _parse_json(path, text)
-        if not isinstance(self.js, dict):
-            raise Skin2GltfError(f"{path}: not a glTF file: the JSON is not an object")
-        version = str(self.get("", "asset", dict).get("version", ""))
-        if not version.startswith("2."):
-            raise Skin2GltfError(f"{path}: /asset/version: {version!r} is not glTF 2.x")
-        for key in _TOP_ARRAYS:
-            self.array(key)
-        self.glb_bin = glb_bin
-        self._buffers: dict[int, memoryview] = {}
-        self.extensions = self._check_extensions()
-
-    def fail(self, pointer: str, what: str) -> Skin2GltfError:
-        """The error to raise for ``pointer``: ``"<file>: <pointer>: <what>"``."""
-        return Skin2GltfError(f"{self.path}: {pointer}: {what}")
-
-    def charge(self, kind: str, amount: int, pointer: str) -> None:
-        """Count ``amount`` of ``kind`` against the limits (see :class:`~skin2gltf.limits.Budget`)
-        before allocating it; the error names ``pointer``."""
-        self.budget.charge(kind, amount, f"{self.path}: {pointer}")
-
-    def bounded(self, values: np.ndarray, pointer: str, what: str = "a value") -> np.ndarray:
-        """``values``, checked to be finite and within ±:data:`MAX_MAGNITUDE`.
-
-        The check allocates nothing of the size of ``values`` (their least and greatest,
-        which are NaN when any is), so that checking an array does not take more memory than
-        the array; only a refused one is searched, a piece at a time, for the message.
-        """
-        lo, hi = values.min(), values.max()
-        if -MAX_MAGNITUDE <= lo and hi <= MAX_MAGNITUDE:
-            return values
-        flat = values.reshape(-1)
-        for start in range(0, flat.size, _PIECE):
-            if not np.all(np.isfinite(flat[start:start + _PIECE])):
-                raise self.fail(pointer, "holds NaN or infinity")
-        for start in range(0, flat.size, _PIECE):
-            check_magnitude(flat[start:start + _PIECE], f"{self.path}: {pointer}", what)
-        return values
-
-    def _split_glb(self, raw: bytes) -> tuple[bytes, bytes | None]:
-        if len(raw) < 20:
-            raise Skin2GltfError(f"{self.path}: truncated GLB header")
-        _, version, length = struct.unpack_from("<4sII", raw, 0)
-        if version != 2:
-            raise Skin2GltfError(f"{self.path}: GLB version {version} is not 2")
-        if length > len(raw):
-            raise Skin2GltfError(f"{self.path}: GLB length {length} is past the end of the file")
-        pos, text, binary = 12, None, None
-        while pos + 8 <= length:
-            size, kind = struct.unpack_from("<I4s", raw, pos)
-            pos += 8
-            if pos + size > length:
-                raise Skin2GltfError(f"{self.path}: GLB chunk {kind!r} runs past the file end")
-            chunk = raw[pos : pos + size]
-            if kind == b"JSON" and text is None:
-                text = chunk
-            elif kind == b"BIN\0" and binary is None:
-                binary = chunk
-            pos += size
-        if text is None:
-            raise Skin2GltfError(f"{self.path}: GLB has no JSON chunk")
-        return text, binary
-
-    def _check_extensions(self) -> set[str]:
-        required = self.array("extensionsRequired")
-        for k, name in enumerate(required):
-            if not isinstance(name, str):
-                raise self.fail(f"/extensionsRequired/{k}", "expected a string")
-            if name not in IGNORABLE_EXTENSIONS and not name.startswith(IGNORABLE_PREFIXES):
-                raise self.fail(f"/extensionsRequired/{k}", f"extension {name!r} is not supported")
-        return {n for n in self.array("extensionsUsed") + required if isinstance(n, str)}
-
-    # ---- JSON access ---------------------------------------------------------------------
-
-    def array(self, key: str) -> list:
-        """The top-level array ``key`` (empty when absent)."""
-        value = self.js.get(key, [])
-        if not isinstance(value, list):
-            raise self.fail(f"/{key}", "expected an array")
-        return value
-
-    def get(self, pointer: str, key: str, kind: type, default: Any = None) -> Any:
-        """``key`` of the object at ``pointer`` ("" for the root), checked to be a ``kind``."""
-        obj = self.js if not pointer else self.at(pointer)
-        value = obj.get(key, default if default is not None else kind())
-        if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
-            raise self.fail(f"{pointer}/{key}", f"expected {_KIND_NAME.get(kind, kind.__name__)}")
-        return value
-
-    def at(self, pointer: str) -> dict:
-        """The object at ``pointer``."""
-        obj: Any = self.js
-        for p in pointer.strip("/").split("/"):
-            if isinstance(obj, list):
-                if not p.isdigit() or int(p) >= len(obj):
-                    raise self.fail(pointer, "does not exist")
-                obj = obj[int(p)]
-            elif isinstance(obj, dict) and p in obj:
-                obj = obj[p]
-            else:
-                raise self.fail(pointer, "does not exist")
-        if not isinstance(obj, dict):
-            raise self.fail(pointer, "is not an object")
-        return obj
-
-    def integer(self, pointer: str, key: str, default: int | None = None, minimum: int = 0) -> int:
-        """``key`` of the object at ``pointer``: an integer (not a boolean) >= ``minimum``."""
-        obj = self.at(pointer)
-        if key not in obj:
-            if default is None:
-                raise self.fail(pointer, f"has no {key!r}")
-            return default
-        value = obj[key]
-        if not _is_int(value) or value < minimum:
-            raise self.fail(f"{pointer}/{key}", f"{value!r} is not an integer >= {minimum}")
-        return value
-
-    def index(self, pointer: str, key: str, collection: str, required: bool = True) -> int | None:
-        """``key`` of the object at ``pointer``: a valid index into the top-level ``collection``."""
-        obj = self.at(pointer)
-        if key not in obj:
-            if required:
-                raise self.fail(pointer, f"has no {key!r}")
-            return None
-        return self.check_index(f"{pointer}/{key}", obj[key], len(self.array(collection)),
-                                collection)
-
-    def check_index(self, pointer: str, value: Any, n: int, what: str) -> int:
-        """``value`` (found at ``pointer``) as an index below ``n`` into ``what``."""
-        if not _is_int(value) or not 0 <= value < n:
-            raise self.fail(pointer, f"{value!r} is not a valid {what} index")
-        return value
-
-    # ---- binary data -----------------------------------------------------------------------
-
-    def buffer(self, i: int) -> memoryview:
-        """Buffer ``i``'s bytes, exactly its ``byteLength`` long."""
-        if i in self._buffers:
-            return self._buffers[i]
-        pointer = f"/buffers/{i}"
-        b = self.at(pointer)
-        length = self.integer(pointer, "byteLength", minimum=1)
-        ext = b.get("extensions")
-        if isinstance(ext, dict) and any(isinstance(e, dict) and e.get("fallback")
-                                         for k, e in ext.items() if "meshopt" in k):
-            # Only meshopt-compressed views point here: there is no data to read.
-            raise self.fail(f"{pointer}/extensions", "is a meshopt fallback buffer without "
-                            "data; meshopt compression is not supported")
-        uri = b.get("uri")
-        if uri is None:
-            if self.glb_bin is None or i != 0:
-                raise self.fail(pointer, "has no uri and there is no GLB binary chunk")
-            data = self.glb_bin
-        elif not isinstance(uri, str):
-            raise self.fail(f"{pointer}/uri", "expected a string")
-        else:
-            data, _ = self.uri_data(pointer, uri, length)
-        if len(data) < length:
-            raise self.fail(pointer, f"holds {len(data)} bytes, fewer than byteLength {length}")
-        self._buffers[i] = memoryview(data)[:length]
-        return self._buffers[i]
-
-    def uri_data(self, pointer: str, uri: str, length: int | None = None
-                 ) -> tuple[bytes, str | None]:
-        """The bytes a buffer's or image's ``uri`` (at ``pointer``) holds: a base64 data URI,
-        or a file beside this one (at most ``length`` bytes); and a data URI's MIME type."""
-        if not uri.startswith("data:"):
-            return self._external(pointer, uri, length), None
-        head, _, payload = uri.partition(",")
-        if not head.endswith(";base64"):
-            raise self.fail(f"{pointer}/uri", "only base64 data URIs are supported")
-        try:
-            data = base64.b64decode(payload, validate=True)
-        except ValueError:
-            raise self.fail(f"{pointer}/uri", "invalid base64 data") from None
-        return data, head[5:].split(";")[0] or None
-
-    def _external(self, pointer: str, uri: str, length: int | None = None) -> bytes:
-        """The bytes of the file ``uri`` names beside this one (at most ``length``)."""
-        target = self.path.parent / self._relative_path(f"{pointer}/uri", uri)
-        try:
-            # Never more than the file holds (read(n) allocates n bytes up front, and n is the
-            # byteLength, which may be anything up to 20 digits); never a FIFO or a device.
-            data = read_confined(target, self.folder, self.allow_outside, length)
-        except InputFileError as e:
-            if e.strerror is not None:
-                raise self.fail(f"{pointer}/uri", f"cannot read {ascii(str(target))[1:-1]}: "
-                                f"{e.strerror}") from None
-            raise self.fail(f"{pointer}/uri", f"{ascii(uri[:80])} {e}") from None
-        self.budget.read(len(data))
-        return data
-
-    def _relative_path(self, pointer: str, uri: str) -> str:
-        """``uri`` percent-decoded, checked to name a file in this file's folder or below.
-
-        Refused before the file system sees it: invalid percent-encoded UTF-8, NUL and other
-        control characters, lone surrogates, over-long names, schemes (``http:``, ``C:``),
-        absolute paths and ``..``.
-        """
-        shown = ascii(uri[:80])
-        try:
-            name = unquote(uri, errors="strict")
-        except UnicodeError:
-            raise self.fail(pointer, f"{shown} is not UTF-8 once percent-decoded") from None
-        problem = relative_name_problem(name)
-        if problem == "only relative paths are read":
-            problem = "only relative paths and data: URIs are read"
-        if problem is not None:
-            raise self.fail(pointer, f"{shown}{':' if problem.startswith('only') else ''} "
-                            f"{problem}")
-        return name
-
-    def view(self, v: int) -> tuple[memoryview, int, int, int | None]:
-        """Buffer view ``v``: (its buffer, byteOffset, byteLength, byteStride or None)."""
-        vp = f"/bufferViews/{v}"
-        view = self.at(vp)
-        b = self.index(vp, "buffer", "buffers")
-        offset = self.integer(vp, "byteOffset", default=0)
-        length = self.integer(vp, "byteLength", minimum=1)
-        stride = None
-        if "byteStride" in view:
-            stride = self.integer(vp, "byteStride", minimum=4)
-            if stride > 252 or stride % 4:
-                raise self.fail(f"{vp}/byteStride", f"{stride} is not a multiple of 4 from 4 "
-                                "to 252")
-        buf = self.buffer(b)
-        if offset + length > len(buf):
-            raise self.fail(vp, f"bytes {offset} to {offset + length} reach past the end of "
-                            f"buffer {b} ({len(buf)} bytes)")
-        return buf, offset, length, stride
-
-    def accessor(self, i: int, where: str, types: tuple[str, ...],
-                 formats: frozenset[tuple[int, bool]]) -> np.ndarray:
-        """Decode accessor ``i``, referenced at ``where``, to a (count, width) array.
-
-        ``types`` and ``formats`` ((componentType, normalized) pairs) are what that use allows.
-        Floats and normalised integers give float64 (normalised as glTF says), other integers
-        int64 (raw values, as quantized positions are). Everything is bounds-checked before
-        anything is allocated.
-        """
-        pointer = f"/accessors/{i}"
-        a = self.at(pointer)
-        ctype = a.get("componentType")
-        if not _is_int(ctype) or ctype not in COMPONENT:
-            raise self.fail(f"{pointer}/componentType", f"{ctype!r} is not a component type")
-        kind = a.get("type")
-        if not isinstance(kind, str) or kind not in WIDTH:
-            raise self.fail(f"{pointer}/type", f"{kind!r} is not an accessor type")
-        normalized = a.get("normalized", False)
-        if not isinstance(normalized, bool):
-            raise self.fail(f"{pointer}/normalized", "expected true or false")
-        if normalized and ctype in (5125, 5126):
-            raise self.fail(f"{pointer}/normalized", f"{COMPONENT_NAME[ctype]} cannot be "
-                            "normalized")
-        if kind not in types or (ctype, normalized) not in formats:
-            allowed = ", ".join(_format_name(c, n) for c, n in sorted(formats))
-            raise self.fail(where, f"accessor {i} is {_format_name(ctype, normalized)} {kind}; "
-                            f"expected {' or '.join(types)} of {allowed}")
-        count = self.integer(pointer, "count", minimum=1)
-        dt, width = COMPONENT[ctype], WIDTH[kind]
-        if kind in ("MAT2", "MAT3") and dt.itemsize < 4:
-            raise self.fail(pointer, "padded small-component matrices are not supported")
-        elem = dt.itemsize * width
-
-        rows = None
-        if "bufferView" in a:
-            v = self.index(pointer, "bufferView", "bufferViews")
-            buf, v_off, v_len, stride = self.view(v)
-            if stride is not None and stride < elem:
-                raise self.fail(f"/bufferViews/{v}/byteStride", f"{stride} is less than the "
-                                f"{elem} bytes of an element of accessor {i}")
-            stride = stride or elem
-            off = self.integer(pointer, "byteOffset", default=0)
-            if off % dt.itemsize or (v_off + off) % dt.itemsize:
-                raise self.fail(f"{pointer}/byteOffset", f"{off} (at byte {v_off + off} of the "
-                                f"buffer) is not a multiple of the {dt.itemsize}-byte component")
-            end = off + stride * (count - 1) + elem
-            if end > v_len:
-                raise self.fail(pointer, f"reaches past the end of buffer view {v} ({end} > "
-                                f"{v_len} bytes)")
-            if stride == elem:  # tightly packed: read in place
-                rows = np.frombuffer(buf, dtype=dt, count=count * width, offset=v_off + off)
-            else:
-                rows = np.ndarray((count, elem), dtype=np.uint8, buffer=buf,
-                                  offset=v_off + off, strides=(stride, 1))
-        # Decoded to float64 or int64: charged before anything is allocated, so that a
-        # buffer-less accessor (all zeros) cannot ask for gigabytes from a few bytes of JSON.
-        # The decoded array is all the memory decoding takes (no copy in the component type
-        # first, no temporaries of its size in the checks), so the charge is what is used.
-        self.charge("decoded_bytes", count * width * 8, f"{pointer}/count")
-
-        sparse = None
-        if "sparse" in a:
-            sp = f"{pointer}/sparse"
-            self.at(sp)
-            n = self.integer(sp, "count", minimum=1)
-            if n > count:
-                raise self.fail(f"{sp}/count", f"{n} is more than the accessor's count {count}")
-            idx = self._sparse_part(f"{sp}/indices", n, 1, None).reshape(-1).astype(np.int64)
-            if np.any(np.diff(idx) <= 0):
-                raise self.fail(f"{sp}/indices", "are not strictly increasing")
-            if idx[-1] >= count:
-                raise self.fail(f"{sp}/indices", f"index {int(idx[-1])} is not below the "
-                                f"accessor's count {count}")
-            sparse = idx, self._sparse_part(f"{sp}/values", n, width, dt)
-
-        if rows is None:  # all zeros, made in the decoded type directly
-            out = np.zeros((count, width), dtype=np.float64 if dt.kind == "f" or normalized
-                           else np.int64)
-            if sparse is not None:
-                out[sparse[0]] = self._decoded(sparse[1], dt, normalized, pointer)
-            return out
-        if rows.dtype == np.uint8:  # strided: gathered into place
-            rows = np.ascontiguousarray(rows).view(dt)
-        out = rows.reshape(count, width)
-        if sparse is not None:
-            out = out.copy()
-            out[sparse[0]] = sparse[1]
-        return self._decoded(out, dt, normalized, pointer)
-
-    def _decoded(self, out: np.ndarray, dt: np.dtype, normalized: bool,
-                 pointer: str) -> np.ndarray:
-        """Values of component type ``dt`` as float64 (floats, checked; normalised integers,
-        as glTF says) or int64 (other integers, raw), in one new array."""
-        if dt.kind == "f":
-            with np.errstate(invalid="ignore"):  # a signalling NaN's payload
-                result = out.astype(np.float64)
-            return self.bounded(result, pointer)
-        if normalized:
-            result = out.astype(np.float64)
-            result /= float(np.iinfo(dt).max)
-            return np.maximum(result, -1.0, out=result)
-        return out.astype(np.int64)
-
-    def _sparse_part(self, pointer: str, n: int, width: int, dt: np.dtype | None) -> np.ndarray:
-        spec = self.at(pointer)
-        if dt is None:
-            ctype = spec.get("componentType")
-            if not _is_int(ctype) or ctype not in (5121, 5123, 5125):
-                raise self.fail(f"{pointer}/componentType", f"{ctype!r} is not UNSIGNED_BYTE, "
-                                "UNSIGNED_SHORT or UNSIGNED_INT")
-            dt = COMPONENT[ctype]
-        v = self.index(pointer, "bufferView", "bufferViews")
-        buf, v_off, v_len, stride = self.view(v)
-        if stride is not None:
-            raise self.fail(f"/bufferViews/{v}/byteStride", "a sparse accessor's buffer view "
-                            "must not have byteStride")
-        off = self.integer(pointer, "byteOffset", default=0)
-        if off % dt.itemsize or (v_off + off) % dt.itemsize:
-            raise self.fail(f"{pointer}/byteOffset", f"{off} is not a multiple of the "
-                            f"{dt.itemsize}-byte component")
-        if off + n * width * dt.itemsize > v_len:
-            raise self.fail(pointer, f"reaches past the end of buffer view {v}")
-        return np.frombuffer(buf, dtype=dt, count=n * width, offset=v_off + off).reshape(n, width)
 
 
 def _numbers(doc: GltfDocument, pointer: str, value: Any, n: int) -> np.ndarray:
@@ -758,32 +100,6 @@ def _local_trs(doc: GltfDocument, i: int) -> tuple[np.ndarray, np.ndarray, np.nd
                          ("scale", [1, 1, 1])):
         out.append(_numbers(doc, f"{pointer}/{key}", node.get(key, default), len(default)))
     return out[0], out[1], out[2]
-
-
-def _triangles(doc: GltfDocument, pointer: str, prim: dict, mode: int,
-               vertex_count: int) -> np.ndarray:
-    if "indices" in prim:
-        i = doc.index(pointer, "indices", "accessors")
-        idx = doc.accessor(i, f"{pointer}/indices", ("SCALAR",), _INDEX).reshape(-1)
-    else:
-        idx = np.arange(vertex_count, dtype=np.int64)
-    if idx.size and idx.max() >= vertex_count:
-        raise doc.fail(f"{pointer}/indices", f"an index is not below the vertex count "
-                       f"{vertex_count}")
-    if mode == TRIANGLES:
-        if idx.size % 3:
-            where = f"{pointer}/indices" if "indices" in prim else f"{pointer}/attributes"
-            raise doc.fail(where, f"{idx.size} {'indices' if 'indices' in prim else 'vertices'}"
-                           " do not make whole triangles")
-        return idx.reshape(-1, 3)
-    if mode == TRIANGLE_STRIP:
-        k = np.arange(max(idx.size - 2, 0))
-        odd = k % 2 == 1
-        a, b = idx[k], idx[k + 1]
-        return np.column_stack([np.where(odd, b, a), np.where(odd, a, b), idx[k + 2]])
-    return np.column_stack([np.full(max(idx.size - 2, 0), idx[0] if idx.size else 0),
-                            idx[1:-1], idx[2:]]).astype(np.int64)
-
 
 def _check_acyclic(doc: GltfDocument, parent: list[int]) -> None:
     state = [0] * len(parent)  # 0 unseen, 1 on the current path up, 2 reaches a root
@@ -869,6 +185,32 @@ def read_gltf(path: str | Path, limits: Limits = DEFAULT, allow_outside: bool = 
     """
     path = Path(path)
     doc = GltfDocument(path, limits, allow_outside)
+    parent = _parents(doc)
+    notes: list[str] = []
+    repairs: list[str] = []
+    order = _node_order(doc, parent)
+    ours = {g_i: k for k, g_i in enumerate(order)}
+    skeleton = _skeleton(doc, order, ours, parent)
+    _check_rest_world(doc, skeleton, order)
+    skins = _skins(doc, skeleton, ours, repairs)
+    scene = _look(doc)
+    scene.nodes = _node_props(doc, order, ours, len(scene.cameras))
+    meshes, morph_counts = _meshes(doc, ours, skins, len(scene.materials), notes, repairs)
+    if not meshes and not skins:
+        notes.append("no meshes and no skins: a skeleton or a scene of empty nodes")
+    _renormalise_weights(meshes, repairs)
+
+    animations = [_animation(doc, ai, ours, morph_counts, notes)
+                  for ai in range(len(doc.array("animations")))]
+    rig = Rig(path.stem, skeleton, skins, meshes, animations, notes, scene=scene,
+              repairs=repairs)
+    _keep_extensions(rig)
+    return rig
+
+
+def _parents(doc: GltfDocument) -> list[int]:
+    """The parent of every glTF node (-1 for a root), from the nodes' ``children``: each
+    child named once, the hierarchy without a cycle."""
     nodes = doc.array("nodes")
     n_nodes = len(nodes)
     doc.charge("nodes", n_nodes, "/nodes")
@@ -881,35 +223,49 @@ def read_gltf(path: str | Path, limits: Limits = DEFAULT, allow_outside: bool = 
                 raise doc.fail(f"/nodes/{c}", "has more than one parent")
             parent[c] = i
     _check_acyclic(doc, parent)
-    notes: list[str] = []
-    repairs: list[str] = []
+    return parent
 
-    order = _node_order(doc, parent)
-    ours = {g_i: k for k, g_i in enumerate(order)}
+
+def _skeleton(doc: GltfDocument, order: list[int], ours: dict[int, int],
+              parent: list[int]) -> Skeleton:
+    """Every node as a :class:`Skeleton` node, in ``order`` (``ours`` maps a glTF node to its
+    place there): its name and rest transform."""
+    nodes = doc.array("nodes")
     trs = [_local_trs(doc, n) for n in order]
     names = [str(nodes[n]["name"]) if isinstance(nodes[n].get("name"), str) else ""
              for n in order]
-    skeleton = Skeleton(
+    return Skeleton(
         names=names,
         parents=[ours[parent[n]] if parent[n] >= 0 else -1 for n in order],
         translations=[t for t, _, _ in trs],
         rotations=[r for _, r, _ in trs],
         scales=[s for _, _, s in trs],
     )
-    _check_rest_world(doc, skeleton, order)
-    skins = _skins(doc, skeleton, ours, repairs)
-    scene = _look(doc)
-    scene.nodes = {ours[n]: {k: nodes[n][k] for k in _NODE_PASS if k in nodes[n]}
-                   for n in range(n_nodes) if any(k in nodes[n] for k in _NODE_PASS)}
-    for n, props in scene.nodes.items():
-        if "camera" in props:
-            doc.check_index(f"/nodes/{order[n]}/camera", props["camera"], len(scene.cameras),
-                            "cameras")
 
+
+def _node_props(doc: GltfDocument, order: list[int], ours: dict[int, int],
+                cameras: int) -> dict[int, dict]:
+    """What the output carries of each node beyond its transform (its camera, checked to be
+    one of the ``cameras``, extras, extensions, morph weights), by our node index."""
+    nodes = doc.array("nodes")
+    props = {ours[n]: {k: nodes[n][k] for k in _NODE_PASS if k in nodes[n]}
+             for n in range(len(nodes)) if any(k in nodes[n] for k in _NODE_PASS)}
+    for n, kept in props.items():
+        if "camera" in kept:
+            doc.check_index(f"/nodes/{order[n]}/camera", kept["camera"], cameras, "cameras")
+    return props
+
+
+def _meshes(doc: GltfDocument, ours: dict[int, int], skins: list[Skin], materials: int,
+            notes: list[str], repairs: list[str]) -> tuple[list[Mesh], dict[int, int]]:
+    """Every primitive of every mesh a node places, as a :class:`Mesh` on that node (skinned by
+    the node's skin, if any), in node order; and the number of morph targets of each node
+    (by our index) whose mesh has them."""
+    nodes = doc.array("nodes")
     meshes: list[Mesh] = []
     morph_counts: dict[int, int] = {}
     decoded = _PrimitiveCache(doc, notes, repairs)
-    for i in range(n_nodes):
+    for i in range(len(nodes)):
         node = nodes[i]
         if "mesh" not in node:
             if "skin" in node:
@@ -932,22 +288,12 @@ def read_gltf(path: str | Path, limits: Limits = DEFAULT, allow_outside: bool = 
                 continue
             m.skin, m.node, m.group = si, ours[i], mi
             if m.material is not None:
-                doc.check_index(f"{pp}/material", m.material, len(scene.materials),
-                                "materials")
+                doc.check_index(f"{pp}/material", m.material, materials, "materials")
             if m.targets:
                 m.morph_weights = _fit_weights(weights, len(m.targets))
                 morph_counts[ours[i]] = max(morph_counts.get(ours[i], 0), len(m.targets))
             meshes.append(m)
-    if not meshes and not skins:
-        notes.append("no meshes and no skins: a skeleton or a scene of empty nodes")
-    _renormalise_weights(meshes, repairs)
-
-    animations = [_animation(doc, ai, ours, morph_counts, notes)
-                  for ai in range(len(doc.array("animations")))]
-    rig = Rig(path.stem, skeleton, skins, meshes, animations, notes, scene=scene,
-              repairs=repairs)
-    _keep_extensions(rig)
-    return rig
+    return meshes, morph_counts
 
 
 def extension_kept(name: str, kind: str) -> bool:
@@ -1028,8 +374,6 @@ class _PrimitiveCache:
         self.seen: dict[tuple, tuple[str, Mesh | None, dict[str, int], list[str], list[str]]] = {}
 
     def __call__(self, pp: str, name: str, joint_count: int | None) -> Mesh | None:
-        import copy
-
         doc = self.doc
         prim = doc.at(pp)
         # The material is the instance's own; everything else makes the arrays.
@@ -1044,11 +388,11 @@ class _PrimitiveCache:
             if mesh is None:
                 return None
             again = copy.copy(mesh)
-            again.name, again.material = name, _material(doc, pp, prim)
+            again.name, again.material = name, primitive_material(doc, pp, prim)
             return again
         before = dict(doc.budget.used)
         n_notes, n_repairs = len(self.notes), len(self.repairs)
-        mesh = _primitive(doc, pp, name, joint_count, self.notes, self.repairs)
+        mesh = read_primitive(doc, pp, name, joint_count, self.notes, self.repairs)
         cost = {k: v - before[k] for k, v in doc.budget.used.items() if v != before[k]}
         self.seen[key] = (pp, mesh, cost, self.notes[n_notes:], self.repairs[n_repairs:])
         return copy.copy(mesh)
@@ -1057,8 +401,6 @@ class _PrimitiveCache:
 def _check_rest_world(doc: GltfDocument, skeleton: Skeleton, order: list[int]) -> None:
     """Refuse a hierarchy whose rest-pose world transforms compose beyond ±1e12 (each local
     transform is within it, but a chain of large scales multiplies)."""
-    from ..skinning import rest_world
-
     if not order:
         return
     with np.errstate(all="ignore"):
@@ -1180,8 +522,6 @@ def _sniff_mime(data: bytes) -> str | None:
 
 def _look(doc: GltfDocument) -> Scene:
     """Materials, textures, samplers, images and cameras, checked where they point."""
-    import copy
-
     scene = Scene()
     materials = doc.array("materials")
     textures = doc.array("textures")
@@ -1271,9 +611,12 @@ def _wrong_weights(doc: GltfDocument, spp: str, n: int, keys: int,
     return doc.fail(f"{spp}/output", f"expected {n} weights for {keys} key times and "
                     f"{targets} morph targets")
 
-
 def _animation(doc: GltfDocument, ai: int, ours: dict[int, int], morph_counts: dict[int, int],
                notes: list[str]) -> Animation:
+    """Animation ``ai``: a :class:`Channel` for each channel that animates a node's transform,
+    or the morph weights of a node whose mesh has targets (``morph_counts``, by our node
+    index); the channels this tool cannot carry (extensions' targets, weights of a mesh
+    without targets) are noted and skipped."""
     ap = f"/animations/{ai}"
     anim = doc.at(ap)
     samplers = doc.get(ap, "samplers", list)
@@ -1283,21 +626,13 @@ def _animation(doc: GltfDocument, ai: int, ours: dict[int, int], morph_counts: d
     animated: dict[tuple[int, str], int] = {}
     for ci in range(len(doc.get(ap, "channels", list))):
         cp = f"{ap}/channels/{ci}"
-        ch = doc.at(cp)
-        tp = f"{cp}/target"
-        target = doc.get(cp, "target", dict)
-        tpath = target.get("path")
-        if not isinstance(tpath, str) or tpath not in (*PATH_WIDTH, "weights", "pointer"):
-            raise doc.fail(f"{tp}/path", f"{tpath!r} is not an animation path")
-        # Without a node the target is an extension's (KHR_animation_pointer).
-        node = doc.index(tp, "node", "nodes", required=False)
-        s_i = doc.check_index(f"{cp}/sampler", ch.get("sampler"), len(samplers), "sampler")
-        if node is None or tpath == "pointer":
-            notes.append(f"{cp}: targets {tpath} through an extension; skipped")
+        target = _channel_target(doc, cp, len(samplers), notes)
+        if target is None:
             continue
+        node, tpath, s_i = target
         if (node, tpath) in animated:
-            raise doc.fail(tp, f"{tpath} of node {node} is already animated by channel "
-                           f"{animated[node, tpath]}")
+            raise doc.fail(f"{cp}/target", f"{tpath} of node {node} is already animated by "
+                           f"channel {animated[node, tpath]}")
         animated[node, tpath] = ci
         if tpath == "weights" and ours[node] not in morph_counts:
             notes.append(f"{cp}: animates the morph weights of node {node}, whose mesh has "
@@ -1308,222 +643,68 @@ def _animation(doc: GltfDocument, ai: int, ours: dict[int, int], morph_counts: d
         if interp not in INTERPOLATIONS:
             raise doc.fail(f"{spp}/interpolation", f"{interp!r} is not one of "
                            f"{', '.join(INTERPOLATIONS)}")
-        in_i = doc.index(spp, "input", "accessors")
-        n_keys = doc.at(f"/accessors/{in_i}").get("count")
-        if _is_int(n_keys):
-            doc.charge("keys", n_keys, f"{spp}/input")
-        times = doc.accessor(in_i, f"{spp}/input", ("SCALAR",), FLOAT_ONLY).reshape(-1)
-        per_key = 3 if interp == "CUBICSPLINE" else 1
-        out_i = doc.index(spp, "output", "accessors")
-        # The output's count is checked before it is decoded: it is known from the key times,
-        # and a wrong one (a buffer-less accessor of millions of values) is not allocated.
-        n_out = doc.at(f"/accessors/{out_i}").get("count")
-        if tpath == "weights":
-            n_t = morph_counts[ours[node]]
-            if _is_int(n_out) and n_out != per_key * times.size * n_t:
-                raise _wrong_weights(doc, spp, per_key * times.size * n_t, times.size, n_t)
-            values = doc.accessor(out_i, f"{spp}/output", ("SCALAR",),
-                                  FLOAT_ONLY | _ANY_NORM).reshape(-1)
-            if values.size != per_key * times.size * n_t:
-                raise _wrong_weights(doc, spp, per_key * times.size * n_t, times.size, n_t)
-            values = values.reshape((times.size, 3, n_t) if per_key == 3 else (times.size, n_t))
-        else:
-            width = PATH_WIDTH[tpath]
-            vec = "VEC4" if width == 4 else "VEC3"
-            formats = FLOAT_ONLY | _ANY_NORM if tpath == "rotation" else FLOAT_ONLY
-            wrong = doc.fail(f"{spp}/output", f"expected {per_key * times.size} {vec} values "
-                             f"for {times.size} key times")
-            if _is_int(n_out) and n_out != per_key * times.size:
-                raise wrong
-            values = doc.accessor(out_i, f"{spp}/output", (vec,), formats)
-            if values.shape[0] != per_key * times.size:
-                raise wrong
+        times, values = _keys(doc, spp, tpath, interp, morph_counts.get(ours[node], 0))
         try:
             channels.append(Channel(ours[node], tpath, times, values, interp))
         except Skin2GltfError as e:
-            raise doc.fail(spp, str(e)) from None
+            raise e.within(doc.place(spp)) from None
     extras = {k: anim[k] for k in ("extras", "extensions") if k in anim}
     name = anim.get("name") if isinstance(anim.get("name"), str) else None
     return Animation(name, channels, extras)
 
 
-_SET = re.compile(r"(?:JOINTS|WEIGHTS)_(\d+)")
-_MAIN = ("POSITION", "NORMAL", "TEXCOORD_0")
-_WIDTHS = {"VEC2": 2, "VEC3": 3, "VEC4": 4, "SCALAR": 1}
-
-
-def _charge_draco(doc: GltfDocument, pp: str, prim: dict, attrs: dict, mode: int) -> None:
-    """Count the vertices and triangles a Draco primitive's accessors declare against the
-    limits and the decoded bytes, before DracoPy decodes (and allocates) anything."""
-    count = doc.at(f"/accessors/{attrs['POSITION']}").get("count")
-    if _is_int(count):
-        doc.charge("vertices", count, f"{pp}/attributes/POSITION")
-        doc.charge("decoded_bytes", count * 8 * 4 * len(attrs), f"{pp}/attributes/POSITION")
-    if "indices" in prim:
-        n = doc.at(f"/accessors/{doc.index(pp, 'indices', 'accessors')}").get("count")
-        if _is_int(n):
-            doc.charge("triangles", n // 3, f"{pp}/indices")
-            doc.charge("decoded_bytes", n * 8, f"{pp}/indices")
-
-
-def _material(doc: GltfDocument, pp: str, prim: dict) -> int | None:
-    material = prim.get("material")
-    if material is not None and not _is_int(material):
-        raise doc.fail(f"{pp}/material", f"{material!r} is not a valid materials index")
-    return material
-
-
-def _primitive(doc: GltfDocument, pp: str, name: str, joint_count: int | None,
-               notes: list[str], repairs: list[str]) -> Mesh | None:
-    """One primitive as a :class:`Mesh` (placement set by the caller); None when it is not
-    made of triangles (points, lines), which is noted."""
-    prim = doc.at(pp)
-    attrs = doc.get(pp, "attributes", dict)
-    ap = f"{pp}/attributes"
-    mode = prim.get("mode", TRIANGLES)
-    if not _is_int(mode) or not 0 <= mode <= 6:
-        raise doc.fail(f"{pp}/mode", f"{mode!r} is not a primitive mode (0 to 6)")
-    if mode not in (TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN):
-        notes.append(f"{pp}: points or lines (mode {mode}) are not carried over; skipped")
+def _channel_target(doc: GltfDocument, cp: str, samplers: int,
+                    notes: list[str]) -> tuple[int, str, int] | None:
+    """The glTF node, the path and the sampler index of the channel at ``cp``; None for a
+    target of an extension's (``KHR_animation_pointer``), which is noted."""
+    ch = doc.at(cp)
+    tp = f"{cp}/target"
+    target = doc.get(cp, "target", dict)
+    tpath = target.get("path")
+    if not isinstance(tpath, str) or tpath not in (*PATH_WIDTH, "weights", "pointer"):
+        raise doc.fail(f"{tp}/path", f"{tpath!r} is not an animation path")
+    # Without a node the target is an extension's (KHR_animation_pointer).
+    node = doc.index(tp, "node", "nodes", required=False)
+    s_i = doc.check_index(f"{cp}/sampler", ch.get("sampler"), samplers, "sampler")
+    if node is None or tpath == "pointer":
+        notes.append(f"{cp}: targets {tpath} through an extension; skipped")
         return None
-    if "POSITION" not in attrs:
-        raise doc.fail(ap, "has no POSITION")
-    for key in attrs:
-        doc.index(ap, key, "accessors")
-    ext = doc.get(pp, "extensions", dict)
-    draco = None
-    targets_list = prim.get("targets")
-    if isinstance(targets_list, list):
-        doc.charge("morph_targets", len(targets_list), f"{pp}/targets")
-    if isinstance(ext, dict) and "KHR_draco_mesh_compression" in ext:
-        from .gltf_draco import decode_draco
+    return node, tpath, s_i
 
-        _charge_draco(doc, pp, prim, attrs, mode)
-        draco = decode_draco(doc, pp, attrs)
-    count = doc.at(f"/accessors/{attrs['POSITION']}").get("count")
-    if draco is None and _is_int(count) and count == 0:
-        raise doc.fail(pp, f"has no vertices (POSITION accessor {attrs['POSITION']} is empty)")
 
-    quantized = "KHR_mesh_quantization" in doc.extensions
-    q_any = _ANY_SMALL_INT if quantized else frozenset()
-    formats = {
-        "POSITION": FLOAT_ONLY | q_any,
-        "NORMAL": FLOAT_ONLY | (frozenset({(5120, True), (5122, True)}) if quantized
-                                else frozenset()),
-        "TANGENT": FLOAT_ONLY | (frozenset({(5120, True), (5122, True)}) if quantized
-                                 else frozenset()),
-        "TEXCOORD": FLOAT_ONLY | _UNORM | q_any,
-        "COLOR": FLOAT_ONLY | _UNORM,
-        "JOINTS": _JOINT,
-        "WEIGHTS": FLOAT_ONLY | _UNORM,
-    }
-    v = -1
-
-    def attr(key: str, widths: tuple[int, ...], where: str = ap, acc: dict = attrs
-             ) -> np.ndarray | None:
-        if key not in acc:
-            return None
-        if draco is not None and where == ap and key in draco:
-            a = draco[key]
-            if a.ndim != 2 or a.shape[1] not in widths:
-                raise doc.fail(f"{pp}/extensions/KHR_draco_mesh_compression/attributes/{key}",
-                               f"the Draco attribute has {a.shape[-1]} components; {key} "
-                               f"takes {' or '.join(map(str, widths))}")
-        else:
-            kind = key.split("_")[0]
-            allowed = formats.get(kind, FLOAT_ONLY | _ANY_NORM | q_any)
-            if where != ap:  # morph target deltas
-                allowed = FLOAT_ONLY | (_ANY_NORM if quantized else frozenset())
-            types = tuple("SCALAR" if w == 1 else f"VEC{w}" for w in widths)
-            a = doc.accessor(acc[key], f"{where}/{key}", types, allowed)
-        if v >= 0 and a.shape[0] != v:
-            raise doc.fail(f"{where}/{key}", f"accessor {acc[key]} holds {a.shape[0]} values "
-                           f"for {v} vertices")
-        return a if key.startswith("JOINTS_") else a.astype(np.float64, copy=False)
-
-    pos = attr("POSITION", (3,))
-    assert pos is not None
-    v = pos.shape[0]
-    if draco is None:
-        doc.charge("vertices", v, f"{ap}/POSITION")
-    if v == 0:
-        raise doc.fail(pp, "has no vertices")
-    normals = attr("NORMAL", (3,))
-    uvs = attr("TEXCOORD_0", (2,))
-    extra: dict[str, np.ndarray] = {}
-    for key in attrs:
-        if key in _MAIN or _SET.fullmatch(key):
-            continue
-        widths = {"TANGENT": (4,), "COLOR": (3, 4), "TEXCOORD": (2,)}.get(
-            key.split("_")[0], (1, 2, 3, 4))
-        a = attr(key, widths)
-        assert a is not None
-        extra[key] = a
-
-    numbers = [int(m.group(1)) for m in map(_SET.fullmatch, attrs) if m]
-    joints = np.zeros((v, 0), dtype=np.int64)
-    weights = np.zeros((v, 0))
-    if joint_count is not None:
-        sets = []
-        padded = 0
-        for k in range(max(numbers) + 1 if numbers else 0):
-            for key in (f"JOINTS_{k}", f"WEIGHTS_{k}"):
-                if key not in attrs:
-                    raise doc.fail(ap, f"has no {key} (JOINTS_n and WEIGHTS_n come in pairs "
-                                   "numbered from 0)")
-            j, w = attr(f"JOINTS_{k}", (4,)), attr(f"WEIGHTS_{k}", (4,))
-            assert j is not None and w is not None
-            j = j.astype(np.int64, copy=False)  # decoded for this use only: zeroed in place
-            bad = (j >= joint_count) & (w != 0.0)
-            if np.any(bad):
-                vi = int(np.argwhere(bad)[0][0])
-                raise doc.fail(f"{ap}/JOINTS_{k}", f"vertex {vi} uses joint {int(j[bad][0])}, "
-                               f"but the skin has {joint_count} joints")
-            padded += int(np.count_nonzero((j >= joint_count) & (w == 0.0)))
-            j[w == 0.0] = 0
-            sets.append((j, w))
-        if not sets:
-            raise doc.fail(ap, "has no JOINTS_0/WEIGHTS_0")
-        if padded:
-            repairs.append(f"{pp}: {padded} unused joint slots named joints beyond the skin's "
-                           f"{joint_count}; set to joint 0")
-        joints = sets[0][0] if len(sets) == 1 else np.concatenate([s[0] for s in sets], axis=1)
-        weights = sets[0][1] if len(sets) == 1 else np.concatenate([s[1] for s in sets], axis=1)
-    elif numbers:
-        notes.append(f"{pp}: has JOINTS/WEIGHTS but its node has no skin; drawn rigid")
-
-    targets = []
-    for t_i, tg in enumerate(doc.get(pp, "targets", list)):
-        tpp = f"{pp}/targets/{t_i}"
-        if not isinstance(tg, dict):
-            raise doc.fail(tpp, "expected an object")
-        delta = {}
-        for key in tg:
-            doc.index(tpp, key, "accessors")
-            if key not in ("POSITION", "NORMAL", "TANGENT"):
-                notes.append(f"{tpp}: morph target attribute {key} is not carried over")
-                continue
-            if draco is not None and ("target", t_i, key) in draco:
-                delta[key] = draco["target", t_i, key]
-            else:
-                a = attr(key, (3,), where=tpp, acc=tg)
-                assert a is not None
-                delta[key] = a
-        targets.append(delta)
-    if draco is not None:
-        faces = draco["faces"]
-    else:
-        faces = _triangles(doc, pp, prim, mode, v)
-        doc.charge("triangles", faces.shape[0], f"{pp}/indices" if "indices" in prim
-                   else f"{ap}/POSITION")
-    material = _material(doc, pp, prim)
-    extras = {k: prim[k] for k in ("extras",) if k in prim}
-    other_ext = {k: e for k, e in (ext or {}).items() if k != "KHR_draco_mesh_compression"}
-    if other_ext:
-        extras["extensions"] = other_ext
-    try:
-        return Mesh(name, pos, faces, joints, weights, normals=normals, uvs=uvs,
-                    skin=0 if joint_count is not None else None, node=0, material=material,
-                    attributes=extra, targets=targets, extras=extras)
-    except Skin2GltfError as e:
-        raise doc.fail(pp, str(e)) from None
+def _keys(doc: GltfDocument, spp: str, tpath: str, interp: str,
+          targets: int) -> tuple[np.ndarray, np.ndarray]:
+    """The key times (K,) and values of the sampler at ``spp`` for a channel of ``tpath``:
+    (K', 3 or 4) vectors, or (K', ``targets``) morph weights, where K' is K, or 3 K for
+    CUBICSPLINE (in-tangent, value, out-tangent; weights then (K, 3, targets))."""
+    in_i = doc.index(spp, "input", "accessors")
+    n_keys = doc.at(f"/accessors/{in_i}").get("count")
+    if is_int(n_keys):
+        doc.charge("keys", n_keys, f"{spp}/input")
+    times = doc.accessor(in_i, f"{spp}/input", ("SCALAR",), FLOAT_ONLY).reshape(-1)
+    per_key = 3 if interp == "CUBICSPLINE" else 1
+    out_i = doc.index(spp, "output", "accessors")
+    # The output's count is checked before it is decoded: it is known from the key times,
+    # and a wrong one (a buffer-less accessor of millions of values) is not allocated.
+    n_out = doc.at(f"/accessors/{out_i}").get("count")
+    if tpath == "weights":
+        n_t = targets
+        if is_int(n_out) and n_out != per_key * times.size * n_t:
+            raise _wrong_weights(doc, spp, per_key * times.size * n_t, times.size, n_t)
+        values = doc.accessor(out_i, f"{spp}/output", ("SCALAR",),
+                              FLOAT_ONLY | ANY_NORM).reshape(-1)
+        if values.size != per_key * times.size * n_t:
+            raise _wrong_weights(doc, spp, per_key * times.size * n_t, times.size, n_t)
+        return times, values.reshape((times.size, 3, n_t) if per_key == 3
+                                     else (times.size, n_t))
+    width = PATH_WIDTH[tpath]
+    vec = "VEC4" if width == 4 else "VEC3"
+    formats = FLOAT_ONLY | ANY_NORM if tpath == "rotation" else FLOAT_ONLY
+    wrong = doc.fail(f"{spp}/output", f"expected {per_key * times.size} {vec} values "
+                     f"for {times.size} key times")
+    if is_int(n_out) and n_out != per_key * times.size:
+        raise wrong
+    values = doc.accessor(out_i, f"{spp}/output", (vec,), formats)
+    if values.shape[0] != per_key * times.size:
+        raise wrong
+    return times, values
