@@ -1,14 +1,11 @@
-"""Mutation survivors of skin2gltf.io.gltf_write: build_document's defaults and options, the
-GLB container of glb_bytes decoded by the rules of the glTF 2.0 spec (section 4.4)."""
-
-import json
-import struct
+"""Mutation survivors of skin2gltf.io.gltf_write: build_document's defaults and options (the GLB
+container is tested in test_glb_container.py)."""
 
 import numpy as np
 import pytest
 
 from skin2gltf.errors import Skin2GltfError
-from skin2gltf.io.gltf_write import build_document, glb_bytes
+from skin2gltf.io.gltf_write import build_document
 from skin2gltf.rig import Mesh, Rig, Skeleton, Skin
 
 
@@ -52,39 +49,6 @@ def test_build_document_passes_max_influences_on(count):
 def test_build_document_passes_color_weights_on():
     doc, _ = build_document(six_joint_rig(), color_weights=True)
     assert attributes(doc) == {"POSITION", "COLOR_0", "JOINTS_0", "WEIGHTS_0"}
-
-
-def read_glb(blob: bytes) -> tuple[dict, list[tuple[bytes, bytes]]]:
-    """Header and chunks of a GLB, checked against the spec's layout."""
-    magic, version, length = struct.unpack_from("<4sII", blob, 0)
-    assert (magic, version, length) == (b"glTF", 2, len(blob))
-    chunks, at = [], 12
-    while at < len(blob):
-        size, kind = struct.unpack_from("<I4s", blob, at)
-        assert size % 4 == 0
-        chunks.append((kind, blob[at + 8:at + 8 + size]))
-        at += 8 + size
-    assert at == len(blob)
-    return json.loads(chunks[0][1]), chunks
-
-
-def test_glb_bytes_frames_json_and_binary_chunks():
-    doc = {"asset": {"version": "2.0"}, "buffers": [{"byteLength": 5}], "extras": {"k": "ü"}}
-    data = b"\x01\x02\x03\x04\x05"
-    blob = glb_bytes(doc, data)
-    got, chunks = read_glb(blob)
-    assert got == doc
-    assert [k for k, _ in chunks] == [b"JSON", b"BIN\0"]
-    js = json.dumps(doc, separators=(",", ":"), ensure_ascii=False).encode()
-    assert chunks[0][1] == js + b" " * (-len(js) % 4)  # padded with spaces
-    assert chunks[1][1] == data + b"\0\0\0"  # padded with zeros
-    assert len(blob) == 12 + 8 + len(chunks[0][1]) + 8 + 8
-
-
-def test_glb_bytes_without_data_has_no_binary_chunk():
-    doc = {"asset": {"version": "2.0"}}
-    got, chunks = read_glb(glb_bytes(doc, b""))
-    assert got == doc and [k for k, _ in chunks] == [b"JSON"]
 
 
 def branching_rig(skin_joints: list[int]) -> Rig:

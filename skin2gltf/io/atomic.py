@@ -594,7 +594,7 @@ def formatted(path: str | os.PathLike, make: Callable[[], str]) -> bytes:
     try:
         return make().encode("utf-8")
     except Skin2GltfError as e:
-        raise Skin2GltfError(f"{path}: cannot write: {e}") from None
+        raise e.within(f"{path}: cannot write") from None
 
 
 def write_text_atomic(path: str | os.PathLike, make: Callable[[], str]) -> None:

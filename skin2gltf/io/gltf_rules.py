@@ -13,6 +13,7 @@ exact last row ``0 0 0 1`` for inverse bind matrices, and so on.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -20,6 +21,8 @@ import numpy as np
 from ..errors import Skin2GltfError
 from ..rig import Rig
 from ..words import count
+from .gltf_json import json_entries
+from .gltf_write import build_document
 
 _DTYPES = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
@@ -52,10 +55,6 @@ def written_problems(rig: Rig, max_influences: int = 4) -> list[str]:
     checked as ``convert`` writes it, with bone-heat weights, which sum to 1 by construction.
     When the writer refuses the rig, its message is the one problem.
     """
-    from dataclasses import replace
-
-    from .gltf_write import build_document
-
     meshes = [replace(m, joints=np.zeros((len(m.positions), 1), dtype=np.int64),
                       weights=np.ones((len(m.positions), 1)))
               if m.skin is not None and m.weights.shape[1] == 0 else m for m in rig.meshes]
@@ -495,20 +494,8 @@ class _Checker:
 
 def _texture_infos(material: Any) -> list[dict]:
     """Every texture reference (``*Texture`` objects with an ``index``) below a material."""
-    out = []
-    stack = [material]
-    while stack:
-        v = stack.pop()
-        if isinstance(v, dict):
-            for key, item in v.items():
-                if key == "extras":
-                    continue
-                if key.endswith("Texture") and isinstance(item, dict) and "index" in item:
-                    out.append(item)
-                stack.append(item)
-        elif isinstance(v, list):
-            stack.extend(v)
-    return out
+    return [item for key, item in json_entries(material)
+            if key.endswith("Texture") and isinstance(item, dict) and "index" in item]
 
 
 def _first(places: list[str]) -> str:

@@ -20,9 +20,10 @@ import numpy as np
 from .. import __version__, quat
 from ..errors import Skin2GltfError
 from ..quantize import NORMALIZED_PATHS, normalized_ints
-from ..rig import Mesh, Rig, common_ancestor, node_title, with_exact_last_rows
+from ..rig import Mesh, MeshInfo, Rig, common_ancestor, node_title, with_exact_last_rows
 from ..skinning import limit_influences, weight_colors
 from .atomic import write_gltf_file, write_gltf_with_bin
+from .gltf_json import json_entries
 
 GENERATOR = f"skin2gltf {__version__}"
 ARRAY_BUFFER = 34962
@@ -332,18 +333,57 @@ def _document(
 
     Every node is written in the rig's order, with what ``rig.scene`` carries; the meshes
     placed on a node (one glTF mesh per :attr:`Mesh.group`, all its primitives) go on that
-    node, and a mesh without a node gets one at the scene root.
+    node, and a mesh without a node gets one at the scene root. The buffer holds the inverse
+    bind matrices first, then the meshes, the animations and the images.
     """
     if not 1 <= max_influences <= 8:
-        raise Skin2GltfError(f"--max-influences: {max_influences} is not between 1 and 8")
+        raise Skin2GltfError(f"{max_influences} is not between 1 and 8",
+                             option="max_influences")
     sc = rig.scene
     doc: dict = {"asset": {"version": "2.0", "generator": GENERATOR}}
     blob = BufferBuilder(doc)
-    sk = rig.skeleton
-    kids = sk.child_lists()
     nodes = _node_jsons(rig)
     extra_roots: list[int] = []
+    skins, joint_type = _skin_jsons(rig, blob)
+    meshes, placed = _mesh_jsons(rig, blob, nodes, extra_roots, color_weights,
+                                 max_influences, joint_type)
+    _place_meshes(rig, nodes, extra_roots, placed)
+    animations = _animation_jsons(rig, blob)
+    images = _image_jsons(rig, blob)
 
+    scene = {"nodes": rig.skeleton.roots + extra_roots}
+    name = sc.name if sc.name is not None or sc.meshes else rig.name
+    if name is not None:
+        scene["name"] = name
+    scene.update({k: v for k, v in sc.extras.items() if k != "root_extensions"})
+    doc.update(_prune({
+        "extensionsUsed": list(sc.extensions_used) or None,
+        "extensionsRequired": list(sc.extensions_required) or None,
+        "extensions": sc.extras.get("root_extensions") or None,
+        "scene": 0,
+        "scenes": [scene],
+        "nodes": nodes or None,
+        "meshes": meshes or None,
+        "skins": skins or None,
+        "animations": animations or None,
+        "materials": sc.materials or None,
+        "textures": sc.textures or None,
+        "samplers": sc.samplers or None,
+        "images": images or None,
+        "cameras": sc.cameras or None,
+    }))
+    if blob.size:
+        doc["buffers"] = [{"byteLength": blob.padded_size}]
+    else:
+        doc.pop("bufferViews", None)
+        doc.pop("accessors", None)
+    _declare_extensions(doc)
+    return doc, blob
+
+
+def _skin_jsons(rig: Rig, blob: BufferBuilder) -> tuple[list[dict], np.dtype]:
+    """The glTF skins, their inverse bind matrices appended to ``blob``; and the component
+    type of JOINTS_n: UNSIGNED_BYTE, or UNSIGNED_SHORT when a skin has over 256 joints."""
     skins = []
     big = any(len(skin.joints) > 256 for skin in rig.skins)  # 8 bits index joints 0 to 255
     joint_type = np.dtype("<u2") if big else np.dtype("u1")
@@ -361,9 +401,20 @@ def _document(
             entry["skeleton"] = int(root)
         entry.update(skin.extras)
         skins.append(entry)
+    return skins, joint_type
 
-    # One glTF mesh per group (or per ungrouped part), written once from the parts of the
-    # first node showing it, and placed on every node that shows it.
+
+def _mesh_jsons(rig: Rig, blob: BufferBuilder, nodes: list[dict], extra_roots: list[int],
+                color_weights: bool, max_influences: int, joint_type: np.dtype
+                ) -> tuple[list[dict], dict[int, tuple[int, int | None]]]:
+    """The glTF meshes, their data appended to ``blob``; and where each goes: node index ->
+    (mesh index, skin index or None). A mesh without a node gets a new root node (appended to
+    ``nodes`` and ``extra_roots``).
+
+    One glTF mesh per group (or per ungrouped part), written once from the parts of the first
+    node showing it, and placed on every node that shows it.
+    """
+    sc = rig.scene
     meshes: list[dict] = []
     written: dict[tuple, int] = {}
     owner: dict[tuple, int | None] = {}
@@ -380,18 +431,8 @@ def _document(
             owner[key] = part.node
             info = sc.meshes[part.group] if part.group is not None and part.group < len(
                 sc.meshes) else None
-            entry: dict = {"primitives": []}
-            name = info.name if info is not None else part.name
-            if name:
-                entry["name"] = name
-            if info is not None and info.weights is not None:
-                entry["weights"] = [float(w) for w in info.weights]
-            elif part.targets and np.any(part.morph_weights != 0.0):
-                entry["weights"] = part.morph_weights.tolist()
-            if info is not None:
-                entry.update(info.extras)
             written[key] = len(meshes)
-            meshes.append(entry)
+            meshes.append(_mesh_json(part, info))
             if part.node is None:
                 nodes.append({"name": part.name} if part.name else {})
                 node = len(nodes) - 1
@@ -399,12 +440,39 @@ def _document(
             else:
                 node = part.node
             if node in placed and placed[node][0] != written[key]:
-                raise Skin2GltfError(f"mesh {part.name!r}: {node_title(sk.names, node)} already "
+                raise Skin2GltfError(f"mesh {part.name!r}: "
+                                     f"{node_title(rig.skeleton.names, node)} already "
                                      "carries another mesh")
             placed[node] = (written[key], part.skin)
         jt = joint_type if part.skin is not None else None
         meshes[written[key]]["primitives"].append(
             _primitive_json(blob, rig, part, color_weights, max_influences, jt, seen))
+    return meshes, placed
+
+
+def _mesh_json(part: Mesh, info: MeshInfo | None) -> dict:
+    """A glTF mesh without its primitives, for the first part of it: its name and default
+    morph weights from the source's mesh ``info`` (or from the part), and its extras."""
+    entry: dict = {"primitives": []}
+    name = info.name if info is not None else part.name
+    if name:
+        entry["name"] = name
+    if info is not None and info.weights is not None:
+        entry["weights"] = [float(w) for w in info.weights]
+    elif part.targets and np.any(part.morph_weights != 0.0):
+        entry["weights"] = part.morph_weights.tolist()
+    if info is not None:
+        entry.update(info.extras)
+    return entry
+
+
+def _place_meshes(rig: Rig, nodes: list[dict], extra_roots: list[int],
+                  placed: dict[int, tuple[int, int | None]]) -> None:
+    """Put each mesh (and its skin) on its node. glTF ignores a skinned mesh node's
+    transforms, so they are dropped; a skinned mesh node that is not a root is lifted to the
+    scene root or, when nodes hang below it, its mesh goes on a new root node of its name."""
+    sk = rig.skeleton
+    kids = sk.child_lists()
     for node, (mi, si) in placed.items():
         if si is not None and node < len(sk) and sk.parents[node] < 0 and not kids[node]:
             for key in ("translation", "rotation", "scale"):
@@ -429,6 +497,12 @@ def _document(
         if si is not None:
             nodes[node]["skin"] = int(si)
 
+
+def _animation_jsons(rig: Rig, blob: BufferBuilder) -> list[dict]:
+    """The glTF animations (those with channels), their keys appended to ``blob``: rotations
+    made continuous (no sign flips between keys), rotation and weight keys that a normalized
+    integer type holds exactly stored as those integers."""
+    sk = rig.skeleton
     animations = []
     for anim in rig.animations:
         samplers, channels = [], []
@@ -460,61 +534,25 @@ def _document(
                 entry["name"] = anim.name
             entry.update(anim.extras)
             animations.append(entry)
+    return animations
 
+
+def _image_jsons(rig: Rig, blob: BufferBuilder) -> list[dict]:
+    """The glTF images, their bytes (untouched) appended to ``blob`` as buffer views."""
     images = []
-    for img in sc.images:
+    for img in rig.scene.images:
         entry = {"bufferView": blob.view(img.data), "mimeType": img.mime_type}
         if img.name is not None:
             entry["name"] = img.name
         entry.update(img.extras)
         images.append(entry)
-
-    scene = {"nodes": sk.roots + extra_roots}
-    name = sc.name if sc.name is not None or sc.meshes else rig.name
-    if name is not None:
-        scene["name"] = name
-    scene.update({k: v for k, v in sc.extras.items() if k != "root_extensions"})
-    doc.update(_prune({
-        "extensionsUsed": list(sc.extensions_used) or None,
-        "extensionsRequired": list(sc.extensions_required) or None,
-        "extensions": sc.extras.get("root_extensions") or None,
-        "scene": 0,
-        "scenes": [scene],
-        "nodes": nodes or None,
-        "meshes": meshes or None,
-        "skins": skins or None,
-        "animations": animations or None,
-        "materials": sc.materials or None,
-        "textures": sc.textures or None,
-        "samplers": sc.samplers or None,
-        "images": images or None,
-        "cameras": sc.cameras or None,
-    }))
-    if blob.size:
-        doc["buffers"] = [{"byteLength": blob.padded_size}]
-    else:
-        doc.pop("bufferViews", None)
-        doc.pop("accessors", None)
-    _declare_extensions(doc)
-    return doc, blob
+    return images
 
 
 def extension_names(value: object) -> set[str]:
     """The names of every extension object in a glTF JSON value (``extras`` not looked in)."""
-    found: set[str] = set()
-    stack = [value]
-    while stack:
-        v = stack.pop()
-        if isinstance(v, dict):
-            for key, item in v.items():
-                if key == "extras":
-                    continue
-                if key == "extensions" and isinstance(item, dict):
-                    found.update(item)
-                stack.append(item)
-        elif isinstance(v, list):
-            stack.extend(v)
-    return found
+    return {name for key, item in json_entries(value)
+            if key == "extensions" and isinstance(item, dict) for name in item}
 
 
 def _declare_extensions(doc: dict) -> None:
@@ -567,10 +605,17 @@ def glb_frame(js: bytes, data_length: int) -> tuple[bytes, bytes, bytes]:
     return head, bin_head, pad if data_length else b""
 
 
-def glb_bytes(doc: dict, data: bytes) -> bytes:
-    """A GLB container: header, JSON chunk padded with spaces, BIN chunk padded with zeros."""
-    head, bin_head, pad = glb_frame(json_bytes(doc), len(data))
-    return b"".join([head, bin_head, data, pad])
+def gltf_suffix(path: Path, embed: bool, what: str = "output") -> str:
+    """The lower-case suffix of the glTF output ``path``, ``.glb`` or ``.gltf``; refused when
+    it is neither (``what`` names the output in the message) or when ``embed`` asks a
+    ``.glb`` to embed its buffer."""
+    ext = path.suffix.lower()
+    if ext not in (".glb", ".gltf"):
+        raise Skin2GltfError(f"{path}: {what} must end in .glb or .gltf")
+    if embed and ext == ".glb":
+        # The flag is the sentence's subject here, not a prefix: the text stays as it was.
+        raise Skin2GltfError(f"{path}: --embed applies to .gltf output only")
+    return ext
 
 
 def write_gltf(
@@ -587,11 +632,7 @@ def write_gltf(
     Returns the paths written. Nothing is left behind if writing fails.
     """
     path = Path(path)
-    ext = path.suffix.lower()
-    if ext not in (".glb", ".gltf"):
-        raise Skin2GltfError(f"{path}: output must end in .glb or .gltf")
-    if embed and ext == ".glb":
-        raise Skin2GltfError(f"{path}: --embed applies to .gltf output only")
+    ext = gltf_suffix(path, embed)
     doc, blob = _document(rig, color_weights=color_weights, max_influences=max_influences)
     # The buffer is written part after part, never joined into one more copy of itself (an
     # embedded buffer, base64 in the JSON, excepted).
