@@ -32,6 +32,7 @@ import signal
 import socket
 import stat
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -460,8 +461,6 @@ def write_atomic_by_name(path: str | os.PathLike, make: Callable[[str], None]) -
     ``make(temporary_name)`` creates the content, which is then synced and renamed."""
     path = Path(path)
     if is_null_device(path):
-        import tempfile
-
         with tempfile.TemporaryDirectory(prefix="skin2gltf-sink-") as folder:
             make(os.path.join(folder, "out"))
         return

@@ -4,6 +4,7 @@ the input's folder by real path, regular files only (writing is :mod:`skin2gltf.
 from __future__ import annotations
 
 import os
+import re
 import stat
 from pathlib import Path
 
@@ -25,8 +26,6 @@ def relative_name_problem(name: str) -> str | None:
     file system sees the name, so that no reader can be made to raise anything but
     :class:`Skin2GltfError` or to read outside the input's folder.
     """
-    import re
-
     try:
         size = len(name.encode("utf-8"))
     except UnicodeEncodeError:
