@@ -176,12 +176,12 @@ mutate: setup $(MUTMUT_STAMP)
 
 # A long mutation-fuzzing campaign of convert's reading path: make fuzz N=100000 [SEED=3]
 # [CMD=inspect|bake]. Two worker processes; each case is limited to 2 s of CPU and 1 GB more
-# address space (see tests/fuzz.py).
+# address space (see tests/helpers/fuzz.py).
 N    ?= 20000
 SEED ?= 1
 CMD  ?= convert
 fuzz: $(PY_STAMP)
-	$(BIN)/python tests/fuzz.py -n $(N) --seed $(SEED) --command $(CMD) --workers 2
+	$(BIN)/python tests/helpers/fuzz.py -n $(N) --seed $(SEED) --command $(CMD) --workers 2
 
 fixtures: $(PY_STAMP)
 	$(SK) monster -o fixtures

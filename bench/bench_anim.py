@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # install), then the test oracles.
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
-from oracles import JS_DIR, ensure_node_modules, replay  # noqa: E402
+from helpers.oracles import JS_DIR, ensure_node_modules, replay  # noqa: E402
 
 from skin2gltf.generate import cylinder  # noqa: E402
 from skin2gltf.io.gltf_write import write_gltf  # noqa: E402

@@ -9,9 +9,9 @@ import time
 
 import pytest
 from click.testing import CliRunner
-from conftest import ROOT
-from gltf_raw import Raw
-from oracles import assert_valid
+from helpers.gltf_raw import Raw
+from helpers.oracles import assert_valid
+from helpers.paths import ROOT
 
 from skin2gltf.batch import in_shard, parse_shard
 from skin2gltf.cli import cli

@@ -12,7 +12,7 @@ import time
 
 import pytest
 from click.testing import CliRunner
-from gltf_raw import Raw
+from helpers.gltf_raw import Raw
 from PIL import Image as PILImage
 
 import skin2gltf.io.load

@@ -9,7 +9,7 @@ import os
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from gltf_raw import Raw
+from helpers.gltf_raw import Raw
 
 import skin2gltf.io.load
 from skin2gltf.cli import cli

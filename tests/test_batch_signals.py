@@ -17,8 +17,8 @@ import time
 
 import pytest
 from click.testing import CliRunner
-from conftest import ROOT
-from gltf_raw import Raw
+from helpers.gltf_raw import Raw
+from helpers.paths import ROOT
 
 from skin2gltf.cli import cli
 from skin2gltf.generate import cylinder

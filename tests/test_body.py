@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from bvh_samples import random_bvh, sample
+from helpers.bvh_samples import random_bvh, sample
 
 from skin2gltf.body import capsule_body
 from skin2gltf.geometry import is_closed, segment_distance, signed_volume

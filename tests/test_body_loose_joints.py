@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from bvh_samples import walk_bvh
 from click.testing import CliRunner
+from helpers.bvh_samples import walk_bvh
 
 from skin2gltf.body import capsule_body, loose_joints
 from skin2gltf.cli import cli
@@ -17,8 +17,8 @@ from skin2gltf.skinning import rest_world
 def test_hips_travelling_away_from_a_still_root_do_not_stretch_the_body(tmp_path):
     """Every vertex, as three.js plays the converted file, stays within the figure's own
     size of the hips (as three.js's BVHLoader places them) at the last frame, 4 m away."""
-    from bvh_oracle import bvh_world
-    from oracles import replay
+    from helpers.bvh_oracle import bvh_world
+    from helpers.oracles import replay
 
     src = tmp_path / "away.bvh"
     src.write_text(walk_bvh(4.0, root_stays=True))

@@ -6,12 +6,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import reference
-from bvh_oracle import bvh_world
-from bvh_samples import ORDERS, SAMPLE_NAMES, random_bvh, random_tree, sample
 from click.testing import CliRunner
-from conftest import ROOT, SAMPLES
-from oracles import assert_valid, replay
+from helpers import reference
+from helpers.bvh_oracle import bvh_world
+from helpers.bvh_samples import ORDERS, SAMPLE_NAMES, random_bvh, random_tree, sample
+from helpers.oracles import assert_valid, replay
+from helpers.paths import ROOT, SAMPLES
 from scipy.spatial.transform import Rotation
 
 from skin2gltf.cli import cli

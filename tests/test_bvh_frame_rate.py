@@ -8,8 +8,8 @@ import json
 
 import numpy as np
 import pytest
-from bvh_oracle import bvh_world
 from click.testing import CliRunner
+from helpers.bvh_oracle import bvh_world
 
 import skin2gltf.io.bvh as bvh_io
 from skin2gltf.cli import cli

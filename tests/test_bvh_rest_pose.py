@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import reference
-from bvh_oracle import bvh_world
 from click.testing import CliRunner
-from oracles import replay
+from helpers import reference
+from helpers.bvh_oracle import bvh_world
+from helpers.oracles import replay
 from scipy.spatial.transform import Rotation
 
 from skin2gltf.cli import cli

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from bvh_samples import HUMAN, HUMAN_HEIGHT, human_bvh
 from click.testing import CliRunner
-from gltf_raw import Raw
+from helpers.bvh_samples import HUMAN, HUMAN_HEIGHT, human_bvh
+from helpers.gltf_raw import Raw
 from scipy.spatial.transform import Rotation
 
 from skin2gltf.cli import cli

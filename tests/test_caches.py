@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import reference as ref
-from oracles import assert_valid, replay
+from helpers import reference as ref
+from helpers.oracles import assert_valid, replay
 
 from skin2gltf import fastskin, generate, skinning
 from skin2gltf.errors import Skin2GltfError
@@ -71,7 +71,7 @@ def times(rig):
 @pytest.fixture(scope="module")
 def reference(rig, times):
     """float64 positions and normals of all meshes, concatenated in mesh order, by the
-    independent evaluation of tests/reference.py (normals: area-weighted vertex normals of
+    independent evaluation of tests/helpers/reference.py (normals: area-weighted vertex normals of
     the rest triangles where a mesh has none, blended by the same matrices)."""
     mats = independent_skin_matrices(rig, times)
     pos, nrm = [], []
@@ -343,7 +343,7 @@ def test_three_plays_the_cached_positions(morph_files, kind, npz, times, engine)
 
 
 def test_morph_gltf_layout(morph_files, times, npz):
-    from gltf_raw import Raw
+    from helpers.gltf_raw import Raw
 
     raw = Raw(morph_files["glb"])
     js = raw.json

@@ -142,7 +142,7 @@ def test_help_says_what_a_folder_and_dash_get(name, says):
 @pytest.mark.parametrize("value", ["1e308", "0", "-1", "nan", "inf", "1e7"])
 @pytest.mark.parametrize("command", [["cylinder", *SMALL], ["convert", "MONSTER"]])
 def test_seconds_per_key_out_of_range_is_one_line(command, value, tmp_path):
-    from conftest import ROOT
+    from helpers.paths import ROOT
 
     args = [ROOT / "fixtures" / "monster.obj" if a == "MONSTER" else a for a in command]
     r = run(*args, "-o", tmp_path / "x.glb", "--seconds-per-key", value)

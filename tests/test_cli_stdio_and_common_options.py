@@ -8,11 +8,11 @@ import sys
 
 import numpy as np
 import pytest
-from arrays import read_npz
 from click.testing import CliRunner
-from gltf_raw import Raw
-from oracles import assert_valid, replay
-from test_course_e2e import TREE, file_weights, reference, write_rig
+from helpers.arrays import read_npz
+from helpers.course import TREE, file_weights, reference, write_rig
+from helpers.gltf_raw import Raw
+from helpers.oracles import assert_valid, replay
 
 from skin2gltf.cli import cli
 

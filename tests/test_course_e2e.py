@@ -8,132 +8,17 @@ heaviest four influences), so three.js judges the readers as well as the writer.
 
 import numpy as np
 import pytest
-from arrays import read_npz
 from click.testing import CliRunner
-from conftest import ROOT
-from oracles import assert_valid, replay
-from scipy.spatial.transform import Rotation, Slerp
+from helpers.arrays import read_npz
+from helpers.course import TREE, _numbers, reference, write_rig
+from helpers.oracles import assert_valid, replay
+from helpers.paths import ROOT
 
 from skin2gltf.cli import cli
 
 
 def run(*args):
     return CliRunner().invoke(cli, [str(a) for a in args])
-
-
-def write_rig(d, name, parents, keys=5, vertices=400, pairs=6, nonzero=4, seed=0):
-    """Write NAME.obj/.skeleton/.animations with random but valid content."""
-    rng = np.random.default_rng(seed)
-    j = len(parents)
-    t = rng.normal(scale=0.5, size=(j, 3))
-    q = Rotation.random(j, random_state=seed).as_quat()
-    lines = ["# a test skeleton"]
-    for i, p in enumerate(parents):
-        lines.append(f"{p} " + " ".join(repr(float(x)) for x in (*t[i], *q[i])) + f" # bone{i}")
-    (d / f"{name}.skeleton").write_text("\n".join(lines) + "\n")
-    anim = []
-    for _k in range(keys):
-        kq = Rotation.random(j, random_state=int(rng.integers(1 << 30))).as_quat()
-        kt = t + rng.normal(scale=0.1, size=(j, 3))
-        for i in range(j):
-            anim.append(" ".join(repr(float(x)) for x in (*kt[i], *kq[i])))
-    (d / f"{name}.animations").write_text("\n".join(anim) + "\n")
-    pos = rng.normal(size=(vertices, 3))
-    obj = [f"v {x!r} {y!r} {z!r}" for x, y, z in pos.tolist()]
-    for _v in range(vertices):
-        js = rng.choice(j, size=min(pairs, j), replace=False)
-        ws = np.zeros(len(js))
-        ws[:nonzero] = rng.uniform(0.2, 3.0, size=min(nonzero, len(js)))  # unnormalised
-        pairs_text = (f"{a} {b!r}" for a, b in zip(js.tolist(), ws.tolist(), strict=True))
-        obj.append("sk " + " ".join(pairs_text))
-    tris = rng.integers(1, vertices + 1, size=(vertices, 3))
-    distinct = (tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2]) & (tris[:, 0] != tris[:, 2])
-    tris = tris[distinct]
-    obj += [f"f {a} {b} {c}" for a, b, c in tris.tolist()]
-    (d / f"{name}.obj").write_text("\n".join(obj) + "\n")
-    return d / f"{name}.obj"
-
-
-def _numbers(path, width):
-    rows = []
-    for line in path.read_text().splitlines():
-        data = line.split("#")[0].split()
-        if data:
-            rows.append([float(x) for x in data])
-    assert all(len(r) == width for r in rows)
-    return np.array(rows)
-
-
-def _key_sequence(keys: int, playback: str) -> list[int]:
-    if playback == "loop":
-        return [*range(keys), 0]
-    if playback == "pingpong":
-        return [*range(keys), *range(keys - 2, -1, -1)]
-    return list(range(keys))
-
-
-def file_weights(obj, joints: int) -> tuple[np.ndarray, np.ndarray]:
-    """The used vertices' positions (V, 3) and their weights (V, joints) summed per joint from
-    the `sk` lines, read from the file's text."""
-    v_rows, sk_rows, used = [], [], set()
-    for line in obj.read_text().splitlines():
-        f = line.split()
-        if f and f[0] == "v":
-            v_rows.append([float(x) for x in f[1:4]])
-        elif f and f[0] == "sk":
-            sk_rows.append(f[1:])
-        elif f and f[0] == "f":
-            used.update(int(c.split("/")[0]) - 1 for c in f[1:])
-    keep = sorted(used)  # unused v lines are dropped; the rest keep their order
-    w = np.zeros((len(keep), joints))
-    for row, vi in enumerate(keep):
-        pairs = sk_rows[vi]
-        for a, b in zip(pairs[0::2], pairs[1::2], strict=True):
-            w[row, int(a)] += float(b)
-    return np.array(v_rows)[keep], w
-
-
-def reference(obj, times, playback="loop", seconds_per_key=1.0, up="y", root_motion=None,
-              influences=4):
-    """(F, V, 3) positions of the course files at ``times``, independently of skin2gltf."""
-    sk = _numbers(obj.with_suffix(".skeleton"), 8)
-    parents = sk[:, 0].astype(int)
-    n = parents.size
-    anim = _numbers(obj.with_suffix(".animations"), 7).reshape(-1, n, 7)
-    seq = _key_sequence(anim.shape[0], playback)
-    pos, w = file_weights(obj, n)
-    top = np.argsort(-w, axis=1, kind="stable")[:, :influences]
-    wk = np.take_along_axis(w, top, axis=1)
-    wk /= wk.sum(axis=1, keepdims=True)
-
-    def world(trans, quats):
-        out = np.zeros((n, 4, 4))
-        for j in range(n):
-            local = np.eye(4)
-            local[:3, :3] = Rotation.from_quat(quats[j]).as_matrix()
-            local[:3, 3] = trans[j]
-            out[j] = local if parents[j] < 0 else out[parents[j]] @ local
-        return out
-
-    bind_inv = np.linalg.inv(world(sk[:, 1:4], sk[:, 4:8]))
-    forward = (len(seq) - 1) * seconds_per_key if playback != "pingpong" else \
-        (anim.shape[0] - 1) * seconds_per_key
-    out = []
-    for t in times:
-        i = min(int(np.floor(t / seconds_per_key + 1e-9)), len(seq) - 2)
-        u = float(np.clip(t / seconds_per_key - i, 0.0, 1.0))
-        ka, kb = anim[seq[i]], anim[seq[i + 1]]
-        trans = (1 - u) * ka[:, :3] + u * kb[:, :3]
-        quats = np.array([Slerp([0, 1], Rotation.from_quat([ka[j, 3:], kb[j, 3:]]))(u).as_quat()
-                          for j in range(n)])
-        if root_motion is not None:
-            phase = t / forward if t <= forward else 2.0 - t / forward
-            trans[parents < 0] += np.asarray(root_motion) * phase
-        s = world(trans, quats) @ bind_inv
-        m = np.einsum("vk,vkij->vij", wk, s[top])
-        p = np.einsum("vij,vj->vi", m[:, :3, :3], pos) + m[:, :3, 3]
-        out.append(np.column_stack([p[:, 0], p[:, 2], -p[:, 1]]) if up == "z" else p)
-    return np.array(out)
 
 
 def compare(obj, out_glb, times, engine="three", **options):
@@ -147,7 +32,6 @@ def compare(obj, out_glb, times, engine="three", **options):
 
 
 CHAIN = [-1] + list(range(15))  # 16 joints deep
-TREE = [-1, 0, 0, 1, 1, 2, 2, 3, 4, 5, 6, 0, 11, 12]
 
 
 @pytest.mark.parametrize("parents,playback,up", [(CHAIN, "loop", "y"), (TREE, "pingpong", "z"),

@@ -8,8 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_course_e2e import reference as course_reference
-from test_skinning import scipy_world
+from helpers.course import BAD, _animations, _obj, _skeleton
+from helpers.course import reference as course_reference
+from helpers.reference import scipy_world
 
 from skin2gltf import quat
 from skin2gltf.errors import Skin2GltfError
@@ -260,118 +261,6 @@ def test_obj_ignores_other_keywords(tmp_path: Path) -> None:
 
 
 # -- bad input ---------------------------------------------------------------------------------
-
-SKEL2 = "-1 0 0 0 0 0 0 1\n0 0 1 0 0 0 0 1\n"
-TRI = "v 0 0 0\nv 1 0 0\nv 0 1 0\n"
-SK3 = "sk 0 1\nsk 0 1\nsk 1 1\n"
-
-
-def _skeleton(path: Path) -> object:
-    return read_skeleton(path)
-
-
-def _animations(path: Path) -> object:
-    return read_animations(path, 2)
-
-
-def _obj(path: Path) -> object:
-    return read_obj(path, joint_count=2)
-
-
-# fmt: off
-BAD = [
-    # (id, reader, file name, contents, line, message)
-    ("skel-fields", _skeleton, "m.skeleton", "-1 0 0 0 0 0 1\n", 1,
-     "expected 8 fields 'parent px py pz qx qy qz qw', found 7"),
-    ("skel-fields-more", _skeleton, "m.skeleton", SKEL2 + "1 0 0 0 0 0 0 1 1\n", 3,
-     "expected 8 fields 'parent px py pz qx qy qz qw', found 9"),
-    ("skel-number", _skeleton, "m.skeleton", SKEL2 + "1 0 zero 0 0 0 0 1\n", 3,
-     "py: 'zero' is not a number"),
-    ("skel-nan", _skeleton, "m.skeleton", "# c\n-1 nan 0 0 0 0 0 1\n", 2,
-     "px: 'nan' is not a finite number"),
-    ("skel-inf", _skeleton, "m.skeleton", "-1 0 0 0 0 0 0 -inf\n", 1,
-     "qw: '-inf' is not a finite number"),
-    ("skel-parent-int", _skeleton, "m.skeleton", "-1.0 0 0 0 0 0 0 1\n", 1,
-     "parent: '-1.0' is not an integer"),
-    ("skel-parent-after", _skeleton, "monster.skeleton",
-     "\n".join(["-1 0 0 0 0 0 0 1"] + ["0 0 1 0 0 0 0 1"] * 2) + "\n# x\n7 0 0 0 0 0 0 1\n", 5,
-     "parent 7 of joint 3 is not defined before it"),
-    ("skel-parent-self", _skeleton, "m.skeleton", SKEL2 + "2 0 0 0 0 0 0 1\n", 3,
-     "parent 2 of joint 2 is not defined before it"),
-    ("skel-parent-negative", _skeleton, "m.skeleton", SKEL2 + "-2 0 0 0 0 0 0 1\n", 3,
-     "parent -2 of joint 2 is not a joint (a root has parent -1)"),
-    ("skel-zero-quat", _skeleton, "m.skeleton", SKEL2 + "1 0 0 0 0 0 0 0.0\n", 3,
-     "zero-length quaternion 0 0 0 0.0"),
-    ("skel-empty", _skeleton, "m.skeleton", "# nothing\n\n", 2, "end of file: no joints"),
-    ("skel-utf8", _skeleton, "m.skeleton", b"-1 0 0 0 0 0 0 1 # ok\n0 0 0 0 0 0 0 1 # \xff\n",
-     2, "not UTF-8 text (byte 0xff)"),
-    ("anim-utf8-bom", _animations, "m.animations", b"\xef\xbb\xbf# x\n\n# \xc3\n", 3,
-     "not UTF-8 text (byte 0xc3)"),
-    ("anim-fields", _animations, "m.animations", "0 0 0 0 0 0 1\n0 0 0 0 0 1\n", 2,
-     "expected 7 fields 'px py pz qx qy qz qw', found 6"),
-    ("anim-number", _animations, "m.animations", "0 0 0 0 0 0 1\n0 0 0 0 0 0 x\n", 2,
-     "qw: 'x' is not a number"),
-    ("anim-nan", _animations, "m.animations", "0 NaN 0 0 0 0 1\n", 1,
-     "py: 'NaN' is not a finite number"),
-    ("anim-zero-quat", _animations, "m.animations", "0 0 0 0 0 0 0\n", 1,
-     "zero-length quaternion 0 0 0 0"),
-    ("anim-multiple", _animations, "m.animations", "0 0 0 0 0 0 1\n" * 3 + "# end\n", 4,
-     "end of file: 3 pose lines are not a multiple of the 2 joints (keyframe 2 has only 1)"),
-    ("anim-empty", _animations, "m.animations", "", 1, "end of file: no keyframes"),
-    ("obj-v-fields", _obj, "m.obj", "v 0 0\n", 1,
-     "v: expected 3 coordinates 'x y z' (or 'x y z w', 'x y z r g b'), found 2 fields"),
-    ("obj-v-number", _obj, "m.obj", "v 0 0 1,5\n", 1, "v: z: '1,5' is not a number"),
-    ("obj-vt-inf", _obj, "m.obj", "vt 0 inf\n", 1, "vt: v: 'inf' is not a finite number"),
-    ("obj-vn-fields", _obj, "m.obj", "vn 0 1\n", 1,
-     "vn: expected 3 components 'x y z', found 2 fields"),
-    ("obj-vn-zero", _obj, "m.obj", "vn 0 0 -0\n", 1, "vn: zero-length normal"),
-    ("obj-vn-number", _obj, "m.obj", "vn 1e 0 1\n", 1, "vn: x: '1e' is not a number"),
-    ("obj-f-corners", _obj, "m.obj", TRI + "f 1 2\n", 4,
-     "f: a face needs at least 3 corners, found 2"),
-    ("obj-f-range", _obj, "m.obj", TRI + "f 1 2 4\nv 0 0 1\n", 4,
-     "f: vertex index 4 is out of range (3 v lines so far)"),
-    ("obj-f-negative-range", _obj, "m.obj", TRI + "f -1 -2 -4\n", 4,
-     "f: vertex index -4 is out of range (3 v lines so far)"),
-    ("obj-f-zero", _obj, "m.obj", TRI + "f 0 1 2\n", 4,
-     "f: vertex index 0 is not valid (indices start at 1)"),
-    ("obj-f-vt-range", _obj, "m.obj", TRI + "vt 0 0\nf 1/1 2/1 3/2\n", 5,
-     "f: texture index 2 is out of range (1 vt line so far)"),
-    ("obj-f-vn-range", _obj, "m.obj", TRI + "f 1//1 2//1 3//1\n", 4,
-     "f: normal index 1 is out of range (0 vn lines so far)"),
-    ("obj-f-corner", _obj, "m.obj", TRI + "f 1 2 3/\n", 4,
-     "f: corner '3/' is not v, v/vt, v//vn or v/vt/vn"),
-    ("obj-f-corners-slash", _obj, "m.obj", TRI + "f 1/ 2/ 3/\n", 4,
-     "f: corner '1/' is not v, v/vt, v//vn or v/vt/vn"),
-    ("obj-vn-zero-first", _obj, "m.obj", "vn 0 0 1\nvn 0 0 0\n" + TRI + "f 1 2 9\n", 2,
-     "vn: zero-length normal"),
-    ("obj-f-int", _obj, "m.obj", TRI + "f 1 2 3.0\n", 4,
-     "f: vertex index: '3.0' is not an integer"),
-    ("obj-f-mixed", _obj, "m.obj", TRI + "vn 0 0 1\nf 1//1 2//1 3//1\n\nf 1 2 3\n", 7,
-     "f: corner '1' is v but the faces before it (from line 5) are v//vn; "
-     "glTF needs the same attributes on every vertex"),
-    ("obj-no-faces", _obj, "m.obj", TRI + SK3, 6, "end of file: no faces (f lines)"),
-    ("obj-sk-odd", _obj, "m.obj", TRI + "sk 0 1 1\n", 4,
-     "sk: expected 'joint weight' pairs, found 3 fields"),
-    ("obj-sk-empty", _obj, "m.obj", TRI + "sk\n", 4, "sk: no 'joint weight' pairs"),
-    ("obj-sk-joint-int", _obj, "m.obj", TRI + "sk a 1\n", 4, "sk: joint: 'a' is not an integer"),
-    ("obj-sk-joint-range", _obj, "m.obj", TRI + "sk 0 0.5 2 0.5\n", 4,
-     "sk: joint 2 is out of range 0..1"),
-    ("obj-sk-joint-negative", _obj, "m.obj", TRI + "sk -1 1\n", 4,
-     "sk: joint -1 is out of range 0..1"),
-    ("obj-sk-weight-negative", _obj, "m.obj", TRI + "sk 0 1.5 1 -0.5\n", 4,
-     "sk: weight -0.5 of joint 1 is negative"),
-    ("obj-sk-weight-nan", _obj, "m.obj", TRI + "sk 0 nan\n", 4,
-     "sk: weight of joint 0: 'nan' is not a finite number"),
-    ("obj-sk-sum-zero", _obj, "m.obj", TRI + "sk 0 0 1 0 0 0 0 0 0 0 0 0\n", 4,
-     "sk: the weights sum to 0"),
-    ("obj-sk-surplus", _obj, "m.obj", TRI + SK3 + "f 1 2 3\nsk 0 1\nsk 0 1\n", 8,
-     "sk line 4 has no v line (5 sk lines for 3 v lines)"),
-    ("obj-sk-missing", _obj, "m.obj", TRI + "sk 0 1\nsk 0 1\nf 1 2 3\n# end\n", 7,
-     "end of file: 2 sk lines for 3 v lines"),
-    ("obj-utf8", _obj, "m.obj", b"v 0 0 0\r\nusemtl \xe9t\xe9\r\n", 2,
-     "not UTF-8 text (byte 0xe9)"),
-]
-# fmt: on
 
 
 @pytest.mark.parametrize(

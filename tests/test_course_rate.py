@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from gltf_raw import Raw
+from helpers.gltf_raw import Raw
 
 from skin2gltf.cli import cli
 from skin2gltf.io.course import write_course_rig

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-from test_course_io import BAD, SK3, SKEL2, TRI
+from helpers.course import BAD, SK3, SKEL2, TRI
 
 from skin2gltf.cli import cli
 

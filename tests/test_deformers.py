@@ -1,9 +1,14 @@
 """DQS and CoR skinning against independent math, LBS and the cylinder targets."""
 
-import bend as closed
 import numpy as np
 import pytest
-import reference
+from helpers import bend as closed
+from helpers import reference
+from helpers.reference import (
+    brute_force_centers,
+    subdivided_centers,
+)
+from helpers.rigs import random_rigid, random_weights, rigid
 from scipy.spatial.transform import Rotation
 
 from skin2gltf import deformers, skinning, transforms
@@ -11,26 +16,6 @@ from skin2gltf.errors import Skin2GltfError
 from skin2gltf.generate import cylinder
 from skin2gltf.monster import monster
 from skin2gltf.quality import quality_report
-
-
-def rigid(rot: Rotation, t) -> np.ndarray:
-    m = np.eye(4)
-    m[:3, :3] = rot.as_matrix()
-    m[:3, 3] = t
-    return m
-
-
-def random_rigid(n: int, seed: int) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    rots = Rotation.random(n, random_state=seed)
-    return np.stack([rigid(rots[i], rng.normal(size=3)) for i in range(n)])
-
-
-def random_weights(v: int, j: int, k: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    rng = np.random.default_rng(seed)
-    joints = np.stack([rng.choice(j, size=k, replace=False) for _ in range(v)])
-    w = rng.random((v, k)) + 0.05
-    return joints, w / w.sum(axis=1, keepdims=True)
 
 
 def qmul(a, b):
@@ -173,70 +158,6 @@ def test_cor_single_influence_is_the_rigid_transform_whatever_the_centre():
     for valid in (np.ones(v, bool), np.zeros(v, bool)):
         got = deformers.cor(p, joints, np.ones((v, 1)), mats, rng.normal(size=(v, 3)), valid)
         assert np.allclose(got, ref, atol=1e-12)
-
-
-def dense_weights(v, joints, weights):
-    j = int(joints.max()) + 1
-    w = np.zeros((v, j))
-    for k in range(joints.shape[1]):
-        np.add.at(w, (np.arange(v), joints[:, k]), weights[:, k])
-    return w
-
-
-def formula_centers(p, w, area, cent, wt, sigma):
-    """The paper's formula literally: every vertex (weights ``w``) against every surface
-    sample (area, centroid, weights ``wt``)."""
-    j = w.shape[1]
-    centers = np.zeros_like(p)
-    valid = np.zeros(p.shape[0], bool)
-    for i in range(p.shape[0]):
-        s = np.zeros(area.shape[0])
-        for a in range(j):
-            for b in range(j):
-                if a != b:
-                    x = w[i, a] * wt[:, b] - w[i, b] * wt[:, a]
-                    s += w[i, a] * w[i, b] * wt[:, a] * wt[:, b] * np.exp(-(x * x) / sigma**2)
-        den = np.sum(s * area)
-        if den > 0:
-            valid[i] = True
-            centers[i] = np.sum((s * area)[:, None] * cent, axis=0) / den
-        else:
-            centers[i] = p[i]
-    return centers, valid
-
-
-def brute_force_centers(p, faces, joints, weights, sigma):
-    """The formula over the triangles themselves."""
-    w = dense_weights(p.shape[0], joints, weights)
-    tri = p[faces]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    return formula_centers(p, w, area, tri.mean(axis=1), w[faces].mean(axis=1), sigma)
-
-
-def subdivided_centers(p, faces, joints, weights, sigma, eps, cap):
-    """The formula over a finer mesh: a triangle whose corners' weight vectors differ by more
-    than ``eps`` along some edge is cut by an n x n grid (n = ceil(largest / eps), at most
-    ``cap``), each small triangle built from its grid points, with their linearly
-    interpolated weights."""
-    w = dense_weights(p.shape[0], joints, weights)
-    area, cent, wt = [], [], []
-    for f in faces:
-        x, y = p[f], w[f]
-        worst = max(np.linalg.norm(y[a] - y[b]) for a, b in ((0, 1), (1, 2), (2, 0)))
-        n = min(max(int(np.ceil(worst / eps)), 1), cap)
-
-        def grid(i, j, c, n=n):
-            return c[0] + i / n * (c[1] - c[0]) + j / n * (c[2] - c[0])
-
-        small = [[(i, j), (i + 1, j), (i, j + 1)] for i in range(n) for j in range(n - i)]
-        small += [[(i + 1, j), (i + 1, j + 1), (i, j + 1)]
-                  for i in range(n) for j in range(n - i - 1)]
-        for corners in small:
-            q = np.array([grid(i, j, x) for i, j in corners])
-            area.append(0.5 * np.linalg.norm(np.cross(q[1] - q[0], q[2] - q[0])))
-            cent.append(q.mean(axis=0))
-            wt.append(np.mean([grid(i, j, y) for i, j in corners], axis=0))
-    return formula_centers(p, w, np.array(area), np.array(cent), np.array(wt), sigma)
 
 
 def test_cor_centers_match_the_formula_on_a_random_mesh():
@@ -400,7 +321,7 @@ def test_lbs_baseline_at_the_90_degree_bend(bend):
     volume = lbs_bend_volume_ratio(0.5, 4.0, np.pi / 2)
     assert volume == pytest.approx(5 / 6, abs=1e-9)
     assert bend["lbs"]["volume_ratio_min"] == pytest.approx(volume, abs=0.005)
-    # ...and equals, to rounding, the mesh moved by the closed-form LBS map (tests/bend.py).
+    # ...and equals, to rounding, the mesh moved by the closed-form LBS map (tests/helpers/bend.py).
     p, f = bend["mesh"]
     exact = closed.volume(closed.lbs(p, 4.0, np.pi / 2), f) / closed.volume(p, f)
     assert bend["lbs"]["volume_ratio_min"] == pytest.approx(exact, abs=1e-9)
@@ -416,7 +337,7 @@ def test_cor_targets_at_the_90_degree_bend(bend):
 
 def test_dqs_bulges_at_the_90_degree_bend_as_the_screw_blend_predicts(bend):
     # DQS of the identity and a turn about joint 1 is a turn about the same axis by
-    # alpha(w) (tests/bend.py): the elbow keeps its ring and bulges out.
+    # alpha(w) (tests/helpers/bend.py): the elbow keeps its ring and bulges out.
     p, f = bend["mesh"]
     posed = closed.dqs(p, 4.0, np.pi / 2)
     assert bend["dqs"]["bulge_max"] == pytest.approx(closed.bulge(posed, 4.0, np.pi / 2, 0.5),

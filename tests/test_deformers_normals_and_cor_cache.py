@@ -385,7 +385,8 @@ def test_a_stored_validity_of_one_half_is_not_valid():
 def test_mesh_cor_centers_passes_its_parameters_to_the_formula():
     # weight_epsilon 0.5 with max_subdivision 1: no subdivision, so the paper's formula on
     # the triangles themselves (test_deformers.brute_force_centers) is the answer.
-    from test_deformers import brute_force_centers, random_weights
+    from helpers.reference import brute_force_centers
+    from helpers.rigs import random_weights
 
     rig = cylinder(segments=5, rings=3)
     p = rig.meshes[0].positions
@@ -501,7 +502,7 @@ def test_weight_matrix_drops_negative_weights():
 def test_cor_centers_of_float_faces_and_of_smooth_weights_with_subdivision_allowed():
     # Neighbouring weights differ by less than weight_epsilon: no triangle is subdivided, even
     # with max_subdivision 4, so the paper's formula on the triangles is the answer.
-    from test_deformers import brute_force_centers
+    from helpers.reference import brute_force_centers
 
     rig = cylinder(segments=5, rings=3)
     p, faces = rig.meshes[0].positions, rig.meshes[0].faces
@@ -573,8 +574,9 @@ def test_a_morphed_mesh_over_more_frames_than_joints_keeps_the_rest_centres(meth
     paper's formula at sigma 0.3 (the morphed mesh's centres, or sigma 0.1, move them)."""
     from dataclasses import replace
 
-    import reference
-    from test_deformers import random_rigid, subdivided_centers
+    from helpers import reference
+    from helpers.reference import subdivided_centers
+    from helpers.rigs import random_rigid
 
     rig = cylinder(rings=5, segments=5)
     m = rig.meshes[0]

@@ -22,8 +22,8 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import ROOT
-from oracles import validate
+from helpers.oracles import validate
+from helpers.paths import ROOT
 
 from skin2gltf.io.atomic import HOST_TAG, STALL_ENV
 

@@ -1,4 +1,4 @@
-"""The fuzz suite (tests/fuzz.py) as part of ``make test``: a few thousand seeded mutated
+"""The fuzz suite (tests/helpers/fuzz.py) as part of ``make test``: a few thousand seeded mutated
 inputs through ``convert``, each ending in success or in exactly one ``Error:`` line with exit
 status 2 and no file left, within 2 s of CPU and 1 GB of address space.
 
@@ -11,12 +11,9 @@ import os
 import resource
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import fuzz  # noqa: E402
+from helpers import fuzz
 
 CASES = int(os.environ.get("SKIN2GLTF_FUZZ_CASES", "2000"))
 

@@ -1,6 +1,6 @@
 """Hostile and broken glTF: every bad file is one ``Error: <file>: <pointer>: <what>`` line.
 
-Each case edits the cylinder as an embedded .gltf (``Doc`` from test_gltf_import), then
+Each case edits the cylinder as an embedded .gltf (``Doc`` from helpers.gltf_docs), then
 ``convert``, ``bake`` and ``inspect`` must all exit 2 with that one line and write nothing:
 no traceback, no crash, no huge allocation, no silently wrong rig. Files that are unusual but
 valid (quantized attributes, optional extensions, sparse accessors, skins differing by a bind
@@ -11,8 +11,9 @@ import json
 
 import numpy as np
 import pytest
-from oracles import ENGINES, assert_valid, replay
-from test_gltf_import import Doc, all_positions, diag, run
+from helpers.command import run
+from helpers.gltf_docs import Doc, all_positions, diag
+from helpers.oracles import ENGINES, assert_valid, replay
 
 from skin2gltf.errors import Skin2GltfError
 from skin2gltf.generate import cylinder
@@ -777,7 +778,7 @@ def test_missing_morph_bin_beside_a_cache(morph):
 
 
 def test_triangle_list_with_a_partial_triangle_is_refused(tmp_path):
-    from test_gltf_import import Doc
+    from helpers.gltf_docs import Doc
 
     from skin2gltf.generate import cylinder
     from skin2gltf.io.gltf_read import read_gltf

@@ -7,7 +7,7 @@ import json
 import struct
 
 import numpy as np
-from test_mut_gltf_read import FLOAT, TRIANGLE, Gltf, refusal
+from helpers.gltf_build import FLOAT, TRIANGLE, Gltf, refusal
 
 from skin2gltf.io.gltf_read import read_gltf
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_mut_gltf_read import FLOAT, TRIANGLE, UBYTE, Gltf, refusal
+from helpers.gltf_build import FLOAT, TRIANGLE, UBYTE, Gltf, refusal
 
 from skin2gltf.errors import Skin2GltfError
 from skin2gltf.io.gltf_read import read_gltf

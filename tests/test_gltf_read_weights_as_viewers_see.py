@@ -9,8 +9,8 @@ import json
 
 import numpy as np
 from click.testing import CliRunner
-from gltf_raw import DTYPES, Raw
-from oracles import replay
+from helpers.gltf_raw import DTYPES, Raw
+from helpers.oracles import replay
 
 from skin2gltf.cli import cli
 from skin2gltf.generate import cylinder

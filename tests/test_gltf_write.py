@@ -2,37 +2,15 @@
 
 import numpy as np
 import pytest
-from gltf_raw import Raw
-from oracles import assert_valid, validate
+from helpers.gltf_raw import Raw
+from helpers.oracles import assert_valid, validate
+from helpers.rigs import star_rig
 from scipy.spatial.transform import Rotation
 
 from skin2gltf import __version__
 from skin2gltf.errors import Skin2GltfError
 from skin2gltf.generate import cylinder
 from skin2gltf.io.gltf_write import write_gltf
-from skin2gltf.playback import clip_from_keys
-from skin2gltf.rig import Mesh, Rig, Skeleton, Skin
-from skin2gltf.skinning import bind_inverses
-
-
-def star_rig(joints: int, influences: int, vertices: int = 500, seed: int = 0) -> Rig:
-    """A root with ``joints - 1`` children, random bind pose, random weights, a short clip."""
-    rng = np.random.default_rng(seed)
-    sk = Skeleton([f"bone {j}" for j in range(joints)], [-1] + [0] * (joints - 1),
-                  rng.normal(size=(joints, 3)),
-                  Rotation.random(joints, random_state=seed).as_quat())
-    j = np.stack([rng.choice(joints, influences, replace=False) for _ in range(vertices)])
-    w = rng.uniform(0.05, 1, size=(vertices, influences))
-    w /= w.sum(axis=1, keepdims=True)
-    pos = rng.normal(size=(vertices, 3))
-    faces = rng.integers(0, vertices, size=(vertices, 3))
-    faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2])
-                  & (faces[:, 0] != faces[:, 2])]
-    kq = Rotation.random(3 * joints, random_state=seed + 1).as_quat().reshape(3, joints, 4)
-    kt = np.repeat(sk.translations[None], 3, axis=0)
-    clip = clip_from_keys(sk, kt, kq, name="wiggle", playback="loop")
-    return Rig("star", sk, Skin(np.arange(joints), bind_inverses(sk)),
-               [Mesh("blob", pos, faces, j, w)], [clip])
 
 
 @pytest.mark.parametrize(
@@ -142,7 +120,7 @@ def test_document_structure_names_and_generator(tmp_path):
 
 def test_generated_clip_keys_are_unit_increasing_continuous_and_valid(tmp_path):
     # Keys of a generated clip (already continuous from playback; the writer's own sign
-    # continuity is tested with alternating signs in test_survivors).
+    # continuity is tested with alternating signs in test_gltf_write_indices_keys_weights).
     out = tmp_path / "c.glb"
     write_gltf(cylinder(angles_deg=[0, 170, 340, 180, 10]), out)
     raw = Raw(out)

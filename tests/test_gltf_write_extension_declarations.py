@@ -9,48 +9,19 @@ import json
 
 import numpy as np
 import pytest
-from oracles import validate
-from test_gltf_import import Doc, run
-from test_scene import gltf_json
+from helpers.command import run
+from helpers.gltf_docs import Doc
+from helpers.gltf_files import ONE_BELOW, gltf_json, max_export
+from helpers.oracles import validate
 
 from skin2gltf.generate import cylinder
 from skin2gltf.io.gltf_read import read_gltf
 from skin2gltf.io.gltf_write import build_document, write_gltf
 from skin2gltf.rig import Skin
 
-ONE_BELOW = float(np.nextafter(np.float32(1.0), np.float32(0.0)))  # 0.99999994
-
 
 def errors(report: dict) -> list[str]:
     return [f"{m['code']} at {m['pointer']}" for m in report["messages"] if m["severity"] == 0]
-
-
-def max_export(tmp_path, punctual_on_scene: bool = False):
-    """The cylinder as a 3ds Max export writes it: the draft ``KHR_lights`` (an ambient light
-    on the scene, a light on a node) beside ``KHR_lights_punctual`` (a point light on a node),
-    and inverse bind matrices whose last row ends in 0.99999994 instead of 1."""
-    src = tmp_path / "base.gltf"
-    write_gltf(cylinder(weights="linear", segments=6, rings=3), src, embed=True)
-    d = Doc(src)
-    js = d.js
-    js["extensionsUsed"] = ["KHR_lights_punctual", "KHR_lights"]
-    js["extensions"] = {
-        "KHR_lights_punctual": {"lights": [{"type": "point", "color": [1, 0.9, 0.8],
-                                            "intensity": 20.0}]},
-        "KHR_lights": {"lights": [{"type": "ambient", "color": [0.2, 0.2, 0.2]},
-                                  {"type": "point", "color": [1, 1, 1]}]},
-    }
-    js["scenes"][0]["extensions"] = {"KHR_lights": {"light": 0}}
-    if punctual_on_scene:  # not a place glTF allows it
-        js["scenes"][0]["extensions"]["KHR_lights_punctual"] = {"light": 0}
-    js["nodes"].append({"name": "Omni001", "translation": [1, 3, 2], "extensions": {
-        "KHR_lights_punctual": {"light": 0}, "KHR_lights": {"light": 1}}})
-    js["scenes"][0]["nodes"].append(len(js["nodes"]) - 1)
-    skin = js["skins"][0]
-    ibm = d.accessor(skin["inverseBindMatrices"]).copy()
-    ibm[:, 15] = ONE_BELOW
-    skin["inverseBindMatrices"] = d.add(ibm, "MAT4", 5126)
-    return d.save(tmp_path / ("max_scene_punctual.gltf" if punctual_on_scene else "max.gltf"))
 
 
 @pytest.fixture

@@ -12,9 +12,10 @@ import struct
 
 import numpy as np
 import pytest
-from arrays import read_npz
+from helpers.arrays import read_npz
+from helpers.command import run
+from helpers.gltf_docs import Doc
 from scipy.spatial.transform import Rotation
-from test_gltf_import import Doc, run
 
 from skin2gltf.generate import cylinder
 from skin2gltf.io.gltf_read import read_gltf

@@ -132,10 +132,7 @@ def test_extensions_that_are_not_an_object_are_refused_at_their_pointer(tmp_path
 
 def test_a_draco_position_of_four_components_is_refused_at_its_pointer(tmp_path):
     pytest.importorskip("DracoPy")
-    import sys
-
-    sys.path.insert(0, str(Path(__file__).parent))
-    import fuzz
+    from helpers import fuzz
 
     seed = fuzz._draco_seed(tmp_path / "seed")
     js, binary = fuzz._glb_parts(seed.files["draco.glb"])
@@ -307,7 +304,7 @@ def test_one_primitive_listed_3000_times_is_decoded_once_and_its_data_written_on
     """Each instance is its own primitive in the output (its own material), all sharing the
     accessors of the first: not 3,000 copies of the data (an 11 MB file from 280 KB, and a
     second of CPU, in a fuzz campaign)."""
-    from oracles import assert_valid
+    from helpers.oracles import assert_valid
 
     from skin2gltf.generate import cylinder
     from skin2gltf.io import gltf_read
@@ -531,7 +528,7 @@ def test_the_bench_memory_cylinder_is_within_the_default_limits(tmp_path, monkey
 
 def _glb(js: dict, binary: bytes) -> bytes:
     """A GLB from its JSON and binary chunk (the fuzzer's own framing, written with struct)."""
-    from fuzz import _glb_bytes
+    from helpers.fuzz import _glb_bytes
 
     return _glb_bytes(js, binary)
 
@@ -587,7 +584,7 @@ def test_a_position_of_1e30_in_a_buffer_is_refused_at_its_accessor(tmp_path):
 
 def test_a_small_file_with_a_far_key_time_is_not_baked_to_hundreds_of_megabytes(tmp_path):
     from click.testing import CliRunner
-    from test_gltf_import import Doc
+    from helpers.gltf_docs import Doc
 
     from skin2gltf.cli import cli
     from skin2gltf.generate import cylinder

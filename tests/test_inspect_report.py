@@ -19,12 +19,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT, SAMPLES
-from oracles import replay, validate
-from test_course_e2e import TREE, write_rig
-from test_extension_declarations import max_export
-from test_gltf_import import run
-from test_scene import png
+from helpers.command import run
+from helpers.course import TREE, write_rig
+from helpers.gltf_files import max_export, png
+from helpers.oracles import replay, validate
+from helpers.paths import ROOT, SAMPLES
 
 from skin2gltf.generate import cylinder
 from skin2gltf.io.gltf_rules import written_problems

@@ -1,7 +1,7 @@
 """--resample and --simplify: the error they report, and the one --simplify keeps within TOL, is
 that of the written clip against the INPUT clip, on the skinned mesh.
 
-Judged independently: the clips sampled by scipy's Slerp and numpy (tests/reference.py) and
+Judged independently: the clips sampled by scipy's Slerp and numpy (tests/helpers/reference.py) and
 skinned by a reference linear blend, or both files replayed in three.js, at times the test
 chooses itself (every key time of either clip and the midpoints, and a far denser grid).
 """
@@ -12,9 +12,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from conftest import SHARED
-from oracles import replay, replay_info
-from reference import lbs, skin_matrices, world_frames
+from helpers.oracles import replay, replay_info
+from helpers.paths import SHARED
+from helpers.reference import lbs, skin_matrices, world_frames
 from scipy.spatial.transform import Rotation
 
 from skin2gltf.cli import cli

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-from conftest import SAMPLES, needs_samples
+from helpers.paths import SAMPLES, needs_samples
 
 from skin2gltf.cli import cli
 from skin2gltf.io.obj_sk import parse_obj, read_obj

@@ -35,8 +35,8 @@ import struct
 
 import numpy as np
 import pytest
-from bvh_oracle import bvh_world
-from matrix_inputs import (
+from helpers.bvh_oracle import bvh_world
+from helpers.matrix_inputs import (
     END,
     FPS,
     INPUTS,
@@ -51,7 +51,7 @@ from matrix_inputs import (
     store_root,
     triangles,
 )
-from oracles import format_messages, replay, replay_info, validate
+from helpers.oracles import format_messages, replay, replay_info, validate
 
 TIGHT = 1e-5  # of the bounding-box diagonal: float32 storage
 BVH_TEXT = 1e-4  # of the size: BVH text keeps about six significant digits
@@ -292,7 +292,7 @@ def non_unit_allowance(store: Store, inp: Input) -> float:
     add that much of the diagonal."""
     if inp.kind != "gltf":
         return 0.0
-    from gltf_raw import Raw
+    from helpers.gltf_raw import Raw
 
     raw = Raw(store.source(inp))
     off = 0.0

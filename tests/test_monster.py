@@ -4,10 +4,10 @@ import re
 
 import numpy as np
 import pytest
-import reference
+from helpers import reference
+from helpers.reference import scipy_world
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from test_skinning import scipy_world
 
 from skin2gltf.errors import Skin2GltfError
 from skin2gltf.monster import DUTY, KEYS, LEGS, WALK_DISTANCE, monster, monster_parts
@@ -34,7 +34,7 @@ def walk(rig):
 
 
 def independent_pose(rig, clip, t):
-    """(F, V, 3) by tests/reference.py (scipy FK and slerp, the bind pose from the rest
+    """(F, V, 3) by tests/helpers/reference.py (scipy FK and slerp, the bind pose from the rest
     frames, LBS vertex by vertex): the walk's design is judged without our own skinning."""
     skin, m = rig.skins[0], rig.meshes[0]
     joints = np.asarray(skin.joints)

@@ -6,18 +6,15 @@ from __future__ import annotations
 
 import math
 import random
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import fuzz
 
 from skin2gltf.errors import Skin2GltfError
 from skin2gltf.io import obj_sk
 from skin2gltf.io.text import read_text, split_lines
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import fuzz  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 ARRAYS = ("positions", "faces", "normals", "uvs", "joints", "weights", "face_materials")

@@ -9,8 +9,8 @@ import os
 import imageio.v3 as iio
 import numpy as np
 import pytest
-from bvh_samples import walk_bvh
 from click.testing import CliRunner
+from helpers.bvh_samples import walk_bvh
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 

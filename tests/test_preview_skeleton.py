@@ -10,10 +10,10 @@ import os
 import imageio.v3 as iio
 import numpy as np
 import pytest
-from bvh_samples import BVH_SAMPLES, SAMPLE_NAMES
 from click.testing import CliRunner
-from conftest import SAMPLES
-from gltf_raw import Raw
+from helpers.bvh_samples import BVH_SAMPLES, SAMPLE_NAMES
+from helpers.gltf_raw import Raw
+from helpers.paths import SAMPLES
 from scipy.spatial.transform import Rotation
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
@@ -209,10 +209,10 @@ def test_preview_skeleton_works_on_every_sample(name, kind, tmp_path):
 def oracle_joints(name: str, src) -> np.ndarray:
     """World positions (J, 3) of every skin joint at t = 0 of the first clip, from three.js."""
     if name.endswith(".bvh"):
-        from bvh_oracle import bvh_world
+        from helpers.bvh_oracle import bvh_world
 
         return bvh_world(src, [0.0])["world"][0, :, :3, 3]
-    from oracles import replay
+    from helpers.oracles import replay
 
     joints = sorted({j for s in Raw(src).json.get("skins", []) for j in s["joints"]})
     nodes = replay(src, [0.0], nodes=True)["nodes"]

@@ -5,7 +5,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-import reference
+from helpers import reference
 from scipy.spatial.transform import Rotation
 
 from skin2gltf import geometry, quality
@@ -124,7 +124,7 @@ def test_monster_volume_ratio_is_that_of_the_independently_posed_triangles():
     times = [0.0, 0.75, 1.3]
     rep = quality.quality_report(rig, anim, times, "lbs")
     # scipy forward kinematics, the bind pose from the rest frames, LBS vertex by vertex
-    # (tests/reference.py), and the divergence theorem over the triangles written here.
+    # (tests/helpers/reference.py), and the divergence theorem over the triangles written here.
     rest = reference.world_frames(rig.skeleton, None, [0.0])[0]
     mats = reference.skin_matrices(reference.world_frames(rig.skeleton, anim, times),
                                    skin.joints, np.linalg.inv(rest[np.asarray(skin.joints)]))

@@ -2,10 +2,10 @@
 
 import json
 
-import bend as closed
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from helpers import bend as closed
 
 from skin2gltf.cli import cli
 from skin2gltf.generate import cylinder
@@ -45,7 +45,7 @@ def test_lbs_baseline_at_the_90_degree_bend(rigs):
     r = quality(rigs[0], "lbs")
     assert r["method"] == "lbs"
     f = at(r, 3.0)
-    # The mesh moved by the closed-form LBS map (tests/bend.py), through float32 glTF.
+    # The mesh moved by the closed-form LBS map (tests/helpers/bend.py), through float32 glTF.
     p, faces, theta = rest_mesh(), rest_faces(), np.pi / 2
     posed = closed.lbs(p, 4.0, theta)
     assert f["volume_ratio"] == pytest.approx(closed.volume(posed, faces) / closed.volume(p, faces),
@@ -86,7 +86,7 @@ def test_open_mesh_volume_is_not_applicable(tmp_path):
 
 
 def test_monster_has_no_cylinder_metrics_and_text_output(tmp_path):
-    from conftest import ROOT
+    from helpers.paths import ROOT
 
     args = ["quality", str(ROOT / "fixtures" / "monster.obj"), "--fps", "2",
             "--seconds-per-key", "0.25"]

@@ -7,11 +7,11 @@ spec evaluator of ``test_oracles``.
 """
 
 import numpy as np
-from gltf_raw import Raw
-from oracles import assert_valid
+from helpers.gltf_raw import Raw
+from helpers.oracles import assert_valid
+from helpers.rigs import star_rig
+from helpers.spec_eval import assert_matches_reference
 from scipy.spatial.transform import Rotation
-from test_gltf_write import star_rig
-from test_oracles import assert_matches_reference
 
 from skin2gltf.io.gltf_write import write_gltf
 from skin2gltf.quantize import normalized_ints, output_bytes, snorm16_rotations
@@ -126,7 +126,7 @@ def test_lattice_rotations_are_written_as_shorts_twins_once(tmp_path, engine):
 
 
 def test_weights_of_zero_and_one_are_written_as_bytes(tmp_path, engine):
-    from test_scene import feature_doc
+    from helpers.gltf_files import feature_doc
 
     src = feature_doc(tmp_path).save(tmp_path / "features.gltf")
     from skin2gltf.io.gltf_read import read_gltf

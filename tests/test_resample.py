@@ -5,12 +5,12 @@ import json
 
 import numpy as np
 import pytest
-from arrays import read_npz
 from click.testing import CliRunner
-from oracles import assert_valid, replay
+from helpers.arrays import read_npz
+from helpers.course import TREE, write_rig
+from helpers.oracles import assert_valid, replay
 from scipy.interpolate import CubicHermiteSpline
 from scipy.spatial.transform import Rotation, Slerp
-from test_course_e2e import TREE, write_rig
 
 from skin2gltf.cli import cli
 from skin2gltf.errors import Skin2GltfError

@@ -7,11 +7,11 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-import reference
-from bvh_oracle import bvh_world
-from bvh_samples import random_bvh, random_tree, sample
 from click.testing import CliRunner
-from oracles import assert_valid, replay
+from helpers import reference
+from helpers.bvh_oracle import bvh_world
+from helpers.bvh_samples import random_bvh, random_tree, sample
+from helpers.oracles import assert_valid, replay
 from scipy.spatial.transform import Rotation
 
 from skin2gltf.cli import cli

@@ -8,8 +8,8 @@ import json
 
 import numpy as np
 import pytest
-from bvh_samples import HUMAN, human_bvh
 from click.testing import CliRunner
+from helpers.bvh_samples import HUMAN, human_bvh
 
 from skin2gltf.humanoid import GROUPS, body_groups, group_of_name
 from skin2gltf.io.bvh import parse_bvh

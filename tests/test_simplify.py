@@ -10,9 +10,9 @@ import re
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from conftest import ROOT, SAMPLES
-from gltf_raw import Raw
-from oracles import assert_valid, replay, replay_info
+from helpers.gltf_raw import Raw
+from helpers.oracles import assert_valid, replay, replay_info
+from helpers.paths import ROOT, SAMPLES
 from scipy.spatial.transform import Rotation, Slerp
 
 from skin2gltf.cli import cli
@@ -167,7 +167,7 @@ def test_fitted_rotations_come_near_the_best_slerp_keys():
 
 
 def test_channels_that_move_alike_keep_the_same_keys_and_one_output(tmp_path, engine):
-    from test_gltf_write import star_rig
+    from helpers.rigs import star_rig
 
     from skin2gltf.io.gltf_write import write_gltf
     from skin2gltf.simplify import simplify_rig
@@ -203,7 +203,7 @@ def test_channels_that_move_alike_keep_the_same_keys_and_one_output(tmp_path, en
 def test_the_measurement_poses_every_vertex_as_three_js_does(tmp_path):
     # The measurement's own skinning (matrix products over joints, morph targets by linearity)
     # against three.js playing the same file: several skins, rigid meshes, morph targets.
-    from test_scene import feature_doc
+    from helpers.gltf_files import feature_doc
 
     from skin2gltf.io.gltf_read import read_gltf
     from skin2gltf.simplify import _Poser
@@ -335,7 +335,7 @@ def test_a_step_clip_simplified_plays_within_tol(tmp_path_factory, tol, engine):
 @pytest.mark.parametrize("tol", [1e-4, 1e-3])
 def test_generated_morph_weights_and_rigid_meshes_simplified_play_within_tol(
         tmp_path_factory, tol, engine):
-    from test_scene import feature_doc
+    from helpers.gltf_files import feature_doc
 
     d = tmp_path_factory.mktemp("morph")
     src = feature_doc(d).save(d / "features.gltf")

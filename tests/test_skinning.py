@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
+from helpers.reference import rigid_matrix, scipy_world
 from scipy.spatial.transform import Rotation, Slerp
-from test_transforms import rigid_matrix
 
 from skin2gltf import quat, skinning
 from skin2gltf.errors import Skin2GltfError
@@ -23,23 +23,6 @@ def random_skeleton(n: int, seed: int = 0) -> Skeleton:
         translations=rng.normal(size=(n, 3)),
         rotations=Rotation.random(n, random_state=seed).as_quat(),
     )
-
-
-def scipy_world(sk: Skeleton) -> np.ndarray:
-    """(N, 4, 4) rest world frames by walking up to the root with scipy, independently."""
-    out = np.zeros((len(sk), 4, 4))
-    for j in range(len(sk)):
-        r, t = Rotation.identity(), np.zeros(3)
-        chain = []
-        k = j
-        while k >= 0:
-            chain.append(k)
-            k = sk.parents[k]
-        for k in reversed(chain):
-            t = r.apply(sk.translations[k]) + t
-            r = r * Rotation.from_quat(sk.rotations[k])
-        out[j, :3, :3], out[j, :3, 3], out[j, 3, 3] = r.as_matrix(), t, 1.0
-    return out
 
 
 def test_fk_matches_chained_scipy_rotations():

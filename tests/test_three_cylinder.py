@@ -6,9 +6,9 @@ NullEngine) are the independent consumers: what they compute is what a viewer sh
 
 import numpy as np
 import pytest
-from arrays import read_npz
 from click.testing import CliRunner
-from oracles import ENGINES, assert_valid, replay
+from helpers.arrays import read_npz
+from helpers.oracles import ENGINES, assert_valid, replay
 
 from skin2gltf.cli import cli
 

@@ -3,8 +3,8 @@
 
 import imageio.v2 as imageio
 import pytest
-from arrays import read_npz
 from click.testing import CliRunner
+from helpers.arrays import read_npz
 from PIL import Image
 
 from skin2gltf.cli import cli

@@ -3,6 +3,7 @@
 import warnings
 
 import numpy as np
+from helpers.reference import rigid_matrix
 from scipy.spatial.transform import Rotation
 
 from skin2gltf import transforms
@@ -26,16 +27,6 @@ def test_matrix_from_trs_is_translate_rotate_scale():
     expected[:, :3, 3] = t
     expected[:, 3, 3] = 1
     assert np.allclose(m, expected, atol=1e-12)
-
-
-def rigid_matrix(q, t):
-    """4x4 frames built with scipy, independently of transforms.py."""
-    m = np.zeros(np.shape(q)[:-1] + (4, 4))
-    m[..., :3, :3] = Rotation.from_quat(np.reshape(q, (-1, 4))).as_matrix().reshape(
-        np.shape(q)[:-1] + (3, 3))
-    m[..., :3, 3] = t
-    m[..., 3, 3] = 1.0
-    return m
 
 
 def test_compose_rigid_matches_matrix_product():

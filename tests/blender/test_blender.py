@@ -167,7 +167,7 @@ def test_int16_rotation_keys_play_like_the_same_keys_in_float32(tmp_path):
     write_gltf(with_rotations(snorm16_rotations), shorts)
     # A hair off the lattice, so the writer keeps float32 (the same numbers, rounded to it).
     write_gltf(with_rotations(lambda v: snorm16_rotations(v) * (1 + 1e-12)), floats)
-    from gltf_raw import Raw
+    from helpers.gltf_raw import Raw
 
     for path, ctype in ((shorts, 5122), (floats, 5126)):
         js = Raw(path).json

@@ -12,7 +12,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from oracles import PathLike, _run_script
+
+from helpers.oracles import PathLike, _run_script
 
 
 def bvh_world(path: PathLike, times: Sequence[float] | np.ndarray) -> dict[str, Any]:

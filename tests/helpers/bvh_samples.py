@@ -10,9 +10,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from conftest import ROOT
 from scipy.spatial.transform import Rotation
 
+from helpers.paths import ROOT
 from skin2gltf.rig import Animation, Channel, Skeleton
 
 BVH_SAMPLES = ROOT.parent / "shared" / "samples" / "bvh"

@@ -19,11 +19,11 @@ with a token too many) and are simplest to state directly; a case is reproducibl
 thousand in long-lived workers, which Hypothesis's per-example machinery and shrinking would
 slow down, while Atheris needs a libFuzzer build and coverage instrumentation we do not have.
 
-Cases run in worker subprocesses (``python tests/fuzz.py --worker``), each running many cases
-in-process and reporting one JSON line per case; a worker that dies, hangs (a 20 s wall-clock
-guard per case) or runs out of memory is reported for that case and restarted.
+Cases run in worker subprocesses (``python tests/helpers/fuzz.py --worker``), each running many
+cases in-process and reporting one JSON line per case; a worker that dies, hangs (a 20 s
+wall-clock guard per case) or runs out of memory is reported for that case and restarted.
 
-Run ``python tests/fuzz.py -n 20000 --seed 1 --workers 2`` (``make fuzz N=20000``).
+Run ``python tests/helpers/fuzz.py -n 20000 --seed 1 --workers 2`` (``make fuzz N=20000``).
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SAMPLES = ROOT.parent / "shared" / "samples" / "gltf"
 MEMORY_LIMIT = 1 << 30  # bytes of address space a case may add to the worker's
 CPU_LIMIT = 2.0  # seconds of CPU per case

@@ -23,10 +23,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bvh_samples import BVH_SAMPLES
 from click.testing import CliRunner, Result
-from conftest import ROOT, SAMPLES
 
+from helpers.bvh_samples import BVH_SAMPLES
+from helpers.paths import ROOT, SAMPLES
 from skin2gltf.cli import cli
 
 FIXTURES = ROOT / "fixtures"
@@ -215,7 +215,7 @@ class Store:
     def three(self, inp: Input) -> dict[str, np.ndarray]:
         """three.js's vertices of the input's first clip at :data:`TIMES` (``positions``
         (T, V, 3), all primitives in three's order) and the clip's duration."""
-        from oracles import replay
+        from helpers.oracles import replay
 
         def make() -> dict[str, np.ndarray]:
             rep = replay(self.gltf_form(inp), inp.times, clip=0 if inp.clip else None)
@@ -225,7 +225,7 @@ class Store:
 
     def validation(self, inp: Input) -> dict:
         """The validator's report on the source (glTF inputs; {} for the others)."""
-        from oracles import validate
+        from helpers.oracles import validate
 
         if inp.kind != "gltf":
             return {}

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-JS_DIR = Path(__file__).resolve().parent / "js"
+JS_DIR = Path(__file__).resolve().parents[1] / "js"
 NODE_TIMEOUT_S = 600
 
 PathLike = str | os.PathLike[str]

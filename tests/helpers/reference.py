@@ -9,8 +9,13 @@ skinning; dual quaternion skinning (Kavan et al. 2008) and skinning with centres
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
+
+if TYPE_CHECKING:
+    from skin2gltf.rig import Skeleton
 
 
 def _sample(channel, t: np.ndarray) -> np.ndarray:
@@ -124,3 +129,94 @@ def cor(positions, joints, weights, mats, centers, valid) -> np.ndarray:
             rot = Rotation.from_quat(blend / np.linalg.norm(blend))
             out[fi, v] = rot.apply(np.asarray(p) - centers[v]) + moved_c[fi, v]
     return out
+
+
+def scipy_world(sk: Skeleton) -> np.ndarray:
+    """(N, 4, 4) rest world frames by walking up to the root with scipy, independently."""
+    out = np.zeros((len(sk), 4, 4))
+    for j in range(len(sk)):
+        r, t = Rotation.identity(), np.zeros(3)
+        chain = []
+        k = j
+        while k >= 0:
+            chain.append(k)
+            k = sk.parents[k]
+        for k in reversed(chain):
+            t = r.apply(sk.translations[k]) + t
+            r = r * Rotation.from_quat(sk.rotations[k])
+        out[j, :3, :3], out[j, :3, 3], out[j, 3, 3] = r.as_matrix(), t, 1.0
+    return out
+
+
+def rigid_matrix(q, t):
+    """4x4 frames built with scipy, independently of transforms.py."""
+    m = np.zeros(np.shape(q)[:-1] + (4, 4))
+    m[..., :3, :3] = Rotation.from_quat(np.reshape(q, (-1, 4))).as_matrix().reshape(
+        np.shape(q)[:-1] + (3, 3))
+    m[..., :3, 3] = t
+    m[..., 3, 3] = 1.0
+    return m
+
+
+def dense_weights(v, joints, weights):
+    j = int(joints.max()) + 1
+    w = np.zeros((v, j))
+    for k in range(joints.shape[1]):
+        np.add.at(w, (np.arange(v), joints[:, k]), weights[:, k])
+    return w
+
+
+def formula_centers(p, w, area, cent, wt, sigma):
+    """The paper's formula literally: every vertex (weights ``w``) against every surface
+    sample (area, centroid, weights ``wt``)."""
+    j = w.shape[1]
+    centers = np.zeros_like(p)
+    valid = np.zeros(p.shape[0], bool)
+    for i in range(p.shape[0]):
+        s = np.zeros(area.shape[0])
+        for a in range(j):
+            for b in range(j):
+                if a != b:
+                    x = w[i, a] * wt[:, b] - w[i, b] * wt[:, a]
+                    s += w[i, a] * w[i, b] * wt[:, a] * wt[:, b] * np.exp(-(x * x) / sigma**2)
+        den = np.sum(s * area)
+        if den > 0:
+            valid[i] = True
+            centers[i] = np.sum((s * area)[:, None] * cent, axis=0) / den
+        else:
+            centers[i] = p[i]
+    return centers, valid
+
+
+def brute_force_centers(p, faces, joints, weights, sigma):
+    """The formula over the triangles themselves."""
+    w = dense_weights(p.shape[0], joints, weights)
+    tri = p[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    return formula_centers(p, w, area, tri.mean(axis=1), w[faces].mean(axis=1), sigma)
+
+
+def subdivided_centers(p, faces, joints, weights, sigma, eps, cap):
+    """The formula over a finer mesh: a triangle whose corners' weight vectors differ by more
+    than ``eps`` along some edge is cut by an n x n grid (n = ceil(largest / eps), at most
+    ``cap``), each small triangle built from its grid points, with their linearly
+    interpolated weights."""
+    w = dense_weights(p.shape[0], joints, weights)
+    area, cent, wt = [], [], []
+    for f in faces:
+        x, y = p[f], w[f]
+        worst = max(np.linalg.norm(y[a] - y[b]) for a, b in ((0, 1), (1, 2), (2, 0)))
+        n = min(max(int(np.ceil(worst / eps)), 1), cap)
+
+        def grid(i, j, c, n=n):
+            return c[0] + i / n * (c[1] - c[0]) + j / n * (c[2] - c[0])
+
+        small = [[(i, j), (i + 1, j), (i, j + 1)] for i in range(n) for j in range(n - i)]
+        small += [[(i + 1, j), (i + 1, j + 1), (i, j + 1)]
+                  for i in range(n) for j in range(n - i - 1)]
+        for corners in small:
+            q = np.array([grid(i, j, x) for i, j in corners])
+            area.append(0.5 * np.linalg.norm(np.cross(q[1] - q[0], q[2] - q[0])))
+            cent.append(q.mean(axis=0))
+            wt.append(np.mean([grid(i, j, y) for i, j in corners], axis=0))
+    return formula_centers(p, w, np.array(area), np.array(cent), np.array(wt), sigma)

@@ -1,0 +1,49 @@
+"""Rigs and rig parts built in code for the tests: a star of random joints, random rigid joint
+frames and random weights."""
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from skin2gltf.playback import clip_from_keys
+from skin2gltf.rig import Mesh, Rig, Skeleton, Skin
+from skin2gltf.skinning import bind_inverses
+
+
+def star_rig(joints: int, influences: int, vertices: int = 500, seed: int = 0) -> Rig:
+    """A root with ``joints - 1`` children, random bind pose, random weights, a short clip."""
+    rng = np.random.default_rng(seed)
+    sk = Skeleton([f"bone {j}" for j in range(joints)], [-1] + [0] * (joints - 1),
+                  rng.normal(size=(joints, 3)),
+                  Rotation.random(joints, random_state=seed).as_quat())
+    j = np.stack([rng.choice(joints, influences, replace=False) for _ in range(vertices)])
+    w = rng.uniform(0.05, 1, size=(vertices, influences))
+    w /= w.sum(axis=1, keepdims=True)
+    pos = rng.normal(size=(vertices, 3))
+    faces = rng.integers(0, vertices, size=(vertices, 3))
+    faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2])
+                  & (faces[:, 0] != faces[:, 2])]
+    kq = Rotation.random(3 * joints, random_state=seed + 1).as_quat().reshape(3, joints, 4)
+    kt = np.repeat(sk.translations[None], 3, axis=0)
+    clip = clip_from_keys(sk, kt, kq, name="wiggle", playback="loop")
+    return Rig("star", sk, Skin(np.arange(joints), bind_inverses(sk)),
+               [Mesh("blob", pos, faces, j, w)], [clip])
+
+
+def rigid(rot: Rotation, t) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = rot.as_matrix()
+    m[:3, 3] = t
+    return m
+
+
+def random_rigid(n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    rots = Rotation.random(n, random_state=seed)
+    return np.stack([rigid(rots[i], rng.normal(size=3)) for i in range(n)])
+
+
+def random_weights(v: int, j: int, k: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    joints = np.stack([rng.choice(j, size=k, replace=False) for _ in range(v)])
+    w = rng.random((v, k)) + 0.05
+    return joints, w / w.sum(axis=1, keepdims=True)
