@@ -13,11 +13,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 from helpers import reference as ref
+from helpers.arrays import read_npz
+from helpers.command import run
+from helpers.gltf_docs import Doc
 from helpers.oracles import assert_valid, replay
 
 from skin2gltf import fastskin, generate, skinning
 from skin2gltf.errors import Skin2GltfError
+from skin2gltf.generate import cylinder
 from skin2gltf.io import caches, gltf_morph
+from skin2gltf.io.gltf_write import write_gltf
 from skin2gltf.rig import Mesh
 
 FPS = 12.0
@@ -458,3 +463,30 @@ def test_baked_lbs_normals_equal_babylons_skinned_normals(tmp_path, pose):
     assert ours.shape == theirs.shape
     assert np.abs(theirs - theirs[0]).max() > 0.5  # the normals really turn
     assert np.abs(ours - theirs).max() <= 1e-5
+
+
+# ---- bake --normals of meshes without normals ---------------------------------------------
+
+@pytest.mark.parametrize("method", ["lbs", "dqs", "cor"])
+def test_bake_normals_of_a_gltf_without_normals(method, tmp_path):
+    src = tmp_path / "base.gltf"
+    write_gltf(cylinder(weights="linear", segments=8, rings=5), src, embed=True)
+    d = Doc(src)
+    del d.js["meshes"][0]["primitives"][0]["attributes"]["NORMAL"]
+    plain = d.save(tmp_path / "no_normals.gltf")
+    out = tmp_path / "n.npz"
+    r = run("bake", plain, "-o", out, "--method", method, "--normals", "--fps", "2")
+    assert r.exit_code == 0, r.output
+    n = read_npz(out)["normals"]
+    assert np.allclose(np.linalg.norm(n, axis=-1), 1.0, atol=1e-5)
+
+
+def test_bake_normals_of_an_obj_without_vn(tmp_path):
+    (tmp_path / "r.skeleton").write_text("-1 0 0 0 0 0 0 1\n0 0 1 0 0 0 0 1\n")
+    (tmp_path / "r.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nsk 0 1\nsk 0 1\nsk 1 1\n"
+                                    "sk 1 1\nf 1 3 2\nf 1 2 4\nf 2 3 4\nf 3 1 4\n")
+    for method in ("dqs", "cor"):
+        out = tmp_path / f"{method}.npz"
+        r = run("bake", tmp_path / "r.obj", "-o", out, "--method", method, "--normals")
+        assert r.exit_code == 0, r.output
+        assert read_npz(out)["normals"].shape[1:] == (4, 3)

@@ -11,6 +11,7 @@ import pytest
 from helpers.course import BAD, _animations, _obj, _skeleton
 from helpers.course import reference as course_reference
 from helpers.reference import scipy_world
+from scipy.spatial.transform import Rotation
 
 from skin2gltf import quat
 from skin2gltf.errors import Skin2GltfError
@@ -19,7 +20,7 @@ from skin2gltf.io.course import read_course_rig, write_course_rig
 from skin2gltf.io.obj_sk import read_obj, write_obj
 from skin2gltf.io.skeleton import read_skeleton, write_skeleton
 from skin2gltf.rig import Mesh, Skeleton
-from skin2gltf.skinning import pose, rest_world
+from skin2gltf.skinning import pose, rest_world, world_matrices
 
 
 def put(folder: Path, name: str, text: str | bytes) -> Path:
@@ -610,3 +611,31 @@ def test_course_readers_one_joint_no_joint_and_bad_translation_tokens() -> None:
         with pytest.raises(Skin2GltfError) as e:
             call()
         assert str(e.value) == message
+
+
+# -- a Z-up rig's root rotation keys are turned with it --------------------------------------
+
+def test_z_up_course_rig_at_its_rest_key_stands_where_the_skeleton_says(tmp_path):
+    from skin2gltf.io.course import read_course_rig
+
+    root_q = Rotation.from_euler("z", 30, degrees=True)
+    q = root_q.as_quat()  # xyzw
+    (tmp_path / "r.skeleton").write_text(
+        f"-1 0.5 0 0 {q[0]} {q[1]} {q[2]} {q[3]}\n0 0 0 1 0 0 0 1\n1 0 1 0 0 0 0 1\n")
+    # Key 0 is the rest pose, root rotation included; key 1 turns the root further, so that
+    # the root has a rotation channel.
+    q2 = Rotation.from_euler("z", 80, degrees=True).as_quat()
+    (tmp_path / "r.animations").write_text(
+        f"0.5 0 0 {q[0]} {q[1]} {q[2]} {q[3]}\n0 0 1 0 0 0 1\n0 1 0 0 0 0 1\n"
+        f"0.5 0 0 {q2[0]} {q2[1]} {q2[2]} {q2[3]}\n0 0 1 0 0 0 1\n0 1 0 0 0 0 1\n")
+    (tmp_path / "r.obj").write_text("v 0 0 0\nv 0 0 1\nv 1 0 1\nsk 0 1\nsk 1 1\nsk 1 1\n"
+                                    "f 1 2 3\n")
+    rig = read_course_rig(tmp_path / "r.obj", up="z")
+    assert any(c.node == 0 and c.path == "rotation" for c in rig.animations[0].channels)
+    world = world_matrices(rig.skeleton, rig.animations[0], [0.0])[0][:, :3, 3]
+    # The skeleton file's joints by FK in its own (Z-up) axes, then stood upright: x, z, -y.
+    j1 = np.array([0.5, 0, 0]) + root_q.apply([0, 0, 1])
+    j2 = j1 + root_q.apply([0, 1, 0])
+    zup = np.array([[0.5, 0, 0], j1, j2])
+    expected = np.column_stack([zup[:, 0], zup[:, 2], -zup[:, 1]])
+    assert np.allclose(world, expected, atol=1e-9)

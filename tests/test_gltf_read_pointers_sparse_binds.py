@@ -13,9 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from helpers.gltf_build import FLOAT, SHORT, TRIANGLE, UBYTE, USHORT, Gltf, refusal
+from helpers.gltf_docs import Doc
 
 from skin2gltf.errors import Skin2GltfError
+from skin2gltf.generate import cylinder
 from skin2gltf.io.gltf_read import read_gltf
+from skin2gltf.io.gltf_write import write_gltf
 
 ASSET = '"asset": {"version": "2.0"}'
 
@@ -395,3 +398,34 @@ def test_float_indices_are_refused_naming_the_index_formats(tmp_path):
     assert refusal(g.save(tmp_path / "a.gltf")) == (
         "/meshes/0/primitives/0/indices: accessor 1 is FLOAT SCALAR; expected SCALAR of "
         "UNSIGNED_BYTE, UNSIGNED_SHORT, UNSIGNED_INT")
+
+
+# ---- strips and fans keep the winding the specification gives --------------------------
+
+def _spec_triangles(mode: int, idx: list[int]) -> list[tuple[int, int, int]]:
+    """glTF 2.0, 3.7.2.1: strip p_i = {v_i, v_(i+(1+i%2)), v_(i+(2-i%2))}; fan
+    p_i = {v_(i+1), v_(i+2), v_0}."""
+    n = len(idx) - 2
+    if mode == 5:
+        return [(idx[i], idx[i + 1 + i % 2], idx[i + 2 - i % 2]) for i in range(n)]
+    return [(idx[i + 1], idx[i + 2], idx[0]) for i in range(n)]
+
+
+def _same_winding(a, b) -> bool:
+    rotations = {tuple(b[k:] + b[:k]) for k in range(3)}
+    return tuple(a) in rotations
+
+
+@pytest.mark.parametrize("mode", [5, 6])
+def test_strips_and_fans_decode_with_the_spec_winding(mode, tmp_path):
+    src = tmp_path / "base.gltf"
+    write_gltf(cylinder(weights="linear", segments=8, rings=5), src, embed=True)
+    d = Doc(src)
+    prim = d.js["meshes"][0]["primitives"][0]
+    idx = [0, 1, 9, 10, 18, 17, 25, 26, 3]
+    prim["mode"] = mode
+    prim["indices"] = d.add(np.array(idx, "<u2"), "SCALAR", 5123, target=34963)
+    faces = read_gltf(d.save(tmp_path / f"mode{mode}.gltf")).meshes[0].faces.tolist()
+    spec = _spec_triangles(mode, idx)
+    assert len(faces) == len(spec)
+    assert all(_same_winding(list(f), list(s)) for f, s in zip(faces, spec, strict=True))

@@ -23,6 +23,7 @@ from skin2gltf.rig import (
     check_rig,
     reoriented,
 )
+from skin2gltf.skinning import bind_inverses
 
 ID = [0.0, 0.0, 0.0, 1.0]
 
@@ -525,3 +526,22 @@ def test_a_skin_holds_float64_inverse_binds_and_int64_joints():
     skin = Skin(np.array([3, 4], dtype=np.uint8), ibm)
     assert skin.inverse_binds.dtype == np.float64 and skin.joints.dtype == np.int64
     assert skin.inverse_binds[1, 0, 3] == float(np.float32(0.1)) and skin.joints.tolist() == [3, 4]
+
+
+# ---- a clip's duration from time 0; a joint listed twice by one vertex ------------------
+
+def test_duration_runs_from_zero_not_from_the_first_key():
+    c = Channel(0, "translation", [0.5, 1.5], np.zeros((2, 3)))
+    w = Channel(0, "weights", [0.25, 2.0], np.zeros((2, 2)))
+    assert Animation("a", [c]).duration == 1.5
+    assert Animation("a", [c, w]).duration == 2.0
+
+
+def test_check_rig_reports_a_vertex_that_lists_a_joint_twice():
+    sk = Skeleton(["a", "b"], [-1, 0], [[0, 0, 0], [0, 1, 0]], [[0, 0, 0, 1]] * 2)
+    joints = [[1, 1, 0, 0], [0, 1, 0, 0], [1, 0, 0, 0]]
+    weights = [[0.5, 0.5, 0, 0], [0.5, 0.5, 0, 0], [1.0, 0.0, 0.0, 0.0]]
+    mesh = Mesh("m", np.eye(3), [[0, 1, 2]], joints, weights)
+    rig = Rig("r", sk, Skin([0, 1], bind_inverses(sk)), [mesh])
+    problems = check_rig(rig)
+    assert problems == ["mesh 'm': 1 vertex listing the same joint twice"]
