@@ -1,5 +1,6 @@
 """Every rejection of the course readers, seen from the shell: exit 2, one `Error:` line
-naming file and line, and no output file (the cases are test_course_io's table)."""
+naming file and line, and no output file (the cases are helpers.course.BAD,
+which test_course_io reads directly)."""
 
 from pathlib import Path
 

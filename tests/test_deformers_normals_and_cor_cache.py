@@ -1,4 +1,4 @@
-"""Mutation survivors of skin2gltf.deformers: stretched normals, zero and extreme normals,
+"""skin2gltf.deformers at its edges: stretched normals, zero and extreme normals,
 the CoR cache's value types. Expected values are closed forms written here."""
 
 import hashlib

@@ -1,9 +1,4 @@
-"""geometry's normals, welding and segment distances against closed forms and hand values.
-
-Written for the mutation campaign: vertex_normals, weld, closest_on_segments and
-segment_distances had no test of their own (test_geometry.py covers edges, closedness and
-volumes).
-"""
+"""geometry's normals, welding and segment distances against closed forms and hand values."""
 
 from __future__ import annotations
 

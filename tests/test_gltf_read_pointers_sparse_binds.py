@@ -1,4 +1,5 @@
-"""gltf_read: the exact refusals and values that mutation testing found unchecked.
+"""gltf_read: accessor formats named in refusals, JSON pointers and nesting, sparse accessors,
+inverse bind matrices, and triangles from strips and fans: exact refusals and values.
 
 Each file is built here from the glTF 2.0 specification (a JSON object and one base64
 buffer), so nothing in it comes from skin2gltf's own writer. Expected messages are written out

@@ -1,4 +1,4 @@
-"""Mutation survivors of skin2gltf.io.gltf_write: build_document's defaults and options, the
+"""skin2gltf.io.gltf_write: build_document's defaults and options, the
 GLB container of glb_bytes decoded by the rules of the glTF 2.0 spec (section 4.4)."""
 
 import json

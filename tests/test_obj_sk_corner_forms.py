@@ -1,4 +1,5 @@
-"""OBJ reader edge cases that the mutation campaign found untested (skin2gltf.io.obj_sk).
+"""OBJ faces whose corner form (``v``, ``v/vt``, ``v//vn``, ``v/vt/vn``) changes are refused,
+naming both forms (skin2gltf.io.obj_sk).
 
 Expected messages are written out by hand from the reader's documented wording.
 """

@@ -1,8 +1,8 @@
 """A whole OBJ file read by both readers, and format_obj's text, against hand-worked values.
 
-Written for the mutation campaign. Each file is read as it is (the vectorised reader) and
-with a no-break space in a comment (which sends it to the line-by-line reader): both must
-give the values worked out by hand below from the module docstring's rules.
+Each file is read as it is (the vectorised reader) and with a no-break space in a comment
+(which sends it to the line-by-line reader): both must give the values worked out by hand
+below from the module docstring's rules.
 """
 
 from __future__ import annotations

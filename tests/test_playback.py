@@ -1,7 +1,7 @@
 """playback: key order, clips from key poses, the time rule and seamless clips, by hand.
 
-Written for the mutation campaign; expected values are worked out by hand from the
-docstrings (play orders, root-motion fractions, the messages' wording).
+Expected values are worked out by hand from the docstrings (play orders, root-motion
+fractions, the messages' wording).
 """
 
 from __future__ import annotations

@@ -1,7 +1,6 @@
 """The rig model's checks, conversions and messages, and reoriented() against scipy.
 
-Written for the mutation campaign; messages are written out by hand, rotations come from
-scipy.spatial.transform.Rotation.
+Messages are written out by hand, rotations come from scipy.spatial.transform.Rotation.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """skinning's samplers, kinematics, morphs, influence limits and weight colours, by hand.
 
-Written for the mutation campaign. Expected values are closed forms written out here (the
-glTF 2.0 cubic Hermite spline, translations composed by hand) or scipy's rotations.
+Expected values are closed forms written out here (the glTF 2.0 cubic Hermite spline,
+translations composed by hand) or scipy's rotations.
 """
 
 from __future__ import annotations
