@@ -4,7 +4,7 @@
 // computes it on the CPU (morph targets, then skinning, then the mesh's world matrix).
 //
 // Usage and output: exactly those of replay.mjs (FILE [--times t0,t1,...] [--clip NAME |
-// --clip-index N] [--bin OUT.bin]), so tests/oracles.py reads both the same way. Meshes are listed
+// --clip-index N] [--bin OUT.bin]), so tests/helpers/oracles.py reads both the same way. Meshes are listed
 // in three.js's traversal order (glTF scene nodes depth-first, children in order, a mesh's
 // primitives in order), found through the loader's glTF pointer metadata. --nodes and --info are
 // three.js's only. --normals (Babylon's only) also writes each vertex's skinned normal, after
