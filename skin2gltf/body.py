@@ -28,10 +28,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import Skin2GltfError
-from .rig import Animation, Skeleton
+from .rig import Animation, Mesh, Rig, Skeleton, Skin
+from .skinning import bind_inverses, rest_world, sample_channel
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
+
+#: The bodies :func:`rig_with_body` makes: tapered capsules around the bones, or none.
+BODIES = ("capsules", "none")
 
 
 @dataclass
@@ -78,8 +82,6 @@ def loose_joints(skeleton: Skeleton, animation: Animation | None,
     by more than ``tolerance`` of that offset's length (at least of 1 % of the skeleton's
     size): a joint translated freely, not the end of a bone. Position channels that hold the
     offset (files that give every joint six channels) keep their bones."""
-    from .skinning import rest_world, sample_channel
-
     par = skeleton.parents
     loose = np.zeros(par.shape[0], dtype=bool)
     if animation is None:
@@ -95,6 +97,21 @@ def loose_joints(skeleton: Skeleton, animation: Animation | None,
         if moved > tolerance * max(float(np.linalg.norm(rest)), 0.01 * size):
             loose[c.node] = True
     return loose
+
+
+def rig_with_body(name: str, skeleton: Skeleton, animation: Animation | None,
+                  body: str = "capsules", notes: list[str] | None = None) -> Rig:
+    """A rig of a bare skeleton and its clip: a skin over every node and, for ``body``
+    ``'capsules'``, a :func:`capsule_body` mesh (``<name>_body``) around the bones, its loose
+    joints (:func:`loose_joints`) not joined to their parents; ``'none'`` gives no mesh."""
+    meshes = []
+    if body == "capsules":
+        b = capsule_body(rest_world(skeleton)[:, :3, 3], skeleton.parents,
+                         loose=loose_joints(skeleton, animation))
+        meshes.append(Mesh(f"{name}_body", b.positions, b.faces, b.joints, b.weights))
+    skin = Skin(np.arange(len(skeleton)), bind_inverses(skeleton), name=f"{name}_skin")
+    return Rig(name, skeleton, skin, meshes, [] if animation is None else [animation],
+               notes=list(notes or []))
 
 
 def _smooth(x: F64) -> F64:
@@ -173,11 +190,26 @@ def capsule_body(
     a, b = p[heads], p[tails]
     length = np.linalg.norm(b - a, axis=1)
     d = (b - a) / length[:, None]
-    u, v = _basis(d)
     r0 = np.maximum(radius_ratio * length, min_radius_ratio * size)
     r1 = taper * r0
+    n_rings = cap_rings + side_rings + cap_rings
+    positions = _capsule_points(a, b, d, length, r0, r1, segments, cap_rings, side_rings)
+    nb = heads.size
+    per = n_rings * segments + 2
+    faces = _capsule_faces(n_rings, segments)
+    faces = (faces[None] + (per * np.arange(nb))[:, None, None]).reshape(-1, 3)
+    vertex_bone = np.repeat(np.arange(nb), per)
+    joints, weights = _weights(positions, vertex_bone, heads, tails, par, a, d, length, blend)
+    return Body(positions, faces, joints, weights, a, b, np.maximum(r0, r1), heads, vertex_bone)
+
+
+def _capsule_points(a: F64, b: F64, d: F64, length: F64, r0: F64, r1: F64, segments: int,
+                    cap_rings: int, side_rings: int) -> F64:
+    """The vertices (B * (R * S + 2), 3) of the capsules from heads ``a`` to tails ``b``
+    (B, 3) along unit ``d`` (B, 3), head and tail radii ``r0`` and ``r1`` (B,): per capsule,
+    R rings of S points (:func:`_profile`), then the head pole and the tail pole."""
+    u, v = _basis(d)
     rho0, rho1, s, z = _profile(cap_rings, side_rings)
-    n_rings = s.size
     ang = 2.0 * np.pi * np.arange(segments) / segments
     circle = np.cos(ang)[:, None, None] * u[None] + np.sin(ang)[:, None, None] * v[None]
     circle = np.moveaxis(circle, 1, 0)  # (B, S, 3)
@@ -187,14 +219,7 @@ def capsule_body(
     rings = (a[:, None, None] + offset[:, :, None, None] * d[:, None, None]
              + radius[:, :, None, None] * circle[:, None])  # (B, R, S, 3)
     poles = np.stack([a - r0[:, None] * d, b + r1[:, None] * d], axis=1)  # (B, 2, 3)
-    nb = heads.size
-    per = n_rings * segments + 2
-    positions = np.concatenate([rings.reshape(nb, -1, 3), poles], axis=1).reshape(-1, 3)
-    faces = _capsule_faces(n_rings, segments)
-    faces = (faces[None] + (per * np.arange(nb))[:, None, None]).reshape(-1, 3)
-    vertex_bone = np.repeat(np.arange(nb), per)
-    joints, weights = _weights(positions, vertex_bone, heads, tails, par, a, d, length, blend)
-    return Body(positions, faces, joints, weights, a, b, np.maximum(r0, r1), heads, vertex_bone)
+    return np.concatenate([rings.reshape(a.shape[0], -1, 3), poles], axis=1).reshape(-1, 3)
 
 
 def _capsule_faces(n_rings: int, segments: int) -> I64:

@@ -16,7 +16,8 @@ Pure numpy, no I/O. Two ways, the first that finds the whole body wins:
   head). A figure with all seven groups found this way is taken as a human body.
 
 The complete humanoid map (every bone by role) is not made here; the groups are enough to
-say whether a motion covers the body and whether a skeleton is a standing human figure.
+say whether a motion covers the body and whether a skeleton is a standing human figure, and
+so in which unit (metres, centimetres, inches ...) a figure's lengths are (:func:`guess_scale`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ import re
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from . import transforms
 
 GROUPS = ("hips", "spine", "head", "left arm", "right arm", "left leg", "right leg")
 
@@ -246,3 +249,61 @@ def is_standing(groups: dict[str, list[int]], rest: ArrayLike) -> bool:
     head = float(pos[groups["head"], 1].max())
     feet = max(float(pos[groups[leg], 1].min()) for leg in ("left leg", "right leg"))
     return size > 0.0 and head - hips > 0.25 * size and hips - feet > 0.25 * size
+
+
+# -- the unit of a human figure ---------------------------------------------------------------
+
+#: Units figures come in, by the factor that takes them to metres. CMU's motion capture
+#: (the cgspeed BVH conversion of its ASF/AMC) measures in inches / 0.45.
+UNITS = (("metres", 1.0), ("CMU units (inches / 0.45)", 0.0254 / 0.45), ("inches", 0.0254),
+         ("centimetres", 0.01), ("millimetres", 0.001))
+#: Heights (m) of a standing human figure: a unit is guessed only when it puts the figure here.
+HUMAN_HEIGHT = (0.9, 2.3)
+TYPICAL_HEIGHT = 1.7  # m; of two units that both fit, the one nearer this wins
+
+
+def rest_height(names: list[str], parents: ArrayLike, offsets: ArrayLike,
+                up: str = "y") -> tuple[float, bool]:
+    """The rest pose's height (extent along the up axis, in the skeleton's units) and whether
+    the skeleton is a whole human body standing up (:func:`is_standing`).
+
+    ``offsets`` (N, 3) are the joints' rest translations from their parents (``parents`` (N,),
+    -1 for roots, parents first) with no rest rotation, as a BVH file's OFFSETs are;
+    ``up`` is ``'y'``, or ``'z'`` for a Z-up skeleton.
+    """
+    par = np.asarray(parents, dtype=np.int64).reshape(-1)
+    world = np.array(offsets, dtype=np.float64).reshape(-1, 3)
+    for j, p in enumerate(par):
+        if p >= 0:
+            world[j] += world[p]
+    if up == "z":
+        world = world @ transforms.y_up_from_z_up()[:3, :3].T
+    height = float(np.ptp(world[:, 1])) if world.size else 0.0
+    return height, is_standing(body_groups(list(names), par, world), world)
+
+
+def guess_scale(names: list[str], parents: ArrayLike, offsets: ArrayLike, *, up: str = "y",
+                where: str = "") -> tuple[float, str | None]:
+    """The scale to metres of a human figure, and a note saying so (None: 1, no note).
+
+    A skeleton (as :func:`rest_height` takes it) that is a whole human body standing up (by
+    its joints' names or its shape, with its head above the hips and its feet below them) and
+    whose rest pose is :data:`HUMAN_HEIGHT` tall in one of :data:`UNITS` (the one nearest
+    :data:`TYPICAL_HEIGHT` when several fit) is taken to be in that unit. Figures already in
+    metres, and skeletons that are not a human body, keep their units. The note begins with
+    ``where`` (the file).
+    """
+    height, human = rest_height(names, parents, offsets, up)
+    if not human or height <= 0.0:
+        return 1.0, None
+    lo, hi = HUMAN_HEIGHT
+    fits = [(abs(np.log(height * f / TYPICAL_HEIGHT)), unit, f) for unit, f in UNITS
+            if lo <= height * f <= hi]
+    if not fits:
+        return 1.0, None
+    _, unit, factor = min(fits)
+    if factor == 1.0:
+        return 1.0, None
+    return factor, (f"{where}: a human figure {height:.4g} units tall, taken as {unit}: "
+                    f"scaled by {factor:.6g} to {height * factor:.3g} m; --scale 1 keeps the "
+                    "file's units")

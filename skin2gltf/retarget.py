@@ -22,7 +22,7 @@ W_j(rest)^-1``, the ratio is 1, and each displacement is the joint's own.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,6 +57,23 @@ def match_by_name(target_names: list[str], source_names: list[str]) -> dict[int,
         if s is not None:
             out[j] = s
     return out
+
+
+def pair_by_names(target_names: Sequence[list[str]], source_names: list[str]) -> dict[int, int]:
+    """``{target joint: source joint}`` by several names of each target joint, in turn.
+
+    ``target_names`` holds lists of N names (a joint's aliases, then its own names, say): the
+    first pairs as :func:`match_by_name` does; each next one pairs only joints still unpaired,
+    with source joints not yet taken.
+    """
+    mapping = match_by_name(target_names[0], source_names)
+    taken = set(mapping.values())
+    for names in target_names[1:]:
+        for j, s in match_by_name(names, source_names).items():
+            if j not in mapping and s not in taken:
+                mapping[j] = s
+                taken.add(s)
+    return mapping
 
 
 #: Name matching that pairs fewer rig joints than this (and under half of them) is refused
@@ -179,7 +196,24 @@ def retarget(
     hip = hips[0] if hips else None
     ratio = length_ratio(t_rest[:, :3, 3], s_rest[:, :3, 3], mapping, hip)
 
-    f, n = t.size, len(target)
+    local_q = _turned_rotations(target, mapping, sq, sq0, tq0)
+    local_t, moved = _moved_translations(target, source, s_tr, mapping, ratio, t_rest, s_rest,
+                                         skip=hip)
+    channels = [Channel(j, "translation", t, local_t[:, j]) for j in moved]
+    if hip is not None:
+        hip_local = _hip_translation(target, hip, ratio * sp[:, mapping[hip]], local_t, local_q)
+        channels.append(Channel(hip, "translation", t, hip_local))
+    channels += [Channel(j, "rotation", t, local_q[:, j]) for j in sorted(mapping)]
+    return Animation(clip.name if name is None else name, channels)
+
+
+def _turned_rotations(target: Skeleton, mapping: Mapping[int, int], sq: F64, sq0: F64,
+                      tq0: F64) -> F64:
+    """Target local rotations (F, N, 4): each mapped joint turns in world axes by what its
+    source joint turns from its rest, ``W_j(t) = Q_s(t) Q_s(rest)^-1 W_j(rest)``, given the
+    source's world rotations ``sq`` (F, M, 4) and rest ``sq0`` (M, 4) and the target's rest
+    ``tq0`` (N, 4); the others keep their rest local rotation. Continuous over time."""
+    f, n = sq.shape[0], len(target)
     local_q = np.repeat(target.rotations[None], f, axis=0)
     world_q = np.empty((f, n, 4))
     for j, p in enumerate(target.parents):
@@ -190,21 +224,18 @@ def retarget(
             want = quat.multiply(delta, tq0[j])
             local_q[:, j] = quat.multiply(quat.conjugate(parent_q), want)
         world_q[:, j] = quat.multiply(parent_q, local_q[:, j])
-    local_q = quat.make_continuous(local_q, axis=0)
+    return quat.make_continuous(local_q, axis=0)
 
-    local_t, moved = _moved_translations(target, source, s_tr, mapping, ratio, t_rest, s_rest,
-                                         skip=hip)
-    channels = [Channel(j, "translation", t, local_t[:, j]) for j in moved]
-    if hip is not None:
-        hip_world = ratio * sp[:, mapping[hip]]
-        parent_world = np.tile(np.eye(4), (f, 1, 1))
-        for a in _ancestors(target.parents, hip):
-            parent_world = parent_world @ transforms.matrix_from_trs(
-                local_t[:, a], local_q[:, a], target.scales[a])
-        hip_local = transforms.transform_points(transforms.invert(parent_world), hip_world)
-        channels.append(Channel(hip, "translation", t, hip_local))
-    channels += [Channel(j, "rotation", t, local_q[:, j]) for j in sorted(mapping)]
-    return Animation(clip.name if name is None else name, channels)
+
+def _hip_translation(target: Skeleton, hip: int, hip_world: F64, local_t: F64,
+                     local_q: F64) -> F64:
+    """The hip's local translation (F, 3) that puts it at ``hip_world`` (F, 3), under its
+    ancestors posed by ``local_t`` (F, N, 3) and ``local_q`` (F, N, 4)."""
+    parent_world = np.tile(np.eye(4), (hip_world.shape[0], 1, 1))
+    for a in _ancestors(target.parents, hip):
+        parent_world = parent_world @ transforms.matrix_from_trs(
+            local_t[:, a], local_q[:, a], target.scales[a])
+    return transforms.transform_points(transforms.invert(parent_world), hip_world)
 
 
 def _moved_translations(target: Skeleton, source: Skeleton, s_tr: F64,

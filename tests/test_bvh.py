@@ -21,7 +21,6 @@ from skin2gltf.io.bvh import (
     format_bvh,
     parse_bvh,
     read_bvh,
-    rotation_from_channels,
     skeleton_and_clip,
     write_bvh,
 )
@@ -65,17 +64,6 @@ def assert_matches_three(path: Path, scale: float = 1.0, **read_options) -> None
     assert err < 1e-6, f"{path.name}: joint positions differ from three.js by {err:.3g} x size"
     rot_err = np.abs(ref["world"][..., :3, :3] - ours[..., :3, :3]).max()
     assert rot_err < 1e-6, f"{path.name}: joint rotations differ from three.js by {rot_err:.3g}"
-
-
-# -- rotations -------------------------------------------------------------------------------
-
-
-@pytest.mark.parametrize("order", ORDERS)
-def test_rotation_channels_are_intrinsic_in_the_order_written(order):
-    deg = RNG.uniform(-180, 180, (50, 3))
-    q = rotation_from_channels(tuple(f"{a}rotation" for a in order), deg)
-    ref = Rotation.from_euler(order, deg, degrees=True).as_quat()  # upper case: intrinsic
-    assert np.allclose(np.abs(np.sum(q * ref, axis=1)), 1.0, atol=1e-12)
 
 
 # -- three.js BVHLoader as the oracle ----------------------------------------------------------

@@ -6,10 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
 from skin2gltf.errors import Skin2GltfError
-from skin2gltf.io.bvh import parse_bvh, rotation_from_channels
+from skin2gltf.io.bvh import parse_bvh
 
 # Frame lines start on line 10.
 HEAD = ("HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 3 Zrotation Xrotation Yrotation\n}\n"
@@ -71,14 +70,6 @@ def test_a_control_character_does_not_separate_values():
 def test_ascii_white_space_separates_values():
     bvh = parse_bvh(HEAD + "1\t2\x0b3\r\n4\x0c5\r6\n7  8\t\t9\n", "m.bvh")
     np.testing.assert_array_equal(bvh.motion, [[1, 2, 3], [4, 5, 6], [7, 8, 9]])
-
-
-def test_float32_angles_are_turned_in_float64():
-    deg = np.array([[33.3, -71.7, 12.9], [-170.1, 0.3, 89.9]], dtype=np.float32)
-    got = rotation_from_channels(("Zrotation", "Xrotation", "Yrotation"), deg)
-    want = Rotation.from_euler("ZXY", deg.astype(np.float64), degrees=True).as_quat()
-    signs = np.sign(np.sum(got * want, axis=-1, keepdims=True))
-    assert np.abs(got - signs * want).max() < 1e-14
 
 
 # -- where the hierarchy ends or repeats itself (exact messages, lines counted by hand) ----------

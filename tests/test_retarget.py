@@ -113,7 +113,7 @@ def make_target(tmp_path, bvh_path, seed=3, drop=()):
     sk = other_rest_pose(rig.skeleton, seed)
     names = [(f"unmatched_{i}" if i in drop else n) for i, n in enumerate(sk.names)]
     sk = replace(sk, names=names)
-    from skin2gltf.io.bvh import _make_rig
+    from skin2gltf.body import rig_with_body as _make_rig
 
     target = _make_rig("target", sk, None, "capsules", [])
     path = tmp_path / "target.glb"

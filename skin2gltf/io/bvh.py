@@ -3,7 +3,10 @@
 A BVH file is a skeleton (``HIERARCHY``) and a clip (``MOTION``) with no mesh. Reading gives a
 :class:`~skin2gltf.rig.Skeleton` and an :class:`~skin2gltf.rig.Animation` (one LINEAR key per
 frame), and a rig around them with a generated capsule body (:mod:`skin2gltf.body`) or with no
-mesh at all.
+mesh at all. The readers only translate and hand the model on: the body is made by
+:func:`skin2gltf.body.rig_with_body`, a human figure's unit is guessed by
+:func:`skin2gltf.humanoid.guess_scale`, and a clip is put on another rig by
+:func:`skin2gltf.motion.put_on_rig`.
 
 The format as read here:
 
@@ -43,10 +46,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import quat, transforms
+from ..body import BODIES, rig_with_body
 from ..errors import Skin2GltfError
+from ..humanoid import guess_scale
 from ..limits import MAX_MAGNITUDE
-from ..rig import Animation, Channel, Mesh, Rig, Skeleton, Skin, node_name
+from ..motion import Motion, put_on_rig
+from ..rig import Animation, Channel, Rig, Skeleton, node_name
 from .atomic import formatted, write_atomic
+from .joint_map import read_joint_map
 from .text import read_text
 
 F64 = NDArray[np.float64]
@@ -54,10 +61,7 @@ I64 = NDArray[np.int64]
 
 CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _CHANNEL_BY_KEY = {c.lower(): c for c in CHANNELS}
-_AXES = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]),
-         "Z": np.array([0.0, 0.0, 1.0])}
 ROTATION_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
-BODIES = ("capsules", "none")
 UPS = ("y", "z")
 MAX_CHANNELS = 6
 
@@ -401,17 +405,6 @@ def parse_bvh(text: str, path: str = "<bvh>") -> BvhFile:
 # -- BVH to the model ------------------------------------------------------------------------
 
 
-def rotation_from_channels(names: tuple[str, ...], degrees: F64) -> F64:
-    """Local xyzw rotations (F, 4) from rotation channels applied in the order written.
-
-    ``names`` are the joint's rotation channel names (e.g. ``('Zrotation', 'Xrotation',
-    'Yrotation')``) and ``degrees`` (F, len(names)) their values: ``q = q_1 q_2 q_3`` (intrinsic).
-    """
-    axes = np.array([["XYZ".index(n[0]) for n in names]], dtype=np.int64).reshape(1, -1)
-    deg = np.asarray(degrees, dtype=np.float64).reshape(-1, 1, axes.shape[1])
-    return quat.from_axis_sequence(axes, np.radians(deg))[:, 0]
-
-
 def skeleton_and_clip(bvh: BvhFile, *, scale: float = 1.0, up: str = "y",
                       name: str = "motion") -> tuple[Skeleton, Animation | None]:
     """The BVH skeleton (rest pose: offsets, no rotation) and its clip, in glTF space.
@@ -424,36 +417,37 @@ def skeleton_and_clip(bvh: BvhFile, *, scale: float = 1.0, up: str = "y",
     if not (np.isfinite(scale) and scale > 0.0):
         raise Skin2GltfError(f"{scale} is not a positive number", option="scale")
     if up not in UPS:
-        raise Skin2GltfError(f"--up: {up!r} is not one of {', '.join(UPS)}")
+        raise Skin2GltfError(f"{up!r} is not one of {', '.join(UPS)}", option="up")
     n = len(bvh.names)
     with np.errstate(over="ignore"):
         offsets = bvh.offsets * scale
         scaled_motion = np.abs(bvh.motion).max(initial=0.0) * scale
     if not (np.all(np.abs(offsets) <= MAX_MAGNITUDE) and scaled_motion <= MAX_MAGNITUDE):
-        raise Skin2GltfError(f"--scale: {scale:g} puts an OFFSET or a frame value beyond "
-                             f"±{MAX_MAGNITUDE:g}")
+        raise Skin2GltfError(f"{scale:g} puts an OFFSET or a frame value beyond "
+                             f"±{MAX_MAGNITUDE:g}", option="scale")
     rest_q = np.tile(quat.IDENTITY, (n, 1))
     frames = bvh.motion.shape[0]
     if frames and (frames - 1) * bvh.frame_time > MAX_MAGNITUDE:
         raise Skin2GltfError(f"{bvh.path}: Frame Time: {bvh.frame_time:g} s over {frames:,} "
                              f"frames ends beyond ±{MAX_MAGNITUDE:g} s")
+    channels = _channels(bvh, offsets, scale)
+    if up == "z":
+        _stand_up(bvh.parents < 0, offsets, rest_q, channels)
+    skeleton = Skeleton(list(bvh.names), bvh.parents.copy(), offsets, rest_q)
+    # The file's own frame time goes with the clip (into the glTF animation's extras), so
+    # that BVH written from it again has the same frame time, not one estimated from float32.
+    extras = {"extras": {FRAME_TIME_EXTRA: bvh.frame_time}}
+    return skeleton, (Animation(name, channels, extras) if frames else None)
+
+
+def _channels(bvh: BvhFile, offsets: F64, scale: float) -> list[Channel]:
+    """The clip's channels: per joint with channels, a translation (its scaled ``offsets``
+    (N, 3) plus its position channels) and a rotation, one key per frame."""
+    frames = bvh.motion.shape[0]
     times = np.arange(frames, dtype=np.float64) * bvh.frame_time
     channels: list[Channel] = []
     starts = np.cumsum([0] + [len(c) for c in bvh.channels])
-    rot_joints = [j for j, c in enumerate(bvh.channels) if any(x.endswith("rotation") for x in c)]
-    if frames and rot_joints:
-        # All joints' rotations at once: (F, J, 3) angles about (J, 3) axes, -1 padding.
-        axes = np.full((len(rot_joints), 3), -1, dtype=np.int64)
-        cols = np.zeros((len(rot_joints), 3), dtype=np.int64)
-        for r, j in enumerate(rot_joints):
-            ks = [k for k, c in enumerate(bvh.channels[j]) if c.endswith("rotation")]
-            axes[r, :len(ks)] = ["XYZ".index(bvh.channels[j][k][0]) for k in ks]
-            cols[r, :len(ks)] = starts[j] + np.array(ks, dtype=np.int64)
-        angles = np.radians(bvh.motion[:, cols])
-        # Signs are left as they come: slerp takes the short way, and the glTF writer makes
-        # keys continuous for viewers.
-        q_all = quat.from_axis_sequence(axes, angles)
-    rot_column = {j: r for r, j in enumerate(rot_joints)}  # a list's index() is O(J) a call
+    rotations = _rotations(bvh, starts)
     for j, names in enumerate(bvh.channels):
         if frames == 0 or not names:
             continue
@@ -463,86 +457,44 @@ def skeleton_and_clip(bvh: BvhFile, *, scale: float = 1.0, up: str = "y",
             for k in pos:
                 t[:, "XYZ".index(names[k][0])] += scale * bvh.motion[:, starts[j] + k]
             channels.append(Channel(j, "translation", times, t))
-        if j in rot_column:
-            channels.append(Channel(j, "rotation", times, q_all[:, rot_column[j]]))
-    if up == "z":
-        qc = quat.quat_from_matrix(transforms.y_up_from_z_up()[:3, :3])
-        roots = bvh.parents < 0
-        offsets[roots] = quat.rotate(qc, offsets[roots])
-        rest_q[roots] = quat.multiply(qc, rest_q[roots])
-        for c in channels:
-            if roots[c.node]:
-                c.values = (quat.rotate(qc, c.values) if c.path == "translation"
-                            else quat.multiply(qc, c.values))
-    skeleton = Skeleton(list(bvh.names), bvh.parents.copy(), offsets, rest_q)
-    # The file's own frame time goes with the clip (into the glTF animation's extras), so
-    # that BVH written from it again has the same frame time, not one estimated from float32.
-    extras = {"extras": {FRAME_TIME_EXTRA: bvh.frame_time}}
-    return skeleton, (Animation(name, channels, extras) if frames else None)
+        if j in rotations:
+            channels.append(Channel(j, "rotation", times, rotations[j]))
+    return channels
 
 
-def _make_rig(name: str, skeleton: Skeleton, animation: Animation | None,
-              body: str, notes: list[str]) -> Rig:
-    """The one place this module builds a Rig: a skin over every node, the body as its mesh."""
-    from ..body import capsule_body, loose_joints
-    from ..skinning import bind_inverses, rest_world
-
-    meshes = []
-    if body == "capsules":
-        b = capsule_body(rest_world(skeleton)[:, :3, 3], skeleton.parents,
-                         loose=loose_joints(skeleton, animation))
-        meshes.append(Mesh(f"{name}_body", b.positions, b.faces, b.joints, b.weights))
-    skin = Skin(np.arange(len(skeleton)), bind_inverses(skeleton), name=f"{name}_skin")
-    return Rig(name, skeleton, skin, meshes, [] if animation is None else [animation], notes=notes)
-
-
-#: Units BVH files come in, by the factor that takes them to metres. CMU's motion capture
-#: (the cgspeed BVH conversion of its ASF/AMC) measures in inches / 0.45.
-UNITS = (("metres", 1.0), ("CMU units (inches / 0.45)", 0.0254 / 0.45), ("inches", 0.0254),
-         ("centimetres", 0.01), ("millimetres", 0.001))
-#: Heights (m) of a standing human figure: a unit is guessed only when it puts the figure here.
-HUMAN_HEIGHT = (0.9, 2.3)
-TYPICAL_HEIGHT = 1.7  # m; of two units that both fit, the one nearer this wins
+def _rotations(bvh: BvhFile, starts: I64) -> dict[int, F64]:
+    """``{joint: (F, 4) xyzw}`` of every joint with rotation channels, all at once: the
+    product of its rotation channels in the order written (intrinsic, degrees). ``starts``
+    (N + 1,) is the first frame column of each joint."""
+    frames = bvh.motion.shape[0]
+    rot_joints = [j for j, c in enumerate(bvh.channels) if any(x.endswith("rotation") for x in c)]
+    if not (frames and rot_joints):
+        return {}
+    # (F, J, 3) angles about (J, 3) axes, -1 padding.
+    axes = np.full((len(rot_joints), 3), -1, dtype=np.int64)
+    cols = np.zeros((len(rot_joints), 3), dtype=np.int64)
+    for r, j in enumerate(rot_joints):
+        ks = [k for k, c in enumerate(bvh.channels[j]) if c.endswith("rotation")]
+        axes[r, :len(ks)] = ["XYZ".index(bvh.channels[j][k][0]) for k in ks]
+        cols[r, :len(ks)] = starts[j] + np.array(ks, dtype=np.int64)
+    angles = np.radians(bvh.motion[:, cols])
+    # Signs are left as they come: slerp takes the short way, and the glTF writer makes
+    # keys continuous for viewers.
+    q_all = quat.from_axis_sequence(axes, angles)
+    return {j: q_all[:, r] for r, j in enumerate(rot_joints)}
 
 
-def rest_height(bvh: BvhFile, up: str = "y") -> tuple[float, bool]:
-    """The rest pose's height (extent along the up axis, in the file's units) and whether the
-    skeleton is a whole human body standing up (:func:`skin2gltf.humanoid.is_standing`)."""
-    from ..humanoid import body_groups, is_standing
-
-    world = bvh.offsets.copy()
-    for j, p in enumerate(bvh.parents):
-        if p >= 0:
-            world[j] += world[p]
-    if up == "z":
-        world = world @ transforms.y_up_from_z_up()[:3, :3].T
-    height = float(np.ptp(world[:, 1])) if world.size else 0.0
-    return height, is_standing(body_groups(list(bvh.names), bvh.parents, world), world)
-
-
-def guess_scale(bvh: BvhFile, up: str = "y") -> tuple[float, str | None]:
-    """The scale to metres of a human figure's file, and a note saying so (None: 1, no note).
-
-    A skeleton that is a whole human body standing up (by its joints' names or its shape, with
-    its head above the hips and its feet below them) and whose rest
-    pose is :data:`HUMAN_HEIGHT` tall in one of :data:`UNITS` (the one nearest
-    :data:`TYPICAL_HEIGHT` when several fit) is taken to be in that unit. Figures already in
-    metres, and skeletons that are not a human body, keep the file's units.
-    """
-    height, human = rest_height(bvh, up)
-    if not human or height <= 0.0:
-        return 1.0, None
-    lo, hi = HUMAN_HEIGHT
-    fits = [(abs(np.log(height * f / TYPICAL_HEIGHT)), unit, f) for unit, f in UNITS
-            if lo <= height * f <= hi]
-    if not fits:
-        return 1.0, None
-    _, unit, factor = min(fits)
-    if factor == 1.0:
-        return 1.0, None
-    return factor, (f"{bvh.path}: a human figure {height:.4g} units tall, taken as {unit}: "
-                    f"scaled by {factor:.6g} to {height * factor:.3g} m; --scale 1 keeps the "
-                    "file's units")
+def _stand_up(roots: NDArray[np.bool_], offsets: F64, rest_q: F64,
+              channels: list[Channel]) -> None:
+    """Turn the ``roots`` (N,) of a Z-up skeleton upright (+z becomes +y), in place: their
+    ``offsets`` (N, 3), rest rotations ``rest_q`` (N, 4) and channels."""
+    qc = quat.quat_from_matrix(transforms.y_up_from_z_up()[:3, :3])
+    offsets[roots] = quat.rotate(qc, offsets[roots])
+    rest_q[roots] = quat.multiply(qc, rest_q[roots])
+    for c in channels:
+        if roots[c.node]:
+            c.values = (quat.rotate(qc, c.values) if c.path == "translation"
+                        else quat.multiply(qc, c.values))
 
 
 def read_bvh(path: str | os.PathLike, *, scale: float | None = None, up: str = "y",
@@ -553,7 +505,8 @@ def read_bvh(path: str | os.PathLike, *, scale: float | None = None, up: str = "
     ----------
     path : the ``.bvh`` file.
     scale : multiplies every length (0.01 for centimetres, 0.0254 for inches, to metres);
-        None guesses it for a human figure (:func:`guess_scale`) and says so in
+        None guesses it for a human figure (:func:`skin2gltf.humanoid.guess_scale`) and says
+        so in
         ``rig.guesses``.
     up : ``'y'`` (most BVH files) or ``'z'`` to stand a Z-up file upright.
     body : ``'capsules'`` (a tapered capsule around each bone, smoothly skinned) or ``'none'``
@@ -565,25 +518,37 @@ def read_bvh(path: str | os.PathLike, *, scale: float | None = None, up: str = "
         Named after the file's stem; one clip of the same name (none for ``Frames: 0``).
     """
     if body not in BODIES:
-        raise Skin2GltfError(f"--body: {body!r} is not one of {', '.join(BODIES)}")
+        raise Skin2GltfError(f"{body!r} is not one of {', '.join(BODIES)}", option="body")
     name = os.fspath(path)
     bvh = parse_bvh(read_text(name), name)
     stem = Path(name).stem or "motion"
     guesses = []
     if up not in UPS:
-        raise Skin2GltfError(f"--up: {up!r} is not one of {', '.join(UPS)}")
+        raise Skin2GltfError(f"{up!r} is not one of {', '.join(UPS)}", option="up")
     if scale is None:
-        scale, note = guess_scale(bvh, up)
+        scale, note = guess_scale(bvh.names, bvh.parents, bvh.offsets, up=up, where=bvh.path)
         guesses += [note] if note else []
     skeleton, clip = skeleton_and_clip(bvh, scale=scale, up=up, name=stem)
     notes = [f"{name}: {int((~bvh.end_site).sum())} joints, {int(bvh.end_site.sum())} end "
              f"sites, {bvh.motion.shape[0]} frames at {1.0 / bvh.frame_time:.6g} fps"]
     try:
-        rig = _make_rig(stem, skeleton, clip, body, notes)
+        rig = rig_with_body(stem, skeleton, clip, body, notes)
     except Skin2GltfError as e:  # the body's complaint, said of this file
-        raise Skin2GltfError(f"{name}: {e}") from None
+        raise e.within(name) from None
     rig.guesses.extend(guesses)
     return rig
+
+
+def read_motion(path: str | os.PathLike, *, up: str = "y") -> Motion:
+    """A BVH file as a motion to put on another rig (:func:`skin2gltf.motion.put_on_rig`):
+    its skeleton in the file's units, its clip (named after the file's stem) and its frame
+    times. ``up`` as for :func:`read_bvh`. A file without frames is refused."""
+    name = os.fspath(path)
+    bvh = parse_bvh(read_text(name), name)
+    source, clip = skeleton_and_clip(bvh, up=up, name=Path(name).stem or "motion")
+    if clip is None:
+        raise Skin2GltfError("the file has no frames", option="motion", where=name)
+    return Motion(source, clip, np.arange(bvh.motion.shape[0]) * bvh.frame_time, name)
 
 
 # -- the model to BVH ------------------------------------------------------------------------
@@ -902,21 +867,6 @@ def _skeleton_of(rig: Rig, animation: Animation | None) -> tuple[Skeleton, Anima
     return part, replace(animation, channels=channels)
 
 
-def _pair_by_name(rig: Rig, source_names: list[str]) -> dict[int, int]:
-    """``{rig joint: BVH joint}`` by name: first the names :func:`bvh_names` gives the rig's
-    nodes (so that the rig's own BVH pairs every joint, unnamed and same-named ones too), then
-    the rig's own names for joints still unpaired, with BVH joints not yet taken."""
-    from ..retarget import match_by_name
-
-    mapping = match_by_name(bvh_names(rig), source_names)
-    taken = set(mapping.values())
-    for j, s in match_by_name(rig.skeleton.names, source_names).items():
-        if j not in mapping and s not in taken:
-            mapping[j] = s
-            taken.add(s)
-    return mapping
-
-
 # -- a BVH clip on another rig ---------------------------------------------------------------
 
 
@@ -924,68 +874,14 @@ def motion_onto_rig(rig: Rig, motion: str | os.PathLike,
                     joint_map: str | os.PathLike | None = None, *, up: str = "y") -> Rig:
     """The rig with the clip of the BVH file ``motion`` retargeted onto it, as its first clip.
 
-    Joints are paired by name (case-insensitive, ignoring prefixes such as ``mixamorig:``;
-    :func:`skin2gltf.retarget.match_by_name`; a rig joint also goes by the name
-    :func:`write_bvh` gives it, :func:`bvh_names`, e.g. ``node_7`` for an unnamed one) or by
-    the ``joint_map`` file (see
-    :func:`skin2gltf.io.joint_map.read_joint_map`); see :func:`skin2gltf.retarget.retarget`
-    for the method. The BVH's units do not matter (the root's motion is scaled by the ratio of
-    hip heights); ``up`` is the BVH's up axis. Rig joints without a partner keep their rest pose;
-    ``rig.notes`` lists them, and ``rig.warnings`` names the parts of the body (hips, spine,
-    head, arms, legs; :func:`skin2gltf.retarget.coverage`) that no paired joint moves. Name
-    matching that pairs almost nothing (:attr:`skin2gltf.retarget.Coverage.too_little`) is an
-    error naming ``--joint-map``; a joint map is taken as given.
+    Reads the file (:func:`read_motion`; ``up`` is its up axis) and the ``joint_map`` file if
+    given (:func:`skin2gltf.io.joint_map.read_joint_map`), and puts the motion on the rig with
+    :func:`skin2gltf.motion.put_on_rig`, which pairs the joints (by name, a rig joint also
+    going by the name :func:`write_bvh` gives it, :func:`bvh_names`, e.g. ``node_7`` for an
+    unnamed one; or by the joint map), retargets the clip and says what it did.
     """
-    from dataclasses import replace
-
-    from ..retarget import coverage, retarget
-    from .joint_map import read_joint_map
-
-    name = os.fspath(motion)
-    bvh = parse_bvh(read_text(name), name)
-    stem = Path(name).stem or "motion"
-    source, clip = skeleton_and_clip(bvh, up=up, name=stem)
-    if clip is None:
-        raise Skin2GltfError(f"{name}: --motion: the file has no frames")
-    target = rig.skeleton
-    if joint_map is None:
-        mapping = _pair_by_name(rig, source.names)
-        how = "by name"
-    else:
-        mapping = read_joint_map(joint_map, target.names, source.names)
-        how = f"by {os.fspath(joint_map)}"
-    if not mapping:
-        raise Skin2GltfError(f"{name}: --motion: no joint of {rig.name!r} matches a joint of the "
-                             "BVH by name (give --joint-map)")
-    # The rig's joints are its skins' (every node for a bare skeleton), not mesh nodes.
-    joints = sorted({int(j) for s in rig.skins for j in s.joints}) or list(range(len(target)))
-    cover = coverage(target, mapping, joints)
-    if joint_map is None and cover.too_little:
-        shown = ", ".join(target.names[j] or f"joint {j}" for j in cover.paired) or "none"
-        raise Skin2GltfError(
-            f"{name}: --motion: only {len(cover.paired)} of {len(joints)} joints of "
-            f"{rig.name!r} match a BVH joint by name ({shown}), so the rig would hardly move; "
-            "pair the joints with --joint-map MAP.json")
-    times = np.arange(bvh.motion.shape[0]) * bvh.frame_time
-    taken = {a.name for a in rig.animations}
-    clip_name, k = stem, 1
-    while clip_name in taken:
-        k += 1
-        clip_name = f"{stem}_{k}"
-    moved = replace(retarget(target, source, clip, mapping, times, name=clip_name),
-                    extras=clip.extras)
-    unmatched = [target.names[j] or f"joint {j}" for j in joints if j not in mapping]
-    notes = [f"{name}: {len(joints) - len(unmatched)} of {len(joints)} rig joints follow the "
-             f"BVH ({how})"]
-    if unmatched:
-        notes.append(f"{name}: {len(unmatched)} rig joints have no BVH joint and keep their "
-                     f"rest pose: {', '.join(unmatched)}")
-    warnings = []
-    if cover.still:
-        which = ", ".join(cover.still)
-        warnings.append(f"{name}: --motion leaves the {which} of {rig.name!r} in the rest pose "
-                        f"(no joint of {'it' if len(cover.still) == 1 else 'them'} is paired "
-                        f"{how}; {len(cover.paired)} of {len(joints)} rig joints follow the "
-                        "BVH); pair them with --joint-map MAP.json")
-    return replace(rig, animations=[moved, *rig.animations], notes=[*rig.notes, *notes],
-                   warnings=[*rig.warnings, *warnings])
+    moving = read_motion(motion, up=up)
+    pairs = (None if joint_map is None
+             else read_joint_map(joint_map, rig.skeleton.names, moving.skeleton.names))
+    return put_on_rig(rig, moving, pairs, joint_map_name=os.fspath(joint_map or ""),
+                      aliases=bvh_names(rig))
