@@ -19,8 +19,8 @@ from ..errors import Skin2GltfError
 from .atomic import write_text_atomic
 from .text import (
     check_finite,
-    data_lines,
     end_line,
+    field_lines,
     format_float,
     parse_floats,
     parse_quaternion,
@@ -60,13 +60,7 @@ def parse_animations(text: str, source_name: str, joint_count: int) -> tuple[F64
         raise Skin2GltfError(f"{source_name}: joint count {joint_count} is less than 1")
     lines = split_lines(text)
     values: list[list[float]] = []
-    for number, fields, _ in data_lines(lines):
-        where = f"{source_name}:{number}"
-        if len(fields) != len(POSE_FIELDS):
-            raise Skin2GltfError(
-                f"{where}: expected {len(POSE_FIELDS)} fields '{' '.join(POSE_FIELDS)}', "
-                f"found {len(fields)}"
-            )
+    for where, fields, _ in field_lines(lines, source_name, POSE_FIELDS):
         t = parse_floats(fields[:3], where, POSE_FIELDS[:3])
         values.append(t + parse_quaternion(fields[3:], where))
     eof = f"{source_name}:{end_line(lines)}: end of file"

@@ -7,23 +7,23 @@ The three files share a stem (``monster.obj``, ``monster.skeleton``, ``monster.a
 from __future__ import annotations
 
 import os
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from .. import transforms
 from ..errors import Skin2GltfError
 from ..geometry import vertex_normals
-from ..playback import INTERPOLATION_NAMES, clip_from_keys, key_order
-from ..rig import Mesh, MeshInfo, Rig, Scene, Skeleton, Skin, reoriented
+from ..playback import clip_from_keys
+from ..rig import Animation, Mesh, MeshInfo, Rig, Scene, Skeleton, Skin, reoriented
 from ..skinning import bind_inverses
 from .animations import format_animations, parse_animations, read_animations
 from .atomic import formatted, write_many_atomic
 from .files import InputFileError, input_folder, read_confined
 from .mtl import obj_look
-from .obj_sk import format_obj, parse_obj
+from .obj_sk import ObjData, format_obj, parse_obj
 from .skeleton import format_skeleton, parse_skeleton, read_skeleton
 from .text import decode_text, read_text
 
@@ -57,7 +57,7 @@ def _beside(path: Path, folder: Path, allow_outside: bool) -> str:
     try:
         return decode_text(read_confined(path, folder, allow_outside), path)
     except InputFileError as e:
-        raise Skin2GltfError(f"{path}: {e}") from None
+        raise e.within(str(path)) from None
 
 
 def read_course_rig(
@@ -104,18 +104,109 @@ def read_course_rig(
         One mesh named after the OBJ's stem, a skin over every joint (``joints = 0..J-1``,
         inverse binds of the rest pose) and at most one clip, named after the animations
         file's stem. The OBJ's repair notes are in ``rig.notes``.
+
+    Over 60 lines for its eleven parameters, documented here; each step is a helper below.
     """
-    if up not in UPS:
-        raise Skin2GltfError(f"--up: {up!r} is not one of {', '.join(UPS)}")
-    # Checked here too so that a bad option fails the same way with or without key poses.
-    key_order(0, playback)
-    if interpolation not in INTERPOLATION_NAMES:
-        raise Skin2GltfError(
-            f"--interpolation: {interpolation!r} is not one of {', '.join(INTERPOLATION_NAMES)}"
-        )
+    _check_options(up, playback, interpolation)
     obj = Path(obj_path)
     obj_name = os.fspath(obj_path)  # messages name the path as the caller gave it
     obj_text = read_text(obj_name)  # first, so that a wrong OBJ path is reported as such
+    sidecars = _sidecars(obj, obj_name, skeleton_path, animations_path, allow_outside)
+    skeleton = sidecars.read_skeleton()
+    n = len(skeleton)
+    data = parse_obj(obj_text, obj_name, joint_count=n)
+    notes = list(data.notes)
+    skin = Skin(np.arange(n), bind_inverses(skeleton), name=f"{obj.stem}_skin")
+    mesh = _mesh(obj, obj_name, data, notes)
+    scene, meshes, warnings = _dressed(obj, name or obj.stem, mesh, data, texture,
+                                       allow_outside, notes)
+    animations = []
+    guesses: list[str] = []
+    if sidecars.animations is not None:
+        key_t, key_q = sidecars.read_key_poses(n)
+        animations.append(_clip(skeleton, key_t, key_q, sidecars.animations, seconds_per_key,
+                                playback, interpolation, root_motion, guesses))
+    rig = Rig(name or obj.stem, skeleton, skin, meshes, animations, notes=notes, scene=scene,
+              guesses=guesses)
+    rig.warnings.extend(warnings)
+    if up == "z":
+        rig = reoriented(rig, transforms.y_up_from_z_up())
+    return rig
+
+
+def _dressed(obj: Path, name: str, mesh: Mesh, data: ObjData, texture: str | os.PathLike | None,
+             allow_outside: bool, notes: list[str]) -> tuple[Scene, list[Mesh], list[str]]:
+    """The OBJ's look (:func:`~skin2gltf.io.mtl.obj_look`; its notes go to ``notes``): the
+    scene ``name`` with its materials, the mesh split by material, and the look's warnings."""
+    look = obj_look(obj, data.material_names, data.mtllibs, data.uvs is not None, texture,
+                    allow_outside)
+    notes.extend(look.notes)
+    scene = Scene(name=name, materials=look.materials, textures=look.textures,
+                  images=look.images, meshes=[MeshInfo(obj.stem)])
+    meshes = _by_material(mesh, data.face_materials, bool(data.material_names),
+                          bool(look.materials))
+    return scene, meshes, look.warnings
+
+
+def _clip(skeleton: Skeleton, key_t: NDArray[np.float64], key_q: NDArray[np.float64],
+          animations_file: Path, seconds_per_key: float | None, playback: str,
+          interpolation: str, root_motion: ArrayLike | None, guesses: list[str]) -> Animation:
+    """The clip of the key poses (K, N, 3) and (K, N, 4), named after their file; a spacing
+    chosen by their number (:func:`default_seconds_per_key`) is said in ``guesses``."""
+    spk = seconds_per_key
+    if spk is None:
+        spk = default_seconds_per_key(key_t.shape[0])
+    clip = clip_from_keys(skeleton, key_t, key_q, name=animations_file.stem or "animation",
+                          seconds_per_key=spk, playback=playback,
+                          interpolation=interpolation, root_motion=root_motion)
+    if seconds_per_key is None and key_t.shape[0] > 1:
+        guesses.append(_rate_note(os.fspath(animations_file), key_t.shape[0], spk,
+                                  clip.duration))
+    return clip
+
+
+def _check_options(up: str, playback: str, interpolation: str) -> None:
+    """Refuse a bad up axis, playback or interpolation before any file is read, so that a bad
+    option fails the same way with or without key poses: the playback options as
+    :func:`~skin2gltf.playback.clip_from_keys` checks them, on no key poses."""
+    if up not in UPS:
+        raise Skin2GltfError(f"{up!r} is not one of {', '.join(UPS)}", option="up")
+    nothing = Skeleton([], np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros((0, 4)))
+    clip_from_keys(nothing, np.zeros((0, 0, 3)), np.zeros((0, 0, 4)), playback=playback,
+                   interpolation=interpolation)
+
+
+@dataclass
+class _Sidecars:
+    """An OBJ's ``.skeleton`` and ``.animations`` (None: no key poses) and how to read them:
+    a file found by name beside the OBJ is confined to its folder (:func:`_beside`), a file
+    given is read as given."""
+
+    skeleton: Path
+    animations: Path | None
+    skeleton_given: bool
+    animations_given: bool
+    folder: Path
+    allow_outside: bool
+
+    def read_skeleton(self) -> Skeleton:
+        if self.skeleton_given:
+            return read_skeleton(self.skeleton)
+        return parse_skeleton(_beside(self.skeleton, self.folder, self.allow_outside),
+                              str(self.skeleton))
+
+    def read_key_poses(self, joint_count: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        assert self.animations is not None
+        if self.animations_given:
+            return read_animations(self.animations, joint_count)
+        return parse_animations(_beside(self.animations, self.folder, self.allow_outside),
+                                str(self.animations), joint_count)
+
+
+def _sidecars(obj: Path, obj_name: str, skeleton_path: str | os.PathLike | None,
+              animations_path: str | os.PathLike | None, allow_outside: bool) -> _Sidecars:
+    """The OBJ's sidecars: those given, else the OBJ's path with suffixes ``.skeleton`` (which
+    must then exist) and ``.animations`` (None when absent)."""
     if skeleton_path is None:
         skeleton_file = obj.with_suffix(".skeleton")
         if not skeleton_file.exists():
@@ -131,66 +222,23 @@ def read_course_rig(
             animations_file = None
     else:
         animations_file = Path(animations_path)
+    return _Sidecars(skeleton_file, animations_file, skeleton_path is not None,
+                     animations_path is not None, input_folder(obj), allow_outside)
 
-    folder = input_folder(obj)
-    if skeleton_path is None:
-        skeleton = parse_skeleton(_beside(skeleton_file, folder, allow_outside),
-                                  str(skeleton_file))
-    else:
-        skeleton = read_skeleton(skeleton_file)
-    n = len(skeleton)
-    data = parse_obj(obj_text, obj_name, joint_count=n)
-    notes = list(data.notes)
+
+def _mesh(obj: Path, obj_name: str, data: ObjData, notes: list[str]) -> Mesh:
+    """The OBJ's one mesh, named after its stem: with computed normals where it has none,
+    and no influence columns (noted in ``notes``) where it has no ``sk`` lines."""
     if data.weights is None or data.joints is None:
         # No weights: the mesh comes back with zero influence columns, for the caller to
         # compute (io.load applies bone-heat weights).
         data.joints = np.zeros((data.positions.shape[0], 0), dtype=np.int64)
         data.weights = np.zeros((data.positions.shape[0], 0))
         notes.append(f"{obj_name}: no sk lines: the mesh has no skinning weights")
-    skin = Skin(np.arange(n), bind_inverses(skeleton), name=f"{obj.stem}_skin")
     if data.normals is None:
         data.normals = vertex_normals(data.positions, data.faces)
-    mesh = Mesh(
-        obj.stem,
-        data.positions,
-        data.faces,
-        data.joints,
-        data.weights,
-        normals=data.normals,
-        uvs=data.uvs,
-        group=0,
-    )
-    look = obj_look(obj, data.material_names, data.mtllibs, data.uvs is not None, texture,
-                    allow_outside)
-    notes.extend(look.notes)
-    scene = Scene(name=name or obj.stem, materials=look.materials, textures=look.textures,
-                  images=look.images, meshes=[MeshInfo(obj.stem)])
-    meshes = _by_material(mesh, data.face_materials, bool(data.material_names),
-                          bool(look.materials))
-    animations = []
-    guesses = []
-    if animations_file is not None:
-        if animations_path is None:
-            key_t, key_q = parse_animations(_beside(animations_file, folder, allow_outside),
-                                            str(animations_file), n)
-        else:
-            key_t, key_q = read_animations(animations_file, n)
-        spk = seconds_per_key
-        if spk is None:
-            spk = default_seconds_per_key(key_t.shape[0])
-        clip = clip_from_keys(skeleton, key_t, key_q, name=animations_file.stem or "animation",
-                              seconds_per_key=spk, playback=playback,
-                              interpolation=interpolation, root_motion=root_motion)
-        animations.append(clip)
-        if seconds_per_key is None and key_t.shape[0] > 1:
-            guesses.append(_rate_note(os.fspath(animations_file), key_t.shape[0], spk,
-                                      clip.duration))
-    rig = Rig(name or obj.stem, skeleton, skin, meshes, animations, notes=notes, scene=scene,
-              guesses=guesses)
-    rig.warnings.extend(look.warnings)
-    if up == "z":
-        rig = reoriented(rig, transforms.y_up_from_z_up())
-    return rig
+    return Mesh(obj.stem, data.positions, data.faces, data.joints, data.weights,
+                normals=data.normals, uvs=data.uvs, group=0)
 
 
 def _by_material(mesh: Mesh, face_materials: np.ndarray | None, uses_mtl: bool,

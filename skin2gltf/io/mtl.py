@@ -95,28 +95,31 @@ def _confined(folder: Path, name: str, where: str) -> Path:
     return folder / Path(name.replace("\\", "/"))
 
 
-def _read(path: Path, where: str, folder: Path | None, allow_outside: bool) -> bytes:
+def _read(path: Path, where: str | None, folder: Path | None, allow_outside: bool,
+          option: str | None = None) -> bytes:
     """The bytes of ``path``: confined to ``folder`` (see :func:`read_confined`), or read as
-    given when ``folder`` is None (a path the user gave)."""
+    given when ``folder`` is None (a path the user gave, by the ``option`` named)."""
     try:
         if folder is None:
             return path.read_bytes()
         return read_confined(path, folder, allow_outside)
     except OSError as e:
-        raise Skin2GltfError(f"{where}: cannot read {path}: {e.strerror or e}") from None
+        raise Skin2GltfError(f"cannot read {path}: {e.strerror or e}", option=option,
+                             where=where) from None
     except InputFileError as e:
         if e.strerror is not None:
             raise Skin2GltfError(f"{where}: cannot read {path}: {e.strerror}") from None
         shown = f"{where}: {path}" if where != str(path) else where
-        raise Skin2GltfError(f"{shown}: {e}") from None
+        raise e.within(shown) from None
 
 
-def _image(path: Path, where: str, folder: Path | None = None,
-           allow_outside: bool = False) -> Image:
+def _image(path: Path, where: str | None, folder: Path | None = None,
+           allow_outside: bool = False, option: str | None = None) -> Image:
     mime = MIME.get(path.suffix.lower())
     if mime is None:
-        raise Skin2GltfError(f"{where}: {path.name}: a texture must be .png or .jpg")
-    return Image(_read(path, where, folder, allow_outside), mime, path.stem)
+        raise Skin2GltfError(f"{path.name}: a texture must be .png or .jpg", option=option,
+                             where=where)
+    return Image(_read(path, where, folder, allow_outside, option), mime, path.stem)
 
 
 def _material(name: str, rgba: tuple[float, ...], texture: int | None) -> dict:
@@ -129,6 +132,36 @@ def _material(name: str, rgba: tuple[float, ...], texture: int | None) -> dict:
     if rgba[3] < 1.0:
         mat["alphaMode"] = "BLEND"
     return mat
+
+
+class _Textures:
+    """The look's images and glTF textures, each image file read once."""
+
+    def __init__(self, look: Look, has_uvs: bool, folder: Path, allow_outside: bool) -> None:
+        self.look, self.has_uvs = look, has_uvs
+        self.folder, self.allow_outside = folder, allow_outside
+        self.by_path: dict[Path, int] = {}
+
+    def index(self, path: Path, where: str, confine: bool = True,
+              option: str | None = None) -> int | None:
+        """The texture of the image file ``path`` (named at ``where``), None when it is absent
+        (a warning) or the OBJ has no ``vt`` (a note). ``confine``: read it only inside the
+        OBJ's folder; ``option``: the option that named it (errors carry it, not ``where``)."""
+        look = self.look
+        if not os.path.lexists(path):  # named but absent: untextured, as three.js and Blender
+            look.warnings.append(f"{where}: map_Kd: {path} not found; drawn untextured")
+            return None
+        if not self.has_uvs:
+            look.notes.append(f"{where}: texture {path.name} not used: the OBJ has no vt "
+                              "coordinates")
+            return None
+        if path not in self.by_path:
+            look.images.append(_image(path, None if option else where,
+                                      self.folder if confine else None, self.allow_outside,
+                                      option))
+            look.textures.append({"source": len(look.images) - 1})
+            self.by_path[path] = len(look.textures) - 1
+        return self.by_path[path]
 
 
 def obj_look(obj: str | os.PathLike, material_names: list[str],
@@ -145,54 +178,16 @@ def obj_look(obj: str | os.PathLike, material_names: list[str],
     out); ``texture``, given by the user, is read as given.
     """
     obj = Path(obj)
-    folder = obj.parent
-    real = input_folder(obj)
     look = Look()
-    images: dict[Path, int] = {}
-
-    def image_index(path: Path, where: str, confine: bool = True) -> int | None:
-        if not os.path.lexists(path):  # named but absent: untextured, as three.js and Blender
-            look.warnings.append(f"{where}: map_Kd: {path} not found; drawn untextured")
-            return None
-        if not has_uvs:
-            look.notes.append(f"{where}: texture {path.name} not used: the OBJ has no vt "
-                              "coordinates")
-            return None
-        if path not in images:
-            look.images.append(_image(path, where, real if confine else None, allow_outside))
-            look.textures.append({"source": len(look.images) - 1})
-            images[path] = len(look.textures) - 1
-        return images[path]
-
+    textures = _Textures(look, has_uvs, input_folder(obj), allow_outside)
     if material_names and texture is None:
-        defined: dict[str, ObjMaterial] = {}
-        for number, name in mtllibs:
-            where = f"{obj}:{number}"
-            path = _confined(folder, name, where)
-            if not os.path.lexists(path):  # absent: default materials, as Blender and three.js
-                look.warnings.append(f"{where}: mtllib: {path} not found; its materials are "
-                                     "drawn with the default material")
-                continue
-            text = decode_text(_read(path, f"{where}: mtllib", real, allow_outside), path)
-            for m in parse_mtl(text, str(path)):
-                defined.setdefault(m.name, m)
-        for name in material_names:
-            m = defined.get(name)
-            if m is None:
-                look.notes.append(f"{obj}: usemtl {name!r} is defined in no mtllib; drawn with "
-                                  "the default material")
-                look.materials.append({"name": name})
-                continue
-            tex = None
-            if m.texture is not None:
-                tex = image_index(_confined(folder, m.texture, m.where), m.where)
-            look.materials.append(_material(name, (*m.diffuse, m.opacity), tex))
+        _mtl_materials(obj, material_names, mtllibs, look, textures)
         return look
     if texture is not None:
         path = Path(texture)
         where = "--texture"
         if not path.is_file():
-            raise Skin2GltfError(f"{where}: {path}: no such file")
+            raise Skin2GltfError(f"{path}: no such file", option="texture")
     else:
         # Anything by that name counts (a link, a FIFO): what cannot be read is refused.
         found = [p for p in (obj.with_suffix(s) for s in TEXTURE_SUFFIXES)
@@ -200,8 +195,40 @@ def obj_look(obj: str | os.PathLike, material_names: list[str],
         if not found:
             return look
         path, where = found[0], str(found[0])
-    tex = image_index(path, where, confine=texture is None)
+    tex = textures.index(path, where, confine=texture is None,
+                         option=None if texture is None else "texture")
     if tex is not None:
         look.materials.append(_material(obj.stem, (1.0, 1.0, 1.0, 1.0), tex))
         look.notes.append(f"{obj}: base-colour texture {path}")
     return look
+
+
+def _mtl_materials(obj: Path, material_names: list[str], mtllibs: list[tuple[int, str]],
+                   look: Look, textures: _Textures) -> None:
+    """Add to ``look`` the material of each name ``usemtl`` uses, from the OBJ's ``mtllib``
+    files (the first definition of a name wins); an absent file or name gets the default
+    material (a warning, a note)."""
+    folder = obj.parent
+    defined: dict[str, ObjMaterial] = {}
+    for number, name in mtllibs:
+        where = f"{obj}:{number}"
+        path = _confined(folder, name, where)
+        if not os.path.lexists(path):  # absent: default materials, as Blender and three.js
+            look.warnings.append(f"{where}: mtllib: {path} not found; its materials are "
+                                 "drawn with the default material")
+            continue
+        text = decode_text(_read(path, f"{where}: mtllib", textures.folder,
+                                 textures.allow_outside), path)
+        for m in parse_mtl(text, str(path)):
+            defined.setdefault(m.name, m)
+    for name in material_names:
+        m = defined.get(name)
+        if m is None:
+            look.notes.append(f"{obj}: usemtl {name!r} is defined in no mtllib; drawn with "
+                              "the default material")
+            look.materials.append({"name": name})
+            continue
+        tex = None
+        if m.texture is not None:
+            tex = textures.index(_confined(folder, m.texture, m.where), m.where)
+        look.materials.append(_material(name, (*m.diffuse, m.opacity), tex))

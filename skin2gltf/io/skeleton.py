@@ -25,8 +25,8 @@ from ..rig import Skeleton
 from .atomic import write_text_atomic
 from .text import (
     check_finite,
-    data_lines,
     end_line,
+    field_lines,
     format_float,
     parse_floats,
     parse_int,
@@ -40,33 +40,18 @@ F64 = NDArray[np.float64]
 SKELETON_FIELDS = ("parent", "px", "py", "pz", "qx", "qy", "qz", "qw")
 
 def parse_skeleton(text: str, source_name: str) -> Skeleton:
-    """The skeleton described by ``.skeleton`` text.
+    """The skeleton described by ``.skeleton`` text (the file's contents); messages name
+    ``source_name``, the path as the user gave it (``"<source_name>:<line>: ..."``).
 
-    Parameters
-    ----------
-    text : str
-        The file's contents.
-    source_name : str
-        The path as the user gave it, for messages (``"<source_name>:<line>: ..."``).
-
-    Returns
-    -------
-    Skeleton
-        N joints in file order: parents (N,) int64, translations (N, 3), unit xyzw rotations
-        (N, 4), scales all ones.
+    Returns N joints in file order: parents (N,) int64, translations (N, 3), unit xyzw
+    rotations (N, 4), scales all ones.
     """
     lines = split_lines(text)
     names: list[str] = []
     parents: list[int] = []
     translations: list[list[float]] = []
     rotations: list[list[float]] = []
-    for number, fields, comment in data_lines(lines):
-        where = f"{source_name}:{number}"
-        if len(fields) != len(SKELETON_FIELDS):
-            raise Skin2GltfError(
-                f"{where}: expected {len(SKELETON_FIELDS)} fields "
-                f"'{' '.join(SKELETON_FIELDS)}', found {len(fields)}"
-            )
+    for where, fields, comment in field_lines(lines, source_name, SKELETON_FIELDS):
         j = len(parents)
         parent = parse_int(fields[0], where, "parent")
         if parent < -1:

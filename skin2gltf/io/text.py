@@ -94,6 +94,18 @@ def data_lines(lines: list[str]) -> Iterator[tuple[int, list[str], str | None]]:
             yield number, fields, (comment if hash_ else None)
 
 
+def field_lines(lines: list[str], source_name: str,
+                names: Sequence[str]) -> Iterator[tuple[str, list[str], str | None]]:
+    """``("<source_name>:<line>", fields, comment)`` of every data line (:func:`data_lines`),
+    each of which must have one field per name of ``names``."""
+    for number, fields, comment in data_lines(lines):
+        where = f"{source_name}:{number}"
+        if len(fields) != len(names):
+            raise Skin2GltfError(f"{where}: expected {len(names)} fields '{' '.join(names)}', "
+                                 f"found {len(fields)}")
+        yield where, fields, comment
+
+
 def parse_float(token: str, where: str, what: str) -> float:
     """The finite float written as ``token``; ``where`` is ``"<path>:<line>"``.
 
@@ -174,6 +186,3 @@ def check_finite(values: ArrayLike, what: str) -> None:
     """Raise ``Skin2GltfError`` when any of ``values`` is NaN or infinite."""
     if not np.all(np.isfinite(np.asarray(values, dtype=np.float64))):
         raise Skin2GltfError(f"{what}: NaN or infinity cannot be written")
-
-
-# -- the .skeleton format ----------------------------------------------------------------------
