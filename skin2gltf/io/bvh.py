@@ -792,8 +792,8 @@ def format_bvh(skeleton: Skeleton, animation: Animation | None, *, fps: float | 
     """
     order = rotation_order.upper()
     if order not in ROTATION_ORDERS:
-        raise Skin2GltfError(f"--rotation-order: {rotation_order!r} is not one of "
-                             f"{', '.join(ROTATION_ORDERS)}")
+        raise Skin2GltfError(f"{rotation_order!r} is not one of {', '.join(ROTATION_ORDERS)}",
+                             option="rotation_order")
     times, frame_time = _frame_times(animation, fps)
     lines, motion = _hierarchy(skeleton, _bvh_pose(skeleton, animation, times, order), order)
     if not np.all(np.isfinite(motion)):
