@@ -30,10 +30,13 @@ def test_a_figure_in_centimetres_is_scaled_to_metres_and_said_so():
                     "0.01 to 1.77 m; --scale 1 keeps the file's units")
 
 
-def test_cmu_units_win_over_inches_by_the_typical_height():
-    # 1.77 m in inches / 0.45 is 154.8 units; as inches that is 3.93 m, outside a human height.
-    factor, note = guess_scale(NAMES, PARENTS, OFFSETS / (0.0254 / 0.45))
-    assert factor == 0.0254 / 0.45 and "taken as CMU units (inches / 0.45)" in note
+def test_of_two_units_that_fit_the_one_nearer_the_typical_height_wins():
+    # 38 units: as inches 0.965 m, as CMU units (inches / 0.45) 2.14 m; both are human
+    # heights, and 2.14 is nearer 1.7 (by the ratio: 1.26 against 1.76).
+    factor, note = guess_scale(NAMES, PARENTS, OFFSETS * (38.0 / HUMAN_HEIGHT))
+    assert factor == 0.0254 / 0.45
+    assert note == (": a human figure 38 units tall, taken as CMU units (inches / 0.45): "
+                    "scaled by 0.0564444 to 2.14 m; --scale 1 keeps the file's units")
 
 
 def test_metres_and_non_humans_keep_their_units():
