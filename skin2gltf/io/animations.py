@@ -5,6 +5,11 @@ every J lines (J the joint count of the skeleton) make one keyframe. Keyframes a
 spaced in time; the spacing is not stored (see ``seconds_per_key`` of
 :func:`skin2gltf.playback.clip_from_keys`). Quaternions are xyzw and normalised on load.
 Blank lines and ``#`` comments are skipped.
+
+The API is the format's four functions, as for every course format: :func:`parse_animations`
+and :func:`format_animations` on text, :func:`read_animations` and :func:`write_animations`
+on files (the last for scripts and tests; the tool writes a rig's files at once with
+:func:`skin2gltf.io.course.write_course_rig`).
 """
 
 from __future__ import annotations

@@ -14,6 +14,11 @@ triple used by a face becomes one output vertex, ordered by ``v`` line (the copi
 ``v`` in order of first use); ``v`` lines no face uses are dropped. A split vertex takes the
 ``sk`` weights of its ``v``. Texture coordinates are turned to glTF's convention
 (``v_gltf = 1 - v_obj``) and normals are normalised.
+
+The API is the format's four functions, as for every course format: :func:`parse_obj` and
+:func:`format_obj` on text, :func:`read_obj` and :func:`write_obj` on files (those two for
+scripts and tests; the tool reads and writes a rig's files together,
+:mod:`skin2gltf.io.course`).
 """
 
 from __future__ import annotations

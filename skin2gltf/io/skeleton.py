@@ -11,6 +11,11 @@ without a trailing ``# name`` is called ``joint_<index>``. Quaternions are norma
 
 Files are UTF-8 (a byte-order mark is tolerated) with LF or CRLF line ends. Every error is a
 :class:`~skin2gltf.errors.Skin2GltfError` reading ``<path>:<line>: <what is wrong>``.
+
+The API is the format's four functions, as for every course format: :func:`parse_skeleton`
+and :func:`format_skeleton` on text, :func:`read_skeleton` and :func:`write_skeleton` on
+files (the last for scripts and tests that write rigs; the tool writes all three files at
+once with :func:`skin2gltf.io.course.write_course_rig`).
 """
 
 from __future__ import annotations
