@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from . import quat, transforms
 from .errors import Skin2GltfError
+from .humanoid import GROUPS, body_groups
 from .rig import Animation, Channel, Skeleton
 from .skinning import forward_kinematics_rigid, rest_world, sample_local
 
@@ -117,8 +118,6 @@ class Coverage:
 def coverage(target: Skeleton, mapping: Mapping[int, int], joints: list[int]) -> Coverage:
     """Which of the body's groups (hips, spine, head, arms, legs) the pairing ``mapping``
     (``{rig joint: motion joint}``) leaves still, on the rig's ``joints``."""
-    from .humanoid import GROUPS, body_groups
-
     rest = rest_world(target)[:, :3, 3]
     keep = set(joints)
     groups = {g: [j for j in js if j in keep] for g, js in

@@ -39,7 +39,7 @@ from __future__ import annotations
 import os
 import re
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +52,7 @@ from ..humanoid import guess_scale
 from ..limits import MAX_MAGNITUDE
 from ..motion import Motion, put_on_rig
 from ..rig import Animation, Channel, Rig, Skeleton, node_name
+from ..skinning import clip_times, forward_kinematics_rigid, rest_world, sample_local
 from .atomic import formatted, write_atomic
 from .joint_map import read_joint_map
 from .text import read_text
@@ -656,8 +657,6 @@ def _frame_time_hint(animation: Animation) -> float | None:
 
 
 def _frame_times(animation: Animation | None, fps: float | None) -> tuple[F64, float]:
-    from ..skinning import clip_times
-
     if fps is not None:
         times = clip_times(animation, fps)
         return times, 1.0 / fps
@@ -697,9 +696,7 @@ def _bvh_pose(skeleton: Skeleton, animation: Animation | None, times: F64,
     world axes. Joint positions are the rig's at every frame; retargeters, which take a BVH's
     zero pose as its rest, see the rig's own rest.
     """
-    from scipy.spatial.transform import Rotation
-
-    from ..skinning import forward_kinematics_rigid, rest_world, sample_local
+    from scipy.spatial.transform import Rotation  # heavy: only when BVH is written
 
     n, par = len(skeleton), skeleton.parents
     tr, rot, sc = sample_local(skeleton, animation, times)
@@ -851,8 +848,6 @@ def bvh_names(rig: Rig) -> list[str]:
 def _skeleton_of(rig: Rig, animation: Animation | None) -> tuple[Skeleton, Animation | None]:
     """What BVH carries of a rig (:func:`_written_nodes`), named as :func:`bvh_names` says,
     with the clip's transform channels on them."""
-    from dataclasses import replace
-
     sk = rig.skeleton
     nodes = _written_nodes(rig)
     new = {old: k for k, old in enumerate(nodes)}
