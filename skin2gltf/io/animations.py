@@ -5,6 +5,11 @@ every J lines (J the joint count of the skeleton) make one keyframe. Keyframes a
 spaced in time; the spacing is not stored (see ``seconds_per_key`` of
 :func:`skin2gltf.playback.clip_from_keys`). Quaternions are xyzw and normalised on load.
 Blank lines and ``#`` comments are skipped.
+
+The API is the format's four functions, as for every course format: :func:`parse_animations`
+and :func:`format_animations` on text, :func:`read_animations` and :func:`write_animations`
+on files (the last for scripts and tests; the tool writes a rig's files at once with
+:func:`skin2gltf.io.course.write_course_rig`).
 """
 
 from __future__ import annotations
@@ -19,8 +24,8 @@ from ..errors import Skin2GltfError
 from .atomic import write_text_atomic
 from .text import (
     check_finite,
-    data_lines,
     end_line,
+    field_lines,
     format_float,
     parse_floats,
     parse_quaternion,
@@ -60,13 +65,7 @@ def parse_animations(text: str, source_name: str, joint_count: int) -> tuple[F64
         raise Skin2GltfError(f"{source_name}: joint count {joint_count} is less than 1")
     lines = split_lines(text)
     values: list[list[float]] = []
-    for number, fields, _ in data_lines(lines):
-        where = f"{source_name}:{number}"
-        if len(fields) != len(POSE_FIELDS):
-            raise Skin2GltfError(
-                f"{where}: expected {len(POSE_FIELDS)} fields '{' '.join(POSE_FIELDS)}', "
-                f"found {len(fields)}"
-            )
+    for where, fields, _ in field_lines(lines, source_name, POSE_FIELDS):
         t = parse_floats(fields[:3], where, POSE_FIELDS[:3])
         values.append(t + parse_quaternion(fields[3:], where))
     eof = f"{source_name}:{end_line(lines)}: end of file"
