@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from bvh_samples import ORDERS
+from helpers.bvh_samples import ORDERS
 from scipy.spatial.transform import Rotation
 
 from skin2gltf.io.bvh import parse_bvh, skeleton_and_clip

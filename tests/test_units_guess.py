@@ -4,7 +4,7 @@ by hand from the offsets, the factor and the note as exact text."""
 from __future__ import annotations
 
 import numpy as np
-from bvh_samples import HUMAN, HUMAN_HEIGHT
+from helpers.bvh_samples import HUMAN, HUMAN_HEIGHT
 
 from skin2gltf.humanoid import guess_scale, rest_height
 
