@@ -56,7 +56,7 @@ def joint_index(rig: Rig, joint: str) -> int:
     flat view's palette (:func:`skin2gltf.skinning.flat_view`): for a rig with one skin, the
     skin's own joint index."""
     names = [rig.skeleton.names[int(n)] for n in flat_view(rig).skins[0].joints]
-    return find_joint(names, joint, "--joint")
+    return find_joint(names, joint, "joint")
 
 
 def joint_weight(joints: np.ndarray, weights: np.ndarray, joint: int) -> np.ndarray:

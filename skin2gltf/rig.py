@@ -475,10 +475,6 @@ class Rig:
         when the rig has none). Every command's ``--clip`` goes through here."""
         return find_clip(self.animations, clip)
 
-    def joint(self, joint: str | int, option: str = "--joint") -> int:
-        """The skeleton node ``joint`` names (see :func:`find_joint`)."""
-        return find_joint(self.skeleton.names, joint, option)
-
 
 def joint_label(names: list[str], j: int) -> str:
     """Joint ``j`` in words: its name quoted (``'Hips'``), or ``joint 7`` when it has none."""
@@ -508,10 +504,11 @@ def _choices(labels: list[str], limit: int = 12) -> str:
     return ", ".join(shown) or "none"
 
 
-def _lookup(names: list[str | None], wanted: str | int, aliases: dict[str, int]) -> int | None:
+def _lookup(names: list[str | None], wanted: str | int, aliases: dict[str, int],
+            option: str | None) -> int | None:
     """Index of ``wanted`` among ``names``: the exact name, an alias (a label such as
     ``(unnamed clip 2)``), an index, or the one name equal to it ignoring case; None if none.
-    Raises for a name that several entries share ignoring case."""
+    Raises for a name that several entries share ignoring case (the error of ``option``)."""
     if isinstance(wanted, int) and not isinstance(wanted, bool):
         return wanted if 0 <= wanted < len(names) else None
     text = str(wanted)
@@ -528,7 +525,7 @@ def _lookup(names: list[str | None], wanted: str | int, aliases: dict[str, int])
     if len(same) > 1:
         raise Skin2GltfError(f"{text!r} names {len(same)} entries ignoring case: "
                              + ", ".join(f"{k} {names[k]!r}" for k in same)
-                             + "; give the exact name or the index")
+                             + "; give the exact name or the index", option=option)
     return same[0] if same else None
 
 
@@ -551,8 +548,8 @@ def find_clip(animations: list[Animation], clip: str | int | None) -> Animation 
     """The clip ``clip`` names among ``animations``: None gives the first (None if there are
     none); else a clip's name, its label (``(unnamed clip 0)``, or ``(unnamed)`` when one clip
     alone has no name), its index (``0``), or a name equal to it ignoring case when only one
-    is. An unknown clip is an error listing the clips with their indexes and the closest
-    name."""
+    is. An unknown clip is an error of the option ``clip``, listing the clips with their
+    indexes and the closest name."""
     if clip is None:
         return animations[0] if animations else None
     names = [a.name for a in animations]
@@ -560,38 +557,33 @@ def find_clip(animations: list[Animation], clip: str | int | None) -> Animation 
     unnamed = [k for k, n in enumerate(names) if n is None]
     if len(unnamed) == 1:
         aliases["(unnamed)"] = unnamed[0]
-    try:
-        k = _lookup(names, clip, aliases)
-    except Skin2GltfError as e:
-        raise Skin2GltfError(f"--clip: {e}") from None
+    k = _lookup(names, clip, aliases, "clip")
     if k is not None:
         return animations[k]
     labels = [repr(n) if n is not None else "(unnamed)" for n in names]
     what = (f"no clip {str(clip).strip()}" if _is_index(clip)
             else f"no clip named {clip!r}{suggestion(names, clip)}")
     last = f"; or an index 0 to {len(names) - 1}" if names else ""
-    raise Skin2GltfError(f"--clip: {what} (clips: {_choices(labels)}{last})")
+    raise Skin2GltfError(f"{what} (clips: {_choices(labels)}{last})", option="clip")
 
 
-def find_joint(names: list[str], joint: str | int, option: str = "--joint") -> int:
+def find_joint(names: list[str], joint: str | int, option: str | None = "joint") -> int:
     """Index into ``names`` of the joint ``joint`` names: a name, ``joint 7`` or ``node_7``
     for an unnamed one, an index (``7``), or a name equal to it ignoring case when only one is.
-    An unknown joint is an error listing the joints with their indexes and the closest name."""
+    An unknown joint is an error of ``option`` (a parameter name, None for none), listing the
+    joints with their indexes and the closest name."""
     aliases = {}
     for k, n in enumerate(names):
         if not n:
             aliases[f"joint {k}"] = aliases[node_name(names, k)] = k
-    try:
-        k = _lookup([n or None for n in names], joint, aliases)
-    except Skin2GltfError as e:
-        raise Skin2GltfError(f"{option}: {e}") from None
+    k = _lookup([n or None for n in names], joint, aliases, option)
     if k is not None:
         return k
     labels = [joint_label(names, j) for j in range(len(names))]
     what = (f"no joint {str(joint).strip()}" if _is_index(joint)
             else f"no joint named {joint!r}{suggestion(list(names), joint)}")
     last = f"; or an index 0 to {len(names) - 1}" if names else ""
-    raise Skin2GltfError(f"{option}: {what} (joints: {_choices(labels)}{last})")
+    raise Skin2GltfError(f"{what} (joints: {_choices(labels)}{last})", option=option)
 
 
 def reoriented(rig: Rig, matrix: F64) -> Rig:
@@ -691,45 +683,10 @@ def check_rig(rig: Rig, tolerance: float = 1e-5) -> list[str]:
     """
     out: list[str] = list(rig.repairs)
     for s_i, skin in enumerate(rig.skins):
-        ibm = skin.inverse_binds
-        who = f"skin {skin.name if skin.name is not None else s_i!r}"
-        last = np.abs(ibm[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1) > tolerance
-        if np.any(last):
-            n = count(int(last.sum()), "inverse bind matrix", "inverse bind matrices")
-            out.append(f"{who}: {n} with a last row that is not 0 0 0 1")
-        det = np.abs(np.linalg.det(ibm[:, :3, :3]))
-        singular = det <= 1e-12 * np.maximum(1.0, np.abs(ibm[:, :3, :3]).max(axis=(1, 2))) ** 3
-        if np.any(singular):
-            n = count(int(singular.sum()), "singular inverse bind matrix",
-                      "singular inverse bind matrices")
-            out.append(f"{who}: {n}")
+        out += _inverse_bind_problems(skin, s_i, tolerance)
     for m in rig.meshes:
-        if m.skin is None:
-            continue
-        w = m.weights
-        if np.any(w < 0.0):
-            out.append(f"mesh {m.name!r}: {count(int(np.any(w < 0, axis=1).sum()), 'vertex')} "
-                       f"with negative weights (lowest {w.min():.6g})")
-        s = w.sum(axis=1)
-        zero = s == 0.0
-        if w.shape[1] == 0:
-            out.append(f"mesh {m.name!r}: no skinning weights (convert computes bone-heat "
-                       "weights)")
-        elif np.any(zero):
-            out.append(f"mesh {m.name!r}: {count(int(zero.sum()), 'vertex')} with no weight "
-                       "at all")
-        off = np.abs(s - 1.0) > tolerance * max(w.shape[1], 1)
-        off &= ~zero
-        if np.any(off):
-            worst = s[off][np.argmax(np.abs(s[off] - 1.0))]
-            out.append(f"mesh {m.name!r}: {count(int(off.sum()), 'vertex')} with weights that "
-                       f"do not sum to 1 (worst sum {worst:.6g})")
-        used = np.where(w != 0.0, m.joints, -1 - np.arange(w.shape[1]))
-        srt = np.sort(used, axis=1)
-        dup = np.any((srt[:, 1:] == srt[:, :-1]) & (srt[:, 1:] >= 0), axis=1)
-        if np.any(dup):
-            out.append(f"mesh {m.name!r}: {count(int(dup.sum()), 'vertex')} listing the same "
-                       "joint twice")
+        if m.skin is not None:
+            out += _weight_problems(m, tolerance)
     n = np.linalg.norm(rig.skeleton.rotations, axis=1)
     bad = np.flatnonzero(np.abs(n - 1.0) > tolerance)
     for j in bad:
@@ -737,15 +694,72 @@ def check_rig(rig: Rig, tolerance: float = 1e-5) -> list[str]:
                    f"(|q| = {n[j]:.6g})")
     for a in rig.animations:
         for c in a.channels:
-            who = f"animation {a.label!r}, {c.path} of {joint_label(rig.skeleton.names, c.node)}"
-            if c.times.size and c.times[0] < 0.0:
-                out.append(f"{who}: negative key time {c.times[0]:.6g}")
-            if np.any(np.diff(c.times) <= 0.0):
-                out.append(f"{who}: key times are not strictly increasing")
-            if c.path == "rotation":
-                vals = c.values[:, 1] if c.interpolation == "CUBICSPLINE" else c.values
-                qn = np.linalg.norm(vals, axis=-1)
-                if np.any(np.abs(qn - 1.0) > tolerance):
-                    out.append(f"{who}: rotation keys are not unit length "
-                               f"(|q| from {qn.min():.6g} to {qn.max():.6g})")
+            out += _key_problems(rig.skeleton.names, a, c, tolerance)
+    return out
+
+
+def _inverse_bind_problems(skin: Skin, index: int, tolerance: float) -> list[str]:
+    """:func:`check_rig`'s lines for skin number ``index``: last rows and singular matrices."""
+    out = []
+    ibm = skin.inverse_binds
+    who = f"skin {skin.name if skin.name is not None else index!r}"
+    last = np.abs(ibm[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1) > tolerance
+    if np.any(last):
+        n = count(int(last.sum()), "inverse bind matrix", "inverse bind matrices")
+        out.append(f"{who}: {n} with a last row that is not 0 0 0 1")
+    det = np.abs(np.linalg.det(ibm[:, :3, :3]))
+    singular = det <= 1e-12 * np.maximum(1.0, np.abs(ibm[:, :3, :3]).max(axis=(1, 2))) ** 3
+    if np.any(singular):
+        n = count(int(singular.sum()), "singular inverse bind matrix",
+                  "singular inverse bind matrices")
+        out.append(f"{who}: {n}")
+    return out
+
+
+def _weight_problems(m: Mesh, tolerance: float) -> list[str]:
+    """:func:`check_rig`'s lines for a skinned mesh: negative, missing, zero and unnormalised
+    weights, and a joint listed twice by one vertex."""
+    out = []
+    w = m.weights
+    if np.any(w < 0.0):
+        out.append(f"mesh {m.name!r}: {count(int(np.any(w < 0, axis=1).sum()), 'vertex')} "
+                   f"with negative weights (lowest {w.min():.6g})")
+    s = w.sum(axis=1)
+    zero = s == 0.0
+    if w.shape[1] == 0:
+        out.append(f"mesh {m.name!r}: no skinning weights (convert computes bone-heat "
+                   "weights)")
+    elif np.any(zero):
+        out.append(f"mesh {m.name!r}: {count(int(zero.sum()), 'vertex')} with no weight "
+                   "at all")
+    off = np.abs(s - 1.0) > tolerance * max(w.shape[1], 1)
+    off &= ~zero
+    if np.any(off):
+        worst = s[off][np.argmax(np.abs(s[off] - 1.0))]
+        out.append(f"mesh {m.name!r}: {count(int(off.sum()), 'vertex')} with weights that "
+                   f"do not sum to 1 (worst sum {worst:.6g})")
+    used = np.where(w != 0.0, m.joints, -1 - np.arange(w.shape[1]))
+    srt = np.sort(used, axis=1)
+    dup = np.any((srt[:, 1:] == srt[:, :-1]) & (srt[:, 1:] >= 0), axis=1)
+    if np.any(dup):
+        out.append(f"mesh {m.name!r}: {count(int(dup.sum()), 'vertex')} listing the same "
+                   "joint twice")
+    return out
+
+
+def _key_problems(names: list[str], a: Animation, c: Channel, tolerance: float) -> list[str]:
+    """:func:`check_rig`'s lines for channel ``c`` of clip ``a``: its key times and, for a
+    rotation, its keys' lengths."""
+    out = []
+    who = f"animation {a.label!r}, {c.path} of {joint_label(names, c.node)}"
+    if c.times.size and c.times[0] < 0.0:
+        out.append(f"{who}: negative key time {c.times[0]:.6g}")
+    if np.any(np.diff(c.times) <= 0.0):
+        out.append(f"{who}: key times are not strictly increasing")
+    if c.path == "rotation":
+        vals = c.values[:, 1] if c.interpolation == "CUBICSPLINE" else c.values
+        qn = np.linalg.norm(vals, axis=-1)
+        if np.any(np.abs(qn - 1.0) > tolerance):
+            out.append(f"{who}: rotation keys are not unit length "
+                       f"(|q| from {qn.min():.6g} to {qn.max():.6g})")
     return out

@@ -37,10 +37,10 @@ def read_joint_map(path: str | os.PathLike, rig_names: list[str],
     def find(names: list[str], wanted: str, side: str, key: str) -> int:
         where = f"{name}:{_line_of(text, key)}"
         try:  # the one joint lookup of every command: exact, else ignoring case, or an index
-            return find_joint(names, wanted, f"{where}: {side} joint")
+            return find_joint(names, wanted, option=None)
         except Skin2GltfError as e:
-            if "ignoring case" in str(e):
-                raise
+            if "ignoring case" in e.message:
+                raise e.within(f"{where}: {side} joint") from None
         raise Skin2GltfError(f"{where}: {side} joint {wanted!r} is not in the {side}"
                              f"{suggestion(names, wanted)}") from None
 
