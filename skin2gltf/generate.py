@@ -64,7 +64,26 @@ def _parse_weights(kind: str, z: np.ndarray, length: float) -> tuple[np.ndarray,
     if kind in ("linear", "heat"):  # heat weights replace these once the rig is built
         w1 = np.clip(z / length, 0.0, 1.0)
         return np.tile([0, 1], (z.size, 1)), np.column_stack([1.0 - w1, w1])
-    raise Skin2GltfError(f"--weights: {kind!r} is not one of {', '.join(WEIGHT_KINDS)}")
+    raise Skin2GltfError(f"{kind!r} is not one of {', '.join(WEIGHT_KINDS)}", option="weights")
+
+
+def _check_shape(radius: float, length: float, segments: int, rings: int, pose: str,
+                 angles_deg: Sequence[float]) -> None:
+    """Refuse the :func:`cylinder` arguments it cannot build, each as an error of its option."""
+    for option, value in (("radius", radius), ("length", length)):
+        if not np.isfinite(value) or value <= 0:
+            raise Skin2GltfError(f"{value} is not a positive number", option=option)
+    if segments < 3:
+        raise Skin2GltfError(f"{segments} is less than 3", option="segments")
+    if rings < 2:
+        raise Skin2GltfError(f"{rings} is less than 2", option="rings")
+    if segments * rings > MAX_VERTICES:  # of two options: the text names both
+        raise Skin2GltfError(f"--segments x --rings: {segments} x {rings} vertices is more "
+                             f"than {MAX_VERTICES:,}")
+    if pose not in POSES:
+        raise Skin2GltfError(f"{pose!r} is not one of {', '.join(POSES)}", option="pose")
+    if len(angles_deg) == 0:
+        raise Skin2GltfError("give at least one angle", option="angles")
 
 
 def cylinder(
@@ -89,20 +108,7 @@ def cylinder(
     W1 = z/L) or ``heat`` (bone heat diffusion, :mod:`skin2gltf.heat`). The whole rig is
     then turned so that +z becomes +y.
     """
-    for label, value in (("--radius", radius), ("--length", length)):
-        if not np.isfinite(value) or value <= 0:
-            raise Skin2GltfError(f"{label}: {value} is not a positive number")
-    if segments < 3:
-        raise Skin2GltfError(f"--segments: {segments} is less than 3")
-    if rings < 2:
-        raise Skin2GltfError(f"--rings: {rings} is less than 2")
-    if segments * rings > MAX_VERTICES:
-        raise Skin2GltfError(f"--segments x --rings: {segments} x {rings} vertices is more "
-                             f"than {MAX_VERTICES:,}")
-    if pose not in POSES:
-        raise Skin2GltfError(f"--pose: {pose!r} is not one of {', '.join(POSES)}")
-    if len(angles_deg) == 0:
-        raise Skin2GltfError("--angles: give at least one angle")
+    _check_shape(radius, length, segments, rings, pose, angles_deg)
     pos, faces, nrm = cylinder_mesh(radius, length, segments, rings, caps)
     joints, w = _parse_weights(weights, pos[:, 2], length)
     half = 0.5 * length
