@@ -66,12 +66,13 @@ def uniform_times(start: float, end: float, fps: float) -> F64:
     (K,) float64 strictly increasing; ``[start]`` when ``end == start``.
     """
     if not np.isfinite(fps) or fps <= 0:
-        raise Skin2GltfError(f"--resample: {fps} is not a positive number of frames per second")
+        raise Skin2GltfError(f"{fps} is not a positive number of frames per second",
+                             option="resample")
     span = float(end) - float(start)
     frames = span * fps
     if frames + 1 > MAX_SAMPLES:
-        raise Skin2GltfError(f"--resample: {fps:g} fps makes {frames:.3g} keys; at most "
-                             f"{MAX_SAMPLES:,}")
+        raise Skin2GltfError(f"{fps:g} fps makes {frames:.3g} keys; at most {MAX_SAMPLES:,}",
+                             option="resample")
     whole = int(np.floor(frames + _SNAP_FRAMES))
     times = start + np.arange(whole + 1, dtype=np.float64) / fps
     if frames - whole > _SNAP_FRAMES:

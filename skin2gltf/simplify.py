@@ -959,26 +959,45 @@ def simplify_animation(
         ``reference`` (nothing is left to simplify with).
     """
     if not np.isfinite(tolerance) or tolerance <= 0:
-        raise Skin2GltfError(f"--simplify: {tolerance} is not a positive tolerance")
+        raise Skin2GltfError(f"{tolerance} is not a positive tolerance", option="simplify")
     # One palette skin for every skin and rigid mesh: the levers and the bound see them all.
     rig = flat_view(rig)
     ref = animation if reference is None else reference
-    if measure_times is None:
-        measure_times = measure_count(rig)
-    before_keys = key_count(animation)
-    before_bytes = animation_bytes([animation])
+    measure_times = measure_count(rig) if measure_times is None else measure_times
     grid = dense_times(animation, subdivisions)
     if reference is not None:
         grid = np.union1d(grid, error_times(reference, animation))
     spread = spread_times(grid, measure_times // 2)
     poser = _Poser(rig)
     diagonal = poser.diagonal(ref, spread)
-    tol = tolerance * diagonal
     if not animation.channels or diagonal == 0.0:
-        rep = SimplifyReport(animation.title, before_keys, before_keys, before_bytes,
-                             before_bytes, diagonal, tol, 0.0, 0.0, grid.size, 0, 0)
-        return animation, rep
+        return animation, _report(animation, animation, tolerance, diagonal, 0.0, 0.0,
+                                  grid.size, 0, 0)
+    simple, bound, measured, n_measured, passes = _search(
+        rig, animation, ref, grid, spread, poser, tolerance, diagonal, measure_times)
+    return simple, _report(animation, simple, tolerance, diagonal, bound, measured, grid.size,
+                           n_measured, passes)
 
+
+def _report(animation: Animation, simple: Animation, tolerance: float, diagonal: float,
+            bound: float, measured: float, dense: int, n_measured: int,
+            passes: int) -> SimplifyReport:
+    """The :class:`SimplifyReport` of ``simple`` made of ``animation``."""
+    return SimplifyReport(animation.title, key_count(animation), key_count(simple),
+                          animation_bytes([animation]), animation_bytes([simple]), diagonal,
+                          tolerance * diagonal, bound, measured, dense, n_measured, passes)
+
+
+def _search(rig: Rig, animation: Animation, ref: Animation, grid: F64, spread: F64,
+            poser: _Poser, tolerance: float, diagonal: float, measure_times: int
+            ) -> tuple[Animation, float, float, int, int]:
+    """:func:`simplify_animation`'s work on a clip with channels and a size: the keys chosen
+    with generous first tolerances (:func:`_first_keys`), tightened until the bound holds on
+    the dense ``grid`` (:func:`_verified`), then measured on every vertex at ``spread`` and
+    where the bound is largest; all tolerances quartered and the search run again while the
+    measurement exceeds the tolerance. Returns the simplified clip, the largest bound, the
+    measured error (metres), the number of times measured and the verification passes."""
+    tol = tolerance * diagonal
     end = max(float(c.times[-1]) for c in animation.channels)
     cands = [_candidates(c, grid) for c in animation.channels]
     rest = _rest_values(rig, cands)
@@ -993,43 +1012,9 @@ def simplify_animation(
         np.linalg.norm(c.values, axis=-1) - 1.0) <= 1e-6)) for c in cands]
     share = _FIRST_SHARE
     for _retry in range(_MAX_RETRIES + 1):
-        eps = _initial_eps(rig, cands, share * left, diagonal, influences, below)
-        quantized = np.array([u and bool(e.min() >= _QFLOOR * QUANT_ANGLE)
-                              for u, e in zip(unit, eps, strict=True)])
-        bpk = [2 * 4 if q else 4 * int(np.prod(c.values.shape[1:]))
-               for q, c in zip(quantized, cands, strict=True)]
-        twins = _twin_sets(cands)
-        for t in twins:
-            e = np.minimum.reduce([eps[c] for c in t])
-            for c in t:
-                eps[c] = e.copy()
-            quantized[t] = quantized[t].all()
-        keys = _Keys(cands, rest, [e.copy() for e in eps], quantized, unit,
-                     _share_times(cands, eps, rest, bpk, twins), twins)
-        bounder.both = False
-        bounder.reset()
-        simple = keys.animation(animation, end)
-        bound = bounder(simple)
-        passes = 1
-        while passes < _MAX_PASSES:
-            if not np.any(bound > limit):
-                if bounder.both or not keys.quantized.any():
-                    break
-                bounder.both = True  # passes as stored: check it normalised too
-                bound = np.maximum(bound, bounder.normalised(simple))
-                continue
-            spans, nodes = _tighten(keys, bound, limit, grid, below_skin,
-                                    passes >= _MAX_PASSES // 2)
-            simple = keys.animation(animation, end)
-            passes += 1
-            if not spans:
-                continue
-            lo, hi = np.array(spans).T
-            edge = np.zeros(grid.size + 1, dtype=np.int64)
-            np.add.at(edge, np.searchsorted(grid, lo, side="left"), 1)
-            np.add.at(edge, np.searchsorted(grid, hi, side="right"), -1)
-            idx = np.flatnonzero(np.cumsum(edge)[:-1] > 0)
-            bound[idx] = bounder(simple, idx, nodes)
+        keys = _first_keys(rig, cands, rest, unit, share * left, diagonal, influences, below)
+        simple, bound, passes = _verified(keys, animation, end, bounder, limit, grid,
+                                          below_skin)
         worst_bound = float(bound.max(initial=0.0))
         top = grid[np.argsort(bound.max(axis=1))[::-1][: max(1, measure_times // 2)]]
         top = np.setdiff1d(top, spread)
@@ -1038,12 +1023,68 @@ def simplify_animation(
             break
         share *= 0.25
     else:
-        raise Skin2GltfError(f"--simplify: could not keep {animation.title} within "
-                             f"{tolerance:g} of the diagonal (measured {measured / diagonal:.3g})")
-    report = SimplifyReport(animation.title, before_keys, key_count(simple), before_bytes,
-                            animation_bytes([simple]), diagonal, tol, worst_bound, measured,
-                            grid.size, spread.size + top.size, passes)
-    return simple, report
+        raise Skin2GltfError(f"could not keep {animation.title} within {tolerance:g} of the "
+                             f"diagonal (measured {measured / diagonal:.3g})", option="simplify")
+    return simple, worst_bound, measured, spread.size + top.size, passes
+
+
+def _first_keys(rig: Rig, cands: list[Channel], rest: list[F64 | None], unit: list[bool],
+                budget: float, diagonal: float, influences: list[tuple[int, F64, float]],
+                below: NDArray) -> _Keys:
+    """The keys chosen with the first tolerances (:func:`_initial_eps`, ``budget`` metres
+    shared among each chain), rotations quantized where their tolerance allows, twin channels
+    given one tolerance and one quantization."""
+    eps = _initial_eps(rig, cands, budget, diagonal, influences, below)
+    quantized = np.array([u and bool(e.min() >= _QFLOOR * QUANT_ANGLE)
+                          for u, e in zip(unit, eps, strict=True)])
+    bpk = [2 * 4 if q else 4 * int(np.prod(c.values.shape[1:]))
+           for q, c in zip(quantized, cands, strict=True)]
+    twins = _twin_sets(cands)
+    for t in twins:
+        e = np.minimum.reduce([eps[c] for c in t])
+        for c in t:
+            eps[c] = e.copy()
+        quantized[t] = quantized[t].all()
+    return _Keys(cands, rest, [e.copy() for e in eps], quantized, unit,
+                 _share_times(cands, eps, rest, bpk, twins), twins)
+
+
+def _verified(keys: _Keys, animation: Animation, end: float, bounder: _Bound, limit: F64,
+              grid: F64, below_skin: NDArray) -> tuple[Animation, F64, int]:
+    """Tighten ``keys`` (:func:`_tighten`) until their bound on the dense ``grid`` keeps
+    within ``limit`` (as stored, and normalised too where rotations are quantized), at most
+    :data:`_MAX_PASSES` passes, bounding again only the frames the changed keys span. Returns
+    the clip, its bound (F, J) and the passes."""
+    bounder.both = False
+    bounder.reset()
+    simple = keys.animation(animation, end)
+    bound = bounder(simple)
+    passes = 1
+    while passes < _MAX_PASSES:
+        if not np.any(bound > limit):
+            if bounder.both or not keys.quantized.any():
+                break
+            bounder.both = True  # passes as stored: check it normalised too
+            bound = np.maximum(bound, bounder.normalised(simple))
+            continue
+        spans, nodes = _tighten(keys, bound, limit, grid, below_skin,
+                                passes >= _MAX_PASSES // 2)
+        simple = keys.animation(animation, end)
+        passes += 1
+        if not spans:
+            continue
+        idx = _frames_within(grid, spans)
+        bound[idx] = bounder(simple, idx, nodes)
+    return simple, bound, passes
+
+
+def _frames_within(grid: F64, spans: list[tuple[float, float]]) -> I64:
+    """Indexes of the ``grid`` times inside any of the closed ``spans`` (lo, hi)."""
+    lo, hi = np.array(spans).T
+    edge = np.zeros(grid.size + 1, dtype=np.int64)
+    np.add.at(edge, np.searchsorted(grid, lo, side="left"), 1)
+    np.add.at(edge, np.searchsorted(grid, hi, side="right"), -1)
+    return np.flatnonzero(np.cumsum(edge)[:-1] > 0)
 
 
 def _limit(animation: Animation, cands: list[Channel], ref: Animation, bounder: _Bound,
@@ -1072,10 +1113,10 @@ def _limit(animation: Animation, cands: list[Channel], ref: Animation, bounder: 
         measured = poser.worst(full, ref, np.union1d(spread, top))
         if measured > tol:
             raise Skin2GltfError(
-                f"--simplify: {animation.title} is already {measured / diagonal:.3g} of "
-                f"the diagonal off the input before simplifying (resampled at another rate "
-                f"than its keys), more than {tolerance:g}: give a larger tolerance, or leave "
-                f"out --resample (or resample at the input's own key rate)")
+                f"{animation.title} is already {measured / diagonal:.3g} of the diagonal off "
+                f"the input before simplifying (resampled at another rate than its keys), more "
+                f"than {tolerance:g}: give a larger tolerance, or leave out --resample (or "
+                f"resample at the input's own key rate)", option="simplify")
     # The float32 that a glTF stores limits how closely the keys can come: a hair of slack.
     limit = np.maximum(tol, e0 * (1.0 + 1e-9))
     return limit, max(tol - float(e0.max(initial=0.0)), 0.25 * tol)
@@ -1093,6 +1134,8 @@ def simplify_rig(rig: Rig, tolerance: float, max_influences: int | None = 4,
     shown = rig if max_influences is None else with_max_influences(rig, max_influences)
     inputs = rig.animations if reference is None else reference.animations
     if len(inputs) != len(rig.animations):
+        # A caller's mistake, not bad input: the CLI's reference is the same rig before
+        # resampling, clip for clip. So a ValueError, which no command turns into its message.
         raise ValueError("simplify_rig: the reference must have the rig's clips")
     out, reports = [], []
     for a, ref in zip(rig.animations, inputs, strict=True):
