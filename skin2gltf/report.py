@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from .rig import Rig, node_name
+from .rig import Mesh, Rig, node_name
 from .words import count
 
 
@@ -72,23 +72,7 @@ def describe(rig: Rig) -> dict[str, Any]:
         ],
         "nodes_with_meshes": len(mesh_nodes) + sum(1 for m in rig.meshes if m.node is None),
         "skins": [{"name": s.name, "joints": int(s.joints.shape[0])} for s in rig.skins],
-        "meshes": [
-            {
-                "name": m.name,
-                "vertices": int(m.positions.shape[0]),
-                "triangles": int(m.faces.shape[0]),
-                "max_influences": m.max_influences,
-                "skinned": m.skin is not None,
-                "node": None if m.node is None else node_name(sk.names, m.node),
-                "material": m.material,
-                "morph_targets": len(m.targets),
-                "target_names": _target_names(rig, m),
-                "attributes": sorted(
-                    ["POSITION"] + (["NORMAL"] if m.normals is not None else [])
-                    + (["TEXCOORD_0"] if m.uvs is not None else []) + list(m.attributes)),
-            }
-            for m in rig.meshes
-        ],
+        "meshes": [_mesh_entry(rig, m) for m in rig.meshes],
         "vertices": sum(int(m.positions.shape[0]) for m in rig.meshes),
         "triangles": sum(int(m.faces.shape[0]) for m in rig.meshes),
         "max_influences": max((m.max_influences for m in rig.meshes), default=0),
@@ -108,19 +92,32 @@ def describe(rig: Rig) -> dict[str, Any]:
         "guesses": list(rig.guesses),
         "warnings": list(rig.warnings),
         "clips": [
-            {
-                "index": k,
-                "name": a.name,
-                "duration": a.duration,
-                "keys": a.key_count,
-                "channels": len(a.channels),
-                "interpolations": sorted({c.interpolation for c in a.channels}),
-            }
+            {"index": k, "name": a.name, "duration": a.duration, "keys": a.key_count,
+             "channels": len(a.channels),
+             "interpolations": sorted({c.interpolation for c in a.channels})}
             for k, a in enumerate(rig.animations)
         ],
         "notes": list(rig.notes),
         "repairs": list(rig.repairs),
         "problems": written_problems(rig),
+    }
+
+
+def _mesh_entry(rig: Rig, m: Mesh) -> dict[str, Any]:
+    """:func:`describe`'s entry of one mesh."""
+    return {
+        "name": m.name,
+        "vertices": int(m.positions.shape[0]),
+        "triangles": int(m.faces.shape[0]),
+        "max_influences": m.max_influences,
+        "skinned": m.skin is not None,
+        "node": None if m.node is None else node_name(rig.skeleton.names, m.node),
+        "material": m.material,
+        "morph_targets": len(m.targets),
+        "target_names": _target_names(rig, m),
+        "attributes": sorted(
+            ["POSITION"] + (["NORMAL"] if m.normals is not None else [])
+            + (["TEXCOORD_0"] if m.uvs is not None else []) + list(m.attributes)),
     }
 
 
@@ -135,26 +132,7 @@ def _target_names(rig: Rig, m: Any) -> list[str] | None:
 def format_text(info: dict[str, Any]) -> str:
     """The summary as indented text for a terminal."""
     names = [j["name"] for j in info["nodes"]]
-    lines = [f"rig {info['name']}: {count(len(names), 'node')}, "
-             f"{count(info['vertices'], 'vertex')}, "
-             f"{count(info['triangles'], 'triangle')}, "
-             f"up to {count(info['max_influences'], 'influence')}"]
-    lines.append(f"scene: {info['scene'] if info['scene'] is not None else '(unnamed)'}; "
-                 f"{count(len(info['skins']), 'skin')}, "
-                 f"{count(len(info['materials']), 'material')}, "
-                 f"{count(info['textures'], 'texture')}, "
-                 f"{count(len(info['images']), 'image')}, "
-                 f"{count(info['cameras'], 'camera')}")
-    size = info["size"]
-    if size is not None:
-        (x0, y0, z0), (x1, y1, z1) = size["min"], size["max"]
-        lines.append(f"size: {size['height']:.4g} m tall (y); box x {x0:.4g} to {x1:.4g}, "
-                     f"y {y0:.4g} to {y1:.4g}, z {z0:.4g} to {z1:.4g} m (rest pose of the "
-                     f"{size['of']}, Y up as written)")
-    for g in info["guesses"]:
-        lines.append(f"guess: {g}")
-    if info["extensions"]:
-        lines.append(f"extensions: {', '.join(info['extensions'])}")
+    lines = _summary_lines(info)
     lines.append("nodes:")
     for j in info["nodes"]:
         parent = names[j["parent"]] if j["parent"] >= 0 else "-"
@@ -163,15 +141,7 @@ def format_text(info: dict[str, Any]) -> str:
         lines.append(f"skin {s['name'] if s['name'] is not None else k}: "
                      f"{count(s['joints'], 'joint')}")
     lines.append("meshes:")
-    for m in info["meshes"]:
-        how = (f"skinned, up to {count(m['max_influences'], 'influence')}" if m["skinned"]
-               else f"rigid on {m['node']}")
-        extra = f", {count(m['morph_targets'], 'morph target')}" if m["morph_targets"] else ""
-        if m["target_names"]:
-            extra += f" ({', '.join(m['target_names'])})"
-        mat = f", material {m['material']}" if m["material"] is not None else ""
-        lines.append(f"  {m['name']}: {count(m['vertices'], 'vertex')}, "
-                     f"{count(m['triangles'], 'triangle')}, {how}{extra}{mat}")
+    lines.extend(_mesh_line(m) for m in info["meshes"])
     for k, m in enumerate(info["materials"]):
         ext = f", {', '.join(m['extensions'])}" if m["extensions"] else ""
         lines.append(f"material {_numbered(k, m['name'])}: {m['alpha_mode'].lower()}"
@@ -194,6 +164,44 @@ def format_text(info: dict[str, Any]) -> str:
     for p in info["problems"]:
         lines.append(f"  {p}")
     return "\n".join(lines)
+
+
+def _summary_lines(info: dict[str, Any]) -> list[str]:
+    """:func:`format_text`'s first lines: the counts, the scene, the size, the guesses and the
+    extensions."""
+    lines = [f"rig {info['name']}: {count(len(info['nodes']), 'node')}, "
+             f"{count(info['vertices'], 'vertex')}, "
+             f"{count(info['triangles'], 'triangle')}, "
+             f"up to {count(info['max_influences'], 'influence')}"]
+    lines.append(f"scene: {info['scene'] if info['scene'] is not None else '(unnamed)'}; "
+                 f"{count(len(info['skins']), 'skin')}, "
+                 f"{count(len(info['materials']), 'material')}, "
+                 f"{count(info['textures'], 'texture')}, "
+                 f"{count(len(info['images']), 'image')}, "
+                 f"{count(info['cameras'], 'camera')}")
+    size = info["size"]
+    if size is not None:
+        (x0, y0, z0), (x1, y1, z1) = size["min"], size["max"]
+        lines.append(f"size: {size['height']:.4g} m tall (y); box x {x0:.4g} to {x1:.4g}, "
+                     f"y {y0:.4g} to {y1:.4g}, z {z0:.4g} to {z1:.4g} m (rest pose of the "
+                     f"{size['of']}, Y up as written)")
+    for g in info["guesses"]:
+        lines.append(f"guess: {g}")
+    if info["extensions"]:
+        lines.append(f"extensions: {', '.join(info['extensions'])}")
+    return lines
+
+
+def _mesh_line(m: dict[str, Any]) -> str:
+    """:func:`format_text`'s line of one mesh."""
+    how = (f"skinned, up to {count(m['max_influences'], 'influence')}" if m["skinned"]
+           else f"rigid on {m['node']}")
+    extra = f", {count(m['morph_targets'], 'morph target')}" if m["morph_targets"] else ""
+    if m["target_names"]:
+        extra += f" ({', '.join(m['target_names'])})"
+    mat = f", material {m['material']}" if m["material"] is not None else ""
+    return (f"  {m['name']}: {count(m['vertices'], 'vertex')}, "
+            f"{count(m['triangles'], 'triangle')}, {how}{extra}{mat}")
 
 
 def format_quality(report: dict[str, Any], frames: bool = False) -> str:
