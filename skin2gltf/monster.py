@@ -133,19 +133,7 @@ def _layout() -> tuple[list[str], list[int], F64, dict[str, F64]]:
         parent = f"tail_{i + 1}"
     for leg in LEGS:
         front = leg.startswith("front")
-        sx = 1.0 if leg.endswith("left") else -1.0
-        z = 0.36 if front else -0.40
-        hip = np.array([0.22 * sx, 0.74, z])
-        ankle = np.array([0.27 * sx, _ANKLE_HEIGHT, z + 0.02])
-        # Two bones of equal length; elbows bend backwards, knees forwards.
-        d = ankle[1:] - hip[1:]
-        half = 0.5 * np.sqrt(d @ d)
-        back = np.array([-d[1], d[0]]) / (2.0 * half)
-        off = np.sqrt(_LEG_BONE**2 - half**2) * (1.0 if front else -1.0)
-        knee_yz = 0.5 * (hip[1:] + ankle[1:]) + off * back
-        knee = np.array([0.5 * (hip[0] + ankle[0]), knee_yz[0], knee_yz[1]])
-        toe = ankle + np.array([0.0, -0.06, 0.15])
-        tip = toe + np.array([0.0, -0.015, 0.09])
+        hip, knee, ankle, toe, tip = _leg_points(leg)
         add(f"leg_{leg}_upper", "chest" if front else "hips", hip)
         add(f"leg_{leg}_lower", f"leg_{leg}_upper", knee)
         add(f"leg_{leg}_foot", f"leg_{leg}_lower", ankle)
@@ -155,6 +143,25 @@ def _layout() -> tuple[list[str], list[int], F64, dict[str, F64]]:
         tips[f"leg_{leg}_foot"] = world[-1]
         tips[f"leg_{leg}_toe"] = _snap(tip)
     return names, parents, np.array(world), tips
+
+
+def _leg_points(leg: str) -> tuple[F64, F64, F64, F64, F64]:
+    """Rest world positions of one leg's hip, knee, ankle and toe joints and its toe's tip."""
+    front = leg.startswith("front")
+    sx = 1.0 if leg.endswith("left") else -1.0
+    z = 0.36 if front else -0.40
+    hip = np.array([0.22 * sx, 0.74, z])
+    ankle = np.array([0.27 * sx, _ANKLE_HEIGHT, z + 0.02])
+    # Two bones of equal length; elbows bend backwards, knees forwards.
+    d = ankle[1:] - hip[1:]
+    half = 0.5 * np.sqrt(d @ d)
+    back = np.array([-d[1], d[0]]) / (2.0 * half)
+    off = np.sqrt(_LEG_BONE**2 - half**2) * (1.0 if front else -1.0)
+    knee_yz = 0.5 * (hip[1:] + ankle[1:]) + off * back
+    knee = np.array([0.5 * (hip[0] + ankle[0]), knee_yz[0], knee_yz[1]])
+    toe = ankle + np.array([0.0, -0.06, 0.15])
+    tip = toe + np.array([0.0, -0.015, 0.09])
+    return hip, knee, ankle, toe, tip
 
 
 def _skeleton() -> tuple[Skeleton, F64, dict[str, F64]]:
@@ -243,19 +250,7 @@ def _tube(
     grad = np.gradient(dense[:, :3], s_dense, axis=0)
     tangent = _unit(np.column_stack([np.interp(s, s_dense, grad[:, k]) for k in range(3)]))
     rows = s.shape[0]
-    # Rotation-minimising frames by double reflection (Wang et al. 2008).
-    side = np.empty((rows, 3))
-    b = ref - (ref @ tangent[0]) * tangent[0]
-    side[0] = b / np.sqrt(b @ b)
-    for i in range(rows - 1):
-        v1 = centre[i + 1, :3] - centre[i, :3]
-        c1 = v1 @ v1
-        r_l = side[i] - (2.0 / c1) * (v1 @ side[i]) * v1
-        t_l = tangent[i] - (2.0 / c1) * (v1 @ tangent[i]) * v1
-        v2 = tangent[i + 1] - t_l
-        c2 = v2 @ v2
-        r_n = r_l if c2 < 1e-30 else r_l - (2.0 / c2) * (v2 @ r_l) * v2
-        side[i + 1] = _unit(r_n - (r_n @ tangent[i + 1]) * tangent[i + 1])
+    side = _sweep_frames(centre[:, :3], tangent, ref)
     up = np.cross(tangent, side)
     ang = 2.0 * np.pi * np.arange(segments) / segments
     cos, sin = np.cos(ang)[None, :, None], np.sin(ang)[None, :, None]
@@ -265,6 +260,34 @@ def _tube(
         + (factor * centre[:, 4])[:, None, None] * sin * up[:, None, :]
     )
     welded = _snap(np.concatenate([ring.reshape(-1, 3), dense[[0, -1], :3]]))
+    welded_normals = _snap(vertex_normals(welded, _welded_faces(rows, segments)))
+    src, faces, uvs = _split_seams(rows, segments, s / length)
+    return welded[src], faces, _unit(welded_normals[src]), uvs
+
+
+def _sweep_frames(centre: F64, tangent: F64, ref: F64) -> F64:
+    """Unit side vectors (rows, 3) of the rings at ``centre`` (rows, 3) with unit ``tangent``
+    (rows, 3): rotation-minimising frames by double reflection (Wang et al. 2008), starting
+    from ``ref`` made normal to the first tangent."""
+    rows = centre.shape[0]
+    side = np.empty((rows, 3))
+    b = ref - (ref @ tangent[0]) * tangent[0]
+    side[0] = b / np.sqrt(b @ b)
+    for i in range(rows - 1):
+        v1 = centre[i + 1] - centre[i]
+        c1 = v1 @ v1
+        r_l = side[i] - (2.0 / c1) * (v1 @ side[i]) * v1
+        t_l = tangent[i] - (2.0 / c1) * (v1 @ tangent[i]) * v1
+        v2 = tangent[i + 1] - t_l
+        c2 = v2 @ v2
+        r_n = r_l if c2 < 1e-30 else r_l - (2.0 / c2) * (v2 @ r_l) * v2
+        side[i + 1] = _unit(r_n - (r_n @ tangent[i + 1]) * tangent[i + 1])
+    return side
+
+
+def _welded_faces(rows: int, segments: int) -> I64:
+    """Triangles of the welded tube: ``rows`` rings of ``segments`` vertices, then the two
+    poles (vertices ``rows * segments`` and the one after)."""
     pole0, pole1 = rows * segments, rows * segments + 1
     j = np.arange(segments)
     j1 = (j + 1) % segments
@@ -274,15 +297,21 @@ def _tube(
         wf += [np.column_stack([a + j, a + j1, c + j1]), np.column_stack([a + j, c + j1, c + j])]
     last = (rows - 1) * segments
     wf.append(np.column_stack([last + j, last + j1, np.full(segments, pole1)]))
-    welded_faces = np.concatenate(wf)
-    welded_normals = _snap(vertex_normals(welded, welded_faces))
+    return np.concatenate(wf)
 
-    # Split vertices: rings of segments + 1 (seam repeated), one pole copy per segment.
+
+def _split_seams(rows: int, segments: int, v_rows: F64) -> tuple[I64, I64, F64]:
+    """The tube with its seam and poles split for the UVs: rings of ``segments + 1`` vertices
+    (the seam repeated), one pole copy per segment. Returns each split vertex's welded vertex
+    (see :func:`_welded_faces`), the split triangles and the snapped uvs; ``v_rows`` (rows,)
+    is each ring's v."""
+    pole0, pole1 = rows * segments, rows * segments + 1
+    j = np.arange(segments)
     cols = segments + 1
     jj = np.arange(cols)
     ring_src = (np.arange(rows)[:, None] * segments + (jj % segments)[None, :]).reshape(-1)
     src = np.concatenate([ring_src, np.full(segments, pole0), np.full(segments, pole1)])
-    v_ring = np.repeat(s / length, cols)
+    v_ring = np.repeat(v_rows, cols)
     u_ring = np.tile(jj / segments, rows)
     u_pole = (j + 0.5) / segments
     uvs = np.column_stack(
@@ -299,8 +328,7 @@ def _tube(
                   np.column_stack([a + j, c + j + 1, c + j])]
     last = (rows - 1) * cols
     faces.append(np.column_stack([last + j, last + j + 1, p1 + j]))
-    normals = _unit(welded_normals[src])
-    return welded[src], np.concatenate(faces), normals, _snap(uvs)
+    return src, np.concatenate(faces), _snap(uvs)
 
 
 # --------------------------------------------------------------------------- weights
@@ -395,7 +423,19 @@ def _top(pos: F64, z: float) -> float:
 
 
 def _model(names: list[str], world: F64, tips: dict[str, F64]) -> Mesh:
+    """The monster's mesh: the pieces in order (trunk, spikes, head, legs) with their weights."""
     b = _Builder(names, world, tips)
+    body, tail = _trunk(b)
+    _spikes(b, body, tail)
+    _head(b)
+    ji = {n: i for i, n in enumerate(names)}
+    for leg in LEGS:
+        _leg(b, leg, *(world[ji[f"leg_{leg}_{p}"]] for p in ("upper", "lower", "foot", "toe")))
+    return b.mesh()
+
+
+def _trunk(b: _Builder) -> tuple[F64, F64]:
+    """The body (hips to head) and the tail; returns their positions."""
     legs_upper = {f"leg_{leg}_upper": 0.3 for leg in LEGS}
     body = b.add(
         "body",
@@ -421,7 +461,11 @@ def _model(names: list[str], world: F64, tips: dict[str, F64]) -> Mesh:
         ),
         {"hips": 1.0, **{f"tail_{i}": 1.0 for i in range(1, 7)}},
     )
-    # Spikes along the back and the tail, each rigidly on the bone under it.
+    return body, tail
+
+
+def _spikes(b: _Builder, body: F64, tail: F64) -> None:
+    """Spikes along the back and the tail, each rigidly on the bone under it."""
     spine_bones = {"hips": 1.0, "spine_1": 1.0, "spine_2": 1.0, "chest": 1.0, "neck_1": 1.0,
                    "neck_2": 1.0}
     tail_bones = {f"tail_{i}": 1.0 for i in range(1, 7)}
@@ -440,6 +484,10 @@ def _model(names: list[str], world: F64, tips: dict[str, F64]) -> Mesh:
             spine_bones if part is body else tail_bones,
             attach=(0.0, y - 0.1, z),
         )
+
+
+def _head(b: _Builder) -> None:
+    """The head and the jaw, then each side's eye, brow, nostril, horn, teeth and fang."""
     b.add(
         "head",
         _tube(
@@ -462,88 +510,82 @@ def _model(names: list[str], world: F64, tips: dict[str, F64]) -> Mesh:
         {"jaw": 1.0},
         on_head=True,
     )
-    head = {"head": 1.0}
     for sx, side in ((1.0, "left"), (-1.0, "right")):
-        b.add(f"eye_{side}",
-              _tube(_mirror(sx, [[0.11, 1.25, 0.985, 0.045, 0.045],
-                                 [0.11, 1.25, 1.015, 0.045, 0.045]]),
-                    segments=14, middle=0, cap=5, ref=_Y),
-              head, attach=(0.0, 1.13, 1.0), on_head=True)
-        b.add(f"brow_{side}",
-              _tube(_mirror(sx, [[0.07, 1.31, 0.93, 0.05, 0.03], [0.11, 1.30, 1.00, 0.05, 0.03],
-                                 [0.11, 1.28, 1.04, 0.04, 0.025]]),
-                    segments=12, middle=3, cap=3, ref=_Y),
-              head, attach=(0.0, 1.13, 1.0), on_head=True)
-        b.add(f"nostril_{side}",
-              _tube(_mirror(sx, [[0.045, 1.17, 1.25, 0.025, 0.02],
-                                 [0.045, 1.165, 1.29, 0.025, 0.02]]),
-                    segments=12, middle=0, cap=4, ref=_Y),
-              head, attach=(0.0, 1.13, 1.0), on_head=True)
-        b.add(f"horn_{side}",
-              _tube(_mirror(sx, [[0.09, 1.25, 0.90, 0.045, 0.045],
-                                 [0.15, 1.36, 0.82, 0.036, 0.036],
-                                 [0.21, 1.43, 0.70, 0.025, 0.025],
-                                 [0.24, 1.44, 0.58, 0.014, 0.014],
-                                 [0.25, 1.41, 0.49, 0.002, 0.002]]),
-                    segments=12, middle=16, cap=3, ref=_Y),
-              head, attach=(0.0, 1.13, 1.0), on_head=True)
-        # Upper teeth hang from the snout, lower teeth stand on the jaw; a long fang each side
-        # hangs outside the jaw.
-        for k, z in enumerate((1.02, 1.10, 1.17)):
-            x = sx * (0.085 - 0.1 * (z - 1.02))
-            b.add(f"tooth_upper_{side}_{k + 1}",
-                  _tube([[x, 1.07, z, 0.014, 0.014], [x, 1.005, z + 0.005, 0.002, 0.002]],
-                        segments=6, middle=1, cap=2, ref=_X),
-                  head, attach=(0.0, 1.13, 1.0), on_head=True)
-            b.add(f"tooth_lower_{side}_{k + 1}",
-                  _tube([[0.93 * x, 1.02, z + 0.04, 0.013, 0.013],
-                         [0.93 * x, 1.075, z + 0.035, 0.002, 0.002]],
-                        segments=6, middle=1, cap=2, ref=_X),
-                  {"jaw": 1.0}, attach=(0.0, 1.0, 1.0), on_head=True)
-        b.add(f"fang_{side}",
-              _tube(_mirror(sx, [[0.085, 1.08, 1.215, 0.02, 0.02],
-                                 [0.09, 1.00, 1.225, 0.012, 0.012],
-                                 [0.087, 0.945, 1.23, 0.002, 0.002]]),
-                    segments=8, middle=4, cap=3, ref=_X),
-              head, attach=(0.0, 1.13, 1.0), on_head=True)
+        _face_side(b, sx, side)
 
-    ji = {n: i for i, n in enumerate(names)}
-    for leg in LEGS:
-        front = leg.startswith("front")
-        parent = "chest" if front else "hips"
-        up, lo, ft, toe = (world[ji[f"leg_{leg}_{p}"]] for p in ("upper", "lower", "foot", "toe"))
-        thick = 1.0 if front else 1.12
-        nodes = [[*(up + [0, 0.12, 0]), 0.09 * thick, 0.09 * thick],
-                 [*up, 0.13 * thick, 0.14 * thick],
-                 [*(0.5 * (up + lo)), 0.105 * thick, 0.12 * thick],
-                 [*lo, 0.08, 0.085],
-                 [*(0.5 * (lo + ft)), 0.07, 0.07],
-                 [*ft, 0.06, 0.062],
-                 [*(ft + [0, -0.04, 0.01]), 0.055, 0.055]]
+
+def _face_side(b: _Builder, sx: float, side: str) -> None:
+    """One side's pieces on the head (``sx`` 1 for the left, -1 for the right), each rigidly
+    on the head joint but the lower teeth, on the jaw."""
+    def on_head(name: str, nodes: list[list[float]], segments: int, middle: int, cap: int,
+                ref: F64) -> None:
+        b.add(name, _tube(nodes, segments=segments, middle=middle, cap=cap, ref=ref),
+              {"head": 1.0}, attach=(0.0, 1.13, 1.0), on_head=True)
+
+    on_head(f"eye_{side}", _mirror(sx, [[0.11, 1.25, 0.985, 0.045, 0.045],
+                                        [0.11, 1.25, 1.015, 0.045, 0.045]]), 14, 0, 5, _Y)
+    on_head(f"brow_{side}", _mirror(sx, [[0.07, 1.31, 0.93, 0.05, 0.03],
+                                         [0.11, 1.30, 1.00, 0.05, 0.03],
+                                         [0.11, 1.28, 1.04, 0.04, 0.025]]), 12, 3, 3, _Y)
+    on_head(f"nostril_{side}", _mirror(sx, [[0.045, 1.17, 1.25, 0.025, 0.02],
+                                            [0.045, 1.165, 1.29, 0.025, 0.02]]), 12, 0, 4, _Y)
+    on_head(f"horn_{side}", _mirror(sx, [[0.09, 1.25, 0.90, 0.045, 0.045],
+                                         [0.15, 1.36, 0.82, 0.036, 0.036],
+                                         [0.21, 1.43, 0.70, 0.025, 0.025],
+                                         [0.24, 1.44, 0.58, 0.014, 0.014],
+                                         [0.25, 1.41, 0.49, 0.002, 0.002]]), 12, 16, 3, _Y)
+    # Upper teeth hang from the snout, lower teeth stand on the jaw; a long fang each side
+    # hangs outside the jaw.
+    for k, z in enumerate((1.02, 1.10, 1.17)):
+        x = sx * (0.085 - 0.1 * (z - 1.02))
+        on_head(f"tooth_upper_{side}_{k + 1}",
+                [[x, 1.07, z, 0.014, 0.014], [x, 1.005, z + 0.005, 0.002, 0.002]], 6, 1, 2, _X)
+        b.add(f"tooth_lower_{side}_{k + 1}",
+              _tube([[0.93 * x, 1.02, z + 0.04, 0.013, 0.013],
+                     [0.93 * x, 1.075, z + 0.035, 0.002, 0.002]],
+                    segments=6, middle=1, cap=2, ref=_X),
+              {"jaw": 1.0}, attach=(0.0, 1.0, 1.0), on_head=True)
+    on_head(f"fang_{side}", _mirror(sx, [[0.085, 1.08, 1.215, 0.02, 0.02],
+                                         [0.09, 1.00, 1.225, 0.012, 0.012],
+                                         [0.087, 0.945, 1.23, 0.002, 0.002]]), 8, 4, 3, _X)
+
+
+def _leg(b: _Builder, leg: str, up: F64, lo: F64, ft: F64, toe: F64) -> None:
+    """One leg's tube, its paw and three claws; ``up``, ``lo``, ``ft`` and ``toe`` are its
+    joints' rest world positions."""
+    front = leg.startswith("front")
+    parent = "chest" if front else "hips"
+    thick = 1.0 if front else 1.12
+    nodes = [[*(up + [0, 0.12, 0]), 0.09 * thick, 0.09 * thick],
+             [*up, 0.13 * thick, 0.14 * thick],
+             [*(0.5 * (up + lo)), 0.105 * thick, 0.12 * thick],
+             [*lo, 0.08, 0.085],
+             [*(0.5 * (lo + ft)), 0.07, 0.07],
+             [*ft, 0.06, 0.062],
+             [*(ft + [0, -0.04, 0.01]), 0.055, 0.055]]
+    b.add(
+        f"leg_{leg}",
+        _tube(nodes, segments=20, middle=28, cap=4),
+        {parent: 0.6, f"leg_{leg}_upper": 1.0, f"leg_{leg}_lower": 1.0,
+         f"leg_{leg}_foot": 0.6},
+    )
+    x, z = ft[0], ft[2]
+    b.add(
+        f"paw_{leg}",
+        _tube([[x, 0.072, z - 0.08, 0.08, 0.06], [x, 0.07, z + 0.01, 0.095, 0.068],
+               [x, 0.06, z + 0.14, 0.09, 0.058], [x, 0.052, z + 0.24, 0.065, 0.045]],
+              segments=20, middle=10, cap=4, ref=_X, cap_scale=(0.8, 0.8)),
+        {f"leg_{leg}_lower": 0.3, f"leg_{leg}_foot": 1.0, f"leg_{leg}_toe": 1.0},
+    )
+    for k, dx in enumerate((-0.05, 0.0, 0.05)):
+        cx = x + dx
         b.add(
-            f"leg_{leg}",
-            _tube(nodes, segments=20, middle=28, cap=4),
-            {parent: 0.6, f"leg_{leg}_upper": 1.0, f"leg_{leg}_lower": 1.0,
-             f"leg_{leg}_foot": 0.6},
+            f"claw_{leg}_{k + 1}",
+            _tube([[cx, 0.045, z + 0.20, 0.017, 0.017], [cx, 0.035, z + 0.27, 0.011, 0.011],
+                   [cx, 0.006, z + 0.305, 0.002, 0.002]],
+                  segments=6, middle=2, cap=2, ref=_X),
+            {f"leg_{leg}_toe": 1.0}, attach=toe,
         )
-        x, z = ft[0], ft[2]
-        b.add(
-            f"paw_{leg}",
-            _tube([[x, 0.072, z - 0.08, 0.08, 0.06], [x, 0.07, z + 0.01, 0.095, 0.068],
-                   [x, 0.06, z + 0.14, 0.09, 0.058], [x, 0.052, z + 0.24, 0.065, 0.045]],
-                  segments=20, middle=10, cap=4, ref=_X, cap_scale=(0.8, 0.8)),
-            {f"leg_{leg}_lower": 0.3, f"leg_{leg}_foot": 1.0, f"leg_{leg}_toe": 1.0},
-        )
-        for k, dx in enumerate((-0.05, 0.0, 0.05)):
-            cx = x + dx
-            b.add(
-                f"claw_{leg}_{k + 1}",
-                _tube([[cx, 0.045, z + 0.20, 0.017, 0.017], [cx, 0.035, z + 0.27, 0.011, 0.011],
-                       [cx, 0.006, z + 0.305, 0.002, 0.002]],
-                      segments=6, middle=2, cap=2, ref=_X),
-                {f"leg_{leg}_toe": 1.0}, attach=toe,
-            )
-    return b.mesh()
 
 
 # --------------------------------------------------------------------------- walk cycle
