@@ -156,72 +156,23 @@ class PreviewScene:
     track: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        positions = np.asarray(self.positions, dtype=np.float64)
-        if positions.ndim != 3 or positions.shape[2] != 3 or positions.shape[:2] < (1, 1):
-            raise ValueError(f"positions must be (F, V, 3) with F, V >= 1, got {positions.shape}")
-        if not np.all(np.isfinite(positions)):
-            raise ValueError("positions contain NaN or infinity")
+        positions = _positions(self.positions)
         n_frames, n_verts = positions.shape[:2]
-
-        faces = np.asarray(self.faces)
-        if faces.size == 0:
-            faces = faces.reshape(0, 3)
-        if faces.ndim != 2 or faces.shape[1] != 3:
-            raise ValueError(f"faces must be (T, 3), got {faces.shape}")
-        if faces.size and not np.issubdtype(faces.dtype, np.integer):
-            raise ValueError(f"faces must hold integers, got dtype {faces.dtype}")
-        faces = faces.astype(np.int64)
-        if faces.size and (faces.min() < 0 or faces.max() >= n_verts):
-            raise ValueError(f"faces index outside 0..{n_verts - 1}")
-
+        faces = _faces(self.faces, n_verts)
         times = np.asarray(self.times, dtype=np.float64).reshape(-1)
         if times.shape != (n_frames,):
             raise ValueError(f"times must be ({n_frames},), got {np.shape(self.times)}")
-
-        colors = self.colors
-        if colors is not None:
-            colors = np.asarray(colors, dtype=np.float64)
-            if colors.shape != (n_verts, 3):
-                raise ValueError(f"colors must be ({n_verts}, 3), got {colors.shape}")
-            colors = np.clip(np.nan_to_num(colors), 0.0, 1.0)
-
-        joints, parents = self.joints, self.parents
-        if (joints is None) != (parents is None):
-            raise ValueError("joints and parents must be given together")
-        if joints is not None:
-            joints = np.asarray(joints, dtype=np.float64)
-            if joints.ndim != 3 or joints.shape[0] != n_frames or joints.shape[2] != 3:
-                raise ValueError(f"joints must be ({n_frames}, J, 3), got {joints.shape}")
-            if not np.all(np.isfinite(joints)):
-                raise ValueError("joints contain NaN or infinity")
-            parents = np.asarray(parents).reshape(-1)
-            if parents.shape != (joints.shape[1],):
-                raise ValueError(f"parents must be ({joints.shape[1]},), got {parents.shape}")
-            if parents.size and not np.issubdtype(parents.dtype, np.integer):
-                raise ValueError(f"parents must hold integers, got dtype {parents.dtype}")
-            parents = parents.astype(np.int64)
-            if parents.size and (parents.min() < -1 or parents.max() >= joints.shape[1]):
-                raise ValueError("parents index outside -1..J-1")
-
-        if self.looks is not None:
-            for look in self.looks:
-                if not 0 <= look.start <= look.stop <= faces.shape[0]:
-                    raise ValueError(f"a look's faces {look.start}..{look.stop} are outside "
-                                     f"0..{faces.shape[0]}")
+        colors = None if self.colors is None else _colors(self.colors, n_verts)
+        joints, parents = _joints_and_parents(self.joints, self.parents, n_frames)
+        for look in self.looks or ():
+            if not 0 <= look.start <= look.stop <= faces.shape[0]:
+                raise ValueError(f"a look's faces {look.start}..{look.stop} are outside "
+                                 f"0..{faces.shape[0]}")
         for name in ("uvs", "vertex_colors"):
-            a = getattr(self, name)
-            if a is not None:
-                a = np.asarray(a, dtype=np.float64)
-                if a.ndim != 2 or a.shape[0] != n_verts:
-                    raise ValueError(f"{name} must have one row per vertex, got {a.shape}")
-                setattr(self, name, a)
+            if getattr(self, name) is not None:
+                setattr(self, name, _per_vertex(name, getattr(self, name), n_verts))
         if self.frame_also is not None:
-            also = np.asarray(self.frame_also, dtype=np.float64)
-            if not (also.ndim == 2 or (also.ndim == 3 and also.shape[0] == n_frames)) or (
-                    also.shape[-1] != 3):
-                raise ValueError(f"frame_also must be (N, 3) or ({n_frames}, N, 3), got "
-                                 f"{also.shape}")
-            self.frame_also = also
+            self.frame_also = _frame_also(self.frame_also, n_frames)
         track = positions.mean(axis=1) if self.track is None else np.asarray(
             self.track, dtype=np.float64)
         if track.shape != (n_frames, 3) or not np.all(np.isfinite(track)):
@@ -234,6 +185,88 @@ class PreviewScene:
     def n_frames(self) -> int:
         """int : Number of sampled frames ``F``."""
         return int(self.positions.shape[0])
+
+
+# Every check in this module raises ValueError, not Skin2GltfError: the arrays come from code
+# inside the package (preview.scene_arrays), the mode, camera and camera motion from the CLI's
+# choices, the frame indices and the contact sheet's cells from preview, so a bad one is a
+# caller's bug. The one a user can cause, a --size below 16 pixels, reaches the user through
+# preview.render_preview, which words it as "preview: ...".
+
+
+def _positions(a: Any) -> np.ndarray:
+    """``(F, V, 3)`` float64 finite positions with F, V >= 1."""
+    positions = np.asarray(a, dtype=np.float64)
+    if positions.ndim != 3 or positions.shape[2] != 3 or positions.shape[:2] < (1, 1):
+        raise ValueError(f"positions must be (F, V, 3) with F, V >= 1, got {positions.shape}")
+    if not np.all(np.isfinite(positions)):
+        raise ValueError("positions contain NaN or infinity")
+    return positions
+
+
+def _faces(a: Any, n_verts: int) -> np.ndarray:
+    """``(T, 3)`` int64 triangles indexing ``n_verts`` vertices (an empty array: no faces)."""
+    faces = np.asarray(a)
+    if faces.size == 0:
+        faces = faces.reshape(0, 3)
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise ValueError(f"faces must be (T, 3), got {faces.shape}")
+    if faces.size and not np.issubdtype(faces.dtype, np.integer):
+        raise ValueError(f"faces must hold integers, got dtype {faces.dtype}")
+    faces = faces.astype(np.int64)
+    if faces.size and (faces.min() < 0 or faces.max() >= n_verts):
+        raise ValueError(f"faces index outside 0..{n_verts - 1}")
+    return faces
+
+
+def _colors(a: Any, n_verts: int) -> np.ndarray:
+    """``(V, 3)`` float64 colours clipped to [0, 1] (NaN as 0)."""
+    colors = np.asarray(a, dtype=np.float64)
+    if colors.shape != (n_verts, 3):
+        raise ValueError(f"colors must be ({n_verts}, 3), got {colors.shape}")
+    return np.clip(np.nan_to_num(colors), 0.0, 1.0)
+
+
+def _joints_and_parents(joints: Any, parents: Any, n_frames: int
+              ) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """``(F, J, 3)`` float64 finite joint positions and their ``(J,)`` int64 parents (-1 for
+    a root), both or neither."""
+    if (joints is None) != (parents is None):
+        raise ValueError("joints and parents must be given together")
+    if joints is None:
+        return None, None
+    joints = np.asarray(joints, dtype=np.float64)
+    if joints.ndim != 3 or joints.shape[0] != n_frames or joints.shape[2] != 3:
+        raise ValueError(f"joints must be ({n_frames}, J, 3), got {joints.shape}")
+    if not np.all(np.isfinite(joints)):
+        raise ValueError("joints contain NaN or infinity")
+    parents = np.asarray(parents).reshape(-1)
+    if parents.shape != (joints.shape[1],):
+        raise ValueError(f"parents must be ({joints.shape[1]},), got {parents.shape}")
+    if parents.size and not np.issubdtype(parents.dtype, np.integer):
+        raise ValueError(f"parents must hold integers, got dtype {parents.dtype}")
+    parents = parents.astype(np.int64)
+    if parents.size and (parents.min() < -1 or parents.max() >= joints.shape[1]):
+        raise ValueError("parents index outside -1..J-1")
+    return joints, parents
+
+
+def _per_vertex(name: str, a: Any, n_verts: int) -> np.ndarray:
+    """A float64 array of one row per vertex (``uvs``, ``vertex_colors``)."""
+    a = np.asarray(a, dtype=np.float64)
+    if a.ndim != 2 or a.shape[0] != n_verts:
+        raise ValueError(f"{name} must have one row per vertex, got {a.shape}")
+    return a
+
+
+def _frame_also(a: Any, n_frames: int) -> np.ndarray:
+    """``(N, 3)`` or ``(F, N, 3)`` float64 extra points to frame."""
+    also = np.asarray(a, dtype=np.float64)
+    if not (also.ndim == 2 or (also.ndim == 3 and also.shape[0] == n_frames)) or (
+            also.shape[-1] != 3):
+        raise ValueError(f"frame_also must be (N, 3) or ({n_frames}, N, 3), got "
+                         f"{also.shape}")
+    return also
 
 
 # --------------------------------------------------------------------------------------
@@ -913,30 +946,57 @@ def render_frames(
         data the scene lacks (``colors`` for ``'weights'``, ``joints`` for ``'skeleton'``).
     RendererUnavailable
         pyrender / OSMesa cannot be loaded.
+
+    Notes
+    -----
+    Over 60 lines for this documentation; the code is the clip's set-up: the static scene
+    (:func:`_static_scene`), what one frame draws (:class:`_Frames`) and the loop over the
+    frames (:func:`_render_each`).
     """
+    _check_mode(scene, mode)
+    view = _build_view(scene, camera, size, camera_motion)
+    width, height = _check_size(size)
+    indices = _frame_list(scene, frame_indices)
+    if not indices:
+        return []
+    pyrender = _import_pyrender()
+    ss = _supersampling(width, height)
+    pscene, cam_node = _static_scene(pyrender, view, mode)
+    frames = _Frames(pyrender, scene, mode, view)
+    try:
+        renderer = pyrender.OffscreenRenderer(width * ss, height * ss)
+    except Exception as exc:
+        raise RendererUnavailable(f"cannot create an offscreen OpenGL context: {exc!r}") from exc
+    try:
+        return _render_each(renderer, pscene, cam_node, frames, indices, ss, stamp, progress)
+    finally:
+        renderer.delete()
+
+
+def _check_mode(scene: PreviewScene, mode: str) -> None:
+    """Refuse an unknown ``mode`` or one whose data ``scene`` lacks."""
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}; expected one of {', '.join(MODES)}")
     if mode == "weights" and scene.colors is None:
         raise ValueError("mode 'weights' needs scene.colors")
     if mode == "skeleton" and scene.joints is None:
         raise ValueError("mode 'skeleton' needs scene.joints and scene.parents")
-    view = _build_view(scene, camera, size, camera_motion)
-    width, height = _check_size(size)
+
+
+def _frame_list(scene: PreviewScene, frame_indices: Sequence[int] | None) -> list[int]:
+    """The frames to render, in order: ``frame_indices`` checked, or all of them."""
     if frame_indices is None:
-        indices = list(range(scene.n_frames))
-    else:
-        indices = [int(i) for i in frame_indices]
-        bad = [i for i in indices if not 0 <= i < scene.n_frames]
-        if bad:
-            raise ValueError(f"frame index {bad[0]} outside 0..{scene.n_frames - 1}")
-    if not indices:
-        return []
+        return list(range(scene.n_frames))
+    indices = [int(i) for i in frame_indices]
+    bad = [i for i in indices if not 0 <= i < scene.n_frames]
+    if bad:
+        raise ValueError(f"frame index {bad[0]} outside 0..{scene.n_frames - 1}")
+    return indices
 
-    pyrender = _import_pyrender()
-    flags = pyrender.RenderFlags.FLAT if mode == "weights" else pyrender.RenderFlags.NONE
-    ss = _supersampling(width, height)
 
-    # Static parts: camera, lights, floor.
+def _static_scene(pyrender, view: _View, mode: str) -> tuple[Any, Any]:
+    """The pyrender scene of what stays over the clip: the camera (at the first frame's pose),
+    two directional lights fixed to it and the floor. Returns the scene and the camera node."""
     bg = [c / 255.0 for c in BACKGROUND] + [1.0]
     pscene = pyrender.Scene(bg_color=bg, ambient_light=[0.28, 0.28, 0.30])
     cam_node = pscene.add(
@@ -961,100 +1021,103 @@ def render_frames(
         material=_material(pyrender, (1.0, 1.0, 1.0, 1.0)),
     )
     pscene.add(pyrender.Mesh([floor]))
+    return pscene, cam_node
 
-    faces32 = scene.faces.astype(np.uint32)
-    if mode == "weights":
-        crisp_src, crisp_w, crisp_faces, crisp_colors = _crisp_colour_mesh(
-            scene.faces, scene.colors
-        )
-        crisp_faces32 = crisp_faces.astype(np.uint32)
+
+class _Frames:
+    """What one frame of a clip draws in a render mode: the mesh posed at that frame (and the
+    skeleton in ``skeleton`` mode), with the materials and index arrays made once per clip."""
+
+    def __init__(self, pyrender, scene: PreviewScene, mode: str, view: _View) -> None:
+        self.pyrender, self.scene, self.mode, self.view = pyrender, scene, mode, view
+        self.faces32 = scene.faces.astype(np.uint32)
+        if mode == "weights":
+            src, w, faces, colours = _crisp_colour_mesh(scene.faces, scene.colors)
+            self.crisp = (src, w, faces.astype(np.uint32), colours)
+        self.mats = _mode_materials(pyrender, mode)
+        self.look_cache: dict[int, Any] = {}
+
+    def primitives(self, fi: int) -> list:
+        """The primitives of frame ``fi``, each to be its own mesh, in drawing order."""
+        prims = self._mesh_primitives(fi)
+        if self.mode == "skeleton":
+            s_pos, s_nrm, s_col, s_faces = _skeleton_geometry(
+                self.scene.joints[fi], self.scene.parents, self.view.scale
+            )
+            prims.append(self.pyrender.Primitive(
+                positions=s_pos, normals=s_nrm, color_0=s_col,
+                indices=s_faces.astype(np.uint32), material=self.mats[1]))
+        return prims
+
+    def _mesh_primitives(self, fi: int) -> list:
+        pyrender, scene, mode, mats, faces32 = (
+            self.pyrender, self.scene, self.mode, self.mats, self.faces32)
+        pos = scene.positions[fi]
+        if not len(faces32):
+            return []  # nothing to draw but the skeleton (if any) and the floor
+        if mode == "weights":
+            src, w, crisp_faces32, colours = self.crisp
+            crisp_pos = np.einsum("vk,vkc->vc", w, pos[src])
+            return [pyrender.Primitive(positions=crisp_pos, color_0=colours,
+                                       indices=crisp_faces32, material=mats[0])]
+        nrm = vertex_normals(pos, scene.faces)
+        if mode == "shaded" and scene.looks:
+            return _look_primitives(pyrender, scene, pos, nrm, faces32, self.look_cache)
+        prims = [pyrender.Primitive(positions=pos, normals=nrm, indices=faces32,
+                                    material=mats[0])]
+        if mode == "wireframe":
+            # Pull the edges a hair towards the eye so they win the depth test.
+            eye = self.view.poses[fi, :3, 3]
+            near = eye + (pos - eye) * (1.0 - 2e-3)
+            prims.append(pyrender.Primitive(positions=near, normals=nrm, indices=faces32,
+                                            material=mats[1]))
+        return prims
+
+
+def _mode_materials(pyrender, mode: str) -> list:
+    """The materials of a render mode: the mesh's, then the wireframe's or the bones'."""
     if mode == "shaded":
-        mats = [_material(pyrender, _CLAY)]
-    elif mode == "wireframe":
-        mats = [_material(pyrender, _FAINT_FILL), _material(pyrender, _WIRE, wireframe=True)]
-    elif mode == "weights":
-        mats = [_material(pyrender, (1.0, 1.0, 1.0, 1.0))]
-    else:
-        mats = [
-            _material(pyrender, _GHOST, double_sided=False, blend=True),
-            _material(pyrender, (1.0, 1.0, 1.0, 1.0), double_sided=False),
-        ]
+        return [_material(pyrender, _CLAY)]
+    if mode == "wireframe":
+        return [_material(pyrender, _FAINT_FILL), _material(pyrender, _WIRE, wireframe=True)]
+    if mode == "weights":
+        return [_material(pyrender, (1.0, 1.0, 1.0, 1.0))]
+    return [
+        _material(pyrender, _GHOST, double_sided=False, blend=True),
+        _material(pyrender, (1.0, 1.0, 1.0, 1.0), double_sided=False),
+    ]
 
-    try:
-        renderer = pyrender.OffscreenRenderer(width * ss, height * ss)
-    except Exception as exc:
-        raise RendererUnavailable(f"cannot create an offscreen OpenGL context: {exc!r}") from exc
-    try:
-        _share_programs(renderer)
-        if mode == "wireframe" and ss > 1:
-            try:  # the context is current right after creation; the state persists
-                from OpenGL import GL
 
-                GL.glLineWidth(float(ss))
-            except Exception:  # thin lines are an acceptable fallback
-                pass
-        out: list[np.ndarray] = []
-        dynamic: list = []
-        look_cache: dict[int, Any] = {}
-        for done, fi in enumerate(indices, start=1):
-            for node in dynamic:
-                pscene.remove_node(node)
-            pscene.set_pose(cam_node, view.poses[fi])
-            eye = view.poses[fi, :3, 3]
-            pos = scene.positions[fi]
-            prims = []
-            if not len(faces32):
-                pass  # nothing to draw but the skeleton (if any) and the floor
-            elif mode == "weights":
-                crisp_pos = np.einsum("vk,vkc->vc", crisp_w, pos[crisp_src])
-                prims.append(
-                    pyrender.Primitive(
-                        positions=crisp_pos, color_0=crisp_colors, indices=crisp_faces32,
-                        material=mats[0],
-                    )
-                )
-            elif mode == "shaded" and scene.looks:
-                nrm = vertex_normals(pos, scene.faces)
-                prims.extend(_look_primitives(pyrender, scene, pos, nrm, faces32, look_cache))
-            else:
-                nrm = vertex_normals(pos, scene.faces)
-                prims.append(
-                    pyrender.Primitive(
-                        positions=pos, normals=nrm, indices=faces32, material=mats[0]
-                    )
-                )
-                if mode == "wireframe":
-                    # Pull the edges a hair towards the eye so they win the depth test.
-                    near = eye + (pos - eye) * (1.0 - 2e-3)
-                    prims.append(
-                        pyrender.Primitive(
-                            positions=near, normals=nrm, indices=faces32, material=mats[1]
-                        )
-                    )
-            dynamic = [pscene.add(pyrender.Mesh([p])) for p in prims]
-            if mode == "skeleton":
-                s_pos, s_nrm, s_col, s_faces = _skeleton_geometry(
-                    scene.joints[fi], scene.parents, view.scale
-                )
-                bones = pyrender.Primitive(
-                    positions=s_pos,
-                    normals=s_nrm,
-                    color_0=s_col,
-                    indices=s_faces.astype(np.uint32),
-                    material=mats[1],
-                )
-                dynamic.append(pscene.add(pyrender.Mesh([bones])))
-            color, _depth = renderer.render(pscene, flags=flags)
-            image = _downsample(np.asarray(color), ss)
-            if stamp:
-                text = _format_time(float(scene.times[fi]))
-                image = _stamp(image, f"{text}   {scene.label}" if scene.label else text)
-            out.append(image)
-            if progress is not None:
-                progress(done, len(indices))
-        return out
-    finally:
-        renderer.delete()
+def _render_each(renderer, pscene, cam_node, frames: _Frames, indices: list[int], ss: int,
+                 stamp: bool, progress: Callable[[int, int], None] | None) -> list[np.ndarray]:
+    """Render ``indices`` one after the other: each frame's meshes replace the last one's and
+    the camera moves to the frame's pose; images downsampled by ``ss`` and stamped."""
+    pyrender, scene = frames.pyrender, frames.scene
+    flags = pyrender.RenderFlags.FLAT if frames.mode == "weights" else pyrender.RenderFlags.NONE
+    _share_programs(renderer)
+    if frames.mode == "wireframe" and ss > 1:
+        try:  # the context is current right after creation; the state persists
+            from OpenGL import GL
+
+            GL.glLineWidth(float(ss))
+        except Exception:  # thin lines are an acceptable fallback
+            pass
+    out: list[np.ndarray] = []
+    dynamic: list = []
+    for done, fi in enumerate(indices, start=1):
+        for node in dynamic:
+            pscene.remove_node(node)
+        pscene.set_pose(cam_node, frames.view.poses[fi])
+        dynamic = [pscene.add(pyrender.Mesh([p])) for p in frames.primitives(fi)]
+        color, _depth = renderer.render(pscene, flags=flags)
+        image = _downsample(np.asarray(color), ss)
+        if stamp:
+            text = _format_time(float(scene.times[fi]))
+            image = _stamp(image, f"{text}   {scene.label}" if scene.label else text)
+        out.append(image)
+        if progress is not None:
+            progress(done, len(indices))
+    return out
 
 
 def contact_sheet(images: list[np.ndarray], cols: int, rows: int) -> np.ndarray:
