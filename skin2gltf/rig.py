@@ -257,11 +257,6 @@ class Mesh:
             raise Skin2GltfError(f"mesh {self.name!r}: a rigid mesh needs a node")
 
     @property
-    def rigid(self) -> bool:
-        """True for a mesh moved by its node rather than by a skin."""
-        return self.skin is None
-
-    @property
     def max_influences(self) -> int:
         """The largest number of non-zero weights of any vertex."""
         if self.weights.size == 0:
@@ -464,11 +459,6 @@ class Rig:
                     raise Skin2GltfError(f"animation {a.label!r}: node {c.node} "
                                          "does not exist")
         self.animations = clips
-
-    @property
-    def skinned_meshes(self) -> list[Mesh]:
-        """The meshes a skin deforms."""
-        return [m for m in self.meshes if m.skin is not None]
 
     def animation(self, clip: str | int | None) -> Animation | None:
         """The clip ``clip`` names (see :func:`find_clip`), or the first clip for None (None

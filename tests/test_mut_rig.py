@@ -129,7 +129,7 @@ def test_mesh_converts_every_array():
     assert set(t) == {"POSITION", "NORMAL"} and t["POSITION"].dtype == np.float64
     assert t["POSITION"].shape == (3, 3) and t["POSITION"][:, 2].tolist() == [1, 1, 1]
     assert m.morph_weights.dtype == np.float64 and m.morph_weights.tolist() == [0.25]
-    assert m.skin == 0 and m.node is None and not m.rigid
+    assert m.skin == 0 and m.node is None
 
 
 def test_mesh_defaults_a_target_position_and_rest_weights():
@@ -158,7 +158,7 @@ def test_mesh_refusals():
 
 def test_mesh_rigid_and_max_influences():
     m = tri_mesh(skin=None, node=1, joints=np.zeros((3, 0)), weights=np.zeros((3, 0)))
-    assert m.rigid and m.max_influences == 0
+    assert m.max_influences == 0
     assert tri_mesh().max_influences == 2
     w = [[0.2, 0.3, 0.5], [1, 0, 0], [0.5, 0, 0.5]]
     m = tri_mesh(joints=[[0, 1, 2]] * 3, weights=w)
@@ -222,9 +222,6 @@ def test_rig_wraps_one_skin_and_finds_clips():
     assert raises(rig.animation, "run") == (
         "--clip: no clip named 'run' (clips: 0 'walk', 1 (unnamed); or an index 0 to 1)")
     assert raises(rig_of().animation, "run") == "--clip: no clip named 'run' (clips: none)"
-    rigid = tri_mesh("r", skin=None, node=2, joints=np.zeros((3, 0)), weights=np.zeros((3, 0)))
-    rig = rig_of(meshes=[tri_mesh(), rigid])
-    assert [m.name for m in rig.skinned_meshes] == ["m"]
 
 
 def test_rig_refusals():
