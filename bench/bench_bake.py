@@ -426,18 +426,19 @@ MEMORY_CASE = {"vertices": 1_000_000, "frames": 1000}
 
 def memory_child(path: str) -> None:
     """Run in a subprocess: build a 1M-vertex cylinder and bake 1000 frames to ``path``."""
-    from skin2gltf import generate, skinning
+    from skin2gltf import generate, playback
+    from skin2gltf.bake import bake_cache
     from skin2gltf.io import caches
 
     t0 = time.perf_counter()
     rig = generate.cylinder(segments=1000, rings=1000, caps=False)
     anim = rig.animation(None)
     fps = (MEMORY_CASE["frames"] - 1) / anim.duration
-    times = skinning.clip_times(anim, fps)
+    times = playback.clip_times(anim, fps)
     assert caches.vertex_count(rig) == MEMORY_CASE["vertices"], caches.vertex_count(rig)
     assert times.shape[0] == MEMORY_CASE["frames"], times.shape
     t1 = time.perf_counter()
-    caches.bake_cache(rig, anim, times, path, fps=fps)
+    bake_cache(rig, anim, times, path, fps=fps)
     t2 = time.perf_counter()
     print(
         json.dumps(

@@ -757,11 +757,14 @@ def bake(input: Path | str, output: Path | str, fmt: str | None, fps: float, cli
 
     Example: skin2gltf bake out/cylinder.glb -o out/cylinder.npz --fps 30
     """
-    from .io.caches import bake_cache, vertex_count
+    from .bake import bake_cache
+    from .deformers import Deformer
+    from .io.caches import vertex_count
     from .io.cor_cache import DiskCache
     from .io.stdio import is_stdio
     from .limits import check_bake_size, limits_for
-    from .skinning import clip_times, with_max_influences
+    from .playback import clip_times
+    from .skinning import with_max_influences
 
     output = _into(output, fmt, input, ".npz")
     rig = _load(input, output=output, **course)
@@ -781,8 +784,9 @@ def bake(input: Path | str, output: Path | str, fmt: str | None, fps: float, cli
     def write(target: Path, one: bool) -> list[Path]:
         with _progress("baking") as progress:  # closed before the "wrote" lines
             return bake_cache(rig, animation, times, target, normals=normals, fps=fps,
-                              method=method, embed=embed or (one and target.suffix == ".gltf"),
-                              cache=DiskCache(), progress=progress)
+                              deformer=Deformer(method, DiskCache()),
+                              embed=embed or (one and target.suffix == ".gltf"),
+                              progress=progress)
 
     _emit(output, fmt, CACHE_FORMATS, write)
 
@@ -828,16 +832,17 @@ def quality(input: Path | str, method: str, fps: float, clip: str | None, frames
 
     Example: skin2gltf quality out/cylinder.glb --method cor --json
     """
+    from .deformers import Deformer
     from .io.cor_cache import DiskCache
+    from .playback import clip_times
     from .quality import quality_report
     from .report import format_quality
-    from .skinning import clip_times
 
     rig = _load(input, **course)
     animation = rig.animation(clip)
     with _progress("measuring") as progress:
-        report = quality_report(rig, animation, clip_times(animation, fps), method=method,
-                                cache=DiskCache(), progress=progress)
+        report = quality_report(rig, animation, clip_times(animation, fps),
+                                Deformer(method, DiskCache()), progress=progress)
     click.echo(json.dumps(report, indent=2) if as_json else format_quality(report, frames))
 
 
@@ -917,6 +922,7 @@ def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, t
 
     Example: skin2gltf preview out/cylinder.glb -o out/bend.png --sheet 4x1 --end 3
     """
+    from .deformers import Deformer
     from .io.cor_cache import DiskCache
     from .io.images import write_animation, write_image
     from .io.stdio import output_suffix
@@ -933,7 +939,8 @@ def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, t
         images = render_preview(rig, kind, mode=mode, clip=clip, time=time_, fps=fps, size=size,
                                 sheet=sheet, camera=camera, start=start, end=end,
                                 methods=[m.strip() for m in methods.split(",")],
-                                cache=DiskCache(), progress=progress, joint=joint,
+                                deformer=Deformer(cache=DiskCache()), progress=progress,
+                                joint=joint,
                                 limits=limits_for(bool(course.get("allow_large"))),
                                 source=str(input), camera_motion=camera_motion)
     for guess in rig.guesses[guessed:]:

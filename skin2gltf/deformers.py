@@ -4,8 +4,8 @@ Pure numpy (scipy for the sparse bookkeeping of the CoR precomputation), no I/O,
 batched over frames. Conventions as in :mod:`skin2gltf.skinning`: skinning matrices
 ``S_j = G_j B_j^-1`` (F, J, 4, 4) act on column vectors, quaternions are ``x y z w``.
 
-Methods (:data:`METHODS`)
--------------------------
+Methods (:data:`DEFORMERS`, by name: :data:`METHODS`)
+-----------------------------------------------------
 ``lbs``
     Linear blend skinning, :func:`skin2gltf.skinning.linear_blend`.
 ``dqs``
@@ -38,7 +38,8 @@ from __future__ import annotations
 
 import hashlib
 from collections import OrderedDict
-from collections.abc import MutableMapping
+from collections.abc import Callable, MutableMapping
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -46,21 +47,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import quat
 from .errors import Skin2GltfError
-from .rig import Animation, Mesh, Rig
-from .skinning import (
-    flat_view,
-    linear_blend,
-    morph_weights,
-    morphed,
-    skinning_matrices,
-    world_matrices,
-)
+from .rig import Mesh, Rig
+from .skinning import linear_blend, morphed
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
-
-METHODS = ("lbs", "dqs", "cor")
-"""Names accepted by :func:`deform` (and ``--method``)."""
 
 RIGID_TOLERANCE = 1e-6
 """Largest ``|A^T A - I|`` entry (and ``|det A - 1|``) for which a matrix counts as rigid."""
@@ -156,6 +147,19 @@ def _stretch_normals(sb: F64, n0: F64) -> F64:
     return np.linalg.solve(sb, n0[None, :, :, None].repeat(sb.shape[0], 0))[..., 0]
 
 
+def _stretched(stretch: F64 | None, idx: I64, w: F64, p: F64) -> F64:
+    """Points (v, 3) under the blended stretches: (F, v, 3), or (1, v, 3) when rigid."""
+    return p[None] if stretch is None else _blend_stretch(stretch, idx, w, p)
+
+
+def _turned(rot: F64, stretch: F64 | None, idx: I64, w: F64, n0: F64) -> F64:
+    """Rest normals (v, 3) under the blended stretches, then turned by rotations (F, v, 4)
+    (not renormalised)."""
+    if stretch is None:
+        return quat.rotate(rot, n0[None])
+    return quat.rotate(rot, _stretch_normals(_blended_stretch(stretch, idx, w), n0))
+
+
 def _check(positions: ArrayLike, joints: ArrayLike, weights: ArrayLike, skin_mats: ArrayLike):
     p0 = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
     idx = np.asarray(joints, dtype=np.int64).reshape(p0.shape[0], -1)
@@ -219,18 +223,9 @@ def dqs(
         # The translation 2 vec(ce conj(c0)) ignores the part of ce along c0, which is what
         # makes the normalised (not unit-dual) blend a rigid motion, as in Kavan et al.
         tr = 2.0 * quat.multiply(ce, quat.conjugate(c0))[..., :3]
-        if stretch is None:
-            pts = p0[a:b][None]
-        else:
-            pts = _blend_stretch(stretch, idx[a:b], w[a:b], p0[a:b])
-        out[:, a:b] = quat.rotate(c0, pts) + tr
+        out[:, a:b] = quat.rotate(c0, _stretched(stretch, idx[a:b], w[a:b], p0[a:b])) + tr
         if n0 is not None:
-            if stretch is None:
-                nn = quat.rotate(c0, n0[a:b][None])
-            else:
-                sb = _blended_stretch(stretch, idx[a:b], w[a:b])
-                nn = quat.rotate(c0, _stretch_normals(sb, n0[a:b]))
-            nout[:, a:b] = _normalised(nn)
+            nout[:, a:b] = _normalised(_turned(c0, stretch, idx[a:b], w[a:b], n0[a:b]))
         if np.any(dead):
             out[:, a:b][dead] = 0.0
     return out if n0 is None else (out, nout)
@@ -281,9 +276,7 @@ def cor(
 
     Parameters
     ----------
-    positions : (V, 3) rest positions.
-    joints : (V, K) int skin joint indices; weights : (V, K), rows summing to 1.
-    skin_mats : (F, J, 4, 4) skinning matrices (non-rigid ones: see the module docstring).
+    positions, joints, weights, skin_mats : as for :func:`dqs`.
     centers : (V, 3) rest centres of rotation from :func:`cor_centers`.
     valid : (V,) bool, False where a vertex has no centre: it is skinned by LBS.
     normals : optional (V, 3) rest normals, turned by the blended rotation.
@@ -309,16 +302,10 @@ def cor(
         rq = blended_rotations(idx[sel], w[sel], q)
         moved_c = linear_blend(c[sel], idx[sel], w[sel], s)
         d = p0[sel] - c[sel]
-        if stretch is None:
-            out[:, sel] = quat.rotate(rq, d[None]) + moved_c
-        else:
-            out[:, sel] = quat.rotate(rq, _blend_stretch(stretch, idx[sel], w[sel], d)) + moved_c
+        out[:, sel] = quat.rotate(rq, _stretched(stretch, idx[sel], w[sel], d)) + moved_c
         if n0 is not None:
-            if stretch is None:
-                nout[:, sel] = quat.rotate(rq, n0[sel][None])
-            else:
-                sb = _blended_stretch(stretch, idx[sel], w[sel])
-                nout[:, sel] = _normalised(quat.rotate(rq, _stretch_normals(sb, n0[sel])))
+            turned = _turned(rq, stretch, idx[sel], w[sel], n0[sel])
+            nout[:, sel] = turned if stretch is None else _normalised(turned)
     rest = np.flatnonzero(~ok)
     if rest.size:
         res = linear_blend(p0[rest], idx[rest], w[rest], s, normals=None if n0 is None
@@ -447,6 +434,25 @@ def _pairs(cols: I64, vals: F64, joint_count: int) -> tuple[I64, I64, F64, F64]:
             np.concatenate(wk)[order])
 
 
+def _pair_sums(ab: F64, tc: F64, td: F64, rhs: F64, inv_sigma: float, block: int) -> F64:
+    """For one joint pair: ``sum_t s(w_p, w_t) rhs_t`` (P, 4) for the distinct vertex weights
+    ``ab`` (P, 2) against the triangles' weights ``tc``, ``td`` (T,), ``block`` kernel entries
+    at a time."""
+    # x = (w_pj w_tk - w_pk w_tj) / sigma as one (P, 2) @ (2, T) product.
+    dc = np.stack([td, -tc]) * inv_sigma
+    acc = np.empty((ab.shape[0], 4))
+    step = max(1, block // dc.shape[1])
+    for r0 in range(0, ab.shape[0], step):
+        x = ab[r0:r0 + step] @ dc
+        np.square(x, out=x)
+        np.negative(x, out=x)
+        np.exp(x, out=x)
+        acc[r0:r0 + step] = x @ rhs
+    # Both orders (j, k) and (k, j) give the same term: the factor 2.
+    acc *= (2.0 * ab[:, 0] * ab[:, 1])[:, None]
+    return acc
+
+
 def cor_centers(
     positions: ArrayLike,
     faces: ArrayLike,
@@ -499,11 +505,24 @@ def cor_centers(
     area, cent, wt = _surface_samples(p, f, wv, float(weight_epsilon), int(max_subdivision))
     vkey, vrow, va, vb = _pairs(*padded_rows(wv), jc)
     tkey, trow, tc, td = _pairs(*padded_rows(wt), jc)
-    num = np.zeros((v, 3))
-    den = np.zeros(v)
     if vkey.size == 0:  # no vertex has two joints: every one is skinned by LBS
         return p.copy(), np.zeros(v, dtype=bool)
-    inv_sigma = 1.0 / float(sigma)
+    num, den = _similarity_sums((vkey, vrow, va, vb), (tkey, trow, tc, td), area, cent, v,
+                                1.0 / float(sigma), block)
+    valid = (den > 0.0) & np.all(np.isfinite(num), axis=1)
+    centers = p.copy()
+    centers[valid] = num[valid] / den[valid, None]
+    return centers, valid
+
+
+def _similarity_sums(vertex_pairs: tuple, triangle_pairs: tuple, area: F64, cent: F64, v: int,
+                     inv_sigma: float, block: int) -> tuple[F64, F64]:
+    """``sum_t s(w_i, w_t) a_t x_t`` (V, 3) and ``sum_t s(w_i, w_t) a_t`` (V,) of every vertex,
+    joint pair by joint pair (the pairs of :func:`_pairs` of the vertices and the samples)."""
+    vkey, vrow, va, vb = vertex_pairs
+    tkey, trow, tc, td = triangle_pairs
+    num = np.zeros((v, 3))
+    den = np.zeros(v)
     v_bounds = np.flatnonzero(np.diff(vkey)) + 1
     v_starts = np.concatenate([[0], v_bounds])
     v_ends = np.concatenate([v_bounds, [vkey.size]])
@@ -515,28 +534,14 @@ def cor_centers(
         ab, inverse = np.unique(np.column_stack([va[a0:a1], vb[a0:a1]]), axis=0,
                                 return_inverse=True)
         inverse = inverse.reshape(-1)
-        # x = (w_pj w_tk - w_pk w_tj) / sigma as one (P, 2) @ (2, T) product.
-        dc = np.stack([td[b0:b1], -tc[b0:b1]]) * inv_sigma
         mass = area[trow[b0:b1]] * tc[b0:b1] * td[b0:b1]
         rhs = np.column_stack([mass, mass[:, None] * cent[trow[b0:b1]]])  # (T, 4)
-        acc = np.empty((ab.shape[0], 4))
-        step = max(1, block // dc.shape[1])
-        for r0 in range(0, ab.shape[0], step):
-            x = ab[r0:r0 + step] @ dc
-            np.square(x, out=x)
-            np.negative(x, out=x)
-            np.exp(x, out=x)
-            acc[r0:r0 + step] = x @ rhs
-        # Both orders (j, k) and (k, j) give the same term: the factor 2.
-        acc *= (2.0 * ab[:, 0] * ab[:, 1])[:, None]
+        acc = _pair_sums(ab, tc[b0:b1], td[b0:b1], rhs, inv_sigma, block)
         rows = vrow[a0:a1]
         den += np.bincount(rows, weights=acc[inverse, 0], minlength=v)
         for e in range(3):
             num[:, e] += np.bincount(rows, weights=acc[inverse, 1 + e], minlength=v)
-    valid = (den > 0.0) & np.all(np.isfinite(num), axis=1)
-    centers = p.copy()
-    centers[valid] = num[valid] / den[valid, None]
-    return centers, valid
+    return num, den
 
 
 # --------------------------------------------------------------------------- caching
@@ -608,111 +613,126 @@ def mesh_cor_centers(
     return centers, valid
 
 
-# --------------------------------------------------------------------------- dispatch
+# --------------------------------------------------------------------------- the table
+
+
+def _lbs(positions: F64, joints: I64, weights: F64, skin_mats: F64, normals: F64 | None,
+         centres: tuple[F64, NDArray[np.bool_]] | None) -> F64 | tuple[F64, F64]:
+    return linear_blend(positions, joints, weights, skin_mats, normals=normals)
+
+
+def _dqs(positions: F64, joints: I64, weights: F64, skin_mats: F64, normals: F64 | None,
+         centres: tuple[F64, NDArray[np.bool_]] | None) -> F64 | tuple[F64, F64]:
+    return dqs(positions, joints, weights, skin_mats, normals=normals)
+
+
+def _cor(positions: F64, joints: I64, weights: F64, skin_mats: F64, normals: F64 | None,
+         centres: tuple[F64, NDArray[np.bool_]] | None) -> F64 | tuple[F64, F64]:
+    assert centres is not None  # Method.needs_centres
+    return cor(positions, joints, weights, skin_mats, *centres, normals=normals)
+
+
+@dataclass(frozen=True)
+class Method:
+    """One row of :data:`DEFORMERS`: a skinning method by name.
+
+    Attributes
+    ----------
+    name : what ``--method`` takes.
+    help : one line for the command line's help.
+    skin : ``skin(positions, joints, weights, skin_mats, normals, centres)``: positions
+        (V, 3), joints and weights (V, K), skinning matrices (F, J, 4, 4), rest normals (V, 3)
+        or None, and the mesh's CoR centres (or None); returns (F, V, 3), or
+        ``(positions, normals)`` when normals are given.
+    needs_centres : the method takes the CoR centres of the rest mesh (:func:`mesh_cor_centers`).
+    """
+
+    name: str
+    help: str
+    skin: Callable[..., Any]
+    needs_centres: bool = False
+
+
+DEFORMERS: dict[str, Method] = {m.name: m for m in (
+    Method("lbs", "linear blend skinning", _lbs),
+    Method("dqs", "dual quaternion skinning (Kavan et al. 2008)", _dqs),
+    Method("cor", "optimized centres of rotation (Le and Hodgins 2016)", _cor,
+           needs_centres=True),
+)}
+"""Every skinning method by name; add a row to add a deformer."""
+
+METHODS = tuple(DEFORMERS)
+"""Names accepted by :class:`Deformer` (and ``--method``)."""
 
 
 def check_method(method: str) -> str:
     """``method`` lower-cased if it is one of :data:`METHODS`; raises Skin2GltfError."""
     m = str(method).strip().lower()
-    if m not in METHODS:
-        raise Skin2GltfError(f"--method: {method!r} is not one of {', '.join(METHODS)}")
+    if m not in DEFORMERS:
+        raise Skin2GltfError(f"{method!r} is not one of {', '.join(METHODS)}", option="method")
     return m
 
 
-def deform_mesh(
-    method: str,
-    mesh: Mesh,
-    skin_mats: ArrayLike,
-    *,
-    normals: bool = False,
-    cache: MutableMapping[str, Any] | None = None,
-    sigma: float = 0.1,
-    morph: ArrayLike | None = None,
-) -> F64 | tuple[F64, F64]:
-    """One mesh skinned by ``method``: (F, V, 3), or ``(positions, normals)`` with
-    ``normals=True`` (normals None if the mesh has none).
+@dataclass(frozen=True)
+class Deformer:
+    """A deformer to evaluate with: the method (a name of :data:`METHODS`, any case), and for
+    CoR the centre store ``cache`` (see :func:`mesh_cor_centers`; None: this process's memory)
+    and the similarity width ``sigma``.
 
-    ``morph`` (F, T) are the mesh's morph weights at each frame: the targets are applied
-    first, then the skinning (glTF's order); CoR keeps the centres of the rest mesh (its own
-    positions), so a morph costs no new centres.
+    It skins meshes of a flat view (:func:`skin2gltf.skinning.flat_view`) by skinning matrices
+    (F, J, 4, 4) from :func:`skin2gltf.skinning.skinning_matrices`; morph targets are applied
+    first, then the skinning (glTF's order).
     """
-    m = check_method(method)
-    centres = mesh_cor_centers(mesh, sigma, cache) if m == "cor" else None
-    if morph is None or not mesh.targets:
-        n0 = mesh.normals if normals else None
-        res = _skinned(m, mesh, mesh.positions, n0, skin_mats, centres)
-        return (res, None) if normals and n0 is None else res
-    s = np.asarray(skin_mats, dtype=np.float64)
-    p, n = morphed(mesh, morph)
-    if not normals or n is None:
-        pos = np.concatenate([_skinned(m, mesh, p[f], None, s[f:f + 1], centres)
-                              for f in range(s.shape[0])])
-        return (pos, None) if normals else pos
-    frames = [_skinned(m, mesh, p[f], n[f], s[f:f + 1], centres) for f in range(s.shape[0])]
-    return np.concatenate([f[0] for f in frames]), np.concatenate([f[1] for f in frames])
 
+    method: str = "lbs"
+    cache: MutableMapping[str, Any] | None = field(default=None, compare=False)
+    sigma: float = 0.1
 
-def _skinned(method: str, mesh: Mesh, positions: F64, normals: F64 | None, skin_mats: ArrayLike,
-             centres: tuple[F64, NDArray[np.bool_]] | None) -> F64 | tuple[F64, F64]:
-    """``positions`` (and ``normals``, unless None) bound as ``mesh`` is, skinned by
-    ``method``; ``centres`` are CoR's (the rest mesh's)."""
-    if method == "lbs":
-        return linear_blend(positions, mesh.joints, mesh.weights, skin_mats, normals=normals)
-    if method == "dqs":
-        return dqs(positions, mesh.joints, mesh.weights, skin_mats, normals=normals)
-    assert centres is not None
-    return cor(positions, mesh.joints, mesh.weights, skin_mats, *centres, normals=normals)
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "method", check_method(self.method))
 
+    @property
+    def row(self) -> Method:
+        """The method's row of :data:`DEFORMERS`."""
+        return DEFORMERS[self.method]
 
-def deform(
-    method: str,
-    rig: Rig,
-    skin_mats: ArrayLike,
-    *,
-    normals: bool = False,
-    cache: MutableMapping[str, Any] | None = None,
-    sigma: float = 0.1,
-    morph: list[F64 | None] | None = None,
-) -> list:
-    """Every mesh of ``rig`` skinned by ``method`` (one of :data:`METHODS`).
+    def mesh(self, mesh: Mesh, skin_mats: ArrayLike, *, normals: bool = False,
+             morph: ArrayLike | None = None) -> F64 | tuple[F64, F64 | None]:
+        """One mesh skinned: (F, V, 3), or ``(positions, normals)`` with ``normals=True``
+        (normals None if the mesh has none).
 
-    Parameters
-    ----------
-    method : 'lbs', 'dqs' or 'cor'.
-    rig : a flat view (:func:`skin2gltf.skinning.flat_view`); skin_mats : (F, J, 4, 4) from
-        :func:`skin2gltf.skinning.skinning_matrices`.
-    normals : also return skinned unit normals (None for a mesh without normals).
-    cache : CoR centre store, see :func:`mesh_cor_centers`.
-    sigma : CoR similarity width.
-    morph : per mesh, (F, T) morph weights or None (from
+        ``morph`` (F, T) are the mesh's morph weights at each frame; CoR keeps the centres of
+        the rest mesh (its own positions), so a morph costs no new centres.
+        """
+        row = self.row
+        centres = mesh_cor_centers(mesh, self.sigma, self.cache) if row.needs_centres else None
+
+        def skin(p: F64, n: F64 | None, s: F64) -> F64 | tuple[F64, F64]:
+            return row.skin(p, mesh.joints, mesh.weights, s, n, centres)
+
+        if morph is None or not mesh.targets:
+            n0 = mesh.normals if normals else None
+            res = skin(mesh.positions, n0, skin_mats)
+            return (res, None) if normals and n0 is None else res
+        s = np.asarray(skin_mats, dtype=np.float64)
+        p, n = morphed(mesh, morph)
+        if not normals or n is None:
+            pos = np.concatenate([skin(p[f], None, s[f:f + 1]) for f in range(s.shape[0])])
+            return (pos, None) if normals else pos
+        frames = [skin(p[f], n[f], s[f:f + 1]) for f in range(s.shape[0])]
+        return np.concatenate([f[0] for f in frames]), np.concatenate([f[1] for f in frames])
+
+    def deform(self, rig: Rig, skin_mats: ArrayLike, *, normals: bool = False,
+               morph: list[F64 | None] | None = None) -> list:
+        """Every mesh of the flat view ``rig`` skinned: a list, per mesh, of (F, V, 3) float64
+        positions, or of ``(positions, normals)`` with ``normals=True``.
+
+        ``morph`` : per mesh, (F, T) morph weights or None (from
         :func:`skin2gltf.skinning.morph_weights`); None: every mesh at its rest weights.
-
-    Returns
-    -------
-    list, per mesh, of (F, V, 3) float64 positions, or of ``(positions, normals)``.
-    """
-    if morph is None:
-        f = np.asarray(skin_mats).shape[0]
-        morph = [None if not m.targets else np.repeat(m.morph_weights[None], f, axis=0)
-                 for m in rig.meshes]
-    return [deform_mesh(method, m, skin_mats, normals=normals, cache=cache, sigma=sigma,
-                        morph=w)
-            for m, w in zip(rig.meshes, morph, strict=True)]
-
-
-def pose(
-    rig: Rig,
-    animation: Animation | None,
-    t: ArrayLike,
-    method: str = "lbs",
-    cache: MutableMapping[str, Any] | None = None,
-) -> list[F64]:
-    """Positions of every mesh at times ``t`` (F,) by ``method``: a list of (F, V, 3).
-
-    The one evaluation of a whole rig: morph targets, then every skin by ``method``; rigid
-    meshes move with their node. The counterpart of :func:`skin2gltf.skinning.pose` for any
-    of :data:`METHODS`.
-    """
-    flat = flat_view(rig)
-    s = skinning_matrices(flat, world_matrices(flat.skeleton, animation, t))
-    return deform(method, flat, s, cache=cache, morph=morph_weights(flat, animation, t))
+        """
+        if morph is None:
+            f = np.asarray(skin_mats).shape[0]
+            morph = [None if not m.targets else np.repeat(m.morph_weights[None], f, axis=0)
+                     for m in rig.meshes]
+        return [self.mesh(m, skin_mats, normals=normals, morph=w)
+                for m, w in zip(rig.meshes, morph, strict=True)]

@@ -5,7 +5,7 @@ Pure numpy on a :class:`~skin2gltf.rig.Rig` and two of its clips; no I/O. The er
 is always measured against the **input** clip as a viewer plays it (its own keys, LINEAR slerped
 or lerped, STEP held, CUBICSPLINE as the glTF Hermite curve: :func:`skin2gltf.skinning
 .sample_channel`), on every vertex of the skinned mesh (morph targets, then linear blend
-skinning, as :func:`skin2gltf.deformers.pose` gives it), as the largest distance of any vertex
+skinning, as :func:`skin2gltf.evaluate.pose` gives it), as the largest distance of any vertex
 at any of :func:`error_times`: every key time of either clip and the midpoint between each two
 consecutive ones. Why those: between two consecutive times of that union neither clip has a
 key, so every channel of both is one straight piece (a lerp, a slerp, or a held value); the
@@ -30,8 +30,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from .evaluate import matrices
 from .rig import Animation, Rig
-from .skinning import flat_view, morph_weights, skinning_matrices, world_matrices
+from .skinning import flat_view, morph_weights, world_matrices
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -201,8 +202,15 @@ def _product(a: F64, b: F64) -> F64:
 
 
 class Poser:
-    """Every vertex of a flat-view rig at many times, as :func:`skin2gltf.deformers.pose` gives
+    """Every vertex of a flat-view rig at many times, as :func:`skin2gltf.evaluate.pose` gives
     it (morph targets, then linear blend skinning), computed for measuring.
+
+    Why a skinning of its own rather than :func:`skin2gltf.evaluate.evaluate`: a measurement
+    poses the rig at up to a thousand times, twice (both clips), for every candidate key that
+    ``--simplify`` tries, and only needs the largest distance and the bounding box, never the
+    posed arrays; and the difference of two clips without morph targets is one product on the
+    difference of their matrices. Its matrices are evaluate's (:func:`skin2gltf.evaluate
+    .matrices`); its positions equal evaluate's to rounding (``tests/test_evaluate.py``).
 
     Skinning is linear in the matrices and in the points: a mesh's vertices at F times are
     ``W0 @ S + sum_i w_i(t) (W_i @ S)``, matrix products with ``S`` (4U, 3F) the 3x4 matrices of
@@ -259,8 +267,7 @@ class Poser:
                 yield slice(r0, r1), slice(a, b), acc
 
     def _mats(self, animation: Animation, times: F64) -> F64:
-        world = world_matrices(self.rig.skeleton, animation, times)
-        return skinning_matrices(self.rig, world)[..., :3, :]
+        return matrices(self.rig, animation, times)[1][..., :3, :]
 
     def diagonal(self, animation: Animation, times: F64) -> float:
         """Bounding-box diagonal of every vertex at every one of ``times``."""

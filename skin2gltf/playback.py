@@ -1,20 +1,33 @@
-"""Turning a list of key poses into a clip: playback modes, interpolation, root motion.
+"""The time rule: what a time means for a clip, and which times are sampled.
 
-Pure numpy. A key pose is the local translation and rotation of every joint.
+One module decides it for every command: key poses into a clip (playback modes ``once``,
+``loop``, ``pingpong``; interpolation; root motion), the clip's range and the check of every
+time option against it (:func:`check_clip_time`), seams (:func:`is_seamless`), the sample
+times of a bake or a report (:func:`sample_times`, :func:`clip_times`) and the times a preview
+shows (:func:`preview_times`). Pure numpy. A key pose is the local translation and rotation of
+every joint.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from . import quat
 from .errors import Skin2GltfError
 from .rig import Animation, Channel, Skeleton
+from .skinning import sample_channel
+
+F64 = NDArray[np.float64]
 
 PLAYBACKS = ("once", "loop", "pingpong")
 TIME_TOLERANCE = 1e-9  # seconds (relative to the clip's length, when longer than 1 s)
 INTERPOLATION_NAMES = {"linear": "LINEAR", "step": "STEP"}
+MAX_SAMPLES = 1_000_000  # sample times of one evaluation: a bound against absurd --fps
+STILL, SHEET, MOVIE = "still", "sheet", "movie"  # what a preview shows: see preview_times
+FRAMING_SAMPLES = 48  # poses sampled over the clip to frame the camera for stills
+MAX_FRAMES = 10_000  # rendered frames of one movie
+FPS_RANGE = (0.01, 100.0)  # GIF stores whole centiseconds between frames
 
 
 def key_order(count: int, playback: str) -> np.ndarray:
@@ -24,7 +37,8 @@ def key_order(count: int, playback: str) -> np.ndarray:
     ``pingpong``: 0 1 .. K-1 .. 1 0 (four keys play as 0 1 2 3 2 1 0). One key plays once.
     """
     if playback not in PLAYBACKS:
-        raise Skin2GltfError(f"--playback: {playback!r} is not one of {', '.join(PLAYBACKS)}")
+        raise Skin2GltfError(f"{playback!r} is not one of {', '.join(PLAYBACKS)}",
+                             option="playback")
     fwd = np.arange(count)
     if count < 2 or playback == "once":
         return fwd
@@ -57,11 +71,11 @@ def clip_from_keys(
     if kt.ndim != 3 or kt.shape[1:] != (n, 3) or kq.shape != kt.shape[:2] + (4,):
         raise Skin2GltfError(f"key poses must be (K, {n}, 3) and (K, {n}, 4)")
     if not seconds_per_key > 0 or not np.isfinite(seconds_per_key):
-        raise Skin2GltfError(f"--seconds-per-key: {seconds_per_key} is not a positive number")
+        raise Skin2GltfError(f"{seconds_per_key} is not a positive number",
+                             option="seconds_per_key")
     if interpolation not in INTERPOLATION_NAMES:
-        raise Skin2GltfError(
-            f"--interpolation: {interpolation!r} is not one of {', '.join(INTERPOLATION_NAMES)}"
-        )
+        raise Skin2GltfError(f"{interpolation!r} is not one of {', '.join(INTERPOLATION_NAMES)}",
+                             option="interpolation")
     kq = quat.make_continuous(kq, axis=0)
     order = key_order(kt.shape[0], playback)
     times = np.arange(order.size, dtype=np.float64) * seconds_per_key
@@ -105,16 +119,33 @@ def clip_range(animation: Animation | None) -> str:
 def check_clip_time(animation: Animation | None, t: float, option: str) -> float:
     """``t`` (seconds) when it lies within the clip (0 to its duration), else raise.
 
-    The one rule for every time option (``--time``, ``--start``, ``--end``): a time outside
+    The one rule for every time option (``time``, ``start``, ``end``): a time outside
     the clip is an error naming the clip's range, never silently clamped. A value within
-    rounding (:data:`TIME_TOLERANCE`) of an end is taken as that end.
+    rounding (:data:`TIME_TOLERANCE`) of an end is taken as that end. ``option`` is the
+    parameter the time came from (``"start"``), carried by the error as data; a flag
+    (``"--time"``) is put in the message's text instead.
     """
     duration = animation.duration if animation is not None else 0.0
     eps = TIME_TOLERANCE * max(1.0, duration)
     t = float(t)
     if not np.isfinite(t) or t < -eps or t > duration + eps:
-        raise Skin2GltfError(f"{option}: {t:g} s is outside {clip_range(animation)}")
+        message = f"{t:g} s is outside {clip_range(animation)}"
+        if option.startswith("-"):
+            raise Skin2GltfError(f"{option}: {message}")
+        raise Skin2GltfError(message, option=option)
     return min(max(t, 0.0), duration)
+
+
+def check_range(animation: Animation | None, start: float | None,
+                end: float | None) -> tuple[float, float]:
+    """``(start, end)`` seconds, each within the clip (:func:`check_clip_time`) and in order;
+    ``start`` defaults to 0 and ``end`` to the clip's duration."""
+    duration = animation.duration if animation is not None else 0.0
+    a = 0.0 if start is None else check_clip_time(animation, start, "start")
+    b = duration if end is None else check_clip_time(animation, end, "end")
+    if b < a:
+        raise Skin2GltfError(f"{b:g} s is before --start {a:g} s", option="end")
+    return a, b
 
 
 def is_seamless(skeleton: Skeleton, animation: Animation | None) -> bool:
@@ -124,8 +155,6 @@ def is_seamless(skeleton: Skeleton, animation: Animation | None) -> bool:
     translations (root motion is travel, not pose). Such a clip, played over and over, shows
     its first frame again at the seam, so a movie of it leaves out the frame at the end.
     """
-    from .skinning import sample_channel
-
     if animation is None or animation.duration <= 0.0:
         return False
     ends = np.array([0.0, animation.duration])
@@ -143,3 +172,90 @@ def is_seamless(skeleton: Skeleton, animation: Animation | None) -> bool:
         if not same:
             return False
     return True
+
+
+def sample_times(duration: float, fps: float) -> F64:
+    """Sample times ``0, 1/fps, ...`` up to and including ``duration`` when it falls on a frame.
+
+    A clip of zero duration (a bind pose) gives the single time 0.
+    """
+    n = int(np.floor(duration * fps + 1e-6)) + 1
+    return np.arange(n, dtype=np.float64) / fps
+
+
+def clip_times(
+    animation: Animation | None,
+    fps: float,
+    start: float | None = None,
+    end: float | None = None,
+) -> F64:
+    """Sample times of a clip at ``fps`` from ``start`` (default 0) to ``end`` (default the
+    clip's duration), both included when they fall on a sample.
+
+    ``start`` and ``end`` must lie within the clip (0 to its duration) and in order; anything
+    else raises a ``Skin2GltfError`` naming the option and the clip's range.
+    """
+    if not np.isfinite(fps) or fps <= 0:
+        raise Skin2GltfError(f"{fps} is not a positive number", option="fps")
+    a, b = check_range(animation, start, end)
+    count = np.floor((b - a) * fps + 1e-6) + 1
+    if count > MAX_SAMPLES:
+        raise Skin2GltfError(f"{fps:g} samples {b - a:g} s {count:.3g} times; at most "
+                             f"{MAX_SAMPLES:,}", option="fps")
+    return a + sample_times(b - a, fps)
+
+
+def check_bake_times(times: ArrayLike, where: object) -> F64:
+    """``times`` (F,) float64 when they can be baked: at least one, finite and strictly
+    increasing; else a ``Skin2GltfError`` said of ``where`` (the output file)."""
+    t = np.asarray(times, dtype=np.float64).reshape(-1)
+    if t.size == 0:
+        raise Skin2GltfError(f"{where}: no times to bake")
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise Skin2GltfError(f"{where}: bake times must be finite and strictly increasing")
+    return t
+
+
+def preview_times(
+    animation: Animation | None,
+    kind: str,
+    *,
+    time: float = 0.0,
+    fps: float = 24.0,
+    sheet: tuple[int, int] | None = None,
+    start: float | None = None,
+    end: float | None = None,
+    seamless: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Times to pose (for framing) and indices of those to render.
+
+    A still (:data:`STILL`) shows ``time`` (framed over the whole clip), a sheet ``cols *
+    rows`` evenly spaced times from ``start`` to ``end`` (both included), a movie every frame
+    at ``fps`` from ``start`` to ``end``. Every time must lie within the clip (see
+    :func:`check_clip_time`). A movie of a whole ``seamless`` clip (a loop or a ping-pong,
+    :func:`is_seamless`) leaves out the frame at the end, which would repeat the first: it
+    holds ``ceil(duration * fps)`` frames and plays for exactly the clip's duration.
+    """
+    duration = animation.duration if animation is not None else 0.0
+    if kind == STILL:
+        # As text, not as data: the preview command's parameter is named time_ (not time),
+        # so the command line would not find the flag of an option "time".
+        time = check_clip_time(animation, time, "--time")
+        frame = np.linspace(0.0, duration, FRAMING_SAMPLES)
+        times = np.unique(np.append(frame, time))
+        return times, np.array([int(np.searchsorted(times, time))])
+    a, b = check_range(animation, start, end)
+    if kind == SHEET:
+        assert sheet is not None
+        times = np.linspace(a, b, sheet[0] * sheet[1])
+        return times, np.arange(times.size)
+    if not np.isfinite(fps) or not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
+        raise Skin2GltfError(f"{fps:g} is not between {FPS_RANGE[0]:g} and {FPS_RANGE[1]:g}",
+                             option="fps")
+    if (b - a) * fps + 1 > MAX_FRAMES:
+        raise Skin2GltfError(f"{fps:g} over {b - a:g} s is more than {MAX_FRAMES:,} frames",
+                             option="fps")
+    times = a + sample_times(b - a, fps)
+    if seamless and a == 0.0 and b == duration and times.size > 1:
+        times = times[times < duration - 1e-9 * max(1.0, duration)]
+    return times, np.arange(times.size)

@@ -6,14 +6,16 @@ This module joins the rig model to :mod:`skin2gltf.render` (which knows only arr
 
 from __future__ import annotations
 
-from collections.abc import Callable, MutableMapping, Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from . import deformers
+from .deformers import Deformer
 from .errors import Skin2GltfError
+from .evaluate import as_deformer, evaluate
 from .limits import (
     DEFAULT,
     Budget,
@@ -22,15 +24,11 @@ from .limits import (
     check_output_pixels,
     check_posed_bytes,
 )
-from .playback import check_clip_time, is_seamless
+from .playback import MOVIE, SHEET, STILL, is_seamless, preview_times
 from .rig import Animation, Rig, find_joint
-from .skinning import flat_view, sample_times, weight_colors, world_matrices
+from .skinning import flat_view, weight_colors
 
-STILL, SHEET, MOVIE = "still", "sheet", "movie"
-FRAMING_SAMPLES = 48  # poses sampled over the clip to frame the camera for stills
-MAX_FRAMES = 10_000  # rendered frames of one movie
 MAX_CELLS = 400  # cells of one contact sheet
-FPS_RANGE = (0.01, 100.0)  # GIF stores whole centiseconds between frames
 # The heat ramp of ``--mode weights --joint``, as Blender's weight paint: weight -> RGB,
 # linear between these stops.
 HEAT_STOPS = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
@@ -71,63 +69,17 @@ def output_kind(path: Path, sheet: tuple[int, int] | None,
     ext = path.suffix.lower()
     if ext == ".png":
         if sheet and sheet[0] * sheet[1] > MAX_CELLS:
-            raise Skin2GltfError(f"--sheet: {sheet[0]}x{sheet[1]} is more than {MAX_CELLS} cells")
+            raise Skin2GltfError(f"{sheet[0]}x{sheet[1]} is more than {MAX_CELLS} cells",
+                                 option="sheet")
         return SHEET if sheet else STILL
     if ext in (".gif", ".mp4"):
         if sheet:
             raise Skin2GltfError(f"{path}: --sheet makes a .png contact sheet")
         if ext == ".mp4" and (size[0] % 2 or size[1] % 2):
-            raise Skin2GltfError(f"--size: {size[0]}x{size[1]}: an .mp4 (H.264, yuv420p) needs "
-                                 "an even width and height")
+            raise Skin2GltfError(f"{size[0]}x{size[1]}: an .mp4 (H.264, yuv420p) needs an even "
+                                 "width and height", option="size")
         return MOVIE
     raise Skin2GltfError(f"{path}: output must end in .png, .gif or .mp4")
-
-
-def preview_times(
-    animation: Animation | None,
-    kind: str,
-    *,
-    time: float = 0.0,
-    fps: float = 24.0,
-    sheet: tuple[int, int] | None = None,
-    start: float | None = None,
-    end: float | None = None,
-    seamless: bool = False,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Times to pose (for framing) and indices of those to render.
-
-    A still shows ``time`` (framed over the whole clip), a sheet ``cols * rows`` evenly spaced
-    times from ``start`` to ``end`` (both included), a movie every frame at ``fps`` from
-    ``start`` to ``end``. Every time must lie within the clip (see
-    :func:`skin2gltf.playback.check_clip_time`). A movie of a whole ``seamless`` clip (a loop
-    or a ping-pong, :func:`skin2gltf.playback.is_seamless`) leaves out the frame at the end,
-    which would repeat the first: it holds ``ceil(duration * fps)`` frames and plays for
-    exactly the clip's duration.
-    """
-    duration = animation.duration if animation is not None else 0.0
-    if kind == STILL:
-        time = check_clip_time(animation, time, "--time")
-        frame = np.linspace(0.0, duration, FRAMING_SAMPLES)
-        times = np.unique(np.append(frame, time))
-        return times, np.array([int(np.searchsorted(times, time))])
-    a = 0.0 if start is None else check_clip_time(animation, start, "--start")
-    b = duration if end is None else check_clip_time(animation, end, "--end")
-    if b < a:
-        raise Skin2GltfError(f"--end: {b:g} s is before --start {a:g} s")
-    if kind == SHEET:
-        assert sheet is not None
-        times = np.linspace(a, b, sheet[0] * sheet[1])
-        return times, np.arange(times.size)
-    if not np.isfinite(fps) or not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
-        raise Skin2GltfError(f"--fps: {fps:g} is not between {FPS_RANGE[0]:g} and "
-                             f"{FPS_RANGE[1]:g}")
-    if (b - a) * fps + 1 > MAX_FRAMES:
-        raise Skin2GltfError(f"--fps: {fps:g} over {b - a:g} s is more than {MAX_FRAMES:,} "
-                             "frames")
-    times = a + sample_times(b - a, fps)
-    if seamless and a == 0.0 and b == duration and times.size > 1:
-        times = times[times < duration - 1e-9 * max(1.0, duration)]
-    return times, np.arange(times.size)
 
 
 def skeleton_joints(rig: Rig) -> tuple[np.ndarray, np.ndarray]:
@@ -159,8 +111,8 @@ def skeleton_joints(rig: Rig) -> tuple[np.ndarray, np.ndarray]:
 
 
 def scene_arrays(
-    rig: Rig, animation: Animation | None, times: np.ndarray, method: str = "lbs",
-    cache: MutableMapping[str, Any] | None = None, joint: int | None = None,
+    rig: Rig, animation: Animation | None, times: np.ndarray,
+    deformer: Deformer | str = "lbs", joint: int | None = None,
     limits: Limits = DEFAULT, source: str = "",
 ) -> dict:
     """Posed arrays of all meshes merged: faces, positions (F, V, 3), colours, joints (the
@@ -169,9 +121,11 @@ def scene_arrays(
 
     The colours are :func:`~skin2gltf.skinning.weight_colors`, or with ``joint`` (a joint
     index of the flat view's palette: the skin's joint index for a rig with one skin) that
-    joint's weight through :func:`heat_colors`.
+    joint's weight through :func:`heat_colors`. ``times`` (F,) must not be empty.
     """
-    posed = deformers.pose(rig, animation, times, method, cache=cache)
+    (frames,) = evaluate(rig, animation, times, as_deformer(deformer))
+    posed, world = frames.positions, frames.world
+    assert posed is not None
     flat = flat_view(rig)
     offsets = np.cumsum([0] + [m.positions.shape[0] for m in rig.meshes])
     faces = np.concatenate([m.faces + o for m, o in zip(rig.meshes, offsets, strict=False)])
@@ -180,7 +134,6 @@ def scene_arrays(
     else:
         colors = np.concatenate([heat_colors(joint_weight(m.joints, m.weights, joint))
                                  for m in flat.meshes])
-    world = world_matrices(rig.skeleton, animation, times)
     nodes, parents = skeleton_joints(rig)
     return {
         "faces": faces,
@@ -304,7 +257,7 @@ def render_preview(
     start: float | None = None,
     end: float | None = None,
     methods: Sequence[str] = ("lbs",),
-    cache: MutableMapping[str, Any] | None = None,
+    deformer: Deformer | None = None,
     progress: Callable[[int, int], None] | None = None,
     joint: str | None = None,
     limits: Limits = DEFAULT,
@@ -314,9 +267,11 @@ def render_preview(
     """Images (H, W, 3) uint8 of a preview of ``kind`` (see :func:`output_kind`).
 
     A still or a sheet is one image; a movie one image per frame. With several ``methods``
-    (deformers), each image shows them side by side, left to right, through one shared
-    camera, each labelled with its name. ``joint`` (a name or skin index, with
-    ``mode='weights'``) shows that joint's weight as a heat map (:func:`heat_colors`).
+    (deformer names), each image shows them side by side, left to right, through one shared
+    camera, each labelled with its name; ``deformer`` holds what they share (the CoR centre
+    store and sigma). ``joint`` (a name or skin index, with ``mode='weights'``) shows that
+    joint's weight as a heat map (:func:`heat_colors`). The times shown are those of
+    :func:`skin2gltf.playback.preview_times`.
 
     ``limits`` (``--allow-large`` lifts them) bound the pixels rendered (``output_pixels``:
     width x height x frames or cells x methods, checked before anything is posed) and the
@@ -328,23 +283,13 @@ def render_preview(
     than its own size over the frames shown (:func:`skin2gltf.render.travel_and_size`),
     saying so in ``rig.guesses``, else fixed.
     """
-    from . import render
-
-    if camera_motion is not None and camera_motion not in render.CAMERA_MOTIONS:
-        raise Skin2GltfError(f"--camera-motion: {camera_motion!r} is not one of "
-                             f"{', '.join(render.CAMERA_MOTIONS)}")
-    if not any(m.positions.shape[0] for m in rig.meshes):
-        raise Skin2GltfError(f"rig {rig.name!r} has no mesh to show (BVH input: leave out "
-                             "--body none)")
-    if joint is not None and mode != "weights":
-        raise Skin2GltfError("--joint: shows one joint's weights: use it with --mode weights")
+    _check_request(rig, mode, joint, camera_motion)
     slot = None if joint is None else joint_index(rig, joint)
     animation = rig.animation(clip)
     times, shown = preview_times(animation, kind, time=time, fps=fps, sheet=sheet,
                                  start=start, end=end,
                                  seamless=is_seamless(rig.skeleton, animation))
-    for m in methods:
-        deformers.check_method(m)
+    chosen = [replace(deformer or Deformer(), method=m) for m in methods]
     asked = f"--size {size[0]}x{size[1]}"
     if kind == SHEET and sheet is not None:
         asked = f"--sheet {sheet[0]}x{sheet[1]} {asked}"
@@ -355,32 +300,58 @@ def render_preview(
     check_output_pixels(size[0], size[1], len(shown) * len(methods), limits, asked)
     check_posed_bytes(len(times) * len(methods), sum(m.positions.shape[0] for m in rig.meshes),
                       len(rig.skeleton), limits, source or f"rig {rig.name!r}")
-    arrays = [scene_arrays(rig, animation, times, m, cache, joint=slot, limits=limits,
-                           source=source) for m in methods]
-    # One camera for every method: the first one's track, everyone's bounds.
+    arrays = [scene_arrays(rig, animation, times, d, joint=slot, limits=limits, source=source)
+              for d in chosen]
+    labels = list(methods) if len(methods) > 1 else [""] * len(methods)
+    return _rendered(rig, arrays, labels, [int(i) for i in shown], progress,
+                     sheet if kind == SHEET else None, mode=mode, size=size, camera=camera,
+                     camera_motion=camera_motion)
+
+
+def _check_request(rig: Rig, mode: str, joint: str | None, camera_motion: str | None) -> None:
+    """Refuse a preview that cannot be made, before anything is posed."""
+    from . import render
+
+    if camera_motion is not None and camera_motion not in render.CAMERA_MOTIONS:
+        raise Skin2GltfError(f"{camera_motion!r} is not one of "
+                             f"{', '.join(render.CAMERA_MOTIONS)}", option="camera_motion")
+    if not any(m.positions.shape[0] for m in rig.meshes):
+        raise Skin2GltfError(f"rig {rig.name!r} has no mesh to show (BVH input: leave out "
+                             "--body none)")
+    if joint is not None and mode != "weights":
+        raise Skin2GltfError("shows one joint's weights: use it with --mode weights",
+                             option="joint")
+
+
+def _rendered(rig: Rig, arrays: list[dict], labels: list[str], shown: list[int],
+              progress: Callable[[int, int], None] | None, sheet: tuple[int, int] | None,
+              **view: Any) -> list[np.ndarray]:
+    """The frames ``shown`` of every method's ``arrays``, side by side through one camera
+    (the first one's track, everyone's bounds), or with ``sheet`` their contact sheet;
+    ``view``: mode, size, camera, camera_motion."""
+    from . import render
+
     track = arrays[0]["positions"].mean(axis=1)
-    total = len(methods) * len(shown)
+    total = len(arrays) * len(shown)
     try:
-        motion = camera_motion or _camera_motion(rig, render.PreviewScene(**arrays[0]))
+        motion = view.pop("camera_motion") or _camera_motion(rig,
+                                                             render.PreviewScene(**arrays[0]))
         corners = _framed_bounds(arrays, per_frame=motion == "follow")
         per_method = []
-        for k, (m, a) in enumerate(zip(methods, arrays, strict=True)):
-            scene = render.PreviewScene(**a, frame_also=corners, track=track,
-                                        label=m if len(methods) > 1 else "")
+        for k, (label, a) in enumerate(zip(labels, arrays, strict=True)):
+            scene = render.PreviewScene(**a, frame_also=corners, track=track, label=label)
 
             def step(done: int, _n: int, k: int = k) -> None:
                 if progress is not None:
                     progress(k * len(shown) + done, total)
 
-            per_method.append(render.render_frames(
-                scene, mode=mode, size=size, camera=camera, camera_motion=motion,
-                frame_indices=[int(i) for i in shown], progress=step))
+            per_method.append(render.render_frames(scene, camera_motion=motion,
+                                                   frame_indices=shown, progress=step, **view))
         frames = [np.concatenate(row, axis=1) for row in zip(*per_method, strict=True)]
-        if kind == SHEET:
-            assert sheet is not None
+        if sheet is not None:
             return [render.contact_sheet(frames, sheet[0], sheet[1])]
+        return frames
     except render.RendererUnavailable as e:
         raise Skin2GltfError(f"preview: the renderer cannot start: {e}") from None
     except ValueError as e:
         raise Skin2GltfError(f"preview: {e}") from None
-    return frames

@@ -30,7 +30,7 @@ ring ratio and bulge (generated cylinder only, :class:`CylinderInfo`)
 
 from __future__ import annotations
 
-from collections.abc import Callable, MutableMapping
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -38,9 +38,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import deformers, quat, transforms
+from .deformers import Deformer
+from .errors import Skin2GltfError
+from .evaluate import as_deformer, evaluate
 from .geometry import is_closed, segment_distance, signed_volume, unique_edges
 from .rig import Animation, Rig
-from .skinning import flat_view, morph_weights, skinning_matrices, world_matrices
+from .skinning import flat_view
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -212,22 +215,21 @@ def quality_report(
     rig: Rig,
     animation: Animation | None,
     times: ArrayLike,
-    method: str = "lbs",
+    deformer: Deformer | str = "lbs",
     cylinder: CylinderInfo | str | None = "auto",
-    cache: MutableMapping[str, Any] | None = None,
     frames_per_chunk: int | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, Any]:
-    """Quality metrics of a clip skinned by ``method``, per sampled frame and worst.
+    """Quality metrics of a clip skinned by ``deformer``, per sampled frame and worst.
 
     Parameters
     ----------
     rig : the rig; animation : the clip (None: the bind pose); times : (F,) seconds.
-    method : one of :data:`skin2gltf.deformers.METHODS`.
+    deformer : a :class:`~skin2gltf.deformers.Deformer` or a method name of
+        :data:`skin2gltf.deformers.METHODS`.
     cylinder : :class:`CylinderInfo` for the ring and bulge metrics, ``'auto'`` to use
         :func:`cylinder_info` (recognises a generated cylinder, also read back from glTF),
         or None to skip them.
-    cache : CoR centre store (see :func:`skin2gltf.deformers.mesh_cor_centers`).
     frames_per_chunk : frames evaluated at once (default: about 1 M vertex-frames).
     progress : called as ``progress(frames_done, frames_total)`` after each chunk.
 
@@ -241,46 +243,55 @@ def quality_report(
     (volume of open meshes, cylinder metrics elsewhere) are None. Python floats and ints
     only, ready for ``json.dumps``.
     """
-    m = deformers.check_method(method)
+    d = as_deformer(deformer)
     t = np.asarray(times, dtype=np.float64).reshape(-1)
     info = cylinder_info(rig) if isinstance(cylinder, str) and cylinder == "auto" else cylinder
     if isinstance(info, str):
-        raise ValueError(f"cylinder: {cylinder!r} is not 'auto', None or a CylinderInfo")
+        raise Skin2GltfError(f"cylinder: {cylinder!r} is not 'auto', None or a CylinderInfo")
     nodes = rig.skins[0].joints[list(info.joints)] if info is not None else None
     rig = flat_view(rig)
     data = [_MeshData(x.positions, x.faces, x.joints, x.weights) for x in rig.meshes]
     nv = max(1, sum(x.positions.shape[0] for x in rig.meshes))
     chunk = frames_per_chunk or max(1, (1 << 20) // nv)
     cols: dict[str, list] = {k: [] for k in FRAME_KEYS[1:]}
-    for a in range(0, t.size, chunk):
-        tt = t[a:a + chunk]
-        world = world_matrices(rig.skeleton, animation, tt)
-        s = skinning_matrices(rig, world)
-        posed = deformers.deform(m, rig, s, cache=cache, morph=morph_weights(rig, animation, tt))
-        q, _, _ = deformers.rigid_parts(s)
+    for frames in evaluate(rig, animation, t, d, frames_per_chunk=chunk):
+        posed = frames.positions
+        assert posed is not None
+        q, _, _ = deformers.rigid_parts(frames.skin)
         fm = _frame_metrics(data, posed, q)
         if info is not None:
-            ring, bulge = _cylinder_metrics(info, posed[info.mesh], world[:, nodes][..., :3, 3])
+            ring, bulge = _cylinder_metrics(info, posed[info.mesh],
+                                            frames.world[:, nodes][..., :3, 3])
         else:
             ring, bulge = None, None
         fm["ring_ratio"], fm["bulge"] = ring, bulge
         for k in cols:
             cols[k].append(fm[k])
         if progress is not None:
-            progress(a + tt.size, t.size)
+            progress(frames.start + frames.times.size, t.size)
     merged = {k: (None if not v or v[0] is None else np.concatenate(v)) for k, v in cols.items()}
+    return {"method": d.method, "frames": _frame_rows(t, merged), "worst": _worst(merged)}
+
+
+def _frame_rows(t: F64, merged: dict[str, F64 | None]) -> list[dict[str, Any]]:
+    """One dict of :data:`FRAME_KEYS` per time."""
     frames = []
     for i, ti in enumerate(t):
         row = {"time": float(ti)}
         for k in FRAME_KEYS[1:]:
             row[k] = None if merged[k] is None else _py(merged[k][i])
         frames.append(row)
+    return frames
 
-    def agg(key: str, fn) -> Any:
+
+def _worst(merged: dict[str, F64 | None]) -> dict[str, Any]:
+    """The worst of every metric over the frames (:data:`WORST_KEYS`)."""
+
+    def agg(key: str, fn: Callable[[F64], Any]) -> Any:
         v = merged[key]
         return None if v is None or v.size == 0 else _py(fn(v))
 
-    worst = {
+    return {
         "volume_ratio_min": agg("volume_ratio", np.min),
         "volume_ratio_max": agg("volume_ratio", np.max),
         "edge_ratio_min": agg("edge_ratio_min", np.min),
@@ -290,4 +301,3 @@ def quality_report(
         "ring_ratio_min": agg("ring_ratio", np.min),
         "bulge_max": agg("bulge", np.max),
     }
-    return {"method": m, "frames": frames, "worst": worst}

@@ -30,7 +30,8 @@ def _size(rig: Rig) -> dict[str, Any] | None:
     there is no mesh; None for an empty rig."""
     from dataclasses import replace
 
-    from .skinning import pose, rest_world
+    from .evaluate import pose
+    from .skinning import rest_world
 
     unweighted = [m for m in rig.meshes if m.skin is not None and m.weights.shape[1] == 0]
     posed = [m for m in rig.meshes if not any(m is u for u in unweighted)]

@@ -31,9 +31,10 @@ from numpy.typing import ArrayLike, NDArray
 from . import quat
 from .errors import Skin2GltfError
 from .keyerror import ClipError, clip_error, key_times
+from .playback import MAX_SAMPLES
 from .quantize import NORMALIZED_PATHS, output_bytes
 from .rig import Animation, Channel, Rig
-from .skinning import MAX_SAMPLES, sample_channel, with_max_influences
+from .skinning import sample_channel, with_max_influences
 
 F64 = NDArray[np.float64]
 

@@ -5,13 +5,14 @@ Pure numpy, no I/O. Matrices act on column vectors; quaternions are xyzw; float6
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import quat, transforms
 from .errors import Skin2GltfError
+from .geometry import vertex_normals
 from .limits import MAX_MAGNITUDE, first_beyond
 from .rig import PATH_WIDTH, Animation, Channel, Mesh, Rig, Skeleton, Skin, levels
 
@@ -228,10 +229,6 @@ def world_matrices(skeleton: Skeleton, animation: Animation | None, t: ArrayLike
 def with_normals(rig: Rig) -> Rig:
     """The rig with every mesh's normals: its own, or area-weighted vertex normals of its
     rest triangles where it has none (the one fallback every evaluation uses)."""
-    from dataclasses import replace
-
-    from .geometry import vertex_normals
-
     if all(m.normals is not None for m in rig.meshes):
         return rig
     meshes = [m if m.normals is not None else
@@ -250,8 +247,6 @@ def flat_view(rig: Rig) -> Rig:
     """
     if len(rig.skins) == 1 and all(m.skin == 0 for m in rig.meshes):
         return rig
-    from dataclasses import replace
-
     offsets, nodes, binds = [], [], []
     total = 0
     for s in rig.skins:
@@ -337,71 +332,6 @@ def linear_blend(
     return out if n0 is None else (out, nout)
 
 
-def sample_times(duration: float, fps: float) -> F64:
-    """Sample times ``0, 1/fps, ...`` up to and including ``duration`` when it falls on a frame.
-
-    A clip of zero duration (a bind pose) gives the single time 0.
-    """
-    n = int(np.floor(duration * fps + 1e-6)) + 1
-    return np.arange(n, dtype=np.float64) / fps
-
-
-MAX_SAMPLES = 1_000_000  # sample times of one evaluation: a bound against absurd --fps
-
-
-def clip_times(
-    animation: Animation | None,
-    fps: float,
-    start: float | None = None,
-    end: float | None = None,
-) -> F64:
-    """Sample times of a clip at ``fps`` from ``start`` (default 0) to ``end`` (default the
-    clip's duration), both included when they fall on a sample.
-
-    ``start`` and ``end`` must lie within the clip (0 to its duration) and in order; anything
-    else raises a ``Skin2GltfError`` naming the option and the clip's range.
-    """
-    from .playback import check_clip_time
-
-    if not np.isfinite(fps) or fps <= 0:
-        raise Skin2GltfError(f"--fps: {fps} is not a positive number")
-    duration = animation.duration if animation is not None else 0.0
-    a = 0.0 if start is None else check_clip_time(animation, start, "--start")
-    b = duration if end is None else check_clip_time(animation, end, "--end")
-    if b < a:
-        raise Skin2GltfError(f"--end: {b:g} s is before --start {a:g} s")
-    count = np.floor((b - a) * fps + 1e-6) + 1
-    if count > MAX_SAMPLES:
-        raise Skin2GltfError(
-            f"--fps: {fps:g} samples {b - a:g} s {count:.3g} times; at most {MAX_SAMPLES:,}"
-        )
-    return a + sample_times(b - a, fps)
-
-
-def pose(rig: Rig, animation: Animation | None, t: ArrayLike) -> list[F64]:
-    """Positions of every mesh at times ``t`` by LBS: a list of (F, V, 3), world space.
-
-    Morph targets first, then skinning (the glTF order); rigid meshes move with their node.
-    """
-    flat = flat_view(rig)
-    s = skinning_matrices(flat, world_matrices(flat.skeleton, animation, t))
-    out = []
-    for m, w in zip(flat.meshes, morph_weights(flat, animation, t), strict=True):
-        if w is None:
-            out.append(linear_blend(m.positions, m.joints, m.weights, s))
-        else:
-            p, _ = morphed(m, w)
-            out.append(np.concatenate([linear_blend(p[f], m.joints, m.weights, s[f:f + 1])
-                                       for f in range(p.shape[0])]))
-    return out
-
-
-def iter_frame_chunks(times: F64, frames_per_chunk: int) -> Iterator[tuple[int, F64]]:
-    """Split ``times`` into consecutive chunks: yields ``(start_index, chunk_times)``."""
-    for a in range(0, times.shape[0], frames_per_chunk):
-        yield a, times[a : a + frames_per_chunk]
-
-
 def limit_influences(joints: ArrayLike, weights: ArrayLike, count: int) -> tuple[NDArray, F64]:
     """Keep each vertex's ``count`` heaviest influences, renormalised to sum 1.
 
@@ -435,8 +365,6 @@ def with_max_influences(rig: Rig, count: int) -> Rig:
 
     This is what a viewer sees of a glTF written with ``--max-influences count``.
     """
-    from dataclasses import replace
-
     meshes = []
     for m in rig.meshes:
         if m.skin is None:

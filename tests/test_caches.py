@@ -15,7 +15,8 @@ import pytest
 import reference as ref
 from oracles import assert_valid, replay
 
-from skin2gltf import fastskin, generate, skinning
+from skin2gltf import evaluate, fastskin, generate, playback
+from skin2gltf.bake import bake_cache
 from skin2gltf.errors import Skin2GltfError
 from skin2gltf.io import caches, gltf_morph
 from skin2gltf.rig import Mesh
@@ -65,7 +66,7 @@ def rig():
 
 @pytest.fixture(scope="module")
 def times(rig):
-    return skinning.clip_times(rig.animation(None), FPS, 0.5, 4.0)
+    return playback.clip_times(rig.animation(None), FPS, 0.5, 4.0)
 
 
 @pytest.fixture(scope="module")
@@ -103,7 +104,7 @@ def area_normals(p, faces):
 @pytest.fixture(scope="module")
 def npz(rig, times, tmp_path_factory):
     path = tmp_path_factory.mktemp("npz") / "bake.npz"
-    caches.bake_cache(rig, rig.animation(None), times, path, fps=FPS, normals=True)
+    bake_cache(rig, rig.animation(None), times, path, fps=FPS, normals=True)
     with np.load(path) as z:
         return {k: z[k] for k in z.files}
 
@@ -136,7 +137,7 @@ def test_positions_are_world_space_y_up(npz):
 
 def test_npz_without_normals(rig, times, tmp_path, npz):
     path = tmp_path / "p.npz"
-    caches.bake_cache(rig, rig.animation(None), times, path, fps=FPS)
+    bake_cache(rig, rig.animation(None), times, path, fps=FPS)
     with np.load(path) as z:
         assert sorted(z.files) == ["positions", "times"]
         np.testing.assert_array_equal(z["positions"], npz["positions"])
@@ -147,7 +148,7 @@ def test_npz_without_normals(rig, times, tmp_path, npz):
 
 def test_pc2_header_field_by_field_and_data(rig, times, tmp_path, npz):
     path = tmp_path / "bake.pc2"
-    assert caches.bake_cache(rig, rig.animation(None), times, path, fps=FPS) == [path]
+    assert bake_cache(rig, rig.animation(None), times, path, fps=FPS) == [path]
     (magic, version, points, start, rate, samples), pos = read_pc2(path)
     assert magic == b"POINTCACHE2\0"
     assert version == 1
@@ -161,14 +162,14 @@ def test_pc2_header_field_by_field_and_data(rig, times, tmp_path, npz):
 def test_pc2_sample_rate_for_another_fps(rig, times, tmp_path):
     """Baking at 12 samples/s into a 24 fps scene: two frames between samples."""
     path = tmp_path / "b.pc2"
-    caches.bake_cache(rig, rig.animation(None), times, path, fps=24.0)
+    bake_cache(rig, rig.animation(None), times, path, fps=24.0)
     (_, _, _, start, rate, _), _ = read_pc2(path)
     assert (start, rate) == (12.0, pytest.approx(2.0))
 
 
 def test_pc2_needs_even_spacing(rig, tmp_path):
     with pytest.raises(Skin2GltfError, match="evenly"):
-        caches.bake_cache(rig, None, [0.0, 0.1, 0.3], tmp_path / "u.pc2")
+        bake_cache(rig, None, [0.0, 0.1, 0.3], tmp_path / "u.pc2")
     assert list(tmp_path.iterdir()) == []
 
 
@@ -177,7 +178,7 @@ def test_pc2_needs_even_spacing(rig, tmp_path):
 
 def test_mdd_is_big_endian_and_equals_npz(rig, times, tmp_path, npz):
     path = tmp_path / "bake.mdd"
-    caches.bake_cache(rig, rig.animation(None), times, path, fps=FPS)
+    bake_cache(rig, rig.animation(None), times, path, fps=FPS)
     raw = path.read_bytes()
     assert raw[:4] == len(times).to_bytes(4, "big")
     assert raw[4:8] == (2 * 66).to_bytes(4, "big")
@@ -194,9 +195,9 @@ def test_chunk_boundaries_do_not_change_the_bytes(rig, times, tmp_path, ext):
     one, three, single = (tmp_path / f"{n}.{ext}" for n in ("one", "three", "single"))
     anim = rig.animation(None)
     normals = ext in ("npz", "glb")
-    caches.bake_cache(rig, anim, times, one, fps=FPS, normals=normals)
-    caches.bake_cache(rig, anim, times, three, fps=FPS, normals=normals, frames_per_chunk=3)
-    caches.bake_cache(rig, anim, times, single, fps=FPS, normals=normals, frames_per_chunk=1)
+    bake_cache(rig, anim, times, one, fps=FPS, normals=normals)
+    bake_cache(rig, anim, times, three, fps=FPS, normals=normals, frames_per_chunk=3)
+    bake_cache(rig, anim, times, single, fps=FPS, normals=normals, frames_per_chunk=1)
     assert len(times) % 3 != 0  # a short last chunk
     assert one.read_bytes() == three.read_bytes() == single.read_bytes()
 
@@ -206,7 +207,7 @@ def test_chunk_boundaries_do_not_change_the_bytes(rig, times, tmp_path, ext):
     ("c.gltf", False, 1), ("c.glb", False, 2), ("e.gltf", False, 2)])
 def test_progress_after_every_chunk_of_every_pass(rig, times, tmp_path, name, normals, passes):
     calls = []
-    caches.bake_cache(rig, rig.animation(None), times, tmp_path / name, fps=FPS,
+    bake_cache(rig, rig.animation(None), times, tmp_path / name, fps=FPS,
                       normals=normals, frames_per_chunk=3, embed=name == "e.gltf",
                       progress=lambda done, total: calls.append((done, total)))
     f = len(times)
@@ -220,18 +221,18 @@ def test_a_bake_without_normals_chunks_by_the_positions_alone(rig, times, tmp_pa
     Room for exactly two frames of positions gives chunks of two frames (skinning normals too,
     24 bytes a vertex a frame, would halve them)."""
     v = sum(m.positions.shape[0] for m in rig.meshes)
-    monkeypatch.setattr(caches, "CHUNK_BYTES", 2 * 12 * v)
+    monkeypatch.setattr(evaluate, "CHUNK_BYTES", 2 * 12 * v)
     calls = []
-    caches.bake_cache(rig, rig.animation(None), times, tmp_path / "c.npz", fps=FPS,
+    bake_cache(rig, rig.animation(None), times, tmp_path / "c.npz", fps=FPS,
                       progress=lambda done, total: calls.append(done))
     f = len(times)
     assert calls == [min(k, f) for k in range(2, f + 2, 2)]
 
 
 def test_default_chunk_is_bounded():
-    assert caches.default_frames_per_chunk(1_000_000, False) == 5  # 60 MB per chunk
-    assert caches.default_frames_per_chunk(1_000_000, True) == 2
-    assert caches.default_frames_per_chunk(10, False) > 100_000
+    assert evaluate.default_frames_per_chunk(1_000_000, False) == 5  # 60 MB per chunk
+    assert evaluate.default_frames_per_chunk(1_000_000, True) == 2
+    assert evaluate.default_frames_per_chunk(10, False) > 100_000
 
 
 # --- no partial output --------------------------------------------------------------------------
@@ -257,7 +258,7 @@ def test_failing_bake_leaves_nothing(rig, times, tmp_path, monkeypatch, ext, err
     monkeypatch.setattr(fastskin.Blender, "into", failing)
     expected = Skin2GltfError if isinstance(error, OSError) else RuntimeError
     with pytest.raises(expected, match="No space left" if expected is Skin2GltfError else "bug"):
-        caches.bake_cache(rig, rig.animation(None), times, path, fps=FPS, frames_per_chunk=4)
+        bake_cache(rig, rig.animation(None), times, path, fps=FPS, frames_per_chunk=4)
     assert len(calls) == fail_at
     assert sorted(p.name for p in tmp_path.iterdir()) == [f"bake.{ext}"]
     assert path.read_bytes() == b"old"
@@ -280,11 +281,11 @@ def test_bad_options_name_the_file_or_option(rig, times, tmp_path):
     ]
     for path, kwargs, needle in cases:
         with pytest.raises(Skin2GltfError, match=needle) as e:
-            caches.bake_cache(rig, anim, times, path, **kwargs)
+            bake_cache(rig, anim, times, path, **kwargs)
         assert "\n" not in str(e.value)
     for bad in ([], [0.0, 0.0], [1.0, 0.5], [0.0, np.nan]):
         with pytest.raises(Skin2GltfError, match="x.npz"):
-            caches.bake_cache(rig, anim, bad, tmp_path / "x.npz")
+            bake_cache(rig, anim, bad, tmp_path / "x.npz")
     assert list(tmp_path.iterdir()) == []
 
 
@@ -300,12 +301,12 @@ def morph_files(rig, times, tmp_path_factory):
         "gltf": d / "bake.gltf",
         "embedded": d / "embedded.gltf",
     }
-    assert caches.bake_cache(rig, anim, times, files["glb"], normals=True) == [files["glb"]]
-    written = caches.bake_cache(rig, anim, times, files["gltf"], frames_per_chunk=5)
+    assert bake_cache(rig, anim, times, files["glb"], normals=True) == [files["glb"]]
+    written = bake_cache(rig, anim, times, files["gltf"], frames_per_chunk=5)
     bin_name = json.loads(files["gltf"].read_bytes())["buffers"][0]["uri"]
     assert re.fullmatch(r"bake\.[0-9a-f]{8}\.bin", bin_name)  # named by its content
     assert written == [files["gltf"], d / bin_name]
-    caches.bake_cache(rig, anim, times, files["embedded"], embed=True)
+    bake_cache(rig, anim, times, files["embedded"], embed=True)
     assert sorted(p.name for p in d.iterdir()) == [
         bin_name,
         "bake.glb",
@@ -364,7 +365,7 @@ def test_morph_gltf_layout(morph_files, times, npz):
 def test_morph_frame_cap(rig, tmp_path):
     many = np.arange(gltf_morph.MAX_MORPH_FRAMES + 1) / 30.0
     with pytest.raises(Skin2GltfError, match="morph targets"):
-        caches.bake_cache(rig, None, many, tmp_path / "big.glb")
+        bake_cache(rig, None, many, tmp_path / "big.glb")
     assert list(tmp_path.iterdir()) == []
 
 
@@ -375,7 +376,7 @@ def test_write_morph_gltf_from_memory(rig, times, npz, tmp_path):
 
 
 def _bake_bytes(rig, times, path):
-    caches.bake_cache(rig, rig.animation(None), times, path, normals=True)
+    bake_cache(rig, rig.animation(None), times, path, normals=True)
     return path.read_bytes()
 
 
@@ -386,7 +387,7 @@ def _bake_bytes(rig, times, path):
 def test_read_cache_round_trip(rig, times, tmp_path, npz, ext):
     path = tmp_path / f"r.{ext}"
     normals = ext in ("npz", "glb")
-    caches.bake_cache(rig, rig.animation(None), times, path, fps=FPS, normals=normals)
+    bake_cache(rig, rig.animation(None), times, path, fps=FPS, normals=normals)
     t, pos, nrm = caches.read_cache(path, fps=FPS)
     assert t == pytest.approx(times, abs=1e-6)
     tol = 0.0 if ext in ("npz", "pc2", "mdd") else 1e-6 * scale(npz["positions"])
@@ -425,18 +426,18 @@ def test_better_deformers_bake_caches_that_read_back_like_any_other(rig, times, 
                          axis=1)
     assert np.abs(expected - lbs).max() > 1e-3  # the methods really differ on this rig
     tol = 1e-5 * scale(expected)
-    caches.bake_cache(rig, rig.animation(None), times, tmp_path / "c.npz", fps=FPS,
-                      method=method, frames_per_chunk=5)
+    bake_cache(rig, rig.animation(None), times, tmp_path / "c.npz", fps=FPS,
+                      deformer=method, frames_per_chunk=5)
     with np.load(tmp_path / "c.npz") as z:
         assert np.abs(z["positions"] - expected).max() <= tol
-    caches.bake_cache(rig, rig.animation(None), times, tmp_path / "c.pc2", fps=FPS,
-                      method=method)
+    bake_cache(rig, rig.animation(None), times, tmp_path / "c.pc2", fps=FPS,
+                      deformer=method)
     assert np.abs(read_pc2(tmp_path / "c.pc2")[1] - expected).max() <= tol
-    caches.bake_cache(rig, rig.animation(None), times, tmp_path / "c.mdd", fps=FPS,
-                      method=method)
+    bake_cache(rig, rig.animation(None), times, tmp_path / "c.mdd", fps=FPS,
+                      deformer=method)
     assert np.abs(read_mdd(tmp_path / "c.mdd")[1] - expected).max() <= tol
     with pytest.raises(Skin2GltfError, match="--method"):
-        caches.bake_cache(rig, None, times, tmp_path / "x.npz", method="magic")
+        bake_cache(rig, None, times, tmp_path / "x.npz", deformer="magic")
     assert not (tmp_path / "x.npz").exists()
 
 
@@ -451,7 +452,7 @@ def test_baked_lbs_normals_equal_babylons_skinned_normals(tmp_path, pose):
     times = np.linspace(0.0, anim.duration, 9)
     glb = tmp_path / "c.glb"
     write_gltf(rig, glb)
-    caches.bake_cache(rig, anim, times, tmp_path / "c.npz", fps=FPS, normals=True)
+    bake_cache(rig, anim, times, tmp_path / "c.npz", fps=FPS, normals=True)
     with np.load(tmp_path / "c.npz") as z:
         ours = z["normals"].astype(np.float64)
     theirs = replay(glb, times, engine="babylon", normals=True)["meshes"][0]["normals"]

@@ -13,12 +13,13 @@ from test_skinning import scipy_world
 
 from skin2gltf import quat
 from skin2gltf.errors import Skin2GltfError
+from skin2gltf.evaluate import pose
 from skin2gltf.io.animations import read_animations, write_animations
 from skin2gltf.io.course import read_course_rig, write_course_rig
 from skin2gltf.io.obj_sk import read_obj, write_obj
 from skin2gltf.io.skeleton import read_skeleton, write_skeleton
 from skin2gltf.rig import Mesh, Skeleton
-from skin2gltf.skinning import pose, rest_world
+from skin2gltf.skinning import rest_world
 
 
 def put(folder: Path, name: str, text: str | bytes) -> Path:

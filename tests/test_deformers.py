@@ -6,7 +6,8 @@ import pytest
 import reference
 from scipy.spatial.transform import Rotation
 
-from skin2gltf import deformers, skinning, transforms
+from skin2gltf import deformers, evaluate, skinning, transforms
+from skin2gltf.deformers import Deformer
 from skin2gltf.errors import Skin2GltfError
 from skin2gltf.generate import cylinder
 from skin2gltf.monster import monster
@@ -327,8 +328,8 @@ def test_dispatcher_and_errors():
     rig = cylinder(angles_deg=(0, 45))
     s = skinning.skinning_matrices(rig, skinning.world_matrices(rig.skeleton, rig.animations[0],
                                                                 [0.0, 0.5, 1.0]))
-    lbs = skinning.pose(rig, rig.animations[0], [0.0, 0.5, 1.0])
-    assert np.allclose(deformers.deform("lbs", rig, s)[0], lbs[0])
+    lbs = evaluate.pose(rig, rig.animations[0], [0.0, 0.5, 1.0])
+    assert np.allclose(Deformer("lbs").deform(rig, s)[0], lbs[0])
     mesh, joints = rig.meshes[0], np.asarray(rig.skins[0].joints)
     rest = reference.world_frames(rig.skeleton, None, [0.0])[0]
     mats = reference.skin_matrices(
@@ -338,14 +339,14 @@ def test_dispatcher_and_errors():
     want = {"lbs": reference.lbs(*args), "dqs": reference.dqs(*args),
             "cor": reference.cor(*args, *deformers.mesh_cor_centers(mesh))}
     for m in deformers.METHODS:
-        pos, nrm = deformers.deform(m, rig, s, normals=True)[0]
+        pos, nrm = Deformer(m).deform(rig, s, normals=True)[0]
         assert pos.shape == nrm.shape == (3, rig.meshes[0].positions.shape[0], 3)
         assert np.allclose(np.linalg.norm(nrm, axis=-1), 1)
         assert np.allclose(pos, want[m], atol=1e-12), m
-        got = deformers.pose(rig, rig.animations[0], [0.0, 0.5, 1.0], m)[0]
+        got = evaluate.pose(rig, rig.animations[0], [0.0, 0.5, 1.0], m)[0]
         assert np.allclose(got, pos)
     with pytest.raises(Skin2GltfError, match="--method: 'lbx' is not one of lbs, dqs, cor"):
-        deformers.deform("lbx", rig, s)
+        Deformer("lbx").deform(rig, s)
     with pytest.raises(Skin2GltfError, match="skinning matrices"):
         deformers.dqs(np.zeros((1, 3)), [[0]], [[1.0]], np.eye(4))
 

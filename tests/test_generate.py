@@ -69,7 +69,7 @@ def test_bad_parameters_are_named():
 
 
 def test_twist_pose_turns_about_the_bone_axis():
-    from skin2gltf.skinning import pose
+    from skin2gltf.evaluate import pose
 
     rig = cylinder(pose="twist", angles_deg=[0, 180], playback="once", weights="rigid")
     assert rig.animations[0].name == "twist"

@@ -14,12 +14,13 @@ import pytest
 from oracles import ENGINES, assert_valid, replay
 from test_gltf_import import Doc, all_positions, diag, run
 
+from skin2gltf.bake import bake_cache
 from skin2gltf.errors import Skin2GltfError
+from skin2gltf.evaluate import pose
 from skin2gltf.generate import cylinder
 from skin2gltf.io import caches
 from skin2gltf.io.gltf_read import read_gltf
 from skin2gltf.io.gltf_write import write_gltf
-from skin2gltf.skinning import pose
 
 POS = 1  # the cylinder's POSITION accessor, in buffer view 1 (see write_gltf)
 IBM = 0
@@ -734,7 +735,7 @@ def test_channel_on_a_node_off_the_skin_is_kept(doc, tmp_path):
 def morph(tmp_path):
     rig = cylinder(weights="linear", segments=8, rings=5)
     path = tmp_path / "m.gltf"
-    caches.bake_cache(rig, rig.animation(None), np.arange(4) / 30.0, path, normals=True)
+    bake_cache(rig, rig.animation(None), np.arange(4) / 30.0, path, normals=True)
     return path
 
 

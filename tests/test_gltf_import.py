@@ -15,10 +15,10 @@ from oracles import assert_valid, replay, replay_info
 
 from skin2gltf.cli import cli
 from skin2gltf.errors import Skin2GltfError
+from skin2gltf.evaluate import pose
 from skin2gltf.generate import cylinder
 from skin2gltf.io.gltf_read import read_gltf
 from skin2gltf.io.gltf_write import write_gltf
-from skin2gltf.skinning import pose
 
 SAMPLE_FILES = sorted(SAMPLES.glob("*.gltf")) or [pytest.param(None, marks=needs_samples)]
 

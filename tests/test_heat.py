@@ -8,7 +8,7 @@ import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from skin2gltf import heat, skinning
+from skin2gltf import heat, playback, skinning
 from skin2gltf.errors import Skin2GltfError
 from skin2gltf.generate import cylinder
 from skin2gltf.geometry import unique_edges
@@ -119,7 +119,7 @@ def test_without_visibility_and_errors():
 def worst_edges(rig) -> tuple[float, float]:
     """(largest, smallest) posed / rest edge length over the walk at 12 fps."""
     anim = rig.animations[0]
-    t = skinning.sample_times(anim.duration, 12)
+    t = playback.sample_times(anim.duration, 12)
     s = skinning.skinning_matrices(rig, skinning.world_matrices(rig.skeleton, anim, t))
     m = rig.meshes[0]
     e = unique_edges(m.faces)

@@ -8,7 +8,9 @@ import struct
 import numpy as np
 import pytest
 
+from skin2gltf.bake import bake_cache
 from skin2gltf.errors import Skin2GltfError
+from skin2gltf.evaluate import bake_chunks
 from skin2gltf.io import caches
 
 PC2 = struct.Struct("<12siiffi")
@@ -228,7 +230,7 @@ def test_times_that_collapse_in_float64_are_not_increasing(small_rig, tmp_path):
     # 2**53 and 2**53 + 1 are different integers but one double: as seconds they are equal.
     path = tmp_path / "t.npz"
     with pytest.raises(Skin2GltfError) as e:
-        caches.bake_cache(small_rig, None, [0, 2**53, 2**53 + 1], path)
+        bake_cache(small_rig, None, [0, 2**53, 2**53 + 1], path)
     assert str(e.value) == f"{path}: bake times must be finite and strictly increasing"
     assert not path.exists()
 
@@ -265,7 +267,7 @@ def test_npz_members_are_stored_zip64_with_the_zip_epoch_as_date(small_rig, tmp_
     # the members are streamed before their size is known, and a fixed date (1980-01-01, the
     # first a ZIP can hold) so that the same bake gives the same bytes.
     path = tmp_path / "z.npz"
-    caches.bake_cache(small_rig, None, [0.0, 0.5], path, normals=True)
+    bake_cache(small_rig, None, [0.0, 0.5], path, normals=True)
     heads = local_headers(path)
     assert [h[0] for h in heads] == ["times.npy", "positions.npy", "normals.npy"]
     for _, when, version, method, csize, usize, ids in heads:
@@ -290,7 +292,7 @@ def two_mesh_rig():
 def test_iter_bake_defaults_to_lbs_and_the_rest_pose_is_the_bind_pose():
     rig = two_mesh_rig()
     want = np.concatenate([m.positions for m in rig.meshes]).astype(np.float32)
-    chunks = list(caches.iter_bake(rig, None, [0.0, 1.0]))
+    chunks = list(bake_chunks(rig, None, [0.0, 1.0]))
     assert [(a, p.shape) for a, p, n in chunks] == [(0, (2, want.shape[0], 3))]
     np.testing.assert_allclose(chunks[0][1], np.stack([want, want]), atol=1e-6)
 
@@ -300,7 +302,7 @@ def test_better_deformers_with_normals_over_two_meshes_at_rest(method):
     # At rest every deformer gives back the bind pose: both meshes, in order, side by side.
     rig = two_mesh_rig()
     want = np.concatenate([m.positions for m in rig.meshes])
-    (_, pos, nrm), = caches.iter_bake(rig, None, [0.0], normals=True, method=method)
+    (_, pos, nrm), = bake_chunks(rig, None, [0.0], method, normals=True)
     assert pos.shape == (1, want.shape[0], 3) and nrm.shape == pos.shape
     np.testing.assert_allclose(pos[0], want, atol=1e-5)
     np.testing.assert_allclose(np.linalg.norm(nrm[0], axis=-1), 1.0, atol=1e-5)
@@ -310,16 +312,16 @@ def test_lbs_by_default_and_in_any_case_on_the_same_kernel():
     # "LBS" names the same deformer as "lbs" (check_method takes any case): the same bytes,
     # and so does the default. (It once took the deformers' slower path for "LBS", whose
     # float32 rounding differs.)
-    from skin2gltf import generate, skinning
+    from skin2gltf import generate, playback
 
     rig = generate.cylinder(segments=8, rings=6, length=2.0)
     a = rig.animation(None)
-    t = skinning.clip_times(a, 12.0)
+    t = playback.clip_times(a, 12.0)
 
     def bake(**kw):
-        return np.concatenate([p.copy() for _, p, _ in caches.iter_bake(rig, a, t, **kw)])
+        return np.concatenate([p.copy() for _, p, _ in bake_chunks(rig, a, t, **kw)])
 
-    lbs = bake(method="lbs")
+    lbs = bake(deformer="lbs")
     assert np.array_equal(bake(), lbs)
-    assert np.array_equal(bake(method="LBS"), lbs)
-    assert np.array_equal(bake(method=" Lbs "), lbs)
+    assert np.array_equal(bake(deformer="LBS"), lbs)
+    assert np.array_equal(bake(deformer=" Lbs "), lbs)

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from skin2gltf import deformers
+from skin2gltf import deformers, evaluate
+from skin2gltf.deformers import Deformer
 from skin2gltf.errors import Skin2GltfError
 from skin2gltf.generate import cylinder
 from skin2gltf.rig import Mesh
@@ -521,10 +522,10 @@ def test_deform_and_pose_use_the_given_cache_and_sigma():
     rig = cylinder(rings=3, segments=5)
     s = skinning.skinning_matrices(rig, skinning.world_matrices(rig.skeleton, None, [0.0]))
     cache: dict = {}
-    deformers.deform("cor", rig, s, cache=cache, sigma=0.3)
+    Deformer("cor", cache, sigma=0.3).deform(rig, s)
     assert list(cache) == [deformers.cor_cache_key(rig.meshes[0], 0.3)]
     cache = {}
-    deformers.pose(rig, rig.animations[0], [0.0], "cor", cache=cache)
+    evaluate.pose(rig, rig.animations[0], [0.0], Deformer("cor", cache))
     assert list(cache) == [deformers.cor_cache_key(rig.meshes[0], 0.1)]
 
 
@@ -541,7 +542,7 @@ def test_deform_a_morphed_mesh_at_its_rest_weights_with_normals(method):
                                                  "NORMAL": turned}], morph_weights=[1.0])
     rig = replace(rig, meshes=[mesh])
     s = np.tile(np.eye(4), (2, len(rig.skins[0].joints), 1, 1))
-    (pos, nrm), = deformers.deform(method, rig, s, normals=True)
+    (pos, nrm), = Deformer(method).deform(rig, s, normals=True)
     assert np.allclose(pos, (m.positions + [0.0, 0.0, 1.0])[None].repeat(2, 0), atol=1e-12)
     assert np.allclose(nrm, np.tile([0.0, 1.0, 0.0], (2, v, 1)), atol=1e-12)
 
@@ -583,7 +584,7 @@ def test_a_morphed_mesh_over_more_frames_than_joints_keeps_the_rest_centres(meth
     rig = replace(rig, meshes=[mesh])
     joints = len(rig.skins[0].joints)
     mats = random_rigid(4 * joints, 21).reshape(4, joints, 4, 4)
-    got, = deformers.deform(method, rig, mats, sigma=0.3)
+    got, = Deformer(method, sigma=0.3).deform(rig, mats)
     p = m.positions + 0.7 * bulge
     if method == "lbs":
         want = reference.lbs(p, m.joints, m.weights, mats)
@@ -606,6 +607,6 @@ def test_normals_asked_of_a_morphed_mesh_without_normals_are_none(method):
     mesh = replace(m, normals=None, targets=[{"POSITION": np.tile([0.0, 0.0, 1.0], (v, 1))}],
                    morph_weights=[1.0])
     s = np.tile(np.eye(4), (2, 3, 1, 1))
-    got = deformers.deform_mesh(method, mesh, s, normals=True, morph=np.ones((2, 1)))
+    got = Deformer(method).mesh(mesh, s, normals=True, morph=np.ones((2, 1)))
     assert isinstance(got, tuple) and got[1] is None
     assert np.allclose(got[0], (m.positions + [0.0, 0.0, 1.0])[None].repeat(2, 0), atol=1e-12)

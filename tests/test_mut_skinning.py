@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from skin2gltf import skinning
+from skin2gltf import evaluate, playback, skinning
 from skin2gltf.errors import Skin2GltfError
 from skin2gltf.rig import Animation, Channel, Mesh, Rig, Skeleton, Skin
 
@@ -156,9 +156,9 @@ def test_rigid_forward_kinematics_of_float32_and_float_parents():
 
 def test_iter_frame_chunks():
     times = np.arange(7) / 10
-    got = [(a, c.tolist()) for a, c in skinning.iter_frame_chunks(times, 3)]
+    got = [(a, c.tolist()) for a, c in evaluate.iter_frame_chunks(times, 3)]
     assert got == [(0, [0.0, 0.1, 0.2]), (3, [0.3, 0.4, 0.5]), (6, [0.6])]
-    assert list(skinning.iter_frame_chunks(np.zeros(0), 4)) == []
+    assert list(evaluate.iter_frame_chunks(np.zeros(0), 4)) == []
 
 
 # ---------------------------------------------------------------- sample times
@@ -171,7 +171,7 @@ def clip_of(duration):
 def test_clip_times_refuse_bad_options_naming_them():
     def msg(*args, **kw):
         with pytest.raises(Skin2GltfError) as info:
-            skinning.clip_times(*args, **kw)
+            playback.clip_times(*args, **kw)
         return str(info.value)
 
     assert msg(clip_of(2.0), 0) == "--fps: 0 is not a positive number"
@@ -184,19 +184,19 @@ def test_clip_times_refuse_bad_options_naming_them():
 
 
 def test_clip_times_at_slow_frame_rates_and_from_a_start():
-    assert skinning.clip_times(clip_of(4.0), 0.5).tolist() == [0.0, 2.0, 4.0]
-    assert skinning.clip_times(clip_of(2.0), 4, start=1.0).tolist() == [1.0, 1.25, 1.5, 1.75, 2.0]
+    assert playback.clip_times(clip_of(4.0), 0.5).tolist() == [0.0, 2.0, 4.0]
+    assert playback.clip_times(clip_of(2.0), 4, start=1.0).tolist() == [1.0, 1.25, 1.5, 1.75, 2.0]
 
 
 def test_clip_times_allow_a_million_samples_and_no_more():
     # 1 s at 999,999 fps is exactly 1,000,000 samples; at 1e6 fps one too many
-    assert skinning.clip_times(clip_of(1.0), 999_999).size == 1_000_000
-    assert skinning.clip_times(clip_of(2.0), 999_999, start=1.0).size == 1_000_000
+    assert playback.clip_times(clip_of(1.0), 999_999).size == 1_000_000
+    assert playback.clip_times(clip_of(2.0), 999_999, start=1.0).size == 1_000_000
     with pytest.raises(Skin2GltfError):
-        skinning.clip_times(clip_of(1.0), 1e6)
+        playback.clip_times(clip_of(1.0), 1e6)
     # 3 s at 1e6 / 3 fps: 999999.9999999999 by rounding, which counts as 1e6 intervals
     with pytest.raises(Skin2GltfError):
-        skinning.clip_times(clip_of(3.0), 1e6 / 3)
+        playback.clip_times(clip_of(3.0), 1e6 / 3)
 
 
 # ---------------------------------------------------------------- skinning matrices
@@ -292,7 +292,7 @@ def test_pose_morphs_then_skins():
         Channel(0, "translation", [0.0, 2.0], [[0, 0, 0], [0, 0, 10]]),
     ])
     rig = morph_rig(clip)
-    got = skinning.pose(rig, clip, [0.0, 2.0])
+    got = evaluate.pose(rig, clip, [0.0, 2.0])
     assert len(got) == 5 and all(p.shape == (2, 3, 3) for p in got)
     rest = [[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]
     assert got[0][0].tolist() == rest and got[0][1].tolist() == [[x, y, z + 10]

@@ -518,7 +518,7 @@ def test_preview_shows_the_texture(name, tmp_path):
     at: closer to that texel than to the texel of the v-flipped uv, and than to the clay."""
     from PIL import Image
 
-    from skin2gltf import deformers, render
+    from skin2gltf import evaluate, render
     from skin2gltf.io.gltf_read import read_gltf
     from skin2gltf.preview import STILL, preview_times, render_preview, scene_arrays
 
@@ -542,7 +542,7 @@ def test_preview_shows_the_texture(name, tmp_path):
         rows = (uv[:, 1] * (h - 1)).round().astype(int)
         return tex[rows, (uv[:, 0] * (w - 1)).round().astype(int)]
 
-    posed = deformers.pose(rig, rig.animations[0], [0.0])
+    posed = evaluate.pose(rig, rig.animations[0], [0.0])
     got, right, flipped = [], [], []
     for m, p in zip(rig.meshes, posed, strict=True):
         tri = p[0][m.faces]

@@ -5,7 +5,7 @@ import pytest
 from scipy.spatial.transform import Rotation, Slerp
 from test_transforms import rigid_matrix
 
-from skin2gltf import quat, skinning
+from skin2gltf import evaluate, playback, quat, skinning
 from skin2gltf.errors import Skin2GltfError
 from skin2gltf.generate import cylinder
 from skin2gltf.playback import clip_from_keys, key_order
@@ -84,7 +84,7 @@ def test_skinning_with_inverse_binds_of_another_pose_moves_by_that_pose():
     joints = rng.integers(0, 10, size=(v, 1))
     mesh = Mesh("m", rng.normal(size=(v, 3)), np.zeros((0, 3)), joints, np.ones((v, 1)))
     rig = Rig("r", sk, Skin(np.arange(10), np.linalg.inv(scipy_world(posed))), [mesh])
-    p = skinning.pose(rig, None, [0.0])[0][0]
+    p = evaluate.pose(rig, None, [0.0])[0][0]
     m = scipy_world(sk)[joints[:, 0]] @ np.linalg.inv(scipy_world(posed))[joints[:, 0]]
     expected = np.einsum("vij,vj->vi", m[:, :3, :3], mesh.positions) + m[:, :3, 3]
     assert np.allclose(p, expected, atol=1e-9)
@@ -227,17 +227,17 @@ def test_weight_colors_of_the_cylinders():
 
 def test_clip_times():
     a = Animation("a", [Channel(0, "scale", [0.0, 1.0], [[1, 1, 1], [2, 2, 2]])])
-    assert np.allclose(skinning.clip_times(a, 4), [0, 0.25, 0.5, 0.75, 1.0])
-    assert np.allclose(skinning.clip_times(a, 2, 0.5, 1.0), [0.5, 1.0])
-    assert np.allclose(skinning.clip_times(None, 30), [0.0])
+    assert np.allclose(playback.clip_times(a, 4), [0, 0.25, 0.5, 0.75, 1.0])
+    assert np.allclose(playback.clip_times(a, 2, 0.5, 1.0), [0.5, 1.0])
+    assert np.allclose(playback.clip_times(None, 30), [0.0])
     for bad in [dict(fps=0), dict(fps=10, start=-1), dict(fps=10, start=0.6, end=0.5)]:
         with pytest.raises(Skin2GltfError):
-            skinning.clip_times(a, **bad)
+            playback.clip_times(a, **bad)
 
 
 def test_clip_times_refuse_absurd_sampling_and_name_the_option():
     a = Animation("a", [Channel(0, "scale", [0.0, 6.0], [[1, 1, 1], [2, 2, 2]])])
     with pytest.raises(Skin2GltfError, match="--fps: 1e\\+09 samples"):
-        skinning.clip_times(a, 1e9)
+        playback.clip_times(a, 1e9)
     with pytest.raises(Skin2GltfError, match=r"--start: 10 s is outside clip 'a' \(0 to 6 s\)"):
-        skinning.clip_times(a, 30, start=10)
+        playback.clip_times(a, 30, start=10)

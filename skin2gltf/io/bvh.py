@@ -691,7 +691,7 @@ def _frame_time_hint(animation: Animation) -> float | None:
 
 
 def _frame_times(animation: Animation | None, fps: float | None) -> tuple[F64, float]:
-    from ..skinning import clip_times
+    from ..playback import clip_times
 
     if fps is not None:
         times = clip_times(animation, fps)

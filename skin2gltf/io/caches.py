@@ -1,13 +1,14 @@
 """Baked vertex caches: ``.pc2``, ``.mdd``, ``.npz`` and vertex-animation glTF.
 
-A bake evaluates the rig's linear blend skinning at a list of times and writes every vertex of
-every mesh (``rig.meshes`` concatenated in order) at every time. Positions are in glTF world
-space (Y-up, metres), so a cache lines up with what ``convert`` writes; in Blender's Mesh Cache
-modifier that means setting its up axis to +Y.
+A cache holds every vertex of every mesh (``rig.meshes`` concatenated in order) at every baked
+time. Positions are in glTF world space (Y-up, metres), so a cache lines up with what
+``convert`` writes; in Blender's Mesh Cache modifier that means setting its up axis to +Y.
 
-Memory stays bounded: frames are skinned a chunk at a time (about :data:`CHUNK_BYTES` of output)
-into one reused buffer by :mod:`skin2gltf.fastskin` and streamed to a temporary file that is
-renamed when complete, so a bake larger than memory still runs and a failed bake leaves nothing.
+This module only writes frames it is given and reads caches back; the frames come from
+:func:`skin2gltf.evaluate.bake_chunks` (:func:`skin2gltf.bake.bake_cache` joins the two).
+Memory stays bounded: the frames arrive a chunk at a time and are streamed to a temporary file
+that is renamed when complete, so a bake larger than memory still runs and a failed bake leaves
+nothing.
 
 Layouts (all values float32):
 
@@ -32,23 +33,23 @@ from __future__ import annotations
 
 import struct
 import zipfile
-from collections.abc import Callable, Iterator, MutableMapping
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import BinaryIO
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import Skin2GltfError
-from ..rig import Animation, Rig
+from ..playback import check_bake_times
+from ..rig import Rig
 from .atomic import write_atomic
+from .gltf_morph import morph_passes, read_morph_gltf, write_morph_chunks
 
 F64 = NDArray[np.float64]
 
 FORMATS = (".npz", ".pc2", ".mdd", ".glb", ".gltf")
 DEFAULT_FPS = 30.0
-#: Target size of the output of one chunk of frames (positions plus normals).
-CHUNK_BYTES = 64 << 20
 
 PC2_MAGIC = b"POINTCACHE2\0"
 PC2_HEADER = struct.Struct("<12siiffi")
@@ -58,181 +59,79 @@ MDD_HEADER = struct.Struct(">ii")
 Chunks = Iterator[tuple[int, np.ndarray, np.ndarray | None]]
 
 
-def _check_times(times: ArrayLike, path: Path) -> F64:
-    t = np.asarray(times, dtype=np.float64).reshape(-1)
-    if t.size == 0:
-        raise Skin2GltfError(f"{path}: no times to bake")
-    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-        raise Skin2GltfError(f"{path}: bake times must be finite and strictly increasing")
-    return t
-
-
-def _rig_skin(rig: Rig, normals: bool) -> tuple[F64, np.ndarray, F64, F64 | None]:
-    """All meshes concatenated: positions (V, 3), joints and weights (V, K), normals (V, 3)."""
-    k = max((m.joints.shape[1] for m in rig.meshes), default=1)
-    pos, joi, wei, nrm = [], [], [], []
-    for m in rig.meshes:
-        pad = k - m.joints.shape[1]
-        pos.append(m.positions)
-        joi.append(np.pad(m.joints, ((0, 0), (0, pad))))
-        wei.append(np.pad(m.weights, ((0, 0), (0, pad))))
-        if normals:
-            assert m.normals is not None  # iter_bake gives every mesh normals
-            nrm.append(m.normals)
-    return (
-        np.concatenate(pos),
-        np.concatenate(joi),
-        np.concatenate(wei),
-        np.concatenate(nrm) if normals else None,
-    )
-
-
 def vertex_count(rig: Rig) -> int:
     """Points in a cache of ``rig``: the vertices of all its meshes."""
     return sum(int(m.positions.shape[0]) for m in rig.meshes)
 
 
-def default_frames_per_chunk(vertices: int, normals: bool) -> int:
-    """Frames per chunk keeping one chunk's output near :data:`CHUNK_BYTES`."""
-    per_frame = max(1, vertices) * 12 * (2 if normals else 1)
-    return max(1, CHUNK_BYTES // per_frame)
+def check_cache(path: Path, rig: Rig, times: ArrayLike, *, fps: float = DEFAULT_FPS,
+                normals: bool = False) -> F64:
+    """The times (F,) of a cache of ``rig`` at ``path`` when it can be written; raises a
+    ``Skin2GltfError`` for a name, an fps, normals or times the format cannot hold."""
+    ext = path.suffix.lower()
+    if ext not in FORMATS:
+        raise Skin2GltfError(f"{path}: a cache must end in {', '.join(FORMATS)}")
+    if not np.isfinite(fps) or fps <= 0:
+        raise Skin2GltfError(f"{fps} is not a positive number", option="fps")
+    if normals and ext in (".pc2", ".mdd"):
+        raise Skin2GltfError(f"{ext} holds positions only (use .npz or .glb)", option="normals",
+                             where=str(path))
+    if vertex_count(rig) == 0:
+        raise Skin2GltfError(f"{path}: the rig has no mesh vertices to bake")
+    return check_bake_times(times, path)
 
 
-def iter_bake(
+def cache_passes(path: Path, *, normals: bool = False, embed: bool = False) -> int:
+    """How often :func:`write_cache` reads the chunks for ``path``: twice for a ``.glb``, an
+    embedded ``.gltf`` and a ``.npz`` with normals, else once."""
+    ext = path.suffix.lower()
+    if ext in (".glb", ".gltf"):
+        return morph_passes(ext, embed)
+    return 2 if normals and ext == ".npz" else 1
+
+
+def write_cache(
     rig: Rig,
-    animation: Animation | None,
     times: ArrayLike,
-    *,
-    normals: bool = False,
-    frames_per_chunk: int | None = None,
-    method: str = "lbs",
-    cache: MutableMapping[str, Any] | None = None,
-) -> Chunks:
-    """Skin the rig chunk by chunk: yields ``(first_frame, positions, normals)``.
-
-    ``positions`` and ``normals`` are (n, V, 3) float32 views of buffers reused by the next
-    chunk (copy them to keep them); ``normals`` is None unless asked for. Skinning matrices are
-    computed per chunk, so memory does not grow with the number of frames. ``method`` is the
-    deformer (:data:`skin2gltf.deformers.METHODS`): LBS runs on the fused kernel of
-    :mod:`skin2gltf.fastskin`, DQS and CoR on :mod:`skin2gltf.deformers` (``cache`` holds
-    the CoR centres).
-    """
-    from .. import deformers, fastskin, skinning  # numba loads only when a bake runs
-
-    method = deformers.check_method(method)  # "LBS" is lbs, on the fused kernel too
-
-    t = np.asarray(times, dtype=np.float64).reshape(-1)
-    rig = skinning.flat_view(skinning.with_normals(rig) if normals else rig)
-    morphing = any(m.targets for m in rig.meshes)
-    p0, joints, weights, n0 = _rig_skin(rig, normals)
-    v = p0.shape[0]
-    per = frames_per_chunk or default_frames_per_chunk(v, normals)
-    if per < 1:
-        raise Skin2GltfError(f"frames_per_chunk: {per} is less than 1")
-    per = min(per, t.shape[0])
-    blender = fastskin.Blender(p0, joints, weights, n0)
-    pbuf = np.empty((per, v, 3), dtype=np.float32)
-    nbuf = np.empty((per, v, 3), dtype=np.float32) if normals else None
-    for a, chunk_t in skinning.iter_frame_chunks(t, per):
-        n = chunk_t.shape[0]
-        world = skinning.world_matrices(rig.skeleton, animation, chunk_t)
-        mats = skinning.skinning_matrices(rig, world)
-        out = pbuf[:n]
-        nout = None if nbuf is None else nbuf[:n]
-        if method == "lbs" and not morphing:
-            blender.into(out, mats, nout)
-        else:
-            morph = skinning.morph_weights(rig, animation, chunk_t) if morphing else None
-            done = deformers.deform(method, rig, mats, normals=normals, cache=cache,
-                                    morph=morph)
-            if normals:
-                out[:] = np.concatenate([d[0] for d in done], axis=1)
-                nout[:] = np.concatenate([d[1] for d in done], axis=1)
-            else:
-                out[:] = np.concatenate(done, axis=1)
-        yield a, out, nout
-
-
-def bake_cache(
-    rig: Rig,
-    animation: Animation | None,
-    times: ArrayLike,
+    chunks: Callable[[bool], Chunks],
     path: str | Path,
     *,
     fps: float = DEFAULT_FPS,
     normals: bool = False,
-    frames_per_chunk: int | None = None,
     embed: bool = False,
-    method: str = "lbs",
-    cache: MutableMapping[str, Any] | None = None,
-    progress: Callable[[int, int], None] | None = None,
 ) -> list[Path]:
-    """Bake ``animation`` of ``rig`` at ``times`` into the cache file ``path``.
+    """Write baked frames into the cache file ``path``.
 
     Parameters
     ----------
-    rig : the rig, in glTF Y-up space.
-    animation : the clip to play (None: the rest pose at every time).
-    times : (F,) strictly increasing seconds, e.g. from :func:`skin2gltf.skinning.clip_times`.
+    rig : the rig whose meshes were baked, in glTF Y-up space.
+    times : (F,) strictly increasing seconds of the frames.
+    chunks : ``chunks(with_normals)`` returns a fresh iterator of ``(first_frame, positions,
+        normals)`` (float32 (n, V, 3), normals None unless asked for) covering every frame once,
+        e.g. from :func:`skin2gltf.evaluate.bake_chunks`; it is called :func:`cache_passes`
+        times.
     path : output; its extension picks the format (.npz, .pc2, .mdd, .glb, .gltf).
     fps : frames per second, for the frame numbers of the ``.pc2`` header.
-    normals : also bake normals (.npz and glTF only).
-    frames_per_chunk : frames skinned and written at a time (default: ~64 MB of output).
+    normals : also write normals (.npz and glTF only).
     embed : ``.gltf`` only: put the buffer in the JSON as a data URI.
-    method, cache : the deformer and CoR centre store, as for :func:`iter_bake`.
-    progress : called as ``progress(frames_done, frames_total)`` after each chunk is written;
-        the total counts every pass over the frames (``.glb``, an embedded ``.gltf`` and a
-        ``.npz`` with normals skin every frame twice).
 
     Returns
     -------
     The paths written. On any error nothing is written.
     """
     path = Path(path)
+    t = check_cache(path, rig, times, fps=fps, normals=normals)
     ext = path.suffix.lower()
-    if ext not in FORMATS:
-        raise Skin2GltfError(f"{path}: a cache must end in {', '.join(FORMATS)}")
-    if not np.isfinite(fps) or fps <= 0:
-        raise Skin2GltfError(f"--fps: {fps} is not a positive number")
-    if normals and ext in (".pc2", ".mdd"):
-        raise Skin2GltfError(f"{path}: --normals: {ext} holds positions only (use .npz or .glb)")
-    if frames_per_chunk is not None and frames_per_chunk < 1:
-        raise Skin2GltfError(f"frames_per_chunk: {frames_per_chunk} is less than 1")
-    if vertex_count(rig) == 0:
-        raise Skin2GltfError(f"{path}: the rig has no mesh vertices to bake")
-    t = _check_times(times, path)
-    from ..deformers import check_method
-
-    check_method(method)
-
     if ext in (".glb", ".gltf"):
-        from .gltf_morph import morph_passes
-
-        passes = morph_passes(ext, embed)
-    else:
-        passes = 2 if normals and ext == ".npz" else 1
-    done = 0
-
-    def chunks(with_normals: bool = normals) -> Chunks:
-        nonlocal done
-        for chunk in iter_bake(rig, animation, t, normals=with_normals,
-                               frames_per_chunk=frames_per_chunk, method=method, cache=cache):
-            yield chunk
-            done += chunk[1].shape[0]
-            if progress is not None:
-                progress(done, passes * t.shape[0])
-
-    if ext in (".glb", ".gltf"):
-        from .gltf_morph import write_morph_chunks
-
-        return write_morph_chunks(rig, t, chunks, path, with_normals=normals, embed=embed)
+        return write_morph_chunks(rig, t, lambda: chunks(normals), path, with_normals=normals,
+                                  embed=embed)
     if embed:
         raise Skin2GltfError(f"{path}: --embed applies to .gltf output only")
     v = vertex_count(rig)
     if ext == ".pc2":
-        write_atomic(path, lambda f: _fill_pc2(f, t, v, fps, chunks()))
+        write_atomic(path, lambda f: _fill_pc2(f, t, v, fps, chunks(False)))
     elif ext == ".mdd":
-        write_atomic(path, lambda f: _fill_mdd(f, t, v, chunks()))
+        write_atomic(path, lambda f: _fill_mdd(f, t, v, chunks(False)))
     else:
         write_atomic(path, lambda f: _fill_npz(f, t, v, normals, chunks))
     return [path]
@@ -351,8 +250,6 @@ def read_cache(
                 return np.asarray(z["times"], dtype=np.float64), z["positions"], nrm
         except (OSError, KeyError, ValueError, zipfile.BadZipFile) as e:
             raise Skin2GltfError(f"{path}: not a skin2gltf .npz cache ({e})") from None
-    from .gltf_morph import read_morph_gltf
-
     return read_morph_gltf(path)
 
 

@@ -25,9 +25,9 @@ from numpy.typing import ArrayLike
 
 from .. import skinning
 from ..errors import Skin2GltfError
+from ..playback import check_bake_times
 from ..rig import Mesh, Rig
 from .atomic import write_gltf_file, write_gltf_with_bin
-from .caches import _check_times
 from .gltf_read import FLOAT_ONLY, GltfDocument
 from .gltf_write import (
     ARRAY_BUFFER,
@@ -175,7 +175,7 @@ def _unit_normals(mesh: Mesh) -> np.ndarray:
 
 
 def _check_frame_times(times: ArrayLike, path: Path) -> np.ndarray:
-    t = _check_times(times, path)
+    t = check_bake_times(times, path)
     if t.size > MAX_MORPH_FRAMES:
         raise Skin2GltfError(
             f"{path}: {t.size} frames is more than the {MAX_MORPH_FRAMES} morph targets a "
@@ -288,42 +288,57 @@ def write_morph_chunks(
     targets = _Targets(rig, t.shape[0], with_normals)
 
     if morph_passes(ext, embed) == 1:
-        state: dict[str, dict] = {}
-
-        def fill_bin(f: BinaryIO) -> None:
-            _, data = _document(rig, t, targets)  # the leading part needs no min/max
-            f.write(data)
-            targets.stream(chunks(), f.write)
-            state["doc"], _ = _document(rig, t, targets)
-
-        def named(uri: str) -> bytes:
-            state["doc"]["buffers"][0]["uri"] = uri
-            return json_bytes(state["doc"])
-
-        return write_gltf_with_bin(path, fill_bin, named)  # <stem>.<hash8>.bin, as a unit
-
+        return _write_with_bin(rig, t, targets, chunks, path)
     targets.stream(chunks(), None)  # first pass: min/max only
     doc, data = _document(rig, t, targets)
-    total = len(data) + targets.nbytes
-
     if embed:
-        marker = "@@skin2gltf-buffer@@"
-        doc["buffers"][0]["uri"] = marker
-        head, tail = json_bytes(doc).split(marker.encode("ascii"))
+        _write_embedded(doc, data, targets, chunks, path)
+    else:
+        _write_glb(doc, data, targets, chunks, path)
+    return [path]
 
-        def fill_embedded(f: BinaryIO) -> None:
-            f.write(head + b"data:application/octet-stream;base64,")
-            enc = _Base64Writer(f)
-            enc.write(data)
-            targets.stream(chunks(), enc.write)
-            enc.close()
-            f.write(tail)
 
-        write_gltf_file(path, fill_embedded)
-        return [path]
+def _write_with_bin(rig: Rig, t: np.ndarray, targets: _Targets,
+                    chunks: Callable[[], Iterable[Chunk]], path: Path) -> list[Path]:
+    """A ``.gltf`` and its ``.bin`` in one pass: the ``.bin`` first, then the JSON."""
+    state: dict[str, dict] = {}
 
+    def fill_bin(f: BinaryIO) -> None:
+        _, data = _document(rig, t, targets)  # the leading part needs no min/max
+        f.write(data)
+        targets.stream(chunks(), f.write)
+        state["doc"], _ = _document(rig, t, targets)
+
+    def named(uri: str) -> bytes:
+        state["doc"]["buffers"][0]["uri"] = uri
+        return json_bytes(state["doc"])
+
+    return write_gltf_with_bin(path, fill_bin, named)  # <stem>.<hash8>.bin, as a unit
+
+
+def _write_embedded(doc: dict, data: bytes, targets: _Targets,
+                    chunks: Callable[[], Iterable[Chunk]], path: Path) -> None:
+    """A ``.gltf`` with its buffer inside as a data URI (the second pass over the chunks)."""
+    marker = "@@skin2gltf-buffer@@"
+    doc["buffers"][0]["uri"] = marker
+    head, tail = json_bytes(doc).split(marker.encode("ascii"))
+
+    def fill_embedded(f: BinaryIO) -> None:
+        f.write(head + b"data:application/octet-stream;base64,")
+        enc = _Base64Writer(f)
+        enc.write(data)
+        targets.stream(chunks(), enc.write)
+        enc.close()
+        f.write(tail)
+
+    write_gltf_file(path, fill_embedded)
+
+
+def _write_glb(doc: dict, data: bytes, targets: _Targets,
+               chunks: Callable[[], Iterable[Chunk]], path: Path) -> None:
+    """A ``.glb`` (the second pass over the chunks)."""
     try:
-        head, bin_head, pad = glb_frame(json_bytes(doc), total)
+        head, bin_head, pad = glb_frame(json_bytes(doc), len(data) + targets.nbytes)
     except Skin2GltfError as e:
         raise Skin2GltfError(f"{path}: {e}") from None
 
@@ -335,7 +350,6 @@ def write_morph_chunks(
         f.write(pad)
 
     write_gltf_file(path, fill_glb)
-    return [path]
 
 
 class _Base64Writer:
