@@ -263,15 +263,9 @@ def blended_rotations(joints: ArrayLike, weights: ArrayLike, q: ArrayLike) -> F6
     return out
 
 
-def cor(
-    positions: ArrayLike,
-    joints: ArrayLike,
-    weights: ArrayLike,
-    skin_mats: ArrayLike,
-    centers: ArrayLike,
-    valid: ArrayLike,
-    normals: ArrayLike | None = None,
-) -> F64 | tuple[F64, F64]:
+def cor(positions: ArrayLike, joints: ArrayLike, weights: ArrayLike, skin_mats: ArrayLike,
+        centers: ArrayLike, valid: ArrayLike, normals: ArrayLike | None = None
+        ) -> F64 | tuple[F64, F64]:
     """Skinning with optimized centres of rotation, for all vertices and frames.
 
     Parameters

@@ -159,15 +159,9 @@ def _joined_skin(flat: Rig, normals: bool) -> tuple[F64, np.ndarray, F64, F64 | 
             np.concatenate(nrm) if normals else None)
 
 
-def bake_chunks(
-    rig: Rig,
-    animation: Animation | None,
-    times: ArrayLike,
-    deformer: Deformer | str = "lbs",
-    *,
-    normals: bool = False,
-    frames_per_chunk: int | None = None,
-) -> Chunks:
+def bake_chunks(rig: Rig, animation: Animation | None, times: ArrayLike,
+                deformer: Deformer | str = "lbs", *, normals: bool = False,
+                frames_per_chunk: int | None = None) -> Chunks:
     """:func:`evaluate` as the cache writers take it: yields ``(first_frame, positions,
     normals)``, every mesh's vertices concatenated in order.
 

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .evaluate import matrices
+from . import evaluate
 from .rig import Animation, Rig
 from .skinning import flat_view, morph_weights, world_matrices
 
@@ -267,7 +267,7 @@ class Poser:
                 yield slice(r0, r1), slice(a, b), acc
 
     def _mats(self, animation: Animation, times: F64) -> F64:
-        return matrices(self.rig, animation, times)[1][..., :3, :]
+        return evaluate.matrices(self.rig, animation, times)[1][..., :3, :]
 
     def diagonal(self, animation: Animation, times: F64) -> float:
         """Bounding-box diagonal of every vertex at every one of ``times``."""

@@ -156,38 +156,12 @@ def surface_looks(rig: Rig, limits: Limits = DEFAULT, source: str = "") -> dict:
     Textures are decoded within ``limits`` (``image_pixels``, ``texture_bytes``; the size read
     from each image's header first): beyond them :class:`~skin2gltf.limits.LimitError`, which
     names ``source`` (the input), is raised; an image that cannot be decoded is left out."""
-    from .io.images import decode_image
     from .render import SurfaceLook
 
     sc = rig.scene
     if not sc.materials and not any("COLOR_0" in m.attributes for m in rig.meshes):
         return {}
-    decoded: dict[int, np.ndarray | None] = {}
-    budget = Budget(limits)
-    prefix = f"{source}: " if source else ""
-
-    def texture(ref: dict | None) -> tuple[np.ndarray | None, tuple[int, int], int]:
-        if not isinstance(ref, dict) or not isinstance(ref.get("index"), int):
-            return None, (10497, 10497), 0
-        tex = sc.textures[ref["index"]]
-        source = tex.get("source")
-        for ext in (tex.get("extensions") or {}).values():
-            if isinstance(ext, dict) and isinstance(ext.get("source"), int):
-                source = ext["source"] if source is None else source
-        if not isinstance(source, int):
-            return None, (10497, 10497), 0
-        if source not in decoded:
-            img = sc.images[source]
-            try:
-                decoded[source] = decode_image(img.data, f"{prefix}image {source}", budget)
-            except LimitError:
-                raise
-            except Skin2GltfError:
-                decoded[source] = None  # e.g. KTX2: shown by its factor alone
-        sampler = sc.samplers[tex["sampler"]] if isinstance(tex.get("sampler"), int) else {}
-        wrap = (int(sampler.get("wrapS", 10497)), int(sampler.get("wrapT", 10497)))
-        return decoded[source], wrap, int(ref.get("texCoord", 0))
-
+    texture = _Textures(rig, limits, source)
     looks, uvs, vcols = [], [], []
     start = 0
     for m in rig.meshes:
@@ -195,7 +169,7 @@ def surface_looks(rig: Rig, limits: Limits = DEFAULT, source: str = "") -> dict:
         mat = sc.materials[m.material] if m.material is not None else {}
         pbr = mat.get("pbrMetallicRoughness") or {}
         factor = tuple(float(x) for x in pbr.get("baseColorFactor", (1.0, 1.0, 1.0, 1.0)))
-        image, wrap, tex_coord = texture(pbr.get("baseColorTexture"))
+        image, wrap, tex_coord = texture.look_up(pbr.get("baseColorTexture"))
         uv = m.uvs if tex_coord == 0 else m.attributes.get(f"TEXCOORD_{tex_coord}")
         if uv is None:
             uv, image = np.zeros((v, 2)), None
@@ -213,6 +187,43 @@ def surface_looks(rig: Rig, limits: Limits = DEFAULT, source: str = "") -> dict:
             double_sided=bool(mat.get("doubleSided", False))))
         start += m.faces.shape[0]
     return {"looks": looks, "uvs": np.concatenate(uvs), "vertex_colors": np.concatenate(vcols)}
+
+
+class _Textures:
+    """The rig's textures, each image decoded once, within ``limits``."""
+
+    def __init__(self, rig: Rig, limits: Limits, source: str) -> None:
+        self.scene = rig.scene
+        self.decoded: dict[int, np.ndarray | None] = {}
+        self.budget = Budget(limits)
+        self.prefix = f"{source}: " if source else ""
+
+    def look_up(self, ref: dict | None) -> tuple[np.ndarray | None, tuple[int, int], int]:
+        """Image (or None), wrap modes (S, T) and texCoord set of a ``textureInfo``."""
+        from .io.images import decode_image
+
+        sc = self.scene
+        if not isinstance(ref, dict) or not isinstance(ref.get("index"), int):
+            return None, (10497, 10497), 0
+        tex = sc.textures[ref["index"]]
+        source = tex.get("source")
+        for ext in (tex.get("extensions") or {}).values():
+            if isinstance(ext, dict) and isinstance(ext.get("source"), int):
+                source = ext["source"] if source is None else source
+        if not isinstance(source, int):
+            return None, (10497, 10497), 0
+        if source not in self.decoded:
+            img = sc.images[source]
+            try:
+                self.decoded[source] = decode_image(img.data, f"{self.prefix}image {source}",
+                                                    self.budget)
+            except LimitError:
+                raise
+            except Skin2GltfError:
+                self.decoded[source] = None  # e.g. KTX2: shown by its factor alone
+        sampler = sc.samplers[tex["sampler"]] if isinstance(tex.get("sampler"), int) else {}
+        wrap = (int(sampler.get("wrapS", 10497)), int(sampler.get("wrapT", 10497)))
+        return self.decoded[source], wrap, int(ref.get("texCoord", 0))
 
 
 def _camera_motion(rig: Rig, scene: Any) -> str:
@@ -290,6 +301,20 @@ def render_preview(
                                  start=start, end=end,
                                  seamless=is_seamless(rig.skeleton, animation))
     chosen = [replace(deformer or Deformer(), method=m) for m in methods]
+    _check_size(rig, kind, size, sheet, fps, methods, len(times), len(shown), limits, source)
+    arrays = [scene_arrays(rig, animation, times, d, joint=slot, limits=limits, source=source)
+              for d in chosen]
+    labels = list(methods) if len(methods) > 1 else [""] * len(methods)
+    return _rendered(rig, arrays, labels, [int(i) for i in shown], progress,
+                     sheet if kind == SHEET else None, mode=mode, size=size, camera=camera,
+                     camera_motion=camera_motion)
+
+
+def _check_size(rig: Rig, kind: str, size: tuple[int, int], sheet: tuple[int, int] | None,
+                fps: float, methods: Sequence[str], posed: int, shown: int, limits: Limits,
+                source: str) -> None:
+    """Refuse a preview beyond ``limits``: the pixels of the ``shown`` frames of every method
+    (named by the options that asked for them) and the bytes of the ``posed`` ones."""
     asked = f"--size {size[0]}x{size[1]}"
     if kind == SHEET and sheet is not None:
         asked = f"--sheet {sheet[0]}x{sheet[1]} {asked}"
@@ -297,15 +322,9 @@ def render_preview(
         asked = f"{asked} --fps {fps:g}"
     if len(methods) > 1:
         asked += f" --method {','.join(methods)}"
-    check_output_pixels(size[0], size[1], len(shown) * len(methods), limits, asked)
-    check_posed_bytes(len(times) * len(methods), sum(m.positions.shape[0] for m in rig.meshes),
+    check_output_pixels(size[0], size[1], shown * len(methods), limits, asked)
+    check_posed_bytes(posed * len(methods), sum(m.positions.shape[0] for m in rig.meshes),
                       len(rig.skeleton), limits, source or f"rig {rig.name!r}")
-    arrays = [scene_arrays(rig, animation, times, d, joint=slot, limits=limits, source=source)
-              for d in chosen]
-    labels = list(methods) if len(methods) > 1 else [""] * len(methods)
-    return _rendered(rig, arrays, labels, [int(i) for i in shown], progress,
-                     sheet if kind == SHEET else None, mode=mode, size=size, camera=camera,
-                     camera_motion=camera_motion)
 
 
 def _check_request(rig: Rig, mode: str, joint: str | None, camera_motion: str | None) -> None:

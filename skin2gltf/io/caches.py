@@ -195,7 +195,7 @@ def _fill_npz(f: BinaryIO, t: F64, v: int, normals: bool, chunks: Callable[[bool
 def read_cache(
     path: str | Path, *, fps: float = DEFAULT_FPS
 ) -> tuple[F64, np.ndarray, np.ndarray | None]:
-    """Read a cache written by :func:`bake_cache`.
+    """Read a cache written by :func:`write_cache`.
 
     Parameters
     ----------

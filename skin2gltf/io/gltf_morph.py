@@ -370,6 +370,37 @@ class _Base64Writer:
         self.rest = b""
 
 
+def _vec3(doc: GltfDocument, pointer: str, key: str, count: int | None = None) -> np.ndarray:
+    """The VEC3 float accessor ``pointer/key`` (of ``count`` values, when given)."""
+    where = f"{pointer}/{key}"
+    a = doc.accessor(doc.index(pointer, key, "accessors"), where, ("VEC3",), FLOAT_ONLY)
+    if count is not None and a.shape[0] != count:
+        raise doc.fail(where, f"holds {a.shape[0]} values for {count} vertices")
+    return a
+
+
+def _primitive_frames(doc: GltfDocument, pp: str, frames: int
+                      ) -> tuple[np.ndarray, np.ndarray | None]:
+    """Positions (F, V, 3) and normals (or None) of every frame of the primitive at ``pp``."""
+    targets = doc.get(pp, "targets", list)
+    if len(targets) != frames:
+        raise doc.fail(f"{pp}/targets", f"{len(targets)} morph targets for {frames} frames")
+    attrs = f"{pp}/attributes"
+    doc.get(pp, "attributes", dict)
+    base = _vec3(doc, attrs, "POSITION")
+    v = base.shape[0]
+    pos = np.empty((frames, v, 3), dtype=np.float32)
+    with_normals = all(isinstance(t, dict) and "NORMAL" in t for t in targets)
+    nrm = np.empty((frames, v, 3), dtype=np.float32) if with_normals else None
+    nbase = _vec3(doc, attrs, "NORMAL", v) if with_normals else None
+    for k in range(len(targets)):
+        tp = f"{pp}/targets/{k}"
+        pos[k] = base + _vec3(doc, tp, "POSITION", v)
+        if nrm is not None:
+            nrm[k] = nbase + _vec3(doc, tp, "NORMAL", v)
+    return pos, nrm
+
+
 def read_morph_gltf(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Read back a file written by :func:`write_morph_chunks`.
 
@@ -400,33 +431,9 @@ def read_morph_gltf(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarra
     if not prims:
         raise doc.fail(f"{mp}/primitives", "is empty")
 
-    def vec3(pointer: str, key: str, count: int | None = None) -> np.ndarray:
-        where = f"{pointer}/{key}"
-        a = doc.accessor(doc.index(pointer, key, "accessors"), where, ("VEC3",), FLOAT_ONLY)
-        if count is not None and a.shape[0] != count:
-            raise doc.fail(where, f"holds {a.shape[0]} values for {count} vertices")
-        return a
-
     pos_parts, nrm_parts = [], []
     for pi in range(len(prims)):
-        pp = f"{mp}/primitives/{pi}"
-        targets = doc.get(pp, "targets", list)
-        if len(targets) != times.size:
-            raise doc.fail(f"{pp}/targets", f"{len(targets)} morph targets for {times.size} "
-                           "frames")
-        attrs = f"{pp}/attributes"
-        doc.get(pp, "attributes", dict)
-        base = vec3(attrs, "POSITION")
-        v = base.shape[0]
-        pos = np.empty((times.size, v, 3), dtype=np.float32)
-        with_normals = all(isinstance(t, dict) and "NORMAL" in t for t in targets)
-        nrm = np.empty((times.size, v, 3), dtype=np.float32) if with_normals else None
-        nbase = vec3(attrs, "NORMAL", v) if with_normals else None
-        for k in range(len(targets)):
-            tp = f"{pp}/targets/{k}"
-            pos[k] = base + vec3(tp, "POSITION", v)
-            if nrm is not None:
-                nrm[k] = nbase + vec3(tp, "NORMAL", v)
+        pos, nrm = _primitive_frames(doc, f"{mp}/primitives/{pi}", times.size)
         pos_parts.append(pos)
         nrm_parts.append(nrm)
     normals = None
