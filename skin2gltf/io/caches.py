@@ -44,7 +44,7 @@ from ..errors import Skin2GltfError
 from ..playback import check_bake_times
 from ..rig import Rig
 from .atomic import write_atomic
-from .gltf_morph import morph_passes, read_morph_gltf, write_morph_chunks
+from .gltf_morph import Chunk, morph_passes, read_morph_gltf, write_morph_chunks
 
 F64 = NDArray[np.float64]
 
@@ -55,8 +55,8 @@ PC2_MAGIC = b"POINTCACHE2\0"
 PC2_HEADER = struct.Struct("<12siiffi")
 MDD_HEADER = struct.Struct(">ii")
 
-#: Baked frames chunk by chunk: (first frame, positions (n, V, 3), normals (n, V, 3) or None).
-Chunks = Iterator[tuple[int, np.ndarray, np.ndarray | None]]
+#: Baked frames chunk by chunk (see :data:`skin2gltf.io.gltf_morph.Chunk`).
+Chunks = Iterator[Chunk]
 
 
 def vertex_count(rig: Rig) -> int:
