@@ -51,8 +51,9 @@ from ..errors import Skin2GltfError
 from ..humanoid import guess_scale
 from ..limits import MAX_MAGNITUDE
 from ..motion import Motion, put_on_rig
+from ..playback import clip_times
 from ..rig import Animation, Channel, Rig, Skeleton, node_name
-from ..skinning import clip_times, forward_kinematics_rigid, rest_world, sample_local
+from ..skinning import forward_kinematics_rigid, rest_world, sample_local
 from .atomic import formatted, write_atomic
 from .joint_map import read_joint_map
 from .text import read_text

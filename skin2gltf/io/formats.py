@@ -9,8 +9,9 @@ extensions stands under each, in order):
   **options)`` → :class:`~skin2gltf.rig.Rig`), chosen by :func:`skin2gltf.io.load.load_rig`;
 - :data:`RIG_WRITERS`: a rig written whole (``function(rig, path, one_file=False, **options)``
   → paths written), for ``convert`` and ``cylinder``;
-- :data:`CACHE_WRITERS`: every vertex at every frame (``function(rig, animation, times, path,
-  **options)`` → paths written), for ``bake``;
+- :data:`CACHE_WRITERS`: every vertex at every frame (``function(rig, times, chunks, path,
+  **options)`` → paths written, the frames from :func:`skin2gltf.evaluate.bake_chunks`), for
+  ``bake`` through :func:`skin2gltf.bake.bake_cache`;
 - :data:`PREVIEW_WRITERS`: rendered frames (``function(path, images, fps)``), for ``preview``.
 
 The command line builds its ``--format`` choices and checks output names from these tables, so
@@ -183,25 +184,43 @@ def gltf_writers() -> dict[str, Format]:
 
 # ---- cache writers --------------------------------------------------------------------------
 
-def _bake(rig: Rig, animation: Any, times: Any, path: Path, **options: Any) -> list[Path]:
-    from .caches import bake_cache
+def _write_npz(rig: Rig, times: Any, chunks: Any, path: Path, **options: Any) -> list[Path]:
+    from .caches import write_npz
 
-    return bake_cache(rig, animation, times, path, **options)
+    return write_npz(rig, times, chunks, path, **options)
 
 
-_BAKED = frozenset({"method", "cache", "progress"})
+def _write_pc2(rig: Rig, times: Any, chunks: Any, path: Path, **options: Any) -> list[Path]:
+    from .caches import write_pc2
 
-#: Writers of baked vertices (every vertex at every frame), by lower-case suffix.
+    return write_pc2(rig, times, chunks, path, **options)
+
+
+def _write_mdd(rig: Rig, times: Any, chunks: Any, path: Path, **options: Any) -> list[Path]:
+    from .caches import write_mdd
+
+    return write_mdd(rig, times, chunks, path, **options)
+
+
+def _write_morph(rig: Rig, times: Any, chunks: Any, path: Path, **options: Any) -> list[Path]:
+    from .caches import write_morph
+
+    return write_morph(rig, times, chunks, path, **options)
+
+
+#: Writers of baked vertices (every vertex at every frame), by lower-case suffix: each takes
+#: ``(rig, times, chunks, path, **options)`` with the frames from
+#: :func:`skin2gltf.evaluate.bake_chunks` (:func:`skin2gltf.bake.bake_cache` calls them).
 CACHE_WRITERS: dict[str, Format] = table(
-    Format("NPZ", (".npz",), _bake, _BAKED | {"normals"},
+    Format("NPZ", (".npz",), _write_npz, frozenset({"normals"}),
            "numpy arrays: times, positions (and normals) for every frame"),
-    Format("PC2", (".pc2",), _bake, _BAKED | {"fps"},
+    Format("PC2", (".pc2",), _write_pc2, frozenset({"fps"}),
            "Point Cache 2 (Blender, 3ds Max): positions, little-endian"),
-    Format("MDD", (".mdd",), _bake, _BAKED,
+    Format("MDD", (".mdd",), _write_mdd, frozenset(),
            "LightWave MDD (Blender): positions, big-endian"),
-    Format("GLB morph targets", (".glb",), _bake, _BAKED | {"normals"},
+    Format("GLB morph targets", (".glb",), _write_morph, frozenset({"normals", "embed"}),
            "binary glTF: one morph target a frame, played by weights"),
-    Format("glTF morph targets", (".gltf",), _bake, _BAKED | {"normals", "embed"},
+    Format("glTF morph targets", (".gltf",), _write_morph, frozenset({"normals", "embed"}),
            "glTF JSON: one morph target a frame, played by weights"),
 )
 
