@@ -27,12 +27,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .dtypes import F64, I64
 from .errors import Skin2GltfError
 from .rig import Animation, Mesh, Rig, Skeleton, Skin
 from .skinning import bind_inverses, rest_world, sample_channel
-
-F64 = NDArray[np.float64]
-I64 = NDArray[np.int64]
 
 #: The bodies :func:`rig_with_body` makes: tapered capsules around the bones, or none.
 BODIES = ("capsules", "none")

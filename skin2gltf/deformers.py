@@ -46,12 +46,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import quat
+from .dtypes import F64, I64
 from .errors import Skin2GltfError
 from .rig import Mesh, Rig
 from .skinning import linear_blend, morphed
-
-F64 = NDArray[np.float64]
-I64 = NDArray[np.int64]
 
 RIGID_TOLERANCE = 1e-6
 """Largest ``|A^T A - I|`` entry (and ``|det A - 1|``) for which a matrix counts as rigid."""

@@ -20,14 +20,13 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from .deformers import Deformer
+from .dtypes import F64
 from .errors import Skin2GltfError
 from .rig import Animation, Rig
 from .skinning import flat_view, morph_weights, skinning_matrices, with_normals, world_matrices
-
-F64 = NDArray[np.float64]
 
 #: Target size of the output of one chunk of baked frames (positions plus normals).
 CHUNK_BYTES = 64 << 20

@@ -58,11 +58,10 @@ import os
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from .dtypes import F32
 from .errors import Skin2GltfError
-
-F32 = NDArray[np.float32]
 
 #: Vertices per parallel work item of the compiled kernel (a multiple of :data:`FRAME_BLOCK`).
 TILE = 128

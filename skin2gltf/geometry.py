@@ -6,10 +6,9 @@ No I/O; numpy, and scipy for welding (imported where used).
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-F64 = NDArray[np.float64]
-I64 = NDArray[np.int64]
+from .dtypes import F64, I64
 
 
 def vertex_normals(positions: ArrayLike, faces: ArrayLike) -> F64:

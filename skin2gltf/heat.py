@@ -53,13 +53,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import transforms, words
+from .dtypes import F64, I64
 from .errors import Skin2GltfError
 from .geometry import closest_on_segments, segment_distances, vertex_normals, weld
 from .rig import Rig
 from .skinning import limit_influences
-
-F64 = NDArray[np.float64]
-I64 = NDArray[np.int64]
 
 #: The heat constant ``c`` of ``H_ii = c / d_i^2``. The paper uses 1; 1.5 is the stiffest walk
 #: of the bundled monster: the longest edge of its walk (posed over rest length) is, for c =

@@ -28,14 +28,11 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
 from . import evaluate
+from .dtypes import F64, I64
 from .rig import Animation, Rig
 from .skinning import flat_view, morph_weights, world_matrices
-
-F64 = NDArray[np.float64]
-I64 = NDArray[np.int64]
 
 MEASURE_TIMES = 64  # fewest times at which both clips are posed on every vertex
 #: Vertex poses a measurement may spend: small rigs are measured at more times (up to

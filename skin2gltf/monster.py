@@ -31,16 +31,13 @@ from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
-from numpy.typing import NDArray
 
 from . import quat, transforms
+from .dtypes import F64, I64
 from .geometry import segment_distances, vertex_normals
 from .playback import clip_from_keys
 from .rig import Mesh, Rig, Scene, Skeleton, Skin, reoriented
 from .skinning import bind_inverses, forward_kinematics_rigid, limit_influences
-
-F64 = NDArray[np.float64]
-I64 = NDArray[np.int64]
 
 KEYS = 12
 """Key poses in one walk cycle."""

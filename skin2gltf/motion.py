@@ -11,14 +11,10 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
-import numpy as np
-from numpy.typing import NDArray
-
+from .dtypes import F64
 from .errors import Skin2GltfError
 from .retarget import Coverage, coverage, pair_by_names, retarget
 from .rig import Animation, Rig, Skeleton
-
-F64 = NDArray[np.float64]
 
 
 @dataclass

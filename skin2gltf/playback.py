@@ -11,14 +11,13 @@ every joint.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from . import quat
+from .dtypes import F64
 from .errors import Skin2GltfError
 from .rig import Animation, Channel, Skeleton
 from .skinning import sample_channel
-
-F64 = NDArray[np.float64]
 
 PLAYBACKS = ("once", "loop", "pingpong")
 TIME_TOLERANCE = 1e-9  # seconds (relative to the clip's length, when longer than 1 s)

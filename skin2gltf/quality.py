@@ -35,18 +35,16 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from . import deformers, quat, transforms
 from .deformers import Deformer
+from .dtypes import F64, I64
 from .errors import Skin2GltfError
 from .evaluate import as_deformer, evaluate
 from .geometry import is_closed, segment_distance, signed_volume, unique_edges
 from .rig import Animation, Rig
 from .skinning import flat_view
-
-F64 = NDArray[np.float64]
-I64 = NDArray[np.int64]
 
 EDGE_BAND = (0.9, 1.1)
 """Edge ratios inside this band count as not stretched."""

@@ -21,7 +21,7 @@ import itertools
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-F64 = NDArray[np.float64]
+from .dtypes import F64
 
 #: The normalized integer types an animation output may use, smallest first.
 NORMALIZED_TYPES = (np.dtype("i1"), np.dtype("u1"), np.dtype("<i2"), np.dtype("<u2"))

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-F64 = NDArray[np.float64]
+from .dtypes import F64
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 

@@ -26,17 +26,16 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from . import quat
+from .dtypes import F64
 from .errors import Skin2GltfError
 from .keyerror import ClipError, clip_error, key_times
 from .playback import MAX_SAMPLES
 from .quantize import NORMALIZED_PATHS, output_bytes
 from .rig import Animation, Channel, Rig
 from .skinning import sample_channel, with_max_influences
-
-F64 = NDArray[np.float64]
 
 # A grid time within this many frames of the clip's end is the end: float noise in t * fps, and
 # key times a glTF stores as float32 (which must stay strictly increasing).

@@ -29,12 +29,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import quat, transforms
+from .dtypes import F64
 from .errors import Skin2GltfError
 from .humanoid import GROUPS, body_groups
 from .rig import Animation, Channel, Skeleton
 from .skinning import forward_kinematics_rigid, rest_world, sample_local
-
-F64 = NDArray[np.float64]
 
 
 def normalized_name(name: str) -> str:

@@ -27,11 +27,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import quat, transforms
+from .dtypes import F64, I64
 from .errors import Skin2GltfError
 from .words import count
-
-F64 = NDArray[np.float64]
-I64 = NDArray[np.int64]
 
 PATH_WIDTH = {"translation": 3, "rotation": 4, "scale": 3}
 #: Animation paths: node transforms, and the morph ``weights`` of a node's mesh.

@@ -59,6 +59,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import quat, transforms
+from .dtypes import F64, I64
 from .errors import Skin2GltfError
 from .keyerror import (
     MAX_MEASURE_TIMES,
@@ -83,9 +84,6 @@ from .skinning import (
     with_max_influences,
     world_matrices,
 )
-
-F64 = NDArray[np.float64]
-I64 = NDArray[np.int64]
 
 SUBDIVISIONS = 4  # dense grid: every source key time and 3 evenly spaced times between two,
 LONG_CLIP_KEYS = 1000  # ... or only the midpoint for clips with more distinct key times

@@ -11,12 +11,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import quat, transforms
+from .dtypes import F64
 from .errors import Skin2GltfError
 from .geometry import vertex_normals
 from .limits import MAX_MAGNITUDE, first_beyond
 from .rig import PATH_WIDTH, Animation, Channel, Mesh, Rig, Skeleton, Skin, levels
-
-F64 = NDArray[np.float64]
 
 
 def forward_kinematics(parents: ArrayLike, local: ArrayLike) -> F64:

@@ -12,11 +12,10 @@ Conventions
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from . import quat
-
-F64 = NDArray[np.float64]
+from .dtypes import F64
 
 
 def compose_rigid(q1: ArrayLike, t1: ArrayLike, q2: ArrayLike, t2: ArrayLike) -> tuple[F64, F64]:

@@ -17,9 +17,10 @@ from __future__ import annotations
 import os
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from .. import words
+from ..dtypes import F64
 from ..errors import Skin2GltfError
 from .atomic import write_text_atomic
 from .text import (
@@ -32,8 +33,6 @@ from .text import (
     read_text,
     split_lines,
 )
-
-F64 = NDArray[np.float64]
 
 POSE_FIELDS = ("px", "py", "pz", "qx", "qy", "qz", "qw")
 

@@ -47,6 +47,7 @@ from numpy.typing import NDArray
 
 from .. import quat, transforms
 from ..body import BODIES, rig_with_body
+from ..dtypes import F64, I64
 from ..errors import Skin2GltfError
 from ..humanoid import guess_scale
 from ..limits import MAX_MAGNITUDE
@@ -57,9 +58,6 @@ from ..skinning import forward_kinematics_rigid, rest_world, sample_local
 from .atomic import formatted, write_atomic
 from .joint_map import read_joint_map
 from .text import read_text
-
-F64 = NDArray[np.float64]
-I64 = NDArray[np.int64]
 
 CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _CHANNEL_BY_KEY = {c.lower(): c for c in CHANNELS}

@@ -39,15 +39,14 @@ from pathlib import Path
 from typing import BinaryIO
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ..dtypes import F64
 from ..errors import Skin2GltfError
 from ..playback import check_bake_times
 from ..rig import Rig
 from .atomic import write_atomic
 from .gltf_morph import Chunk, morph_passes, read_morph_gltf, write_morph_chunks
-
-F64 = NDArray[np.float64]
 
 FORMATS = (".npz", ".pc2", ".mdd", ".glb", ".gltf")
 DEFAULT_FPS = 30.0

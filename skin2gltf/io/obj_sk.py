@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import words
+from ..dtypes import F64, I64
 from ..errors import Skin2GltfError
 from ..limits import MAX_MAGNITUDE
 from ..rig import Mesh
@@ -49,9 +50,6 @@ from .text import (
     split_lines,
     unit,
 )
-
-F64 = NDArray[np.float64]
-I64 = NDArray[np.int64]
 
 V_NAMES = {
     3: ("v: x", "v: y", "v: z"),

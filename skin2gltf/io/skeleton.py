@@ -23,7 +23,6 @@ from __future__ import annotations
 import os
 
 import numpy as np
-from numpy.typing import NDArray
 
 from ..errors import Skin2GltfError
 from ..rig import Skeleton
@@ -39,8 +38,6 @@ from .text import (
     read_text,
     split_lines,
 )
-
-F64 = NDArray[np.float64]
 
 SKELETON_FIELDS = ("parent", "px", "py", "pz", "qx", "qy", "qz", "qw")
 
