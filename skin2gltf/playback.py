@@ -121,17 +121,13 @@ def check_clip_time(animation: Animation | None, t: float, option: str) -> float
     The one rule for every time option (``time``, ``start``, ``end``): a time outside
     the clip is an error naming the clip's range, never silently clamped. A value within
     rounding (:data:`TIME_TOLERANCE`) of an end is taken as that end. ``option`` is the
-    parameter the time came from (``"start"``), carried by the error as data; a flag
-    (``"--time"``) is put in the message's text instead.
+    parameter the time came from (``"start"``), carried by the error as data.
     """
     duration = animation.duration if animation is not None else 0.0
     eps = TIME_TOLERANCE * max(1.0, duration)
     t = float(t)
     if not np.isfinite(t) or t < -eps or t > duration + eps:
-        message = f"{t:g} s is outside {clip_range(animation)}"
-        if option.startswith("-"):
-            raise Skin2GltfError(f"{option}: {message}")
-        raise Skin2GltfError(message, option=option)
+        raise Skin2GltfError(f"{t:g} s is outside {clip_range(animation)}", option=option)
     return min(max(t, 0.0), duration)
 
 
@@ -237,9 +233,7 @@ def preview_times(
     """
     duration = animation.duration if animation is not None else 0.0
     if kind == STILL:
-        # As text, not as data: the preview command's parameter is named time_ (not time),
-        # so the command line would not find the flag of an option "time".
-        time = check_clip_time(animation, time, "--time")
+        time = check_clip_time(animation, time, "time")
         frame = np.linspace(0.0, duration, FRAMING_SAMPLES)
         times = np.unique(np.append(frame, time))
         return times, np.array([int(np.searchsorted(times, time))])

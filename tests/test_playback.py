@@ -219,7 +219,7 @@ def test_clip_range_in_words():
     (100.0, -0.9e-7, 0.0), (100.0, 100.0 + 0.9e-7, 100.0),  # long: 1e-9 of the length
 ])
 def test_a_time_within_rounding_of_an_end_is_that_end(duration, t, got):
-    assert check_clip_time(clip(duration), t, "--time") == got
+    assert check_clip_time(clip(duration), t, "time") == got
 
 
 @pytest.mark.parametrize(("duration", "t", "words"), [
@@ -230,16 +230,16 @@ def test_a_time_within_rounding_of_an_end_is_that_end(duration, t, got):
 ])
 def test_a_time_outside_the_clip_is_refused_naming_its_range(duration, t, words):
     with pytest.raises(Skin2GltfError) as info:
-        check_clip_time(clip(duration), t, "--start")
+        check_clip_time(clip(duration), t, "start")
     assert str(info.value) == f"--start: {words} is outside clip 'walk' (0 to {duration:g} s)"
 
 
 def test_the_bind_pose_has_only_time_0():
-    assert check_clip_time(None, 0.0, "--time") == 0.0
-    assert check_clip_time(None, 0.5e-9, "--time") == 0.0
-    assert isinstance(check_clip_time(None, np.float32(0), "--time"), float)
+    assert check_clip_time(None, 0.0, "time") == 0.0
+    assert check_clip_time(None, 0.5e-9, "time") == 0.0
+    assert isinstance(check_clip_time(None, np.float32(0), "time"), float)
     with pytest.raises(Skin2GltfError) as info:
-        check_clip_time(None, 0.01, "--end")
+        check_clip_time(None, 0.01, "end")
     assert str(info.value) == ("--end: 0.01 s is outside the bind pose "
                                "(the rig has no clip: only time 0)")
 
@@ -321,9 +321,9 @@ def test_a_loop_of_keys_not_quite_unit_is_seamless(length):
 
 
 def test_a_time_exactly_one_tolerance_off_an_end_is_that_end():
-    assert check_clip_time(clip(0.5), -1e-9, "--time") == 0.0
-    assert check_clip_time(clip(0.5), 0.5 + 1e-9, "--time") == 0.5
-    assert check_clip_time(clip(4.0), 4.0 + 4e-9, "--time") == 4.0
+    assert check_clip_time(clip(0.5), -1e-9, "time") == 0.0
+    assert check_clip_time(clip(0.5), 0.5 + 1e-9, "time") == 0.5
+    assert check_clip_time(clip(4.0), 4.0 + 4e-9, "time") == 4.0
 
 
 def test_integer_key_translations_with_root_motion():
