@@ -32,7 +32,7 @@ from . import quat
 from .dtypes import F64
 from .errors import Skin2GltfError
 from .keyerror import ClipError, clip_error, key_times
-from .playback import MAX_SAMPLES
+from .playback import MAX_SAMPLES, key_spacing
 from .quantize import NORMALIZED_PATHS, output_bytes
 from .rig import Animation, Channel, Rig
 from .skinning import sample_channel, with_max_influences
@@ -167,16 +167,13 @@ class ResampleReport:
 
 
 def key_rate(animation: Animation) -> float | None:
-    """Keys per second of a clip whose distinct key times are evenly spaced (to a thousandth of
-    a step, as float32 times keep them), rounded to a whole number within a thousandth; None
-    for fewer than three key times or uneven ones."""
-    t = key_times(animation)
-    if t.size < 3 or t[-1] <= t[0]:
+    """Keys per second of a clip whose distinct key times lie on a grid ``i / rate`` from 0
+    (:func:`skin2gltf.playback.key_spacing`, the one frame-rate rule), rounded to a whole
+    number within a thousandth; None when they do not."""
+    dt = key_spacing(key_times(animation))
+    if dt is None:
         return None
-    step = (t[-1] - t[0]) / (t.size - 1)
-    if np.abs(t - (t[0] + np.arange(t.size) * step)).max() > 1e-3 * step:
-        return None
-    rate = 1.0 / step
+    rate = 1.0 / dt
     return float(round(rate)) if abs(rate - round(rate)) <= 1e-3 * rate else rate
 
 

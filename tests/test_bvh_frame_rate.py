@@ -11,7 +11,7 @@ import pytest
 from click.testing import CliRunner
 from helpers.bvh_oracle import bvh_world
 
-import skin2gltf.io.bvh as bvh_io
+from skin2gltf import playback
 from skin2gltf.cli import cli
 
 FRAMES = 2400
@@ -102,34 +102,34 @@ def f32(x):
     (1 / 24, 1 / 24), (0.04, 0.04)])
 def test_float32_keys_snap_to_the_rate_they_were_written_at(frame_time, want):
     keys = f32(np.arange(2378) * frame_time)
-    assert bvh_io.key_spacing(keys) == want
+    assert playback.key_spacing(keys) == want
 
 
 def test_an_odd_rate_is_the_least_squares_fit_of_all_keys():
     dt = 0.0123456789
     keys = f32(np.arange(3000) * dt)
-    got = bvh_io.key_spacing(keys)
+    got = playback.key_spacing(keys)
     assert got is not None and abs(got - dt) < 1e-10
 
 
 def test_a_missing_frame_keeps_the_grid_and_uneven_keys_have_none():
     keys = np.delete(np.arange(100) / 30.0, [3, 50])
-    assert bvh_io.key_spacing(keys) == 1 / 30
-    assert bvh_io.key_spacing(np.array([0.0, 0.1, 0.35])) is None
-    assert bvh_io.key_spacing(np.arange(1, 10) / 30.0) == 1 / 30  # from frame 1
-    assert bvh_io.key_spacing(np.arange(1, 10) / 30.0 + 0.01) is None  # off the grid from 0
+    assert playback.key_spacing(keys) == 1 / 30
+    assert playback.key_spacing(np.array([0.0, 0.1, 0.35])) is None
+    assert playback.key_spacing(np.arange(1, 10) / 30.0) == 1 / 30  # from frame 1
+    assert playback.key_spacing(np.arange(1, 10) / 30.0 + 0.01) is None  # off the grid from 0
     # A frame time given with the clip wins when the keys fit it, and is ignored otherwise.
-    assert bvh_io.key_spacing(f32(np.arange(500) * 0.0083333), hint=0.0083333) == 0.0083333
-    assert bvh_io.key_spacing(np.arange(50) / 30.0, hint=0.02) == 1 / 30
+    assert playback.key_spacing(f32(np.arange(500) * 0.0083333), hint=0.0083333) == 0.0083333
+    assert playback.key_spacing(np.arange(50) / 30.0, hint=0.02) == 1 / 30
 
 
 def test_keys_dropped_from_most_frames_still_find_the_grid():
     frames = np.array([0, 1, 5, 9, 13, 17, 21, 22, 30])  # most steps are 4 frames
-    assert bvh_io.key_spacing(f32(frames / 120.0)) == 1 / 120
+    assert playback.key_spacing(f32(frames / 120.0)) == 1 / 120
 
 
 def test_a_clip_resampled_to_a_lower_rate_is_not_written_at_the_source_rate():
     keys = np.arange(0, 2400, 4) / 120.0  # every fourth frame: 30 fps
-    assert bvh_io.key_spacing(f32(keys), hint=0.0083333) == 1 / 30
-    assert bvh_io.key_spacing(f32(np.array([0, 1, 5, 9]) * 0.0083333), hint=0.0083333) == \
+    assert playback.key_spacing(f32(keys), hint=0.0083333) == 1 / 30
+    assert playback.key_spacing(f32(np.array([0, 1, 5, 9]) * 0.0083333), hint=0.0083333) == \
         0.0083333

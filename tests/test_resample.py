@@ -18,6 +18,7 @@ from skin2gltf.io.gltf_read import read_gltf
 from skin2gltf.resample import (
     animation_bytes,
     clip_range,
+    key_rate,
     resample_animation,
     resample_channel,
     uniform_times,
@@ -171,3 +172,22 @@ def test_bake_z_up_writes_blenders_axes(tmp_path):
     np.testing.assert_allclose(q, np.stack([p[..., 0], -p[..., 2], p[..., 1]], axis=-1),
                                atol=1e-6)
     assert np.ptp(q[0, :, 2]) == pytest.approx(4.0, abs=1e-6)
+
+
+def _clip_at(times) -> Animation:
+    times = np.asarray(times, dtype=np.float64)
+    return Animation("a", [Channel(0, "translation", times, np.zeros((times.size, 3)))])
+
+
+@pytest.mark.parametrize(("times", "rate"), [
+    (np.arange(10) / 24.0, 24.0),
+    (np.delete(np.arange(20) / 24.0, [3, 4, 9]), 24.0),  # keys dropped, as --simplify does
+    (np.arange(3, 12) / 30.0, 30.0),  # a clip that starts at frame 3
+    (np.array([0.0, 0.1, 0.35]), None),
+])
+def test_the_key_rate_is_the_one_whose_grid_from_0_holds_every_key(times, rate):
+    got = key_rate(_clip_at(times))
+    assert got == rate
+    if rate is not None:  # resampling at that rate from 0 lands on every key
+        n = times * rate
+        assert np.allclose(n, np.round(n), atol=1e-9)

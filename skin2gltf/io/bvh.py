@@ -52,7 +52,7 @@ from ..errors import Skin2GltfError
 from ..humanoid import guess_scale
 from ..limits import MAX_MAGNITUDE
 from ..motion import Motion, put_on_rig
-from ..playback import clip_times
+from ..playback import clip_times, key_spacing
 from ..rig import Animation, Channel, Rig, Skeleton, node_name
 from ..skinning import forward_kinematics_rigid, rest_world, sample_local
 from .atomic import formatted, write_atomic
@@ -591,60 +591,8 @@ def _uniform_world_scale(parents: I64, scales: F64, names: list[str]) -> F64:
     return out
 
 
-#: Frame rates a clip's key spacing is snapped to when every key is within float32 precision
-#: of it (NTSC rates among them), with the rounded frame times BVH files write for them
-#: (``0.0083333`` for 120 fps).
-NICE_FPS = (1, 2, 4, 5, 6, 8, 10, 12, 15, 24000 / 1001, 24, 25, 30000 / 1001, 30, 48, 50,
-            60000 / 1001, 60, 72, 90, 100, 120, 144, 240)
-NICE_FRAME_TIMES = tuple(sorted({float(f"{1.0 / f:.{d}g}") for f in NICE_FPS for d in (4, 5, 6, 7)}
-                                | {1.0 / f for f in NICE_FPS}))
 #: Where a glTF animation written from BVH keeps the file's own frame time (its ``extras``).
 FRAME_TIME_EXTRA = "bvhFrameTime"
-_F32_EPS = float(np.finfo(np.float32).eps)
-
-
-def _on_grid(keys: F64, dt: float, tolerance: F64) -> bool:
-    """True when every key is a whole number of ``dt`` from 0 within ``tolerance`` (per key);
-    the first key need not be at 0 (frames before it hold its pose)."""
-    if not (np.isfinite(dt) and dt > 0.0):
-        return False
-    n = np.round(keys / dt)
-    return bool(n[0] >= 0 and np.all(np.diff(n) > 0)
-                and np.all(np.abs(keys - n * dt) <= tolerance))
-
-
-def key_spacing(keys: F64, hint: float | None = None) -> float | None:
-    """The frame time of keys (K,) that lie on a grid ``i * dt`` from 0, or None.
-
-    Keys read from glTF are float32, so each may be off its frame by half a float32 step of its
-    time: the tolerance is 1e-4 of a frame plus 2 float32 epsilons of the key's time. ``hint``
-    (the source's own frame time) wins when the keys fit it and two of them are one frame
-    apart. Else ``dt`` is the least-squares
-    fit of ``t_i = n_i dt`` over all keys, snapped to a rate of :data:`NICE_FRAME_TIMES` when
-    every key is within float32 precision of that rate's grid (the nearest such rate).
-    """
-    keys = np.asarray(keys, dtype=np.float64)
-    if keys.size < 2:
-        return None
-    steps = np.diff(keys)
-    # The source's frame time, unless the keys are on a coarser grid (a clip resampled to a
-    # lower rate keeps its extras, but not one key a frame).
-    if (hint is not None and steps.min() <= hint * (1.0 + 1e-3)
-            and _on_grid(keys, hint, 1e-4 * hint + 2 * _F32_EPS * keys)):
-        return float(hint)
-    # The typical step, or the shortest where keys were dropped (a simplified clip).
-    for dt0 in dict.fromkeys((float(np.median(steps)), float(steps.min()))):
-        if not dt0 > 0.0:
-            return None
-        n = np.round(keys / dt0)
-        dt = float(np.dot(n, keys) / np.dot(n, n))
-        if _on_grid(keys, dt, 1e-4 * dt + 2 * _F32_EPS * keys):
-            break
-    else:
-        return None
-    precise = 2 * _F32_EPS * np.maximum(keys, dt)
-    nice = [c for c in NICE_FRAME_TIMES if abs(c - dt) <= 1e-3 * dt and _on_grid(keys, c, precise)]
-    return min(nice, key=lambda c: abs(c - dt)) if nice else dt
 
 
 def _frame_time_hint(animation: Animation) -> float | None:
