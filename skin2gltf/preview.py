@@ -314,7 +314,13 @@ def _check_size(rig: Rig, kind: str, size: tuple[int, int], sheet: tuple[int, in
                 fps: float, methods: Sequence[str], posed: int, shown: int, limits: Limits,
                 source: str) -> None:
     """Refuse a preview beyond ``limits``: the pixels of the ``shown`` frames of every method
-    (named by the options that asked for them) and the bytes of the ``posed`` ones."""
+    (named by the options that asked for them) and the bytes of the ``posed`` ones; and an
+    image smaller than the renderer draws."""
+    from .render import MIN_SIZE
+
+    if min(size) < MIN_SIZE:
+        raise Skin2GltfError(f"{size[0]}x{size[1]} is smaller than {MIN_SIZE}x{MIN_SIZE} pixels",
+                             option="size")
     asked = f"--size {size[0]}x{size[1]}"
     if kind == SHEET and sheet is not None:
         asked = f"--sheet {sheet[0]}x{sheet[1]} {asked}"

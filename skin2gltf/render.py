@@ -61,6 +61,8 @@ YFOV: float = math.radians(35.0)
 MARGIN: float = 0.10
 
 # Three-quarter view: azimuth from +Z towards +X, and elevation above the horizon.
+#: The smallest width and height of a rendered image, in pixels.
+MIN_SIZE = 16
 _TQ_AZIMUTH = math.radians(35.0)
 _TQ_ELEVATION = math.radians(22.0)
 
@@ -315,8 +317,8 @@ def _check_size(size: tuple[int, int]) -> tuple[int, int]:
         width, height = (int(v) for v in size)
     except (TypeError, ValueError):
         raise ValueError(f"size must be (width, height), got {size!r}") from None
-    if width < 16 or height < 16 or (width, height) != tuple(size):
-        raise ValueError(f"size must be two integers >= 16, got {size!r}")
+    if width < MIN_SIZE or height < MIN_SIZE or (width, height) != tuple(size):
+        raise ValueError(f"size must be two integers >= {MIN_SIZE}, got {size!r}")
     return width, height
 
 

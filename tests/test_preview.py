@@ -76,6 +76,8 @@ def test_gif_clip_keeps_the_rig_inside_the_frame(rigid_glb, tmp_path):
 @pytest.mark.parametrize("args,needle", [
     (["--size", "10x"], "--size"),
     (["--size", "0x10"], "--size"),
+    (["--size", "8x8"], "--size: 8x8 is smaller than 16x16 pixels"),
+    (["--size", "15x300", "--sheet", "2x1"], "--size: 15x300 is smaller than 16x16 pixels"),
     (["--mode", "xray"], "--mode"),
     (["--sheet", "4"], "--sheet"),
     (["--fps", "0", "-o", "{tmp}/x.gif"], "--fps"),
