@@ -35,7 +35,7 @@ setup: $(PY_STAMP) $(DEB_STAMP) $(NODE_STAMP)
 # ---- batch conversion: make batch SRC=dir DST=dir [JOBS=N] [SHARD=K/N] [BATCH_OPTIONS=...] --
 # `skin2gltf batch` plans (what changed since the last run, by content) and converts in a pool
 # of processes (JOBS=0: one per CPU). BATCH_OPTIONS go to every rig, e.g. "-r --scale 0.01";
-# per-rig options go in a NAME.skin2gltf.json beside the rig (README: batch).
+# per-rig options go in a NAME.skin2gltf.json beside the rig (docs/batch.md).
 SRC ?= fixtures
 DST ?= out/batch
 JOBS ?= 2

@@ -14,7 +14,8 @@ the commands named, in a fresh process each: CPU and wall-clock seconds of one r
 are long), ``"> T"`` past the timeout (``--code=DIR`` times another checkout's CLI on the same
 inputs). The default cases are the issue's (10,000-joint BVH,
 100,000-joint .skeleton, 1,000,000-joint skin) and each at a quarter of the size: linear time
-shows as a ratio near 4, quadratic as 16. The README's limits table quotes these.
+shows as a ratio near 4, quadratic as 16. docs/limits.md ("Deep hierarchies take linear time")
+quotes these.
 """
 
 from __future__ import annotations

@@ -53,9 +53,9 @@ def bake_cache(
     The paths written. On any error nothing is written.
     """
     path = Path(path)
-    t = check_cache(path, rig, times, fps=fps, normals=normals)
     if frames_per_chunk is not None and frames_per_chunk < 1:
         raise Skin2GltfError(f"frames_per_chunk: {frames_per_chunk} is less than 1")
+    t = check_cache(path, rig, times, fps=fps, normals=normals)
     d = as_deformer(deformer)
     total = cache_passes(path, normals=normals, embed=embed) * t.shape[0]
     done = 0

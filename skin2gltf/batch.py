@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from .errors import Skin2GltfError, option_words
+from .errors import Skin2GltfError, option_flag, option_words
 from .io.atomic import process_alive, temp_owner
 
 if TYPE_CHECKING:
@@ -238,10 +238,6 @@ def _option_name(key: str) -> str:
     return key.removeprefix("--").replace("-", "_")
 
 
-def _flag(name: str) -> str:
-    return "--" + name.replace("_", "-")
-
-
 def sidecar_options(sidecar: Path, suffix: str, check: OptionCheck
                     ) -> dict[str, tuple[str, Any]]:
     """The options a sidecar gives to its rig (of kind ``suffix``): by reader option name,
@@ -268,9 +264,9 @@ def sidecar_options(sidecar: Path, suffix: str, check: OptionCheck
         name = _option_name(key)
         if name not in every:
             close = difflib.get_close_matches(name, every, 1)
-            hint = f"; did you mean {_flag(close[0])[2:]!r}?" if close else ""
+            hint = f"; did you mean {option_flag(close[0])[2:]!r}?" if close else ""
             raise Skin2GltfError(f"{sidecar}: {key!r}: not an option (options: "
-                                 f"{', '.join(_flag(n)[2:] for n in every)}){hint}")
+                                 f"{', '.join(option_flag(n)[2:] for n in every)}){hint}")
         if name not in takes:
             kinds = " and ".join(s for s, r in READERS.items() if name in r.options)
             raise Skin2GltfError(f"{sidecar}: {key!r}: applies to {kinds} rigs only, not "
@@ -590,7 +586,7 @@ def _in_message(job: Job, message: str) -> str:
     if job.sidecar is not None:
         if str(job.sidecar) in message:
             return message
-        named = [k for k in job.from_sidecar if _flag(k) in message]
+        named = [k for k in job.from_sidecar if option_flag(k) in message]
         if named:
             message += f" (set in {job.sidecar})"
     return message if str(job.source) in message else f"{job.source}: {message}"

@@ -1077,7 +1077,8 @@ def _sidecar_value(name: str, value: Any, folder: Path) -> Any:
 def _rig_flags() -> dict[str, str]:
     """How ``batch`` names each option a rig's reader takes (:func:`flag_for`: the flag typed,
     ``--bvh-scale`` for ``--bvh-scale``; plainly for the sidecars' own, such as ``skeleton``)."""
-    from .io.load import MOTION_OPTIONS, READERS
+    from .io.formats import READERS
+    from .io.load import MOTION_OPTIONS
 
     names = {n for r in READERS.values() for n in r.options} | set(MOTION_OPTIONS)
     return {n: str(flag_for(n)) for n in sorted(names)}

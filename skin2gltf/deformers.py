@@ -637,16 +637,19 @@ class Method:
         or None, and the mesh's CoR centres (or None); returns (F, V, 3), or
         ``(positions, normals)`` when normals are given.
     needs_centres : the method takes the CoR centres of the rest mesh (:func:`mesh_cor_centers`).
+    fused : a bake of meshes without morph targets may run on the fused float32 kernel of
+        :mod:`skin2gltf.fastskin` instead (it computes this method's result).
     """
 
     name: str
     help: str
     skin: Callable[..., Any]
     needs_centres: bool = False
+    fused: bool = False
 
 
 DEFORMERS: dict[str, Method] = {m.name: m for m in (
-    Method("lbs", "linear blend skinning", _lbs),
+    Method("lbs", "linear blend skinning", _lbs, fused=True),
     Method("dqs", "dual quaternion skinning (Kavan et al. 2008)", _dqs),
     Method("cor", "optimized centres of rotation (Le and Hodgins 2016)", _cor,
            needs_centres=True),

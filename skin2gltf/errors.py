@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 
 class Skin2GltfError(Exception):
     """Bad input: a file, an option or a rig that cannot be used.
@@ -36,9 +38,12 @@ class Skin2GltfError(Exception):
         return ": ".join(p for p in (self.where, flag, self.message) if p)
 
     def within(self, where: str) -> Skin2GltfError:
-        """This error said of ``where`` (a file, an object holding it); the option is kept."""
-        outer = f"{where}: {self.where}" if self.where else where
-        return Skin2GltfError(self.message, option=self.option, where=outer)
+        """This error said of ``where`` (a file, an object holding it): the same kind of error
+        (a subclass and its own attributes kept), the option kept."""
+        outer = copy.copy(self)
+        outer.where = f"{where}: {self.where}" if self.where else where
+        outer.args = (outer.text(),)
+        return outer
 
 
 def option_flag(option: str) -> str:

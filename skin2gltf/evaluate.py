@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .deformers import Deformer
+from .deformers import DEFORMERS, Deformer, check_method
 from .dtypes import F64
 from .errors import Skin2GltfError
 from .rig import Animation, Rig
@@ -175,7 +175,8 @@ def bake_chunks(rig: Rig, animation: Animation | None, times: ArrayLike,
     d = as_deformer(deformer)
     t = np.asarray(times, dtype=np.float64).reshape(-1)
     flat = flat_view(with_normals(rig) if normals else rig)
-    fused = d.method == "lbs" and not any(m.targets for m in flat.meshes)
+    fused = (DEFORMERS[check_method(d.method)].fused
+             and not any(m.targets for m in flat.meshes))
     v = sum(int(m.positions.shape[0]) for m in flat.meshes)
     per = frames_per_chunk or default_frames_per_chunk(v, normals)
     if per < 1:

@@ -1,4 +1,5 @@
-"""From a rig to preview pictures: which times to show, posed arrays for the renderer.
+"""From a rig to preview pictures: posed arrays for the renderer at the times the time rule
+(:func:`skin2gltf.playback.preview_times`) gives.
 
 This module joins the rig model to :mod:`skin2gltf.render` (which knows only arrays) and
 :mod:`skin2gltf.io.images` (which knows image files).

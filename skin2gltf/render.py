@@ -60,9 +60,9 @@ YFOV: float = math.radians(35.0)
 #: Share of the frame kept free on each side (the content fits in the middle 80 %).
 MARGIN: float = 0.10
 
-# Three-quarter view: azimuth from +Z towards +X, and elevation above the horizon.
 #: The smallest width and height of a rendered image, in pixels.
 MIN_SIZE = 16
+# Three-quarter view: azimuth from +Z towards +X, and elevation above the horizon.
 _TQ_AZIMUTH = math.radians(35.0)
 _TQ_ELEVATION = math.radians(22.0)
 

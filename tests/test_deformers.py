@@ -364,7 +364,7 @@ def test_monster_cor_equals_the_reference_and_corrects_lbs_a_little():
     anim = rig.animations[0]
     s = skinning.skinning_matrices(rig, skinning.world_matrices(rig.skeleton, anim, [0.3, 1.1]))
     got = deformers.cor(m.positions, m.joints, m.weights, s, c, ok)
-    # The expectation: scipy forward kinematics and a vertex-by-vertex CoR (tests/reference).
+    # The expectation: scipy forward kinematics and a vertex-by-vertex CoR (helpers/reference).
     skin = rig.skins[0]
     world = reference.world_frames(rig.skeleton, anim, [0.3, 1.1])
     mats = reference.skin_matrices(world, skin.joints, skin.inverse_binds)

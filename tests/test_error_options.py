@@ -57,3 +57,15 @@ def test_a_library_error_reaches_the_user_under_the_commands_flag(tmp_path) -> N
                                  "--scale", "-1"])
     assert r.exit_code == 2
     assert r.stderr == "Error: --scale: -1.0 is not a positive number\n"
+
+
+def test_within_keeps_the_kind_of_error_and_its_attributes() -> None:
+    class Special(Skin2GltfError):
+        pass
+
+    inner = Special("too big", option="fps")
+    inner.detail = 7
+    outer = inner.within("a.glb")
+    assert isinstance(outer, Special) and outer.detail == 7
+    assert str(outer) == "a.glb: --fps: too big" and outer.args == ("a.glb: --fps: too big",)
+    assert str(inner) == "--fps: too big" and inner.where is None  # the inner one is unchanged

@@ -29,7 +29,7 @@ def rig():
 
 
 def scipy_lbs(rig, times):
-    """(F, V, 3) every vertex by LBS of scipy-built world frames (tests/reference.py)."""
+    """(F, V, 3) every vertex by LBS of scipy-built world frames (tests/helpers/reference.py)."""
     skin, mesh = rig.skins[0], rig.meshes[0]
     world = ref.world_frames(rig.skeleton, rig.animations[0], times)
     rest = ref.world_frames(rig.skeleton, None, [0.0])[0]

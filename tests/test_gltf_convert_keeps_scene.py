@@ -406,7 +406,8 @@ def test_preview_shows_the_texture(name, tmp_path):
 
     from skin2gltf import evaluate, render
     from skin2gltf.io.gltf_read import read_gltf
-    from skin2gltf.preview import STILL, preview_times, render_preview, scene_arrays
+    from skin2gltf.playback import STILL, preview_times
+    from skin2gltf.preview import render_preview, scene_arrays
 
     src = SAMPLES / name
     if not src.exists():

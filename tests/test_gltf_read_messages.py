@@ -397,7 +397,7 @@ def test_invalid_json_is_no_gltf(tmp_path):
 
 
 def test_json_pointers_into_the_document(tmp_path):
-    from skin2gltf.io.gltf_read import GltfDocument
+    from skin2gltf.io.gltf_document import GltfDocument
 
     path = tmp_path / "a.gltf"
     path.write_text('{"asset": {"version": "2.0"}, "nodes": [{"name": "a"}, {"name": "b"}]}')

@@ -340,7 +340,7 @@ def test_decoding_an_accessor_takes_no_more_memory_than_its_decoded_array(tmp_pa
     array, within the limits, once needed 1 GB and ran out of memory in a fuzz campaign)."""
     import tracemalloc
 
-    from skin2gltf.io.gltf_read import FLOAT_ONLY, GltfDocument
+    from skin2gltf.io.gltf_document import FLOAT_ONLY, GltfDocument
     from skin2gltf.limits import UNLIMITED
 
     count = 1 << 20

@@ -19,13 +19,8 @@ from scipy.spatial.transform import Rotation
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 
 from skin2gltf.cli import cli  # noqa: E402
-from skin2gltf.preview import (  # noqa: E402
-    STILL,
-    preview_times,
-    render_preview,
-    scene_arrays,
-    skeleton_joints,
-)
+from skin2gltf.playback import STILL, preview_times  # noqa: E402
+from skin2gltf.preview import render_preview, scene_arrays, skeleton_joints  # noqa: E402
 from skin2gltf.render import PreviewScene, camera_for, project, render_frames  # noqa: E402
 from skin2gltf.rig import Animation, Channel, Mesh, Rig, Skeleton, Skin  # noqa: E402
 from skin2gltf.skinning import bind_inverses, rest_world  # noqa: E402

@@ -186,7 +186,7 @@ def _fill_npz(f: BinaryIO, t: F64, v: int, normals: bool, chunks: Callable[[bool
 def read_cache(
     path: str | Path, *, fps: float = DEFAULT_FPS
 ) -> tuple[F64, np.ndarray, np.ndarray | None]:
-    """Read a cache written by :func:`write_cache`.
+    """Read a cache written by a cache writer of this module (:func:`skin2gltf.bake.bake_cache`).
 
     Parameters
     ----------

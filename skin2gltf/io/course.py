@@ -231,7 +231,7 @@ def _mesh(obj: Path, obj_name: str, data: ObjData, notes: list[str]) -> Mesh:
     and no influence columns (noted in ``notes``) where it has no ``sk`` lines."""
     if data.weights is None or data.joints is None:
         # No weights: the mesh comes back with zero influence columns, for the caller to
-        # compute (io.load applies bone-heat weights).
+        # compute (the course reader's row in io.formats applies bone-heat weights).
         data.joints = np.zeros((data.positions.shape[0], 0), dtype=np.int64)
         data.weights = np.zeros((data.positions.shape[0], 0))
         notes.append(f"{obj_name}: no sk lines: the mesh has no skinning weights")

@@ -28,13 +28,14 @@ from ..errors import Skin2GltfError
 from ..playback import check_bake_times
 from ..rig import Mesh, Rig
 from .atomic import write_gltf_file, write_gltf_with_bin
-from .gltf_read import FLOAT_ONLY, GltfDocument
+from .gltf_document import FLOAT_ONLY, GltfDocument
 from .gltf_write import (
     ARRAY_BUFFER,
     ELEMENT_ARRAY_BUFFER,
     GENERATOR,
     BufferBuilder,
     glb_frame,
+    gltf_suffix,
     index_dtype,
     json_bytes,
 )
@@ -276,11 +277,7 @@ def write_morph_chunks(
     The paths written; nothing is left behind on failure.
     """
     path = Path(path)
-    ext = path.suffix.lower()
-    if ext not in (".glb", ".gltf"):
-        raise Skin2GltfError(f"{path}: a vertex-animation glTF must end in .glb or .gltf")
-    if embed and ext == ".glb":
-        raise Skin2GltfError(f"{path}: --embed applies to .gltf output only")
+    ext = gltf_suffix(path, embed, "a vertex-animation glTF")
     if not any(m.positions.shape[0] for m in rig.meshes):
         raise Skin2GltfError(f"{path}: the rig has no mesh vertices to bake")
     t = _check_frame_times(times, path)
@@ -407,7 +404,7 @@ def read_morph_gltf(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarra
     Returns times (F,) float64 (the weights channel's keys), positions (F, V, 3) float32 (rest
     plus each frame's target, primitives concatenated in order) and normals (F, V, 3) float32
     when the targets have NORMAL deltas, else None. The file is parsed and checked by
-    :class:`~skin2gltf.io.gltf_read.GltfDocument`, so bad input names its JSON pointer.
+    :class:`~skin2gltf.io.gltf_document.GltfDocument`, so bad input names its JSON pointer.
     """
     doc = GltfDocument(path)
     what = "not a skin2gltf vertex-animation glTF"

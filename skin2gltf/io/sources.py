@@ -100,7 +100,7 @@ def _alone(path: Path, options: Mapping[str, object]) -> list[Path]:
 
 
 #: What each kind of input reads beside itself, by lower-case suffix (the keys of
-#: :data:`skin2gltf.io.load.READERS`).
+#: :data:`skin2gltf.io.formats.READERS`).
 SOURCES: dict[str, Callable[[Path, Mapping[str, object]], list[Path]]] = {
     ".obj": _course,
     ".gltf": _gltf,
