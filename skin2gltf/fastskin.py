@@ -55,6 +55,7 @@ same result to float32 precision at the speed of a plain numpy bake (some 100x s
 from __future__ import annotations
 
 import os
+import types
 from typing import Any
 
 import numpy as np
@@ -63,15 +64,41 @@ from numpy.typing import ArrayLike
 from .dtypes import F32
 from .errors import Skin2GltfError
 
-#: Vertices per parallel work item of the compiled kernel (a multiple of :data:`FRAME_BLOCK`).
+#: Vertices per parallel work item of the compiled kernel (a multiple of every width).
 TILE = 128
 #: Tiles per parallel work item, baked frame block by frame block.
 GROUP = 16
-#: Frames per SIMD vector (16 float32 = 64 bytes = one cache line, one AVX-512 register).
-FRAME_BLOCK = 16
 #: Outputs smaller than this (bytes, about an L2 cache) use ordinary stores, as they may still be
 #: in cache when they are read; larger ones are streamed (ordinary stores cost 2-4x as much).
 STREAM_BYTES = 1 << 20
+#: The kernel's vector widths (float32 lanes = frames per block): AVX-512, AVX2, anything else.
+WIDTHS = (16, 8, 4)
+#: Environment variable that overrides the width chosen from the CPU (tests, benchmarks).
+WIDTH_ENV = "SKIN2GLTF_SIMD_WIDTH"
+
+
+def choose_width(features: str) -> int:
+    """Frames per vector for an LLVM feature string such as ``'+avx2,+fma,-avx512f'``.
+
+    16 (one 512-bit register) with AVX-512F, 8 (one 256-bit register) with AVX2, else 4 (one
+    128-bit register: SSE, NEON), the widest that the machine holds in one register, so that
+    LLVM does not split the vectors and a joint's 12 matrix vectors fit in the register file.
+    """
+    on = {f[1:].strip() for f in features.split(",") if f.strip().startswith("+")}
+    if "avx512f" in on:
+        return 16
+    if "avx2" in on:
+        return 8
+    return 4
+
+
+def _width_override() -> int | None:
+    value = os.environ.get(WIDTH_ENV, "").strip()
+    if not value:
+        return None
+    if value not in {str(w) for w in WIDTHS}:
+        raise Skin2GltfError(f"{WIDTH_ENV}={value!r}: must be one of {', '.join(map(str, WIDTHS))}")
+    return int(value)
 
 
 try:
@@ -81,17 +108,36 @@ try:
 except ImportError:
     numba = None
 
+
+def target_features() -> str:
+    """The LLVM feature string numba compiles for, as numba reads it.
+
+    ``NUMBA_CPU_FEATURES`` when set (numba makes it empty for ``NUMBA_CPU_NAME=generic``),
+    else this machine's features (without AVX when ``NUMBA_ENABLE_AVX=0``); ``''`` without numba.
+    """
+    if numba is None:
+        return ""
+    if numba.config.CPU_FEATURES is not None:
+        return str(numba.config.CPU_FEATURES)
+    from numba.core.codegen import get_host_cpu_features
+
+    return str(get_host_cpu_features())
+
+
+#: Frames per vector of the compiled kernel unless a bake asks for another:
+#: ``$SKIN2GLTF_SIMD_WIDTH`` if set, else :func:`choose_width` of :func:`target_features`.
+FRAME_BLOCK = _width_override() or choose_width(target_features())
+
 if numba is not None:
-    from llvmlite import binding as llvm_binding
     from llvmlite import ir
     from numba.core import cgutils
     from numba.extending import intrinsic
 
-    _W = FRAME_BLOCK
     _F32 = ir.FloatType()
     _I32 = ir.IntType(32)
     _I64 = ir.IntType(64)
-    _VTY = ir.VectorType(_F32, _W)
+    #: LLVM features the kernels compile for (decides the rsqrt14 path).
+    _FEATURES = {f[1:] for f in target_features().split(",") if f.startswith("+")}
 
     def _data(context, builder, ty, val):  # pragma: no cover - runs inside numba's compiler
         return context.make_array(ty)(context, builder, val).data
@@ -99,24 +145,22 @@ if numba is not None:
     def _i64(builder, v):  # pragma: no cover - compiler
         return builder.sext(v, _I64) if v.type.width < 64 else v
 
-    def _vptr(builder, base, idx):  # pragma: no cover - compiler
-        return builder.bitcast(builder.gep(base, [idx]), _VTY.as_pointer())
+    def _vptr(builder, vty, base, idx):  # pragma: no cover - compiler
+        return builder.bitcast(builder.gep(base, [idx]), vty.as_pointer())
 
-    def _at(builder, base, idx, const):  # pragma: no cover - compiler
-        return _vptr(builder, base, builder.add(idx, ir.Constant(_I64, const)))
-
-    def _splat(builder, s):  # pragma: no cover - compiler
-        v = builder.insert_element(ir.Constant(_VTY, ir.Undefined), s, ir.Constant(_I32, 0))
-        return builder.shuffle_vector(v, ir.Constant(_VTY, ir.Undefined), _lanes([0] * _W))
-
-    def _broadcasts(builder, base, q, n):  # pragma: no cover - compiler
-        """``base[n q + i]`` for i < n, each broadcast to a vector."""
-        qn = builder.mul(q, ir.Constant(_I64, n))
-        ptrs = [builder.gep(base, [builder.add(qn, ir.Constant(_I64, i))]) for i in range(n)]
-        return [_splat(builder, builder.load(p)) for p in ptrs]
+    def _at(builder, vty, base, idx, const):  # pragma: no cover - compiler
+        return _vptr(builder, vty, base, builder.add(idx, ir.Constant(_I64, const)))
 
     def _lanes(values):  # pragma: no cover - compiler
-        return ir.Constant(ir.VectorType(_I32, _W), list(values))
+        values = list(values)
+        return ir.Constant(ir.VectorType(_I32, len(values)), values)
+
+    def _splat(builder, vty, s):  # pragma: no cover - compiler
+        v = builder.insert_element(ir.Constant(vty, ir.Undefined), s, ir.Constant(_I32, 0))
+        return builder.shuffle_vector(v, ir.Constant(vty, ir.Undefined), _lanes([0] * vty.count))
+
+    def _fill(vty, x):  # pragma: no cover - compiler
+        return ir.Constant(vty, [x] * vty.count)
 
     @intrinsic
     def _address(typingctx, arr, idx):  # pragma: no cover - compiler
@@ -128,15 +172,18 @@ if numba is not None:
 
         return numba.types.uintp(arr, idx), codegen
 
+    _LINE = ir.VectorType(_F32, 16)  # one 64-byte cache line
+
     @intrinsic
     def _stream16(typingctx, dst, i, src, j):  # pragma: no cover - compiler
-        """``dst[i:i+16] = src[j:j+16]``, one non-temporal store; ``&dst[i]`` 64-byte aligned."""
+        """``dst[i:i+16] = src[j:j+16]``, one cache line of non-temporal stores (one 64-byte
+        store with AVX-512, two 32-byte ones with AVX2); ``&dst[i]`` 64-byte aligned."""
 
         def codegen(context, builder, sig, args):
             d = _data(context, builder, sig.args[0], args[0])
             s = _data(context, builder, sig.args[2], args[2])
-            v = builder.load(_vptr(builder, s, args[3]), align=4)
-            st = builder.store(v, _vptr(builder, d, args[1]), align=64)
+            v = builder.load(_vptr(builder, _LINE, s, args[3]), align=4)
+            st = builder.store(v, _vptr(builder, _LINE, d, args[1]), align=64)
             st.set_metadata("nontemporal", builder.module.add_metadata([ir.Constant(_I32, 1)]))
             return context.get_dummy_value()
 
@@ -167,12 +214,20 @@ if numba is not None:
 
         return numba.types.void(), codegen
 
-    def _run_intrinsic(with_normals: bool):
+    def _broadcasts(builder, vty, base, q, n):  # pragma: no cover - compiler
+        """``base[n q + i]`` for i < n, each broadcast to a vector."""
+        qn = builder.mul(q, ir.Constant(_I64, n))
+        ptrs = [builder.gep(base, [builder.add(qn, ir.Constant(_I64, i))]) for i in range(n)]
+        return [_splat(builder, vty, builder.load(p)) for p in ptrs]
+
+    def _run_intrinsic(w: int, with_normals: bool):
+        vty = ir.VectorType(_F32, w)
+
         @intrinsic
         def run(typingctx, acc, nacc, row, pa, pb, q0, q1, m, mo):  # pragma: no cover
-            """Pairs ``q0 <= q < q1`` of one joint, whose 12 vectors are ``m[mo : mo + 192]``.
+            """Pairs ``q0 <= q < q1`` of one joint, whose 12 vectors are ``m[mo : mo + 12 w]``.
 
-            ``acc[row[q] + 16 c : +16] += sum_r m_(4c + r) pa[4q + r]`` for c = x, y, z; with
+            ``acc[row[q] + w c : +w] += sum_r m_(4c + r) pa[4q + r]`` for c = x, y, z; with
             normals also ``nacc[...] += sum_(r<3) m_(4c + r) pb[3q + r]``.
             """
 
@@ -181,114 +236,123 @@ if numba is not None:
                 acc_, nacc_, row_, pa_, pb_, m_ = (
                     _data(context, builder, t[i], args[i]) for i in (0, 1, 2, 3, 4, 7)
                 )
-                fty = ir.FunctionType(_VTY, [_VTY, _VTY, _VTY])
-                fma = cgutils.get_or_insert_function(builder.module, fty, "llvm.fma.v16f32")
+                fty = ir.FunctionType(vty, [vty, vty, vty])
+                fma = cgutils.get_or_insert_function(builder.module, fty, f"llvm.fma.v{w}f32")
                 mo = _i64(builder, args[8])
-                mv = [builder.load(_at(builder, m_, mo, _W * i), align=4) for i in range(12)]
+                mv = [builder.load(_at(builder, vty, m_, mo, w * i), align=4) for i in range(12)]
                 start, stop = _i64(builder, args[5]), _i64(builder, args[6])
                 one = ir.Constant(_I64, 1)
                 with cgutils.for_range_slice(builder, start, stop, one, inc=True) as (q, _):
                     r0 = _i64(builder, builder.load(builder.gep(row_, [q])))
-                    a = _broadcasts(builder, pa_, q, 4)
+                    a = _broadcasts(builder, vty, pa_, q, 4)
                     if with_normals:
-                        b = _broadcasts(builder, pb_, q, 3)
+                        b = _broadcasts(builder, vty, pb_, q, 3)
                     for c in range(3):
-                        ptr = _at(builder, acc_, r0, _W * c)
-                        v = builder.load(ptr, align=64)
+                        ptr = _at(builder, vty, acc_, r0, w * c)
+                        v = builder.load(ptr, align=4 * w)
                         for r in range(4):
                             v = builder.call(fma, [mv[4 * c + r], a[r], v])
-                        builder.store(v, ptr, align=64)
+                        builder.store(v, ptr, align=4 * w)
                         if with_normals:
-                            ptr = _at(builder, nacc_, r0, _W * c)
-                            v = builder.load(ptr, align=64)
+                            ptr = _at(builder, vty, nacc_, r0, w * c)
+                            v = builder.load(ptr, align=4 * w)
                             for r in range(3):
                                 v = builder.call(fma, [mv[4 * c + r], b[r], v])
-                            builder.store(v, ptr, align=64)
+                            builder.store(v, ptr, align=4 * w)
                 return context.get_dummy_value()
 
             return numba.types.void(acc, nacc, row, pa, pb, q0, q1, m, mo), codegen
 
         return run
 
-    _run_positions = _run_intrinsic(False)
-    _run_normals = _run_intrinsic(True)
-
-    def _transpose16(builder, r):  # pragma: no cover - compiler
-        """16 vectors of 16 lanes, transposed: four rounds of swapping off-diagonal blocks."""
+    def _transpose(builder, r):  # pragma: no cover - compiler
+        """w vectors of w lanes, transposed: log2(w) rounds of swapping off-diagonal blocks."""
         r = list(r)
-        for b in (8, 4, 2, 1):
-            lo = _lanes(i if not i & b else _W + i - b for i in range(_W))
-            hi = _lanes(i + b if not i & b else _W + i for i in range(_W))
+        w = len(r)
+        b = w // 2
+        while b:
+            lo = _lanes(i if not i & b else w + i - b for i in range(w))
+            hi = _lanes(i + b if not i & b else w + i for i in range(w))
             new = list(r)
-            for i in range(_W):
+            for i in range(w):
                 if not i & b:
                     new[i] = builder.shuffle_vector(r[i], r[i + b], lo)
                     new[i + b] = builder.shuffle_vector(r[i], r[i + b], hi)
             r = new
+            b //= 2
         return r
 
-    @intrinsic
-    def _transpose_rows(typingctx, acc, rows, nblk, stride):  # pragma: no cover - compiler
-        """``rows[f * stride + e] = acc[16 e + f]`` for ``e < 16 nblk``, ``f < 16``."""
+    def _transpose_intrinsic(w: int):
+        vty = ir.VectorType(_F32, w)
 
-        def codegen(context, builder, sig, args):
-            acc_ = _data(context, builder, sig.args[0], args[0])
-            rows_ = _data(context, builder, sig.args[1], args[1])
-            stride = _i64(builder, args[3])
-            with cgutils.for_range(builder, _i64(builder, args[2])) as loop:
-                e0 = builder.mul(loop.index, ir.Constant(_I64, _W))
-                base = builder.mul(e0, ir.Constant(_I64, _W))
-                r = [builder.load(_at(builder, acc_, base, _W * i), align=64) for i in range(_W)]
-                for f, vec in enumerate(_transpose16(builder, r)):
-                    off = builder.add(builder.mul(ir.Constant(_I64, f), stride), e0)
-                    builder.store(vec, _vptr(builder, rows_, off), align=4)
-            return context.get_dummy_value()
+        @intrinsic
+        def transpose_rows(typingctx, acc, rows, nblk, stride):  # pragma: no cover - compiler
+            """``rows[f * stride + e] = acc[w e + f]`` for ``e < w nblk``, ``f < w``."""
 
-        return numba.types.void(acc, rows, nblk, stride), codegen
+            def codegen(context, builder, sig, args):
+                acc_ = _data(context, builder, sig.args[0], args[0])
+                rows_ = _data(context, builder, sig.args[1], args[1])
+                stride = _i64(builder, args[3])
+                with cgutils.for_range(builder, _i64(builder, args[2])) as loop:
+                    e0 = builder.mul(loop.index, ir.Constant(_I64, w))
+                    base = builder.mul(e0, ir.Constant(_I64, w))
+                    r = [
+                        builder.load(_at(builder, vty, acc_, base, w * i), align=4 * w)
+                        for i in range(w)
+                    ]
+                    for f, vec in enumerate(_transpose(builder, r)):
+                        off = builder.add(builder.mul(ir.Constant(_I64, f), stride), e0)
+                        builder.store(vec, _vptr(builder, vty, rows_, off), align=4)
+                return context.get_dummy_value()
 
-    # Only when compiling for this machine (NUMBA_CPU_NAME unset): a generic target has no
-    # AVX-512 intrinsics.
-    _AVX512 = numba.config.CPU_NAME in (None, "host") and bool(
-        llvm_binding.get_host_cpu_features().get("avx512f")
-    )
+            return numba.types.void(acc, rows, nblk, stride), codegen
+
+        return transpose_rows
 
     def _inverse_sqrt(builder, s, sqrt):  # pragma: no cover - compiler
-        """``1 / sqrt(s)``: with AVX-512, the 14-bit estimate and one Newton step (about 1 ulp;
-        the normals bake took 13% less CPU time than with a square root and a division)."""
-        if not _AVX512:
-            return builder.fdiv(ir.Constant(_VTY, [1.0] * _W), builder.call(sqrt, [s]))
-        fty = ir.FunctionType(_VTY, [_VTY, _VTY, ir.IntType(16)])
+        """``1 / sqrt(s)``: with AVX-512 (16 lanes), the 14-bit estimate and one Newton step
+        (about 1 ulp; the normals bake took 13% less CPU time than with a square root and a
+        division)."""
+        vty = s.type
+        if not (vty.count == 16 and "avx512f" in _FEATURES):
+            return builder.fdiv(_fill(vty, 1.0), builder.call(sqrt, [s]))
+        fty = ir.FunctionType(vty, [vty, vty, ir.IntType(16)])
         est = cgutils.get_or_insert_function(builder.module, fty, "llvm.x86.avx512.rsqrt14.ps.512")
-        y = builder.call(est, [s, ir.Constant(_VTY, [0.0] * _W), ir.Constant(ir.IntType(16), -1)])
+        y = builder.call(est, [s, _fill(vty, 0.0), ir.Constant(ir.IntType(16), -1)])
         # y (1.5 - 0.5 s y^2): the error squares, 2**-28 from 2**-14.
-        half_s = builder.fmul(s, ir.Constant(_VTY, [0.5] * _W))
+        half_s = builder.fmul(s, _fill(vty, 0.5))
         t = builder.fmul(half_s, builder.fmul(y, y))
-        return builder.fmul(y, builder.fsub(ir.Constant(_VTY, [1.5] * _W), t))
+        return builder.fmul(y, builder.fsub(_fill(vty, 1.5), t))
 
-    @intrinsic
-    def _normalize(typingctx, nacc, count):  # pragma: no cover - compiler
-        """Each vertex's (x, y, z) vectors of 16 frames scaled to unit length; zero stays zero."""
+    def _normalize_intrinsic(w: int):
+        vty = ir.VectorType(_F32, w)
 
-        def codegen(context, builder, sig, args):
-            nacc_ = _data(context, builder, sig.args[0], args[0])
-            fty = ir.FunctionType(_VTY, [_VTY])
-            sqrt = cgutils.get_or_insert_function(builder.module, fty, "llvm.sqrt.v16f32")
-            one = ir.Constant(_VTY, [1.0] * _W)
-            zero = ir.Constant(_VTY, [0.0] * _W)
-            with cgutils.for_range(builder, _i64(builder, args[1])) as loop:
-                base = builder.mul(loop.index, ir.Constant(_I64, 3 * _W))
-                ptrs = [_at(builder, nacc_, base, _W * c) for c in range(3)]
-                v = [builder.load(p, align=64) for p in ptrs]
-                s = builder.fmul(v[0], v[0])
-                s = builder.fadd(s, builder.fmul(v[1], v[1]))
-                s = builder.fadd(s, builder.fmul(v[2], v[2]))
-                inv = _inverse_sqrt(builder, s, sqrt)
-                inv = builder.select(builder.fcmp_ordered(">", s, zero), inv, one)
-                for p, x in zip(ptrs, v, strict=True):
-                    builder.store(builder.fmul(x, inv), p, align=64)
-            return context.get_dummy_value()
+        @intrinsic
+        def normalize(typingctx, nacc, count):  # pragma: no cover - compiler
+            """Each vertex's (x, y, z) vectors of w frames scaled to unit length; zero stays
+            zero."""
 
-        return numba.types.void(nacc, count), codegen
+            def codegen(context, builder, sig, args):
+                nacc_ = _data(context, builder, sig.args[0], args[0])
+                fty = ir.FunctionType(vty, [vty])
+                sqrt = cgutils.get_or_insert_function(builder.module, fty, f"llvm.sqrt.v{w}f32")
+                one, zero = _fill(vty, 1.0), _fill(vty, 0.0)
+                with cgutils.for_range(builder, _i64(builder, args[1])) as loop:
+                    base = builder.mul(loop.index, ir.Constant(_I64, 3 * w))
+                    ptrs = [_at(builder, vty, nacc_, base, w * c) for c in range(3)]
+                    v = [builder.load(p, align=4 * w) for p in ptrs]
+                    s = builder.fmul(v[0], v[0])
+                    s = builder.fadd(s, builder.fmul(v[1], v[1]))
+                    s = builder.fadd(s, builder.fmul(v[2], v[2]))
+                    inv = _inverse_sqrt(builder, s, sqrt)
+                    inv = builder.select(builder.fcmp_ordered(">", s, zero), inv, one)
+                    for p, x in zip(ptrs, v, strict=True):
+                        builder.store(builder.fmul(x, inv), p, align=4 * w)
+                return context.get_dummy_value()
+
+            return numba.types.void(nacc, count), codegen
+
+        return normalize
 
     _flags = {"fastmath": {"contract"}, "error_model": "numpy", "cache": True, "nogil": True}
 
@@ -314,8 +378,17 @@ if numba is not None:
             dst[d0 + i] = src[s0 + i]
             i += 1
 
-    @numba.njit(parallel=True, **_flags)
-    def _kernel(out, nout, tiles, runs, run_joint, row, pa, pb, m, stream):  # pragma: no cover
+    # The kernel's Python source, compiled once per width (_kernels below) with that width's
+    # _W and intrinsics as its globals. numba freezes globals into the machine code, but its
+    # cache is keyed by the function's name and bytecode, not by its globals: one function (and
+    # one cache file) per width keeps a kernel compiled for one width from being loaded for
+    # another. The names below are placeholders, for the reader and the linter.
+    _W = 0
+    _run_positions = _run_normals = _transpose_rows = _normalize = None
+
+    def _kernel_source(  # pragma: no cover - compiled
+        out, nout, tiles, runs, run_joint, row, pa, pb, m, stream
+    ):
         nf, nv = out.shape[0], out.shape[1]
         nfb, nj = m.shape[0], m.shape[1]
         normals = nout.size > 0
@@ -324,7 +397,7 @@ if numba is not None:
         mflat = m.reshape(-1)
         rs = TILE * 3  # accumulator rows per tile: x, y, z of each vertex
         ntiles = tiles.shape[0] - 1
-        # Groups of GROUP tiles, block by block: each of a block's 16 frame rows is then written
+        # Groups of GROUP tiles, block by block: each of a block's frame rows is then written
         # as one run of GROUP tiles (24 kB), not GROUP scattered pieces, which suits DRAM pages
         # and the TLB; a group's pairs (about 160 kB) stay in L2 across its blocks.
         for g in numba.prange((ntiles + GROUP - 1) // GROUP):
@@ -365,6 +438,25 @@ if numba is not None:
                             d0 = ((b * _W + f) * nv + v0) * 3
                             _write_row(nflat, d0, rows, f * rs, n3, stream)
             _fence()
+
+    def _compile_for_width(fn, w: int):
+        """``fn`` as a parallel numba function named ``<name>_<w>`` whose globals bind ``_W`` and
+        the intrinsics of width ``w``."""
+        names = {
+            "_W": w,
+            "_run_positions": _run_intrinsic(w, False),
+            "_run_normals": _run_intrinsic(w, True),
+            "_transpose_rows": _transpose_intrinsic(w),
+            "_normalize": _normalize_intrinsic(w),
+        }
+        name = f"{fn.__name__}_{w}"
+        code = fn.__code__.replace(co_name=name, co_qualname=name)
+        f = types.FunctionType(code, {**fn.__globals__, **names}, name)
+        f.__qualname__ = name
+        return numba.njit(parallel=True, **_flags)(f)
+
+    #: The compiled kernel of each width (numba compiles, or loads from its cache, on first use).
+    _kernels = {w: _compile_for_width(_kernel_source, w) for w in WIDTHS}
 
     @numba.njit(**_flags)
     def _group_pairs(joints, weights, nj):  # pragma: no cover - compiled
@@ -455,8 +547,15 @@ class Blender:
         self.pb = np.zeros(0 if n is None else 3 * vid.size, dtype=np.float32)
         if n is not None:
             self.pb[:] = (ww[:, None] * n[vid]).reshape(-1)
-        # Offset of the vertex's x accumulator in its tile's scratch (3 vectors per vertex).
-        self.row = ((vid % TILE) * 3 * FRAME_BLOCK).astype(np.int32)
+        # The vertex's (x, y, z) accumulators in its tile's scratch; rows() scales by the width.
+        self._slot = ((vid % TILE) * 3).astype(np.int32)
+        self._rows: dict[int, np.ndarray] = {}
+
+    def rows(self, width: int) -> np.ndarray:
+        """Offset of each pair's x accumulator in its tile's scratch of ``width``-frame vectors."""
+        if width not in self._rows:
+            self._rows[width] = self._slot * np.int32(width)
+        return self._rows[width]
 
     def _check_matrices(self, skin_mats: ArrayLike) -> np.ndarray:
         s = np.asarray(skin_mats)
@@ -468,13 +567,14 @@ class Blender:
             )
         return s
 
-    def _blocks(self, s: np.ndarray) -> F32:
-        """(ceil(F / 16), J, 12, 16) float32: frame blocks of the 3x4 entries, zero-padded."""
+    @staticmethod
+    def _blocks(s: np.ndarray, width: int) -> F32:
+        """(ceil(F / w), J, 12, w) float32: blocks of w frames of the 3x4 entries, zero-padded."""
         f, nj = s.shape[0], s.shape[1]
-        nfb = -(-f // FRAME_BLOCK)
-        m = np.zeros((nfb * FRAME_BLOCK, nj, 12), dtype=np.float32)
+        nfb = -(-f // width)
+        m = np.zeros((nfb * width, nj, 12), dtype=np.float32)
         m[:f] = s[:, :, :3, :].reshape(f, nj, 12)
-        return np.ascontiguousarray(m.reshape(nfb, FRAME_BLOCK, nj, 12).transpose(0, 2, 3, 1))
+        return np.ascontiguousarray(m.reshape(nfb, width, nj, 12).transpose(0, 2, 3, 1))
 
     def into(
         self,
@@ -483,6 +583,7 @@ class Blender:
         normals_out: np.ndarray | None = None,
         *,
         kernel: str | None = None,
+        width: int | None = None,
     ) -> None:
         """Write skinned positions (and normals) of every frame into preallocated arrays.
 
@@ -492,6 +593,8 @@ class Blender:
         skin_mats : (F, J, 4, 4) (or (F, J, 3, 4)) skinning matrices, any float dtype.
         normals_out : (F, V, 3) float32 for blended, renormalised normals; needs rest normals.
         kernel : ``'numba'`` or ``'numpy'``; None picks :func:`backend`.
+        width : frames per vector of the numba kernel, one of :data:`WIDTHS`; None is
+            :data:`FRAME_BLOCK`. Every width gives the same positions, bit for bit.
         """
         s = self._check_matrices(skin_mats)
         shape = (s.shape[0], self.vertex_count, 3)
@@ -505,6 +608,9 @@ class Blender:
         kernel = kernel or backend()
         if kernel not in ("numba", "numpy"):
             raise Skin2GltfError(f"skinning: unknown kernel {kernel!r}")
+        width = FRAME_BLOCK if width is None else width
+        if width not in WIDTHS:
+            raise Skin2GltfError(f"skinning: vector width {width!r}, not one of {WIDTHS}")
         if kernel == "numpy":
             self._numpy_into(out, s, normals_out)
             return
@@ -512,9 +618,10 @@ class Blender:
             raise Skin2GltfError("skinning: the numba backend needs numba (pip install numba)")
         nout = np.empty((0, 0, 3), np.float32) if normals_out is None else normals_out
         stream = out.nbytes + nout.nbytes >= STREAM_BYTES
-        m = self._blocks(s)
-        _kernel(
-            out, nout, self.tiles, self.runs, self.run_joint, self.row, self.pa, self.pb, m, stream
+        m = self._blocks(s, width)
+        row = self.rows(width)
+        _kernels[width](
+            out, nout, self.tiles, self.runs, self.run_joint, row, self.pa, self.pb, m, stream
         )
 
     def _numpy_into(self, out: np.ndarray, s: np.ndarray, normals_out: np.ndarray | None) -> None:
