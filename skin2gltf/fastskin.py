@@ -84,7 +84,7 @@ def choose_width(features: str) -> int:
     128-bit register: SSE, NEON), the widest that the machine holds in one register, so that
     LLVM does not split the vectors and a joint's 12 matrix vectors fit in the register file.
     """
-    on = {f[1:].strip() for f in features.split(",") if f.strip().startswith("+")}
+    on = {f.strip()[1:] for f in features.split(",") if f.strip().startswith("+")}
     if "avx512f" in on:
         return 16
     if "avx2" in on:

@@ -26,15 +26,20 @@ G = fastskin.GROUP  # tiles per parallel work item
 
 KERNELS = ["numpy"]
 if fastskin.backend() == "numba":
-    KERNELS += ["numba", "numba-stream"]
+    # Every vector width runs on any machine (LLVM splits vectors wider than the registers).
+    KERNELS += [f"numba-{w}{s}" for w in fastskin.WIDTHS for s in ("", "-stream")]
 
 
 @pytest.fixture(params=KERNELS)
 def kernel(request, monkeypatch):
-    """The kernel to use; ``numba-stream`` forces non-temporal stores even for tiny outputs."""
-    if request.param == "numba-stream":
+    """The kernel to use: ``numba-<width>`` bakes with that vector width (as if chosen for the
+    CPU); ``-stream`` forces non-temporal stores even for tiny outputs."""
+    name, *rest = request.param.split("-")
+    if rest:
+        monkeypatch.setattr(fastskin, "FRAME_BLOCK", int(rest[0]))
+    if "stream" in rest:
         monkeypatch.setattr(fastskin, "STREAM_BYTES", 0)
-    return request.param.split("-")[0]
+    return name
 
 
 def random_rig(rng, vertices, influences, joints, frames, scale=1.0, offset=0.0):
