@@ -32,6 +32,11 @@ What is measured, per case (V vertices, K influences, J joints, F frames):
   with the kernel's on three frames (``blender_max_abs_diff``). Blender does not blend normals
   (it recomputes them from faces, which these point clouds lack), so the normals case's peer
   figure is the same positions bake, which flatters Blender.
+* ``width``: the kernel's vector width (frames per SIMD vector: 16 with AVX-512, 8 with AVX2, 4
+  elsewhere), chosen from the CPU features numba compiles for (``cpu`` in the results: its name
+  and the SIMD features seen); ``--widths 8,16`` times several widths, taking turns with each
+  other and the floor, one row per width (any width runs anywhere: LLVM splits vectors wider
+  than the registers, more slowly).
 * ``scaling``: the kernel on 1 and 2 threads at 10k, 100k and 1M vertices (4 influences, 64
   joints, 240 frames), with the floor, multiply-adds per second and bytes written per second:
   where two threads are no faster than one, the kernel is bound by memory, not arithmetic.
@@ -202,6 +207,22 @@ def thread_count() -> int:
     return int(numba.get_num_threads())
 
 
+def cpu_info() -> dict:
+    """The CPU numba compiles for, the SIMD features it has and the kernel width they choose."""
+    import llvmlite.binding as llvm  # numba's; present whenever the numba kernel is
+
+    features = fastskin.target_features()
+    simd = ("sse", "avx", "fma", "neon", "sve")
+    on = [f[1:] for f in features.split(",") if f.startswith("+") and f[1:].startswith(simd)]
+    return {
+        "name": os.environ.get("NUMBA_CPU_NAME") or llvm.get_host_cpu_name(),
+        "simd_features": sorted(on),
+        "chosen_width": fastskin.FRAME_BLOCK,
+        "width_for_features": fastskin.choose_width(features),
+        "override": bool(os.environ.get(fastskin.WIDTH_ENV)),
+    }
+
+
 def set_threads(n: int) -> None:
     import numba
 
@@ -274,7 +295,10 @@ def blender_available() -> bool:
 # --- the cases --------------------------------------------------------------------------------
 
 
-def run_case(case: dict, runs: int, naive_runs: int, blender: bool, tmp: str) -> dict:
+def run_case(
+    case: dict, runs: int, naive_runs: int, blender: bool, tmp: str, widths: list[int]
+) -> list[dict]:
+    """One row per width; the floor, naive and Blender figures are shared."""
     v, k, j, f = case["vertices"], case["influences"], case["joints"], case["frames"]
     with_normals = bool(case.get("normals"))
     p, n, joints, w, mats = random_case(v, k, j, f)
@@ -284,18 +308,25 @@ def run_case(case: dict, runs: int, naive_runs: int, blender: bool, tmp: str) ->
     skin = fastskin.Blender(p, joints, w, normals_in)
     setup = median_time(lambda: fastskin.Blender(p, joints, w, normals_in), runs)
     one_shot = median_time(
-        lambda: fastskin.Blender(p, joints, w, normals_in).into(out, mats, nout), runs
+        lambda: fastskin.Blender(p, joints, w, normals_in).into(out, mats, nout, width=widths[0]),
+        runs,
     )
     peer = BlenderPeer(tmp, p, joints, w, mats) if blender else None
     try:
         # The kernel, the floor's writes and Blender take turns, into the same arrays.
-        fns = {"kernel": lambda: skin.into(out, mats, nout)}
+        fns = {
+            f"kernel_{wd}": (lambda wd=wd: skin.into(out, mats, nout, width=wd)) for wd in widths
+        }
         fns.update(floor_writes([out] if nout is None else [out, nout]))
         if peer is not None:
             fns["blender"] = peer.bake
         medians, spread = interleaved_medians(fns, runs)
-        skin.into(out, mats, nout)
-        fast = out.copy()
+        fast = None
+        for wd in widths:
+            skin.into(out, mats, nout, width=wd)
+            if fast is None:
+                fast = out.copy()
+            assert np.array_equal(out, fast), f"width {wd} bakes other positions"
         blender_diff = None
         if peer is not None:
             theirs = peer.frames()
@@ -303,7 +334,7 @@ def run_case(case: dict, runs: int, naive_runs: int, blender: bool, tmp: str) ->
     finally:
         if peer is not None:
             peer.close()
-    seconds = medians.pop("kernel")
+    kernel_seconds = {wd: medians.pop(f"kernel_{wd}") for wd in widths}
     blender_seconds = medians.pop("blender", None)
     floors = medians
     floor = min(floors.values())
@@ -313,37 +344,44 @@ def run_case(case: dict, runs: int, naive_runs: int, blender: bool, tmp: str) ->
     assert np.abs(out - fast).max() <= 1e-5 * scale, "naive and fast bakes differ"
     if blender_diff is not None:
         assert blender_diff <= 1e-5 * scale, f"Blender's bake differs by {blender_diff}"
-    row = {
-        "name": case["name"],
-        "vertices": v,
-        "joints": j,
-        "influences": k,
-        "frames": f,
-        "normals": with_normals,
-        "threads": thread_count(),
-        "seconds": seconds,
-        "floor_seconds": floor,
-        "ratio_to_floor": seconds / floor,
-        "naive_seconds": naive,
-        "speedup_vs_naive": naive / seconds,
-        "blender_seconds": blender_seconds,
-        "speedup_vs_blender": None if blender_seconds is None else blender_seconds / seconds,
-        "blender_max_abs_diff": blender_diff,
-        "bytes": int(out.nbytes * (2 if with_normals else 1)),
-        "setup_seconds": setup,
-        "one_shot_seconds": one_shot,
-        "floors": floors,
-        "spread": spread,
-        "min_runs": runs,
-        "naive_runs": naive_runs,
-    }
-    if peer is not None:
-        row["blender_setup_seconds"] = peer.ready["setup_seconds"]
-    return row
+    rows = []
+    for wd, seconds in kernel_seconds.items():
+        row = {
+            "name": case["name"],
+            "width": wd,
+            "vertices": v,
+            "joints": j,
+            "influences": k,
+            "frames": f,
+            "normals": with_normals,
+            "threads": thread_count(),
+            "seconds": seconds,
+            "floor_seconds": floor,
+            "ratio_to_floor": seconds / floor,
+            "naive_seconds": naive,
+            "speedup_vs_naive": naive / seconds,
+            "blender_seconds": blender_seconds,
+            "speedup_vs_blender": None if blender_seconds is None else blender_seconds / seconds,
+            "blender_max_abs_diff": blender_diff,
+            "bytes": int(out.nbytes * (2 if with_normals else 1)),
+            "setup_seconds": setup,
+            "one_shot_seconds": one_shot,
+            "floors": floors,
+            "spread": {
+                "kernel": spread[f"kernel_{wd}"],
+                **{n: x for n, x in spread.items() if not n.startswith("kernel_")},
+            },
+            "min_runs": runs,
+            "naive_runs": naive_runs,
+        }
+        if peer is not None:
+            row["blender_setup_seconds"] = peer.ready["setup_seconds"]
+        rows.append(row)
+    return rows
 
 
-def run_scaling(runs: int, vertices: list[int]) -> list[dict]:
-    """The target's rig at several sizes, on 1 and 2 threads, positions only."""
+def run_scaling(runs: int, vertices: list[int], widths: list[int]) -> list[dict]:
+    """The target's rig at several sizes, on 1 and 2 threads, positions only, per width."""
     rows = []
     k, j, f = 4, 64, 240
     default = thread_count()
@@ -353,30 +391,36 @@ def run_scaling(runs: int, vertices: list[int]) -> list[dict]:
             out = np.zeros((f, v, 3), dtype=np.float32)
             skin = fastskin.Blender(p, joints, w)
 
-            def kernel(t: int, skin=skin, out=out, mats=mats) -> None:
+            def kernel(t: int, wd: int, skin=skin, out=out, mats=mats) -> None:
                 set_threads(t)
-                skin.into(out, mats)
+                skin.into(out, mats, width=wd)
 
-            fns = {f"kernel_{t}": (lambda t=t: kernel(t)) for t in SCALING_THREADS}
+            fns = {
+                f"kernel_{t}_{wd}": (lambda t=t, wd=wd: kernel(t, wd))
+                for wd in widths
+                for t in SCALING_THREADS
+            }
             fns.update(floor_writes([out]))
             medians, spread = interleaved_medians(fns, runs)
             floor = min(m for name, m in medians.items() if not name.startswith("kernel"))
-            for t in SCALING_THREADS:
-                s = medians[f"kernel_{t}"]
-                rows.append(
-                    {
-                        "vertices": v,
-                        "frames": f,
-                        "threads": t,
-                        "seconds": s,
-                        "floor_seconds": floor,
-                        "ratio_to_floor": s / floor,
-                        "speedup_vs_1_thread": medians[f"kernel_{SCALING_THREADS[0]}"] / s,
-                        "giga_multiply_adds_per_second": 12 * v * k * f / s / 1e9,
-                        "written_gb_per_second": out.nbytes / s / 1e9,
-                        "spread": spread[f"kernel_{t}"],
-                    }
-                )
+            for wd in widths:
+                for t in SCALING_THREADS:
+                    s = medians[f"kernel_{t}_{wd}"]
+                    rows.append(
+                        {
+                            "vertices": v,
+                            "frames": f,
+                            "width": wd,
+                            "threads": t,
+                            "seconds": s,
+                            "floor_seconds": floor,
+                            "ratio_to_floor": s / floor,
+                            "speedup_vs_1_thread": medians[f"kernel_{SCALING_THREADS[0]}_{wd}"] / s,
+                            "giga_multiply_adds_per_second": 12 * v * k * f / s / 1e9,
+                            "written_gb_per_second": out.nbytes / s / 1e9,
+                            "spread": spread[f"kernel_{t}_{wd}"],
+                        }
+                    )
             del out, skin
             print(f"  scaling {v}: done", flush=True)
     finally:
@@ -387,8 +431,9 @@ def run_scaling(runs: int, vertices: list[int]) -> list[dict]:
 
 def print_table(rows: list[dict]) -> None:
     head = (
-        f"{'case':<16}{'V':>9}{'K':>3}{'J':>4}{'F':>5} {'MB':>6} {'fast s':>8} {'floor s':>8} "
-        f"{'x floor':>8} {'naive s':>8} {'speedup':>8} {'blender s':>9} {'x blender':>9}"
+        f"{'case':<16}{'V':>9}{'K':>3}{'J':>4}{'F':>5}{'w':>3} {'MB':>6} {'fast s':>8} "
+        f"{'floor s':>8} {'x floor':>8} {'naive s':>8} {'speedup':>8} {'blender s':>9} "
+        f"{'x blender':>9}"
     )
     print(head)
     print("-" * len(head))
@@ -397,25 +442,25 @@ def print_table(rows: list[dict]) -> None:
         peer = f" {bl:>9.3f} {r['speedup_vs_blender']:>9.1f}" if bl is not None else " " * 20
         print(
             f"{r['name']:<16}{r['vertices']:>9}{r['influences']:>3}{r['joints']:>4}"
-            f"{r['frames']:>5} {r['bytes'] / 1e6:>6.0f} {r['seconds']:>8.4f} "
+            f"{r['frames']:>5}{r['width']:>3} {r['bytes'] / 1e6:>6.0f} {r['seconds']:>8.4f} "
             f"{r['floor_seconds']:>8.4f} {r['ratio_to_floor']:>8.2f} {r['naive_seconds']:>8.3f} "
-            f"{r['speedup_vs_naive']:>8.1f}{peer}"
+            f"{r['speedup_vs_naive']:>8.1f}{peer}  spread {r['spread']['kernel']:.2f}"
         )
 
 
 def print_scaling(rows: list[dict]) -> None:
     head = (
-        f"{'V':>9} {'threads':>7} {'s':>8} {'floor s':>8} {'x floor':>8} {'x 1 thr':>8} "
-        f"{'G mul-add/s':>11} {'GB/s':>6}"
+        f"{'V':>9} {'w':>3} {'threads':>7} {'s':>8} {'floor s':>8} {'x floor':>8} {'x 1 thr':>8} "
+        f"{'G mul-add/s':>11} {'GB/s':>6} {'spread':>6}"
     )
     print(head)
     print("-" * len(head))
     for r in rows:
         print(
-            f"{r['vertices']:>9} {r['threads']:>7} {r['seconds']:>8.4f} "
+            f"{r['vertices']:>9} {r['width']:>3} {r['threads']:>7} {r['seconds']:>8.4f} "
             f"{r['floor_seconds']:>8.4f} {r['ratio_to_floor']:>8.2f} "
             f"{r['speedup_vs_1_thread']:>8.2f} {r['giga_multiply_adds_per_second']:>11.1f} "
-            f"{r['written_gb_per_second']:>6.1f}"
+            f"{r['written_gb_per_second']:>6.1f} {r['spread']:>6.2f}"
         )
 
 
@@ -508,15 +553,37 @@ def main() -> None:
     ap.add_argument("--memory-dir", default=None, help="folder for the 12 GB file")
     ap.add_argument("--memory-child", help=argparse.SUPPRESS)
     ap.add_argument("--output", type=Path, default=RESULTS, help="results JSON")
+    ap.add_argument(
+        "--widths",
+        help="kernel vector widths to time, comma-separated (default: the one chosen for this CPU)",
+    )
+    ap.add_argument(
+        "--scaling-vertices",
+        type=int,
+        action="append",
+        help=f"vertex counts of the scaling table (repeatable; default {SCALING_VERTICES})",
+    )
     args = ap.parse_args()
     if args.memory_child:
         memory_child(args.memory_child)
         return
     runs, naive_runs = max(5, args.runs), max(1, args.naive_runs)
+    widths = [fastskin.FRAME_BLOCK]
+    if args.widths:
+        widths = [int(x) for x in args.widths.split(",")]
+        if not set(widths) <= set(fastskin.WIDTHS):
+            ap.error(f"--widths: {args.widths}; widths are {fastskin.WIDTHS}")
+    cpu = cpu_info()
     print(
         f"skin2gltf bake benchmark: kernel={fastskin.backend()}, "
         f"threads={thread_count()}, {platform.processor() or platform.machine()}, "
         f"numpy {np.__version__}"
+    )
+    print(
+        f"cpu: {cpu['name']}, SIMD features seen: {' '.join(cpu['simd_features']) or 'none'}; "
+        f"width chosen: {cpu['chosen_width']}"
+        + (f" (from {fastskin.WIDTH_ENV})" if cpu["override"] else "")
+        + f"; timed: {', '.join(map(str, widths))}"
     )
     blender = blender_available() and not args.no_blender
     if not blender:
@@ -535,26 +602,27 @@ def main() -> None:
             key = (case["vertices"], case["influences"], case["joints"], case["frames"])
             # Blender bakes positions only: the normals case reuses the same arrays' figure.
             ask_blender = blender and key not in peer_rows
-            row = run_case(case, runs, naive_runs, ask_blender, tmp)
+            case_rows = run_case(case, runs, naive_runs, ask_blender, tmp, widths)
             if ask_blender:
-                peer_rows[key] = row
+                peer_rows[key] = case_rows[0]
             elif key in peer_rows:
                 same = peer_rows[key]
-                row["blender_seconds"] = same["blender_seconds"]
-                row["speedup_vs_blender"] = same["blender_seconds"] / row["seconds"]
-                row["blender_max_abs_diff"] = same["blender_max_abs_diff"]
-                row["blender_note"] = f"positions bake of case {same['name']!r}, same run"
-            rows.append(row)
+                for row in case_rows:
+                    row["blender_seconds"] = same["blender_seconds"]
+                    row["speedup_vs_blender"] = same["blender_seconds"] / row["seconds"]
+                    row["blender_max_abs_diff"] = same["blender_max_abs_diff"]
+                    row["blender_note"] = f"positions bake of case {same['name']!r}, same run"
+            rows.extend(case_rows)
             print(f"  {case['name']}: done", flush=True)
     print_table(rows)
-    result: dict = {"cases": rows}
+    result: dict = {"cpu": cpu, "cases": rows}
     if blender:
         result["blender"] = {
             "python": str(BLENDER_PY.relative_to(ROOT)),
             "threads": BLENDER_THREADS,
         }
     if not (args.quick or args.case or args.no_scaling):
-        result["scaling"] = run_scaling(5, SCALING_VERTICES)
+        result["scaling"] = run_scaling(5, args.scaling_vertices or SCALING_VERTICES, widths)
         print_scaling(result["scaling"])
     if args.memory:
         mem = run_memory(args.memory_dir)
