@@ -621,7 +621,7 @@ def main() -> None:
             "python": str(BLENDER_PY.relative_to(ROOT)),
             "threads": BLENDER_THREADS,
         }
-    if not (args.quick or args.case or args.no_scaling):
+    if args.scaling_vertices or not (args.quick or args.case or args.no_scaling):
         result["scaling"] = run_scaling(5, args.scaling_vertices or SCALING_VERTICES, widths)
         print_scaling(result["scaling"])
     if args.memory:
