@@ -5,22 +5,36 @@ LBS is linear in the skinning matrices, so a whole bake is one sparse product::
     out[f, v] = sum_k S_(j_vk)(f) a_vk,      a_vk = w_vk [p_v; 1]
 
 How the compiled kernel computes it (each choice measured on the 100k-vertex x 4-influence x
-64-joint x 240-frame benchmark, ``make bench``):
+64-joint x 240-frame benchmark, ``make bench``; the figures below are for the 16-lane kernel on an
+AVX-512 machine unless they say otherwise):
 
-* **Frames in blocks of 16, one SIMD register.** The matrices are laid out ``m[b, j, r, f]``
-  (frame block ``b``, joint ``j``, row-major 3x4 entry ``r``, 16 frames ``f``), so one entry of
-  one joint over a block of frames is one 64-byte vector, and ``a_vk`` is broadcast.
+* **Frames in blocks of w, one SIMD register.** The matrices are laid out ``m[b, j, r, f]``
+  (frame block ``b``, joint ``j``, row-major 3x4 entry ``r``, ``w`` frames ``f``), so one entry
+  of one joint over a block of frames is one vector, and ``a_vk`` is broadcast. The width ``w``
+  (:data:`FRAME_BLOCK`) is that of the machine's registers, read from the CPU features numba
+  compiles for (:func:`target_features`: ``NUMBA_CPU_FEATURES`` / ``NUMBA_CPU_NAME`` when set, as
+  numba reads them): 16 lanes (64 bytes) with AVX-512F, 8 (32 bytes) with AVX2, 4 (16 bytes,
+  SSE or NEON) elsewhere (:func:`choose_width`); ``SKIN2GLTF_SIMD_WIDTH=4|8|16`` overrides it,
+  and :meth:`Blender.into` takes ``width=``. A vector wider than the registers is split by
+  LLVM (correct, slower). Every width computes each output element as the same chain of FMAs,
+  so all give the same positions, bit for bit. One compiled function per width
+  (``_kernel_source_16``, ``_kernel_source_8``, ...): numba's cache is keyed by a function's
+  name and bytecode, not by the globals (width, intrinsics) frozen into it.
 * **Influences grouped by joint.** :class:`Blender` sorts each tile's (vertex, influence) pairs
   by joint once; the kernel loads a joint's 12 matrix vectors into registers once per tile and
   block, then every pair of that joint costs 12 fused multiply-adds on registers and one load
   and store of its vertex's accumulators, which stay in L1. Loading the matrix entries for every
   pair instead (one matrix load per FMA) took about twice as long.
 * **Explicit vectors.** The inner loops are LLVM IR written through numba intrinsics
-  (``<16 x float>``, ``llvm.fma``), because numba's auto-vectoriser left the 16-frame loops
-  scalar (possible aliasing between accumulators and matrices).
+  (``<w x float>``, ``llvm.fma``), because numba's auto-vectoriser left the 16-frame loops
+  scalar (possible aliasing between accumulators and matrices). At 8 lanes a joint's 12 matrix
+  vectors take 12 of the 16 ymm registers; LLVM keeps 9 there and reads 3 from the stack as FMA
+  operands, and the pair loop runs at the two-FMAs-a-cycle peak (2.3 ns a pair, 5.1 G 8-lane
+  FMAs/s on one core of the AVX2 machine below).
 * **Transpose in registers, stream the rows.** The accumulators of a tile (frames innermost) are
-  transposed 16x16 at a time in registers into rows of ``out[f, v0:v1, :]``, which are written
-  with non-temporal stores. The output is the only large memory traffic, and ordinary stores
+  transposed w x w at a time in registers into rows of ``out[f, v0:v1, :]``, which are written
+  with non-temporal stores, one 64-byte cache line at a time (one store at 16 lanes, two at 8).
+  The output is the only large memory traffic, and ordinary stores
   first read every cache line they write (read for ownership): the same kernel with ordinary
   stores took 1.5-2x as long, as did numba's own plain fill of the array. A row's last cache
   line, shared with the next tile, takes ordinary stores; it is prefetched for writing before
@@ -36,8 +50,20 @@ How the compiled kernel computes it (each choice measured on the 100k-vertex x 4
   machine, where a static split waits for its slowest thread): 2-3x slower at 10k vertices on
   2 threads, for reasons not found in the time available.
 
-The vectors are 16 lanes, one AVX-512 register; without AVX-512, LLVM splits each in two and
-the 12 matrix vectors spill, which is correct but slower.
+On an AVX2-only machine (2-core AMD EPYC, Zen 3, KVM; load average 1.1-1.9 from other jobs,
+three ``make bench`` runs, widths taking turns): the 8-lane kernel takes 0.78-0.91x the time of
+the 16-lane one (which LLVM splits in halves, spilling matrix vectors). Target case 50-60 ms,
+2.2-3.1x the floor (16 lanes: 55-71 ms, 2.4-3.7x); with normals 104-137 ms, 2.2-3.2x (16 lanes
+2.5-4.0x); 1M vertices on 2 threads 440-477 ms, 2.5-2.7x (16 lanes 3.0-3.4x). That is short of
+the 1.3x / 1.5x / 1.8x aimed at: the FMAs (48 a vertex and frame, 14 ms for the target case at
+the two cores' peak) and the streaming of the output do not overlap, as they do on AVX-512 where
+the FMAs take half the instructions; on one thread the kernel's time is that of its FMAs plus
+that of its writes. Tried at 8 lanes and dropped: writing the previous tile's rows a line or a
+few at a time between this tile's joints (1.3x the CPU time, as at 16 lanes); the 12-bit
+``rsqrt`` estimate and a Newton step for normals (within the noise, about 4%); tiles of 256 to
+1024 vertices (no clear change). The AVX-512 figures above were measured before the widths were
+split and could not be measured again: there is no AVX-512 machine here; the 16-lane kernel's
+code is unchanged.
 
 Precision: matrices, ``a_vk`` and the sums are float32, like the output; products are fused
 (one rounding each). The forward error of a sum of ``4K`` float32 FMAs is at most about
