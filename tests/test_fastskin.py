@@ -15,6 +15,7 @@ import os
 
 import numpy as np
 import pytest
+from helpers.rigs import random_rig
 
 from skin2gltf import fastskin, quat, transforms
 from skin2gltf.errors import Skin2GltfError
@@ -40,25 +41,6 @@ def kernel(request, monkeypatch):
     if "stream" in rest:
         monkeypatch.setattr(fastskin, "STREAM_BYTES", 0)
     return name
-
-
-def random_rig(rng, vertices, influences, joints, frames, scale=1.0, offset=0.0):
-    """Rest points, normals, joints, weights (some slots unused) and affine skinning matrices."""
-    p = offset + scale * rng.normal(size=(vertices, 3))
-    n = rng.normal(size=(vertices, 3))
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    j = rng.integers(0, joints, size=(vertices, influences))
-    w = rng.random((vertices, influences)) ** 2
-    if influences > 1:
-        w[rng.random((vertices, influences)) < 0.2] = 0.0  # unused slots
-        w[:, 0] += 1e-3
-    w /= w.sum(axis=1, keepdims=True)
-    j = np.where(w > 0, j, 0)
-    q = quat.normalize(rng.normal(size=(frames, joints, 4)))
-    t = offset + scale * rng.normal(size=(frames, joints, 3))
-    s = rng.uniform(0.5, 2.0, size=(frames, joints, 3))  # non-uniform scale: LBS is linear
-    mats = transforms.matrix_from_trs(t, q, s)
-    return p, n, j, w, mats
 
 
 def error_bound(p, j, w, mats):

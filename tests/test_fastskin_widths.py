@@ -17,12 +17,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_fastskin import T, random_rig
+from helpers.rigs import random_rig
 
 from skin2gltf import fastskin
 from skin2gltf.errors import Skin2GltfError
 
 ROOT = Path(__file__).resolve().parents[1]
+T = fastskin.TILE
 numba_only = pytest.mark.skipif(fastskin.backend() != "numba", reason="needs numba")
 
 HASWELL = "+avx,+avx2,+fma,+sse,+sse2,+sse3,+ssse3,+sse4.1,+sse4.2,+popcnt,+f16c,+bmi,+bmi2"

@@ -4,6 +4,7 @@ frames and random weights."""
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from skin2gltf import quat, transforms
 from skin2gltf.playback import clip_from_keys
 from skin2gltf.rig import Mesh, Rig, Skeleton, Skin
 from skin2gltf.skinning import bind_inverses
@@ -47,3 +48,22 @@ def random_weights(v: int, j: int, k: int, seed: int) -> tuple[np.ndarray, np.nd
     joints = np.stack([rng.choice(j, size=k, replace=False) for _ in range(v)])
     w = rng.random((v, k)) + 0.05
     return joints, w / w.sum(axis=1, keepdims=True)
+
+
+def random_rig(rng, vertices, influences, joints, frames, scale=1.0, offset=0.0):
+    """Rest points, normals, joints, weights (some slots unused) and affine skinning matrices."""
+    p = offset + scale * rng.normal(size=(vertices, 3))
+    n = rng.normal(size=(vertices, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    j = rng.integers(0, joints, size=(vertices, influences))
+    w = rng.random((vertices, influences)) ** 2
+    if influences > 1:
+        w[rng.random((vertices, influences)) < 0.2] = 0.0  # unused slots
+        w[:, 0] += 1e-3
+    w /= w.sum(axis=1, keepdims=True)
+    j = np.where(w > 0, j, 0)
+    q = quat.normalize(rng.normal(size=(frames, joints, 4)))
+    t = offset + scale * rng.normal(size=(frames, joints, 3))
+    s = rng.uniform(0.5, 2.0, size=(frames, joints, 3))  # non-uniform scale: LBS is linear
+    mats = transforms.matrix_from_trs(t, q, s)
+    return p, n, j, w, mats
