@@ -6,7 +6,8 @@ SK     := $(BIN)/skin2gltf
 PY_STAMP   := $(VENV)/.installed
 NODE_STAMP := tests/js/node_modules/.installed
 DEB_STAMP  := $(VENV)/.debian
-DEBIAN_PACKAGES := libosmesa6
+# OSMesa for the renderer; headless Chromium (WebGL2 through SwiftShader) for the page tests.
+DEBIAN_PACKAGES := libosmesa6 chromium-headless-shell
 # pyrender 0.1.45 pins PyOpenGL==3.1.0, whose OSMesa binding lacks OSMesaCreateContextAttribs;
 # its other requirements come from the `render` extra, and it is installed with --no-deps.
 PYRENDER := pyrender==0.1.45
