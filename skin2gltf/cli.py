@@ -808,16 +808,18 @@ def _refuse_stray(output: Path | str, table: dict[str, formats.Format], row: for
 @click.option("--z-up", is_flag=True,
               help="Write positions Z-up, in Blender's axes (x, -z, y), so that Blender's Mesh "
                    "Cache modifier reads a .pc2/.mdd with its default axes.")
+@click.option("--dry-run", is_flag=True,
+              help="Print the plan (frames, vertices, bytes to write, chunks) and write nothing.")
 @verbosity_options
 @_friendly
 def bake(input: Path | str, output: Path | str, fmt: str | None, fps: float, clip: str | None,
          start: float | None, end: float | None, normals: bool, method: str, embed: bool,
-         max_influences: int | None, z_up: bool, **course: Any) -> None:
+         max_influences: int | None, z_up: bool, dry_run: bool, **course: Any) -> None:
     """Bake every vertex at every sampled frame into a vertex cache.
 
     Example: skin2gltf bake out/cylinder.glb -o out/cylinder.npz --fps 30
     """
-    from .bake import bake_cache
+    from .bake import bake_cache, large_bake_note, plan_bake
     from .deformers import Deformer
     from .io.caches import vertex_count
     from .io.cor_cache import DiskCache
@@ -837,18 +839,51 @@ def bake(input: Path | str, output: Path | str, fmt: str | None, fps: float, cli
         rig = reoriented(rig, y_up_from_z_up().T)
     animation = rig.animation(clip)
     times = clip_times(animation, fps, start, end)
-    if not is_stdio(input):
-        check_bake_size(times.size, vertex_count(rig), Path(input).stat().st_size,
-                        limits_for(bool(course.get("allow_large"))), str(input), normals)
+    def check_size() -> None:
+        if not is_stdio(input):
+            check_bake_size(times.size, vertex_count(rig), Path(input).stat().st_size,
+                            limits_for(bool(course.get("allow_large"))), str(input), normals)
+
+    if dry_run:  # the plan, with the refusal a real run would meet as one of its lines
+        lines = _bake_plan(rig, times, output, fmt, fps=fps, normals=normals, embed=embed,
+                           deformer=method)
+        try:
+            check_size()
+        except Skin2GltfError as e:
+            lines.append(f"  refused   {e}")
+        click.echo("\n".join(lines))
+        _flush_notes()
+        return
+    check_size()
 
     def write(target: Path, one: bool) -> list[Path]:
+        gltf_embed = embed or (one and target.suffix == ".gltf")
+        plan = plan_bake(rig, times, target, fps=fps, normals=normals, embed=gltf_embed,
+                         deformer=method)
+        note = large_bake_note(plan, "standard output" if is_stdio(output) else str(output))
+        if note is not None:
+            _say(f"note: {note}")
         with _progress("baking") as progress:  # closed before the "wrote" lines
             return bake_cache(rig, animation, times, target, normals=normals, fps=fps,
-                              deformer=Deformer(method, DiskCache()),
-                              embed=embed or (one and target.suffix == ".gltf"),
+                              deformer=Deformer(method, DiskCache()), embed=gltf_embed,
                               progress=progress)
 
     _emit(output, fmt, formats.CACHE_WRITERS, write)
+
+
+def _bake_plan(rig: Any, times: Any, output: Path | str, fmt: str | None, *, embed: bool,
+               **options: Any) -> list[str]:
+    """``bake --dry-run``'s lines for ``output``: the plan of the file that would be written
+    (a name without extension, or ``-``, as the one file of ``--format``'s format)."""
+    from .bake import plan_bake, plan_lines
+    from .io.stdio import is_stdio, needs_one_file, output_suffix
+
+    suffix = output_suffix(output, fmt, tuple(formats.CACHE_WRITERS))
+    name = os.fspath(output)
+    one = needs_one_file(output)
+    target = Path(f"out{suffix}") if one else Path(name)
+    plan = plan_bake(rig, times, target, embed=embed or (one and suffix == ".gltf"), **options)
+    return plan_lines(plan, "standard output" if is_stdio(name) else name)
 
 
 @cli.command()

@@ -32,6 +32,7 @@ Layouts (all values float32):
 
 from __future__ import annotations
 
+import io
 import struct
 import zipfile
 from collections.abc import Callable, Iterator
@@ -46,7 +47,7 @@ from ..errors import Skin2GltfError
 from ..playback import check_bake_times
 from ..rig import Rig
 from .atomic import write_atomic
-from .gltf_morph import Chunk, morph_passes, read_morph_gltf, write_morph_chunks
+from .gltf_morph import Chunk, morph_bytes, morph_passes, read_morph_gltf, write_morph_chunks
 
 FORMATS = (".npz", ".pc2", ".mdd", ".glb", ".gltf")
 DEFAULT_FPS = 30.0
@@ -128,6 +129,23 @@ def write_morph(rig: Rig, times: F64, chunks: Callable[[bool], Chunks], path: Pa
                               embed=embed)
 
 
+def cache_bytes(path: Path, rig: Rig, times: F64, *, normals: bool = False,
+                embed: bool = False) -> tuple[int, bool]:
+    """How many bytes the cache writer for ``path`` will write for ``rig`` at ``times`` (the
+    checked times of :func:`check_cache`), and whether that count is exact: it is for
+    ``.pc2``, ``.mdd`` and ``.npz``; for a glTF the JSON's min/max values are only known once
+    the frames are baked, so its count is within a few bytes a frame."""
+    ext = path.suffix.lower()
+    f, v = int(times.shape[0]), vertex_count(rig)
+    if ext == ".pc2":
+        return PC2_HEADER.size + 12 * f * v, True
+    if ext == ".mdd":
+        return MDD_HEADER.size + 4 * f + 12 * f * v, True
+    if ext == ".npz":
+        return _stored_zip_bytes(_npz_members(f, v, normals)), True
+    return morph_bytes(rig, times, path, with_normals=normals, embed=embed), False
+
+
 def _write(f: BinaryIO, arr: np.ndarray) -> None:
     f.write(memoryview(np.ascontiguousarray(arr)).cast("B"))
 
@@ -158,13 +176,47 @@ def _fill_mdd(f: BinaryIO, t: F64, v: int, chunks: Chunks) -> None:
         _write(f, pos)
 
 
+def _npy_header(dtype: str, shape: tuple[int, ...]) -> bytes:
+    """The ``.npy`` header (format 1.0) of an array of ``dtype`` and ``shape``."""
+    buf = io.BytesIO()
+    header = {"descr": np.dtype(dtype).str, "fortran_order": False, "shape": shape}
+    np.lib.format.write_array_header_1_0(buf, header)
+    return buf.getvalue()
+
+
 def _npy_member(zf: zipfile.ZipFile, name: str, dtype: str, shape: tuple[int, ...]) -> BinaryIO:
     info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
     info.compress_type = zipfile.ZIP_STORED
     member = zf.open(info, mode="w", force_zip64=True)
-    header = {"descr": np.dtype(dtype).str, "fortran_order": False, "shape": shape}
-    np.lib.format.write_array_header_1_0(member, header)
+    member.write(_npy_header(dtype, shape))
     return member
+
+
+def _npz_members(frames: int, points: int, normals: bool) -> list[tuple[str, int]]:
+    """The members of a baked ``.npz`` (name, bytes), in the order :func:`_fill_npz` writes."""
+    shape = (frames, points, 3)
+    members = [("times.npy", len(_npy_header("<f8", (frames,))) + 8 * frames),
+               ("positions.npy", len(_npy_header("<f4", shape)) + 12 * frames * points)]
+    if normals:
+        members.append(("normals.npy", len(_npy_header("<f4", shape)) + 12 * frames * points))
+    return members
+
+
+def _stored_zip_bytes(members: list[tuple[str, int]]) -> int:
+    """Bytes of a ZIP archive that :mod:`zipfile` writes, to a seekable file, holding
+    ``members`` (name, bytes) uncompressed, each opened with ``force_zip64`` as
+    :func:`_npy_member` does. It follows zipfile's own rules (and limits, read from the module):
+    a local header with a ZIP64 extra field of 20 bytes; in the central directory, a ZIP64
+    field of 8 bytes a value (sizes, offset) past ``ZIP64_LIMIT``; ZIP64 end records when the
+    directory's offset or size is past it."""
+    limit = zipfile.ZIP64_LIMIT
+    offset = central = 0
+    for name, size in members:
+        big = (2 if size > limit else 0) + (1 if offset > limit else 0)
+        central += 46 + len(name) + (4 + 8 * big if big else 0)
+        offset += 30 + len(name) + 20 + size
+    zip64 = (len(members) > zipfile.ZIP_FILECOUNT_LIMIT or offset > limit or central > limit)
+    return offset + central + (56 + 20 if zip64 else 0) + 22
 
 
 def _fill_npz(f: BinaryIO, t: F64, v: int, normals: bool, chunks: Callable[[bool], Chunks]) -> None:

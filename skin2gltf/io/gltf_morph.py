@@ -253,6 +253,29 @@ def morph_passes(ext: str, embed: bool) -> int:
     return 1 if ext.lower() == ".gltf" and not embed else 2
 
 
+def morph_bytes(rig: Rig, times: ArrayLike, path: str | Path, *, with_normals: bool = False,
+                embed: bool = False) -> int:
+    """About how many bytes :func:`write_morph_chunks` writes for ``rig`` at ``times`` into
+    ``path`` (both files of a ``.gltf`` with its ``.bin``), without baking: the binary part is
+    exact, the JSON is laid out with every target's min/max at zero, whose printed length
+    differs from the baked values' by up to about 100 bytes a frame and mesh."""
+    path = Path(path)
+    ext = gltf_suffix(path, embed, "a vertex-animation glTF")
+    t = _check_frame_times(times, path)
+    rig = skinning.with_normals(rig)
+    targets = _Targets(rig, t.shape[0], with_normals)
+    doc, data = _document(rig, t, targets)
+    binary = len(data) + targets.nbytes
+    if ext == ".glb":
+        js = len(json_bytes(doc))
+        return 12 + 8 + js + (-js) % 4 + (8 + binary + (-binary) % 4 if binary else 0)
+    if embed:
+        doc["buffers"][0]["uri"] = "data:application/octet-stream;base64,"
+        return len(json_bytes(doc)) + 4 * ((binary + 2) // 3)
+    doc["buffers"][0]["uri"] = f"{path.stem}.01234567.bin"
+    return len(json_bytes(doc)) + binary
+
+
 def write_morph_chunks(
     rig: Rig,
     times: ArrayLike,
