@@ -938,7 +938,8 @@ def _pair(label: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
 
 
 @cli.command()
-@rig_to_file("OUT.png (a still, or a sheet with --sheet), OUT.gif or OUT.mp4.",
+@rig_to_file("OUT.png (a still, or a sheet with --sheet), OUT.gif, OUT.mp4 or OUT.html (a "
+             "page to play it in a browser).",
              lambda: formats.PREVIEW_WRITERS, "the input's name with .png")
 @click.option("--mode", type=click.Choice(["shaded", "wireframe", "weights", "skeleton"]),
               default="shaded", show_default=True, help="What to draw.")
@@ -967,13 +968,18 @@ def _pair(label: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
               help="With --mode weights: one joint's weight as a heat map (blue 0, cyan "
                    "0.25, green 0.5, yellow 0.75, red 1): its name (any case, if only one "
                    "matches) or its index among the skin's joints.")
+@click.option("--no-embed", is_flag=True,
+              help="For .html: write the rig as NAME.glb beside the page, which reads it by a "
+                   "relative URL (serve the folder over HTTP), instead of inside it.")
 @verbosity_options
 @_friendly
 def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, time_: float,
             fps: float, clip: str | None, start: float | None, end: float | None,
             size: tuple[int, int], sheet: tuple[int, int] | None, camera: str,
-            camera_motion: str | None, methods: str, joint: str | None, **course: Any) -> None:
-    """Render a rig headless (OSMesa): a still, a contact sheet, or a clip.
+            camera_motion: str | None, methods: str, joint: str | None, no_embed: bool,
+            **course: Any) -> None:
+    """Render a rig headless (OSMesa): a still, a contact sheet, or a clip; or write a page
+    that plays it in a browser, offline (three.js inlined).
 
     Example: skin2gltf preview out/cylinder.glb -o out/bend.png --sheet 4x1 --end 3
     """
@@ -985,6 +991,12 @@ def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, t
 
     output = _into(output, fmt, input, ".png")
     suffix = output_suffix(output, fmt, tuple(formats.PREVIEW_WRITERS))
+    if suffix == ".html":
+        return _preview_page(input, output, fmt, no_embed, sheet=sheet, mode=mode, clip=clip,
+                             time=time_, size=size, camera=camera, camera_motion=camera_motion,
+                             methods=methods, joint=joint, course=course)
+    if no_embed:
+        raise click.UsageError("--no-embed applies to .html output only")
     kind = output_kind(Path(str(output)).with_suffix(suffix) if output != "-"
                        else Path(f"-{suffix}"), sheet, size)
     rig = _load(input, output=output, **course)
@@ -1008,6 +1020,40 @@ def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, t
         return [target]
 
     _emit(output, fmt, formats.PREVIEW_WRITERS, write)
+
+
+def _preview_page(input: Path | str, output: Path | str, fmt: str | None, no_embed: bool, *,
+                  sheet: tuple[int, int] | None, methods: str, course: dict[str, Any],
+                  **view: Any) -> None:
+    """``preview`` of an ``.html`` output: the page (:func:`skin2gltf.page.build_page`)."""
+    from .deformers import Deformer
+    from .io.cor_cache import DiskCache
+    from .io.stdio import is_stdio
+    from .limits import limits_for
+    from .page import build_page
+
+    ctx = click.get_current_context()
+    given = [f"--{n}" for n in ("fps", "start", "end")
+             if ctx.get_parameter_source(n) == click.core.ParameterSource.COMMANDLINE]
+    if sheet is not None:
+        given.insert(0, "--sheet")
+    if given:
+        raise click.UsageError(f"{', '.join(given)}: a page plays the whole clip itself; "
+                               "these apply to .png, .gif and .mp4 output")
+    if no_embed and (is_stdio(output) or not Path(str(output)).suffix):
+        raise click.UsageError("--no-embed writes NAME.glb beside the page: give -o NAME.html")
+    rig = _load(input, output=output, **course)
+    guessed = len(rig.guesses)
+    with _progress("building the page"):
+        page = build_page(rig, methods=[m.strip() for m in methods.split(",")],
+                          deformer=Deformer(cache=DiskCache()),
+                          limits=limits_for(bool(course.get("allow_large"))),
+                          source=str(input), **view)
+    for guess in rig.guesses[guessed:]:
+        _note(f"note: {guess}")
+    row = formats.PREVIEW_WRITERS[".html"]
+    _emit(output, fmt, formats.PREVIEW_WRITERS,
+          lambda target, one: row.function(target, page, embed=not no_embed))
 
 
 def batch_reader_options(fn: Callable[..., Any]) -> Callable[..., Any]:

@@ -36,6 +36,7 @@ __all__ = [
     "camera_for",
     "camera_path",
     "contact_sheet",
+    "page_view",
     "project",
     "render_frames",
     "travel_and_size",
@@ -78,6 +79,7 @@ _FLOOR_B = (0.72, 0.74, 0.78)
 _FLOOR_A_UNLIT = (0.80, 0.81, 0.84)
 _FLOOR_B_UNLIT = (0.87, 0.88, 0.91)
 _STAMP_INK = (30, 34, 42)
+_AMBIENT = (0.28, 0.28, 0.30)
 
 _SPHERE_TEMPLATE: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -507,6 +509,34 @@ def camera_path(
     """
     view = _build_view(scene, camera, size, motion)
     return view.poses.copy(), view.yfov, view.aspect
+
+
+def page_view(scene: PreviewScene, camera: str = "three-quarter",
+              size: tuple[int, int] = (640, 480), motion: str = "fixed") -> dict:
+    """What :func:`render_frames` draws around the mesh, for a viewer that draws it itself
+    (the HTML page, :mod:`skin2gltf.page`).
+
+    Returns a dict: ``poses`` (F, 4, 4) the camera of every frame (as :func:`camera_path`),
+    ``yfov``, ``aspect``, ``near``, ``far``, ``scale`` (the diagonal framed, which sizes the
+    skeleton's joints); ``floor``: ``y``, ``xs`` and ``zs`` the cell edges, ``parity`` one
+    0/1 per cell (x major, the lighter tone for 1); ``lights`` the directional lights (way
+    travelled, intensity), ``ambient``, ``background`` (RGB bytes) and the linear colours
+    ``clay``, ``faint``, ``wire``, ``ghost`` (RGBA), ``bone``, ``joint``, ``floor_lit`` and
+    ``floor_unlit`` (each two tones; the unlit ones reach the image as they are).
+    """
+    view = _build_view(scene, camera, size, motion)
+    pos, _nrm, col, _faces = _floor_geometry(view)
+    tone_b = np.all(np.abs(col[::4] - _FLOOR_B) < 1e-9, axis=1)
+    return {
+        "poses": view.poses.copy(), "yfov": view.yfov, "aspect": view.aspect,
+        "near": view.znear, "far": view.zfar, "scale": view.scale,
+        "floor": {"y": view.floor_y, "xs": np.unique(pos[:, 0]), "zs": np.unique(pos[:, 2]),
+                  "parity": tone_b},
+        "lights": _lights(view.poses[0]), "ambient": _AMBIENT, "background": BACKGROUND,
+        "clay": _CLAY[:3], "faint": _FAINT_FILL[:3], "wire": _WIRE[:3], "ghost": _GHOST,
+        "bone": _BONE, "joint": _JOINT, "floor_lit": (_FLOOR_A, _FLOOR_B),
+        "floor_unlit": (_FLOOR_A_UNLIT, _FLOOR_B_UNLIT),
+    }
 
 
 def project(points: np.ndarray, pose: np.ndarray, yfov: float, size: tuple[int, int]) -> np.ndarray:
@@ -996,24 +1026,26 @@ def _frame_list(scene: PreviewScene, frame_indices: Sequence[int] | None) -> lis
     return indices
 
 
+def _lights(pose: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    """The two directional lights of a clip, fixed to its first camera ``pose``: the way each
+    light travels, and its intensity."""
+    right, up, fwd = pose[:3, 0], pose[:3, 1], -pose[:3, 2]
+    return [(fwd - 0.9 * up - 0.5 * right, 3.2), (fwd + 0.3 * up + 0.9 * right, 1.1)]
+
+
 def _static_scene(pyrender, view: _View, mode: str) -> tuple[Any, Any]:
     """The pyrender scene of what stays over the clip: the camera (at the first frame's pose),
     two directional lights fixed to it and the floor. Returns the scene and the camera node."""
     bg = [c / 255.0 for c in BACKGROUND] + [1.0]
-    pscene = pyrender.Scene(bg_color=bg, ambient_light=[0.28, 0.28, 0.30])
+    pscene = pyrender.Scene(bg_color=bg, ambient_light=list(_AMBIENT))
     cam_node = pscene.add(
         pyrender.PerspectiveCamera(
             yfov=view.yfov, aspectRatio=view.aspect, znear=view.znear, zfar=view.zfar
         ),
         pose=view.poses[0],
     )
-    right, up, fwd = view.poses[0, :3, 0], view.poses[0, :3, 1], -view.poses[0, :3, 2]
-    pscene.add(
-        pyrender.DirectionalLight(intensity=3.2), pose=_light_pose(fwd - 0.9 * up - 0.5 * right)
-    )
-    pscene.add(
-        pyrender.DirectionalLight(intensity=1.1), pose=_light_pose(fwd + 0.3 * up + 0.9 * right)
-    )
+    for direction, intensity in _lights(view.poses[0]):
+        pscene.add(pyrender.DirectionalLight(intensity=intensity), pose=_light_pose(direction))
     f_pos, f_nrm, f_col, f_faces = _floor_geometry(view, unlit=mode == "weights")
     floor = pyrender.Primitive(
         positions=f_pos,

@@ -12,7 +12,8 @@ extensions stands under each, in order):
 - :data:`CACHE_WRITERS`: every vertex at every frame (``function(rig, times, chunks, path,
   **options)`` → paths written, the frames from :func:`skin2gltf.evaluate.bake_chunks`), for
   ``bake`` through :func:`skin2gltf.bake.bake_cache`;
-- :data:`PREVIEW_WRITERS`: rendered frames (``function(path, images, fps)``), for ``preview``.
+- :data:`PREVIEW_WRITERS`: rendered frames (``function(path, images, fps)``), and the page
+  (``function(path, page, embed)``), for ``preview``.
 
 The command line builds its ``--format`` choices and checks output names from these tables, so
 adding a format is a row here (and its module). The functions are small shims that import
@@ -239,9 +240,20 @@ def _write_movie(path: Path, images: Sequence[np.ndarray], fps: float) -> None:
     write_animation(path, images, fps)
 
 
-#: Writers of rendered frames, by lower-case suffix.
+def _write_page(path: Path, page: Any, embed: bool = True) -> list[Path]:
+    from .html_page import write_page
+
+    return write_page(path, page.title, page.data, page.arrays, page.glb, embed=embed)
+
+
+#: Writers of previews, by lower-case suffix. The pictures take ``(path, images, fps)``; the
+#: page (``.html``) is no picture: it takes ``(path, page, embed=True)``, the
+#: :class:`skin2gltf.page.Page` that ``preview`` builds instead of rendering, and returns the
+#: paths written (``NAME.glb`` beside it too, without ``embed``).
 PREVIEW_WRITERS: dict[str, Format] = table(
     Format("PNG", (".png",), _write_png, help="a still, or a contact sheet of frames"),
     Format("GIF", (".gif",), _write_movie, help="an animation that loops forever"),
     Format("MP4", (".mp4",), _write_movie, help="an H.264 video (even width and height)"),
+    Format("HTML page", (".html",), _write_page, frozenset({"embed"}),
+           "a page that plays the rig in a browser, offline (three.js inlined)"),
 )
