@@ -74,6 +74,7 @@ class Job:
     allow_large: bool = False
     sidecar: Path | None = None
     from_sidecar: dict[str, str] = field(default_factory=dict, compare=False)
+    html: bool = False  # also the rig's page and thumbnail (batch --html)
 
 
 @dataclass
@@ -166,6 +167,25 @@ def tool_hash(package: Path | None = None) -> str:
     digest = hashlib.sha256()
     for p in sorted(root.rglob("*.py")):
         digest.update(p.relative_to(root).as_posix().encode() + b"\0" + p.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def page_paths(output: Path) -> tuple[Path, Path]:
+    """The page (``NAME.html``) and the thumbnail (``NAME.png``) beside a rig's ``NAME.glb``."""
+    return output.with_suffix(".html"), output.with_suffix(".png")
+
+
+def page_stamps(output: Path) -> list[list[int] | None]:
+    """What the manifest records of a rig's page and thumbnail (see :func:`page_paths`)."""
+    return [_stamp(p) for p in page_paths(output)]
+
+
+@functools.cache
+def page_hash() -> str:
+    """A SHA-256 over the page's template (``skin2gltf/web``): a new page rebuilds the pages."""
+    digest = hashlib.sha256()
+    for p in sorted((Path(__file__).resolve().parent / "web").glob("page.*")):
+        digest.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
     return digest.hexdigest()
 
 
@@ -307,6 +327,7 @@ class _Planner:
     manifest: dict
     tool: str
     plan: Plan
+    html: bool = False
 
     def _inputs(self, paths: Iterable[Path]) -> dict[str, str | None]:
         """Each file's hash by its path in SRC; a link out of SRC is recorded as such and not
@@ -343,16 +364,19 @@ class _Planner:
             sidecar = None
         output = self.dst / rel / f"{stem}.glb"
         job = Job((rel / stem).as_posix(), source, output, options, self.allow_large, sidecar,
-                  from_sidecar)
+                  from_sidecar, self.html)
         sources = [*rig_sources(source, options), source.with_name(stem + SIDECAR)]
         key = {"source": (rel / source.name).as_posix(), "tool": self.tool,
                "options": {k: _json_value(v) for k, v in sorted(options.items())},
                "large": self.allow_large, "inputs": self._inputs(sources)}
+        if self.html:  # only then: a manifest of a run without pages stays as it was
+            key["html"] = page_hash()
         out_key = output.relative_to(self.dst).as_posix()
         self.plan.keys[out_key] = key
         record = self.manifest.get(out_key)
         same = isinstance(record, dict) and all(record.get(k) == v for k, v in key.items())
-        if same and record.get("error") is None and record.get("output") == _stamp(output):
+        if same and record.get("error") is None and record.get("output") == _stamp(output) \
+                and (not self.html or record.get("pages") == page_stamps(output)):
             self.plan.current.append(job)
         elif same and isinstance(record.get("error"), str):
             self.plan.failed_before.append((job, record["error"]))
@@ -364,7 +388,8 @@ class _Planner:
 def plan(src: Path, dst: Path, shard: tuple[int, int] | None = None, *,
          options: Mapping[str, Any] | None = None, check: OptionCheck | None = None,
          recursive: bool = False, allow_large: bool = False,
-         stopped: Callable[[], bool] = lambda: False, clean: bool = True) -> Plan:
+         stopped: Callable[[], bool] = lambda: False, clean: bool = True,
+         html: bool = False) -> Plan:
     """Sort the rigs of ``src`` into to do, up to date, failed before and invalid (see the
     module's doc), list what is skipped, and (``clean``) remove leftover temporary files of
     a killed run from DST (see :func:`remove_leftovers`).
@@ -372,7 +397,8 @@ def plan(src: Path, dst: Path, shard: tuple[int, int] | None = None, *,
     ``options`` are reader options by name (``seconds_per_key``, ``scale`` …; None: not
     given) for every rig whose reader takes them; ``check`` validates a sidecar's values.
     ``stopped()`` is asked between rigs: once true, the rigs not yet looked at are
-    ``unplanned``.
+    ``unplanned``. With ``html`` each rig also gets its page and thumbnail
+    (:func:`page_paths`), and a rig is up to date only when they are the files written then.
     """
     if not src.is_dir():
         raise Skin2GltfError(f"{src}: no such folder")
@@ -380,7 +406,7 @@ def plan(src: Path, dst: Path, shard: tuple[int, int] | None = None, *,
     started = time.time()
     work = Plan(dst=dst, src=src)
     planner = _Planner(src, src.resolve(), dst, options or {}, check or (lambda k, v, f: v),
-                       allow_large, load_manifest(dst), tool_hash(), work)
+                       allow_large, load_manifest(dst), tool_hash(), work, html)
     suffixes = _reader_suffixes()
     used: set[Path] = set()
     others: list[Path] = []
@@ -556,6 +582,8 @@ def record(work: Plan, results: Mapping[str, Result]) -> None:
             entry = dict(work.keys[out_key])
             entry["error"] = result.error
             entry["output"] = None if result.error else _stamp(job.output)
+            if job.html:
+                entry["pages"] = None if result.error else page_stamps(job.output)
             rigs[out_key] = entry
         text = json.dumps({"version": 1, "rigs": rigs}, indent=1, sort_keys=True) + "\n"
         write_text_atomic(work.dst / MANIFEST, lambda: text)
@@ -609,6 +637,11 @@ def convert_job(job: Job, flags: Mapping[str, str] | None = None) -> Result:
     try:
         rig = load_rig(job.source, allow_large=job.allow_large, **job.options)
         job.output.parent.mkdir(parents=True, exist_ok=True)
+        if job.html:
+            from .page import write_page_and_thumbnail
+
+            page, thumbnail = page_paths(job.output)
+            write_page_and_thumbnail(rig, page, thumbnail, str(job.source))
         hold_stop()  # written and reported, or neither
         write_gltf(rig, job.output)
     except Skin2GltfError as e:
@@ -691,6 +724,25 @@ def summary(work: Plan, results: Mapping[str, Result], signal_name: str = ""
     line = (f"{head}{count(done, 'rig')} converted, {len(work.current):,} up to date, "
             f"{len(failed):,} failed{tail} (of {work.total:,})")
     return line, [e for _, e in failed]
+
+
+def write_index(dst: Path) -> tuple[Path, int]:
+    """``DST/index.html``: a thumbnail per rig of DST's manifest that has its page, linking to
+    it (any shard's), by rig name. Returns the path and the number of rigs listed."""
+    from .io.html_page import write_index_page
+
+    rigs = load_manifest(dst)
+    entries = []
+    for out_key, record in sorted(rigs.items()):
+        if not isinstance(record, dict) or not record.get("pages"):
+            continue
+        page, thumbnail = page_paths(Path(out_key))
+        if all(p.is_file() for p in page_paths(dst / out_key)):
+            entries.append((Path(out_key).with_suffix("").as_posix(), page.as_posix(),
+                            thumbnail.as_posix()))
+    path = dst / "index.html"
+    write_index_page(path, entries)
+    return path, len(entries)
 
 
 def unfinished(work: Plan, results: Mapping[str, Result]) -> list[Path]:

@@ -1149,11 +1149,14 @@ def _jobs(ctx: click.Context, param: click.Parameter, value: int) -> int:
                    "K = 1..N convert each rig exactly once.")
 @click.option("--allow-large", is_flag=True,
               help="Read inputs beyond the resource limits (README: Limits).")
+@click.option("--html", is_flag=True,
+              help="Also a page per rig (DST/NAME.html, as preview -o NAME.html writes it) "
+                   "with a thumbnail (DST/NAME.png), and DST/index.html linking them all.")
 @batch_reader_options
 @verbosity_options
 @_friendly
 def batch(src: Path, dst: Path, jobs: int, recursive: bool, shard: str | None,
-          allow_large: bool, bvh_scale: float | None, **options: Any) -> int:
+          allow_large: bool, html: bool, bvh_scale: float | None, **options: Any) -> int:
     """Convert every rig in SRC (.obj with sidecars, .gltf, .glb, .bvh) into DST/<name>.glb,
     rebuilding only what changed; exit 1 if any rig failed, 130/143/129 if stopped by
     SIGINT/SIGTERM/SIGHUP.
@@ -1164,8 +1167,13 @@ def batch(src: Path, dst: Path, jobs: int, recursive: bool, shard: str | None,
 
     Example: skin2gltf batch rigs/ out/rigs/ -j 0 -r
     """
-    from .batch import convert_all, parse_shard, plan, record, summary, unfinished
+    from .batch import convert_all, parse_shard, plan, record, summary, unfinished, write_index
     from .workers import stop_signals
+
+    if html:
+        from .io.html_page import three_dir
+
+        three_dir()  # before any rig is converted
 
     if bvh_scale is not None:
         if options["scale"] not in (None, bvh_scale):
@@ -1176,7 +1184,7 @@ def batch(src: Path, dst: Path, jobs: int, recursive: bool, shard: str | None,
     with stop_signals() as stop:
         work = plan(src, dst, shards, options=options, check=_sidecar_value,
                     recursive=recursive, allow_large=allow_large,
-                    stopped=lambda: stop.signum is not None)
+                    stopped=lambda: stop.signum is not None, html=html)
         for line in work.skipped:
             _say(f"note: {line}")
         for p in work.removed:
@@ -1192,6 +1200,9 @@ def batch(src: Path, dst: Path, jobs: int, recursive: bool, shard: str | None,
 
             results = convert_all(work, jobs, stop, report, flags=_rig_flags())
         record(work, results)
+        if html and stop.signum is None:
+            index, listed = write_index(dst)
+            _say(f"wrote {index} ({count(listed, 'rig')})")
         line, errors = summary(work, results, stop.name)
         for e in errors:
             click.echo(f"Error: {e}", err=True)

@@ -269,7 +269,8 @@ def build_page(
                                               "floor_unlit")},
     }
     data["arrays"] = arrays.table
-    return Page(title=rig.name or Path(source).stem or "rig", data=data, arrays=arrays.bytes(), glb=rig_glb(rig))
+    return Page(title=rig.name or Path(source).stem or "rig", data=data, arrays=arrays.bytes(),
+                glb=rig_glb(rig))
 
 
 def _plain(value: object) -> object:
@@ -281,3 +282,17 @@ def _plain(value: object) -> object:
     if isinstance(value, np.generic):
         return value.item()
     return value
+
+
+#: The size of a rig's thumbnail on ``batch --html``'s index page.
+THUMBNAIL_SIZE = (240, 180)
+
+
+def write_page_and_thumbnail(rig: Rig, page: Path, thumbnail: Path, source: str = "") -> None:
+    """``batch --html``'s outputs of one rig: its page (as ``preview RIG -o page``) and a
+    small still (:data:`THUMBNAIL_SIZE`, at the start of the first clip) for the index."""
+    from .preview import render_preview
+
+    images = render_preview(rig, STILL, size=THUMBNAIL_SIZE, source=source)
+    formats.PREVIEW_WRITERS[".png"].function(thumbnail, images, 24.0)
+    formats.PREVIEW_WRITERS[".html"].function(page, build_page(rig, source=source))

@@ -19,7 +19,8 @@ MAX_FUNCTION_LINES = 80
 #: into a cache writer, the preview pipeline, the inspect report with the validator's rules).
 #: The core below them (rig, math, evaluation, deformers, playback, generators) imports none.
 UPPER = ("skin2gltf.cli", "skin2gltf.batch", "skin2gltf.workers", "skin2gltf.io",
-         "skin2gltf.render", "skin2gltf.bake", "skin2gltf.preview", "skin2gltf.report")
+         "skin2gltf.render", "skin2gltf.bake", "skin2gltf.preview", "skin2gltf.report",
+         "skin2gltf.page")
 
 
 def _module_name(path: Path, root: Path) -> str:

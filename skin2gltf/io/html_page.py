@@ -154,3 +154,33 @@ def write_page(path: Path, title: str, data: dict, arrays: bytes, glb: bytes,
     page = page_bytes(title, data, arrays, None, beside.name)
     write_many_atomic([(beside, lambda f: f.write(glb)), (path, lambda f: f.write(page))])
     return [beside, path]
+
+
+def index_bytes(entries: list[tuple[str, str, str]]) -> bytes:
+    """An index page (UTF-8): for each ``(name, page, thumbnail)`` (relative URLs) the
+    thumbnail, linking to the page, and the name."""
+    q = html.escape
+    cells = "\n".join(
+        f'<a href="{q(_url(page))}"><img src="{q(_url(thumb))}" alt="" width="240" '
+        f'height="180"><span>{q(name)}</span></a>' for name, page, thumb in entries)
+    return (
+        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
+        '<meta name="generator" content="skin2gltf">\n<title>rigs</title>\n<style>\n'
+        "body { margin: 16px; font: 13px system-ui, sans-serif; background: #eceef2; }\n"
+        "main { display: flex; flex-wrap: wrap; gap: 12px; }\n"
+        "a { display: flex; flex-direction: column; color: #1e222a; text-decoration: none; }\n"
+        "</style>\n</head>\n<body>\n<main>\n" + cells + "\n</main>\n</body>\n</html>\n"
+    ).encode("utf-8")
+
+
+def _url(path: str) -> str:
+    """A relative path as a URL (each part percent-encoded)."""
+    from urllib.parse import quote
+
+    return "/".join(quote(part) for part in path.split("/"))
+
+
+def write_index_page(path: Path, entries: list[tuple[str, str, str]]) -> None:
+    """Write :func:`index_bytes` of ``entries`` to ``path``."""
+    data = index_bytes(entries)
+    write_many_atomic([(Path(path), lambda f: f.write(data))])
