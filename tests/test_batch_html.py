@@ -7,18 +7,10 @@ import html.parser
 import re
 
 import pytest
-
 from helpers.command import run
-from helpers.page import PageFile
-from skin2gltf.io.html_page import THREE_ENV, three_dir
+from helpers.page import NO_THREE, PageFile, three_installed
 
-try:
-    three_dir()
-    HAVE_THREE = True
-except Exception:  # noqa: BLE001 - any reason: the tests say where three.js is looked for
-    HAVE_THREE = False
-pytestmark = pytest.mark.skipif(not HAVE_THREE, reason="three.js 0.187.0 is not installed: "
-                                "make setup (web/node_modules) or set " + THREE_ENV)
+pytestmark = pytest.mark.skipif(not three_installed(), reason=NO_THREE)
 
 
 def _links(index):
@@ -75,3 +67,13 @@ def test_a_run_with_html_after_one_without_makes_the_pages(tmp_path):
     assert _summary(result) == "batch: 1 rig converted, 0 up to date, 0 failed (of 1)"
     assert (dst / "arm.html").is_file() and (dst / "arm.png").is_file()
     assert _links(dst / "index.html") == [("a", "arm.html"), ("img", "arm.png")]
+
+
+def test_a_new_page_template_makes_the_pages_again(tmp_path, monkeypatch):
+    src, dst = tmp_path / "src", tmp_path / "dst"
+    src.mkdir()
+    assert run("cylinder", "-o", src / "arm.glb", "-q").exit_code == 0
+    assert run("batch", src, dst, "--html").exit_code == 0
+    monkeypatch.setattr("skin2gltf.batch.page_hash", lambda: "another template")
+    result = run("batch", src, dst, "--html")
+    assert _summary(result) == "batch: 1 rig converted, 0 up to date, 0 failed (of 1)"

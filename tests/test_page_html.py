@@ -11,20 +11,14 @@ import math
 
 import numpy as np
 import pytest
-
 from helpers.command import run
 from helpers.gltf_raw import Raw
-from helpers.page import PageFile
+from helpers.page import NO_THREE, PageFile, three_installed
 from helpers.paths import SAMPLES, needs_samples
-from skin2gltf.io.html_page import THREE_ENV, three_dir
 
-try:
-    three_dir()
-    HAVE_THREE = True
-except Exception:  # noqa: BLE001 - any reason: the tests say where three.js is looked for
-    HAVE_THREE = False
-pytestmark = pytest.mark.skipif(not HAVE_THREE, reason="three.js 0.187.0 is not installed: "
-                                "make setup (web/node_modules) or set " + THREE_ENV)
+from skin2gltf.io.html_page import THREE_ENV
+
+pytestmark = pytest.mark.skipif(not three_installed(), reason=NO_THREE)
 
 
 @pytest.fixture(scope="module")
@@ -118,7 +112,8 @@ def test_the_skeleton_is_the_skin_joints_and_their_bone(made):
     raw = Raw(made / "convert.glb")
     assert data["skeleton"]["nodes"] == raw.json["skins"][0]["joints"]
     joints = raw.json["skins"][0]["joints"]
-    parent_node = {c: n for n, node in enumerate(raw.json["nodes"]) for c in node.get("children", [])}
+    parent_node = {c: n for n, node in enumerate(raw.json["nodes"])
+                   for c in node.get("children", [])}
     assert data["skeleton"]["parents"] == [joints.index(parent_node[j]) if parent_node.get(j) in
                                            joints else -1 for j in joints]
     assert data["joints"] == [raw.json["nodes"][j].get("name", "") for j in
@@ -157,6 +152,14 @@ def test_a_still_rig_is_framed_in_the_middle_80_percent(tmp_path):
     limiting = (x, y)[int(np.abs(y).max() > np.abs(x).max())]
     assert limiting.max() == pytest.approx(-limiting.min(), abs=2e-3)
     assert floor["y"] == pytest.approx(positions[:, 1].min(), abs=1e-2)
+    # A checkerboard of square cells on a grid of the cell size: the lighter tone where the
+    # cell's column and row add up to an odd number.
+    xs, zs = np.array(floor["xs"]), np.array(floor["zs"])
+    cell = np.diff(xs[1:-1]).max()
+    assert np.allclose(np.diff(xs[1:-1]), cell) and np.allclose(np.diff(zs[1:-1]), cell)
+    mx, mz = np.meshgrid((xs[:-1] + xs[1:]) / 2, (zs[:-1] + zs[1:]) / 2, indexing="ij")
+    odd = (np.floor(mx / cell) + np.floor(mz / cell)) % 2 == 1
+    assert floor["parity"] == "".join("1" if o else "0" for o in odd.ravel())
 
 
 def test_a_travelling_clip_gets_a_following_camera(tmp_path):

@@ -13,6 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
+from helpers.paths import ROOT
+from skin2gltf.errors import Skin2GltfError
+from skin2gltf.io.html_page import THREE_ENV, three_dir
+
 TYPES = {"u8": "<u1", "u16": "<u2", "u32": "<u4", "f32": "<f4"}
 
 
@@ -56,3 +60,26 @@ class PageFile:
 
         Collect().feed(self.raw.decode("latin-1"))
         return found
+
+
+def three_installed() -> bool:
+    """True when pages can be written: three.js is where skin2gltf looks for it (``make setup``
+    puts it in web/node_modules), or else the oracles' copy in tests/js/node_modules is, which
+    is then named by $SKIN2GLTF_THREE_DIR for this process and the processes it starts."""
+    import os
+
+    for attempt in range(2):
+        try:
+            three_dir()
+            return True
+        except Skin2GltfError:
+            fallback = ROOT / "tests" / "js" / "node_modules" / "three"
+            if attempt or os.environ.get(THREE_ENV) or not fallback.is_dir():
+                return False
+            os.environ[THREE_ENV] = str(fallback)
+    return False
+
+
+#: Why the page tests skip, when they do.
+NO_THREE = (f"three.js is in neither web/node_modules (make setup) nor tests/js/node_modules, "
+            f"and {THREE_ENV} does not name it")
