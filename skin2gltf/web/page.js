@@ -361,12 +361,15 @@ class Page {
     }
     this.setMeshes({ shaded: 'shaded', weights: 'weights', wireframe: 'fill', skeleton: 'ghost' }[mode]);
     r.render(this.scene, this.camera);
-    if (mode === 'wireframe') {
+    if (mode === 'wireframe') {  // the edges over the fill, in a second pass
+      const background = this.scene.background;
       r.autoClear = false;
+      this.scene.background = null;  // a colour background would clear the first pass
       this.setMeshes('wire');
       this.floor.visible = false;
       r.render(this.scene, this.camera);
       this.floor.visible = true;
+      this.scene.background = background;
     }
   }
 
