@@ -1170,10 +1170,13 @@ def batch(src: Path, dst: Path, jobs: int, recursive: bool, shard: str | None,
     from .batch import convert_all, parse_shard, plan, record, summary, unfinished, write_index
     from .workers import stop_signals
 
-    if html:
+    if html:  # three.js is there before any rig is converted
         from .io.html_page import three_dir
 
-        three_dir()  # before any rig is converted
+        try:
+            three_dir()
+        except Skin2GltfError as e:
+            raise Skin2GltfError(e.message, option="html") from None
 
     if bvh_scale is not None:
         if options["scale"] not in (None, bvh_scale):

@@ -77,3 +77,17 @@ def test_a_new_page_template_makes_the_pages_again(tmp_path, monkeypatch):
     monkeypatch.setattr("skin2gltf.batch.page_hash", lambda: "another template")
     result = run("batch", src, dst, "--html")
     assert _summary(result) == "batch: 1 rig converted, 0 up to date, 0 failed (of 1)"
+
+
+def test_without_three_js_no_rig_is_converted(tmp_path, monkeypatch):
+    from skin2gltf.io.html_page import THREE_ENV
+
+    src = tmp_path / "src"
+    src.mkdir()
+    assert run("cylinder", "-o", src / "arm.glb", "-q").exit_code == 0
+    monkeypatch.setenv(THREE_ENV, str(tmp_path / "nowhere"))
+    result = run("batch", src, tmp_path / "dst", "--html")
+    assert result.exit_code == 2
+    assert result.output.strip() == ("Error: --html: needs three.js 0.187.0: run `make setup` "
+                                     f"or set {THREE_ENV}")
+    assert not (tmp_path / "dst" / "arm.glb").exists()
