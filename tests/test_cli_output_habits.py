@@ -73,14 +73,14 @@ def test_standard_output_defaults_to_glb(args, glb):
 
 def test_preview_on_standard_output_still_needs_a_format(glb):
     r = run("preview", glb, "-o", "-")
-    assert r.stderr == "Error: -o: give --format (png, gif, mp4) for standard output (-o -)\n"
+    assert r.stderr == "Error: -o: give --format (png, gif, mp4, html) for standard output (-o -)\n"
 
 
 @pytest.mark.parametrize(("command", "allowed"), [
     (["cylinder"], ".glb or .gltf"),
     (["convert", "GLB"], ".glb, .gltf or .bvh"),
     (["bake", "GLB"], ".npz, .pc2, .mdd, .glb or .gltf"),
-    (["preview", "GLB"], ".png, .gif or .mp4"),
+    (["preview", "GLB"], ".png, .gif, .mp4 or .html"),
 ])
 def test_a_wrong_suffix_names_every_allowed_one(command, allowed, glb, tmp_path):
     out = tmp_path / "x.fbx"
