@@ -28,7 +28,7 @@ def _summary(result):
     return re.search(r"batch: .*", result.output).group()
 
 
-def test_batch_html_pages_thumbnails_and_index(tmp_path):
+def test_batch_html_pages_thumbnails_and_index(tmp_path, monkeypatch):
     src, dst = tmp_path / "src", tmp_path / "dst"
     (src / "sub").mkdir(parents=True)
     assert run("cylinder", "-o", src / "arm.glb", "-q").exit_code == 0
@@ -55,6 +55,9 @@ def test_batch_html_pages_thumbnails_and_index(tmp_path):
     plain = run("batch", src, dst, "-r")  # the rigs alone are up to date too
     assert _summary(plain) == "batch: 0 rigs converted, 2 up to date, 0 failed (of 2)"
     assert "index.html" not in plain.output
+    monkeypatch.setattr("skin2gltf.batch.page_hash", lambda: "another page template")
+    again = run("batch", src, dst, "--html", "-r")
+    assert _summary(again) == "batch: 2 rigs converted, 0 up to date, 0 failed (of 2)"
 
 
 def test_a_run_with_html_after_one_without_makes_the_pages(tmp_path):
@@ -67,16 +70,6 @@ def test_a_run_with_html_after_one_without_makes_the_pages(tmp_path):
     assert _summary(result) == "batch: 1 rig converted, 0 up to date, 0 failed (of 1)"
     assert (dst / "arm.html").is_file() and (dst / "arm.png").is_file()
     assert _links(dst / "index.html") == [("a", "arm.html"), ("img", "arm.png")]
-
-
-def test_a_new_page_template_makes_the_pages_again(tmp_path, monkeypatch):
-    src, dst = tmp_path / "src", tmp_path / "dst"
-    src.mkdir()
-    assert run("cylinder", "-o", src / "arm.glb", "-q").exit_code == 0
-    assert run("batch", src, dst, "--html").exit_code == 0
-    monkeypatch.setattr("skin2gltf.batch.page_hash", lambda: "another template")
-    result = run("batch", src, dst, "--html")
-    assert _summary(result) == "batch: 1 rig converted, 0 up to date, 0 failed (of 1)"
 
 
 def test_without_three_js_no_rig_is_converted(tmp_path, monkeypatch):
