@@ -260,3 +260,17 @@ def test_standard_output_and_folders_take_the_format(made):
     assert PageFile(folder / "cyl.html").block("s2g-rig") == (made / "convert.glb").read_bytes()
     result = run("preview", made / "cyl.glb", "-o", made / "x.htm")
     assert result.exit_code == 2 and ".html" in result.output
+
+
+def test_the_page_opens_as_the_still_would(made):
+    """--mode, --joint, --clip and --time set where the page opens (the user changes them)."""
+    out = made / "joint.html"
+    result = run("preview", made / "cyl.glb", "-o", out, "--mode", "weights", "--joint",
+                 "joint_1", "--time", "1.5", "--camera", "side", "-q")
+    assert result.exit_code == 0, result.output
+    data = PageFile(out).data
+    assert data["mode"] == "weights" and data["modes"] == ["shaded", "wireframe", "weights",
+                                                             "skeleton"]
+    assert data["joints"][data["joint"]] == "joint_1"
+    assert data["time"] == 1.5 and data["clip"] == 0
+    assert np.allclose(data["clips"][0]["camera"]["forward"], [-1, 0, 0])
