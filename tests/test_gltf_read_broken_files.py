@@ -264,9 +264,9 @@ def sparse_that_is_not_an_object(d):
 
 
 @case
-def meshopt_required_after_an_ignorable_one(d):
-    d.js["extensionsRequired"] = ["KHR_materials_unlit", "EXT_meshopt_compression"]
-    return "/extensionsRequired/1", "extension 'EXT_meshopt_compression' is not supported"
+def pointer_animation_required_after_an_ignorable_one(d):
+    d.js["extensionsRequired"] = ["KHR_materials_unlit", "KHR_animation_pointer"]
+    return "/extensionsRequired/1", "extension 'KHR_animation_pointer' is not supported"
 
 
 @case
@@ -297,7 +297,7 @@ def meshopt_fallback_buffer(d):
     d.js["buffers"].append({"byteLength": 4096,
                             "extensions": {"EXT_meshopt_compression": {"fallback": True}}})
     d.js["bufferViews"][1]["buffer"] = 1
-    return "/buffers/1/extensions", "meshopt compression is not supported"
+    return "/buffers/1/extensions", "only compressed buffer views may point at it"
 
 
 @case
@@ -756,7 +756,7 @@ def _edit_json(path, edit):
      "/animations/0/channels/0/target/node", "9 is not a valid nodes index"),
     (lambda js: js["meshes"][0]["primitives"][0]["targets"].pop(),
      "/meshes/0/primitives/0/targets", "3 morph targets for 4 frames"),
-    (lambda js: js.update(extensionsRequired=["EXT_meshopt_compression"]),
+    (lambda js: js.update(extensionsRequired=["EXT_mesh_gpu_instancing"]),
      "/extensionsRequired/0", "is not supported"),
 ])
 def test_bad_morph_cache_is_refused_with_a_pointer(morph, edit, pointer, message):

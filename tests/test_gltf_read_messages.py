@@ -131,8 +131,8 @@ def meshopt_fallback(g):
     g.js["extensionsUsed"] = ["EXT_meshopt_compression"]
     g.save_hook = lambda js: js["buffers"][0].update(
         extensions={"EXT_meshopt_compression": {"fallback": True}})
-    return "/buffers/0/extensions: is a meshopt fallback buffer without data; meshopt " \
-        "compression is not supported"
+    return "/buffers/0/extensions: is an EXT_meshopt_compression fallback buffer: only " \
+        "compressed buffer views may point at it"
 
 
 @case
@@ -425,7 +425,7 @@ def test_refusal_is_stated_in_full(tmp_path, case):
 
 
 @pytest.mark.parametrize(("required", "ok"), [
-    ("EXT_meshopt_compression", False), ("KHR_materials_emissive_strength", True),
+    ("EXT_meshopt_compression", True), ("KHR_materials_emissive_strength", True),
     ("KHR_texture_transform", True), ("EXT_texture_webp", True), ("KHR_lights_punctual", True),
     ("KHR_materials", False), ("XKHR_materials_x", False),
 ])

@@ -306,14 +306,15 @@ T4[:3, 3] = [1e4, -1e4, 1e4]
     ([with_last_row(EYE, [0, 0, 0, 1.5]), EYE], [False, True]),  # each its own last row
     ([with_last_row(T4, [0, 0, 0, 1 + 2**-12])], [False]),  # size: not the translation's
     ([np.diag([3125.0, 3125, 3125, 1 + 2**-5])], [True]),  # off by 1e-5 * 3125 exactly: kept
-    ([np.diag([2**-17, 2**-17, 2**-17, 1.0])], [False]),  # det 1.4e-16 <= 1e-12: singular
+    ([np.diag([2**-17, 2**-17, 2**-17, 1.0])], [True]),  # det 1.4e-16, a uniform scale: kept
+    ([np.diag([2**-41, 2**-41, 2**-41, 1.0])], [False]),  # least singular value <= 1e-12
     ([np.diag([2**-12, 2**-12, 2**-12, 1.0])], [True]),  # det 1.5e-11: invertible
     ([np.diag([2**-20, 2**7, 2**7, 1.0])], [True]),  # det 0.016 > 1e-12 * 128**3
     ([np.diag([2**-30, 2**10, 2**10, 1.0])], [False]),  # det 0.001 <= 1e-12 * 2**30
     ([np.diag([2**-24, 2**10, 2**10, 1.0])], [True]),  # det 0.06 > 1e-12 * 2**30
     ([T4 @ np.diag([2**-10, 2**-10, 2**-10, 1.0])], [True]),  # det 9e-10, translated by 1e4
 ], ids=["w-off", "w-noise", "x-off", "z-off", "scaled-noise", "scaled-off", "per-joint",
-        "per-joint-row", "translated", "at-threshold", "tiny", "small", "flat", "flat-singular",
+        "per-joint-row", "translated", "at-threshold", "tiny", "vanishing", "small", "flat", "flat-singular",
         "flat-invertible", "small-translated"])
 def test_inverse_binds_are_kept_unless_they_break_glTF_s_rule(tmp_path, binds, kept):
     """Kept ones end in exactly 0 0 0 1: float noise in the last row is repaired (said first)."""

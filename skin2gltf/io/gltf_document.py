@@ -22,6 +22,8 @@ from ..errors import Skin2GltfError
 from ..limits import DEFAULT, MAX_MAGNITUDE, Budget, Limits, check_magnitude
 from .files import InputFileError, input_folder, read_confined, relative_name_problem
 from .gltf_json import parse_json
+from .gltf_meshopt import EXT as MESHOPT
+from .gltf_meshopt import compressed, decode, is_fallback, layout
 
 COMPONENT = {
     5120: np.dtype("i1"),
@@ -45,10 +47,11 @@ INDEX = frozenset({(5121, False), (5123, False), (5125, False)})
 JOINT = frozenset({(5121, False), (5123, False)})
 
 #: Required extensions this reader handles: the look and metadata (plain JSON, passed
-#: through), quantized attributes and Draco primitives (decoded). Any other required extension
-#: (meshopt, instancing, animation pointers, ...) changes what geometry or animation mean and
-#: is refused rather than read as garbage.
-DECODED_EXTENSIONS = frozenset({"KHR_mesh_quantization", "KHR_draco_mesh_compression"})
+#: through), quantized attributes, Draco primitives and meshopt-compressed buffer views
+#: (decoded). Any other required extension (instancing, animation pointers, ...) changes what
+#: geometry or animation mean and is refused rather than read as garbage.
+DECODED_EXTENSIONS = frozenset({"KHR_mesh_quantization", "KHR_draco_mesh_compression",
+                                MESHOPT})
 IGNORABLE_EXTENSIONS = frozenset({"KHR_lights_punctual", "KHR_xmp_json_ld", "KHR_xmp",
                                   "EXT_lights_image_based", "KHR_materials_variants",
                                   *DECODED_EXTENSIONS})
@@ -107,6 +110,7 @@ class GltfDocument:
             self.array(key)
         self.glb_bin = glb_bin
         self._buffers: dict[int, memoryview] = {}
+        self._decoded_views: dict[int, memoryview] = {}
         self.extensions = self._check_extensions()
 
     def place(self, pointer: str) -> str:
@@ -243,12 +247,10 @@ class GltfDocument:
         pointer = f"/buffers/{i}"
         b = self.at(pointer)
         length = self.integer(pointer, "byteLength", minimum=1)
-        ext = b.get("extensions")
-        if isinstance(ext, dict) and any(isinstance(e, dict) and e.get("fallback")
-                                         for k, e in ext.items() if "meshopt" in k):
-            # Only meshopt-compressed views point here: there is no data to read.
-            raise self.fail(f"{pointer}/extensions", "is a meshopt fallback buffer without "
-                            "data; meshopt compression is not supported")
+        if is_fallback(b):
+            # Only meshopt-compressed views may point here; its bytes (if any) are never read.
+            raise self.fail(f"{pointer}/extensions", f"is an {MESHOPT} fallback buffer: only "
+                            "compressed buffer views may point at it")
         uri = b.get("uri")
         if uri is None:
             if self.glb_bin is None or i != 0:
@@ -326,11 +328,44 @@ class GltfDocument:
             if stride > 252 or stride % 4:
                 raise self.fail(f"{vp}/byteStride", f"{stride} is not a multiple of 4 from 4 "
                                 "to 252")
+        ext = compressed(view) if MESHOPT in self.extensions else None
+        if ext is not None:
+            return self._meshopt_view(v, b, offset, length, stride, ext), 0, length, stride
         buf = self.buffer(b)
         if offset + length > len(buf):
             raise self.fail(vp, f"bytes {offset} to {offset + length} reach past the end of "
                             f"buffer {b} ({len(buf)} bytes)")
         return buf, offset, length, stride
+
+    def _meshopt_view(self, v: int, b: int, offset: int, length: int, stride: int | None,
+                      ext: dict) -> memoryview:
+        """The plain bytes of the meshopt-compressed buffer view ``v`` (of ``length`` bytes at
+        ``offset`` of buffer ``b``, which need hold no data), decoded once from the range its
+        extension object ``ext`` names; charged to the limits before they are allocated."""
+        if v in self._decoded_views:
+            return self._decoded_views[v]
+        vp = f"/bufferViews/{v}"
+        ep = f"{vp}/extensions/{MESHOPT}"
+        declared = self.integer(f"/buffers/{b}", "byteLength", minimum=1)
+        if offset + length > declared:
+            raise self.fail(vp, f"bytes {offset} to {offset + length} reach past the end of "
+                            f"buffer {b} ({declared} bytes)")
+        mode, filt, count, stride = layout(self.fail, ep, ext, length, stride)
+        src = self.index(ep, "buffer", "buffers")
+        if is_fallback(self.at(f"/buffers/{src}")):
+            raise self.fail(f"{ep}/buffer", f"buffer {src} is a fallback buffer, which holds "
+                            "no compressed data")
+        s_off = self.integer(ep, "byteOffset", default=0)
+        s_len = self.integer(ep, "byteLength", minimum=1)
+        data = self.buffer(src)
+        if s_off + s_len > len(data):
+            raise self.fail(ep, f"bytes {s_off} to {s_off + s_len} reach past the end of "
+                            f"buffer {src} ({len(data)} bytes)")
+        self.charge("decoded_bytes", length, f"{ep}/count")
+        plain = memoryview(decode(self.fail, ep, data[s_off:s_off + s_len], mode, filt, count,
+                                  stride))
+        self._decoded_views[v] = plain
+        return plain
 
     def accessor(self, i: int, where: str, types: tuple[str, ...],
                  formats: frozenset[tuple[int, bool]]) -> np.ndarray:

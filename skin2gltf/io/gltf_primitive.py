@@ -30,6 +30,8 @@ TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN = 4, 5, 6
 _DRACO = "KHR_draco_mesh_compression"
 _SET = re.compile(r"(?:JOINTS|WEIGHTS)_(\d+)")
 _MAIN = ("POSITION", "NORMAL", "TEXCOORD_0")
+#: BYTE and SHORT, not normalized: what KHR_mesh_quantization adds for morph position deltas.
+_SIGNED_INT = frozenset({(5120, False), (5122, False)})
 
 
 def read_primitive(doc: GltfDocument, pp: str, name: str, joint_count: int | None,
@@ -162,8 +164,10 @@ class _Attributes:
         else:
             kind = key.split("_")[0]
             allowed = self.formats.get(kind, FLOAT_ONLY | ANY_NORM | self.q_any)
-            if where != ap:  # morph target deltas
-                allowed = FLOAT_ONLY | (ANY_NORM if self.quantized else frozenset())
+            if where != ap:  # morph target deltas (position deltas also as signed ints)
+                allowed = FLOAT_ONLY | (ANY_NORM | (_SIGNED_INT if key == "POSITION" else
+                                                    frozenset()) if self.quantized
+                                        else frozenset())
             types = tuple("SCALAR" if w == 1 else f"VEC{w}" for w in widths)
             a = doc.accessor(acc[key], f"{where}/{key}", types, allowed)
         v = self.vertices

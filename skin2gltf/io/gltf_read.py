@@ -6,7 +6,8 @@ inverse bind matrices), every mesh with all its primitives, skinned or rigid (a 
 node under a joint moves with it), morph targets and their ``weights`` channels,
 JOINTS_n/WEIGHTS_n (float or normalised integers), quantized attributes
 (``KHR_mesh_quantization``), Draco-compressed primitives (``KHR_draco_mesh_compression``,
-decoded with DracoPy), STEP/LINEAR/CUBICSPLINE samplers, and the look: materials, textures,
+decoded with DracoPy), meshopt-compressed buffer views (``EXT_meshopt_compression``, decoded
+with meshoptimizer's decoder: gltfpack's output), STEP/LINEAR/CUBICSPLINE samplers, and the look: materials, textures,
 samplers and images (bytes untouched), with the material and texture extensions that are
 plain JSON. Skinned mesh nodes may be anywhere in the hierarchy (their own transforms are
 ignored, as the glTF specification says).
@@ -147,11 +148,16 @@ def _inverse_binds(doc: GltfDocument, s: int, n: int) -> np.ndarray | None:
 
 def _invalid_binds(ibm: np.ndarray) -> np.ndarray:
     """(J,) True where an inverse bind matrix breaks glTF's rule: its last row is not
-    0 0 0 1 (the validator's ACCESSOR_INVALID_IBM), or it cannot be inverted."""
+    0 0 0 1 (the validator's ACCESSOR_INVALID_IBM), or it cannot be inverted.
+
+    Singular is judged by the least singular value of the 3x3 part against the greatest (or
+    1, whichever is more), not by the determinant: a quantized mesh's dequantization scale
+    (``KHR_mesh_quantization`` puts it in the inverse bind matrices, such as 1e-5 for 16-bit
+    positions) makes the determinant 1e-15 of a matrix a float inverts exactly."""
     size = np.maximum(1.0, np.abs(ibm[:, :3, :3]).max(axis=(1, 2)))
     last = np.abs(ibm[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1) > 1e-5 * size
-    det = np.abs(np.linalg.det(ibm[:, :3, :3]))
-    return last | (det <= 1e-12 * size**3)
+    sv = np.linalg.svd(ibm[:, :3, :3], compute_uv=False)
+    return last | (sv[:, -1] <= 1e-12 * np.maximum(1.0, sv[:, 0]))
 
 
 def _node_order(doc: GltfDocument, parent: list[int]) -> list[int]:

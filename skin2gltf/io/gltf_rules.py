@@ -36,6 +36,7 @@ KNOWN_PLACES = {
     "KHR_texture_transform": {"textureInfo"},
     "EXT_texture_webp": {"texture"},
     "KHR_mesh_quantization": set(),
+    "EXT_meshopt_compression": {"buffer", "bufferView"},
     "KHR_animation_pointer": {"animationChannelTarget"},
     **{f"KHR_materials_{n}": {"material"} for n in (
         "anisotropy", "clearcoat", "dispersion", "emissive_strength", "ior", "iridescence",
