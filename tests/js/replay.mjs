@@ -41,6 +41,12 @@
 //   rendered = sum_k w_k * jointWorld_k * inverseBindMatrix_k * morphed(v)
 // which is the glTF 2.0 rule (the skinned mesh node's transform is ignored).
 //
+// EXT_meshopt_compression buffer views are decoded by the meshopt decoder three ships
+// (examples/jsm/libs/meshopt_decoder.module.js, set with loader.setMeshoptDecoder); decoded bytes
+// are what the accessors read, so everything above holds for compressed files too.
+// KHR_mesh_quantization is native in GLTFLoader (normalized attributes are read through
+// BufferAttribute.getX, which denormalizes as glTF says).
+//
 // No network is used: external buffers are read from disk relative to FILE's folder, data: URIs
 // are decoded locally, and images are never decoded (each texture becomes an empty THREE.Texture;
 // textures do not affect positions).
@@ -53,6 +59,7 @@ import { fileURLToPath, pathToFileURL } from 'node:url';
 
 import * as THREE from 'three';
 import { GLTFLoader } from 'three/examples/jsm/loaders/GLTFLoader.js';
+import { MeshoptDecoder } from 'three/examples/jsm/libs/meshopt_decoder.module.js';
 
 // --- Node environment shims -------------------------------------------------------------------
 
@@ -176,6 +183,7 @@ async function load( file ) {
 	} );
 
 	const loader = new GLTFLoader( manager );
+	loader.setMeshoptDecoder( MeshoptDecoder );
 	// Never decode images: an empty Texture per glTF texture.
 	loader.register( ( parser ) => {
 

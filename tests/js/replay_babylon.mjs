@@ -24,7 +24,10 @@
 //     glTF's x to -x. We undo that flip (negate x) so positions are in glTF's own world space.
 //
 // No network: external buffers are inlined as data: URIs from FILE's folder before loading, and
-// materials (hence images) are skipped (they do not move vertices).
+// materials (hence images) are skipped (they do not move vertices). EXT_meshopt_compression
+// buffer views are decoded by meshoptimizer's own decoder from node_modules (npm meshoptimizer,
+// the same codec Babylon's MeshoptCompression would fetch from its CDN), given to Babylon as its
+// default MeshoptCompression; KHR_mesh_quantization is Babylon's own.
 //
 // Exit code 0 on success, 1 on any failure (message on stderr).
 
@@ -39,6 +42,21 @@ import { Logger } from '@babylonjs/core/Misc/logger.js';
 import '@babylonjs/core/Animations/animatable.js';
 import '@babylonjs/core/Morph/morphTargetManager.js';
 import '@babylonjs/loaders/glTF/2.0/index.js';
+import { MeshoptCompression } from '@babylonjs/core/Meshes/Compression/meshoptCompression.js';
+import { MeshoptDecoder } from 'meshoptimizer/decoder';
+
+// Babylon's MeshoptCompression.Default would load the decoder by URL (its CDN): decode locally.
+MeshoptCompression._Default = {
+	async decodeGltfBufferAsync( source, count, stride, mode, filter ) {
+
+		await MeshoptDecoder.ready;
+		const target = new Uint8Array( count * stride );
+		MeshoptDecoder.decodeGltfBuffer( target, count, stride, source, mode, filter );
+		return target;
+
+	},
+	dispose() {},
+};
 
 // Babylon logs through console.*; keep stdout for our JSON only.
 console.log = console.info = console.debug = console.warn = ( ...args ) => console.error( ...args );

@@ -1,0 +1,125 @@
+"""Delivery files: `convert --compress` against gltfpack (npm 1.3.0, pinned in tests/js/package.json)
+at its default, `-c` and `-cc`, on the sample characters in ../shared/samples/gltf.
+
+Run by `make bench` (never by the test suite). For each character and each tool setting: the
+bytes other than images (the file less the buffer views its images use: both tools copy images
+as they are), the total bytes, the worst and 99th-percentile vertex error against the input as
+three.js plays both files with its meshopt decoder (tests/helpers/delivery.py: every clip at the
+input's key times and midpoints, vertices matched by nearest position since gltfpack reorders and
+merges them, as a fraction of the clip's bounding-box diagonal) and the wall time of the whole
+command (best of RUNS runs; the machine may be loaded, so the figures are indicative). Ours is
+measured only when this checkout's `convert` has `--compress`; until then the table holds
+gltfpack's columns alone. The targets are printed beside ours: bytes other than images at most
+0.8 of gltfpack -cc's, worst error at most 1e-4, time at most 2 times gltfpack -cc's.
+Results go to bench/delivery.json and a table on stdout.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+# This checkout's package first, then the test helpers (the measurement lives there).
+sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
+
+from helpers.delivery import (  # noqa: E402
+    GLTFPACK_MODES,
+    have_gltfpack,
+    non_image_bytes,
+    play_error,
+    run_gltfpack,
+)
+from helpers.oracles import ensure_node_modules  # noqa: E402
+
+SAMPLES = ROOT.parent / "shared" / "samples" / "gltf"
+OUT = ROOT / "bench" / "delivery.json"
+SK = [sys.executable, "-m", "skin2gltf.cli"]
+ENV = {**os.environ, "PYTHONPATH": os.pathsep.join(
+    [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
+RUNS = 3
+TARGET_BYTES, TARGET_ERROR, TARGET_TIME = 0.8, 1e-4, 2.0
+
+
+def have_compress() -> bool:
+    """Whether this checkout's ``convert`` writes delivery files (``--compress``)."""
+    r = subprocess.run([*SK, "convert", "--help"], capture_output=True, text=True, cwd=ROOT,
+                       env=ENV)
+    return "--compress" in r.stdout
+
+
+def ours(src: Path, out: Path) -> float:
+    t0 = time.perf_counter()
+    subprocess.run([*SK, "convert", str(src), "-o", str(out), "--compress"], check=True,
+                   capture_output=True, cwd=ROOT, env=ENV)
+    return time.perf_counter() - t0
+
+
+def measure(src: Path, out: Path, make) -> dict:
+    seconds = min(make(src, out) for _ in range(RUNS))
+    error = play_error(src, out)
+    return {"non_image_bytes": non_image_bytes(out), "bytes": out.stat().st_size,
+            "worst": error["worst"], "p99": error["p99"], "seconds": seconds,
+            "clips": error["clips"]}
+
+
+def character(src: Path, tmp: Path, compress: bool) -> dict:
+    row: dict = {"input_bytes": src.stat().st_size, "input_non_image_bytes": non_image_bytes(src)}
+    for mode in GLTFPACK_MODES:
+        row[f"gltfpack_{mode}"] = measure(
+            src, tmp / f"{src.stem}.{mode}.glb", lambda s, o, m=mode: run_gltfpack(s, o, m))
+    if compress:
+        mine = row["ours"] = measure(src, tmp / f"{src.stem}.ours.glb", ours)
+        cc = row["gltfpack_cc"]
+        row["bytes_ratio_vs_cc"] = mine["non_image_bytes"] / cc["non_image_bytes"]
+        row["time_ratio_vs_cc"] = mine["seconds"] / cc["seconds"]
+    return row
+
+
+def print_table(results: dict) -> None:
+    print("delivery: bytes other than images / total bytes, worst and p99 error vs the input "
+          "(three.js, fraction of the diagonal), wall s (best of {RUNS})".replace(
+              "{RUNS}", str(RUNS)))
+    for name, row in results["characters"].items():
+        print(f"  {name} (input {row['input_non_image_bytes']:,} / {row['input_bytes']:,} B)")
+        for key in ("ours", *(f"gltfpack_{m}" for m in GLTFPACK_MODES)):
+            if key in row:
+                r = row[key]
+                print(f"    {key:<17} {r['non_image_bytes']:>9,} / {r['bytes']:>9,} B  worst "
+                      f"{r['worst']:.2e}  p99 {r['p99']:.2e}  {r['seconds']:.2f} s")
+        if "ours" in row:
+            print(f"    ours / gltfpack -cc: bytes {row['bytes_ratio_vs_cc']:.2f} (target <= "
+                  f"{TARGET_BYTES}), worst {row['ours']['worst']:.2e} (target <= "
+                  f"{TARGET_ERROR:g}), time {row['time_ratio_vs_cc']:.2f} (target <= "
+                  f"{TARGET_TIME:g})")
+    if not results["ours_measured"]:
+        print("  (ours not measured: this checkout's convert has no --compress yet)")
+
+
+def main() -> None:
+    if not have_gltfpack():
+        ensure_node_modules()
+    if not SAMPLES.is_dir():
+        print(f"delivery: skipped, no samples at {SAMPLES}")
+        return
+    compress = have_compress()
+    load = os.getloadavg()[0]
+    results: dict = {"gltfpack": "1.3.0", "ours_measured": compress, "load_average": load,
+                     "runs": RUNS, "targets": {"bytes_ratio_vs_cc": TARGET_BYTES,
+                                               "worst": TARGET_ERROR,
+                                               "time_ratio_vs_cc": TARGET_TIME},
+                     "characters": {}}
+    with tempfile.TemporaryDirectory(prefix="skin2gltf-delivery-") as tmp:
+        for src in sorted(SAMPLES.glob("*.gl*")):
+            results["characters"][src.stem] = character(src, Path(tmp), compress)
+    print_table(results)
+    OUT.write_text(json.dumps(results, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
