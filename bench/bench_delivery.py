@@ -1,5 +1,6 @@
-"""Delivery files: `convert --compress` against gltfpack (npm 1.3.0, pinned in tests/js/package.json)
-at its default, `-c` and `-cc`, on the sample characters in ../shared/samples/gltf.
+"""Delivery files: `convert --compress` against gltfpack (npm 1.3.0, pinned in
+tests/js/package.json) at its default, `-c` and `-cc`, on the sample characters in
+../shared/samples/gltf.
 
 Run by `make bench` (never by the test suite). For each character and each tool setting: the
 bytes other than images (the file less the buffer views its images use: both tools copy images

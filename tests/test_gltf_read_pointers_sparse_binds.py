@@ -314,8 +314,8 @@ T4[:3, 3] = [1e4, -1e4, 1e4]
     ([np.diag([2**-24, 2**10, 2**10, 1.0])], [True]),  # det 0.06 > 1e-12 * 2**30
     ([T4 @ np.diag([2**-10, 2**-10, 2**-10, 1.0])], [True]),  # det 9e-10, translated by 1e4
 ], ids=["w-off", "w-noise", "x-off", "z-off", "scaled-noise", "scaled-off", "per-joint",
-        "per-joint-row", "translated", "at-threshold", "tiny", "vanishing", "small", "flat", "flat-singular",
-        "flat-invertible", "small-translated"])
+        "per-joint-row", "translated", "at-threshold", "tiny", "vanishing", "small", "flat",
+        "flat-singular", "flat-invertible", "small-translated"])
 def test_inverse_binds_are_kept_unless_they_break_glTF_s_rule(tmp_path, binds, kept):
     """Kept ones end in exactly 0 0 0 1: float noise in the last row is repaired (said first)."""
     rig = read_gltf(skin_with_binds(tmp_path, binds))

@@ -7,10 +7,10 @@ node under a joint moves with it), morph targets and their ``weights`` channels,
 JOINTS_n/WEIGHTS_n (float or normalised integers), quantized attributes
 (``KHR_mesh_quantization``), Draco-compressed primitives (``KHR_draco_mesh_compression``,
 decoded with DracoPy), meshopt-compressed buffer views (``EXT_meshopt_compression``, decoded
-with meshoptimizer's decoder: gltfpack's output), STEP/LINEAR/CUBICSPLINE samplers, and the look: materials, textures,
-samplers and images (bytes untouched), with the material and texture extensions that are
-plain JSON. Skinned mesh nodes may be anywhere in the hierarchy (their own transforms are
-ignored, as the glTF specification says).
+with meshoptimizer's decoder: gltfpack's output), STEP/LINEAR/CUBICSPLINE samplers, and the
+look: materials, textures, samplers and images (bytes untouched), with the material and
+texture extensions that are plain JSON. Skinned mesh nodes may be anywhere in the hierarchy
+(their own transforms are ignored, as the glTF specification says).
 
 The file is opened, parsed and decoded by :class:`~skin2gltf.io.gltf_document.GltfDocument`
 (the morph-target cache reader uses it too); this module gathers the rig from it, part by
