@@ -750,20 +750,33 @@ def cylinder(output: Path | str, fmt: str | None, angles: list[float], color_wei
 @bvh_output_options
 @click.option("--max-influences", type=click.IntRange(1, 8), default=4, show_default=True,
               help="Joints per vertex written, 1 to 8 (5 to 8 add JOINTS_1/WEIGHTS_1).")
+@click.option("--compress", is_flag=True,
+              help="For the web: quantized geometry (KHR_mesh_quantization) in meshopt-"
+                   "compressed buffers (EXT_meshopt_compression, which a viewer then needs) "
+                   "and simplified keys, every vertex of every clip within --tolerance of the "
+                   "input; reports bytes and error on stderr.")
+@click.option("--tolerance", type=float, default=None, metavar="TOL",
+              help="With --compress: the worst vertex error allowed, x the bounding-box "
+                   "diagonal [default: 1e-4].")
 @gltf_options
 @verbosity_options
 @_friendly
 def convert(input: Path | str, output: Path | str, fmt: str | None, max_influences: int,
             color_weights: bool, embed: bool, clip: str | None, fps: float | None,
             rotation_order: str, resample: float | None, simplify: float | None,
-            **course: Any) -> None:
+            compress: bool, tolerance: float | None, **course: Any) -> None:
     """Convert a rig (OBJ with sk lines + .skeleton + .animations, glTF/GLB, or BVH) to skinned
     glTF, or its skeleton and a clip to BVH.
 
     Example: skin2gltf convert fixtures/monster.obj -o out/monster.glb
     """
     output = _into(output, fmt, input, ".glb")
+    _check_compress(compress, tolerance, simplify)
     rig = _load(input, output=output, **course)
+    if compress:
+        _convert_compressed(rig, output, fmt, resample, tolerance, max_influences,
+                            color_weights, embed)
+        return
     options = {"clip": clip, "fps": fps, "rotation_order": rotation_order, "embed": embed,
                "color_weights": color_weights, "max_influences": max_influences}
 
@@ -776,6 +789,42 @@ def convert(input: Path | str, output: Path | str, fmt: str | None, max_influenc
     rig = _keys(rig, resample, simplify, max_influences)
     _emit(output, fmt, formats.RIG_WRITERS, write, default=".glb")
     for line in rig.repairs:  # after the output exists, so a failed write stays one line
+        _say(f"repaired: {line}")
+
+
+def _check_compress(compress: bool, tolerance: float | None, simplify: float | None) -> None:
+    if tolerance is not None and not compress:
+        raise Skin2GltfError("applies with --compress only", option="tolerance")
+    if compress and simplify is not None:
+        raise Skin2GltfError("--compress simplifies the keys itself, within --tolerance",
+                             option="simplify")
+
+
+def _convert_compressed(rig: Any, output: Path | str, fmt: str | None,
+                        resample: float | None, tolerance: float | None, max_influences: int,
+                        color_weights: bool, embed: bool) -> None:
+    """``convert --compress``: :func:`skin2gltf.deliver.prepare` and ``encode``, its report,
+    then the file."""
+    from . import deliver
+    from .io.stdio import output_suffix
+
+    if output_suffix(output, fmt, tuple(formats.RIG_WRITERS), ".glb") not in (".glb", ".gltf"):
+        raise Skin2GltfError(f"{output}: --compress applies to .glb and .gltf output only")
+    source = rig
+    rig = _keys(rig, resample, None, max_influences)
+    made = deliver.prepare(rig, deliver.DEFAULT_TOLERANCE if tolerance is None else tolerance,
+                           max_influences, source=source)
+    made = deliver.encode(made, source, max_influences, color_weights)
+    for line in deliver.report_lines(made):
+        _say(line, 2 if line.startswith("  ") else 1)
+    for warning in deliver.warnings(made):
+        _note(f"warning: {warning}")
+
+    def write(target: Path, one: bool) -> list[Path]:
+        return deliver.write(made, target, embed=embed or (one and target.suffix == ".gltf"))
+
+    _emit(output, fmt, formats.RIG_WRITERS, write, default=".glb")
+    for line in rig.repairs:
         _say(f"repaired: {line}")
 
 

@@ -138,6 +138,25 @@ class BufferBuilder:
             write(part)
         write(b"\0" * ((-self.size) % 4))
 
+    # What a primitive, a skin's inverse binds and a key output are written as: plain float32
+    # here; a builder of another encoding (io/gltf_compress.py) overrides these three.
+
+    def primitive(self, mesh: Mesh, color_weights: bool, max_influences: int,
+                  joint_type: np.dtype | None) -> dict:
+        """The JSON of ``mesh``'s primitive (without material and extras), its data appended."""
+        return _primitive_data(self, mesh, color_weights, max_influences, joint_type)
+
+    def inverse_binds(self, skin_index: int, matrices: np.ndarray) -> np.ndarray:
+        """The (J, 4, 4) inverse bind matrices written for skin ``skin_index``."""
+        return matrices
+
+    def key_output(self, path: str, flat: np.ndarray, who: str) -> int:
+        """The output accessor of a sampler of ``path`` with (K, C) or (K,) values ``flat``."""
+        ints = normalized_ints(flat) if path in NORMALIZED_PATHS else None
+        if ints is not None:
+            return self.output(ints, normalized=True)
+        return self.output(_f32(flat, f"{who}: {path} keys"))
+
 
 def _f32(a: np.ndarray, what: str) -> np.ndarray:
     """float32 little-endian copy; refuses values that float32 cannot hold."""
@@ -246,7 +265,7 @@ def _primitive_json(blob: BufferBuilder, rig: Rig, mesh: Mesh, color_weights: bo
         first = seen[key][0]
         prim = {k: (dict(v) if k == "attributes" else v) for k, v in first.items()}
     else:
-        prim = _primitive_data(blob, mesh, color_weights, max_influences, joint_type)
+        prim = blob.primitive(mesh, color_weights, max_influences, joint_type)
         if seen is not None:
             seen[key] = (prim, mesh)  # the mesh keeps its arrays, and so their ids, alive
         prim = dict(prim)
@@ -321,7 +340,8 @@ def build_document(
 
 
 def _document(
-    rig: Rig, *, color_weights: bool = False, max_influences: int = 4
+    rig: Rig, *, color_weights: bool = False, max_influences: int = 4,
+    builder: Callable[[dict], BufferBuilder] = BufferBuilder
 ) -> tuple[dict, BufferBuilder]:
     """The glTF JSON (a dict) and the builder of its binary buffer for ``rig``.
 
@@ -330,6 +350,7 @@ def _document(
     rig : the rig, already in Y-up glTF space.
     color_weights : add COLOR_0 showing the weights (see :func:`weight_colors`).
     max_influences : 1 to 8 joints a vertex (5 to 8 also write JOINTS_1/WEIGHTS_1).
+    builder : makes the :class:`BufferBuilder` (of the encoding written) from the JSON.
 
     Every node is written in the rig's order, with what ``rig.scene`` carries; the meshes
     placed on a node (one glTF mesh per :attr:`Mesh.group`, all its primitives) go on that
@@ -341,7 +362,7 @@ def _document(
                              option="max_influences")
     sc = rig.scene
     doc: dict = {"asset": {"version": "2.0", "generator": GENERATOR}}
-    blob = BufferBuilder(doc)
+    blob = builder(doc)
     nodes = _node_jsons(rig)
     extra_roots: list[int] = []
     skins, joint_type = _skin_jsons(rig, blob)
@@ -390,7 +411,8 @@ def _skin_jsons(rig: Rig, blob: BufferBuilder) -> tuple[list[dict], np.dtype]:
     for s_i, skin in enumerate(rig.skins):
         who = f"skin {skin.name if skin.name is not None else s_i!r}"
         # Last rows exactly 0 0 0 1 in float32, as the validator asks (rig.near_affine).
-        ibm = np.swapaxes(with_exact_last_rows(skin.inverse_binds), 1, 2)  # column-major
+        ibm = np.swapaxes(blob.inverse_binds(s_i, with_exact_last_rows(skin.inverse_binds)),
+                          1, 2)  # column-major
         entry = {"joints": [int(j) for j in skin.joints],
                  "inverseBindMatrices": blob.accessor(_f32(ibm, who).reshape(-1, 16),
                                                       width=16)}
@@ -519,11 +541,7 @@ def _animation_jsons(rig: Rig, blob: BufferBuilder) -> list[dict]:
                 values = quat.make_continuous(values, axis=0)
             flat = values.reshape(-1) if c.path == "weights" else values.reshape(
                 -1, values.shape[-1])
-            ints = normalized_ints(flat) if c.path in NORMALIZED_PATHS else None
-            if ints is not None:
-                out = blob.output(ints, normalized=True)
-            else:
-                out = blob.output(_f32(flat, f"{who}: {c.path} keys"))
+            out = blob.key_output(c.path, flat, who)
             samplers.append({"input": blob.times(c.times), "output": out,
                              "interpolation": c.interpolation})
             channels.append({"sampler": len(samplers) - 1,
@@ -632,8 +650,15 @@ def write_gltf(
     Returns the paths written. Nothing is left behind if writing fails.
     """
     path = Path(path)
-    ext = gltf_suffix(path, embed)
+    gltf_suffix(path, embed)
     doc, blob = _document(rig, color_weights=color_weights, max_influences=max_influences)
+    return write_document(doc, blob, path, embed)
+
+
+def write_document(doc: dict, blob: BufferBuilder, path: Path, embed: bool) -> list[Path]:
+    """Write the glTF JSON ``doc`` with the buffer ``blob`` builds (its first buffer) as
+    ``path`` (``.glb``, or ``.gltf`` with a ``.bin`` beside it unless ``embed``)."""
+    ext = gltf_suffix(path, embed)
     # The buffer is written part after part, never joined into one more copy of itself (an
     # embedded buffer, base64 in the JSON, excepted).
     if ext == ".glb":

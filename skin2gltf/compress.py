@@ -1,0 +1,332 @@
+"""Geometry as small integers within an error budget, and the worst vertex error of a delivered
+file against the input: the math of ``convert --compress`` (the bytes are
+:mod:`skin2gltf.io.gltf_compress`'s, the steps :mod:`skin2gltf.deliver`'s).
+
+Pure numpy on the model; no I/O. The promise: every vertex of every clip, posed as a viewer
+poses the written file (its integers dequantized as ``KHR_mesh_quantization`` says, its keys as
+the ``EXT_meshopt_compression`` filters decode them), stays within ``tolerance`` x the clip's
+bounding-box diagonal of where the **input** puts it (:func:`delivery_errors`).
+
+* Skinned positions share one uniform grid (:class:`PositionGrid`): ``p = offset + scale * q``
+  with ``q`` unsigned integers of ``bits`` bits, the same ``scale`` on every axis (a skinning
+  matrix then turns the rounding as it turns the mesh, and normals stay as they were). The
+  writer folds the grid into the inverse bind matrices (``IBM' = IBM @ D``, as gltfpack does):
+  glTF ignores a skinned mesh node's transform, so the node cannot carry it.
+* Weights are normalized unsigned bytes or shorts whose integers sum to exactly 255 or 65535 a
+  vertex (:func:`quantize_weights`): the rounding's remainder goes on the largest weight.
+* Morph position deltas are whole steps of the position grid (signed shorts).
+* :func:`choose_grid` picks the fewest position bits and the weight type whose measured skinned
+  error fits a budget.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .dtypes import F64
+from .evaluate import matrices
+from .keyerror import Poser, error_times, key_times, measure_count, spread_times
+from .rig import Animation, Mesh, Rig
+from .skinning import flat_view
+
+#: Position bits tried, fewest first (stored as unsigned shorts whatever the bits).
+POSITION_BITS = tuple(range(10, 17))
+#: Weight types: normalized unsigned byte (8 bits) or short (16 bits).
+WEIGHT_BITS = (8, 16)
+#: Float64 bytes of posed vertices held at a time while measuring.
+_CHUNK_BYTES = 32 * 2**20
+
+
+@dataclass(frozen=True)
+class PositionGrid:
+    """Skinned positions as ``offset + scale * q``, q in 0 .. 2**bits - 1 (see the module)."""
+
+    offset: F64
+    scale: float
+    bits: int
+
+    def quantize(self, positions: F64) -> NDArray[np.uint16]:
+        """(V, 3) positions to (V, 3) uint16 grid steps (nearest, clipped to the grid)."""
+        q = np.rint((np.asarray(positions, np.float64) - self.offset) / self.scale)
+        return np.clip(q, 0, 2**self.bits - 1).astype(np.uint16)
+
+    def dequantize(self, q: NDArray) -> F64:
+        """Grid steps back to positions, in float64."""
+        return self.offset + self.scale * np.asarray(q, np.float64)
+
+    def deltas(self, deltas: F64) -> NDArray[np.int16] | None:
+        """(V, 3) morph deltas as whole int16 steps of the grid, or None if one does not fit."""
+        d = np.rint(np.asarray(deltas, np.float64) / self.scale)
+        if d.size and np.abs(d).max() > 32767:
+            return None
+        return d.astype(np.int16)
+
+    def matrix(self) -> F64:
+        """The 4x4 ``D`` with ``D @ [q; 1] = [offset + scale q; 1]``."""
+        d = np.eye(4) * self.scale
+        d[:3, 3], d[3, 3] = self.offset, 1.0
+        return d
+
+
+def _grid(points: list[F64], bits: int) -> PositionGrid | None:
+    if not points:
+        return None
+    allp = np.concatenate(points)
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    extent = float((hi - lo).max())
+    scale = extent / (2**bits - 1) if extent > 0 else 1.0
+    return PositionGrid(lo, scale, bits)
+
+
+#: The key of the one grid every skinned mesh shares (see :func:`position_grids`).
+SKINNED = "skinned"
+
+
+def grid_key(mesh: Mesh, index: int) -> object:
+    """Which grid mesh part ``index`` of a rig is on: :data:`SKINNED`, or for a rigid part its
+    glTF mesh (``("group", g)``, or ``("part", index)`` for a part of its own)."""
+    if mesh.skin is not None:
+        return SKINNED
+    return ("group", mesh.group) if mesh.group is not None else ("part", index)
+
+
+def position_grids(rig: Rig, bits: int) -> dict[object, PositionGrid]:
+    """Grids of ``bits`` bits: one over every skinned mesh's rest positions (the writer folds
+    it into the inverse bind matrices), one per rigid glTF mesh without morph targets (the
+    writer puts it on a node of its own below the mesh's node). Rigid meshes with morph
+    targets keep float positions: their node is the target of their weights' channel, so a
+    node below it cannot carry them."""
+    points: dict[object, list[F64]] = {}
+    refused = set()
+    for k, m in enumerate(rig.meshes):
+        key = grid_key(m, k)
+        if m.skin is None and m.targets:
+            refused.add(key)
+        if m.positions.size:
+            points.setdefault(key, []).append(m.positions)
+    grids = {key: _grid(p, bits) for key, p in points.items() if key not in refused}
+    return {key: g for key, g in grids.items() if g is not None}
+
+
+def quantize_weights(weights: F64, bits: int) -> NDArray:
+    """(V, K) weights (rows summing to 1) as normalized integers of ``bits`` (8 or 16) bits
+    whose rows sum to exactly the type's largest value: rounded, and the remainder put on each
+    row's largest weight. Returns uint8 or uint16 (V, K)."""
+    top = 2**bits - 1
+    w = np.asarray(weights, np.float64)
+    q = np.rint(w * top).astype(np.int64)
+    if w.shape[1]:
+        rows = np.arange(w.shape[0])
+        big = np.argmax(w, axis=1)
+        q[rows, big] += top - q.sum(axis=1)
+        q[rows, big] = np.clip(q[rows, big], 0, top)
+    return q.astype(np.uint8 if bits == 8 else np.uint16)
+
+
+def dequantize_weights(q: NDArray) -> F64:
+    """Normalized unsigned integers back to weights: ``c / max`` as glTF decodes them."""
+    return np.asarray(q, np.float64) / float(np.iinfo(q.dtype).max)
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """How the geometry is stored: the position grids (:func:`position_grids`; a mesh whose
+    key has none keeps float positions) and the weights' bits."""
+
+    grids: dict[object, PositionGrid]
+    weight_bits: int
+
+    def grid(self, mesh: Mesh, index: int) -> PositionGrid | None:
+        """The grid of mesh part ``index``, or None."""
+        return self.grids.get(grid_key(mesh, index))
+
+
+def dequantized(rig: Rig, geometry: Geometry) -> Rig:
+    """``rig`` as a viewer sees it once stored with ``geometry``: positions on their grid,
+    morph position deltas in whole steps, weights rounded (the inverse bind matrices
+    unchanged: ``IBM @ D @ q`` is ``IBM @ (offset + scale q)``). Normals and the other
+    attributes are as they are (they do not move a vertex)."""
+    meshes = [_dequantized_mesh(m, geometry.grid(m, k), geometry.weight_bits)
+              for k, m in enumerate(rig.meshes)]
+    return replace(rig, meshes=meshes)
+
+
+def _dequantized_mesh(m: Mesh, g: PositionGrid | None, weight_bits: int) -> Mesh:
+    positions = g.dequantize(g.quantize(m.positions)) if g is not None else m.positions
+    targets = []
+    for tg in m.targets:
+        tg = dict(tg)
+        d = g.deltas(tg["POSITION"]) if g is not None else None
+        if d is not None:
+            tg["POSITION"] = d * g.scale
+        targets.append(tg)
+    weights = m.weights
+    if m.skin is not None:
+        weights = dequantize_weights(quantize_weights(m.weights, weight_bits))
+    return replace(m, positions=positions, weights=weights, targets=targets)
+
+
+# --- measuring ------------------------------------------------------------------------------------
+
+
+def measure_times(reference: Animation, clip: Animation, rig: Rig) -> F64:
+    """The times a delivered clip is measured at: every key time of either clip and the
+    midpoints (:func:`skin2gltf.keyerror.error_times`), spread down to what
+    :func:`skin2gltf.keyerror.measure_count` allows for the rig's size."""
+    grid = error_times(reference, clip)
+    count = measure_count(rig)
+    return grid if grid.size <= count else spread_times(grid, count)
+
+
+def _chunks(times: F64, vertices: int) -> list[F64]:
+    step = max(1, _CHUNK_BYTES // max(1, 48 * vertices))
+    return [times[a:a + step] for a in range(0, times.size, step)]
+
+
+def worst_distance(a: Poser, clip_a: Animation, b: Poser, clip_b: Animation, times: F64
+                   ) -> tuple[float, float]:
+    """The largest distance of any vertex between rig ``a`` playing ``clip_a`` and rig ``b``
+    playing ``clip_b`` (posers of flat views of rigs with the same meshes, vertex for vertex)
+    at ``times``, and the bounding-box diagonal of ``a``'s vertices there."""
+    vertices = sum(m.positions.shape[0] for m in a.rig.meshes)
+    worst, lo, hi = 0.0, np.full(3, np.inf), np.full(3, -np.inf)
+    for t in _chunks(np.asarray(times, np.float64), vertices):
+        for xa, xb in zip(a.positions(clip_a, t), b.positions(clip_b, t), strict=True):
+            if not xa.size:
+                continue
+            worst = max(worst, float(np.sqrt(np.einsum("fvi,fvi->fv", xa - xb, xa - xb).max())))
+            flat = xa.reshape(-1, 3)
+            lo, hi = np.minimum(lo, flat.min(axis=0)), np.maximum(hi, flat.max(axis=0))
+    diagonal = float(np.linalg.norm(hi - lo)) if np.all(hi >= lo) else 0.0
+    return worst, diagonal
+
+
+@dataclass
+class DeliveryError:
+    """The worst vertex error of one delivered clip against the input clip (metres), the
+    input clip's bounding-box diagonal, and the times measured."""
+
+    clip: str
+    worst: float
+    diagonal: float
+    times: int
+
+    @property
+    def relative(self) -> float:
+        """``worst`` as a fraction of the diagonal (0 without vertices)."""
+        return self.worst / self.diagonal if self.diagonal > 0 else 0.0
+
+
+def delivery_errors(reference: Rig, delivered: Rig, most: int | None = None
+                    ) -> list[DeliveryError]:
+    """Every clip of ``delivered`` (the rig as a viewer sees the written file) against the
+    same clip of ``reference`` (the input as a viewer sees it), at :func:`measure_times` (at
+    most ``most`` of them, spread over the clip, when given). A rig without clips is measured
+    at its rest pose."""
+    out = []
+    pairs = list(zip(reference.animations, delivered.animations, strict=True))
+    if not pairs:
+        rest = Animation(None)
+        pairs = [(rest, rest)]
+    pa, pb = Poser(flat_view(reference)), Poser(flat_view(delivered))
+    for ref, clip in pairs:
+        times = measure_times(ref, clip, reference)
+        if most is not None and times.size > most:
+            times = spread_times(times, most)
+        if times.size == 0:
+            times = np.zeros(1)
+        worst, diagonal = worst_distance(pa, ref, pb, clip, times)
+        out.append(DeliveryError(ref.title, worst, diagonal, int(times.size)))
+    return out
+
+
+#: Times of each clip at which the geometry is judged while it is chosen (the check after is
+#: at every time :func:`measure_times` gives): rounding the rest positions and weights moves a
+#: vertex by a similar amount in every pose, so a few poses spread over the clip tell the bits.
+CHOOSE_TIMES = 24
+
+
+def _skinning_gain(flat: Rig) -> float:
+    """The largest factor by which any skinning matrix's linear part (any clip, at up to
+    :data:`CHOOSE_TIMES` times, and at rest) stretches a vector: a rest position off by d is
+    posed off by at most that times d."""
+    gain = 1.0
+    for a in [*flat.animations, Animation(None)]:
+        times = dense_key_times(a)
+        mats = matrices(flat, a, times)[1][..., :3, :3]
+        if mats.size:
+            gain = max(gain, float(np.linalg.norm(mats.reshape(-1, 3, 3), ord=2, axis=(1, 2))
+                                   .max()))
+    return gain
+
+
+def dense_key_times(animation: Animation) -> F64:
+    """Up to :data:`CHOOSE_TIMES` of the clip's key times, spread over it (0 for none)."""
+    keys = key_times(animation)
+    return spread_times(keys, CHOOSE_TIMES) if keys.size > 1 else np.zeros(1)
+
+
+def _rest_diagonal(flat: Rig) -> float:
+    p = Poser(flat).positions(Animation(None), np.zeros(1))
+    pts = np.concatenate([x.reshape(-1, 3) for x in p]) if p else np.zeros((0, 3))
+    return float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))) if pts.size else 0.0
+
+
+def _position_error(rig: Rig, bits: int) -> float:
+    """The largest distance of a rest position (or a morph delta, per unit weight) from its
+    place on the grids of ``bits`` bits."""
+    grids = position_grids(rig, bits)
+    worst = 0.0
+    for k, m in enumerate(rig.meshes):
+        g = grids.get(grid_key(m, k))
+        if g is None or not m.positions.size:
+            continue
+        off = [g.dequantize(g.quantize(m.positions)) - m.positions]
+        for tg in m.targets:
+            d = g.deltas(tg["POSITION"])
+            if d is not None:
+                off.append(d * g.scale - tg["POSITION"])
+        worst = max(worst, max(float(np.linalg.norm(o, axis=1).max()) for o in off)
+                    * (1 + len(m.targets)))
+    return worst
+
+
+def _weight_error(reference: Rig, bits: int) -> float:
+    """The largest distance, over every clip at up to :data:`CHOOSE_TIMES` key times, that
+    rounding the weights to ``bits`` bits moves a vertex: skinning is linear in the weights,
+    so that is the rig posed with the rounding's differences as weights."""
+    meshes = [m if m.skin is None else replace(
+        m, weights=dequantize_weights(quantize_weights(m.weights, bits)) - m.weights,
+        targets=[{"POSITION": np.zeros_like(m.positions)} for _ in m.targets])
+        for m in reference.meshes]
+    flat = flat_view(replace(reference, meshes=meshes))
+    skinned = [m.skin is not None for m in reference.meshes]
+    poser, worst = Poser(flat), 0.0
+    for a in [*reference.animations, Animation(None)]:
+        times = dense_key_times(a)
+        for on, x in zip(skinned, poser.positions(a, times), strict=True):
+            if on and x.size:
+                worst = max(worst, float(np.linalg.norm(x, axis=2).max()))
+    return worst
+
+
+def choose_geometry(reference: Rig, budget: float) -> tuple[Geometry, float]:
+    """The fewest position bits, then the smaller weight type, whose error fits ``budget``
+    (relative to the rest pose's bounding-box diagonal); with that error (the two added). The
+    position error is bounded (:func:`_position_error` times :func:`_skinning_gain`), the
+    weights' measured (:func:`_weight_error`); the file is checked after, at every time
+    (:func:`delivery_errors`). Where nothing fits, the finest (16 and 16) is returned."""
+    flat = flat_view(reference)
+    diagonal = _rest_diagonal(flat) or 1.0
+    gain = _skinning_gain(flat)
+    light = _weight_error(reference, 8) / diagonal
+    heavy = _weight_error(reference, 16) / diagonal
+    weight_bits, weight_error = (8, light) if light <= budget / 2 else (16, heavy)
+    for bits in POSITION_BITS:
+        error = _position_error(reference, bits) * gain / diagonal
+        if error + weight_error <= budget:
+            break
+    return Geometry(position_grids(reference, bits), weight_bits), error + weight_error
