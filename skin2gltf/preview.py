@@ -171,10 +171,13 @@ def surface_looks(rig: Rig, limits: Limits = DEFAULT, source: str = "") -> dict:
         pbr = mat.get("pbrMetallicRoughness") or {}
         factor = tuple(float(x) for x in pbr.get("baseColorFactor", (1.0, 1.0, 1.0, 1.0)))
         image, wrap, tex_coord = texture.look_up(pbr.get("baseColorTexture"))
+        transform = texture_transform(pbr.get("baseColorTexture"))
+        if transform is not None and isinstance(transform.get("texCoord"), int):
+            tex_coord = transform["texCoord"]
         uv = m.uvs if tex_coord == 0 else m.attributes.get(f"TEXCOORD_{tex_coord}")
         if uv is None:
             uv, image = np.zeros((v, 2)), None
-        uvs.append(uv[:, :2])
+        uvs.append(uv[:, :2] if transform is None else transformed_uvs(uv[:, :2], transform))
         col = m.attributes.get("COLOR_0")
         if col is None:
             vcols.append(np.ones((v, 4)))
@@ -188,6 +191,27 @@ def surface_looks(rig: Rig, limits: Limits = DEFAULT, source: str = "") -> dict:
             double_sided=bool(mat.get("doubleSided", False))))
         start += m.faces.shape[0]
     return {"looks": looks, "uvs": np.concatenate(uvs), "vertex_colors": np.concatenate(vcols)}
+
+
+def texture_transform(ref: dict | None) -> dict | None:
+    """The ``KHR_texture_transform`` object of a glTF ``textureInfo`` (None without one)."""
+    ext = ref.get("extensions") if isinstance(ref, dict) else None
+    found = ext.get("KHR_texture_transform") if isinstance(ext, dict) else None
+    return found if isinstance(found, dict) else None
+
+
+def transformed_uvs(uv: np.ndarray, transform: dict) -> np.ndarray:
+    """(V, 2) texture coordinates through a ``KHR_texture_transform`` (``offset``,
+    ``rotation`` in radians, ``scale``): scaled, then rotated (u' = cos r u + sin r v,
+    v' = -sin r u + cos r v), then offset, as the extension defines it. A quantized mesh
+    (``KHR_mesh_quantization``: gltfpack's output, ``convert --compress``) keeps its UVs as
+    integers that only this transform maps onto the image."""
+    ox, oy = (float(x) for x in transform.get("offset", (0.0, 0.0)))
+    sx, sy = (float(x) for x in transform.get("scale", (1.0, 1.0)))
+    r = float(transform.get("rotation", 0.0))
+    u, v = sx * uv[:, 0], sy * uv[:, 1]
+    return np.column_stack([np.cos(r) * u + np.sin(r) * v + ox,
+                            -np.sin(r) * u + np.cos(r) * v + oy])
 
 
 class _Textures:
