@@ -19,10 +19,8 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -31,34 +29,19 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
 from helpers.delivery import (  # noqa: E402
     GLTFPACK_MODES,
+    have_compress,
     have_gltfpack,
     non_image_bytes,
     play_error,
+    run_compress,
     run_gltfpack,
 )
 from helpers.oracles import ensure_node_modules  # noqa: E402
 
 SAMPLES = ROOT.parent / "shared" / "samples" / "gltf"
 OUT = ROOT / "bench" / "delivery.json"
-SK = [sys.executable, "-m", "skin2gltf.cli"]
-ENV = {**os.environ, "PYTHONPATH": os.pathsep.join(
-    [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
 RUNS = 3
 TARGET_BYTES, TARGET_ERROR, TARGET_TIME = 0.8, 1e-4, 2.0
-
-
-def have_compress() -> bool:
-    """Whether this checkout's ``convert`` writes delivery files (``--compress``)."""
-    r = subprocess.run([*SK, "convert", "--help"], capture_output=True, text=True, cwd=ROOT,
-                       env=ENV)
-    return "--compress" in r.stdout
-
-
-def ours(src: Path, out: Path) -> float:
-    t0 = time.perf_counter()
-    subprocess.run([*SK, "convert", str(src), "-o", str(out), "--compress"], check=True,
-                   capture_output=True, cwd=ROOT, env=ENV)
-    return time.perf_counter() - t0
 
 
 def measure(src: Path, out: Path, make) -> dict:
@@ -75,7 +58,7 @@ def character(src: Path, tmp: Path, compress: bool) -> dict:
         row[f"gltfpack_{mode}"] = measure(
             src, tmp / f"{src.stem}.{mode}.glb", lambda s, o, m=mode: run_gltfpack(s, o, m))
     if compress:
-        mine = row["ours"] = measure(src, tmp / f"{src.stem}.ours.glb", ours)
+        mine = row["ours"] = measure(src, tmp / f"{src.stem}.ours.glb", run_compress)
         cc = row["gltfpack_cc"]
         row["bytes_ratio_vs_cc"] = mine["non_image_bytes"] / cc["non_image_bytes"]
         row["time_ratio_vs_cc"] = mine["seconds"] / cc["seconds"]

@@ -17,13 +17,17 @@ validator passes the file.
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import pytest
-from helpers.delivery import glb_json, have_gltfpack, play_error, run_gltfpack
+from helpers.delivery import (
+    glb_json,
+    have_compress,
+    have_gltfpack,
+    play_error,
+    run_compress,
+    run_gltfpack,
+)
 from helpers.oracles import validate
-from helpers.paths import HAVE_SAMPLES, ROOT, SAMPLES
+from helpers.paths import HAVE_SAMPLES, SAMPLES
 
 pytestmark = pytest.mark.skipif(not HAVE_SAMPLES, reason="needs the samples in ../shared")
 
@@ -36,13 +40,7 @@ GLTFPACK_WARNINGS = {"NODE_SKINNED_MESH_LOCAL_TRANSFORMS", "NODE_SKINNED_MESH_NO
 MAX_TIMES = 60
 
 
-def _have_compress() -> bool:
-    r = subprocess.run([sys.executable, "-m", "skin2gltf.cli", "convert", "--help"],
-                       capture_output=True, text=True, cwd=ROOT)
-    return "--compress" in r.stdout
-
-
-HAVE_COMPRESS = _have_compress()
+HAVE_COMPRESS = have_compress()
 
 
 @pytest.fixture(scope="module")
@@ -56,9 +54,7 @@ def files(tmp_path_factory):
             run_gltfpack(SAMPLES / name, out["gltfpack", name], "cc", ("-af", "0"))
         if HAVE_COMPRESS:
             out["ours", name] = folder / f"{stem}.ours.glb"
-            subprocess.run([sys.executable, "-m", "skin2gltf.cli", "convert", str(SAMPLES / name),
-                            "-o", str(out["ours", name]), "--compress"], check=True,
-                           capture_output=True, cwd=ROOT)
+            run_compress(SAMPLES / name, out["ours", name])
     return out
 
 

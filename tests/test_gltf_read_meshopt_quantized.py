@@ -1,5 +1,6 @@
-"""Our reader on gltfpack's output (KHR_mesh_quantization, EXT_meshopt_compression with its
-OCTAHEDRAL, QUATERNION and EXPONENTIAL filters, fallback buffers): every value it reads equals
+"""Our reader on gltfpack's output and ``convert --compress``'s (KHR_mesh_quantization,
+EXT_meshopt_compression with its OCTAHEDRAL, QUATERNION and EXPONENTIAL filters, fallback
+buffers): every value it reads equals
 the file's own value decoded without skin2gltf (meshoptimizer's decoder, the ``meshopt`` package,
 and the specification's dequantization formulas written in tests/helpers/delivery.py), and three's
 meshopt decoder (``meshopt_decoder.module.js``) gives the same bytes as that decoder (within one
@@ -18,7 +19,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers.delivery import accessor_values, glb_parts, have_gltfpack, run_gltfpack, view_bytes
+from helpers.delivery import (
+    accessor_values,
+    glb_parts,
+    have_compress,
+    have_gltfpack,
+    run_compress,
+    run_gltfpack,
+    view_bytes,
+)
 from helpers.oracles import JS_DIR, node_executable
 from helpers.paths import HAVE_SAMPLES, SAMPLES
 
@@ -31,9 +40,12 @@ pytestmark = [
 ]
 
 #: (sample, gltfpack setting): -cc brings the filters (octahedral normals, quaternion rotations,
-#: exponential translations and scales); RobotExpressive has quantized morph targets.
+#: exponential translations and scales); RobotExpressive has quantized morph targets. "ours" is
+#: ``convert --compress`` (once this checkout has it).
 CASES = [("SimpleSkin.gltf", "c"), ("RiggedSimple.gltf", "cc"), ("Fox.glb", "c"),
          ("Fox.glb", "cc"), ("RobotExpressive.glb", "cc")]
+if have_compress():
+    CASES += [("SimpleSkin.gltf", "ours"), ("RiggedSimple.gltf", "ours")]
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +54,10 @@ def packed(tmp_path_factory):
     out = {}
     for name, mode in CASES:
         path = folder / f"{Path(name).stem}.{mode}.glb"
-        run_gltfpack(SAMPLES / name, path, mode)
+        if mode == "ours":
+            run_compress(SAMPLES / name, path)
+        else:
+            run_gltfpack(SAMPLES / name, path, mode)
         out[name, mode] = path
     return out
 

@@ -27,8 +27,10 @@ every clip, ``p99`` the 99th percentile of all those (time, vertex) fractions po
 from __future__ import annotations
 
 import json
+import os
 import struct
 import subprocess
+import sys
 import time
 from collections import Counter
 from pathlib import Path
@@ -38,6 +40,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .oracles import JS_DIR, replay, replay_info
+from .paths import ROOT
 
 GLTFPACK = JS_DIR / "node_modules" / ".bin" / "gltfpack"
 #: gltfpack's settings compared: its default (quantized, no compression), -c and -cc.
@@ -58,6 +61,25 @@ def run_gltfpack(src: Path, out: Path, mode: str, extra: tuple[str, ...] = ()) -
     subprocess.run([str(GLTFPACK), "-i", str(src), "-o", str(out), *GLTFPACK_MODES[mode],
                     *extra], check=True, capture_output=True, timeout=300)
     return time.perf_counter() - t0
+
+
+def have_compress() -> bool:
+    """Whether this checkout's ``convert`` writes delivery files (``--compress``)."""
+    return "--compress" in _skin2gltf("convert", "--help").stdout
+
+
+def run_compress(src: Path, out: Path) -> float:
+    """``skin2gltf convert SRC -o OUT --compress`` as a command; its wall seconds."""
+    t0 = time.perf_counter()
+    _skin2gltf("convert", str(src), "-o", str(out), "--compress", check=True)
+    return time.perf_counter() - t0
+
+
+def _skin2gltf(*args: str, check: bool = False) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    return subprocess.run([sys.executable, "-m", "skin2gltf.cli", *args], check=check,
+                          capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
 
 
 def glb_json(path: Path) -> dict:
