@@ -24,8 +24,9 @@ pytestmark = [
     pytest.mark.skipif(not have_gltfpack(), reason="needs npm gltfpack in tests/js/node_modules"),
 ]
 
+#: RobotExpressive (morph targets, two skins) is read in test_gltf_read_meshopt_quantized.py.
 CASES = [("SimpleSkin.gltf", "default"), ("RiggedSimple.gltf", "c"), ("Fox.glb", "cc"),
-         ("CesiumMan.glb", "cc"), ("RobotExpressive.glb", "c")]
+         ("CesiumMan.glb", "cc")]
 IDS = [f"{n}-{m}" for n, m in CASES]
 DELIVERY = {"KHR_mesh_quantization", "EXT_meshopt_compression"}
 
