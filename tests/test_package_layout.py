@@ -15,11 +15,13 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "skin2gltf"
 MAX_FUNCTION_LINES = 80
 #: Modules above the core: the command line and what drives it, the format modules, the
-#: renderer, and the three that put evaluation and formats together for a command (the bake
-#: into a cache writer, the preview pipeline, the inspect report with the validator's rules).
+#: renderer, and the four that put evaluation and formats together for a command (the bake
+#: into a cache writer, the preview pipeline, the inspect report with the validator's rules,
+#: the compressed delivery file checked against the input).
 #: The core below them (rig, math, evaluation, deformers, playback, generators) imports none.
 UPPER = ("skin2gltf.cli", "skin2gltf.batch", "skin2gltf.workers", "skin2gltf.io",
-         "skin2gltf.render", "skin2gltf.bake", "skin2gltf.preview", "skin2gltf.report")
+         "skin2gltf.render", "skin2gltf.bake", "skin2gltf.preview", "skin2gltf.report",
+         "skin2gltf.deliver")
 
 
 def _module_name(path: Path, root: Path) -> str:
