@@ -272,19 +272,21 @@ class CompressedBuilder(BufferBuilder):
     # -- views: pooled and compressed where meshopt takes the rows, plain otherwise
 
     def view(self, raw: bytes | np.ndarray, target: int | None = None,
-             stride: int | None = None, filter_name: str | None = None) -> int:
+             stride: int | None = None, filter_name: str | None = None,
+             semantic: str | None = None) -> int:
         """The view of ``raw`` (an array of rows, or bytes kept plain, e.g. an image); the
-        accessor's offset in it is left in ``_offset``."""
+        accessor's offset in it is left in ``_offset``. Rows of one ``semantic`` (a vertex
+        attribute's name) share a view: alike data compresses best together."""
         self._offset = 0
         if isinstance(raw, np.ndarray) and raw.size:
             stride = stride or raw.nbytes // raw.shape[0]
             if target == ELEMENT_ARRAY_BUFFER or (stride % 4 == 0 and stride <= 256):
-                return self._pooled(raw, stride, target, filter_name)
+                return self._pooled(raw, stride, target, filter_name, semantic)
         return super().view(raw, target)
 
     def _pooled(self, raw: np.ndarray, stride: int, target: int | None,
-                filter_name: str | None) -> int:
-        kind = (target, stride, filter_name)
+                filter_name: str | None, semantic: str | None) -> int:
+        kind = (target, stride, filter_name, semantic)
         if kind not in self.pools:
             self.doc["bufferViews"].append({})
             self.pools[kind] = (len(self.doc["bufferViews"]) - 1, [])
@@ -299,9 +301,11 @@ class CompressedBuilder(BufferBuilder):
             self.doc["accessors"][index]["byteOffset"] = self._offset
         return index
 
-    def _attribute(self, stream: _Stream, target: int | None = ARRAY_BUFFER) -> int:
-        """An accessor over ``stream``'s rows."""
-        view = self.view(stream.rows, target, stream.rows.shape[1], stream.filter_name)
+    def _attribute(self, stream: _Stream, target: int | None = ARRAY_BUFFER,
+                   semantic: str | None = None) -> int:
+        """An accessor over ``stream``'s rows (of the vertex attribute ``semantic``)."""
+        view = self.view(stream.rows, target, stream.rows.shape[1], stream.filter_name,
+                         semantic)
         acc = {"bufferView": view, "componentType": stream.component,
                "count": int(stream.rows.shape[0]), "type": _TYPE[stream.width]}
         if self._offset:
@@ -317,7 +321,7 @@ class CompressedBuilder(BufferBuilder):
     def _compress_pools(self) -> None:
         import meshopt
 
-        for (target, stride, filter_name), (view, rows) in self.pools.items():
+        for (target, stride, filter_name, _), (view, rows) in self.pools.items():
             raw = np.concatenate(rows)
             if target == ELEMENT_ARRAY_BUFFER:
                 data, mode, count = meshopt.encode_gltf_buffer(raw, "TRIANGLES"), "TRIANGLES", \
@@ -375,7 +379,8 @@ class CompressedBuilder(BufferBuilder):
         rows = np.hstack([st.rows for st in [*streams.values(), *(
             t for tg in targets for t in tg.values())]])
         order, indices = _reordered(rows, mesh.faces)
-        attrs = {name: self._attribute(_taken(st, order)) for name, st in streams.items()}
+        attrs = {name: self._attribute(_taken(st, order), semantic=name)
+                 for name, st in streams.items()}
         if grid is not None and mesh.skin is None:
             self.rigid_grids[attrs["POSITION"]] = grid
         prim: dict = {"attributes": attrs}
@@ -384,8 +389,8 @@ class CompressedBuilder(BufferBuilder):
         else:
             prim["mode"] = 0
         if targets:
-            prim["targets"] = [{key: self._attribute(_taken(st, order)) for key, st in tg.items()}
-                               for tg in targets]
+            prim["targets"] = [{key: self._attribute(_taken(st, order), semantic=f"target {key}")
+                                for key, st in tg.items()} for tg in targets]
         return prim
 
     def _streams(self, mesh: Mesh, grid: PositionGrid | None, color_weights: bool,
@@ -472,6 +477,10 @@ class CompressedBuilder(BufferBuilder):
             doc["buffers"].append({"byteLength": self.fallback_size + (-self.fallback_size) % 4,
                                    "extensions": {MESHOPT: {"fallback": True}}})
         _grid_nodes(doc, self.rigid_grids)
+        for animation in doc.get("animations", []):
+            for sampler in animation["samplers"]:
+                if sampler.get("interpolation") == "LINEAR":
+                    del sampler["interpolation"]  # the default: its bytes are saved
         names = [QUANTIZATION] + ([MESHOPT] if self.fallback_size else [])
         if self.ranges:
             names.append(TEXTURE_TRANSFORM)
