@@ -93,17 +93,25 @@ def grid_key(mesh: Mesh, index: int) -> object:
     return ("group", mesh.group) if mesh.group is not None else ("part", index)
 
 
+def foldable(rig: Rig, node: int) -> bool:
+    """Whether a grid can go into the transform of ``node`` itself: it has no children and
+    no clip moves it (its morph weights may be animated)."""
+    moved = any(c.node == node and c.path != "weights" for a in rig.animations
+                for c in a.channels)
+    return not moved and not bool(np.any(rig.skeleton.parents == node))
+
+
 def position_grids(rig: Rig, bits: int) -> dict[object, PositionGrid]:
     """Grids of ``bits`` bits: one over every skinned mesh's rest positions (the writer folds
-    it into the inverse bind matrices), one per rigid glTF mesh without morph targets (the
-    writer puts it on a node of its own below the mesh's node). Rigid meshes with morph
-    targets keep float positions: their node is the target of their weights' channel, so a
-    node below it cannot carry them."""
+    it into the inverse bind matrices), one per rigid glTF mesh (the writer puts it on a node
+    of its own below the mesh's node, or, for a mesh with morph targets, whose node is the
+    target of their weights' channel, into that node's transform: :func:`foldable`). A rigid
+    mesh with morph targets on a node that is not foldable keeps float positions."""
     points: dict[object, list[F64]] = {}
     refused = set()
     for k, m in enumerate(rig.meshes):
         key = grid_key(m, k)
-        if m.skin is None and m.targets:
+        if m.skin is None and m.targets and not foldable(rig, m.node):
             refused.add(key)
         if m.positions.size:
             points.setdefault(key, []).append(m.positions)
@@ -275,13 +283,13 @@ def _rest_diagonal(flat: Rig) -> float:
     return float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))) if pts.size else 0.0
 
 
-def _position_error(rig: Rig, bits: int) -> float:
-    """The largest distance of a rest position (or a morph delta, per unit weight) from its
-    place on the grids of ``bits`` bits."""
-    grids = position_grids(rig, bits)
-    worst = 0.0
+def _position_errors(rig: Rig, grids: dict[object, PositionGrid]) -> dict[object, float]:
+    """Per grid, the largest distance of a rest position from its place on it, plus as much
+    for each morph target of the mesh (the deltas' rounding, per unit weight)."""
+    worst: dict[object, float] = {}
     for k, m in enumerate(rig.meshes):
-        g = grids.get(grid_key(m, k))
+        key = grid_key(m, k)
+        g = grids.get(key)
         if g is None or not m.positions.size:
             continue
         off = [g.dequantize(g.quantize(m.positions)) - m.positions]
@@ -289,8 +297,8 @@ def _position_error(rig: Rig, bits: int) -> float:
             d = g.deltas(tg["POSITION"])
             if d is not None:
                 off.append(d * g.scale - tg["POSITION"])
-        worst = max(worst, max(float(np.linalg.norm(o, axis=1).max()) for o in off)
-                    * (1 + len(m.targets)))
+        e = max(float(np.linalg.norm(o, axis=1).max()) for o in off) * (1 + len(m.targets))
+        worst[key] = max(worst.get(key, 0.0), e)
     return worst
 
 
@@ -314,19 +322,24 @@ def _weight_error(reference: Rig, bits: int) -> float:
 
 
 def choose_geometry(reference: Rig, budget: float) -> tuple[Geometry, float]:
-    """The fewest position bits, then the smaller weight type, whose error fits ``budget``
-    (relative to the rest pose's bounding-box diagonal); with that error (the two added). The
-    position error is bounded (:func:`_position_error` times :func:`_skinning_gain`), the
-    weights' measured (:func:`_weight_error`); the file is checked after, at every time
-    (:func:`delivery_errors`). Where nothing fits, the finest (16 and 16) is returned."""
+    """The smaller weight type, then for each grid the fewest position bits, whose error fits
+    ``budget`` (relative to the rest pose's bounding-box diagonal); with the largest error (a
+    grid's and the weights', added). The position error is bounded (:func:`_position_errors`
+    times :func:`_skinning_gain`), the weights' measured (:func:`_weight_error`); the file is
+    checked after, at every time (:func:`delivery_errors`). A grid that nothing fits gets 16
+    bits, the weights 16 where 8 take over half the budget."""
     flat = flat_view(reference)
     diagonal = _rest_diagonal(flat) or 1.0
     gain = _skinning_gain(flat)
     light = _weight_error(reference, 8) / diagonal
-    heavy = _weight_error(reference, 16) / diagonal
-    weight_bits, weight_error = (8, light) if light <= budget / 2 else (16, heavy)
+    weight_bits, weight_error = (8, light) if light <= budget / 2 else (
+        16, _weight_error(reference, 16) / diagonal)
+    chosen: dict[object, tuple[PositionGrid, float]] = {}
     for bits in POSITION_BITS:
-        error = _position_error(reference, bits) * gain / diagonal
-        if error + weight_error <= budget:
-            break
-    return Geometry(position_grids(reference, bits), weight_bits), error + weight_error
+        grids = position_grids(reference, bits)
+        for key, e in _position_errors(reference, grids).items():
+            error = e * gain / diagonal + weight_error
+            if key not in chosen and (error <= budget or bits == POSITION_BITS[-1]):
+                chosen[key] = (grids[key], error)
+    worst = max((e for _, e in chosen.values()), default=weight_error)
+    return Geometry({key: g for key, (g, _) in chosen.items()}, weight_bits), worst

@@ -143,13 +143,14 @@ def report_lines(delivery: Delivery) -> list[str]:
     one line per clip and the time each step took."""
     g = delivery.encoding.geometry
     bits = sorted({grid.bits for grid in g.grids.values()})
+    shown = f"{bits[0]} to {bits[-1]}" if len(bits) > 1 else str(bits[0]) if bits else "float"
     worst = delivery.worst
     where = f" ({worst.clip})" if worst is not None and len(delivery.errors) > 1 else ""
     error = worst.relative if worst is not None else 0.0
     lines = [f"compressed: bytes {_sizes(delivery.before, delivery.after)}; worst vertex error "
              f"{error:.3g} x diagonal against the input{where}, within "
              f"{delivery.tolerance:g}; positions "
-             f"{'/'.join(map(str, bits)) or 'float'} bits, weights {g.weight_bits} bits"]
+             f"{shown} bits, weights {g.weight_bits} bits"]
     for e in delivery.errors:
         lines.append(f"  {e.clip}: worst vertex error {e.worst:.3g} m = {e.relative:.3g} x "
                      f"diagonal against the input (measured at {e.times:,} times)")

@@ -12,7 +12,7 @@ from helpers.oracles import assert_valid
 SUMMARY = re.compile(
     r"^compressed: bytes geometry [\d,]+ -> [\d,]+, keys [\d,]+ -> [\d,]+, images [\d,]+ -> "
     r"[\d,]+, JSON [\d,]+ -> [\d,]+; worst vertex error \S+ x diagonal against the input, "
-    r"within 0.0001; positions \d+ bits, weights (8|16) bits$", re.M)
+    r"within 0.0001; positions \d+( to \d+)? bits, weights (8|16) bits$", re.M)
 
 
 @pytest.fixture(scope="module")

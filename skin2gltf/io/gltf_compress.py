@@ -496,19 +496,34 @@ class CompressedBuilder(BufferBuilder):
 
 
 def _grid_nodes(doc: dict, grids: dict[int, PositionGrid]) -> None:
-    """Move every rigid mesh with grid positions to a new node below its node, carrying the
-    grid as translation and uniform scale."""
+    """Place the grid of every rigid mesh with grid positions: into the transform of its node
+    when the mesh has morph targets (its node, the target of their weights' channel, has no
+    children and no moving channel: :func:`skin2gltf.compress.foldable`), else on a new node
+    below its node that carries the mesh and the grid as translation and uniform scale."""
     for node in list(doc.get("nodes", [])):
         mi = node.get("mesh")
         if mi is None or "skin" in node:
             continue
-        position = doc["meshes"][mi]["primitives"][0]["attributes"]["POSITION"]
-        grid = grids.get(position)
+        primitives = doc["meshes"][mi]["primitives"]
+        grid = grids.get(primitives[0]["attributes"]["POSITION"])
         if grid is None:
+            continue
+        if any("targets" in p for p in primitives):
+            _fold(node, grid)
             continue
         doc["nodes"].append({"mesh": node.pop("mesh"), "translation": grid.offset.tolist(),
                              "scale": [grid.scale] * 3})
         node.setdefault("children", []).append(len(doc["nodes"]) - 1)
+
+
+def _fold(node: dict, grid: PositionGrid) -> None:
+    """The node's TRS followed by the grid's (translation ``offset``, uniform scale ``s``):
+    ``T R S T_o s = T(t + R (S * offset)) R (S s)``."""
+    t = np.asarray(node.get("translation", [0.0, 0.0, 0.0]), np.float64)
+    r = np.asarray(node.get("rotation", [0.0, 0.0, 0.0, 1.0]), np.float64)
+    sc = np.asarray(node.get("scale", [1.0, 1.0, 1.0]), np.float64)
+    node["translation"] = (t + quat.rotate(r, sc * grid.offset)).tolist()
+    node["scale"] = (sc * grid.scale).tolist()
 
 
 def _taken(stream: _Stream, order: np.ndarray) -> _Stream:
