@@ -264,7 +264,7 @@ def test_the_error_against_the_input_stays_within_the_tolerance(feature):
 
 
 @needs_samples
-@pytest.mark.parametrize("name", ["RiggedSimple.gltf", "Fox.glb"])
+@pytest.mark.parametrize("name", ["RiggedSimple.gltf", "CesiumMan.glb"])
 def test_samples_stay_within_the_tolerance_and_keep_everything(tmp_path, name):
     src = SAMPLES / name
     out = tmp_path / "out.glb"
@@ -276,3 +276,34 @@ def test_samples_stay_within_the_tolerance_and_keep_everything(tmp_path, name):
     assert summary(doc_out) == summary(doc_in)
     assert_valid(out)
     assert "compressed: bytes geometry" in result.output
+
+
+def test_each_view_decodes_to_exactly_the_rows_written(feature):
+    """meshoptimizer's codec is lossless: every compressed view decodes (in meshoptimizer and
+    in three.js) to the very rows the writer gave it (filters aside, which are lossy by
+    design and checked above against the input)."""
+    from skin2gltf import deliver
+    from skin2gltf.io.load import load_rig
+
+    rig = load_rig(feature[0])
+    made = deliver.encode(deliver.prepare(rig), rig)
+    doc, blob = made.document
+    buffers = [blob.data(), b""]
+    ours, three = decode_views(doc, buffers), decode_views_three(doc, buffers)
+    for (target, _, filter_name, _), (view, rows) in blob.pools.items():
+        if filter_name:
+            continue
+        written = np.concatenate(rows)
+        if target == 34963:  # TRIANGLES may turn a triangle's corners, keeping its winding
+            dt = written.dtype
+            for got in (ours[view], three[view]):
+                np.testing.assert_array_equal(_turned(np.frombuffer(got, dt)), _turned(written))
+            continue
+        assert ours[view] == written.tobytes() and three[view] == written.tobytes(), view
+
+
+def _turned(indices: np.ndarray) -> np.ndarray:
+    """Each triangle turned (winding kept) to start at its smallest index."""
+    t = indices.reshape(-1, 3).astype(np.int64)
+    k = np.argmin(t, axis=1)
+    return np.stack([np.roll(row, -s) for row, s in zip(t, k, strict=True)])
