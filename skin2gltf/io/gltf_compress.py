@@ -481,7 +481,8 @@ class CompressedBuilder(BufferBuilder):
             for sampler in animation["samplers"]:
                 if sampler.get("interpolation") == "LINEAR":
                     del sampler["interpolation"]  # the default: its bytes are saved
-        names = [QUANTIZATION] + ([MESHOPT] if self.fallback_size else [])
+        names = ([QUANTIZATION] if doc.get("meshes") else []) + (
+            [MESHOPT] if self.fallback_size else [])
         if self.ranges:
             names.append(TEXTURE_TRANSFORM)
         used = doc.get("extensionsUsed", [])
@@ -489,10 +490,11 @@ class CompressedBuilder(BufferBuilder):
         rest = {k: v for k, v in doc.items() if k not in ("asset", "extensionsUsed",
                                                           "extensionsRequired")}
         doc.clear()
+        used = used + [n for n in names if n not in used]
+        required = required + [n for n in names if n not in required]
         doc.update({"asset": rest.pop("asset", None) or {"version": "2.0"},
-                    "extensionsUsed": used + [n for n in names if n not in used],
-                    "extensionsRequired": required + [n for n in names if n not in required],
-                    **rest})
+                    **({"extensionsUsed": used} if used else {}),
+                    **({"extensionsRequired": required} if required else {}), **rest})
 
 
 def _grid_nodes(doc: dict, grids: dict[int, PositionGrid]) -> None:
