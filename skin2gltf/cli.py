@@ -599,6 +599,22 @@ def gltf_options(fn: Callable[..., Any]) -> Callable[..., Any]:
 
 def _keys(rig: Any, resample: float | None, simplify: float | None,
           max_influences: int = 4) -> Any:
+    out, lines = _keyed(rig, resample, simplify, max_influences)
+    _say_keys(rig, out, lines)
+    return out
+
+
+def _say_keys(source: Any, rig: Any, lines: list[str]) -> None:
+    for line in lines:
+        _say(line)
+    for warning in rig.warnings[len(source.warnings):]:
+        _note(f"warning: {warning}")
+
+
+def _keyed(rig: Any, resample: float | None, simplify: float | None,
+           max_influences: int = 4) -> tuple[Any, list[str]]:
+    """The rig with its clips resampled and simplified, and the lines that say so (said once
+    every step succeeded: a failure is one Error: line)."""
     from .resample import resample_with_report
     from .simplify import simplify_rig
 
@@ -621,11 +637,7 @@ def _keys(rig: Any, resample: float | None, simplify: float | None,
                          f"vertex error {r.measured:.3g} m = {r.measured / d:.3g} x diagonal "
                          f"against the input (bound {r.bound / d:.3g} over {r.dense_times:,} "
                          f"times, measured at {r.measured_times:,})")
-    for line in lines:
-        _say(line)
-    for warning in rig.warnings[len(source.warnings):]:
-        _note(f"warning: {warning}")
-    return rig
+    return rig, lines
 
 
 def _load(path: Path | str, auto_weights: bool = True, allow_large: bool = False,
@@ -811,10 +823,11 @@ def _convert_compressed(rig: Any, output: Path | str, fmt: str | None,
     if output_suffix(output, fmt, tuple(formats.RIG_WRITERS), ".glb") not in (".glb", ".gltf"):
         raise Skin2GltfError(f"{output}: --compress applies to .glb and .gltf output only")
     source = rig
-    rig = _keys(rig, resample, None, max_influences)
+    rig, lines = _keyed(rig, resample, None, max_influences)
     made = deliver.prepare(rig, deliver.DEFAULT_TOLERANCE if tolerance is None else tolerance,
                            max_influences, source=source)
     made = deliver.encode(made, source, max_influences, color_weights)
+    _say_keys(source, rig, lines)
     for line in deliver.report_lines(made):
         _say(line, 2 if line.startswith("  ") else 1)
     for warning in deliver.warnings(made):

@@ -306,17 +306,20 @@ def _weight_error(reference: Rig, bits: int) -> float:
     """The largest distance, over every clip at up to :data:`CHOOSE_TIMES` key times, that
     rounding the weights to ``bits`` bits moves a vertex: skinning is linear in the weights,
     so that is the rig posed with the rounding's differences as weights."""
-    meshes = [m if m.skin is None else replace(
-        m, weights=dequantize_weights(quantize_weights(m.weights, bits)) - m.weights,
-        targets=[{"POSITION": np.zeros_like(m.positions)} for _ in m.targets])
-        for m in reference.meshes]
-    flat = flat_view(replace(reference, meshes=meshes))
-    skinned = [m.skin is not None for m in reference.meshes]
-    poser, worst = Poser(flat), 0.0
+    meshes = []
+    for m in reference.meshes:
+        if m.skin is None:
+            continue
+        delta = dequantize_weights(quantize_weights(m.weights, bits)) - m.weights
+        if np.any(delta):  # weights the type holds exactly move nothing
+            meshes.append(replace(m, weights=delta, targets=[
+                {"POSITION": np.zeros_like(m.positions)} for _ in m.targets]))
+    if not meshes:
+        return 0.0
+    poser, worst = Poser(flat_view(replace(reference, meshes=meshes))), 0.0
     for a in [*reference.animations, Animation(None)]:
-        times = dense_key_times(a)
-        for on, x in zip(skinned, poser.positions(a, times), strict=True):
-            if on and x.size:
+        for x in poser.positions(a, dense_key_times(a)):
+            if x.size:
                 worst = max(worst, float(np.linalg.norm(x, axis=2).max()))
     return worst
 

@@ -89,10 +89,18 @@ def prepare(rig: Rig, tolerance: float = DEFAULT_TOLERANCE, max_influences: int 
     reference = with_max_influences(source, max_influences)
     seconds = {"keys": 0.0, "geometry": 0.0, "check": 0.0}
     made: dict[float, tuple] = {}
+    best: tuple | None = None
     for filters, shrink in TRIES:
         if shrink not in made:
             t0 = time.perf_counter()
-            simple, key_error = _simplified(rig, source, 0.5 * shrink * tolerance, max_influences)
+            try:
+                simple, key_error = _simplified(rig, source, 0.5 * shrink * tolerance,
+                                                max_influences)
+            except Skin2GltfError as e:
+                if best is not None:  # a retry's smaller share is refused: keep the best
+                    break
+                raise Skin2GltfError(f"{e.message} (the keys take half of the tolerance)",
+                                     option="tolerance", where=e.where) from None
             t1 = time.perf_counter()
             geometry, _ = choose_geometry(reference,
                                           GEOMETRY_SHARE * shrink * (tolerance - key_error))
@@ -106,8 +114,12 @@ def prepare(rig: Rig, tolerance: float = DEFAULT_TOLERANCE, max_influences: int 
         shown = with_max_influences(simple, max_influences)
         errors = delivery_errors(reference, decoded_keys(dequantized(shown, geometry), encoding))
         seconds["check"] += time.perf_counter() - t2
-        if all(e.relative <= tolerance for e in errors):
+        worst = max((e.relative for e in errors), default=0.0)
+        if best is None or worst < best[0]:
+            best = (worst, simple, encoding, errors)
+        if worst <= tolerance:
             break
+    _, simple, encoding, errors = best
     return Delivery(simple, encoding, tolerance, errors, seconds=seconds)
 
 

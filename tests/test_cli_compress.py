@@ -62,3 +62,21 @@ def test_gltf_output_with_its_buffer_beside_or_inside(cylinder, tmp_path, embed)
     bins = list(tmp_path.glob("c.*.bin"))
     assert len(bins) == (0 if embed else 1)
     assert_valid(out)
+
+
+def test_weights_a_byte_holds_exactly_are_bytes(tmp_path):
+    """Rigid weights (0 and 1) round to themselves: bytes, and nothing to measure."""
+    src = tmp_path / "rigid.glb"
+    assert run("cylinder", "-o", src, "--weights", "rigid").exit_code == 0
+    result = run("convert", src, "-o", tmp_path / "out.glb", "--compress")
+    assert result.exit_code == 0, result.output
+    assert "weights 8 bits" in result.output
+
+
+def test_keys_already_over_their_share_name_the_tolerance(cylinder, tmp_path):
+    result = run("convert", cylinder, "-o", tmp_path / "x.glb", "--compress", "--resample",
+                 "7.3", "--tolerance", "1e-6")
+    assert result.exit_code == 2, result.output
+    (last,) = result.output.strip().splitlines()  # the resampling is not said: one line
+    assert last.startswith("Error: --tolerance: clip 'bend' is already ")
+    assert last.endswith("(the keys take half of the tolerance)")
