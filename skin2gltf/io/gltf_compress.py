@@ -481,6 +481,7 @@ class CompressedBuilder(BufferBuilder):
             for sampler in animation["samplers"]:
                 if sampler.get("interpolation") == "LINEAR":
                     del sampler["interpolation"]  # the default: its bytes are saved
+        _short_numbers(doc)
         names = ([QUANTIZATION] if doc.get("meshes") else []) + (
             [MESHOPT] if self.fallback_size else [])
         if self.ranges:
@@ -516,6 +517,30 @@ def _grid_nodes(doc: dict, grids: dict[int, PositionGrid]) -> None:
         doc["nodes"].append({"mesh": node.pop("mesh"), "translation": grid.offset.tolist(),
                              "scale": [grid.scale] * 3})
         node.setdefault("children", []).append(len(doc["nodes"]) - 1)
+
+
+def _float32_text(values: list) -> list:
+    """Each number as the shortest decimal that reads back as the same float32: what a GPU
+    gets of it is unchanged, its JSON about half as long as float64's 17 digits."""
+    return [v if isinstance(v, int) else float(str(np.float32(v))) for v in values]
+
+
+def _short_numbers(doc: dict) -> None:
+    """Node transforms, accessor bounds and texture transforms written as float32 text."""
+    for node in doc.get("nodes", []):
+        for key in ("translation", "rotation", "scale"):
+            if key in node:
+                node[key] = _float32_text(node[key])
+    for acc in doc.get("accessors", []):
+        for key in ("min", "max"):
+            if key in acc and acc["componentType"] == _FLOAT:
+                acc[key] = _float32_text(acc[key])
+    for material in doc.get("materials", []):
+        for info in _texture_infos(material):
+            ext = info.get("extensions", {}).get(TEXTURE_TRANSFORM, {})
+            for key in ("offset", "scale"):
+                if key in ext:
+                    ext[key] = _float32_text(ext[key])
 
 
 def _fold(node: dict, grid: PositionGrid) -> None:
