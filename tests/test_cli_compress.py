@@ -3,11 +3,14 @@
 
 from __future__ import annotations
 
+import json
 import re
 
 import pytest
 from helpers.command import run
 from helpers.oracles import assert_valid
+
+from skin2gltf import __version__
 
 SUMMARY = re.compile(
     r"^compressed: bytes geometry [\d,]+ -> [\d,]+, keys [\d,]+ -> [\d,]+, images [\d,]+ -> "
@@ -80,3 +83,11 @@ def test_keys_already_over_their_share_name_the_tolerance(cylinder, tmp_path):
     (last,) = result.output.strip().splitlines()  # the resampling is not said: one line
     assert last.startswith("Error: --tolerance: clip 'bend' is already ")
     assert last.endswith("(the keys take half of the tolerance)")
+
+
+def test_the_generator_and_extension_lists_lead_the_json(cylinder, tmp_path):
+    out = tmp_path / "c.gltf"
+    assert run("convert", cylinder, "-o", out, "--compress", "--embed").exit_code == 0
+    doc = json.loads(out.read_text())
+    assert list(doc)[:3] == ["asset", "extensionsUsed", "extensionsRequired"]
+    assert doc["asset"] == {"version": "2.0", "generator": f"skin2gltf {__version__}"}

@@ -488,12 +488,13 @@ class CompressedBuilder(BufferBuilder):
             names.append(TEXTURE_TRANSFORM)
         used = doc.get("extensionsUsed", [])
         required = doc.get("extensionsRequired", [])
+        asset = doc["asset"]
         rest = {k: v for k, v in doc.items() if k not in ("asset", "extensionsUsed",
                                                           "extensionsRequired")}
         doc.clear()
         used = used + [n for n in names if n not in used]
         required = required + [n for n in names if n not in required]
-        doc.update({"asset": rest.pop("asset", None) or {"version": "2.0"},
+        doc.update({"asset": asset,
                     **({"extensionsUsed": used} if used else {}),
                     **({"extensionsRequired": required} if required else {}), **rest})
 
