@@ -1,22 +1,13 @@
-"""Geometry as small integers within an error budget, and the worst vertex error of a delivered
-file against the input: the math of ``convert --compress`` (the bytes are
+"""How far a delivered file is from the input, and the bits that keep it within a budget: the
+math of ``convert --compress`` (the integers are :mod:`skin2gltf.quantized`'s, the bytes
 :mod:`skin2gltf.io.gltf_compress`'s, the steps :mod:`skin2gltf.deliver`'s).
 
 Pure numpy on the model; no I/O. The promise: every vertex of every clip, posed as a viewer
 poses the written file (its integers dequantized as ``KHR_mesh_quantization`` says, its keys as
 the ``EXT_meshopt_compression`` filters decode them), stays within ``tolerance`` x the clip's
 bounding-box diagonal of where the **input** puts it (:func:`delivery_errors`).
-
-* Skinned positions share one uniform grid (:class:`PositionGrid`): ``p = offset + scale * q``
-  with ``q`` unsigned integers of ``bits`` bits, the same ``scale`` on every axis (a skinning
-  matrix then turns the rounding as it turns the mesh, and normals stay as they were). The
-  writer folds the grid into the inverse bind matrices (``IBM' = IBM @ D``, as gltfpack does):
-  glTF ignores a skinned mesh node's transform, so the node cannot carry it.
-* Weights are normalized unsigned bytes or shorts whose integers sum to exactly 255 or 65535 a
-  vertex (:func:`quantize_weights`): the rounding's remainder goes on the largest weight.
-* Morph position deltas are whole steps of the position grid (signed shorts).
-* :func:`choose_grid` picks the fewest position bits and the weight type whose measured skinned
-  error fits a budget.
+:func:`choose_geometry` picks the weight type and each grid's fewest position bits whose error
+fits a budget.
 """
 
 from __future__ import annotations
@@ -24,157 +15,24 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from numpy.typing import NDArray
 
 from .dtypes import F64
 from .evaluate import matrices
 from .keyerror import Poser, error_times, key_times, measure_count, spread_times
-from .rig import Animation, Mesh, Rig
+from .quantized import (
+    POSITION_BITS,
+    Geometry,
+    PositionGrid,
+    dequantize_weights,
+    grid_key,
+    position_grids,
+    quantize_weights,
+)
+from .rig import Animation, Rig
 from .skinning import flat_view
 
-#: Position bits tried, fewest first (stored as unsigned shorts whatever the bits).
-POSITION_BITS = tuple(range(10, 17))
-#: Weight types: normalized unsigned byte (8 bits) or short (16 bits).
-WEIGHT_BITS = (8, 16)
 #: Float64 bytes of posed vertices held at a time while measuring.
 _CHUNK_BYTES = 32 * 2**20
-
-
-@dataclass(frozen=True)
-class PositionGrid:
-    """Skinned positions as ``offset + scale * q``, q in 0 .. 2**bits - 1 (see the module)."""
-
-    offset: F64
-    scale: float
-    bits: int
-
-    def quantize(self, positions: F64) -> NDArray[np.uint16]:
-        """(V, 3) positions to (V, 3) uint16 grid steps (nearest, clipped to the grid)."""
-        q = np.rint((np.asarray(positions, np.float64) - self.offset) / self.scale)
-        return np.clip(q, 0, 2**self.bits - 1).astype(np.uint16)
-
-    def dequantize(self, q: NDArray) -> F64:
-        """Grid steps back to positions, in float64."""
-        return self.offset + self.scale * np.asarray(q, np.float64)
-
-    def deltas(self, deltas: F64) -> NDArray[np.int16] | None:
-        """(V, 3) morph deltas as whole int16 steps of the grid, or None if one does not fit."""
-        d = np.rint(np.asarray(deltas, np.float64) / self.scale)
-        if d.size and np.abs(d).max() > 32767:
-            return None
-        return d.astype(np.int16)
-
-    def matrix(self) -> F64:
-        """The 4x4 ``D`` with ``D @ [q; 1] = [offset + scale q; 1]``."""
-        d = np.eye(4) * self.scale
-        d[:3, 3], d[3, 3] = self.offset, 1.0
-        return d
-
-
-def _grid(points: list[F64], bits: int) -> PositionGrid | None:
-    if not points:
-        return None
-    allp = np.concatenate(points)
-    lo, hi = allp.min(axis=0), allp.max(axis=0)
-    extent = float((hi - lo).max())
-    scale = extent / (2**bits - 1) if extent > 0 else 1.0
-    return PositionGrid(lo, scale, bits)
-
-
-#: The key of the one grid every skinned mesh shares (see :func:`position_grids`).
-SKINNED = "skinned"
-
-
-def grid_key(mesh: Mesh, index: int) -> object:
-    """Which grid mesh part ``index`` of a rig is on: :data:`SKINNED`, or for a rigid part its
-    glTF mesh (``("group", g)``, or ``("part", index)`` for a part of its own)."""
-    if mesh.skin is not None:
-        return SKINNED
-    return ("group", mesh.group) if mesh.group is not None else ("part", index)
-
-
-def foldable(rig: Rig, node: int) -> bool:
-    """Whether a grid can go into the transform of ``node`` itself: it has no children and
-    no clip moves it (its morph weights may be animated)."""
-    moved = any(c.node == node and c.path != "weights" for a in rig.animations
-                for c in a.channels)
-    return not moved and not bool(np.any(rig.skeleton.parents == node))
-
-
-def position_grids(rig: Rig, bits: int) -> dict[object, PositionGrid]:
-    """Grids of ``bits`` bits: one over every skinned mesh's rest positions (the writer folds
-    it into the inverse bind matrices), one per rigid glTF mesh (the writer puts it on a node
-    of its own below the mesh's node, or, for a mesh with morph targets, whose node is the
-    target of their weights' channel, into that node's transform: :func:`foldable`). A rigid
-    mesh with morph targets on a node that is not foldable keeps float positions."""
-    points: dict[object, list[F64]] = {}
-    refused = set()
-    for k, m in enumerate(rig.meshes):
-        key = grid_key(m, k)
-        if m.skin is None and m.targets and not foldable(rig, m.node):
-            refused.add(key)
-        if m.positions.size:
-            points.setdefault(key, []).append(m.positions)
-    grids = {key: _grid(p, bits) for key, p in points.items() if key not in refused}
-    return {key: g for key, g in grids.items() if g is not None}
-
-
-def quantize_weights(weights: F64, bits: int) -> NDArray:
-    """(V, K) weights (rows summing to 1) as normalized integers of ``bits`` (8 or 16) bits
-    whose rows sum to exactly the type's largest value: rounded, and the remainder put on each
-    row's largest weight. Returns uint8 or uint16 (V, K)."""
-    top = 2**bits - 1
-    w = np.asarray(weights, np.float64)
-    q = np.rint(w * top).astype(np.int64)
-    if w.shape[1]:
-        rows = np.arange(w.shape[0])
-        big = np.argmax(w, axis=1)
-        q[rows, big] += top - q.sum(axis=1)
-        q[rows, big] = np.clip(q[rows, big], 0, top)
-    return q.astype(np.uint8 if bits == 8 else np.uint16)
-
-
-def dequantize_weights(q: NDArray) -> F64:
-    """Normalized unsigned integers back to weights: ``c / max`` as glTF decodes them."""
-    return np.asarray(q, np.float64) / float(np.iinfo(q.dtype).max)
-
-
-@dataclass(frozen=True)
-class Geometry:
-    """How the geometry is stored: the position grids (:func:`position_grids`; a mesh whose
-    key has none keeps float positions) and the weights' bits."""
-
-    grids: dict[object, PositionGrid]
-    weight_bits: int
-
-    def grid(self, mesh: Mesh, index: int) -> PositionGrid | None:
-        """The grid of mesh part ``index``, or None."""
-        return self.grids.get(grid_key(mesh, index))
-
-
-def dequantized(rig: Rig, geometry: Geometry) -> Rig:
-    """``rig`` as a viewer sees it once stored with ``geometry``: positions on their grid,
-    morph position deltas in whole steps, weights rounded (the inverse bind matrices
-    unchanged: ``IBM @ D @ q`` is ``IBM @ (offset + scale q)``). Normals and the other
-    attributes are as they are (they do not move a vertex)."""
-    meshes = [_dequantized_mesh(m, geometry.grid(m, k), geometry.weight_bits)
-              for k, m in enumerate(rig.meshes)]
-    return replace(rig, meshes=meshes)
-
-
-def _dequantized_mesh(m: Mesh, g: PositionGrid | None, weight_bits: int) -> Mesh:
-    positions = g.dequantize(g.quantize(m.positions)) if g is not None else m.positions
-    targets = []
-    for tg in m.targets:
-        tg = dict(tg)
-        d = g.deltas(tg["POSITION"]) if g is not None else None
-        if d is not None:
-            tg["POSITION"] = d * g.scale
-        targets.append(tg)
-    weights = m.weights
-    if m.skin is not None:
-        weights = dequantize_weights(quantize_weights(m.weights, weight_bits))
-    return replace(m, positions=positions, weights=weights, targets=targets)
 
 
 # --- measuring ------------------------------------------------------------------------------------

@@ -22,10 +22,11 @@ import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from .compress import DeliveryError, choose_geometry, delivery_errors, dequantized
+from .compress import DeliveryError, choose_geometry, delivery_errors
 from .errors import Skin2GltfError
 from .io.gltf_compress import Encoding, compressed_document, decoded_keys, part_bytes
 from .io.gltf_write import build_document, json_bytes, write_document
+from .quantized import dequantized
 from .rig import Rig
 from .simplify import simplify_rig
 from .skinning import with_max_influences

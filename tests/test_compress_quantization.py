@@ -1,6 +1,7 @@
-"""skin2gltf.compress: weights that sum to exactly 1, the position grid, the bits chosen for a
-budget and the error measured against the input (expected values from the formulas of
-KHR_mesh_quantization and from independent float64 skinning, helpers/reference.py)."""
+"""skin2gltf.quantized and skin2gltf.compress: weights that sum to exactly 1, the position
+grid, the bits chosen for a budget and the error measured against the input (expected values
+from the formulas of KHR_mesh_quantization and from independent float64 skinning,
+helpers/reference.py)."""
 
 from __future__ import annotations
 
@@ -11,10 +12,9 @@ import pytest
 from helpers.reference import lbs, skin_matrices, world_frames
 from helpers.rigs import star_rig
 
-from skin2gltf.compress import (
+from skin2gltf.compress import choose_geometry, delivery_errors
+from skin2gltf.quantized import (
     Geometry,
-    choose_geometry,
-    delivery_errors,
     dequantize_weights,
     dequantized,
     position_grids,

@@ -2,8 +2,9 @@
 views (``convert --compress``).
 
 Knows the bytes only; what is quantized how finely is chosen in :mod:`skin2gltf.compress` and
-comes in as an :class:`Encoding`. The document is :mod:`skin2gltf.io.gltf_write`'s (every node,
-mesh, material, texture, image, clip, name and extra as the plain writer writes them), built
+comes in as an :class:`Encoding` (the integers from :mod:`skin2gltf.quantized`). The document
+is :mod:`skin2gltf.io.gltf_write`'s (every node, mesh, material, texture, image, clip, name
+and extra as the plain writer writes them), built
 with :class:`CompressedBuilder`, which writes:
 
 * skinned positions as unsigned shorts on the grid of ``encoding.geometry`` (8-byte rows), the
@@ -39,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import quat
-from ..compress import Geometry, PositionGrid, quantize_weights
+from ..quantized import Geometry, PositionGrid, quantize_weights
 from ..rig import Mesh, Rig
 from ..skinning import limit_influences
 from .gltf_json import json_entries
@@ -502,7 +503,7 @@ class CompressedBuilder(BufferBuilder):
 def _grid_nodes(doc: dict, grids: dict[int, PositionGrid]) -> None:
     """Place the grid of every rigid mesh with grid positions: into the transform of its node
     when the mesh has morph targets (its node, the target of their weights' channel, has no
-    children and no moving channel: :func:`skin2gltf.compress.foldable`), else on a new node
+    children and no moving channel: :func:`skin2gltf.quantized.foldable`), else on a new node
     below its node that carries the mesh and the grid as translation and uniform scale."""
     for node in list(doc.get("nodes", [])):
         mi = node.get("mesh")
