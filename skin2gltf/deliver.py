@@ -22,10 +22,11 @@ import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from .compress import DeliveryError, choose_geometry, delivery_errors, dequantized
+from .compress import DeliveryError, choose_geometry, delivery_errors
 from .errors import Skin2GltfError
 from .io.gltf_compress import Encoding, compressed_document, decoded_keys, part_bytes
 from .io.gltf_write import build_document, json_bytes, write_document
+from .quantized import dequantized
 from .rig import Rig
 from .simplify import simplify_rig
 from .skinning import with_max_influences
@@ -89,10 +90,18 @@ def prepare(rig: Rig, tolerance: float = DEFAULT_TOLERANCE, max_influences: int 
     reference = with_max_influences(source, max_influences)
     seconds = {"keys": 0.0, "geometry": 0.0, "check": 0.0}
     made: dict[float, tuple] = {}
+    best: tuple | None = None
     for filters, shrink in TRIES:
         if shrink not in made:
             t0 = time.perf_counter()
-            simple, key_error = _simplified(rig, source, 0.5 * shrink * tolerance, max_influences)
+            try:
+                simple, key_error = _simplified(rig, source, 0.5 * shrink * tolerance,
+                                                max_influences)
+            except Skin2GltfError as e:
+                if best is not None:  # a retry's smaller share is refused: keep the best
+                    break
+                raise Skin2GltfError(f"{e.message} (the keys take half of the tolerance)",
+                                     option="tolerance", where=e.where) from None
             t1 = time.perf_counter()
             geometry, _ = choose_geometry(reference,
                                           GEOMETRY_SHARE * shrink * (tolerance - key_error))
@@ -106,8 +115,12 @@ def prepare(rig: Rig, tolerance: float = DEFAULT_TOLERANCE, max_influences: int 
         shown = with_max_influences(simple, max_influences)
         errors = delivery_errors(reference, decoded_keys(dequantized(shown, geometry), encoding))
         seconds["check"] += time.perf_counter() - t2
-        if all(e.relative <= tolerance for e in errors):
+        worst = max((e.relative for e in errors), default=0.0)
+        if best is None or worst < best[0]:
+            best = (worst, simple, encoding, errors)
+        if worst <= tolerance:
             break
+    _, simple, encoding, errors = best
     return Delivery(simple, encoding, tolerance, errors, seconds=seconds)
 
 
@@ -143,13 +156,14 @@ def report_lines(delivery: Delivery) -> list[str]:
     one line per clip and the time each step took."""
     g = delivery.encoding.geometry
     bits = sorted({grid.bits for grid in g.grids.values()})
+    shown = f"{bits[0]} to {bits[-1]}" if len(bits) > 1 else str(bits[0]) if bits else "float"
     worst = delivery.worst
     where = f" ({worst.clip})" if worst is not None and len(delivery.errors) > 1 else ""
     error = worst.relative if worst is not None else 0.0
     lines = [f"compressed: bytes {_sizes(delivery.before, delivery.after)}; worst vertex error "
              f"{error:.3g} x diagonal against the input{where}, within "
              f"{delivery.tolerance:g}; positions "
-             f"{'/'.join(map(str, bits)) or 'float'} bits, weights {g.weight_bits} bits"]
+             f"{shown} bits, weights {g.weight_bits} bits"]
     for e in delivery.errors:
         lines.append(f"  {e.clip}: worst vertex error {e.worst:.3g} m = {e.relative:.3g} x "
                      f"diagonal against the input (measured at {e.times:,} times)")

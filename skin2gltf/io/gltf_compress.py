@@ -2,8 +2,9 @@
 views (``convert --compress``).
 
 Knows the bytes only; what is quantized how finely is chosen in :mod:`skin2gltf.compress` and
-comes in as an :class:`Encoding`. The document is :mod:`skin2gltf.io.gltf_write`'s (every node,
-mesh, material, texture, image, clip, name and extra as the plain writer writes them), built
+comes in as an :class:`Encoding` (the integers from :mod:`skin2gltf.quantized`). The document
+is :mod:`skin2gltf.io.gltf_write`'s (every node, mesh, material, texture, image, clip, name
+and extra as the plain writer writes them), built
 with :class:`CompressedBuilder`, which writes:
 
 * skinned positions as unsigned shorts on the grid of ``encoding.geometry`` (8-byte rows), the
@@ -39,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import quat
-from ..compress import Geometry, PositionGrid, quantize_weights
+from ..quantized import Geometry, PositionGrid, quantize_weights
 from ..rig import Mesh, Rig
 from ..skinning import limit_influences
 from .gltf_json import json_entries
@@ -272,19 +273,21 @@ class CompressedBuilder(BufferBuilder):
     # -- views: pooled and compressed where meshopt takes the rows, plain otherwise
 
     def view(self, raw: bytes | np.ndarray, target: int | None = None,
-             stride: int | None = None, filter_name: str | None = None) -> int:
+             stride: int | None = None, filter_name: str | None = None,
+             semantic: str | None = None) -> int:
         """The view of ``raw`` (an array of rows, or bytes kept plain, e.g. an image); the
-        accessor's offset in it is left in ``_offset``."""
+        accessor's offset in it is left in ``_offset``. Rows of one ``semantic`` (a vertex
+        attribute's name) share a view: alike data compresses best together."""
         self._offset = 0
         if isinstance(raw, np.ndarray) and raw.size:
             stride = stride or raw.nbytes // raw.shape[0]
             if target == ELEMENT_ARRAY_BUFFER or (stride % 4 == 0 and stride <= 256):
-                return self._pooled(raw, stride, target, filter_name)
+                return self._pooled(raw, stride, target, filter_name, semantic)
         return super().view(raw, target)
 
     def _pooled(self, raw: np.ndarray, stride: int, target: int | None,
-                filter_name: str | None) -> int:
-        kind = (target, stride, filter_name)
+                filter_name: str | None, semantic: str | None) -> int:
+        kind = (target, stride, filter_name, semantic)
         if kind not in self.pools:
             self.doc["bufferViews"].append({})
             self.pools[kind] = (len(self.doc["bufferViews"]) - 1, [])
@@ -299,9 +302,11 @@ class CompressedBuilder(BufferBuilder):
             self.doc["accessors"][index]["byteOffset"] = self._offset
         return index
 
-    def _attribute(self, stream: _Stream, target: int | None = ARRAY_BUFFER) -> int:
-        """An accessor over ``stream``'s rows."""
-        view = self.view(stream.rows, target, stream.rows.shape[1], stream.filter_name)
+    def _attribute(self, stream: _Stream, target: int | None = ARRAY_BUFFER,
+                   semantic: str | None = None) -> int:
+        """An accessor over ``stream``'s rows (of the vertex attribute ``semantic``)."""
+        view = self.view(stream.rows, target, stream.rows.shape[1], stream.filter_name,
+                         semantic)
         acc = {"bufferView": view, "componentType": stream.component,
                "count": int(stream.rows.shape[0]), "type": _TYPE[stream.width]}
         if self._offset:
@@ -317,7 +322,7 @@ class CompressedBuilder(BufferBuilder):
     def _compress_pools(self) -> None:
         import meshopt
 
-        for (target, stride, filter_name), (view, rows) in self.pools.items():
+        for (target, stride, filter_name, _), (view, rows) in self.pools.items():
             raw = np.concatenate(rows)
             if target == ELEMENT_ARRAY_BUFFER:
                 data, mode, count = meshopt.encode_gltf_buffer(raw, "TRIANGLES"), "TRIANGLES", \
@@ -375,7 +380,8 @@ class CompressedBuilder(BufferBuilder):
         rows = np.hstack([st.rows for st in [*streams.values(), *(
             t for tg in targets for t in tg.values())]])
         order, indices = _reordered(rows, mesh.faces)
-        attrs = {name: self._attribute(_taken(st, order)) for name, st in streams.items()}
+        attrs = {name: self._attribute(_taken(st, order), semantic=name)
+                 for name, st in streams.items()}
         if grid is not None and mesh.skin is None:
             self.rigid_grids[attrs["POSITION"]] = grid
         prim: dict = {"attributes": attrs}
@@ -384,8 +390,8 @@ class CompressedBuilder(BufferBuilder):
         else:
             prim["mode"] = 0
         if targets:
-            prim["targets"] = [{key: self._attribute(_taken(st, order)) for key, st in tg.items()}
-                               for tg in targets]
+            prim["targets"] = [{key: self._attribute(_taken(st, order), semantic=f"target {key}")
+                                for key, st in tg.items()} for tg in targets]
         return prim
 
     def _streams(self, mesh: Mesh, grid: PositionGrid | None, color_weights: bool,
@@ -472,34 +478,81 @@ class CompressedBuilder(BufferBuilder):
             doc["buffers"].append({"byteLength": self.fallback_size + (-self.fallback_size) % 4,
                                    "extensions": {MESHOPT: {"fallback": True}}})
         _grid_nodes(doc, self.rigid_grids)
-        names = [QUANTIZATION] + ([MESHOPT] if self.fallback_size else [])
+        for animation in doc.get("animations", []):
+            for sampler in animation["samplers"]:
+                if sampler.get("interpolation") == "LINEAR":
+                    del sampler["interpolation"]  # the default: its bytes are saved
+        _short_numbers(doc)
+        names = ([QUANTIZATION] if doc.get("meshes") else []) + (
+            [MESHOPT] if self.fallback_size else [])
         if self.ranges:
             names.append(TEXTURE_TRANSFORM)
         used = doc.get("extensionsUsed", [])
         required = doc.get("extensionsRequired", [])
+        asset = doc["asset"]
         rest = {k: v for k, v in doc.items() if k not in ("asset", "extensionsUsed",
                                                           "extensionsRequired")}
         doc.clear()
-        doc.update({"asset": rest.pop("asset", None) or {"version": "2.0"},
-                    "extensionsUsed": used + [n for n in names if n not in used],
-                    "extensionsRequired": required + [n for n in names if n not in required],
-                    **rest})
+        used = used + [n for n in names if n not in used]
+        required = required + [n for n in names if n not in required]
+        doc.update({"asset": asset,
+                    **({"extensionsUsed": used} if used else {}),
+                    **({"extensionsRequired": required} if required else {}), **rest})
 
 
 def _grid_nodes(doc: dict, grids: dict[int, PositionGrid]) -> None:
-    """Move every rigid mesh with grid positions to a new node below its node, carrying the
-    grid as translation and uniform scale."""
+    """Place the grid of every rigid mesh with grid positions: into the transform of its node
+    when the mesh has morph targets (its node, the target of their weights' channel, has no
+    children and no moving channel: :func:`skin2gltf.quantized.foldable`), else on a new node
+    below its node that carries the mesh and the grid as translation and uniform scale."""
     for node in list(doc.get("nodes", [])):
         mi = node.get("mesh")
         if mi is None or "skin" in node:
             continue
-        position = doc["meshes"][mi]["primitives"][0]["attributes"]["POSITION"]
-        grid = grids.get(position)
+        primitives = doc["meshes"][mi]["primitives"]
+        grid = grids.get(primitives[0]["attributes"]["POSITION"])
         if grid is None:
+            continue
+        if any("targets" in p for p in primitives):
+            _fold(node, grid)
             continue
         doc["nodes"].append({"mesh": node.pop("mesh"), "translation": grid.offset.tolist(),
                              "scale": [grid.scale] * 3})
         node.setdefault("children", []).append(len(doc["nodes"]) - 1)
+
+
+def _float32_text(values: list) -> list:
+    """Each number as the shortest decimal that reads back as the same float32: what a GPU
+    gets of it is unchanged, its JSON about half as long as float64's 17 digits."""
+    return [v if isinstance(v, int) else float(str(np.float32(v))) for v in values]
+
+
+def _short_numbers(doc: dict) -> None:
+    """Node transforms, accessor bounds and texture transforms written as float32 text."""
+    for node in doc.get("nodes", []):
+        for key in ("translation", "rotation", "scale"):
+            if key in node:
+                node[key] = _float32_text(node[key])
+    for acc in doc.get("accessors", []):
+        for key in ("min", "max"):
+            if key in acc and acc["componentType"] == _FLOAT:
+                acc[key] = _float32_text(acc[key])
+    for material in doc.get("materials", []):
+        for info in _texture_infos(material):
+            ext = info.get("extensions", {}).get(TEXTURE_TRANSFORM, {})
+            for key in ("offset", "scale"):
+                if key in ext:
+                    ext[key] = _float32_text(ext[key])
+
+
+def _fold(node: dict, grid: PositionGrid) -> None:
+    """The node's TRS followed by the grid's (translation ``offset``, uniform scale ``s``):
+    ``T R S T_o s = T(t + R (S * offset)) R (S s)``."""
+    t = np.asarray(node.get("translation", [0.0, 0.0, 0.0]), np.float64)
+    r = np.asarray(node.get("rotation", [0.0, 0.0, 0.0, 1.0]), np.float64)
+    sc = np.asarray(node.get("scale", [1.0, 1.0, 1.0]), np.float64)
+    node["translation"] = (t + quat.rotate(r, sc * grid.offset)).tolist()
+    node["scale"] = (sc * grid.scale).tolist()
 
 
 def _taken(stream: _Stream, order: np.ndarray) -> _Stream:
