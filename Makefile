@@ -5,6 +5,7 @@ BIN    := $(VENV)/bin
 SK     := $(BIN)/skin2gltf
 PY_STAMP   := $(VENV)/.installed
 NODE_STAMP := tests/js/node_modules/.installed
+WEB_STAMP  := web/node_modules/.installed
 DEB_STAMP  := $(VENV)/.debian
 # OSMesa for the renderer; headless Chromium (WebGL2 through SwiftShader) for the page tests.
 DEBIAN_PACKAGES := libosmesa6 chromium-headless-shell
@@ -31,7 +32,12 @@ $(NODE_STAMP): tests/js/package.json
 	cd tests/js && npm install --no-package-lock --no-audit --no-fund --loglevel=error
 	touch $@
 
-setup: $(PY_STAMP) $(DEB_STAMP) $(NODE_STAMP)
+# three.js for `preview -o page.html` (the page inlines it): the product's own npm package.
+$(WEB_STAMP): web/package.json
+	cd web && npm install --no-package-lock --no-audit --no-fund --loglevel=error
+	touch $@
+
+setup: $(PY_STAMP) $(DEB_STAMP) $(NODE_STAMP) $(WEB_STAMP)
 
 # ---- batch conversion: make batch SRC=dir DST=dir [JOBS=N] [SHARD=K/N] [BATCH_OPTIONS=...] --
 # `skin2gltf batch` plans (what changed since the last run, by content) and converts in a pool
@@ -54,8 +60,8 @@ DEMO := out/cylinder.glb out/cylinder_rigid.glb out/cylinder_step.gltf out/cylin
         out/cylinder_sheet.png out/cylinder_rigid_weights.png out/cylinder_linear_weights.png \
         out/cylinder_skeleton.png out/cylinder.gif out/monster.png out/monster_walk.gif \
         out/monster_sheet.png out/cylinder_twist.glb out/deformers_twist.png \
-        out/deformers_bend.png out/cylinder_cor.pc2
-$(DEMO): | $(PY_STAMP) $(DEB_STAMP)
+        out/deformers_bend.png out/cylinder_cor.pc2 out/monster_walk.html
+$(DEMO): | $(PY_STAMP) $(DEB_STAMP) $(WEB_STAMP)
 
 out/cylinder.glb: $(SOURCES)
 	@mkdir -p out
@@ -85,6 +91,8 @@ out/monster.png: out/monster_walk.glb
 	$(SK) preview $< -o $@ --time 0.5 --size 640x480 -q
 out/monster_walk.gif: out/monster_walk.glb
 	$(SK) preview $< -o $@ --fps 12 --size 480x320 --camera side -q
+out/monster_walk.html: out/monster_walk.glb
+	$(SK) preview $< -o $@ --camera side -q
 out/monster_sheet.png: out/monster_walk.glb
 	$(SK) preview $< -o $@ --sheet 4x2 --end 2.75 --size 320x240 --camera three-quarter -q
 
