@@ -41,7 +41,7 @@ from . import deformers, quat, transforms
 from .deformers import Deformer
 from .dtypes import F64, I64
 from .errors import Skin2GltfError
-from .evaluate import as_deformer, evaluate
+from .evaluate import as_deformer, evaluate, matrices
 from .geometry import is_closed, segment_distance, signed_volume, unique_edges
 from .rig import Animation, Rig
 from .skinning import flat_view
@@ -155,6 +155,29 @@ class _MeshData:
         self.tri_weights = vals
 
 
+#: Scales closer to 1 than this are float32 rounding of rigid inverse bind matrices.
+UNIT_SCALE = 1e-5
+
+
+def bind_scales(flat: Rig) -> list[float]:
+    """The uniform scale from each mesh's stored positions to its bind pose, for every mesh of
+    the flat view ``flat``: the cube root of the skinning matrices' determinant at the rest
+    pose (the median over the joints the mesh uses). 1 for most files; a file whose inverse
+    bind matrices carry a scale (a rig exported in centimetres; quantized positions, which
+    KHR_mesh_quantization dequantizes through them) has its rest shape measured in the units
+    it is posed in. A scale within float32 rounding of 1 (:data:`UNIT_SCALE`), or whose
+    determinant is not positive and finite, counts as 1."""
+    _, skin = matrices(flat, None, np.zeros(1))
+    dets = np.abs(np.linalg.det(skin[0, :, :3, :3]))
+    out = []
+    for m in flat.meshes:
+        used = np.unique(m.joints[m.weights > 0])
+        d = dets[used] if used.size else np.ones(1)
+        s = float(np.cbrt(np.median(d)))
+        out.append(s if np.isfinite(s) and s > 0.0 and abs(s - 1.0) > UNIT_SCALE else 1.0)
+    return out
+
+
 def _frame_metrics(data: list[_MeshData], posed: list[F64], q: F64) -> dict[str, Any]:
     """Metrics of F frames: dict of (F,) arrays (or None) for the mesh-wide metrics."""
     f = q.shape[0]
@@ -248,7 +271,8 @@ def quality_report(
         raise Skin2GltfError(f"cylinder: {cylinder!r} is not 'auto', None or a CylinderInfo")
     nodes = rig.skins[0].joints[list(info.joints)] if info is not None else None
     rig = flat_view(rig)
-    data = [_MeshData(x.positions, x.faces, x.joints, x.weights) for x in rig.meshes]
+    data = [_MeshData(x.positions * s, x.faces, x.joints, x.weights)
+            for x, s in zip(rig.meshes, bind_scales(rig), strict=True)]
     nv = max(1, sum(x.positions.shape[0] for x in rig.meshes))
     chunk = frames_per_chunk or max(1, (1 << 20) // nv)
     cols: dict[str, list] = {k: [] for k in FRAME_KEYS[1:]}
