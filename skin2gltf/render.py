@@ -24,7 +24,9 @@ from typing import Any
 
 import numpy as np
 
+from . import offscreen
 from .geometry import vertex_normals
+from .offscreen import add_at
 
 __all__ = [
     "BACKGROUND",
@@ -737,7 +739,7 @@ def _import_pyrender():
                 f"PYOPENGL_PLATFORM={wanted} took effect; render in a fresh process"
             )
     try:
-        import pyrender
+        pyrender = offscreen.load()
     except Exception as exc:  # missing libOSMesa shows up as AttributeError or ImportError
         raise RendererUnavailable(
             f"cannot load pyrender with PYOPENGL_PLATFORM={wanted}: {exc!r}. Headless "
@@ -1001,19 +1003,18 @@ def _static_scene(pyrender, view: _View, mode: str) -> tuple[Any, Any]:
     two directional lights fixed to it and the floor. Returns the scene and the camera node."""
     bg = [c / 255.0 for c in BACKGROUND] + [1.0]
     pscene = pyrender.Scene(bg_color=bg, ambient_light=[0.28, 0.28, 0.30])
-    cam_node = pscene.add(
+    cam_node = add_at(
+        pscene,
         pyrender.PerspectiveCamera(
             yfov=view.yfov, aspectRatio=view.aspect, znear=view.znear, zfar=view.zfar
         ),
-        pose=view.poses[0],
+        view.poses[0],
     )
     right, up, fwd = view.poses[0, :3, 0], view.poses[0, :3, 1], -view.poses[0, :3, 2]
-    pscene.add(
-        pyrender.DirectionalLight(intensity=3.2), pose=_light_pose(fwd - 0.9 * up - 0.5 * right)
-    )
-    pscene.add(
-        pyrender.DirectionalLight(intensity=1.1), pose=_light_pose(fwd + 0.3 * up + 0.9 * right)
-    )
+    add_at(pscene, pyrender.DirectionalLight(intensity=3.2),
+           _light_pose(fwd - 0.9 * up - 0.5 * right))
+    add_at(pscene, pyrender.DirectionalLight(intensity=1.1),
+           _light_pose(fwd + 0.3 * up + 0.9 * right))
     f_pos, f_nrm, f_col, f_faces = _floor_geometry(view, unlit=mode == "weights")
     floor = pyrender.Primitive(
         positions=f_pos,
@@ -1022,7 +1023,7 @@ def _static_scene(pyrender, view: _View, mode: str) -> tuple[Any, Any]:
         indices=f_faces.astype(np.uint32),
         material=_material(pyrender, (1.0, 1.0, 1.0, 1.0)),
     )
-    pscene.add(pyrender.Mesh([floor]))
+    add_at(pscene, pyrender.Mesh([floor]), np.eye(4))
     return pscene, cam_node
 
 
@@ -1110,7 +1111,7 @@ def _render_each(renderer, pscene, cam_node, frames: _Frames, indices: list[int]
         for node in dynamic:
             pscene.remove_node(node)
         pscene.set_pose(cam_node, frames.view.poses[fi])
-        dynamic = [pscene.add(pyrender.Mesh([p])) for p in frames.primitives(fi)]
+        dynamic = [add_at(pscene, pyrender.Mesh([p]), np.eye(4)) for p in frames.primitives(fi)]
         color, _depth = renderer.render(pscene, flags=flags)
         image = _downsample(np.asarray(color), ss)
         if stamp:

@@ -1,0 +1,211 @@
+"""pyrender 0.1.45 for headless previews, loaded without what a preview does not use.
+
+``import pyrender`` costs about 1.8 s, most of it in modules a preview never calls:
+
+- pyrender's ``__init__`` imports its interactive ``Viewer`` (pyglet's windows, imageio);
+- ``pyrender.mesh`` and ``pyrender.scene`` import trimesh (1 s: it pulls scipy.spatial,
+  scipy.sparse and networkx) for ``Mesh.from_trimesh``, ``Scene.from_trimesh_scene`` and
+  ``Scene.bounds``;
+- ``pyrender.scene`` keeps its node tree in a networkx ``DiGraph`` (0.3 s to import);
+- ``pyrender.node`` converts matrices to quaternions with ``trimesh.transformations`` when a
+  node is given a pose at construction, or computes the matrix from them when it has none.
+
+:func:`load` imports only pyrender's submodules that render offscreen (``offscreen``, ``scene``,
+``mesh``, ``primitive``, ``material``, ``light``, ``camera``, ``sampler``, ``texture``,
+``constants``); its package ``__init__`` runs, importing the viewer, the first time anything
+asks the package for a name (``pyrender.Viewer``). While those submodules import, ``trimesh``,
+``trimesh.transformations`` and ``networkx`` stand in as :class:`Deferred` modules that import
+the real module the first time pyrender touches them, so nothing changes in what pyrender
+does: whatever needs trimesh or networkx gets them, only later. :class:`TreeScene` is a
+``pyrender.Scene`` whose node tree is a parent map instead of a ``DiGraph``, and
+:func:`add_at` gives a node its pose without the quaternion round trip, so a preview touches
+neither. After :func:`load`, ``sys.modules`` holds no stand-in: a later ``import trimesh``
+(bone heat) is the ordinary one, and the stand-ins pyrender's modules keep answer from it.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import sys
+import types
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+
+__all__ = ["DEFERRED", "PYRENDER_MODULES", "Deferred", "TreeScene", "add_at", "load"]
+
+#: Modules that stand in while pyrender's submodules import (see :class:`Deferred`).
+DEFERRED: tuple[str, ...] = ("trimesh", "trimesh.transformations", "networkx")
+#: pyrender's submodules an offscreen preview uses, in import order.
+PYRENDER_MODULES: tuple[str, ...] = (
+    "constants", "camera", "light", "sampler", "texture", "material", "primitive", "mesh",
+    "node", "scene", "renderer", "offscreen")
+
+
+class Deferred(types.ModuleType):
+    """Stands in for the module ``__name__`` until an attribute is first asked for; then the
+    real module is imported (the ordinary way, from ``sys.modules`` or by loading it) and
+    answers every attribute from then on."""
+
+    def __getattr__(self, attr: str) -> Any:
+        if attr.startswith("__") and attr.endswith("__"):
+            raise AttributeError(attr)  # probes (copy, inspect) load nothing
+        name = object.__getattribute__(self, "__name__")
+        if sys.modules.get(name) is self:
+            del sys.modules[name]  # touched while pyrender imports: the real one from now on
+        return getattr(importlib.import_module(name), attr)
+
+
+@contextmanager
+def _standing_in(names: tuple[str, ...]) -> Iterator[None]:
+    """While in the block, each of ``names`` not yet imported is a :class:`Deferred` in
+    ``sys.modules`` (a package's stand-in holds its submodules' stand-ins as attributes, as
+    ``import a.b as c`` reads them); afterwards ``sys.modules`` is as it was."""
+    added: dict[str, Deferred] = {}
+    for name in names:
+        if name not in sys.modules:
+            added[name] = sys.modules[name] = Deferred(name)
+            parent, _, leaf = name.rpartition(".")
+            if parent in added:
+                setattr(added[parent], leaf, added[name])
+    try:
+        yield
+    finally:
+        for name, module in added.items():
+            if sys.modules.get(name) is module:
+                del sys.modules[name]
+
+
+def _uninitialised_package(name: str) -> types.ModuleType:
+    """The package ``name`` in ``sys.modules`` without its ``__init__`` run: its submodules
+    import as usual, and the ``__init__`` runs the first time the package is asked for a name
+    it does not hold yet."""
+    module = sys.modules.get(name)
+    if module is not None:
+        return module
+    spec = importlib.util.find_spec(name)
+    if spec is None or spec.loader is None:
+        raise ImportError(f"No module named {name!r}", name=name)
+    package = importlib.util.module_from_spec(spec)
+
+    def complete(attr: str) -> Any:
+        del package.__dict__["__getattr__"]
+        spec.loader.exec_module(package)  # type: ignore[union-attr]
+        return getattr(package, attr)
+
+    package.__dict__["__getattr__"] = complete
+    sys.modules[name] = package
+    return package
+
+
+def load() -> types.SimpleNamespace:
+    """pyrender's classes and flags a preview uses, as a namespace (``Scene`` is
+    :class:`TreeScene`), imported as the module docstring says."""
+    if "pyrender" in sys.modules and "__getattr__" not in vars(sys.modules["pyrender"]):
+        return _namespace()  # the whole of pyrender is there already
+    package = _uninitialised_package("pyrender")
+    try:
+        with _standing_in(DEFERRED):
+            for sub in PYRENDER_MODULES:
+                importlib.import_module(f"pyrender.{sub}")
+    except BaseException:
+        if vars(package).get("__getattr__") is not None:
+            sys.modules.pop("pyrender", None)  # a failed import leaves no half package
+        raise
+    return _namespace()
+
+
+#: The names :func:`load` gives, each from the pyrender submodule that defines it.
+_NAMES: dict[str, str] = {
+    "PerspectiveCamera": "camera", "DirectionalLight": "light", "Sampler": "sampler",
+    "Texture": "texture", "MetallicRoughnessMaterial": "material", "Primitive": "primitive",
+    "Mesh": "mesh", "Node": "node", "OffscreenRenderer": "offscreen",
+    "RenderFlags": "constants"}
+_TREE_SCENES: dict[type, type] = {}
+
+
+def _namespace() -> types.SimpleNamespace:
+    found = {name: getattr(sys.modules[f"pyrender.{sub}"], name) for name, sub in _NAMES.items()}
+    scene_class = sys.modules["pyrender.scene"].Scene
+    if scene_class not in _TREE_SCENES:
+        _TREE_SCENES[scene_class] = type("TreeScene", (TreeScene, scene_class),
+                                         {"__module__": __name__})
+    return types.SimpleNamespace(**found, Scene=_TREE_SCENES[scene_class])
+
+
+class _ParentMap:
+    """What ``pyrender.Scene`` asks of its ``networkx.DiGraph``: pyrender adds each node with
+    one edge, to its parent node or to ``'world'``, so the graph is a tree, kept here as a
+    map from each node to its parent."""
+
+    def __init__(self) -> None:
+        self.parent: dict[Any, Any] = {"world": None}
+
+    def add_node(self, node: Any) -> None:
+        self.parent.setdefault(node, None)
+
+    def add_edge(self, node: Any, parent: Any) -> None:
+        self.parent[node] = parent
+
+    def neighbors(self, node: Any) -> Iterator[Any]:
+        return iter(() if self.parent[node] is None else (self.parent[node],))
+
+    def remove_node(self, node: Any) -> None:
+        del self.parent[node]
+
+    def path_to_world(self, node: Any) -> list[Any]:
+        """The nodes from ``node`` up to ``'world'``, both included (networkx's
+        ``shortest_path(graph, node, 'world')`` on a tree)."""
+        path = [node]
+        while path[-1] != "world":
+            path.append(self.parent[path[-1]])
+        return path
+
+
+class TreeScene:
+    """Mixed into ``pyrender.Scene`` by :func:`load` (as its ``Scene``): the scene keeps its
+    node tree without networkx (see :class:`_ParentMap`); everything else is pyrender's."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        with _graph_free():
+            super().__init__(*args, **kwargs)
+
+    def clear(self) -> None:
+        with _graph_free():
+            super().clear()  # type: ignore[misc]
+
+    def get_pose(self, node: Any) -> np.ndarray:
+        if node not in self.nodes:  # type: ignore[attr-defined]
+            raise ValueError("Node must already be in scene")
+        cache = self._path_cache  # type: ignore[attr-defined]
+        if node not in cache:
+            cache[node] = self._digraph.path_to_world(node)  # type: ignore[attr-defined]
+        pose = np.eye(4)
+        for n in cache[node][:-1]:
+            pose = np.dot(n.matrix, pose)
+        return pose
+
+
+@contextmanager
+def _graph_free() -> Iterator[None]:
+    """pyrender.Scene's ``__init__`` and ``clear`` make ``nx.DiGraph()`` and add ``'world'``
+    to it: within this block its module's ``nx`` makes a :class:`_ParentMap` instead."""
+    module = sys.modules["pyrender.scene"]
+    saved = module.__dict__.get("nx")
+    module.nx = types.SimpleNamespace(DiGraph=_ParentMap)
+    try:
+        yield
+    finally:
+        module.nx = saved
+
+
+def add_at(scene: Any, obj: Any, pose: np.ndarray) -> Any:
+    """Add ``obj`` (a mesh, light or camera) to ``scene`` at ``pose`` (4, 4) and return its
+    node: what ``scene.add(obj, pose=pose)`` does, without the matrix-to-quaternion conversion
+    that ``Node(matrix=...)`` runs through trimesh (the renderer reads the matrix alone)."""
+    node = scene.add(obj)
+    scene.set_pose(node, np.asarray(pose, dtype=np.float64))
+    return node
