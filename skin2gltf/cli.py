@@ -515,6 +515,20 @@ def _progress(label: str, total: int = 1) -> Iterator[Callable[[int, int], None]
         yield progress
 
 
+@contextmanager
+def _bar(bar: list[Callable[[int, int], None]], label: str, show: bool) -> Iterator[None]:
+    """With ``show``, a :func:`_progress` bar that ``bar`` holds while the block runs."""
+    if not show:
+        yield
+        return
+    with _progress(label) as update:
+        bar.append(update)
+        try:
+            yield
+        finally:
+            bar.remove(update)
+
+
 def bvh_input_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Options for reading a BVH file as the rig."""
     opts = [
@@ -981,6 +995,7 @@ def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, t
     from .io.cor_cache import DiskCache
     from .io.stdio import output_suffix
     from .limits import limits_for
+    from .playback import MOVIE
     from .preview import output_kind, render_preview
 
     output = _into(output, fmt, input, ".png")
@@ -989,20 +1004,28 @@ def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, t
                        else Path(f"-{suffix}"), sheet, size)
     rig = _load(input, output=output, **course)
     guessed = len(rig.guesses)
-    with _progress("rendering") as progress:
+    bar: list[Callable[[int, int], None]] = []  # the progress bar open now, if any
+    stream = kind == MOVIE  # its frames are rendered while the writer encodes them
+
+    def progress(done: int, total: int) -> None:
+        for update in bar:
+            update(done, total)
+
+    with _bar(bar, "rendering", not stream):
         images = render_preview(rig, kind, mode=mode, clip=clip, time=time_, fps=fps, size=size,
                                 sheet=sheet, camera=camera, start=start, end=end,
                                 methods=[m.strip() for m in methods.split(",")],
                                 deformer=Deformer(cache=DiskCache()), progress=progress,
                                 joint=joint,
                                 limits=limits_for(bool(course.get("allow_large"))),
-                                source=str(input), camera_motion=camera_motion)
+                                source=str(input), camera_motion=camera_motion, stream=stream)
     for guess in rig.guesses[guessed:]:
         _note(f"note: {guess}")
 
     def write(target: Path, one: bool) -> list[Path]:
         try:
-            formats.row_for(formats.PREVIEW_WRITERS, target).function(target, images, fps)
+            with _bar(bar, "rendering", stream):  # closed before the "wrote" lines
+                formats.row_for(formats.PREVIEW_WRITERS, target).function(target, images, fps)
         except (OSError, ValueError) as e:
             raise Failure(f"{output}: cannot write: {getattr(e, 'strerror', None) or e}") from None
         return [target]

@@ -35,7 +35,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["DEFERRED", "PYRENDER_MODULES", "Deferred", "TreeScene", "add_at", "load"]
+__all__ = ["DEFERRED", "PYRENDER_MODULES", "Deferred", "TreeScene", "add_at", "close", "load",
+           "make_current", "render_color", "set_vertices"]
 
 #: Modules that stand in while pyrender's submodules import (see :class:`Deferred`).
 DEFERRED: tuple[str, ...] = ("trimesh", "trimesh.transformations", "networkx")
@@ -209,3 +210,61 @@ def add_at(scene: Any, obj: Any, pose: np.ndarray) -> Any:
     node = scene.add(obj)
     scene.set_pose(node, np.asarray(pose, dtype=np.float64))
     return node
+
+
+def set_vertices(primitive: Any, positions: np.ndarray, normals: np.ndarray | None = None
+                 ) -> None:
+    """Give ``primitive`` new vertex ``positions`` (and ``normals``) of the vertex count it has;
+    once it is in the current context, write them into its vertex buffer in place.
+
+    The buffer is what a new ``Primitive`` with these arrays would upload: pyrender 0.1.45
+    keeps one buffer per primitive, positions, normals, tangents, ``texcoord_0``,
+    ``texcoord_1`` and ``color_0`` interleaved in that order as float32 (its
+    ``Primitive._add_to_context``); only a new vertex array and buffers are saved.
+    """
+    from OpenGL import GL
+
+    primitive.positions = positions
+    if normals is not None:
+        primitive.normals = normals
+    if primitive._vaid is None:
+        return  # uploaded whole when first drawn
+    columns = [a for a in (primitive.positions, primitive.normals, primitive.tangents,
+                           primitive.texcoord_0, primitive.texcoord_1, primitive.color_0)
+               if a is not None]
+    data = np.ascontiguousarray(np.hstack(columns), dtype=np.float32).ravel()
+    GL.glBindBuffer(GL.GL_ARRAY_BUFFER, primitive._buffers[0])
+    GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, data.nbytes, data)
+
+
+def render_color(renderer: Any, scene: Any, flags: int) -> np.ndarray:
+    """The colour image ``renderer.render(scene, flags)`` returns (an OffscreenRenderer), without
+    the depth image it also reads back and converts: on OSMesa, where pyrender uses no
+    framebuffer object, it reads both from the front buffer after every frame. The context
+    stays current (the next frame's :func:`set_vertices` writes into it)."""
+    platform = renderer._platform
+    if platform.supports_framebuffers():  # EGL: pyrender's own path
+        return renderer.render(scene, flags)[0]
+    platform.make_current()
+    inner = renderer._renderer
+    inner.viewport_width, inner.viewport_height = renderer.viewport_width, renderer.viewport_height
+    inner.point_size = renderer.point_size
+    inner.render(scene, flags)
+    return inner.read_color_buf()
+
+
+def make_current(renderer: Any) -> None:
+    """Make ``renderer``'s context current (before :func:`set_vertices` writes into it)."""
+    renderer._platform.make_current()
+
+
+def close(renderer: Any) -> None:
+    """Free ``renderer``'s OpenGL objects and context: ``OffscreenRenderer.delete`` without the
+    full ``gc.collect()`` it ends with (a tenth of a second in a process that holds numpy and
+    PyOpenGL; it frees no OpenGL object, the context is gone already)."""
+    if renderer._platform is None:
+        return
+    renderer._platform.make_current()
+    renderer._renderer.delete()
+    renderer._platform.delete_context()
+    renderer._renderer = renderer._platform = None

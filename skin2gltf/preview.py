@@ -7,7 +7,8 @@ This module joins the rig model to :mod:`skin2gltf.render` (which knows only arr
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -275,8 +276,11 @@ def render_preview(
     limits: Limits = DEFAULT,
     source: str = "",
     camera_motion: str | None = None,
-) -> list[np.ndarray]:
-    """Images (H, W, 3) uint8 of a preview of ``kind`` (see :func:`output_kind`).
+    stream: bool = False,
+) -> Any:
+    """Images (H, W, 3) uint8 of a preview of ``kind`` (see :func:`output_kind`): a list, or
+    with ``stream`` (a movie of one method) a :class:`~skin2gltf.render.FrameStream` that
+    renders each frame as it is taken (a writer encodes it before the next is rendered).
 
     A still or a sheet is one image; a movie one image per frame. With several ``methods``
     (deformer names), each image shows them side by side, left to right, through one shared
@@ -307,8 +311,8 @@ def render_preview(
               for d in chosen]
     labels = list(methods) if len(methods) > 1 else [""] * len(methods)
     return _rendered(rig, arrays, labels, [int(i) for i in shown], progress,
-                     sheet if kind == SHEET else None, mode=mode, size=size, camera=camera,
-                     camera_motion=camera_motion)
+                     sheet if kind == SHEET else None, stream=stream and kind == MOVIE,
+                     mode=mode, size=size, camera=camera, camera_motion=camera_motion)
 
 
 def _check_size(rig: Rig, kind: str, size: tuple[int, int], sheet: tuple[int, int] | None,
@@ -351,19 +355,20 @@ def _check_request(rig: Rig, mode: str, joint: str | None, camera_motion: str | 
 
 def _rendered(rig: Rig, arrays: list[dict], labels: list[str], shown: list[int],
               progress: Callable[[int, int], None] | None, sheet: tuple[int, int] | None,
-              **view: Any) -> list[np.ndarray]:
+              stream: bool = False, **view: Any) -> Any:
     """The frames ``shown`` of every method's ``arrays``, side by side through one camera
     (the first one's track, everyone's bounds), or with ``sheet`` their contact sheet;
-    ``view``: mode, size, camera, camera_motion."""
+    ``view``: mode, size, camera, camera_motion. With ``stream`` and one method, a
+    :class:`~skin2gltf.render.FrameStream` that renders them as they are taken."""
     from . import render
 
     track = arrays[0]["positions"].mean(axis=1)
     total = len(arrays) * len(shown)
-    try:
+    with _renderer_errors():
         motion = view.pop("camera_motion") or _camera_motion(rig,
                                                              render.PreviewScene(**arrays[0]))
         corners = _framed_bounds(arrays, per_frame=motion == "follow")
-        per_method = []
+        streams = []
         for k, (label, a) in enumerate(zip(labels, arrays, strict=True)):
             scene = render.PreviewScene(**a, frame_also=corners, track=track, label=label)
 
@@ -371,13 +376,33 @@ def _rendered(rig: Rig, arrays: list[dict], labels: list[str], shown: list[int],
                 if progress is not None:
                     progress(k * len(shown) + done, total)
 
-            per_method.append(render.render_frames(scene, camera_motion=motion,
-                                                   frame_indices=shown, progress=step, **view))
-        frames = [np.concatenate(row, axis=1) for row in zip(*per_method, strict=True)]
-        if sheet is not None:
-            return [render.contact_sheet(frames, sheet[0], sheet[1])]
-        return frames
+            streams.append(render.iter_frames(scene, camera_motion=motion,
+                                              frame_indices=shown, progress=step, **view))
+    if stream and len(streams) == 1 and sheet is None:
+        return render.FrameStream(len(shown), _converted(streams[0]))
+    with _renderer_errors():
+        per_method = [list(s) for s in streams]  # one context at a time
+    frames = [np.concatenate(row, axis=1) for row in zip(*per_method, strict=True)]
+    if sheet is not None:
+        return [render.contact_sheet(frames, sheet[0], sheet[1])]
+    return frames
+
+
+@contextmanager
+def _renderer_errors() -> Iterator[None]:
+    """The renderer's errors as this command's: it cannot start, or it refuses its input."""
+    from . import render
+
+    try:
+        yield
     except render.RendererUnavailable as e:
         raise Skin2GltfError(f"preview: the renderer cannot start: {e}") from None
     except ValueError as e:
         raise Skin2GltfError(f"preview: {e}") from None
+
+
+def _converted(frames: Iterable[np.ndarray]) -> Iterator[np.ndarray]:
+    """``frames`` as they are rendered, the renderer's errors said as :func:`_renderer_errors`
+    says them."""
+    with _renderer_errors():
+        yield from frames

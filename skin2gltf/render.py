@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 import os
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -32,12 +32,14 @@ __all__ = [
     "BACKGROUND",
     "CAMERAS",
     "CAMERA_MOTIONS",
+    "FrameStream",
     "MODES",
     "PreviewScene",
     "RendererUnavailable",
     "camera_for",
     "camera_path",
     "contact_sheet",
+    "iter_frames",
     "project",
     "render_frames",
     "travel_and_size",
@@ -778,26 +780,26 @@ def _look_material(pyrender, look: SurfaceLook):
     )
 
 
-def _look_primitives(pyrender, scene: PreviewScene, pos: np.ndarray, nrm: np.ndarray,
-                     faces32: np.ndarray, cache: dict[int, Any]) -> list:
-    """One primitive per look, its material (and texture upload) made once per clip."""
-    prims = []
+def _look_parts(pyrender, scene: PreviewScene, pos: np.ndarray, nrm: np.ndarray,
+                faces32: np.ndarray, cache: dict[int, Any]) -> list[dict[str, Any]]:
+    """One part per look, its material (and texture upload), faces and attributes made once
+    per clip."""
+    parts = []
     assert scene.looks is not None
     for k, look in enumerate(scene.looks):
         if look.stop <= look.start:
             continue
         if k not in cache:
-            cache[k] = _look_material(pyrender, look)
-        extra: dict[str, Any] = {}
-        if look.texture is not None and scene.uvs is not None:
-            # pyrender uploads images bottom row first (OpenGL's t up): glTF's v runs down.
-            extra["texcoord_0"] = np.column_stack([scene.uvs[:, 0], 1.0 - scene.uvs[:, 1]])
-        if look.vertex_colors and scene.vertex_colors is not None:
-            extra["color_0"] = scene.vertex_colors
-        prims.append(pyrender.Primitive(positions=pos, normals=nrm,
-                                        indices=faces32[look.start:look.stop],
-                                        material=cache[k], **extra))
-    return prims
+            extra: dict[str, Any] = {"material": _look_material(pyrender, look),
+                                     "indices": faces32[look.start:look.stop]}
+            if look.texture is not None and scene.uvs is not None:
+                # pyrender uploads images bottom row first (OpenGL's t up): glTF's v runs down.
+                extra["texcoord_0"] = np.column_stack([scene.uvs[:, 0], 1.0 - scene.uvs[:, 1]])
+            if look.vertex_colors and scene.vertex_colors is not None:
+                extra["color_0"] = scene.vertex_colors
+            cache[k] = extra
+        parts.append(dict(positions=pos, normals=nrm, **cache[k]))
+    return parts
 
 
 def _light_pose(direction: np.ndarray) -> np.ndarray:
@@ -957,24 +959,75 @@ def render_frames(
     (:func:`_static_scene`), what one frame draws (:class:`_Frames`) and the loop over the
     frames (:func:`_render_each`).
     """
+    return list(iter_frames(scene, mode, size, camera, frame_indices, progress, stamp,
+                            camera_motion))
+
+
+class FrameStream:
+    """The images of :func:`iter_frames`: ``len()`` of them, rendered one at a time as they are
+    iterated (once), so a writer encodes each frame while the next is rendered and no list of
+    frames is held. ``close()`` (or the end of the iteration) frees the OpenGL context."""
+
+    def __init__(self, count: int, frames: Iterator[np.ndarray]) -> None:
+        self.count, self._frames = count, frames
+
+    def __len__(self) -> int:
+        return self.count
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        return self._frames
+
+    def close(self) -> None:
+        close = getattr(self._frames, "close", None)
+        if close is not None:
+            close()
+
+
+def iter_frames(
+    scene: PreviewScene,
+    mode: str = "shaded",
+    size: tuple[int, int] = (640, 480),
+    camera: str = "three-quarter",
+    frame_indices: Sequence[int] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    stamp: bool = True,
+    camera_motion: str = "fixed",
+) -> FrameStream:
+    """:func:`render_frames`' images as a :class:`FrameStream`, rendered as they are asked for.
+
+    The arguments are checked (and the camera fitted) now, raising what :func:`render_frames`
+    raises; the OpenGL context is made at the first frame (:class:`RendererUnavailable` then)
+    and lives until the last. One context renders every frame: the scene (camera, lights,
+    floor, materials, shader programs) is made once, and each frame moves the camera and writes
+    the posed vertex positions and normals into the buffers of the meshes already there.
+    """
     _check_mode(scene, mode)
     view = _build_view(scene, camera, size, camera_motion)
     width, height = _check_size(size)
     indices = _frame_list(scene, frame_indices)
+    return FrameStream(len(indices), _stream(scene, mode, view, (width, height), indices,
+                                             progress, stamp))
+
+
+def _stream(scene: PreviewScene, mode: str, view: _View, size: tuple[int, int],
+            indices: list[int], progress: Callable[[int, int], None] | None,
+            stamp: bool) -> Iterator[np.ndarray]:
+    """The frames ``indices`` of ``scene``, one image at a time, in one offscreen context."""
     if not indices:
-        return []
+        return
     pyrender = _import_pyrender()
-    ss = _supersampling(width, height)
+    ss = _supersampling(*size)
     pscene, cam_node = _static_scene(pyrender, view, mode)
     frames = _Frames(pyrender, scene, mode, view)
     try:
-        renderer = pyrender.OffscreenRenderer(width * ss, height * ss)
+        renderer = pyrender.OffscreenRenderer(size[0] * ss, size[1] * ss)
     except Exception as exc:
         raise RendererUnavailable(f"cannot create an offscreen OpenGL context: {exc!r}") from exc
     try:
-        return _render_each(renderer, pscene, cam_node, frames, indices, ss, stamp, progress)
+        yield from _render_each(renderer, pscene, cam_node, frames, indices, ss, stamp,
+                                progress)
     finally:
-        renderer.delete()
+        offscreen.close(renderer)
 
 
 def _check_mode(scene: PreviewScene, mode: str) -> None:
@@ -1040,41 +1093,38 @@ class _Frames:
         self.mats = _mode_materials(pyrender, mode)
         self.look_cache: dict[int, Any] = {}
 
-    def primitives(self, fi: int) -> list:
-        """The primitives of frame ``fi``, each to be its own mesh, in drawing order."""
-        prims = self._mesh_primitives(fi)
+    def parts(self, fi: int) -> list[dict[str, Any]]:
+        """What frame ``fi`` draws, in drawing order: one ``pyrender.Primitive``'s keyword
+        arguments per mesh (arrays that stay over the clip are the same objects each frame)."""
+        parts = self._mesh_parts(fi)
         if self.mode == "skeleton":
             s_pos, s_nrm, s_col, s_faces = _skeleton_geometry(
                 self.scene.joints[fi], self.scene.parents, self.view.scale
             )
-            prims.append(self.pyrender.Primitive(
-                positions=s_pos, normals=s_nrm, color_0=s_col,
-                indices=s_faces.astype(np.uint32), material=self.mats[1]))
-        return prims
+            parts.append(dict(positions=s_pos, normals=s_nrm, color_0=s_col,
+                              indices=s_faces.astype(np.uint32), material=self.mats[1]))
+        return parts
 
-    def _mesh_primitives(self, fi: int) -> list:
-        pyrender, scene, mode, mats, faces32 = (
-            self.pyrender, self.scene, self.mode, self.mats, self.faces32)
+    def _mesh_parts(self, fi: int) -> list[dict[str, Any]]:
+        scene, mode, mats, faces32 = self.scene, self.mode, self.mats, self.faces32
         pos = scene.positions[fi]
         if not len(faces32):
             return []  # nothing to draw but the skeleton (if any) and the floor
         if mode == "weights":
             src, w, crisp_faces32, colours = self.crisp
             crisp_pos = np.einsum("vk,vkc->vc", w, pos[src])
-            return [pyrender.Primitive(positions=crisp_pos, color_0=colours,
-                                       indices=crisp_faces32, material=mats[0])]
+            return [dict(positions=crisp_pos, color_0=colours, indices=crisp_faces32,
+                         material=mats[0])]
         nrm = vertex_normals(pos, scene.faces)
         if mode == "shaded" and scene.looks:
-            return _look_primitives(pyrender, scene, pos, nrm, faces32, self.look_cache)
-        prims = [pyrender.Primitive(positions=pos, normals=nrm, indices=faces32,
-                                    material=mats[0])]
+            return _look_parts(self.pyrender, scene, pos, nrm, faces32, self.look_cache)
+        parts = [dict(positions=pos, normals=nrm, indices=faces32, material=mats[0])]
         if mode == "wireframe":
             # Pull the edges a hair towards the eye so they win the depth test.
             eye = self.view.poses[fi, :3, 3]
             near = eye + (pos - eye) * (1.0 - 2e-3)
-            prims.append(pyrender.Primitive(positions=near, normals=nrm, indices=faces32,
-                                            material=mats[1]))
-        return prims
+            parts.append(dict(positions=near, normals=nrm, indices=faces32, material=mats[1]))
+        return parts
 
 
 def _mode_materials(pyrender, mode: str) -> list:
@@ -1092,9 +1142,11 @@ def _mode_materials(pyrender, mode: str) -> list:
 
 
 def _render_each(renderer, pscene, cam_node, frames: _Frames, indices: list[int], ss: int,
-                 stamp: bool, progress: Callable[[int, int], None] | None) -> list[np.ndarray]:
-    """Render ``indices`` one after the other: each frame's meshes replace the last one's and
-    the camera moves to the frame's pose; images downsampled by ``ss`` and stamped."""
+                 stamp: bool, progress: Callable[[int, int], None] | None
+                 ) -> Iterator[np.ndarray]:
+    """Render ``indices`` one after the other: each frame's vertices replace the last one's
+    (:class:`_Shown`) and the camera moves to the frame's pose; images downsampled by ``ss``
+    and stamped."""
     pyrender, scene = frames.pyrender, frames.scene
     flags = pyrender.RenderFlags.FLAT if frames.mode == "weights" else pyrender.RenderFlags.NONE
     _share_programs(renderer)
@@ -1105,22 +1157,60 @@ def _render_each(renderer, pscene, cam_node, frames: _Frames, indices: list[int]
             GL.glLineWidth(float(ss))
         except Exception:  # thin lines are an acceptable fallback
             pass
-    out: list[np.ndarray] = []
-    dynamic: list = []
+    shown = _Shown(pyrender, pscene)
     for done, fi in enumerate(indices, start=1):
-        for node in dynamic:
-            pscene.remove_node(node)
+        offscreen.make_current(renderer)
         pscene.set_pose(cam_node, frames.view.poses[fi])
-        dynamic = [add_at(pscene, pyrender.Mesh([p]), np.eye(4)) for p in frames.primitives(fi)]
-        color, _depth = renderer.render(pscene, flags=flags)
-        image = _downsample(np.asarray(color), ss)
+        shown.show(frames.parts(fi))
+        image = _downsample(offscreen.render_color(renderer, pscene, flags), ss)
         if stamp:
             text = _format_time(float(scene.times[fi]))
             image = _stamp(image, f"{text}   {scene.label}" if scene.label else text)
-        out.append(image)
         if progress is not None:
             progress(done, len(indices))
-    return out
+        yield image
+
+
+class _Shown:
+    """The meshes of the frame on screen, one node each. Made at the first frame, then changed
+    in place: while a part keeps its vertex count, triangles, material and other attributes,
+    only its positions and normals are written into its vertex buffer
+    (:func:`~skin2gltf.offscreen.set_vertices`); parts that change more (a skeleton whose
+    bones come and go) are all made anew."""
+
+    #: The arrays of a part that change from frame to frame.
+    MOVING = ("positions", "normals")
+
+    def __init__(self, pyrender, pscene) -> None:
+        self.pyrender, self.pscene = pyrender, pscene
+        self.nodes: list[Any] = []
+        self.parts: list[dict[str, Any]] = []
+
+    def show(self, parts: list[dict[str, Any]]) -> None:
+        """Put ``parts`` (keyword arguments of ``pyrender.Primitive``) on screen."""
+        if self._same_but_moved(parts):
+            for node, part in zip(self.nodes, parts, strict=True):
+                (primitive,) = node.mesh.primitives
+                offscreen.set_vertices(primitive, part["positions"], part.get("normals"))
+            self.parts = parts
+            return
+        for node in self.nodes:
+            self.pscene.remove_node(node)
+        self.nodes = [add_at(self.pscene, self.pyrender.Mesh([self.pyrender.Primitive(**p)]),
+                             np.eye(4)) for p in parts]
+        self.parts = parts
+
+    def _same_but_moved(self, parts: list[dict[str, Any]]) -> bool:
+        if len(parts) != len(self.parts) or not parts:
+            return False
+        for new, old in zip(parts, self.parts, strict=True):
+            if new.keys() != old.keys() or new["positions"].shape != old["positions"].shape:
+                return False
+            for key, value in new.items():
+                if key not in self.MOVING and not (value is old[key] or (
+                        isinstance(value, np.ndarray) and np.array_equal(value, old[key]))):
+                    return False
+        return True
 
 
 def contact_sheet(images: list[np.ndarray], cols: int, rows: int) -> np.ndarray:

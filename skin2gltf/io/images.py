@@ -12,11 +12,12 @@ Pillow, imageio and imageio-ffmpeg are imported lazily.
 from __future__ import annotations
 
 import contextlib
+import itertools
 import os
 import signal
 import subprocess
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence, Sized
 from fractions import Fraction
 from pathlib import Path
 from typing import BinaryIO
@@ -97,15 +98,19 @@ def gif_delays_ms(count: int, fps: float) -> list[int]:
     return [int(10 * max(d, 1)) for d in delays]
 
 
-def write_animation(path: str | os.PathLike[str], images: Sequence[np.ndarray], fps: float) -> None:
+def write_animation(path: str | os.PathLike[str], images: Iterable[np.ndarray], fps: float) -> None:
     """Write frames as an animated GIF (looping forever) or an H.264 MP4.
 
     Parameters
     ----------
     path : str or os.PathLike
         Destination ending in ``.gif`` or ``.mp4``. The folder must exist.
-    images : sequence of numpy.ndarray
-        At least one frame, all ``(H, W, 3)`` ``uint8`` of one shape.
+    images : sequence of numpy.ndarray, or a sized iterable of them
+        At least one frame, all ``(H, W, 3)`` ``uint8`` of one shape. A sized iterable
+        (``len()`` and one pass, e.g. :class:`skin2gltf.render.FrameStream`) is encoded frame
+        by frame as it yields them: each frame is checked, and handed to the encoder (Pillow
+        quantizes it to a palette image; ffmpeg reads it from its pipe) before the next one
+        is asked for.
     fps : float
         Frames per second (> 0). GIF stores delays in 1/100 s: they are chosen so that
         the whole GIF lasts ``len(images) / fps`` to the nearest 1/100 s
@@ -116,7 +121,8 @@ def write_animation(path: str | os.PathLike[str], images: Sequence[np.ndarray], 
     MP4 uses libx264 with the yuv420p pixel format, which needs even dimensions:
     odd widths / heights are padded by one repeated row / column. Pillow's GIF
     writer merges consecutive identical frames into one longer frame, so a GIF of
-    a still clip may hold fewer frames than given (its total duration is kept).
+    a still clip may hold fewer frames than given (its total duration is kept). It keeps
+    every frame as a palette image (a byte a pixel) until it writes the file.
 
     Raises
     ------
@@ -128,13 +134,12 @@ def write_animation(path: str | os.PathLike[str], images: Sequence[np.ndarray], 
     fps = float(fps)
     if not fps > 0 or not np.isfinite(fps):
         raise Skin2GltfError(f"{fps} is not a positive number", option="fps")
-    frames = [_as_rgb8(img, f"frame {k}") for k, img in enumerate(images)]
-    if not frames:
+    if not isinstance(images, Sized):
+        images = list(images)
+    count = len(images)
+    if not count:
         raise Skin2GltfError("write_animation needs at least one frame")
-    shape = frames[0].shape
-    for k, frame in enumerate(frames):
-        if frame.shape != shape:
-            raise Skin2GltfError(f"frame {k} has shape {frame.shape}, expected {shape}")
+    frames = _checked(images)
 
     if ext == ".gif":
         from PIL import Image
@@ -142,22 +147,35 @@ def write_animation(path: str | os.PathLike[str], images: Sequence[np.ndarray], 
         # Pillow itself, not imageio's plugin: that one retries the save when it is garbage
         # collected after a failed write, printing "Exception ignored ... Traceback".
         def fill_gif(f: BinaryIO) -> None:
-            first, *rest = (Image.fromarray(frame) for frame in frames)
-            delays = gif_delays_ms(len(frames), fps)
+            first = Image.fromarray(next(frames))
+            rest = (Image.fromarray(frame) for frame in frames)  # Pillow takes them lazily
+            delays = gif_delays_ms(count, fps)
             # Pillow takes a list of delays for several frames only; one frame wants a number.
-            first.save(f, format="GIF", save_all=bool(rest), append_images=rest,
-                       duration=delays if rest else delays[0], loop=0)
+            first.save(f, format="GIF", save_all=count > 1, append_images=rest,
+                       duration=delays if count > 1 else delays[0], loop=0)
 
         write_atomic(path, fill_gif)
     else:
         write_atomic_by_name(path, lambda tmp: _encode_mp4(tmp, frames, fps, path))
 
 
+def _checked(images: Iterable[np.ndarray]) -> Iterator[np.ndarray]:
+    """``images`` one at a time, each checked (``(H, W, 3)`` uint8, the first one's shape)."""
+    shape = None
+    for k, img in enumerate(images):
+        frame = _as_rgb8(img, f"frame {k}")
+        if shape is None:
+            shape = frame.shape
+        elif frame.shape != shape:
+            raise Skin2GltfError(f"frame {k} has shape {frame.shape}, expected {shape}")
+        yield frame
+
+
 #: libx264's constant rate factor (0 lossless .. 51): what imageio's quality 8 of 10 gives.
 MP4_CRF = 10
 
 
-def _encode_mp4(tmp: str, frames: Sequence[np.ndarray], fps: float, path: Path) -> None:
+def _encode_mp4(tmp: str, frames: Iterator[np.ndarray], fps: float, path: Path) -> None:
     """Encode ``frames`` into the file ``tmp`` with ffmpeg (H.264, yuv420p, MP4).
 
     ffmpeg runs in its own process group (a Ctrl-C reaches us, and we stop it) and is killed
@@ -166,7 +184,8 @@ def _encode_mp4(tmp: str, frames: Sequence[np.ndarray], fps: float, path: Path) 
     """
     import imageio_ffmpeg
 
-    h, w = _even(frames[0]).shape[:2]
+    first = next(frames)
+    h, w = _even(first).shape[:2]
     rate = Fraction(fps).limit_denominator(1001 * 1000)
     cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-nostdin", "-hide_banner", "-loglevel", "error",
            "-y", "-f", "rawvideo", "-vcodec", "rawvideo", "-s", f"{w}x{h}", "-pix_fmt", "rgb24",
@@ -177,7 +196,7 @@ def _encode_mp4(tmp: str, frames: Sequence[np.ndarray], fps: float, path: Path) 
                              process_group=0)
         try:
             try:
-                for frame in frames:
+                for frame in itertools.chain([first], frames):
                     p.stdin.write(_even(frame).tobytes())  # type: ignore[union-attr]
                 p.stdin.close()  # type: ignore[union-attr]
             except BrokenPipeError:  # ffmpeg stopped: its status and message say why
