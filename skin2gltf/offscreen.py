@@ -8,19 +8,24 @@
   ``Scene.bounds``;
 - ``pyrender.scene`` keeps its node tree in a networkx ``DiGraph`` (0.3 s to import);
 - ``pyrender.node`` converts matrices to quaternions with ``trimesh.transformations`` when a
-  node is given a pose at construction, or computes the matrix from them when it has none.
+  node is given a pose at construction, or computes the matrix from them when it has none;
+- ``pyrender.font`` loads FreeType (``freetype``) for ``Renderer.render_text``.
 
-:func:`load` imports only pyrender's submodules that render offscreen (``offscreen``, ``scene``,
-``mesh``, ``primitive``, ``material``, ``light``, ``camera``, ``sampler``, ``texture``,
-``constants``); its package ``__init__`` runs, importing the viewer, the first time anything
-asks the package for a name (``pyrender.Viewer``). While those submodules import, ``trimesh``,
-``trimesh.transformations`` and ``networkx`` stand in as :class:`Deferred` modules that import
-the real module the first time pyrender touches them, so nothing changes in what pyrender
-does: whatever needs trimesh or networkx gets them, only later. :class:`TreeScene` is a
-``pyrender.Scene`` whose node tree is a parent map instead of a ``DiGraph``, and
-:func:`add_at` gives a node its pose without the quaternion round trip, so a preview touches
-neither. After :func:`load`, ``sys.modules`` holds no stand-in: a later ``import trimesh``
-(bone heat) is the ordinary one, and the stand-ins pyrender's modules keep answer from it.
+:func:`load` imports only pyrender's submodules that render offscreen (:data:`PYRENDER_MODULES`);
+its package ``__init__`` runs, importing the viewer, the first time anything asks the package
+for a name (``pyrender.Viewer``). While those submodules import, the modules of
+:data:`DEFERRED` stand in as :class:`Deferred` modules that import the real module the first
+time pyrender touches them, so nothing changes in what pyrender does: whatever needs trimesh,
+networkx or FreeType gets them, only later. :class:`TreeScene` makes ``pyrender.Scene`` keep
+its node tree in a parent map instead of a ``DiGraph``, and :func:`add_at` gives a node its
+pose without the quaternion round trip, so a preview touches neither. After :func:`load`,
+``sys.modules`` holds no stand-in: a later ``import trimesh`` (bone heat) is the ordinary one,
+and the stand-ins pyrender's modules keep answer from it.
+
+The rest is the render loop's plumbing, each function named for the pyrender 0.1.45 internals
+it relies on: :func:`set_vertices` (new vertex positions written into a primitive's buffer),
+:func:`render_color` (a frame's colour without pyrender's depth read-back), :func:`close`
+(the context freed without a full garbage collection).
 """
 
 from __future__ import annotations
@@ -39,7 +44,7 @@ __all__ = ["DEFERRED", "PYRENDER_MODULES", "Deferred", "TreeScene", "add_at", "c
            "make_current", "render_color", "set_vertices"]
 
 #: Modules that stand in while pyrender's submodules import (see :class:`Deferred`).
-DEFERRED: tuple[str, ...] = ("trimesh", "trimesh.transformations", "networkx")
+DEFERRED: tuple[str, ...] = ("trimesh", "trimesh.transformations", "networkx", "freetype")
 #: pyrender's submodules an offscreen preview uses, in import order.
 PYRENDER_MODULES: tuple[str, ...] = (
     "constants", "camera", "light", "sampler", "texture", "material", "primitive", "mesh",

@@ -18,9 +18,9 @@ from click.testing import CliRunner
 from skin2gltf.cli import cli
 
 #: Modules a still preview of a glTF does not need (bone heat, trimesh and what it pulls, the
-#: interactive viewer's toolkit and imageio).
+#: interactive viewer's toolkit and imageio, FreeType for pyrender's text).
 NOT_LOADED = ("trimesh", "scipy.spatial", "scipy.sparse", "networkx", "skin2gltf.heat", "pyglet",
-              "imageio", "pyrender.viewer")
+              "imageio", "pyrender.viewer", "freetype")
 
 
 def _python(code: str) -> dict:
