@@ -983,16 +983,10 @@ class FrameStream:
             close()
 
 
-def iter_frames(
-    scene: PreviewScene,
-    mode: str = "shaded",
-    size: tuple[int, int] = (640, 480),
-    camera: str = "three-quarter",
-    frame_indices: Sequence[int] | None = None,
-    progress: Callable[[int, int], None] | None = None,
-    stamp: bool = True,
-    camera_motion: str = "fixed",
-) -> FrameStream:
+def iter_frames(scene: PreviewScene, mode: str = "shaded", size: tuple[int, int] = (640, 480),
+                camera: str = "three-quarter", frame_indices: Sequence[int] | None = None,
+                progress: Callable[[int, int], None] | None = None, stamp: bool = True,
+                camera_motion: str = "fixed") -> FrameStream:
     """:func:`render_frames`' images as a :class:`FrameStream`, rendered as they are asked for.
 
     The arguments are checked (and the camera fitted) now, raising what :func:`render_frames`
