@@ -142,3 +142,27 @@ def test_frame_stream_is_sized_and_iterated_once():
     stream = FrameStream(2, iter([np.zeros((16, 16, 3), np.uint8)] * 2))
     assert len(stream) == 2
     assert len(list(stream)) == 2 and list(stream) == []
+
+
+@pytest.mark.parametrize("ext", [".png", ".gif"])
+def test_a_renderer_that_cannot_start_is_one_error_line_and_no_file(tmp_path, ext):
+    """A streamed movie fails as a still does: the renderer starts while the writer encodes,
+    and its failure is still the preview's one error line, with nothing written."""
+    import subprocess
+    import sys
+
+    from click.testing import CliRunner
+
+    from skin2gltf.cli import cli
+
+    glb = tmp_path / "c.glb"
+    assert CliRunner().invoke(cli, ["cylinder", "-o", str(glb)]).exit_code == 0
+    out = tmp_path / f"bad{ext}"
+    r = subprocess.run([sys.executable, "-c", "from skin2gltf.cli import main; main()",
+                        "preview", str(glb), "-o", str(out), "--size", "32x24", "--fps", "4"],
+                       capture_output=True, text=True,
+                       env={**os.environ, "PYOPENGL_PLATFORM": "nosuch"})
+    assert r.returncode == 2
+    assert r.stderr.startswith("Error: preview: the renderer cannot start: ")
+    assert r.stderr.count("\n") == 1 and r.stdout == ""
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.glb"]
