@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .dtypes import F64, I64
 from .errors import Skin2GltfError
+from .geometry import vertex_normals
 from .rig import Animation, Mesh, Rig, Skeleton, Skin
 from .skinning import bind_inverses, rest_world, sample_channel
 
@@ -101,12 +102,15 @@ def rig_with_body(name: str, skeleton: Skeleton, animation: Animation | None,
                   body: str = "capsules", notes: list[str] | None = None) -> Rig:
     """A rig of a bare skeleton and its clip: a skin over every node and, for ``body``
     ``'capsules'``, a :func:`capsule_body` mesh (``<name>_body``) around the bones, its loose
-    joints (:func:`loose_joints`) not joined to their parents; ``'none'`` gives no mesh."""
+    joints (:func:`loose_joints`) not joined to their parents, with smooth (area-weighted)
+    normals, so that viewers shade the capsules round rather than flat as glTF has them draw
+    a mesh without normals; ``'none'`` gives no mesh."""
     meshes = []
     if body == "capsules":
         b = capsule_body(rest_world(skeleton)[:, :3, 3], skeleton.parents,
                          loose=loose_joints(skeleton, animation))
-        meshes.append(Mesh(f"{name}_body", b.positions, b.faces, b.joints, b.weights))
+        meshes.append(Mesh(f"{name}_body", b.positions, b.faces, b.joints, b.weights,
+                           normals=vertex_normals(b.positions, b.faces)))
     skin = Skin(np.arange(len(skeleton)), bind_inverses(skeleton), name=f"{name}_skin")
     return Rig(name, skeleton, skin, meshes, [] if animation is None else [animation],
                notes=list(notes or []))

@@ -27,7 +27,7 @@ from .limits import (
     check_posed_bytes,
 )
 from .playback import MOVIE, SHEET, STILL, is_seamless, preview_times
-from .rig import Animation, Rig, find_joint
+from .rig import Animation, Mesh, Rig, find_joint
 from .skinning import flat_view, weight_colors
 
 MAX_CELLS = 400  # cells of one contact sheet
@@ -137,7 +137,7 @@ def scene_arrays(
         colors = np.concatenate([heat_colors(joint_weight(m.joints, m.weights, joint))
                                  for m in flat.meshes])
     nodes, parents = skeleton_joints(rig)
-    return {
+    arrays = {
         "faces": faces,
         "positions": np.concatenate(posed, axis=1),
         "times": np.asarray(times, dtype=np.float64),
@@ -146,6 +146,37 @@ def scene_arrays(
         "parents": parents,
         **surface_looks(rig, limits, source),
     }
+    corners = flat_corners(rig.meshes)
+    if corners is not None:
+        src, arrays["faces"] = corners
+        arrays["positions"] = arrays["positions"][:, src]
+        for key in ("colors", "uvs", "vertex_colors"):
+            if key in arrays:
+                arrays[key] = arrays[key][src]
+    return arrays
+
+
+def flat_corners(meshes: Sequence[Mesh]) -> tuple[np.ndarray, np.ndarray] | None:
+    """Meshes without normals drawn flat, as glTF asks of a viewer (three.js and Babylon.js
+    draw them so): such a mesh's vertices copied once per triangle corner, so that the
+    renderer's normals are the triangles' own. Returns, over all meshes merged, the vertex
+    each new vertex copies (V',) and the new faces (T, 3) (the same triangles, in order); None
+    when every mesh has normals."""
+    if all(m.normals is not None for m in meshes):
+        return None
+    src, faces = [], []
+    old = new = 0
+    for m in meshes:
+        if m.normals is None:
+            idx = (m.faces + old).reshape(-1)
+            faces.append(new + np.arange(idx.size, dtype=np.int64).reshape(-1, 3))
+        else:
+            idx = old + np.arange(m.positions.shape[0], dtype=np.int64)
+            faces.append(m.faces + new)
+        src.append(idx)
+        old += m.positions.shape[0]
+        new += idx.size
+    return np.concatenate(src), np.concatenate(faces)
 
 
 def surface_looks(rig: Rig, limits: Limits = DEFAULT, source: str = "") -> dict:
