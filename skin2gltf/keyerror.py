@@ -28,10 +28,11 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from . import evaluate
 from .dtypes import F64, I64
-from .rig import Animation, Rig
+from .rig import Animation, Mesh, Rig
 from .skinning import flat_view, morph_weights, world_matrices
 
 MEASURE_TIMES = 64  # fewest times at which both clips are posed on every vertex
@@ -223,6 +224,7 @@ class Poser:
     def __init__(self, rig: Rig) -> None:
         self.rig = rig
         self.parts: list[tuple[I64, list[tuple[int, int, list[F64]]]]] = []
+        self.hulls: list[_Hull | None] = []
         for m in rig.meshes:
             v = m.positions.shape[0]
             on = m.weights != 0.0
@@ -245,6 +247,7 @@ class Poser:
                     ws.append(w.reshape(r1 - r0, -1))
                 blocks.append((r0, r1, ws))
             self.parts.append((used, blocks))
+            self.hulls.append(_mesh_hull(m, on, vid, local, used))
 
     def _blocks(self, mi: int, mats: F64, morph: F64 | None
                 ) -> Iterator[tuple[slice, slice, F64]]:
@@ -267,15 +270,41 @@ class Poser:
         return evaluate.matrices(self.rig, animation, times)[1][..., :3, :]
 
     def diagonal(self, animation: Animation, times: F64) -> float:
-        """Bounding-box diagonal of every vertex at every one of ``times``."""
+        """Bounding-box diagonal of every vertex at every one of ``times``.
+
+        Exact, without posing every vertex at every time: a mesh whose box bound at a time
+        (:meth:`_Hull.box`) lies inside the box of what has been posed cannot widen it, and is
+        not posed there (each mesh's most promising times are posed first)."""
         mats = self._mats(animation, times)
         morph = morph_weights(self.rig, animation, times)
         lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+        lazy = []
         for i, w in enumerate(morph):
-            for _, _, acc in self._blocks(i, mats, w):
-                flat = acc.reshape(-1, 3)
-                lo, hi = np.minimum(lo, flat.min(axis=0)), np.maximum(hi, flat.max(axis=0))
+            hull = self.hulls[i]
+            if hull is None or not hull.positive:
+                lo, hi = self._widen(i, mats, w, lo, hi)
+                continue
+            blo, bhi = hull.box(mats, w)
+            lazy.append((i, w, blo, bhi))
+            first = np.unique(np.concatenate([blo.argmin(axis=0), bhi.argmax(axis=0)]))
+            lo, hi = self._widen(i, mats[first], None if w is None else w[first], lo, hi)
+        for i, w, blo, bhi in lazy:
+            margin = _MARGIN * max(float(np.abs(blo).max()), float(np.abs(bhi).max()))
+            todo = np.flatnonzero(np.any(blo < lo + margin, axis=1)
+                                  | np.any(bhi > hi - margin, axis=1))
+            if todo.size:
+                lo, hi = self._widen(i, mats[todo], None if w is None else w[todo], lo, hi)
         return float(np.linalg.norm(hi - lo)) if np.all(hi >= lo) else 0.0
+
+    def _widen(self, mi: int, mats: F64, morph: F64 | None, lo: F64, hi: F64
+               ) -> tuple[F64, F64]:
+        """The box ``lo``, ``hi`` (3,) grown to hold mesh ``mi`` posed by ``mats`` (F, J, 3, 4)
+        with morph weights ``morph`` (F, T) or None."""
+        for _, _, acc in self._blocks(mi, mats, morph):
+            # Per coordinate, contiguous: numpy reduces an (N, 3) array along N some 20x slower.
+            rows = np.ascontiguousarray(acc.reshape(-1, 3).T)
+            lo, hi = np.minimum(lo, rows.min(axis=1)), np.maximum(hi, rows.max(axis=1))
+        return lo, hi
 
     def positions(self, animation: Animation, times: F64) -> list[F64]:
         """Every mesh's (F, V, 3) vertices at ``times``."""
@@ -289,16 +318,151 @@ class Poser:
         return out
 
     def worst(self, a: Animation, b: Animation, times: F64) -> float:
-        """The largest distance of any vertex between clips ``a`` and ``b`` at ``times``."""
+        """The largest distance of any vertex between clips ``a`` and ``b`` at ``times``.
+
+        Exact, without posing every vertex at every time: each mesh is posed at its time of
+        largest error bound (:meth:`_Hull.error`), then, most promising mesh first, at the
+        times where its bound exceeds the largest distance found so far; the others cannot
+        hold the largest."""
         ma, mb = self._mats(a, times), self._mats(b, times)
         wa, wb = morph_weights(self.rig, a, times), morph_weights(self.rig, b, times)
         worst = 0.0
-        for i, m in enumerate(self.rig.meshes):
-            if m.targets:
-                pairs = zip(self._blocks(i, ma, wa[i]), self._blocks(i, mb, wb[i]), strict=True)
-                diffs = (x[2] - y[2] for x, y in pairs)
-            else:
-                diffs = (d for _, _, d in self._blocks(i, ma - mb, None))
-            for d in diffs:
-                worst = max(worst, float(np.einsum("vfi,vfi->vf", d, d).max()))
+        lazy = []
+        for i in range(len(self.rig.meshes)):
+            hull = self.hulls[i]
+            if hull is None:
+                continue  # no vertex moves: each stays where the mesh's rest puts it
+            bound = hull.error(ma, mb, wa[i], wb[i])
+            top = np.array([int(np.argmax(bound))])
+            worst = max(worst, self._largest(i, ma, mb, wa[i], wb[i], top))
+            lazy.append((i, bound, top))
+        for i, bound, top in sorted(lazy, key=lambda x: -float(x[1].max())):
+            todo = np.flatnonzero(bound * (1.0 + _MARGIN) > worst)
+            todo = todo[todo != top[0]]
+            if todo.size:
+                worst = max(worst, self._largest(i, ma, mb, wa[i], wb[i], todo))
         return float(np.sqrt(worst))
+
+    def _largest(self, mi: int, ma: F64, mb: F64, wa: F64 | None, wb: F64 | None,
+                 frames: I64) -> float:
+        """The largest squared distance of any vertex of mesh ``mi`` between the poses
+        ``ma``, ``wa`` and ``mb``, ``wb`` (matrices (F, J, 3, 4), morph weights (F, T) or None)
+        at ``frames``: one product on the difference of the matrices without morph targets."""
+        if wa is None or wb is None:
+            blocks = (d for _, _, d in self._blocks(mi, ma[frames] - mb[frames], None))
+        else:
+            pairs = zip(self._blocks(mi, ma[frames], wa[frames]),
+                        self._blocks(mi, mb[frames], wb[frames]), strict=True)
+            blocks = (x[2] - y[2] for x, y in pairs)
+        return max((_squared_length(d) for d in blocks), default=0.0)
+
+
+#: Relative slack on the bounds that decide what :class:`Poser` may leave unposed: rounding in
+#: the posed values and in the bounds is some 1e-16 of their size.
+_MARGIN = 1e-12
+
+
+def _squared_length(d: F64) -> float:
+    """The largest squared length of the (..., 3) vectors ``d``."""
+    return float(np.einsum("...i,...i->...", d, d).max(initial=0.0))
+
+
+@dataclass
+class _Hull:
+    """What bounds a mesh's skinned vertices without posing them.
+
+    Attributes
+    ----------
+    corners : (U, 8, 4) per joint the mesh uses (``used``, palette indices), the homogeneous
+        corners of the box that holds, at rest, the vertices that joint moves.
+    factor : the largest sum of a vertex's absolute weights.
+    positive : no vertex has a weight below 0.
+    sums : the smallest and the largest sum of a vertex's weights (1 and 1 when normalised).
+    extent, length : (T, 3) and (T,) per morph target, the largest absolute POSITION delta of
+        any vertex along each axis and in length (zero rows for a target without deltas).
+
+    Why the bounds hold. A vertex ``p`` is moved by ``x = sum_k w_k S_k [q; 1]`` with
+    ``q = p + sum_i m_i d_i`` (morph weights ``m``, deltas ``d``); ``p`` lies in the box of
+    every joint k that moves it, so ``q`` lies in that box grown by ``sum_i |m_i| extent_i`` on
+    each side (:meth:`_boxes`).
+
+    * Error of two poses (``S``, ``m``) and (``S'``, ``m'``): ``x - x' = sum_k w_k (D_k [q; 1]
+      + S'_k [q - q'; 0])`` with ``D_k = S_k - S'_k``, so by the triangle inequality
+      ``|x - x'| <= (sum_k |w_k|) max_k (|D_k [q; 1]| + |S'_k| sum_i |m_i - m'_i| length_i)``
+      (``|S'_k|`` the Frobenius norm of its 3x3 part, at least its spectral norm).
+      ``|D_k [q; 1]|`` is a convex function of ``q`` (a norm of an affine map), so its largest
+      value on the grown box is at one of its 8 corners.
+    * Box: with weights at least 0 that sum to ``s``, each coordinate of ``x`` is at most
+      ``s Y``, ``Y`` the largest over k of that coordinate of ``S_k [q; 1]``, and ``s Y`` is at
+      most the larger of ``s_min Y`` and ``s_max Y`` (linear in ``s``); that coordinate of
+      ``S_k [q; 1]`` is a linear function of ``q``, whose largest value on the grown box is at
+      a corner (likewise the smallest). A vertex that no joint moves is posed at the origin,
+      which ``s_min = 0`` keeps inside.
+
+    ``tests/test_keyerror_bounds.py`` checks both against every vertex of random rigs.
+    """
+
+    corners: F64
+    factor: float
+    positive: bool
+    sums: tuple[float, float]
+    used: I64
+    extent: F64
+    length: F64
+
+    def _boxes(self, count: int, morph: F64 | None) -> F64:
+        """(F or 1, U, 8, 4) the corners grown by the morph deltas at weights (F, T) or None."""
+        if morph is None or self.length.size == 0:
+            return self.corners[None]
+        grow = np.abs(morph[:, : self.length.size]) @ self.extent  # (F, 3)
+        bits = ((np.arange(8)[:, None] >> np.arange(3)[None, :]) & 1) * 2.0 - 1.0
+        out = np.repeat(self.corners[None], count, axis=0)
+        out[..., :3] += bits[None, None] * grow[:, None, None, :]
+        return out
+
+    def _moved(self, mats: F64, morph: F64 | None) -> F64:
+        """(F, U, 8, 3) the (grown) corners moved by the mesh's joints' ``mats`` (F, J, 3, 4)."""
+        c = self._boxes(mats.shape[0], morph)
+        return np.einsum("fuij,fucj->fuci", mats[:, self.used], np.broadcast_to(
+            c, (mats.shape[0], *c.shape[1:])))
+
+    def error(self, ma: F64, mb: F64, wa: F64 | None, wb: F64 | None) -> F64:
+        """(F,) squared bound on the distance of any vertex between the poses ``ma``, ``wa``
+        and ``mb``, ``wb`` (skinning matrices (F, J, 3, 4), morph weights (F, T) or None)."""
+        moved = self._moved(ma - mb, wa)
+        far = np.sqrt(np.einsum("fuci,fuci->fuc", moved, moved).max(axis=2))  # (F, U)
+        if wa is not None and wb is not None and self.length.size:
+            shift = np.abs(wa - wb)[:, : self.length.size] @ self.length  # (F,)
+            far = far + np.linalg.norm(mb[:, self.used, :, :3], axis=(2, 3)) * shift[:, None]
+        return (far.max(axis=1) * self.factor) ** 2
+
+    def box(self, mats: F64, morph: F64 | None) -> tuple[F64, F64]:
+        """(F, 3) bounds below and above every skinned vertex's coordinates at each time."""
+        moved = self._moved(mats, morph)
+        low, high = moved.min(axis=(1, 2)), moved.max(axis=(1, 2))
+        s0, s1 = self.sums
+        return np.minimum(s0 * low, s1 * low), np.maximum(s0 * high, s1 * high)
+
+
+def _mesh_hull(mesh: Mesh, on: NDArray, vid: I64, local: I64, used: I64) -> _Hull | None:
+    """The :class:`_Hull` of ``mesh`` whose influences ``on`` (V, I) (of vertex ``vid`` on joint
+    ``used[local]``, flattened) use the palette joints ``used``; None for a mesh without any."""
+    count = used.size
+    if count == 0:
+        return None
+    lo = np.full((count, 3), np.inf)
+    hi = np.full((count, 3), -np.inf)
+    p = mesh.positions[vid]
+    np.minimum.at(lo, local, p)
+    np.maximum.at(hi, local, p)
+    bits = ((np.arange(8)[:, None] >> np.arange(3)[None, :]) & 1).astype(bool)
+    corners = np.ones((count, 8, 4))
+    corners[..., :3] = np.where(bits[None], hi[:, None], lo[:, None])
+    w = np.where(on, mesh.weights, 0.0)
+    sums = w.sum(axis=1)
+    deltas = [np.abs(tg["POSITION"]) if "POSITION" in tg else np.zeros((1, 3))
+              for tg in mesh.targets]
+    extent = np.array([d.max(axis=0, initial=0.0) for d in deltas]).reshape(-1, 3)
+    length = np.array([np.linalg.norm(d, axis=1).max(initial=0.0) for d in deltas])
+    return _Hull(corners, float(np.abs(w).sum(axis=1).max()), bool(np.all(w >= 0.0)),
+                 (float(sums.min()), float(sums.max())), used, extent, length)
