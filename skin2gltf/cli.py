@@ -601,6 +601,7 @@ def _keys(rig: Any, resample: float | None, simplify: float | None,
           max_influences: int = 4) -> Any:
     from .resample import resample_with_report
     from .simplify import simplify_rig
+    from .workers import parallel_map
 
     source, lines = rig, []  # said once both steps succeeded: a failure is one Error: line
     if resample is not None:
@@ -613,7 +614,8 @@ def _keys(rig: Any, resample: float | None, simplify: float | None,
                          f"{e.relative:.3g} x diagonal against the input (over {e.times:,} "
                          f"times, measured at {e.measured_times:,})")
     if simplify is not None:
-        rig, reports = simplify_rig(rig, simplify, max_influences, reference=source)
+        rig, reports = simplify_rig(rig, simplify, max_influences, reference=source,
+                                    map_clips=parallel_map)
         for r in reports:
             d = r.diagonal or 1.0
             lines.append(f"simplified {r.clip}: {r.keys_before:,} -> {r.keys_after:,} "

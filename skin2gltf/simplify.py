@@ -53,7 +53,9 @@ How, and why it is small and fast:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -958,21 +960,52 @@ def simplify_animation(
     """
     if not np.isfinite(tolerance) or tolerance <= 0:
         raise Skin2GltfError(f"{tolerance} is not a positive tolerance", option="simplify")
-    # One palette skin for every skin and rigid mesh: the levers and the bound see them all.
-    rig = flat_view(rig)
+    return _simplify_clip(_Prepared.of(rig), animation, tolerance, reference, subdivisions,
+                          measure_times)
+
+
+@dataclass
+class _Prepared:
+    """What every clip of one rig needs, made once: the flat view (one palette skin for every
+    skin and rigid mesh: the levers and the bound see them all), its :class:`~skin2gltf
+    .keyerror.Poser`, each joint's vertices (:func:`~skin2gltf.keyerror.influences`) and box
+    corners, and the subtree masks (all nodes, and skin joints below each node)."""
+
+    rig: Rig
+    poser: _Poser
+    influences: list[tuple[int, F64, float]]
+    corners: F64
+    used: F64
+    below: NDArray
+    below_skin: NDArray
+
+    @classmethod
+    def of(cls, rig: Rig) -> _Prepared:
+        flat = flat_view(rig)
+        influences = _influences(flat)
+        corners, used = _corners(flat, influences)
+        below = _subtree_masks(flat.skeleton.parents)
+        return cls(flat, _Poser(flat), influences, corners, used, below,
+                   below[:, flat.skins[0].joints])
+
+
+def _simplify_clip(prep: _Prepared, animation: Animation, tolerance: float,
+                   reference: Animation | None, subdivisions: int | None,
+                   measure_times: int | None) -> tuple[Animation, SimplifyReport]:
+    """:func:`simplify_animation` on a rig made ready by :class:`_Prepared`."""
+    rig, poser = prep.rig, prep.poser
     ref = animation if reference is None else reference
     measure_times = measure_count(rig) if measure_times is None else measure_times
     grid = dense_times(animation, subdivisions)
     if reference is not None:
         grid = np.union1d(grid, error_times(reference, animation))
     spread = spread_times(grid, measure_times // 2)
-    poser = _Poser(rig)
     diagonal = poser.diagonal(ref, spread)
     if not animation.channels or diagonal == 0.0:
         return animation, _report(animation, animation, tolerance, diagonal, 0.0, 0.0,
                                   grid.size, 0, 0)
     simple, bound, measured, n_measured, passes = _search(
-        rig, animation, ref, grid, spread, poser, tolerance, diagonal, measure_times)
+        prep, animation, ref, grid, spread, tolerance, diagonal, measure_times)
     return simple, _report(animation, simple, tolerance, diagonal, bound, measured, grid.size,
                            n_measured, passes)
 
@@ -986,8 +1019,8 @@ def _report(animation: Animation, simple: Animation, tolerance: float, diagonal:
                           tolerance * diagonal, bound, measured, dense, n_measured, passes)
 
 
-def _search(rig: Rig, animation: Animation, ref: Animation, grid: F64, spread: F64,
-            poser: _Poser, tolerance: float, diagonal: float, measure_times: int
+def _search(prep: _Prepared, animation: Animation, ref: Animation, grid: F64, spread: F64,
+            tolerance: float, diagonal: float, measure_times: int
             ) -> tuple[Animation, float, float, int, int]:
     """:func:`simplify_animation`'s work on a clip with channels and a size: the keys chosen
     with generous first tolerances (:func:`_first_keys`), tightened until the bound holds on
@@ -998,12 +1031,10 @@ def _search(rig: Rig, animation: Animation, ref: Animation, grid: F64, spread: F
     tol = tolerance * diagonal
     end = max(float(c.times[-1]) for c in animation.channels)
     cands = [_candidates(c, grid) for c in animation.channels]
+    rig, poser, influences, below = prep.rig, prep.poser, prep.influences, prep.below
     rest = _rest_values(rig, cands)
-    influences = _influences(rig)
-    corners, used = _corners(rig, influences)
-    below = _subtree_masks(rig.skeleton.parents)
-    below_skin = below[:, rig.skins[0].joints]  # (N, J): skin joint j is node a or below it
-    bounder = _Bound(rig, ref, grid, corners, used)
+    below_skin = prep.below_skin  # (N, J): skin joint j is node a or below it
+    bounder = _Bound(rig, ref, grid, prep.corners, prep.used)
     limit, left = _limit(animation, cands, ref, bounder, poser, spread, tolerance, diagonal,
                          measure_times)
     unit = [c.path == "rotation" and bool(np.all(np.abs(
@@ -1121,13 +1152,19 @@ def _limit(animation: Animation, cands: list[Channel], ref: Animation, bounder: 
 
 
 def simplify_rig(rig: Rig, tolerance: float, max_influences: int | None = 4,
-                 reference: Rig | None = None) -> tuple[Rig, list[SimplifyReport]]:
+                 reference: Rig | None = None, *,
+                 map_clips: Callable[[Callable[[int], Any], list[int]], list[Any]] | None = None
+                 ) -> tuple[Rig, list[SimplifyReport]]:
     """Every clip of the rig simplified (see :func:`simplify_animation`), with one report each.
 
     The error is measured on what a viewer shows of the written file: each vertex's
     ``max_influences`` heaviest joints, renormalised (None: every influence as the rig has it),
     against ``reference``'s clips (the input, e.g. before resampling: the same clips in the same
-    order) or, by default, the rig's own.
+    order) or, by default, the rig's own. ``map_clips(work, indices)`` returns
+    ``[work(i) for i in indices]`` (default: exactly that, in this process), e.g.
+    :func:`skin2gltf.workers.parallel_map` to simplify clips in parallel; each clip's result
+    does not depend on the others', so the rig is the same either way. The clips are handed
+    to it longest first (most keys), which evens out a parallel map's load.
     """
     shown = rig if max_influences is None else with_max_influences(rig, max_influences)
     inputs = rig.animations if reference is None else reference.animations
@@ -1135,9 +1172,22 @@ def simplify_rig(rig: Rig, tolerance: float, max_influences: int | None = 4,
         # A caller's mistake, not bad input: the CLI's reference is the same rig before
         # resampling, clip for clip. So a ValueError, which no command turns into its message.
         raise ValueError("simplify_rig: the reference must have the rig's clips")
-    out, reports = [], []
-    for a, ref in zip(rig.animations, inputs, strict=True):
-        s, r = simplify_animation(shown, a, tolerance, reference=None if ref is a else ref)
-        out.append(s)
-        reports.append(r)
-    return replace(rig, animations=out), reports
+    if rig.animations and (not np.isfinite(tolerance) or tolerance <= 0):
+        raise Skin2GltfError(f"{tolerance} is not a positive tolerance", option="simplify")
+    if not rig.animations:
+        return replace(rig, animations=[]), []
+    prep = _Prepared.of(shown)
+    pairs = list(zip(rig.animations, inputs, strict=True))
+
+    def work(i: int) -> tuple[Animation, SimplifyReport]:
+        a, ref = pairs[i]
+        return _simplify_clip(prep, a, tolerance, None if ref is a else ref, None, None)
+
+    order = sorted(range(len(pairs)), key=lambda i: -key_count(pairs[i][0]))
+    results = dict(zip(order, (map_clips or _serial)(work, order), strict=True))
+    out = [results[i] for i in range(len(pairs))]
+    return replace(rig, animations=[s for s, _ in out]), [r for _, r in out]
+
+
+def _serial(work: Callable[[int], Any], items: list[int]) -> list[Any]:
+    return [work(i) for i in items]

@@ -298,3 +298,34 @@ def cpu_count() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):
         return max(1, os.cpu_count() or 1)
+
+
+def parallel_map(work: Callable[[Any], Any], items: Iterable[Any],
+                 size: int | None = None) -> list[Any]:
+    """``[work(item) for item in items]``, computed in up to ``size`` (default
+    :func:`cpu_count`) forked worker processes, in the items' order.
+
+    For work that takes no input from the pipe but an index: each worker inherits ``work`` and
+    the items by the fork, and only the results are pickled back. Runs in this process instead
+    where that cannot help or cannot be done: fewer than two items or CPUs, no ``fork``, or in
+    a worker already (a ``batch`` job: its pool already keeps the CPUs busy). An item whose
+    worker raised or died is computed again here, so that its error is raised as in a serial
+    run.
+    """
+    items = list(items)
+    size = min(len(items), cpu_count() if size is None else size)
+    if size < 2 or _in_worker or "fork" not in multiprocessing.get_all_start_methods():
+        return [work(item) for item in items]
+
+    def run(i: int) -> tuple[bool, Any]:
+        try:
+            return True, work(items[i])
+        except Exception:  # noqa: BLE001 - computed again in the parent, which raises it
+            return False, None
+
+    done: dict[int, Any] = {}
+    with WorkerPool(size, run, lambda i, code: (False, None)) as pool:
+        for i, (ok, result) in pool.run(range(len(items))):
+            if ok:
+                done[i] = result
+    return [done[i] if i in done else work(items[i]) for i in range(len(items))]
