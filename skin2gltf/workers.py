@@ -307,14 +307,15 @@ def parallel_map(work: Callable[[Any], Any], items: Iterable[Any],
 
     For work that takes no input from the pipe but an index: each worker inherits ``work`` and
     the items by the fork, and only the results are pickled back. Runs in this process instead
-    where that cannot help or cannot be done: fewer than two items or CPUs, no ``fork``, or in
-    a worker already (a ``batch`` job: its pool already keeps the CPUs busy). An item whose
-    worker raised or died is computed again here, so that its error is raised as in a serial
-    run.
+    where that cannot help or cannot be done: fewer than two items or CPUs, no ``fork``, in a
+    worker already (a ``batch`` job: its pool already keeps the CPUs busy), or in a daemonic
+    process (which multiprocessing lets have no children). An item whose worker raised or
+    died is computed again here, so that its error is raised as in a serial run.
     """
     items = list(items)
     size = min(len(items), cpu_count() if size is None else size)
-    if size < 2 or _in_worker or "fork" not in multiprocessing.get_all_start_methods():
+    if size < 2 or _in_worker or multiprocessing.current_process().daemon or \
+            "fork" not in multiprocessing.get_all_start_methods():
         return [work(item) for item in items]
 
     def run(i: int) -> tuple[bool, Any]:
