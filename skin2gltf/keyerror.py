@@ -25,7 +25,7 @@ times where the bound is largest and half spread over the clip (which also give 
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,6 +40,8 @@ MEASURE_TIMES = 64  # fewest times at which both clips are posed on every vertex
 #: MAX_MEASURE_TIMES), which matters where the bound does not model the motion (morph weights).
 MEASURE_BUDGET = 4_000_000
 MAX_MEASURE_TIMES = 1024
+#: A mesh's joints (U,) and its blocks of rows (first, last + 1, [W0, W_1, ...]) (see Poser).
+_Part = tuple[I64, list[tuple[int, int, list[F64]]]]
 
 
 def key_times(animation: Animation) -> F64:
@@ -223,37 +225,42 @@ class Poser:
 
     def __init__(self, rig: Rig) -> None:
         self.rig = rig
-        self.parts: list[tuple[I64, list[tuple[int, int, list[F64]]]]] = []
-        self.hulls: list[_Hull | None] = []
-        for m in rig.meshes:
-            v = m.positions.shape[0]
-            on = m.weights != 0.0
-            used, local = np.unique(m.joints[on], return_inverse=True)
-            local = local.reshape(-1)
-            vid = np.broadcast_to(np.arange(v)[:, None], m.joints.shape)[on]
-            points = [np.c_[m.positions, np.ones(v)]] + [
-                np.c_[tg["POSITION"], np.zeros(v)] if "POSITION" in tg else np.zeros((v, 4))
-                for tg in m.targets]
-            rows = max(1, self._ROWS_BYTES // max(1, 32 * used.size * len(points)))
-            blocks = []
-            for r0 in range(0, v, rows):
-                r1 = min(v, r0 + rows)
-                sel = (vid >= r0) & (vid < r1)
-                ws = []
-                for ph in points:
-                    w = np.zeros((r1 - r0, used.size, 4))
-                    np.add.at(w, (vid[sel] - r0, local[sel]),
-                              m.weights[on][sel, None] * ph[vid[sel]])  # repeated joints add
-                    ws.append(w.reshape(r1 - r0, -1))
-                blocks.append((r0, r1, ws))
-            self.parts.append((used, blocks))
-            self.hulls.append(_mesh_hull(m, on, vid, local, used))
+        self.parts = [self._part(m)[0] for m in rig.meshes]
+        #: For measuring: each mesh in pieces (mesh index, part, bound), the vertices that one
+        #: joint moves most each, so that a bound leaves out all but the pieces that matter.
+        self.pieces: list[tuple[int, _Part, _Hull | None]] = [
+            (i, *self._part(piece)) for i, m in enumerate(rig.meshes) for piece in _pieces(m)]
+        self.stack = _Stack([h for _, _, h in self.pieces])
 
-    def _blocks(self, mi: int, mats: F64, morph: F64 | None
+    def _part(self, m: Mesh) -> tuple[_Part, _Hull | None]:
+        """The joints ``m`` uses, its blocks of rows of ``W0`` and ``W_i``, and its bound."""
+        v = m.positions.shape[0]
+        on = m.weights != 0.0
+        used, local = np.unique(m.joints[on], return_inverse=True)
+        local = local.reshape(-1)
+        vid = np.broadcast_to(np.arange(v)[:, None], m.joints.shape)[on]
+        points = [np.c_[m.positions, np.ones(v)]] + [
+            np.c_[tg["POSITION"], np.zeros(v)] if "POSITION" in tg else np.zeros((v, 4))
+            for tg in m.targets]
+        rows = max(1, self._ROWS_BYTES // max(1, 32 * used.size * len(points)))
+        blocks = []
+        for r0 in range(0, v, rows):
+            r1 = min(v, r0 + rows)
+            sel = (vid >= r0) & (vid < r1)
+            ws = []
+            for ph in points:
+                w = np.zeros((r1 - r0, used.size, 4))
+                np.add.at(w, (vid[sel] - r0, local[sel]),
+                          m.weights[on][sel, None] * ph[vid[sel]])  # repeated joints add
+                ws.append(w.reshape(r1 - r0, -1))
+            blocks.append((r0, r1, ws))
+        return (used, blocks), _mesh_hull(m, on, vid, local, used)
+
+    def _blocks(self, part: _Part, mats: F64, morph: F64 | None
                 ) -> Iterator[tuple[slice, slice, F64]]:
-        """Mesh ``mi`` moved by matrices (F, J, 3, 4) with morph weights (F, T) or None, in
-        blocks small enough to reduce while in cache: (vertices, frames, (V', F', 3) values)."""
-        used, blocks = self.parts[mi]
+        """A mesh's ``part`` moved by matrices (F, J, 3, 4) with morph weights (F, T) or None,
+        in blocks small enough to reduce while in cache: (vertices, frames, (V', F', 3))."""
+        used, blocks = part
         f = mats.shape[0]
         for r0, r1, ws in blocks:
             step = max(1, self._OUT_BYTES // (24 * (r1 - r0)))
@@ -272,35 +279,38 @@ class Poser:
     def diagonal(self, animation: Animation, times: F64) -> float:
         """Bounding-box diagonal of every vertex at every one of ``times``.
 
-        Exact, without posing every vertex at every time: a mesh whose box bound at a time
-        (:meth:`_Hull.box`) lies inside the box of what has been posed cannot widen it, and is
-        not posed there (each mesh's most promising times are posed first)."""
+        Exact, without posing every vertex at every time: a piece of a mesh (:func:`_pieces`)
+        whose box bound at a time (:meth:`_Hull.box`) lies inside the box of what has been
+        posed cannot widen it, and is not posed there (each piece's most promising times are
+        posed first)."""
         mats = self._mats(animation, times)
         morph = morph_weights(self.rig, animation, times)
         lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
         lazy = []
-        for i, w in enumerate(morph):
-            hull = self.hulls[i]
+        stacked = self.stack.box(mats)
+        for k, (i, part, hull) in enumerate(self.pieces):
+            w = morph[i]
             if hull is None or not hull.positive:
-                lo, hi = self._widen(i, mats, w, lo, hi)
+                lo, hi = self._widen(part, mats, w, lo, hi)
                 continue
-            blo, bhi = hull.box(mats, w)
-            lazy.append((i, w, blo, bhi))
+            c = self.stack.column.get(k)
+            blo, bhi = hull.box(mats, w) if c is None else (stacked[0][:, c], stacked[1][:, c])
+            lazy.append((part, w, blo, bhi))
             first = np.unique(np.concatenate([blo.argmin(axis=0), bhi.argmax(axis=0)]))
-            lo, hi = self._widen(i, mats[first], None if w is None else w[first], lo, hi)
-        for i, w, blo, bhi in lazy:
+            lo, hi = self._widen(part, mats[first], None if w is None else w[first], lo, hi)
+        for part, w, blo, bhi in lazy:
             margin = _MARGIN * max(float(np.abs(blo).max()), float(np.abs(bhi).max()))
             todo = np.flatnonzero(np.any(blo < lo + margin, axis=1)
                                   | np.any(bhi > hi - margin, axis=1))
             if todo.size:
-                lo, hi = self._widen(i, mats[todo], None if w is None else w[todo], lo, hi)
+                lo, hi = self._widen(part, mats[todo], None if w is None else w[todo], lo, hi)
         return float(np.linalg.norm(hi - lo)) if np.all(hi >= lo) else 0.0
 
-    def _widen(self, mi: int, mats: F64, morph: F64 | None, lo: F64, hi: F64
+    def _widen(self, part: _Part, mats: F64, morph: F64 | None, lo: F64, hi: F64
                ) -> tuple[F64, F64]:
-        """The box ``lo``, ``hi`` (3,) grown to hold mesh ``mi`` posed by ``mats`` (F, J, 3, 4)
-        with morph weights ``morph`` (F, T) or None."""
-        for _, _, acc in self._blocks(mi, mats, morph):
+        """The box ``lo``, ``hi`` (3,) grown to hold a mesh's ``part`` posed by ``mats``
+        (F, J, 3, 4) with morph weights ``morph`` (F, T) or None."""
+        for _, _, acc in self._blocks(part, mats, morph):
             # Per coordinate, contiguous: numpy reduces an (N, 3) array along N some 20x slower.
             rows = np.ascontiguousarray(acc.reshape(-1, 3).T)
             lo, hi = np.minimum(lo, rows.min(axis=1)), np.maximum(hi, rows.max(axis=1))
@@ -312,7 +322,7 @@ class Poser:
         out = []
         for i, w in enumerate(morph_weights(self.rig, animation, times)):
             p = np.empty((times.size, self.rig.meshes[i].positions.shape[0], 3))
-            for rows, frames, acc in self._blocks(i, mats, w):
+            for rows, frames, acc in self._blocks(self.parts[i], mats, w):
                 p[frames, rows] = acc.transpose(1, 0, 2)
             out.append(p)
         return out
@@ -320,41 +330,65 @@ class Poser:
     def worst(self, a: Animation, b: Animation, times: F64) -> float:
         """The largest distance of any vertex between clips ``a`` and ``b`` at ``times``.
 
-        Exact, without posing every vertex at every time: each mesh is posed at its time of
-        largest error bound (:meth:`_Hull.error`), then, most promising mesh first, at the
-        times where its bound exceeds the largest distance found so far; the others cannot
-        hold the largest."""
+        Exact, without posing every vertex at every time: each piece of a mesh
+        (:func:`_pieces`) is posed at its time of largest error bound (:meth:`_Hull.error`),
+        then, most promising piece first, at the times where its bound exceeds the largest
+        distance found so far; the others cannot hold the largest."""
         ma, mb = self._mats(a, times), self._mats(b, times)
         wa, wb = morph_weights(self.rig, a, times), morph_weights(self.rig, b, times)
         worst = 0.0
         lazy = []
-        for i in range(len(self.rig.meshes)):
-            hull = self.hulls[i]
+        stacked = self.stack.error(ma - mb)
+        for k, (i, part, hull) in enumerate(self.pieces):
             if hull is None:
-                continue  # no vertex moves: each stays where the mesh's rest puts it
-            bound = hull.error(ma, mb, wa[i], wb[i])
+                continue  # no joint moves these vertices: both clips pose them at the origin
+            c = self.stack.column.get(k)
+            bound = hull.error(ma, mb, wa[i], wb[i]) if c is None else stacked[:, c]
             top = np.array([int(np.argmax(bound))])
-            worst = max(worst, self._largest(i, ma, mb, wa[i], wb[i], top))
-            lazy.append((i, bound, top))
-        for i, bound, top in sorted(lazy, key=lambda x: -float(x[1].max())):
+            worst = max(worst, self._largest(part, ma, mb, wa[i], wb[i], top))
+            lazy.append((i, part, bound, top))
+        for i, part, bound, top in sorted(lazy, key=lambda x: -float(x[2].max())):
             todo = np.flatnonzero(bound * (1.0 + _MARGIN) > worst)
             todo = todo[todo != top[0]]
             if todo.size:
-                worst = max(worst, self._largest(i, ma, mb, wa[i], wb[i], todo))
+                worst = max(worst, self._largest(part, ma, mb, wa[i], wb[i], todo))
         return float(np.sqrt(worst))
 
-    def _largest(self, mi: int, ma: F64, mb: F64, wa: F64 | None, wb: F64 | None,
+    def _largest(self, part: _Part, ma: F64, mb: F64, wa: F64 | None, wb: F64 | None,
                  frames: I64) -> float:
-        """The largest squared distance of any vertex of mesh ``mi`` between the poses
+        """The largest squared distance of any vertex of a mesh's ``part`` between the poses
         ``ma``, ``wa`` and ``mb``, ``wb`` (matrices (F, J, 3, 4), morph weights (F, T) or None)
         at ``frames``: one product on the difference of the matrices without morph targets."""
         if wa is None or wb is None:
-            blocks = (d for _, _, d in self._blocks(mi, ma[frames] - mb[frames], None))
+            blocks = (d for _, _, d in self._blocks(part, ma[frames] - mb[frames], None))
         else:
-            pairs = zip(self._blocks(mi, ma[frames], wa[frames]),
-                        self._blocks(mi, mb[frames], wb[frames]), strict=True)
+            pairs = zip(self._blocks(part, ma[frames], wa[frames]),
+                        self._blocks(part, mb[frames], wb[frames]), strict=True)
             blocks = (x[2] - y[2] for x, y in pairs)
         return max((_squared_length(d) for d in blocks), default=0.0)
+
+
+def _pieces(mesh: Mesh) -> list[Mesh]:
+    """``mesh``'s vertices in pieces, one per joint that moves them most (its heaviest
+    weight; the vertices no joint moves are one more piece), each with its morph deltas: a
+    bound per piece is much tighter than one per mesh (on a walking character, only the feet
+    reach the bottom of the box at every time). One piece: the mesh itself."""
+    v = mesh.positions.shape[0]
+    on = mesh.weights != 0.0
+    heaviest = mesh.joints[np.arange(v), np.argmax(np.where(on, np.abs(mesh.weights), -1.0),
+                                                   axis=1)] if v else np.zeros(0, np.int64)
+    heaviest = np.where(on.any(axis=1), heaviest, -1)
+    groups = np.unique(heaviest)
+    if groups.size <= 1:
+        return [mesh]
+    out = []
+    for g in groups:
+        idx = np.flatnonzero(heaviest == g)
+        out.append(replace(mesh, positions=mesh.positions[idx], faces=np.zeros((0, 3), np.int64),
+                           joints=mesh.joints[idx], weights=mesh.weights[idx], normals=None,
+                           uvs=None, attributes={},
+                           targets=[{k: d[idx] for k, d in tg.items()} for tg in mesh.targets]))
+    return out
 
 
 #: Relative slack on the bounds that decide what :class:`Poser` may leave unposed: rounding in
@@ -441,6 +475,52 @@ class _Hull:
         moved = self._moved(mats, morph)
         low, high = moved.min(axis=(1, 2)), moved.max(axis=(1, 2))
         s0, s1 = self.sums
+        return np.minimum(s0 * low, s1 * low), np.maximum(s0 * high, s1 * high)
+
+
+class _Stack:
+    """The :class:`_Hull` bounds of many pieces without morph targets at once: one product
+    for all their corners (a piece's own call costs more in numpy's overheads than in
+    arithmetic). ``column[k]``: piece k's column in the results."""
+
+    def __init__(self, hulls: list[_Hull | None]) -> None:
+        self.column: dict[int, int] = {}
+        corners, joints, factor, sums = [], [], [], []
+        for k, h in enumerate(hulls):
+            if h is None or h.length.size:
+                continue
+            self.column[k] = len(corners)
+            corners.append(h.corners.reshape(-1, 4))
+            joints.append(np.repeat(h.used, h.corners.shape[1]))
+            factor.append(h.factor)
+            sums.append(h.sums)
+        self.starts = np.cumsum([0] + [c.shape[0] for c in corners])[:-1]
+        self.corners = np.concatenate(corners) if corners else np.zeros((0, 4))
+        self.joints = np.concatenate(joints) if joints else np.zeros(0, np.int64)
+        self.factor = np.array(factor)
+        self.sums = np.array(sums).reshape(-1, 2)
+
+    def _moved(self, mats: F64) -> F64:
+        """(F, C, 3) every corner moved by its joint's ``mats`` (F, J, 3, 4)."""
+        return np.einsum("fcij,cj->fci", mats[:, self.joints], self.corners)
+
+    def error(self, diff: F64) -> F64:
+        """(F, P) :meth:`_Hull.error` of each stacked piece."""
+        if not self.column:
+            return np.zeros((diff.shape[0], 0))
+        moved = self._moved(diff)
+        sq = np.einsum("fci,fci->fc", moved, moved)
+        return np.maximum.reduceat(sq, self.starts, axis=1) * self.factor**2
+
+    def box(self, mats: F64) -> tuple[F64, F64]:
+        """(F, P, 3) and (F, P, 3): :meth:`_Hull.box` of each stacked piece."""
+        if not self.column:
+            empty = np.zeros((mats.shape[0], 0, 3))
+            return empty, empty
+        moved = self._moved(mats)
+        low = np.minimum.reduceat(moved, self.starts, axis=1)
+        high = np.maximum.reduceat(moved, self.starts, axis=1)
+        s0, s1 = self.sums[None, :, :1], self.sums[None, :, 1:]
         return np.minimum(s0 * low, s1 * low), np.maximum(s0 * high, s1 * high)
 
 
