@@ -279,29 +279,35 @@ class Poser:
     def diagonal(self, animation: Animation, times: F64) -> float:
         """Bounding-box diagonal of every vertex at every one of ``times``.
 
-        Exact, without posing every vertex at every time: a piece of a mesh (:func:`_pieces`)
-        whose box bound at a time (:meth:`_Hull.box`) lies inside the box of what has been
-        posed cannot widen it, and is not posed there (each piece's most promising times are
-        posed first)."""
+        Exact, without posing every vertex at every time: every mesh is posed at the (up to
+        6) times where the pieces' box bounds (:func:`_pieces`, :meth:`_Hull.box`) reach
+        furthest; then a piece whose bound at a time lies inside the box of what has been
+        posed cannot widen it, and is posed only at the other times."""
         mats = self._mats(animation, times)
         morph = morph_weights(self.rig, animation, times)
         lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
         lazy = []
         stacked = self.stack.box(mats)
         for k, (i, part, hull) in enumerate(self.pieces):
-            w = morph[i]
             if hull is None or not hull.positive:
-                lo, hi = self._widen(part, mats, w, lo, hi)
+                lo, hi = self._widen(part, mats, morph[i], lo, hi)
                 continue
             c = self.stack.column.get(k)
-            blo, bhi = hull.box(mats, w) if c is None else (stacked[0][:, c], stacked[1][:, c])
-            lazy.append((part, w, blo, bhi))
-            first = np.unique(np.concatenate([blo.argmin(axis=0), bhi.argmax(axis=0)]))
+            lazy.append((part, morph[i], *(hull.box(mats, morph[i]) if c is None else
+                                           (stacked[0][:, c], stacked[1][:, c]))))
+        if not lazy:
+            return float(np.linalg.norm(hi - lo)) if np.all(hi >= lo) else 0.0
+        low = np.min([x[2] for x in lazy], axis=0)
+        high = np.max([x[3] for x in lazy], axis=0)
+        first = np.unique(np.concatenate([low.argmin(axis=0), high.argmax(axis=0)]))
+        for i, part in enumerate(self.parts):
+            w = morph[i]
             lo, hi = self._widen(part, mats[first], None if w is None else w[first], lo, hi)
         for part, w, blo, bhi in lazy:
             margin = _MARGIN * max(float(np.abs(blo).max()), float(np.abs(bhi).max()))
             todo = np.flatnonzero(np.any(blo < lo + margin, axis=1)
                                   | np.any(bhi > hi - margin, axis=1))
+            todo = np.setdiff1d(todo, first)
             if todo.size:
                 lo, hi = self._widen(part, mats[todo], None if w is None else w[todo], lo, hi)
         return float(np.linalg.norm(hi - lo)) if np.all(hi >= lo) else 0.0
@@ -330,24 +336,26 @@ class Poser:
     def worst(self, a: Animation, b: Animation, times: F64) -> float:
         """The largest distance of any vertex between clips ``a`` and ``b`` at ``times``.
 
-        Exact, without posing every vertex at every time: each piece of a mesh
-        (:func:`_pieces`) is posed at its time of largest error bound (:meth:`_Hull.error`),
-        then, most promising piece first, at the times where its bound exceeds the largest
-        distance found so far; the others cannot hold the largest."""
+        Exact, without posing every vertex at every time: every mesh is posed at the time of
+        the largest error bound of any piece (:func:`_pieces`, :meth:`_Hull.error`); then,
+        most promising piece first, each piece at the times where its bound exceeds the
+        largest distance found so far: the others cannot hold the largest."""
         ma, mb = self._mats(a, times), self._mats(b, times)
         wa, wb = morph_weights(self.rig, a, times), morph_weights(self.rig, b, times)
-        worst = 0.0
         lazy = []
         stacked = self.stack.error(ma - mb)
         for k, (i, part, hull) in enumerate(self.pieces):
             if hull is None:
                 continue  # no joint moves these vertices: both clips pose them at the origin
             c = self.stack.column.get(k)
-            bound = hull.error(ma, mb, wa[i], wb[i]) if c is None else stacked[:, c]
-            top = np.array([int(np.argmax(bound))])
-            worst = max(worst, self._largest(part, ma, mb, wa[i], wb[i], top))
-            lazy.append((i, part, bound, top))
-        for i, part, bound, top in sorted(lazy, key=lambda x: -float(x[2].max())):
+            lazy.append((i, part, hull.error(ma, mb, wa[i], wb[i]) if c is None
+                         else stacked[:, c]))
+        if not lazy:
+            return 0.0
+        top = np.array([int(np.argmax(np.max([x[2] for x in lazy], axis=0)))])
+        worst = max(self._largest(part, ma, mb, wa[i], wb[i], top)
+                    for i, part in enumerate(self.parts))
+        for i, part, bound in sorted(lazy, key=lambda x: -float(x[2].max())):
             todo = np.flatnonzero(bound * (1.0 + _MARGIN) > worst)
             todo = todo[todo != top[0]]
             if todo.size:
