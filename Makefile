@@ -138,6 +138,7 @@ bench: $(PY_STAMP) $(DEB_STAMP) $(NODE_STAMP)
 	$(BIN)/python bench/bench_bvh.py
 	$(BIN)/python bench/bench_batch_stop.py
 	$(BIN)/python bench/bench_anim.py
+	$(BIN)/python bench/bench_simplify.py
 
 # The bounded-memory check: a 1,000,000-vertex, 1,000-frame .pc2 bake (needs ~12 GB of disk).
 bench-memory: $(PY_STAMP)

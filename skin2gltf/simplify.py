@@ -48,7 +48,14 @@ How, and why it is small and fast:
    at up to :data:`MAX_MEASURE_TIMES` times (half evenly spread, which also give the diagonal,
    half where the bound is largest); the worst vertex distance is reported. Should it ever exceed
    the tolerance (a deformation the bound does not model, e.g. morph weights), all tolerances are
-   quartered and the clip is simplified again.
+   quartered and the clip is simplified again. The measurement and the diagonal are exact but
+   pose only the pieces of each mesh (the vertices one joint moves most) at the times where a
+   bound of their own, morph deltas included, cannot rule them out (``Poser.worst``,
+   ``Poser.diagonal``).
+6. **Every clip at once.** :func:`simplify_rig` prepares the rig once (flat view, Poser, joint
+   boxes, subtree masks: :class:`_Prepared`) and hands the clips, most keys first, to a map
+   (``map_clips``; the CLI's is :func:`skin2gltf.workers.parallel_map`, one forked process per
+   CPU): each clip's result depends on nothing but its own keys, so the rig is the same.
 """
 
 from __future__ import annotations
