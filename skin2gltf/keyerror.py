@@ -507,10 +507,16 @@ class _Stack:
         self.joints = np.concatenate(joints) if joints else np.zeros(0, np.int64)
         self.factor = np.array(factor)
         self.sums = np.array(sums).reshape(-1, 2)
+        self.by_joint = [(int(j), np.flatnonzero(self.joints == j))
+                         for j in np.unique(self.joints)]
 
     def _moved(self, mats: F64) -> F64:
-        """(F, C, 3) every corner moved by its joint's ``mats`` (F, J, 3, 4)."""
-        return np.einsum("fcij,cj->fci", mats[:, self.joints], self.corners)
+        """(F, C, 3) every corner moved by its joint's ``mats`` (F, J, 3, 4): one product per
+        joint (gathering a matrix per corner and frame costs far more)."""
+        out = np.empty((mats.shape[0], self.corners.shape[0], 3))
+        for j, at in self.by_joint:
+            out[:, at] = np.swapaxes(mats[:, j] @ self.corners[at].T, 1, 2)
+        return out
 
     def error(self, diff: F64) -> F64:
         """(F, P) :meth:`_Hull.error` of each stacked piece."""
