@@ -95,13 +95,13 @@ def rigid_parts(skin_mats: ArrayLike) -> tuple[F64, F64, F64 | None]:
     return quat.quat_from_matrix(r), t, stretch
 
 
-def _dual(q: F64, t: F64) -> F64:
+def dual_parts(q: F64, t: F64) -> F64:
     """Dual parts ``0.5 (t, 0) q`` (..., 4) of rigid motions ``(q, t)``."""
     tq = np.concatenate([t, np.zeros(t.shape[:-1] + (1,))], axis=-1)
     return 0.5 * quat.multiply(tq, q)
 
 
-def _pivots(weights: F64) -> I64:
+def pivots(weights: F64) -> I64:
     """Slot (V,) of each vertex's heaviest influence (the first of equals)."""
     return np.argmax(weights, axis=1) if weights.shape[1] else np.zeros(weights.shape[0], int)
 
@@ -203,11 +203,11 @@ def dqs(
     p0, idx, w, s = _check(positions, joints, weights, skin_mats)
     n0 = None if normals is None else np.asarray(normals, dtype=np.float64).reshape(-1, 3)
     q, t, stretch = rigid_parts(s)
-    qe = _dual(q, t)
+    qe = dual_parts(q, t)
     f, v = s.shape[0], p0.shape[0]
     out = np.empty((f, v, 3))
     nout = None if n0 is None else np.empty((f, v, 3))
-    piv = _pivots(w)
+    piv = pivots(w)
     step = _block(f, w.shape[1])
     for a in range(0, v, step):
         b = min(a + step, v)
@@ -249,7 +249,7 @@ def blended_rotations(joints: ArrayLike, weights: ArrayLike, q: ArrayLike) -> F6
     q = np.asarray(q, dtype=np.float64)
     f, v = q.shape[0], idx.shape[0]
     out = np.empty((f, v, 4))
-    piv = _pivots(w)
+    piv = pivots(w)
     step = _block(f, w.shape[1])
     for a in range(0, v, step):
         b = min(a + step, v)
@@ -637,8 +637,9 @@ class Method:
         or None, and the mesh's CoR centres (or None); returns (F, V, 3), or
         ``(positions, normals)`` when normals are given.
     needs_centres : the method takes the CoR centres of the rest mesh (:func:`mesh_cor_centers`).
-    fused : a bake of meshes without morph targets may run on the fused float32 kernel of
-        :mod:`skin2gltf.fastskin` instead (it computes this method's result).
+    fused : a bake of meshes without morph targets may run on a fused float32 kernel
+        instead (it computes this method's result): :mod:`skin2gltf.fastskin`'s for LBS,
+        :mod:`skin2gltf.fastrigid`'s for DQS and CoR.
     """
 
     name: str
@@ -650,9 +651,9 @@ class Method:
 
 DEFORMERS: dict[str, Method] = {m.name: m for m in (
     Method("lbs", "linear blend skinning", _lbs, fused=True),
-    Method("dqs", "dual quaternion skinning (Kavan et al. 2008)", _dqs),
+    Method("dqs", "dual quaternion skinning (Kavan et al. 2008)", _dqs, fused=True),
     Method("cor", "optimized centres of rotation (Le and Hodgins 2016)", _cor,
-           needs_centres=True),
+           needs_centres=True, fused=True),
 )}
 """Every skinning method by name; add a row to add a deformer."""
 

@@ -158,6 +158,20 @@ def _joined_skin(flat: Rig, normals: bool) -> tuple[F64, np.ndarray, F64, F64 | 
             np.concatenate(nrm) if normals else None)
 
 
+def _fused_blender(flat: Rig, d: Deformer, normals: bool):
+    """The fused kernel of ``d``'s method for the flat view's meshes, concatenated: LBS's
+    (:mod:`skin2gltf.fastskin`) or DQS's and CoR's (:mod:`skin2gltf.fastrigid`, with the CoR
+    centres of each mesh from its store, as the numpy deformer takes them)."""
+    from . import fastrigid, fastskin  # numba loads only when a bake runs
+
+    skin = _joined_skin(flat, normals)
+    if d.method == "lbs":
+        return fastskin.Blender(*skin)
+    centres = (fastrigid.centres_of(flat.meshes, d.sigma, d.cache) if d.row.needs_centres
+               else None)
+    return fastrigid.RigidBlender(d.method, *skin, centres=centres)
+
+
 def bake_chunks(rig: Rig, animation: Animation | None, times: ArrayLike,
                 deformer: Deformer | str = "lbs", *, normals: bool = False,
                 frames_per_chunk: int | None = None) -> Chunks:
@@ -167,11 +181,10 @@ def bake_chunks(rig: Rig, animation: Animation | None, times: ArrayLike,
     ``positions`` and ``normals`` are (n, V, 3) float32 views of buffers reused by the next
     chunk (copy them to keep them); ``normals`` is None unless asked for. A chunk holds about
     :data:`CHUNK_BYTES` unless ``frames_per_chunk`` says otherwise. LBS of a rig without morph
-    targets runs on the fused float32 kernel of :mod:`skin2gltf.fastskin`; anything else is the
-    deformer's float64 result, rounded.
+    targets runs on the fused float32 kernel of :mod:`skin2gltf.fastskin`, DQS and CoR on that of
+    :mod:`skin2gltf.fastrigid`; a rig with morph targets gets the deformer's float64 result,
+    rounded.
     """
-    from . import fastskin  # numba loads only when a bake runs
-
     d = as_deformer(deformer)
     t = np.asarray(times, dtype=np.float64).reshape(-1)
     flat = flat_view(with_normals(rig) if normals else rig)
@@ -182,7 +195,7 @@ def bake_chunks(rig: Rig, animation: Animation | None, times: ArrayLike,
     if per < 1:
         raise Skin2GltfError(f"frames_per_chunk: {per} is less than 1")
     per = min(per, t.shape[0])
-    blender = fastskin.Blender(*_joined_skin(flat, normals)) if fused else None
+    blender = _fused_blender(flat, d, normals) if fused else None
     pbuf = np.empty((per, v, 3), dtype=np.float32)
     nbuf = np.empty((per, v, 3), dtype=np.float32) if normals else None
     for frames in evaluate(flat, animation, t, d, normals=normals, frames_per_chunk=max(per, 1),

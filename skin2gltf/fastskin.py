@@ -465,21 +465,23 @@ if numba is not None:
                             _write_row(nflat, d0, rows, f * rs, n3, stream)
             _fence()
 
-    def _compile_for_width(fn, w: int):
-        """``fn`` as a parallel numba function named ``<name>_<w>`` whose globals bind ``_W`` and
-        the intrinsics of width ``w``."""
+    def _compile_for_width(fn, w: int, extra: dict | None = None, parallel: bool = True):
+        """``fn`` as a numba function named ``<name>_<w>`` whose globals bind ``_W``, the
+        intrinsics of width ``w`` and the names of ``extra`` (other functions of that width:
+        :mod:`skin2gltf.fastrigid`'s kernels are built the same way)."""
         names = {
             "_W": w,
             "_run_positions": _run_intrinsic(w, False),
             "_run_normals": _run_intrinsic(w, True),
             "_transpose_rows": _transpose_intrinsic(w),
             "_normalize": _normalize_intrinsic(w),
+            **(extra or {}),
         }
         name = f"{fn.__name__}_{w}"
         code = fn.__code__.replace(co_name=name, co_qualname=name)
         f = types.FunctionType(code, {**fn.__globals__, **names}, name)
         f.__qualname__ = name
-        return numba.njit(parallel=True, **_flags)(f)
+        return numba.njit(parallel=parallel, **_flags)(f)
 
     #: The compiled kernel of each width (numba compiles, or loads from its cache, on first use).
     _kernels = {w: _compile_for_width(_kernel_source, w) for w in WIDTHS}

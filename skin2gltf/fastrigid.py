@@ -1,0 +1,559 @@
+"""Dual quaternion (DQS) and centre-of-rotation (CoR) bakes on a fused kernel, as LBS's.
+
+The methods are those of :mod:`skin2gltf.deformers` (read its docstring for the formulas, the
+hemisphere rule and the handling of non-rigid skinning matrices); this module computes the same
+results for every vertex and frame of a bake in one compiled pass, float32 like the output.
+
+Split of the work:
+
+* **Per frame and joint, in numpy** (J F entries, small): the skinning matrices are split into
+  rotations, translations and (when any is not rigid) stretches by
+  :func:`skin2gltf.deformers.rigid_parts`, exactly as the numpy deformers split them, chunk by
+  chunk. A joint's components are then laid out ``m[b, j, c, f]`` (frame block ``b`` of ``w``
+  frames, joint ``j``, component ``c``, frame ``f``), float32: DQS takes the rotation
+  quaternion and the dual part ``0.5 (t, 0) q`` (8 components), CoR the rotation quaternion and
+  the 3x4 skinning matrix (16); either adds the 9 entries of the stretch ``S`` when there is one.
+* **Per vertex and frame, in the kernel**: the signed blend of the vertex's quaternions (each
+  brought into the hemisphere of its heaviest influence's, frame by frame), its normalisation,
+  the blended stretch of the rest point and the inverse transposed one of the rest normal
+  (``adj(S_b) n`` with the sign of ``det S_b``: the direction of ``S_b^-T n``, which is all a
+  renormalised normal needs), the rigid motion, the normal's rotation and renormalisation; for
+  CoR also the LBS of the vertex's centre (its ``A c + t`` blended with the weights), and plain
+  LBS for a vertex without a centre.
+
+Everything else is :mod:`skin2gltf.fastskin`'s: tiles of :data:`~skin2gltf.fastskin.TILE`
+vertices in groups of :data:`~skin2gltf.fastskin.GROUP` split between the threads
+(``numba.prange``), a frame block's results of a tile transposed in registers into rows of
+``out[f, v0:v1, :]`` and streamed (non-temporal stores for outputs over
+:data:`~skin2gltf.fastskin.STREAM_BYTES`), and the vector width ``w``
+(:data:`~skin2gltf.fastskin.FRAME_BLOCK`, ``SKIN2GLTF_SIMD_WIDTH``), one compiled kernel per width.
+The per-vertex loops run over the ``w`` frames of a block with a constant trip count, which LLVM
+turns into ``w``-lane vector code; the vertex's blend lives in a small scratch array in L1.
+
+Precision: float32 throughout (inputs rounded once from float64), products fused; each output
+is within a few float32 ulps of the scene's scale of the float64 numpy deformers
+(``tests/test_fastrigid_*.py`` pins it), not bit-identical to them. A vertex whose rest normal
+has a length under about 1e-19 gets a zero normal (the squares underflow in float32).
+
+Without numba (or with ``SKIN2GLTF_NO_NUMBA=1``), :meth:`RigidBlender.into` calls the numpy
+deformers and rounds their result.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import deformers
+from .dtypes import F32, F64
+from .errors import Skin2GltfError
+from .fastskin import FRAME_BLOCK, GROUP, STREAM_BYTES, TILE, WIDTHS, _check_out, backend, numba
+
+#: Per-joint components of the rigid motion, by method (the stretch adds :data:`STRETCH`).
+COMPONENTS = {"dqs": 8, "cor": 16}
+#: Components of a stretch ``S`` (row-major 3x3).
+STRETCH = 9
+#: Kernel mode of each method.
+MODES = {"dqs": 0, "cor": 1}
+
+if numba is not None:
+    from llvmlite import ir
+    from numba.core import cgutils
+    from numba.extending import intrinsic
+
+    from .fastskin import (
+        _F32,
+        _I64,
+        _aligned_scratch,
+        _compile_for_width,
+        _data,
+        _fence,
+        _fill,
+        _i64,
+        _prefetch_write,
+        _splat,
+        _vptr,
+        _write_row,
+    )
+
+    class _Vec:  # pragma: no cover - runs inside numba's compiler
+        """Arithmetic on ``<w x float>`` vectors (frames of a block) for the codegen below."""
+
+        def __init__(self, builder, w: int) -> None:
+            self.b, self.w = builder, w
+            self.ty = ir.VectorType(_F32, w)
+            mod = builder.module
+            f3 = ir.FunctionType(self.ty, [self.ty] * 3)
+            self._fma = cgutils.get_or_insert_function(mod, f3, f"llvm.fma.v{w}f32")
+            f1 = ir.FunctionType(self.ty, [self.ty])
+            self._sqrt = cgutils.get_or_insert_function(mod, f1, f"llvm.sqrt.v{w}f32")
+
+        def load(self, base, idx):
+            return self.b.load(_vptr(self.b, self.ty, base, idx), align=4)
+
+        def loads(self, base, idx, n: int):
+            """``n`` vectors at ``base[idx + c w]``, ``c < n``."""
+            return [self.load(base, self.b.add(idx, ir.Constant(_I64, c * self.w)))
+                    for c in range(n)]
+
+        def stores(self, vs, base, idx) -> None:
+            for c, v in enumerate(vs):
+                ptr = _vptr(self.b, self.ty, base, self.b.add(idx, ir.Constant(_I64, c * self.w)))
+                self.b.store(v, ptr, align=4)
+
+        def splat(self, s):
+            return _splat(self.b, self.ty, s)
+
+        def const(self, x: float):
+            return _fill(self.ty, x)
+
+        def add(self, a, b):
+            return self.b.fadd(a, b)
+
+        def sub(self, a, b):
+            return self.b.fsub(a, b)
+
+        def mul(self, a, b):
+            return self.b.fmul(a, b)
+
+        def fma(self, a, b, c):
+            return self.b.call(self._fma, [a, b, c])
+
+        def dot(self, a, b):
+            acc = self.mul(a[0], b[0])
+            for x, y in zip(a[1:], b[1:], strict=True):
+                acc = self.fma(x, y, acc)
+            return acc
+
+        def cross(self, a, b):
+            return [self.sub(self.mul(a[(i + 1) % 3], b[(i + 2) % 3]),
+                             self.mul(a[(i + 2) % 3], b[(i + 1) % 3])) for i in range(3)]
+
+        def select(self, cond, a, b):
+            return [self.b.select(cond, x, y) for x, y in zip(a, b, strict=True)]
+
+        def rotate(self, q, v):
+            """``v + 2 (w (u x v) + u x (u x v))``, ``q = (u, w)``."""
+            uv = self.cross(q[:3], v)
+            uuv = self.cross(q[:3], uv)
+            two = self.const(2.0)
+            return [self.fma(two, self.fma(q[3], uv[i], uuv[i]), v[i]) for i in range(3)]
+
+        def unit(self, q, fallback):
+            """``q / |q|``; where ``|q| = 0``, ``fallback`` (None: ``q`` itself)."""
+            n2 = self.dot(q, q)
+            live = self.b.fcmp_ordered(">", n2, self.const(0.0))
+            inv = self.b.fdiv(self.const(1.0), self.b.call(self._sqrt, [n2]))
+            inv = self.b.select(live, inv, self.const(1.0))
+            out = [self.mul(x, inv) for x in q]
+            return (out if fallback is None else self.select(live, out, fallback)), live, inv
+
+        def matvec(self, m9, v):
+            return [self.fma(m9[3 * r + 2], v[2], self.fma(m9[3 * r + 1], v[1],
+                                                         self.mul(m9[3 * r], v[0])))
+                    for r in range(3)]
+
+        def adjugate_times(self, s9, n):
+            """``sign(det S) adj(S) n`` for a symmetric 3x3 ``S`` (row-major): the direction of
+            ``S^-T n``."""
+            a, b, c, d, e, g, h, i, j = s9
+            pairs = [(e, j, g, i), (g, h, d, j), (d, i, e, h), (c, i, b, j), (a, j, c, h),
+                     (b, h, a, i), (b, g, c, e), (c, d, a, g), (a, e, b, d)]
+            cof = [self.sub(self.mul(x, y), self.mul(z, u)) for x, y, z, u in pairs]
+            det = self.dot([a, b, c], cof[:3])
+            neg = self.b.fcmp_ordered("<", det, self.const(0.0))
+            sign = self.b.select(neg, self.const(-1.0), self.const(1.0))
+            # adj(S) = cof(S)^T; S symmetric, so cof(S) is too: rows or columns alike.
+            return [self.mul(sign, self.dot([cof[r], cof[3 + r], cof[6 + r]], n)) for r in range(3)]
+
+    class _Cell:  # pragma: no cover - compiler
+        """Vectors in allocas (promoted to registers by LLVM): loop-carried accumulators."""
+
+        def __init__(self, vec: _Vec, values) -> None:
+            self.v = vec
+            self.slots = [cgutils.alloca_once(vec.b, vec.ty) for _ in values]
+            self.set(values)
+
+        def get(self):
+            return [self.v.b.load(s) for s in self.slots]
+
+        def set(self, values) -> None:
+            for s, x in zip(self.slots, values, strict=True):
+                self.v.b.store(x, s)
+
+    def _influences(vec, args, body) -> None:  # pragma: no cover - compiler
+        """``body(base, wt)`` for each influence ``k`` of the vertex: ``base`` the offset of its
+        joint's block in ``m``, ``wt`` its weight broadcast."""
+        b = vec.b
+        j_, w_, row, count, mo, js = args
+        with cgutils.for_range(b, count) as loop:
+            i = b.add(row, loop.index)
+            j = _i64(b, b.load(b.gep(j_, [i])))
+            body(b.add(mo, b.mul(j, js)), vec.splat(b.load(b.gep(w_, [i]))))
+
+    # The kernels' arguments after (acc, nacc, a0): where each vertex's data is. ``flags``:
+    # 1 normals, 2 stretches (at component ``so`` of each joint).
+    _VERTEX_ARGS = ("m", "mo", "js", "joints", "weights", "row", "count", "pivot", "p", "c",
+                    "n", "flags")
+
+    def _unpack(context, builder, sig, args):  # pragma: no cover - compiler
+        t = sig.args
+        acc, nacc, m, jn, wt = (_data(context, builder, t[i], args[i]) for i in (0, 1, 3, 6, 7))
+        a0, mo, js, row, count, piv = (_i64(builder, args[i]) for i in (2, 4, 5, 8, 9, 10))
+        pts = [args[11 + i] for i in range(3)]
+        cen = [args[14 + i] for i in range(3)]
+        nrm = [args[17 + i] for i in range(3)]
+        flags = _i64(builder, args[20])
+        bits = [builder.icmp_unsigned("!=", builder.and_(flags, ir.Constant(_I64, x)),
+                                      ir.Constant(_I64, 0)) for x in (1, 2)]
+        return (acc, nacc, a0, m, (jn, wt, row, count, mo, js), piv, pts, cen, nrm, *bits)
+
+    def _stretched(vec, m, inf, so, pts, nrm, stretch, normals):  # pragma: no cover
+        """The point and normal (scalars) as vectors, or under the blended stretch
+        ``S_b = sum_k w_k S_k`` (point) and ``sign(det) adj(S_b)`` (normal) with ``stretch``."""
+        b = vec.b
+        ps = _Cell(vec, [vec.splat(x) for x in pts])
+        ns = _Cell(vec, [vec.splat(x) for x in nrm])
+        with b.if_then(stretch):
+            sb = _Cell(vec, [vec.const(0.0)] * 9)
+
+            def body(base, wt):
+                s9 = vec.loads(m, b.add(base, ir.Constant(_I64, so * vec.w)), 9)
+                sb.set([vec.fma(wt, x, y) for x, y in zip(s9, sb.get(), strict=True)])
+
+            _influences(vec, inf, body)
+            s9 = sb.get()
+            ps.set(vec.matvec(s9, ps.get()))
+            with b.if_then(normals):
+                ns.set(vec.adjugate_times(s9, ns.get()))
+        return ps, ns
+
+    def _signed(vec, m, inf, piv, n: int, extra=None):  # pragma: no cover - compiler
+        """``sum_k s_k m_(j_k, c)``, ``c < n``, with ``s_k = -w_k`` where joint ``k``'s
+        quaternion is in the other hemisphere from the pivot joint's, else ``w_k``; ``extra``
+        (base, wt) runs in the same loop."""
+        b = vec.b
+        qp = vec.loads(m, b.add(inf[4], b.mul(piv, inf[5])), 4)
+        acc = _Cell(vec, [vec.const(0.0)] * n)
+
+        def body(base, wt):
+            q = vec.loads(m, base, n)
+            neg = b.fcmp_ordered("<", vec.dot(q[:4], qp), vec.const(0.0))
+            s = b.select(neg, b.fneg(wt), wt)
+            acc.set([vec.fma(s, x, y) for x, y in zip(q, acc.get(), strict=True)])
+            if extra is not None:
+                extra(base, wt)
+
+        _influences(vec, inf, body)
+        return acc.get()
+
+    def _lbs_sum(vec, m, lc, ln, c, nrm, lbs_normals):  # pragma: no cover - compiler
+        """A loop body adding ``w (A c + t)`` to ``lc`` (and ``w A n`` to ``ln``), the 3x4
+        skinning matrix at components 4-15."""
+        b = vec.b
+
+        def body(base, wt):
+            rows = vec.loads(m, b.add(base, ir.Constant(_I64, 4 * vec.w)), 12)
+            got = lc.get()
+            lc.set([vec.fma(wt, vec.fma(rows[4 * r + 2], c[2], vec.fma(
+                rows[4 * r + 1], c[1], vec.fma(rows[4 * r], c[0], rows[4 * r + 3])
+            )), got[r]) for r in range(3)])
+            if lbs_normals:
+                got = ln.get()
+                ln.set([vec.fma(wt, vec.dot(rows[4 * r: 4 * r + 3], nrm), got[r])
+                        for r in range(3)])
+
+        return body
+
+    def _vertex_intrinsic(w: int, method: str):
+        """The per-vertex codegen of ``method``: ``'dqs'``, ``'cor'`` (a vertex with a centre)
+        or ``'lbs'`` (CoR's vertex without one), for frame blocks of ``w``."""
+
+        @intrinsic
+        def vertex(typingctx, acc, nacc, a0, m, mo, js, joints, weights, row, count, pivot,
+                   px, py, pz, cx, cy, cz, nx, ny, nz, flags):  # pragma: no cover - compiler
+            """One vertex's positions (and normals) of a frame block into ``acc`` (``nacc``) at
+            ``a0``: ``w`` frames of x, then of y, then of z."""
+
+            def codegen(context, builder, sig, args):
+                acc_, nacc_, a0_, m_, inf, piv, p, c, n, normals, stretch = _unpack(
+                    context, builder, sig, args)
+                vec = _Vec(builder, w)
+                nv = [vec.splat(x) for x in n]
+                if method == "dqs":
+                    _dqs_codegen(vec, acc_, nacc_, a0_, m_, inf, piv, p, n, normals, stretch)
+                elif method == "cor":
+                    _cor_codegen(vec, acc_, nacc_, a0_, m_, inf, piv, p, c, n, normals, stretch)
+                else:
+                    lc = _Cell(vec, [vec.const(0.0)] * 3)
+                    ln = _Cell(vec, [vec.const(0.0)] * 3)
+                    cv = [vec.splat(x) for x in c]
+                    with builder.if_else(normals) as (yes, no):
+                        with yes:
+                            _influences(vec, inf, _lbs_sum(vec, m_, lc, ln, cv, nv, True))
+                            vec.stores(vec.unit(ln.get(), None)[0], nacc_, a0_)
+                        with no:
+                            _influences(vec, inf, _lbs_sum(vec, m_, lc, ln, cv, nv, False))
+                    vec.stores(lc.get(), acc_, a0_)
+                return context.get_dummy_value()
+
+            return numba.types.void(acc, nacc, a0, m, mo, js, joints, weights, row, count, pivot,
+                                    px, py, pz, cx, cy, cz, nx, ny, nz, flags), codegen
+
+        return vertex
+
+    def _dqs_codegen(vec, acc, nacc, a0, m, inf, piv, p, n, normals, stretch):  # pragma: no cover
+        """DQS (deformers.dqs): blend, normalise, stretch, move; turn and renormalise normals."""
+        blend = _signed(vec, m, inf, piv, 8)
+        ps, ns = _stretched(vec, m, inf, 8, p, n, stretch, normals)
+        q, live, inv = vec.unit(blend[:4], None)  # all weights 0: q = 0, the origin
+        e = [vec.mul(x, inv) for x in blend[4:]]
+        pt = ps.get()
+        # 2 vec(e conj(q)) = 2 (w e_v - e_w q_v + q_v x e_v)
+        qe = vec.cross(q[:3], e[:3])
+        tr = [vec.add(vec.sub(vec.mul(q[3], e[i]), vec.mul(e[3], q[i])), qe[i]) for i in range(3)]
+        moved = vec.rotate(q, pt)
+        two = vec.const(2.0)
+        out = [vec.fma(two, tr[i], moved[i]) for i in range(3)]
+        vec.stores(vec.select(live, out, [vec.const(0.0)] * 3), acc, a0)
+        with vec.b.if_then(normals):
+            vec.stores(vec.unit(vec.rotate(q, ns.get()), None)[0], nacc, a0)
+
+    def _cor_codegen(vec, acc, nacc, a0, m, inf, piv, d, c, n, normals,
+                     stretch):  # pragma: no cover - compiler
+        """CoR (deformers.cor) of a vertex with a centre: ``R S_b d + LBS(c)``, ``d = v - c``;
+        normals turned by ``R`` (renormalised after a stretch, as the numpy deformer)."""
+        lc = _Cell(vec, [vec.const(0.0)] * 3)
+        cv = [vec.splat(x) for x in c]
+        blend = _signed(vec, m, inf, piv, 4, _lbs_sum(vec, m, lc, None, cv, None, False))
+        ident = [vec.const(0.0)] * 3 + [vec.const(1.0)]
+        q = vec.unit(blend, ident)[0]  # all weights 0: the identity
+        ps, ns = _stretched(vec, m, inf, 16, d, n, stretch, normals)
+        turned = vec.rotate(q, ps.get())
+        vec.stores([vec.add(x, y) for x, y in zip(turned, lc.get(), strict=True)], acc, a0)
+        with vec.b.if_then(normals):
+            nr = vec.rotate(q, ns.get())
+            with vec.b.if_else(stretch) as (yes, no):
+                with yes:
+                    vec.stores(vec.unit(nr, None)[0], nacc, a0)
+                with no:
+                    vec.stores(nr, nacc, a0)
+
+    _ZERO = np.float32(0.0)
+
+    # Placeholders for the names each width binds (see fastskin._compile_for_width).
+    _W = 0
+    _transpose_rows = _dqs_vertex = _cor_vertex = _lbs_vertex = _write_tile = None
+
+    def _write_tile_source(flat, acc, rows, b, nfr, nv, v0, n3, stream):  # pragma: no cover
+        """A tile's frame block (``acc``: ``w`` frames of each of ``n3`` coordinates) into the
+        rows ``flat[((b w + f) nv + v0) 3 :][: n3]``, ``f < nfr``."""
+        rs = TILE * 3
+        _transpose_rows(acc, rows, (n3 + _W - 1) // _W, rs)
+        for f in range(nfr):
+            _write_row(flat, ((b * _W + f) * nv + v0) * 3, rows, f * rs, n3, stream)
+
+    def _rigid_kernel_source(out, nout, joints, weights, pivot, pts, cen, valid, nrm, m, mode,
+                             flags, stream):  # pragma: no cover - compiled
+        """Every frame of ``out`` (and ``nout``) by DQS (``mode`` 0) or CoR (1)."""
+        nf, nv = out.shape[0], out.shape[1]
+        nfb, nj, nc = m.shape[0], m.shape[1], m.shape[2]
+        normals = nout.size > 0
+        flat, nflat, mflat = out.reshape(-1), nout.reshape(-1), m.reshape(-1)
+        jflat, wflat = joints.reshape(-1), weights.reshape(-1)
+        k = joints.shape[1]
+        js = nc * _W  # floats per joint in a frame block
+        ntiles = (nv + TILE - 1) // TILE
+        for g in numba.prange((ntiles + GROUP - 1) // GROUP):
+            acc = _aligned_scratch(TILE * 3 * _W)
+            nacc = _aligned_scratch(TILE * 3 * _W if normals else 0)
+            rows = np.empty(TILE * 3 * _W, dtype=np.float32)
+            for b in range(nfb):
+                nfr = min(_W, nf - b * _W)
+                mo = b * nj * js
+                for t in range(g * GROUP, min(ntiles, (g + 1) * GROUP)):
+                    v0 = t * TILE
+                    n = min(TILE, nv - v0)
+                    if stream:  # as fastskin: the rows' shared last lines, fetched early
+                        for f in range(nfr):
+                            d1 = ((b * _W + f) * nv + v0) * 3 + n * 3 - 1
+                            _prefetch_write(flat, d1)
+                            if normals:
+                                _prefetch_write(nflat, d1)
+                    for i in range(n):
+                        v = v0 + i
+                        a0 = i * 3 * _W
+                        # Scalars, not row views (a view costs two atomic reference counts).
+                        px, py, pz = pts[v, 0], pts[v, 1], pts[v, 2]
+                        nx, ny, nz = nrm[v, 0], nrm[v, 1], nrm[v, 2]
+                        if mode == 0:
+                            _dqs_vertex(acc, nacc, a0, mflat, mo, js, jflat, wflat, v * k, k,
+                                        pivot[v], px, py, pz, _ZERO, _ZERO, _ZERO, nx, ny, nz,
+                                        flags)
+                        elif valid[v]:
+                            _cor_vertex(acc, nacc, a0, mflat, mo, js, jflat, wflat, v * k, k,
+                                        pivot[v], px, py, pz, cen[v, 0], cen[v, 1], cen[v, 2],
+                                        nx, ny, nz, flags)
+                        else:
+                            _lbs_vertex(acc, nacc, a0, mflat, mo, js, jflat, wflat, v * k, k,
+                                        pivot[v], px, py, pz, cen[v, 0], cen[v, 1], cen[v, 2],
+                                        nx, ny, nz, flags)
+                    _write_tile(flat, acc, rows, b, nfr, nv, v0, n * 3, stream)
+                    if normals:
+                        _write_tile(nflat, nacc, rows, b, nfr, nv, v0, n * 3, stream)
+            _fence()
+
+    def _width_kernel(w: int):
+        """The kernel of width ``w``, with its per-vertex codegen and row writer."""
+        names = {f"_{m}_vertex": _vertex_intrinsic(w, m) for m in ("dqs", "cor", "lbs")}
+        names["_write_tile"] = _compile_for_width(_write_tile_source, w, parallel=False)
+        return _compile_for_width(_rigid_kernel_source, w, names)
+
+    #: The compiled kernel of each width (numba compiles, or loads from its cache, on first use).
+    _kernels = {w: _width_kernel(w) for w in WIDTHS}
+
+
+class RigidBlender:
+    """One mesh's (or several concatenated meshes') skin, prepared for DQS or CoR bakes.
+
+    Parameters
+    ----------
+    method : ``'dqs'`` or ``'cor'``.
+    positions : (V, 3) rest positions.
+    joints : (V, K) int skin joint indices; weights : (V, K).
+    normals : optional (V, 3) rest normals.
+    centres : CoR only: ``(centers (V, 3), valid (V,) bool)`` from
+        :func:`skin2gltf.deformers.mesh_cor_centers` (a vertex without a centre is skinned by
+        LBS).
+    """
+
+    def __init__(self, method: str, positions: ArrayLike, joints: ArrayLike,
+                 weights: ArrayLike, normals: ArrayLike | None = None,
+                 centres: tuple[ArrayLike, ArrayLike] | None = None) -> None:
+        if method not in MODES:
+            raise Skin2GltfError(f"skinning: no fused kernel for method {method!r}")
+        if (method == "cor") != (centres is not None):
+            raise Skin2GltfError("skinning: CoR takes centres, and only CoR")
+        self.method = method
+        p = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+        v = p.shape[0]
+        w = np.asarray(weights, dtype=np.float64).reshape(v, -1)
+        j = np.asarray(joints).reshape(v, -1)
+        if j.shape != w.shape:
+            raise Skin2GltfError(
+                f"skinning: joints {j.shape} and weights {w.shape} differ in shape")
+        if j.size and j.min() < 0:
+            raise Skin2GltfError("skinning: a joint index is negative")
+        self.vertex_count = v
+        self.joint_count_needed = int(j.max()) + 1 if j.size else 0
+        self.positions, self.joints64, self.weights64 = p, j.astype(np.int64), w
+        self.normals = None if normals is None else np.asarray(normals, np.float64).reshape(v, 3)
+        self.centres = None
+        if centres is not None:
+            c = np.asarray(centres[0], dtype=np.float64).reshape(v, 3)
+            self.centres = c, np.asarray(centres[1], dtype=bool).reshape(v)
+        self._prepare()
+
+    def _prepare(self) -> None:
+        """The kernel's per-vertex input, float32 (int32 indices)."""
+        p, j, w = self.positions, self.joints64, self.weights64
+        v = self.vertex_count
+        self.joints = np.ascontiguousarray(j, dtype=np.int32)
+        self.weights = np.ascontiguousarray(w, dtype=np.float32)
+        slot = deformers.pivots(w)
+        self.pivot = (j[np.arange(v), slot] if j.shape[1] else np.zeros(v, np.int64)).astype(
+            np.int32)
+        self.nrm = np.zeros((v, 3), np.float32) if self.normals is None else \
+            self.normals.astype(np.float32)
+        if self.centres is None:
+            self.pts, self.cen = p.astype(np.float32), np.zeros((0, 3), np.float32)
+            self.valid = np.zeros(0, np.uint8)
+            return
+        c, ok = self.centres
+        # A vertex without a centre is LBS of its rest point: the kernel's "centre" is the
+        # point itself, and its offset from the centre 0.
+        self.cen = np.where(ok[:, None], c, p).astype(np.float32)
+        self.pts = np.where(ok[:, None], p - c, 0.0).astype(np.float32)
+        self.valid = ok.astype(np.uint8)
+
+    def joint_blocks(self, skin_mats: ArrayLike, width: int) -> tuple[F32, bool]:
+        """(ceil(F / w), J, C, w) float32 per-joint components of the frames' skinning
+        matrices (module docstring), and whether they carry stretches."""
+        s = np.asarray(skin_mats, dtype=np.float64)
+        q, t, stretch = deformers.rigid_parts(s)
+        f, nj = s.shape[0], s.shape[1]
+        parts = [q, deformers.dual_parts(q, t) if self.method == "dqs"
+                 else s[:, :, :3, :].reshape(f, nj, 12)]
+        if stretch is not None:
+            parts.append(stretch.reshape(f, nj, STRETCH))
+        comps = np.concatenate(parts, axis=-1)
+        nfb = -(-f // width)
+        m = np.zeros((nfb * width, nj, comps.shape[-1]), dtype=np.float32)
+        m[:f] = comps
+        return np.ascontiguousarray(m.reshape(nfb, width, nj, -1).transpose(0, 2, 3, 1)), \
+            stretch is not None
+
+    def into(self, out: np.ndarray, skin_mats: ArrayLike, normals_out: np.ndarray | None = None,
+             *, kernel: str | None = None, width: int | None = None) -> None:
+        """Write skinned positions (and normals) of every frame into preallocated arrays.
+
+        Parameters
+        ----------
+        out : (F, V, 3) float32 C-contiguous, written in place.
+        skin_mats : (F, J, 4, 4) skinning matrices, any float dtype.
+        normals_out : (F, V, 3) float32 for the skinned normals; needs rest normals.
+        kernel : ``'numba'`` or ``'numpy'`` (the numpy deformer, rounded); None picks
+            :func:`skin2gltf.fastskin.backend`.
+        width : frames per vector, one of :data:`~skin2gltf.fastskin.WIDTHS`; None is
+            :data:`~skin2gltf.fastskin.FRAME_BLOCK`.
+        """
+        s = np.asarray(skin_mats)
+        if s.ndim != 4 or s.shape[2:] != (4, 4):
+            raise Skin2GltfError(f"skinning: matrices of shape {s.shape}, not (F, J, 4, 4)")
+        if s.shape[1] < self.joint_count_needed:
+            raise Skin2GltfError(
+                f"skinning: {s.shape[1]} matrices for joint index {self.joint_count_needed - 1}")
+        shape = (s.shape[0], self.vertex_count, 3)
+        _check_out(out, shape, "out")
+        if normals_out is not None:
+            if self.normals is None:
+                raise Skin2GltfError("skinning: normals_out given but no rest normals")
+            _check_out(normals_out, shape, "normals_out")
+        width = FRAME_BLOCK if width is None else width
+        if width not in WIDTHS:
+            raise Skin2GltfError(f"skinning: vector width {width!r}, not one of {WIDTHS}")
+        kernel = kernel or backend()
+        if kernel not in ("numba", "numpy"):
+            raise Skin2GltfError(f"skinning: unknown kernel {kernel!r}")
+        if shape[0] == 0 or shape[1] == 0:
+            return
+        if kernel == "numpy":
+            self._numpy_into(out, s, normals_out)
+            return
+        if numba is None:
+            raise Skin2GltfError("skinning: the numba backend needs numba (pip install numba)")
+        nout = np.empty((0, 0, 3), np.float32) if normals_out is None else normals_out
+        m, stretch = self.joint_blocks(s, width)
+        stream = out.nbytes + nout.nbytes >= STREAM_BYTES
+        flags = (normals_out is not None) + 2 * stretch
+        _kernels[width](out, nout, self.joints, self.weights, self.pivot, self.pts, self.cen,
+                        self.valid, self.nrm, m, MODES[self.method], flags, stream)
+
+    def _numpy_into(self, out: np.ndarray, s: np.ndarray, normals_out: np.ndarray | None) -> None:
+        row = deformers.DEFORMERS[self.method]
+        n0 = None if normals_out is None else self.normals
+        res = row.skin(self.positions, self.joints64, self.weights64, s.astype(np.float64), n0,
+                       self.centres)
+        if normals_out is None:
+            out[:] = res
+        else:
+            out[:], normals_out[:] = res
+
+
+def centres_of(meshes: list, sigma: float, cache) -> tuple[F64, NDArray[np.bool_]]:
+    """The CoR centres of meshes concatenated (each looked up in or stored to ``cache`` by
+    :func:`skin2gltf.deformers.mesh_cor_centers`, as the numpy deformer does)."""
+    got = [deformers.mesh_cor_centers(m, sigma, cache) for m in meshes]
+    if not got:
+        return np.zeros((0, 3)), np.zeros(0, dtype=bool)
+    return np.concatenate([c for c, _ in got]), np.concatenate([ok for _, ok in got])
