@@ -132,21 +132,27 @@ if numba is not None:
         def select(self, cond, a, b):
             return [self.b.select(cond, x, y) for x, y in zip(a, b, strict=True)]
 
-        def rotate(self, q, v):
-            """``v + 2 (w (u x v) + u x (u x v))``, ``q = (u, w)``."""
+        def turn(self, q, k, v):
+            """``v + k (w (u x v) + u x (u x v))``, ``q = (u, w)``: ``v`` rotated by ``q`` when
+            ``k = 2 / |q|^2`` (no square root: the rotation of the normalised ``q``)."""
             uv = self.cross(q[:3], v)
             uuv = self.cross(q[:3], uv)
-            two = self.const(2.0)
-            return [self.fma(two, self.fma(q[3], uv[i], uuv[i]), v[i]) for i in range(3)]
+            return [self.fma(k, self.fma(q[3], uv[i], uuv[i]), v[i]) for i in range(3)]
 
-        def unit(self, q, fallback):
-            """``q / |q|``; where ``|q| = 0``, ``fallback`` (None: ``q`` itself)."""
+        def turn_factor(self, q):
+            """``2 / |q|^2``, 0 where ``q = 0`` (no turn), and whether ``q != 0``."""
             n2 = self.dot(q, q)
+            live = self.b.fcmp_ordered(">", n2, self.const(0.0))
+            k = self.b.fdiv(self.const(2.0), n2)
+            return self.b.select(live, k, self.const(0.0)), live
+
+        def unit(self, v):
+            """``v / |v|``; zero stays zero."""
+            n2 = self.dot(v, v)
             live = self.b.fcmp_ordered(">", n2, self.const(0.0))
             inv = self.b.fdiv(self.const(1.0), self.b.call(self._sqrt, [n2]))
             inv = self.b.select(live, inv, self.const(1.0))
-            out = [self.mul(x, inv) for x in q]
-            return (out if fallback is None else self.select(live, out, fallback)), live, inv
+            return [self.mul(x, inv) for x in v]
 
         def matvec(self, m9, v):
             return [self.fma(m9[3 * r + 2], v[2], self.fma(m9[3 * r + 1], v[1],
@@ -291,7 +297,7 @@ if numba is not None:
                     with builder.if_else(normals) as (yes, no):
                         with yes:
                             _influences(vec, inf, _lbs_sum(vec, m_, lc, ln, cv, nv, True))
-                            vec.stores(vec.unit(ln.get(), None)[0], nacc_, a0_)
+                            vec.stores(vec.unit(ln.get()), nacc_, a0_)
                         with no:
                             _influences(vec, inf, _lbs_sum(vec, m_, lc, ln, cv, nv, False))
                     vec.stores(lc.get(), acc_, a0_)
@@ -303,21 +309,27 @@ if numba is not None:
         return vertex
 
     def _dqs_codegen(vec, acc, nacc, a0, m, inf, piv, p, n, normals, stretch):  # pragma: no cover
-        """DQS (deformers.dqs): blend, normalise, stretch, move; turn and renormalise normals."""
+        """DQS (deformers.dqs): blend, stretch, move; normals turned and renormalised.
+
+        With the blend ``(u, w) + eps (u_e, w_e)`` unnormalised and ``k = 2 / (|u|^2 + w^2)``,
+        the normalised blend's motion of ``p`` is ``p + k (w (u x p) + u x (u x p) + w u_e -
+        w_e u + u x u_e)``: the rotation plus ``2 vec(e conj(q))`` of the normalised parts."""
         blend = _signed(vec, m, inf, piv, 8)
         ps, ns = _stretched(vec, m, inf, 8, p, n, stretch, normals)
-        q, live, inv = vec.unit(blend[:4], None)  # all weights 0: q = 0, the origin
-        e = [vec.mul(x, inv) for x in blend[4:]]
+        u, w, ue, we = blend[:3], blend[3], blend[4:7], blend[7]
+        k, live = vec.turn_factor(blend[:4])  # all weights 0: LBS's origin
         pt = ps.get()
-        # 2 vec(e conj(q)) = 2 (w e_v - e_w q_v + q_v x e_v)
-        qe = vec.cross(q[:3], e[:3])
-        tr = [vec.add(vec.sub(vec.mul(q[3], e[i]), vec.mul(e[3], q[i])), qe[i]) for i in range(3)]
-        moved = vec.rotate(q, pt)
-        two = vec.const(2.0)
-        out = [vec.fma(two, tr[i], moved[i]) for i in range(3)]
+        uv = vec.cross(u, pt)
+        uuv = vec.cross(u, uv)
+        uue = vec.cross(u, ue)
+        out = []
+        for i in range(3):
+            t = vec.fma(w, uv[i], uuv[i])
+            t = vec.add(vec.fma(w, ue[i], t), vec.fma(vec.b.fneg(we), u[i], uue[i]))
+            out.append(vec.fma(k, t, pt[i]))
         vec.stores(vec.select(live, out, [vec.const(0.0)] * 3), acc, a0)
         with vec.b.if_then(normals):
-            vec.stores(vec.unit(vec.rotate(q, ns.get()), None)[0], nacc, a0)
+            vec.stores(vec.unit(vec.turn(blend[:4], k, ns.get())), nacc, a0)
 
     def _cor_codegen(vec, acc, nacc, a0, m, inf, piv, d, c, n, normals,
                      stretch):  # pragma: no cover - compiler
@@ -325,17 +337,16 @@ if numba is not None:
         normals turned by ``R`` (renormalised after a stretch, as the numpy deformer)."""
         lc = _Cell(vec, [vec.const(0.0)] * 3)
         cv = [vec.splat(x) for x in c]
-        blend = _signed(vec, m, inf, piv, 4, _lbs_sum(vec, m, lc, None, cv, None, False))
-        ident = [vec.const(0.0)] * 3 + [vec.const(1.0)]
-        q = vec.unit(blend, ident)[0]  # all weights 0: the identity
+        q = _signed(vec, m, inf, piv, 4, _lbs_sum(vec, m, lc, None, cv, None, False))
+        k = vec.turn_factor(q)[0]  # all weights 0: no turn (the identity)
         ps, ns = _stretched(vec, m, inf, 16, d, n, stretch, normals)
-        turned = vec.rotate(q, ps.get())
+        turned = vec.turn(q, k, ps.get())
         vec.stores([vec.add(x, y) for x, y in zip(turned, lc.get(), strict=True)], acc, a0)
         with vec.b.if_then(normals):
-            nr = vec.rotate(q, ns.get())
+            nr = vec.turn(q, k, ns.get())
             with vec.b.if_else(stretch) as (yes, no):
                 with yes:
-                    vec.stores(vec.unit(nr, None)[0], nacc, a0)
+                    vec.stores(vec.unit(nr), nacc, a0)
                 with no:
                     vec.stores(nr, nacc, a0)
 
@@ -412,6 +423,63 @@ if numba is not None:
     #: The compiled kernel of each width (numba compiles, or loads from its cache, on first use).
     _kernels = {w: _width_kernel(w) for w in WIDTHS}
 
+    @numba.njit(cache=True, nogil=True)
+    def _rigid_quats(s, tol):  # pragma: no cover - compiled
+        """``(True, q)``: the (F, J, 4) quaternions of skinning matrices (F, J, 4, 4) that are all
+        rigid to ``tol`` (``|A^T A - I|`` and ``|det A - 1|``, NaN not), by
+        :func:`skin2gltf.quat.quat_from_matrix`'s formulas (Shepperd's, ``w >= 0``); ``(False,
+        _)`` as soon as one is not. About 30 times as fast as the numpy split of a bake's chunk."""
+        q = np.empty((s.shape[0], s.shape[1], 4))
+        for f in range(s.shape[0]):
+            for j in range(s.shape[1]):
+                a = s[f, j]
+                for r in range(3):
+                    for c in range(3):
+                        g = a[0, r] * a[0, c] + a[1, r] * a[1, c] + a[2, r] * a[2, c]
+                        if not abs(g - (1.0 if r == c else 0.0)) <= tol:
+                            return False, q
+                det = (a[0, 0] * (a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1])
+                       - a[0, 1] * (a[1, 0] * a[2, 2] - a[1, 2] * a[2, 0])
+                       + a[0, 2] * (a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]))
+                if not abs(det - 1.0) <= tol:
+                    return False, q
+                _shepperd(a, q[f, j])
+        return True, q
+
+    @numba.njit(cache=True, nogil=True)
+    def _shepperd(a, out):  # pragma: no cover - compiled
+        """``out`` (4,) = the unit quaternion (``w >= 0``) of the rotation ``a[:3, :3]``."""
+        tr = a[0, 0] + a[1, 1] + a[2, 2]
+        k, best = 0, a[0, 0]
+        for i in (1, 2):
+            if a[i, i] > best:
+                k, best = i, a[i, i]
+        if tr > best:
+            k = 3
+        if k == 3:
+            s = 2.0 * np.sqrt(1.0 + tr)
+            out[0], out[1] = (a[2, 1] - a[1, 2]) / s, (a[0, 2] - a[2, 0]) / s
+            out[2], out[3] = (a[1, 0] - a[0, 1]) / s, 0.25 * s
+        else:
+            i, j, m = k, (k + 1) % 3, (k + 2) % 3
+            s = 2.0 * np.sqrt(max(1.0 + a[i, i] - a[j, j] - a[m, m], 0.0))
+            out[i], out[j] = 0.25 * s, (a[j, i] + a[i, j]) / s
+            out[m], out[3] = (a[m, i] + a[i, m]) / s, (a[m, j] - a[j, m]) / s
+        n = np.sqrt(out[0] ** 2 + out[1] ** 2 + out[2] ** 2 + out[3] ** 2)
+        sign = -1.0 if out[3] < 0.0 else 1.0
+        for c in range(4):
+            out[c] = sign * out[c] / n
+
+
+def rigid_parts(skin_mats: F64) -> tuple[F64, F64, F64 | None]:
+    """:func:`skin2gltf.deformers.rigid_parts` (the same split, the same rigidity test), with
+    the common all-rigid case compiled."""
+    if numba is not None:
+        ok, q = _rigid_quats(skin_mats, deformers.RIGID_TOLERANCE)
+        if ok:
+            return q, skin_mats[..., :3, 3].copy(), None
+    return deformers.rigid_parts(skin_mats)
+
 
 class RigidBlender:
     """One mesh's (or several concatenated meshes') skin, prepared for DQS or CoR bakes.
@@ -479,8 +547,8 @@ class RigidBlender:
     def joint_blocks(self, skin_mats: ArrayLike, width: int) -> tuple[F32, bool]:
         """(ceil(F / w), J, C, w) float32 per-joint components of the frames' skinning
         matrices (module docstring), and whether they carry stretches."""
-        s = np.asarray(skin_mats, dtype=np.float64)
-        q, t, stretch = deformers.rigid_parts(s)
+        s = np.ascontiguousarray(skin_mats, dtype=np.float64)
+        q, t, stretch = rigid_parts(s)
         f, nj = s.shape[0], s.shape[1]
         parts = [q, deformers.dual_parts(q, t) if self.method == "dqs"
                  else s[:, :, :3, :].reshape(f, nj, 12)]
