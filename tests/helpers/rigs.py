@@ -67,3 +67,33 @@ def random_rig(rng, vertices, influences, joints, frames, scale=1.0, offset=0.0)
     s = rng.uniform(0.5, 2.0, size=(frames, joints, 3))  # non-uniform scale: LBS is linear
     mats = transforms.matrix_from_trs(t, q, s)
     return p, n, j, w, mats
+
+
+def hard_rig(seed: int, vertices: int, frames: int, joints: int = 9, scaled: bool = False):
+    """A rig for DQS and CoR at their edges: four influence slots with unused (zero) ones,
+    weight sums from 0.6 to 1.4 (not normalised), joints turned far enough that many of a
+    vertex's quaternions lie in the other hemisphere from its heaviest one's, the last vertex
+    with no weight at all; rigid matrices, or with ``scaled`` non-uniform positive scales.
+
+    Returns rest points, unit normals, joints, weights, skinning matrices (F, J, 4, 4), and CoR
+    centres (V, 3) with their validity (V,) (about one vertex in five without a centre)."""
+    rng = np.random.default_rng(seed)
+    p = rng.normal(size=(vertices, 3))
+    n = rng.normal(size=(vertices, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    j = rng.integers(0, joints, size=(vertices, 4))
+    w = rng.random((vertices, 4)) + 0.05
+    w[rng.random((vertices, 4)) < 0.2] = 0.0
+    w[:, 0] += 0.05
+    w *= rng.uniform(0.6, 1.4, size=(vertices, 1)) / w.sum(axis=1, keepdims=True)
+    w[-1] = 0.0
+    rot = Rotation.random(frames * joints, random_state=seed).as_matrix()
+    mats = np.tile(np.eye(4), (frames, joints, 1, 1))
+    mats[..., :3, :3] = rot.reshape(frames, joints, 3, 3)
+    if scaled:
+        scale = rng.uniform(0.5, 2.0, size=(frames, joints, 1, 3))
+        mats[..., :3, :3] *= scale
+    mats[..., :3, 3] = rng.normal(size=(frames, joints, 3))
+    centres = p + 0.3 * rng.normal(size=p.shape)
+    valid = rng.random(vertices) > 0.2
+    return p, n, j, w, mats, centres, valid
