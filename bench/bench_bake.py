@@ -69,7 +69,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from skin2gltf import fastskin, quat, transforms  # noqa: E402
+from skin2gltf import fastrigid, fastskin, quat, transforms  # noqa: E402
 
 CASES = [
     {"name": "quick", "vertices": 20_000, "influences": 4, "joints": 32, "frames": 60},
@@ -464,6 +464,142 @@ def print_scaling(rows: list[dict]) -> None:
         )
 
 
+# --- DQS and CoR against LBS, and against Blender's Preserve Volume -----------------------------
+
+CHARACTER = ROOT.parent / "shared" / "samples" / "gltf" / "CesiumMan.glb"
+CHARACTER_FRAMES = 1000
+METHODS = ("lbs", "dqs", "cor")
+
+
+def method_skins(p, n, joints, w, normals: bool) -> dict:
+    """Each method's fused kernel on the same arrays. CoR's centres are the rest points moved
+    by a little noise, every one valid: CoR's dearer path (a vertex without one is LBS)."""
+    rng = np.random.default_rng(1)
+    centres = (p + 0.05 * rng.normal(size=p.shape), np.ones(p.shape[0], dtype=bool))
+    nin = n if normals else None
+    return {
+        "lbs": fastskin.Blender(p, joints, w, nin),
+        "dqs": fastrigid.RigidBlender("dqs", p, joints, w, nin),
+        "cor": fastrigid.RigidBlender("cor", p, joints, w, nin, centres),
+    }
+
+
+def check_methods(skins: dict, out, mats, p, joints, w) -> None:
+    """Frames 0 and F-1 of the DQS and CoR kernels against the numpy deformers."""
+    from skin2gltf import deformers
+
+    for name in ("dqs", "cor"):
+        sk = skins[name]
+        ref = deformers.DEFORMERS[name].skin(p, joints, w, mats[[0, -1]], None, sk.centres)
+        sk.into(out, mats)
+        got = out[[0, -1]]
+        scale = float(np.abs(ref).max())
+        assert np.abs(got - ref).max() <= 1e-5 * scale, f"{name} kernel and deformer differ"
+
+
+def blender_method(peer, preserve: bool):
+    """Blender's bake with Preserve Volume on or off (its own time)."""
+
+    def run() -> float:
+        peer.ask(f"preserve {int(preserve)}")
+        return peer.bake()
+
+    return run
+
+
+def run_methods_target(runs: int, blender: bool, tmp: str) -> list[dict]:
+    """The target case by LBS, DQS and CoR (positions, then with normals), and Blender's
+    Armature modifier without and with Preserve Volume (positions; the normals row repeats
+    them, as the main table does)."""
+    case = CASES[1]
+    v, k, j, f = case["vertices"], case["influences"], case["joints"], case["frames"]
+    p, n, joints, w, mats = random_case(v, k, j, f)
+    out = np.zeros((f, v, 3), dtype=np.float32)
+    rows, peer_seconds, diff = [], {}, None
+    peer = BlenderPeer(tmp, p, joints, w, mats) if blender else None
+    try:
+        for normals in (False, True):
+            skins = method_skins(p, n, joints, w, normals)
+            nout = np.zeros_like(out) if normals else None
+            fns = {m: (lambda sk=sk, no=nout: sk.into(out, mats, no)) for m, sk in skins.items()}
+            if peer is not None and not normals:
+                fns["blender_lbs"] = blender_method(peer, False)
+                fns["blender_dqs"] = blender_method(peer, True)
+            medians, spread = interleaved_medians(fns, runs)
+            if not normals:
+                check_methods(skins, out, mats, p, joints, w)
+                if peer is not None:
+                    peer_seconds = {x: medians.pop(x) for x in ("blender_lbs", "blender_dqs")}
+                    peer.ask("preserve 1")
+                    skins["dqs"].into(out, mats)
+                    diff = float(np.abs(peer.frames() - out[[0, f // 2, f - 1]]).max())
+            rows.append(method_row("target", v, f, normals, medians, spread, peer_seconds, diff))
+    finally:
+        if peer is not None:
+            peer.close()
+    return rows
+
+
+def method_row(name, v, f, normals, medians, spread, peer=None, diff=None) -> dict:
+    lbs = medians["lbs"]
+    row = {"case": name, "vertices": v, "frames": f, "normals": normals,
+           **{f"{m}_seconds": medians[m] for m in METHODS},
+           **{f"{m}_x_lbs": medians[m] / lbs for m in METHODS[1:]},
+           "spread": {m: spread[m] for m in METHODS}}
+    if peer:
+        row.update({f"{x}_seconds": s for x, s in peer.items()})
+        row["blender_dqs_x_lbs"] = peer["blender_dqs"] / peer["blender_lbs"]
+        row["dqs_speedup_vs_blender_dqs"] = peer["blender_dqs"] / medians["dqs"]
+        # Not asserted: Blender brings each quaternion into the hemisphere of the sum so far
+        # (vertex group order), we into the heaviest joint's, so vertices whose joints turn
+        # far apart differ; its LBS matches ours to float32 (the main table).
+        row["blender_dqs_max_abs_diff"] = diff
+    return row
+
+
+def run_methods_character(runs: int) -> list[dict]:
+    """A sample character's whole bake (sampling, forward kinematics, the kernel, chunk by
+    chunk; no file) at CHARACTER_FRAMES frames of its clip, by each method; CoR's centres
+    are computed in the warm-up run and found in memory after (as the on-disk store finds
+    them for a bake that has run once)."""
+    from skin2gltf import evaluate
+    from skin2gltf.io.load import load_rig
+
+    if not CHARACTER.is_file():
+        print(f"note: the character rows skipped ({CHARACTER} not found)")
+        return []
+    rig = load_rig(CHARACTER)
+    anim = rig.animation(None)
+    times = np.linspace(0.0, anim.duration, CHARACTER_FRAMES)
+    v = sum(m.positions.shape[0] for m in rig.meshes)
+    rows = []
+    for normals in (False, True):
+
+        def bake(method: str, normals: bool = normals) -> None:
+            for _ in evaluate.bake_chunks(rig, anim, times, method, normals=normals):
+                pass
+
+        fns = {m: (lambda m=m: bake(m)) for m in METHODS}
+        medians, spread = interleaved_medians(fns, runs)
+        rows.append(method_row(CHARACTER.stem, v, CHARACTER_FRAMES, normals, medians, spread))
+    return rows
+
+
+def print_methods(rows: list[dict]) -> None:
+    head = (f"{'case':<12}{'V':>8}{'F':>6} {'normals':>7} {'lbs s':>8} {'dqs s':>8} {'x lbs':>6} "
+            f"{'cor s':>8} {'x lbs':>6} {'blender lbs':>11} {'blender dqs':>11} {'x lbs':>6}")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        peer = ""
+        if "blender_dqs_seconds" in r:
+            peer = (f" {r['blender_lbs_seconds']:>11.3f} {r['blender_dqs_seconds']:>11.3f} "
+                    f"{r['blender_dqs_x_lbs']:>6.2f}")
+        print(f"{r['case']:<12}{r['vertices']:>8}{r['frames']:>6} {str(r['normals']):>7} "
+              f"{r['lbs_seconds']:>8.4f} {r['dqs_seconds']:>8.4f} {r['dqs_x_lbs']:>6.2f} "
+              f"{r['cor_seconds']:>8.4f} {r['cor_x_lbs']:>6.2f}{peer}")
+
+
 # --- memory: a bake larger than memory ----------------------------------------------------------
 
 MEMORY_CASE = {"vertices": 1_000_000, "frames": 1000}
@@ -549,6 +685,8 @@ def main() -> None:
     ap.add_argument("--case", action="append", help="run only this case (repeatable)")
     ap.add_argument("--no-scaling", action="store_true", help="skip the scaling table")
     ap.add_argument("--no-blender", action="store_true", help="skip Blender's peer column")
+    ap.add_argument("--no-methods", action="store_true", help="skip the DQS and CoR table")
+    ap.add_argument("--methods-only", action="store_true", help="only the DQS and CoR table")
     ap.add_argument("--memory", action="store_true", help="also the 12 GB .pc2 memory check")
     ap.add_argument("--memory-dir", default=None, help="folder for the 12 GB file")
     ap.add_argument("--memory-child", help=argparse.SUPPRESS)
@@ -590,6 +728,8 @@ def main() -> None:
         why = "--no-blender" if args.no_blender else f"{BLENDER_PY} not found"
         print(f"note: Blender's peer column skipped ({why}; `make blender-env` installs it)")
     cases = CASES[:1] if args.quick else CASES
+    if args.methods_only:
+        cases = []
     if args.case:
         cases = [c for c in CASES if c["name"] in args.case]
         if not cases:
@@ -621,7 +761,13 @@ def main() -> None:
             "python": str(BLENDER_PY.relative_to(ROOT)),
             "threads": BLENDER_THREADS,
         }
-    if args.scaling_vertices or not (args.quick or args.case or args.no_scaling):
+    if not (args.quick or args.case or args.no_methods):
+        with tempfile.TemporaryDirectory(prefix="skin2gltf-bench-") as tmp:
+            result["methods"] = run_methods_target(runs, blender, tmp)
+        result["methods"] += run_methods_character(runs)
+        print_methods(result["methods"])
+    if args.scaling_vertices or not (args.quick or args.case or args.no_scaling
+                                     or args.methods_only):
         result["scaling"] = run_scaling(5, args.scaling_vertices or SCALING_VERTICES, widths)
         print_scaling(result["scaling"])
     if args.memory:

@@ -15,14 +15,17 @@ imported by the project::
 * an action with one LINEAR key per frame on every bone's location, rotation_quaternion and
   scale channels, decomposed from the skinning matrices (rigid with unit scale in the bench, so
   the decomposition is exact);
-* an Armature modifier (vertex groups, no envelopes, no preserve volume: linear blend skinning).
+* an Armature modifier (vertex groups, no envelopes, no preserve volume: linear blend skinning;
+  ``preserve 1`` below turns on Preserve Volume, Blender's dual quaternion skinning).
 
 Then it answers requests on stdin, one line each, so the bench can take turns between this
 process and its own kernel under the same load: ``bake`` evaluates the deformed mesh at every
 frame (``scene.frame_set``, which runs the depsgraph: action, pose, modifier) and reads its
 coordinates with ``foreach_get``, and prints ``{"seconds": ...}``; ``check PATH`` bakes once and
 saves frames 0, F/2 and F-1 to ``PATH`` (.npy, (3, V, 3)) so the bench can compare them with its
-own; ``quit`` ends. The first line printed is ``{"ready": ..., "setup_seconds": ...}``.
+own; ``preserve 1`` (or ``0``) turns the modifier's Preserve Volume (dual quaternion skinning)
+on (off) for the bakes that follow; ``quit`` ends. The first line printed is
+``{"ready": ..., "setup_seconds": ...}``.
 """
 
 from __future__ import annotations
@@ -156,6 +159,10 @@ def main() -> None:
             break
         if cmd[0] == "bake":
             say({"seconds": bake(obj, f)})
+        elif cmd[0] == "preserve":
+            obj.modifiers["armature"].use_deform_preserve_volume = cmd[1] == "1"
+            bake(obj, min(f, 2))  # re-evaluated with the new setting, untimed
+            say({"preserve": cmd[1] == "1"})
         elif cmd[0] == "check":
             out = np.empty((f, len(obj.data.vertices), 3), dtype=np.float32)
             seconds = bake(obj, f, out)

@@ -214,30 +214,34 @@ if numba is not None:
                                       ir.Constant(_I64, 0)) for x in (1, 2)]
         return (acc, nacc, a0, m, (jn, wt, row, count, mo, js), piv, pts, cen, nrm, *bits)
 
-    def _stretched(vec, m, inf, so, pts, nrm, stretch, normals):  # pragma: no cover
-        """The point and normal (scalars) as vectors, or under the blended stretch
-        ``S_b = sum_k w_k S_k`` (point) and ``sign(det) adj(S_b)`` (normal) with ``stretch``."""
+    def _stretch_sum(vec, m, sb, so, stretch):  # pragma: no cover - compiler
+        """A loop body adding ``w S`` (components ``so..so+8``) to ``sb`` with ``stretch``."""
+        b = vec.b
+
+        def body(base, wt):
+            with b.if_then(stretch):
+                s9 = vec.loads(m, b.add(base, ir.Constant(_I64, so * vec.w)), 9)
+                sb.set([vec.fma(wt, x, y) for x, y in zip(s9, sb.get(), strict=True)])
+
+        return body
+
+    def _stretched(vec, sb, pts, nrm, stretch, normals):  # pragma: no cover - compiler
+        """The point and normal (scalars) as vectors, or with ``stretch`` under the blended
+        stretch ``S_b`` (point) and ``sign(det) adj(S_b)`` (normal)."""
         b = vec.b
         ps = _Cell(vec, [vec.splat(x) for x in pts])
         ns = _Cell(vec, [vec.splat(x) for x in nrm])
         with b.if_then(stretch):
-            sb = _Cell(vec, [vec.const(0.0)] * 9)
-
-            def body(base, wt):
-                s9 = vec.loads(m, b.add(base, ir.Constant(_I64, so * vec.w)), 9)
-                sb.set([vec.fma(wt, x, y) for x, y in zip(s9, sb.get(), strict=True)])
-
-            _influences(vec, inf, body)
             s9 = sb.get()
             ps.set(vec.matvec(s9, ps.get()))
             with b.if_then(normals):
                 ns.set(vec.adjugate_times(s9, ns.get()))
         return ps, ns
 
-    def _signed(vec, m, inf, piv, n: int, extra=None):  # pragma: no cover - compiler
+    def _signed(vec, m, inf, piv, n: int, extras=()):  # pragma: no cover - compiler
         """``sum_k s_k m_(j_k, c)``, ``c < n``, with ``s_k = -w_k`` where joint ``k``'s
-        quaternion is in the other hemisphere from the pivot joint's, else ``w_k``; ``extra``
-        (base, wt) runs in the same loop."""
+        quaternion is in the other hemisphere from the pivot joint's, else ``w_k``; the loop
+        bodies ``extras`` (base, wt) run in the same loop."""
         b = vec.b
         qp = vec.loads(m, b.add(inf[4], b.mul(piv, inf[5])), 4)
         acc = _Cell(vec, [vec.const(0.0)] * n)
@@ -247,7 +251,7 @@ if numba is not None:
             neg = b.fcmp_ordered("<", vec.dot(q[:4], qp), vec.const(0.0))
             s = b.select(neg, b.fneg(wt), wt)
             acc.set([vec.fma(s, x, y) for x, y in zip(q, acc.get(), strict=True)])
-            if extra is not None:
+            for extra in extras:
                 extra(base, wt)
 
         _influences(vec, inf, body)
@@ -314,8 +318,9 @@ if numba is not None:
         With the blend ``(u, w) + eps (u_e, w_e)`` unnormalised and ``k = 2 / (|u|^2 + w^2)``,
         the normalised blend's motion of ``p`` is ``p + k (w (u x p) + u x (u x p) + w u_e -
         w_e u + u x u_e)``: the rotation plus ``2 vec(e conj(q))`` of the normalised parts."""
-        blend = _signed(vec, m, inf, piv, 8)
-        ps, ns = _stretched(vec, m, inf, 8, p, n, stretch, normals)
+        sb = _Cell(vec, [vec.const(0.0)] * 9)
+        blend = _signed(vec, m, inf, piv, 8, [_stretch_sum(vec, m, sb, 8, stretch)])
+        ps, ns = _stretched(vec, sb, p, n, stretch, normals)
         u, w, ue, we = blend[:3], blend[3], blend[4:7], blend[7]
         k, live = vec.turn_factor(blend[:4])  # all weights 0: LBS's origin
         pt = ps.get()
@@ -337,9 +342,11 @@ if numba is not None:
         normals turned by ``R`` (renormalised after a stretch, as the numpy deformer)."""
         lc = _Cell(vec, [vec.const(0.0)] * 3)
         cv = [vec.splat(x) for x in c]
-        q = _signed(vec, m, inf, piv, 4, _lbs_sum(vec, m, lc, None, cv, None, False))
+        sb = _Cell(vec, [vec.const(0.0)] * 9)
+        q = _signed(vec, m, inf, piv, 4, [_lbs_sum(vec, m, lc, None, cv, None, False),
+                                         _stretch_sum(vec, m, sb, 16, stretch)])
         k = vec.turn_factor(q)[0]  # all weights 0: no turn (the identity)
-        ps, ns = _stretched(vec, m, inf, 16, d, n, stretch, normals)
+        ps, ns = _stretched(vec, sb, d, n, stretch, normals)
         turned = vec.turn(q, k, ps.get())
         vec.stores([vec.add(x, y) for x, y in zip(turned, lc.get(), strict=True)], acc, a0)
         with vec.b.if_then(normals):
@@ -471,13 +478,73 @@ if numba is not None:
             out[c] = sign * out[c] / n
 
 
+    @numba.njit(cache=True, nogil=True)
+    def _det3(a):  # pragma: no cover - compiled
+        return (a[0, 0] * (a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1])
+                - a[0, 1] * (a[1, 0] * a[2, 2] - a[1, 2] * a[2, 0])
+                + a[0, 2] * (a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]))
+
+    @numba.njit(cache=True, nogil=True)
+    def _polar_rotation(r):  # pragma: no cover - compiled
+        """``r`` (3, 3, det > 0) replaced by its polar rotation: Newton's ``R <- (R + R^-T) / 2``
+        (Higham 1986; quadratic convergence), one step past a change of 1e-14. False if it
+        does not converge."""
+        nxt = np.empty((3, 3))
+        done = False
+        for _ in range(80):
+            d = _det3(r)
+            if not d > 0.0:
+                return False
+            for i in range(3):
+                for k in range(3):
+                    i1, i2, k1, k2 = (i + 1) % 3, (i + 2) % 3, (k + 1) % 3, (k + 2) % 3
+                    cof = r[i1, k1] * r[i2, k2] - r[i1, k2] * r[i2, k1]
+                    nxt[i, k] = 0.5 * (r[i, k] + cof / d)
+            change = np.abs(nxt - r).max()
+            r[:, :] = nxt
+            if done:
+                return True
+            done = change <= 1e-14
+        return False
+
+    @numba.njit(cache=True, nogil=True)
+    def _polar_parts(s):  # pragma: no cover - compiled
+        """``(True, q, stretch)``: the rotations (quaternions, ``w >= 0``) and symmetric
+        stretches ``S = R^T A`` (F, J, 3, 3) of skinning matrices with ``det A > 0``, the polar
+        decomposition ``A = R S`` that deformers.rigid_parts takes by SVD; ``(False, ...)``
+        when a matrix has ``det A <= 0`` (numpy then puts the mirror into ``S``) or Newton's
+        iteration does not converge."""
+        q = np.empty((s.shape[0], s.shape[1], 4))
+        st = np.empty((s.shape[0], s.shape[1], 3, 3))
+        r = np.empty((3, 3))
+        for f in range(s.shape[0]):
+            for j in range(s.shape[1]):
+                a = s[f, j, :3, :3]
+                r[:, :] = a
+                if not _polar_rotation(r):
+                    return False, q, st
+                for i in range(3):
+                    for k in range(3):
+                        st[f, j, i, k] = r[0, i] * a[0, k] + r[1, i] * a[1, k] + r[2, i] * a[2, k]
+                for i in range(3):
+                    for k in range(i + 1, 3):
+                        st[f, j, i, k] = st[f, j, k, i] = 0.5 * (st[f, j, i, k] + st[f, j, k, i])
+                _shepperd(r, q[f, j])
+        return True, q, st
+
+
 def rigid_parts(skin_mats: F64) -> tuple[F64, F64, F64 | None]:
-    """:func:`skin2gltf.deformers.rigid_parts` (the same split, the same rigidity test), with
-    the common all-rigid case compiled."""
+    """:func:`skin2gltf.deformers.rigid_parts` (the same split, the same rigidity test),
+    compiled: the rigid case exactly as numpy's (the same quaternions, bit for bit), the polar
+    split of matrices without a mirror by Newton's iteration (to 1e-15 of numpy's SVD), a
+    mirror by numpy."""
     if numba is not None:
         ok, q = _rigid_quats(skin_mats, deformers.RIGID_TOLERANCE)
         if ok:
             return q, skin_mats[..., :3, 3].copy(), None
+        ok, q, stretch = _polar_parts(skin_mats)
+        if ok:
+            return q, skin_mats[..., :3, 3].copy(), stretch
     return deformers.rigid_parts(skin_mats)
 
 
