@@ -47,7 +47,15 @@ from numpy.typing import ArrayLike, NDArray
 from . import deformers
 from .dtypes import F32, F64
 from .errors import Skin2GltfError
-from .fastskin import FRAME_BLOCK, GROUP, STREAM_BYTES, TILE, WIDTHS, _check_out, backend, numba
+from .fastskin import (
+    GROUP,
+    STREAM_BYTES,
+    TILE,
+    WIDTHS,
+    check_into,
+    checked_skin,
+    numba,
+)
 
 #: Per-joint components of the rigid motion, by method (the stretch adds :data:`STRETCH`).
 COMPONENTS = {"dqs": 8, "cor": 16}
@@ -570,17 +578,8 @@ class RigidBlender:
         if (method == "cor") != (centres is not None):
             raise Skin2GltfError("skinning: CoR takes centres, and only CoR")
         self.method = method
-        p = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
-        v = p.shape[0]
-        w = np.asarray(weights, dtype=np.float64).reshape(v, -1)
-        j = np.asarray(joints).reshape(v, -1)
-        if j.shape != w.shape:
-            raise Skin2GltfError(
-                f"skinning: joints {j.shape} and weights {w.shape} differ in shape")
-        if j.size and j.min() < 0:
-            raise Skin2GltfError("skinning: a joint index is negative")
-        self.vertex_count = v
-        self.joint_count_needed = int(j.max()) + 1 if j.size else 0
+        p, j, w, self.joint_count_needed = checked_skin(positions, joints, weights)
+        v = self.vertex_count = p.shape[0]
         self.positions, self.joints64, self.weights64 = p, j.astype(np.int64), w
         self.normals = None if normals is None else np.asarray(normals, np.float64).reshape(v, 3)
         self.centres = None
@@ -642,31 +641,10 @@ class RigidBlender:
         width : frames per vector, one of :data:`~skin2gltf.fastskin.WIDTHS`; None is
             :data:`~skin2gltf.fastskin.FRAME_BLOCK`.
         """
-        s = np.asarray(skin_mats)
-        if s.ndim != 4 or s.shape[2:] != (4, 4):
-            raise Skin2GltfError(f"skinning: matrices of shape {s.shape}, not (F, J, 4, 4)")
-        if s.shape[1] < self.joint_count_needed:
-            raise Skin2GltfError(
-                f"skinning: {s.shape[1]} matrices for joint index {self.joint_count_needed - 1}")
-        shape = (s.shape[0], self.vertex_count, 3)
-        _check_out(out, shape, "out")
-        if normals_out is not None:
-            if self.normals is None:
-                raise Skin2GltfError("skinning: normals_out given but no rest normals")
-            _check_out(normals_out, shape, "normals_out")
-        width = FRAME_BLOCK if width is None else width
-        if width not in WIDTHS:
-            raise Skin2GltfError(f"skinning: vector width {width!r}, not one of {WIDTHS}")
-        kernel = kernel or backend()
-        if kernel not in ("numba", "numpy"):
-            raise Skin2GltfError(f"skinning: unknown kernel {kernel!r}")
-        if shape[0] == 0 or shape[1] == 0:
+        got = check_into(self, skin_mats, out, normals_out, self.normals is not None, kernel, width)
+        if got is None:  # nothing to bake, or baked by numpy
             return
-        if kernel == "numpy":
-            self._numpy_into(out, s, normals_out)
-            return
-        if numba is None:
-            raise Skin2GltfError("skinning: the numba backend needs numba (pip install numba)")
+        s, width = got
         nout = np.empty((0, 0, 3), np.float32) if normals_out is None else normals_out
         m, stretch = self.joint_blocks(s, width)
         stream = out.nbytes + nout.nbytes >= STREAM_BYTES

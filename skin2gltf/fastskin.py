@@ -539,18 +539,8 @@ class Blender:
         weights: ArrayLike,
         normals: ArrayLike | None = None,
     ) -> None:
-        p = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
-        v = p.shape[0]
-        w = np.asarray(weights, dtype=np.float64).reshape(v, -1)
-        j = np.asarray(joints).reshape(v, -1)
-        if j.shape != w.shape:
-            raise Skin2GltfError(
-                f"skinning: joints {j.shape} and weights {w.shape} differ in shape"
-            )
-        self.vertex_count = v
-        self.joint_count_needed = int(j.max()) + 1 if j.size else 0
-        if j.size and j.min() < 0:
-            raise Skin2GltfError("skinning: a joint index is negative")
+        p, j, w, self.joint_count_needed = checked_skin(positions, joints, weights)
+        v = self.vertex_count = p.shape[0]
         self.joints = np.ascontiguousarray(j, dtype=np.int32)
         self.weights = w.astype(np.float32)
         self.rest = p.astype(np.float32)
@@ -585,16 +575,6 @@ class Blender:
             self._rows[width] = self._slot * np.int32(width)
         return self._rows[width]
 
-    def _check_matrices(self, skin_mats: ArrayLike) -> np.ndarray:
-        s = np.asarray(skin_mats)
-        if s.ndim != 4 or s.shape[2] not in (3, 4) or s.shape[3] != 4:
-            raise Skin2GltfError(f"skinning: matrices of shape {s.shape}, not (F, J, 4, 4)")
-        if s.shape[1] < self.joint_count_needed:
-            raise Skin2GltfError(
-                f"skinning: {s.shape[1]} matrices for joint index {self.joint_count_needed - 1}"
-            )
-        return s
-
     @staticmethod
     def _blocks(s: np.ndarray, width: int) -> F32:
         """(ceil(F / w), J, 12, w) float32: blocks of w frames of the 3x4 entries, zero-padded."""
@@ -624,26 +604,11 @@ class Blender:
         width : frames per vector of the numba kernel, one of :data:`WIDTHS`; None is
             :data:`FRAME_BLOCK`. Every width gives the same positions, bit for bit.
         """
-        s = self._check_matrices(skin_mats)
-        shape = (s.shape[0], self.vertex_count, 3)
-        _check_out(out, shape, "out")
-        if normals_out is not None:
-            if self.n is None:
-                raise Skin2GltfError("skinning: normals_out given but no rest normals")
-            _check_out(normals_out, shape, "normals_out")
-        if shape[0] == 0 or shape[1] == 0:
+        got = check_into(self, skin_mats, out, normals_out, self.n is not None, kernel, width,
+                         rows=(3, 4))
+        if got is None:  # nothing to bake, or baked by numpy
             return
-        kernel = kernel or backend()
-        if kernel not in ("numba", "numpy"):
-            raise Skin2GltfError(f"skinning: unknown kernel {kernel!r}")
-        width = FRAME_BLOCK if width is None else width
-        if width not in WIDTHS:
-            raise Skin2GltfError(f"skinning: vector width {width!r}, not one of {WIDTHS}")
-        if kernel == "numpy":
-            self._numpy_into(out, s, normals_out)
-            return
-        if numba is None:
-            raise Skin2GltfError("skinning: the numba backend needs numba (pip install numba)")
+        s, width = got
         nout = np.empty((0, 0, 3), np.float32) if normals_out is None else normals_out
         stream = out.nbytes + nout.nbytes >= STREAM_BYTES
         m = self._blocks(s, width)
@@ -667,6 +632,66 @@ class Blender:
                 n = np.einsum("vk,vki->vi", w, np.einsum("vkij,vj->vki", g[..., :3], self.n))
                 norm = np.sqrt((n * n).sum(axis=-1, keepdims=True))
                 normals_out[f] = n / np.where(norm > 0.0, norm, np.float32(1.0))
+
+
+def checked_skin(positions: ArrayLike, joints: ArrayLike, weights: ArrayLike
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """Rest points (V, 3) and weights (V, K) as float64, joints (V, K), checked; and how many
+    skinning matrices they need (the largest joint index + 1)."""
+    p = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    v = p.shape[0]
+    w = np.asarray(weights, dtype=np.float64).reshape(v, -1)
+    j = np.asarray(joints).reshape(v, -1)
+    if j.shape != w.shape:
+        raise Skin2GltfError(f"skinning: joints {j.shape} and weights {w.shape} differ in shape")
+    needed = int(j.max()) + 1 if j.size else 0
+    if j.size and j.min() < 0:
+        raise Skin2GltfError("skinning: a joint index is negative")
+    return p, j, w, needed
+
+
+def chosen_kernel(kernel: str | None, width: int | None) -> tuple[str, int]:
+    """``kernel`` (``'numba'``, ``'numpy'``; None: :func:`backend`) and ``width`` (one of
+    :data:`WIDTHS`; None: :data:`FRAME_BLOCK`), checked."""
+    kernel = kernel or backend()
+    if kernel not in ("numba", "numpy"):
+        raise Skin2GltfError(f"skinning: unknown kernel {kernel!r}")
+    width = FRAME_BLOCK if width is None else width
+    if width not in WIDTHS:
+        raise Skin2GltfError(f"skinning: vector width {width!r}, not one of {WIDTHS}")
+    if kernel == "numba" and numba is None:
+        raise Skin2GltfError("skinning: the numba backend needs numba (pip install numba)")
+    return kernel, width
+
+
+def check_into(skin: Any, skin_mats: ArrayLike, out: Any, normals_out: Any, rest_normals: bool,
+               kernel: str | None, width: int | None, rows: tuple[int, ...] = (4,)
+               ) -> tuple[np.ndarray, int] | None:
+    """The start of a fused kernel's ``into``: checks the skinning matrices (F, J, r, 4), r in
+    ``rows``, enough of them for ``skin.joint_count_needed``, the outputs (F, V, 3) float32
+    (normals only with ``rest_normals``) and :func:`chosen_kernel`. Returns the matrices as an
+    array and the width, or None when there is nothing left to do: no frame or vertex, or the
+    numpy kernel (``skin._numpy_into(out, matrices, normals_out)``) has baked it."""
+    s = np.asarray(skin_mats)
+    if s.ndim != 4 or s.shape[2] not in rows or s.shape[3] != 4:
+        raise Skin2GltfError(f"skinning: matrices of shape {s.shape}, not (F, J, 4, 4)")
+    if s.shape[1] < skin.joint_count_needed:
+        raise Skin2GltfError(
+            f"skinning: {s.shape[1]} matrices for joint index {skin.joint_count_needed - 1}"
+        )
+    shape = (s.shape[0], skin.vertex_count, 3)
+    _check_out(out, shape, "out")
+    if normals_out is not None:
+        if not rest_normals:
+            raise Skin2GltfError("skinning: normals_out given but no rest normals")
+        _check_out(normals_out, shape, "normals_out")
+    if shape[0] == 0 or shape[1] == 0:
+        return None
+    kernel, width = chosen_kernel(kernel, width)
+    if kernel == "numpy":
+        skin._numpy_into(out, s, normals_out)
+        return None
+    return s, width
 
 
 def _check_out(arr: Any, shape: tuple[int, int, int], label: str) -> None:
