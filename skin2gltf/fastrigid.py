@@ -6,10 +6,10 @@ results for every vertex and frame of a bake in one compiled pass, float32 like 
 
 Split of the work:
 
-* **Per frame and joint, in numpy** (J F entries, small): the skinning matrices are split into
-  rotations, translations and (when any is not rigid) stretches by
-  :func:`skin2gltf.deformers.rigid_parts`, exactly as the numpy deformers split them, chunk by
-  chunk. A joint's components are then laid out ``m[b, j, c, f]`` (frame block ``b`` of ``w``
+* **Per frame and joint** (J F entries, small): the skinning matrices are split into
+  rotations, translations and (when any is not rigid) stretches as
+  :func:`skin2gltf.deformers.rigid_parts` splits them for the numpy deformers, chunk by chunk
+  (:func:`rigid_parts` here: the same test, compiled). A joint's components are then laid out ``m[b, j, c, f]`` (frame block ``b`` of ``w``
   frames, joint ``j``, component ``c``, frame ``f``), float32: DQS takes the rotation
   quaternion and the dual part ``0.5 (t, 0) q`` (8 components), CoR the rotation quaternion and
   the 3x4 skinning matrix (16); either adds the 9 entries of the stretch ``S`` when there is one.
@@ -27,8 +27,19 @@ vertices in groups of :data:`~skin2gltf.fastskin.GROUP` split between the thread
 ``out[f, v0:v1, :]`` and streamed (non-temporal stores for outputs over
 :data:`~skin2gltf.fastskin.STREAM_BYTES`), and the vector width ``w``
 (:data:`~skin2gltf.fastskin.FRAME_BLOCK`, ``SKIN2GLTF_SIMD_WIDTH``), one compiled kernel per width.
-The per-vertex loops run over the ``w`` frames of a block with a constant trip count, which LLVM
-turns into ``w``-lane vector code; the vertex's blend lives in a small scratch array in L1.
+The per-vertex code is LLVM IR written through numba intrinsics on ``<w x float>`` vectors (one
+lane a frame; ``_Vec``), as fastskin's inner loops are: numba's auto-vectoriser left the same
+arithmetic written as loops over the block's frames scalar (it cannot rule out that the scratch
+arrays alias the joint data), 30 times slower. A vertex's blends are loop-carried vectors that
+LLVM keeps in registers; the rotation uses ``k = 2 / |q|^2`` of the unnormalised blend (one
+division, no square root), and the joint data's rigid split is compiled too
+(:func:`rigid_parts`).
+
+Measured (``make bench``, docs/benchmarks.md, on a loaded 2-core AVX2 machine): the target case
+(100k vertices, 4 influences, 64 joints, 240 frames) by DQS in 1.25x the LBS kernel's time
+(1.28x with normals), by CoR 2.2x (1.5x); CoR loads the 3x4 matrix besides the quaternion for
+each influence. Not tried for want of time: grouping a tile's influences by joint to keep the
+joint's vectors in registers, as fastskin does.
 
 Precision: float32 throughout (inputs rounded once from float64), products fused; each output
 is within a few float32 ulps of the scene's scale of the float64 numpy deformers
