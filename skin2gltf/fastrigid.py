@@ -9,8 +9,9 @@ Split of the work:
 * **Per frame and joint** (J F entries, small): the skinning matrices are split into
   rotations, translations and (when any is not rigid) stretches as
   :func:`skin2gltf.deformers.rigid_parts` splits them for the numpy deformers, chunk by chunk
-  (:func:`rigid_parts` here: the same test, compiled). A joint's components are then laid out ``m[b, j, c, f]`` (frame block ``b`` of ``w``
-  frames, joint ``j``, component ``c``, frame ``f``), float32: DQS takes the rotation
+  (:func:`rigid_parts` here: the same test, compiled). A joint's components are then laid
+  out ``m[b, j, c, f]`` (frame block ``b`` of ``w`` frames, joint ``j``, component ``c``,
+  frame ``f``), float32: DQS takes the rotation
   quaternion and the dual part ``0.5 (t, 0) q`` (8 components), CoR the rotation quaternion and
   the 3x4 skinning matrix (16); either adds the 9 entries of the stretch ``S`` when there is one.
 * **Per vertex and frame, in the kernel**: the signed blend of the vertex's quaternions (each
