@@ -53,12 +53,12 @@ def test_bake_writes_what_evaluate_poses(rig, tmp_path):
     bake_cache(rig, rig.animations[0], TIMES, tmp_path / "lbs.npz", frames_per_chunk=2)
     _, lbs, _ = caches.read_cache(tmp_path / "lbs.npz")
     assert np.abs(lbs - want).max() <= 1e-5 * np.abs(want).max()  # the fused float32 kernel
-    # Any other deformer: exactly evaluate's float64 poses, rounded to float32.
+    # DQS (and CoR) on their fused float32 kernel: evaluate's float64 poses to float32 rounding.
     bake_cache(rig, rig.animations[0], TIMES, tmp_path / "dqs.npz", deformer="dqs",
                frames_per_chunk=2)
     _, dqs, _ = caches.read_cache(tmp_path / "dqs.npz")
     posed = evaluate.pose(rig, rig.animations[0], TIMES, "dqs")[0]
-    assert np.array_equal(dqs, posed.astype(np.float32))
+    assert np.abs(dqs - posed).max() <= 2.0**-21 * np.abs(posed).max()
 
 
 def test_preview_shows_what_evaluate_poses(rig):
