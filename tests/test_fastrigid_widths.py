@@ -1,6 +1,7 @@
 """The fused DQS and CoR kernels take their vector width as the LBS kernel does: from the CPU
 numba compiles for, or from ``SKIN2GLTF_SIMD_WIDTH``, read at import in a fresh interpreter;
-the bake there is the same, bit for bit, as this process's at that width."""
+only that width's kernel runs there, and its bake is the same, bit for bit, as this process's
+at that width (every width bakes the same bits)."""
 
 import json
 import os
@@ -26,7 +27,7 @@ def test_width_override_reaches_the_dqs_and_cor_kernels(method, tmp_path):
     np.savez(tmp_path / "rig.npz", p=p, n=n, j=j, w=w, mats=mats, c=centres, ok=valid)
     code = f"""
 import json, numpy as np
-from skin2gltf import fastrigid
+from skin2gltf import fastrigid, fastskin
 d = np.load({str(tmp_path / "rig.npz")!r})
 cen = (d["c"], d["ok"]) if {method!r} == "cor" else None
 skin = fastrigid.RigidBlender({method!r}, d["p"], d["j"], d["w"], d["n"], cen)
@@ -34,13 +35,15 @@ out = np.empty((13, d["p"].shape[0], 3), np.float32)
 nout = np.empty_like(out)
 skin.into(out, d["mats"], nout)
 np.save({str(tmp_path / "out.npy")!r}, np.stack([out, nout]))
-print(json.dumps({{"width": fastrigid.FRAME_BLOCK}}))
+ran = [w for w, k in fastrigid._kernels.items() if k.signatures]
+print(json.dumps({{"width": fastskin.FRAME_BLOCK, "ran": ran}}))
 """
     env = {**os.environ, "PYTHONPATH": str(ROOT), "SKIN2GLTF_SIMD_WIDTH": "4"}
     proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                           check=False, timeout=600)
     assert proc.returncode == 0, proc.stderr
-    assert json.loads(proc.stdout.splitlines()[-1])["width"] == 4
+    child = json.loads(proc.stdout.splitlines()[-1])
+    assert child["width"] == 4 and child["ran"] == [4]  # only the 4-lane kernel was called
     theirs = np.load(tmp_path / "out.npy")
     out = np.empty_like(theirs[0])
     nout = np.empty_like(out)
