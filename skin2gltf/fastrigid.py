@@ -23,7 +23,8 @@ Split of the work:
   LBS for a vertex without a centre.
 
 Everything else is :mod:`skin2gltf.fastskin`'s: tiles of :data:`~skin2gltf.fastskin.TILE`
-vertices in groups of :data:`~skin2gltf.fastskin.GROUP` split between the threads
+vertices in groups of :data:`~skin2gltf.fastskin.GROUP` (fewer for a small mesh: :func:`group_size`)
+split between the threads
 (``numba.prange``), a frame block's results of a tile transposed in registers into rows of
 ``out[f, v0:v1, :]`` and streamed (non-temporal stores for outputs over
 :data:`~skin2gltf.fastskin.STREAM_BYTES`), and the vector width ``w``
@@ -392,8 +393,9 @@ if numba is not None:
             _write_row(flat, ((b * _W + f) * nv + v0) * 3, rows, f * rs, n3, stream)
 
     def _rigid_kernel_source(out, nout, joints, weights, pivot, pts, cen, valid, nrm, m, mode,
-                             flags, stream):  # pragma: no cover - compiled
-        """Every frame of ``out`` (and ``nout``) by DQS (``mode`` 0) or CoR (1)."""
+                             flags, stream, group):  # pragma: no cover - compiled
+        """Every frame of ``out`` (and ``nout``) by DQS (``mode`` 0) or CoR (1), ``group``
+        tiles a parallel work item."""
         nf, nv = out.shape[0], out.shape[1]
         nfb, nj, nc = m.shape[0], m.shape[1], m.shape[2]
         normals = nout.size > 0
@@ -402,14 +404,14 @@ if numba is not None:
         k = joints.shape[1]
         js = nc * _W  # floats per joint in a frame block
         ntiles = (nv + TILE - 1) // TILE
-        for g in numba.prange((ntiles + GROUP - 1) // GROUP):
+        for g in numba.prange((ntiles + group - 1) // group):
             acc = _aligned_scratch(TILE * 3 * _W)
             nacc = _aligned_scratch(TILE * 3 * _W if normals else 0)
             rows = np.empty(TILE * 3 * _W, dtype=np.float32)
             for b in range(nfb):
                 nfr = min(_W, nf - b * _W)
                 mo = b * nj * js
-                for t in range(g * GROUP, min(ntiles, (g + 1) * GROUP)):
+                for t in range(g * group, min(ntiles, (g + 1) * group)):
                     v0 = t * TILE
                     n = min(TILE, nv - v0)
                     if stream:  # as fastskin: the rows' shared last lines, fetched early
@@ -662,7 +664,8 @@ class RigidBlender:
         stream = out.nbytes + nout.nbytes >= STREAM_BYTES
         flags = (normals_out is not None) + 2 * stretch
         _kernels[width](out, nout, self.joints, self.weights, self.pivot, self.pts, self.cen,
-                        self.valid, self.nrm, m, MODES[self.method], flags, stream)
+                        self.valid, self.nrm, m, MODES[self.method], flags, stream,
+                        group_size(self.vertex_count))
 
     def _numpy_into(self, out: np.ndarray, s: np.ndarray, normals_out: np.ndarray | None) -> None:
         row = deformers.DEFORMERS[self.method]
@@ -673,6 +676,17 @@ class RigidBlender:
             out[:] = res
         else:
             out[:], normals_out[:] = res
+
+
+def group_size(vertices: int) -> int:
+    """Tiles a parallel work item: :data:`~skin2gltf.fastskin.GROUP` (long rows for DRAM),
+    fewer when that leaves the threads unequal shares (numba splits the items in equal runs):
+    the items a multiple of the thread count. Unlike LBS's, these kernels are bound by their
+    arithmetic, so a thread with 16 tiles of 26 would take 1.6 times the other's time."""
+    tiles = -(-vertices // TILE)
+    threads = numba.get_num_threads() if numba is not None else 1
+    items = threads * -(-tiles // (threads * GROUP))
+    return max(1, -(-tiles // max(items, 1)))
 
 
 def centres_of(meshes: list, sigma: float, cache) -> tuple[F64, NDArray[np.bool_]]:
