@@ -38,10 +38,10 @@ division, no square root), and the joint data's rigid split is compiled too
 (:func:`rigid_parts`).
 
 Measured (``make bench``, docs/benchmarks.md, on a loaded 2-core AVX2 machine): the target case
-(100k vertices, 4 influences, 64 joints, 240 frames) by DQS in 1.25x the LBS kernel's time
-(1.28x with normals), by CoR 2.2x (1.5x); CoR loads the 3x4 matrix besides the quaternion for
-each influence. Not tried for want of time: grouping a tile's influences by joint to keep the
-joint's vectors in registers, as fastskin does.
+(100k vertices, 4 influences, 64 joints, 240 frames) by DQS in 1.25-1.7x the LBS kernel's time
+(1.3-1.5x with normals), by CoR 2.2-2.5x (1.5-1.8x): CoR blends the centre's LBS (the 3x4
+matrix) besides the quaternion for each influence. Not tried for want of time: grouping a
+tile's influences by joint to keep the joint's vectors in registers, as fastskin does.
 
 Precision: float32 throughout (inputs rounded once from float64), products fused; each output
 is within a few float32 ulps of the scene's scale of the float64 numpy deformers
