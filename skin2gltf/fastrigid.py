@@ -23,11 +23,10 @@ Split of the work:
   LBS for a vertex without a centre.
 
 Everything else is :mod:`skin2gltf.fastskin`'s: tiles of :data:`~skin2gltf.fastskin.TILE`
-vertices in groups of :data:`~skin2gltf.fastskin.GROUP` (fewer for a small mesh: :func:`group_size`)
-split between the threads
-(``numba.prange``), a frame block's results of a tile transposed in registers into rows of
-``out[f, v0:v1, :]`` and streamed (non-temporal stores for outputs over
-:data:`~skin2gltf.fastskin.STREAM_BYTES`), and the vector width ``w``
+vertices in groups of :data:`~skin2gltf.fastskin.GROUP` (fewer for a small mesh:
+:func:`group_size`) split between the threads (``numba.prange``), a frame block's results of a
+tile transposed in registers into rows of ``out[f, v0:v1, :]`` and streamed (non-temporal
+stores for outputs over :data:`~skin2gltf.fastskin.STREAM_BYTES`), and the vector width ``w``
 (:data:`~skin2gltf.fastskin.FRAME_BLOCK`, ``SKIN2GLTF_SIMD_WIDTH``), one compiled kernel per width.
 The per-vertex code is LLVM IR written through numba intrinsics on ``<w x float>`` vectors (one
 lane a frame; ``_Vec``), as fastskin's inner loops are: numba's auto-vectoriser left the same
