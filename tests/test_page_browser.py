@@ -21,6 +21,7 @@ from helpers.browser import (
     colour_at,
     compare,
     complaints,
+    files_read,
     needs_browser,
     project,
     rgb,
@@ -59,9 +60,12 @@ def _pages(d: Path, lin: Path, rigid: Path) -> dict[str, Page]:
     for name, rig, options in [("lin", lin, ()), ("weights", lin, ("--mode", "weights",
                                "--camera", "front")),
                                ("rigid", rigid, ("--mode", "weights", "--camera", "front")),
-                               ("methods", lin, ("--method", "lbs,dqs"))]:
+                               ("methods", lin, ("--method", "lbs,dqs")),
+                               ("beside", lin, ("--no-embed",))]:
         ok("preview", rig, "-o", d / f"{name}.html", "-q", *options)
     return {
+        "beside": Page(d / "beside.html", SIZE, [{"do": "seek", "time": 1.5},
+                                                 snap(d / "beside.png")], [d / "beside.glb"]),
         "lin": Page(d / "lin.html", SIZE, [
             state("loaded"),
             {"do": "seek", "time": 1.5}, snap(d / "lin_1.5.png"),
@@ -105,7 +109,10 @@ def seen(tmp_path_factory):
     ok("cylinder", "-o", lin)
     ok("cylinder", "-o", rigid, "--weights", "rigid")
     pages = _pages(d, lin, rigid)
-    reports = dict(zip(pages, run_pages(list(pages.values())), strict=True))
+    # Chromium reads a file:// URL from a file:// page (--no-embed's rig beside it) only when
+    # allowed to; every request is recorded all the same.
+    reports = dict(zip(pages, run_pages(list(pages.values()),
+                                        flags=["--allow-file-access-from-files"]), strict=True))
     return {"dir": d, "lin": lin, "rigid": rigid, "reports": reports, "pages": pages}
 
 
@@ -115,24 +122,21 @@ def steps(seen, name: str) -> dict:
 
 def test_every_page_loads_from_file_with_no_console_message_and_no_network(seen):
     for name, report in seen["reports"].items():
+        if name == "beside":
+            continue
         assert complaints(report) == [], name
-        assert report["requests"] == [Path(report["file"]).as_uri()], name
+        assert files_read(report) == [Path(report["file"]).as_uri()], name
 
 
-def test_no_embed_page_reads_only_the_glb_beside_it(seen, tmp_path):
-    """--no-embed: rig.glb beside the page, read by a relative URL. Chromium reads a file://
-    URL from a file:// page only when allowed to (--allow-file-access-from-files)."""
-    page = tmp_path / "beside.html"
-    ok("preview", seen["lin"], "-o", page, "-q", "--no-embed")
-    glb = page.with_suffix(".glb")
-    assert glb.is_file() and page.stat().st_size < seen["lin"].stat().st_size + 2**20
-    (report,) = run_pages([Page(page, SIZE, [{"do": "seek", "time": 1.5},
-                                             snap(tmp_path / "beside.png")], allow=[glb])],
-                          flags=["--allow-file-access-from-files"])
+def test_no_embed_page_reads_only_the_glb_beside_it(seen):
+    """--no-embed: the rig as beside.glb next to the page, read by a relative URL."""
+    d = seen["dir"]
+    report = seen["reports"]["beside"]
     assert complaints(report) == []
-    assert sorted(report["requests"]) == sorted([page.as_uri(), glb.as_uri()])
-    match = compare(tmp_path / "beside.png", seen["dir"] / "lin_1.5.png")
-    assert match["iou"] == 1.0 or match["iou"] > 0.99, match  # the same page, the same rig
+    assert files_read(report) == sorted([(d / "beside.html").as_uri(), (d / "beside.glb").as_uri()])
+    assert (d / "beside.html").stat().st_size < (d / "lin.html").stat().st_size
+    match = compare(d / "beside.png", d / "lin_1.5.png")
+    assert match["iou"] > 0.99 and match["colour"] < 0.005, match  # the same page, the same rig
 
 
 def test_snapshot_matches_the_still_of_the_same_time(seen):
@@ -186,10 +190,13 @@ def test_keys_space_plays_and_pauses_arrows_step_one_frame(seen):
     assert s["play button"]["playing"] is True and s["play button again"]["playing"] is False
 
 
-def test_clip_chooser_lists_the_one_clip(seen):
+def test_clip_chooser_and_modes_of_a_plain_page(seen):
     first = steps(seen, "lin")["loaded"]
     assert first["clips"] == ["bend"] == first["clipOptions"]
     assert first["clip"] == "bend"
+    # Made without --method, the page offers every mode but the side-by-side one.
+    assert first["modes"] == first["modeOptions"] == ["shaded", "wireframe", "weights",
+                                                       "skeleton"]
 
 
 def test_skeleton_mode_draws_the_bones(seen):

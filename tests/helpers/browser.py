@@ -109,6 +109,11 @@ def run_pages(pages: Sequence[Page], flags: Sequence[str] = ()) -> list[dict[str
     return report["pages"]
 
 
+def files_read(report: dict[str, Any]) -> list[str]:
+    """The URLs a page asked for other than data: and blob: ones (its own, in memory)."""
+    return sorted(u for u in report["requests"] if not u.startswith(("data:", "blob:")))
+
+
 def complaints(report: dict[str, Any]) -> list[str]:
     """Everything wrong with a page's load: not ready, a failed step, console errors and
     warnings, page errors, forbidden requests (one line each; empty when all is well)."""

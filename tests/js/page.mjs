@@ -24,8 +24,10 @@
 //   A step may carry any other field (e.g. "name"), which is ignored.
 // Prints {"version": chromium's, "webgl2": bool, "pages": [{"file", "ready": true | "error ...",
 //   "console": [{"type", "text", "url"}], "pageErrors": [...], "requests": [url, ...],
-//   "forbidden": [url, ...], "results": [...], "error": "the step that failed and why"}]}.
-//   "flags": [...] (optional) more Chromium switches for the job's browser.
+//   "forbidden": [url, ...], "results": [...], "error": "the step that failed and why",
+//   "ms": wall-clock milliseconds the page took}], "launchMs": the browser's start}.
+//   "flags": [...] (optional) more Chromium switches for the job's browser;
+//   "tabs": N (optional, 3 by default) pages open at once.
 // One browser for every page of the job (a launch costs about a second).
 import fs from 'node:fs';
 import path from 'node:path';
@@ -138,6 +140,7 @@ async function runPage(browser, job) {
   const own = new Set([file, ...(job.allow || []).map((p) => path.resolve(p))]
     .map((p) => pathToFileURL(p).href)
     .concat((job.allow || []).filter((p) => p.endsWith('/')).map((p) => pathToFileURL(p).href)));
+  const started = Date.now();
   const out = { file, ready: null, console: [], pageErrors: [], requests: [], forbidden: [],
     results: [] };
   const page = await browser.newPage();
@@ -167,19 +170,28 @@ async function runPage(browser, job) {
     out.error = `${step}: ${e && e.message ? e.message : e}`;
   } finally {
     await page.close();
+    out.ms = Date.now() - started;
   }
   return out;
 }
 
 async function main() {
   const job = JSON.parse(fs.readFileSync(process.argv[2], 'utf8'));
+  const started = Date.now();
   const browser = await puppeteer.launch({ executablePath: job.chromium, headless: 'shell',
     args: [...ARGS, ...(job.flags || [])], protocolTimeout: 120000 });
   try {
     const probe = await browser.newPage();
-    const report = { version: await browser.version(), webgl2: await webgl2(probe), pages: [] };
+    const report = { version: await browser.version(), webgl2: await webgl2(probe), pages: [],
+      launchMs: Date.now() - started };
     await probe.close();
-    for (const p of job.pages) report.pages.push(await runPage(browser, p));
+    // Pages side by side, in tabs of the one browser: a page waits on its GPU process and on
+    // its renderer in turn, so a few at once keep two cores busy.
+    const tabs = Math.max(1, job.tabs || 3);
+    for (let i = 0; i < job.pages.length; i += tabs) {
+      const batch = job.pages.slice(i, i + tabs).map((p) => runPage(browser, p));
+      report.pages.push(...(await Promise.all(batch)));
+    }
     process.stdout.write(`${JSON.stringify(report)}\n`);
   } finally {
     await browser.close();
