@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# Install the Debian packages the renderer needs (OSMesa), once. Idempotent and quick when
-# they are already there. Runs apt-get as root, or through sudo when not root.
+# Install the Debian packages the renderer (OSMesa) and the page tests (chromium-headless-shell:
+# WebGL2 through its bundled SwiftShader; a font comes with its fontconfig) need, once.
+# Idempotent and quick when they are already there. Runs apt-get as root, or through sudo
+# when not root.
 set -euo pipefail
 missing=()
 for pkg in "$@"; do

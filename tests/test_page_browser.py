@@ -29,7 +29,8 @@ from helpers.browser import (
 )
 from helpers.command import run
 
-pytestmark = needs_browser
+# With `-n 2 --dist loadgroup`, one worker runs the module: one browser, one set of pages.
+pytestmark = [needs_browser, pytest.mark.xdist_group("browser")]
 
 SIZE = (320, 240)
 LENGTH, RADIUS = 4.0, 0.5  # the cylinder's defaults (docs/cylinder.md)

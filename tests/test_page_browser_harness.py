@@ -5,11 +5,13 @@ and its steps reach the page."""
 
 from __future__ import annotations
 
+import pytest
 from helpers.browser import Page, complaints, needs_browser, rgb, run_pages
 from helpers.command import run
 from helpers.oracles import JS_DIR
 
-pytestmark = needs_browser
+# With `-n 2 --dist loadgroup`, one worker runs the module: one browser, one set of pages.
+pytestmark = [needs_browser, pytest.mark.xdist_group("browser")]
 
 STANDIN = JS_DIR / "standin_page.html"
 CAMERA = '{"position":[6,3,8],"target":[0,2,0],"up":[0,1,0],"yfov":0.61}'

@@ -17,7 +17,8 @@ from helpers.browser import Page, compare, complaints, files_read, needs_browser
 from helpers.command import run
 from helpers.paths import HAVE_SAMPLES, ROOT, SAMPLES
 
-pytestmark = needs_browser
+# With `-n 2 --dist loadgroup`, one worker runs the module: one browser, one set of pages.
+pytestmark = [needs_browser, pytest.mark.xdist_group("browser")]
 
 SIZE = (320, 240)
 MIN_IOU = 0.9
