@@ -146,6 +146,7 @@ def test_snapshot_matches_the_still_of_the_same_time(seen):
     for t in (0.0, 1.5):
         match = compare(d / f"lin_{t:g}.png", still(seen["lin"], d / f"still_{t:g}.png", t))
         assert match["iou"] >= MIN_IOU and match["colour"] <= MAX_COLOUR, (t, match)
+        assert match["background"] <= 2, match  # the stills' background, to a rounding
     # ... and the two times are told apart: the pose moved.
     assert compare(d / "lin_0.png", d / "still_1.5.png")["iou"] < MIN_IOU
 
@@ -200,19 +201,26 @@ def test_clip_chooser_and_modes_of_a_plain_page(seen):
                                                        "skeleton"]
 
 
+def warm(colours: np.ndarray) -> np.ndarray:
+    """Which RGB colours are the bones' orange or the joints' red (the stills draw the rig
+    bluish-grey and the floor grey: nothing else is much redder than blue)."""
+    return colours[:, 0] - colours[:, 2] > 60
+
+
 def test_skeleton_mode_draws_the_bones(seen):
-    """Where the bones j0-j1-j2 project (the upright rest pose at t = 0), skeleton mode differs
-    from shaded; it matches the still's skeleton mode."""
+    """Where the bones j0-j1-j2 project (the upright rest pose at t = 0), skeleton mode shows
+    them, warm over the cool ghost of the mesh, as the still's skeleton mode does; shaded mode
+    shows no bone."""
     d = seen["dir"]
     camera = steps(seen, "lin")["rest"]["camera"]
-    bone = np.column_stack([np.zeros(41), np.linspace(0.2, LENGTH - 0.2, 41), np.zeros(41)])
+    bone = np.column_stack([np.zeros(41), np.linspace(0.1, 0.8 * LENGTH, 41), np.zeros(41)])
     xy = project(bone, camera, SIZE)
-    shaded, skeleton = rgb(d / "lin_0.png"), rgb(d / "skeleton_0.png")
-    changed = np.abs(colour_at(shaded, xy) - colour_at(skeleton, xy)).sum(axis=1) > 30
-    assert changed.mean() > 0.8, changed
-    match = compare(d / "skeleton_0.png",
-                    still(seen["lin"], d / "still_skeleton.png", 0.0, "--mode", "skeleton"))
-    assert match["iou"] >= MIN_IOU, match
+    ref = still(seen["lin"], d / "still_skeleton.png", 0.0, "--mode", "skeleton")
+    assert warm(colour_at(rgb(ref), xy, radius=0)).mean() > 0.6  # the expectation holds
+    assert warm(colour_at(rgb(d / "skeleton_0.png"), xy, radius=0)).mean() > 0.6
+    assert not warm(colour_at(rgb(d / "lin_0.png"), xy, radius=0)).any()
+    match = compare(d / "skeleton_0.png", ref)
+    assert match["iou"] >= MIN_IOU and match["colour"] <= MAX_COLOUR, match
 
 
 def _front_points(heights) -> np.ndarray:

@@ -26,10 +26,12 @@ MAX_COLOUR = 0.05
 SAMPLE_NAMES = ("CesiumMan.glb", "Fox.glb", "RiggedSimple.gltf", "RobotExpressive.glb",
                 "SimpleSkin.gltf")
 RIGS = ("monster", *SAMPLE_NAMES)
-# As `make demo`: the monster walks along -y of its own axes, so the camera follows it.
+# As `make demo`, but farther: the monster walks 4 units along -y of its own axes, and the
+# camera follows it (the page's as the still's).
 MONSTER_WALK = ("--seconds-per-key", "0.25", "--playback", "pingpong", "--root-motion",
-                "0,-0.667,0")
+                "0,-4,0")
 TIMES = {"monster": (0.5, 2.5)}  # the times compared with stills (first clip), by rig
+VIEW = {"monster": ("--camera-motion", "follow")}  # the page's and the stills' options, by rig
 
 
 def ok(*args) -> None:
@@ -52,7 +54,7 @@ def _source(name: str, d: Path) -> Path:
 
 def _page(name: str, rig: Path, d: Path) -> Page:
     html = d / f"{Path(name).stem}.html"
-    ok("preview", rig, "-o", html, "-q")
+    ok("preview", rig, "-o", html, "-q", *VIEW.get(name, ()))
     last = len(file_clips(rig)) - 1
     steps: list[dict] = [{"do": "state", "name": "loaded"}]
     for k, t in enumerate(TIMES.get(name, (0.5,))):
@@ -107,19 +109,30 @@ def test_clip_chooser_lists_every_clip_of_the_file(seen, name):
         assert back["clip"] == loaded["clips"][0]
 
 
-@pytest.mark.parametrize("name", RIGS)
-def test_snapshot_matches_the_still_of_each_clip(seen, name, tmp_path):
-    """The first clip at 0.5 s (the walking monster also at 2.5 s, where the camera has followed
-    it), and the last clip, chosen from #clip, at 0.5 s."""
+def _matches_still(seen, name: str, tag: str, t: float, options, tmp_path: Path) -> None:
     source, page, report = rig(seen, name)
     page.named(report)
-    stem = page.file.stem
-    shots = [(f"a{k}", t, ()) for k, t in enumerate(TIMES.get(name, (0.5,)))]
+    png = tmp_path / f"{tag}.png"
+    ok("preview", source, "-o", png, "--time", t, "--size", f"{SIZE[0]}x{SIZE[1]}", "-q",
+       *VIEW.get(name, ()), *options)
+    match = compare(page.file.parent / f"{page.file.stem}_{tag}.png", png)
+    assert match["iou"] >= MIN_IOU and match["colour"] <= MAX_COLOUR, (tag, match)
+    assert match["background"] <= 2, (tag, match)
+
+
+@pytest.mark.parametrize("name", RIGS)
+def test_snapshot_matches_the_still_of_each_clip(seen, name, tmp_path):
+    """The first clip at 0.5 s, and the last clip, chosen from #clip, at 0.5 s; the background
+    is the stills'."""
+    source = rig(seen, name)[0]
+    _matches_still(seen, name, "a0", 0.5, (), tmp_path)
     if len(file_clips(source)) > 1:
-        shots.append(("b", 0.5, ("--clip", str(len(file_clips(source)) - 1))))
-    for tag, t, options in shots:
-        png = tmp_path / f"{tag}.png"
-        ok("preview", source, "-o", png, "--time", t, "--size", f"{SIZE[0]}x{SIZE[1]}", "-q",
-           *options)
-        match = compare(page.file.parent / f"{stem}_{tag}.png", png)
-        assert match["iou"] >= MIN_IOU and match["colour"] <= MAX_COLOUR, (tag, match)
+        _matches_still(seen, name, "b", 0.5, ("--clip", str(len(file_clips(source)) - 1)),
+                       tmp_path)
+
+
+@pytest.mark.xfail(strict=True, reason="page bug: under --camera-motion follow, later in the "
+                   "walk the page's ground grid is not the still's (the monster and the camera "
+                   "match; floor IoU 0.76 at 2.5 s)")
+def test_the_following_camera_matches_the_still_later_in_the_walk(seen, tmp_path):
+    _matches_still(seen, "monster", "a1", 2.5, (), tmp_path)

@@ -169,13 +169,16 @@ def iou(a: np.ndarray, b: np.ndarray) -> float:
 def compare(snapshot: Path, still: Path, cells: int = 1) -> dict[str, Any]:
     """How the page's snapshot matches our still: ``iou`` of the silhouettes, each one's
     ``mean`` RGB (0-255) over its silhouette, ``colour`` (the largest channel difference of the
-    means, as a fraction of 255) and the image ``shapes``. ``cells``: side-by-side pictures in
-    the still (``--method a,b``), each stamped."""
+    means, as a fraction of 255), ``background`` (the largest channel difference of the
+    snapshot's commonest colour from the still's background) and the image ``shapes``.
+    ``cells``: side-by-side pictures in the still (``--method a,b``), each stamped."""
     a, b = rgb(snapshot), rgb(still)
     out: dict[str, Any] = {"shapes": (a.shape, b.shape)}
     if a.shape != b.shape:
         return {**out, "iou": 0.0, "colour": 1.0}
     bg = background_of(b)
+    colours, counts = np.unique(a.reshape(-1, 3), axis=0, return_counts=True)
+    out["background"] = int(np.abs(colours[counts.argmax()] - bg).max())
     sa, sb = silhouette(a, bg, cells), silhouette(b, bg, cells)
     mean_a = a[sa].mean(axis=0) if sa.any() else np.zeros(3)
     mean_b = b[sb].mean(axis=0) if sb.any() else np.zeros(3)
