@@ -4,7 +4,8 @@ monster fixture and the third-party samples (../shared/samples/gltf; skipped wit
 Each rig's page must load offline with nothing in the console, list every clip of the file in
 its clip chooser (the names read here by pygltflib, not by us), switch clips from the chooser,
 and show, for its first and last clip, the pose and camera of our own still at the same time.
-One browser opens every page (the fixture ``seen``).
+A --no-embed page opened from disk says how to open it instead. One browser opens every page
+(the fixture ``seen``).
 """
 
 from __future__ import annotations
@@ -75,8 +76,13 @@ def seen(tmp_path_factory):
     names = ["monster", *(SAMPLE_NAMES if HAVE_SAMPLES else ())]
     sources = {n: _source(n, d) for n in names}
     pages = {n: _page(n, sources[n], d) for n in names}
+    # A --no-embed page opened from disk in a browser that reads no file:// URL from a file://
+    # page (Chromium's default, as a double-click opens it): it must say so, and how to open it.
+    ok("cylinder", "-o", d / "cylinder.glb")
+    ok("preview", d / "cylinder.glb", "-o", d / "beside.html", "-q", "--no-embed")
+    pages["beside"] = Page(d / "beside.html", SIZE, allow=[d / "beside.glb"])
     reports = run_pages(list(pages.values()))
-    return {n: (sources[n], pages[n], r) for n, r in zip(names, reports, strict=True)}
+    return {n: (sources.get(n), pages[n], r) for n, r in zip(pages, reports, strict=True)}
 
 
 def rig(seen, name: str):
@@ -90,6 +96,13 @@ def test_page_loads_offline_and_quietly(seen, name):
     _, _, report = rig(seen, name)
     assert complaints(report) == []
     assert files_read(report) == [Path(report["file"]).as_uri()]
+
+
+def test_a_page_beside_its_rig_opened_from_disk_says_how_to_open_it(seen):
+    _, _, report = seen["beside"]
+    assert str(report["ready"]).startswith("ready rejected: beside.glb: ")
+    assert "over HTTP" in report["ready"]
+    assert report["forbidden"] == [] and report["pageErrors"] == []
 
 
 @pytest.mark.parametrize("name", RIGS)
