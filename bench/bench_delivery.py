@@ -8,9 +8,8 @@ as they are), the total bytes, the worst and 99th-percentile vertex error agains
 three.js plays both files with its meshopt decoder (tests/helpers/delivery.py: every clip at the
 input's key times and midpoints, vertices matched by nearest position since gltfpack reorders and
 merges them, as a fraction of the clip's bounding-box diagonal) and the wall time of the whole
-command (best of RUNS runs; the machine may be loaded, so the figures are indicative). Ours is
-measured only when this checkout's `convert` has `--compress`; until then the table holds
-gltfpack's columns alone. The targets are printed beside ours: bytes other than images at most
+command (best of RUNS runs; the machine may be loaded, so the figures are indicative). The
+targets are printed beside ours: bytes other than images at most
 0.8 of gltfpack -cc's, worst error at most 1e-4, time at most 2 times gltfpack -cc's.
 Results go to bench/delivery.json and a table on stdout.
 """
@@ -29,7 +28,6 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
 from helpers.delivery import (  # noqa: E402
     GLTFPACK_MODES,
-    have_compress,
     have_gltfpack,
     non_image_bytes,
     play_error,
@@ -52,16 +50,15 @@ def measure(src: Path, out: Path, make) -> dict:
             "clips": error["clips"]}
 
 
-def character(src: Path, tmp: Path, compress: bool) -> dict:
+def character(src: Path, tmp: Path) -> dict:
     row: dict = {"input_bytes": src.stat().st_size, "input_non_image_bytes": non_image_bytes(src)}
     for mode in GLTFPACK_MODES:
         row[f"gltfpack_{mode}"] = measure(
             src, tmp / f"{src.stem}.{mode}.glb", lambda s, o, m=mode: run_gltfpack(s, o, m))
-    if compress:
-        mine = row["ours"] = measure(src, tmp / f"{src.stem}.ours.glb", run_compress)
-        cc = row["gltfpack_cc"]
-        row["bytes_ratio_vs_cc"] = mine["non_image_bytes"] / cc["non_image_bytes"]
-        row["time_ratio_vs_cc"] = mine["seconds"] / cc["seconds"]
+    mine = row["ours"] = measure(src, tmp / f"{src.stem}.ours.glb", run_compress)
+    cc = row["gltfpack_cc"]
+    row["bytes_ratio_vs_cc"] = mine["non_image_bytes"] / cc["non_image_bytes"]
+    row["time_ratio_vs_cc"] = mine["seconds"] / cc["seconds"]
     return row
 
 
@@ -72,17 +69,13 @@ def print_table(results: dict) -> None:
     for name, row in results["characters"].items():
         print(f"  {name} (input {row['input_non_image_bytes']:,} / {row['input_bytes']:,} B)")
         for key in ("ours", *(f"gltfpack_{m}" for m in GLTFPACK_MODES)):
-            if key in row:
-                r = row[key]
-                print(f"    {key:<17} {r['non_image_bytes']:>9,} / {r['bytes']:>9,} B  worst "
-                      f"{r['worst']:.2e}  p99 {r['p99']:.2e}  {r['seconds']:.2f} s")
-        if "ours" in row:
-            print(f"    ours / gltfpack -cc: bytes {row['bytes_ratio_vs_cc']:.2f} (target <= "
-                  f"{TARGET_BYTES}), worst {row['ours']['worst']:.2e} (target <= "
-                  f"{TARGET_ERROR:g}), time {row['time_ratio_vs_cc']:.2f} (target <= "
-                  f"{TARGET_TIME:g})")
-    if not results["ours_measured"]:
-        print("  (ours not measured: this checkout's convert has no --compress yet)")
+            r = row[key]
+            print(f"    {key:<17} {r['non_image_bytes']:>9,} / {r['bytes']:>9,} B  worst "
+                  f"{r['worst']:.2e}  p99 {r['p99']:.2e}  {r['seconds']:.2f} s")
+        print(f"    ours / gltfpack -cc: bytes {row['bytes_ratio_vs_cc']:.2f} (target <= "
+              f"{TARGET_BYTES}), worst {row['ours']['worst']:.2e} (target <= "
+              f"{TARGET_ERROR:g}), time {row['time_ratio_vs_cc']:.2f} (target <= "
+              f"{TARGET_TIME:g})")
 
 
 def main() -> None:
@@ -91,16 +84,15 @@ def main() -> None:
     if not SAMPLES.is_dir():
         print(f"delivery: skipped, no samples at {SAMPLES}")
         return
-    compress = have_compress()
     load = os.getloadavg()[0]
-    results: dict = {"gltfpack": "1.3.0", "ours_measured": compress, "load_average": load,
+    results: dict = {"gltfpack": "1.3.0", "load_average": load,
                      "runs": RUNS, "targets": {"bytes_ratio_vs_cc": TARGET_BYTES,
                                                "worst": TARGET_ERROR,
                                                "time_ratio_vs_cc": TARGET_TIME},
                      "characters": {}}
     with tempfile.TemporaryDirectory(prefix="skin2gltf-delivery-") as tmp:
         for src in sorted(SAMPLES.glob("*.gl*")):
-            results["characters"][src.stem] = character(src, Path(tmp), compress)
+            results["characters"][src.stem] = character(src, Path(tmp))
     print_table(results)
     OUT.write_text(json.dumps(results, indent=2) + "\n")
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import os
 import signal
 import sys
@@ -799,7 +800,7 @@ def convert(input: Path | str, output: Path | str, fmt: str | None, max_influenc
     Example: skin2gltf convert fixtures/monster.obj -o out/monster.glb
     """
     output = _into(output, fmt, input, ".glb")
-    _check_compress(compress, tolerance, simplify)
+    _check_compress(output, fmt, compress, tolerance, simplify, {"clip": clip, "fps": fps})
     rig = _load(input, output=output, **course)
     if compress:
         _convert_compressed(rig, output, fmt, resample, tolerance, max_influences,
@@ -820,12 +821,25 @@ def convert(input: Path | str, output: Path | str, fmt: str | None, max_influenc
         _say(f"repaired: {line}")
 
 
-def _check_compress(compress: bool, tolerance: float | None, simplify: float | None) -> None:
+def _check_compress(output: Path | str, fmt: str | None, compress: bool,
+                    tolerance: float | None, simplify: float | None,
+                    bvh_only: dict[str, Any]) -> None:
+    """Refuse, before the input is read, what ``--compress`` (or its absence) cannot take."""
+    from .io.stdio import output_suffix
+
     if tolerance is not None and not compress:
         raise Skin2GltfError("applies with --compress only", option="tolerance")
-    if compress and simplify is not None:
+    if not compress:
+        return
+    if simplify is not None:
         raise Skin2GltfError("--compress simplifies the keys itself, within --tolerance",
                              option="simplify")
+    if tolerance is not None and not (math.isfinite(tolerance) and tolerance > 0):
+        raise Skin2GltfError(f"{tolerance} is not a positive tolerance", option="tolerance")
+    suffix = output_suffix(output, fmt, tuple(formats.RIG_WRITERS), ".glb")
+    if suffix not in (".glb", ".gltf"):
+        raise Skin2GltfError(f"{output}: --compress applies to .glb and .gltf output only")
+    _refuse_stray(output, formats.RIG_WRITERS, formats.RIG_WRITERS[suffix], bvh_only)
 
 
 def _convert_compressed(rig: Any, output: Path | str, fmt: str | None,
@@ -834,20 +848,14 @@ def _convert_compressed(rig: Any, output: Path | str, fmt: str | None,
     """``convert --compress``: :func:`skin2gltf.deliver.prepare` and ``encode``, its report,
     then the file."""
     from . import deliver
-    from .io.stdio import output_suffix
 
-    if output_suffix(output, fmt, tuple(formats.RIG_WRITERS), ".glb") not in (".glb", ".gltf"):
-        raise Skin2GltfError(f"{output}: --compress applies to .glb and .gltf output only")
     source = rig
     rig, lines = _keyed(rig, resample, None, max_influences)
-    made = deliver.prepare(rig, deliver.DEFAULT_TOLERANCE if tolerance is None else tolerance,
-                           max_influences, source=source)
-    made = deliver.encode(made, source, max_influences, color_weights)
+    made = deliver.compressed(rig, deliver.DEFAULT_TOLERANCE if tolerance is None else tolerance,
+                              max_influences, color_weights, source=source)
     _say_keys(source, rig, lines)
     for line in deliver.report_lines(made):
         _say(line, 2 if line.startswith("  ") else 1)
-    for warning in deliver.warnings(made):
-        _note(f"warning: {warning}")
 
     def write(target: Path, one: bool) -> list[Path]:
         return deliver.write(made, target, embed=embed or (one and target.suffix == ".gltf"))

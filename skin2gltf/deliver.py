@@ -18,6 +18,7 @@ vertex from where the **input** puts it, over every clip, as a viewer plays the 
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -82,8 +83,6 @@ def prepare(rig: Rig, tolerance: float = DEFAULT_TOLERANCE, max_influences: int 
     """Keys, geometry and encoding for writing ``rig`` compressed within ``tolerance`` (see
     the module); ``source`` is the input the error is measured against (default ``rig``, e.g.
     the rig before ``--resample``)."""
-    import math
-
     if not math.isfinite(tolerance) or tolerance <= 0:
         raise Skin2GltfError(f"{tolerance} is not a positive tolerance", option="tolerance")
     source = rig if source is None else source
@@ -120,8 +119,23 @@ def prepare(rig: Rig, tolerance: float = DEFAULT_TOLERANCE, max_influences: int 
             best = (worst, simple, encoding, errors)
         if worst <= tolerance:
             break
-    _, simple, encoding, errors = best
+    worst, simple, encoding, errors = best
+    if worst > tolerance:
+        off = max(errors, key=lambda e: e.relative)
+        raise Skin2GltfError(f"{off.clip} stays {worst:.3g} of the diagonal off the "
+                             f"input at the finest encoding tried, over {tolerance:g}: raise it",
+                             option="tolerance")
     return Delivery(simple, encoding, tolerance, errors, seconds=seconds)
+
+
+def compressed(rig: Rig, tolerance: float = DEFAULT_TOLERANCE, max_influences: int = 4,
+               color_weights: bool = False, source: Rig | None = None) -> Delivery:
+    """:func:`prepare` then :func:`encode`: ``rig`` ready for :func:`write`, within
+    ``tolerance`` of ``source`` (default ``rig``) or refused (a ``Skin2GltfError`` naming
+    ``--tolerance``)."""
+    source = rig if source is None else source
+    return encode(prepare(rig, tolerance, max_influences, source), source, max_influences,
+                  color_weights)
 
 
 def encode(delivery: Delivery, source: Rig, max_influences: int = 4,
@@ -169,10 +183,3 @@ def report_lines(delivery: Delivery) -> list[str]:
                      f"diagonal against the input (measured at {e.times:,} times)")
     lines.append("  time: " + ", ".join(f"{k} {v:.2f} s" for k, v in delivery.seconds.items()))
     return lines
-
-
-def warnings(delivery: Delivery) -> list[str]:
-    """A warning per clip still over the tolerance after every try of :data:`TRIES`."""
-    return [f"{e.clip} is {e.relative:.3g} of the diagonal off the input, over the "
-            f"tolerance {delivery.tolerance:g}, at the finest encoding tried"
-            for e in delivery.errors if e.relative > delivery.tolerance]

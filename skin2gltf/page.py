@@ -24,14 +24,16 @@ from . import render
 from .deformers import Deformer
 from .evaluate import bake_chunks
 from .io import formats
+from .io.html_page import three_dir
 from .limits import DEFAULT, Limits, check_posed_bytes
 from .playback import FRAMING_SAMPLES, STILL, check_clip_time, clip_times, preview_times
 from .preview import (
-    _camera_motion,
-    _check_request,
-    _framed_bounds,
+    camera_motion_for,
+    check_request,
+    framed_bounds,
     heat_colors,
     joint_index,
+    render_preview,
     scene_arrays,
     skeleton_joints,
 )
@@ -145,11 +147,11 @@ def _clip_camera(rig: Rig, animation: Animation | None, chosen: Sequence[Deforme
     first = render.PreviewScene(**arrays[0])
     if motion is None:
         if initial:
-            motion = _camera_motion(rig, first)
+            motion = camera_motion_for(rig, first)
         else:
             travel, extent = render.travel_and_size(first)
             motion = "follow" if travel > extent else "fixed"
-    corners = _framed_bounds(arrays, per_frame=motion == "follow")
+    corners = framed_bounds(arrays, per_frame=motion == "follow")
     track = arrays[0]["positions"].mean(axis=1)
     scene = render.PreviewScene(**arrays[0], frame_also=corners, track=track)
     view = render.page_view(scene, camera, size, motion)
@@ -228,7 +230,8 @@ def build_page(
 
     Over 60 lines: it lists what the page holds, each part made by a function above.
     """
-    _check_request(rig, mode, joint, camera_motion)
+    three_dir()  # refused before any work when three.js is missing
+    check_request(rig, mode, joint, camera_motion)
     slot = None if joint is None else joint_index(rig, joint)
     initial = rig.animation(clip)
     time = check_clip_time(initial, time, "time")
@@ -291,8 +294,7 @@ THUMBNAIL_SIZE = (240, 180)
 def write_page_and_thumbnail(rig: Rig, page: Path, thumbnail: Path, source: str = "") -> None:
     """``batch --html``'s outputs of one rig: its page (as ``preview RIG -o page``) and a
     small still (:data:`THUMBNAIL_SIZE`, at the start of the first clip) for the index."""
-    from .preview import render_preview
-
+    built = build_page(rig, source=source)  # both made before either is written
     images = render_preview(rig, STILL, size=THUMBNAIL_SIZE, source=source)
+    formats.PREVIEW_WRITERS[".html"].function(page, built)
     formats.PREVIEW_WRITERS[".png"].function(thumbnail, images, 24.0)
-    formats.PREVIEW_WRITERS[".html"].function(page, build_page(rig, source=source))

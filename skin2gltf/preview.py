@@ -283,7 +283,7 @@ class _Textures:
         return self.decoded[source], wrap, int(ref.get("texCoord", 0))
 
 
-def _camera_motion(rig: Rig, scene: Any) -> str:
+def camera_motion_for(rig: Rig, scene: Any) -> str:
     """``follow`` for a character that travels farther than its own size over ``scene``
     (noted in ``rig.guesses``), else ``fixed``."""
     from .render import travel_and_size
@@ -297,7 +297,7 @@ def _camera_motion(rig: Rig, scene: Any) -> str:
     return "follow"
 
 
-def _framed_bounds(arrays: Sequence[dict], per_frame: bool) -> np.ndarray:
+def framed_bounds(arrays: Sequence[dict], per_frame: bool) -> np.ndarray:
     """Corners of the bounds of every method's positions: over the clip, (2M, 3) of each
     method's lowest and highest point; or (F, 8, 3), each frame's box over all methods, for a
     camera that moves."""
@@ -354,7 +354,7 @@ def render_preview(
     than its own size over the frames shown (:func:`skin2gltf.render.travel_and_size`),
     saying so in ``rig.guesses``, else fixed.
     """
-    _check_request(rig, mode, joint, camera_motion)
+    check_request(rig, mode, joint, camera_motion)
     slot = None if joint is None else joint_index(rig, joint)
     animation = rig.animation(clip)
     times, shown = preview_times(animation, kind, time=time, fps=fps, sheet=sheet,
@@ -393,7 +393,7 @@ def _check_size(rig: Rig, kind: str, size: tuple[int, int], sheet: tuple[int, in
                       len(rig.skeleton), limits, source or f"rig {rig.name!r}")
 
 
-def _check_request(rig: Rig, mode: str, joint: str | None, camera_motion: str | None) -> None:
+def check_request(rig: Rig, mode: str, joint: str | None, camera_motion: str | None) -> None:
     """Refuse a preview that cannot be made, before anything is posed."""
     from . import render
 
@@ -420,9 +420,9 @@ def _rendered(rig: Rig, arrays: list[dict], labels: list[str], shown: list[int],
     track = arrays[0]["positions"].mean(axis=1)
     total = len(arrays) * len(shown)
     with _renderer_errors():
-        motion = view.pop("camera_motion") or _camera_motion(rig,
+        motion = view.pop("camera_motion") or camera_motion_for(rig,
                                                              render.PreviewScene(**arrays[0]))
-        corners = _framed_bounds(arrays, per_frame=motion == "follow")
+        corners = framed_bounds(arrays, per_frame=motion == "follow")
         streams = []
         for k, (label, a) in enumerate(zip(labels, arrays, strict=True)):
             scene = render.PreviewScene(**a, frame_also=corners, track=track, label=label)

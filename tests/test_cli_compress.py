@@ -50,6 +50,32 @@ def test_refusals_are_one_line(cylinder, tmp_path, args, message):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("args, message", [
+    (["--fps", "30"], "--clip and --fps apply to .bvh output only"),
+    (["--clip", "bend"], "--clip and --fps apply to .bvh output only"),
+    (["--tolerance", "nan"], "--tolerance: nan is not a positive tolerance"),
+])
+def test_options_compress_cannot_take_are_refused_before_the_input_is_read(tmp_path, args,
+                                                                           message):
+    """The input is not glTF: a refusal that names the option came before reading it."""
+    out, bad = tmp_path / "x.glb", tmp_path / "bad.glb"
+    bad.write_bytes(b"not a GLB")
+    result = run("convert", bad, "-o", out, "--compress", *args)
+    assert result.exit_code == 2 and result.output.strip().endswith(message), result.output
+    assert not out.exists()
+
+
+def test_a_tolerance_no_encoding_meets_is_refused_and_nothing_written(cylinder, tmp_path):
+    """At 1e-6 the keys fit their half, but the encoded file does not: it is not written."""
+    out = tmp_path / "x.glb"
+    result = run("convert", cylinder, "-o", out, "--compress", "--tolerance", "1e-6")
+    assert result.exit_code == 2
+    assert re.fullmatch(r"Error: --tolerance: clip 'bend' stays \S+ of the diagonal off the "
+                        r"input at the finest encoding tried, over 1e-06: raise it",
+                        result.output.strip()), result.output
+    assert not out.exists()
+
+
 def test_bvh_output_is_refused_before_any_work(cylinder, tmp_path):
     result = run("convert", cylinder, "-o", tmp_path / "x.bvh", "--compress")
     assert result.exit_code == 2

@@ -20,7 +20,6 @@ from __future__ import annotations
 import pytest
 from helpers.delivery import (
     glb_json,
-    have_compress,
     have_gltfpack,
     play_error,
     run_compress,
@@ -40,9 +39,6 @@ GLTFPACK_WARNINGS = {"NODE_SKINNED_MESH_LOCAL_TRANSFORMS", "NODE_SKINNED_MESH_NO
 MAX_TIMES = 60
 
 
-HAVE_COMPRESS = have_compress()
-
-
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
     folder = tmp_path_factory.mktemp("delivery")
@@ -52,17 +48,14 @@ def files(tmp_path_factory):
         if have_gltfpack():
             out["gltfpack", name] = folder / f"{stem}.gltfpack.glb"
             run_gltfpack(SAMPLES / name, out["gltfpack", name], "cc", ("-af", "0"))
-        if HAVE_COMPRESS:
-            out["ours", name] = folder / f"{stem}.ours.glb"
-            run_compress(SAMPLES / name, out["ours", name])
+        out["ours", name] = folder / f"{stem}.ours.glb"
+        run_compress(SAMPLES / name, out["ours", name])
     return out
 
 
 def _need(tool: str) -> None:
     if tool == "gltfpack" and not have_gltfpack():
         pytest.skip("needs npm gltfpack in tests/js/node_modules")
-    if tool == "ours" and not HAVE_COMPRESS:
-        pytest.skip("this checkout's convert has no --compress yet")
 
 
 #: Babylon's loader takes seconds a clip on a loaded machine: it plays the one-clip sample.

@@ -22,7 +22,6 @@ import pytest
 from helpers.delivery import (
     accessor_values,
     glb_parts,
-    have_compress,
     have_gltfpack,
     run_compress,
     run_gltfpack,
@@ -41,11 +40,10 @@ pytestmark = [
 
 #: (sample, gltfpack setting): -cc brings the filters (octahedral normals, quaternion rotations,
 #: exponential translations and scales); RobotExpressive has quantized morph targets. "ours" is
-#: ``convert --compress`` (once this checkout has it).
+#: ``convert --compress``.
 CASES = [("SimpleSkin.gltf", "c"), ("RiggedSimple.gltf", "cc"), ("Fox.glb", "c"),
-         ("Fox.glb", "cc"), ("RobotExpressive.glb", "cc")]
-if have_compress():
-    CASES += [("SimpleSkin.gltf", "ours"), ("RiggedSimple.gltf", "ours")]
+         ("Fox.glb", "cc"), ("RobotExpressive.glb", "cc"),
+         ("SimpleSkin.gltf", "ours"), ("RiggedSimple.gltf", "ours")]
 
 
 @pytest.fixture(scope="module")

@@ -10,8 +10,9 @@ with :class:`CompressedBuilder`, which writes:
 * skinned positions as unsigned shorts on the grid of ``encoding.geometry`` (8-byte rows), the
   grid folded into the inverse bind matrices (``IBM @ D``; glTF ignores a skinned mesh node's
   transform); a rigid mesh's positions on its own grid, its mesh moved to a new node below its
-  node that carries the grid as translation and scale (a rigid mesh with morph targets keeps
-  float positions);
+  node that carries the grid as translation and scale (a rigid mesh with morph targets: the
+  grid folded into its own node's transform when that node has no children and no moving
+  channel, else float positions);
 * normals and tangents through the OCTAHEDRAL filter (normalized bytes); texture coordinates
   used by a material's textures as normalized unsigned shorts of ``uv_bits`` bits, dequantized
   by a ``KHR_texture_transform`` on every textureInfo of that set (composed with one already
@@ -35,12 +36,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from pathlib import Path
 
 import numpy as np
 
 from .. import quat
-from ..quantized import Geometry, PositionGrid, quantize_weights
+from ..quantized import SKINNED, Geometry, PositionGrid, quantize_weights
 from ..rig import Mesh, Rig
 from ..skinning import limit_influences
 from .gltf_json import json_entries
@@ -48,10 +48,9 @@ from .gltf_write import (
     ARRAY_BUFFER,
     ELEMENT_ARRAY_BUFFER,
     BufferBuilder,
-    _document,
-    _f32,
+    built_document,
+    float32_values,
     index_dtype,
-    write_document,
 )
 
 MESHOPT = "EXT_meshopt_compression"
@@ -245,7 +244,7 @@ class _Stream:
 
 
 def _plain(a: np.ndarray, what: str, minmax: bool = False) -> _Stream:
-    f = _f32(a, what)
+    f = float32_values(a, what)
     return _Stream(_rows(f, 4 * f.shape[1]), _FLOAT, f.shape[1], values=f if minmax else None)
 
 
@@ -352,7 +351,7 @@ class CompressedBuilder(BufferBuilder):
     # -- the three parts the plain writer asks its builder for
 
     def inverse_binds(self, skin_index: int, matrices: np.ndarray) -> np.ndarray:
-        grid = self.encoding.geometry.grids.get("skinned")
+        grid = self.encoding.geometry.grids.get(SKINNED)
         if grid is None or skin_index not in self.skinned:
             return matrices
         return matrices @ grid.matrix()
@@ -587,17 +586,10 @@ def compressed_document(rig: Rig, encoding: Encoding, max_influences: int = 4,
     """The compressed glTF JSON and its builder (see the module)."""
     ranges = uv_ranges(rig)
     shown = _with_uv_transforms(rig, ranges, encoding.uv_bits)
-    doc, blob = _document(shown, color_weights=color_weights, max_influences=max_influences,
+    doc, blob = built_document(shown, color_weights=color_weights, max_influences=max_influences,
                           builder=lambda d: CompressedBuilder(d, shown, encoding, ranges))
     blob.finish(doc)
     return doc, blob
-
-
-def write_compressed(rig: Rig, path: str | Path, encoding: Encoding, *, embed: bool = False,
-                     max_influences: int = 4, color_weights: bool = False) -> list[Path]:
-    """Write ``rig`` compressed as ``.glb`` or ``.gltf`` (see the module); the paths written."""
-    doc, blob = compressed_document(rig, encoding, max_influences, color_weights)
-    return write_document(doc, blob, Path(path), embed)
 
 
 # --- what the file is made of --------------------------------------------------------------------

@@ -155,10 +155,10 @@ class BufferBuilder:
         ints = normalized_ints(flat) if path in NORMALIZED_PATHS else None
         if ints is not None:
             return self.output(ints, normalized=True)
-        return self.output(_f32(flat, f"{who}: {path} keys"))
+        return self.output(float32_values(flat, f"{who}: {path} keys"))
 
 
-def _f32(a: np.ndarray, what: str) -> np.ndarray:
+def float32_values(a: np.ndarray, what: str) -> np.ndarray:
     """float32 little-endian copy; refuses values that float32 cannot hold."""
     with np.errstate(over="ignore"):
         out = np.asarray(a, dtype=np.float64).astype("<f4")
@@ -279,21 +279,22 @@ def _primitive_data(blob: BufferBuilder, mesh: Mesh, color_weights: bool,
                     max_influences: int, joint_type: np.dtype | None) -> dict:
     who = f"mesh {mesh.name!r}"
     attrs: dict[str, int] = {}
-    attrs["POSITION"] = blob.accessor(_f32(mesh.positions, f"{who}: positions"),
+    attrs["POSITION"] = blob.accessor(float32_values(mesh.positions, f"{who}: positions"),
                                       target=ARRAY_BUFFER, minmax=True)
     if mesh.normals is not None:
-        attrs["NORMAL"] = blob.accessor(_f32(mesh.normals, f"{who}: normals"),
+        attrs["NORMAL"] = blob.accessor(float32_values(mesh.normals, f"{who}: normals"),
                                         target=ARRAY_BUFFER)
     if mesh.uvs is not None:
-        attrs["TEXCOORD_0"] = blob.accessor(_f32(mesh.uvs, f"{who}: uvs"), target=ARRAY_BUFFER)
+        attrs["TEXCOORD_0"] = blob.accessor(float32_values(mesh.uvs, f"{who}: uvs"),
+                                            target=ARRAY_BUFFER)
     for key, a in mesh.attributes.items():
         if color_weights and key == "COLOR_0":
             continue
-        attrs[key] = blob.accessor(_f32(a, f"{who}: {key}"), target=ARRAY_BUFFER)
+        attrs[key] = blob.accessor(float32_values(a, f"{who}: {key}"), target=ARRAY_BUFFER)
     if mesh.skin is not None and joint_type is not None:
         if color_weights:
             rgb = weight_colors(mesh.joints, mesh.weights)
-            attrs["COLOR_0"] = blob.accessor(_f32(rgb, "colours"), target=ARRAY_BUFFER)
+            attrs["COLOR_0"] = blob.accessor(float32_values(rgb, "colours"), target=ARRAY_BUFFER)
         joints, w32 = _limited(mesh.joints, mesh.weights, max_influences)
         for k in range((max_influences + 3) // 4):
             cols = slice(4 * k, 4 * k + 4)
@@ -318,7 +319,7 @@ def _primitive_data(blob: BufferBuilder, mesh: Mesh, color_weights: bool,
         for k, tg in enumerate(mesh.targets):
             out = {}
             for key, d in tg.items():
-                out[key] = blob.accessor(_f32(d, f"{who}: morph target {k} {key}"),
+                out[key] = blob.accessor(float32_values(d, f"{who}: morph target {k} {key}"),
                                          target=ARRAY_BUFFER, minmax=key == "POSITION")
             prim["targets"].append(out)
     return prim
@@ -334,12 +335,12 @@ def _skin_root(rig: Rig, s_i: int) -> int | None:
 def build_document(
     rig: Rig, *, color_weights: bool = False, max_influences: int = 4
 ) -> tuple[dict, bytes]:
-    """The glTF JSON (a dict) and its binary buffer for ``rig`` (see :func:`_document`)."""
-    doc, blob = _document(rig, color_weights=color_weights, max_influences=max_influences)
+    """The glTF JSON (a dict) and its binary buffer for ``rig`` (see :func:`built_document`)."""
+    doc, blob = built_document(rig, color_weights=color_weights, max_influences=max_influences)
     return doc, blob.data()
 
 
-def _document(
+def built_document(
     rig: Rig, *, color_weights: bool = False, max_influences: int = 4,
     builder: Callable[[dict], BufferBuilder] = BufferBuilder
 ) -> tuple[dict, BufferBuilder]:
@@ -414,7 +415,7 @@ def _skin_jsons(rig: Rig, blob: BufferBuilder) -> tuple[list[dict], np.dtype]:
         ibm = np.swapaxes(blob.inverse_binds(s_i, with_exact_last_rows(skin.inverse_binds)),
                           1, 2)  # column-major
         entry = {"joints": [int(j) for j in skin.joints],
-                 "inverseBindMatrices": blob.accessor(_f32(ibm, who).reshape(-1, 16),
+                 "inverseBindMatrices": blob.accessor(float32_values(ibm, who).reshape(-1, 16),
                                                       width=16)}
         if skin.name is not None:
             entry["name"] = skin.name
@@ -530,7 +531,7 @@ def _animation_jsons(rig: Rig, blob: BufferBuilder) -> list[dict]:
         samplers, channels = [], []
         who = f"animation {anim.label!r}"
         for c in anim.channels:
-            t32 = _f32(c.times, f"{who}: key times")
+            t32 = float32_values(c.times, f"{who}: key times")
             if t32.size > 1 and np.any(np.diff(t32) <= 0):
                 raise Skin2GltfError(
                     f"{who}: key times of {node_title(sk.names, c.node)} are not "
@@ -651,7 +652,7 @@ def write_gltf(
     """
     path = Path(path)
     gltf_suffix(path, embed)
-    doc, blob = _document(rig, color_weights=color_weights, max_influences=max_influences)
+    doc, blob = built_document(rig, color_weights=color_weights, max_influences=max_influences)
     return write_document(doc, blob, path, embed)
 
 

@@ -103,20 +103,6 @@ def pack(data: bytes) -> bytes:
     return _ESCAPED.sub(lambda m: b"=" + bytes([(m.group()[0] + 64) & 0xFF]), packed)
 
 
-def unpack(block: bytes) -> bytes:
-    """The data of a block :func:`pack` made (what the page's loader does)."""
-    out = bytearray()
-    i = 0
-    while i < len(block):
-        b = block[i]
-        if b == 0x3D:
-            i += 1
-            b = (block[i] - 64) & 0xFF
-        out.append(b)
-        i += 1
-    return gzip.decompress(bytes(out))
-
-
 def _template(name: str) -> str:
     """A file of the page's template (``skin2gltf/web``, package data)."""
     return (Path(__file__).resolve().parents[1] / "web" / name).read_text("utf-8")

@@ -63,11 +63,6 @@ def run_gltfpack(src: Path, out: Path, mode: str, extra: tuple[str, ...] = ()) -
     return time.perf_counter() - t0
 
 
-def have_compress() -> bool:
-    """Whether this checkout's ``convert`` writes delivery files (``--compress``)."""
-    return "--compress" in _skin2gltf("convert", "--help").stdout
-
-
 def run_compress(src: Path, out: Path) -> float:
     """``skin2gltf convert SRC -o OUT --compress`` as a command; its wall seconds."""
     t0 = time.perf_counter()
