@@ -24,7 +24,7 @@ $(PY_STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q --disable-pip-version-check --no-deps $(PYRENDER)
 	touch $@
 
-$(DEB_STAMP): scripts/ensure-debian-packages.sh | $(PY_STAMP)
+$(DEB_STAMP): scripts/ensure-debian-packages.sh Makefile | $(PY_STAMP)
 	scripts/ensure-debian-packages.sh $(DEBIAN_PACKAGES)
 	touch $@
 
@@ -121,7 +121,7 @@ lint: $(PY_STAMP)
 	$(BIN)/ruff check skin2gltf tests bench
 
 test: setup lint
-	PYOPENGL_PLATFORM=osmesa $(BIN)/python -m pytest -n 2 -q
+	PYOPENGL_PLATFORM=osmesa $(BIN)/python -m pytest -n 2 --dist loadgroup -q
 
 # ---- Blender (bpy 5.0.1 as a Python module, ~375 MB) for test-blender and the bench's peer column
 BLENDER_VENV  := .venv-blender
