@@ -26,7 +26,7 @@ from .limits import (
     check_output_pixels,
     check_posed_bytes,
 )
-from .playback import MOVIE, SHEET, STILL, is_seamless, preview_times
+from .playback import FRAMING_SAMPLES, MOVIE, SHEET, STILL, is_seamless, preview_times
 from .rig import Animation, Mesh, Rig, find_joint
 from .skinning import flat_view, weight_colors
 
@@ -365,9 +365,14 @@ def render_preview(
     arrays = [scene_arrays(rig, animation, times, d, joint=slot, limits=limits, source=source)
               for d in chosen]
     labels = list(methods) if len(methods) > 1 else [""] * len(methods)
+    # A still's time between its framing samples has no say in a following camera's path:
+    # the camera there is the clip's, as a movie's frame at that time and the page show it.
+    between = kind == STILL and len(times) > FRAMING_SAMPLES
+    framing = np.arange(len(times)) != shown[0] if between else None
     return _rendered(rig, arrays, labels, [int(i) for i in shown], progress,
                      sheet if kind == SHEET else None, stream=stream and kind == MOVIE,
-                     mode=mode, size=size, camera=camera, camera_motion=camera_motion)
+                     framing=framing, mode=mode, size=size, camera=camera,
+                     camera_motion=camera_motion)
 
 
 def _check_size(rig: Rig, kind: str, size: tuple[int, int], sheet: tuple[int, int] | None,
@@ -410,22 +415,24 @@ def check_request(rig: Rig, mode: str, joint: str | None, camera_motion: str | N
 
 def _rendered(rig: Rig, arrays: list[dict], labels: list[str], shown: list[int],
               progress: Callable[[int, int], None] | None, sheet: tuple[int, int] | None,
-              stream: bool = False, **view: Any) -> Any:
+              stream: bool = False, framing: np.ndarray | None = None, **view: Any) -> Any:
     """The frames ``shown`` of every method's ``arrays``, side by side through one camera
     (the first one's track, everyone's bounds), or with ``sheet`` their contact sheet;
-    ``view``: mode, size, camera, camera_motion. With ``stream`` and one method, a
+    ``view``: mode, size, camera, camera_motion; ``framing`` as
+    :attr:`~skin2gltf.render.PreviewScene.framing`. With ``stream`` and one method, a
     :class:`~skin2gltf.render.FrameStream` that renders them as they are taken."""
     from . import render
 
     track = arrays[0]["positions"].mean(axis=1)
     total = len(arrays) * len(shown)
     with _renderer_errors():
-        motion = view.pop("camera_motion") or camera_motion_for(rig,
-                                                             render.PreviewScene(**arrays[0]))
+        motion = view.pop("camera_motion") or camera_motion_for(
+            rig, render.PreviewScene(**arrays[0], framing=framing))
         corners = framed_bounds(arrays, per_frame=motion == "follow")
         streams = []
         for k, (label, a) in enumerate(zip(labels, arrays, strict=True)):
-            scene = render.PreviewScene(**a, frame_also=corners, track=track, label=label)
+            scene = render.PreviewScene(**a, frame_also=corners, track=track, label=label,
+                                        framing=framing)
 
             def step(done: int, _n: int, k: int = k) -> None:
                 if progress is not None:

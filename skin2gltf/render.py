@@ -141,6 +141,10 @@ class PreviewScene:
     track : numpy.ndarray or None
         ``(F, 3)`` the point a following camera keeps in view (``camera_motion='follow'``),
         before smoothing; by default each frame's vertex centroid.
+    framing : numpy.ndarray or None
+        ``(F,)`` bool: the frames whose track that camera smooths (a still's framing samples,
+        not the time it shows between them); the others' is interpolated in time between
+        them, as the frames of a clip would see it. By default every frame.
 
     Raises
     ------
@@ -162,6 +166,7 @@ class PreviewScene:
     uvs: np.ndarray | None = None
     vertex_colors: np.ndarray | None = None
     track: np.ndarray | None = None
+    framing: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         positions = _positions(self.positions)
@@ -185,6 +190,11 @@ class PreviewScene:
             self.track, dtype=np.float64)
         if track.shape != (n_frames, 3) or not np.all(np.isfinite(track)):
             raise ValueError(f"track must be ({n_frames}, 3) finite, got {track.shape}")
+        if self.framing is not None:
+            self.framing = np.asarray(self.framing, dtype=bool)
+            if self.framing.shape != (n_frames,) or not self.framing.any():
+                raise ValueError(f"framing must be ({n_frames},) with a frame, got "
+                                 f"{self.framing.shape}")
         self.faces, self.positions, self.times = faces, positions, times
         self.colors, self.joints, self.parents = colors, joints, parents
         self.track = track
@@ -369,8 +379,15 @@ def _smoothed(times: np.ndarray, values: np.ndarray, half: float) -> np.ndarray:
 
 
 def _follow_track(scene: PreviewScene) -> np.ndarray:
-    """``(F, 3)`` where a following camera aims: the scene's track, smoothed."""
-    return _smoothed(scene.times, scene.track, FOLLOW_SMOOTHING)
+    """``(F, 3)`` where a following camera aims: the scene's track, smoothed over its framing
+    frames (:attr:`PreviewScene.framing`) and interpolated between them."""
+    if scene.framing is None:
+        return _smoothed(scene.times, scene.track, FOLLOW_SMOOTHING)
+    times = scene.times[scene.framing]
+    order = np.argsort(times, kind="stable")  # np.interp reads them in order
+    smooth = _smoothed(times, scene.track[scene.framing], FOLLOW_SMOOTHING)[order]
+    times = times[order]
+    return np.column_stack([np.interp(scene.times, times, smooth[:, i]) for i in range(3)])
 
 
 def travel_and_size(scene: PreviewScene) -> tuple[float, float]:

@@ -144,8 +144,7 @@ def test_snapshot_matches_the_still_of_each_clip(seen, name, tmp_path):
                        tmp_path)
 
 
-@pytest.mark.xfail(strict=True, reason="page bug: under --camera-motion follow, later in the "
-                   "walk the page's ground grid is not the still's (the monster and the camera "
-                   "match; floor IoU 0.76 at 2.5 s)")
 def test_the_following_camera_matches_the_still_later_in_the_walk(seen, tmp_path):
+    """2.5 s, between two framing samples and near the walk's turn: the still's camera there is
+    the clip's path between them, as the page draws it (not pulled towards that time's pose)."""
     _matches_still(seen, "monster", "a1", 2.5, (), tmp_path)
