@@ -13,7 +13,6 @@ each deformer baked as a vertex cache (:func:`skin2gltf.evaluate.bake_chunks`).
 
 from __future__ import annotations
 
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -24,7 +23,8 @@ from . import render
 from .deformers import Deformer
 from .evaluate import bake_chunks
 from .io import formats
-from .io.html_page import three_dir
+from .io.gltf_write import glb_bytes
+from .io.html_page import ArrayBlock, three_dir
 from .limits import DEFAULT, Limits, check_posed_bytes
 from .playback import FRAMING_SAMPLES, STILL, check_clip_time, clip_times, preview_times
 from .preview import (
@@ -37,7 +37,7 @@ from .preview import (
     scene_arrays,
     skeleton_joints,
 )
-from .rig import Animation, Rig
+from .rig import Animation, Rig, mesh_key
 from .skinning import flat_view, weight_colors
 
 #: What ``preview`` makes of an ``.html`` output (beside ``still``, ``sheet``, ``movie``).
@@ -61,39 +61,8 @@ class Page:
     glb: bytes
 
 
-class _Arrays:
-    """Numpy arrays laid end to end, each 4-byte aligned, named in a table."""
-
-    TYPES = {np.uint8: "u8", np.uint16: "u16", np.uint32: "u32", np.float32: "f32"}
-
-    def __init__(self) -> None:
-        self.parts: list[bytes] = []
-        self.size = 0
-        self.table: dict[str, list] = {}
-
-    def add(self, name: str, a: np.ndarray) -> str:
-        a = np.ascontiguousarray(a)
-        data = a.astype(a.dtype.newbyteorder("<")).tobytes()
-        self.table[name] = [self.size, int(a.size), self.TYPES[a.dtype.type]]
-        pad = -len(data) % 4
-        self.parts.append(data + b"\0" * pad)
-        self.size += len(data) + pad
-        return name
-
-    def bytes(self) -> bytes:
-        return b"".join(self.parts)
-
-
 def _u8(colours: np.ndarray) -> np.ndarray:
     return np.round(np.clip(colours, 0.0, 1.0) * 255.0).astype(np.uint8)
-
-
-def rig_glb(rig: Rig) -> bytes:
-    """The rig as ``convert RIG -o rig.glb`` writes it."""
-    with tempfile.TemporaryDirectory(prefix="skin2gltf-page-") as folder:
-        path = Path(folder) / "rig.glb"
-        formats.RIG_WRITERS[".glb"].function(rig, path)
-        return path.read_bytes()
 
 
 def gltf_primitives(rig: Rig) -> dict[str, int]:
@@ -105,7 +74,7 @@ def gltf_primitives(rig: Rig) -> dict[str, int]:
     count: list[int] = []
     out = {}
     for k, part in enumerate(rig.meshes):
-        key = ("group", part.group) if part.group is not None else ("part", k)
+        key = mesh_key(part, k)
         if key in written and owner[key] != part.node:
             continue
         if key not in written:
@@ -117,7 +86,7 @@ def gltf_primitives(rig: Rig) -> dict[str, int]:
     return out
 
 
-def _weights(rig: Rig, arrays: _Arrays) -> dict[str, dict]:
+def _weights(rig: Rig, arrays: ArrayBlock) -> dict[str, dict]:
     """Each glTF primitive's equation-17 colours and its weights (joints of the flat view's
     palette, weights as 16-bit fractions) for one joint's heat map."""
     flat = flat_view(rig)
@@ -182,7 +151,7 @@ def _step(animation: Animation) -> float:
 
 
 def _bakes(rig: Rig, animations: Sequence[Animation], chosen: Sequence[Deformer],
-           arrays: _Arrays, limits: Limits, source: str) -> dict:
+           arrays: ArrayBlock, limits: Limits, source: str) -> dict:
     """Every deformer's vertex cache of every clip, at :data:`BAKE_FPS`, 16 bits over the
     cache's box, and the merged faces they share."""
     offsets = np.cumsum([0] + [m.positions.shape[0] for m in rig.meshes])
@@ -239,7 +208,7 @@ def build_page(
     check_posed_bytes(FRAMING_SAMPLES * len(chosen) * max(1, len(rig.animations)),
                       sum(m.positions.shape[0] for m in rig.meshes), len(rig.skeleton),
                       limits, source or f"rig {rig.name!r}")
-    arrays = _Arrays()
+    arrays = ArrayBlock()
     clips, gltf_index, rest = [], 0, None
     for animation in rig.animations:
         view, look = _clip_camera(rig, animation, chosen, camera, size, camera_motion,
@@ -273,7 +242,7 @@ def build_page(
     }
     data["arrays"] = arrays.table
     return Page(title=rig.name or Path(source).stem or "rig", data=data, arrays=arrays.bytes(),
-                glb=rig_glb(rig))
+                glb=glb_bytes(rig))
 
 
 def _plain(value: object) -> object:

@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .dtypes import F64
-from .rig import Mesh, Rig
+from .rig import Mesh, Rig, mesh_key
 
 #: Position bits tried, fewest first (stored as unsigned shorts whatever the bits).
 POSITION_BITS = tuple(range(10, 17))
@@ -80,7 +80,7 @@ def grid_key(mesh: Mesh, index: int) -> object:
     glTF mesh (``("group", g)``, or ``("part", index)`` for a part of its own)."""
     if mesh.skin is not None:
         return SKINNED
-    return ("group", mesh.group) if mesh.group is not None else ("part", index)
+    return mesh_key(mesh, index)
 
 
 def foldable(rig: Rig, node: int) -> bool:

@@ -464,6 +464,13 @@ class Rig:
         return find_clip(self.animations, clip)
 
 
+def mesh_key(mesh: Mesh, index: int) -> tuple[str, int]:
+    """Which glTF mesh part ``index`` of a rig (``mesh``) belongs to: ``("group", g)`` for a
+    primitive of glTF mesh ``g``, ``("part", index)`` for a part that is a mesh of its own.
+    Parts with one key are one glTF mesh (written once, from the first node showing it)."""
+    return ("group", mesh.group) if mesh.group is not None else ("part", index)
+
+
 def joint_label(names: list[str], j: int) -> str:
     """Joint ``j`` in words: its name quoted (``'Hips'``), or ``joint 7`` when it has none."""
     return repr(names[j]) if names[j] else f"joint {j}"

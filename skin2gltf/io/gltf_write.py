@@ -20,7 +20,15 @@ import numpy as np
 from .. import __version__, quat
 from ..errors import Skin2GltfError
 from ..quantize import NORMALIZED_PATHS, normalized_ints
-from ..rig import Mesh, MeshInfo, Rig, common_ancestor, node_title, with_exact_last_rows
+from ..rig import (
+    Mesh,
+    MeshInfo,
+    Rig,
+    common_ancestor,
+    mesh_key,
+    node_title,
+    with_exact_last_rows,
+)
 from ..skinning import limit_influences, weight_colors
 from .atomic import write_gltf_file, write_gltf_with_bin
 from .gltf_json import json_entries
@@ -444,7 +452,7 @@ def _mesh_jsons(rig: Rig, blob: BufferBuilder, nodes: list[dict], extra_roots: l
     placed: dict[int, tuple[int, int | None]] = {}
     seen: dict[tuple, tuple[dict, Mesh]] = {}
     for k, part in enumerate(rig.meshes):
-        key = ("group", part.group) if part.group is not None else ("part", k)
+        key = mesh_key(part, k)
         if key in written and owner[key] != part.node:
             node = part.node if part.node is not None else None
             if node is not None:
@@ -654,6 +662,14 @@ def write_gltf(
     gltf_suffix(path, embed)
     doc, blob = built_document(rig, color_weights=color_weights, max_influences=max_influences)
     return write_document(doc, blob, path, embed)
+
+
+def glb_bytes(rig: Rig, *, color_weights: bool = False, max_influences: int = 4) -> bytes:
+    """``rig`` as the ``.glb`` :func:`write_gltf` writes, in memory (for a file that embeds
+    it, such as the page of ``preview -o rig.html``)."""
+    doc, blob = built_document(rig, color_weights=color_weights, max_influences=max_influences)
+    head, bin_head, pad = glb_frame(json_bytes(doc), blob.padded_size if blob.size else 0)
+    return head + (bin_head + blob.data() + pad if blob.size else b"")
 
 
 def write_document(doc: dict, blob: BufferBuilder, path: Path, embed: bool) -> list[Path]:

@@ -24,6 +24,8 @@ import os
 import re
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import Skin2GltfError
 from .atomic import write_many_atomic
 
@@ -95,6 +97,31 @@ def bundle(page_source: str, three: Path) -> list[tuple[str, str]]:
 
     visit(PAGE_MODULE, page_source)
     return order
+
+
+class ArrayBlock:
+    """The page's binary block: numpy arrays laid end to end, little-endian, each 4-byte
+    aligned, named in a table (name -> [byte offset, element count, type]) that the page's
+    data carries and its module reads the arrays through."""
+
+    TYPES = {np.uint8: "u8", np.uint16: "u16", np.uint32: "u32", np.float32: "f32"}
+
+    def __init__(self) -> None:
+        self.parts: list[bytes] = []
+        self.size = 0
+        self.table: dict[str, list] = {}
+
+    def add(self, name: str, a: np.ndarray) -> str:
+        a = np.ascontiguousarray(a)
+        data = a.astype(a.dtype.newbyteorder("<")).tobytes()
+        self.table[name] = [self.size, int(a.size), self.TYPES[a.dtype.type]]
+        pad = -len(data) % 4
+        self.parts.append(data + b"\0" * pad)
+        self.size += len(data) + pad
+        return name
+
+    def bytes(self) -> bytes:
+        return b"".join(self.parts)
 
 
 def pack(data: bytes) -> bytes:
