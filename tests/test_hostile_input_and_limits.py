@@ -453,7 +453,7 @@ def test_running_out_of_memory_is_one_error_naming_the_file(tmp_path, monkeypatc
     def exhausted(*args, **kwargs):
         raise MemoryError("Unable to allocate 384. MiB for an array with shape (16777216, 3)")
 
-    monkeypatch.setattr(gltf_write, "_document", exhausted)
+    monkeypatch.setattr(gltf_write, "built_document", exhausted)
     text = json.dumps({"asset": {"version": "2.0"}, "nodes": [{}]})
     r, folder = convert(tmp_path, "a.gltf", {"a.gltf": text})
     assert one_error(r, folder) == (
