@@ -17,6 +17,9 @@ accept, or in the one ``Error:`` line :data:`REFUSALS` names for it:
   Babylon.js's skinned normals;
 * previews (64x64): the image has the asked size, the rig is visible (pixels below the time
   stamp differ from the background), and frames differ over a moving clip;
+* `convert --compress`: validated, and three.js (with its meshopt decoder) plays it within 1e-4
+  of the diagonal of the reference, vertex by nearest vertex (the writer welds and reorders);
+* the page (`preview -o page.html`): one file, no network address, at most the GLB plus 1 MB;
 * inspect and quality: their numbers agree with three.js (vertices, clips, duration);
   ``--strict`` exits 1 exactly when inspect reports a problem or a repair, which it does where
   the validator finds errors in the source; its problems are there exactly when the validator
@@ -36,6 +39,7 @@ import struct
 import numpy as np
 import pytest
 from helpers.bvh_oracle import bvh_world
+from helpers.delivery import correspondence
 from helpers.matrix_inputs import (
     END,
     FPS,
@@ -52,6 +56,7 @@ from helpers.matrix_inputs import (
     triangles,
 )
 from helpers.oracles import format_messages, replay, replay_info, validate
+from helpers.page import NO_THREE, three_installed
 
 TIGHT = 1e-5  # of the bounding-box diagonal: float32 storage
 BVH_TEXT = 1e-4  # of the size: BVH text keeps about six significant digits
@@ -260,6 +265,34 @@ def convert_simplify(store: Store, inp: Input, tmp_path) -> None:
     out = tmp_path / "out.glb"
     ok(run("convert", store.source(inp), "-o", out, "--simplify", 1e-4), "--simplify 1e-4")
     check_gltf_output(store, inp, out, tol=1e-4 + TIGHT)
+
+
+def convert_compress(store: Store, inp: Input, tmp_path) -> None:
+    """Quantized and meshopt-compressed, keys simplified: three.js (with its meshopt decoder)
+    plays it within the budget of the input, 1e-4 of the diagonal."""
+    out = tmp_path / "out.glb"
+    ok(run("convert", store.source(inp), "-o", out, "--compress"), "convert --compress")
+    assert_validates(store, inp, out)
+    want = reference(store, inp)
+    got = all_positions(replay(out, inp.times, clip=0 if inp.clip else None))
+    # The writer welds and reorders vertices (for the codec): each reference vertex is paired
+    # with the output vertex nearest to it over all the probe times.
+    assert got.shape[1] <= want.shape[1]
+    assert_close(got[:, correspondence(want, got)], want, 1e-4 + TIGHT,
+                 f"three.js playing {out.name}")
+
+
+def preview_page(store: Store, inp: Input, tmp_path) -> None:
+    """The page is one file, names nothing on the network, and is at most the GLB convert
+    writes plus 1 MB (the browser tests open pages of the samples in Chromium)."""
+    if not three_installed():
+        pytest.skip(NO_THREE)
+    out = tmp_path / "page.html"
+    ok(run("preview", store.source(inp), "-o", out), "preview -o page.html")
+    raw = out.read_bytes()
+    assert b"http://" not in raw and b"https://" not in raw
+    assert len(raw) <= store.base_glb(inp).stat().st_size + 2**20
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["page.html"]
 
 
 def convert_bvh(store: Store, inp: Input, tmp_path) -> None:
@@ -573,6 +606,7 @@ CELLS = {
     "convert-bvh": convert_bvh,
     "convert-resample": convert_resample,
     "convert-simplify": convert_simplify,
+    "convert-compress": convert_compress,
     "convert-motion": convert_motion,
     "convert-mixamo": convert_mixamo,
     "inspect-plain": inspect_plain,
@@ -584,6 +618,7 @@ CELLS = {
     "preview-skeleton": _still(["--mode", "skeleton"]),
     "preview-sheet": preview_sheet,
     "preview-gif": preview_gif,
+    "preview-page": preview_page,
     "bake-npz": bake_npz_cell,
     "bake-pc2": bake_pc2,
     "bake-mdd": bake_mdd,
