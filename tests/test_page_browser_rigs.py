@@ -15,6 +15,7 @@ from pathlib import Path
 import pygltflib
 import pytest
 from helpers.browser import Page, compare, complaints, files_read, needs_browser, run_pages
+from helpers.bvh_samples import BVH_SAMPLES
 from helpers.command import run
 from helpers.paths import HAVE_SAMPLES, ROOT, SAMPLES
 
@@ -25,7 +26,7 @@ SIZE = (320, 240)
 MIN_IOU = 0.9
 MAX_COLOUR = 0.05
 SAMPLE_NAMES = ("CesiumMan.glb", "Fox.glb", "RiggedSimple.gltf", "RobotExpressive.glb",
-                "SimpleSkin.gltf")
+                "SimpleSkin.gltf", "mixamo_freebvh.bvh")
 RIGS = ("monster", *SAMPLE_NAMES)
 # As `make demo`, but farther: the monster walks 4 units along -y of its own axes, and the
 # camera follows it (the page's as the still's).
@@ -49,6 +50,10 @@ def _source(name: str, d: Path) -> Path:
     if name == "monster":  # the fixture in the course's formats, made a GLB here
         glb = d / "monster.glb"
         ok("convert", ROOT / "fixtures" / "monster.obj", "-o", glb, "-q", *MONSTER_WALK)
+        return glb
+    if name.endswith(".bvh"):  # a capture with its capsule body, made a GLB here
+        glb = d / f"{Path(name).stem}.glb"
+        ok("convert", BVH_SAMPLES / name, "-o", glb, "-q")
         return glb
     return SAMPLES / name
 
