@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from helpers.command import run
 from helpers.gltf_raw import Raw
+from helpers.oracles import replay
 from helpers.page import NO_THREE, PageFile, three_installed
 from helpers.paths import SAMPLES, needs_samples
 
@@ -210,11 +211,20 @@ def test_a_page_of_deformers_side_by_side_bakes_each(made):
     assert methods["names"] == ["lbs", "dqs"]
     (clip,) = page.data["clips"]
     positions = raw.accessor(raw.json["meshes"][0]["primitives"][0]["attributes"]["POSITION"])
-    for bake in methods["clips"][0]:
+    frames = {}
+    for name, bake in zip(methods["names"], methods["clips"][0], strict=True):
         assert bake["frames"] == round(clip["duration"] * bake["fps"]) + 1
         q = page.array(bake["buffer"]).reshape(bake["frames"], -1, 3)
-        first = np.array(bake["lo"]) + np.array(bake["step"]) * q[0]
-        assert np.abs(first - positions).max() <= np.max(bake["step"])  # t = 0: the rest pose
+        frames[name] = np.array(bake["lo"]) + np.array(bake["step"]) * q
+        step = np.max(bake["step"])
+        assert np.abs(frames[name][0] - positions).max() <= step  # t = 0: the rest pose
+    # Mid-clip (frame k at k / fps): the LBS bake is what three.js plays there; the DQS bake
+    # is another shape (the bend's elbow keeps its volume), not a copy of LBS.
+    k = frames["lbs"].shape[0] // 2
+    t = k / methods["clips"][0][0]["fps"]
+    three = replay(made / "convert.glb", [t], clip=0)["meshes"][0]["positions"][0]
+    assert np.abs(frames["lbs"][k] - three.reshape(-1, 3)).max() <= 2 * step
+    assert np.abs(frames["dqs"][k] - frames["lbs"][k]).max() > 20 * step
     faces = page.array("faces").reshape(-1, 3)
     index = raw.accessor(raw.json["meshes"][0]["primitives"][0]["indices"]).reshape(-1, 3)
     assert np.array_equal(np.sort(faces, axis=1), np.sort(index, axis=1))
