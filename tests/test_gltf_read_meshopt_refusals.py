@@ -53,6 +53,12 @@ CASES = {
                       "data"),
     "past-the-end": (lambda js, d: _ext(js).update(byteOffset=len(d)),
                      f"{EP}: bytes {{end}} to"),
+    "not-an-object": (lambda js, d: js["bufferViews"][1]["extensions"].update(
+        EXT_meshopt_compression=5), f"{EP}: is not an object"),
+    "undeclared": (lambda js, d: (js["extensionsUsed"].remove("EXT_meshopt_compression"),
+                                  js["extensionsRequired"].remove("EXT_meshopt_compression")),
+                   "/extensions/EXT_meshopt_compression: EXT_meshopt_compression is used but "
+                   "not declared in extensionsUsed"),  # the first view read says so
     "huge": (lambda js, d: (js["buffers"][1].update(byteLength=2**40), js["bufferViews"][1].update(
         byteLength=2**38), _ext(js).update(count=2**35)), "decoded bytes"),
 }

@@ -328,7 +328,14 @@ class GltfDocument:
             if stride > 252 or stride % 4:
                 raise self.fail(f"{vp}/byteStride", f"{stride} is not a multiple of 4 from 4 "
                                 "to 252")
-        ext = compressed(view) if MESHOPT in self.extensions else None
+        ext = compressed(view)
+        given = view.get("extensions")
+        if isinstance(given, dict) and MESHOPT in given:
+            ep = f"{vp}/extensions/{MESHOPT}"
+            if ext is None:
+                raise self.fail(ep, "is not an object")
+            if MESHOPT not in self.extensions:
+                raise self.fail(ep, f"{MESHOPT} is used but not declared in extensionsUsed")
         if ext is not None:
             return self._meshopt_view(v, b, offset, length, stride, ext), 0, length, stride
         buf = self.buffer(b)
