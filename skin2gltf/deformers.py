@@ -141,8 +141,19 @@ def _normalised(n: F64) -> F64:
 
 
 def _stretch_normals(sb: F64, n0: F64) -> F64:
-    """Normals (F, v, 3) under blended stretches (F, v, 3, 3): ``S^-T n`` (S is symmetric)."""
-    return np.linalg.solve(sb, n0[None, :, :, None].repeat(sb.shape[0], 0))[..., 0]
+    """Normals (F, v, 3) under blended stretches (F, v, 3, 3): ``S^-T n`` (S is symmetric),
+    as ``sign(det S) adj(S) n``, the same direction, defined for a singular ``S`` too (a
+    weightless vertex, a blend of a matrix and its mirror), where it may be zero; the caller
+    normalises (a zero normal stays zero, as the fused kernel gives it)."""
+    big = np.max(np.abs(sb), axis=(-2, -1), keepdims=True)  # scaled first: no under/overflow
+    a = sb / np.where(big == 0.0, 1.0, big)
+    cof = np.stack([
+        np.cross(a[..., 1, :], a[..., 2, :]),
+        np.cross(a[..., 2, :], a[..., 0, :]),
+        np.cross(a[..., 0, :], a[..., 1, :]),
+    ], axis=-2)  # cof(S): its rows are the cross products of S's other rows; S^-T = cof / det
+    det = np.einsum("...i,...i->...", a[..., 0, :], cof[..., 0, :])
+    return np.sign(det)[..., None] * np.einsum("...ij,...j->...i", cof, n0[None])
 
 
 def _stretched(stretch: F64 | None, idx: I64, w: F64, p: F64) -> F64:

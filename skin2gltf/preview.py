@@ -394,8 +394,14 @@ def _check_size(rig: Rig, kind: str, size: tuple[int, int], sheet: tuple[int, in
     if len(methods) > 1:
         asked += f" --method {','.join(methods)}"
     check_output_pixels(size[0], size[1], shown * len(methods), limits, asked)
-    check_posed_bytes(posed * len(methods), sum(m.positions.shape[0] for m in rig.meshes),
-                      len(rig.skeleton), limits, source or f"rig {rig.name!r}")
+    check_posed_bytes(posed * len(methods), drawn_vertices(rig.meshes), len(rig.skeleton),
+                      limits, source or f"rig {rig.name!r}")
+
+
+def drawn_vertices(meshes: Sequence[Mesh]) -> int:
+    """The vertices a preview draws of ``meshes``: each mesh's own, or for a mesh without
+    normals (drawn flat, :func:`flat_corners`) one per triangle corner."""
+    return sum(m.positions.shape[0] if m.normals is not None else m.faces.size for m in meshes)
 
 
 def check_request(rig: Rig, mode: str, joint: str | None, camera_motion: str | None) -> None:

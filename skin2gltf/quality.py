@@ -165,8 +165,8 @@ def bind_scales(flat: Rig) -> list[float]:
     pose (the median over the joints the mesh uses). 1 for most files; a file whose inverse
     bind matrices carry a scale (a rig exported in centimetres; quantized positions, which
     KHR_mesh_quantization dequantizes through them) has its rest shape measured in the units
-    it is posed in. A scale within float32 rounding of 1 (:data:`UNIT_SCALE`), or whose
-    determinant is not positive and finite, counts as 1."""
+    it is posed in. A scale within float32 rounding of 1 (:data:`UNIT_SCALE`), or one that is
+    zero or not finite, counts as 1; a mirroring bind counts by the size of its determinant."""
     _, skin = matrices(flat, None, np.zeros(1))
     dets = np.abs(np.linalg.det(skin[0, :, :3, :3]))
     out = []

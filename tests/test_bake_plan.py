@@ -77,7 +77,9 @@ def test_dry_run_prints_the_plan_and_writes_nothing(tmp_path):
     assert r.exit_code == 0, r.output
     assert not out.exists()
     frames = 31  # 0 to 3 s at 10 fps
-    vertices = int(r.output.split("vertices")[1].split()[0].replace(",", ""))
+    gltf = pygltflib.GLTF2().load(rig_file)
+    vertices = gltf.accessors[gltf.meshes[0].primitives[0].attributes.POSITION].count
+    assert f"vertices  {vertices:,} in 1 mesh" in r.output
     assert f"frames    {frames}, 0.000 s to 3.000 s at 10 fps" in r.output
     assert f"writes    {32 + 12 * frames * vertices:,} bytes" in r.output
     assert "exactly" in r.output

@@ -9,7 +9,7 @@ import pytest
 
 from skin2gltf.generate import cylinder
 from skin2gltf.playback import STILL
-from skin2gltf.preview import flat_corners, render_preview
+from skin2gltf.preview import drawn_vertices, flat_corners, render_preview
 
 
 def test_flat_corners_copy_the_meshes_without_normals_per_corner():
@@ -24,6 +24,8 @@ def test_flat_corners_copy_the_meshes_without_normals_per_corner():
     assert np.array_equal(src[va:], va + b.faces.reshape(-1))
     assert np.array_equal(faces[a.faces.shape[0]:], va + np.arange(3 * tb).reshape(tb, 3))
     assert flat_corners([a, a]) is None
+    # what the limits count: the vertices drawn, b's corners included
+    assert drawn_vertices([a, b]) == va + 3 * tb == src.size
 
 
 @pytest.fixture(scope="module")

@@ -140,7 +140,17 @@ def write_animation(path: str | os.PathLike[str], images: Iterable[np.ndarray], 
     if not count:
         raise Skin2GltfError("write_animation needs at least one frame")
     frames = _checked(images)
+    try:
+        _write_frames(path, ext, frames, count, fps)
+    finally:  # a stream's renderer (its OpenGL context) is freed here, even on an error
+        close = getattr(images, "close", None)
+        if close is not None:
+            close()
 
+
+def _write_frames(path: Path, ext: str, frames: Iterator[np.ndarray], count: int,
+                  fps: float) -> None:
+    """:func:`write_animation`'s encoding of the checked ``frames`` (``count`` of them)."""
     if ext == ".gif":
         from PIL import Image
 
