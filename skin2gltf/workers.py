@@ -143,6 +143,7 @@ def _serve(conn: Connection, work: Callable[[Any], Any], parent: int,
     signal.signal(signal.SIGTERM, _quit)
     if signal.getsignal(signal.SIGHUP) is not signal.SIG_IGN:
         signal.signal(signal.SIGHUP, _quit)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)  # held back by the parent's start
     try:
         for other in inherited:  # the parent's ends of the other workers' pipes
             other.close()
@@ -199,7 +200,13 @@ class WorkerPool:
         inherited = [w.conn for w in self._workers] + [ours]
         process = ctx.Process(target=_serve, args=(theirs, self.work, os.getpid(), inherited),
                               daemon=True)
-        process.start()
+        # The child inherits this thread's handlers, which raise: it starts with the stop
+        # signals held back, and lets them through once its own are set (_serve).
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+        try:
+            process.start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
         theirs.close()
         worker = _Worker(process, ours)
         self._workers.append(worker)
