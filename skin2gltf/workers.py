@@ -318,6 +318,11 @@ def parallel_map(work: Callable[[Any], Any], items: Iterable[Any],
     worker already (a ``batch`` job: its pool already keeps the CPUs busy), or in a daemonic
     process (which multiprocessing lets have no children). An item whose worker raised or
     died is computed again here, so that its error is raised as in a serial run.
+
+    The workers are forked: ``work`` must not use what a fork does not carry over, such as
+    numba's parallel (prange) kernels after this process ran one (its OpenMP layer aborts
+    the child), an OpenGL context or a thread this process started. Each worker may take as
+    much memory as a serial run of its item.
     """
     items = list(items)
     size = min(len(items), cpu_count() if size is None else size)
