@@ -13,18 +13,16 @@ import pytest
 from helpers.command import run
 from helpers.gltf_files import feature_doc
 from helpers.meshopt_files import (
-    accessor,
     clip_times,
     decode_views,
     decode_views_three,
     decoded_file,
     load_file,
-    posed,
-    raw_accessor,
     summary,
 )
 from helpers.oracles import assert_valid
 from helpers.paths import SAMPLES, needs_samples
+from helpers.spec_eval import accessor, posed_positions, raw_accessor
 from scipy.spatial import cKDTree
 
 TOLERANCE = 1e-4
@@ -88,7 +86,7 @@ def _matched(doc_in, buf_in, doc_out, buf_out, keys=("POSITION",)) -> tuple[np.n
 def _rest(doc, buffers) -> np.ndarray:
     node, _ = _skinned_primitive(doc)
     i = doc["nodes"].index(node)
-    return posed(doc, buffers, None, 0.0)[(i, 0)]
+    return posed_positions(doc, buffers, 0.0, None)[(i, 0)]
 
 
 def test_every_compressed_view_decodes_the_same_in_three_and_meshoptimizer(feature):
@@ -227,14 +225,16 @@ def _error_against_input(src: Path, out: Path) -> float:
     fraction of the input clip's bounding-box diagonal; vertices paired by their rest pose."""
     doc_in, buf_in = load_file(src)
     doc_out, buf_out = decoded_file(out)
-    rest_in, rest_out = posed(doc_in, buf_in, None, 0.0), posed(doc_out, buf_out, None, 0.0)
+    rest_in = posed_positions(doc_in, buf_in, 0.0, None)
+    rest_out = posed_positions(doc_out, buf_out, 0.0, None)
     pairs = _pairs(doc_in, doc_out, rest_in, rest_out)
     worst = 0.0
     for a in range(len(doc_in.get("animations", []))):
         times = clip_times(doc_in, buf_in, a)
         lo, hi, err = np.full(3, np.inf), np.full(3, -np.inf), 0.0
         for t in times:
-            p_in, p_out = posed(doc_in, buf_in, a, t), posed(doc_out, buf_out, a, t)
+            p_in = posed_positions(doc_in, buf_in, t, a)
+            p_out = posed_positions(doc_out, buf_out, t, a)
             for key_in, (key_out, match) in pairs.items():
                 x = p_in[key_in]
                 lo, hi = np.minimum(lo, x.min(axis=0)), np.maximum(hi, x.max(axis=0))

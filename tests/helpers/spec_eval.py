@@ -54,18 +54,26 @@ def load_gltf(path: Path) -> tuple[dict[str, Any], list[bytes]]:
     return doc, buffers
 
 
-def accessor(doc: dict[str, Any], buffers: list[bytes], index: int) -> np.ndarray:
-    """Accessor ``index`` as float64, shape (count, components) (no sparse support needed)."""
+def raw_accessor(doc: dict[str, Any], buffers: list[bytes], index: int) -> np.ndarray:
+    """Accessor ``index`` as stored: (count, components) of its component type."""
     acc = doc["accessors"][index]
     view = doc["bufferViews"][acc["bufferView"]]
     n = COMPONENTS[acc["type"]]
-    dtype = np.dtype(DTYPES[acc["componentType"]])
-    stride = view.get("byteStride", n * dtype.itemsize)
+    dt = np.dtype(DTYPES[acc["componentType"]])
+    stride = view.get("byteStride", n * dt.itemsize)
     start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
-    data = buffers[view["buffer"]]
-    out = np.empty((acc["count"], n), dtype=np.float64)
-    for i in range(acc["count"]):
-        out[i] = np.frombuffer(data, dtype=dtype, count=n, offset=start + i * stride)
+    data = np.frombuffer(buffers[view["buffer"]], np.uint8)
+    rows = np.lib.stride_tricks.as_strided(data[start:], (acc["count"], n * dt.itemsize),
+                                           (stride, 1))
+    return np.ascontiguousarray(rows).view(dt).reshape(acc["count"], n)
+
+
+def accessor(doc: dict[str, Any], buffers: list[bytes], index: int) -> np.ndarray:
+    """Accessor ``index`` as float64, shape (count, components) (no sparse support needed):
+    normalized integers as the glTF 2.0 specification decodes them, ``max(c / (2**(b-1) - 1),
+    -1)`` signed and ``c / (2**b - 1)`` unsigned."""
+    acc = doc["accessors"][index]
+    out = raw_accessor(doc, buffers, index).astype(np.float64)
     if acc.get("normalized"):
         out = np.maximum(out / NORM[acc["componentType"]], -1.0)
     return out
@@ -122,6 +130,15 @@ def sample(doc, buffers, sampler: dict[str, Any], path: str, t: float) -> np.nda
 def reference_positions(path: Path, t: float, anim: int | None = 0) -> dict[tuple, np.ndarray]:
     """World vertex positions per (node, primitive) at time ``t`` by the glTF 2.0 rules."""
     doc, buffers = load_gltf(path)
+    return posed_positions(doc, buffers, t, anim)
+
+
+def posed_positions(doc: dict[str, Any], buffers: list[bytes], t: float,
+                    anim: int | None = 0) -> dict[tuple, np.ndarray]:
+    """World vertex positions per (node, primitive) of the parsed file at time ``t`` of
+    animation ``anim`` (None: rest) by the glTF 2.0 rules: morph targets (the node's weights,
+    else the mesh's), then skinning with the file's inverse bind matrices (a skinned mesh
+    node's transform ignored) or the node's world matrix."""
     nodes = doc["nodes"]
     trs = {}
     for i, nd in enumerate(nodes):
@@ -129,7 +146,7 @@ def reference_positions(path: Path, t: float, anim: int | None = 0) -> dict[tupl
             "translation": np.array(nd.get("translation", [0.0, 0.0, 0.0])),
             "rotation": np.array(nd.get("rotation", [0.0, 0.0, 0.0, 1.0])),
             "scale": np.array(nd.get("scale", [1.0, 1.0, 1.0])),
-            "weights": None,
+            "weights": nd.get("weights"),
         }
     if anim is not None and doc.get("animations"):
         a = doc["animations"][anim]
