@@ -19,6 +19,7 @@ accept, or in the one ``Error:`` line :data:`REFUSALS` names for it:
   stamp differ from the background), and frames differ over a moving clip;
 * `convert --compress`: validated, and three.js (with its meshopt decoder) plays it within 1e-4
   of the diagonal of the reference, vertex by nearest vertex (the writer welds and reorders);
+* `bake --dry-run`: nothing written, and the bytes planned are the bake's file size;
 * the page (`preview -o page.html`): one file, no network address, at most the GLB plus 1 MB;
 * inspect and quality: their numbers agree with three.js (vertices, clips, duration);
   ``--strict`` exits 1 exactly when inspect reports a problem or a repair, which it does where
@@ -33,6 +34,7 @@ session for all workers (:class:`matrix_inputs.Store`). Sample cells skip, with 
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import struct
 
@@ -470,6 +472,20 @@ def bake_npz_cell(store: Store, inp: Input, tmp_path) -> None:
     assert_close(got, store.three(inp)["positions"], TIGHT, "the .npz against three.js")
 
 
+def bake_plan(store: Store, inp: Input, tmp_path) -> None:
+    """``--dry-run`` writes nothing, and the bytes it plans are the size of the file the same
+    bake then writes (an .npz with normals: a ZIP archive of three members)."""
+    out = tmp_path / "c.npz"
+    args = ["bake", store.source(inp), "-o", out, *time_args(inp), "--normals"]
+    r = run(*args, "--dry-run")
+    ok(r, "bake --dry-run")
+    assert not out.exists() and not list(tmp_path.iterdir())
+    planned = re.search(r"^  writes    ([\d,]+) bytes .*, exactly$", r.stdout, re.M)
+    assert planned, r.stdout
+    ok(run(*args), "bake -o c.npz --normals")
+    assert out.stat().st_size == int(planned.group(1).replace(",", ""))
+
+
 def bake_pc2(store: Store, inp: Input, tmp_path) -> None:
     out = tmp_path / "c.pc2"
     ok(run("bake", store.source(inp), "-o", out, *time_args(inp), "--max-influences", 4),
@@ -619,6 +635,7 @@ CELLS = {
     "preview-sheet": preview_sheet,
     "preview-gif": preview_gif,
     "preview-page": preview_page,
+    "bake-plan": bake_plan,
     "bake-npz": bake_npz_cell,
     "bake-pc2": bake_pc2,
     "bake-mdd": bake_mdd,
