@@ -24,7 +24,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .dtypes import F64
-from .rig import Mesh, Rig, mesh_key
+from .rig import Channel, Mesh, Rig, mesh_key
+from .skinning import sample_channel
 
 #: Position bits tried, fewest first (stored as unsigned shorts whatever the bits).
 POSITION_BITS = tuple(range(10, 17))
@@ -165,3 +166,79 @@ def _dequantized_mesh(m: Mesh, g: PositionGrid | None, weight_bits: int) -> Mesh
     if m.skin is not None:
         weights = dequantize_weights(quantize_weights(m.weights, weight_bits))
     return replace(m, positions=positions, weights=weights, targets=targets)
+
+
+# --- key times shared between channels -----------------------------------------------------------
+
+#: What a sampler input costs in a compressed file, in bytes (estimates measured on the samples'
+#: compressed files, only used to choose): its accessor's JSON, and a key time compressed.
+INPUT_JSON_BYTES = 100.0
+TIME_BYTES = 3.3
+#: A key's value compressed, by path (weights: per morph target).
+KEY_BYTES = {"rotation": 4.0, "translation": 5.0, "scale": 5.0, "weights": 1.5}
+
+
+def _key_cost(channel: Channel) -> float:
+    per = KEY_BYTES[channel.path]
+    return per * channel.values.shape[-1] if channel.path == "weights" else per
+
+
+def _merged(groups: list[tuple[F64, float]], a: int, b: int) -> tuple[F64, float, float]:
+    """Groups ``a`` and ``b`` (float32 key times, bytes a key of their channels) on the union
+    of their times: the union, its bytes a key, and the bytes saved (negative: lost)."""
+    (ta, ca), (tb, cb) = groups[a], groups[b]
+    t = np.union1d(ta, tb)
+    cost = lambda times, per: INPUT_JSON_BYTES + times.size * (TIME_BYTES + per)  # noqa: E731
+    return t, ca + cb, cost(ta, ca) + cost(tb, cb) - cost(t, ca + cb)
+
+
+def _time_groups(channels: list[Channel]) -> list[F64]:
+    """Each channel's key times (float32) after merging, greedily, the two sets of times whose
+    union saves the most bytes while one does (CUBICSPLINE channels keep their own)."""
+    sets: dict[bytes, list] = {}
+    for c in channels:
+        t32 = c.times.astype("<f4")
+        entry = sets.setdefault(t32.tobytes(), [t32.astype(np.float64), 0.0, []])
+        entry[1] += _key_cost(c)
+        entry[2].append(c)
+    fixed = [e for e in sets.values() if any(c.interpolation == "CUBICSPLINE" for c in e[2])]
+    groups = [(e[0], e[1], e[2]) for e in sets.values() if e not in fixed]
+    while len(groups) > 1:
+        pairs = [(a, b) for a in range(len(groups)) for b in range(a + 1, len(groups))]
+        tried = [_merged([(g[0], g[1]) for g in groups], a, b) for a, b in pairs]
+        best = int(np.argmax([s for _, _, s in tried]))
+        if tried[best][2] <= 0:
+            break
+        (a, b), (t, per, _) = pairs[best], tried[best]
+        groups = [g for k, g in enumerate(groups) if k not in (a, b)] + [
+            (t, per, groups[a][2] + groups[b][2])]
+    times = {id(c): g[0] for g in groups for c in g[2]}
+    return [times.get(id(c), c.times) for c in channels]
+
+
+def _on_times(channel: Channel, t32: F64) -> Channel:
+    """``channel`` keyed at the float32 times ``t32`` (a superset of its own in float32): its
+    own keys as they are, the others its value there (:func:`skin2gltf.skinning.sample_channel`:
+    slerp for rotations, as viewers play them; the previous key for STEP)."""
+    own = np.isin(t32, channel.times.astype("<f4").astype(np.float64))
+    if own.all():
+        return channel
+    times = np.array(t32)
+    times[own] = channel.times
+    values = np.empty((t32.size, *channel.values.shape[1:]))
+    values[own] = channel.values
+    values[~own] = sample_channel(channel, t32[~own])
+    return replace(channel, times=times, values=values)
+
+
+def shared_key_times(rig: Rig) -> Rig:
+    """``rig`` with the channels of each clip put on shared key times where that makes the
+    compressed file smaller (:func:`_time_groups`): a sampler input's accessor costs more JSON
+    than a few keys do. A viewer plays each clip as before: a key added on a channel is its
+    value at that time."""
+    clips = []
+    for a in rig.animations:
+        groups = _time_groups(a.channels)
+        clips.append(replace(a, channels=[_on_times(c, t) for c, t in
+                                          zip(a.channels, groups, strict=True)]))
+    return replace(rig, animations=clips)

@@ -40,7 +40,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .. import quat
-from ..quantized import SKINNED, Geometry, PositionGrid, quantize_weights
+from ..quantized import SKINNED, Geometry, PositionGrid, quantize_weights, shared_key_times
 from ..rig import Mesh, Rig
 from ..skinning import limit_influences
 from .gltf_json import json_entries
@@ -119,9 +119,12 @@ def _decode_filtered(rows: np.ndarray, name: str) -> np.ndarray:
 
 
 def decoded_keys(rig: Rig, encoding: Encoding) -> Rig:
-    """``rig`` with every clip's keys as a viewer decodes the compressed file's: key times in
-    float32, rotations made continuous (as written) and through their filter, translations and
-    scales through theirs, the rest in float32 (weights as the plain writer stores them)."""
+    """``rig`` as a viewer decodes the compressed file's nodes and keys: rest transforms as
+    written (:func:`written_rest`), each clip's channels on the key times they are written on
+    (:func:`skin2gltf.quantized.shared_key_times`), key times in float32, rotations made
+    continuous (as written) and through their filter, translations and scales through theirs,
+    the rest in float32 (weights as the plain writer stores them)."""
+    rig = shared_key_times(written_rest(rig))
     clips = []
     for a in rig.animations:
         channels = []
@@ -137,6 +140,36 @@ def decoded_keys(rig: Rig, encoding: Encoding) -> Rig:
                                     values=np.asarray(out, np.float64).reshape(values.shape)))
         clips.append(replace(a, channels=channels))
     return replace(rig, animations=clips)
+
+
+# --- node transforms ----------------------------------------------------------------------------
+
+#: Significant digits a node's rest translation, rotation and scale are written with; and the
+#: fraction of a vector's largest component under which a component is written as 0.
+REST_DIGITS = 7
+REST_TINY = 1e-7
+
+
+def _short_rows(a: np.ndarray) -> np.ndarray:
+    """(N, C) vectors as written: components under :data:`REST_TINY` of their vector's
+    largest made 0, the others rounded to :data:`REST_DIGITS` significant digits (about
+    float32's precision: a joint turns by under 1e-7 rad, and moves as little)."""
+    big = np.abs(a).max(axis=1, keepdims=True)
+    kept = np.where(np.abs(a) < REST_TINY * big, 0.0, a)
+    return np.array([[float(f"{x:.{REST_DIGITS}g}") for x in row] for row in kept.tolist()]
+                    ).reshape(a.shape)
+
+
+def written_rest(rig: Rig) -> Rig:
+    """``rig`` with every node's rest transform as the compressed file writes it
+    (:func:`_short_rows`): tiny components gone and fewer digits, a shorter JSON (RobotExpressive
+    carries components such as 1e-18 and -4e-41 beside ones of 1e-3)."""
+    sk = rig.skeleton
+    if not len(sk):
+        return rig
+    short = replace(sk, translations=_short_rows(sk.translations),
+                    rotations=_short_rows(sk.rotations), scales=_short_rows(sk.scales))
+    return replace(rig, skeleton=short)
 
 
 # --- texture coordinates ------------------------------------------------------------------------
@@ -223,6 +256,12 @@ def _rows(a: np.ndarray, stride: int) -> np.ndarray:
     return out
 
 
+def _padded_rows(a: np.ndarray) -> np.ndarray:
+    """An array's bytes zero-padded to a multiple of 4, as (N, 4) rows."""
+    raw = np.ascontiguousarray(a).view(np.uint8).reshape(-1)
+    return np.pad(raw, (0, (-raw.size) % 4)).reshape(-1, 4)
+
+
 def _unit(v: np.ndarray) -> np.ndarray:
     n = np.linalg.norm(v[:, :3], axis=1, keepdims=True)
     out = np.array(v, np.float64)
@@ -284,6 +323,8 @@ class CompressedBuilder(BufferBuilder):
             stride = stride or raw.nbytes // raw.shape[0]
             if target == ELEMENT_ARRAY_BUFFER or (stride % 4 == 0 and stride <= 256):
                 return self._pooled(raw, stride, target, filter_name, semantic)
+            if target is None:  # keys in bytes or shorts (morph weights): 4 bytes a row
+                return self._pooled(_padded_rows(raw), 4, None, None, "key bytes")
         return super().view(raw, target)
 
     def _pooled(self, raw: np.ndarray, stride: int, target: int | None,
@@ -532,9 +573,14 @@ def _grid_nodes(doc: dict, grids: dict[int, PositionGrid]) -> None:
 
 
 def _float32_text(values: list) -> list:
-    """Each number as the shortest decimal that reads back as the same float32: what a GPU
-    gets of it is unchanged, its JSON about half as long as float64's 17 digits."""
-    return [v if isinstance(v, int) else float(str(np.float32(v))) for v in values]
+    """Each number as the shortest decimal that reads back as the same float32 (a whole
+    number as an integer: ``0`` for ``0.0``): what a GPU gets of it is unchanged, its JSON
+    about half as long as float64's 17 digits."""
+    out = []
+    for v in values:
+        f = v if isinstance(v, int) else float(str(np.float32(v)))
+        out.append(int(f) if isinstance(f, float) and f.is_integer() and abs(f) < 1e6 else f)
+    return out
 
 
 def _short_numbers(doc: dict) -> None:
@@ -599,7 +645,8 @@ def compressed_document(rig: Rig, encoding: Encoding, max_influences: int = 4,
                         color_weights: bool = False) -> tuple[dict, CompressedBuilder]:
     """The compressed glTF JSON and its builder (see the module)."""
     ranges = uv_ranges(rig)
-    shown = _with_uv_transforms(rig, ranges, encoding.uv_bits)
+    shown = _with_uv_transforms(shared_key_times(written_rest(rig)), ranges,
+                                 encoding.uv_bits)
     doc, blob = built_document(shown, color_weights=color_weights, max_influences=max_influences,
                           builder=lambda d: CompressedBuilder(d, shown, encoding, ranges))
     blob.finish(doc)
