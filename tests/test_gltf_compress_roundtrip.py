@@ -290,7 +290,7 @@ def test_each_view_decodes_to_exactly_the_rows_written(feature):
     doc, blob = made.document
     buffers = [blob.data(), b""]
     ours, three = decode_views(doc, buffers), decode_views_three(doc, buffers)
-    for (target, _, filter_name, _), (view, rows) in blob.pools.items():
+    for (target, _, filter_name), (view, rows) in blob.pools.items():
         if filter_name:
             continue
         written = np.concatenate(rows)

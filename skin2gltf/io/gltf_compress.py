@@ -313,23 +313,24 @@ class CompressedBuilder(BufferBuilder):
     # -- views: pooled and compressed where meshopt takes the rows, plain otherwise
 
     def view(self, raw: bytes | np.ndarray, target: int | None = None,
-             stride: int | None = None, filter_name: str | None = None,
-             semantic: str | None = None) -> int:
+             stride: int | None = None, filter_name: str | None = None) -> int:
         """The view of ``raw`` (an array of rows, or bytes kept plain, e.g. an image); the
-        accessor's offset in it is left in ``_offset``. Rows of one ``semantic`` (a vertex
-        attribute's name) share a view: alike data compresses best together."""
+        accessor's offset in it is left in ``_offset``. Rows of one target, size and filter
+        share a view whatever they are: the codec codes each element against the one before
+        it, so joining two streams costs about one element, where a view of its own costs
+        some 200 bytes of JSON and a 32-byte tail."""
         self._offset = 0
         if isinstance(raw, np.ndarray) and raw.size:
             stride = stride or raw.nbytes // raw.shape[0]
             if target == ELEMENT_ARRAY_BUFFER or (stride % 4 == 0 and stride <= 256):
-                return self._pooled(raw, stride, target, filter_name, semantic)
+                return self._pooled(raw, stride, target, filter_name)
             if target is None:  # keys in bytes or shorts (morph weights): 4 bytes a row
-                return self._pooled(_padded_rows(raw), 4, None, None, "key bytes")
+                return self._pooled(_padded_rows(raw), 4, None, None)
         return super().view(raw, target)
 
     def _pooled(self, raw: np.ndarray, stride: int, target: int | None,
-                filter_name: str | None, semantic: str | None) -> int:
-        kind = (target, stride, filter_name, semantic)
+                filter_name: str | None) -> int:
+        kind = (target, stride, filter_name)
         if kind not in self.pools:
             self.doc["bufferViews"].append({})
             self.pools[kind] = (len(self.doc["bufferViews"]) - 1, [])
@@ -352,11 +353,9 @@ class CompressedBuilder(BufferBuilder):
             self._ibms[key] = index
         return index
 
-    def _attribute(self, stream: _Stream, target: int | None = ARRAY_BUFFER,
-                   semantic: str | None = None) -> int:
-        """An accessor over ``stream``'s rows (of the vertex attribute ``semantic``)."""
-        view = self.view(stream.rows, target, stream.rows.shape[1], stream.filter_name,
-                         semantic)
+    def _attribute(self, stream: _Stream, target: int | None = ARRAY_BUFFER) -> int:
+        """An accessor over ``stream``'s rows."""
+        view = self.view(stream.rows, target, stream.rows.shape[1], stream.filter_name)
         acc = {"bufferView": view, "componentType": stream.component,
                "count": int(stream.rows.shape[0]), "type": _TYPE[stream.width]}
         if self._offset:
@@ -372,7 +371,7 @@ class CompressedBuilder(BufferBuilder):
     def _compress_pools(self) -> None:
         import meshopt
 
-        for (target, stride, filter_name, _), (view, rows) in self.pools.items():
+        for (target, stride, filter_name), (view, rows) in self.pools.items():
             raw = np.concatenate(rows)
             if target == ELEMENT_ARRAY_BUFFER:
                 data, mode, count = meshopt.encode_gltf_buffer(raw, "TRIANGLES"), "TRIANGLES", \
@@ -431,7 +430,7 @@ class CompressedBuilder(BufferBuilder):
         rows = np.hstack([st.rows for st in [*streams.values(), *(
             t for tg in targets for t in tg.values())]])
         order, indices = _reordered(rows, mesh.faces)
-        attrs = {name: self._attribute(_taken(st, order), semantic=name)
+        attrs = {name: self._attribute(_taken(st, order))
                  for name, st in streams.items()}
         if grid is not None and mesh.skin is None:
             self.rigid_grids[attrs["POSITION"]] = grid
@@ -441,7 +440,7 @@ class CompressedBuilder(BufferBuilder):
         else:
             prim["mode"] = 0
         if targets:
-            prim["targets"] = [{key: self._attribute(_taken(st, order), semantic=f"target {key}")
+            prim["targets"] = [{key: self._attribute(_taken(st, order))
                                 for key, st in tg.items()} for tg in targets]
         return prim
 
