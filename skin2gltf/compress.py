@@ -257,19 +257,56 @@ class MeshErrors:
         return worst
 
 
-def _with_weights(reference: Rig, bits: int) -> Rig:
+def _with_weights(reference: Rig, bits: int, coarse: dict | None = None) -> Rig:
+    geometry = Geometry({}, bits, coarse or {})
     meshes = [m if m.skin is None else
-              replace(m, weights=dequantize_weights(quantize_weights(m.weights, bits)))
-              for m in reference.meshes]
+              replace(m, weights=dequantize_weights(geometry.weights(m.weights, k)))
+              for k, m in enumerate(reference.meshes)]
     return replace(reference, meshes=meshes)
 
 
-def _weight_error(measure: MeshErrors, reference: Rig, bits: int) -> float:
+def _weight_error(measure: MeshErrors, reference: Rig, bits: int, coarse: dict | None = None
+                  ) -> float:
     """The largest distance, over every clip at up to :data:`CHOOSE_TIMES` key times, that
-    rounding the weights to ``bits`` bits moves a vertex (:class:`MeshErrors`)."""
+    rounding the weights to ``bits`` bits (``coarse``: per mesh part, the vertices whose 16-bit
+    weights are coarse) moves a vertex (:class:`MeshErrors`)."""
     if not any(m.skin is not None for m in reference.meshes):
         return 0.0
-    return float(measure(_with_weights(reference, bits)).max(initial=0.0))
+    return float(measure(_with_weights(reference, bits, coarse)).max(initial=0.0))
+
+
+#: The share of the geometry's budget by which coarse 16-bit weights may move a vertex
+#: (:func:`coarse_weights`), and the vertices posed at once to find them.
+COARSE_SHARE = 0.5
+_COARSE_VERTICES = 2048
+
+
+def coarse_weights(reference: Rig, limit: float) -> dict[int, np.ndarray]:
+    """Per skinned mesh part, the vertices whose weights may be coarse
+    (:func:`skin2gltf.quantized.quantize_weights`): those that rounding them so moves by at
+    most ``limit`` (metres) in every clip at up to :data:`CHOOSE_TIMES` key times and at rest,
+    the move ``sum_i (c_i - w_i) M_i p`` of the rest position computed at each of those poses.
+    A vertex whose joints move alike (most of a limb's) barely moves; one between joints that
+    turn apart does."""
+    flat = flat_view(reference)
+    mats = [matrices(flat, a, dense_key_times(a))[1]
+            for a in [*flat.animations, Animation(None)]]
+    out = {}
+    for k, (m, fm) in enumerate(zip(reference.meshes, flat.meshes, strict=True)):
+        if m.skin is None or not fm.positions.size:
+            continue
+        w = fm.weights
+        d = dequantize_weights(quantize_weights(w, 16, np.ones(len(w), bool))) - w
+        p = np.c_[fm.positions, np.ones(len(w))]
+        err = np.zeros(len(w))
+        for s in range(0, len(w), _COARSE_VERTICES):
+            part = slice(s, s + _COARSE_VERTICES)
+            for mat in mats:
+                x = np.einsum("tvkab,vb->tvka", mat[:, fm.joints[part]], p[part])[..., :3]
+                moved = np.linalg.norm(np.einsum("vk,tvka->tva", d[part], x), axis=2)
+                err[part] = np.maximum(err[part], moved.max(axis=0))
+        out[k] = err <= limit
+    return out
 
 
 def _bounded_bits(reference: Rig, budget: float, diagonal: float, weight_error: float
@@ -305,28 +342,34 @@ def choose_geometry(reference: Rig, budget: float) -> tuple[Geometry, float]:
     (per grid: measured at its bits, or the bound for a grid that took no bit fewer).
 
     The weights take bytes when rounding them so moves no vertex by over half the budget
-    (measured, :func:`_weight_error`), else shorts. Each grid starts at the fewest bits whose
-    bound fits (:func:`_bounded_bits`: sure, but loose where morph targets or blending are),
-    then takes a bit fewer while the error measured (:func:`_grid_errors`, at up to
-    :data:`CHOOSE_TIMES` times a clip) still fits: all grids are tried together, as each
-    vertex is on one grid. The file is checked after, at every time (:func:`delivery_errors`).
+    (measured, :func:`_weight_error`), else shorts, coarse on the vertices they then move by
+    under :data:`COARSE_SHARE` of it (:func:`coarse_weights`). Each grid starts at the fewest
+    bits whose bound fits (:func:`_bounded_bits`: sure, but loose where morph targets or
+    blending are), then takes a bit fewer while the error measured (:func:`_grid_errors`, at
+    up to :data:`CHOOSE_TIMES` times a clip) still fits: all grids are tried together, as
+    each vertex is on one grid. The file is checked after, at every time (:func:`delivery_errors`).
     """
     diagonal = _rest_diagonal(flat_view(reference)) or 1.0
     measure = MeshErrors(reference)
     light = _weight_error(measure, reference, 8) / diagonal
-    weight_bits, weight_error = (8, light) if light <= budget / 2 else (
-        16, _weight_error(measure, reference, 16) / diagonal)
+    coarse = {}
+    if light <= budget / 2:
+        weight_bits, weight_error = 8, light
+    else:
+        coarse = coarse_weights(reference, COARSE_SHARE * budget * diagonal)
+        weight_bits, weight_error = 16, _weight_error(measure, reference, 16, coarse) / diagonal
     bits, errors = _bounded_bits(reference, budget, diagonal, weight_error)
     levels = {b: position_grids(reference, b) for b in POSITION_BITS}
     done = {key for key, b in bits.items() if b == POSITION_BITS[0]}
     while len(done) < len(bits):
         trial = {key: b - (key not in done) for key, b in bits.items()}
         measured = _grid_errors(measure, reference, Geometry(
-            {key: levels[b][key] for key, b in trial.items()}, weight_bits), diagonal)
+            {key: levels[b][key] for key, b in trial.items()}, weight_bits, coarse), diagonal)
         for key in set(bits) - done:
             if measured.get(key, 0.0) <= budget:
                 bits[key], errors[key] = trial[key], measured.get(key, 0.0)
             if measured.get(key, 0.0) > budget or bits[key] == POSITION_BITS[0]:
                 done.add(key)
     worst = max(errors.values(), default=weight_error)
-    return Geometry({key: levels[b][key] for key, b in bits.items()}, weight_bits), worst
+    return Geometry({key: levels[b][key] for key, b in bits.items()}, weight_bits,
+                    coarse), worst

@@ -18,7 +18,7 @@ chooses the bits and measures).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -110,13 +110,25 @@ def position_grids(rig: Rig, bits: int) -> dict[object, PositionGrid]:
     return {key: g for key, g in grids.items() if g is not None}
 
 
-def quantize_weights(weights: F64, bits: int) -> NDArray:
+#: The step of a coarse 16-bit weight (:func:`quantize_weights`): a whole high byte.
+COARSE_STEP = 256
+
+
+def quantize_weights(weights: F64, bits: int, coarse: NDArray[np.bool_] | None = None
+                     ) -> NDArray:
     """(V, K) weights (rows summing to 1) as normalized integers of ``bits`` (8 or 16) bits
     whose rows sum to exactly the type's largest value: rounded, and the remainder put on each
-    row's largest weight. Returns uint8 or uint16 (V, K)."""
+    row's largest weight. Returns uint8 or uint16 (V, K).
+
+    ``coarse`` (V,) marks rows whose 16-bit weights are rounded to whole multiples of
+    :data:`COARSE_STEP` instead (the largest then ends in 255, the others in 0): about 8 bits'
+    precision, and low bytes the codec stores in next to nothing, for vertices whose joints
+    move alike enough (:func:`skin2gltf.compress.coarse_weights` measures which)."""
     top = 2**bits - 1
     w = np.asarray(weights, np.float64)
     q = np.rint(w * top).astype(np.int64)
+    if coarse is not None and bits == 16 and np.any(coarse):
+        q[coarse] = np.rint(w[coarse] * (top / COARSE_STEP)).astype(np.int64) * COARSE_STEP
     if w.shape[1]:
         rows = np.arange(w.shape[0])
         big = np.argmax(w, axis=1)
@@ -137,10 +149,17 @@ class Geometry:
 
     grids: dict[object, PositionGrid]
     weight_bits: int
+    #: Per skinned mesh part index, the vertices whose 16-bit weights are coarse
+    #: (:func:`quantize_weights`).
+    coarse: dict[int, NDArray[np.bool_]] = field(default_factory=dict)
 
     def grid(self, mesh: Mesh, index: int) -> PositionGrid | None:
         """The grid of mesh part ``index``, or None."""
         return self.grids.get(grid_key(mesh, index))
+
+    def weights(self, weights: F64, index: int) -> NDArray:
+        """The weights of mesh part ``index`` as stored (:func:`quantize_weights`)."""
+        return quantize_weights(weights, self.weight_bits, self.coarse.get(index))
 
 
 def dequantized(rig: Rig, geometry: Geometry) -> Rig:
@@ -148,12 +167,12 @@ def dequantized(rig: Rig, geometry: Geometry) -> Rig:
     morph position deltas in whole steps, weights rounded (the inverse bind matrices
     unchanged: ``IBM @ D @ q`` is ``IBM @ (offset + scale q)``). Normals and the other
     attributes are as they are (they do not move a vertex)."""
-    meshes = [_dequantized_mesh(m, geometry.grid(m, k), geometry.weight_bits)
-              for k, m in enumerate(rig.meshes)]
+    meshes = [_dequantized_mesh(m, k, geometry) for k, m in enumerate(rig.meshes)]
     return replace(rig, meshes=meshes)
 
 
-def _dequantized_mesh(m: Mesh, g: PositionGrid | None, weight_bits: int) -> Mesh:
+def _dequantized_mesh(m: Mesh, k: int, geometry: Geometry) -> Mesh:
+    g = geometry.grid(m, k)
     positions = g.dequantize(g.quantize(m.positions)) if g is not None else m.positions
     targets = []
     for tg in m.targets:
@@ -164,7 +183,7 @@ def _dequantized_mesh(m: Mesh, g: PositionGrid | None, weight_bits: int) -> Mesh
         targets.append(tg)
     weights = m.weights
     if m.skin is not None:
-        weights = dequantize_weights(quantize_weights(m.weights, weight_bits))
+        weights = dequantize_weights(geometry.weights(m.weights, k))
     return replace(m, positions=positions, weights=weights, targets=targets)
 
 

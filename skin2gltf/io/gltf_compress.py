@@ -40,7 +40,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .. import quat
-from ..quantized import SKINNED, Geometry, PositionGrid, quantize_weights, shared_key_times
+from ..quantized import SKINNED, Geometry, PositionGrid, shared_key_times
 from ..rig import Mesh, Rig
 from ..skinning import limit_influences
 from .gltf_json import json_entries
@@ -487,7 +487,7 @@ class CompressedBuilder(BufferBuilder):
         sets = (max_influences + 3) // 4
         joints = np.pad(joints, ((0, 0), (0, 4 * sets - joints.shape[1])))
         weights = np.pad(weights, ((0, 0), (0, 4 * sets - weights.shape[1])))
-        q = quantize_weights(weights, self.encoding.geometry.weight_bits)
+        q = self.encoding.geometry.weights(weights, self.index_of[id(mesh)])
         wtype = _UBYTE if q.dtype == np.uint8 else _USHORT
         jtype = _UBYTE if joint_type == np.dtype("u1") else _USHORT
         out = {}
