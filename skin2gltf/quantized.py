@@ -189,9 +189,9 @@ def _dequantized_mesh(m: Mesh, k: int, geometry: Geometry) -> Mesh:
 
 # --- key times shared between channels -----------------------------------------------------------
 
-#: What a sampler input costs in a compressed file, in bytes (estimates measured on the samples'
+#: What a sampler input costs in a compressed file, in bytes (estimates tuned on the samples'
 #: compressed files, only used to choose): its accessor's JSON, and a key time compressed.
-INPUT_JSON_BYTES = 100.0
+INPUT_JSON_BYTES = 140.0
 TIME_BYTES = 3.3
 #: A key's value compressed, by path (weights: per morph target).
 KEY_BYTES = {"rotation": 4.0, "translation": 5.0, "scale": 5.0, "weights": 1.5}
@@ -202,35 +202,38 @@ def _key_cost(channel: Channel) -> float:
     return per * channel.values.shape[-1] if channel.path == "weights" else per
 
 
-def _merged(groups: list[tuple[F64, float]], a: int, b: int) -> tuple[F64, float, float]:
-    """Groups ``a`` and ``b`` (float32 key times, bytes a key of their channels) on the union
-    of their times: the union, its bytes a key, and the bytes saved (negative: lost)."""
-    (ta, ca), (tb, cb) = groups[a], groups[b]
-    t = np.union1d(ta, tb)
-    cost = lambda times, per: INPUT_JSON_BYTES + times.size * (TIME_BYTES + per)  # noqa: E731
-    return t, ca + cb, cost(ta, ca) + cost(tb, cb) - cost(t, ca + cb)
+def _cost(times: F64, per: float, elsewhere: set[bytes]) -> float:
+    """Bytes of a sampler input of float32 ``times`` and its channels' keys (``per`` bytes a
+    key); an input with the times of one in another clip is that one (the writer shares it)."""
+    shared = times.astype("<f4").tobytes() in elsewhere
+    return times.size * per + (0.0 if shared else INPUT_JSON_BYTES + times.size * TIME_BYTES)
 
 
-def _time_groups(channels: list[Channel]) -> list[F64]:
+def _time_groups(channels: list[Channel], elsewhere: set[bytes]) -> list[F64]:
     """Each channel's key times (float32) after merging, greedily, the two sets of times whose
-    union saves the most bytes while one does (CUBICSPLINE channels keep their own)."""
+    union saves the most bytes (:func:`_cost`) while one does; ``elsewhere``: the sets of
+    times of the other clips. CUBICSPLINE channels keep their own."""
     sets: dict[bytes, list] = {}
     for c in channels:
         t32 = c.times.astype("<f4")
         entry = sets.setdefault(t32.tobytes(), [t32.astype(np.float64), 0.0, []])
         entry[1] += _key_cost(c)
         entry[2].append(c)
-    fixed = [e for e in sets.values() if any(c.interpolation == "CUBICSPLINE" for c in e[2])]
-    groups = [(e[0], e[1], e[2]) for e in sets.values() if e not in fixed]
+    groups = [tuple(e) for e in sets.values()
+              if not any(c.interpolation == "CUBICSPLINE" for c in e[2])]
     while len(groups) > 1:
         pairs = [(a, b) for a in range(len(groups)) for b in range(a + 1, len(groups))]
-        tried = [_merged([(g[0], g[1]) for g in groups], a, b) for a, b in pairs]
-        best = int(np.argmax([s for _, _, s in tried]))
-        if tried[best][2] <= 0:
+        unions = [np.union1d(groups[a][0], groups[b][0]) for a, b in pairs]
+        saved = [_cost(groups[a][0], groups[a][1], elsewhere)
+                 + _cost(groups[b][0], groups[b][1], elsewhere)
+                 - _cost(t, groups[a][1] + groups[b][1], elsewhere)
+                 for (a, b), t in zip(pairs, unions, strict=True)]
+        best = int(np.argmax(saved))
+        if saved[best] <= 0:
             break
-        (a, b), (t, per, _) = pairs[best], tried[best]
+        a, b = pairs[best]
         groups = [g for k, g in enumerate(groups) if k not in (a, b)] + [
-            (t, per, groups[a][2] + groups[b][2])]
+            (unions[best], groups[a][1] + groups[b][1], groups[a][2] + groups[b][2])]
     times = {id(c): g[0] for g in groups for c in g[2]}
     return [times.get(id(c), c.times) for c in channels]
 
@@ -255,9 +258,11 @@ def shared_key_times(rig: Rig) -> Rig:
     compressed file smaller (:func:`_time_groups`): a sampler input's accessor costs more JSON
     than a few keys do. A viewer plays each clip as before: a key added on a channel is its
     value at that time."""
+    sets = [{c.times.astype("<f4").tobytes() for c in a.channels} for a in rig.animations]
     clips = []
-    for a in rig.animations:
-        groups = _time_groups(a.channels)
+    for i, a in enumerate(rig.animations):
+        elsewhere = set().union(*(t for k, t in enumerate(sets) if k != i))
+        groups = _time_groups(a.channels, elsewhere)
         clips.append(replace(a, channels=[_on_times(c, t) for c, t in
                                           zip(a.channels, groups, strict=True)]))
     return replace(rig, animations=clips)

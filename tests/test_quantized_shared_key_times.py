@@ -87,3 +87,21 @@ def test_a_file_with_shared_times_is_valid_and_decodes_alike_in_three(tmp_path):
     assert not plain  # every view compressed (no image here)
     assert len({a["input"] for a in doc["animations"][0]["samplers"]}) == 2
     assert decode_views_three(doc, buffers) == decode_views(doc, buffers)
+
+
+def test_times_another_clip_has_are_kept_for_it_shares_them():
+    rng = np.random.default_rng(2)
+    t, u = np.array([0.0, 0.4, 1.0, 2.0]), np.array([0.0, 0.6, 1.2, 1.6, 2.0])
+
+    def rot(times):
+        return Rotation.random(times.size, random_state=int(rng.integers(1 << 30))).as_quat()
+
+    first = Animation("first", [Channel(1, "rotation", t, rot(t))])
+    second = Animation("second", [Channel(1, "rotation", t, rot(t)),
+                                  Channel(2, "rotation", u, rot(u))])
+    alone = shared_key_times(replace(star_rig(4, 2, vertices=30), animations=[second]))
+    both = shared_key_times(replace(star_rig(4, 2, vertices=30), animations=[first, second]))
+    # Alone, the two sets of times are worth one; beside a clip that has t, t costs nothing.
+    assert alone.animations[0].channels[0].times.size == 7  # the union
+    np.testing.assert_array_equal(both.animations[1].channels[0].times, t)
+    np.testing.assert_array_equal(both.animations[1].channels[1].times, u)
