@@ -195,6 +195,8 @@ INPUT_JSON_BYTES = 140.0
 TIME_BYTES = 3.3
 #: A key's value compressed, by path (weights: per morph target).
 KEY_BYTES = {"rotation": 4.0, "translation": 5.0, "scale": 5.0, "weights": 1.5}
+#: The most sets of key times of one clip that are tried in pairs (:func:`_time_groups`).
+MAX_TIME_SETS = 128
 
 
 def _key_cost(channel: Channel) -> float:
@@ -212,29 +214,36 @@ def _cost(times: F64, per: float, elsewhere: set[bytes]) -> float:
 def _time_groups(channels: list[Channel], elsewhere: set[bytes]) -> list[F64]:
     """Each channel's key times (float32) after merging, greedily, the two sets of times whose
     union saves the most bytes (:func:`_cost`) while one does; ``elsewhere``: the sets of
-    times of the other clips. CUBICSPLINE channels keep their own."""
+    times of the other clips. CUBICSPLINE channels keep their own; a clip with over
+    :data:`MAX_TIME_SETS` sets of times keeps them all (the pairs grow as their square)."""
     sets: dict[bytes, list] = {}
     for c in channels:
         t32 = c.times.astype("<f4")
         entry = sets.setdefault(t32.tobytes(), [t32.astype(np.float64), 0.0, []])
         entry[1] += _key_cost(c)
         entry[2].append(c)
-    groups = [tuple(e) for e in sets.values()
-              if not any(c.interpolation == "CUBICSPLINE" for c in e[2])]
-    while len(groups) > 1:
-        pairs = [(a, b) for a in range(len(groups)) for b in range(a + 1, len(groups))]
-        unions = [np.union1d(groups[a][0], groups[b][0]) for a, b in pairs]
-        saved = [_cost(groups[a][0], groups[a][1], elsewhere)
-                 + _cost(groups[b][0], groups[b][1], elsewhere)
-                 - _cost(t, groups[a][1] + groups[b][1], elsewhere)
-                 for (a, b), t in zip(pairs, unions, strict=True)]
-        best = int(np.argmax(saved))
-        if saved[best] <= 0:
+    groups = {k: tuple(e) for k, e in enumerate(sets.values())
+              if not any(c.interpolation == "CUBICSPLINE" for c in e[2])}
+    if len(groups) > MAX_TIME_SETS:
+        groups = {}
+
+    def merged(a: int, b: int) -> tuple[float, F64]:
+        (ta, pa, _), (tb, pb, _) = groups[a], groups[b]
+        t = np.union1d(ta, tb)
+        return _cost(ta, pa, elsewhere) + _cost(tb, pb, elsewhere) - _cost(
+            t, pa + pb, elsewhere), t
+
+    pairs = {(a, b): merged(a, b) for a in groups for b in groups if a < b}
+    while pairs:
+        (a, b), (saved, t) = max(pairs.items(), key=lambda item: item[1][0])
+        if saved <= 0:
             break
-        a, b = pairs[best]
-        groups = [g for k, g in enumerate(groups) if k not in (a, b)] + [
-            (unions[best], groups[a][1] + groups[b][1], groups[a][2] + groups[b][2])]
-    times = {id(c): g[0] for g in groups for c in g[2]}
+        new = max(groups) + 1
+        groups[new] = (t, groups[a][1] + groups[b][1], groups[a][2] + groups[b][2])
+        del groups[a], groups[b]
+        pairs = {k: v for k, v in pairs.items() if a not in k and b not in k}
+        pairs.update({(k, new): merged(k, new) for k in groups if k != new})
+    times = {id(c): g[0] for g in groups.values() for c in g[2]}
     return [times.get(id(c), c.times) for c in channels]
 
 
