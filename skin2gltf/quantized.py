@@ -18,13 +18,14 @@ chooses the bits and measures).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .dtypes import F64
-from .rig import Mesh, Rig, mesh_key
+from .rig import Channel, Mesh, Rig, mesh_key
+from .skinning import sample_channel
 
 #: Position bits tried, fewest first (stored as unsigned shorts whatever the bits).
 POSITION_BITS = tuple(range(10, 17))
@@ -109,13 +110,25 @@ def position_grids(rig: Rig, bits: int) -> dict[object, PositionGrid]:
     return {key: g for key, g in grids.items() if g is not None}
 
 
-def quantize_weights(weights: F64, bits: int) -> NDArray:
+#: The step of a coarse 16-bit weight (:func:`quantize_weights`): a whole high byte.
+COARSE_STEP = 256
+
+
+def quantize_weights(weights: F64, bits: int, coarse: NDArray[np.bool_] | None = None
+                     ) -> NDArray:
     """(V, K) weights (rows summing to 1) as normalized integers of ``bits`` (8 or 16) bits
     whose rows sum to exactly the type's largest value: rounded, and the remainder put on each
-    row's largest weight. Returns uint8 or uint16 (V, K)."""
+    row's largest weight. Returns uint8 or uint16 (V, K).
+
+    ``coarse`` (V,) marks rows whose 16-bit weights are rounded to whole multiples of
+    :data:`COARSE_STEP` instead (the largest then ends in 255, the others in 0): about 8 bits'
+    precision, and low bytes the codec stores in next to nothing, for vertices whose joints
+    move alike enough (:func:`skin2gltf.compress.coarse_weights` measures which)."""
     top = 2**bits - 1
     w = np.asarray(weights, np.float64)
     q = np.rint(w * top).astype(np.int64)
+    if coarse is not None and bits == 16 and np.any(coarse):
+        q[coarse] = np.rint(w[coarse] * (top / COARSE_STEP)).astype(np.int64) * COARSE_STEP
     if w.shape[1]:
         rows = np.arange(w.shape[0])
         big = np.argmax(w, axis=1)
@@ -136,10 +149,17 @@ class Geometry:
 
     grids: dict[object, PositionGrid]
     weight_bits: int
+    #: Per skinned mesh part index, the vertices whose 16-bit weights are coarse
+    #: (:func:`quantize_weights`).
+    coarse: dict[int, NDArray[np.bool_]] = field(default_factory=dict)
 
     def grid(self, mesh: Mesh, index: int) -> PositionGrid | None:
         """The grid of mesh part ``index``, or None."""
         return self.grids.get(grid_key(mesh, index))
+
+    def weights(self, weights: F64, index: int) -> NDArray:
+        """The weights of mesh part ``index`` as stored (:func:`quantize_weights`)."""
+        return quantize_weights(weights, self.weight_bits, self.coarse.get(index))
 
 
 def dequantized(rig: Rig, geometry: Geometry) -> Rig:
@@ -147,12 +167,12 @@ def dequantized(rig: Rig, geometry: Geometry) -> Rig:
     morph position deltas in whole steps, weights rounded (the inverse bind matrices
     unchanged: ``IBM @ D @ q`` is ``IBM @ (offset + scale q)``). Normals and the other
     attributes are as they are (they do not move a vertex)."""
-    meshes = [_dequantized_mesh(m, geometry.grid(m, k), geometry.weight_bits)
-              for k, m in enumerate(rig.meshes)]
+    meshes = [_dequantized_mesh(m, k, geometry) for k, m in enumerate(rig.meshes)]
     return replace(rig, meshes=meshes)
 
 
-def _dequantized_mesh(m: Mesh, g: PositionGrid | None, weight_bits: int) -> Mesh:
+def _dequantized_mesh(m: Mesh, k: int, geometry: Geometry) -> Mesh:
+    g = geometry.grid(m, k)
     positions = g.dequantize(g.quantize(m.positions)) if g is not None else m.positions
     targets = []
     for tg in m.targets:
@@ -163,5 +183,95 @@ def _dequantized_mesh(m: Mesh, g: PositionGrid | None, weight_bits: int) -> Mesh
         targets.append(tg)
     weights = m.weights
     if m.skin is not None:
-        weights = dequantize_weights(quantize_weights(m.weights, weight_bits))
+        weights = dequantize_weights(geometry.weights(m.weights, k))
     return replace(m, positions=positions, weights=weights, targets=targets)
+
+
+# --- key times shared between channels -----------------------------------------------------------
+
+#: What a sampler input costs in a compressed file, in bytes (estimates tuned on the samples'
+#: compressed files, only used to choose): its accessor's JSON, and a key time compressed.
+INPUT_JSON_BYTES = 140.0
+TIME_BYTES = 3.3
+#: A key's value compressed, by path (weights: per morph target).
+KEY_BYTES = {"rotation": 4.0, "translation": 5.0, "scale": 5.0, "weights": 1.5}
+#: The most sets of key times of one clip that are tried in pairs (:func:`_time_groups`).
+MAX_TIME_SETS = 128
+
+
+def _key_cost(channel: Channel) -> float:
+    per = KEY_BYTES[channel.path]
+    return per * channel.values.shape[-1] if channel.path == "weights" else per
+
+
+def _cost(times: F64, per: float, elsewhere: set[bytes]) -> float:
+    """Bytes of a sampler input of float32 ``times`` and its channels' keys (``per`` bytes a
+    key); an input with the times of one in another clip is that one (the writer shares it)."""
+    shared = times.astype("<f4").tobytes() in elsewhere
+    return times.size * per + (0.0 if shared else INPUT_JSON_BYTES + times.size * TIME_BYTES)
+
+
+def _time_groups(channels: list[Channel], elsewhere: set[bytes]) -> list[F64]:
+    """Each channel's key times (float32) after merging, greedily, the two sets of times whose
+    union saves the most bytes (:func:`_cost`) while one does; ``elsewhere``: the sets of
+    times of the other clips. CUBICSPLINE channels keep their own; a clip with over
+    :data:`MAX_TIME_SETS` sets of times keeps them all (the pairs grow as their square)."""
+    sets: dict[bytes, list] = {}
+    for c in channels:
+        t32 = c.times.astype("<f4")
+        entry = sets.setdefault(t32.tobytes(), [t32.astype(np.float64), 0.0, []])
+        entry[1] += _key_cost(c)
+        entry[2].append(c)
+    groups = {k: tuple(e) for k, e in enumerate(sets.values())
+              if not any(c.interpolation == "CUBICSPLINE" for c in e[2])}
+    if len(groups) > MAX_TIME_SETS:
+        groups = {}
+
+    def merged(a: int, b: int) -> tuple[float, F64]:
+        (ta, pa, _), (tb, pb, _) = groups[a], groups[b]
+        t = np.union1d(ta, tb)
+        return _cost(ta, pa, elsewhere) + _cost(tb, pb, elsewhere) - _cost(
+            t, pa + pb, elsewhere), t
+
+    pairs = {(a, b): merged(a, b) for a in groups for b in groups if a < b}
+    while pairs:
+        (a, b), (saved, t) = max(pairs.items(), key=lambda item: item[1][0])
+        if saved <= 0:
+            break
+        new = max(groups) + 1
+        groups[new] = (t, groups[a][1] + groups[b][1], groups[a][2] + groups[b][2])
+        del groups[a], groups[b]
+        pairs = {k: v for k, v in pairs.items() if a not in k and b not in k}
+        pairs.update({(k, new): merged(k, new) for k in groups if k != new})
+    times = {id(c): g[0] for g in groups.values() for c in g[2]}
+    return [times.get(id(c), c.times) for c in channels]
+
+
+def _on_times(channel: Channel, t32: F64) -> Channel:
+    """``channel`` keyed at the float32 times ``t32`` (a superset of its own in float32): its
+    own keys as they are, the others its value there (:func:`skin2gltf.skinning.sample_channel`:
+    slerp for rotations, as viewers play them; the previous key for STEP)."""
+    own = np.isin(t32, channel.times.astype("<f4").astype(np.float64))
+    if own.all():
+        return channel
+    times = np.array(t32)
+    times[own] = channel.times
+    values = np.empty((t32.size, *channel.values.shape[1:]))
+    values[own] = channel.values
+    values[~own] = sample_channel(channel, t32[~own])
+    return replace(channel, times=times, values=values)
+
+
+def shared_key_times(rig: Rig) -> Rig:
+    """``rig`` with the channels of each clip put on shared key times where that makes the
+    compressed file smaller (:func:`_time_groups`): a sampler input's accessor costs more JSON
+    than a few keys do. A viewer plays each clip as before: a key added on a channel is its
+    value at that time."""
+    sets = [{c.times.astype("<f4").tobytes() for c in a.channels} for a in rig.animations]
+    clips = []
+    for i, a in enumerate(rig.animations):
+        elsewhere = set().union(*(t for k, t in enumerate(sets) if k != i))
+        groups = _time_groups(a.channels, elsewhere)
+        clips.append(replace(a, channels=[_on_times(c, t) for c, t in
+                                          zip(a.channels, groups, strict=True)]))
+    return replace(rig, animations=clips)
