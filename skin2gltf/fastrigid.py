@@ -94,6 +94,7 @@ if numba is not None:
 
     from .fastskin import (
         _F32,
+        _I32,
         _I64,
         _aligned_scratch,
         _compile_for_width,
@@ -113,11 +114,23 @@ if numba is not None:
         def __init__(self, builder, w: int) -> None:
             self.b, self.w = builder, w
             self.ty = ir.VectorType(_F32, w)
+            self.sb = ir.Constant(_I64, _sign_bytes(w))
             mod = builder.module
             f3 = ir.FunctionType(self.ty, [self.ty] * 3)
             self._fma = cgutils.get_or_insert_function(mod, f3, f"llvm.fma.v{w}f32")
             f1 = ir.FunctionType(self.ty, [self.ty])
             self._sqrt = cgutils.get_or_insert_function(mod, f1, f"llvm.sqrt.v{w}f32")
+
+        def flip(self, x, bits, o):
+            """``x`` negated in the lanes ``f`` whose bit ``f`` is set in the bytes at
+            ``bits[o:]`` (the sign bit flipped: exactly ``-x``)."""
+            b, nb = self.b, 8 * _sign_bytes(self.w)
+            word = b.load(b.bitcast(b.gep(bits, [o]), ir.IntType(nb).as_pointer()), align=1)
+            vi = ir.VectorType(_I32, self.w)
+            lanes = _splat(b, vi, b.zext(word, _I32))
+            top = b.shl(lanes, ir.Constant(vi, [31 - f for f in range(self.w)]))
+            mask = b.and_(top, ir.Constant(vi, [-(1 << 31)] * self.w))
+            return b.bitcast(b.xor(b.bitcast(x, vi), mask), self.ty)
 
         def load(self, base, idx):
             return self.b.load(_vptr(self.b, self.ty, base, idx), align=4)
@@ -218,29 +231,36 @@ if numba is not None:
             for s, x in zip(self.slots, values, strict=True):
                 self.v.b.store(x, s)
 
-    def _influences(vec, args, body) -> None:  # pragma: no cover - compiler
+    def _influences(vec, args, body, signed: bool = False) -> None:  # pragma: no cover
         """``body(base, wt, i)`` for each influence ``i`` of the vertex: ``base`` the offset of
-        its joint's block in ``m``, ``wt`` its weight broadcast."""
+        its joint's block in ``m``, ``wt`` its weight broadcast; with ``signed``, ``body(base,
+        wt, s, i)``, ``s`` the weight times the hemisphere sign of the vertex's (pivot, joint)
+        pair in this frame block (a vector of +-1 from the table ``sg``: the weight or its
+        negation, bit for bit)."""
         b = vec.b
-        j_, w_, row, count, mo, js = args[:6]
+        j_, w_, pr_, sg, so, row, count, mo, js = args
         with cgutils.for_range(b, count) as loop:
             i = b.add(row, loop.index)
             j = _i64(b, b.load(b.gep(j_, [i])))
-            body(b.add(mo, b.mul(j, js)), vec.splat(b.load(b.gep(w_, [i]))), loop.index)
-
-    # The kernels' arguments after (acc, nacc, a0, sgn): where each vertex's data is.
-    _VERTEX_ARGS = ("m", "mo", "js", "joints", "weights", "row", "count", "pivot", "p", "c",
-                    "n")
+            wt = vec.splat(b.load(b.gep(w_, [i])))
+            base = b.add(mo, b.mul(j, js))
+            if signed:
+                pair = _i64(b, b.load(b.gep(pr_, [i])))
+                body(base, wt, vec.flip(wt, sg, b.add(so, b.mul(pair, vec.sb))), loop.index)
+            else:
+                body(base, wt, loop.index)
 
     def _unpack(context, builder, sig, args):  # pragma: no cover - compiler
+        """The vertex intrinsic's arguments: its outputs, the joint data ``m`` and the vertex's
+        influences (``_influences``' tuple), its point, centre and normal (scalars)."""
         t = sig.args
-        acc, nacc, sgn, m, jn, wt = (_data(context, builder, t[i], args[i])
-                                     for i in (0, 1, 3, 4, 7, 8))
-        a0, mo, js, row, count, piv = (_i64(builder, args[i]) for i in (2, 5, 6, 9, 10, 11))
-        pts = [args[12 + i] for i in range(3)]
-        cen = [args[15 + i] for i in range(3)]
-        nrm = [args[18 + i] for i in range(3)]
-        return acc, nacc, a0, m, (jn, wt, row, count, mo, js, sgn), piv, pts, cen, nrm
+        acc, nacc, sg, m, jn, wt, pr = (_data(context, builder, t[i], args[i])
+                                        for i in (0, 1, 3, 5, 8, 9, 10))
+        a0, so, mo, js, row, count = (_i64(builder, args[i]) for i in (2, 4, 6, 7, 11, 12))
+        pts = [args[13 + i] for i in range(3)]
+        cen = [args[16 + i] for i in range(3)]
+        nrm = [args[19 + i] for i in range(3)]
+        return acc, nacc, a0, m, (jn, wt, pr, sg, so, row, count, mo, js), pts, cen, nrm
 
     def _stretch_sum(vec, m, sb, so):  # pragma: no cover - compiler
         """A loop body adding ``w S`` (components ``so..so+8``) to ``sb``."""
@@ -264,32 +284,20 @@ if numba is not None:
                 ns = vec.adjugate_times(s9, ns)
         return ps, ns
 
-    def _signed(vec, m, inf, piv, n: int, extras=()):  # pragma: no cover - compiler
+    def _signed(vec, m, inf, n: int, extras=()):  # pragma: no cover - compiler
         """``sum_k s_k m_(j_k, c)``, ``c < n``, with ``s_k = -w_k`` where joint ``k``'s
-        quaternion is in the other hemisphere from the pivot joint's, else ``w_k``; the loop
-        bodies ``extras`` (base, wt, k) run in the same loop. Two loops: the signed weights
-        first (into the scratch ``sgn``, a vector per influence), then the sums, so that
-        neither holds both the pivot's quaternion and the sums in registers (one loop spilled
-        a third of its vectors at 8 lanes)."""
-        b = vec.b
-        sgn = inf[6]
-        qp = vec.loads(m, b.add(inf[4], b.mul(piv, inf[5])), 4)
+        quaternion is in the other hemisphere from the pivot joint's, else ``w_k`` (the sign
+        from the table: :func:`_hemisphere_source`); the loop bodies ``extras`` (base, wt, k)
+        run in the same loop, with the unsigned weight."""
         acc = _Cell(vec, [vec.const(0.0)] * n)
 
-        def signs(base, wt, k):
-            q = vec.loads(m, base, 4)
-            neg = b.fcmp_ordered("<", vec.dot(q, qp), vec.const(0.0))
-            vec.stores([b.select(neg, b.fneg(wt), wt)], sgn, b.mul(k, ir.Constant(_I64, vec.w)))
-
-        def body(base, wt, k):
-            s = vec.load(sgn, b.mul(k, ir.Constant(_I64, vec.w)))
+        def body(base, wt, s, k):
             q = vec.loads(m, base, n)
             acc.set([vec.fma(s, x, y) for x, y in zip(q, acc.get(), strict=True)])
             for extra in extras:
                 extra(base, wt, k)
 
-        _influences(vec, inf, signs)
-        _influences(vec, inf, body)
+        _influences(vec, inf, body, signed=True)
         return acc.get()
 
     def _lbs_sum(vec, m, lc, ln, c, nrm, lbs_normals):  # pragma: no cover - compiler
@@ -317,19 +325,21 @@ if numba is not None:
         register is held for a part the bake does not have."""
 
         @intrinsic
-        def vertex(typingctx, acc, nacc, a0, sgn, m, mo, js, joints, weights, row, count, pivot,
-                   px, py, pz, cx, cy, cz, nx, ny, nz):  # pragma: no cover - compiler
+        def vertex(typingctx, acc, nacc, a0, sg, so, m, mo, js, joints, weights, pairs, row,
+                   count, px, py, pz, cx, cy, cz, nx, ny, nz):  # pragma: no cover - compiler
             """One vertex's positions (and normals) of a frame block into ``acc`` (``nacc``) at
-            ``a0``: ``w`` frames of x, then of y, then of z."""
+            ``a0``: ``w`` frames of x, then of y, then of z; its influences ``row`` to ``row +
+            count`` of ``joints``, ``weights`` and ``pairs``, the block's signs at ``sg[so:]``
+            and joint data at ``m[mo:]``, ``js`` floats a joint."""
 
             def codegen(context, builder, sig, args):
-                acc_, nacc_, a0_, m_, inf, piv, p, c, n = _unpack(context, builder, sig, args)
+                acc_, nacc_, a0_, m_, inf, p, c, n = _unpack(context, builder, sig, args)
                 vec = _Vec(builder, w)
                 nv = [vec.splat(x) for x in n]
                 if method == "dqs":
-                    _dqs_codegen(vec, acc_, nacc_, a0_, m_, inf, piv, p, n, normals, stretch)
+                    _dqs_codegen(vec, acc_, nacc_, a0_, m_, inf, p, n, normals, stretch)
                 elif method == "cor":
-                    _cor_codegen(vec, acc_, nacc_, a0_, m_, inf, piv, p, c, n, normals, stretch)
+                    _cor_codegen(vec, acc_, nacc_, a0_, m_, inf, p, c, n, normals, stretch)
                 else:
                     lc = _Cell(vec, [vec.const(0.0)] * 3)
                     ln = _Cell(vec, [vec.const(0.0)] * 3)
@@ -340,19 +350,19 @@ if numba is not None:
                     vec.stores(lc.get(), acc_, a0_)
                 return context.get_dummy_value()
 
-            return numba.types.void(acc, nacc, a0, sgn, m, mo, js, joints, weights, row, count,
-                                    pivot, px, py, pz, cx, cy, cz, nx, ny, nz), codegen
+            return numba.types.void(acc, nacc, a0, sg, so, m, mo, js, joints, weights, pairs,
+                                    row, count, px, py, pz, cx, cy, cz, nx, ny, nz), codegen
 
         return vertex
 
-    def _dqs_codegen(vec, acc, nacc, a0, m, inf, piv, p, n, normals, stretch):  # pragma: no cover
+    def _dqs_codegen(vec, acc, nacc, a0, m, inf, p, n, normals, stretch):  # pragma: no cover
         """DQS (deformers.dqs): blend, stretch, move; normals turned and renormalised.
 
         With the blend ``(u, w) + eps (u_e, w_e)`` unnormalised and ``k = 2 / (|u|^2 + w^2)``,
         the normalised blend's motion of ``p`` is ``p + k (w (u x p) + u x (u x p) + w u_e -
         w_e u + u x u_e)``: the rotation plus ``2 vec(e conj(q))`` of the normalised parts."""
         sb = _Cell(vec, [vec.const(0.0)] * 9) if stretch else None
-        blend = _signed(vec, m, inf, piv, 8, [_stretch_sum(vec, m, sb, 8)] if stretch else [])
+        blend = _signed(vec, m, inf, 8, [_stretch_sum(vec, m, sb, 8)] if stretch else [])
         pt, ns = _stretched(vec, sb, p, n, stretch, normals)
         u, w, ue, we = blend[:3], blend[3], blend[4:7], blend[7]
         k, live = vec.turn_factor(blend[:4])  # all weights 0: LBS's origin
@@ -368,7 +378,7 @@ if numba is not None:
         if normals:
             vec.stores(vec.unit(vec.turn(blend[:4], k, ns)), nacc, a0)
 
-    def _cor_codegen(vec, acc, nacc, a0, m, inf, piv, d, c, n, normals,
+    def _cor_codegen(vec, acc, nacc, a0, m, inf, d, c, n, normals,
                      stretch):  # pragma: no cover - compiler
         """CoR (deformers.cor) of a vertex with a centre: ``R S_b d + LBS(c)``, ``d = v - c``;
         normals turned by ``R`` (renormalised after a stretch, as the numpy deformer)."""
@@ -376,7 +386,7 @@ if numba is not None:
         cv = [vec.splat(x) for x in c]
         sb = _Cell(vec, [vec.const(0.0)] * 9) if stretch else None
         sums = [_lbs_sum(vec, m, lc, None, cv, None, False)]
-        q = _signed(vec, m, inf, piv, 4, sums + ([_stretch_sum(vec, m, sb, 16)] if stretch else []))
+        q = _signed(vec, m, inf, 4, sums + ([_stretch_sum(vec, m, sb, 16)] if stretch else []))
         k = vec.turn_factor(q)[0]  # all weights 0: no turn (the identity)
         ps, ns = _stretched(vec, sb, d, n, stretch, normals)
         turned = vec.turn(q, k, ps)
@@ -389,7 +399,8 @@ if numba is not None:
 
     # Placeholders for the names each width binds (see fastskin._compile_for_width).
     _W = 0
-    _transpose_rows = _dqs_vertex = _cor_vertex = _lbs_vertex = _write_tile = None
+    _transpose_rows = _dqs_vertex = _cor_vertex = _lbs_vertex = _write_tile = _sign = None
+    _SB = 0
 
     def _write_tile_source(flat, acc, rows, b, nfr, nv, v0, n3, stream):  # pragma: no cover
         """A tile's frame block (``acc``: ``w`` frames of each of ``n3`` coordinates) into the
@@ -399,26 +410,69 @@ if numba is not None:
         for f in range(nfr):
             _write_row(flat, ((b * _W + f) * nv + v0) * 3, rows, f * rs, n3, stream)
 
-    def _rigid_kernel_source(out, nout, joints, weights, pivot, pts, cen, valid, nrm, m, mode,
-                             stream, group):  # pragma: no cover - compiled
+    def _sign_bytes(w: int) -> int:
+        """Bytes of a (pair, frame block)'s signs in the table: a bit per frame."""
+        return max(1, w // 8)
+
+    def _sign_intrinsic(w: int):
+        """Bit ``f`` of the ``_sign_bytes(w)`` bytes at ``sg[o:]``: whether the quaternions
+        (components 0-3) of the joint at ``m[jo:]`` and of the pivot joint at ``m[ho:]`` have a
+        negative dot product (``q_j . q_h``, the products fused in that order) in frame ``f``."""
+        nbits = 8 * _sign_bytes(w)
+
+        @intrinsic
+        def sign(typingctx, sg, o, m, ho, jo):  # pragma: no cover - compiler
+            def codegen(context, builder, sig, args):
+                sg_, m_ = (_data(context, builder, sig.args[i], args[i]) for i in (0, 2))
+                o, ho, jo = (_i64(builder, args[i]) for i in (1, 3, 4))
+                vec = _Vec(builder, w)
+                neg = builder.fcmp_ordered("<", vec.dot(vec.loads(m_, jo, 4), vec.loads(m_, ho, 4)),
+                                           vec.const(0.0))
+                bits = builder.zext(builder.bitcast(neg, ir.IntType(w)), ir.IntType(nbits))
+                ptr = builder.bitcast(builder.gep(sg_, [o]), ir.IntType(nbits).as_pointer())
+                builder.store(bits, ptr, align=1)
+                return context.get_dummy_value()
+
+            return numba.types.void(sg, o, m, ho, jo), codegen
+
+        return sign
+
+    def _hemisphere_source(m, heads, tails):  # pragma: no cover - compiled
+        """The hemisphere signs of each (pivot ``heads[p]``, joint ``tails[p]``) pair in each
+        frame block of ``m`` (bits: :func:`_sign_intrinsic`), block by block: the sign does not
+        depend on the vertex, and a bit a frame keeps a block's table small beside the joint
+        data in L1 (a float a frame, 128 kB a block for 4096 pairs, made CoR slower)."""
+        nfb, nj, nc = m.shape[0], m.shape[1], m.shape[2]
+        npairs = heads.shape[0]
+        sg = np.empty(nfb * npairs * _SB, dtype=np.uint8)
+        mflat = m.reshape(-1)
+        js = nc * _W
+        for i in numba.prange(nfb * npairs):
+            b, q = i // npairs, i % npairs
+            _sign(sg, i * _SB, mflat, (b * nj + heads[q]) * js, (b * nj + tails[q]) * js)
+        return sg
+
+    def _rigid_kernel_source(out, nout, joints, weights, pairs, sg, pts, cen, valid, nrm, m,
+                             mode, stream, group):  # pragma: no cover - compiled
         """Every frame of ``out`` (and ``nout``) by DQS (``mode`` 0) or CoR (1), ``group``
-        tiles a parallel work item."""
+        tiles a parallel work item; ``sg`` the hemisphere signs of each frame block's (pivot,
+        joint) pairs (:func:`_hemisphere_source`), ``pairs`` each influence's pair."""
         nf, nv = out.shape[0], out.shape[1]
         nfb, nj, nc = m.shape[0], m.shape[1], m.shape[2]
         normals = nout.size > 0
         flat, nflat, mflat = out.reshape(-1), nout.reshape(-1), m.reshape(-1)
-        jflat, wflat = joints.reshape(-1), weights.reshape(-1)
+        jflat, wflat, pflat = joints.reshape(-1), weights.reshape(-1), pairs.reshape(-1)
         k = joints.shape[1]
         js = nc * _W  # floats per joint in a frame block
+        sgb = sg.size // max(nfb, 1)  # bytes of signs per frame block
         ntiles = (nv + TILE - 1) // TILE
         for g in numba.prange((ntiles + group - 1) // group):
             acc = _aligned_scratch(TILE * 3 * _W)
             nacc = _aligned_scratch(TILE * 3 * _W if normals else 0)
             rows = np.empty(TILE * 3 * _W, dtype=np.float32)
-            sgn = np.empty(k * _W, dtype=np.float32)  # a vertex's signed weights
             for b in range(nfb):
                 nfr = min(_W, nf - b * _W)
-                mo = b * nj * js
+                mo, so = b * nj * js, b * sgb
                 for t in range(g * group, min(ntiles, (g + 1) * group)):
                     v0 = t * TILE
                     n = min(TILE, nv - v0)
@@ -435,15 +489,15 @@ if numba is not None:
                         px, py, pz = pts[v, 0], pts[v, 1], pts[v, 2]
                         nx, ny, nz = nrm[v, 0], nrm[v, 1], nrm[v, 2]
                         if mode == 0:
-                            _dqs_vertex(acc, nacc, a0, sgn, mflat, mo, js, jflat, wflat, v * k, k,
-                                        pivot[v], px, py, pz, _ZERO, _ZERO, _ZERO, nx, ny, nz)
+                            _dqs_vertex(acc, nacc, a0, sg, so, mflat, mo, js, jflat, wflat, pflat,
+                                        v * k, k, px, py, pz, _ZERO, _ZERO, _ZERO, nx, ny, nz)
                         elif valid[v]:
-                            _cor_vertex(acc, nacc, a0, sgn, mflat, mo, js, jflat, wflat, v * k, k,
-                                        pivot[v], px, py, pz, cen[v, 0], cen[v, 1], cen[v, 2],
+                            _cor_vertex(acc, nacc, a0, sg, so, mflat, mo, js, jflat, wflat, pflat,
+                                        v * k, k, px, py, pz, cen[v, 0], cen[v, 1], cen[v, 2],
                                         nx, ny, nz)
                         else:
-                            _lbs_vertex(acc, nacc, a0, sgn, mflat, mo, js, jflat, wflat, v * k, k,
-                                        pivot[v], px, py, pz, cen[v, 0], cen[v, 1], cen[v, 2],
+                            _lbs_vertex(acc, nacc, a0, sg, so, mflat, mo, js, jflat, wflat, pflat,
+                                        v * k, k, px, py, pz, cen[v, 0], cen[v, 1], cen[v, 2],
                                         nx, ny, nz)
                     _write_tile(flat, acc, rows, b, nfr, nv, v0, n * 3, stream)
                     if normals:
@@ -462,6 +516,9 @@ if numba is not None:
     #: The compiled kernel of each width, with and without normals and stretches.
     _kernels = {(w, n, s): _width_kernel(w, n, s)
                 for w in WIDTHS for n in (False, True) for s in (False, True)}
+    #: The hemisphere signs' table of each width.
+    _hemispheres = {w: _compile_for_width(_hemisphere_source, w, {
+        "_sign": _sign_intrinsic(w), "_SB": _sign_bytes(w)}) for w in WIDTHS}
 
     @numba.njit(cache=True, nogil=True)
     def _rigid_quats(s, tol):  # pragma: no cover - compiled
@@ -620,8 +677,13 @@ class RigidBlender:
         self.joints = np.ascontiguousarray(j, dtype=np.int32)
         self.weights = np.ascontiguousarray(w, dtype=np.float32)
         slot = deformers.pivots(w)
-        self.pivot = (j[np.arange(v), slot] if j.shape[1] else np.zeros(v, np.int64)).astype(
-            np.int32)
+        pivot = j[np.arange(v), slot] if j.shape[1] else np.zeros(v, np.int64)
+        # Each influence's (pivot, joint) pair, numbered: the kernel's hemisphere signs are a
+        # table of the pairs the mesh uses, frame block by frame block.
+        nj = max(self.joint_count_needed, 1)
+        used, pair = np.unique(pivot[:, None] * nj + j, return_inverse=True)
+        self.pairs = np.ascontiguousarray(pair.reshape(j.shape), dtype=np.int32)
+        self.heads, self.tails = (used // nj).astype(np.int64), (used % nj).astype(np.int64)
         self.nrm = np.zeros((v, 3), np.float32) if self.normals is None else \
             self.normals.astype(np.float32)
         if self.centres is None:
@@ -673,9 +735,10 @@ class RigidBlender:
         nout = np.empty((0, 0, 3), np.float32) if normals_out is None else normals_out
         m, stretch = self.joint_blocks(s, width)
         stream = out.nbytes + nout.nbytes >= STREAM_BYTES
+        sg = _hemispheres[width](m, self.heads, self.tails)
         bake = _kernels[width, normals_out is not None, stretch]
-        bake(out, nout, self.joints, self.weights, self.pivot, self.pts, self.cen, self.valid,
-             self.nrm, m, MODES[self.method], stream, group_size(self.vertex_count))
+        bake(out, nout, self.joints, self.weights, self.pairs, sg, self.pts, self.cen,
+             self.valid, self.nrm, m, MODES[self.method], stream, group_size(self.vertex_count))
 
     def _numpy_into(self, out: np.ndarray, s: np.ndarray, normals_out: np.ndarray | None) -> None:
         row = deformers.DEFORMERS[self.method]
