@@ -239,24 +239,35 @@ if numba is not None:
         negation, bit for bit)."""
         b = vec.b
         j_, w_, pr_, sg, so, row, count, mo, js = args
-        with cgutils.for_range(b, count) as loop:
-            i = b.add(row, loop.index)
+
+        def one(c) -> None:
+            i = b.add(row, c)
             j = _i64(b, b.load(b.gep(j_, [i])))
             wt = vec.splat(b.load(b.gep(w_, [i])))
             base = b.add(mo, b.mul(j, js))
             if signed:
                 pair = _i64(b, b.load(b.gep(pr_, [i])))
-                body(base, wt, vec.flip(wt, sg, b.add(so, b.mul(pair, vec.sb))), loop.index)
+                body(base, wt, vec.flip(wt, sg, b.add(so, b.mul(pair, vec.sb))), c)
             else:
-                body(base, wt, loop.index)
+                body(base, wt, c)
 
-    def _unpack(context, builder, sig, args):  # pragma: no cover - compiler
+        if isinstance(count, ir.Constant):  # unrolled
+            for c in range(count.constant):
+                one(ir.Constant(_I64, c))
+            return
+        with cgutils.for_range(b, count) as loop:
+            one(loop.index)
+
+    def _unpack(context, builder, sig, args, k):  # pragma: no cover - compiler
         """The vertex intrinsic's arguments: its outputs, the joint data ``m`` and the vertex's
-        influences (``_influences``' tuple), its point, centre and normal (scalars)."""
+        influences (``_influences``' tuple; ``k``, if not 0, their count), its point, centre and
+        normal (scalars)."""
         t = sig.args
         acc, nacc, sg, m, jn, wt, pr = (_data(context, builder, t[i], args[i])
                                         for i in (0, 1, 3, 5, 8, 9, 10))
         a0, so, mo, js, row, count = (_i64(builder, args[i]) for i in (2, 4, 6, 7, 11, 12))
+        if k:  # the count known: loops unrolled
+            count = ir.Constant(_I64, k)
         pts = [args[13 + i] for i in range(3)]
         cen = [args[16 + i] for i in range(3)]
         nrm = [args[19 + i] for i in range(3)]
@@ -318,11 +329,12 @@ if numba is not None:
 
         return body
 
-    def _vertex_intrinsic(w: int, method: str, normals: bool, stretch: bool):
+    def _vertex_intrinsic(w: int, method: str, normals: bool, stretch: bool, k: int):
         """The per-vertex codegen of ``method``: ``'dqs'``, ``'cor'`` (a vertex with a centre)
         or ``'lbs'`` (CoR's vertex without one), for frame blocks of ``w``, with or without
         normals and stretches: decided here, not by branches in the machine code, so that no
-        register is held for a part the bake does not have."""
+        register is held for a part the bake does not have; ``k`` influences a vertex
+        (unrolled), or 0: the count the kernel passes."""
 
         @intrinsic
         def vertex(typingctx, acc, nacc, a0, sg, so, m, mo, js, joints, weights, pairs, row,
@@ -333,7 +345,7 @@ if numba is not None:
             and joint data at ``m[mo:]``, ``js`` floats a joint."""
 
             def codegen(context, builder, sig, args):
-                acc_, nacc_, a0_, m_, inf, p, c, n = _unpack(context, builder, sig, args)
+                acc_, nacc_, a0_, m_, inf, p, c, n = _unpack(context, builder, sig, args, k)
                 vec = _Vec(builder, w)
                 nv = [vec.splat(x) for x in n]
                 if method == "dqs":
@@ -504,18 +516,28 @@ if numba is not None:
                         _write_tile(nflat, nacc, rows, b, nfr, nv, v0, n * 3, stream)
             _fence()
 
-    def _width_kernel(w: int, normals: bool, stretch: bool):
+    #: Influence counts up to this get a kernel of their own, its influence loops unrolled.
+    UNROLLED = 8
+
+    def _width_kernel(w: int, normals: bool, stretch: bool, k: int):
         """The kernel of width ``w``, with its per-vertex codegen (with or without normals and
-        stretches) and row writer; compiled on first use."""
-        names = {f"_{m}_vertex": _vertex_intrinsic(w, m, normals, stretch)
+        stretches; for ``k`` influences a vertex, unrolled, or any number when ``k`` is 0) and
+        row writer; compiled on first use."""
+        names = {f"_{m}_vertex": _vertex_intrinsic(w, m, normals, stretch, k)
                  for m in ("dqs", "cor", "lbs")}
         names["_write_tile"] = _compile_for_width(_write_tile_source, w, parallel=False)
-        tag = "_n" * normals + "_s" * stretch
+        tag = "_n" * normals + "_s" * stretch + f"_k{k}"
         return _compile_for_width(_rigid_kernel_source, w, names, tag=tag)
 
-    #: The compiled kernel of each width, with and without normals and stretches.
-    _kernels = {(w, n, s): _width_kernel(w, n, s)
-                for w in WIDTHS for n in (False, True) for s in (False, True)}
+    #: The kernel of each width, normals, stretches and influence count (0: any) that has been
+    #: asked for (:func:`_kernel`).
+    _kernels: dict = {}
+
+    def _kernel(w: int, normals: bool, stretch: bool, k: int):
+        key = (w, normals, stretch, k if k <= UNROLLED else 0)
+        if key not in _kernels:
+            _kernels[key] = _width_kernel(*key)
+        return _kernels[key]
     #: The hemisphere signs' table of each width.
     _hemispheres = {w: _compile_for_width(_hemisphere_source, w, {
         "_sign": _sign_intrinsic(w), "_SB": _sign_bytes(w)}) for w in WIDTHS}
@@ -736,7 +758,7 @@ class RigidBlender:
         m, stretch = self.joint_blocks(s, width)
         stream = out.nbytes + nout.nbytes >= STREAM_BYTES
         sg = _hemispheres[width](m, self.heads, self.tails)
-        bake = _kernels[width, normals_out is not None, stretch]
+        bake = _kernel(width, normals_out is not None, stretch, self.joints.shape[1])
         bake(out, nout, self.joints, self.weights, self.pairs, sg, self.pts, self.cen,
              self.valid, self.nrm, m, MODES[self.method], stream, group_size(self.vertex_count))
 
