@@ -733,8 +733,9 @@ class RigidBlender:
         nfb = -(-f // width)
         m = np.zeros((nfb * width, nj, comps.shape[-1]), dtype=np.float32)
         m[:f] = comps
-        return np.ascontiguousarray(m.reshape(nfb, width, nj, -1).transpose(0, 2, 3, 1)), \
-            stretch is not None
+        blocks = _aligned_empty((nfb, nj, comps.shape[-1], width))
+        blocks[:] = m.reshape(nfb, width, nj, -1).transpose(0, 2, 3, 1)
+        return blocks, stretch is not None
 
     def into(self, out: np.ndarray, skin_mats: ArrayLike, normals_out: np.ndarray | None = None,
              *, kernel: str | None = None, width: int | None = None) -> None:
@@ -771,6 +772,17 @@ class RigidBlender:
             out[:] = res
         else:
             out[:], normals_out[:] = res
+
+
+def _aligned_empty(shape: tuple[int, ...]) -> F32:
+    """A C-contiguous float32 array starting on a 64-byte boundary: the kernels read the joint
+    data as vectors, and a large numpy array starts 16 bytes into a page, so that half of the
+    32-byte loads crossed a cache line (on one thread of the AVX2 machine, in one process, CoR
+    took 1.2x the CPU time with the data 16 bytes off, DQS 1.05x)."""
+    n = int(np.prod(shape))
+    raw = np.empty(n + 16, dtype=np.float32)
+    o = (-raw.ctypes.data % 64) // 4
+    return raw[o:o + n].reshape(shape)
 
 
 def group_size(vertices: int) -> int:
