@@ -687,6 +687,8 @@ def main() -> None:
     ap.add_argument("--no-blender", action="store_true", help="skip Blender's peer column")
     ap.add_argument("--no-methods", action="store_true", help="skip the DQS and CoR table")
     ap.add_argument("--methods-only", action="store_true", help="only the DQS and CoR table")
+    ap.add_argument("--methods-case", choices=("target", "character"), action="append",
+                    help="rows of the DQS and CoR table to run (repeatable; default both)")
     ap.add_argument("--memory", action="store_true", help="also the 12 GB .pc2 memory check")
     ap.add_argument("--memory-dir", default=None, help="folder for the 12 GB file")
     ap.add_argument("--memory-child", help=argparse.SUPPRESS)
@@ -762,9 +764,13 @@ def main() -> None:
             "threads": BLENDER_THREADS,
         }
     if not (args.quick or args.case or args.no_methods):
-        with tempfile.TemporaryDirectory(prefix="skin2gltf-bench-") as tmp:
-            result["methods"] = run_methods_target(runs, blender, tmp)
-        result["methods"] += run_methods_character(runs)
+        chosen = args.methods_case or ["target", "character"]
+        result["methods"] = []
+        if "target" in chosen:
+            with tempfile.TemporaryDirectory(prefix="skin2gltf-bench-") as tmp:
+                result["methods"] = run_methods_target(runs, blender, tmp)
+        if "character" in chosen:
+            result["methods"] += run_methods_character(runs)
         print_methods(result["methods"])
     if args.scaling_vertices or not (args.quick or args.case or args.no_scaling
                                      or args.methods_only):
