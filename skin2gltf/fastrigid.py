@@ -14,8 +14,15 @@ Split of the work:
   frame ``f``), float32: DQS takes the rotation
   quaternion and the dual part ``0.5 (t, 0) q`` (8 components), CoR the rotation quaternion and
   the 3x4 skinning matrix (16); either adds the 9 entries of the stretch ``S`` when there is one.
+* **Per frame block and (pivot, joint) pair** (a few hundred pairs in a character, 4096 in
+  the benchmark's random skin): whether the joint's quaternion is in the other hemisphere from
+  the pivot's (the vertex's heaviest influence's joint), a bit a frame
+  (:func:`_hemisphere_source`, before the kernel). The sign depends on the pair and the frame,
+  not on the vertex: computed per vertex, it cost a second loop over the influences with 4
+  loads and 4 multiply-adds each (DQS positions took 1.3x the time). :class:`RigidBlender`
+  numbers the pairs its mesh uses (``pairs``, one per influence).
 * **Per vertex and frame, in the kernel**: the signed blend of the vertex's quaternions (each
-  brought into the hemisphere of its heaviest influence's, frame by frame), its normalisation,
+  weight negated in the lanes whose bit is set), its normalisation,
   the blended stretch of the rest point and the inverse transposed one of the rest normal
   (``adj(S_b) n`` with the sign of ``det S_b``: the direction of ``S_b^-T n``, which is all a
   renormalised normal needs), the rigid motion, the normal's rotation and renormalisation; for
@@ -37,21 +44,27 @@ division, no square root), and the joint data's rigid split is compiled too
 (:func:`rigid_parts`).
 
 Each kernel is compiled for the parts of its bake (with or without normals, with or without
-stretches: :data:`_kernels` is keyed by width and both), so that no register is held and no
-branch taken for a part it lacks (CoR 0.8-0.9x the time of one kernel branching on flags), and
-the signed weights are a loop of their own before the sums (neither loop spills at 8 lanes).
+stretches, and for each influence count up to :data:`UNROLLED`, its influence loops unrolled;
+:data:`_kernels` holds those asked for, :func:`_kernel`), so that no register is held and no
+branch taken for a part it lacks (CoR 0.8-0.9x the time of one kernel branching on flags; the
+unrolled loops 0.8x CoR's positions time, 0.95x DQS's). The joint data start on a 64-byte
+boundary (:func:`_aligned_empty`).
 
-Measured (docs/benchmarks.md, on a loaded 2-core AVX2 machine, Zen 3): on one thread, in CPU
-time, the target case (100k vertices, 4 influences, 64 joints, 240 frames) by DQS in 1.7-2.0x
-the LBS kernel's time (1.33x with normals), by CoR 2.3-2.5x (1.54-1.58x); ``make bench`` (2
-threads, load 2 to 5) DQS 1.8-2.1x (1.2-1.5x), CoR 2.1-3.3x (1.4-1.6x). With 1, 2 and 4
-influences DQS takes 76, 87 and 109 ms on one thread (LBS 32, 39, 54): about 11 ms an influence
-and 38 ms of finishing steps beyond LBS's fixed costs (the norm, the division and three cross
-products, about 45 vector operations a vertex and frame block), which a change of formula would
-make cheaper only by changing the rounding. Tried and dropped: finishing 16 vertices' blends in
-a second pass (1.2x the time) and two vertices in one block (1.1-1.6x: spills). Not tried:
-grouping a tile's influences by joint to keep the joint's vectors in registers, as fastskin
-does.
+Measured on one thread in CPU time (``time.process_time``, best of 5 to 9, a 2-core AVX2 KVM
+machine, Zen 3, shared: load 2 to 6), the target case (100k vertices, 4 influences, 64 joints,
+240 frames), against the LBS kernel's 50-57 ms (100-120 ms with normals): DQS 71-86 ms,
+1.4-1.55x (133-145 ms, 1.2-1.35x with normals), CoR 91-113 ms, 1.75-1.9x (133-140 ms,
+1.2-1.35x); before this session's changes DQS 1.8-2.1x, CoR 2.2-2.7x. On 2 threads
+(``bench/bench_bake.py --methods-only``, load about 3) DQS 1.3x LBS's time (1.07x with
+normals), CoR 1.6x (1.25x). Where CoR's time goes (one thread, one process, parts of the kernel
+left out): 18 ms writing the rows, 38 ms the LBS of the centres (12 multiply-adds an influence
+and frame block against the quaternion blend's 4), about 40 ms the quaternions' blend, the
+signs and the rotation. Tried and dropped: the LBS of the centres by fastskin's joint-grouped
+runs into the tile's accumulators before the vertex pass (the runs took 44 ms there, the vertex
+pass 49: 1.03x the fused kernel's time); the squared norm as a sum tree, ``(p + c) + k t``
+for CoR's sum, and the sign bits broadcast from memory (each within 2%, some changing bits);
+tiles of 64 vertices (slower). Before: finishing 16 vertices' blends in a second pass (1.2x the
+time), two vertices in one block (1.1-1.6x: spills).
 
 Precision: float32 throughout (inputs rounded once from float64), products fused; each output
 is within a few float32 ulps of the scene's scale of the float64 numpy deformers
