@@ -55,16 +55,20 @@ machine, Zen 3, shared: load 2 to 6), the target case (100k vertices, 4 influenc
 240 frames), against the LBS kernel's 50-57 ms (100-120 ms with normals): DQS 71-86 ms,
 1.4-1.55x (133-145 ms, 1.2-1.35x with normals), CoR 91-113 ms, 1.75-1.9x (133-140 ms,
 1.2-1.35x); before this session's changes DQS 1.8-2.1x, CoR 2.2-2.7x. On 2 threads
-(``bench/bench_bake.py --methods-only``, load about 3) DQS 1.3x LBS's time (1.07x with
-normals), CoR 1.6x (1.25x). Where CoR's time goes (one thread, one process, parts of the kernel
-left out): 18 ms writing the rows, 38 ms the LBS of the centres (12 multiply-adds an influence
-and frame block against the quaternion blend's 4), about 40 ms the quaternions' blend, the
-signs and the rotation. Tried and dropped: the LBS of the centres by fastskin's joint-grouped
-runs into the tile's accumulators before the vertex pass (the runs took 44 ms there, the vertex
-pass 49: 1.03x the fused kernel's time); the squared norm as a sum tree, ``(p + c) + k t``
-for CoR's sum, and the sign bits broadcast from memory (each within 2%, some changing bits);
-tiles of 64 vertices (slower). Before: finishing 16 vertices' blends in a second pass (1.2x the
-time), two vertices in one block (1.1-1.6x: spills).
+(``bench/bench_bake.py --methods-only``, load about 3) DQS 1.3x LBS's time (1.07x with normals),
+CoR 1.6x (1.25x). CesiumMan's whole bake (1,000 frames, sampling and forward kinematics
+included; one thread) DQS 1.6-1.7x (1.53-1.58x with normals; before 1.9-2.0x and 1.66-1.68x),
+CoR 1.7-1.85x (1.60-1.62x; before 2.1x and 1.71x). Where CoR's time goes (one thread, one
+process, parts of the kernel left out): 18 ms writing the rows, 38 ms the LBS of the centres (12
+multiply-adds an influence and frame block against the quaternion blend's 4), about 40 ms the
+quaternions' blend, the signs and the rotation. Tried and dropped: the LBS of the centres by
+fastskin's joint-grouped runs into the tile's accumulators before the vertex pass (the runs took
+44 ms there, the vertex pass 49: 1.03x the fused kernel's time); the squared norm as a sum tree,
+``(p + c) + k t`` for CoR's sum, and the sign bits broadcast from memory (each within 2%, some
+changing bits); a 32-bit sign mask a frame instead of a bit (one ``xor`` with a memory operand,
+but a table 32 times the size: 1.4x DQS's time, 1.7x CoR's); tiles of 64 vertices (slower).
+Before: finishing 16 vertices' blends in a second pass (1.2x the time), two vertices in one
+block (1.1-1.6x: spills).
 
 Precision: float32 throughout (inputs rounded once from float64), products fused; each output
 is within a few float32 ulps of the scene's scale of the float64 numpy deformers
