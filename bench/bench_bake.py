@@ -7,6 +7,8 @@ Usage::
     python bench/bench_bake.py --memory   # also: 1,000,000-vertex cylinder, 1,000 frames to
                                           # .pc2 (12 GB, in a temporary folder, then deleted),
                                           # peak resident memory of that bake
+    python bench/bench_bake.py --methods-only --methods-case target   # only the DQS/CoR rows
+                                          # of the target case (``character``: CesiumMan's)
 
 What is measured, per case (V vertices, K influences, J joints, F frames):
 
