@@ -1141,7 +1141,7 @@ def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, t
     from .io.stdio import output_suffix
     from .limits import limits_for
     from .playback import MOVIE
-    from .preview import output_kind, render_preview
+    from .preview import output_kind, render_preview, start_renderer
 
     output = _into(output, fmt, input, ".png")
     suffix = output_suffix(output, fmt, tuple(formats.PREVIEW_WRITERS))
@@ -1153,6 +1153,7 @@ def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, t
         raise click.UsageError("--no-embed applies to .html output only")
     kind = output_kind(Path(str(output)).with_suffix(suffix) if output != "-"
                        else Path(f"-{suffix}"), sheet, size)
+    worker = start_renderer(size, mode)  # pyrender imports in it while the rig is read
     rig = _load(input, output=output, **course)
     guessed = len(rig.guesses)
     bar: list[Callable[[int, int], None]] = []  # the progress bar open now, if any
@@ -1169,7 +1170,8 @@ def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, t
                                 deformer=Deformer(cache=DiskCache()), progress=progress,
                                 joint=joint,
                                 limits=limits_for(bool(course.get("allow_large"))),
-                                source=str(input), camera_motion=camera_motion, stream=stream)
+                                source=str(input), camera_motion=camera_motion, stream=stream,
+                                worker=worker)
     for guess in rig.guesses[guessed:]:
         _note(f"note: {guess}")
 

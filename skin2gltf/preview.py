@@ -301,11 +301,12 @@ def framed_bounds(arrays: Sequence[dict], per_frame: bool) -> np.ndarray:
     """Corners of the bounds of every method's positions: over the clip, (2M, 3) of each
     method's lowest and highest point; or (F, 8, 3), each frame's box over all methods, for a
     camera that moves."""
+    from .render import extremes
+
     if not per_frame:
-        return np.concatenate([[a["positions"].min(axis=(0, 1)),
-                                a["positions"].max(axis=(0, 1))] for a in arrays])
-    lo = np.min([a["positions"].min(axis=1) for a in arrays], axis=0)
-    hi = np.max([a["positions"].max(axis=1) for a in arrays], axis=0)
+        return np.concatenate([extremes(a["positions"].reshape(-1, 3)) for a in arrays])
+    lo = np.min([extremes(a["positions"])[0] for a in arrays], axis=0)
+    hi = np.max([extremes(a["positions"])[1] for a in arrays], axis=0)
     box = np.stack([lo, hi])  # (2, F, 3)
     return np.stack([np.column_stack([box[i, :, 0], box[j, :, 1], box[k, :, 2]])
                      for i in (0, 1) for j in (0, 1) for k in (0, 1)], axis=1)
@@ -332,6 +333,7 @@ def render_preview(
     source: str = "",
     camera_motion: str | None = None,
     stream: bool = False,
+    worker: Any = None,
 ) -> Any:
     """Images (H, W, 3) uint8 of a preview of ``kind`` (see :func:`output_kind`): a list, or
     with ``stream`` (a movie of one method) a :class:`~skin2gltf.render.FrameStream` that
@@ -353,7 +355,36 @@ def render_preview(
     :func:`skin2gltf.render.camera_path`) or None: follow when the character travels farther
     than its own size over the frames shown (:func:`skin2gltf.render.travel_and_size`),
     saying so in ``rig.guesses``, else fixed.
+
+    ``worker`` (from :func:`start_renderer`) renders the frames in its process, and is
+    closed once they are rendered.
     """
+    try:
+        return _preview(rig, kind, mode, clip, time, fps, size, sheet, camera, start, end,
+                        methods, deformer, progress, joint, limits, source, camera_motion,
+                        stream, worker)
+    except BaseException:
+        if worker is not None:
+            worker.close()
+        raise
+
+
+def start_renderer(size: tuple[int, int], mode: str = "shaded") -> Any:
+    """A renderer started now in a process of its own for :func:`render_preview`'s
+    ``worker`` (:func:`skin2gltf.render_process.start`): call it before reading the rig, so
+    that pyrender imports while the rig is read. None where that cannot be done."""
+    from . import render_process
+
+    return render_process.start(size, mode)
+
+
+def _preview(rig: Rig, kind: str, mode: str, clip: str | None, time: float, fps: float,
+             size: tuple[int, int], sheet: tuple[int, int] | None, camera: str,
+             start: float | None, end: float | None, methods: Sequence[str],
+             deformer: Deformer | None, progress: Callable[[int, int], None] | None,
+             joint: str | None, limits: Limits, source: str, camera_motion: str | None,
+             stream: bool, worker: Any) -> Any:
+    """:func:`render_preview`'s work, its arguments in order."""
     check_request(rig, mode, joint, camera_motion)
     slot = None if joint is None else joint_index(rig, joint)
     animation = rig.animation(clip)
@@ -372,7 +403,7 @@ def render_preview(
     return _rendered(rig, arrays, labels, [int(i) for i in shown], progress,
                      sheet if kind == SHEET else None, stream=stream and kind == MOVIE,
                      framing=framing, mode=mode, size=size, camera=camera,
-                     camera_motion=camera_motion)
+                     camera_motion=camera_motion, worker=worker)
 
 
 def _check_size(rig: Rig, kind: str, size: tuple[int, int], sheet: tuple[int, int] | None,
@@ -433,7 +464,7 @@ def _rendered(rig: Rig, arrays: list[dict], labels: list[str], shown: list[int],
     total = len(arrays) * len(shown)
     with _renderer_errors():
         motion = view.pop("camera_motion") or camera_motion_for(
-            rig, render.PreviewScene(**arrays[0], framing=framing))
+            rig, render.PreviewScene(**arrays[0], track=track, framing=framing))
         corners = framed_bounds(arrays, per_frame=motion == "follow")
         streams = []
         for k, (label, a) in enumerate(zip(labels, arrays, strict=True)):
@@ -446,10 +477,13 @@ def _rendered(rig: Rig, arrays: list[dict], labels: list[str], shown: list[int],
 
             streams.append(render.iter_frames(scene, camera_motion=motion,
                                               frame_indices=shown, progress=step, **view))
+    worker = view.get("worker")
     if stream and len(streams) == 1 and sheet is None:
-        return render.FrameStream(len(shown), _converted(streams[0]))
+        return render.FrameStream(len(shown), _converted(streams[0], worker))
     with _renderer_errors():
         per_method = [list(s) for s in streams]  # one context at a time
+    if worker is not None:
+        worker.close()
     frames = [np.concatenate(row, axis=1) for row in zip(*per_method, strict=True)]
     if sheet is not None:
         return [render.contact_sheet(frames, sheet[0], sheet[1])]
@@ -469,8 +503,12 @@ def _renderer_errors() -> Iterator[None]:
         raise Skin2GltfError(f"preview: {e}") from None
 
 
-def _converted(frames: Iterable[np.ndarray]) -> Iterator[np.ndarray]:
+def _converted(frames: Iterable[np.ndarray], worker: Any = None) -> Iterator[np.ndarray]:
     """``frames`` as they are rendered, the renderer's errors said as :func:`_renderer_errors`
-    says them."""
-    with _renderer_errors():
-        yield from frames
+    says them; ``worker`` (if any) closed at the end."""
+    try:
+        with _renderer_errors():
+            yield from frames
+    finally:
+        if worker is not None:
+            worker.close()

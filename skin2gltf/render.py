@@ -39,11 +39,14 @@ __all__ = [
     "camera_for",
     "camera_path",
     "contact_sheet",
+    "extremes",
     "iter_frames",
     "page_view",
     "project",
     "render_frames",
+    "render_stream",
     "travel_and_size",
+    "warm_renderer",
 ]
 
 #: Render modes accepted by :func:`render_frames`.
@@ -351,6 +354,30 @@ def _frame_points(scene: PreviewScene, joints: bool = True) -> np.ndarray:
     return np.concatenate(parts, axis=1)
 
 
+#: Rows folded into one when :func:`extremes` reduces: its inner loop runs over this many
+#: times 3 contiguous numbers instead of 3.
+_FOLD = 512
+
+
+def extremes(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The lowest and highest coordinates ``(..., 3)`` of ``points`` ``(..., N, 3)`` over N
+    (N >= 1): what ``points.min(axis=-2)`` and ``points.max(axis=-2)`` give, the same
+    numbers (a minimum is exact in any order), without numpy's reduction along an axis whose
+    rows hold 3 numbers each (several times slower): blocks of :data:`_FOLD` rows are
+    reduced as rows of ``3 * _FOLD`` numbers, then folded."""
+    pts = np.asarray(points)
+    n, lead = pts.shape[-2], pts.shape[:-2]
+    fold = min(n, _FOLD)
+    whole = n - n % fold
+    head = pts[..., :whole, :].reshape(*lead, whole // fold, 3 * fold)
+    lo = head.min(axis=-2).reshape(*lead, fold, 3).min(axis=-2)
+    hi = head.max(axis=-2).reshape(*lead, fold, 3).max(axis=-2)
+    if whole < n:
+        lo = np.minimum(lo, pts[..., whole:, :].min(axis=-2))
+        hi = np.maximum(hi, pts[..., whole:, :].max(axis=-2))
+    return lo, hi
+
+
 def _smoothed(times: np.ndarray, values: np.ndarray, half: float) -> np.ndarray:
     """``values`` (F, 3) at ``times`` (F,) smoothed by a local linear fit over the samples
     within ``half`` seconds of each time: a steady walk stays exactly on its line (also at
@@ -401,8 +428,9 @@ def travel_and_size(scene: PreviewScene) -> tuple[float, float]:
     of the character's size.
     """
     track = _follow_track(scene)
-    rel = _frame_points(scene, joints=False) - track[:, None]
-    size = float(np.linalg.norm(np.ptp(rel.reshape(-1, 3), axis=0)))
+    rel_lo, rel_hi = extremes((_frame_points(scene, joints=False) - track[:, None]
+                               ).reshape(-1, 3))
+    size = float(np.linalg.norm(rel_hi - rel_lo))
     return float(np.linalg.norm(np.ptp(track, axis=0))), size
 
 
@@ -449,15 +477,15 @@ def _build_view(scene: PreviewScene, camera: str, size: tuple[int, int],
     aspect = width / height
     frames = _frame_points(scene, joints=motion == "fixed")
     world = frames.reshape(-1, 3)
-    lo, hi = world.min(axis=0), world.max(axis=0)
+    lo, hi = extremes(world)
     n = scene.n_frames
     if motion == "fixed":
         track = np.zeros((n, 3))
-        rel = world
+        rel, rel_lo, rel_hi = world, lo, hi
     else:  # the character's own extent about its track (see travel_and_size)
         track = _follow_track(scene)
         rel = (frames - track[:, None]).reshape(-1, 3)
-    rel_lo, rel_hi = rel.min(axis=0), rel.max(axis=0)
+        rel_lo, rel_hi = extremes(rel)
     scale = float(np.linalg.norm(rel_hi - rel_lo))
     if not scale > 1e-9:
         scale = max(1.0, float(np.abs(lo).max()) * 1e-3)
@@ -889,7 +917,7 @@ def _share_programs(renderer) -> None:
     """
     cache = getattr(getattr(renderer, "_renderer", None), "_program_cache", None)
     original = getattr(cache, "get_program", None)
-    if original is None:
+    if original is None or getattr(original, "shared", False):
         return
     memo: dict = {}
 
@@ -906,6 +934,7 @@ def _share_programs(renderer) -> None:
             )
         return memo[key]
 
+    get_program.shared = True  # type: ignore[attr-defined]
     cache.get_program = get_program
 
 
@@ -1033,8 +1062,9 @@ class FrameStream:
 def iter_frames(scene: PreviewScene, mode: str = "shaded", size: tuple[int, int] = (640, 480),
                 camera: str = "three-quarter", frame_indices: Sequence[int] | None = None,
                 progress: Callable[[int, int], None] | None = None, stamp: bool = True,
-                camera_motion: str = "fixed") -> FrameStream:
-    """:func:`render_frames`' images as a :class:`FrameStream`, rendered as they are asked for.
+                camera_motion: str = "fixed", worker: Any = None) -> FrameStream:
+    """:func:`render_frames`' images as a :class:`FrameStream`, rendered as they are asked for
+    (by ``worker``, a :class:`skin2gltf.render_process.Worker`, when given).
 
     The arguments are checked (and the camera fitted) now, raising what :func:`render_frames`
     raises; the OpenGL context is made at the first frame (:class:`RendererUnavailable` then)
@@ -1046,29 +1076,65 @@ def iter_frames(scene: PreviewScene, mode: str = "shaded", size: tuple[int, int]
     view = _build_view(scene, camera, size, camera_motion)
     width, height = _check_size(size)
     indices = _frame_list(scene, frame_indices)
-    return FrameStream(len(indices), _stream(scene, mode, view, (width, height), indices,
-                                             progress, stamp))
+    if worker is not None and indices:
+        return FrameStream(len(indices), worker.frames(scene, mode, view, (width, height),
+                                                       indices, progress, stamp))
+    return FrameStream(len(indices), render_stream(scene, mode, view, (width, height), indices,
+                                                   progress, stamp))
 
 
-def _stream(scene: PreviewScene, mode: str, view: _View, size: tuple[int, int],
-            indices: list[int], progress: Callable[[int, int], None] | None,
-            stamp: bool) -> Iterator[np.ndarray]:
-    """The frames ``indices`` of ``scene``, one image at a time, in one offscreen context."""
+def render_stream(scene: PreviewScene, mode: str, view: _View, size: tuple[int, int],
+                  indices: list[int], progress: Callable[[int, int], None] | None,
+                  stamp: bool, renderer: Any = None) -> Iterator[np.ndarray]:
+    """The frames ``indices`` of ``scene`` seen through ``view`` (:func:`_build_view`), one
+    image at a time, in one offscreen context: ``renderer``'s (from :func:`warm_renderer`
+    for this ``size``), or one made now; freed at the end."""
     if not indices:
+        if renderer is not None:
+            offscreen.close(renderer)
         return
     pyrender = _import_pyrender()
     ss = _supersampling(*size)
     pscene, cam_node = _static_scene(pyrender, view, mode)
     frames = _Frames(pyrender, scene, mode, view)
-    try:
-        renderer = pyrender.OffscreenRenderer(size[0] * ss, size[1] * ss)
-    except Exception as exc:
-        raise RendererUnavailable(f"cannot create an offscreen OpenGL context: {exc!r}") from exc
+    if renderer is None:
+        renderer = _offscreen_renderer(pyrender, size)
     try:
         yield from _render_each(renderer, pscene, cam_node, frames, indices, ss, stamp,
                                 progress)
     finally:
         offscreen.close(renderer)
+
+
+def _offscreen_renderer(pyrender, size: tuple[int, int]) -> Any:
+    ss = _supersampling(*size)
+    try:
+        return pyrender.OffscreenRenderer(size[0] * ss, size[1] * ss)
+    except Exception as exc:
+        raise RendererUnavailable(f"cannot create an offscreen OpenGL context: {exc!r}") from exc
+
+
+def warm_renderer(size: tuple[int, int], mode: str = "shaded") -> Any:
+    """An offscreen renderer for frames of ``size`` that has drawn, once, a small scene of
+    ``mode`` (a triangle over the floor, its skeleton, the time stamp): its shader programs,
+    and llvmpipe's code for them, are compiled, and the stamp's font is loaded. Give it to
+    :func:`render_stream` for the same ``size`` (and, to gain most, ``mode``)."""
+    pyrender = _import_pyrender()
+    renderer = _offscreen_renderer(pyrender, size)
+    try:
+        tiny = PreviewScene(faces=[[0, 1, 2]], positions=[[[0, 0, 0], [1, 0, 0], [0, 1, 0]]],
+                            times=[0.0], colors=[[1, 0, 0], [0, 1, 0], [0, 0, 1]],
+                            joints=[[[0, 0, 0], [0, 1, 0]]], parents=[-1, 0])
+        view = _build_view(tiny, "three-quarter", size)
+        pscene, cam_node = _static_scene(pyrender, view, mode)
+        frames = _Frames(pyrender, tiny, mode, view)
+        for _ in _render_each(renderer, pscene, cam_node, frames, [0], _supersampling(*size),
+                              True, None):
+            pass
+    except BaseException:
+        offscreen.close(renderer)
+        raise
+    return renderer
 
 
 def _check_mode(scene: PreviewScene, mode: str) -> None:
