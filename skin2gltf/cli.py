@@ -1153,7 +1153,7 @@ def preview(input: Path | str, output: Path | str, fmt: str | None, mode: str, t
         raise click.UsageError("--no-embed applies to .html output only")
     kind = output_kind(Path(str(output)).with_suffix(suffix) if output != "-"
                        else Path(f"-{suffix}"), sheet, size)
-    worker = start_renderer(size, mode)  # pyrender imports in it while the rig is read
+    worker = start_renderer(kind, size, mode)  # pyrender imports in it while the rig is read
     rig = _load(input, output=output, **course)
     guessed = len(rig.guesses)
     bar: list[Callable[[int, int], None]] = []  # the progress bar open now, if any

@@ -369,13 +369,14 @@ def render_preview(
         raise
 
 
-def start_renderer(size: tuple[int, int], mode: str = "shaded") -> Any:
-    """A renderer started now in a process of its own for :func:`render_preview`'s
-    ``worker`` (:func:`skin2gltf.render_process.start`): call it before reading the rig, so
-    that pyrender imports while the rig is read. None where that cannot be done."""
+def start_renderer(kind: str, size: tuple[int, int], mode: str = "shaded") -> Any:
+    """A renderer started now in processes of its own for :func:`render_preview`'s
+    ``worker`` (:func:`skin2gltf.render_process.start`), for a preview of ``kind``: call it
+    before reading the rig, so that pyrender imports while the rig is read. One process for
+    a still, two for the frames of a movie or a sheet. None where that cannot be done."""
     from . import render_process
 
-    return render_process.start(size, mode)
+    return render_process.start(size, mode, processes=1 if kind == STILL else 2)
 
 
 def _preview(rig: Rig, kind: str, mode: str, clip: str | None, time: float, fps: float,

@@ -40,6 +40,7 @@ __all__ = [
     "camera_path",
     "contact_sheet",
     "extremes",
+    "import_pyrender",
     "iter_frames",
     "page_view",
     "project",
@@ -803,7 +804,7 @@ def _floor_geometry(
 # --------------------------------------------------------------------------------------
 
 
-def _import_pyrender():
+def import_pyrender():
     """Import pyrender for headless use, defaulting PyOpenGL to the OSMesa platform."""
     os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
     wanted = os.environ["PYOPENGL_PLATFORM"].lower()
@@ -1093,7 +1094,7 @@ def render_stream(scene: PreviewScene, mode: str, view: _View, size: tuple[int, 
         if renderer is not None:
             offscreen.close(renderer)
         return
-    pyrender = _import_pyrender()
+    pyrender = import_pyrender()
     ss = _supersampling(*size)
     pscene, cam_node = _static_scene(pyrender, view, mode)
     frames = _Frames(pyrender, scene, mode, view)
@@ -1114,12 +1115,13 @@ def _offscreen_renderer(pyrender, size: tuple[int, int]) -> Any:
         raise RendererUnavailable(f"cannot create an offscreen OpenGL context: {exc!r}") from exc
 
 
-def warm_renderer(size: tuple[int, int], mode: str = "shaded") -> Any:
+def warm_renderer(size: tuple[int, int], mode: str = "shaded", pyrender: Any = None) -> Any:
     """An offscreen renderer for frames of ``size`` that has drawn, once, a small scene of
     ``mode`` (a triangle over the floor, its skeleton, the time stamp): its shader programs,
     and llvmpipe's code for them, are compiled, and the stamp's font is loaded. Give it to
-    :func:`render_stream` for the same ``size`` (and, to gain most, ``mode``)."""
-    pyrender = _import_pyrender()
+    :func:`render_stream` for the same ``size`` (and, to gain most, ``mode``). ``pyrender``:
+    what :func:`import_pyrender` gave, if it was called already."""
+    pyrender = pyrender or import_pyrender()
     renderer = _offscreen_renderer(pyrender, size)
     try:
         tiny = PreviewScene(faces=[[0, 1, 2]], positions=[[[0, 0, 0], [1, 0, 0], [0, 1, 0]]],

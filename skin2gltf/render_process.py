@@ -1,20 +1,26 @@
-"""The renderer in a process of its own, started before the rig is read, so that importing
+"""The renderer in processes of its own, started before the rig is read, so that importing
 pyrender and PyOpenGL and making the OpenGL context run on the other CPU while this process
-reads and poses the rig.
+reads and poses the rig, and, for a movie or a sheet, two processes render every other frame
+each.
 
 :func:`start` forks this process (nothing is imported again: the child has numpy and the
 package already) while it holds no OpenGL state. The child imports pyrender
-(:func:`skin2gltf.render._import_pyrender`), makes an offscreen context of the size the
-preview asked for and draws a small scene in it once, which compiles the shader programs and
-llvmpipe's code for them, then waits for a job. :meth:`Worker.frames` sends it one: the
-frames to render of a :class:`~skin2gltf.render.PreviewScene` with its camera path, cut down
-to those frames; the child renders them with :func:`skin2gltf.render.render_stream`, the
-in-process path, and sends each image back as it is done. Pixels and errors are those of the
-in-process path: an exception in the child comes back as the same type (``ValueError``,
-:class:`~skin2gltf.render.RendererUnavailable`, else ``RuntimeError``) with its message.
+(:func:`skin2gltf.render.import_pyrender`); asked for two, it forks the second child then,
+before either makes an OpenGL context. Each makes an offscreen context of the size the
+preview asked for and draws a small scene in it once (:func:`skin2gltf.render.warm_renderer`),
+which compiles the shader programs and llvmpipe's code for them, then waits for a job.
+:meth:`Worker.frames` sends each child its share of a job: its frames of a
+:class:`~skin2gltf.render.PreviewScene`, with their cameras (fitted here, over the whole
+clip); each child renders them with :func:`skin2gltf.render.render_stream`, the in-process
+path (a frame redrawn over the child's own last one, see ``render._redrawn``), and sends each
+image back as it is done; they are taken in turn, in the job's order. Pixels and errors are
+those of the in-process path: an exception in a child comes back as the same type
+(``ValueError``, :class:`~skin2gltf.render.RendererUnavailable`, else ``RuntimeError``) with
+its message.
 
-The child holds the read end of the job pipe: when this process closes it (:meth:`Worker.close`,
-or by exiting) the child exits. Its standard streams are ``/dev/null``. Where ``os.fork`` is
+Each child holds the read end of its job pipe: when this process closes them
+(:meth:`Worker.close`, or by exiting) the children exit, a child in the middle of a job when
+it next writes a frame. Their standard streams are ``/dev/null``. Where ``os.fork`` is
 missing, or OpenGL is imported already (a context made before a fork would not work in the
 child), :func:`start` gives None and the caller renders in its own process.
 """
@@ -42,70 +48,89 @@ _RAISED: dict[str, type[BaseException]] = {"ValueError": ValueError,
                                            "RendererUnavailable": render.RendererUnavailable}
 
 
-def start(size: tuple[int, int], mode: str = "shaded") -> Worker | None:
-    """A :class:`Worker` for frames of ``size`` (width, height) in ``mode``, the child started
-    now; None where a child cannot be forked (see the module docstring)."""
+def start(size: tuple[int, int], mode: str = "shaded", processes: int = 1) -> Worker | None:
+    """A :class:`Worker` of ``processes`` (1 or 2) children for frames of ``size`` (width,
+    height) in ``mode``, started now; None where a child cannot be forked (see the module
+    docstring). Two children share each job's frames, every other frame each, llvmpipe
+    drawing in each one's own thread (``LP_NUM_THREADS=0``); one draws with llvmpipe's
+    threads."""
     if not hasattr(os, "fork") or any(m == "OpenGL" or m.startswith("OpenGL.")
                                       for m in sys.modules):
         return None
-    jobs_r, jobs_w = os.pipe()
-    out_r, out_w = os.pipe()
+    ends = [(os.pipe(), os.pipe()) for _ in range(processes)]  # per child: jobs, results
     pid = os.fork()
-    if pid == 0:  # the child: never returns
-        os.close(jobs_w)
-        os.close(out_r)
-        _child(jobs_r, out_w, size, mode)
-    os.close(jobs_r)
-    os.close(out_w)
-    return Worker(pid, os.fdopen(jobs_w, "wb"), os.fdopen(out_r, "rb"))
+    if pid == 0:  # the first child: never returns
+        for (_jobs_r, jobs_w), (out_r, _out_w) in ends:
+            os.close(jobs_w)
+            os.close(out_r)
+        _child([(jobs_r, out_w) for (jobs_r, _w), (_r, out_w) in ends], size, mode)
+    pipes = []
+    for (jobs_r, jobs_w), (out_r, out_w) in ends:
+        os.close(jobs_r)
+        os.close(out_w)
+        pipes.append((os.fdopen(jobs_w, "wb"), os.fdopen(out_r, "rb")))
+    return Worker(pid, pipes)
 
 
 class Worker:
-    """The parent's side of a render child (see the module docstring)."""
+    """The parent's side of the render children (see the module docstring): ``pid`` the
+    first child's, ``pipes`` each child's job and result pipes."""
 
-    def __init__(self, pid: int, jobs: BinaryIO, results: BinaryIO) -> None:
-        self.pid, self.jobs, self.results = pid, jobs, results
-        self._finalizer = weakref.finalize(self, _reap, pid, jobs, results)
+    def __init__(self, pid: int, pipes: list[tuple[BinaryIO, BinaryIO]]) -> None:
+        self.pid, self.pipes = pid, pipes
+        self._finalizer = weakref.finalize(self, _reap, pid, pipes)
 
     def frames(self, scene: render.PreviewScene, mode: str, view: Any, size: tuple[int, int],
                indices: Sequence[int], progress: Callable[[int, int], None] | None,
                stamp: bool) -> Iterator[np.ndarray]:
         """The images of ``indices`` as :func:`skin2gltf.render.render_stream` renders them,
-        rendered by the child; ``progress(done, total)`` after each."""
-        job = (_cut(scene, indices), mode, dataclasses.replace(view, poses=view.poses[indices]),
-               size, stamp)
-        pickle.dump(job, self.jobs, protocol=pickle.HIGHEST_PROTOCOL)
-        self.jobs.flush()
-        done = 0
-        while True:
-            kind, payload = _read(self.results)
-            if kind == b"D":
-                return
-            if kind == b"E":
-                name, message = pickle.loads(payload)
-                raise _RAISED.get(name, RuntimeError)(message)
-            done += 1
+        rendered by the children (child k the frames ``indices[k::n]``), in order;
+        ``progress(done, total)`` after each."""
+        n = len(self.pipes)
+        for k, (jobs, _results) in enumerate(self.pipes):
+            mine = list(indices[k::n])
+            job = (_cut(scene, mine), mode,
+                   dataclasses.replace(view, poses=view.poses[np.asarray(mine, dtype=np.int64)]),
+                   size, stamp)
+            pickle.dump(job, jobs, protocol=pickle.HIGHEST_PROTOCOL)
+            jobs.flush()
+        for done in range(1, len(indices) + 1):
+            yield _frame(self.pipes[(done - 1) % n][1], size)
             if progress is not None:
                 progress(done, len(indices))
-            yield np.frombuffer(payload, dtype=np.uint8).reshape(size[1], size[0], 3)
+        for _jobs, results in self.pipes:
+            if _read(results)[0] != b"D":
+                raise render.RendererUnavailable("the renderer's process sent more frames "
+                                                 "than asked for")
 
     def close(self) -> None:
-        """End the child (it has finished its jobs, or is stopped) and reap it."""
+        """End the children (they have finished their jobs, or stop at their next frame) and
+        reap the first (which reaps the second)."""
         self._finalizer()
 
 
-def _reap(pid: int, jobs: BinaryIO, results: BinaryIO) -> None:
-    import signal
+def _frame(results: BinaryIO, size: tuple[int, int]) -> np.ndarray:
+    """The next frame from a child, or the error it sent raised here."""
+    kind, payload = _read(results)
+    if kind == b"E":
+        name, message = pickle.loads(payload)
+        raise _RAISED.get(name, RuntimeError)(message)
+    if kind != b"F":
+        raise render.RendererUnavailable("the renderer's process sent fewer frames than "
+                                         "asked for")
+    return np.frombuffer(payload, dtype=np.uint8).reshape(size[1], size[0], 3)
 
-    for f in (jobs, results):
-        try:
-            f.close()
-        except OSError:
-            pass
+
+def _reap(pid: int, pipes: list[tuple[BinaryIO, BinaryIO]]) -> None:
+    for pair in pipes:
+        for f in pair:
+            try:
+                f.close()
+            except OSError:
+                pass
     try:
-        os.kill(pid, signal.SIGKILL)  # a child in the middle of a job stops now
         os.waitpid(pid, 0)
-    except (ProcessLookupError, ChildProcessError):
+    except ChildProcessError:
         pass
 
 
@@ -134,42 +159,61 @@ def _read(source: BinaryIO) -> tuple[bytes, bytearray]:
     return kind, payload
 
 
-def _child(jobs_fd: int, out_fd: int, size: tuple[int, int], mode: str) -> None:
-    """The child's life: get ready, then render each job until the job pipe closes."""
+def _child(pipes: list[tuple[int, int]], size: tuple[int, int], mode: str) -> None:
+    """The first child's life: import pyrender, fork the second child (if ``pipes`` has two
+    pairs; no OpenGL context exists yet), then each gets ready and renders its jobs until
+    its job pipe closes."""
     status = 0
     try:
         null = os.open(os.devnull, os.O_RDWR)
         for fd in (0, 1, 2):
             os.dup2(null, fd)
-        jobs, out = os.fdopen(jobs_fd, "rb"), os.fdopen(out_fd, "wb")
-        ready = _ready(size, mode)
-        while True:
-            try:
-                job = pickle.load(jobs)
-            except EOFError:
-                break
-            _serve(job, ready, out)
-            ready = None  # a context of its own for every later job, as in one process
+        if len(pipes) > 1:
+            os.environ["LP_NUM_THREADS"] = "0"  # read when the first context is made
+        loaded = _attempt(render.import_pyrender)
+        second = os.fork() if len(pipes) > 1 else -1
+        mine = pipes[1] if second == 0 else pipes[0]
+        for pair in pipes:
+            if pair != mine:
+                for fd in pair:
+                    os.close(fd)
+        _serve_jobs(mine, loaded if isinstance(loaded, BaseException) else
+                    _attempt(lambda: render.warm_renderer(size, mode, loaded)))
+        if second > 0:
+            os.waitpid(second, 0)
     except BaseException:
         status = 1
     finally:
         os._exit(status)
 
 
-def _ready(size: tuple[int, int], mode: str) -> Any:
-    """pyrender imported and a warmed-up context for frames of ``size`` (or the exception
-    that stopped it, raised again at the first job)."""
+def _attempt(work: Callable[[], Any]) -> Any:
+    """What ``work()`` returns, or the exception it raised (told to the parent with the
+    first job)."""
     try:
-        return render.warm_renderer(size, mode)
+        return work()
     except Exception as exc:  # noqa: BLE001 - told to the parent with its first job
         return exc
+
+
+def _serve_jobs(pipe: tuple[int, int], ready: Any) -> None:
+    """Render each job read from ``pipe``'s job end until it closes; the first with
+    ``ready`` (the warmed-up renderer, or the exception that stopped it)."""
+    jobs, out = os.fdopen(pipe[0], "rb"), os.fdopen(pipe[1], "wb")
+    while True:
+        try:
+            job = pickle.load(jobs)
+        except EOFError:
+            return
+        _serve(job, ready, out)
+        ready = None  # a context of its own for every later job, as in one process
 
 
 def _serve(job: tuple, ready: Any, out: BinaryIO) -> None:
     """Render one job, writing each frame, then ``D`` (or ``E`` and the error)."""
     scene, mode, view, size, stamp = job
     try:
-        if isinstance(ready, Exception):
+        if isinstance(ready, BaseException):
             raise ready
         for image in render.render_stream(scene, mode, view, size, list(range(scene.n_frames)),
                                           None, stamp, renderer=ready):

@@ -15,10 +15,10 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "skin2gltf"
 MAX_FUNCTION_LINES = 80
 #: Modules above the core: the command line and what drives it, the format modules, the
-#: renderer, its pyrender loader (offscreen) and its process (render_process), and the five that put evaluation and formats
-#: together for a command (the bake into a cache writer, the preview pipeline, the page, the
-#: inspect report with the validator's rules, the compressed delivery file checked against
-#: the input).
+#: renderer, its pyrender loader (offscreen) and its processes (render_process), and the five
+#: that put evaluation and formats together for a command (the bake into a cache writer, the
+#: preview pipeline, the page, the inspect report with the validator's rules, the compressed
+#: delivery file checked against the input).
 #: The core below them (rig, math, evaluation, deformers, playback, generators) imports none.
 UPPER = ("skin2gltf.cli", "skin2gltf.batch", "skin2gltf.workers", "skin2gltf.io",
          "skin2gltf.render", "skin2gltf.bake", "skin2gltf.preview", "skin2gltf.report",
