@@ -20,9 +20,11 @@ its message.
 
 Each child holds the read end of its job pipe: when this process closes them
 (:meth:`Worker.close`, or by exiting) the children exit, a child in the middle of a job when
-it next writes a frame. Their standard streams are ``/dev/null``. Where ``os.fork`` is
-missing, or OpenGL is imported already (a context made before a fork would not work in the
-child), :func:`start` gives None and the caller renders in its own process.
+it next writes a frame; a first child not done yet (this process failed before or during its
+job: a bad input) is killed, so that an error does not wait for pyrender's import. Their
+standard streams are ``/dev/null``. Where ``os.fork`` is missing, or OpenGL is imported
+already (a context made before a fork would not work in the child), :func:`start` gives
+None and the caller renders in its own process.
 """
 
 from __future__ import annotations
@@ -78,7 +80,8 @@ class Worker:
 
     def __init__(self, pid: int, pipes: list[tuple[BinaryIO, BinaryIO]]) -> None:
         self.pid, self.pipes = pid, pipes
-        self._finalizer = weakref.finalize(self, _reap, pid, pipes)
+        self.idle = [False]  # [True] once the children have done the jobs asked of them
+        self._finalizer = weakref.finalize(self, _reap, pid, pipes, self.idle)
 
     def frames(self, scene: render.PreviewScene, mode: str, view: Any, size: tuple[int, int],
                indices: Sequence[int], progress: Callable[[int, int], None] | None,
@@ -87,6 +90,7 @@ class Worker:
         rendered by the children (child k the frames ``indices[k::n]``), in order;
         ``progress(done, total)`` after each."""
         n = len(self.pipes)
+        self.idle[0] = False
         for k, (jobs, _results) in enumerate(self.pipes):
             mine = list(indices[k::n])
             job = (_cut(scene, mine), mode,
@@ -102,10 +106,12 @@ class Worker:
             if _read(results)[0] != b"D":
                 raise render.RendererUnavailable("the renderer's process sent more frames "
                                                  "than asked for")
+        self.idle[0] = True
 
     def close(self) -> None:
-        """End the children (they have finished their jobs, or stop at their next frame) and
-        reap the first (which reaps the second)."""
+        """End the children and reap the first: idle ones exit (the first reaps the second);
+        a first child still getting ready or in the middle of a job (this process gave up on
+        it) is killed, and the second stops at its next frame or when it is ready."""
         self._finalizer()
 
 
@@ -121,7 +127,7 @@ def _frame(results: BinaryIO, size: tuple[int, int]) -> np.ndarray:
     return np.frombuffer(payload, dtype=np.uint8).reshape(size[1], size[0], 3)
 
 
-def _reap(pid: int, pipes: list[tuple[BinaryIO, BinaryIO]]) -> None:
+def _reap(pid: int, pipes: list[tuple[BinaryIO, BinaryIO]], idle: list[bool]) -> None:
     for pair in pipes:
         for f in pair:
             try:
@@ -129,8 +135,12 @@ def _reap(pid: int, pipes: list[tuple[BinaryIO, BinaryIO]]) -> None:
             except OSError:
                 pass
     try:
+        if not idle[0]:
+            import signal
+
+            os.kill(pid, signal.SIGKILL)
         os.waitpid(pid, 0)
-    except ChildProcessError:
+    except (ChildProcessError, ProcessLookupError):
         pass
 
 

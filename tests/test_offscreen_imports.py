@@ -38,8 +38,8 @@ def linear_glb(tmp_path_factory):
 
 
 def test_a_still_preview_of_a_gltf_loads_no_trimesh_scipy_networkx_or_heat(linear_glb, tmp_path):
-    code = (
-        "import json, sys\n"
+    code = (  # OpenGL imported first: the preview renders in this process, not a forked child
+        "import json, sys\nimport OpenGL.GL\n"
         "from skin2gltf.cli import main\n"
         f"sys.argv = ['skin2gltf', 'preview', {str(linear_glb)!r}, '-o', "
         f"{str(tmp_path / 's.png')!r}, '--size', '64x48', '-q']\n"
