@@ -9,8 +9,10 @@ Usage: ``python bench/bench_render.py [--runs N]`` prints two tables and writes
    (after an untimed turn that writes the compiled-module caches, as an install has them):
    ``python -c "import pyrender"`` and a bare OSMesa frame (a fresh process that imports
    pyrender, renders a one-triangle scene once at the still's supersampled 1280x960 and
-   frees the context), and with the targets (1 s, 3 s). Each is the best of ``--runs`` (3)
-   runs, the commands taking turns run after run.
+   frees the context), and with the targets (1 s, 3 s). The monster's still and GIF are also
+   timed "in one process": a process that imported OpenGL before the command renders in
+   itself instead of in forked children (skin2gltf/render_process.py), as before them.
+   Each is the best of ``--runs`` (3) runs, the commands taking turns run after run.
 2. Frames in one process: medians over 5 runs, after a warm-up that pays for importing
    pyrender and compiling shaders (``first_call_seconds``).
 """
@@ -63,22 +65,29 @@ renderer.delete()
 """
 
 
-def preview(*args: object) -> list[str]:
-    return [sys.executable, "-c", "from skin2gltf.cli import main; main()", "preview",
+def preview(*args: object, one_process: bool = False) -> list[str]:
+    """``skin2gltf preview ARGS -q`` in a fresh process; with ``one_process``, one that has
+    imported OpenGL first, so it renders in itself (no render processes)."""
+    first = "import OpenGL.GL; " if one_process else ""
+    return [sys.executable, "-c", f"{first}from skin2gltf.cli import main; main()", "preview",
             *map(str, args), "-q"]
 
 
 def commands(folder: Path) -> dict[str, list[str] | None]:
     """What part 1 times: the floors, then the previews (None: its input is missing)."""
     cesium = SAMPLES / "CesiumMan.glb"
+    gif = ["--size", "320x240", "--end", f"{GIF_END:.6f}"]
     return {
         "import pyrender": [sys.executable, "-c", "import pyrender"],
         "bare OSMesa frame": [sys.executable, "-c", BARE_FRAME],
         "still CesiumMan 640x480": (preview(cesium, "-o", folder / "c.png")
                                     if cesium.is_file() else None),
         "still monster 640x480": preview(MONSTER, "-o", folder / "m.png"),
-        "GIF monster 58 frames 320x240": preview(MONSTER, "-o", folder / "m.gif", "--size",
-                                                 "320x240", "--end", f"{GIF_END:.6f}"),
+        "GIF monster 58 frames 320x240": preview(MONSTER, "-o", folder / "m.gif", *gif),
+        "  in one process: still monster": preview(MONSTER, "-o", folder / "m1.png",
+                                                   one_process=True),
+        "  in one process: GIF monster": preview(MONSTER, "-o", folder / "m1.gif", *gif,
+                                                 one_process=True),
     }
 
 

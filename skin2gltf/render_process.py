@@ -22,9 +22,9 @@ Each child holds the read end of its job pipe: when this process closes them
 (:meth:`Worker.close`, or by exiting) the children exit, a child in the middle of a job when
 it next writes a frame; a first child not done yet (this process failed before or during its
 job: a bad input) is killed, so that an error does not wait for pyrender's import. Their
-standard streams are ``/dev/null``. Where ``os.fork`` is missing, or OpenGL is imported
-already (a context made before a fork would not work in the child), :func:`start` gives
-None and the caller renders in its own process.
+standard streams are ``/dev/null``. Where ``os.fork`` is missing, this process may run on
+one CPU only, or OpenGL is imported already (a context made before a fork would not work in
+the child), :func:`start` gives None and the caller renders in its own process.
 """
 
 from __future__ import annotations
@@ -42,6 +42,7 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from . import render
+from .io.images import widen_pipe
 
 #: A message from the child: kind (``F`` frame, ``E`` error, ``D`` done) and payload length.
 _HEADER = struct.Struct("<cQ")
@@ -56,8 +57,8 @@ def start(size: tuple[int, int], mode: str = "shaded", processes: int = 1) -> Wo
     docstring). Two children share each job's frames, every other frame each, llvmpipe
     drawing in each one's own thread (``LP_NUM_THREADS=0``); one draws with llvmpipe's
     threads."""
-    if not hasattr(os, "fork") or any(m == "OpenGL" or m.startswith("OpenGL.")
-                                      for m in sys.modules):
+    if not hasattr(os, "fork") or _cpus() < 2 or any(
+            m == "OpenGL" or m.startswith("OpenGL.") for m in sys.modules):
         return None
     ends = [(os.pipe(), os.pipe()) for _ in range(processes)]  # per child: jobs, results
     pid = os.fork()
@@ -70,8 +71,16 @@ def start(size: tuple[int, int], mode: str = "shaded", processes: int = 1) -> Wo
     for (jobs_r, jobs_w), (out_r, out_w) in ends:
         os.close(jobs_r)
         os.close(out_w)
+        widen_pipe(out_r)
         pipes.append((os.fdopen(jobs_w, "wb"), os.fdopen(out_r, "rb")))
     return Worker(pid, pipes)
+
+
+
+def _cpus() -> int:
+    """The CPUs this process may run on (a child on the same one would only take turns)."""
+    affinity = getattr(os, "sched_getaffinity", None)
+    return len(affinity(0)) if affinity is not None else (os.cpu_count() or 1)
 
 
 class Worker:

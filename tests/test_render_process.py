@@ -139,3 +139,15 @@ def test_the_command_writes_the_bytes_it_writes_rendering_in_itself(rigid_glb, t
         assert done.returncode == 0, done.stderr
         outputs.append(((folder / args[1]).read_bytes(), done.stdout, done.stderr))
     assert outputs[0] == outputs[1]
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity") or len(os.sched_getaffinity(0)) < 2,
+                    reason="needs a process that may run on two CPUs, and to pin it to one")
+def test_no_child_on_one_cpu():
+    seen = _python("os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})\n"
+                   "one = render_process.start(SIZE)\n"
+                   "os.sched_setaffinity(0, set(range(os.cpu_count())))\n"
+                   "two = render_process.start(SIZE)\n"
+                   "print(json.dumps({'one': one is None, 'two': two is None}))\n"
+                   "two.close()\n")
+    assert seen == {"one": True, "two": False}

@@ -208,6 +208,23 @@ def _encode_gif(f: BinaryIO, frames: Iterator[np.ndarray], delays: list[int], pa
         raise Skin2GltfError(f"{path}: cannot write: the GIF encoder failed ({last})")
 
 
+#: Bytes a pipe that carries frames holds (Linux's default is 64 KB, a quarter of a 320x240
+#: frame; 1 MB is the most an ordinary user may ask for).
+PIPE_BYTES = 1 << 20
+
+
+def widen_pipe(fd: int) -> None:
+    """Let the pipe ``fd`` hold :data:`PIPE_BYTES`, so that a process writing frames into it
+    goes on while the reader is busy with the last one (Linux; elsewhere, or refused, the pipe
+    stays as it is). The bytes that pass are the same."""
+    import fcntl
+
+    try:
+        fcntl.fcntl(fd, getattr(fcntl, "F_SETPIPE_SZ", 1031), PIPE_BYTES)
+    except OSError:
+        pass
+
+
 def _feed(cmd: list[str], chunks: Iterable[bytes], stdout: Any,
           env: dict[str, str] | None = None) -> tuple[int, str]:
     """Run an encoder ``cmd`` in its own process group (a Ctrl-C reaches us, and we stop it)
@@ -217,6 +234,7 @@ def _feed(cmd: list[str], chunks: Iterable[bytes], stdout: Any,
     with tempfile.TemporaryFile() as err:
         p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=stdout, stderr=err, env=env,
                              process_group=0)
+        widen_pipe(p.stdin.fileno())  # type: ignore[union-attr]
         try:
             try:
                 for chunk in chunks:
