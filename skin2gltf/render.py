@@ -1115,14 +1115,18 @@ def _offscreen_renderer(pyrender, size: tuple[int, int]) -> Any:
         raise RendererUnavailable(f"cannot create an offscreen OpenGL context: {exc!r}") from exc
 
 
-def warm_renderer(size: tuple[int, int], mode: str = "shaded", pyrender: Any = None) -> Any:
+def warm_renderer(size: tuple[int, int], mode: str = "shaded", pyrender: Any = None,
+                  draw: bool = True) -> Any:
     """An offscreen renderer for frames of ``size`` that has drawn, once, a small scene of
     ``mode`` (a triangle over the floor, its skeleton, the time stamp): its shader programs,
-    and llvmpipe's code for them, are compiled, and the stamp's font is loaded. Give it to
-    :func:`render_stream` for the same ``size`` (and, to gain most, ``mode``). ``pyrender``:
-    what :func:`import_pyrender` gave, if it was called already."""
+    and llvmpipe's code for them, are compiled, and the stamp's font is loaded (not with
+    ``draw`` False: the context alone). Give it to :func:`render_stream` for the same
+    ``size`` (and, to gain most, ``mode``). ``pyrender``: what :func:`import_pyrender` gave,
+    if it was called already."""
     pyrender = pyrender or import_pyrender()
     renderer = _offscreen_renderer(pyrender, size)
+    if not draw:
+        return renderer
     try:
         tiny = PreviewScene(faces=[[0, 1, 2]], positions=[[[0, 0, 0], [1, 0, 0], [0, 1, 0]]],
                             times=[0.0], colors=[[1, 0, 0], [0, 1, 0], [0, 0, 1]],

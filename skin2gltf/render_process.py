@@ -8,7 +8,9 @@ package already) while it holds no OpenGL state. The child imports pyrender
 (:func:`skin2gltf.render.import_pyrender`); asked for two, it forks the second child then,
 before either makes an OpenGL context. Each makes an offscreen context of the size the
 preview asked for and draws a small scene in it once (:func:`skin2gltf.render.warm_renderer`),
-which compiles the shader programs and llvmpipe's code for them, then waits for a job.
+which compiles the shader programs and llvmpipe's code for them, then waits for a job (a
+child whose job is there already when pyrender is imported, the rig having been read
+first, renders it straight away).
 :meth:`Worker.frames` sends each child its share of a job: its frames of a
 :class:`~skin2gltf.render.PreviewScene`, with their cameras (fitted here, over the whole
 clip); each child renders them with :func:`skin2gltf.render.render_stream`, the in-process
@@ -196,14 +198,23 @@ def _child(pipes: list[tuple[int, int]], size: tuple[int, int], mode: str) -> No
             if pair != mine:
                 for fd in pair:
                     os.close(fd)
-        _serve_jobs(mine, loaded if isinstance(loaded, BaseException) else
-                    _attempt(lambda: render.warm_renderer(size, mode, loaded)))
+        # A job waiting already (the rig read first) is not kept waiting by the small scene.
+        ready = loaded if isinstance(loaded, BaseException) else _attempt(
+            lambda: render.warm_renderer(size, mode, loaded, draw=not _waiting(mine[0])))
+        _serve_jobs(mine, ready)
         if second > 0:
             os.waitpid(second, 0)
     except BaseException:
         status = 1
     finally:
         os._exit(status)
+
+
+def _waiting(fd: int) -> bool:
+    """Whether the pipe ``fd`` has something to read (or is closed) now."""
+    import select
+
+    return bool(select.select([fd], [], [], 0)[0])
 
 
 def _attempt(work: Callable[[], Any]) -> Any:
@@ -217,7 +228,7 @@ def _attempt(work: Callable[[], Any]) -> Any:
 
 def _serve_jobs(pipe: tuple[int, int], ready: Any) -> None:
     """Render each job read from ``pipe``'s job end until it closes; the first with
-    ``ready`` (the warmed-up renderer, or the exception that stopped it)."""
+    ``ready`` (the renderer made for it, or the exception that stopped it)."""
     jobs, out = os.fdopen(pipe[0], "rb"), os.fdopen(pipe[1], "wb")
     while True:
         try:

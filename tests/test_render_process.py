@@ -46,6 +46,8 @@ mode, processes, indices = sys.argv[1], int(sys.argv[2]), json.loads(sys.argv[3]
 worker = render_process.start(SIZE, mode, processes=processes)
 assert worker is not None
 view = render._build_view(scene, "three-quarter", SIZE)
+import time
+time.sleep(float(sys.argv[4]))  # long enough, the children draw their small scene first
 seen = []
 got = list(worker.frames(scene, mode, view, SIZE, indices, lambda d, n: seen.append((d, n)),
                          True))
@@ -59,12 +61,16 @@ print(json.dumps({"equal": [bool(np.array_equal(a, b)) for a, b in zip(got, alon
 """
 
 
-@pytest.mark.parametrize(("mode", "processes"), [("shaded", 1), ("shaded", 2),
-                                                 ("skeleton", 2), ("weights", 2)])
-def test_frames_from_the_children_are_the_frames_rendered_in_one_process(mode, processes):
+@pytest.mark.parametrize(("mode", "processes", "wait"), [
+    ("shaded", 1, 0.0), ("shaded", 2, 0.0), ("skeleton", 2, 0.0), ("weights", 2, 0.0),
+    ("shaded", 2, 4.0), ("skeleton", 1, 4.0)])
+def test_frames_from_the_children_are_the_frames_rendered_in_one_process(mode, processes, wait):
+    """Asked at once, a child renders the job as soon as pyrender is imported; asked later,
+    after drawing its small warm-up scene in the same context."""
     indices = [0, 3, 1, 6, 5]  # out of order: each child its share, taken back in order
     code = FRAMES_BOTH_WAYS.replace("sys.argv[1]", repr(mode)).replace(
-        "int(sys.argv[2])", str(processes)).replace("sys.argv[3]", repr(json.dumps(indices)))
+        "int(sys.argv[2])", str(processes)).replace("sys.argv[3]", repr(json.dumps(indices))
+                                                    ).replace("sys.argv[4]", repr(str(wait)))
     seen = _python(code)
     assert seen["count"] == len(indices)
     assert seen["equal"] == [True] * len(indices)
