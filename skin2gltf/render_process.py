@@ -26,7 +26,8 @@ it next writes a frame; a first child not done yet (this process failed before o
 job: a bad input) is killed, so that an error does not wait for pyrender's import. Their
 standard streams are ``/dev/null``. Where ``os.fork`` is missing, this process may run on
 one CPU only, or OpenGL is imported already (a context made before a fork would not work in
-the child), :func:`start` gives None and the caller renders in its own process.
+the child), and for a single child when no CPU is idle at the moment (it would take turns
+with this process), :func:`start` gives None and the caller renders in its own process.
 """
 
 from __future__ import annotations
@@ -56,12 +57,15 @@ _RAISED: dict[str, type[BaseException]] = {"ValueError": ValueError,
 def start(size: tuple[int, int], mode: str = "shaded", processes: int = 1) -> Worker | None:
     """A :class:`Worker` of ``processes`` (1 or 2) children for frames of ``size`` (width,
     height) in ``mode``, started now; None where a child cannot be forked (see the module
-    docstring). Two children share each job's frames, every other frame each, llvmpipe
+    docstring), or for one child when no CPU is idle now (it gains only beside this
+    process). Two children share each job's frames, every other frame each, llvmpipe
     drawing in each one's own thread (``LP_NUM_THREADS=0``); one draws with llvmpipe's
     threads."""
     if not hasattr(os, "fork") or _cpus() < 2 or any(
             m == "OpenGL" or m.startswith("OpenGL.") for m in sys.modules):
         return None
+    if processes == 1 and not _spare_cpu():
+        return None  # the child's import would take turns with this process's reading
     ends = [(os.pipe(), os.pipe()) for _ in range(processes)]  # per child: jobs, results
     pid = os.fork()
     if pid == 0:  # the first child: never returns
@@ -74,6 +78,7 @@ def start(size: tuple[int, int], mode: str = "shaded", processes: int = 1) -> Wo
         os.close(jobs_r)
         os.close(out_w)
         widen_pipe(out_r)
+        widen_pipe(jobs_w)
         pipes.append((os.fdopen(jobs_w, "wb"), os.fdopen(out_r, "rb")))
     return Worker(pid, pipes)
 
@@ -83,6 +88,17 @@ def _cpus() -> int:
     """The CPUs this process may run on (a child on the same one would only take turns)."""
     affinity = getattr(os, "sched_getaffinity", None)
     return len(affinity(0)) if affinity is not None else (os.cpu_count() or 1)
+
+
+def _spare_cpu() -> bool:
+    """Whether a CPU is idle now: fewer tasks ready to run than CPUs, this process among them
+    (the fourth field of Linux's ``/proc/loadavg``; elsewhere, assumed so)."""
+    try:
+        with open("/proc/loadavg") as f:
+            running = int(f.read().split()[3].split("/")[0])
+    except (OSError, ValueError, IndexError):
+        return True
+    return running < _cpus()
 
 
 class Worker:

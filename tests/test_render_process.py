@@ -30,6 +30,7 @@ rig = cylinder()
 clip = rig.animations[0]
 scene = render.PreviewScene(**scene_arrays(rig, clip, np.linspace(0.0, clip.duration, 7)))
 SIZE = (64, 48)
+render_process._spare_cpu = lambda: True  # one child even when the machine is busy
 """
 
 
@@ -111,6 +112,15 @@ def test_a_renderer_that_cannot_start_says_so_as_it_does_in_one_process(processe
     assert seen["reaped"]
 
 
+def test_one_child_only_beside_an_idle_cpu():
+    seen = _python("render_process._spare_cpu = lambda: False\n"
+                   "one = render_process.start(SIZE)\n"
+                   "two = render_process.start(SIZE, processes=2)\n"
+                   "print(json.dumps({'one': one is None, 'two': two is None}))\n"
+                   "two.close()\n")
+    assert seen == {"one": True, "two": False}
+
+
 def test_no_child_once_opengl_is_imported():
     import OpenGL  # noqa: F401 - what the check looks for
 
@@ -134,8 +144,9 @@ def rigid_glb(tmp_path_factory):
 def test_the_command_writes_the_bytes_it_writes_rendering_in_itself(rigid_glb, tmp_path, args):
     env = {**os.environ, "PYOPENGL_PLATFORM": "osmesa"}
     outputs = []
-    for first in ("", "import OpenGL.GL\n"):
-        folder = tmp_path / ("in" if first else "forked")
+    forked = "from skin2gltf import render_process\nrender_process._spare_cpu = lambda: True\n"
+    for first in (forked, "import OpenGL.GL\n"):
+        folder = tmp_path / ("forked" if first is forked else "in")
         folder.mkdir()
         argv = ["preview", str(rigid_glb), *args, "--size", "64x48", "-q"]
         code = (f"{first}import sys\nfrom skin2gltf.cli import main\n"
