@@ -461,6 +461,10 @@ def _rendered(rig: Rig, arrays: list[dict], labels: list[str], shown: list[int],
     :class:`~skin2gltf.render.FrameStream` that renders them as they are taken."""
     from . import render
 
+    worker = view.get("worker")
+    if worker is not None:  # its children compute the normals while the camera is fitted
+        for a in arrays:
+            worker.prefetch(a["positions"], a["faces"], shown, view["mode"])
     track = arrays[0]["positions"].mean(axis=1)
     total = len(arrays) * len(shown)
     with _renderer_errors():
@@ -478,7 +482,6 @@ def _rendered(rig: Rig, arrays: list[dict], labels: list[str], shown: list[int],
 
             streams.append(render.iter_frames(scene, camera_motion=motion,
                                               frame_indices=shown, progress=step, **view))
-    worker = view.get("worker")
     if stream and len(streams) == 1 and sheet is None:
         return render.FrameStream(len(shown), _converted(streams[0], worker))
     with _renderer_errors():

@@ -40,6 +40,7 @@ __all__ = [
     "camera_path",
     "contact_sheet",
     "extremes",
+    "frame_normals",
     "import_pyrender",
     "iter_frames",
     "page_view",
@@ -1086,10 +1087,12 @@ def iter_frames(scene: PreviewScene, mode: str = "shaded", size: tuple[int, int]
 
 def render_stream(scene: PreviewScene, mode: str, view: _View, size: tuple[int, int],
                   indices: list[int], progress: Callable[[int, int], None] | None,
-                  stamp: bool, renderer: Any = None) -> Iterator[np.ndarray]:
+                  stamp: bool, renderer: Any = None,
+                  normals: Sequence[np.ndarray] | None = None) -> Iterator[np.ndarray]:
     """The frames ``indices`` of ``scene`` seen through ``view`` (:func:`_build_view`), one
     image at a time, in one offscreen context: ``renderer``'s (from :func:`warm_renderer`
-    for this ``size``), or one made now; freed at the end."""
+    for this ``size``), or one made now; freed at the end. ``normals``: each frame's
+    :func:`frame_normals`, if computed already."""
     if not indices:
         if renderer is not None:
             offscreen.close(renderer)
@@ -1097,7 +1100,7 @@ def render_stream(scene: PreviewScene, mode: str, view: _View, size: tuple[int, 
     pyrender = import_pyrender()
     ss = _supersampling(*size)
     pscene, cam_node = _static_scene(pyrender, view, mode)
-    frames = _Frames(pyrender, scene, mode, view)
+    frames = _Frames(pyrender, scene, mode, view, normals)
     if renderer is None:
         renderer = _offscreen_renderer(pyrender, size)
     try:
@@ -1197,12 +1200,24 @@ def _static_scene(pyrender, view: _View, mode: str) -> tuple[Any, Any]:
     return pscene, cam_node
 
 
+def frame_normals(positions: np.ndarray, faces: np.ndarray, mode: str
+                  ) -> list[np.ndarray] | None:
+    """The vertex normals ``mode`` draws each frame of ``positions`` (F, V, 3) with, for
+    :func:`render_stream`'s ``normals``: what it computes frame by frame (None for a mode
+    that draws none)."""
+    if mode == "weights" or not len(faces):
+        return None
+    return [vertex_normals(p, faces) for p in positions]
+
+
 class _Frames:
     """What one frame of a clip draws in a render mode: the mesh posed at that frame (and the
     skeleton in ``skeleton`` mode), with the materials and index arrays made once per clip."""
 
-    def __init__(self, pyrender, scene: PreviewScene, mode: str, view: _View) -> None:
+    def __init__(self, pyrender, scene: PreviewScene, mode: str, view: _View,
+                 normals: Sequence[np.ndarray] | None = None) -> None:
         self.pyrender, self.scene, self.mode, self.view = pyrender, scene, mode, view
+        self.normals = normals  # each frame's vertex_normals, if computed already
         self.faces32 = scene.faces.astype(np.uint32)
         if mode == "weights":
             src, w, faces, colours = _crisp_colour_mesh(scene.faces, scene.colors)
@@ -1232,7 +1247,8 @@ class _Frames:
             crisp_pos = np.einsum("vk,vkc->vc", w, pos[src])
             return [dict(positions=crisp_pos, color_0=colours, indices=crisp_faces32,
                          material=mats[0])]
-        nrm = vertex_normals(pos, scene.faces)
+        nrm = (vertex_normals(pos, scene.faces) if self.normals is None
+               else self.normals[fi])
         if mode == "shaded" and scene.looks:
             return _look_parts(self.pyrender, scene, pos, nrm, faces32, self.look_cache)
         parts = [dict(positions=pos, normals=nrm, indices=faces32, material=mats[0])]

@@ -109,6 +109,34 @@ class Worker:
         self.pid, self.pipes = pid, pipes
         self.idle = [False]  # [True] once the children have done the jobs asked of them
         self._finalizer = weakref.finalize(self, _reap, pid, pipes, self.idle)
+        #: What :meth:`prefetch` sent, in order: (positions, frames, mode) of each.
+        self.prefetched: list[tuple[np.ndarray, tuple[int, ...], str]] = []
+
+    def prefetch(self, positions: np.ndarray, faces: np.ndarray, indices: Sequence[int],
+                 mode: str) -> None:
+        """Send each child the posed vertices ``positions`` (F, V, 3) of its share of the
+        frames ``indices`` now, before the camera is fitted: it computes their vertex
+        normals (:func:`skin2gltf.render.frame_normals`) while this process frames the clip,
+        and :meth:`frames` for a scene of these same ``positions``, frames and ``mode`` uses
+        them."""
+        n = len(self.pipes)
+        for k, (jobs, _results) in enumerate(self.pipes):
+            mine = np.asarray(indices[k::n], dtype=np.int64)
+            pickle.dump(("normals", positions[mine], np.asarray(faces), mode), jobs,
+                        protocol=pickle.HIGHEST_PROTOCOL)
+            jobs.flush()
+        self.prefetched.append((positions, tuple(int(i) for i in indices), mode))
+
+    def _prefetched_for(self, scene: render.PreviewScene, indices: Sequence[int],
+                        mode: str) -> int | None:
+        """How many of the normals sent before to let go, the last one to use for this job
+        (None: none of them is this job's; they stay)."""
+        wanted = tuple(int(i) for i in indices)
+        for k, (positions, frames, sent_mode) in enumerate(self.prefetched):
+            if positions is scene.positions and frames == wanted and sent_mode == mode:
+                del self.prefetched[:k + 1]
+                return k + 1
+        return None
 
     def frames(self, scene: render.PreviewScene, mode: str, view: Any, size: tuple[int, int],
                indices: Sequence[int], progress: Callable[[int, int], None] | None,
@@ -118,9 +146,10 @@ class Worker:
         ``progress(done, total)`` after each."""
         n = len(self.pipes)
         self.idle[0] = False
+        prefetched = self._prefetched_for(scene, indices, mode)
         for k, (jobs, _results) in enumerate(self.pipes):
             mine = list(indices[k::n])
-            job = (_cut(scene, mine), mode,
+            job = ("job", prefetched, _cut(scene, mine), mode,
                    dataclasses.replace(view, poses=view.poses[np.asarray(mine, dtype=np.int64)]),
                    size, stamp)
             pickle.dump(job, jobs, protocol=pickle.HIGHEST_PROTOCOL)
@@ -243,26 +272,37 @@ def _attempt(work: Callable[[], Any]) -> Any:
 
 
 def _serve_jobs(pipe: tuple[int, int], ready: Any) -> None:
-    """Render each job read from ``pipe``'s job end until it closes; the first with
-    ``ready`` (the renderer made for it, or the exception that stopped it)."""
+    """Compute the normals sent ahead (:meth:`Worker.prefetch`) and render each job read
+    from ``pipe``'s job end until it closes; the first job with ``ready`` (the renderer made
+    for it, or the exception that stopped it)."""
     jobs, out = os.fdopen(pipe[0], "rb"), os.fdopen(pipe[1], "wb")
+    normals: list[Any] = []
     while True:
         try:
-            job = pickle.load(jobs)
+            message = pickle.load(jobs)
         except EOFError:
             return
-        _serve(job, ready, out)
+        if message[0] == "normals":
+            found = _attempt(lambda message=message: render.frame_normals(*message[1:]))
+            normals.append(None if isinstance(found, BaseException) else found)
+            continue
+        mine = None
+        if message[1] is not None:  # let go of those sent ahead of it, use the last
+            mine = normals[message[1] - 1]
+            del normals[:message[1]]
+        _serve(message[2:], ready, out, mine)
         ready = None  # a context of its own for every later job, as in one process
 
 
-def _serve(job: tuple, ready: Any, out: BinaryIO) -> None:
-    """Render one job, writing each frame, then ``D`` (or ``E`` and the error)."""
+def _serve(job: tuple, ready: Any, out: BinaryIO, normals: Any = None) -> None:
+    """Render one job (with its frames' ``normals``, if computed ahead), writing each frame,
+    then ``D`` (or ``E`` and the error)."""
     scene, mode, view, size, stamp = job
     try:
         if isinstance(ready, BaseException):
             raise ready
         for image in render.render_stream(scene, mode, view, size, list(range(scene.n_frames)),
-                                          None, stamp, renderer=ready):
+                                          None, stamp, renderer=ready, normals=normals):
             data = np.ascontiguousarray(image, dtype=np.uint8).tobytes()
             out.write(_HEADER.pack(b"F", len(data)))
             out.write(data)

@@ -49,6 +49,10 @@ assert worker is not None
 view = render._build_view(scene, "three-quarter", SIZE)
 import time
 time.sleep(float(sys.argv[4]))  # long enough, the children draw their small scene first
+if "stale" in sys.argv[5]:  # another scene's normals sent ahead: not this job's
+    worker.prefetch(scene.positions * [1.0, 2.0, 1.0], scene.faces, indices, mode)
+if "ahead" in sys.argv[5]:
+    worker.prefetch(scene.positions, scene.faces, indices, mode)
 seen = []
 got = list(worker.frames(scene, mode, view, SIZE, indices, lambda d, n: seen.append((d, n)),
                          True))
@@ -62,16 +66,21 @@ print(json.dumps({"equal": [bool(np.array_equal(a, b)) for a, b in zip(got, alon
 """
 
 
-@pytest.mark.parametrize(("mode", "processes", "wait"), [
-    ("shaded", 1, 0.0), ("shaded", 2, 0.0), ("skeleton", 2, 0.0), ("weights", 2, 0.0),
-    ("shaded", 2, 4.0), ("skeleton", 1, 4.0)])
-def test_frames_from_the_children_are_the_frames_rendered_in_one_process(mode, processes, wait):
+@pytest.mark.parametrize(("mode", "processes", "wait", "normals"), [
+    ("shaded", 1, 0.0, ""), ("shaded", 2, 0.0, ""), ("skeleton", 2, 0.0, ""),
+    ("weights", 2, 0.0, "ahead"), ("shaded", 2, 4.0, "stale ahead"), ("skeleton", 1, 4.0, ""),
+    ("wireframe", 2, 0.0, "ahead"), ("shaded", 1, 0.0, "stale")])
+def test_frames_from_the_children_are_the_frames_rendered_in_one_process(mode, processes, wait,
+                                                                         normals):
     """Asked at once, a child renders the job as soon as pyrender is imported; asked later,
-    after drawing its small warm-up scene in the same context."""
+    after drawing its small warm-up scene in the same context; with the vertex normals sent
+    ahead, or another scene's (which it must not use)."""
     indices = [0, 3, 1, 6, 5]  # out of order: each child its share, taken back in order
     code = FRAMES_BOTH_WAYS.replace("sys.argv[1]", repr(mode)).replace(
         "int(sys.argv[2])", str(processes)).replace("sys.argv[3]", repr(json.dumps(indices))
-                                                    ).replace("sys.argv[4]", repr(str(wait)))
+                                                    ).replace("sys.argv[4]", repr(str(wait))
+                                                              ).replace("sys.argv[5]",
+                                                                        repr(normals))
     seen = _python(code)
     assert seen["count"] == len(indices)
     assert seen["equal"] == [True] * len(indices)
