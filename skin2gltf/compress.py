@@ -16,9 +16,16 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .dtypes import F64
+from .dtypes import F64, I64
 from .evaluate import matrices
-from .keyerror import Poser, error_times, key_times, measure_count, spread_times
+from .keyerror import (
+    Poser,
+    error_times,
+    key_times,
+    measure_count,
+    mesh_part,
+    spread_times,
+)
 from .quantized import (
     POSITION_BITS,
     Geometry,
@@ -32,13 +39,17 @@ from .quantized import (
 from .rig import Animation, Rig
 from .skinning import flat_view, morph_weights
 
-#: Float64 bytes of posed vertices held at a time while measuring.
-_CHUNK_BYTES = 32 * 2**20
-#: Vertex poses (vertices x times of one clip) from which a measurement takes the compiled
-#: kernel (:mod:`skin2gltf.fastcheck`), which pays for numba's import (about half a second).
-COMPILED_POSES = 1_000_000
-#: Times posed at once by the compiled kernel (their matrices are all it holds).
+#: Vertex poses (vertices x times, over every clip) from which a measurement takes the
+#: compiled kernel (:mod:`skin2gltf.fastcheck`). Importing numba and loading the kernel from
+#: its cache take about a second (numba's registries import scipy.linalg), and the kernel
+#: poses a vertex about a fifth faster than the products of :func:`_posed_rows` on one BLAS
+#: thread (RobotExpressive, 7k vertices at 950 times: 0.27 s and 0.33 s of CPU): it pays from
+#: about a hundred million poses.
+COMPILED_POSES = 100_000_000
+#: Times posed at once while measuring (their matrices are all that is held per time).
 _KERNEL_TIMES = 256
+#: Float64 bytes of posed vertices (frames x 3 x vertices) held at a time while measuring.
+_POSED_BYTES = 4 * 2**20
 
 
 # --- measuring ------------------------------------------------------------------------------------
@@ -51,11 +62,6 @@ def measure_times(reference: Animation, clip: Animation, rig: Rig) -> F64:
     grid = error_times(reference, clip)
     count = measure_count(rig)
     return grid if grid.size <= count else spread_times(grid, count)
-
-
-def _chunks(times: F64, vertices: int) -> list[F64]:
-    step = max(1, _CHUNK_BYTES // max(1, 48 * vertices))
-    return [times[a:a + step] for a in range(0, times.size, step)]
 
 
 def _compiled(poses: int):
@@ -83,23 +89,77 @@ def _kernel_distance(kernel, a: Rig, clip_a: Animation, b: Rig, clip_b: Animatio
     return worst, diagonal
 
 
-def worst_distance(a: Poser, clip_a: Animation, b: Poser, clip_b: Animation, times: F64
-                   ) -> tuple[float, float]:
-    """The largest distance of any vertex between rig ``a`` playing ``clip_a`` and rig ``b``
-    playing ``clip_b`` (posers of flat views of rigs with the same meshes, vertex for vertex)
-    at ``times``, and the bounding-box diagonal of ``a``'s vertices there, posed with numpy
+def _stacked(mats: F64, used: I64) -> F64:
+    """Skinning matrices (F, J, 3, 4) of the joints ``used`` as one (3F, 4U) array: frame f's
+    row i of joint u's matrix in row 3f + i, columns 4u to 4u + 3."""
+    return np.ascontiguousarray(mats[:, used].transpose(0, 2, 1, 3).reshape(3 * mats.shape[0],
+                                                                            -1))
+
+
+def _posed_rows(stacked: F64, ws: list[F64], scale: F64 | None, rows: slice) -> F64:
+    """The vertices ``rows`` of one block of a mesh's rows ``ws`` (``W0`` and each morph
+    target's ``W_i``, :func:`skin2gltf.keyerror.mesh_part`) posed by the ``stacked`` matrices
+    (:func:`_stacked`) and morph weights ``scale`` (3F, T: each frame's thrice) or None:
+    (3F, V'), coordinate i of frame f in row 3f + i, a column per vertex, so that the products
+    and the sums over coordinates run along contiguous rows."""
+    out = stacked @ ws[0][rows].T
+    for i, w in enumerate(ws[1:]):
+        if scale is not None and i < scale.shape[1]:
+            out += (stacked @ w[rows].T) * scale[:, i, None]
+    return out
+
+
+def _row_steps(part: tuple, frames: int) -> list[tuple[list[F64], slice]]:
+    """The blocks of a mesh's ``part`` as (rows, vertices) of at most :data:`_POSED_BYTES`
+    when posed at ``frames`` times."""
+    step = max(1, _POSED_BYTES // (24 * max(1, frames)))
+    return [(ws, slice(v, min(v + step, r1 - r0))) for r0, r1, ws in part[1]
+            for v in range(0, r1 - r0, step)]
+
+
+def _repeated(morph: F64 | None) -> F64 | None:
+    return None if morph is None else np.repeat(morph, 3, axis=0)
+
+
+def _paired_rows(a: Rig, b: Rig) -> list[tuple[I64, tuple, tuple]]:
+    """Per mesh of flat views ``a`` and ``b`` (the same meshes, vertex for vertex): the joints
+    either moves it by, and each one's rows over them (blocks of the same vertices)."""
+    out = []
+    for ma, mb in zip(a.meshes, b.meshes, strict=True):
+        used = np.union1d(ma.joints[ma.weights != 0.0], mb.joints[mb.weights != 0.0])
+        out.append((used, mesh_part(ma, used), mesh_part(mb, used)))
+    return out
+
+
+def worst_distance(a: Rig, clip_a: Animation, b: Rig, clip_b: Animation, times: F64,
+                   rows: list[tuple[I64, tuple, tuple]] | None = None) -> tuple[float, float]:
+    """The largest distance of any vertex between flat view ``a`` playing ``clip_a`` and flat
+    view ``b`` playing ``clip_b`` (the same meshes, vertex for vertex) at ``times``, and the
+    bounding-box diagonal of ``a``'s vertices there; every vertex posed at every time, by
+    products on their rows (``rows``: :func:`_paired_rows`, made when not given)
     (:func:`_kernel_distance` is the same by the compiled kernel)."""
-    vertices = sum(m.positions.shape[0] for m in a.rig.meshes)
+    rows = _paired_rows(a, b) if rows is None else rows
     worst, lo, hi = 0.0, np.full(3, np.inf), np.full(3, -np.inf)
-    for t in _chunks(np.asarray(times, np.float64), vertices):
-        for xa, xb in zip(a.positions(clip_a, t), b.positions(clip_b, t), strict=True):
-            if not xa.size:
-                continue
-            worst = max(worst, float(np.sqrt(np.einsum("fvi,fvi->fv", xa - xb, xa - xb).max())))
-            flat = xa.reshape(-1, 3)
-            lo, hi = np.minimum(lo, flat.min(axis=0)), np.maximum(hi, flat.max(axis=0))
+    times = np.asarray(times, np.float64)
+    for s in range(0, times.size, _KERNEL_TIMES):
+        t = times[s:s + _KERNEL_TIMES]
+        ma, mb = matrices(a, clip_a, t)[1][..., :3, :], matrices(b, clip_b, t)[1][..., :3, :]
+        wa, wb = morph_weights(a, clip_a, t), morph_weights(b, clip_b, t)
+        for k, (used, pa, pb) in enumerate(rows):
+            if not used.size:
+                continue  # no joint moves it: both pose it at the origin
+            sa, sb, ca, cb = _stacked(ma, used), _stacked(mb, used), _repeated(wa[k]), \
+                _repeated(wb[k])
+            for (ws_a, v), (ws_b, _) in zip(_row_steps(pa, t.size), _row_steps(pb, t.size),
+                                            strict=True):
+                xa = _posed_rows(sa, ws_a, ca, v)
+                d = _posed_rows(sb, ws_b, cb, v) - xa
+                d *= d
+                worst = max(worst, float((d[0::3] + d[1::3] + d[2::3]).max()))
+                lo = np.minimum(lo, [xa[i::3].min() for i in range(3)])
+                hi = np.maximum(hi, [xa[i::3].max() for i in range(3)])
     diagonal = float(np.linalg.norm(hi - lo)) if np.all(hi >= lo) else 0.0
-    return worst, diagonal
+    return float(np.sqrt(worst)), diagonal
 
 
 @dataclass
@@ -133,10 +193,10 @@ def delivery_errors(reference: Rig, delivered: Rig, most: int | None = None
     vertices = sum(m.positions.shape[0] for m in reference.meshes)
     kernel = _compiled(vertices * sum(t.size for t in grids))
     fa, fb = flat_view(reference), flat_view(delivered)
-    pa, pb = (None, None) if kernel is not None else (Poser(fa), Poser(fb))
+    rows = _paired_rows(fa, fb) if kernel is None else None
     for (ref, clip), times in zip(pairs, grids, strict=True):
-        worst, diagonal = (_kernel_distance(kernel, fa, ref, fb, clip, times) if pa is None
-                           else worst_distance(pa, ref, pb, clip, times))
+        worst, diagonal = (_kernel_distance(kernel, fa, ref, fb, clip, times) if rows is None
+                           else worst_distance(fa, ref, fb, clip, times, rows))
         out.append(DeliveryError(ref.title, worst, diagonal, int(times.size)))
     return out
 
@@ -219,42 +279,68 @@ class MeshErrors:
     mesh of ``reference`` (M,), the largest distance of any of its vertices between
     ``reference`` and ``candidate`` (the same skeleton and meshes, vertex for vertex, e.g.
     stored with fewer bits), both playing ``reference``'s clips, at up to :data:`CHOOSE_TIMES`
-    key times of each and at rest. The skinning matrices and morph weights, the same for both,
-    are computed once; the vertices by the compiled kernel for large work
-    (:data:`COMPILED_POSES`), else posed with numpy."""
+    key times of each and at rest.
+
+    Both play the same matrices and morph weights, so neither is posed: skinning is linear in
+    the rows of the product that poses a mesh (:class:`skin2gltf.keyerror.Poser`: weight
+    times rest point, per joint, and the same for each morph target's deltas), and the
+    candidate's vertices less the reference's are one product on the difference of their rows
+    (:func:`_moved_by`). The matrices (of every clip's times, stacked) and the reference's rows
+    are made once; a mesh the candidate stores as the reference does moves by 0."""
 
     def __init__(self, reference: Rig) -> None:
         self.flat = flat_view(reference)
         clips = [*reference.animations, Animation(None)]
         self.times = [(a, dense_key_times(a)) for a in clips]
-        vertices = sum(m.positions.shape[0] for m in reference.meshes)
-        poses = vertices * sum(t.size for _, t in self.times)
-        self.kernel = _compiled(poses)
-        self.poses = [(matrices(self.flat, a, t)[1], morph_weights(self.flat, a, t))
-                      for a, t in self.times] if self.kernel is not None else None
-        self.poser = Poser(self.flat) if self.kernel is None else None
-        #: Posed with numpy: the reference's vertices, kept while they take under
-        #: :data:`_CHUNK_BYTES` x 4 (each call then poses the candidate only).
-        self.posed = [self.poser.positions(a, t) for a, t in self.times] if (
-            self.poser is not None and 24 * poses <= 4 * _CHUNK_BYTES) else None
+        mats = [matrices(self.flat, a, t)[1][..., :3, :] for a, t in self.times]
+        self.mats = np.concatenate(mats) if mats else np.zeros((0, 0, 3, 4))
+        morphs = [morph_weights(self.flat, a, t) for a, t in self.times]
+        self.morph = [None if m[0] is None else np.concatenate(m)
+                      for m in zip(*morphs, strict=True)]
+        self.used = [np.unique(m.joints[m.weights != 0.0]) for m in self.flat.meshes]
+        self._rows: dict[tuple[int, bytes], object] = {}
+        self._stacked: dict[bytes, F64] = {}
 
     def __call__(self, candidate: Rig) -> F64:
         fb = flat_view(candidate)
         worst = np.zeros(len(self.flat.meshes))
-        if self.kernel is not None:
-            for mats, morph in self.poses:
-                got = [self.kernel.worst_and_box(xa, mats, morph[k], xb, mats, morph[k])[0]
-                       for k, (xa, xb) in enumerate(zip(self.flat.meshes, fb.meshes,
-                                                        strict=True))]
-                worst = np.maximum(worst, got)
-            return worst
-        pb = Poser(fb)
-        for i, (a, t) in enumerate(self.times):
-            ref = self.posed[i] if self.posed is not None else self.poser.positions(a, t)
-            got = [float(np.sqrt(np.einsum("fvi,fvi->fv", xa - xb, xa - xb).max()))
-                   if xa.size else 0.0 for xa, xb in zip(ref, pb.positions(a, t), strict=True)]
-            worst = np.maximum(worst, got)
+        for k, (ma, mb) in enumerate(zip(self.flat.meshes, fb.meshes, strict=True)):
+            if ma.positions.size and self.mats.size and not _stored_alike(ma, mb):
+                used = np.union1d(self.used[k], mb.joints[mb.weights != 0.0])
+                key = used.tobytes()
+                if (k, key) not in self._rows:
+                    self._rows[k, key] = mesh_part(ma, used)
+                if key not in self._stacked:
+                    self._stacked[key] = _stacked(self.mats, used)
+                worst[k] = _moved_by(self._rows[k, key], mesh_part(mb, used),
+                                     self._stacked[key], self.morph[k])
         return worst
+
+
+def _stored_alike(a, b) -> bool:
+    """Whether flat-view meshes ``a`` and ``b`` pose alike: the same rest positions,
+    influences and morph deltas."""
+    return (np.array_equal(a.positions, b.positions) and np.array_equal(a.joints, b.joints)
+            and np.array_equal(a.weights, b.weights)
+            and all(np.array_equal(ta.get("POSITION"), tb.get("POSITION"))
+                    for ta, tb in zip(a.targets, b.targets, strict=True)))
+
+
+def _moved_by(part_a: tuple, part_b: tuple, stacked: F64, morph: F64 | None) -> float:
+    """The largest distance between a mesh posed by its rows ``part_a`` and by ``part_b``
+    (:func:`skin2gltf.keyerror.mesh_part`, over the same joints) at the ``stacked`` matrices
+    (:func:`_stacked`) and morph weights (F, T) or None: the pose of the difference of the
+    rows (skinning is linear in them)."""
+    frames = stacked.shape[0] // 3
+    diff = (part_a[0], [(r0, r1, [wb - wa for wa, wb in zip(ws_a, ws_b, strict=True)])
+                        for (r0, r1, ws_a), (_, _, ws_b) in zip(part_a[1], part_b[1],
+                                                                strict=True)])
+    scale, worst = _repeated(morph), 0.0
+    for ws, v in _row_steps(diff, frames):
+        d = _posed_rows(stacked, ws, scale, v)
+        d *= d
+        worst = max(worst, float((d[0::3] + d[1::3] + d[2::3]).max()))
+    return float(np.sqrt(worst))
 
 
 def _with_weights(reference: Rig, bits: int) -> Rig:

@@ -31,7 +31,7 @@ from .quantized import dequantized
 from .rig import Rig
 from .simplify import simplify_rig
 from .skinning import with_max_influences
-from .workers import parallel_map
+from .workers import one_blas_thread, parallel_map
 
 DEFAULT_TOLERANCE = 1e-4
 #: What is tried, in turn, until the file is within the budget: (key filters, share of the
@@ -88,6 +88,11 @@ def prepare(rig: Rig, tolerance: float = DEFAULT_TOLERANCE, max_influences: int 
     if not math.isfinite(tolerance) or tolerance <= 0:
         raise Skin2GltfError(f"{tolerance} is not a positive tolerance", option="tolerance")
     source = rig if source is None else source
+    # The products measured here are small and many: OpenBLAS's threads would only take turns
+    # with the key workers (and with any other load), each waiting out the others' turns; on
+    # one thread each product takes a third to a half of the time on two busy CPUs, with the
+    # same result (see :func:`skin2gltf.workers.one_blas_thread`).
+    one_blas_thread()
     reference = with_max_influences(source, max_influences)
     seconds = {"keys": 0.0, "geometry": 0.0, "check": 0.0}
     made: dict[float, tuple] = {}

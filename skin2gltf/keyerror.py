@@ -234,44 +234,11 @@ class Poser:
 
     def _part(self, m: Mesh) -> tuple[_Part, _Hull | None]:
         """The joints ``m`` uses, its blocks of rows of ``W0`` and ``W_i``, and its bound."""
-        v = m.positions.shape[0]
         on = m.weights != 0.0
         used, local = np.unique(m.joints[on], return_inverse=True)
-        local = local.reshape(-1)
-        vid = np.broadcast_to(np.arange(v)[:, None], m.joints.shape)[on]
-        points = [np.c_[m.positions, np.ones(v)]] + [
-            np.c_[tg["POSITION"], np.zeros(v)] if "POSITION" in tg else np.zeros((v, 4))
-            for tg in m.targets]
-        rows = max(1, self._ROWS_BYTES // max(1, 32 * used.size * len(points)))
-        blocks = []
-        for r0 in range(0, v, rows):
-            r1 = min(v, r0 + rows)
-            sel = (vid >= r0) & (vid < r1)
-            ws = []
-            for ph in points:
-                w = np.zeros((r1 - r0, used.size, 4))
-                np.add.at(w, (vid[sel] - r0, local[sel]),
-                          m.weights[on][sel, None] * ph[vid[sel]])  # repeated joints add
-                ws.append(w.reshape(r1 - r0, -1))
-            blocks.append((r0, r1, ws))
-        return (used, blocks), _mesh_hull(m, on, vid, local, used)
-
-    def _blocks(self, part: _Part, mats: F64, morph: F64 | None
-                ) -> Iterator[tuple[slice, slice, F64]]:
-        """A mesh's ``part`` moved by matrices (F, J, 3, 4) with morph weights (F, T) or None,
-        in blocks small enough to reduce while in cache: (vertices, frames, (V', F', 3))."""
-        used, blocks = part
-        f = mats.shape[0]
-        for r0, r1, ws in blocks:
-            step = max(1, self._OUT_BYTES // (24 * (r1 - r0)))
-            for a in range(0, f, step):
-                b = min(f, a + step)
-                m = mats[a:b, used].transpose(1, 3, 0, 2).reshape(4 * used.size, -1)
-                acc = _product(ws[0], m).reshape(r1 - r0, b - a, 3)
-                for i, w in enumerate(ws[1:]):
-                    if morph is not None and i < morph.shape[1]:
-                        acc += _product(w, m).reshape(r1 - r0, b - a, 3) * morph[a:b, i, None]
-                yield slice(r0, r1), slice(a, b), acc
+        vid = np.broadcast_to(np.arange(m.positions.shape[0])[:, None], m.joints.shape)[on]
+        part = (used, _row_blocks(m, on, vid, local.reshape(-1), used.size))
+        return part, _mesh_hull(m, on, vid, local.reshape(-1), used)
 
     def _mats(self, animation: Animation, times: F64) -> F64:
         return evaluate.matrices(self.rig, animation, times)[1][..., :3, :]
@@ -316,7 +283,7 @@ class Poser:
                ) -> tuple[F64, F64]:
         """The box ``lo``, ``hi`` (3,) grown to hold a mesh's ``part`` posed by ``mats``
         (F, J, 3, 4) with morph weights ``morph`` (F, T) or None."""
-        for _, _, acc in self._blocks(part, mats, morph):
+        for _, _, acc in posed_blocks(part, mats, morph):
             # Per coordinate, contiguous: numpy reduces an (N, 3) array along N some 20x slower.
             rows = np.ascontiguousarray(acc.reshape(-1, 3).T)
             lo, hi = np.minimum(lo, rows.min(axis=1)), np.maximum(hi, rows.max(axis=1))
@@ -328,7 +295,7 @@ class Poser:
         out = []
         for i, w in enumerate(morph_weights(self.rig, animation, times)):
             p = np.empty((times.size, self.rig.meshes[i].positions.shape[0], 3))
-            for rows, frames, acc in self._blocks(self.parts[i], mats, w):
+            for rows, frames, acc in posed_blocks(self.parts[i], mats, w):
                 p[frames, rows] = acc.transpose(1, 0, 2)
             out.append(p)
         return out
@@ -368,13 +335,64 @@ class Poser:
         ``ma``, ``wa`` and ``mb``, ``wb`` (matrices (F, J, 3, 4), morph weights (F, T) or None)
         at ``frames``: one product on the difference of the matrices without morph targets."""
         if wa is None or wb is None:
-            blocks = (d for _, _, d in self._blocks(part, ma[frames] - mb[frames], None))
+            blocks = (d for _, _, d in posed_blocks(part, ma[frames] - mb[frames], None))
         else:
-            pairs = zip(self._blocks(part, ma[frames], wa[frames]),
-                        self._blocks(part, mb[frames], wb[frames]), strict=True)
+            pairs = zip(posed_blocks(part, ma[frames], wa[frames]),
+                        posed_blocks(part, mb[frames], wb[frames]), strict=True)
             blocks = (x[2] - y[2] for x, y in pairs)
-        return max((_squared_length(d) for d in blocks), default=0.0)
+        return max((squared_length(d) for d in blocks), default=0.0)
 
+
+
+def mesh_part(m: Mesh, used: I64) -> _Part:
+    """A mesh's blocks of rows of ``W0`` and ``W_i`` (see :class:`Poser`) over the joints
+    ``used`` (sorted palette indices, a superset of those ``m``'s nonzero weights name): two
+    meshes of the same vertices and targets given one ``used`` get blocks of the same rows,
+    which :func:`posed_blocks` poses in step."""
+    on = m.weights != 0.0
+    vid = np.broadcast_to(np.arange(m.positions.shape[0])[:, None], m.joints.shape)[on]
+    return used, _row_blocks(m, on, vid, np.searchsorted(used, m.joints[on]), used.size)
+
+
+def _row_blocks(m: Mesh, on: NDArray, vid: I64, local: I64, joints: int
+                ) -> list[tuple[int, int, list[F64]]]:
+    """``W0`` and ``W_i`` of ``m`` (influence ``on`` of vertex ``vid`` moved by its ``local``
+    joint of ``joints``), in blocks of rows of at most :data:`Poser._ROWS_BYTES`."""
+    v = m.positions.shape[0]
+    points = [np.c_[m.positions, np.ones(v)]] + [
+        np.c_[tg["POSITION"], np.zeros(v)] if "POSITION" in tg else np.zeros((v, 4))
+        for tg in m.targets]
+    rows = max(1, Poser._ROWS_BYTES // max(1, 32 * joints * len(points)))
+    blocks = []
+    for r0 in range(0, v, rows):
+        r1 = min(v, r0 + rows)
+        sel = (vid >= r0) & (vid < r1)
+        ws = []
+        for ph in points:
+            w = np.zeros((r1 - r0, joints, 4))
+            np.add.at(w, (vid[sel] - r0, local[sel]),
+                      m.weights[on][sel, None] * ph[vid[sel]])  # repeated joints add
+            ws.append(w.reshape(r1 - r0, -1))
+        blocks.append((r0, r1, ws))
+    return blocks
+
+
+def posed_blocks(part: _Part, mats: F64, morph: F64 | None
+                 ) -> Iterator[tuple[slice, slice, F64]]:
+    """A mesh's ``part`` moved by matrices (F, J, 3, 4) with morph weights (F, T) or None,
+    in blocks small enough to reduce while in cache: (vertices, frames, (V', F', 3))."""
+    used, blocks = part
+    f = mats.shape[0]
+    for r0, r1, ws in blocks:
+        step = max(1, Poser._OUT_BYTES // (24 * (r1 - r0)))
+        for a in range(0, f, step):
+            b = min(f, a + step)
+            m = mats[a:b, used].transpose(1, 3, 0, 2).reshape(4 * used.size, -1)
+            acc = _product(ws[0], m).reshape(r1 - r0, b - a, 3)
+            for i, w in enumerate(ws[1:]):
+                if morph is not None and i < morph.shape[1]:
+                    acc += _product(w, m).reshape(r1 - r0, b - a, 3) * morph[a:b, i, None]
+            yield slice(r0, r1), slice(a, b), acc
 
 def _pieces(mesh: Mesh) -> list[Mesh]:
     """``mesh``'s vertices in pieces, one per joint that moves them most (its heaviest
@@ -404,7 +422,7 @@ def _pieces(mesh: Mesh) -> list[Mesh]:
 _MARGIN = 1e-12
 
 
-def _squared_length(d: F64) -> float:
+def squared_length(d: F64) -> float:
     """The largest squared length of the (..., 3) vectors ``d``."""
     return float(np.einsum("...i,...i->...", d, d).max(initial=0.0))
 
