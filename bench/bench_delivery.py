@@ -8,16 +8,21 @@ as they are), the total bytes, the worst and 99th-percentile vertex error agains
 three.js plays both files with its meshopt decoder (tests/helpers/delivery.py: every clip at the
 input's key times and midpoints, vertices matched by nearest position since gltfpack reorders and
 merges them, as a fraction of the clip's bounding-box diagonal) and the wall time of the whole
-command (best of RUNS runs; the machine may be loaded, so the figures are indicative). The
-targets are printed beside ours: bytes other than images at most
+command (best of RUNS runs; the machine may be loaded, so the figures are indicative) and its
+CPU seconds (user and system, its workers included: a figure that load changes less). The
+package's modules are compiled to bytecode first, as an installed package has them: where the
+environment sets PYTHONDONTWRITEBYTECODE, every run would otherwise compile every module again
+(about 0.1 s a command). The targets are printed beside ours: bytes other than images at most
 0.8 of gltfpack -cc's, worst error at most 1e-4, time at most 2 times gltfpack -cc's.
 Results go to bench/delivery.json and a table on stdout.
 """
 
 from __future__ import annotations
 
+import compileall
 import json
 import os
+import resource
 import sys
 import tempfile
 from pathlib import Path
@@ -42,11 +47,20 @@ RUNS = 3
 TARGET_BYTES, TARGET_ERROR, TARGET_TIME = 0.8, 1e-4, 2.0
 
 
+def _timed(make, src: Path, out: Path) -> tuple[float, float]:
+    """``make(src, out)``'s wall seconds and the CPU seconds of the processes it waited for."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    seconds = make(src, out)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return seconds, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
 def measure(src: Path, out: Path, make) -> dict:
-    seconds = min(make(src, out) for _ in range(RUNS))
+    runs = [_timed(make, src, out) for _ in range(RUNS)]
     error = play_error(src, out)
     return {"non_image_bytes": non_image_bytes(out), "bytes": out.stat().st_size,
-            "worst": error["worst"], "p99": error["p99"], "seconds": seconds,
+            "worst": error["worst"], "p99": error["p99"],
+            "seconds": min(r[0] for r in runs), "cpu_seconds": min(r[1] for r in runs),
             "clips": error["clips"]}
 
 
@@ -64,14 +78,15 @@ def character(src: Path, tmp: Path) -> dict:
 
 def print_table(results: dict) -> None:
     print("delivery: bytes other than images / total bytes, worst and p99 error vs the input "
-          "(three.js, fraction of the diagonal), wall s (best of {RUNS})".replace(
+          "(three.js, fraction of the diagonal), wall s and CPU s (best of {RUNS})".replace(
               "{RUNS}", str(RUNS)))
     for name, row in results["characters"].items():
         print(f"  {name} (input {row['input_non_image_bytes']:,} / {row['input_bytes']:,} B)")
         for key in ("ours", *(f"gltfpack_{m}" for m in GLTFPACK_MODES)):
             r = row[key]
             print(f"    {key:<17} {r['non_image_bytes']:>9,} / {r['bytes']:>9,} B  worst "
-                  f"{r['worst']:.2e}  p99 {r['p99']:.2e}  {r['seconds']:.2f} s")
+                  f"{r['worst']:.2e}  p99 {r['p99']:.2e}  {r['seconds']:.2f} s "
+                  f"(CPU {r['cpu_seconds']:.2f} s)")
         print(f"    ours / gltfpack -cc: bytes {row['bytes_ratio_vs_cc']:.2f} (target <= "
               f"{TARGET_BYTES}), worst {row['ours']['worst']:.2e} (target <= "
               f"{TARGET_ERROR:g}), time {row['time_ratio_vs_cc']:.2f} (target <= "
@@ -84,6 +99,7 @@ def main() -> None:
     if not SAMPLES.is_dir():
         print(f"delivery: skipped, no samples at {SAMPLES}")
         return
+    compileall.compile_dir(ROOT / "skin2gltf", quiet=1)  # as installed (see the module)
     load = os.getloadavg()[0]
     results: dict = {"gltfpack": "1.3.0", "load_average": load,
                      "runs": RUNS, "targets": {"bytes_ratio_vs_cc": TARGET_BYTES,
