@@ -9,10 +9,12 @@ blend skinning (``x = sum_k w_k S_(j_k) [p + sum_i m_i d_i; 1]``, as
 vertex, where the dense product of :class:`skin2gltf.keyerror.Poser` takes 12 a joint the mesh
 uses). Returns the largest distance and the first skinning's bounding box.
 
-numba compiles the kernel (``cache=True``); importing numba takes about half a second, so
+numba compiles the kernel (``cache=True``); importing numba and loading the kernel from its
+cache take about a second (numba's registries import scipy.linalg), so
 :func:`skin2gltf.compress.delivery_errors` imports this only for work of at least
-:data:`skin2gltf.compress.COMPILED_POSES` vertex poses, and poses with numpy otherwise, or
-without numba (or with ``SKIN2GLTF_NO_NUMBA=1``). Both give the same distances to rounding
+:data:`skin2gltf.compress.COMPILED_POSES` vertex poses (a hundred million), and poses with
+numpy otherwise (products on the mesh's rows, about a fifth slower a pose), or without numba
+(or with ``SKIN2GLTF_NO_NUMBA=1``). Both give the same distances to rounding
 (``tests/test_fastcheck_kernel.py``).
 """
 

@@ -272,9 +272,9 @@ class Poser:
             lo, hi = self._widen(part, mats[first], None if w is None else w[first], lo, hi)
         for part, w, blo, bhi in lazy:
             margin = _MARGIN * max(float(np.abs(blo).max()), float(np.abs(bhi).max()))
-            todo = np.flatnonzero(np.any(blo < lo + margin, axis=1)
-                                  | np.any(bhi > hi - margin, axis=1))
-            todo = np.setdiff1d(todo, first)
+            reach = np.any(blo < lo + margin, axis=1) | np.any(bhi > hi - margin, axis=1)
+            reach[first] = False  # posed already
+            todo = np.flatnonzero(reach)
             if todo.size:
                 lo, hi = self._widen(part, mats[todo], None if w is None else w[todo], lo, hi)
         return float(np.linalg.norm(hi - lo)) if np.all(hi >= lo) else 0.0
