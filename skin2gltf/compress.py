@@ -19,11 +19,11 @@ import numpy as np
 from .dtypes import F64, I64
 from .evaluate import matrices
 from .keyerror import (
-    Poser,
     error_times,
     key_times,
     measure_count,
     mesh_part,
+    posed_blocks,
     spread_times,
 )
 from .quantized import (
@@ -250,9 +250,18 @@ def dense_key_times(animation: Animation) -> F64:
 
 
 def _rest_diagonal(flat: Rig) -> float:
-    p = Poser(flat).positions(Animation(None), np.zeros(1))
-    pts = np.concatenate([x.reshape(-1, 3) for x in p]) if p else np.zeros((0, 3))
-    return float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))) if pts.size else 0.0
+    """The bounding-box diagonal of the flat view's vertices at rest, posed as
+    :meth:`skin2gltf.keyerror.Poser.positions` poses them (the same rows and products,
+    without the bounds a Poser makes for measuring clips)."""
+    rest, t = Animation(None), np.zeros(1)
+    mats = matrices(flat, rest, t)[1][..., :3, :]
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for m, w in zip(flat.meshes, morph_weights(flat, rest, t), strict=True):
+        part = mesh_part(m, np.unique(m.joints[m.weights != 0.0]))
+        for _, _, acc in posed_blocks(part, mats, w):
+            pts = acc.reshape(-1, 3)
+            lo, hi = np.minimum(lo, pts.min(axis=0)), np.maximum(hi, pts.max(axis=0))
+    return float(np.linalg.norm(hi - lo)) if np.all(hi >= lo) else 0.0
 
 
 def _position_errors(rig: Rig, grids: dict[object, PositionGrid]) -> dict[object, float]:

@@ -16,6 +16,7 @@ from skin2gltf import compress
 from skin2gltf.evaluate import evaluate
 from skin2gltf.keyerror import Poser
 from skin2gltf.rig import Animation, Channel
+from skin2gltf.skinning import flat_view
 
 
 def _rig():
@@ -120,3 +121,10 @@ def test_mesh_errors_of_rounded_weights_match_the_frame_loop(small_blocks):
                             strict=True)]
     np.testing.assert_allclose(got, np.maximum(want, rest), rtol=1e-10)
     assert np.all(got > 0)
+
+
+def test_the_rest_diagonal_is_the_frame_loops(small_blocks):
+    rig = _rig()
+    pts = np.concatenate([x.reshape(-1, 3) for x in _posed(rig, None, [0.0])])
+    want = np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))
+    assert compress._rest_diagonal(flat_view(rig)) == pytest.approx(want, rel=1e-12)
