@@ -243,14 +243,15 @@ class Poser:
     def _mats(self, animation: Animation, times: F64) -> F64:
         return evaluate.matrices(self.rig, animation, times)[1][..., :3, :]
 
-    def diagonal(self, animation: Animation, times: F64) -> float:
-        """Bounding-box diagonal of every vertex at every one of ``times``.
+    def diagonal(self, animation: Animation, times: F64, mats: F64 | None = None) -> float:
+        """Bounding-box diagonal of every vertex at every one of ``times`` (``mats``: the
+        clip's skinning matrices (F, J, 3, 4) there, when the caller has them).
 
         Exact, without posing every vertex at every time: every mesh is posed at the (up to
         6) times where the pieces' box bounds (:func:`_pieces`, :meth:`_Hull.box`) reach
         furthest; then a piece whose bound at a time lies inside the box of what has been
         posed cannot widen it, and is posed only at the other times."""
-        mats = self._mats(animation, times)
+        mats = self._mats(animation, times) if mats is None else mats
         morph = morph_weights(self.rig, animation, times)
         lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
         lazy = []
@@ -300,14 +301,17 @@ class Poser:
             out.append(p)
         return out
 
-    def worst(self, a: Animation, b: Animation, times: F64) -> float:
-        """The largest distance of any vertex between clips ``a`` and ``b`` at ``times``.
+    def worst(self, a: Animation, b: Animation, times: F64, mats_b: F64 | None = None
+              ) -> float:
+        """The largest distance of any vertex between clips ``a`` and ``b`` at ``times``
+        (``mats_b``: ``b``'s skinning matrices (F, J, 3, 4) there, when the caller has them).
 
         Exact, without posing every vertex at every time: every mesh is posed at the time of
         the largest error bound of any piece (:func:`_pieces`, :meth:`_Hull.error`); then,
         most promising piece first, each piece at the times where its bound exceeds the
         largest distance found so far: the others cannot hold the largest."""
-        ma, mb = self._mats(a, times), self._mats(b, times)
+        ma = self._mats(a, times)
+        mb = self._mats(b, times) if mats_b is None else mats_b
         wa, wb = morph_weights(self.rig, a, times), morph_weights(self.rig, b, times)
         lazy = []
         stacked = self.stack.error(ma - mb)

@@ -865,6 +865,13 @@ class _Bound:
         """Forget the candidate (the next call bounds a new one from scratch)."""
         self.local.clear()
 
+    def skinning(self, times: F64) -> F64:
+        """The clip's skinning matrices (F, J, 3, 4) at ``times`` (grid times), from the world
+        frames kept: the same as :func:`skin2gltf.evaluate.matrices` gives (each time's frames
+        are its own), without sampling and chaining the nodes again."""
+        idx = np.searchsorted(self.grid, times)
+        return (self.ref[idx] @ self.rig.skins[0].inverse_binds)[..., :3, :]
+
 
 def _tighten(keys: _Keys, bound: F64, limit: F64, grid: F64, below_skin: NDArray,
              late: bool) -> tuple[list[tuple[float, float]], NDArray]:
@@ -1007,12 +1014,13 @@ def _simplify_clip(prep: _Prepared, animation: Animation, tolerance: float,
     if reference is not None:
         grid = np.union1d(grid, error_times(reference, animation))
     spread = spread_times(grid, measure_times // 2)
-    diagonal = poser.diagonal(ref, spread)
+    bounder = _Bound(rig, ref, grid, prep.corners, prep.used)
+    diagonal = poser.diagonal(ref, spread, bounder.skinning(spread))
     if not animation.channels or diagonal == 0.0:
         return animation, _report(animation, animation, tolerance, diagonal, 0.0, 0.0,
                                   grid.size, 0, 0)
     simple, bound, measured, n_measured, passes = _search(
-        prep, animation, ref, grid, spread, tolerance, diagonal, measure_times)
+        prep, animation, ref, bounder, spread, tolerance, diagonal, measure_times)
     return simple, _report(animation, simple, tolerance, diagonal, bound, measured, grid.size,
                            n_measured, passes)
 
@@ -1026,22 +1034,22 @@ def _report(animation: Animation, simple: Animation, tolerance: float, diagonal:
                           tolerance * diagonal, bound, measured, dense, n_measured, passes)
 
 
-def _search(prep: _Prepared, animation: Animation, ref: Animation, grid: F64, spread: F64,
-            tolerance: float, diagonal: float, measure_times: int
+def _search(prep: _Prepared, animation: Animation, ref: Animation, bounder: _Bound,
+            spread: F64, tolerance: float, diagonal: float, measure_times: int
             ) -> tuple[Animation, float, float, int, int]:
     """:func:`simplify_animation`'s work on a clip with channels and a size: the keys chosen
     with generous first tolerances (:func:`_first_keys`), tightened until the bound holds on
-    the dense ``grid`` (:func:`_verified`), then measured on every vertex at ``spread`` and
-    where the bound is largest; all tolerances quartered and the search run again while the
-    measurement exceeds the tolerance. Returns the simplified clip, the largest bound, the
-    measured error (metres), the number of times measured and the verification passes."""
-    tol = tolerance * diagonal
+    the dense grid (``bounder``'s, :func:`_verified`), then measured on every vertex at
+    ``spread`` and where the bound is largest; all tolerances quartered and the search run
+    again while the measurement exceeds the tolerance. Returns the simplified clip, the
+    largest bound, the measured error (metres), the number of times measured and the
+    verification passes."""
+    tol, grid = tolerance * diagonal, bounder.grid
     end = max(float(c.times[-1]) for c in animation.channels)
     cands = [_candidates(c, grid) for c in animation.channels]
     rig, poser, influences, below = prep.rig, prep.poser, prep.influences, prep.below
     rest = _rest_values(rig, cands)
     below_skin = prep.below_skin  # (N, J): skin joint j is node a or below it
-    bounder = _Bound(rig, ref, grid, prep.corners, prep.used)
     limit, left = _limit(animation, cands, ref, bounder, poser, spread, tolerance, diagonal,
                          measure_times)
     unit = [c.path == "rotation" and bool(np.all(np.abs(
@@ -1054,7 +1062,8 @@ def _search(prep: _Prepared, animation: Animation, ref: Animation, grid: F64, sp
         worst_bound = float(bound.max(initial=0.0))
         top = grid[np.argsort(bound.max(axis=1))[::-1][: max(1, measure_times // 2)]]
         top = np.setdiff1d(top, spread)
-        measured = poser.worst(simple, ref, np.union1d(spread, top))
+        chosen = np.union1d(spread, top)
+        measured = poser.worst(simple, ref, chosen, bounder.skinning(chosen))
         if measured <= tol and np.all(bound <= limit):
             break
         share *= 0.25
@@ -1146,7 +1155,8 @@ def _limit(animation: Animation, cands: list[Channel], ref: Animation, bounder: 
     bounder.reset()
     if e0.max(initial=0.0) > tol:
         top = bounder.grid[np.argsort(e0.max(axis=1))[::-1][: max(1, measure_times // 2)]]
-        measured = poser.worst(full, ref, np.union1d(spread, top))
+        chosen = np.union1d(spread, top)
+        measured = poser.worst(full, ref, chosen, bounder.skinning(chosen))
         if measured > tol:
             raise Skin2GltfError(
                 f"{animation.title} is already {measured / diagonal:.3g} of the diagonal off "
