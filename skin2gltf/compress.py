@@ -48,8 +48,10 @@ from .skinning import flat_view, morph_weights
 COMPILED_POSES = 100_000_000
 #: Times posed at once while measuring (their matrices are all that is held per time).
 _KERNEL_TIMES = 256
-#: Float64 bytes of posed vertices (frames x 3 x vertices) held at a time while measuring.
-_POSED_BYTES = 4 * 2**20
+#: Float64 bytes of posed vertices (frames x 3 x vertices) held at a time while measuring:
+#: at 4 MiB, RobotExpressive's check spent a fifth of its time in the kernel (fresh pages
+#: for each block's temporaries); at 16 MiB hardly any, for the same products.
+_POSED_BYTES = 16 * 2**20
 
 
 # --- measuring ------------------------------------------------------------------------------------
