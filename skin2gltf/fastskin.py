@@ -355,6 +355,47 @@ if numba is not None:
 
         return transpose_rows
 
+    def _stream_tile_intrinsic(w: int):
+        vty = ir.VectorType(_F32, w)
+        k = max(1, 16 // w)  # blocks per 64-byte cache line of a row
+
+        @intrinsic
+        def stream_tile(typingctx, acc, dst, d0, stride, e1, nlines):  # pragma: no cover
+            """``dst[d0 + f stride + e] = acc[w e + f]`` for ``e1 <= e < e1 + 16 nlines``,
+            ``f < w``: ``nlines`` whole cache lines of each row (``&dst[d0 + f stride + e1]``
+            64-byte aligned), transposed in registers (the ``k`` blocks of ``w`` elements of a
+            line together) and written with non-temporal stores, one line after the other."""
+
+            def codegen(context, builder, sig, args):
+                acc_ = _data(context, builder, sig.args[0], args[0])
+                dst_ = _data(context, builder, sig.args[1], args[1])
+                d0, stride = _i64(builder, args[2]), _i64(builder, args[3])
+                nt = builder.module.add_metadata([ir.Constant(_I32, 1)])
+                with cgutils.for_range(builder, _i64(builder, args[5])) as loop:
+                    e0 = builder.add(_i64(builder, args[4]),
+                                     builder.mul(loop.index, ir.Constant(_I64, 16)))
+                    base = builder.mul(e0, ir.Constant(_I64, w))
+                    cols = [
+                        _transpose(builder, [
+                            builder.load(_at(builder, vty, acc_, base, w * (j * w + i)),
+                                         align=4 * w)
+                            for i in range(w)
+                        ])
+                        for j in range(k)
+                    ]
+                    line = builder.add(d0, e0)
+                    for f in range(w):
+                        off = builder.add(line, builder.mul(ir.Constant(_I64, f), stride))
+                        for j in range(k):
+                            st = builder.store(cols[j][f], _at(builder, vty, dst_, off, j * w),
+                                               align=4 * w)
+                            st.set_metadata("nontemporal", nt)
+                return context.get_dummy_value()
+
+            return numba.types.void(acc, dst, d0, stride, e1, nlines), codegen
+
+        return stream_tile
+
     def _inverse_sqrt(builder, s, sqrt):  # pragma: no cover - compiler
         """``1 / sqrt(s)``: with AVX-512 (16 lanes), the 14-bit estimate and one Newton step
         (about 1 ulp; the normals bake took 13% less CPU time than with a square root and a
@@ -431,6 +472,22 @@ if numba is not None:
     # another. The names below are placeholders, for the reader and the linter.
     _W = 0
     _run_positions = _run_normals = _transpose_rows = _normalize = None
+    _stream_tile = _stream_lines = None
+
+    def _stream_lines_source(dst, d0, stride, acc, n):  # pragma: no cover - compiled
+        """``dst[d0 + f stride + e] = acc[_W e + f]`` for ``e < n``, ``f < _W``: the rows'
+        whole cache lines streamed (:func:`_stream_tile`), their shared ends (in the lines of
+        the neighbouring tiles) with ordinary stores."""
+        e1 = ((64 - _address(dst, d0) % 64) % 64) // 4
+        nlines = (n - e1) // 16
+        e2 = e1 + 16 * nlines
+        for f in range(_W):
+            r = d0 + f * stride
+            for e in range(e1):
+                dst[r + e] = acc[_W * e + f]
+            for e in range(e2, n):
+                dst[r + e] = acc[_W * e + f]
+        _stream_tile(acc, dst, d0, stride, e1, nlines)
 
     def _kernel_source(  # pragma: no cover - compiled
         out, nout, tiles, runs, run_joint, row, pa, pb, m, stream
@@ -459,6 +516,12 @@ if numba is not None:
                     acc[: nblk * _W * _W] = 0.0
                     if normals:
                         nacc[: nblk * _W * _W] = 0.0
+                    d00 = (b * _W * nv + v0) * 3
+                    # Every row of the block starts at the same place in a cache line: its
+                    # whole lines go from registers to memory (no scratch), the ends apart.
+                    direct = (stream and nfr == _W and n3 == rs and (nv * 3) % 16 == 0
+                              and _address(flat, d00) % 16 == 0
+                              and (not normals or _address(nflat, d00) % 16 == 0))
                     if stream:
                         # The rows' last cache lines are shared with the next tile and written
                         # with ordinary stores; fetched now, they do not stall the stores later.
@@ -474,6 +537,12 @@ if numba is not None:
                             _run_normals(acc, nacc, row, pa, pb, q0, q1, mflat, mo)
                         else:
                             _run_positions(acc, nacc, row, pa, pb, q0, q1, mflat, mo)
+                    if direct:
+                        _stream_lines(flat, d00, nv * 3, acc, n3)
+                        if normals:
+                            _normalize(nacc, n3 // 3)
+                            _stream_lines(nflat, d00, nv * 3, nacc, n3)
+                        continue
                     _transpose_rows(acc, rows, nblk, rs)
                     for f in range(nfr):
                         _write_row(flat, ((b * _W + f) * nv + v0) * 3, rows, f * rs, n3, stream)
@@ -497,6 +566,7 @@ if numba is not None:
             "_run_normals": _run_intrinsic(w, True),
             "_transpose_rows": _transpose_intrinsic(w),
             "_normalize": _normalize_intrinsic(w),
+            "_stream_tile": _stream_tile_intrinsic(w),
             **(extra or {}),
         }
         name = f"{fn.__name__}_{w}{tag}"
@@ -506,7 +576,11 @@ if numba is not None:
         return numba.njit(parallel=parallel, **_flags)(f)
 
     #: The compiled kernel of each width (numba compiles, or loads from its cache, on first use).
-    _kernels = {w: _compile_for_width(_kernel_source, w) for w in WIDTHS}
+    _kernels = {
+        w: _compile_for_width(_kernel_source, w, {
+            "_stream_lines": _compile_for_width(_stream_lines_source, w, parallel=False)})
+        for w in WIDTHS
+    }
 
     @numba.njit(**_flags)
     def _group_pairs(joints, weights, nj):  # pragma: no cover - compiled
