@@ -3,17 +3,18 @@ chain of float32 fused multiply-adds ``acc = fma(S_(c, r), a_r, acc)``, ``r = 0.
 vertex's non-zero influences in ascending joint order (ties in influence order), from
 ``acc = 0``, with ``a = (w p, w)`` and the matrices rounded to float32 once.
 
-The reference is written here with numpy: a float32 FMA is the product of two float32 values
-(exact in a 64-bit mantissa) plus the float32 addend in ``np.longdouble`` (x87's 80 bits),
-rounded to float32; it skips where ``longdouble`` has fewer bits. That pins what the kernel's
-docstring promises (the same bits whatever the width, tile or register layout: the order of the
-FMAs is the result) and what the golden bakes rely on.
+The reference (``tests/helpers/fma_chain.py``) is written with numpy: a float32 FMA is the
+product of two float32 values (exact in a 64-bit mantissa) plus the float32 addend in
+``np.longdouble`` (x87's 80 bits), rounded to float32; it skips where ``longdouble`` has fewer
+bits. That pins what the kernel's docstring promises (the same bits whatever the width, tile or
+register layout: the order of the FMAs is the result) and what the golden bakes rely on.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers.fma_chain import fma_chain
 
 from skin2gltf import fastskin, quat, transforms
 
@@ -22,31 +23,6 @@ pytestmark = [
     pytest.mark.skipif(np.finfo(np.longdouble).nmant < 63,
                        reason="np.longdouble cannot hold a float32 product exactly plus its sum"),
 ]
-
-
-def fma32(a, b, c):
-    """float32 ``a * b + c`` rounded once (to the longdouble sum's rounding, exact here)."""
-    return (a.astype(np.longdouble) * b.astype(np.longdouble) + c).astype(np.float32)
-
-
-def fma_chain(p, joints, w, mats):
-    """(F, V, 3) float32: the chain of FMAs of the module docstring, vertex by vertex."""
-    order = np.argsort(joints, axis=1, kind="stable")
-    js = np.take_along_axis(joints, order, axis=1)
-    ws = np.take_along_axis(w, order, axis=1)
-    m32 = mats[:, :, :3, :].astype(np.float32)
-    acc = np.zeros((mats.shape[0], p.shape[0], 3), np.float32)
-    for slot in range(js.shape[1]):
-        live = ws[:, slot] != 0.0
-        a = np.empty((p.shape[0], 4), np.float32)
-        a[:, :3] = ws[:, slot, None] * p
-        a[:, 3] = ws[:, slot]
-        m = m32[:, js[:, slot]]  # (F, V, 3, 4)
-        for c in range(3):
-            for r in range(4):
-                acc[..., c] = np.where(live, fma32(m[..., c, r], a[:, r], acc[..., c]),
-                                       acc[..., c])
-    return acc
 
 
 @pytest.fixture(scope="module")
