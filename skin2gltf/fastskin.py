@@ -263,12 +263,16 @@ if numba is not None:
         ptrs = [builder.gep(base, [builder.add(qn, ir.Constant(_I64, i))]) for i in range(n)]
         return [_splat(builder, vty, builder.load(p)) for p in ptrs]
 
-    def _pair(builder, fma, mv, ptrs, src, n):  # pragma: no cover - compiler
+    def _pair(builder, fma, mv, ptrs, src, n, first=False):  # pragma: no cover - compiler
         """``*ptrs[c] += sum_(r<n) mv[4c + r] src[r]`` for c = x, y, z, one chain of FMAs per
         ``c`` in the order r = 0, 1, ...; column by column (``r`` outer), so that the three
-        accumulators, one broadcast and the 12 matrix vectors fit in 16 registers."""
+        accumulators, one broadcast and the 12 matrix vectors fit in 16 registers. ``first``:
+        the chains start from zero, not from ``*ptrs`` (the vertex's first pair in its tile)."""
         vty = mv[0].type
-        v = [builder.load(p, align=4 * vty.count) for p in ptrs]
+        if first:
+            v = [_fill(vty, 0.0)] * 3
+        else:
+            v = [builder.load(p, align=4 * vty.count) for p in ptrs]
         for r in range(n):
             a = _splat(builder, vty, builder.load(builder.gep(src, [ir.Constant(_I64, r)])))
             v = [builder.call(fma, [mv[4 * c + r], a, v[c]]) for c in range(3)]
@@ -279,35 +283,39 @@ if numba is not None:
         vty = ir.VectorType(_F32, w)
 
         @intrinsic
-        def run(typingctx, acc, nacc, row, pa, pb, q0, q1, m, mo):  # pragma: no cover
+        def run(typingctx, acc, nacc, row, pa, pb, q0, qm, q1, m, mo):  # pragma: no cover
             """Pairs ``q0 <= q < q1`` of one joint, whose 12 vectors are ``m[mo : mo + 12 w]``.
 
             ``acc[row[q] + w c : +w] += sum_r m_(4c + r) pa[4q + r]`` for c = x, y, z; with
-            normals also ``nacc[...] += sum_(r<3) m_(4c + r) pb[3q + r]``.
+            normals also ``nacc[...] += sum_(r<3) m_(4c + r) pb[3q + r]``. The pairs before
+            ``qm`` are their vertices' first: their sums are stored, not added.
             """
 
             def codegen(context, builder, sig, args):
                 t = sig.args
                 acc_, nacc_, row_, pa_, pb_, m_ = (
-                    _data(context, builder, t[i], args[i]) for i in (0, 1, 2, 3, 4, 7)
+                    _data(context, builder, t[i], args[i]) for i in (0, 1, 2, 3, 4, 8)
                 )
                 fty = ir.FunctionType(vty, [vty, vty, vty])
                 fma = cgutils.get_or_insert_function(builder.module, fty, f"llvm.fma.v{w}f32")
-                mo = _i64(builder, args[8])
+                mo = _i64(builder, args[9])
                 mv = [builder.load(_at(builder, vty, m_, mo, w * i), align=4) for i in range(12)]
-                start, stop = _i64(builder, args[5]), _i64(builder, args[6])
+                bounds = [_i64(builder, args[i]) for i in (5, 6, 7)]
                 one = ir.Constant(_I64, 1)
-                with cgutils.for_range_slice(builder, start, stop, one, inc=True) as (q, _):
-                    r0 = _i64(builder, builder.load(builder.gep(row_, [q])))
-                    _pair(builder, fma, mv, [_at(builder, vty, acc_, r0, w * c) for c in range(3)],
-                          builder.gep(pa_, [builder.mul(q, ir.Constant(_I64, 4))]), 4)
-                    if with_normals:
+                for first, start, stop in ((True, *bounds[:2]), (False, *bounds[1:])):
+                    with cgutils.for_range_slice(builder, start, stop, one, inc=True) as (q, _):
+                        r0 = _i64(builder, builder.load(builder.gep(row_, [q])))
                         _pair(builder, fma, mv,
-                              [_at(builder, vty, nacc_, r0, w * c) for c in range(3)],
-                              builder.gep(pb_, [builder.mul(q, ir.Constant(_I64, 3))]), 3)
+                              [_at(builder, vty, acc_, r0, w * c) for c in range(3)],
+                              builder.gep(pa_, [builder.mul(q, ir.Constant(_I64, 4))]), 4, first)
+                        if with_normals:
+                            _pair(builder, fma, mv,
+                                  [_at(builder, vty, nacc_, r0, w * c) for c in range(3)],
+                                  builder.gep(pb_, [builder.mul(q, ir.Constant(_I64, 3))]), 3,
+                                  first)
                 return context.get_dummy_value()
 
-            return numba.types.void(acc, nacc, row, pa, pb, q0, q1, m, mo), codegen
+            return numba.types.void(acc, nacc, row, pa, pb, q0, qm, q1, m, mo), codegen
 
         return run
 
@@ -490,7 +498,7 @@ if numba is not None:
         _stream_tile(acc, dst, d0, stride, e1, nlines)
 
     def _kernel_source(  # pragma: no cover - compiled
-        out, nout, tiles, runs, run_joint, row, pa, pb, m, stream
+        out, nout, tiles, runs, run_first, run_joint, covered, row, pa, pb, m, stream
     ):
         nf, nv = out.shape[0], out.shape[1]
         nfb, nj = m.shape[0], m.shape[1]
@@ -513,9 +521,10 @@ if numba is not None:
                     v0 = t * TILE
                     n3 = min(TILE, nv - v0) * 3
                     nblk = (n3 + _W - 1) // _W
-                    acc[: nblk * _W * _W] = 0.0
-                    if normals:
-                        nacc[: nblk * _W * _W] = 0.0
+                    if not covered[t]:  # a vertex without pairs: its sums stay zero
+                        acc[: nblk * _W * _W] = 0.0
+                        if normals:
+                            nacc[: nblk * _W * _W] = 0.0
                     d00 = (b * _W * nv + v0) * 3
                     # Every row of the block starts at the same place in a cache line: its
                     # whole lines go from registers to memory (no scratch), the ends apart.
@@ -532,11 +541,11 @@ if numba is not None:
                                 _prefetch_write(nflat, d1)
                     for r in range(tiles[t], tiles[t + 1]):
                         mo = (b * nj + run_joint[r]) * 12 * _W
-                        q0, q1 = runs[r], runs[r + 1]
+                        q0, qm, q1 = runs[r], run_first[r], runs[r + 1]
                         if normals:
-                            _run_normals(acc, nacc, row, pa, pb, q0, q1, mflat, mo)
+                            _run_normals(acc, nacc, row, pa, pb, q0, qm, q1, mflat, mo)
                         else:
-                            _run_positions(acc, nacc, row, pa, pb, q0, q1, mflat, mo)
+                            _run_positions(acc, nacc, row, pa, pb, q0, qm, q1, mflat, mo)
                     if direct:
                         _stream_lines(flat, d00, nv * 3, acc, n3)
                         if normals:
@@ -610,7 +619,40 @@ if numba is not None:
         runs[-1] = npairs
         run_joint = (used % nj).astype(np.int64)
         tiles = np.searchsorted(used // nj, np.arange(ntiles + 1)).astype(np.int64)
-        return vid, inf, runs, run_joint, tiles
+        run_first, covered = _first_pairs(vid, inf, runs, tiles, nv)
+        return vid, inf, runs, run_first, run_joint, tiles, covered
+
+    @numba.njit(**_flags)
+    def _first_pairs(vid, inf, runs, tiles, nv):  # pragma: no cover - compiled
+        """Each run's pairs reordered (in place) so that those that are their vertex's first in
+        the tile (in run order) come first, in order, then the others, in order: no vertex's
+        chain of pairs changes order. Returns where each run's others start, and whether each
+        tile's every vertex has a pair (else its sums must start from zero)."""
+        seen = np.zeros(nv, dtype=np.bool_)
+        nruns = runs.size - 1
+        run_first = np.empty(nruns, dtype=np.int64)
+        ntiles = tiles.size - 1
+        covered = np.zeros(ntiles, dtype=np.bool_)
+        tv, ti = np.empty_like(vid), np.empty_like(inf)
+        for t in range(ntiles):
+            hit = 0
+            for r in range(tiles[t], tiles[t + 1]):
+                q0, q1 = runs[r], runs[r + 1]
+                a, z = q0, 0
+                for q in range(q0, q1):
+                    v = vid[q]
+                    if not seen[v]:
+                        seen[v] = True
+                        hit += 1
+                        vid[a], inf[a] = v, inf[q]
+                        a += 1
+                    else:
+                        tv[z], ti[z] = v, inf[q]
+                        z += 1
+                run_first[r] = a
+                vid[a : a + z], inf[a : a + z] = tv[:z], ti[:z]
+            covered[t] = hit == min(TILE, nv - t * TILE)
+        return run_first, covered
 
 
 def backend() -> str:
@@ -651,7 +693,9 @@ class Blender:
     def _pairs(self, p: np.ndarray, w: np.ndarray, n: np.ndarray | None) -> None:
         """The compiled kernel's input: non-zero pairs grouped by tile and joint."""
         nj = max(self.joint_count_needed, 1)
-        vid, inf, self.runs, self.run_joint, self.tiles = _group_pairs(self.joints, w, nj)
+        vid, inf, self.runs, self.run_first, self.run_joint, self.tiles, self.covered = (
+            _group_pairs(self.joints, w, nj)
+        )
         ww = w[vid, inf]
         # a = w [p; 1] and b = w n, rounded to float32 once.
         self.pa = np.empty((vid.size, 4), dtype=np.float32)
@@ -710,7 +754,8 @@ class Blender:
         m = self._blocks(s, width)
         row = self.rows(width)
         _kernels[width](
-            out, nout, self.tiles, self.runs, self.run_joint, row, self.pa, self.pb, m, stream
+            out, nout, self.tiles, self.runs, self.run_first, self.run_joint, self.covered, row,
+            self.pa, self.pb, m, stream,
         )
 
     def _numpy_into(self, out: np.ndarray, s: np.ndarray, normals_out: np.ndarray | None) -> None:

@@ -27,7 +27,8 @@ GUARD = 64  # NaN floats on each side of the output
 @pytest.fixture(scope="module")
 def rig():
     """Three whole tiles and a short one of 32 vertices (3 V a multiple of 16), 4 influences of
-    11 joints (repeats, zero weights), 37 frames (whole blocks and a short last one)."""
+    11 joints (repeats, zero weights, unweighted vertices in later tiles, whose sums must not
+    keep an earlier tile's), 37 frames (whole blocks and a short last one)."""
     rng = np.random.default_rng(2028)
     v, k, nj, f = 3 * fastskin.TILE + 32, 4, 11, 37
     p = rng.normal(scale=2.0, size=(v, 3)) + [3.0, -1.0, 5.0]
@@ -36,6 +37,7 @@ def rig():
     joints = rng.integers(0, nj, size=(v, k))
     w = rng.random((v, k))
     w[rng.random((v, k)) < 0.2] = 0.0
+    w[[fastskin.TILE + 3, 3 * fastskin.TILE + 9]] = 0.0
     t = rng.normal(size=(f, nj, 3))
     q = quat.normalize(rng.normal(size=(f, nj, 4)))
     mats = transforms.matrix_from_trs(t, q, rng.uniform(0.5, 2.0, size=(f, nj, 3)))
