@@ -34,9 +34,20 @@ AVX-512 machine unless they say otherwise):
   vectors take 12 of the 16 ymm registers; LLVM keeps 9 there and reads 3 from the stack as FMA
   operands, and the pair loop runs at the two-FMAs-a-cycle peak (2.3 ns a pair, 5.1 G 8-lane
   FMAs/s on one core of the AVX2 machine below).
+* **A vertex's first pair stores.** Each (tile, joint) run lists first the pairs that are their
+  vertex's first in the tile (in run order), then the others (:func:`_first_pairs`; no
+  vertex's chain changes order): the first start their chains from zero in registers and store,
+  the others load and add, so the accumulators are not zeroed (only a tile with an unweighted
+  vertex is, whose sums must be zero, not an earlier tile's).
 * **Transpose in registers, stream the rows.** The accumulators of a tile (frames innermost) are
   transposed w x w at a time in registers into rows of ``out[f, v0:v1, :]``, which are written
   with non-temporal stores, one 64-byte cache line at a time (one store at 16 lanes, two at 8).
+  When every frame row of a block starts at the same place in a cache line (``3 V`` a multiple
+  of 16 floats, the output 16-byte aligned, a whole tile and frame block: the usual case), the
+  ``16 / w`` transposed blocks of each whole line go from registers straight to memory
+  (:func:`_stream_tile`; a block may start mid-block of ``w``: the transpose's inputs are any
+  ``w`` consecutive accumulators) and the rows' ends, which share lines with the neighbouring
+  tiles, take ordinary stores; otherwise the rows go through a scratch buffer (``_write_row``).
   The output is the only large memory traffic, and ordinary stores
   first read every cache line they write (read for ownership): the same kernel with ordinary
   stores took 1.5-2x as long, as did numba's own plain fill of the array. A row's last cache
@@ -81,6 +92,17 @@ few at a time between this tile's joints (1.3x the CPU time, as at 16 lanes); th
 1024 vertices (no clear change). The AVX-512 figures above were measured before the widths were
 split and could not be measured again: there is no AVX-512 machine here; the 16-lane kernel's
 code is unchanged.
+
+Then (Zen 3, one thread, CPU time, the best of 12-30 runs of each variant taking turns in one
+process; load average 3.7-6.8 from other jobs): writing whole lines from registers instead of
+through the ``rows`` scratch (3 loads and 3 stores less a vertex and block) took 49.4 ms against
+54.6 (0.90x); the first pairs storing instead of zeroing and adding took it to 46.5-47.8 ms
+(0.86x of before, normals 96 ms against 113, 0.85x). The output's ``np.empty`` is 16 bytes past
+a line (numpy's large allocations), so the direct path had to take rows at any 16-byte offset:
+restricted to 64-byte aligned rows it ran only for outputs aligned by hand (0.86x there, no
+change for the benchmark's). Without the writes (all else kept) the kernel took 48.7 of 53 ms
+and without the pairs 17.7 ms: on one thread the streaming overlaps the FMAs well; the rest is
+the pair loop (about 7 cycles a pair at 2.45 GHz against the FMAs' 6) and the per-run set-up.
 
 Precision: matrices, ``a_vk`` and the sums are float32, like the output; products are fused
 (one rounding each). The forward error of a sum of ``4K`` float32 FMAs is at most about
@@ -404,6 +426,42 @@ if numba is not None:
 
         return stream_tile
 
+    def _piece_intrinsic(w: int):
+        vty = ir.VectorType(_F32, w)
+        shapes = [(lo, n) for lo in range(0, w, 4) for n in range(4, w - lo + 1, 4)]
+
+        @intrinsic
+        def store_piece(typingctx, acc, dst, d0, stride, e, lo, n):  # pragma: no cover
+            """``dst[d0 + f stride + e + i] = acc[w (e + i) + f]`` for ``lo <= i < lo + n``,
+            ``f < w``, ordinary stores: the ``w`` accumulators from ``e`` transposed in
+            registers; ``lo`` and ``n`` multiples of 4, ``lo + n <= w``."""
+
+            def codegen(context, builder, sig, args):
+                acc_ = _data(context, builder, sig.args[0], args[0])
+                dst_ = _data(context, builder, sig.args[1], args[1])
+                d0, stride, e, lo_, n_ = (_i64(builder, a) for a in (*args[2:4], *args[4:7]))
+                base = builder.mul(e, ir.Constant(_I64, w))
+                cols = _transpose(builder, [
+                    builder.load(_at(builder, vty, acc_, base, w * i), align=4 * w)
+                    for i in range(w)
+                ])
+                start = builder.add(d0, e)
+                for lo, n in shapes:
+                    hit = builder.and_(builder.icmp_signed("==", lo_, ir.Constant(_I64, lo)),
+                                       builder.icmp_signed("==", n_, ir.Constant(_I64, n)))
+                    pty = ir.VectorType(_F32, n)
+                    with builder.if_then(hit):
+                        for f in range(w):
+                            off = builder.add(start, builder.mul(ir.Constant(_I64, f), stride))
+                            piece = builder.shuffle_vector(cols[f], ir.Constant(vty, ir.Undefined),
+                                                           _lanes(range(lo, lo + n)))
+                            builder.store(piece, _at(builder, pty, dst_, off, lo), align=4)
+                return context.get_dummy_value()
+
+            return numba.types.void(acc, dst, d0, stride, e, lo, n), codegen
+
+        return store_piece
+
     def _inverse_sqrt(builder, s, sqrt):  # pragma: no cover - compiler
         """``1 / sqrt(s)``: with AVX-512 (16 lanes), the 14-bit estimate and one Newton step
         (about 1 ulp; the normals bake took 13% less CPU time than with a square root and a
@@ -480,21 +538,28 @@ if numba is not None:
     # another. The names below are placeholders, for the reader and the linter.
     _W = 0
     _run_positions = _run_normals = _transpose_rows = _normalize = None
-    _stream_tile = _stream_lines = None
+    _stream_tile = _stream_lines = _store_piece = None
 
     def _stream_lines_source(dst, d0, stride, acc, n):  # pragma: no cover - compiled
         """``dst[d0 + f stride + e] = acc[_W e + f]`` for ``e < n``, ``f < _W``: the rows'
         whole cache lines streamed (:func:`_stream_tile`), their shared ends (in the lines of
-        the neighbouring tiles) with ordinary stores."""
+        the neighbouring tiles) with ordinary stores; ``&dst[d0]`` 16-byte aligned, ``n`` a
+        multiple of 16 and at least ``_W + 16``."""
         e1 = ((64 - _address(dst, d0) % 64) % 64) // 4
         nlines = (n - e1) // 16
         e2 = e1 + 16 * nlines
-        for f in range(_W):
-            r = d0 + f * stride
-            for e in range(e1):
-                dst[r + e] = acc[_W * e + f]
-            for e in range(e2, n):
-                dst[r + e] = acc[_W * e + f]
+        e = 0  # the head: whole blocks, then the first lanes of the next
+        while e + _W <= e1:
+            _store_piece(acc, dst, d0, stride, e, 0, _W)
+            e += _W
+        if e < e1:
+            _store_piece(acc, dst, d0, stride, e, 0, e1 - e)
+        e = e2  # the tail: whole blocks, then the last lanes of the tile's last block
+        while e + _W <= n:
+            _store_piece(acc, dst, d0, stride, e, 0, _W)
+            e += _W
+        if e < n:
+            _store_piece(acc, dst, d0, stride, n - _W, e - (n - _W), n - e)
         _stream_tile(acc, dst, d0, stride, e1, nlines)
 
     def _kernel_source(  # pragma: no cover - compiled
@@ -576,6 +641,7 @@ if numba is not None:
             "_transpose_rows": _transpose_intrinsic(w),
             "_normalize": _normalize_intrinsic(w),
             "_stream_tile": _stream_tile_intrinsic(w),
+            "_store_piece": _piece_intrinsic(w),
             **(extra or {}),
         }
         name = f"{fn.__name__}_{w}{tag}"
