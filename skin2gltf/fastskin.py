@@ -97,7 +97,14 @@ Then (Zen 3, one thread, CPU time, the best of 12-30 runs of each variant taking
 process; load average 3.7-6.8 from other jobs): writing whole lines from registers instead of
 through the ``rows`` scratch (3 loads and 3 stores less a vertex and block) took 49.4 ms against
 54.6 (0.90x); the first pairs storing instead of zeroing and adding took it to 46.5-47.8 ms
-(0.86x of before, normals 96 ms against 113, 0.85x). The output's ``np.empty`` is 16 bytes past
+(0.86x of before, normals 96 ms against 113, 0.85x); the rows' ends (the lines shared with
+the neighbouring tiles, 16 floats a row at numpy's usual offset) written from transposed
+registers too, whole blocks then 4-lane pieces (:func:`_piece_intrinsic`), instead of element
+by element: 43.3 ms against 45.1 (0.96x; the ends left unwritten, to see what they cost, saved
+3.4 ms of 45); 1M vertices 426 ms against 531 (0.80x; on 2 threads, wall clock, 463 against
+572). Tried and dropped: one loop a run with the first pairs' sums chosen by a select instead of
+two loops (one more loop exit to mispredict): 44.2 ms against 43.8, no gain. The output's
+``np.empty`` is 16 bytes past
 a line (numpy's large allocations), so the direct path had to take rows at any 16-byte offset:
 restricted to 64-byte aligned rows it ran only for outputs aligned by hand (0.86x there, no
 change for the benchmark's). Without the writes (all else kept) the kernel took 48.7 of 53 ms
