@@ -34,9 +34,20 @@ AVX-512 machine unless they say otherwise):
   vectors take 12 of the 16 ymm registers; LLVM keeps 9 there and reads 3 from the stack as FMA
   operands, and the pair loop runs at the two-FMAs-a-cycle peak (2.3 ns a pair, 5.1 G 8-lane
   FMAs/s on one core of the AVX2 machine below).
+* **A vertex's first pair stores.** Each (tile, joint) run lists first the pairs that are their
+  vertex's first in the tile (in run order), then the others (:func:`_first_pairs`; no
+  vertex's chain changes order): the first start their chains from zero in registers and store,
+  the others load and add, so the accumulators are not zeroed (only a tile with an unweighted
+  vertex is, whose sums must be zero, not an earlier tile's).
 * **Transpose in registers, stream the rows.** The accumulators of a tile (frames innermost) are
   transposed w x w at a time in registers into rows of ``out[f, v0:v1, :]``, which are written
   with non-temporal stores, one 64-byte cache line at a time (one store at 16 lanes, two at 8).
+  When every frame row of a block starts at the same place in a cache line (``3 V`` a multiple
+  of 16 floats, the output 16-byte aligned, a whole tile and frame block: the usual case), the
+  ``16 / w`` transposed blocks of each whole line go from registers straight to memory
+  (:func:`_stream_tile`; a block may start mid-block of ``w``: the transpose's inputs are any
+  ``w`` consecutive accumulators) and the rows' ends, which share lines with the neighbouring
+  tiles, take ordinary stores; otherwise the rows go through a scratch buffer (``_write_row``).
   The output is the only large memory traffic, and ordinary stores
   first read every cache line they write (read for ownership): the same kernel with ordinary
   stores took 1.5-2x as long, as did numba's own plain fill of the array. A row's last cache
@@ -81,6 +92,24 @@ few at a time between this tile's joints (1.3x the CPU time, as at 16 lanes); th
 1024 vertices (no clear change). The AVX-512 figures above were measured before the widths were
 split and could not be measured again: there is no AVX-512 machine here; the 16-lane kernel's
 code is unchanged.
+
+Then (Zen 3, one thread, CPU time, the best of 12-30 runs of each variant taking turns in one
+process; load average 3.7-6.8 from other jobs): writing whole lines from registers instead of
+through the ``rows`` scratch (3 loads and 3 stores less a vertex and block) took 49.4 ms against
+54.6 (0.90x); the first pairs storing instead of zeroing and adding took it to 46.5-47.8 ms
+(0.86x of before, normals 96 ms against 113, 0.85x); the rows' ends (the lines shared with
+the neighbouring tiles, 16 floats a row at numpy's usual offset) written from transposed
+registers too, whole blocks then 4-lane pieces (:func:`_piece_intrinsic`), instead of element
+by element: 43.3 ms against 45.1 (0.96x; the ends left unwritten, to see what they cost, saved
+3.4 ms of 45); 1M vertices 426 ms against 531 (0.80x; on 2 threads, wall clock, 463 against
+572). Tried and dropped: one loop a run with the first pairs' sums chosen by a select instead of
+two loops (one more loop exit to mispredict): 44.2 ms against 43.8, no gain. The output's
+``np.empty`` is 16 bytes past
+a line (numpy's large allocations), so the direct path had to take rows at any 16-byte offset:
+restricted to 64-byte aligned rows it ran only for outputs aligned by hand (0.86x there, no
+change for the benchmark's). Without the writes (all else kept) the kernel took 48.7 of 53 ms
+and without the pairs 17.7 ms: on one thread the streaming overlaps the FMAs well; the rest is
+the pair loop (about 7 cycles a pair at 2.45 GHz against the FMAs' 6) and the per-run set-up.
 
 Precision: matrices, ``a_vk`` and the sums are float32, like the output; products are fused
 (one rounding each). The forward error of a sum of ``4K`` float32 FMAs is at most about
@@ -263,12 +292,16 @@ if numba is not None:
         ptrs = [builder.gep(base, [builder.add(qn, ir.Constant(_I64, i))]) for i in range(n)]
         return [_splat(builder, vty, builder.load(p)) for p in ptrs]
 
-    def _pair(builder, fma, mv, ptrs, src, n):  # pragma: no cover - compiler
+    def _pair(builder, fma, mv, ptrs, src, n, first=False):  # pragma: no cover - compiler
         """``*ptrs[c] += sum_(r<n) mv[4c + r] src[r]`` for c = x, y, z, one chain of FMAs per
         ``c`` in the order r = 0, 1, ...; column by column (``r`` outer), so that the three
-        accumulators, one broadcast and the 12 matrix vectors fit in 16 registers."""
+        accumulators, one broadcast and the 12 matrix vectors fit in 16 registers. ``first``:
+        the chains start from zero, not from ``*ptrs`` (the vertex's first pair in its tile)."""
         vty = mv[0].type
-        v = [builder.load(p, align=4 * vty.count) for p in ptrs]
+        if first:
+            v = [_fill(vty, 0.0)] * 3
+        else:
+            v = [builder.load(p, align=4 * vty.count) for p in ptrs]
         for r in range(n):
             a = _splat(builder, vty, builder.load(builder.gep(src, [ir.Constant(_I64, r)])))
             v = [builder.call(fma, [mv[4 * c + r], a, v[c]]) for c in range(3)]
@@ -279,35 +312,39 @@ if numba is not None:
         vty = ir.VectorType(_F32, w)
 
         @intrinsic
-        def run(typingctx, acc, nacc, row, pa, pb, q0, q1, m, mo):  # pragma: no cover
+        def run(typingctx, acc, nacc, row, pa, pb, q0, qm, q1, m, mo):  # pragma: no cover
             """Pairs ``q0 <= q < q1`` of one joint, whose 12 vectors are ``m[mo : mo + 12 w]``.
 
             ``acc[row[q] + w c : +w] += sum_r m_(4c + r) pa[4q + r]`` for c = x, y, z; with
-            normals also ``nacc[...] += sum_(r<3) m_(4c + r) pb[3q + r]``.
+            normals also ``nacc[...] += sum_(r<3) m_(4c + r) pb[3q + r]``. The pairs before
+            ``qm`` are their vertices' first: their sums are stored, not added.
             """
 
             def codegen(context, builder, sig, args):
                 t = sig.args
                 acc_, nacc_, row_, pa_, pb_, m_ = (
-                    _data(context, builder, t[i], args[i]) for i in (0, 1, 2, 3, 4, 7)
+                    _data(context, builder, t[i], args[i]) for i in (0, 1, 2, 3, 4, 8)
                 )
                 fty = ir.FunctionType(vty, [vty, vty, vty])
                 fma = cgutils.get_or_insert_function(builder.module, fty, f"llvm.fma.v{w}f32")
-                mo = _i64(builder, args[8])
+                mo = _i64(builder, args[9])
                 mv = [builder.load(_at(builder, vty, m_, mo, w * i), align=4) for i in range(12)]
-                start, stop = _i64(builder, args[5]), _i64(builder, args[6])
+                bounds = [_i64(builder, args[i]) for i in (5, 6, 7)]
                 one = ir.Constant(_I64, 1)
-                with cgutils.for_range_slice(builder, start, stop, one, inc=True) as (q, _):
-                    r0 = _i64(builder, builder.load(builder.gep(row_, [q])))
-                    _pair(builder, fma, mv, [_at(builder, vty, acc_, r0, w * c) for c in range(3)],
-                          builder.gep(pa_, [builder.mul(q, ir.Constant(_I64, 4))]), 4)
-                    if with_normals:
+                for first, start, stop in ((True, *bounds[:2]), (False, *bounds[1:])):
+                    with cgutils.for_range_slice(builder, start, stop, one, inc=True) as (q, _):
+                        r0 = _i64(builder, builder.load(builder.gep(row_, [q])))
                         _pair(builder, fma, mv,
-                              [_at(builder, vty, nacc_, r0, w * c) for c in range(3)],
-                              builder.gep(pb_, [builder.mul(q, ir.Constant(_I64, 3))]), 3)
+                              [_at(builder, vty, acc_, r0, w * c) for c in range(3)],
+                              builder.gep(pa_, [builder.mul(q, ir.Constant(_I64, 4))]), 4, first)
+                        if with_normals:
+                            _pair(builder, fma, mv,
+                                  [_at(builder, vty, nacc_, r0, w * c) for c in range(3)],
+                                  builder.gep(pb_, [builder.mul(q, ir.Constant(_I64, 3))]), 3,
+                                  first)
                 return context.get_dummy_value()
 
-            return numba.types.void(acc, nacc, row, pa, pb, q0, q1, m, mo), codegen
+            return numba.types.void(acc, nacc, row, pa, pb, q0, qm, q1, m, mo), codegen
 
         return run
 
@@ -354,6 +391,83 @@ if numba is not None:
             return numba.types.void(acc, rows, nblk, stride), codegen
 
         return transpose_rows
+
+    def _stream_tile_intrinsic(w: int):
+        vty = ir.VectorType(_F32, w)
+        k = max(1, 16 // w)  # blocks per 64-byte cache line of a row
+
+        @intrinsic
+        def stream_tile(typingctx, acc, dst, d0, stride, e1, nlines):  # pragma: no cover
+            """``dst[d0 + f stride + e] = acc[w e + f]`` for ``e1 <= e < e1 + 16 nlines``,
+            ``f < w``: ``nlines`` whole cache lines of each row (``&dst[d0 + f stride + e1]``
+            64-byte aligned), transposed in registers (the ``k`` blocks of ``w`` elements of a
+            line together) and written with non-temporal stores, one line after the other."""
+
+            def codegen(context, builder, sig, args):
+                acc_ = _data(context, builder, sig.args[0], args[0])
+                dst_ = _data(context, builder, sig.args[1], args[1])
+                d0, stride = _i64(builder, args[2]), _i64(builder, args[3])
+                nt = builder.module.add_metadata([ir.Constant(_I32, 1)])
+                with cgutils.for_range(builder, _i64(builder, args[5])) as loop:
+                    e0 = builder.add(_i64(builder, args[4]),
+                                     builder.mul(loop.index, ir.Constant(_I64, 16)))
+                    base = builder.mul(e0, ir.Constant(_I64, w))
+                    cols = [
+                        _transpose(builder, [
+                            builder.load(_at(builder, vty, acc_, base, w * (j * w + i)),
+                                         align=4 * w)
+                            for i in range(w)
+                        ])
+                        for j in range(k)
+                    ]
+                    line = builder.add(d0, e0)
+                    for f in range(w):
+                        off = builder.add(line, builder.mul(ir.Constant(_I64, f), stride))
+                        for j in range(k):
+                            st = builder.store(cols[j][f], _at(builder, vty, dst_, off, j * w),
+                                               align=4 * w)
+                            st.set_metadata("nontemporal", nt)
+                return context.get_dummy_value()
+
+            return numba.types.void(acc, dst, d0, stride, e1, nlines), codegen
+
+        return stream_tile
+
+    def _piece_intrinsic(w: int):
+        vty = ir.VectorType(_F32, w)
+        shapes = [(lo, n) for lo in range(0, w, 4) for n in range(4, w - lo + 1, 4)]
+
+        @intrinsic
+        def store_piece(typingctx, acc, dst, d0, stride, e, lo, n):  # pragma: no cover
+            """``dst[d0 + f stride + e + i] = acc[w (e + i) + f]`` for ``lo <= i < lo + n``,
+            ``f < w``, ordinary stores: the ``w`` accumulators from ``e`` transposed in
+            registers; ``lo`` and ``n`` multiples of 4, ``lo + n <= w``."""
+
+            def codegen(context, builder, sig, args):
+                acc_ = _data(context, builder, sig.args[0], args[0])
+                dst_ = _data(context, builder, sig.args[1], args[1])
+                d0, stride, e, lo_, n_ = (_i64(builder, a) for a in (*args[2:4], *args[4:7]))
+                base = builder.mul(e, ir.Constant(_I64, w))
+                cols = _transpose(builder, [
+                    builder.load(_at(builder, vty, acc_, base, w * i), align=4 * w)
+                    for i in range(w)
+                ])
+                start = builder.add(d0, e)
+                for lo, n in shapes:
+                    hit = builder.and_(builder.icmp_signed("==", lo_, ir.Constant(_I64, lo)),
+                                       builder.icmp_signed("==", n_, ir.Constant(_I64, n)))
+                    pty = ir.VectorType(_F32, n)
+                    with builder.if_then(hit):
+                        for f in range(w):
+                            off = builder.add(start, builder.mul(ir.Constant(_I64, f), stride))
+                            piece = builder.shuffle_vector(cols[f], ir.Constant(vty, ir.Undefined),
+                                                           _lanes(range(lo, lo + n)))
+                            builder.store(piece, _at(builder, pty, dst_, off, lo), align=4)
+                return context.get_dummy_value()
+
+            return numba.types.void(acc, dst, d0, stride, e, lo, n), codegen
+
+        return store_piece
 
     def _inverse_sqrt(builder, s, sqrt):  # pragma: no cover - compiler
         """``1 / sqrt(s)``: with AVX-512 (16 lanes), the 14-bit estimate and one Newton step
@@ -431,9 +545,32 @@ if numba is not None:
     # another. The names below are placeholders, for the reader and the linter.
     _W = 0
     _run_positions = _run_normals = _transpose_rows = _normalize = None
+    _stream_tile = _stream_lines = _store_piece = None
+
+    def _stream_lines_source(dst, d0, stride, acc, n):  # pragma: no cover - compiled
+        """``dst[d0 + f stride + e] = acc[_W e + f]`` for ``e < n``, ``f < _W``: the rows'
+        whole cache lines streamed (:func:`_stream_tile`), their shared ends (in the lines of
+        the neighbouring tiles) with ordinary stores; ``&dst[d0]`` 16-byte aligned, ``n`` a
+        multiple of 16 and at least ``_W + 16``."""
+        e1 = ((64 - _address(dst, d0) % 64) % 64) // 4
+        nlines = (n - e1) // 16
+        e2 = e1 + 16 * nlines
+        e = 0  # the head: whole blocks, then the first lanes of the next
+        while e + _W <= e1:
+            _store_piece(acc, dst, d0, stride, e, 0, _W)
+            e += _W
+        if e < e1:
+            _store_piece(acc, dst, d0, stride, e, 0, e1 - e)
+        e = e2  # the tail: whole blocks, then the last lanes of the tile's last block
+        while e + _W <= n:
+            _store_piece(acc, dst, d0, stride, e, 0, _W)
+            e += _W
+        if e < n:
+            _store_piece(acc, dst, d0, stride, n - _W, e - (n - _W), n - e)
+        _stream_tile(acc, dst, d0, stride, e1, nlines)
 
     def _kernel_source(  # pragma: no cover - compiled
-        out, nout, tiles, runs, run_joint, row, pa, pb, m, stream
+        out, nout, tiles, runs, run_first, run_joint, covered, row, pa, pb, m, stream
     ):
         nf, nv = out.shape[0], out.shape[1]
         nfb, nj = m.shape[0], m.shape[1]
@@ -456,9 +593,16 @@ if numba is not None:
                     v0 = t * TILE
                     n3 = min(TILE, nv - v0) * 3
                     nblk = (n3 + _W - 1) // _W
-                    acc[: nblk * _W * _W] = 0.0
-                    if normals:
-                        nacc[: nblk * _W * _W] = 0.0
+                    if not covered[t]:  # a vertex without pairs: its sums stay zero
+                        acc[: nblk * _W * _W] = 0.0
+                        if normals:
+                            nacc[: nblk * _W * _W] = 0.0
+                    d00 = (b * _W * nv + v0) * 3
+                    # Every row of the block starts at the same place in a cache line: its
+                    # whole lines go from registers to memory (no scratch), the ends apart.
+                    direct = (stream and nfr == _W and n3 == rs and (nv * 3) % 16 == 0
+                              and _address(flat, d00) % 16 == 0
+                              and (not normals or _address(nflat, d00) % 16 == 0))
                     if stream:
                         # The rows' last cache lines are shared with the next tile and written
                         # with ordinary stores; fetched now, they do not stall the stores later.
@@ -469,11 +613,17 @@ if numba is not None:
                                 _prefetch_write(nflat, d1)
                     for r in range(tiles[t], tiles[t + 1]):
                         mo = (b * nj + run_joint[r]) * 12 * _W
-                        q0, q1 = runs[r], runs[r + 1]
+                        q0, qm, q1 = runs[r], run_first[r], runs[r + 1]
                         if normals:
-                            _run_normals(acc, nacc, row, pa, pb, q0, q1, mflat, mo)
+                            _run_normals(acc, nacc, row, pa, pb, q0, qm, q1, mflat, mo)
                         else:
-                            _run_positions(acc, nacc, row, pa, pb, q0, q1, mflat, mo)
+                            _run_positions(acc, nacc, row, pa, pb, q0, qm, q1, mflat, mo)
+                    if direct:
+                        _stream_lines(flat, d00, nv * 3, acc, n3)
+                        if normals:
+                            _normalize(nacc, n3 // 3)
+                            _stream_lines(nflat, d00, nv * 3, nacc, n3)
+                        continue
                     _transpose_rows(acc, rows, nblk, rs)
                     for f in range(nfr):
                         _write_row(flat, ((b * _W + f) * nv + v0) * 3, rows, f * rs, n3, stream)
@@ -497,6 +647,8 @@ if numba is not None:
             "_run_normals": _run_intrinsic(w, True),
             "_transpose_rows": _transpose_intrinsic(w),
             "_normalize": _normalize_intrinsic(w),
+            "_stream_tile": _stream_tile_intrinsic(w),
+            "_store_piece": _piece_intrinsic(w),
             **(extra or {}),
         }
         name = f"{fn.__name__}_{w}{tag}"
@@ -506,7 +658,11 @@ if numba is not None:
         return numba.njit(parallel=parallel, **_flags)(f)
 
     #: The compiled kernel of each width (numba compiles, or loads from its cache, on first use).
-    _kernels = {w: _compile_for_width(_kernel_source, w) for w in WIDTHS}
+    _kernels = {
+        w: _compile_for_width(_kernel_source, w, {
+            "_stream_lines": _compile_for_width(_stream_lines_source, w, parallel=False)})
+        for w in WIDTHS
+    }
 
     @numba.njit(**_flags)
     def _group_pairs(joints, weights, nj):  # pragma: no cover - compiled
@@ -536,7 +692,40 @@ if numba is not None:
         runs[-1] = npairs
         run_joint = (used % nj).astype(np.int64)
         tiles = np.searchsorted(used // nj, np.arange(ntiles + 1)).astype(np.int64)
-        return vid, inf, runs, run_joint, tiles
+        run_first, covered = _first_pairs(vid, inf, runs, tiles, nv)
+        return vid, inf, runs, run_first, run_joint, tiles, covered
+
+    @numba.njit(**_flags)
+    def _first_pairs(vid, inf, runs, tiles, nv):  # pragma: no cover - compiled
+        """Each run's pairs reordered (in place) so that those that are their vertex's first in
+        the tile (in run order) come first, in order, then the others, in order: no vertex's
+        chain of pairs changes order. Returns where each run's others start, and whether each
+        tile's every vertex has a pair (else its sums must start from zero)."""
+        seen = np.zeros(nv, dtype=np.bool_)
+        nruns = runs.size - 1
+        run_first = np.empty(nruns, dtype=np.int64)
+        ntiles = tiles.size - 1
+        covered = np.zeros(ntiles, dtype=np.bool_)
+        tv, ti = np.empty_like(vid), np.empty_like(inf)
+        for t in range(ntiles):
+            hit = 0
+            for r in range(tiles[t], tiles[t + 1]):
+                q0, q1 = runs[r], runs[r + 1]
+                a, z = q0, 0
+                for q in range(q0, q1):
+                    v = vid[q]
+                    if not seen[v]:
+                        seen[v] = True
+                        hit += 1
+                        vid[a], inf[a] = v, inf[q]
+                        a += 1
+                    else:
+                        tv[z], ti[z] = v, inf[q]
+                        z += 1
+                run_first[r] = a
+                vid[a : a + z], inf[a : a + z] = tv[:z], ti[:z]
+            covered[t] = hit == min(TILE, nv - t * TILE)
+        return run_first, covered
 
 
 def backend() -> str:
@@ -577,7 +766,9 @@ class Blender:
     def _pairs(self, p: np.ndarray, w: np.ndarray, n: np.ndarray | None) -> None:
         """The compiled kernel's input: non-zero pairs grouped by tile and joint."""
         nj = max(self.joint_count_needed, 1)
-        vid, inf, self.runs, self.run_joint, self.tiles = _group_pairs(self.joints, w, nj)
+        vid, inf, self.runs, self.run_first, self.run_joint, self.tiles, self.covered = (
+            _group_pairs(self.joints, w, nj)
+        )
         ww = w[vid, inf]
         # a = w [p; 1] and b = w n, rounded to float32 once.
         self.pa = np.empty((vid.size, 4), dtype=np.float32)
@@ -636,7 +827,8 @@ class Blender:
         m = self._blocks(s, width)
         row = self.rows(width)
         _kernels[width](
-            out, nout, self.tiles, self.runs, self.run_joint, row, self.pa, self.pb, m, stream
+            out, nout, self.tiles, self.runs, self.run_first, self.run_joint, self.covered, row,
+            self.pa, self.pb, m, stream,
         )
 
     def _numpy_into(self, out: np.ndarray, s: np.ndarray, normals_out: np.ndarray | None) -> None:
