@@ -214,7 +214,8 @@ def _cost(times: F64, per: float, elsewhere: set[bytes]) -> float:
 def _time_groups(channels: list[Channel], elsewhere: set[bytes]) -> list[F64]:
     """Each channel's key times (float32) after merging, greedily, the two sets of times whose
     union saves the most bytes (:func:`_cost`) while one does; ``elsewhere``: the sets of
-    times of the other clips. CUBICSPLINE channels keep their own; a clip with over
+    times of the other clips. CUBICSPLINE channels keep their own, as do those two of whose
+    keys round to one float32 time; a clip with over
     :data:`MAX_TIME_SETS` sets of times keeps them all (the pairs grow as their square)."""
     sets: dict[bytes, list] = {}
     for c in channels:
@@ -223,7 +224,8 @@ def _time_groups(channels: list[Channel], elsewhere: set[bytes]) -> list[F64]:
         entry[1] += _key_cost(c)
         entry[2].append(c)
     groups = {k: tuple(e) for k, e in enumerate(sets.values())
-              if not any(c.interpolation == "CUBICSPLINE" for c in e[2])}
+              if not any(c.interpolation == "CUBICSPLINE" for c in e[2])
+              and np.unique(e[0]).size == e[0].size}  # no two keys on one float32 time
     if len(groups) > MAX_TIME_SETS:
         groups = {}
 
@@ -244,7 +246,7 @@ def _time_groups(channels: list[Channel], elsewhere: set[bytes]) -> list[F64]:
         pairs = {k: v for k, v in pairs.items() if a not in k and b not in k}
         pairs.update({(k, new): merged(k, new) for k in groups if k != new})
     times = {id(c): g[0] for g in groups.values() for c in g[2]}
-    return [times.get(id(c), c.times) for c in channels]
+    return [times.get(id(c), c.times.astype("<f4").astype(np.float64)) for c in channels]
 
 
 def _on_times(channel: Channel, t32: F64) -> Channel:

@@ -21,10 +21,12 @@ those of the in-process path: an exception in a child comes back as the same typ
 its message.
 
 Each child holds the read end of its job pipe: when this process closes them
-(:meth:`Worker.close`, or by exiting) the children exit, a child in the middle of a job when
-it next writes a frame; a first child not done yet (this process failed before or during its
-job: a bad input) is killed, so that an error does not wait for pyrender's import. Their
-standard streams are ``/dev/null``. Where ``os.fork`` is missing, this process may run on
+(:meth:`Worker.close`, or by exiting) the children exit; a first child not done yet (this
+process failed before or during its job: a bad input, a signal) is told to end (SIGTERM: it
+kills and reaps the second, then exits), so that an error does not wait for pyrender's
+import, and killed if it has not ended within :data:`END_GRACE`. A child ignores SIGINT (this
+process ends it), ends on SIGTERM and SIGHUP, and when its parent dies. Their standard
+streams are ``/dev/null``. Where ``os.fork`` is missing, this process may run on
 one CPU only, or OpenGL is imported already (a context made before a fork would not work in
 the child), and for a single child when no CPU is idle at the moment (it would take turns
 with this process), :func:`start` gives None and the caller renders in its own process.
@@ -36,8 +38,10 @@ import copy
 import dataclasses
 import os
 import pickle
+import signal
 import struct
 import sys
+import time
 import weakref
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, BinaryIO
@@ -45,7 +49,9 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from . import render
+from .io.atomic import STOP_SIGNALS
 from .io.images import widen_pipe
+from .workers import die_with_parent
 
 #: A message from the child: kind (``F`` frame, ``E`` error, ``D`` done) and payload length.
 _HEADER = struct.Struct("<cQ")
@@ -67,12 +73,24 @@ def start(size: tuple[int, int], mode: str = "shaded", processes: int = 1) -> Wo
     if processes == 1 and not _spare_cpu():
         return None  # the child's import would take turns with this process's reading
     ends = [(os.pipe(), os.pipe()) for _ in range(processes)]  # per child: jobs, results
-    pid = os.fork()
+    parent = os.getpid()
+    # The stop signals are held back over the fork: the child must not take this process's
+    # handlers (and its clean-up of this process's files) before _child replaces them.
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        pid = os.fork()
+    except OSError:  # no process to be had (EAGAIN, ENOMEM): render in this one
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+        for pair in ends:
+            for fd in (*pair[0], *pair[1]):
+                os.close(fd)
+        return None
     if pid == 0:  # the first child: never returns
         for (_jobs_r, jobs_w), (out_r, _out_w) in ends:
             os.close(jobs_w)
             os.close(out_r)
-        _child([(jobs_r, out_w) for (jobs_r, _w), (_r, out_w) in ends], size, mode)
+        _child([(jobs_r, out_w) for (jobs_r, _w), (_r, out_w) in ends], size, mode, parent)
+    signal.pthread_sigmask(signal.SIG_SETMASK, held)
     pipes = []
     for (jobs_r, jobs_w), (out_r, out_w) in ends:
         os.close(jobs_r)
@@ -122,9 +140,7 @@ class Worker:
         n = len(self.pipes)
         for k, (jobs, _results) in enumerate(self.pipes):
             mine = np.asarray(indices[k::n], dtype=np.int64)
-            pickle.dump(("normals", positions[mine], np.asarray(faces), mode), jobs,
-                        protocol=pickle.HIGHEST_PROTOCOL)
-            jobs.flush()
+            _send(jobs, ("normals", positions[mine], np.asarray(faces), mode))
         self.prefetched.append((positions, tuple(int(i) for i in indices), mode))
 
     def _prefetched_for(self, scene: render.PreviewScene, indices: Sequence[int],
@@ -152,8 +168,7 @@ class Worker:
             job = ("job", prefetched, _cut(scene, mine), mode,
                    dataclasses.replace(view, poses=view.poses[np.asarray(mine, dtype=np.int64)]),
                    size, stamp)
-            pickle.dump(job, jobs, protocol=pickle.HIGHEST_PROTOCOL)
-            jobs.flush()
+            _send(jobs, job)
         for done in range(1, len(indices) + 1):
             yield _frame(self.pipes[(done - 1) % n][1], size)
             if progress is not None:
@@ -165,10 +180,17 @@ class Worker:
         self.idle[0] = True
 
     def close(self) -> None:
-        """End the children and reap the first: idle ones exit (the first reaps the second);
-        a first child still getting ready or in the middle of a job (this process gave up on
-        it) is killed, and the second stops at its next frame or when it is ready."""
+        """End the children and reap them (:func:`_reap`)."""
         self._finalizer()
+
+
+def _send(jobs: BinaryIO, message: tuple) -> None:
+    """``message`` down a child's job pipe; a child that is gone is the renderer's end."""
+    try:
+        pickle.dump(message, jobs, protocol=pickle.HIGHEST_PROTOCOL)
+        jobs.flush()
+    except OSError:  # BrokenPipeError: killed (out of memory, a signal of its own)
+        raise render.RendererUnavailable("the renderer's process ended unexpectedly") from None
 
 
 def _frame(results: BinaryIO, size: tuple[int, int]) -> np.ndarray:
@@ -183,7 +205,20 @@ def _frame(results: BinaryIO, size: tuple[int, int]) -> np.ndarray:
     return np.frombuffer(payload, dtype=np.uint8).reshape(size[1], size[0], 3)
 
 
+#: Seconds a first child told to end (SIGTERM) has to end its second and itself before it is
+#: killed.
+END_GRACE = 2.0
+
+
 def _reap(pid: int, pipes: list[tuple[BinaryIO, BinaryIO]], idle: list[bool]) -> None:
+    """End the children: idle ones by closing their job pipes (they exit; the first reaps the
+    second); a first child that is busy is told to end first (SIGTERM: it kills and reaps the
+    second, then exits), and killed if it has not within :data:`END_GRACE`."""
+    try:
+        if not idle[0]:
+            os.kill(pid, signal.SIGTERM)
+    except ProcessLookupError:
+        pass
     for pair in pipes:
         for f in pair:
             try:
@@ -191,11 +226,16 @@ def _reap(pid: int, pipes: list[tuple[BinaryIO, BinaryIO]], idle: list[bool]) ->
             except OSError:
                 pass
     try:
-        if not idle[0]:
-            import signal
-
-            os.kill(pid, signal.SIGKILL)
-        os.waitpid(pid, 0)
+        if idle[0]:
+            os.waitpid(pid, 0)
+            return
+        deadline = time.monotonic() + END_GRACE
+        while not os.waitpid(pid, os.WNOHANG)[0]:
+            if time.monotonic() > deadline:
+                os.kill(pid, signal.SIGKILL)
+                os.waitpid(pid, 0)
+                return
+            time.sleep(0.005)
     except (ChildProcessError, ProcessLookupError):
         pass
 
@@ -225,19 +265,47 @@ def _read(source: BinaryIO) -> tuple[bytes, bytearray]:
     return kind, payload
 
 
-def _child(pipes: list[tuple[int, int]], size: tuple[int, int], mode: str) -> None:
+class _Ended(BaseException):
+    """A child told to end (SIGTERM, SIGHUP), or whose parent died."""
+
+
+def _ended(signum: int, frame: object) -> None:
+    raise _Ended(signum)
+
+
+def _signals_of_a_child(parent: int) -> None:
+    """A child's signals: SIGINT ignored (the parent, which a Ctrl-C reaches too, ends its
+    children), SIGTERM and SIGHUP ending it (the first child ends the second first, see
+    :func:`_child`), and SIGTERM when ``parent`` dies
+    (:func:`skin2gltf.workers.die_with_parent`)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for s in STOP_SIGNALS:
+        if s != signal.SIGINT:
+            signal.signal(s, _ended)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+    die_with_parent(parent)
+
+
+def _child(pipes: list[tuple[int, int]], size: tuple[int, int], mode: str, parent: int
+           ) -> None:
     """The first child's life: import pyrender, fork the second child (if ``pipes`` has two
     pairs; no OpenGL context exists yet), then each gets ready and renders its jobs until
-    its job pipe closes."""
-    status = 0
+    its job pipe closes. Each ends when its parent does (the second's parent is the
+    first)."""
+    status, second = 0, -1
     try:
+        _signals_of_a_child(parent)
         null = os.open(os.devnull, os.O_RDWR)
         for fd in (0, 1, 2):
             os.dup2(null, fd)
         if len(pipes) > 1:
             os.environ["LP_NUM_THREADS"] = "0"  # read when the first context is made
         loaded = _attempt(render.import_pyrender)
-        second = os.fork() if len(pipes) > 1 else -1
+        if len(pipes) > 1:
+            first = os.getpid()
+            second = os.fork()
+            if second == 0:
+                die_with_parent(first)
         mine = pipes[1] if second == 0 else pipes[0]
         for pair in pipes:
             if pair != mine:
@@ -249,9 +317,16 @@ def _child(pipes: list[tuple[int, int]], size: tuple[int, int], mode: str) -> No
         _serve_jobs(mine, ready)
         if second > 0:
             os.waitpid(second, 0)
+            second = -1
     except BaseException:
         status = 1
     finally:
+        if second > 0:  # this one failed: the second ends with it
+            try:
+                os.kill(second, signal.SIGKILL)
+                os.waitpid(second, 0)
+            except OSError:
+                pass
         os._exit(status)
 
 

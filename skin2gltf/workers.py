@@ -124,7 +124,10 @@ def _release() -> None:
         _quit(signal.SIGTERM, None)
 
 
-def _die_with_parent(parent: int) -> None:
+def die_with_parent(parent: int) -> None:
+    """Have this process receive SIGTERM when ``parent`` (its parent) dies (Linux's
+    ``PR_SET_PDEATHSIG``; elsewhere a closed pipe ends it instead); ``_Quit`` if it is dead
+    already."""
     try:
         import ctypes
 
@@ -185,7 +188,7 @@ def _serve(conn: Connection, work: Callable[[Any], Any], parent: int,
         null = os.open(os.devnull, os.O_RDONLY)
         os.dup2(null, 0)
         os.close(null)
-        _die_with_parent(parent)
+        die_with_parent(parent)
         while True:
             item = conn.recv()
             if item is None:

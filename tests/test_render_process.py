@@ -31,6 +31,8 @@ clip = rig.animations[0]
 scene = render.PreviewScene(**scene_arrays(rig, clip, np.linspace(0.0, clip.duration, 7)))
 SIZE = (64, 48)
 render_process._spare_cpu = lambda: True  # one child even when the machine is busy
+_cpus = render_process._cpus
+render_process._cpus = lambda: 2  # children on a one-CPU runner too
 """
 
 
@@ -153,7 +155,8 @@ def rigid_glb(tmp_path_factory):
 def test_the_command_writes_the_bytes_it_writes_rendering_in_itself(rigid_glb, tmp_path, args):
     env = {**os.environ, "PYOPENGL_PLATFORM": "osmesa"}
     outputs = []
-    forked = "from skin2gltf import render_process\nrender_process._spare_cpu = lambda: True\n"
+    forked = ("from skin2gltf import render_process\nrender_process._spare_cpu = lambda: True\n"
+              "render_process._cpus = lambda: 2\n")
     for first in (forked, "import OpenGL.GL\n"):
         folder = tmp_path / ("forked" if first is forked else "in")
         folder.mkdir()
@@ -170,7 +173,8 @@ def test_the_command_writes_the_bytes_it_writes_rendering_in_itself(rigid_glb, t
 @pytest.mark.skipif(not hasattr(os, "sched_setaffinity") or len(os.sched_getaffinity(0)) < 2,
                     reason="needs a process that may run on two CPUs, and to pin it to one")
 def test_no_child_on_one_cpu():
-    seen = _python("os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})\n"
+    seen = _python("render_process._cpus = _cpus\n"
+                   "os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})\n"
                    "one = render_process.start(SIZE)\n"
                    "os.sched_setaffinity(0, set(range(os.cpu_count())))\n"
                    "two = render_process.start(SIZE)\n"
