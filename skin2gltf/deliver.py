@@ -6,7 +6,9 @@ end. Above the core: it joins key reduction and quantization (:mod:`skin2gltf.si
 The budget, ``tolerance`` x each clip's bounding-box diagonal, bounds the worst distance of any
 vertex from where the **input** puts it, over every clip, as a viewer plays the written file:
 
-1. the keys are simplified (as ``--simplify`` does) within half of it, against the input;
+1. the keys are simplified (as ``--simplify`` does) within half of it, against the input, and
+   a clip's channels put on shared key times where that saves bytes
+   (:func:`skin2gltf.quantized.shared_key_times`: they play alike);
 2. the geometry takes what the keys leave (their measured error off the budget, at least half):
    the fewest position bits and the smaller weight type whose measured error fits
    (:func:`skin2gltf.compress.choose_geometry`);
@@ -27,7 +29,7 @@ from .compress import DeliveryError, choose_geometry, delivery_errors
 from .errors import Skin2GltfError
 from .io.gltf_compress import Encoding, compressed_document, decoded_keys, part_bytes
 from .io.gltf_write import build_document, json_bytes, write_document
-from .quantized import dequantized
+from .quantized import dequantized, shared_key_times
 from .rig import Rig
 from .simplify import simplify_rig
 from .skinning import with_max_influences
@@ -108,6 +110,9 @@ def prepare(rig: Rig, tolerance: float = DEFAULT_TOLERANCE, max_influences: int 
                     break
                 raise Skin2GltfError(f"{e.message} (the keys take half of the tolerance)",
                                      option="tolerance", where=e.where) from None
+            # A clip's channels on shared key times where that saves bytes (they play alike):
+            # checked and written so.
+            simple = shared_key_times(simple)
             t1 = time.perf_counter()
             geometry, _ = choose_geometry(reference,
                                           GEOMETRY_SHARE * shrink * (tolerance - key_error))

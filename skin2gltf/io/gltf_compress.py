@@ -40,7 +40,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .. import quat
-from ..quantized import SKINNED, Geometry, PositionGrid, shared_key_times
+from ..quantized import SKINNED, Geometry, PositionGrid
 from ..rig import Mesh, Rig
 from ..skinning import limit_influences
 from .gltf_json import json_entries
@@ -120,11 +120,12 @@ def _decode_filtered(rows: np.ndarray, name: str) -> np.ndarray:
 
 def decoded_keys(rig: Rig, encoding: Encoding) -> Rig:
     """``rig`` as a viewer decodes the compressed file's nodes and keys: rest transforms as
-    written (:func:`written_rest`), each clip's channels on the key times they are written on
-    (:func:`skin2gltf.quantized.shared_key_times`), key times in float32, rotations made
-    continuous (as written) and through their filter, translations and scales through theirs,
-    the rest in float32 (weights as the plain writer stores them)."""
-    rig = shared_key_times(written_rest(rig))
+    written (:func:`written_rest`), key times in float32, rotations made continuous (as
+    written) and through their filter, translations and scales through theirs, the rest in
+    float32 (weights as the plain writer stores them). Each channel is written on its own key
+    times (:func:`skin2gltf.deliver.prepare` has put those of a clip on shared ones where that
+    pays: :func:`skin2gltf.quantized.shared_key_times`)."""
+    rig = written_rest(rig)
     clips = []
     for a in rig.animations:
         channels = []
@@ -644,8 +645,7 @@ def compressed_document(rig: Rig, encoding: Encoding, max_influences: int = 4,
                         color_weights: bool = False) -> tuple[dict, CompressedBuilder]:
     """The compressed glTF JSON and its builder (see the module)."""
     ranges = uv_ranges(rig)
-    shown = _with_uv_transforms(shared_key_times(written_rest(rig)), ranges,
-                                 encoding.uv_bits)
+    shown = _with_uv_transforms(written_rest(rig), ranges, encoding.uv_bits)
     doc, blob = built_document(shown, color_weights=color_weights, max_influences=max_influences,
                           builder=lambda d: CompressedBuilder(d, shown, encoding, ranges))
     blob.finish(doc)
