@@ -33,7 +33,7 @@ from .quantized import dequantized, shared_key_times
 from .rig import Rig
 from .simplify import simplify_rig
 from .skinning import with_max_influences
-from .workers import one_blas_thread, parallel_map
+from .workers import blas_on_one_thread, parallel_map
 
 DEFAULT_TOLERANCE = 1e-4
 #: What is tried, in turn, until the file is within the budget: (key filters, share of the
@@ -94,7 +94,11 @@ def prepare(rig: Rig, tolerance: float = DEFAULT_TOLERANCE, max_influences: int 
     # with the key workers (and with any other load), each waiting out the others' turns; on
     # one thread each product takes a third to a half of the time on two busy CPUs, with the
     # same result (see :func:`skin2gltf.workers.one_blas_thread`).
-    one_blas_thread()
+    with blas_on_one_thread():
+        return _prepared(rig, source, tolerance, max_influences)
+
+
+def _prepared(rig: Rig, source: Rig, tolerance: float, max_influences: int) -> Delivery:
     reference = with_max_influences(source, max_influences)
     seconds = {"keys": 0.0, "geometry": 0.0, "check": 0.0}
     made: dict[float, tuple] = {}

@@ -139,10 +139,36 @@ def die_with_parent(parent: int) -> None:
         raise _Quit
 
 
-#: The thread-count setters of OpenBLAS: the build numpy's wheels bundle (scipy-openblas, 64-bit
-#: integers), then the plain ones; each takes a C int.
+#: The thread-count setters and getters of OpenBLAS: the build numpy's wheels bundle
+#: (scipy-openblas, 64-bit integers), then the plain ones; a setter takes a C int.
 _BLAS_SETTERS = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads",
                  "openblas_set_num_threads64_", "openblas_set_num_threads")
+_BLAS_GETTERS = ("scipy_openblas_get_num_threads64_", "scipy_openblas_get_num_threads",
+                 "openblas_get_num_threads64_", "openblas_get_num_threads")
+
+
+def _loaded_blas() -> list[tuple[Any, Any]]:
+    """(setter, getter or None) of each OpenBLAS this process loaded (numpy's); none where
+    its libraries cannot be listed (``/proc/self/maps``: Linux)."""
+    import ctypes
+
+    try:
+        with open("/proc/self/maps") as maps:
+            paths = sorted({line.split()[-1] for line in maps
+                            if "openblas" in line.lower() and ".so" in line})
+    except OSError:
+        return []
+    found = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)  # loaded already: the same library, not a second copy
+        except OSError:
+            continue
+        setter = next((getattr(lib, n) for n in _BLAS_SETTERS if hasattr(lib, n)), None)
+        getter = next((getattr(lib, n) for n in _BLAS_GETTERS if hasattr(lib, n)), None)
+        if setter is not None:
+            found.append((setter, getter))
+    return found
 
 
 def one_blas_thread() -> None:
@@ -155,20 +181,25 @@ def one_blas_thread() -> None:
     OpenBLAS is loaded or its libraries cannot be listed (``/proc/self/maps``: Linux)."""
     import ctypes
 
+    for setter, _getter in _loaded_blas():
+        setter(ctypes.c_int(1))
+
+
+@contextmanager
+def blas_on_one_thread() -> Iterator[None]:
+    """:func:`one_blas_thread` for the time of a ``with`` block, OpenBLAS's thread count as it
+    was afterwards (a library caller keeps its own)."""
+    import ctypes
+
+    libs = _loaded_blas()
+    before = [(setter, None if getter is None else int(getter())) for setter, getter in libs]
+    one_blas_thread()
     try:
-        with open("/proc/self/maps") as maps:
-            paths = sorted({line.split()[-1] for line in maps
-                            if "openblas" in line.lower() and ".so" in line})
-    except OSError:
-        return
-    for path in paths:
-        try:
-            lib = ctypes.CDLL(path)  # loaded already: the same library, not a second copy
-        except OSError:
-            continue
-        setter = next((getattr(lib, n) for n in _BLAS_SETTERS if hasattr(lib, n)), None)
-        if setter is not None:
-            setter(ctypes.c_int(1))
+        yield
+    finally:
+        for setter, count in before:
+            if count is not None:
+                setter(ctypes.c_int(count))
 
 
 def _serve(conn: Connection, work: Callable[[Any], Any], parent: int,

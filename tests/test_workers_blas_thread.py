@@ -6,28 +6,10 @@ ctypes in the worker and in this process.
 
 from __future__ import annotations
 
-import ctypes
-
-import numpy as np
 import pytest
+from helpers.blas import blas_threads
 
 from skin2gltf.workers import parallel_map
-
-GETTERS = ("scipy_openblas_get_num_threads64_", "scipy_openblas_get_num_threads",
-           "openblas_get_num_threads64_", "openblas_get_num_threads")
-
-
-def blas_threads() -> int | None:
-    """OpenBLAS's thread count in this process (None: no OpenBLAS loaded)."""
-    np.ones((2, 2)) @ np.ones((2, 2))
-    with open("/proc/self/maps") as maps:
-        paths = sorted({ln.split()[-1] for ln in maps if "openblas" in ln.lower() and ".so" in ln})
-    for path in paths:
-        lib = ctypes.CDLL(path)
-        for name in GETTERS:
-            if hasattr(lib, name):
-                return int(getattr(lib, name)())
-    return None
 
 
 def counted(_item: int) -> int | None:
