@@ -462,12 +462,12 @@ def _rendered(rig: Rig, arrays: list[dict], labels: list[str], shown: list[int],
     from . import render
 
     worker = view.get("worker")
-    if worker is not None:  # its children compute the normals while the camera is fitted
-        for a in arrays:
-            worker.prefetch(a["positions"], a["faces"], shown, view["mode"])
     track = arrays[0]["positions"].mean(axis=1)
     total = len(arrays) * len(shown)
     with _renderer_errors():
+        if worker is not None:  # its children compute the normals while the camera is fitted
+            for a in arrays:
+                worker.prefetch(a["positions"], a["faces"], shown, view["mode"])
         motion = view.pop("camera_motion") or camera_motion_for(
             rig, render.PreviewScene(**arrays[0], track=track, framing=framing))
         corners = framed_bounds(arrays, per_frame=motion == "follow")

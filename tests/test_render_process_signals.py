@@ -106,3 +106,28 @@ except render.RendererUnavailable as e:
                           timeout=120)
     assert done.returncode == 0, done.stderr
     assert "ended unexpectedly" in done.stdout.splitlines()[-1]
+
+
+def test_a_preview_whose_renderer_died_says_so_in_one_line():
+    code = """
+import os, signal, json
+from skin2gltf import preview, render_process
+from skin2gltf.errors import Skin2GltfError
+from skin2gltf.generate import cylinder
+render_process._spare_cpu = lambda: True
+render_process._cpus = lambda: 2
+worker = preview.start_renderer(preview.MOVIE, (64, 48))
+os.kill(worker.pid, signal.SIGKILL)
+os.waitpid(worker.pid, 0)
+try:
+    preview.render_preview(cylinder(), preview.MOVIE, size=(64, 48), end=6.0, fps=40,
+                           worker=worker)
+    print(json.dumps("no error"))
+except Skin2GltfError as e:
+    print(json.dumps(str(e)))
+"""
+    env = {**os.environ, "PYOPENGL_PLATFORM": "osmesa"}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "ended unexpectedly" in done.stdout.splitlines()[-1]
