@@ -303,14 +303,24 @@ def linear_blend(
     joints : (V, K) int skin joint indices; weights : (V, K).
     skin_mats : (F, J, 4, 4) skinning matrices.
     normals : optional (V, 3) rest normals, blended by the same matrices and renormalised.
-    budget_bytes : temporary memory per block of vertices (the gathered and blended
-        matrices take ``F * (K + 2) * 96`` bytes a vertex); the output itself is extra.
+    budget_bytes : temporary memory per block of vertices; the output itself is extra.
         Blocks that stay in the cache: the monster's 58 frames pose 5 times as fast in 4 MB
-        blocks as in 256 MB ones, to the same bits (each value is its own sum).
+        blocks as in 256 MB ones.
 
     Returns
     -------
     (F, V, 3) float64 positions, or ``(positions, normals)`` when normals are given.
+
+    A block of vertices that few joints move (the usual case: a mesh's neighbouring vertices
+    share their joints) is one matrix product, every frame's matrices of those joints
+    ``(3F, 4U)`` times the block's weighted rest positions laid out by joint ``(4U, B)``
+    (:func:`_blend_by_product`, 5 times as fast on the monster's 48 framing poses as
+    gathering each vertex's matrices); a block that many joints move, or matrices that are
+    not finite (whose zero-weighted products would not be zero), gather each vertex's
+    matrices and blend them (:func:`_blend_gathered`). Either way a value is the sum of its
+    own influences' products (and exact zeros), to float64 rounding; how the matrix library
+    orders a product's sums depends on the block's shape, so the last bits may change with
+    the frames posed at once.
     """
     p0 = np.asarray(positions, dtype=np.float64)
     idx = np.asarray(joints, dtype=np.int64)
@@ -318,19 +328,74 @@ def linear_blend(
     s = np.asarray(skin_mats, dtype=np.float64)[:, :, :3, :]  # (F, J, 3, 4)
     n0 = None if normals is None else np.asarray(normals, dtype=np.float64)
     f, v = s.shape[0], p0.shape[0]
-    chunk = max(1, int(budget_bytes) // max(1, f * (idx.shape[1] + 2) * 96))
+    k = idx.shape[1]
     out = np.empty((f, v, 3))
     nout = None if n0 is None else np.empty((f, v, 3))
-    for a in range(0, v, chunk):
-        b = min(a + chunk, v)
-        # Blend the matrices first: one 3x4 per vertex and frame, then apply it once.
-        blended = np.einsum("vk,fvkij->fvij", w[a:b], s[:, idx[a:b]])
-        out[:, a:b] = np.einsum("fvij,vj->fvi", blended[..., :3], p0[a:b]) + blended[..., 3]
-        if n0 is not None:
-            n = np.einsum("fvij,vj->fvi", blended[..., :3], n0[a:b])
-            norm = np.linalg.norm(n, axis=-1, keepdims=True)
-            nout[:, a:b] = n / np.where(norm == 0.0, 1.0, norm)
+    by_joint = s.size == 0 or bool(np.isfinite(s).all())
+    rows = np.ascontiguousarray(s.transpose(0, 2, 1, 3)) if by_joint else s  # (F, 3, J, 4)
+    # The product's block: its (3F, B) result (and the normals') within the budget.
+    block = max(1, int(budget_bytes) // max(1, f * 24 * (1 if n0 is None else 2)))
+    gathered = max(1, int(budget_bytes) // max(1, f * (k + 2) * 96))
+    a = 0
+    while a < v:
+        b = min(a + block, v)
+        used = np.unique(idx[a:b]) if by_joint else None
+        if used is not None and used.size <= _PRODUCT_JOINTS_PER_INFLUENCE * max(k, 1):
+            _blend_by_product(rows, used, p0[a:b], idx[a:b], w[a:b], out[:, a:b],
+                              None if n0 is None else (n0[a:b], nout[:, a:b]))
+        else:
+            b = min(a + gathered, v)
+            _blend_gathered(s, p0[a:b], idx[a:b], w[a:b], out[:, a:b],
+                            None if n0 is None else (n0[a:b], nout[:, a:b]))
+        a = b
+    if nout is not None:
+        norm = np.linalg.norm(nout, axis=-1, keepdims=True)
+        np.divide(nout, np.where(norm == 0.0, 1.0, norm), out=nout)
     return out if n0 is None else (out, nout)
+
+
+#: A block of vertices is blended by one product (:func:`_blend_by_product`) while the joints
+#: that move it number at most this many times the influences a vertex has: the product does
+#: ``12 U`` multiply-adds a vertex and frame against the gather's ``12 K``, at about a
+#: fourteenth of the cost each (measured on the monster: 2.4 ns against 34 ns), so this keeps
+#: a margin of about two.
+_PRODUCT_JOINTS_PER_INFLUENCE = 8
+
+
+def _blend_by_product(rows: F64, used: NDArray, p0: F64, idx: NDArray, w: F64, out: F64,
+                      normals: tuple[F64, F64] | None) -> None:
+    """:func:`linear_blend` of one block of B vertices into ``out`` (F, B, 3) (and the
+    unnormalised normals into ``normals[1]``): ``rows`` (F, 3, J, 4) the matrices' rows,
+    ``used`` the sorted joints the block's influences name."""
+    f, nb, u = rows.shape[0], p0.shape[0], used.size
+    slot = np.searchsorted(used, idx)  # each influence's joint among those used
+    at = (slot * nb + np.arange(nb)[:, None]).reshape(-1)  # its place in a (U, B) plane
+    flat_w = w.reshape(-1)
+
+    def laid_out(values: F64 | None, width: int) -> F64:  # (U, width, B): sum of w * value
+        planes = np.empty((u, width, nb))
+        for c in range(width):
+            term = flat_w if values is None or c == 3 else (w * values[:, c:c + 1]).reshape(-1)
+            planes[:, c] = np.bincount(at, term, minlength=u * nb).reshape(u, nb)
+        return planes
+
+    mats = rows[:, :, used]  # (F, 3, U, 4)
+    moved = mats.reshape(f * 3, u * 4) @ laid_out(p0, 4).reshape(u * 4, nb)
+    out[...] = moved.reshape(f, 3, nb).transpose(0, 2, 1)
+    if normals is not None:
+        n0, nout = normals
+        turned = mats[..., :3].reshape(f * 3, u * 3) @ laid_out(n0, 3).reshape(u * 3, nb)
+        nout[...] = turned.reshape(f, 3, nb).transpose(0, 2, 1)
+
+
+def _blend_gathered(s: F64, p0: F64, idx: NDArray, w: F64, out: F64,
+                    normals: tuple[F64, F64] | None) -> None:
+    """:func:`linear_blend` of one block into ``out`` by gathering each vertex's matrices
+    from ``s`` (F, J, 3, 4) and blending them (one 3x4 per vertex and frame, applied once)."""
+    blended = np.einsum("vk,fvkij->fvij", w, s[:, idx])
+    out[...] = np.einsum("fvij,vj->fvi", blended[..., :3], p0) + blended[..., 3]
+    if normals is not None:
+        normals[1][...] = np.einsum("fvij,vj->fvi", blended[..., :3], normals[0])
 
 
 def limit_influences(joints: ArrayLike, weights: ArrayLike, count: int) -> tuple[NDArray, F64]:
