@@ -1262,8 +1262,8 @@ class _Frames:
 
 def _mode_materials(pyrender, mode: str) -> list:
     """The materials of a render mode: the mesh's, then the wireframe's or the bones'."""
-    if mode == "shaded":
-        return [_material(pyrender, _CLAY)]
+    if mode == "shaded":  # single-sided, as glTF's default material is (viewers cull)
+        return [_material(pyrender, _CLAY, double_sided=False)]
     if mode == "wireframe":
         return [_material(pyrender, _FAINT_FILL), _material(pyrender, _WIRE, wireframe=True)]
     if mode == "weights":
