@@ -187,8 +187,10 @@ if numba is not None:
             return acc
 
         def cross(self, a, b):
-            return [self.sub(self.mul(a[(i + 1) % 3], b[(i + 2) % 3]),
-                             self.mul(a[(i + 2) % 3], b[(i + 1) % 3])) for i in range(3)]
+            """``a x b``, each component one product and one fused multiply-subtract."""
+            return [self.fma(a[(i + 1) % 3], b[(i + 2) % 3],
+                             self.b.fneg(self.mul(a[(i + 2) % 3], b[(i + 1) % 3])))
+                    for i in range(3)]
 
         def select(self, cond, a, b):
             return [self.b.select(cond, x, y) for x, y in zip(a, b, strict=True)]
@@ -389,19 +391,19 @@ if numba is not None:
 
         With the blend ``(u, w) + eps (u_e, w_e)`` unnormalised and ``k = 2 / (|u|^2 + w^2)``,
         the normalised blend's motion of ``p`` is ``p + k (w (u x p) + u x (u x p) + w u_e -
-        w_e u + u x u_e)``: the rotation plus ``2 vec(e conj(q))`` of the normalised parts."""
+        w_e u + u x u_e)``: the rotation plus ``2 vec(e conj(q))`` of the normalised parts,
+        computed as ``p + k (w d + u x d - w_e u)`` with ``d = u x p + u_e`` (two cross
+        products instead of three)."""
         sb = _Cell(vec, [vec.const(0.0)] * 9) if stretch else None
         blend = _signed(vec, m, inf, 8, [_stretch_sum(vec, m, sb, 8)] if stretch else [])
         pt, ns = _stretched(vec, sb, p, n, stretch, normals)
         u, w, ue, we = blend[:3], blend[3], blend[4:7], blend[7]
         k, live = vec.turn_factor(blend[:4])  # all weights 0: LBS's origin
-        uv = vec.cross(u, pt)
-        uuv = vec.cross(u, uv)
-        uue = vec.cross(u, ue)
+        d = [vec.add(x, y) for x, y in zip(vec.cross(u, pt), ue, strict=True)]
+        ud = vec.cross(u, d)
         out = []
         for i in range(3):
-            t = vec.fma(w, uv[i], uuv[i])
-            t = vec.add(vec.fma(w, ue[i], t), vec.fma(vec.b.fneg(we), u[i], uue[i]))
+            t = vec.fma(vec.b.fneg(we), u[i], vec.fma(w, d[i], ud[i]))
             out.append(vec.fma(k, t, pt[i]))
         vec.stores(vec.select(live, out, [vec.const(0.0)] * 3), acc, a0)
         if normals:
