@@ -333,8 +333,11 @@ def linear_blend(
     nout = None if n0 is None else np.empty((f, v, 3))
     by_joint = s.size == 0 or bool(np.isfinite(s).all())
     rows = np.ascontiguousarray(s.transpose(0, 2, 1, 3)) if by_joint else s  # (F, 3, J, 4)
-    # The product's block: its (3F, B) result (and the normals') within the budget.
-    block = max(1, int(budget_bytes) // max(1, f * 24 * (1 if n0 is None else 2)))
+    # The product's block: its (3F, B) result and the (U, 4, B) rest points laid out by joint
+    # (and the normals' likewise) within the budget, for as many joints as it takes.
+    width = min(s.shape[1], _PRODUCT_JOINTS_PER_INFLUENCE * max(k, 1))
+    per_vertex = (f * 24 + width * 32) * (1 if n0 is None else 2)
+    block = max(1, int(budget_bytes) // max(1, per_vertex))
     gathered = max(1, int(budget_bytes) // max(1, f * (k + 2) * 96))
     a = 0
     while a < v:

@@ -102,3 +102,26 @@ def test_a_matrix_that_is_not_finite_spoils_only_the_vertices_that_name_its_join
     assert np.isfinite(out[:, ~names]).all() and np.isfinite(out[[0, 1, 3]]).all()
     want, _ = _reference(p, j, w, m)
     assert np.abs(out[:, ~names] - want[:, ~names]).max() < 1e-12
+
+
+def test_a_single_frame_of_a_large_mesh_stays_within_the_budget():
+    """One frame, so the frames do not bound the blocks: the rest points laid out by joint
+    must (they take 32 bytes a vertex and joint)."""
+    import tracemalloc
+
+    rng = np.random.default_rng(5)
+    v, budget = 100_000, 1 << 20
+    p, n, _j, w = _rig(rng, v, 4, 30)
+    j = np.repeat(np.arange(30), -(-v // 30))[:v, None] + np.arange(4)  # neighbours share joints
+    j %= 30
+    m = _matrices(rng, 1, 30)
+    tracemalloc.start()
+    try:
+        pos, nrm = skinning.linear_blend(p, j, w, m, normals=n, budget_bytes=budget)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    outputs = pos.nbytes + nrm.nbytes
+    assert peak - outputs < 8 * budget, (peak - outputs) / budget
+    want, want_n = _reference(p, j, w, m, n)
+    assert np.abs(pos - want).max() < 1e-12 and np.abs(nrm - want_n).max() < 1e-12
