@@ -68,7 +68,8 @@ fastskin's joint-grouped runs into the tile's accumulators before the vertex pas
 changing bits); a 32-bit sign mask a frame instead of a bit (one ``xor`` with a memory operand,
 but a table 32 times the size: 1.4x DQS's time, 1.7x CoR's); tiles of 64 vertices (slower).
 Before: finishing 16 vertices' blends in a second pass (1.2x the time), two vertices in one
-block (1.1-1.6x: spills).
+block (1.1-1.6x: spills). Since: DQS's point motion with two cross products instead of three
+(``_dqs_codegen``), 80-82 ms of one-thread CPU against 84-88 ms, alternating the two.
 
 Precision: float32 throughout (inputs rounded once from float64), products fused; each output
 is within a few float32 ulps of the scene's scale of the float64 numpy deformers
