@@ -8,7 +8,7 @@ This module joins the rig model to :mod:`skin2gltf.render` (which knows only arr
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -29,6 +29,7 @@ from .limits import (
 from .playback import FRAMING_SAMPLES, MOVIE, SHEET, STILL, is_seamless, preview_times
 from .rig import Animation, Mesh, Rig, find_joint
 from .skinning import flat_view, weight_colors
+from .workers import blas_on_one_thread
 
 MAX_CELLS = 400  # cells of one contact sheet
 # The heat ramp of ``--mode weights --joint``, as Blender's weight paint: weight -> RGB,
@@ -394,8 +395,11 @@ def _preview(rig: Rig, kind: str, mode: str, clip: str | None, time: float, fps:
                                  seamless=is_seamless(rig.skeleton, animation))
     chosen = [replace(deformer or Deformer(), method=m) for m in methods]
     _check_size(rig, kind, size, sheet, fps, methods, len(times), len(shown), limits, source)
-    arrays = [scene_arrays(rig, animation, times, d, joint=slot, limits=limits, source=source)
-              for d in chosen]
+    # Beside render children (busy importing pyrender), the posing's products on this thread
+    # alone: OpenBLAS's own threads would take turns with them, spinning after each product.
+    with blas_on_one_thread() if worker is not None else nullcontext():
+        arrays = [scene_arrays(rig, animation, times, d, joint=slot, limits=limits,
+                               source=source) for d in chosen]
     labels = list(methods) if len(methods) > 1 else [""] * len(methods)
     # A still's time between its framing samples has no say in a following camera's path:
     # the camera there is the clip's, as a movie's frame at that time and the page show it.

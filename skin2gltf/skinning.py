@@ -331,29 +331,33 @@ def linear_blend(
     k = idx.shape[1]
     out = np.empty((f, v, 3))
     nout = None if n0 is None else np.empty((f, v, 3))
-    by_joint = s.size == 0 or bool(np.isfinite(s).all())
-    rows = np.ascontiguousarray(s.transpose(0, 2, 1, 3)) if by_joint else s  # (F, 3, J, 4)
-    # The product's block: its (3F, B) result and the (U, 4, B) rest points laid out by joint
-    # (and the normals' likewise) within the budget, for as many joints as it takes.
-    width = min(s.shape[1], _PRODUCT_JOINTS_PER_INFLUENCE * max(k, 1))
-    per_vertex = (f * 24 + width * 32) * (1 if n0 is None else 2)
-    block = max(1, int(budget_bytes) // max(1, per_vertex))
+    most = _PRODUCT_JOINTS_PER_INFLUENCE * max(k, 1)  # joints a product block may have
+    # The product's block within the budget: its (3F, B) result and the (U, 4, B) rest points
+    # laid out by joint, a vertex at a time, and the block's (F, 3, U, 4) matrices once (the
+    # normals' likewise); the gather's: its (F, B, K + 2, 3, 4) matrices.
+    u_most = min(s.shape[1], most)
+    twice = 1 if n0 is None else 2
+    room = max(int(budget_bytes) // 2, int(budget_bytes) - f * u_most * 96 * twice)
+    block = max(1, room // max(1, (f * 24 + u_most * 32) * twice))
     gathered = max(1, int(budget_bytes) // max(1, f * (k + 2) * 96))
-    a = 0
-    while a < v:
+    product = f >= _PRODUCT_MIN_FRAMES
+    for a in range(0, v, block):
         b = min(a + block, v)
-        used = np.unique(idx[a:b]) if by_joint else None
-        if used is not None and used.size <= _PRODUCT_JOINTS_PER_INFLUENCE * max(k, 1):
-            _blend_by_product(rows, used, p0[a:b], idx[a:b], w[a:b], out[:, a:b],
+        used = np.unique(idx[a:b]) if product else None
+        mats = s[:, used] if used is not None and used.size <= most else None
+        if mats is not None and np.isfinite(mats).all():
+            _blend_by_product(np.ascontiguousarray(mats.transpose(0, 2, 1, 3)), used,
+                              p0[a:b], idx[a:b], w[a:b], out[:, a:b],
                               None if n0 is None else (n0[a:b], nout[:, a:b]))
         else:
-            b = min(a + gathered, v)
-            _blend_gathered(s, p0[a:b], idx[a:b], w[a:b], out[:, a:b],
-                            None if n0 is None else (n0[a:b], nout[:, a:b]))
-        a = b
-    if nout is not None:
-        norm = np.linalg.norm(nout, axis=-1, keepdims=True)
-        np.divide(nout, np.where(norm == 0.0, 1.0, norm), out=nout)
+            for c in range(a, b, gathered):
+                d = min(c + gathered, b)
+                _blend_gathered(s, p0[c:d], idx[c:d], w[c:d], out[:, c:d],
+                                None if n0 is None else (n0[c:d], nout[:, c:d]))
+        if nout is not None:
+            part = nout[:, a:b]
+            norm = np.linalg.norm(part, axis=-1, keepdims=True)
+            np.divide(part, np.where(norm == 0.0, 1.0, norm), out=part)
     return out if n0 is None else (out, nout)
 
 
@@ -363,14 +367,18 @@ def linear_blend(
 #: fourteenth of the cost each (measured on the monster: 2.4 ns against 34 ns), so this keeps
 #: a margin of about two.
 _PRODUCT_JOINTS_PER_INFLUENCE = 8
+#: Fewer frames than this are gathered: laying a block's rest points out by joint costs the
+#: same for one frame as for many (20k vertices, 60 joints, with normals: 9 ms against 5 for
+#: one frame, even at two, 15 against 22 at four).
+_PRODUCT_MIN_FRAMES = 3
 
 
-def _blend_by_product(rows: F64, used: NDArray, p0: F64, idx: NDArray, w: F64, out: F64,
+def _blend_by_product(mats: F64, used: NDArray, p0: F64, idx: NDArray, w: F64, out: F64,
                       normals: tuple[F64, F64] | None) -> None:
     """:func:`linear_blend` of one block of B vertices into ``out`` (F, B, 3) (and the
-    unnormalised normals into ``normals[1]``): ``rows`` (F, 3, J, 4) the matrices' rows,
-    ``used`` the sorted joints the block's influences name."""
-    f, nb, u = rows.shape[0], p0.shape[0], used.size
+    unnormalised normals into ``normals[1]``): ``used`` the sorted joints the block's
+    influences name, ``mats`` (F, 3, U, 4) their matrices' rows."""
+    f, nb, u = mats.shape[0], p0.shape[0], used.size
     slot = np.searchsorted(used, idx)  # each influence's joint among those used
     at = (slot * nb + np.arange(nb)[:, None]).reshape(-1)  # its place in a (U, B) plane
     flat_w = w.reshape(-1)
@@ -382,7 +390,6 @@ def _blend_by_product(rows: F64, used: NDArray, p0: F64, idx: NDArray, w: F64, o
             planes[:, c] = np.bincount(at, term, minlength=u * nb).reshape(u, nb)
         return planes
 
-    mats = rows[:, :, used]  # (F, 3, U, 4)
     moved = mats.reshape(f * 3, u * 4) @ laid_out(p0, 4).reshape(u * 4, nb)
     out[...] = moved.reshape(f, 3, nb).transpose(0, 2, 1)
     if normals is not None:

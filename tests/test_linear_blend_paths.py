@@ -104,17 +104,17 @@ def test_a_matrix_that_is_not_finite_spoils_only_the_vertices_that_name_its_join
     assert np.abs(out[:, ~names] - want[:, ~names]).max() < 1e-12
 
 
-def test_a_single_frame_of_a_large_mesh_stays_within_the_budget():
-    """One frame, so the frames do not bound the blocks: the rest points laid out by joint
-    must (they take 32 bytes a vertex and joint)."""
+def test_a_large_mesh_stays_within_the_budget():
+    """Ten frames of a mesh whose blocks take the product: the rest points laid out by joint,
+    the block's matrices and the normals' normalisation all count against the budget (the
+    outputs do not)."""
     import tracemalloc
 
     rng = np.random.default_rng(5)
     v, budget = 100_000, 1 << 20
     p, n, _j, w = _rig(rng, v, 4, 30)
-    j = np.repeat(np.arange(30), -(-v // 30))[:v, None] + np.arange(4)  # neighbours share joints
-    j %= 30
-    m = _matrices(rng, 1, 30)
+    j = (np.arange(v)[:, None] * 30 // v + np.arange(4)) % 30  # neighbours share joints
+    m = _matrices(rng, 10, 30)
     tracemalloc.start()
     try:
         pos, nrm = skinning.linear_blend(p, j, w, m, normals=n, budget_bytes=budget)
@@ -122,6 +122,26 @@ def test_a_single_frame_of_a_large_mesh_stays_within_the_budget():
     finally:
         tracemalloc.stop()
     outputs = pos.nbytes + nrm.nbytes
-    assert peak - outputs < 8 * budget, (peak - outputs) / budget
+    assert peak - outputs < 2.5 * budget, (peak - outputs) / budget
     want, want_n = _reference(p, j, w, m, n)
     assert np.abs(pos - want).max() < 1e-12 and np.abs(nrm - want_n).max() < 1e-12
+
+
+@pytest.mark.parametrize("budget", [256 << 10, 1 << 20])
+@pytest.mark.parametrize("frames", [1, 3, 40])
+def test_both_ways_in_one_call_write_every_vertex_once(monkeypatch, budget, frames):
+    """Half the mesh moved by a few joints a block, half by joints scattered over hundreds
+    (blocks of 30 to 500 vertices at these budgets): both ways in one call from three frames
+    on, the gather alone below, every vertex equal to the reference."""
+    rng = np.random.default_rng(frames)
+    v, joints = 3000, 300
+    p, n, j, w = _rig(rng, v, 4, joints)
+    j[: v // 2] = (np.arange(v // 2)[:, None] * 20 // (v // 2) + np.arange(4)) % 20
+    m = _matrices(rng, frames, joints)
+    calls = _spy(monkeypatch)
+    pos, nrm = skinning.linear_blend(p, j, w, m, normals=n, budget_bytes=budget)
+    assert calls["gathered"] > 0
+    assert (calls["product"] > 0) == (frames >= 3)
+    want, want_n = _reference(p, j, w, m, n)
+    assert np.abs(pos - want).max() < 1e-12
+    assert np.abs(nrm - want_n).max() < 1e-12

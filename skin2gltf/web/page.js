@@ -178,7 +178,7 @@ class Page {
       if (a && a.nodes !== undefined && nodes[a.nodes] === undefined) nodes[a.nodes] = o;
       if (o.isMesh) this.meshes.push(o);
     });
-    const clay = lit(look.clay);
+    const clay = lit(look.clay, { side: THREE.FrontSide });  // as the stills: glTF's default material
     const heatLut = typed(this.arrays, 'heat_lut');
     this.lut = Array.from({ length: 256 }, (_, k) => [0, 1, 2].map((c) => srgbToLinear(heatLut[k * 3 + c] / 255)));
     for (const mesh of this.meshes) {
