@@ -312,7 +312,8 @@ def linear_blend(
     (F, V, 3) float64 positions, or ``(positions, normals)`` when normals are given.
 
     A block of vertices that few joints move (the usual case: a mesh's neighbouring vertices
-    share their joints) is one matrix product, every frame's matrices of those joints
+    share their joints), posed at three frames or more (:data:`_PRODUCT_MIN_FRAMES`), is one
+    matrix product, every frame's matrices of those joints
     ``(3F, 4U)`` times the block's weighted rest positions laid out by joint ``(4U, B)``
     (:func:`_blend_by_product`, 5 times as fast on the monster's 48 framing poses as
     gathering each vertex's matrices); a block that many joints move, or matrices that are
