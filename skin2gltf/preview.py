@@ -130,8 +130,9 @@ def scene_arrays(
     posed, world = frames.positions, frames.world
     assert posed is not None
     flat = flat_view(rig)
-    offsets = np.cumsum([0] + [m.positions.shape[0] for m in rig.meshes])
-    faces = np.concatenate([m.faces + o for m, o in zip(rig.meshes, offsets, strict=False)])
+    meshes = mirror_wound(rig.meshes, world[0])
+    offsets = np.cumsum([0] + [m.positions.shape[0] for m in meshes])
+    faces = np.concatenate([m.faces + o for m, o in zip(meshes, offsets, strict=False)])
     if joint is None:
         colors = np.concatenate([weight_colors(m.joints, m.weights) for m in flat.meshes])
     else:
@@ -147,7 +148,7 @@ def scene_arrays(
         "parents": parents,
         **surface_looks(rig, limits, source),
     }
-    corners = flat_corners(rig.meshes)
+    corners = flat_corners(meshes)
     if corners is not None:
         src, arrays["faces"] = corners
         arrays["positions"] = arrays["positions"][:, src]
@@ -155,6 +156,18 @@ def scene_arrays(
             if key in arrays:
                 arrays[key] = arrays[key][src]
     return arrays
+
+
+def mirror_wound(meshes: Sequence[Mesh], world: np.ndarray) -> list[Mesh]:
+    """``meshes`` with the triangles of each whose node's world transform (``world`` (N, 4,
+    4), the first frame's) mirrors (a negative determinant) wound the other way: glTF makes
+    such a node's front faces clockwise, and three.js and Babylon.js draw them so (a
+    renderer that culls back faces would otherwise show the mesh inside out)."""
+    out = []
+    for m in meshes:
+        flip = m.node is not None and np.linalg.det(world[m.node, :3, :3]) < 0.0
+        out.append(replace(m, faces=m.faces[:, ::-1]) if flip else m)
+    return out
 
 
 def flat_corners(meshes: Sequence[Mesh]) -> tuple[np.ndarray, np.ndarray] | None:
