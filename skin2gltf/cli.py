@@ -1383,8 +1383,38 @@ def batch(src: Path, dst: Path, jobs: int, recursive: bool, shard: str | None,
 
 
 def main() -> None:
-    """Console entry point."""
-    cli(prog_name="skin2gltf")
+    """Console entry point: the command, then :func:`_end` with its exit status."""
+    try:
+        cli(prog_name="skin2gltf")
+    except SystemExit as e:
+        _end(e.code)
+    _end(0)
+
+
+def _end(code: object) -> None:
+    """Exit with ``code`` as :class:`SystemExit` would, without Python's teardown when nothing
+    but this thread is left: the ``atexit`` handlers run and the standard streams are
+    flushed, then the process ends (the modules' and objects' clean-up at exit, 0.03-0.06 s
+    after a preview, frees nothing the system does not). With other threads still running,
+    the ordinary exit, which waits for them."""
+    import atexit
+
+    if threading.active_count() > 1:
+        sys.exit(code)
+    if isinstance(code, int):
+        status = code
+    elif code is None:
+        status = 0
+    else:  # a message, as SystemExit prints it
+        print(code, file=sys.stderr)
+        status = 1
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe or stream: nothing more to say
+            pass
+    os._exit(status & 0xFF)
 
 
 if __name__ == "__main__":  # pragma: no cover
