@@ -12,7 +12,8 @@ Usage: ``python bench/bench_render.py [--runs N]`` prints two tables and writes
    frees the context), and with the targets (1 s, 3 s). The monster's still and GIF are also
    timed "in one process": a process that imported OpenGL before the command renders in
    itself instead of in forked children (skin2gltf/render_process.py), as before them.
-   Each is the best of ``--runs`` (3) runs, the commands taking turns run after run.
+   Each is the best of ``--runs`` (6) runs, the commands taking turns run after run (on a
+   shared machine the best of 3 moved by 10 % from one bench to the next).
 2. Frames in one process: medians over 5 runs, after a warm-up that pays for importing
    pyrender and compiling shaders (``first_call_seconds``).
 """
@@ -157,7 +158,7 @@ def timed(fn, runs: int = 5) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=3, help="turns of part 1 (best of them)")
+    parser.add_argument("--runs", type=int, default=6, help="turns of part 1 (best of them)")
     runs = parser.parse_args().runs
     wall = wall_times(runs)
     print_wall(wall, runs)
