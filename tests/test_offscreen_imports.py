@@ -40,10 +40,11 @@ def linear_glb(tmp_path_factory):
 def test_a_still_preview_of_a_gltf_loads_no_trimesh_scipy_networkx_or_heat(linear_glb, tmp_path):
     code = (  # OpenGL imported first: the preview renders in this process, not a forked child
         "import json, sys\nimport OpenGL.GL\n"
-        "from skin2gltf.cli import main\n"
-        f"sys.argv = ['skin2gltf', 'preview', {str(linear_glb)!r}, '-o', "
+        "from skin2gltf.cli import cli\n"  # cli.main, not main: that ends the process
+        f"args = ['preview', {str(linear_glb)!r}, '-o', "
         f"{str(tmp_path / 's.png')!r}, '--size', '64x48', '-q']\n"
-        "try:\n    main()\nexcept SystemExit as e:\n    assert not e.code, e.code\n"
+        "try:\n    cli.main(args, prog_name='skin2gltf')\nexcept SystemExit as e:\n"
+        "    assert not e.code, e.code\n"
         "print(json.dumps(sorted(m for m in sys.modules if m.startswith(("
         + ", ".join(repr(m) for m in NOT_LOADED) + ")))))\n"
     )
