@@ -5,19 +5,14 @@ thread count back afterwards. The reference is OpenBLAS's own count (tests/helpe
 from __future__ import annotations
 
 import pytest
-from helpers.blas import blas_threads, set_blas_threads
+from helpers.blas import blas_threads, blas_threads_or_skip, set_blas_threads
 from helpers.rigs import star_rig
 
 from skin2gltf import deliver
 
 
 def test_the_measuring_runs_on_one_thread_and_the_callers_count_comes_back(monkeypatch):
-    try:
-        before = blas_threads()
-    except OSError:
-        pytest.skip("no /proc/self/maps: not Linux")
-    if before is None:
-        pytest.skip("numpy here uses no OpenBLAS")
+    before = blas_threads_or_skip()
     if not set_blas_threads(2):
         pytest.skip("this OpenBLAS has one thread only")
     during = []

@@ -84,6 +84,15 @@ def test_a_stop_signal_leaves_no_render_child(tmp_path, signum):
     assert not [p for p in children if _exists(p)], "a render child outlived the preview"
 
 
+def _last_line_of(code: str) -> str:
+    """The last line ``code`` prints, run in a fresh process that must end well."""
+    env = {**os.environ, "PYOPENGL_PLATFORM": "osmesa"}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    return done.stdout.splitlines()[-1]
+
+
 def test_a_child_killed_under_the_preview_is_the_renderers_error():
     code = """
 import os, signal, json
@@ -101,11 +110,7 @@ try:
 except render.RendererUnavailable as e:
     print(json.dumps(str(e)))
 """
-    env = {**os.environ, "PYOPENGL_PLATFORM": "osmesa"}
-    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                          timeout=120)
-    assert done.returncode == 0, done.stderr
-    assert "ended unexpectedly" in done.stdout.splitlines()[-1]
+    assert "ended unexpectedly" in _last_line_of(code)
 
 
 def test_a_preview_whose_renderer_died_says_so_in_one_line():
@@ -126,8 +131,4 @@ try:
 except Skin2GltfError as e:
     print(json.dumps(str(e)))
 """
-    env = {**os.environ, "PYOPENGL_PLATFORM": "osmesa"}
-    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                          timeout=120)
-    assert done.returncode == 0, done.stderr
-    assert "ended unexpectedly" in done.stdout.splitlines()[-1]
+    assert "ended unexpectedly" in _last_line_of(code)

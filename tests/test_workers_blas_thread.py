@@ -6,8 +6,7 @@ ctypes in the worker and in this process.
 
 from __future__ import annotations
 
-import pytest
-from helpers.blas import blas_threads
+from helpers.blas import blas_threads, blas_threads_or_skip
 
 from skin2gltf.workers import parallel_map
 
@@ -17,11 +16,6 @@ def counted(_item: int) -> int | None:
 
 
 def test_a_worker_runs_one_blas_thread_and_leaves_the_parent_as_it_was():
-    try:
-        before = blas_threads()
-    except OSError:
-        pytest.skip("no /proc/self/maps: not Linux")
-    if before is None:
-        pytest.skip("numpy here uses no OpenBLAS")
+    before = blas_threads_or_skip()
     assert parallel_map(counted, range(2), size=2) == [1, 1]
     assert blas_threads() == before

@@ -36,12 +36,21 @@ def set_blas_threads(count: int) -> bool:
 
 def blas_threads() -> int | None:
     """OpenBLAS's thread count in this process (None: no OpenBLAS loaded)."""
-    np.ones((2, 2)) @ np.ones((2, 2))
-    with open("/proc/self/maps") as maps:
-        paths = sorted({ln.split()[-1] for ln in maps if "openblas" in ln.lower() and ".so" in ln})
-    for path in paths:
-        lib = ctypes.CDLL(path)
-        for name in GETTERS:
-            if hasattr(lib, name):
-                return int(getattr(lib, name)())
-    return None
+    lib = _library()
+    if lib is None:
+        return None
+    return int(next(getattr(lib, n) for n in GETTERS if hasattr(lib, n))())
+
+
+def blas_threads_or_skip() -> int:
+    """:func:`blas_threads`, the test skipped where it cannot be read (not Linux) or numpy
+    uses no OpenBLAS."""
+    import pytest
+
+    try:
+        count = blas_threads()
+    except OSError:
+        pytest.skip("no /proc/self/maps: not Linux")
+    if count is None:
+        pytest.skip("numpy here uses no OpenBLAS")
+    return count
